@@ -1,0 +1,165 @@
+"""Typed configuration: every field has a default, a unit and limits.
+
+Sections are frozen dataclasses whose fields are declared with :func:`param`
+(or are nested sections). :func:`build` turns a TOML mapping into a section,
+checking names, types and limits, and raises :class:`ConfigError` naming the
+file and the dotted field. ``--set key=value`` overrides are applied to the
+mapping before building, so they are checked the same way.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+from typing import Any, get_type_hints
+
+from .errors import ConfigError
+
+
+def param(default: Any, *, unit: str = "", lo: float | None = None, hi: float | None = None,
+          choices: tuple | None = None, doc: str = "") -> Any:
+    """Declare a configuration field with its default, unit and limits."""
+    meta = {"unit": unit, "lo": lo, "hi": hi, "choices": choices, "doc": doc}
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def section(cls: type) -> Any:
+    """Declare a nested configuration section, defaulting to its own defaults."""
+    return dataclasses.field(default_factory=cls, metadata={"section": True})
+
+
+def load_toml(path: str | Path) -> dict:
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such configuration file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: malformed TOML: {exc}") from None
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Parse ``a.b.c=value``; the value is read as TOML, else kept as a string."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"--set {text!r}: expected key=value")
+    try:
+        value = tomllib.loads(f"v = {raw.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw.strip()
+    return [k.strip() for k in key.split(".")], value
+
+
+def apply_overrides(mapping: dict, overrides: list[str]) -> dict:
+    """Return a copy of ``mapping`` with each ``key=value`` override set."""
+    out = _deep_copy(mapping)
+    for text in overrides:
+        keys, value = parse_override(text)
+        node = out
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {text!r}: {k} is not a section")
+        node[keys[-1]] = value
+    return out
+
+
+def _deep_copy(m: dict) -> dict:
+    return {k: _deep_copy(v) if isinstance(v, dict) else v for k, v in m.items()}
+
+
+def build(cls: type, mapping: dict | None = None, *, source: str = "config", prefix: str = "") -> Any:
+    """Build section ``cls`` from ``mapping``, checking every field.
+
+    Unknown keys, wrong types and values outside the limits raise
+    :class:`ConfigError` with ``source: dotted.field = value: why``.
+    """
+    mapping = mapping or {}
+    if not isinstance(mapping, dict):
+        raise ConfigError(f"{source}: {prefix.rstrip('.') or 'top level'} must be a table")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(mapping) - set(fields))
+    if unknown:
+        name = prefix + unknown[0]
+        known = ", ".join(sorted(fields))
+        raise ConfigError(f"{source}: unknown field {name!r} (known here: {known})")
+    hints = get_type_hints(cls)
+    values = {}
+    for name, f in fields.items():
+        if name not in mapping:
+            continue
+        dotted = prefix + name
+        raw = mapping[name]
+        if f.metadata.get("section"):
+            values[name] = build(hints[name], raw, source=source, prefix=dotted + ".")
+        else:
+            values[name] = _check(dotted, raw, f, hints[name], source)
+    return cls(**values)
+
+
+def _check(dotted: str, value: Any, f: dataclasses.Field, hint: Any, source: str) -> Any:
+    meta = f.metadata
+    unit = f" {meta['unit']}" if meta.get("unit") else ""
+    where = f"{source}: {dotted} = {value!r}"
+    default = f.default
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: must be true or false")
+    elif isinstance(default, (int, float)) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: must be a number{unit}")
+        if isinstance(default, int) and isinstance(value, float):
+            if not value.is_integer():
+                raise ConfigError(f"{where}: must be a whole number{unit}")
+            value = int(value)
+        if isinstance(default, float):
+            value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{where}: must be finite")
+        lo, hi = meta.get("lo"), meta.get("hi")
+        if (lo is not None and value < lo) or (hi is not None and value > hi):
+            rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]{unit}"
+            raise ConfigError(f"{where}: out of range {rng}")
+    elif isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: must be a string")
+    elif isinstance(default, tuple):
+        if not isinstance(value, (list, tuple)) or len(value) != len(default):
+            raise ConfigError(f"{where}: must be a list of {len(default)} numbers{unit}")
+        value = tuple(float(v) for v in value)
+    elif default is None:
+        pass  # optional values: checked by the owner where they are used
+    choices = meta.get("choices")
+    if choices is not None and value not in choices:
+        raise ConfigError(f"{where}: must be one of {', '.join(map(str, choices))}")
+    return value
+
+
+def to_dict(obj: Any) -> dict:
+    """The configuration as a plain mapping (for logs and ``--set`` round trips)."""
+    out = {}
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        out[f.name] = to_dict(v) if dataclasses.is_dataclass(v) else (list(v) if isinstance(v, tuple) else v)
+    return out
+
+
+def describe(cls: type, prefix: str = "") -> list[tuple[str, Any, str, str]]:
+    """(dotted name, default, unit and range, doc) for every field: for ``--help`` and the README."""
+    rows = []
+    hints = get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if f.metadata.get("section"):
+            rows += describe(hints[f.name], prefix + f.name + ".")
+            continue
+        m = f.metadata
+        rng = ""
+        if m.get("lo") is not None or m.get("hi") is not None:
+            rng = f"[{m.get('lo', '')}, {m.get('hi', '')}]"
+        if m.get("choices"):
+            rng = "|".join(map(str, m["choices"]))
+        rows.append((prefix + f.name, f.default, f"{m.get('unit', '')} {rng}".strip(), m.get("doc", "")))
+    return rows

@@ -1,0 +1,50 @@
+"""Configuration: defaults, units, limits, unknown fields, overrides."""
+
+from dataclasses import dataclass
+
+import pytest
+
+from navsvc.config import apply_overrides, build, param, section, to_dict
+from navsvc.errors import ConfigError
+
+
+@dataclass(frozen=True, slots=True)
+class Inner:
+    noise_m: float = param(0.5, unit="m", lo=0.0, hi=100.0)
+    rate_hz: int = param(5, unit="Hz", lo=1, hi=100)
+    model: str = param("full", choices=("full", "paper"))
+
+
+@dataclass(frozen=True, slots=True)
+class Outer:
+    enabled: bool = param(True)
+    inner: Inner = section(Inner)
+
+
+def test_defaults():
+    c = build(Outer, {})
+    assert c.inner.noise_m == 0.5 and c.enabled is True
+
+
+def test_override_is_checked_like_the_file():
+    c = build(Outer, apply_overrides({}, ["inner.noise_m=2", "inner.model=paper"]))
+    assert c.inner.noise_m == 2.0 and isinstance(c.inner.noise_m, float) and c.inner.model == "paper"
+    with pytest.raises(ConfigError, match=r"inner\.noise_m = -1.*out of range \[0.0, 100.0\] m"):
+        build(Outer, apply_overrides({}, ["inner.noise_m=-1"]), source="x.toml")
+
+
+@pytest.mark.parametrize("mapping,match", [
+    ({"inner": {"nois_m": 1}}, "unknown field 'inner.nois_m'"),
+    ({"inner": {"rate_hz": 2.5}}, "whole number"),
+    ({"inner": {"model": "kf"}}, "one of full, paper"),
+    ({"enabled": "yes"}, "true or false"),
+    ({"inner": 3}, "must be a table"),
+])
+def test_bad_configuration_names_the_field(mapping, match):
+    with pytest.raises(ConfigError, match=match):
+        build(Outer, mapping, source="cfg.toml")
+
+
+def test_round_trip_through_dict():
+    c = build(Outer, {"inner": {"rate_hz": 7}})
+    assert build(Outer, to_dict(c)) == c

@@ -1,0 +1,51 @@
+"""Analytic checks of the WGS-84 model."""
+
+import math
+
+import pytest
+
+from navsvc import earth
+
+
+def test_normal_gravity_at_equator_and_pole():
+    assert earth.gravity(0.0, 0.0) == pytest.approx(9.7803253359, abs=1e-9)
+    assert earth.gravity(math.pi / 2, 0.0) == pytest.approx(9.8321849379, abs=1e-6)
+
+
+def test_gravity_falls_about_3_086e_6_per_metre():
+    g0 = earth.gravity(0.8, 0.0)
+    assert (g0 - earth.gravity(0.8, 1000.0)) / 1000.0 == pytest.approx(3.086e-6, rel=0.01)
+
+
+def test_radii_of_curvature():
+    r_n, r_e = earth.radii(0.0)
+    assert r_e == pytest.approx(earth.A)
+    assert r_n == pytest.approx(earth.A * (1 - earth.E2))
+    r_n, r_e = earth.radii(math.pi / 2)
+    assert r_n == pytest.approx(r_e)
+
+
+@pytest.mark.parametrize("lat,lon,alt", [(0.0, 0.0, 0.0), (0.785, -2.1, 1234.5), (-1.2, 3.0, -50.0), (1.55, 0.3, 8000.0)])
+def test_ecef_round_trip(lat, lon, alt):
+    back = earth.ecef_to_lla(*earth.lla_to_ecef(lat, lon, alt))
+    assert back[0] == pytest.approx(lat, abs=1e-12)
+    assert back[1] == pytest.approx(lon, abs=1e-12)
+    assert back[2] == pytest.approx(alt, abs=1e-6)
+
+
+def test_ned_round_trip_and_directions():
+    origin = (math.radians(44.8), math.radians(20.4), 120.0)
+    pos = (1500.0, -700.0, -35.0)
+    lla = earth.ned_to_lla(pos, origin)
+    back = earth.lla_to_ned(*lla, origin)
+    assert back == pytest.approx(pos, abs=1e-6)
+    # 1 m north is 1/R_N radians of latitude
+    r_n, _ = earth.radii(origin[0])
+    north = earth.lla_to_ned(origin[0] + 1.0 / (r_n + origin[2]), origin[1], origin[2], origin)
+    assert north == pytest.approx((1.0, 0.0, 0.0), abs=1e-6)
+
+
+def test_transport_rate_of_eastward_flight():
+    w = earth.transport_rate_n(0.0, 0.0, (0.0, 100.0, 0.0))
+    assert w[0] == pytest.approx(100.0 / earth.A)
+    assert w[1] == 0.0 and w[2] == pytest.approx(0.0)
