@@ -146,3 +146,24 @@ class NavEvent:
     time_us: int
     kind: EventKind
     text: str
+
+
+@dataclass(frozen=True, slots=True)
+class FilterStatus:
+    """The filter's health, as ESTIMATOR_STATUS and the status line show it."""
+
+    time_us: int
+    mode: NavMode
+    aligned: bool
+    gps_glitch: bool  # the last fixes disagree with the INS beyond the gate
+    time_since_fix_us: int | None
+    pos_test_ratio: float  # of the last fix, horizontal position
+    vel_test_ratio: float
+    hgt_test_ratio: float
+    pos_horiz_sigma_m: float
+    pos_vert_sigma_m: float
+    vel_sigma_m_s: float
+    r_scale: float  # current adaptive scale of the GPS measurement noise
+    fixes_accepted: int
+    fixes_rejected: int
+    resets: int
