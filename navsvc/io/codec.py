@@ -1,0 +1,787 @@
+"""The MAVLink codec: the only place MAVLink becomes typed samples, and back.
+
+Decoding is done here by hand for every message the dialect knows: framing
+(MAVLink 1 and 2, zero-truncated payloads, extension fields), the CRC with
+the message's CRC_EXTRA, the MAVLink 2 signature, then ``struct`` on the
+payload. Only the sensor messages become samples; pymavlink is used lazily,
+to give a decoded message object for logging (:meth:`Decoded.message`), and
+for the dialect's tables (ids, CRC_EXTRA, layouts).
+
+Nothing here raises on bad input: every frame dropped is counted by reason
+in :attr:`Decoder.counts` and the parser resynchronises on the next magic
+byte.
+
+Messages in, and how they map (units in, SI out)
+-------------------------------------------------
+RAW_IMU        int16 accel/gyro/mag x ``raw_imu_*_scale`` (default ArduPilot's
+               mG, mrad/s, mgauss); time_usec; ``id`` is the sensor id.
+SCALED_IMU     mG, mrad/s, mgauss (fixed by the spec); time_boot_ms.
+HIGHRES_IMU    SI floats; time_usec; accel and gyro must both be flagged in
+               ``fields_updated`` (else the frame carries no sample, counted
+               ``partial:HIGHRES_IMU``); mag only when flagged.
+GPS_RAW_INT    degE7, alt mm AMSL, vel cm/s + cog cdeg -> vel_ne; h_acc/v_acc mm
+               and vel_acc mm/s when non-zero, else h/v accuracy = DOP x
+               ``gnss_uere_m`` (eph/epv are HDOP/VDOP x 100) and
+               ``acc_from_dop``; yaw cdeg (0 = unknown, 36000 = north);
+               UINT16_MAX / 255 sentinels mean unknown.
+GPS_INPUT      ignore_flags honoured (an ignored altitude drops the fix, counted
+               ``no_altitude:GPS_INPUT``: GnssFix needs one); vn/ve/vd m/s;
+               accuracies m, else from hdop/vdop like GPS_RAW_INT.
+SIM_STATE      truth (no timestamp: takes the latest service time); lat_int /
+               lon_int degE7 when set, else the float degrees.
+HIL_STATE_QUATERNION  truth; time_usec.
+A mag vector of exact zeros means "no magnetometer" (ArduPilot fills zeros).
+
+Sample limits (``CodecConfig``): non-finite values, |accel| above
+``max_accel_m_s2``, |gyro| above ``max_gyro_rad_s``, latitude/longitude out of
+range, altitude outside [``min_alt_m``, ``max_alt_m``], ground speed above
+``max_speed_m_s``: the frame is dropped and counted ``out_of_range:<TYPE>``.
+
+Choosing the vehicle
+--------------------
+Sensor messages come from one system: ``vehicle_sysid`` (0 = the first system
+heard sending a sensor message) and ``vehicle_compid`` (0 = any component of
+it); others are counted ``other_vehicle``. Our own (``own_sysid``,
+``own_compid``) frames are counted ``own_message``. Only one IMU stream and one
+GNSS stream (message type + sensor id) give samples: the ones configured, or
+the first heard; frames of the others are delivered with ``sample=None`` and
+counted ``unselected:<TYPE>``.
+
+Requests
+--------
+A COMMAND_LONG MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) addressed to us (or
+broadcast) is delivered with ``Decoded.request == "GPS_GLOBAL_ORIGIN"``; the
+service answers with :meth:`Encoder.command_ack` and :meth:`Encoder.origin`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import struct
+from collections import Counter
+from dataclasses import dataclass, field
+
+from fastcrc.crc16 import mcrf4xx
+from pymavlink.dialects.v20 import common as mavlink2
+
+from ..config import param, section
+from ..errors import ConfigError
+from ..rotation import quat_to_dcm
+from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
+from .timeline import Timeline, TimelineConfig
+
+G0 = 9.80665
+UINT16_MAX = 0xFFFF
+INT16_MAX = 0x7FFF
+_DEG = math.pi / 180.0
+_DEGE7 = 1e-7 * _DEG
+_SIGN_EPOCH_US = 1_420_070_400_000_000  # 2015-01-01T00:00:00Z, the MAVLink signing epoch
+
+MAGIC_V1 = 0xFE
+MAGIC_V2 = 0xFD
+_IFLAG_SIGNED = 0x01
+_SIG_LEN = 13
+
+
+@dataclass(frozen=True, slots=True)
+class CodecConfig:
+    """MAVLink ingress/egress settings (the ``[codec]`` section)."""
+
+    raw_imu_accel_scale: float = param(G0 * 1e-3, unit="m/s^2 per count", lo=1e-9, hi=1.0,
+                                       doc="RAW_IMU accel count -> m/s^2 (ArduPilot: mG)")
+    raw_imu_gyro_scale: float = param(1e-3, unit="rad/s per count", lo=1e-9, hi=1.0,
+                                      doc="RAW_IMU gyro count -> rad/s (ArduPilot: mrad/s)")
+    raw_imu_mag_scale: float = param(1e-3, unit="gauss per count", lo=1e-9, hi=1.0,
+                                     doc="RAW_IMU mag count -> gauss (ArduPilot: mgauss)")
+    vehicle_sysid: int = param(0, lo=0, hi=255, doc="system whose sensors are used; 0 = first heard")
+    vehicle_compid: int = param(0, lo=0, hi=255, doc="its component; 0 = any")
+    own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
+    own_compid: int = param(197, lo=1, hi=255,
+                            doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
+    imu_stream: str = param("auto", choices=("auto", "RAW_IMU", "SCALED_IMU", "HIGHRES_IMU"),
+                            doc="IMU message used; auto = first heard")
+    imu_sensor_id: int = param(-1, lo=-1, hi=255, doc="IMU sensor id used; -1 = first heard")
+    gnss_stream: str = param("auto", choices=("auto", "GPS_RAW_INT", "GPS_INPUT"),
+                             doc="GNSS message used; auto = first heard")
+    gnss_sensor_id: int = param(-1, lo=-1, hi=255, doc="GNSS sensor id used; -1 = first heard")
+    gnss_uere_m: float = param(4.0, unit="m", lo=0.1, hi=100.0,
+                               doc="user equivalent range error: accuracy = DOP x UERE when a "
+                                   "receiver gives only DOPs")
+    max_accel_m_s2: float = param(16 * G0, unit="m/s^2", lo=1.0, hi=1000.0,
+                                  doc="IMU samples with a larger |specific force| are dropped")
+    max_gyro_rad_s: float = param(40.0, unit="rad/s", lo=0.1, hi=1000.0,
+                                  doc="IMU samples with a larger |rate| are dropped")
+    min_alt_m: float = param(-1000.0, unit="m", lo=-1e5, hi=0.0, doc="lowest plausible altitude")
+    max_alt_m: float = param(50000.0, unit="m", lo=0.0, hi=1e7, doc="highest plausible altitude")
+    max_speed_m_s: float = param(600.0, unit="m/s", lo=1.0, hi=1e5, doc="highest plausible GNSS speed")
+    signing_key: str = param("", doc="MAVLink 2 signing key, 64 hex digits; empty = signing off")
+    accept_unsigned: bool = param(False, doc="with a key: still accept unsigned input")
+    signing_link_id: int = param(0, lo=0, hi=255, doc="link id in our signatures")
+    local_position_hz: float = param(50.0, unit="Hz", lo=0.0, hi=10000.0,
+                                     doc="LOCAL_POSITION_NED rate; 0 = every IMU sample")
+    estimator_status_hz: float = param(5.0, unit="Hz", lo=0.0, hi=1000.0,
+                                       doc="ESTIMATOR_STATUS rate; 0 = every call")
+    heartbeat_hz: float = param(1.0, unit="Hz", lo=0.01, hi=100.0, doc="HEARTBEAT rate")
+    odometry: bool = param(False, doc="also send ODOMETRY (with covariance) at the position rate")
+    global_position_int: bool = param(False, doc="also send GLOBAL_POSITION_INT at the position rate")
+    timeline: TimelineConfig = section(TimelineConfig)
+
+    def key_bytes(self) -> bytes | None:
+        """The signing key as 32 bytes, or None when signing is off."""
+        if not self.signing_key:
+            return None
+        try:
+            key = bytes.fromhex(self.signing_key)
+        except ValueError:
+            key = b""
+        if len(key) != 32:
+            raise ConfigError("codec.signing_key: must be 64 hex digits (32 bytes)")
+        return key
+
+
+# --- the dialect's tables -------------------------------------------------------------------
+
+@dataclass(frozen=True, slots=True)
+class _Spec:
+    msgid: int
+    name: str
+    crc_extra: int
+    size: int  # full payload length including extensions
+    unpacker: struct.Struct
+
+
+def _specs() -> dict[int, _Spec]:
+    out = {}
+    for msgid, cls in mavlink2.mavlink_map.items():
+        out[msgid] = _Spec(msgid, cls.msgname, cls.crc_extra, cls.unpacker.size, cls.unpacker)
+    return out
+
+
+SPECS = _specs()
+_BY_NAME = {s.name: s for s in SPECS.values()}
+_MAGIC = re.compile(b"[\xfd\xfe]")
+
+# Messages that can carry a sample, and the stream class they belong to.
+_IMU_TYPES = ("RAW_IMU", "SCALED_IMU", "HIGHRES_IMU")
+_GNSS_TYPES = ("GPS_RAW_INT", "GPS_INPUT")
+_HIGHRES_ACCEL_GYRO = 0x3F
+_HIGHRES_MAG = 0x1C0
+
+# GPS_INPUT ignore_flags (GPS_INPUT_IGNORE_FLAGS)
+_GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V_ACC = (
+    1, 2, 4, 8, 16, 32, 64, 128)
+
+_REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
+               "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
+               "out_of_order")
+
+
+@dataclass(frozen=True, slots=True)
+class Decoded:
+    """One complete, accepted frame.
+
+    ``sample`` is the typed sample (time already on the service timeline) for
+    the selected sensor streams, else None. ``request`` names a message a
+    ground station asked us for ("GPS_GLOBAL_ORIGIN"), else None.
+    """
+
+    frame: bytes
+    msg_type: str
+    msgid: int
+    sysid: int
+    compid: int
+    sample: ImuSample | GnssFix | TruthSample | None = None
+    link: str = ""
+    signed: bool = False
+    request: str | None = None
+
+    def message(self):
+        """The pymavlink message object for this frame (decoded on demand)."""
+        return _pymav().decode(bytearray(self.frame))
+
+
+_PYMAV = []
+
+
+def _pymav():
+    if not _PYMAV:
+        mav = mavlink2.MAVLink(None)
+        mav.robust_parsing = True
+        _PYMAV.append(mav)
+    return _PYMAV[0]
+
+
+def _finite(*values: float) -> bool:
+    return all(math.isfinite(v) for v in values)
+
+
+class Decoder:
+    """Bytes in any chunking -> accepted frames with typed samples.
+
+    Parameters
+    ----------
+    config : CodecConfig
+    timeline : Timeline, optional
+        Shared with others who stamp samples; by default the decoder's own.
+    """
+
+    def __init__(self, config: CodecConfig | None = None, timeline: Timeline | None = None):
+        self.config = cfg = config or CodecConfig()
+        self.counts: Counter = Counter()
+        self.timeline = timeline or Timeline(cfg.timeline, self.counts)
+        self._key = cfg.key_bytes()
+        self._own = (cfg.own_sysid, cfg.own_compid)
+        self._vehicle = cfg.vehicle_sysid or None
+        self._imu_sel = None if cfg.imu_stream == "auto" else cfg.imu_stream
+        self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
+        self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
+        self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
+        self._bufs: dict[str, bytes] = {}
+        self._sig_ts: dict[tuple, int] = {}
+        self._handlers = {
+            27: self._raw_imu,
+            26: self._scaled_imu,
+            105: self._highres_imu,
+            24: self._gps_raw_int,
+            232: self._gps_input,
+            108: self._sim_state,
+            115: self._hil_state_quaternion,
+        }
+        self._rx_us: int | None = None
+
+    # --- framing ---------------------------------------------------------------------------
+
+    def feed(self, data: bytes, link: str = "", rx_time_us: int | None = None) -> list[Decoded]:
+        """Parse ``data`` (any chunk of a byte stream) and return the complete frames.
+
+        Parameters
+        ----------
+        data : bytes
+            A datagram, a serial chunk, a tlog frame...
+        link : str
+            Which link it came from: each link has its own reassembly buffer.
+        rx_time_us : int, optional
+            When it was received (any monotonic us clock); used only to measure
+            gaps across source reboots and clock jumps (see timeline.py).
+        """
+        pending = self._bufs.pop(link, None)
+        buf = pending + data if pending else data
+        self._rx_us = rx_time_us
+        out: list[Decoded] = []
+        n = len(buf)
+        i = 0
+        counts = self.counts
+        while i < n:
+            c = buf[i]
+            if c != MAGIC_V2 and c != MAGIC_V1:
+                m = _MAGIC.search(buf, i)
+                j = m.start() if m else n
+                counts["garbage"] += j - i
+                i = j
+                continue
+            if c == MAGIC_V2:
+                if n - i < 12:
+                    break
+                plen = buf[i + 1]
+                iflags = buf[i + 2]
+                if iflags & ~_IFLAG_SIGNED:
+                    counts["bad_header"] += 1
+                    i += 1
+                    continue
+                hlen = 10
+                flen = 12 + plen + (_SIG_LEN if iflags else 0)
+                if n - i < flen:
+                    break
+                msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+            else:
+                if n - i < 8:
+                    break
+                plen = buf[i + 1]
+                iflags = 0
+                hlen = 6
+                flen = 8 + plen
+                if n - i < flen:
+                    break
+                msgid = buf[i + 5]
+            spec = SPECS.get(msgid)
+            end_crc = i + hlen + plen
+            if spec is None:
+                # A whole frame of a message we do not know, if the next byte starts a frame;
+                # otherwise the magic was noise.
+                if i + flen == n or buf[i + flen] in (MAGIC_V1, MAGIC_V2):
+                    counts["unknown_msgid"] += 1
+                    i += flen
+                else:
+                    counts["garbage"] += 1
+                    i += 1
+                continue
+            crc = mcrf4xx(bytes((spec.crc_extra,)), mcrf4xx(buf[i + 1:end_crc]))
+            if crc != buf[end_crc] | (buf[end_crc + 1] << 8):
+                counts["bad_crc"] += 1
+                i += 1
+                continue
+            frame = bytes(buf[i:i + flen])
+            i += flen
+            d = self._accept(frame, spec, hlen, plen, iflags, link)
+            if d is not None:
+                out.append(d)
+        if i < n:
+            self._bufs[link] = buf[i:]
+        return out
+
+    def flush(self, link: str = "") -> None:
+        """Drop what is buffered for ``link`` (end of a file or stream), counting it ``truncated``."""
+        if self._bufs.pop(link, None):
+            self.counts["truncated"] += 1
+
+    def rejected(self) -> dict[str, int]:
+        """The rejection counts alone (reason -> frames or, for garbage, bytes)."""
+        return {k: v for k, v in self.counts.items()
+                if k in _REJECTIONS or k.startswith(("out_of_range:", "partial:", "no_altitude:"))}
+
+    # --- one checked frame -----------------------------------------------------------------
+
+    def _accept(self, frame: bytes, spec: _Spec, hlen: int, plen: int, iflags: int,
+                link: str) -> Decoded | None:
+        counts = self.counts
+        if hlen == 10:
+            sysid, compid = frame[5], frame[6]
+        else:
+            sysid, compid = frame[3], frame[4]
+        if sysid == self._own[0] and compid == self._own[1]:
+            counts["own_message"] += 1
+            return None
+        signed = bool(iflags)
+        if self._key is not None:
+            if not signed:
+                if not self.config.accept_unsigned:
+                    counts["unsigned"] += 1
+                    return None
+            elif not self._signature_ok(frame, sysid, compid):
+                return None
+        handler = self._handlers.get(spec.msgid)
+        sample = None
+        if handler is not None:
+            if self._vehicle is None:
+                self._vehicle = sysid
+            if sysid != self._vehicle or (self.config.vehicle_compid and compid != self.config.vehicle_compid):
+                counts["other_vehicle"] += 1
+                return None
+            if plen < spec.size:
+                payload = frame[hlen:hlen + plen] + bytes(spec.size - plen)
+                fields = spec.unpacker.unpack(payload)
+            else:
+                fields = spec.unpacker.unpack_from(frame, hlen)
+            sample = handler(fields, (sysid, compid))
+            if sample is False:  # rejected and counted by the handler
+                return None
+        counts[spec.name] += 1
+        request = None
+        if spec.msgid == 76:  # COMMAND_LONG
+            request = self._request(frame, spec, hlen, plen)
+        return Decoded(frame, spec.name, spec.msgid, sysid, compid, sample, link, signed, request)
+
+    def _signature_ok(self, frame: bytes, sysid: int, compid: int) -> bool:
+        sig = frame[-6:]
+        if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != sig:
+            self.counts["bad_signature"] += 1
+            return False
+        link_id = frame[-13]
+        ts = int.from_bytes(frame[-12:-6], "little")
+        skey = (link_id, sysid, compid)
+        last = self._sig_ts.get(skey)
+        if last is not None and ts <= last:
+            self.counts["signature_replay"] += 1
+            return False
+        self._sig_ts[skey] = ts
+        return True
+
+    def _request(self, frame: bytes, spec: _Spec, hlen: int, plen: int) -> str | None:
+        payload = frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen))
+        p1, _p2, _p3, _p4, _p5, _p6, _p7, command, tsys, tcomp, _conf = spec.unpacker.unpack_from(payload)
+        if command != mavlink2.MAV_CMD_REQUEST_MESSAGE:
+            return None
+        if tsys not in (0, self._own[0]) or tcomp not in (0, self._own[1]):
+            return None
+        if int(p1) == mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+            return "GPS_GLOBAL_ORIGIN"
+        return None
+
+    # --- stream selection and time ---------------------------------------------------------
+
+    def _select_imu(self, name: str, sensor_id: int) -> bool:
+        if self._imu_sel is None:
+            self._imu_sel = name
+        if self._imu_id is None:
+            self._imu_id = sensor_id
+        if name == self._imu_sel and sensor_id == self._imu_id:
+            return True
+        self.counts["unselected:" + name] += 1
+        return False
+
+    def _select_gnss(self, name: str, sensor_id: int) -> bool:
+        if self._gnss_sel is None:
+            self._gnss_sel = name
+        if self._gnss_id is None:
+            self._gnss_id = sensor_id
+        if name == self._gnss_sel and sensor_id == self._gnss_id:
+            return True
+        self.counts["unselected:" + name] += 1
+        return False
+
+    def _imu(self, name: str, source: tuple, raw_us: int, sensor_id: int,
+             gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
+             mag: tuple | None):
+        cfg = self.config
+        if not _finite(gx, gy, gz, ax, ay, az) or (
+                ax * ax + ay * ay + az * az > cfg.max_accel_m_s2 ** 2) or (
+                gx * gx + gy * gy + gz * gz > cfg.max_gyro_rad_s ** 2):
+            self.counts["out_of_range:" + name] += 1
+            return False
+        if not self._select_imu(name, sensor_id):
+            return None
+        t = self.timeline.map(source, f"{name}:{sensor_id}", raw_us, self._rx_us)
+        if t is None:
+            return False
+        return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
+
+    # --- sensor messages -> samples ----------------------------------------------------------
+
+    def _raw_imu(self, f: tuple, source: tuple):
+        t, xa, ya, za, xg, yg, zg, xm, ym, zm, sid, _temp = f
+        cfg = self.config
+        sa, sg = cfg.raw_imu_accel_scale, cfg.raw_imu_gyro_scale
+        mag = None
+        if xm or ym or zm:
+            sm = cfg.raw_imu_mag_scale
+            mag = (xm * sm, ym * sm, zm * sm)
+        return self._imu("RAW_IMU", source, t, sid, xg * sg, yg * sg, zg * sg,
+                         xa * sa, ya * sa, za * sa, mag)
+
+    def _scaled_imu(self, f: tuple, source: tuple):
+        t_ms, xa, ya, za, xg, yg, zg, xm, ym, zm, _temp = f
+        sa = G0 * 1e-3
+        mag = (xm * 1e-3, ym * 1e-3, zm * 1e-3) if (xm or ym or zm) else None
+        return self._imu("SCALED_IMU", source, t_ms * 1000, 0, xg * 1e-3, yg * 1e-3, zg * 1e-3,
+                         xa * sa, ya * sa, za * sa, mag)
+
+    def _highres_imu(self, f: tuple, source: tuple):
+        t, xa, ya, za, xg, yg, zg, xm, ym, zm, _p, _dp, _palt, _temp, updated, sid = f
+        if updated & _HIGHRES_ACCEL_GYRO != _HIGHRES_ACCEL_GYRO:
+            self.counts["partial:HIGHRES_IMU"] += 1
+            return None
+        mag = None
+        if updated & _HIGHRES_MAG == _HIGHRES_MAG and _finite(xm, ym, zm):
+            mag = (xm, ym, zm)
+        return self._imu("HIGHRES_IMU", source, t, sid, xg, yg, zg, xa, ya, za, mag)
+
+    def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, *vel: float) -> bool:
+        cfg = self.config
+        ok = (_finite(lat_deg, lon_deg, alt_m, *vel) and -90.0 <= lat_deg <= 90.0
+              and -180.0 <= lon_deg <= 180.0 and cfg.min_alt_m <= alt_m <= cfg.max_alt_m
+              and sum(v * v for v in vel) <= cfg.max_speed_m_s ** 2)
+        if not ok:
+            self.counts["out_of_range:" + name] += 1
+        return ok
+
+    def _gps_raw_int(self, f: tuple, source: tuple):
+        (t, lat, lon, alt, eph, epv, vel, cog, fix_type, sats, _alt_ell,
+         h_acc, v_acc, vel_acc, _hdg_acc, yaw) = f
+        lat_deg, lon_deg, alt_m = lat * 1e-7, lon * 1e-7, alt * 1e-3
+        vel_ne = None
+        if vel != UINT16_MAX:
+            speed = vel * 0.01
+            if cog != UINT16_MAX:
+                c = cog * 0.01 * _DEG
+                vel_ne = (speed * math.cos(c), speed * math.sin(c))
+            elif vel == 0:
+                vel_ne = (0.0, 0.0)
+        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, *(vel_ne or ())):
+            return False
+        uere = self.config.gnss_uere_m
+        from_dop = False
+        h = v = None
+        if h_acc:
+            h = h_acc * 1e-3
+        elif eph != UINT16_MAX:
+            h, from_dop = eph * 0.01 * uere, True
+        if v_acc:
+            v = v_acc * 1e-3
+        elif epv != UINT16_MAX:
+            v, from_dop = epv * 0.01 * uere, True
+        yaw_rad = None if yaw in (0, UINT16_MAX) else (yaw % 36000) * 0.01 * _DEG
+        if not self._select_gnss("GPS_RAW_INT", 0):
+            return None
+        tt = self.timeline.map(source, "GPS_RAW_INT:0", t, self._rx_us)
+        if tt is None:
+            return False
+        return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel_ne, None,
+                       h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats,
+                       yaw_rad, from_dop, 0)
+
+    def _gps_input(self, f: tuple, source: tuple):
+        (t, _week_ms, lat, lon, alt, hdop, vdop, vn, ve, vd, spd_acc, h_acc, v_acc,
+         ign, _week, gps_id, fix_type, sats, yaw) = f
+        if ign & _GI_ALT:
+            self.counts["no_altitude:GPS_INPUT"] += 1
+            return False
+        vel_ne = None if ign & _GI_VEL_H else (vn, ve)
+        vel_d = None if ign & _GI_VEL_V else vd
+        lat_deg, lon_deg = lat * 1e-7, lon * 1e-7
+        vel = (vel_ne or ()) + (() if vel_d is None else (vel_d,))
+        if not self._fix_ok("GPS_INPUT", lat_deg, lon_deg, alt, *vel):
+            return False
+        uere = self.config.gnss_uere_m
+        from_dop = False
+        h = v = None
+        if not ign & _GI_H_ACC and h_acc > 0 and math.isfinite(h_acc):
+            h = h_acc
+        elif not ign & _GI_HDOP and hdop > 0 and math.isfinite(hdop):
+            h, from_dop = hdop * uere, True
+        if not ign & _GI_V_ACC and v_acc > 0 and math.isfinite(v_acc):
+            v = v_acc
+        elif not ign & _GI_VDOP and vdop > 0 and math.isfinite(vdop):
+            v, from_dop = vdop * uere, True
+        sa = None
+        if not ign & _GI_SPD_ACC and spd_acc > 0 and math.isfinite(spd_acc):
+            sa = spd_acc
+        yaw_rad = None if yaw in (0, UINT16_MAX) else (yaw % 36000) * 0.01 * _DEG
+        if not self._select_gnss("GPS_INPUT", gps_id):
+            return None
+        tt = self.timeline.map(source, f"GPS_INPUT:{gps_id}", t, self._rx_us)
+        if tt is None:
+            return False
+        return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt, vel_ne, vel_d,
+                       h, v, sa, None if sats == 255 else sats, yaw_rad, from_dop, gps_id)
+
+    def _truth(self, name: str, source: tuple, raw_us: int, lat_deg: float, lon_deg: float,
+               alt_m: float, vel: tuple, quat: tuple):
+        if not (self._fix_ok(name, lat_deg, lon_deg, alt_m, *vel) and _finite(*quat)):
+            return False
+        t = self.timeline.map(source, name, raw_us, self._rx_us)
+        if t is None:
+            return False
+        return TruthSample(t, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel, quat)
+
+    def _sim_state(self, f: tuple, source: tuple):
+        (q1, q2, q3, q4, _r, _p, _y, _xa, _ya, _za, _xg, _yg, _zg, lat, lon, alt, _sh, _sv,
+         vn, ve, vd, lat_int, lon_int) = f
+        if lat_int or lon_int:
+            lat, lon = lat_int * 1e-7, lon_int * 1e-7
+        return self._truth("SIM_STATE", source, 0, lat, lon, alt, (vn, ve, vd), (q1, q2, q3, q4))
+
+    def _hil_state_quaternion(self, f: tuple, source: tuple):
+        t, qw, qx, qy, qz, _rs, _ps, _ys, lat, lon, alt, vx, vy, vz = f[:14]
+        return self._truth("HIL_STATE_QUATERNION", source, t, lat * 1e-7, lon * 1e-7, alt * 1e-3,
+                           (vx * 0.01, vy * 0.01, vz * 0.01), (qw, qx, qy, qz))
+
+
+# --- egress --------------------------------------------------------------------------------
+
+# ESTIMATOR_STATUS_FLAGS
+EST_ATTITUDE = 1
+EST_VELOCITY_HORIZ = 2
+EST_VELOCITY_VERT = 4
+EST_POS_HORIZ_REL = 8
+EST_POS_HORIZ_ABS = 16
+EST_POS_VERT_ABS = 32
+EST_PRED_POS_HORIZ_REL = 256
+EST_PRED_POS_HORIZ_ABS = 512
+EST_GPS_GLITCH = 1024
+
+_MODE_FLAGS = {
+    NavMode.WAITING: 0,
+    NavMode.ALIGNING: 0,
+    # Aided: everything good; the PRED flags say a position would survive losing GPS.
+    NavMode.AIDED: (EST_ATTITUDE | EST_VELOCITY_HORIZ | EST_VELOCITY_VERT | EST_POS_HORIZ_REL
+                    | EST_POS_HORIZ_ABS | EST_POS_VERT_ABS | EST_PRED_POS_HORIZ_REL
+                    | EST_PRED_POS_HORIZ_ABS),
+    # Prediction: the horizontal position is dead reckoning, so only the PRED flags.
+    NavMode.PREDICTION: (EST_ATTITUDE | EST_VELOCITY_HORIZ | EST_VELOCITY_VERT
+                         | EST_PRED_POS_HORIZ_REL | EST_PRED_POS_HORIZ_ABS),
+}
+_MODE_STATE = {NavMode.WAITING: mavlink2.MAV_STATE_BOOT, NavMode.ALIGNING: mavlink2.MAV_STATE_CALIBRATING,
+               NavMode.AIDED: mavlink2.MAV_STATE_ACTIVE, NavMode.PREDICTION: mavlink2.MAV_STATE_CRITICAL}
+_EVENT_SEVERITY = {EventKind.ALIGNED: mavlink2.MAV_SEVERITY_INFO,
+                   EventKind.GPS_LOST: mavlink2.MAV_SEVERITY_WARNING,
+                   EventKind.PREDICTION: mavlink2.MAV_SEVERITY_WARNING,
+                   EventKind.GPS_BACK: mavlink2.MAV_SEVERITY_INFO,
+                   EventKind.GLITCH: mavlink2.MAV_SEVERITY_WARNING,
+                   EventKind.RESET: mavlink2.MAV_SEVERITY_NOTICE}
+
+
+def _clamp_i16(v: float) -> int:
+    return max(-INT16_MAX, min(INT16_MAX, int(round(v))))
+
+
+def _upper_triangle(m: list[list[float]]) -> list[float]:
+    return [m[r][c] for r in range(len(m)) for c in range(r, len(m))]
+
+
+class _Rate:
+    """Due when ``time_us`` has reached the next slot; 0 Hz = always due."""
+
+    __slots__ = ("period_us", "next_us")
+
+    def __init__(self, hz: float):
+        self.period_us = int(round(1e6 / hz)) if hz > 0 else 0
+        self.next_us: int | None = None
+
+    def due(self, time_us: int) -> bool:
+        if self.period_us == 0:
+            return True
+        nxt = self.next_us
+        if nxt is not None and time_us < nxt:
+            return False
+        # keep the slot grid (exact mean rate) unless a whole period was missed
+        self.next_us = time_us + self.period_us if nxt is None or time_us - nxt >= self.period_us \
+            else nxt + self.period_us
+        return True
+
+
+class Encoder:
+    """Typed outputs -> MAVLink 2 frames, signed when a key is configured.
+
+    Time-driven: every method takes the sample time; the encoder never reads
+    the wall clock. Signing timestamps are ``(time_us + unix_offset_us -
+    2015-01-01) / 10 us``, forced strictly increasing; pass ``unix_offset_us``
+    (UNIX time at service time 0) for peers that check timestamps against
+    their own clock.
+
+    Parameters
+    ----------
+    config : CodecConfig
+    unix_offset_us : int
+        UNIX time in us of service time 0 (0 if the service timeline is UNIX time).
+    """
+
+    def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0):
+        self.config = cfg = config or CodecConfig()
+        self._key = cfg.key_bytes()
+        self._unix_offset_us = unix_offset_us
+        self._seq = 0
+        self._sign_ts = 0
+        self._pos_rate = _Rate(cfg.local_position_hz)
+        self._status_rate = _Rate(cfg.estimator_status_hz)
+        self._hb_rate = _Rate(cfg.heartbeat_hz)
+        self._mode = NavMode.WAITING
+        self._origin_alt_m: float | None = None
+        self.counts: Counter = Counter()
+
+    # --- frames ----------------------------------------------------------------------------
+
+    def pack(self, name: str, values: tuple, time_us: int) -> bytes:
+        """One frame of message ``name`` from its field values in wire order."""
+        spec = _BY_NAME[name]
+        payload = spec.unpacker.pack(*values)
+        plen = len(payload)
+        while plen > 1 and payload[plen - 1] == 0:  # MAVLink 2 zero truncation (keep >= 1 byte)
+            plen -= 1
+        msgid = spec.msgid
+        signed = self._key is not None
+        header = bytes((MAGIC_V2, plen, _IFLAG_SIGNED if signed else 0, 0, self._seq,
+                        self.config.own_sysid, self.config.own_compid,
+                        msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16))
+        self._seq = (self._seq + 1) & 0xFF
+        body = header + payload[:plen]
+        crc = mcrf4xx(bytes((spec.crc_extra,)), mcrf4xx(body[1:]))
+        frame = body + struct.pack("<H", crc)
+        if signed:
+            ts = max(self._sign_ts + 1, (time_us + self._unix_offset_us - _SIGN_EPOCH_US) // 10)
+            self._sign_ts = ts
+            frame += bytes((self.config.signing_link_id,)) + (ts & 0xFFFF_FFFF_FFFF).to_bytes(6, "little")
+            frame += hashlib.sha256(self._key + frame).digest()[:6]
+        self.counts[name] += 1
+        return frame
+
+    # --- messages --------------------------------------------------------------------------
+
+    def solution(self, sol: NavSolution) -> list[bytes]:
+        """LOCAL_POSITION_NED at its rate, plus ODOMETRY / GLOBAL_POSITION_INT if enabled.
+
+        Nothing while the solution has no position (waiting, aligning).
+        """
+        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION) or not self._pos_rate.due(sol.time_us):
+            return []
+        t = sol.time_us
+        (x, y, z), (vx, vy, vz) = sol.pos_n, sol.vel_n
+        out = [self.pack("LOCAL_POSITION_NED", ((t // 1000) & 0xFFFF_FFFF, x, y, z, vx, vy, vz), t)]
+        if self.config.odometry:
+            out.append(self._odometry(sol))
+        if self.config.global_position_int:
+            yaw = self._yaw(sol.quat_nb)
+            hdg = int(round(math.degrees(yaw) * 100)) % 36000
+            rel = -z if self._origin_alt_m is None else sol.alt_m - self._origin_alt_m
+            out.append(self.pack("GLOBAL_POSITION_INT", (
+                (t // 1000) & 0xFFFF_FFFF, int(round(math.degrees(sol.lat_rad) * 1e7)),
+                int(round(math.degrees(sol.lon_rad) * 1e7)), int(round(sol.alt_m * 1000)),
+                int(round(rel * 1000)), _clamp_i16(vx * 100), _clamp_i16(vy * 100),
+                _clamp_i16(vz * 100), hdg), t))
+        return out
+
+    @staticmethod
+    def _yaw(q: tuple) -> float:
+        w, x, y, z = q
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+    def _odometry(self, sol: NavSolution) -> bytes:
+        mat_nb = quat_to_dcm(sol.quat_nb)
+        rows = [[float(mat_nb[r][c]) for c in range(3)] for r in range(3)]
+        vel_b = [sum(rows[r][c] * sol.vel_n[r] for r in range(3)) for c in range(3)]
+        pos_var = [s * s for s in sol.pos_sigma_m] + [s * s for s in sol.att_sigma_rad]
+        pose = [[pos_var[r] if r == c else 0.0 for c in range(6)] for r in range(6)]
+        vel_var_n = [s * s for s in sol.vel_sigma_m_s]
+        # body-frame velocity covariance: C_bn diag C_nb
+        cov_b = [[sum(rows[k][r] * vel_var_n[k] * rows[k][c] for k in range(3)) for c in range(3)]
+                 for r in range(3)]
+        nan = float("nan")  # angular rates are not estimated: unknown
+        vel_cov = [[cov_b[r][c] if r < 3 and c < 3 else (nan if r == c else 0.0) for c in range(6)]
+                   for r in range(6)]
+        quality = 100 if sol.mode == NavMode.AIDED else 50
+        t = sol.time_us
+        return self.pack("ODOMETRY", (
+            t, *sol.pos_n, *sol.quat_nb, *vel_b, nan, nan, nan,
+            *_upper_triangle(pose), *_upper_triangle(vel_cov),
+            mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, 0,
+            mavlink2.MAV_ESTIMATOR_TYPE_GPS_INS, quality), t)
+
+    def status(self, st: FilterStatus, sol: NavSolution | None = None) -> list[bytes]:
+        """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies)."""
+        self._mode = st.mode
+        if not self._status_rate.due(st.time_us):
+            return []
+        flags = _MODE_FLAGS[st.mode] if st.aligned or st.mode in (NavMode.AIDED, NavMode.PREDICTION) else 0
+        if st.aligned:
+            flags |= EST_ATTITUDE
+        if st.gps_glitch:
+            flags |= EST_GPS_GLITCH
+        return [self.pack("ESTIMATOR_STATUS", (
+            st.time_us, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, 0.0, 0.0, 0.0,
+            st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)]
+
+    def origin(self, lat_rad: float, lon_rad: float, alt_m: float, time_us: int) -> bytes:
+        """GPS_GLOBAL_ORIGIN (send once the origin is set, and on request)."""
+        self._origin_alt_m = alt_m
+        return self.pack("GPS_GLOBAL_ORIGIN", (
+            int(round(math.degrees(lat_rad) * 1e7)), int(round(math.degrees(lon_rad) * 1e7)),
+            int(round(alt_m * 1000)), time_us), time_us)
+
+    def heartbeat(self, time_us: int) -> list[bytes]:
+        """HEARTBEAT at its rate; custom_mode carries the NavMode."""
+        if not self._hb_rate.due(time_us):
+            return []
+        return [self.pack("HEARTBEAT", (
+            int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
+            _MODE_STATE[self._mode], 3), time_us)]
+
+    def event(self, ev: NavEvent) -> bytes:
+        """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
+        text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
+        return self.pack("STATUSTEXT", (_EVENT_SEVERITY[ev.kind], text, 0, 0), ev.time_us)
+
+    def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
+                    time_us: int) -> bytes:
+        """COMMAND_ACK, e.g. for a MAV_CMD_REQUEST_MESSAGE we answered (result 0 = accepted)."""
+        return self.pack("COMMAND_ACK", (command, result, 0, 0, target_sysid, target_compid), time_us)
