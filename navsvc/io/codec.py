@@ -35,7 +35,8 @@ A mag vector of exact zeros means "no magnetometer" (ArduPilot fills zeros).
 Sample limits (``CodecConfig``): non-finite values, |accel| above
 ``max_accel_m_s2``, |gyro| above ``max_gyro_rad_s``, latitude/longitude out of
 range, altitude outside [``min_alt_m``, ``max_alt_m``], ground speed above
-``max_speed_m_s``: the frame is dropped and counted ``out_of_range:<TYPE>``.
+``max_speed_m_s``, an int16 IMU axis at +-32767 or -32768 (saturated): the frame is
+dropped and counted ``out_of_range:<TYPE>``.
 
 Choosing the vehicle
 --------------------
@@ -213,6 +214,45 @@ def _pymav():
     return _PYMAV[0]
 
 
+def _frame_ok(buf: bytes, i: int, n: int) -> bool:
+    """Whether a whole frame with a good CRC starts at ``buf[i]``."""
+    c = buf[i]
+    if c == MAGIC_V2:
+        if n - i < 12 or buf[i + 2] & ~_IFLAG_SIGNED:
+            return False
+        plen, hlen = buf[i + 1], 10
+        flen = 12 + plen + (_SIG_LEN if buf[i + 2] else 0)
+        msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
+    else:
+        if n - i < 8:
+            return False
+        plen, hlen = buf[i + 1], 6
+        flen = 8 + plen
+        msgid = buf[i + 5]
+    spec = SPECS.get(msgid)
+    if spec is None or n - i < flen:
+        return False
+    end = i + hlen + plen
+    return mcrf4xx(bytes((spec.crc_extra,)), mcrf4xx(buf[i + 1:end])) == buf[end] | (buf[end + 1] << 8)
+
+
+def _next_valid(buf: bytes, i: int, n: int) -> int:
+    """Start of the first whole valid frame at or after ``i``, or -1.
+
+    Asked only when the frame at hand is incomplete: if a later frame is whole
+    and valid, the incomplete one was a magic byte in noise, and waiting for
+    its "rest" would hold up good frames until the next chunk.
+    """
+    while True:
+        m = _MAGIC.search(buf, i)
+        if m is None:
+            return -1
+        i = m.start()
+        if _frame_ok(buf, i, n):
+            return i
+        i += 1
+
+
 def _finite(*values: float) -> bool:
     return all(math.isfinite(v) for v in values)
 
@@ -293,7 +333,12 @@ class Decoder:
                 hlen = 10
                 flen = 12 + plen + (_SIG_LEN if iflags else 0)
                 if n - i < flen:
-                    break
+                    k = _next_valid(buf, i + 1, n)
+                    if k < 0:
+                        break
+                    counts["garbage"] += k - i  # a later frame is whole: this magic was noise
+                    i = k
+                    continue
                 msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
             else:
                 if n - i < 8:
@@ -303,7 +348,12 @@ class Decoder:
                 hlen = 6
                 flen = 8 + plen
                 if n - i < flen:
-                    break
+                    k = _next_valid(buf, i + 1, n)
+                    if k < 0:
+                        break
+                    counts["garbage"] += k - i
+                    i = k
+                    continue
                 msgid = buf[i + 5]
             spec = SPECS.get(msgid)
             end_crc = i + hlen + plen
@@ -449,8 +499,16 @@ class Decoder:
 
     # --- sensor messages -> samples ----------------------------------------------------------
 
+    def _saturated(self, name: str, *counts: int) -> bool:
+        if any(c >= INT16_MAX or c <= -INT16_MAX for c in counts):
+            self.counts["out_of_range:" + name] += 1
+            return True
+        return False
+
     def _raw_imu(self, f: tuple, source: tuple):
         t, xa, ya, za, xg, yg, zg, xm, ym, zm, sid, _temp = f
+        if self._saturated("RAW_IMU", xa, ya, za, xg, yg, zg):
+            return False
         cfg = self.config
         sa, sg = cfg.raw_imu_accel_scale, cfg.raw_imu_gyro_scale
         mag = None
@@ -462,6 +520,8 @@ class Decoder:
 
     def _scaled_imu(self, f: tuple, source: tuple):
         t_ms, xa, ya, za, xg, yg, zg, xm, ym, zm, _temp = f
+        if self._saturated("SCALED_IMU", xa, ya, za, xg, yg, zg):
+            return False
         sa = G0 * 1e-3
         mag = (xm * 1e-3, ym * 1e-3, zm * 1e-3) if (xm or ym or zm) else None
         return self._imu("SCALED_IMU", source, t_ms * 1000, 0, xg * 1e-3, yg * 1e-3, zg * 1e-3,
