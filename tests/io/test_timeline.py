@@ -1,0 +1,130 @@
+"""The clock rules, GIVEN / WHEN / THEN."""
+
+import random
+
+from navsvc.io.codec import Decoder
+from navsvc.io.timeline import Timeline, TimelineConfig
+
+from mavref import gps_raw_int, mav, raw_imu
+
+SRC = (1, 1)
+UNIX = 1_700_000_000_000_000
+
+
+def feed(tl, times, stream="RAW_IMU:0", rx=None):
+    return [tl.map(SRC, stream, t, None if rx is None else rx[k]) for k, t in enumerate(times)]
+
+
+def test_steady_stream_keeps_its_own_time():
+    # GIVEN a fresh timeline WHEN a boot-time stream arrives THEN times pass unchanged
+    tl = Timeline()
+    assert feed(tl, [1000, 3500, 6000]) == [1000, 3500, 6000]
+    assert tl.latest_us == 6000 and not tl.counts
+
+
+def test_duplicate_and_reordered_samples_are_dropped_and_counted():
+    # GIVEN a stream at 1000, 2000 WHEN 2000 repeats and 1500 arrives late THEN both are dropped
+    tl = Timeline()
+    out = feed(tl, [1000, 2000, 2000, 1500, 3000])
+    assert out == [1000, 2000, None, None, 3000]
+    assert tl.counts == {"duplicate": 1, "out_of_order": 1}
+
+
+def test_reboot_continues_the_timeline():
+    # GIVEN a source at 100 s boot time stepping 2.5 ms
+    tl = Timeline()
+    before = feed(tl, [100_000_000, 100_002_500])
+    # WHEN it reboots and starts again at 0.5 s
+    after = feed(tl, [500_000, 502_500])
+    # THEN service time continues forward by the last step, then at the source's pace
+    assert after == [before[-1] + 2500, before[-1] + 5000]
+    assert tl.counts["clock_reboot"] == 1
+
+
+def test_reboot_with_receive_times_measures_the_gap():
+    # GIVEN receive times WHEN the source reboots after a 3 s silence THEN the gap is 3 s
+    tl = Timeline()
+    rx = [10_000_000, 10_002_500, 13_002_500]
+    out = feed(tl, [100_000_000, 100_002_500, 400_000], rx=rx)
+    assert out[2] == out[1] + 3_000_000
+
+
+def test_small_backstep_is_not_a_reboot():
+    # GIVEN IMU at 10 s WHEN a GPS fix stamped 200 ms earlier arrives THEN it keeps its time
+    tl = Timeline()
+    feed(tl, [10_000_000])
+    assert tl.map(SRC, "GPS_RAW_INT:0", 9_800_000) == 9_800_000
+    assert "clock_reboot" not in tl.counts
+
+
+def test_forward_jump_without_receive_times_trusts_the_source():
+    # GIVEN no receive times WHEN the clock leaps 60 s THEN it is counted and kept
+    tl = Timeline(TimelineConfig(jump_forward_s=5.0))
+    out = feed(tl, [1_000_000, 61_000_000, 61_002_500])
+    assert out == [1_000_000, 61_000_000, 61_002_500] and tl.counts["clock_jump"] == 1
+
+
+def test_forward_jump_with_receive_times_is_reanchored():
+    # GIVEN receive times 2.5 ms apart WHEN the source clock leaps 60 s THEN service time moves 2.5 ms
+    tl = Timeline()
+    out = feed(tl, [1_000_000, 61_000_000, 61_002_500], rx=[0, 2500, 5000])
+    assert out == [1_000_000, 1_002_500, 1_005_000] and tl.counts["clock_jump"] == 1
+
+
+def test_unix_clock_is_anchored_at_now():
+    # GIVEN an IMU on boot time WHEN GNSS arrives stamped in UNIX time THEN it lands at the latest time
+    tl = Timeline()
+    feed(tl, [5_000_000])
+    assert tl.map(SRC, "GPS_RAW_INT:0", UNIX) == 5_000_000
+    assert tl.map(SRC, "GPS_RAW_INT:0", UNIX + 200_000) == 5_200_000
+
+
+def test_untimed_messages_take_the_latest_time_and_stay_monotonic():
+    tl = Timeline()
+    feed(tl, [7_000_000])
+    assert tl.map(SRC, "SIM_STATE", None) == 7_000_000
+    assert tl.map(SRC, "SIM_STATE", 0) == 7_000_001
+
+
+def test_each_stream_is_strictly_monotonic_under_random_abuse():
+    # GIVEN a seeded stream with duplicates, reordering, reboots and jumps
+    rng = random.Random(40)
+    tl = Timeline()
+    t = 50_000_000
+    last = {}
+    for _ in range(3000):
+        r = rng.random()
+        if r < 0.01:
+            t = rng.randint(1, 1_000_000)  # reboot
+        elif r < 0.02:
+            t += rng.randint(6_000_000, 100_000_000)  # jump
+        elif r < 0.1:
+            t -= rng.randint(0, 10_000)  # repeat or reorder
+        else:
+            t += 2500
+        stream = rng.choice(["RAW_IMU:0", "GPS_RAW_INT:0"])
+        out = tl.map(SRC, stream, t)
+        # THEN no stream ever goes backwards
+        if out is not None:
+            assert out > last.get(stream, -1)
+            last[stream] = out
+    assert tl.counts["clock_reboot"] > 0 and tl.counts["duplicate"] + tl.counts["out_of_order"] > 0
+
+
+def test_decoder_stamps_samples_through_the_timeline():
+    # GIVEN a vehicle that reboots WHEN its frames are decoded THEN the samples' times continue
+    rng = random.Random(41)
+    m = mav()
+    dec = Decoder()
+    times = [90_000_000, 90_002_500, 1_000_000, 1_002_500]
+    out = []
+    for t in times:
+        msg = raw_imu(rng, t)
+        msg.id = 0
+        out += dec.feed(msg.pack(m))
+    stamps = [d.sample.time_us for d in out]
+    assert stamps == [90_000_000, 90_002_500, 90_005_000, 90_007_500]
+    assert dec.counts["clock_reboot"] == 1
+    g = gps_raw_int(rng, 1_100_000)
+    g.lat = g.lon = g.alt = 0
+    assert dec.feed(g.pack(m))[0].sample.time_us == 90_105_000
