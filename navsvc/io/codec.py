@@ -62,7 +62,8 @@ import math
 import re
 import struct
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import common as mavlink2
@@ -71,7 +72,7 @@ from ..config import param, section
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
 from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
-from .timeline import Timeline, TimelineConfig
+from .timeline import Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
 UINT16_MAX = 0xFFFF
@@ -148,25 +149,20 @@ class CodecConfig:
 class _Spec:
     msgid: int
     name: str
-    crc_extra: int
+    crc_extra: bytes  # one byte, ready to feed the CRC
     size: int  # full payload length including extensions
     unpacker: struct.Struct
 
 
 def _specs() -> dict[int, _Spec]:
-    out = {}
-    for msgid, cls in mavlink2.mavlink_map.items():
-        out[msgid] = _Spec(msgid, cls.msgname, cls.crc_extra, cls.unpacker.size, cls.unpacker)
-    return out
+    return {msgid: _Spec(msgid, cls.msgname, bytes((cls.crc_extra,)), cls.unpacker.size, cls.unpacker)
+            for msgid, cls in mavlink2.mavlink_map.items()}
 
 
 SPECS = _specs()
 _BY_NAME = {s.name: s for s in SPECS.values()}
 _MAGIC = re.compile(b"[\xfd\xfe]")
 
-# Messages that can carry a sample, and the stream class they belong to.
-_IMU_TYPES = ("RAW_IMU", "SCALED_IMU", "HIGHRES_IMU")
-_GNSS_TYPES = ("GPS_RAW_INT", "GPS_INPUT")
 _HIGHRES_ACCEL_GYRO = 0x3F
 _HIGHRES_MAG = 0x1C0
 
@@ -177,15 +173,17 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
                "out_of_order")
+_REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:")
 
 
-@dataclass(frozen=True, slots=True)
-class Decoded:
+class Decoded(NamedTuple):
     """One complete, accepted frame.
 
     ``sample`` is the typed sample (time already on the service timeline) for
     the selected sensor streams, else None. ``request`` names a message a
     ground station asked us for ("GPS_GLOBAL_ORIGIN"), else None.
+    (A NamedTuple rather than a frozen dataclass: it is built once per frame,
+    and costs a third as much.)
     """
 
     frame: bytes
@@ -208,16 +206,13 @@ _PYMAV = []
 
 def _pymav():
     if not _PYMAV:
-        mav = mavlink2.MAVLink(None)
-        mav.robust_parsing = True
-        _PYMAV.append(mav)
+        _PYMAV.append(mavlink2.MAVLink(None))
     return _PYMAV[0]
 
 
 def _frame_ok(buf: bytes, i: int, n: int) -> bool:
     """Whether a whole frame with a good CRC starts at ``buf[i]``."""
-    c = buf[i]
-    if c == MAGIC_V2:
+    if buf[i] == MAGIC_V2:
         if n - i < 12 or buf[i + 2] & ~_IFLAG_SIGNED:
             return False
         plen, hlen = buf[i + 1], 10
@@ -233,7 +228,7 @@ def _frame_ok(buf: bytes, i: int, n: int) -> bool:
     if spec is None or n - i < flen:
         return False
     end = i + hlen + plen
-    return mcrf4xx(bytes((spec.crc_extra,)), mcrf4xx(buf[i + 1:end])) == buf[end] | (buf[end + 1] << 8)
+    return mcrf4xx(spec.crc_extra, mcrf4xx(buf[i + 1:end])) == buf[end] | (buf[end + 1] << 8)
 
 
 def _next_valid(buf: bytes, i: int, n: int) -> int:
@@ -253,8 +248,8 @@ def _next_valid(buf: bytes, i: int, n: int) -> int:
         i += 1
 
 
-def _finite(*values: float) -> bool:
-    return all(math.isfinite(v) for v in values)
+def _not_finite(*values: float) -> bool:
+    return not all(map(math.isfinite, values))
 
 
 class Decoder:
@@ -278,8 +273,14 @@ class Decoder:
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
+        self._accel2 = cfg.max_accel_m_s2 ** 2
+        self._gyro2 = cfg.max_gyro_rad_s ** 2
+        self._accel_scale = cfg.raw_imu_accel_scale
+        self._gyro_scale = cfg.raw_imu_gyro_scale
+        self._mag_scale = cfg.raw_imu_mag_scale
         self._bufs: dict[str, bytes] = {}
         self._sig_ts: dict[tuple, int] = {}
+        self._streams: dict[tuple, Stream | None] = {}  # (name, sysid, compid, sensor) -> selected?
         self._handlers = {
             27: self._raw_imu,
             26: self._scaled_imu,
@@ -294,7 +295,7 @@ class Decoder:
     # --- framing ---------------------------------------------------------------------------
 
     def feed(self, data: bytes, link: str = "", rx_time_us: int | None = None) -> list[Decoded]:
-        """Parse ``data`` (any chunk of a byte stream) and return the complete frames.
+        """Parse ``data`` (any chunk of a byte stream) and return the complete, accepted frames.
 
         Parameters
         ----------
@@ -315,12 +316,6 @@ class Decoder:
         counts = self.counts
         while i < n:
             c = buf[i]
-            if c != MAGIC_V2 and c != MAGIC_V1:
-                m = _MAGIC.search(buf, i)
-                j = m.start() if m else n
-                counts["garbage"] += j - i
-                i = j
-                continue
             if c == MAGIC_V2:
                 if n - i < 12:
                     break
@@ -332,31 +327,29 @@ class Decoder:
                     continue
                 hlen = 10
                 flen = 12 + plen + (_SIG_LEN if iflags else 0)
-                if n - i < flen:
-                    k = _next_valid(buf, i + 1, n)
-                    if k < 0:
-                        break
-                    counts["garbage"] += k - i  # a later frame is whole: this magic was noise
-                    i = k
-                    continue
                 msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-            else:
+            elif c == MAGIC_V1:
                 if n - i < 8:
                     break
                 plen = buf[i + 1]
                 iflags = 0
                 hlen = 6
                 flen = 8 + plen
-                if n - i < flen:
-                    k = _next_valid(buf, i + 1, n)
-                    if k < 0:
-                        break
-                    counts["garbage"] += k - i
-                    i = k
-                    continue
                 msgid = buf[i + 5]
+            else:
+                m = _MAGIC.search(buf, i)
+                j = m.start() if m else n
+                counts["garbage"] += j - i
+                i = j
+                continue
+            if n - i < flen:
+                k = _next_valid(buf, i + 1, n)
+                if k < 0:
+                    break
+                counts["garbage"] += k - i  # a later frame is whole: this magic was noise
+                i = k
+                continue
             spec = SPECS.get(msgid)
-            end_crc = i + hlen + plen
             if spec is None:
                 # A whole frame of a message we do not know, if the next byte starts a frame;
                 # otherwise the magic was noise.
@@ -367,18 +360,18 @@ class Decoder:
                     counts["garbage"] += 1
                     i += 1
                 continue
-            crc = mcrf4xx(bytes((spec.crc_extra,)), mcrf4xx(buf[i + 1:end_crc]))
-            if crc != buf[end_crc] | (buf[end_crc + 1] << 8):
+            end = i + hlen + plen
+            if mcrf4xx(spec.crc_extra, mcrf4xx(buf[i + 1:end])) != buf[end] | (buf[end + 1] << 8):
                 counts["bad_crc"] += 1
                 i += 1
                 continue
-            frame = bytes(buf[i:i + flen])
+            frame = buf if flen == n else bytes(buf[i:i + flen])
             i += flen
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
                 out.append(d)
         if i < n:
-            self._bufs[link] = buf[i:]
+            self._bufs[link] = bytes(buf[i:])
         return out
 
     def flush(self, link: str = "") -> None:
@@ -387,60 +380,58 @@ class Decoder:
             self.counts["truncated"] += 1
 
     def rejected(self) -> dict[str, int]:
-        """The rejection counts alone (reason -> frames or, for garbage, bytes)."""
+        """The rejection counts alone (reason -> frames; for ``garbage``, bytes skipped)."""
         return {k: v for k, v in self.counts.items()
-                if k in _REJECTIONS or k.startswith(("out_of_range:", "partial:", "no_altitude:"))}
+                if k in _REJECTIONS or k.startswith(_REJECTION_PREFIXES)}
 
     # --- one checked frame -----------------------------------------------------------------
 
     def _accept(self, frame: bytes, spec: _Spec, hlen: int, plen: int, iflags: int,
                 link: str) -> Decoded | None:
-        counts = self.counts
         if hlen == 10:
             sysid, compid = frame[5], frame[6]
         else:
             sysid, compid = frame[3], frame[4]
-        if sysid == self._own[0] and compid == self._own[1]:
-            counts["own_message"] += 1
+        own = self._own
+        if sysid == own[0] and compid == own[1]:
+            self.counts["own_message"] += 1
             return None
-        signed = bool(iflags)
         if self._key is not None:
-            if not signed:
+            if not iflags:
                 if not self.config.accept_unsigned:
-                    counts["unsigned"] += 1
+                    self.counts["unsigned"] += 1
                     return None
             elif not self._signature_ok(frame, sysid, compid):
                 return None
         handler = self._handlers.get(spec.msgid)
         sample = None
         if handler is not None:
-            if self._vehicle is None:
-                self._vehicle = sysid
+            if sysid != self._vehicle:
+                if self._vehicle is None:
+                    self._vehicle = sysid
             if sysid != self._vehicle or (self.config.vehicle_compid and compid != self.config.vehicle_compid):
-                counts["other_vehicle"] += 1
+                self.counts["other_vehicle"] += 1
                 return None
             if plen < spec.size:
-                payload = frame[hlen:hlen + plen] + bytes(spec.size - plen)
-                fields = spec.unpacker.unpack(payload)
+                fields = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(spec.size - plen))
             else:
                 fields = spec.unpacker.unpack_from(frame, hlen)
-            sample = handler(fields, (sysid, compid))
-            if sample is False:  # rejected and counted by the handler
+            sample = handler(fields, sysid, compid)
+            if sample is False:  # rejected; the handler counted why
                 return None
-        counts[spec.name] += 1
-        request = None
+        self.counts[spec.name] += 1
         if spec.msgid == 76:  # COMMAND_LONG
-            request = self._request(frame, spec, hlen, plen)
-        return Decoded(frame, spec.name, spec.msgid, sysid, compid, sample, link, signed, request)
+            return Decoded(frame, spec.name, 76, sysid, compid, None, link, bool(iflags),
+                           self._request(frame, spec, hlen, plen))
+        return Decoded(frame, spec.name, spec.msgid, sysid, compid, sample, link, bool(iflags))
 
     def _signature_ok(self, frame: bytes, sysid: int, compid: int) -> bool:
-        sig = frame[-6:]
-        if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != sig:
+        if hashlib.sha256(self._key + frame[:-6]).digest()[:6] != frame[-6:]:
             self.counts["bad_signature"] += 1
             return False
-        link_id = frame[-13]
+        # checked after the signature, so a forged frame cannot advance the stream's timestamp
+        skey = (frame[-13], sysid, compid)
         ts = int.from_bytes(frame[-12:-6], "little")
-        skey = (link_id, sysid, compid)
         last = self._sig_ts.get(skey)
         if last is not None and ts <= last:
             self.counts["signature_replay"] += 1
@@ -459,94 +450,119 @@ class Decoder:
             return "GPS_GLOBAL_ORIGIN"
         return None
 
-    # --- stream selection and time ---------------------------------------------------------
+    # --- stream selection ------------------------------------------------------------------
 
-    def _select_imu(self, name: str, sensor_id: int) -> bool:
-        if self._imu_sel is None:
-            self._imu_sel = name
-        if self._imu_id is None:
-            self._imu_id = sensor_id
-        if name == self._imu_sel and sensor_id == self._imu_id:
-            return True
-        self.counts["unselected:" + name] += 1
-        return False
+    def _stream(self, kind: str, key: tuple) -> Stream | None:
+        """The timeline stream of a selected sensor stream, None if not selected (counted).
 
-    def _select_gnss(self, name: str, sensor_id: int) -> bool:
-        if self._gnss_sel is None:
-            self._gnss_sel = name
-        if self._gnss_id is None:
-            self._gnss_id = sensor_id
-        if name == self._gnss_sel and sensor_id == self._gnss_id:
-            return True
-        self.counts["unselected:" + name] += 1
-        return False
+        ``key`` is (message name, sysid, compid, sensor id); the choice is made once per key.
+        """
+        if key in self._streams:
+            st = self._streams[key]
+        else:
+            st = self._streams[key] = self._select(kind, *key)
+        if st is None:
+            self.counts["unselected:" + key[0]] += 1
+        return st
 
-    def _imu(self, name: str, source: tuple, raw_us: int, sensor_id: int,
-             gx: float, gy: float, gz: float, ax: float, ay: float, az: float,
-             mag: tuple | None):
-        cfg = self.config
-        if not _finite(gx, gy, gz, ax, ay, az) or (
-                ax * ax + ay * ay + az * az > cfg.max_accel_m_s2 ** 2) or (
-                gx * gx + gy * gy + gz * gz > cfg.max_gyro_rad_s ** 2):
+    def _select(self, kind: str, name: str, sysid: int, compid: int, sensor_id: int) -> Stream | None:
+        if kind == "imu":
+            if self._imu_sel is None:
+                self._imu_sel = name
+            if self._imu_id is None:
+                self._imu_id = sensor_id
+            ok = name == self._imu_sel and sensor_id == self._imu_id
+        elif kind == "gnss":
+            if self._gnss_sel is None:
+                self._gnss_sel = name
+            if self._gnss_id is None:
+                self._gnss_id = sensor_id
+            ok = name == self._gnss_sel and sensor_id == self._gnss_id
+        else:
+            ok = True
+        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}") if ok else None
+
+    # --- sensor messages -> samples ----------------------------------------------------------
+    # Each returns the sample, None (frame delivered without one) or False (dropped, counted).
+
+    def _imu(self, name: str, sysid: int, compid: int, raw_us: int, sensor_id: int,
+             gx: float, gy: float, gz: float, ax: float, ay: float, az: float, mag: tuple | None):
+        if ax * ax + ay * ay + az * az > self._accel2 or gx * gx + gy * gy + gz * gz > self._gyro2:
             self.counts["out_of_range:" + name] += 1
             return False
-        if not self._select_imu(name, sensor_id):
-            return None
-        t = self.timeline.map(source, f"{name}:{sensor_id}", raw_us, self._rx_us)
+        key = (name, sysid, compid, sensor_id)
+        st = self._streams.get(key)
+        if st is None:
+            st = self._stream("imu", key)
+            if st is None:
+                return None
+        t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
         return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
 
-    # --- sensor messages -> samples ----------------------------------------------------------
-
-    def _saturated(self, name: str, *counts: int) -> bool:
-        if any(c >= INT16_MAX or c <= -INT16_MAX for c in counts):
-            self.counts["out_of_range:" + name] += 1
-            return True
-        return False
-
-    def _raw_imu(self, f: tuple, source: tuple):
+    def _raw_imu(self, f: tuple, sysid: int, compid: int):
+        # The hottest path (ArduPilot's IMU message at up to kHz): written out in full.
         t, xa, ya, za, xg, yg, zg, xm, ym, zm, sid, _temp = f
-        if self._saturated("RAW_IMU", xa, ya, za, xg, yg, zg):
+        # int16 axes pinned at a limit: the sensor was saturated, the value is wrong
+        if max(xa, ya, za, xg, yg, zg) >= INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -INT16_MAX:
+            self.counts["out_of_range:RAW_IMU"] += 1
             return False
-        cfg = self.config
-        sa, sg = cfg.raw_imu_accel_scale, cfg.raw_imu_gyro_scale
+        sa, sg = self._accel_scale, self._gyro_scale
+        accel = (xa * sa, ya * sa, za * sa)
+        gyro = (xg * sg, yg * sg, zg * sg)
+        if (xa * xa + ya * ya + za * za) * sa * sa > self._accel2 or (
+                xg * xg + yg * yg + zg * zg) * sg * sg > self._gyro2:
+            self.counts["out_of_range:RAW_IMU"] += 1
+            return False
+        key = ("RAW_IMU", sysid, compid, sid)
+        st = self._streams.get(key)
+        if st is None:
+            st = self._stream("imu", key)
+            if st is None:
+                return None
+        t = st.map(t, self._rx_us)
+        if t is None:
+            return False
         mag = None
         if xm or ym or zm:
-            sm = cfg.raw_imu_mag_scale
+            sm = self._mag_scale
             mag = (xm * sm, ym * sm, zm * sm)
-        return self._imu("RAW_IMU", source, t, sid, xg * sg, yg * sg, zg * sg,
-                         xa * sa, ya * sa, za * sa, mag)
+        return ImuSample(t, gyro, accel, mag, sid)
 
-    def _scaled_imu(self, f: tuple, source: tuple):
+    def _scaled_imu(self, f: tuple, sysid: int, compid: int):
         t_ms, xa, ya, za, xg, yg, zg, xm, ym, zm, _temp = f
-        if self._saturated("SCALED_IMU", xa, ya, za, xg, yg, zg):
+        if max(xa, ya, za, xg, yg, zg) >= INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -INT16_MAX:
+            self.counts["out_of_range:SCALED_IMU"] += 1
             return False
         sa = G0 * 1e-3
         mag = (xm * 1e-3, ym * 1e-3, zm * 1e-3) if (xm or ym or zm) else None
-        return self._imu("SCALED_IMU", source, t_ms * 1000, 0, xg * 1e-3, yg * 1e-3, zg * 1e-3,
-                         xa * sa, ya * sa, za * sa, mag)
+        return self._imu("SCALED_IMU", sysid, compid, t_ms * 1000, 0, xg * 1e-3, yg * 1e-3,
+                         zg * 1e-3, xa * sa, ya * sa, za * sa, mag)
 
-    def _highres_imu(self, f: tuple, source: tuple):
+    def _highres_imu(self, f: tuple, sysid: int, compid: int):
         t, xa, ya, za, xg, yg, zg, xm, ym, zm, _p, _dp, _palt, _temp, updated, sid = f
         if updated & _HIGHRES_ACCEL_GYRO != _HIGHRES_ACCEL_GYRO:
             self.counts["partial:HIGHRES_IMU"] += 1
             return None
+        if _not_finite(xa, ya, za, xg, yg, zg):
+            self.counts["out_of_range:HIGHRES_IMU"] += 1
+            return False
         mag = None
-        if updated & _HIGHRES_MAG == _HIGHRES_MAG and _finite(xm, ym, zm):
+        if updated & _HIGHRES_MAG == _HIGHRES_MAG and not _not_finite(xm, ym, zm):
             mag = (xm, ym, zm)
-        return self._imu("HIGHRES_IMU", source, t, sid, xg, yg, zg, xa, ya, za, mag)
+        return self._imu("HIGHRES_IMU", sysid, compid, t, sid, xg, yg, zg, xa, ya, za, mag)
 
     def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, *vel: float) -> bool:
         cfg = self.config
-        ok = (_finite(lat_deg, lon_deg, alt_m, *vel) and -90.0 <= lat_deg <= 90.0
+        ok = (not _not_finite(lat_deg, lon_deg, alt_m, *vel) and -90.0 <= lat_deg <= 90.0
               and -180.0 <= lon_deg <= 180.0 and cfg.min_alt_m <= alt_m <= cfg.max_alt_m
               and sum(v * v for v in vel) <= cfg.max_speed_m_s ** 2)
         if not ok:
             self.counts["out_of_range:" + name] += 1
         return ok
 
-    def _gps_raw_int(self, f: tuple, source: tuple):
+    def _gps_raw_int(self, f: tuple, sysid: int, compid: int):
         (t, lat, lon, alt, eph, epv, vel, cog, fix_type, sats, _alt_ell,
          h_acc, v_acc, vel_acc, _hdg_acc, yaw) = f
         lat_deg, lon_deg, alt_m = lat * 1e-7, lon * 1e-7, alt * 1e-3
@@ -572,16 +588,17 @@ class Decoder:
         elif epv != UINT16_MAX:
             v, from_dop = epv * 0.01 * uere, True
         yaw_rad = None if yaw in (0, UINT16_MAX) else (yaw % 36000) * 0.01 * _DEG
-        if not self._select_gnss("GPS_RAW_INT", 0):
+        st = self._stream("gnss", ("GPS_RAW_INT", sysid, compid, 0))
+        if st is None:
             return None
-        tt = self.timeline.map(source, "GPS_RAW_INT:0", t, self._rx_us)
+        tt = st.map(t, self._rx_us)
         if tt is None:
             return False
         return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel_ne, None,
                        h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats,
                        yaw_rad, from_dop, 0)
 
-    def _gps_input(self, f: tuple, source: tuple):
+    def _gps_input(self, f: tuple, sysid: int, compid: int):
         (t, _week_ms, lat, lon, alt, hdop, vdop, vn, ve, vd, spd_acc, h_acc, v_acc,
          ign, _week, gps_id, fix_type, sats, yaw) = f
         if ign & _GI_ALT:
@@ -608,34 +625,37 @@ class Decoder:
         if not ign & _GI_SPD_ACC and spd_acc > 0 and math.isfinite(spd_acc):
             sa = spd_acc
         yaw_rad = None if yaw in (0, UINT16_MAX) else (yaw % 36000) * 0.01 * _DEG
-        if not self._select_gnss("GPS_INPUT", gps_id):
+        st = self._stream("gnss", ("GPS_INPUT", sysid, compid, gps_id))
+        if st is None:
             return None
-        tt = self.timeline.map(source, f"GPS_INPUT:{gps_id}", t, self._rx_us)
+        tt = st.map(t, self._rx_us)
         if tt is None:
             return False
         return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt, vel_ne, vel_d,
                        h, v, sa, None if sats == 255 else sats, yaw_rad, from_dop, gps_id)
 
-    def _truth(self, name: str, source: tuple, raw_us: int, lat_deg: float, lon_deg: float,
-               alt_m: float, vel: tuple, quat: tuple):
-        if not (self._fix_ok(name, lat_deg, lon_deg, alt_m, *vel) and _finite(*quat)):
+    def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
+               lon_deg: float, alt_m: float, vel: tuple, quat: tuple):
+        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, *vel) or _not_finite(*quat):
+            if _not_finite(*quat):
+                self.counts["out_of_range:" + name] += 1
             return False
-        t = self.timeline.map(source, name, raw_us, self._rx_us)
+        t = self._stream("truth", (name, sysid, compid, 0)).map(raw_us, self._rx_us)
         if t is None:
             return False
         return TruthSample(t, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel, quat)
 
-    def _sim_state(self, f: tuple, source: tuple):
+    def _sim_state(self, f: tuple, sysid: int, compid: int):
         (q1, q2, q3, q4, _r, _p, _y, _xa, _ya, _za, _xg, _yg, _zg, lat, lon, alt, _sh, _sv,
          vn, ve, vd, lat_int, lon_int) = f
         if lat_int or lon_int:
             lat, lon = lat_int * 1e-7, lon_int * 1e-7
-        return self._truth("SIM_STATE", source, 0, lat, lon, alt, (vn, ve, vd), (q1, q2, q3, q4))
+        return self._truth("SIM_STATE", sysid, compid, 0, lat, lon, alt, (vn, ve, vd), (q1, q2, q3, q4))
 
-    def _hil_state_quaternion(self, f: tuple, source: tuple):
+    def _hil_state_quaternion(self, f: tuple, sysid: int, compid: int):
         t, qw, qx, qy, qz, _rs, _ps, _ys, lat, lon, alt, vx, vy, vz = f[:14]
-        return self._truth("HIL_STATE_QUATERNION", source, t, lat * 1e-7, lon * 1e-7, alt * 1e-3,
-                           (vx * 0.01, vy * 0.01, vz * 0.01), (qw, qx, qy, qz))
+        return self._truth("HIL_STATE_QUATERNION", sysid, compid, t, lat * 1e-7, lon * 1e-7,
+                           alt * 1e-3, (vx * 0.01, vy * 0.01, vz * 0.01), (qw, qx, qy, qz))
 
 
 # --- egress --------------------------------------------------------------------------------
@@ -746,7 +766,7 @@ class Encoder:
                         msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16))
         self._seq = (self._seq + 1) & 0xFF
         body = header + payload[:plen]
-        crc = mcrf4xx(bytes((spec.crc_extra,)), mcrf4xx(body[1:]))
+        crc = mcrf4xx(spec.crc_extra, mcrf4xx(body[1:]))
         frame = body + struct.pack("<H", crc)
         if signed:
             ts = max(self._sign_ts + 1, (time_us + self._unix_offset_us - _SIGN_EPOCH_US) // 10)

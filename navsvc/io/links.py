@@ -1,13 +1,23 @@
 """Links: where MAVLink bytes come from and go to.
 
 A :class:`Link` moves raw bytes only; framing and meaning are the codec's.
-:class:`MemoryLink` is the in-memory fake the whole service runs on in tests.
+:class:`MemoryLink` is the in-memory fake the whole service runs on in tests;
+:class:`MavlinkLink` is a real connection (UDP, TCP, serial) from a pymavlink
+connection string.
 """
 
 from __future__ import annotations
 
-from collections import deque
+import contextlib
+import errno
+import os
+import select
+import socket
+import time
+from collections import Counter, deque
 from typing import Iterable, Protocol, runtime_checkable
+
+from ..errors import LinkError
 
 
 @runtime_checkable
@@ -102,3 +112,328 @@ class MemoryLink:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+# --- real links ------------------------------------------------------------------------------
+
+DEFAULT_RCVBUF_BYTES = 4 << 20  # holds ~100k MAVLink frames: seconds of a 400 Hz+ burst
+_UDP_MAX = 65535
+_MAX_CHUNKS = 512  # per recv call, so a flood cannot starve the caller
+
+
+class MavlinkLink:
+    """A real MAVLink connection moving raw bytes, from a pymavlink-style connection string.
+
+    ``udpin:HOST:PORT`` (also ``udp:``) listens and answers every peer heard in
+    the last ``peer_timeout_s``; ``udpout:HOST:PORT`` sends there and reads the
+    replies; ``tcp:HOST:PORT`` connects (and reconnects); ``tcpin:HOST:PORT``
+    listens for one client at a time (a new one replaces it); anything else is
+    a serial device, ``DEVICE[,BAUD]``, opened through pymavlink's mavutil.
+
+    Sockets are our own rather than mavutil's: mavutil's ``udpin`` sets
+    SO_REUSEADDR, so a port already in use is silently shared instead of
+    reported, and its TCP client prints and sleeps on errors.
+
+    Opening raises :class:`LinkError` with one clear line (port in use, no such
+    host or device). Afterwards nothing raises: a TCP peer or serial device
+    that goes away is reopened every ``reconnect_s`` (counted in ``counts``).
+    """
+
+    def __init__(self, connection: str, *, baud: int = 115200, rcvbuf_bytes: int = DEFAULT_RCVBUF_BYTES,
+                 reconnect_s: float = 1.0, peer_timeout_s: float = 10.0, name: str | None = None):
+        self.connection = connection
+        self.name = name or connection
+        self.counts: Counter = Counter()
+        self._rcvbuf = rcvbuf_bytes
+        self._reconnect_s = reconnect_s
+        self._peer_timeout_s = peer_timeout_s
+        self._baud = baud
+        self._sock: socket.socket | None = None  # the data socket (UDP, TCP connection)
+        self._listen: socket.socket | None = None  # tcpin
+        self._serial = None  # mavutil.mavserial
+        self._peers: dict[tuple, float] = {}  # udpin: address -> last heard (monotonic s)
+        self._dest: tuple | None = None  # udpout / tcp: where to
+        self._next_retry = 0.0
+        self.closed = False
+        kind, _, rest = connection.partition(":")
+        self._kind = kind if rest and kind in ("udp", "udpin", "udpout", "tcp", "tcpin") else "serial"
+        if self._kind == "udp":
+            self._kind = "udpin"
+        try:
+            if self._kind == "serial":
+                self._open_serial(connection)
+            else:
+                host, port = self._host_port(rest)
+                getattr(self, "_open_" + self._kind)(host, port)
+        except LinkError:
+            self.close()
+            raise
+
+    # --- opening -----------------------------------------------------------------------
+
+    def _host_port(self, rest: str) -> tuple[str, int]:
+        host, sep, port = rest.rpartition(":")
+        if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
+            raise LinkError(f"{self.connection}: expected {self._kind}:HOST:PORT")
+        return host or "0.0.0.0", int(port)
+
+    def _fail(self, what: str, exc: OSError) -> LinkError:
+        if exc.errno == errno.EADDRINUSE:
+            return LinkError(f"{self.connection}: port already in use")
+        if isinstance(exc, socket.gaierror):
+            return LinkError(f"{self.connection}: unknown host")
+        return LinkError(f"{self.connection}: cannot {what}: {exc.strerror or exc}")
+
+    def _tune(self, s: socket.socket) -> None:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self._rcvbuf)  # the kernel may cap it
+        s.setblocking(False)
+
+    def _open_udpin(self, host: str, port: int) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock = s
+        self._tune(s)
+        try:
+            s.bind((host, port))  # no SO_REUSEADDR: a port in use must be reported, not shared
+        except OSError as exc:
+            raise self._fail("listen", exc) from None
+
+    def _open_udpout(self, host: str, port: int) -> None:
+        try:
+            self._dest = (socket.gethostbyname(host), port)
+        except OSError as exc:
+            raise self._fail("resolve", exc) from None
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock = s
+        self._tune(s)
+        s.bind(("0.0.0.0", 0))  # replies come back to this port
+
+    def _open_tcp(self, host: str, port: int) -> None:
+        try:
+            self._dest = (socket.gethostbyname(host), port)
+        except OSError as exc:
+            raise self._fail("resolve", exc) from None
+        try:
+            self._connect()
+        except OSError as exc:
+            raise self._fail("connect", exc) from None
+
+    def _connect(self) -> None:
+        s = socket.create_connection(self._dest, timeout=self._reconnect_s)
+        s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._tune(s)
+        self._sock = s
+
+    def _open_tcpin(self, host: str, port: int) -> None:
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self._listen = s
+        # SO_REUSEADDR on a listener only skips TIME_WAIT; a live listener still makes bind fail
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind((host, port))
+            s.listen(1)
+        except OSError as exc:
+            raise self._fail("listen", exc) from None
+        s.setblocking(False)
+
+    def _open_serial(self, spec: str) -> None:
+        device, _, baud = spec.partition(",")
+        if baud:
+            if not baud.isdigit():
+                raise LinkError(f"{spec}: expected DEVICE[,BAUD]")
+            self._baud = int(baud)
+        self._device = device
+        try:
+            import serial  # noqa: F401  (pyserial, which mavutil uses for serial ports)
+        except ImportError:
+            raise LinkError(f"{spec}: serial links need pyserial (pip install pyserial)") from None
+        self._reopen_serial(raise_errors=True)
+
+    def _reopen_serial(self, raise_errors: bool = False) -> None:
+        import serial
+        from pymavlink import mavutil
+
+        try:
+            self._serial = mavutil.mavserial(self._device, baud=self._baud)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            self._serial = None
+            if raise_errors:
+                msg = "no such device" if not os.path.exists(self._device) else str(exc).splitlines()[0]
+                raise LinkError(f"{self._device}: cannot open serial port: {msg}") from None
+
+    # --- I/O ---------------------------------------------------------------------------
+
+    def _fileno(self) -> int | None:
+        if self._kind == "serial":
+            return None if self._serial is None else self._serial.fd
+        if self._kind == "tcpin" and self._sock is None:
+            return None if self._listen is None else self._listen.fileno()
+        return None if self._sock is None else self._sock.fileno()
+
+    def recv(self, timeout_s: float = 0.0) -> list[bytes]:
+        """The chunks that arrived, waiting at most ``timeout_s`` for the first."""
+        if self.closed:
+            return []
+        fd = self._fileno()
+        if fd is None:
+            self._maybe_reconnect()
+            fd = self._fileno()
+            if fd is None:
+                if timeout_s > 0:
+                    time.sleep(timeout_s)
+                return []
+        try:
+            ready, _, _ = select.select([fd], [], [], max(0.0, timeout_s))
+        except (OSError, ValueError):
+            ready = [fd]  # let the read below find out what is wrong
+        if not ready:
+            return []
+        if self._kind == "tcpin" and self._sock is None:
+            self._accept_client()
+            return []
+        try:
+            return self._drain()
+        except OSError:
+            self._lost()
+            return []
+
+    def _drain(self) -> list[bytes]:
+        out: list[bytes] = []
+        kind = self._kind
+        if kind == "serial":
+            data = self._serial.port.read(65536)
+            if data:
+                out.append(bytes(data))
+            return out
+        s = self._sock
+        while len(out) < _MAX_CHUNKS:
+            try:
+                if kind in ("udpin", "udpout"):
+                    data, addr = s.recvfrom(_UDP_MAX)
+                    if kind == "udpin":
+                        self._peers[addr] = time.monotonic()
+                else:
+                    data = s.recv(_UDP_MAX)
+                    if not data:  # the peer closed the connection
+                        self._lost()
+                        return out
+            except (BlockingIOError, InterruptedError):
+                break
+            except ConnectionRefusedError:
+                # a UDP peer that went away (ICMP port unreachable): it may come back
+                self.counts["refused"] += 1
+                break
+            out.append(data)
+        return out
+
+    def send(self, data: bytes) -> None:
+        """Send ``data``; a link without a peer yet (or any more) drops it, counted."""
+        if self.closed:
+            return
+        try:
+            if self._kind == "udpin":
+                now = time.monotonic()
+                peers = [a for a, t in self._peers.items() if now - t <= self._peer_timeout_s]
+                if not peers and self._peers:  # keep answering the last one heard
+                    peers = [max(self._peers, key=self._peers.get)]
+                if not peers:
+                    self.counts["send_no_peer"] += 1
+                for addr in peers:
+                    self._sock.sendto(data, addr)
+            elif self._kind == "udpout":
+                self._sock.sendto(data, self._dest)
+            elif self._kind == "serial":
+                if self._serial is None:
+                    self.counts["send_no_peer"] += 1
+                else:
+                    self._serial.port.write(data)
+            else:
+                if self._sock is None:
+                    self.counts["send_no_peer"] += 1
+                else:
+                    self._sock.sendall(data)
+        except (BlockingIOError, InterruptedError):
+            self.counts["send_dropped"] += 1  # kernel buffer full: drop rather than block the loop
+        except ConnectionRefusedError:
+            self.counts["refused"] += 1
+        except OSError:
+            self.counts["send_errors"] += 1
+            if self._kind in ("tcp", "tcpin", "serial"):
+                self._lost()
+
+    def _accept_client(self) -> None:
+        try:
+            conn, _addr = self._listen.accept()
+        except (BlockingIOError, InterruptedError):
+            return
+        except OSError:
+            self.counts["accept_errors"] += 1
+            return
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._tune(conn)
+        self._sock = conn
+        self.counts["connects"] += 1
+
+    def _lost(self) -> None:
+        """The peer or device went away: drop it and try again later."""
+        self.counts["disconnects"] += 1
+        if self._kind == "serial":
+            if self._serial is not None:
+                with contextlib.suppress(Exception):
+                    self._serial.close()
+            self._serial = None
+        elif self._kind in ("tcp", "tcpin"):
+            if self._sock is not None:
+                with contextlib.suppress(OSError):
+                    self._sock.close()
+            self._sock = None
+        self._next_retry = time.monotonic() + self._reconnect_s
+
+    def _maybe_reconnect(self) -> None:
+        if self._kind == "tcpin" or time.monotonic() < self._next_retry:
+            return
+        self._next_retry = time.monotonic() + self._reconnect_s
+        if self._kind == "tcp":
+            try:
+                self._connect()
+                self.counts["connects"] += 1
+            except OSError:
+                self._sock = None
+        elif self._kind == "serial":
+            self._reopen_serial()
+            if self._serial is not None:
+                self.counts["connects"] += 1
+
+    @property
+    def eof(self) -> bool:
+        return self.closed
+
+    @property
+    def local_port(self) -> int | None:
+        """The local port of a socket link (e.g. the ephemeral one of ``udpin:...:0``)."""
+        s = self._listen or self._sock
+        return None if s is None else s.getsockname()[1]
+
+    @property
+    def rcvbuf_bytes(self) -> int | None:
+        """The receive buffer the kernel actually granted."""
+        s = self._sock or self._listen
+        return None if s is None else s.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+    def close(self) -> None:
+        self.closed = True
+        for s in (self._sock, self._listen):
+            if s is not None:
+                with contextlib.suppress(OSError):
+                    s.close()
+        self._sock = self._listen = None
+        if self._serial is not None:
+            with contextlib.suppress(Exception):
+                self._serial.close()
+            self._serial = None
+
+    def __enter__(self) -> "MavlinkLink":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+

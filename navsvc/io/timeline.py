@@ -58,13 +58,76 @@ class TimelineConfig:
 
 
 class _Clock:
-    __slots__ = ("offset", "last_raw", "last_rx", "last_step")
+    __slots__ = ("unix", "offset", "last_raw", "last_rx", "last_step", "streams")
 
-    def __init__(self, offset: int, raw: int):
+    def __init__(self, unix: bool, offset: int, raw: int):
+        self.unix = unix
         self.offset = offset
         self.last_raw = raw
         self.last_rx: int | None = None
         self.last_step = 1
+        self.streams: list[Stream] = []
+
+
+class Stream:
+    """One sequence of samples (a message type and sensor of one source).
+
+    Get one from :meth:`Timeline.stream` and call :meth:`map` per sample:
+    the per-sample path is a few comparisons.
+    """
+
+    __slots__ = ("_tl", "source", "name", "_clock", "_last_raw", "_last_t")
+
+    def __init__(self, timeline: "Timeline", source: tuple, name: str):
+        self._tl = timeline
+        self.source = source
+        self.name = name
+        self._clock: _Clock | None = None
+        self._last_raw: int | None = None
+        self._last_t = -1
+
+    def map(self, raw_us: int | None, rx_us: int | None = None) -> int | None:
+        """Service time of one sample stamped ``raw_us``, or None when dropped (counted).
+
+        Parameters
+        ----------
+        raw_us : int or None
+            The message's own timestamp in microseconds; None or 0 if it has none.
+        rx_us : int, optional
+            Receive time (any monotonic microsecond clock, e.g. a tlog's stamps);
+            used only to measure gaps across reboots and jumps.
+        """
+        tl = self._tl
+        if not raw_us:
+            t = tl._latest if tl._latest > self._last_t else self._last_t + 1
+            self._last_t = t
+            if t > tl._latest:
+                tl._latest = t
+            return t
+        clock = self._clock
+        if clock is None or (raw_us >= UNIX_MIN_US) != clock.unix:
+            clock = self._clock = tl._clock(self, raw_us)
+        step = raw_us - clock.last_raw
+        if step < -tl._reboot_us or step > tl._jump_us:
+            tl._clock_event(clock, step, raw_us, rx_us)
+            step = 0
+        last = self._last_raw
+        if last is not None and raw_us <= last:
+            tl.counts["duplicate" if raw_us == last else "out_of_order"] += 1
+            return None
+        t = raw_us + clock.offset
+        if t <= self._last_t:  # only after a re-anchor that lands behind this stream
+            t = self._last_t + 1
+        self._last_raw = raw_us
+        self._last_t = t
+        if step > 0:
+            clock.last_step = step
+            clock.last_raw = raw_us
+        if rx_us is not None:
+            clock.last_rx = rx_us
+        if t > tl._latest:
+            tl._latest = t
+        return t
 
 
 class Timeline:
@@ -83,83 +146,57 @@ class Timeline:
         self._jump_us = int(cfg.jump_forward_s * 1e6)
         self.counts = counts if counts is not None else Counter()
         self._clocks: dict[tuple, _Clock] = {}
-        self._streams: dict[tuple, int] = {}  # (source, base, stream) -> last raw
-        self._stream_last: dict[tuple, int] = {}  # same key -> last service time
-        self.latest_us: int | None = None
+        self._streams: dict[tuple, Stream] = {}
+        self._latest = -1
+
+    @property
+    def latest_us(self) -> int | None:
+        """The latest service time handed out, None before the first."""
+        return None if self._latest < 0 else self._latest
+
+    def stream(self, source: tuple, name: str) -> Stream:
+        """The stream ``name`` of ``source`` (created on first use)."""
+        key = (source, name)
+        s = self._streams.get(key)
+        if s is None:
+            s = self._streams[key] = Stream(self, source, name)
+        return s
 
     def map(self, source: tuple, stream: str, raw_us: int | None, rx_us: int | None = None) -> int | None:
-        """Service time of one sample, or None when it is dropped (counted).
+        """``self.stream(source, stream).map(raw_us, rx_us)``."""
+        return self.stream(source, stream).map(raw_us, rx_us)
 
-        Parameters
-        ----------
-        source : tuple
-            Who stamped it, e.g. ``(sysid, compid)``.
-        stream : str
-            Which sequence it belongs to, e.g. ``"RAW_IMU:0"``.
-        raw_us : int or None
-            The message's own timestamp in microseconds; None or 0 if it has none.
-        rx_us : int, optional
-            Receive time (any monotonic microsecond clock, e.g. a tlog's stamps);
-            used only to measure gaps across reboots and jumps.
-        """
-        if not raw_us:
-            return self._untimed(source, stream)
-        base = raw_us >= UNIX_MIN_US
-        ckey = (source, base)
-        clock = self._clocks.get(ckey)
+    def _clock(self, stream: Stream, raw_us: int) -> _Clock:
+        unix = raw_us >= UNIX_MIN_US
+        key = (stream.source, unix)
+        clock = self._clocks.get(key)
         if clock is None:
-            offset = 0 if self.latest_us is None else self.latest_us - raw_us
-            clock = self._clocks[ckey] = _Clock(offset, raw_us)
+            offset = 0 if self._latest < 0 else self._latest - raw_us
+            clock = self._clocks[key] = _Clock(unix, offset, raw_us)
+        if stream not in clock.streams:
+            clock.streams.append(stream)
+        stream._last_raw = None  # raw times of another base do not compare
+        return clock
+
+    def _clock_event(self, clock: _Clock, step: int, raw_us: int, rx_us: int | None) -> None:
+        if step < 0:
+            self.counts["clock_reboot"] += 1
+            self._reanchor(clock, raw_us, rx_us)
+            for s in clock.streams:
+                s._last_raw = None
         else:
-            step = raw_us - clock.last_raw
-            if step < -self._reboot_us:
-                self.counts["clock_reboot"] += 1
+            self.counts["clock_jump"] += 1
+            if rx_us is not None and clock.last_rx is not None:
                 self._reanchor(clock, raw_us, rx_us)
-                self._forget_streams(ckey)
-            elif step > self._jump_us:
-                self.counts["clock_jump"] += 1
-                if rx_us is not None and clock.last_rx is not None:
-                    self._reanchor(clock, raw_us, rx_us)
-        skey = (source, base, stream)
-        last_raw = self._streams.get(skey)
-        if last_raw is not None and raw_us <= last_raw:
-            self.counts["duplicate" if raw_us == last_raw else "out_of_order"] += 1
-            return None
-        t = raw_us + clock.offset
-        last_t = self._stream_last.get(skey)
-        if last_t is not None and t <= last_t:  # only after a re-anchor that lands behind
-            t = last_t + 1
-        self._streams[skey] = raw_us
-        self._stream_last[skey] = t
-        if raw_us > clock.last_raw:
-            clock.last_step = raw_us - clock.last_raw
-            clock.last_raw = raw_us
-        if rx_us is not None:
-            clock.last_rx = rx_us
-        if self.latest_us is None or t > self.latest_us:
-            self.latest_us = t
-        return t
+            else:
+                clock.last_raw = raw_us
 
     def _reanchor(self, clock: _Clock, raw_us: int, rx_us: int | None) -> None:
         if rx_us is not None and clock.last_rx is not None:
             advance = max(1, rx_us - clock.last_rx)
         else:
             advance = max(1, clock.last_step)
-        clock.offset = (self.latest_us or 0) + advance - raw_us
+        clock.offset = max(self._latest, 0) + advance - raw_us
         clock.last_raw = raw_us
-
-    def _forget_streams(self, ckey: tuple) -> None:
-        source, base = ckey
-        for k in [k for k in self._streams if k[0] == source and k[1] == base]:
-            del self._streams[k]
-
-    def _untimed(self, source: tuple, stream: str) -> int:
-        skey = (source, None, stream)
-        t = self.latest_us if self.latest_us is not None else 0
-        last = self._stream_last.get(skey)
-        if last is not None and t <= last:
-            t = last + 1
-        self._stream_last[skey] = t
-        if self.latest_us is None or t > self.latest_us:
-            self.latest_us = t
-        return t
+        if rx_us is not None:
+            clock.last_rx = rx_us

@@ -1,9 +1,15 @@
 """Links: the in-memory fake, and real sockets on loopback."""
 
+import os
 import random
+import socket
+import time
 
+import pytest
+
+from navsvc.errors import LinkError
 from navsvc.io.codec import CodecConfig, Decoder, Encoder
-from navsvc.io.links import Link, MemoryLink
+from navsvc.io.links import Link, MavlinkLink, MemoryLink
 from navsvc.types import NavMode, NavSolution
 
 from mavref import mav, parse, raw_imu
@@ -56,3 +62,152 @@ def test_memory_pair_delivers_to_the_peer():
     assert not a.eof and a.sent == [b"hello"]
     b.push(b"more")
     assert b.recv() == [b"more"]
+
+
+# --- real sockets on loopback ------------------------------------------------------------
+
+def _sockets_work():
+    try:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", 0))
+        s.close()
+        return True
+    except OSError:
+        return False
+
+
+needs_sockets = pytest.mark.skipif(not _sockets_work(), reason="no loopback sockets here")
+
+
+def recv_until(link, n_chunks=None, n_bytes=None, timeout_s=3.0):
+    """Receive until enough arrived or the (bounded) time is up."""
+    got = []
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        got += link.recv(0.05)
+        if n_chunks is not None and len(got) >= n_chunks:
+            break
+        if n_bytes is not None and sum(map(len, got)) >= n_bytes:
+            break
+    return got
+
+
+@needs_sockets
+def test_udp_loopback_both_ways_through_the_codec():
+    fs = imu_frames(200)
+    with MavlinkLink("udpin:127.0.0.1:0") as server:
+        port = server.local_port
+        with MavlinkLink(f"udpout:127.0.0.1:{port}") as client:
+            for f in fs:
+                client.send(f)
+            got = recv_until(server, n_chunks=200)
+            dec = Decoder()
+            out = [d for c in got for d in dec.feed(c, server.name)]
+            assert [d.frame for d in out] == fs  # one datagram per frame, in order, none lost
+            enc = Encoder(CodecConfig(local_position_hz=0.0))
+            server.send(enc.solution(solution_at(out[-1].sample.time_us))[0])  # back to the peer heard
+            (reply,) = recv_until(client, n_chunks=1)
+            assert parse(reply)[0].get_type() == "LOCAL_POSITION_NED"
+        assert server.rcvbuf_bytes >= 200_000
+
+
+@needs_sockets
+def test_udp_source_that_disappears_and_comes_back():
+    (f,) = imu_frames(1)
+    with MavlinkLink("udpin:127.0.0.1:0") as server:
+        port = server.local_port
+        with MavlinkLink(f"udpout:127.0.0.1:{port}") as first:
+            first.send(f)
+            assert recv_until(server, n_chunks=1) == [f]
+        assert server.recv(0.05) == []  # silence: nothing raises
+        server.send(b"to a peer that is gone")  # nor does answering it
+        with MavlinkLink(f"udpout:127.0.0.1:{port}") as second:
+            second.send(f)
+            assert recv_until(server, n_chunks=1) == [f]
+            server.send(b"hello")
+            assert b"hello" in recv_until(second, n_chunks=1)
+
+
+@needs_sockets
+@pytest.mark.parametrize("kind", ["udpin", "tcpin"])
+def test_port_in_use_is_one_clear_link_error(kind):
+    with MavlinkLink(f"{kind}:127.0.0.1:0") as first:
+        port = first.local_port
+        with pytest.raises(LinkError) as info:
+            MavlinkLink(f"{kind}:127.0.0.1:{port}")
+    assert str(info.value) == f"{kind}:127.0.0.1:{port}: port already in use"
+
+
+@needs_sockets
+def test_bad_connection_strings_are_link_errors():
+    with pytest.raises(LinkError, match="expected udpin:HOST:PORT"):
+        MavlinkLink("udpin:127.0.0.1:notaport")
+    with pytest.raises(LinkError, match="unknown host"):
+        MavlinkLink("udpout:no-such-host.invalid:14550")
+    free = socket.socket()
+    free.bind(("127.0.0.1", 0))
+    port = free.getsockname()[1]
+    free.close()
+    with pytest.raises(LinkError, match="cannot connect"):
+        MavlinkLink(f"tcp:127.0.0.1:{port}", reconnect_s=0.5)
+
+
+@needs_sockets
+def test_tcp_client_and_server_survive_a_reconnect():
+    fs = imu_frames(20)
+    blob = b"".join(fs)
+    with MavlinkLink("tcpin:127.0.0.1:0") as server:
+        port = server.local_port
+        with MavlinkLink(f"tcp:127.0.0.1:{port}") as client:
+            recv_until(server, n_chunks=0, timeout_s=0.2)  # accept
+            client.send(blob)
+            got = b"".join(recv_until(server, n_bytes=len(blob)))
+            assert got == blob
+        # the client went away: the server notices, then takes the next one
+        recv_until(server, timeout_s=0.3)
+        assert server.counts["disconnects"] == 1
+        with MavlinkLink(f"tcp:127.0.0.1:{port}") as again:
+            recv_until(server, timeout_s=0.2)
+            again.send(blob)
+            dec = Decoder()
+            out = [d for c in recv_until(server, n_bytes=len(blob)) for d in dec.feed(c)]
+            assert len(out) == 20
+        assert server.counts["connects"] == 2
+
+
+@needs_sockets
+def test_tcp_client_reconnects_when_the_server_comes_back():
+    listener = socket.socket()
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(1)
+    port = listener.getsockname()[1]
+    with MavlinkLink(f"tcp:127.0.0.1:{port}", reconnect_s=0.1) as client:
+        conn, _ = listener.accept()
+        conn.close()  # the server drops us
+        recv_until(client, timeout_s=0.3)
+        assert client.counts["disconnects"] == 1
+        conn, _ = listener.accept()  # the client came back by itself
+        conn.sendall(b"\xfd")
+        assert recv_until(client, n_bytes=1) == [b"\xfd"]
+        conn.close()
+    listener.close()
+
+
+def test_serial_on_a_pty_and_a_missing_device():
+    pytest.importorskip("serial")
+    master, slave = os.openpty()
+    try:
+        path = os.ttyname(slave)
+        fs = imu_frames(10)
+        with MavlinkLink(f"{path},57600") as link:
+            os.write(master, b"".join(fs))
+            got = b"".join(recv_until(link, n_bytes=sum(map(len, fs))))
+            assert got == b"".join(fs)
+            link.send(fs[0])
+            assert os.read(master, 1000) == fs[0]
+    finally:
+        os.close(master)
+        os.close(slave)
+    with pytest.raises(LinkError, match="no such device"):
+        MavlinkLink("/dev/ttyNOPE99")
