@@ -197,8 +197,14 @@ class Decoded(NamedTuple):
     request: str | None = None
 
     def message(self):
-        """The pymavlink message object for this frame (decoded on demand)."""
+        """The pymavlink message object for this frame (decoded on demand, for logging)."""
         return _pymav().decode(bytearray(self.frame))
+
+    def fields(self) -> dict:
+        """The message's fields in wire units, by name (decoded on demand)."""
+        d = self.message().to_dict()
+        d.pop("mavpackettype", None)
+        return d
 
 
 _PYMAV = []

@@ -217,6 +217,7 @@ def test_other_messages_pass_with_pymavlink_object():
     assert d.msg_type == "HEARTBEAT" and d.sample is None and (d.sysid, d.compid) == (255, 190)
     msg = d.message()
     assert msg.get_type() == "HEARTBEAT" and msg.type == 6 and msg.system_status == 4
+    assert d.fields()["autopilot"] == 8 and "mavpackettype" not in d.fields()
 
 
 def test_origin_request_is_flagged():
@@ -228,3 +229,16 @@ def test_origin_request_is_flagged():
     assert Decoder().feed(other)[0].request is None
     not_origin = gcs.command_long_encode(0, 0, 512, 0, 33, 0, 0, 0, 0, 0, 0).pack(gcs)
     assert Decoder().feed(not_origin)[0].request is None
+
+
+def test_hil_state_quaternion_is_truth():
+    from pymavlink.dialects.v20 import common as mavlink2
+    m = mav()
+    msg = mavlink2.MAVLink_hil_state_quaternion_message(
+        4_000_000, [0.9, 0.1, -0.2, 0.3], 0.1, 0.2, 0.3, 447_000_000, 204_000_000, 120_500,
+        1234, -567, 89, 0, 0, 10, 20, -1000)
+    s = Decoder().feed(msg.pack(m))[0].sample
+    assert isinstance(s, TruthSample) and s.time_us == 4_000_000
+    assert s.lat_rad == pytest.approx(44.7 * DEG) and s.alt_m == pytest.approx(120.5)
+    assert s.vel_n == pytest.approx((12.34, -5.67, 0.89))
+    assert s.quat_nb == pytest.approx((0.9, 0.1, -0.2, 0.3), abs=1e-7)

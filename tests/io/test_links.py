@@ -211,3 +211,34 @@ def test_serial_on_a_pty_and_a_missing_device():
         os.close(slave)
     with pytest.raises(LinkError, match="no such device"):
         MavlinkLink("/dev/ttyNOPE99")
+
+
+@needs_sockets
+def test_pymavlink_mavutil_as_the_peer():
+    # the service side (our link + encoder) against mavutil on the other end, both directions
+    from pymavlink import mavutil
+
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common", source_system=255)
+    try:
+        with MavlinkLink(f"udpout:127.0.0.1:{port}") as link:
+            enc = Encoder(CodecConfig(local_position_hz=0.0))
+            for k in range(5):
+                link.send(enc.solution(solution_at(1_000_000 + 2500 * k))[0])
+            got = []
+            deadline = time.monotonic() + 3.0
+            while len(got) < 5 and time.monotonic() < deadline:
+                m = gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=0.2)
+                if m is not None:
+                    got.append(m)
+            assert [m.time_boot_ms for m in got] == [1000, 1002, 1005, 1007, 1010]
+            assert got[0].get_srcSystem() == 1 and got[0].get_srcComponent() == 197
+            gcs.mav.command_long_send(1, 197, 512, 0, 49, 0, 0, 0, 0, 0, 0)  # where is the origin?
+            dec = Decoder()
+            reqs = [d for c in recv_until(link, n_chunks=1) for d in dec.feed(c)]
+            assert [d.request for d in reqs] == ["GPS_GLOBAL_ORIGIN"]
+    finally:
+        gcs.close()
