@@ -1,0 +1,230 @@
+"""The GNSS receiver model: noise, reported accuracies, outages, glitches, latency.
+
+Position error per NED axis is white plus first-order Gauss-Markov; velocity
+error is white. The reported accuracies are the model's own 1-sigma values:
+``h_acc`` per horizontal axis (sqrt(white^2 + GM^2)), ``v_acc`` vertical,
+``vel_acc`` per horizontal velocity axis; ``eph``/``epv`` are the configured
+HDOP/VDOP (x 100 on the wire). Glitches are *not* in the reported accuracy: a
+receiver does not know it is glitching.
+
+Timing: fix ``j`` is valid at ``j / rate`` (the first at t = 1/rate) and is
+delivered ``latency_s`` later; the delivered time is the sample's ``time_us``
+(the autopilot stamps a fix when it arrives). Outage, glitch, fix-drop and
+degradation windows are half-open ``[start, end)`` in validity time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from navsvc.config import param
+
+from .noise import gauss_markov
+from .trajectory import Truth, euler_to_dcm, interpolate, radii_np
+
+PROFILES = ("standard", "dgps", "ideal")
+
+PROFILE_VALUES: dict[str, dict] = {
+    "standard": {},
+    # the paper's DGPS (notes.md): white only; vertical is not in the paper, 1 m chosen
+    "dgps": {"fix_type": 4, "pos_white_h_m": 0.5, "pos_gm_h_m": 0.0, "pos_white_v_m": 1.0, "pos_gm_v_m": 0.0,
+             "vel_white_h_m_s": 0.1, "vel_white_v_m_s": 0.1, "hdop": 0.6, "vdop": 1.0, "satellites": 10},
+    "ideal": {"pos_white_h_m": 0.0, "pos_gm_h_m": 0.0, "pos_white_v_m": 0.0, "pos_gm_v_m": 0.0,
+              "vel_white_h_m_s": 0.0, "vel_white_v_m_s": 0.0},
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Window:
+    """A half-open time window ``[start_s, end_s)``."""
+
+    start_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+    end_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+
+
+@dataclass(frozen=True, slots=True)
+class Glitch:
+    """A position error the receiver does not report: a step, or a ramp that snaps back."""
+
+    start_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+    duration_s: float = param(10.0, unit="s", lo=0.0, hi=1e6)
+    kind: str = param("step", choices=("step", "ramp"), doc="ramp: grows linearly to offset, then vanishes")
+    offset_n_m: tuple = param((20.0, 0.0, 0.0), unit="m", doc="NED offset (at the end of a ramp)")
+
+
+@dataclass(frozen=True, slots=True)
+class FixDrop:
+    """Fixes keep coming with a worse fix_type (2: 2-D, 1: no fix, 0: no GPS)."""
+
+    start_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+    end_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+    fix_type: int = param(2, lo=0, hi=8)
+
+
+@dataclass(frozen=True, slots=True)
+class Degradation:
+    """Fewer satellites and noisier fixes: white noise and reported accuracy scaled."""
+
+    start_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+    end_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+    noise_scale: float = param(3.0, lo=0.0, hi=1000.0)
+    satellites: int = param(5, lo=0, hi=255)
+
+
+@dataclass(frozen=True, slots=True)
+class GnssConfig:
+    """GNSS receiver model (defaults: standard 5 Hz GNSS)."""
+
+    profile: str = param("standard", choices=PROFILES, doc="preset the fields below start from")
+    rate_hz: float = param(5.0, unit="Hz", lo=0.05, hi=100.0)
+    latency_s: float = param(0.0, unit="s", lo=0.0, hi=5.0, doc="delivery delay after the time of validity")
+    fix_type: int = param(3, lo=2, hi=8, doc="GPS_FIX_TYPE of a good fix (4 = DGPS)")
+    satellites: int = param(12, lo=0, hi=255)
+    hdop: float = param(0.9, lo=0.0, hi=99.0)
+    vdop: float = param(1.4, lo=0.0, hi=99.0)
+    pos_white_h_m: float = param(0.3, unit="m", lo=0.0, hi=1000.0, doc="per horizontal axis")
+    pos_gm_h_m: float = param(1.0, unit="m", lo=0.0, hi=1000.0, doc="Gauss-Markov sigma per horizontal axis")
+    pos_white_v_m: float = param(0.5, unit="m", lo=0.0, hi=1000.0)
+    pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=1000.0)
+    pos_gm_tau_s: float = param(60.0, unit="s", lo=0.1, hi=1e6)
+    vel_white_h_m_s: float = param(0.05, unit="m/s", lo=0.0, hi=100.0, doc="per horizontal axis")
+    vel_white_v_m_s: float = param(0.1, unit="m/s", lo=0.0, hi=100.0)
+    lever_arm_b_m: tuple = param((0.0, 0.0, 0.0), unit="m", doc="antenna position from the IMU, FRD")
+    outage_mode: str = param("silent", choices=("silent", "nofix"),
+                             doc="during an outage: no GPS message, or messages with fix_type 1")
+    outage_period_s: float = param(0.0, unit="s", lo=0.0, hi=1e6, doc="periodic outages (0: none)")
+    outage_length_s: float = param(0.0, unit="s", lo=0.0, hi=1e6)
+    outage_first_s: float = param(0.0, unit="s", lo=0.0, hi=1e6, doc="start of the first periodic outage")
+    outages: tuple = param((), doc="[[gnss.outages]] start_s, end_s")
+    glitches: tuple = param((), doc="[[gnss.glitches]] start_s, duration_s, kind, offset_n_m")
+    fix_drops: tuple = param((), doc="[[gnss.fix_drops]] start_s, end_s, fix_type")
+    degradations: tuple = param((), doc="[[gnss.degradations]] start_s, end_s, noise_scale, satellites")
+
+
+LIST_ITEMS = {"outages": Window, "glitches": Glitch, "fix_drops": FixDrop, "degradations": Degradation}
+
+
+@dataclass(frozen=True, slots=True)
+class GnssData:
+    """The receiver's output, one row per delivered message (SI; geodetic in rad)."""
+
+    time_us: np.ndarray  # delivery time, int64
+    valid_us: np.ndarray  # time of validity, int64
+    fix_type: np.ndarray  # int
+    lat: np.ndarray
+    lon: np.ndarray
+    alt: np.ndarray
+    vel_n: np.ndarray  # (M, 3)
+    h_acc_m: np.ndarray
+    v_acc_m: np.ndarray
+    vel_acc_m_s: np.ndarray
+    hdop: np.ndarray
+    vdop: np.ndarray
+    satellites: np.ndarray
+    error_n: np.ndarray  # (M, 3) position error applied (noise + glitch), NED m
+    glitch_n: np.ndarray  # (M, 3) the glitch part of it
+
+
+def _us(s: float) -> int:
+    return int(round(s * 1e6))
+
+
+def outage_windows(cfg: GnssConfig, duration_s: float) -> list[tuple[int, int]]:
+    """Every outage window in ``time_us``, scheduled ones and periodic ones, sorted."""
+    win = [(_us(w.start_s), _us(w.end_s)) for w in cfg.outages]
+    if cfg.outage_period_s > 0 and cfg.outage_length_s > 0:
+        k = 0
+        while True:
+            start = cfg.outage_first_s + k * cfg.outage_period_s
+            if start > duration_s:
+                break
+            win.append((_us(start), _us(start + cfg.outage_length_s)))
+            k += 1
+    return sorted(win)
+
+
+def glitch_windows(cfg: GnssConfig) -> list[tuple[int, int]]:
+    return sorted((_us(g.start_s), _us(g.start_s + g.duration_s)) for g in cfg.glitches)
+
+
+def _inside(t_us: np.ndarray, windows) -> np.ndarray:
+    m = np.zeros(len(t_us), dtype=bool)
+    for a, b in windows:
+        m |= (t_us >= a) & (t_us < b)
+    return m
+
+
+def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Generator) -> GnssData:
+    """Receiver output over the truth's time span, in delivery order."""
+    period_us = _us(1.0 / cfg.rate_hz)
+    latency_us = _us(cfg.latency_s)
+    end_us = min(_us(duration_s), int(truth.time_us[-1]))
+    n = max(0, (end_us - latency_us) // period_us)
+    valid = np.arange(1, n + 1, dtype=np.int64) * period_us
+    dt = period_us * 1e-6
+
+    # Draw everything for every epoch (outages only hide fixes), so that adding an
+    # outage does not change the noise of the fixes that remain.
+    gm = gauss_markov(rng, n, 3, dt, 1.0, cfg.pos_gm_tau_s) * [cfg.pos_gm_h_m, cfg.pos_gm_h_m, cfg.pos_gm_v_m]
+    w_pos = rng.standard_normal((n, 3))
+    w_vel = rng.standard_normal((n, 3))
+
+    scale = np.ones(n)
+    sats = np.full(n, cfg.satellites)
+    for d in cfg.degradations:
+        m = _inside(valid, [(_us(d.start_s), _us(d.end_s))])
+        scale[m] = d.noise_scale
+        sats[m] = d.satellites
+    pw = np.array([cfg.pos_white_h_m, cfg.pos_white_h_m, cfg.pos_white_v_m]) * scale[:, None]
+    vw = np.array([cfg.vel_white_h_m_s, cfg.vel_white_h_m_s, cfg.vel_white_v_m_s]) * scale[:, None]
+
+    glitch = np.zeros((n, 3))
+    for g in cfg.glitches:
+        a, b = _us(g.start_s), _us(g.start_s + g.duration_s)
+        m = (valid >= a) & (valid < b)
+        frac = np.ones(n) if g.kind == "step" else (valid - a) / max(b - a, 1)
+        glitch[m] += np.asarray(g.offset_n_m) * frac[m, None]
+    err = gm + w_pos * pw + glitch
+    verr = w_vel * vw
+
+    tr = interpolate(truth, valid)
+    vel = tr["vel_n"]
+    lat, lon, alt = tr["lat"], tr["lon"], tr["alt"]
+    lever = np.asarray(cfg.lever_arm_b_m, dtype=float)
+    shift = err  # NED offset of the reported position from the IMU's true one
+    if np.any(lever):  # the antenna is elsewhere: a true offset, not an error
+        mat = euler_to_dcm(tr["euler"])
+        shift = err + mat @ lever
+        vel = vel + np.einsum("nij,nj->ni", mat, np.cross(tr["rate_nb_b"], lever))
+    r_n, r_e = radii_np(lat)
+    lat = lat + shift[:, 0] / (r_n + alt)
+    lon = lon + shift[:, 1] / ((r_e + alt) * np.cos(lat))
+    alt = alt - shift[:, 2]
+    vel = vel + verr
+
+    fix = np.full(n, cfg.fix_type)
+    for d in cfg.fix_drops:
+        fix[_inside(valid, [(_us(d.start_s), _us(d.end_s))])] = d.fix_type
+    out = _inside(valid, outage_windows(cfg, duration_s))
+    if cfg.outage_mode == "nofix":
+        fix[out] = 1
+        sats[out] = 0
+        keep = np.ones(n, dtype=bool)
+    else:
+        keep = ~out
+
+    h_acc = np.hypot(pw[:, 0], cfg.pos_gm_h_m)
+    v_acc = np.hypot(pw[:, 2], cfg.pos_gm_v_m)
+    return GnssData(time_us=valid[keep] + latency_us, valid_us=valid[keep], fix_type=fix[keep],
+                    lat=lat[keep], lon=lon[keep], alt=alt[keep], vel_n=vel[keep], h_acc_m=h_acc[keep],
+                    v_acc_m=v_acc[keep], vel_acc_m_s=vw[keep, 0], hdop=(cfg.hdop * scale)[keep],
+                    vdop=(cfg.vdop * scale)[keep], satellites=sats[keep],
+                    error_n=err[keep], glitch_n=glitch[keep])
+
+
+def course_rad(vel_n: np.ndarray) -> np.ndarray:
+    """Course over ground in [0, 2 pi)."""
+    return np.mod(np.arctan2(vel_n[:, 1], vel_n[:, 0]), 2 * math.pi)
