@@ -27,7 +27,6 @@ import numpy as np
 
 from .imu import G0
 
-DEG = math.pi / 180.0
 UNKNOWN16 = 65535
 
 
@@ -47,7 +46,7 @@ def decode_imu(message: str, f: dict[str, np.ndarray]) -> tuple[np.ndarray, np.n
     """Wire arrays -> (gyro rad/s, accel m/s^2, mag gauss) float64."""
     if message == "highres":
         return f["gyro"].astype(float), f["acc"].astype(float), f["mag"].astype(float)
-    return f["gyro"] * 1e-3, f["acc"] * (G0 * 1e-3), f["mag"] * 1e-3
+    return f["gyro"] / 1000.0, f["acc"] * G0 / 1000.0, f["mag"] / 1000.0
 
 
 def imu_time_us(message: str, time_us: np.ndarray) -> np.ndarray:
@@ -81,13 +80,13 @@ def gps_fields(g) -> dict[str, np.ndarray]:
 
 def decode_gps(f: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """GPS_RAW_INT wire arrays -> SI arrays (``vel_ok``/``acc_ok`` say where a value exists)."""
-    vel = f["vel"] * 0.01
-    cog = f["cog"] * 0.01 * DEG
+    vel = f["vel"] / 100.0
+    cog = np.radians(f["cog"] / 100.0)
     return {
-        "lat": f["lat"] * 1e-7 * DEG, "lon": f["lon"] * 1e-7 * DEG, "alt": f["alt"] * 1e-3,
+        "lat": np.radians(f["lat"] / 1e7), "lon": np.radians(f["lon"] / 1e7), "alt": f["alt"] / 1000.0,
         "vel_n": vel * np.cos(cog), "vel_e": vel * np.sin(cog),
         "vel_ok": (f["vel"] != UNKNOWN16) & (f["cog"] != UNKNOWN16),
-        "h_acc": f["h_acc"] * 1e-3, "v_acc": f["v_acc"] * 1e-3, "vel_acc": f["vel_acc"] * 1e-3,
+        "h_acc": f["h_acc"] / 1000.0, "v_acc": f["v_acc"] / 1000.0, "vel_acc": f["vel_acc"] / 1000.0,
         "acc_ok": f["fix_type"] >= 2,
     }
 
@@ -106,5 +105,5 @@ def sim_state_fields(quat: np.ndarray, euler: np.ndarray, accel_b: np.ndarray, g
 
 
 def decode_sim_state(f: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    return {"lat": f["lat_int"] * 1e-7 * DEG, "lon": f["lon_int"] * 1e-7 * DEG, "alt": f["alt"].astype(float),
+    return {"lat": np.radians(f["lat_int"] / 1e7), "lon": np.radians(f["lon_int"] / 1e7), "alt": f["alt"].astype(float),
             "vel_n": f["vel"].astype(float), "quat": f["quat"].astype(float)}
