@@ -1,7 +1,8 @@
 """Scenarios: a trajectory, an IMU, a GNSS receiver, as TOML.
 
-A scenario file has the top-level keys ``name``, ``description`` and
-``extends`` (a built-in name or a file this one starts from) and the tables
+A scenario file has the top-level keys ``name``, ``description``,
+``extends`` (a built-in name or a file this one starts from) and
+``duration_s`` (short for ``trajectory.duration_s``), and the tables
 ``[trajectory]``, ``[imu]``, ``[gnss]``, ``[truth]``; lists of windows go in
 ``[[gnss.outages]]``, ``[[gnss.glitches]]``, ``[[gnss.fix_drops]]`` and
 ``[[gnss.degradations]]``. ``trajectory.kind``, ``imu.profile`` and
@@ -125,7 +126,10 @@ def _with_presets(mapping: dict) -> dict:
 
 def from_mapping(mapping: dict, source: str = "scenario") -> Scenario:
     """Check and build a scenario from a TOML-like mapping (``extends`` already resolved)."""
-    m = _with_presets(mapping)
+    m = dict(mapping)
+    if "duration_s" in m:  # a top-level duration is the trajectory's (what --duration sets)
+        m["trajectory"] = {**(m.get("trajectory") or {}), "duration_s": m.pop("duration_s")}
+    m = _with_presets(m)
     lists = {}
     g = m.get("gnss")
     if isinstance(g, dict):

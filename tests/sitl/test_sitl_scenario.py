@@ -27,6 +27,7 @@ def test_variants_extend_their_base_and_presets_apply():
 def test_overrides_nested_or_dotted():
     a = load_scenario("survey", {"gnss.rate_hz": 1, "trajectory": {"duration_s": 60}})
     assert a.gnss.rate_hz == 1.0 and a.duration_s == 60.0
+    assert load_scenario("survey", {"duration_s": 90}).trajectory.duration_s == 90.0
 
 
 def test_a_user_file_extends_a_builtin(tmp_path):
