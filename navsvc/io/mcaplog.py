@@ -1,0 +1,533 @@
+"""The MCAP logger: everything the service sees and computes, crash-safe.
+
+Topics and encodings
+--------------------
+=============================  ============  ===========================  =====================
+topic                          encoding      schema                       written by
+=============================  ============  ===========================  =====================
+``/mavlink/raw/<link>``        ``mavlink``   none (the frame bytes)       :meth:`McapLogger.raw`
+``/mavlink/<dir>/<MSG_TYPE>``  json          ``mavlink.<MSG_TYPE>``       :meth:`McapLogger.mavlink`
+``/navsvc/solution``           json          ``navsvc.NavSolution``       :meth:`McapLogger.solution`
+``/navsvc/solution/fix``       json          ``foxglove.LocationFix``     :meth:`McapLogger.solution`
+``/navsvc/pose``               json          ``foxglove.PoseInFrame``     :meth:`McapLogger.solution`
+``/tf``                        json          ``foxglove.FrameTransform``  :meth:`McapLogger.solution`
+``/navsvc/fix_report``         json          ``navsvc.FixReport``         :meth:`McapLogger.fix_report`
+``/gnss``, ``/gnss/fix``       json          ``navsvc.GnssFix``, LocFix   :meth:`McapLogger.gnss`
+``/imu``                       json          ``navsvc.ImuSample``         :meth:`McapLogger.imu`
+``/truth``, ``/truth/fix``     json          ``navsvc.TruthSample``, Loc  :meth:`McapLogger.truth`
+``/navsvc/filter``             json          ``navsvc.FilterInside``      :meth:`McapLogger.filter_inside`
+``/navsvc/status``             json          ``navsvc.FilterStatus``      :meth:`McapLogger.status`
+``/navsvc/event``              json          ``navsvc.NavEvent``          :meth:`McapLogger.event`
+``/log``                       json          ``foxglove.Log``             ``event``, ``text``
+=============================  ============  ===========================  =====================
+
+Raw frames are the received bytes exactly (one MAVLink frame per message),
+on a channel without schema whose message encoding is ``mavlink``: cheap to
+write (no JSON), exact to replay; Foxglove skips channels it cannot decode.
+JSON messages have no NaN or infinity (JSON has none): non-finite floats are
+written as ``null``. Enum fields are integers with a ``<field>_name`` beside.
+
+Time: MCAP ``log_time`` and ``publish_time`` are the sample's ``time_us * 1000``
+(nanoseconds on the service timeline, not the Unix epoch). Foxglove
+``timestamp`` fields are the same instant.
+
+Frames for Foxglove: ``/navsvc/pose`` and ``/tf`` give the solution in the
+frame ``enu``, a local East-North-Up frame at the navigation origin, with
+the body as ``base_link`` Forward-Left-Up, because Foxglove's 3-D panel
+assumes ROS conventions (REP 103). Position ``(x, y, z) = (E, N, -D)``;
+orientation ``q_enu_flu = q_enu_ned * quat_nb * q_frd_flu`` with
+``q_enu_ned = (0, 1/sqrt2, 1/sqrt2, 0)`` and ``q_frd_flu = (0, 1, 0, 0)``.
+``LocationFix`` covariances are ENU, diagonal, from the 1-sigma values.
+
+Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
+progress is closed and flushed to the OS whenever ``flush_interval_s`` of
+log time has passed since the last flush (log time keeps a replay's file
+identical to the run's and needs no clock; a service that goes idle calls
+:meth:`McapLogger.flush`). After ``kill -9`` the file holds everything up to
+the last flush; :class:`navsvc.io.mcapread.LogReader` reads such a file.
+There is no fsync: a kill loses nothing the OS has, a power cut may.
+
+Failures: a log that cannot be created or written at open raises
+:class:`LogError`; a write failure later is counted in ``failures``, warned
+about once on the ``navsvc.log`` logger, and stops logging; the caller is
+never interrupted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+import logging
+import math
+import operator
+import subprocess
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from mcap.well_known import MessageEncoding, SchemaEncoding
+from mcap.writer import CompressionType, Writer
+
+from .. import __version__
+from ..config import param
+from ..errors import LogError
+from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavSolution, TruthSample
+from . import schemas
+
+_log = logging.getLogger("navsvc.log")
+
+RAW_ENCODING = "mavlink"  # message encoding of the raw-frame channels: the frame bytes as received
+DEFAULT_FOLDER = "logs"
+
+# foxglove.Log levels
+DEBUG, INFO, WARNING, ERROR, FATAL = 1, 2, 3, 4, 5
+_LEVEL_NAMES = {"debug": DEBUG, "info": INFO, "warning": WARNING, "warn": WARNING, "error": ERROR, "fatal": FATAL}
+
+_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+
+_S = math.sqrt(0.5)
+_RAD2DEG = 180.0 / math.pi
+
+
+@dataclasses.dataclass(frozen=True, slots=True)
+class LogConfig:
+    """How the MCAP log is written (section ``log``)."""
+
+    chunk_size: int = param(64 * 1024, unit="B", lo=4096, hi=16 * 2**20,
+                            doc="chunk size; a chunk close stalls the writer for about 1 ms per 64 KiB")
+    flush_interval_s: float = param(1.0, unit="s", lo=0.05, hi=10.0,
+                                    doc="close and flush the chunk in progress after this much log time")
+    compression: str = param("zstd", choices=("zstd", "lz4", "none"), doc="chunk compression")
+    imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
+    foxglove_every: int = param(1, lo=1, hi=10000,
+                                doc="write the Foxglove solution topics (fix, pose, tf) every n-th solution")
+
+
+def _default(o: Any) -> Any:
+    # Only reached for types json does not know; the common ones are listed first.
+    if hasattr(o, "value") and hasattr(o, "name"):  # Enum that is not an IntEnum
+        return o.value
+    if isinstance(o, (bytes, bytearray)):
+        return bytes(o).decode("latin-1")
+    if hasattr(o, "tolist"):  # numpy arrays and scalars
+        return o.tolist()
+    if dataclasses.is_dataclass(o):
+        return {f.name: getattr(o, f.name) for f in dataclasses.fields(o)}
+    raise TypeError(f"cannot log a {type(o).__name__} as JSON")
+
+
+_encode_strict = json.JSONEncoder(separators=(",", ":"), allow_nan=False, check_circular=False,
+                                  default=_default).encode
+
+
+def _finite(o: Any) -> Any:
+    if isinstance(o, float):
+        return o if math.isfinite(o) else None
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_finite(v) for v in o]
+    if hasattr(o, "tolist") and not isinstance(o, (int, str)):
+        return _finite(o.tolist())
+    return o
+
+
+def encode_json(obj: Any) -> bytes:
+    """Compact JSON bytes of ``obj``, with non-finite floats as null."""
+    try:
+        return _encode_strict(obj).encode()
+    except ValueError:  # NaN or infinity somewhere: the rare path
+        return _encode_strict(_finite(obj)).encode()
+
+
+class _SampleEncoder:
+    """Encodes one dataclass type fast: attrgetter, plus ``<enum>_name`` fields."""
+
+    __slots__ = ("names", "get", "enums")
+
+    def __init__(self, cls: type):
+        self.names = tuple(f.name for f in dataclasses.fields(cls))
+        self.get = operator.attrgetter(*self.names)
+        self.enums = schemas.enum_name_fields(cls)
+
+    def dict(self, obj: Any) -> dict:
+        d = dict(zip(self.names, self.get(obj)))
+        for n in self.enums:
+            d[n + "_name"] = d[n].name
+        return d
+
+
+def _stamp(time_us: int) -> dict:
+    sec, us = divmod(time_us, 1_000_000)
+    return {"sec": sec, "nsec": us * 1000}
+
+
+def _location_fix(time_us: int, frame_id: str, lat_rad: float, lon_rad: float, alt_m: float,
+                  sigma_ned: tuple | None) -> dict:
+    if sigma_ned is None:
+        cov, kind = [0.0] * 9, 0
+    else:
+        n, e, d = sigma_ned
+        cov, kind = [e * e, 0.0, 0.0, 0.0, n * n, 0.0, 0.0, 0.0, d * d], 2
+    return {"timestamp": _stamp(time_us), "frame_id": frame_id, "latitude": lat_rad * _RAD2DEG,
+            "longitude": lon_rad * _RAD2DEG, "altitude": alt_m, "position_covariance": cov,
+            "position_covariance_type": kind}
+
+
+def quat_enu_flu(quat_nb: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
+    """Attitude as Foxglove wants it: body FLU -> local ENU, ``(w, x, y, z)``.
+
+    ``q_enu_ned * quat_nb * q_frd_flu``, with ``q_enu_ned = (0, s, s, 0)``,
+    ``s = 1/sqrt(2)`` and ``q_frd_flu = (0, 1, 0, 0)``, multiplied out.
+    """
+    w, x, y, z = quat_nb
+    # q_enu_ned * q: (0, s, s, 0) * (w, x, y, z)
+    aw, ax, ay, az = _S * (-x - y), _S * (w + z), _S * (w - z), _S * (y - x)
+    # (...) * (0, 1, 0, 0)
+    return (-ax, aw, az, -ay)
+
+
+def _close_quietly(f: BinaryIO) -> None:
+    try:
+        f.close()  # flushes the buffer, which fails again when the disk is full
+    except OSError:
+        pass
+
+
+def flatten(mapping: dict, prefix: str = "") -> dict[str, str]:
+    """A nested mapping as ``dotted.key -> str`` (the form MCAP metadata takes)."""
+    out: dict[str, str] = {}
+    for k, v in mapping.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = json.dumps(v) if isinstance(v, (list, tuple, bool)) or v is None else str(v)
+    return out
+
+
+def git_revision() -> str | None:
+    """The git revision of the navsvc source tree, or None when it is not a checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(here), "describe", "--always", "--dirty"],
+                             capture_output=True, text=True, timeout=5, check=True)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None
+
+
+def run_metadata(config: dict | None = None, **info: Any) -> dict[str, dict[str, str]]:
+    """The metadata a run writes: ``navsvc`` (version, git, ``info``) and ``config`` (flattened).
+
+    Parameters
+    ----------
+    config : dict, optional
+        The configuration in force as a nested mapping (``navsvc.config.to_dict``).
+    **info
+        Anything else worth recording: ``scenario``, ``seed``, ``source``, ``overrides`` ...
+        ``None`` values are left out.
+    """
+    nav = {"version": __version__}
+    rev = git_revision()
+    if rev:
+        nav["git_revision"] = rev
+    nav.update({k: (json.dumps(v) if isinstance(v, (list, tuple)) else str(v))
+                for k, v in info.items() if v is not None})
+    out = {"navsvc": nav}
+    if config is not None:
+        out["config"] = flatten(config)
+    return out
+
+
+def resolve_path(path: str | Path) -> Path:
+    """The log file for ``path``: itself, or a new timestamped file when it names a folder.
+
+    A folder is an existing directory or a name without a suffix (created).
+    """
+    p = Path(path)
+    if p.is_dir() or (not p.exists() and not p.suffix):
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise LogError(f"cannot create log folder {p}: {exc.strerror or exc}") from None
+        stem = datetime.datetime.now().strftime("navsvc-%Y%m%d-%H%M%S")
+        candidate, n = p / f"{stem}.mcap", 1
+        while candidate.exists():
+            candidate, n = p / f"{stem}-{n}.mcap", n + 1
+        return candidate
+    return p
+
+
+class McapLogger:
+    """Write one navsvc MCAP log; a context manager.
+
+    Parameters
+    ----------
+    path : str or Path
+        ``FILE.mcap``, or a folder (``logs/`` by convention) in which a file
+        ``navsvc-YYYYmmdd-HHMMSS.mcap`` is created.
+    metadata : dict of str to dict of str to str, optional
+        Metadata records written at open, e.g. :func:`run_metadata`.
+    chunk_size : int
+        Chunk size in bytes.
+    flush_interval_s : float
+        Log time after which the chunk in progress is closed and flushed.
+    compression : {"zstd", "lz4", "none"}
+    imu_every, foxglove_every : int
+        Decimation of ``/imu`` and of the Foxglove solution topics.
+
+    Raises
+    ------
+    LogError
+        The file cannot be created or written (one line naming the file).
+    """
+
+    def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
+                 chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "zstd",
+                 imu_every: int = 1, foxglove_every: int = 1):
+        if compression not in _COMPRESSION:
+            raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")
+        self.path: Path = resolve_path(path)
+        self.failures = 0
+        self.messages_written = 0
+        self.last_error: str | None = None
+        self.stopped = False
+        self._flush_ns = int(flush_interval_s * 1e9)
+        self._last_flush_ns: int | None = None
+        self._imu_every = imu_every
+        self._imu_count = 0
+        self._fox_every = foxglove_every
+        self._sol_count = 0
+        self._channels: dict[str, int] = {}
+        self._schemas: dict[str, int] = {}
+        self._encoders: dict[type, _SampleEncoder] = {}
+        self._closed = False
+        try:
+            self._file: BinaryIO = open(self.path, "wb")
+        except OSError as exc:
+            raise LogError(f"cannot create log {self.path}: {exc.strerror or exc}") from None
+        try:
+            self._writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+            self._writer.start(profile="", library=f"navsvc {__version__} (mcap-python)")
+            for name, data in (metadata or {}).items():
+                self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
+            self._file.flush()
+        except OSError as exc:
+            _close_quietly(self._file)
+            raise LogError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+
+    @classmethod
+    def from_config(cls, path: str | Path, cfg: LogConfig,
+                    metadata: dict[str, dict[str, str]] | None = None) -> McapLogger:
+        """A logger configured by a :class:`LogConfig` section."""
+        return cls(path, metadata, chunk_size=cfg.chunk_size, flush_interval_s=cfg.flush_interval_s,
+                   compression=cfg.compression, imu_every=cfg.imu_every, foxglove_every=cfg.foxglove_every)
+
+    # ------------------------------------------------------------------ plumbing
+
+    def __enter__(self) -> McapLogger:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def channel(self, topic: str, schema_name: str, schema: dict | None,
+                encoding: str = MessageEncoding.JSON) -> int:
+        """The channel id of ``topic``, registering it (and its schema) the first time."""
+        cid = self._channels.get(topic)
+        if cid is not None:
+            return cid
+        sid = 0
+        try:
+            if schema is not None:
+                sid = self._schemas.get(schema_name, 0)
+                if not sid:
+                    sid = self._writer.register_schema(schema_name, SchemaEncoding.JSONSchema,
+                                                       json.dumps(schema, separators=(",", ":")).encode())
+                    self._schemas[schema_name] = sid
+            cid = self._writer.register_channel(topic, encoding, sid)
+        except OSError as exc:  # a registration can close a chunk, and so write
+            self._failed("write", exc, stop=True)
+            return 0
+        self._channels[topic] = cid
+        return cid
+
+    def _failed(self, what: str, exc: BaseException, stop: bool) -> None:
+        self.failures += 1
+        if self.last_error is None:
+            _log.warning("navsvc: log %s: %s failed (%s)%s", self.path, what, exc,
+                         "; logging stopped, navigation continues" if stop else "; message dropped")
+        self.last_error = f"{what}: {exc}"
+        if stop:
+            self.stopped = True
+            _close_quietly(self._file)  # what was flushed stays readable; the rest is lost
+
+    def write(self, cid: int, time_us: int, data: bytes) -> None:
+        """Write one message on channel ``cid``; never raises."""
+        if self.stopped:
+            return
+        if time_us < 0:  # MCAP times are unsigned: a negative one would corrupt the chunk
+            self._failed("write", ValueError(f"negative time_us {time_us}"), stop=False)
+            return
+        t = time_us * 1000
+        try:
+            self._writer.add_message(cid, t, data, t)
+            self.messages_written += 1
+            if self._last_flush_ns is None:
+                self._last_flush_ns = t
+            elif t - self._last_flush_ns >= self._flush_ns:
+                self._last_flush_ns = t
+                self._writer.flush()
+        except OSError as exc:
+            self._failed("write", exc, stop=True)
+
+    def flush(self) -> None:
+        """Close the chunk in progress and hand everything to the OS."""
+        if self.stopped or self._closed:
+            return
+        try:
+            self._writer.flush()
+        except OSError as exc:
+            self._failed("flush", exc, stop=True)
+
+    def close(self) -> None:
+        """Write the summary and close the file (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.stopped:
+            return
+        try:
+            self._writer.finish()
+            self._file.close()
+        except OSError as exc:
+            self._failed("close", exc, stop=True)
+
+    def _sample(self, cls: type, obj: Any) -> dict:
+        enc = self._encoders.get(cls)
+        if enc is None:
+            enc = self._encoders[cls] = _SampleEncoder(cls)
+        return enc.dict(obj)
+
+    def _json(self, topic: str, schema_name: str, schema: dict, time_us: int, obj: Any) -> None:
+        if self.stopped:
+            return
+        try:
+            data = encode_json(obj)
+        except (TypeError, ValueError) as exc:
+            self._failed(f"encode {topic}", exc, stop=False)
+            return
+        self.write(self.channel(topic, schema_name, schema), time_us, data)
+
+    def _typed(self, topic: str, cls: type, obj: Any) -> None:
+        self._json(topic, f"navsvc.{cls.__name__}", schemas.dataclass_schema(cls), obj.time_us,
+                   self._sample(cls, obj))
+
+    # ------------------------------------------------------------------ topics
+
+    def raw(self, time_us: int, frame: bytes, link: str = "in") -> None:
+        """One MAVLink frame exactly as received (or sent) on ``link``: ``/mavlink/raw/<link>``."""
+        cid = self._channels.get(f"/mavlink/raw/{link}")
+        if cid is None:
+            if self.stopped:
+                return
+            cid = self.channel(f"/mavlink/raw/{link}", "", None, encoding=RAW_ENCODING)
+        self.write(cid, time_us, bytes(frame))
+
+    def mavlink(self, time_us: int, msg: Any, direction: str = "in") -> None:
+        """A decoded pymavlink message on ``/mavlink/<direction>/<MSG_TYPE>``."""
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":  # not a message; its bytes are on the raw topic
+            return
+        d = {name: getattr(msg, name) for name in msg.fieldnames}
+        d["_sysid"] = msg.get_srcSystem()
+        d["_compid"] = msg.get_srcComponent()
+        d["_seq"] = msg.get_seq()
+        self._json(f"/mavlink/{direction}/{mtype}", f"mavlink.{mtype}", schemas.mavlink_schema(type(msg)),
+                   time_us, d)
+
+    def solution(self, sol: NavSolution) -> None:
+        """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
+        ``/navsvc/pose`` and ``/tf`` (every ``foxglove_every``-th)."""
+        self._typed("/navsvc/solution", NavSolution, sol)
+        self._sol_count += 1
+        if (self._sol_count - 1) % self._fox_every:
+            return
+        t = sol.time_us
+        self._json("/navsvc/solution/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t,
+                   _location_fix(t, "navsvc", sol.lat_rad, sol.lon_rad, sol.alt_m, sol.pos_sigma_m))
+        n, e, d = sol.pos_n
+        w, x, y, z = quat_enu_flu(sol.quat_nb)
+        stamp = _stamp(t)
+        pos = {"x": e, "y": n, "z": -d}
+        rot = {"x": x, "y": y, "z": z, "w": w}
+        self._json("/navsvc/pose", "foxglove.PoseInFrame", schemas.POSE_IN_FRAME, t,
+                   {"timestamp": stamp, "frame_id": "enu", "pose": {"position": pos, "orientation": rot}})
+        self._json("/tf", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM, t,
+                   {"timestamp": stamp, "parent_frame_id": "enu", "child_frame_id": "base_link",
+                    "translation": pos, "rotation": rot})
+
+    def fix_report(self, rep: FixReport) -> None:
+        """The outcome of one GNSS fix on ``/navsvc/fix_report``."""
+        self._typed("/navsvc/fix_report", FixReport, rep)
+
+    def gnss(self, fix: GnssFix) -> None:
+        """A GNSS fix on ``/gnss`` and as a LocationFix on ``/gnss/fix``."""
+        self._typed("/gnss", GnssFix, fix)
+        sigma = None
+        if fix.h_acc_m is not None:
+            v = fix.v_acc_m if fix.v_acc_m is not None else 0.0
+            sigma = (fix.h_acc_m, fix.h_acc_m, v)
+        self._json("/gnss/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, fix.time_us,
+                   _location_fix(fix.time_us, "gnss", fix.lat_rad, fix.lon_rad, fix.alt_m, sigma))
+
+    def imu(self, s: ImuSample) -> None:
+        """An IMU sample on ``/imu`` (every ``imu_every``-th)."""
+        self._imu_count += 1
+        if (self._imu_count - 1) % self._imu_every == 0:
+            self._typed("/imu", ImuSample, s)
+
+    def truth(self, t: TruthSample) -> None:
+        """Ground truth on ``/truth`` and as a LocationFix on ``/truth/fix``."""
+        self._typed("/truth", TruthSample, t)
+        self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
+                   _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
+
+    def filter_inside(self, time_us: int, inside: dict) -> None:
+        """The filter's inside (states, covariance diagonal, innovations ...) on ``/navsvc/filter``.
+
+        ``inside`` is any JSON-able mapping (numpy arrays allowed); ``time_us`` is added.
+        """
+        self._json("/navsvc/filter", "navsvc.FilterInside", FILTER_INSIDE, time_us,
+                   {"time_us": time_us, **inside})
+
+    def status(self, st: FilterStatus) -> None:
+        """The filter's health on ``/navsvc/status``."""
+        self._typed("/navsvc/status", FilterStatus, st)
+
+    def event(self, ev: NavEvent) -> None:
+        """A mode change on ``/navsvc/event`` and as a line on ``/log``."""
+        self._typed("/navsvc/event", NavEvent, ev)
+        level = INFO if ev.kind.name in ("ALIGNED", "GPS_BACK") else WARNING
+        self.text(ev.time_us, level, ev.text or ev.kind.value)
+
+    def text(self, time_us: int, level: int | str, text: str, name: str = "navsvc") -> None:
+        """A line for Foxglove's log panel on ``/log`` (``level`` 1-5 or debug/info/warning/error/fatal)."""
+        if isinstance(level, str):
+            level = _LEVEL_NAMES.get(level.lower(), 0)
+        self._json("/log", "foxglove.Log", schemas.LOG, time_us,
+                   {"timestamp": _stamp(time_us), "level": level, "message": text, "name": name,
+                    "file": "", "line": 0})
+
+    def json(self, topic: str, time_us: int, obj: dict, schema_name: str, schema: dict) -> None:
+        """Any JSON object on ``topic`` with its JSON Schema (registered once per name)."""
+        self._json(topic, schema_name, schema, time_us, obj)
+
+
+FILTER_INSIDE = schemas.object_schema(
+    "navsvc.FilterInside",
+    "The filter's inside at one epoch: state estimates (incl. sensor biases), covariance "
+    "diagonal, innovations, test ratios, adaptive R scale; fields as the filter reports them",
+    {"time_us": {"type": "integer", "description": "unit: us"}},
+)

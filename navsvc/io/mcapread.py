@@ -1,0 +1,302 @@
+"""Read navsvc MCAP logs, complete or cut short by a crash.
+
+The reader walks the file's records in file order (the order the logger
+wrote them, which is the service's order) and parses the records inside each
+chunk itself with ``struct``: about 1 us per record plus ``json.loads``,
+where the mcap package's readers take 4-10 us (see ``tests/io/bench_mcap.py``),
+and it needs no summary section, so a file truncated by ``kill -9`` reads up
+to its last complete chunk. Each chunk's CRC is checked; a damaged chunk ends
+the reading there, as a cut does. Memory is one chunk at a time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import struct
+import zlib
+from pathlib import Path
+from typing import BinaryIO, Iterator
+
+from ..errors import LogError
+
+MAGIC = b"\x89MCAP0\r\n"
+
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
+_OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x06, 0x0C, 0x0F
+
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+_CHUNK = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+_FOOTER_LEN = 9 + 20
+
+RAW_PREFIX = "/mavlink/raw/"
+
+
+def _string(buf: bytes, pos: int) -> tuple[str, int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    end = pos + 4 + n
+    return buf[pos + 4:end].decode(), end
+
+
+def _string_map(buf: bytes, pos: int) -> tuple[dict[str, str], int]:
+    (n,) = _U32.unpack_from(buf, pos)
+    pos += 4
+    end = pos + n
+    out = {}
+    while pos < end:
+        k, pos = _string(buf, pos)
+        v, pos = _string(buf, pos)
+        out[k] = v
+    return out, end
+
+
+class _Channel:
+    __slots__ = ("topic", "encoding", "schema_id")
+
+    def __init__(self, topic: str, encoding: str, schema_id: int):
+        self.topic, self.encoding, self.schema_id = topic, encoding, schema_id
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "zstd":
+        import zstandard
+        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+        return lz4.frame.decompress(data)
+    return data
+
+
+class LogReader:
+    """A navsvc MCAP log, read tolerantly.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Attributes
+    ----------
+    metadata : dict of str to dict of str to str
+        The metadata records (``navsvc``, ``config`` ...).
+    complete : bool
+        The file ends with its footer (it was closed); False after a crash.
+    recovered : str
+        One line saying what can be read: complete, or up to which log time
+        and byte a truncated file is readable (and any damaged chunk met).
+    end_time_us : int or None
+        Log time of the last readable message, from the chunk headers.
+
+    Raises
+    ------
+    LogError
+        No such file, or not an MCAP file.
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        try:
+            self.size = os.path.getsize(self.path)
+            with open(self.path, "rb") as f:
+                head = f.read(len(MAGIC))
+                if self.size >= len(MAGIC) + _FOOTER_LEN + len(MAGIC):
+                    f.seek(self.size - len(MAGIC) - _FOOTER_LEN)
+                    tail = f.read()
+                else:
+                    tail = b""
+        except OSError as exc:
+            raise LogError(f"cannot read log {self.path}: {exc.strerror or exc}") from None
+        if head != MAGIC[:len(head)] or (len(head) == len(MAGIC) and head != MAGIC):
+            raise LogError(f"{self.path}: not an MCAP file")
+        self.complete = tail[-len(MAGIC):] == MAGIC and tail[0] == _OP_FOOTER if tail else False
+        self.metadata: dict[str, dict[str, str]] = {}
+        self.start_time_us: int | None = None
+        self.end_time_us: int | None = None
+        self.chunks = 0
+        self.readable_bytes = 0
+        self.damaged: str | None = None
+        self._schema_records: dict[int, tuple[str, str, bytes]] = {}
+        self._scan()
+
+    # ------------------------------------------------------------------ file walking
+
+    def _records(self, f: BinaryIO, headers_only: bool = False) -> Iterator[tuple[int, bytes, int]]:
+        """(opcode, body, end offset) of each complete top-level record up to the data end.
+
+        With ``headers_only`` a chunk's body is only its fixed header (the data is
+        skipped by seeking), for a cheap scan.
+        """
+        if f.read(len(MAGIC)) != MAGIC:
+            return
+        pos = len(MAGIC)
+        while True:
+            hdr = f.read(9)
+            if len(hdr) < 9:
+                return
+            op, length = _REC.unpack(hdr)
+            end = pos + 9 + length
+            if end > self.size:
+                return  # a record cut short: the file ends here
+            if headers_only and op == _OP_CHUNK:
+                body = f.read(min(length, _CHUNK.size))
+                f.seek(end)
+            else:
+                body = f.read(length)
+            pos = end
+            yield op, body, end
+            if op in (_OP_DATA_END, _OP_FOOTER):
+                return
+
+    def _scan(self) -> None:
+        with open(self.path, "rb") as f:
+            for op, body, end in self._records(f, headers_only=True):
+                if op == _OP_METADATA:
+                    name, p = _string(body, 0)
+                    self.metadata[name], _ = _string_map(body, p)
+                elif op == _OP_CHUNK and len(body) >= _CHUNK.size:
+                    start, stop, _, _, _ = _CHUNK.unpack_from(body, 0)
+                    self.chunks += 1
+                    if self.start_time_us is None or start // 1000 < self.start_time_us:
+                        self.start_time_us = start // 1000
+                    if self.end_time_us is None or stop // 1000 > self.end_time_us:
+                        self.end_time_us = stop // 1000
+                elif op == _OP_MESSAGE and len(body) >= _MSG.size:
+                    t = _MSG.unpack_from(body, 0)[2] // 1000
+                    self.start_time_us = t if self.start_time_us is None else min(self.start_time_us, t)
+                    self.end_time_us = t if self.end_time_us is None else max(self.end_time_us, t)
+                self.readable_bytes = end
+
+    @property
+    def recovered(self) -> str:
+        """What can be read, in one line (a damaged chunk found while reading is added)."""
+        text = self._describe()
+        return text if self.damaged is None else f"{text}; reading stopped: {self.damaged}"
+
+    def _describe(self) -> str:
+        span = ""
+        if self.start_time_us is not None:
+            span = f", log time {self.start_time_us / 1e6:.3f}-{self.end_time_us / 1e6:.3f} s"
+        if self.complete:
+            return f"complete: {self.chunks} chunks{span}"
+        lost = self.size - self.readable_bytes
+        return (f"truncated: read up to byte {self.readable_bytes} of {self.size} "
+                f"({self.chunks} complete chunks{span}); the last {lost} bytes were an unfinished record")
+
+    def _iter(self, want=None) -> Iterator[tuple[_Channel, int, bytes]]:
+        """(channel, log_time_ns, data) of every message in file order.
+
+        ``want(channel) -> bool`` selects channels (decided once per channel).
+        """
+        channels: dict[int, _Channel] = {}
+        selected: dict[int, _Channel] = {}
+
+        def add_channel(body: bytes, p: int) -> None:
+            cid, sid = struct.unpack_from("<HH", body, p)
+            topic, q = _string(body, p + 4)
+            enc, q = _string(body, q)
+            ch = _Channel(topic, enc, sid)
+            channels[cid] = ch
+            if want is None or want(ch):
+                selected[cid] = ch
+
+        msg_unpack = _MSG.unpack_from
+        rec_unpack = _REC.unpack_from
+        with open(self.path, "rb") as f:
+            for op, body, _ in self._records(f):
+                if op == _OP_CHUNK:
+                    _, _, usize, crc, clen = _CHUNK.unpack_from(body, 0)
+                    p = _CHUNK.size
+                    compression = body[p:p + clen].decode()
+                    p += clen
+                    (dlen,) = _U64.unpack_from(body, p)
+                    if compression not in ("", "zstd", "lz4"):
+                        raise LogError(f"{self.path}: unsupported chunk compression {compression!r}")
+                    try:
+                        raw = _decompress(compression, body[p + 8:p + 8 + dlen], usize)
+                    except Exception as exc:  # zstd/lz4 raise their own types on damaged data
+                        self.damaged = f"chunk at byte {f.tell() - len(body) - 9} does not decompress ({exc})"
+                        return
+                    if crc and zlib.crc32(raw) != crc:
+                        self.damaged = f"chunk at byte {f.tell() - len(body) - 9} fails its CRC"
+                        return
+                    pos, n = 0, len(raw)
+                    while pos < n:
+                        iop, ilen = rec_unpack(raw, pos)
+                        pos += 9
+                        if iop == _OP_MESSAGE:
+                            cid, _, log_time, _ = msg_unpack(raw, pos)
+                            ch = selected.get(cid)
+                            if ch is not None:
+                                yield ch, log_time, raw[pos + 22:pos + ilen]
+                        elif iop == _OP_CHANNEL:
+                            add_channel(raw, pos)
+                        elif iop == _OP_SCHEMA:
+                            self._add_schema(raw, pos)
+                        pos += ilen
+                elif op == _OP_MESSAGE:
+                    cid, _, log_time, _ = msg_unpack(body, 0)
+                    ch = selected.get(cid)
+                    if ch is not None:
+                        yield ch, log_time, body[22:]
+                elif op == _OP_CHANNEL:
+                    add_channel(body, 0)
+                elif op == _OP_SCHEMA:
+                    self._add_schema(body, 0)
+
+    def _add_schema(self, buf: bytes, pos: int) -> None:
+        (sid,) = _U16.unpack_from(buf, pos)
+        name, p = _string(buf, pos + 2)
+        enc, p = _string(buf, p)
+        (n,) = _U32.unpack_from(buf, p)
+        self._schema_records[sid] = (name, enc, buf[p + 4:p + 4 + n])
+
+    # ------------------------------------------------------------------ public
+
+    def raw_frames(self) -> Iterator[tuple[int, str, bytes]]:
+        """``(time_us, link, frame)`` of every raw MAVLink frame, in file order."""
+        skip = len(RAW_PREFIX)
+        for ch, t, data in self._iter(lambda c: c.topic.startswith(RAW_PREFIX)):
+            yield t // 1000, ch.topic[skip:], data
+
+    def messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, dict]]:
+        """``(topic, time_us, message)`` of every JSON message (of ``topics``), in file order."""
+        wanted = None if topics is None else set(topics)
+        loads = json.loads
+        for ch, t, data in self._iter(
+                lambda c: c.encoding == "json" and (wanted is None or c.topic in wanted)):
+            yield ch.topic, t // 1000, loads(data)
+
+    def records(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
+        """``(topic, log_time_ns, data)`` of every message (of ``topics``), undecoded, in file order."""
+        wanted = None if topics is None else set(topics)
+        for ch, t, data in self._iter(None if wanted is None else (lambda c: c.topic in wanted)):
+            yield ch.topic, t, data
+
+    def topics(self) -> dict[str, int]:
+        """Message count per topic (a pass over the file)."""
+        counts: dict[str, int] = {}
+        for ch, _, _ in self._iter():
+            counts[ch.topic] = counts.get(ch.topic, 0) + 1
+        return counts
+
+    def schemas(self) -> dict[str, tuple[str, str, dict | None]]:
+        """Per topic: ``(message encoding, schema name, JSON Schema or None)`` (a pass over the file)."""
+        self._schema_records = {}
+        seen: dict[str, tuple[str, int]] = {}
+
+        def note(c: _Channel) -> bool:
+            seen[c.topic] = (c.encoding, c.schema_id)
+            return False
+
+        for _ in self._iter(note):
+            pass
+        out = {}
+        for topic, (enc, sid) in seen.items():
+            rec = self._schema_records.get(sid)
+            if rec is None:
+                out[topic] = (enc, "", None)
+            else:
+                name, senc, data = rec
+                out[topic] = (enc, name, json.loads(data) if senc == "jsonschema" else None)
+        return out

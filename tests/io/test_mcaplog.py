@@ -1,0 +1,218 @@
+"""The MCAP logger: round trip, folders, failures at open and mid-run, crash safety."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from navsvc.errors import LogError
+from navsvc.io.mcaplog import McapLogger, flatten, quat_enu_flu, run_metadata
+from navsvc.io.mcapread import LogReader
+from navsvc.rotation import euler_to_quat, quat_to_dcm
+from navsvc.types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
+                          NavMode, NavSolution, TruthSample)
+
+
+def _solution(t, k):
+    return NavSolution(time_us=t, mode=NavMode.AIDED if k % 7 else NavMode.PREDICTION,
+                       lat_rad=0.78 + 1e-7 * k, lon_rad=0.26 - 3e-8 * k, alt_m=100.0 + 0.01 * k,
+                       pos_n=(0.1 * k, -0.2 * k, 0.001 * k), vel_n=(1.0 / 3.0, 2.0, -0.5),
+                       quat_nb=(math.cos(0.1), 0.0, 0.0, math.sin(0.1)), pos_sigma_m=(1.5, 1.25, 3.0),
+                       vel_sigma_m_s=(0.1, 0.1, 0.2), att_sigma_rad=(0.01, 0.01, 0.05),
+                       gyro_bias_b=(1e-5, -2e-5, 3e-5), accel_bias_b=(0.01, 0.02, -0.03),
+                       time_since_fix_us=None if k < 3 else 1000 * k)
+
+
+def _write_everything(path, n=400):
+    """A log with every topic; returns what went in, per topic, in order."""
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    sent = {"raw": [], "solution": [], "imu": [], "mav": []}
+    with McapLogger(path, run_metadata({"filter": {"gps": {"pos_noise_m": 0.5}}, "log": {"on": True}},
+                                       scenario="survey", seed=7)) as log:
+        for k in range(n):
+            t = 1_000_000 + 5000 * k
+            msg = mavlink2.MAVLink_raw_imu_message(t, k, -k, 1000, 1, 2, 3, 4, 5, 6)
+            frame = bytes(msg.pack(mav))
+            log.raw(t, frame)
+            log.mavlink(t, msg)
+            imu = ImuSample(t, (0.001 * k, 0.0, -0.002), (0.1, -0.2, -9.81))
+            log.imu(imu)
+            sol = _solution(t, k)
+            log.solution(sol)
+            sent["raw"].append((t, "in", frame))
+            sent["solution"].append(sol)
+            sent["imu"].append(imu)
+            sent["mav"].append(msg)
+            if k % 40 == 0:
+                fix = GnssFix(t, 3, 0.78, 0.26, 101.0, (1.0, 2.0), None, h_acc_m=1.2, v_acc_m=2.0, satellites=12)
+                log.gnss(fix)
+                log.fix_report(FixReport(t, FixOutcome.ACCEPTED, "ok", 0.2, 0.1, 1.0,
+                                         (0.1, 0.2, 0.3, 0.01, 0.02), (1.0, 1.0, 2.0, 0.01, 0.01)))
+                log.truth(TruthSample(t, 0.78, 0.26, 100.0, (1.0, 2.0, 0.0), (1.0, 0.0, 0.0, 0.0)))
+                log.filter_inside(t, {"x": np.arange(3.0), "p_diag": [1.0, float("inf")], "r_scale": 1.0})
+                log.status(FilterStatus(t, NavMode.AIDED, True, False, 0, 0.1, 0.2, 0.3, 1.0, 2.0, 0.1, 1.0,
+                                        k // 40 + 1, 0, 0))
+            if k == 100:
+                log.event(NavEvent(t, EventKind.GPS_LOST, "GPS lost"))
+                log.text(t, "warning", "hello from the test")
+    return sent, log
+
+
+def test_round_trip_gives_back_every_message(tmp_path):
+    path = tmp_path / "run.mcap"
+    sent, log = _write_everything(path)
+    assert log.failures == 0 and log.messages_written > 0
+    reader = LogReader(path)
+    assert reader.complete and reader.recovered.startswith("complete")
+    assert reader.metadata["navsvc"]["scenario"] == "survey"
+    assert reader.metadata["navsvc"]["seed"] == "7"
+    assert reader.metadata["config"] == {"filter.gps.pos_noise_m": "0.5", "log.on": "true"}
+
+    assert list(reader.raw_frames()) == sent["raw"]
+
+    got = list(reader.messages(["/navsvc/solution"]))
+    assert len(got) == len(sent["solution"])
+    for (topic, t, d), sol in zip(got, sent["solution"]):
+        assert t == sol.time_us == d["time_us"]
+        assert d["mode"] == int(sol.mode) and d["mode_name"] == sol.mode.name
+        for name in ("lat_rad", "lon_rad", "alt_m", "time_since_fix_us"):
+            assert d[name] == getattr(sol, name)  # floats exact: JSON keeps repr
+        for name in ("pos_n", "vel_n", "quat_nb", "pos_sigma_m", "gyro_bias_b", "accel_bias_b"):
+            assert tuple(d[name]) == getattr(sol, name)
+
+    imu = [d for _, _, d in reader.messages(["/imu"])]
+    assert [tuple(d["gyro_b"]) for d in imu] == [s.gyro_b for s in sent["imu"]]
+
+    mav = [d for _, _, d in reader.messages(["/mavlink/in/RAW_IMU"])]
+    assert [(d["time_usec"], d["xacc"], d["yacc"], d["_sysid"]) for d in mav] == \
+           [(m.time_usec, m.xacc, m.yacc, 1) for m in sent["mav"]]
+
+    counts = reader.topics()
+    assert counts["/navsvc/solution/fix"] == counts["/navsvc/pose"] == counts["/tf"] == 400
+    assert counts["/gnss"] == counts["/gnss/fix"] == counts["/truth/fix"] == 10
+    assert counts["/log"] == 2 and counts["/navsvc/event"] == 1
+
+    inside = next(d for _, _, d in reader.messages(["/navsvc/filter"]))
+    assert inside["x"] == [0.0, 1.0, 2.0] and inside["p_diag"] == [1.0, None]  # inf -> null
+
+
+def test_foxglove_topics_carry_the_solution(tmp_path):
+    path = tmp_path / "fox.mcap"
+    with McapLogger(path) as log:
+        log.solution(_solution(2_500_000, 10))
+    r = LogReader(path)
+    fix = next(d for _, _, d in r.messages(["/navsvc/solution/fix"]))
+    assert fix["timestamp"] == {"sec": 2, "nsec": 500_000_000}
+    assert fix["latitude"] == pytest.approx(math.degrees(0.78 + 1e-6))
+    # ENU covariance from NED sigmas (1.5, 1.25, 3.0)
+    assert fix["position_covariance"] == [1.5625, 0, 0, 0, 2.25, 0, 0, 0, 9.0]
+    assert fix["position_covariance_type"] == 2
+    pose = next(d for _, _, d in r.messages(["/navsvc/pose"]))["pose"]
+    assert pose["position"] == {"x": -2.0, "y": 1.0, "z": -0.01}
+
+
+@pytest.mark.parametrize("rpy", [(0.0, 0.0, 0.0), (0.1, -0.2, 0.3), (1.0, 0.5, -2.5), (-0.3, 1.2, 3.0)])
+def test_foxglove_attitude_is_flu_in_enu(rpy):
+    q_nb = euler_to_quat(*rpy)
+    enu_ned = np.array([[0.0, 1, 0], [1, 0, 0], [0, 0, -1]])
+    frd_flu = np.diag([1.0, -1, -1])
+    expected = enu_ned @ quat_to_dcm(q_nb) @ frd_flu
+    got = quat_to_dcm(quat_enu_flu(tuple(q_nb)))
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+
+
+def test_a_folder_gets_a_timestamped_file(tmp_path):
+    folder = tmp_path / "logs"  # does not exist yet: created
+    with McapLogger(folder) as a, McapLogger(folder) as b:
+        pass
+    assert a.path.parent == folder and a.path.name.startswith("navsvc-") and a.path.suffix == ".mcap"
+    assert a.path != b.path  # same second: still two files
+    assert LogReader(a.path).complete and LogReader(b.path).complete
+
+
+def test_unwritable_folder_is_one_clear_error(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(LogError) as e:
+        McapLogger(blocker / "sub")
+    assert str(blocker / "sub") in str(e.value) and "\n" not in str(e.value)
+    with pytest.raises(LogError):
+        McapLogger(blocker / "x.mcap")
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full")
+def test_disk_full_at_start_is_one_clear_error():
+    with pytest.raises(LogError, match="No space left"):
+        McapLogger("/dev/full")
+
+
+def _run(script: str) -> dict:
+    out = subprocess.run([sys.executable, "-c", textwrap.dedent(script)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode in (0, -9), out.stderr
+    return out
+
+
+def test_write_failure_mid_run_is_counted_and_navigation_goes_on(tmp_path):
+    # A file-size limit makes the OS refuse writes past 200 kB: a real mid-run write failure.
+    path = tmp_path / "full.mcap"
+    out = _run(f"""
+        import json, resource, signal
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (200_000, 200_000))
+        from navsvc.io.mcaplog import McapLogger
+        log = McapLogger({str(path)!r})
+        done = 0
+        for k in range(20000):
+            log.raw(5000 * k, bytes(range(40)) * 2)   # raises nothing
+            done += 1
+        log.close()
+        print(json.dumps({{"done": done, "failures": log.failures, "stopped": log.stopped,
+                          "written": log.messages_written, "error": log.last_error}}))
+    """)
+    res = json.loads(out.stdout)
+    assert res["done"] == 20000 and res["stopped"] and res["failures"] >= 1
+    assert "File too large" in res["error"]
+    assert "logging stopped, navigation continues" in out.stderr
+    reader = LogReader(path)  # what was flushed before the failure is readable
+    frames = list(reader.raw_frames())
+    assert not reader.complete and 0 < len(frames) <= res["written"] < 20000
+    assert [t for t, _, _ in frames] == [5000 * k for k in range(len(frames))]
+
+
+def test_kill_9_loses_at_most_the_last_flush_interval(tmp_path):
+    path = tmp_path / "killed.mcap"
+    _run(f"""
+        import os, signal
+        from navsvc.io.mcaplog import McapLogger
+        log = McapLogger({str(path)!r}, flush_interval_s=1.0)
+        for k in range(3500):  # 3.5 s of log time at 1 kHz, far less than one 64 KiB chunk per second
+            log.raw(1000 * k, b"x" * 20)
+        os.kill(os.getpid(), signal.SIGKILL)
+    """)
+    reader = LogReader(path)
+    assert not reader.complete and "truncated" in reader.recovered
+    times = [t for t, _, _ in reader.raw_frames()]
+    assert times == [1000 * k for k in range(len(times))]
+    assert times[-1] >= 3_500_000 - 1_000 - 1_000_000  # at most one flush interval lost
+
+
+def test_bad_values_are_counted_not_raised(tmp_path):
+    path = tmp_path / "bad.mcap"
+    with McapLogger(path) as log:
+        log.raw(-5, b"abc")  # MCAP times are unsigned
+        log.json("/x", 1, {"obj": object()}, "x", {"type": "object"})
+        log.raw(10, b"def")
+    assert log.failures == 2 and not log.stopped
+    assert [f for _, _, f in LogReader(path).raw_frames()] == [b"def"]
+
+
+def test_flatten_writes_strings():
+    assert flatten({"a": {"b": 1, "c": [1.0, 2.0], "d": None}, "e": "x"}) == \
+           {"a.b": "1", "a.c": "[1.0, 2.0]", "a.d": "null", "e": "x"}
