@@ -97,7 +97,8 @@ class LogConfig:
                             doc="chunk size; a chunk close stalls the writer for about 1 ms per 64 KiB")
     flush_interval_s: float = param(1.0, unit="s", lo=0.05, hi=10.0,
                                     doc="close and flush the chunk in progress after this much log time")
-    compression: str = param("zstd", choices=("zstd", "lz4", "none"), doc="chunk compression")
+    compression: str = param("lz4", choices=("lz4", "zstd", "none"),
+                             doc="chunk compression; lz4 closes a chunk in half zstd's time")
     imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
     foxglove_every: int = param(1, lo=1, hi=10000,
                                 doc="write the Foxglove solution topics (fix, pose, tf) every n-th solution")
@@ -273,7 +274,7 @@ class McapLogger:
         Chunk size in bytes.
     flush_interval_s : float
         Log time after which the chunk in progress is closed and flushed.
-    compression : {"zstd", "lz4", "none"}
+    compression : {"lz4", "zstd", "none"}
     imu_every, foxglove_every : int
         Decimation of ``/imu`` and of the Foxglove solution topics.
 
@@ -284,7 +285,7 @@ class McapLogger:
     """
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
-                 chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "zstd",
+                 chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "lz4",
                  imu_every: int = 1, foxglove_every: int = 1):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")

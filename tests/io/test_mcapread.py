@@ -57,12 +57,7 @@ def test_truncated_file_reads_up_to_the_cut(full_log, tmp_path):
 
 def test_cut_at_a_chunk_end_keeps_that_whole_chunk(full_log, tmp_path):
     data = full_log.read_bytes()
-    reader = LogReader(full_log)
-    chunk_ends = []
-    with open(full_log, "rb") as f:
-        for op, _, end in reader._records(f, headers_only=True):
-            if op == 0x06:
-                chunk_ends.append(end)
+    chunk_ends = [end for _, end in _chunk_spans(full_log)]
     cut = chunk_ends[len(chunk_ends) // 2]
     part = tmp_path / "atchunk.mcap"
     part.write_bytes(data[:cut])
@@ -72,9 +67,22 @@ def test_cut_at_a_chunk_end_keeps_that_whole_chunk(full_log, tmp_path):
     assert last_t // 1000 == r.end_time_us
 
 
+def _chunk_spans(path):
+    reader = LogReader(path)
+    spans, start = [], None
+    with open(path, "rb") as f:
+        for op, body, end in reader._records(f, headers_only=True):
+            if op == 0x06:
+                spans.append((start, end))
+            start = end
+    return spans
+
+
 def test_damaged_chunk_ends_the_reading_without_raising(full_log, tmp_path):
     data = bytearray(full_log.read_bytes())
-    mid = len(data) // 2
+    spans = _chunk_spans(full_log)
+    start, end = spans[len(spans) // 2]
+    mid = (start + end) // 2  # inside the compressed data of a middle chunk
     data[mid:mid + 16] = bytes(16)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))

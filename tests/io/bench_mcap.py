@@ -1,0 +1,132 @@
+"""Costs of the MCAP logger and reader (a benchmark, not a test: run it by hand).
+
+    python tests/io/bench_mcap.py [--seconds 60]
+
+Writes a survey-like log (raw frames at 200 Hz IMU + 5 Hz GPS, decoded
+RAW_IMU, solution at 50 Hz with its Foxglove topics), and prints per-record
+write and read costs and the stall of the calls that closed a chunk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from mcap.reader import NonSeekingReader, make_reader
+from pymavlink.dialects.v20 import common as mavlink2
+
+from navsvc.io.mcaplog import McapLogger
+from navsvc.io.mcapread import LogReader
+from navsvc.types import NavMode, NavSolution
+
+
+def _sol(t: int, k: int) -> NavSolution:
+    return NavSolution(t, NavMode.AIDED, 0.78 + 1e-9 * k, 0.26 + 2e-9 * k, 100.0 + 1e-3 * k,
+                       (0.1 * k, 0.05 * k, -0.001 * k), (12.345678, -3.21, 0.01), (0.99, 0.01, -0.02, 0.1),
+                       (1.23, 1.19, 2.5), (0.11, 0.12, 0.2), (0.01, 0.011, 0.05),
+                       (1.1e-5, -2.2e-5, 3.3e-5), (0.012, -0.021, 0.033), 120_000)
+
+
+def _timed_chunk_close(log: McapLogger, stalls: list[float]) -> None:
+    """Time every chunk close (compress + write + flush) of ``log``'s mcap Writer."""
+    writer = log._writer
+    finalize = writer._Writer__finalize_chunk
+
+    def timed():
+        t0, c0 = time.perf_counter(), time.thread_time()
+        finalize()
+        stalls.append((time.perf_counter() - t0, time.thread_time() - c0))
+
+    writer._Writer__finalize_chunk = timed
+
+
+def write_log(path: Path, seconds: float, compression: str, flush_interval_s: float) -> dict:
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    cost = {"raw": [], "mavlink": [], "solution": []}
+    calls: list[float] = []
+    stalls: list[float] = []
+    clock = time.perf_counter
+    with McapLogger(path, compression=compression, flush_interval_s=flush_interval_s) as log:
+        _timed_chunk_close(log, stalls)
+        for k in range(int(seconds * 200)):
+            t = 5000 * k
+            msg = mavlink2.MAVLink_raw_imu_message(t, k % 100, 2, -1000, 1, 2, 3, 4, 5, 6)
+            frame = bytes(msg.pack(mav))
+            t0 = clock()
+            log.raw(t, frame)
+            t1 = clock()
+            log.mavlink(t, msg)
+            t2 = clock()
+            cost["raw"].append(t1 - t0)
+            cost["mavlink"].append(t2 - t1)
+            calls += [t1 - t0, t2 - t1]
+            if k % 4 == 0:
+                sol = _sol(t, k)
+                t0 = clock()
+                log.solution(sol)
+                dt = clock() - t0
+                cost["solution"].append(dt)
+                calls.append(dt)
+        log_messages = log.messages_written
+    return {"cost": cost, "calls": calls, "messages": log_messages, "stalls": stalls}
+
+
+def _per_record(fn, n: int) -> float:
+    t0 = time.perf_counter()
+    count = sum(1 for _ in fn())
+    assert count == n, (count, n)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seconds", type=float, default=60.0)
+    ap.add_argument("--flush-interval", type=float, default=1.0,
+                    help="10 makes every chunk close a full 64 KiB one")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp())
+    print(f"log of {args.seconds:.0f} s: 200 Hz raw + RAW_IMU, 50 Hz solution (4 topics)")
+    for compression in ("zstd", "lz4", "none"):
+        path = tmp / f"bench-{compression}.mcap"
+        res = write_log(path, args.seconds, compression, args.flush_interval)
+        med = {k: statistics.median(v) * 1e6 for k, v in res["cost"].items()}
+        calls = sorted(res["calls"])
+        n_chunks = LogReader(path).chunks
+        stalls = sorted(w for w, _ in res["stalls"])
+        cpu = sorted(c for _, c in res["stalls"])
+        print(f"\n[{compression}] {path.stat().st_size / 1e6:.1f} MB, {res['messages']} messages, {n_chunks} chunks")
+        print(f"  write median: raw {med['raw']:.1f} us, mavlink {med['mavlink']:.1f} us, "
+              f"solution (4 messages) {med['solution']:.1f} us")
+        print(f"  chunk close ({len(stalls)}): median {statistics.median(stalls) * 1e3:.2f} ms, "
+              f"p99 {stalls[int(0.99 * len(stalls))] * 1e3:.2f} ms, max {stalls[-1] * 1e3:.2f} ms "
+              f"(CPU time: median {statistics.median(cpu) * 1e3:.2f}, max {cpu[-1] * 1e3:.2f} ms); "
+              f"all write calls: p99.9 {calls[int(0.999 * len(calls))] * 1e6:.1f} us, max {calls[-1] * 1e3:.2f} ms")
+        n = res["messages"]
+        n_raw = int(args.seconds * 200)
+        n_sol = len(res["cost"]["solution"])
+        r = LogReader(path)
+        print(f"  read (ours): records {_per_record(r.records, n):.2f} us/rec, "
+              f"raw_frames {_per_record(r.raw_frames, n_raw):.2f} us/frame (of all records: "
+              f"{_per_record(r.raw_frames, n_raw) * n_raw / n:.2f} us/rec), "
+              f"messages(solution) {_per_record(lambda: r.messages(['/navsvc/solution']), n_sol):.2f} us/msg, "
+              f"messages(all) {_per_record(r.messages, n - n_raw):.2f} us/msg")
+
+        def seeking(order):
+            with open(path, "rb") as f:
+                yield from make_reader(f).iter_messages(log_time_order=order)
+
+        def nonseeking():
+            with open(path, "rb") as f:
+                yield from NonSeekingReader(f).iter_messages()
+
+        print(f"  read (mcap): iter_messages time-ordered {_per_record(lambda: seeking(True), n):.2f}, "
+              f"log_time_order=False {_per_record(lambda: seeking(False), n):.2f}, "
+              f"NonSeekingReader {_per_record(nonseeking, n):.2f} us/rec")
+
+
+if __name__ == "__main__":
+    main()
