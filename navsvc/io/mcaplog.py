@@ -15,6 +15,7 @@ topic                          encoding      schema                       writte
 ``/gnss``, ``/gnss/fix``       json          ``navsvc.GnssFix``, LocFix   :meth:`McapLogger.gnss`
 ``/imu``                       json          ``navsvc.ImuSample``         :meth:`McapLogger.imu`
 ``/truth``, ``/truth/fix``     json          ``navsvc.TruthSample``, Loc  :meth:`McapLogger.truth`
+``/truth/biases``              json          ``navsvc.TruthBiases``       :meth:`McapLogger.truth_biases`
 ``/navsvc/filter``             json          ``navsvc.FilterInside``      :meth:`McapLogger.filter_inside`
 ``/navsvc/status``             json          ``navsvc.FilterStatus``      :meth:`McapLogger.status`
 ``/navsvc/event``              json          ``navsvc.NavEvent``          :meth:`McapLogger.event`
@@ -495,6 +496,11 @@ class McapLogger:
         self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
                    _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
 
+    def truth_biases(self, time_us: int, gyro_bias_b: tuple, accel_bias_b: tuple) -> None:
+        """The simulator's true sensor biases on ``/truth/biases`` (for the report's bias figure)."""
+        self._json("/truth/biases", "navsvc.TruthBiases", TRUTH_BIASES, time_us,
+                   {"time_us": time_us, "gyro_bias_b": gyro_bias_b, "accel_bias_b": accel_bias_b})
+
     def filter_inside(self, time_us: int, inside: dict) -> None:
         """The filter's inside (states, covariance diagonal, innovations ...) on ``/navsvc/filter``.
 
@@ -525,6 +531,13 @@ class McapLogger:
         """Any JSON object on ``topic`` with its JSON Schema (registered once per name)."""
         self._json(topic, schema_name, schema, time_us, obj)
 
+
+TRUTH_BIASES = schemas.object_schema(
+    "navsvc.TruthBiases", "The true sensor biases of a simulation",
+    {"time_us": {"type": "integer", "description": "unit: us"},
+     "gyro_bias_b": schemas.number_array(3, "unit: rad/s, body FRD"),
+     "accel_bias_b": schemas.number_array(3, "unit: m/s^2, body FRD")},
+)
 
 FILTER_INSIDE = schemas.object_schema(
     "navsvc.FilterInside",
