@@ -163,3 +163,45 @@ def describe(cls: type, prefix: str = "") -> list[tuple[str, Any, str, str]]:
             rng = "|".join(map(str, m["choices"]))
         rows.append((prefix + f.name, f.default, f"{m.get('unit', '')} {rng}".strip(), m.get("doc", "")))
     return rows
+
+
+def from_flat(cls: type, flat: dict[str, str], *, source: str = "log metadata") -> Any:
+    """Rebuild section ``cls`` from ``dotted.key -> str`` (a configuration recorded in a log).
+
+    Each value is read as TOML (numbers, booleans, lists), except where the
+    field is a string; keys the section no longer has are left out, so an old
+    log still replays with today's defaults for what it did not record.
+    """
+    mapping: dict = {}
+    for key, text in flat.items():
+        keys = key.split(".")
+        f = _field_at(cls, keys)
+        if f is None:
+            continue
+        if isinstance(f.default, str):
+            value: Any = text
+        else:
+            try:
+                value = tomllib.loads(f"v = {text}")["v"]
+            except tomllib.TOMLDecodeError:
+                value = text
+        node = mapping
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+        node[keys[-1]] = value
+    return build(cls, mapping, source=source)
+
+
+def _field_at(cls: type, keys: list[str]) -> dataclasses.Field | None:
+    for i, k in enumerate(keys):
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        f = fields.get(k)
+        if f is None:
+            return None
+        if f.metadata.get("section"):
+            if i == len(keys) - 1:
+                return None
+            cls = get_type_hints(cls)[k]
+        else:
+            return f if i == len(keys) - 1 else None
+    return None

@@ -48,3 +48,11 @@ def test_bad_configuration_names_the_field(mapping, match):
 def test_round_trip_through_dict():
     c = build(Outer, {"inner": {"rate_hz": 7}})
     assert build(Outer, to_dict(c)) == c
+
+
+def test_configuration_recorded_flat_rebuilds_exactly():
+    from navsvc.config import from_flat
+    c = build(Outer, {"enabled": False, "inner": {"noise_m": 1e-5, "model": "paper"}})
+    flat = {"enabled": "false", "inner.noise_m": "1e-05", "inner.rate_hz": "5", "inner.model": "paper",
+            "gone.field": "3"}
+    assert from_flat(Outer, flat) == c
