@@ -47,6 +47,10 @@ def _parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenarios", help="list the built-in emitter scenarios")
 
+    cfg = sub.add_parser("config", help="print the configuration (defaults, or a file with overrides) as TOML")
+    cfg.add_argument("--config", help="FILE.toml to check and print")
+    cfg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+
     rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN)")
     rep.add_argument("log")
     rep.add_argument("-o", "--output", help="output MCAP (default: beside the input, *-replay.mcap)")
@@ -83,6 +87,9 @@ def _dispatch(args) -> int:
     if args.command == "scenarios":
         from sitl.cli import scenarios_command
         return scenarios_command(args)
+    if args.command == "config":
+        from .service import config_command
+        return config_command(args)
     if args.command == "replay":
         from .replay import replay_command
         return replay_command(args)

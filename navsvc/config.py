@@ -205,3 +205,33 @@ def _field_at(cls: type, keys: list[str]) -> dataclasses.Field | None:
         else:
             return f if i == len(keys) - 1 else None
     return None
+
+
+def to_toml(cls: type, values: Any = None) -> str:
+    """Section ``cls`` as a commented TOML file: its defaults, or the ``values`` of an instance."""
+    lines: list[str] = []
+    current = None
+    for name, default, unit_range, doc in describe(cls):
+        sect, _, key = name.rpartition(".")
+        if values is not None:
+            default = values
+            for k in name.split("."):
+                default = getattr(default, k)
+        if sect != current:
+            lines.append(f"\n[{sect}]" if sect else "")
+            current = sect
+        note = "; ".join(x for x in (unit_range, doc) if x)
+        lines.append(f"{key} = {_toml_value(default)}" + (f"  # {note}" if note else ""))
+    return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if v is None:
+        return '""'
+    return repr(v)

@@ -845,3 +845,11 @@ class Encoder:
                     time_us: int) -> bytes:
         """COMMAND_ACK, e.g. for a MAV_CMD_REQUEST_MESSAGE we answered (result 0 = accepted)."""
         return self.pack("COMMAND_ACK", (command, result, 0, 0, target_sysid, target_compid), time_us)
+
+
+def decode_message(frame: bytes):
+    """The pymavlink message object of one complete frame (for logging what we sent), or None."""
+    try:
+        return _pymav().decode(bytearray(frame))
+    except Exception:  # pymavlink raises its own MAVError and others on frames it cannot decode
+        return None

@@ -56,3 +56,18 @@ def test_configuration_recorded_flat_rebuilds_exactly():
     flat = {"enabled": "false", "inner.noise_m": "1e-05", "inner.rate_hz": "5", "inner.model": "paper",
             "gone.field": "3"}
     assert from_flat(Outer, flat) == c
+
+
+def test_defaults_as_toml_load_back_to_the_defaults():
+    import tomllib
+    from navsvc.config import to_toml
+    text = to_toml(Outer)
+    assert "[inner]" in text and "noise_m = 0.5  # m [0.0, 100.0]" in text
+    assert build(Outer, tomllib.loads(text)) == build(Outer, {})
+
+
+def test_toml_of_values_in_force():
+    import tomllib
+    from navsvc.config import to_toml
+    c = build(Outer, {"inner": {"rate_hz": 9}})
+    assert build(Outer, tomllib.loads(to_toml(Outer, c))) == c
