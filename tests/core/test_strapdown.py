@@ -1,0 +1,102 @@
+"""Analytic tests of the mechanisation: a resting INS stays at rest, the Schuler period,
+exact attitude for a constant rate, and the coning correction for a coning motion."""
+
+import math
+
+import numpy as np
+import pytest
+
+from navsvc import earth
+from navsvc.rotation import quat_mul, quat_to_dcm, rotvec_to_quat, euler_to_quat
+from navsvc.strapdown import Strapdown
+
+LAT, LON, ALT = math.radians(45.0), math.radians(20.0), 100.0
+
+
+def resting_imu(lat, alt, quat_nb):
+    """What a perfect IMU at rest on the Earth reads: Earth rate and the reaction to gravity."""
+    mat_bn = quat_to_dcm(quat_nb).T
+    gyro = mat_bn @ np.array(earth.earth_rate_n(lat))
+    accel = mat_bn @ np.array([0.0, 0.0, -earth.gravity(lat, alt)])
+    return tuple(gyro), tuple(accel)
+
+
+def test_resting_ins_stays_at_rest_for_ten_minutes():
+    # GIVEN a tilted, yawed INS at rest with perfect sensors
+    q = euler_to_quat(0.1, -0.2, 2.0)
+    gyro, accel = resting_imu(LAT, ALT, q)
+    sd = Strapdown(0, LAT, LON, ALT, (0, 0, 0), q)
+    # WHEN it integrates 600 s at 100 Hz
+    for k in range(60001):
+        sd.step(k * 10_000, gyro, accel)
+    # THEN it has not moved by more than centimetres and the attitude is unchanged
+    r_n, r_e = earth.radii(LAT)
+    assert abs(sd.lat - LAT) * r_n < 0.05
+    assert abs(sd.lon - LON) * r_e * math.cos(LAT) < 0.05
+    assert abs(sd.alt - ALT) < 0.05
+    assert max(abs(v) for v in sd.vel_n) < 1e-3
+    assert np.allclose(sd.quat_nb, q, atol=1e-8)
+
+
+def test_schuler_period_of_a_velocity_error():
+    # GIVEN a resting INS started with a 0.1 m/s north velocity error
+    q = (1.0, 0.0, 0.0, 0.0)
+    gyro, accel = resting_imu(0.0, 0.0, q)  # equator: no Foucault modulation of the north channel
+    sd = Strapdown(0, 0.0, 0.0, 0.0, (0.1, 0.0, 0.0), q)
+    # WHEN it integrates two Schuler periods at 5 Hz, the vertical channel held (it is unstable)
+    crossings, last = [], 0.1
+    dt_us = 200_000
+    for k in range(1, int(2 * 5100 / 0.2)):
+        sd.step(k * dt_us, gyro, accel)
+        sd.alt, sd.vd = 0.0, 0.0
+        if last > 0.0 >= sd.vn or last < 0.0 <= sd.vn:
+            crossings.append(k * dt_us * 1e-6)
+        last = sd.vn
+    # THEN the velocity error oscillates with the Schuler period 2 pi sqrt(R / g) ~ 84.4 min
+    period = 2.0 * (crossings[2] - crossings[0]) / 2.0
+    r_n, r_e = earth.radii(0.0)
+    expected = 2.0 * math.pi * math.sqrt(math.sqrt(r_n * r_e) / earth.gravity(0.0, 0.0))
+    assert expected / 60.0 == pytest.approx(84.4, abs=0.3)
+    assert period == pytest.approx(expected, rel=0.01)
+
+
+def test_constant_rate_rotation_is_exact():
+    # GIVEN a body turning at a constant rate about a fixed body axis
+    w = np.array([0.3, -0.5, 1.1])
+    sd = Strapdown(0, 0.0, 0.0, 0.0, (0, 0, 0), (1, 0, 0, 0))
+    t_end = 2.0
+    for k in range(201):
+        sd.step(k * 10_000, tuple(w), (0.0, 0.0, 0.0))
+    # THEN q(t) = q(w t), up to the Earth rate rotation of the nav frame (7e-5 rad/s)
+    expected = rotvec_to_quat(w * t_end)
+    err = quat_mul(np.array(sd.quat_nb), [expected[0], *(-expected[1:])])
+    assert 2 * np.linalg.norm(err[1:]) < 2 * earth.RATE * t_end
+
+
+def test_coning_correction_beats_plain_integration():
+    # GIVEN a coning motion: q(t) = q(a) rotating about z at rate W, sampled at 100 Hz
+    a, W = 0.1, 2 * math.pi * 2.0  # 0.1 rad half-cone at 2 Hz
+    def truth_q(t):
+        return quat_mul(rotvec_to_quat([0, 0, W * t]), rotvec_to_quat([a, 0, 0]))
+    def body_rate(t):
+        # w_b = 2 * conj(q) * q_dot, by a central difference on the exact quaternion
+        e = 1e-6
+        dq = (truth_q(t + e) - truth_q(t - e)) / (2 * e)
+        q = truth_q(t)
+        # plus the Earth rate the gyros also sense (the test runs at rest at the equator)
+        return (2 * quat_mul([q[0], -q[1], -q[2], -q[3]], dq)[1:]
+                + quat_to_dcm(q).T @ np.array(earth.earth_rate_n(0.0)))
+    def run(coning: bool):
+        sd = Strapdown(0, 0.0, 0.0, 0.0, (0, 0, 0), truth_q(0.0))
+        for k in range(1001):
+            t = k * 0.01
+            w = body_rate(t)
+            if not coning:  # defeat the coning term by feeding each interval a constant rate
+                sd._w0 = tuple(w) if sd._w0 is not None else None
+            sd.step(k * 10_000, tuple(w), (0.0, 0.0, 0.0))
+        q = truth_q(10.0)
+        err = quat_mul(np.array(sd.quat_nb), [q[0], -q[1], -q[2], -q[3]])
+        return 2 * np.linalg.norm(err[1:])
+    # THEN the two-sample coning term removes most of the drift of plain integration
+    with_coning, without = run(True), run(False)
+    assert with_coning < 0.2 * without
