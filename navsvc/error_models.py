@@ -1,0 +1,225 @@
+"""INS error models: the state, its dynamics F, noise Q and how it maps onto the INS.
+
+Every model maps its state onto one common error vector (the ``full`` layout
+below) through ``to_full``, so the filter applies corrections, builds
+measurements and reports covariances the same way for every model.
+
+Error definitions (INS minus truth), ``full`` layout, 15 states:
+
+    POS  dp   NED position error, m (dlat (R_N + h), dlon (R_E + h) cos lat, -dh)
+    VEL  dv   NED velocity error, m/s
+    ATT  phi  attitude error, rad: C_nb(ins) = (I - [phi x]) C_nb(true), nav frame
+    BA   dba  accelerometer bias not yet corrected (true bias - applied correction), m/s^2, body
+    BG   dbg  gyro bias not yet corrected, rad/s, body
+
+Dynamics (phi-angle form, after Titterton & Weston ch. 12; terms below
+1e-9 per second at vehicle speeds are dropped):
+
+    dp'  = dv
+    dv'  = [f_n x] phi + C_nb dba - (2 w_ie + w_en) x dv + (0, 0, 2 g / R) dp_D
+    phi' = -w_in x phi + d(w_in)/d(dv) dv + d(w_ie)/d(dp) dp - C_nb dbg
+    dba' = -dba / tau_a,  dbg' = -dbg / tau_g  (first-order Gauss-Markov)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import earth
+
+POS = slice(0, 3)
+VEL = slice(3, 6)
+ATT = slice(6, 9)
+BA = slice(9, 12)
+BG = slice(12, 15)
+N_FULL = 15
+FULL_NAMES = ("dpos_n", "dpos_e", "dpos_d", "dvel_n", "dvel_e", "dvel_d", "att_n", "att_e", "att_d",
+              "accel_bias_x", "accel_bias_y", "accel_bias_z", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z")
+
+
+@dataclass(frozen=True, slots=True)
+class NavPoint:
+    """The INS state an error model is linearised about (one covariance step)."""
+
+    lat: float
+    alt: float
+    vel_n: np.ndarray  # (3,)
+    mat_nb: np.ndarray  # (3, 3)
+    force_n: np.ndarray  # (3,) mean specific force over the step, nav frame
+    gravity: float
+
+
+@dataclass(frozen=True, slots=True)
+class Noise:
+    """Continuous noise and bias models shared by the error models (SI units)."""
+
+    accel_noise: float  # velocity random walk, m/s^2/sqrt(Hz)
+    gyro_noise: float  # angle random walk, rad/s/sqrt(Hz)
+    accel_bias_sigma: float  # steady-state sigma of the Gauss-Markov bias, m/s^2
+    accel_bias_tau_s: float
+    gyro_bias_sigma: float  # rad/s
+    gyro_bias_tau_s: float
+
+
+def _skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _discretise(f: np.ndarray, q_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Second-order transition and trapezoidal process noise for a short step."""
+    fdt = f * dt
+    phi = np.eye(f.shape[0]) + fdt + 0.5 * fdt @ fdt
+    qd = q_c * dt
+    qd = 0.5 * (phi @ qd @ phi.T + qd)
+    return phi, qd
+
+
+class FullModel:
+    """The 15-state 3-D error model (position, velocity, attitude incl. heading, biases)."""
+
+    name = "full"
+    n = N_FULL
+    names = FULL_NAMES
+
+    def __init__(self, noise: Noise):
+        self.noise = noise
+        self.to_full = np.eye(N_FULL)
+        self._q_c = np.zeros((N_FULL, N_FULL))
+        idx = np.arange(3)
+        self._q_c[3 + idx, 3 + idx] = noise.accel_noise ** 2
+        self._q_c[6 + idx, 6 + idx] = noise.gyro_noise ** 2
+        self._q_c[9 + idx, 9 + idx] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
+        self._q_c[12 + idx, 12 + idx] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
+
+    def jacobian(self, p: NavPoint) -> np.ndarray:
+        """F, the continuous-time error dynamics at ``p``."""
+        r_n, r_e = earth.radii(p.lat)
+        r_n += p.alt
+        r_e += p.alt
+        vn, ve, _ = p.vel_n
+        sl, cl, tl = math.sin(p.lat), math.cos(p.lat), math.tan(p.lat)
+        w_ie = np.array([earth.RATE * cl, 0.0, -earth.RATE * sl])
+        w_en = np.array([ve / r_e, -vn / r_n, -ve * tl / r_e])
+        f = np.zeros((N_FULL, N_FULL))
+        f[POS, VEL] = np.eye(3)
+        f[VEL, VEL] = -_skew(2.0 * w_ie + w_en)
+        f[VEL, ATT] = _skew(p.force_n)
+        f[VEL, BA] = p.mat_nb
+        f[5, 2] = 2.0 * p.gravity / math.sqrt(r_n * r_e)
+        f[ATT, ATT] = -_skew(w_ie + w_en)
+        f[6, 4] = 1.0 / r_e
+        f[7, 3] = -1.0 / r_n
+        f[8, 4] = -tl / r_e
+        # Earth rate seen at a latitude off by dp_N / R_N
+        f[6, 0] = -earth.RATE * sl / r_n
+        f[8, 0] = -earth.RATE * cl / r_n
+        f[ATT, BG] = -p.mat_nb
+        f[9 + np.arange(3), 9 + np.arange(3)] = -1.0 / self.noise.accel_bias_tau_s
+        f[12 + np.arange(3), 12 + np.arange(3)] = -1.0 / self.noise.gyro_bias_tau_s
+        return f
+
+    def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(Phi, Qd) over ``dt`` seconds about ``p``."""
+        return _discretise(self.jacobian(p), self._q_c, dt)
+
+    def initial_covariance(self, pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma) -> np.ndarray:
+        """Diagonal P0 from 1-sigma vectors (3 each) in the full layout."""
+        d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma])
+        return np.diag(np.asarray(d, dtype=float) ** 2)
+
+
+# The paper's model, one block per horizontal channel (x = north, y = east), then the
+# simple vertical channel.
+PAPER_NAMES = ("dRx", "dVx", "Phi_y", "w_x", "B_x", "dRy", "dVy", "Phi_x", "w_y", "B_y", "dRz", "dVz")
+P_RX, P_VX, P_PHIY, P_WX, P_BX, P_RY, P_VY, P_PHIX, P_WY, P_BY, P_RZ, P_VZ = range(12)
+
+
+class PaperModel:
+    """Stancic's simplified 2-D strapdown error model, equations (1)-(5) as published.
+
+    Ten states, five per horizontal channel (x north, y east): position error dR,
+    velocity error dV, tilt Phi, first-order Gauss-Markov gyro drift w (body x, y),
+    constant accelerometer bias B (body x, y), coupled through the heading psi::
+
+        dRx' = dVx                         dRy' = dVy
+        dVx' = -g Phi_y + Bx cos psi + By sin psi
+        dVy' = +g Phi_x + By cos psi - Bx sin psi
+        Phi_y' = +dVx / R_E - wx sin psi + wy cos psi
+        Phi_x' = -dVy / R_E + wy sin psi + wx cos psi
+        w' = -beta w + A sqrt(2 beta) W(t)          B' = 0
+
+    The paper's psi turns the other way from our yaw (its equations rotate body
+    to nav by -psi): psi = -yaw. With that, its tilts are the negatives of our
+    phi-angle errors (Phi_x = -phi_N, Phi_y = -phi_E), which ``to_full`` encodes.
+    There is no heading error and no vertical gyro drift: that is the model.
+
+    Vertical channel (the paper is 2-D): two extra decoupled states dRz, dVz
+    (down position and velocity error, dRz' = dVz, dVz' = accelerometer noise),
+    so the filter is the paper's 10-state LKF plus an independent 2-state
+    vertical filter; the block-diagonal F and Q keep the two exactly separate.
+    """
+
+    name = "paper"
+    n = 12
+    names = PAPER_NAMES
+
+    def __init__(self, noise: Noise, drift_beta: float, drift_sigma: float):
+        self.noise = noise
+        self.beta = drift_beta
+        self.drift_sigma = drift_sigma  # the paper's A
+        t = np.zeros((N_FULL, self.n))
+        t[0, P_RX] = t[3, P_VX] = 1.0
+        t[1, P_RY] = t[4, P_VY] = 1.0
+        t[2, P_RZ] = t[5, P_VZ] = 1.0
+        t[6, P_PHIX] = -1.0
+        t[7, P_PHIY] = -1.0
+        t[12, P_WX] = t[13, P_WY] = 1.0
+        t[9, P_BX] = t[10, P_BY] = 1.0
+        self.to_full = t
+        q = np.zeros((self.n, self.n))
+        q[P_VX, P_VX] = q[P_VY, P_VY] = q[P_VZ, P_VZ] = noise.accel_noise ** 2
+        q[P_PHIX, P_PHIX] = q[P_PHIY, P_PHIY] = noise.gyro_noise ** 2
+        q[P_WX, P_WX] = q[P_WY, P_WY] = drift_sigma ** 2 * 2.0 * drift_beta
+        # B' = 0 exactly in the paper; a whisper of noise keeps P from collapsing numerically
+        q[P_BX, P_BX] = q[P_BY, P_BY] = (1e-3 * noise.accel_bias_sigma) ** 2 / noise.accel_bias_tau_s
+        self._q_c = q
+
+    def jacobian(self, p: NavPoint) -> np.ndarray:
+        r_n, r_e = earth.radii(p.lat)
+        radius = math.sqrt(r_n * r_e) + p.alt
+        yaw = math.atan2(p.mat_nb[1, 0], p.mat_nb[0, 0])
+        psi = -yaw
+        c, s, g = math.cos(psi), math.sin(psi), p.gravity
+        f = np.zeros((self.n, self.n))
+        f[P_RX, P_VX] = 1.0
+        f[P_VX, P_PHIY] = -g
+        f[P_VX, P_BX] = c
+        f[P_VX, P_BY] = s
+        f[P_PHIY, P_VX] = 1.0 / radius
+        f[P_PHIY, P_WX] = -s
+        f[P_PHIY, P_WY] = c
+        f[P_RY, P_VY] = 1.0
+        f[P_VY, P_PHIX] = g
+        f[P_VY, P_BY] = c
+        f[P_VY, P_BX] = -s
+        f[P_PHIX, P_VY] = -1.0 / radius
+        f[P_PHIX, P_WY] = s
+        f[P_PHIX, P_WX] = c
+        f[P_WX, P_WX] = f[P_WY, P_WY] = -self.beta
+        f[P_RZ, P_VZ] = 1.0
+        return f
+
+    def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        return _discretise(self.jacobian(p), self._q_c, dt)
+
+    def initial_covariance(self, pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma) -> np.ndarray:
+        d = np.zeros(self.n)
+        d[[P_RX, P_RY, P_RZ]] = pos_sigma
+        d[[P_VX, P_VY, P_VZ]] = vel_sigma
+        d[P_PHIX], d[P_PHIY] = att_sigma[0], att_sigma[1]
+        d[P_WX], d[P_WY] = gyro_bias_sigma[0], gyro_bias_sigma[1]
+        d[P_BX], d[P_BY] = accel_bias_sigma[0], accel_bias_sigma[1]
+        return np.diag(d ** 2)

@@ -1,0 +1,134 @@
+"""Kalman mechanics: predict, Joseph-form update, chi-square gating and adaptive R.
+
+The hot path is plain numpy: filterpy's ``KalmanFilter`` does the same
+arithmetic with per-call overhead we do not need, and stays the reference
+the tests compare this module against step by step.
+
+Gating and adaptive R, per measurement group (horizontal position, height,
+velocity) of one GNSS fix:
+
+* normalised innovation squared ``NIS = nu^T S^-1 nu`` with ``S = H P H^T + R``;
+* test ratio ``NIS / chi2_quantile(gate_prob, dof)``: above 1 the group is rejected;
+* above the softer ``chi2_quantile(downweight_prob, dof)`` the group is fused with
+  R scaled so that its NIS would sit on that threshold ("down-weighted": the
+  paper's adaptive correction of R against large random deviations);
+* a slow innovation-based estimate of the R scale (IAE, Mohamed & Schwarz 1999):
+  ``k = (nu^T nu - tr(H P H^T)) / tr(R)``, exponentially averaged over the
+  fused fixes and held in [1, r_scale_max], follows a receiver noisier than it says.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class ErrorStateKalman:
+    """State ``x`` (n,) and covariance ``P`` (n, n) with predict and Joseph-form update."""
+
+    __slots__ = ("x", "P")
+
+    def __init__(self, x: np.ndarray, P: np.ndarray):
+        self.x = np.array(x, dtype=float)
+        self.P = np.array(P, dtype=float)
+
+    def predict(self, Phi: np.ndarray, Qd: np.ndarray, state: bool = True) -> None:
+        """x <- Phi x, P <- Phi P Phi^T + Qd (skip x when it is known to be zero)."""
+        if state:
+            self.x = Phi @ self.x
+        self.P = Phi @ self.P @ Phi.T + Qd
+
+    def innovation(self, y: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nu, S): innovation ``y - H x`` and its covariance ``H P H^T + R``."""
+        return y - H @ self.x, H @ self.P @ H.T + R
+
+    def update(self, nu: np.ndarray, S: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
+        """Joseph-form update: P <- (I - K H) P (I - K H)^T + K R K^T."""
+        PHt = self.P @ H.T
+        K = np.linalg.solve(S, PHt.T).T
+        self.x = self.x + K @ nu
+        ikh = np.eye(self.x.shape[0]) - K @ H
+        P = ikh @ self.P @ ikh.T + K @ R @ K.T
+        self.P = 0.5 * (P + P.T)
+
+
+def chi2_cdf(x: float, dof: int) -> float:
+    """Chi-square CDF for integer ``dof`` (closed forms and their recurrence)."""
+    if x <= 0.0:
+        return 0.0
+    h = 0.5 * x
+    if dof % 2 == 0:
+        p, term = 1.0 - math.exp(-h), math.exp(-h)
+        for k in range(1, dof // 2):
+            term *= h / k
+            p -= term
+        return p
+    p = math.erf(math.sqrt(h))
+    term = math.sqrt(h / math.pi) * math.exp(-h) * 2.0
+    for k in range(1, (dof - 1) // 2 + 1):
+        p -= term
+        term *= h / (k + 0.5)
+    return p
+
+
+def chi2_quantile(prob: float, dof: int) -> float:
+    """Inverse of :func:`chi2_cdf`, by bisection (called once per configuration)."""
+    lo, hi = 0.0, 1.0
+    while chi2_cdf(hi, dof) < prob:
+        hi *= 2.0
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if chi2_cdf(mid, dof) < prob:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@dataclass(frozen=True, slots=True)
+class GroupTest:
+    """The gate's verdict on one measurement group."""
+
+    nis: float
+    dof: int
+    test_ratio: float  # NIS / gate threshold: > 1 rejects
+    r_scale: float  # applied to R if fused
+    passed: bool
+    downweighted: bool
+
+
+class Gate:
+    """Chi-square gate with per-fix down-weighting and a slow adaptive R scale for one group."""
+
+    __slots__ = ("dof", "gate", "soft", "r_scale", "alpha", "r_scale_max")
+
+    def __init__(self, dof: int, gate_prob: float, downweight_prob: float, window: float, r_scale_max: float):
+        self.dof = dof
+        self.gate = chi2_quantile(gate_prob, dof)
+        self.soft = chi2_quantile(downweight_prob, dof)
+        self.r_scale = 1.0
+        self.alpha = 1.0 / window
+        self.r_scale_max = r_scale_max
+
+    def test(self, nu: np.ndarray, hph: np.ndarray, R: np.ndarray) -> GroupTest:
+        """Judge ``nu`` against ``H P H^T`` and the nominal ``R`` (scaled by the adaptive estimate)."""
+        scale = self.r_scale
+        S = hph + scale * R
+        nis = float(nu @ np.linalg.solve(S, nu))
+        ratio = nis / self.gate
+        if ratio > 1.0:
+            return GroupTest(nis, self.dof, ratio, scale, False, False)
+        down = nis > self.soft
+        if down:
+            # scale R so that the NIS would sit on the soft threshold (R dominating S)
+            tr_h, tr_r = float(np.trace(hph)), float(np.trace(R))
+            scale = max(scale, (nis / self.soft * (tr_h + scale * tr_r) - tr_h) / tr_r)
+        return GroupTest(nis, self.dof, ratio, scale, True, down)
+
+    def learn(self, nu: np.ndarray, hph: np.ndarray, R: np.ndarray) -> None:
+        """Feed a fused innovation to the innovation-based R scale estimate."""
+        k = (float(nu @ nu) - float(np.trace(hph))) / float(np.trace(R))
+        s = (1.0 - self.alpha) * self.r_scale + self.alpha * k
+        self.r_scale = min(self.r_scale_max, max(1.0, s))

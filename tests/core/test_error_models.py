@@ -1,0 +1,92 @@
+"""Reference test: the full error model's F against finite differences of the mechanisation,
+and the paper model against its published equations."""
+
+import math
+
+import numpy as np
+import pytest
+
+from navsvc import earth
+from navsvc.error_models import (BA, BG, FullModel, NavPoint, Noise, PaperModel, P_BX, P_PHIY,
+                                 P_VX, P_VY, P_WX)
+from navsvc.rotation import euler_to_quat, quat_conj, quat_mul, quat_to_rotvec, rotvec_to_quat
+from navsvc.strapdown import Strapdown
+
+NOISE = Noise(1e-3, 1e-4, 1e-2, 300.0, 1e-4, 300.0)
+LAT, LON, ALT = math.radians(50.0), math.radians(10.0), 300.0
+Q0 = euler_to_quat(0.05, -0.1, 0.8)
+V0 = (25.0, -12.0, 0.5)
+GYRO = (0.02, -0.01, 0.05)
+ACCEL = (1.5, 0.8, -9.6)
+DT_US, STEPS = 20_000, 500  # 10 s at 50 Hz
+
+
+def run(dx):
+    """Run the INS 10 s from the nominal state perturbed by the full error vector dx."""
+    r_n, r_e = earth.radii(LAT)
+    lat = LAT + dx[0] / (r_n + ALT)
+    lon = LON + dx[1] / ((r_e + ALT) * math.cos(LAT))
+    q = quat_mul(rotvec_to_quat(-dx[6:9]), Q0)  # C(ins) = (I - [phi x]) C(true)
+    sd = Strapdown(0, lat, lon, ALT - dx[2], np.add(V0, dx[3:6]), q)
+    sd.accel_bias_b = list(-dx[BA])  # dba = true bias (0) - applied correction
+    sd.gyro_bias_b = list(-dx[BG])
+    points = []
+    for k in range(STEPS + 1):
+        sd.step(k * DT_US, GYRO, ACCEL)
+        if k:
+            f_n, _ = sd.take_force()
+            points.append(NavPoint(sd.lat, sd.alt, np.array(sd.vel_n), sd.mat_nb(), np.array(f_n), sd.gravity))
+    return sd, points
+
+
+def error_between(a, b):
+    r_n, r_e = earth.radii(b.lat)
+    rv = -quat_to_rotvec(quat_mul(a.quat_nb, quat_conj(b.quat_nb)))
+    return np.concatenate([[(a.lat - b.lat) * (r_n + b.alt), (a.lon - b.lon) * (r_e + b.alt) * math.cos(b.lat),
+                            -(a.alt - b.alt)], np.subtract(a.vel_n, b.vel_n), rv,
+                           -np.array(a.accel_bias_b), -np.array(a.gyro_bias_b)])
+
+
+@pytest.mark.parametrize("state,size", [(0, 20.0), (1, 20.0), (2, 5.0), (3, 0.5), (4, 0.5), (5, 0.2),
+                                        (6, 2e-3), (7, 2e-3), (8, 2e-3), (9, 0.05), (10, 0.05), (11, 0.05),
+                                        (12, 3e-4), (13, 3e-4), (14, 3e-4)])
+def test_full_model_transition_matches_the_mechanisation(state, size):
+    # GIVEN the nominal INS run and one with a single error state perturbed
+    model = FullModel(NOISE)
+    nominal, points = run(np.zeros(15))
+    dx = np.zeros(15)
+    dx[state] = size
+    perturbed, _ = run(dx)
+    # WHEN the model's transition is chained along the nominal trajectory
+    phi = np.eye(15)
+    for p in points:
+        step, _ = model.transition(p, DT_US * 1e-6)
+        phi = step @ phi
+    predicted = phi @ dx
+    actual = error_between(perturbed, nominal)
+    # THEN the propagated error matches the mechanisation's, state by state
+    # (navigation states only: the mechanisation holds a bias constant, the model lets it decay;
+    # floors: what rounding and the second-order terms of these sizes reach)
+    floor = np.array([1e-3] * 3 + [1e-4] * 3 + [1e-8] * 3)
+    np.testing.assert_array_less(np.abs(actual - predicted)[:9], 0.03 * np.abs(predicted[:9]) + floor)
+
+
+def test_paper_model_is_equations_1_to_5():
+    # GIVEN the paper model at heading yaw = 30 deg (psi = -yaw), level, g = 9.8
+    model = PaperModel(NOISE, drift_beta=0.01, drift_sigma=1e-3)
+    yaw = math.radians(30)
+    mat = np.array([[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]])
+    f = model.jacobian(NavPoint(0.0, 0.0, np.zeros(3), mat, np.array([0, 0, -9.8]), 9.8))
+    psi = -yaw
+    # THEN the rows are the published ones
+    assert f[P_VX, P_PHIY] == -9.8 and f[P_VY, 7] == 9.8
+    assert f[P_VX, P_BX] == pytest.approx(math.cos(psi)) and f[P_VX, 9] == pytest.approx(math.sin(psi))
+    assert f[P_PHIY, P_WX] == pytest.approx(-math.sin(psi)) and f[P_PHIY, 8] == pytest.approx(math.cos(psi))
+    assert f[P_WX, P_WX] == -0.01 and not f[P_BX].any()
+    # AND, mapped to the common layout, the accelerometer bias drives the nav-frame velocity as C_nb does
+    t = model.to_full
+    full_f = FullModel(NOISE).jacobian(NavPoint(0.0, 0.0, np.zeros(3), mat, np.array([0, 0, -9.8]), 9.8))
+    np.testing.assert_allclose((t @ f)[3:5, [P_BX, 9]], (full_f @ t)[3:5, [P_BX, 9]], atol=1e-12)
+    # tilt and gyro-drift couplings agree with the full model's, up to Earth-rate terms
+    np.testing.assert_allclose((t @ f)[3:8][:, [P_PHIY, 7, P_WX, 8]], (full_f @ t)[3:8][:, [P_PHIY, 7, P_WX, 8]],
+                               atol=1e-4)

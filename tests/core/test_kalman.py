@@ -1,0 +1,64 @@
+"""Reference tests: the Kalman step against filterpy, the chi-square helpers against tables."""
+
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter
+
+from navsvc.kalman import ErrorStateKalman, Gate, chi2_cdf, chi2_quantile
+
+
+def random_spd(rng, n, scale=1.0):
+    a = rng.normal(size=(n, n))
+    return scale * (a @ a.T + n * np.eye(n))
+
+
+@pytest.mark.parametrize("n,m", [(15, 6), (12, 5), (15, 2)])
+def test_predict_update_matches_filterpy_joseph_form(n, m):
+    # GIVEN the same random system in filterpy and in ours
+    rng = np.random.default_rng(n * 100 + m)
+    x0, P0 = rng.normal(size=n), random_spd(rng, n)
+    ref = KalmanFilter(dim_x=n, dim_z=m)
+    ref.x, ref.P = x0.copy().reshape(n, 1), P0.copy()
+    ours = ErrorStateKalman(x0, P0)
+    # WHEN both run 20 predict + Joseph-form update steps
+    for _ in range(20):
+        Phi = np.eye(n) + 0.05 * rng.normal(size=(n, n))
+        Q = random_spd(rng, n, 1e-3)
+        H = rng.normal(size=(m, n))
+        R = random_spd(rng, m, 0.1)
+        z = rng.normal(size=m)
+        ref.F, ref.Q, ref.H, ref.R = Phi, Q, H, R
+        ref.predict()
+        ref.update(z.reshape(m, 1))  # filterpy's update is the Joseph form
+        ours.predict(Phi, Q)
+        nu, S = ours.innovation(z, H, R)
+        ours.update(nu, S, H, R)
+        # THEN the states and covariances agree to rounding
+        np.testing.assert_allclose(ours.x, ref.x.ravel(), rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(ours.P, ref.P, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("dof,prob,table", [(1, 0.95, 3.841), (2, 0.95, 5.991), (3, 0.95, 7.815),
+                                            (3, 0.999, 16.266), (2, 0.9999, 18.421), (6, 0.99, 16.812),
+                                            (5, 0.5, 4.351)])
+def test_chi2_quantiles_match_tables(dof, prob, table):
+    assert chi2_quantile(prob, dof) == pytest.approx(table, abs=2e-3)
+    assert chi2_cdf(table, dof) == pytest.approx(prob, abs=1e-4)
+
+
+def test_gate_rejects_outliers_downweights_large_and_learns_noisy_receiver():
+    # GIVEN a 3-dof gate with a nominal R of 1 m^2 and a negligible prior
+    gate = Gate(3, 0.9999, 0.99, window=20, r_scale_max=10)
+    hph, R = 1e-4 * np.eye(3), np.eye(3)
+    # WHEN innovations of 1, 4 and 30 sigma arrive
+    small, large, huge = (gate.test(np.full(3, s / np.sqrt(3)), hph, R) for s in (1.0, 4.0, 30.0))
+    # THEN they are accepted, down-weighted to the soft threshold, and rejected
+    assert small.passed and not small.downweighted and small.r_scale == 1.0
+    assert large.passed and large.downweighted
+    assert large.nis / large.r_scale == pytest.approx(gate.soft, rel=1e-2)
+    assert not huge.passed and huge.test_ratio > 1
+    # AND a receiver twice as noisy (4x variance) as it says drives the adaptive scale near 4
+    rng = np.random.default_rng(3)
+    for _ in range(400):
+        gate.learn(2.0 * rng.normal(size=3), hph, R)
+    assert 3.0 < gate.r_scale < 5.0
