@@ -69,12 +69,16 @@ def _skew(v) -> np.ndarray:
 
 
 def _discretise(f: np.ndarray, q_c: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Second-order transition and trapezoidal process noise for a short step."""
+    """Second-order transition and first-order process noise for a short step (<= 0.1 s)."""
     fdt = f * dt
-    phi = np.eye(f.shape[0]) + fdt + 0.5 * fdt @ fdt
-    qd = q_c * dt
-    qd = 0.5 * (phi @ qd @ phi.T + qd)
-    return phi, qd
+    phi = fdt @ fdt
+    phi *= 0.5
+    phi += fdt
+    phi += _EYE[f.shape[0]]
+    return phi, q_c * dt
+
+
+_EYE = {n: np.eye(n) for n in (12, 15)}
 
 
 class FullModel:
@@ -93,32 +97,43 @@ class FullModel:
         self._q_c[6 + idx, 6 + idx] = noise.gyro_noise ** 2
         self._q_c[9 + idx, 9 + idx] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
         self._q_c[12 + idx, 12 + idx] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
+        self._template = np.zeros((N_FULL, N_FULL))
+        self._template[POS, VEL] = np.eye(3)
+        self._template[9 + idx, 9 + idx] = -1.0 / noise.accel_bias_tau_s
+        self._template[12 + idx, 12 + idx] = -1.0 / noise.gyro_bias_tau_s
 
     def jacobian(self, p: NavPoint) -> np.ndarray:
-        """F, the continuous-time error dynamics at ``p``."""
+        """F, the continuous-time error dynamics at ``p``.
+
+        Built by element from a template of the constant terms: this runs at the
+        covariance rate, where numpy's per-call overhead is most of the cost.
+        """
         r_n, r_e = earth.radii(p.lat)
         r_n += p.alt
         r_e += p.alt
         vn, ve, _ = p.vel_n
-        sl, cl, tl = math.sin(p.lat), math.cos(p.lat), math.tan(p.lat)
-        w_ie = np.array([earth.RATE * cl, 0.0, -earth.RATE * sl])
-        w_en = np.array([ve / r_e, -vn / r_n, -ve * tl / r_e])
-        f = np.zeros((N_FULL, N_FULL))
-        f[POS, VEL] = np.eye(3)
-        f[VEL, VEL] = -_skew(2.0 * w_ie + w_en)
-        f[VEL, ATT] = _skew(p.force_n)
-        f[VEL, BA] = p.mat_nb
+        sl, cl = math.sin(p.lat), math.cos(p.lat)
+        tl = sl / cl
+        # w_ie + w_en (attitude) and 2 w_ie + w_en (Coriolis), NED
+        wn, we, wd = earth.RATE * cl + ve / r_e, -vn / r_n, -earth.RATE * sl - ve * tl / r_e
+        cn, cd = wn + earth.RATE * cl, wd - earth.RATE * sl
+        fn, fe, fd = p.force_n
+        f = self._template.copy()
+        # VEL-VEL: -[(2 w_ie + w_en) x]
+        f[3, 4], f[3, 5], f[4, 3], f[4, 5], f[5, 3], f[5, 4] = cd, -we, -cd, cn, we, -cn
+        # VEL-ATT: [f_n x]
+        f[3, 7], f[3, 8], f[4, 6], f[4, 8], f[5, 6], f[5, 7] = -fd, fe, fd, -fn, -fe, fn
         f[5, 2] = 2.0 * p.gravity / math.sqrt(r_n * r_e)
-        f[ATT, ATT] = -_skew(w_ie + w_en)
+        # ATT-ATT: -[(w_ie + w_en) x]
+        f[6, 7], f[6, 8], f[7, 6], f[7, 8], f[8, 6], f[8, 7] = wd, -we, -wd, wn, we, -wn
         f[6, 4] = 1.0 / r_e
         f[7, 3] = -1.0 / r_n
         f[8, 4] = -tl / r_e
         # Earth rate seen at a latitude off by dp_N / R_N
         f[6, 0] = -earth.RATE * sl / r_n
         f[8, 0] = -earth.RATE * cl / r_n
+        f[VEL, BA] = p.mat_nb
         f[ATT, BG] = -p.mat_nb
-        f[9 + np.arange(3), 9 + np.arange(3)] = -1.0 / self.noise.accel_bias_tau_s
-        f[12 + np.arange(3), 12 + np.arange(3)] = -1.0 / self.noise.gyro_bias_tau_s
         return f
 
     def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,794 @@
+"""The INS/GNSS navigator: alignment, the INS error estimator and its LKF, prediction mode.
+
+The structure is the paper's (Stancic, Fig. 3), with names that follow it:
+
+* the **INS** (:class:`navsvc.strapdown.Strapdown`) integrates every IMU sample;
+* the **INS error estimator** propagates the error model (``paper`` or ``full``,
+  :mod:`navsvc.error_models`) between fixes: the state at the IMU rate only
+  matters for the output, so the covariance is propagated at ``cov_rate_hz``
+  with the transition accumulated over the IMU samples in between;
+* the **LKF** (:meth:`Navigator._lkf_update`), linearised about the INS
+  trajectory, fuses GNSS position and velocity at the fix epochs
+  (``dx(+) = dx(-) + K (z - H x* - H dx(-))``, x* being the INS solution, with the
+  lever arm and the fix latency modelled in ``H`` and ``x*``), gated and with
+  adaptive R (:mod:`navsvc.kalman`).
+
+Schemes:
+
+* ``cascade`` (the paper's feedforward): the INS is never touched; the output is
+  the INS corrected by the estimated errors. Its linearisation goes stale as the
+  INS drifts (attitude errors from gyro bias grow without bound), so it suits
+  short runs like the paper's 26 s.
+* ``feedback`` (default): after every LKF update the estimated errors are reset
+  into the INS and the biases into its sensor corrections, so the error state
+  stays small and linear on runs of any length.
+
+Prediction mode: when no fix has been fused for ``gps.timeout_s``, or the fix
+type drops below 3, or the fixes are rejected, the output is the INS
+corrected by the predicted errors, marked PREDICTION, with the time since the
+last fix and the predicted 1-sigma.
+
+Persistent glitch: a fix whose position fails the gate is rejected and the INS
+carries on; only when every fix for ``gate.reset_after_s`` has been rejected is
+the INS reset to GPS. The default, 20 s, rides out glitches of 10 s or more
+(multipath and short spoofing events) while the INS, still calibrated by the
+velocity fixes that keep passing, drifts by well under the gate; an INS whose
+position really went wrong widens its own gate as P grows, and is caught by
+the reset at the latest after that time.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import earth
+from .config import build, param, section
+from .errors import ConfigError
+from .error_models import ATT, BA, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
+from .kalman import ErrorStateKalman, Gate
+from .rotation import euler_to_quat, quat_mul, quat_to_dcm, rotvec_to_quat, skew
+from .strapdown import Strapdown
+from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
+                    NavMode, NavSolution)
+
+
+@dataclass(frozen=True, slots=True)
+class ImuConfig:
+    # defaults: a consumer MEMS IMU (the emitter's "consumer" profile) with margin for scale factors
+    accel_noise: float = param(2e-3, unit="m/s^2/sqrt(Hz)", lo=1e-7, hi=1.0, doc="accelerometer white noise (VRW)")
+    gyro_noise: float = param(2e-4, unit="rad/s/sqrt(Hz)", lo=1e-8, hi=0.1, doc="gyro white noise (ARW)")
+    accel_bias_init_sigma: float = param(0.2, unit="m/s^2", lo=1e-7, hi=20.0, doc="turn-on accelerometer bias 1-sigma")
+    gyro_bias_init_sigma: float = param(0.01, unit="rad/s", lo=1e-9, hi=1.0, doc="turn-on gyro bias 1-sigma")
+    accel_bias_sigma: float = param(5e-3, unit="m/s^2", lo=1e-9, hi=20.0,
+                                    doc="accelerometer bias instability: Gauss-Markov steady-state 1-sigma")
+    accel_bias_tau_s: float = param(300.0, unit="s", lo=1.0, hi=1e7, doc="accelerometer bias correlation time")
+    gyro_bias_sigma: float = param(2e-4, unit="rad/s", lo=1e-10, hi=1.0,
+                                   doc="gyro bias instability: Gauss-Markov steady-state 1-sigma")
+    gyro_bias_tau_s: float = param(300.0, unit="s", lo=1.0, hi=1e7, doc="gyro bias correlation time")
+    max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
+    max_coast_s: float = param(2.0, unit="s", lo=0.0, hi=60.0,
+                               doc="gaps up to this are coasted at constant velocity; longer ones are time jumps")
+    max_rate_rad_s: float = param(40.0, unit="rad/s", lo=1.0, hi=1e3, doc="larger rates are rejected")
+    max_accel_m_s2: float = param(400.0, unit="m/s^2", lo=10.0, hi=1e4, doc="larger forces are rejected")
+    rebase_count: int = param(20, lo=2, hi=10000,
+                              doc="consecutive samples before a backward time step is taken as a new timeline")
+
+
+@dataclass(frozen=True, slots=True)
+class GpsConfig:
+    pos_sigma_m: float = param(2.5, unit="m", lo=0.01, hi=1000.0, doc="horizontal 1-sigma when the fix has none")
+    alt_sigma_m: float = param(5.0, unit="m", lo=0.01, hi=1000.0, doc="vertical 1-sigma when the fix has none")
+    vel_sigma_m_s: float = param(0.5, unit="m/s", lo=0.001, hi=100.0, doc="velocity 1-sigma when the fix has none")
+    pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
+    vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
+    latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
+    lever_arm_b: tuple = param((0.0, 0.0, 0.0), unit="m", doc="antenna position in the body frame (FRD)")
+    timeout_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="no fused fix for longer: prediction mode")
+    min_fix_type: int = param(3, lo=2, hi=8, doc="lower fix types count as no GPS")
+    use_vel_d: bool = param(True, doc="fuse the vertical velocity when the fix has one")
+
+
+@dataclass(frozen=True, slots=True)
+class GateConfig:
+    gate_prob: float = param(0.9999, lo=0.5, hi=0.9999999, doc="chi-square gate probability per group")
+    downweight_prob: float = param(0.999, lo=0.5, hi=0.9999999,
+                                   doc="above this chi-square probability a fix is fused with a larger R")
+    adapt_window: float = param(30.0, unit="fixes", lo=1.0, hi=1e5, doc="averaging window of the adaptive R")
+    r_scale_max: float = param(25.0, lo=1.0, hi=1e4, doc="largest adaptive R scale")
+    reset_after_s: float = param(20.0, unit="s", lo=0.0, hi=3600.0,
+                                 doc="continuous position rejection before the INS is reset to GPS")
+
+
+@dataclass(frozen=True, slots=True)
+class AlignConfig:
+    level_time_s: float = param(1.0, unit="s", lo=0.01, hi=600.0, doc="accelerometer averaging for levelling")
+    static_gyro_max: float = param(0.05, unit="rad/s", lo=1e-4, hi=10.0, doc="rates above this restart levelling")
+    course_min_speed: float = param(3.0, unit="m/s", lo=0.1, hi=100.0, doc="speed for heading from GPS course")
+    use_mag: bool = param(True, doc="heading from the magnetometer when the IMU has one")
+    mag_declination_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, doc="magnetic declination")
+    tilt_sigma_rad: float = param(0.03, unit="rad", lo=1e-6, hi=1.0, doc="1-sigma of roll and pitch after levelling")
+    yaw_sigma_mag_rad: float = param(0.1, unit="rad", lo=1e-6, hi=3.2, doc="1-sigma of a magnetometer heading")
+    yaw_sigma_gps_rad: float = param(0.02, unit="rad", lo=1e-6, hi=3.2, doc="1-sigma of a receiver (dual antenna) heading")
+    yaw_sigma_course_rad: float = param(0.15, unit="rad", lo=1e-6, hi=3.2, doc="1-sigma of a GPS-course heading")
+    init_pos_sigma_m: float = param(0.5, unit="m", lo=1e-3, hi=1e4, doc="1-sigma for initialize()")
+    init_vel_sigma_m_s: float = param(0.05, unit="m/s", lo=1e-4, hi=100.0, doc="1-sigma for initialize()")
+    init_att_sigma_rad: float = param(0.005, unit="rad", lo=1e-6, hi=3.2, doc="1-sigma for initialize()")
+    use_origin: bool = param(False, doc="use the configured origin instead of the first good fix")
+    origin_lat_deg: float = param(0.0, unit="deg", lo=-90.0, hi=90.0)
+    origin_lon_deg: float = param(0.0, unit="deg", lo=-180.0, hi=180.0)
+    origin_alt_m: float = param(0.0, unit="m", lo=-1000.0, hi=100000.0)
+
+
+@dataclass(frozen=True, slots=True)
+class PaperConfig:
+    drift_beta: float = param(1.0 / 300.0, unit="1/s", lo=1e-7, hi=100.0, doc="gyro drift Gauss-Markov rate (beta)")
+    drift_sigma: float = param(2e-3, unit="rad/s", lo=1e-9, hi=1.0, doc="gyro drift Gauss-Markov sigma (A)")
+
+
+@dataclass(frozen=True, slots=True)
+class FilterConfig:
+    model: str = param("full", choices=("full", "paper"), doc="INS error model")
+    scheme: str = param("feedback", choices=("feedback", "cascade"), doc="integration scheme")
+    cov_rate_hz: float = param(20.0, unit="Hz", lo=1.0, hi=1000.0, doc="covariance propagation rate")
+    imu: ImuConfig = section(ImuConfig)
+    gps: GpsConfig = section(GpsConfig)
+    gate: GateConfig = section(GateConfig)
+    align: AlignConfig = section(AlignConfig)
+    paper: PaperConfig = section(PaperConfig)
+
+    @classmethod
+    def from_mapping(cls, mapping: dict | None, source: str = "config") -> "FilterConfig":
+        """Build and check a configuration (ConfigError names the bad field)."""
+        cfg = build(cls, mapping, source=source)
+        if cfg.gate.downweight_prob > cfg.gate.gate_prob:
+            raise ConfigError(f"{source}: gate.downweight_prob = {cfg.gate.downweight_prob}: "
+                              f"must not exceed gate.gate_prob = {cfg.gate.gate_prob}")
+        if cfg.imu.max_coast_s < cfg.imu.max_gap_s and cfg.imu.max_coast_s > 0.0:
+            raise ConfigError(f"{source}: imu.max_coast_s = {cfg.imu.max_coast_s}: below imu.max_gap_s")
+        return cfg
+
+
+_NAN3 = (math.nan, math.nan, math.nan)
+
+
+class Navigator:
+    """The navigation filter: feed it IMU samples and GNSS fixes in time order.
+
+    Parameters
+    ----------
+    config : FilterConfig, optional
+        Defaults when omitted.
+
+    Attributes
+    ----------
+    origin : (lat, lon, alt) or None
+        Origin of the local NED ``pos_n`` outputs: the first good fix, or configured.
+    rejected : collections.Counter
+        Bad or unusable samples, by reason.
+    """
+
+    def __init__(self, config: FilterConfig | None = None):
+        cfg = config or FilterConfig()
+        self.config = cfg
+        noise = Noise(cfg.imu.accel_noise, cfg.imu.gyro_noise, cfg.imu.accel_bias_sigma, cfg.imu.accel_bias_tau_s,
+                      cfg.imu.gyro_bias_sigma, cfg.imu.gyro_bias_tau_s)
+        if cfg.model == "paper":
+            self.model = PaperModel(noise, cfg.paper.drift_beta, cfg.paper.drift_sigma)
+        else:
+            self.model = FullModel(noise)
+        self._cascade = cfg.scheme == "cascade"
+        t = self.model.to_full
+        self._identity_map = t.shape == (15, 15) and bool((t == np.eye(15)).all())
+        self._pos_idx = [int(np.argmax(t[i])) for i in range(3)]
+        self._vel_idx = [int(np.argmax(t[3 + i])) for i in range(3)]
+        g = cfg.gate
+        self._gates = {"pos": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
+                       "hgt": Gate(1, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
+                       "vel2": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
+                       "vel3": Gate(3, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max)}
+        self._lever = np.array(cfg.gps.lever_arm_b, dtype=float)
+        self._has_lever = bool(self._lever.any())
+        self._latency_us = int(round(cfg.gps.latency_s * 1e6))
+        self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
+        self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
+        self._max_gap_us = int(round(cfg.imu.max_gap_s * 1e6))
+        self._max_coast_us = int(round(cfg.imu.max_coast_s * 1e6))
+
+        self.origin: tuple[float, float, float] | None = None
+        if cfg.align.use_origin:
+            self.origin = (math.radians(cfg.align.origin_lat_deg), math.radians(cfg.align.origin_lon_deg),
+                           cfg.align.origin_alt_m)
+        self.rejected: collections.Counter = collections.Counter()
+        self.ins: Strapdown | None = None
+        self.kf: ErrorStateKalman | None = None
+        self.mode = NavMode.WAITING
+        self._events: list[NavEvent] = []
+        self._last_imu_us: int | None = None
+        self._backward = 0
+        self._last_fix_us: int | None = None
+        self._last_fused_us: int | None = None
+        self._last_cov_us = 0
+        self._reject_since_us: int | None = None
+        # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
+        self._history: collections.deque = collections.deque(maxlen=int(cfg.cov_rate_hz * (2.0 + cfg.gps.latency_s)) + 2)
+        self._hist_off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        self.fixes_accepted = 0
+        self.fixes_rejected = 0
+        self.resets = 0
+        self._last_gyro = (0.0, 0.0, 0.0)
+        self._last_report: FixReport | None = None
+        self._ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}
+        self._lvl = _Levelling()
+        self._sig_pos = self._sig_vel = self._sig_att = _NAN3
+        self._corr = None  # cascade output correction, refreshed when x changes
+        self._ecef0 = None
+
+    # ------------------------------------------------------------------ inputs
+
+    def add_imu(self, s: ImuSample) -> NavSolution | None:
+        """Integrate one IMU sample.
+
+        Returns
+        -------
+        NavSolution or None
+            The corrected navigation output at ``s.time_us``; None before
+            alignment or when the sample is rejected (counted in ``rejected``).
+        """
+        g, a = s.gyro_b, s.accel_b
+        gm, am = self.config.imu.max_rate_rad_s, self.config.imu.max_accel_m_s2
+        # one chained comparison per component also rejects NaN (every comparison is False)
+        if not (-gm < g[0] < gm and -gm < g[1] < gm and -gm < g[2] < gm
+                and -am < a[0] < am and -am < a[1] < am and -am < a[2] < am):
+            bad = not all(math.isfinite(v) for v in (*g, *a))
+            self.rejected["imu: non-finite value" if bad else "imu: value out of range"] += 1
+            return None
+        t = s.time_us
+        last = self._last_imu_us
+        if last is not None:
+            dt = t - last
+            if dt <= 0:
+                return self._backward_step(s)
+            self._backward = 0
+            if dt > self._max_gap_us:
+                self._gap(t, dt)
+        self._last_imu_us = t
+        self._last_gyro = g
+        ins = self.ins
+        if ins is None:
+            self._lvl.add(s, self.config.align)
+            if self.mode == NavMode.WAITING and self._lvl.ready(self.config.align):
+                self.mode = NavMode.ALIGNING
+            return None
+        ins.step(t, g, a)
+        if t - self._last_cov_us >= self._cov_period_us:
+            self._propagate()
+        if self.mode == NavMode.AIDED and t - self._last_fused_us > self._timeout_us:
+            self._enter_prediction(t, EventKind.GPS_LOST, f"no GPS fix for {self.config.gps.timeout_s:g} s")
+        return self._solution()
+
+    def add_gnss(self, f: GnssFix) -> FixReport:
+        """Use one GNSS fix; every fix gets a report of what became of it."""
+        why = self._check_fix(f)
+        if why is not None:
+            self.rejected["gnss: " + why] += 1
+            if why.startswith("fix type") and self.mode == NavMode.AIDED:
+                self._enter_prediction(f.time_us, EventKind.GPS_LOST, why)
+            return self._report(f.time_us, FixOutcome.SKIPPED, why)
+        self._last_fix_us = f.time_us
+        if self.origin is None:
+            self.origin = (f.lat_rad, f.lon_rad, f.alt_m)
+        if self.ins is None:
+            return self._align(f)
+        return self._lkf_update(f)
+
+    def initialize(self, time_us: int, lat_rad: float, lon_rad: float, alt_m: float, vel_n, quat_nb) -> None:
+        """Start the INS at a known state, skipping alignment (the paper starts at truth)."""
+        a = self.config.align
+        self._start(time_us, lat_rad, lon_rad, alt_m, vel_n, quat_nb, a.init_pos_sigma_m, a.init_vel_sigma_m_s,
+                    (a.init_att_sigma_rad,) * 3)
+        self._last_imu_us = time_us
+        self.mode = NavMode.PREDICTION
+        self._events.append(NavEvent(time_us, EventKind.ALIGNED, "initialised from a given state"))
+
+    # ------------------------------------------------------------------ outputs
+
+    def status(self) -> FilterStatus:
+        t = self._last_imu_us or 0
+        return FilterStatus(
+            time_us=t, mode=self.mode, aligned=self.ins is not None, gps_glitch=self._reject_since_us is not None,
+            time_since_fix_us=None if self._last_fused_us is None else max(0, t - self._last_fused_us),
+            pos_test_ratio=self._ratios["pos"], vel_test_ratio=self._ratios["vel"], hgt_test_ratio=self._ratios["hgt"],
+            pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
+            vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self._gates["pos"].r_scale,
+            fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets)
+
+    def drain_events(self) -> list[NavEvent]:
+        """Mode changes since the last call."""
+        out, self._events = self._events, []
+        return out
+
+    def covariance_pos_vel(self) -> np.ndarray:
+        """6x6 covariance of the output's NED position and velocity errors (m, m/s)."""
+        if self.kf is None:
+            return np.full((6, 6), np.nan)
+        t = self.model.to_full[0:6]
+        return t @ self.kf.P @ t.T
+
+    def inside(self) -> dict:
+        """Named error-state estimates, biases, covariance diagonal, last innovations: for the log."""
+        out = {"mode": self.mode.name, "model": self.model.name, "scheme": self.config.scheme,
+               "rejected": dict(self.rejected)}
+        if self.kf is not None:
+            out["state"] = {n: float(v) for n, v in zip(self.model.names, self.kf.x)}
+            out["p_diag"] = {n: float(v) for n, v in zip(self.model.names, np.diag(self.kf.P))}
+            full = self.model.to_full @ self.kf.x
+            out["gyro_bias_b"] = [float(v) for v in np.add(self.ins.gyro_bias_b, full[BG])]
+            out["accel_bias_b"] = [float(v) for v in np.add(self.ins.accel_bias_b, full[BA])]
+        r = self._last_report
+        if r is not None:
+            out["innovation"] = list(r.innovation)
+            out["innovation_var"] = list(r.innovation_var)
+            out["last_fix_outcome"] = r.outcome.name
+        out["test_ratio"] = dict(self._ratios)
+        out["r_scale"] = {k: g.r_scale for k, g in self._gates.items()}
+        return out
+
+    # ------------------------------------------------------------------ INS and error estimator
+
+    def _start(self, time_us, lat, lon, alt, vel_n, quat_nb, pos_sigma, vel_sigma, att_sigma, gyro_bias=None,
+               level_s=0.0) -> None:
+        self.ins = Strapdown(time_us, lat, lon, alt, vel_n, quat_nb)
+        imu = self.config.imu
+        gyro_sigma = imu.gyro_bias_init_sigma
+        if gyro_bias is not None:
+            self.ins.gyro_bias_b = list(gyro_bias)
+            # the mean of a resting gyro: its noise averaged over the levelling window, and the drift since
+            gyro_sigma = min(gyro_sigma, max(3.0 * imu.gyro_noise / math.sqrt(level_s), 3.0 * imu.gyro_bias_sigma))
+        if self.origin is None:
+            self.origin = (lat, lon, alt)
+        p0 = self.model.initial_covariance((pos_sigma, pos_sigma, 2 * pos_sigma), (vel_sigma,) * 3, att_sigma,
+                                           (imu.accel_bias_init_sigma,) * 3, (gyro_sigma,) * 3)
+        self.kf = ErrorStateKalman(np.zeros(self.model.n), p0)
+        self._last_cov_us = time_us
+        self._history.clear()
+        self._record()
+        self._refresh_outputs()
+
+    def _propagate(self) -> None:
+        """One covariance step of the INS error estimator, over the time since the last one."""
+        ins = self.ins
+        force_n, dt = ins.take_force()
+        self._last_cov_us = ins.time_us
+        if dt <= 0.0:
+            return
+        point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity)
+        phi, qd = self.model.transition(point, dt)
+        self.kf.predict(phi, qd, state=self._cascade)
+        self._record()
+        self._refresh_outputs()
+
+    def _record(self) -> None:
+        # stored plus the corrections applied so far, so a feedback reset need not rewrite the history
+        ins, o = self.ins, self._hist_off
+        self._history.append((ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4],
+                              ins.ve + o[5], ins.vd + o[6]))
+
+    def _refresh_outputs(self) -> None:
+        """Cache what the per-sample output needs from P and x (they change only here and at fixes)."""
+        t = self.model.to_full
+        if self._identity_map:
+            d = np.sqrt(np.maximum(np.diagonal(self.kf.P)[:9], 0.0))
+        else:
+            d = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t[:9], self.kf.P, t[:9]), 0.0))
+        self._sig_pos = (float(d[0]), float(d[1]), float(d[2]))
+        self._sig_vel = (float(d[3]), float(d[4]), float(d[5]))
+        self._sig_att = (float(d[6]), float(d[7]), float(d[8]))
+        if self._cascade:
+            c = t @ self.kf.x
+            cq = rotvec_to_quat(c[ATT])
+            self._corr = (*(float(v) for v in c[0:6]), tuple(float(v) for v in cq),
+                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]))
+
+    def _gap(self, t: int, dt: int) -> None:
+        """An IMU gap: coast across it (or, past max_coast_s, take it as a time jump), inflating P."""
+        ins = self.ins
+        if dt <= self._max_coast_us:
+            self.rejected["imu: gap (coasted)"] += 1
+            if ins is not None:
+                ins.coast(t)
+                span = dt
+        else:
+            self.rejected["imu: time jump"] += 1
+            if ins is not None:
+                ins.restart(t)
+                span = self._max_coast_us
+            if self._last_fused_us is not None:
+                # the fix clock is on the old timeline: prediction mode until the next fix
+                self._last_fused_us = t - self._timeout_us - 1
+            self._last_fix_us = None
+        if ins is None:
+            self._lvl.reset()
+            return
+        ins.take_force()
+        point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array((0.0, 0.0, -ins.gravity)),
+                         ins.gravity)
+        phi, qd = self.model.transition(point, span * 1e-6)
+        self.kf.predict(phi, qd, state=self._cascade)
+        self._last_cov_us = t
+        self._history.clear()
+        self._record()
+        self._refresh_outputs()
+
+    def _backward_step(self, s: ImuSample) -> None:
+        self._backward += 1
+        if self._backward < self.config.imu.rebase_count:
+            self.rejected["imu: time not increasing"] += 1
+            return None
+        # the source restarted its clock: follow the new timeline
+        self.rejected["imu: new timeline"] += 1
+        self._backward = 0
+        self._last_imu_us = s.time_us
+        self._last_fix_us = None
+        if self._last_fused_us is not None:
+            self._last_fused_us = s.time_us - self._timeout_us - 1
+        if self.ins is not None:
+            self.ins.restart(s.time_us)
+            self.ins.step(s.time_us, s.gyro_b, s.accel_b)
+            self._last_cov_us = s.time_us
+            self._history.clear()
+            self._record()
+        else:
+            self._lvl.reset()
+        return None
+
+    # ------------------------------------------------------------------ alignment
+
+    def _align(self, f: GnssFix) -> FixReport:
+        lvl, a = self._lvl, self.config.align
+        if self._last_imu_us is None or lvl.count == 0:
+            return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "waiting for IMU data")
+        speed = math.hypot(*f.vel_ne) if f.vel_ne is not None else 0.0
+        moving = speed >= a.course_min_speed
+        if not lvl.ready(a) and not moving:
+            return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
+        roll, pitch = lvl.level()
+        if a.use_mag and lvl.mag_count:
+            m = quat_to_dcm(euler_to_quat(roll, pitch, 0.0)) @ lvl.mag_mean()
+            yaw, yaw_sigma, src = math.atan2(-m[1], m[0]) + a.mag_declination_rad, a.yaw_sigma_mag_rad, "magnetometer"
+        elif f.yaw_rad is not None and math.isfinite(f.yaw_rad):
+            yaw, yaw_sigma, src = f.yaw_rad, a.yaw_sigma_gps_rad, "receiver heading"
+        elif moving:
+            yaw, yaw_sigma, src = math.atan2(f.vel_ne[1], f.vel_ne[0]), a.yaw_sigma_course_rad, "GPS course"
+        else:
+            return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelled, waiting for heading")
+        q = euler_to_quat(roll, pitch, yaw)
+        vel = (0.0, 0.0, 0.0)
+        if f.vel_ne is not None:
+            vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
+        lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
+        if self._has_lever:
+            r_n, r_e = earth.radii(lat)
+            off = quat_to_dcm(q) @ self._lever
+            lat -= off[0] / (r_n + alt)
+            lon -= off[1] / ((r_e + alt) * math.cos(lat))
+            alt += off[2]
+        sig_h, sig_v, sig_vel = self._fix_sigmas(f)
+        # a resting IMU's mean rate is its gyro bias plus the Earth rate: good enough to start from
+        gyro_bias = lvl.gyro_bias(q, lat) if lvl.static else None
+        self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel, (a.tilt_sigma_rad, a.tilt_sigma_rad,
+                                                                             yaw_sigma), gyro_bias,
+                    (lvl.t1 - lvl.t0) * 1e-6)
+        self.mode = NavMode.AIDED
+        self._last_fused_us = f.time_us
+        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
+                                     f"aligned: levelled, heading from {src} {math.degrees(yaw):.1f} deg"))
+        return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {src}")
+
+    # ------------------------------------------------------------------ LKF: the fix update
+
+    def _fix_sigmas(self, f: GnssFix) -> tuple[float, float, float]:
+        g = self.config.gps
+        h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
+        v = f.v_acc_m if f.v_acc_m is not None and f.v_acc_m > 0 else g.alt_sigma_m
+        s = f.vel_acc_m_s if f.vel_acc_m_s is not None and f.vel_acc_m_s > 0 else g.vel_sigma_m_s
+        return max(h, g.pos_floor_m), max(v, g.pos_floor_m), max(s, g.vel_floor_m_s)
+
+    def _check_fix(self, f: GnssFix) -> str | None:
+        if f.fix_type < self.config.gps.min_fix_type:
+            return f"fix type {f.fix_type} below {self.config.gps.min_fix_type}"
+        vals = [f.lat_rad, f.lon_rad, f.alt_m]
+        if f.vel_ne is not None:
+            vals += list(f.vel_ne)
+        if f.vel_d is not None:
+            vals.append(f.vel_d)
+        if not all(math.isfinite(v) for v in vals):
+            return "non-finite value"
+        if abs(f.lat_rad) > math.pi / 2 or abs(f.lon_rad) > 2 * math.pi or not -2000.0 < f.alt_m < 1e5:
+            return "impossible position"
+        if f.vel_ne is not None and math.hypot(*f.vel_ne) > 1000.0 or f.vel_d is not None and abs(f.vel_d) > 1000.0:
+            return "impossible velocity"
+        for acc in (f.h_acc_m, f.v_acc_m, f.vel_acc_m_s):
+            if acc is not None and not (acc >= 0.0 and math.isfinite(acc)):
+                return "impossible accuracy"
+        if self._last_fix_us is not None and f.time_us <= self._last_fix_us:
+            return "time not increasing"
+        return None
+
+    def _ins_at(self, t_us: int) -> tuple:
+        """INS (time, lat, lon, alt, vn, ve, vd) at ``t_us``, from the history or extrapolated."""
+        ins = self.ins
+        if t_us >= ins.time_us or not self._history:
+            k = (t_us - ins.time_us) * 1e-6
+            r_n, r_e = ins.radii
+            return (t_us, ins.lat + ins.vn * k / (r_n + ins.alt),
+                    ins.lon + ins.ve * k / ((r_e + ins.alt) * math.cos(ins.lat)), ins.alt - ins.vd * k,
+                    ins.vn, ins.ve, ins.vd)
+        o = self._hist_off
+        newer = (ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4], ins.ve + o[5],
+                 ins.vd + o[6])
+        for older in reversed(self._history):
+            if older[0] <= t_us:
+                span = newer[0] - older[0]
+                w = (t_us - older[0]) / span if span > 0 else 0.0
+                return tuple(a + w * (b - a) - c for a, b, c in zip(older, newer, o))
+            newer = older
+        self.rejected["gnss: older than the INS history"] += 1
+        return tuple(a - c for a, c in zip(newer, o))
+
+    def _lkf_update(self, f: GnssFix) -> FixReport:
+        """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form."""
+        ins, kf, cfg = self.ins, self.kf, self.config
+        if ins.time_us > self._last_cov_us:
+            self._propagate()
+        t_meas = f.time_us - self._latency_us
+        _, lat, lon, alt, vn, ve, vd = self._ins_at(t_meas)
+        mat_nb = ins.mat_nb()
+        r_n, r_e = ins.radii
+        # measurement: INS at the antenna minus GPS, in NED metres and m/s (= H dx + noise)
+        y_pos = np.array([(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat),
+                          -(alt - f.alt_m)])
+        h_full = np.zeros((6, 15))
+        h_full[0:3, POS] = np.eye(3)
+        h_full[3:6, VEL] = np.eye(3)
+        v_ins = np.array([vn, ve, vd])
+        if self._has_lever:
+            arm_n = mat_nb @ self._lever
+            rate_b = np.subtract(self._last_gyro, ins.gyro_bias_b)
+            arm_v = mat_nb @ np.cross(rate_b, self._lever)
+            y_pos += arm_n
+            v_ins = v_ins + arm_v
+            h_full[0:3, ATT] = skew(arm_n)
+            h_full[3:6, ATT] = skew(arm_v)
+            h_full[3:6, BG] = -mat_nb @ skew(self._lever)
+        has_vel = f.vel_ne is not None
+        use_vd = has_vel and f.vel_d is not None and cfg.gps.use_vel_d
+        y_vel = None
+        if has_vel:
+            y_vel = v_ins - np.array([f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0])
+        H = h_full @ self.model.to_full
+        sig_h, sig_v, sig_vel = self._fix_sigmas(f)
+        groups = [("pos", [0, 1], sig_h), ("hgt", [2], sig_v)]
+        if has_vel:
+            groups.append(("vel3" if use_vd else "vel2", [3, 4, 5] if use_vd else [3, 4], sig_vel))
+        y_all = np.concatenate([y_pos, y_vel if has_vel else np.zeros(3)])
+        nu_all = y_all - H @ kf.x
+        hph_all = H @ kf.P @ H.T
+        rows, r_diag, tests = [], [], {}
+        for name, idx, sig in groups:
+            gate = self._gates[name]
+            nu, hph = nu_all[idx], hph_all[np.ix_(idx, idx)]
+            r = np.eye(len(idx)) * sig * sig
+            res = gate.test(nu, hph, r)
+            tests[name] = res
+            if res.passed:
+                rows += idx
+                r_diag += [sig * sig * res.r_scale] * len(idx)
+        vel_name = "vel3" if use_vd else "vel2"
+        self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
+                        "vel": tests[vel_name].test_ratio if has_vel else 0.0}
+        pos_ok = tests["pos"].passed and tests["hgt"].passed
+        innov = tuple(float(v) for v in nu_all[: 6 if has_vel else 3])
+        if rows:
+            Hs, R = H[rows], np.diag(r_diag)
+            S = Hs @ kf.P @ Hs.T + R
+            kf.update(nu_all[rows], S, Hs, R)
+            for name, idx, sig in groups:
+                if tests[name].passed:
+                    self._gates[name].learn(nu_all[idx], hph_all[np.ix_(idx, idx)], np.eye(len(idx)) * sig * sig)
+        innov_var = tuple(float(hph_all[i, i] + s * s) for i, s in
+                          zip(range(6 if has_vel else 3), [sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel]))
+        t = ins.time_us
+        if pos_ok:
+            self._last_fused_us = f.time_us
+            self.fixes_accepted += 1
+            if self._reject_since_us is not None or self.mode != NavMode.AIDED:
+                self._events.append(NavEvent(t, EventKind.GPS_BACK, "GPS fixes fused again"))
+            self._reject_since_us = None
+            self.mode = NavMode.AIDED
+            down = any(r.downweighted for r in tests.values())
+            outcome = FixOutcome.DOWNWEIGHTED if down else FixOutcome.ACCEPTED
+            reason = "fused" if not down else "fused with larger R: " + ", ".join(
+                n for n, r in tests.items() if r.downweighted)
+            if has_vel and not tests[vel_name].passed:
+                reason += "; velocity rejected"
+        else:
+            self.fixes_rejected += 1
+            outcome, reason = FixOutcome.REJECTED, "position failed the gate" + (
+                "; velocity fused" if has_vel and tests[vel_name].passed else "")
+            if self._reject_since_us is None:
+                self._reject_since_us = f.time_us
+                self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
+            elif f.time_us - self._reject_since_us >= cfg.gate.reset_after_s * 1e6:
+                self._reset_to_gps(nu_all, sig_h, sig_v, sig_vel, has_vel and not tests[vel_name].passed)
+                outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % (
+                    (f.time_us - self._reject_since_us) * 1e-6)
+                self.resets += 1
+                self.fixes_rejected -= 1
+                self._reject_since_us = None
+                self._last_fused_us = f.time_us
+                self.mode = NavMode.AIDED
+                self._events.append(NavEvent(t, EventKind.RESET, reason))
+            elif self.mode == NavMode.AIDED:
+                self._enter_prediction(t, None, "GPS position rejected")
+        if not self._cascade:
+            self._feedback()
+        self._refresh_outputs()
+        res_pos = tests["pos"]
+        rep = FixReport(f.time_us, outcome, reason, res_pos.test_ratio, self._ratios["vel"],
+                        max(r.r_scale for r in tests.values()), innov, innov_var)
+        self._last_report = rep
+        return rep
+
+    def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_too: bool) -> None:
+        """Put the GPS position (and velocity) into the error state with the fix's own covariance."""
+        kf = self.kf
+        idx = list(self._pos_idx)
+        sig = [sig_h, sig_h, sig_v]
+        vals = list(nu[0:3] + kf.x[idx])  # y = nu + H x: the measured INS-minus-GPS difference
+        if vel_too:
+            idx += self._vel_idx
+            sig += [sig_vel] * 3
+            vals += list(nu[3:6] + kf.x[self._vel_idx])
+        kf.P[idx, :] = 0.0
+        kf.P[:, idx] = 0.0
+        for i, s, v in zip(idx, sig, vals):
+            kf.P[i, i] = s * s
+            kf.x[i] = v
+
+    def _feedback(self) -> None:
+        """Reset the estimated errors into the INS and the biases into its sensor corrections."""
+        kf, ins = self.kf, self.ins
+        full = self.model.to_full @ kf.x
+        r_n, r_e = ins.radii
+        full = [float(v) for v in full]  # numpy scalars would slow every later float operation
+        dlat = full[0] / (r_n + ins.alt)
+        dlon = full[1] / ((r_e + ins.alt) * math.cos(ins.lat))
+        dalt = -full[2]
+        ins.lat -= dlat
+        ins.lon -= dlon
+        ins.alt -= dalt
+        ins.vn -= full[3]
+        ins.ve -= full[4]
+        ins.vd -= full[5]
+        q = quat_mul(rotvec_to_quat(full[ATT]), ins.quat_nb)  # C(true) = (I + [phi x]) C(ins)
+        q = q / np.linalg.norm(q)
+        ins.qw, ins.qx, ins.qy, ins.qz = (float(v) for v in q)
+        for i in range(3):
+            ins.accel_bias_b[i] += full[9 + i]
+            ins.gyro_bias_b[i] += full[12 + i]
+        o = self._hist_off
+        o[1] += dlat
+        o[2] += dlon
+        o[3] += dalt
+        o[4] += full[3]
+        o[5] += full[4]
+        o[6] += full[5]
+        kf.x[:] = 0.0
+
+    def _enter_prediction(self, t: int, kind: EventKind | None, why: str) -> None:
+        self.mode = NavMode.PREDICTION
+        if kind is not None:
+            self._events.append(NavEvent(t, kind, why))
+        self._events.append(NavEvent(t, EventKind.PREDICTION, f"prediction mode: {why}"))
+
+    def _report(self, t: int, outcome: FixOutcome, reason: str) -> FixReport:
+        rep = FixReport(t, outcome, reason, 0.0, 0.0, self._gates["pos"].r_scale, (), ())
+        self._last_report = rep
+        return rep
+
+    # ------------------------------------------------------------------ the output
+
+    def _solution(self) -> NavSolution:
+        ins = self.ins
+        lat, lon, alt = ins.lat, ins.lon, ins.alt
+        vel = (ins.vn, ins.ve, ins.vd)
+        quat = (ins.qw, ins.qx, ins.qy, ins.qz)
+        gb, ab = ins.gyro_bias_b, ins.accel_bias_b
+        c = self._corr
+        if c is not None:
+            # cascade: the INS corrected by the estimated (or, in prediction mode, predicted) errors
+            r_n, r_e = ins.radii
+            lat -= c[0] / (r_n + alt)
+            lon -= c[1] / ((r_e + alt) * math.cos(lat))
+            alt += c[2]
+            vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
+            (pw, px, py, pz), (qw, qx, qy, qz) = c[6], quat
+            quat = (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
+                    pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
+            cb, ca = c[8], c[7]
+            gb = (gb[0] + cb[0], gb[1] + cb[1], gb[2] + cb[2])
+            ab = (ab[0] + ca[0], ab[1] + ca[1], ab[2] + ca[2])
+        since = None if self._last_fused_us is None else ins.time_us - self._last_fused_us
+        return NavSolution(ins.time_us, self.mode, lat, lon, alt, self._local(lat, lon, alt), vel, quat,
+                           self._sig_pos, self._sig_vel, self._sig_att, (gb[0], gb[1], gb[2]),
+                           (ab[0], ab[1], ab[2]), since)
+
+    def _local(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
+        """NED about the origin, with the origin's ECEF point and rotation cached."""
+        if self._ecef0 is None:
+            o = self.origin
+            sl, cl, so, co = math.sin(o[0]), math.cos(o[0]), math.sin(o[1]), math.cos(o[1])
+            self._ecef0 = (earth.lla_to_ecef(*o), ((-sl * co, -sl * so, cl), (-so, co, 0.0), (-cl * co, -cl * so, -sl)))
+        (x0, y0, z0), r = self._ecef0
+        sl, cl = math.sin(lat), math.cos(lat)
+        r_e = earth.A / math.sqrt(1.0 - earth.E2 * sl * sl)
+        k = (r_e + alt) * cl
+        dx, dy, dz = k * math.cos(lon) - x0, k * math.sin(lon) - y0, (r_e * (1.0 - earth.E2) + alt) * sl - z0
+        return (r[0][0] * dx + r[0][1] * dy + r[0][2] * dz, r[1][0] * dx + r[1][1] * dy,
+                r[2][0] * dx + r[2][1] * dy + r[2][2] * dz)
+
+
+class _Levelling:
+    """Running means of the IMU at rest, for levelling and a first gyro bias."""
+
+    __slots__ = ("count", "acc", "gyro", "mag", "mag_count", "t0", "t1", "static")
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self.count = 0
+        self.acc = [0.0, 0.0, 0.0]
+        self.gyro = [0.0, 0.0, 0.0]
+        self.mag = [0.0, 0.0, 0.0]
+        self.mag_count = 0
+        self.t0 = self.t1 = None
+        self.static = True
+
+    def add(self, s: ImuSample, a: AlignConfig) -> None:
+        g = s.gyro_b
+        if math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) > a.static_gyro_max:
+            # turning: not at rest; keep a short window so a moving start can still level roughly
+            if self.static or self.count > 200:
+                self.reset()
+            self.static = False
+        if self.t0 is None:
+            self.t0 = s.time_us
+        self.t1 = s.time_us
+        self.count += 1
+        for i in range(3):
+            self.acc[i] += s.accel_b[i]
+            self.gyro[i] += g[i]
+        if s.mag_b is not None and all(math.isfinite(v) for v in s.mag_b):
+            self.mag_count += 1
+            for i in range(3):
+                self.mag[i] += s.mag_b[i]
+
+    def ready(self, a: AlignConfig) -> bool:
+        return self.count > 0 and (self.t1 - self.t0) >= a.level_time_s * 1e6
+
+    def level(self) -> tuple[float, float]:
+        fx, fy, fz = (v / self.count for v in self.acc)
+        # at rest the accelerometers read minus gravity: f_b = C_bn (0, 0, -g)
+        return math.atan2(-fy, -fz), math.atan2(fx, math.hypot(fy, fz))
+
+    def mag_mean(self) -> np.ndarray:
+        return np.array(self.mag) / self.mag_count
+
+    def gyro_bias(self, quat_nb, lat: float) -> tuple[float, float, float]:
+        w_ie_b = quat_to_dcm(quat_nb).T @ np.array(earth.earth_rate_n(lat))
+        return tuple(float(v) for v in np.array(self.gyro) / self.count - w_ie_b)
