@@ -1,0 +1,76 @@
+"""Scoring a solution against truth as it runs (the emitter's SIM_STATE, a log's SIM).
+
+Each truth sample is compared with the solution of the same epoch (the
+emitter sends truth right after the IMU sample it belongs to); truth with no
+solution within ``max_dt_us`` is left out, not interpolated.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .earth import lla_to_ned
+from .types import NavMode, NavSolution, TruthSample
+
+_AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
+
+
+class TruthScore:
+    """Accumulates position errors (NED, m) against truth, with the filter's own sigma."""
+
+    def __init__(self, max_dt_us: int = 2_500):
+        self.max_dt_us = max_dt_us
+        self._rows: list[tuple] = []
+
+    def truth(self, t: TruthSample, sol: NavSolution | None, origin) -> None:
+        if sol is None or origin is None or abs(sol.time_us - t.time_us) > self.max_dt_us:
+            return
+        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
+            return
+        true_n = lla_to_ned(t.lat_rad, t.lon_rad, t.alt_m, origin)
+        err = [sol.pos_n[i] - true_n[i] for i in range(3)]
+        self._rows.append((t.time_us, *err, *sol.pos_sigma_m, int(sol.mode)))
+
+    def arrays(self) -> np.ndarray:
+        """Rows (time_us, err_n, err_e, err_d, sigma_n, sigma_e, sigma_d, mode)."""
+        return np.array(self._rows, dtype=float).reshape(-1, 8)
+
+    def summary(self, min_outage_s: float = 2.0) -> dict | None:
+        """RMS, CEP50/95, max, share inside 3-sigma, and the error at the end of each outage.
+
+        An outage is a run of prediction-mode epochs at least ``min_outage_s`` long
+        (shorter runs are the gaps between fixes); its end error is that of its last epoch.
+        """
+        a = self.arrays()
+        if len(a) == 0:
+            return None
+        h = np.hypot(a[:, 1], a[:, 2])
+        sig_h = np.hypot(a[:, 4], a[:, 5])
+        inside = np.abs(a[:, 1:4]) <= 3.0 * a[:, 4:7]
+        ends = []
+        pred = a[:, 7] == _PRED
+        i, n = 0, len(a)
+        while i < n:
+            if pred[i]:
+                j = i
+                while j + 1 < n and pred[j + 1]:
+                    j += 1
+                if (a[j, 0] - a[i, 0]) / 1e6 >= min_outage_s:
+                    ends.append({"t_s": float(a[j, 0] / 1e6), "length_s": float((a[j, 0] - a[i, 0]) / 1e6),
+                                 "horiz_err_m": float(h[j]), "horiz_sigma_m": float(sig_h[j]),
+                                 "inside_3sigma": bool(inside[j, 0] and inside[j, 1])})
+                i = j + 1
+            else:
+                i += 1
+        return {
+            "n": int(n),
+            "horiz_rms_m": float(math.sqrt(np.mean(h**2))),
+            "vert_rms_m": float(math.sqrt(np.mean(a[:, 3] ** 2))),
+            "cep50_m": float(np.percentile(h, 50)),
+            "cep95_m": float(np.percentile(h, 95)),
+            "horiz_max_m": float(h.max()),
+            "inside_3sigma": float(np.mean(np.all(inside, axis=1))),
+            "outage_ends": ends,
+        }

@@ -1,0 +1,511 @@
+"""The service: link -> codec -> filter -> codec -> link, with everything logged.
+
+:class:`Pipeline` is the part that computes: it takes bytes (or typed
+samples, for logs that are not MAVLink) and never reads the wall clock, so a
+live run and a replay of its log give the same numbers. :func:`run` adds
+what a live process needs: a source paced in real time, the output links, a
+status line, and a clean stop on SIGINT/SIGTERM.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import signal
+import sys
+import time
+from collections import Counter
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import __version__
+from .config import apply_overrides, build, load_toml, param, section, to_dict
+from .errors import ConfigError, InputError
+from .filter import FilterConfig, Navigator
+from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message
+from .io.mcaplog import LogConfig, McapLogger, run_metadata
+from .scoring import TruthScore
+from .types import FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, TruthSample
+
+
+@dataclass(frozen=True, slots=True)
+class OutputConfig:
+    """What goes into the log besides the raw frames (section ``output``)."""
+
+    solution_log_hz: float = param(50.0, unit="Hz", lo=0.0, hi=10000.0,
+                                   doc="rate of /navsvc/solution in the log; 0 = every IMU sample")
+    filter_log_hz: float = param(10.0, unit="Hz", lo=0.0, hi=1000.0,
+                                 doc="rate of /navsvc/filter (state, covariance, innovations); 0 = off")
+    status_log_hz: float = param(5.0, unit="Hz", lo=0.1, hi=1000.0, doc="rate of /navsvc/status")
+    log_decoded: bool = param(True, doc="log every received and sent message decoded on /mavlink/<dir>/<TYPE>")
+    log_raw: bool = param(True, doc="log every received frame raw on /mavlink/raw/<link> (needed to replay)")
+
+
+@dataclass(frozen=True, slots=True)
+class ServiceConfig:
+    """The whole configuration: one TOML file with these sections."""
+
+    filter: FilterConfig = section(FilterConfig)
+    codec: CodecConfig = section(CodecConfig)
+    log: LogConfig = section(LogConfig)
+    output: OutputConfig = section(OutputConfig)
+
+
+def load_config(path: str | None = None, overrides: Iterable[str] = (), base: dict | None = None) -> ServiceConfig:
+    """The configuration from defaults, an optional TOML file and ``--set`` overrides.
+
+    ``base`` (a configuration recorded in a log) is applied first, then the file, then the overrides.
+    """
+    mapping = dict(base or {})
+    source = "config"
+    if path:
+        mapping = _merge(mapping, load_toml(path))
+        source = str(path)
+    overrides = list(overrides)
+    if overrides:
+        mapping = apply_overrides(mapping, overrides)
+        source = f"{source} + --set" if path else "--set"
+    return build(ServiceConfig, mapping, source=source)
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = dict(a)
+    for k, v in b.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+_CMD_REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE
+
+
+class _Every:
+    """True once per period of sample time (0 Hz: always)."""
+
+    __slots__ = ("period_us", "next_us")
+
+    def __init__(self, hz: float):
+        self.period_us = int(round(1e6 / hz)) if hz > 0 else 0
+        self.next_us: int | None = None
+
+    def due(self, t: int) -> bool:
+        if self.period_us == 0:
+            return True
+        if self.next_us is None or t >= self.next_us:
+            # stay on the grid after gaps, so replays of cut logs keep the same epochs
+            self.next_us = (t // self.period_us + 1) * self.period_us
+            return True
+        return False
+
+
+class Pipeline:
+    """Bytes in, navigation out: decode, filter, encode, log. No wall clock.
+
+    Parameters
+    ----------
+    config : ServiceConfig
+    logger : McapLogger, optional
+    send : callable, optional
+        Called with every outgoing MAVLink frame.
+    """
+
+    def __init__(self, config: ServiceConfig, logger: McapLogger | None = None, send=None,
+                 gps_outages_s: Iterable[tuple[float, float]] = ()):
+        self.config = config
+        # what-if outages: GNSS fixes in these windows (seconds from the first sample) never reach the filter
+        self._outages_us = [(int(a * 1e6), int(b * 1e6)) for a, b in gps_outages_s]
+        self.nav = Navigator(config.filter)
+        self.decoder = Decoder(config.codec)
+        self.encoder = Encoder(config.codec)
+        self.logger = logger
+        self._send = send
+        out = config.output
+        self._log_raw = logger is not None and out.log_raw
+        self._log_decoded = logger is not None and out.log_decoded
+        self._sol_every = _Every(out.solution_log_hz)
+        self._truth_every = _Every(out.solution_log_hz)
+        self._filter_every = _Every(out.filter_log_hz) if out.filter_log_hz > 0 else None
+        self._status_every = _Every(min(out.status_log_hz, config.codec.estimator_status_hz or out.status_log_hz))
+        self.now_us = 0
+        self.first_us: int | None = None
+        self.solution: NavSolution | None = None
+        self.status: FilterStatus | None = None
+        self.origin_sent = False
+        self.counts: Counter = Counter()  # messages in/out, fixes by outcome
+        self.mode_time_us: Counter = Counter()
+        self._last_mode_t: int | None = None
+        self.score = TruthScore()
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def feed(self, data: bytes, link: str = "in") -> None:
+        """Bytes from a link: any chunking."""
+        for d in self.decoder.feed(data, link):
+            self.on_decoded(d)
+
+    def on_decoded(self, d: Decoded) -> None:
+        s = d.sample
+        if s is not None and s.time_us > self.now_us:
+            self._advance(s.time_us)
+        self.counts["in"] += 1
+        if self._log_raw:
+            self.logger.raw(self.now_us, d.frame, d.link or "in")
+        if self._log_decoded:
+            msg = d.message()
+            if msg is not None:
+                self.logger.mavlink(self.now_us, msg, "in")
+        if s is not None:
+            self.on_sample(s)
+        if d.request == "GPS_GLOBAL_ORIGIN":
+            self._answer_origin_request(d)
+
+    def on_sample(self, s) -> None:
+        """A typed sample (from the codec, or from an importer of non-MAVLink logs)."""
+        if s.time_us > self.now_us:
+            self._advance(s.time_us)
+        if isinstance(s, ImuSample):
+            self._on_imu(s)
+        elif isinstance(s, GnssFix):
+            self._on_gnss(s)
+        elif isinstance(s, TruthSample):
+            self.score.truth(s, self.solution, self.nav.origin)
+            # truth comes at the IMU rate; the log keeps it at the solution's rate
+            if self.logger and self._truth_every.due(s.time_us):
+                self.logger.truth(s)
+
+    def _advance(self, t: int) -> None:
+        if self.first_us is None:
+            self.first_us = t
+        self.now_us = t
+
+    def _on_imu(self, s: ImuSample) -> None:
+        sol = self.nav.add_imu(s)
+        t = self.now_us
+        if sol is not None:
+            self._track_mode(sol.mode, sol.time_us)
+            self.solution = sol
+            self._emit(self.encoder.solution(sol))
+            if self.logger and self._sol_every.due(sol.time_us):
+                self.logger.solution(sol)
+            if not self.origin_sent and self.nav.origin is not None:
+                self.origin_sent = True
+                self._emit([self.encoder.origin(*self.nav.origin, t)])
+        if self._status_every.due(t):
+            st = self.nav.status()
+            self.status = st
+            self._emit(self.encoder.status(st, sol))
+            if self.logger:
+                self.logger.status(st)
+        if self.logger and self._filter_every is not None and sol is not None and self._filter_every.due(t):
+            self.logger.filter_inside(t, self.nav.inside())
+        self._emit(self.encoder.heartbeat(t))
+        self._events()
+
+    def _on_gnss(self, f: GnssFix) -> None:
+        if self._outages_us and self._in_outage(f.time_us):
+            rep = FixReport(f.time_us, FixOutcome.SKIPPED, "injected outage", 0.0, 0.0, 1.0, (), ())
+        else:
+            rep = self.nav.add_gnss(f)
+        self.counts[f"fix_{rep.outcome.name.lower()}"] += 1
+        if self.logger:
+            self.logger.gnss(f)
+            self.logger.fix_report(rep)
+        self._events()
+
+    def _in_outage(self, t: int) -> bool:
+        rel = t - (self.first_us or t)
+        return any(a <= rel < b for a, b in self._outages_us)
+
+    def _events(self) -> None:
+        for ev in self.nav.drain_events():
+            self._emit([self.encoder.event(ev)])
+            if self.logger:
+                self.logger.event(ev)
+
+    def _answer_origin_request(self, d: Decoded) -> None:
+        if self.nav.origin is None:
+            self._emit([self.encoder.command_ack(_CMD_REQUEST_MESSAGE, 1, d.sysid, d.compid, self.now_us)])
+            return
+        self._emit([self.encoder.command_ack(_CMD_REQUEST_MESSAGE, 0, d.sysid, d.compid, self.now_us),
+                    self.encoder.origin(*self.nav.origin, self.now_us)])
+
+    def _track_mode(self, mode: NavMode, t: int) -> None:
+        if self._last_mode_t is not None:
+            self.mode_time_us[self._last_mode.name] += t - self._last_mode_t
+        self._last_mode, self._last_mode_t = mode, t
+
+    def _emit(self, frames: list[bytes]) -> None:
+        for frame in frames:
+            self.counts["out"] += 1
+            if self._send is not None:
+                self._send(frame)
+            if self._log_raw:
+                self.logger.raw(self.now_us, frame, "out")
+            if self._log_decoded:
+                msg = decode_message(frame)
+                if msg is not None:
+                    self.logger.mavlink(self.now_us, msg, "out")
+
+    # -- the end -----------------------------------------------------------------------------
+
+    def summary(self) -> dict:
+        """Counts, mode time, rejections and (with truth) accuracy: for the terminal and the log."""
+        dur = (self.now_us - self.first_us) / 1e6 if self.first_us is not None else 0.0
+        rejected = Counter(self.decoder.rejected())
+        received = {k: v for k, v in self.decoder.counts.items() if k not in rejected}
+        rejected.update({f"filter:{k}": v for k, v in self.nav.rejected.items()})
+        out = {
+            "duration_s": round(dur, 3),
+            "messages_in": self.counts["in"],
+            "messages_out": self.counts["out"],
+            "received": dict(sorted(received.items())),
+            "rejected": dict(sorted(rejected.items())),
+            "fixes": {k[4:]: v for k, v in sorted(self.counts.items()) if k.startswith("fix_")},
+            "mode_time_s": {k: round(v / 1e6, 3) for k, v in sorted(self.mode_time_us.items())},
+        }
+        acc = self.score.summary()
+        if acc:
+            out["vs_truth"] = acc
+        if self.logger is not None:
+            out["log"] = str(self.logger.path)
+            out["log_failures"] = self.logger.failures
+        return out
+
+
+def format_summary(s: dict) -> str:
+    lines = [f"{s['duration_s']:.1f} s of data, {s['messages_in']} messages in, {s['messages_out']} out"]
+    if s["fixes"]:
+        lines.append("GPS fixes: " + ", ".join(f"{k} {v}" for k, v in s["fixes"].items()))
+    if s["mode_time_s"]:
+        lines.append("time in mode: " + ", ".join(f"{k.lower()} {v:.1f} s" for k, v in s["mode_time_s"].items()))
+    lines.append("rejected: " + (", ".join(f"{k} {v}" for k, v in s["rejected"].items()) or "none"))
+    acc = s.get("vs_truth")
+    if acc:
+        lines.append(f"vs truth: horizontal RMS {acc['horiz_rms_m']:.2f} m, CEP50 {acc['cep50_m']:.2f} m, "
+                     f"CEP95 {acc['cep95_m']:.2f} m, max {acc['horiz_max_m']:.2f} m, "
+                     f"vertical RMS {acc['vert_rms_m']:.2f} m ({acc['n']} epochs)")
+    if "log" in s:
+        fail = f" ({s['log_failures']} write failures)" if s.get("log_failures") else ""
+        lines.append(f"log: {s['log']}{fail}")
+    return "\n".join(lines)
+
+
+def open_link(connection: str):
+    """A live MAVLink link for a pymavlink connection string (udpin:, udpout:, tcp:, tcpin:, serial)."""
+    from .io.links import MavlinkLink
+    return MavlinkLink(connection)
+
+
+# -- sources ---------------------------------------------------------------------------------
+
+def sim_frames(scenario: str, seed: int, duration_s: float | None) -> tuple[Iterator[tuple[int, bytes]], dict]:
+    """The built-in emitter's frames (time_us, frame), and what to record about it."""
+    from sitl.emitter import Emitter
+    from sitl.scenario import load_scenario
+    em = Emitter(load_scenario(scenario), seed=seed)
+    frames = em.frames()
+    if duration_s is not None:
+        end_us = int(duration_s * 1e6)
+        frames = _until(frames, end_us)
+    return frames, {"source": "sim", "scenario": scenario, "seed": seed}
+
+
+def _until(frames, end_us):
+    first = None
+    for t, f in frames:
+        if first is None:
+            first = t
+        if t - first > end_us:
+            return
+        yield t, f
+
+
+def file_frames(path: str) -> Iterator[tuple[int, bytes]]:
+    """Recorded frames (time_us, frame) of an MCAP or .tlog file, in file order."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError(f"{p}: no such file")
+    if p.suffix == ".mcap":
+        from .io.mcapread import LogReader
+        reader = LogReader(p)
+        return ((t, f) for t, link, f in reader.raw_frames() if link != "out")
+    if p.suffix == ".tlog":
+        from .io.tlog import read_tlog
+        return iter(read_tlog(p))
+    raise InputError(f"{p}: not a log navsvc can replay as a source (.mcap, .tlog)")
+
+
+class Pacer:
+    """Sleeps so that sample times pass at wall-clock speed (the only clock reader here)."""
+
+    def __init__(self):
+        self._t0_wall: float | None = None
+        self._t0_us = 0
+
+    def wait(self, time_us: int) -> None:
+        now = time.monotonic()
+        if self._t0_wall is None:
+            self._t0_wall, self._t0_us = now, time_us
+            return
+        ahead = (time_us - self._t0_us) / 1e6 - (now - self._t0_wall)
+        if ahead > 0.002:
+            time.sleep(ahead)
+        elif ahead < -1.0:  # fell far behind (a stall): re-anchor rather than burst
+            self._t0_wall, self._t0_us = now, time_us
+
+
+class StatusLine:
+    """A live status line on stderr, once a second of wall time."""
+
+    def __init__(self, pipeline: Pipeline, enabled: bool, stream=sys.stderr):
+        self.p = pipeline
+        self.enabled = enabled
+        self.stream = stream
+        self.tty = stream.isatty()
+        self._last = time.monotonic()
+        self._last_in = 0
+        self._last_out = 0
+
+    def tick(self, force: bool = False) -> None:
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        dt = now - self._last
+        if dt < 1.0 and not force:
+            return
+        p = self.p
+        rin = (p.counts["in"] - self._last_in) / max(dt, 1e-3)
+        rout = (p.counts["out"] - self._last_out) / max(dt, 1e-3)
+        self._last, self._last_in, self._last_out = now, p.counts["in"], p.counts["out"]
+        st = p.status
+        mode = st.mode.name.lower() if st else "waiting"
+        acc = f"hacc {st.pos_horiz_sigma_m:5.2f} m vacc {st.pos_vert_sigma_m:5.2f} m" if st and st.aligned else "hacc   -"
+        rej = sum(p.decoder.rejected().values()) + sum(p.nav.rejected.values())
+        t = (p.now_us - p.first_us) / 1e6 if p.first_us is not None else 0.0
+        line = (f"t {t:7.1f} s  in {rin:6.0f}/s  out {rout:5.0f}/s  {mode:<10} {acc}  "
+                f"fixes {p.counts['fix_accepted'] + p.counts['fix_downweighted']}/"
+                f"{p.counts['fix_rejected']} rejected  bad {rej}")
+        if self.tty:
+            self.stream.write("\r" + line + "\x1b[K")
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.enabled and self.tty:
+            self.stream.write("\n")
+
+
+class _Stop:
+    """SIGINT/SIGTERM ask the loop to stop; the loop closes the log and prints the counts."""
+
+    def __init__(self):
+        self.requested = False
+        self._old = {}
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread (tests): no handlers, nothing to restore
+                pass
+        return self
+
+    def _handle(self, signum, frame):
+        self.requested = True
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
+        outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
+        fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
+        out_links=None, in_link=None) -> dict:
+    """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
+
+    ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
+    (the in-memory seam tests use). Returns the summary.
+    """
+    info = {"source": source, "overrides": list(overrides) or None}
+    frames = None
+    link = in_link
+    if link is None:
+        if source == "sim":
+            frames, extra = sim_frames(scenario, seed, duration_s)
+            info.update(extra)
+        elif Path(source).suffix in (".mcap", ".tlog") or Path(source).exists():
+            frames = file_frames(source)
+        else:
+            link = open_link(source)
+    links = list(out_links) if out_links is not None else [open_link(o) for o in outputs]
+
+    def send(frame: bytes) -> None:
+        for lk in links:
+            lk.send(frame)
+
+    logger = None
+    if log is not None:
+        meta = run_metadata(to_dict(config), **info)
+        logger = McapLogger.from_config(log, config.log, meta)
+    pipe = Pipeline(config, logger, send if links else None)
+    status = StatusLine(pipe, enabled=not quiet)
+    if logger is not None and not quiet:
+        print(f"navsvc {__version__}: logging to {logger.path}", file=sys.stderr)
+    pacer = None if fast else Pacer()
+    try:
+        with _Stop() as stop:
+            if frames is not None:
+                end_us = None
+                for t, frame in frames:
+                    if pacer is not None:
+                        pacer.wait(t)
+                    pipe.feed(frame, "in")
+                    status.tick()
+                    if end_us is None and duration_s is not None and pipe.first_us is not None:
+                        end_us = pipe.first_us + int(duration_s * 1e6)
+                    if stop.requested or (end_us is not None and pipe.now_us >= end_us):
+                        break
+            else:
+                start = last_flush = time.monotonic()
+                while not stop.requested and not link.eof:
+                    for chunk in link.recv(0.1):
+                        pipe.feed(chunk, link.name)
+                    status.tick()
+                    if logger is not None and time.monotonic() - last_flush > 1.0:
+                        # log time stands still while the source is silent: flush by wall time
+                        logger.flush()
+                        last_flush = time.monotonic()
+                    if duration_s is not None and pipe.first_us is not None and \
+                            pipe.now_us - pipe.first_us >= duration_s * 1e6:
+                        break
+                    if duration_s is not None and pipe.first_us is None and time.monotonic() - start > duration_s:
+                        break
+    finally:
+        status.tick(force=True)
+        status.end()
+        summary = pipe.summary()
+        if logger is not None:
+            logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
+            logger.close()
+        for lk in links:
+            lk.close()
+        if link is not None:
+            link.close()
+    return summary
+
+
+def run_command(args) -> int:
+    config = load_config(args.config, args.set)
+    log = None if args.no_log else args.log
+    summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
+                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=args.set)
+    print(format_summary(summary))
+    return 0
+
+
+def config_command(args) -> int:
+    """Print the configuration in force (the defaults, or a file with overrides) as commented TOML."""
+    from .config import to_toml
+    print(to_toml(ServiceConfig, load_config(args.config, args.set)), end="")
+    return 0
