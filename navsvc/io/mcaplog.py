@@ -16,6 +16,7 @@ topic                          encoding      schema                       writte
 ``/imu``                       json          ``navsvc.ImuSample``         :meth:`McapLogger.imu`
 ``/truth``, ``/truth/fix``     json          ``navsvc.TruthSample``, Loc  :meth:`McapLogger.truth`
 ``/truth/biases``              json          ``navsvc.TruthBiases``       :meth:`McapLogger.truth_biases`
+``/navsvc/error``              json          ``navsvc.LiveError``         ``solution`` when truth is known
 ``/navsvc/filter``             json          ``navsvc.FilterInside``      :meth:`McapLogger.filter_inside`
 ``/navsvc/status``             json          ``navsvc.FilterStatus``      :meth:`McapLogger.status`
 ``/navsvc/event``              json          ``navsvc.NavEvent``          :meth:`McapLogger.event`
@@ -39,6 +40,11 @@ assumes ROS conventions (REP 103). Position ``(x, y, z) = (E, N, -D)``;
 orientation ``q_enu_flu = q_enu_ned * quat_nb * q_frd_flu`` with
 ``q_enu_ned = (0, 1/sqrt2, 1/sqrt2, 0)`` and ``q_frd_flu = (0, 1, 0, 0)``.
 ``LocationFix`` covariances are ENU, diagonal, from the 1-sigma values.
+
+``/navsvc/error`` is for Foxglove's plots only: the solution minus the truth
+interpolated between the two latest truth samples (or carried by the latest
+truth velocity, at most ``_TRUTH_REACH_US`` ahead); ``navsvc report``
+computes its errors from the logged truth, not from this topic.
 
 Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
 progress is closed and flushed to the OS whenever ``flush_interval_s`` of
@@ -71,8 +77,9 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..config import param
+from ..earth import lla_to_ned
 from ..errors import LogError
-from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavSolution, TruthSample
+from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from . import schemas
 
 _log = logging.getLogger("navsvc.log")
@@ -87,6 +94,8 @@ _LEVEL_NAMES = {"debug": DEBUG, "info": INFO, "warning": WARNING, "warn": WARNIN
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 _S = math.sqrt(0.5)
+_TRUTH_REACH_US = 200_000
+_POSITIONED = (NavMode.AIDED, NavMode.PREDICTION)
 _RAD2DEG = 180.0 / math.pi
 
 
@@ -301,6 +310,7 @@ class McapLogger:
         self._imu_count = 0
         self._fox_every = foxglove_every
         self._sol_count = 0
+        self._truth: tuple[TruthSample | None, TruthSample | None] = (None, None)  # previous, latest
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._encoders: dict[type, _SampleEncoder] = {}
@@ -453,6 +463,8 @@ class McapLogger:
         """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
         ``/navsvc/pose`` and ``/tf`` (every ``foxglove_every``-th)."""
         self._typed("/navsvc/solution", NavSolution, sol)
+        if self._truth[1] is not None and sol.mode in _POSITIONED:
+            self._live_error(sol)
         self._sol_count += 1
         if (self._sol_count - 1) % self._fox_every:
             return
@@ -469,6 +481,30 @@ class McapLogger:
         self._json("/tf", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM, t,
                    {"timestamp": stamp, "parent_frame_id": "enu", "child_frame_id": "base_link",
                     "translation": pos, "rotation": rot})
+
+    def _live_error(self, sol: NavSolution) -> None:
+        prev, last = self._truth
+        t = sol.time_us
+        if prev is not None and prev.time_us <= t <= last.time_us and last.time_us > prev.time_us:
+            f = (t - prev.time_us) / (last.time_us - prev.time_us)
+            lat = prev.lat_rad + f * (last.lat_rad - prev.lat_rad)
+            lon = prev.lon_rad + f * (last.lon_rad - prev.lon_rad)
+            alt = prev.alt_m + f * (last.alt_m - prev.alt_m)
+            vel = tuple(a + f * (b - a) for a, b in zip(prev.vel_n, last.vel_n))
+            shift = (0.0, 0.0, 0.0)
+        elif abs(t - last.time_us) <= _TRUTH_REACH_US:
+            lat, lon, alt, vel = last.lat_rad, last.lon_rad, last.alt_m, last.vel_n
+            dt = (t - last.time_us) * 1e-6
+            shift = (vel[0] * dt, vel[1] * dt, vel[2] * dt)
+        else:
+            return
+        n, e, d = lla_to_ned(sol.lat_rad, sol.lon_rad, sol.alt_m, (lat, lon, alt))
+        pos_err = (n - shift[0], e - shift[1], d - shift[2])
+        self._json("/navsvc/error", "navsvc.LiveError", LIVE_ERROR, t, {
+            "time_us": t, "pos_err_ned_m": pos_err, "horiz_err_m": math.hypot(pos_err[0], pos_err[1]),
+            "vel_err_ned_m_s": tuple(a - b for a, b in zip(sol.vel_n, vel)),
+            "pos_3sigma_m": tuple(3.0 * x for x in sol.pos_sigma_m),
+            "vel_3sigma_m_s": tuple(3.0 * x for x in sol.vel_sigma_m_s)})
 
     def fix_report(self, rep: FixReport) -> None:
         """The outcome of one GNSS fix on ``/navsvc/fix_report``."""
@@ -493,6 +529,7 @@ class McapLogger:
     def truth(self, t: TruthSample) -> None:
         """Ground truth on ``/truth`` and as a LocationFix on ``/truth/fix``."""
         self._typed("/truth", TruthSample, t)
+        self._truth = (self._truth[1], t)
         self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
                    _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
 
@@ -531,6 +568,16 @@ class McapLogger:
         """Any JSON object on ``topic`` with its JSON Schema (registered once per name)."""
         self._json(topic, schema_name, schema, time_us, obj)
 
+
+LIVE_ERROR = schemas.object_schema(
+    "navsvc.LiveError", "Solution minus truth at the solution time, for live plots",
+    {"time_us": {"type": "integer", "description": "unit: us"},
+     "pos_err_ned_m": schemas.number_array(3, "unit: m, NED"),
+     "horiz_err_m": {"type": ["number", "null"], "description": "unit: m"},
+     "vel_err_ned_m_s": schemas.number_array(3, "unit: m/s, NED"),
+     "pos_3sigma_m": schemas.number_array(3, "unit: m, 3 x the solution's 1-sigma, N, E, D"),
+     "vel_3sigma_m_s": schemas.number_array(3, "unit: m/s, 3 x the solution's 1-sigma, N, E, D")},
+)
 
 TRUTH_BIASES = schemas.object_schema(
     "navsvc.TruthBiases", "The true sensor biases of a simulation",

@@ -216,3 +216,30 @@ def test_bad_values_are_counted_not_raised(tmp_path):
 def test_flatten_writes_strings():
     assert flatten({"a": {"b": 1, "c": [1.0, 2.0], "d": None}, "e": "x"}) == \
            {"a.b": "1", "a.c": "[1.0, 2.0]", "a.d": "null", "e": "x"}
+
+
+def test_live_error_is_solution_minus_interpolated_truth(tmp_path):
+    from navsvc.earth import ned_to_lla
+    origin = (0.78, 0.26, 100.0)
+    vel = (10.0, -5.0, 1.0)
+    path = tmp_path / "err.mcap"
+    offset = (1.5, -0.5, 0.25)
+    with McapLogger(path) as log:
+        for k in range(200):
+            t = k * 0.02
+            if k % 5 == 0:  # truth at 10 Hz: solutions between fall back on the truth velocity
+                tp = tuple(v * t for v in vel)
+                log.truth(TruthSample(round(t * 1e6), *ned_to_lla(tp, origin), vel, (1.0, 0.0, 0.0, 0.0)))
+            p = tuple(v * t + o for v, o in zip(vel, offset))
+            sol = _solution(round(t * 1e6), k)
+            lat, lon, alt = ned_to_lla(p, origin)
+            log.solution(NavSolution(sol.time_us, NavMode.AIDED, lat, lon, alt, p, (10.1, -5.0, 1.0),
+                                     *[getattr(sol, f) for f in ("quat_nb", "pos_sigma_m", "vel_sigma_m_s",
+                                                                 "att_sigma_rad", "gyro_bias_b", "accel_bias_b",
+                                                                 "time_since_fix_us")]))
+    errs = [d for _, _, d in LogReader(path).messages(["/navsvc/error"])]
+    assert len(errs) == 200
+    for d in errs:
+        np.testing.assert_allclose(d["pos_err_ned_m"], offset, atol=2e-3)
+        np.testing.assert_allclose(d["vel_err_ned_m_s"], (0.1, 0.0, 0.0), atol=1e-9)
+        assert d["pos_3sigma_m"] == [4.5, 3.75, 9.0]

@@ -9,7 +9,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from navsvc import types
 from navsvc.io import schemas
-from navsvc.io.mcaplog import McapLogger
+from navsvc.io.mcaplog import LIVE_ERROR, McapLogger
 from navsvc.io.mcapread import LogReader
 from navsvc.types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                           NavMode, NavSolution, TruthSample)
@@ -89,6 +89,7 @@ def test_every_logged_json_message_validates_against_its_schema(tmp_path):
         log.gnss(GnssFix(t, 3, 0.7, 0.2, 10.0, (1.0, 2.0), None, h_acc_m=1.0))
         log.gnss(GnssFix(t, 1, 0.7, 0.2, 10.0, None, None))
         log.truth(TruthSample(t, 0.7, 0.2, 10.0, (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0)))
+        log.truth_biases(t, (1e-5, 0.0, 0.0), (0.01, 0.0, 0.0))
         log.solution(NavSolution(t, NavMode.PREDICTION, 0.7, 0.2, 10.0, (0.0, 0.0, 0.0), (1.0, 0.0, math.nan),
                                  (1.0, 0.0, 0.0, 0.0), (1.0, 1.0, 1.0), (0.1,) * 3, (0.01,) * 3, (0.0,) * 3,
                                  (0.0,) * 3, None))
@@ -109,3 +110,27 @@ def test_every_logged_json_message_validates_against_its_schema(tmp_path):
     assert topic_schemas["/navsvc/solution/fix"][1] == "foxglove.LocationFix"
     assert topic_schemas["/log"][1] == "foxglove.Log"
     assert topic_schemas["/mavlink/out/ATTITUDE"][1] == "mavlink.ATTITUDE"
+    assert {"/navsvc/error", "/truth/biases", "/navsvc/pose", "/tf"} <= set(validators)
+
+
+def test_foxglove_layout_uses_only_topics_the_logger_writes():
+    import json
+    import re
+    from pathlib import Path
+
+    layout = json.loads((Path(__file__).resolve().parents[2] / "foxglove" / "navsvc-layout.json").read_text())
+    logged = {"/navsvc/solution", "/navsvc/solution/fix", "/navsvc/pose", "/tf", "/gnss/fix", "/truth/fix",
+              "/navsvc/error", "/navsvc/fix_report", "/log"}
+    text = json.dumps(layout["configById"])
+    used = set(re.findall(r'"(/[a-z_/]+)[".\[]', text))
+    assert used and used <= logged, used - logged
+    panels = set(re.findall(r'"([A-Za-z0-9]+![a-z]+)"', json.dumps(layout["layout"])))
+    assert panels == set(layout["configById"])  # every panel placed, none missing
+    # the fields the plots name exist in the schemas
+    err = set(LIVE_ERROR["properties"])
+    sol = set(schemas.dataclass_schema(types.NavSolution)["properties"])
+    rep = set(schemas.dataclass_schema(types.FixReport)["properties"])
+    for panel in layout["configById"].values():
+        for p in panel.get("paths", []):
+            topic, field = re.match(r"(/[a-z_/]+)\.([a-z_0-9]+)", p["value"]).groups()
+            assert field in {"/navsvc/error": err, "/navsvc/solution": sol, "/navsvc/fix_report": rep}[topic], p
