@@ -110,8 +110,9 @@ class LogConfig:
     compression: str = param("lz4", choices=("lz4", "zstd", "none"),
                              doc="chunk compression; lz4 closes a chunk in half zstd's time")
     imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
-    foxglove_every: int = param(1, lo=1, hi=10000,
-                                doc="write the Foxglove solution topics (fix, pose, tf) every n-th solution")
+    foxglove_rate_hz: float = param(10.0, unit="Hz", lo=0.0, hi=1000.0,
+                                    doc="rate of the Foxglove solution topics (fix, pose, tf) in log time; "
+                                        "0 writes them with every solution (they cost ~30 us per solution)")
 
 
 def _default(o: Any) -> Any:
@@ -254,7 +255,8 @@ def run_metadata(config: dict | None = None, **info: Any) -> dict[str, dict[str,
 def resolve_path(path: str | Path) -> Path:
     """The log file for ``path``: itself, or a new timestamped file when it names a folder.
 
-    A folder is an existing directory or a name without a suffix (created).
+    A folder is an existing directory or a name without a suffix; folders
+    (and a file's missing parent folders) are created.
     """
     p = Path(path)
     if p.is_dir() or (not p.exists() and not p.suffix):
@@ -267,6 +269,10 @@ def resolve_path(path: str | Path) -> Path:
         while candidate.exists():
             candidate, n = p / f"{stem}-{n}.mcap", n + 1
         return candidate
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"cannot create log folder {p.parent}: {exc.strerror or exc}") from None
     return p
 
 
@@ -285,8 +291,10 @@ class McapLogger:
     flush_interval_s : float
         Log time after which the chunk in progress is closed and flushed.
     compression : {"lz4", "zstd", "none"}
-    imu_every, foxglove_every : int
-        Decimation of ``/imu`` and of the Foxglove solution topics.
+    imu_every : int
+        Write every n-th IMU sample on ``/imu``.
+    foxglove_rate_hz : float
+        Rate of the Foxglove solution topics in log time (0: every solution).
 
     Raises
     ------
@@ -296,7 +304,7 @@ class McapLogger:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "lz4",
-                 imu_every: int = 1, foxglove_every: int = 1):
+                 imu_every: int = 1, foxglove_rate_hz: float = 10.0):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")
         self.path: Path = resolve_path(path)
@@ -308,8 +316,8 @@ class McapLogger:
         self._last_flush_ns: int | None = None
         self._imu_every = imu_every
         self._imu_count = 0
-        self._fox_every = foxglove_every
-        self._sol_count = 0
+        self._fox_period_us = round(1e6 / foxglove_rate_hz) if foxglove_rate_hz > 0 else 0
+        self._fox_next_us: int | None = None
         self._truth: tuple[TruthSample | None, TruthSample | None] = (None, None)  # previous, latest
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -334,7 +342,8 @@ class McapLogger:
                     metadata: dict[str, dict[str, str]] | None = None) -> McapLogger:
         """A logger configured by a :class:`LogConfig` section."""
         return cls(path, metadata, chunk_size=cfg.chunk_size, flush_interval_s=cfg.flush_interval_s,
-                   compression=cfg.compression, imu_every=cfg.imu_every, foxglove_every=cfg.foxglove_every)
+                   compression=cfg.compression, imu_every=cfg.imu_every,
+                   foxglove_rate_hz=cfg.foxglove_rate_hz)
 
     # ------------------------------------------------------------------ plumbing
 
@@ -461,14 +470,14 @@ class McapLogger:
 
     def solution(self, sol: NavSolution) -> None:
         """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
-        ``/navsvc/pose`` and ``/tf`` (every ``foxglove_every``-th)."""
+        ``/navsvc/pose`` and ``/tf`` (at ``foxglove_rate_hz``)."""
         self._typed("/navsvc/solution", NavSolution, sol)
         if self._truth[1] is not None and sol.mode in _POSITIONED:
             self._live_error(sol)
-        self._sol_count += 1
-        if (self._sol_count - 1) % self._fox_every:
-            return
         t = sol.time_us
+        if self._fox_next_us is not None and t < self._fox_next_us:
+            return
+        self._fox_next_us = t + self._fox_period_us
         self._json("/navsvc/solution/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t,
                    _location_fix(t, "navsvc", sol.lat_rad, sol.lon_rad, sol.alt_m, sol.pos_sigma_m))
         n, e, d = sol.pos_n

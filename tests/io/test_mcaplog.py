@@ -94,7 +94,8 @@ def test_round_trip_gives_back_every_message(tmp_path):
            [(m.time_usec, m.xacc, m.yacc, 1) for m in sent["mav"]]
 
     counts = reader.topics()
-    assert counts["/navsvc/solution/fix"] == counts["/navsvc/pose"] == counts["/tf"] == 400
+    # 400 solutions over 2 s: the Foxglove topics at their default 10 Hz
+    assert counts["/navsvc/solution/fix"] == counts["/navsvc/pose"] == counts["/tf"] == 20
     assert counts["/gnss"] == counts["/gnss/fix"] == counts["/truth/fix"] == 10
     assert counts["/log"] == 2 and counts["/navsvc/event"] == 1
 
@@ -104,9 +105,12 @@ def test_round_trip_gives_back_every_message(tmp_path):
 
 def test_foxglove_topics_carry_the_solution(tmp_path):
     path = tmp_path / "fox.mcap"
-    with McapLogger(path) as log:
+    with McapLogger(path, foxglove_rate_hz=0) as log:
         log.solution(_solution(2_500_000, 10))
+        for k in range(1, 50):
+            log.solution(_solution(2_500_000 + 1000 * k, 10))
     r = LogReader(path)
+    assert r.topics()["/tf"] == 50  # rate 0: with every solution
     fix = next(d for _, _, d in r.messages(["/navsvc/solution/fix"]))
     assert fix["timestamp"] == {"sec": 2, "nsec": 500_000_000}
     assert fix["latitude"] == pytest.approx(math.degrees(0.78 + 1e-6))
