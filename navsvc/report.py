@@ -181,7 +181,7 @@ def analyse(data: LogData) -> dict:
         "truncated": not r.complete,
         "recovered": r.recovered,
         "metadata": r.metadata.get("navsvc", {}),
-        "duration_s": (end_us - data.t0_us) / 1e6,
+        "duration_s": _duration_s(r, data.t0_us, end_us),
         "messages": sum(counts.values()),
         "messages_per_topic": counts,
     }
@@ -226,6 +226,13 @@ def analyse(data: LogData) -> dict:
         "outage_end": outage_end,
     }
     return out
+
+
+def _duration_s(r: LogReader, t0_us: int, end_us: int) -> float:
+    # every topic counts (the chunk headers know them all), not only the ones the report reads
+    if r.start_time_us is not None:
+        t0_us, end_us = min(t0_us, r.start_time_us), max(end_us, r.end_time_us)
+    return (end_us - t0_us) / 1e6
 
 
 def _within_3sigma(data: LogData, err) -> list[float]:
@@ -300,7 +307,8 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     ax.set_ylabel("north [m]")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.3)
-    ax.legend()
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend()
     ax.set_title("Trajectory (local NED about the first truth / solution point)")
     save(fig, "trajectory")
 

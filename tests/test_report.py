@@ -142,3 +142,18 @@ def test_log_without_truth_reports_estimates_only(tmp_path):
     assert s["vs_truth"] is None and "position_error.png" not in s["figures"]
     assert "trajectory.png" in s["figures"] and "biases.png" in s["figures"]
     assert "No truth" in (tmp_path / "rep" / "summary.md").read_text()
+
+
+@pytest.mark.parametrize("kind", ["empty", "raw only", "zero bytes"])
+def test_logs_with_nothing_to_plot_still_report(tmp_path, kind):
+    path = tmp_path / "x.mcap"
+    if kind == "zero bytes":
+        path.write_bytes(b"")
+    else:
+        with McapLogger(path) as log:
+            for k in range(100 if kind == "raw only" else 0):
+                log.raw(k * 10_000, b"\xfd\x00")
+    s = report(path, tmp_path / "rep")
+    assert s["vs_truth"] is None and s["fixes"] == 0 and "trajectory.png" in s["figures"]
+    assert s["duration_s"] == (0.99 if kind == "raw only" else 0.0)
+    assert s["truncated"] == (kind == "zero bytes")

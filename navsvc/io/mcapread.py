@@ -180,8 +180,9 @@ class LogReader:
         if self.complete:
             return f"complete: {self.chunks} chunks{span}"
         lost = self.size - self.readable_bytes
-        return (f"truncated: read up to byte {self.readable_bytes} of {self.size} "
-                f"({self.chunks} complete chunks{span}); the last {lost} bytes were an unfinished record")
+        tail = f"; the last {lost} bytes (an unfinished record) were dropped" if lost else ""
+        return (f"truncated (no footer): read {self.readable_bytes} of {self.size} bytes, "
+                f"{self.chunks} complete chunks{span}{tail}")
 
     def _iter(self, want=None) -> Iterator[tuple[_Channel, int, bytes]]:
         """(channel, log_time_ns, data) of every message in file order.

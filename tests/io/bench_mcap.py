@@ -44,13 +44,15 @@ def _timed_chunk_close(log: McapLogger, stalls: list[float]) -> None:
     writer._Writer__finalize_chunk = timed
 
 
-def write_log(path: Path, seconds: float, compression: str, flush_interval_s: float) -> dict:
+def write_log(path: Path, seconds: float, compression: str, flush_interval_s: float,
+              foxglove_rate_hz: float) -> dict:
     mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
     cost = {"raw": [], "mavlink": [], "solution": []}
     calls: list[float] = []
     stalls: list[float] = []
     clock = time.perf_counter
-    with McapLogger(path, compression=compression, flush_interval_s=flush_interval_s) as log:
+    with McapLogger(path, compression=compression, flush_interval_s=flush_interval_s,
+                    foxglove_rate_hz=foxglove_rate_hz) as log:
         _timed_chunk_close(log, stalls)
         for k in range(int(seconds * 200)):
             t = 5000 * k
@@ -87,12 +89,14 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--flush-interval", type=float, default=1.0,
                     help="10 makes every chunk close a full 64 KiB one")
+    ap.add_argument("--foxglove-rate", type=float, default=10.0, help="0: Foxglove topics with every solution")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
-    print(f"log of {args.seconds:.0f} s: 200 Hz raw + RAW_IMU, 50 Hz solution (4 topics)")
+    print(f"log of {args.seconds:.0f} s: 200 Hz raw + RAW_IMU, 50 Hz solution "
+          f"(+ fix, pose, tf at {args.foxglove_rate or 50:g} Hz)")
     for compression in ("zstd", "lz4", "none"):
         path = tmp / f"bench-{compression}.mcap"
-        res = write_log(path, args.seconds, compression, args.flush_interval)
+        res = write_log(path, args.seconds, compression, args.flush_interval, args.foxglove_rate)
         med = {k: statistics.median(v) * 1e6 for k, v in res["cost"].items()}
         calls = sorted(res["calls"])
         n_chunks = LogReader(path).chunks
@@ -100,7 +104,7 @@ def main() -> None:
         cpu = sorted(c for _, c in res["stalls"])
         print(f"\n[{compression}] {path.stat().st_size / 1e6:.1f} MB, {res['messages']} messages, {n_chunks} chunks")
         print(f"  write median: raw {med['raw']:.1f} us, mavlink {med['mavlink']:.1f} us, "
-              f"solution (4 messages) {med['solution']:.1f} us")
+              f"solution() {med['solution']:.1f} us (mean {statistics.fmean(res['cost']['solution']) * 1e6:.1f} us)")
         print(f"  chunk close ({len(stalls)}): median {statistics.median(stalls) * 1e3:.2f} ms, "
               f"p99 {stalls[int(0.99 * len(stalls))] * 1e3:.2f} ms, max {stalls[-1] * 1e3:.2f} ms "
               f"(CPU time: median {statistics.median(cpu) * 1e3:.2f}, max {cpu[-1] * 1e3:.2f} ms); "
