@@ -11,14 +11,22 @@ the reading there, as a cut does. Memory is one chunk at a time.
 
 from __future__ import annotations
 
+import dataclasses
+import enum
+import functools
 import json
+import math
 import os
 import struct
+import types as _pytypes
+import typing
 import zlib
 from pathlib import Path
-from typing import BinaryIO, Iterator
+from typing import Any, BinaryIO, Iterator, TypeVar, get_type_hints
 
 from ..errors import LogError
+
+T = TypeVar("T")
 
 MAGIC = b"\x89MCAP0\r\n"
 
@@ -254,10 +262,12 @@ class LogReader:
 
     # ------------------------------------------------------------------ public
 
-    def raw_frames(self) -> Iterator[tuple[int, str, bytes]]:
-        """``(time_us, link, frame)`` of every raw MAVLink frame, in file order."""
+    def raw_frames(self, link: str | None = None) -> Iterator[tuple[int, str, bytes]]:
+        """``(time_us, link, frame)`` of every raw MAVLink frame (of ``link``, e.g. "in"), in file order."""
         skip = len(RAW_PREFIX)
-        for ch, t, data in self._iter(lambda c: c.topic.startswith(RAW_PREFIX)):
+        want = (lambda c: c.topic.startswith(RAW_PREFIX)) if link is None else \
+            (lambda c: c.topic == RAW_PREFIX + link)
+        for ch, t, data in self._iter(want):
             yield t // 1000, ch.topic[skip:], data
 
     def messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, dict]]:
@@ -267,6 +277,11 @@ class LogReader:
         for ch, t, data in self._iter(
                 lambda c: c.encoding == "json" and (wanted is None or c.topic in wanted)):
             yield ch.topic, t // 1000, loads(data)
+
+    def samples(self, topic: str, cls: type[T]) -> Iterator[T]:
+        """The messages of ``topic`` as ``cls`` samples again (e.g. ``/navsvc/solution``, NavSolution)."""
+        for _, _, d in self.messages([topic]):
+            yield to_sample(cls, d)
 
     def records(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
         """``(topic, log_time_ns, data)`` of every message (of ``topics``), undecoded, in file order."""
@@ -301,3 +316,33 @@ class LogReader:
                 name, senc, data = rec
                 out[topic] = (enc, name, json.loads(data) if senc == "jsonschema" else None)
         return out
+
+
+@functools.cache
+def _converters(cls: type) -> tuple[tuple[str, Any], ...]:
+    def conv(hint):
+        origin = typing.get_origin(hint)
+        if origin in (typing.Union, _pytypes.UnionType):
+            (inner,) = [a for a in typing.get_args(hint) if a is not type(None)]
+            f = conv(inner)
+            return lambda v: None if v is None else f(v)
+        if origin is tuple:
+            args = typing.get_args(hint)
+            item = conv(args[0]) if len(args) == 2 and args[1] is Ellipsis else None
+            if item is not None:
+                return lambda v: tuple(item(x) for x in v)
+            fs = [conv(a) for a in args]
+            return lambda v: tuple(f(x) for f, x in zip(fs, v))
+        if isinstance(hint, type) and issubclass(hint, enum.Enum):
+            return hint
+        if hint is float:  # the logger writes non-finite floats as null
+            return lambda v: math.nan if v is None else float(v)
+        return lambda v: v
+
+    hints = get_type_hints(cls)
+    return tuple((f.name, conv(hints[f.name])) for f in dataclasses.fields(cls))
+
+
+def to_sample(cls: type[T], d: dict) -> T:
+    """A ``navsvc.types`` sample from its logged JSON: tuples, enums and NaN restored."""
+    return cls(**{name: conv(d[name]) for name, conv in _converters(cls)})

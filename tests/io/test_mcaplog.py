@@ -74,7 +74,8 @@ def test_round_trip_gives_back_every_message(tmp_path):
     assert reader.metadata["navsvc"]["seed"] == "7"
     assert reader.metadata["config"] == {"filter.gps.pos_noise_m": "0.5", "log.on": "true"}
 
-    assert list(reader.raw_frames()) == sent["raw"]
+    assert list(reader.raw_frames()) == sent["raw"] == list(reader.raw_frames("in"))
+    assert list(reader.raw_frames("out")) == []
 
     got = list(reader.messages(["/navsvc/solution"]))
     assert len(got) == len(sent["solution"])
@@ -85,6 +86,13 @@ def test_round_trip_gives_back_every_message(tmp_path):
             assert d[name] == getattr(sol, name)  # floats exact: JSON keeps repr
         for name in ("pos_n", "vel_n", "quat_nb", "pos_sigma_m", "gyro_bias_b", "accel_bias_b"):
             assert tuple(d[name]) == getattr(sol, name)
+
+    assert list(reader.samples("/navsvc/solution", NavSolution)) == sent["solution"]  # the same samples back
+    assert list(reader.samples("/imu", ImuSample)) == sent["imu"]
+    reports = list(reader.samples("/navsvc/fix_report", FixReport))
+    assert len(reports) == 10 and reports[0].outcome is FixOutcome.ACCEPTED
+    assert next(reader.samples("/navsvc/event", NavEvent)).kind is EventKind.GPS_LOST
+    assert next(reader.samples("/gnss", GnssFix)).vel_ne == (1.0, 2.0)
 
     imu = [d for _, _, d in reader.messages(["/imu"])]
     assert [tuple(d["gyro_b"]) for d in imu] == [s.gyro_b for s in sent["imu"]]
