@@ -219,14 +219,25 @@ def flatten(mapping: dict, prefix: str = "") -> dict[str, str]:
 
 
 def git_revision() -> str | None:
-    """The git revision of the navsvc source tree, or None when it is not a checkout."""
-    here = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "-C", str(here), "describe", "--always", "--dirty"],
-                             capture_output=True, text=True, timeout=5, check=True)
-    except (OSError, subprocess.SubprocessError):
+    """The git revision of the navsvc source tree, or None when it is not a checkout.
+
+    Only a checkout whose top level holds this very package counts (an installed
+    copy inside some other repository, e.g. a venv in a checkout, does not).
+    """
+    package = Path(__file__).resolve().parents[1]
+
+    def git(*cmd: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(package), *cmd], capture_output=True, text=True,
+                                 timeout=5, check=True)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip() or None
+
+    top = git("rev-parse", "--show-toplevel")
+    if top is None or Path(top).resolve() / package.name != package:
         return None
-    return out.stdout.strip() or None
+    return git("describe", "--always", "--dirty")
 
 
 def run_metadata(config: dict | None = None, **info: Any) -> dict[str, dict[str, str]]:

@@ -255,3 +255,16 @@ def test_live_error_is_solution_minus_interpolated_truth(tmp_path):
         np.testing.assert_allclose(d["pos_err_ned_m"], offset, atol=2e-3)
         np.testing.assert_allclose(d["vel_err_ned_m_s"], (0.1, 0.0, 0.0), atol=1e-9)
         assert d["pos_3sigma_m"] == [4.5, 3.75, 9.0]
+
+
+def test_run_metadata_records_version_revision_and_info():
+    meta = run_metadata({"a": {"b": 2}}, scenario="survey", seed=4, overrides=["a.b=2"], missing=None)
+    nav = meta["navsvc"]
+    assert nav["version"] and nav["scenario"] == "survey" and nav["seed"] == "4"
+    assert nav["overrides"] == '["a.b=2"]' and "missing" not in nav
+    assert meta["config"] == {"a.b": "2"}
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                          cwd=os.path.dirname(__file__))
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    assert nav["git_revision"].startswith(head.stdout.strip()[:7])
