@@ -93,8 +93,14 @@ class LogReader:
     recovered : str
         One line saying what can be read: complete, or up to which log time
         and byte a truncated file is readable (and any damaged chunk met).
-    end_time_us : int or None
-        Log time of the last readable message, from the chunk headers.
+    start_time_us, end_time_us : int or None
+        Log time of the first and last readable message, from the chunk headers.
+    chunks : int
+        Complete chunks in the file.
+    damaged : str or None
+        Why reading stopped before the end of the readable bytes, if it did.
+    bytes_read : int
+        How far the current (or last) pass over the file has got, for progress.
 
     Raises
     ------
@@ -124,6 +130,8 @@ class LogReader:
         self.chunks = 0
         self.readable_bytes = 0
         self.damaged: str | None = None
+        self.bytes_read = 0  # how far the last pass over the file got (for progress bars)
+        self.undecodable = 0  # JSON messages that did not parse (only in a damaged file)
         self._schema_records: dict[int, tuple[str, str, bytes]] = {}
         self._scan()
 
@@ -159,21 +167,31 @@ class LogReader:
     def _scan(self) -> None:
         with open(self.path, "rb") as f:
             for op, body, end in self._records(f, headers_only=True):
-                if op == _OP_METADATA:
-                    name, p = _string(body, 0)
-                    self.metadata[name], _ = _string_map(body, p)
-                elif op == _OP_CHUNK and len(body) >= _CHUNK.size:
-                    start, stop, _, _, _ = _CHUNK.unpack_from(body, 0)
-                    self.chunks += 1
-                    if self.start_time_us is None or start // 1000 < self.start_time_us:
-                        self.start_time_us = start // 1000
-                    if self.end_time_us is None or stop // 1000 > self.end_time_us:
-                        self.end_time_us = stop // 1000
-                elif op == _OP_MESSAGE and len(body) >= _MSG.size:
-                    t = _MSG.unpack_from(body, 0)[2] // 1000
-                    self.start_time_us = t if self.start_time_us is None else min(self.start_time_us, t)
-                    self.end_time_us = t if self.end_time_us is None else max(self.end_time_us, t)
+                try:
+                    self._scan_record(op, body)
+                except (struct.error, UnicodeDecodeError, ValueError) as exc:  # only in a damaged file
+                    self.damaged = f"record at byte {end - 9 - len(body)} is malformed ({exc})"
+                    return
                 self.readable_bytes = end
+
+    def _scan_record(self, op: int, body: bytes) -> None:
+        if op == _OP_METADATA:
+            name, p = _string(body, 0)
+            self.metadata[name], _ = _string_map(body, p)
+        elif op == _OP_CHUNK and len(body) >= _CHUNK.size:
+            start, stop, _, _, _ = _CHUNK.unpack_from(body, 0)
+            self.chunks += 1
+            self._span(start // 1000, stop // 1000)
+        elif op == _OP_MESSAGE and len(body) >= _MSG.size:
+            t = _MSG.unpack_from(body, 0)[2] // 1000
+            self._span(t, t)
+
+    def _span(self, start_us: int, end_us: int) -> None:
+        if self.start_time_us is None:
+            self.start_time_us, self.end_time_us = start_us, end_us
+        else:
+            self.start_time_us = min(self.start_time_us, start_us)
+            self.end_time_us = max(self.end_time_us, end_us)
 
     @property
     def recovered(self) -> str:
@@ -212,46 +230,62 @@ class LogReader:
         msg_unpack = _MSG.unpack_from
         rec_unpack = _REC.unpack_from
         with open(self.path, "rb") as f:
-            for op, body, _ in self._records(f):
-                if op == _OP_CHUNK:
-                    _, _, usize, crc, clen = _CHUNK.unpack_from(body, 0)
-                    p = _CHUNK.size
-                    compression = body[p:p + clen].decode()
-                    p += clen
-                    (dlen,) = _U64.unpack_from(body, p)
-                    if compression not in ("", "zstd", "lz4"):
-                        raise LogError(f"{self.path}: unsupported chunk compression {compression!r}")
-                    try:
-                        raw = _decompress(compression, body[p + 8:p + 8 + dlen], usize)
-                    except Exception as exc:  # zstd/lz4 raise their own types on damaged data
-                        self.damaged = f"chunk at byte {f.tell() - len(body) - 9} does not decompress ({exc})"
-                        return
-                    if crc and zlib.crc32(raw) != crc:
-                        self.damaged = f"chunk at byte {f.tell() - len(body) - 9} fails its CRC"
-                        return
-                    pos, n = 0, len(raw)
-                    while pos < n:
-                        iop, ilen = rec_unpack(raw, pos)
-                        pos += 9
-                        if iop == _OP_MESSAGE:
-                            cid, _, log_time, _ = msg_unpack(raw, pos)
-                            ch = selected.get(cid)
-                            if ch is not None:
-                                yield ch, log_time, raw[pos + 22:pos + ilen]
-                        elif iop == _OP_CHANNEL:
-                            add_channel(raw, pos)
-                        elif iop == _OP_SCHEMA:
-                            self._add_schema(raw, pos)
-                        pos += ilen
-                elif op == _OP_MESSAGE:
-                    cid, _, log_time, _ = msg_unpack(body, 0)
-                    ch = selected.get(cid)
-                    if ch is not None:
-                        yield ch, log_time, body[22:]
-                elif op == _OP_CHANNEL:
-                    add_channel(body, 0)
-                elif op == _OP_SCHEMA:
-                    self._add_schema(body, 0)
+            for op, body, end in self._records(f):
+                at = end - len(body) - 9
+                self.bytes_read = end
+                try:
+                    if op == _OP_CHUNK:
+                        raw = self._chunk_data(body, at)
+                        if raw is None:
+                            return
+                        pos, n = 0, len(raw)
+                        while pos < n:
+                            iop, ilen = rec_unpack(raw, pos)
+                            pos += 9
+                            if pos + ilen > n:
+                                raise ValueError("a record runs past the end of its chunk")
+                            if iop == _OP_MESSAGE:
+                                cid, _, log_time, _ = msg_unpack(raw, pos)
+                                ch = selected.get(cid)
+                                if ch is not None:
+                                    yield ch, log_time, raw[pos + 22:pos + ilen]
+                            elif iop == _OP_CHANNEL:
+                                add_channel(raw, pos)
+                            elif iop == _OP_SCHEMA:
+                                self._add_schema(raw, pos)
+                            pos += ilen
+                    elif op == _OP_MESSAGE:
+                        cid, _, log_time, _ = msg_unpack(body, 0)
+                        ch = selected.get(cid)
+                        if ch is not None:
+                            yield ch, log_time, body[22:]
+                    elif op == _OP_CHANNEL:
+                        add_channel(body, 0)
+                    elif op == _OP_SCHEMA:
+                        self._add_schema(body, 0)
+                except (struct.error, UnicodeDecodeError, ValueError) as exc:  # only in a damaged file
+                    self.damaged = f"record at byte {at} is malformed ({exc})"
+                    return
+
+    def _chunk_data(self, body: bytes, at: int) -> bytes | None:
+        """The records of a chunk, decompressed and checked; None (and ``damaged``) if unusable."""
+        _, _, usize, crc, clen = _CHUNK.unpack_from(body, 0)
+        p = _CHUNK.size
+        compression = body[p:p + clen].decode()
+        p += clen
+        (dlen,) = _U64.unpack_from(body, p)
+        if compression not in ("", "zstd", "lz4"):
+            self.damaged = f"chunk at byte {at} has an unsupported compression {compression!r}"
+            return None
+        try:
+            raw = _decompress(compression, body[p + 8:p + 8 + dlen], usize)
+        except Exception as exc:  # zstd and lz4 raise their own types on damaged data
+            self.damaged = f"chunk at byte {at} does not decompress ({exc})"
+            return None
+        if crc and zlib.crc32(raw) != crc:
+            self.damaged = f"chunk at byte {at} fails its CRC"
+            return None
+        return raw
 
     def _add_schema(self, buf: bytes, pos: int) -> None:
         (sid,) = _U16.unpack_from(buf, pos)
@@ -276,7 +310,12 @@ class LogReader:
         loads = json.loads
         for ch, t, data in self._iter(
                 lambda c: c.encoding == "json" and (wanted is None or c.topic in wanted)):
-            yield ch.topic, t // 1000, loads(data)
+            try:
+                d = loads(data)
+            except ValueError:
+                self.undecodable += 1
+                continue
+            yield ch.topic, t // 1000, d
 
     def samples(self, topic: str, cls: type[T]) -> Iterator[T]:
         """The messages of ``topic`` as ``cls`` samples again (e.g. ``/navsvc/solution``, NavSolution)."""

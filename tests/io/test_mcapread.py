@@ -129,3 +129,30 @@ def test_not_an_mcap_file_or_no_file(tmp_path):
         LogReader(p)
     with pytest.raises(LogError, match="cannot read"):
         LogReader(tmp_path / "missing.mcap")
+
+
+@pytest.mark.parametrize("crcs", [True, False])
+def test_random_damage_never_raises_while_reading(tmp_path, crcs):
+    import random
+    buf = io.BytesIO()
+    w = Writer(buf, compression=CompressionType.NONE, enable_crcs=crcs, chunk_size=512)
+    w.start()
+    w.add_metadata("navsvc", {"scenario": "fuzz"})
+    sid = w.register_schema("s", "jsonschema", b'{"type":"object"}')
+    a = w.register_channel("/a", "json", sid)
+    for k in range(300):
+        w.add_message(a, 1000 * k, b'{"k":%d}' % k, 1000 * k)
+    w.finish()
+    clean = buf.getvalue()
+    rng = random.Random(5)
+    path = tmp_path / "fuzz.mcap"
+    for _ in range(150):
+        data = bytearray(clean)
+        for _ in range(rng.randint(1, 4)):
+            i = rng.randrange(8, len(data))  # keep the magic: a file that is not MCAP is refused up front
+            data[i] = rng.randrange(256)
+        path.write_bytes(bytes(data))
+        reader = LogReader(path)
+        list(reader.messages())  # never raises: damage ends the reading (or a message is skipped)
+        reader.topics()
+        reader.schemas()
