@@ -70,8 +70,8 @@ class ImuConfig:
                                    doc="gyro bias instability: Gauss-Markov steady-state 1-sigma")
     gyro_bias_tau_s: float = param(300.0, unit="s", lo=1.0, hi=1e7, doc="gyro bias correlation time")
     max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
-    max_coast_s: float = param(2.0, unit="s", lo=0.0, hi=60.0,
-                               doc="gaps up to this are coasted at constant velocity; longer ones are time jumps")
+    max_coast_s: float = param(1.0, unit="s", lo=0.0, hi=60.0,
+                               doc="gaps up to this are integrated across; longer ones are time jumps")
     max_rate_rad_s: float = param(40.0, unit="rad/s", lo=1.0, hi=1e3, doc="larger rates are rejected")
     max_accel_m_s2: float = param(400.0, unit="m/s^2", lo=10.0, hi=1e4, doc="larger forces are rejected")
     rebase_count: int = param(20, lo=2, hi=10000,
@@ -394,29 +394,28 @@ class Navigator:
                           tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]))
 
     def _gap(self, t: int, dt: int) -> None:
-        """An IMU gap: coast across it (or, past max_coast_s, take it as a time jump), inflating P."""
+        """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
+        the rate and force taken linear between the samples either side (the covariance step
+        then covers the whole gap). A longer one is taken as a time jump: the INS holds its
+        state, P grows as over max_coast_s, and the fix clock restarts.
+        """
         ins = self.ins
         if dt <= self._max_coast_us:
-            self.rejected["imu: gap (coasted)"] += 1
-            if ins is not None:
-                ins.coast(t)
-                span = dt
-        else:
-            self.rejected["imu: time jump"] += 1
-            if ins is not None:
-                ins.restart(t)
-                span = self._max_coast_us
-            if self._last_fused_us is not None:
-                # the fix clock is on the old timeline: prediction mode until the next fix
-                self._last_fused_us = t - self._timeout_us - 1
-            self._last_fix_us = None
+            self.rejected["imu: gap (bridged)"] += 1
+            return
+        self.rejected["imu: time jump"] += 1
+        if self._last_fused_us is not None:
+            # the fix clock is on the old timeline: prediction mode until the next fix
+            self._last_fused_us = t - self._timeout_us - 1
+        self._last_fix_us = None
         if ins is None:
             self._lvl.reset()
             return
+        ins.restart(t)
         ins.take_force()
         point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array((0.0, 0.0, -ins.gravity)),
                          ins.gravity)
-        phi, qd = self.model.transition(point, span * 1e-6)
+        phi, qd = self.model.transition(point, self._max_coast_us * 1e-6)
         self.kf.predict(phi, qd, state=self._cascade)
         self._last_cov_us = t
         self._history.clear()

@@ -194,14 +194,6 @@ class Strapdown:
         self.qw, self.qx, self.qy, self.qz = q2w * k, q2x * k, q2y * k, q2z * k
         return t
 
-    def coast(self, time_us: int) -> None:
-        """Move across a gap with constant velocity and attitude (no IMU data to integrate)."""
-        t = (time_us - self.time_us) * 1e-6
-        self.lat += self.vn * t / (self._r_n + self.alt)
-        self.lon += self.ve * t / ((self._r_e + self.alt) * math.cos(self.lat))
-        self.alt -= self.vd * t
-        self.restart(time_us)
-
     def take_force(self) -> tuple[tuple[float, float, float], float]:
         """Mean nav-frame specific force (m/s^2) since the last call, and the time it covers."""
         s, t = self.dv_n_sum, self.dt_sum

@@ -1,0 +1,238 @@
+"""GIVEN/WHEN/THEN fault tests of the navigator on a small generated flight (see truthgen)."""
+
+import dataclasses
+import functools
+import math
+
+import numpy as np
+import pytest
+
+import truthgen
+from navsvc.errors import ConfigError
+from navsvc.filter import FilterConfig, Navigator
+from navsvc.types import EventKind, FixOutcome, ImuSample, NavMode
+
+S = 1_000_000
+
+
+@functools.lru_cache(maxsize=None)
+def flight(duration_s=150.0, mag=False):
+    return truthgen.generate(duration_s=duration_s, seed=7, mag=mag)
+
+
+def fly(run, fixes=None, imu=None, config=None):
+    nav = Navigator(config)
+    sols, reps, events = [], [], []
+    stream = truthgen.merged(dataclasses.replace(run, imu=imu) if imu is not None else run, fixes)
+    for m in stream:
+        if isinstance(m, ImuSample):
+            s = nav.add_imu(m)
+            if s is not None:
+                sols.append(s)
+        else:
+            reps.append((m, nav.add_gnss(m)))
+        events += nav.drain_events()
+    return nav, sols, reps, events
+
+
+def horizontal(pe):
+    return np.hypot(pe[:, 0], pe[:, 1])
+
+
+def shifted(fix, dn_m):
+    """The fix moved dn_m metres north."""
+    return dataclasses.replace(fix, lat_rad=fix.lat_rad + dn_m / 6.37e6)
+
+
+def test_nominal_flight_is_accurate_and_consistent():
+    # GIVEN a 150 s flight with a biased, noisy IMU and 5 Hz GPS (0.5 m)
+    run = flight()
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run)
+    t, pe, ve = truthgen.errors(sols, run)
+    late = t > 30 * S
+    # THEN it aligns, fuses every fix, and is better than the GPS it is given
+    assert events[0].kind == EventKind.ALIGNED
+    assert all(r.outcome in (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED, FixOutcome.USED_FOR_ALIGNMENT)
+               for _, r in reps)
+    assert np.sqrt(np.mean(horizontal(pe[late]) ** 2)) < 0.5
+    assert np.sqrt(np.mean(np.sum(ve[late] ** 2, axis=1))) < 0.1
+    # AND it has estimated the biases the IMU was given
+    np.testing.assert_allclose(sols[-1].gyro_bias_b, (2e-3, -1e-3, 3e-3), atol=2e-4)
+    np.testing.assert_allclose(sols[-1].accel_bias_b, (0.05, -0.08, 0.1), atol=0.02)
+    # AND its position errors are inside its own 3-sigma nearly always
+    sig = np.array([s.pos_sigma_m for s in sols])[np.isin([s.time_us for s in sols], t)]
+    assert np.mean(np.all(np.abs(pe[late]) < 3 * sig[late], axis=1)) > 0.95
+
+
+def test_no_position_before_alignment():
+    # GIVEN IMU data but no fix yet
+    run = flight()
+    nav = Navigator()
+    outs = [nav.add_imu(s) for s in run.imu[:300]]
+    # THEN there is no output, and the mode says why
+    assert all(o is None for o in outs)
+    assert nav.status().mode == NavMode.ALIGNING and not nav.status().aligned
+
+
+def test_gps_lost_for_60_s():
+    # GIVEN the flight with every fix between 60 s and 120 s removed
+    run = flight()
+    fixes = [f for f in run.fixes if not 60 * S <= f.time_us < 120 * S]
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, fixes)
+    t, pe, _ = truthgen.errors(sols, run)
+    by_t = {s.time_us: s for s in sols}
+    # THEN it is in prediction mode through the outage, with the time since the fix counting up
+    mid = by_t[90 * S]
+    assert mid.mode == NavMode.PREDICTION and mid.time_since_fix_us == pytest.approx(30 * S, abs=0.3 * S)
+    kinds = [e.kind for e in events]
+    assert EventKind.GPS_LOST in kinds and EventKind.PREDICTION in kinds and EventKind.GPS_BACK in kinds
+    # AND its predicted sigma grows and covers the error at the outage end
+    end = np.searchsorted(t, 120 * S) - 1
+    err_end = horizontal(pe)[end]
+    sig_end = math.hypot(*by_t[t[end]].pos_sigma_m[:2])
+    assert by_t[t[end]].pos_sigma_m[0] > 5 * by_t[59 * S].pos_sigma_m[0]
+    assert err_end < 3 * sig_end
+    assert err_end < 60.0  # 60 s of a MEMS INS with estimated biases: tens of metres
+    # AND on GPS return the output moves by no more than the error it corrects, and converges
+    after = np.searchsorted(t, 120 * S + 1)
+    jump = math.hypot(*(np.subtract(by_t[t[after]].pos_n, by_t[t[after - 1]].pos_n)[:2]))
+    assert jump <= err_end + 1.0
+    assert horizontal(pe)[np.searchsorted(t, 130 * S)] < 1.0
+    assert by_t[130 * S].mode == NavMode.AIDED
+
+
+def test_a_10_s_30_m_glitch_is_rejected_and_ridden_out():
+    # GIVEN three 10 s 30 m step glitches
+    run = flight()
+    windows = [(40 * S, 50 * S), (80 * S, 90 * S), (110 * S, 120 * S)]
+    inside = lambda t: any(a <= t < b for a, b in windows)
+    fixes = [shifted(f, 30.0) if inside(f.time_us) else f for f in run.fixes]
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, fixes)
+    t, pe, _ = truthgen.errors(sols, run)
+    # THEN every glitched fix is rejected, no good one is, and there is no reset
+    for f, r in reps:
+        if r.outcome == FixOutcome.USED_FOR_ALIGNMENT:
+            continue
+        assert (r.outcome == FixOutcome.REJECTED) == inside(f.time_us), (f.time_us, r)
+    assert nav.status().resets == 0
+    assert EventKind.GLITCH in [e.kind for e in events]
+    # AND the horizontal error never exceeds 5 m
+    assert horizontal(pe[t > 10 * S]).max() < 5.0
+
+
+def test_a_persistent_glitch_ends_in_a_reset_to_gps():
+    # GIVEN a 30 m offset from 60 s to the end
+    run = flight()
+    fixes = [shifted(f, 30.0) if f.time_us >= 60 * S else f for f in run.fixes]
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, fixes)
+    t, pe, _ = truthgen.errors(sols, run)
+    # THEN it rejects for the configured time, then resets once and follows the new GPS
+    resets = [(f.time_us, r) for f, r in reps if r.outcome == FixOutcome.RESET]
+    assert len(resets) == 1
+    assert resets[0][0] == pytest.approx(80 * S, abs=0.5 * S)
+    assert EventKind.RESET in [e.kind for e in events]
+    late = t > 100 * S
+    assert np.abs(pe[late, 0] - 30.0).max() < 1.5
+    assert nav.status().mode == NavMode.AIDED
+
+
+def test_fix_type_drop_is_prediction_mode():
+    # GIVEN fixes with fix type 1 (no fix) from 60 s to 75 s
+    run = flight()
+    fixes = [dataclasses.replace(f, fix_type=1) if 60 * S <= f.time_us < 75 * S else f for f in run.fixes]
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, fixes)
+    by_t = {s.time_us: s for s in sols}
+    # THEN those fixes are skipped with the reason, the mode is prediction, and the filter recovers
+    skipped = [r for f, r in reps if 60 * S <= f.time_us < 75 * S]
+    assert all(r.outcome == FixOutcome.SKIPPED and "fix type" in r.reason for r in skipped)
+    assert by_t[62 * S].mode == NavMode.PREDICTION
+    assert by_t[80 * S].mode == NavMode.AIDED
+    assert nav.rejected["gnss: fix type 1 below 3"] == len(skipped)
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 80 * S]).max() < 1.0
+
+
+def test_nan_samples_and_bad_fixes_are_counted_and_harmless():
+    # GIVEN NaN and infinite IMU samples and fixes with impossible values
+    run = flight()
+    imu = list(run.imu)
+    for k in range(5000, 5050):
+        imu[k] = dataclasses.replace(imu[k], gyro_b=(math.nan, 0.0, 0.0))
+    for k in range(6000, 6010):
+        imu[k] = dataclasses.replace(imu[k], accel_b=(0.0, math.inf, -9.8))
+    fixes = list(run.fixes)
+    fixes[300] = dataclasses.replace(fixes[300], lat_rad=math.nan)
+    fixes[310] = dataclasses.replace(fixes[310], alt_m=1e7)
+    fixes[320] = dataclasses.replace(fixes[320], vel_ne=(5000.0, 0.0))
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, fixes, imu)
+    # THEN each is counted with its reason and the solution stays finite and accurate
+    assert nav.rejected["imu: non-finite value"] == 60
+    assert nav.rejected["gnss: non-finite value"] == 1
+    assert nav.rejected["gnss: impossible position"] == 1
+    assert nav.rejected["gnss: impossible velocity"] == 1
+    assert all(math.isfinite(s.lat_rad) and math.isfinite(s.pos_sigma_m[0]) for s in sols)
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 30 * S]).max() < 1.0
+
+
+def test_time_going_backwards_jumping_and_gaps_never_poison_the_state():
+    # GIVEN IMU time that steps back for 5 samples, a 0.5 s gap, and a jump of an hour
+    run = flight()
+    imu = list(run.imu)
+    for k in range(4000, 4005):
+        imu[k] = dataclasses.replace(imu[k], time_us=imu[k].time_us - 2 * S)
+    del imu[5000:5050]  # 0.5 s gap at 50 s
+    jump = 3600 * S
+    imu = imu[:9000] + [dataclasses.replace(s, time_us=s.time_us + jump) for s in imu[9000:]]
+    fixes = [f if f.time_us < 90 * S else dataclasses.replace(f, time_us=f.time_us + jump) for f in run.fixes]
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, fixes, imu)
+    # THEN each fault is counted and the solution stays finite, and accurate again after the jump
+    assert nav.rejected["imu: time not increasing"] == 5
+    assert nav.rejected["imu: gap (bridged)"] == 1
+    assert nav.rejected["imu: time jump"] == 1
+    assert all(math.isfinite(s.lat_rad) for s in sols)
+    shifted_run = dataclasses.replace(run, truth_t=np.where(run.truth_t >= 90 * S, run.truth_t + jump,
+                                                           run.truth_t))
+    t, pe, _ = truthgen.errors(sols, shifted_run)
+    assert horizontal(pe[(t > 30 * S) & (t < 90 * S)]).max() < 2.0
+    assert horizontal(pe[t > jump + 100 * S]).max() < 1.0
+
+
+def test_heading_from_the_magnetometer_at_rest():
+    # GIVEN an IMU with a magnetometer, at rest facing north when the first fix comes
+    run = flight(mag=True)
+    declination = math.atan2(0.02, 0.22)  # of the generator's field
+    nav, sols, reps, events = fly(run, config=FilterConfig.from_mapping({"align": {"mag_declination_rad": declination}}))
+    # THEN it aligns before the vehicle moves, from the magnetometer, facing north
+    assert "magnetometer" in events[0].text
+    assert sols[0].time_us < 3 * S
+    q = sols[0].quat_nb
+    yaw = math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
+    assert abs(yaw) < math.radians(2.0)
+
+
+@pytest.mark.parametrize("model,scheme", [("full", "cascade"), ("paper", "feedback"), ("paper", "cascade")])
+def test_other_models_and_schemes_navigate(model, scheme):
+    # GIVEN the paper model or the cascade scheme on the first 60 s
+    run = truthgen.generate(duration_s=60.0, seed=3, gyro_bias=(0, 0, 0), accel_bias=(0.02, -0.02, 0.0))
+    cfg = FilterConfig.from_mapping({"model": model, "scheme": scheme})
+    nav, sols, reps, _ = fly(run, config=cfg)
+    t, pe, _ = truthgen.errors(sols, run)
+    # THEN it navigates within a metre
+    assert np.sqrt(np.mean(horizontal(pe[t > 20 * S]) ** 2)) < 1.0
+
+
+@pytest.mark.parametrize("mapping,field", [({"model": "kalman"}, "model"), ({"gps": {"timeout_s": -1}}, "gps.timeout_s"),
+                                           ({"imu": {"gyro_noise": "x"}}, "imu.gyro_noise"),
+                                           ({"gate": {"nope": 1}}, "gate.nope"),
+                                           ({"gate": {"downweight_prob": 0.99999}}, "gate.downweight_prob")])
+def test_bad_configuration_names_the_field(mapping, field):
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        FilterConfig.from_mapping(mapping)
