@@ -167,3 +167,21 @@ class FilterStatus:
     fixes_accepted: int
     fixes_rejected: int
     resets: int
+
+
+@dataclass(frozen=True, slots=True)
+class ReferenceSample:
+    """Another navigator's solution found in a log (an autopilot's EKF, its canonical position).
+
+    ``source`` names where it came from, as the log spells it (``XKF1``, ``POS``,
+    ``GLOBAL_POSITION_INT``, ...). ``vel_n`` and ``quat_nb`` are ``None`` where
+    the source has none.
+    """
+
+    time_us: int
+    source: str
+    lat_rad: float
+    lon_rad: float
+    alt_m: float
+    vel_n: Vec3 | None
+    quat_nb: Quat | None = None
