@@ -1,0 +1,161 @@
+"""Comparison of a navigation solution with a reference track (truth, an autopilot's EKF).
+
+The reference is interpolated linearly in time to the solution's epochs; only
+epochs inside the reference's span and not inside one of its gaps are
+compared (no extrapolation). Errors are ``solution - reference`` in local NED
+metres about the reference's first point. Pure numpy: no I/O.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import earth
+
+FRAMES = ("lla", "ned")
+
+
+@dataclass(frozen=True, slots=True)
+class Track:
+    """Positions over time.
+
+    ``pos`` is ``(n, 3)``: latitude rad, longitude rad, height m when ``frame``
+    is ``"lla"``; north, east, down m about a shared origin when ``"ned"``.
+    ``time_us`` is ``(n,)`` int64, strictly increasing.
+    """
+
+    time_us: np.ndarray
+    pos: np.ndarray
+    frame: str = "lla"
+
+    def __post_init__(self):
+        t = np.asarray(self.time_us, dtype=np.int64).reshape(-1)
+        p = np.asarray(self.pos, dtype=float).reshape(-1, 3) if np.size(self.pos) else np.zeros((0, 3))
+        if self.frame not in FRAMES:
+            raise ValueError(f"frame must be one of {FRAMES}, got {self.frame!r}")
+        if len(t) != len(p):
+            raise ValueError(f"time_us has {len(t)} epochs but pos has {len(p)}")
+        if len(t) > 1 and np.any(np.diff(t) <= 0):
+            raise ValueError("time_us must be strictly increasing")
+        object.__setattr__(self, "time_us", t)
+        object.__setattr__(self, "pos", p)
+
+    def __len__(self) -> int:
+        return len(self.time_us)
+
+
+def track_of(samples: Iterable, frame: str = "lla") -> Track:
+    """A track from samples with ``time_us`` and ``lat_rad, lon_rad, alt_m`` (``frame="lla"``)
+    or ``pos_n`` (``frame="ned"``): NavSolution, TruthSample, ReferenceSample, GnssFix.
+
+    Samples with repeated times keep the first of each time.
+    """
+    rows = [(s.time_us, *(s.pos_n if frame == "ned" else (s.lat_rad, s.lon_rad, s.alt_m)))
+            for s in samples]
+    if not rows:
+        return Track(np.zeros(0, np.int64), np.zeros((0, 3)), frame)
+    a = np.array(rows, dtype=float)
+    t = np.array([r[0] for r in rows], dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    t, a = t[order], a[order]
+    keep = np.concatenate(([True], np.diff(t) > 0))
+    return Track(t[keep], a[keep, 1:], frame)
+
+
+def local_ned(lat_rad, lon_rad, alt_m, origin: tuple[float, float, float]) -> np.ndarray:
+    """NED metres ``(n, 3)`` of geodetic points about ``origin = (lat, lon, alt)``, through ECEF.
+
+    The vectorised form of :func:`navsvc.earth.lla_to_ned`.
+    """
+    lat, lon, alt = (np.asarray(v, dtype=float) for v in (lat_rad, lon_rad, alt_m))
+    d = _ecef(lat, lon, alt) - _ecef(*(np.asarray(v, dtype=float) for v in origin))[..., None]
+    sl, cl = np.sin(origin[0]), np.cos(origin[0])
+    so, co = np.sin(origin[1]), np.cos(origin[1])
+    r = np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
+    return (r @ d).T
+
+
+def _ecef(lat, lon, alt) -> np.ndarray:
+    r_e = earth.A / np.sqrt(1.0 - earth.E2 * np.sin(lat) ** 2)
+    return np.stack([(r_e + alt) * np.cos(lat) * np.cos(lon), (r_e + alt) * np.cos(lat) * np.sin(lon),
+                     (r_e * (1.0 - earth.E2) + alt) * np.sin(lat)])
+
+
+def error_series(solution: Track, reference: Track, *, time_offset_us: int = 0,
+                 max_gap_us: int = 1_000_000) -> tuple[np.ndarray, np.ndarray]:
+    """Per-epoch error ``solution - reference`` in NED metres.
+
+    Parameters
+    ----------
+    solution, reference : Track
+        In the same frame.
+    time_offset_us : int
+        Added to the reference's times before interpolating: a reference that
+        lags the solution by 70 ms is aligned by ``-70_000``.
+    max_gap_us : int
+        Solution epochs between two reference epochs further apart than this
+        are not compared.
+
+    Returns
+    -------
+    time_us : (m,) int64, the solution epochs compared
+    err_ned : (m, 3) float, north, east, down error in metres (down may be NaN
+        where the reference has no height)
+    """
+    if solution.frame != reference.frame:
+        raise ValueError(f"frames differ: solution is {solution.frame}, reference {reference.frame}")
+    empty = (np.zeros(0, np.int64), np.zeros((0, 3)))
+    if len(reference) < 2 or len(solution) == 0:
+        return empty
+    t_ref = reference.time_us + int(time_offset_us)
+    t = solution.time_us
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    j = np.clip(np.searchsorted(t_ref, t, side="right"), 1, len(t_ref) - 1)
+    # an epoch on a reference epoch needs no interval; one inside a gap is not compared
+    inside &= ((t_ref[j] - t_ref[j - 1]) <= max_gap_us) | (t == t_ref[j - 1]) | (t == t_ref[j])
+    t, j, sol = t[inside], j[inside], solution.pos[inside]
+    if len(t) == 0:
+        return empty
+    w = ((t - t_ref[j - 1]) / (t_ref[j] - t_ref[j - 1]))[:, None]
+    ref = reference.pos[j - 1] * (1.0 - w) + reference.pos[j] * w
+    if reference.frame == "ned":
+        return t, sol - ref
+    origin = tuple(reference.pos[0])
+    return t, (local_ned(sol[:, 0], sol[:, 1], sol[:, 2], origin)
+               - local_ned(ref[:, 0], ref[:, 1], ref[:, 2], origin))
+
+
+def summarise(err_ned: np.ndarray) -> dict:
+    """Horizontal and vertical figures of an error series ``(n, 3)``.
+
+    ``h_cep95_m`` is the radius holding 95 % of the horizontal errors. Vertical
+    figures use the epochs with a finite down error (``n_v`` of them).
+    """
+    err = np.asarray(err_ned, dtype=float).reshape(-1, 3)
+    h = np.hypot(err[:, 0], err[:, 1])
+    v = np.abs(err[:, 2][np.isfinite(err[:, 2])])
+    nan = float("nan")
+    return {
+        "n": int(len(h)),
+        "h_rms_m": float(np.sqrt(np.mean(h**2))) if len(h) else nan,
+        "h_cep95_m": float(np.percentile(h, 95)) if len(h) else nan,
+        "h_max_m": float(h.max()) if len(h) else nan,
+        "n_v": int(len(v)),
+        "v_rms_m": float(np.sqrt(np.mean(v**2))) if len(v) else nan,
+        "v_max_m": float(v.max()) if len(v) else nan,
+    }
+
+
+def compare(solution: Track, reference: Track, *, time_offset_us: int = 0,
+            max_gap_us: int = 1_000_000) -> dict:
+    """Horizontal and vertical RMS, CEP95 and maximum of ``solution - reference``.
+
+    See :func:`error_series` for the parameters and :func:`summarise` for the
+    keys (``n``, ``h_rms_m``, ``h_cep95_m``, ``h_max_m``, ``n_v``, ``v_rms_m``,
+    ``v_max_m``).
+    """
+    _, err = error_series(solution, reference, time_offset_us=time_offset_us, max_gap_us=max_gap_us)
+    return summarise(err)

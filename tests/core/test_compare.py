@@ -1,0 +1,95 @@
+"""compare(): analytic cases with known errors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from navsvc import earth
+from navsvc.compare import Track, compare, error_series, local_ned, summarise, track_of
+from navsvc.types import ReferenceSample
+
+ORIGIN = (math.radians(-35.36), math.radians(149.17), 584.0)
+
+
+def _lla_track(t_us, ned):
+    lla = np.array([earth.ned_to_lla(tuple(p), ORIGIN) for p in ned])
+    return Track(t_us, lla)
+
+
+def test_local_ned_matches_the_scalar_conversion():
+    pts = [(120.0, -340.0, -50.0), (-2000.0, 15.0, 3.0), (0.0, 0.0, 0.0)]
+    lla = np.array([earth.ned_to_lla(p, ORIGIN) for p in pts])
+    got = local_ned(lla[:, 0], lla[:, 1], lla[:, 2], ORIGIN)
+    np.testing.assert_allclose(got, pts, atol=1e-6)
+
+
+def test_constant_offset_gives_exact_figures():
+    t = np.arange(0, 60_000_000, 100_000)
+    path = np.stack([t * 1e-5, np.zeros_like(t, float), -np.full(len(t), 10.0)], axis=1)
+    ref = _lla_track(t, path)
+    sol = _lla_track(t, path + [3.0, 4.0, -2.0])
+    r = compare(sol, ref)
+    assert r["n"] == len(t)
+    for k in ("h_rms_m", "h_cep95_m", "h_max_m"):
+        assert r[k] == pytest.approx(5.0, abs=1e-5)
+    assert r["v_rms_m"] == pytest.approx(2.0, abs=1e-5)
+    _, err = error_series(sol, ref)
+    np.testing.assert_allclose(err.mean(axis=0), [3.0, 4.0, -2.0], atol=1e-5)
+
+
+def test_interpolation_between_sparse_reference_epochs_is_exact_on_a_line():
+    t_ref = np.arange(0, 11_000_000, 1_000_000)
+    ref = Track(t_ref, np.stack([t_ref * 1e-5, t_ref * -2e-6, np.zeros(len(t_ref))], axis=1), "ned")
+    t_sol = np.arange(0, 10_000_001, 10_000)
+    sol = Track(t_sol, np.stack([t_sol * 1e-5, t_sol * -2e-6, np.zeros(len(t_sol))], axis=1), "ned")
+    r = compare(sol, ref)
+    assert r["n"] == len(t_sol)
+    assert r["h_max_m"] < 1e-9
+
+
+def test_time_offset_removes_a_known_lag():
+    # reference moves north at 10 m/s; the solution is the same track 200 ms late: 2 m behind
+    t = np.arange(0, 20_000_000, 50_000)
+    ref = Track(t, np.stack([t * 1e-5, np.zeros(len(t)), np.zeros(len(t))], axis=1), "ned")
+    sol = Track(t, np.stack([(t - 200_000) * 1e-5, np.zeros(len(t)), np.zeros(len(t))], axis=1), "ned")
+    assert compare(sol, ref)["h_rms_m"] == pytest.approx(2.0, abs=1e-9)
+    aligned = compare(sol, ref, time_offset_us=200_000)
+    assert aligned["h_max_m"] < 1e-9
+    assert aligned["n"] == len(t) - 4  # the first 200 ms fall before the shifted reference
+
+
+def test_no_extrapolation_and_gaps_are_skipped():
+    t_ref = np.array([0, 1_000_000, 2_000_000, 10_000_000, 11_000_000])
+    ref = Track(t_ref, np.zeros((5, 3)), "ned")
+    t_sol = np.arange(-2_000_000, 14_000_000, 500_000)
+    sol = Track(t_sol, np.ones((len(t_sol), 3)), "ned")
+    _, err = error_series(sol, ref, max_gap_us=1_500_000)
+    # inside [0, 2 s] and [10 s, 11 s]: 0, .5, 1, 1.5, 2, 10, 10.5, 11 s
+    assert len(err) == 8
+
+
+def test_cep95_is_the_95th_percentile_and_rms_of_known_errors():
+    h = np.arange(1.0, 101.0)  # 1..100 m east
+    err = np.stack([np.zeros(100), h, np.full(100, np.nan)], axis=1)
+    r = summarise(err)
+    assert r["h_cep95_m"] == pytest.approx(np.percentile(h, 95))
+    assert r["h_rms_m"] == pytest.approx(math.sqrt(np.mean(h**2)))
+    assert r["h_max_m"] == 100.0
+    assert r["n_v"] == 0 and math.isnan(r["v_rms_m"])
+
+
+def test_frames_must_match_and_times_must_increase():
+    ned = Track([0, 1], np.zeros((2, 3)), "ned")
+    lla = Track([0, 1], np.zeros((2, 3)), "lla")
+    with pytest.raises(ValueError, match="frame"):
+        compare(ned, lla)
+    with pytest.raises(ValueError, match="increasing"):
+        Track([1, 1], np.zeros((2, 3)))
+
+
+def test_track_of_samples_sorts_and_drops_repeated_times():
+    s = [ReferenceSample(t, "X", 0.1 * t, 0.2, 3.0, None) for t in (3, 1, 2, 2)]
+    tr = track_of(s)
+    assert list(tr.time_us) == [1, 2, 3]
+    np.testing.assert_allclose(tr.pos[:, 0], [0.1, 0.2, 0.3])
