@@ -1,0 +1,445 @@
+"""ArduPilot DataFlash logs (``.BIN``) as navsvc samples on one timeline.
+
+pymavlink's ``DFReader_binary`` indexes the file (the formats and where every
+record starts); each message type navsvc uses is then decoded at once with
+numpy, applying the same format-character scale factors as DFReader
+(``c``/``C``/``e``/``E`` centi-units, ``L`` 1e-7 degrees). Decoding record by
+record through DFReader costs about 17 us per record; this costs well under 1.
+
+What becomes what (time is ``TimeUS``, microseconds since the autopilot booted):
+
+- ``IMU`` -> :class:`ImuSample` (one instance): ``GyrX..Z`` rad/s, ``AccX..Z`` m/s^2, FRD;
+- ``GPS`` (+ ``GPA`` accuracies) -> :class:`GnssFix`: ``Lat``/``Lng`` deg, ``Alt`` m
+  AMSL, ``Spd`` m/s along ``GCrs`` deg, ``VZ`` m/s down; ``HAcc``/``VAcc`` m, ``SAcc`` m/s;
+- ``SIM`` (+ ``SIM2`` velocities) -> :class:`TruthSample`;
+- ``XKF1`` (one EKF3 core) about the ``ORGN`` origin, and ``POS`` -> :class:`ReferenceSample`.
+
+The GPS position in a log is the receiver's solution when it arrived: it lags
+the truth by the receiver's latency (200 ms in ArduPilot's SITL). The importer
+keeps the log's timing; compensating latency is the filter's job.
+"""
+
+from __future__ import annotations
+
+import datetime
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..compare import local_ned
+from ..config import param
+from ..errors import InputError
+from ..rotation import euler_to_quat
+from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
+
+# numpy layout of each DataFlash format character (pymavlink DFReader.FORMAT_TO_STRUCT)
+_DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H": "<u2", "i": "<i4",
+          "I": "<u4", "f": "<f4", "n": "S4", "N": "S16", "Z": "S64", "c": "<i2", "C": "<u2", "e": "<i4",
+          "E": "<u4", "L": "<i4", "d": "<f8", "M": "i1", "q": "<i8", "Q": "<u8"}
+# divisors rather than multipliers, as DFReader does, so both give the same doubles
+_DIVISOR = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
+
+USED_TYPES = ("IMU", "GPS", "GPA", "SIM", "SIM2", "XKF1", "ORGN", "POS")
+_INSTANCE_FIELD = {"IMU": "I", "GPS": "I", "GPA": "I", "XKF1": "C"}
+_HEAD = (0xA3, 0x95)
+
+# ArduPilot's flat-Earth Location::offset: metres per 1e-7 degree on its spherical Earth
+_LOCATION_SCALING_FACTOR = 0.011131884502145034
+_GPS_WEEK_US = 604_800_000_000
+_GPS_EPOCH = datetime.datetime(1980, 1, 6, tzinfo=datetime.timezone.utc)
+_GPS_UTC_LEAP_S = 18  # GPS - UTC since 2017-01-01
+_RANK = {ImuSample: 0, GnssFix: 1, TruthSample: 2}  # order of samples at the same time_us
+
+
+@dataclass(frozen=True, slots=True)
+class DataflashConfig:
+    """Which instances of a DataFlash log to use."""
+
+    imu_instance: int = param(-1, lo=-1, hi=15, doc="IMU instance; -1: the lowest the log has")
+    gps_instance: int = param(-1, lo=-1, hi=15, doc="GPS instance; -1: the lowest the log has")
+    ekf_core: int = param(0, lo=0, hi=15, doc="EKF3 core whose XKF1 is the XKF1 reference")
+    gpa_match_us: int = param(100_000, unit="us", lo=0, hi=1_000_000,
+                              doc="largest time between a GPS record and the GPA giving its accuracies")
+
+
+@dataclass(frozen=True, slots=True)
+class ImportReport:
+    """What an import used and what it skipped, and why."""
+
+    path: str
+    start_us: int | None  # first and last time_us of the samples
+    end_us: int | None
+    used: dict  # message type -> records that became samples or references
+    dropped: dict  # reason -> records of used types that did not
+    skipped: dict  # message type the importer does not read -> records in the log
+    missing: tuple  # types the importer reads that the log does not have
+    instances: dict  # message type -> instances present
+    chosen: dict  # message type -> instance used
+    origin: tuple | None  # EKF origin from ORGN: lat rad, lon rad, alt m
+    gps_epoch_us: int | None  # GPS time (us since 1980-01-06) at time_us 0, from GWk/GMS
+    truncated_bytes: int  # bytes at the end of the file that make no whole record
+    notes: tuple  # one line per thing a user should know
+
+    def summary(self) -> str:
+        """A few human-readable lines."""
+        dur = "" if self.start_us is None else f", {(self.end_us - self.start_us) / 1e6:.1f} s"
+        lines = [f"{self.path}{dur}"]
+        used = ", ".join(f"{k} {v}" for k, v in self.used.items())
+        lines.append(f"  used: {used or 'nothing'}")
+        if self.chosen:
+            lines.append("  instances: " + ", ".join(
+                f"{k} {self.chosen[k]} of {list(self.instances.get(k, ()))}" for k in self.chosen))
+        if self.dropped:
+            lines.append("  dropped: " + ", ".join(f"{v} {k}" for k, v in self.dropped.items()))
+        if self.missing:
+            lines.append("  missing: " + ", ".join(self.missing))
+        if self.skipped:
+            lines.append(f"  skipped {sum(self.skipped.values())} records of {len(self.skipped)} "
+                         f"types not used: " + ", ".join(sorted(self.skipped)))
+        if self.gps_epoch_us is not None and self.start_us is not None:
+            lines.append(f"  starts {_utc(self.gps_epoch_us + self.start_us):%Y-%m-%d %H:%M:%S} UTC (GPS time)")
+        lines += [f"  note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+
+def _utc(gps_us: int) -> datetime.datetime:
+    return _GPS_EPOCH + datetime.timedelta(microseconds=gps_us - _GPS_UTC_LEAP_S * 1_000_000)
+
+
+class DataflashLog:
+    """An imported DataFlash log: typed samples, references and the import report.
+
+    Build it with :func:`open_dataflash`.
+    """
+
+    def __init__(self, imu: dict | None, gnss: dict | None, truth: dict | None,
+                 references: list[ReferenceSample], report: ImportReport):
+        self._imu, self._gnss, self._truth = imu, gnss, truth
+        self._references = references
+        self.report = report
+
+    def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
+        """IMU, GNSS and truth samples in time order (IMU first at equal times)."""
+        parts = [(ImuSample, self._imu, _imu_sample), (GnssFix, self._gnss, _gnss_fix),
+                 (TruthSample, self._truth, _truth_sample)]
+        parts = [p for p in parts if p[1] is not None]
+        if not parts:
+            return
+        times = np.concatenate([p[1]["time_us"] for p in parts])
+        kind = np.concatenate([np.full(len(p[1]["time_us"]), _RANK[p[0]]) for p in parts])
+        index = np.concatenate([np.arange(len(p[1]["time_us"])) for p in parts])
+        makers = {_RANK[p[0]]: (p[1], p[2]) for p in parts}
+        for i in np.lexsort((kind, times)):
+            cols, make = makers[int(kind[i])]
+            yield make(cols, int(index[i]))
+
+    def references(self, source: str | None = None) -> list[ReferenceSample]:
+        """The log's reference solutions in time order, all or those of one ``source``."""
+        return [r for r in self._references if source is None or r.source == source]
+
+
+def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> DataflashLog:
+    """Import an ArduPilot DataFlash ``.BIN`` log.
+
+    Raises
+    ------
+    InputError
+        The file cannot be read as a DataFlash log, or has neither IMU nor GPS records.
+    """
+    cfg = config or DataflashConfig()
+    path = Path(path)
+    try:
+        from pymavlink import DFReader
+        reader = DFReader.DFReader_binary(str(path))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except Exception as exc:  # DFReader raises bare Exceptions on malformed formats
+        raise InputError(f"{path}: not a readable DataFlash log ({exc})") from exc
+    try:
+        return _Importer(path, reader, cfg).run()
+    finally:
+        reader.close()
+
+
+class _Importer:
+    def __init__(self, path: Path, reader, cfg: DataflashConfig):
+        self.path, self.cfg = path, cfg
+        self.formats = {f.name: f for f in reader.formats.values()}
+        self.offsets = {f.name: np.asarray(reader.offsets[f.type], dtype=np.int64)
+                        for f in reader.formats.values() if f.name != "FMT" and len(reader.offsets[f.type])}
+        self.data = np.fromfile(path, dtype=np.uint8)  # a copy: DFReader's mmap must close cleanly
+        self.used: dict[str, int] = {}
+        self.dropped: dict[str, int] = {}
+        self.instances: dict[str, tuple] = {}
+        self.chosen: dict[str, int] = {}
+        self.notes: list[str] = []
+        lens = {f.name: f.len for f in reader.formats.values()}
+        self.end_of_records = max((int(o[o + lens[n] <= len(self.data)][-1]) + lens[n]
+                                   for n, o in self.offsets.items() if (o + lens[n] <= len(self.data)).any()),
+                                  default=0)
+
+    def run(self) -> DataflashLog:
+        tables = {name: self.table(name) for name in USED_TYPES if name in self.offsets}
+        tables = {k: v for k, v in tables.items() if v is not None}
+        if "IMU" not in tables and "GPS" not in tables:
+            raise InputError(f"{self.path}: no IMU or GPS records: not a vehicle log navsvc can use")
+        imu = self.imu(tables.get("IMU"))
+        gnss = self.gnss(tables.get("GPS"), tables.get("GPA"))
+        truth = self.truth(tables.get("SIM"), tables.get("SIM2"))
+        origin = self.origin(tables.get("ORGN"))
+        refs = self.xkf1(tables.get("XKF1"), tables.get("ORGN")) + self.pos(tables.get("POS"))
+        refs.sort(key=lambda r: r.time_us)
+        times = [c["time_us"] for c in (imu, gnss, truth) if c is not None and len(c["time_us"])]
+        start = int(min(t[0] for t in times)) if times else None
+        end = int(max(t[-1] for t in times)) if times else None
+        skipped = {n: len(o) for n, o in sorted(self.offsets.items()) if n not in USED_TYPES}
+        missing = tuple(n for n in USED_TYPES if n not in tables)
+        report = ImportReport(
+            path=str(self.path), start_us=start, end_us=end, used=self.used, dropped=self.dropped,
+            skipped=skipped, missing=missing, instances=self.instances, chosen=self.chosen,
+            origin=origin, gps_epoch_us=self.gps_epoch(tables.get("GPS")),
+            truncated_bytes=int(len(self.data) - self.end_of_records), notes=tuple(self.notes))
+        return DataflashLog(imu, gnss, truth, refs, report)
+
+    # -- decoding ---------------------------------------------------------------------------
+
+    def table(self, name: str) -> dict[str, np.ndarray] | None:
+        """Every whole record of one message type, a column per field, DFReader's units."""
+        fmt = self.formats[name]
+        offs = self.offsets[name]
+        whole = offs + fmt.len <= len(self.data)
+        if not whole.all():
+            self.dropped[f"{name} cut by the end of the file"] = int((~whole).sum())
+        offs = offs[whole]
+        offs = offs[(self.data[offs] == _HEAD[0]) & (self.data[offs + 1] == _HEAD[1])]
+        try:
+            dtype = np.dtype({"names": fmt.columns, "formats": [_DTYPE[c] for c in fmt.format]})
+        except (KeyError, ValueError) as exc:
+            self.notes.append(f"{name}: format {fmt.format!r} not understood ({exc}): skipped")
+            return None
+        if dtype.itemsize != fmt.len - 3:
+            self.notes.append(f"{name}: format {fmt.format!r} does not fill its {fmt.len} bytes: skipped")
+            return None
+        rec = self.data[offs[:, None] + 3 + np.arange(dtype.itemsize)].view(dtype).reshape(-1)
+        cols = {}
+        for col, ch in zip(fmt.columns, fmt.format):
+            v = rec[col]
+            if ch in _DIVISOR:
+                v = v / _DIVISOR[ch]
+            elif ch in "fdg":
+                v = v.astype(np.float64)
+            cols[col] = v
+        if "TimeUS" in cols:
+            cols["time_us"] = cols["TimeUS"].astype(np.int64)
+        elif "TimeMS" in cols:
+            cols["time_us"] = cols["TimeMS"].astype(np.int64) * 1000
+            self.notes.append(f"{name}: no TimeUS, timed by TimeMS (ms since boot)")
+        else:
+            self.notes.append(f"{name}: no TimeUS or TimeMS field: skipped")
+            return None
+        order = np.argsort(cols["time_us"], kind="stable")
+        if np.any(order != np.arange(len(order))):
+            self.notes.append(f"{name}: records out of time order (several boots in one file?): sorted")
+            cols = {k: v[order] for k, v in cols.items()}
+        return cols
+
+    def select(self, name: str, cols: dict, wanted: int) -> dict | None:
+        """The records of one instance (``wanted`` -1: the lowest present)."""
+        field = _INSTANCE_FIELD[name]
+        if field not in cols:
+            return cols
+        present = tuple(int(i) for i in np.unique(cols[field]))
+        self.instances[name] = present
+        inst = present[0] if wanted < 0 else wanted
+        if inst not in present:
+            self.notes.append(f"{name}: instance {inst} not in the log (has {list(present)}): not used")
+            return None
+        self.chosen[name] = inst
+        keep = cols[field] == inst
+        if not keep.all():
+            self.dropped[f"{name} of other instances"] = int((~keep).sum())
+        return {k: v[keep] for k, v in cols.items()}
+
+    def keep(self, name: str, cols: dict, good: np.ndarray, why: str) -> dict:
+        if not good.all():
+            self.dropped[f"{name} {why}"] = self.dropped.get(f"{name} {why}", 0) + int((~good).sum())
+        return {k: v[good] for k, v in cols.items()}
+
+    # -- message types ----------------------------------------------------------------------
+
+    def imu(self, t: dict | None) -> dict | None:
+        if t is None:
+            self.notes.append("no IMU records: no inertial samples")
+            return None
+        t = self.select("IMU", t, self.cfg.imu_instance)
+        if t is None:
+            return None
+        if "GH" in t and "AH" in t:
+            t = self.keep("IMU", t, (t["GH"] != 0) & (t["AH"] != 0), "flagged unhealthy")
+        vals = np.stack([t[c] for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")], axis=1)
+        t = self.keep("IMU", t, np.isfinite(vals).all(axis=1), "not finite")
+        t = self.keep("IMU", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        self.used["IMU"] = len(t["time_us"])
+        return t
+
+    def gnss(self, t: dict | None, gpa: dict | None) -> dict | None:
+        if t is None:
+            self.notes.append("no GPS records: no GNSS fixes")
+            return None
+        t = self.select("GPS", t, self.cfg.gps_instance)
+        if t is None:
+            return None
+        t = self.keep("GPS", t, np.isfinite(t["Lat"]) & np.isfinite(t["Lng"]) & np.isfinite(t["Alt"]),
+                      "not finite")
+        n = len(t["time_us"])
+        nan = np.full(n, np.nan)
+        t["h_acc"], t["v_acc"], t["s_acc"], t["y_acc"] = nan, nan.copy(), nan.copy(), nan.copy()
+        t["has_vz"] = np.ones(n, bool)
+        if gpa is not None:
+            gpa = self.select("GPA", gpa, self.chosen.get("GPS", 0)) if "I" in gpa else gpa
+        if gpa is None or not len(gpa["time_us"]):
+            self.notes.append("no GPA records for this GPS: fixes carry no accuracies")
+        else:
+            j = _nearest(gpa["time_us"], t["time_us"])
+            hit = np.abs(gpa["time_us"][j] - t["time_us"]) <= self.cfg.gpa_match_us
+            for key, col in (("h_acc", "HAcc"), ("v_acc", "VAcc"), ("s_acc", "SAcc"), ("y_acc", "YAcc")):
+                if col in gpa:
+                    t[key] = np.where(hit, gpa[col][j], np.nan)
+            if "VV" in gpa:
+                t["has_vz"] = ~hit | (gpa["VV"][j] != 0)
+            self.used["GPA"] = int(hit.sum())
+            if not hit.all():
+                self.dropped["GPS without a matching GPA"] = int((~hit).sum())
+        t = self.keep("GPS", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        self.used["GPS"] = len(t["time_us"])
+        return t
+
+    def truth(self, t: dict | None, sim2: dict | None) -> dict | None:
+        if t is None:
+            return None
+        t = self.keep("SIM", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        lat, lon, alt = np.radians(t["Lat"]), np.radians(t["Lng"]), t["Alt"]
+        if all(c in t for c in ("Q1", "Q2", "Q3", "Q4")):
+            q = np.stack([t[c] for c in ("Q1", "Q2", "Q3", "Q4")], axis=1)
+            q /= np.linalg.norm(q, axis=1, keepdims=True)
+        else:
+            q = np.array([euler_to_quat(*np.radians([r, p, y]))
+                          for r, p, y in zip(t["Roll"], t["Pitch"], t["Yaw"])]).reshape(-1, 4)
+        t["quat"] = q
+        if sim2 is not None and all(c in sim2 for c in ("VN", "VE", "VD")) and len(sim2["time_us"]) > 1:
+            t["vel"] = np.stack([np.interp(t["time_us"], sim2["time_us"], sim2[c])
+                                 for c in ("VN", "VE", "VD")], axis=1)
+            self.used["SIM2"] = len(sim2["time_us"])
+        elif len(lat) > 2:
+            # SIM has no velocity: central differences of its positions (1e-7 deg, ~1 cm, steps)
+            ned = local_ned(lat, lon, alt, (lat[0], lon[0], alt[0]))
+            t["vel"] = np.gradient(ned, t["time_us"] * 1e-6, axis=0)
+            self.notes.append("SIM has no velocity and there is no SIM2: truth velocity differenced from positions")
+        else:
+            t["vel"] = np.zeros((len(lat), 3))
+        t["lat"], t["lon"] = lat, lon
+        self.used["SIM"] = len(lat)
+        return t
+
+    def origin(self, orgn: dict | None) -> tuple | None:
+        if orgn is None:
+            return None
+        ekf = orgn["Type"] == 0 if "Type" in orgn else np.ones(len(orgn["time_us"]), bool)
+        if not ekf.any():
+            return None
+        i = np.flatnonzero(ekf)[-1]
+        return (math.radians(orgn["Lat"][i]), math.radians(orgn["Lng"][i]), float(orgn["Alt"][i]))
+
+    def xkf1(self, t: dict | None, orgn: dict | None) -> list[ReferenceSample]:
+        if t is None:
+            return []
+        t = self.select("XKF1", t, self.cfg.ekf_core)
+        if t is None:
+            return []
+        if orgn is None or "Type" not in orgn or not (orgn["Type"] == 0).any():
+            self.notes.append("no EKF origin (ORGN type 0): XKF1 positions have no reference point: not used")
+            self.dropped["XKF1 without an origin"] = len(t["time_us"])
+            return []
+        o_t = orgn["time_us"][orgn["Type"] == 0]
+        k = np.searchsorted(o_t, t["time_us"], side="right") - 1
+        k = np.maximum(k, 0)  # an origin logged after the first XKF1 holds for them too: EKF3 sets it once
+        o = {c: orgn[c][orgn["Type"] == 0][k] for c in ("Lat", "Lng", "Alt")}
+        if len(np.unique(orgn["Lat"][orgn["Type"] == 0])) > 1:
+            self.notes.append("the EKF origin moves during the log: each XKF1 uses the origin before it")
+        # ArduPilot's Location::offset, so that XKF1 maps back onto the lat/lon EKF3 fused
+        dlat_e7 = t["PN"] / _LOCATION_SCALING_FACTOR
+        lat_e7 = o["Lat"] * 1e7 + dlat_e7
+        lon_scale = np.maximum(np.cos(np.radians((lat_e7 - dlat_e7 / 2) * 1e-7)), 0.01)
+        lon_e7 = o["Lng"] * 1e7 + t["PE"] / _LOCATION_SCALING_FACTOR / lon_scale
+        lat, lon, alt = np.radians(lat_e7 * 1e-7), np.radians(lon_e7 * 1e-7), o["Alt"] - t["PD"]
+        out = []
+        for i in range(len(lat)):
+            q = euler_to_quat(math.radians(t["Roll"][i]), math.radians(t["Pitch"][i]), math.radians(t["Yaw"][i]))
+            out.append(ReferenceSample(int(t["time_us"][i]), "XKF1", float(lat[i]), float(lon[i]), float(alt[i]),
+                                       (float(t["VN"][i]), float(t["VE"][i]), float(t["VD"][i])),
+                                       tuple(float(x) for x in q)))
+        self.used["XKF1"] = len(out)
+        self.used["ORGN"] = len(orgn["time_us"])
+        return out
+
+    def pos(self, t: dict | None) -> list[ReferenceSample]:
+        if t is None:
+            return []
+        out = [ReferenceSample(int(ts), "POS", math.radians(la), math.radians(lo), float(al), None)
+               for ts, la, lo, al in zip(t["time_us"], t["Lat"], t["Lng"], t["Alt"])]
+        self.used["POS"] = len(out)
+        return out
+
+    def gps_epoch(self, t: dict | None) -> int | None:
+        """GPS time at boot, from the week and ms of week of the fixes that have them."""
+        if t is None or "GWk" not in t or "GMS" not in t:
+            return None
+        ok = (t["GWk"] > 0) & (t["Status"] >= 3) if "Status" in t else t["GWk"] > 0
+        if not ok.any():
+            return None
+        gps_us = t["GWk"][ok].astype(np.int64) * _GPS_WEEK_US + t["GMS"][ok].astype(np.int64) * 1000
+        offset = gps_us - t["time_us"][ok]
+        epoch = int(np.median(offset))
+        spread = np.abs(offset - epoch).max()
+        if spread > 100_000:
+            self.notes.append(f"GPS time and TimeUS disagree by up to {spread / 1e3:.0f} ms (time jumps?)")
+        return epoch
+
+
+def _nearest(times: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Index into sorted ``times`` of the one nearest to each of ``t``."""
+    hi = np.clip(np.searchsorted(times, t), 0, len(times) - 1)
+    lo = np.maximum(hi - 1, 0)
+    return np.where(np.abs(times[lo] - t) <= np.abs(times[hi] - t), lo, hi)
+
+
+def _imu_sample(c: dict, i: int) -> ImuSample:
+    return ImuSample(int(c["time_us"][i]), (float(c["GyrX"][i]), float(c["GyrY"][i]), float(c["GyrZ"][i])),
+                     (float(c["AccX"][i]), float(c["AccY"][i]), float(c["AccZ"][i])),
+                     sensor_id=int(c["I"][i]) if "I" in c else 0)
+
+
+def _opt(v: float) -> float | None:
+    return float(v) if math.isfinite(v) and v > 0 else None
+
+
+def _gnss_fix(c: dict, i: int) -> GnssFix:
+    spd, crs = float(c["Spd"][i]), math.radians(float(c["GCrs"][i]))
+    y_acc = float(c["y_acc"][i])
+    return GnssFix(
+        time_us=int(c["time_us"][i]), fix_type=int(c["Status"][i]),
+        lat_rad=math.radians(float(c["Lat"][i])), lon_rad=math.radians(float(c["Lng"][i])),
+        alt_m=float(c["Alt"][i]), vel_ne=(spd * math.cos(crs), spd * math.sin(crs)),
+        vel_d=float(c["VZ"][i]) if c["has_vz"][i] else None,
+        h_acc_m=_opt(c["h_acc"][i]), v_acc_m=_opt(c["v_acc"][i]), vel_acc_m_s=_opt(c["s_acc"][i]),
+        satellites=int(c["NSats"][i]) if "NSats" in c else None,
+        yaw_rad=math.radians(float(c["Yaw"][i])) if "Yaw" in c and math.isfinite(y_acc) and y_acc > 0 else None,
+        sensor_id=int(c["I"][i]) if "I" in c else 0)
+
+
+def _truth_sample(c: dict, i: int) -> TruthSample:
+    return TruthSample(int(c["time_us"][i]), float(c["lat"][i]), float(c["lon"][i]), float(c["Alt"][i]),
+                       tuple(float(x) for x in c["vel"][i]), tuple(float(x) for x in c["quat"][i]))

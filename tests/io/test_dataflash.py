@@ -1,0 +1,248 @@
+"""The DataFlash importer on the shared ArduPilot SITL logs, checked against pymavlink's DFReader."""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from navsvc.compare import compare, track_of
+from navsvc.errors import InputError
+from navsvc.io.dataflash import DataflashConfig, open_dataflash
+from navsvc.rotation import euler_to_quat
+from navsvc.types import GnssFix, ImuSample, ReferenceSample, TruthSample
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+LOGS = ["00000001.BIN", "00000004.BIN"]
+pytestmark = pytest.mark.skipif(not (DATA / LOGS[0]).exists(), reason=f"shared logs not at {DATA}")
+
+DFReader = pytest.importorskip("pymavlink.DFReader")
+
+
+def _raw(path, types):
+    """Every record of ``types`` as DFReader decodes it: {type: [dict, ...]}."""
+    r = DFReader.DFReader_binary(str(path))
+    out = {t: [] for t in types}
+    while (m := r.recv_match(type=list(types), strict=True)) is not None:
+        out[m.get_type()].append(m.to_dict())
+    r.close()
+    return out
+
+
+def _split(log):
+    s = list(log.samples())
+    return ([x for x in s if isinstance(x, ImuSample)], [x for x in s if isinstance(x, GnssFix)],
+            [x for x in s if isinstance(x, TruthSample)], s)
+
+
+@pytest.fixture(scope="module")
+def log4():
+    return open_dataflash(DATA / "00000004.BIN")
+
+
+@pytest.fixture(scope="module")
+def raw4():
+    return _raw(DATA / "00000004.BIN", ["IMU", "GPS", "GPA", "SIM", "XKF1", "ORGN", "POS"])
+
+
+def test_imu_fields_are_the_raw_values_in_si(log4, raw4):
+    imu, _, _, _ = _split(log4)
+    raw = [m for m in raw4["IMU"] if m["I"] == 0]
+    assert len(imu) == len(raw)
+    for s, m in zip(imu[::97], raw[::97]):
+        assert s.time_us == m["TimeUS"]
+        assert s.gyro_b == (m["GyrX"], m["GyrY"], m["GyrZ"])  # rad/s as logged
+        assert s.accel_b == (m["AccX"], m["AccY"], m["AccZ"])  # m/s^2 as logged
+        assert s.sensor_id == 0
+    # FRD: at rest before take-off the specific force points up, i.e. -z
+    assert imu[0].accel_b[2] == pytest.approx(-9.8, abs=0.05)
+
+
+def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):
+    _, gnss, _, _ = _split(log4)
+    raw, gpa = raw4["GPS"], raw4["GPA"]
+    assert len(gnss) == len(raw) == len(gpa)
+    for s, m, a in list(zip(gnss, raw, gpa))[::23]:
+        assert s.time_us == m["TimeUS"] == a["TimeUS"]
+        assert s.fix_type == m["Status"]
+        assert s.lat_rad == math.radians(m["Lat"]) and s.lon_rad == math.radians(m["Lng"])
+        assert s.alt_m == m["Alt"]
+        crs = math.radians(m["GCrs"])
+        assert s.vel_ne == pytest.approx((m["Spd"] * math.cos(crs), m["Spd"] * math.sin(crs)), abs=1e-12)
+        assert s.vel_d == m["VZ"]
+        assert (s.h_acc_m, s.v_acc_m, s.vel_acc_m_s) == (a["HAcc"], a["VAcc"], a["SAcc"])
+        assert s.satellites == m["NSats"]
+        assert s.yaw_rad is None  # YAcc 0: no receiver heading
+    moving = [s for s in gnss if math.hypot(*s.vel_ne) > 5.0]
+    assert moving, "the mission flies at up to 10 m/s"
+
+
+def test_truth_fields_and_attitude_convention(log4, raw4):
+    _, _, truth, _ = _split(log4)
+    raw = raw4["SIM"]
+    assert len(truth) == len(raw)
+    for s, m in list(zip(truth, raw))[::41]:
+        assert s.time_us == m["TimeUS"]
+        assert (s.lat_rad, s.lon_rad, s.alt_m) == (math.radians(m["Lat"]), math.radians(m["Lng"]), m["Alt"])
+        q = np.array([m["Q1"], m["Q2"], m["Q3"], m["Q4"]])
+        np.testing.assert_allclose(s.quat_nb, q / np.linalg.norm(q), atol=1e-12)
+        # the logged quaternion is body->NED: the same rotation as the logged Euler angles
+        qe = euler_to_quat(*np.radians([m["Roll"], m["Pitch"], m["Yaw"]]))
+        assert abs(abs(np.dot(qe, s.quat_nb)) - 1.0) < 1e-6
+
+
+def test_truth_velocity_differenced_from_sim_agrees_with_ekf3(log4):
+    _, _, truth, _ = _split(log4)
+    ekf = log4.references("XKF1")
+    t_e = np.array([r.time_us for r in ekf])
+    v_e = np.array([r.vel_n for r in ekf])
+    t_t = np.array([s.time_us for s in truth])
+    v_t = np.array([s.vel_n for s in truth])
+    v_ei = np.stack([np.interp(t_t, t_e + 70_000, v_e[:, k]) for k in range(3)], axis=1)
+    rms = np.sqrt(np.mean(np.sum((v_t - v_ei)[:, :2] ** 2, axis=1)))
+    assert np.abs(v_t[:, :2]).max() > 8.0
+    assert rms < 0.2, rms  # a sign or unit slip would be metres per second
+
+
+def test_xkf1_reference_fields(log4, raw4):
+    ekf = log4.references("XKF1")
+    raw = [m for m in raw4["XKF1"] if m["C"] == 0]
+    orgn = [m for m in raw4["ORGN"] if m["Type"] == 0][-1]
+    assert len(ekf) == len(raw)
+    for r, m in list(zip(ekf, raw))[::37]:
+        assert r.source == "XKF1" and r.time_us == m["TimeUS"]
+        assert r.vel_n == (m["VN"], m["VE"], m["VD"])
+        assert r.alt_m == pytest.approx(orgn["Alt"] - m["PD"], abs=1e-9)
+        qe = euler_to_quat(*np.radians([m["Roll"], m["Pitch"], m["Yaw"]]))
+        np.testing.assert_allclose(r.quat_nb, qe, atol=1e-12)
+    # XKF1's NE offsets about ORGN map back onto the autopilot's own lat/lon (POS) to a centimetre
+    r = compare(track_of(ekf), track_of(log4.references("POS")))
+    assert r["n"] == len(ekf) - 1 and r["h_rms_m"] < 0.02 and r["v_rms_m"] < 0.02
+
+
+def test_pos_reference_fields(log4, raw4):
+    pos = log4.references("POS")
+    assert len(pos) == len(raw4["POS"])
+    for r, m in list(zip(pos, raw4["POS"]))[::53]:
+        assert (r.time_us, r.lat_rad, r.lon_rad, r.alt_m) == (
+            m["TimeUS"], math.radians(m["Lat"]), math.radians(m["Lng"]), m["Alt"])
+        assert r.vel_n is None and r.quat_nb is None
+
+
+@pytest.mark.parametrize("name", LOGS)
+def test_both_logs_counts_order_and_summary(name):
+    log = open_dataflash(DATA / name)
+    imu, gnss, truth, s = _split(log)
+    t = [x.time_us for x in s]
+    assert t == sorted(t)
+    raw = DFReader.DFReader_binary(str(DATA / name))
+    count = {n: raw.counts[raw.name_to_id[n]] for n in ("IMU", "GPS", "SIM", "XKF1", "POS")}
+    raw.close()
+    rep = log.report
+    assert len(imu) == count["IMU"] // 2 and rep.instances["IMU"] == (0, 1) and rep.chosen["IMU"] == 0
+    assert len(gnss) == count["GPS"] and len(truth) == count["SIM"]
+    n_xkf1 = len(log.references("XKF1"))
+    assert n_xkf1 + rep.dropped["XKF1 of other instances"] == count["XKF1"] and rep.instances["XKF1"] == (0, 1)
+    assert abs(2 * n_xkf1 - count["XKF1"]) <= 1  # two cores at the same rate
+    assert len(log.references("POS")) == count["POS"]
+    assert rep.used["IMU"] == len(imu) and rep.dropped["IMU of other instances"] == len(imu)
+    assert rep.missing == ("SIM2",)
+    assert "BARO" in rep.skipped and "PARM" in rep.skipped and "IMU" not in rep.skipped
+    assert rep.origin == pytest.approx((math.radians(-35.3632621), math.radians(149.1652374), 584.09))
+    assert rep.start_us == t[0] and rep.end_us == t[-1]
+    text = rep.summary()
+    assert "IMU 0 of [0, 1]" in text and "SIM2" in text and "UTC" in text
+    # the mission spans 78 s / 196 s; the IMU at 25 Hz per instance
+    rate = (len(imu) - 1) / ((imu[-1].time_us - imu[0].time_us) * 1e-6)
+    assert rate == pytest.approx(25.0, rel=0.02)
+
+
+def test_gps_week_and_ms_give_the_date_of_the_flight(log4, raw4):
+    m = raw4["GPS"][-1]
+    gps_us = m["GWk"] * 604_800_000_000 + m["GMS"] * 1000
+    assert abs(log4.report.gps_epoch_us + m["TimeUS"] - gps_us) < 1000
+    assert "2021-09-07" in log4.report.summary()
+
+
+def test_other_instances_are_chosen_by_config():
+    log = open_dataflash(DATA / "00000004.BIN", DataflashConfig(imu_instance=1, ekf_core=1))
+    imu, _, _, _ = _split(log)
+    assert imu and all(s.sensor_id == 1 for s in imu)
+    assert log.report.chosen == {"IMU": 1, "GPS": 0, "GPA": 0, "XKF1": 1}
+    raw = _raw(DATA / "00000004.BIN", ["XKF1"])["XKF1"]
+    core1 = [m for m in raw if m["C"] == 1]
+    assert [r.vel_n for r in log.references("XKF1")] == [(m["VN"], m["VE"], m["VD"]) for m in core1]
+
+
+def test_an_absent_instance_is_reported_not_invented():
+    log = open_dataflash(DATA / "00000004.BIN", DataflashConfig(imu_instance=3))
+    imu, gnss, _, _ = _split(log)
+    assert not imu and gnss
+    assert any("IMU: instance 3 not in the log" in n for n in log.report.notes)
+
+
+def test_the_truncated_tail_of_a_real_log_is_measured(log4):
+    # 00000004.BIN ends 26 bytes into a record
+    assert log4.report.truncated_bytes == 26
+
+
+def test_a_log_cut_mid_record_keeps_every_whole_record(tmp_path):
+    data = (DATA / "00000004.BIN").read_bytes()
+    cut = tmp_path / "cut.BIN"
+    cut.write_bytes(data[: len(data) // 2 + 7])
+    log = open_dataflash(cut)
+    full = open_dataflash(DATA / "00000004.BIN")
+    n_cut = len(list(log.samples()))
+    assert 0.4 * len(list(full.samples())) < n_cut < 0.6 * len(list(full.samples()))
+    assert 0 < log.report.truncated_bytes < 256
+    a = list(log.samples())
+    # the last truth sample's velocity is differenced one-sided at the cut: compare up to it
+    last_truth = max(i for i, x in enumerate(a) if isinstance(x, TruthSample))
+    assert a[:last_truth] == list(full.samples())[:last_truth]
+
+
+def _without(path, drop, out):
+    """A copy of a DataFlash log without the records of the ``drop`` types."""
+    r = DFReader.DFReader_binary(str(path))
+    data = Path(path).read_bytes()
+    recs = []
+    for f in r.formats.values():
+        if f.name in drop:
+            continue
+        recs += [(int(o), f.len) for o in r.offsets[f.type] if o + f.len <= len(data)]
+    r.close()
+    out.write_bytes(b"".join(data[o:o + n] for o, n in sorted(recs)))
+    return out
+
+
+def test_missing_types_are_named_and_what_depends_on_them_said(tmp_path):
+    p = _without(DATA / "00000004.BIN", {"GPA", "SIM", "ORGN"}, tmp_path / "less.BIN")
+    log = open_dataflash(p)
+    imu, gnss, truth, _ = _split(log)
+    rep = log.report
+    assert imu and gnss and not truth
+    assert all(g.h_acc_m is None and g.vel_acc_m_s is None for g in gnss)
+    assert not log.references("XKF1") and log.references("POS")
+    assert {"GPA", "SIM", "ORGN"} <= set(rep.missing)
+    notes = " ".join(rep.notes)
+    assert "no GPA" in notes and "no EKF origin" in notes
+    assert rep.dropped["XKF1 without an origin"] == 785
+
+
+def test_files_that_are_not_usable_logs_raise_input_error(tmp_path):
+    with pytest.raises(InputError, match="no such file"):
+        open_dataflash(tmp_path / "absent.BIN")
+    junk = tmp_path / "junk.BIN"
+    junk.write_bytes(bytes(range(256)) * 40)
+    with pytest.raises(InputError):
+        open_dataflash(junk)
+    no_nav = _without(DATA / "00000004.BIN", {"IMU", "GPS"}, tmp_path / "nonav.BIN")
+    with pytest.raises(InputError, match="no IMU or GPS"):
+        open_dataflash(no_nav)
+
+
+def test_references_are_time_ordered_and_typed(log4):
+    refs = log4.references()
+    assert all(isinstance(r, ReferenceSample) for r in refs)
+    assert [r.time_us for r in refs] == sorted(r.time_us for r in refs)
+    assert {r.source for r in refs} == {"XKF1", "POS"}
