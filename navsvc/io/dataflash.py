@@ -369,12 +369,9 @@ class _Importer:
         o = {c: orgn[c][orgn["Type"] == 0][k] for c in ("Lat", "Lng", "Alt")}
         if len(np.unique(orgn["Lat"][orgn["Type"] == 0])) > 1:
             self.notes.append("the EKF origin moves during the log: each XKF1 uses the origin before it")
-        # ArduPilot's Location::offset, so that XKF1 maps back onto the lat/lon EKF3 fused
-        dlat_e7 = t["PN"] / _LOCATION_SCALING_FACTOR
-        lat_e7 = o["Lat"] * 1e7 + dlat_e7
-        lon_scale = np.maximum(np.cos(np.radians((lat_e7 - dlat_e7 / 2) * 1e-7)), 0.01)
-        lon_e7 = o["Lng"] * 1e7 + t["PE"] / _LOCATION_SCALING_FACTOR / lon_scale
-        lat, lon, alt = np.radians(lat_e7 * 1e-7), np.radians(lon_e7 * 1e-7), o["Alt"] - t["PD"]
+        # ArduPilot's own flat-Earth offset, so that XKF1 maps back onto the lat/lon EKF3 fused
+        lat, lon = location_offset(o["Lat"], o["Lng"], t["PN"], t["PE"])
+        alt = o["Alt"] - t["PD"]
         out = []
         for i in range(len(lat)):
             q = euler_to_quat(math.radians(t["Roll"][i]), math.radians(t["Pitch"][i]), math.radians(t["Yaw"][i]))
@@ -407,6 +404,21 @@ class _Importer:
         if spread > 100_000:
             self.notes.append(f"GPS time and TimeUS disagree by up to {spread / 1e3:.0f} ms (time jumps?)")
         return epoch
+
+
+def location_offset(lat_deg, lon_deg, north_m, east_m) -> tuple[np.ndarray, np.ndarray]:
+    """Latitude and longitude (rad) ``north_m``, ``east_m`` from a point, as ArduPilot computes them.
+
+    ArduPilot's ``Location::offset`` works on a sphere of radius 6378100 m with
+    the longitude scaled at the mid latitude; its EKF's local NE positions are
+    defined by it, so they must be mapped back the same way (WGS-84 would be
+    0.3 % off: a metre at 400 m).
+    """
+    dlat_e7 = np.asarray(north_m, dtype=float) / _LOCATION_SCALING_FACTOR
+    lat_e7 = np.asarray(lat_deg, dtype=float) * 1e7 + dlat_e7
+    lon_scale = np.maximum(np.cos(np.radians((lat_e7 - dlat_e7 / 2) * 1e-7)), 0.01)
+    lon_e7 = np.asarray(lon_deg, dtype=float) * 1e7 + np.asarray(east_m, dtype=float) / _LOCATION_SCALING_FACTOR / lon_scale
+    return np.radians(lat_e7 * 1e-7), np.radians(lon_e7 * 1e-7)
 
 
 def _nearest(times: np.ndarray, t: np.ndarray) -> np.ndarray:
