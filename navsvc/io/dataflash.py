@@ -21,8 +21,11 @@ keeps the log's timing; compensating latency is the filter's job.
 
 from __future__ import annotations
 
+import contextlib
 import datetime
 import math
+import os
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,6 +48,7 @@ _DIVISOR = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
 USED_TYPES = ("IMU", "GPS", "GPA", "SIM", "SIM2", "XKF1", "ORGN", "POS")
 _INSTANCE_FIELD = {"IMU": "I", "GPS": "I", "GPA": "I", "XKF1": "C"}
 _HEAD = (0xA3, 0x95)
+_FMT_TYPE = 0x80
 
 # ArduPilot's flat-Earth Location::offset: metres per 1e-7 degree on its spherical Earth
 _LOCATION_SCALING_FACTOR = 0.011131884502145034
@@ -81,6 +85,7 @@ class ImportReport:
     origin: tuple | None  # EKF origin from ORGN: lat rad, lon rad, alt m
     gps_epoch_us: int | None  # GPS time (us since 1980-01-06) at time_us 0, from GWk/GMS
     truncated_bytes: int  # bytes at the end of the file that make no whole record
+    garbage_bytes: int  # bytes between records that frame none (damage)
     notes: tuple  # one line per thing a user should know
 
     def summary(self) -> str:
@@ -152,8 +157,19 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
     cfg = config or DataflashConfig()
     path = Path(path)
     try:
+        with path.open("rb") as f:
+            head = f.read(3)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    if head != bytes((*_HEAD, _FMT_TYPE)):
+        # checked here: DFReader would print a line for every byte of a file that is not a log
+        raise InputError(f"{path}: not a DataFlash log (it does not start with a FMT record)")
+    try:
         from pymavlink import DFReader
-        reader = DFReader.DFReader_binary(str(path))
+        with _quiet_stderr():
+            reader = DFReader.DFReader_binary(str(path))
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except Exception as exc:  # DFReader raises bare Exceptions on malformed formats
@@ -162,6 +178,23 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
         return _Importer(path, reader, cfg).run()
     finally:
         reader.close()
+
+
+@contextlib.contextmanager
+def _quiet_stderr():
+    """Silence file descriptor 2: pymavlink's C indexer prints a line per bad byte of a damaged log.
+
+    The damage is measured from the index instead (``ImportReport.garbage_bytes``).
+    """
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 class _Importer:
@@ -176,10 +209,21 @@ class _Importer:
         self.instances: dict[str, tuple] = {}
         self.chosen: dict[str, int] = {}
         self.notes: list[str] = []
-        lens = {f.name: f.len for f in reader.formats.values()}
-        self.end_of_records = max((int(o[o + lens[n] <= len(self.data)][-1]) + lens[n]
-                                   for n, o in self.offsets.items() if (o + lens[n] <= len(self.data)).any()),
-                                  default=0)
+        starts, lens = [], []
+        for f in reader.formats.values():
+            o = np.asarray(reader.offsets[f.type], dtype=np.int64)
+            o = o[o + f.len <= len(self.data)]
+            starts.append(o)
+            lens.append(np.full(len(o), f.len))
+        starts, lens = np.concatenate(starts), np.concatenate(lens)
+        order = np.argsort(starts)
+        ends = starts[order] + lens[order]
+        self.end_of_records = int(ends[-1]) if len(ends) else 0
+        gaps = starts[order][1:] - ends[:-1]
+        self.garbage = (int(gaps[gaps > 0].sum()), int((gaps > 0).sum()))
+        if self.garbage[0]:
+            self.notes.append(f"{self.garbage[0]} bytes in {self.garbage[1]} places frame no record: "
+                              "skipped (a damaged log)")
 
     def run(self) -> DataflashLog:
         tables = {name: self.table(name) for name in USED_TYPES if name in self.offsets}
@@ -201,7 +245,8 @@ class _Importer:
             path=str(self.path), start_us=start, end_us=end, used=self.used, dropped=self.dropped,
             skipped=skipped, missing=missing, instances=self.instances, chosen=self.chosen,
             origin=origin, gps_epoch_us=self.gps_epoch(tables.get("GPS")),
-            truncated_bytes=int(len(self.data) - self.end_of_records), notes=tuple(self.notes))
+            truncated_bytes=int(len(self.data) - self.end_of_records), garbage_bytes=self.garbage[0],
+            notes=tuple(self.notes))
         return DataflashLog(imu, gnss, truth, refs, report)
 
     # -- decoding ---------------------------------------------------------------------------

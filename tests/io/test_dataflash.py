@@ -246,3 +246,18 @@ def test_references_are_time_ordered_and_typed(log4):
     assert all(isinstance(r, ReferenceSample) for r in refs)
     assert [r.time_us for r in refs] == sorted(r.time_us for r in refs)
     assert {r.source for r in refs} == {"XKF1", "POS"}
+
+
+def test_damage_inside_a_log_is_skipped_measured_and_quiet(tmp_path, capfd):
+    data = (DATA / "00000004.BIN").read_bytes()
+    mid = len(data) // 2
+    bad = tmp_path / "damaged.BIN"
+    bad.write_bytes(data[:mid] + bytes(range(7, 107)) + data[mid:])
+    log = open_dataflash(bad)
+    full = open_dataflash(DATA / "00000004.BIN")
+    assert log.report.garbage_bytes >= 100
+    assert any("frame no record" in n for n in log.report.notes)
+    # at most the one record the damage split is lost
+    assert len(full.references()) - 1 <= len(log.references()) <= len(full.references())
+    assert abs(len(list(log.samples())) - len(list(full.samples()))) <= 1
+    assert capfd.readouterr().err == ""
