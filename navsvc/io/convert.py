@@ -13,6 +13,10 @@ reference solutions each on their own topics:
 ``GLOBAL_POSITION_INT``, ``LOCAL_POSITION_NED``), so Foxglove's map shows the
 GPS, the truth and the autopilot's EKF side by side. The import report goes
 into the ``import`` metadata record and, as text, on ``/log``.
+
+A ``.tlog``'s IMU and GNSS are decoded by :mod:`navsvc.io.codec` (as the live
+service would decode them); its references and truth by
+:mod:`navsvc.io.tlogref`, on the autopilot's boot timeline.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ REFERENCE_TOPIC = "/reference/{source}"
 REFERENCE_FIX_TOPIC = "/reference/{source}/fix"
 DATAFLASH_SUFFIXES = (".bin",)
 TLOG_SUFFIXES = (".tlog",)
+_UNTIMED_TRUTH = (108, 164)  # SIM_STATE, SIMSTATE
 _FIELDS = tuple(f.name for f in dataclasses.fields(ReferenceSample))
 _REFERENCE_SCHEMA = dataclass_schema(ReferenceSample)
 
@@ -57,6 +62,35 @@ def log_sample(logger: McapLogger, s: ImuSample | GnssFix | TruthSample) -> None
         logger.gnss(s)
     else:
         logger.truth(s)
+
+
+def tlog_sensor_samples(path: str | Path) -> tuple[list, dict]:
+    """The IMU and GNSS samples of a tlog, decoded by the codec as the live service would.
+
+    Returns the samples (receive order) and the codec's counts. Truth is left to
+    :func:`navsvc.io.tlogref.references_from_tlog`, which also reads SIMSTATE.
+    """
+    from .codec import Decoder
+    from .tlog import TlogReader
+
+    reader = TlogReader(path)
+    dec = Decoder()
+    out = []
+    for ts, frame in reader:
+        if _msgid(frame) in _UNTIMED_TRUTH:
+            # read by tlogref; fed to the codec first, an untimed message would pin its timeline at 0
+            continue
+        for d in dec.feed(frame, "tlog", rx_time_us=ts):
+            if isinstance(d.sample, (ImuSample, GnssFix)):
+                out.append(d.sample)
+    counts = {k: v for k, v in (dec.counts + reader.counts).items() if v}
+    return out, counts
+
+
+def _msgid(frame: bytes) -> int:
+    if frame[0] == 0xFD and len(frame) >= 10:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    return frame[5] if len(frame) >= 6 else -1
 
 
 def report_metadata(report: ImportReport) -> dict[str, str]:
@@ -86,10 +120,13 @@ def convert(path: str | Path, output: str | Path) -> tuple[Path, str, int]:
         meta = {"import": report_metadata(log.report)}
     elif suffix in TLOG_SUFFIXES:
         found = references_from_tlog(path)
-        samples, refs = iter(found.truth), found.references
-        summary = (f"{path}\n{found.summary()}\n  note: IMU and GNSS of a tlog are not converted "
-                   "(`navsvc replay` decodes them through the codec)")
-        meta = {"import": flatten({"path": str(path), "used": found.used, "notes": list(found.notes)})}
+        sensors, counts = tlog_sensor_samples(path)
+        samples = iter(sorted([*sensors, *found.truth], key=lambda s: s.time_us))
+        refs = found.references
+        decoded = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        summary = f"{path}\n  codec: {decoded or 'nothing'}\n{found.summary()}"
+        meta = {"import": flatten({"path": str(path), "codec": dict(counts), "used": found.used,
+                                   "notes": list(found.notes)})}
     else:
         raise InputError(f"{path}: convert reads ArduPilot .BIN or .tlog logs, not {path.suffix or 'this file'}")
     meta.update(run_metadata(command="convert", source=str(path)))

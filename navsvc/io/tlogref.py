@@ -1,8 +1,7 @@
 """Reference solutions and simulator truth from a MAVLink telemetry log (``.tlog``).
 
-A tlog is a sequence of frames: the ground station's receive time (big-endian
-uint64, microseconds since 1970) followed by one MAVLink 1 or 2 packet. The
-autopilot's own solution is GLOBAL_POSITION_INT (and LOCAL_POSITION_NED about
+A tlog is a sequence of the ground station's receive time (UNIX microseconds)
+and one MAVLink packet (:mod:`navsvc.io.tlog`). The autopilot's own solution is GLOBAL_POSITION_INT (and LOCAL_POSITION_NED about
 GPS_GLOBAL_ORIGIN); a simulator's truth is SIM_STATE or ArduPilot's SIMSTATE.
 
 Timeline: ``time_boot_ms`` where the message has it; SIM_STATE and SIMSTATE
@@ -13,20 +12,16 @@ median (receive time - boot time) of the messages that have both.
 from __future__ import annotations
 
 import math
-import struct
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..compare import local_ned
-from ..errors import InputError
 from ..rotation import euler_to_quat
 from ..types import ReferenceSample, TruthSample
 from .dataflash import location_offset
-
-_V1, _V2 = 0xFE, 0xFD
-_SIGNED = 0x01
+from .tlog import read_tlog
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,38 +41,18 @@ class TlogReferences:
 def tlog_messages(path: str | Path):
     """Yield ``(receive_time_us, message)`` for every good packet of a tlog.
 
-    Packets that fail their CRC and bytes that frame nothing are skipped (the
-    reader resynchronises on the next frame). Decoded with the ardupilotmega
-    MAVLink 2 dialect, so extension fields are kept.
+    Framing (and skipping what frames nothing) is :func:`navsvc.io.tlog.read_tlog`'s;
+    packets that fail their CRC are skipped here. Decoded with the ardupilotmega
+    MAVLink 2 dialect, so extension fields and SIMSTATE are kept.
     """
     from pymavlink.dialects.v20 import ardupilotmega as dialect
 
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
     mav = dialect.MAVLink(None)
     mav.robust_parsing = True
-    i = 0
-    while i + 8 + 8 <= len(data):
-        magic = data[i + 8]
-        if magic == _V2:
-            n = 12 + data[i + 9] + (13 if data[i + 10] & _SIGNED else 0)
-        elif magic == _V1:
-            n = 8 + data[i + 9]
-        else:
-            i += 1
-            continue
-        frame = data[i + 8:i + 8 + n]
-        msgs = mav.parse_buffer(frame) if len(frame) == n else None
-        good = [m for m in msgs or () if m.get_type() != "BAD_DATA"]
-        if not good:
-            i += 1  # not a frame after all: resynchronise
-            continue
-        ts = struct.unpack_from(">Q", data, i)[0]
-        for m in good:
-            yield ts, m
-        i += 8 + n
+    for ts, frame in read_tlog(path):
+        for m in mav.parse_buffer(frame) or ():
+            if m.get_type() != "BAD_DATA":
+                yield ts, m
 
 
 def references_from_tlog(path: str | Path) -> TlogReferences:

@@ -86,7 +86,7 @@ def test_garbage_between_frames_is_skipped(tmp_path):
 
 
 def test_a_missing_file_is_an_input_error(tmp_path):
-    with pytest.raises(InputError, match="no such file"):
+    with pytest.raises(InputError, match="cannot read tlog"):
         references_from_tlog(tmp_path / "absent.tlog")
 
 
