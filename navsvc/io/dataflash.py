@@ -45,8 +45,8 @@ _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H"
 # divisors rather than multipliers, as DFReader does, so both give the same doubles
 _DIVISOR = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
 
-USED_TYPES = ("IMU", "GPS", "GPA", "SIM", "SIM2", "XKF1", "ORGN", "POS")
-_INSTANCE_FIELD = {"IMU": "I", "GPS": "I", "GPA": "I", "XKF1": "C"}
+USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", "XKF1", "ORGN", "POS", "PARM")
+_INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C"}
 _HEAD = (0xA3, 0x95)
 _FMT_TYPE = 0x80
 
@@ -64,6 +64,9 @@ class DataflashConfig:
 
     imu_instance: int = param(-1, lo=-1, hi=15, doc="IMU instance; -1: the lowest the log has")
     gps_instance: int = param(-1, lo=-1, hi=15, doc="GPS instance; -1: the lowest the log has")
+    mag_instance: int = param(-1, lo=-1, hi=15, doc="compass (MAG) instance; -1: the lowest the log has")
+    mag_max_age_us: int = param(150_000, unit="us", lo=0, hi=2_000_000,
+                                doc="an IMU sample carries the latest MAG record at most this old")
     ekf_core: int = param(0, lo=0, hi=15, doc="EKF3 core whose XKF1 is the XKF1 reference")
     gpa_match_us: int = param(100_000, unit="us", lo=0, hi=1_000_000,
                               doc="largest time between a GPS record and the GPA giving its accuracies")
@@ -121,10 +124,16 @@ class DataflashLog:
     """
 
     def __init__(self, imu: dict | None, gnss: dict | None, truth: dict | None,
-                 references: list[ReferenceSample], report: ImportReport):
+                 references: list[ReferenceSample], report: ImportReport, params: dict[str, float]):
         self._imu, self._gnss, self._truth = imu, gnss, truth
         self._references = references
         self.report = report
+        self.params = params  # the autopilot's parameters (PARM), last value of each
+
+    @property
+    def declination_rad(self) -> float | None:
+        """The autopilot's magnetic declination (``COMPASS_DEC``), if the log has it."""
+        return self.params.get("COMPASS_DEC")
 
     def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """IMU, GNSS and truth samples in time order (IMU first at equal times)."""
@@ -230,7 +239,7 @@ class _Importer:
         tables = {k: v for k, v in tables.items() if v is not None}
         if "IMU" not in tables and "GPS" not in tables:
             raise InputError(f"{self.path}: no IMU or GPS records: not a vehicle log navsvc can use")
-        imu = self.imu(tables.get("IMU"))
+        imu = self.imu(tables.get("IMU"), tables.get("MAG"))
         gnss = self.gnss(tables.get("GPS"), tables.get("GPA"))
         truth = self.truth(tables.get("SIM"), tables.get("SIM2"))
         origin = self.origin(tables.get("ORGN"))
@@ -247,7 +256,7 @@ class _Importer:
             origin=origin, gps_epoch_us=self.gps_epoch(tables.get("GPS")),
             truncated_bytes=int(len(self.data) - self.end_of_records), garbage_bytes=self.garbage[0],
             notes=tuple(self.notes))
-        return DataflashLog(imu, gnss, truth, refs, report)
+        return DataflashLog(imu, gnss, truth, refs, report, self.params(tables.get("PARM")))
 
     # -- decoding ---------------------------------------------------------------------------
 
@@ -315,7 +324,13 @@ class _Importer:
 
     # -- message types ----------------------------------------------------------------------
 
-    def imu(self, t: dict | None) -> dict | None:
+    def params(self, t: dict | None) -> dict[str, float]:
+        if t is None:
+            return {}
+        self.used["PARM"] = len(t["time_us"])
+        return {n.decode("ascii", "replace"): float(v) for n, v in zip(t["Name"], t["Value"])}
+
+    def imu(self, t: dict | None, mag: dict | None) -> dict | None:
         if t is None:
             self.notes.append("no IMU records: no inertial samples")
             return None
@@ -328,7 +343,31 @@ class _Importer:
         t = self.keep("IMU", t, np.isfinite(vals).all(axis=1), "not finite")
         t = self.keep("IMU", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
         self.used["IMU"] = len(t["time_us"])
+        t["mag"] = self.mag_at(mag, t["time_us"])
         return t
+
+    def mag_at(self, t: dict | None, times: np.ndarray) -> np.ndarray:
+        """The field (gauss, FRD) of the latest compass record at each IMU time; NaN where none is fresh.
+
+        ``MagX..Z`` are logged in milligauss, corrected and rotated into the body frame.
+        """
+        out = np.full((len(times), 3), np.nan)
+        if t is None:
+            self.notes.append("no MAG records: IMU samples carry no magnetic field")
+            return out
+        t = self.select("MAG", t, self.cfg.mag_instance)
+        if t is None:
+            return out
+        if "Health" in t:
+            t = self.keep("MAG", t, t["Health"] != 0, "flagged unhealthy")
+        if not len(t["time_us"]):
+            return out
+        j = np.searchsorted(t["time_us"], times, side="right") - 1
+        fresh = (j >= 0) & (times - t["time_us"][np.maximum(j, 0)] <= self.cfg.mag_max_age_us)
+        field = np.stack([t[c] for c in ("MagX", "MagY", "MagZ")], axis=1) / 1000.0
+        out[fresh] = field[j[fresh]]
+        self.used["MAG"] = len(t["time_us"])
+        return out
 
     def gnss(self, t: dict | None, gpa: dict | None) -> dict | None:
         if t is None:
@@ -474,8 +513,10 @@ def _nearest(times: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def _imu_sample(c: dict, i: int) -> ImuSample:
+    m = c["mag"][i]
     return ImuSample(int(c["time_us"][i]), (float(c["GyrX"][i]), float(c["GyrY"][i]), float(c["GyrZ"][i])),
                      (float(c["AccX"][i]), float(c["AccY"][i]), float(c["AccZ"][i])),
+                     mag_b=(float(m[0]), float(m[1]), float(m[2])) if math.isfinite(m[0]) else None,
                      sensor_id=int(c["I"][i]) if "I" in c else 0)
 
 

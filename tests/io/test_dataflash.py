@@ -42,7 +42,7 @@ def log4():
 
 @pytest.fixture(scope="module")
 def raw4():
-    return _raw(DATA / "00000004.BIN", ["IMU", "GPS", "GPA", "SIM", "XKF1", "ORGN", "POS"])
+    return _raw(DATA / "00000004.BIN", ["IMU", "MAG", "GPS", "GPA", "SIM", "XKF1", "ORGN", "POS"])
 
 
 def test_imu_fields_are_the_raw_values_in_si(log4, raw4):
@@ -56,6 +56,27 @@ def test_imu_fields_are_the_raw_values_in_si(log4, raw4):
         assert s.sensor_id == 0
     # FRD: at rest before take-off the specific force points up, i.e. -z
     assert imu[0].accel_b[2] == pytest.approx(-9.8, abs=0.05)
+
+
+def test_each_imu_sample_carries_the_latest_compass_reading_in_gauss(log4, raw4):
+    imu, _, _, _ = _split(log4)
+    mag = [m for m in raw4["MAG"] if m["I"] == 0]
+    t_mag = np.array([m["TimeUS"] for m in mag])
+    for s in imu[5::61]:
+        j = np.searchsorted(t_mag, s.time_us, side="right") - 1
+        m = mag[j]
+        assert s.mag_b == (m["MagX"] / 1000, m["MagY"] / 1000, m["MagZ"] / 1000)  # milligauss in the log
+    # a level compass reading plus the logged declination gives the simulator's heading at rest
+    s, truth = imu[0], next(x for x in log4.samples() if isinstance(x, TruthSample))
+    heading = math.atan2(-s.mag_b[1], s.mag_b[0]) + log4.declination_rad
+    yaw_truth = math.atan2(2 * (truth.quat_nb[0] * truth.quat_nb[3] + truth.quat_nb[1] * truth.quat_nb[2]),
+                           1 - 2 * (truth.quat_nb[2] ** 2 + truth.quat_nb[3] ** 2))
+    assert abs(math.remainder(heading - yaw_truth, math.tau)) < math.radians(3)
+
+
+def test_parameters_are_read_from_parm(log4):
+    assert log4.params["SIM_GPS_DELAY"] == 1.0 and log4.params["SIM_GPS_HZ"] == 5.0
+    assert log4.declination_rad == pytest.approx(0.2076, abs=1e-4)
 
 
 def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):
@@ -147,7 +168,7 @@ def test_both_logs_counts_order_and_summary(name):
     assert len(log.references("POS")) == count["POS"]
     assert rep.used["IMU"] == len(imu) and rep.dropped["IMU of other instances"] == len(imu)
     assert rep.missing == ("SIM2",)
-    assert "BARO" in rep.skipped and "PARM" in rep.skipped and "IMU" not in rep.skipped
+    assert "BARO" in rep.skipped and "XKQ" in rep.skipped and "IMU" not in rep.skipped
     assert rep.origin == pytest.approx((math.radians(-35.3632621), math.radians(149.1652374), 584.09))
     assert rep.start_us == t[0] and rep.end_us == t[-1]
     text = rep.summary()
@@ -168,7 +189,7 @@ def test_other_instances_are_chosen_by_config():
     log = open_dataflash(DATA / "00000004.BIN", DataflashConfig(imu_instance=1, ekf_core=1))
     imu, _, _, _ = _split(log)
     assert imu and all(s.sensor_id == 1 for s in imu)
-    assert log.report.chosen == {"IMU": 1, "GPS": 0, "GPA": 0, "XKF1": 1}
+    assert log.report.chosen == {"IMU": 1, "MAG": 0, "GPS": 0, "GPA": 0, "XKF1": 1}
     raw = _raw(DATA / "00000004.BIN", ["XKF1"])["XKF1"]
     core1 = [m for m in raw if m["C"] == 1]
     assert [r.vel_n for r in log.references("XKF1")] == [(m["VN"], m["VE"], m["VD"]) for m in core1]
