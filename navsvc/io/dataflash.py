@@ -135,6 +135,31 @@ class DataflashLog:
         """The autopilot's magnetic declination (``COMPASS_DEC``), if the log has it."""
         return self.params.get("COMPASS_DEC")
 
+    @property
+    def gps_latency_s(self) -> float | None:
+        """How late the GPS solution is when logged, from the log's parameters, if they say.
+
+        SITL: ``SIM_GPS_LAG_MS``, or ``SIM_GPS_DELAY`` samples at ``SIM_GPS_HZ``; a real
+        vehicle: ``GPS_DELAY_MS`` when set (0 means the driver's own, not logged).
+        """
+        p = self.params
+        if p.get("SIM_GPS_LAG_MS", 0) > 0:
+            return p["SIM_GPS_LAG_MS"] / 1000.0
+        if p.get("SIM_GPS_DELAY", 0) > 0 and p.get("SIM_GPS_HZ", 0) > 0:
+            return p["SIM_GPS_DELAY"] / p["SIM_GPS_HZ"]
+        if p.get("GPS_DELAY_MS", 0) > 0:
+            return p["GPS_DELAY_MS"] / 1000.0
+        return None
+
+    def filter_settings(self) -> dict[str, float]:
+        """Filter configuration the log itself tells (``--set`` keys): declination, GPS latency."""
+        out = {}
+        if self.declination_rad is not None:
+            out["align.mag_declination_rad"] = self.declination_rad
+        if self.gps_latency_s is not None:
+            out["gps.latency_s"] = self.gps_latency_s
+        return out
+
     def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """IMU, GNSS and truth samples in time order (IMU first at equal times)."""
         parts = [(ImuSample, self._imu, _imu_sample), (GnssFix, self._gnss, _gnss_fix),

@@ -77,6 +77,9 @@ def test_each_imu_sample_carries_the_latest_compass_reading_in_gauss(log4, raw4)
 def test_parameters_are_read_from_parm(log4):
     assert log4.params["SIM_GPS_DELAY"] == 1.0 and log4.params["SIM_GPS_HZ"] == 5.0
     assert log4.declination_rad == pytest.approx(0.2076, abs=1e-4)
+    # SITL delays its GPS by SIM_GPS_DELAY samples at SIM_GPS_HZ: the 200 ms the data README measured
+    assert log4.gps_latency_s == pytest.approx(0.2)
+    assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2}
 
 
 def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):
