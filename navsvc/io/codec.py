@@ -197,12 +197,15 @@ class Decoded(NamedTuple):
     request: str | None = None
 
     def message(self):
-        """The pymavlink message object for this frame (decoded on demand, for logging)."""
-        return _pymav().decode(bytearray(self.frame))
+        """The pymavlink message object for this frame (decoded on demand, for logging), or None."""
+        return decode_message(self.frame)
 
     def fields(self) -> dict:
-        """The message's fields in wire units, by name (decoded on demand)."""
-        d = self.message().to_dict()
+        """The message's fields in wire units, by name (decoded on demand); {} if pymavlink cannot."""
+        msg = self.message()
+        if msg is None:
+            return {}
+        d = msg.to_dict()
         d.pop("mavpackettype", None)
         return d
 
@@ -732,9 +735,11 @@ class Encoder:
 
     Time-driven: every method takes the sample time; the encoder never reads
     the wall clock. Signing timestamps are ``(time_us + unix_offset_us -
-    2015-01-01) / 10 us``, forced strictly increasing; pass ``unix_offset_us``
-    (UNIX time at service time 0) for peers that check timestamps against
-    their own clock.
+    2015-01-01) / 10 us``, forced strictly increasing (at least 1). Peers that
+    check a new stream's timestamp against their own clock (pymavlink, MAVProxy:
+    within a minute) need ``unix_offset_us``, the UNIX time of service time 0:
+    a live service sets it (attribute or argument) from its own clock once it
+    knows its first sample time; a replay may leave it 0 (deterministic output).
 
     Parameters
     ----------
@@ -746,7 +751,7 @@ class Encoder:
     def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0):
         self.config = cfg = config or CodecConfig()
         self._key = cfg.key_bytes()
-        self._unix_offset_us = unix_offset_us
+        self.unix_offset_us = unix_offset_us
         self._seq = 0
         self._sign_ts = 0
         self._pos_rate = _Rate(cfg.local_position_hz)
@@ -775,7 +780,7 @@ class Encoder:
         crc = mcrf4xx(spec.crc_extra, mcrf4xx(body[1:]))
         frame = body + struct.pack("<H", crc)
         if signed:
-            ts = max(self._sign_ts + 1, (time_us + self._unix_offset_us - _SIGN_EPOCH_US) // 10)
+            ts = max(self._sign_ts + 1, (time_us + self.unix_offset_us - _SIGN_EPOCH_US) // 10, 1)
             self._sign_ts = ts
             frame += bytes((self.config.signing_link_id,)) + (ts & 0xFFFF_FFFF_FFFF).to_bytes(6, "little")
             frame += hashlib.sha256(self._key + frame).digest()[:6]

@@ -101,3 +101,12 @@ def test_signed_output_verifies_with_pymavlink():
     assert ts[0] == (unix0 + 1_000_000 - 1_420_070_400_000_000) // 10
     assert ts == sorted(set(ts))  # strictly increasing even within one sample time
     assert parse(b"".join(frames), key=bytes(32)) == []  # another key: pymavlink rejects them
+
+
+def test_signing_timestamps_without_a_unix_offset_start_at_one_and_increase():
+    enc = Encoder(CodecConfig(signing_key=KEY.hex()))
+    frames = enc.heartbeat(0) + [enc.origin(0.1, 0.2, 3.0, 5)]
+    assert [int.from_bytes(f[-12:-6], "little") for f in frames] == [1, 2]
+    enc.unix_offset_us = 1_700_000_000_000_000  # set later by a live service
+    (f,) = enc.heartbeat(2_000_000)
+    assert int.from_bytes(f[-12:-6], "little") == (1_700_000_002_000_000 - 1_420_070_400_000_000) // 10
