@@ -284,6 +284,8 @@ class Decoder:
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
+        self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
+        self._speed2 = cfg.max_speed_m_s ** 2
         self._accel_scale = cfg.raw_imu_accel_scale
         self._gyro_scale = cfg.raw_imu_gyro_scale
         self._mag_scale = cfg.raw_imu_mag_scale
@@ -562,14 +564,13 @@ class Decoder:
             mag = (xm, ym, zm)
         return self._imu("HIGHRES_IMU", sysid, compid, t, sid, xg, yg, zg, xa, ya, za, mag)
 
-    def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, *vel: float) -> bool:
-        cfg = self.config
-        ok = (not _not_finite(lat_deg, lon_deg, alt_m, *vel) and -90.0 <= lat_deg <= 90.0
-              and -180.0 <= lon_deg <= 180.0 and cfg.min_alt_m <= alt_m <= cfg.max_alt_m
-              and sum(v * v for v in vel) <= cfg.max_speed_m_s ** 2)
-        if not ok:
-            self.counts["out_of_range:" + name] += 1
-        return ok
+    def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, speed2: float) -> bool:
+        # comparisons with NaN are False, so these range tests reject non-finite values too
+        if (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0
+                and self._min_alt <= alt_m <= self._max_alt and speed2 <= self._speed2):
+            return True
+        self.counts["out_of_range:" + name] += 1
+        return False
 
     def _gps_raw_int(self, f: tuple, sysid: int, compid: int):
         (t, lat, lon, alt, eph, epv, vel, cog, fix_type, sats, _alt_ell,
@@ -583,7 +584,7 @@ class Decoder:
                 vel_ne = (speed * math.cos(c), speed * math.sin(c))
             elif vel == 0:
                 vel_ne = (0.0, 0.0)
-        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, *(vel_ne or ())):
+        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, speed * speed if vel_ne else 0.0):
             return False
         uere = self.config.gnss_uere_m
         from_dop = False
@@ -616,8 +617,8 @@ class Decoder:
         vel_ne = None if ign & _GI_VEL_H else (vn, ve)
         vel_d = None if ign & _GI_VEL_V else vd
         lat_deg, lon_deg = lat * 1e-7, lon * 1e-7
-        vel = (vel_ne or ()) + (() if vel_d is None else (vel_d,))
-        if not self._fix_ok("GPS_INPUT", lat_deg, lon_deg, alt, *vel):
+        speed2 = (0.0 if vel_ne is None else vn * vn + ve * ve) + (0.0 if vel_d is None else vd * vd)
+        if not self._fix_ok("GPS_INPUT", lat_deg, lon_deg, alt, speed2):
             return False
         uere = self.config.gnss_uere_m
         from_dop = False
@@ -645,11 +646,16 @@ class Decoder:
 
     def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
                lon_deg: float, alt_m: float, vel: tuple, quat: tuple):
-        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, *vel) or _not_finite(*quat):
-            if _not_finite(*quat):
-                self.counts["out_of_range:" + name] += 1
+        vn, ve, vd = vel
+        w, x, y, z = quat
+        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, vn * vn + ve * ve + vd * vd):
             return False
-        t = self._stream("truth", (name, sysid, compid, 0)).map(raw_us, self._rx_us)
+        if not 0.5 <= w * w + x * x + y * y + z * z <= 2.0:  # not a rotation (NaN fails too)
+            self.counts["out_of_range:" + name] += 1
+            return False
+        key = (name, sysid, compid, 0)
+        st = self._streams.get(key) or self._stream("truth", key)
+        t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
         return TruthSample(t, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel, quat)

@@ -87,7 +87,9 @@ def gps_input(rng, t, ignore=None):
 
 def sim_state(rng):
     f = lambda lim: rng.uniform(-lim, lim)  # noqa: E731
+    q = [f(1) for _ in range(4)]
+    n = sum(v * v for v in q) ** 0.5
     return mavlink2.MAVLink_sim_state_message(
-        f(1), f(1), f(1), f(1), f(3), f(1.5), f(3), f(20), f(20), f(20), f(5), f(5), f(5),
+        *(v / n for v in q), f(3), f(1.5), f(3), f(20), f(20), f(20), f(5), f(5), f(5),
         f(89), f(179), f(5000), f(2), f(2), f(100), f(100), f(50),
         rng.randint(-900000000, 900000000), rng.randint(-1800000000, 1800000000))

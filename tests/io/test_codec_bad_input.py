@@ -131,7 +131,17 @@ def test_out_of_range_and_nan_gnss():
     s = sim_state(rng)
     s.vn = math.nan
     assert dec.feed(s.pack(mav())) == []
-    assert dec.counts["out_of_range:SIM_STATE"] == 1
+    s = sim_state(rng)
+    s.q1, s.q2, s.q3, s.q4 = 0.0, 0.0, 0.0, 0.0  # not a rotation
+    assert dec.feed(s.pack(mav())) == []
+    s = sim_state(rng)
+    s.lat_int, s.lon_int, s.lat = 0, 0, math.inf
+    assert dec.feed(s.pack(mav())) == []
+    assert dec.counts["out_of_range:SIM_STATE"] == 3
+    g = gps_raw_int(rng, 10_000_000)
+    g.lat = g.lon = g.alt = 0
+    g.vel, g.cog = 65000, 0  # 650 m/s over ground
+    assert dec.feed(g.pack(mav())) == [] and dec.counts["out_of_range:GPS_RAW_INT"] == 5
 
 
 def test_nan_highres_imu():
