@@ -48,6 +48,9 @@ GNSS stream (message type + sensor id) give samples: the ones configured, or
 the first heard; frames of the others are delivered with ``sample=None`` and
 counted ``unselected:<TYPE>``.
 
+SYSTEM_TIME from the vehicle ties its UNIX clock to its boot clock, so GNSS
+stamped in UNIX time lands correctly beside IMU stamped in boot time.
+
 Requests
 --------
 A COMMAND_LONG MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) addressed to us (or
@@ -376,7 +379,7 @@ class Decoder:
                 counts["bad_crc"] += 1
                 i += 1
                 continue
-            frame = buf if flen == n else bytes(buf[i:i + flen])
+            frame = buf if flen == n and type(buf) is bytes else bytes(buf[i:i + flen])
             i += flen
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
@@ -431,7 +434,10 @@ class Decoder:
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
-        if spec.msgid == 76:  # COMMAND_LONG
+        if spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
+            unix_us, boot_ms = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen)))
+            self.timeline.relate((sysid, compid), unix_us, boot_ms * 1000)
+        elif spec.msgid == 76:  # COMMAND_LONG
             return Decoded(frame, spec.name, 76, sysid, compid, None, link, bool(iflags),
                            self._request(frame, spec, hlen, plen))
         return Decoded(frame, spec.name, spec.msgid, sysid, compid, sample, link, bool(iflags))
@@ -457,7 +463,7 @@ class Decoder:
             return None
         if tsys not in (0, self._own[0]) or tcomp not in (0, self._own[1]):
             return None
-        if int(p1) == mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+        if p1 == mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:  # a float on the wire (NaN-safe compare)
             return "GPS_GLOBAL_ORIGIN"
         return None
 

@@ -13,7 +13,8 @@ Clock base
 Anchoring
     The first clock ever seen keeps its own numbers (offset 0). A clock that
     appears later is anchored at the latest service time emitted so far (it
-    is taken to be "now": the best that can be done without SYSTEM_TIME).
+    is taken to be "now"), unless the source's SYSTEM_TIME has tied its UNIX
+    time to its boot time (:meth:`Timeline.relate`).
 Reboot
     A raw time more than ``reboot_backstep_s`` before the clock's latest raw
     time: the source rebooted. The clock is re-anchored so that service time
@@ -165,6 +166,25 @@ class Timeline:
     def map(self, source: tuple, stream: str, raw_us: int | None, rx_us: int | None = None) -> int | None:
         """``self.stream(source, stream).map(raw_us, rx_us)``."""
         return self.stream(source, stream).map(raw_us, rx_us)
+
+    def relate(self, source: tuple, unix_us: int, boot_us: int) -> None:
+        """Tie ``source``'s UNIX clock to its boot clock (from SYSTEM_TIME).
+
+        Without it a UNIX-stamped stream is anchored at its first arrival;
+        with it, at the instant the source itself says. Re-anchored only when
+        off by more than a millisecond (SYSTEM_TIME's resolution), counted
+        ``clock_sync``.
+        """
+        boot = self._clocks.get((source, False))
+        if boot is None or unix_us < UNIX_MIN_US or not boot_us:
+            return
+        offset = boot.offset + boot_us - unix_us
+        clock = self._clocks.get((source, True))
+        if clock is None:
+            self._clocks[(source, True)] = _Clock(True, offset, unix_us)
+        elif abs(clock.offset - offset) > 1000:
+            clock.offset = offset
+            self.counts["clock_sync"] += 1
 
     def _clock(self, stream: Stream, raw_us: int) -> _Clock:
         unix = raw_us >= UNIX_MIN_US

@@ -258,3 +258,33 @@ def test_signature_length_respected_when_unsigned_config():
     (f,) = imu_frames(1, rng, m=mav(key=KEY, timestamp=7))
     (d,) = Decoder().feed(f + struct.pack("<B", 0))
     assert d.signed and d.frame == f
+
+
+def test_any_payload_with_a_valid_crc_never_raises():
+    # random payload bytes, correctly framed and checksummed, for every message we act on
+    from pymavlink.generator.mavcrc import x25crc
+    from navsvc.io.codec import SPECS
+
+    rng = random.Random(38)
+    dec = Decoder()
+    for msgid in (27, 26, 105, 24, 232, 108, 115, 76, 2, 0):
+        spec = SPECS[msgid]
+        for k in range(150):
+            payload = bytes(rng.randrange(256) for _ in range(rng.randint(1, spec.size)))
+            if k % 3 == 0:  # plenty of NaN / inf floats and saturated ints
+                payload = bytes(rng.choice([0x7F, 0xFF, 0x80, 0x00, 0xC0]) for _ in payload)
+            hdr = bytes((0xFD, len(payload), 0, 0, k & 0xFF, 1, 1, msgid & 0xFF, msgid >> 8, 0))
+            crc = x25crc(hdr[1:] + payload)
+            crc.accumulate(spec.crc_extra)
+            frame = hdr + payload + struct.pack("<H", crc.crc)
+            for d in dec.feed(frame):
+                assert d.frame == frame
+                d.fields()  # and pymavlink's view of it can be asked for
+    assert dec.counts["bad_crc"] == 0
+
+
+@pytest.mark.parametrize("p1", [math.nan, math.inf, -1e30, 49.5])
+def test_request_message_with_a_strange_param_is_no_request(p1):
+    gcs = mav(255, 190)
+    (d,) = Decoder().feed(gcs.command_long_encode(0, 0, 512, 0, p1, 0, 0, 0, 0, 0, 0).pack(gcs))
+    assert d.request is None

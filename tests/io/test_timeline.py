@@ -128,3 +128,30 @@ def test_decoder_stamps_samples_through_the_timeline():
     g = gps_raw_int(rng, 1_100_000)
     g.lat = g.lon = g.alt = 0
     assert dec.feed(g.pack(m))[0].sample.time_us == 90_105_000
+
+
+def test_system_time_ties_the_unix_clock_to_boot_time():
+    # GIVEN IMU on boot time and SYSTEM_TIME saying boot 10.000 s is UNIX T
+    tl = Timeline()
+    feed(tl, [10_000_000, 10_050_000])
+    tl.relate(SRC, UNIX, 10_000_000)
+    # WHEN a GNSS fix stamped T + 30 ms arrives THEN it lands at boot 10.030 s, not at "now"
+    assert tl.map(SRC, "GPS_RAW_INT:0", UNIX + 30_000) == 10_030_000
+    # WHEN a later SYSTEM_TIME disagrees by 5 ms THEN the UNIX clock is re-tied
+    tl.relate(SRC, UNIX + 1_000_000, 11_005_000)
+    assert tl.counts["clock_sync"] == 1
+    assert tl.map(SRC, "GPS_RAW_INT:0", UNIX + 1_200_000) == 11_205_000
+
+
+def test_decoder_uses_the_vehicles_system_time_only():
+    rng = random.Random(42)
+    veh, gcs = mav(1, 1), mav(255, 190)
+    dec = Decoder()
+    imu = raw_imu(rng, 20_000_000)
+    imu.id = 0
+    dec.feed(imu.pack(veh))
+    dec.feed(gcs.system_time_encode(UNIX + 777_000, 3).pack(gcs))  # a GCS's clock: ignored
+    dec.feed(veh.system_time_encode(UNIX, 20_000).pack(veh))
+    g = gps_raw_int(rng, UNIX + 100_000)
+    g.lat = g.lon = g.alt = 0
+    assert dec.feed(g.pack(veh))[0].sample.time_us == 20_100_000
