@@ -151,6 +151,7 @@ class MavlinkLink:
         self._sock: socket.socket | None = None  # the data socket (UDP, TCP connection)
         self._listen: socket.socket | None = None  # tcpin
         self._serial = None  # mavutil.mavserial
+        self._device = ""
         self._peers: dict[tuple, float] = {}  # udpin: address -> last heard (monotonic s)
         self._dest: tuple | None = None  # udpout / tcp: where to
         self._next_retry = 0.0

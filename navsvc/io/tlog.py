@@ -78,7 +78,6 @@ class TlogReader:
 
     def _resync(self, i: int, last: int | None) -> int:
         data = self._data
-        n = len(data)
         while True:
             j = min((k for k in (data.find(b"\xfd", i + 8), data.find(b"\xfe", i + 8)) if k >= 0),
                     default=-1)

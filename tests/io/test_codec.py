@@ -103,8 +103,10 @@ def expected_gps_raw_int(ref, uere=4.0):
 def test_gps_raw_int_field_by_field_random(ext):
     rng = random.Random(5 + ext)
     dec = Decoder()
+    truncated = 0
     for k in range(300):
         frame = gps_raw_int(rng, 2_000_000 + 200_000 * k, ext).pack(mav())
+        truncated += frame[1] <= 30  # the base payload (or less): no extension bytes on the wire
         (ref,) = parse(frame)
         (d,) = dec.feed(frame)
         s = d.sample
@@ -123,6 +125,8 @@ def test_gps_raw_int_field_by_field_random(ext):
         assert s.yaw_rad == (None if yaw is None else pytest.approx(yaw))
         assert s.satellites == (None if ref.satellites_visible == 255 else ref.satellites_visible)
     assert dec.counts["GPS_RAW_INT"] == 300
+    if not ext:  # zero extensions: pymavlink sends them truncated away, and they decode as absent
+        assert truncated == 300
 
 
 def test_gps_input_field_by_field_random_with_ignore_flags():
