@@ -88,6 +88,7 @@ MAGIC_V1 = 0xFE
 MAGIC_V2 = 0xFD
 _IFLAG_SIGNED = 0x01
 _SIG_LEN = 13
+_SIGN_NEW_STREAM_SLACK = 6_000_000  # one minute in the signature's 10 us units
 
 
 @dataclass(frozen=True, slots=True)
@@ -293,7 +294,8 @@ class Decoder:
         self._gyro_scale = cfg.raw_imu_gyro_scale
         self._mag_scale = cfg.raw_imu_mag_scale
         self._bufs: dict[str, bytes] = {}
-        self._sig_ts: dict[tuple, int] = {}
+        self._sig_ts: dict[tuple, int] = {}  # (link id, sysid, compid) -> last signature timestamp
+        self._sig_newest = 0
         self._streams: dict[tuple, Stream | None] = {}  # (name, sysid, compid, sensor) -> selected?
         self._handlers = {
             27: self._raw_imu,
@@ -450,10 +452,14 @@ class Decoder:
         skey = (frame[-13], sysid, compid)
         ts = int.from_bytes(frame[-12:-6], "little")
         last = self._sig_ts.get(skey)
-        if last is not None and ts <= last:
+        # a stream's timestamps must increase; a new stream may not start more than a minute
+        # behind the newest timestamp seen (the spec's rule, against the traffic, not a wall clock)
+        if (ts <= last) if last is not None else (ts + _SIGN_NEW_STREAM_SLACK < self._sig_newest):
             self.counts["signature_replay"] += 1
             return False
         self._sig_ts[skey] = ts
+        if ts > self._sig_newest:
+            self._sig_newest = ts
         return True
 
     def _request(self, frame: bytes, spec: _Spec, hlen: int, plen: int) -> str | None:

@@ -288,3 +288,15 @@ def test_request_message_with_a_strange_param_is_no_request(p1):
     gcs = mav(255, 190)
     (d,) = Decoder().feed(gcs.command_long_encode(0, 0, 512, 0, p1, 0, 0, 0, 0, 0, 0).pack(gcs))
     assert d.request is None
+
+
+def test_an_old_signed_capture_on_a_new_stream_is_a_replay():
+    rng = random.Random(39)
+    t_now = 10**11  # signature time units (10 us)
+    old = imu_frames(1, rng, 1_000_000, m=mav(key=KEY, link_id=2, timestamp=t_now - 7_000_000))[0]
+    fresh = imu_frames(1, rng, 2_000_000, m=mav(key=KEY, link_id=1, timestamp=t_now))[0]
+    recent = imu_frames(1, rng, 3_000_000, m=mav(key=KEY, link_id=3, timestamp=t_now - 100_000))[0]
+    dec = Decoder(signed_cfg())
+    assert len(dec.feed(fresh)) == 1
+    assert dec.feed(old) == [] and dec.counts["signature_replay"] == 1  # 70 s behind: refused
+    assert len(dec.feed(recent)) == 1  # 1 s behind on another link: fine
