@@ -282,6 +282,7 @@ class Decoder:
         self._key = cfg.key_bytes()
         self._own = (cfg.own_sysid, cfg.own_compid)
         self._vehicle = cfg.vehicle_sysid or None
+        self._vehicle_compid = cfg.vehicle_compid
         self._imu_sel = None if cfg.imu_stream == "auto" else cfg.imu_stream
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
@@ -291,6 +292,9 @@ class Decoder:
         self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
         self._speed2 = cfg.max_speed_m_s ** 2
         self._accel_scale = cfg.raw_imu_accel_scale
+        # the same limits in RAW_IMU counts squared, so the check is integer arithmetic
+        self._raw_accel2 = (cfg.max_accel_m_s2 / cfg.raw_imu_accel_scale) ** 2
+        self._raw_gyro2 = (cfg.max_gyro_rad_s / cfg.raw_imu_gyro_scale) ** 2
         self._gyro_scale = cfg.raw_imu_gyro_scale
         self._mag_scale = cfg.raw_imu_mag_scale
         self._bufs: dict[str, bytes] = {}
@@ -425,7 +429,7 @@ class Decoder:
             if sysid != self._vehicle:
                 if self._vehicle is None:
                     self._vehicle = sysid
-            if sysid != self._vehicle or (self.config.vehicle_compid and compid != self.config.vehicle_compid):
+            if sysid != self._vehicle or (self._vehicle_compid and compid != self._vehicle_compid):
                 self.counts["other_vehicle"] += 1
                 return None
             if plen < spec.size:
@@ -531,13 +535,12 @@ class Decoder:
         if max(xa, ya, za, xg, yg, zg) >= INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -INT16_MAX:
             self.counts["out_of_range:RAW_IMU"] += 1
             return False
+        if xa * xa + ya * ya + za * za > self._raw_accel2 or xg * xg + yg * yg + zg * zg > self._raw_gyro2:
+            self.counts["out_of_range:RAW_IMU"] += 1
+            return False
         sa, sg = self._accel_scale, self._gyro_scale
         accel = (xa * sa, ya * sa, za * sa)
         gyro = (xg * sg, yg * sg, zg * sg)
-        if (xa * xa + ya * ya + za * za) * sa * sa > self._accel2 or (
-                xg * xg + yg * yg + zg * zg) * sg * sg > self._gyro2:
-            self.counts["out_of_range:RAW_IMU"] += 1
-            return False
         key = ("RAW_IMU", sysid, compid, sid)
         st = self._streams.get(key)
         if st is None:
