@@ -4,11 +4,14 @@ Everything is generated up front (vectorised) on first use; :meth:`Emitter.sampl
 and :meth:`Emitter.frames` then walk the same wire values in time order, so
 the samples are exactly what a perfect decoder of the frames yields.
 
-Timeline: ``time_us`` is simulated time since boot. The first IMU sample is at
-t = 0 and is the trajectory's start; IMU samples follow every 1/rate up to the
-scenario's duration inclusive. HEARTBEAT and SYSTEM_TIME are sent at every
-whole second from t = 0. GNSS fixes as :mod:`sitl.gnss` says (first at
-t = 1/rate). Truth (SIM_STATE / TruthSample) is at the IMU rate, or at
+Timeline: ``time_us`` is simulated time since boot. The run (the trajectory's
+t = 0, where the paper's INS starts) begins at ``START_US`` = 1 s after boot,
+because MAVLink reads a zero timestamp as "none"; every schedule of a scenario
+(outages, glitches...) is in seconds of the run, and ``outage_windows`` /
+``glitch_windows`` give them in ``time_us``. IMU samples from the run's start
+every 1/rate to its duration inclusive; HEARTBEAT and SYSTEM_TIME at the
+start and every second after; GNSS fixes as :mod:`sitl.gnss` says (the first
+valid 1/rate into the run). Truth (SIM_STATE / TruthSample) is at the IMU rate, or at
 ``truth.rate_hz``, on IMU epochs, right after the IMU message. At equal
 times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, SIM_STATE.
 """
@@ -28,7 +31,8 @@ from . import imu as imu_model
 from . import trajectory, wire
 from .scenario import Scenario, load_scenario
 
-UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at t = 0
+START_US = 1_000_000  # the run starts 1 s after boot
+UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at boot
 
 _HB, _SYSTIME, _IMU, _GPS, _TRUTH = range(5)  # also the order of messages at equal times
 _MAV_TYPE = {"paper": 1, "survey": 1, "multirotor": 2, "drive": 10}  # FIXED_WING, QUADROTOR, GROUND_ROVER
@@ -61,8 +65,8 @@ class Emitter:
                 raise ConfigError(f"{name} = {v!r}: out of range [1, 255]")
         self.sysid, self.compid = int(sysid), int(compid)
         sc = self.scenario
-        self.outage_windows: list[tuple[int, int]] = gnss_model.outage_windows(sc.gnss, sc.duration_s)
-        self.glitch_windows: list[tuple[int, int]] = gnss_model.glitch_windows(sc.gnss)
+        self.outage_windows: list[tuple[int, int]] = gnss_model.outage_windows(sc.gnss, sc.duration_s, START_US)
+        self.glitch_windows: list[tuple[int, int]] = gnss_model.glitch_windows(sc.gnss, START_US)
 
     # ------------------------------------------------------------------ the model
     def _rng(self, stream: int) -> np.random.Generator:
@@ -72,7 +76,7 @@ class Emitter:
     @cached_property
     def truth(self) -> trajectory.Truth:
         """Full-precision truth at the IMU rate."""
-        return trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz)
+        return trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
 
     @cached_property
     def imu(self) -> imu_model.ImuData:
@@ -85,7 +89,7 @@ class Emitter:
         return gnss_model.simulate(self.scenario.gnss, self.truth, self.scenario.duration_s, self._rng(2))
 
     def initial_truth(self) -> TruthSample:
-        """The true state at t = 0, full precision (where the paper's INS starts)."""
+        """The true state at the run's start (``START_US``), full precision: where the paper's INS starts."""
         return self.truth_sample(0)
 
     def truth_sample(self, i: int) -> TruthSample:
@@ -114,8 +118,7 @@ class Emitter:
     def _events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(time_us, kind, index) of every message, in emission order."""
         t_imu = self.truth.time_us
-        end = int(t_imu[-1])
-        t_hb = np.arange(0, end + 1, 1_000_000, dtype=np.int64)
+        t_hb = np.arange(START_US, int(t_imu[-1]) + 1, 1_000_000, dtype=np.int64)
         parts = [(t_hb, _HB), (t_hb, _SYSTIME), (t_imu, _IMU), (self.gnss.time_us, _GPS),
                  (t_imu[self._truth_index], _TRUTH)]
         times = np.concatenate([p[0] for p in parts])
@@ -194,8 +197,4 @@ class Emitter:
             frame = msg.pack(mav)
             mav.seq = (mav.seq + 1) % 256
             yield t, frame
-
-    def duration_us(self) -> int:
-        """Time of the last IMU sample."""
-        return int(self.truth.time_us[-1])
 

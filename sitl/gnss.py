@@ -7,7 +7,7 @@ error is white. The reported accuracies are the model's own 1-sigma values:
 HDOP/VDOP (x 100 on the wire). Glitches are *not* in the reported accuracy: a
 receiver does not know it is glitching.
 
-Timing: fix ``j`` is valid at ``j / rate`` (the first at t = 1/rate) and is
+Timing: fix ``j`` is valid at ``j / rate`` into the run (the first at 1/rate) and is
 delivered ``latency_s`` later; the delivered time is the sample's ``time_us``
 (the autopilot stamps a fix when it arrives). Outage, glitch, fix-drop and
 degradation windows are half-open ``[start, end)`` in validity time.
@@ -132,8 +132,8 @@ def _us(s: float) -> int:
     return int(round(s * 1e6))
 
 
-def outage_windows(cfg: GnssConfig, duration_s: float) -> list[tuple[int, int]]:
-    """Every outage window in ``time_us``, scheduled ones and periodic ones, sorted."""
+def outage_windows(cfg: GnssConfig, duration_s: float, start_us: int = 0) -> list[tuple[int, int]]:
+    """Every outage window, scheduled and periodic, sorted, in ``time_us`` of a run starting at ``start_us``."""
     win = [(_us(w.start_s), _us(w.end_s)) for w in cfg.outages]
     if cfg.outage_period_s > 0 and cfg.outage_length_s > 0:
         k = 0
@@ -143,11 +143,12 @@ def outage_windows(cfg: GnssConfig, duration_s: float) -> list[tuple[int, int]]:
                 break
             win.append((_us(start), _us(start + cfg.outage_length_s)))
             k += 1
-    return sorted(win)
+    return sorted((a + start_us, b + start_us) for a, b in win)
 
 
-def glitch_windows(cfg: GnssConfig) -> list[tuple[int, int]]:
-    return sorted((_us(g.start_s), _us(g.start_s + g.duration_s)) for g in cfg.glitches)
+def glitch_windows(cfg: GnssConfig, start_us: int = 0) -> list[tuple[int, int]]:
+    """Every glitch window, sorted, in ``time_us`` of a run starting at ``start_us``."""
+    return sorted((_us(g.start_s) + start_us, _us(g.start_s + g.duration_s) + start_us) for g in cfg.glitches)
 
 
 def _inside(t_us: np.ndarray, windows) -> np.ndarray:
@@ -158,10 +159,14 @@ def _inside(t_us: np.ndarray, windows) -> np.ndarray:
 
 
 def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Generator) -> GnssData:
-    """Receiver output over the truth's time span, in delivery order."""
+    """Receiver output over the truth's time span, in delivery order.
+
+    Schedules are in seconds of the run, which starts at ``truth.time_us[0]``.
+    """
+    start_us = int(truth.time_us[0])
     period_us = _us(1.0 / cfg.rate_hz)
     latency_us = _us(cfg.latency_s)
-    end_us = min(_us(duration_s), int(truth.time_us[-1]))
+    end_us = min(_us(duration_s), int(truth.time_us[-1]) - start_us)
     n = max(0, (end_us - latency_us) // period_us)
     valid = np.arange(1, n + 1, dtype=np.int64) * period_us
     dt = period_us * 1e-6
@@ -190,7 +195,7 @@ def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Ge
     err = gm + w_pos * pw + glitch
     verr = w_vel * vw
 
-    tr = interpolate(truth, valid)
+    tr = interpolate(truth, valid + start_us)
     vel = tr["vel_n"]
     lat, lon, alt = tr["lat"], tr["lon"], tr["alt"]
     lever = np.asarray(cfg.lever_arm_b_m, dtype=float)
@@ -218,6 +223,7 @@ def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Ge
 
     h_acc = np.hypot(pw[:, 0], cfg.pos_gm_h_m)
     v_acc = np.hypot(pw[:, 2], cfg.pos_gm_v_m)
+    valid = valid + start_us
     return GnssData(time_us=valid[keep] + latency_us, valid_us=valid[keep], fix_type=fix[keep],
                     lat=lat[keep], lon=lon[keep], alt=alt[keep], vel_n=vel[keep], h_acc_m=h_acc[keep],
                     v_acc_m=v_acc[keep], vel_acc_m_s=vw[keep, 0], hdop=(cfg.hdop * scale)[keep],

@@ -239,12 +239,12 @@ def _drive(cfg: TrajectoryConfig) -> list[Segment]:
 
 # --------------------------------------------------------------------------- generation
 
-def generate(cfg: TrajectoryConfig, rate_hz: float) -> Truth:
-    """Truth of ``cfg`` sampled at ``rate_hz`` from t = 0 to ``cfg.duration_s`` inclusive."""
+def generate(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0) -> Truth:
+    """Truth of ``cfg`` at ``rate_hz`` over ``cfg.duration_s`` inclusive; the run starts at ``start_us``."""
     segs, mode = program(cfg)
     dt_us = round(1e6 / rate_hz)
     n = int(round(cfg.duration_s * 1e6)) // dt_us + 1
-    time_us = np.arange(n, dtype=np.int64) * dt_us
+    time_us = start_us + np.arange(n, dtype=np.int64) * dt_us
     v0 = cfg.speed_m_s if cfg.kind in ("paper", "survey") else 0.0
     alt0 = cfg.origin_alt_m + (cfg.altitude_m if cfg.kind in ("paper", "survey") else 0.0)
     origin = (math.radians(cfg.origin_lat_deg), math.radians(cfg.origin_lon_deg), cfg.origin_alt_m)
@@ -347,13 +347,14 @@ def euler_to_quat(euler: np.ndarray) -> np.ndarray:
 
 def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tuple[float, float, float],
               alt0: float, speed0: float, course0: float, smooth_s: float) -> Truth:
-    """Integrate a motion program on the grid ``time_us`` and derive the IMU truth.
+    """Integrate a motion program on the grid ``time_us`` (the program starts at its first time)
+    and derive the IMU truth.
 
     ``mode`` is the attitude law: ``flat`` (roll = pitch = 0, yaw = course),
     ``coordinated`` (fixed wing: bank for the turn, pitch along the flight path)
     or ``thrust`` (multirotor: body z against the specific force, yaw commanded).
     """
-    t = time_us * 1e-6
+    t = (time_us - time_us[0]) * 1e-6
     c = _commands(segs, t, smooth_s, course0)
     speed = speed0 + _cumtrapz(c["accel"], t)
     course = c["course_set"] + _cumtrapz(c["course_rate"], t)

@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from navsvc.types import GnssFix, ImuSample, TruthSample
-from sitl.emitter import Emitter
+from sitl.emitter import START_US, Emitter
 from sitl.scenario import load_scenario
 from sitl.trajectory import interpolate, radii_np
 
@@ -33,35 +33,36 @@ def test_samples_are_in_time_order_and_typed():
     imu = [x for x in s if isinstance(x, ImuSample)]
     fixes = [x for x in s if isinstance(x, GnssFix)]
     truth = [x for x in s if isinstance(x, TruthSample)]
-    assert imu[0].time_us == 0 and imu[1].time_us == 5000 and imu[-1].time_us == 25_800_000
+    assert imu[0].time_us == START_US == 1_000_000 and imu[1].time_us == 1_005_000
+    assert imu[-1].time_us == 26_800_000
     assert len(truth) == len(imu)
-    assert fixes[0].time_us == 1_000_000  # first fix at 1/f
+    assert fixes[0].time_us == START_US + 1_000_000  # first fix at 1/f into the run
     assert all(f.fix_type == 4 and f.vel_d is None and f.vel_ne is not None for f in fixes)
     # present 6.4 s / absent 3.2 s: none in [6.4, 9.6), [16, 19.2), [25.6, ...)
-    assert [f.time_us // 1_000_000 for f in fixes] == [1, 2, 3, 4, 5, 6, 10, 11, 12, 13, 14, 15, 20, 21, 22, 23, 24, 25]
+    assert [(f.time_us - START_US) // 1_000_000 for f in fixes] == [1, 2, 3, 4, 5, 6, 10, 11, 12, 13, 14, 15, 20, 21, 22, 23, 24, 25]
 
 
 def test_periodic_outages_happen_exactly_when_scheduled():
     e = Emitter("paper-accx-5hz")
     fixes = [x.time_us for x in e.samples() if isinstance(x, GnssFix)]
-    assert e.outage_windows[:3] == [(6_400_000, 9_600_000), (16_000_000, 19_200_000), (25_600_000, 28_800_000)]
-    every = range(200_000, 25_800_001, 200_000)
+    assert e.outage_windows[:3] == [(7_400_000, 10_600_000), (17_000_000, 20_200_000), (26_600_000, 29_800_000)]
+    every = range(1_200_000, 26_800_001, 200_000)
     expect = [t for t in every if not any(a <= t < b for a, b in e.outage_windows)]
     assert fixes == expect
-    assert 6_200_000 in fixes and 6_400_000 not in fixes and 9_400_000 not in fixes and 9_600_000 in fixes
+    assert 7_200_000 in fixes and 7_400_000 not in fixes and 10_400_000 not in fixes and 10_600_000 in fixes
 
 
 def test_scheduled_outages_and_nofix_mode():
     e = Emitter(load_scenario("drive-tunnel", {"trajectory": {"duration_s": 260.0}}))
     fixes = [x for x in e.samples() if isinstance(x, GnssFix)]
-    assert e.outage_windows == [(200_000_000, 245_000_000)]
-    inside = [f for f in fixes if 200_000_000 <= f.time_us < 245_000_000]
+    assert e.outage_windows == [(201_000_000, 246_000_000)]
+    inside = [f for f in fixes if 201_000_000 <= f.time_us < 246_000_000]
     assert len(inside) == 45 * 5 and all(f.fix_type == 1 and f.vel_ne is None and f.h_acc_m is None
                                           for f in inside)
-    assert all(f.fix_type == 3 for f in fixes if not 200_000_000 <= f.time_us < 245_000_000)
+    assert all(f.fix_type == 3 for f in fixes if not 201_000_000 <= f.time_us < 246_000_000)
     silent = Emitter(load_scenario("survey-outage", {"trajectory": {"duration_s": 200.0}}))
     t = [x.time_us for x in silent.samples() if isinstance(x, GnssFix)]
-    assert max(x for x in t if x < 120_000_000) == 119_800_000 and min(x for x in t if x >= 120_000_000) == 150_000_000
+    assert max(x for x in t if x < 121_000_000) == 120_800_000 and min(x for x in t if x >= 121_000_000) == 151_000_000
 
 
 def _fix_offsets(e):
@@ -81,13 +82,13 @@ def test_glitches_happen_exactly_when_scheduled():
     glitches = [{"start_s": 10.0, "duration_s": 4.0, "kind": "step", "offset_n_m": [20.0, -5.0, 1.0]},
                 {"start_s": 20.0, "duration_s": 5.0, "kind": "ramp", "offset_n_m": [0.0, 30.0, 0.0]}]
     e = Emitter(load_scenario("survey-ideal", {"trajectory": {"duration_s": 30.0}, "gnss": {"glitches": glitches}}))
-    assert e.glitch_windows == [(10_000_000, 14_000_000), (20_000_000, 25_000_000)]
+    assert e.glitch_windows == [(11_000_000, 15_000_000), (21_000_000, 26_000_000)]
     t, d, _ = _fix_offsets(e)
     expect = np.zeros_like(d)
-    step = (t >= 10_000_000) & (t < 14_000_000)
+    step = (t >= 11_000_000) & (t < 15_000_000)
     expect[step] = [20.0, -5.0, 1.0]
-    ramp = (t >= 20_000_000) & (t < 25_000_000)
-    expect[ramp, 1] = 30.0 * (t[ramp] - 20_000_000) / 5_000_000
+    ramp = (t >= 21_000_000) & (t < 26_000_000)
+    expect[ramp, 1] = 30.0 * (t[ramp] - 21_000_000) / 5_000_000
     assert np.abs(d - expect).max() < 0.02  # degE7 and mm quantisation
 
 
@@ -95,7 +96,7 @@ def test_latency_and_lever_arm():
     over = {"trajectory": {"duration_s": 60.0}, "gnss": {"latency_s": 0.2, "lever_arm_b_m": [2.0, 0.0, -1.0]}}
     e = Emitter(load_scenario("survey-ideal", over))
     t, d, fixes = _fix_offsets(e)
-    assert t[0] == 400_000  # valid at 0.2 s, delivered 0.2 s later
+    assert t[0] == START_US + 400_000  # valid 0.2 s into the run, delivered 0.2 s later
     tr = interpolate(e.truth, t - 200_000)
     from sitl.trajectory import euler_to_dcm
     lever = euler_to_dcm(tr["euler"]) @ np.array([2.0, 0.0, -1.0])

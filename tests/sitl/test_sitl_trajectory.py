@@ -46,7 +46,7 @@ def test_paper_ideal_sensors_reproduce_truth():
 
 def test_survey_ideal_sensors_reproduce_truth_for_ten_minutes():
     err, e = _ins_errors("survey-ideal")
-    assert e.truth.time_us[-1] == 600_000_000
+    assert e.truth.time_us[-1] - e.truth.time_us[0] == 600_000_000
     drift = np.linalg.norm(err, axis=1)
     assert drift.max() < 1.0, drift.max()
 
@@ -59,7 +59,7 @@ def test_other_kinds_ideal_sensors_reproduce_truth(kind):
 
 def test_paper_trajectory_is_the_reconstruction():
     tr = Emitter("paper").truth
-    t = tr.time_us * 1e-6
+    t = (tr.time_us - tr.time_us[0]) * 1e-6
     speed = np.linalg.norm(tr.vel_n, axis=1)
     assert speed[0] == pytest.approx(61.2) and speed[-1] == pytest.approx(61.2 - 0.63 * 25.8)
     assert t[-1] == pytest.approx(25.8)
@@ -75,7 +75,7 @@ def test_paper_trajectory_is_the_reconstruction():
 def test_position_is_the_integral_of_velocity(kind):
     sc = load_scenario("survey-ideal", {"trajectory": {"kind": kind, "duration_s": 25.8 if kind == "paper" else 120.0}})
     tr = Emitter(sc).truth
-    t = tr.time_us * 1e-6
+    t = (tr.time_us - tr.time_us[0]) * 1e-6
     r_n, r_e = radii_np(tr.lat)
     vn = np.gradient(tr.lat, t) * (r_n + tr.alt)
     ve = np.gradient(tr.lon, t) * (r_e + tr.alt) * np.cos(tr.lat)
@@ -90,13 +90,13 @@ def test_position_is_the_integral_of_velocity(kind):
 
 def test_static_multirotor_senses_gravity_and_earth_rate():
     tr = Emitter("multirotor").truth
-    still = tr.time_us < 29_000_000
+    t = (tr.time_us - tr.time_us[0]) * 1e-6
+    still = t < 29.0
     lat = tr.lat[0]
     assert np.abs(tr.vel_n[still]).max() == 0.0
     assert tr.accel_b[still][:, 2] == pytest.approx(-earth.gravity(lat, tr.alt[0]))
     assert tr.gyro_b[still][:, 0] == pytest.approx(earth.RATE * math.cos(lat))
     assert tr.gyro_b[still][:, 2] == pytest.approx(-earth.RATE * math.sin(lat))
-    t = tr.time_us * 1e-6
     assert (tr.alt.max() - tr.alt[0]) == pytest.approx(30.0, abs=1e-6)  # climbs to 30 m
     assert abs(tr.alt[-1] - tr.alt[0]) < 1e-6 and np.linalg.norm(tr.vel_n[-1]) < 1e-9  # landed
     assert t[-1] == pytest.approx(480.0)
