@@ -57,7 +57,7 @@ def _scenario_dir():
 def list_scenarios() -> list[tuple[str, str]]:
     """Built-in scenarios as (name, one-line description), sorted by name."""
     out = []
-    for f in sorted(_scenario_dir().iterdir(), key=lambda p: p.name):
+    for f in sorted(_scenario_dir().iterdir(), key=lambda p: p.name.removesuffix(".toml")):
         if f.name.endswith(".toml"):
             with f.open("rb") as fh:
                 desc = str(tomllib.load(fh).get("description", "")).strip()

@@ -1,0 +1,49 @@
+"""``navsvc sim`` and ``navsvc scenarios``: the emitter on its own."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from .emitter import Emitter
+from .outputs import Pacer, open_sink, pump
+from .scenario import list_scenarios, load_scenario
+
+def sim_command(args) -> int:
+    """Emit a scenario to ``args.out`` (real time unless ``args.fast``); returns the exit code."""
+    overrides = {"duration_s": args.duration} if args.duration is not None else None
+    scenario = load_scenario(args.scenario, overrides)
+    em = Emitter(scenario, seed=args.seed, imu_msg=args.imu)
+    meta = {"scenario": scenario.name, "source": scenario.source, "seed": str(em.seed), "imu": em.imu_msg,
+            "duration_s": str(scenario.duration_s)}
+    quiet = getattr(args, "quiet", False)
+    live = not quiet and sys.stderr.isatty()
+    t_wall = time.monotonic()
+    last = [t_wall]
+
+    def progress(t_us, n):  # a live line on a terminal, once a wall second at most
+        now = time.monotonic()
+        if live and now - last[0] >= 1.0:
+            last[0] = now
+            print(f"\rsim {scenario.name}: t {(t_us - em.truth.time_us[0]) / 1e6:7.1f} s  {n} frames",
+                  end="", file=sys.stderr, flush=True)
+
+    with open_sink(args.out, meta, sysid=em.sysid) as sink:
+        try:
+            n = pump(em.frames(), sink, None if args.fast else Pacer(), progress)
+        finally:
+            if live:
+                print(file=sys.stderr)
+    if not quiet:
+        print(f"sim {scenario.name}: {n} frames, {scenario.duration_s:.1f} s of flight to {sink.name} "
+              f"in {time.monotonic() - t_wall:.1f} s", file=sys.stderr)
+    return 0
+
+
+def scenarios_command(args) -> int:
+    """List the built-in scenarios, one line each."""
+    rows = list_scenarios()
+    width = max(len(n) for n, _ in rows)
+    for name, desc in rows:
+        print(f"{name:<{width}}  {desc}")
+    return 0
