@@ -183,3 +183,30 @@ def test_every_field_decodes_back_through_pymavlink(imu_msg):
         assert np.abs(np.array(s.quat_nb) - tr.quat_nb[i]).max() < 1e-7
         assert (m.vn, m.ve, m.vd) == s.vel_n and np.abs(np.array(s.vel_n) - tr.vel_n[i]).max() < 1e-5
         assert abs(m.alt - tr.alt[i]) < 1e-4 and abs(m.xgyro - tr.gyro_b[i, 0]) < 1e-6
+
+
+def test_fix_drops_and_degradations_happen_when_scheduled():
+    e = Emitter(load_scenario("multirotor-degraded", {"duration_s": 270.0}))
+    fixes = [x for x in e.samples() if isinstance(x, GnssFix)]
+    run = [(f.time_us - START_US) / 1e6 for f in fixes]
+    for s, f in zip(run, fixes):
+        degraded = 120.0 <= s < 180.0
+        assert f.satellites == (5 if degraded else 12)
+        assert f.h_acc_m == pytest.approx(math.hypot(0.3 * (3 if degraded else 1), 1.0), abs=1e-3)
+        assert f.fix_type == (2 if 250.0 <= s < 260.0 else 3)
+    assert sum(1 for s in run if 250.0 <= s < 260.0) == 50
+
+
+def test_magnetometer_reads_the_earth_field_in_the_body():
+    over = {"duration_s": 60.0, "imu": {"mag_hard_iron_gauss": [0.05, -0.02, 0.01]}}
+    e = Emitter(load_scenario("survey-ideal", over))
+    from sitl.trajectory import euler_to_dcm
+    field_b = np.einsum("nji,j->ni", euler_to_dcm(e.truth.euler), np.array(e.scenario.imu.mag_field_n_gauss))
+    assert np.abs(e.imu.mag_b - field_b - [0.05, -0.02, 0.01]).max() < 1e-12
+    assert np.linalg.norm(e.imu.mag_b[0] - [0.05, -0.02, 0.01]) == pytest.approx(0.4775, abs=1e-3)
+
+
+def test_sensor_streams_are_independent():
+    a = Emitter(load_scenario("survey", SHORT), seed=5)
+    b = Emitter(load_scenario("survey", {**SHORT, "gnss": {"rate_hz": 10.0, "latency_s": 0.1}}), seed=5)
+    assert np.array_equal(a.imu.gyro_b, b.imu.gyro_b) and np.array_equal(a.imu.accel_b, b.imu.accel_b)
