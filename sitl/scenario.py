@@ -159,6 +159,11 @@ def from_mapping(mapping: dict, source: str = "scenario") -> Scenario:
 
 
 def _check_rates(sc: Scenario, source: str) -> None:
+    tr = sc.trajectory
+    if tr.kind in ("survey", "multirotor") and tr.smooth_s <= 0:
+        # bank and tilt follow the commands: a step would be an instantaneous rotation
+        raise ConfigError(f"{source}: trajectory.smooth_s = {tr.smooth_s!r}: must be > 0 for kind {tr.kind!r}"
+                          f" (range (0, 30] s)")
     dt_us = round(1e6 / sc.imu.rate_hz)
     if sc.truth.rate_hz > 0:
         step = round(1e6 / sc.truth.rate_hz)

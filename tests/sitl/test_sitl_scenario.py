@@ -51,6 +51,7 @@ def test_a_user_file_extends_a_builtin(tmp_path):
     ('[[gnss.outages]]\nbegin = 1.0\n', r"unknown field 'gnss\.outages\[0\]\.begin'"),
     ('[imu]\nrate_hz = 300.0\n[truth]\nrate_hz = 7.0\n', r"truth\.rate_hz = 7\.0: must divide"),
     ('[imu\nrate_hz = 1\n', r"mine\.toml: malformed TOML"),
+    ('[trajectory]\nkind = "survey"\nsmooth_s = 0.0\n', r"trajectory\.smooth_s = 0\.0: must be > 0 for kind 'survey'"),
     ('extends = "nope"\n', r"unknown scenario 'nope' \(built-in: .*paper"),
 ])
 def test_bad_files_name_file_field_and_range(tmp_path, text, match):
@@ -73,3 +74,14 @@ def test_cyclic_extends_is_an_error(tmp_path):
     (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
     with pytest.raises(ConfigError, match="extends itself"):
         load_scenario(str(tmp_path / "a.toml"))
+
+
+def test_the_readme_example_scenario_loads(tmp_path):
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / "sitl" / "README.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    f = tmp_path / "windy.toml"
+    f.write_text(block)
+    sc = load_scenario(str(f))
+    assert sc.duration_s == 300.0 and sc.imu.gyro_arw_deg_sqrt_h == 0.1 and sc.imu.gyro_bias_tau_s == 600.0
+    assert sc.gnss.outages[0].start_s == 100.0 and sc.trajectory.kind == "survey"
