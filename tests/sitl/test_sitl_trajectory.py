@@ -108,3 +108,23 @@ def test_vectorised_gravity_and_radii_match_earth():
     assert gravity_np(lat, alt) == pytest.approx([earth.gravity(a, b) for a, b in zip(lat, alt)], rel=1e-14)
     r_n, r_e = radii_np(lat)
     assert np.stack([r_n, r_e], 1) == pytest.approx(np.array([earth.radii(a) for a in lat]), rel=1e-14)
+
+
+@pytest.mark.parametrize("name,limit", [("survey-ideal", 1.0), ("paper", 0.01)])
+def test_navsvc_strapdown_reproduces_the_truth_from_ideal_sensors(name, limit):
+    """The production mechanisation agrees with the emitter as the reference one does."""
+    from navsvc.strapdown import Strapdown
+
+    e = Emitter(name)
+    imu = [s for s in e.samples() if isinstance(s, ImuSample)]
+    t0 = e.initial_truth()
+    sd = Strapdown(t0.time_us, t0.lat_rad, t0.lon_rad, t0.alt_m, t0.vel_n, t0.quat_nb)
+    pos = []
+    for s in imu:
+        sd.step(s.time_us, s.gyro_b, s.accel_b)
+        pos.append((sd.lat, sd.lon, sd.alt))
+    lat, lon, alt = np.array(pos).T
+    tr = e.truth
+    r_n, r_e = radii_np(tr.lat)
+    d = np.stack([(lat - tr.lat) * (r_n + tr.alt), (lon - tr.lon) * (r_e + tr.alt) * np.cos(tr.lat), alt - tr.alt], 1)
+    assert np.linalg.norm(d, axis=1).max() < limit
