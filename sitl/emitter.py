@@ -60,6 +60,9 @@ class Emitter:
         self.imu_msg = imu_msg or self.scenario.imu.message
         if self.imu_msg not in imu_model.MESSAGES:
             raise ConfigError(f"imu message {self.imu_msg!r}: must be one of {', '.join(imu_model.MESSAGES)}")
+        if self.imu_msg == "scaled" and round(1e6 / self.scenario.imu.rate_hz) % 1000:
+            raise ConfigError(f"{self.scenario.source or 'scenario'}: imu.rate_hz = {self.scenario.imu.rate_hz!r}: "
+                              f"SCALED_IMU carries whole milliseconds, so the period must be one")
         for name, v in (("sysid", sysid), ("compid", compid)):
             if not 1 <= int(v) <= 255:
                 raise ConfigError(f"{name} = {v!r}: out of range [1, 255]")

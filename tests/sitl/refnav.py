@@ -89,7 +89,7 @@ def integrate(imu, lat, lon, alt, vel_n, quat_nb):
             dv_f = tuple(0.5 * (b + c) * dt for b, c in zip(f0, f1))
         f_hist = [f0]
         d1 = _deriv(lat, alt, v)
-        lat_p, lon_p, alt_p = lat + d1[0] * dt, lon + d1[1] * dt, alt + d1[2] * dt
+        lat_p, alt_p = lat + d1[0] * dt, alt + d1[2] * dt  # longitude does not feed back
         v_p = tuple(a + b * dt + c for a, b, c in zip(v, d1[3], dv_f))
         d2 = _deriv(lat_p, alt_p, v_p)
         lat += 0.5 * (d1[0] + d2[0]) * dt

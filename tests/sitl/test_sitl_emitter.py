@@ -39,7 +39,7 @@ def test_samples_are_in_time_order_and_typed():
     assert fixes[0].time_us == START_US + 1_000_000  # first fix at 1/f into the run
     assert all(f.fix_type == 4 and f.vel_d is None and f.vel_ne is not None for f in fixes)
     # present 6.4 s / absent 3.2 s: none in [6.4, 9.6), [16, 19.2), [25.6, ...)
-    assert [(f.time_us - START_US) // 1_000_000 for f in fixes] == [1, 2, 3, 4, 5, 6, 10, 11, 12, 13, 14, 15, 20, 21, 22, 23, 24, 25]
+    assert [(f.time_us - START_US) // 1_000_000 for f in fixes] == [*range(1, 7), *range(10, 16), *range(20, 26)]
 
 
 def test_periodic_outages_happen_exactly_when_scheduled():
@@ -141,7 +141,7 @@ def test_every_field_decodes_back_through_pymavlink(imu_msg):
 
     # IMU: the decoded message is the sample, and the sample is the model within its quantisation
     scale_a, scale_g, scale_m = (1.0, 1.0, 1.0) if imu_msg == "highres" else (G0 / 1000, 1e-3, 1e-3)
-    for i, (m, s) in enumerate(zip(m_imu, imu)):
+    for m, s in zip(m_imu, imu):
         t = m.time_boot_ms * 1000 if imu_msg == "scaled" else m.time_usec
         assert t == s.time_us
         assert s.accel_b == pytest.approx((m.xacc * scale_a, m.yacc * scale_a, m.zacc * scale_a), rel=1e-14)
@@ -163,13 +163,15 @@ def test_every_field_decodes_back_through_pymavlink(imu_msg):
     for i, ((t, m), f) in enumerate(zip(m_gps, fixes)):
         assert m.time_usec == t == f.time_us
         assert m.fix_type == f.fix_type == 3
-        assert (math.radians(m.lat * 1e-7), math.radians(m.lon * 1e-7)) == pytest.approx((f.lat_rad, f.lon_rad), abs=1e-15)
+        assert math.radians(m.lat * 1e-7) == pytest.approx(f.lat_rad, abs=1e-15)
+        assert math.radians(m.lon * 1e-7) == pytest.approx(f.lon_rad, abs=1e-15)
         assert m.alt / 1000 == pytest.approx(f.alt_m, abs=1e-12) and m.alt_ellipsoid == m.alt
         assert abs(m.lat * 1e-7 - math.degrees(g.lat[i])) <= 0.5e-7 and abs(m.alt / 1000 - g.alt[i]) <= 0.0005
         speed, cog = m.vel / 100, math.radians(m.cog / 100)
         assert f.vel_ne == pytest.approx((speed * math.cos(cog), speed * math.sin(cog)), abs=1e-12)
         assert abs(speed - math.hypot(*g.vel_n[i, :2])) <= 0.005
-        assert abs((math.degrees(math.atan2(g.vel_n[i, 1], g.vel_n[i, 0])) - m.cog / 100 + 180) % 360 - 180) <= 0.005
+        course = math.degrees(math.atan2(g.vel_n[i, 1], g.vel_n[i, 0]))
+        assert abs((course - m.cog / 100 + 180) % 360 - 180) <= 0.005
         assert m.h_acc / 1000 == pytest.approx(f.h_acc_m, abs=1e-12) and abs(f.h_acc_m - g.h_acc_m[i]) <= 0.0005
         assert (m.v_acc / 1000, m.vel_acc / 1000) == pytest.approx((f.v_acc_m, f.vel_acc_m_s), abs=1e-12)
         assert m.eph == round(100 * g.hdop[i]) and m.epv == round(100 * g.vdop[i])
@@ -177,8 +179,10 @@ def test_every_field_decodes_back_through_pymavlink(imu_msg):
     # SIM_STATE: the truth, timestamped by the IMU message before it
     tr = e.truth
     for i, (m, s) in enumerate(zip(m_sim, truth)):
-        assert s.time_us == int(tr.time_us[i]) // (1000 if imu_msg == "scaled" else 1) * (1000 if imu_msg == "scaled" else 1)
-        assert math.radians(m.lat_int * 1e-7) == pytest.approx(s.lat_rad, abs=1e-15) and abs(m.lat_int * 1e-7 - math.degrees(tr.lat[i])) <= 0.5e-7
+        step = 1000 if imu_msg == "scaled" else 1
+        assert s.time_us == int(tr.time_us[i]) // step * step
+        assert math.radians(m.lat_int * 1e-7) == pytest.approx(s.lat_rad, abs=1e-15)
+        assert abs(m.lat_int * 1e-7 - math.degrees(tr.lat[i])) <= 0.5e-7
         assert (m.q1, m.q2, m.q3, m.q4) == s.quat_nb
         assert np.abs(np.array(s.quat_nb) - tr.quat_nb[i]).max() < 1e-7
         assert (m.vn, m.ve, m.vd) == s.vel_n and np.abs(np.array(s.vel_n) - tr.vel_n[i]).max() < 1e-5
@@ -210,3 +214,13 @@ def test_sensor_streams_are_independent():
     a = Emitter(load_scenario("survey", SHORT), seed=5)
     b = Emitter(load_scenario("survey", {**SHORT, "gnss": {"rate_hz": 10.0, "latency_s": 0.1}}), seed=5)
     assert np.array_equal(a.imu.gyro_b, b.imu.gyro_b) and np.array_equal(a.imu.accel_b, b.imu.accel_b)
+
+
+def test_bad_emitter_arguments():
+    from navsvc.errors import ConfigError
+    with pytest.raises(ConfigError, match="SCALED_IMU carries whole milliseconds"):
+        Emitter(load_scenario("survey", {"imu.rate_hz": 400.0}), imu_msg="scaled")
+    with pytest.raises(ConfigError, match=r"sysid = 0: out of range \[1, 255\]"):
+        Emitter("paper", sysid=0)
+    with pytest.raises(ConfigError, match="imu message 'fast'"):
+        Emitter("paper", imu_msg="fast")
