@@ -18,6 +18,7 @@ times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, SIM_STATE.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from functools import cached_property
 
@@ -139,7 +140,7 @@ class Emitter:
         g = wire.decode_gps(w["gps"])
         gps = self.gnss
         g_rows = list(zip(gps.time_us.tolist(), w["gps"]["fix_type"].tolist(), g["lat"].tolist(),
-                          g["lon"].tolist(), g["alt"].tolist(), g["vel_n"].tolist(), g["vel_e"].tolist(),
+                          g["lon"].tolist(), g["alt"].tolist(), g["speed"].tolist(), g["course"].tolist(),
                           g["vel_ok"].tolist(), g["h_acc"].tolist(), g["v_acc"].tolist(), g["vel_acc"].tolist(),
                           g["acc_ok"].tolist(), w["gps"]["satellites_visible"].tolist()))
         s = wire.decode_sim_state(w["sim"])
@@ -151,8 +152,9 @@ class Emitter:
             if k == _IMU:
                 yield ImuSample(imu_t[i], tuple(gyro[i]), tuple(acc[i]), tuple(mag[i]))
             elif k == _GPS:
-                t, fix, lat, lon, alt, vn, ve, vok, ha, va, vela, aok, sats = g_rows[i]
-                yield GnssFix(t, fix, lat, lon, alt, (vn, ve) if vok else None, None,
+                t, fix, lat, lon, alt, speed, course, vok, ha, va, vela, aok, sats = g_rows[i]
+                vel = (speed * math.cos(course), speed * math.sin(course)) if vok else None
+                yield GnssFix(t, fix, lat, lon, alt, vel, None,
                               ha if aok else None, va if aok else None, vela if aok else None, sats)
             elif k == _TRUTH:
                 lat, lon, alt, vel, q = s_rows[i]

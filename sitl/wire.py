@@ -14,9 +14,11 @@ Quantisation (round to nearest, saturated to the field's type):
 - SIM_STATE: float32, position from lat_int/lon_int (degE7) and alt (float32 m).
   SIM_STATE has no timestamp: it follows the IMU message of its epoch.
 
-The ``decode_*`` functions give the SI values the decoded fields stand for:
-``ImuSample``/``GnssFix``/``TruthSample`` are built from those, so they equal what
-navsvc's codec must produce from the bytes.
+The ``decode_*`` functions give the SI values the decoded fields stand for,
+scaled by multiplication in the order a per-message decoder uses (``x * 1e-3``,
+``(lat * 1e-7) * pi/180``...): ``ImuSample``/``GnssFix``/``TruthSample`` are built
+from those, so they equal what navsvc's codec produces from the bytes, to the
+last bit.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 
 from .imu import G0
 
+DEG = math.pi / 180.0
 UNKNOWN16 = 65535
 
 
@@ -46,7 +49,7 @@ def decode_imu(message: str, f: dict[str, np.ndarray]) -> tuple[np.ndarray, np.n
     """Wire arrays -> (gyro rad/s, accel m/s^2, mag gauss) float64."""
     if message == "highres":
         return f["gyro"].astype(float), f["acc"].astype(float), f["mag"].astype(float)
-    return f["gyro"] / 1000.0, f["acc"] * G0 / 1000.0, f["mag"] / 1000.0
+    return f["gyro"] * 1e-3, f["acc"] * (G0 * 1e-3), f["mag"] * 1e-3
 
 
 def imu_time_us(message: str, time_us: np.ndarray) -> np.ndarray:
@@ -79,14 +82,16 @@ def gps_fields(g) -> dict[str, np.ndarray]:
 
 
 def decode_gps(f: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """GPS_RAW_INT wire arrays -> SI arrays (``vel_ok``/``acc_ok`` say where a value exists)."""
-    vel = f["vel"] / 100.0
-    cog = np.radians(f["cog"] / 100.0)
+    """GPS_RAW_INT wire arrays -> SI arrays (``vel_ok``/``acc_ok`` say where a value exists).
+
+    Velocity is left as ground speed and course (rad): the caller resolves it
+    with ``math.cos``/``math.sin``, as a per-message decoder does.
+    """
     return {
-        "lat": np.radians(f["lat"] / 1e7), "lon": np.radians(f["lon"] / 1e7), "alt": f["alt"] / 1000.0,
-        "vel_n": vel * np.cos(cog), "vel_e": vel * np.sin(cog),
+        "lat": f["lat"] * 1e-7 * DEG, "lon": f["lon"] * 1e-7 * DEG, "alt": f["alt"] * 1e-3,
+        "speed": f["vel"] * 0.01, "course": f["cog"] * 0.01 * DEG,
         "vel_ok": (f["vel"] != UNKNOWN16) & (f["cog"] != UNKNOWN16),
-        "h_acc": f["h_acc"] / 1000.0, "v_acc": f["v_acc"] / 1000.0, "vel_acc": f["vel_acc"] / 1000.0,
+        "h_acc": f["h_acc"] * 1e-3, "v_acc": f["v_acc"] * 1e-3, "vel_acc": f["vel_acc"] * 1e-3,
         "acc_ok": f["fix_type"] >= 2,
     }
 
@@ -105,5 +110,5 @@ def sim_state_fields(quat: np.ndarray, euler: np.ndarray, accel_b: np.ndarray, g
 
 
 def decode_sim_state(f: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    return {"lat": np.radians(f["lat_int"] / 1e7), "lon": np.radians(f["lon_int"] / 1e7), "alt": f["alt"].astype(float),
+    return {"lat": f["lat_int"] * 1e-7 * DEG, "lon": f["lon_int"] * 1e-7 * DEG, "alt": f["alt"].astype(float),
             "vel_n": f["vel"].astype(float), "quat": f["quat"].astype(float)}

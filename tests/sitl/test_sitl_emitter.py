@@ -224,3 +224,21 @@ def test_bad_emitter_arguments():
         Emitter("paper", sysid=0)
     with pytest.raises(ConfigError, match="imu message 'fast'"):
         Emitter("paper", imu_msg="fast")
+
+
+@pytest.mark.parametrize("name,imu_msg,over", [
+    ("survey", "raw", {}),
+    ("survey", "highres", {}),
+    ("survey", "scaled", {}),
+    ("drive-tunnel", "raw", {"gnss": {"outages": [{"start_s": 3.0, "end_s": 6.0}]}}),  # no-fix messages
+    ("survey-latency", "raw", {"gnss": {"fix_drops": [{"start_s": 2.0, "end_s": 4.0, "fix_type": 2}]}}),
+])
+def test_navsvc_codec_decodes_the_frames_to_exactly_the_samples(name, imu_msg, over):
+    """Two independent decodings agree to the bit: the emitter's (from its model arrays) and the codec's."""
+    from navsvc.io.codec import Decoder
+
+    e = Emitter(load_scenario(name, {"duration_s": 10.0, **over}), seed=6, imu_msg=imu_msg)
+    dec = Decoder()
+    got = [d.sample for t, f in e.frames() for d in dec.feed(f) if d.sample is not None]
+    assert got == list(e.samples())
+    assert not dec.rejected()
