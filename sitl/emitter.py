@@ -12,7 +12,8 @@ because MAVLink reads a zero timestamp as "none"; every schedule of a scenario
 every 1/rate to its duration inclusive; HEARTBEAT and SYSTEM_TIME at the
 start and every second after; GNSS fixes as :mod:`sitl.gnss` says (the first
 valid 1/rate into the run). Truth (SIM_STATE / TruthSample) is at the IMU rate, or at
-``truth.rate_hz``, on IMU epochs, right after the IMU message. At equal
+``truth.rate_hz``, on IMU epochs, right after the IMU message (or HIL_STATE_QUATERNION, by
+``truth.message``). At equal
 times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, SIM_STATE.
 """
 
@@ -114,8 +115,12 @@ class Emitter:
         t, m = self.truth, self.imu_msg
         imu = wire.imu_fields(m, self.imu.gyro_b, self.imu.accel_b, self.imu.mag_b)
         i = self._truth_index
-        sim = wire.sim_state_fields(t.quat_nb[i], t.euler[i], t.accel_b[i], t.gyro_b[i], t.lat[i], t.lon[i],
-                                    t.alt[i], t.vel_n[i])
+        if self.scenario.truth.message == "sim_state":
+            sim = wire.sim_state_fields(t.quat_nb[i], t.euler[i], t.accel_b[i], t.gyro_b[i], t.lat[i], t.lon[i],
+                                        t.alt[i], t.vel_n[i])
+        else:
+            sim = wire.hil_state_fields(t.quat_nb[i], t.gyro_b[i], t.accel_b[i], t.lat[i], t.lon[i], t.alt[i],
+                                        t.vel_n[i])
         return {"imu": imu, "imu_time_us": wire.imu_time_us(m, t.time_us), "gps": wire.gps_fields(self.gnss),
                 "sim": sim}
 
@@ -143,10 +148,13 @@ class Emitter:
                           g["lon"].tolist(), g["alt"].tolist(), g["speed"].tolist(), g["course"].tolist(),
                           g["vel_ok"].tolist(), g["h_acc"].tolist(), g["v_acc"].tolist(), g["vel_acc"].tolist(),
                           g["acc_ok"].tolist(), w["gps"]["satellites_visible"].tolist()))
-        s = wire.decode_sim_state(w["sim"])
+        hil = self.scenario.truth.message == "hil_state_quaternion"
+        s = wire.decode_hil_state(w["sim"]) if hil else wire.decode_sim_state(w["sim"])
         s_rows = list(zip(s["lat"].tolist(), s["lon"].tolist(), s["alt"].tolist(), s["vel_n"].tolist(),
                           s["quat"].tolist()))
-        truth_t = [imu_t[i] for i in self._truth_index.tolist()]
+        # SIM_STATE takes the time of the IMU message before it; HIL_STATE_QUATERNION has its own
+        truth_t = self.truth.time_us[self._truth_index].tolist() if hil else \
+            [imu_t[i] for i in self._truth_index.tolist()]
         _, kinds, index = self._events()
         for k, i in zip(kinds.tolist(), index.tolist()):
             if k == _IMU:
@@ -173,6 +181,7 @@ class Emitter:
         sim = {k: v.tolist() for k, v in w["sim"].items()}
         mav_type = _MAV_TYPE.get(self.scenario.trajectory.kind, 0)
         imu_msg = self.imu_msg
+        hil = self.scenario.truth.message == "hil_state_quaternion"
         times, kinds, index = self._events()
         for t, k, i in zip(times.tolist(), kinds.tolist(), index.tolist()):
             if k == _IMU:
@@ -183,6 +192,10 @@ class Emitter:
                     msg = mavlink2.MAVLink_highres_imu_message(imu_t[i], *a, *g, *m, 0.0, 0.0, 0.0, 0.0, 0x1FF, 0)
                 else:
                     msg = mavlink2.MAVLink_scaled_imu_message(imu_t[i] // 1000, *a, *g, *m, 0)
+            elif k == _TRUTH and hil:
+                msg = mavlink2.MAVLink_hil_state_quaternion_message(
+                    t, sim["quat"][i], *sim["gyro"][i], sim["lat"][i], sim["lon"][i], sim["alt"][i],
+                    *sim["vel"][i], sim["airspeed"][i], sim["airspeed"][i], *sim["acc"][i])
             elif k == _TRUTH:
                 q, rpy = sim["quat"][i], sim["rpy"][i]
                 vel = sim["vel"][i]

@@ -30,7 +30,9 @@ from .trajectory import KIND_DEFAULTS, TrajectoryConfig
 @dataclass(frozen=True, slots=True)
 class TruthConfig:
     rate_hz: float = param(0.0, unit="Hz", lo=0.0, hi=2000.0,
-                           doc="SIM_STATE rate (0: the IMU rate); must divide the IMU rate")
+                           doc="truth message rate (0: the IMU rate); must divide the IMU rate")
+    message: str = param("sim_state", choices=("sim_state", "hil_state_quaternion"),
+                         doc="SIM_STATE (float velocity, no timestamp) or HIL_STATE_QUATERNION (cm/s, timestamped)")
 
 
 @dataclass(frozen=True, slots=True)

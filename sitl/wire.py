@@ -13,6 +13,9 @@ Quantisation (round to nearest, saturated to the field's type):
   < 2) carries zeros and the "unknown" values (65535 for eph/epv/vel/cog).
 - SIM_STATE: float32, position from lat_int/lon_int (degE7) and alt (float32 m).
   SIM_STATE has no timestamp: it follows the IMU message of its epoch.
+- HIL_STATE_QUATERNION (``truth.message``): time_usec, float32 quaternion and
+  body rates, lat/lon int32 degE7, alt int32 mm, NED velocity int16 cm/s,
+  airspeeds uint16 cm/s (no wind: the ground speed), specific force int16 mG.
 
 The ``decode_*`` functions give the SI values the decoded fields stand for,
 scaled by multiplication in the order a per-message decoder uses (``x * 1e-3``,
@@ -107,6 +110,22 @@ def sim_state_fields(quat: np.ndarray, euler: np.ndarray, accel_b: np.ndarray, g
             "alt": alt.astype(f32), "vel": vel_n.astype(f32),
             "lat_int": _int(np.degrees(lat) * 1e7, -900000000, 900000000),
             "lon_int": _int(np.degrees(lon) * 1e7, -1800000000, 1800000000)}
+
+
+def hil_state_fields(quat: np.ndarray, gyro_b: np.ndarray, accel_b: np.ndarray, lat: np.ndarray,
+                     lon: np.ndarray, alt: np.ndarray, vel_n: np.ndarray) -> dict[str, np.ndarray]:
+    """Truth arrays -> HIL_STATE_QUATERNION wire arrays."""
+    speed = _int(np.linalg.norm(vel_n, axis=1) * 100.0, 0, 65535)
+    return {"quat": quat.astype(np.float32), "gyro": gyro_b.astype(np.float32),
+            "lat": _int(np.degrees(lat) * 1e7, -900000000, 900000000),
+            "lon": _int(np.degrees(lon) * 1e7, -1800000000, 1800000000),
+            "alt": _int(alt * 1000.0, -2**31, 2**31 - 1), "vel": _int(vel_n * 100.0, -32768, 32767),
+            "airspeed": speed, "acc": _int(accel_b / G0 * 1000.0, -32768, 32767)}
+
+
+def decode_hil_state(f: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    return {"lat": f["lat"] * 1e-7 * DEG, "lon": f["lon"] * 1e-7 * DEG, "alt": f["alt"] * 1e-3,
+            "vel_n": f["vel"] * 0.01, "quat": f["quat"].astype(float)}
 
 
 def decode_sim_state(f: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

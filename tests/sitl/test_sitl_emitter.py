@@ -232,6 +232,7 @@ def test_bad_emitter_arguments():
     ("survey", "scaled", {}),
     ("drive-tunnel", "raw", {"gnss": {"outages": [{"start_s": 3.0, "end_s": 6.0}]}}),  # no-fix messages
     ("survey-latency", "raw", {"gnss": {"fix_drops": [{"start_s": 2.0, "end_s": 4.0, "fix_type": 2}]}}),
+    ("multirotor", "scaled", {"truth": {"message": "hil_state_quaternion", "rate_hz": 50.0}}),
 ])
 def test_navsvc_codec_decodes_the_frames_to_exactly_the_samples(name, imu_msg, over):
     """Two independent decodings agree to the bit: the emitter's (from its model arrays) and the codec's."""
@@ -242,3 +243,18 @@ def test_navsvc_codec_decodes_the_frames_to_exactly_the_samples(name, imu_msg, o
     got = [d.sample for t, f in e.frames() for d in dec.feed(f) if d.sample is not None]
     assert got == list(e.samples())
     assert not dec.rejected()
+
+
+def test_hil_state_quaternion_truth_within_its_quantisation():
+    e = Emitter(load_scenario("survey", {"duration_s": 5.0, "truth": {"message": "hil_state_quaternion"}}))
+    msgs = _parse(e.frames())
+    hil = [m for _, m in msgs if m.get_type() == "HIL_STATE_QUATERNION"]
+    assert len(hil) == len(e.truth) and not any(m.get_type() == "SIM_STATE" for _, m in msgs)
+    truth = [s for s in e.samples() if isinstance(s, TruthSample)]
+    tr = e.truth
+    for i, (m, s) in enumerate(zip(hil, truth)):
+        assert m.time_usec == s.time_us == tr.time_us[i]
+        assert abs(m.lat * 1e-7 - math.degrees(tr.lat[i])) <= 0.5e-7 and abs(m.alt / 1000 - tr.alt[i]) <= 0.0005
+        assert np.abs(np.array(s.vel_n) - tr.vel_n[i]).max() <= 0.005
+        assert np.abs(np.array(s.quat_nb) - tr.quat_nb[i]).max() < 1e-7
+        assert m.true_airspeed == round(np.linalg.norm(tr.vel_n[i]) * 100)
