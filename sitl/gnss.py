@@ -15,7 +15,6 @@ degradation windows are half-open ``[start, end)`` in validity time.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -230,7 +229,3 @@ def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Ge
                     vdop=(cfg.vdop * scale)[keep], satellites=sats[keep],
                     error_n=err[keep], glitch_n=glitch[keep])
 
-
-def course_rad(vel_n: np.ndarray) -> np.ndarray:
-    """Course over ground in [0, 2 pi)."""
-    return np.mod(np.arctan2(vel_n[:, 1], vel_n[:, 0]), 2 * math.pi)
