@@ -30,7 +30,9 @@ from .trajectory import KIND_DEFAULTS, TrajectoryConfig
 @dataclass(frozen=True, slots=True)
 class TruthConfig:
     rate_hz: float = param(0.0, unit="Hz", lo=0.0, hi=2000.0,
-                           doc="SIM_STATE rate (0: the IMU rate); must divide the IMU rate")
+                           doc="truth message rate (0: the IMU rate); must divide the IMU rate")
+    message: str = param("sim_state", choices=("sim_state", "hil_state_quaternion"),
+                         doc="SIM_STATE (float velocity, no timestamp) or HIL_STATE_QUATERNION (cm/s, timestamped)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,7 +59,7 @@ def _scenario_dir():
 def list_scenarios() -> list[tuple[str, str]]:
     """Built-in scenarios as (name, one-line description), sorted by name."""
     out = []
-    for f in sorted(_scenario_dir().iterdir(), key=lambda p: p.name):
+    for f in sorted(_scenario_dir().iterdir(), key=lambda p: p.name.removesuffix(".toml")):
         if f.name.endswith(".toml"):
             with f.open("rb") as fh:
                 desc = str(tomllib.load(fh).get("description", "")).strip()
@@ -159,6 +161,11 @@ def from_mapping(mapping: dict, source: str = "scenario") -> Scenario:
 
 
 def _check_rates(sc: Scenario, source: str) -> None:
+    tr = sc.trajectory
+    if tr.kind in ("survey", "multirotor") and tr.smooth_s <= 0:
+        # bank and tilt follow the commands: a step would be an instantaneous rotation
+        raise ConfigError(f"{source}: trajectory.smooth_s = {tr.smooth_s!r}: must be > 0 for kind {tr.kind!r}"
+                          f" (range (0, 30] s)")
     dt_us = round(1e6 / sc.imu.rate_hz)
     if sc.truth.rate_hz > 0:
         step = round(1e6 / sc.truth.rate_hz)
