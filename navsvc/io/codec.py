@@ -56,6 +56,32 @@ Requests
 A COMMAND_LONG MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) addressed to us (or
 broadcast) is delivered with ``Decoded.request == "GPS_GLOBAL_ORIGIN"``; the
 service answers with :meth:`Encoder.command_ack` and :meth:`Encoder.origin`.
+
+Signing (MAVLink 2)
+-------------------
+With ``signing_key`` set, input must be signed with it: unsigned frames are
+counted ``unsigned`` (unless ``accept_unsigned``), a wrong signature
+``bad_signature``, and a timestamp not above its stream's last (link id,
+system, component), or a new stream starting more than a minute behind the
+newest timestamp seen, ``signature_replay``. Without a key, signed input is
+accepted unchecked. Output is signed with ``signing_link_id`` and timestamps
+from the sample times (see :class:`Encoder`).
+
+Counts
+------
+``Decoder.counts`` holds accepted frames by message name (upper case) and
+everything else by reason (lower case): rejections (:meth:`Decoder.rejected`;
+``garbage`` counts bytes, the rest frames) and clock events from the timeline
+(``clock_reboot``, ``clock_jump``, ``clock_sync``) and ``unselected:<TYPE>``.
+
+Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
+1/197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY: a companion on the vehicle's system)
+----------------------------------------------------------------------------------
+LOCAL_POSITION_NED at ``local_position_hz`` (0 = every solution), plus
+ODOMETRY (pose and body-frame velocity covariance) and GLOBAL_POSITION_INT
+if enabled; ESTIMATOR_STATUS at ``estimator_status_hz``; HEARTBEAT at
+``heartbeat_hz`` (custom_mode = NavMode); GPS_GLOBAL_ORIGIN; STATUSTEXT per
+event; COMMAND_ACK.
 """
 
 from __future__ import annotations
@@ -81,7 +107,6 @@ G0 = 9.80665
 UINT16_MAX = 0xFFFF
 INT16_MAX = 0x7FFF
 _DEG = math.pi / 180.0
-_DEGE7 = 1e-7 * _DEG
 _SIGN_EPOCH_US = 1_420_070_400_000_000  # 2015-01-01T00:00:00Z, the MAVLink signing epoch
 
 MAGIC_V1 = 0xFE
