@@ -23,7 +23,7 @@ GPS_RAW_INT    degE7, alt mm AMSL, vel cm/s + cog cdeg -> vel_ne; h_acc/v_acc mm
                and vel_acc mm/s when non-zero, else h/v accuracy = DOP x
                ``gnss_uere_m`` (eph/epv are HDOP/VDOP x 100) and
                ``acc_from_dop``; yaw cdeg (0 = unknown, 36000 = north);
-               UINT16_MAX / 255 sentinels mean unknown.
+               UINT16_MAX / 255 sentinels mean unknown, and so does a DOP of 0.
 GPS_INPUT      ignore_flags honoured (an ignored altitude drops the fix, counted
                ``no_altitude:GPS_INPUT``: GnssFix needs one); vn/ve/vd m/s;
                accuracies m, else from hdop/vdop like GPS_RAW_INT.
@@ -629,13 +629,14 @@ class Decoder:
         uere = self.config.gnss_uere_m
         from_dop = False
         h = v = None
+        # a DOP of 0 is no DOP (it would claim a perfect fix): unknown, like UINT16_MAX
         if h_acc:
             h = h_acc * 1e-3
-        elif eph != UINT16_MAX:
+        elif eph and eph != UINT16_MAX:
             h, from_dop = eph * 0.01 * uere, True
         if v_acc:
             v = v_acc * 1e-3
-        elif epv != UINT16_MAX:
+        elif epv and epv != UINT16_MAX:
             v, from_dop = epv * 0.01 * uere, True
         yaw_rad = None if yaw in (0, UINT16_MAX) else (yaw % 36000) * 0.01 * _DEG
         st = self._stream("gnss", ("GPS_RAW_INT", sysid, compid, 0))

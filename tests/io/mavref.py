@@ -62,7 +62,7 @@ def highres_imu(rng, t, fields_updated=0x1FFF):
 
 
 def gps_raw_int(rng, t, ext=True):
-    u16 = lambda: rng.choice([rng.randint(0, 65534), 65535])  # noqa: E731
+    u16 = lambda: rng.choice([rng.randint(0, 65534), 65535, 0])  # noqa: E731
     return mavlink2.MAVLink_gps_raw_int_message(
         t, rng.randint(0, 6), rng.randint(-900000000, 900000000), rng.randint(-1800000000, 1800000000),
         rng.randint(-500000, 20000000), u16(), u16(), rng.randint(0, 30000), u16(),

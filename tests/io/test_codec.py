@@ -92,9 +92,10 @@ def expected_gps_raw_int(ref, uere=4.0):
             vel_ne = (ref.vel * 0.01 * math.cos(c), ref.vel * 0.01 * math.sin(c))
         elif ref.vel == 0:
             vel_ne = (0.0, 0.0)
-    h = ref.h_acc / 1000 if ref.h_acc else (ref.eph / 100 * uere if ref.eph != 65535 else None)
-    v = ref.v_acc / 1000 if ref.v_acc else (ref.epv / 100 * uere if ref.epv != 65535 else None)
-    from_dop = (not ref.h_acc and ref.eph != 65535) or (not ref.v_acc and ref.epv != 65535)
+    known = lambda dop: dop not in (0, 65535)  # noqa: E731
+    h = ref.h_acc / 1000 if ref.h_acc else (ref.eph / 100 * uere if known(ref.eph) else None)
+    v = ref.v_acc / 1000 if ref.v_acc else (ref.epv / 100 * uere if known(ref.epv) else None)
+    from_dop = (not ref.h_acc and known(ref.eph)) or (not ref.v_acc and known(ref.epv))
     yaw = None if ref.yaw in (0, 65535) else (ref.yaw % 36000) * 0.01 * DEG
     return vel_ne, h, v, from_dop, yaw
 
@@ -187,7 +188,7 @@ def test_mavlink1_frames_without_extensions():
     (d,) = dec.feed(v1_frame(gps, 30))
     s = d.sample
     assert s.lat_rad == pytest.approx(gps.lat * 1e-7 * DEG)
-    assert s.h_acc_m == (None if gps.eph == 65535 else pytest.approx(gps.eph / 100 * 4.0))  # no h_acc in v1
+    assert s.h_acc_m == (None if gps.eph in (0, 65535) else pytest.approx(gps.eph / 100 * 4.0))  # no h_acc in v1
     assert s.vel_acc_m_s is None and s.yaw_rad is None
 
 
