@@ -886,11 +886,15 @@ class Encoder:
             mavlink2.MAV_ESTIMATOR_TYPE_GPS_INS, quality), t)
 
     def status(self, st: FilterStatus, sol: NavSolution | None = None) -> list[bytes]:
-        """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies)."""
+        """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies).
+
+        Everything it carries is in ``st``; ``sol`` is accepted so the service can
+        hand both over as it has them, and is not needed.
+        """
         self._mode = st.mode
         if not self._status_rate.due(st.time_us):
             return []
-        flags = _MODE_FLAGS[st.mode] if st.aligned or st.mode in (NavMode.AIDED, NavMode.PREDICTION) else 0
+        flags = _MODE_FLAGS.get(st.mode, 0)
         if st.aligned:
             flags |= EST_ATTITUDE
         if st.gps_glitch:
@@ -912,12 +916,14 @@ class Encoder:
             return []
         return [self.pack("HEARTBEAT", (
             int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
-            _MODE_STATE[self._mode], 3), time_us)]
+            _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)]
 
     def event(self, ev: NavEvent) -> bytes:
         """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
         text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
-        return self.pack("STATUSTEXT", (_EVENT_SEVERITY[ev.kind], text, 0, 0), ev.time_us)
+        # an event kind added later still goes out, as INFO
+        severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)
+        return self.pack("STATUSTEXT", (severity, text, 0, 0), ev.time_us)
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:
