@@ -74,3 +74,22 @@ def test_tlog_frames_through_the_decoder(tmp_path):
 def test_missing_file_is_an_input_error(tmp_path):
     with pytest.raises(InputError, match="cannot read tlog"):
         TlogReader(tmp_path / "nope.tlog")
+
+
+def test_pymavlink_mavlogdump_reads_what_we_write(tmp_path):
+    # a real tool on the other side: pymavlink's mavlogdump.py reads our .tlog
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    script = shutil.which("mavlogdump.py")
+    if script is None:
+        pytest.skip("pymavlink's mavlogdump.py is not on PATH")
+    fs = frames(30)
+    write(tmp_path / "a.tlog", fs)
+    env = dict(os.environ, MAVLINK20="1")
+    out = subprocess.run([sys.executable, script, "--types", "RAW_IMU,GPS_RAW_INT", str(tmp_path / "a.tlog")],
+                         capture_output=True, text=True, timeout=60, env=env).stdout.splitlines()
+    assert len(out) == 30
+    assert sum("GPS_RAW_INT" in line for line in out) == 6  # every fifth frame
