@@ -263,33 +263,32 @@ class MavlinkLink:
 
     # --- I/O ---------------------------------------------------------------------------
 
-    def _fileno(self) -> int | None:
+    def _fds(self) -> list[int]:
+        """What to wait on: the data socket or device, and a tcpin listener (a new client)."""
         if self._kind == "serial":
-            return None if self._serial is None else self._serial.fd
-        if self._kind == "tcpin" and self._sock is None:
-            return None if self._listen is None else self._listen.fileno()
-        return None if self._sock is None else self._sock.fileno()
+            return [] if self._serial is None or self._serial.fd is None else [self._serial.fd]
+        return [s.fileno() for s in (self._sock, self._listen) if s is not None]
 
     def recv(self, timeout_s: float = 0.0) -> list[bytes]:
         """The chunks that arrived, waiting at most ``timeout_s`` for the first."""
         if self.closed:
             return []
-        fd = self._fileno()
-        if fd is None:
+        if self._sock is None and self._serial is None:
             self._maybe_reconnect()
-            fd = self._fileno()
-            if fd is None:
-                if timeout_s > 0:
-                    time.sleep(timeout_s)
-                return []
+        fds = self._fds()
+        if not fds:
+            if timeout_s > 0:
+                time.sleep(timeout_s)
+            return []
         try:
-            ready, _, _ = select.select([fd], [], [], max(0.0, timeout_s))
+            ready, _, _ = select.select(fds, [], [], max(0.0, timeout_s))
         except (OSError, ValueError):
-            ready = [fd]  # let the read below find out what is wrong
+            ready = fds  # let the reads below find out what is wrong
         if not ready:
             return []
-        if self._kind == "tcpin" and self._sock is None:
+        if self._listen is not None and self._listen.fileno() in ready:
             self._accept_client()
+        if self._sock is None and self._serial is None:
             return []
         try:
             return self._drain()
@@ -371,6 +370,9 @@ class MavlinkLink:
             return
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._tune(conn)
+        if self._sock is not None:  # a new client replaces the old (which may be half-dead)
+            with contextlib.suppress(OSError):
+                self._sock.close()
         self._sock = conn
         self.counts["connects"] += 1
 

@@ -242,3 +242,21 @@ def test_pymavlink_mavutil_as_the_peer():
             assert [d.request for d in reqs] == ["GPS_GLOBAL_ORIGIN"]
     finally:
         gcs.close()
+
+
+@needs_sockets
+def test_tcpin_a_new_client_replaces_a_silent_one():
+    with MavlinkLink("tcpin:127.0.0.1:0") as server:
+        port = server.local_port
+        stale = socket.create_connection(("127.0.0.1", port))  # connects, then never speaks
+        recv_until(server, timeout_s=0.2)
+        fresh = socket.create_connection(("127.0.0.1", port))
+        recv_until(server, timeout_s=0.2)
+        fresh.sendall(b"\xfe\x00")
+        assert b"".join(recv_until(server, n_bytes=2)) == b"\xfe\x00"
+        assert server.counts["connects"] == 2
+        server.send(b"reply")
+        fresh.settimeout(2.0)
+        assert fresh.recv(16) == b"reply"
+        stale.close()
+        fresh.close()
