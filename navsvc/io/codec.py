@@ -15,7 +15,8 @@ Messages in, and how they map (units in, SI out)
 -------------------------------------------------
 RAW_IMU        int16 accel/gyro/mag x ``raw_imu_*_scale`` (default ArduPilot's
                mG, mrad/s, mgauss); time_usec; ``id`` is the sensor id.
-SCALED_IMU     mG, mrad/s, mgauss (fixed by the spec); time_boot_ms.
+SCALED_IMU     mG, mrad/s, mgauss (fixed by the spec); time_boot_ms. SCALED_IMU2
+               and SCALED_IMU3 likewise, as sensors 1 and 2.
 HIGHRES_IMU    SI floats; time_usec; accel and gyro must both be flagged in
                ``fields_updated`` (else the frame carries no sample, counted
                ``partial:HIGHRES_IMU``); mag only when flagged.
@@ -24,6 +25,7 @@ GPS_RAW_INT    degE7, alt mm AMSL, vel cm/s + cog cdeg -> vel_ne; h_acc/v_acc mm
                ``gnss_uere_m`` (eph/epv are HDOP/VDOP x 100) and
                ``acc_from_dop``; yaw cdeg (0 = unknown, 36000 = north);
                UINT16_MAX / 255 sentinels mean unknown, and so does a DOP of 0.
+               GPS2_RAW likewise, as sensor 1.
 GPS_INPUT      ignore_flags honoured (an ignored altitude drops the fix, counted
                ``no_altitude:GPS_INPUT``: GnssFix needs one); vn/ve/vd m/s;
                accuracies m, else from hdop/vdop like GPS_RAW_INT.
@@ -131,10 +133,11 @@ class CodecConfig:
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
-    imu_stream: str = param("auto", choices=("auto", "RAW_IMU", "SCALED_IMU", "HIGHRES_IMU"),
+    imu_stream: str = param("auto", choices=("auto", "RAW_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3",
+                                             "HIGHRES_IMU"),
                             doc="IMU message used; auto = first heard")
     imu_sensor_id: int = param(-1, lo=-1, hi=255, doc="IMU sensor id used; -1 = first heard")
-    gnss_stream: str = param("auto", choices=("auto", "GPS_RAW_INT", "GPS_INPUT"),
+    gnss_stream: str = param("auto", choices=("auto", "GPS_RAW_INT", "GPS2_RAW", "GPS_INPUT"),
                              doc="GNSS message used; auto = first heard")
     gnss_sensor_id: int = param(-1, lo=-1, hi=255, doc="GNSS sensor id used; -1 = first heard")
     gnss_uere_m: float = param(4.0, unit="m", lo=0.1, hi=100.0,
@@ -328,7 +331,10 @@ class Decoder:
         self._streams: dict[tuple, Stream | None] = {}  # (name, sysid, compid, sensor) -> selected?
         self._handlers = {
             27: self._raw_imu,
-            26: self._scaled_imu,
+            26: lambda f, sysid, compid: self._scaled_imu(f, sysid, compid, "SCALED_IMU", 0),
+            116: lambda f, sysid, compid: self._scaled_imu(f, sysid, compid, "SCALED_IMU2", 1),
+            129: lambda f, sysid, compid: self._scaled_imu(f, sysid, compid, "SCALED_IMU3", 2),
+            124: self._gps2_raw,
             105: self._highres_imu,
             24: self._gps_raw_int,
             232: self._gps_input,
@@ -581,14 +587,14 @@ class Decoder:
             mag = (xm * sm, ym * sm, zm * sm)
         return ImuSample(t, gyro, accel, mag, sid)
 
-    def _scaled_imu(self, f: tuple, sysid: int, compid: int):
+    def _scaled_imu(self, f: tuple, sysid: int, compid: int, name: str, sensor_id: int):
         t_ms, xa, ya, za, xg, yg, zg, xm, ym, zm, _temp = f
         if max(xa, ya, za, xg, yg, zg) >= INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -INT16_MAX:
-            self.counts["out_of_range:SCALED_IMU"] += 1
+            self.counts["out_of_range:" + name] += 1
             return False
         sa = G0 * 1e-3
         mag = (xm * 1e-3, ym * 1e-3, zm * 1e-3) if (xm or ym or zm) else None
-        return self._imu("SCALED_IMU", sysid, compid, t_ms * 1000, 0, xg * 1e-3, yg * 1e-3,
+        return self._imu(name, sysid, compid, t_ms * 1000, sensor_id, xg * 1e-3, yg * 1e-3,
                          zg * 1e-3, xa * sa, ya * sa, za * sa, mag)
 
     def _highres_imu(self, f: tuple, sysid: int, compid: int):
@@ -615,6 +621,18 @@ class Decoder:
     def _gps_raw_int(self, f: tuple, sysid: int, compid: int):
         (t, lat, lon, alt, eph, epv, vel, cog, fix_type, sats, _alt_ell,
          h_acc, v_acc, vel_acc, _hdg_acc, yaw) = f
+        return self._gps_raw("GPS_RAW_INT", 0, sysid, compid, t, lat, lon, alt, eph, epv, vel, cog,
+                             fix_type, sats, h_acc, v_acc, vel_acc, yaw)
+
+    def _gps2_raw(self, f: tuple, sysid: int, compid: int):
+        (t, lat, lon, alt, _dgps_age, eph, epv, vel, cog, fix_type, sats, _dgps_numch, yaw,
+         _alt_ell, h_acc, v_acc, vel_acc, _hdg_acc) = f
+        return self._gps_raw("GPS2_RAW", 1, sysid, compid, t, lat, lon, alt, eph, epv, vel, cog,
+                             fix_type, sats, h_acc, v_acc, vel_acc, yaw)
+
+    def _gps_raw(self, name: str, sensor_id: int, sysid: int, compid: int, t: int, lat: int, lon: int,
+                 alt: int, eph: int, epv: int, vel: int, cog: int, fix_type: int, sats: int,
+                 h_acc: int, v_acc: int, vel_acc: int, yaw: int):
         lat_deg, lon_deg, alt_m = lat * 1e-7, lon * 1e-7, alt * 1e-3
         vel_ne = None
         if vel != UINT16_MAX:
@@ -624,7 +642,7 @@ class Decoder:
                 vel_ne = (speed * math.cos(c), speed * math.sin(c))
             elif vel == 0:
                 vel_ne = (0.0, 0.0)
-        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, speed * speed if vel_ne else 0.0):
+        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, speed * speed if vel_ne else 0.0):
             return False
         uere = self.config.gnss_uere_m
         from_dop = False
@@ -639,7 +657,7 @@ class Decoder:
         elif epv and epv != UINT16_MAX:
             v, from_dop = epv * 0.01 * uere, True
         yaw_rad = None if yaw in (0, UINT16_MAX) else (yaw % 36000) * 0.01 * _DEG
-        st = self._stream("gnss", ("GPS_RAW_INT", sysid, compid, 0))
+        st = self._stream("gnss", (name, sysid, compid, sensor_id))
         if st is None:
             return None
         tt = st.map(t, self._rx_us)
@@ -647,7 +665,7 @@ class Decoder:
             return False
         return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel_ne, None,
                        h, v, vel_acc * 1e-3 if vel_acc else None, None if sats == 255 else sats,
-                       yaw_rad, from_dop, 0)
+                       yaw_rad, from_dop, sensor_id)
 
     def _gps_input(self, f: tuple, sysid: int, compid: int):
         (t, _week_ms, lat, lon, alt, hdop, vdop, vn, ve, vd, spd_acc, h_acc, v_acc,

@@ -247,3 +247,29 @@ def test_hil_state_quaternion_is_truth():
     assert s.lat_rad == pytest.approx(44.7 * DEG) and s.alt_m == pytest.approx(120.5)
     assert s.vel_n == pytest.approx((12.34, -5.67, 0.89))
     assert s.quat_nb == pytest.approx((0.9, 0.1, -0.2, 0.3), abs=1e-7)
+
+
+def test_scaled_imu2_imu3_and_gps2_raw_are_further_sensors():
+    from pymavlink.dialects.v20 import common as mavlink2
+    rng = random.Random(12)
+    m = mav()
+    base = scaled_imu(rng, 5000)
+    args = (base.time_boot_ms, base.xacc, base.yacc, base.zacc, base.xgyro, base.ygyro, base.zgyro,
+            base.xmag, base.ymag, base.zmag, base.temperature)
+    imu2 = mavlink2.MAVLink_scaled_imu2_message(*args).pack(m)
+    imu3 = mavlink2.MAVLink_scaled_imu3_message(*args).pack(m)
+    s = decode_one(imu2, CodecConfig(imu_stream="SCALED_IMU2")).sample
+    assert s.sensor_id == 1 and s.time_us == 5_000_000
+    assert s.accel_b == pytest.approx((base.xacc * G * 1e-3, base.yacc * G * 1e-3, base.zacc * G * 1e-3))
+    assert decode_one(imu3, CodecConfig(imu_stream="SCALED_IMU3")).sample.sensor_id == 2
+    dec = Decoder()  # auto: the first heard is used, the other is not
+    assert dec.feed(imu2)[0].sample.sensor_id == 1 and dec.feed(imu3)[0].sample is None
+    g = gps_raw_int(rng, 7_000_000)
+    gps2 = mavlink2.MAVLink_gps2_raw_message(
+        g.time_usec, g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.cog, g.satellites_visible,
+        3, 100, g.yaw, g.alt_ellipsoid, g.h_acc, g.v_acc, g.vel_acc, g.hdg_acc).pack(m)
+    f2 = decode_one(gps2).sample
+    f1 = decode_one(g.pack(m)).sample
+    assert f2.sensor_id == 1 and f1.sensor_id == 0
+    assert (f2.lat_rad, f2.alt_m, f2.vel_ne, f2.h_acc_m, f2.yaw_rad) == (
+        f1.lat_rad, f1.alt_m, f1.vel_ne, f1.h_acc_m, f1.yaw_rad)
