@@ -6,7 +6,7 @@ CPU time (process_time), best of REPS, runs interleaved so both sides see the sa
 import random, sys, time
 from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
-from mavref import mav, raw_imu, gps_raw_int, highres_imu, scaled_imu
+from mavref import mav, raw_imu, gps_raw_int, highres_imu, scaled_imu, sim_state
 from pymavlink.dialects.v20 import common as mavlink2
 from navsvc.io.codec import Decoder
 
@@ -17,6 +17,7 @@ def frames(kind, n=10000):
         if kind == 'RAW_IMU': msg = raw_imu(rng, t); msg.id = 0
         elif kind == 'SCALED_IMU': msg = scaled_imu(rng, t // 1000 + k)
         elif kind == 'HIGHRES_IMU': msg = highres_imu(rng, t); msg.id = 0
+        elif kind == 'SIM_STATE': msg = sim_state(rng)
         else: msg = gps_raw_int(rng, t); msg.lat = msg.lon = msg.alt = 0
         out.append(msg.pack(m))
     return out
@@ -28,14 +29,14 @@ def cost(fn, n, reps):
     return best
 
 reps = int(sys.argv[1]) if len(sys.argv) > 1 else 15
-for kind in ['RAW_IMU', 'SCALED_IMU', 'HIGHRES_IMU', 'GPS_RAW_INT']:
+for kind in ['RAW_IMU', 'SCALED_IMU', 'HIGHRES_IMU', 'GPS_RAW_INT', 'SIM_STATE']:
     fs = frames(kind); blob = b''.join(fs)
     chunks = [blob[i:i+4096] for i in range(0, len(blob), 4096)]
     def ours(src):
         def run():
             d = Decoder(); n = 0
             for f in src: n += len(d.feed(f))
-            assert n == len(fs) or kind == 'SCALED_IMU', n
+            assert n == len(fs) or kind in ('SCALED_IMU', 'SIM_STATE'), n
         return run
     def pym(src):
         def run():
