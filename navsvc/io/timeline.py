@@ -101,8 +101,9 @@ class Stream:
         tl = self._tl
         if not raw_us:
             t = tl._latest if tl._latest > self._last_t else self._last_t + 1
+            t = max(t, 0)
             self._last_t = t
-            if t > tl._latest:
+            if 0 <= tl._latest < t:  # before any timed sample, the timeline is not started by this
                 tl._latest = t
             return t
         clock = self._clock

@@ -155,3 +155,12 @@ def test_decoder_uses_the_vehicles_system_time_only():
     g = gps_raw_int(rng, UNIX + 100_000)
     g.lat = g.lon = g.alt = 0
     assert dec.feed(g.pack(veh))[0].sample.time_us == 20_100_000
+
+
+def test_untimed_messages_before_any_timestamp_do_not_start_the_timeline():
+    # GIVEN SIM_STATE before any IMU WHEN the IMU arrives THEN the IMU still keeps its own numbers
+    tl = Timeline()
+    assert tl.map(SRC, "SIM_STATE", None) == 0
+    assert tl.map(SRC, "SIM_STATE", None) == 1
+    assert feed(tl, [5_000_000]) == [5_000_000]
+    assert tl.map(SRC, "SIM_STATE", None) == 5_000_000
