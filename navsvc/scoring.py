@@ -8,6 +8,7 @@ solution within ``max_dt_us`` is left out, not interpolated.
 from __future__ import annotations
 
 import math
+from array import array
 
 import numpy as np
 
@@ -20,22 +21,27 @@ _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
 class TruthScore:
     """Accumulates position errors (NED, m) against truth, with the filter's own sigma."""
 
-    def __init__(self, max_dt_us: int = 2_500):
+    def __init__(self, rate_hz: float = 20.0, max_dt_us: int = 2_500):
+        # scored at a fixed rate into a flat float array: an hour-long replay stays small
+        self.period_us = int(1e6 / rate_hz)
         self.max_dt_us = max_dt_us
-        self._rows: list[tuple] = []
+        self._next_us = 0
+        self._rows = array("d")
 
     def truth(self, t: TruthSample, sol: NavSolution | None, origin) -> None:
-        if sol is None or origin is None or abs(sol.time_us - t.time_us) > self.max_dt_us:
+        if t.time_us < self._next_us or sol is None or origin is None:
             return
-        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
+        if abs(sol.time_us - t.time_us) > self.max_dt_us or sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
             return
+        self._next_us = (t.time_us // self.period_us + 1) * self.period_us
         true_n = lla_to_ned(t.lat_rad, t.lon_rad, t.alt_m, origin)
-        err = [sol.pos_n[i] - true_n[i] for i in range(3)]
-        self._rows.append((t.time_us, *err, *sol.pos_sigma_m, int(sol.mode)))
+        p = sol.pos_n
+        self._rows.extend((t.time_us, p[0] - true_n[0], p[1] - true_n[1], p[2] - true_n[2],
+                           *sol.pos_sigma_m, int(sol.mode)))
 
     def arrays(self) -> np.ndarray:
         """Rows (time_us, err_n, err_e, err_d, sigma_n, sigma_e, sigma_d, mode)."""
-        return np.array(self._rows, dtype=float).reshape(-1, 8)
+        return np.frombuffer(self._rows, dtype=float).reshape(-1, 8)
 
     def summary(self, min_outage_s: float = 2.0) -> dict | None:
         """RMS, CEP50/95, max, share inside 3-sigma, and the error at the end of each outage.

@@ -122,9 +122,11 @@ def peak_memory_mb(minutes: float, imu_hz: float) -> tuple[float, int]:
     with tempfile.TemporaryDirectory() as d:
         log = Path(d) / "long.mcap"
         n_imu = make_log(log, minutes, imu_hz)
-        code = ("import resource, sys\nfrom navsvc.replay import replay\n"
+        # VmHWM, not ru_maxrss: the latter keeps the forking parent's peak across exec
+        code = ("from pathlib import Path\nfrom navsvc.replay import replay\n"
                 f"replay({str(log)!r}, output={str(Path(d) / 'out.mcap')!r}, quiet=True)\n"
-                "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+                "print([l.split()[1] for l in Path('/proc/self/status').read_text().splitlines()"
+                " if l.startswith('VmHWM')][0])")
         res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
         return int(res.stdout.split()[-1]) / 1024.0, n_imu
 
