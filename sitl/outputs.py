@@ -23,9 +23,8 @@ class MavlinkSink:
         from pymavlink import mavutil
 
         try:
-            # write=True: a plain file name is written (pymavlink's timestamped format), not read
             self._conn = mavutil.mavlink_connection(connection, source_system=sysid, dialect="common",
-                                                    autoreconnect=True, write=True)
+                                                    autoreconnect=True)
         except Exception as exc:  # pymavlink raises bare OSError/ValueError/SerialException
             raise LinkError(f"{connection}: cannot open: {exc}") from None
         self.name = connection
@@ -90,13 +89,43 @@ class TlogSink:
         self.close()
 
 
+class RawFileSink:
+    """MAVLink frames back to back, nothing else."""
+
+    def __init__(self, path: str):
+        try:
+            self._f = open(path, "wb")
+        except OSError as exc:
+            raise LinkError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        self.name = path
+
+    def write(self, time_us: int, frame: bytes) -> None:
+        self._f.write(frame)
+
+    def close(self) -> None:
+        self._f.close()
+
+    def __enter__(self) -> RawFileSink:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_CONNECTIONS = ("udpout:", "udpin:", "udp:", "udpbcast:", "tcp:", "tcpin:", "uds:", "unix:", "mcast:", "ws:",
+                "wss:", "wsserver:", "/dev/", "com")
+
+
 def open_sink(out: str, metadata: dict[str, str] | None = None, sysid: int = 1):
-    """The sink for ``out``: ``*.mcap``, ``*.tlog``, else a pymavlink connection string."""
+    """The sink for ``out``: ``*.mcap``, ``*.tlog``, a pymavlink connection (``udpout:``, ``tcp:``,
+    a serial device), else a file of bare frames."""
     if out.endswith(".mcap"):
         return McapSink(out, metadata or {})
     if out.endswith(".tlog"):
         return TlogSink(out)
-    return MavlinkSink(out, sysid)
+    if out.lower().startswith(_CONNECTIONS):
+        return MavlinkSink(out, sysid)
+    return RawFileSink(out)
 
 
 class Pacer:

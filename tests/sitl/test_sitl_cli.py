@@ -38,6 +38,19 @@ def test_sim_to_tlog_is_stamped_with_the_boot_epoch(tmp_path):
     assert [(t - UNIX_EPOCH_AT_BOOT_US, f) for t, f in got] == want
 
 
+def test_sim_to_a_plain_file_writes_bare_frames_pymavlink_reads(tmp_path):
+    out = tmp_path / "flight.mav"
+    assert main(["sim", "--scenario", "paper", "--duration", "1", "--fast", "--quiet", "--out", str(out)]) == 0
+    want = list(Emitter(load_scenario("paper", {"duration_s": 1})).frames())
+    assert out.read_bytes() == b"".join(f for _, f in want)
+    conn = mavutil.mavlink_connection(str(out), notimestamps=True, dialect="common")
+    n = 0
+    while conn.recv_match() is not None:
+        n += 1
+    conn.close()
+    assert n == len(want)
+
+
 @pytest.mark.parametrize("argv,match", [
     (["sim", "--scenario", "nope", "--fast", "--out", "x.mcap"], "unknown scenario 'nope'"),
     (["sim", "--scenario", "survey", "--duration", "-3", "--fast", "--out", "x.mcap"],
