@@ -1,0 +1,151 @@
+"""``navsvc convert``: an ArduPilot log to an MCAP log, without running the filter.
+
+The MCAP holds what the importer made of the log, on the logger's topics
+(``/imu``, ``/gnss`` + ``/gnss/fix``, ``/truth`` + ``/truth/fix``), and the log's
+reference solutions each on their own topics:
+
+=============================  ===========================
+``/reference/<SOURCE>``        ``navsvc.ReferenceSample``
+``/reference/<SOURCE>/fix``    ``foxglove.LocationFix``
+=============================  ===========================
+
+``<SOURCE>`` is the message the reference came from (``XKF1``, ``POS``,
+``GLOBAL_POSITION_INT``, ``LOCAL_POSITION_NED``), so Foxglove's map shows the
+GPS, the truth and the autopilot's EKF side by side. The import report goes
+into the ``import`` metadata record and, as text, on ``/log``.
+
+A ``.tlog``'s IMU and GNSS are decoded by :mod:`navsvc.io.codec` (as the live
+service would decode them); its references and truth by
+:mod:`navsvc.io.tlogref`, on the autopilot's boot timeline.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import math
+from pathlib import Path
+
+from ..errors import InputError
+from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
+from .dataflash import ImportReport, open_dataflash
+from .mcaplog import McapLogger, flatten, run_metadata
+from .schemas import LOCATION_FIX, dataclass_schema
+from .tlogref import references_from_tlog
+
+REFERENCE_TOPIC = "/reference/{source}"
+REFERENCE_FIX_TOPIC = "/reference/{source}/fix"
+DATAFLASH_SUFFIXES = (".bin",)
+TLOG_SUFFIXES = (".tlog",)
+_UNTIMED_TRUTH = (108, 164)  # SIM_STATE, SIMSTATE
+_FIELDS = tuple(f.name for f in dataclasses.fields(ReferenceSample))
+_REFERENCE_SCHEMA = dataclass_schema(ReferenceSample)
+
+
+def log_reference(logger: McapLogger, ref: ReferenceSample) -> None:
+    """Write one reference solution on ``/reference/<source>`` and as a LocationFix beside it."""
+    logger.json(REFERENCE_TOPIC.format(source=ref.source), ref.time_us,
+                {k: getattr(ref, k) for k in _FIELDS}, "navsvc.ReferenceSample", _REFERENCE_SCHEMA)
+    sec, us = divmod(ref.time_us, 1_000_000)
+    fix = {"timestamp": {"sec": sec, "nsec": us * 1000}, "frame_id": ref.source.lower(),
+           "latitude": math.degrees(ref.lat_rad), "longitude": math.degrees(ref.lon_rad),
+           "altitude": ref.alt_m, "position_covariance": [0.0] * 9, "position_covariance_type": 0}
+    logger.json(REFERENCE_FIX_TOPIC.format(source=ref.source), ref.time_us, fix, "foxglove.LocationFix",
+                LOCATION_FIX)
+
+
+def log_sample(logger: McapLogger, s: ImuSample | GnssFix | TruthSample) -> None:
+    """Write one imported sample on the logger's topic for its type."""
+    if isinstance(s, ImuSample):
+        logger.imu(s)
+    elif isinstance(s, GnssFix):
+        logger.gnss(s)
+    else:
+        logger.truth(s)
+
+
+def tlog_sensor_samples(path: str | Path) -> tuple[list, dict]:
+    """The IMU and GNSS samples of a tlog, decoded by the codec as the live service would.
+
+    Returns the samples (receive order) and the codec's counts. Truth is left to
+    :func:`navsvc.io.tlogref.references_from_tlog`, which also reads SIMSTATE.
+    """
+    from .codec import Decoder
+    from .tlog import TlogReader
+
+    reader = TlogReader(path)
+    dec = Decoder()
+    out = []
+    for ts, frame in reader:
+        if _msgid(frame) in _UNTIMED_TRUTH:
+            # read by tlogref; fed to the codec first, an untimed message would pin its timeline at 0
+            continue
+        for d in dec.feed(frame, "tlog", rx_time_us=ts):
+            if isinstance(d.sample, (ImuSample, GnssFix)):
+                out.append(d.sample)
+    counts = {k: v for k, v in (dec.counts + reader.counts).items() if v}
+    return out, counts
+
+
+def _msgid(frame: bytes) -> int:
+    if frame[0] == 0xFD and len(frame) >= 10:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    return frame[5] if len(frame) >= 6 else -1
+
+
+def report_metadata(report: ImportReport) -> dict[str, str]:
+    """The import report as an MCAP metadata record (flat string map)."""
+    d = {k: getattr(report, k) for k in ("path", "start_us", "end_us", "used", "dropped", "skipped",
+                                         "missing", "instances", "chosen", "origin", "gps_epoch_us",
+                                         "truncated_bytes", "notes")}
+    return flatten({k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()})
+
+
+def convert(path: str | Path, output: str | Path) -> tuple[Path, str, int]:
+    """Convert an ArduPilot ``.BIN`` or ``.tlog`` to MCAP.
+
+    Returns
+    -------
+    output : Path, the MCAP written
+    summary : str, what was used and skipped
+    messages : int, messages written
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if Path(output).suffix.lower() != ".mcap":
+        raise InputError(f"{output}: convert writes MCAP: name the output FILE.mcap")
+    if suffix in DATAFLASH_SUFFIXES:
+        log = open_dataflash(path)
+        samples, refs, summary = log.samples(), log.references(), log.report.summary()
+        meta = {"import": report_metadata(log.report)}
+    elif suffix in TLOG_SUFFIXES:
+        found = references_from_tlog(path)
+        sensors, counts = tlog_sensor_samples(path)
+        samples = iter(sorted([*sensors, *found.truth], key=lambda s: s.time_us))
+        refs = found.references
+        decoded = ", ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        summary = f"{path}\n  codec: {decoded or 'nothing'}\n{found.summary()}"
+        meta = {"import": flatten({"path": str(path), "codec": dict(counts), "used": found.used,
+                                   "notes": list(found.notes)})}
+    else:
+        raise InputError(f"{path}: convert reads ArduPilot .BIN or .tlog logs, not {path.suffix or 'this file'}")
+    meta.update(run_metadata(command="convert", source=str(path)))
+    with McapLogger(output, meta) as logger:
+        first = True
+        for item in heapq.merge(samples, refs, key=lambda s: s.time_us):
+            if first:
+                logger.text(item.time_us, "info", summary, name="navsvc.convert")
+                first = False
+            if isinstance(item, ReferenceSample):
+                log_reference(logger, item)
+            else:
+                log_sample(logger, item)
+        return logger.path, summary, logger.messages_written
+
+
+def convert_command(args) -> int:
+    """``navsvc convert LOG -o OUT.mcap``: print what was used and skipped, and the output."""
+    out, summary, n = convert(args.log, args.output)
+    print(summary)
+    print(f"wrote {out}: {n} messages")
+    return 0
