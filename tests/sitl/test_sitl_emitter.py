@@ -233,6 +233,8 @@ def test_bad_emitter_arguments():
     ("drive-tunnel", "raw", {"gnss": {"outages": [{"start_s": 3.0, "end_s": 6.0}]}}),  # no-fix messages
     ("survey-latency", "raw", {"gnss": {"fix_drops": [{"start_s": 2.0, "end_s": 4.0, "fix_type": 2}]}}),
     ("multirotor", "scaled", {"truth": {"message": "hil_state_quaternion", "rate_hz": 50.0}}),
+    ("drive", "raw", {"imu": {"rate_hz": 1000.0}, "gnss": {"rate_hz": 10.0}}),
+    ("survey", "highres", {"imu": {"rate_hz": 50.0}, "gnss": {"rate_hz": 1.0}}),
 ])
 def test_navsvc_codec_decodes_the_frames_to_exactly_the_samples(name, imu_msg, over):
     """Two independent decodings agree to the bit: the emitter's (from its model arrays) and the codec's."""
