@@ -166,6 +166,9 @@ def _check_rates(sc: Scenario, source: str) -> None:
         # bank and tilt follow the commands: a step would be an instantaneous rotation
         raise ConfigError(f"{source}: trajectory.smooth_s = {tr.smooth_s!r}: must be > 0 for kind {tr.kind!r}"
                           f" (range (0, 30] s)")
+    if tr.kind == "paper" and tr.speed_m_s + tr.accel_m_s2 * tr.duration_s < 0:
+        raise ConfigError(f"{source}: trajectory.duration_s = {tr.duration_s!r}: the paper's constant "
+                          f"acceleration would reverse the speed after {-tr.speed_m_s / tr.accel_m_s2:.1f} s")
     dt_us = round(1e6 / sc.imu.rate_hz)
     if sc.truth.rate_hz > 0:
         step = round(1e6 / sc.truth.rate_hz)

@@ -52,6 +52,7 @@ def test_a_user_file_extends_a_builtin(tmp_path):
     ('[[gnss.outages]]\nbegin = 1.0\n', r"unknown field 'gnss\.outages\[0\]\.begin'"),
     ('[imu]\nrate_hz = 300.0\n[truth]\nrate_hz = 7.0\n', r"truth\.rate_hz = 7\.0: must divide"),
     ('[imu\nrate_hz = 1\n', r"mine\.toml: malformed TOML"),
+    ('extends = "paper"\nduration_s = 120.0\n', r"duration_s = 120\.0: .*reverse the speed after 97\.1 s"),
     ('[trajectory]\nkind = "survey"\nsmooth_s = 0.0\n', r"trajectory\.smooth_s = 0\.0: must be > 0 for kind 'survey'"),
     ('extends = "nope"\n', r"unknown scenario 'nope' \(built-in: .*paper"),
 ])
