@@ -260,3 +260,15 @@ def test_hil_state_quaternion_truth_within_its_quantisation():
         assert np.abs(np.array(s.vel_n) - tr.vel_n[i]).max() <= 0.005
         assert np.abs(np.array(s.quat_nb) - tr.quat_nb[i]).max() < 1e-7
         assert m.true_airspeed == round(np.linalg.norm(tr.vel_n[i]) * 100)
+
+
+def test_reported_accuracies_match_the_errors_over_a_long_run():
+    """Over 6 h (360 correlation times) the error spread is what h_acc / v_acc / vel_acc say."""
+    sc = load_scenario("multirotor", {"duration_s": 6 * 3600.0, "imu": {"rate_hz": 10.0}})
+    e = Emitter(sc, seed=9)
+    g = e.gnss
+    std = np.std(g.error_n, axis=0)
+    assert std[:2] == pytest.approx([g.h_acc_m[0]] * 2, rel=0.1)
+    assert std[2] == pytest.approx(g.v_acc_m[0], rel=0.1)
+    vel_err = g.vel_n - interpolate(e.truth, g.valid_us)["vel_n"]
+    assert np.std(vel_err[:, :2], axis=0) == pytest.approx([g.vel_acc_m_s[0]] * 2, rel=0.05)
