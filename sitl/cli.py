@@ -28,7 +28,8 @@ def sim_command(args) -> int:
             print(f"\rsim {scenario.name}: t {(t_us - em.truth.time_us[0]) / 1e6:7.1f} s  {n} frames",
                   end="", file=sys.stderr, flush=True)
 
-    with open_sink(args.out, meta, sysid=em.sysid) as sink:
+    biases = em.true_biases() if args.out.endswith(".mcap") else ()
+    with open_sink(args.out, meta, sysid=em.sysid, biases=biases) as sink:
         try:
             n = pump(em.frames(), sink, None if args.fast else Pacer(), progress)
         finally:

@@ -103,6 +103,14 @@ class Emitter:
         return TruthSample(int(t.time_us[i]), float(t.lat[i]), float(t.lon[i]), float(t.alt[i]),
                            tuple(map(float, t.vel_n[i])), tuple(map(float, t.quat_nb[i])))
 
+    def true_biases(self, every_us: int = 1_000_000) -> list[tuple[int, tuple, tuple]]:
+        """(time_us, gyro bias rad/s, accel bias m/s^2) of the IMU model, every ``every_us`` from the start."""
+        t = self.truth.time_us
+        step = max(1, every_us // int(t[1] - t[0])) if len(t) > 1 else 1
+        err = self.imu.errors
+        return [(int(t[i]), tuple(map(float, err.gyro_bias_b[i])), tuple(map(float, err.accel_bias_b[i])))
+                for i in range(0, len(t), step)]
+
     @cached_property
     def _truth_index(self) -> np.ndarray:
         step = 1

@@ -46,15 +46,21 @@ class MavlinkSink:
 
 
 class McapSink:
-    """navsvc's MCAP logger, raw inbound frames, with the run described in the metadata."""
+    """navsvc's MCAP logger: raw inbound frames, the run in the metadata, and (if given) the IMU's
+    true biases on ``/truth/biases`` interleaved in time order, for ``navsvc report``."""
 
-    def __init__(self, path: str, metadata: dict[str, str]):
+    def __init__(self, path: str, metadata: dict[str, str], biases: list[tuple[int, tuple, tuple]] = ()):
         from navsvc.io.mcaplog import McapLogger
 
         self._log = McapLogger(path, {"sitl": metadata})
+        self._biases = list(biases)
+        self._next = 0
         self.name = str(self._log.path)
 
     def write(self, time_us: int, frame: bytes) -> None:
+        while self._next < len(self._biases) and self._biases[self._next][0] <= time_us:
+            self._log.truth_biases(*self._biases[self._next])
+            self._next += 1
         self._log.raw(time_us, frame, "in")
 
     def close(self) -> None:
@@ -116,11 +122,11 @@ _CONNECTIONS = ("udpout:", "udpin:", "udp:", "udpbcast:", "tcp:", "tcpin:", "uds
                 "wss:", "wsserver:", "/dev/", "com")
 
 
-def open_sink(out: str, metadata: dict[str, str] | None = None, sysid: int = 1):
-    """The sink for ``out``: ``*.mcap``, ``*.tlog``, a pymavlink connection (``udpout:``, ``tcp:``,
-    a serial device), else a file of bare frames."""
+def open_sink(out: str, metadata: dict[str, str] | None = None, sysid: int = 1, biases=()):
+    """The sink for ``out``: ``*.mcap`` (with ``biases``, see :class:`McapSink`), ``*.tlog``, a
+    pymavlink connection (``udpout:``, ``tcp:``, a serial device), else a file of bare frames."""
     if out.endswith(".mcap"):
-        return McapSink(out, metadata or {})
+        return McapSink(out, metadata or {}, biases)
     if out.endswith(".tlog"):
         return TlogSink(out)
     if out.lower().startswith(_CONNECTIONS):
