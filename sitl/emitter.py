@@ -8,13 +8,16 @@ Timeline: ``time_us`` is simulated time since boot. The run (the trajectory's
 t = 0, where the paper's INS starts) begins at ``START_US`` = 1 s after boot,
 because MAVLink reads a zero timestamp as "none"; every schedule of a scenario
 (outages, glitches...) is in seconds of the run, and ``outage_windows`` /
-``glitch_windows`` give them in ``time_us``. IMU samples from the run's start
-every 1/rate to its duration inclusive; HEARTBEAT and SYSTEM_TIME at the
-start and every second after; GNSS fixes as :mod:`sitl.gnss` says (the first
-valid 1/rate into the run). Truth (SIM_STATE / TruthSample) is at the IMU rate, or at
-``truth.rate_hz``, on IMU epochs, right after the IMU message (or HIL_STATE_QUATERNION, by
-``truth.message``). At equal
-times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, SIM_STATE.
+``glitch_windows`` give them in ``time_us``.
+
+- IMU samples from the run's start every 1/rate to its duration inclusive;
+- HEARTBEAT and SYSTEM_TIME at the start and every second after;
+- GNSS fixes as :mod:`sitl.gnss` says (the first valid 1/rate into the run);
+- truth (SIM_STATE, or HIL_STATE_QUATERNION by ``truth.message``; TruthSample)
+  at the IMU rate, or at ``truth.rate_hz``, on IMU epochs, right after the
+  IMU message.
+
+At equal times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, truth.
 """
 
 from __future__ import annotations
@@ -65,6 +68,8 @@ class Emitter:
         if self.imu_msg == "scaled" and round(1e6 / self.scenario.imu.rate_hz) % 1000:
             raise ConfigError(f"{self.scenario.source or 'scenario'}: imu.rate_hz = {self.scenario.imu.rate_hz!r}: "
                               f"SCALED_IMU carries whole milliseconds, so the period must be one")
+        if self.seed < 0:
+            raise ConfigError(f"seed = {seed!r}: must be a whole number >= 0")
         for name, v in (("sysid", sysid), ("compid", compid)):
             if not 1 <= int(v) <= 255:
                 raise ConfigError(f"{name} = {v!r}: out of range [1, 255]")

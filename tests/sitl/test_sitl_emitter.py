@@ -222,6 +222,8 @@ def test_bad_emitter_arguments():
         Emitter(load_scenario("survey", {"imu.rate_hz": 400.0}), imu_msg="scaled")
     with pytest.raises(ConfigError, match=r"sysid = 0: out of range \[1, 255\]"):
         Emitter("paper", sysid=0)
+    with pytest.raises(ConfigError, match="seed = -1: must be a whole number >= 0"):
+        Emitter("paper", seed=-1)
     with pytest.raises(ConfigError, match="imu message 'fast'"):
         Emitter("paper", imu_msg="fast")
 
