@@ -43,6 +43,10 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default="udpout:127.0.0.1:14550", help="pymavlink connection or FILE.mcap / FILE.tlog")
     sim.add_argument("--fast", action="store_true", help="as fast as possible instead of real time")
     sim.add_argument("--imu", choices=("raw", "highres", "scaled"), help="IMU message (default: the scenario's)")
+    sim.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override one scenario field (gnss.rate_hz=1)")
+    sim.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
+    sim.add_argument("--compid", type=int, default=1, help="MAVLink component id")
     sim.add_argument("--quiet", action="store_true")
 
     sub.add_parser("scenarios", help="list the built-in emitter scenarios")

@@ -5,15 +5,20 @@ from __future__ import annotations
 import sys
 import time
 
+from navsvc.config import apply_overrides
+
 from .emitter import Emitter
 from .outputs import Pacer, open_sink, pump
 from .scenario import list_scenarios, load_scenario
 
 def sim_command(args) -> int:
     """Emit a scenario to ``args.out`` (real time unless ``args.fast``); returns the exit code."""
-    overrides = {"duration_s": args.duration} if args.duration is not None else None
+    overrides = apply_overrides({}, getattr(args, "set", []))
+    if args.duration is not None:
+        overrides["duration_s"] = args.duration
     scenario = load_scenario(args.scenario, overrides)
-    em = Emitter(scenario, seed=args.seed, imu_msg=args.imu)
+    em = Emitter(scenario, seed=args.seed, imu_msg=args.imu, sysid=getattr(args, "sysid", 1),
+                 compid=getattr(args, "compid", 1))
     meta = {"scenario": scenario.name, "source": scenario.source, "seed": str(em.seed), "imu": em.imu_msg,
             "duration_s": str(scenario.duration_s)}
     quiet = getattr(args, "quiet", False)

@@ -30,6 +30,16 @@ def test_sim_to_mcap_writes_exactly_the_emitters_frames(tmp_path):
     assert got == want and len(got) > 2000
 
 
+def test_sim_overrides_and_ids(tmp_path):
+    out = tmp_path / "o.mcap"
+    assert main(["sim", "--scenario", "survey", "--set", "gnss.rate_hz=1", "--set", "imu.profile=ideal",
+                 "--duration", "3", "--sysid", "7", "--compid", "2", "--fast", "--quiet", "--out", str(out)]) == 0
+    got = [f for _, _, f in LogReader(out).raw_frames()]
+    sc = load_scenario("survey", {"duration_s": 3, "gnss.rate_hz": 1, "imu.profile": "ideal"})
+    assert got == [f for _, f in Emitter(sc, sysid=7, compid=2).frames()]
+    assert main(["sim", "--scenario", "survey", "--set", "gnss.rate_hz=-1", "--fast", "--out", str(out)]) == 2
+
+
 def test_sim_to_tlog_is_stamped_with_the_boot_epoch(tmp_path):
     out = tmp_path / "p.tlog"
     assert main(["sim", "--scenario", "paper", "--duration", "2", "--fast", "--quiet", "--out", str(out)]) == 0
