@@ -7,9 +7,10 @@ rate) for a duration. Commands change through a raised-cosine blend of width
 integrals -- speed, course, distance -- come out as if the change were
 instantaneous). Speed, course and vertical velocity are integrated on the
 sample grid; the attitude follows from the vehicle's kind (flat, coordinated
-turn, multirotor thrust vector). Rates that are not commanded directly (roll
-and pitch) are differentiated numerically, which is consistent with the
-integration to second order (central differences telescope).
+turn, multirotor thrust vector). Body rates come from the Euler rates: the
+commanded yaw rate, the analytic derivative of the bank and flight-path laws
+(coordinated turn), or, for the thrust vector, second-order central
+differences, consistent with a trapezoidal integration (they telescope).
 
 The geodetic position is integrated on WGS-84 from the NED velocity, and the
 IMU truth is what an ideal strapdown IMU at the reference point measures:
@@ -131,6 +132,7 @@ def _paper(cfg: TrajectoryConfig) -> list[Segment]:
     segs = [Segment(cfg.turn_start_s, accel=a)]
     if cfg.turn_duration_s > 0:
         segs.append(Segment(cfg.turn_duration_s, accel=a, course_rate=rate))
+    # every program runs a little past the end of the run, so the grid never leaves it
     segs.append(Segment(max(cfg.duration_s - cfg.turn_start_s - cfg.turn_duration_s, 0.0) + 1.0, accel=a))
     return segs
 
@@ -189,7 +191,7 @@ def _multirotor(cfg: TrajectoryConfig) -> list[Segment]:
             segs.append(Segment(w))
         yaw = course
         segs += _leg(float(np.hypot(*d)), cfg.speed_m_s, acc, course=course)
-        segs.append(Segment(5.0))  # stop and hover at the waypoint
+        segs.append(Segment(max(5.0, w)))  # stop and hover: longer than a blend, so the course can change at rest
         pos = np.array([n, e])
         if i == 3:  # a full yaw rotation in place, then a longer hover
             segs += [Segment(10.0, yaw_rate=2 * math.pi / 10.0), Segment(10.0)]
