@@ -128,3 +128,14 @@ def test_navsvc_strapdown_reproduces_the_truth_from_ideal_sensors(name, limit):
     r_n, r_e = radii_np(tr.lat)
     d = np.stack([(lat - tr.lat) * (r_n + tr.alt), (lon - tr.lon) * (r_e + tr.alt) * np.cos(tr.lat), alt - tr.alt], 1)
     assert np.linalg.norm(d, axis=1).max() < limit
+
+
+@pytest.mark.parametrize("smooth_s", [1.0, 8.0])
+def test_multirotor_faces_its_leg_and_turns_only_at_rest(smooth_s):
+    tr = Emitter(load_scenario("multirotor", {"trajectory.smooth_s": smooth_s})).truth
+    yaw = tr.euler[:, 2]
+    sideways = -np.sin(yaw) * tr.vel_n[:, 0] + np.cos(yaw) * tr.vel_n[:, 1]
+    assert np.abs(sideways).max() < 1e-9
+    turning = np.abs(tr.rate_nb_b[:, 2]) > 1e-6
+    assert np.linalg.norm(tr.vel_n[turning, :2], axis=1).max() < 1e-9
+    assert np.linalg.norm(tr.vel_n[:, :2], axis=1).max() == pytest.approx(8.0)
