@@ -7,9 +7,10 @@ rate) for a duration. Commands change through a raised-cosine blend of width
 integrals -- speed, course, distance -- come out as if the change were
 instantaneous). Speed, course and vertical velocity are integrated on the
 sample grid; the attitude follows from the vehicle's kind (flat, coordinated
-turn, multirotor thrust vector). Rates that are not commanded directly (roll
-and pitch) are differentiated numerically, which is consistent with the
-integration to second order (central differences telescope).
+turn, multirotor thrust vector). Body rates come from the Euler rates: the
+commanded yaw rate, the analytic derivative of the bank and flight-path laws
+(coordinated turn), or, for the thrust vector, second-order central
+differences, consistent with a trapezoidal integration (they telescope).
 
 The geodetic position is integrated on WGS-84 from the NED velocity, and the
 IMU truth is what an ideal strapdown IMU at the reference point measures:
@@ -131,6 +132,7 @@ def _paper(cfg: TrajectoryConfig) -> list[Segment]:
     segs = [Segment(cfg.turn_start_s, accel=a)]
     if cfg.turn_duration_s > 0:
         segs.append(Segment(cfg.turn_duration_s, accel=a, course_rate=rate))
+    # every program runs a little past the end of the run, so the grid never leaves it
     segs.append(Segment(max(cfg.duration_s - cfg.turn_start_s - cfg.turn_duration_s, 0.0) + 1.0, accel=a))
     return segs
 
@@ -189,7 +191,7 @@ def _multirotor(cfg: TrajectoryConfig) -> list[Segment]:
             segs.append(Segment(w))
         yaw = course
         segs += _leg(float(np.hypot(*d)), cfg.speed_m_s, acc, course=course)
-        segs.append(Segment(5.0))  # stop and hover at the waypoint
+        segs.append(Segment(max(5.0, w)))  # stop and hover: longer than a blend, so the course can change at rest
         pos = np.array([n, e])
         if i == 3:  # a full yaw rotation in place, then a longer hover
             segs += [Segment(10.0, yaw_rate=2 * math.pi / 10.0), Segment(10.0)]
@@ -239,12 +241,12 @@ def _drive(cfg: TrajectoryConfig) -> list[Segment]:
 
 # --------------------------------------------------------------------------- generation
 
-def generate(cfg: TrajectoryConfig, rate_hz: float) -> Truth:
-    """Truth of ``cfg`` sampled at ``rate_hz`` from t = 0 to ``cfg.duration_s`` inclusive."""
+def generate(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0) -> Truth:
+    """Truth of ``cfg`` at ``rate_hz`` over ``cfg.duration_s`` inclusive; the run starts at ``start_us``."""
     segs, mode = program(cfg)
     dt_us = round(1e6 / rate_hz)
     n = int(round(cfg.duration_s * 1e6)) // dt_us + 1
-    time_us = np.arange(n, dtype=np.int64) * dt_us
+    time_us = start_us + np.arange(n, dtype=np.int64) * dt_us
     v0 = cfg.speed_m_s if cfg.kind in ("paper", "survey") else 0.0
     alt0 = cfg.origin_alt_m + (cfg.altitude_m if cfg.kind in ("paper", "survey") else 0.0)
     origin = (math.radians(cfg.origin_lat_deg), math.radians(cfg.origin_lon_deg), cfg.origin_alt_m)
@@ -347,13 +349,14 @@ def euler_to_quat(euler: np.ndarray) -> np.ndarray:
 
 def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tuple[float, float, float],
               alt0: float, speed0: float, course0: float, smooth_s: float) -> Truth:
-    """Integrate a motion program on the grid ``time_us`` and derive the IMU truth.
+    """Integrate a motion program on the grid ``time_us`` (the program starts at its first time)
+    and derive the IMU truth.
 
     ``mode`` is the attitude law: ``flat`` (roll = pitch = 0, yaw = course),
     ``coordinated`` (fixed wing: bank for the turn, pitch along the flight path)
     or ``thrust`` (multirotor: body z against the specific force, yaw commanded).
     """
-    t = time_us * 1e-6
+    t = (time_us - time_us[0]) * 1e-6
     c = _commands(segs, t, smooth_s, course0)
     speed = speed0 + _cumtrapz(c["accel"], t)
     course = c["course_set"] + _cumtrapz(c["course_rate"], t)

@@ -7,7 +7,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from navsvc.types import GnssFix, ImuSample, TruthSample
-from sitl.emitter import Emitter
+from sitl.emitter import START_US, Emitter
 from sitl.scenario import load_scenario
 from sitl.trajectory import interpolate, radii_np
 
@@ -33,35 +33,36 @@ def test_samples_are_in_time_order_and_typed():
     imu = [x for x in s if isinstance(x, ImuSample)]
     fixes = [x for x in s if isinstance(x, GnssFix)]
     truth = [x for x in s if isinstance(x, TruthSample)]
-    assert imu[0].time_us == 0 and imu[1].time_us == 5000 and imu[-1].time_us == 25_800_000
+    assert imu[0].time_us == START_US == 1_000_000 and imu[1].time_us == 1_005_000
+    assert imu[-1].time_us == 26_800_000
     assert len(truth) == len(imu)
-    assert fixes[0].time_us == 1_000_000  # first fix at 1/f
+    assert fixes[0].time_us == START_US + 1_000_000  # first fix at 1/f into the run
     assert all(f.fix_type == 4 and f.vel_d is None and f.vel_ne is not None for f in fixes)
     # present 6.4 s / absent 3.2 s: none in [6.4, 9.6), [16, 19.2), [25.6, ...)
-    assert [f.time_us // 1_000_000 for f in fixes] == [1, 2, 3, 4, 5, 6, 10, 11, 12, 13, 14, 15, 20, 21, 22, 23, 24, 25]
+    assert [(f.time_us - START_US) // 1_000_000 for f in fixes] == [*range(1, 7), *range(10, 16), *range(20, 26)]
 
 
 def test_periodic_outages_happen_exactly_when_scheduled():
     e = Emitter("paper-accx-5hz")
     fixes = [x.time_us for x in e.samples() if isinstance(x, GnssFix)]
-    assert e.outage_windows[:3] == [(6_400_000, 9_600_000), (16_000_000, 19_200_000), (25_600_000, 28_800_000)]
-    every = range(200_000, 25_800_001, 200_000)
+    assert e.outage_windows[:3] == [(7_400_000, 10_600_000), (17_000_000, 20_200_000), (26_600_000, 29_800_000)]
+    every = range(1_200_000, 26_800_001, 200_000)
     expect = [t for t in every if not any(a <= t < b for a, b in e.outage_windows)]
     assert fixes == expect
-    assert 6_200_000 in fixes and 6_400_000 not in fixes and 9_400_000 not in fixes and 9_600_000 in fixes
+    assert 7_200_000 in fixes and 7_400_000 not in fixes and 10_400_000 not in fixes and 10_600_000 in fixes
 
 
 def test_scheduled_outages_and_nofix_mode():
     e = Emitter(load_scenario("drive-tunnel", {"trajectory": {"duration_s": 260.0}}))
     fixes = [x for x in e.samples() if isinstance(x, GnssFix)]
-    assert e.outage_windows == [(200_000_000, 245_000_000)]
-    inside = [f for f in fixes if 200_000_000 <= f.time_us < 245_000_000]
+    assert e.outage_windows == [(201_000_000, 246_000_000)]
+    inside = [f for f in fixes if 201_000_000 <= f.time_us < 246_000_000]
     assert len(inside) == 45 * 5 and all(f.fix_type == 1 and f.vel_ne is None and f.h_acc_m is None
                                           for f in inside)
-    assert all(f.fix_type == 3 for f in fixes if not 200_000_000 <= f.time_us < 245_000_000)
+    assert all(f.fix_type == 3 for f in fixes if not 201_000_000 <= f.time_us < 246_000_000)
     silent = Emitter(load_scenario("survey-outage", {"trajectory": {"duration_s": 200.0}}))
     t = [x.time_us for x in silent.samples() if isinstance(x, GnssFix)]
-    assert max(x for x in t if x < 120_000_000) == 119_800_000 and min(x for x in t if x >= 120_000_000) == 150_000_000
+    assert max(x for x in t if x < 121_000_000) == 120_800_000 and min(x for x in t if x >= 121_000_000) == 151_000_000
 
 
 def _fix_offsets(e):
@@ -81,13 +82,13 @@ def test_glitches_happen_exactly_when_scheduled():
     glitches = [{"start_s": 10.0, "duration_s": 4.0, "kind": "step", "offset_n_m": [20.0, -5.0, 1.0]},
                 {"start_s": 20.0, "duration_s": 5.0, "kind": "ramp", "offset_n_m": [0.0, 30.0, 0.0]}]
     e = Emitter(load_scenario("survey-ideal", {"trajectory": {"duration_s": 30.0}, "gnss": {"glitches": glitches}}))
-    assert e.glitch_windows == [(10_000_000, 14_000_000), (20_000_000, 25_000_000)]
+    assert e.glitch_windows == [(11_000_000, 15_000_000), (21_000_000, 26_000_000)]
     t, d, _ = _fix_offsets(e)
     expect = np.zeros_like(d)
-    step = (t >= 10_000_000) & (t < 14_000_000)
+    step = (t >= 11_000_000) & (t < 15_000_000)
     expect[step] = [20.0, -5.0, 1.0]
-    ramp = (t >= 20_000_000) & (t < 25_000_000)
-    expect[ramp, 1] = 30.0 * (t[ramp] - 20_000_000) / 5_000_000
+    ramp = (t >= 21_000_000) & (t < 26_000_000)
+    expect[ramp, 1] = 30.0 * (t[ramp] - 21_000_000) / 5_000_000
     assert np.abs(d - expect).max() < 0.02  # degE7 and mm quantisation
 
 
@@ -95,7 +96,7 @@ def test_latency_and_lever_arm():
     over = {"trajectory": {"duration_s": 60.0}, "gnss": {"latency_s": 0.2, "lever_arm_b_m": [2.0, 0.0, -1.0]}}
     e = Emitter(load_scenario("survey-ideal", over))
     t, d, fixes = _fix_offsets(e)
-    assert t[0] == 400_000  # valid at 0.2 s, delivered 0.2 s later
+    assert t[0] == START_US + 400_000  # valid 0.2 s into the run, delivered 0.2 s later
     tr = interpolate(e.truth, t - 200_000)
     from sitl.trajectory import euler_to_dcm
     lever = euler_to_dcm(tr["euler"]) @ np.array([2.0, 0.0, -1.0])
@@ -140,7 +141,7 @@ def test_every_field_decodes_back_through_pymavlink(imu_msg):
 
     # IMU: the decoded message is the sample, and the sample is the model within its quantisation
     scale_a, scale_g, scale_m = (1.0, 1.0, 1.0) if imu_msg == "highres" else (G0 / 1000, 1e-3, 1e-3)
-    for i, (m, s) in enumerate(zip(m_imu, imu)):
+    for m, s in zip(m_imu, imu):
         t = m.time_boot_ms * 1000 if imu_msg == "scaled" else m.time_usec
         assert t == s.time_us
         assert s.accel_b == pytest.approx((m.xacc * scale_a, m.yacc * scale_a, m.zacc * scale_a), rel=1e-14)
@@ -162,13 +163,15 @@ def test_every_field_decodes_back_through_pymavlink(imu_msg):
     for i, ((t, m), f) in enumerate(zip(m_gps, fixes)):
         assert m.time_usec == t == f.time_us
         assert m.fix_type == f.fix_type == 3
-        assert (math.radians(m.lat * 1e-7), math.radians(m.lon * 1e-7)) == pytest.approx((f.lat_rad, f.lon_rad), abs=1e-15)
+        assert math.radians(m.lat * 1e-7) == pytest.approx(f.lat_rad, abs=1e-15)
+        assert math.radians(m.lon * 1e-7) == pytest.approx(f.lon_rad, abs=1e-15)
         assert m.alt / 1000 == pytest.approx(f.alt_m, abs=1e-12) and m.alt_ellipsoid == m.alt
         assert abs(m.lat * 1e-7 - math.degrees(g.lat[i])) <= 0.5e-7 and abs(m.alt / 1000 - g.alt[i]) <= 0.0005
         speed, cog = m.vel / 100, math.radians(m.cog / 100)
         assert f.vel_ne == pytest.approx((speed * math.cos(cog), speed * math.sin(cog)), abs=1e-12)
         assert abs(speed - math.hypot(*g.vel_n[i, :2])) <= 0.005
-        assert abs((math.degrees(math.atan2(g.vel_n[i, 1], g.vel_n[i, 0])) - m.cog / 100 + 180) % 360 - 180) <= 0.005
+        course = math.degrees(math.atan2(g.vel_n[i, 1], g.vel_n[i, 0]))
+        assert abs((course - m.cog / 100 + 180) % 360 - 180) <= 0.005
         assert m.h_acc / 1000 == pytest.approx(f.h_acc_m, abs=1e-12) and abs(f.h_acc_m - g.h_acc_m[i]) <= 0.0005
         assert (m.v_acc / 1000, m.vel_acc / 1000) == pytest.approx((f.v_acc_m, f.vel_acc_m_s), abs=1e-12)
         assert m.eph == round(100 * g.hdop[i]) and m.epv == round(100 * g.vdop[i])
@@ -176,9 +179,98 @@ def test_every_field_decodes_back_through_pymavlink(imu_msg):
     # SIM_STATE: the truth, timestamped by the IMU message before it
     tr = e.truth
     for i, (m, s) in enumerate(zip(m_sim, truth)):
-        assert s.time_us == int(tr.time_us[i]) // (1000 if imu_msg == "scaled" else 1) * (1000 if imu_msg == "scaled" else 1)
-        assert math.radians(m.lat_int * 1e-7) == pytest.approx(s.lat_rad, abs=1e-15) and abs(m.lat_int * 1e-7 - math.degrees(tr.lat[i])) <= 0.5e-7
+        step = 1000 if imu_msg == "scaled" else 1
+        assert s.time_us == int(tr.time_us[i]) // step * step
+        assert math.radians(m.lat_int * 1e-7) == pytest.approx(s.lat_rad, abs=1e-15)
+        assert abs(m.lat_int * 1e-7 - math.degrees(tr.lat[i])) <= 0.5e-7
         assert (m.q1, m.q2, m.q3, m.q4) == s.quat_nb
         assert np.abs(np.array(s.quat_nb) - tr.quat_nb[i]).max() < 1e-7
         assert (m.vn, m.ve, m.vd) == s.vel_n and np.abs(np.array(s.vel_n) - tr.vel_n[i]).max() < 1e-5
         assert abs(m.alt - tr.alt[i]) < 1e-4 and abs(m.xgyro - tr.gyro_b[i, 0]) < 1e-6
+
+
+def test_fix_drops_and_degradations_happen_when_scheduled():
+    e = Emitter(load_scenario("multirotor-degraded", {"duration_s": 270.0}))
+    fixes = [x for x in e.samples() if isinstance(x, GnssFix)]
+    run = [(f.time_us - START_US) / 1e6 for f in fixes]
+    for s, f in zip(run, fixes):
+        degraded = 120.0 <= s < 180.0
+        assert f.satellites == (5 if degraded else 12)
+        assert f.h_acc_m == pytest.approx(math.hypot(0.3 * (3 if degraded else 1), 1.0), abs=1e-3)
+        assert f.fix_type == (2 if 250.0 <= s < 260.0 else 3)
+    assert sum(1 for s in run if 250.0 <= s < 260.0) == 50
+
+
+def test_magnetometer_reads_the_earth_field_in_the_body():
+    over = {"duration_s": 60.0, "imu": {"mag_hard_iron_gauss": [0.05, -0.02, 0.01]}}
+    e = Emitter(load_scenario("survey-ideal", over))
+    from sitl.trajectory import euler_to_dcm
+    field_b = np.einsum("nji,j->ni", euler_to_dcm(e.truth.euler), np.array(e.scenario.imu.mag_field_n_gauss))
+    assert np.abs(e.imu.mag_b - field_b - [0.05, -0.02, 0.01]).max() < 1e-12
+    assert np.linalg.norm(e.imu.mag_b[0] - [0.05, -0.02, 0.01]) == pytest.approx(0.4775, abs=1e-3)
+
+
+def test_sensor_streams_are_independent():
+    a = Emitter(load_scenario("survey", SHORT), seed=5)
+    b = Emitter(load_scenario("survey", {**SHORT, "gnss": {"rate_hz": 10.0, "latency_s": 0.1}}), seed=5)
+    assert np.array_equal(a.imu.gyro_b, b.imu.gyro_b) and np.array_equal(a.imu.accel_b, b.imu.accel_b)
+
+
+def test_bad_emitter_arguments():
+    from navsvc.errors import ConfigError
+    with pytest.raises(ConfigError, match="SCALED_IMU carries whole milliseconds"):
+        Emitter(load_scenario("survey", {"imu.rate_hz": 400.0}), imu_msg="scaled")
+    with pytest.raises(ConfigError, match=r"sysid = 0: out of range \[1, 255\]"):
+        Emitter("paper", sysid=0)
+    with pytest.raises(ConfigError, match="seed = -1: must be a whole number >= 0"):
+        Emitter("paper", seed=-1)
+    with pytest.raises(ConfigError, match="imu message 'fast'"):
+        Emitter("paper", imu_msg="fast")
+
+
+@pytest.mark.parametrize("name,imu_msg,over", [
+    ("survey", "raw", {}),
+    ("survey", "highres", {}),
+    ("survey", "scaled", {}),
+    ("drive-tunnel", "raw", {"gnss": {"outages": [{"start_s": 3.0, "end_s": 6.0}]}}),  # no-fix messages
+    ("survey-latency", "raw", {"gnss": {"fix_drops": [{"start_s": 2.0, "end_s": 4.0, "fix_type": 2}]}}),
+    ("multirotor", "scaled", {"truth": {"message": "hil_state_quaternion", "rate_hz": 50.0}}),
+    ("drive", "raw", {"imu": {"rate_hz": 1000.0}, "gnss": {"rate_hz": 10.0}}),
+    ("survey", "highres", {"imu": {"rate_hz": 50.0}, "gnss": {"rate_hz": 1.0}}),
+])
+def test_navsvc_codec_decodes_the_frames_to_exactly_the_samples(name, imu_msg, over):
+    """Two independent decodings agree to the bit: the emitter's (from its model arrays) and the codec's."""
+    from navsvc.io.codec import Decoder
+
+    e = Emitter(load_scenario(name, {"duration_s": 10.0, **over}), seed=6, imu_msg=imu_msg)
+    dec = Decoder()
+    got = [d.sample for t, f in e.frames() for d in dec.feed(f) if d.sample is not None]
+    assert got == list(e.samples())
+    assert not dec.rejected()
+
+
+def test_hil_state_quaternion_truth_within_its_quantisation():
+    e = Emitter(load_scenario("survey", {"duration_s": 5.0, "truth": {"message": "hil_state_quaternion"}}))
+    msgs = _parse(e.frames())
+    hil = [m for _, m in msgs if m.get_type() == "HIL_STATE_QUATERNION"]
+    assert len(hil) == len(e.truth) and not any(m.get_type() == "SIM_STATE" for _, m in msgs)
+    truth = [s for s in e.samples() if isinstance(s, TruthSample)]
+    tr = e.truth
+    for i, (m, s) in enumerate(zip(hil, truth)):
+        assert m.time_usec == s.time_us == tr.time_us[i]
+        assert abs(m.lat * 1e-7 - math.degrees(tr.lat[i])) <= 0.5e-7 and abs(m.alt / 1000 - tr.alt[i]) <= 0.0005
+        assert np.abs(np.array(s.vel_n) - tr.vel_n[i]).max() <= 0.005
+        assert np.abs(np.array(s.quat_nb) - tr.quat_nb[i]).max() < 1e-7
+        assert m.true_airspeed == round(np.linalg.norm(tr.vel_n[i]) * 100)
+
+
+def test_reported_accuracies_match_the_errors_over_a_long_run():
+    """Over 6 h (360 correlation times) the error spread is what h_acc / v_acc / vel_acc say."""
+    sc = load_scenario("multirotor", {"duration_s": 6 * 3600.0, "imu": {"rate_hz": 10.0}})
+    e = Emitter(sc, seed=9)
+    g = e.gnss
+    std = np.std(g.error_n, axis=0)
+    assert std[:2] == pytest.approx([g.h_acc_m[0]] * 2, rel=0.1)
+    assert std[2] == pytest.approx(g.v_acc_m[0], rel=0.1)
+    vel_err = g.vel_n - interpolate(e.truth, g.valid_us)["vel_n"]
+    assert np.std(vel_err[:, :2], axis=0) == pytest.approx([g.vel_acc_m_s[0]] * 2, rel=0.05)

@@ -47,10 +47,13 @@ def test_a_user_file_extends_a_builtin(tmp_path):
     ('colour = "red"\n', r"mine\.toml: unknown field 'colour'"),
     ('[trajectory]\nkind = "boat"\n', r"mine\.toml: trajectory\.kind = 'boat': must be one of paper, survey"),
     ('[[gnss.outages]]\nstart_s = 5.0\nend_s = 2.0\n', r"mine\.toml: gnss\.outages\[0\]\.end_s = 2\.0: must be after"),
-    ('[[gnss.glitches]]\nstart_s = 5.0\nkind = "spike"\n', r"gnss\.glitches\[0\]\.kind = 'spike': must be one of step, ramp"),
+    ('[[gnss.glitches]]\nstart_s = 5.0\nkind = "spike"\n',
+     r"gnss\.glitches\[0\]\.kind = 'spike': must be one of step, ramp"),
     ('[[gnss.outages]]\nbegin = 1.0\n', r"unknown field 'gnss\.outages\[0\]\.begin'"),
     ('[imu]\nrate_hz = 300.0\n[truth]\nrate_hz = 7.0\n', r"truth\.rate_hz = 7\.0: must divide"),
     ('[imu\nrate_hz = 1\n', r"mine\.toml: malformed TOML"),
+    ('extends = "paper"\nduration_s = 120.0\n', r"duration_s = 120\.0: .*reverse the speed after 97\.1 s"),
+    ('[trajectory]\nkind = "survey"\nsmooth_s = 0.0\n', r"trajectory\.smooth_s = 0\.0: must be > 0 for kind 'survey'"),
     ('extends = "nope"\n', r"unknown scenario 'nope' \(built-in: .*paper"),
 ])
 def test_bad_files_name_file_field_and_range(tmp_path, text, match):
@@ -73,3 +76,14 @@ def test_cyclic_extends_is_an_error(tmp_path):
     (tmp_path / "b.toml").write_text('extends = "a.toml"\n')
     with pytest.raises(ConfigError, match="extends itself"):
         load_scenario(str(tmp_path / "a.toml"))
+
+
+def test_the_readme_example_scenario_loads(tmp_path):
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / "sitl" / "README.md").read_text()
+    block = text.split("```toml\n", 1)[1].split("```", 1)[0]
+    f = tmp_path / "windy.toml"
+    f.write_text(block)
+    sc = load_scenario(str(f))
+    assert sc.duration_s == 300.0 and sc.imu.gyro_arw_deg_sqrt_h == 0.1 and sc.imu.gyro_bias_tau_s == 600.0
+    assert sc.gnss.outages[0].start_s == 100.0 and sc.trajectory.kind == "survey"
