@@ -23,7 +23,7 @@ GPS_RAW_INT    degE7, alt mm AMSL, vel cm/s + cog cdeg -> vel_ne; h_acc/v_acc mm
                and vel_acc mm/s when non-zero, else h/v accuracy = DOP x
                ``gnss_uere_m`` (eph/epv are HDOP/VDOP x 100) and
                ``acc_from_dop``; yaw cdeg (0 = unknown, 36000 = north);
-               UINT16_MAX / 255 sentinels mean unknown.
+               UINT16_MAX / 255 sentinels mean unknown, and so does a DOP of 0.
 GPS_INPUT      ignore_flags honoured (an ignored altitude drops the fix, counted
                ``no_altitude:GPS_INPUT``: GnssFix needs one); vn/ve/vd m/s;
                accuracies m, else from hdop/vdop like GPS_RAW_INT.
@@ -48,11 +48,40 @@ GNSS stream (message type + sensor id) give samples: the ones configured, or
 the first heard; frames of the others are delivered with ``sample=None`` and
 counted ``unselected:<TYPE>``.
 
+SYSTEM_TIME from the vehicle ties its UNIX clock to its boot clock, so GNSS
+stamped in UNIX time lands correctly beside IMU stamped in boot time.
+
 Requests
 --------
 A COMMAND_LONG MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) addressed to us (or
 broadcast) is delivered with ``Decoded.request == "GPS_GLOBAL_ORIGIN"``; the
 service answers with :meth:`Encoder.command_ack` and :meth:`Encoder.origin`.
+
+Signing (MAVLink 2)
+-------------------
+With ``signing_key`` set, input must be signed with it: unsigned frames are
+counted ``unsigned`` (unless ``accept_unsigned``), a wrong signature
+``bad_signature``, and a timestamp not above its stream's last (link id,
+system, component), or a new stream starting more than a minute behind the
+newest timestamp seen, ``signature_replay``. Without a key, signed input is
+accepted unchecked. Output is signed with ``signing_link_id`` and timestamps
+from the sample times (see :class:`Encoder`).
+
+Counts
+------
+``Decoder.counts`` holds accepted frames by message name (upper case) and
+everything else by reason (lower case): rejections (:meth:`Decoder.rejected`;
+``garbage`` counts bytes, the rest frames) and clock events from the timeline
+(``clock_reboot``, ``clock_jump``, ``clock_sync``) and ``unselected:<TYPE>``.
+
+Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
+1/197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY: a companion on the vehicle's system)
+----------------------------------------------------------------------------------
+LOCAL_POSITION_NED at ``local_position_hz`` (0 = every solution), plus
+ODOMETRY (pose and body-frame velocity covariance) and GLOBAL_POSITION_INT
+if enabled; ESTIMATOR_STATUS at ``estimator_status_hz``; HEARTBEAT at
+``heartbeat_hz`` (custom_mode = NavMode); GPS_GLOBAL_ORIGIN; STATUSTEXT per
+event; COMMAND_ACK.
 """
 
 from __future__ import annotations
@@ -78,13 +107,13 @@ G0 = 9.80665
 UINT16_MAX = 0xFFFF
 INT16_MAX = 0x7FFF
 _DEG = math.pi / 180.0
-_DEGE7 = 1e-7 * _DEG
 _SIGN_EPOCH_US = 1_420_070_400_000_000  # 2015-01-01T00:00:00Z, the MAVLink signing epoch
 
 MAGIC_V1 = 0xFE
 MAGIC_V2 = 0xFD
 _IFLAG_SIGNED = 0x01
 _SIG_LEN = 13
+_SIGN_NEW_STREAM_SLACK = 6_000_000  # one minute in the signature's 10 us units
 
 
 @dataclass(frozen=True, slots=True)
@@ -197,8 +226,17 @@ class Decoded(NamedTuple):
     request: str | None = None
 
     def message(self):
-        """The pymavlink message object for this frame (decoded on demand)."""
-        return _pymav().decode(bytearray(self.frame))
+        """The pymavlink message object for this frame (decoded on demand, for logging), or None."""
+        return decode_message(self.frame)
+
+    def fields(self) -> dict:
+        """The message's fields in wire units, by name (decoded on demand); {} if pymavlink cannot."""
+        msg = self.message()
+        if msg is None:
+            return {}
+        d = msg.to_dict()
+        d.pop("mavpackettype", None)
+        return d
 
 
 _PYMAV = []
@@ -269,17 +307,24 @@ class Decoder:
         self._key = cfg.key_bytes()
         self._own = (cfg.own_sysid, cfg.own_compid)
         self._vehicle = cfg.vehicle_sysid or None
+        self._vehicle_compid = cfg.vehicle_compid
         self._imu_sel = None if cfg.imu_stream == "auto" else cfg.imu_stream
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
+        self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
+        self._speed2 = cfg.max_speed_m_s ** 2
         self._accel_scale = cfg.raw_imu_accel_scale
+        # the same limits in RAW_IMU counts squared, so the check is integer arithmetic
+        self._raw_accel2 = (cfg.max_accel_m_s2 / cfg.raw_imu_accel_scale) ** 2
+        self._raw_gyro2 = (cfg.max_gyro_rad_s / cfg.raw_imu_gyro_scale) ** 2
         self._gyro_scale = cfg.raw_imu_gyro_scale
         self._mag_scale = cfg.raw_imu_mag_scale
         self._bufs: dict[str, bytes] = {}
-        self._sig_ts: dict[tuple, int] = {}
+        self._sig_ts: dict[tuple, int] = {}  # (link id, sysid, compid) -> last signature timestamp
+        self._sig_newest = 0
         self._streams: dict[tuple, Stream | None] = {}  # (name, sysid, compid, sensor) -> selected?
         self._handlers = {
             27: self._raw_imu,
@@ -365,7 +410,7 @@ class Decoder:
                 counts["bad_crc"] += 1
                 i += 1
                 continue
-            frame = buf if flen == n else bytes(buf[i:i + flen])
+            frame = buf if flen == n and type(buf) is bytes else bytes(buf[i:i + flen])
             i += flen
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
@@ -409,7 +454,7 @@ class Decoder:
             if sysid != self._vehicle:
                 if self._vehicle is None:
                     self._vehicle = sysid
-            if sysid != self._vehicle or (self.config.vehicle_compid and compid != self.config.vehicle_compid):
+            if sysid != self._vehicle or (self._vehicle_compid and compid != self._vehicle_compid):
                 self.counts["other_vehicle"] += 1
                 return None
             if plen < spec.size:
@@ -420,7 +465,10 @@ class Decoder:
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
-        if spec.msgid == 76:  # COMMAND_LONG
+        if spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
+            unix_us, boot_ms = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen)))
+            self.timeline.relate((sysid, compid), unix_us, boot_ms * 1000)
+        elif spec.msgid == 76:  # COMMAND_LONG
             return Decoded(frame, spec.name, 76, sysid, compid, None, link, bool(iflags),
                            self._request(frame, spec, hlen, plen))
         return Decoded(frame, spec.name, spec.msgid, sysid, compid, sample, link, bool(iflags))
@@ -433,10 +481,14 @@ class Decoder:
         skey = (frame[-13], sysid, compid)
         ts = int.from_bytes(frame[-12:-6], "little")
         last = self._sig_ts.get(skey)
-        if last is not None and ts <= last:
+        # a stream's timestamps must increase; a new stream may not start more than a minute
+        # behind the newest timestamp seen (the spec's rule, against the traffic, not a wall clock)
+        if (ts <= last) if last is not None else (ts + _SIGN_NEW_STREAM_SLACK < self._sig_newest):
             self.counts["signature_replay"] += 1
             return False
         self._sig_ts[skey] = ts
+        if ts > self._sig_newest:
+            self._sig_newest = ts
         return True
 
     def _request(self, frame: bytes, spec: _Spec, hlen: int, plen: int) -> str | None:
@@ -446,7 +498,7 @@ class Decoder:
             return None
         if tsys not in (0, self._own[0]) or tcomp not in (0, self._own[1]):
             return None
-        if int(p1) == mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+        if p1 == mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:  # a float on the wire (NaN-safe compare)
             return "GPS_GLOBAL_ORIGIN"
         return None
 
@@ -508,13 +560,12 @@ class Decoder:
         if max(xa, ya, za, xg, yg, zg) >= INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -INT16_MAX:
             self.counts["out_of_range:RAW_IMU"] += 1
             return False
+        if xa * xa + ya * ya + za * za > self._raw_accel2 or xg * xg + yg * yg + zg * zg > self._raw_gyro2:
+            self.counts["out_of_range:RAW_IMU"] += 1
+            return False
         sa, sg = self._accel_scale, self._gyro_scale
         accel = (xa * sa, ya * sa, za * sa)
         gyro = (xg * sg, yg * sg, zg * sg)
-        if (xa * xa + ya * ya + za * za) * sa * sa > self._accel2 or (
-                xg * xg + yg * yg + zg * zg) * sg * sg > self._gyro2:
-            self.counts["out_of_range:RAW_IMU"] += 1
-            return False
         key = ("RAW_IMU", sysid, compid, sid)
         st = self._streams.get(key)
         if st is None:
@@ -553,14 +604,13 @@ class Decoder:
             mag = (xm, ym, zm)
         return self._imu("HIGHRES_IMU", sysid, compid, t, sid, xg, yg, zg, xa, ya, za, mag)
 
-    def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, *vel: float) -> bool:
-        cfg = self.config
-        ok = (not _not_finite(lat_deg, lon_deg, alt_m, *vel) and -90.0 <= lat_deg <= 90.0
-              and -180.0 <= lon_deg <= 180.0 and cfg.min_alt_m <= alt_m <= cfg.max_alt_m
-              and sum(v * v for v in vel) <= cfg.max_speed_m_s ** 2)
-        if not ok:
-            self.counts["out_of_range:" + name] += 1
-        return ok
+    def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, speed2: float) -> bool:
+        # comparisons with NaN are False, so these range tests reject non-finite values too
+        if (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0
+                and self._min_alt <= alt_m <= self._max_alt and speed2 <= self._speed2):
+            return True
+        self.counts["out_of_range:" + name] += 1
+        return False
 
     def _gps_raw_int(self, f: tuple, sysid: int, compid: int):
         (t, lat, lon, alt, eph, epv, vel, cog, fix_type, sats, _alt_ell,
@@ -574,18 +624,19 @@ class Decoder:
                 vel_ne = (speed * math.cos(c), speed * math.sin(c))
             elif vel == 0:
                 vel_ne = (0.0, 0.0)
-        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, *(vel_ne or ())):
+        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, speed * speed if vel_ne else 0.0):
             return False
         uere = self.config.gnss_uere_m
         from_dop = False
         h = v = None
+        # a DOP of 0 is no DOP (it would claim a perfect fix): unknown, like UINT16_MAX
         if h_acc:
             h = h_acc * 1e-3
-        elif eph != UINT16_MAX:
+        elif eph and eph != UINT16_MAX:
             h, from_dop = eph * 0.01 * uere, True
         if v_acc:
             v = v_acc * 1e-3
-        elif epv != UINT16_MAX:
+        elif epv and epv != UINT16_MAX:
             v, from_dop = epv * 0.01 * uere, True
         yaw_rad = None if yaw in (0, UINT16_MAX) else (yaw % 36000) * 0.01 * _DEG
         st = self._stream("gnss", ("GPS_RAW_INT", sysid, compid, 0))
@@ -607,8 +658,8 @@ class Decoder:
         vel_ne = None if ign & _GI_VEL_H else (vn, ve)
         vel_d = None if ign & _GI_VEL_V else vd
         lat_deg, lon_deg = lat * 1e-7, lon * 1e-7
-        vel = (vel_ne or ()) + (() if vel_d is None else (vel_d,))
-        if not self._fix_ok("GPS_INPUT", lat_deg, lon_deg, alt, *vel):
+        speed2 = (0.0 if vel_ne is None else vn * vn + ve * ve) + (0.0 if vel_d is None else vd * vd)
+        if not self._fix_ok("GPS_INPUT", lat_deg, lon_deg, alt, speed2):
             return False
         uere = self.config.gnss_uere_m
         from_dop = False
@@ -636,11 +687,16 @@ class Decoder:
 
     def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
                lon_deg: float, alt_m: float, vel: tuple, quat: tuple):
-        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, *vel) or _not_finite(*quat):
-            if _not_finite(*quat):
-                self.counts["out_of_range:" + name] += 1
+        vn, ve, vd = vel
+        w, x, y, z = quat
+        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, vn * vn + ve * ve + vd * vd):
             return False
-        t = self._stream("truth", (name, sysid, compid, 0)).map(raw_us, self._rx_us)
+        if not 0.5 <= w * w + x * x + y * y + z * z <= 2.0:  # not a rotation (NaN fails too)
+            self.counts["out_of_range:" + name] += 1
+            return False
+        key = (name, sysid, compid, 0)
+        st = self._streams.get(key) or self._stream("truth", key)
+        t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
         return TruthSample(t, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel, quat)
@@ -726,9 +782,11 @@ class Encoder:
 
     Time-driven: every method takes the sample time; the encoder never reads
     the wall clock. Signing timestamps are ``(time_us + unix_offset_us -
-    2015-01-01) / 10 us``, forced strictly increasing; pass ``unix_offset_us``
-    (UNIX time at service time 0) for peers that check timestamps against
-    their own clock.
+    2015-01-01) / 10 us``, forced strictly increasing (at least 1). Peers that
+    check a new stream's timestamp against their own clock (pymavlink, MAVProxy:
+    within a minute) need ``unix_offset_us``, the UNIX time of service time 0:
+    a live service sets it (attribute or argument) from its own clock once it
+    knows its first sample time; a replay may leave it 0 (deterministic output).
 
     Parameters
     ----------
@@ -740,7 +798,7 @@ class Encoder:
     def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0):
         self.config = cfg = config or CodecConfig()
         self._key = cfg.key_bytes()
-        self._unix_offset_us = unix_offset_us
+        self.unix_offset_us = unix_offset_us
         self._seq = 0
         self._sign_ts = 0
         self._pos_rate = _Rate(cfg.local_position_hz)
@@ -769,7 +827,7 @@ class Encoder:
         crc = mcrf4xx(spec.crc_extra, mcrf4xx(body[1:]))
         frame = body + struct.pack("<H", crc)
         if signed:
-            ts = max(self._sign_ts + 1, (time_us + self._unix_offset_us - _SIGN_EPOCH_US) // 10)
+            ts = max(self._sign_ts + 1, (time_us + self.unix_offset_us - _SIGN_EPOCH_US) // 10, 1)
             self._sign_ts = ts
             frame += bytes((self.config.signing_link_id,)) + (ts & 0xFFFF_FFFF_FFFF).to_bytes(6, "little")
             frame += hashlib.sha256(self._key + frame).digest()[:6]
@@ -828,11 +886,15 @@ class Encoder:
             mavlink2.MAV_ESTIMATOR_TYPE_GPS_INS, quality), t)
 
     def status(self, st: FilterStatus, sol: NavSolution | None = None) -> list[bytes]:
-        """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies)."""
+        """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies).
+
+        Everything it carries is in ``st``; ``sol`` is accepted so the service can
+        hand both over as it has them, and is not needed.
+        """
         self._mode = st.mode
         if not self._status_rate.due(st.time_us):
             return []
-        flags = _MODE_FLAGS[st.mode] if st.aligned or st.mode in (NavMode.AIDED, NavMode.PREDICTION) else 0
+        flags = _MODE_FLAGS.get(st.mode, 0)
         if st.aligned:
             flags |= EST_ATTITUDE
         if st.gps_glitch:
@@ -854,12 +916,14 @@ class Encoder:
             return []
         return [self.pack("HEARTBEAT", (
             int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
-            _MODE_STATE[self._mode], 3), time_us)]
+            _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)]
 
     def event(self, ev: NavEvent) -> bytes:
         """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
         text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
-        return self.pack("STATUSTEXT", (_EVENT_SEVERITY[ev.kind], text, 0, 0), ev.time_us)
+        # an event kind added later still goes out, as INFO
+        severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)
+        return self.pack("STATUSTEXT", (severity, text, 0, 0), ev.time_us)
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:

@@ -92,9 +92,10 @@ def expected_gps_raw_int(ref, uere=4.0):
             vel_ne = (ref.vel * 0.01 * math.cos(c), ref.vel * 0.01 * math.sin(c))
         elif ref.vel == 0:
             vel_ne = (0.0, 0.0)
-    h = ref.h_acc / 1000 if ref.h_acc else (ref.eph / 100 * uere if ref.eph != 65535 else None)
-    v = ref.v_acc / 1000 if ref.v_acc else (ref.epv / 100 * uere if ref.epv != 65535 else None)
-    from_dop = (not ref.h_acc and ref.eph != 65535) or (not ref.v_acc and ref.epv != 65535)
+    known = lambda dop: dop not in (0, 65535)  # noqa: E731
+    h = ref.h_acc / 1000 if ref.h_acc else (ref.eph / 100 * uere if known(ref.eph) else None)
+    v = ref.v_acc / 1000 if ref.v_acc else (ref.epv / 100 * uere if known(ref.epv) else None)
+    from_dop = (not ref.h_acc and known(ref.eph)) or (not ref.v_acc and known(ref.epv))
     yaw = None if ref.yaw in (0, 65535) else (ref.yaw % 36000) * 0.01 * DEG
     return vel_ne, h, v, from_dop, yaw
 
@@ -103,8 +104,10 @@ def expected_gps_raw_int(ref, uere=4.0):
 def test_gps_raw_int_field_by_field_random(ext):
     rng = random.Random(5 + ext)
     dec = Decoder()
+    truncated = 0
     for k in range(300):
         frame = gps_raw_int(rng, 2_000_000 + 200_000 * k, ext).pack(mav())
+        truncated += frame[1] <= 30  # the base payload (or less): no extension bytes on the wire
         (ref,) = parse(frame)
         (d,) = dec.feed(frame)
         s = d.sample
@@ -123,6 +126,8 @@ def test_gps_raw_int_field_by_field_random(ext):
         assert s.yaw_rad == (None if yaw is None else pytest.approx(yaw))
         assert s.satellites == (None if ref.satellites_visible == 255 else ref.satellites_visible)
     assert dec.counts["GPS_RAW_INT"] == 300
+    if not ext:  # zero extensions: pymavlink sends them truncated away, and they decode as absent
+        assert truncated == 300
 
 
 def test_gps_input_field_by_field_random_with_ignore_flags():
@@ -183,7 +188,7 @@ def test_mavlink1_frames_without_extensions():
     (d,) = dec.feed(v1_frame(gps, 30))
     s = d.sample
     assert s.lat_rad == pytest.approx(gps.lat * 1e-7 * DEG)
-    assert s.h_acc_m == (None if gps.eph == 65535 else pytest.approx(gps.eph / 100 * 4.0))  # no h_acc in v1
+    assert s.h_acc_m == (None if gps.eph in (0, 65535) else pytest.approx(gps.eph / 100 * 4.0))  # no h_acc in v1
     assert s.vel_acc_m_s is None and s.yaw_rad is None
 
 
@@ -217,6 +222,7 @@ def test_other_messages_pass_with_pymavlink_object():
     assert d.msg_type == "HEARTBEAT" and d.sample is None and (d.sysid, d.compid) == (255, 190)
     msg = d.message()
     assert msg.get_type() == "HEARTBEAT" and msg.type == 6 and msg.system_status == 4
+    assert d.fields()["autopilot"] == 8 and "mavpackettype" not in d.fields()
 
 
 def test_origin_request_is_flagged():
@@ -228,3 +234,16 @@ def test_origin_request_is_flagged():
     assert Decoder().feed(other)[0].request is None
     not_origin = gcs.command_long_encode(0, 0, 512, 0, 33, 0, 0, 0, 0, 0, 0).pack(gcs)
     assert Decoder().feed(not_origin)[0].request is None
+
+
+def test_hil_state_quaternion_is_truth():
+    from pymavlink.dialects.v20 import common as mavlink2
+    m = mav()
+    msg = mavlink2.MAVLink_hil_state_quaternion_message(
+        4_000_000, [0.9, 0.1, -0.2, 0.3], 0.1, 0.2, 0.3, 447_000_000, 204_000_000, 120_500,
+        1234, -567, 89, 0, 0, 10, 20, -1000)
+    s = Decoder().feed(msg.pack(m))[0].sample
+    assert isinstance(s, TruthSample) and s.time_us == 4_000_000
+    assert s.lat_rad == pytest.approx(44.7 * DEG) and s.alt_m == pytest.approx(120.5)
+    assert s.vel_n == pytest.approx((12.34, -5.67, 0.89))
+    assert s.quat_nb == pytest.approx((0.9, 0.1, -0.2, 0.3), abs=1e-7)

@@ -131,7 +131,17 @@ def test_out_of_range_and_nan_gnss():
     s = sim_state(rng)
     s.vn = math.nan
     assert dec.feed(s.pack(mav())) == []
-    assert dec.counts["out_of_range:SIM_STATE"] == 1
+    s = sim_state(rng)
+    s.q1, s.q2, s.q3, s.q4 = 0.0, 0.0, 0.0, 0.0  # not a rotation
+    assert dec.feed(s.pack(mav())) == []
+    s = sim_state(rng)
+    s.lat_int, s.lon_int, s.lat = 0, 0, math.inf
+    assert dec.feed(s.pack(mav())) == []
+    assert dec.counts["out_of_range:SIM_STATE"] == 3
+    g = gps_raw_int(rng, 10_000_000)
+    g.lat = g.lon = g.alt = 0
+    g.vel, g.cog = 65000, 0  # 650 m/s over ground
+    assert dec.feed(g.pack(mav())) == [] and dec.counts["out_of_range:GPS_RAW_INT"] == 5
 
 
 def test_nan_highres_imu():
@@ -248,3 +258,45 @@ def test_signature_length_respected_when_unsigned_config():
     (f,) = imu_frames(1, rng, m=mav(key=KEY, timestamp=7))
     (d,) = Decoder().feed(f + struct.pack("<B", 0))
     assert d.signed and d.frame == f
+
+
+def test_any_payload_with_a_valid_crc_never_raises():
+    # random payload bytes, correctly framed and checksummed, for every message we act on
+    from pymavlink.generator.mavcrc import x25crc
+    from navsvc.io.codec import SPECS
+
+    rng = random.Random(38)
+    dec = Decoder()
+    for msgid in (27, 26, 105, 24, 232, 108, 115, 76, 2, 0):
+        spec = SPECS[msgid]
+        for k in range(150):
+            payload = bytes(rng.randrange(256) for _ in range(rng.randint(1, spec.size)))
+            if k % 3 == 0:  # plenty of NaN / inf floats and saturated ints
+                payload = bytes(rng.choice([0x7F, 0xFF, 0x80, 0x00, 0xC0]) for _ in payload)
+            hdr = bytes((0xFD, len(payload), 0, 0, k & 0xFF, 1, 1, msgid & 0xFF, msgid >> 8, 0))
+            crc = x25crc(hdr[1:] + payload)
+            crc.accumulate(spec.crc_extra)
+            frame = hdr + payload + struct.pack("<H", crc.crc)
+            for d in dec.feed(frame):
+                assert d.frame == frame
+                d.fields()  # and pymavlink's view of it can be asked for
+    assert dec.counts["bad_crc"] == 0
+
+
+@pytest.mark.parametrize("p1", [math.nan, math.inf, -1e30, 49.5])
+def test_request_message_with_a_strange_param_is_no_request(p1):
+    gcs = mav(255, 190)
+    (d,) = Decoder().feed(gcs.command_long_encode(0, 0, 512, 0, p1, 0, 0, 0, 0, 0, 0).pack(gcs))
+    assert d.request is None
+
+
+def test_an_old_signed_capture_on_a_new_stream_is_a_replay():
+    rng = random.Random(39)
+    t_now = 10**11  # signature time units (10 us)
+    old = imu_frames(1, rng, 1_000_000, m=mav(key=KEY, link_id=2, timestamp=t_now - 7_000_000))[0]
+    fresh = imu_frames(1, rng, 2_000_000, m=mav(key=KEY, link_id=1, timestamp=t_now))[0]
+    recent = imu_frames(1, rng, 3_000_000, m=mav(key=KEY, link_id=3, timestamp=t_now - 100_000))[0]
+    dec = Decoder(signed_cfg())
+    assert len(dec.feed(fresh)) == 1
+    assert dec.feed(old) == [] and dec.counts["signature_replay"] == 1  # 70 s behind: refused
+    assert len(dec.feed(recent)) == 1  # 1 s behind on another link: fine
