@@ -31,7 +31,7 @@ T = TypeVar("T")
 MAGIC = b"\x89MCAP0\r\n"
 
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
-_OP_CHUNK, _OP_METADATA, _OP_DATA_END = 0x06, 0x0C, 0x0F
+_OP_CHUNK, _OP_STATISTICS, _OP_METADATA, _OP_DATA_END = 0x06, 0x0B, 0x0C, 0x0F
 
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<HIQQ")
@@ -329,10 +329,45 @@ class LogReader:
             yield ch.topic, t, data
 
     def topics(self) -> dict[str, int]:
-        """Message count per topic (a pass over the file)."""
+        """Message count per topic: from the summary of a complete file, else by a pass over it."""
+        counts = self._summary_counts() if self.complete else None
+        if counts is None:
+            counts = {}
+            for ch, _, _ in self._iter():
+                counts[ch.topic] = counts.get(ch.topic, 0) + 1
+        return counts
+
+    def _summary_counts(self) -> dict[str, int] | None:
+        """Counts per topic from the summary's Statistics and Channel records (None if it has none)."""
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(self.size - len(MAGIC) - _FOOTER_LEN + 9)
+                summary_start, _ = struct.unpack("<QQ", f.read(16))
+                if summary_start == 0:
+                    return None
+                f.seek(summary_start)
+                summary = f.read(self.size - len(MAGIC) - _FOOTER_LEN - summary_start)
+            topics: dict[int, str] = {}
+            per_channel = None
+            pos = 0
+            while pos < len(summary):
+                op, length = _REC.unpack_from(summary, pos)
+                pos += 9
+                if op == _OP_CHANNEL:
+                    cid = _U16.unpack_from(summary, pos)[0]
+                    topics[cid] = _string(summary, pos + 4)[0]
+                elif op == _OP_STATISTICS:
+                    p = pos + 8 + 2 + 4 * 4 + 8 + 8
+                    (n,) = _U32.unpack_from(summary, p)
+                    per_channel = dict(struct.iter_unpack("<HQ", summary[p + 4:p + 4 + n]))
+                pos += length
+        except (OSError, struct.error, UnicodeDecodeError, ValueError):
+            return None
+        if per_channel is None or not set(per_channel) <= set(topics):
+            return None
         counts: dict[str, int] = {}
-        for ch, _, _ in self._iter():
-            counts[ch.topic] = counts.get(ch.topic, 0) + 1
+        for cid, n in per_channel.items():  # two channels may share a topic
+            counts[topics[cid]] = counts.get(topics[cid], 0) + n
         return counts
 
     def schemas(self) -> dict[str, tuple[str, str, dict | None]]:

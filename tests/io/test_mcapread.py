@@ -93,6 +93,19 @@ def test_damaged_chunk_ends_the_reading_without_raising(full_log, tmp_path):
     assert reader.damaged and "reading stopped" in reader.recovered
 
 
+def test_topic_counts_from_the_summary_match_a_full_pass(full_log, tmp_path):
+    reader = LogReader(full_log)
+    by_pass = {}
+    for topic, _, _ in reader.records():
+        by_pass[topic] = by_pass.get(topic, 0) + 1
+    assert reader._summary_counts() == by_pass == reader.topics()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(full_log.read_bytes()[:-100])  # no footer: counted by a pass
+    r = LogReader(cut)
+    assert not r.complete
+    assert r.topics() == by_pass  # the cut only lost the summary
+
+
 def test_agrees_with_the_mcap_package(full_log):
     ours = [(topic, t, data) for topic, t, data in LogReader(full_log).records()]
     with open(full_log, "rb") as f:
