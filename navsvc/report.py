@@ -1,8 +1,9 @@
 """``navsvc report LOG.mcap -o DIR``: the figures and summary a navigation engineer expects.
 
 Figures (PNG): ``trajectory`` (truth, GPS, solution on a local NED map in
-metres), ``position_error`` and ``velocity_error`` per axis against time with
-the +-3-sigma envelope and GPS outages shaded (the paper's Fig. 4),
+metres), ``position_error``, ``velocity_error`` and ``attitude_error`` per axis
+against time with the +-3-sigma envelope and GPS outages shaded (the
+paper's Fig. 4),
 ``biases`` (estimated, and true when the log has ``/truth/biases``),
 ``innovations`` (each component with its +-3-sigma gate, and the test
 ratios against the gate of 1), ``mode`` (mode timeline and fix outcomes).
@@ -128,9 +129,11 @@ def load(path: str | Path) -> LogData:
         if topic == "/navsvc/solution":
             sol.add(t=t, mode=d["mode"], lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]),
                     sp=_vec(d["pos_sigma_m"]), vel=_vec(d["vel_n"]), sv=_vec(d["vel_sigma_m_s"]),
+                    q=_vec(d["quat_nb"], 4), sa=_vec(d["att_sigma_rad"]),
                     bg=_vec(d["gyro_bias_b"]), ba=_vec(d["accel_bias_b"]))
         elif topic == "/truth":
-            truth.add(t=t, lat=d["lat_rad"], lon=d["lon_rad"], alt=d["alt_m"], vel=_vec(d["vel_n"]))
+            truth.add(t=t, lat=d["lat_rad"], lon=d["lon_rad"], alt=d["alt_m"], vel=_vec(d["vel_n"]),
+                      q=_vec(d["quat_nb"], 4))
         elif topic == "/gnss":
             gnss.add(t=t, lat=d["lat_rad"], lon=d["lon_rad"], alt=d["alt_m"], fix_type=d["fix_type"])
         elif topic == "/navsvc/fix_report":
@@ -223,6 +226,7 @@ def analyse(data: LogData) -> dict:
         "max_horizontal_m": float(horiz.max()),
         "max_abs_pos_ned_m": np.abs(pos_err).max(axis=0).tolist(),
         "within_3sigma": _within_3sigma(data, err),
+        "rms_attitude_deg": _rms_attitude_deg(data),
         "outage_end": outage_end,
     }
     return out
@@ -235,10 +239,57 @@ def _duration_s(r: LogReader, t0_us: int, end_us: int) -> float:
     return (end_us - t0_us) / 1e6
 
 
+def _rms_attitude_deg(data: LogData) -> list[float] | None:
+    att = attitude_errors(data)
+    if att is None:
+        return None
+    return [math.degrees(rms(att[1][:, k])) for k in range(3)]
+
+
 def _within_3sigma(data: LogData, err) -> list[float]:
     _, pos_err, _, sigma, _ = err
     ok = np.abs(pos_err) <= 3.0 * sigma
     return [float(ok[:, k].mean()) for k in range(3)]
+
+
+def attitude_errors(data: LogData):
+    """Solution attitude minus truth as (roll, pitch, yaw) of ``q_true^-1 * q_sol``, rad.
+
+    Returns ``(t_us, err, att_sigma)`` or None; truth quaternions are
+    interpolated component-wise and renormalised (truth comes at a high rate).
+    """
+    if len(data.truth) < 2 or not len(data.sol):
+        return None
+    tt = data.truth.a("t")
+    order = np.argsort(tt, kind="stable")
+    tt = tt[order]
+    tq = np.asarray(data.truth.rows["q"], dtype=float)[order]
+    st = data.sol.a("t")
+    use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
+    sq = np.asarray(data.sol.rows["q"], dtype=float)[use]
+    t = st[use]
+    if not t.size or not np.isfinite(tq).all():
+        return None
+    i = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
+    q0, q1 = tq[i - 1], tq[i]
+    q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)  # the same hemisphere
+    f = ((t - tt[i - 1]) / np.maximum(tt[i] - tt[i - 1], 1))[:, None]
+    qt = q0 + f * (q1 - q0)
+    qt /= np.linalg.norm(qt, axis=1)[:, None]
+    # q_err = conj(q_true) * q_sol, then ZYX Euler angles of the (small) error rotation
+    w1, x1, y1, z1 = qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]
+    w2, x2, y2, z2 = sq[:, 0], sq[:, 1], sq[:, 2], sq[:, 3]
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    err = np.column_stack([roll, pitch, yaw])
+    ok = np.isfinite(err).all(axis=1)
+    sa = np.asarray(data.sol.rows["sa"], dtype=float)[use]
+    return t[ok], err[ok], sa[ok]
 
 
 def errors(data: LogData):
@@ -329,6 +380,23 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
             axes[0].set_title(f"{name.replace('_', ' ').capitalize()} vs truth (GPS outages shaded)")
             axes[-1].set_xlabel("time [s]")
             save(fig, name)
+
+    att = attitude_errors(data)
+    if att is not None:
+        t_us, e, sa = att
+        t = (t_us - t0) / 1e6
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"))):
+            shade(ax)
+            ax.plot(t, np.degrees(e[:, k]), color="tab:blue", lw=0.9, label="error")
+            ax.plot(t, np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8, label="+-3 sigma")
+            ax.plot(t, -np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8)
+            ax.set_ylabel(f"{name} [deg]")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(loc="upper right", fontsize=8)
+        axes[0].set_title("Attitude error vs truth (GPS outages shaded)")
+        axes[-1].set_xlabel("time [s]")
+        save(fig, "attitude_error")
 
     # biases
     if len(data.sol):
@@ -443,6 +511,9 @@ def summary_markdown(s: dict) -> str:
                   f"| max horizontal | {_fmt(v['max_horizontal_m'])} m |",
                   "| within 3 sigma N / E / D | " + " / ".join(f"{100 * x:.1f} %" for x in v["within_3sigma"])
                   + " |"]
+        if v.get("rms_attitude_deg"):
+            lines.append("| RMS attitude roll / pitch / yaw | "
+                         + " / ".join(_fmt(x, digits=3) for x in v["rms_attitude_deg"]) + " deg |")
         if v["outage_end"]:
             lines += ["", "### Error at the end of each GPS outage", "",
                       "| outage end [s] | length [s] | horizontal error [m] |", "|---|---|---|"]

@@ -8,6 +8,7 @@ import pytest
 
 from navsvc.cli import main
 from navsvc.earth import ned_to_lla
+from navsvc.rotation import euler_to_quat, quat_mul
 from navsvc.io.mcaplog import McapLogger
 from navsvc.report import cep, outages, report, rms
 from navsvc.types import (EventKind, FixOutcome, FixReport, GnssFix, NavEvent, NavMode, NavSolution,
@@ -19,6 +20,7 @@ OUTAGE = (10.0, 13.0)  # s: no GPS, prediction mode
 OFFSET = (1.0, -2.0, 0.5)  # m: the solution's error outside the outage
 DRIFT = 0.8  # m/s: north error growth during the outage
 SIGMA = (1.0, 1.0, 2.0)
+ATT_ERR = (0.01, -0.02, 0.03)  # rad: roll, pitch, yaw of the solution's attitude error
 
 
 def truth_at(t):
@@ -26,6 +28,10 @@ def truth_at(t):
     pos = (R * math.sin(w * t), R * (1 - math.cos(w * t)), 0.0)
     vel = (SPEED * math.cos(w * t), SPEED * math.sin(w * t), 0.0)
     return pos, vel
+
+
+def q_true(t):
+    return tuple(euler_to_quat(0.0, 0.0, SPEED / R * t))
 
 
 def injected_error(t):
@@ -46,7 +52,7 @@ def write_log(path, seconds=30.0):
                 tt = t - 0.013
                 pos, vel = truth_at(tt)
                 lat, lon, alt = ned_to_lla(pos, ORIGIN)
-                log.truth(TruthSample(round(tt * 1e6), lat, lon, alt, vel, (1.0, 0.0, 0.0, 0.0)))
+                log.truth(TruthSample(round(tt * 1e6), lat, lon, alt, vel, q_true(tt)))
             in_outage = OUTAGE[0] <= t < OUTAGE[1]
             if k % 10 == 0 and not in_outage:
                 pos, vel = truth_at(t)
@@ -62,8 +68,9 @@ def write_log(path, seconds=30.0):
             p = tuple(a + b for a, b in zip(pos, err))
             lat, lon, alt = ned_to_lla(p, ORIGIN)
             mode = NavMode.ALIGNING if t < 1.0 else NavMode.PREDICTION if in_outage else NavMode.AIDED
+            q_sol = tuple(quat_mul(q_true(t), euler_to_quat(*ATT_ERR)))
             log.solution(NavSolution(t_us, mode, lat, lon, alt, p, tuple(v + 0.05 for v in vel),
-                                     (1.0, 0.0, 0.0, 0.0), SIGMA, (0.1, 0.1, 0.1), (0.01,) * 3,
+                                     q_sol, SIGMA, (0.1, 0.1, 0.1), (0.01,) * 3,
                                      (5e-5, 0.0, -5e-5), (0.01, 0.0, 0.0), 0))
             if k == int(OUTAGE[0] * 50):
                 log.event(NavEvent(t_us, EventKind.PREDICTION, "GPS lost: prediction mode"))
@@ -94,7 +101,8 @@ def test_metrics_by_hand():
 def test_report_writes_every_file_with_the_known_errors(synthetic, tmp_path):
     out = tmp_path / "rep"
     s = report(synthetic, out)
-    for name in ("trajectory", "position_error", "velocity_error", "biases", "innovations", "mode"):
+    for name in ("trajectory", "position_error", "velocity_error", "attitude_error", "biases", "innovations",
+                 "mode"):
         png = out / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000, name
     assert json.loads((out / "summary.json").read_text()) == s
@@ -108,6 +116,7 @@ def test_report_writes_every_file_with_the_known_errors(synthetic, tmp_path):
     assert v["cep95_m"] == pytest.approx(np.quantile(horiz, 0.95), abs=0.01)
     assert v["max_horizontal_m"] == pytest.approx(horiz.max(), abs=0.01)
     np.testing.assert_allclose(v["rms_vel_ned_m_s"], [0.05, 0.05, 0.05], atol=1e-3)
+    np.testing.assert_allclose(v["rms_attitude_deg"], np.degrees(np.abs(ATT_ERR)), atol=0.01)
 
     assert [(round(g["start_s"], 2), round(g["end_s"], 2)) for g in s["gps_outages"]] == [(9.8, 13.0)]
     (end,) = v["outage_end"]  # the error just before GPS came back: offset + 3 s of drift
