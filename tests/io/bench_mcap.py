@@ -21,7 +21,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from navsvc.io.mcaplog import McapLogger
 from navsvc.io.mcapread import LogReader
-from navsvc.types import NavMode, NavSolution
+from navsvc.types import NavMode, NavSolution, TruthSample
 
 
 def _sol(t: int, k: int) -> NavSolution:
@@ -77,6 +77,37 @@ def write_log(path: Path, seconds: float, compression: str, flush_interval_s: fl
     return {"cost": cost, "calls": calls, "messages": log_messages, "stalls": stalls}
 
 
+def block_costs(tmp: Path, n: int = 20000) -> dict[str, tuple[float, float]]:
+    """Per-call cost of each logger method over a block of calls: (CPU us, wall us).
+
+    CPU time (this thread only) is what the call costs; wall time adds what
+    other processes took meanwhile on a shared machine. Chunk closes are
+    included, amortised, as in a real run.
+    """
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    msgs = [mavlink2.MAVLink_raw_imu_message(5000 * k, k % 100, 2, -1000, 1, 2, 3, 4, 5, 6) for k in range(n)]
+    frames = [bytes(m.pack(mav)) for m in msgs]
+    sols = [_sol(20000 * k, k) for k in range(n)]
+    truths = [TruthSample(20000 * k, 0.78 + 1e-9 * k, 0.26, 100.0, (1.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+              for k in range(n)]
+    cases = {
+        "raw": lambda log: [log.raw(5000 * k, f) for k, f in enumerate(frames)],
+        "mavlink": lambda log: [log.mavlink(5000 * k, m) for k, m in enumerate(msgs)],
+        "solution (Foxglove topics at 10 Hz)": lambda log: [log.solution(x) for x in sols],
+        "solution (Foxglove topics every time)": lambda log: [log.solution(x) for x in sols],
+        "solution + live error (truth known)": lambda log: [(log.truth(t), log.solution(x))
+                                                          for t, x in zip(truths, sols)],
+    }
+    out = {}
+    for name, run in cases.items():
+        rate = 0.0 if "every time" in name else 10.0
+        with McapLogger(tmp / "block.mcap", foxglove_rate_hz=rate) as log:
+            c0, w0 = time.thread_time(), time.perf_counter()
+            run(log)
+            out[name] = ((time.thread_time() - c0) / n * 1e6, (time.perf_counter() - w0) / n * 1e6)
+    return out
+
+
 def _per_record(fn, n: int) -> float:
     t0 = time.perf_counter()
     count = sum(1 for _ in fn())
@@ -92,6 +123,9 @@ def main() -> None:
     ap.add_argument("--foxglove-rate", type=float, default=10.0, help="0: Foxglove topics with every solution")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
+    print("per call, lz4, CPU time (wall time):")
+    for name, (cpu, wall) in block_costs(tmp).items():
+        print(f"  {name:40s} {cpu:6.1f} us ({wall:.1f} us)")
     print(f"log of {args.seconds:.0f} s: 200 Hz raw + RAW_IMU, 50 Hz solution "
           f"(+ fix, pose, tf at {args.foxglove_rate or 50:g} Hz)")
     for compression in ("zstd", "lz4", "none"):
