@@ -85,7 +85,6 @@ from . import schemas
 _log = logging.getLogger("navsvc.log")
 
 RAW_ENCODING = "mavlink"  # message encoding of the raw-frame channels: the frame bytes as received
-DEFAULT_FOLDER = "logs"
 
 # foxglove.Log levels
 DEBUG, INFO, WARNING, ERROR, FATAL = 1, 2, 3, 4, 5
@@ -387,7 +386,7 @@ class McapLogger:
 
     def _failed(self, what: str, exc: BaseException, stop: bool) -> None:
         self.failures += 1
-        if self.last_error is None:
+        if stop or self.last_error is None:  # the first dropped message, and the stop (once)
             _log.warning("navsvc: log %s: %s failed (%s)%s", self.path, what, exc,
                          "; logging stopped, navigation continues" if stop else "; message dropped")
         self.last_error = f"{what}: {exc}"

@@ -10,7 +10,6 @@ write and read costs and the stall of the calls that closed a chunk.
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import tempfile
 import time
