@@ -7,6 +7,14 @@ where the mcap package's readers take 4-10 us (see ``tests/io/bench_mcap.py``),
 and it needs no summary section, so a file truncated by ``kill -9`` reads up
 to its last complete chunk. Each chunk's CRC is checked; a damaged chunk ends
 the reading there, as a cut does. Memory is one chunk at a time.
+
+What a :class:`LogReader` gives, each a new pass over the file, in file order:
+``raw_frames()`` the MAVLink frames for replay; ``messages()`` the JSON
+topics decoded; ``samples(topic, cls)`` those as ``navsvc.types`` samples
+again; ``records()`` any topic's bytes undecoded (for byte-exact comparisons);
+``topics()`` counts (from the summary when the file is complete);
+``schemas()`` each topic's encoding and JSON Schema. Times are the logger's
+``time_us`` (the MCAP log time in ns // 1000).
 """
 
 from __future__ import annotations
