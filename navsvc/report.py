@@ -23,7 +23,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from array import array
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,7 @@ from .types import FixOutcome, NavMode
 
 _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
+_PLOT_POINTS = 20_000  # per line: more only slows matplotlib down (metrics use every epoch)
 _TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc/event", "/truth/biases"]
 
 
@@ -80,21 +82,43 @@ def outages(fix_times_us: np.ndarray, start_us: int, end_us: int, min_gap_s: flo
 
 # --------------------------------------------------------------------------- data
 
-@dataclass
 class _Series:
-    """The columns of one topic, as numpy arrays once loaded."""
+    """The columns of one topic: flat float64 arrays (a 1-hour log stays small in memory)."""
 
-    rows: dict[str, list] = field(default_factory=dict)
+    def __init__(self):
+        self._cols: dict[str, array] = {}
+        self._width: dict[str, int] = {}
+        self._extra: dict[str, np.ndarray] = {}
+        self._n = 0
 
     def add(self, **kw) -> None:
         for k, v in kw.items():
-            self.rows.setdefault(k, []).append(v)
+            col = self._cols.get(k)
+            if col is None:
+                col = self._cols[k] = array("d")
+                self._width[k] = 1 if isinstance(v, (int, float)) else len(v)
+            if self._width[k] == 1:
+                col.append(v)
+            else:
+                col.extend(v)
+        self._n += 1
+
+    def set(self, name: str, values: np.ndarray) -> None:
+        self._extra[name] = values
 
     def __len__(self) -> int:
-        return len(next(iter(self.rows.values()), []))
+        return self._n
 
     def a(self, name: str) -> np.ndarray:
-        return np.asarray(self.rows.get(name, []), dtype=float)
+        """Column ``name``: shape (n,) or (n, width)."""
+        if name in self._extra:
+            return self._extra[name]
+        col = self._cols.get(name)
+        if col is None:
+            return np.empty(0)
+        out = np.frombuffer(col, dtype=float)
+        w = self._width[name]
+        return out if w == 1 else out.reshape(-1, w)
 
 
 def _nan(v):
@@ -153,7 +177,7 @@ def load(path: str | Path) -> LogData:
             i = int(np.argmax(ok))
             origin = (float(lat[i]), float(lon[i]), float(alt[i]))
             break
-    starts = [s.rows["t"][0] for s in (sol, truth, gnss, fixes) if len(s)]
+    starts = [int(s.a("t")[0]) for s in (sol, truth, gnss, fixes) if len(s)]
     t0 = min(starts) if starts else (reader.start_time_us or 0)
     data = LogData(reader, sol, truth, gnss, fixes, biases, [((t - t0) / 1e6, x) for t, x in events], origin, t0)
     for s in (sol, truth, gnss):
@@ -162,11 +186,12 @@ def load(path: str | Path) -> LogData:
 
 
 def _local(s: _Series, origin) -> None:
-    if not len(s) or origin is None:
-        s.rows["ned"] = [[math.nan] * 3 for _ in range(len(s))]
-        return
-    s.rows["ned"] = [list(lla_to_ned(la, lo, al, origin)) if math.isfinite(la) else [math.nan] * 3
-                     for la, lo, al in zip(s.rows["lat"], s.rows["lon"], s.rows["alt"])]
+    ned = np.full((len(s), 3), math.nan)
+    if len(s) and origin is not None:
+        for i, (la, lo, al) in enumerate(zip(s.a("lat"), s.a("lon"), s.a("alt"))):
+            if math.isfinite(la):
+                ned[i] = lla_to_ned(la, lo, al, origin)
+    s.set("ned", ned)
 
 
 # --------------------------------------------------------------------------- analysis
@@ -175,7 +200,7 @@ def analyse(data: LogData) -> dict:
     """The summary numbers of a log (what ``summary.json`` holds)."""
     r = data.reader
     sol_t = data.sol.a("t")
-    end_candidates = [s.rows["t"][-1] for s in (data.sol, data.truth, data.gnss, data.fixes) if len(s)]
+    end_candidates = [int(s.a("t")[-1]) for s in (data.sol, data.truth, data.gnss, data.fixes) if len(s)]
     end_us = max(end_candidates) if end_candidates else data.t0_us
     counts = r.topics()
     out: dict = {
@@ -263,10 +288,10 @@ def attitude_errors(data: LogData):
     tt = data.truth.a("t")
     order = np.argsort(tt, kind="stable")
     tt = tt[order]
-    tq = np.asarray(data.truth.rows["q"], dtype=float)[order]
+    tq = data.truth.a("q")[order]
     st = data.sol.a("t")
     use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
-    sq = np.asarray(data.sol.rows["q"], dtype=float)[use]
+    sq = data.sol.a("q")[use]
     t = st[use]
     if not t.size or not np.isfinite(tq).all():
         return None
@@ -288,7 +313,7 @@ def attitude_errors(data: LogData):
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     err = np.column_stack([roll, pitch, yaw])
     ok = np.isfinite(err).all(axis=1)
-    sa = np.asarray(data.sol.rows["sa"], dtype=float)[use]
+    sa = data.sol.a("sa")[use]
     return t[ok], err[ok], sa[ok]
 
 
@@ -302,20 +327,20 @@ def errors(data: LogData):
     tt = data.truth.a("t")
     order = np.argsort(tt, kind="stable")
     tt = tt[order]
-    t_ned = np.asarray(data.truth.rows["ned"], dtype=float)[order]
-    t_vel = np.asarray(data.truth.rows["vel"], dtype=float)[order]
+    t_ned = data.truth.a("ned")[order]
+    t_vel = data.truth.a("vel")[order]
     st = data.sol.a("t")
     use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
     if not use.any():
         return None
-    s_ned = np.asarray(data.sol.rows["ned"], dtype=float)[use]
-    s_vel = np.asarray(data.sol.rows["vel"], dtype=float)[use]
+    s_ned = data.sol.a("ned")[use]
+    s_vel = data.sol.a("vel")[use]
     t = st[use]
     truth_pos = np.column_stack([np.interp(t, tt, t_ned[:, k]) for k in range(3)])
     truth_vel = np.column_stack([np.interp(t, tt, t_vel[:, k]) for k in range(3)])
     ok = np.isfinite(s_ned).all(axis=1)
-    sp = np.asarray(data.sol.rows["sp"], dtype=float)[use]
-    sv = np.asarray(data.sol.rows["sv"], dtype=float)[use]
+    sp = data.sol.a("sp")[use]
+    sv = data.sol.a("sv")[use]
     return t[ok], (s_ned - truth_pos)[ok], (s_vel - truth_vel)[ok], sp[ok], sv[ok]
 
 
@@ -342,17 +367,21 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         for a, b in gaps:
             ax.axvspan(a, b, color="0.85", zorder=0, lw=0)
 
+    def thin(n: int) -> slice:
+        return slice(None, None, max(1, n // _PLOT_POINTS))
+
     # trajectory
     fig, ax = plt.subplots(figsize=(7, 6))
     if len(data.truth):
-        ned = np.asarray(data.truth.rows["ned"], dtype=float)
+        ned = data.truth.a("ned")[thin(len(data.truth))]
         ax.plot(ned[:, 1], ned[:, 0], color="k", lw=1.5, label="truth")
     if len(data.sol):
-        ned = np.asarray(data.sol.rows["ned"], dtype=float)
+        ned = data.sol.a("ned").copy()
         ned[~np.isin(data.sol.a("mode").astype(int), _POSITION_MODES)] = np.nan  # no position yet
+        ned = ned[thin(len(ned))]
         ax.plot(ned[:, 1], ned[:, 0], color="tab:blue", lw=1.0, label="solution")
     if len(data.gnss):
-        ned = np.asarray(data.gnss.rows["ned"], dtype=float)
+        ned = data.gnss.a("ned")
         ax.plot(ned[:, 1], ned[:, 0], ".", ms=3, color="tab:orange", label="GPS")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
@@ -365,7 +394,8 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
 
     err = errors(data)
     if err is not None:
-        t_us, pos_err, vel_err, sp, sv = err
+        keep = thin(len(err[0]))
+        t_us, pos_err, vel_err, sp, sv = (x[keep] for x in err)
         t = (t_us - t0) / 1e6
         for name, e, s, unit in (("position_error", pos_err, sp, "m"), ("velocity_error", vel_err, sv, "m/s")):
             fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
@@ -383,7 +413,8 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
 
     att = attitude_errors(data)
     if att is not None:
-        t_us, e, sa = att
+        keep = thin(len(att[0]))
+        t_us, e, sa = (x[keep] for x in att)
         t = (t_us - t0) / 1e6
         fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"))):
@@ -400,9 +431,10 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
 
     # biases
     if len(data.sol):
-        t = secs(data.sol)
-        bg = np.asarray(data.sol.rows["bg"], dtype=float) * _RAD_S_TO_DEG_H
-        ba = np.asarray(data.sol.rows["ba"], dtype=float)
+        keep = thin(len(data.sol))
+        t = secs(data.sol)[keep]
+        bg = data.sol.a("bg")[keep] * _RAD_S_TO_DEG_H
+        ba = data.sol.a("ba")[keep]
         fig, axes = plt.subplots(2, 3, figsize=(11, 6), sharex=True)
         tb = secs(data.biases) if len(data.biases) else None
         for k, axis in enumerate("xyz"):
@@ -411,7 +443,7 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
                 shade(ax)
                 ax.plot(t, est[:, k], color="tab:blue", lw=0.9, label="estimated")
                 if tb is not None:  # held until the next value: a constant bias is logged once
-                    true = np.asarray(data.biases.rows[key], dtype=float)[:, k]
+                    true = data.biases.a(key)[:, k]
                     scale = _RAD_S_TO_DEG_H if key == "bg" else 1.0
                     ax.step(np.append(tb, max(t[-1], tb[-1])), np.append(true, true[-1]) * scale, "k--",
                             where="post", lw=0.9, label="true")
@@ -426,8 +458,8 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     # innovations with their gates
     if len(data.fixes):
         t = secs(data.fixes)
-        inno = np.asarray(data.fixes.rows["inno"], dtype=float)
-        var = np.asarray(data.fixes.rows["var"], dtype=float)
+        inno = data.fixes.a("inno")
+        var = data.fixes.a("var")
         outcome = data.fixes.a("outcome").astype(int)
         comps = [k for k in range(6) if np.isfinite(inno[:, k]).any()]
         labels = ["pos N [m]", "pos E [m]", "pos D [m]", "vel N [m/s]", "vel E [m/s]", "vel D [m/s]"]
@@ -456,7 +488,11 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     # mode timeline
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 4), sharex=True)
     if len(data.sol):
-        ax1.step(secs(data.sol), data.sol.a("mode"), where="post", color="tab:blue")
+        # every mode change, whatever the thinning: the timeline is a step plot of them
+        mode = data.sol.a("mode")
+        change = np.nonzero(np.diff(mode))[0] + 1
+        idx = np.unique(np.concatenate(([0], change, [len(mode) - 1])))
+        ax1.step(secs(data.sol)[idx], mode[idx], where="post", color="tab:blue")
     ax1.set_yticks([int(m) for m in NavMode], [m.name for m in NavMode])
     ax1.grid(True, alpha=0.3)
     shade(ax1)
