@@ -9,7 +9,8 @@ paper's Fig. 4),
 ratios against the gate of 1), ``mode`` (mode timeline and fix outcomes).
 Summary: ``summary.md`` and ``summary.json`` (duration, messages, time per
 mode, fix outcomes, and against truth: RMS, CEP50/95, max, the error at the
-end of each GPS outage).
+end of each GPS outage; ``summary.json`` also carries the service's own
+``/navsvc/summary`` when the log has one).
 
 Truth is interpolated linearly to the solution times; errors are taken only
 where a solution has a position (aided or prediction mode) inside the span of
@@ -37,7 +38,8 @@ from .types import FixOutcome, NavMode
 _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
 _PLOT_POINTS = 20_000  # per line: more only slows matplotlib down (metrics use every epoch)
-_TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc/event", "/truth/biases"]
+_TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc/event", "/truth/biases",
+           "/navsvc/summary"]
 
 
 # --------------------------------------------------------------------------- metrics
@@ -140,6 +142,7 @@ class LogData:
     fixes: _Series
     biases: _Series
     events: list[tuple[float, str]]
+    service_summary: dict | None  # the service's own end-of-run summary, when it wrote one
     origin: tuple[float, float, float] | None
     t0_us: int
 
@@ -149,6 +152,7 @@ def load(path: str | Path) -> LogData:
     reader = LogReader(path)
     sol, truth, gnss, fixes, biases = _Series(), _Series(), _Series(), _Series(), _Series()
     events = []
+    service_summary = None
     for topic, t, d in reader.messages(_TOPICS):
         if topic == "/navsvc/solution":
             sol.add(t=t, mode=d["mode"], lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]),
@@ -169,6 +173,8 @@ def load(path: str | Path) -> LogData:
             events.append((t, d["text"] or d["kind"]))
         elif topic == "/truth/biases":
             biases.add(t=t, bg=_vec(d["gyro_bias_b"]), ba=_vec(d["accel_bias_b"]))
+        elif topic == "/navsvc/summary":
+            service_summary = d
     origin = None
     for s in (truth, sol, gnss):
         lat, lon, alt = s.a("lat"), s.a("lon"), s.a("alt")
@@ -179,7 +185,8 @@ def load(path: str | Path) -> LogData:
             break
     starts = [int(s.a("t")[0]) for s in (sol, truth, gnss, fixes) if len(s)]
     t0 = min(starts) if starts else (reader.start_time_us or 0)
-    data = LogData(reader, sol, truth, gnss, fixes, biases, [((t - t0) / 1e6, x) for t, x in events], origin, t0)
+    data = LogData(reader, sol, truth, gnss, fixes, biases, [((t - t0) / 1e6, x) for t, x in events],
+                   service_summary, origin, t0)
     for s in (sol, truth, gnss):
         _local(s, origin)
     return data
@@ -212,6 +219,7 @@ def analyse(data: LogData) -> dict:
         "duration_s": _duration_s(r, data.t0_us, end_us),
         "messages": sum(counts.values()),
         "messages_per_topic": counts,
+        "service_summary": data.service_summary,
     }
     mode_time: dict[str, float] = {m.name: 0.0 for m in NavMode}
     if sol_t.size > 1:

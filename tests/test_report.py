@@ -74,6 +74,8 @@ def write_log(path, seconds=30.0):
                                      (5e-5, 0.0, -5e-5), (0.01, 0.0, 0.0), 0))
             if k == int(OUTAGE[0] * 50):
                 log.event(NavEvent(t_us, EventKind.PREDICTION, "GPS lost: prediction mode"))
+        log.json("/navsvc/summary", round(seconds * 1e6), {"log_failures": 0, "in": 123}, "navsvc.Summary",
+                 {"type": "object"})
 
 
 def expected_errors():
@@ -126,6 +128,7 @@ def test_report_writes_every_file_with_the_known_errors(synthetic, tmp_path):
     assert s["mode_time_s"]["ALIGNING"] == pytest.approx(1.0, abs=0.03)
     assert s["rejections"] == 2 and s["fixes"] == 135
     assert s["complete"] and s["metadata"]["scenario"] == "synthetic"
+    assert s["service_summary"] == {"log_failures": 0, "in": 123}
     md = (out / "summary.md").read_text()
     assert "CEP50" in md and "truncated" not in md
 
