@@ -369,6 +369,8 @@ class McapLogger:
         cid = self._channels.get(topic)
         if cid is not None:
             return cid
+        if self._closed:
+            return 0
         sid = 0
         try:
             if schema is not None:
@@ -395,8 +397,8 @@ class McapLogger:
             _close_quietly(self._file)  # what was flushed stays readable; the rest is lost
 
     def write(self, cid: int, time_us: int, data: bytes) -> None:
-        """Write one message on channel ``cid``; never raises."""
-        if self.stopped:
+        """Write one message on channel ``cid``; never raises (a no-op once closed or stopped)."""
+        if self.stopped or self._closed:
             return
         if time_us < 0:  # MCAP times are unsigned: a negative one would corrupt the chunk
             self._failed("write", ValueError(f"negative time_us {time_us}"), stop=False)
@@ -442,7 +444,7 @@ class McapLogger:
         return enc.dict(obj)
 
     def _json(self, topic: str, schema_name: str, schema: dict, time_us: int, obj: Any) -> None:
-        if self.stopped:
+        if self.stopped or self._closed:
             return
         try:
             data = encode_json(obj)
@@ -461,7 +463,7 @@ class McapLogger:
         """One MAVLink frame exactly as received (or sent) on ``link``: ``/mavlink/raw/<link>``."""
         cid = self._channels.get(f"/mavlink/raw/{link}")
         if cid is None:
-            if self.stopped:
+            if self.stopped or self._closed:
                 return
             cid = self.channel(f"/mavlink/raw/{link}", "", None, encoding=RAW_ENCODING)
         self.write(cid, time_us, bytes(frame))

@@ -225,6 +225,20 @@ def test_bad_values_are_counted_not_raised(tmp_path):
     assert [f for _, _, f in LogReader(path).raw_frames()] == [b"def"]
 
 
+def test_writing_after_close_is_a_no_op(tmp_path):
+    path = tmp_path / "closed.mcap"
+    log = McapLogger(path)
+    log.raw(1, b"a")
+    log.close()
+    log.raw(2, b"b")
+    log.solution(_solution(3, 1))
+    log.text(4, "info", "late")
+    log.close()
+    assert log.messages_written == 1 and log.failures == 0
+    r = LogReader(path)
+    assert r.complete and r.topics() == {"/mavlink/raw/in": 1}
+
+
 def test_flatten_writes_strings():
     assert flatten({"a": {"b": 1, "c": [1.0, 2.0], "d": None}, "e": "x"}) == \
            {"a.b": "1", "a.c": "[1.0, 2.0]", "a.d": "null", "e": "x"}
