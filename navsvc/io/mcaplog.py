@@ -41,6 +41,11 @@ orientation ``q_enu_flu = q_enu_ned * quat_nb * q_frd_flu`` with
 ``q_enu_ned = (0, 1/sqrt2, 1/sqrt2, 0)`` and ``q_frd_flu = (0, 1, 0, 0)``.
 ``LocationFix`` covariances are ENU, diagonal, from the 1-sigma values.
 
+The Foxglove-only topics (``/navsvc/solution/fix``, ``/navsvc/pose``,
+``/tf``, ``/navsvc/error``, ``/truth/fix``) come at ``foxglove_rate_hz``
+(10 Hz) of log time, enough for a map and a 3-D view and a quarter of the
+cost of writing them with every 50 Hz solution.
+
 ``/navsvc/error`` is for Foxglove's plots only: the solution minus the truth
 interpolated between the two latest truth samples (or carried by the latest
 truth velocity, at most ``_TRUTH_REACH_US`` ahead); ``navsvc report``
@@ -110,8 +115,9 @@ class LogConfig:
                              doc="chunk compression; lz4 closes a chunk in half zstd's time")
     imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
     foxglove_rate_hz: float = param(10.0, unit="Hz", lo=0.0, hi=1000.0,
-                                    doc="rate of the Foxglove solution topics (fix, pose, tf) in log time; "
-                                        "0 writes them with every solution (they cost ~30 us per solution)")
+                                    doc="rate of the Foxglove-only topics (solution fix, pose, tf, live error, "
+                                        "truth fix) in log time; 0 writes them with every sample "
+                                        "(they cost ~30 us per solution)")
 
 
 def _default(o: Any) -> Any:
@@ -304,7 +310,7 @@ class McapLogger:
     imu_every : int
         Write every n-th IMU sample on ``/imu``.
     foxglove_rate_hz : float
-        Rate of the Foxglove solution topics in log time (0: every solution).
+        Rate of the Foxglove-only topics in log time (0: with every sample).
 
     Raises
     ------
@@ -327,7 +333,7 @@ class McapLogger:
         self._imu_every = imu_every
         self._imu_count = 0
         self._fox_period_us = round(1e6 / foxglove_rate_hz) if foxglove_rate_hz > 0 else 0
-        self._fox_next_us: int | None = None
+        self._fox_next_us: dict[str, int] = {}  # per group of Foxglove topics: when it is next due
         self._truth: tuple[TruthSample | None, TruthSample | None] = (None, None)  # previous, latest
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -480,16 +486,22 @@ class McapLogger:
         self._json(f"/mavlink/{direction}/{mtype}", f"mavlink.{mtype}", schemas.mavlink_schema(type(msg)),
                    time_us, d)
 
+    def _foxglove_due(self, group: str, time_us: int) -> bool:
+        due = self._fox_next_us.get(group)
+        if due is not None and time_us < due:
+            return False
+        self._fox_next_us[group] = time_us + self._fox_period_us
+        return True
+
     def solution(self, sol: NavSolution) -> None:
         """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
-        ``/navsvc/pose`` and ``/tf`` (at ``foxglove_rate_hz``)."""
+        ``/navsvc/pose``, ``/tf`` and (with truth) ``/navsvc/error`` at ``foxglove_rate_hz``."""
         self._typed("/navsvc/solution", NavSolution, sol)
+        t = sol.time_us
+        if not self._foxglove_due("solution", t):
+            return
         if self._truth[1] is not None and sol.mode in _POSITIONED:
             self._live_error(sol)
-        t = sol.time_us
-        if self._fox_next_us is not None and t < self._fox_next_us:
-            return
-        self._fox_next_us = t + self._fox_period_us
         self._json("/navsvc/solution/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t,
                    _location_fix(t, "navsvc", sol.lat_rad, sol.lon_rad, sol.alt_m, sol.pos_sigma_m))
         n, e, d = sol.pos_n
@@ -552,11 +564,12 @@ class McapLogger:
             self._typed("/imu", ImuSample, s)
 
     def truth(self, t: TruthSample) -> None:
-        """Ground truth on ``/truth`` and as a LocationFix on ``/truth/fix``."""
+        """Ground truth on ``/truth``, and as a LocationFix on ``/truth/fix`` at ``foxglove_rate_hz``."""
         self._typed("/truth", TruthSample, t)
         self._truth = (self._truth[1], t)
-        self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
-                   _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
+        if self._foxglove_due("truth", t.time_us):
+            self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
+                       _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
 
     def truth_biases(self, time_us: int, gyro_bias_b: tuple, accel_bias_b: tuple) -> None:
         """The simulator's true sensor biases on ``/truth/biases`` (for the report's bias figure)."""

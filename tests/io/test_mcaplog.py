@@ -104,6 +104,8 @@ def test_round_trip_gives_back_every_message(tmp_path):
     counts = reader.topics()
     # 400 solutions over 2 s: the Foxglove topics at their default 10 Hz
     assert counts["/navsvc/solution/fix"] == counts["/navsvc/pose"] == counts["/tf"] == 20
+    assert counts["/truth"] == 10 and counts["/truth/fix"] == 10  # truth at 2.5 Hz: every one
+    assert counts["/navsvc/error"] == 19  # not at the first solution: its truth comes after it
     assert counts["/gnss"] == counts["/gnss/fix"] == counts["/truth/fix"] == 10
     assert counts["/log"] == 2 and counts["/navsvc/event"] == 1
 
@@ -250,7 +252,7 @@ def test_live_error_is_solution_minus_interpolated_truth(tmp_path):
     vel = (10.0, -5.0, 1.0)
     path = tmp_path / "err.mcap"
     offset = (1.5, -0.5, 0.25)
-    with McapLogger(path) as log:
+    with McapLogger(path, foxglove_rate_hz=0) as log:  # with every solution, to see every case
         for k in range(200):
             t = k * 0.02
             if k % 5 == 0:  # truth at 10 Hz: solutions between fall back on the truth velocity
