@@ -33,6 +33,10 @@ Time: MCAP ``log_time`` and ``publish_time`` are the sample's ``time_us * 1000``
 (nanoseconds on the service timeline, not the Unix epoch). Foxglove
 ``timestamp`` fields are the same instant.
 
+Opening a log in Foxglove: the map and 3-D panels find the well-known
+schemas by themselves; ``foxglove/navsvc-layout.json`` (import it as a
+layout) adds the error, sigma and gate plots and the log panel.
+
 Frames for Foxglove: ``/navsvc/pose`` and ``/tf`` give the solution in the
 frame ``enu``, a local East-North-Up frame at the navigation origin, with
 the body as ``base_link`` Forward-Left-Up, because Foxglove's 3-D panel
