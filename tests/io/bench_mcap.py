@@ -10,6 +10,7 @@ write and read costs and the stall of the calls that closed a chunk.
 from __future__ import annotations
 
 import argparse
+import gc
 import statistics
 import tempfile
 import time
@@ -120,7 +121,11 @@ def main() -> None:
     ap.add_argument("--flush-interval", type=float, default=1.0,
                     help="10 makes every chunk close a full 64 KiB one")
     ap.add_argument("--foxglove-rate", type=float, default=10.0, help="0: Foxglove topics with every solution")
+    ap.add_argument("--freeze-gc", action="store_true",
+                    help="gc.freeze() first, as a live service should: no full collection inside a write")
     args = ap.parse_args()
+    if args.freeze_gc:
+        gc.freeze()
     tmp = Path(tempfile.mkdtemp())
     print("per call, lz4, CPU time (wall time):")
     for name, (cpu, wall) in block_costs(tmp).items():
