@@ -169,3 +169,11 @@ def test_logs_with_nothing_to_plot_still_report(tmp_path, kind):
     assert s["vs_truth"] is None and s["fixes"] == 0 and "trajectory.png" in s["figures"]
     assert s["duration_s"] == (0.99 if kind == "raw only" else 0.0)
     assert s["truncated"] == (kind == "zero bytes")
+
+
+def test_report_of_a_file_that_is_not_mcap_is_one_clear_line(tmp_path, capsys):
+    bad = tmp_path / "x.tlog"
+    bad.write_bytes(b"\x00" * 100)
+    assert main(["report", str(bad), "-o", str(tmp_path / "rep")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not an MCAP file" in err
