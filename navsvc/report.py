@@ -1,14 +1,16 @@
 """``navsvc report LOG.mcap -o DIR``: the figures and summary a navigation engineer expects.
 
 Figures (PNG): ``trajectory`` (truth, GPS, solution on a local NED map in
-metres), ``position_error`` and ``velocity_error`` per axis against time with
-the +-3-sigma envelope and GPS outages shaded (the paper's Fig. 4),
+metres), ``position_error``, ``velocity_error`` and ``attitude_error`` per axis
+against time with the +-3-sigma envelope and GPS outages shaded (the
+paper's Fig. 4),
 ``biases`` (estimated, and true when the log has ``/truth/biases``),
 ``innovations`` (each component with its +-3-sigma gate, and the test
 ratios against the gate of 1), ``mode`` (mode timeline and fix outcomes).
 Summary: ``summary.md`` and ``summary.json`` (duration, messages, time per
 mode, fix outcomes, and against truth: RMS, CEP50/95, max, the error at the
-end of each GPS outage).
+end of each GPS outage; ``summary.json`` also carries the service's own
+``/navsvc/summary`` when the log has one).
 
 Truth is interpolated linearly to the solution times; errors are taken only
 where a solution has a position (aided or prediction mode) inside the span of
@@ -22,7 +24,8 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from array import array
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +37,9 @@ from .types import FixOutcome, NavMode
 
 _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
-_TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc/event", "/truth/biases"]
+_PLOT_POINTS = 20_000  # per line: more only slows matplotlib down (metrics use every epoch)
+_TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc/event", "/truth/biases",
+           "/navsvc/summary"]
 
 
 # --------------------------------------------------------------------------- metrics
@@ -79,21 +84,43 @@ def outages(fix_times_us: np.ndarray, start_us: int, end_us: int, min_gap_s: flo
 
 # --------------------------------------------------------------------------- data
 
-@dataclass
 class _Series:
-    """The columns of one topic, as numpy arrays once loaded."""
+    """The columns of one topic: flat float64 arrays (a 1-hour log stays small in memory)."""
 
-    rows: dict[str, list] = field(default_factory=dict)
+    def __init__(self):
+        self._cols: dict[str, array] = {}
+        self._width: dict[str, int] = {}
+        self._extra: dict[str, np.ndarray] = {}
+        self._n = 0
 
     def add(self, **kw) -> None:
         for k, v in kw.items():
-            self.rows.setdefault(k, []).append(v)
+            col = self._cols.get(k)
+            if col is None:
+                col = self._cols[k] = array("d")
+                self._width[k] = 1 if isinstance(v, (int, float)) else len(v)
+            if self._width[k] == 1:
+                col.append(v)
+            else:
+                col.extend(v)
+        self._n += 1
+
+    def set(self, name: str, values: np.ndarray) -> None:
+        self._extra[name] = values
 
     def __len__(self) -> int:
-        return len(next(iter(self.rows.values()), []))
+        return self._n
 
     def a(self, name: str) -> np.ndarray:
-        return np.asarray(self.rows.get(name, []), dtype=float)
+        """Column ``name``: shape (n,) or (n, width)."""
+        if name in self._extra:
+            return self._extra[name]
+        col = self._cols.get(name)
+        if col is None:
+            return np.empty(0)
+        out = np.frombuffer(col, dtype=float)
+        w = self._width[name]
+        return out if w == 1 else out.reshape(-1, w)
 
 
 def _nan(v):
@@ -115,6 +142,7 @@ class LogData:
     fixes: _Series
     biases: _Series
     events: list[tuple[float, str]]
+    service_summary: dict | None  # the service's own end-of-run summary, when it wrote one
     origin: tuple[float, float, float] | None
     t0_us: int
 
@@ -124,13 +152,16 @@ def load(path: str | Path) -> LogData:
     reader = LogReader(path)
     sol, truth, gnss, fixes, biases = _Series(), _Series(), _Series(), _Series(), _Series()
     events = []
+    service_summary = None
     for topic, t, d in reader.messages(_TOPICS):
         if topic == "/navsvc/solution":
             sol.add(t=t, mode=d["mode"], lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]),
                     sp=_vec(d["pos_sigma_m"]), vel=_vec(d["vel_n"]), sv=_vec(d["vel_sigma_m_s"]),
+                    q=_vec(d["quat_nb"], 4), sa=_vec(d["att_sigma_rad"]),
                     bg=_vec(d["gyro_bias_b"]), ba=_vec(d["accel_bias_b"]))
         elif topic == "/truth":
-            truth.add(t=t, lat=d["lat_rad"], lon=d["lon_rad"], alt=d["alt_m"], vel=_vec(d["vel_n"]))
+            truth.add(t=t, lat=d["lat_rad"], lon=d["lon_rad"], alt=d["alt_m"], vel=_vec(d["vel_n"]),
+                      q=_vec(d["quat_nb"], 4))
         elif topic == "/gnss":
             gnss.add(t=t, lat=d["lat_rad"], lon=d["lon_rad"], alt=d["alt_m"], fix_type=d["fix_type"])
         elif topic == "/navsvc/fix_report":
@@ -142,6 +173,8 @@ def load(path: str | Path) -> LogData:
             events.append((t, d["text"] or d["kind"]))
         elif topic == "/truth/biases":
             biases.add(t=t, bg=_vec(d["gyro_bias_b"]), ba=_vec(d["accel_bias_b"]))
+        elif topic == "/navsvc/summary":
+            service_summary = d
     origin = None
     for s in (truth, sol, gnss):
         lat, lon, alt = s.a("lat"), s.a("lon"), s.a("alt")
@@ -150,20 +183,22 @@ def load(path: str | Path) -> LogData:
             i = int(np.argmax(ok))
             origin = (float(lat[i]), float(lon[i]), float(alt[i]))
             break
-    starts = [s.rows["t"][0] for s in (sol, truth, gnss, fixes) if len(s)]
+    starts = [int(s.a("t")[0]) for s in (sol, truth, gnss, fixes) if len(s)]
     t0 = min(starts) if starts else (reader.start_time_us or 0)
-    data = LogData(reader, sol, truth, gnss, fixes, biases, [((t - t0) / 1e6, x) for t, x in events], origin, t0)
+    data = LogData(reader, sol, truth, gnss, fixes, biases, [((t - t0) / 1e6, x) for t, x in events],
+                   service_summary, origin, t0)
     for s in (sol, truth, gnss):
         _local(s, origin)
     return data
 
 
 def _local(s: _Series, origin) -> None:
-    if not len(s) or origin is None:
-        s.rows["ned"] = [[math.nan] * 3 for _ in range(len(s))]
-        return
-    s.rows["ned"] = [list(lla_to_ned(la, lo, al, origin)) if math.isfinite(la) else [math.nan] * 3
-                     for la, lo, al in zip(s.rows["lat"], s.rows["lon"], s.rows["alt"])]
+    ned = np.full((len(s), 3), math.nan)
+    if len(s) and origin is not None:
+        for i, (la, lo, al) in enumerate(zip(s.a("lat"), s.a("lon"), s.a("alt"))):
+            if math.isfinite(la):
+                ned[i] = lla_to_ned(la, lo, al, origin)
+    s.set("ned", ned)
 
 
 # --------------------------------------------------------------------------- analysis
@@ -172,7 +207,7 @@ def analyse(data: LogData) -> dict:
     """The summary numbers of a log (what ``summary.json`` holds)."""
     r = data.reader
     sol_t = data.sol.a("t")
-    end_candidates = [s.rows["t"][-1] for s in (data.sol, data.truth, data.gnss, data.fixes) if len(s)]
+    end_candidates = [int(s.a("t")[-1]) for s in (data.sol, data.truth, data.gnss, data.fixes) if len(s)]
     end_us = max(end_candidates) if end_candidates else data.t0_us
     counts = r.topics()
     out: dict = {
@@ -184,6 +219,7 @@ def analyse(data: LogData) -> dict:
         "duration_s": _duration_s(r, data.t0_us, end_us),
         "messages": sum(counts.values()),
         "messages_per_topic": counts,
+        "service_summary": data.service_summary,
     }
     mode_time: dict[str, float] = {m.name: 0.0 for m in NavMode}
     if sol_t.size > 1:
@@ -223,6 +259,7 @@ def analyse(data: LogData) -> dict:
         "max_horizontal_m": float(horiz.max()),
         "max_abs_pos_ned_m": np.abs(pos_err).max(axis=0).tolist(),
         "within_3sigma": _within_3sigma(data, err),
+        "rms_attitude_deg": _rms_attitude_deg(data),
         "outage_end": outage_end,
     }
     return out
@@ -235,10 +272,57 @@ def _duration_s(r: LogReader, t0_us: int, end_us: int) -> float:
     return (end_us - t0_us) / 1e6
 
 
+def _rms_attitude_deg(data: LogData) -> list[float] | None:
+    att = attitude_errors(data)
+    if att is None:
+        return None
+    return [math.degrees(rms(att[1][:, k])) for k in range(3)]
+
+
 def _within_3sigma(data: LogData, err) -> list[float]:
     _, pos_err, _, sigma, _ = err
     ok = np.abs(pos_err) <= 3.0 * sigma
     return [float(ok[:, k].mean()) for k in range(3)]
+
+
+def attitude_errors(data: LogData):
+    """Solution attitude minus truth as (roll, pitch, yaw) of ``q_true^-1 * q_sol``, rad.
+
+    Returns ``(t_us, err, att_sigma)`` or None; truth quaternions are
+    interpolated component-wise and renormalised (truth comes at a high rate).
+    """
+    if len(data.truth) < 2 or not len(data.sol):
+        return None
+    tt = data.truth.a("t")
+    order = np.argsort(tt, kind="stable")
+    tt = tt[order]
+    tq = data.truth.a("q")[order]
+    st = data.sol.a("t")
+    use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
+    sq = data.sol.a("q")[use]
+    t = st[use]
+    if not t.size or not np.isfinite(tq).all():
+        return None
+    i = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
+    q0, q1 = tq[i - 1], tq[i]
+    q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)  # the same hemisphere
+    f = ((t - tt[i - 1]) / np.maximum(tt[i] - tt[i - 1], 1))[:, None]
+    qt = q0 + f * (q1 - q0)
+    qt /= np.linalg.norm(qt, axis=1)[:, None]
+    # q_err = conj(q_true) * q_sol, then ZYX Euler angles of the (small) error rotation
+    w1, x1, y1, z1 = qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]
+    w2, x2, y2, z2 = sq[:, 0], sq[:, 1], sq[:, 2], sq[:, 3]
+    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    err = np.column_stack([roll, pitch, yaw])
+    ok = np.isfinite(err).all(axis=1)
+    sa = data.sol.a("sa")[use]
+    return t[ok], err[ok], sa[ok]
 
 
 def errors(data: LogData):
@@ -251,20 +335,20 @@ def errors(data: LogData):
     tt = data.truth.a("t")
     order = np.argsort(tt, kind="stable")
     tt = tt[order]
-    t_ned = np.asarray(data.truth.rows["ned"], dtype=float)[order]
-    t_vel = np.asarray(data.truth.rows["vel"], dtype=float)[order]
+    t_ned = data.truth.a("ned")[order]
+    t_vel = data.truth.a("vel")[order]
     st = data.sol.a("t")
     use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
     if not use.any():
         return None
-    s_ned = np.asarray(data.sol.rows["ned"], dtype=float)[use]
-    s_vel = np.asarray(data.sol.rows["vel"], dtype=float)[use]
+    s_ned = data.sol.a("ned")[use]
+    s_vel = data.sol.a("vel")[use]
     t = st[use]
     truth_pos = np.column_stack([np.interp(t, tt, t_ned[:, k]) for k in range(3)])
     truth_vel = np.column_stack([np.interp(t, tt, t_vel[:, k]) for k in range(3)])
     ok = np.isfinite(s_ned).all(axis=1)
-    sp = np.asarray(data.sol.rows["sp"], dtype=float)[use]
-    sv = np.asarray(data.sol.rows["sv"], dtype=float)[use]
+    sp = data.sol.a("sp")[use]
+    sv = data.sol.a("sv")[use]
     return t[ok], (s_ned - truth_pos)[ok], (s_vel - truth_vel)[ok], sp[ok], sv[ok]
 
 
@@ -291,17 +375,21 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         for a, b in gaps:
             ax.axvspan(a, b, color="0.85", zorder=0, lw=0)
 
+    def thin(n: int) -> slice:
+        return slice(None, None, max(1, n // _PLOT_POINTS))
+
     # trajectory
     fig, ax = plt.subplots(figsize=(7, 6))
     if len(data.truth):
-        ned = np.asarray(data.truth.rows["ned"], dtype=float)
+        ned = data.truth.a("ned")[thin(len(data.truth))]
         ax.plot(ned[:, 1], ned[:, 0], color="k", lw=1.5, label="truth")
     if len(data.sol):
-        ned = np.asarray(data.sol.rows["ned"], dtype=float)
+        ned = data.sol.a("ned").copy()
         ned[~np.isin(data.sol.a("mode").astype(int), _POSITION_MODES)] = np.nan  # no position yet
+        ned = ned[thin(len(ned))]
         ax.plot(ned[:, 1], ned[:, 0], color="tab:blue", lw=1.0, label="solution")
     if len(data.gnss):
-        ned = np.asarray(data.gnss.rows["ned"], dtype=float)
+        ned = data.gnss.a("ned")
         ax.plot(ned[:, 1], ned[:, 0], ".", ms=3, color="tab:orange", label="GPS")
     ax.set_xlabel("east [m]")
     ax.set_ylabel("north [m]")
@@ -314,7 +402,8 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
 
     err = errors(data)
     if err is not None:
-        t_us, pos_err, vel_err, sp, sv = err
+        keep = thin(len(err[0]))
+        t_us, pos_err, vel_err, sp, sv = (x[keep] for x in err)
         t = (t_us - t0) / 1e6
         for name, e, s, unit in (("position_error", pos_err, sp, "m"), ("velocity_error", vel_err, sv, "m/s")):
             fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
@@ -330,11 +419,30 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
             axes[-1].set_xlabel("time [s]")
             save(fig, name)
 
+    att = attitude_errors(data)
+    if att is not None:
+        keep = thin(len(att[0]))
+        t_us, e, sa = (x[keep] for x in att)
+        t = (t_us - t0) / 1e6
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"))):
+            shade(ax)
+            ax.plot(t, np.degrees(e[:, k]), color="tab:blue", lw=0.9, label="error")
+            ax.plot(t, np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8, label="+-3 sigma")
+            ax.plot(t, -np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8)
+            ax.set_ylabel(f"{name} [deg]")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(loc="upper right", fontsize=8)
+        axes[0].set_title("Attitude error vs truth (GPS outages shaded)")
+        axes[-1].set_xlabel("time [s]")
+        save(fig, "attitude_error")
+
     # biases
     if len(data.sol):
-        t = secs(data.sol)
-        bg = np.asarray(data.sol.rows["bg"], dtype=float) * _RAD_S_TO_DEG_H
-        ba = np.asarray(data.sol.rows["ba"], dtype=float)
+        keep = thin(len(data.sol))
+        t = secs(data.sol)[keep]
+        bg = data.sol.a("bg")[keep] * _RAD_S_TO_DEG_H
+        ba = data.sol.a("ba")[keep]
         fig, axes = plt.subplots(2, 3, figsize=(11, 6), sharex=True)
         tb = secs(data.biases) if len(data.biases) else None
         for k, axis in enumerate("xyz"):
@@ -343,7 +451,7 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
                 shade(ax)
                 ax.plot(t, est[:, k], color="tab:blue", lw=0.9, label="estimated")
                 if tb is not None:  # held until the next value: a constant bias is logged once
-                    true = np.asarray(data.biases.rows[key], dtype=float)[:, k]
+                    true = data.biases.a(key)[:, k]
                     scale = _RAD_S_TO_DEG_H if key == "bg" else 1.0
                     ax.step(np.append(tb, max(t[-1], tb[-1])), np.append(true, true[-1]) * scale, "k--",
                             where="post", lw=0.9, label="true")
@@ -358,8 +466,8 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     # innovations with their gates
     if len(data.fixes):
         t = secs(data.fixes)
-        inno = np.asarray(data.fixes.rows["inno"], dtype=float)
-        var = np.asarray(data.fixes.rows["var"], dtype=float)
+        inno = data.fixes.a("inno")
+        var = data.fixes.a("var")
         outcome = data.fixes.a("outcome").astype(int)
         comps = [k for k in range(6) if np.isfinite(inno[:, k]).any()]
         labels = ["pos N [m]", "pos E [m]", "pos D [m]", "vel N [m/s]", "vel E [m/s]", "vel D [m/s]"]
@@ -388,7 +496,11 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     # mode timeline
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 4), sharex=True)
     if len(data.sol):
-        ax1.step(secs(data.sol), data.sol.a("mode"), where="post", color="tab:blue")
+        # every mode change, whatever the thinning: the timeline is a step plot of them
+        mode = data.sol.a("mode")
+        change = np.nonzero(np.diff(mode))[0] + 1
+        idx = np.unique(np.concatenate(([0], change, [len(mode) - 1])))
+        ax1.step(secs(data.sol)[idx], mode[idx], where="post", color="tab:blue")
     ax1.set_yticks([int(m) for m in NavMode], [m.name for m in NavMode])
     ax1.grid(True, alpha=0.3)
     shade(ax1)
@@ -443,6 +555,9 @@ def summary_markdown(s: dict) -> str:
                   f"| max horizontal | {_fmt(v['max_horizontal_m'])} m |",
                   "| within 3 sigma N / E / D | " + " / ".join(f"{100 * x:.1f} %" for x in v["within_3sigma"])
                   + " |"]
+        if v.get("rms_attitude_deg"):
+            lines.append("| RMS attitude roll / pitch / yaw | "
+                         + " / ".join(_fmt(x, digits=3) for x in v["rms_attitude_deg"]) + " deg |")
         if v["outage_end"]:
             lines += ["", "### Error at the end of each GPS outage", "",
                       "| outage end [s] | length [s] | horizontal error [m] |", "|---|---|---|"]
