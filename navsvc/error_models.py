@@ -78,29 +78,49 @@ def _discretise(f: np.ndarray, q_c: np.ndarray, dt: float) -> tuple[np.ndarray, 
     return phi, q_c * dt
 
 
-_EYE = {n: np.eye(n) for n in (12, 15)}
+_EYE = {n: np.eye(n) for n in (12, 15, 18)}
 
 
 class FullModel:
-    """The 15-state 3-D error model (position, velocity, attitude incl. heading, biases)."""
+    """The 3-D error model: position, velocity, attitude incl. heading, accelerometer and gyro biases
+    (15 states), plus, when ``gps_bias`` is given, the GNSS position error's slowly varying part.
+
+    A receiver's position error is mostly correlated over tens of seconds (the
+    ionosphere, multipath geometry), not white: fused as white, 5 Hz fixes would
+    shrink P far below the real error. Three first-order Gauss-Markov states
+    (``gps_bias = (sigma_h, sigma_v, tau_s)``) carry that part, so the reported
+    sigma stays honest (NEES) and an outage does not inherit a false confidence.
+    They are measurement states: ``to_full`` maps them to nothing, and the
+    feedback scheme never resets them into the INS (``ins_idx``).
+    """
 
     name = "full"
-    n = N_FULL
-    names = FULL_NAMES
 
-    def __init__(self, noise: Noise):
+    def __init__(self, noise: Noise, gps_bias: tuple[float, float, float] | None = None):
         self.noise = noise
-        self.to_full = np.eye(N_FULL)
-        self._q_c = np.zeros((N_FULL, N_FULL))
+        n = N_FULL + (3 if gps_bias else 0)
+        self.n = n
+        self.names = FULL_NAMES + (("gps_bias_n", "gps_bias_e", "gps_bias_d") if gps_bias else ())
+        self.gps_idx = [15, 16, 17] if gps_bias else []
+        self.ins_idx = list(range(N_FULL))
+        self.to_full = np.eye(N_FULL, n)
+        self._q_c = np.zeros((n, n))
         idx = np.arange(3)
         self._q_c[3 + idx, 3 + idx] = noise.accel_noise ** 2
         self._q_c[6 + idx, 6 + idx] = noise.gyro_noise ** 2
         self._q_c[9 + idx, 9 + idx] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
         self._q_c[12 + idx, 12 + idx] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
-        self._template = np.zeros((N_FULL, N_FULL))
+        self._template = np.zeros((n, n))
         self._template[POS, VEL] = np.eye(3)
         self._template[9 + idx, 9 + idx] = -1.0 / noise.accel_bias_tau_s
         self._template[12 + idx, 12 + idx] = -1.0 / noise.gyro_bias_tau_s
+        self._gps_sigma = ()
+        if gps_bias:
+            sig_h, sig_v, tau = gps_bias
+            self._gps_sigma = (sig_h, sig_h, sig_v)
+            for i, sig in zip(self.gps_idx, self._gps_sigma):
+                self._template[i, i] = -1.0 / tau
+                self._q_c[i, i] = 2.0 * sig * sig / tau
 
     def jacobian(self, p: NavPoint) -> np.ndarray:
         """F, the continuous-time error dynamics at ``p``.
@@ -141,8 +161,8 @@ class FullModel:
         return _discretise(self.jacobian(p), self._q_c, dt)
 
     def initial_covariance(self, pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma) -> np.ndarray:
-        """Diagonal P0 from 1-sigma vectors (3 each) in the full layout."""
-        d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma])
+        """Diagonal P0 from 1-sigma vectors (3 each) in the full layout (GNSS error states at their sigma)."""
+        d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma, self._gps_sigma])
         return np.diag(np.asarray(d, dtype=float) ** 2)
 
 
@@ -180,6 +200,8 @@ class PaperModel:
     name = "paper"
     n = 12
     names = PAPER_NAMES
+    gps_idx: list = []  # the paper's DGPS error is white
+    ins_idx = list(range(12))
 
     def __init__(self, noise: Noise, drift_beta: float, drift_sigma: float):
         self.noise = noise

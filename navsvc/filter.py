@@ -83,6 +83,11 @@ class GpsConfig:
     pos_sigma_m: float = param(2.5, unit="m", lo=0.01, hi=1000.0, doc="horizontal 1-sigma when the fix has none")
     alt_sigma_m: float = param(5.0, unit="m", lo=0.01, hi=1000.0, doc="vertical 1-sigma when the fix has none")
     vel_sigma_m_s: float = param(0.5, unit="m/s", lo=0.001, hi=100.0, doc="velocity 1-sigma when the fix has none")
+    pos_gm_h_m: float = param(1.0, unit="m", lo=0.0, hi=100.0,
+                              doc="correlated (Gauss-Markov) part of the horizontal position error, per axis; "
+                                  "0: fixes are white (no GNSS error states)")
+    pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
+    pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
     pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
@@ -179,10 +184,12 @@ class Navigator:
         if cfg.model == "paper":
             self.model = PaperModel(noise, cfg.paper.drift_beta, cfg.paper.drift_sigma)
         else:
-            self.model = FullModel(noise)
+            gp = cfg.gps
+            gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if gp.pos_gm_h_m + gp.pos_gm_v_m > 0 else None
+            self.model = FullModel(noise, gps_bias)
         self._cascade = cfg.scheme == "cascade"
         t = self.model.to_full
-        self._identity_map = t.shape == (15, 15) and bool((t == np.eye(15)).all())
+        self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
         self._pos_idx = [int(np.argmax(t[i])) for i in range(3)]
         self._vel_idx = [int(np.argmax(t[3 + i])) for i in range(3)]
         g = cfg.gate
@@ -290,7 +297,7 @@ class Navigator:
         a = self.config.align
         self._start(time_us, lat_rad, lon_rad, alt_m, vel_n, quat_nb, a.init_pos_sigma_m, a.init_vel_sigma_m_s,
                     (a.init_att_sigma_rad,) * 3)
-        self._last_imu_us = time_us
+        self._last_imu_us = None  # the next sample, at or after time_us, starts the first interval
         self.mode = NavMode.PREDICTION
         self._events.append(NavEvent(time_us, EventKind.ALIGNED, "initialised from a given state"))
 
@@ -340,7 +347,7 @@ class Navigator:
     # ------------------------------------------------------------------ INS and error estimator
 
     def _start(self, time_us, lat, lon, alt, vel_n, quat_nb, pos_sigma, vel_sigma, att_sigma, gyro_bias=None,
-               level_s=0.0) -> None:
+               level_s=0.0, from_fix=False) -> None:
         self.ins = Strapdown(time_us, lat, lon, alt, vel_n, quat_nb)
         imu = self.config.imu
         gyro_sigma = imu.gyro_bias_init_sigma
@@ -353,6 +360,8 @@ class Navigator:
         p0 = self.model.initial_covariance((pos_sigma, pos_sigma, 2 * pos_sigma), (vel_sigma,) * 3, att_sigma,
                                            (imu.accel_bias_init_sigma,) * 3, (gyro_sigma,) * 3)
         self.kf = ErrorStateKalman(np.zeros(self.model.n), p0)
+        if from_fix:
+            self._tie_to_gps()
         self._last_cov_us = time_us
         self._history.clear()
         self._record()
@@ -367,7 +376,7 @@ class Navigator:
             return
         point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity)
         phi, qd = self.model.transition(point, dt)
-        self.kf.predict(phi, qd, state=self._cascade)
+        self.kf.predict(phi, qd)
         self._record()
         self._refresh_outputs()
 
@@ -416,7 +425,7 @@ class Navigator:
         point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array((0.0, 0.0, -ins.gravity)),
                          ins.gravity)
         phi, qd = self.model.transition(point, self._max_coast_us * 1e-6)
-        self.kf.predict(phi, qd, state=self._cascade)
+        self.kf.predict(phi, qd)
         self._last_cov_us = t
         self._history.clear()
         self._record()
@@ -480,7 +489,7 @@ class Navigator:
         gyro_bias = lvl.gyro_bias(q, lat) if lvl.static else None
         self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel, (a.tilt_sigma_rad, a.tilt_sigma_rad,
                                                                              yaw_sigma), gyro_bias,
-                    (lvl.t1 - lvl.t0) * 1e-6)
+                    (lvl.t1 - lvl.t0) * 1e-6, from_fix=True)
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
@@ -494,6 +503,10 @@ class Navigator:
         h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
         v = f.v_acc_m if f.v_acc_m is not None and f.v_acc_m > 0 else g.alt_sigma_m
         s = f.vel_acc_m_s if f.vel_acc_m_s is not None and f.vel_acc_m_s > 0 else g.vel_sigma_m_s
+        if self.model.gps_idx:
+            # the accuracies are totals; the correlated part is carried by the GNSS error states
+            h = math.sqrt(max(h * h - g.pos_gm_h_m ** 2, 0.0))
+            v = math.sqrt(max(v * v - g.pos_gm_v_m ** 2, 0.0))
         return max(h, g.pos_floor_m), max(v, g.pos_floor_m), max(s, g.vel_floor_m_s)
 
     def _check_fix(self, f: GnssFix) -> str | None:
@@ -569,6 +582,9 @@ class Navigator:
         if has_vel:
             y_vel = v_ins - np.array([f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0])
         H = h_full @ self.model.to_full
+        gps_idx = self.model.gps_idx
+        if gps_idx:
+            H[0:3, gps_idx] -= np.eye(3)  # y = INS - GPS = dp - b - w
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
         groups = [("pos", [0, 1], sig_h), ("hgt", [2], sig_v)]
         if has_vel:
@@ -657,6 +673,25 @@ class Navigator:
         for i, s, v in zip(idx, sig, vals):
             kf.P[i, i] = s * s
             kf.x[i] = v
+        self._tie_to_gps()
+
+    def _tie_to_gps(self) -> None:
+        """The INS position was just set from a fix: its error is the fix's, receiver's slow part included.
+
+        (INS = truth + b + w, so cov(dp, b) = P_b: without this P would claim the INS
+        knows where it is to the white noise alone.)
+        """
+        kf, gps = self.kf, self.model.gps_idx
+        if not gps:
+            return
+        kf.x[gps] = 0.0
+        p_b = np.diag(kf.P)[gps].copy()
+        kf.P[gps, :] = 0.0
+        kf.P[:, gps] = 0.0
+        for i, j, pb in zip(self._pos_idx, gps, p_b):
+            kf.P[j, j] = pb
+            kf.P[i, j] = kf.P[j, i] = pb
+            kf.P[i, i] += pb
 
     def _feedback(self) -> None:
         """Reset the estimated errors into the INS and the biases into its sensor corrections."""
@@ -679,6 +714,7 @@ class Navigator:
         for i in range(3):
             ins.accel_bias_b[i] += full[9 + i]
             ins.gyro_bias_b[i] += full[12 + i]
+        kf.x[self.model.ins_idx] = 0.0
         o = self._hist_off
         o[1] += dlat
         o[2] += dlon
@@ -686,7 +722,6 @@ class Navigator:
         o[4] += full[3]
         o[5] += full[4]
         o[6] += full[5]
-        kf.x[:] = 0.0
 
     def _enter_prediction(self, t: int, kind: EventKind | None, why: str) -> None:
         self.mode = NavMode.PREDICTION

@@ -13,6 +13,14 @@ from navsvc.filter import FilterConfig, Navigator
 from navsvc.types import EventKind, FixOutcome, ImuSample, NavMode
 
 S = 1_000_000
+WHITE_GPS = {"gps": {"pos_gm_h_m": 0.0, "pos_gm_v_m": 0.0}}  # truthgen's fixes have white errors only
+
+
+def config(**sections):
+    m = {k: dict(v) for k, v in WHITE_GPS.items()}
+    for k, v in sections.items():
+        m.setdefault(k, {}).update(v) if isinstance(v, dict) else m.__setitem__(k, v)
+    return FilterConfig.from_mapping(m)
 
 
 @functools.lru_cache(maxsize=None)
@@ -20,8 +28,8 @@ def flight(duration_s=150.0, mag=False):
     return truthgen.generate(duration_s=duration_s, seed=7, mag=mag)
 
 
-def fly(run, fixes=None, imu=None, config=None):
-    nav = Navigator(config)
+def fly(run, fixes=None, imu=None, cfg=None):
+    nav = Navigator(cfg or config())
     sols, reps, events = [], [], []
     stream = truthgen.merged(dataclasses.replace(run, imu=imu) if imu is not None else run, fixes)
     for m in stream:
@@ -68,7 +76,7 @@ def test_nominal_flight_is_accurate_and_consistent():
 def test_no_position_before_alignment():
     # GIVEN IMU data but no fix yet
     run = flight()
-    nav = Navigator()
+    nav = Navigator(config())
     outs = [nav.add_imu(s) for s in run.imu[:300]]
     # THEN there is no output, and the mode says why
     assert all(o is None for o in outs)
@@ -209,7 +217,7 @@ def test_heading_from_the_magnetometer_at_rest():
     # GIVEN an IMU with a magnetometer, at rest facing north when the first fix comes
     run = flight(mag=True)
     declination = math.atan2(0.02, 0.22)  # of the generator's field
-    nav, sols, reps, events = fly(run, config=FilterConfig.from_mapping({"align": {"mag_declination_rad": declination}}))
+    nav, sols, reps, events = fly(run, cfg=config(align={"mag_declination_rad": declination}))
     # THEN it aligns before the vehicle moves, from the magnetometer, facing north
     assert "magnetometer" in events[0].text
     assert sols[0].time_us < 3 * S
@@ -222,8 +230,7 @@ def test_heading_from_the_magnetometer_at_rest():
 def test_other_models_and_schemes_navigate(model, scheme):
     # GIVEN the paper model or the cascade scheme on the first 60 s
     run = truthgen.generate(duration_s=60.0, seed=3, gyro_bias=(0, 0, 0), accel_bias=(0.02, -0.02, 0.0))
-    cfg = FilterConfig.from_mapping({"model": model, "scheme": scheme})
-    nav, sols, reps, _ = fly(run, config=cfg)
+    nav, sols, reps, _ = fly(run, cfg=config(model=model, scheme=scheme))
     t, pe, _ = truthgen.errors(sols, run)
     # THEN it navigates within a metre
     assert np.sqrt(np.mean(horizontal(pe[t > 20 * S]) ** 2)) < 1.0
