@@ -11,6 +11,8 @@ Error definitions (INS minus truth), ``full`` layout, 15 states:
     ATT  phi  attitude error, rad: C_nb(ins) = (I - [phi x]) C_nb(true), nav frame
     BA   dba  accelerometer bias not yet corrected (true bias - applied correction), m/s^2, body
     BG   dbg  gyro bias not yet corrected, rad/s, body
+    (optional) accelerometer and gyro scale-factor errors (true - corrected, per axis),
+    then the GNSS receiver's correlated position error (measurement states)
 
 Dynamics (phi-angle form, after Titterton & Weston ch. 12; terms below
 1e-9 per second at vehicle speeds are dropped):
@@ -50,6 +52,8 @@ class NavPoint:
     mat_nb: np.ndarray  # (3, 3)
     force_n: np.ndarray  # (3,) mean specific force over the step, nav frame
     gravity: float
+    force_b: np.ndarray | None = None  # (3,) mean specific force, body (for scale factors)
+    rate_b: np.ndarray | None = None  # (3,) mean angular rate, body
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,7 +82,7 @@ def _discretise(f: np.ndarray, q_c: np.ndarray, dt: float) -> tuple[np.ndarray, 
     return phi, q_c * dt
 
 
-_EYE = {n: np.eye(n) for n in (12, 15, 18)}
+_EYE = {n: np.eye(n) for n in range(10, 28)}
 
 
 class FullModel:
@@ -96,13 +100,28 @@ class FullModel:
 
     name = "full"
 
-    def __init__(self, noise: Noise, gps_bias: tuple[float, float, float] | None = None):
+    def __init__(self, noise: Noise, gps_bias: tuple[float, float, float] | None = None,
+                 scale_sigma: tuple[float, float] = (0.0, 0.0)):
         self.noise = noise
-        n = N_FULL + (3 if gps_bias else 0)
+        names = list(FULL_NAMES)
+        self.sa_idx, self.sg_idx = [], []
+        self._scale_sigma = ()
+        # scale-factor errors: a 0.5 % gyro scale error turns every 180-degree turn into 16 mrad of heading
+        if scale_sigma[0] > 0:
+            self.sa_idx = list(range(len(names), len(names) + 3))
+            names += ["accel_scale_x", "accel_scale_y", "accel_scale_z"]
+            self._scale_sigma += (scale_sigma[0],) * 3
+        if scale_sigma[1] > 0:
+            self.sg_idx = list(range(len(names), len(names) + 3))
+            names += ["gyro_scale_x", "gyro_scale_y", "gyro_scale_z"]
+            self._scale_sigma += (scale_sigma[1],) * 3
+        self.ins_idx = list(range(len(names)))
+        self.gps_idx = list(range(len(names), len(names) + 3)) if gps_bias else []
+        if gps_bias:
+            names += ["gps_bias_n", "gps_bias_e", "gps_bias_d"]
+        n = len(names)
         self.n = n
-        self.names = FULL_NAMES + (("gps_bias_n", "gps_bias_e", "gps_bias_d") if gps_bias else ())
-        self.gps_idx = [15, 16, 17] if gps_bias else []
-        self.ins_idx = list(range(N_FULL))
+        self.names = tuple(names)
         self.to_full = np.eye(N_FULL, n)
         self._q_c = np.zeros((n, n))
         idx = np.arange(3)
@@ -154,6 +173,10 @@ class FullModel:
         f[8, 0] = -earth.RATE * cl / r_n
         f[VEL, BA] = p.mat_nb
         f[ATT, BG] = -p.mat_nb
+        if self.sa_idx:
+            f[3:6, self.sa_idx] = p.mat_nb * p.force_b
+        if self.sg_idx:
+            f[6:9, self.sg_idx] = -p.mat_nb * p.rate_b
         return f
 
     def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -162,7 +185,8 @@ class FullModel:
 
     def initial_covariance(self, pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma) -> np.ndarray:
         """Diagonal P0 from 1-sigma vectors (3 each) in the full layout (GNSS error states at their sigma)."""
-        d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma, self._gps_sigma])
+        d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma, self._scale_sigma,
+                            self._gps_sigma])
         return np.diag(np.asarray(d, dtype=float) ** 2)
 
 
@@ -201,6 +225,8 @@ class PaperModel:
     n = 12
     names = PAPER_NAMES
     gps_idx: list = []  # the paper's DGPS error is white
+    sa_idx: list = []  # nor does it model scale factors
+    sg_idx: list = []
     ins_idx = list(range(12))
 
     def __init__(self, noise: Noise, drift_beta: float, drift_sigma: float):

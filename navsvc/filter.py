@@ -69,6 +69,9 @@ class ImuConfig:
     gyro_bias_sigma: float = param(2e-4, unit="rad/s", lo=1e-10, hi=1.0,
                                    doc="gyro bias instability: Gauss-Markov steady-state 1-sigma")
     gyro_bias_tau_s: float = param(300.0, unit="s", lo=1.0, hi=1e7, doc="gyro bias correlation time")
+    accel_scale_sigma: float = param(0.003, lo=0.0, hi=0.2, doc="accelerometer scale-factor error 1-sigma "
+                                     "(0: no scale-factor states)")
+    gyro_scale_sigma: float = param(0.005, lo=0.0, hi=0.2, doc="gyro scale-factor error 1-sigma (0: no states)")
     max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
     max_coast_s: float = param(1.0, unit="s", lo=0.0, hi=60.0,
                                doc="gaps up to this are integrated across; longer ones are time jumps")
@@ -186,7 +189,7 @@ class Navigator:
         else:
             gp = cfg.gps
             gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if gp.pos_gm_h_m + gp.pos_gm_v_m > 0 else None
-            self.model = FullModel(noise, gps_bias)
+            self.model = FullModel(noise, gps_bias, (cfg.imu.accel_scale_sigma, cfg.imu.gyro_scale_sigma))
         self._cascade = cfg.scheme == "cascade"
         t = self.model.to_full
         self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
@@ -335,6 +338,9 @@ class Navigator:
             full = self.model.to_full @ self.kf.x
             out["gyro_bias_b"] = [float(v) for v in np.add(self.ins.gyro_bias_b, full[BG])]
             out["accel_bias_b"] = [float(v) for v in np.add(self.ins.accel_bias_b, full[BA])]
+            # scale-factor corrections applied so far (feedback scheme): corrected = (measured - bias) * (1 - k)
+            out["accel_scale_b"] = [1.0 - g for g in self.ins.accel_gain_b]
+            out["gyro_scale_b"] = [1.0 - g for g in self.ins.gyro_gain_b]
         r = self._last_report
         if r is not None:
             out["innovation"] = list(r.innovation)
@@ -374,7 +380,9 @@ class Navigator:
         self._last_cov_us = ins.time_us
         if dt <= 0.0:
             return
-        point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity)
+        rate_b, force_b = ins.take_body_means(dt)
+        point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity,
+                         np.array(force_b), np.array(rate_b))
         phi, qd = self.model.transition(point, dt)
         self.kf.predict(phi, qd)
         self._record()
@@ -422,8 +430,9 @@ class Navigator:
             return
         ins.restart(t)
         ins.take_force()
+        ins.take_body_means(0.0)
         point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array((0.0, 0.0, -ins.gravity)),
-                         ins.gravity)
+                         ins.gravity, np.zeros(3), np.zeros(3))
         phi, qd = self.model.transition(point, self._max_coast_us * 1e-6)
         self.kf.predict(phi, qd)
         self._last_cov_us = t
@@ -714,6 +723,11 @@ class Navigator:
         for i in range(3):
             ins.accel_bias_b[i] += full[9 + i]
             ins.gyro_bias_b[i] += full[12 + i]
+        # scale-factor errors into the gains: corrected = measured * (1 - k) to first order
+        m = self.model
+        for idx, gain in ((m.sa_idx, ins.accel_gain_b), (m.sg_idx, ins.gyro_gain_b)):
+            for i, j in enumerate(idx):
+                gain[i] *= 1.0 - float(kf.x[j])
         kf.x[self.model.ins_idx] = 0.0
         o = self._hist_off
         o[1] += dlat

@@ -55,7 +55,7 @@ class Strapdown:
     """
 
     __slots__ = ("time_us", "lat", "lon", "alt", "vn", "ve", "vd", "qw", "qx", "qy", "qz",
-                 "gyro_bias_b", "accel_bias_b", "_w0", "_f0", "_count", "_r_n", "_r_e", "_g",
+                 "gyro_bias_b", "accel_bias_b", "gyro_gain_b", "accel_gain_b", "dth_b_sum", "dv_b_sum", "_w0", "_f0", "_count", "_r_n", "_r_e", "_g",
                  "_wie_n", "_wie_d", "dv_n_sum", "dt_sum")
 
     def __init__(self, time_us: int, lat: float, lon: float, alt: float, vel_n, quat_nb):
@@ -65,6 +65,11 @@ class Strapdown:
         self.qw, self.qx, self.qy, self.qz = (float(v) for v in quat_nb)
         self.gyro_bias_b = [0.0, 0.0, 0.0]
         self.accel_bias_b = [0.0, 0.0, 0.0]
+        # 1 - scale-factor correction: corrected = (measured - bias) * gain
+        self.gyro_gain_b = [1.0, 1.0, 1.0]
+        self.accel_gain_b = [1.0, 1.0, 1.0]
+        self.dth_b_sum = [0.0, 0.0, 0.0]
+        self.dv_b_sum = [0.0, 0.0, 0.0]
         self._w0 = None  # previous corrected rate and force: the start of the interval
         self._f0 = None
         self.dv_n_sum = [0.0, 0.0, 0.0]
@@ -108,9 +113,9 @@ class Strapdown:
         float
             The interval integrated, s (0 for the first sample after a restart).
         """
-        gb, ab = self.gyro_bias_b, self.accel_bias_b
-        w1x, w1y, w1z = gyro_b[0] - gb[0], gyro_b[1] - gb[1], gyro_b[2] - gb[2]
-        f1x, f1y, f1z = accel_b[0] - ab[0], accel_b[1] - ab[1], accel_b[2] - ab[2]
+        gb, ab, gk, ak = self.gyro_bias_b, self.accel_bias_b, self.gyro_gain_b, self.accel_gain_b
+        w1x, w1y, w1z = (gyro_b[0] - gb[0]) * gk[0], (gyro_b[1] - gb[1]) * gk[1], (gyro_b[2] - gb[2]) * gk[2]
+        f1x, f1y, f1z = (accel_b[0] - ab[0]) * ak[0], (accel_b[1] - ab[1]) * ak[1], (accel_b[2] - ab[2]) * ak[2]
         w0, f0 = self._w0, self._f0
         self._w0 = (w1x, w1y, w1z)
         self._f0 = (f1x, f1y, f1z)
@@ -156,6 +161,14 @@ class Strapdown:
         # the nav frame turns by w_in T over the interval: take the increment at mid-rotation
         dn, de, dd = (dn - h * (win_e * dd - win_d * de), de - h * (win_d * dn - win_n * dd),
                       dd - h * (win_n * de - win_e * dn))
+        s = self.dth_b_sum
+        s[0] += ax
+        s[1] += ay
+        s[2] += az
+        s = self.dv_b_sum
+        s[0] += vx
+        s[1] += vy
+        s[2] += vz
         s = self.dv_n_sum
         s[0] += dn
         s[1] += de
@@ -201,6 +214,15 @@ class Strapdown:
         self.dv_n_sum = [0.0, 0.0, 0.0]
         self.dt_sum = 0.0
         return out, t
+
+    def take_body_means(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+        """Mean body rate (rad/s) and specific force (m/s^2) over the last ``t`` seconds of steps."""
+        a, v = self.dth_b_sum, self.dv_b_sum
+        self.dth_b_sum = [0.0, 0.0, 0.0]
+        self.dv_b_sum = [0.0, 0.0, 0.0]
+        if t <= 0.0:
+            return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        return (a[0] / t, a[1] / t, a[2] / t), (v[0] / t, v[1] / t, v[2] / t)
 
     @property
     def quat_nb(self) -> tuple[float, float, float, float]:

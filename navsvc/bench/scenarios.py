@@ -70,7 +70,7 @@ def fly(emitter, config: FilterConfig, start_at_truth: bool = False, nees_every_
     """Feed every sample of ``emitter`` to a Navigator and compare its output with the truth."""
     nav = Navigator(config)
     if start_at_truth:
-        t0 = emitter.initial_truth
+        t0 = emitter.initial_truth()
         nav.initialize(t0.time_us, t0.lat_rad, t0.lon_rad, t0.alt_m, t0.vel_n, t0.quat_nb)
     est, true, t_list, sig, fixes = [], [], [], [], []
     nees_t, nees_err, nees_cov = [], [], []

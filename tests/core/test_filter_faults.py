@@ -67,7 +67,10 @@ def test_nominal_flight_is_accurate_and_consistent():
     assert np.sqrt(np.mean(np.sum(ve[late] ** 2, axis=1))) < 0.1
     # AND it has estimated the biases the IMU was given
     np.testing.assert_allclose(sols[-1].gyro_bias_b, (2e-3, -1e-3, 3e-3), atol=2e-4)
-    np.testing.assert_allclose(sols[-1].accel_bias_b, (0.05, -0.08, 0.1), atol=0.02)
+    # (level flight cannot tell a z bias from a z scale error at f_z = -g: compare their sum there)
+    k_z = nav.inside()["accel_scale_b"][2]
+    effective = np.add(sols[-1].accel_bias_b, (0.0, 0.0, -9.81 * k_z))
+    np.testing.assert_allclose(effective, (0.05, -0.08, 0.1), atol=0.02)
     # AND its position errors are inside its own 3-sigma nearly always
     sig = np.array([s.pos_sigma_m for s in sols])[np.isin([s.time_us for s in sols], t)]
     assert np.mean(np.all(np.abs(pe[late]) < 3 * sig[late], axis=1)) > 0.95
