@@ -174,9 +174,11 @@ class FullModel:
         f[VEL, BA] = p.mat_nb
         f[ATT, BG] = -p.mat_nb
         if self.sa_idx:
-            f[3:6, self.sa_idx] = p.mat_nb * p.force_b
+            a = self.sa_idx[0]
+            f[3:6, a:a + 3] = p.mat_nb * p.force_b
         if self.sg_idx:
-            f[6:9, self.sg_idx] = -p.mat_nb * p.rate_b
+            g = self.sg_idx[0]
+            f[6:9, g:g + 3] = -p.mat_nb * p.rate_b
         return f
 
     def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:

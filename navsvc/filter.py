@@ -201,6 +201,14 @@ class Navigator:
                        "vel2": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                        "vel3": Gate(3, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max)}
         self._lever = np.array(cfg.gps.lever_arm_b, dtype=float)
+        # GNSS position and velocity rows in the model's state: y = INS - GPS = dp - b + noise, dv + noise
+        h = np.zeros((6, 15))
+        h[0:3, POS] = np.eye(3)
+        h[3:6, VEL] = np.eye(3)
+        self._H_base = h @ t
+        if self.model.gps_idx:
+            self._H_base[0:3, self.model.gps_idx] -= np.eye(3)
+        self._eye = {k: np.eye(k) for k in (1, 2, 3)}
         self._has_lever = bool(self._lever.any())
         self._latency_us = int(round(cfg.gps.latency_s * 1e6))
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
@@ -572,45 +580,42 @@ class Navigator:
         # measurement: INS at the antenna minus GPS, in NED metres and m/s (= H dx + noise)
         y_pos = np.array([(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat),
                           -(alt - f.alt_m)])
-        h_full = np.zeros((6, 15))
-        h_full[0:3, POS] = np.eye(3)
-        h_full[3:6, VEL] = np.eye(3)
         v_ins = np.array([vn, ve, vd])
+        H = self._H_base
         if self._has_lever:
             arm_n = mat_nb @ self._lever
             rate_b = np.subtract(self._last_gyro, ins.gyro_bias_b)
             arm_v = mat_nb @ np.cross(rate_b, self._lever)
             y_pos += arm_n
             v_ins = v_ins + arm_v
-            h_full[0:3, ATT] = skew(arm_n)
-            h_full[3:6, ATT] = skew(arm_v)
-            h_full[3:6, BG] = -mat_nb @ skew(self._lever)
+            h_arm = np.zeros((6, 15))
+            h_arm[0:3, ATT] = skew(arm_n)
+            h_arm[3:6, ATT] = skew(arm_v)
+            h_arm[3:6, BG] = -mat_nb @ skew(self._lever)
+            H = H + h_arm @ self.model.to_full
         has_vel = f.vel_ne is not None
         use_vd = has_vel and f.vel_d is not None and cfg.gps.use_vel_d
         y_vel = None
         if has_vel:
             y_vel = v_ins - np.array([f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0])
-        H = h_full @ self.model.to_full
-        gps_idx = self.model.gps_idx
-        if gps_idx:
-            H[0:3, gps_idx] -= np.eye(3)  # y = INS - GPS = dp - b - w
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
-        groups = [("pos", [0, 1], sig_h), ("hgt", [2], sig_v)]
+        groups = [("pos", slice(0, 2), sig_h), ("hgt", slice(2, 3), sig_v)]
         if has_vel:
-            groups.append(("vel3" if use_vd else "vel2", [3, 4, 5] if use_vd else [3, 4], sig_vel))
+            groups.append(("vel3", slice(3, 6), sig_vel) if use_vd else ("vel2", slice(3, 5), sig_vel))
         y_all = np.concatenate([y_pos, y_vel if has_vel else np.zeros(3)])
         nu_all = y_all - H @ kf.x
-        hph_all = H @ kf.P @ H.T
+        pht_all = kf.P @ H.T
+        hph_all = H @ pht_all
         rows, r_diag, tests = [], [], {}
         for name, idx, sig in groups:
             gate = self._gates[name]
-            nu, hph = nu_all[idx], hph_all[np.ix_(idx, idx)]
-            r = np.eye(len(idx)) * sig * sig
+            nu, hph = nu_all[idx], hph_all[idx, idx]
+            r = self._eye[idx.stop - idx.start] * (sig * sig)
             res = gate.test(nu, hph, r)
             tests[name] = res
             if res.passed:
-                rows += idx
-                r_diag += [sig * sig * res.r_scale] * len(idx)
+                rows += range(idx.start, idx.stop)
+                r_diag += [sig * sig * res.r_scale] * (idx.stop - idx.start)
         vel_name = "vel3" if use_vd else "vel2"
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
@@ -618,11 +623,11 @@ class Navigator:
         innov = tuple(float(v) for v in nu_all[: 6 if has_vel else 3])
         if rows:
             Hs, R = H[rows], np.diag(r_diag)
-            S = Hs @ kf.P @ Hs.T + R
-            kf.update(nu_all[rows], S, Hs, R)
+            S = hph_all[np.ix_(rows, rows)] + R
+            kf.update(nu_all[rows], S, Hs, R, pht_all[:, rows])
             for name, idx, sig in groups:
                 if tests[name].passed:
-                    self._gates[name].learn(nu_all[idx], hph_all[np.ix_(idx, idx)], np.eye(len(idx)) * sig * sig)
+                    self._gates[name].learn(nu_all[idx], hph_all[idx, idx], self._eye[idx.stop - idx.start] * (sig * sig))
         innov_var = tuple(float(hph_all[i, i] + s * s) for i, s in
                           zip(range(6 if has_vel else 3), [sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel]))
         t = ins.time_us

@@ -44,9 +44,11 @@ class ErrorStateKalman:
         """(nu, S): innovation ``y - H x`` and its covariance ``H P H^T + R``."""
         return y - H @ self.x, H @ self.P @ H.T + R
 
-    def update(self, nu: np.ndarray, S: np.ndarray, H: np.ndarray, R: np.ndarray) -> None:
-        """Joseph-form update: P <- (I - K H) P (I - K H)^T + K R K^T."""
-        PHt = self.P @ H.T
+    def update(self, nu: np.ndarray, S: np.ndarray, H: np.ndarray, R: np.ndarray,
+               PHt: np.ndarray | None = None) -> None:
+        """Joseph-form update: P <- (I - K H) P (I - K H)^T + K R K^T (``PHt``: P H^T if already known)."""
+        if PHt is None:
+            PHt = self.P @ H.T
         K = np.linalg.solve(S, PHt.T).T
         self.x = self.x + K @ nu
         ikh = np.eye(self.x.shape[0]) - K @ H
@@ -87,6 +89,18 @@ def chi2_quantile(prob: float, dof: int) -> float:
     return 0.5 * (lo + hi)
 
 
+def quad_inv(nu: np.ndarray, S: np.ndarray) -> float:
+    """``nu^T S^-1 nu`` for a small symmetric positive-definite ``S`` (closed forms up to 2x2)."""
+    k = nu.shape[0]
+    if k == 1:
+        return float(nu[0] * nu[0] / S[0, 0])
+    if k == 2:
+        a, b, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 1])
+        x, y = float(nu[0]), float(nu[1])
+        return (d * x * x - 2.0 * b * x * y + a * y * y) / (a * d - b * b)
+    return float(nu @ np.linalg.solve(S, nu))
+
+
 @dataclass(frozen=True, slots=True)
 class GroupTest:
     """The gate's verdict on one measurement group."""
@@ -116,7 +130,7 @@ class Gate:
         """Judge ``nu`` against ``H P H^T`` and the nominal ``R`` (scaled by the adaptive estimate)."""
         scale = self.r_scale
         S = hph + scale * R
-        nis = float(nu @ np.linalg.solve(S, nu))
+        nis = quad_inv(nu, S)
         ratio = nis / self.gate
         if ratio > 1.0:
             return GroupTest(nis, self.dof, ratio, scale, False, False)
