@@ -7,7 +7,7 @@ The structure is the paper's (Stancic, Fig. 3), with names that follow it:
   :mod:`navsvc.error_models`) between fixes: the state at the IMU rate only
   matters for the output, so the covariance is propagated at ``cov_rate_hz``
   with the transition accumulated over the IMU samples in between;
-* the **LKF** (:meth:`Navigator._lkf_update`), linearised about the INS
+* the **LKF** (:meth:`Navigator._lkf_update`; the estimator is :meth:`Navigator._ins_error_estimator`), linearised about the INS
   trajectory, fuses GNSS position and velocity at the fix epochs
   (``dx(+) = dx(-) + K (z - H x* - H dx(-))``, x* being the INS solution, with the
   lever arm and the fix latency modelled in ``H`` and ``x*``), gated and with
@@ -283,7 +283,7 @@ class Navigator:
             return None
         ins.step(t, g, a)
         if t - self._last_cov_us >= self._cov_period_us:
-            self._propagate()
+            self._ins_error_estimator()
         if self.mode == NavMode.AIDED and t - self._last_fused_us > self._timeout_us:
             self._enter_prediction(t, EventKind.GPS_LOST, f"no GPS fix for {self.config.gps.timeout_s:g} s")
         return self._solution()
@@ -381,7 +381,7 @@ class Navigator:
         self._record()
         self._refresh_outputs()
 
-    def _propagate(self) -> None:
+    def _ins_error_estimator(self) -> None:
         """One covariance step of the INS error estimator, over the time since the last one."""
         ins = self.ins
         force_n, dt = ins.take_force()
@@ -572,7 +572,7 @@ class Navigator:
         """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form."""
         ins, kf, cfg = self.ins, self.kf, self.config
         if ins.time_us > self._last_cov_us:
-            self._propagate()
+            self._ins_error_estimator()
         t_meas = f.time_us - self._latency_us
         _, lat, lon, alt, vn, ve, vd = self._ins_at(t_meas)
         mat_nb = ins.mat_nb()
