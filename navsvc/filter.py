@@ -409,9 +409,10 @@ class Navigator:
             d = np.sqrt(np.maximum(np.diagonal(self.kf.P)[:9], 0.0))
         else:
             d = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t[:9], self.kf.P, t[:9]), 0.0))
-        self._sig_pos = (float(d[0]), float(d[1]), float(d[2]))
-        self._sig_vel = (float(d[3]), float(d[4]), float(d[5]))
-        self._sig_att = (float(d[6]), float(d[7]), float(d[8]))
+        d = d.tolist()
+        self._sig_pos = (d[0], d[1], d[2])
+        self._sig_vel = (d[3], d[4], d[5])
+        self._sig_att = (d[6], d[7], d[8])
         if self._cascade:
             c = t @ self.kf.x
             cq = rotvec_to_quat(c[ATT])

@@ -246,3 +246,18 @@ def test_other_models_and_schemes_navigate(model, scheme):
 def test_bad_configuration_names_the_field(mapping, field):
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         FilterConfig.from_mapping(mapping)
+
+
+def test_heading_from_the_receiver_at_rest_and_from_the_course_once_moving():
+    run = flight()
+    # GIVEN fixes that carry a (dual-antenna) heading: aligned at rest
+    with_yaw = [dataclasses.replace(f, yaw_rad=float(run.truth[int(f.time_us // 10_000), 6])) for f in run.fixes]
+    _, sols, _, events = fly(run, with_yaw)
+    assert "receiver heading" in events[0].text and sols[0].time_us < 3 * S
+    # GIVEN neither magnetometer nor receiver heading: aligned from the course once above 3 m/s
+    _, sols, _, events = fly(run)
+    assert "GPS course" in events[0].text
+    start = sols[0].time_us * 1e-6
+    assert 3.0 + 3.0 / 1.5 <= start < 3.0 + 3.0 / 1.5 + 0.5  # rest 3 s, then 1.5 m/s^2
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 30 * S]).max() < 1.0
