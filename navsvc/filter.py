@@ -69,7 +69,7 @@ class ImuConfig:
     gyro_bias_sigma: float = param(2e-4, unit="rad/s", lo=1e-10, hi=1.0,
                                    doc="gyro bias instability: Gauss-Markov steady-state 1-sigma")
     gyro_bias_tau_s: float = param(300.0, unit="s", lo=1.0, hi=1e7, doc="gyro bias correlation time")
-    accel_scale_sigma: float = param(0.003, lo=0.0, hi=0.2, doc="accelerometer scale-factor error 1-sigma "
+    accel_scale_sigma: float = param(0.0, lo=0.0, hi=0.2, doc="accelerometer scale-factor error 1-sigma "
                                      "(0: no scale-factor states)")
     gyro_scale_sigma: float = param(0.005, lo=0.0, hi=0.2, doc="gyro scale-factor error 1-sigma (0: no states)")
     max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
@@ -417,7 +417,7 @@ class Navigator:
             c = t @ self.kf.x
             cq = rotvec_to_quat(c[ATT])
             self._corr = (*(float(v) for v in c[0:6]), tuple(float(v) for v in cq),
-                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]))
+                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]), self.ins.time_us)
 
     def _gap(self, t: int, dt: int) -> None:
         """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
@@ -624,7 +624,8 @@ class Navigator:
         innov = tuple(float(v) for v in nu_all[: 6 if has_vel else 3])
         if rows:
             Hs, R = H[rows], np.diag(r_diag)
-            S = hph_all[np.ix_(rows, rows)] + R
+            S = (hph_all[:len(rows), :len(rows)] if rows == list(range(len(rows)))
+                 else hph_all[np.ix_(rows, rows)]) + R
             kf.update(nu_all[rows], S, Hs, R, pht_all[:, rows])
             for name, idx, sig in groups:
                 if tests[name].passed:
@@ -766,9 +767,11 @@ class Navigator:
         if c is not None:
             # cascade: the INS corrected by the estimated (or, in prediction mode, predicted) errors
             r_n, r_e = ins.radii
-            lat -= c[0] / (r_n + alt)
-            lon -= c[1] / ((r_e + alt) * math.cos(lat))
-            alt += c[2]
+            # the errors were estimated at the last covariance step: carry the position ones on
+            k = (ins.time_us - c[9]) * 1e-6
+            lat -= (c[0] + c[3] * k) / (r_n + alt)
+            lon -= (c[1] + c[4] * k) / ((r_e + alt) * math.cos(lat))
+            alt += c[2] + c[5] * k
             vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
             (pw, px, py, pz), (qw, qx, qy, qz) = c[6], quat
             quat = (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,

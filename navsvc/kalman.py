@@ -51,8 +51,10 @@ class ErrorStateKalman:
             PHt = self.P @ H.T
         K = np.linalg.solve(S, PHt.T).T
         self.x = self.x + K @ nu
-        ikh = np.eye(self.x.shape[0]) - K @ H
-        P = ikh @ self.P @ ikh.T + K @ R @ K.T
+        # (I - K H) P (I - K H)^T + K R K^T, multiplied out: P - K (P H^T)^T - (P H^T) K^T + K S K^T.
+        # The same expression for any gain K, at O(n^2 m) instead of O(n^3).
+        KPHt = K @ PHt.T
+        P = self.P - KPHt - KPHt.T + K @ S @ K.T
         self.P = 0.5 * (P + P.T)
 
 
