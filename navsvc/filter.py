@@ -496,12 +496,15 @@ class Navigator:
         if f.vel_ne is not None:
             vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
         lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
+        r_n, r_e = earth.radii(lat)
+        # the fix is of an earlier instant (latency): carry it to the IMU time with its velocity
+        late = (self._last_imu_us - (f.time_us - self._latency_us)) * 1e-6
+        off = np.array(vel) * late
         if self._has_lever:
-            r_n, r_e = earth.radii(lat)
-            off = quat_to_dcm(q) @ self._lever
-            lat -= off[0] / (r_n + alt)
-            lon -= off[1] / ((r_e + alt) * math.cos(lat))
-            alt += off[2]
+            off -= quat_to_dcm(q) @ self._lever
+        lat += float(off[0]) / (r_n + alt)
+        lon += float(off[1]) / ((r_e + alt) * math.cos(lat))
+        alt -= float(off[2])
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
         # a resting IMU's mean rate is its gyro bias plus the Earth rate: good enough to start from
         gyro_bias = lvl.gyro_bias(q, lat) if lvl.static else None
@@ -569,7 +572,7 @@ class Navigator:
         self.rejected["gnss: older than the INS history"] += 1
         return tuple(a - c for a, c in zip(newer, o))
 
-    def _lkf_update(self, f: GnssFix) -> FixReport:
+    def _lkf_update(self, f: GnssFix, retry: bool = True) -> FixReport:
         """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form."""
         ins, kf, cfg = self.ins, self.kf, self.config
         if ins.time_us > self._last_cov_us:
@@ -621,6 +624,9 @@ class Navigator:
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
         pos_ok = tests["pos"].passed and tests["hgt"].passed
+        if not pos_ok and retry and self._receiver_error_went_stale(nu_all, H, sig_h, sig_v):
+            self.rejected["gnss: receiver error states re-initialised"] += 1
+            return self._lkf_update(f, retry=False)
         innov = tuple(float(v) for v in nu_all[: 6 if has_vel else 3])
         if rows:
             Hs, R = H[rows], np.diag(r_diag)
@@ -673,6 +679,32 @@ class Navigator:
                         max(r.r_scale for r in tests.values()), innov, innov_var)
         self._last_report = rep
         return rep
+
+    def _receiver_error_went_stale(self, nu_all, H, sig_h: float, sig_v: float) -> bool:
+        """Would the fix pass if the receiver's slow error were forgotten (back to its prior)?
+
+        A ramp glitch the gate let in lives on in the GNSS error states; when the
+        receiver snaps back, good fixes then disagree with that estimate, not with
+        the INS. If so, the states are re-initialised (and the caller fuses again).
+        """
+        gps = self.model.gps_idx
+        if not gps:
+            return False
+        kf, g = self.kf, self.config.gps
+        nu = nu_all[0:3] - kf.x[gps]  # with x_b = 0 (H has -I on the receiver states)
+        h = H[0:3].copy()
+        h[:, gps] = 0.0
+        hph = h @ kf.P @ h.T + np.diag([g.pos_gm_h_m ** 2, g.pos_gm_h_m ** 2, g.pos_gm_v_m ** 2])
+        pos = self._gates["pos"].test(nu[0:2], hph[0:2, 0:2], self._eye[2] * sig_h * sig_h)
+        hgt = self._gates["hgt"].test(nu[2:3], hph[2:3, 2:3], self._eye[1] * sig_v * sig_v)
+        if not (pos.passed and hgt.passed):
+            return False
+        kf.x[gps] = 0.0
+        kf.P[gps, :] = 0.0
+        kf.P[:, gps] = 0.0
+        for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
+            kf.P[i, i] = s * s
+        return True
 
     def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_too: bool) -> None:
         """Put the GPS position (and velocity) into the error state with the fix's own covariance."""
