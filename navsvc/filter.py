@@ -7,11 +7,20 @@ The structure is the paper's (Stancic, Fig. 3), with names that follow it:
   :mod:`navsvc.error_models`) between fixes: the state at the IMU rate only
   matters for the output, so the covariance is propagated at ``cov_rate_hz``
   with the transition accumulated over the IMU samples in between;
-* the **LKF** (:meth:`Navigator._lkf_update`; the estimator is :meth:`Navigator._ins_error_estimator`), linearised about the INS
+* the **INS error estimator** step is :meth:`Navigator._ins_error_estimator`;
+* the **LKF** (:meth:`Navigator._lkf_update`), linearised about the INS
   trajectory, fuses GNSS position and velocity at the fix epochs
   (``dx(+) = dx(-) + K (z - H x* - H dx(-))``, x* being the INS solution, with the
   lever arm and the fix latency modelled in ``H`` and ``x*``), gated and with
   adaptive R (:mod:`navsvc.kalman`).
+
+Measurement modelling: the fix refers to ``time_us - gps.latency_s``; the INS
+state at that instant comes from a short history kept at the covariance
+epochs (interpolated), so a late fix is compared with where the INS was, not
+where it is. The lever arm enters ``H`` through the attitude (and gyro bias,
+for the velocity). The receiver's accuracies are taken as totals: their
+correlated part (``gps.pos_gm_*``) is carried by three GNSS error states of
+the ``full`` model, the rest is white R.
 
 Schemes:
 
@@ -34,7 +43,13 @@ the INS reset to GPS. The default, 20 s, rides out glitches of 10 s or more
 (multipath and short spoofing events) while the INS, still calibrated by the
 velocity fixes that keep passing, drifts by well under the gate; an INS whose
 position really went wrong widens its own gate as P grows, and is caught by
-the reset at the latest after that time.
+the reset at the latest after that time. When the fixes disagree only with
+the GNSS error states (a ramp glitch that crept in, then snapped back), those
+states are re-initialised instead, and the fix is fused.
+
+Default scheme: ``feedback``. On the paper's 26 s flight both schemes do
+about as well; on the 10-minute survey the cascade's attitude error from an
+uncorrected 0.5 deg/s gyro bias leaves the linear range within a minute.
 """
 
 from __future__ import annotations
