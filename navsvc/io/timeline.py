@@ -1,0 +1,202 @@
+"""One service timeline from the messages' own timestamps.
+
+Every sample the codec hands on carries ``time_us`` on a single service
+timeline, computed from the timestamp inside the message (never from the
+wall clock, so a live run and its replay agree). The rules, per source (a
+MAVLink system/component) and per clock base:
+
+Clock base
+    MAVLink timestamps are either time since boot or UNIX time; as the
+    MAVLink spec says, the magnitude tells which (``>= UNIX_MIN_US`` is
+    UNIX). Each (source, base) is one *clock* with an offset onto the
+    service timeline: ``service = raw + offset``.
+Anchoring
+    The first clock ever seen keeps its own numbers (offset 0). A clock that
+    appears later is anchored at the latest service time emitted so far (it
+    is taken to be "now": the best that can be done without SYSTEM_TIME).
+Reboot
+    A raw time more than ``reboot_backstep_s`` before the clock's latest raw
+    time: the source rebooted. The clock is re-anchored so that service time
+    continues from the latest emitted time, advanced by the receive-time gap
+    when the caller gave receive times, else by the clock's last step.
+    Counted ``clock_reboot``.
+Jump forward
+    A raw time more than ``jump_forward_s`` after the clock's latest: with
+    receive times, the service time advances by the receive-time gap (a
+    source clock that leapt is re-anchored; a real gap in the data advances
+    by the real gap); without them the source's own step is trusted.
+    Counted ``clock_jump``.
+Duplicates and reordering
+    Each stream (message type and sensor of one clock) must strictly
+    increase. A raw time equal to the stream's last is a ``duplicate``
+    (e.g. ArduPilot repeats GPS_RAW_INT of one fix at the stream rate); an
+    earlier one is ``out_of_order``. Both are dropped, so each stream the
+    filter sees is strictly monotonic. Different streams may interleave:
+    a GNSS fix is stamped with its measurement time, which may lie before
+    the latest IMU time by the receiver's latency.
+No timestamp
+    A message without one (SIM_STATE, or a zero timestamp) takes the latest
+    service time emitted (nudged to keep its stream strictly increasing).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+from ..config import param
+
+UNIX_MIN_US = 1_000_000_000_000_000  # 2001-09-09: below this, a timestamp is time since boot
+
+
+@dataclass(frozen=True, slots=True)
+class TimelineConfig:
+    reboot_backstep_s: float = param(2.0, unit="s", lo=0.1, hi=3600.0,
+                                     doc="a timestamp this far behind its clock's latest means a reboot")
+    jump_forward_s: float = param(5.0, unit="s", lo=0.1, hi=86400.0,
+                                  doc="a timestamp this far ahead of its clock's latest is a jump")
+
+
+class _Clock:
+    __slots__ = ("unix", "offset", "last_raw", "last_rx", "last_step", "streams")
+
+    def __init__(self, unix: bool, offset: int, raw: int):
+        self.unix = unix
+        self.offset = offset
+        self.last_raw = raw
+        self.last_rx: int | None = None
+        self.last_step = 1
+        self.streams: list[Stream] = []
+
+
+class Stream:
+    """One sequence of samples (a message type and sensor of one source).
+
+    Get one from :meth:`Timeline.stream` and call :meth:`map` per sample:
+    the per-sample path is a few comparisons.
+    """
+
+    __slots__ = ("_tl", "source", "name", "_clock", "_last_raw", "_last_t")
+
+    def __init__(self, timeline: "Timeline", source: tuple, name: str):
+        self._tl = timeline
+        self.source = source
+        self.name = name
+        self._clock: _Clock | None = None
+        self._last_raw: int | None = None
+        self._last_t = -1
+
+    def map(self, raw_us: int | None, rx_us: int | None = None) -> int | None:
+        """Service time of one sample stamped ``raw_us``, or None when dropped (counted).
+
+        Parameters
+        ----------
+        raw_us : int or None
+            The message's own timestamp in microseconds; None or 0 if it has none.
+        rx_us : int, optional
+            Receive time (any monotonic microsecond clock, e.g. a tlog's stamps);
+            used only to measure gaps across reboots and jumps.
+        """
+        tl = self._tl
+        if not raw_us:
+            t = tl._latest if tl._latest > self._last_t else self._last_t + 1
+            self._last_t = t
+            if t > tl._latest:
+                tl._latest = t
+            return t
+        clock = self._clock
+        if clock is None or (raw_us >= UNIX_MIN_US) != clock.unix:
+            clock = self._clock = tl._clock(self, raw_us)
+        step = raw_us - clock.last_raw
+        if step < -tl._reboot_us or step > tl._jump_us:
+            tl._clock_event(clock, step, raw_us, rx_us)
+            step = 0
+        last = self._last_raw
+        if last is not None and raw_us <= last:
+            tl.counts["duplicate" if raw_us == last else "out_of_order"] += 1
+            return None
+        t = raw_us + clock.offset
+        if t <= self._last_t:  # only after a re-anchor that lands behind this stream
+            t = self._last_t + 1
+        self._last_raw = raw_us
+        self._last_t = t
+        if step > 0:
+            clock.last_step = step
+            clock.last_raw = raw_us
+        if rx_us is not None:
+            clock.last_rx = rx_us
+        if t > tl._latest:
+            tl._latest = t
+        return t
+
+
+class Timeline:
+    """Maps (source, stream, raw timestamp) onto the service timeline.
+
+    Parameters
+    ----------
+    config : TimelineConfig
+    counts : Counter, optional
+        Where events and drops are counted (the decoder shares its own).
+    """
+
+    def __init__(self, config: TimelineConfig | None = None, counts: Counter | None = None):
+        cfg = config or TimelineConfig()
+        self._reboot_us = int(cfg.reboot_backstep_s * 1e6)
+        self._jump_us = int(cfg.jump_forward_s * 1e6)
+        self.counts = counts if counts is not None else Counter()
+        self._clocks: dict[tuple, _Clock] = {}
+        self._streams: dict[tuple, Stream] = {}
+        self._latest = -1
+
+    @property
+    def latest_us(self) -> int | None:
+        """The latest service time handed out, None before the first."""
+        return None if self._latest < 0 else self._latest
+
+    def stream(self, source: tuple, name: str) -> Stream:
+        """The stream ``name`` of ``source`` (created on first use)."""
+        key = (source, name)
+        s = self._streams.get(key)
+        if s is None:
+            s = self._streams[key] = Stream(self, source, name)
+        return s
+
+    def map(self, source: tuple, stream: str, raw_us: int | None, rx_us: int | None = None) -> int | None:
+        """``self.stream(source, stream).map(raw_us, rx_us)``."""
+        return self.stream(source, stream).map(raw_us, rx_us)
+
+    def _clock(self, stream: Stream, raw_us: int) -> _Clock:
+        unix = raw_us >= UNIX_MIN_US
+        key = (stream.source, unix)
+        clock = self._clocks.get(key)
+        if clock is None:
+            offset = 0 if self._latest < 0 else self._latest - raw_us
+            clock = self._clocks[key] = _Clock(unix, offset, raw_us)
+        if stream not in clock.streams:
+            clock.streams.append(stream)
+        stream._last_raw = None  # raw times of another base do not compare
+        return clock
+
+    def _clock_event(self, clock: _Clock, step: int, raw_us: int, rx_us: int | None) -> None:
+        if step < 0:
+            self.counts["clock_reboot"] += 1
+            self._reanchor(clock, raw_us, rx_us)
+            for s in clock.streams:
+                s._last_raw = None
+        else:
+            self.counts["clock_jump"] += 1
+            if rx_us is not None and clock.last_rx is not None:
+                self._reanchor(clock, raw_us, rx_us)
+            else:
+                clock.last_raw = raw_us
+
+    def _reanchor(self, clock: _Clock, raw_us: int, rx_us: int | None) -> None:
+        if rx_us is not None and clock.last_rx is not None:
+            advance = max(1, rx_us - clock.last_rx)
+        else:
+            advance = max(1, clock.last_step)
+        clock.offset = max(self._latest, 0) + advance - raw_us
+        clock.last_raw = raw_us
+        if rx_us is not None:
+            clock.last_rx = rx_us
