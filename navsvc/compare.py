@@ -159,3 +159,24 @@ def compare(solution: Track, reference: Track, *, time_offset_us: int = 0,
     """
     _, err = error_series(solution, reference, time_offset_us=time_offset_us, max_gap_us=max_gap_us)
     return summarise(err)
+
+
+def side_by_side(solution: Track, references: dict[str, Track], truth: Track | None = None,
+                 name: str = "navsvc", **kwargs) -> dict[str, dict]:
+    """The comparisons a log replay reports: the solution and each reference against the
+    truth, and the solution against each reference.
+
+    Returns ``{"navsvc-truth": {...}, "XKF1-truth": {...}, "navsvc-XKF1": {...}, ...}``,
+    each value as :func:`compare` gives it; pairs without data are left out.
+    ``kwargs`` go to :func:`compare`.
+    """
+    out = {}
+    have_truth = truth is not None and len(truth) > 1
+    if have_truth and len(solution):
+        out[f"{name}-truth"] = compare(solution, truth, **kwargs)
+    for ref_name, ref in references.items():
+        if have_truth and len(ref):
+            out[f"{ref_name}-truth"] = compare(ref, truth, **kwargs)
+        if len(ref) > 1 and len(solution):
+            out[f"{name}-{ref_name}"] = compare(solution, ref, **kwargs)
+    return out

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from navsvc import earth
-from navsvc.compare import Track, compare, error_series, local_ned, summarise, track_of
+from navsvc.compare import Track, compare, error_series, local_ned, side_by_side, summarise, track_of
 from navsvc.types import ReferenceSample
 
 ORIGIN = (math.radians(-35.36), math.radians(149.17), 584.0)
@@ -93,3 +93,17 @@ def test_track_of_samples_sorts_and_drops_repeated_times():
     tr = track_of(s)
     assert list(tr.time_us) == [1, 2, 3]
     np.testing.assert_allclose(tr.pos[:, 0], [0.1, 0.2, 0.3])
+
+
+def test_side_by_side_pairs_solution_references_and_truth():
+    t = np.arange(0, 10_000_000, 100_000)
+    z = np.zeros(len(t))
+    truth = Track(t, np.stack([t * 1e-6, z, z], axis=1), "ned")
+    sol = Track(t, np.stack([t * 1e-6 + 1.0, z, z], axis=1), "ned")  # 1 m north of the truth
+    ekf = Track(t, np.stack([t * 1e-6, z + 2.0, z], axis=1), "ned")  # 2 m east of it
+    out = side_by_side(sol, {"XKF1": ekf, "POS": Track([], np.zeros((0, 3)), "ned")}, truth)
+    assert set(out) == {"navsvc-truth", "XKF1-truth", "navsvc-XKF1"}
+    assert out["navsvc-truth"]["h_rms_m"] == pytest.approx(1.0)
+    assert out["XKF1-truth"]["h_rms_m"] == pytest.approx(2.0)
+    assert out["navsvc-XKF1"]["h_rms_m"] == pytest.approx(math.sqrt(5.0))
+    assert set(side_by_side(sol, {"XKF1": ekf})) == {"navsvc-XKF1"}

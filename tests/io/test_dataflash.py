@@ -1,6 +1,7 @@
 """The DataFlash importer on the shared ArduPilot SITL logs, checked against pymavlink's DFReader."""
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -285,3 +286,46 @@ def test_damage_inside_a_log_is_skipped_measured_and_quiet(tmp_path, capfd):
     assert len(full.references()) - 1 <= len(log.references()) <= len(full.references())
     assert abs(len(list(log.samples())) - len(list(full.samples()))) <= 1
     assert capfd.readouterr().err == ""
+
+
+def _with_second_gps(path, out, dlat_deg=1e-4):
+    """A copy of a log where every GPS and GPA record is followed by an instance-1 twin,
+    its latitude moved by ``dlat_deg``."""
+    r = DFReader.DFReader_binary(str(path))
+    data = bytearray(Path(path).read_bytes())
+    gps, gpa = r.formats[r.name_to_id["GPS"]], r.formats[r.name_to_id["GPA"]]
+    twins = {}
+    lat_at = 3 + struct.calcsize("<" + "".join(DFReader.FORMAT_TO_STRUCT[c][0] for c in gps.format[:gps.colhash["Lat"]]))
+    for fmt in (gps, gpa):
+        inst_at = 3 + struct.calcsize("<" + "".join(DFReader.FORMAT_TO_STRUCT[c][0]
+                                                   for c in fmt.format[:fmt.colhash["I"]]))
+        for o in r.offsets[fmt.type]:
+            rec = bytearray(data[o:o + fmt.len])
+            rec[inst_at] = 1
+            if fmt is gps:
+                lat = struct.unpack_from("<i", rec, lat_at)[0]
+                struct.pack_into("<i", rec, lat_at, lat + round(dlat_deg * 1e7))
+            twins[o + fmt.len] = bytes(rec)
+    r.close()
+    pieces, last = [], 0
+    for at in sorted(twins):
+        pieces += [bytes(data[last:at]), twins[at]]
+        last = at
+    pieces.append(bytes(data[last:]))
+    out.write_bytes(b"".join(pieces))
+    return out
+
+
+def test_several_gps_instances_are_told_apart_and_each_gets_its_own_accuracies(tmp_path):
+    p = _with_second_gps(DATA / "00000004.BIN", tmp_path / "twogps.BIN")
+    first = open_dataflash(p)
+    second = open_dataflash(p, DataflashConfig(gps_instance=1))
+    assert first.report.instances["GPS"] == (0, 1) == second.report.instances["GPS"]
+    _, g0, _, _ = _split(first)
+    _, g1, _, _ = _split(second)
+    assert len(g0) == len(g1) == 392
+    assert all(f.sensor_id == 0 for f in g0) and all(f.sensor_id == 1 for f in g1)
+    dlat = np.array([b.lat_rad - a.lat_rad for a, b in zip(g0, g1)])
+    np.testing.assert_allclose(dlat, math.radians(1e-4), atol=1e-12)
+    assert all(f.h_acc_m == 0.3 for f in g1)
+    assert first.report.dropped["GPS of other instances"] == 392

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from navsvc.bench import print_table
-from navsvc.compare import compare, error_series, track_of
+from navsvc.compare import error_series, side_by_side, track_of
 from navsvc.config import apply_overrides
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.io.dataflash import open_dataflash
@@ -69,9 +69,7 @@ def runs():
 
 
 def _figures(r) -> dict:
-    nav = track_of(r["sols"])
-    return {"navsvc-truth": compare(nav, r["truth"]), "ekf3-truth": compare(r["ekf"], r["truth"]),
-            "navsvc-ekf3": compare(nav, r["ekf"])}
+    return side_by_side(track_of(r["sols"]), {"ekf3": r["ekf"]}, r["truth"])
 
 
 def _table(name, figs):
