@@ -15,6 +15,8 @@ topic                          encoding      schema                       writte
 ``/gnss``, ``/gnss/fix``       json          ``navsvc.GnssFix``, LocFix   :meth:`McapLogger.gnss`
 ``/imu``                       json          ``navsvc.ImuSample``         :meth:`McapLogger.imu`
 ``/truth``, ``/truth/fix``     json          ``navsvc.TruthSample``, Loc  :meth:`McapLogger.truth`
+``/truth/biases``              json          ``navsvc.TruthBiases``       :meth:`McapLogger.truth_biases`
+``/navsvc/error``              json          ``navsvc.LiveError``         ``solution`` when truth is known
 ``/navsvc/filter``             json          ``navsvc.FilterInside``      :meth:`McapLogger.filter_inside`
 ``/navsvc/status``             json          ``navsvc.FilterStatus``      :meth:`McapLogger.status`
 ``/navsvc/event``              json          ``navsvc.NavEvent``          :meth:`McapLogger.event`
@@ -38,6 +40,11 @@ assumes ROS conventions (REP 103). Position ``(x, y, z) = (E, N, -D)``;
 orientation ``q_enu_flu = q_enu_ned * quat_nb * q_frd_flu`` with
 ``q_enu_ned = (0, 1/sqrt2, 1/sqrt2, 0)`` and ``q_frd_flu = (0, 1, 0, 0)``.
 ``LocationFix`` covariances are ENU, diagonal, from the 1-sigma values.
+
+``/navsvc/error`` is for Foxglove's plots only: the solution minus the truth
+interpolated between the two latest truth samples (or carried by the latest
+truth velocity, at most ``_TRUTH_REACH_US`` ahead); ``navsvc report``
+computes its errors from the logged truth, not from this topic.
 
 Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
 progress is closed and flushed to the OS whenever ``flush_interval_s`` of
@@ -70,8 +77,9 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..config import param
+from ..earth import lla_to_ned
 from ..errors import LogError
-from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavSolution, TruthSample
+from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from . import schemas
 
 _log = logging.getLogger("navsvc.log")
@@ -86,6 +94,8 @@ _LEVEL_NAMES = {"debug": DEBUG, "info": INFO, "warning": WARNING, "warn": WARNIN
 _COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 
 _S = math.sqrt(0.5)
+_TRUTH_REACH_US = 200_000
+_POSITIONED = (NavMode.AIDED, NavMode.PREDICTION)
 _RAD2DEG = 180.0 / math.pi
 
 
@@ -100,8 +110,9 @@ class LogConfig:
     compression: str = param("lz4", choices=("lz4", "zstd", "none"),
                              doc="chunk compression; lz4 closes a chunk in half zstd's time")
     imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
-    foxglove_every: int = param(1, lo=1, hi=10000,
-                                doc="write the Foxglove solution topics (fix, pose, tf) every n-th solution")
+    foxglove_rate_hz: float = param(10.0, unit="Hz", lo=0.0, hi=1000.0,
+                                    doc="rate of the Foxglove solution topics (fix, pose, tf) in log time; "
+                                        "0 writes them with every solution (they cost ~30 us per solution)")
 
 
 def _default(o: Any) -> Any:
@@ -208,14 +219,25 @@ def flatten(mapping: dict, prefix: str = "") -> dict[str, str]:
 
 
 def git_revision() -> str | None:
-    """The git revision of the navsvc source tree, or None when it is not a checkout."""
-    here = Path(__file__).resolve().parent
-    try:
-        out = subprocess.run(["git", "-C", str(here), "describe", "--always", "--dirty"],
-                             capture_output=True, text=True, timeout=5, check=True)
-    except (OSError, subprocess.SubprocessError):
+    """The git revision of the navsvc source tree, or None when it is not a checkout.
+
+    Only a checkout whose top level holds this very package counts (an installed
+    copy inside some other repository, e.g. a venv in a checkout, does not).
+    """
+    package = Path(__file__).resolve().parents[1]
+
+    def git(*cmd: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "-C", str(package), *cmd], capture_output=True, text=True,
+                                 timeout=5, check=True)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout.strip() or None
+
+    top = git("rev-parse", "--show-toplevel")
+    if top is None or Path(top).resolve() / package.name != package:
         return None
-    return out.stdout.strip() or None
+    return git("describe", "--always", "--dirty")
 
 
 def run_metadata(config: dict | None = None, **info: Any) -> dict[str, dict[str, str]]:
@@ -244,7 +266,8 @@ def run_metadata(config: dict | None = None, **info: Any) -> dict[str, dict[str,
 def resolve_path(path: str | Path) -> Path:
     """The log file for ``path``: itself, or a new timestamped file when it names a folder.
 
-    A folder is an existing directory or a name without a suffix (created).
+    A folder is an existing directory or a name without a suffix; folders
+    (and a file's missing parent folders) are created.
     """
     p = Path(path)
     if p.is_dir() or (not p.exists() and not p.suffix):
@@ -257,6 +280,10 @@ def resolve_path(path: str | Path) -> Path:
         while candidate.exists():
             candidate, n = p / f"{stem}-{n}.mcap", n + 1
         return candidate
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LogError(f"cannot create log folder {p.parent}: {exc.strerror or exc}") from None
     return p
 
 
@@ -275,8 +302,10 @@ class McapLogger:
     flush_interval_s : float
         Log time after which the chunk in progress is closed and flushed.
     compression : {"lz4", "zstd", "none"}
-    imu_every, foxglove_every : int
-        Decimation of ``/imu`` and of the Foxglove solution topics.
+    imu_every : int
+        Write every n-th IMU sample on ``/imu``.
+    foxglove_rate_hz : float
+        Rate of the Foxglove solution topics in log time (0: every solution).
 
     Raises
     ------
@@ -286,7 +315,7 @@ class McapLogger:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "lz4",
-                 imu_every: int = 1, foxglove_every: int = 1):
+                 imu_every: int = 1, foxglove_rate_hz: float = 10.0):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")
         self.path: Path = resolve_path(path)
@@ -298,8 +327,9 @@ class McapLogger:
         self._last_flush_ns: int | None = None
         self._imu_every = imu_every
         self._imu_count = 0
-        self._fox_every = foxglove_every
-        self._sol_count = 0
+        self._fox_period_us = round(1e6 / foxglove_rate_hz) if foxglove_rate_hz > 0 else 0
+        self._fox_next_us: int | None = None
+        self._truth: tuple[TruthSample | None, TruthSample | None] = (None, None)  # previous, latest
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._encoders: dict[type, _SampleEncoder] = {}
@@ -323,7 +353,8 @@ class McapLogger:
                     metadata: dict[str, dict[str, str]] | None = None) -> McapLogger:
         """A logger configured by a :class:`LogConfig` section."""
         return cls(path, metadata, chunk_size=cfg.chunk_size, flush_interval_s=cfg.flush_interval_s,
-                   compression=cfg.compression, imu_every=cfg.imu_every, foxglove_every=cfg.foxglove_every)
+                   compression=cfg.compression, imu_every=cfg.imu_every,
+                   foxglove_rate_hz=cfg.foxglove_rate_hz)
 
     # ------------------------------------------------------------------ plumbing
 
@@ -450,12 +481,14 @@ class McapLogger:
 
     def solution(self, sol: NavSolution) -> None:
         """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
-        ``/navsvc/pose`` and ``/tf`` (every ``foxglove_every``-th)."""
+        ``/navsvc/pose`` and ``/tf`` (at ``foxglove_rate_hz``)."""
         self._typed("/navsvc/solution", NavSolution, sol)
-        self._sol_count += 1
-        if (self._sol_count - 1) % self._fox_every:
-            return
+        if self._truth[1] is not None and sol.mode in _POSITIONED:
+            self._live_error(sol)
         t = sol.time_us
+        if self._fox_next_us is not None and t < self._fox_next_us:
+            return
+        self._fox_next_us = t + self._fox_period_us
         self._json("/navsvc/solution/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t,
                    _location_fix(t, "navsvc", sol.lat_rad, sol.lon_rad, sol.alt_m, sol.pos_sigma_m))
         n, e, d = sol.pos_n
@@ -468,6 +501,30 @@ class McapLogger:
         self._json("/tf", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM, t,
                    {"timestamp": stamp, "parent_frame_id": "enu", "child_frame_id": "base_link",
                     "translation": pos, "rotation": rot})
+
+    def _live_error(self, sol: NavSolution) -> None:
+        prev, last = self._truth
+        t = sol.time_us
+        if prev is not None and prev.time_us <= t <= last.time_us and last.time_us > prev.time_us:
+            f = (t - prev.time_us) / (last.time_us - prev.time_us)
+            lat = prev.lat_rad + f * (last.lat_rad - prev.lat_rad)
+            lon = prev.lon_rad + f * (last.lon_rad - prev.lon_rad)
+            alt = prev.alt_m + f * (last.alt_m - prev.alt_m)
+            vel = tuple(a + f * (b - a) for a, b in zip(prev.vel_n, last.vel_n))
+            shift = (0.0, 0.0, 0.0)
+        elif abs(t - last.time_us) <= _TRUTH_REACH_US:
+            lat, lon, alt, vel = last.lat_rad, last.lon_rad, last.alt_m, last.vel_n
+            dt = (t - last.time_us) * 1e-6
+            shift = (vel[0] * dt, vel[1] * dt, vel[2] * dt)
+        else:
+            return
+        n, e, d = lla_to_ned(sol.lat_rad, sol.lon_rad, sol.alt_m, (lat, lon, alt))
+        pos_err = (n - shift[0], e - shift[1], d - shift[2])
+        self._json("/navsvc/error", "navsvc.LiveError", LIVE_ERROR, t, {
+            "time_us": t, "pos_err_ned_m": pos_err, "horiz_err_m": math.hypot(pos_err[0], pos_err[1]),
+            "vel_err_ned_m_s": tuple(a - b for a, b in zip(sol.vel_n, vel)),
+            "pos_3sigma_m": tuple(3.0 * x for x in sol.pos_sigma_m),
+            "vel_3sigma_m_s": tuple(3.0 * x for x in sol.vel_sigma_m_s)})
 
     def fix_report(self, rep: FixReport) -> None:
         """The outcome of one GNSS fix on ``/navsvc/fix_report``."""
@@ -492,8 +549,14 @@ class McapLogger:
     def truth(self, t: TruthSample) -> None:
         """Ground truth on ``/truth`` and as a LocationFix on ``/truth/fix``."""
         self._typed("/truth", TruthSample, t)
+        self._truth = (self._truth[1], t)
         self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
                    _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
+
+    def truth_biases(self, time_us: int, gyro_bias_b: tuple, accel_bias_b: tuple) -> None:
+        """The simulator's true sensor biases on ``/truth/biases`` (for the report's bias figure)."""
+        self._json("/truth/biases", "navsvc.TruthBiases", TRUTH_BIASES, time_us,
+                   {"time_us": time_us, "gyro_bias_b": gyro_bias_b, "accel_bias_b": accel_bias_b})
 
     def filter_inside(self, time_us: int, inside: dict) -> None:
         """The filter's inside (states, covariance diagonal, innovations ...) on ``/navsvc/filter``.
@@ -525,6 +588,23 @@ class McapLogger:
         """Any JSON object on ``topic`` with its JSON Schema (registered once per name)."""
         self._json(topic, schema_name, schema, time_us, obj)
 
+
+LIVE_ERROR = schemas.object_schema(
+    "navsvc.LiveError", "Solution minus truth at the solution time, for live plots",
+    {"time_us": {"type": "integer", "description": "unit: us"},
+     "pos_err_ned_m": schemas.number_array(3, "unit: m, NED"),
+     "horiz_err_m": {"type": ["number", "null"], "description": "unit: m"},
+     "vel_err_ned_m_s": schemas.number_array(3, "unit: m/s, NED"),
+     "pos_3sigma_m": schemas.number_array(3, "unit: m, 3 x the solution's 1-sigma, N, E, D"),
+     "vel_3sigma_m_s": schemas.number_array(3, "unit: m/s, 3 x the solution's 1-sigma, N, E, D")},
+)
+
+TRUTH_BIASES = schemas.object_schema(
+    "navsvc.TruthBiases", "The true sensor biases of a simulation",
+    {"time_us": {"type": "integer", "description": "unit: us"},
+     "gyro_bias_b": schemas.number_array(3, "unit: rad/s, body FRD"),
+     "accel_bias_b": schemas.number_array(3, "unit: m/s^2, body FRD")},
+)
 
 FILTER_INSIDE = schemas.object_schema(
     "navsvc.FilterInside",

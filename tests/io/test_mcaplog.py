@@ -74,7 +74,8 @@ def test_round_trip_gives_back_every_message(tmp_path):
     assert reader.metadata["navsvc"]["seed"] == "7"
     assert reader.metadata["config"] == {"filter.gps.pos_noise_m": "0.5", "log.on": "true"}
 
-    assert list(reader.raw_frames()) == sent["raw"]
+    assert list(reader.raw_frames()) == sent["raw"] == list(reader.raw_frames("in"))
+    assert list(reader.raw_frames("out")) == []
 
     got = list(reader.messages(["/navsvc/solution"]))
     assert len(got) == len(sent["solution"])
@@ -86,6 +87,13 @@ def test_round_trip_gives_back_every_message(tmp_path):
         for name in ("pos_n", "vel_n", "quat_nb", "pos_sigma_m", "gyro_bias_b", "accel_bias_b"):
             assert tuple(d[name]) == getattr(sol, name)
 
+    assert list(reader.samples("/navsvc/solution", NavSolution)) == sent["solution"]  # the same samples back
+    assert list(reader.samples("/imu", ImuSample)) == sent["imu"]
+    reports = list(reader.samples("/navsvc/fix_report", FixReport))
+    assert len(reports) == 10 and reports[0].outcome is FixOutcome.ACCEPTED
+    assert next(reader.samples("/navsvc/event", NavEvent)).kind is EventKind.GPS_LOST
+    assert next(reader.samples("/gnss", GnssFix)).vel_ne == (1.0, 2.0)
+
     imu = [d for _, _, d in reader.messages(["/imu"])]
     assert [tuple(d["gyro_b"]) for d in imu] == [s.gyro_b for s in sent["imu"]]
 
@@ -94,7 +102,8 @@ def test_round_trip_gives_back_every_message(tmp_path):
            [(m.time_usec, m.xacc, m.yacc, 1) for m in sent["mav"]]
 
     counts = reader.topics()
-    assert counts["/navsvc/solution/fix"] == counts["/navsvc/pose"] == counts["/tf"] == 400
+    # 400 solutions over 2 s: the Foxglove topics at their default 10 Hz
+    assert counts["/navsvc/solution/fix"] == counts["/navsvc/pose"] == counts["/tf"] == 20
     assert counts["/gnss"] == counts["/gnss/fix"] == counts["/truth/fix"] == 10
     assert counts["/log"] == 2 and counts["/navsvc/event"] == 1
 
@@ -104,9 +113,12 @@ def test_round_trip_gives_back_every_message(tmp_path):
 
 def test_foxglove_topics_carry_the_solution(tmp_path):
     path = tmp_path / "fox.mcap"
-    with McapLogger(path) as log:
+    with McapLogger(path, foxglove_rate_hz=0) as log:
         log.solution(_solution(2_500_000, 10))
+        for k in range(1, 50):
+            log.solution(_solution(2_500_000 + 1000 * k, 10))
     r = LogReader(path)
+    assert r.topics()["/tf"] == 50  # rate 0: with every solution
     fix = next(d for _, _, d in r.messages(["/navsvc/solution/fix"]))
     assert fix["timestamp"] == {"sec": 2, "nsec": 500_000_000}
     assert fix["latitude"] == pytest.approx(math.degrees(0.78 + 1e-6))
@@ -216,3 +228,43 @@ def test_bad_values_are_counted_not_raised(tmp_path):
 def test_flatten_writes_strings():
     assert flatten({"a": {"b": 1, "c": [1.0, 2.0], "d": None}, "e": "x"}) == \
            {"a.b": "1", "a.c": "[1.0, 2.0]", "a.d": "null", "e": "x"}
+
+
+def test_live_error_is_solution_minus_interpolated_truth(tmp_path):
+    from navsvc.earth import ned_to_lla
+    origin = (0.78, 0.26, 100.0)
+    vel = (10.0, -5.0, 1.0)
+    path = tmp_path / "err.mcap"
+    offset = (1.5, -0.5, 0.25)
+    with McapLogger(path) as log:
+        for k in range(200):
+            t = k * 0.02
+            if k % 5 == 0:  # truth at 10 Hz: solutions between fall back on the truth velocity
+                tp = tuple(v * t for v in vel)
+                log.truth(TruthSample(round(t * 1e6), *ned_to_lla(tp, origin), vel, (1.0, 0.0, 0.0, 0.0)))
+            p = tuple(v * t + o for v, o in zip(vel, offset))
+            sol = _solution(round(t * 1e6), k)
+            lat, lon, alt = ned_to_lla(p, origin)
+            log.solution(NavSolution(sol.time_us, NavMode.AIDED, lat, lon, alt, p, (10.1, -5.0, 1.0),
+                                     *[getattr(sol, f) for f in ("quat_nb", "pos_sigma_m", "vel_sigma_m_s",
+                                                                 "att_sigma_rad", "gyro_bias_b", "accel_bias_b",
+                                                                 "time_since_fix_us")]))
+    errs = [d for _, _, d in LogReader(path).messages(["/navsvc/error"])]
+    assert len(errs) == 200
+    for d in errs:
+        np.testing.assert_allclose(d["pos_err_ned_m"], offset, atol=2e-3)
+        np.testing.assert_allclose(d["vel_err_ned_m_s"], (0.1, 0.0, 0.0), atol=1e-9)
+        assert d["pos_3sigma_m"] == [4.5, 3.75, 9.0]
+
+
+def test_run_metadata_records_version_revision_and_info():
+    meta = run_metadata({"a": {"b": 2}}, scenario="survey", seed=4, overrides=["a.b=2"], missing=None)
+    nav = meta["navsvc"]
+    assert nav["version"] and nav["scenario"] == "survey" and nav["seed"] == "4"
+    assert nav["overrides"] == '["a.b=2"]' and "missing" not in nav
+    assert meta["config"] == {"a.b": "2"}
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                          cwd=os.path.dirname(__file__))
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    assert nav["git_revision"].startswith(head.stdout.strip()[:7])
