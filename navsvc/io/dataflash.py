@@ -35,7 +35,6 @@ import numpy as np
 from ..compare import local_ned
 from ..config import param
 from ..errors import InputError
-from ..rotation import euler_to_quat
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 
 # numpy layout of each DataFlash format character (pymavlink DFReader.FORMAT_TO_STRUCT)
@@ -201,9 +200,8 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
         # checked here: DFReader would print a line for every byte of a file that is not a log
         raise InputError(f"{path}: not a DataFlash log (it does not start with a FMT record)")
     try:
-        from pymavlink import DFReader
         with _quiet_stderr():
-            reader = DFReader.DFReader_binary(str(path))
+            reader = _index(path)
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except Exception as exc:  # DFReader raises bare Exceptions on malformed formats
@@ -212,6 +210,21 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
         return _Importer(path, reader, cfg).run()
     finally:
         reader.close()
+
+
+def _index(path: Path):
+    """DFReader's index of the file (formats, offsets of every record), without its clock.
+
+    navsvc keeps ``TimeUS``; DFReader's search for a wall-clock time base would
+    be half the cost of opening a log.
+    """
+    from pymavlink import DFReader
+
+    class _IndexOnly(DFReader.DFReader_binary):
+        def init_clock(self):
+            self.clock = None
+
+    return _IndexOnly(str(path))
 
 
 @contextlib.contextmanager
@@ -435,8 +448,7 @@ class _Importer:
             q = np.stack([t[c] for c in ("Q1", "Q2", "Q3", "Q4")], axis=1)
             q /= np.linalg.norm(q, axis=1, keepdims=True)
         else:
-            q = np.array([euler_to_quat(*np.radians([r, p, y]))
-                          for r, p, y in zip(t["Roll"], t["Pitch"], t["Yaw"])]).reshape(-1, 4)
+            q = _quat_from_euler_deg(t["Roll"], t["Pitch"], t["Yaw"])
         t["quat"] = q
         if sim2 is not None and all(c in sim2 for c in ("VN", "VE", "VD")) and len(sim2["time_us"]) > 1:
             t["vel"] = np.stack([np.interp(t["time_us"], sim2["time_us"], sim2[c])
@@ -481,12 +493,11 @@ class _Importer:
         # ArduPilot's own flat-Earth offset, so that XKF1 maps back onto the lat/lon EKF3 fused
         lat, lon = location_offset(o["Lat"], o["Lng"], t["PN"], t["PE"])
         alt = o["Alt"] - t["PD"]
-        out = []
-        for i in range(len(lat)):
-            q = euler_to_quat(math.radians(t["Roll"][i]), math.radians(t["Pitch"][i]), math.radians(t["Yaw"][i]))
-            out.append(ReferenceSample(int(t["time_us"][i]), "XKF1", float(lat[i]), float(lon[i]), float(alt[i]),
-                                       (float(t["VN"][i]), float(t["VE"][i]), float(t["VD"][i])),
-                                       tuple(float(x) for x in q)))
+        quat = _quat_from_euler_deg(t["Roll"], t["Pitch"], t["Yaw"]).tolist()
+        vel = np.stack([t["VN"], t["VE"], t["VD"]], axis=1).tolist()
+        out = [ReferenceSample(ts, "XKF1", la, lo, al, tuple(v), tuple(q))
+               for ts, la, lo, al, v, q in zip(t["time_us"].tolist(), lat.tolist(), lon.tolist(), alt.tolist(),
+                                              vel, quat)]
         self.used["XKF1"] = len(out)
         self.used["ORGN"] = len(orgn["time_us"])
         return out
@@ -513,6 +524,17 @@ class _Importer:
         if spread > 100_000:
             self.notes.append(f"GPS time and TimeUS disagree by up to {spread / 1e3:.0f} ms (time jumps?)")
         return epoch
+
+
+def _quat_from_euler_deg(roll, pitch, yaw) -> np.ndarray:
+    """``(n, 4)`` quaternions of ZYX Euler angles in degrees: :func:`navsvc.rotation.euler_to_quat`
+    on whole columns (scalar part non-negative, as there)."""
+    r, p, y = (np.radians(np.asarray(a, dtype=float)) / 2 for a in (roll, pitch, yaw))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    q = np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                  cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=1)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return np.where(q[:, :1] < 0.0, -q, q)
 
 
 def location_offset(lat_deg, lon_deg, north_m, east_m) -> tuple[np.ndarray, np.ndarray]:
