@@ -3,8 +3,9 @@
 pymavlink's ``DFReader_binary`` indexes the file (the formats and where every
 record starts); each message type navsvc uses is then decoded at once with
 numpy, applying the same format-character scale factors as DFReader
-(``c``/``C``/``e``/``E`` centi-units, ``L`` 1e-7 degrees). Decoding record by
-record through DFReader costs about 17 us per record; this costs well under 1.
+(``c``/``C``/``e``/``E`` centi-units, ``L`` 1e-7 degrees). Record by record,
+DFReader takes about 25 us per record (0.66 s for the 26,831 records navsvc
+reads of a 196 s flight); opening that log this way takes about 80 ms.
 
 What becomes what (time is ``TimeUS``, microseconds since the autopilot booted):
 
@@ -460,19 +461,17 @@ class _Importer:
             t["vel"] = np.gradient(ned, t["time_us"] * 1e-6, axis=0)
             self.notes.append("SIM has no velocity and there is no SIM2: truth velocity differenced from positions")
         else:
-            t["vel"] = np.zeros((len(lat), 3))
+            t["vel"] = np.full((len(lat), 3), np.nan)
+            self.notes.append("SIM has no velocity and too few records to difference: truth velocity unknown")
         t["lat"], t["lon"] = lat, lon
         self.used["SIM"] = len(lat)
         return t
 
     def origin(self, orgn: dict | None) -> tuple | None:
-        if orgn is None:
+        ekf = _ekf_origins(orgn)
+        if ekf is None:
             return None
-        ekf = orgn["Type"] == 0 if "Type" in orgn else np.ones(len(orgn["time_us"]), bool)
-        if not ekf.any():
-            return None
-        i = np.flatnonzero(ekf)[-1]
-        return (math.radians(orgn["Lat"][i]), math.radians(orgn["Lng"][i]), float(orgn["Alt"][i]))
+        return (math.radians(ekf["Lat"][-1]), math.radians(ekf["Lng"][-1]), float(ekf["Alt"][-1]))
 
     def xkf1(self, t: dict | None, orgn: dict | None) -> list[ReferenceSample]:
         if t is None:
@@ -480,15 +479,15 @@ class _Importer:
         t = self.select("XKF1", t, self.cfg.ekf_core)
         if t is None:
             return []
-        if orgn is None or "Type" not in orgn or not (orgn["Type"] == 0).any():
+        ekf = _ekf_origins(orgn)
+        if ekf is None:
             self.notes.append("no EKF origin (ORGN type 0): XKF1 positions have no reference point: not used")
             self.dropped["XKF1 without an origin"] = len(t["time_us"])
             return []
-        o_t = orgn["time_us"][orgn["Type"] == 0]
-        k = np.searchsorted(o_t, t["time_us"], side="right") - 1
+        k = np.searchsorted(ekf["time_us"], t["time_us"], side="right") - 1
         k = np.maximum(k, 0)  # an origin logged after the first XKF1 holds for them too: EKF3 sets it once
-        o = {c: orgn[c][orgn["Type"] == 0][k] for c in ("Lat", "Lng", "Alt")}
-        if len(np.unique(orgn["Lat"][orgn["Type"] == 0])) > 1:
+        o = {c: ekf[c][k] for c in ("Lat", "Lng", "Alt")}
+        if len(np.unique(ekf["Lat"])) > 1 or len(np.unique(ekf["Lng"])) > 1:
             self.notes.append("the EKF origin moves during the log: each XKF1 uses the origin before it")
         # ArduPilot's own flat-Earth offset, so that XKF1 maps back onto the lat/lon EKF3 fused
         lat, lon = location_offset(o["Lat"], o["Lng"], t["PN"], t["PE"])
@@ -524,6 +523,14 @@ class _Importer:
         if spread > 100_000:
             self.notes.append(f"GPS time and TimeUS disagree by up to {spread / 1e3:.0f} ms (time jumps?)")
         return epoch
+
+
+def _ekf_origins(orgn: dict | None) -> dict | None:
+    """The ORGN records of the EKF origin (``Type`` 0; all of them in logs without ``Type``)."""
+    if orgn is None:
+        return None
+    ekf = orgn["Type"] == 0 if "Type" in orgn else np.ones(len(orgn["time_us"]), bool)
+    return {k: v[ekf] for k, v in orgn.items()} if ekf.any() else None
 
 
 def _quat_from_euler_deg(roll, pitch, yaw) -> np.ndarray:
