@@ -60,6 +60,8 @@ def _parser() -> argparse.ArgumentParser:
     conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog to MCAP without running the filter")
     conv.add_argument("log")
     conv.add_argument("-o", "--output", required=True)
+    conv.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                      help="DataFlash importer setting, e.g. imu_instance=1, ekf_core=1")
 
     rp = sub.add_parser("report", help="figures and a summary of a log")
     rp.add_argument("log")

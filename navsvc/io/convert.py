@@ -26,9 +26,10 @@ import heapq
 import math
 from pathlib import Path
 
+from ..config import apply_overrides, build
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
-from .dataflash import ImportReport, open_dataflash
+from .dataflash import DataflashConfig, ImportReport, open_dataflash
 from .mcaplog import McapLogger, flatten, run_metadata
 from .schemas import LOCATION_FIX, dataclass_schema
 from .tlogref import references_from_tlog
@@ -101,8 +102,8 @@ def report_metadata(report: ImportReport) -> dict[str, str]:
     return flatten({k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()})
 
 
-def convert(path: str | Path, output: str | Path) -> tuple[Path, str, int]:
-    """Convert an ArduPilot ``.BIN`` or ``.tlog`` to MCAP.
+def convert(path: str | Path, output: str | Path, config: DataflashConfig | None = None) -> tuple[Path, str, int]:
+    """Convert an ArduPilot ``.BIN`` or ``.tlog`` to MCAP (``config``: which instances of a ``.BIN``).
 
     Returns
     -------
@@ -115,7 +116,7 @@ def convert(path: str | Path, output: str | Path) -> tuple[Path, str, int]:
     if Path(output).suffix.lower() != ".mcap":
         raise InputError(f"{output}: convert writes MCAP: name the output FILE.mcap")
     if suffix in DATAFLASH_SUFFIXES:
-        log = open_dataflash(path)
+        log = open_dataflash(path, config)
         samples, refs, summary = log.samples(), log.references(), log.report.summary()
         meta = {"import": report_metadata(log.report)}
     elif suffix in TLOG_SUFFIXES:
@@ -145,7 +146,8 @@ def convert(path: str | Path, output: str | Path) -> tuple[Path, str, int]:
 
 def convert_command(args) -> int:
     """``navsvc convert LOG -o OUT.mcap``: print what was used and skipped, and the output."""
-    out, summary, n = convert(args.log, args.output)
+    cfg = build(DataflashConfig, apply_overrides({}, args.set), source="--set")
+    out, summary, n = convert(args.log, args.output, cfg)
     print(summary)
     print(f"wrote {out}: {n} messages")
     return 0

@@ -120,3 +120,12 @@ def test_a_tlog_converts_with_its_sensors_references_and_truth(tmp_path, capsys)
     for (_, m), s in list(zip(imu_mcap, imu_bin))[::200]:
         assert m["accel_b"] == pytest.approx(s.accel_b, abs=0.006)  # 1 mG steps
         assert m["gyro_b"] == pytest.approx(s.gyro_b, abs=0.0006)  # 1 mrad/s steps
+
+
+def test_importer_settings_choose_the_instances_and_bad_ones_name_the_field(tmp_path, capsys):
+    out = tmp_path / "imu1.mcap"
+    assert main(["convert", str(DATA / "00000004.BIN"), "-o", str(out), "--set", "imu_instance=1"]) == 0
+    assert "IMU 1 of [0, 1]" in capsys.readouterr().out
+    assert {m["sensor_id"] for _, _, m in LogReader(out).messages(["/imu"])} == {1}
+    assert main(["convert", str(DATA / "00000004.BIN"), "-o", str(out), "--set", "imu_instnce=1"]) == 2
+    assert "imu_instnce" in capsys.readouterr().err
