@@ -13,7 +13,8 @@ What becomes what (time is ``TimeUS``, microseconds since the autopilot booted):
 - ``GPS`` (+ ``GPA`` accuracies) -> :class:`GnssFix`: ``Lat``/``Lng`` deg, ``Alt`` m
   AMSL, ``Spd`` m/s along ``GCrs`` deg, ``VZ`` m/s down; ``HAcc``/``VAcc`` m, ``SAcc`` m/s;
 - ``SIM`` (+ ``SIM2`` velocities) -> :class:`TruthSample`;
-- ``XKF1`` (one EKF3 core) about the ``ORGN`` origin, and ``POS`` -> :class:`ReferenceSample`.
+- ``XKF1`` (one EKF3 core; ``NKF1`` for EKF2) about the ``ORGN`` origin, and ``POS`` ->
+  :class:`ReferenceSample` (``source`` is the message name).
 
 The GPS position in a log is the receiver's solution when it arrived: it lags
 the truth by the receiver's latency (200 ms in ArduPilot's SITL). The importer
@@ -45,8 +46,9 @@ _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H"
 # divisors rather than multipliers, as DFReader does, so both give the same doubles
 _DIVISOR = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
 
-USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", "XKF1", "ORGN", "POS", "PARM")
-_INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C"}
+EKF_TYPES = ("XKF1", "NKF1")  # EKF3, and EKF2 (the default before ArduPilot 4.1): the same fields
+USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", *EKF_TYPES, "ORGN", "POS", "PARM")
+_INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C", "NKF1": "C"}
 _HEAD = (0xA3, 0x95)
 _FMT_TYPE = 0x80
 
@@ -67,7 +69,7 @@ class DataflashConfig:
     mag_instance: int = param(-1, lo=-1, hi=15, doc="compass (MAG) instance; -1: the lowest the log has")
     mag_max_age_us: int = param(150_000, unit="us", lo=0, hi=2_000_000,
                                 doc="an IMU sample carries the latest MAG record at most this old")
-    ekf_core: int = param(0, lo=0, hi=15, doc="EKF3 core whose XKF1 is the XKF1 reference")
+    ekf_core: int = param(0, lo=0, hi=15, doc="EKF core whose XKF1 (NKF1) is the reference")
     gpa_match_us: int = param(100_000, unit="us", lo=0, hi=1_000_000,
                               doc="largest time between a GPS record and the GPA giving its accuracies")
 
@@ -107,6 +109,8 @@ class ImportReport:
         if self.skipped:
             lines.append(f"  skipped {sum(self.skipped.values())} records of {len(self.skipped)} "
                          f"types not used: " + ", ".join(sorted(self.skipped)))
+        if self.truncated_bytes:
+            lines.append(f"  end: the last {self.truncated_bytes} bytes are a record cut short: ignored")
         if self.gps_epoch_us is not None and self.start_us is not None:
             lines.append(f"  starts {_utc(self.gps_epoch_us + self.start_us):%Y-%m-%d %H:%M:%S} UTC (GPS time)")
         lines += [f"  note: {n}" for n in self.notes]
@@ -282,13 +286,16 @@ class _Importer:
         gnss = self.gnss(tables.get("GPS"), tables.get("GPA"))
         truth = self.truth(tables.get("SIM"), tables.get("SIM2"))
         origin = self.origin(tables.get("ORGN"))
-        refs = self.xkf1(tables.get("XKF1"), tables.get("ORGN")) + self.pos(tables.get("POS"))
+        refs = [r for name in EKF_TYPES for r in self.ekf(name, tables.get(name), tables.get("ORGN"))]
+        refs += self.pos(tables.get("POS"))
         refs.sort(key=lambda r: r.time_us)
         times = [c["time_us"] for c in (imu, gnss, truth) if c is not None and len(c["time_us"])]
         start = int(min(t[0] for t in times)) if times else None
         end = int(max(t[-1] for t in times)) if times else None
         skipped = {n: len(o) for n, o in sorted(self.offsets.items()) if n not in USED_TYPES}
-        missing = tuple(n for n in USED_TYPES if n not in tables)
+        missing = tuple(n for n in USED_TYPES if n not in tables and n not in EKF_TYPES)
+        if not any(n in tables for n in EKF_TYPES):
+            missing += ("/".join(EKF_TYPES),)
         report = ImportReport(
             path=str(self.path), start_us=start, end_us=end, used=self.used, dropped=self.dropped,
             skipped=skipped, missing=missing, instances=self.instances, chosen=self.chosen,
@@ -473,31 +480,31 @@ class _Importer:
             return None
         return (math.radians(ekf["Lat"][-1]), math.radians(ekf["Lng"][-1]), float(ekf["Alt"][-1]))
 
-    def xkf1(self, t: dict | None, orgn: dict | None) -> list[ReferenceSample]:
+    def ekf(self, name: str, t: dict | None, orgn: dict | None) -> list[ReferenceSample]:
         if t is None:
             return []
-        t = self.select("XKF1", t, self.cfg.ekf_core)
+        t = self.select(name, t, self.cfg.ekf_core)
         if t is None:
             return []
         ekf = _ekf_origins(orgn)
         if ekf is None:
-            self.notes.append("no EKF origin (ORGN type 0): XKF1 positions have no reference point: not used")
-            self.dropped["XKF1 without an origin"] = len(t["time_us"])
+            self.notes.append(f"no EKF origin (ORGN type 0): {name} positions have no reference point: not used")
+            self.dropped[f"{name} without an origin"] = len(t["time_us"])
             return []
         k = np.searchsorted(ekf["time_us"], t["time_us"], side="right") - 1
-        k = np.maximum(k, 0)  # an origin logged after the first XKF1 holds for them too: EKF3 sets it once
+        k = np.maximum(k, 0)  # an origin logged after the first record holds for it too: the EKF sets it once
         o = {c: ekf[c][k] for c in ("Lat", "Lng", "Alt")}
         if len(np.unique(ekf["Lat"])) > 1 or len(np.unique(ekf["Lng"])) > 1:
-            self.notes.append("the EKF origin moves during the log: each XKF1 uses the origin before it")
-        # ArduPilot's own flat-Earth offset, so that XKF1 maps back onto the lat/lon EKF3 fused
+            self.notes.append(f"the EKF origin moves during the log: each {name} uses the origin before it")
+        # ArduPilot's own flat-Earth offset, so that the EKF's NE maps back onto the lat/lon it fused
         lat, lon = location_offset(o["Lat"], o["Lng"], t["PN"], t["PE"])
         alt = o["Alt"] - t["PD"]
         quat = _quat_from_euler_deg(t["Roll"], t["Pitch"], t["Yaw"]).tolist()
         vel = np.stack([t["VN"], t["VE"], t["VD"]], axis=1).tolist()
-        out = [ReferenceSample(ts, "XKF1", la, lo, al, tuple(v), tuple(q))
+        out = [ReferenceSample(ts, name, la, lo, al, tuple(v), tuple(q))
                for ts, la, lo, al, v, q in zip(t["time_us"].tolist(), lat.tolist(), lon.tolist(), alt.tolist(),
                                               vel, quat)]
-        self.used["XKF1"] = len(out)
+        self.used[name] = len(out)
         self.used["ORGN"] = len(orgn["time_us"])
         return out
 

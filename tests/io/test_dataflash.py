@@ -329,3 +329,32 @@ def test_several_gps_instances_are_told_apart_and_each_gets_its_own_accuracies(t
     np.testing.assert_allclose(dlat, math.radians(1e-4), atol=1e-12)
     assert all(f.h_acc_m == 0.3 for f in g1)
     assert first.report.dropped["GPS of other instances"] == 392
+
+
+def test_an_ekf2_log_gives_its_nkf1_reference(tmp_path):
+    # the same log with its XKF1 format renamed NKF1: EKF2 logs the same fields under that name
+    r = DFReader.DFReader_binary(str(DATA / "00000004.BIN"))
+    fmt_off = [o for o in r.offsets[0x80]]
+    r.close()
+    data = bytearray((DATA / "00000004.BIN").read_bytes())
+    renamed = 0
+    for o in fmt_off:
+        if data[o + 5:o + 9] == b"XKF1":  # FMT body: Type, Length, Name[4], ...
+            data[o + 5:o + 9] = b"NKF1"
+            renamed += 1
+    assert renamed == 1
+    p = tmp_path / "ekf2.BIN"
+    p.write_bytes(bytes(data))
+    log = open_dataflash(p)
+    full = open_dataflash(DATA / "00000004.BIN")
+    assert not log.references("XKF1")
+    assert [(x.time_us, x.lat_rad, x.vel_n) for x in log.references("NKF1")] == [
+        (x.time_us, x.lat_rad, x.vel_n) for x in full.references("XKF1")]
+    assert log.report.chosen["NKF1"] == 0 and "XKF1/NKF1" not in log.report.missing
+
+
+def test_the_summary_says_what_was_cut_and_missing(tmp_path):
+    p = _without(DATA / "00000004.BIN", {"XKF1", "SIM"}, tmp_path / "noekf.BIN")
+    text = open_dataflash(p).report.summary()
+    assert "missing: SIM, SIM2, XKF1/NKF1" in text
+    assert "the last 26 bytes are a record cut short" in open_dataflash(DATA / "00000004.BIN").report.summary()
