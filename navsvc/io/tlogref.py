@@ -1,12 +1,14 @@
 """Reference solutions and simulator truth from a MAVLink telemetry log (``.tlog``).
 
 A tlog is a sequence of the ground station's receive time (UNIX microseconds)
-and one MAVLink packet (:mod:`navsvc.io.tlog`). The autopilot's own solution is GLOBAL_POSITION_INT (and LOCAL_POSITION_NED about
-GPS_GLOBAL_ORIGIN); a simulator's truth is SIM_STATE or ArduPilot's SIMSTATE.
+and one MAVLink packet (:mod:`navsvc.io.tlog`). The autopilot's own solution
+is GLOBAL_POSITION_INT (and LOCAL_POSITION_NED about GPS_GLOBAL_ORIGIN); a
+simulator's truth is SIM_STATE or ArduPilot's SIMSTATE.
 
 Timeline: ``time_boot_ms`` where the message has it; SIM_STATE and SIMSTATE
 have no time of their own and are placed by their receive time minus the
-median (receive time - boot time) of the messages that have both.
+median (receive time - boot time) of the messages that have both. A tlog
+spanning a reboot of the autopilot is not split: its boot times restart.
 """
 
 from __future__ import annotations
@@ -68,13 +70,15 @@ def references_from_tlog(path: str | Path) -> TlogReferences:
     """
     gpi, lpn, sim_state, simstate, offsets = [], [], [], [], []
     origin = None
-    unplaced = 0
+    unplaced = no_position = 0
     for ts, m in tlog_messages(path):
         kind = m.get_type()
         boot_ms = getattr(m, "time_boot_ms", None)
         if boot_ms is not None:
             offsets.append(ts - boot_ms * 1000)
-        if kind == "GLOBAL_POSITION_INT":
+        if kind == "GLOBAL_POSITION_INT" and m.lat == 0 and m.lon == 0:
+            no_position += 1  # ArduPilot sends zeros until it has a position
+        elif kind == "GLOBAL_POSITION_INT":
             gpi.append(ReferenceSample(boot_ms * 1000, kind, math.radians(m.lat * 1e-7), math.radians(m.lon * 1e-7),
                                        m.alt * 1e-3, (m.vx * 0.01, m.vy * 0.01, m.vz * 0.01)))
         elif kind == "GPS_GLOBAL_ORIGIN":
@@ -99,6 +103,8 @@ def references_from_tlog(path: str | Path) -> TlogReferences:
         notes.append("both SIM_STATE and SIMSTATE: SIM_STATE used")
     if unplaced:
         notes.append(f"{unplaced} LOCAL_POSITION_NED before any GPS_GLOBAL_ORIGIN: not used")
+    if no_position:
+        notes.append(f"{no_position} GLOBAL_POSITION_INT at 0, 0 (no position yet): not used")
     used = {k: n for k, n in (("GLOBAL_POSITION_INT", len(gpi)), ("LOCAL_POSITION_NED", len(lpn)),
                               ("SIM_STATE" if sim_state else "SIMSTATE", len(truth))) if n}
     if not gpi and not lpn:
@@ -129,7 +135,7 @@ def _simstate(msgs: list, offset: int, notes: list) -> list[TruthSample]:
         ne = local_ned(lat, lon, np.zeros(len(t)), (lat[0], lon[0], 0.0))[:, :2]
         vel = np.gradient(ne, t * 1e-6, axis=0)
     else:
-        vel = np.zeros((len(t), 2))
+        vel = np.full((len(t), 2), np.nan)
     notes.append("SIMSTATE has no height or velocity: truth height NaN, horizontal velocity differenced")
     return [TruthSample(int(t[i]), float(lat[i]), float(lon[i]), math.nan, (float(vel[i, 0]), float(vel[i, 1]), math.nan),
                         tuple(float(x) for x in euler_to_quat(m.roll, m.pitch, m.yaw)))

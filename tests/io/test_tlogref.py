@@ -71,11 +71,13 @@ def test_simstate_gives_horizontal_truth_only(tmp_path):
     assert any("SIMSTATE" in n for n in got.notes)
 
 
-def test_local_position_before_an_origin_is_counted_not_placed(tmp_path):
-    frames = [(EPOCH_US, mav2.MAVLink_local_position_ned_message(0, 1.0, 2.0, 3.0, 0, 0, 0))]
+def test_positions_that_are_not_yet_positions_are_counted_not_placed(tmp_path):
+    frames = [(EPOCH_US, mav2.MAVLink_local_position_ned_message(0, 1.0, 2.0, 3.0, 0, 0, 0)),
+              (EPOCH_US + 10, mav2.MAVLink_global_position_int_message(0, 0, 0, 0, 0, 0, 0, 0, 0))]
     got = references_from_tlog(_write(tmp_path / "n.tlog", frames))
     assert not got.references
-    assert any("before any GPS_GLOBAL_ORIGIN" in n for n in got.notes)
+    assert any("1 LOCAL_POSITION_NED before any GPS_GLOBAL_ORIGIN" in n for n in got.notes)
+    assert any("1 GLOBAL_POSITION_INT at 0, 0" in n for n in got.notes)
 
 
 def test_garbage_between_frames_is_skipped(tmp_path):
