@@ -96,9 +96,7 @@ def _msgid(frame: bytes) -> int:
 
 def report_metadata(report: ImportReport) -> dict[str, str]:
     """The import report as an MCAP metadata record (flat string map)."""
-    d = {k: getattr(report, k) for k in ("path", "start_us", "end_us", "used", "dropped", "skipped",
-                                         "missing", "instances", "chosen", "origin", "gps_epoch_us",
-                                         "truncated_bytes", "notes")}
+    d = {f.name: getattr(report, f.name) for f in dataclasses.fields(report)}
     return flatten({k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()})
 
 
