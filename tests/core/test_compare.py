@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from navsvc import earth
-from navsvc.compare import Track, compare, error_series, local_ned, side_by_side, summarise, track_of
+from navsvc.compare import (Track, attitude_error, compare, error_series, local_ned, side_by_side, summarise,
+                            track_of)
 from navsvc.types import ReferenceSample
 
 ORIGIN = (math.radians(-35.36), math.radians(149.17), 584.0)
@@ -107,3 +108,16 @@ def test_side_by_side_pairs_solution_references_and_truth():
     assert out["XKF1-truth"]["h_rms_m"] == pytest.approx(2.0)
     assert out["navsvc-XKF1"]["h_rms_m"] == pytest.approx(math.sqrt(5.0))
     assert set(side_by_side(sol, {"XKF1": ekf})) == {"navsvc-XKF1"}
+
+
+def test_attitude_error_is_the_rotation_angle_at_the_nearest_epoch():
+    from navsvc.rotation import euler_to_quat
+
+    t = np.arange(0, 1_000_000, 10_000)
+    q = np.array([euler_to_quat(0.0, 0.0, 0.001 * k) for k in range(len(t))])
+    ref_t = t[::10] + 3_000  # 3 ms off the solution's epochs
+    ref_q = np.array([euler_to_quat(0.0, 0.02, 0.001 * 10 * k) for k in range(len(ref_t))])
+    r = attitude_error(t, q, ref_t, -ref_q)  # the sign of a quaternion does not matter
+    assert r["n"] == len(ref_t)
+    assert r["att_rms_rad"] == pytest.approx(0.02, abs=1e-6) and r["att_max_rad"] == pytest.approx(0.02, abs=1e-6)
+    assert attitude_error(t, q, ref_t + 50_000_000, ref_q)["n"] == 0  # nothing near enough

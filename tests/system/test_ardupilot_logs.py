@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from navsvc.bench import print_table
-from navsvc.compare import error_series, side_by_side, track_of
+from navsvc.compare import attitude_error, error_series, side_by_side, track_of
 from navsvc.config import apply_overrides
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.io.dataflash import open_dataflash
@@ -51,7 +51,11 @@ def _replay(name: str, use_latency: bool = True, outage_s: tuple | None = None) 
             outcomes.append(nav.add_gnss(s).outcome)
         elif isinstance(s, TruthSample):
             truth.append(s)
-    return {"sols": sols, "truth": track_of(truth), "ekf": track_of(log.references("XKF1")),
+    ekf = log.references("XKF1")
+    att = {who: attitude_error([x.time_us for x in xs], [x.quat_nb for x in xs],
+                               [x.time_us for x in truth], [x.quat_nb for x in truth])
+           for who, xs in (("navsvc", sols), ("ekf3", ekf))}
+    return {"sols": sols, "truth": track_of(truth), "ekf": track_of(ekf), "att": att,
             "outcomes": outcomes, "window_us": (lo, hi), "nav": nav}
 
 
@@ -91,6 +95,12 @@ def test_navsvc_against_truth_is_within_1_5x_ekf3(runs, name):
     assert nav["h_rms_m"] <= 1.5 * ekf["h_rms_m"]
     assert nav["v_rms_m"] < 0.5
     assert r["outcomes"].count(FixOutcome.REJECTED) == 0 and r["nav"].resets == 0
+    # position cannot tell a consistently wrong body frame; the attitude can
+    att = r["att"]
+    print(f"attitude vs truth, RMS / max: navsvc {math.degrees(att['navsvc']['att_rms_rad']):.2f} / "
+          f"{math.degrees(att['navsvc']['att_max_rad']):.2f} deg, EKF3 {math.degrees(att['ekf3']['att_rms_rad']):.2f}"
+          f" / {math.degrees(att['ekf3']['att_max_rad']):.2f} deg")
+    assert att["navsvc"]["n"] > 0.9 * len(r["truth"]) and att["navsvc"]["att_rms_rad"] < math.radians(3.0)
 
 
 @pytest.mark.parametrize("name", LOGS)
@@ -119,3 +129,22 @@ def test_a_30_s_gps_outage_ends_inside_the_filters_3_sigma(runs, name):
     _, err_after = error_series(track_of(after), r["truth"])
     assert np.hypot(err_after[:, 0], err_after[:, 1]).max() < 1.0
     assert r["nav"].resets == 0
+
+
+@pytest.mark.parametrize("slip", ["gyro in deg/s", "accel in g"])
+def test_a_unit_slip_in_the_import_fails_the_target(monkeypatch, slip):
+    # the thresholds above are not loose: the same replay with one import unit wrong misses them
+    import dataclasses
+
+    from navsvc.io import dataflash
+
+    fix = {"gyro in deg/s": lambda s: dataclasses.replace(s, gyro_b=tuple(math.degrees(g) for g in s.gyro_b)),
+           "accel in g": lambda s: dataclasses.replace(s, accel_b=tuple(a / 9.80665 for a in s.accel_b))}[slip]
+    right = dataflash.DataflashLog.samples
+
+    def slipped(self):
+        return (fix(s) if isinstance(s, ImuSample) else s for s in right(self))
+
+    monkeypatch.setattr(dataflash.DataflashLog, "samples", slipped)
+    figs = _figures(_replay("00000004.BIN"))
+    assert figs["navsvc-truth"]["h_rms_m"] > 1.5 * figs["ekf3-truth"]["h_rms_m"]
