@@ -562,7 +562,8 @@ def location_offset(lat_deg, lon_deg, north_m, east_m) -> tuple[np.ndarray, np.n
     dlat_e7 = np.asarray(north_m, dtype=float) / _LOCATION_SCALING_FACTOR
     lat_e7 = np.asarray(lat_deg, dtype=float) * 1e7 + dlat_e7
     lon_scale = np.maximum(np.cos(np.radians((lat_e7 - dlat_e7 / 2) * 1e-7)), 0.01)
-    lon_e7 = np.asarray(lon_deg, dtype=float) * 1e7 + np.asarray(east_m, dtype=float) / _LOCATION_SCALING_FACTOR / lon_scale
+    dlon_e7 = np.asarray(east_m, dtype=float) / _LOCATION_SCALING_FACTOR / lon_scale
+    lon_e7 = np.asarray(lon_deg, dtype=float) * 1e7 + dlon_e7
     return np.radians(lat_e7 * 1e-7), np.radians(lon_e7 * 1e-7)
 
 

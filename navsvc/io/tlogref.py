@@ -137,6 +137,7 @@ def _simstate(msgs: list, offset: int, notes: list) -> list[TruthSample]:
     else:
         vel = np.full((len(t), 2), np.nan)
     notes.append("SIMSTATE has no height or velocity: truth height NaN, horizontal velocity differenced")
-    return [TruthSample(int(t[i]), float(lat[i]), float(lon[i]), math.nan, (float(vel[i, 0]), float(vel[i, 1]), math.nan),
+    return [TruthSample(int(t[i]), float(lat[i]), float(lon[i]), math.nan,
+                        (float(vel[i, 0]), float(vel[i, 1]), math.nan),
                         tuple(float(x) for x in euler_to_quat(m.roll, m.pitch, m.yaw)))
             for i, (_, m) in enumerate(msgs)]

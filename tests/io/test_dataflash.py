@@ -295,10 +295,12 @@ def _with_second_gps(path, out, dlat_deg=1e-4):
     data = bytearray(Path(path).read_bytes())
     gps, gpa = r.formats[r.name_to_id["GPS"]], r.formats[r.name_to_id["GPA"]]
     twins = {}
-    lat_at = 3 + struct.calcsize("<" + "".join(DFReader.FORMAT_TO_STRUCT[c][0] for c in gps.format[:gps.colhash["Lat"]]))
+    def at(fmt, col):  # byte offset of a field in a record
+        return 3 + struct.calcsize("<" + "".join(DFReader.FORMAT_TO_STRUCT[c][0] for c in fmt.format[:fmt.colhash[col]]))
+
+    lat_at = at(gps, "Lat")
     for fmt in (gps, gpa):
-        inst_at = 3 + struct.calcsize("<" + "".join(DFReader.FORMAT_TO_STRUCT[c][0]
-                                                   for c in fmt.format[:fmt.colhash["I"]]))
+        inst_at = at(fmt, "I")
         for o in r.offsets[fmt.type]:
             rec = bytearray(data[o:o + fmt.len])
             rec[inst_at] = 1

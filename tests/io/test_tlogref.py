@@ -81,7 +81,8 @@ def test_positions_that_are_not_yet_positions_are_counted_not_placed(tmp_path):
 
 
 def test_garbage_between_frames_is_skipped(tmp_path):
-    frames = [(EPOCH_US + k * 1000, mav2.MAVLink_global_position_int_message(k, -353632621, 1491652374, 0, 0, 0, 0, 0, 0))
+    frames = [(EPOCH_US + k * 1000,
+               mav2.MAVLink_global_position_int_message(k, -353632621, 1491652374, 0, 0, 0, 0, 0, 0))
               for k in range(50)]
     p = _write(tmp_path / "g.tlog", frames, garbage=b"\xfd\x09\x00junk")
     assert [m.time_boot_ms for _, m in tlog_messages(p)] == list(range(50))
