@@ -48,6 +48,9 @@ GNSS stream (message type + sensor id) give samples: the ones configured, or
 the first heard; frames of the others are delivered with ``sample=None`` and
 counted ``unselected:<TYPE>``.
 
+SYSTEM_TIME from the vehicle ties its UNIX clock to its boot clock, so GNSS
+stamped in UNIX time lands correctly beside IMU stamped in boot time.
+
 Requests
 --------
 A COMMAND_LONG MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) addressed to us (or
@@ -197,8 +200,17 @@ class Decoded(NamedTuple):
     request: str | None = None
 
     def message(self):
-        """The pymavlink message object for this frame (decoded on demand)."""
-        return _pymav().decode(bytearray(self.frame))
+        """The pymavlink message object for this frame (decoded on demand, for logging), or None."""
+        return decode_message(self.frame)
+
+    def fields(self) -> dict:
+        """The message's fields in wire units, by name (decoded on demand); {} if pymavlink cannot."""
+        msg = self.message()
+        if msg is None:
+            return {}
+        d = msg.to_dict()
+        d.pop("mavpackettype", None)
+        return d
 
 
 _PYMAV = []
@@ -275,6 +287,8 @@ class Decoder:
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
+        self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
+        self._speed2 = cfg.max_speed_m_s ** 2
         self._accel_scale = cfg.raw_imu_accel_scale
         self._gyro_scale = cfg.raw_imu_gyro_scale
         self._mag_scale = cfg.raw_imu_mag_scale
@@ -365,7 +379,7 @@ class Decoder:
                 counts["bad_crc"] += 1
                 i += 1
                 continue
-            frame = buf if flen == n else bytes(buf[i:i + flen])
+            frame = buf if flen == n and type(buf) is bytes else bytes(buf[i:i + flen])
             i += flen
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
@@ -420,7 +434,10 @@ class Decoder:
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
-        if spec.msgid == 76:  # COMMAND_LONG
+        if spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
+            unix_us, boot_ms = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen)))
+            self.timeline.relate((sysid, compid), unix_us, boot_ms * 1000)
+        elif spec.msgid == 76:  # COMMAND_LONG
             return Decoded(frame, spec.name, 76, sysid, compid, None, link, bool(iflags),
                            self._request(frame, spec, hlen, plen))
         return Decoded(frame, spec.name, spec.msgid, sysid, compid, sample, link, bool(iflags))
@@ -446,7 +463,7 @@ class Decoder:
             return None
         if tsys not in (0, self._own[0]) or tcomp not in (0, self._own[1]):
             return None
-        if int(p1) == mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:
+        if p1 == mavlink2.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN:  # a float on the wire (NaN-safe compare)
             return "GPS_GLOBAL_ORIGIN"
         return None
 
@@ -553,14 +570,13 @@ class Decoder:
             mag = (xm, ym, zm)
         return self._imu("HIGHRES_IMU", sysid, compid, t, sid, xg, yg, zg, xa, ya, za, mag)
 
-    def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, *vel: float) -> bool:
-        cfg = self.config
-        ok = (not _not_finite(lat_deg, lon_deg, alt_m, *vel) and -90.0 <= lat_deg <= 90.0
-              and -180.0 <= lon_deg <= 180.0 and cfg.min_alt_m <= alt_m <= cfg.max_alt_m
-              and sum(v * v for v in vel) <= cfg.max_speed_m_s ** 2)
-        if not ok:
-            self.counts["out_of_range:" + name] += 1
-        return ok
+    def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, speed2: float) -> bool:
+        # comparisons with NaN are False, so these range tests reject non-finite values too
+        if (-90.0 <= lat_deg <= 90.0 and -180.0 <= lon_deg <= 180.0
+                and self._min_alt <= alt_m <= self._max_alt and speed2 <= self._speed2):
+            return True
+        self.counts["out_of_range:" + name] += 1
+        return False
 
     def _gps_raw_int(self, f: tuple, sysid: int, compid: int):
         (t, lat, lon, alt, eph, epv, vel, cog, fix_type, sats, _alt_ell,
@@ -574,7 +590,7 @@ class Decoder:
                 vel_ne = (speed * math.cos(c), speed * math.sin(c))
             elif vel == 0:
                 vel_ne = (0.0, 0.0)
-        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, *(vel_ne or ())):
+        if not self._fix_ok("GPS_RAW_INT", lat_deg, lon_deg, alt_m, speed * speed if vel_ne else 0.0):
             return False
         uere = self.config.gnss_uere_m
         from_dop = False
@@ -607,8 +623,8 @@ class Decoder:
         vel_ne = None if ign & _GI_VEL_H else (vn, ve)
         vel_d = None if ign & _GI_VEL_V else vd
         lat_deg, lon_deg = lat * 1e-7, lon * 1e-7
-        vel = (vel_ne or ()) + (() if vel_d is None else (vel_d,))
-        if not self._fix_ok("GPS_INPUT", lat_deg, lon_deg, alt, *vel):
+        speed2 = (0.0 if vel_ne is None else vn * vn + ve * ve) + (0.0 if vel_d is None else vd * vd)
+        if not self._fix_ok("GPS_INPUT", lat_deg, lon_deg, alt, speed2):
             return False
         uere = self.config.gnss_uere_m
         from_dop = False
@@ -636,11 +652,16 @@ class Decoder:
 
     def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
                lon_deg: float, alt_m: float, vel: tuple, quat: tuple):
-        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, *vel) or _not_finite(*quat):
-            if _not_finite(*quat):
-                self.counts["out_of_range:" + name] += 1
+        vn, ve, vd = vel
+        w, x, y, z = quat
+        if not self._fix_ok(name, lat_deg, lon_deg, alt_m, vn * vn + ve * ve + vd * vd):
             return False
-        t = self._stream("truth", (name, sysid, compid, 0)).map(raw_us, self._rx_us)
+        if not 0.5 <= w * w + x * x + y * y + z * z <= 2.0:  # not a rotation (NaN fails too)
+            self.counts["out_of_range:" + name] += 1
+            return False
+        key = (name, sysid, compid, 0)
+        st = self._streams.get(key) or self._stream("truth", key)
+        t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
         return TruthSample(t, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel, quat)
@@ -726,9 +747,11 @@ class Encoder:
 
     Time-driven: every method takes the sample time; the encoder never reads
     the wall clock. Signing timestamps are ``(time_us + unix_offset_us -
-    2015-01-01) / 10 us``, forced strictly increasing; pass ``unix_offset_us``
-    (UNIX time at service time 0) for peers that check timestamps against
-    their own clock.
+    2015-01-01) / 10 us``, forced strictly increasing (at least 1). Peers that
+    check a new stream's timestamp against their own clock (pymavlink, MAVProxy:
+    within a minute) need ``unix_offset_us``, the UNIX time of service time 0:
+    a live service sets it (attribute or argument) from its own clock once it
+    knows its first sample time; a replay may leave it 0 (deterministic output).
 
     Parameters
     ----------
@@ -740,7 +763,7 @@ class Encoder:
     def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0):
         self.config = cfg = config or CodecConfig()
         self._key = cfg.key_bytes()
-        self._unix_offset_us = unix_offset_us
+        self.unix_offset_us = unix_offset_us
         self._seq = 0
         self._sign_ts = 0
         self._pos_rate = _Rate(cfg.local_position_hz)
@@ -769,7 +792,7 @@ class Encoder:
         crc = mcrf4xx(spec.crc_extra, mcrf4xx(body[1:]))
         frame = body + struct.pack("<H", crc)
         if signed:
-            ts = max(self._sign_ts + 1, (time_us + self._unix_offset_us - _SIGN_EPOCH_US) // 10)
+            ts = max(self._sign_ts + 1, (time_us + self.unix_offset_us - _SIGN_EPOCH_US) // 10, 1)
             self._sign_ts = ts
             frame += bytes((self.config.signing_link_id,)) + (ts & 0xFFFF_FFFF_FFFF).to_bytes(6, "little")
             frame += hashlib.sha256(self._key + frame).digest()[:6]
