@@ -4,17 +4,21 @@ Everything is generated up front (vectorised) on first use; :meth:`Emitter.sampl
 and :meth:`Emitter.frames` then walk the same wire values in time order, so
 the samples are exactly what a perfect decoder of the frames yields.
 
-Timeline: ``time_us`` is simulated time since boot. The first IMU sample is at
-t = 0 and is the trajectory's start; IMU samples follow every 1/rate up to the
-scenario's duration inclusive. HEARTBEAT and SYSTEM_TIME are sent at every
-whole second from t = 0. GNSS fixes as :mod:`sitl.gnss` says (first at
-t = 1/rate). Truth (SIM_STATE / TruthSample) is at the IMU rate, or at
+Timeline: ``time_us`` is simulated time since boot. The run (the trajectory's
+t = 0, where the paper's INS starts) begins at ``START_US`` = 1 s after boot,
+because MAVLink reads a zero timestamp as "none"; every schedule of a scenario
+(outages, glitches...) is in seconds of the run, and ``outage_windows`` /
+``glitch_windows`` give them in ``time_us``. IMU samples from the run's start
+every 1/rate to its duration inclusive; HEARTBEAT and SYSTEM_TIME at the
+start and every second after; GNSS fixes as :mod:`sitl.gnss` says (the first
+valid 1/rate into the run). Truth (SIM_STATE / TruthSample) is at the IMU rate, or at
 ``truth.rate_hz``, on IMU epochs, right after the IMU message. At equal
 times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, SIM_STATE.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from functools import cached_property
 
@@ -28,7 +32,8 @@ from . import imu as imu_model
 from . import trajectory, wire
 from .scenario import Scenario, load_scenario
 
-UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at t = 0
+START_US = 1_000_000  # the run starts 1 s after boot
+UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at boot
 
 _HB, _SYSTIME, _IMU, _GPS, _TRUTH = range(5)  # also the order of messages at equal times
 _MAV_TYPE = {"paper": 1, "survey": 1, "multirotor": 2, "drive": 10}  # FIXED_WING, QUADROTOR, GROUND_ROVER
@@ -56,13 +61,16 @@ class Emitter:
         self.imu_msg = imu_msg or self.scenario.imu.message
         if self.imu_msg not in imu_model.MESSAGES:
             raise ConfigError(f"imu message {self.imu_msg!r}: must be one of {', '.join(imu_model.MESSAGES)}")
+        if self.imu_msg == "scaled" and round(1e6 / self.scenario.imu.rate_hz) % 1000:
+            raise ConfigError(f"{self.scenario.source or 'scenario'}: imu.rate_hz = {self.scenario.imu.rate_hz!r}: "
+                              f"SCALED_IMU carries whole milliseconds, so the period must be one")
         for name, v in (("sysid", sysid), ("compid", compid)):
             if not 1 <= int(v) <= 255:
                 raise ConfigError(f"{name} = {v!r}: out of range [1, 255]")
         self.sysid, self.compid = int(sysid), int(compid)
         sc = self.scenario
-        self.outage_windows: list[tuple[int, int]] = gnss_model.outage_windows(sc.gnss, sc.duration_s)
-        self.glitch_windows: list[tuple[int, int]] = gnss_model.glitch_windows(sc.gnss)
+        self.outage_windows: list[tuple[int, int]] = gnss_model.outage_windows(sc.gnss, sc.duration_s, START_US)
+        self.glitch_windows: list[tuple[int, int]] = gnss_model.glitch_windows(sc.gnss, START_US)
 
     # ------------------------------------------------------------------ the model
     def _rng(self, stream: int) -> np.random.Generator:
@@ -72,7 +80,7 @@ class Emitter:
     @cached_property
     def truth(self) -> trajectory.Truth:
         """Full-precision truth at the IMU rate."""
-        return trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz)
+        return trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
 
     @cached_property
     def imu(self) -> imu_model.ImuData:
@@ -85,7 +93,7 @@ class Emitter:
         return gnss_model.simulate(self.scenario.gnss, self.truth, self.scenario.duration_s, self._rng(2))
 
     def initial_truth(self) -> TruthSample:
-        """The true state at t = 0, full precision (where the paper's INS starts)."""
+        """The true state at the run's start (``START_US``), full precision: where the paper's INS starts."""
         return self.truth_sample(0)
 
     def truth_sample(self, i: int) -> TruthSample:
@@ -114,8 +122,7 @@ class Emitter:
     def _events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(time_us, kind, index) of every message, in emission order."""
         t_imu = self.truth.time_us
-        end = int(t_imu[-1])
-        t_hb = np.arange(0, end + 1, 1_000_000, dtype=np.int64)
+        t_hb = np.arange(START_US, int(t_imu[-1]) + 1, 1_000_000, dtype=np.int64)
         parts = [(t_hb, _HB), (t_hb, _SYSTIME), (t_imu, _IMU), (self.gnss.time_us, _GPS),
                  (t_imu[self._truth_index], _TRUTH)]
         times = np.concatenate([p[0] for p in parts])
@@ -133,7 +140,7 @@ class Emitter:
         g = wire.decode_gps(w["gps"])
         gps = self.gnss
         g_rows = list(zip(gps.time_us.tolist(), w["gps"]["fix_type"].tolist(), g["lat"].tolist(),
-                          g["lon"].tolist(), g["alt"].tolist(), g["vel_n"].tolist(), g["vel_e"].tolist(),
+                          g["lon"].tolist(), g["alt"].tolist(), g["speed"].tolist(), g["course"].tolist(),
                           g["vel_ok"].tolist(), g["h_acc"].tolist(), g["v_acc"].tolist(), g["vel_acc"].tolist(),
                           g["acc_ok"].tolist(), w["gps"]["satellites_visible"].tolist()))
         s = wire.decode_sim_state(w["sim"])
@@ -145,8 +152,9 @@ class Emitter:
             if k == _IMU:
                 yield ImuSample(imu_t[i], tuple(gyro[i]), tuple(acc[i]), tuple(mag[i]))
             elif k == _GPS:
-                t, fix, lat, lon, alt, vn, ve, vok, ha, va, vela, aok, sats = g_rows[i]
-                yield GnssFix(t, fix, lat, lon, alt, (vn, ve) if vok else None, None,
+                t, fix, lat, lon, alt, speed, course, vok, ha, va, vela, aok, sats = g_rows[i]
+                vel = (speed * math.cos(course), speed * math.sin(course)) if vok else None
+                yield GnssFix(t, fix, lat, lon, alt, vel, None,
                               ha if aok else None, va if aok else None, vela if aok else None, sats)
             elif k == _TRUTH:
                 lat, lon, alt, vel, q = s_rows[i]
@@ -194,8 +202,4 @@ class Emitter:
             frame = msg.pack(mav)
             mav.seq = (mav.seq + 1) % 256
             yield t, frame
-
-    def duration_us(self) -> int:
-        """Time of the last IMU sample."""
-        return int(self.truth.time_us[-1])
 
