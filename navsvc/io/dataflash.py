@@ -155,13 +155,29 @@ class DataflashLog:
             return p["GPS_DELAY_MS"] / 1000.0
         return None
 
+    @property
+    def gps_error_free(self) -> bool:
+        """A simulator's GPS with neither noise nor glitches (``SIM_GPS_NOISE`` 0): only its lag."""
+        p = self.params
+        noise = p.get("SIM_GPS_NOISE", p.get("SIM_GPS1_NOISE"))
+        glitch = any(p.get(f"SIM_GPS_GLITCH_{a}", 0.0) for a in "XYZ")
+        return noise == 0.0 and not glitch
+
     def filter_settings(self) -> dict[str, float]:
-        """Filter configuration the log itself tells (``--set`` keys): declination, GPS latency."""
+        """Filter configuration the log itself tells (``--set`` keys of the filter section).
+
+        The declination (``COMPASS_DEC``), the GPS latency, and, for a simulator
+        whose GPS has no error, no correlated GNSS error states: modelling 1 m of
+        correlated error that is not there costs 0.3-0.8 m on the shared SITL logs.
+        """
         out = {}
         if self.declination_rad is not None:
             out["align.mag_declination_rad"] = self.declination_rad
         if self.gps_latency_s is not None:
             out["gps.latency_s"] = self.gps_latency_s
+        if self.gps_error_free:
+            out["gps.pos_gm_h_m"] = 0.0
+            out["gps.pos_gm_v_m"] = 0.0
         return out
 
     def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:

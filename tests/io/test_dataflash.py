@@ -80,7 +80,10 @@ def test_parameters_are_read_from_parm(log4):
     assert log4.declination_rad == pytest.approx(0.2076, abs=1e-4)
     # SITL delays its GPS by SIM_GPS_DELAY samples at SIM_GPS_HZ: the 200 ms the data README measured
     assert log4.gps_latency_s == pytest.approx(0.2)
-    assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2}
+    # SIM_GPS_NOISE 0 and no glitch: the simulated GPS has no error but its lag
+    assert log4.gps_error_free
+    assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2,
+                                      "gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0}
 
 
 def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):

@@ -1,6 +1,7 @@
 """The shared ArduPilot SITL logs replayed through the Navigator, against the simulator's truth and EKF3.
 
-Filter settings: what the log tells (its declination and its GPS latency, see
+Filter settings: what the log tells (its declination, its GPS latency, and that
+the simulated GPS has no error, so no correlated GNSS error states: see
 ``DataflashLog.filter_settings``) plus one choice for these logs: the IMU is logged
 at 25 Hz, sampled rather than integrated, so a copter's attitude changes between
 samples are integrated with errors that behave like a wandering gyro bias; with
