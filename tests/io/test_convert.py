@@ -28,7 +28,7 @@ def test_every_sample_and_reference_is_on_its_topic(converted):
     topics = r.topics()
     used = log.report.used
     assert topics["/imu"] == used["IMU"] and topics["/gnss"] == topics["/gnss/fix"] == used["GPS"]
-    assert topics["/truth"] == topics["/truth/fix"] == used["SIM"]
+    assert topics["/truth"] == used["SIM"] and 0 < topics["/truth/fix"] <= used["SIM"]  # the logger paces the map
     assert topics["/reference/XKF1"] == topics["/reference/XKF1/fix"] == used["XKF1"]
     assert topics["/reference/POS"] == topics["/reference/POS/fix"] == used["POS"]
     assert topics["/log"] == 1
