@@ -6,8 +6,9 @@ the simulated GPS has no error, so no correlated GNSS error states: see
 at 25 Hz, sampled rather than integrated, so a copter's attitude changes between
 samples are integrated with errors that behave like a wandering gyro bias; with
 the default ``imu.gyro_bias_sigma`` (2e-4 rad/s) the filter's own sigma during a
-GPS outage is too small for the error it makes (end error 29 m against a 3-sigma
-of 22 m on 00000001.BIN, 120-150 s); 5e-4 rad/s makes it consistent.
+GPS outage is too small for the error it makes (on 00000001.BIN, 30 s outages
+ending at 150 s and 170 s: 27 m against a 3-sigma of 26 m, 32 m against 23 m);
+with 5e-4 rad/s every 30 s window tried on both logs ends at 0.2-0.6 of it.
 """
 
 import math
