@@ -7,11 +7,20 @@ The structure is the paper's (Stancic, Fig. 3), with names that follow it:
   :mod:`navsvc.error_models`) between fixes: the state at the IMU rate only
   matters for the output, so the covariance is propagated at ``cov_rate_hz``
   with the transition accumulated over the IMU samples in between;
-* the **LKF** (:meth:`Navigator._lkf_update`; the estimator is :meth:`Navigator._ins_error_estimator`), linearised about the INS
+* the **INS error estimator** step is :meth:`Navigator._ins_error_estimator`;
+* the **LKF** (:meth:`Navigator._lkf_update`), linearised about the INS
   trajectory, fuses GNSS position and velocity at the fix epochs
   (``dx(+) = dx(-) + K (z - H x* - H dx(-))``, x* being the INS solution, with the
   lever arm and the fix latency modelled in ``H`` and ``x*``), gated and with
   adaptive R (:mod:`navsvc.kalman`).
+
+Measurement modelling: the fix refers to ``time_us - gps.latency_s``; the INS
+state at that instant comes from a short history kept at the covariance
+epochs (interpolated), so a late fix is compared with where the INS was, not
+where it is. The lever arm enters ``H`` through the attitude (and gyro bias,
+for the velocity). The receiver's accuracies are taken as totals: their
+correlated part (``gps.pos_gm_*``) is carried by three GNSS error states of
+the ``full`` model, the rest is white R.
 
 Schemes:
 
@@ -34,7 +43,13 @@ the INS reset to GPS. The default, 20 s, rides out glitches of 10 s or more
 (multipath and short spoofing events) while the INS, still calibrated by the
 velocity fixes that keep passing, drifts by well under the gate; an INS whose
 position really went wrong widens its own gate as P grows, and is caught by
-the reset at the latest after that time.
+the reset at the latest after that time. When the fixes disagree only with
+the GNSS error states (a ramp glitch that crept in, then snapped back), those
+states are re-initialised instead, and the fix is fused.
+
+Default scheme: ``feedback``. On the paper's 26 s flight both schemes do
+about as well; on the 10-minute survey the cascade's attitude error from an
+uncorrected 0.5 deg/s gyro bias leaves the linear range within a minute.
 """
 
 from __future__ import annotations
@@ -69,7 +84,7 @@ class ImuConfig:
     gyro_bias_sigma: float = param(2e-4, unit="rad/s", lo=1e-10, hi=1.0,
                                    doc="gyro bias instability: Gauss-Markov steady-state 1-sigma")
     gyro_bias_tau_s: float = param(300.0, unit="s", lo=1.0, hi=1e7, doc="gyro bias correlation time")
-    accel_scale_sigma: float = param(0.003, lo=0.0, hi=0.2, doc="accelerometer scale-factor error 1-sigma "
+    accel_scale_sigma: float = param(0.0, lo=0.0, hi=0.2, doc="accelerometer scale-factor error 1-sigma "
                                      "(0: no scale-factor states)")
     gyro_scale_sigma: float = param(0.005, lo=0.0, hi=0.2, doc="gyro scale-factor error 1-sigma (0: no states)")
     max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
@@ -409,14 +424,15 @@ class Navigator:
             d = np.sqrt(np.maximum(np.diagonal(self.kf.P)[:9], 0.0))
         else:
             d = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t[:9], self.kf.P, t[:9]), 0.0))
-        self._sig_pos = (float(d[0]), float(d[1]), float(d[2]))
-        self._sig_vel = (float(d[3]), float(d[4]), float(d[5]))
-        self._sig_att = (float(d[6]), float(d[7]), float(d[8]))
+        d = d.tolist()
+        self._sig_pos = (d[0], d[1], d[2])
+        self._sig_vel = (d[3], d[4], d[5])
+        self._sig_att = (d[6], d[7], d[8])
         if self._cascade:
             c = t @ self.kf.x
             cq = rotvec_to_quat(c[ATT])
             self._corr = (*(float(v) for v in c[0:6]), tuple(float(v) for v in cq),
-                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]))
+                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]), self.ins.time_us)
 
     def _gap(self, t: int, dt: int) -> None:
         """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
@@ -495,12 +511,15 @@ class Navigator:
         if f.vel_ne is not None:
             vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
         lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
+        r_n, r_e = earth.radii(lat)
+        # the fix is of an earlier instant (latency): carry it to the IMU time with its velocity
+        late = (self._last_imu_us - (f.time_us - self._latency_us)) * 1e-6
+        off = np.array(vel) * late
         if self._has_lever:
-            r_n, r_e = earth.radii(lat)
-            off = quat_to_dcm(q) @ self._lever
-            lat -= off[0] / (r_n + alt)
-            lon -= off[1] / ((r_e + alt) * math.cos(lat))
-            alt += off[2]
+            off -= quat_to_dcm(q) @ self._lever
+        lat += float(off[0]) / (r_n + alt)
+        lon += float(off[1]) / ((r_e + alt) * math.cos(lat))
+        alt -= float(off[2])
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
         # a resting IMU's mean rate is its gyro bias plus the Earth rate: good enough to start from
         gyro_bias = lvl.gyro_bias(q, lat) if lvl.static else None
@@ -568,7 +587,7 @@ class Navigator:
         self.rejected["gnss: older than the INS history"] += 1
         return tuple(a - c for a, c in zip(newer, o))
 
-    def _lkf_update(self, f: GnssFix) -> FixReport:
+    def _lkf_update(self, f: GnssFix, retry: bool = True) -> FixReport:
         """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form."""
         ins, kf, cfg = self.ins, self.kf, self.config
         if ins.time_us > self._last_cov_us:
@@ -620,10 +639,14 @@ class Navigator:
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
         pos_ok = tests["pos"].passed and tests["hgt"].passed
+        if not pos_ok and retry and self._receiver_error_went_stale(nu_all, H, sig_h, sig_v):
+            self.rejected["gnss: receiver error states re-initialised"] += 1
+            return self._lkf_update(f, retry=False)
         innov = tuple(float(v) for v in nu_all[: 6 if has_vel else 3])
         if rows:
             Hs, R = H[rows], np.diag(r_diag)
-            S = hph_all[np.ix_(rows, rows)] + R
+            S = (hph_all[:len(rows), :len(rows)] if rows == list(range(len(rows)))
+                 else hph_all[np.ix_(rows, rows)]) + R
             kf.update(nu_all[rows], S, Hs, R, pht_all[:, rows])
             for name, idx, sig in groups:
                 if tests[name].passed:
@@ -671,6 +694,32 @@ class Navigator:
                         max(r.r_scale for r in tests.values()), innov, innov_var)
         self._last_report = rep
         return rep
+
+    def _receiver_error_went_stale(self, nu_all, H, sig_h: float, sig_v: float) -> bool:
+        """Would the fix pass if the receiver's slow error were forgotten (back to its prior)?
+
+        A ramp glitch the gate let in lives on in the GNSS error states; when the
+        receiver snaps back, good fixes then disagree with that estimate, not with
+        the INS. If so, the states are re-initialised (and the caller fuses again).
+        """
+        gps = self.model.gps_idx
+        if not gps:
+            return False
+        kf, g = self.kf, self.config.gps
+        nu = nu_all[0:3] - kf.x[gps]  # with x_b = 0 (H has -I on the receiver states)
+        h = H[0:3].copy()
+        h[:, gps] = 0.0
+        hph = h @ kf.P @ h.T + np.diag([g.pos_gm_h_m ** 2, g.pos_gm_h_m ** 2, g.pos_gm_v_m ** 2])
+        pos = self._gates["pos"].test(nu[0:2], hph[0:2, 0:2], self._eye[2] * sig_h * sig_h)
+        hgt = self._gates["hgt"].test(nu[2:3], hph[2:3, 2:3], self._eye[1] * sig_v * sig_v)
+        if not (pos.passed and hgt.passed):
+            return False
+        kf.x[gps] = 0.0
+        kf.P[gps, :] = 0.0
+        kf.P[:, gps] = 0.0
+        for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
+            kf.P[i, i] = s * s
+        return True
 
     def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_too: bool) -> None:
         """Put the GPS position (and velocity) into the error state with the fix's own covariance."""
@@ -765,9 +814,11 @@ class Navigator:
         if c is not None:
             # cascade: the INS corrected by the estimated (or, in prediction mode, predicted) errors
             r_n, r_e = ins.radii
-            lat -= c[0] / (r_n + alt)
-            lon -= c[1] / ((r_e + alt) * math.cos(lat))
-            alt += c[2]
+            # the errors were estimated at the last covariance step: carry the position ones on
+            k = (ins.time_us - c[9]) * 1e-6
+            lat -= (c[0] + c[3] * k) / (r_n + alt)
+            lon -= (c[1] + c[4] * k) / ((r_e + alt) * math.cos(lat))
+            alt += c[2] + c[5] * k
             vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
             (pw, px, py, pz), (qw, qx, qy, qz) = c[6], quat
             quat = (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
