@@ -222,6 +222,8 @@ def test_bad_emitter_arguments():
         Emitter(load_scenario("survey", {"imu.rate_hz": 400.0}), imu_msg="scaled")
     with pytest.raises(ConfigError, match=r"sysid = 0: out of range \[1, 255\]"):
         Emitter("paper", sysid=0)
+    with pytest.raises(ConfigError, match="seed = -1: must be a whole number >= 0"):
+        Emitter("paper", seed=-1)
     with pytest.raises(ConfigError, match="imu message 'fast'"):
         Emitter("paper", imu_msg="fast")
 
@@ -233,6 +235,8 @@ def test_bad_emitter_arguments():
     ("drive-tunnel", "raw", {"gnss": {"outages": [{"start_s": 3.0, "end_s": 6.0}]}}),  # no-fix messages
     ("survey-latency", "raw", {"gnss": {"fix_drops": [{"start_s": 2.0, "end_s": 4.0, "fix_type": 2}]}}),
     ("multirotor", "scaled", {"truth": {"message": "hil_state_quaternion", "rate_hz": 50.0}}),
+    ("drive", "raw", {"imu": {"rate_hz": 1000.0}, "gnss": {"rate_hz": 10.0}}),
+    ("survey", "highres", {"imu": {"rate_hz": 50.0}, "gnss": {"rate_hz": 1.0}}),
 ])
 def test_navsvc_codec_decodes_the_frames_to_exactly_the_samples(name, imu_msg, over):
     """Two independent decodings agree to the bit: the emitter's (from its model arrays) and the codec's."""
@@ -258,3 +262,15 @@ def test_hil_state_quaternion_truth_within_its_quantisation():
         assert np.abs(np.array(s.vel_n) - tr.vel_n[i]).max() <= 0.005
         assert np.abs(np.array(s.quat_nb) - tr.quat_nb[i]).max() < 1e-7
         assert m.true_airspeed == round(np.linalg.norm(tr.vel_n[i]) * 100)
+
+
+def test_reported_accuracies_match_the_errors_over_a_long_run():
+    """Over 6 h (360 correlation times) the error spread is what h_acc / v_acc / vel_acc say."""
+    sc = load_scenario("multirotor", {"duration_s": 6 * 3600.0, "imu": {"rate_hz": 10.0}})
+    e = Emitter(sc, seed=9)
+    g = e.gnss
+    std = np.std(g.error_n, axis=0)
+    assert std[:2] == pytest.approx([g.h_acc_m[0]] * 2, rel=0.1)
+    assert std[2] == pytest.approx(g.v_acc_m[0], rel=0.1)
+    vel_err = g.vel_n - interpolate(e.truth, g.valid_us)["vel_n"]
+    assert np.std(vel_err[:, :2], axis=0) == pytest.approx([g.vel_acc_m_s[0]] * 2, rel=0.05)
