@@ -3,8 +3,9 @@
 pymavlink's ``DFReader_binary`` indexes the file (the formats and where every
 record starts); each message type navsvc uses is then decoded at once with
 numpy, applying the same format-character scale factors as DFReader
-(``c``/``C``/``e``/``E`` centi-units, ``L`` 1e-7 degrees). Decoding record by
-record through DFReader costs about 17 us per record; this costs well under 1.
+(``c``/``C``/``e``/``E`` centi-units, ``L`` 1e-7 degrees). Record by record,
+DFReader takes about 25 us per record (0.66 s for the 26,831 records navsvc
+reads of a 196 s flight); opening that log this way takes about 80 ms.
 
 What becomes what (time is ``TimeUS``, microseconds since the autopilot booted):
 
@@ -12,7 +13,8 @@ What becomes what (time is ``TimeUS``, microseconds since the autopilot booted):
 - ``GPS`` (+ ``GPA`` accuracies) -> :class:`GnssFix`: ``Lat``/``Lng`` deg, ``Alt`` m
   AMSL, ``Spd`` m/s along ``GCrs`` deg, ``VZ`` m/s down; ``HAcc``/``VAcc`` m, ``SAcc`` m/s;
 - ``SIM`` (+ ``SIM2`` velocities) -> :class:`TruthSample`;
-- ``XKF1`` (one EKF3 core) about the ``ORGN`` origin, and ``POS`` -> :class:`ReferenceSample`.
+- ``XKF1`` (one EKF3 core; ``NKF1`` for EKF2) about the ``ORGN`` origin, and ``POS`` ->
+  :class:`ReferenceSample` (``source`` is the message name).
 
 The GPS position in a log is the receiver's solution when it arrived: it lags
 the truth by the receiver's latency (200 ms in ArduPilot's SITL). The importer
@@ -35,7 +37,6 @@ import numpy as np
 from ..compare import local_ned
 from ..config import param
 from ..errors import InputError
-from ..rotation import euler_to_quat
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 
 # numpy layout of each DataFlash format character (pymavlink DFReader.FORMAT_TO_STRUCT)
@@ -45,8 +46,9 @@ _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H"
 # divisors rather than multipliers, as DFReader does, so both give the same doubles
 _DIVISOR = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
 
-USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", "XKF1", "ORGN", "POS", "PARM")
-_INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C"}
+EKF_TYPES = ("XKF1", "NKF1")  # EKF3, and EKF2 (the default before ArduPilot 4.1): the same fields
+USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", *EKF_TYPES, "ORGN", "POS", "PARM")
+_INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C", "NKF1": "C"}
 _HEAD = (0xA3, 0x95)
 _FMT_TYPE = 0x80
 
@@ -67,7 +69,7 @@ class DataflashConfig:
     mag_instance: int = param(-1, lo=-1, hi=15, doc="compass (MAG) instance; -1: the lowest the log has")
     mag_max_age_us: int = param(150_000, unit="us", lo=0, hi=2_000_000,
                                 doc="an IMU sample carries the latest MAG record at most this old")
-    ekf_core: int = param(0, lo=0, hi=15, doc="EKF3 core whose XKF1 is the XKF1 reference")
+    ekf_core: int = param(0, lo=0, hi=15, doc="EKF core whose XKF1 (NKF1) is the reference")
     gpa_match_us: int = param(100_000, unit="us", lo=0, hi=1_000_000,
                               doc="largest time between a GPS record and the GPA giving its accuracies")
 
@@ -107,6 +109,8 @@ class ImportReport:
         if self.skipped:
             lines.append(f"  skipped {sum(self.skipped.values())} records of {len(self.skipped)} "
                          f"types not used: " + ", ".join(sorted(self.skipped)))
+        if self.truncated_bytes:
+            lines.append(f"  end: the last {self.truncated_bytes} bytes are a record cut short: ignored")
         if self.gps_epoch_us is not None and self.start_us is not None:
             lines.append(f"  starts {_utc(self.gps_epoch_us + self.start_us):%Y-%m-%d %H:%M:%S} UTC (GPS time)")
         lines += [f"  note: {n}" for n in self.notes]
@@ -151,13 +155,29 @@ class DataflashLog:
             return p["GPS_DELAY_MS"] / 1000.0
         return None
 
+    @property
+    def gps_error_free(self) -> bool:
+        """A simulator's GPS with neither noise nor glitches (``SIM_GPS_NOISE`` 0): only its lag."""
+        p = self.params
+        noise = p.get("SIM_GPS_NOISE", p.get("SIM_GPS1_NOISE"))
+        glitch = any(p.get(f"SIM_GPS_GLITCH_{a}", 0.0) for a in "XYZ")
+        return noise == 0.0 and not glitch
+
     def filter_settings(self) -> dict[str, float]:
-        """Filter configuration the log itself tells (``--set`` keys): declination, GPS latency."""
+        """Filter configuration the log itself tells (``--set`` keys of the filter section).
+
+        The declination (``COMPASS_DEC``), the GPS latency, and, for a simulator
+        whose GPS has no error, no correlated GNSS error states: modelling 1 m of
+        correlated error that is not there costs 0.3-0.8 m on the shared SITL logs.
+        """
         out = {}
         if self.declination_rad is not None:
             out["align.mag_declination_rad"] = self.declination_rad
         if self.gps_latency_s is not None:
             out["gps.latency_s"] = self.gps_latency_s
+        if self.gps_error_free:
+            out["gps.pos_gm_h_m"] = 0.0
+            out["gps.pos_gm_v_m"] = 0.0
         return out
 
     def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
@@ -201,9 +221,8 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
         # checked here: DFReader would print a line for every byte of a file that is not a log
         raise InputError(f"{path}: not a DataFlash log (it does not start with a FMT record)")
     try:
-        from pymavlink import DFReader
         with _quiet_stderr():
-            reader = DFReader.DFReader_binary(str(path))
+            reader = _index(path)
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except Exception as exc:  # DFReader raises bare Exceptions on malformed formats
@@ -212,6 +231,21 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
         return _Importer(path, reader, cfg).run()
     finally:
         reader.close()
+
+
+def _index(path: Path):
+    """DFReader's index of the file (formats, offsets of every record), without its clock.
+
+    navsvc keeps ``TimeUS``; DFReader's search for a wall-clock time base would
+    be half the cost of opening a log.
+    """
+    from pymavlink import DFReader
+
+    class _IndexOnly(DFReader.DFReader_binary):
+        def init_clock(self):
+            self.clock = None
+
+    return _IndexOnly(str(path))
 
 
 @contextlib.contextmanager
@@ -268,13 +302,16 @@ class _Importer:
         gnss = self.gnss(tables.get("GPS"), tables.get("GPA"))
         truth = self.truth(tables.get("SIM"), tables.get("SIM2"))
         origin = self.origin(tables.get("ORGN"))
-        refs = self.xkf1(tables.get("XKF1"), tables.get("ORGN")) + self.pos(tables.get("POS"))
+        refs = [r for name in EKF_TYPES for r in self.ekf(name, tables.get(name), tables.get("ORGN"))]
+        refs += self.pos(tables.get("POS"))
         refs.sort(key=lambda r: r.time_us)
         times = [c["time_us"] for c in (imu, gnss, truth) if c is not None and len(c["time_us"])]
         start = int(min(t[0] for t in times)) if times else None
         end = int(max(t[-1] for t in times)) if times else None
         skipped = {n: len(o) for n, o in sorted(self.offsets.items()) if n not in USED_TYPES}
-        missing = tuple(n for n in USED_TYPES if n not in tables)
+        missing = tuple(n for n in USED_TYPES if n not in tables and n not in EKF_TYPES)
+        if not any(n in tables for n in EKF_TYPES):
+            missing += ("/".join(EKF_TYPES),)
         report = ImportReport(
             path=str(self.path), start_us=start, end_us=end, used=self.used, dropped=self.dropped,
             skipped=skipped, missing=missing, instances=self.instances, chosen=self.chosen,
@@ -435,8 +472,7 @@ class _Importer:
             q = np.stack([t[c] for c in ("Q1", "Q2", "Q3", "Q4")], axis=1)
             q /= np.linalg.norm(q, axis=1, keepdims=True)
         else:
-            q = np.array([euler_to_quat(*np.radians([r, p, y]))
-                          for r, p, y in zip(t["Roll"], t["Pitch"], t["Yaw"])]).reshape(-1, 4)
+            q = _quat_from_euler_deg(t["Roll"], t["Pitch"], t["Yaw"])
         t["quat"] = q
         if sim2 is not None and all(c in sim2 for c in ("VN", "VE", "VD")) and len(sim2["time_us"]) > 1:
             t["vel"] = np.stack([np.interp(t["time_us"], sim2["time_us"], sim2[c])
@@ -448,46 +484,43 @@ class _Importer:
             t["vel"] = np.gradient(ned, t["time_us"] * 1e-6, axis=0)
             self.notes.append("SIM has no velocity and there is no SIM2: truth velocity differenced from positions")
         else:
-            t["vel"] = np.zeros((len(lat), 3))
+            t["vel"] = np.full((len(lat), 3), np.nan)
+            self.notes.append("SIM has no velocity and too few records to difference: truth velocity unknown")
         t["lat"], t["lon"] = lat, lon
         self.used["SIM"] = len(lat)
         return t
 
     def origin(self, orgn: dict | None) -> tuple | None:
-        if orgn is None:
+        ekf = _ekf_origins(orgn)
+        if ekf is None:
             return None
-        ekf = orgn["Type"] == 0 if "Type" in orgn else np.ones(len(orgn["time_us"]), bool)
-        if not ekf.any():
-            return None
-        i = np.flatnonzero(ekf)[-1]
-        return (math.radians(orgn["Lat"][i]), math.radians(orgn["Lng"][i]), float(orgn["Alt"][i]))
+        return (math.radians(ekf["Lat"][-1]), math.radians(ekf["Lng"][-1]), float(ekf["Alt"][-1]))
 
-    def xkf1(self, t: dict | None, orgn: dict | None) -> list[ReferenceSample]:
+    def ekf(self, name: str, t: dict | None, orgn: dict | None) -> list[ReferenceSample]:
         if t is None:
             return []
-        t = self.select("XKF1", t, self.cfg.ekf_core)
+        t = self.select(name, t, self.cfg.ekf_core)
         if t is None:
             return []
-        if orgn is None or "Type" not in orgn or not (orgn["Type"] == 0).any():
-            self.notes.append("no EKF origin (ORGN type 0): XKF1 positions have no reference point: not used")
-            self.dropped["XKF1 without an origin"] = len(t["time_us"])
+        ekf = _ekf_origins(orgn)
+        if ekf is None:
+            self.notes.append(f"no EKF origin (ORGN type 0): {name} positions have no reference point: not used")
+            self.dropped[f"{name} without an origin"] = len(t["time_us"])
             return []
-        o_t = orgn["time_us"][orgn["Type"] == 0]
-        k = np.searchsorted(o_t, t["time_us"], side="right") - 1
-        k = np.maximum(k, 0)  # an origin logged after the first XKF1 holds for them too: EKF3 sets it once
-        o = {c: orgn[c][orgn["Type"] == 0][k] for c in ("Lat", "Lng", "Alt")}
-        if len(np.unique(orgn["Lat"][orgn["Type"] == 0])) > 1:
-            self.notes.append("the EKF origin moves during the log: each XKF1 uses the origin before it")
-        # ArduPilot's own flat-Earth offset, so that XKF1 maps back onto the lat/lon EKF3 fused
+        k = np.searchsorted(ekf["time_us"], t["time_us"], side="right") - 1
+        k = np.maximum(k, 0)  # an origin logged after the first record holds for it too: the EKF sets it once
+        o = {c: ekf[c][k] for c in ("Lat", "Lng", "Alt")}
+        if len(np.unique(ekf["Lat"])) > 1 or len(np.unique(ekf["Lng"])) > 1:
+            self.notes.append(f"the EKF origin moves during the log: each {name} uses the origin before it")
+        # ArduPilot's own flat-Earth offset, so that the EKF's NE maps back onto the lat/lon it fused
         lat, lon = location_offset(o["Lat"], o["Lng"], t["PN"], t["PE"])
         alt = o["Alt"] - t["PD"]
-        out = []
-        for i in range(len(lat)):
-            q = euler_to_quat(math.radians(t["Roll"][i]), math.radians(t["Pitch"][i]), math.radians(t["Yaw"][i]))
-            out.append(ReferenceSample(int(t["time_us"][i]), "XKF1", float(lat[i]), float(lon[i]), float(alt[i]),
-                                       (float(t["VN"][i]), float(t["VE"][i]), float(t["VD"][i])),
-                                       tuple(float(x) for x in q)))
-        self.used["XKF1"] = len(out)
+        quat = _quat_from_euler_deg(t["Roll"], t["Pitch"], t["Yaw"]).tolist()
+        vel = np.stack([t["VN"], t["VE"], t["VD"]], axis=1).tolist()
+        out = [ReferenceSample(ts, name, la, lo, al, tuple(v), tuple(q))
+               for ts, la, lo, al, v, q in zip(t["time_us"].tolist(), lat.tolist(), lon.tolist(), alt.tolist(),
+                                              vel, quat)]
+        self.used[name] = len(out)
         self.used["ORGN"] = len(orgn["time_us"])
         return out
 
@@ -515,6 +548,25 @@ class _Importer:
         return epoch
 
 
+def _ekf_origins(orgn: dict | None) -> dict | None:
+    """The ORGN records of the EKF origin (``Type`` 0; all of them in logs without ``Type``)."""
+    if orgn is None:
+        return None
+    ekf = orgn["Type"] == 0 if "Type" in orgn else np.ones(len(orgn["time_us"]), bool)
+    return {k: v[ekf] for k, v in orgn.items()} if ekf.any() else None
+
+
+def _quat_from_euler_deg(roll, pitch, yaw) -> np.ndarray:
+    """``(n, 4)`` quaternions of ZYX Euler angles in degrees: :func:`navsvc.rotation.euler_to_quat`
+    on whole columns (scalar part non-negative, as there)."""
+    r, p, y = (np.radians(np.asarray(a, dtype=float)) / 2 for a in (roll, pitch, yaw))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    q = np.stack([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                  cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy], axis=1)
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return np.where(q[:, :1] < 0.0, -q, q)
+
+
 def location_offset(lat_deg, lon_deg, north_m, east_m) -> tuple[np.ndarray, np.ndarray]:
     """Latitude and longitude (rad) ``north_m``, ``east_m`` from a point, as ArduPilot computes them.
 
@@ -526,7 +578,8 @@ def location_offset(lat_deg, lon_deg, north_m, east_m) -> tuple[np.ndarray, np.n
     dlat_e7 = np.asarray(north_m, dtype=float) / _LOCATION_SCALING_FACTOR
     lat_e7 = np.asarray(lat_deg, dtype=float) * 1e7 + dlat_e7
     lon_scale = np.maximum(np.cos(np.radians((lat_e7 - dlat_e7 / 2) * 1e-7)), 0.01)
-    lon_e7 = np.asarray(lon_deg, dtype=float) * 1e7 + np.asarray(east_m, dtype=float) / _LOCATION_SCALING_FACTOR / lon_scale
+    dlon_e7 = np.asarray(east_m, dtype=float) / _LOCATION_SCALING_FACTOR / lon_scale
+    lon_e7 = np.asarray(lon_deg, dtype=float) * 1e7 + dlon_e7
     return np.radians(lat_e7 * 1e-7), np.radians(lon_e7 * 1e-7)
 
 

@@ -1,12 +1,14 @@
 """The shared ArduPilot SITL logs replayed through the Navigator, against the simulator's truth and EKF3.
 
-Filter settings: what the log tells (its declination and its GPS latency, see
+Filter settings: what the log tells (its declination, its GPS latency, and that
+the simulated GPS has no error, so no correlated GNSS error states: see
 ``DataflashLog.filter_settings``) plus one choice for these logs: the IMU is logged
 at 25 Hz, sampled rather than integrated, so a copter's attitude changes between
 samples are integrated with errors that behave like a wandering gyro bias; with
 the default ``imu.gyro_bias_sigma`` (2e-4 rad/s) the filter's own sigma during a
-GPS outage is too small for the error it makes (end error 29 m against a 3-sigma
-of 22 m on 00000001.BIN, 120-150 s); 5e-4 rad/s makes it consistent.
+GPS outage is too small for the error it makes (on 00000001.BIN, 30 s outages
+ending at 150 s and 170 s: 27 m against a 3-sigma of 26 m, 32 m against 23 m);
+with 5e-4 rad/s every 30 s window tried on both logs ends at 0.2-0.6 of it.
 """
 
 import math
@@ -16,7 +18,7 @@ import numpy as np
 import pytest
 
 from navsvc.bench import print_table
-from navsvc.compare import compare, error_series, track_of
+from navsvc.compare import attitude_error, error_series, side_by_side, track_of
 from navsvc.config import apply_overrides
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.io.dataflash import open_dataflash
@@ -51,7 +53,11 @@ def _replay(name: str, use_latency: bool = True, outage_s: tuple | None = None) 
             outcomes.append(nav.add_gnss(s).outcome)
         elif isinstance(s, TruthSample):
             truth.append(s)
-    return {"sols": sols, "truth": track_of(truth), "ekf": track_of(log.references("XKF1")),
+    ekf = log.references("XKF1")
+    att = {who: attitude_error([x.time_us for x in xs], [x.quat_nb for x in xs],
+                               [x.time_us for x in truth], [x.quat_nb for x in truth])
+           for who, xs in (("navsvc", sols), ("ekf3", ekf))}
+    return {"sols": sols, "truth": track_of(truth), "ekf": track_of(ekf), "att": att,
             "outcomes": outcomes, "window_us": (lo, hi), "nav": nav}
 
 
@@ -69,9 +75,7 @@ def runs():
 
 
 def _figures(r) -> dict:
-    nav = track_of(r["sols"])
-    return {"navsvc-truth": compare(nav, r["truth"]), "ekf3-truth": compare(r["ekf"], r["truth"]),
-            "navsvc-ekf3": compare(nav, r["ekf"])}
+    return side_by_side(track_of(r["sols"]), {"ekf3": r["ekf"]}, r["truth"])
 
 
 def _table(name, figs):
@@ -93,6 +97,12 @@ def test_navsvc_against_truth_is_within_1_5x_ekf3(runs, name):
     assert nav["h_rms_m"] <= 1.5 * ekf["h_rms_m"]
     assert nav["v_rms_m"] < 0.5
     assert r["outcomes"].count(FixOutcome.REJECTED) == 0 and r["nav"].resets == 0
+    # position cannot tell a consistently wrong body frame; the attitude can
+    att = r["att"]
+    print(f"attitude vs truth, RMS / max: navsvc {math.degrees(att['navsvc']['att_rms_rad']):.2f} / "
+          f"{math.degrees(att['navsvc']['att_max_rad']):.2f} deg, EKF3 {math.degrees(att['ekf3']['att_rms_rad']):.2f}"
+          f" / {math.degrees(att['ekf3']['att_max_rad']):.2f} deg")
+    assert att["navsvc"]["n"] > 0.9 * len(r["truth"]) and att["navsvc"]["att_rms_rad"] < math.radians(3.0)
 
 
 @pytest.mark.parametrize("name", LOGS)
@@ -121,3 +131,22 @@ def test_a_30_s_gps_outage_ends_inside_the_filters_3_sigma(runs, name):
     _, err_after = error_series(track_of(after), r["truth"])
     assert np.hypot(err_after[:, 0], err_after[:, 1]).max() < 1.0
     assert r["nav"].resets == 0
+
+
+@pytest.mark.parametrize("slip", ["gyro in deg/s", "accel in g"])
+def test_a_unit_slip_in_the_import_fails_the_target(monkeypatch, slip):
+    # the thresholds above are not loose: the same replay with one import unit wrong misses them
+    import dataclasses
+
+    from navsvc.io import dataflash
+
+    fix = {"gyro in deg/s": lambda s: dataclasses.replace(s, gyro_b=tuple(math.degrees(g) for g in s.gyro_b)),
+           "accel in g": lambda s: dataclasses.replace(s, accel_b=tuple(a / 9.80665 for a in s.accel_b))}[slip]
+    right = dataflash.DataflashLog.samples
+
+    def slipped(self):
+        return (fix(s) if isinstance(s, ImuSample) else s for s in right(self))
+
+    monkeypatch.setattr(dataflash.DataflashLog, "samples", slipped)
+    figs = _figures(_replay("00000004.BIN"))
+    assert figs["navsvc-truth"]["h_rms_m"] > 1.5 * figs["ekf3-truth"]["h_rms_m"]
