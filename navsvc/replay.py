@@ -16,6 +16,7 @@ from pathlib import Path
 from .config import apply_overrides, from_flat, to_dict
 from .errors import ConfigError, InputError
 from .io.mcaplog import McapLogger, run_metadata
+from .types import NavMode, TruthSample
 from .service import Pacer, Pipeline, ServiceConfig, file_frames, format_summary, load_config, open_link
 
 
@@ -70,9 +71,18 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     if not p.exists():
         raise InputError(f"{p}: no such file")
     suffix = p.suffix.lower()
+    if suffix not in (".mcap", ".tlog", ".bin"):
+        raise InputError(f"{p}: unknown log type (expected .mcap, .tlog or .BIN)")
     base = recorded_config(p) if suffix == ".mcap" else None
     # the input's frames are in the input log already: the output holds what the filter made
-    base = apply_overrides(base or {}, ["output.log_raw=false", "output.log_decoded=false"])
+    told = ["output.log_raw=false", "output.log_decoded=false"]
+    dataflash = None
+    if suffix == ".bin":
+        from .io.dataflash import open_dataflash
+        dataflash = open_dataflash(p)
+        # what the log itself says (GPS latency, declination...); the user's --set still wins
+        told += [f"filter.{k}={v!r}" for k, v in dataflash.filter_settings().items()]
+    base = apply_overrides(base or {}, told)
     config = load_config(config_file, overrides, base=base)
     outages = [parse_outage(o) if isinstance(o, str) else tuple(o) for o in gps_outages]
     if output is None:
@@ -88,13 +98,23 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     pacer = Pacer() if realtime else None
     with McapLogger.from_config(output, config.log, meta) as logger:
         pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages)
-        if suffix in (".mcap", ".tlog"):
-            _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size)
-        elif suffix == ".bin":
-            _replay_dataflash(pipe, p, pacer)
+        track = _SolutionTrack(pipe)
+        if dataflash is None:
+            _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size, track)
         else:
-            raise InputError(f"{p}: unknown log type (expected .mcap, .tlog or .BIN)")
+            for s in dataflash.samples():
+                if pacer is not None:
+                    pacer.wait(s.time_us)
+                pipe.on_sample(s)
+                track.tick()
         summary = pipe.summary()
+        refs, truth, notes = _references(p, dataflash, logger)
+        if refs or truth:
+            summary["comparison"] = _compare(track, refs, truth)
+        if dataflash is not None:
+            notes = [dataflash.report.summary(), *notes]
+        if notes:
+            summary["import"] = notes
         logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
     for lk in links:
         lk.close()
@@ -102,7 +122,52 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     return summary
 
 
-def _replay_frames(pipe: Pipeline, frames, pacer, quiet: bool, size: int) -> None:
+class _SolutionTrack:
+    """The solution at 10 Hz of sample time, for comparison with the log's own references."""
+
+    def __init__(self, pipe: Pipeline, rate_hz: float = 10.0):
+        self.pipe = pipe
+        self.period_us = int(1e6 / rate_hz)
+        self.next_us = 0
+        self.rows: list[tuple] = []
+
+    def tick(self) -> None:
+        sol = self.pipe.solution
+        if sol is not None and sol.time_us >= self.next_us and sol.mode in (NavMode.AIDED, NavMode.PREDICTION):
+            self.next_us = (sol.time_us // self.period_us + 1) * self.period_us
+            self.rows.append(sol)
+
+
+def _references(p: Path, dataflash, logger) -> tuple[dict, list, list[str]]:
+    """The log's reference solutions by source (written to the output log) and its truth."""
+    from .io.convert import log_reference
+    refs: dict[str, list] = {}
+    truth: list = []
+    notes: list[str] = []
+    if dataflash is not None:
+        for r in dataflash.references():
+            refs.setdefault(r.source, []).append(r)
+        truth = [s for s in dataflash.samples() if isinstance(s, TruthSample)]
+    elif p.suffix.lower() == ".tlog":
+        from .io.tlogref import references_from_tlog
+        found = references_from_tlog(p)
+        for r in found.references:
+            refs.setdefault(r.source, []).append(r)
+        truth = list(found.truth)
+        notes = list(found.notes)
+    for rs in refs.values():
+        for r in rs:
+            log_reference(logger, r)
+    return refs, truth, notes
+
+
+def _compare(track: _SolutionTrack, refs: dict, truth: list) -> dict:
+    from .compare import side_by_side, track_of
+    return side_by_side(track_of(track.rows), {k: track_of(v) for k, v in refs.items()},
+                        track_of(truth) if truth else None)
+
+
+def _replay_frames(pipe: Pipeline, frames, pacer, quiet: bool, size: int, track: _SolutionTrack) -> None:
     # progress by message count is unknown up front; bytes fed against the file size is close
     prog = _Progress(size, not quiet)
     fed = 0
@@ -110,20 +175,11 @@ def _replay_frames(pipe: Pipeline, frames, pacer, quiet: bool, size: int) -> Non
         if pacer is not None:
             pacer.wait(t)
         pipe.feed(frame, "in")
+        track.tick()
         fed += len(frame) + 24
         if fed & 0xFFF < len(frame) + 24:
             prog.tick(fed)
     prog.end()
-
-
-def _replay_dataflash(pipe: Pipeline, p: Path, pacer) -> None:
-    from .io.dataflash import open_dataflash
-    log = open_dataflash(p)
-    for s in log.samples():
-        if pacer is not None:
-            pacer.wait(s.time_us)
-        pipe.on_sample(s)
-    pipe.import_report = log.report
 
 
 def replay_command(args) -> int:

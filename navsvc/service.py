@@ -160,6 +160,7 @@ class Pipeline:
 
     def on_sample(self, s) -> None:
         """A typed sample (from the codec, or from an importer of non-MAVLink logs)."""
+        self.counts["samples"] += 1
         if s.time_us > self.now_us:
             self._advance(s.time_us)
         if isinstance(s, ImuSample):
@@ -257,6 +258,7 @@ class Pipeline:
             "duration_s": round(dur, 3),
             "messages_in": self.counts["in"],
             "messages_out": self.counts["out"],
+            "samples": self.counts["samples"],
             "received": dict(sorted(received.items())),
             "rejected": dict(sorted(rejected.items())),
             "fixes": {k[4:]: v for k, v in sorted(self.counts.items()) if k.startswith("fix_")},
@@ -272,7 +274,8 @@ class Pipeline:
 
 
 def format_summary(s: dict) -> str:
-    lines = [f"{s['duration_s']:.1f} s of data, {s['messages_in']} messages in, {s['messages_out']} out"]
+    lines = [f"{s['duration_s']:.1f} s of data, {s['messages_in']} messages in ({s['samples']} samples), "
+             f"{s['messages_out']} out"]
     if s["fixes"]:
         lines.append("GPS fixes: " + ", ".join(f"{k} {v}" for k, v in s["fixes"].items()))
     if s["mode_time_s"]:
@@ -283,6 +286,19 @@ def format_summary(s: dict) -> str:
         lines.append(f"vs truth: horizontal RMS {acc['horiz_rms_m']:.2f} m, CEP50 {acc['cep50_m']:.2f} m, "
                      f"CEP95 {acc['cep95_m']:.2f} m, max {acc['horiz_max_m']:.2f} m, "
                      f"vertical RMS {acc['vert_rms_m']:.2f} m ({acc['n']} epochs)")
+    for note in s.get("import", []):
+        lines.append(note.rstrip())
+    cmp_ = s.get("comparison")
+    if cmp_:
+        lines.append(f"{'comparison':<22} {'h RMS':>8} {'h CEP95':>8} {'h max':>8} {'v RMS':>8} {'n':>7}")
+        for name, c in cmp_.items():
+            lines.append(f"{name:<22} {c.get('h_rms_m', float('nan')):8.3f} {c.get('h_cep95_m', float('nan')):8.3f} "
+                         f"{c.get('h_max_m', float('nan')):8.3f} {c.get('v_rms_m', float('nan')):8.3f} {c.get('n', 0):7d}")
+    if acc and acc.get("outage_ends"):
+        for e in acc["outage_ends"]:
+            lines.append(f"outage of {e['length_s']:.1f} s ending at {e['t_s']:.1f} s: horizontal error "
+                         f"{e['horiz_err_m']:.2f} m, 1-sigma {e['horiz_sigma_m']:.2f} m"
+                         f"{'' if e['inside_3sigma'] else ' (outside 3-sigma)'}")
     if "log" in s:
         fail = f" ({s['log_failures']} write failures)" if s.get("log_failures") else ""
         lines.append(f"log: {s['log']}{fail}")
