@@ -9,7 +9,7 @@ from pymavlink import mavutil
 from navsvc.cli import main
 from navsvc.io.mcapread import LogReader
 from navsvc.io.tlog import read_tlog
-from sitl.emitter import UNIX_EPOCH_AT_BOOT_US, Emitter
+from sitl.emitter import START_US, UNIX_EPOCH_AT_BOOT_US, Emitter
 from sitl.outputs import Pacer, open_sink, pump
 from sitl.scenario import load_scenario
 
@@ -28,6 +28,11 @@ def test_sim_to_mcap_writes_exactly_the_emitters_frames(tmp_path):
     got = [(t, f) for t, link, f in LogReader(out).raw_frames()]
     want = list(Emitter(load_scenario("survey", {"duration_s": 5}), seed=4, imu_msg="highres").frames())
     assert got == want and len(got) > 2000
+    # the IMU's true biases, once a second, for navsvc report
+    biases = list(LogReader(out).messages(["/truth/biases"]))
+    em = Emitter(load_scenario("survey", {"duration_s": 5}), seed=4)
+    assert [t for _, t, _ in biases] == [START_US + k * 1_000_000 for k in range(6)]
+    assert biases[2][2]["gyro_bias_b"] == pytest.approx(em.imu.errors.gyro_bias_b[400].tolist(), rel=1e-12)
 
 
 def test_sim_overrides_and_ids(tmp_path):

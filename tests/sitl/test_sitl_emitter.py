@@ -33,8 +33,8 @@ def test_samples_are_in_time_order_and_typed():
     imu = [x for x in s if isinstance(x, ImuSample)]
     fixes = [x for x in s if isinstance(x, GnssFix)]
     truth = [x for x in s if isinstance(x, TruthSample)]
-    assert imu[0].time_us == START_US == 1_000_000 and imu[1].time_us == 1_005_000
-    assert imu[-1].time_us == 26_800_000
+    assert imu[0].time_us == START_US and imu[1].time_us == START_US + 5000
+    assert imu[-1].time_us == START_US + 25_800_000
     assert len(truth) == len(imu)
     assert fixes[0].time_us == START_US + 1_000_000  # first fix at 1/f into the run
     assert all(f.fix_type == 4 and f.vel_d is None and f.vel_ne is not None for f in fixes)
@@ -45,24 +45,29 @@ def test_samples_are_in_time_order_and_typed():
 def test_periodic_outages_happen_exactly_when_scheduled():
     e = Emitter("paper-accx-5hz")
     fixes = [x.time_us for x in e.samples() if isinstance(x, GnssFix)]
-    assert e.outage_windows[:3] == [(7_400_000, 10_600_000), (17_000_000, 20_200_000), (26_600_000, 29_800_000)]
-    every = range(1_200_000, 26_800_001, 200_000)
+    s0 = START_US
+    assert e.outage_windows[:3] == [(s0 + 6_400_000, s0 + 9_600_000), (s0 + 16_000_000, s0 + 19_200_000),
+                                    (s0 + 25_600_000, s0 + 28_800_000)]
+    every = range(s0 + 200_000, s0 + 25_800_001, 200_000)
     expect = [t for t in every if not any(a <= t < b for a, b in e.outage_windows)]
     assert fixes == expect
-    assert 7_200_000 in fixes and 7_400_000 not in fixes and 10_400_000 not in fixes and 10_600_000 in fixes
+    assert s0 + 6_200_000 in fixes and s0 + 6_400_000 not in fixes
+    assert s0 + 9_400_000 not in fixes and s0 + 9_600_000 in fixes
 
 
 def test_scheduled_outages_and_nofix_mode():
     e = Emitter(load_scenario("drive-tunnel", {"trajectory": {"duration_s": 260.0}}))
     fixes = [x for x in e.samples() if isinstance(x, GnssFix)]
-    assert e.outage_windows == [(201_000_000, 246_000_000)]
-    inside = [f for f in fixes if 201_000_000 <= f.time_us < 246_000_000]
+    a, b = START_US + 200_000_000, START_US + 245_000_000
+    assert e.outage_windows == [(a, b)]
+    inside = [f for f in fixes if a <= f.time_us < b]
     assert len(inside) == 45 * 5 and all(f.fix_type == 1 and f.vel_ne is None and f.h_acc_m is None
                                           for f in inside)
-    assert all(f.fix_type == 3 for f in fixes if not 201_000_000 <= f.time_us < 246_000_000)
+    assert all(f.fix_type == 3 for f in fixes if not a <= f.time_us < b)
     silent = Emitter(load_scenario("survey-outage", {"trajectory": {"duration_s": 200.0}}))
     t = [x.time_us for x in silent.samples() if isinstance(x, GnssFix)]
-    assert max(x for x in t if x < 121_000_000) == 120_800_000 and min(x for x in t if x >= 121_000_000) == 151_000_000
+    a = START_US + 120_000_000
+    assert max(x for x in t if x < a) == a - 200_000 and min(x for x in t if x >= a) == a + 30_000_000
 
 
 def _fix_offsets(e):
@@ -82,13 +87,14 @@ def test_glitches_happen_exactly_when_scheduled():
     glitches = [{"start_s": 10.0, "duration_s": 4.0, "kind": "step", "offset_n_m": [20.0, -5.0, 1.0]},
                 {"start_s": 20.0, "duration_s": 5.0, "kind": "ramp", "offset_n_m": [0.0, 30.0, 0.0]}]
     e = Emitter(load_scenario("survey-ideal", {"trajectory": {"duration_s": 30.0}, "gnss": {"glitches": glitches}}))
-    assert e.glitch_windows == [(11_000_000, 15_000_000), (21_000_000, 26_000_000)]
+    s0 = START_US
+    assert e.glitch_windows == [(s0 + 10_000_000, s0 + 14_000_000), (s0 + 20_000_000, s0 + 25_000_000)]
     t, d, _ = _fix_offsets(e)
     expect = np.zeros_like(d)
-    step = (t >= 11_000_000) & (t < 15_000_000)
+    step = (t >= s0 + 10_000_000) & (t < s0 + 14_000_000)
     expect[step] = [20.0, -5.0, 1.0]
-    ramp = (t >= 21_000_000) & (t < 26_000_000)
-    expect[ramp, 1] = 30.0 * (t[ramp] - 21_000_000) / 5_000_000
+    ramp = (t >= s0 + 20_000_000) & (t < s0 + 25_000_000)
+    expect[ramp, 1] = 30.0 * (t[ramp] - s0 - 20_000_000) / 5_000_000
     assert np.abs(d - expect).max() < 0.02  # degE7 and mm quantisation
 
 
