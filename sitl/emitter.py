@@ -8,13 +8,16 @@ Timeline: ``time_us`` is simulated time since boot. The run (the trajectory's
 t = 0, where the paper's INS starts) begins at ``START_US`` = 1 s after boot,
 because MAVLink reads a zero timestamp as "none"; every schedule of a scenario
 (outages, glitches...) is in seconds of the run, and ``outage_windows`` /
-``glitch_windows`` give them in ``time_us``. IMU samples from the run's start
-every 1/rate to its duration inclusive; HEARTBEAT and SYSTEM_TIME at the
-start and every second after; GNSS fixes as :mod:`sitl.gnss` says (the first
-valid 1/rate into the run). Truth (SIM_STATE / TruthSample) is at the IMU rate, or at
-``truth.rate_hz``, on IMU epochs, right after the IMU message (or HIL_STATE_QUATERNION, by
-``truth.message``). At equal
-times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, SIM_STATE.
+``glitch_windows`` give them in ``time_us``.
+
+- IMU samples from the run's start every 1/rate to its duration inclusive;
+- HEARTBEAT and SYSTEM_TIME at the start and every second after;
+- GNSS fixes as :mod:`sitl.gnss` says (the first valid 1/rate into the run);
+- truth (SIM_STATE, or HIL_STATE_QUATERNION by ``truth.message``; TruthSample)
+  at the IMU rate, or at ``truth.rate_hz``, on IMU epochs, right after the
+  IMU message.
+
+At equal times the order is HEARTBEAT, SYSTEM_TIME, IMU, GPS_RAW_INT, truth.
 """
 
 from __future__ import annotations
@@ -65,6 +68,8 @@ class Emitter:
         if self.imu_msg == "scaled" and round(1e6 / self.scenario.imu.rate_hz) % 1000:
             raise ConfigError(f"{self.scenario.source or 'scenario'}: imu.rate_hz = {self.scenario.imu.rate_hz!r}: "
                               f"SCALED_IMU carries whole milliseconds, so the period must be one")
+        if self.seed < 0:
+            raise ConfigError(f"seed = {seed!r}: must be a whole number >= 0")
         for name, v in (("sysid", sysid), ("compid", compid)):
             if not 1 <= int(v) <= 255:
                 raise ConfigError(f"{name} = {v!r}: out of range [1, 255]")
@@ -102,6 +107,14 @@ class Emitter:
         t = self.truth
         return TruthSample(int(t.time_us[i]), float(t.lat[i]), float(t.lon[i]), float(t.alt[i]),
                            tuple(map(float, t.vel_n[i])), tuple(map(float, t.quat_nb[i])))
+
+    def true_biases(self, every_us: int = 1_000_000) -> list[tuple[int, tuple, tuple]]:
+        """(time_us, gyro bias rad/s, accel bias m/s^2) of the IMU model, every ``every_us`` from the start."""
+        t = self.truth.time_us
+        step = max(1, every_us // int(t[1] - t[0])) if len(t) > 1 else 1
+        err = self.imu.errors
+        return [(int(t[i]), tuple(map(float, err.gyro_bias_b[i])), tuple(map(float, err.accel_bias_b[i])))
+                for i in range(0, len(t), step)]
 
     @cached_property
     def _truth_index(self) -> np.ndarray:

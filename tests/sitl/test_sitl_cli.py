@@ -9,7 +9,7 @@ from pymavlink import mavutil
 from navsvc.cli import main
 from navsvc.io.mcapread import LogReader
 from navsvc.io.tlog import read_tlog
-from sitl.emitter import UNIX_EPOCH_AT_BOOT_US, Emitter
+from sitl.emitter import START_US, UNIX_EPOCH_AT_BOOT_US, Emitter
 from sitl.outputs import Pacer, open_sink, pump
 from sitl.scenario import load_scenario
 
@@ -28,6 +28,21 @@ def test_sim_to_mcap_writes_exactly_the_emitters_frames(tmp_path):
     got = [(t, f) for t, link, f in LogReader(out).raw_frames()]
     want = list(Emitter(load_scenario("survey", {"duration_s": 5}), seed=4, imu_msg="highres").frames())
     assert got == want and len(got) > 2000
+    # the IMU's true biases, once a second, for navsvc report
+    biases = list(LogReader(out).messages(["/truth/biases"]))
+    em = Emitter(load_scenario("survey", {"duration_s": 5}), seed=4)
+    assert [t for _, t, _ in biases] == [START_US + k * 1_000_000 for k in range(6)]
+    assert biases[2][2]["gyro_bias_b"] == pytest.approx(em.imu.errors.gyro_bias_b[400].tolist(), rel=1e-12)
+
+
+def test_sim_overrides_and_ids(tmp_path):
+    out = tmp_path / "o.mcap"
+    assert main(["sim", "--scenario", "survey", "--set", "gnss.rate_hz=1", "--set", "imu.profile=ideal",
+                 "--duration", "3", "--sysid", "7", "--compid", "2", "--fast", "--quiet", "--out", str(out)]) == 0
+    got = [f for _, _, f in LogReader(out).raw_frames()]
+    sc = load_scenario("survey", {"duration_s": 3, "gnss.rate_hz": 1, "imu.profile": "ideal"})
+    assert got == [f for _, f in Emitter(sc, sysid=7, compid=2).frames()]
+    assert main(["sim", "--scenario", "survey", "--set", "gnss.rate_hz=-1", "--fast", "--out", str(out)]) == 2
 
 
 def test_sim_to_tlog_is_stamped_with_the_boot_epoch(tmp_path):
@@ -36,6 +51,19 @@ def test_sim_to_tlog_is_stamped_with_the_boot_epoch(tmp_path):
     got = list(read_tlog(out))
     want = list(Emitter(load_scenario("paper", {"duration_s": 2})).frames())
     assert [(t - UNIX_EPOCH_AT_BOOT_US, f) for t, f in got] == want
+
+
+def test_sim_to_a_plain_file_writes_bare_frames_pymavlink_reads(tmp_path):
+    out = tmp_path / "flight.mav"
+    assert main(["sim", "--scenario", "paper", "--duration", "1", "--fast", "--quiet", "--out", str(out)]) == 0
+    want = list(Emitter(load_scenario("paper", {"duration_s": 1})).frames())
+    assert out.read_bytes() == b"".join(f for _, f in want)
+    conn = mavutil.mavlink_connection(str(out), notimestamps=True, dialect="common")
+    n = 0
+    while conn.recv_match() is not None:
+        n += 1
+    conn.close()
+    assert n == len(want)
 
 
 @pytest.mark.parametrize("argv,match", [
