@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth
+from . import earth, metrics
 
 FRAMES = ("lla", "ned")
 
@@ -140,11 +140,11 @@ def summarise(err_ned: np.ndarray) -> dict:
     nan = float("nan")
     return {
         "n": int(len(h)),
-        "h_rms_m": float(np.sqrt(np.mean(h**2))) if len(h) else nan,
-        "h_cep95_m": float(np.percentile(h, 95)) if len(h) else nan,
+        "h_rms_m": float(metrics.rms(h)) if len(h) else nan,
+        "h_cep95_m": metrics.cep(h, 0.95),
         "h_max_m": float(h.max()) if len(h) else nan,
         "n_v": int(len(v)),
-        "v_rms_m": float(np.sqrt(np.mean(v**2))) if len(v) else nan,
+        "v_rms_m": float(metrics.rms(v)) if len(v) else nan,
         "v_max_m": float(v.max()) if len(v) else nan,
     }
 

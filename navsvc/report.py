@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import metrics
 from .earth import lla_to_ned
 from .errors import LogError
 from .io.mcapread import LogReader
@@ -45,15 +46,12 @@ _TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc
 # --------------------------------------------------------------------------- metrics
 
 def rms(x: np.ndarray) -> float:
-    """Root mean square over axis 0 (NaN for no samples)."""
+    """Root mean square of every element (NaN for no samples)."""
     x = np.asarray(x, dtype=float)
-    return float(np.sqrt(np.mean(x * x))) if x.size else math.nan
+    return float(metrics.rms(x.ravel())) if x.size else math.nan
 
 
-def cep(horizontal_error_m: np.ndarray, fraction: float) -> float:
-    """Circular error probable: the radius holding ``fraction`` of the horizontal errors."""
-    e = np.asarray(horizontal_error_m, dtype=float)
-    return float(np.quantile(e, fraction)) if e.size else math.nan
+cep = metrics.cep
 
 
 def outages(fix_times_us: np.ndarray, start_us: int, end_us: int, min_gap_s: float | None = None,

@@ -7,11 +7,11 @@ solution within ``max_dt_us`` is left out, not interpolated.
 
 from __future__ import annotations
 
-import math
 from array import array
 
 import numpy as np
 
+from . import metrics
 from .earth import lla_to_ned
 from .types import NavMode, NavSolution, TruthSample
 
@@ -52,7 +52,7 @@ class TruthScore:
         a = self.arrays()
         if len(a) == 0:
             return None
-        h = np.hypot(a[:, 1], a[:, 2])
+        h = metrics.horizontal(a[:, 1:3])
         sig_h = np.hypot(a[:, 4], a[:, 5])
         inside = np.abs(a[:, 1:4]) <= 3.0 * a[:, 4:7]
         ends = []
@@ -72,10 +72,10 @@ class TruthScore:
                 i += 1
         return {
             "n": int(n),
-            "horiz_rms_m": float(math.sqrt(np.mean(h**2))),
-            "vert_rms_m": float(math.sqrt(np.mean(a[:, 3] ** 2))),
-            "cep50_m": float(np.percentile(h, 50)),
-            "cep95_m": float(np.percentile(h, 95)),
+            "horiz_rms_m": float(metrics.rms(h)),
+            "vert_rms_m": float(metrics.rms(a[:, 3])),
+            "cep50_m": metrics.cep(h, 0.50),
+            "cep95_m": metrics.cep(h, 0.95),
             "horiz_max_m": float(h.max()),
             "inside_3sigma": float(np.mean(np.all(inside, axis=1))),
             "outage_ends": ends,
