@@ -110,3 +110,19 @@ def test_signing_timestamps_without_a_unix_offset_start_at_one_and_increase():
     enc.unix_offset_us = 1_700_000_000_000_000  # set later by a live service
     (f,) = enc.heartbeat(2_000_000)
     assert int.from_bytes(f[-12:-6], "little") == (1_700_000_002_000_000 - 1_420_070_400_000_000) // 10
+
+
+def test_odometry_velocity_and_its_covariance_are_in_the_body_frame():
+    # GIVEN heading east (yaw 90 deg), moving east at 5 m/s, sigma N 0.1 / E 0.2 m/s
+    q = tuple(float(v) for v in euler_to_quat(0.0, 0.0, math.pi / 2))
+    sol = NavSolution(1_000_000, NavMode.PREDICTION, 0.7, 0.3, 10.0, (0.0, 0.0, 0.0), (0.0, 5.0, 0.0), q,
+                      (1.0, 1.0, 1.0), (0.1, 0.2, 0.3), (0.01, 0.01, 0.01), (0.0, 0.0, 0.0),
+                      (0.0, 0.0, 0.0), 2_000_000)
+    enc = Encoder(CodecConfig(odometry=True, local_position_hz=0.0))
+    odo = parse(enc.solution(sol)[1])[0]
+    # THEN forward is east: vx = 5, and its variance is the east one
+    assert (odo.vx, odo.vy, odo.vz) == pytest.approx((5.0, 0.0, 0.0), abs=1e-6)
+    cov = odo.velocity_covariance  # upper triangle of 6x6: [0]=xx, [6]=yy, [11]=zz
+    assert (cov[0], cov[6], cov[11]) == pytest.approx((0.04, 0.01, 0.09), abs=1e-7)
+    assert cov[1] == pytest.approx(0.0, abs=1e-7)
+    assert math.isnan(odo.rollspeed) and odo.quality == 50  # rates unknown; prediction mode
