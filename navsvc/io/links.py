@@ -119,6 +119,7 @@ class MemoryLink:
 DEFAULT_RCVBUF_BYTES = 4 << 20  # holds ~100k MAVLink frames: seconds of a 400 Hz+ burst
 _UDP_MAX = 65535
 _MAX_CHUNKS = 512  # per recv call, so a flood cannot starve the caller
+_KINDS = ("udp", "udpin", "udpout", "tcp", "tcpin")
 
 
 class MavlinkLink:
@@ -157,7 +158,10 @@ class MavlinkLink:
         self._next_retry = 0.0
         self.closed = False
         kind, _, rest = connection.partition(":")
-        self._kind = kind if rest and kind in ("udp", "udpin", "udpout", "tcp", "tcpin") else "serial"
+        if rest and kind.isalpha() and kind not in _KINDS:
+            raise LinkError(f"{connection}: unsupported connection type {kind!r} "
+                            "(udpin:, udpout:, tcp:, tcpin: or a serial DEVICE[,BAUD])")
+        self._kind = kind if rest and kind in _KINDS else "serial"
         if self._kind == "udp":
             self._kind = "udpin"
         try:

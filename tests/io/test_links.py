@@ -142,6 +142,8 @@ def test_port_in_use_is_one_clear_link_error(kind):
 def test_bad_connection_strings_are_link_errors():
     with pytest.raises(LinkError, match="expected udpin:HOST:PORT"):
         MavlinkLink("udpin:127.0.0.1:notaport")
+    with pytest.raises(LinkError, match="unsupported connection type 'udpbcast'"):
+        MavlinkLink("udpbcast:127.0.0.1:14550")
     with pytest.raises(LinkError, match="unknown host"):
         MavlinkLink("udpout:no-such-host.invalid:14550")
     free = socket.socket()
