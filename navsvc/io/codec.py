@@ -355,8 +355,11 @@ class Decoder:
         link : str
             Which link it came from: each link has its own reassembly buffer.
         rx_time_us : int, optional
-            When it was received (any monotonic us clock); used only to measure
-            gaps across source reboots and clock jumps (see timeline.py).
+            When it was received (any monotonic us clock: ``time.monotonic_ns() //
+            1000`` live, the log time in a replay); used only to measure gaps
+            across source reboots and clock jumps (see timeline.py). Without it a
+            jump is taken at the source's word, so one far-future timestamp moves
+            the timeline that far.
         """
         pending = self._bufs.pop(link, None)
         buf = pending + data if pending else data

@@ -164,3 +164,13 @@ def test_untimed_messages_before_any_timestamp_do_not_start_the_timeline():
     assert tl.map(SRC, "SIM_STATE", None) == 1
     assert feed(tl, [5_000_000]) == [5_000_000]
     assert tl.map(SRC, "SIM_STATE", None) == 5_000_000
+
+
+def test_one_far_future_timestamp_with_receive_times_does_not_tear_the_timeline():
+    # GIVEN a steady stream with receive times WHEN one sample claims a time 3 years ahead
+    tl = Timeline()
+    raw = [1_000_000, 1_002_500, 10**14, 1_007_500, 1_010_000]
+    out = feed(tl, raw, rx=[0, 2500, 5000, 7500, 10_000])
+    # THEN the service time advances by the receive gaps throughout (a jump, then a "reboot" back)
+    assert out == [1_000_000, 1_002_500, 1_005_000, 1_007_500, 1_010_000]
+    assert tl.counts["clock_jump"] == 1 and tl.counts["clock_reboot"] == 1
