@@ -204,7 +204,7 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
-               "out_of_order")
+               "out_of_order", "clock_jump_held")
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:")
 
 
@@ -358,8 +358,8 @@ class Decoder:
             When it was received (any monotonic us clock: ``time.monotonic_ns() //
             1000`` live, the log time in a replay); used only to measure gaps
             across source reboots and clock jumps (see timeline.py). Without it a
-            jump is taken at the source's word, so one far-future timestamp moves
-            the timeline that far.
+            forward jump is taken at the source's word once a second sample
+            confirms it (the first is dropped, ``clock_jump_held``).
         """
         pending = self._bufs.pop(link, None)
         buf = pending + data if pending else data

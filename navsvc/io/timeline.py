@@ -25,8 +25,11 @@ Jump forward
     A raw time more than ``jump_forward_s`` after the clock's latest: with
     receive times, the service time advances by the receive-time gap (a
     source clock that leapt is re-anchored; a real gap in the data advances
-    by the real gap); without them the source's own step is trusted.
-    Counted ``clock_jump``.
+    by the real gap). Without them the source's own step is trusted once the
+    next sample confirms it (continues within ``jump_forward_s`` of it): the
+    first sample after the jump is held back (dropped, ``clock_jump_held``),
+    so one corrupt far-future stamp cannot move the timeline. Counted
+    ``clock_jump``.
 Duplicates and reordering
     Each stream (message type and sensor of one clock) must strictly
     increase. A raw time equal to the stream's last is a ``duplicate``
@@ -59,7 +62,7 @@ class TimelineConfig:
 
 
 class _Clock:
-    __slots__ = ("unix", "offset", "last_raw", "last_rx", "last_step", "streams")
+    __slots__ = ("unix", "offset", "last_raw", "last_rx", "last_step", "streams", "pending_jump")
 
     def __init__(self, unix: bool, offset: int, raw: int):
         self.unix = unix
@@ -68,6 +71,7 @@ class _Clock:
         self.last_rx: int | None = None
         self.last_step = 1
         self.streams: list[Stream] = []
+        self.pending_jump: int | None = None  # an unconfirmed forward jump (raw time)
 
 
 class Stream:
@@ -111,7 +115,8 @@ class Stream:
             clock = self._clock = tl._clock(self, raw_us)
         step = raw_us - clock.last_raw
         if step < -tl._reboot_us or step > tl._jump_us:
-            tl._clock_event(clock, step, raw_us, rx_us)
+            if not tl._clock_event(clock, step, raw_us, rx_us):
+                return None
             step = 0
         last = self._last_raw
         if last is not None and raw_us <= last:
@@ -199,18 +204,30 @@ class Timeline:
         stream._last_raw = None  # raw times of another base do not compare
         return clock
 
-    def _clock_event(self, clock: _Clock, step: int, raw_us: int, rx_us: int | None) -> None:
+    def _clock_event(self, clock: _Clock, step: int, raw_us: int, rx_us: int | None) -> bool:
+        """A reboot or a jump: re-anchor; False if the sample is to be held back."""
         if step < 0:
             self.counts["clock_reboot"] += 1
             self._reanchor(clock, raw_us, rx_us)
             for s in clock.streams:
                 s._last_raw = None
-        else:
+            clock.pending_jump = None
+            return True
+        if rx_us is not None and clock.last_rx is not None:
             self.counts["clock_jump"] += 1
-            if rx_us is not None and clock.last_rx is not None:
-                self._reanchor(clock, raw_us, rx_us)
-            else:
-                clock.last_raw = raw_us
+            self._reanchor(clock, raw_us, rx_us)
+            return True
+        # Without receive times a jump must be confirmed by the next sample continuing from
+        # it: one corrupt far-future stamp is then dropped instead of moving the timeline.
+        pending = clock.pending_jump
+        if pending is not None and 0 < raw_us - pending <= self._jump_us:
+            self.counts["clock_jump"] += 1
+            clock.last_raw = raw_us
+            clock.pending_jump = None
+            return True
+        clock.pending_jump = raw_us
+        self.counts["clock_jump_held"] += 1
+        return False
 
     def _reanchor(self, clock: _Clock, raw_us: int, rx_us: int | None) -> None:
         if rx_us is not None and clock.last_rx is not None:

@@ -57,11 +57,19 @@ def test_small_backstep_is_not_a_reboot():
     assert "clock_reboot" not in tl.counts
 
 
-def test_forward_jump_without_receive_times_trusts_the_source():
-    # GIVEN no receive times WHEN the clock leaps 60 s THEN it is counted and kept
+def test_forward_jump_without_receive_times_trusts_the_source_once_confirmed():
+    # GIVEN no receive times WHEN the clock leaps 60 s THEN the first sample is held, the next confirms
     tl = Timeline(TimelineConfig(jump_forward_s=5.0))
-    out = feed(tl, [1_000_000, 61_000_000, 61_002_500])
-    assert out == [1_000_000, 61_000_000, 61_002_500] and tl.counts["clock_jump"] == 1
+    out = feed(tl, [1_000_000, 61_000_000, 61_002_500, 61_005_000])
+    assert out == [1_000_000, None, 61_002_500, 61_005_000]
+    assert tl.counts["clock_jump_held"] == 1 and tl.counts["clock_jump"] == 1
+
+
+def test_one_far_future_timestamp_without_receive_times_is_dropped():
+    tl = Timeline()
+    out = feed(tl, [1_000_000, 1_002_500, 10**14, 1_007_500])
+    assert out == [1_000_000, 1_002_500, None, 1_007_500]
+    assert tl.counts["clock_jump_held"] == 1 and "clock_reboot" not in tl.counts
 
 
 def test_forward_jump_with_receive_times_is_reanchored():
