@@ -20,7 +20,9 @@ Reboot
     time: the source rebooted. The clock is re-anchored so that service time
     continues from the latest emitted time, advanced by the receive-time gap
     when the caller gave receive times, else by the clock's last step.
-    Counted ``clock_reboot``.
+    Without receive times the reboot must be confirmed by the next sample
+    (as a jump must, below: the first is held back), so one corrupt stamp in
+    the past cannot re-anchor the clock. Counted ``clock_reboot``.
 Jump forward
     A raw time more than ``jump_forward_s`` after the clock's latest: with
     receive times, the service time advances by the receive-time gap (a
@@ -207,8 +209,19 @@ class Timeline:
     def _clock_event(self, clock: _Clock, step: int, raw_us: int, rx_us: int | None) -> bool:
         """A reboot or a jump: re-anchor; False if the sample is to be held back."""
         if step < 0:
+            if rx_us is None or clock.last_rx is None:
+                # without receive times a reboot, too, must be confirmed by the next sample
+                pending = clock.pending_jump
+                if pending is None or not 0 < raw_us - pending <= self._jump_us:
+                    clock.pending_jump = raw_us
+                    self.counts["clock_jump_held"] += 1
+                    return False
+                # service time continues as if the held sample had been taken, one step on
+                clock.offset = max(self._latest, 0) + max(1, clock.last_step) - pending
+                clock.last_raw = raw_us
+            else:
+                self._reanchor(clock, raw_us, rx_us)
             self.counts["clock_reboot"] += 1
-            self._reanchor(clock, raw_us, rx_us)
             for s in clock.streams:
                 s._last_raw = None
             clock.pending_jump = None

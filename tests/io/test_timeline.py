@@ -35,10 +35,18 @@ def test_reboot_continues_the_timeline():
     tl = Timeline()
     before = feed(tl, [100_000_000, 100_002_500])
     # WHEN it reboots and starts again at 0.5 s
-    after = feed(tl, [500_000, 502_500])
-    # THEN service time continues forward by the last step, then at the source's pace
-    assert after == [before[-1] + 2500, before[-1] + 5000]
-    assert tl.counts["clock_reboot"] == 1
+    after = feed(tl, [500_000, 502_500, 505_000])
+    # THEN (no receive times) the first sample is held until the second confirms the reboot,
+    # and service time continues as if the first had been one step on, at the source's pace
+    assert after == [None, before[-1] + 5000, before[-1] + 7500]
+    assert tl.counts["clock_reboot"] == 1 and tl.counts["clock_jump_held"] == 1
+
+
+def test_one_corrupt_stamp_in_the_past_without_receive_times_is_dropped():
+    tl = Timeline()
+    out = feed(tl, [100_000_000, 100_002_500, 500_000, 100_005_000, 100_007_500])
+    assert out == [100_000_000, 100_002_500, None, 100_005_000, 100_007_500]
+    assert "clock_reboot" not in tl.counts
 
 
 def test_reboot_with_receive_times_measures_the_gap():
@@ -131,8 +139,8 @@ def test_decoder_stamps_samples_through_the_timeline():
         msg.id = 0
         out += dec.feed(msg.pack(m))
     stamps = [d.sample.time_us for d in out]
-    assert stamps == [90_000_000, 90_002_500, 90_005_000, 90_007_500]
-    assert dec.counts["clock_reboot"] == 1
+    assert stamps == [90_000_000, 90_002_500, 90_007_500]  # the first after the reboot is held
+    assert dec.counts["clock_reboot"] == 1 and dec.counts["clock_jump_held"] == 1
     g = gps_raw_int(rng, 1_100_000)
     g.lat = g.lon = g.alt = 0
     assert dec.feed(g.pack(m))[0].sample.time_us == 90_105_000
