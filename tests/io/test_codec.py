@@ -273,3 +273,18 @@ def test_scaled_imu2_imu3_and_gps2_raw_are_further_sensors():
     assert f2.sensor_id == 1 and f1.sensor_id == 0
     assert (f2.lat_rad, f2.alt_m, f2.vel_ne, f2.h_acc_m, f2.yaw_rad) == (
         f1.lat_rad, f1.alt_m, f1.vel_ne, f1.h_acc_m, f1.yaw_rad)
+
+
+def test_a_longer_payload_from_a_newer_dialect_still_decodes():
+    # extension fields we do not know yet: the known part decodes, the rest is ignored
+    import struct
+    from pymavlink.generator.mavcrc import x25crc
+    msg = raw_imu(random.Random(13), 3_000_000)
+    msg.id, msg.temperature = 0, 1
+    frame = msg.pack(mav())
+    payload = frame[10:-2] + b"\x07\x08"
+    hdr = bytes((0xFD, len(payload))) + frame[2:10]
+    crc = x25crc(hdr[1:] + payload)
+    crc.accumulate(bytes((msg.crc_extra,)))
+    s = Decoder().feed(hdr + payload + struct.pack("<H", crc.crc))[0].sample
+    assert s.time_us == 3_000_000 and s.accel_b[0] == pytest.approx(msg.xacc * G * 1e-3)
