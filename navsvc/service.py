@@ -465,6 +465,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         meta = run_metadata(to_dict(config), **info)
         logger = McapLogger.from_config(log, config.log, meta)
     pipe = Pipeline(config, logger, send if links else None)
+    # signed output must carry timestamps near the peers' clocks; the filter never sees this
+    pipe.encoder.unix_offset_us = time.time_ns() // 1000
     status = StatusLine(pipe, enabled=not quiet)
     if logger is not None and not quiet:
         print(f"navsvc {__version__}: logging to {logger.path}", file=sys.stderr)
