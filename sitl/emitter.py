@@ -5,10 +5,11 @@ and :meth:`Emitter.frames` then walk the same wire values in time order, so
 the samples are exactly what a perfect decoder of the frames yields.
 
 Timeline: ``time_us`` is simulated time since boot. The run (the trajectory's
-t = 0, where the paper's INS starts) begins at ``START_US`` = 1 s after boot,
-because MAVLink reads a zero timestamp as "none"; every schedule of a scenario
-(outages, glitches...) is in seconds of the run, and ``outage_windows`` /
-``glitch_windows`` give them in ``time_us``.
+t = 0, where the paper's INS starts) begins at ``START_US`` = 1 ms after boot:
+not at 0, because MAVLink reads a zero timestamp as "none", and no later, so
+that ``time_us / 1e6`` reads as seconds of the run to within a millisecond.
+Every schedule of a scenario (outages, glitches...) is in seconds of the run;
+``outage_windows`` / ``glitch_windows`` give them exactly, in ``time_us``.
 
 - IMU samples from the run's start every 1/rate to its duration inclusive;
 - HEARTBEAT and SYSTEM_TIME at the start and every second after;
@@ -36,7 +37,7 @@ from . import imu as imu_model
 from . import trajectory, wire
 from .scenario import Scenario, load_scenario
 
-START_US = 1_000_000  # the run starts 1 s after boot
+START_US = 1_000  # the run starts 1 ms after boot (a zero MAVLink timestamp means "none")
 UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at boot
 
 _HB, _SYSTIME, _IMU, _GPS, _TRUTH = range(5)  # also the order of messages at equal times
