@@ -150,37 +150,43 @@ class Emitter:
         order = np.lexsort((index, kinds, times))
         return times[order], kinds[order], index[order]
 
+    def _event_stream(self, block: int = 65536) -> Iterator[tuple[int, int, int]]:
+        """(time_us, kind, index) as Python ints, converted a block at a time."""
+        times, kinds, index = self._events()
+        for a in range(0, len(times), block):
+            yield from zip(times[a:a + block].tolist(), kinds[a:a + block].tolist(), index[a:a + block].tolist())
+
     # ------------------------------------------------------------------ outputs
     def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """Typed samples in time order, as decoded from the wire fields (see :mod:`sitl.wire`)."""
         w = self._wire
-        gyro, acc, mag = (a.tolist() for a in wire.decode_imu(self.imu_msg, w["imu"]))
-        imu_t = w["imu_time_us"].tolist()
+        gyro, acc, mag = wire.decode_imu(self.imu_msg, w["imu"])
+        imu = _Rows({"t": w["imu_time_us"], "gyro": gyro, "acc": acc, "mag": mag})
         g = wire.decode_gps(w["gps"])
-        gps = self.gnss
-        g_rows = list(zip(gps.time_us.tolist(), w["gps"]["fix_type"].tolist(), g["lat"].tolist(),
-                          g["lon"].tolist(), g["alt"].tolist(), g["speed"].tolist(), g["course"].tolist(),
-                          g["vel_ok"].tolist(), g["h_acc"].tolist(), g["v_acc"].tolist(), g["vel_acc"].tolist(),
-                          g["acc_ok"].tolist(), w["gps"]["satellites_visible"].tolist()))
+        gps = _Rows({"t": self.gnss.time_us, "fix": w["gps"]["fix_type"], "sats": w["gps"]["satellites_visible"],
+                     **{k: g[k] for k in ("lat", "lon", "alt", "speed", "course", "vel_ok", "h_acc", "v_acc",
+                                          "vel_acc", "acc_ok")}})
         hil = self.scenario.truth.message == "hil_state_quaternion"
-        s = wire.decode_hil_state(w["sim"]) if hil else wire.decode_sim_state(w["sim"])
-        s_rows = list(zip(s["lat"].tolist(), s["lon"].tolist(), s["alt"].tolist(), s["vel_n"].tolist(),
-                          s["quat"].tolist()))
+        d = wire.decode_hil_state(w["sim"]) if hil else wire.decode_sim_state(w["sim"])
         # SIM_STATE takes the time of the IMU message before it; HIL_STATE_QUATERNION has its own
-        truth_t = self.truth.time_us[self._truth_index].tolist() if hil else \
-            [imu_t[i] for i in self._truth_index.tolist()]
-        _, kinds, index = self._events()
-        for k, i in zip(kinds.tolist(), index.tolist()):
+        idx = self._truth_index
+        truth = _Rows({"t": self.truth.time_us[idx] if hil else w["imu_time_us"][idx], **d})
+        for _, k, i in self._event_stream():
             if k == _IMU:
-                yield ImuSample(imu_t[i], tuple(gyro[i]), tuple(acc[i]), tuple(mag[i]))
+                b, j = imu(i)
+                yield ImuSample(b["t"][j], tuple(b["gyro"][j]), tuple(b["acc"][j]), tuple(b["mag"][j]))
             elif k == _GPS:
-                t, fix, lat, lon, alt, speed, course, vok, ha, va, vela, aok, sats = g_rows[i]
-                vel = (speed * math.cos(course), speed * math.sin(course)) if vok else None
-                yield GnssFix(t, fix, lat, lon, alt, vel, None,
-                              ha if aok else None, va if aok else None, vela if aok else None, sats)
+                b, j = gps(i)
+                speed, course = b["speed"][j], b["course"][j]
+                vel = (speed * math.cos(course), speed * math.sin(course)) if b["vel_ok"][j] else None
+                acc_ok = b["acc_ok"][j]
+                yield GnssFix(b["t"][j], b["fix"][j], b["lat"][j], b["lon"][j], b["alt"][j], vel, None,
+                              b["h_acc"][j] if acc_ok else None, b["v_acc"][j] if acc_ok else None,
+                              b["vel_acc"][j] if acc_ok else None, b["sats"][j])
             elif k == _TRUTH:
-                lat, lon, alt, vel, q = s_rows[i]
-                yield TruthSample(truth_t[i], lat, lon, alt, tuple(vel), tuple(q))
+                b, j = truth(i)
+                yield TruthSample(b["t"][j], b["lat"][j], b["lon"][j], b["alt"][j], tuple(b["vel_n"][j]),
+                                  tuple(b["quat"][j]))
 
     def frames(self) -> Iterator[tuple[int, bytes]]:
         """(time_us, one MAVLink 2 frame) in time order; the same seed gives the same bytes."""
@@ -188,39 +194,38 @@ class Emitter:
 
         mav = mavlink2.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
         w = self._wire
-        imu_t = self.truth.time_us.tolist()
-        acc, gyro, mag = (w["imu"][k].tolist() for k in ("acc", "gyro", "mag"))
-        gf = {k: v.tolist() for k, v in w["gps"].items()}
-        gps_t = self.gnss.time_us.tolist()
-        sim = {k: v.tolist() for k, v in w["sim"].items()}
+        imu = _Rows({"t": self.truth.time_us, **w["imu"]})
+        gps = _Rows({"t": self.gnss.time_us, **w["gps"]})
+        sim = _Rows(w["sim"])
         mav_type = _MAV_TYPE.get(self.scenario.trajectory.kind, 0)
         imu_msg = self.imu_msg
         hil = self.scenario.truth.message == "hil_state_quaternion"
-        times, kinds, index = self._events()
-        for t, k, i in zip(times.tolist(), kinds.tolist(), index.tolist()):
+        for t, k, i in self._event_stream():
             if k == _IMU:
-                a, g, m = acc[i], gyro[i], mag[i]
+                b, j = imu(i)
+                a, g, m = b["acc"][j], b["gyro"][j], b["mag"][j]
                 if imu_msg == "raw":
-                    msg = mavlink2.MAVLink_raw_imu_message(imu_t[i], *a, *g, *m, 0, 0)
+                    msg = mavlink2.MAVLink_raw_imu_message(t, *a, *g, *m, 0, 0)
                 elif imu_msg == "highres":
-                    msg = mavlink2.MAVLink_highres_imu_message(imu_t[i], *a, *g, *m, 0.0, 0.0, 0.0, 0.0, 0x1FF, 0)
+                    msg = mavlink2.MAVLink_highres_imu_message(t, *a, *g, *m, 0.0, 0.0, 0.0, 0.0, 0x1FF, 0)
                 else:
-                    msg = mavlink2.MAVLink_scaled_imu_message(imu_t[i] // 1000, *a, *g, *m, 0)
+                    msg = mavlink2.MAVLink_scaled_imu_message(t // 1000, *a, *g, *m, 0)
             elif k == _TRUTH and hil:
+                b, j = sim(i)
                 msg = mavlink2.MAVLink_hil_state_quaternion_message(
-                    t, sim["quat"][i], *sim["gyro"][i], sim["lat"][i], sim["lon"][i], sim["alt"][i],
-                    *sim["vel"][i], sim["airspeed"][i], sim["airspeed"][i], *sim["acc"][i])
+                    t, b["quat"][j], *b["gyro"][j], b["lat"][j], b["lon"][j], b["alt"][j],
+                    *b["vel"][j], b["airspeed"][j], b["airspeed"][j], *b["acc"][j])
             elif k == _TRUTH:
-                q, rpy = sim["quat"][i], sim["rpy"][i]
-                vel = sim["vel"][i]
+                b, j = sim(i)
                 msg = mavlink2.MAVLink_sim_state_message(
-                    *q, *rpy, *sim["acc"][i], *sim["gyro"][i], sim["lat_deg"][i], sim["lon_deg"][i],
-                    sim["alt"][i], 0.0, 0.0, *vel, sim["lat_int"][i], sim["lon_int"][i])
+                    *b["quat"][j], *b["rpy"][j], *b["acc"][j], *b["gyro"][j], b["lat_deg"][j], b["lon_deg"][j],
+                    b["alt"][j], 0.0, 0.0, *b["vel"][j], b["lat_int"][j], b["lon_int"][j])
             elif k == _GPS:
+                b, j = gps(i)
                 msg = mavlink2.MAVLink_gps_raw_int_message(
-                    gps_t[i], gf["fix_type"][i], gf["lat"][i], gf["lon"][i], gf["alt"][i], gf["eph"][i],
-                    gf["epv"][i], gf["vel"][i], gf["cog"][i], gf["satellites_visible"][i],
-                    gf["alt_ellipsoid"][i], gf["h_acc"][i], gf["v_acc"][i], gf["vel_acc"][i], 0, 0)
+                    b["t"][j], b["fix_type"][j], b["lat"][j], b["lon"][j], b["alt"][j], b["eph"][j],
+                    b["epv"][j], b["vel"][j], b["cog"][j], b["satellites_visible"][j],
+                    b["alt_ellipsoid"][j], b["h_acc"][j], b["v_acc"][j], b["vel_acc"][j], 0, 0)
             elif k == _HB:
                 msg = mavlink2.MAVLink_heartbeat_message(mav_type, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
                                                          mavlink2.MAV_STATE_ACTIVE, 3)
@@ -230,3 +235,26 @@ class Emitter:
             mav.seq = (mav.seq + 1) % 256
             yield t, frame
 
+
+class _Rows:
+    """Row ``i`` of equal-length arrays as Python values, converted a block at a time.
+
+    Each stream is read in increasing order, so every block is converted once
+    and no stream is ever held whole as Python objects (a long run stays small).
+    Calling it gives ``(block, j)``: the block's lists by name, and the row in it.
+    """
+
+    __slots__ = ("_arrays", "_size", "_first", "_block")
+
+    def __init__(self, arrays: dict[str, np.ndarray], size: int = 4096):
+        self._arrays, self._size = arrays, size
+        self._first = -size
+        self._block: dict[str, list] = {}
+
+    def __call__(self, i: int) -> tuple[dict[str, list], int]:
+        j = i - self._first
+        if not 0 <= j < self._size:
+            self._first = i - i % self._size
+            self._block = {k: a[self._first:self._first + self._size].tolist() for k, a in self._arrays.items()}
+            j = i - self._first
+        return self._block, j
