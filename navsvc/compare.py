@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth
+from . import earth, metrics
 
 FRAMES = ("lla", "ned")
 
@@ -140,11 +140,11 @@ def summarise(err_ned: np.ndarray) -> dict:
     nan = float("nan")
     return {
         "n": int(len(h)),
-        "h_rms_m": float(np.sqrt(np.mean(h**2))) if len(h) else nan,
-        "h_cep95_m": float(np.percentile(h, 95)) if len(h) else nan,
+        "h_rms_m": float(metrics.rms(h)) if len(h) else nan,
+        "h_cep95_m": metrics.cep(h, 0.95),
         "h_max_m": float(h.max()) if len(h) else nan,
         "n_v": int(len(v)),
-        "v_rms_m": float(np.sqrt(np.mean(v**2))) if len(v) else nan,
+        "v_rms_m": float(metrics.rms(v)) if len(v) else nan,
         "v_max_m": float(v.max()) if len(v) else nan,
     }
 
@@ -159,3 +159,52 @@ def compare(solution: Track, reference: Track, *, time_offset_us: int = 0,
     """
     _, err = error_series(solution, reference, time_offset_us=time_offset_us, max_gap_us=max_gap_us)
     return summarise(err)
+
+
+def side_by_side(solution: Track, references: dict[str, Track], truth: Track | None = None,
+                 name: str = "navsvc", **kwargs) -> dict[str, dict]:
+    """The comparisons a log replay reports: the solution and each reference against the
+    truth, and the solution against each reference.
+
+    Returns ``{"navsvc-truth": {...}, "XKF1-truth": {...}, "navsvc-XKF1": {...}, ...}``,
+    each value as :func:`compare` gives it; pairs without data are left out.
+    ``kwargs`` go to :func:`compare`.
+    """
+    out = {}
+    have_truth = truth is not None and len(truth) > 1
+    if have_truth and len(solution):
+        out[f"{name}-truth"] = compare(solution, truth, **kwargs)
+    for ref_name, ref in references.items():
+        if have_truth and len(ref):
+            out[f"{ref_name}-truth"] = compare(ref, truth, **kwargs)
+        if len(ref) > 1 and len(solution):
+            out[f"{name}-{ref_name}"] = compare(solution, ref, **kwargs)
+    return out
+
+
+def attitude_error(time_us, quat_nb, ref_time_us, ref_quat_nb, *, max_dt_us: int = 20_000) -> dict:
+    """Rotation angle between a solution's attitude and a reference's, at the reference epochs.
+
+    Each reference epoch is paired with the nearest solution epoch within
+    ``max_dt_us`` (attitude is not interpolated). Quaternions are ``(n, 4)``
+    ``(w, x, y, z)`` body -> NED; the angle is ``2 acos |<q_ref, q>|``.
+
+    Returns ``{"n", "att_rms_rad", "att_max_rad"}``.
+    """
+    t = np.asarray(time_us, dtype=np.int64)
+    q = np.asarray(quat_nb, dtype=float).reshape(-1, 4)
+    tr = np.asarray(ref_time_us, dtype=np.int64)
+    qr = np.asarray(ref_quat_nb, dtype=float).reshape(-1, 4)
+    nan = float("nan")
+    if len(t) == 0 or len(tr) == 0:
+        return {"n": 0, "att_rms_rad": nan, "att_max_rad": nan}
+    hi = np.clip(np.searchsorted(t, tr), 0, len(t) - 1)
+    lo = np.maximum(hi - 1, 0)
+    j = np.where(np.abs(t[lo] - tr) <= np.abs(t[hi] - tr), lo, hi)
+    near = np.abs(t[j] - tr) <= max_dt_us
+    dot = np.abs(np.sum(q[j[near]] * qr[near], axis=1)) / (
+        np.linalg.norm(q[j[near]], axis=1) * np.linalg.norm(qr[near], axis=1))
+    ang = 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    if len(ang) == 0:
+        return {"n": 0, "att_rms_rad": nan, "att_max_rad": nan}
+    return {"n": int(len(ang)), "att_rms_rad": float(np.sqrt(np.mean(ang**2))), "att_max_rad": float(ang.max())}

@@ -11,6 +11,8 @@ Error definitions (INS minus truth), ``full`` layout, 15 states:
     ATT  phi  attitude error, rad: C_nb(ins) = (I - [phi x]) C_nb(true), nav frame
     BA   dba  accelerometer bias not yet corrected (true bias - applied correction), m/s^2, body
     BG   dbg  gyro bias not yet corrected, rad/s, body
+    (optional) accelerometer and gyro scale-factor errors (true - corrected, per axis),
+    then the GNSS receiver's correlated position error (measurement states)
 
 Dynamics (phi-angle form, after Titterton & Weston ch. 12; terms below
 1e-9 per second at vehicle speeds are dropped):
@@ -50,6 +52,8 @@ class NavPoint:
     mat_nb: np.ndarray  # (3, 3)
     force_n: np.ndarray  # (3,) mean specific force over the step, nav frame
     gravity: float
+    force_b: np.ndarray | None = None  # (3,) mean specific force, body (for scale factors)
+    rate_b: np.ndarray | None = None  # (3,) mean angular rate, body
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,29 +82,64 @@ def _discretise(f: np.ndarray, q_c: np.ndarray, dt: float) -> tuple[np.ndarray, 
     return phi, q_c * dt
 
 
-_EYE = {n: np.eye(n) for n in (12, 15)}
+_EYE = {n: np.eye(n) for n in range(10, 28)}
 
 
 class FullModel:
-    """The 15-state 3-D error model (position, velocity, attitude incl. heading, biases)."""
+    """The 3-D error model: position, velocity, attitude incl. heading, accelerometer and gyro biases
+    (15 states), plus, when ``gps_bias`` is given, the GNSS position error's slowly varying part.
+
+    A receiver's position error is mostly correlated over tens of seconds (the
+    ionosphere, multipath geometry), not white: fused as white, 5 Hz fixes would
+    shrink P far below the real error. Three first-order Gauss-Markov states
+    (``gps_bias = (sigma_h, sigma_v, tau_s)``) carry that part, so the reported
+    sigma stays honest (NEES) and an outage does not inherit a false confidence.
+    They are measurement states: ``to_full`` maps them to nothing, and the
+    feedback scheme never resets them into the INS (``ins_idx``).
+    """
 
     name = "full"
-    n = N_FULL
-    names = FULL_NAMES
 
-    def __init__(self, noise: Noise):
+    def __init__(self, noise: Noise, gps_bias: tuple[float, float, float] | None = None,
+                 scale_sigma: tuple[float, float] = (0.0, 0.0)):
         self.noise = noise
-        self.to_full = np.eye(N_FULL)
-        self._q_c = np.zeros((N_FULL, N_FULL))
+        names = list(FULL_NAMES)
+        self.sa_idx, self.sg_idx = [], []
+        self._scale_sigma = ()
+        # scale-factor errors: a 0.5 % gyro scale error turns every 180-degree turn into 16 mrad of heading
+        if scale_sigma[0] > 0:
+            self.sa_idx = list(range(len(names), len(names) + 3))
+            names += ["accel_scale_x", "accel_scale_y", "accel_scale_z"]
+            self._scale_sigma += (scale_sigma[0],) * 3
+        if scale_sigma[1] > 0:
+            self.sg_idx = list(range(len(names), len(names) + 3))
+            names += ["gyro_scale_x", "gyro_scale_y", "gyro_scale_z"]
+            self._scale_sigma += (scale_sigma[1],) * 3
+        self.ins_idx = list(range(len(names)))
+        self.gps_idx = list(range(len(names), len(names) + 3)) if gps_bias else []
+        if gps_bias:
+            names += ["gps_bias_n", "gps_bias_e", "gps_bias_d"]
+        n = len(names)
+        self.n = n
+        self.names = tuple(names)
+        self.to_full = np.eye(N_FULL, n)
+        self._q_c = np.zeros((n, n))
         idx = np.arange(3)
         self._q_c[3 + idx, 3 + idx] = noise.accel_noise ** 2
         self._q_c[6 + idx, 6 + idx] = noise.gyro_noise ** 2
         self._q_c[9 + idx, 9 + idx] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
         self._q_c[12 + idx, 12 + idx] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
-        self._template = np.zeros((N_FULL, N_FULL))
+        self._template = np.zeros((n, n))
         self._template[POS, VEL] = np.eye(3)
         self._template[9 + idx, 9 + idx] = -1.0 / noise.accel_bias_tau_s
         self._template[12 + idx, 12 + idx] = -1.0 / noise.gyro_bias_tau_s
+        self._gps_sigma = ()
+        if gps_bias:
+            sig_h, sig_v, tau = gps_bias
+            self._gps_sigma = (sig_h, sig_h, sig_v)
+            for i, sig in zip(self.gps_idx, self._gps_sigma):
+                self._template[i, i] = -1.0 / tau
+                self._q_c[i, i] = 2.0 * sig * sig / tau
 
     def jacobian(self, p: NavPoint) -> np.ndarray:
         """F, the continuous-time error dynamics at ``p``.
@@ -134,6 +173,12 @@ class FullModel:
         f[8, 0] = -earth.RATE * cl / r_n
         f[VEL, BA] = p.mat_nb
         f[ATT, BG] = -p.mat_nb
+        if self.sa_idx:
+            a = self.sa_idx[0]
+            f[3:6, a:a + 3] = p.mat_nb * p.force_b
+        if self.sg_idx:
+            g = self.sg_idx[0]
+            f[6:9, g:g + 3] = -p.mat_nb * p.rate_b
         return f
 
     def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -141,8 +186,9 @@ class FullModel:
         return _discretise(self.jacobian(p), self._q_c, dt)
 
     def initial_covariance(self, pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma) -> np.ndarray:
-        """Diagonal P0 from 1-sigma vectors (3 each) in the full layout."""
-        d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma])
+        """Diagonal P0 from 1-sigma vectors (3 each) in the full layout (GNSS error states at their sigma)."""
+        d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma, self._scale_sigma,
+                            self._gps_sigma])
         return np.diag(np.asarray(d, dtype=float) ** 2)
 
 
@@ -180,6 +226,10 @@ class PaperModel:
     name = "paper"
     n = 12
     names = PAPER_NAMES
+    gps_idx: list = []  # the paper's DGPS error is white
+    sa_idx: list = []  # nor does it model scale factors
+    sg_idx: list = []
+    ins_idx = list(range(12))
 
     def __init__(self, noise: Noise, drift_beta: float, drift_sigma: float):
         self.noise = noise

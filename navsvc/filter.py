@@ -7,11 +7,20 @@ The structure is the paper's (Stancic, Fig. 3), with names that follow it:
   :mod:`navsvc.error_models`) between fixes: the state at the IMU rate only
   matters for the output, so the covariance is propagated at ``cov_rate_hz``
   with the transition accumulated over the IMU samples in between;
+* the **INS error estimator** step is :meth:`Navigator._ins_error_estimator`;
 * the **LKF** (:meth:`Navigator._lkf_update`), linearised about the INS
   trajectory, fuses GNSS position and velocity at the fix epochs
   (``dx(+) = dx(-) + K (z - H x* - H dx(-))``, x* being the INS solution, with the
   lever arm and the fix latency modelled in ``H`` and ``x*``), gated and with
   adaptive R (:mod:`navsvc.kalman`).
+
+Measurement modelling: the fix refers to ``time_us - gps.latency_s``; the INS
+state at that instant comes from a short history kept at the covariance
+epochs (interpolated), so a late fix is compared with where the INS was, not
+where it is. The lever arm enters ``H`` through the attitude (and gyro bias,
+for the velocity). The receiver's accuracies are taken as totals: their
+correlated part (``gps.pos_gm_*``) is carried by three GNSS error states of
+the ``full`` model, the rest is white R.
 
 Schemes:
 
@@ -34,7 +43,13 @@ the INS reset to GPS. The default, 20 s, rides out glitches of 10 s or more
 (multipath and short spoofing events) while the INS, still calibrated by the
 velocity fixes that keep passing, drifts by well under the gate; an INS whose
 position really went wrong widens its own gate as P grows, and is caught by
-the reset at the latest after that time.
+the reset at the latest after that time. When the fixes disagree only with
+the GNSS error states (a ramp glitch that crept in, then snapped back), those
+states are re-initialised instead, and the fix is fused.
+
+Default scheme: ``feedback``. On the paper's 26 s flight both schemes do
+about as well; on the 10-minute survey the cascade's attitude error from an
+uncorrected 0.5 deg/s gyro bias leaves the linear range within a minute.
 """
 
 from __future__ import annotations
@@ -69,6 +84,9 @@ class ImuConfig:
     gyro_bias_sigma: float = param(2e-4, unit="rad/s", lo=1e-10, hi=1.0,
                                    doc="gyro bias instability: Gauss-Markov steady-state 1-sigma")
     gyro_bias_tau_s: float = param(300.0, unit="s", lo=1.0, hi=1e7, doc="gyro bias correlation time")
+    accel_scale_sigma: float = param(0.0, lo=0.0, hi=0.2, doc="accelerometer scale-factor error 1-sigma "
+                                     "(0: no scale-factor states)")
+    gyro_scale_sigma: float = param(0.005, lo=0.0, hi=0.2, doc="gyro scale-factor error 1-sigma (0: no states)")
     max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
     max_coast_s: float = param(1.0, unit="s", lo=0.0, hi=60.0,
                                doc="gaps up to this are integrated across; longer ones are time jumps")
@@ -83,6 +101,11 @@ class GpsConfig:
     pos_sigma_m: float = param(2.5, unit="m", lo=0.01, hi=1000.0, doc="horizontal 1-sigma when the fix has none")
     alt_sigma_m: float = param(5.0, unit="m", lo=0.01, hi=1000.0, doc="vertical 1-sigma when the fix has none")
     vel_sigma_m_s: float = param(0.5, unit="m/s", lo=0.001, hi=100.0, doc="velocity 1-sigma when the fix has none")
+    pos_gm_h_m: float = param(1.0, unit="m", lo=0.0, hi=100.0,
+                              doc="correlated (Gauss-Markov) part of the horizontal position error, per axis; "
+                                  "0: fixes are white (no GNSS error states)")
+    pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
+    pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
     pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
@@ -179,10 +202,12 @@ class Navigator:
         if cfg.model == "paper":
             self.model = PaperModel(noise, cfg.paper.drift_beta, cfg.paper.drift_sigma)
         else:
-            self.model = FullModel(noise)
+            gp = cfg.gps
+            gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if gp.pos_gm_h_m + gp.pos_gm_v_m > 0 else None
+            self.model = FullModel(noise, gps_bias, (cfg.imu.accel_scale_sigma, cfg.imu.gyro_scale_sigma))
         self._cascade = cfg.scheme == "cascade"
         t = self.model.to_full
-        self._identity_map = t.shape == (15, 15) and bool((t == np.eye(15)).all())
+        self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
         self._pos_idx = [int(np.argmax(t[i])) for i in range(3)]
         self._vel_idx = [int(np.argmax(t[3 + i])) for i in range(3)]
         g = cfg.gate
@@ -191,6 +216,14 @@ class Navigator:
                        "vel2": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                        "vel3": Gate(3, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max)}
         self._lever = np.array(cfg.gps.lever_arm_b, dtype=float)
+        # GNSS position and velocity rows in the model's state: y = INS - GPS = dp - b + noise, dv + noise
+        h = np.zeros((6, 15))
+        h[0:3, POS] = np.eye(3)
+        h[3:6, VEL] = np.eye(3)
+        self._H_base = h @ t
+        if self.model.gps_idx:
+            self._H_base[0:3, self.model.gps_idx] -= np.eye(3)
+        self._eye = {k: np.eye(k) for k in (1, 2, 3)}
         self._has_lever = bool(self._lever.any())
         self._latency_us = int(round(cfg.gps.latency_s * 1e6))
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
@@ -265,7 +298,7 @@ class Navigator:
             return None
         ins.step(t, g, a)
         if t - self._last_cov_us >= self._cov_period_us:
-            self._propagate()
+            self._ins_error_estimator()
         if self.mode == NavMode.AIDED and t - self._last_fused_us > self._timeout_us:
             self._enter_prediction(t, EventKind.GPS_LOST, f"no GPS fix for {self.config.gps.timeout_s:g} s")
         return self._solution()
@@ -290,7 +323,7 @@ class Navigator:
         a = self.config.align
         self._start(time_us, lat_rad, lon_rad, alt_m, vel_n, quat_nb, a.init_pos_sigma_m, a.init_vel_sigma_m_s,
                     (a.init_att_sigma_rad,) * 3)
-        self._last_imu_us = time_us
+        self._last_imu_us = None  # the next sample, at or after time_us, starts the first interval
         self.mode = NavMode.PREDICTION
         self._events.append(NavEvent(time_us, EventKind.ALIGNED, "initialised from a given state"))
 
@@ -328,6 +361,9 @@ class Navigator:
             full = self.model.to_full @ self.kf.x
             out["gyro_bias_b"] = [float(v) for v in np.add(self.ins.gyro_bias_b, full[BG])]
             out["accel_bias_b"] = [float(v) for v in np.add(self.ins.accel_bias_b, full[BA])]
+            # scale-factor corrections applied so far (feedback scheme): corrected = (measured - bias) * (1 - k)
+            out["accel_scale_b"] = [1.0 - g for g in self.ins.accel_gain_b]
+            out["gyro_scale_b"] = [1.0 - g for g in self.ins.gyro_gain_b]
         r = self._last_report
         if r is not None:
             out["innovation"] = list(r.innovation)
@@ -340,7 +376,7 @@ class Navigator:
     # ------------------------------------------------------------------ INS and error estimator
 
     def _start(self, time_us, lat, lon, alt, vel_n, quat_nb, pos_sigma, vel_sigma, att_sigma, gyro_bias=None,
-               level_s=0.0) -> None:
+               level_s=0.0, from_fix=False) -> None:
         self.ins = Strapdown(time_us, lat, lon, alt, vel_n, quat_nb)
         imu = self.config.imu
         gyro_sigma = imu.gyro_bias_init_sigma
@@ -353,21 +389,25 @@ class Navigator:
         p0 = self.model.initial_covariance((pos_sigma, pos_sigma, 2 * pos_sigma), (vel_sigma,) * 3, att_sigma,
                                            (imu.accel_bias_init_sigma,) * 3, (gyro_sigma,) * 3)
         self.kf = ErrorStateKalman(np.zeros(self.model.n), p0)
+        if from_fix:
+            self._tie_to_gps()
         self._last_cov_us = time_us
         self._history.clear()
         self._record()
         self._refresh_outputs()
 
-    def _propagate(self) -> None:
+    def _ins_error_estimator(self) -> None:
         """One covariance step of the INS error estimator, over the time since the last one."""
         ins = self.ins
         force_n, dt = ins.take_force()
         self._last_cov_us = ins.time_us
         if dt <= 0.0:
             return
-        point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity)
+        rate_b, force_b = ins.take_body_means(dt)
+        point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity,
+                         np.array(force_b), np.array(rate_b))
         phi, qd = self.model.transition(point, dt)
-        self.kf.predict(phi, qd, state=self._cascade)
+        self.kf.predict(phi, qd)
         self._record()
         self._refresh_outputs()
 
@@ -384,14 +424,15 @@ class Navigator:
             d = np.sqrt(np.maximum(np.diagonal(self.kf.P)[:9], 0.0))
         else:
             d = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t[:9], self.kf.P, t[:9]), 0.0))
-        self._sig_pos = (float(d[0]), float(d[1]), float(d[2]))
-        self._sig_vel = (float(d[3]), float(d[4]), float(d[5]))
-        self._sig_att = (float(d[6]), float(d[7]), float(d[8]))
+        d = d.tolist()
+        self._sig_pos = (d[0], d[1], d[2])
+        self._sig_vel = (d[3], d[4], d[5])
+        self._sig_att = (d[6], d[7], d[8])
         if self._cascade:
             c = t @ self.kf.x
             cq = rotvec_to_quat(c[ATT])
             self._corr = (*(float(v) for v in c[0:6]), tuple(float(v) for v in cq),
-                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]))
+                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]), self.ins.time_us)
 
     def _gap(self, t: int, dt: int) -> None:
         """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
@@ -413,10 +454,11 @@ class Navigator:
             return
         ins.restart(t)
         ins.take_force()
+        ins.take_body_means(0.0)
         point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array((0.0, 0.0, -ins.gravity)),
-                         ins.gravity)
+                         ins.gravity, np.zeros(3), np.zeros(3))
         phi, qd = self.model.transition(point, self._max_coast_us * 1e-6)
-        self.kf.predict(phi, qd, state=self._cascade)
+        self.kf.predict(phi, qd)
         self._last_cov_us = t
         self._history.clear()
         self._record()
@@ -469,18 +511,21 @@ class Navigator:
         if f.vel_ne is not None:
             vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
         lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
+        r_n, r_e = earth.radii(lat)
+        # the fix is of an earlier instant (latency): carry it to the IMU time with its velocity
+        late = (self._last_imu_us - (f.time_us - self._latency_us)) * 1e-6
+        off = np.array(vel) * late
         if self._has_lever:
-            r_n, r_e = earth.radii(lat)
-            off = quat_to_dcm(q) @ self._lever
-            lat -= off[0] / (r_n + alt)
-            lon -= off[1] / ((r_e + alt) * math.cos(lat))
-            alt += off[2]
+            off -= quat_to_dcm(q) @ self._lever
+        lat += float(off[0]) / (r_n + alt)
+        lon += float(off[1]) / ((r_e + alt) * math.cos(lat))
+        alt -= float(off[2])
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
         # a resting IMU's mean rate is its gyro bias plus the Earth rate: good enough to start from
         gyro_bias = lvl.gyro_bias(q, lat) if lvl.static else None
         self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel, (a.tilt_sigma_rad, a.tilt_sigma_rad,
                                                                              yaw_sigma), gyro_bias,
-                    (lvl.t1 - lvl.t0) * 1e-6)
+                    (lvl.t1 - lvl.t0) * 1e-6, from_fix=True)
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
@@ -494,6 +539,10 @@ class Navigator:
         h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
         v = f.v_acc_m if f.v_acc_m is not None and f.v_acc_m > 0 else g.alt_sigma_m
         s = f.vel_acc_m_s if f.vel_acc_m_s is not None and f.vel_acc_m_s > 0 else g.vel_sigma_m_s
+        if self.model.gps_idx:
+            # the accuracies are totals; the correlated part is carried by the GNSS error states
+            h = math.sqrt(max(h * h - g.pos_gm_h_m ** 2, 0.0))
+            v = math.sqrt(max(v * v - g.pos_gm_v_m ** 2, 0.0))
         return max(h, g.pos_floor_m), max(v, g.pos_floor_m), max(s, g.vel_floor_m_s)
 
     def _check_fix(self, f: GnssFix) -> str | None:
@@ -538,11 +587,11 @@ class Navigator:
         self.rejected["gnss: older than the INS history"] += 1
         return tuple(a - c for a, c in zip(newer, o))
 
-    def _lkf_update(self, f: GnssFix) -> FixReport:
+    def _lkf_update(self, f: GnssFix, retry: bool = True) -> FixReport:
         """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form."""
         ins, kf, cfg = self.ins, self.kf, self.config
         if ins.time_us > self._last_cov_us:
-            self._propagate()
+            self._ins_error_estimator()
         t_meas = f.time_us - self._latency_us
         _, lat, lon, alt, vn, ve, vd = self._ins_at(t_meas)
         mat_nb = ins.mat_nb()
@@ -550,54 +599,58 @@ class Navigator:
         # measurement: INS at the antenna minus GPS, in NED metres and m/s (= H dx + noise)
         y_pos = np.array([(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat),
                           -(alt - f.alt_m)])
-        h_full = np.zeros((6, 15))
-        h_full[0:3, POS] = np.eye(3)
-        h_full[3:6, VEL] = np.eye(3)
         v_ins = np.array([vn, ve, vd])
+        H = self._H_base
         if self._has_lever:
             arm_n = mat_nb @ self._lever
             rate_b = np.subtract(self._last_gyro, ins.gyro_bias_b)
             arm_v = mat_nb @ np.cross(rate_b, self._lever)
             y_pos += arm_n
             v_ins = v_ins + arm_v
-            h_full[0:3, ATT] = skew(arm_n)
-            h_full[3:6, ATT] = skew(arm_v)
-            h_full[3:6, BG] = -mat_nb @ skew(self._lever)
+            h_arm = np.zeros((6, 15))
+            h_arm[0:3, ATT] = skew(arm_n)
+            h_arm[3:6, ATT] = skew(arm_v)
+            h_arm[3:6, BG] = -mat_nb @ skew(self._lever)
+            H = H + h_arm @ self.model.to_full
         has_vel = f.vel_ne is not None
         use_vd = has_vel and f.vel_d is not None and cfg.gps.use_vel_d
         y_vel = None
         if has_vel:
             y_vel = v_ins - np.array([f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0])
-        H = h_full @ self.model.to_full
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
-        groups = [("pos", [0, 1], sig_h), ("hgt", [2], sig_v)]
+        groups = [("pos", slice(0, 2), sig_h), ("hgt", slice(2, 3), sig_v)]
         if has_vel:
-            groups.append(("vel3" if use_vd else "vel2", [3, 4, 5] if use_vd else [3, 4], sig_vel))
+            groups.append(("vel3", slice(3, 6), sig_vel) if use_vd else ("vel2", slice(3, 5), sig_vel))
         y_all = np.concatenate([y_pos, y_vel if has_vel else np.zeros(3)])
         nu_all = y_all - H @ kf.x
-        hph_all = H @ kf.P @ H.T
+        pht_all = kf.P @ H.T
+        hph_all = H @ pht_all
         rows, r_diag, tests = [], [], {}
         for name, idx, sig in groups:
             gate = self._gates[name]
-            nu, hph = nu_all[idx], hph_all[np.ix_(idx, idx)]
-            r = np.eye(len(idx)) * sig * sig
+            nu, hph = nu_all[idx], hph_all[idx, idx]
+            r = self._eye[idx.stop - idx.start] * (sig * sig)
             res = gate.test(nu, hph, r)
             tests[name] = res
             if res.passed:
-                rows += idx
-                r_diag += [sig * sig * res.r_scale] * len(idx)
+                rows += range(idx.start, idx.stop)
+                r_diag += [sig * sig * res.r_scale] * (idx.stop - idx.start)
         vel_name = "vel3" if use_vd else "vel2"
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
         pos_ok = tests["pos"].passed and tests["hgt"].passed
+        if not pos_ok and retry and self._receiver_error_went_stale(nu_all, H, sig_h, sig_v):
+            self.rejected["gnss: receiver error states re-initialised"] += 1
+            return self._lkf_update(f, retry=False)
         innov = tuple(float(v) for v in nu_all[: 6 if has_vel else 3])
         if rows:
             Hs, R = H[rows], np.diag(r_diag)
-            S = Hs @ kf.P @ Hs.T + R
-            kf.update(nu_all[rows], S, Hs, R)
+            S = (hph_all[:len(rows), :len(rows)] if rows == list(range(len(rows)))
+                 else hph_all[np.ix_(rows, rows)]) + R
+            kf.update(nu_all[rows], S, Hs, R, pht_all[:, rows])
             for name, idx, sig in groups:
                 if tests[name].passed:
-                    self._gates[name].learn(nu_all[idx], hph_all[np.ix_(idx, idx)], np.eye(len(idx)) * sig * sig)
+                    self._gates[name].learn(nu_all[idx], hph_all[idx, idx], self._eye[idx.stop - idx.start] * (sig * sig))
         innov_var = tuple(float(hph_all[i, i] + s * s) for i, s in
                           zip(range(6 if has_vel else 3), [sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel]))
         t = ins.time_us
@@ -642,6 +695,32 @@ class Navigator:
         self._last_report = rep
         return rep
 
+    def _receiver_error_went_stale(self, nu_all, H, sig_h: float, sig_v: float) -> bool:
+        """Would the fix pass if the receiver's slow error were forgotten (back to its prior)?
+
+        A ramp glitch the gate let in lives on in the GNSS error states; when the
+        receiver snaps back, good fixes then disagree with that estimate, not with
+        the INS. If so, the states are re-initialised (and the caller fuses again).
+        """
+        gps = self.model.gps_idx
+        if not gps:
+            return False
+        kf, g = self.kf, self.config.gps
+        nu = nu_all[0:3] - kf.x[gps]  # with x_b = 0 (H has -I on the receiver states)
+        h = H[0:3].copy()
+        h[:, gps] = 0.0
+        hph = h @ kf.P @ h.T + np.diag([g.pos_gm_h_m ** 2, g.pos_gm_h_m ** 2, g.pos_gm_v_m ** 2])
+        pos = self._gates["pos"].test(nu[0:2], hph[0:2, 0:2], self._eye[2] * sig_h * sig_h)
+        hgt = self._gates["hgt"].test(nu[2:3], hph[2:3, 2:3], self._eye[1] * sig_v * sig_v)
+        if not (pos.passed and hgt.passed):
+            return False
+        kf.x[gps] = 0.0
+        kf.P[gps, :] = 0.0
+        kf.P[:, gps] = 0.0
+        for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
+            kf.P[i, i] = s * s
+        return True
+
     def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_too: bool) -> None:
         """Put the GPS position (and velocity) into the error state with the fix's own covariance."""
         kf = self.kf
@@ -657,6 +736,25 @@ class Navigator:
         for i, s, v in zip(idx, sig, vals):
             kf.P[i, i] = s * s
             kf.x[i] = v
+        self._tie_to_gps()
+
+    def _tie_to_gps(self) -> None:
+        """The INS position was just set from a fix: its error is the fix's, receiver's slow part included.
+
+        (INS = truth + b + w, so cov(dp, b) = P_b: without this P would claim the INS
+        knows where it is to the white noise alone.)
+        """
+        kf, gps = self.kf, self.model.gps_idx
+        if not gps:
+            return
+        kf.x[gps] = 0.0
+        p_b = np.diag(kf.P)[gps].copy()
+        kf.P[gps, :] = 0.0
+        kf.P[:, gps] = 0.0
+        for i, j, pb in zip(self._pos_idx, gps, p_b):
+            kf.P[j, j] = pb
+            kf.P[i, j] = kf.P[j, i] = pb
+            kf.P[i, i] += pb
 
     def _feedback(self) -> None:
         """Reset the estimated errors into the INS and the biases into its sensor corrections."""
@@ -679,6 +777,12 @@ class Navigator:
         for i in range(3):
             ins.accel_bias_b[i] += full[9 + i]
             ins.gyro_bias_b[i] += full[12 + i]
+        # scale-factor errors into the gains: corrected = measured * (1 - k) to first order
+        m = self.model
+        for idx, gain in ((m.sa_idx, ins.accel_gain_b), (m.sg_idx, ins.gyro_gain_b)):
+            for i, j in enumerate(idx):
+                gain[i] *= 1.0 - float(kf.x[j])
+        kf.x[self.model.ins_idx] = 0.0
         o = self._hist_off
         o[1] += dlat
         o[2] += dlon
@@ -686,7 +790,6 @@ class Navigator:
         o[4] += full[3]
         o[5] += full[4]
         o[6] += full[5]
-        kf.x[:] = 0.0
 
     def _enter_prediction(self, t: int, kind: EventKind | None, why: str) -> None:
         self.mode = NavMode.PREDICTION
@@ -711,9 +814,11 @@ class Navigator:
         if c is not None:
             # cascade: the INS corrected by the estimated (or, in prediction mode, predicted) errors
             r_n, r_e = ins.radii
-            lat -= c[0] / (r_n + alt)
-            lon -= c[1] / ((r_e + alt) * math.cos(lat))
-            alt += c[2]
+            # the errors were estimated at the last covariance step: carry the position ones on
+            k = (ins.time_us - c[9]) * 1e-6
+            lat -= (c[0] + c[3] * k) / (r_n + alt)
+            lon -= (c[1] + c[4] * k) / ((r_e + alt) * math.cos(lat))
+            alt += c[2] + c[5] * k
             vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
             (pw, px, py, pz), (qw, qx, qy, qz) = c[6], quat
             quat = (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,

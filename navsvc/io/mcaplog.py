@@ -33,6 +33,10 @@ Time: MCAP ``log_time`` and ``publish_time`` are the sample's ``time_us * 1000``
 (nanoseconds on the service timeline, not the Unix epoch). Foxglove
 ``timestamp`` fields are the same instant.
 
+Opening a log in Foxglove: the map and 3-D panels find the well-known
+schemas by themselves; ``foxglove/navsvc-layout.json`` (import it as a
+layout) adds the error, sigma and gate plots and the log panel.
+
 Frames for Foxglove: ``/navsvc/pose`` and ``/tf`` give the solution in the
 frame ``enu``, a local East-North-Up frame at the navigation origin, with
 the body as ``base_link`` Forward-Left-Up, because Foxglove's 3-D panel
@@ -40,6 +44,11 @@ assumes ROS conventions (REP 103). Position ``(x, y, z) = (E, N, -D)``;
 orientation ``q_enu_flu = q_enu_ned * quat_nb * q_frd_flu`` with
 ``q_enu_ned = (0, 1/sqrt2, 1/sqrt2, 0)`` and ``q_frd_flu = (0, 1, 0, 0)``.
 ``LocationFix`` covariances are ENU, diagonal, from the 1-sigma values.
+
+The Foxglove-only topics (``/navsvc/solution/fix``, ``/navsvc/pose``,
+``/tf``, ``/navsvc/error``, ``/truth/fix``) come at ``foxglove_rate_hz``
+(10 Hz) of log time, enough for a map and a 3-D view and a quarter of the
+cost of writing them with every 50 Hz solution.
 
 ``/navsvc/error`` is for Foxglove's plots only: the solution minus the truth
 interpolated between the two latest truth samples (or carried by the latest
@@ -77,7 +86,7 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..config import param
-from ..earth import lla_to_ned
+from ..earth import radii
 from ..errors import LogError
 from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from . import schemas
@@ -85,7 +94,6 @@ from . import schemas
 _log = logging.getLogger("navsvc.log")
 
 RAW_ENCODING = "mavlink"  # message encoding of the raw-frame channels: the frame bytes as received
-DEFAULT_FOLDER = "logs"
 
 # foxglove.Log levels
 DEBUG, INFO, WARNING, ERROR, FATAL = 1, 2, 3, 4, 5
@@ -111,8 +119,9 @@ class LogConfig:
                              doc="chunk compression; lz4 closes a chunk in half zstd's time")
     imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
     foxglove_rate_hz: float = param(10.0, unit="Hz", lo=0.0, hi=1000.0,
-                                    doc="rate of the Foxglove solution topics (fix, pose, tf) in log time; "
-                                        "0 writes them with every solution (they cost ~30 us per solution)")
+                                    doc="rate of the Foxglove-only topics (solution fix, pose, tf, live error, "
+                                        "truth fix) in log time; 0 writes them with every sample "
+                                        "(they cost ~30 us per solution)")
 
 
 def _default(o: Any) -> Any:
@@ -305,7 +314,7 @@ class McapLogger:
     imu_every : int
         Write every n-th IMU sample on ``/imu``.
     foxglove_rate_hz : float
-        Rate of the Foxglove solution topics in log time (0: every solution).
+        Rate of the Foxglove-only topics in log time (0: with every sample).
 
     Raises
     ------
@@ -328,7 +337,7 @@ class McapLogger:
         self._imu_every = imu_every
         self._imu_count = 0
         self._fox_period_us = round(1e6 / foxglove_rate_hz) if foxglove_rate_hz > 0 else 0
-        self._fox_next_us: int | None = None
+        self._fox_next_us: dict[str, int] = {}  # per group of Foxglove topics: when it is next due
         self._truth: tuple[TruthSample | None, TruthSample | None] = (None, None)  # previous, latest
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -370,6 +379,8 @@ class McapLogger:
         cid = self._channels.get(topic)
         if cid is not None:
             return cid
+        if self._closed:
+            return 0
         sid = 0
         try:
             if schema is not None:
@@ -387,7 +398,7 @@ class McapLogger:
 
     def _failed(self, what: str, exc: BaseException, stop: bool) -> None:
         self.failures += 1
-        if self.last_error is None:
+        if stop or self.last_error is None:  # the first dropped message, and the stop (once)
             _log.warning("navsvc: log %s: %s failed (%s)%s", self.path, what, exc,
                          "; logging stopped, navigation continues" if stop else "; message dropped")
         self.last_error = f"{what}: {exc}"
@@ -396,8 +407,8 @@ class McapLogger:
             _close_quietly(self._file)  # what was flushed stays readable; the rest is lost
 
     def write(self, cid: int, time_us: int, data: bytes) -> None:
-        """Write one message on channel ``cid``; never raises."""
-        if self.stopped:
+        """Write one message on channel ``cid``; never raises (a no-op once closed or stopped)."""
+        if self.stopped or self._closed:
             return
         if time_us < 0:  # MCAP times are unsigned: a negative one would corrupt the chunk
             self._failed("write", ValueError(f"negative time_us {time_us}"), stop=False)
@@ -443,7 +454,7 @@ class McapLogger:
         return enc.dict(obj)
 
     def _json(self, topic: str, schema_name: str, schema: dict, time_us: int, obj: Any) -> None:
-        if self.stopped:
+        if self.stopped or self._closed:
             return
         try:
             data = encode_json(obj)
@@ -462,7 +473,7 @@ class McapLogger:
         """One MAVLink frame exactly as received (or sent) on ``link``: ``/mavlink/raw/<link>``."""
         cid = self._channels.get(f"/mavlink/raw/{link}")
         if cid is None:
-            if self.stopped:
+            if self.stopped or self._closed:
                 return
             cid = self.channel(f"/mavlink/raw/{link}", "", None, encoding=RAW_ENCODING)
         self.write(cid, time_us, bytes(frame))
@@ -479,16 +490,22 @@ class McapLogger:
         self._json(f"/mavlink/{direction}/{mtype}", f"mavlink.{mtype}", schemas.mavlink_schema(type(msg)),
                    time_us, d)
 
+    def _foxglove_due(self, group: str, time_us: int) -> bool:
+        due = self._fox_next_us.get(group)
+        if due is not None and time_us < due:
+            return False
+        self._fox_next_us[group] = time_us + self._fox_period_us
+        return True
+
     def solution(self, sol: NavSolution) -> None:
         """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
-        ``/navsvc/pose`` and ``/tf`` (at ``foxglove_rate_hz``)."""
+        ``/navsvc/pose``, ``/tf`` and (with truth) ``/navsvc/error`` at ``foxglove_rate_hz``."""
         self._typed("/navsvc/solution", NavSolution, sol)
+        t = sol.time_us
+        if not self._foxglove_due("solution", t):
+            return
         if self._truth[1] is not None and sol.mode in _POSITIONED:
             self._live_error(sol)
-        t = sol.time_us
-        if self._fox_next_us is not None and t < self._fox_next_us:
-            return
-        self._fox_next_us = t + self._fox_period_us
         self._json("/navsvc/solution/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t,
                    _location_fix(t, "navsvc", sol.lat_rad, sol.lon_rad, sol.alt_m, sol.pos_sigma_m))
         n, e, d = sol.pos_n
@@ -518,8 +535,12 @@ class McapLogger:
             shift = (vel[0] * dt, vel[1] * dt, vel[2] * dt)
         else:
             return
-        n, e, d = lla_to_ned(sol.lat_rad, sol.lon_rad, sol.alt_m, (lat, lon, alt))
-        pos_err = (n - shift[0], e - shift[1], d - shift[2])
+        # Errors are metres: the local linearisation is exact to ~1e-6 of them and 20x cheaper
+        # than going through ECEF.
+        r_n, r_e = radii(lat)
+        pos_err = ((sol.lat_rad - lat) * (r_n + alt) - shift[0],
+                   (sol.lon_rad - lon) * (r_e + alt) * math.cos(lat) - shift[1],
+                   (alt - sol.alt_m) - shift[2])
         self._json("/navsvc/error", "navsvc.LiveError", LIVE_ERROR, t, {
             "time_us": t, "pos_err_ned_m": pos_err, "horiz_err_m": math.hypot(pos_err[0], pos_err[1]),
             "vel_err_ned_m_s": tuple(a - b for a, b in zip(sol.vel_n, vel)),
@@ -547,11 +568,12 @@ class McapLogger:
             self._typed("/imu", ImuSample, s)
 
     def truth(self, t: TruthSample) -> None:
-        """Ground truth on ``/truth`` and as a LocationFix on ``/truth/fix``."""
+        """Ground truth on ``/truth``, and as a LocationFix on ``/truth/fix`` at ``foxglove_rate_hz``."""
         self._typed("/truth", TruthSample, t)
         self._truth = (self._truth[1], t)
-        self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
-                   _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
+        if self._foxglove_due("truth", t.time_us):
+            self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
+                       _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
 
     def truth_biases(self, time_us: int, gyro_bias_b: tuple, accel_bias_b: tuple) -> None:
         """The simulator's true sensor biases on ``/truth/biases`` (for the report's bias figure)."""

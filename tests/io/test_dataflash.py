@@ -1,6 +1,7 @@
 """The DataFlash importer on the shared ArduPilot SITL logs, checked against pymavlink's DFReader."""
 
 import math
+import struct
 from pathlib import Path
 
 import numpy as np
@@ -79,7 +80,10 @@ def test_parameters_are_read_from_parm(log4):
     assert log4.declination_rad == pytest.approx(0.2076, abs=1e-4)
     # SITL delays its GPS by SIM_GPS_DELAY samples at SIM_GPS_HZ: the 200 ms the data README measured
     assert log4.gps_latency_s == pytest.approx(0.2)
-    assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2}
+    # SIM_GPS_NOISE 0 and no glitch: the simulated GPS has no error but its lag
+    assert log4.gps_error_free
+    assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2,
+                                      "gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0}
 
 
 def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):
@@ -285,3 +289,77 @@ def test_damage_inside_a_log_is_skipped_measured_and_quiet(tmp_path, capfd):
     assert len(full.references()) - 1 <= len(log.references()) <= len(full.references())
     assert abs(len(list(log.samples())) - len(list(full.samples()))) <= 1
     assert capfd.readouterr().err == ""
+
+
+def _with_second_gps(path, out, dlat_deg=1e-4):
+    """A copy of a log where every GPS and GPA record is followed by an instance-1 twin,
+    its latitude moved by ``dlat_deg``."""
+    r = DFReader.DFReader_binary(str(path))
+    data = bytearray(Path(path).read_bytes())
+    gps, gpa = r.formats[r.name_to_id["GPS"]], r.formats[r.name_to_id["GPA"]]
+    twins = {}
+    def at(fmt, col):  # byte offset of a field in a record
+        return 3 + struct.calcsize("<" + "".join(DFReader.FORMAT_TO_STRUCT[c][0] for c in fmt.format[:fmt.colhash[col]]))
+
+    lat_at = at(gps, "Lat")
+    for fmt in (gps, gpa):
+        inst_at = at(fmt, "I")
+        for o in r.offsets[fmt.type]:
+            rec = bytearray(data[o:o + fmt.len])
+            rec[inst_at] = 1
+            if fmt is gps:
+                lat = struct.unpack_from("<i", rec, lat_at)[0]
+                struct.pack_into("<i", rec, lat_at, lat + round(dlat_deg * 1e7))
+            twins[o + fmt.len] = bytes(rec)
+    r.close()
+    pieces, last = [], 0
+    for at in sorted(twins):
+        pieces += [bytes(data[last:at]), twins[at]]
+        last = at
+    pieces.append(bytes(data[last:]))
+    out.write_bytes(b"".join(pieces))
+    return out
+
+
+def test_several_gps_instances_are_told_apart_and_each_gets_its_own_accuracies(tmp_path):
+    p = _with_second_gps(DATA / "00000004.BIN", tmp_path / "twogps.BIN")
+    first = open_dataflash(p)
+    second = open_dataflash(p, DataflashConfig(gps_instance=1))
+    assert first.report.instances["GPS"] == (0, 1) == second.report.instances["GPS"]
+    _, g0, _, _ = _split(first)
+    _, g1, _, _ = _split(second)
+    assert len(g0) == len(g1) == 392
+    assert all(f.sensor_id == 0 for f in g0) and all(f.sensor_id == 1 for f in g1)
+    dlat = np.array([b.lat_rad - a.lat_rad for a, b in zip(g0, g1)])
+    np.testing.assert_allclose(dlat, math.radians(1e-4), atol=1e-12)
+    assert all(f.h_acc_m == 0.3 for f in g1)
+    assert first.report.dropped["GPS of other instances"] == 392
+
+
+def test_an_ekf2_log_gives_its_nkf1_reference(tmp_path):
+    # the same log with its XKF1 format renamed NKF1: EKF2 logs the same fields under that name
+    r = DFReader.DFReader_binary(str(DATA / "00000004.BIN"))
+    fmt_off = [o for o in r.offsets[0x80]]
+    r.close()
+    data = bytearray((DATA / "00000004.BIN").read_bytes())
+    renamed = 0
+    for o in fmt_off:
+        if data[o + 5:o + 9] == b"XKF1":  # FMT body: Type, Length, Name[4], ...
+            data[o + 5:o + 9] = b"NKF1"
+            renamed += 1
+    assert renamed == 1
+    p = tmp_path / "ekf2.BIN"
+    p.write_bytes(bytes(data))
+    log = open_dataflash(p)
+    full = open_dataflash(DATA / "00000004.BIN")
+    assert not log.references("XKF1")
+    assert [(x.time_us, x.lat_rad, x.vel_n) for x in log.references("NKF1")] == [
+        (x.time_us, x.lat_rad, x.vel_n) for x in full.references("XKF1")]
+    assert log.report.chosen["NKF1"] == 0 and "XKF1/NKF1" not in log.report.missing
+
+
+def test_the_summary_says_what_was_cut_and_missing(tmp_path):
+    p = _without(DATA / "00000004.BIN", {"XKF1", "SIM"}, tmp_path / "noekf.BIN")
+    text = open_dataflash(p).report.summary()
+    assert "missing: SIM, SIM2, XKF1/NKF1" in text
+    assert "the last 26 bytes are a record cut short" in open_dataflash(DATA / "00000004.BIN").report.summary()
