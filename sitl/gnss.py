@@ -204,9 +204,8 @@ def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Ge
         shift = err + mat @ lever
         vel = vel + np.einsum("nij,nj->ni", mat, np.cross(tr["rate_nb_b"], lever))
     r_n, r_e = radii_np(lat)
-    lat = lat + shift[:, 0] / (r_n + alt)
-    lon = lon + shift[:, 1] / ((r_e + alt) * np.cos(lat))
-    alt = alt - shift[:, 2]
+    lat, lon, alt = (lat + shift[:, 0] / (r_n + alt), lon + shift[:, 1] / ((r_e + alt) * np.cos(lat)),
+                     alt - shift[:, 2])
     vel = vel + verr
 
     fix = np.full(n, cfg.fix_type)
