@@ -113,6 +113,11 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
             summary["comparison"] = _compare(track, refs, truth)
         if dataflash is not None:
             notes = [dataflash.report.summary(), *notes]
+        elif suffix == ".mcap":
+            from .io.mcapread import LogReader
+            reader = LogReader(p)
+            if not reader.complete:
+                notes = [f"{p}: {reader.recovered}", *notes]
         if notes:
             summary["import"] = notes
         logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})

@@ -561,6 +561,14 @@ def summary_markdown(s: dict) -> str:
                       "| outage end [s] | length [s] | horizontal error [m] |", "|---|---|---|"]
             lines += [f"| {o['end_s']:.2f} | {o['length_s']:.2f} | {o['horizontal_error_m']:.2f} |"
                       for o in v["outage_end"]]
+    cmp_ = (s.get("service_summary") or {}).get("comparison")
+    if cmp_:
+        lines += ["", "## Side by side (the replay's comparison with the log's references)", "",
+                  "| pair | horizontal RMS [m] | CEP95 [m] | max [m] | vertical RMS [m] | epochs |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {name} | {_fmt(c.get('h_rms_m'), digits=3)} | {_fmt(c.get('h_cep95_m'), digits=3)} | "
+                  f"{_fmt(c.get('h_max_m'), digits=3)} | {_fmt(c.get('v_rms_m'), digits=3)} | {c.get('n', 0)} |"
+                  for name, c in cmp_.items()]
     lines += ["", "## Messages per topic", "", "| topic | messages |", "|---|---|"]
     lines += [f"| `{t}` | {c} |" for t, c in sorted(s["messages_per_topic"].items())]
     return "\n".join(lines) + "\n"

@@ -76,6 +76,8 @@ def _merge(a: dict, b: dict) -> dict:
 
 
 _CMD_REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE
+_COUNTS_SCHEMA = {"type": "object", "additionalProperties": {"type": "integer"},
+                  "description": "inputs dropped so far, by reason (codec reasons; filter:... for the filter's)"}
 
 
 class _Every:
@@ -124,6 +126,7 @@ class Pipeline:
         self._sol_every = _Every(out.solution_log_hz)
         self._truth_every = _Every(out.solution_log_hz)
         self._filter_every = _Every(out.filter_log_hz) if out.filter_log_hz > 0 else None
+        self._counts_every = _Every(1.0)
         self._status_every = _Every(min(out.status_log_hz, config.codec.estimator_status_hz or out.status_log_hz))
         self.now_us = 0
         self.first_us: int | None = None
@@ -196,6 +199,8 @@ class Pipeline:
             self._emit(self.encoder.status(st, sol))
             if self.logger:
                 self.logger.status(st)
+        if self.logger and self._counts_every.due(t):
+            self.logger.json("/navsvc/rejections", t, self.rejections(), "navsvc.Rejections", _COUNTS_SCHEMA)
         if self.logger and self._filter_every is not None and sol is not None and self._filter_every.due(t):
             self.logger.filter_inside(t, self.nav.inside())
         self._emit(self.encoder.heartbeat(t))
@@ -248,12 +253,17 @@ class Pipeline:
 
     # -- the end -----------------------------------------------------------------------------
 
+    def rejections(self) -> dict[str, int]:
+        """Every input dropped so far, by reason: the codec's, then the filter's (``filter:``)."""
+        out = dict(self.decoder.rejected())
+        out.update({f"filter:{k}": v for k, v in self.nav.rejected.items()})
+        return out
+
     def summary(self) -> dict:
         """Counts, mode time, rejections and (with truth) accuracy: for the terminal and the log."""
         dur = (self.now_us - self.first_us) / 1e6 if self.first_us is not None else 0.0
-        rejected = Counter(self.decoder.rejected())
+        rejected = self.rejections()
         received = {k: v for k, v in self.decoder.counts.items() if k not in rejected}
-        rejected.update({f"filter:{k}": v for k, v in self.nav.rejected.items()})
         out = {
             "duration_s": round(dur, 3),
             "messages_in": self.counts["in"],
@@ -395,7 +405,7 @@ class StatusLine:
         st = p.status
         mode = st.mode.name.lower() if st else "waiting"
         acc = f"hacc {st.pos_horiz_sigma_m:5.2f} m vacc {st.pos_vert_sigma_m:5.2f} m" if st and st.aligned else "hacc   -"
-        rej = sum(p.decoder.rejected().values()) + sum(p.nav.rejected.values())
+        rej = sum(p.rejections().values())
         t = (p.now_us - p.first_us) / 1e6 if p.first_us is not None else 0.0
         line = (f"t {t:7.1f} s  in {rin:6.0f}/s  out {rout:5.0f}/s  {mode:<10} {acc}  "
                 f"fixes {p.counts['fix_accepted'] + p.counts['fix_downweighted']}/"
