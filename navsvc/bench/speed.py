@@ -31,10 +31,14 @@ from ..io.mcaplog import McapLogger
 
 
 def make_log(path: Path, minutes: float, imu_hz: float | None = None, seed: int = 1) -> int:
-    """Write the emitter's `survey` frames to ``path``; returns the number of IMU frames."""
+    """Write the emitter's `survey` frames to ``path``; returns the number of IMU frames.
+
+    Truth (SIM_STATE) at 10 Hz: a vehicle's log has none, and at the IMU rate it would double
+    the messages both pipelines parse.
+    """
     from sitl.emitter import Emitter
     from sitl.scenario import load_scenario
-    overrides = {"duration_s": minutes * 60.0}
+    overrides = {"duration_s": minutes * 60.0, "truth": {"rate_hz": 10.0}}
     if imu_hz:
         overrides["imu"] = {"rate_hz": imu_hz}
     em = Emitter(load_scenario("survey", overrides), seed=seed)
@@ -52,6 +56,31 @@ def time_navsvc(log: Path, out: Path) -> tuple[float, dict]:
     t0 = time.perf_counter()
     summary = replay(log, output=out, quiet=True)
     return time.perf_counter() - t0, summary
+
+
+def time_stages(log: Path) -> dict[str, float]:
+    """Seconds for the stages alone, cumulatively: read the log, + decode, + filter (no log written)."""
+    from ..filter import Navigator
+    from ..io.codec import Decoder
+    from ..io.mcapread import LogReader
+    from ..types import GnssFix, ImuSample
+    t0 = time.perf_counter()
+    for _ in LogReader(log).raw_frames():
+        pass
+    t_read = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    dec = Decoder()
+    samples = [d.sample for _, _, f in LogReader(log).raw_frames() for d in dec.feed(f) if d.sample is not None]
+    t_decode = time.perf_counter() - t0
+    nav = Navigator()
+    t0 = time.perf_counter()
+    for x in samples:
+        if isinstance(x, ImuSample):
+            nav.add_imu(x)
+        elif isinstance(x, GnssFix):
+            nav.add_gnss(x)
+    t_filter = time.perf_counter() - t0
+    return {"read": t_read, "read+decode": t_decode, "filter": t_filter}
 
 
 def time_straightforward(log: Path, out: Path) -> float:
@@ -139,6 +168,7 @@ def run(args) -> int:
         n_imu = make_log(log, minutes)
         t_nav, summary = time_navsvc(log, Path(d) / "navsvc-out.mcap")
         t_ref = time_straightforward(log, Path(d) / "ref-out.mcap")
+        stages = time_stages(log)
     mem_mb, mem_imu = peak_memory_mb(mem_minutes, 400.0)
     nav_rate = n_imu / t_nav
     ref_rate = n_imu / t_ref
@@ -146,8 +176,13 @@ def run(args) -> int:
         ["navsvc replay", n_imu, t_nav, nav_rate, nav_rate / ref_rate],
         ["straightforward", n_imu, t_ref, ref_rate, 1.0],
     ]
-    print(f"bench speed: survey {minutes:g} min, IMU 200 Hz, GPS 5 Hz, solution 50 Hz to MCAP (1 core)")
+    print(f"bench speed: survey {minutes:g} min, IMU 200 Hz, GPS 5 Hz, truth 10 Hz, solution 50 Hz to MCAP (1 core)")
     print_table(["pipeline", "imu msgs", "seconds", "imu msg/s", "ratio"], rows)
+    print("where navsvc's time goes (us per IMU message):")
+    per = {k: v / n_imu * 1e6 for k, v in stages.items()}
+    rest = t_nav / n_imu * 1e6 - per["read+decode"] - per["filter"]
+    print_table(["read MCAP", "decode", "filter", "pipeline + MCAP writing", "total"],
+                [[per["read"], per["read+decode"] - per["read"], per["filter"], rest, t_nav / n_imu * 1e6]])
     print(f"peak memory, replay of a {mem_minutes:g}-minute 400 Hz log ({mem_imu} IMU msgs): {mem_mb:.0f} MB")
     print("targets: >= 100,000 IMU msg/s, >= 5x the straightforward pipeline, < 300 MB for 1 h at 400 Hz")
     write_json(args.json, {
@@ -155,6 +190,7 @@ def run(args) -> int:
         "navsvc_s": t_nav, "navsvc_imu_msgs_per_s": nav_rate,
         "straightforward_s": t_ref, "straightforward_imu_msgs_per_s": ref_rate,
         "ratio": nav_rate / ref_rate,
+        "stage_us_per_imu": {k: v / n_imu * 1e6 for k, v in stages.items()},
         "memory_log_minutes": mem_minutes, "memory_imu_hz": 400, "memory_imu_messages": mem_imu,
         "peak_rss_mb": mem_mb, "cpu_count": os.cpu_count(),
         "navsvc_horiz_rms_m": (summary.get("vs_truth") or {}).get("horiz_rms_m"),
