@@ -1,8 +1,8 @@
 """``navsvc bench scenarios``: a scorecard per emitter scenario.
 
 For each scenario and seed the emitter's samples go through a Navigator
-(defaults, plus the scenario's declination, lever arm and latency: what an
-operator configures), and the output is compared with the truth: horizontal
+(defaults, plus the scenario's declination, lever arm, latency and the
+receiver's correlated error budget: what an operator configures), and the output is compared with the truth: horizontal
 and vertical RMS, CEP50/CEP95, the error at the end of each outage and
 whether it is inside the filter's own 3-sigma, the time to recover after each
 glitch, fixes rejected inside and outside glitches, and the NEES of position
@@ -55,8 +55,11 @@ class Flight:
 
 
 def operator_config(scenario, mapping: dict | None = None) -> FilterConfig:
-    """The filter configuration an operator of this vehicle would set: declination, lever arm, latency."""
+    """The filter configuration an operator of this vehicle would set: declination, lever arm, latency,
+    and the receiver's correlated error budget (from its data sheet: here the emitter's receiver model)."""
     m = {"align": {}, "gps": {}}
+    g = scenario.gnss
+    m["gps"].update(pos_gm_h_m=g.pos_gm_h_m, pos_gm_v_m=g.pos_gm_v_m, pos_gm_tau_s=g.pos_gm_tau_s)
     field_n = scenario.imu.mag_field_n_gauss
     m["align"]["mag_declination_rad"] = math.atan2(field_n[1], field_n[0])
     m["gps"]["lever_arm_b"] = list(scenario.gnss.lever_arm_b_m)
