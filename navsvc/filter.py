@@ -65,7 +65,7 @@ from .config import build, param, section
 from .errors import ConfigError
 from .error_models import ATT, BA, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .kalman import ErrorStateKalman, Gate
-from .rotation import euler_to_quat, quat_mul, quat_to_dcm, rotvec_to_quat, skew
+from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat, skew
 from .strapdown import Strapdown
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution)
@@ -771,9 +771,13 @@ class Navigator:
         ins.vn -= full[3]
         ins.ve -= full[4]
         ins.vd -= full[5]
-        q = quat_mul(rotvec_to_quat(full[ATT]), ins.quat_nb)  # C(true) = (I + [phi x]) C(ins)
-        q = q / np.linalg.norm(q)
-        ins.qw, ins.qx, ins.qy, ins.qz = (float(v) for v in q)
+        # C(true) = (I + [phi x]) C(ins): q <- q(phi) * q, first order (phi is small after every fix)
+        px, py, pz = 0.5 * full[6], 0.5 * full[7], 0.5 * full[8]
+        qw, qx, qy, qz = ins.qw, ins.qx, ins.qy, ins.qz
+        qw, qx, qy, qz = (qw - px * qx - py * qy - pz * qz, qx + px * qw + py * qz - pz * qy,
+                          qy - px * qz + py * qw + pz * qx, qz + px * qy - py * qx + pz * qw)
+        k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        ins.qw, ins.qx, ins.qy, ins.qz = qw * k, qx * k, qy * k, qz * k
         for i in range(3):
             ins.accel_bias_b[i] += full[9 + i]
             ins.gyro_bias_b[i] += full[12 + i]
@@ -782,7 +786,7 @@ class Navigator:
         for idx, gain in ((m.sa_idx, ins.accel_gain_b), (m.sg_idx, ins.gyro_gain_b)):
             for i, j in enumerate(idx):
                 gain[i] *= 1.0 - float(kf.x[j])
-        kf.x[self.model.ins_idx] = 0.0
+        kf.x[:len(self.model.ins_idx)] = 0.0  # the INS states come first
         o = self._hist_off
         o[1] += dlat
         o[2] += dlon
