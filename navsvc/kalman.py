@@ -14,7 +14,8 @@ velocity) of one GNSS fix:
   paper's adaptive correction of R against large random deviations);
 * a slow innovation-based estimate of the R scale (IAE, Mohamed & Schwarz 1999):
   ``k = (nu^T nu - tr(H P H^T)) / tr(R)``, exponentially averaged over the
-  fused fixes and held in [1, r_scale_max], follows a receiver noisier than it says.
+  fused fixes and held in [1, r_scale_max], follows a receiver noisier than it
+  says; it is applied once it has averaged a full window of fixes.
 """
 
 from __future__ import annotations
@@ -118,13 +119,15 @@ class GroupTest:
 class Gate:
     """Chi-square gate with per-fix down-weighting and a slow adaptive R scale for one group."""
 
-    __slots__ = ("dof", "gate", "soft", "r_scale", "alpha", "r_scale_max")
+    __slots__ = ("dof", "gate", "soft", "r_scale", "alpha", "r_scale_max", "_estimate", "_count")
 
     def __init__(self, dof: int, gate_prob: float, downweight_prob: float, window: float, r_scale_max: float):
         self.dof = dof
         self.gate = chi2_quantile(gate_prob, dof)
         self.soft = chi2_quantile(downweight_prob, dof)
-        self.r_scale = 1.0
+        self.r_scale = 1.0  # the scale applied: the estimate, once it has averaged a full window
+        self._estimate = 1.0
+        self._count = 0
         self.alpha = 1.0 / window
         self.r_scale_max = r_scale_max
 
@@ -146,5 +149,9 @@ class Gate:
     def learn(self, nu: np.ndarray, hph: np.ndarray, R: np.ndarray) -> None:
         """Feed a fused innovation to the innovation-based R scale estimate."""
         k = (float(nu @ nu) - float(np.trace(hph))) / float(np.trace(R))
-        s = (1.0 - self.alpha) * self.r_scale + self.alpha * k
-        self.r_scale = min(self.r_scale_max, max(1.0, s))
+        s = (1.0 - self.alpha) * self._estimate + self.alpha * k
+        self._estimate = min(self.r_scale_max, max(1.0, s))
+        self._count += 1
+        # a handful of innovations says little about R: apply the estimate after a full window
+        if self._count * self.alpha >= 1.0:
+            self.r_scale = self._estimate
