@@ -90,3 +90,40 @@ def test_paper_model_is_equations_1_to_5():
     # tilt and gyro-drift couplings agree with the full model's, up to Earth-rate terms
     np.testing.assert_allclose((t @ f)[3:8][:, [P_PHIY, 7, P_WX, 8]], (full_f @ t)[3:8][:, [P_PHIY, 7, P_WX, 8]],
                                atol=1e-4)
+
+
+@pytest.mark.parametrize("state,size", [(15, 3e-3), (16, 3e-3), (17, 3e-3), (18, 3e-3), (19, 3e-3), (20, 3e-3)])
+def test_scale_factor_columns_match_the_mechanisation(state, size):
+    # GIVEN the full model with accelerometer (15-17) and gyro (18-20) scale-factor states
+    model = FullModel(NOISE, None, (3e-3, 5e-3))
+    assert model.sa_idx == [15, 16, 17] and model.sg_idx == [18, 19, 20]
+
+    def fly(dk):
+        # dk = true scale error - corrected one; the truth has none, so the INS over-corrects by -dk
+        sd = Strapdown(0, LAT, LON, ALT, V0, Q0)
+        sd.accel_gain_b = [1.0 + v for v in dk[0:3]]
+        sd.gyro_gain_b = [1.0 + v for v in dk[3:6]]
+        points = []
+        for k in range(STEPS + 1):
+            sd.step(k * DT_US, GYRO, ACCEL)
+            if k:
+                f_n, t = sd.take_force()
+                rate_b, force_b = sd.take_body_means(t)
+                points.append(NavPoint(sd.lat, sd.alt, np.array(sd.vel_n), sd.mat_nb(), np.array(f_n), sd.gravity,
+                                       np.array(force_b), np.array(rate_b)))
+        return sd, points
+
+    nominal, points = fly(np.zeros(6))
+    dx = np.zeros(21)
+    dx[state] = size
+    perturbed, _ = fly(dx[15:21])
+    # WHEN the transition is chained along the nominal trajectory
+    phi = np.eye(21)
+    for p in points:
+        step, _ = model.transition(p, DT_US * 1e-6)
+        phi = step @ phi
+    predicted = (phi @ dx)[:9]
+    actual = error_between(perturbed, nominal)[:9]
+    # THEN the navigation errors the scale error causes are the model's
+    floor = np.array([1e-3] * 3 + [1e-4] * 3 + [1e-8] * 3)
+    np.testing.assert_array_less(np.abs(actual - predicted), 0.03 * np.abs(predicted) + floor)
