@@ -261,3 +261,17 @@ def test_heading_from_the_receiver_at_rest_and_from_the_course_once_moving():
     assert 3.0 + 3.0 / 1.5 <= start < 3.0 + 3.0 / 1.5 + 0.5  # rest 3 s, then 1.5 m/s^2
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 30 * S]).max() < 1.0
+
+
+def test_position_only_fixes_still_navigate():
+    # GIVEN fixes without velocity (and so no course either: heading from the magnetometer)
+    run = flight(mag=True)
+    fixes = [dataclasses.replace(f, vel_ne=None, vel_d=None) for f in run.fixes]
+    declination = math.atan2(0.02, 0.22)
+    nav, sols, reps, _ = fly(run, fixes, cfg=config(align={"mag_declination_rad": declination}))
+    t, pe, _ = truthgen.errors(sols, run)
+    # THEN every fix is fused on position alone, with an empty velocity part in its report
+    used = [r for _, r in reps if r.outcome != FixOutcome.USED_FOR_ALIGNMENT]
+    assert all(r.outcome in (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED) for r in used)
+    assert all(len(r.innovation) == 3 for r in used)
+    assert np.sqrt(np.mean(horizontal(pe[t > 30 * S]) ** 2)) < 0.6
