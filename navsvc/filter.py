@@ -229,6 +229,7 @@ class Navigator:
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
         self._max_gap_us = int(round(cfg.imu.max_gap_s * 1e6))
+        self._max_rate, self._max_accel = cfg.imu.max_rate_rad_s, cfg.imu.max_accel_m_s2
         self._max_coast_us = int(round(cfg.imu.max_coast_s * 1e6))
 
         self.origin: tuple[float, float, float] | None = None
@@ -272,7 +273,7 @@ class Navigator:
             alignment or when the sample is rejected (counted in ``rejected``).
         """
         g, a = s.gyro_b, s.accel_b
-        gm, am = self.config.imu.max_rate_rad_s, self.config.imu.max_accel_m_s2
+        gm, am = self._max_rate, self._max_accel
         # one chained comparison per component also rejects NaN (every comparison is False)
         if not (-gm < g[0] < gm and -gm < g[1] < gm and -gm < g[2] < gm
                 and -am < a[0] < am and -am < a[1] < am and -am < a[2] < am):
