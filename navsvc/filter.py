@@ -65,7 +65,7 @@ from .config import build, param, section
 from .errors import ConfigError
 from .error_models import ATT, BA, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .kalman import ErrorStateKalman, Gate
-from .rotation import euler_to_quat, quat_mul, quat_to_dcm, rotvec_to_quat, skew
+from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat, skew
 from .strapdown import Strapdown
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution)
@@ -101,10 +101,10 @@ class GpsConfig:
     pos_sigma_m: float = param(2.5, unit="m", lo=0.01, hi=1000.0, doc="horizontal 1-sigma when the fix has none")
     alt_sigma_m: float = param(5.0, unit="m", lo=0.01, hi=1000.0, doc="vertical 1-sigma when the fix has none")
     vel_sigma_m_s: float = param(0.5, unit="m/s", lo=0.001, hi=100.0, doc="velocity 1-sigma when the fix has none")
-    pos_gm_h_m: float = param(1.0, unit="m", lo=0.0, hi=100.0,
-                              doc="correlated (Gauss-Markov) part of the horizontal position error, per axis; "
-                                  "0: fixes are white (no GNSS error states)")
-    pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
+    pos_gm_h_m: float = param(0.0, unit="m", lo=0.0, hi=100.0,
+                              doc="correlated (Gauss-Markov) part of the horizontal position error, per axis "
+                                  "(the receiver's error budget); 0: fixes are white, no GNSS error states")
+    pos_gm_v_m: float = param(0.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
     pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
     pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
@@ -229,6 +229,7 @@ class Navigator:
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
         self._max_gap_us = int(round(cfg.imu.max_gap_s * 1e6))
+        self._max_rate, self._max_accel = cfg.imu.max_rate_rad_s, cfg.imu.max_accel_m_s2
         self._max_coast_us = int(round(cfg.imu.max_coast_s * 1e6))
 
         self.origin: tuple[float, float, float] | None = None
@@ -272,7 +273,7 @@ class Navigator:
             alignment or when the sample is rejected (counted in ``rejected``).
         """
         g, a = s.gyro_b, s.accel_b
-        gm, am = self.config.imu.max_rate_rad_s, self.config.imu.max_accel_m_s2
+        gm, am = self._max_rate, self._max_accel
         # one chained comparison per component also rejects NaN (every comparison is False)
         if not (-gm < g[0] < gm and -gm < g[1] < gm and -gm < g[2] < gm
                 and -am < a[0] < am and -am < a[1] < am and -am < a[2] < am):
@@ -771,9 +772,13 @@ class Navigator:
         ins.vn -= full[3]
         ins.ve -= full[4]
         ins.vd -= full[5]
-        q = quat_mul(rotvec_to_quat(full[ATT]), ins.quat_nb)  # C(true) = (I + [phi x]) C(ins)
-        q = q / np.linalg.norm(q)
-        ins.qw, ins.qx, ins.qy, ins.qz = (float(v) for v in q)
+        # C(true) = (I + [phi x]) C(ins): q <- q(phi) * q, first order (phi is small after every fix)
+        px, py, pz = 0.5 * full[6], 0.5 * full[7], 0.5 * full[8]
+        qw, qx, qy, qz = ins.qw, ins.qx, ins.qy, ins.qz
+        qw, qx, qy, qz = (qw - px * qx - py * qy - pz * qz, qx + px * qw + py * qz - pz * qy,
+                          qy - px * qz + py * qw + pz * qx, qz + px * qy - py * qx + pz * qw)
+        k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        ins.qw, ins.qx, ins.qy, ins.qz = qw * k, qx * k, qy * k, qz * k
         for i in range(3):
             ins.accel_bias_b[i] += full[9 + i]
             ins.gyro_bias_b[i] += full[12 + i]
@@ -782,7 +787,7 @@ class Navigator:
         for idx, gain in ((m.sa_idx, ins.accel_gain_b), (m.sg_idx, ins.gyro_gain_b)):
             for i, j in enumerate(idx):
                 gain[i] *= 1.0 - float(kf.x[j])
-        kf.x[self.model.ins_idx] = 0.0
+        kf.x[:len(self.model.ins_idx)] = 0.0  # the INS states come first
         o = self._hist_off
         o[1] += dlat
         o[2] += dlon
