@@ -101,10 +101,13 @@ class GpsConfig:
     pos_sigma_m: float = param(2.5, unit="m", lo=0.01, hi=1000.0, doc="horizontal 1-sigma when the fix has none")
     alt_sigma_m: float = param(5.0, unit="m", lo=0.01, hi=1000.0, doc="vertical 1-sigma when the fix has none")
     vel_sigma_m_s: float = param(0.5, unit="m/s", lo=0.001, hi=100.0, doc="velocity 1-sigma when the fix has none")
-    pos_gm_h_m: float = param(0.0, unit="m", lo=0.0, hi=100.0,
+    # A stand-alone receiver's error is mostly slow (atmosphere, orbits): 1 m / 2 m over a minute is
+    # a typical single-frequency budget. Treating it as white would make the filter average it away
+    # and report a 1-sigma several times too small; set 0 for DGPS/RTK or a noise-free simulator.
+    pos_gm_h_m: float = param(1.0, unit="m", lo=0.0, hi=100.0,
                               doc="correlated (Gauss-Markov) part of the horizontal position error, per axis "
                                   "(the receiver's error budget); 0: fixes are white, no GNSS error states")
-    pos_gm_v_m: float = param(0.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
+    pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
     pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
     pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
