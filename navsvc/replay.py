@@ -17,7 +17,8 @@ from .config import apply_overrides, from_flat, to_dict
 from .errors import ConfigError, InputError
 from .io.mcaplog import McapLogger, run_metadata
 from .types import NavMode, TruthSample
-from .service import Pacer, Pipeline, ServiceConfig, file_frames, format_summary, load_config, open_link
+from .io.pacing import Pacer
+from .service import Pipeline, ServiceConfig, file_frames, format_summary, load_config, open_link
 
 
 def parse_outage(text: str) -> tuple[float, float]:

@@ -24,6 +24,7 @@ from .errors import ConfigError, InputError
 from .filter import FilterConfig, Navigator
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
+from .io.pacing import Every, Pacer
 from .scoring import TruthScore
 from .types import FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, TruthSample
 
@@ -80,25 +81,6 @@ _COUNTS_SCHEMA = {"type": "object", "additionalProperties": {"type": "integer"},
                   "description": "inputs dropped so far, by reason (codec reasons; filter:... for the filter's)"}
 
 
-class _Every:
-    """True once per period of sample time (0 Hz: always)."""
-
-    __slots__ = ("period_us", "next_us")
-
-    def __init__(self, hz: float):
-        self.period_us = int(round(1e6 / hz)) if hz > 0 else 0
-        self.next_us: int | None = None
-
-    def due(self, t: int) -> bool:
-        if self.period_us == 0:
-            return True
-        if self.next_us is None or t >= self.next_us:
-            # stay on the grid after gaps, so replays of cut logs keep the same epochs
-            self.next_us = (t // self.period_us + 1) * self.period_us
-            return True
-        return False
-
-
 class Pipeline:
     """Bytes in, navigation out: decode, filter, encode, log. No wall clock.
 
@@ -123,11 +105,11 @@ class Pipeline:
         out = config.output
         self._log_raw = logger is not None and out.log_raw
         self._log_decoded = logger is not None and out.log_decoded
-        self._sol_every = _Every(out.solution_log_hz)
-        self._truth_every = _Every(out.solution_log_hz)
-        self._filter_every = _Every(out.filter_log_hz) if out.filter_log_hz > 0 else None
-        self._counts_every = _Every(1.0)
-        self._status_every = _Every(min(out.status_log_hz, config.codec.estimator_status_hz or out.status_log_hz))
+        self._sol_every = Every(out.solution_log_hz)
+        self._truth_every = Every(out.solution_log_hz)
+        self._filter_every = Every(out.filter_log_hz) if out.filter_log_hz > 0 else None
+        self._counts_every = Every(1.0)
+        self._status_every = Every(min(out.status_log_hz, config.codec.estimator_status_hz or out.status_log_hz))
         self.now_us = 0
         self.first_us: int | None = None
         self.solution: NavSolution | None = None
@@ -358,25 +340,6 @@ def file_frames(path: str) -> Iterator[tuple[int, bytes]]:
         from .io.tlog import read_tlog
         return iter(read_tlog(p))
     raise InputError(f"{p}: not a log navsvc can replay as a source (.mcap, .tlog)")
-
-
-class Pacer:
-    """Sleeps so that sample times pass at wall-clock speed (the only clock reader here)."""
-
-    def __init__(self):
-        self._t0_wall: float | None = None
-        self._t0_us = 0
-
-    def wait(self, time_us: int) -> None:
-        now = time.monotonic()
-        if self._t0_wall is None:
-            self._t0_wall, self._t0_us = now, time_us
-            return
-        ahead = (time_us - self._t0_us) / 1e6 - (now - self._t0_wall)
-        if ahead > 0.002:
-            time.sleep(ahead)
-        elif ahead < -1.0:  # fell far behind (a stall): re-anchor rather than burst
-            self._t0_wall, self._t0_us = now, time_us
 
 
 class StatusLine:

@@ -8,10 +8,10 @@ wrote. A .tlog is stamped with SYSTEM_TIME's wall clock (boot epoch + time_us).
 
 from __future__ import annotations
 
-import time
 from collections.abc import Iterable
 
 from navsvc.errors import LinkError
+from navsvc.io.pacing import Pacer
 
 from .emitter import UNIX_EPOCH_AT_BOOT_US
 
@@ -132,24 +132,6 @@ def open_sink(out: str, metadata: dict[str, str] | None = None, sysid: int = 1, 
     if out.lower().startswith(_CONNECTIONS):
         return MavlinkSink(out, sysid)
     return RawFileSink(out)
-
-
-class Pacer:
-    """Holds frames back until their simulated time has passed on the wall clock."""
-
-    def __init__(self, clock=time.monotonic, sleep=time.sleep):
-        self._clock, self._sleep = clock, sleep
-        self._t0_wall: float | None = None
-        self._t0_us = 0
-
-    def wait(self, time_us: int) -> None:
-        now = self._clock()
-        if self._t0_wall is None:
-            self._t0_wall, self._t0_us = now, time_us
-            return
-        ahead = (time_us - self._t0_us) * 1e-6 - (now - self._t0_wall)
-        if ahead > 0.001:  # sleeping for less costs more than it keeps
-            self._sleep(ahead)
 
 
 def pump(frames: Iterable[tuple[int, bytes]], sink, pacer: Pacer | None = None, progress=None) -> int:

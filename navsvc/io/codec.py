@@ -103,6 +103,7 @@ from ..config import param, section
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
 from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
+from .pacing import Every
 from .timeline import Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
@@ -777,27 +778,6 @@ def _upper_triangle(m: list[list[float]]) -> list[float]:
     return [m[r][c] for r in range(len(m)) for c in range(r, len(m))]
 
 
-class _Rate:
-    """Due when ``time_us`` has reached the next slot; 0 Hz = always due."""
-
-    __slots__ = ("period_us", "next_us")
-
-    def __init__(self, hz: float):
-        self.period_us = int(round(1e6 / hz)) if hz > 0 else 0
-        self.next_us: int | None = None
-
-    def due(self, time_us: int) -> bool:
-        if self.period_us == 0:
-            return True
-        nxt = self.next_us
-        if nxt is not None and time_us < nxt:
-            return False
-        # keep the slot grid (exact mean rate) unless a whole period was missed
-        self.next_us = time_us + self.period_us if nxt is None or time_us - nxt >= self.period_us \
-            else nxt + self.period_us
-        return True
-
-
 class Encoder:
     """Typed outputs -> MAVLink 2 frames, signed when a key is configured.
 
@@ -822,9 +802,9 @@ class Encoder:
         self.unix_offset_us = unix_offset_us
         self._seq = 0
         self._sign_ts = 0
-        self._pos_rate = _Rate(cfg.local_position_hz)
-        self._status_rate = _Rate(cfg.estimator_status_hz)
-        self._hb_rate = _Rate(cfg.heartbeat_hz)
+        self._pos_rate = Every(cfg.local_position_hz)
+        self._status_rate = Every(cfg.estimator_status_hz)
+        self._hb_rate = Every(cfg.heartbeat_hz)
         self._mode = NavMode.WAITING
         self._origin_alt_m: float | None = None
         self.counts: Counter = Counter()
