@@ -39,8 +39,12 @@ SCENARIO = {"acc_x": "accx", "acc_y": "accy", "gyro_z": "gyroz"}
 # except for the one error under test, which may be as large as the table's
 # (1 m/s^2, 0.01 rad/s), white DGPS. The IMU is otherwise ideal; the small white
 # noise terms only keep Q from being zero.
+# The paper's model has no heading error: once a gyro_z bias has turned the heading, its
+# predictions disagree with DGPS beyond any gate, and a gated filter would coast on a wrong
+# model for the whole run. The paper's system takes DGPS as its primary source, so its rows
+# re-anchor to DGPS after 1 s of rejections (the full model keeps the 20 s default).
 MODEL_CONFIG = {
-    "paper": {"model": "paper", "scheme": "cascade"},
+    "paper": {"model": "paper", "scheme": "cascade", "gate": {"reset_after_s": 1.0}},
     "full": {"model": "full", "scheme": "feedback"},
 }
 COMMON = {

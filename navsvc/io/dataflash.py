@@ -156,6 +156,13 @@ class DataflashLog:
         return None
 
     @property
+    def imu_rate_hz(self) -> float | None:
+        """The median rate of the IMU instance used, or None without IMU samples."""
+        if self._imu is None or len(self._imu["time_us"]) < 2:
+            return None
+        return 1e6 / float(np.median(np.diff(self._imu["time_us"])))
+
+    @property
     def gps_error_free(self) -> bool:
         """A simulator's GPS with neither noise nor glitches (``SIM_GPS_NOISE`` 0): only its lag."""
         p = self.params
@@ -169,8 +176,14 @@ class DataflashLog:
         The declination (``COMPASS_DEC``), the GPS latency, and, for a simulator
         whose GPS has no error, no correlated GNSS error states: modelling 1 m of
         correlated error that is not there costs 0.3-0.8 m on the shared SITL logs.
+        An IMU logged below 100 Hz is a sampled, not an integrated, signal: the
+        motion between samples is lost and acts on the INS like a wandering gyro
+        bias, so the gyro bias is let wander faster (5e-4 rad/s; with the default
+        2e-4 the 30 s outages of the shared logs end outside the filter's 3-sigma).
         """
         out = {}
+        if self.imu_rate_hz is not None and self.imu_rate_hz < 100.0:
+            out["imu.gyro_bias_sigma"] = 5e-4
         if self.declination_rad is not None:
             out["align.mag_declination_rad"] = self.declination_rad
         if self.gps_latency_s is not None:

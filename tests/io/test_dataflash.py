@@ -82,8 +82,11 @@ def test_parameters_are_read_from_parm(log4):
     assert log4.gps_latency_s == pytest.approx(0.2)
     # SIM_GPS_NOISE 0 and no glitch: the simulated GPS has no error but its lag
     assert log4.gps_error_free
+    # and its IMU is logged at 25 Hz: sampled, so the gyro bias may wander faster
+    assert log4.imu_rate_hz == pytest.approx(25.0, rel=0.01)
     assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2,
-                                      "gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0}
+                                      "gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0,
+                                      "imu.gyro_bias_sigma": 5e-4}
 
 
 def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):

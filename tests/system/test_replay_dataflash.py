@@ -39,3 +39,11 @@ def test_cli_replay_exits_0_and_a_missing_file_exits_2(tmp_path, capsys):
     assert "navsvc-truth" in capsys.readouterr().out
     assert main(["replay", str(tmp_path / "nope.BIN")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_an_injected_30_s_outage_ends_inside_the_filters_3_sigma(tmp_path):
+    s = replay(LOG, output=tmp_path / "out.mcap", quiet=True, gps_outages=["25:55"])
+    ends = s["vs_truth"]["outage_ends"]
+    assert len(ends) == 1 and ends[0]["length_s"] > 25
+    assert ends[0]["inside_3sigma"], ends[0]
+    assert 1.0 < ends[0]["horiz_err_m"] < 60.0
