@@ -283,20 +283,30 @@ def _within_3sigma(data: LogData, err) -> list[float]:
     return [float(ok[:, k].mean()) for k in range(3)]
 
 
+def _truth_span(data: LogData):
+    """``(truth order, sorted truth times, solution times, positioned solutions inside the truth's
+    span)``, or None without truth or solution."""
+    if len(data.truth) < 2 or not len(data.sol):
+        return None
+    tt = data.truth.a("t")
+    order = np.argsort(tt, kind="stable")
+    tt = tt[order]
+    st = data.sol.a("t")
+    use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
+    return order, tt, st, use
+
+
 def attitude_errors(data: LogData):
     """Solution attitude minus truth as (roll, pitch, yaw) of ``q_true^-1 * q_sol``, rad.
 
     Returns ``(t_us, err, att_sigma)`` or None; truth quaternions are
     interpolated component-wise and renormalised (truth comes at a high rate).
     """
-    if len(data.truth) < 2 or not len(data.sol):
+    span = _truth_span(data)
+    if span is None:
         return None
-    tt = data.truth.a("t")
-    order = np.argsort(tt, kind="stable")
-    tt = tt[order]
+    order, tt, st, use = span
     tq = data.truth.a("q")[order]
-    st = data.sol.a("t")
-    use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
     sq = data.sol.a("q")[use]
     t = st[use]
     if not t.size or not np.isfinite(tq).all():
@@ -328,15 +338,12 @@ def errors(data: LogData):
 
     ``None`` when there is no truth or no positioned solution inside its span.
     """
-    if len(data.truth) < 2 or not len(data.sol):
+    span = _truth_span(data)
+    if span is None:
         return None
-    tt = data.truth.a("t")
-    order = np.argsort(tt, kind="stable")
-    tt = tt[order]
+    order, tt, st, use = span
     t_ned = data.truth.a("ned")[order]
     t_vel = data.truth.a("vel")[order]
-    st = data.sol.a("t")
-    use = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & (st >= tt[0]) & (st <= tt[-1])
     if not use.any():
         return None
     s_ned = data.sol.a("ned")[use]
