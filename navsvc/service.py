@@ -423,7 +423,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         if source == "sim":
             frames, extra = sim_frames(scenario, seed, duration_s)
             info.update(extra)
-        elif Path(source).suffix in (".mcap", ".tlog") or Path(source).exists():
+        elif Path(source).suffix.lower() in (".mcap", ".tlog"):  # a serial device path is a link
             frames = file_frames(source)
         else:
             link = open_link(source)

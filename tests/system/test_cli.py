@@ -81,3 +81,11 @@ def test_garbage_between_frames_is_counted_and_navigation_goes_on(tmp_path):
     assert summary["vs_truth"]["horiz_rms_m"] < 3.0
     counts = [m for _, _, m in LogReader(tmp_path / "g.mcap").messages(["/navsvc/rejections"])]
     assert counts and counts[-1].get("bad_crc", 0) >= 20
+
+
+def test_a_recorded_log_is_a_source_too(tmp_path):
+    from pathlib import Path
+    golden = Path(__file__).resolve().parents[1] / "golden" / "survey-30s.mcap"
+    summary = run(load_config(), source=str(golden), log=str(tmp_path / "again.mcap"), fast=True, quiet=True)
+    assert summary["fixes"]["accepted"] > 100
+    assert summary["vs_truth"]["horiz_rms_m"] < 3.0
