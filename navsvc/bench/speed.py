@@ -30,6 +30,9 @@ from . import print_table, write_json
 from ..io.mcaplog import McapLogger
 
 
+REPEAT = 3
+
+
 def make_log(path: Path, minutes: float, imu_hz: float | None = None, seed: int = 1) -> int:
     """Write the emitter's `survey` frames to ``path``; returns the number of IMU frames.
 
@@ -166,9 +169,15 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory() as d:
         log = Path(d) / "survey.mcap"
         n_imu = make_log(log, minutes)
-        t_nav, summary = time_navsvc(log, Path(d) / "navsvc-out.mcap")
-        t_ref = time_straightforward(log, Path(d) / "ref-out.mcap")
-        stages = time_stages(log)
+        # best of REPEAT, the two pipelines interleaved: the machines are shared, and the
+        # fastest run is the one least disturbed by others
+        t_nav = t_ref = math.inf
+        for _ in range(REPEAT):
+            t, summary = time_navsvc(log, Path(d) / "navsvc-out.mcap")
+            t_nav = min(t_nav, t)
+            t_ref = min(t_ref, time_straightforward(log, Path(d) / "ref-out.mcap"))
+        runs = [time_stages(log) for _ in range(REPEAT)]
+        stages = {k: min(r[k] for r in runs) for k in runs[0]}
     mem_mb, mem_imu = peak_memory_mb(mem_minutes, 400.0)
     nav_rate = n_imu / t_nav
     ref_rate = n_imu / t_ref
@@ -176,7 +185,8 @@ def run(args) -> int:
         ["navsvc replay", n_imu, t_nav, nav_rate, nav_rate / ref_rate],
         ["straightforward", n_imu, t_ref, ref_rate, 1.0],
     ]
-    print(f"bench speed: survey {minutes:g} min, IMU 200 Hz, GPS 5 Hz, truth 10 Hz, solution 50 Hz to MCAP (1 core)")
+    print(f"bench speed: survey {minutes:g} min, IMU 200 Hz, GPS 5 Hz, truth 10 Hz, solution 50 Hz to MCAP "
+          f"(1 core, best of {REPEAT})")
     print_table(["pipeline", "imu msgs", "seconds", "imu msg/s", "ratio"], rows)
     print("where navsvc's time goes (us per IMU message):")
     per = {k: v / n_imu * 1e6 for k, v in stages.items()}
