@@ -100,6 +100,7 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     with McapLogger.from_config(output, config.log, meta) as logger:
         pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages)
         track = _SolutionTrack(pipe)
+        truth: list = []
         if dataflash is None:
             _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size, track)
         else:
@@ -108,8 +109,10 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
                     pacer.wait(s.time_us)
                 pipe.on_sample(s)
                 track.tick()
+                if isinstance(s, TruthSample):
+                    truth.append(s)
         summary = pipe.summary()
-        refs, truth, notes = _references(p, dataflash, logger)
+        refs, notes = _references(p, dataflash, logger, truth)
         if refs or truth:
             summary["comparison"] = _compare(track, refs, truth)
         if dataflash is not None:
@@ -144,27 +147,26 @@ class _SolutionTrack:
             self.rows.append(sol)
 
 
-def _references(p: Path, dataflash, logger) -> tuple[dict, list, list[str]]:
-    """The log's reference solutions by source (written to the output log) and its truth."""
+def _references(p: Path, dataflash, logger, truth: list) -> tuple[dict, list[str]]:
+    """The log's reference solutions by source (written to the output log); a tlog's truth is
+    added to ``truth``."""
     from .io.convert import log_reference
     refs: dict[str, list] = {}
-    truth: list = []
     notes: list[str] = []
     if dataflash is not None:
         for r in dataflash.references():
             refs.setdefault(r.source, []).append(r)
-        truth = [s for s in dataflash.samples() if isinstance(s, TruthSample)]
     elif p.suffix.lower() == ".tlog":
         from .io.tlogref import references_from_tlog
         found = references_from_tlog(p)
         for r in found.references:
             refs.setdefault(r.source, []).append(r)
-        truth = list(found.truth)
+        truth.extend(found.truth)
         notes = list(found.notes)
     for rs in refs.values():
         for r in rs:
             log_reference(logger, r)
-    return refs, truth, notes
+    return refs, notes
 
 
 def _compare(track: _SolutionTrack, refs: dict, truth: list) -> dict:

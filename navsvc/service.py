@@ -109,7 +109,11 @@ class Pipeline:
         self._truth_every = Every(out.solution_log_hz)
         self._filter_every = Every(out.filter_log_hz) if out.filter_log_hz > 0 else None
         self._counts_every = Every(1.0)
-        self._status_every = Every(min(out.status_log_hz, config.codec.estimator_status_hz or out.status_log_hz))
+        # the status is computed as often as ESTIMATOR_STATUS goes out (0 Hz: every sample) and
+        # logged at its own rate
+        est_hz = config.codec.estimator_status_hz
+        self._status_every = Every(max(est_hz, out.status_log_hz) if est_hz > 0 else 0.0)
+        self._status_log_every = Every(out.status_log_hz)
         self.now_us = 0
         self.first_us: int | None = None
         self.solution: NavSolution | None = None
@@ -179,7 +183,7 @@ class Pipeline:
             st = self.nav.status()
             self.status = st
             self._emit(self.encoder.status(st, sol))
-            if self.logger:
+            if self.logger and self._status_log_every.due(t):
                 self.logger.status(st)
         if self.logger and self._counts_every.due(t):
             self.logger.json("/navsvc/rejections", t, self.rejections(), "navsvc.Rejections", _COUNTS_SCHEMA)
@@ -305,26 +309,12 @@ def open_link(connection: str):
 
 # -- sources ---------------------------------------------------------------------------------
 
-def sim_frames(scenario: str, seed: int, duration_s: float | None) -> tuple[Iterator[tuple[int, bytes]], dict]:
+def sim_frames(scenario: str, seed: int) -> tuple[Iterator[tuple[int, bytes]], dict]:
     """The built-in emitter's frames (time_us, frame), and what to record about it."""
     from sitl.emitter import Emitter
     from sitl.scenario import load_scenario
     em = Emitter(load_scenario(scenario), seed=seed)
-    frames = em.frames()
-    if duration_s is not None:
-        end_us = int(duration_s * 1e6)
-        frames = _until(frames, end_us)
-    return frames, {"source": "sim", "scenario": scenario, "seed": seed}
-
-
-def _until(frames, end_us):
-    first = None
-    for t, f in frames:
-        if first is None:
-            first = t
-        if t - first > end_us:
-            return
-        yield t, f
+    return em.frames(), {"source": "sim", "scenario": scenario, "seed": seed}
 
 
 def file_frames(path: str) -> Iterator[tuple[int, bytes]]:
@@ -421,7 +411,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     link = in_link
     if link is None:
         if source == "sim":
-            frames, extra = sim_frames(scenario, seed, duration_s)
+            frames, extra = sim_frames(scenario, seed)
             info.update(extra)
         elif Path(source).suffix.lower() in (".mcap", ".tlog"):  # a serial device path is a link
             frames = file_frames(source)
