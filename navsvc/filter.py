@@ -782,14 +782,14 @@ class Navigator:
                           qy - px * qz + py * qw + pz * qx, qz + px * qy - py * qx + pz * qw)
         k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         ins.qw, ins.qx, ins.qy, ins.qz = qw * k, qx * k, qy * k, qz * k
-        for i in range(3):
-            ins.accel_bias_b[i] += full[9 + i]
-            ins.gyro_bias_b[i] += full[12 + i]
+        ins.accel_bias_b = [b + d for b, d in zip(ins.accel_bias_b, full[9:12])]
+        ins.gyro_bias_b = [b + d for b, d in zip(ins.gyro_bias_b, full[12:15])]
         # scale-factor errors into the gains: corrected = measured * (1 - k) to first order
         m = self.model
-        for idx, gain in ((m.sa_idx, ins.accel_gain_b), (m.sg_idx, ins.gyro_gain_b)):
-            for i, j in enumerate(idx):
-                gain[i] *= 1.0 - float(kf.x[j])
+        if m.sa_idx:
+            ins.accel_gain_b = [g * (1.0 - float(kf.x[j])) for g, j in zip(ins.accel_gain_b, m.sa_idx)]
+        if m.sg_idx:
+            ins.gyro_gain_b = [g * (1.0 - float(kf.x[j])) for g, j in zip(ins.gyro_gain_b, m.sg_idx)]
         kf.x[:len(self.model.ins_idx)] = 0.0  # the INS states come first
         o = self._hist_off
         o[1] += dlat

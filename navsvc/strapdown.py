@@ -15,8 +15,12 @@ rotated into the nav frame at the start of the interval, corrected for the
 nav-frame rotation over the interval, and gravity and Coriolis are added.
 Position is geodetic (lat, lon, alt), integrated with the mean velocity.
 
-The per-sample path is plain Python floats: on small arrays numpy costs ten
-times more per call than the arithmetic itself (see shared/measured.md).
+The state is one float64 array with named indices, and the step is a numba
+kernel on it: a replay integrates a whole run of samples in one call
+(:func:`integrate`), and a live sample goes through the same kernel
+(:meth:`Strapdown.step`), so a run and its replay give the same bits. The
+kernel's arithmetic is written out on scalars: on small arrays numpy costs
+ten times more per call than the arithmetic itself (see shared/measured.md).
 Radii and normal gravity change slowly, so they are refreshed every
 ``SLOW_EVERY`` samples rather than every sample.
 """
@@ -25,14 +29,173 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+from numba import njit
+
 from . import earth
 from .rotation import quat_to_dcm
 
 SLOW_EVERY = 8  # samples between refreshes of radii, gravity and Earth rate
 
+# indices into the state array
+LAT, LON, ALT, VN, VE, VD, QW, QX, QY, QZ = range(10)  # rad, rad, m, m/s, (w, x, y, z)
+W0, F0 = 10, 13  # the previous corrected rate and force: the start of the next interval
+HAVE0 = 16  # 1.0 once W0/F0 hold a sample
+GYRO_BIAS, ACCEL_BIAS = 17, 20  # subtracted from every sample, rad/s and m/s^2 (feedback scheme)
+GYRO_GAIN, ACCEL_GAIN = 23, 26  # 1 - scale-factor correction: corrected = (measured - bias) * gain
+DTH_B_SUM, DV_B_SUM, DV_N_SUM, DT_SUM = 29, 32, 35, 38  # increments since the last take_*
+R_N, R_E, GRAV, WIE_N, WIE_D, COUNT = 39, 40, 41, 42, 43, 44  # the slowly refreshed terms
+N_STATE = 45
+# a row of :func:`integrate`'s output per sample: the navigation state, then R_N, R_E
+OUT_COLS = 12
+
+_radii = njit(cache=True)(earth.radii)
+_gravity = njit(cache=True)(earth.gravity)
+
+
+@njit(cache=True)
+def _refresh(s):
+    s[R_N], s[R_E] = _radii(s[LAT])
+    s[GRAV] = _gravity(s[LAT], s[ALT])
+    s[WIE_N] = earth.RATE * math.cos(s[LAT])
+    s[WIE_D] = -earth.RATE * math.sin(s[LAT])
+
+
+@njit(cache=True)
+def _step(s, t, gx, gy, gz, ax, ay, az):
+    """Integrate over ``t`` seconds to a sample of measured rate and force (body frame)."""
+    w1x = (gx - s[GYRO_BIAS]) * s[GYRO_GAIN]
+    w1y = (gy - s[GYRO_BIAS + 1]) * s[GYRO_GAIN + 1]
+    w1z = (gz - s[GYRO_BIAS + 2]) * s[GYRO_GAIN + 2]
+    f1x = (ax - s[ACCEL_BIAS]) * s[ACCEL_GAIN]
+    f1y = (ay - s[ACCEL_BIAS + 1]) * s[ACCEL_GAIN + 1]
+    f1z = (az - s[ACCEL_BIAS + 2]) * s[ACCEL_GAIN + 2]
+    w0x, w0y, w0z = s[W0], s[W0 + 1], s[W0 + 2]
+    f0x, f0y, f0z = s[F0], s[F0 + 1], s[F0 + 2]
+    s[W0], s[W0 + 1], s[W0 + 2] = w1x, w1y, w1z
+    s[F0], s[F0 + 1], s[F0 + 2] = f1x, f1y, f1z
+    if s[HAVE0] == 0.0:
+        s[HAVE0] = 1.0
+        return 0.0
+
+    # increments of the linear-in-time rate and force model
+    h = 0.5 * t
+    c = t * t / 12.0
+    ax_, ay_, az_ = (w0x + w1x) * h, (w0y + w1y) * h, (w0z + w1z) * h
+    vx, vy, vz = (f0x + f1x) * h, (f0y + f1y) * h, (f0z + f1z) * h
+    px = ax_ + c * (w0y * w1z - w0z * w1y)
+    py = ay_ + c * (w0z * w1x - w0x * w1z)
+    pz = az_ + c * (w0x * w1y - w0y * w1x)
+    bx = vx + 0.5 * (ay_ * vz - az_ * vy) + c * (w0y * f1z - w0z * f1y + f0y * w1z - f0z * w1y)
+    by = vy + 0.5 * (az_ * vx - ax_ * vz) + c * (w0z * f1x - w0x * f1z + f0z * w1x - f0x * w1z)
+    bz = vz + 0.5 * (ax_ * vy - ay_ * vx) + c * (w0x * f1y - w0y * f1x + f0x * w1y - f0y * w1x)
+
+    s[COUNT] += 1.0
+    if s[COUNT] >= SLOW_EVERY:
+        s[COUNT] = 0.0
+        _refresh(s)
+    alt = s[ALT]
+    r_n = s[R_N] + alt
+    r_e = s[R_E] + alt
+    vn, ve, vd = s[VN], s[VE], s[VD]
+    tan_lat = math.tan(s[LAT])
+    wie_n, wie_d = s[WIE_N], s[WIE_D]
+    wen_n, wen_e, wen_d = ve / r_e, -vn / r_n, -ve * tan_lat / r_e
+    win_n, win_e, win_d = wie_n + wen_n, wen_e, wie_d + wen_d
+
+    # body increment into the nav frame at the start of the interval
+    qw, qx, qy, qz = s[QW], s[QX], s[QY], s[QZ]
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    dn = (1 - 2 * (yy + zz)) * bx + 2 * (xy - wz) * by + 2 * (xz + wy) * bz
+    de = 2 * (xy + wz) * bx + (1 - 2 * (xx + zz)) * by + 2 * (yz - wx) * bz
+    dd = 2 * (xz - wy) * bx + 2 * (yz + wx) * by + (1 - 2 * (xx + yy)) * bz
+    # the nav frame turns by w_in T over the interval: take the increment at mid-rotation
+    dn, de, dd = (dn - h * (win_e * dd - win_d * de), de - h * (win_d * dn - win_n * dd),
+                  dd - h * (win_n * de - win_e * dn))
+    s[DTH_B_SUM] += ax_
+    s[DTH_B_SUM + 1] += ay_
+    s[DTH_B_SUM + 2] += az_
+    s[DV_B_SUM] += vx
+    s[DV_B_SUM + 1] += vy
+    s[DV_B_SUM + 2] += vz
+    s[DV_N_SUM] += dn
+    s[DV_N_SUM + 1] += de
+    s[DV_N_SUM + 2] += dd
+    s[DT_SUM] += t
+    # Coriolis and transport: (2 w_ie + w_en) x v
+    cn, ce, cd = 2 * wie_n + wen_n, wen_e, 2 * wie_d + wen_d
+    vn1 = vn + dn - (ce * vd - cd * ve) * t
+    ve1 = ve + de - (cd * vn - cn * vd) * t
+    vd1 = vd + dd - (cn * ve - ce * vn) * t + s[GRAV] * t
+    s[VN], s[VE], s[VD] = vn1, ve1, vd1
+
+    s[LAT] += h * (vn + vn1) / r_n
+    s[LON] += h * (ve + ve1) / (r_e * math.cos(s[LAT]))
+    s[ALT] -= h * (vd + vd1)
+
+    # attitude: body rotation on the right, nav-frame rotation on the left
+    a2 = px * px + py * py + pz * pz
+    if a2 < 1e-12:
+        rw, rs = 1.0 - a2 / 8.0, 0.5 - a2 / 48.0
+    else:
+        a = math.sqrt(a2)
+        rw, rs = math.cos(0.5 * a), math.sin(0.5 * a) / a
+    rx, ry, rz = rs * px, rs * py, rs * pz
+    q1w = qw * rw - qx * rx - qy * ry - qz * rz
+    q1x = qw * rx + qx * rw + qy * rz - qz * ry
+    q1y = qw * ry - qx * rz + qy * rw + qz * rx
+    q1z = qw * rz + qx * ry - qy * rx + qz * rw
+    # nav rotation by -w_in T: small, first order is exact to 1e-15 at these rates
+    nx, ny, nz = -h * win_n, -h * win_e, -h * win_d
+    q2w = q1w - nx * q1x - ny * q1y - nz * q1z
+    q2x = nx * q1w + q1x + ny * q1z - nz * q1y
+    q2y = ny * q1w + q1y + nz * q1x - nx * q1z
+    q2z = nz * q1w + q1z + nx * q1y - ny * q1x
+    k = 1.0 / math.sqrt(q2w * q2w + q2x * q2x + q2y * q2y + q2z * q2z)
+    s[QW], s[QX], s[QY], s[QZ] = q2w * k, q2x * k, q2y * k, q2z * k
+    return t
+
+
+@njit(cache=True)
+def _step1(s, prev_us, time_us, gx, gy, gz, ax, ay, az):
+    return _step(s, (time_us - prev_us) * 1e-6, gx, gy, gz, ax, ay, az)
+
+
+@njit(cache=True)
+def integrate(s, prev_us, time_us, gyro_b, accel_b, start, stop, limits, out):
+    """Integrate samples ``start``.. of a block while each is an ordinary one; returns the
+    index of the first that is not (or ``stop``).
+
+    An ordinary sample is one that the navigator would only integrate: every rate and force
+    component strictly inside ``limits[0]`` and ``limits[1]`` (which also fails NaN), a time
+    step in (0, ``limits[2]``] us, and a time before ``limits[3]`` us (the next covariance step
+    or GPS timeout). Row ``i`` of ``out`` gets the state after sample ``i`` (``OUT_COLS``).
+    """
+    gm, am, max_gap, before = limits[0], limits[1], limits[2], limits[3]
+    i = start
+    while i < stop:
+        t = time_us[i]
+        dt = t - prev_us
+        if dt <= 0 or dt > max_gap or t >= before:
+            break
+        gx, gy, gz = gyro_b[i, 0], gyro_b[i, 1], gyro_b[i, 2]
+        ax, ay, az = accel_b[i, 0], accel_b[i, 1], accel_b[i, 2]
+        if not (-gm < gx < gm and -gm < gy < gm and -gm < gz < gm
+                and -am < ax < am and -am < ay < am and -am < az < am):
+            break
+        _step(s, dt * 1e-6, gx, gy, gz, ax, ay, az)
+        out[i, :10] = s[:10]
+        out[i, 10] = s[R_N]
+        out[i, 11] = s[R_E]
+        prev_us = t
+        i += 1
+    return i
+
 
 class Strapdown:
-    """The INS state as plain floats, and its integration step.
+    """The INS state (one float64 array, indices above) and its integration step.
 
     Parameters
     ----------
@@ -47,55 +210,37 @@ class Strapdown:
 
     Attributes
     ----------
-    gyro_bias_b, accel_bias_b : list of 3 floats
-        Sensor corrections subtracted from every sample (feedback scheme).
-    dv_n_sum : list of 3 floats
-        Sum of nav-frame specific-force increments since the last
-        :meth:`take_force`, for the error model's specific-force terms.
+    s : numpy.ndarray
+        The state, ``N_STATE`` floats; the properties read and write it as Python floats.
     """
 
-    __slots__ = ("time_us", "lat", "lon", "alt", "vn", "ve", "vd", "qw", "qx", "qy", "qz",
-                 "gyro_bias_b", "accel_bias_b", "gyro_gain_b", "accel_gain_b", "dth_b_sum", "dv_b_sum", "_w0", "_f0", "_count", "_r_n", "_r_e", "_g",
-                 "_wie_n", "_wie_d", "dv_n_sum", "dt_sum")
+    __slots__ = ("time_us", "s")
 
     def __init__(self, time_us: int, lat: float, lon: float, alt: float, vel_n, quat_nb):
         self.time_us = int(time_us)
-        self.lat, self.lon, self.alt = float(lat), float(lon), float(alt)
-        self.vn, self.ve, self.vd = (float(v) for v in vel_n)
-        self.qw, self.qx, self.qy, self.qz = (float(v) for v in quat_nb)
-        self.gyro_bias_b = [0.0, 0.0, 0.0]
-        self.accel_bias_b = [0.0, 0.0, 0.0]
-        # 1 - scale-factor correction: corrected = (measured - bias) * gain
-        self.gyro_gain_b = [1.0, 1.0, 1.0]
-        self.accel_gain_b = [1.0, 1.0, 1.0]
-        self.dth_b_sum = [0.0, 0.0, 0.0]
-        self.dv_b_sum = [0.0, 0.0, 0.0]
-        self._w0 = None  # previous corrected rate and force: the start of the interval
-        self._f0 = None
-        self.dv_n_sum = [0.0, 0.0, 0.0]
-        self.dt_sum = 0.0
-        self._count = 0
+        s = self.s = np.zeros(N_STATE)
+        s[LAT], s[LON], s[ALT] = lat, lon, alt
+        s[VN:VD + 1] = [float(v) for v in vel_n]
+        s[QW:QZ + 1] = [float(v) for v in quat_nb]
+        s[GYRO_GAIN:GYRO_GAIN + 3] = 1.0
+        s[ACCEL_GAIN:ACCEL_GAIN + 3] = 1.0
         self.refresh_earth()
 
     def refresh_earth(self) -> None:
         """Recompute radii of curvature, normal gravity and Earth rate at the current position."""
-        self._r_n, self._r_e = earth.radii(self.lat)
-        self._g = earth.gravity(self.lat, self.alt)
-        self._wie_n = earth.RATE * math.cos(self.lat)
-        self._wie_d = -earth.RATE * math.sin(self.lat)
+        _refresh(self.s)
 
     @property
     def gravity(self) -> float:
-        return self._g
+        return self.s.item(GRAV)
 
     @property
     def radii(self) -> tuple[float, float]:
-        return self._r_n, self._r_e
+        return self.s.item(R_N), self.s.item(R_E)
 
     def restart(self, time_us: int) -> None:
         """Forget the previous sample: the next one starts a new interval (after a gap)."""
-        self._w0 = None
-        self._f0 = None
+        self.s[HAVE0] = 0.0
         self.time_us = int(time_us)
 
     def step(self, time_us: int, gyro_b, accel_b) -> float:
@@ -113,125 +258,73 @@ class Strapdown:
         float
             The interval integrated, s (0 for the first sample after a restart).
         """
-        gb, ab, gk, ak = self.gyro_bias_b, self.accel_bias_b, self.gyro_gain_b, self.accel_gain_b
-        w1x, w1y, w1z = (gyro_b[0] - gb[0]) * gk[0], (gyro_b[1] - gb[1]) * gk[1], (gyro_b[2] - gb[2]) * gk[2]
-        f1x, f1y, f1z = (accel_b[0] - ab[0]) * ak[0], (accel_b[1] - ab[1]) * ak[1], (accel_b[2] - ab[2]) * ak[2]
-        w0, f0 = self._w0, self._f0
-        self._w0 = (w1x, w1y, w1z)
-        self._f0 = (f1x, f1y, f1z)
-        t = (time_us - self.time_us) * 1e-6
+        t = _step1(self.s, self.time_us, time_us, gyro_b[0], gyro_b[1], gyro_b[2],
+                   accel_b[0], accel_b[1], accel_b[2])
         self.time_us = time_us
-        if w0 is None:
-            return 0.0
-        w0x, w0y, w0z = w0
-        f0x, f0y, f0z = f0
-
-        # increments of the linear-in-time rate and force model
-        h = 0.5 * t
-        c = t * t / 12.0
-        ax, ay, az = (w0x + w1x) * h, (w0y + w1y) * h, (w0z + w1z) * h
-        vx, vy, vz = (f0x + f1x) * h, (f0y + f1y) * h, (f0z + f1z) * h
-        px = ax + c * (w0y * w1z - w0z * w1y)
-        py = ay + c * (w0z * w1x - w0x * w1z)
-        pz = az + c * (w0x * w1y - w0y * w1x)
-        bx = vx + 0.5 * (ay * vz - az * vy) + c * (w0y * f1z - w0z * f1y + f0y * w1z - f0z * w1y)
-        by = vy + 0.5 * (az * vx - ax * vz) + c * (w0z * f1x - w0x * f1z + f0z * w1x - f0x * w1z)
-        bz = vz + 0.5 * (ax * vy - ay * vx) + c * (w0x * f1y - w0y * f1x + f0x * w1y - f0y * w1x)
-
-        self._count += 1
-        if self._count >= SLOW_EVERY:
-            self._count = 0
-            self.refresh_earth()
-        r_n = self._r_n + self.alt
-        r_e = self._r_e + self.alt
-        vn, ve, vd = self.vn, self.ve, self.vd
-        tan_lat = math.tan(self.lat)
-        wie_n, wie_d = self._wie_n, self._wie_d
-        wen_n, wen_e, wen_d = ve / r_e, -vn / r_n, -ve * tan_lat / r_e
-        win_n, win_e, win_d = wie_n + wen_n, wen_e, wie_d + wen_d
-
-        # body increment into the nav frame at the start of the interval
-        qw, qx, qy, qz = self.qw, self.qx, self.qy, self.qz
-        xx, yy, zz = qx * qx, qy * qy, qz * qz
-        xy, xz, yz = qx * qy, qx * qz, qy * qz
-        wx, wy, wz = qw * qx, qw * qy, qw * qz
-        dn = (1 - 2 * (yy + zz)) * bx + 2 * (xy - wz) * by + 2 * (xz + wy) * bz
-        de = 2 * (xy + wz) * bx + (1 - 2 * (xx + zz)) * by + 2 * (yz - wx) * bz
-        dd = 2 * (xz - wy) * bx + 2 * (yz + wx) * by + (1 - 2 * (xx + yy)) * bz
-        # the nav frame turns by w_in T over the interval: take the increment at mid-rotation
-        dn, de, dd = (dn - h * (win_e * dd - win_d * de), de - h * (win_d * dn - win_n * dd),
-                      dd - h * (win_n * de - win_e * dn))
-        s = self.dth_b_sum
-        s[0] += ax
-        s[1] += ay
-        s[2] += az
-        s = self.dv_b_sum
-        s[0] += vx
-        s[1] += vy
-        s[2] += vz
-        s = self.dv_n_sum
-        s[0] += dn
-        s[1] += de
-        s[2] += dd
-        self.dt_sum += t
-        # Coriolis and transport: (2 w_ie + w_en) x v
-        cn, ce, cd = 2 * wie_n + wen_n, wen_e, 2 * wie_d + wen_d
-        vn1 = vn + dn - (ce * vd - cd * ve) * t
-        ve1 = ve + de - (cd * vn - cn * vd) * t
-        vd1 = vd + dd - (cn * ve - ce * vn) * t + self._g * t
-        self.vn, self.ve, self.vd = vn1, ve1, vd1
-
-        self.lat += h * (vn + vn1) / r_n
-        self.lon += h * (ve + ve1) / (r_e * math.cos(self.lat))
-        self.alt -= h * (vd + vd1)
-
-        # attitude: body rotation on the right, nav-frame rotation on the left
-        a2 = px * px + py * py + pz * pz
-        if a2 < 1e-12:
-            rw, rs = 1.0 - a2 / 8.0, 0.5 - a2 / 48.0
-        else:
-            a = math.sqrt(a2)
-            rw, rs = math.cos(0.5 * a), math.sin(0.5 * a) / a
-        rx, ry, rz = rs * px, rs * py, rs * pz
-        q1w = qw * rw - qx * rx - qy * ry - qz * rz
-        q1x = qw * rx + qx * rw + qy * rz - qz * ry
-        q1y = qw * ry - qx * rz + qy * rw + qz * rx
-        q1z = qw * rz + qx * ry - qy * rx + qz * rw
-        # nav rotation by -w_in T: small, first order is exact to 1e-15 at these rates
-        nx, ny, nz = -h * win_n, -h * win_e, -h * win_d
-        q2w = q1w - nx * q1x - ny * q1y - nz * q1z
-        q2x = nx * q1w + q1x + ny * q1z - nz * q1y
-        q2y = ny * q1w + q1y + nz * q1x - nx * q1z
-        q2z = nz * q1w + q1z + nx * q1y - ny * q1x
-        k = 1.0 / math.sqrt(q2w * q2w + q2x * q2x + q2y * q2y + q2z * q2z)
-        self.qw, self.qx, self.qy, self.qz = q2w * k, q2x * k, q2y * k, q2z * k
         return t
 
     def take_force(self) -> tuple[tuple[float, float, float], float]:
         """Mean nav-frame specific force (m/s^2) since the last call, and the time it covers."""
-        s, t = self.dv_n_sum, self.dt_sum
-        out = (s[0] / t, s[1] / t, s[2] / t) if t > 0.0 else (0.0, 0.0, -self._g)
-        self.dv_n_sum = [0.0, 0.0, 0.0]
-        self.dt_sum = 0.0
+        s = self.s
+        n, e, d, t = s[DV_N_SUM:DT_SUM + 1].tolist()
+        out = (n / t, e / t, d / t) if t > 0.0 else (0.0, 0.0, -s.item(GRAV))
+        s[DV_N_SUM:DT_SUM + 1] = 0.0
         return out, t
 
     def take_body_means(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Mean body rate (rad/s) and specific force (m/s^2) over the last ``t`` seconds of steps."""
-        a, v = self.dth_b_sum, self.dv_b_sum
-        self.dth_b_sum = [0.0, 0.0, 0.0]
-        self.dv_b_sum = [0.0, 0.0, 0.0]
+        s = self.s
+        a0, a1, a2, v0, v1, v2 = s[DTH_B_SUM:DV_B_SUM + 3].tolist()
+        s[DTH_B_SUM:DV_B_SUM + 3] = 0.0
         if t <= 0.0:
             return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-        return (a[0] / t, a[1] / t, a[2] / t), (v[0] / t, v[1] / t, v[2] / t)
+        return (a0 / t, a1 / t, a2 / t), (v0 / t, v1 / t, v2 / t)
+
+    def nav_state(self) -> list[float]:
+        """lat, lon, alt, vn, ve, vd, qw, qx, qy, qz, R_N, R_E: a row as :func:`integrate` writes."""
+        s = self.s
+        return s[:10].tolist() + [s.item(R_N), s.item(R_E)]
 
     @property
     def quat_nb(self) -> tuple[float, float, float, float]:
-        return (self.qw, self.qx, self.qy, self.qz)
+        return tuple(self.s[QW:QZ + 1].tolist())
 
     @property
     def vel_n(self) -> tuple[float, float, float]:
-        return (self.vn, self.ve, self.vd)
+        return tuple(self.s[VN:VD + 1].tolist())
 
     def mat_nb(self):
         """Body-to-nav DCM as a numpy array (for the error model, at the covariance rate)."""
         return quat_to_dcm(self.quat_nb)
+
+
+def _scalar(index: int, doc: str) -> property:
+    def get(self) -> float:
+        return self.s.item(index)
+
+    def set(self, value: float) -> None:
+        self.s[index] = value
+
+    return property(get, set, doc=doc)
+
+
+def _triple(index: int, doc: str) -> property:
+    # a tuple, not a view: a caller cannot change the state by accident through it
+    def get(self) -> tuple[float, float, float]:
+        return tuple(self.s[index:index + 3].tolist())
+
+    def set(self, value) -> None:
+        self.s[index:index + 3] = [float(v) for v in value]
+
+    return property(get, set, doc=doc)
+
+
+for _name, _i, _doc in (("lat", LAT, "rad"), ("lon", LON, "rad"), ("alt", ALT, "m above the ellipsoid"),
+                        ("vn", VN, "m/s"), ("ve", VE, "m/s"), ("vd", VD, "m/s"), ("qw", QW, ""), ("qx", QX, ""),
+                        ("qy", QY, ""), ("qz", QZ, "")):
+    setattr(Strapdown, _name, _scalar(_i, _doc))
+for _name, _i, _doc in (("gyro_bias_b", GYRO_BIAS, "rad/s, subtracted from every sample"),
+                        ("accel_bias_b", ACCEL_BIAS, "m/s^2, subtracted from every sample"),
+                        ("gyro_gain_b", GYRO_GAIN, "1 - gyro scale-factor correction"),
+                        ("accel_gain_b", ACCEL_GAIN, "1 - accelerometer scale-factor correction")):
+    setattr(Strapdown, _name, _triple(_i, _doc))

@@ -8,7 +8,7 @@ import pytest
 
 from navsvc import earth
 from navsvc.rotation import quat_mul, quat_to_dcm, rotvec_to_quat, euler_to_quat
-from navsvc.strapdown import Strapdown
+from navsvc.strapdown import W0, Strapdown
 
 LAT, LON, ALT = math.radians(45.0), math.radians(20.0), 100.0
 
@@ -92,7 +92,7 @@ def test_coning_correction_beats_plain_integration():
             t = k * 0.01
             w = body_rate(t)
             if not coning:  # defeat the coning term by feeding each interval a constant rate
-                sd._w0 = tuple(w) if sd._w0 is not None else None
+                sd.s[W0:W0 + 3] = w
             sd.step(k * 10_000, tuple(w), (0.0, 0.0, 0.0))
         q = truth_q(10.0)
         err = quat_mul(np.array(sd.quat_nb), [q[0], -q[1], -q[2], -q[3]])
