@@ -66,7 +66,7 @@ from .errors import ConfigError
 from .error_models import ATT, BA, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .kalman import ErrorStateKalman, Gate
 from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat, skew
-from .strapdown import Strapdown
+from .strapdown import OUT_COLS, Strapdown, integrate
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution)
 
@@ -262,6 +262,9 @@ class Navigator:
         self._lvl = _Levelling()
         self._sig_pos = self._sig_vel = self._sig_att = _NAN3
         self._corr = None  # cascade output correction, refreshed when x changes
+        self.run_states = np.empty((0, OUT_COLS))
+        # add_imu's limits for the kernel: rate, force, the longest gap, and (per call) the next stop
+        self._run_limits = np.array([self._max_rate, self._max_accel, self._max_gap_us, 0.0])
         self._ecef0 = None
 
     # ------------------------------------------------------------------ inputs
@@ -306,6 +309,46 @@ class Navigator:
         if self.mode == NavMode.AIDED and t - self._last_fused_us > self._timeout_us:
             self._enter_prediction(t, EventKind.GPS_LOST, f"no GPS fix for {self.config.gps.timeout_s:g} s")
         return self._solution()
+
+    def add_imu_run(self, time_us: np.ndarray, gyro_b: np.ndarray, accel_b: np.ndarray, start: int, stop: int) -> int:
+        """Integrate samples ``start``..``stop - 1`` of a block for as long as :meth:`add_imu`
+        would do nothing but integrate them (one kernel call, no Python per sample).
+
+        Parameters
+        ----------
+        time_us : int64 array
+        gyro_b, accel_b : (n, 3) float arrays
+            As in :class:`ImuSample`.
+
+        Returns
+        -------
+        int
+            The index of the first sample not taken: give that one to :meth:`add_imu`
+            (a covariance step, a GPS timeout, a gap or a bad value is due). The state after
+            each sample taken is in :attr:`run_states`, for :meth:`solution_at`.
+        """
+        ins, last = self.ins, self._last_imu_us
+        if ins is None or last is None or start >= stop:
+            return start
+        before = self._last_cov_us + self._cov_period_us
+        if self.mode == NavMode.AIDED:
+            before = min(before, self._last_fused_us + self._timeout_us + 1)
+        if self.run_states.shape[0] < len(time_us):
+            self.run_states = np.empty((len(time_us), OUT_COLS))
+        lim = self._run_limits
+        lim[3] = before
+        i = integrate(ins.s, last, time_us, gyro_b, accel_b, start, stop, lim, self.run_states)
+        if i > start:
+            t = int(time_us[i - 1])
+            ins.time_us = self._last_imu_us = t
+            self._backward = 0
+            self._last_gyro = tuple(gyro_b[i - 1].tolist())
+        return i
+
+    def solution_at(self, time_us: int, state: list[float]) -> NavSolution:
+        """The output for a sample taken by :meth:`add_imu_run`: ``state`` is its row of
+        :attr:`run_states` as a list (valid until the next call of any other method)."""
+        return self._solution_from(time_us, state)
 
     def add_gnss(self, f: GnssFix) -> FixReport:
         """Use one GNSS fix; every fix gets a report of what became of it."""
@@ -813,17 +856,19 @@ class Navigator:
     # ------------------------------------------------------------------ the output
 
     def _solution(self) -> NavSolution:
+        return self._solution_from(self.ins.time_us, self.ins.nav_state())
+
+    def _solution_from(self, time_us: int, st: list[float]) -> NavSolution:
+        lat, lon, alt, vn, ve, vd, qw, qx, qy, qz, r_n, r_e = st
+        vel = (vn, ve, vd)
+        quat = (qw, qx, qy, qz)
         ins = self.ins
-        lat, lon, alt = ins.lat, ins.lon, ins.alt
-        vel = (ins.vn, ins.ve, ins.vd)
-        quat = (ins.qw, ins.qx, ins.qy, ins.qz)
         gb, ab = ins.gyro_bias_b, ins.accel_bias_b
         c = self._corr
         if c is not None:
             # cascade: the INS corrected by the estimated (or, in prediction mode, predicted) errors
-            r_n, r_e = ins.radii
             # the errors were estimated at the last covariance step: carry the position ones on
-            k = (ins.time_us - c[9]) * 1e-6
+            k = (time_us - c[9]) * 1e-6
             lat -= (c[0] + c[3] * k) / (r_n + alt)
             lon -= (c[1] + c[4] * k) / ((r_e + alt) * math.cos(lat))
             alt += c[2] + c[5] * k
@@ -834,8 +879,8 @@ class Navigator:
             cb, ca = c[8], c[7]
             gb = (gb[0] + cb[0], gb[1] + cb[1], gb[2] + cb[2])
             ab = (ab[0] + ca[0], ab[1] + ca[1], ab[2] + ca[2])
-        since = None if self._last_fused_us is None else ins.time_us - self._last_fused_us
-        return NavSolution(ins.time_us, self.mode, lat, lon, alt, self._local(lat, lon, alt), vel, quat,
+        since = None if self._last_fused_us is None else time_us - self._last_fused_us
+        return NavSolution(time_us, self.mode, lat, lon, alt, self._local(lat, lon, alt), vel, quat,
                            self._sig_pos, self._sig_vel, self._sig_att, (gb[0], gb[1], gb[2]),
                            (ab[0], ab[1], ab[2]), since)
 

@@ -99,22 +99,21 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     pacer = Pacer() if realtime else None
     with McapLogger.from_config(output, config.log, meta) as logger:
         pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages)
-        track = _SolutionTrack(pipe)
+        pipe.track = []
         truth: list = []
         if dataflash is None:
-            _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size, track)
+            _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size)
         else:
             for s in dataflash.samples():
                 if pacer is not None:
                     pacer.wait(s.time_us)
                 pipe.on_sample(s)
-                track.tick()
                 if isinstance(s, TruthSample):
                     truth.append(s)
         summary = pipe.summary()
         refs, notes = _references(p, dataflash, logger, truth)
         if refs or truth:
-            summary["comparison"] = _compare(track, refs, truth)
+            summary["comparison"] = _compare(pipe.track, refs, truth)
         if dataflash is not None:
             notes = [dataflash.report.summary(), *notes]
         elif suffix == ".mcap":
@@ -129,22 +128,6 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         lk.close()
     summary["log"] = str(logger.path)
     return summary
-
-
-class _SolutionTrack:
-    """The solution at 10 Hz of sample time, for comparison with the log's own references."""
-
-    def __init__(self, pipe: Pipeline, rate_hz: float = 10.0):
-        self.pipe = pipe
-        self.period_us = int(1e6 / rate_hz)
-        self.next_us = 0
-        self.rows: list[tuple] = []
-
-    def tick(self) -> None:
-        sol = self.pipe.solution
-        if sol is not None and sol.time_us >= self.next_us and sol.mode in (NavMode.AIDED, NavMode.PREDICTION):
-            self.next_us = (sol.time_us // self.period_us + 1) * self.period_us
-            self.rows.append(sol)
 
 
 def _references(p: Path, dataflash, logger, truth: list) -> tuple[dict, list[str]]:
@@ -169,25 +152,36 @@ def _references(p: Path, dataflash, logger, truth: list) -> tuple[dict, list[str
     return refs, notes
 
 
-def _compare(track: _SolutionTrack, refs: dict, truth: list) -> dict:
+def _compare(track: list, refs: dict, truth: list) -> dict:
     from .compare import side_by_side, track_of
-    return side_by_side(track_of(track.rows), {k: track_of(v) for k, v in refs.items()},
+    return side_by_side(track_of(track), {k: track_of(v) for k, v in refs.items()},
                         track_of(truth) if truth else None)
 
 
-def _replay_frames(pipe: Pipeline, frames, pacer, quiet: bool, size: int, track: _SolutionTrack) -> None:
+def _replay_frames(pipe: Pipeline, frames, pacer, quiet: bool, size: int) -> None:
     # progress by message count is unknown up front; bytes fed against the file size is close
     prog = _Progress(size, not quiet)
-    fed = 0
-    for t, frame in frames:
-        if pacer is not None:
+    if pacer is not None:
+        for t, frame in frames:
             pacer.wait(t)
-        pipe.feed(frame, "in")
-        track.tick()
-        fed += len(frame) + 24
-        if fed & 0xFFF < len(frame) + 24:
+            pipe.feed(frame, "in")
+        return
+    fed = 0
+    batch: list[bytes] = []
+    for _t, frame in frames:
+        batch.append(frame)
+        if len(batch) == _BATCH:
+            pipe.feed_frames(batch)
+            fed += sum(map(len, batch)) + 24 * _BATCH
+            batch = []
             prog.tick(fed)
+    pipe.feed_frames(batch)
     prog.end()
+
+
+# frames fed at a time: enough that the per-call costs vanish, few enough that the
+# progress bar moves
+_BATCH = 1024
 
 
 def replay_command(args) -> int:

@@ -9,7 +9,9 @@ status line, and a clean stop on SIGINT/SIGTERM.
 
 from __future__ import annotations
 
+import bisect
 import gc
+import math
 import signal
 import sys
 import time
@@ -17,6 +19,8 @@ from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
@@ -81,6 +85,22 @@ _COUNTS_SCHEMA = {"type": "object", "additionalProperties": {"type": "integer"},
                   "description": "inputs dropped so far, by reason (codec reasons; filter:... for the filter's)"}
 
 
+_NEVER = 1 << 62
+
+
+class _RunBuffers:
+    """Frame offsets and decoded samples of one block of :meth:`Pipeline.feed_frames`."""
+
+    def __init__(self, n: int):
+        self.size = n
+        self.starts = np.zeros(n, np.int64)
+        self.time_us = np.zeros(n, np.int64)
+        self.gyro_b = np.zeros((n, 3))
+        self.accel_b = np.zeros((n, 3))
+        self.mag_b = np.zeros((n, 3))
+        self.out = (self.time_us, self.gyro_b, self.accel_b, self.mag_b)
+
+
 class Pipeline:
     """Bytes in, navigation out: decode, filter, encode, log. No wall clock.
 
@@ -123,6 +143,12 @@ class Pipeline:
         self.mode_time_us: Counter = Counter()
         self._last_mode_t: int | None = None
         self.score = TruthScore()
+        # the positioned solution at 10 Hz of sample time when a list is set (replay compares it
+        # with the log's own references)
+        self.track: list[NavSolution] | None = None
+        self._track_every = Every(10.0)
+        self._fast = logger is None or not (out.log_raw or out.log_decoded)
+        self._run = _RunBuffers(0)
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -130,6 +156,97 @@ class Pipeline:
         """Bytes from a link: any chunking."""
         for d in self.decoder.feed(data, link):
             self.on_decoded(d)
+
+    def feed_frames(self, frames: list[bytes], link: str = "in") -> None:
+        """Whole frames (a log's, one per message): the same as :meth:`feed` on each in turn.
+
+        Runs of RAW_IMU frames are decoded and integrated a run at a time (the decoder's
+        :meth:`~navsvc.io.codec.Decoder.imu_run` and the filter's
+        :meth:`~navsvc.filter.Navigator.add_imu_run`), the outputs made only at the samples
+        where one is due; any other frame goes through :meth:`feed`.
+        """
+        if not self._fast:  # every frame is logged on its own
+            for f in frames:
+                self.feed(f, link)
+            return
+        n = len(frames)
+        if self._run.size < n:
+            self._run = _RunBuffers(n)
+        r = self._run
+        lens = np.fromiter(map(len, frames), np.int64, n)
+        r.starts[0] = 0
+        np.cumsum(lens[:-1], out=r.starts[1:n])
+        buf = np.frombuffer(b"".join(frames), np.uint8)
+        i = 0
+        while i < n:
+            j = self.decoder.imu_run(buf, r.starts, lens, i, n, link, r.out)
+            if j > i:
+                self.counts["in"] += j - i
+                self._imu_run(i, j)
+                i = j
+            else:
+                self.feed(frames[i], link)
+                i += 1
+
+    def _imu_run(self, start: int, stop: int) -> None:
+        r, nav = self._run, self.nav
+        times = r.time_us[start:stop].tolist()
+        k = start
+        while k < stop:
+            k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop)
+            if k2 > k:
+                self._run_outputs(times, start, k, k2)
+            if k2 < stop:  # due for more than an integration: the sample goes the usual way
+                m = r.mag_b[k2]
+                self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
+                                         tuple(r.accel_b[k2].tolist()),
+                                         None if math.isnan(m[0]) else tuple(m.tolist()),
+                                         self.decoder.imu_run_sensor))
+                k2 += 1
+            k = k2
+
+    def _run_outputs(self, times: list[int], base: int, k: int, stop: int) -> None:
+        """What :meth:`_on_imu` does for samples ``k``..``stop - 1`` that the filter only
+        integrated: the outputs at the samples where one is due, the counts for all."""
+        nav = self.nav
+        mode = nav.mode
+        positioned = mode in (NavMode.AIDED, NavMode.PREDICTION)
+        self.counts["samples"] += stop - k
+        self._track_mode(mode, times[k - base])
+        i = k
+        while i < stop:
+            due_sol, due_now = self._next_due(positioned)
+            j = i if self.now_us >= due_now else bisect.bisect_left(times, min(due_sol, due_now), i - base,
+                                                                       stop - base) + base
+            if j >= stop:
+                break
+            t = times[j - base]
+            if t > self.now_us:
+                self.now_us = t
+            self._after_imu(nav.solution_at(t, nav.run_states[j].tolist()))
+            i = j + 1
+        t = times[stop - 1 - base]
+        if t > self.now_us:
+            self.now_us = t
+        if self.solution is None or self.solution.time_us != t:
+            self.solution = nav.solution_at(t, nav.run_states[stop - 1].tolist())
+        self._track_mode(mode, t)
+
+    def _next_due(self, positioned: bool) -> tuple[int, int]:
+        """The earliest solution time and pipeline time at which :meth:`_after_imu` does more
+        than count (-1: at once)."""
+        if not self.origin_sent and self.nav.origin is not None:
+            return -1, -1
+        due_sol = [self.encoder.next_solution_us() if positioned else _NEVER]
+        due_now = [self._status_every.next_due_us(), self.encoder.next_heartbeat_us()]
+        if positioned and self.track is not None:
+            due_sol.append(self._track_every.next_due_us())
+        if self.logger:
+            due_sol.append(self._sol_every.next_due_us())
+            due_now.append(self._counts_every.next_due_us())
+            if self._filter_every is not None:
+                due_now.append(self._filter_every.next_due_us())
+        return min(due_sol), min(due_now)
 
     def on_decoded(self, d: Decoded) -> None:
         s = d.sample
@@ -168,11 +285,16 @@ class Pipeline:
         self.now_us = t
 
     def _on_imu(self, s: ImuSample) -> None:
-        sol = self.nav.add_imu(s)
+        self._after_imu(self.nav.add_imu(s))
+
+    def _after_imu(self, sol: NavSolution | None) -> None:
         t = self.now_us
         if sol is not None:
             self._track_mode(sol.mode, sol.time_us)
             self.solution = sol
+            if self.track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
+                    and self._track_every.due(sol.time_us):
+                self.track.append(sol)
             self._emit(self.encoder.solution(sol))
             if self.logger and self._sol_every.due(sol.time_us):
                 self.logger.solution(sol)

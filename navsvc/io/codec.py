@@ -96,6 +96,7 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
 from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -104,6 +105,8 @@ from ..errors import ConfigError
 from ..rotation import quat_to_dcm
 from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from .pacing import Every
+from . import imurun
+from .imurun import raw_imu_run
 from .timeline import Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
@@ -343,6 +346,11 @@ class Decoder:
             115: self._hil_state_quaternion,
         }
         self._rx_us: int | None = None
+        # the RAW_IMU stream last accepted one by one: (sysid, compid, sensor id, Stream), for imu_run
+        self._hot: tuple | None = None
+        self._hot_ip = np.zeros(12, np.int64)
+        self._hot_fp = np.array([self._raw_accel2, self._raw_gyro2, self._accel_scale, self._gyro_scale,
+                                 self._mag_scale])
 
     # --- framing ---------------------------------------------------------------------------
 
@@ -428,6 +436,39 @@ class Decoder:
         if i < n:
             self._bufs[link] = bytes(buf[i:])
         return out
+
+    def imu_run(self, buf: np.ndarray, starts: np.ndarray, lens: np.ndarray, start: int, stop: int, link: str,
+                out: tuple) -> int:
+        """Decode frames ``start``.. of a block (one whole frame each: ``buf[starts[i]:][:lens[i]]``)
+        for as long as each is a RAW_IMU frame of the stream already selected that :meth:`feed`
+        would accept without a second look (see :mod:`navsvc.io.imurun`).
+
+        Returns the index of the first frame not taken; give it to :meth:`feed`. ``out`` is
+        (time_us int64, gyro_b, accel_b, mag_b (n, 3) float64, NaN when absent), filled for
+        the frames taken. Only for frames without receive times (a replay).
+        """
+        hot = self._hot
+        if hot is None or self._key is not None or link in self._bufs:
+            return start
+        sysid, compid, sid, st = hot
+        clock = st._clock
+        if clock is None or st._last_raw is None:
+            return start
+        tl, ip = self.timeline, self._hot_ip
+        ip[:] = (sysid, compid, sid, clock.unix, clock.offset, clock.last_raw, clock.last_step, st._last_raw,
+                 st._last_t, tl._latest, tl._reboot_us, tl._jump_us)
+        j = raw_imu_run(buf, starts, lens, start, stop, ip, self._hot_fp, *out)
+        if j > start:
+            clock.last_raw, clock.last_step = int(ip[imurun.CLOCK_LAST_RAW]), int(ip[imurun.CLOCK_LAST_STEP])
+            st._last_raw, st._last_t = int(ip[imurun.STREAM_LAST_RAW]), int(ip[imurun.STREAM_LAST_T])
+            tl._latest = int(ip[imurun.LATEST])
+            self.counts["RAW_IMU"] += j - start
+        return j
+
+    @property
+    def imu_run_sensor(self) -> int:
+        """The sensor id of the samples :meth:`imu_run` decodes."""
+        return self._hot[2] if self._hot is not None else 0
 
     def flush(self, link: str = "") -> None:
         """Drop what is buffered for ``link`` (end of a file or stream), counting it ``truncated``."""
@@ -585,6 +626,7 @@ class Decoder:
         t = st.map(t, self._rx_us)
         if t is None:
             return False
+        self._hot = (sysid, compid, sid, st)
         mag = None
         if xm or ym or zm:
             sm = self._mag_scale
@@ -910,6 +952,14 @@ class Encoder:
         return self.pack("GPS_GLOBAL_ORIGIN", (
             int(round(math.degrees(lat_rad) * 1e7)), int(round(math.degrees(lon_rad) * 1e7)),
             int(round(alt_m * 1000)), time_us), time_us)
+
+    def next_solution_us(self) -> int:
+        """The earliest solution time at which :meth:`solution` sends anything (-1: the next)."""
+        return self._pos_rate.next_due_us()
+
+    def next_heartbeat_us(self) -> int:
+        """The earliest time at which :meth:`heartbeat` sends one (-1: the next)."""
+        return self._hb_rate.next_due_us()
 
     def heartbeat(self, time_us: int) -> list[bytes]:
         """HEARTBEAT at its rate; custom_mode carries the NavMode."""

@@ -32,6 +32,11 @@ class Every:
         return False
 
 
+    def next_due_us(self) -> int:
+        """The earliest time that is due; -1 when any is."""
+        return -1 if self.period_us == 0 or self.next_us is None else self.next_us
+
+
 class Pacer:
     """Holds frames back until their sample time has passed on the wall clock."""
 
