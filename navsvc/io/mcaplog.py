@@ -83,7 +83,6 @@ from typing import Any, BinaryIO
 
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
-from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..config import param
@@ -91,6 +90,7 @@ from ..earth import radii
 from ..errors import LogError
 from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from . import schemas
+from .mcapwrite import McapWriter
 
 _log = logging.getLogger("navsvc.log")
 
@@ -100,7 +100,7 @@ RAW_ENCODING = "mavlink"  # message encoding of the raw-frame channels: the fram
 DEBUG, INFO, WARNING, ERROR, FATAL = 1, 2, 3, 4, 5
 _LEVEL_NAMES = {"debug": DEBUG, "info": INFO, "warning": WARNING, "warn": WARNING, "error": ERROR, "fatal": FATAL}
 
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+_COMPRESSION = {"zstd": "zstd", "lz4": "lz4", "none": ""}
 
 _S = math.sqrt(0.5)
 _TRUTH_REACH_US = 200_000
@@ -335,8 +335,8 @@ class McapLogger:
         except OSError as exc:
             raise LogError(f"cannot create log {self.path}: {exc.strerror or exc}") from None
         try:
-            self._writer = Writer(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
-            self._writer.start(profile="", library=f"navsvc {__version__} (mcap-python)")
+            self._writer = McapWriter(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+            self._writer.start(profile="", library=f"navsvc {__version__}")
             for name, data in (metadata or {}).items():
                 self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
             self._file.flush()
@@ -402,7 +402,7 @@ class McapLogger:
             return
         t = time_us * 1000
         try:
-            self._writer.add_message(cid, t, data, t)
+            self._writer.add_message(cid, t, data)
             self.messages_written += 1
             if self._last_flush_ns is None:
                 self._last_flush_ns = t

@@ -1,0 +1,224 @@
+"""An MCAP writer with a fast message path, on the mcap library's record types.
+
+mcap's :class:`mcap.writer.Writer` spends about 10 us of Python on every
+message (a record object, six stream writes, per-message index objects): at
+the solution's 50 Hz and the Foxglove topics beside it, that was a third of a
+replay (``navsvc bench speed``). Here a message is one ``struct`` header and
+the data appended to the chunk in progress, and its index entry two integers
+on a list. Everything else (header, schemas, channels, metadata, chunks, indexes,
+statistics, the summary and the footer) is written with mcap's own record
+classes, in the same order and layout as its ``Writer`` with chunking, every
+index, repeated schemas and channels, statistics and summary offsets: given the
+same calls, the two write the same bytes (a test holds us to that).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from typing import BinaryIO
+
+from mcap.data_stream import RecordBuilder
+from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Metadata, MetadataIndex, Schema,
+                          Statistics, SummaryOffset)
+from mcap.opcode import Opcode
+from mcap.writer import MCAP0_MAGIC
+
+_MESSAGE = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, log time, publish time
+_MESSAGE_FIXED = 2 + 4 + 8 + 8
+
+
+def _compressor(name: str):
+    if name == "lz4":
+        import lz4.frame
+        return lz4.frame.compress
+    if name == "zstd":
+        import zstandard
+        return zstandard.compress
+    if name == "":
+        return None
+    raise ValueError(f"compression {name!r}: expected lz4, zstd or ''")
+
+
+class McapWriter:
+    """Write an MCAP file: chunked, indexed, with a summary.
+
+    Parameters
+    ----------
+    stream : binary file
+        Written to as records are complete; not closed by :meth:`finish`.
+    chunk_size : int
+        Uncompressed bytes after which the chunk in progress is closed.
+    compression : {"lz4", "zstd", ""}
+    """
+
+    def __init__(self, stream: BinaryIO, chunk_size: int = 1024 * 1024, compression: str = "zstd"):
+        self._stream = stream
+        self._chunk_size = chunk_size
+        self._compression = compression
+        self._compress = _compressor(compression)
+        self._records = RecordBuilder()  # records outside chunks, until written
+        self._schemas: dict[int, Schema] = {}
+        self._channels: dict[int, Channel] = {}
+        self._chunk_indexes: list[ChunkIndex] = []
+        self._metadata_indexes: list[MetadataIndex] = []
+        self._message_counts: dict[int, int] = {}  # per channel, in the order first written
+        self._message_count = 0
+        self._metadata_count = 0
+        self._start_time = 0
+        self._end_time = 0
+        self._new_chunk()
+
+    def _new_chunk(self) -> None:
+        self._chunk = bytearray()
+        self._chunk_messages = 0
+        self._chunk_start = 0
+        self._chunk_end = 0
+        self._index: dict[int, list[int]] = {}  # channel -> [log time, offset, log time, offset, ...]
+
+    # ------------------------------------------------------------------ records
+
+    def start(self, profile: str = "", library: str = "") -> None:
+        self._stream.write(MCAP0_MAGIC)
+        Header(profile, library).write(self._records)
+        self._write_records()
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self._write_records()
+        offset = self._stream.tell()
+        self._metadata_count += 1
+        Metadata(name=name, metadata=data).write(self._records)
+        self._metadata_indexes.append(MetadataIndex(offset=offset, length=self._records.count, name=name))
+        self._write_records()
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self._schemas) + 1
+        schema = self._schemas[sid] = Schema(id=sid, data=data, encoding=encoding, name=name)
+        self._add_to_chunk(schema)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        cid = len(self._channels) + 1
+        channel = self._channels[cid] = Channel(id=cid, topic=topic, message_encoding=message_encoding,
+                                                schema_id=schema_id, metadata={})
+        self._add_to_chunk(channel)
+        return cid
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes) -> None:
+        """One message; its publish time is its log time (ns)."""
+        chunk = self._chunk
+        index = self._index.get(channel_id)
+        if index is None:
+            index = self._index[channel_id] = []
+        index.append(log_time)
+        index.append(len(chunk))
+        chunk += _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, 0, log_time, log_time)
+        chunk += data
+        if self._chunk_messages:
+            if log_time < self._chunk_start:
+                self._chunk_start = log_time
+            if log_time > self._chunk_end:
+                self._chunk_end = log_time
+        else:
+            self._chunk_start = log_time
+            self._chunk_end = max(self._chunk_end, log_time)
+        self._chunk_messages += 1
+        counts = self._message_counts
+        counts[channel_id] = counts.get(channel_id, 0) + 1
+        if self._message_count:
+            if log_time < self._start_time:
+                self._start_time = log_time
+            if log_time > self._end_time:
+                self._end_time = log_time
+        else:
+            self._start_time = log_time
+            self._end_time = max(self._end_time, log_time)
+        self._message_count += 1
+        if len(chunk) > self._chunk_size:
+            self._finish_chunk()
+
+    def flush(self) -> None:
+        """Close the chunk in progress (if it has messages) and flush the stream."""
+        self._finish_chunk()
+        self._write_records()
+        self._stream.flush()
+
+    def finish(self) -> None:
+        """The last chunk, the summary and the footer."""
+        self._finish_chunk()
+        DataEnd(0).write(self._records)
+        self._write_records()
+        start = self._stream.tell()
+        out = RecordBuilder()
+        offsets: list[SummaryOffset] = []
+
+        def group(opcode: int, records) -> None:
+            begin = out.count
+            for r in records:
+                r.write(out)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=start + begin,
+                                         group_length=out.count - begin))
+
+        group(Opcode.SCHEMA, self._schemas.values())
+        group(Opcode.CHANNEL, self._channels.values())
+        group(Opcode.STATISTICS, [Statistics(
+            message_count=self._message_count, schema_count=len(self._schemas),
+            channel_count=len(self._channels), attachment_count=0, metadata_count=self._metadata_count,
+            chunk_count=len(self._chunk_indexes), message_start_time=self._start_time,
+            message_end_time=self._end_time, channel_message_counts=self._message_counts)])
+        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
+        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.METADATA_INDEX, self._metadata_indexes)
+        offset_start = start + out.count
+        for o in offsets:
+            o.write(out)
+        summary = out.end()
+        crc = zlib.crc32(summary)
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, start if summary else 0, offset_start), crc)
+        self._stream.write(summary)
+        Footer(summary_start=start if summary else 0, summary_offset_start=offset_start,
+               summary_crc=crc).write(self._records)
+        self._write_records()
+        self._stream.write(MCAP0_MAGIC)
+
+    # ------------------------------------------------------------------ plumbing
+
+    def _write_records(self) -> None:
+        self._stream.write(self._records.end())
+
+    def _add_to_chunk(self, record) -> None:
+        rb = RecordBuilder()
+        record.write(rb)
+        self._chunk += rb.end()
+        if len(self._chunk) > self._chunk_size:
+            self._finish_chunk()
+
+    def _finish_chunk(self) -> None:
+        if not self._chunk_messages:
+            return
+        data = bytes(self._chunk)
+        packed = self._compress(data) if self._compress is not None else data
+        chunk = Chunk(compression=self._compression, data=packed, message_start_time=self._chunk_start,
+                      message_end_time=self._chunk_end, uncompressed_crc=zlib.crc32(data),
+                      uncompressed_size=len(data))
+        self._write_records()
+        chunk_offset = self._stream.tell()
+        chunk.write(self._records)
+        chunk_length = self._records.count
+        self._write_records()
+        index_offset = self._stream.tell()
+        offsets: dict[int, int] = {}
+        parts = []
+        pos = 0
+        for cid, flat in self._index.items():
+            offsets[cid] = index_offset + pos
+            n = len(flat) * 8
+            parts.append(struct.pack(f"<BQHI{len(flat)}Q", Opcode.MESSAGE_INDEX, 2 + 4 + n, cid, n, *flat))
+            pos += 1 + 8 + 2 + 4 + n
+        self._stream.write(b"".join(parts))
+        self._chunk_indexes.append(ChunkIndex(
+            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+            chunk_start_offset=chunk_offset, chunk_length=chunk_length, message_index_offsets=offsets,
+            message_index_length=pos, compression=self._compression, compressed_size=len(packed),
+            uncompressed_size=len(data)))
+        self._new_chunk()
