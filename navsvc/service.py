@@ -119,7 +119,10 @@ class Pipeline:
         self._outages_us = [(int(a * 1e6), int(b * 1e6)) for a, b in gps_outages_s]
         self.nav = Navigator(config.filter)
         self.decoder = Decoder(config.codec)
-        self.encoder = Encoder(config.codec)
+        out = config.output
+        # with no link and no raw or decoded log, what goes out is only counted
+        self.encoder = Encoder(config.codec, count_only=send is None and (
+            logger is None or not (out.log_raw or out.log_decoded)))
         self.logger = logger
         self._send = send
         out = config.output

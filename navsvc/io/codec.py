@@ -836,10 +836,14 @@ class Encoder:
     config : CodecConfig
     unix_offset_us : int
         UNIX time in us of service time 0 (0 if the service timeline is UNIX time).
+    count_only : bool
+        Count the frames (``counts``) but build none: every method returns empty frames
+        (a replay with no one to send to).
     """
 
-    def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0):
+    def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0, count_only: bool = False):
         self.config = cfg = config or CodecConfig()
+        self._count_only = count_only
         self._key = cfg.key_bytes()
         self.unix_offset_us = unix_offset_us
         self._seq = 0
@@ -855,6 +859,9 @@ class Encoder:
 
     def pack(self, name: str, values: tuple, time_us: int) -> bytes:
         """One frame of message ``name`` from its field values in wire order."""
+        if self._count_only:
+            self.counts[name] += 1
+            return b""
         spec = _BY_NAME[name]
         payload = spec.unpacker.pack(*values)
         plen = len(payload)
