@@ -2,7 +2,9 @@
 
 1. A `survey` log from the emitter (IMU 200 Hz, GPS 5 Hz; 10 minutes, or 2 with ``--quick``)
    is written as raw MAVLink frames to MCAP (not timed).
-2. navsvc replays it end to end: MCAP read, decode, filter, solution at 50 Hz written to MCAP.
+2. navsvc replays it end to end: MCAP read, decode, filter, solution at 50 Hz written to MCAP
+   (with the rest of a replay's log: Foxglove topics and the filter's inside at 10 Hz, status,
+   GNSS and fix reports), and again with no log written, for the stage breakdown.
 3. The straightforward pipeline runs on the same log: mcap's reader with its defaults,
    pymavlink ``parse_buffer`` per message, a 15-state filterpy ``KalmanFilter`` predict on every
    IMU sample and update on every fix, a numpy strapdown, the solution at 50 Hz written with
@@ -62,28 +64,20 @@ def time_navsvc(log: Path, out: Path) -> tuple[float, dict]:
 
 
 def time_stages(log: Path) -> dict[str, float]:
-    """Seconds for the stages alone, cumulatively: read the log, + decode, + filter (no log written)."""
-    from ..filter import Navigator
-    from ..io.codec import Decoder
+    """Seconds for the stages, cumulatively: read the log; + decode, filter and outputs (the
+    replay's pipeline with no log written)."""
     from ..io.mcapread import LogReader
-    from ..types import GnssFix, ImuSample
+    from ..replay import _replay_frames
+    from ..service import Pipeline, file_frames, load_config
     t0 = time.perf_counter()
     for _ in LogReader(log).raw_frames():
         pass
     t_read = time.perf_counter() - t0
+    pipe = Pipeline(load_config(overrides=["output.log_raw=false", "output.log_decoded=false"]), None)
     t0 = time.perf_counter()
-    dec = Decoder()
-    samples = [d.sample for _, _, f in LogReader(log).raw_frames() for d in dec.feed(f) if d.sample is not None]
-    t_decode = time.perf_counter() - t0
-    nav = Navigator()
-    t0 = time.perf_counter()
-    for x in samples:
-        if isinstance(x, ImuSample):
-            nav.add_imu(x)
-        elif isinstance(x, GnssFix):
-            nav.add_gnss(x)
-    t_filter = time.perf_counter() - t0
-    return {"read": t_read, "read+decode": t_decode, "filter": t_filter}
+    _replay_frames(pipe, file_frames(str(log)), None, True, 0)
+    t_pipe = time.perf_counter() - t0
+    return {"read": t_read, "read+pipeline": t_pipe}
 
 
 def time_straightforward(log: Path, out: Path) -> float:
@@ -190,9 +184,9 @@ def run(args) -> int:
     print_table(["pipeline", "imu msgs", "seconds", "imu msg/s", "ratio"], rows)
     print("where navsvc's time goes (us per IMU message):")
     per = {k: v / n_imu * 1e6 for k, v in stages.items()}
-    rest = t_nav / n_imu * 1e6 - per["read+decode"] - per["filter"]
-    print_table(["read MCAP", "decode", "filter", "pipeline + MCAP writing", "total"],
-                [[per["read"], per["read+decode"] - per["read"], per["filter"], rest, t_nav / n_imu * 1e6]])
+    total = t_nav / n_imu * 1e6
+    print_table(["read MCAP", "decode + filter + outputs", "MCAP logging", "total"],
+                [[per["read"], per["read+pipeline"] - per["read"], total - per["read+pipeline"], total]])
     print(f"peak memory, replay of a {mem_minutes:g}-minute 400 Hz log ({mem_imu} IMU msgs): {mem_mb:.0f} MB")
     print("targets: >= 100,000 IMU msg/s, >= 5x the straightforward pipeline, < 300 MB for 1 h at 400 Hz")
     write_json(args.json, {
