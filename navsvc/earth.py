@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
+
 A = 6378137.0  # semi-major axis, m
 F = 1.0 / 298.257223563  # flattening
 E2 = F * (2.0 - F)  # first eccentricity squared
@@ -38,6 +40,11 @@ def gravity(lat: float, alt: float) -> float:
     s2 = math.sin(lat) ** 2
     g0 = GAMMA_E * (1.0 + K_SOM * s2) / math.sqrt(1.0 - E2 * s2)
     return g0 * (1.0 - 2.0 / A * (1.0 + F + M_SOM - 2.0 * F * s2) * alt + 3.0 / A**2 * alt * alt)
+
+
+# the same two compiled, for the numba kernels (strapdown, error model)
+radii_jit = njit(cache=True)(radii)
+gravity_jit = njit(cache=True)(gravity)
 
 
 def earth_rate_n(lat: float) -> tuple[float, float, float]:

@@ -29,8 +29,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from . import earth
+from . import strapdown as sd
 
 POS = slice(0, 3)
 VEL = slice(3, 6)
@@ -85,6 +87,107 @@ def _discretise(f: np.ndarray, q_c: np.ndarray, dt: float) -> tuple[np.ndarray, 
 _EYE = {n: np.eye(n) for n in range(10, 28)}
 
 
+@njit(cache=True)
+def _fill_full(f, lat, alt, vn, ve, force_n, gravity, mat_nb, force_b, rate_b, sa, sg):
+    """The variable terms of the full model's F into ``f`` (a copy of the template).
+    ``sa``, ``sg``: first index of the accelerometer and gyro scale-factor states, -1 if none."""
+    r_n, r_e = earth.radii_jit(lat)
+    r_n += alt
+    r_e += alt
+    sl, cl = math.sin(lat), math.cos(lat)
+    tl = sl / cl
+    # w_ie + w_en (attitude) and 2 w_ie + w_en (Coriolis), NED
+    wn, we, wd = earth.RATE * cl + ve / r_e, -vn / r_n, -earth.RATE * sl - ve * tl / r_e
+    cn, cd = wn + earth.RATE * cl, wd - earth.RATE * sl
+    fn, fe, fd = force_n[0], force_n[1], force_n[2]
+    # VEL-VEL: -[(2 w_ie + w_en) x]
+    f[3, 4], f[3, 5], f[4, 3], f[4, 5], f[5, 3], f[5, 4] = cd, -we, -cd, cn, we, -cn
+    # VEL-ATT: [f_n x]
+    f[3, 7], f[3, 8], f[4, 6], f[4, 8], f[5, 6], f[5, 7] = -fd, fe, fd, -fn, -fe, fn
+    f[5, 2] = 2.0 * gravity / math.sqrt(r_n * r_e)
+    # ATT-ATT: -[(w_ie + w_en) x]
+    f[6, 7], f[6, 8], f[7, 6], f[7, 8], f[8, 6], f[8, 7] = wd, -we, -wd, wn, we, -wn
+    f[6, 4] = 1.0 / r_e
+    f[7, 3] = -1.0 / r_n
+    f[8, 4] = -tl / r_e
+    # Earth rate seen at a latitude off by dp_N / R_N
+    f[6, 0] = -earth.RATE * sl / r_n
+    f[8, 0] = -earth.RATE * cl / r_n
+    for i in range(3):
+        for j in range(3):
+            f[3 + i, 9 + j] = mat_nb[i, j]  # VEL-BA
+            f[6 + i, 12 + j] = -mat_nb[i, j]  # ATT-BG
+            if sa >= 0:
+                f[3 + i, sa + j] = mat_nb[i, j] * force_b[j]
+            if sg >= 0:
+                f[6 + i, sg + j] = -mat_nb[i, j] * rate_b[j]
+
+
+@njit(cache=True)
+def _full_propagate(s, template, q_c, sa, sg, x, P, work):
+    dt = s[sd.DT_SUM]
+    if dt <= 0.0:
+        s[sd.DTH_B_SUM:sd.DT_SUM + 1] = 0.0
+        return False
+    # the means over the step: nav-frame force, body rate and body force
+    force_n = s[sd.DV_N_SUM:sd.DV_N_SUM + 3] / dt
+    rate_b = s[sd.DTH_B_SUM:sd.DTH_B_SUM + 3] / dt
+    force_b = s[sd.DV_B_SUM:sd.DV_B_SUM + 3] / dt
+    s[sd.DTH_B_SUM:sd.DT_SUM + 1] = 0.0
+    w, qx, qy, qz = s[sd.QW], s[sd.QX], s[sd.QY], s[sd.QZ]
+    m = np.empty((3, 3))
+    m[0, 0], m[0, 1], m[0, 2] = 1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - w * qz), 2 * (qx * qz + w * qy)
+    m[1, 0], m[1, 1], m[1, 2] = 2 * (qx * qy + w * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - w * qx)
+    m[2, 0], m[2, 1], m[2, 2] = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)
+    f, phi, tmp = work[0], work[1], work[2]
+    f[:, :] = template
+    _fill_full(f, s[sd.LAT], s[sd.ALT], s[sd.VN], s[sd.VE], force_n, s[sd.GRAV], m, force_b, rate_b, sa, sg)
+    n = f.shape[0]
+    # Phi = I + F dt + (F dt)^2 / 2 (F is sparse: skip its zeros)
+    for i in range(n):
+        for j in range(n):
+            phi[i, j] = f[i, j] * dt
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                a = phi[i, k]
+                if a != 0.0:
+                    acc += a * f[k, j]
+            tmp[i, j] = acc * dt
+    for i in range(n):
+        for j in range(n):
+            phi[i, j] += 0.5 * tmp[i, j]
+        phi[i, i] += 1.0
+    xn = np.zeros(n)
+    for i in range(n):
+        acc = 0.0
+        for k in range(n):
+            acc += phi[i, k] * x[k]
+        xn[i] = acc
+    x[:] = xn
+    # P <- Phi P Phi^T + Q dt
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for k in range(n):
+                a = phi[i, k]
+                if a != 0.0:
+                    acc += a * P[k, j]
+            tmp[i, j] = acc
+    for i in range(n):
+        for j in range(i, n):
+            acc = 0.0
+            for k in range(n):
+                a = phi[j, k]
+                if a != 0.0:
+                    acc += tmp[i, k] * a
+            acc += q_c[i, j] * dt
+            P[i, j] = acc
+            P[j, i] = acc
+    return True
+
+
 class FullModel:
     """The 3-D error model: position, velocity, attitude incl. heading, accelerometer and gyro biases
     (15 states), plus, when ``gps_bias`` is given, the GNSS position error's slowly varying part.
@@ -133,6 +236,9 @@ class FullModel:
         self._template[POS, VEL] = np.eye(3)
         self._template[9 + idx, 9 + idx] = -1.0 / noise.accel_bias_tau_s
         self._template[12 + idx, 12 + idx] = -1.0 / noise.gyro_bias_tau_s
+        self._sa = self.sa_idx[0] if self.sa_idx else -1
+        self._sg = self.sg_idx[0] if self.sg_idx else -1
+        self._work = np.zeros((3, n, n))  # F, Phi and Phi P for the kernel
         self._gps_sigma = ()
         if gps_bias:
             sig_h, sig_v, tau = gps_bias
@@ -142,44 +248,21 @@ class FullModel:
                 self._q_c[i, i] = 2.0 * sig * sig / tau
 
     def jacobian(self, p: NavPoint) -> np.ndarray:
-        """F, the continuous-time error dynamics at ``p``.
-
-        Built by element from a template of the constant terms: this runs at the
-        covariance rate, where numpy's per-call overhead is most of the cost.
-        """
-        r_n, r_e = earth.radii(p.lat)
-        r_n += p.alt
-        r_e += p.alt
-        vn, ve, _ = p.vel_n
-        sl, cl = math.sin(p.lat), math.cos(p.lat)
-        tl = sl / cl
-        # w_ie + w_en (attitude) and 2 w_ie + w_en (Coriolis), NED
-        wn, we, wd = earth.RATE * cl + ve / r_e, -vn / r_n, -earth.RATE * sl - ve * tl / r_e
-        cn, cd = wn + earth.RATE * cl, wd - earth.RATE * sl
-        fn, fe, fd = p.force_n
+        """F, the continuous-time error dynamics at ``p``."""
         f = self._template.copy()
-        # VEL-VEL: -[(2 w_ie + w_en) x]
-        f[3, 4], f[3, 5], f[4, 3], f[4, 5], f[5, 3], f[5, 4] = cd, -we, -cd, cn, we, -cn
-        # VEL-ATT: [f_n x]
-        f[3, 7], f[3, 8], f[4, 6], f[4, 8], f[5, 6], f[5, 7] = -fd, fe, fd, -fn, -fe, fn
-        f[5, 2] = 2.0 * p.gravity / math.sqrt(r_n * r_e)
-        # ATT-ATT: -[(w_ie + w_en) x]
-        f[6, 7], f[6, 8], f[7, 6], f[7, 8], f[8, 6], f[8, 7] = wd, -we, -wd, wn, we, -wn
-        f[6, 4] = 1.0 / r_e
-        f[7, 3] = -1.0 / r_n
-        f[8, 4] = -tl / r_e
-        # Earth rate seen at a latitude off by dp_N / R_N
-        f[6, 0] = -earth.RATE * sl / r_n
-        f[8, 0] = -earth.RATE * cl / r_n
-        f[VEL, BA] = p.mat_nb
-        f[ATT, BG] = -p.mat_nb
-        if self.sa_idx:
-            a = self.sa_idx[0]
-            f[3:6, a:a + 3] = p.mat_nb * p.force_b
-        if self.sg_idx:
-            g = self.sg_idx[0]
-            f[6:9, g:g + 3] = -p.mat_nb * p.rate_b
+        zero = np.zeros(3)
+        _fill_full(f, p.lat, p.alt, p.vel_n[0], p.vel_n[1], np.asarray(p.force_n, dtype=float), p.gravity,
+                   np.asarray(p.mat_nb, dtype=float), zero if p.force_b is None else np.asarray(p.force_b, float),
+                   zero if p.rate_b is None else np.asarray(p.rate_b, float), self._sa, self._sg)
         return f
+
+    def propagate(self, ins_s: np.ndarray, x: np.ndarray, P: np.ndarray) -> bool:
+        """One covariance step about the INS state array ``ins_s`` (:mod:`navsvc.strapdown`)
+        over the time its increment sums cover, in place: ``x <- Phi x``, ``P <- Phi P Phi^T + Qd``,
+        with the sums reset. The same F as :meth:`jacobian` and the same Phi and Qd as
+        :meth:`transition`, in one kernel call. False (nothing done) if no time has passed.
+        """
+        return _full_propagate(ins_s, self._template, self._q_c, self._sa, self._sg, x, P, self._work)
 
     def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(Phi, Qd) over ``dt`` seconds about ``p``."""

@@ -209,6 +209,8 @@ class Navigator:
             gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if gp.pos_gm_h_m + gp.pos_gm_v_m > 0 else None
             self.model = FullModel(noise, gps_bias, (cfg.imu.accel_scale_sigma, cfg.imu.gyro_scale_sigma))
         self._cascade = cfg.scheme == "cascade"
+        # the model's one-call covariance step, where it has one
+        self._propagate = getattr(self.model, "propagate", None)
         t = self.model.to_full
         self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
         self._pos_idx = [int(np.argmax(t[i])) for i in range(3)]
@@ -446,15 +448,19 @@ class Navigator:
     def _ins_error_estimator(self) -> None:
         """One covariance step of the INS error estimator, over the time since the last one."""
         ins = self.ins
-        force_n, dt = ins.take_force()
         self._last_cov_us = ins.time_us
-        if dt <= 0.0:
-            return
-        rate_b, force_b = ins.take_body_means(dt)
-        point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity,
-                         np.array(force_b), np.array(rate_b))
-        phi, qd = self.model.transition(point, dt)
-        self.kf.predict(phi, qd)
+        if self._propagate is not None:
+            if not self._propagate(ins.s, self.kf.x, self.kf.P):
+                return
+        else:
+            force_n, dt = ins.take_force()
+            if dt <= 0.0:
+                return
+            rate_b, force_b = ins.take_body_means(dt)
+            point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity,
+                             np.array(force_b), np.array(rate_b))
+            phi, qd = self.model.transition(point, dt)
+            self.kf.predict(phi, qd)
         self._record()
         self._refresh_outputs()
 

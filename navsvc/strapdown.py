@@ -49,14 +49,10 @@ N_STATE = 45
 # a row of :func:`integrate`'s output per sample: the navigation state, then R_N, R_E
 OUT_COLS = 12
 
-_radii = njit(cache=True)(earth.radii)
-_gravity = njit(cache=True)(earth.gravity)
-
-
 @njit(cache=True)
 def _refresh(s):
-    s[R_N], s[R_E] = _radii(s[LAT])
-    s[GRAV] = _gravity(s[LAT], s[ALT])
+    s[R_N], s[R_E] = earth.radii_jit(s[LAT])
+    s[GRAV] = earth.gravity_jit(s[LAT], s[ALT])
     s[WIE_N] = earth.RATE * math.cos(s[LAT])
     s[WIE_D] = -earth.RATE * math.sin(s[LAT])
 

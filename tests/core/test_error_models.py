@@ -127,3 +127,36 @@ def test_scale_factor_columns_match_the_mechanisation(state, size):
     # THEN the navigation errors the scale error causes are the model's
     floor = np.array([1e-3] * 3 + [1e-4] * 3 + [1e-8] * 3)
     np.testing.assert_array_less(np.abs(actual - predicted), 0.03 * np.abs(predicted) + floor)
+
+
+@pytest.mark.parametrize("scale, gps", [((0.0, 0.0), None), ((1e-3, 2e-3), (1.0, 2.0, 60.0))])
+def test_one_call_covariance_step_is_transition_then_predict(scale, gps):
+    # GIVEN an INS that has integrated 10 samples, and a random x and P
+    model = FullModel(NOISE, gps, scale)
+    sd = Strapdown(0, LAT, LON, ALT, V0, Q0)
+    for k in range(11):
+        sd.step(k * 5000, GYRO, ACCEL)
+    rng = np.random.default_rng(1)
+    a = rng.normal(size=(model.n, model.n))
+    P = a @ a.T
+    x = rng.normal(size=model.n)
+    # WHEN the step goes through the kernel and through transition() and a numpy predict
+    ref = _copy(sd)
+    force_n, dt = ref.take_force()
+    rate_b, force_b = ref.take_body_means(dt)
+    point = NavPoint(sd.lat, sd.alt, np.array(sd.vel_n), sd.mat_nb(), np.array(force_n), sd.gravity,
+                     np.array(force_b), np.array(rate_b))
+    phi, qd = model.transition(point, dt)
+    x_ref, p_ref = phi @ x, phi @ P @ phi.T + qd
+    assert model.propagate(sd.s, x, P)
+    # THEN they agree to rounding, and the kernel took the increment sums
+    assert x == pytest.approx(x_ref, rel=1e-12, abs=1e-15)
+    assert np.allclose(P, p_ref, rtol=1e-12, atol=1e-15 * np.abs(p_ref).max())
+    assert np.array_equal(P, P.T)
+    assert not model.propagate(sd.s, x, P)  # no time since
+
+
+def _copy(sd: Strapdown) -> Strapdown:
+    c = Strapdown(sd.time_us, sd.lat, sd.lon, sd.alt, sd.vel_n, sd.quat_nb)
+    c.s[:] = sd.s
+    return c
