@@ -143,26 +143,40 @@ def _full_propagate(s, template, q_c, sa, sg, x, P, work):
     f[:, :] = template
     _fill_full(f, s[sd.LAT], s[sd.ALT], s[sd.VN], s[sd.VE], force_n, s[sd.GRAV], m, force_b, rate_b, sa, sg)
     n = f.shape[0]
-    # Phi = I + F dt + (F dt)^2 / 2 (F is sparse: skip its zeros)
+    # Phi = I + F dt + (F dt)^2 / 2. F and Phi are sparse: each product sums over the nonzero
+    # columns of a row only (in increasing order, as a dense loop skipping zeros would).
+    cols = np.empty((n, n), np.int64)
+    count = np.empty(n, np.int64)
     for i in range(n):
-        for j in range(n):
-            phi[i, j] = f[i, j] * dt
+        c = 0
+        for k in range(n):
+            phi[i, k] = f[i, k] * dt
+            if phi[i, k] != 0.0:
+                cols[i, c] = k
+                c += 1
+        count[i] = c
     for i in range(n):
         for j in range(n):
             acc = 0.0
-            for k in range(n):
-                a = phi[i, k]
-                if a != 0.0:
-                    acc += a * f[k, j]
+            for c in range(count[i]):
+                k = cols[i, c]
+                acc += phi[i, k] * f[k, j]
             tmp[i, j] = acc * dt
     for i in range(n):
+        c = 0
         for j in range(n):
             phi[i, j] += 0.5 * tmp[i, j]
-        phi[i, i] += 1.0
+            if i == j:
+                phi[i, i] += 1.0
+            if phi[i, j] != 0.0:
+                cols[i, c] = j
+                c += 1
+        count[i] = c
     xn = np.zeros(n)
     for i in range(n):
         acc = 0.0
-        for k in range(n):
+        for c in range(count[i]):
+            k = cols[i, c]
             acc += phi[i, k] * x[k]
         xn[i] = acc
     x[:] = xn
@@ -170,18 +184,16 @@ def _full_propagate(s, template, q_c, sa, sg, x, P, work):
     for i in range(n):
         for j in range(n):
             acc = 0.0
-            for k in range(n):
-                a = phi[i, k]
-                if a != 0.0:
-                    acc += a * P[k, j]
+            for c in range(count[i]):
+                k = cols[i, c]
+                acc += phi[i, k] * P[k, j]
             tmp[i, j] = acc
     for i in range(n):
         for j in range(i, n):
             acc = 0.0
-            for k in range(n):
-                a = phi[j, k]
-                if a != 0.0:
-                    acc += tmp[i, k] * a
+            for c in range(count[j]):
+                k = cols[j, c]
+                acc += tmp[i, k] * phi[j, k]
             acc += q_c[i, j] * dt
             P[i, j] = acc
             P[j, i] = acc
