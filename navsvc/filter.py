@@ -405,11 +405,12 @@ class Navigator:
         out = {"mode": self.mode.name, "model": self.model.name, "scheme": self.config.scheme,
                "rejected": dict(self.rejected)}
         if self.kf is not None:
-            out["state"] = {n: float(v) for n, v in zip(self.model.names, self.kf.x)}
-            out["p_diag"] = {n: float(v) for n, v in zip(self.model.names, np.diag(self.kf.P))}
-            full = self.model.to_full @ self.kf.x
-            out["gyro_bias_b"] = [float(v) for v in np.add(self.ins.gyro_bias_b, full[BG])]
-            out["accel_bias_b"] = [float(v) for v in np.add(self.ins.accel_bias_b, full[BA])]
+            names = self.model.names
+            out["state"] = dict(zip(names, self.kf.x.tolist()))
+            out["p_diag"] = dict(zip(names, self.kf.P.diagonal().tolist()))
+            full = (self.model.to_full @ self.kf.x).tolist()
+            out["gyro_bias_b"] = [b + d for b, d in zip(self.ins.gyro_bias_b, full[12:15])]
+            out["accel_bias_b"] = [b + d for b, d in zip(self.ins.accel_bias_b, full[9:12])]
             # scale-factor corrections applied so far (feedback scheme): corrected = (measured - bias) * (1 - k)
             out["accel_scale_b"] = [1.0 - g for g in self.ins.accel_gain_b]
             out["gyro_scale_b"] = [1.0 - g for g in self.ins.gyro_gain_b]

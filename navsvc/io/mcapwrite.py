@@ -114,26 +114,15 @@ class McapWriter:
         index.append(len(chunk))
         chunk += _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, 0, log_time, log_time)
         chunk += data
+        # the file's statistics are taken from the chunks' as each is closed
         if self._chunk_messages:
             if log_time < self._chunk_start:
                 self._chunk_start = log_time
-            if log_time > self._chunk_end:
+            elif log_time > self._chunk_end:
                 self._chunk_end = log_time
         else:
-            self._chunk_start = log_time
-            self._chunk_end = max(self._chunk_end, log_time)
+            self._chunk_start = self._chunk_end = log_time
         self._chunk_messages += 1
-        counts = self._message_counts
-        counts[channel_id] = counts.get(channel_id, 0) + 1
-        if self._message_count:
-            if log_time < self._start_time:
-                self._start_time = log_time
-            if log_time > self._end_time:
-                self._end_time = log_time
-        else:
-            self._start_time = log_time
-            self._end_time = max(self._end_time, log_time)
-        self._message_count += 1
         if len(chunk) > self._chunk_size:
             self._finish_chunk()
 
@@ -221,4 +210,13 @@ class McapWriter:
             chunk_start_offset=chunk_offset, chunk_length=chunk_length, message_index_offsets=offsets,
             message_index_length=pos, compression=self._compression, compressed_size=len(packed),
             uncompressed_size=len(data)))
+        counts = self._message_counts
+        for cid, flat in self._index.items():
+            counts[cid] = counts.get(cid, 0) + len(flat) // 2
+        if self._message_count:
+            self._start_time = min(self._start_time, self._chunk_start)
+            self._end_time = max(self._end_time, self._chunk_end)
+        else:
+            self._start_time, self._end_time = self._chunk_start, self._chunk_end
+        self._message_count += self._chunk_messages
         self._new_chunk()
