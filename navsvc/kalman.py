@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 class ErrorStateKalman:
@@ -50,13 +51,64 @@ class ErrorStateKalman:
         """Joseph-form update: P <- (I - K H) P (I - K H)^T + K R K^T (``PHt``: P H^T if already known)."""
         if PHt is None:
             PHt = self.P @ H.T
-        K = np.linalg.solve(S, PHt.T).T
-        self.x = self.x + K @ nu
-        # (I - K H) P (I - K H)^T + K R K^T, multiplied out: P - K (P H^T)^T - (P H^T) K^T + K S K^T.
-        # The same expression for any gain K, at O(n^2 m) instead of O(n^3).
-        KPHt = K @ PHt.T
-        P = self.P - KPHt - KPHt.T + K @ S @ K.T
-        self.P = 0.5 * (P + P.T)
+        if not _joseph(self.x, self.P, np.ascontiguousarray(nu, dtype=float), np.ascontiguousarray(S, dtype=float),
+                       np.ascontiguousarray(PHt, dtype=float)):
+            raise np.linalg.LinAlgError("innovation covariance is not positive definite")
+
+
+@njit(cache=True)
+def _joseph(x, P, nu, S, PHt):
+    """In place: K = P H^T S^-1 (Cholesky), x += K nu, and (I - K H) P (I - K H)^T + K R K^T
+    multiplied out, P - K (P H^T)^T - (P H^T) K^T + K S K^T: the same expression for any gain K,
+    at O(n^2 m) instead of O(n^3); symmetrised. False if S is not positive definite."""
+    n, m = PHt.shape
+    L = np.zeros((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            acc = S[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                if acc <= 0.0:
+                    return False
+                L[i, i] = np.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    # K^T = S^-1 (P H^T)^T: forward then back substitution, one column of PHt^T at a time
+    K = np.empty((n, m))
+    y = np.empty(m)
+    for r in range(n):
+        for i in range(m):
+            acc = PHt[r, i]
+            for k in range(i):
+                acc -= L[i, k] * y[k]
+            y[i] = acc / L[i, i]
+        for i in range(m - 1, -1, -1):
+            acc = y[i]
+            for k in range(i + 1, m):
+                acc -= L[k, i] * K[r, k]
+            K[r, i] = acc / L[i, i]
+    for r in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += K[r, i] * nu[i]
+        x[r] += acc
+    KS = np.zeros((n, m))
+    for r in range(n):
+        for j in range(m):
+            acc = 0.0
+            for i in range(m):
+                acc += K[r, i] * S[i, j]
+            KS[r, j] = acc
+    for r in range(n):
+        for c in range(r, n):
+            acc = 0.0
+            for i in range(m):
+                acc += KS[r, i] * K[c, i] - K[r, i] * PHt[c, i] - PHt[r, i] * K[c, i]
+            v = P[r, c] + acc
+            P[r, c] = v
+            P[c, r] = v
+    return True
 
 
 def chi2_cdf(x: float, dof: int) -> float:
