@@ -86,6 +86,7 @@ _COUNTS_SCHEMA = {"type": "object", "additionalProperties": {"type": "integer"},
 
 
 _NEVER = 1 << 62
+_RAW_IMU_ID = b"\x1b"  # the low byte of a MAVLink 2 RAW_IMU frame's message id (27)
 
 
 class _RunBuffers:
@@ -186,8 +187,13 @@ class Pipeline:
             if j > i:
                 self.counts["in"] += j - i
                 self._imu_run(i, j)
-                i = j
-            else:
+            if j == n:
+                break
+            # frame j is not for the run: the usual way, and so are the ones after it up to the
+            # next that may start a run (a RAW_IMU id byte)
+            self.feed(frames[j], link)
+            i = j + 1
+            while i < n and frames[i][7:8] != _RAW_IMU_ID:
                 self.feed(frames[i], link)
                 i += 1
 
