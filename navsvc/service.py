@@ -246,16 +246,16 @@ class Pipeline:
         than count (-1: at once)."""
         if not self.origin_sent and self.nav.origin is not None:
             return -1, -1
-        due_sol = [self.encoder.next_solution_us() if positioned else _NEVER]
-        due_now = [self._status_every.next_due_us(), self.encoder.next_heartbeat_us()]
+        due_sol = self.encoder.next_solution_us() if positioned else _NEVER
+        due_now = min(self._status_every.next_us, self.encoder.next_heartbeat_us())
         if positioned and self.track is not None:
-            due_sol.append(self._track_every.next_due_us())
+            due_sol = min(due_sol, self._track_every.next_us)
         if self.logger:
-            due_sol.append(self._sol_every.next_due_us())
-            due_now.append(self._counts_every.next_due_us())
+            due_sol = min(due_sol, self._sol_every.next_us)
+            due_now = min(due_now, self._counts_every.next_us)
             if self._filter_every is not None:
-                due_now.append(self._filter_every.next_due_us())
-        return min(due_sol), min(due_now)
+                due_now = min(due_now, self._filter_every.next_us)
+        return due_sol, due_now
 
     def on_decoded(self, d: Decoded) -> None:
         s = d.sample

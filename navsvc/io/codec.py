@@ -962,11 +962,11 @@ class Encoder:
 
     def next_solution_us(self) -> int:
         """The earliest solution time at which :meth:`solution` sends anything (-1: the next)."""
-        return self._pos_rate.next_due_us()
+        return self._pos_rate.next_us
 
     def next_heartbeat_us(self) -> int:
         """The earliest time at which :meth:`heartbeat` sends one (-1: the next)."""
-        return self._hb_rate.next_due_us()
+        return self._hb_rate.next_us
 
     def heartbeat(self, time_us: int) -> list[bytes]:
         """HEARTBEAT at its rate; custom_mode carries the NavMode."""

@@ -21,20 +21,14 @@ class Every:
 
     def __init__(self, hz: float):
         self.period_us = int(round(1e6 / hz)) if hz > 0 else 0
-        self.next_us: int | None = None
+        self.next_us = -1  # the earliest time that is due (-1: any)
 
     def due(self, time_us: int) -> bool:
-        if self.period_us == 0:
-            return True
-        if self.next_us is None or time_us >= self.next_us:
+        if time_us < self.next_us:
+            return False
+        if self.period_us:
             self.next_us = (time_us // self.period_us + 1) * self.period_us
-            return True
-        return False
-
-
-    def next_due_us(self) -> int:
-        """The earliest time that is due; -1 when any is."""
-        return -1 if self.period_us == 0 or self.next_us is None else self.next_us
+        return True
 
 
 class Pacer:
