@@ -66,7 +66,7 @@ from .errors import ConfigError
 from .error_models import ATT, BA, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .kalman import ErrorStateKalman, Gate
 from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat, skew
-from .strapdown import OUT_COLS, Strapdown, integrate
+from .strapdown import OUT_COLS, Strapdown, correct, integrate
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution)
 
@@ -179,6 +179,7 @@ class FilterConfig:
 
 
 _NAN3 = (math.nan, math.nan, math.nan)
+_ZERO3 = np.zeros(3)
 
 
 class Navigator:
@@ -812,42 +813,20 @@ class Navigator:
 
     def _feedback(self) -> None:
         """Reset the estimated errors into the INS and the biases into its sensor corrections."""
-        kf, ins = self.kf, self.ins
-        full = self.model.to_full @ kf.x
-        r_n, r_e = ins.radii
-        full = [float(v) for v in full]  # numpy scalars would slow every later float operation
-        dlat = full[0] / (r_n + ins.alt)
-        dlon = full[1] / ((r_e + ins.alt) * math.cos(ins.lat))
-        dalt = -full[2]
-        ins.lat -= dlat
-        ins.lon -= dlon
-        ins.alt -= dalt
-        ins.vn -= full[3]
-        ins.ve -= full[4]
-        ins.vd -= full[5]
-        # C(true) = (I + [phi x]) C(ins): q <- q(phi) * q, first order (phi is small after every fix)
-        px, py, pz = 0.5 * full[6], 0.5 * full[7], 0.5 * full[8]
-        qw, qx, qy, qz = ins.qw, ins.qx, ins.qy, ins.qz
-        qw, qx, qy, qz = (qw - px * qx - py * qy - pz * qz, qx + px * qw + py * qz - pz * qy,
-                          qy - px * qz + py * qw + pz * qx, qz + px * qy - py * qx + pz * qw)
-        k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        ins.qw, ins.qx, ins.qy, ins.qz = qw * k, qx * k, qy * k, qz * k
-        ins.accel_bias_b = [b + d for b, d in zip(ins.accel_bias_b, full[9:12])]
-        ins.gyro_bias_b = [b + d for b, d in zip(ins.gyro_bias_b, full[12:15])]
+        kf, m = self.kf, self.model
+        full = m.to_full @ kf.x
         # scale-factor errors into the gains: corrected = measured * (1 - k) to first order
-        m = self.model
-        if m.sa_idx:
-            ins.accel_gain_b = [g * (1.0 - float(kf.x[j])) for g, j in zip(ins.accel_gain_b, m.sa_idx)]
-        if m.sg_idx:
-            ins.gyro_gain_b = [g * (1.0 - float(kf.x[j])) for g, j in zip(ins.gyro_gain_b, m.sg_idx)]
-        kf.x[:len(self.model.ins_idx)] = 0.0  # the INS states come first
+        ka = kf.x[m.sa_idx] if m.sa_idx else _ZERO3
+        kg = kf.x[m.sg_idx] if m.sg_idx else _ZERO3
+        dlat, dlon, dalt = correct(self.ins.s, full, ka, kg)
+        kf.x[:len(m.ins_idx)] = 0.0  # the INS states come first
         o = self._hist_off
         o[1] += dlat
         o[2] += dlon
         o[3] += dalt
-        o[4] += full[3]
-        o[5] += full[4]
-        o[6] += full[5]
+        o[4] += full.item(3)
+        o[5] += full.item(4)
+        o[6] += full.item(5)
 
     def _enter_prediction(self, t: int, kind: EventKind | None, why: str) -> None:
         self.mode = NavMode.PREDICTION

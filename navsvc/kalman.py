@@ -194,13 +194,13 @@ class Gate:
         down = nis > self.soft
         if down:
             # scale R so that the NIS would sit on the soft threshold (R dominating S)
-            tr_h, tr_r = float(np.trace(hph)), float(np.trace(R))
+            tr_h, tr_r = float(hph.trace()), float(R.trace())
             scale = max(scale, (nis / self.soft * (tr_h + scale * tr_r) - tr_h) / tr_r)
         return GroupTest(nis, self.dof, ratio, scale, True, down)
 
     def learn(self, nu: np.ndarray, hph: np.ndarray, R: np.ndarray) -> None:
         """Feed a fused innovation to the innovation-based R scale estimate."""
-        k = (float(nu @ nu) - float(np.trace(hph))) / float(np.trace(R))
+        k = (float(nu @ nu) - float(hph.trace())) / float(R.trace())
         s = (1.0 - self.alpha) * self._estimate + self.alpha * k
         self._estimate = min(self.r_scale_max, max(1.0, s))
         self._count += 1

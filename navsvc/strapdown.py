@@ -190,6 +190,40 @@ def integrate(s, prev_us, time_us, gyro_b, accel_b, start, stop, limits, out):
     return i
 
 
+@njit(cache=True)
+def correct(s, d, accel_scale, gyro_scale):
+    """Take estimated errors out of the state, in place (the feedback scheme's reset).
+
+    ``d``: position error (NED, m), velocity error (m/s), attitude error (rad, nav frame:
+    C(ins) = (I - [phi x]) C(true)), accelerometer and gyro bias not yet corrected, 15 floats;
+    ``accel_scale``, ``gyro_scale``: scale-factor errors, the gains become gain * (1 - k).
+    Returns the (lat, lon, alt) taken out.
+    """
+    alt = s[ALT]
+    dlat = d[0] / (s[R_N] + alt)
+    dlon = d[1] / ((s[R_E] + alt) * math.cos(s[LAT]))
+    dalt = -d[2]
+    s[LAT] -= dlat
+    s[LON] -= dlon
+    s[ALT] -= dalt
+    s[VN] -= d[3]
+    s[VE] -= d[4]
+    s[VD] -= d[5]
+    # C(true) = (I + [phi x]) C(ins): q <- q(phi) * q, first order (phi is small after every fix)
+    px, py, pz = 0.5 * d[6], 0.5 * d[7], 0.5 * d[8]
+    qw, qx, qy, qz = s[QW], s[QX], s[QY], s[QZ]
+    qw, qx, qy, qz = (qw - px * qx - py * qy - pz * qz, qx + px * qw + py * qz - pz * qy,
+                      qy - px * qz + py * qw + pz * qx, qz + px * qy - py * qx + pz * qw)
+    k = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    s[QW], s[QX], s[QY], s[QZ] = qw * k, qx * k, qy * k, qz * k
+    for i in range(3):
+        s[ACCEL_BIAS + i] += d[9 + i]
+        s[GYRO_BIAS + i] += d[12 + i]
+        s[ACCEL_GAIN + i] *= 1.0 - accel_scale[i]
+        s[GYRO_GAIN + i] *= 1.0 - gyro_scale[i]
+    return dlat, dlon, dalt
+
+
 class Strapdown:
     """The INS state (one float64 array, indices above) and its integration step.
 
