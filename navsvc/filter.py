@@ -649,7 +649,6 @@ class Navigator:
             self._ins_error_estimator()
         t_meas = f.time_us - self._latency_us
         _, lat, lon, alt, vn, ve, vd = self._ins_at(t_meas)
-        mat_nb = ins.mat_nb()
         r_n, r_e = ins.radii
         # measurement: INS at the antenna minus GPS, in NED metres and m/s (= H dx + noise)
         y_pos = np.array([(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat),
@@ -657,6 +656,7 @@ class Navigator:
         v_ins = np.array([vn, ve, vd])
         H = self._H_base
         if self._has_lever:
+            mat_nb = ins.mat_nb()
             arm_n = mat_nb @ self._lever
             rate_b = np.subtract(self._last_gyro, ins.gyro_bias_b)
             arm_v = mat_nb @ np.cross(rate_b, self._lever)
@@ -697,7 +697,7 @@ class Navigator:
         if not pos_ok and retry and self._receiver_error_went_stale(nu_all, H, sig_h, sig_v):
             self.rejected["gnss: receiver error states re-initialised"] += 1
             return self._lkf_update(f, retry=False)
-        innov = tuple(float(v) for v in nu_all[: 6 if has_vel else 3])
+        innov = tuple(nu_all[: 6 if has_vel else 3].tolist())
         if rows:
             Hs, R = H[rows], np.diag(r_diag)
             S = (hph_all[:len(rows), :len(rows)] if rows == list(range(len(rows)))
@@ -706,8 +706,8 @@ class Navigator:
             for name, idx, sig in groups:
                 if tests[name].passed:
                     self._gates[name].learn(nu_all[idx], hph_all[idx, idx], self._eye[idx.stop - idx.start] * (sig * sig))
-        innov_var = tuple(float(hph_all[i, i] + s * s) for i, s in
-                          zip(range(6 if has_vel else 3), [sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel]))
+        innov_var = tuple(h + s * s for h, s in zip(hph_all.diagonal()[: 6 if has_vel else 3].tolist(),
+                                                     (sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel)))
         t = ins.time_us
         if pos_ok:
             self._last_fused_us = f.time_us
