@@ -443,16 +443,24 @@ class McapLogger:
     def _json(self, topic: str, schema_name: str, schema: dict, time_us: int, obj: Any) -> None:
         if self.stopped or self._closed:
             return
+        self._put(self.channel(topic, schema_name, schema), topic, time_us, obj)
+
+    def _put(self, cid: int, topic: str, time_us: int, obj: Any) -> None:
         try:
             data = encode_json(obj)
         except (TypeError, ValueError) as exc:
             self._failed(f"encode {topic}", exc, stop=False)
             return
-        self.write(self.channel(topic, schema_name, schema), time_us, data)
+        self.write(cid, time_us, data)
 
     def _typed(self, topic: str, cls: type, obj: Any) -> None:
-        self._json(topic, f"navsvc.{cls.__name__}", schemas.dataclass_schema(cls), obj.time_us,
-                   self._sample(cls, obj))
+        enc = self._encoders.get(cls)
+        cid = self._channels.get(topic)
+        if enc is None or cid is None:  # the first of its kind: register it
+            self._json(topic, f"navsvc.{cls.__name__}", schemas.dataclass_schema(cls), obj.time_us,
+                       self._sample(cls, obj))
+        elif not (self.stopped or self._closed):
+            self._put(cid, topic, obj.time_us, enc.dict(obj))
 
     # ------------------------------------------------------------------ topics
 
