@@ -448,7 +448,7 @@ class Decoder:
         the frames taken. Only for frames without receive times (a replay).
         """
         hot = self._hot
-        if hot is None or self._key is not None or link in self._bufs:
+        if hot is None or self._key is not None or link in self._bufs or self._rx_us is not None:
             return start
         sysid, compid, sid, st = hot
         clock = st._clock
