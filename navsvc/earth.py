@@ -99,6 +99,28 @@ def lla_to_ned(lat: float, lon: float, alt: float, origin: tuple[float, float, f
     return tuple(r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] for i in range(3))
 
 
+class LocalFrame:
+    """Local NED about a fixed ``origin = (lat, lon, alt)``, with the origin's ECEF point and
+    rotation worked out once (:func:`lla_to_ned` redoes them on every call)."""
+
+    __slots__ = ("origin", "_ecef0", "_r")
+
+    def __init__(self, origin: tuple[float, float, float]):
+        self.origin = origin
+        self._ecef0 = lla_to_ecef(*origin)
+        self._r = _mat_ne(origin[0], origin[1])
+
+    def ned(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
+        """Local NED position (m) of a geodetic point."""
+        (x0, y0, z0), r = self._ecef0, self._r
+        sl, cl = math.sin(lat), math.cos(lat)
+        r_e = A / math.sqrt(1.0 - E2 * sl * sl)
+        k = (r_e + alt) * cl
+        dx, dy, dz = k * math.cos(lon) - x0, k * math.sin(lon) - y0, (r_e * (1.0 - E2) + alt) * sl - z0
+        return (r[0][0] * dx + r[0][1] * dy + r[0][2] * dz, r[1][0] * dx + r[1][1] * dy,
+                r[2][0] * dx + r[2][1] * dy + r[2][2] * dz)
+
+
 def ned_to_lla(pos_n: tuple[float, float, float], origin: tuple[float, float, float]) -> tuple[float, float, float]:
     """Geodetic point (rad, rad, m) at local NED ``pos_n`` about ``origin``."""
     r = _mat_ne(origin[0], origin[1])

@@ -268,7 +268,7 @@ class Navigator:
         self.run_states = np.empty((0, OUT_COLS))
         # add_imu's limits for the kernel: rate, force, the longest gap, and (per call) the next stop
         self._run_limits = np.array([self._max_rate, self._max_accel, self._max_gap_us, 0.0])
-        self._ecef0 = None
+        self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
 
     # ------------------------------------------------------------------ inputs
 
@@ -871,18 +871,10 @@ class Navigator:
                            (ab[0], ab[1], ab[2]), since)
 
     def _local(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
-        """NED about the origin, with the origin's ECEF point and rotation cached."""
-        if self._ecef0 is None:
-            o = self.origin
-            sl, cl, so, co = math.sin(o[0]), math.cos(o[0]), math.sin(o[1]), math.cos(o[1])
-            self._ecef0 = (earth.lla_to_ecef(*o), ((-sl * co, -sl * so, cl), (-so, co, 0.0), (-cl * co, -cl * so, -sl)))
-        (x0, y0, z0), r = self._ecef0
-        sl, cl = math.sin(lat), math.cos(lat)
-        r_e = earth.A / math.sqrt(1.0 - earth.E2 * sl * sl)
-        k = (r_e + alt) * cl
-        dx, dy, dz = k * math.cos(lon) - x0, k * math.sin(lon) - y0, (r_e * (1.0 - earth.E2) + alt) * sl - z0
-        return (r[0][0] * dx + r[0][1] * dy + r[0][2] * dz, r[1][0] * dx + r[1][1] * dy,
-                r[2][0] * dx + r[2][1] * dy + r[2][2] * dz)
+        """NED about the origin."""
+        if self._frame is None:
+            self._frame = earth.LocalFrame(self.origin)
+        return self._frame.ned(lat, lon, alt)
 
 
 class _Levelling:

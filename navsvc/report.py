@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
-from .earth import lla_to_ned
+from .earth import LocalFrame
 from .errors import LogError
 from .io.mcapread import LogReader
 from .types import FixOutcome, NavMode
@@ -193,9 +193,10 @@ def load(path: str | Path) -> LogData:
 def _local(s: _Series, origin) -> None:
     ned = np.full((len(s), 3), math.nan)
     if len(s) and origin is not None:
+        frame = LocalFrame(origin)
         for i, (la, lo, al) in enumerate(zip(s.a("lat"), s.a("lon"), s.a("alt"))):
             if math.isfinite(la):
-                ned[i] = lla_to_ned(la, lo, al, origin)
+                ned[i] = frame.ned(la, lo, al)
     s.set("ned", ned)
 
 

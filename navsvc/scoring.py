@@ -12,7 +12,7 @@ from array import array
 import numpy as np
 
 from . import metrics
-from .earth import lla_to_ned
+from .earth import LocalFrame
 from .types import NavMode, NavSolution, TruthSample
 
 _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
@@ -27,6 +27,7 @@ class TruthScore:
         self.max_dt_us = max_dt_us
         self._next_us = 0
         self._rows = array("d")
+        self._frame: LocalFrame | None = None
 
     def truth(self, t: TruthSample, sol: NavSolution | None, origin) -> None:
         if t.time_us < self._next_us or sol is None or origin is None:
@@ -34,7 +35,9 @@ class TruthScore:
         if abs(sol.time_us - t.time_us) > self.max_dt_us or sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
             return
         self._next_us = (t.time_us // self.period_us + 1) * self.period_us
-        true_n = lla_to_ned(t.lat_rad, t.lon_rad, t.alt_m, origin)
+        if self._frame is None or self._frame.origin != origin:
+            self._frame = LocalFrame(origin)
+        true_n = self._frame.ned(t.lat_rad, t.lon_rad, t.alt_m)
         p = sol.pos_n
         self._rows.extend((t.time_us, p[0] - true_n[0], p[1] - true_n[1], p[2] - true_n[2],
                            *sol.pos_sigma_m, int(sol.mode)))
