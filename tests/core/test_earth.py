@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from navsvc import earth
@@ -49,3 +50,16 @@ def test_transport_rate_of_eastward_flight():
     w = earth.transport_rate_n(0.0, 0.0, (0.0, 100.0, 0.0))
     assert w[0] == pytest.approx(100.0 / earth.A)
     assert w[1] == 0.0 and w[2] == pytest.approx(0.0)
+
+
+def test_local_frame_is_lla_to_ned_with_the_origin_worked_out_once():
+    # GIVEN an origin and points up to 20 km away, 3 km up or down
+    rng = np.random.default_rng(4)
+    origin = (math.radians(47.0), math.radians(8.5), 420.0)
+    frame = earth.LocalFrame(origin)
+    for _ in range(200):
+        n, e, d = rng.uniform(-20e3, 20e3), rng.uniform(-20e3, 20e3), rng.uniform(-3e3, 3e3)
+        lla = earth.ned_to_lla((n, e, d), origin)
+        # THEN both give the point back to well under a millimetre
+        assert frame.ned(*lla) == pytest.approx(earth.lla_to_ned(*lla, origin), abs=1e-6)
+        assert frame.ned(*lla) == pytest.approx((n, e, d), abs=1e-4)
