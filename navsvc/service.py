@@ -86,7 +86,6 @@ _COUNTS_SCHEMA = {"type": "object", "additionalProperties": {"type": "integer"},
 
 
 _NEVER = 1 << 62
-_RAW_IMU_ID = b"\x1b"  # the low byte of a MAVLink 2 RAW_IMU frame's message id (27)
 
 
 class _RunBuffers:
@@ -190,12 +189,14 @@ class Pipeline:
             if j == n:
                 break
             # frame j is not for the run: the usual way, and so are the ones after it up to the
-            # next that may start a run (a RAW_IMU id byte)
+            # next that may start one (the IMU message's id byte)
             self.feed(frames[j], link)
             i = j + 1
-            while i < n and frames[i][7:8] != _RAW_IMU_ID:
+            hot = self.decoder.imu_run_id_byte
+            while i < n and frames[i][7:8] != hot:
                 self.feed(frames[i], link)
                 i += 1
+                hot = self.decoder.imu_run_id_byte
 
     def _imu_run(self, start: int, stop: int) -> None:
         r, nav = self._run, self.nav

@@ -106,7 +106,6 @@ from ..rotation import quat_to_dcm
 from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from .pacing import Every
 from . import imurun
-from .imurun import raw_imu_run
 from .timeline import Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
@@ -346,11 +345,11 @@ class Decoder:
             115: self._hil_state_quaternion,
         }
         self._rx_us: int | None = None
-        # the RAW_IMU stream last accepted one by one: (sysid, compid, sensor id, Stream), for imu_run
+        # the IMU stream last accepted one by one, for imu_run: (msgid, sysid, compid, sensor id, Stream)
         self._hot: tuple | None = None
-        self._hot_ip = np.zeros(12, np.int64)
+        self._hot_ip = np.zeros(imurun.N_INT, np.int64)
         self._hot_fp = np.array([self._raw_accel2, self._raw_gyro2, self._accel_scale, self._gyro_scale,
-                                 self._mag_scale])
+                                 self._mag_scale, self._accel2, self._gyro2])
 
     # --- framing ---------------------------------------------------------------------------
 
@@ -440,8 +439,8 @@ class Decoder:
     def imu_run(self, buf: np.ndarray, starts: np.ndarray, lens: np.ndarray, start: int, stop: int, link: str,
                 out: tuple) -> int:
         """Decode frames ``start``.. of a block (one whole frame each: ``buf[starts[i]:][:lens[i]]``)
-        for as long as each is a RAW_IMU frame of the stream already selected that :meth:`feed`
-        would accept without a second look (see :mod:`navsvc.io.imurun`).
+        for as long as each is a frame of the IMU stream already selected (RAW_IMU or HIGHRES_IMU)
+        that :meth:`feed` would accept without a second look (see :mod:`navsvc.io.imurun`).
 
         Returns the index of the first frame not taken; give it to :meth:`feed`. ``out`` is
         (time_us int64, gyro_b, accel_b, mag_b (n, 3) float64, NaN when absent), filled for
@@ -450,25 +449,31 @@ class Decoder:
         hot = self._hot
         if hot is None or self._key is not None or link in self._bufs or self._rx_us is not None:
             return start
-        sysid, compid, sid, st = hot
+        msgid, sysid, compid, sid, st = hot
         clock = st._clock
         if clock is None or st._last_raw is None:
             return start
         tl, ip = self.timeline, self._hot_ip
-        ip[:] = (sysid, compid, sid, clock.unix, clock.offset, clock.last_raw, clock.last_step, st._last_raw,
-                 st._last_t, tl._latest, tl._reboot_us, tl._jump_us)
-        j = raw_imu_run(buf, starts, lens, start, stop, ip, self._hot_fp, *out)
+        extra, size = imurun.MESSAGES[msgid]
+        ip[:] = (msgid, extra, size, sysid, compid, sid, clock.unix, clock.offset, clock.last_raw, clock.last_step,
+                 st._last_raw, st._last_t, tl._latest, tl._reboot_us, tl._jump_us)
+        j = imurun.imu_run(buf, starts, lens, start, stop, ip, self._hot_fp, *out)
         if j > start:
             clock.last_raw, clock.last_step = int(ip[imurun.CLOCK_LAST_RAW]), int(ip[imurun.CLOCK_LAST_STEP])
             st._last_raw, st._last_t = int(ip[imurun.STREAM_LAST_RAW]), int(ip[imurun.STREAM_LAST_T])
             tl._latest = int(ip[imurun.LATEST])
-            self.counts["RAW_IMU"] += j - start
+            self.counts[SPECS[msgid].name] += j - start
         return j
 
     @property
     def imu_run_sensor(self) -> int:
         """The sensor id of the samples :meth:`imu_run` decodes."""
-        return self._hot[2] if self._hot is not None else 0
+        return self._hot[3] if self._hot is not None else 0
+
+    @property
+    def imu_run_id_byte(self) -> bytes:
+        """The low byte of the message id :meth:`imu_run` decodes (b"" before the first)."""
+        return bytes((self._hot[0] & 0xFF,)) if self._hot is not None else b""
 
     def flush(self, link: str = "") -> None:
         """Drop what is buffered for ``link`` (end of a file or stream), counting it ``truncated``."""
@@ -602,6 +607,8 @@ class Decoder:
         t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
+        if name == "HIGHRES_IMU":
+            self._hot = (imurun.HIGHRES_IMU, sysid, compid, sensor_id, st)
         return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
 
     def _raw_imu(self, f: tuple, sysid: int, compid: int):
@@ -626,7 +633,7 @@ class Decoder:
         t = st.map(t, self._rx_us)
         if t is None:
             return False
-        self._hot = (sysid, compid, sid, st)
+        self._hot = (imurun.RAW_IMU, sysid, compid, sid, st)
         mag = None
         if xm or ym or zm:
             sm = self._mag_scale

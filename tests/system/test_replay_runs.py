@@ -1,4 +1,4 @@
-"""The replay's hot path (runs of RAW_IMU frames decoded and integrated a run at a time) gives
+"""The replay's hot path (runs of RAW_IMU or HIGHRES_IMU frames decoded and integrated a run at a time) gives
 what the frame-by-frame path gives: every message of every topic, and the summary.
 
 GIVEN an emitter log with GPS outages and glitches, spoiled with the frames that must leave the
@@ -25,43 +25,49 @@ from sitl.scenario import load_scenario
 REPLAY = ["output.log_raw=false", "output.log_decoded=false"]
 
 
-def _spoiled_frames() -> list[bytes]:
-    em = Emitter(load_scenario("survey-outage", {"duration_s": 150.0}), seed=5)
+_MESSAGES = {"raw": "RAW_IMU", "highres": "HIGHRES_IMU"}
+
+
+def _spoiled_frames(imu_msg: str) -> list[bytes]:
+    em = Emitter(load_scenario("survey-outage", {"duration_s": 150.0}), seed=5, imu_msg=imu_msg)
     frames = [f for _, f in em.frames()]
+    spec = SPECS[next(m for m, s in SPECS.items() if s.name == _MESSAGES[imu_msg])]
     other = Encoder(CodecConfig(own_sysid=7, own_compid=1))
-    imu = [i for i, f in enumerate(frames) if f[7] == 27 and f[8] == 0 and f[9] == 0]
+    imu = [i for i, f in enumerate(frames) if f[7] == spec.msgid and f[8] == 0 and f[9] == 0]
+    # an axis the decoder must reject: RAW_IMU saturated at the int16 limit, HIGHRES_IMU NaN
+    bad_axis = 32767 if imu_msg == "raw" else float("nan")
     for k, i in enumerate(imu[4000::3000]):
         f = bytearray(frames[i])
+        fields = list(spec.unpacker.unpack(bytes(f[10:10 + f[1]]) + bytes(spec.size - f[1])))
         kind = k % 6
         if kind == 0:  # bad CRC
             f[-1] ^= 0xFF
             frames[i] = bytes(f)
-        elif kind == 1:  # xacc pinned at the int16 limit, CRC made good again
-            frames[i] = _repack(f, xacc=32767)
+        elif kind == 1:
+            fields[1] = bad_axis
+            frames[i] = _pack(spec, f, fields)
         elif kind == 2:  # the previous sample's timestamp again
             frames[i] = frames[imu[imu.index(i) - 1]]
         elif kind == 3:  # one far-future timestamp
-            frames[i] = _repack(f, dt_us=3600_000_000)
+            fields[0] += 3600_000_000
+            frames[i] = _pack(spec, f, fields)
         elif kind == 4:  # cut short
             frames[i] = bytes(f[:-3])
         else:  # the same sample from another system
-            frames[i] = other.pack("RAW_IMU", struct.unpack_from("<Qhhhhhhhhh", f, 10) + (0, 0), 0)
+            frames[i] = other.pack(spec.name, tuple(fields), 0)
     return frames
 
 
-def _repack(f: bytearray, xacc: int | None = None, dt_us: int = 0) -> bytes:
-    plen = f[1]
-    payload = bytearray(f[10:10 + plen]) + bytes(29 - plen)
-    t_usec, xa, *rest = struct.unpack_from("<Qhhhhhhhhh", payload)
-    struct.pack_into("<Qh", payload, 0, t_usec + dt_us, xacc if xacc is not None else xa)
-    body = bytes(f[:1]) + bytes([29]) + bytes(f[2:10]) + bytes(payload)
-    crc = mcrf4xx(SPECS[27].crc_extra, mcrf4xx(body[1:]))
+def _pack(spec, f: bytearray, fields: list) -> bytes:
+    """``f`` with the payload ``fields`` (untrimmed), its CRC made good again."""
+    body = bytes(f[:1]) + bytes([spec.size]) + bytes(f[2:10]) + spec.unpacker.pack(*fields)
+    crc = mcrf4xx(spec.crc_extra, mcrf4xx(body[1:]))
     return body + struct.pack("<H", crc)
 
 
-@pytest.fixture(scope="module")
-def frames():
-    return _spoiled_frames()
+@pytest.fixture(scope="module", params=["raw", "highres"])
+def frames(request):
+    return request.param, _spoiled_frames(request.param)
 
 
 def _run(frames, path, block: int | None) -> dict:
@@ -95,13 +101,15 @@ def _records(path):
 
 @pytest.mark.parametrize("block", [7, 1024])
 def test_runs_give_the_frame_by_frame_output(frames, tmp_path, block):
+    imu_msg, frames = frames
+    name = _MESSAGES[imu_msg]
     s_one, track_one, _ = _run(frames, tmp_path / "one.mcap", None)
     s_run, track_run, taken = _run(frames, tmp_path / "run.mcap", block)
     # most IMU frames went the hot way
-    assert taken > 0.8 * s_one["received"]["RAW_IMU"], (taken, s_one["received"])
+    assert taken > 0.8 * s_one["received"][name], (taken, s_one["received"])
     # the spoilt frames were seen and dealt with (so the hot path did hand them on)
     rej = s_one["rejected"]
-    assert rej.get("bad_crc", 0) >= 1 and rej.get("out_of_range:RAW_IMU", 0) >= 1, rej
+    assert rej.get("bad_crc", 0) >= 1 and rej.get(f"out_of_range:{name}", 0) >= 1, rej
     assert rej.get("duplicate", 0) >= 1 and rej.get("other_vehicle", 0) >= 1, rej
     assert s_one["mode_time_s"].get("PREDICTION", 0) > 10  # the outages were flown through
     assert s_run == s_one
