@@ -63,7 +63,7 @@ import numpy as np
 from . import earth
 from .config import build, param, section
 from .errors import ConfigError
-from .error_models import ATT, BA, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
+from .error_models import ATT, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .kalman import ErrorStateKalman, Gate
 from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat, skew
 from .strapdown import OUT_COLS, Strapdown, correct, integrate

@@ -16,7 +16,7 @@ from pathlib import Path
 from .config import apply_overrides, from_flat, to_dict
 from .errors import ConfigError, InputError
 from .io.mcaplog import McapLogger, run_metadata
-from .types import NavMode, TruthSample
+from .types import TruthSample
 from .io.pacing import Pacer
 from .service import Pipeline, ServiceConfig, file_frames, format_summary, load_config, open_link
 
