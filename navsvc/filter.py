@@ -229,7 +229,6 @@ class Navigator:
         self._H_base = h @ t
         if self.model.gps_idx:
             self._H_base[0:3, self.model.gps_idx] -= np.eye(3)
-        self._eye = {k: np.eye(k) for k in (1, 2, 3)}
         self._has_lever = bool(self._lever.any())
         self._latency_us = int(round(cfg.gps.latency_s * 1e6))
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
@@ -673,23 +672,22 @@ class Navigator:
         if has_vel:
             y_vel = v_ins - np.array([f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0])
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
-        groups = [("pos", slice(0, 2), sig_h), ("hgt", slice(2, 3), sig_v)]
+        groups = [("pos", 0, 2, sig_h * sig_h), ("hgt", 2, 3, sig_v * sig_v)]
         if has_vel:
-            groups.append(("vel3", slice(3, 6), sig_vel) if use_vd else ("vel2", slice(3, 5), sig_vel))
+            groups.append(("vel3", 3, 6, sig_vel * sig_vel) if use_vd else ("vel2", 3, 5, sig_vel * sig_vel))
         y_all = np.concatenate([y_pos, y_vel if has_vel else np.zeros(3)])
         nu_all = y_all - H @ kf.x
         pht_all = kf.P @ H.T
         hph_all = H @ pht_all
+        # the gates on plain floats: a fix's groups are 1 to 3 numbers each
+        nu_l, hph_l = nu_all.tolist(), hph_all.tolist()
         rows, r_diag, tests = [], [], {}
-        for name, idx, sig in groups:
-            gate = self._gates[name]
-            nu, hph = nu_all[idx], hph_all[idx, idx]
-            r = self._eye[idx.stop - idx.start] * (sig * sig)
-            res = gate.test(nu, hph, r)
+        for name, lo, hi, r_var in groups:
+            res = self._gates[name].test(nu_l[lo:hi], [r[lo:hi] for r in hph_l[lo:hi]], r_var)
             tests[name] = res
             if res.passed:
-                rows += range(idx.start, idx.stop)
-                r_diag += [sig * sig * res.r_scale] * (idx.stop - idx.start)
+                rows += range(lo, hi)
+                r_diag += [r_var * res.r_scale] * (hi - lo)
         vel_name = "vel3" if use_vd else "vel2"
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
@@ -697,17 +695,15 @@ class Navigator:
         if not pos_ok and retry and self._receiver_error_went_stale(nu_all, H, sig_h, sig_v):
             self.rejected["gnss: receiver error states re-initialised"] += 1
             return self._lkf_update(f, retry=False)
-        innov = tuple(nu_all[: 6 if has_vel else 3].tolist())
+        n_innov = 6 if has_vel else 3
+        innov = tuple(nu_l[:n_innov])
         if rows:
-            Hs, R = H[rows], np.diag(r_diag)
-            S = (hph_all[:len(rows), :len(rows)] if rows == list(range(len(rows)))
-                 else hph_all[np.ix_(rows, rows)]) + R
-            kf.update(nu_all[rows], S, Hs, R, pht_all[:, rows])
-            for name, idx, sig in groups:
+            kf.update_rows(nu_all, hph_all, pht_all, np.array(rows), np.array(r_diag))
+            for name, lo, hi, r_var in groups:
                 if tests[name].passed:
-                    self._gates[name].learn(nu_all[idx], hph_all[idx, idx], self._eye[idx.stop - idx.start] * (sig * sig))
-        innov_var = tuple(h + s * s for h, s in zip(hph_all.diagonal()[: 6 if has_vel else 3].tolist(),
-                                                     (sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel)))
+                    self._gates[name].learn(nu_l[lo:hi], [r[lo:hi] for r in hph_l[lo:hi]], r_var)
+        innov_var = tuple(hph_l[i][i] + s * s for i, s in zip(range(n_innov),
+                                                               (sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel)))
         t = ins.time_us
         if pos_ok:
             self._last_fused_us = f.time_us
@@ -765,8 +761,8 @@ class Navigator:
         h = H[0:3].copy()
         h[:, gps] = 0.0
         hph = h @ kf.P @ h.T + np.diag([g.pos_gm_h_m ** 2, g.pos_gm_h_m ** 2, g.pos_gm_v_m ** 2])
-        pos = self._gates["pos"].test(nu[0:2], hph[0:2, 0:2], self._eye[2] * sig_h * sig_h)
-        hgt = self._gates["hgt"].test(nu[2:3], hph[2:3, 2:3], self._eye[1] * sig_v * sig_v)
+        pos = self._gates["pos"].test(nu[0:2].tolist(), hph[0:2, 0:2].tolist(), sig_h * sig_h)
+        hgt = self._gates["hgt"].test(nu[2:3].tolist(), hph[2:3, 2:3].tolist(), sig_v * sig_v)
         if not (pos.passed and hgt.passed):
             return False
         kf.x[gps] = 0.0

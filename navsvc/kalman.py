@@ -55,6 +55,29 @@ class ErrorStateKalman:
                        np.ascontiguousarray(PHt, dtype=float)):
             raise np.linalg.LinAlgError("innovation covariance is not positive definite")
 
+    def update_rows(self, nu_all: np.ndarray, hph_all: np.ndarray, pht_all: np.ndarray, rows: np.ndarray,
+                    r_diag: np.ndarray) -> None:
+        """:meth:`update` with the rows ``rows`` of a measurement whose innovations ``nu_all``,
+        ``H P H^T`` and ``P H^T`` are worked out for all its rows, and a diagonal R (``r_diag``,
+        one per row taken): the subsets are gathered inside the kernel."""
+        if not _joseph_rows(self.x, self.P, nu_all, hph_all, pht_all, rows, r_diag):
+            raise np.linalg.LinAlgError("innovation covariance is not positive definite")
+
+
+@njit(cache=True)
+def _joseph_rows(x, P, nu_all, hph_all, pht_all, rows, r_diag):
+    m = rows.shape[0]
+    nu = np.empty(m)
+    S = np.empty((m, m))
+    PHt = np.empty((P.shape[0], m))
+    for i in range(m):
+        nu[i] = nu_all[rows[i]]
+        for j in range(m):
+            S[i, j] = hph_all[rows[i], rows[j]]
+        S[i, i] += r_diag[i]
+        PHt[:, i] = pht_all[:, rows[i]]
+    return _joseph(x, P, nu, S, PHt)
+
 
 @njit(cache=True)
 def _joseph(x, P, nu, S, PHt):
@@ -144,16 +167,43 @@ def chi2_quantile(prob: float, dof: int) -> float:
     return 0.5 * (lo + hi)
 
 
-def quad_inv(nu: np.ndarray, S: np.ndarray) -> float:
-    """``nu^T S^-1 nu`` for a small symmetric positive-definite ``S`` (closed forms up to 2x2)."""
-    k = nu.shape[0]
+def quad_inv(nu, hph, add: float = 0.0) -> float:
+    """``nu^T (hph + add I)^-1 nu`` for a small (k <= 3) symmetric ``hph``, in closed form
+    (Cholesky for k = 3); infinite when ``hph + add I`` is not positive definite.
+
+    ``nu`` and ``hph`` are sequences (a list, a nested list): on one GNSS fix's groups
+    plain floats cost a fraction of numpy's per-call overhead.
+    """
+    k = len(nu)
     if k == 1:
-        return float(nu[0] * nu[0] / S[0, 0])
+        s = hph[0][0] + add
+        return nu[0] * nu[0] / s if s > 0.0 else math.inf
     if k == 2:
-        a, b, d = float(S[0, 0]), float(S[0, 1]), float(S[1, 1])
-        x, y = float(nu[0]), float(nu[1])
-        return (d * x * x - 2.0 * b * x * y + a * y * y) / (a * d - b * b)
-    return float(nu @ np.linalg.solve(S, nu))
+        a, b, d = hph[0][0] + add, hph[0][1], hph[1][1] + add
+        det = a * d - b * b
+        if a <= 0.0 or det <= 0.0:
+            return math.inf
+        x, y = nu[0], nu[1]
+        return (d * x * x - 2.0 * b * x * y + a * y * y) / det
+    if k == 3:
+        a, d, f = hph[0][0] + add, hph[1][1] + add, hph[2][2] + add
+        if a <= 0.0:
+            return math.inf
+        l11 = math.sqrt(a)
+        l21, l31 = hph[1][0] / l11, hph[2][0] / l11
+        p22 = d - l21 * l21
+        if p22 <= 0.0:
+            return math.inf
+        l22 = math.sqrt(p22)
+        l32 = (hph[2][1] - l31 * l21) / l22
+        p33 = f - l31 * l31 - l32 * l32
+        if p33 <= 0.0:
+            return math.inf
+        y1 = nu[0] / l11
+        y2 = (nu[1] - l21 * y1) / l22
+        y3 = (nu[2] - l31 * y1 - l32 * y2) / math.sqrt(p33)
+        return y1 * y1 + y2 * y2 + y3 * y3
+    raise ValueError(f"quad_inv: {k} components (at most 3)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -183,27 +233,31 @@ class Gate:
         self.alpha = 1.0 / window
         self.r_scale_max = r_scale_max
 
-    def test(self, nu: np.ndarray, hph: np.ndarray, R: np.ndarray) -> GroupTest:
-        """Judge ``nu`` against ``H P H^T`` and the nominal ``R`` (scaled by the adaptive estimate)."""
+    def test(self, nu, hph, r_var: float) -> GroupTest:
+        """Judge ``nu`` (k floats) against ``H P H^T`` (k x k, nested) and the nominal
+        ``R = r_var I`` (scaled by the adaptive estimate)."""
         scale = self.r_scale
-        S = hph + scale * R
-        nis = quad_inv(nu, S)
+        nis = quad_inv(nu, hph, scale * r_var)
         ratio = nis / self.gate
         if ratio > 1.0:
             return GroupTest(nis, self.dof, ratio, scale, False, False)
         down = nis > self.soft
         if down:
             # scale R so that the NIS would sit on the soft threshold (R dominating S)
-            tr_h, tr_r = float(hph.trace()), float(R.trace())
+            tr_h, tr_r = _trace(hph), r_var * len(nu)
             scale = max(scale, (nis / self.soft * (tr_h + scale * tr_r) - tr_h) / tr_r)
         return GroupTest(nis, self.dof, ratio, scale, True, down)
 
-    def learn(self, nu: np.ndarray, hph: np.ndarray, R: np.ndarray) -> None:
+    def learn(self, nu, hph, r_var: float) -> None:
         """Feed a fused innovation to the innovation-based R scale estimate."""
-        k = (float(nu @ nu) - float(hph.trace())) / float(R.trace())
+        k = (float(np.dot(nu, nu)) - _trace(hph)) / (r_var * len(nu))
         s = (1.0 - self.alpha) * self._estimate + self.alpha * k
         self._estimate = min(self.r_scale_max, max(1.0, s))
         self._count += 1
         # a handful of innovations says little about R: apply the estimate after a full window
         if self._count * self.alpha >= 1.0:
             self.r_scale = self._estimate
+
+
+def _trace(m) -> float:
+    return sum(m[i][i] for i in range(len(m)))

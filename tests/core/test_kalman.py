@@ -49,9 +49,9 @@ def test_chi2_quantiles_match_tables(dof, prob, table):
 def test_gate_rejects_outliers_downweights_large_and_learns_noisy_receiver():
     # GIVEN a 3-dof gate with a nominal R of 1 m^2 and a negligible prior
     gate = Gate(3, 0.9999, 0.99, window=20, r_scale_max=10)
-    hph, R = 1e-4 * np.eye(3), np.eye(3)
+    hph, r_var = 1e-4 * np.eye(3), 1.0
     # WHEN innovations of 1, 4 and 30 sigma arrive
-    small, large, huge = (gate.test(np.full(3, s / np.sqrt(3)), hph, R) for s in (1.0, 4.0, 30.0))
+    small, large, huge = (gate.test(np.full(3, s / np.sqrt(3)), hph, r_var) for s in (1.0, 4.0, 30.0))
     # THEN they are accepted, down-weighted to the soft threshold, and rejected
     assert small.passed and not small.downweighted and small.r_scale == 1.0
     assert large.passed and large.downweighted
@@ -60,5 +60,5 @@ def test_gate_rejects_outliers_downweights_large_and_learns_noisy_receiver():
     # AND a receiver twice as noisy (4x variance) as it says drives the adaptive scale near 4
     rng = np.random.default_rng(3)
     for _ in range(400):
-        gate.learn(2.0 * rng.normal(size=3), hph, R)
+        gate.learn(2.0 * rng.normal(size=3), hph, r_var)
     assert 3.0 < gate.r_scale < 5.0
