@@ -306,11 +306,15 @@ class Navigator:
                 self.mode = NavMode.ALIGNING
             return None
         ins.step(t, g, a)
+        self._steps_at(t)
+        return self._solution()
+
+    def _steps_at(self, t: int) -> None:
+        """What falls due with the sample at ``t``: the covariance step, the GPS timeout."""
         if t - self._last_cov_us >= self._cov_period_us:
             self._ins_error_estimator()
         if self.mode == NavMode.AIDED and t - self._last_fused_us > self._timeout_us:
             self._enter_prediction(t, EventKind.GPS_LOST, f"no GPS fix for {self.config.gps.timeout_s:g} s")
-        return self._solution()
 
     def add_imu_run(self, time_us: np.ndarray, gyro_b: np.ndarray, accel_b: np.ndarray, start: int, stop: int) -> int:
         """Integrate samples ``start``..``stop - 1`` of a block for as long as :meth:`add_imu`
@@ -325,16 +329,16 @@ class Navigator:
         Returns
         -------
         int
-            The index of the first sample not taken: give that one to :meth:`add_imu`
-            (a covariance step, a GPS timeout, a gap or a bad value is due). The state after
-            each sample taken is in :attr:`run_states`, for :meth:`solution_at`.
+            The index of the first sample not taken. The state after each sample taken is in
+            :attr:`run_states`, for :meth:`solution_at`. When :meth:`steps_due` says so, the
+            run ended at a sample where a covariance step or the GPS timeout falls due: make
+            the outputs of the samples before it, then call :meth:`take_steps`, then make its
+            own. Otherwise the next sample is for :meth:`add_imu` (a gap, a bad value), if any.
         """
         ins, last = self.ins, self._last_imu_us
         if ins is None or last is None or start >= stop:
             return start
-        before = self._last_cov_us + self._cov_period_us
-        if self.mode == NavMode.AIDED:
-            before = min(before, self._last_fused_us + self._timeout_us + 1)
+        before = self._next_step_us()
         if self.run_states.shape[0] < len(time_us):
             self.run_states = np.empty((len(time_us), OUT_COLS))
         lim = self._run_limits
@@ -346,6 +350,20 @@ class Navigator:
             self._backward = 0
             self._last_gyro = tuple(gyro_b[i - 1].tolist())
         return i
+
+    def _next_step_us(self) -> int:
+        due = self._last_cov_us + self._cov_period_us
+        if self.mode == NavMode.AIDED:
+            due = min(due, self._last_fused_us + self._timeout_us + 1)
+        return due
+
+    def steps_due(self) -> bool:
+        """Does a covariance step or the GPS timeout fall due at the last sample taken?"""
+        return self.ins is not None and self._last_imu_us is not None and self._last_imu_us >= self._next_step_us()
+
+    def take_steps(self) -> None:
+        """Do what :meth:`steps_due` says is due (as :meth:`add_imu` does before its output)."""
+        self._steps_at(self._last_imu_us)
 
     def solution_at(self, time_us: int, state: list[float]) -> NavSolution:
         """The output for a sample taken by :meth:`add_imu_run`: ``state`` is its row of

@@ -205,6 +205,14 @@ class Pipeline:
         while k < stop:
             k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop)
             if k2 > k:
+                if nav.steps_due():  # the last sample's output comes after the filter's steps
+                    if k2 - 1 > k:
+                        self._run_outputs(times, start, k, k2 - 1)
+                    nav.take_steps()
+                    self._run_outputs(times, start, k2 - 1, k2)
+                    self._events()
+                    k = k2
+                    continue
                 self._run_outputs(times, start, k, k2)
             if k2 < stop:  # due for more than an integration: the sample goes the usual way
                 m = r.mag_b[k2]

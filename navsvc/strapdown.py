@@ -164,17 +164,19 @@ def integrate(s, prev_us, time_us, gyro_b, accel_b, start, stop, limits, out):
     """Integrate samples ``start``.. of a block while each is an ordinary one; returns the
     index of the first that is not (or ``stop``).
 
-    An ordinary sample is one that the navigator would only integrate: every rate and force
-    component strictly inside ``limits[0]`` and ``limits[1]`` (which also fails NaN), a time
-    step in (0, ``limits[2]``] us, and a time before ``limits[3]`` us (the next covariance step
-    or GPS timeout). Row ``i`` of ``out`` gets the state after sample ``i`` (``OUT_COLS``).
+    An ordinary sample is one that the navigator integrates with no more checks: every rate
+    and force component strictly inside ``limits[0]`` and ``limits[1]`` (which also fails NaN)
+    and a time step in (0, ``limits[2]``] us. The first sample at or after ``limits[3]`` us
+    (the next covariance step or GPS timeout) is integrated and ends the run: the navigator's
+    steps due then come before its output. Row ``i`` of ``out`` gets the state after sample
+    ``i`` (``OUT_COLS``).
     """
-    gm, am, max_gap, before = limits[0], limits[1], limits[2], limits[3]
+    gm, am, max_gap, due = limits[0], limits[1], limits[2], limits[3]
     i = start
     while i < stop:
         t = time_us[i]
         dt = t - prev_us
-        if dt <= 0 or dt > max_gap or t >= before:
+        if dt <= 0 or dt > max_gap:
             break
         gx, gy, gz = gyro_b[i, 0], gyro_b[i, 1], gyro_b[i, 2]
         ax, ay, az = accel_b[i, 0], accel_b[i, 1], accel_b[i, 2]
@@ -187,6 +189,8 @@ def integrate(s, prev_us, time_us, gyro_b, accel_b, start, stop, limits, out):
         out[i, 11] = s[R_E]
         prev_us = t
         i += 1
+        if t >= due:
+            break
     return i
 
 
