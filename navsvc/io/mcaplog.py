@@ -76,8 +76,8 @@ import datetime
 import json
 import logging
 import math
-import operator
 import subprocess
+import typing
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -149,20 +149,22 @@ def encode_json(obj: Any) -> bytes:
 
 
 class _SampleEncoder:
-    """Encodes one dataclass type fast: attrgetter, plus ``<enum>_name`` fields."""
+    """Encodes one dataclass type fast: orjson's own dataclass path, plus ``<enum>_name``
+    fields appended (their bytes made once per member)."""
 
-    __slots__ = ("names", "get", "enums")
+    __slots__ = ("enums",)
 
     def __init__(self, cls: type):
-        self.names = tuple(f.name for f in dataclasses.fields(cls))
-        self.get = operator.attrgetter(*self.names)
-        self.enums = schemas.enum_name_fields(cls)
+        hints = typing.get_type_hints(cls)
+        self.enums = tuple((n, {m: f',"{n}_name":"{m.name}"'.encode() for m in hints[n]})
+                           for n in schemas.enum_name_fields(cls))
 
-    def dict(self, obj: Any) -> dict:
-        d = dict(zip(self.names, self.get(obj)))
-        for n in self.enums:
-            d[n + "_name"] = d[n].name
-        return d
+    def encode(self, obj: Any) -> bytes:
+        data = orjson.dumps(obj, default=_default, option=_ORJSON_OPTIONS)
+        if not self.enums:
+            return data
+        # the object's closing brace gives way to the name fields
+        return b"".join([data[:-1], *(names[getattr(obj, n)] for n, names in self.enums), b"}"])
 
 
 def _stamp(time_us: int) -> dict:
@@ -434,12 +436,6 @@ class McapLogger:
         except OSError as exc:
             self._failed("close", exc, stop=True)
 
-    def _sample(self, cls: type, obj: Any) -> dict:
-        enc = self._encoders.get(cls)
-        if enc is None:
-            enc = self._encoders[cls] = _SampleEncoder(cls)
-        return enc.dict(obj)
-
     def _json(self, topic: str, schema_name: str, schema: dict, time_us: int, obj: Any) -> None:
         if self.stopped or self._closed:
             return
@@ -454,13 +450,20 @@ class McapLogger:
         self.write(cid, time_us, data)
 
     def _typed(self, topic: str, cls: type, obj: Any) -> None:
+        if self.stopped or self._closed:
+            return
         enc = self._encoders.get(cls)
+        if enc is None:
+            enc = self._encoders[cls] = _SampleEncoder(cls)
         cid = self._channels.get(topic)
-        if enc is None or cid is None:  # the first of its kind: register it
-            self._json(topic, f"navsvc.{cls.__name__}", schemas.dataclass_schema(cls), obj.time_us,
-                       self._sample(cls, obj))
-        elif not (self.stopped or self._closed):
-            self._put(cid, topic, obj.time_us, enc.dict(obj))
+        if cid is None:  # the first of its kind: register it
+            cid = self.channel(topic, f"navsvc.{cls.__name__}", schemas.dataclass_schema(cls))
+        try:
+            data = enc.encode(obj)
+        except (TypeError, ValueError, KeyError) as exc:
+            self._failed(f"encode {topic}", exc, stop=False)
+            return
+        self.write(cid, obj.time_us, data)
 
     # ------------------------------------------------------------------ topics
 
