@@ -264,6 +264,7 @@ class Navigator:
         self._lvl = _Levelling()
         self._sig_pos = self._sig_vel = self._sig_att = _NAN3
         self._corr = None  # cascade output correction, refreshed when x changes
+        self._bias_out = (_NAN3, _NAN3)
         self.run_states = np.empty((0, OUT_COLS))
         # add_imu's limits for the kernel: rate, force, the longest gap, and (per call) the next stop
         self._run_limits = np.array([self._max_rate, self._max_accel, self._max_gap_us, 0.0])
@@ -490,21 +491,27 @@ class Navigator:
                               ins.ve + o[5], ins.vd + o[6]))
 
     def _refresh_outputs(self) -> None:
-        """Cache what the per-sample output needs from P and x (they change only here and at fixes)."""
+        """Cache what the per-sample output needs from P, x and the INS biases (they change only
+        here and at fixes)."""
         t = self.model.to_full
         if self._identity_map:
-            d = np.sqrt(np.maximum(np.diagonal(self.kf.P)[:9], 0.0))
+            d = self.kf.P.diagonal()[:9].tolist()
         else:
-            d = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t[:9], self.kf.P, t[:9]), 0.0))
-        d = d.tolist()
+            d = np.einsum("ij,jk,ik->i", t[:9], self.kf.P, t[:9]).tolist()
+        d = [math.sqrt(max(v, 0.0)) for v in d]
         self._sig_pos = (d[0], d[1], d[2])
         self._sig_vel = (d[3], d[4], d[5])
         self._sig_att = (d[6], d[7], d[8])
+        gb, ab = self.ins.gyro_bias_b, self.ins.accel_bias_b
         if self._cascade:
             c = t @ self.kf.x
             cq = rotvec_to_quat(c[ATT])
-            self._corr = (*(float(v) for v in c[0:6]), tuple(float(v) for v in cq),
-                          tuple(float(v) for v in c[9:12]), tuple(float(v) for v in c[12:15]), self.ins.time_us)
+            cl = c.tolist()
+            self._corr = (*cl[0:6], tuple(cq.tolist()), self.ins.time_us)
+            # the output's biases: the INS's plus the estimated errors
+            gb = (gb[0] + cl[12], gb[1] + cl[13], gb[2] + cl[14])
+            ab = (ab[0] + cl[9], ab[1] + cl[10], ab[2] + cl[11])
+        self._bias_out = (gb, ab)
 
     def _gap(self, t: int, dt: int) -> None:
         """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
@@ -862,13 +869,11 @@ class Navigator:
         lat, lon, alt, vn, ve, vd, qw, qx, qy, qz, r_n, r_e = st
         vel = (vn, ve, vd)
         quat = (qw, qx, qy, qz)
-        ins = self.ins
-        gb, ab = ins.gyro_bias_b, ins.accel_bias_b
         c = self._corr
         if c is not None:
             # cascade: the INS corrected by the estimated (or, in prediction mode, predicted) errors
             # the errors were estimated at the last covariance step: carry the position ones on
-            k = (time_us - c[9]) * 1e-6
+            k = (time_us - c[7]) * 1e-6
             lat -= (c[0] + c[3] * k) / (r_n + alt)
             lon -= (c[1] + c[4] * k) / ((r_e + alt) * math.cos(lat))
             alt += c[2] + c[5] * k
@@ -876,13 +881,10 @@ class Navigator:
             (pw, px, py, pz), (qw, qx, qy, qz) = c[6], quat
             quat = (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
                     pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
-            cb, ca = c[8], c[7]
-            gb = (gb[0] + cb[0], gb[1] + cb[1], gb[2] + cb[2])
-            ab = (ab[0] + ca[0], ab[1] + ca[1], ab[2] + ca[2])
         since = None if self._last_fused_us is None else time_us - self._last_fused_us
+        gb, ab = self._bias_out
         return NavSolution(time_us, self.mode, lat, lon, alt, self._local(lat, lon, alt), vel, quat,
-                           self._sig_pos, self._sig_vel, self._sig_att, (gb[0], gb[1], gb[2]),
-                           (ab[0], ab[1], ab[2]), since)
+                           self._sig_pos, self._sig_vel, self._sig_att, gb, ab, since)
 
     def _local(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """NED about the origin."""
