@@ -424,15 +424,18 @@ class Navigator:
         out = {"mode": self.mode.name, "model": self.model.name, "scheme": self.config.scheme,
                "rejected": dict(self.rejected)}
         if self.kf is not None:
-            names = self.model.names
-            out["state"] = dict(zip(names, self.kf.x.tolist()))
+            names, ins = self.model.names, self.ins
+            x = self.kf.x.tolist()
+            out["state"] = dict(zip(names, x))
             out["p_diag"] = dict(zip(names, self.kf.P.diagonal().tolist()))
-            full = (self.model.to_full @ self.kf.x).tolist()
-            out["gyro_bias_b"] = [b + d for b, d in zip(self.ins.gyro_bias_b, full[12:15])]
-            out["accel_bias_b"] = [b + d for b, d in zip(self.ins.accel_bias_b, full[9:12])]
+            full = x if self._identity_map else (self.model.to_full @ self.kf.x).tolist()
+            gb, ab = ins.gyro_bias_b, ins.accel_bias_b
+            out["gyro_bias_b"] = [gb[0] + full[12], gb[1] + full[13], gb[2] + full[14]]
+            out["accel_bias_b"] = [ab[0] + full[9], ab[1] + full[10], ab[2] + full[11]]
             # scale-factor corrections applied so far (feedback scheme): corrected = (measured - bias) * (1 - k)
-            out["accel_scale_b"] = [1.0 - g for g in self.ins.accel_gain_b]
-            out["gyro_scale_b"] = [1.0 - g for g in self.ins.gyro_gain_b]
+            ga, gg = ins.accel_gain_b, ins.gyro_gain_b
+            out["accel_scale_b"] = [1.0 - ga[0], 1.0 - ga[1], 1.0 - ga[2]]
+            out["gyro_scale_b"] = [1.0 - gg[0], 1.0 - gg[1], 1.0 - gg[2]]
         r = self._last_report
         if r is not None:
             out["innovation"] = list(r.innovation)
