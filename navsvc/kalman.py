@@ -250,7 +250,7 @@ class Gate:
 
     def learn(self, nu, hph, r_var: float) -> None:
         """Feed a fused innovation to the innovation-based R scale estimate."""
-        k = (float(np.dot(nu, nu)) - _trace(hph)) / (r_var * len(nu))
+        k = (sum(v * v for v in nu) - _trace(hph)) / (r_var * len(nu))
         s = (1.0 - self.alpha) * self._estimate + self.alpha * k
         self._estimate = min(self.r_scale_max, max(1.0, s))
         self._count += 1
