@@ -163,7 +163,7 @@ class Pipeline:
     def feed_frames(self, frames: list[bytes], link: str = "in") -> None:
         """Whole frames (a log's, one per message): the same as :meth:`feed` on each in turn.
 
-        Runs of IMU frames (RAW_IMU, HIGHRES_IMU) are decoded and integrated a run at a time
+        Runs of IMU frames (RAW_IMU, HIGHRES_IMU, SCALED_IMU/2/3) are decoded and integrated a run at a time
         (the decoder's :meth:`~navsvc.io.codec.Decoder.imu_run` and the filter's
         :meth:`~navsvc.filter.Navigator.add_imu_run`), the outputs made only at the samples
         where one is due; any other frame goes through :meth:`feed`.

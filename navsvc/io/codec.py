@@ -439,7 +439,7 @@ class Decoder:
     def imu_run(self, buf: np.ndarray, starts: np.ndarray, lens: np.ndarray, start: int, stop: int, link: str,
                 out: tuple) -> int:
         """Decode frames ``start``.. of a block (one whole frame each: ``buf[starts[i]:][:lens[i]]``)
-        for as long as each is a frame of the IMU stream already selected (RAW_IMU or HIGHRES_IMU)
+        for as long as each is a frame of the IMU stream already selected (RAW_IMU, HIGHRES_IMU or SCALED_IMU/2/3)
         that :meth:`feed` would accept without a second look (see :mod:`navsvc.io.imurun`).
 
         Returns the index of the first frame not taken; give it to :meth:`feed`. ``out`` is
@@ -607,8 +607,7 @@ class Decoder:
         t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
-        if name == "HIGHRES_IMU":
-            self._hot = (imurun.HIGHRES_IMU, sysid, compid, sensor_id, st)
+        self._hot = (imurun.IDS[name], sysid, compid, sensor_id, st)
         return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
 
     def _raw_imu(self, f: tuple, sysid: int, compid: int):

@@ -1,7 +1,7 @@
 """A run of IMU frames decoded in one call: the replay's hot path.
 
 A log replays one frame per message, most of them the IMU message of one
-sensor (RAW_IMU from ArduPilot, HIGHRES_IMU from PX4). The
+sensor (RAW_IMU from ArduPilot, HIGHRES_IMU from PX4, SCALED_IMU/2/3). The
 :class:`~navsvc.io.codec.Decoder` takes them one by one in Python; here a numba
 kernel takes a whole run of them, with the same checks in the same order, for
 as long as each frame is one the decoder would accept without a second look: a
@@ -21,9 +21,13 @@ from numba import njit
 
 from .timeline import UNIX_MIN_US
 
-RAW_IMU, HIGHRES_IMU = 27, 105
+RAW_IMU, HIGHRES_IMU, SCALED_IMU, SCALED_IMU2, SCALED_IMU3 = 27, 105, 26, 116, 129
 # message id -> (CRC extra, payload length with extensions)
-MESSAGES = {RAW_IMU: (144, 29), HIGHRES_IMU: (93, 63)}
+MESSAGES = {RAW_IMU: (144, 29), HIGHRES_IMU: (93, 63), SCALED_IMU: (170, 24), SCALED_IMU2: (76, 24),
+            SCALED_IMU3: (46, 24)}
+# the decoder's names of the messages besides RAW_IMU that the kernel takes
+IDS = {"HIGHRES_IMU": HIGHRES_IMU, "SCALED_IMU": SCALED_IMU, "SCALED_IMU2": SCALED_IMU2, "SCALED_IMU3": SCALED_IMU3}
+_G0_MILLI = 9.80665 * 1e-3  # SCALED_IMU: m/s^2 per mG (as the decoder works it out)
 _MAX_LEN = 63
 _INT16_MAX = 0x7FFF
 _HIGHRES_ACCEL_GYRO = 0x3F  # HIGHRES_IMU fields_updated bits
@@ -78,6 +82,20 @@ def _u64(p, at):
 
 
 @njit(cache=True)
+def _u32(p, at):
+    return np.int64(p[at]) | (np.int64(p[at + 1]) << 8) | (np.int64(p[at + 2]) << 16) | (np.int64(p[at + 3]) << 24)
+
+
+@njit(cache=True)
+def _pinned(raw):
+    """An int16 axis at a limit: the sensor was saturated."""
+    for k in range(6):
+        if raw[k] >= _INT16_MAX or raw[k] <= -_INT16_MAX:
+            return True
+    return False
+
+
+@njit(cache=True)
 def _i16(p, at):
     v = np.int64(p[at]) | (np.int64(p[at + 1]) << 8)
     return v - 65536 if v >= 32768 else v
@@ -117,15 +135,13 @@ def imu_run(buf, starts, lens, start, stop, ip, fp, out_t, out_gyro, out_accel, 
         if not _payload(buf, starts[i], lens[i], ip, p):
             break
         mx = my = mz = math.nan
-        if ip[MSGID] == RAW_IMU:
+        msgid = ip[MSGID]
+        if msgid == RAW_IMU:
             if p[26] != ip[SENSOR]:
                 break
-            pinned = False  # an int16 axis at a limit: the sensor was saturated
             for k in range(9):
                 raw[k] = _i16(p, 8 + 2 * k)
-                if k < 6 and (raw[k] >= _INT16_MAX or raw[k] <= -_INT16_MAX):
-                    pinned = True
-            if pinned:
+            if _pinned(raw):
                 break
             xa, ya, za, xg, yg, zg = raw[0], raw[1], raw[2], raw[3], raw[4], raw[5]
             if xa * xa + ya * ya + za * za > fp[RAW_ACCEL2] or xg * xg + yg * yg + zg * zg > fp[RAW_GYRO2]:
@@ -138,6 +154,21 @@ def imu_run(buf, starts, lens, start, stop, ip, fp, out_t, out_gyro, out_accel, 
             if raw[6] != 0 or raw[7] != 0 or raw[8] != 0:
                 sm = fp[MAG_SCALE]
                 mx, my, mz = raw[6] * sm, raw[7] * sm, raw[8] * sm
+        elif msgid != HIGHRES_IMU:  # SCALED_IMU/2/3: mG, mrad/s, mgauss; the sensor is the message
+            for k in range(9):
+                raw[k] = _i16(p, 4 + 2 * k)
+            if _pinned(raw):
+                break
+            sa = _G0_MILLI
+            ax, ay, az = raw[0] * sa, raw[1] * sa, raw[2] * sa
+            gx, gy, gz = raw[3] * 1e-3, raw[4] * 1e-3, raw[5] * 1e-3
+            if ax * ax + ay * ay + az * az > fp[ACCEL2] or gx * gx + gy * gy + gz * gz > fp[GYRO2]:
+                break
+            t = _service_time(ip, _u32(p, 0) * 1000)
+            if t < 0:
+                break
+            if raw[6] != 0 or raw[7] != 0 or raw[8] != 0:
+                mx, my, mz = raw[6] * 1e-3, raw[7] * 1e-3, raw[8] * 1e-3
         else:  # HIGHRES_IMU: float32 fields, and which of them hold data
             f = p[8:60].view(np.float32)
             updated = np.int64(p[60]) | (np.int64(p[61]) << 8)

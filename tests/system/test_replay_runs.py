@@ -1,4 +1,4 @@
-"""The replay's hot path (runs of RAW_IMU or HIGHRES_IMU frames decoded and integrated a run at a time) gives
+"""The replay's hot path (runs of RAW_IMU, HIGHRES_IMU or SCALED_IMU frames decoded and integrated a run at a time) gives
 what the frame-by-frame path gives: every message of every topic, and the summary.
 
 GIVEN an emitter log with GPS outages and glitches, spoiled with the frames that must leave the
@@ -25,7 +25,7 @@ from sitl.scenario import load_scenario
 REPLAY = ["output.log_raw=false", "output.log_decoded=false"]
 
 
-_MESSAGES = {"raw": "RAW_IMU", "highres": "HIGHRES_IMU"}
+_MESSAGES = {"raw": "RAW_IMU", "highres": "HIGHRES_IMU", "scaled": "SCALED_IMU"}
 
 
 def _spoiled_frames(imu_msg: str) -> list[bytes]:
@@ -34,8 +34,8 @@ def _spoiled_frames(imu_msg: str) -> list[bytes]:
     spec = SPECS[next(m for m, s in SPECS.items() if s.name == _MESSAGES[imu_msg])]
     other = Encoder(CodecConfig(own_sysid=7, own_compid=1))
     imu = [i for i, f in enumerate(frames) if f[7] == spec.msgid and f[8] == 0 and f[9] == 0]
-    # an axis the decoder must reject: RAW_IMU saturated at the int16 limit, HIGHRES_IMU NaN
-    bad_axis = 32767 if imu_msg == "raw" else float("nan")
+    # an axis the decoder must reject: an int16 one saturated at its limit, HIGHRES_IMU's NaN
+    bad_axis = float("nan") if imu_msg == "highres" else 32767
     for k, i in enumerate(imu[4000::3000]):
         f = bytearray(frames[i])
         fields = list(spec.unpacker.unpack(bytes(f[10:10 + f[1]]) + bytes(spec.size - f[1])))
@@ -65,7 +65,7 @@ def _pack(spec, f: bytearray, fields: list) -> bytes:
     return body + struct.pack("<H", crc)
 
 
-@pytest.fixture(scope="module", params=["raw", "highres"])
+@pytest.fixture(scope="module", params=["raw", "highres", "scaled"])
 def frames(request):
     return request.param, _spoiled_frames(request.param)
 
