@@ -152,6 +152,7 @@ class Pipeline:
         self._track_every = Every(10.0)
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
+        self._last_taken: int | None = None  # index in the run buffers of the sample to settle
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -215,6 +216,7 @@ class Pipeline:
                     continue
                 self._run_outputs(times, start, k, k2)
             if k2 < stop:  # due for more than an integration: the sample goes the usual way
+                self._settle()
                 m = r.mag_b[k2]
                 self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
                                          tuple(r.accel_b[k2].tolist()),
@@ -222,6 +224,17 @@ class Pipeline:
                                          self.decoder.imu_run_sensor))
                 k2 += 1
             k = k2
+        self._settle()
+
+    def _settle(self) -> None:
+        """:attr:`solution` at the last sample a run took (made only when the run hands over:
+        in between, the next sample's replaces it)."""
+        j, self._last_taken = self._last_taken, None
+        if j is None:
+            return
+        t = int(self._run.time_us[j])
+        if self.solution is None or self.solution.time_us != t:
+            self.solution = self.nav.solution_at(t, self.nav.run_states[j].tolist())
 
     def _run_outputs(self, times: list[int], base: int, k: int, stop: int) -> None:
         """What :meth:`_on_imu` does for samples ``k``..``stop - 1`` that the filter only
@@ -246,8 +259,7 @@ class Pipeline:
         t = times[stop - 1 - base]
         if t > self.now_us:
             self.now_us = t
-        if self.solution is None or self.solution.time_us != t:
-            self.solution = nav.solution_at(t, nav.run_states[stop - 1].tolist())
+        self._last_taken = stop - 1
         self._track_mode(mode, t)
 
     def _next_due(self, positioned: bool) -> tuple[int, int]:
