@@ -678,17 +678,16 @@ class Navigator:
         _, lat, lon, alt, vn, ve, vd = self._ins_at(t_meas)
         r_n, r_e = ins.radii
         # measurement: INS at the antenna minus GPS, in NED metres and m/s (= H dx + noise)
-        y_pos = np.array([(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat),
-                          -(alt - f.alt_m)])
-        v_ins = np.array([vn, ve, vd])
+        y = [(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat), -(alt - f.alt_m)]
+        v_ins = [vn, ve, vd]
         H = self._H_base
         if self._has_lever:
             mat_nb = ins.mat_nb()
             arm_n = mat_nb @ self._lever
             rate_b = np.subtract(self._last_gyro, ins.gyro_bias_b)
             arm_v = mat_nb @ np.cross(rate_b, self._lever)
-            y_pos += arm_n
-            v_ins = v_ins + arm_v
+            y = (np.array(y) + arm_n).tolist()
+            v_ins = (np.array(v_ins) + arm_v).tolist()
             h_arm = np.zeros((6, 15))
             h_arm[0:3, ATT] = skew(arm_n)
             h_arm[3:6, ATT] = skew(arm_v)
@@ -696,15 +695,15 @@ class Navigator:
             H = H + h_arm @ self.model.to_full
         has_vel = f.vel_ne is not None
         use_vd = has_vel and f.vel_d is not None and cfg.gps.use_vel_d
-        y_vel = None
         if has_vel:
-            y_vel = v_ins - np.array([f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0])
+            y += [v_ins[0] - f.vel_ne[0], v_ins[1] - f.vel_ne[1], v_ins[2] - (f.vel_d if f.vel_d is not None else 0.0)]
+        else:
+            y += [0.0, 0.0, 0.0]
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
         groups = [("pos", 0, 2, sig_h * sig_h), ("hgt", 2, 3, sig_v * sig_v)]
         if has_vel:
             groups.append(("vel3", 3, 6, sig_vel * sig_vel) if use_vd else ("vel2", 3, 5, sig_vel * sig_vel))
-        y_all = np.concatenate([y_pos, y_vel if has_vel else np.zeros(3)])
-        nu_all = y_all - H @ kf.x
+        nu_all = np.array(y) - H @ kf.x
         pht_all = kf.P @ H.T
         hph_all = H @ pht_all
         # the gates on plain floats: a fix's groups are 1 to 3 numbers each
