@@ -254,7 +254,13 @@ class Pipeline:
             t = times[j - base]
             if t > self.now_us:
                 self.now_us = t
-            self._after_imu(nav.solution_at(t, nav.run_states[j].tolist()))
+            sol = nav.solution_at(t, nav.run_states[j].tolist())
+            # due for the solution's outputs alone: status, counts, filter, heartbeat are not yet,
+            # and the events of the filter's steps are drained by _imu_run after these outputs
+            if t < due_now:
+                self._solution_out(sol)
+            else:
+                self._after_imu(sol)
             i = j + 1
         t = times[stop - 1 - base]
         if t > self.now_us:
@@ -320,14 +326,7 @@ class Pipeline:
     def _after_imu(self, sol: NavSolution | None) -> None:
         t = self.now_us
         if sol is not None:
-            self._track_mode(sol.mode, sol.time_us)
-            self.solution = sol
-            if self.track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
-                    and self._track_every.due(sol.time_us):
-                self.track.append(sol)
-            self._emit(self.encoder.solution(sol))
-            if self.logger and self._sol_every.due(sol.time_us):
-                self.logger.solution(sol)
+            self._solution_out(sol)
             if not self.origin_sent and self.nav.origin is not None:
                 self.origin_sent = True
                 self._emit([self.encoder.origin(*self.nav.origin, t)])
@@ -343,6 +342,17 @@ class Pipeline:
             self.logger.filter_inside(t, self.nav.inside())
         self._emit(self.encoder.heartbeat(t))
         self._events()
+
+    def _solution_out(self, sol: NavSolution) -> None:
+        """What a new solution is for: the track, LOCAL_POSITION_NED and the log, each at its rate."""
+        self._track_mode(sol.mode, sol.time_us)
+        self.solution = sol
+        if self.track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
+                and self._track_every.due(sol.time_us):
+            self.track.append(sol)
+        self._emit(self.encoder.solution(sol))
+        if self.logger and self._sol_every.due(sol.time_us):
+            self.logger.solution(sol)
 
     def _on_gnss(self, f: GnssFix) -> None:
         if self._outages_us and self._in_outage(f.time_us):
