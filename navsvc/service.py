@@ -458,8 +458,10 @@ def format_summary(s: dict) -> str:
                          f"{e['horiz_err_m']:.2f} m, 1-sigma {e['horiz_sigma_m']:.2f} m"
                          f"{'' if e['inside_3sigma'] else ' (outside 3-sigma)'}")
     if "log" in s:
-        fail = f" ({s['log_failures']} write failures)" if s.get("log_failures") else ""
-        lines.append(f"log: {s['log']}{fail}")
+        notes = [f"{s['log_failures']} write failures"] if s.get("log_failures") else []
+        if "log_chunk_close_max_ms" in s:
+            notes.append(f"longest chunk close {s['log_chunk_close_max_ms']:.2f} ms")
+        lines.append(f"log: {s['log']}" + (f" ({', '.join(notes)})" if notes else ""))
     return "\n".join(lines)
 
 
@@ -632,6 +634,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         status.end()
         summary = pipe.summary()
         if logger is not None:
+            # how long logging held the loop up at worst (wall time; a live run's own figure)
+            summary["log_chunk_close_max_ms"] = round(logger.chunk_close_max_ms, 3)
             logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
             logger.close()
         for lk in links:

@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log``. Each prints a table and can write JSON."""
 
 from __future__ import annotations
 
@@ -36,6 +36,8 @@ def bench_command(args) -> int:
         from .paper import run
     elif args.which == "scenarios":
         from .scenarios import run
+    elif args.which == "log":
+        from .log import run
     else:
         from .speed import run
     return run(args)

@@ -113,11 +113,11 @@ class LogConfig:
     """How the MCAP log is written (section ``log``)."""
 
     chunk_size: int = param(64 * 1024, unit="B", lo=4096, hi=16 * 2**20,
-                            doc="chunk size; a chunk close stalls the writer for about 1 ms per 64 KiB")
+                            doc="chunk size; closing a 64 KiB one holds the writer up 0.2-0.5 ms (lz4, navsvc bench log)")
     flush_interval_s: float = param(1.0, unit="s", lo=0.05, hi=10.0,
                                     doc="close and flush the chunk in progress after this much log time")
     compression: str = param("lz4", choices=("lz4", "zstd", "none"),
-                             doc="chunk compression; lz4 closes a chunk in half zstd's time")
+                             doc="chunk compression; lz4 closes a chunk in 2/3 of zstd's time, zstd's files are 1/3 smaller")
     imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
     foxglove_rate_hz: float = param(10.0, unit="Hz", lo=0.0, hi=1000.0,
                                     doc="rate of the Foxglove-only topics (solution fix, pose, tf, live error, "
@@ -413,6 +413,17 @@ class McapLogger:
                 self._writer.flush()
         except OSError as exc:
             self._failed("write", exc, stop=True)
+
+    @property
+    def chunk_close_max_ms(self) -> float:
+        """The longest a write or flush that closed a chunk took (wall time, ms): how long
+        logging held up the loop at worst."""
+        return self._writer.chunk_close_max_s * 1e3
+
+    @property
+    def chunk_close_s(self):
+        """(wall s, CPU s) of the most recent calls that closed a chunk (up to 4096)."""
+        return self._writer.chunk_close_s
 
     def flush(self) -> None:
         """Close the chunk in progress and hand everything to the OS."""

@@ -15,7 +15,9 @@ same calls, the two write the same bytes (a test holds us to that).
 from __future__ import annotations
 
 import struct
+import time
 import zlib
+from collections import deque
 from typing import BinaryIO
 
 from mcap.data_stream import RecordBuilder
@@ -67,6 +69,10 @@ class McapWriter:
         self._metadata_count = 0
         self._start_time = 0
         self._end_time = 0
+        # how long the calls that closed a chunk took, (wall s, CPU s of this thread): the live
+        # loop waits that long (the most recent ones, and the longest of all)
+        self.chunk_close_s: deque[tuple[float, float]] = deque(maxlen=4096)
+        self.chunk_close_max_s = 0.0
         self._new_chunk()
 
     def _new_chunk(self) -> None:
@@ -124,13 +130,25 @@ class McapWriter:
             self._chunk_start = self._chunk_end = log_time
         self._chunk_messages += 1
         if len(chunk) > self._chunk_size:
+            t0, c0 = time.perf_counter(), time.thread_time()
             self._finish_chunk()
+            self._timed(t0, c0)
 
     def flush(self) -> None:
         """Close the chunk in progress (if it has messages) and flush the stream."""
+        closing = self._chunk_messages > 0
+        t0, c0 = time.perf_counter(), time.thread_time()
         self._finish_chunk()
         self._write_records()
         self._stream.flush()
+        if closing:
+            self._timed(t0, c0)
+
+    def _timed(self, t0: float, c0: float) -> None:
+        wall = time.perf_counter() - t0
+        self.chunk_close_s.append((wall, time.thread_time() - c0))
+        if wall > self.chunk_close_max_s:
+            self.chunk_close_max_s = wall
 
     def finish(self) -> None:
         """The last chunk, the summary and the footer."""

@@ -13,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from navsvc.io.links import MemoryLink
 from navsvc.io.mcapread import LogReader
 from navsvc.replay import replay
-from navsvc.service import load_config, run
+from navsvc.service import format_summary, load_config, run
 from sitl.emitter import Emitter
 from sitl.scenario import load_scenario
 
@@ -67,6 +67,11 @@ def test_log_holds_inputs_solution_and_config(live):
         assert topics.get(t, 0) > 0, t
     assert any(t.startswith("/mavlink/raw/") for t in topics)
     assert "filter.model" in r.metadata["config"]
+    # the run says how long logging held it up at worst, in the log's summary too (its size is
+    # the benchmark's to judge)
+    logged = next(m for _, _, m in r.messages(["/navsvc/summary"]))
+    assert logged["log_chunk_close_max_ms"] == summary["log_chunk_close_max_ms"] > 0
+    assert "longest chunk close" in format_summary(summary)
 
 
 def test_replay_reproduces_the_solution_topic_exactly(live, tmp_path):
