@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
 
-from navsvc.kalman import ErrorStateKalman, Gate, chi2_cdf, chi2_quantile
+from navsvc.kalman import ErrorStateKalman, Gate, chi2_cdf, chi2_quantile, quad_inv
 
 
 def random_spd(rng, n, scale=1.0):
@@ -36,6 +36,38 @@ def test_predict_update_matches_filterpy_joseph_form(n, m):
         # THEN the states and covariances agree to rounding
         np.testing.assert_allclose(ours.x, ref.x.ravel(), rtol=1e-8, atol=1e-10)
         np.testing.assert_allclose(ours.P, ref.P, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("rows", [[0, 1, 2, 3, 4, 5], [0, 1, 2], [0, 1, 3, 4], [2, 5]])
+def test_update_of_chosen_rows_matches_filterpy(rows):
+    # GIVEN a 6-row measurement of a 21-state system, its rows gated one group at a time
+    rng = np.random.default_rng(len(rows))
+    n = 21
+    x0, P0 = rng.normal(size=n), random_spd(rng, n)
+    H_all, z_all = rng.normal(size=(6, n)), rng.normal(size=6)
+    r_diag = rng.uniform(0.5, 2.0, size=len(rows))
+    ref = KalmanFilter(dim_x=n, dim_z=len(rows))
+    ref.x, ref.P = x0.copy().reshape(n, 1), P0.copy()
+    ref.H, ref.R = H_all[rows], np.diag(r_diag)
+    ours = ErrorStateKalman(x0, P0)
+    # WHEN only the chosen rows are fused, from the products worked out for all six
+    pht = P0 @ H_all.T
+    ours.update_rows(z_all - H_all @ x0, H_all @ pht, pht, np.array(rows), r_diag)
+    ref.update(z_all[rows].reshape(-1, 1))
+    # THEN it is filterpy's Joseph-form update with those rows
+    np.testing.assert_allclose(ours.x, ref.x.ravel(), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(ours.P, ref.P, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_quad_inv_is_the_normalised_innovation_squared(k):
+    rng = np.random.default_rng(k)
+    for _ in range(50):
+        hph, nu, add = random_spd(rng, k), rng.normal(size=k), rng.uniform(0.0, 2.0)
+        want = nu @ np.linalg.solve(hph + add * np.eye(k), nu)
+        assert quad_inv(nu.tolist(), hph.tolist(), add) == pytest.approx(want, rel=1e-12)
+    # a covariance that is not positive definite fails every gate
+    assert quad_inv([1.0] * k, (-np.eye(k)).tolist()) == np.inf
 
 
 @pytest.mark.parametrize("dof,prob,table", [(1, 0.95, 3.841), (2, 0.95, 5.991), (3, 0.95, 7.815),
