@@ -319,7 +319,8 @@ class Navigator:
 
     def add_imu_run(self, time_us: np.ndarray, gyro_b: np.ndarray, accel_b: np.ndarray, start: int, stop: int) -> int:
         """Integrate samples ``start``..``stop - 1`` of a block for as long as :meth:`add_imu`
-        would do nothing but integrate them (one kernel call, no Python per sample).
+        would only integrate them, up to the first at which a covariance step or the GPS
+        timeout falls due (one kernel call, no Python per sample).
 
         Parameters
         ----------
@@ -339,11 +340,10 @@ class Navigator:
         ins, last = self.ins, self._last_imu_us
         if ins is None or last is None or start >= stop:
             return start
-        before = self._next_step_us()
         if self.run_states.shape[0] < len(time_us):
             self.run_states = np.empty((len(time_us), OUT_COLS))
         lim = self._run_limits
-        lim[3] = before
+        lim[3] = self._next_step_us()
         i = integrate(ins.s, last, time_us, gyro_b, accel_b, start, stop, lim, self.run_states)
         if i > start:
             t = int(time_us[i - 1])

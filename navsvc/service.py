@@ -205,17 +205,14 @@ class Pipeline:
         k = start
         while k < stop:
             k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop)
-            if k2 > k:
-                if nav.steps_due():  # the last sample's output comes after the filter's steps
-                    if k2 - 1 > k:
-                        self._run_outputs(times, start, k, k2 - 1)
-                    nav.take_steps()
-                    self._run_outputs(times, start, k2 - 1, k2)
-                    self._events()
-                    k = k2
-                    continue
-                self._run_outputs(times, start, k, k2)
-            if k2 < stop:  # due for more than an integration: the sample goes the usual way
+            # where the filter's steps fell due at the last sample taken, its outputs follow them
+            steps = k2 > k and nav.steps_due()
+            self._run_outputs(times, start, k, k2 - 1 if steps else k2)
+            if steps:
+                nav.take_steps()
+                self._run_outputs(times, start, k2 - 1, k2)
+                self._events()
+            elif k2 < stop:  # due for more than an integration: the sample goes the usual way
                 self._settle()
                 m = r.mag_b[k2]
                 self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
@@ -239,6 +236,8 @@ class Pipeline:
     def _run_outputs(self, times: list[int], base: int, k: int, stop: int) -> None:
         """What :meth:`_on_imu` does for samples ``k``..``stop - 1`` that the filter only
         integrated: the outputs at the samples where one is due, the counts for all."""
+        if k >= stop:
+            return
         nav = self.nav
         mode = nav.mode
         positioned = mode in (NavMode.AIDED, NavMode.PREDICTION)

@@ -160,7 +160,7 @@ class _SampleEncoder:
                            for n in schemas.enum_name_fields(cls))
 
     def encode(self, obj: Any) -> bytes:
-        data = orjson.dumps(obj, default=_default, option=_ORJSON_OPTIONS)
+        data = encode_json(obj)
         if not self.enums:
             return data
         # the object's closing brace gives way to the name fields
