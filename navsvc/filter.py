@@ -604,7 +604,8 @@ class Navigator:
         alt -= float(off[2])
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
         # a resting IMU's mean rate is its gyro bias plus the Earth rate: good enough to start from
-        gyro_bias = lvl.gyro_bias(q, lat) if lvl.static else None
+        # (a single sample, as when a fix comes in motion right after the first, is no mean)
+        gyro_bias = lvl.gyro_bias(q, lat) if lvl.static and lvl.t1 > lvl.t0 else None
         self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel, (a.tilt_sigma_rad, a.tilt_sigma_rad,
                                                                              yaw_sigma), gyro_bias,
                     (lvl.t1 - lvl.t0) * 1e-6, from_fix=True)

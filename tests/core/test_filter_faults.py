@@ -275,3 +275,27 @@ def test_position_only_fixes_still_navigate():
     assert all(r.outcome in (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED) for r in used)
     assert all(len(r.innovation) == 3 for r in used)
     assert np.sqrt(np.mean(horizontal(pe[t > 30 * S]) ** 2)) < 0.6
+
+
+def test_joined_in_flight_with_a_fix_right_after_the_first_sample():
+    # GIVEN the flight joined at 40 s, in straight motion: one IMU sample, then a moving fix
+    run = flight()
+    imu = [s for s in run.imu if s.time_us >= 40 * S]
+    fixes = [f for f in run.fixes if f.time_us > imu[0].time_us]
+    nav = Navigator(config())
+    nav.add_imu(imu[0])
+    # WHEN that fix comes (no levelling window: a single sample is no mean gyro rate)
+    rep = nav.add_gnss(fixes[0])
+    # THEN it aligns from the course, and navigates on as well as after a rest start
+    assert rep.outcome == FixOutcome.USED_FOR_ALIGNMENT and "GPS course" in rep.reason
+    assert nav.mode == NavMode.AIDED
+    sols = []
+    for m in truthgen.merged(dataclasses.replace(run, imu=imu[1:]), fixes[1:]):
+        if isinstance(m, ImuSample):
+            s = nav.add_imu(m)
+            if s is not None:
+                sols.append(s)
+        else:
+            nav.add_gnss(m)
+    t, pe, _ = truthgen.errors(sols, run)
+    assert np.sqrt(np.mean(horizontal(pe[t > 70 * S]) ** 2)) < 0.3
