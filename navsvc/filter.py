@@ -216,6 +216,7 @@ class Navigator:
         self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
         self._pos_idx = [int(np.argmax(t[i])) for i in range(3)]
         self._vel_idx = [int(np.argmax(t[3 + i])) for i in range(3)]
+        self._att_idx = [int(np.argmax(t[6 + i])) for i in range(3)]
         g = cfg.gate
         self._gates = {"pos": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                        "hgt": Gate(1, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
@@ -252,6 +253,7 @@ class Navigator:
         self._last_fused_us: int | None = None
         self._last_cov_us = 0
         self._reject_since_us: int | None = None
+        self._jump_us: int | None = None  # the length of a time jump not yet followed by a fix
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
         self._history: collections.deque = collections.deque(maxlen=int(cfg.cov_rate_hz * (2.0 + cfg.gps.latency_s)) + 2)
         self._hist_off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -520,7 +522,8 @@ class Navigator:
         """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
         the rate and force taken linear between the samples either side (the covariance step
         then covers the whole gap). A longer one is taken as a time jump: the INS holds its
-        state, P grows as over max_coast_s, and the fix clock restarts.
+        state, P grows as over max_coast_s, the fix clock restarts, and the next fix resets
+        the INS position and velocity to GPS (:meth:`_reset_after_jump`).
         """
         ins = self.ins
         if dt <= self._max_coast_us:
@@ -534,6 +537,7 @@ class Navigator:
         if ins is None:
             self._lvl.reset()
             return
+        self._jump_us = dt
         ins.restart(t)
         ins.take_force()
         ins.take_body_means(0.0)
@@ -650,14 +654,11 @@ class Navigator:
         return None
 
     def _ins_at(self, t_us: int) -> tuple:
-        """INS (time, lat, lon, alt, vn, ve, vd) at ``t_us``, from the history or extrapolated."""
+        """INS (time, lat, lon, alt, vn, ve, vd) at ``t_us``, from the history, or carried at its
+        velocity beyond either end of it."""
         ins = self.ins
         if t_us >= ins.time_us or not self._history:
-            k = (t_us - ins.time_us) * 1e-6
-            r_n, r_e = ins.radii
-            return (t_us, ins.lat + ins.vn * k / (r_n + ins.alt),
-                    ins.lon + ins.ve * k / ((r_e + ins.alt) * math.cos(ins.lat)), ins.alt - ins.vd * k,
-                    ins.vn, ins.ve, ins.vd)
+            return self._carried(t_us, (ins.time_us, ins.lat, ins.lon, ins.alt, ins.vn, ins.ve, ins.vd))
         o = self._hist_off
         newer = (ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4], ins.ve + o[5],
                  ins.vd + o[6])
@@ -667,8 +668,17 @@ class Navigator:
                 w = (t_us - older[0]) / span if span > 0 else 0.0
                 return tuple(a + w * (b - a) - c for a, b, c in zip(older, newer, o))
             newer = older
+        # (after a restart, a fix that refers to the time before it)
         self.rejected["gnss: older than the INS history"] += 1
-        return tuple(a - c for a, c in zip(newer, o))
+        return self._carried(t_us, tuple(a - c for a, c in zip(newer, o)))
+
+    def _carried(self, t_us: int, st: tuple) -> tuple:
+        """The INS state ``st`` (time, lat, lon, alt, vn, ve, vd) carried to ``t_us`` at its velocity."""
+        t0, lat, lon, alt, vn, ve, vd = st
+        k = (t_us - t0) * 1e-6
+        r_n, r_e = self.ins.radii
+        return (t_us, lat + vn * k / (r_n + alt), lon + ve * k / ((r_e + alt) * math.cos(lat)), alt - vd * k,
+                vn, ve, vd)
 
     def _lkf_update(self, f: GnssFix, retry: bool = True) -> FixReport:
         """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form."""
@@ -701,6 +711,8 @@ class Navigator:
         else:
             y += [0.0, 0.0, 0.0]
         sig_h, sig_v, sig_vel = self._fix_sigmas(f)
+        if self._jump_us is not None:
+            return self._reset_after_jump(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel)
         groups = [("pos", 0, 2, sig_h * sig_h), ("hgt", 2, 3, sig_v * sig_v)]
         if has_vel:
             groups.append(("vel3", 3, 6, sig_vel * sig_vel) if use_vd else ("vel2", 3, 5, sig_vel * sig_vel))
@@ -799,6 +811,32 @@ class Navigator:
         for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
             kf.P[i, i] = s * s
         return True
+
+    def _reset_after_jump(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float,
+                          has_vel: bool) -> FixReport:
+        """The first fix after a time jump: where the INS is, is not known (a vehicle that went on
+        moving while no data came is anywhere within its speed times the gap), so the fix is
+        not gated against it; the INS takes its position and velocity."""
+        gap_s, self._jump_us = self._jump_us * 1e-6, None
+        # nor is its attitude, if the vehicle turned: at least as uncertain as after an alignment
+        # from the course, so that the fixes that follow put it right in seconds
+        a, kf = self.config.align, self.kf
+        for i, sigma in zip(self._att_idx, (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)):
+            var = max(kf.P[i, i], sigma * sigma)
+            kf.P[i, :] = 0.0
+            kf.P[:, i] = 0.0
+            kf.P[i, i] = var
+        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, has_vel)
+        reason = "INS reset to GPS after a time jump of %.1f s" % gap_s
+        self.resets += 1
+        self._reject_since_us = None
+        self._last_fused_us = f.time_us
+        self.mode = NavMode.AIDED
+        self._events.append(NavEvent(self.ins.time_us, EventKind.RESET, reason))
+        if not self._cascade:
+            self._feedback()
+        self._refresh_outputs()
+        return self._report(f.time_us, FixOutcome.RESET, reason)
 
     def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_too: bool) -> None:
         """Put the GPS position (and velocity) into the error state with the fix's own covariance."""

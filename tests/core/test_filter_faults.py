@@ -299,3 +299,22 @@ def test_joined_in_flight_with_a_fix_right_after_the_first_sample():
             nav.add_gnss(m)
     t, pe, _ = truthgen.errors(sols, run)
     assert np.sqrt(np.mean(horizontal(pe[t > 70 * S]) ** 2)) < 0.3
+
+
+def test_a_3_s_dropout_in_flight_ends_in_a_reset_to_the_next_fix():
+    # GIVEN no data at all (IMU and GPS, as when a telemetry link drops) from 60 s to 63 s,
+    # while the vehicle flies on
+    run = flight()
+    imu = [s for s in run.imu if not 60 * S <= s.time_us < 63 * S]
+    fixes = [f for f in run.fixes if not 60 * S <= f.time_us < 63 * S]
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, fixes, imu)
+    # THEN the gap is a time jump, and the first fix after it resets the INS to GPS instead of
+    # being rejected for disagreeing with an INS that could not follow the vehicle
+    assert nav.rejected["imu: time jump"] == 1
+    first = next(r for f, r in reps if f.time_us >= 63 * S)
+    assert first.outcome == FixOutcome.RESET and "time jump of 3.0 s" in first.reason
+    assert [e.kind for e in events].count(EventKind.RESET) == 1
+    assert all(r.outcome != FixOutcome.REJECTED for _, r in reps)
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 64 * S]).max() < 0.6  # 0.26 m without the dropout
