@@ -16,9 +16,10 @@ from pathlib import Path
 from .config import apply_overrides, from_flat, to_dict
 from .errors import ConfigError, InputError
 from .io.mcaplog import McapLogger, run_metadata
+from .io.mcapread import LogReader
 from .types import TruthSample
 from .io.pacing import Pacer
-from .service import Pipeline, ServiceConfig, file_frames, format_summary, load_config, open_link
+from .service import Pipeline, ServiceConfig, file_frames, format_summary, load_config, mcap_frames, open_link
 
 
 def parse_outage(text: str) -> tuple[float, float]:
@@ -35,7 +36,6 @@ def parse_outage(text: str) -> tuple[float, float]:
 
 def recorded_config(path: Path) -> dict | None:
     """The configuration an MCAP log was recorded with, as a nested mapping (None if absent)."""
-    from .io.mcapread import LogReader
     meta = LogReader(path).metadata.get("config")
     if not meta:
         return None
@@ -101,7 +101,11 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages)
         pipe.track = []
         truth: list = []
-        if dataflash is None:
+        reader = None
+        if suffix == ".mcap":
+            reader = LogReader(p)
+            _replay_frames(pipe, mcap_frames(reader), pacer, quiet, p.stat().st_size)
+        elif dataflash is None:
             _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size)
         else:
             for s in dataflash.samples():
@@ -116,11 +120,11 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
             summary["comparison"] = _compare(pipe.track, refs, truth)
         if dataflash is not None:
             notes = [dataflash.report.summary(), *notes]
-        elif suffix == ".mcap":
-            from .io.mcapread import LogReader
-            reader = LogReader(p)
-            if not reader.complete:
-                notes = [f"{p}: {reader.recovered}", *notes]
+        elif reader is not None and (not reader.complete or reader.damaged or reader.orphaned):
+            notes = [f"{p}: {reader.recovered}", *notes]
+        if dataflash is None and pipe.counts["in"] == 0:
+            notes = [f"{p}: no MAVLink frames received in it to replay (a replay's own output "
+                     "log holds none: replay the log it was made from)", *notes]
         if notes:
             summary["import"] = notes
         logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})

@@ -174,6 +174,8 @@ class Pipeline:
                 self.feed(f, link)
             return
         n = len(frames)
+        if n == 0:
+            return
         if self._run.size < n:
             self._run = _RunBuffers(n)
         r = self._run
@@ -487,12 +489,16 @@ def file_frames(path: str) -> Iterator[tuple[int, bytes]]:
         raise InputError(f"{p}: no such file")
     if p.suffix == ".mcap":
         from .io.mcapread import LogReader
-        reader = LogReader(p)
-        return ((t, f) for t, link, f in reader.raw_frames() if link != "out")
+        return mcap_frames(LogReader(p))
     if p.suffix == ".tlog":
         from .io.tlog import read_tlog
         return iter(read_tlog(p))
     raise InputError(f"{p}: not a log navsvc can replay as a source (.mcap, .tlog)")
+
+
+def mcap_frames(reader) -> Iterator[tuple[int, bytes]]:
+    """The frames (time_us, frame) an MCAP log received, from its :class:`~navsvc.io.mcapread.LogReader`."""
+    return ((t, f) for t, link, f in reader.raw_frames() if link != "out")
 
 
 class StatusLine:

@@ -46,6 +46,8 @@ _MSG = struct.Struct("<HIQQ")
 _CHUNK = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _FOOTER_LEN = 9 + 20
+_OPCODES = range(0x01, 0x10)  # those the MCAP specification defines
+_SCAN_BLOCK = 1 << 20  # bytes read at a time while looking for the next chunk after damage
 
 RAW_PREFIX = "/mavlink/raw/"
 
@@ -100,13 +102,17 @@ class LogReader:
         The file ends with its footer (it was closed); False after a crash.
     recovered : str
         One line saying what can be read: complete, or up to which log time
-        and byte a truncated file is readable (and any damaged chunk met).
+        and byte a truncated file is readable, and every damaged part skipped.
     start_time_us, end_time_us : int or None
         Log time of the first and last readable message, from the chunk headers.
     chunks : int
         Complete chunks in the file.
-    damaged : str or None
-        Why reading stopped before the end of the readable bytes, if it did.
+    damaged : dict of int to str
+        Each damaged part met so far (by the scan on opening, then by each pass): its
+        byte offset and what was wrong; its bytes were skipped.
+    orphaned : int
+        Messages dropped in the last pass because their channel was defined only in a
+        damaged part.
     bytes_read : int
         How far the current (or last) pass over the file has got, for progress.
 
@@ -137,7 +143,8 @@ class LogReader:
         self.end_time_us: int | None = None
         self.chunks = 0
         self.readable_bytes = 0
-        self.damaged: str | None = None
+        self.damaged: dict[int, str] = {}
+        self.orphaned = 0
         self.bytes_read = 0  # how far the last pass over the file got (for progress bars)
         self.undecodable = 0  # JSON messages that did not parse (only in a damaged file)
         self._schema_records: dict[int, tuple[str, str, bytes]] = {}
@@ -149,7 +156,9 @@ class LogReader:
         """(opcode, body, end offset) of each complete top-level record up to the data end.
 
         With ``headers_only`` a chunk's body is only its fixed header (the data is
-        skipped by seeking), for a cheap scan.
+        skipped by seeking), for a cheap scan. Bytes that are not a record are skipped
+        up to the next chunk (and noted in :attr:`damaged`); a record running past the
+        end of the file with no chunk after its start is the cut of a truncated file.
         """
         if f.read(len(MAGIC)) != MAGIC:
             return
@@ -160,8 +169,17 @@ class LogReader:
                 return
             op, length = _REC.unpack(hdr)
             end = pos + 9 + length
-            if end > self.size:
-                return  # a record cut short: the file ends here
+            if op not in _OPCODES or end > self.size:
+                nxt = self._next_chunk(f, pos + 1)
+                if nxt is None:
+                    if op in _OPCODES:
+                        return  # a record cut short: the file ends here
+                    self.damaged[pos] = f"bytes {pos}-{self.size} are not MCAP records"
+                    return
+                self.damaged[pos] = f"bytes {pos}-{nxt} are not MCAP records"
+                f.seek(nxt)
+                pos = nxt
+                continue
             if headers_only and op == _OP_CHUNK:
                 body = f.read(min(length, _CHUNK.size))
                 f.seek(end)
@@ -172,14 +190,46 @@ class LogReader:
             if op in (_OP_DATA_END, _OP_FOOTER):
                 return
 
+    def _next_chunk(self, f: BinaryIO, start: int) -> int | None:
+        """The offset of the first plausible chunk record at or after ``start`` (None: none)."""
+        head = 9 + _CHUNK.size
+        pos = start
+        while pos < self.size:
+            f.seek(pos)
+            block = f.read(_SCAN_BLOCK + head + 4)
+            i = block.find(b"\x06")
+            while 0 <= i < _SCAN_BLOCK:
+                if self._chunk_header_ok(block, i, pos + i):
+                    return pos + i
+                i = block.find(b"\x06", i + 1)
+            pos += _SCAN_BLOCK
+        return None
+
+    def _chunk_header_ok(self, block: bytes, i: int, at: int) -> bool:
+        """Whether a chunk record starts at ``block[i]`` (offset ``at``): its length agrees with its
+        compression name and data length, and it ends inside the file (a chance match of all
+        of that in damaged or compressed bytes is below 2^-60)."""
+        try:
+            _, length = _REC.unpack_from(block, i)
+            start, stop, usize, _, clen = _CHUNK.unpack_from(block, i + 9)
+            if clen > 4:
+                return False
+            p = i + 9 + _CHUNK.size
+            name = block[p:p + clen]
+            (dlen,) = _U64.unpack_from(block, p + clen)
+        except struct.error:
+            return False
+        return (name in (b"", b"lz4", b"zstd") and length == _CHUNK.size + clen + 8 + dlen
+                and start <= stop and (name != b"" or dlen == usize) and at + 9 + length <= self.size)
+
     def _scan(self) -> None:
         with open(self.path, "rb") as f:
             for op, body, end in self._records(f, headers_only=True):
                 try:
                     self._scan_record(op, body)
                 except (struct.error, UnicodeDecodeError, ValueError) as exc:  # only in a damaged file
-                    self.damaged = f"record at byte {end - 9 - len(body)} is malformed ({exc})"
-                    return
+                    self.damaged[end - 9 - len(body)] = f"record at byte {end - 9 - len(body)} is malformed ({exc})"
+                    continue
                 self.readable_bytes = end
 
     def _scan_record(self, op: int, body: bytes) -> None:
@@ -203,9 +253,16 @@ class LogReader:
 
     @property
     def recovered(self) -> str:
-        """What can be read, in one line (a damaged chunk found while reading is added)."""
+        """What can be read, in one line, with the damaged parts skipped so far."""
         text = self._describe()
-        return text if self.damaged is None else f"{text}; reading stopped: {self.damaged}"
+        if self.damaged:
+            parts = [self.damaged[k] for k in sorted(self.damaged)]
+            more = f"; and {len(parts) - 3} more" if len(parts) > 3 else ""
+            text += f"; {len(parts)} damaged part(s) skipped: {'; '.join(parts[:3])}{more}"
+        if self.orphaned:
+            text += (f"; {self.orphaned} messages dropped: their channel was defined only in a "
+                     "damaged part")
+        return text
 
     def _describe(self) -> str:
         span = ""
@@ -225,6 +282,7 @@ class LogReader:
         """
         channels: dict[int, _Channel] = {}
         selected: dict[int, _Channel] = {}
+        self.orphaned = 0
 
         def add_channel(body: bytes, p: int) -> None:
             cid, sid = struct.unpack_from("<HH", body, p)
@@ -235,6 +293,17 @@ class LogReader:
             if want is None or want(ch):
                 selected[cid] = ch
 
+        def message(body: bytes, p: int, stop: int):
+            cid, _, log_time, _ = msg_unpack(body, p)
+            ch = selected.get(cid)
+            if ch is not None:
+                return ch, log_time, body[p + 22:stop]
+            if cid not in channels:
+                self.orphaned += 1
+            return None
+
+        for body, p in self._summary_channels():
+            add_channel(body, p)
         msg_unpack = _MSG.unpack_from
         rec_unpack = _REC.unpack_from
         with open(self.path, "rb") as f:
@@ -245,7 +314,7 @@ class LogReader:
                     if op == _OP_CHUNK:
                         raw = self._chunk_data(body, at)
                         if raw is None:
-                            return
+                            continue
                         pos, n = 0, len(raw)
                         while pos < n:
                             iop, ilen = rec_unpack(raw, pos)
@@ -253,45 +322,80 @@ class LogReader:
                             if pos + ilen > n:
                                 raise ValueError("a record runs past the end of its chunk")
                             if iop == _OP_MESSAGE:
-                                cid, _, log_time, _ = msg_unpack(raw, pos)
-                                ch = selected.get(cid)
-                                if ch is not None:
-                                    yield ch, log_time, raw[pos + 22:pos + ilen]
+                                m = message(raw, pos, pos + ilen)
+                                if m is not None:
+                                    yield m
                             elif iop == _OP_CHANNEL:
                                 add_channel(raw, pos)
                             elif iop == _OP_SCHEMA:
                                 self._add_schema(raw, pos)
                             pos += ilen
                     elif op == _OP_MESSAGE:
-                        cid, _, log_time, _ = msg_unpack(body, 0)
-                        ch = selected.get(cid)
-                        if ch is not None:
-                            yield ch, log_time, body[22:]
+                        m = message(body, 0, len(body))
+                        if m is not None:
+                            yield m
                     elif op == _OP_CHANNEL:
                         add_channel(body, 0)
                     elif op == _OP_SCHEMA:
                         self._add_schema(body, 0)
                 except (struct.error, UnicodeDecodeError, ValueError) as exc:  # only in a damaged file
-                    self.damaged = f"record at byte {at} is malformed ({exc})"
-                    return
+                    self.damaged[at] = f"record at byte {at} is malformed ({exc})"
+
+    def _summary_records(self) -> tuple[bytes, list[tuple[int, int]]]:
+        """A complete file's summary section and (opcode, body offset) of each record in it;
+        ``(b"", [])`` if the file has no readable summary."""
+        if not self.complete:
+            return b"", []
+        try:
+            with open(self.path, "rb") as f:
+                f.seek(self.size - len(MAGIC) - _FOOTER_LEN + 9)
+                summary_start, _ = struct.unpack("<QQ", f.read(16))
+                if not 0 < summary_start < self.size:
+                    return b"", []
+                f.seek(summary_start)
+                summary = f.read(self.size - len(MAGIC) - _FOOTER_LEN - summary_start)
+            records, pos = [], 0
+            while pos < len(summary):
+                op, length = _REC.unpack_from(summary, pos)
+                records.append((op, pos + 9))
+                pos += 9 + length
+        except (OSError, struct.error):
+            return b"", []
+        return (summary, records) if pos == len(summary) else (b"", [])
+
+    def _summary_channels(self) -> list[tuple[bytes, int]]:
+        """(buffer, offset) of each Channel record in a complete file's summary (its Schema
+        records are taken in on the way)."""
+        summary, records = self._summary_records()
+        out = []
+        try:
+            for op, pos in records:
+                if op == _OP_CHANNEL:
+                    _string(summary, pos + 4)  # it must parse
+                    out.append((summary, pos))
+                elif op == _OP_SCHEMA:
+                    self._add_schema(summary, pos)
+        except (struct.error, UnicodeDecodeError, ValueError):
+            return []
+        return out
 
     def _chunk_data(self, body: bytes, at: int) -> bytes | None:
-        """The records of a chunk, decompressed and checked; None (and ``damaged``) if unusable."""
+        """The records of a chunk, decompressed and checked; None (noted in ``damaged``) if unusable."""
         _, _, usize, crc, clen = _CHUNK.unpack_from(body, 0)
         p = _CHUNK.size
         compression = body[p:p + clen].decode()
         p += clen
         (dlen,) = _U64.unpack_from(body, p)
         if compression not in ("", "zstd", "lz4"):
-            self.damaged = f"chunk at byte {at} has an unsupported compression {compression!r}"
+            self.damaged[at] = f"chunk at byte {at} has an unsupported compression {compression!r}"
             return None
         try:
             raw = _decompress(compression, body[p + 8:p + 8 + dlen], usize)
         except Exception as exc:  # zstd and lz4 raise their own types on damaged data
-            self.damaged = f"chunk at byte {at} does not decompress ({exc})"
+            self.damaged[at] = f"chunk at byte {at} does not decompress ({exc})"
             return None
         if crc and zlib.crc32(raw) != crc:
-            self.damaged = f"chunk at byte {at} fails its CRC"
+            self.damaged[at] = f"chunk at byte {at} fails its CRC"
             return None
         return raw
 
@@ -337,8 +441,9 @@ class LogReader:
             yield ch.topic, t, data
 
     def topics(self) -> dict[str, int]:
-        """Message count per topic: from the summary of a complete file, else by a pass over it."""
-        counts = self._summary_counts() if self.complete else None
+        """Message count per topic: from the summary of a complete, undamaged file, else by a pass
+        over it (what can be read)."""
+        counts = self._summary_counts() if self.complete and not self.damaged else None
         if counts is None:
             counts = {}
             for ch, _, _ in self._iter():
@@ -347,20 +452,11 @@ class LogReader:
 
     def _summary_counts(self) -> dict[str, int] | None:
         """Counts per topic from the summary's Statistics and Channel records (None if it has none)."""
+        summary, records = self._summary_records()
+        topics: dict[int, str] = {}
+        per_channel = None
         try:
-            with open(self.path, "rb") as f:
-                f.seek(self.size - len(MAGIC) - _FOOTER_LEN + 9)
-                summary_start, _ = struct.unpack("<QQ", f.read(16))
-                if summary_start == 0:
-                    return None
-                f.seek(summary_start)
-                summary = f.read(self.size - len(MAGIC) - _FOOTER_LEN - summary_start)
-            topics: dict[int, str] = {}
-            per_channel = None
-            pos = 0
-            while pos < len(summary):
-                op, length = _REC.unpack_from(summary, pos)
-                pos += 9
+            for op, pos in records:
                 if op == _OP_CHANNEL:
                     cid = _U16.unpack_from(summary, pos)[0]
                     topics[cid] = _string(summary, pos + 4)[0]
@@ -368,8 +464,7 @@ class LogReader:
                     p = pos + 8 + 2 + 4 * 4 + 8 + 8
                     (n,) = _U32.unpack_from(summary, p)
                     per_channel = dict(struct.iter_unpack("<HQ", summary[p + 4:p + 4 + n]))
-                pos += length
-        except (OSError, struct.error, UnicodeDecodeError, ValueError):
+        except (struct.error, UnicodeDecodeError, ValueError):
             return None
         if per_channel is None or not set(per_channel) <= set(topics):
             return None

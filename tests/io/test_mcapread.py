@@ -78,19 +78,106 @@ def _chunk_spans(path):
     return spans
 
 
-def test_damaged_chunk_ends_the_reading_without_raising(full_log, tmp_path):
+def _damaged(full_log, tmp_path, spans_hit, how, cut=None):
+    """The log with chunks ``spans_hit`` (indexes into its chunk spans) damaged ``how``."""
     data = bytearray(full_log.read_bytes())
     spans = _chunk_spans(full_log)
-    start, end = spans[len(spans) // 2]
-    mid = (start + end) // 2  # inside the compressed data of a middle chunk
-    data[mid:mid + 16] = bytes(16)
+    for k in spans_hit:
+        start, end = spans[k]
+        how(data, start, end)
     bad = tmp_path / "bad.mcap"
-    bad.write_bytes(bytes(data))
+    bad.write_bytes(bytes(data[:cut]))
+    return bad, [spans[k] for k in spans_hit]
+
+
+def _zero_middle(data, start, end):
+    mid = (start + end) // 2  # inside the compressed data
+    data[mid:mid + 16] = bytes(16)
+
+
+def test_a_damaged_chunk_costs_only_its_own_messages(full_log, tmp_path):
+    # GIVEN a complete log with its middle chunk's data damaged
+    n = len(_chunk_spans(full_log))
+    bad, (span,) = _damaged(full_log, tmp_path, [n // 2], _zero_middle)
+    # WHEN it is read
     reader = LogReader(bad)
     got = _all(reader)
+    # THEN every other chunk's messages are read, in order, and the damage is said
     full = _all(LogReader(full_log))
-    assert 0 < len(got) < len(full) and got == full[:len(got)]
-    assert reader.damaged and "reading stopped" in reader.recovered
+    lost = _chunk_messages(full_log, span)
+    assert lost and got == [m for m in full if m not in lost]
+    assert "1 damaged part(s) skipped: chunk at byte %d" % span[0] in reader.recovered
+
+
+def _chunk_messages(path, span):
+    """The messages of the chunk record at ``span`` (a log with unique messages)."""
+    data = path.read_bytes()
+    first = _chunk_spans(path)[0]  # where the channels are defined
+    one = path.with_name("one.mcap")
+    one.write_bytes(data[:8] + data[first[0]:first[1]])
+    defs = _all(LogReader(one))
+    if span == first:
+        return defs
+    one.write_bytes(data[:8] + data[first[0]:first[1]] + data[span[0]:span[1]])
+    return [m for m in _all(LogReader(one)) if m not in defs]
+
+
+def test_bytes_that_are_no_record_are_skipped_to_the_next_chunk(full_log, tmp_path):
+    # GIVEN chunk headers overwritten: one zeroed (opcode 0), one with a length past the file's end
+    n = len(_chunk_spans(full_log))
+
+    def zero_header(data, start, end):
+        data[start:start + 40] = bytes(40)
+
+    def long_length(data, start, end):
+        data[start + 1:start + 9] = (1 << 40).to_bytes(8, "little")
+
+    for how in (zero_header, long_length):
+        bad, (span,) = _damaged(full_log, tmp_path, [n // 3], how)
+        # WHEN it is read
+        reader = LogReader(bad)
+        got = _all(reader)
+        # THEN reading picks up at the next chunk: only that chunk's messages are lost
+        full = _all(LogReader(full_log))
+        lost = _chunk_messages(full_log, span)
+        assert got == [m for m in full if m not in lost], how.__name__
+        resumed = _chunk_spans(full_log)[n // 3 + 1][0]  # the next chunk, past this one's indexes
+        assert f"bytes {span[0]}-{resumed} are not MCAP records" in reader.recovered, how.__name__
+
+
+def test_a_cut_file_with_damage_reads_on_to_the_cut(full_log, tmp_path):
+    # GIVEN a log cut short (kill -9) that also has a damaged chunk before the cut
+    n = len(_chunk_spans(full_log))
+    spans = _chunk_spans(full_log)
+    cut = spans[-2][1] + 100
+    bad, (span,) = _damaged(full_log, tmp_path, [n // 4], _zero_middle, cut=cut)
+    reader = LogReader(bad)
+    got = _all(reader)
+    # THEN both are said, and everything but the damaged chunk up to the cut is read
+    assert "truncated" in reader.recovered and "1 damaged part(s) skipped" in reader.recovered
+    lost = _chunk_messages(full_log, span)
+    full = _all(LogReader(full_log))
+    upto = [m for m in full if m[1] <= got[-1][1] and m not in lost]
+    assert got == upto and len(got) > 0.8 * len(full)
+
+
+def test_channels_defined_in_a_damaged_chunk(full_log, tmp_path):
+    # GIVEN the first chunk (where every channel is defined) damaged
+    bad, (span,) = _damaged(full_log, tmp_path, [0], _zero_middle)
+    full = _all(LogReader(full_log))
+    lost = _chunk_messages(full_log, span)
+    # WHEN the file is complete: its summary names the channels, so only that chunk is lost
+    reader = LogReader(bad)
+    assert _all(reader) == [m for m in full if m not in lost]
+    assert reader.orphaned == 0
+    # WHEN it is also cut (no summary): the later messages have no channel; they are counted
+    cut = bad.with_name("badcut.mcap")
+    cut.write_bytes(bad.read_bytes()[:-200])
+    reader = LogReader(cut)
+    assert _all(reader) == []
+    assert reader.orphaned > 0.9 * (len(full) - len(lost))
+    assert f"{reader.orphaned} messages dropped: their channel was defined only in a damaged part" \
+        in reader.recovered
 
 
 def test_topic_counts_from_the_summary_match_a_full_pass(full_log, tmp_path):
