@@ -293,15 +293,6 @@ class LogReader:
             if want is None or want(ch):
                 selected[cid] = ch
 
-        def message(body: bytes, p: int, stop: int):
-            cid, _, log_time, _ = msg_unpack(body, p)
-            ch = selected.get(cid)
-            if ch is not None:
-                return ch, log_time, body[p + 22:stop]
-            if cid not in channels:
-                self.orphaned += 1
-            return None
-
         for body, p in self._summary_channels():
             add_channel(body, p)
         msg_unpack = _MSG.unpack_from
@@ -322,18 +313,24 @@ class LogReader:
                             if pos + ilen > n:
                                 raise ValueError("a record runs past the end of its chunk")
                             if iop == _OP_MESSAGE:
-                                m = message(raw, pos, pos + ilen)
-                                if m is not None:
-                                    yield m
+                                cid, _, log_time, _ = msg_unpack(raw, pos)
+                                ch = selected.get(cid)
+                                if ch is not None:
+                                    yield ch, log_time, raw[pos + 22:pos + ilen]
+                                elif cid not in channels:
+                                    self.orphaned += 1
                             elif iop == _OP_CHANNEL:
                                 add_channel(raw, pos)
                             elif iop == _OP_SCHEMA:
                                 self._add_schema(raw, pos)
                             pos += ilen
                     elif op == _OP_MESSAGE:
-                        m = message(body, 0, len(body))
-                        if m is not None:
-                            yield m
+                        cid, _, log_time, _ = msg_unpack(body, 0)
+                        ch = selected.get(cid)
+                        if ch is not None:
+                            yield ch, log_time, body[22:]
+                        elif cid not in channels:
+                            self.orphaned += 1
                     elif op == _OP_CHANNEL:
                         add_channel(body, 0)
                     elif op == _OP_SCHEMA:
