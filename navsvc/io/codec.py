@@ -207,7 +207,7 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
-               "out_of_order", "clock_jump_held")
+               "out_of_order", "clock_jump_held", "bad_timestamp")
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:")
 
 

@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .timeline import UNIX_MIN_US
+from .timeline import RAW_MAX_US, UNIX_MIN_US
 
 RAW_IMU, HIGHRES_IMU, SCALED_IMU, SCALED_IMU2, SCALED_IMU3 = 27, 105, 26, 116, 129
 # message id -> (CRC extra, payload length with extensions)
@@ -105,7 +105,7 @@ def _i16(p, at):
 def _service_time(ip, t_raw):
     """The timeline's steady state (timeline.Stream.map), updating the clock state; -1 for
     anything else (the decoder's to handle)."""
-    if t_raw <= 0 or (t_raw >= UNIX_MIN_US) != (ip[UNIX] != 0):
+    if t_raw <= 0 or t_raw > RAW_MAX_US or (t_raw >= UNIX_MIN_US) != (ip[UNIX] != 0):
         return -1
     step = t_raw - ip[CLOCK_LAST_RAW]
     if step < -ip[REBOOT_US] or step > ip[JUMP_US] or t_raw <= ip[STREAM_LAST_RAW]:

@@ -43,6 +43,10 @@ Duplicates and reordering
 No timestamp
     A message without one (SIM_STATE, or a zero timestamp) takes the latest
     service time emitted (nudged to keep its stream strictly increasing).
+Impossible timestamps
+    One beyond ``RAW_MAX_US`` (the year 2286 in UNIX time, 300 years since
+    boot) is corrupt whatever its base: dropped, ``bad_timestamp``. Two such
+    stamps in a row could otherwise confirm a "jump" to them.
 """
 
 from __future__ import annotations
@@ -53,6 +57,7 @@ from dataclasses import dataclass
 from ..config import param
 
 UNIX_MIN_US = 1_000_000_000_000_000  # 2001-09-09: below this, a timestamp is time since boot
+RAW_MAX_US = 10_000_000_000_000_000  # 2286-11-20: no clock gives more
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,6 +117,9 @@ class Stream:
             if 0 <= tl._latest < t:  # before any timed sample, the timeline is not started by this
                 tl._latest = t
             return t
+        if raw_us > RAW_MAX_US or raw_us < 0:
+            tl.counts["bad_timestamp"] += 1
+            return None
         clock = self._clock
         if clock is None or (raw_us >= UNIX_MIN_US) != clock.unix:
             clock = self._clock = tl._clock(self, raw_us)
@@ -184,7 +192,7 @@ class Timeline:
         ``clock_sync``.
         """
         boot = self._clocks.get((source, False))
-        if boot is None or unix_us < UNIX_MIN_US or not boot_us:
+        if boot is None or not UNIX_MIN_US <= unix_us <= RAW_MAX_US or not 0 < boot_us <= RAW_MAX_US:
             return
         offset = boot.offset + boot_us - unix_us
         clock = self._clocks.get((source, True))

@@ -190,3 +190,19 @@ def test_one_far_future_timestamp_with_receive_times_does_not_tear_the_timeline(
     # THEN the service time advances by the receive gaps throughout (a jump, then a "reboot" back)
     assert out == [1_000_000, 1_002_500, 1_005_000, 1_007_500, 1_010_000]
     assert tl.counts["clock_jump"] == 1 and tl.counts["clock_reboot"] == 1
+
+
+def test_impossible_timestamps_are_dropped_even_two_in_a_row():
+    # GIVEN a boot-time IMU stream tied to UNIX time by SYSTEM_TIME
+    tl = Timeline()
+    feed(tl, [10_000_000, 10_002_500])
+    tl.relate(SRC, UNIX, 10_000_000)
+    # WHEN stamps no clock can have arrive (uint64's largest, twice: as if to confirm a jump;
+    # then the year 2300), and a SYSTEM_TIME claiming one
+    u64_max = (1 << 64) - 1
+    out = feed(tl, [u64_max, u64_max - 1, u64_max, 10_525_000_000_000_000])
+    tl.relate(SRC, u64_max, 10_005_000)
+    # THEN each is dropped and counted, and the stream goes on where it was
+    assert out == [None] * 4 and tl.counts["bad_timestamp"] == 4
+    assert feed(tl, [10_005_000]) == [10_005_000]
+    assert tl.map(SRC, "GPS_RAW_INT:0", UNIX + 30_000) == 10_030_000  # the tie is unchanged

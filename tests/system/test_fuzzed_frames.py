@@ -1,0 +1,87 @@
+"""Frames with good CRCs and bad contents: counted, never raised, and the same both ways.
+
+GIVEN a 60 s survey whose frames (IMU, GPS, SYSTEM_TIME, truth ...) have one field in 20
+replaced, seeded, by an extreme (NaN, infinity, the type's limits, zero, a wild
+multiple) with the CRC made good again, WHEN it is fed frame by frame and through the
+replay's hot path, THEN neither raises, the two give the same summary and the same log
+bytes, and the bad fields are counted.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import re
+import struct
+
+import pytest
+from fastcrc.crc16 import mcrf4xx
+
+from navsvc.io.codec import SPECS
+from navsvc.io.mcaplog import McapLogger
+from navsvc.io.mcapread import LogReader
+from navsvc.service import Pipeline, load_config
+from sitl.emitter import Emitter
+from sitl.scenario import load_scenario
+
+REPLAY = ["output.log_raw=false", "output.log_decoded=false"]
+
+
+def _codes(spec) -> list[str]:
+    """One struct code per unpacked field (counts expanded; arrays are one code each)."""
+    return [c for n, c in re.findall(r"(\d*)([a-zA-Z?])", spec.unpacker.format.lstrip("<"))
+            for _ in range(1 if c == "s" else int(n or 1))]
+
+
+def _extreme(rng: random.Random, code: str, old):
+    if code in "fd":
+        return rng.choice([math.nan, math.inf, -math.inf, 0.0, 1e30, -1e30, 1e-30, old * rng.uniform(-10, 10)])
+    bits = 8 * struct.calcsize("<" + code)
+    lo, hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if code.islower() else (0, (1 << bits) - 1)
+    return rng.choice([lo, hi, 0, rng.randint(lo, hi), min(hi, max(lo, old + rng.randint(-1000, 1000)))])
+
+
+def _spoil(frame: bytes, rng: random.Random) -> bytes:
+    """``frame`` with one field replaced by an extreme and its CRC made good (MAVLink 2 only)."""
+    if frame[0] != 0xFD:
+        return frame
+    spec = SPECS.get(frame[7] | frame[8] << 8 | frame[9] << 16)
+    if spec is None:
+        return frame
+    fields = list(spec.unpacker.unpack(frame[10:10 + frame[1]] + bytes(spec.size - frame[1])))
+    codes = _codes(spec)
+    k = rng.randrange(len(fields))
+    if len(codes) != len(fields) or codes[k] in "sc?":
+        return frame
+    fields[k] = _extreme(rng, codes[k], fields[k])
+    body = frame[:1] + bytes([spec.size]) + frame[2:10] + spec.unpacker.pack(*fields)
+    return body + struct.pack("<H", mcrf4xx(spec.crc_extra, mcrf4xx(body[1:])))
+
+
+def _run(frames: list[bytes], path, block: int | None) -> dict:
+    cfg = load_config(overrides=REPLAY)
+    with McapLogger.from_config(path, cfg.log, {}) as log:
+        pipe = Pipeline(cfg, log)
+        if block is None:
+            for f in frames:
+                pipe.feed(f)
+        else:
+            for i in range(0, len(frames), block):
+                pipe.feed_frames(frames[i:i + block])
+        summary = pipe.summary()
+    summary.pop("log")
+    return summary
+
+
+@pytest.mark.parametrize("imu_msg,seed", [("raw", 2), ("highres", 2), ("scaled", 3)])
+def test_extreme_fields_are_counted_and_both_paths_agree(tmp_path, imu_msg, seed):
+    em = Emitter(load_scenario("survey", {"duration_s": 60.0}), seed=seed, imu_msg=imu_msg)
+    rng = random.Random(seed)
+    frames = [_spoil(f, rng) if rng.random() < 0.05 else f for _, f in em.frames()]
+    one = _run(frames, tmp_path / "one.mcap", None)
+    run = _run(frames, tmp_path / "run.mcap", 1024)
+    assert run == one
+    assert list(LogReader(tmp_path / "one.mcap").records()) == list(LogReader(tmp_path / "run.mcap").records())
+    rejected = one["rejected"]
+    assert sum(v for k, v in rejected.items() if k.startswith("out_of_range:")) > 50, rejected
+    assert sum(one["mode_time_s"].values()) > 59  # the whole flight was flown
