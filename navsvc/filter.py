@@ -66,7 +66,7 @@ from .errors import ConfigError
 from .error_models import ATT, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .kalman import ErrorStateKalman, Gate
 from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat, skew
-from .strapdown import OUT_COLS, Strapdown, correct, integrate
+from .strapdown import LIM_DUE, LIM_FORCE_STEP, LIM_LAST, LIM_RATE_STEP, OUT_COLS, Strapdown, correct, integrate
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution)
 
@@ -92,6 +92,11 @@ class ImuConfig:
                                doc="gaps up to this are integrated across; longer ones are time jumps")
     max_rate_rad_s: float = param(40.0, unit="rad/s", lo=1.0, hi=1e3, doc="larger rates are rejected")
     max_accel_m_s2: float = param(400.0, unit="m/s^2", lo=10.0, hi=1e4, doc="larger forces are rejected")
+    max_rate_step_rad_s: float = param(10.0, unit="rad/s", lo=0.01, hi=1e3,
+                                       doc="a rate this far from the last sample's on any axis is a spike: "
+                                           "dropped, unless the next sample confirms it")
+    max_accel_step_m_s2: float = param(100.0, unit="m/s^2", lo=0.1, hi=1e4,
+                                       doc="the same for the specific force")
     rebase_count: int = param(20, lo=2, hi=10000,
                               doc="consecutive samples before a backward time step is taken as a new timeline")
 
@@ -268,8 +273,12 @@ class Navigator:
         self._corr = None  # cascade output correction, refreshed when x changes
         self._bias_out = (_NAN3, _NAN3)
         self.run_states = np.empty((0, OUT_COLS))
-        # add_imu's limits for the kernel: rate, force, the longest gap, and (per call) the next stop
-        self._run_limits = np.array([self._max_rate, self._max_accel, self._max_gap_us, 0.0])
+        # add_imu's limits for the kernel (strapdown.LIM_*): rate, force, the longest gap, (per call)
+        # the next stop, the largest steps, and the last ordinary sample (both paths move it on)
+        imu = cfg.imu
+        self._run_limits = np.array([self._max_rate, self._max_accel, self._max_gap_us, 0.0, imu.max_rate_step_rad_s,
+                                     imu.max_accel_step_m_s2] + [math.nan] * 6)
+        self._held: tuple | None = None  # a sample dropped as a spike, to judge the next by
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
 
     # ------------------------------------------------------------------ inputs
@@ -299,7 +308,10 @@ class Navigator:
                 return self._backward_step(s)
             self._backward = 0
             if dt > self._max_gap_us:
+                self._run_limits[LIM_LAST:] = math.nan  # after a gap, any rate and force may follow
                 self._gap(t, dt)
+        if self._spike(g, a):
+            return None
         self._last_imu_us = t
         self._last_gyro = g
         ins = self.ins
@@ -311,6 +323,22 @@ class Navigator:
         ins.step(t, g, a)
         self._steps_at(t)
         return self._solution()
+
+    def _spike(self, g, a) -> bool:
+        """Whether the sample is dropped as a spike: a rate or force further from the last
+        sample's than the step limits allow, not confirmed by the sample dropped just before
+        it (two in a row that agree are a real change). The last sample moves on otherwise."""
+        lim = self._run_limits
+        if _within(g, a, lim[LIM_LAST:].tolist(), lim[LIM_RATE_STEP], lim[LIM_FORCE_STEP]):
+            self._held = None
+        else:
+            held, self._held = self._held, (*g, *a)
+            if held is None or not _within(g, a, held, lim[LIM_RATE_STEP], lim[LIM_FORCE_STEP]):
+                self.rejected["imu: spike"] += 1
+                return True
+            self._held = None
+        lim[LIM_LAST:] = (*g, *a)
+        return False
 
     def _steps_at(self, t: int) -> None:
         """What falls due with the sample at ``t``: the covariance step, the GPS timeout."""
@@ -345,12 +373,13 @@ class Navigator:
         if self.run_states.shape[0] < len(time_us):
             self.run_states = np.empty((len(time_us), OUT_COLS))
         lim = self._run_limits
-        lim[3] = self._next_step_us()
+        lim[LIM_DUE] = self._next_step_us()
         i = integrate(ins.s, last, time_us, gyro_b, accel_b, start, stop, lim, self.run_states)
         if i > start:
             t = int(time_us[i - 1])
             ins.time_us = self._last_imu_us = t
             self._backward = 0
+            self._held = None  # the kernel took a sample within the steps
             self._last_gyro = tuple(gyro_b[i - 1].tolist())
         return i
 
@@ -766,6 +795,7 @@ class Navigator:
                 self._reject_since_us = f.time_us
                 self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
             elif f.time_us - self._reject_since_us >= cfg.gate.reset_after_s * 1e6:
+                self._doubt_attitude()
                 self._reset_to_gps(nu_all, sig_h, sig_v, sig_vel, has_vel and not tests[vel_name].passed)
                 outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % (
                     (f.time_us - self._reject_since_us) * 1e-6)
@@ -818,14 +848,7 @@ class Navigator:
         moving while no data came is anywhere within its speed times the gap), so the fix is
         not gated against it; the INS takes its position and velocity."""
         gap_s, self._jump_us = self._jump_us * 1e-6, None
-        # nor is its attitude, if the vehicle turned: at least as uncertain as after an alignment
-        # from the course, so that the fixes that follow put it right in seconds
-        a, kf = self.config.align, self.kf
-        for i, sigma in zip(self._att_idx, (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)):
-            var = max(kf.P[i, i], sigma * sigma)
-            kf.P[i, :] = 0.0
-            kf.P[:, i] = 0.0
-            kf.P[i, i] = var
+        self._doubt_attitude()  # nor its attitude, if the vehicle turned in the gap
         self._reset_to_gps(nu, sig_h, sig_v, sig_vel, has_vel)
         reason = "INS reset to GPS after a time jump of %.1f s" % gap_s
         self.resets += 1
@@ -837,6 +860,17 @@ class Navigator:
             self._feedback()
         self._refresh_outputs()
         return self._report(f.time_us, FixOutcome.RESET, reason)
+
+    def _doubt_attitude(self) -> None:
+        """Make the attitude at least as uncertain as after an alignment from the course, with no
+        correlations, so that the fixes that follow put it right in seconds (after a time jump,
+        or when the INS went so wrong that every fix was rejected)."""
+        a, kf = self.config.align, self.kf
+        for i, sigma in zip(self._att_idx, (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)):
+            var = max(kf.P[i, i], sigma * sigma)
+            kf.P[i, :] = 0.0
+            kf.P[:, i] = 0.0
+            kf.P[i, i] = var
 
     def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_too: bool) -> None:
         """Put the GPS position (and velocity) into the error state with the fix's own covariance."""
@@ -932,6 +966,13 @@ class Navigator:
         if self._frame is None:
             self._frame = earth.LocalFrame(self.origin)
         return self._frame.ned(lat, lon, alt)
+
+
+def _within(g, a, last, rate_step: float, force_step: float) -> bool:
+    """Rate ``g`` and force ``a`` each within the steps of ``last`` (6 floats; NaN: no limit)."""
+    return not (abs(g[0] - last[0]) > rate_step or abs(g[1] - last[1]) > rate_step
+                or abs(g[2] - last[2]) > rate_step or abs(a[0] - last[3]) > force_step
+                or abs(a[1] - last[4]) > force_step or abs(a[2] - last[5]) > force_step)
 
 
 class _Levelling:

@@ -159,19 +159,28 @@ def _step1(s, prev_us, time_us, gx, gy, gz, ax, ay, az):
     return _step(s, (time_us - prev_us) * 1e-6, gx, gy, gz, ax, ay, az)
 
 
+# the layout of integrate's ``limits``
+LIM_RATE, LIM_FORCE, LIM_GAP, LIM_DUE, LIM_RATE_STEP, LIM_FORCE_STEP = 0, 1, 2, 3, 4, 5
+LIM_LAST = 6  # 6 floats: the last ordinary sample's rate and force (NaN: none to compare with)
+
+
 @njit(cache=True)
 def integrate(s, prev_us, time_us, gyro_b, accel_b, start, stop, limits, out):
     """Integrate samples ``start``.. of a block while each is an ordinary one; returns the
     index of the first that is not (or ``stop``).
 
     An ordinary sample is one that the navigator integrates with no more checks: every rate
-    and force component strictly inside ``limits[0]`` and ``limits[1]`` (which also fails NaN)
-    and a time step in (0, ``limits[2]``] us. The first sample at or after ``limits[3]`` us
-    (the next covariance step or GPS timeout) is integrated and ends the run: the navigator's
+    and force component strictly inside ``limits[LIM_RATE]`` and ``limits[LIM_FORCE]``
+    (which also fails NaN), each within ``limits[LIM_RATE_STEP]`` / ``limits[LIM_FORCE_STEP]``
+    of the last ordinary sample's (``limits[LIM_LAST:]``, moved on here) and a time step in
+    (0, ``limits[LIM_GAP]``] us. The first sample at or after ``limits[LIM_DUE]`` us (the
+    next covariance step or GPS timeout) is integrated and ends the run: the navigator's
     steps due then come before its output. Row ``i`` of ``out`` gets the state after sample
     ``i`` (``OUT_COLS``).
     """
-    gm, am, max_gap, due = limits[0], limits[1], limits[2], limits[3]
+    gm, am, max_gap, due = limits[LIM_RATE], limits[LIM_FORCE], limits[LIM_GAP], limits[LIM_DUE]
+    gs, fs = limits[LIM_RATE_STEP], limits[LIM_FORCE_STEP]
+    L = LIM_LAST
     i = start
     while i < stop:
         t = time_us[i]
@@ -183,7 +192,13 @@ def integrate(s, prev_us, time_us, gyro_b, accel_b, start, stop, limits, out):
         if not (-gm < gx < gm and -gm < gy < gm and -gm < gz < gm
                 and -am < ax < am and -am < ay < am and -am < az < am):
             break
+        # (a comparison with NaN, no last sample, is False: no step to judge)
+        if (abs(gx - limits[L]) > gs or abs(gy - limits[L + 1]) > gs or abs(gz - limits[L + 2]) > gs
+                or abs(ax - limits[L + 3]) > fs or abs(ay - limits[L + 4]) > fs or abs(az - limits[L + 5]) > fs):
+            break
         _step(s, dt * 1e-6, gx, gy, gz, ax, ay, az)
+        limits[L], limits[L + 1], limits[L + 2] = gx, gy, gz
+        limits[L + 3], limits[L + 4], limits[L + 5] = ax, ay, az
         out[i, :10] = s[:10]
         out[i, 10] = s[R_N]
         out[i, 11] = s[R_E]

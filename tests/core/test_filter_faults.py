@@ -318,3 +318,47 @@ def test_a_3_s_dropout_in_flight_ends_in_a_reset_to_the_next_fix():
     assert all(r.outcome != FixOutcome.REJECTED for _, r in reps)
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 64 * S]).max() < 0.6  # 0.26 m without the dropout
+
+
+def test_single_sample_imu_spikes_are_dropped_and_a_real_step_is_kept():
+    # GIVEN the flight with a one-sample spike every 2 s from 20 s on: 20 rad/s on a gyro axis,
+    # or 150 m/s^2 on an accelerometer axis (in range, but no vehicle does that in 10 ms)
+    run = flight()
+    imu = list(run.imu)
+    spikes = list(range(2000, len(imu), 200))
+    for n, k in enumerate(spikes):
+        s = imu[k]
+        if n % 2:
+            imu[k] = dataclasses.replace(s, gyro_b=(s.gyro_b[0], s.gyro_b[1] + 20.0, s.gyro_b[2]))
+        else:
+            imu[k] = dataclasses.replace(s, accel_b=(s.accel_b[0] + 150.0, s.accel_b[1], s.accel_b[2]))
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, imu=imu)
+    # THEN each spike is dropped and counted, and the flight is as accurate as without them
+    assert nav.rejected["imu: spike"] == len(spikes)
+    assert all(r.outcome != FixOutcome.REJECTED for _, r in reps)
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 30 * S]).max() < 1.0
+    # GIVEN instead a step that lasts (the rate 12 rad/s higher from sample 5000 on)
+    stepped = [s if k < 5000 else dataclasses.replace(s, gyro_b=(s.gyro_b[0], s.gyro_b[1], s.gyro_b[2] + 12.0))
+               for k, s in enumerate(run.imu)]
+    nav, _, _, _ = fly(run, imu=stepped)
+    # THEN only its first sample is dropped: the second confirms the change
+    assert nav.rejected["imu: spike"] == 1
+
+
+def test_a_reset_after_rejections_also_relearns_the_attitude():
+    # GIVEN a 30 rad/s gyro spike at 30 s let through (step limits off): a 0.15 rad attitude
+    # error that makes every fix fail the gate
+    run = flight()
+    imu = list(run.imu)
+    s = imu[3000]
+    imu[3000] = dataclasses.replace(s, gyro_b=(s.gyro_b[0], s.gyro_b[1] + 30.0, s.gyro_b[2]))
+    cfg = config(imu={"max_rate_step_rad_s": 1000.0, "max_accel_step_m_s2": 10000.0})
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, imu=imu, cfg=cfg)
+    # THEN one reset after gate.reset_after_s puts it right for good: the reset doubts the
+    # attitude too (with position alone reset, it took 3 resets and was 126 m RMS after 60 s)
+    assert nav.resets == 1
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 60 * S]).max() < 1.0

@@ -4,7 +4,8 @@ GIVEN a 60 s survey whose frames (IMU, GPS, SYSTEM_TIME, truth ...) have one fie
 replaced, seeded, by an extreme (NaN, infinity, the type's limits, zero, a wild
 multiple) with the CRC made good again, WHEN it is fed frame by frame and through the
 replay's hot path, THEN neither raises, the two give the same summary and the same log
-bytes, and the bad fields are counted.
+bytes, and the bad fields are counted. With one frame in 100 spoilt, the filter also
+navigates on as if nothing had happened (IMU spikes dropped, bad fixes gated).
 """
 
 from __future__ import annotations
@@ -73,11 +74,15 @@ def _run(frames: list[bytes], path, block: int | None) -> dict:
     return summary
 
 
-@pytest.mark.parametrize("imu_msg,seed", [("raw", 2), ("highres", 2), ("scaled", 3)])
-def test_extreme_fields_are_counted_and_both_paths_agree(tmp_path, imu_msg, seed):
+def _spoilt(imu_msg: str, seed: int, rate: float) -> list[bytes]:
     em = Emitter(load_scenario("survey", {"duration_s": 60.0}), seed=seed, imu_msg=imu_msg)
     rng = random.Random(seed)
-    frames = [_spoil(f, rng) if rng.random() < 0.05 else f for _, f in em.frames()]
+    return [_spoil(f, rng) if rng.random() < rate else f for _, f in em.frames()]
+
+
+@pytest.mark.parametrize("imu_msg,seed", [("raw", 2), ("highres", 2), ("scaled", 3)])
+def test_extreme_fields_are_counted_and_both_paths_agree(tmp_path, imu_msg, seed):
+    frames = _spoilt(imu_msg, seed, 0.05)
     one = _run(frames, tmp_path / "one.mcap", None)
     run = _run(frames, tmp_path / "run.mcap", 1024)
     assert run == one
@@ -85,3 +90,13 @@ def test_extreme_fields_are_counted_and_both_paths_agree(tmp_path, imu_msg, seed
     rejected = one["rejected"]
     assert sum(v for k, v in rejected.items() if k.startswith("out_of_range:")) > 50, rejected
     assert sum(one["mode_time_s"].values()) > 59  # the whole flight was flown
+
+
+@pytest.mark.parametrize("imu_msg,seed", [("raw", 2), ("highres", 2), ("scaled", 3)])
+def test_one_frame_in_100_spoilt_does_not_spoil_the_navigation(tmp_path, imu_msg, seed):
+    s = _run(_spoilt(imu_msg, seed, 0.01), tmp_path / "run.mcap", 1024)
+    # (unspoilt: 1.44 m RMS, the receiver's slow error; before IMU spikes were dropped, RAW_IMU
+    # gave 7.5 m and SCALED_IMU 5.5 m, with 22 and 24 good fixes rejected)
+    assert s["mode_time_s"].get("AIDED", 0) > 59
+    assert s["fixes"].get("rejected", 0) <= 2
+    assert s["vs_truth"]["horiz_rms_m"] < 2.0
