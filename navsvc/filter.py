@@ -132,6 +132,10 @@ class GateConfig:
     r_scale_max: float = param(25.0, lo=1.0, hi=1e4, doc="largest adaptive R scale")
     reset_after_s: float = param(20.0, unit="s", lo=0.0, hi=3600.0,
                                  doc="continuous position rejection before the INS is reset to GPS")
+    vel_reset_after_s: float = param(2.0, unit="s", lo=0.0, hi=3600.0,
+                                     doc="continuous velocity rejection, ending in a rejected position, before "
+                                         "the INS is reset to GPS (a receiver's Doppler velocity is seldom wrong "
+                                         "for long; the INS is)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,7 +225,10 @@ class Navigator:
         self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
         self._pos_idx = [int(np.argmax(t[i])) for i in range(3)]
         self._vel_idx = [int(np.argmax(t[3 + i])) for i in range(3)]
-        self._att_idx = [int(np.argmax(t[6 + i])) for i in range(3)]
+        # (state, axis) of the attitude errors a reset doubts: none in a model without a heading error
+        # (the paper's), whose resets are the designed answer to its unmodelled heading and say
+        # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row 1.5-3x worse)
+        self._att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
         g = cfg.gate
         self._gates = {"pos": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                        "hgt": Gate(1, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
@@ -259,6 +266,7 @@ class Navigator:
         self._last_cov_us = 0
         self._reject_since_us: int | None = None
         self._jump_us: int | None = None  # the length of a time jump not yet followed by a fix
+        self._vel_reject_since_us: int | None = None
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
         self._history: collections.deque = collections.deque(maxlen=int(cfg.cov_rate_hz * (2.0 + cfg.gps.latency_s)) + 2)
         self._hist_off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -764,6 +772,16 @@ class Navigator:
         if not pos_ok and retry and self._receiver_error_went_stale(nu_all, H, sig_h, sig_v):
             self.rejected["gnss: receiver error states re-initialised"] += 1
             return self._lkf_update(f, retry=False)
+        if has_vel and not tests[vel_name].passed:
+            since = self._vel_reject_since_us
+            if since is None:
+                self._vel_reject_since_us = f.time_us
+            # (a position that still agrees says the receiver's velocity is what is wrong)
+            elif not pos_ok and f.time_us - since >= cfg.gate.vel_reset_after_s * 1e6:
+                return self._reset_fix(f, nu_all, sig_h, sig_v, sig_vel, True,
+                                       "velocity rejected for %.1f s: INS reset to GPS" % ((f.time_us - since) * 1e-6))
+        else:
+            self._vel_reject_since_us = None
         n_innov = 6 if has_vel else 3
         innov = tuple(nu_l[:n_innov])
         if rows:
@@ -801,7 +819,7 @@ class Navigator:
                     (f.time_us - self._reject_since_us) * 1e-6)
                 self.resets += 1
                 self.fixes_rejected -= 1
-                self._reject_since_us = None
+                self._reject_since_us = self._vel_reject_since_us = None
                 self._last_fused_us = f.time_us
                 self.mode = NavMode.AIDED
                 self._events.append(NavEvent(t, EventKind.RESET, reason))
@@ -845,14 +863,19 @@ class Navigator:
     def _reset_after_jump(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float,
                           has_vel: bool) -> FixReport:
         """The first fix after a time jump: where the INS is, is not known (a vehicle that went on
-        moving while no data came is anywhere within its speed times the gap), so the fix is
-        not gated against it; the INS takes its position and velocity."""
+        moving while no data came is anywhere within its speed times the gap), nor its attitude
+        if it turned, so the fix is not gated against it: it resets it."""
         gap_s, self._jump_us = self._jump_us * 1e-6, None
-        self._doubt_attitude()  # nor its attitude, if the vehicle turned in the gap
-        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, has_vel)
-        reason = "INS reset to GPS after a time jump of %.1f s" % gap_s
+        return self._reset_fix(f, nu, sig_h, sig_v, sig_vel, has_vel,
+                               "INS reset to GPS after a time jump of %.1f s" % gap_s)
+
+    def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
+                   reason: str) -> FixReport:
+        """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET."""
+        self._doubt_attitude()
+        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_too)
         self.resets += 1
-        self._reject_since_us = None
+        self._reject_since_us = self._vel_reject_since_us = None
         self._last_fused_us = f.time_us
         self.mode = NavMode.AIDED
         self._events.append(NavEvent(self.ins.time_us, EventKind.RESET, reason))
@@ -866,8 +889,9 @@ class Navigator:
         correlations, so that the fixes that follow put it right in seconds (after a time jump,
         or when the INS went so wrong that every fix was rejected)."""
         a, kf = self.config.align, self.kf
-        for i, sigma in zip(self._att_idx, (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)):
-            var = max(kf.P[i, i], sigma * sigma)
+        sigmas = (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)
+        for i, axis in self._att_idx:
+            var = max(kf.P[i, i], sigmas[axis] ** 2)
             kf.P[i, :] = 0.0
             kf.P[:, i] = 0.0
             kf.P[i, i] = var

@@ -349,16 +349,56 @@ def test_single_sample_imu_spikes_are_dropped_and_a_real_step_is_kept():
 
 def test_a_reset_after_rejections_also_relearns_the_attitude():
     # GIVEN a 30 rad/s gyro spike at 30 s let through (step limits off): a 0.15 rad attitude
-    # error that makes every fix fail the gate
+    # error that makes the fixes fail the gate
     run = flight()
     imu = list(run.imu)
     s = imu[3000]
     imu[3000] = dataclasses.replace(s, gyro_b=(s.gyro_b[0], s.gyro_b[1] + 30.0, s.gyro_b[2]))
-    cfg = config(imu={"max_rate_step_rad_s": 1000.0, "max_accel_step_m_s2": 10000.0})
-    # WHEN the navigator flies it
-    nav, sols, reps, _ = fly(run, imu=imu, cfg=cfg)
+    no_steps = {"max_rate_step_rad_s": 1000.0, "max_accel_step_m_s2": 10000.0}
+    # WHEN the velocity, too, is rejected for gate.vel_reset_after_s (2 s)
+    nav, sols, _, events = fly(run, imu=imu, cfg=config(imu=no_steps))
+    # THEN the INS is reset to GPS then, not after 20 s, and is right again within seconds
+    resets = [e for e in events if e.kind == EventKind.RESET]
+    assert resets and all("velocity rejected for 2.0 s" in e.text for e in resets)
+    assert resets[-1].time_us < 36 * S
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 40 * S]).max() < 1.0
+    # WHEN only the position reset is left (vel_reset_after_s 1 h)
+    nav, sols, _, _ = fly(run, imu=imu, cfg=config(imu=no_steps, gate={"vel_reset_after_s": 3600.0}))
     # THEN one reset after gate.reset_after_s puts it right for good: the reset doubts the
     # attitude too (with position alone reset, it took 3 resets and was 126 m RMS after 60 s)
     assert nav.resets == 1
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 60 * S]).max() < 1.0
+
+
+def test_a_force_error_that_locks_the_velocity_out_ends_in_a_reset_within_seconds():
+    # GIVEN 0.5 s of a 5 m/s^2 force error at 30 s (an accelerometer clipping, say): 2.5 m/s of
+    # velocity error, so that the GPS velocity fails the gate, and the position after it
+    run = flight()
+    imu = [s if not 3000 <= k < 3050 else dataclasses.replace(s, accel_b=(s.accel_b[0], s.accel_b[1] + 5.0,
+                                                                        s.accel_b[2]))
+           for k, s in enumerate(run.imu)]
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, imu=imu)
+    # THEN after 2 s of rejected velocity the INS is reset to GPS, and is right again by 40 s
+    # (before: 100 fixes rejected, a reset after 20 s, 50 m of error after 40 s)
+    assert nav.resets == 1 and sum(r.outcome == FixOutcome.REJECTED for _, r in reps) <= 5
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 40 * S]).max() < 1.0
+
+
+def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
+    # GIVEN fixes whose velocity is 3 m/s off east from 60 s to 90 s (a receiver fault), the
+    # positions right
+    run = flight()
+    fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
+             for f in run.fixes]
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, fixes)
+    # THEN the velocity is rejected and the positions fused: no reset to the wrong velocity
+    bad = [r for f, r in reps if 61 * S <= f.time_us < 90 * S]
+    assert all("velocity rejected" in r.reason and r.outcome != FixOutcome.REJECTED for r in bad)
+    assert nav.resets == 0
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 30 * S]).max() < 1.5
