@@ -227,7 +227,7 @@ class Navigator:
         self._vel_idx = [int(np.argmax(t[3 + i])) for i in range(3)]
         # (state, axis) of the attitude errors a reset doubts: none in a model without a heading error
         # (the paper's), whose resets are the designed answer to its unmodelled heading and say
-        # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row 1.5-3x worse)
+        # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
         self._att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
         g = cfg.gate
         self._gates = {"pos": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
@@ -267,6 +267,7 @@ class Navigator:
         self._reject_since_us: int | None = None
         self._jump_us: int | None = None  # the length of a time jump not yet followed by a fix
         self._vel_reject_since_us: int | None = None
+        self._reject_nu = (0.0, 0.0, 0.0, 0.0)  # horizontal position, velocity innovations then
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
         self._history: collections.deque = collections.deque(maxlen=int(cfg.cov_rate_hz * (2.0 + cfg.gps.latency_s)) + 2)
         self._hist_off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
@@ -777,7 +778,8 @@ class Navigator:
             if since is None:
                 self._vel_reject_since_us = f.time_us
             # (a position that still agrees says the receiver's velocity is what is wrong)
-            elif not pos_ok and f.time_us - since >= cfg.gate.vel_reset_after_s * 1e6:
+            elif not pos_ok and f.time_us - since >= cfg.gate.vel_reset_after_s * 1e6 \
+                    and self._ins_drifted(nu_l, f.time_us, sig_h):
                 return self._reset_fix(f, nu_all, sig_h, sig_v, sig_vel, True,
                                        "velocity rejected for %.1f s: INS reset to GPS" % ((f.time_us - since) * 1e-6))
         else:
@@ -811,6 +813,7 @@ class Navigator:
                 "; velocity fused" if has_vel and tests[vel_name].passed else "")
             if self._reject_since_us is None:
                 self._reject_since_us = f.time_us
+                self._reject_nu = (nu_l[0], nu_l[1], nu_l[3], nu_l[4])
                 self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
             elif f.time_us - self._reject_since_us >= cfg.gate.reset_after_s * 1e6:
                 self._doubt_attitude()
@@ -859,6 +862,21 @@ class Navigator:
         for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
             kf.P[i, i] = s * s
         return True
+
+    def _ins_drifted(self, nu: list, t_us: int, sig_h: float) -> bool:
+        """Whether the INS is drifting away from GPS rather than GPS jumping: since the position
+        was first rejected (2 s ago at least), its disagreement has grown as the velocity
+        disagreement says it would (INS minus GPS, both; within half of that and 1.5 sigma of a
+        fix). A glitch that offsets GPS position and velocity together keeps the position
+        disagreement steady instead."""
+        t0 = self._reject_since_us
+        if t0 is None or t_us - t0 < 2_000_000:
+            return False
+        secs = (t_us - t0) * 1e-6
+        n0, e0, vn0, ve0 = self._reject_nu
+        vn, ve = 0.5 * (vn0 + nu[3]), 0.5 * (ve0 + nu[4])
+        off = math.hypot(nu[0] - n0 - vn * secs, nu[1] - e0 - ve * secs)
+        return off <= 0.5 * math.hypot(vn, ve) * secs + 1.5 * sig_h
 
     def _reset_after_jump(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float,
                           has_vel: bool) -> FixReport:

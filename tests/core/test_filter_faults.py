@@ -355,12 +355,13 @@ def test_a_reset_after_rejections_also_relearns_the_attitude():
     s = imu[3000]
     imu[3000] = dataclasses.replace(s, gyro_b=(s.gyro_b[0], s.gyro_b[1] + 30.0, s.gyro_b[2]))
     no_steps = {"max_rate_step_rad_s": 1000.0, "max_accel_step_m_s2": 10000.0}
-    # WHEN the velocity, too, is rejected for gate.vel_reset_after_s (2 s)
+    # WHEN the velocity, too, is rejected for gate.vel_reset_after_s (2 s) and the position
+    # drifts away as the velocity says
     nav, sols, _, events = fly(run, imu=imu, cfg=config(imu=no_steps))
     # THEN the INS is reset to GPS then, not after 20 s, and is right again within seconds
     resets = [e for e in events if e.kind == EventKind.RESET]
-    assert resets and all("velocity rejected for 2.0 s" in e.text for e in resets)
-    assert resets[-1].time_us < 36 * S
+    assert len(resets) == 1 and "velocity rejected for" in resets[0].text
+    assert resets[0].time_us < 36 * S
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 40 * S]).max() < 1.0
     # WHEN only the position reset is left (vel_reset_after_s 1 h)
@@ -381,9 +382,10 @@ def test_a_force_error_that_locks_the_velocity_out_ends_in_a_reset_within_second
            for k, s in enumerate(run.imu)]
     # WHEN the navigator flies it
     nav, sols, reps, _ = fly(run, imu=imu)
-    # THEN after 2 s of rejected velocity the INS is reset to GPS, and is right again by 40 s
-    # (before: 100 fixes rejected, a reset after 20 s, 50 m of error after 40 s)
-    assert nav.resets == 1 and sum(r.outcome == FixOutcome.REJECTED for _, r in reps) <= 5
+    # THEN once the velocity has been rejected for 2 s and the position for 2 s, drifting as the
+    # velocity says, the INS is reset to GPS, and is right again by 40 s (before: 100 fixes
+    # rejected, a reset after 20 s, 50 m of error after 40 s)
+    assert nav.resets == 1 and sum(r.outcome == FixOutcome.REJECTED for _, r in reps) <= 12
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 40 * S]).max() < 1.0
 
@@ -402,3 +404,18 @@ def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
     assert nav.resets == 0
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 30 * S]).max() < 1.5
+
+
+def test_a_glitch_in_gps_position_and_velocity_together_is_ridden_out_not_reset_to():
+    # GIVEN 10 s of fixes 30 m off north with their velocity 3 m/s off north as well
+    run = flight()
+    fixes = [f if not 60 * S <= f.time_us < 70 * S else
+             dataclasses.replace(shifted(f, 30.0), vel_ne=(f.vel_ne[0] + 3.0, f.vel_ne[1])) for f in run.fixes]
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, fixes)
+    # THEN both are rejected for the whole glitch: the position disagreement stays steady, which
+    # is the GPS jumping, not the INS drifting, so there is no reset into the glitch
+    assert nav.resets == 0
+    assert all(r.outcome == FixOutcome.REJECTED for f, r in reps if 60 * S <= f.time_us < 70 * S)
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 30 * S]).max() < 2.0

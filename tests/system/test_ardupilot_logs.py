@@ -152,6 +152,6 @@ def test_a_unit_slip_in_the_import_fails_the_target(monkeypatch, slip):
     figs = _figures(r)
     # A wrong IMU shows as a large error, or (the INS reset to GPS whenever its velocity has
     # been rejected for 2 s) as rejected fixes and resets, which the target above forbids:
-    # measured, gyro in deg/s 8.8 m RMS; accel in g 0.43 m with 348 fixes rejected and 34 resets
+    # measured, gyro in deg/s 13.0 m RMS; accel in g 0.49 m with 348 fixes rejected and 34 resets
     missed = figs["navsvc-truth"]["h_rms_m"] > 1.5 * figs["ekf3-truth"]["h_rms_m"]
     assert missed or (r["outcomes"].count(FixOutcome.REJECTED) > 50 and r["nav"].resets > 5)
