@@ -213,6 +213,7 @@ def analyse(data: LogData) -> dict:
         "log": str(r.path),
         "complete": r.complete,
         "truncated": not r.complete,
+        "damaged": bool(r.damaged or r.orphaned),
         "recovered": r.recovered,
         "metadata": r.metadata.get("navsvc", {}),
         "duration_s": _duration_s(r, data.t0_us, end_us),
@@ -534,7 +535,10 @@ def summary_markdown(s: dict) -> str:
     """``summary.json`` as a readable page."""
     meta = s["metadata"]
     lines = [f"# navsvc report: {Path(s['log']).name}", ""]
-    lines.append(f"- file: {'complete' if s['complete'] else '**truncated**'} ({s['recovered']})")
+    state = "complete" if s["complete"] else "**truncated**"
+    if s["damaged"]:
+        state += ", **damaged parts skipped**"
+    lines.append(f"- file: {state} ({s['recovered']})")
     for k in ("scenario", "seed", "version", "git_revision", "source"):
         if k in meta:
             lines.append(f"- {k}: {meta[k]}")

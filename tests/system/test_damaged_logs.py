@@ -122,3 +122,21 @@ def test_randomly_damaged_output_logs_still_report(tmp_path, seed):
     # THEN the report is written, and says what was read
     assert json.loads((tmp_path / "rep" / "summary.json").read_text())["recovered"] == s["recovered"]
     assert s["recovered"]
+    if s["damaged"]:
+        assert "damaged parts skipped" in (tmp_path / "rep" / "summary.md").read_text()
+
+
+def test_the_report_of_a_damaged_log_says_so(tmp_path):
+    # GIVEN a replay's output log with one middle chunk's data zeroed
+    out = tmp_path / "out.mcap"
+    replay(GOLDEN_INPUT, output=out, quiet=True)
+    data = bytearray(out.read_bytes())
+    data[len(data) // 2:len(data) // 2 + 64] = bytes(64)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    # WHEN it is reported
+    s = report(bad, tmp_path / "rep")
+    # THEN the summary and the page both say a damaged part was skipped
+    assert s["complete"] and s["damaged"] and "1 damaged part(s) skipped" in s["recovered"]
+    assert "complete, **damaged parts skipped**" in (tmp_path / "rep" / "summary.md").read_text()
+    assert s["vs_truth"] is not None  # what was readable is still scored
