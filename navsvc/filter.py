@@ -133,9 +133,9 @@ class GateConfig:
     reset_after_s: float = param(20.0, unit="s", lo=0.0, hi=3600.0,
                                  doc="continuous position rejection before the INS is reset to GPS")
     vel_reset_after_s: float = param(2.0, unit="s", lo=0.0, hi=3600.0,
-                                     doc="continuous velocity rejection, ending in a rejected position, before "
-                                         "the INS is reset to GPS (a receiver's Doppler velocity is seldom wrong "
-                                         "for long; the INS is)")
+                                     doc="continuous velocity rejection, with the position rejected as long and "
+                                         "drifting away as the velocity says, before the INS is reset to GPS "
+                                         "(the INS is wrong then, not the receiver's Doppler velocity)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -779,7 +779,7 @@ class Navigator:
                 self._vel_reject_since_us = f.time_us
             # (a position that still agrees says the receiver's velocity is what is wrong)
             elif not pos_ok and f.time_us - since >= cfg.gate.vel_reset_after_s * 1e6 \
-                    and self._ins_drifted(nu_l, f.time_us, sig_h):
+                    and self._ins_drifted(nu_l, f.time_us, sig_h, cfg.gate.vel_reset_after_s):
                 return self._reset_fix(f, nu_all, sig_h, sig_v, sig_vel, True,
                                        "velocity rejected for %.1f s: INS reset to GPS" % ((f.time_us - since) * 1e-6))
         else:
@@ -863,14 +863,14 @@ class Navigator:
             kf.P[i, i] = s * s
         return True
 
-    def _ins_drifted(self, nu: list, t_us: int, sig_h: float) -> bool:
+    def _ins_drifted(self, nu: list, t_us: int, sig_h: float, min_s: float) -> bool:
         """Whether the INS is drifting away from GPS rather than GPS jumping: since the position
-        was first rejected (2 s ago at least), its disagreement has grown as the velocity
+        was first rejected (``min_s`` ago at least), its disagreement has grown as the velocity
         disagreement says it would (INS minus GPS, both; within half of that and 1.5 sigma of a
         fix). A glitch that offsets GPS position and velocity together keeps the position
         disagreement steady instead."""
         t0 = self._reject_since_us
-        if t0 is None or t_us - t0 < 2_000_000:
+        if t0 is None or t_us - t0 < min_s * 1e6:
             return False
         secs = (t_us - t0) * 1e-6
         n0, e0, vn0, ve0 = self._reject_nu
@@ -904,8 +904,8 @@ class Navigator:
 
     def _doubt_attitude(self) -> None:
         """Make the attitude at least as uncertain as after an alignment from the course, with no
-        correlations, so that the fixes that follow put it right in seconds (after a time jump,
-        or when the INS went so wrong that every fix was rejected)."""
+        correlations, so that the fixes that follow put it right in seconds (on every reset: after
+        a time jump, or when the INS went so wrong that the fixes were rejected)."""
         a, kf = self.config.align, self.kf
         sigmas = (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)
         for i, axis in self._att_idx:
