@@ -274,6 +274,7 @@ class Navigator:
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
+        self._suspect_resets: collections.deque = collections.deque()  # times of recent forced resets
         self._last_gyro = (0.0, 0.0, 0.0)
         self._last_report: FixReport | None = None
         self._ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}
@@ -820,12 +821,12 @@ class Navigator:
                 self._reset_to_gps(nu_all, sig_h, sig_v, sig_vel, has_vel and not tests[vel_name].passed)
                 outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % (
                     (f.time_us - self._reject_since_us) * 1e-6)
-                self.resets += 1
                 self.fixes_rejected -= 1
                 self._reject_since_us = self._vel_reject_since_us = None
                 self._last_fused_us = f.time_us
                 self.mode = NavMode.AIDED
                 self._events.append(NavEvent(t, EventKind.RESET, reason))
+                self._count_reset(t, suspect=True)
             elif self.mode == NavMode.AIDED:
                 self._enter_prediction(t, None, "GPS position rejected")
         if not self._cascade:
@@ -885,22 +886,41 @@ class Navigator:
         if it turned, so the fix is not gated against it: it resets it."""
         gap_s, self._jump_us = self._jump_us * 1e-6, None
         return self._reset_fix(f, nu, sig_h, sig_v, sig_vel, has_vel,
-                               "INS reset to GPS after a time jump of %.1f s" % gap_s)
+                               "INS reset to GPS after a time jump of %.1f s" % gap_s, suspect=False)
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
-                   reason: str) -> FixReport:
-        """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET."""
+                   reason: str, suspect: bool = True) -> FixReport:
+        """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET
+        (``suspect``: one the fixes' rejection forced, which counts against the IMU)."""
         self._doubt_attitude()
         self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_too)
-        self.resets += 1
         self._reject_since_us = self._vel_reject_since_us = None
         self._last_fused_us = f.time_us
         self.mode = NavMode.AIDED
         self._events.append(NavEvent(self.ins.time_us, EventKind.RESET, reason))
+        self._count_reset(self.ins.time_us, suspect)
         if not self._cascade:
             self._feedback()
         self._refresh_outputs()
         return self._report(f.time_us, FixOutcome.RESET, reason)
+
+    def _count_reset(self, t_us: int, suspect: bool) -> None:
+        """Count a reset; resets forced by rejected fixes that come _SUSPECT_RESETS within
+        _SUSPECT_WINDOW_US say the INS itself is wrong (an IMU in the wrong units or axes, or
+        clipping): an INS_SUSPECT event, once per such run of them. The resets keep the solution
+        near GPS, so without it a broken IMU would show only in the counts."""
+        self.resets += 1
+        if not suspect:
+            return
+        recent = self._suspect_resets
+        recent.append(t_us)
+        while recent and t_us - recent[0] > _SUSPECT_WINDOW_US:
+            recent.popleft()
+        if len(recent) >= _SUSPECT_RESETS:
+            recent.clear()
+            self._events.append(NavEvent(t_us, EventKind.INS_SUSPECT,
+                                         "%d INS resets in %d s: IMU data suspect" % (
+                                             _SUSPECT_RESETS, _SUSPECT_WINDOW_US // 1_000_000)))
 
     def _doubt_attitude(self) -> None:
         """Make the attitude at least as uncertain as after an alignment from the course, with no
@@ -1008,6 +1028,10 @@ class Navigator:
         if self._frame is None:
             self._frame = earth.LocalFrame(self.origin)
         return self._frame.ned(lat, lon, alt)
+
+
+# this many resets forced by rejected fixes within this window: the INS, not the GPS, is suspect
+_SUSPECT_RESETS, _SUSPECT_WINDOW_US = 3, 60_000_000
 
 
 def _within(g, a, last, rate_step: float, force_step: float) -> bool:

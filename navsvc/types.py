@@ -137,6 +137,7 @@ class EventKind(enum.Enum):
     GPS_BACK = "gps back"
     GLITCH = "gps glitch"
     RESET = "reset to gps"
+    INS_SUSPECT = "ins suspect"  # resets so frequent that the IMU data, not the GPS, look wrong
 
 
 @dataclass(frozen=True, slots=True)

@@ -815,7 +815,8 @@ _EVENT_SEVERITY = {EventKind.ALIGNED: mavlink2.MAV_SEVERITY_INFO,
                    EventKind.PREDICTION: mavlink2.MAV_SEVERITY_WARNING,
                    EventKind.GPS_BACK: mavlink2.MAV_SEVERITY_INFO,
                    EventKind.GLITCH: mavlink2.MAV_SEVERITY_WARNING,
-                   EventKind.RESET: mavlink2.MAV_SEVERITY_NOTICE}
+                   EventKind.RESET: mavlink2.MAV_SEVERITY_NOTICE,
+                   EventKind.INS_SUSPECT: mavlink2.MAV_SEVERITY_WARNING}
 
 
 def _clamp_i16(v: float) -> int:

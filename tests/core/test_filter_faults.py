@@ -419,3 +419,25 @@ def test_a_glitch_in_gps_position_and_velocity_together_is_ridden_out_not_reset_
     assert all(r.outcome == FixOutcome.REJECTED for f, r in reps if 60 * S <= f.time_us < 70 * S)
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 30 * S]).max() < 2.0
+
+
+def test_an_imu_in_the_wrong_units_is_reported_not_only_reset_away():
+    # GIVEN the flight with its specific force given in g instead of m/s^2 (a unit slip)
+    run = flight()
+    imu = [dataclasses.replace(s, accel_b=tuple(a / 9.80665 for a in s.accel_b)) for s in run.imu]
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, imu=imu)
+    # THEN the resets that keep it near GPS are seen for what they are: an INS_SUSPECT event
+    suspect = [e for e in events if e.kind == EventKind.INS_SUSPECT]
+    assert nav.resets >= 3 and suspect and suspect[0].text == "3 INS resets in 60 s: IMU data suspect"
+    assert len(suspect.pop(0).text.encode()) <= 50  # it fits a STATUSTEXT
+    # and the nominal flight has none, nor one with three 3 s dropouts in 60 s (three resets,
+    # but after time jumps: the data stopped, the IMU is not to blame)
+    def gap(t):
+        return any(a * S <= t < (a + 3) * S for a in (40, 60, 80))
+
+    nav, _, _, events = fly(run, [f for f in run.fixes if not gap(f.time_us)],
+                            [s for s in run.imu if not gap(s.time_us)])
+    assert nav.resets == 3 and not [e for e in events if e.kind == EventKind.INS_SUSPECT]
+    _, _, _, events = fly(run)
+    assert not [e for e in events if e.kind == EventKind.INS_SUSPECT]

@@ -22,7 +22,7 @@ from navsvc.compare import attitude_error, error_series, side_by_side, track_of
 from navsvc.config import apply_overrides
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.io.dataflash import open_dataflash
-from navsvc.types import FixOutcome, GnssFix, ImuSample, NavMode, TruthSample
+from navsvc.types import EventKind, FixOutcome, GnssFix, ImuSample, NavMode, TruthSample
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
 LOGS = ["00000004.BIN", "00000001.BIN"]
@@ -154,4 +154,5 @@ def test_a_unit_slip_in_the_import_fails_the_target(monkeypatch, slip):
     # been rejected for 2 s) as rejected fixes and resets, which the target above forbids:
     # measured, gyro in deg/s 13.0 m RMS; accel in g 0.49 m with 348 fixes rejected and 34 resets
     missed = figs["navsvc-truth"]["h_rms_m"] > 1.5 * figs["ekf3-truth"]["h_rms_m"]
-    assert missed or (r["outcomes"].count(FixOutcome.REJECTED) > 50 and r["nav"].resets > 5)
+    suspect = any(e.kind == EventKind.INS_SUSPECT for e in r["nav"].drain_events())
+    assert missed or (r["outcomes"].count(FixOutcome.REJECTED) > 50 and r["nav"].resets > 5 and suspect)
