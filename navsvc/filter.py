@@ -275,6 +275,7 @@ class Navigator:
         self.fixes_rejected = 0
         self.resets = 0
         self._suspect_resets: collections.deque = collections.deque()  # times of recent forced resets
+        self._suspect_until_us = -1  # the INS is suspect (status) until then
         self._last_gyro = (0.0, 0.0, 0.0)
         self._last_report: FixReport | None = None
         self._ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}
@@ -446,7 +447,8 @@ class Navigator:
             pos_test_ratio=self._ratios["pos"], vel_test_ratio=self._ratios["vel"], hgt_test_ratio=self._ratios["hgt"],
             pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
             vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self._gates["pos"].r_scale,
-            fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets)
+            fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets,
+            ins_suspect=t < self._suspect_until_us)
 
     def drain_events(self) -> list[NavEvent]:
         """Mode changes since the last call."""
@@ -907,8 +909,9 @@ class Navigator:
     def _count_reset(self, t_us: int, suspect: bool) -> None:
         """Count a reset; resets forced by rejected fixes that come _SUSPECT_RESETS within
         _SUSPECT_WINDOW_US say the INS itself is wrong (an IMU in the wrong units or axes, or
-        clipping): an INS_SUSPECT event, once per such run of them. The resets keep the solution
-        near GPS, so without it a broken IMU would show only in the counts."""
+        clipping): an INS_SUSPECT event, once per such run of them, and the status says so for
+        the window after it. The resets keep the solution near GPS, so without it a broken IMU
+        would show only in the counts."""
         self.resets += 1
         if not suspect:
             return
@@ -918,6 +921,7 @@ class Navigator:
             recent.popleft()
         if len(recent) >= _SUSPECT_RESETS:
             recent.clear()
+            self._suspect_until_us = t_us + _SUSPECT_WINDOW_US
             self._events.append(NavEvent(t_us, EventKind.INS_SUSPECT,
                                          "%d INS resets in %d s: IMU data suspect" % (
                                              _SUSPECT_RESETS, _SUSPECT_WINDOW_US // 1_000_000)))

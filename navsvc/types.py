@@ -168,6 +168,7 @@ class FilterStatus:
     fixes_accepted: int
     fixes_rejected: int
     resets: int
+    ins_suspect: bool = False  # resets so frequent lately that the IMU data look wrong
 
 
 @dataclass(frozen=True, slots=True)

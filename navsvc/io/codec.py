@@ -796,6 +796,7 @@ EST_POS_VERT_ABS = 32
 EST_PRED_POS_HORIZ_REL = 256
 EST_PRED_POS_HORIZ_ABS = 512
 EST_GPS_GLITCH = 1024
+EST_ACCEL_ERROR = 2048  # "bad accelerometer data": set while the INS is suspect
 
 _MODE_FLAGS = {
     NavMode.WAITING: 0,
@@ -956,6 +957,8 @@ class Encoder:
             flags |= EST_ATTITUDE
         if st.gps_glitch:
             flags |= EST_GPS_GLITCH
+        if st.ins_suspect:
+            flags |= EST_ACCEL_ERROR
         return [self.pack("ESTIMATOR_STATUS", (
             st.time_us, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, 0.0, 0.0, 0.0,
             st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)]

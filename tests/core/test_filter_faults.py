@@ -430,6 +430,7 @@ def test_an_imu_in_the_wrong_units_is_reported_not_only_reset_away():
     # THEN the resets that keep it near GPS are seen for what they are: an INS_SUSPECT event
     suspect = [e for e in events if e.kind == EventKind.INS_SUSPECT]
     assert nav.resets >= 3 and suspect and suspect[0].text == "3 INS resets in 60 s: IMU data suspect"
+    assert nav.status().ins_suspect  # and so does the status (ESTIMATOR_STATUS: ACCEL_ERROR)
     assert len(suspect.pop(0).text.encode()) <= 50  # it fits a STATUSTEXT
     # and the nominal flight has none, nor one with three 3 s dropouts in 60 s (three resets,
     # but after time jumps: the data stopped, the IMU is not to blame)
@@ -439,5 +440,6 @@ def test_an_imu_in_the_wrong_units_is_reported_not_only_reset_away():
     nav, _, _, events = fly(run, [f for f in run.fixes if not gap(f.time_us)],
                             [s for s in run.imu if not gap(s.time_us)])
     assert nav.resets == 3 and not [e for e in events if e.kind == EventKind.INS_SUSPECT]
-    _, _, _, events = fly(run)
-    assert not [e for e in events if e.kind == EventKind.INS_SUSPECT]
+    assert not nav.status().ins_suspect
+    nav, _, _, events = fly(run)
+    assert not [e for e in events if e.kind == EventKind.INS_SUSPECT] and not nav.status().ins_suspect

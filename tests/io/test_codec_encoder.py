@@ -1,5 +1,6 @@
 """The encoder's frames as pymavlink reads them."""
 
+import dataclasses
 import math
 
 import pytest
@@ -66,12 +67,15 @@ def test_estimator_status_flags_rate_and_accuracies():
     frames = [f for k in range(100) for f in enc.status(status(10_000 * k))]
     assert len(frames) == 5  # 5 Hz over one second
     m = parse(frames[0])[0]
-    assert m.flags & 8 and m.flags & 16 and not m.flags & 1024
+    assert m.flags & 8 and m.flags & 16 and not m.flags & (1024 | 2048)
     assert (m.pos_horiz_ratio, m.vel_ratio, m.pos_vert_ratio) == pytest.approx((0.3, 0.2, 0.1))
     assert (m.pos_horiz_accuracy, m.pos_vert_accuracy) == pytest.approx((0.7, 1.1))
     enc = Encoder(CodecConfig(estimator_status_hz=0.0))
     pred = parse(enc.status(status(0, NavMode.PREDICTION, glitch=True))[0])[0]
     assert pred.flags & 256 and not pred.flags & (8 | 16) and pred.flags & 1024
+    # an INS the filter suspects (frequent forced resets): ESTIMATOR_ACCEL_ERROR
+    suspect = dataclasses.replace(status(0), ins_suspect=True)
+    assert parse(enc.status(suspect)[0])[0].flags & 2048
 
 
 def test_heartbeat_origin_statustext_ack():
