@@ -624,8 +624,8 @@ class Navigator:
         if not lvl.ready(a) and not moving:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
         roll, pitch = lvl.level()
-        if a.use_mag and lvl.mag_count:
-            m = quat_to_dcm(euler_to_quat(roll, pitch, 0.0)) @ lvl.mag_mean()
+        if a.use_mag and lvl.mags:
+            m = quat_to_dcm(euler_to_quat(roll, pitch, 0.0)) @ lvl.mag_median()
             yaw, yaw_sigma, src = math.atan2(-m[1], m[0]) + a.mag_declination_rad, a.yaw_sigma_mag_rad, "magnetometer"
         elif f.yaw_rad is not None and math.isfinite(f.yaw_rad):
             yaw, yaw_sigma, src = f.yaw_rad, a.yaw_sigma_gps_rad, "receiver heading"
@@ -1034,6 +1034,8 @@ class Navigator:
         return self._frame.ned(lat, lon, alt)
 
 
+# the magnetometer samples a heading at alignment is taken from (the most recent)
+_MAG_SAMPLES = 512
 # this many resets forced by rejected fixes within this window: the INS, not the GPS, is suspect
 _SUSPECT_RESETS, _SUSPECT_WINDOW_US = 3, 60_000_000
 
@@ -1046,9 +1048,10 @@ def _within(g, a, last, rate_step: float, force_step: float) -> bool:
 
 
 class _Levelling:
-    """Running means of the IMU at rest, for levelling and a first gyro bias."""
+    """Running means of the IMU at rest, for levelling and a first gyro bias, and its recent
+    magnetometer samples for a heading."""
 
-    __slots__ = ("count", "acc", "gyro", "mag", "mag_count", "t0", "t1", "static")
+    __slots__ = ("count", "acc", "gyro", "mags", "t0", "t1", "static")
 
     def __init__(self):
         self.reset()
@@ -1057,8 +1060,7 @@ class _Levelling:
         self.count = 0
         self.acc = [0.0, 0.0, 0.0]
         self.gyro = [0.0, 0.0, 0.0]
-        self.mag = [0.0, 0.0, 0.0]
-        self.mag_count = 0
+        self.mags: collections.deque = collections.deque(maxlen=_MAG_SAMPLES)
         self.t0 = self.t1 = None
         self.static = True
 
@@ -1077,9 +1079,7 @@ class _Levelling:
             self.acc[i] += s.accel_b[i]
             self.gyro[i] += g[i]
         if s.mag_b is not None and all(math.isfinite(v) for v in s.mag_b):
-            self.mag_count += 1
-            for i in range(3):
-                self.mag[i] += s.mag_b[i]
+            self.mags.append(s.mag_b)
 
     def ready(self, a: AlignConfig) -> bool:
         return self.count > 0 and (self.t1 - self.t0) >= a.level_time_s * 1e6
@@ -1089,8 +1089,10 @@ class _Levelling:
         # at rest the accelerometers read minus gravity: f_b = C_bn (0, 0, -g)
         return math.atan2(-fy, -fz), math.atan2(fx, math.hypot(fy, fz))
 
-    def mag_mean(self) -> np.ndarray:
-        return np.array(self.mag) / self.mag_count
+    def mag_median(self) -> np.ndarray:
+        """Per axis: one corrupt sample (a count pinned at its limit) cannot turn the heading,
+        as it could the mean."""
+        return np.median(np.array(self.mags), axis=0)
 
     def gyro_bias(self, quat_nb, lat: float) -> tuple[float, float, float]:
         w_ie_b = quat_to_dcm(quat_nb).T @ np.array(earth.earth_rate_n(lat))

@@ -227,6 +227,17 @@ def test_heading_from_the_magnetometer_at_rest():
     q = sols[0].quat_nb
     yaw = math.atan2(2 * (q[0] * q[3] + q[1] * q[2]), 1 - 2 * (q[2] ** 2 + q[3] ** 2))
     assert abs(yaw) < math.radians(2.0)
+    # GIVEN also a few corrupt magnetometer samples while it levels (axes pinned at the count
+    # limit, or zero)
+    imu = list(run.imu)
+    for k, bad in ((30, (-32.768, 0.2, 0.4)), (60, (0.0, 0.0, 0.0)), (90, (0.22, 32.767, 0.4))):
+        imu[k] = dataclasses.replace(imu[k], mag_b=bad)
+    _, sols2, _, _ = fly(run, imu=imu, cfg=config(align={"mag_declination_rad": declination}))
+    # THEN the heading is the same to a hundredth of a degree (with the mean of the samples it
+    # was 103 deg off)
+    q2 = sols2[0].quat_nb
+    yaw2 = math.atan2(2 * (q2[0] * q2[3] + q2[1] * q2[2]), 1 - 2 * (q2[2] ** 2 + q2[3] ** 2))
+    assert abs(yaw2 - yaw) < math.radians(0.01)
 
 
 @pytest.mark.parametrize("model,scheme", [("full", "cascade"), ("paper", "feedback"), ("paper", "cascade")])
