@@ -73,8 +73,10 @@ Counts
 ------
 ``Decoder.counts`` holds accepted frames by message name (upper case) and
 everything else by reason (lower case): rejections (:meth:`Decoder.rejected`;
-``garbage`` counts bytes, the rest frames) and clock events from the timeline
-(``clock_reboot``, ``clock_jump``, ``clock_sync``) and ``unselected:<TYPE>``.
+``garbage`` counts bytes, the rest frames; ``implausible:<TYPE>`` is a truth sample
+further from the last than its speed allows, unless the next confirms the jump)
+and clock events from the timeline (``clock_reboot``, ``clock_jump``,
+``clock_sync``) and ``unselected:<TYPE>``.
 
 Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
 1/197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY: a companion on the vehicle's system)
@@ -208,7 +210,7 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
                "out_of_order", "clock_jump_held", "bad_timestamp")
-_REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:")
+_REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
 
 
 class Decoded(NamedTuple):
@@ -332,6 +334,9 @@ class Decoder:
         self._sig_ts: dict[tuple, int] = {}  # (link id, sysid, compid) -> last signature timestamp
         self._sig_newest = 0
         self._streams: dict[tuple, Stream | None] = {}  # (name, sysid, compid, sensor) -> selected?
+        # per truth stream: the last sample passed on, and one held back as implausible after it
+        self._truth_last: dict[tuple, tuple] = {}
+        self._truth_held: dict[tuple, tuple] = {}
         self._handlers = {
             27: self._raw_imu,
             26: lambda f, sysid, compid: self._scaled_imu(f, sysid, compid, "SCALED_IMU", 0),
@@ -769,6 +774,17 @@ class Decoder:
         t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
+        now = (t, lat_deg, lon_deg, alt_m, math.sqrt(vn * vn + ve * ve + vd * vd))
+        last = self._truth_last.get(key)
+        if last is not None and not _truth_follows(last, now):
+            # a corrupt frame, unless the next confirms the jump (a simulator moved the vehicle)
+            held = self._truth_held.get(key)
+            self._truth_held[key] = now
+            if held is None or not _truth_follows(held, now):
+                self.counts["implausible:" + name] += 1
+                return False
+        self._truth_last[key] = now
+        self._truth_held.pop(key, None)
         return TruthSample(t, lat_deg * _DEG, lon_deg * _DEG, alt_m, vel, quat)
 
     def _sim_state(self, f: tuple, sysid: int, compid: int):
@@ -782,6 +798,16 @@ class Decoder:
         t, qw, qx, qy, qz, _rs, _ps, _ys, lat, lon, alt, vx, vy, vz = f[:14]
         return self._truth("HIL_STATE_QUATERNION", sysid, compid, t, lat * 1e-7, lon * 1e-7,
                            alt * 1e-3, (vx * 0.01, vy * 0.01, vz * 0.01), (qw, qx, qy, qz))
+
+
+def _truth_follows(a: tuple, b: tuple) -> bool:
+    """Whether truth ``b`` (time_us, lat deg, lon deg, alt m, speed m/s) can follow ``a``: no
+    further than the faster of their speeds (plus 50 m/s and 10 m) allows in between."""
+    dt = abs(b[0] - a[0]) * 1e-6
+    north = (b[1] - a[1]) * 111_320.0
+    east = (b[2] - a[2]) * 111_320.0 * math.cos(math.radians(a[1]))
+    reach = (max(a[4], b[4]) + 50.0) * dt + 10.0
+    return north * north + east * east + (b[3] - a[3]) ** 2 <= reach * reach
 
 
 # --- egress --------------------------------------------------------------------------------

@@ -4,6 +4,7 @@ import math
 import random
 
 import pytest
+from pymavlink.dialects.v20 import common as mavlink2
 
 from navsvc.io.codec import CodecConfig, Decoder
 from navsvc.types import GnssFix, ImuSample, TruthSample
@@ -174,6 +175,30 @@ def test_sim_state_is_truth():
     assert s.lon_rad == pytest.approx(ref.lon_int * 1e-7 * DEG)
     assert s.vel_n == pytest.approx((ref.vn, ref.ve, ref.vd))
     assert s.quat_nb == pytest.approx((ref.q1, ref.q2, ref.q3, ref.q4))
+
+
+def _truth_at(lat_deg, lon_deg, alt_m=100.0, vn=20.0):
+    return mavlink2.MAVLink_sim_state_message(1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -9.8, 0.0, 0.0, 0.0,
+                                              lat_deg, lon_deg, alt_m, 0.0, 0.0, vn, 0.0, 0.0,
+                                              round(lat_deg * 1e7), round(lon_deg * 1e7))
+
+
+def test_a_truth_sample_that_cannot_follow_the_last_is_dropped_unless_the_next_confirms_it():
+    # GIVEN truth at 10 Hz of a vehicle flying north at 20 m/s (2 m per sample)
+    rng = random.Random(10)
+    m, dec = mav(), Decoder()
+    lats = [44.8 + k * 2.0 / 111_320 for k in range(12)]
+    out = []
+    for k, lat in enumerate(lats):
+        dec.feed(raw_imu(rng, 1_000_000 + 100_000 * k).pack(m))
+        # WHEN one sample is corrupt (2,000 km off), and later the vehicle is moved 5 km for good
+        lat = 26.8 if k == 4 else lat + (5000 / 111_320 if k >= 8 else 0.0)
+        out += [d.sample for d in dec.feed(_truth_at(lat, 20.4).pack(m)) if isinstance(d.sample, TruthSample)]
+    # THEN the corrupt one and the first after the move are dropped and counted; the second after
+    # the move confirms it and the rest follow
+    assert len(out) == 10 and dec.counts["implausible:SIM_STATE"] == 2
+    assert "implausible:SIM_STATE" in dec.rejected()
+    assert out[-1].lat_rad == pytest.approx(math.radians(lats[-1] + 5000 / 111_320))
 
 
 def test_mavlink1_frames_without_extensions():

@@ -28,9 +28,12 @@ def _frames(path: Path) -> int:
 
 
 def _received(summary: dict) -> int:
-    """Frames that reached the pipeline: those passed on, and the first after each clock jump,
-    which the timeline holds back and counts (the gap of a skipped chunk is such a jump)."""
-    return summary["messages_in"] + summary["rejected"].get("clock_jump_held", 0)
+    """Frames that reached the pipeline: those passed on, and those the decoder dropped and
+    counted (the first sample after each clock jump, which the gap of a skipped chunk is; the
+    truth sample that lands on the wrong side of it, implausible). ``garbage`` counts bytes,
+    and the filter's counts are of samples passed on."""
+    dropped = sum(v for k, v in summary["rejected"].items() if k != "garbage" and not k.startswith("filter:"))
+    return summary["messages_in"] + dropped
 
 
 def _damage(data: bytes, rng: random.Random) -> tuple[str, bytes]:
