@@ -819,16 +819,10 @@ class Navigator:
                 self._reject_nu = (nu_l[0], nu_l[1], nu_l[3], nu_l[4])
                 self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
             elif f.time_us - self._reject_since_us >= cfg.gate.reset_after_s * 1e6:
-                self._doubt_attitude()
-                self._reset_to_gps(nu_all, sig_h, sig_v, sig_vel, has_vel and not tests[vel_name].passed)
                 outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % (
                     (f.time_us - self._reject_since_us) * 1e-6)
+                self._reset(f, nu_all, sig_h, sig_v, sig_vel, has_vel and not tests[vel_name].passed, reason, True)
                 self.fixes_rejected -= 1
-                self._reject_since_us = self._vel_reject_since_us = None
-                self._last_fused_us = f.time_us
-                self.mode = NavMode.AIDED
-                self._events.append(NavEvent(t, EventKind.RESET, reason))
-                self._count_reset(t, suspect=True)
             elif self.mode == NavMode.AIDED:
                 self._enter_prediction(t, None, "GPS position rejected")
         if not self._cascade:
@@ -892,7 +886,16 @@ class Navigator:
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
                    reason: str, suspect: bool = True) -> FixReport:
-        """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET
+        """A fix that only resets the INS (nothing else of it is fused): its report."""
+        self._reset(f, nu, sig_h, sig_v, sig_vel, vel_too, reason, suspect)
+        if not self._cascade:
+            self._feedback()
+        self._refresh_outputs()
+        return self._report(f.time_us, FixOutcome.RESET, reason)
+
+    def _reset(self, f: GnssFix, nu, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool, reason: str,
+               suspect: bool) -> None:
+        """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET event
         (``suspect``: one the fixes' rejection forced, which counts against the IMU)."""
         self._doubt_attitude()
         self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_too)
@@ -901,10 +904,6 @@ class Navigator:
         self.mode = NavMode.AIDED
         self._events.append(NavEvent(self.ins.time_us, EventKind.RESET, reason))
         self._count_reset(self.ins.time_us, suspect)
-        if not self._cascade:
-            self._feedback()
-        self._refresh_outputs()
-        return self._report(f.time_us, FixOutcome.RESET, reason)
 
     def _count_reset(self, t_us: int, suspect: bool) -> None:
         """Count a reset; resets forced by rejected fixes that come _SUSPECT_RESETS within

@@ -103,6 +103,7 @@ from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import common as mavlink2
 
 from ..config import param, section
+from ..earth import radii
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
 from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
@@ -804,8 +805,10 @@ def _truth_follows(a: tuple, b: tuple) -> bool:
     """Whether truth ``b`` (time_us, lat deg, lon deg, alt m, speed m/s) can follow ``a``: no
     further than the faster of their speeds (plus 50 m/s and 10 m) allows in between."""
     dt = abs(b[0] - a[0]) * 1e-6
-    north = (b[1] - a[1]) * 111_320.0
-    east = (b[2] - a[2]) * 111_320.0 * math.cos(math.radians(a[1]))
+    lat = math.radians(a[1])
+    r_n, r_e = radii(lat)
+    north = math.radians(b[1] - a[1]) * (r_n + a[3])
+    east = math.radians(b[2] - a[2]) * (r_e + a[3]) * math.cos(lat)
     reach = (max(a[4], b[4]) + 50.0) * dt + 10.0
     return north * north + east * east + (b[3] - a[3]) ** 2 <= reach * reach
 

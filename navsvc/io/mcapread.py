@@ -3,10 +3,15 @@
 The reader walks the file's records in file order (the order the logger
 wrote them, which is the service's order) and parses the records inside each
 chunk itself with ``struct``: about 1 us per record plus ``json.loads``,
-where the mcap package's readers take 4-10 us (see ``tests/io/bench_mcap.py``),
+where the mcap package's readers took 4-10 us when measured,
 and it needs no summary section, so a file truncated by ``kill -9`` reads up
-to its last complete chunk. Each chunk's CRC is checked; a damaged chunk ends
-the reading there, as a cut does. Memory is one chunk at a time.
+to its last complete chunk. Each chunk's CRC is checked. A damaged part costs
+only itself: a chunk that fails its CRC or does not decompress is skipped, and
+after bytes that are not a record (a wrong length, an unknown opcode) reading
+picks up again at the next chunk found beyond them; each is noted in
+``recovered``. A complete file's summary names every channel, so a damaged
+chunk that held a channel's definition does not lose that channel's later
+messages. Memory is one chunk at a time.
 
 What a :class:`LogReader` gives, each a new pass over the file, in file order:
 ``raw_frames()`` the MAVLink frames for replay; ``messages()`` the JSON

@@ -45,7 +45,7 @@ No timestamp
     service time emitted (nudged to keep its stream strictly increasing).
 Impossible timestamps
     One beyond ``RAW_MAX_US`` (the year 2286 in UNIX time, 300 years since
-    boot) is corrupt whatever its base: dropped, ``bad_timestamp``. Two such
+    boot), or below zero, is corrupt whatever its base: dropped, ``bad_timestamp``. Two such
     stamps in a row could otherwise confirm a "jump" to them.
 """
 
