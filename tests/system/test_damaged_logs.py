@@ -19,12 +19,13 @@ from navsvc.errors import NavsvcError
 from navsvc.io.mcapread import LogReader
 from navsvc.replay import replay
 from navsvc.report import report
+from navsvc.service import mcap_frames
 
 GOLDEN_INPUT = Path(__file__).resolve().parents[1] / "golden" / "survey-30s.mcap"
 
 
 def _frames(path: Path) -> int:
-    return sum(1 for _, link, _ in LogReader(path).raw_frames() if link != "out")
+    return sum(1 for _ in mcap_frames(LogReader(path)))
 
 
 def _received(summary: dict) -> int:

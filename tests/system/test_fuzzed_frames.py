@@ -16,16 +16,13 @@ import re
 import struct
 
 import pytest
-from fastcrc.crc16 import mcrf4xx
 
 from navsvc.io.codec import SPECS
-from navsvc.io.mcaplog import McapLogger
 from navsvc.io.mcapread import LogReader
-from navsvc.service import Pipeline, load_config
 from sitl.emitter import Emitter
 from sitl.scenario import load_scenario
 
-REPLAY = ["output.log_raw=false", "output.log_decoded=false"]
+from test_replay_runs import _pack, _run  # the replay runner and frame packer of the hot-path tests
 
 
 def _codes(spec) -> list[str]:
@@ -55,23 +52,7 @@ def _spoil(frame: bytes, rng: random.Random) -> bytes:
     if len(codes) != len(fields) or codes[k] in "sc?":
         return frame
     fields[k] = _extreme(rng, codes[k], fields[k])
-    body = frame[:1] + bytes([spec.size]) + frame[2:10] + spec.unpacker.pack(*fields)
-    return body + struct.pack("<H", mcrf4xx(spec.crc_extra, mcrf4xx(body[1:])))
-
-
-def _run(frames: list[bytes], path, block: int | None) -> dict:
-    cfg = load_config(overrides=REPLAY)
-    with McapLogger.from_config(path, cfg.log, {}) as log:
-        pipe = Pipeline(cfg, log)
-        if block is None:
-            for f in frames:
-                pipe.feed(f)
-        else:
-            for i in range(0, len(frames), block):
-                pipe.feed_frames(frames[i:i + block])
-        summary = pipe.summary()
-    summary.pop("log")
-    return summary
+    return _pack(spec, bytearray(frame), fields)
 
 
 def _spoilt(imu_msg: str, seed: int, rate: float) -> list[bytes]:
@@ -83,8 +64,8 @@ def _spoilt(imu_msg: str, seed: int, rate: float) -> list[bytes]:
 @pytest.mark.parametrize("imu_msg,seed", [("raw", 2), ("highres", 2), ("scaled", 3)])
 def test_extreme_fields_are_counted_and_both_paths_agree(tmp_path, imu_msg, seed):
     frames = _spoilt(imu_msg, seed, 0.05)
-    one = _run(frames, tmp_path / "one.mcap", None)
-    run = _run(frames, tmp_path / "run.mcap", 1024)
+    one, _, _ = _run(frames, tmp_path / "one.mcap", None)
+    run, _, _ = _run(frames, tmp_path / "run.mcap", 1024)
     assert run == one
     assert list(LogReader(tmp_path / "one.mcap").records()) == list(LogReader(tmp_path / "run.mcap").records())
     rejected = one["rejected"]
@@ -94,7 +75,7 @@ def test_extreme_fields_are_counted_and_both_paths_agree(tmp_path, imu_msg, seed
 
 @pytest.mark.parametrize("imu_msg,seed", [("raw", 2), ("highres", 2), ("scaled", 3)])
 def test_one_frame_in_100_spoilt_does_not_spoil_the_navigation(tmp_path, imu_msg, seed):
-    s = _run(_spoilt(imu_msg, seed, 0.01), tmp_path / "run.mcap", 1024)
+    s, _, _ = _run(_spoilt(imu_msg, seed, 0.01), tmp_path / "run.mcap", 1024)
     # (unspoilt: 1.44 m RMS, the receiver's slow error; before IMU spikes were dropped, RAW_IMU
     # gave 7.5 m and SCALED_IMU 5.5 m, with 22 and 24 good fixes rejected)
     assert s["mode_time_s"].get("AIDED", 0) > 59
