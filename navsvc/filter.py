@@ -63,9 +63,12 @@ import numpy as np
 from . import earth
 from .config import build, param, section
 from .errors import ConfigError
-from .error_models import ATT, BG, POS, VEL, FullModel, NavPoint, Noise, PaperModel
-from .kalman import ErrorStateKalman, Gate
-from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat, skew
+from .alignment import Levelling, initial_heading
+from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
+from .gnss_control import GnssControl, Verdict
+from .kalman import ErrorStateKalman
+from .measurements import Formed, GnssPosVel, InsHistory
+from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat
 from .strapdown import LIM_DUE, LIM_FORCE_STEP, LIM_LAST, LIM_RATE_STEP, OUT_COLS, Strapdown, correct, integrate
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution)
@@ -229,21 +232,8 @@ class Navigator:
         # (the paper's), whose resets are the designed answer to its unmodelled heading and say
         # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
         self._att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
-        g = cfg.gate
-        self._gates = {"pos": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
-                       "hgt": Gate(1, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
-                       "vel2": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
-                       "vel3": Gate(3, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max)}
-        self._lever = np.array(cfg.gps.lever_arm_b, dtype=float)
-        # GNSS position and velocity rows in the model's state: y = INS - GPS = dp - b + noise, dv + noise
-        h = np.zeros((6, 15))
-        h[0:3, POS] = np.eye(3)
-        h[3:6, VEL] = np.eye(3)
-        self._H_base = h @ t
-        if self.model.gps_idx:
-            self._H_base[0:3, self.model.gps_idx] -= np.eye(3)
-        self._has_lever = bool(self._lever.any())
-        self._latency_us = int(round(cfg.gps.latency_s * 1e6))
+        self.gnss = GnssControl(cfg.gate)
+        self._gnss_fix = GnssPosVel(self.model, cfg.gps)
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
         self._max_gap_us = int(round(cfg.imu.max_gap_s * 1e6))
@@ -264,22 +254,15 @@ class Navigator:
         self._last_fix_us: int | None = None
         self._last_fused_us: int | None = None
         self._last_cov_us = 0
-        self._reject_since_us: int | None = None
-        self._jump_us: int | None = None  # the length of a time jump not yet followed by a fix
-        self._vel_reject_since_us: int | None = None
-        self._reject_nu = (0.0, 0.0, 0.0, 0.0)  # horizontal position, velocity innovations then
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
-        self._history: collections.deque = collections.deque(maxlen=int(cfg.cov_rate_hz * (2.0 + cfg.gps.latency_s)) + 2)
-        self._hist_off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        self._history = InsHistory(2.0 + cfg.gps.latency_s, cfg.cov_rate_hz)
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
-        self._suspect_resets: collections.deque = collections.deque()  # times of recent forced resets
-        self._suspect_until_us = -1  # the INS is suspect (status) until then
         self._last_gyro = (0.0, 0.0, 0.0)
         self._last_report: FixReport | None = None
         self._ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}
-        self._lvl = _Levelling()
+        self._lvl = Levelling()
         self._sig_pos = self._sig_vel = self._sig_att = _NAN3
         self._corr = None  # cascade output correction, refreshed when x changes
         self._bias_out = (_NAN3, _NAN3)
@@ -442,13 +425,13 @@ class Navigator:
     def status(self) -> FilterStatus:
         t = self._last_imu_us or 0
         return FilterStatus(
-            time_us=t, mode=self.mode, aligned=self.ins is not None, gps_glitch=self._reject_since_us is not None,
+            time_us=t, mode=self.mode, aligned=self.ins is not None, gps_glitch=self.gnss.reject_since_us is not None,
             time_since_fix_us=None if self._last_fused_us is None else max(0, t - self._last_fused_us),
             pos_test_ratio=self._ratios["pos"], vel_test_ratio=self._ratios["vel"], hgt_test_ratio=self._ratios["hgt"],
             pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
-            vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self._gates["pos"].r_scale,
+            vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
             fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets,
-            ins_suspect=t < self._suspect_until_us)
+            ins_suspect=self.gnss.suspect(t))
 
     def drain_events(self) -> list[NavEvent]:
         """Mode changes since the last call."""
@@ -485,7 +468,7 @@ class Navigator:
             out["innovation_var"] = list(r.innovation_var)
             out["last_fix_outcome"] = r.outcome.name
         out["test_ratio"] = dict(self._ratios)
-        out["r_scale"] = {k: g.r_scale for k, g in self._gates.items()}
+        out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
         return out
 
     # ------------------------------------------------------------------ INS and error estimator
@@ -531,10 +514,7 @@ class Navigator:
         self._refresh_outputs()
 
     def _record(self) -> None:
-        # stored plus the corrections applied so far, so a feedback reset need not rewrite the history
-        ins, o = self.ins, self._hist_off
-        self._history.append((ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4],
-                              ins.ve + o[5], ins.vd + o[6]))
+        self._history.record(self.ins)
 
     def _refresh_outputs(self) -> None:
         """Cache what the per-sample output needs from P, x and the INS biases (they change only
@@ -578,7 +558,7 @@ class Navigator:
         if ins is None:
             self._lvl.reset()
             return
-        self._jump_us = dt
+        self.gnss.jumped(dt)
         ins.restart(t)
         ins.take_force()
         ins.take_body_means(0.0)
@@ -624,54 +604,35 @@ class Navigator:
         if not lvl.ready(a) and not moving:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
         roll, pitch = lvl.level()
-        if a.use_mag and lvl.mags:
-            m = quat_to_dcm(euler_to_quat(roll, pitch, 0.0)) @ lvl.mag_median()
-            yaw, yaw_sigma, src = math.atan2(-m[1], m[0]) + a.mag_declination_rad, a.yaw_sigma_mag_rad, "magnetometer"
-        elif f.yaw_rad is not None and math.isfinite(f.yaw_rad):
-            yaw, yaw_sigma, src = f.yaw_rad, a.yaw_sigma_gps_rad, "receiver heading"
-        elif moving:
-            yaw, yaw_sigma, src = math.atan2(f.vel_ne[1], f.vel_ne[0]), a.yaw_sigma_course_rad, "GPS course"
-        else:
+        heading = initial_heading(lvl, f, a, roll, pitch, moving)
+        if heading is None:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelled, waiting for heading")
-        q = euler_to_quat(roll, pitch, yaw)
+        q = euler_to_quat(roll, pitch, heading.yaw)
         vel = (0.0, 0.0, 0.0)
         if f.vel_ne is not None:
             vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
         lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
         r_n, r_e = earth.radii(lat)
         # the fix is of an earlier instant (latency): carry it to the IMU time with its velocity
-        late = (self._last_imu_us - (f.time_us - self._latency_us)) * 1e-6
+        late = (self._last_imu_us - (f.time_us - self._gnss_fix.latency_us)) * 1e-6
         off = np.array(vel) * late
-        if self._has_lever:
-            off -= quat_to_dcm(q) @ self._lever
+        lever_n = self._gnss_fix.lever_n(quat_to_dcm(q))
+        if lever_n is not None:
+            off -= lever_n
         lat += float(off[0]) / (r_n + alt)
         lon += float(off[1]) / ((r_e + alt) * math.cos(lat))
         alt -= float(off[2])
-        sig_h, sig_v, sig_vel = self._fix_sigmas(f)
-        # a resting IMU's mean rate is its gyro bias plus the Earth rate: good enough to start from
-        # (a single sample, as when a fix comes in motion right after the first, is no mean)
-        gyro_bias = lvl.gyro_bias(q, lat) if lvl.static and lvl.t1 > lvl.t0 else None
-        self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel, (a.tilt_sigma_rad, a.tilt_sigma_rad,
-                                                                             yaw_sigma), gyro_bias,
-                    (lvl.t1 - lvl.t0) * 1e-6, from_fix=True)
+        sig_h, sig_v, sig_vel = self._gnss_fix.sigmas(f)
+        self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel,
+                    (a.tilt_sigma_rad, a.tilt_sigma_rad, heading.sigma), lvl.gyro_bias(q, lat), lvl.span_s(),
+                    from_fix=True)
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
-        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
-                                     f"aligned: levelled, heading from {src} {math.degrees(yaw):.1f} deg"))
-        return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {src}")
+        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, "aligned: levelled, heading from %s %.1f deg"
+                                     % (heading.source, math.degrees(heading.yaw))))
+        return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {heading.source}")
 
     # ------------------------------------------------------------------ LKF: the fix update
-
-    def _fix_sigmas(self, f: GnssFix) -> tuple[float, float, float]:
-        g = self.config.gps
-        h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
-        v = f.v_acc_m if f.v_acc_m is not None and f.v_acc_m > 0 else g.alt_sigma_m
-        s = f.vel_acc_m_s if f.vel_acc_m_s is not None and f.vel_acc_m_s > 0 else g.vel_sigma_m_s
-        if self.model.gps_idx:
-            # the accuracies are totals; the correlated part is carried by the GNSS error states
-            h = math.sqrt(max(h * h - g.pos_gm_h_m ** 2, 0.0))
-            v = math.sqrt(max(v * v - g.pos_gm_v_m ** 2, 0.0))
-        return max(h, g.pos_floor_m), max(v, g.pos_floor_m), max(s, g.vel_floor_m_s)
 
     def _check_fix(self, f: GnssFix) -> str | None:
         if f.fix_type < self.config.gps.min_fix_type:
@@ -694,195 +655,102 @@ class Navigator:
             return "time not increasing"
         return None
 
-    def _ins_at(self, t_us: int) -> tuple:
-        """INS (time, lat, lon, alt, vn, ve, vd) at ``t_us``, from the history, or carried at its
-        velocity beyond either end of it."""
-        ins = self.ins
-        if t_us >= ins.time_us or not self._history:
-            return self._carried(t_us, (ins.time_us, ins.lat, ins.lon, ins.alt, ins.vn, ins.ve, ins.vd))
-        o = self._hist_off
-        newer = (ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4], ins.ve + o[5],
-                 ins.vd + o[6])
-        for older in reversed(self._history):
-            if older[0] <= t_us:
-                span = newer[0] - older[0]
-                w = (t_us - older[0]) / span if span > 0 else 0.0
-                return tuple(a + w * (b - a) - c for a, b, c in zip(older, newer, o))
-            newer = older
-        # (after a restart, a fix that refers to the time before it)
-        self.rejected["gnss: older than the INS history"] += 1
-        return self._carried(t_us, tuple(a - c for a, c in zip(newer, o)))
-
-    def _carried(self, t_us: int, st: tuple) -> tuple:
-        """The INS state ``st`` (time, lat, lon, alt, vn, ve, vd) carried to ``t_us`` at its velocity."""
-        t0, lat, lon, alt, vn, ve, vd = st
-        k = (t_us - t0) * 1e-6
-        r_n, r_e = self.ins.radii
-        return (t_us, lat + vn * k / (r_n + alt), lon + ve * k / ((r_e + alt) * math.cos(lat)), alt - vd * k,
-                vn, ve, vd)
-
-    def _lkf_update(self, f: GnssFix, retry: bool = True) -> FixReport:
-        """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form."""
-        ins, kf, cfg = self.ins, self.kf, self.config
+    def _lkf_update(self, f: GnssFix) -> FixReport:
+        """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form. The
+        measurement is :class:`GnssPosVel`'s; what becomes of it, :class:`GnssControl`'s."""
+        ins, kf, ctl, meas = self.ins, self.kf, self.gnss, self._gnss_fix
         if ins.time_us > self._last_cov_us:
             self._ins_error_estimator()
-        t_meas = f.time_us - self._latency_us
-        _, lat, lon, alt, vn, ve, vd = self._ins_at(t_meas)
-        r_n, r_e = ins.radii
-        # measurement: INS at the antenna minus GPS, in NED metres and m/s (= H dx + noise)
-        y = [(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat), -(alt - f.alt_m)]
-        v_ins = [vn, ve, vd]
-        H = self._H_base
-        if self._has_lever:
-            mat_nb = ins.mat_nb()
-            arm_n = mat_nb @ self._lever
-            rate_b = np.subtract(self._last_gyro, ins.gyro_bias_b)
-            arm_v = mat_nb @ np.cross(rate_b, self._lever)
-            y = (np.array(y) + arm_n).tolist()
-            v_ins = (np.array(v_ins) + arm_v).tolist()
-            h_arm = np.zeros((6, 15))
-            h_arm[0:3, ATT] = skew(arm_n)
-            h_arm[3:6, ATT] = skew(arm_v)
-            h_arm[3:6, BG] = -mat_nb @ skew(self._lever)
-            H = H + h_arm @ self.model.to_full
+        st, too_old = self._history.at(ins, f.time_us - meas.latency_us)
+        if too_old:
+            self.rejected["gnss: older than the INS history"] += 1
+        y, H = meas.rows(ins, st, f, self._last_gyro)
         has_vel = f.vel_ne is not None
-        use_vd = has_vel and f.vel_d is not None and cfg.gps.use_vel_d
-        if has_vel:
-            y += [v_ins[0] - f.vel_ne[0], v_ins[1] - f.vel_ne[1], v_ins[2] - (f.vel_d if f.vel_d is not None else 0.0)]
-        else:
-            y += [0.0, 0.0, 0.0]
-        sig_h, sig_v, sig_vel = self._fix_sigmas(f)
-        if self._jump_us is not None:
-            return self._reset_after_jump(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel)
-        groups = [("pos", 0, 2, sig_h * sig_h), ("hgt", 2, 3, sig_v * sig_v)]
-        if has_vel:
-            groups.append(("vel3", 3, 6, sig_vel * sig_vel) if use_vd else ("vel2", 3, 5, sig_vel * sig_vel))
-        nu_all = np.array(y) - H @ kf.x
-        pht_all = kf.P @ H.T
-        hph_all = H @ pht_all
-        # the gates on plain floats: a fix's groups are 1 to 3 numbers each
-        nu_l, hph_l = nu_all.tolist(), hph_all.tolist()
-        rows, r_diag, tests = [], [], {}
-        for name, lo, hi, r_var in groups:
-            res = self._gates[name].test(nu_l[lo:hi], [r[lo:hi] for r in hph_l[lo:hi]], r_var)
-            tests[name] = res
-            if res.passed:
-                rows += range(lo, hi)
-                r_diag += [r_var * res.r_scale] * (hi - lo)
-        vel_name = "vel3" if use_vd else "vel2"
+        sig_h, sig_v, sig_vel = meas.sigmas(f)
+        gap_s = ctl.take_jump()
+        if gap_s is not None:
+            # where the INS is, is not known after a time jump (a vehicle that went on moving is
+            # anywhere within its speed times the gap), nor its attitude if it turned: the fix
+            # is not gated against it, it resets it
+            return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel,
+                                   "INS reset to GPS after a time jump of %.1f s" % gap_s, suspect=False)
+        groups = meas.groups(f, sig_h, sig_v, sig_vel)
+        fm, nu_l, hph_l, tests = self._gated(y, H, groups)
+        pos_ok = tests["pos"].passed and tests["hgt"].passed
+        gps_cfg = self.config.gps
+        if not pos_ok and ctl.receiver_error_stale(kf, self.model.gps_idx, H, fm.nu, gps_cfg.pos_gm_h_m,
+                                                   gps_cfg.pos_gm_v_m, sig_h, sig_v):
+            self.rejected["gnss: receiver error states re-initialised"] += 1
+            self._forget_receiver_error()
+            fm, nu_l, hph_l, tests = self._gated(y, H, groups)
+            pos_ok = tests["pos"].passed and tests["hgt"].passed
+        vel_name = groups[-1].name if has_vel else None
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
-        pos_ok = tests["pos"].passed and tests["hgt"].passed
-        if not pos_ok and retry and self._receiver_error_went_stale(nu_all, H, sig_h, sig_v):
-            self.rejected["gnss: receiver error states re-initialised"] += 1
-            return self._lkf_update(f, retry=False)
-        if has_vel and not tests[vel_name].passed:
-            since = self._vel_reject_since_us
-            if since is None:
-                self._vel_reject_since_us = f.time_us
-            # (a position that still agrees says the receiver's velocity is what is wrong)
-            elif not pos_ok and f.time_us - since >= cfg.gate.vel_reset_after_s * 1e6 \
-                    and self._ins_drifted(nu_l, f.time_us, sig_h, cfg.gate.vel_reset_after_s):
-                return self._reset_fix(f, nu_all, sig_h, sig_v, sig_vel, True,
-                                       "velocity rejected for %.1f s: INS reset to GPS" % ((f.time_us - since) * 1e-6))
-        else:
-            self._vel_reject_since_us = None
+        vel_passed = tests[vel_name].passed if has_vel else None
+        rejected_s = ctl.velocity_reset_due(vel_passed, pos_ok, f.time_us, nu_l, sig_h)
+        if rejected_s is not None:
+            return self._reset_fix(f, fm.nu, sig_h, sig_v, sig_vel, True,
+                                   "velocity rejected for %.1f s: INS reset to GPS" % rejected_s)
         n_innov = 6 if has_vel else 3
         innov = tuple(nu_l[:n_innov])
+        rows, r_diag = [], []
+        for g in groups:
+            if tests[g.name].passed:
+                rows += range(g.lo, g.hi)
+                r_diag += [g.r_var * tests[g.name].r_scale] * (g.hi - g.lo)
         if rows:
-            kf.update_rows(nu_all, hph_all, pht_all, np.array(rows), np.array(r_diag))
-            for name, lo, hi, r_var in groups:
-                if tests[name].passed:
-                    self._gates[name].learn(nu_l[lo:hi], [r[lo:hi] for r in hph_l[lo:hi]], r_var)
+            kf.update_rows(fm.nu, fm.hph, fm.pht, np.array(rows), np.array(r_diag))
+            ctl.learn(nu_l, hph_l, groups, tests)
         innov_var = tuple(hph_l[i][i] + s * s for i, s in zip(range(n_innov),
                                                                (sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel)))
         t = ins.time_us
-        if pos_ok:
+        was_glitch = ctl.reject_since_us is not None
+        verdict = ctl.position_verdict(pos_ok, f.time_us, nu_l)
+        if verdict is Verdict.FUSED:
             self._last_fused_us = f.time_us
             self.fixes_accepted += 1
-            if self._reject_since_us is not None or self.mode != NavMode.AIDED:
+            if was_glitch or self.mode != NavMode.AIDED:
                 self._events.append(NavEvent(t, EventKind.GPS_BACK, "GPS fixes fused again"))
-            self._reject_since_us = None
             self.mode = NavMode.AIDED
-            down = any(r.downweighted for r in tests.values())
+            down = [g.name for g in groups if tests[g.name].downweighted]
             outcome = FixOutcome.DOWNWEIGHTED if down else FixOutcome.ACCEPTED
-            reason = "fused" if not down else "fused with larger R: " + ", ".join(
-                n for n, r in tests.items() if r.downweighted)
-            if has_vel and not tests[vel_name].passed:
+            reason = "fused" if not down else "fused with larger R: " + ", ".join(down)
+            if vel_passed is False:
                 reason += "; velocity rejected"
+        elif verdict is Verdict.RESET:
+            outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % ctl.rejected_for_s(f.time_us)
+            self._reset(f, fm.nu, sig_h, sig_v, sig_vel, vel_passed is False, reason, True)
         else:
             self.fixes_rejected += 1
             outcome, reason = FixOutcome.REJECTED, "position failed the gate" + (
-                "; velocity fused" if has_vel and tests[vel_name].passed else "")
-            if self._reject_since_us is None:
-                self._reject_since_us = f.time_us
-                self._reject_nu = (nu_l[0], nu_l[1], nu_l[3], nu_l[4])
+                "; velocity fused" if vel_passed else "")
+            if verdict is Verdict.GLITCH:
                 self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
-            elif f.time_us - self._reject_since_us >= cfg.gate.reset_after_s * 1e6:
-                outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % (
-                    (f.time_us - self._reject_since_us) * 1e-6)
-                self._reset(f, nu_all, sig_h, sig_v, sig_vel, has_vel and not tests[vel_name].passed, reason, True)
-                self.fixes_rejected -= 1
             elif self.mode == NavMode.AIDED:
                 self._enter_prediction(t, None, "GPS position rejected")
         if not self._cascade:
             self._feedback()
         self._refresh_outputs()
-        res_pos = tests["pos"]
-        rep = FixReport(f.time_us, outcome, reason, res_pos.test_ratio, self._ratios["vel"],
+        rep = FixReport(f.time_us, outcome, reason, tests["pos"].test_ratio, self._ratios["vel"],
                         max(r.r_scale for r in tests.values()), innov, innov_var)
         self._last_report = rep
         return rep
 
-    def _receiver_error_went_stale(self, nu_all, H, sig_h: float, sig_v: float) -> bool:
-        """Would the fix pass if the receiver's slow error were forgotten (back to its prior)?
+    def _gated(self, y: list, H: np.ndarray, groups) -> tuple:
+        """The measurement formed against the error state, and each group's gate verdict."""
+        fm = Formed.against(y, H, groups, self.kf.x, self.kf.P)
+        nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
+        return fm, nu_l, hph_l, self.gnss.gate(nu_l, hph_l, groups)
 
-        A ramp glitch the gate let in lives on in the GNSS error states; when the
-        receiver snaps back, good fixes then disagree with that estimate, not with
-        the INS. If so, the states are re-initialised (and the caller fuses again).
-        """
-        gps = self.model.gps_idx
-        if not gps:
-            return False
-        kf, g = self.kf, self.config.gps
-        nu = nu_all[0:3] - kf.x[gps]  # with x_b = 0 (H has -I on the receiver states)
-        h = H[0:3].copy()
-        h[:, gps] = 0.0
-        hph = h @ kf.P @ h.T + np.diag([g.pos_gm_h_m ** 2, g.pos_gm_h_m ** 2, g.pos_gm_v_m ** 2])
-        pos = self._gates["pos"].test(nu[0:2].tolist(), hph[0:2, 0:2].tolist(), sig_h * sig_h)
-        hgt = self._gates["hgt"].test(nu[2:3].tolist(), hph[2:3, 2:3].tolist(), sig_v * sig_v)
-        if not (pos.passed and hgt.passed):
-            return False
+    def _forget_receiver_error(self) -> None:
+        """The receiver's slow error back at its prior: a ramp glitch the gate let in snapped back."""
+        kf, g, gps = self.kf, self.config.gps, self.model.gps_idx
         kf.x[gps] = 0.0
         kf.P[gps, :] = 0.0
         kf.P[:, gps] = 0.0
         for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
             kf.P[i, i] = s * s
-        return True
-
-    def _ins_drifted(self, nu: list, t_us: int, sig_h: float, min_s: float) -> bool:
-        """Whether the INS is drifting away from GPS rather than GPS jumping: since the position
-        was first rejected (``min_s`` ago at least), its disagreement has grown as the velocity
-        disagreement says it would (INS minus GPS, both; within half of that and 1.5 sigma of a
-        fix). A glitch that offsets GPS position and velocity together keeps the position
-        disagreement steady instead."""
-        t0 = self._reject_since_us
-        if t0 is None or t_us - t0 < min_s * 1e6:
-            return False
-        secs = (t_us - t0) * 1e-6
-        n0, e0, vn0, ve0 = self._reject_nu
-        vn, ve = 0.5 * (vn0 + nu[3]), 0.5 * (ve0 + nu[4])
-        off = math.hypot(nu[0] - n0 - vn * secs, nu[1] - e0 - ve * secs)
-        return off <= 0.5 * math.hypot(vn, ve) * secs + 1.5 * sig_h
-
-    def _reset_after_jump(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float,
-                          has_vel: bool) -> FixReport:
-        """The first fix after a time jump: where the INS is, is not known (a vehicle that went on
-        moving while no data came is anywhere within its speed times the gap), nor its attitude
-        if it turned, so the fix is not gated against it: it resets it."""
-        gap_s, self._jump_us = self._jump_us * 1e-6, None
-        return self._reset_fix(f, nu, sig_h, sig_v, sig_vel, has_vel,
-                               "INS reset to GPS after a time jump of %.1f s" % gap_s, suspect=False)
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
                    reason: str, suspect: bool = True) -> FixReport:
@@ -899,31 +767,15 @@ class Navigator:
         (``suspect``: one the fixes' rejection forced, which counts against the IMU)."""
         self._doubt_attitude()
         self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_too)
-        self._reject_since_us = self._vel_reject_since_us = None
+        self.gnss.forget()
         self._last_fused_us = f.time_us
         self.mode = NavMode.AIDED
-        self._events.append(NavEvent(self.ins.time_us, EventKind.RESET, reason))
-        self._count_reset(self.ins.time_us, suspect)
-
-    def _count_reset(self, t_us: int, suspect: bool) -> None:
-        """Count a reset; resets forced by rejected fixes that come _SUSPECT_RESETS within
-        _SUSPECT_WINDOW_US say the INS itself is wrong (an IMU in the wrong units or axes, or
-        clipping): an INS_SUSPECT event, once per such run of them, and the status says so for
-        the window after it. The resets keep the solution near GPS, so without it a broken IMU
-        would show only in the counts."""
+        t = self.ins.time_us
+        self._events.append(NavEvent(t, EventKind.RESET, reason))
         self.resets += 1
-        if not suspect:
-            return
-        recent = self._suspect_resets
-        recent.append(t_us)
-        while recent and t_us - recent[0] > _SUSPECT_WINDOW_US:
-            recent.popleft()
-        if len(recent) >= _SUSPECT_RESETS:
-            recent.clear()
-            self._suspect_until_us = t_us + _SUSPECT_WINDOW_US
-            self._events.append(NavEvent(t_us, EventKind.INS_SUSPECT,
-                                         "%d INS resets in %d s: IMU data suspect" % (
-                                             _SUSPECT_RESETS, _SUSPECT_WINDOW_US // 1_000_000)))
+        ev = self.gnss.count_reset(t, suspect)
+        if ev is not None:
+            self._events.append(ev)
 
     def _doubt_attitude(self) -> None:
         """Make the attitude at least as uncertain as after an alignment from the course, with no
@@ -981,13 +833,7 @@ class Navigator:
         kg = kf.x[m.sg_idx] if m.sg_idx else _ZERO3
         dlat, dlon, dalt = correct(self.ins.s, full, ka, kg)
         kf.x[:len(m.ins_idx)] = 0.0  # the INS states come first
-        o = self._hist_off
-        o[1] += dlat
-        o[2] += dlon
-        o[3] += dalt
-        o[4] += full.item(3)
-        o[5] += full.item(4)
-        o[6] += full.item(5)
+        self._history.shift(dlat, dlon, dalt, full.item(3), full.item(4), full.item(5))
 
     def _enter_prediction(self, t: int, kind: EventKind | None, why: str) -> None:
         self.mode = NavMode.PREDICTION
@@ -996,7 +842,7 @@ class Navigator:
         self._events.append(NavEvent(t, EventKind.PREDICTION, f"prediction mode: {why}"))
 
     def _report(self, t: int, outcome: FixOutcome, reason: str) -> FixReport:
-        rep = FixReport(t, outcome, reason, 0.0, 0.0, self._gates["pos"].r_scale, (), ())
+        rep = FixReport(t, outcome, reason, 0.0, 0.0, self.gnss.gates["pos"].r_scale, (), ())
         self._last_report = rep
         return rep
 
@@ -1033,66 +879,8 @@ class Navigator:
         return self._frame.ned(lat, lon, alt)
 
 
-# the magnetometer samples a heading at alignment is taken from (the most recent)
-_MAG_SAMPLES = 512
-# this many resets forced by rejected fixes within this window: the INS, not the GPS, is suspect
-_SUSPECT_RESETS, _SUSPECT_WINDOW_US = 3, 60_000_000
-
-
 def _within(g, a, last, rate_step: float, force_step: float) -> bool:
     """Rate ``g`` and force ``a`` each within the steps of ``last`` (6 floats; NaN: no limit)."""
     return not (abs(g[0] - last[0]) > rate_step or abs(g[1] - last[1]) > rate_step
                 or abs(g[2] - last[2]) > rate_step or abs(a[0] - last[3]) > force_step
                 or abs(a[1] - last[4]) > force_step or abs(a[2] - last[5]) > force_step)
-
-
-class _Levelling:
-    """Running means of the IMU at rest, for levelling and a first gyro bias, and its recent
-    magnetometer samples for a heading."""
-
-    __slots__ = ("count", "acc", "gyro", "mags", "t0", "t1", "static")
-
-    def __init__(self):
-        self.reset()
-
-    def reset(self) -> None:
-        self.count = 0
-        self.acc = [0.0, 0.0, 0.0]
-        self.gyro = [0.0, 0.0, 0.0]
-        self.mags: collections.deque = collections.deque(maxlen=_MAG_SAMPLES)
-        self.t0 = self.t1 = None
-        self.static = True
-
-    def add(self, s: ImuSample, a: AlignConfig) -> None:
-        g = s.gyro_b
-        if math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) > a.static_gyro_max:
-            # turning: not at rest; keep a short window so a moving start can still level roughly
-            if self.static or self.count > 200:
-                self.reset()
-            self.static = False
-        if self.t0 is None:
-            self.t0 = s.time_us
-        self.t1 = s.time_us
-        self.count += 1
-        for i in range(3):
-            self.acc[i] += s.accel_b[i]
-            self.gyro[i] += g[i]
-        if s.mag_b is not None and all(math.isfinite(v) for v in s.mag_b):
-            self.mags.append(s.mag_b)
-
-    def ready(self, a: AlignConfig) -> bool:
-        return self.count > 0 and (self.t1 - self.t0) >= a.level_time_s * 1e6
-
-    def level(self) -> tuple[float, float]:
-        fx, fy, fz = (v / self.count for v in self.acc)
-        # at rest the accelerometers read minus gravity: f_b = C_bn (0, 0, -g)
-        return math.atan2(-fy, -fz), math.atan2(fx, math.hypot(fy, fz))
-
-    def mag_median(self) -> np.ndarray:
-        """Per axis: one corrupt sample (a count pinned at its limit) cannot turn the heading,
-        as it could the mean."""
-        return np.median(np.array(self.mags), axis=0)
-
-    def gyro_bias(self, quat_nb, lat: float) -> tuple[float, float, float]:
-        w_ie_b = quat_to_dcm(quat_nb).T @ np.array(earth.earth_rate_n(lat))
-        return tuple(float(v) for v in np.array(self.gyro) / self.count - w_ie_b)

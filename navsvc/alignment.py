@@ -1,0 +1,102 @@
+"""Alignment: levelling at rest, a first gyro bias, and the initial heading.
+
+The navigator starts its INS from a GNSS fix once the IMU has been levelled
+(or at once when the vehicle is already moving): roll and pitch from the
+mean specific force, the gyro bias from the mean rate of a resting IMU, and
+the heading from the magnetometer, a receiver heading or the GPS course, in
+that order of preference. This module only measures and chooses; the
+navigator starts the INS and its covariance from what it says.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import earth
+from .rotation import euler_to_quat, quat_to_dcm
+from .types import GnssFix, ImuSample
+
+# the magnetometer samples a heading at alignment is taken from (the most recent)
+MAG_SAMPLES = 512
+
+
+class Heading(NamedTuple):
+    yaw: float  # rad
+    sigma: float  # rad, 1-sigma
+    source: str  # "magnetometer", "receiver heading", "GPS course"
+
+
+class Levelling:
+    """Running means of the IMU at rest, for levelling and a first gyro bias, and its recent
+    magnetometer samples for a heading."""
+
+    __slots__ = ("count", "acc", "gyro", "mags", "t0", "t1", "static")
+
+    def __init__(self):
+        self.reset()
+
+    def reset(self) -> None:
+        self.count = 0
+        self.acc = [0.0, 0.0, 0.0]
+        self.gyro = [0.0, 0.0, 0.0]
+        self.mags: collections.deque = collections.deque(maxlen=MAG_SAMPLES)
+        self.t0 = self.t1 = None
+        self.static = True
+
+    def add(self, s: ImuSample, a) -> None:
+        g = s.gyro_b
+        if math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2]) > a.static_gyro_max:
+            # turning: not at rest; keep a short window so a moving start can still level roughly
+            if self.static or self.count > 200:
+                self.reset()
+            self.static = False
+        if self.t0 is None:
+            self.t0 = s.time_us
+        self.t1 = s.time_us
+        self.count += 1
+        for i in range(3):
+            self.acc[i] += s.accel_b[i]
+            self.gyro[i] += g[i]
+        if s.mag_b is not None and all(math.isfinite(v) for v in s.mag_b):
+            self.mags.append(s.mag_b)
+
+    def ready(self, a) -> bool:
+        return self.count > 0 and (self.t1 - self.t0) >= a.level_time_s * 1e6
+
+    def level(self) -> tuple[float, float]:
+        fx, fy, fz = (v / self.count for v in self.acc)
+        # at rest the accelerometers read minus gravity: f_b = C_bn (0, 0, -g)
+        return math.atan2(-fy, -fz), math.atan2(fx, math.hypot(fy, fz))
+
+    def mag_median(self) -> np.ndarray:
+        """Per axis: one corrupt sample (a count pinned at its limit) cannot turn the heading,
+        as it could the mean."""
+        return np.median(np.array(self.mags), axis=0)
+
+    def gyro_bias(self, quat_nb, lat: float) -> tuple[float, float, float] | None:
+        """A resting IMU's mean rate is its gyro bias plus the Earth rate: good enough to start
+        from. None unless the IMU rested over more than one sample (a single sample, as when a
+        fix comes in motion right after the first, is no mean)."""
+        if not (self.static and self.t1 > self.t0):
+            return None
+        w_ie_b = quat_to_dcm(quat_nb).T @ np.array(earth.earth_rate_n(lat))
+        return tuple(float(v) for v in np.array(self.gyro) / self.count - w_ie_b)
+
+    def span_s(self) -> float:
+        return (self.t1 - self.t0) * 1e-6
+
+
+def initial_heading(lvl: Levelling, f: GnssFix, a, roll: float, pitch: float, moving: bool) -> Heading | None:
+    """The heading to start from, by the first source that has one (None: wait)."""
+    if a.use_mag and lvl.mags:
+        m = quat_to_dcm(euler_to_quat(roll, pitch, 0.0)) @ lvl.mag_median()
+        return Heading(math.atan2(-m[1], m[0]) + a.mag_declination_rad, a.yaw_sigma_mag_rad, "magnetometer")
+    if f.yaw_rad is not None and math.isfinite(f.yaw_rad):
+        return Heading(f.yaw_rad, a.yaw_sigma_gps_rad, "receiver heading")
+    if moving:
+        return Heading(math.atan2(f.vel_ne[1], f.vel_ne[0]), a.yaw_sigma_course_rad, "GPS course")
+    return None

@@ -1,0 +1,174 @@
+"""GNSS control: what becomes of a formed fix. Gating, down-weighting, and the reset policies
+with their timers.
+
+The maths (innovation, H, R) is :class:`navsvc.measurements.GnssPosVel`'s; the update is the
+navigator's. Here the decisions, each readable on its own:
+
+* **gate** each group (horizontal position, height, velocity) with a chi-square test, and
+  down-weight the ones between the soft and the hard threshold (the paper's adaptive R);
+* **ride out a glitch**: a position that fails the gate is rejected and the INS carries on;
+* **reset after a persistent rejection** (``gate.reset_after_s``): the INS, not the GPS, is
+  lost then;
+* **reset on a drifting INS** (``gate.vel_reset_after_s``): the velocity and the position both
+  rejected, the position moving away as the velocity disagreement says;
+* **reset after a time jump**: the first fix after one is not gated, it resets;
+* **forget a stale receiver error**: a fix that would pass with the receiver's slow error
+  back at its prior re-initialises those states;
+* **suspect the IMU** when resets forced by rejected fixes come too often.
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import math
+
+import numpy as np
+
+from .kalman import Gate, GroupTest
+from .types import EventKind, NavEvent
+
+# this many resets forced by rejected fixes within this window: the INS, not the GPS, is suspect
+SUSPECT_RESETS, SUSPECT_WINDOW_US = 3, 60_000_000
+
+
+class Verdict(enum.Enum):
+    FUSED = "fused"
+    GLITCH = "first rejection"  # a new run of rejected positions starts
+    REJECTED = "rejected"
+    RESET = "reset"  # rejected for gate.reset_after_s: reset the INS to GPS
+
+
+class GnssControl:
+    """The decisions on GNSS fixes and their state (gates, timers, recent resets)."""
+
+    def __init__(self, gate_cfg):
+        g = self.cfg = gate_cfg
+        self.gates = {"pos": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
+                      "hgt": Gate(1, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
+                      "vel2": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
+                      "vel3": Gate(3, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max)}
+        self.reject_since_us: int | None = None
+        self._reject_nu = (0.0, 0.0, 0.0, 0.0)  # horizontal position, velocity innovations then
+        self.vel_reject_since_us: int | None = None
+        self.jump_us: int | None = None  # the length of a time jump not yet followed by a fix
+        self._suspect_resets: collections.deque = collections.deque()  # times of recent forced resets
+        self.suspect_until_us = -1  # the INS is suspect (status) until then
+
+    # ------------------------------------------------------------------ gating
+
+    def gate(self, nu_l: list, hph_l: list, groups) -> dict[str, GroupTest]:
+        """Each group's verdict, on plain floats (a fix's groups are 1 to 3 numbers each)."""
+        return {g.name: self.gates[g.name].test(nu_l[g.lo:g.hi], [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]], g.r_var)
+                for g in groups}
+
+    def learn(self, nu_l: list, hph_l: list, groups, tests: dict[str, GroupTest]) -> None:
+        """Feed the fused groups to their adaptive R."""
+        for g in groups:
+            if tests[g.name].passed:
+                self.gates[g.name].learn(nu_l[g.lo:g.hi], [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]], g.r_var)
+
+    def receiver_error_stale(self, kf, gps_idx, H, nu_all, gm_h: float, gm_v: float, sig_h: float,
+                             sig_v: float) -> bool:
+        """Would the fix pass if the receiver's slow error were forgotten (back to its prior)?
+
+        A ramp glitch the gate let in lives on in the GNSS error states; when the receiver
+        snaps back, good fixes then disagree with that estimate, not with the INS.
+        """
+        if not gps_idx:
+            return False
+        nu = nu_all[0:3] - kf.x[gps_idx]  # with x_b = 0 (H has -I on the receiver states)
+        h = H[0:3].copy()
+        h[:, gps_idx] = 0.0
+        hph = h @ kf.P @ h.T + np.diag([gm_h ** 2, gm_h ** 2, gm_v ** 2])
+        pos = self.gates["pos"].test(nu[0:2].tolist(), hph[0:2, 0:2].tolist(), sig_h * sig_h)
+        hgt = self.gates["hgt"].test(nu[2:3].tolist(), hph[2:3, 2:3].tolist(), sig_v * sig_v)
+        return pos.passed and hgt.passed
+
+    # ------------------------------------------------------------------ reset policies
+
+    def velocity_reset_due(self, vel_passed: bool | None, pos_ok: bool, t_us: int, nu_l: list,
+                           sig_h: float) -> float | None:
+        """Seconds of rejected velocity when the drifting-INS reset is due, else None
+        (``vel_passed`` None: the fix has no velocity). A position that still agrees says the
+        receiver's velocity is what is wrong: no reset then."""
+        if vel_passed is None or vel_passed:
+            self.vel_reject_since_us = None
+            return None
+        since = self.vel_reject_since_us
+        if since is None:
+            self.vel_reject_since_us = t_us
+            return None
+        after = self.cfg.vel_reset_after_s
+        if not pos_ok and t_us - since >= after * 1e6 and self._ins_drifted(nu_l, t_us, sig_h, after):
+            return (t_us - since) * 1e-6
+        return None
+
+    def _ins_drifted(self, nu: list, t_us: int, sig_h: float, min_s: float) -> bool:
+        """Whether the INS is drifting away from GPS rather than GPS jumping: since the position
+        was first rejected (``min_s`` ago at least), its disagreement has grown as the velocity
+        disagreement says it would (INS minus GPS, both; within half of that and 1.5 sigma of a
+        fix). A glitch that offsets GPS position and velocity together keeps the position
+        disagreement steady instead."""
+        t0 = self.reject_since_us
+        if t0 is None or t_us - t0 < min_s * 1e6:
+            return False
+        secs = (t_us - t0) * 1e-6
+        n0, e0, vn0, ve0 = self._reject_nu
+        vn, ve = 0.5 * (vn0 + nu[3]), 0.5 * (ve0 + nu[4])
+        off = math.hypot(nu[0] - n0 - vn * secs, nu[1] - e0 - ve * secs)
+        return off <= 0.5 * math.hypot(vn, ve) * secs + 1.5 * sig_h
+
+    def position_verdict(self, pos_ok: bool, t_us: int, nu_l: list) -> Verdict:
+        """The position's fate, and the glitch timer it moves."""
+        if pos_ok:
+            self.reject_since_us = None
+            return Verdict.FUSED
+        if self.reject_since_us is None:
+            self.reject_since_us = t_us
+            self._reject_nu = (nu_l[0], nu_l[1], nu_l[3], nu_l[4])
+            return Verdict.GLITCH
+        if t_us - self.reject_since_us >= self.cfg.reset_after_s * 1e6:
+            return Verdict.RESET
+        return Verdict.REJECTED
+
+    def rejected_for_s(self, t_us: int) -> float:
+        return (t_us - self.reject_since_us) * 1e-6
+
+    def forget(self) -> None:
+        """The INS was reset to GPS: no rejection runs on."""
+        self.reject_since_us = self.vel_reject_since_us = None
+
+    def jumped(self, dt_us: int) -> None:
+        self.jump_us = dt_us
+
+    def take_jump(self) -> float | None:
+        """Seconds of a time jump the next fix must reset after (once), else None."""
+        if self.jump_us is None:
+            return None
+        gap_s, self.jump_us = self.jump_us * 1e-6, None
+        return gap_s
+
+    # ------------------------------------------------------------------ the IMU suspect
+
+    def count_reset(self, t_us: int, suspect: bool) -> NavEvent | None:
+        """A reset forced by rejected fixes (``suspect``) counts against the IMU: when
+        SUSPECT_RESETS come within SUSPECT_WINDOW_US (an IMU in the wrong units or axes, or
+        clipping), an INS_SUSPECT event, once per such run of them, and :meth:`suspect` says so
+        for the window after it. The resets keep the solution near GPS, so without it a broken
+        IMU would show only in the counts."""
+        if not suspect:
+            return None
+        recent = self._suspect_resets
+        recent.append(t_us)
+        while recent and t_us - recent[0] > SUSPECT_WINDOW_US:
+            recent.popleft()
+        if len(recent) < SUSPECT_RESETS:
+            return None
+        recent.clear()
+        self.suspect_until_us = t_us + SUSPECT_WINDOW_US
+        return NavEvent(t_us, EventKind.INS_SUSPECT, "%d INS resets in %d s: IMU data suspect" % (
+            SUSPECT_RESETS, SUSPECT_WINDOW_US // 1_000_000))
+
+    def suspect(self, t_us: int) -> bool:
+        return t_us < self.suspect_until_us

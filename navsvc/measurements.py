@@ -1,0 +1,188 @@
+"""Measurement models: each forms its innovation, H and R from the INS and one sample.
+
+A model says what a sample predicts about the error state, ``y = H dx + v``
+with ``v ~ N(0, R)``, and nothing else: whether the sample is fused,
+down-weighted or refused, and whether the INS is reset, is decided by the
+controls (:mod:`navsvc.gnss_control`). The navigator gates the formed rows
+(:class:`navsvc.kalman.Gate`) and fuses the ones that pass (Joseph form).
+
+``y`` is always INS minus measurement, in NED metres and m/s, so that a
+positive innovation means the INS is ahead (north, east, down) of the
+measurement.
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .error_models import ATT, BG, POS, VEL
+from .rotation import skew
+from .types import GnssFix
+
+
+@dataclass(frozen=True, slots=True)
+class Group:
+    """Rows ``lo:hi`` of a formed measurement, gated together (``r_var``: their nominal R)."""
+
+    name: str
+    lo: int
+    hi: int
+    r_var: float
+
+
+@dataclass(slots=True)
+class Formed:
+    """A measurement formed against the error state: its innovation ``nu = y - H x`` over all
+    rows, ``P H^T`` and ``H P H^T``, and the groups its rows are gated in."""
+
+    y: list
+    H: np.ndarray
+    nu: np.ndarray
+    pht: np.ndarray
+    hph: np.ndarray
+    groups: list
+
+    @classmethod
+    def against(cls, y: list, H: np.ndarray, groups: list, x: np.ndarray, P: np.ndarray) -> "Formed":
+        nu = np.array(y) - H @ x
+        pht = P @ H.T
+        return cls(y, H, nu, pht, H @ pht, groups)
+
+
+class InsHistory:
+    """INS states (time, lat, lon, alt, vn, ve, vd) at the covariance epochs over the last few
+    seconds, for measurements that refer to the past (a GNSS fix's latency).
+
+    States are stored plus the corrections applied since (:meth:`shift`), so that a feedback
+    reset need not rewrite the history.
+    """
+
+    __slots__ = ("_states", "_off")
+
+    def __init__(self, seconds: float, rate_hz: float):
+        self._states: collections.deque = collections.deque(maxlen=int(rate_hz * seconds) + 2)
+        self._off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+
+    def clear(self) -> None:
+        self._states.clear()
+
+    def record(self, ins) -> None:
+        o = self._off
+        self._states.append((ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4],
+                             ins.ve + o[5], ins.vd + o[6]))
+
+    def shift(self, dlat: float, dlon: float, dalt: float, dvn: float, dve: float, dvd: float) -> None:
+        """The INS was corrected by these amounts (removed from it): every stored state is too."""
+        o = self._off
+        o[1] += dlat
+        o[2] += dlon
+        o[3] += dalt
+        o[4] += dvn
+        o[5] += dve
+        o[6] += dvd
+
+    def at(self, ins, t_us: int) -> tuple[tuple, bool]:
+        """The INS state at ``t_us``, interpolated, or carried at its velocity beyond either end;
+        and whether ``t_us`` was older than the history (after a restart)."""
+        if t_us >= ins.time_us or not self._states:
+            return carried(ins, t_us, (ins.time_us, ins.lat, ins.lon, ins.alt, ins.vn, ins.ve, ins.vd)), False
+        o = self._off
+        newer = (ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4], ins.ve + o[5],
+                 ins.vd + o[6])
+        for older in reversed(self._states):
+            if older[0] <= t_us:
+                span = newer[0] - older[0]
+                w = (t_us - older[0]) / span if span > 0 else 0.0
+                return tuple(a + w * (b - a) - c for a, b, c in zip(older, newer, o)), False
+            newer = older
+        return carried(ins, t_us, tuple(a - c for a, c in zip(newer, o))), True
+
+
+def carried(ins, t_us: int, st: tuple) -> tuple:
+    """The INS state ``st`` (time, lat, lon, alt, vn, ve, vd) carried to ``t_us`` at its velocity."""
+    t0, lat, lon, alt, vn, ve, vd = st
+    k = (t_us - t0) * 1e-6
+    r_n, r_e = ins.radii
+    return (t_us, lat + vn * k / (r_n + alt), lon + ve * k / ((r_e + alt) * math.cos(lat)), alt - vd * k,
+            vn, ve, vd)
+
+
+class GnssPosVel:
+    """GNSS position and velocity: ``y = INS at the antenna - GPS = dp - b + noise, dv + noise``.
+
+    The fix refers to ``time_us - latency``: the INS there comes from the history. The lever
+    arm enters ``H`` through the attitude (and the gyro bias, for the velocity). The receiver's
+    accuracies are totals; where the model carries the receiver's slow error (``gps_idx``),
+    the white R is what is left of them.
+    """
+
+    def __init__(self, model, gps_cfg):
+        self._model = model
+        self._cfg = gps_cfg
+        t = model.to_full
+        h = np.zeros((6, 15))
+        h[0:3, POS] = np.eye(3)
+        h[3:6, VEL] = np.eye(3)
+        self._H_base = h @ t
+        if model.gps_idx:
+            self._H_base[0:3, model.gps_idx] -= np.eye(3)
+        self._lever = np.array(gps_cfg.lever_arm_b, dtype=float)
+        self._has_lever = bool(self._lever.any())
+        self.latency_us = int(round(gps_cfg.latency_s * 1e6))
+
+    def sigmas(self, f: GnssFix) -> tuple[float, float, float]:
+        """(horizontal, vertical, velocity) white 1-sigma of the fix."""
+        g = self._cfg
+        h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
+        v = f.v_acc_m if f.v_acc_m is not None and f.v_acc_m > 0 else g.alt_sigma_m
+        s = f.vel_acc_m_s if f.vel_acc_m_s is not None and f.vel_acc_m_s > 0 else g.vel_sigma_m_s
+        if self._model.gps_idx:
+            # the accuracies are totals; the correlated part is carried by the GNSS error states
+            h = math.sqrt(max(h * h - g.pos_gm_h_m ** 2, 0.0))
+            v = math.sqrt(max(v * v - g.pos_gm_v_m ** 2, 0.0))
+        return max(h, g.pos_floor_m), max(v, g.pos_floor_m), max(s, g.vel_floor_m_s)
+
+    def lever_n(self, mat_nb: np.ndarray) -> np.ndarray | None:
+        """The antenna's NED offset from the IMU (None without a lever arm)."""
+        return mat_nb @ self._lever if self._has_lever else None
+
+    def rows(self, ins, st: tuple, f: GnssFix, last_gyro) -> tuple[list, np.ndarray]:
+        """``y`` (6 floats; the velocity rows 0 when the fix has none) and ``H`` (6 x n), with
+        ``st`` the INS (time, lat, lon, alt, vn, ve, vd) at the fix's measurement time."""
+        _, lat, lon, alt, vn, ve, vd = st
+        r_n, r_e = ins.radii
+        y = [(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat), -(alt - f.alt_m)]
+        v_ins = [vn, ve, vd]
+        H = self._H_base
+        if self._has_lever:
+            mat_nb = ins.mat_nb()
+            arm_n = mat_nb @ self._lever
+            rate_b = np.subtract(last_gyro, ins.gyro_bias_b)
+            arm_v = mat_nb @ np.cross(rate_b, self._lever)
+            y = (np.array(y) + arm_n).tolist()
+            v_ins = (np.array(v_ins) + arm_v).tolist()
+            h_arm = np.zeros((6, 15))
+            h_arm[0:3, ATT] = skew(arm_n)
+            h_arm[3:6, ATT] = skew(arm_v)
+            h_arm[3:6, BG] = -mat_nb @ skew(self._lever)
+            H = H + h_arm @ self._model.to_full
+        if f.vel_ne is not None:
+            y += [v_ins[0] - f.vel_ne[0], v_ins[1] - f.vel_ne[1], v_ins[2] - (f.vel_d if f.vel_d is not None else 0.0)]
+        else:
+            y += [0.0, 0.0, 0.0]
+        return y, H
+
+    def groups(self, f: GnssFix, sig_h: float, sig_v: float, sig_vel: float) -> list[Group]:
+        """Horizontal position, height and (2-D or 3-D) velocity, each gated on its own."""
+        out = [Group("pos", 0, 2, sig_h * sig_h), Group("hgt", 2, 3, sig_v * sig_v)]
+        if f.vel_ne is not None:
+            v2 = sig_vel * sig_vel
+            out.append(Group("vel3", 3, 6, v2) if self.uses_vel_d(f) else Group("vel2", 3, 5, v2))
+        return out
+
+    def uses_vel_d(self, f: GnssFix) -> bool:
+        return f.vel_ne is not None and f.vel_d is not None and self._cfg.use_vel_d
