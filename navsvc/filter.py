@@ -68,10 +68,13 @@ from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
 from .kalman import ErrorStateKalman
 from .measurements import Formed, GnssPosVel, InsHistory
-from .rotation import euler_to_quat, quat_to_dcm, rotvec_to_quat
+from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
 from .strapdown import LIM_DUE, LIM_FORCE_STEP, LIM_LAST, LIM_RATE_STEP, OUT_COLS, Strapdown, correct, integrate
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution)
+
+
+VEHICLES = ("auto", "car", "multirotor", "plane", "pedestrian")
 
 
 @dataclass(frozen=True, slots=True)
@@ -170,6 +173,9 @@ class PaperConfig:
 @dataclass(frozen=True, slots=True)
 class FilterConfig:
     model: str = param("full", choices=("full", "paper"), doc="INS error model")
+    vehicle: str = param("auto", choices=VEHICLES,
+                         doc="the kind of vehicle, for the constraints and heading sources that suit it; auto: "
+                             "as the vehicle's HEARTBEAT says (unknown until one does)")
     scheme: str = param("feedback", choices=("feedback", "cascade"), doc="integration scheme")
     cov_rate_hz: float = param(20.0, unit="Hz", lo=1.0, hi=1000.0, doc="covariance propagation rate")
     imu: ImuConfig = section(ImuConfig)
@@ -274,6 +280,13 @@ class Navigator:
                                      imu.max_accel_step_m_s2] + [math.nan] * 6)
         self._held: tuple | None = None  # a sample dropped as a spike, to judge the next by
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
+        self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
+
+    def set_vehicle(self, kind: str | None) -> None:
+        """The kind of vehicle a source says it is (one of VEHICLES but auto, or None: unknown);
+        an explicit ``filter.vehicle`` wins."""
+        if self.config.vehicle == "auto":
+            self.vehicle = kind
 
     # ------------------------------------------------------------------ inputs
 
@@ -400,9 +413,9 @@ class Navigator:
         """Use one GNSS fix; every fix gets a report of what became of it."""
         why = self._check_fix(f)
         if why is not None:
+            # (a receiver that reports no fix once, then fixes again, has not lost GPS: the GPS
+            # timeout, not a single report, ends aiding)
             self.rejected["gnss: " + why] += 1
-            if why.startswith("fix type") and self.mode == NavMode.AIDED:
-                self._enter_prediction(f.time_us, EventKind.GPS_LOST, why)
             return self._report(f.time_us, FixOutcome.SKIPPED, why)
         self._last_fix_us = f.time_us
         if self.origin is None:
@@ -670,10 +683,12 @@ class Navigator:
         gap_s = ctl.take_jump()
         if gap_s is not None:
             # where the INS is, is not known after a time jump (a vehicle that went on moving is
-            # anywhere within its speed times the gap), nor its attitude if it turned: the fix
-            # is not gated against it, it resets it
-            return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel,
-                                   "INS reset to GPS after a time jump of %.1f s" % gap_s, suspect=False)
+            # anywhere within its speed times the gap), nor its heading if it turned: the fix is
+            # not gated against it, it resets it, and the heading is taken anew where it can be
+            why = "INS reset to GPS after a time jump of %.1f s" % gap_s
+            if self._relearn_heading(f):
+                why += ", heading from the GPS course"
+            return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False)
         groups = meas.groups(f, sig_h, sig_v, sig_vel)
         fm, nu_l, hph_l, tests = self._gated(y, H, groups)
         pos_ok = tests["pos"].passed and tests["hgt"].passed
@@ -736,6 +751,27 @@ class Navigator:
                         max(r.r_scale for r in tests.values()), innov, innov_var)
         self._last_report = rep
         return rep
+
+    def _relearn_heading(self, f: GnssFix) -> bool:
+        """After a time jump, the heading from the GPS course, at speed (roll and pitch kept, the
+        heading's uncertainty an alignment's from the course). A vehicle can turn any amount in
+        a gap; the INS's old heading would then keep it rejecting good fixes for good."""
+        a = self.config.align
+        # a multirotor's course says nothing of its heading (it flies sideways as well as ahead)
+        if self._cascade or self.vehicle == "multirotor" or f.vel_ne is None \
+                or math.hypot(*f.vel_ne) < a.course_min_speed:
+            return False
+        ins, kf = self.ins, self.kf
+        roll, pitch, _ = quat_to_euler(ins.quat_nb).tolist()
+        q = euler_to_quat(roll, pitch, math.atan2(f.vel_ne[1], f.vel_ne[0]))
+        ins.qw, ins.qx, ins.qy, ins.qz = q.tolist()
+        yaw = next((i for i, axis in self._att_idx if axis == 2), None)
+        if yaw is not None:
+            kf.x[yaw] = 0.0
+            kf.P[yaw, :] = 0.0
+            kf.P[:, yaw] = 0.0
+            kf.P[yaw, yaw] = a.yaw_sigma_course_rad ** 2
+        return True
 
     def _gated(self, y: list, H: np.ndarray, groups) -> tuple:
         """The measurement formed against the error state, and each group's gate verdict."""

@@ -6,7 +6,8 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "navsvc"
-CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "strapdown",
+CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "strapdown", "alignment", "measurements",
+        "gnss_control",
         "error_models", "kalman", "filter"]
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",
              "navsvc.io", "sitl", "threading"}

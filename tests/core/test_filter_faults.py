@@ -10,6 +10,7 @@ import pytest
 import truthgen
 from navsvc.errors import ConfigError
 from navsvc.filter import FilterConfig, Navigator
+from navsvc.rotation import quat_to_euler, wrap_pi
 from navsvc.types import EventKind, FixOutcome, ImuSample, NavMode
 
 S = 1_000_000
@@ -454,3 +455,40 @@ def test_an_imu_in_the_wrong_units_is_reported_not_only_reset_away():
     assert not nav.status().ins_suspect
     nav, _, _, events = fly(run)
     assert not [e for e in events if e.kind == EventKind.INS_SUSPECT] and not nav.status().ins_suspect
+
+
+def test_a_10_s_dropout_in_a_turn_relearns_the_heading_from_the_course():
+    # GIVEN no data from 63 s to 73 s while the vehicle turns through about 77 degrees
+    run = flight()
+    i0, i1 = np.searchsorted(run.truth_t, [63 * S, 73 * S])
+    turned = math.degrees(abs(run.truth[i1, 6] - run.truth[i0, 6]))
+    assert turned > 60.0
+    imu = [s for s in run.imu if not 63 * S <= s.time_us < 73 * S]
+    fixes = [f for f in run.fixes if not 63 * S <= f.time_us < 73 * S]
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, fixes, imu)
+    # THEN the first fix after the jump resets the INS and takes the heading from the course,
+    # and the fixes after it are fused, not rejected into more resets
+    first = next(r for f, r in reps if f.time_us >= 73 * S)
+    assert first.outcome == FixOutcome.RESET and "heading from the GPS course" in first.reason
+    assert nav.resets == 1
+    assert sum(r.outcome == FixOutcome.REJECTED for f, r in reps if f.time_us >= 73 * S) == 0
+    after = next(s for s in sols if s.time_us > first.time_us)
+    yaw_true = run.truth[np.searchsorted(run.truth_t, after.time_us), 6]
+    assert abs(wrap_pi(quat_to_euler(after.quat_nb)[2] - yaw_true)) < math.radians(10.0)  # 77 deg kept before
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 80 * S]).max() < 1.0
+
+
+def test_a_single_no_fix_report_does_not_end_aiding():
+    # GIVEN one fix of type 0 (no GPS) in the middle of good ones
+    run = flight()
+    k = next(i for i, f in enumerate(run.fixes) if f.time_us >= 60 * S)
+    fixes = list(run.fixes)
+    fixes[k] = dataclasses.replace(fixes[k], fix_type=0)
+    # WHEN the navigator flies it
+    nav, sols, reps, events = fly(run, fixes)
+    # THEN that report is skipped and counted, but the mode stays aided and no GPS loss is told
+    assert nav.rejected["gnss: fix type 0 below 3"] == 1
+    assert all(s.mode == NavMode.AIDED for s in sols if 59 * S <= s.time_us <= 62 * S)
+    assert EventKind.GPS_LOST not in [e.kind for e in events]
