@@ -80,6 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--seeds", type=int, default=None)
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
+    b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="configuration override for every dataset (bench real only)")
     return p
 
 

@@ -226,11 +226,16 @@ class Run:
     wall_s: float
 
 
-def stream(ds: Dataset, withheld_us: list[tuple[int, int]]) -> Run:
-    """Feed the dataset frame by frame to a Pipeline with the default settings (plus ``ds.settings``)."""
+def _overrides(ds: Dataset, extra: list[str]) -> list[str]:
+    return [f"{k}={v!r}" for k, v in ds.settings.items()] + list(extra)
+
+
+def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = ()) -> Run:
+    """Feed the dataset frame by frame to a Pipeline with the default settings, plus
+    ``ds.settings`` (the vehicle's), plus ``extra`` (``--set`` overrides, last)."""
     from ..service import Pipeline, load_config
 
-    cfg = load_config(None, [f"{k}={v!r}" for k, v in ds.settings.items()])
+    cfg = load_config(None, _overrides(ds, extra))
     pipe = Pipeline(cfg)
     reports: list[FixReport] = []
     add_gnss = pipe.nav.add_gnss
@@ -269,7 +274,7 @@ def _errors_at_reference(track: Track, reference: Track) -> tuple[np.ndarray, np
     return t, -e
 
 
-def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]]) -> dict:
+def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[str] = ()) -> dict:
     nan = None
     row = {"dataset": ds.name, "vehicle": ds.vehicle,
            "outage_s": round(sum(b - a for a, b in windows_us) * 1e-6, 1) if windows_us else 0.0}
@@ -305,13 +310,15 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]]) -> dict:
             sn, se = run.sigma_ne[j]
             inside.append(abs(e[k, 0]) <= 3 * sn and abs(e[k, 1]) <= 3 * se)
     reacq = []
-    for _a, b in windows_us:
+    for _a, b in (windows_us if run.aligned_us is not None else []):
         after = [r.time_us for r in run.reports if r.time_us >= b and r.outcome in _FUSED]
         reacq.append((after[0] - b) * 1e-6 if after else math.inf)
     offered = len(run.reports)
     rejected = sum(r.outcome == FixOutcome.REJECTED for r in run.reports)
+    # GPS_RAW_INT has no vertical velocity: a report's sixth innovation (INS vel D minus 0) was
+    # neither tested nor fused, so it is left out
     nis = [n * n / s for r in run.reports if r.outcome in _INNOVATED
-           for n, s in zip(r.innovation, r.innovation_var) if s > 0]
+           for n, s in zip(r.innovation[:5], r.innovation_var[:5]) if s > 0]
     row.update({
         "h_rms_aided_m": h_rms,
         "peer_h_rms_aided_m": peer_rms,
@@ -325,8 +332,8 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]]) -> dict:
         "n_ref": n_ref,
         "reference": ds.reference_name,
         "peer": ds.peer_name,
-        "settings": ", ".join(f"{k.removeprefix('filter.')}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                              for k, v in ds.settings.items()) or "defaults",
+        "settings": ", ".join([f"{k.removeprefix('filter.')}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                               for k, v in ds.settings.items()] + [f"--set {x}" for x in extra]) or "defaults",
         "aligned_s": None if run.aligned_us is None else round((run.aligned_us - ds.start_us) * 1e-6, 2),
         "windows_s": [[round((a - ds.start_us) * 1e-6, 1), round((b - ds.start_us) * 1e-6, 1)] for a, b in windows_us],
         "wall_s": round(run.wall_s, 2),
@@ -337,11 +344,12 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]]) -> dict:
     return row
 
 
-def run_dataset(ds: Dataset) -> list[dict]:
+def run_dataset(ds: Dataset, extra: list[str] = ()) -> list[dict]:
+    """The dataset with all its GPS, then with the outages withheld: one row each."""
     rows = []
     for windows_s in ([], outage_windows(ds.duration_s)):
         w_us = [(ds.start_us + int(a * 1e6), ds.start_us + int(b * 1e6)) for a, b in windows_s]
-        rows.append(score(ds, stream(ds, w_us), w_us))
+        rows.append(score(ds, stream(ds, w_us, extra), w_us, extra))
     return rows
 
 
@@ -364,7 +372,11 @@ def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
     never = [r for r in rows if r.get("never_reacquired")]
     check("reacquire <= 1 s after every outage", [(r, r["reacquire_max_s"]) for r in rows], lambda v: v <= 1.0)
     if never:
-        out[-1] = (out[-1][0], False, out[-1][2] + "; never: " + ", ".join(r["dataset"] for r in never))
+        out[-1] = (out[-1][0], False, ("" if out[-1][1] else out[-1][2] + "; ") + "never: "
+                   + ", ".join(f"{r['dataset']}/{r['outage_s']:g}s" for r in never))
+    unaligned = sorted({r["dataset"] for r in rows if r["aligned_s"] is None})
+    out.append(("aligned on every dataset (else nothing is scored)", not unaligned,
+                "all" if not unaligned else "never aligned: " + ", ".join(unaligned)))
     check("no resets", [(r, r["resets"]) for r in rows], lambda v: v == 0)
     check("NIS per dof in [0.5, 2]", [(r, r["nis_mean_per_dof"]) for r in rows], lambda v: 0.5 <= v <= 2.0)
     check("aided RMS <= the autopilot's own", [(r, None if r["peer_h_rms_aided_m"] is None or r["h_rms_aided_m"] is None
@@ -387,6 +399,10 @@ def run(args) -> int:
         print(f"bench real: no data folder at {data}: nothing to run")
         write_json(getattr(args, "json", None), {"data": str(data), "rows": [], "not_run": ["all: no data folder"]})
         return 0
+    extra = list(getattr(args, "set", None) or [])
+    if extra:  # a bad override is a usage error before minutes of running
+        from ..service import load_config
+        load_config(None, extra)
     entries = registry()
     if getattr(args, "quick", False):
         entries = [e for e in entries if e.name == QUICK]
@@ -401,7 +417,7 @@ def run(args) -> int:
         info[ds.name] = {"reference": ds.reference_name, "peer": ds.peer_name, "notes": ds.notes,
                          "reader_counts": ds.counts, "imu": len(ds.imu), "gnss": len(ds.gnss),
                          "duration_s": round(ds.duration_s, 1)}
-        rows.extend(run_dataset(ds))
+        rows.extend(run_dataset(ds, extra))
     total = time.perf_counter() - t0
     table = [[r["dataset"], r["outage_s"], *(_na(r[k]) for k in KEYS[3:]), r["n_ref"], r["wall_s"]] for r in rows]
     print_table(HEADERS, table)
