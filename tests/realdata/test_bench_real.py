@@ -1,0 +1,89 @@
+"""``navsvc bench real``: the rows it writes, the frames it sends, the outage windows it chooses."""
+
+import json
+import math
+
+import pytest
+
+from navsvc.bench import real
+from navsvc.cli import main
+from navsvc.compare import track_of
+from navsvc.types import FixType, GnssFix, ImuSample
+
+
+def test_quick_rows_have_the_keys_with_finite_values(tmp_path, monkeypatch, capsys):
+    data = real.data_folder()
+    if not (data / "comma2k19" / "segment").exists():
+        pytest.skip(f"shared data not at {data}")
+    monkeypatch.setenv("NAVSVC_DATA", str(data))
+    out = tmp_path / "real.json"
+    assert main(["bench", "real", "--quick", "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "targets (issue 12):" in text and "comma2k19" in text
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["outage_s"] for r in rows] == [0.0, 20.0]
+    for r in rows:
+        assert set(real.KEYS) <= set(r)
+        assert r["dataset"] == "comma2k19" and r["vehicle"] == "car" and r["settings"] == "defaults"
+        assert r["peer_h_rms_aided_m"] is None  # comma's log has no autopilot estimate
+        for k in ("h_rms_aided_m", "resets", "good_fixes_rejected_frac", "nis_mean_per_dof"):
+            assert math.isfinite(r[k]), k
+        assert r["n_ref"] > 100
+    full, cut = rows
+    assert full["outage_end_median_m"] is None and full["reacquire_max_s"] is None
+    for k in ("outage_end_median_m", "outage_end_max_m", "end_inside_3sigma_frac", "reacquire_max_s"):
+        assert math.isfinite(cut[k]), k
+    (a, b), = cut["windows_s"]  # the one 20 s outage mid-way through the minute
+    assert b - a == pytest.approx(20.0) and (a + b) / 2 == pytest.approx(30.0, abs=0.5)
+    assert cut["outage_end_max_m"] > full["h_rms_aided_m"]  # 20 s without GPS drifts
+
+
+def test_no_data_folder_is_said_not_failed(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("NAVSVC_DATA", str(tmp_path / "absent"))
+    out = tmp_path / "real.json"
+    assert main(["bench", "real", "--quick", "--json", str(out)]) == 0
+    assert "nothing to run" in capsys.readouterr().out
+    assert json.loads(out.read_text())["rows"] == []
+
+
+def test_outage_windows():
+    assert real.outage_windows(196.0) == [(60.0, 80.0), (120.0, 140.0)]
+    assert real.outage_windows(200.0) == [(60.0, 80.0), (120.0, 140.0)]  # 180-200 leaves no GPS after it
+    assert real.outage_windows(60.0) == [(20.0, 40.0)]  # one, mid-way
+    (a, b), = real.outage_windows(12.0)
+    assert (a, b) == pytest.approx((4.0, 8.0))
+
+
+def test_frames_carry_the_samples_as_a_vehicle_sends_them():
+    from pymavlink.dialects.v20 import common as mav2
+
+    imu = [ImuSample(1_000_000 + 10_000 * i, (0.01, -0.02, 0.03), (0.1, 0.2, -9.8)) for i in range(3)]
+    fix = GnssFix(1_010_000, int(FixType.RTK_FIXED), math.radians(40.1), math.radians(-105.2), 1601.4,
+                  (3.0, -4.0), 0.1, h_acc_m=0.0099, v_acc_m=0.01, vel_acc_m_s=0.05, satellites=25)
+    withheld = GnssFix(1_020_000, 3, 0.7, -1.8, 10.0, None, None)
+    ds = real.Dataset("t", "pedestrian", imu, [fix, withheld], track_of([fix]), "x")
+    sent = list(real.frames(ds, [(1_015_000, 1_025_000)]))
+    assert [k for k, _, _ in sent] == ["hb", "imu", "imu", "gps", "imu"]  # IMU first at equal times
+    parser = mav2.MAVLink(None)
+    msgs = [parser.parse_char(f) for _, _, f in sent]
+    assert all(f[0] == 0xFD for _, _, f in sent)  # MAVLink 2
+    hr = msgs[1]
+    assert hr.get_type() == "HIGHRES_IMU" and hr.fields_updated == 0x3F and hr.time_usec == 1_000_000
+    assert (hr.xgyro, hr.zacc) == pytest.approx((0.01, -9.8))
+    g = msgs[3]
+    assert g.get_type() == "GPS_RAW_INT" and g.fix_type == 6 and g.satellites_visible == 25
+    assert (g.lat, g.lon, g.alt) == (401000000, -1052000000, 1601400)
+    assert (g.h_acc, g.v_acc, g.vel_acc, g.eph, g.epv) == (10, 10, 50, 65535, 65535)
+    assert g.vel == 500 and g.cog == pytest.approx(36000 - 5313, abs=1)
+
+
+def test_targets_name_the_rows_that_miss():
+    row = dict.fromkeys(real.KEYS)
+    good = {**row, "dataset": "a", "outage_s": 20.0, "end_inside_3sigma_frac": 1.0, "reacquire_max_s": 0.2,
+            "resets": 0, "nis_mean_per_dof": 1.0, "h_rms_aided_m": 0.3, "peer_h_rms_aided_m": 0.4, "aligned_s": 1.0}
+    bad = {**good, "dataset": "b", "resets": 2, "nis_mean_per_dof": 0.1, "aligned_s": 1.0}
+    met = {name: (ok, detail) for name, ok, detail in real.targets([good, bad])}
+    assert met["no resets"] == (False, "b/20s 2")
+    assert met["NIS per dof in [0.5, 2]"][0] is False
+    assert met[">= 90 % of outage ends inside 3 sigma"][0] is True
+    assert met["RTK walk aided RMS <= 0.10 m"][0] is None
