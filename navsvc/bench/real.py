@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..compare import Track, error_series, track_of
-from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode, TruthSample
+from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
 from . import print_table, write_json
 
 def data_folder() -> Path:
@@ -93,20 +93,35 @@ class Entry:
 
 # -- readers into Datasets ------------------------------------------------------------------
 
-def _ardupilot(name: str):
+def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str):
+    """An autopilot's log (DataFlash, ULog): its samples, its simulator's truth as the reference
+    (else its own estimate, which then is no peer), its EKF as the peer, and the filter settings
+    its parameters tell (what a live run reads from the vehicle)."""
     def load(path: Path) -> Dataset:
-        from ..io.dataflash import open_dataflash
-        log = open_dataflash(path)
+        log = open_log(path)
         imu, gnss, truth = [], [], []
         for s in log.samples():
             (imu if isinstance(s, ImuSample) else gnss if isinstance(s, GnssFix) else truth).append(s)
-        ekf = log.references("XKF1") or log.references("NKF1")
+        peer = next((r for r in (log.references(p) for p in peers) if r), [])
         settings = {f"filter.{k}": v for k, v in log.filter_settings().items()}
-        return Dataset(name, "copter", imu, gnss, track_of([t for t in truth if isinstance(t, TruthSample)]),
-                       "SIM truth", track_of(ekf) if ekf else None, ekf[0].source if ekf else None,
-                       settings, ["IMU 0 at 25 Hz; the log's GPS, lagging SIM by one 5 Hz sample"],
-                       dict(log.report.dropped))
+        counts = dict(getattr(log.report, "dropped", {}) or {})
+        if truth:
+            return Dataset(name, "copter", imu, gnss, track_of(truth), "SIM truth",
+                           track_of(peer) if peer else None, peer[0].source if peer else None,
+                           settings, [note], counts)
+        return Dataset(name, "copter", imu, gnss, track_of(peer), f"{peer[0].source} (no truth in the log)",
+                       None, None, settings, [note], counts)
     return load
+
+
+def _open_dataflash(path: Path):
+    from ..io.dataflash import open_dataflash
+    return open_dataflash(path)
+
+
+def _open_ulog(path: Path):
+    from ..io.ulog import open_ulog  # another helper's reader: the entry is enabled only where it exists
+    return open_ulog(path)
 
 
 def _walk(path: Path) -> Dataset:
@@ -129,19 +144,18 @@ def _car(path: Path) -> Dataset:
                    counts=dict(seg.rejected))
 
 
-def _ulog(path: Path) -> Dataset:
-    from ..io import ulog  # written by another helper; the entry is only enabled when it exists
-    return ulog.bench_dataset(path)
-
-
 def registry() -> list[Entry]:
-    entries = [Entry(f"ardupilot-{n}", "copter", f"ardupilot-sitl/{n}.BIN", _ardupilot(f"ardupilot-{n}"))
+    """Every dataset the bench knows, in the order it runs them; one more log is one more entry."""
+    sitl_note = "IMU 0 at 25 Hz; the log's GPS, lagging SIM by one 5 Hz sample"
+    entries = [Entry(f"ardupilot-{n}", "copter", f"ardupilot-sitl/{n}.BIN",
+                     _autopilot_log(f"ardupilot-{n}", _open_dataflash, ("XKF1", "NKF1"), sitl_note))
                for n in ("00000001", "00000002", "00000004", "00000021", "00000003")]
     entries.append(Entry("rtklib-walk", "pedestrian", "rtklib-walk", _walk))
     entries.append(Entry("comma2k19", "car", "comma2k19/segment", _car))
     have_ulog = importlib.util.find_spec("navsvc.io.ulog") is not None
-    entries.append(Entry("px4-sitl", "copter", "px4-sitl/sample_px4_events.ulg", _ulog if have_ulog else None,
-                         "" if have_ulog else "no ULog reader yet"))
+    entries.append(Entry("px4-sitl", "copter", "px4-sitl/sample_px4_events.ulg",
+                         _autopilot_log("px4-sitl", _open_ulog, ("EKF2",), "sensor_combined; EKF2 beside")
+                         if have_ulog else None, "" if have_ulog else "no ULog reader yet"))
     return entries
 
 
