@@ -36,8 +36,10 @@ from pathlib import Path
 import numpy as np
 
 from ..compare import Track, error_series, track_of
+from ..errors import InputError, NavsvcError
 from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
 from . import print_table, write_json
+
 
 def data_folder() -> Path:
     """``$NAVSVC_DATA`` if set, else ``../shared/data`` beside the repository (as the tests look for it)."""
@@ -85,7 +87,6 @@ class Entry:
     """One dataset of the registry: where it is and how to read it."""
 
     name: str
-    vehicle: str
     path: str  # relative to the data folder
     load: Callable[[Path], Dataset] | None  # None: no reader yet
     why_not: str = ""
@@ -105,6 +106,8 @@ def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str):
         peer = next((r for r in (log.references(p) for p in peers) if r), [])
         settings = {f"filter.{k}": v for k, v in log.filter_settings().items()}
         counts = dict(getattr(log.report, "dropped", {}) or {})
+        if not truth and not peer:
+            raise InputError(f"{path}: neither truth nor the autopilot's estimate to score against")
         if truth:
             return Dataset(name, "copter", imu, gnss, track_of(truth), "SIM truth",
                            track_of(peer) if peer else None, peer[0].source if peer else None,
@@ -147,13 +150,13 @@ def _car(path: Path) -> Dataset:
 def registry() -> list[Entry]:
     """Every dataset the bench knows, in the order it runs them; one more log is one more entry."""
     sitl_note = "IMU 0 at 25 Hz; the log's GPS, lagging SIM by one 5 Hz sample"
-    entries = [Entry(f"ardupilot-{n}", "copter", f"ardupilot-sitl/{n}.BIN",
+    entries = [Entry(f"ardupilot-{n}", f"ardupilot-sitl/{n}.BIN",
                      _autopilot_log(f"ardupilot-{n}", _open_dataflash, ("XKF1", "NKF1"), sitl_note))
                for n in ("00000001", "00000002", "00000004", "00000021", "00000003")]
-    entries.append(Entry("rtklib-walk", "pedestrian", "rtklib-walk", _walk))
-    entries.append(Entry("comma2k19", "car", "comma2k19/segment", _car))
+    entries.append(Entry("rtklib-walk", "rtklib-walk", _walk))
+    entries.append(Entry("comma2k19", "comma2k19/segment", _car))
     have_ulog = importlib.util.find_spec("navsvc.io.ulog") is not None
-    entries.append(Entry("px4-sitl", "copter", "px4-sitl/sample_px4_events.ulg",
+    entries.append(Entry("px4-sitl", "px4-sitl/sample_px4_events.ulg",
                          _autopilot_log("px4-sitl", _open_ulog, ("EKF2",), "sensor_combined; EKF2 beside")
                          if have_ulog else None, "" if have_ulog else "no ULog reader yet"))
     return entries
@@ -341,6 +344,8 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "end_inside_3sigma_frac": float(np.mean(inside)) if inside else nan,
         "reacquire_max_s": float(max(reacq)) if reacq else nan,
         "resets": run.resets,
+        # a gap in the data longer than the INS may coast resets it to the next fix: not forced by fixes
+        "resets_after_time_jump": sum(r.outcome == FixOutcome.RESET and "time jump" in r.reason for r in run.reports),
         "good_fixes_rejected_frac": rejected / offered if offered else nan,
         "nis_mean_per_dof": float(np.mean(nis)) if nis else nan,
         "n_ref": n_ref,
@@ -350,6 +355,7 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
                                for k, v in ds.settings.items()] + [f"--set {x}" for x in extra]) or "defaults",
         "aligned_s": None if run.aligned_us is None else round((run.aligned_us - ds.start_us) * 1e-6, 2),
         "windows_s": [[round((a - ds.start_us) * 1e-6, 1), round((b - ds.start_us) * 1e-6, 1)] for a, b in windows_us],
+        "inputs_dropped": run.rejections,  # by the codec and the filter, by reason
         "wall_s": round(run.wall_s, 2),
     })
     if math.isinf(row["reacquire_max_s"] or 0.0):
@@ -391,7 +397,8 @@ def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
     unaligned = sorted({r["dataset"] for r in rows if r["aligned_s"] is None})
     out.append(("aligned on every dataset (else nothing is scored)", not unaligned,
                 "all" if not unaligned else "never aligned: " + ", ".join(unaligned)))
-    check("no resets", [(r, r["resets"]) for r in rows], lambda v: v == 0)
+    check("no reset forced by good fixes", [(r, r["resets"] - r.get("resets_after_time_jump", 0)) for r in rows],
+          lambda v: v == 0)
     check("NIS per dof in [0.5, 2]", [(r, r["nis_mean_per_dof"]) for r in rows], lambda v: 0.5 <= v <= 2.0)
     check("aided RMS <= the autopilot's own", [(r, None if r["peer_h_rms_aided_m"] is None or r["h_rms_aided_m"] is None
                                                  else r["h_rms_aided_m"] - r["peer_h_rms_aided_m"]) for r in rows],
@@ -404,7 +411,7 @@ def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
 # -- the command ---------------------------------------------------------------------------
 
 HEADERS = ["dataset", "outage s", "aided RMS m", "peer m", "end med m", "end max m", "in 3sig", "reacq s",
-           "resets", "rej frac", "NIS/dof", "n ref", "wall s"]
+           "resets", "rej frac", "NIS/dof", "n ref", "gap resets", "wall s"]
 
 
 def run(args) -> int:
@@ -427,13 +434,18 @@ def run(args) -> int:
         if e.load is None or not p.exists():
             not_run.append(f"{e.name}: {e.why_not or 'not in ' + str(data)}")
             continue
-        ds = e.load(p)
+        try:
+            ds = e.load(p)
+        except NavsvcError as exc:  # a damaged or unexpected file is a row not run, not the end of the bench
+            not_run.append(f"{e.name}: {exc}")
+            continue
         info[ds.name] = {"reference": ds.reference_name, "peer": ds.peer_name, "notes": ds.notes,
                          "reader_counts": ds.counts, "imu": len(ds.imu), "gnss": len(ds.gnss),
                          "duration_s": round(ds.duration_s, 1)}
         rows.extend(run_dataset(ds, extra))
     total = time.perf_counter() - t0
-    table = [[r["dataset"], r["outage_s"], *(_na(r[k]) for k in KEYS[3:]), r["n_ref"], r["wall_s"]] for r in rows]
+    table = [[r["dataset"], r["outage_s"], *(_na(r[k]) for k in KEYS[3:]), r["n_ref"], r["resets_after_time_jump"],
+              r["wall_s"]] for r in rows]
     print_table(HEADERS, table)
     for n in not_run:
         print(f"not run: {n}")

@@ -82,8 +82,9 @@ def test_targets_name_the_rows_that_miss():
     good = {**row, "dataset": "a", "outage_s": 20.0, "end_inside_3sigma_frac": 1.0, "reacquire_max_s": 0.2,
             "resets": 0, "nis_mean_per_dof": 1.0, "h_rms_aided_m": 0.3, "peer_h_rms_aided_m": 0.4, "aligned_s": 1.0}
     bad = {**good, "dataset": "b", "resets": 2, "nis_mean_per_dof": 0.1, "aligned_s": 1.0}
-    met = {name: (ok, detail) for name, ok, detail in real.targets([good, bad])}
-    assert met["no resets"] == (False, "b/20s 2")
+    gap = {**good, "dataset": "c", "resets": 1, "resets_after_time_jump": 1}  # a gap in the data, not the fixes
+    met = {name: (ok, detail) for name, ok, detail in real.targets([good, bad, gap])}
+    assert met["no reset forced by good fixes"] == (False, "b/20s 2")
     assert met["NIS per dof in [0.5, 2]"][0] is False
     assert met[">= 90 % of outage ends inside 3 sigma"][0] is True
     assert met["RTK walk aided RMS <= 0.10 m"][0] is None
