@@ -90,7 +90,17 @@ class Levelling:
         return (self.t1 - self.t0) * 1e-6
 
 
-def initial_heading(lvl: Levelling, f: GnssFix, a, roll: float, pitch: float, moving: bool) -> Heading | None:
+def course_heading(f: GnssFix, a, vel_sigma: float) -> Heading:
+    """The heading of the GPS course: the vehicle's own, give or take a sideslip
+    (``align.yaw_sigma_course_rad``) and what the velocity's noise does to the course at this
+    speed (10 deg at 1 m/s with 0.18 m/s of noise)."""
+    speed = math.hypot(*f.vel_ne)
+    return Heading(math.atan2(f.vel_ne[1], f.vel_ne[0]), math.hypot(a.yaw_sigma_course_rad, vel_sigma / speed),
+                   "GPS course")
+
+
+def initial_heading(lvl: Levelling, f: GnssFix, a, roll: float, pitch: float, moving: bool,
+                    vel_sigma: float) -> Heading | None:
     """The heading to start from, by the first source that has one (None: wait)."""
     if a.use_mag and lvl.mags:
         m = quat_to_dcm(euler_to_quat(roll, pitch, 0.0)) @ lvl.mag_median()
@@ -98,5 +108,5 @@ def initial_heading(lvl: Levelling, f: GnssFix, a, roll: float, pitch: float, mo
     if f.yaw_rad is not None and math.isfinite(f.yaw_rad):
         return Heading(f.yaw_rad, a.yaw_sigma_gps_rad, "receiver heading")
     if moving:
-        return Heading(math.atan2(f.vel_ne[1], f.vel_ne[0]), a.yaw_sigma_course_rad, "GPS course")
+        return course_heading(f, a, vel_sigma)
     return None

@@ -244,6 +244,7 @@ class FullModel:
         self._q_c[6 + idx, 6 + idx] = noise.gyro_noise ** 2
         self._q_c[9 + idx, 9 + idx] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
         self._q_c[12 + idx, 12 + idx] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
+        self._q_imu_base = self._q_c.diagonal()[3:15].copy()
         self._template = np.zeros((n, n))
         self._template[POS, VEL] = np.eye(3)
         self._template[9 + idx, 9 + idx] = -1.0 / noise.accel_bias_tau_s
@@ -258,6 +259,13 @@ class FullModel:
             for i, sig in zip(self.gps_idx, self._gps_sigma):
                 self._template[i, i] = -1.0 / tau
                 self._q_c[i, i] = 2.0 * sig * sig / tau
+
+    def scale_imu_noise(self, k: float) -> None:
+        """Scale the IMU's share of Q (velocity and angle random walk, bias instability; not the
+        receiver's) by ``k`` against the configured one: the adaptive process noise."""
+        d = self._q_imu_base * k
+        i = np.arange(3, 15)
+        self._q_c[i, i] = d
 
     def jacobian(self, p: NavPoint) -> np.ndarray:
         """F, the continuous-time error dynamics at ``p``."""

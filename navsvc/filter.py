@@ -63,15 +63,16 @@ import numpy as np
 from . import earth
 from .config import build, param, section
 from .errors import ConfigError
-from .alignment import Levelling, initial_heading
+from .alignment import Levelling, course_heading, initial_heading
+from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate, zero_velocity
 from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
-from .kalman import ErrorStateKalman
+from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
 from .strapdown import LIM_DUE, LIM_FORCE_STEP, LIM_LAST, LIM_RATE_STEP, OUT_COLS, Strapdown, correct, integrate
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
-                    NavMode, NavSolution)
+                    NavMode, NavSolution, SpeedSample)
 
 
 VEHICLES = ("auto", "car", "multirotor", "plane", "pedestrian")
@@ -120,9 +121,11 @@ class GpsConfig:
                                   "(the receiver's error budget); 0: fixes are white, no GNSS error states")
     pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
     pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
-    pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
+    pos_floor_m: float = param(0.01, unit="m", lo=0.0, hi=100.0,
+                               doc="smallest position sigma believed (an RTK fixed solution's centimetre)")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
+
     lever_arm_b: tuple = param((0.0, 0.0, 0.0), unit="m", doc="antenna position in the body frame (FRD)")
     timeout_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="no fused fix for longer: prediction mode")
     min_fix_type: int = param(3, lo=2, hi=8, doc="lower fix types count as no GPS")
@@ -136,6 +139,16 @@ class GateConfig:
                                    doc="above this chi-square probability a fix is fused with a larger R")
     adapt_window: float = param(30.0, unit="fixes", lo=1.0, hi=1e5, doc="averaging window of the adaptive R")
     r_scale_max: float = param(25.0, lo=1.0, hi=1e4, doc="largest adaptive R scale")
+    q_scale_max: float = param(10.0, lo=1.0, hi=1e4,
+                               doc="largest scale of the IMU's process noise the innovations may ask for (adaptive Q; "
+                                   "1: Q as configured)")
+    q_adapt_window: float = param(100.0, unit="fixes", lo=10.0, hi=1e6,
+                                  doc="averaging window of the adaptive Q, in fused innovation groups (long: one "
+                                      "fix says little of Q, and a right Q must stay as it is)")
+    outage_accel_m_s2: float = param(0.1, unit="m/s^2", lo=0.0, hi=100.0,
+                                     doc="after an outage, a first fix that fails the gate is fused if it agrees with "
+                                         "the INS widened by an unmodelled acceleration error this large over the "
+                                         "outage (0: never)")
     reset_after_s: float = param(20.0, unit="s", lo=0.0, hi=3600.0,
                                  doc="continuous position rejection before the INS is reset to GPS")
     vel_reset_after_s: float = param(2.0, unit="s", lo=0.0, hi=3600.0,
@@ -148,7 +161,9 @@ class GateConfig:
 class AlignConfig:
     level_time_s: float = param(1.0, unit="s", lo=0.01, hi=600.0, doc="accelerometer averaging for levelling")
     static_gyro_max: float = param(0.05, unit="rad/s", lo=1e-4, hi=10.0, doc="rates above this restart levelling")
-    course_min_speed: float = param(3.0, unit="m/s", lo=0.1, hi=100.0, doc="speed for heading from GPS course")
+    course_min_speed: float = param(1.0, unit="m/s", lo=0.1, hi=100.0,
+                                    doc="speed for a heading from the GPS course (a walker's 1.3 m/s: 8 deg of "
+                                        "noise on a 0.15 m/s velocity)")
     use_mag: bool = param(True, doc="heading from the magnetometer when the IMU has one")
     mag_declination_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, doc="magnetic declination")
     tilt_sigma_rad: float = param(0.03, unit="rad", lo=1e-6, hi=1.0, doc="1-sigma of roll and pitch after levelling")
@@ -162,6 +177,33 @@ class AlignConfig:
     origin_lat_deg: float = param(0.0, unit="deg", lo=-90.0, hi=90.0)
     origin_lon_deg: float = param(0.0, unit="deg", lo=-180.0, hi=180.0)
     origin_alt_m: float = param(0.0, unit="m", lo=-1000.0, hi=100000.0)
+
+
+@dataclass(frozen=True, slots=True)
+class ConstraintConfig:
+    enabled: bool = param(True, doc="vehicle constraints: zero velocity and rate at rest, no sideways or vertical "
+                                    "velocity for a car, odometer speed where a source gives it")
+    zupt: bool = param(True, doc="zero-velocity and zero-rate updates while the IMU is at rest (any vehicle)")
+    still_window_s: float = param(0.5, unit="s", lo=0.05, hi=10.0, doc="the IMU is judged at rest over this long")
+    still_rate_sigma_rad_s: float = param(0.02, unit="rad/s", lo=1e-5, hi=1.0,
+                                          doc="at rest: the rate's spread and its mean below this")
+    still_force_sigma_m_s2: float = param(0.08, unit="m/s^2", lo=1e-4, hi=10.0,
+                                          doc="at rest: the force's spread below this, its mean within 3x of g")
+    still_max_speed_m_s: float = param(0.5, unit="m/s", lo=0.0, hi=10.0,
+                                       doc="a zero-velocity update only while the INS (and the last fix) is slower "
+                                           "than this")
+    zupt_sigma_m_s: float = param(0.02, unit="m/s", lo=1e-4, hi=10.0, doc="1-sigma of a zero-velocity update")
+    zaru_floor_rad_s: float = param(2e-4, unit="rad/s", lo=1e-7, hi=1.0,
+                                    doc="smallest 1-sigma of a zero-rate update (the window's mean rate)")
+    nhc: bool = param(True, doc="non-holonomic constraint for a car: no lateral or vertical body velocity")
+    nhc_lateral_sigma_m_s: float = param(0.1, unit="m/s", lo=1e-3, hi=10.0,
+                                         doc="1-sigma of the lateral velocity allowed (skid, an IMU not square with "
+                                             "the car)")
+    nhc_vertical_sigma_m_s: float = param(0.1, unit="m/s", lo=1e-3, hi=10.0, doc="the same, vertical")
+    odometer_sigma_m_s: float = param(0.1, unit="m/s", lo=1e-3, hi=10.0, doc="1-sigma of an odometer speed")
+    rate_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0,
+                           doc="rate of the non-holonomic and odometer updates (their errors are not white: "
+                               "fused faster, they would be believed too much)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -182,6 +224,7 @@ class FilterConfig:
     gps: GpsConfig = section(GpsConfig)
     gate: GateConfig = section(GateConfig)
     align: AlignConfig = section(AlignConfig)
+    constraints: ConstraintConfig = section(ConstraintConfig)
     paper: PaperConfig = section(PaperConfig)
 
     @classmethod
@@ -239,6 +282,20 @@ class Navigator:
         # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
         self._att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
         self.gnss = GnssControl(cfg.gate)
+        self._q_scale = ProcessNoiseScale(cfg.gate.q_adapt_window, cfg.gate.q_scale_max) \
+            if cfg.gate.q_scale_max > 1.0 and hasattr(self.model, "scale_imu_noise") else None
+        c = cfg.constraints
+        self._still = StillDetector(c.still_window_s, c.still_rate_sigma_rad_s, c.still_force_sigma_m_s2)
+        self._zaru_sigma = math.sqrt(cfg.imu.gyro_noise ** 2 / c.still_window_s + c.zaru_floor_rad_s ** 2)
+        self._cons_period_us = int(round(1e6 / c.rate_hz))
+        self._next_cons_us = 0
+        self._cons_gates = {name: Gate(dof, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0) for name, dof in
+                            (("zupt", 3), ("zaru", 3), ("nhc_lat", 1), ("nhc_vert", 1), ("odometer", 1))}
+        self._speed: SpeedSample | None = None
+        self._fix_speed = (-1, 0.0)  # (time, ground speed) of the last fix with a velocity
+        self._flown = False
+        self.aiding: collections.Counter = collections.Counter()  # constraint updates fused, by kind
+        self._constraints_on = c.enabled and cfg.model == "full"  # (the paper's model is kept as published)
         self._gnss_fix = GnssPosVel(self.model, cfg.gps)
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
@@ -258,6 +315,7 @@ class Navigator:
         self._last_imu_us: int | None = None
         self._backward = 0
         self._last_fix_us: int | None = None
+        self._back_us = 0  # the first fix after the last outage
         self._last_fused_us: int | None = None
         self._last_cov_us = 0
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
@@ -268,6 +326,7 @@ class Navigator:
         self._last_gyro = (0.0, 0.0, 0.0)
         self._last_report: FixReport | None = None
         self._ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}
+        self._nis: dict[str, float] = {}  # of the last fix, per group, per degree of freedom
         self._lvl = Levelling()
         self._sig_pos = self._sig_vel = self._sig_att = _NAN3
         self._corr = None  # cascade output correction, refreshed when x changes
@@ -417,12 +476,21 @@ class Navigator:
             # timeout, not a single report, ends aiding)
             self.rejected["gnss: " + why] += 1
             return self._report(f.time_us, FixOutcome.SKIPPED, why)
+        if self._last_fix_us is None or f.time_us - self._last_fix_us > self._timeout_us:
+            self._back_us = f.time_us  # fixes come again after an outage (or the first of all)
         self._last_fix_us = f.time_us
         if self.origin is None:
             self.origin = (f.lat_rad, f.lon_rad, f.alt_m)
         if self.ins is None:
             return self._align(f)
         return self._lkf_update(f)
+
+    def add_speed(self, s: SpeedSample) -> None:
+        """An odometer or wheel speed: fused at the next constraint epoch while it is recent."""
+        if not (math.isfinite(s.speed_m_s) and 0.0 <= s.speed_m_s < 200.0):
+            self.rejected["speed: impossible value"] += 1
+            return
+        self._speed = s
 
     def initialize(self, time_us: int, lat_rad: float, lon_rad: float, alt_m: float, vel_n, quat_nb) -> None:
         """Start the INS at a known state, skipping alignment (the paper starts at truth)."""
@@ -481,6 +549,11 @@ class Navigator:
             out["innovation_var"] = list(r.innovation_var)
             out["last_fix_outcome"] = r.outcome.name
         out["test_ratio"] = dict(self._ratios)
+        out["nis_per_dof"] = dict(self._nis)
+        if self._q_scale is not None:
+            out["q_scale"] = self._q_scale.scale
+        if self.aiding:
+            out["constraints_fused"] = dict(self.aiding)
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
         return out
 
@@ -511,6 +584,7 @@ class Navigator:
         """One covariance step of the INS error estimator, over the time since the last one."""
         ins = self.ins
         self._last_cov_us = ins.time_us
+        motion = ins.motion() if self._constraints_on else None
         if self._propagate is not None:
             if not self._propagate(ins.s, self.kf.x, self.kf.P):
                 return
@@ -523,6 +597,8 @@ class Navigator:
                              np.array(force_b), np.array(rate_b))
             phi, qd = self.model.transition(point, dt)
             self.kf.predict(phi, qd)
+        if motion is not None and self._constrain(*motion) and not self._cascade:
+            self._feedback()
         self._record()
         self._refresh_outputs()
 
@@ -617,7 +693,8 @@ class Navigator:
         if not lvl.ready(a) and not moving:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
         roll, pitch = lvl.level()
-        heading = initial_heading(lvl, f, a, roll, pitch, moving)
+        sig_h, sig_v, sig_vel = self._gnss_fix.sigmas(f)
+        heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel)
         if heading is None:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelled, waiting for heading")
         q = euler_to_quat(roll, pitch, heading.yaw)
@@ -635,7 +712,6 @@ class Navigator:
         lat += float(off[0]) / (r_n + alt)
         lon += float(off[1]) / ((r_e + alt) * math.cos(lat))
         alt -= float(off[2])
-        sig_h, sig_v, sig_vel = self._gnss_fix.sigmas(f)
         self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel,
                     (a.tilt_sigma_rad, a.tilt_sigma_rad, heading.sigma), lvl.gyro_bias(q, lat), lvl.span_s(),
                     from_fix=True)
@@ -678,7 +754,10 @@ class Navigator:
         if too_old:
             self.rejected["gnss: older than the INS history"] += 1
         y, H = meas.rows(ins, st, f, self._last_gyro)
+        self._bound_receiver_error(f)
         has_vel = f.vel_ne is not None
+        if has_vel:
+            self._fix_speed = (f.time_us, math.hypot(*f.vel_ne))
         sig_h, sig_v, sig_vel = meas.sigmas(f)
         gap_s = ctl.take_jump()
         if gap_s is not None:
@@ -686,7 +765,7 @@ class Navigator:
             # anywhere within its speed times the gap), nor its heading if it turned: the fix is
             # not gated against it, it resets it, and the heading is taken anew where it can be
             why = "INS reset to GPS after a time jump of %.1f s" % gap_s
-            if self._relearn_heading(f):
+            if self._relearn_heading(f, sig_vel):
                 why += ", heading from the GPS course"
             return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False)
         groups = meas.groups(f, sig_h, sig_v, sig_vel)
@@ -699,9 +778,20 @@ class Navigator:
             self._forget_receiver_error()
             fm, nu_l, hph_l, tests = self._gated(y, H, groups)
             pos_ok = tests["pos"].passed and tests["hgt"].passed
+        widened = False
+        since = f.time_us - self._last_fused_us if self._last_fused_us is not None else 0
+        # (only where fixes did not come: a glitch, fixes that came and were rejected, is no outage)
+        if not pos_ok and self.mode == NavMode.PREDICTION and since > self._timeout_us \
+                and f.time_us - self._back_us <= self._timeout_us:
+            out = self._widen_for_outage(y, H, groups, since)
+            if out is not None:
+                fm, nu_l, hph_l, tests = out
+                pos_ok = widened = True
+                self.rejected["gnss: P widened to the outage's reach, fused"] += 1
         vel_name = groups[-1].name if has_vel else None
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
+        self._nis = {n: r.nis / r.dof for n, r in tests.items()}
         vel_passed = tests[vel_name].passed if has_vel else None
         rejected_s = ctl.velocity_reset_due(vel_passed, pos_ok, f.time_us, nu_l, sig_h)
         if rejected_s is not None:
@@ -717,6 +807,8 @@ class Navigator:
         if rows:
             kf.update_rows(fm.nu, fm.hph, fm.pht, np.array(rows), np.array(r_diag))
             ctl.learn(nu_l, hph_l, groups, tests)
+            if self._q_scale is not None and self.mode == NavMode.AIDED and not widened:
+                self._learn_q(nu_l, hph_l, groups, tests)
         innov_var = tuple(hph_l[i][i] + s * s for i, s in zip(range(n_innov),
                                                                (sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel)))
         t = ins.time_us
@@ -752,7 +844,7 @@ class Navigator:
         self._last_report = rep
         return rep
 
-    def _relearn_heading(self, f: GnssFix) -> bool:
+    def _relearn_heading(self, f: GnssFix, vel_sigma: float) -> bool:
         """After a time jump, the heading from the GPS course, at speed (roll and pitch kept, the
         heading's uncertainty an alignment's from the course). A vehicle can turn any amount in
         a gap; the INS's old heading would then keep it rejecting good fixes for good."""
@@ -763,21 +855,123 @@ class Navigator:
             return False
         ins, kf = self.ins, self.kf
         roll, pitch, _ = quat_to_euler(ins.quat_nb).tolist()
-        q = euler_to_quat(roll, pitch, math.atan2(f.vel_ne[1], f.vel_ne[0]))
+        heading = course_heading(f, a, vel_sigma)
+        q = euler_to_quat(roll, pitch, heading.yaw)
         ins.qw, ins.qx, ins.qy, ins.qz = q.tolist()
         yaw = next((i for i, axis in self._att_idx if axis == 2), None)
         if yaw is not None:
             kf.x[yaw] = 0.0
             kf.P[yaw, :] = 0.0
             kf.P[:, yaw] = 0.0
-            kf.P[yaw, yaw] = a.yaw_sigma_course_rad ** 2
+            kf.P[yaw, yaw] = heading.sigma ** 2
         return True
+
+    def _constrain(self, dt: float, rate_b, force_b, w2: float, f2: float) -> bool:
+        """The constraints due at this covariance epoch (:mod:`navsvc.constraints`); True if any
+        was fused."""
+        c, ins, to_full = self.config.constraints, self.ins, self.model.to_full
+        if dt > 0.0:
+            self._still.add(dt, rate_b, force_b, w2, f2)
+        t = ins.time_us
+        fused = False
+        if c.zupt:
+            rate = self._still.still(ins.gravity)
+            # an IMU cannot tell rest from a smooth ride at constant velocity, nor a slow turn from
+            # its bias: the INS (and a receiver that saw it moving a moment ago) must say it is slow
+            vn, ve, vd = ins.vel_n
+            fix_t, fix_speed = self._fix_speed
+            if fix_speed > 1.0 and self.vehicle not in ("car", "pedestrian"):
+                # a hover is no rest: an aircraft (or a vehicle that may be one) is still only
+                # before it first moves
+                self._flown = True
+            if rate is not None and not self._flown and vn * vn + ve * ve + vd * vd <= c.still_max_speed_m_s ** 2 and not (
+                    t - fix_t < 1_000_000 and fix_speed > c.still_max_speed_m_s):
+                fused |= self._fuse_constraint(*zero_velocity(to_full, (vn, ve, vd), c.zupt_sigma_m_s))
+                fused |= self._fuse_constraint(*zero_rate(to_full, rate, ins.mat_nb(), ins.lat, self._zaru_sigma))
+        if t >= self._next_cons_us:
+            self._next_cons_us = t + self._cons_period_us
+            if c.nhc and self.vehicle == "car":
+                fused |= self._fuse_constraint(*non_holonomic(to_full, ins.mat_nb(), ins.vel_n,
+                                                              c.nhc_lateral_sigma_m_s, c.nhc_vertical_sigma_m_s))
+            sp = self._speed
+            if sp is not None and 0 <= t - sp.time_us <= 2 * self._cons_period_us:
+                fused |= self._fuse_constraint(*odometer_speed(to_full, ins.mat_nb(), ins.vel_n, sp.speed_m_s,
+                                                               c.odometer_sigma_m_s))
+        return fused
+
+    def _fuse_constraint(self, y: list, H: np.ndarray, groups) -> bool:
+        """Gate and fuse one constraint's groups; counted by kind (fused) or reason (refused)."""
+        kf = self.kf
+        fm = Formed.against(y, H, groups, kf.x, kf.P)
+        nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
+        rows, r_diag = [], []
+        for g in groups:
+            res = self._cons_gates[g.name].test(nu_l[g.lo:g.hi], [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]], g.r_var)
+            if res.passed:
+                rows += range(g.lo, g.hi)
+                r_diag += [g.r_var] * (g.hi - g.lo)
+                self.aiding[g.name] += 1
+            else:
+                self.rejected[f"constraint: {g.name} failed the gate"] += 1
+        if rows:
+            kf.update_rows(fm.nu, fm.hph, fm.pht, np.array(rows), np.array(r_diag))
+        return bool(rows)
+
+    def _learn_q(self, nu_l: list, hph_l: list, groups, tests) -> None:
+        """Feed the fused, not down-weighted groups of a fix in steady aiding to the adaptive Q."""
+        for g in groups:
+            res = tests[g.name]
+            if res.passed and not res.downweighted:
+                sub = [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]]
+                if self._q_scale.learn(nu_l[g.lo:g.hi], sub, g.r_var * res.r_scale * (g.hi - g.lo)):
+                    self.model.scale_imu_noise(self._q_scale.scale)
+
+    def _widen_for_outage(self, y: list, H: np.ndarray, groups, since_us: int) -> tuple | None:
+        """After an outage of ``since_us``: would the fix pass against the INS widened by what an
+        unmodelled acceleration error (``gate.outage_accel_m_s2``) can have done over it? If so,
+        P keeps that widening (the filter was surer than it should have been) and the gated fix
+        is returned, to be fused; else P is left as it was and None is returned."""
+        a = self.config.gate.outage_accel_m_s2
+        if a <= 0.0:
+            return None
+        kf, t = self.kf, since_us * 1e-6
+        saved = kf.P.copy()
+        pos_var, vel_var = (0.5 * a * t * t) ** 2, (a * t) ** 2
+        for i in self._pos_idx:
+            kf.P[i, i] += pos_var
+        for i in self._vel_idx:
+            kf.P[i, i] += vel_var
+        out = self._gated(y, H, groups)
+        if out[3]["pos"].passed and out[3]["hgt"].passed:
+            return out
+        kf.P[:, :] = saved
+        return None
 
     def _gated(self, y: list, H: np.ndarray, groups) -> tuple:
         """The measurement formed against the error state, and each group's gate verdict."""
         fm = Formed.against(y, H, groups, self.kf.x, self.kf.P)
         nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
         return fm, nu_l, hph_l, self.gnss.gate(nu_l, hph_l, groups)
+
+    def _bound_receiver_error(self, f: GnssFix) -> None:
+        """A fix whose stated accuracy is below the receiver's slow error (``gps.pos_gm_*``: an RTK
+        or DGPS fix from a receiver configured for stand-alone errors) bounds that error: the
+        receiver-error states' spread is cut to the accuracy, their correlations with it (a
+        congruence, so P stays positive), else fixes good to centimetres would be taken as good
+        to a metre."""
+        gps = self.model.gps_idx
+        if not gps:
+            return
+        kf = self.kf
+        for i, acc in zip(gps, (f.h_acc_m, f.h_acc_m, f.v_acc_m)):
+            if acc is None or not acc > 0.0:
+                continue
+            var = kf.P[i, i]
+            if var > acc * acc:
+                k = acc / math.sqrt(var)
+                kf.P[i, :] *= k
+                kf.P[:, i] *= k
+                kf.x[i] *= k
 
     def _forget_receiver_error(self) -> None:
         """The receiver's slow error back at its prior: a ramp glitch the gate let in snapped back."""

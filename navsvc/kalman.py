@@ -261,3 +261,45 @@ class Gate:
 
 def _trace(m) -> float:
     return sum(m[i][i] for i in range(len(m)))
+
+
+class ProcessNoiseScale:
+    """Innovation-based scale of the process noise Q: the paper's adaptive R, extended to Q.
+
+    ``k = (nu^T nu - tr R) / tr(H P(-) H^T)``: how much of the innovations' spread the predicted
+    covariance did not foresee, once the measurement's own noise (as the adaptive R has it) is
+    taken out; 1 on average for a filter whose Q is right. An IMU noisier than configured
+    (vibration, errors the model does not carry) shows as ``k > 1`` fix after fix. ``k`` is
+    exponentially averaged over ``window`` innovations; the scale applied is that average once
+    it is past ``DEAD_BAND`` (three times its spread over a window when Q is right, so a right
+    Q stays as it is), held at most ``q_scale_max``. It never goes below 1: the configured Q is
+    the least the filter assumes.
+    """
+
+    DEAD_BAND = 1.3
+
+    __slots__ = ("alpha", "q_scale_max", "scale", "_estimate", "_count")
+
+    def __init__(self, window: float, q_scale_max: float):
+        self.alpha = 1.0 / window
+        self.q_scale_max = q_scale_max
+        self.scale = 1.0
+        self._estimate = 1.0
+        self._count = 0
+
+    def learn(self, nu, hph, r_total: float) -> bool:
+        """Feed one fused group's innovation (``r_total``: the trace of its R); True when the
+        scale to apply moved by more than 5 %."""
+        tr_h = _trace(hph)
+        if tr_h <= 0.0:
+            return False
+        k = (sum(v * v for v in nu) - r_total) / tr_h
+        self._estimate = min(self.q_scale_max, max(0.0, (1.0 - self.alpha) * self._estimate + self.alpha * k))
+        self._count += 1
+        if self._count * self.alpha < 1.0:
+            return False
+        want = self._estimate if self._estimate > self.DEAD_BAND else 1.0
+        if abs(want - self.scale) <= 0.05 * self.scale:
+            return False
+        self.scale = want
+        return True

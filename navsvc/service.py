@@ -26,11 +26,12 @@ from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import InputError
 from .filter import FilterConfig, Navigator
-from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message
+from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
 from .scoring import TruthScore
-from .types import FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, TruthSample
+from .types import (FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, SpeedSample,
+                    TruthSample)
 
 
 @dataclass(frozen=True, slots=True)
@@ -298,6 +299,8 @@ class Pipeline:
                 self.logger.mavlink(self.now_us, msg, "in")
         if s is not None:
             self.on_sample(s)
+        elif d.msg_type == "HEARTBEAT" and self.nav.vehicle is None:
+            self.nav.set_vehicle(vehicle_kind(d.fields().get("type")))
         if d.request == "GPS_GLOBAL_ORIGIN":
             self._answer_origin_request(d)
 
@@ -310,6 +313,8 @@ class Pipeline:
             self._on_imu(s)
         elif isinstance(s, GnssFix):
             self._on_gnss(s)
+        elif isinstance(s, SpeedSample):
+            self.nav.add_speed(s)
         elif isinstance(s, TruthSample):
             self.score.truth(s, self.solution, self.nav.origin)
             # truth comes at the IMU rate; the log keeps it at the solution's rate

@@ -45,7 +45,8 @@ GYRO_BIAS, ACCEL_BIAS = 17, 20  # subtracted from every sample, rad/s and m/s^2 
 GYRO_GAIN, ACCEL_GAIN = 23, 26  # 1 - scale-factor correction: corrected = (measured - bias) * gain
 DTH_B_SUM, DV_B_SUM, DV_N_SUM, DT_SUM = 29, 32, 35, 38  # increments since the last take_*
 R_N, R_E, GRAV, WIE_N, WIE_D, COUNT = 39, 40, 41, 42, 43, 44  # the slowly refreshed terms
-N_STATE = 45
+W2_SUM, F2_SUM = 45, 46  # time integrals of |rate|^2 and |force|^2 since the last take_motion
+N_STATE = 47
 # a row of :func:`integrate`'s output per sample: the navigation state, then R_N, R_E
 OUT_COLS = 12
 
@@ -120,6 +121,8 @@ def _step(s, t, gx, gy, gz, ax, ay, az):
     s[DV_N_SUM + 1] += de
     s[DV_N_SUM + 2] += dd
     s[DT_SUM] += t
+    s[W2_SUM] += (w1x * w1x + w1y * w1y + w1z * w1z) * t
+    s[F2_SUM] += (f1x * f1x + f1y * f1y + f1z * f1z) * t
     # Coriolis and transport: (2 w_ie + w_en) x v
     cn, ce, cd = 2 * wie_n + wen_n, wen_e, 2 * wie_d + wen_d
     vn1 = vn + dn - (ce * vd - cd * ve) * t
@@ -319,6 +322,19 @@ class Strapdown:
         out = (n / t, e / t, d / t) if t > 0.0 else (0.0, 0.0, -s.item(GRAV))
         s[DV_N_SUM:DT_SUM + 1] = 0.0
         return out, t
+
+    def motion(self) -> tuple[float, tuple, tuple, float, float]:
+        """Since the last covariance step: the time covered, the mean body rate and force, and
+        the mean of their squared norms (rad^2/s^2, m^2/s^4), for a stillness detector. The
+        squared norms restart here; the means are the covariance step's to take."""
+        s = self.s
+        a0, a1, a2, v0, v1, v2 = s[DTH_B_SUM:DV_B_SUM + 3].tolist()
+        t = s.item(DT_SUM)
+        w2, f2 = s.item(W2_SUM), s.item(F2_SUM)
+        s[W2_SUM] = s[F2_SUM] = 0.0
+        if t <= 0.0:
+            return 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0
+        return t, (a0 / t, a1 / t, a2 / t), (v0 / t, v1 / t, v2 / t), w2 / t, f2 / t
 
     def take_body_means(self, t: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
         """Mean body rate (rad/s) and specific force (m/s^2) over the last ``t`` seconds of steps."""

@@ -25,6 +25,15 @@ class ImuSample:
     sensor_id: int = 0
 
 
+@dataclass(frozen=True, slots=True)
+class SpeedSample:
+    """The vehicle's forward speed over ground from its wheels or an odometer."""
+
+    time_us: int
+    speed_m_s: float
+    sensor_id: int = 0
+
+
 class FixType(enum.IntEnum):
     """MAVLink GPS_FIX_TYPE values."""
 

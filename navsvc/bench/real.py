@@ -72,6 +72,7 @@ class Dataset:
     settings: dict = field(default_factory=dict)  # filter.* overrides a live run would get from the vehicle
     notes: list[str] = field(default_factory=list)
     counts: dict = field(default_factory=dict)  # bad rows of the reader, by reason
+    speed: list = field(default_factory=list)  # wheel speeds (SpeedSample), sent as WHEEL_DISTANCE
 
     @property
     def start_us(self) -> int:
@@ -143,8 +144,8 @@ def _car(path: Path) -> Dataset:
     seg = open_segment(path)
     return Dataset("comma2k19", "car", seg.imu, seg.gnss, track_of(seg.reference), "global_pose",
                    notes=["u-blox fixes without accuracy (sent as unknown); the pose is the camera's (lever arm "
-                          "ignored); CAN speed read, not sent"],
-                   counts=dict(seg.rejected))
+                          "ignored); CAN speed sent as WHEEL_DISTANCE"],
+                   counts=dict(seg.rejected), speed=seg.speed)
 
 
 def registry() -> list[Entry]:
@@ -188,8 +189,10 @@ def frames(ds: Dataset, withheld_us: list[tuple[int, int]]):
     mav_type = _MAV_TYPE.get(ds.vehicle, 0)
     events = [(s.time_us, 0, s) for s in ds.imu] + [(f.time_us, 1, f) for f in ds.gnss
                                                       if not any(a <= f.time_us < b for a, b in withheld_us)]
+    events += [(s.time_us, 2, s) for s in ds.speed]
     events.sort(key=lambda e: (e[0], e[1]))
     next_hb = events[0][0]
+    distance, last_speed_us = 0.0, None
     for t, kind, s in events:
         if t >= next_hb:
             msg = mav2.MAVLink_heartbeat_message(mav_type, mav2.MAV_AUTOPILOT_GENERIC, 0, 0, mav2.MAV_STATE_ACTIVE, 3)
@@ -201,8 +204,13 @@ def frames(ds: Dataset, withheld_us: list[tuple[int, int]]):
             m = m or (0.0, 0.0, 0.0)
             msg = mav2.MAVLink_highres_imu_message(t, *a, *g, *m, 0.0, 0.0, 0.0, 0.0, flags, 0)
             yield "imu", t, _pack(msg, mav)
-        else:
+        elif kind == 1:
             yield "gps", t, _pack(_gps_raw_int(mav2, s), mav)
+        else:  # the wheels' distance so far, as a rover's autopilot reports it
+            distance += s.speed_m_s * (t - last_speed_us) * 1e-6 if last_speed_us is not None else 0.0
+            last_speed_us = t
+            msg = mav2.MAVLink_wheel_distance_message(t, 1, [distance] + [0.0] * 15)
+            yield "speed", t, _pack(msg, mav)
 
 
 def _pack(msg, mav) -> bytes:

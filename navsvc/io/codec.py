@@ -106,7 +106,8 @@ from ..config import param, section
 from ..earth import radii
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
-from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
+from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
+                     TruthSample)
 from .pacing import Every
 from . import imurun
 from .timeline import Stream, Timeline, TimelineConfig
@@ -212,6 +213,18 @@ _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
                "out_of_order", "clock_jump_held", "bad_timestamp")
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
+
+
+# HEARTBEAT type (MAV_TYPE) -> the kind of vehicle the filter knows (FilterConfig.vehicle)
+_VEHICLE_KINDS = {1: "plane", 2: "multirotor", 3: "multirotor", 4: "multirotor", 10: "car", 13: "multirotor",
+                  14: "multirotor", 15: "multirotor", 16: "plane", 19: "plane", 20: "plane", 21: "plane",
+                  22: "plane", 29: "multirotor"}
+
+
+def vehicle_kind(mav_type) -> str | None:
+    """The kind of vehicle a HEARTBEAT's ``type`` says (None: a kind the filter has no rules for,
+    a ground station, or a component)."""
+    return _VEHICLE_KINDS.get(mav_type)
 
 
 class Decoded(NamedTuple):
@@ -349,7 +362,9 @@ class Decoder:
             232: self._gps_input,
             108: self._sim_state,
             115: self._hil_state_quaternion,
+            9000: self._wheel_distance,
         }
+        self._wheel_last: dict[tuple, tuple[int, float]] = {}  # (sysid, compid) -> (raw time, distance)
         self._rx_us: int | None = None
         # the IMU stream last accepted one by one, for imu_run: (msgid, sysid, compid, sensor id, Stream)
         self._hot: tuple | None = None
@@ -760,6 +775,28 @@ class Decoder:
             return False
         return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt, vel_ne, vel_d,
                        h, v, sa, None if sats == 255 else sats, yaw_rad, from_dop, gps_id)
+
+    def _wheel_distance(self, f: tuple, sysid: int, compid: int):
+        """WHEEL_DISTANCE (cumulative metres per wheel) -> the mean wheel's speed since the last."""
+        t, dist, count = f[0], f[1:17], f[17]
+        if not 1 <= count <= 16 or t == 0:
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        d = sum(dist[:count]) / count
+        if not math.isfinite(d):
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        key = (sysid, compid)
+        last, self._wheel_last[key] = self._wheel_last.get(key), (t, d)
+        if last is None or t <= last[0]:
+            return None
+        st = self._stream("odometer", ("WHEEL_DISTANCE", sysid, compid, 0))
+        if st is None:
+            return None
+        tt = st.map(t, self._rx_us)
+        if tt is None:
+            return False
+        return SpeedSample(tt, abs(d - last[1]) / ((t - last[0]) * 1e-6))
 
     def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
                lon_deg: float, alt_m: float, vel: tuple, quat: tuple):

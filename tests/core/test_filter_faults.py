@@ -266,11 +266,13 @@ def test_heading_from_the_receiver_at_rest_and_from_the_course_once_moving():
     with_yaw = [dataclasses.replace(f, yaw_rad=float(run.truth[int(f.time_us // 10_000), 6])) for f in run.fixes]
     _, sols, _, events = fly(run, with_yaw)
     assert "receiver heading" in events[0].text and sols[0].time_us < 3 * S
-    # GIVEN neither magnetometer nor receiver heading: aligned from the course once above 3 m/s
+    # GIVEN neither magnetometer nor receiver heading: aligned from the course once above
+    # align.course_min_speed
     _, sols, _, events = fly(run)
     assert "GPS course" in events[0].text
     start = sols[0].time_us * 1e-6
-    assert 3.0 + 3.0 / 1.5 <= start < 3.0 + 3.0 / 1.5 + 0.5  # rest 3 s, then 1.5 m/s^2
+    v = FilterConfig().align.course_min_speed
+    assert 3.0 + v / 1.5 <= start < 3.0 + v / 1.5 + 0.5  # rest 3 s, then 1.5 m/s^2
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 30 * S]).max() < 1.0
 
@@ -492,3 +494,4 @@ def test_a_single_no_fix_report_does_not_end_aiding():
     assert nav.rejected["gnss: fix type 0 below 3"] == 1
     assert all(s.mode == NavMode.AIDED for s in sols if 59 * S <= s.time_us <= 62 * S)
     assert EventKind.GPS_LOST not in [e.kind for e in events]
+
