@@ -3,6 +3,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 from navsvc.bench import real
@@ -88,3 +89,52 @@ def test_targets_name_the_rows_that_miss():
     assert met["NIS per dof in [0.5, 2]"][0] is False
     assert met[">= 90 % of outage ends inside 3 sigma"][0] is True
     assert met["RTK walk aided RMS <= 0.10 m"][0] is None
+
+
+def test_scores_of_a_known_run():
+    """A run whose errors are set by hand: 1 m north while GPS is given, 5 m at the outage's end
+    with a 1 m sigma (outside 3 sigma), the first fused fix 0.4 s after the outage."""
+    from navsvc.compare import Track
+    from navsvc.earth import ned_to_lla
+    from navsvc.types import FixOutcome, FixReport
+
+    origin = (math.radians(40.0), math.radians(-105.0), 1600.0)
+    t = np.arange(0, 100_000_001, 100_000, dtype=np.int64)  # 10 Hz for 100 s
+    ref = np.array([ned_to_lla((0.5 * k, 0.0, 0.0), origin) for k in range(len(t))])
+    window = [(40_000_000, 60_000_000)]
+    north = np.where((t >= 40_000_000) & (t < 60_000_000), 5.0, 1.0)
+    sol = np.array([ned_to_lla((0.5 * k + north[k], 0.0, 0.0), origin) for k in range(len(t))])
+    fused = [FixReport(int(x), FixOutcome.ACCEPTED, "fused", 0.1, 0.1, 1.0, (1.0, 0.0, 0.0, 0.0, 0.0, 9.0),
+                       (1.0,) * 6) for x in range(0, 100_000_001, 200_000) if not 40_000_000 <= x < 60_400_000]
+    rejected = FixReport(95_000_000, FixOutcome.REJECTED, "gate", 2.0, 0.0, 1.0, (2.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                         (1.0,) * 6)
+    reports = sorted([*fused, rejected], key=lambda r: r.time_us)
+    run = real.Run(t, sol, np.ones((len(t), 2)), reports, 0, 0, {}, 0.0)
+    ds = real.Dataset("known", "car", [ImuSample(0, (0.0,) * 3, (0.0,) * 3)],
+                      [GnssFix(0, 3, *origin, None, None)], Track(t, ref), "by hand")
+    row = real.score(ds, run, window)
+    assert row["h_rms_aided_m"] == pytest.approx(1.0, abs=1e-3)
+    assert row["n_ref"] == len(t) - 100 - 200  # the first 10 s and the 20 s outage are not scored
+    assert row["outage_end_max_m"] == pytest.approx(5.0, abs=1e-3)
+    assert row["end_inside_3sigma_frac"] == 0.0
+    assert row["reacquire_max_s"] == pytest.approx(0.4)
+    assert row["good_fixes_rejected_frac"] == pytest.approx(1 / len(reports))
+    # nu^2/S over the five innovations GPS_RAW_INT can give: 1/5 per fused fix, 4/5 for the rejected one
+    assert row["nis_mean_per_dof"] == pytest.approx((len(fused) * 0.2 + 0.8) / len(reports))
+
+
+def test_registry_and_the_ardupilot_entry():
+    entries = {e.name: e for e in real.registry()}
+    assert {"ardupilot-00000001", "rtklib-walk", "comma2k19", "px4-sitl"} <= set(entries)
+    px4 = entries["px4-sitl"]
+    assert (px4.load is None) == (px4.why_not == "no ULog reader yet")
+    e = entries["ardupilot-00000004"]
+    path = real.data_folder() / e.path
+    if not path.exists():
+        pytest.skip(f"shared logs not at {path.parent}")
+    ds = e.load(path)
+    assert (ds.vehicle, ds.reference_name, ds.peer_name) == ("copter", "SIM truth", "XKF1")
+    # what a live run reads from the vehicle's parameters: the SITL GPS's lag, and its lack of noise
+    assert ds.settings["filter.gps.latency_s"] == pytest.approx(0.2)
+    assert ds.settings["filter.gps.pos_gm_h_m"] == 0.0
+    assert 75 < ds.duration_s < 80
