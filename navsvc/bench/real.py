@@ -29,6 +29,7 @@ import importlib.util
 import math
 import os
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -298,7 +299,7 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
     sol = Track(run.time_us, run.lla) if len(run.time_us) else None
     h_rms = peer_rms = None
     n_ref = 0
-    ends, inside = [], []
+    ends, inside, detail = [], [], []
     if sol is not None and run.aligned_us is not None:
         t, e = _errors_at_reference(sol, ds.reference)
         aided = (t >= run.aligned_us + int(SETTLE_S * 1e6))
@@ -325,7 +326,10 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
             ends.append(float(h[k]))
             j = int(np.clip(np.searchsorted(run.time_us, t[k]), 0, len(run.time_us) - 1))
             sn, se = run.sigma_ne[j]
-            inside.append(abs(e[k, 0]) <= 3 * sn and abs(e[k, 1]) <= 3 * se)
+            inside.append(bool(abs(e[k, 0]) <= 3 * sn and abs(e[k, 1]) <= 3 * se))
+            detail.append({"t_s": round((t[k] - ds.start_us) * 1e-6, 2), "err_n_m": round(float(e[k, 0]), 3),
+                           "err_e_m": round(float(e[k, 1]), 3), "sigma_n_m": round(float(sn), 3),
+                           "sigma_e_m": round(float(se), 3), "inside_3sigma": inside[-1]})
     reacq = []
     for _a, b in (windows_us if run.aligned_us is not None else []):
         after = [r.time_us for r in run.reports if r.time_us >= b and r.outcome in _FUSED]
@@ -355,6 +359,8 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
                                for k, v in ds.settings.items()] + [f"--set {x}" for x in extra]) or "defaults",
         "aligned_s": None if run.aligned_us is None else round((run.aligned_us - ds.start_us) * 1e-6, 2),
         "windows_s": [[round((a - ds.start_us) * 1e-6, 1), round((b - ds.start_us) * 1e-6, 1)] for a, b in windows_us],
+        "outage_ends": detail,
+        "fix_outcomes": dict(Counter(r.outcome.name.lower() for r in run.reports)),
         "inputs_dropped": run.rejections,  # by the codec and the filter, by reason
         "wall_s": round(run.wall_s, 2),
     })
