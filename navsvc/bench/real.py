@@ -417,7 +417,7 @@ def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
 # -- the command ---------------------------------------------------------------------------
 
 HEADERS = ["dataset", "outage s", "aided RMS m", "peer m", "end med m", "end max m", "in 3sig", "reacq s",
-           "resets", "rej frac", "NIS/dof", "n ref", "gap resets", "wall s"]
+           "resets", "rej frac", "NIS/dof", "n ref", "gap resets", "aligned s", "wall s"]
 
 
 def run(args) -> int:
@@ -451,7 +451,7 @@ def run(args) -> int:
         rows.extend(run_dataset(ds, extra))
     total = time.perf_counter() - t0
     table = [[r["dataset"], r["outage_s"], *(_na(r[k]) for k in KEYS[3:]), r["n_ref"], r["resets_after_time_jump"],
-              r["wall_s"]] for r in rows]
+              _na(r["aligned_s"]), r["wall_s"]] for r in rows]
     print_table(HEADERS, table)
     for n in not_run:
         print(f"not run: {n}")
