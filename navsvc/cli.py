@@ -75,6 +75,23 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("log")
     rp.add_argument("-o", "--output", required=True, help="output folder")
 
+    bt = sub.add_parser("batch", help="replay many logs, or fly a scenario's seeds, as Ray tasks; one table")
+    bt.add_argument("logs", nargs="*", metavar="LOG_OR_DIR", help="logs, or folders searched for the types replay reads")
+    bt.add_argument("-o", "--output", default="logs/batch", help="folder for each task's MCAP, report and result "
+                    "(what is done there is skipped; default logs/batch)")
+    bt.add_argument("--scenario", help="fly this emitter scenario's seeds instead of replaying logs")
+    bt.add_argument("--seeds", type=int, help="with --scenario: seeds 1..N (default 10)")
+    bt.add_argument("--quick", action="store_true", help="with --scenario: 240 s runs, as bench scenarios --quick")
+    bt.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one configuration field")
+    bt.add_argument("--gps-outage", action="append", default=[], metavar="START:END",
+                    help="drop GPS between these seconds of each log")
+    bt.add_argument("--workers", type=int, help="tasks at once (default: every CPU of the local Ray or the cluster)")
+    bt.add_argument("--address", help="Ray cluster to run on (ray://HOST:10001 or HOST:6379; default: a local Ray)")
+    bt.add_argument("--json", help="write the table and the set's statistics to FILE.json")
+    bt.add_argument("--csv", help="write the table to FILE.csv")
+    bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
+    bt.add_argument("--quiet", action="store_true", help="no progress bar")
+
     b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log")
     b.add_argument("which", choices=("paper", "scenarios", "speed", "log"))
     b.add_argument("--seeds", type=int, default=None)
@@ -105,6 +122,9 @@ def _dispatch(args) -> int:
     if args.command == "report":
         from .report import report_command
         return report_command(args)
+    if args.command == "batch":
+        from .batch import batch_command
+        return batch_command(args)
     if args.command == "bench":
         from .bench import bench_command
         return bench_command(args)

@@ -22,6 +22,10 @@ from .io.pacing import Pacer
 from .service import Pipeline, ServiceConfig, file_frames, format_summary, load_config, mcap_frames, open_link
 
 
+# the log types replay() reads (lower case): `navsvc batch` picks its inputs by these
+LOG_TYPES = (".mcap", ".tlog", ".bin")
+
+
 def parse_outage(text: str) -> tuple[float, float]:
     """``START:END`` in seconds from the start of the log."""
     a, sep, b = text.partition(":")
@@ -72,7 +76,7 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     if not p.exists():
         raise InputError(f"{p}: no such file")
     suffix = p.suffix.lower()
-    if suffix not in (".mcap", ".tlog", ".bin"):
+    if suffix not in LOG_TYPES:
         raise InputError(f"{p}: unknown log type (expected .mcap, .tlog or .BIN)")
     base = recorded_config(p) if suffix == ".mcap" else None
     # the input's frames are in the input log already: the output holds what the filter made
