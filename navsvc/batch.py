@@ -116,7 +116,7 @@ def seed_tasks(scenario: str, seeds: int, *, overrides=(), quick=False) -> list[
 def run_task(task: Task, out_dir: str) -> dict:
     """Do one task; its result as a JSON-ready mapping. Never raises for the task's own faults:
     they become ``{"status": "failed", "error": ...}``."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     base = {"name": task.name, "kind": task.kind, "source": task.source}
     try:
         body = _replay_log(task, Path(out_dir)) if task.kind == LOG else _fly_seed(task)
@@ -124,7 +124,7 @@ def run_task(task: Task, out_dir: str) -> dict:
     except Exception as exc:  # a failing task costs only itself
         result = {**base, "status": "failed", "error": _describe(exc)}
     result["spec"] = task.spec()
-    result["timing"] = {"task_s": time.perf_counter() - t0, "pid": os.getpid()}
+    result["timing"] = {"task_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0, "pid": os.getpid()}
     return _jsonable(result)
 
 

@@ -92,11 +92,12 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, batch")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "batch"))
     b.add_argument("--seeds", type=int, default=None)
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
+    b.add_argument("--data", help="batch: the shared data folder (default: ../shared/data beside the repository)")
     return p
 
 

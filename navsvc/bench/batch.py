@@ -1,0 +1,165 @@
+"""``navsvc bench batch``: how `navsvc batch` scales on the machine at hand.
+
+The same 20 tasks (the five shared ArduPilot SITL logs, each with no GPS outage and with three
+different 20 s outages; without ``../shared/data``, 20 seeds of the emitter's ``survey`` at 240 s)
+run through :func:`navsvc.batch.run_batch` on a local Ray with 1, 2 and every CPU as workers,
+each into a fresh folder. For each worker count:
+
+- start-up: ``ray.init`` and the workers' warm-up (importing navsvc, loading the compiled
+  kernels: what the first task on a fresh worker waits for), once per batch;
+- the 20 tasks' wall time, throughput (tasks and seconds of log per wall second), speedup;
+- overhead per task: with one worker, the wall time less the time spent inside the tasks,
+  per task (scheduling, transferring the task and its result), as a fraction of what
+  replaying a 60 s log takes (the tasks' own rate, scaled to 60 s of log);
+- whether the JSON table is the same bytes as with one worker.
+
+The targets (issue 17): 2 workers >= 1.7x the throughput of 1; identical JSON; overhead under
+10 % of a 60 s log's replay. A shared machine's other load slows every figure: the load
+average before each run is in the JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from . import print_table, write_json
+
+SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
+OUTAGES = ((), ((30.0, 50.0),), ((60.0, 80.0),), ((90.0, 110.0),))
+TARGET_SPEEDUP = 1.7
+TARGET_OVERHEAD = 0.10
+FLEET = 10_000
+
+
+def bench_tasks(data: Path = SHARED_DATA):
+    """The 20 tasks: the shared SITL logs in ``data`` x 4 outage settings, or 20 emitter seeds."""
+    from ..batch import LOG, Task, seed_tasks
+    sitl = Path(data) / "ardupilot-sitl"
+    logs = sorted(sitl.glob("*.BIN")) if sitl.is_dir() else []
+    if not logs:
+        return "survey seeds (240 s)", seed_tasks("survey", 20, quick=True)
+    tasks = []
+    for o in OUTAGES:
+        tag = "no-outage" if not o else "outage-%g-%g" % o[0]
+        tasks += [Task(f"{p.name}+{tag}", LOG, str(p), gps_outages=o, size=p.stat().st_size) for p in logs]
+    return f"{len(logs)} SITL logs x {len(OUTAGES)} outage settings", tasks[:20]
+
+
+def warm(log: str | None) -> int:
+    """A worker's start-up: import the replay and run it once on ``log`` (the smallest of the
+    bench's logs: its compiled kernels are then loaded); the worker's pid."""
+    from ..replay import replay
+    if log:
+        with tempfile.TemporaryDirectory() as d:
+            replay(log, output=Path(d) / "warm.mcap", quiet=True)
+    time.sleep(0.5)  # long enough that each warm-up lands on its own worker
+    return os.getpid()
+
+
+def measure(tasks, workers: int, folder: Path) -> dict:
+    """One batch of ``tasks`` on a fresh local Ray with ``workers`` CPUs (each warmed up first)."""
+    import ray
+
+    from ..batch import RayExecutor, run_batch, to_json
+    load = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    with RayExecutor(workers) as ex:
+        init_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        w = ray.remote(num_cpus=1)(warm)
+        logs = [t for t in tasks if t.size]
+        small = min(logs, key=lambda t: t.size).source if logs else None
+        for _ in range(3):
+            if len(set(ray.get([w.remote(small) for _ in range(workers)]))) == workers:
+                break
+        warm_s = time.perf_counter() - t1
+        b = run_batch(tasks, folder, _Kept(ex), progress=False)
+    wall = b.timing["run_s"]
+    inside = sum(r["timing"]["task_s"] for r in b.results)
+    cpu = sum(r["timing"]["cpu_s"] for r in b.results)
+    data_s = sum(r["row"]["duration_s"] or 0.0 for r in b.results if r["status"] == "ok")
+    return {"workers": workers, "load_avg_1min": load, "init_s": init_s, "warm_s": warm_s, "wall_s": wall,
+            "tasks": len(b.results), "failed": len(b.failed()), "task_s_total": inside, "task_cpu_s_total": cpu,
+            "task_wall_per_cpu": inside / cpu if cpu else float("nan"), "data_s": data_s,
+            "tasks_per_s": len(b.results) / wall, "data_s_per_s": data_s / wall,
+            "idle_or_overhead_per_task_s": (workers * wall - inside) / len(b.results),
+            "pids": len({r["timing"]["pid"] for r in b.results}),
+            "result_bytes_mean": sum(len(json.dumps(r)) for r in b.results) / len(b.results),
+            "json": json.dumps(to_json(b), sort_keys=True)}
+
+
+class _Kept:
+    """The executor, already entered: run_batch's ``with`` neither starts nor stops it."""
+
+    def __init__(self, ex):
+        self.ex = ex
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def run(self, *a):
+        return self.ex.run(*a)
+
+
+def run(args) -> int:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        from ..batch import INSTALL_HINT
+        from ..errors import ConfigError
+        raise ConfigError(INSTALL_HINT) from None
+    what, tasks = bench_tasks(Path(args.data) if getattr(args, "data", None) else SHARED_DATA)
+    cpus = os.cpu_count() or 1
+    counts = sorted({1, min(2, cpus), cpus})
+    runs = []
+    with tempfile.TemporaryDirectory() as d:
+        for n in counts:
+            runs.append(measure(tasks, n, Path(d) / f"w{n}"))
+    one = runs[0]
+    # a 60 s log's replay at the tasks' own rate (time inside the task per second of log)
+    replay60_s = 60.0 * one["task_s_total"] / one["data_s"] if one["data_s"] else float("nan")
+    overhead_s = one["idle_or_overhead_per_task_s"]
+    for r in runs:
+        r["speedup"] = r["tasks_per_s"] / one["tasks_per_s"]
+        r["json_identical"] = r["json"] == one["json"]
+        r["startup_s"] = r["init_s"] + r["warm_s"]
+    print(f"bench batch: {len(tasks)} tasks ({what}), local Ray, {cpus} CPUs; load average before each run "
+          + ", ".join(f"{r['load_avg_1min']:.2f}" for r in runs))
+    print_table(["workers", "start-up s (init+warm)", "wall s", "tasks/s", "log s per s", "speedup",
+                 "task wall/CPU", "worker pids", "failed", "JSON same as 1"],
+                [[f"{r['workers']}{' (all)' if r['workers'] == cpus else ''}", [r["init_s"], r["warm_s"]],
+                  r["wall_s"], r["tasks_per_s"], r["data_s_per_s"], r["speedup"], r["task_wall_per_cpu"],
+                  r["pids"], r["failed"], "yes" if r["json_identical"] else "NO"] for r in runs])
+    print("(task wall/CPU: wall time inside the tasks over their CPU time; above 1 the tasks waited for a "
+          "core, which on a shared machine is other processes' load)")
+    two = next((r for r in runs if r["workers"] == 2), None)
+    frac = overhead_s / replay60_s
+    print(f"a 60 s log's replay takes {replay60_s:.2f} s inside a task; overhead per task (1 worker: wall less "
+          f"time inside tasks) {overhead_s * 1e3:.1f} ms = {100 * frac:.1f} % of it (target < "
+          f"{100 * TARGET_OVERHEAD:.0f} %: {'met' if frac < TARGET_OVERHEAD else 'MISSED'}); "
+          f"results {one['result_bytes_mean'] / 1e3:.1f} kB each")
+    if two is not None:
+        print(f"2 workers: {two['speedup']:.2f}x the throughput of 1 (target >= {TARGET_SPEEDUP}: "
+              f"{'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}); JSON identical across worker counts: "
+              f"{'yes' if all(r['json_identical'] for r in runs) else 'NO'}")
+    per_core = one["data_s"] / one["wall_s"]  # seconds of log per second of one core, overhead included
+    fleet_core_h = FLEET * 60.0 / per_core / 3600.0
+    print(f"per core: {per_core:.0f} s of log per s; {FLEET:,} logs of 60 s: {fleet_core_h:.1f} core-hours "
+          f"({fleet_core_h / max(cpus, 1) * 60:.0f} min on these {cpus} CPUs, "
+          f"{fleet_core_h / 64 * 60:.1f} min on 64), plus a start-up of {one['startup_s']:.0f} s per batch")
+    for r in runs:
+        r.pop("json")
+    write_json(args.json, {"benchmark": "batch", "tasks": len(tasks), "what": what, "cpu_count": cpus,
+                           "replay_60s_log_s": replay60_s, "overhead_per_task_s": overhead_s,
+                           "overhead_fraction_of_60s_replay": frac, "per_core_log_s_per_s": per_core,
+                           "fleet_10000x60s_core_hours": fleet_core_h,
+                           "targets": {"speedup_2_workers": TARGET_SPEEDUP, "overhead_fraction": TARGET_OVERHEAD},
+                           "runs": runs})
+    return 0
