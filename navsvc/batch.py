@@ -241,12 +241,12 @@ class RayExecutor:
     (then at most ``workers`` tasks at once, if given)."""
 
     def __init__(self, workers: int | None = None, address: str | None = None):
+        if workers is not None and workers < 1:
+            raise ConfigError(f"--workers {workers}: expected at least 1")
         try:
             import ray
         except ImportError:
             raise ConfigError(INSTALL_HINT) from None
-        if workers is not None and workers < 1:
-            raise ConfigError(f"--workers {workers}: expected at least 1")
         self.ray, self.workers, self.address = ray, workers, address
         self.started_here = False
         self.startup_s = None
@@ -408,7 +408,7 @@ def percentile(values, q: float) -> float | None:
 
 def set_stats(results: list[dict]) -> dict:
     """Over the tasks that succeeded: median, p95 and the worst (largest) value of each error
-    figure, with the task it came from (the first by name on a tie)."""
+    figure, with the task it came from (the first by name on a tie; none when all are equal)."""
     ok = [r for r in results if r["status"] == "ok"]
     keys = []
     for r in ok:
@@ -419,8 +419,10 @@ def set_stats(results: list[dict]) -> dict:
         if not vals:
             continue
         worst = max(vals, key=lambda vn: vn[0])
+        same = len(vals) > 1 and worst[0] == min(v for v, _ in vals)  # no task is worse than another
         out[k] = {"n": len(vals), "median": percentile([v for v, _ in vals], 50),
-                  "p95": percentile([v for v, _ in vals], 95), "worst": worst[0], "worst_name": worst[1]}
+                  "p95": percentile([v for v, _ in vals], 95), "worst": worst[0],
+                  "worst_name": None if same else worst[1]}
     return out
 
 
@@ -542,7 +544,7 @@ def markdown(b: BatchResult) -> str:
     if stats:
         lines += ["", "| over the set | n | median | p95 | worst | worst task |", "|---|---|---|---|---|---|"]
         lines += [f"| {_head(k)} | {s['n']} | {_cell(s['median'])} | {_cell(s['p95'])} | {_cell(s['worst'])} | "
-                  f"{s['worst_name']} |" for k, s in stats.items() if _shown(k)]
+                  f"{_cell(s['worst_name'])} |" for k, s in stats.items() if _shown(k)]
     if b.kind == SEED:
         cons = consistency(b.results)
         if cons:

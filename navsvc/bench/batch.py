@@ -60,31 +60,39 @@ def warm(log: str | None) -> int:
     return os.getpid()
 
 
-def measure(tasks, workers: int, folder: Path) -> dict:
-    """One batch of ``tasks`` on a fresh local Ray with ``workers`` CPUs (each warmed up first)."""
+def start_up(tasks, cpus: int) -> dict:
+    """Start a local Ray with ``cpus`` CPUs and warm a worker per CPU; how long each took."""
     import ray
 
+    from ..batch import RayExecutor
+    t0 = time.perf_counter()
+    ex = RayExecutor(cpus).__enter__()
+    init_s = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    w = ray.remote(num_cpus=1)(warm)
+    logs = [t for t in tasks if t.size]
+    small = min(logs, key=lambda t: t.size).source if logs else None
+    for _ in range(3):
+        if len(set(ray.get([w.remote(small) for _ in range(cpus)]))) == cpus:
+            break
+    return {"executor": ex, "init_s": init_s, "warm_s": time.perf_counter() - t1}
+
+
+def measure(tasks, workers: int, folder: Path) -> dict:
+    """One batch of ``tasks`` with at most ``workers`` in flight, on the Ray already started."""
     from ..batch import RayExecutor, run_batch, to_json
     load = os.getloadavg()[0]
-    t0 = time.perf_counter()
-    with RayExecutor(workers) as ex:
-        init_s = time.perf_counter() - t0
-        t1 = time.perf_counter()
-        w = ray.remote(num_cpus=1)(warm)
-        logs = [t for t in tasks if t.size]
-        small = min(logs, key=lambda t: t.size).source if logs else None
-        for _ in range(3):
-            if len(set(ray.get([w.remote(small) for _ in range(workers)]))) == workers:
-                break
-        warm_s = time.perf_counter() - t1
-        b = run_batch(tasks, folder, _Kept(ex), progress=False)
+    before = _cpu_ticks()
+    b = run_batch(tasks, folder, RayExecutor(workers), progress=False)
+    after = _cpu_ticks()
     wall = b.timing["run_s"]
     inside = sum(r["timing"]["task_s"] for r in b.results)
     cpu = sum(r["timing"]["cpu_s"] for r in b.results)
     data_s = sum(r["row"]["duration_s"] or 0.0 for r in b.results if r["status"] == "ok")
-    return {"workers": workers, "load_avg_1min": load, "init_s": init_s, "warm_s": warm_s, "wall_s": wall,
+    return {"workers": workers, "load_avg_1min": load, "wall_s": wall,
             "tasks": len(b.results), "failed": len(b.failed()), "task_s_total": inside, "task_cpu_s_total": cpu,
-            "task_wall_per_cpu": inside / cpu if cpu else float("nan"), "data_s": data_s,
+            "task_wall_per_cpu": inside / cpu if cpu else float("nan"), "cores_used": cpu / wall,
+            "machine_idle_pct": _idle_pct(before, after), "data_s": data_s,
             "tasks_per_s": len(b.results) / wall, "data_s_per_s": data_s / wall,
             "idle_or_overhead_per_task_s": (workers * wall - inside) / len(b.results),
             "pids": len({r["timing"]["pid"] for r in b.results}),
@@ -92,20 +100,22 @@ def measure(tasks, workers: int, folder: Path) -> dict:
             "json": json.dumps(to_json(b), sort_keys=True)}
 
 
-class _Kept:
-    """The executor, already entered: run_batch's ``with`` neither starts nor stops it."""
+def _cpu_ticks() -> list[int] | None:
+    """The machine's CPU time so far by kind (the ``cpu`` line of /proc/stat), where there is one."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
 
-    def __init__(self, ex):
-        self.ex = ex
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-    def run(self, *a):
-        return self.ex.run(*a)
+def _idle_pct(a, b) -> float:
+    """The machine's idle share between two readings: near 0, every core was busy with
+    someone, and more workers cannot go faster than the scheduler's share for this session."""
+    if not a or not b:
+        return float("nan")
+    d = [y - x for x, y in zip(a, b)]
+    return 100.0 * (d[3] + d[4]) / max(sum(d[:8]), 1)
 
 
 def run(args) -> int:
@@ -118,48 +128,65 @@ def run(args) -> int:
     what, tasks = bench_tasks(Path(args.data) if getattr(args, "data", None) else SHARED_DATA)
     cpus = os.cpu_count() or 1
     counts = sorted({1, min(2, cpus), cpus})
-    runs = []
+    rounds = 1 if args.quick else 2
+    every = []
     with tempfile.TemporaryDirectory() as d:
-        for n in counts:
-            runs.append(measure(tasks, n, Path(d) / f"w{n}"))
+        up = start_up(tasks, cpus)
+        try:
+            # the worker counts take turns, so a change in the machine's other load falls on each
+            for k in range(rounds):
+                for n in counts:
+                    every.append({"round": k, **measure(tasks, n, Path(d) / f"r{k}-w{n}")})
+        finally:
+            up["executor"].__exit__(None, None, None)
+    # each count's best round: the one least slowed by other processes
+    runs = [min((r for r in every if r["workers"] == n), key=lambda r: r["wall_s"]) for n in counts]
     one = runs[0]
     # a 60 s log's replay at the tasks' own rate (time inside the task per second of log)
     replay60_s = 60.0 * one["task_s_total"] / one["data_s"] if one["data_s"] else float("nan")
     overhead_s = one["idle_or_overhead_per_task_s"]
-    for r in runs:
+    for r in every:
         r["speedup"] = r["tasks_per_s"] / one["tasks_per_s"]
         r["json_identical"] = r["json"] == one["json"]
-        r["startup_s"] = r["init_s"] + r["warm_s"]
-    print(f"bench batch: {len(tasks)} tasks ({what}), local Ray, {cpus} CPUs; load average before each run "
-          + ", ".join(f"{r['load_avg_1min']:.2f}" for r in runs))
-    print_table(["workers", "start-up s (init+warm)", "wall s", "tasks/s", "log s per s", "speedup",
-                 "task wall/CPU", "worker pids", "failed", "JSON same as 1"],
-                [[f"{r['workers']}{' (all)' if r['workers'] == cpus else ''}", [r["init_s"], r["warm_s"]],
-                  r["wall_s"], r["tasks_per_s"], r["data_s_per_s"], r["speedup"], r["task_wall_per_cpu"],
-                  r["pids"], r["failed"], "yes" if r["json_identical"] else "NO"] for r in runs])
-    print("(task wall/CPU: wall time inside the tasks over their CPU time; above 1 the tasks waited for a "
-          "core, which on a shared machine is other processes' load)")
+    print(f"bench batch: {len(tasks)} tasks ({what}), local Ray with {cpus} CPUs, best of {rounds} round(s) per "
+          f"worker count; start-up {up['init_s']:.1f} s (ray.init) + {up['warm_s']:.1f} s (warming {cpus} workers)")
+    print_table(["workers", "round", "load before", "machine idle %", "wall s", "tasks/s", "log s per s",
+                 "speedup", "cores used", "task CPU s", "worker pids", "failed", "JSON same as 1"],
+                [[f"{r['workers']}{' (all)' if r['workers'] == cpus else ''}", r["round"], r["load_avg_1min"],
+                  r["machine_idle_pct"], r["wall_s"], r["tasks_per_s"], r["data_s_per_s"], r["speedup"],
+                  r["cores_used"], r["task_cpu_s_total"], r["pids"], r["failed"],
+                  "yes" if r["json_identical"] else "NO"] for r in every])
+    print("(cores used: the tasks' CPU time over the wall time, at most the worker count; below it the "
+          "tasks waited for a core: on a shared machine with no idle time, other sessions' load)")
     two = next((r for r in runs if r["workers"] == 2), None)
     frac = overhead_s / replay60_s
     print(f"a 60 s log's replay takes {replay60_s:.2f} s inside a task; overhead per task (1 worker: wall less "
           f"time inside tasks) {overhead_s * 1e3:.1f} ms = {100 * frac:.1f} % of it (target < "
           f"{100 * TARGET_OVERHEAD:.0f} %: {'met' if frac < TARGET_OVERHEAD else 'MISSED'}); "
           f"results {one['result_bytes_mean'] / 1e3:.1f} kB each")
+    startup_s = up["init_s"] + up["warm_s"]
+    print(f"start-up, once per batch: {startup_s:.1f} s, {startup_s / len(tasks):.2f} s per task over these "
+          f"{len(tasks)} = {100 * startup_s / len(tasks) / replay60_s:.0f} % of a 60 s log's replay (it vanishes "
+          f"over a fleet: {100 * startup_s / FLEET / replay60_s:.2f} % over {FLEET:,} logs)")
     if two is not None:
         print(f"2 workers: {two['speedup']:.2f}x the throughput of 1 (target >= {TARGET_SPEEDUP}: "
-              f"{'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}); JSON identical across worker counts: "
-              f"{'yes' if all(r['json_identical'] for r in runs) else 'NO'}")
+              f"{'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}, best rounds); JSON identical across "
+              f"worker counts and rounds: {'yes' if all(r['json_identical'] for r in every) else 'NO'}")
     per_core = one["data_s"] / one["wall_s"]  # seconds of log per second of one core, overhead included
     fleet_core_h = FLEET * 60.0 / per_core / 3600.0
     print(f"per core: {per_core:.0f} s of log per s; {FLEET:,} logs of 60 s: {fleet_core_h:.1f} core-hours "
           f"({fleet_core_h / max(cpus, 1) * 60:.0f} min on these {cpus} CPUs, "
-          f"{fleet_core_h / 64 * 60:.1f} min on 64), plus a start-up of {one['startup_s']:.0f} s per batch")
-    for r in runs:
+          f"{fleet_core_h / 64 * 60:.1f} min on 64), plus the start-up once per batch")
+    for r in every:
         r.pop("json")
     write_json(args.json, {"benchmark": "batch", "tasks": len(tasks), "what": what, "cpu_count": cpus,
                            "replay_60s_log_s": replay60_s, "overhead_per_task_s": overhead_s,
                            "overhead_fraction_of_60s_replay": frac, "per_core_log_s_per_s": per_core,
                            "fleet_10000x60s_core_hours": fleet_core_h,
+                           "startup": {"init_s": up["init_s"], "warm_s": up["warm_s"],
+                                       "fraction_of_60s_replay_per_task": startup_s / len(tasks) / replay60_s},
+                           "rounds": rounds,
                            "targets": {"speedup_2_workers": TARGET_SPEEDUP, "overhead_fraction": TARGET_OVERHEAD},
-                           "runs": runs})
+                           "best": [{"workers": r["workers"], "round": r["round"], "speedup": r["speedup"]} for r in runs],
+                           "runs": every})
     return 0

@@ -200,3 +200,15 @@ def test_usage_errors_exit_2_with_one_line(argv, says, capsys, fleet, tmp_path):
     assert main(["batch", *argv, "-o", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0], err
+
+
+def test_bench_batch_tasks_are_the_shared_logs_times_four_outages_or_seeds(tmp_path):
+    from navsvc.bench.batch import bench_tasks
+    (tmp_path / "ardupilot-sitl").mkdir()
+    for n in ("00000001.BIN", "00000004.BIN"):
+        (tmp_path / "ardupilot-sitl" / n).write_bytes(b"x" * 10)
+    what, tasks = bench_tasks(tmp_path)
+    assert len(tasks) == 8 and len({t.name for t in tasks}) == 8 and what.startswith("2 SITL logs")
+    assert {t.gps_outages for t in tasks} == {(), ((30.0, 50.0),), ((60.0, 80.0),), ((90.0, 110.0),)}
+    what, tasks = bench_tasks(tmp_path / "nothing")
+    assert len(tasks) == 20 and all(t.kind == "seed" and t.quick for t in tasks)
