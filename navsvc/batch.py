@@ -310,16 +310,17 @@ class BatchResult:
         return [r for r in self.results if r["status"] != "ok"]
 
 
-def stored(path: Path, task: Task) -> dict | None:
-    """The result already in the output folder for ``task`` if it is done: same specification,
+def stored(out_dir: Path, task: Task) -> dict | None:
+    """The result already in ``out_dir`` for ``task`` if it is done: same specification,
     succeeded, and (for a log) its output MCAP still there."""
+    result, mcap, _ = output_paths(out_dir, task.name)
     try:
-        r = json.loads(path.read_text())
+        r = json.loads(result.read_text())
     except (OSError, ValueError):
         return None
     if r.get("spec") != _jsonable(task.spec()) or r.get("status") != "ok":
         return None
-    if task.kind == LOG and not Path(r.get("output", "")).exists():
+    if task.kind == LOG and not mcap.exists():
         return None
     return r
 
@@ -338,7 +339,8 @@ def write_atomic(path: Path, text: str) -> None:
 def run_batch(tasks: list[Task], out_dir, executor, *, progress: bool = True) -> BatchResult:
     """Run ``tasks`` on ``executor`` (a context manager with ``run(fn, tasks, out_dir)`` yielding
     ``(task, result)``), skipping those done in ``out_dir``; every result, sorted by name."""
-    out = Path(out_dir)
+    # absolute: a worker's working folder is not the driver's (another node, Ray's session folder)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
@@ -346,7 +348,7 @@ def run_batch(tasks: list[Task], out_dir, executor, *, progress: bool = True) ->
     results: dict[str, dict] = {}
     todo = []
     for t in tasks:
-        r = stored(output_paths(out, t.name)[0], t)
+        r = stored(out, t)
         if r is None:
             todo.append(t)
         else:

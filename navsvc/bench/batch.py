@@ -172,16 +172,20 @@ def run(args) -> int:
         print(f"2 workers: {two['speedup']:.2f}x the throughput of 1 (target >= {TARGET_SPEEDUP}: "
               f"{'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}, best rounds); JSON identical across "
               f"worker counts and rounds: {'yes' if all(r['json_identical'] for r in every) else 'NO'}")
-    per_core = one["data_s"] / one["wall_s"]  # seconds of log per second of one core, overhead included
-    fleet_core_h = FLEET * 60.0 / per_core / 3600.0
-    print(f"per core: {per_core:.0f} s of log per s; {FLEET:,} logs of 60 s: {fleet_core_h:.1f} core-hours "
-          f"({fleet_core_h / max(cpus, 1) * 60:.0f} min on these {cpus} CPUs, "
-          f"{fleet_core_h / 64 * 60:.1f} min on 64), plus the start-up once per batch")
+    # a core's rate: seconds of log per CPU second inside the tasks (a shared machine's wall
+    # time would count other sessions' load), plus the measured overhead per task
+    per_core = one["data_s"] / one["task_cpu_s_total"]
+    per_core_wall = one["data_s"] / one["wall_s"]
+    fleet_core_h = FLEET * (60.0 / per_core + overhead_s) / 3600.0
+    print(f"per core: {per_core:.0f} s of log per CPU second ({per_core_wall:.0f} per wall second with 1 worker "
+          f"here); {FLEET:,} logs of 60 s: {fleet_core_h:.1f} core-hours ({fleet_core_h / max(cpus, 1) * 60:.0f} min "
+          f"on {cpus} free cores, {fleet_core_h / 64 * 60:.1f} min on 64), plus the start-up once per batch")
     for r in every:
         r.pop("json")
     write_json(args.json, {"benchmark": "batch", "tasks": len(tasks), "what": what, "cpu_count": cpus,
                            "replay_60s_log_s": replay60_s, "overhead_per_task_s": overhead_s,
-                           "overhead_fraction_of_60s_replay": frac, "per_core_log_s_per_s": per_core,
+                           "overhead_fraction_of_60s_replay": frac, "per_core_log_s_per_cpu_s": per_core,
+                           "per_core_log_s_per_wall_s_1_worker": per_core_wall,
                            "fleet_10000x60s_core_hours": fleet_core_h,
                            "startup": {"init_s": up["init_s"], "warm_s": up["warm_s"],
                                        "fraction_of_60s_replay_per_task": startup_s / len(tasks) / replay60_s},
