@@ -2,20 +2,25 @@
 
 The same 20 tasks (the five shared ArduPilot SITL logs, each with no GPS outage and with three
 different 20 s outages; without ``../shared/data``, 20 seeds of the emitter's ``survey`` at 240 s)
-run through :func:`navsvc.batch.run_batch` on a local Ray with 1, 2 and every CPU as workers,
-each into a fresh folder. For each worker count:
+run through :func:`navsvc.batch.run_batch` on one local Ray with a CPU per core, at most 1, 2
+and every CPU's worth of tasks in flight, each batch into a fresh folder. The worker counts take
+turns over two rounds (one with ``--quick``) and each count's best round is the figure, so a
+change in the machine's other load falls on every count. Reported:
 
-- start-up: ``ray.init`` and the workers' warm-up (importing navsvc, loading the compiled
-  kernels: what the first task on a fresh worker waits for), once per batch;
-- the 20 tasks' wall time, throughput (tasks and seconds of log per wall second), speedup;
-- overhead per task: with one worker, the wall time less the time spent inside the tasks,
-  per task (scheduling, transferring the task and its result), as a fraction of what
-  replaying a 60 s log takes (the tasks' own rate, scaled to 60 s of log);
-- whether the JSON table is the same bytes as with one worker.
+- start-up, once per batch: ``ray.init``, and warming a worker per CPU (importing navsvc and
+  loading its compiled kernels: what the first task on a fresh worker waits for);
+- per run: wall time, throughput (tasks and seconds of log per wall second), speedup, the cores
+  the tasks used (their CPU time over the wall time) and the machine's idle share;
+- overhead per task: with one worker, the wall time less the time spent inside the tasks, per
+  task (scheduling, handing over the task and its result, writing the result), as a fraction
+  of what replaying a 60 s log takes inside a task;
+- whether the JSON table is the same bytes for every count and round;
+- a core's rate (seconds of log per CPU second in the tasks) and what a 10,000-log fleet of
+  60 s logs would take at it.
 
 The targets (issue 17): 2 workers >= 1.7x the throughput of 1; identical JSON; overhead under
-10 % of a 60 s log's replay. A shared machine's other load slows every figure: the load
-average before each run is in the JSON.
+10 % of a 60 s log's replay. On a machine with no idle time the speedup says more about the
+other sessions than about the batch: the idle share and the cores used say when.
 """
 
 from __future__ import annotations
