@@ -107,7 +107,8 @@ def seed_tasks(scenario: str, seeds: int, *, overrides=(), quick=False) -> list[
     if seeds < 1:
         raise ConfigError(f"--seeds {seeds}: expected at least 1")
     width = max(4, len(str(seeds)))
-    return [Task(f"{scenario}-seed-{s:0{width}d}", SEED, scenario, seed=s, overrides=tuple(overrides), quick=quick)
+    stem = Path(scenario).stem if scenario.endswith(".toml") else scenario  # a scenario file: its name
+    return [Task(f"{stem}-seed-{s:0{width}d}", SEED, scenario, seed=s, overrides=tuple(overrides), quick=quick)
             for s in range(1, seeds + 1)]
 
 

@@ -168,6 +168,7 @@ def test_chi2_bounds_for_large_dof_by_wilson_hilferty():
 
 
 def test_a_seed_is_flown_and_scored(tmp_path):
+    assert [t.name for t in seed_tasks("/x/my-survey.toml", 2)] == ["my-survey-seed-0001", "my-survey-seed-0002"]
     (t,) = seed_tasks("survey", 1, quick=True)
     r = batch.run_task(t, str(tmp_path))
     assert r["status"] == "ok", r.get("error")
