@@ -86,7 +86,8 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--gps-outage", action="append", default=[], metavar="START:END",
                     help="drop GPS between these seconds of each log")
     bt.add_argument("--workers", type=int, help="tasks at once (default: every CPU of the local Ray or the cluster)")
-    bt.add_argument("--address", help="Ray cluster to run on (ray://HOST:10001 or HOST:6379; default: a local Ray)")
+    bt.add_argument("--address", help="Ray cluster to run on (auto or HEAD:6379 on a cluster node, ray://HEAD:10001 "
+                    "from outside; default: a local Ray)")
     bt.add_argument("--json", help="write the table and the set's statistics to FILE.json")
     bt.add_argument("--csv", help="write the table to FILE.csv")
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
