@@ -213,3 +213,17 @@ def test_bench_batch_tasks_are_the_shared_logs_times_four_outages_or_seeds(tmp_p
     assert {t.gps_outages for t in tasks} == {(), ((30.0, 50.0),), ((60.0, 80.0),), ((90.0, 110.0),)}
     what, tasks = bench_tasks(tmp_path / "nothing")
     assert len(tasks) == 20 and all(t.kind == "seed" and t.quick for t in tasks)
+
+
+def test_the_command_prints_the_table_writes_json_and_csv_and_exits_1_on_a_failed_log(fleet, tmp_path, monkeypatch,
+                                                                                    capsys):
+    monkeypatch.setattr(batch, "RayExecutor", lambda workers, address: FakeExecutor())
+    argv = ["batch", str(fleet), "-o", str(tmp_path / "out"), "--json", str(tmp_path / "t.json"),
+            "--csv", str(tmp_path / "t.csv"), "--quiet"]
+    assert main(argv) == 1
+    out = capsys.readouterr().out
+    assert out.startswith("| name | status |") and "3 logs: 2 ok, 1 failed" in out
+    doc = json.loads((tmp_path / "t.json").read_text())
+    assert [r["status"] for r in doc["rows"]] == ["ok", "failed", "ok"]
+    assert len((tmp_path / "t.csv").read_text().splitlines()) == 4
+    assert main(["batch", str(fleet / "a"), "-o", str(tmp_path / "out-a"), "--quiet"]) == 0
