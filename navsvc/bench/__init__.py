@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch``. Each prints a table and can write JSON."""
 
 from __future__ import annotations
 
@@ -40,6 +40,8 @@ def bench_command(args) -> int:
         from .log import run
     elif args.which == "real":
         from .real import run
+    elif args.which == "batch":
+        from .batch import run
     else:
         from .speed import run
     return run(args)
