@@ -55,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     cfg.add_argument("--config", help="FILE.toml to check and print")
     cfg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
-    rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN)")
+    rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN, .ulg)")
     rep.add_argument("log")
     rep.add_argument("-o", "--output", help="output MCAP (default: beside the input, *-replay.mcap)")
     rep.add_argument("--config", help="FILE.toml")
@@ -65,11 +65,11 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--gps-outage", action="append", default=[], metavar="START:END", help="drop GPS between these seconds of the log")
     rep.add_argument("--quiet", action="store_true")
 
-    conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog to MCAP without running the filter")
+    conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog, or a PX4 .ulg, to MCAP without running the filter")
     conv.add_argument("log")
     conv.add_argument("-o", "--output", required=True)
     conv.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                      help="DataFlash importer setting, e.g. imu_instance=1, ekf_core=1")
+                      help="importer setting, e.g. imu_instance=1, ekf_core=1 (.BIN), imu_source=vehicle_imu (.ulg)")
 
     rp = sub.add_parser("report", help="figures and a summary of a log")
     rp.add_argument("log")

@@ -1,8 +1,9 @@
 """Replay: re-run the filter on a recorded log, as fast as possible or in real time.
 
 The input is an MCAP log of navsvc (its raw MAVLink frames, with the
-configuration it recorded), a telemetry log (.tlog) or an ArduPilot
-DataFlash log (.BIN, through :mod:`navsvc.io.dataflash`). Replaying an MCAP
+configuration it recorded), a telemetry log (.tlog), an ArduPilot
+DataFlash log (.BIN, through :mod:`navsvc.io.dataflash`) or a PX4 ULog
+(.ulg, through :mod:`navsvc.io.ulog`). Replaying an MCAP
 log with the configuration it was recorded with gives the same solution,
 byte for byte: the pipeline reads no clock.
 """
@@ -64,6 +65,18 @@ class _Progress:
             sys.stderr.write("\r" + " " * 50 + "\r")
 
 
+def open_imported(p: Path):
+    """A ``.BIN`` or ``.ulg`` log imported as samples (DataflashLog, UlogLog), or None for MAVLink logs."""
+    suffix = p.suffix.lower()
+    if suffix == ".bin":
+        from .io.dataflash import open_dataflash
+        return open_dataflash(p)
+    if suffix == ".ulg":
+        from .io.ulog import open_ulog
+        return open_ulog(p)
+    return None
+
+
 def replay(path: str | Path, *, output: str | Path | None = None, config_file: str | None = None,
            overrides=(), gps_outages=(), realtime: bool = False, outs=(), quiet: bool = False,
            out_links=None) -> dict:
@@ -72,17 +85,15 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     if not p.exists():
         raise InputError(f"{p}: no such file")
     suffix = p.suffix.lower()
-    if suffix not in (".mcap", ".tlog", ".bin"):
-        raise InputError(f"{p}: unknown log type (expected .mcap, .tlog or .BIN)")
+    if suffix not in (".mcap", ".tlog", ".bin", ".ulg"):
+        raise InputError(f"{p}: unknown log type (expected .mcap, .tlog, .BIN or .ulg)")
     base = recorded_config(p) if suffix == ".mcap" else None
     # the input's frames are in the input log already: the output holds what the filter made
     told = ["output.log_raw=false", "output.log_decoded=false"]
-    dataflash = None
-    if suffix == ".bin":
-        from .io.dataflash import open_dataflash
-        dataflash = open_dataflash(p)
+    imported = open_imported(p)
+    if imported is not None:
         # what the log itself says (GPS latency, declination...); the user's --set still wins
-        told += [f"filter.{k}={v!r}" for k, v in dataflash.filter_settings().items()]
+        told += [f"filter.{k}={v!r}" for k, v in imported.filter_settings().items()]
     base = apply_overrides(base or {}, told)
     config = load_config(config_file, overrides, base=base)
     outages = [parse_outage(o) if isinstance(o, str) else tuple(o) for o in gps_outages]
@@ -105,24 +116,24 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         if suffix == ".mcap":
             reader = LogReader(p)
             _replay_frames(pipe, mcap_frames(reader), pacer, quiet, p.stat().st_size)
-        elif dataflash is None:
+        elif imported is None:
             _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size)
         else:
-            for s in dataflash.samples():
+            for s in imported.samples():
                 if pacer is not None:
                     pacer.wait(s.time_us)
                 pipe.on_sample(s)
                 if isinstance(s, TruthSample):
                     truth.append(s)
         summary = pipe.summary()
-        refs, notes = _references(p, dataflash, logger, truth)
+        refs, notes = _references(p, imported, logger, truth)
         if refs or truth:
             summary["comparison"] = _compare(pipe.track, refs, truth)
-        if dataflash is not None:
-            notes = [dataflash.report.summary(), *notes]
+        if imported is not None:
+            notes = [imported.report.summary(), *notes]
         elif reader is not None and (not reader.complete or reader.damaged or reader.orphaned):
             notes = [f"{p}: {reader.recovered}", *notes]
-        if dataflash is None and pipe.counts["in"] == 0:
+        if imported is None and pipe.counts["in"] == 0:
             notes = [f"{p}: no MAVLink frames received in it to replay (a replay's own output "
                      "log holds none: replay the log it was made from)", *notes]
         if notes:
@@ -134,14 +145,14 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     return summary
 
 
-def _references(p: Path, dataflash, logger, truth: list) -> tuple[dict, list[str]]:
+def _references(p: Path, imported, logger, truth: list) -> tuple[dict, list[str]]:
     """The log's reference solutions by source (written to the output log); a tlog's truth is
     added to ``truth``."""
     from .io.convert import log_reference
     refs: dict[str, list] = {}
     notes: list[str] = []
-    if dataflash is not None:
-        for r in dataflash.references():
+    if imported is not None:
+        for r in imported.references():
             refs.setdefault(r.source, []).append(r)
     elif p.suffix.lower() == ".tlog":
         from .io.tlogref import references_from_tlog

@@ -1,4 +1,4 @@
-"""``navsvc convert``: an ArduPilot log to an MCAP log, without running the filter.
+"""``navsvc convert``: an ArduPilot or PX4 log to an MCAP log, without running the filter.
 
 The MCAP holds what the importer made of the log, on the logger's topics
 (``/imu``, ``/gnss`` + ``/gnss/fix``, ``/truth`` + ``/truth/fix``), and the log's
@@ -13,6 +13,10 @@ reference solutions each on their own topics:
 ``GLOBAL_POSITION_INT``, ``LOCAL_POSITION_NED``), so Foxglove's map shows the
 GPS, the truth and the autopilot's EKF side by side. The import report goes
 into the ``import`` metadata record and, as text, on ``/log``.
+
+A PX4 ``.ulg`` also has every topic of the log on ``/px4/<topic>`` (schema
+``px4.<topic>``, arrays and structs nested as Foxglove's plots address them:
+``/px4/sensor_combined.gyro_rad[0]``) and PX4's text on ``/px4/log``.
 
 A ``.tlog``'s IMU and GNSS are decoded by :mod:`navsvc.io.codec` (as the live
 service would decode them); its references and truth by
@@ -31,16 +35,19 @@ from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from .dataflash import DataflashConfig, ImportReport, open_dataflash
 from .mcaplog import McapLogger, flatten, run_metadata
-from .schemas import LOCATION_FIX, dataclass_schema
+from .schemas import LOCATION_FIX, LOG, dataclass_schema
 from .tlogref import references_from_tlog
 
 REFERENCE_TOPIC = "/reference/{source}"
 REFERENCE_FIX_TOPIC = "/reference/{source}/fix"
 DATAFLASH_SUFFIXES = (".bin",)
 TLOG_SUFFIXES = (".tlog",)
+ULOG_SUFFIXES = (".ulg",)
 _UNTIMED_TRUTH = (108, 164)  # SIM_STATE, SIMSTATE
 _FIELDS = tuple(f.name for f in dataclasses.fields(ReferenceSample))
 _REFERENCE_SCHEMA = dataclass_schema(ReferenceSample)
+# a log's own topics carry their fields as the log names them: no schema beyond "an object"
+_LOG_TOPIC_SCHEMA = {"type": "object"}
 
 
 def log_reference(logger: McapLogger, ref: ReferenceSample) -> None:
@@ -100,8 +107,12 @@ def report_metadata(report: ImportReport) -> dict[str, str]:
     return flatten({k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()})
 
 
-def convert(path: str | Path, output: str | Path, config: DataflashConfig | None = None) -> tuple[Path, str, int]:
-    """Convert an ArduPilot ``.BIN`` or ``.tlog`` to MCAP (``config``: which instances of a ``.BIN``).
+def convert(path: str | Path, output: str | Path, config: DataflashConfig | None = None,
+            overrides: list[str] = ()) -> tuple[Path, str, int]:
+    """Convert an ArduPilot ``.BIN`` or ``.tlog``, or a PX4 ``.ulg``, to MCAP.
+
+    ``config`` says which instances of a ``.BIN`` to use; ``overrides``
+    (``key=value``) configure the importer of the log's kind instead.
 
     Returns
     -------
@@ -113,10 +124,19 @@ def convert(path: str | Path, output: str | Path, config: DataflashConfig | None
     suffix = path.suffix.lower()
     if Path(output).suffix.lower() != ".mcap":
         raise InputError(f"{output}: convert writes MCAP: name the output FILE.mcap")
+    extra = iter(())
     if suffix in DATAFLASH_SUFFIXES:
+        if config is None:
+            config = build(DataflashConfig, apply_overrides({}, list(overrides)), source="--set")
         log = open_dataflash(path, config)
         samples, refs, summary = log.samples(), log.references(), log.report.summary()
         meta = {"import": report_metadata(log.report)}
+    elif suffix in ULOG_SUFFIXES:
+        from .ulog import UlogConfig, every_topic, open_ulog
+        log = open_ulog(path, build(UlogConfig, apply_overrides({}, list(overrides)), source="--set"))
+        samples, refs, summary = log.samples(), log.references(), log.report.summary()
+        meta = {"import": report_metadata(log.report)}
+        extra = every_topic(log.ulog)
     elif suffix in TLOG_SUFFIXES:
         found = references_from_tlog(path)
         sensors, counts = tlog_sensor_samples(path)
@@ -127,25 +147,29 @@ def convert(path: str | Path, output: str | Path, config: DataflashConfig | None
         meta = {"import": flatten({"path": str(path), "codec": dict(counts), "used": found.used,
                                    "notes": list(found.notes)})}
     else:
-        raise InputError(f"{path}: convert reads ArduPilot .BIN or .tlog logs, not {path.suffix or 'this file'}")
+        raise InputError(f"{path}: convert reads ArduPilot .BIN or .tlog and PX4 .ulg logs, "
+                         f"not {path.suffix or 'this file'}")
     meta.update(run_metadata(command="convert", source=str(path)))
     with McapLogger(output, meta) as logger:
         first = True
-        for item in heapq.merge(samples, refs, key=lambda s: s.time_us):
+        ours = ((s.time_us, s) for s in heapq.merge(samples, refs, key=lambda s: s.time_us))
+        for entry in heapq.merge(ours, extra, key=lambda x: x[0]):
             if first:
-                logger.text(item.time_us, "info", summary, name="navsvc.convert")
+                logger.text(entry[0], "info", summary, name="navsvc.convert")
                 first = False
-            if isinstance(item, ReferenceSample):
-                log_reference(logger, item)
+            if len(entry) == 4:  # a log's topic as it is: time, topic, schema name, message
+                t, topic, schema_name, msg = entry
+                logger.json(topic, t, msg, schema_name, _LOG_TOPIC_SCHEMA if topic != "/px4/log" else LOG)
+            elif isinstance(entry[1], ReferenceSample):
+                log_reference(logger, entry[1])
             else:
-                log_sample(logger, item)
+                log_sample(logger, entry[1])
         return logger.path, summary, logger.messages_written
 
 
 def convert_command(args) -> int:
     """``navsvc convert LOG -o OUT.mcap``: print what was used and skipped, and the output."""
-    cfg = build(DataflashConfig, apply_overrides({}, args.set), source="--set")
-    out, summary, n = convert(args.log, args.output, cfg)
+    out, summary, n = convert(args.log, args.output, overrides=args.set)
     print(summary)
     print(f"wrote {out}: {n} messages")
     return 0
