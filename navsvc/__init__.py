@@ -32,6 +32,51 @@ Layering
     ``strapdown``, ``error_models``, ``kalman``, ``filter``) imports no
     pymavlink, mcap, socket or clock. ``navsvc.io`` holds everything that
     touches the outside world.
+
+The embedding API
+-----------------
+The names in ``__all__`` are navsvc's public Python API::
+
+    from navsvc import Navigator, FilterConfig, ImuSample, GnssFix
+
+    nav = Navigator(FilterConfig.from_mapping({"gps": {"latency_s": 0.1}}))
+    sol = nav.add_imu(ImuSample(time_us, gyro_b, accel_b))   # NavSolution, or None while aligning
+    report = nav.add_gnss(GnssFix(time_us, 3, lat_rad, lon_rad, alt_m, (vn, ve), vd))  # FixReport
+
+They follow semantic versioning from 0.2.0, the first version with them:
+within a major version (and, while it is 0, a minor one) a name in
+``__all__`` is neither removed nor renamed, a method keeps its signature, a
+sample's fields keep their names, order and units, and new fields come last
+with defaults; a release that breaks one of these raises the major (while 0,
+the minor) number and says what broke in the README. Everything
+else (modules, private names, the MCAP topics' extra fields) may change in
+any release. They are imported on first use, so ``import navsvc`` stays
+cheap (no numba compilation until a Navigator is made).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
+
+# public name -> module that defines it (imported lazily by __getattr__)
+_PUBLIC = {
+    "Navigator": "filter", "FilterConfig": "filter",
+    "ImuSample": "types", "GnssFix": "types", "TruthSample": "types", "ReferenceSample": "types",
+    "NavSolution": "types", "NavMode": "types", "FixReport": "types", "FixOutcome": "types",
+    "FilterStatus": "types", "NavEvent": "types", "EventKind": "types", "FixType": "types",
+    "NavsvcError": "errors", "ConfigError": "errors", "InputError": "errors",
+}
+__all__ = sorted(_PUBLIC) + ["__version__"]
+
+
+def __getattr__(name: str):
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'navsvc' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # the next access skips this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_PUBLIC))
