@@ -44,25 +44,43 @@ def recorded_config(path: Path) -> dict | None:
 
 
 class _Progress:
-    def __init__(self, total: int, enabled: bool):
-        self.total, self.enabled = total, enabled and sys.stderr.isatty() and total > 0
-        self._last = 0.0
+    """A progress bar on a terminal, by log time (``by="time"``) or by bytes of a file read.
 
-    def tick(self, done: int) -> None:
+    A navsvc MCAP holds far more than the raw frames fed back (compressed, with
+    solutions and status), so its bytes say little: its log time does.
+    """
+
+    def __init__(self, start: int | None, end: int | None, enabled: bool, by: str = "time",
+                 stream=None):
+        self.stream = stream or sys.stderr
+        self.lo, self.hi, self.by = start or 0, end or 0, by
+        self.enabled = enabled and self.stream.isatty() and self.hi > self.lo
+        self._last = 0.0
+        self.pos = self.lo
+
+    def tick(self, pos: int) -> None:
+        self.pos = pos
         if not self.enabled:
             return
         now = time.monotonic()
         if now - self._last < 0.2:
             return
         self._last = now
-        frac = min(1.0, done / self.total)
+        self._draw()
+
+    def _draw(self) -> None:
+        frac = min(1.0, max(0.0, (self.pos - self.lo) / (self.hi - self.lo)))
         bar = "#" * int(frac * 30)
-        sys.stderr.write(f"\rreplay [{bar:<30}] {frac * 100:5.1f}%")
-        sys.stderr.flush()
+        where = (f" {(self.pos - self.lo) / 1e6:.1f}/{(self.hi - self.lo) / 1e6:.1f} s"
+                 if self.by == "time" else "")
+        self.stream.write(f"\rreplay [{bar:<30}] {frac * 100:5.1f}%{where}")
+        self.stream.flush()
 
     def end(self) -> None:
         if self.enabled:
-            sys.stderr.write("\r" + " " * 50 + "\r")
+            self._draw()  # where it ended: 100 % unless the log stopped short of its span
+            self.stream.write("\r" + " " * 64 + "\r")
+            self.stream.flush()
 
 
 def open_imported(p: Path):
@@ -115,16 +133,21 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         reader = None
         if suffix == ".mcap":
             reader = LogReader(p)
-            _replay_frames(pipe, mcap_frames(reader), pacer, quiet, p.stat().st_size)
+            prog = _Progress(reader.start_time_us, reader.end_time_us, not quiet)
+            _replay_frames(pipe, mcap_frames(reader), pacer, prog)
         elif imported is None:
-            _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size)
+            # a tlog is its frames, each after an 8-byte time: its bytes count them
+            _replay_frames(pipe, file_frames(str(p)), pacer, _Progress(0, p.stat().st_size, not quiet, by="bytes"))
         else:
+            prog = _Progress(imported.report.start_us, imported.report.end_us, not quiet)
             for s in imported.samples():
                 if pacer is not None:
                     pacer.wait(s.time_us)
                 pipe.on_sample(s)
+                prog.tick(s.time_us)
                 if isinstance(s, TruthSample):
                     truth.append(s)
+            prog.end()
         summary = pipe.summary()
         refs, notes = _references(p, imported, logger, truth)
         if refs or truth:
@@ -173,25 +196,35 @@ def _compare(track: list, refs: dict, truth: list) -> dict:
                         track_of(truth) if truth else None)
 
 
-def _replay_frames(pipe: Pipeline, frames, pacer, quiet: bool, size: int) -> None:
-    # progress by message count is unknown up front; bytes fed against the file size is close
-    prog = _Progress(size, not quiet)
+def _replay_frames(pipe: Pipeline, frames, pacer, prog: _Progress | None = None) -> None:
+    """Feed recorded frames, paced by ``pacer`` if given, moving ``prog`` along."""
+    by_bytes = prog is not None and prog.by == "bytes"
     if pacer is not None:
+        fed = 0
         for t, frame in frames:
             pacer.wait(t)
             pipe.feed(frame, "in")
+            if prog is not None:
+                fed += len(frame) + 8
+                prog.tick(fed if by_bytes else t)
+        if prog is not None:
+            prog.end()
         return
     fed = 0
     batch: list[bytes] = []
-    for _t, frame in frames:
+    t = 0
+    for t, frame in frames:
         batch.append(frame)
         if len(batch) == _BATCH:
             pipe.feed_frames(batch)
-            fed += sum(map(len, batch)) + 24 * _BATCH
+            if prog is not None:
+                fed += sum(map(len, batch)) + 8 * _BATCH
+                prog.tick(fed if by_bytes else t)
             batch = []
-            prog.tick(fed)
     pipe.feed_frames(batch)
-    prog.end()
+    if prog is not None:
+        prog.tick(prog.hi if by_bytes else t)
+        prog.end()
 
 
 # frames fed at a time: enough that the per-call costs vanish, few enough that the

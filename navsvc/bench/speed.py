@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import print_table, write_json
+from ..errors import NavsvcError
 from ..io.mcaplog import McapLogger
 
 
@@ -75,7 +76,7 @@ def time_stages(log: Path) -> dict[str, float]:
     t_read = time.perf_counter() - t0
     pipe = Pipeline(load_config(overrides=["output.log_raw=false", "output.log_decoded=false"]), None)
     t0 = time.perf_counter()
-    _replay_frames(pipe, file_frames(str(log)), None, True, 0)
+    _replay_frames(pipe, file_frames(str(log)), None)
     t_pipe = time.perf_counter() - t0
     return {"read": t_read, "read+pipeline": t_pipe}
 
@@ -157,7 +158,17 @@ def peak_memory_mb(minutes: float, imu_hz: float) -> tuple[float, int]:
         return int(res.stdout.split()[-1]) / 1024.0, n_imu
 
 
+def _need_filterpy() -> None:
+    """The straightforward pipeline is built on filterpy, which navsvc itself does not need."""
+    try:
+        import filterpy  # noqa: F401
+    except ImportError:
+        raise NavsvcError("bench speed compares with a filterpy pipeline: "
+                          "pip install 'navsvc[bench]' (or pip install filterpy)") from None
+
+
 def run(args) -> int:
+    _need_filterpy()
     minutes = 2.0 if args.quick else 10.0
     mem_minutes = 5.0 if args.quick else 60.0
     with tempfile.TemporaryDirectory() as d:
