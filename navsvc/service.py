@@ -372,7 +372,7 @@ class Pipeline:
 
     def _events(self) -> None:
         for ev in self.nav.drain_events():
-            self._emit([self.encoder.event(ev)])
+            self._emit(self.encoder.event(ev))
             if self.logger:
                 self.logger.event(ev)
 

@@ -884,6 +884,7 @@ class Encoder:
         self._key = cfg.key_bytes()
         self.unix_offset_us = unix_offset_us
         self._seq = 0
+        self._text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self._sign_ts = 0
         self._pos_rate = Every(cfg.local_position_hz)
         self._status_rate = Every(cfg.estimator_status_hz)
@@ -1015,17 +1016,39 @@ class Encoder:
             int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
             _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)]
 
-    def event(self, ev: NavEvent) -> bytes:
-        """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
-        text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
+    def event(self, ev: NavEvent) -> list[bytes]:
+        """STATUSTEXT frames for a mode change: one for a text of up to 50 bytes; a longer one
+        in MAVLink 2 chunks of 50 sharing a non-zero ``id``, numbered by ``chunk_seq``, the
+        last shorter than 50 (an empty one after a text that fills its last chunk), as
+        QGroundControl and MAVProxy join them."""
+        text = ev.text or ev.kind.value
         # an event kind added later still goes out, as INFO
         severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)
-        return self.pack("STATUSTEXT", (severity, text, 0, 0), ev.time_us)
+        chunks = _utf8_chunks(text, 50)
+        if len(chunks) == 1:
+            return [self.pack("STATUSTEXT", (severity, chunks[0], 0, 0), ev.time_us)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        self._text_id = self._text_id % 0xFFFF + 1
+        return [self.pack("STATUSTEXT", (severity, c, self._text_id, k), ev.time_us) for k, c in enumerate(chunks)]
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:
         """COMMAND_ACK, e.g. for a MAV_CMD_REQUEST_MESSAGE we answered (result 0 = accepted)."""
         return self.pack("COMMAND_ACK", (command, result, 0, 0, target_sysid, target_compid), time_us)
+
+
+def _utf8_chunks(text: str, size: int) -> list[bytes]:
+    """``text`` as UTF-8 in pieces of at most ``size`` bytes, none splitting a character."""
+    out, cur = [], b""
+    for ch in text:
+        b = ch.encode("utf-8", "replace")
+        if len(cur) + len(b) > size:
+            out.append(cur)
+            cur = b""
+        cur += b
+    out.append(cur)
+    return out
 
 
 def decode_message(frame: bytes):

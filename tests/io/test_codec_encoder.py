@@ -5,7 +5,7 @@ import math
 
 import pytest
 
-from navsvc.io.codec import CodecConfig, Encoder
+from navsvc.io.codec import CodecConfig, Encoder, _utf8_chunks
 from navsvc.rotation import euler_to_quat
 from navsvc.types import EventKind, FilterStatus, NavEvent, NavMode, NavSolution
 
@@ -86,11 +86,34 @@ def test_heartbeat_origin_statustext_ack():
     assert m.type == 18 and m.autopilot == 8 and m.mavlink_version == 3
     o = parse(enc.origin(math.radians(-33.5), math.radians(151.2), 57.25, 5_000_000))[0]
     assert (o.latitude, o.longitude, o.altitude, o.time_usec) == (round(-33.5e7), round(151.2e7), 57250, 5_000_000)
-    long_text = "prediction mode: GPS lost for more than three seconds now, dead reckoning"
-    st = parse(enc.event(NavEvent(6_000_000, EventKind.PREDICTION, long_text)))[0]
-    assert st.text == long_text[:50] and st.severity == 4
+    short = parse(enc.event(NavEvent(6_000_000, EventKind.PREDICTION, "prediction mode"))[0])[0]
+    assert (short.text, short.id, short.chunk_seq, short.severity) == ("prediction mode", 0, 0, 4)
     ack = parse(enc.command_ack(512, 0, 255, 190, 6_000_000))[0]
     assert (ack.command, ack.result, ack.target_system, ack.target_component) == (512, 0, 255, 190)
+
+
+@pytest.mark.parametrize("n", [50, 51, 100, 130])
+def test_a_long_statustext_goes_in_chunks_that_pymavlink_reads_back(n):
+    enc = Encoder(CodecConfig())
+    text = ("reset to gps: INS 12.3 m from the fix, heading -5.8 deg; " * 3)[:n]
+    frames = enc.event(NavEvent(6_000_000, EventKind.RESET, text))
+    msgs = [parse(f)[0] for f in frames]
+    if n <= 50:
+        assert len(msgs) == 1 and msgs[0].id == 0 and msgs[0].text == text
+        return
+    assert len({m.id for m in msgs}) == 1 and msgs[0].id != 0
+    assert [m.chunk_seq for m in msgs] == list(range(len(msgs)))
+    assert "".join(m.text for m in msgs) == text
+    assert len(msgs[-1].text) < 50  # the reader knows it has the whole text
+    again = [parse(f)[0] for f in enc.event(NavEvent(7_000_000, EventKind.RESET, text))]
+    assert again[0].id != msgs[0].id
+
+
+def test_statustext_chunks_do_not_split_a_character():
+    text = "x" + "°" * 40  # 81 bytes: a cut at byte 50 would halve a character
+    parts = _utf8_chunks(text, 50)
+    assert [len(p) for p in parts] == [49, 32] and "".join(p.decode("utf-8") for p in parts) == text
+    assert len(Encoder(CodecConfig()).event(NavEvent(1, EventKind.RESET, text))) == 2
 
 
 def test_signed_output_verifies_with_pymavlink():
