@@ -24,7 +24,7 @@ import numpy as np
 
 from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
-from .errors import InputError
+from .errors import ConfigError, InputError, LinkError
 from .filter import FilterConfig, Navigator
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
@@ -466,9 +466,29 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
-def open_link(connection: str):
-    """A live MAVLink link for a pymavlink connection string (udpin:, udpout:, tcp:, tcpin:, serial)."""
+# pymavlink connection kinds navsvc does not open, and what to use instead
+_REFUSED_KINDS = {
+    "udpbcast": "broadcast output is not supported: name the ground station (udpout:HOST:PORT) "
+                "or let it connect (udpin:0.0.0.0:PORT)",
+    "mcast": "multicast is not supported: use udpin:0.0.0.0:PORT or udpout:HOST:PORT",
+}
+
+
+def open_link(connection: str, baud: int | None = None):
+    """A live MAVLink link for a pymavlink connection string (udpin:, udpout:, tcp:, tcpin:, serial).
+
+    ``baud`` (``--baudrate``) applies to a serial ``DEVICE`` given without its own ``,BAUD``.
+    """
     from .io.links import MavlinkLink
+    kind, sep, rest = connection.partition(":")
+    if sep and kind in _REFUSED_KINDS:
+        raise LinkError(f"{connection}: {_REFUSED_KINDS[kind]}")
+    if baud is not None:
+        if baud <= 0:
+            raise ConfigError(f"--baudrate {baud}: must be a positive number of bit/s")
+        serial = not (sep and kind.isalpha())
+        if serial and "," not in connection:
+            connection = f"{connection},{baud}"
     return MavlinkLink(connection)
 
 
@@ -569,9 +589,10 @@ class _Stop:
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
-        out_links=None, in_link=None) -> dict:
+        out_links=None, in_link=None, baud: int | None = None) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
+    ``baud`` is the serial links' bit rate where their connection strings give none.
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
     (the in-memory seam tests use). Returns the summary.
     """
@@ -585,8 +606,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         elif Path(source).suffix.lower() in (".mcap", ".tlog"):  # a serial device path is a link
             frames = file_frames(source)
         else:
-            link = open_link(source)
-    links = list(out_links) if out_links is not None else [open_link(o) for o in outputs]
+            link = open_link(source, baud)
+    links = list(out_links) if out_links is not None else [open_link(o, baud) for o in outputs]
 
     def send(frame: bytes) -> None:
         for lk in links:
@@ -651,10 +672,15 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
 
 
 def run_command(args) -> int:
-    config = load_config(args.config, args.set)
+    # --sysid/--compid are codec.own_sysid/own_compid; a --set of those still wins
+    ids = [f"codec.own_{k}={v}" for k, v in (("sysid", getattr(args, "sysid", None)),
+                                            ("compid", getattr(args, "compid", None))) if v is not None]
+    overrides = [*ids, *args.set]
+    config = load_config(args.config, overrides)
     log = None if args.no_log else args.log
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
-                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=args.set)
+                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=overrides,
+                  baud=getattr(args, "baudrate", None))
     print(format_summary(summary))
     return 0
 
