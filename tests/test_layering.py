@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "navsvc"
-CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "strapdown",
+CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", "strapdown",
         "error_models", "kalman", "filter"]
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",
              "navsvc.io", "sitl", "threading"}
