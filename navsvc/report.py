@@ -1,16 +1,26 @@
-"""``navsvc report LOG.mcap -o DIR``: the figures and summary a navigation engineer expects.
+"""``navsvc report LOG -o DIR``: the figures and summary a navigation engineer expects.
 
-Figures (PNG): ``trajectory`` (truth, GPS, solution on a local NED map in
-metres), ``position_error``, ``velocity_error`` and ``attitude_error`` per axis
+``LOG`` is an MCAP of navsvc, or a flight log (``.BIN``, ``.ulg``, ``.tlog``)
+that is replayed on the fly into ``DIR/replay.mcap`` first.
+
+Figures (PNG), on the log's own time axis (seconds since the autopilot booted):
+``trajectory`` (truth, GPS, solution and the autopilot's own estimates --
+EKF3 ``XKF1``, EKF2 ``EKF2``, ... -- on a local NED map in metres),
+``position_error``, ``velocity_error`` and ``attitude_error`` per axis
 against time with the +-3-sigma envelope and GPS outages shaded (the
-paper's Fig. 4),
-``biases`` (estimated, and true when the log has ``/truth/biases``),
-``innovations`` (each component with its +-3-sigma gate, and the test
-ratios against the gate of 1), ``mode`` (mode timeline and fix outcomes).
-Summary: ``summary.md`` and ``summary.json`` (duration, messages, time per
+paper's Fig. 4), the autopilot's own error beside navsvc's where the log has
+both truth and a reference; ``position_vs_reference`` and
+``attitude_vs_reference`` (navsvc minus each autopilot estimate, with
+navsvc's +-3 sigma), ``biases`` (estimated with their +-3-sigma band, and
+true when the log has ``/truth/biases``), ``innovations`` (each component
+with its +-3-sigma gate, and the test ratios against the gate of 1),
+``mode`` (mode timeline and fix outcomes).
+Summary: ``summary.md``, ``summary.json`` (duration, messages, time per
 mode, fix outcomes, and against truth: RMS, CEP50/95, max, the error at the
-end of each GPS outage; ``summary.json`` also carries the service's own
-``/navsvc/summary`` when the log has one).
+end of each GPS outage; the side-by-side comparison with the references;
+``summary.json`` also carries the service's own ``/navsvc/summary`` when the
+log has one), and ``index.html``: the tables and every figure in one file
+(the pictures inside it), to open or send.
 
 Truth is interpolated linearly to the solution times; errors are taken only
 where a solution has a position (aided or prediction mode) inside the span of
@@ -32,7 +42,7 @@ import numpy as np
 
 from . import metrics
 from .earth import LocalFrame
-from .errors import LogError
+from .errors import InputError, LogError
 from .io.mcapread import LogReader
 from .types import FixOutcome, NavMode
 
@@ -40,7 +50,11 @@ _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
 _PLOT_POINTS = 20_000  # per line: more only slows matplotlib down (metrics use every epoch)
 _TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc/event", "/truth/biases",
-           "/navsvc/summary"]
+           "/navsvc/summary", "/navsvc/filter"]
+_REFERENCE_PREFIX = "/reference/"
+# the autopilot's filter first: the one a reader compares with
+_REFERENCE_ORDER = ("XKF1", "NKF1", "EKF2")
+REPLAYED_SUFFIXES = (".bin", ".ulg", ".tlog")
 
 
 # --------------------------------------------------------------------------- metrics
@@ -143,15 +157,24 @@ class LogData:
     service_summary: dict | None  # the service's own end-of-run summary, when it wrote one
     origin: tuple[float, float, float] | None
     t0_us: int
+    refs: dict  # source (XKF1, EKF2, POS, ...) -> _Series of the autopilot's solutions
+    filt: _Series  # the filter's bias estimates with their 1-sigma (/navsvc/filter)
 
 
 def load(path: str | Path) -> LogData:
     """Read the topics of a report from ``path`` (one pass)."""
     reader = LogReader(path)
-    sol, truth, gnss, fixes, biases = _Series(), _Series(), _Series(), _Series(), _Series()
+    sol, truth, gnss, fixes, biases, filt = _Series(), _Series(), _Series(), _Series(), _Series(), _Series()
     events = []
     service_summary = None
-    for topic, t, d in reader.messages(_TOPICS):
+    ref_topics = sorted(t for t in reader.topics() if t.startswith(_REFERENCE_PREFIX) and t.count("/") == 2)
+    refs: dict[str, _Series] = {}
+    for topic, t, d in reader.messages(_TOPICS + ref_topics):
+        if topic.startswith(_REFERENCE_PREFIX):
+            refs.setdefault(topic[len(_REFERENCE_PREFIX):], _Series()).add(
+                t=t, lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]), vel=_vec(d.get("vel_n")),
+                q=_vec(d.get("quat_nb"), 4))
+            continue
         if topic == "/navsvc/solution":
             sol.add(t=t, mode=d["mode"], lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]),
                     sp=_vec(d["pos_sigma_m"]), vel=_vec(d["vel_n"]), sv=_vec(d["vel_sigma_m_s"]),
@@ -173,6 +196,12 @@ def load(path: str | Path) -> LogData:
             biases.add(t=t, bg=_vec(d["gyro_bias_b"]), ba=_vec(d["accel_bias_b"]))
         elif topic == "/navsvc/summary":
             service_summary = d
+        elif topic == "/navsvc/filter" and "p_diag" in d and "gyro_bias_b" in d:
+            p = d["p_diag"]
+            keys = [f"{k}_bias_{a}" for k in ("gyro", "accel") for a in "xyz"]
+            if all(k in p for k in keys):
+                sd = [math.sqrt(max(_nan(p[k]), 0.0)) for k in keys]
+                filt.add(t=t, bg=_vec(d["gyro_bias_b"]), ba=_vec(d["accel_bias_b"]), sbg=sd[:3], sba=sd[3:])
     origin = None
     for s in (truth, sol, gnss):
         lat, lon, alt = s.a("lat"), s.a("lon"), s.a("alt")
@@ -183,9 +212,11 @@ def load(path: str | Path) -> LogData:
             break
     starts = [int(s.a("t")[0]) for s in (sol, truth, gnss, fixes) if len(s)]
     t0 = min(starts) if starts else (reader.start_time_us or 0)
+    order = sorted(refs, key=lambda k: (_REFERENCE_ORDER.index(k) if k in _REFERENCE_ORDER else 99, k))
+    refs = {k: refs[k] for k in order}
     data = LogData(reader, sol, truth, gnss, fixes, biases, [((t - t0) / 1e6, x) for t, x in events],
-                   service_summary, origin, t0)
-    for s in (sol, truth, gnss):
+                   service_summary, origin, t0, refs, filt)
+    for s in (sol, truth, gnss, *refs.values()):
         _local(s, origin)
     return data
 
@@ -235,6 +266,7 @@ def analyse(data: LogData) -> dict:
     gaps = outages(data.gnss.a("t").astype(np.int64), data.t0_us, end_us)
     out["gps_outages"] = [{"start_s": (a - data.t0_us) / 1e6, "end_s": (b - data.t0_us) / 1e6,
                            "length_s": (b - a) / 1e6} for a, b in gaps]
+    out["comparison"] = _comparison(data)
     err = errors(data)
     if err is None:
         out["vs_truth"] = None
@@ -263,6 +295,20 @@ def analyse(data: LogData) -> dict:
         "outage_end": outage_end,
     }
     return out
+
+
+def _comparison(data: LogData) -> dict:
+    """The side-by-side table: the replay's own when the log has it (what it printed), else
+    navsvc, the references and the truth compared here, by the same function."""
+    own = (data.service_summary or {}).get("comparison")
+    if own:
+        return own
+    if not data.refs:
+        return {}
+    from .compare import side_by_side
+    positioned = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) if len(data.sol) else None
+    return side_by_side(_track(data.sol, positioned), {k: _track(v) for k, v in data.refs.items()},
+                        _track(data.truth) if len(data.truth) > 1 else None)
 
 
 def _duration_s(r: LogReader, t0_us: int, end_us: int) -> float:
@@ -309,19 +355,34 @@ def attitude_errors(data: LogData):
         return None
     order, tt, st, use = span
     tq = data.truth.a("q")[order]
-    sq = data.sol.a("q")[use]
-    t = st[use]
-    if not t.size or not np.isfinite(tq).all():
+    if not use.any() or not np.isfinite(tq).all():
         return None
-    i = np.clip(np.searchsorted(tt, t), 1, len(tt) - 1)
-    q0, q1 = tq[i - 1], tq[i]
+    t, err, keep = attitude_difference(st[use], data.sol.a("q")[use], tt, tq)
+    return t, err, data.sol.a("sa")[use][keep]
+
+
+def attitude_difference(t, q, t_ref, q_ref, max_gap_us: int = 1_000_000):
+    """``q`` relative to ``q_ref`` as (roll, pitch, yaw) of ``q_ref^-1 * q``, rad, at the times ``t``.
+
+    ``q_ref`` is interpolated component-wise (same hemisphere) and renormalised
+    at each ``t`` inside its span and not inside a gap longer than ``max_gap_us``.
+    Returns ``(t kept, err (m, 3), index into t of the kept epochs)``.
+    """
+    t = np.asarray(t, dtype=float)
+    good = np.isfinite(q_ref).all(axis=1)
+    t_ref, q_ref = np.asarray(t_ref, dtype=float)[good], q_ref[good]
+    if len(t_ref) < 2 or not len(t):
+        return np.empty(0), np.empty((0, 3)), np.empty(0, dtype=int)
+    i = np.clip(np.searchsorted(t_ref, t), 1, len(t_ref) - 1)
+    inside = (t >= t_ref[0]) & (t <= t_ref[-1]) & (t_ref[i] - t_ref[i - 1] <= max_gap_us)
+    q0, q1 = q_ref[i - 1], q_ref[i]
     q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)  # the same hemisphere
-    f = ((t - tt[i - 1]) / np.maximum(tt[i] - tt[i - 1], 1))[:, None]
+    f = ((t - t_ref[i - 1]) / np.maximum(t_ref[i] - t_ref[i - 1], 1))[:, None]
     qt = q0 + f * (q1 - q0)
     qt /= np.linalg.norm(qt, axis=1)[:, None]
-    # q_err = conj(q_true) * q_sol, then ZYX Euler angles of the (small) error rotation
+    # q_err = conj(q_ref) * q, then ZYX Euler angles of the (small) error rotation
     w1, x1, y1, z1 = qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]
-    w2, x2, y2, z2 = sq[:, 0], sq[:, 1], sq[:, 2], sq[:, 3]
+    w2, x2, y2, z2 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
     w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
     x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
     y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
@@ -330,9 +391,50 @@ def attitude_errors(data: LogData):
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     err = np.column_stack([roll, pitch, yaw])
-    ok = np.isfinite(err).all(axis=1)
-    sa = data.sol.a("sa")[use]
-    return t[ok], err[ok], sa[ok]
+    keep = np.nonzero(inside & np.isfinite(err).all(axis=1))[0]
+    return t[keep], err[keep], keep
+
+
+def _track(s: _Series, positioned: np.ndarray | None = None):
+    """The geodetic track of a series (only ``positioned`` epochs if given)."""
+    from .compare import Track
+    t = s.a("t").astype(np.int64)
+    pos = np.column_stack([s.a("lat"), s.a("lon"), s.a("alt")]) if len(s) else np.zeros((0, 3))
+    ok = np.isfinite(pos).all(axis=1) if len(s) else np.zeros(0, bool)
+    if positioned is not None:
+        ok &= positioned
+    t, pos = t[ok], pos[ok]
+    keep = np.concatenate(([True], np.diff(t) > 0)) if len(t) else np.zeros(0, bool)
+    return Track(t[keep], pos[keep])
+
+
+def reference_errors(data: LogData) -> dict:
+    """For each reference: navsvc minus it at navsvc's epochs ``(t_us, err_ned, navsvc 1-sigma)``,
+    and, with truth, it minus the truth ``(t_us, err_ned)``, through :func:`navsvc.compare.error_series`."""
+    from .compare import error_series
+    out: dict = {}
+    if not data.refs:
+        return out
+    positioned = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) if len(data.sol) else None
+    sol = _track(data.sol, positioned)
+    sol_t = data.sol.a("t").astype(np.int64)
+    truth = _track(data.truth) if len(data.truth) > 1 else None
+    for name, ref in data.refs.items():
+        rt = _track(ref)
+        if len(rt) < 2:
+            continue
+        entry = {}
+        t, err = error_series(sol, rt)
+        if len(t):
+            idx = np.searchsorted(sol_t, t)
+            entry["vs_navsvc"] = (t, err, data.sol.a("sp")[idx])
+        if truth is not None:
+            t2, err2 = error_series(rt, truth)
+            if len(t2):
+                entry["vs_truth"] = (t2, err2)
+        if entry:
+            out[name] = entry
+    return out
 
 
 def errors(data: LogData):
@@ -369,14 +471,24 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     written = []
 
     def save(fig, name):
+        from matplotlib.ticker import MaxNLocator
         fig.tight_layout()
+        for ax in fig.axes:  # the log's seconds as they are (a SITL clock can read ~1.7e9 s): no offset
+            ax.ticklabel_format(axis="x", useOffset=False, style="plain")
+            if ax.get_xscale() == "linear" and max(abs(x) for x in ax.get_xlim()) >= 1e4:
+                width_in = ax.get_position().width * fig.get_figwidth()
+                ax.xaxis.set_major_locator(MaxNLocator(nbins=max(2, int(width_in / 1.2))))
         fig.savefig(out / f"{name}.png", dpi=110)
         plt.close(fig)
         written.append(f"{name}.png")
 
-    t0 = data.t0_us
-    secs = lambda s: (s.a("t") - t0) / 1e6  # noqa: E731
-    gaps = [(g["start_s"], g["end_s"]) for g in summary["gps_outages"]]
+    # the log's own clock (seconds since the autopilot booted), so times match its other tools
+    t0s = data.t0_us / 1e6
+    secs = lambda s: s.a("t") / 1e6  # noqa: E731
+    gaps = [(g["start_s"] + t0s, g["end_s"] + t0s) for g in summary["gps_outages"]]
+    xlabel = "log time [s] (the autopilot's clock since boot)"
+    ref_err = reference_errors(data)
+    ref_colors = dict(zip(data.refs, ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive")))
 
     def shade(ax):
         for a, b in gaps:
@@ -395,6 +507,9 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         ned[~np.isin(data.sol.a("mode").astype(int), _POSITION_MODES)] = np.nan  # no position yet
         ned = ned[thin(len(ned))]
         ax.plot(ned[:, 1], ned[:, 0], color="tab:blue", lw=1.0, label="solution")
+    for name, ref in data.refs.items():
+        ned = ref.a("ned")[thin(len(ref))]
+        ax.plot(ned[:, 1], ned[:, 0], "--", color=ref_colors.get(name, "0.4"), lw=1.0, label=name)
     if len(data.gnss):
         ned = data.gnss.a("ned")
         ax.plot(ned[:, 1], ned[:, 0], ".", ms=3, color="tab:orange", label="GPS")
@@ -411,38 +526,110 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     if err is not None:
         keep = thin(len(err[0]))
         t_us, pos_err, vel_err, sp, sv = (x[keep] for x in err)
-        t = (t_us - t0) / 1e6
+        t = t_us / 1e6
         for name, e, s, unit in (("position_error", pos_err, sp, "m"), ("velocity_error", vel_err, sv, "m/s")):
             fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
             for k, (ax, axis) in enumerate(zip(axes, "NED")):
                 shade(ax)
-                ax.plot(t, e[:, k], color="tab:blue", lw=0.9, label="error")
-                ax.plot(t, 3 * s[:, k], "--", color="tab:red", lw=0.8, label="+-3 sigma")
+                ax.plot(t, e[:, k], color="tab:blue", lw=0.9, label="navsvc")
+                ax.plot(t, 3 * s[:, k], "--", color="tab:red", lw=0.8, label="navsvc +-3 sigma")
                 ax.plot(t, -3 * s[:, k], "--", color="tab:red", lw=0.8)
+                if name == "position_error":
+                    for ref_name, r in ref_err.items():
+                        if "vs_truth" in r:
+                            rt, re_ = r["vs_truth"]
+                            keep_r = thin(len(rt))
+                            ax.plot(rt[keep_r] / 1e6, re_[keep_r, k], color=ref_colors.get(ref_name, "0.4"),
+                                    lw=0.8, alpha=0.8, label=ref_name)
                 ax.set_ylabel(f"{axis} [{unit}]")
                 ax.grid(True, alpha=0.3)
             axes[0].legend(loc="upper right", fontsize=8)
             axes[0].set_title(f"{name.replace('_', ' ').capitalize()} vs truth (GPS outages shaded)")
-            axes[-1].set_xlabel("time [s]")
+            axes[-1].set_xlabel(xlabel)
             save(fig, name)
 
     att = attitude_errors(data)
     if att is not None:
         keep = thin(len(att[0]))
         t_us, e, sa = (x[keep] for x in att)
-        t = (t_us - t0) / 1e6
+        t = t_us / 1e6
+        span = _truth_span(data)
+        ref_att = {}
+        for ref_name, ref in data.refs.items():
+            rq = ref.a("q")
+            if span is not None and np.isfinite(rq).all(axis=1).any():
+                order, tt, _, _ = span
+                rt_, ra_, _ = attitude_difference(ref.a("t"), rq, tt, data.truth.a("q")[order])
+                if len(rt_):
+                    ref_att[ref_name] = (rt_, ra_)
         fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"))):
             shade(ax)
-            ax.plot(t, np.degrees(e[:, k]), color="tab:blue", lw=0.9, label="error")
-            ax.plot(t, np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8, label="+-3 sigma")
+            ax.plot(t, np.degrees(e[:, k]), color="tab:blue", lw=0.9, label="navsvc")
+            ax.plot(t, np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8, label="navsvc +-3 sigma")
             ax.plot(t, -np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8)
+            for ref_name, (rt_, ra_) in ref_att.items():
+                ax.plot(rt_ / 1e6, np.degrees(ra_[:, k]), color=ref_colors.get(ref_name, "0.4"), lw=0.8,
+                        alpha=0.8, label=ref_name)
             ax.set_ylabel(f"{name} [deg]")
             ax.grid(True, alpha=0.3)
         axes[0].legend(loc="upper right", fontsize=8)
         axes[0].set_title("Attitude error vs truth (GPS outages shaded)")
-        axes[-1].set_xlabel("time [s]")
+        axes[-1].set_xlabel(xlabel)
         save(fig, "attitude_error")
+
+    # navsvc against the autopilot's own estimates (the only comparison a real flight has)
+    vs = {k: v["vs_navsvc"] for k, v in ref_err.items() if "vs_navsvc" in v}
+    if vs:
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        first = True
+        for ref_name, (rt_, re_, sp_) in vs.items():
+            keep_r = thin(len(rt_))
+            for k, (ax, axis) in enumerate(zip(axes, "NED")):
+                if first:
+                    shade(ax)
+                    ax.plot(rt_[keep_r] / 1e6, 3 * sp_[keep_r, k], "--", color="tab:red", lw=0.8,
+                            label="navsvc +-3 sigma")
+                    ax.plot(rt_[keep_r] / 1e6, -3 * sp_[keep_r, k], "--", color="tab:red", lw=0.8)
+                    ax.set_ylabel(f"{axis} [m]")
+                    ax.grid(True, alpha=0.3)
+                ax.plot(rt_[keep_r] / 1e6, re_[keep_r, k], color=ref_colors.get(ref_name, "0.4"), lw=0.9,
+                        label=f"navsvc - {ref_name}")
+            first = False
+        axes[0].legend(loc="upper right", fontsize=8)
+        axes[0].set_title("Position: navsvc minus the autopilot's estimates (GPS outages shaded)")
+        axes[-1].set_xlabel(xlabel)
+        save(fig, "position_vs_reference")
+    positioned = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) if len(data.sol) else None
+    att_vs = {}
+    if positioned is not None and positioned.any():
+        for ref_name, ref in data.refs.items():
+            rq = ref.a("q")
+            if np.isfinite(rq).all(axis=1).any():
+                at, ae, keep_a = attitude_difference(data.sol.a("t")[positioned], data.sol.a("q")[positioned],
+                                                     ref.a("t"), rq)
+                if len(at):
+                    att_vs[ref_name] = (at, ae, data.sol.a("sa")[positioned][keep_a])
+    if att_vs:
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        first = True
+        for ref_name, (at, ae, sa_) in att_vs.items():
+            keep_r = thin(len(at))
+            for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"))):
+                if first:
+                    shade(ax)
+                    ax.plot(at[keep_r] / 1e6, np.degrees(3 * sa_[keep_r, k]), "--", color="tab:red", lw=0.8,
+                            label="navsvc +-3 sigma")
+                    ax.plot(at[keep_r] / 1e6, -np.degrees(3 * sa_[keep_r, k]), "--", color="tab:red", lw=0.8)
+                    ax.set_ylabel(f"{name} [deg]")
+                    ax.grid(True, alpha=0.3)
+                ax.plot(at[keep_r] / 1e6, np.degrees(ae[keep_r, k]), color=ref_colors.get(ref_name, "0.4"),
+                        lw=0.9, label=f"navsvc - {ref_name}")
+            first = False
+        axes[0].legend(loc="upper right", fontsize=8)
+        axes[0].set_title("Attitude: navsvc minus the autopilot's estimates")
+        axes[-1].set_xlabel(xlabel)
+        save(fig, "attitude_vs_reference")
 
     # biases
     if len(data.sol):
@@ -452,21 +639,27 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         ba = data.sol.a("ba")[keep]
         fig, axes = plt.subplots(2, 3, figsize=(11, 6), sharex=True)
         tb = secs(data.biases) if len(data.biases) else None
+        tf = secs(data.filt) if len(data.filt) else None
         for k, axis in enumerate("xyz"):
             for row, est, key, unit in ((0, bg, "bg", "deg/h"), (1, ba, "ba", "m/s^2")):
                 ax = axes[row, k]
                 shade(ax)
+                scale = _RAD_S_TO_DEG_H if key == "bg" else 1.0
+                if tf is not None:  # the filter's own estimate and its +-3 sigma, at the filter log's rate
+                    centre = data.filt.a(key)[:, k] * scale
+                    band = 3 * data.filt.a("s" + key)[:, k] * scale
+                    ax.fill_between(tf, centre - band, centre + band, color="tab:blue", alpha=0.15, lw=0,
+                                    label="+-3 sigma")
                 ax.plot(t, est[:, k], color="tab:blue", lw=0.9, label="estimated")
                 if tb is not None:  # held until the next value: a constant bias is logged once
                     true = data.biases.a(key)[:, k]
-                    scale = _RAD_S_TO_DEG_H if key == "bg" else 1.0
                     ax.step(np.append(tb, max(t[-1], tb[-1])), np.append(true, true[-1]) * scale, "k--",
                             where="post", lw=0.9, label="true")
                 ax.set_title(f"{'gyro' if row == 0 else 'accel'} {axis} [{unit}]", fontsize=9)
                 ax.grid(True, alpha=0.3)
         axes[0, 0].legend(fontsize=8)
         for ax in axes[1]:
-            ax.set_xlabel("time [s]")
+            ax.set_xlabel(xlabel)
         fig.suptitle("Sensor biases" + ("" if tb is not None else " (estimated; no truth biases in the log)"))
         save(fig, "biases")
 
@@ -496,7 +689,7 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         ax.set_ylabel("test ratio", fontsize=8)
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(True, alpha=0.3)
-        ax.set_xlabel("time [s]")
+        ax.set_xlabel(xlabel)
         axes[0].set_title("Innovations with +-3 sigma gates (x: rejected), test ratios against the gate")
         save(fig, "innovations")
 
@@ -512,12 +705,12 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     ax1.grid(True, alpha=0.3)
     shade(ax1)
     for te, text in data.events:
-        ax1.axvline(te, color="0.5", lw=0.6, ls=":")
+        ax1.axvline(te + t0s, color="0.5", lw=0.6, ls=":")
     if len(data.fixes):
         ax2.plot(secs(data.fixes), data.fixes.a("outcome"), "|", ms=8)
     ax2.set_yticks([int(o) for o in FixOutcome], [o.name for o in FixOutcome], fontsize=7)
     ax2.grid(True, alpha=0.3)
-    ax2.set_xlabel("time [s]")
+    ax2.set_xlabel(xlabel)
     ax1.set_title("Mode and GNSS fix outcomes")
     save(fig, "mode")
     return written
@@ -531,59 +724,117 @@ def _fmt(x, unit="", digits=2) -> str:
     return f"{x:.{digits}f}{unit}"
 
 
-def summary_markdown(s: dict) -> str:
-    """``summary.json`` as a readable page."""
+def summary_blocks(s: dict) -> list[tuple]:
+    """``summary.json`` as page blocks: ``("h1"|"h2"|"h3"|"p", text)``, ``("ul", [items])``,
+    ``("table", header, rows)``; :func:`summary_markdown` and :func:`summary_html` render them.
+    Text may hold ``**bold**`` and ```code```."""
     meta = s["metadata"]
-    lines = [f"# navsvc report: {Path(s['log']).name}", ""]
+    out: list[tuple] = [("h1", f"navsvc report: {Path(s['log']).name}")]
     state = "complete" if s["complete"] else "**truncated**"
     if s["damaged"]:
         state += ", **damaged parts skipped**"
-    lines.append(f"- file: {state} ({s['recovered']})")
-    for k in ("scenario", "seed", "version", "git_revision", "source"):
-        if k in meta:
-            lines.append(f"- {k}: {meta[k]}")
-    lines.append(f"- duration: {s['duration_s']:.2f} s, {s['messages']} messages")
-    lines.append(f"- GNSS fixes: {s['fixes']} ("
+    items = [f"file: {state} ({s['recovered']})"]
+    if s.get("replayed_from"):
+        items.append(f"replayed from: {s['replayed_from']}")
+    items += [f"{k}: {meta[k]}" for k in ("scenario", "seed", "version", "git_revision", "source") if k in meta]
+    items.append(f"duration: {s['duration_s']:.2f} s, {s['messages']} messages")
+    items.append(f"GNSS fixes: {s['fixes']} ("
                  + ", ".join(f"{k.lower()} {v}" for k, v in s["fix_outcomes"].items() if v) + ")")
-    lines.append(f"- GPS outages: {len(s['gps_outages'])}"
+    items.append(f"GPS outages: {len(s['gps_outages'])}"
                  + (f" (total {sum(g['length_s'] for g in s['gps_outages']):.1f} s)" if s["gps_outages"] else ""))
-    lines += ["", "## Time per mode", "", "| mode | time [s] |", "|---|---|"]
-    lines += [f"| {m} | {t:.2f} |" for m, t in s["mode_time_s"].items()]
+    out += [("ul", items), ("h2", "Time per mode"),
+            ("table", ["mode", "time [s]"], [[m, f"{t:.2f}"] for m, t in s["mode_time_s"].items()])]
     v = s["vs_truth"]
-    lines += ["", "## Against truth", ""]
+    out.append(("h2", "Against truth"))
     if v is None:
-        lines.append("No truth in the log (or no positioned solution inside its span).")
+        out.append(("p", "No truth in the log (or no positioned solution inside its span)."))
     else:
         n, e, d = v["rms_pos_ned_m"]
-        lines += [f"Over {v['epochs']} solution epochs (truth interpolated to the solution times).", "",
-                  "| metric | value |", "|---|---|",
-                  f"| RMS position N / E / D | {_fmt(n)} / {_fmt(e)} / {_fmt(d)} m |",
-                  f"| RMS horizontal / 3-D | {_fmt(v['rms_horizontal_m'])} / {_fmt(v['rms_3d_m'])} m |",
-                  "| RMS velocity N / E / D | " + " / ".join(_fmt(x, digits=3) for x in v["rms_vel_ned_m_s"])
-                  + " m/s |",
-                  f"| CEP50 / CEP95 | {_fmt(v['cep50_m'])} / {_fmt(v['cep95_m'])} m |",
-                  f"| max horizontal | {_fmt(v['max_horizontal_m'])} m |",
-                  "| within 3 sigma N / E / D | " + " / ".join(f"{100 * x:.1f} %" for x in v["within_3sigma"])
-                  + " |"]
+        rows = [["RMS position N / E / D", f"{_fmt(n)} / {_fmt(e)} / {_fmt(d)} m"],
+                ["RMS horizontal / 3-D", f"{_fmt(v['rms_horizontal_m'])} / {_fmt(v['rms_3d_m'])} m"],
+                ["RMS velocity N / E / D", " / ".join(_fmt(x, digits=3) for x in v["rms_vel_ned_m_s"]) + " m/s"],
+                ["CEP50 / CEP95", f"{_fmt(v['cep50_m'])} / {_fmt(v['cep95_m'])} m"],
+                ["max horizontal", f"{_fmt(v['max_horizontal_m'])} m"],
+                ["within 3 sigma N / E / D", " / ".join(f"{100 * x:.1f} %" for x in v["within_3sigma"])]]
         if v.get("rms_attitude_deg"):
-            lines.append("| RMS attitude roll / pitch / yaw | "
-                         + " / ".join(_fmt(x, digits=3) for x in v["rms_attitude_deg"]) + " deg |")
+            rows.append(["RMS attitude roll / pitch / yaw",
+                         " / ".join(_fmt(x, digits=3) for x in v["rms_attitude_deg"]) + " deg"])
+        out += [("p", f"Over {v['epochs']} solution epochs (truth interpolated to the solution times)."),
+                ("table", ["metric", "value"], rows)]
         if v["outage_end"]:
-            lines += ["", "### Error at the end of each GPS outage", "",
-                      "| outage end [s] | length [s] | horizontal error [m] |", "|---|---|---|"]
-            lines += [f"| {o['end_s']:.2f} | {o['length_s']:.2f} | {o['horizontal_error_m']:.2f} |"
-                      for o in v["outage_end"]]
-    cmp_ = (s.get("service_summary") or {}).get("comparison")
+            out += [("h3", "Error at the end of each GPS outage"),
+                    ("table", ["outage end [s]", "length [s]", "horizontal error [m]"],
+                     [[f"{o['end_s']:.2f}", f"{o['length_s']:.2f}", f"{o['horizontal_error_m']:.2f}"]
+                      for o in v["outage_end"]])]
+    cmp_ = s.get("comparison")
     if cmp_:
-        lines += ["", "## Side by side (the replay's comparison with the log's references)", "",
-                  "| pair | horizontal RMS [m] | CEP95 [m] | max [m] | vertical RMS [m] | epochs |",
-                  "|---|---|---|---|---|---|"]
-        lines += [f"| {name} | {_fmt(c.get('h_rms_m'), digits=3)} | {_fmt(c.get('h_cep95_m'), digits=3)} | "
-                  f"{_fmt(c.get('h_max_m'), digits=3)} | {_fmt(c.get('v_rms_m'), digits=3)} | {c.get('n', 0)} |"
-                  for name, c in cmp_.items()]
-    lines += ["", "## Messages per topic", "", "| topic | messages |", "|---|---|"]
-    lines += [f"| `{t}` | {c} |" for t, c in sorted(s["messages_per_topic"].items())]
-    return "\n".join(lines) + "\n"
+        out += [("h2", "Side by side with the autopilot's estimates"),
+                ("table", ["pair", "horizontal RMS [m]", "CEP95 [m]", "max [m]", "vertical RMS [m]", "epochs"],
+                 [[name, _fmt(c.get("h_rms_m"), digits=3), _fmt(c.get("h_cep95_m"), digits=3),
+                   _fmt(c.get("h_max_m"), digits=3), _fmt(c.get("v_rms_m"), digits=3), str(c.get("n", 0))]
+                  for name, c in cmp_.items()])]
+    out += [("h2", "Messages per topic"),
+            ("table", ["topic", "messages"], [[f"`{t}`", str(c)] for t, c in sorted(s["messages_per_topic"].items())])]
+    return out
+
+
+def summary_markdown(s: dict) -> str:
+    """``summary.json`` as a readable page."""
+    lines: list[str] = []
+    for block in summary_blocks(s):
+        kind = block[0]
+        if kind in ("h1", "h2", "h3"):
+            lines += ["#" * int(kind[1]) + " " + block[1], ""]
+        elif kind == "p":
+            lines += [block[1], ""]
+        elif kind == "ul":
+            lines += [f"- {x}" for x in block[1]] + [""]
+        else:
+            header, rows = block[1], block[2]
+            lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+            lines += ["| " + " | ".join(r) + " |" for r in rows] + [""]
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def _inline_html(text: str) -> str:
+    import html
+    import re
+    t = html.escape(text)
+    t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", t)
+
+
+_CSS = ("body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}"
+        "table{border-collapse:collapse;margin:.5em 0 1.5em}td,th{border:1px solid #ccc;padding:.25em .6em;"
+        "text-align:left}th{background:#f2f2f2}img{max-width:100%;border:1px solid #eee;margin:.5em 0}"
+        "code{font-size:90%}h2{border-bottom:1px solid #ddd;padding-bottom:.2em}")
+
+
+def summary_html(s: dict, figures_dir: Path | None = None) -> str:
+    """The summary's tables and every figure in one HTML page; the PNGs are embedded, so the one
+    file can be opened or sent on its own."""
+    import base64
+    parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+             f"<title>{_inline_html(Path(s['log']).name)}: navsvc report</title><style>{_CSS}</style></head><body>"]
+    for block in summary_blocks(s):
+        kind = block[0]
+        if kind in ("h1", "h2", "h3", "p"):
+            parts.append(f"<{kind}>{_inline_html(block[1])}</{kind}>")
+        elif kind == "ul":
+            parts.append("<ul>" + "".join(f"<li>{_inline_html(x)}</li>" for x in block[1]) + "</ul>")
+        else:
+            head = "".join(f"<th>{_inline_html(h)}</th>" for h in block[1])
+            body = "".join("<tr>" + "".join(f"<td>{_inline_html(c)}</td>" for c in r) + "</tr>" for r in block[2])
+            parts.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+    if figures_dir is not None and s.get("figures"):
+        parts.append("<h2>Figures</h2>")
+        for name in s["figures"]:
+            data = base64.b64encode((figures_dir / name).read_bytes()).decode("ascii")
+            title = name.rsplit(".", 1)[0].replace("_", " ")
+            parts.append(f'<h3>{_inline_html(title)}</h3><img alt="{_inline_html(title)}" '
+                         f'src="data:image/png;base64,{data}">')
+    parts.append("</body></html>")
+    return "\n".join(parts) + "\n"
 
 
 def _jsonable(o):
@@ -597,7 +848,10 @@ def _jsonable(o):
 
 
 def report(log: str | Path, output: str | Path) -> dict:
-    """Write the figures, ``summary.md`` and ``summary.json`` of ``log`` into ``output``.
+    """Write the figures, ``summary.md``, ``summary.json`` and ``index.html`` of ``log`` into ``output``.
+
+    A flight log (``.BIN``, ``.ulg``, ``.tlog``) is replayed first, into
+    ``output/replay.mcap``, with the settings the log itself tells.
 
     Returns
     -------
@@ -609,12 +863,23 @@ def report(log: str | Path, output: str | Path) -> dict:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise LogError(f"cannot create report folder {out}: {exc.strerror or exc}") from None
+    replayed_from = None
+    if Path(log).suffix.lower() in REPLAYED_SUFFIXES:
+        from .replay import replay
+        replayed_from = str(log)
+        done = replay(log, output=out / "replay.mcap", quiet=True)
+        if not done.get("samples"):
+            raise InputError(f"{log}: nothing in it to navigate with (no IMU or GNSS samples)")
+        log = done["log"]
     data = load(log)
     summary = analyse(data)
+    if replayed_from:
+        summary["replayed_from"] = replayed_from
     summary["figures"] = _figures(data, summary, out)
     summary = _jsonable(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(summary_markdown(summary))
+    (out / "index.html").write_text(summary_html(summary, out))
     return summary
 
 
@@ -626,5 +891,5 @@ def report_command(args) -> int:
     if v is not None:
         print(f"  RMS horizontal {_fmt(v['rms_horizontal_m'])} m, CEP50 {_fmt(v['cep50_m'])} m, "
               f"CEP95 {_fmt(v['cep95_m'])} m, max {_fmt(v['max_horizontal_m'])} m")
-    print(f"  wrote {len(s['figures'])} figures, summary.md and summary.json to {args.output}")
+    print(f"  wrote {len(s['figures'])} figures, summary.md, summary.json and index.html to {args.output}")
     return 0

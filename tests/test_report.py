@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -171,9 +172,59 @@ def test_logs_with_nothing_to_plot_still_report(tmp_path, kind):
     assert s["truncated"] == (kind == "zero bytes")
 
 
-def test_report_of_a_file_that_is_not_mcap_is_one_clear_line(tmp_path, capsys):
-    bad = tmp_path / "x.tlog"
+@pytest.mark.parametrize("name, why", [("x.mcap", "not an MCAP file"), ("x.tlog", "nothing in it to navigate"),
+                                       ("x.BIN", "not a DataFlash log"), ("x.ulg", "not a PX4 ULog")])
+def test_report_of_a_junk_file_is_one_clear_line(tmp_path, capsys, name, why):
+    bad = tmp_path / name
     bad.write_bytes(b"\x00" * 100)
     assert main(["report", str(bad), "-o", str(tmp_path / "rep")]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "not an MCAP file" in err
+    assert err.count("\n") == 1 and why in err, err
+
+
+def test_references_are_drawn_and_compared_and_index_html_holds_everything(tmp_path):
+    # GIVEN a log with truth, navsvc's solution 1 m north of it and an autopilot EKF 2 m east of it
+    from navsvc.io.convert import log_reference
+    from navsvc.types import ReferenceSample
+    path = tmp_path / "refs.mcap"
+    with McapLogger(path) as log:
+        for k in range(500):
+            t = k / 50
+            pos, vel = truth_at(t)
+            lat, lon, alt = ned_to_lla(pos, ORIGIN)
+            log.truth(TruthSample(round(t * 1e6), lat, lon, alt, vel, q_true(t)))
+            p = (pos[0] + 1.0, pos[1], pos[2])
+            slat, slon, salt = ned_to_lla(p, ORIGIN)
+            log.solution(NavSolution(round(t * 1e6), NavMode.AIDED, slat, slon, salt, p, vel, q_true(t), SIGMA,
+                                     (0.1,) * 3, (0.01,) * 3, (0.0,) * 3, (0.0,) * 3, 0))
+            if k % 5 == 0:
+                rlat, rlon, ralt = ned_to_lla((pos[0], pos[1] + 2.0, pos[2]), ORIGIN)
+                log_reference(log, ReferenceSample(round(t * 1e6), "XKF1", rlat, rlon, ralt, vel,
+                                                   tuple(quat_mul(q_true(t), euler_to_quat(0.0, 0.0, 0.05)))))
+            if k % 5 == 0:
+                log.filter_inside(round(t * 1e6), {
+                    "gyro_bias_b": [0.0, 0.0, 0.0], "accel_bias_b": [0.0, 0.0, 0.0],
+                    "p_diag": {f"{s}_bias_{a}": 1e-6 for s in ("gyro", "accel") for a in "xyz"}})
+    out = tmp_path / "rep"
+    s = report(path, out)
+    # THEN the comparison has the EKF against truth and against navsvc, by the shared comparison
+    c = s["comparison"]
+    assert c["XKF1-truth"]["h_rms_m"] == pytest.approx(2.0, abs=0.05)
+    assert c["navsvc-XKF1"]["h_rms_m"] == pytest.approx(math.sqrt(5.0), abs=0.05)
+    assert {"position_vs_reference.png", "attitude_vs_reference.png", "position_error.png"} <= set(s["figures"])
+    # and index.html is one file with every table and figure inside it
+    page = (out / "index.html").read_text()
+    assert page.count("data:image/png;base64,") == len(s["figures"])
+    assert "XKF1-truth" in page and "<table>" in page and "Side by side" in (out / "summary.md").read_text()
+    from navsvc.report import load
+    assert len(load(path).filt) == 100  # the bias sigma band's data
+
+
+DATAFLASH = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ardupilot-sitl" / "00000003.BIN"
+
+
+@pytest.mark.skipif(not DATAFLASH.exists(), reason=f"shared data not found at {DATAFLASH}")
+def test_a_flight_log_is_replayed_on_the_fly(tmp_path):
+    s = report(DATAFLASH, tmp_path / "rep")
+    assert s["replayed_from"] == str(DATAFLASH) and (tmp_path / "rep" / "replay.mcap").exists()
+    assert "XKF1-truth" in s["comparison"] and "position_vs_reference.png" in s["figures"]
