@@ -35,6 +35,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, help="stop after S seconds of data")
     run.add_argument("--fast", action="store_true", help="do not pace the emitter in real time")
     run.add_argument("--quiet", action="store_true", help="no live status line")
+    run.add_argument("--foxglove", nargs="?", const="", metavar="HOST:PORT",
+                     help="serve the topics live to Foxglove (default 127.0.0.1:8765; needs navsvc[foxglove])")
     run.add_argument("--baudrate", type=int, help="serial bit rate where the device has no ,BAUD (default 115200)")
     run.add_argument("--sysid", type=int, help="our MAVLink system id (codec.own_sysid, default 1)")
     run.add_argument("--compid", type=int, help="our MAVLink component id (codec.own_compid, default 197)")

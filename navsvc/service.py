@@ -12,6 +12,7 @@ from __future__ import annotations
 import bisect
 import gc
 import math
+import os
 import signal
 import sys
 import time
@@ -589,9 +590,13 @@ class _Stop:
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
-        out_links=None, in_link=None, baud: int | None = None) -> dict:
+        out_links=None, in_link=None, baud: int | None = None, foxglove: str | None = None,
+        live=None) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
+    ``foxglove`` (``HOST:PORT``, ``""`` for 127.0.0.1:8765) serves the log's topics live
+    over the Foxglove WebSocket protocol, even with no log written; ``live`` (a
+    :class:`~navsvc.io.foxglove_live.FoxgloveLive`) replaces it.
     ``baud`` is the serial links' bit rate where their connection strings give none.
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
     (the in-memory seam tests use). Returns the summary.
@@ -613,15 +618,22 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         for lk in links:
             lk.send(frame)
 
+    if live is None and foxglove is not None:
+        from .io.foxglove_live import FoxgloveLive, parse_address
+        live = FoxgloveLive(*parse_address(foxglove))
+        if not quiet:
+            print(f"navsvc: Foxglove live view on {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+                  file=sys.stderr)
     logger = None
-    if log is not None:
+    if log is not None or live is not None:
         meta = run_metadata(to_dict(config), **info)
-        logger = McapLogger.from_config(log, config.log, meta)
+        # the live view is fed by the logger: without a log it writes to nowhere
+        logger = McapLogger.from_config(log if log is not None else os.devnull, config.log, meta, mirror=live)
     pipe = Pipeline(config, logger, send if links else None)
     # signed output must carry timestamps near the peers' clocks; the filter never sees this
     pipe.encoder.unix_offset_us = time.time_ns() // 1000
     status = StatusLine(pipe, enabled=not quiet)
-    if logger is not None and not quiet:
+    if log is not None and not quiet:
         print(f"navsvc {__version__}: logging to {logger.path}", file=sys.stderr)
     pacer = None if fast else Pacer()
     # everything built so far lives for the whole run: out of the collector's sight, a full
@@ -668,6 +680,10 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             lk.close()
         if link is not None:
             link.close()
+        if live is not None:
+            live.close()
+    if log is None:
+        summary.pop("log", None)
     return summary
 
 
@@ -680,7 +696,7 @@ def run_command(args) -> int:
     log = None if args.no_log else args.log
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
                   log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=overrides,
-                  baud=getattr(args, "baudrate", None))
+                  baud=getattr(args, "baudrate", None), foxglove=getattr(args, "foxglove", None))
     print(format_summary(summary))
     return 0
 

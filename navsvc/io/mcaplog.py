@@ -304,6 +304,10 @@ class McapLogger:
         Write every n-th IMU sample on ``/imu``.
     foxglove_rate_hz : float
         Rate of the Foxglove-only topics in log time (0: with every sample).
+    mirror : optional
+        Also gets every channel (``mirror.channel(topic, encoding, schema_name, schema)``)
+        and message (``mirror.write(handle, time_us, data)``): the live Foxglove view,
+        :class:`navsvc.io.foxglove_live.FoxgloveLive`.
 
     Raises
     ------
@@ -313,7 +317,7 @@ class McapLogger:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "lz4",
-                 imu_every: int = 1, foxglove_rate_hz: float = 10.0):
+                 imu_every: int = 1, foxglove_rate_hz: float = 10.0, mirror=None):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")
         self.path: Path = resolve_path(path)
@@ -332,6 +336,8 @@ class McapLogger:
         self._schemas: dict[str, int] = {}
         self._encoders: dict[type, _SampleEncoder] = {}
         self._closed = False
+        self._mirror = mirror
+        self._mirrored: dict[int, object] = {}  # channel id -> the mirror's handle
         try:
             self._file: BinaryIO = open(self.path, "wb")
         except OSError as exc:
@@ -348,11 +354,11 @@ class McapLogger:
 
     @classmethod
     def from_config(cls, path: str | Path, cfg: LogConfig,
-                    metadata: dict[str, dict[str, str]] | None = None) -> McapLogger:
+                    metadata: dict[str, dict[str, str]] | None = None, mirror=None) -> McapLogger:
         """A logger configured by a :class:`LogConfig` section."""
         return cls(path, metadata, chunk_size=cfg.chunk_size, flush_interval_s=cfg.flush_interval_s,
                    compression=cfg.compression, imu_every=cfg.imu_every,
-                   foxglove_rate_hz=cfg.foxglove_rate_hz)
+                   foxglove_rate_hz=cfg.foxglove_rate_hz, mirror=mirror)
 
     # ------------------------------------------------------------------ plumbing
 
@@ -383,6 +389,10 @@ class McapLogger:
             self._failed("write", exc, stop=True)
             return 0
         self._channels[topic] = cid
+        if self._mirror is not None:
+            handle = self._mirror.channel(topic, encoding, schema_name, schema)
+            if handle is not None:
+                self._mirrored[cid] = handle
         return cid
 
     def _failed(self, what: str, exc: BaseException, stop: bool) -> None:
@@ -403,6 +413,10 @@ class McapLogger:
             self._failed("write", ValueError(f"negative time_us {time_us}"), stop=False)
             return
         t = time_us * 1000
+        if self._mirrored:
+            handle = self._mirrored.get(cid)
+            if handle is not None:
+                self._mirror.write(handle, time_us, data)
         try:
             self._writer.add_message(cid, t, data)
             self.messages_written += 1

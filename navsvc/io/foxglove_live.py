@@ -1,0 +1,110 @@
+"""The log's topics served live over the Foxglove WebSocket protocol (``navsvc run --foxglove``).
+
+:class:`FoxgloveLive` is a mirror for :class:`navsvc.io.mcaplog.McapLogger`:
+every JSON channel the logger registers (``/navsvc/solution/fix``,
+``/navsvc/pose``, ``/tf``, ``/navsvc/error``, ``/gnss/fix``, ``/log``, ...) is
+advertised with the same topic and schema, and every message the logger
+writes goes out with its log time, so Foxglove shows the vehicle on its map
+while it flies, with the same layout (``foxglove/navsvc-layout.json``) as a
+recorded log. The server is foxglove-sdk's (``pip install 'navsvc[foxglove]'``);
+it runs on its own threads, and a client that is slow or gone never holds the
+service up. Raw MAVLink channels are not mirrored (they are not JSON).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+
+from ..errors import LinkError, NavsvcError
+
+_log = logging.getLogger(__name__)
+DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
+
+
+def parse_address(text: str | None) -> tuple[str, int]:
+    """``HOST:PORT``, ``:PORT``, ``HOST`` or nothing, with the defaults 127.0.0.1:8765."""
+    if not text:
+        return DEFAULT_HOST, DEFAULT_PORT
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        return text, DEFAULT_PORT
+    try:
+        p = int(port)
+    except ValueError:
+        raise NavsvcError(f"--foxglove {text!r}: expected HOST:PORT (port a number)") from None
+    if not 0 <= p <= 65535:
+        raise NavsvcError(f"--foxglove {text!r}: port must be 0-65535")
+    return host.strip("[]") or DEFAULT_HOST, p
+
+
+class FoxgloveLive:
+    """A Foxglove WebSocket server mirroring a logger's JSON channels.
+
+    Parameters
+    ----------
+    host, port : str, int
+        Where to listen (port 0: any free port, see :attr:`port`).
+
+    Raises
+    ------
+    NavsvcError
+        foxglove-sdk is not installed (the line says how to install it).
+    LinkError
+        The server cannot listen there (address in use, no such address).
+    """
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, name: str = "navsvc"):
+        try:
+            import foxglove
+        except ImportError:
+            raise NavsvcError("--foxglove needs foxglove-sdk: pip install 'navsvc[foxglove]'") from None
+        self._fg = foxglove
+        self._context = foxglove.Context()  # only the logger's channels reach this server
+        try:
+            self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context)
+        except Exception as exc:  # the SDK raises its own error types for bind failures
+            raise LinkError(f"--foxglove {host}:{port}: cannot listen ({exc})") from None
+        self.host = host
+        self.failures = 0
+        self._closed = False
+
+    @property
+    def port(self) -> int:
+        return self._server.port
+
+    @property
+    def url(self) -> str:
+        return f"ws://{self.host}:{self.port}"
+
+    def channel(self, topic: str, encoding: str, schema_name: str, schema: dict | None):
+        """A channel to mirror ``topic`` on, or None for one that is not JSON."""
+        if encoding != "json":
+            return None
+        sch = None
+        if schema is not None:
+            sch = self._fg.Schema(name=schema_name, encoding="jsonschema",
+                                  data=json.dumps(schema, separators=(",", ":")).encode())
+        return self._fg.Channel(topic, schema=sch, message_encoding="json", context=self._context)
+
+    def write(self, channel, time_us: int, data: bytes) -> None:
+        """Send one message (JSON bytes) to the connected clients; never raises."""
+        if channel is None or self._closed:
+            return
+        try:
+            channel.log(data, log_time=time_us * 1000)
+        except Exception as exc:  # a live view must not stop the navigation
+            self.failures += 1
+            if self.failures == 1:
+                _log.warning("navsvc: foxglove live view: %s (further failures counted)", exc)
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._server.stop()
+
+    def __enter__(self) -> FoxgloveLive:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
