@@ -52,6 +52,9 @@ USED_TOPICS = (*IMU_TOPICS, *GPS_TOPICS, *MAG_TOPICS, *EKF_TOPICS, *TRUTH_TOPICS
 # PX4's own spherical Earth for its local-position map projection (geo.h CONSTANTS_RADIUS_OF_EARTH)
 _PX4_EARTH_RADIUS_M = 6371000.0
 _RANK = {ImuSample: 0, GnssFix: 1, TruthSample: 2}  # order of samples at the same time_us
+# vehicle_status.system_type (MAV_TYPE) -> filter.vehicle
+_VEHICLE_OF_MAV_TYPE = {1: "plane", 2: "multirotor", 3: "multirotor", 4: "multirotor", 10: "car", 13: "multirotor",
+                        14: "multirotor", 15: "multirotor"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,7 +78,8 @@ class UlogLog:
     """
 
     def __init__(self, samples: list, references: list[ReferenceSample], report: ImportReport,
-                 params: dict[str, float], ulog):
+                 params: dict[str, float], ulog, vehicle: str | None = None):
+        self.vehicle = vehicle  # filter.vehicle of vehicle_status.system_type, None if unknown
         self._samples = samples
         self._references = references
         self.report = report
@@ -115,9 +119,12 @@ class UlogLog:
 
         The same table as the ArduPilot importer's: the declination, the GPS
         latency and antenna position, and a faster gyro bias wander for an IMU
-        logged below 100 Hz (a sampled, not an integrated, signal).
+        logged below 100 Hz (a sampled, not an integrated, signal); and the kind
+        of vehicle ``vehicle_status`` says it is.
         """
         out: dict = {}
+        if self.vehicle is not None:
+            out["vehicle"] = self.vehicle
         rate = self.imu_rate_hz
         if rate is not None and rate < 100.0:
             out["imu.gyro_bias_sigma"] = 5e-4
@@ -226,7 +233,13 @@ class _Importer:
             end_us=samples[-1].time_us if samples else None, used=self.used, dropped=self.dropped,
             skipped=skipped, missing=missing, instances=self.instances, chosen=self.chosen, origin=origin,
             gps_epoch_us=None, truncated_bytes=0, garbage_bytes=0, notes=tuple(self.notes))
-        return UlogLog(samples, refs, report, params, self.ulog)
+        return UlogLog(samples, refs, report, params, self.ulog, self.vehicle())
+
+    def vehicle(self) -> str | None:
+        st = self.topics.get("vehicle_status", {}).get(0)
+        if st is None or "system_type" not in st or not len(st["system_type"]):
+            return None
+        return _VEHICLE_OF_MAV_TYPE.get(int(st["system_type"][-1]))
 
     # -- helpers ------------------------------------------------------------------------------
 

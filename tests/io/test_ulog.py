@@ -52,6 +52,7 @@ def test_the_logs_parameters_give_latency_and_declination(log):
     assert s["gps.latency_s"] == pytest.approx(0.110)  # EKF2_GPS_DELAY 110 ms
     assert math.degrees(s["align.mag_declination_rad"]) == pytest.approx(3.323, abs=1e-3)
     assert "gps.lever_arm_b" not in s  # EKF2_GPS_POS_* are 0 in this log
+    assert s["vehicle"] == "multirotor"  # vehicle_status.system_type 2, a quadrotor
 
 
 @needs_log
