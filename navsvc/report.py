@@ -42,7 +42,7 @@ import numpy as np
 
 from . import metrics
 from .earth import LocalFrame
-from .errors import InputError, LogError
+from .errors import InputError, LogError, NavsvcError
 from .io.mcapread import LogReader
 from .types import FixOutcome, NavMode
 
@@ -858,6 +858,10 @@ def report(log: str | Path, output: str | Path) -> dict:
     dict
         The summary, with ``figures`` listing the PNG files written.
     """
+    try:
+        import matplotlib  # noqa: F401  (checked first: a replay on the fly would be wasted without it)
+    except ImportError:
+        raise NavsvcError("report draws its figures with matplotlib: pip install 'navsvc[report]'") from None
     out = Path(output)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -21,6 +21,21 @@ def test_bench_speed_without_filterpy_says_how_to_install_it(monkeypatch):
         speed.run(None)
 
 
+def test_report_without_matplotlib_says_how_to_install_it(monkeypatch, tmp_path):
+    from navsvc.report import report
+
+    real = builtins.__import__
+
+    def no_matplotlib(name, *a, **k):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError(name)
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_matplotlib)
+    with pytest.raises(NavsvcError, match=r"pip install 'navsvc\[report\]'"):
+        report(tmp_path / "any.mcap", tmp_path / "rep")
+
+
 def test_filterpy_is_no_runtime_dependency():
     import tomllib
     from pathlib import Path
