@@ -35,6 +35,11 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--duration", type=float, help="stop after S seconds of data")
     run.add_argument("--fast", action="store_true", help="do not pace the emitter in real time")
     run.add_argument("--quiet", action="store_true", help="no live status line")
+    run.add_argument("--foxglove", nargs="?", const="", metavar="HOST:PORT",
+                     help="serve the topics live to Foxglove (default 127.0.0.1:8765; needs navsvc[foxglove])")
+    run.add_argument("--baudrate", type=int, help="serial bit rate where the device has no ,BAUD (default 115200)")
+    run.add_argument("--sysid", type=int, help="our MAVLink system id (codec.own_sysid, default 1)")
+    run.add_argument("--compid", type=int, help="our MAVLink component id (codec.own_compid, default 197)")
 
     sim = sub.add_parser("sim", help="run the synthetic vehicle emitter on its own")
     sim.add_argument("--scenario", default="survey", help="NAME or FILE.toml")
@@ -55,7 +60,7 @@ def _parser() -> argparse.ArgumentParser:
     cfg.add_argument("--config", help="FILE.toml to check and print")
     cfg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
-    rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN)")
+    rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN, .ulg)")
     rep.add_argument("log")
     rep.add_argument("-o", "--output", help="output MCAP (default: beside the input, *-replay.mcap)")
     rep.add_argument("--config", help="FILE.toml")
@@ -65,11 +70,11 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--gps-outage", action="append", default=[], metavar="START:END", help="drop GPS between these seconds of the log")
     rep.add_argument("--quiet", action="store_true")
 
-    conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog to MCAP without running the filter")
+    conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog, or a PX4 .ulg, to MCAP without running the filter")
     conv.add_argument("log")
     conv.add_argument("-o", "--output", required=True)
     conv.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                      help="DataFlash importer setting, e.g. imu_instance=1, ekf_core=1")
+                      help="importer setting, e.g. imu_instance=1, ekf_core=1 (.BIN), imu_source=vehicle_imu (.ulg)")
 
     rp = sub.add_parser("report", help="figures and a summary of a log")
     rp.add_argument("log")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import bisect
 import gc
 import math
+import os
 import signal
 import sys
 import time
@@ -24,7 +25,7 @@ import numpy as np
 
 from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
-from .errors import InputError
+from .errors import ConfigError, InputError, LinkError
 from .filter import FilterConfig, Navigator
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
@@ -377,7 +378,7 @@ class Pipeline:
 
     def _events(self) -> None:
         for ev in self.nav.drain_events():
-            self._emit([self.encoder.event(ev)])
+            self._emit(self.encoder.event(ev))
             if self.logger:
                 self.logger.event(ev)
 
@@ -471,9 +472,29 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
-def open_link(connection: str):
-    """A live MAVLink link for a pymavlink connection string (udpin:, udpout:, tcp:, tcpin:, serial)."""
+# pymavlink connection kinds navsvc does not open, and what to use instead
+_REFUSED_KINDS = {
+    "udpbcast": "broadcast output is not supported: name the ground station (udpout:HOST:PORT) "
+                "or let it connect (udpin:0.0.0.0:PORT)",
+    "mcast": "multicast is not supported: use udpin:0.0.0.0:PORT or udpout:HOST:PORT",
+}
+
+
+def open_link(connection: str, baud: int | None = None):
+    """A live MAVLink link for a pymavlink connection string (udpin:, udpout:, tcp:, tcpin:, serial).
+
+    ``baud`` (``--baudrate``) applies to a serial ``DEVICE`` given without its own ``,BAUD``.
+    """
     from .io.links import MavlinkLink
+    kind, sep, rest = connection.partition(":")
+    if sep and kind in _REFUSED_KINDS:
+        raise LinkError(f"{connection}: {_REFUSED_KINDS[kind]}")
+    if baud is not None:
+        if baud <= 0:
+            raise ConfigError(f"--baudrate {baud}: must be a positive number of bit/s")
+        serial = not (sep and kind.isalpha())
+        if serial and "," not in connection:
+            connection = f"{connection},{baud}"
     return MavlinkLink(connection)
 
 
@@ -574,9 +595,14 @@ class _Stop:
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
-        out_links=None, in_link=None) -> dict:
+        out_links=None, in_link=None, baud: int | None = None, foxglove: str | None = None,
+        live=None) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
+    ``foxglove`` (``HOST:PORT``, ``""`` for 127.0.0.1:8765) serves the log's topics live
+    over the Foxglove WebSocket protocol, even with no log written; ``live`` (a
+    :class:`~navsvc.io.foxglove_live.FoxgloveLive`) replaces it.
+    ``baud`` is the serial links' bit rate where their connection strings give none.
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
     (the in-memory seam tests use). Returns the summary.
     """
@@ -590,22 +616,29 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         elif Path(source).suffix.lower() in (".mcap", ".tlog"):  # a serial device path is a link
             frames = file_frames(source)
         else:
-            link = open_link(source)
-    links = list(out_links) if out_links is not None else [open_link(o) for o in outputs]
+            link = open_link(source, baud)
+    links = list(out_links) if out_links is not None else [open_link(o, baud) for o in outputs]
 
     def send(frame: bytes) -> None:
         for lk in links:
             lk.send(frame)
 
+    if live is None and foxglove is not None:
+        from .io.foxglove_live import FoxgloveLive, parse_address
+        live = FoxgloveLive(*parse_address(foxglove))
+        if not quiet:
+            print(f"navsvc: Foxglove live view on {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+                  file=sys.stderr)
     logger = None
-    if log is not None:
+    if log is not None or live is not None:
         meta = run_metadata(to_dict(config), **info)
-        logger = McapLogger.from_config(log, config.log, meta)
+        # the live view is fed by the logger: without a log it writes to nowhere
+        logger = McapLogger.from_config(log if log is not None else os.devnull, config.log, meta, mirror=live)
     pipe = Pipeline(config, logger, send if links else None)
     # signed output must carry timestamps near the peers' clocks; the filter never sees this
     pipe.encoder.unix_offset_us = time.time_ns() // 1000
     status = StatusLine(pipe, enabled=not quiet)
-    if logger is not None and not quiet:
+    if log is not None and not quiet:
         print(f"navsvc {__version__}: logging to {logger.path}", file=sys.stderr)
     pacer = None if fast else Pacer()
     # everything built so far lives for the whole run: out of the collector's sight, a full
@@ -652,14 +685,23 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             lk.close()
         if link is not None:
             link.close()
+        if live is not None:
+            live.close()
+    if log is None:
+        summary.pop("log", None)
     return summary
 
 
 def run_command(args) -> int:
-    config = load_config(args.config, args.set)
+    # --sysid/--compid are codec.own_sysid/own_compid; a --set of those still wins
+    ids = [f"codec.own_{k}={v}" for k, v in (("sysid", getattr(args, "sysid", None)),
+                                            ("compid", getattr(args, "compid", None))) if v is not None]
+    overrides = [*ids, *args.set]
+    config = load_config(args.config, overrides)
     log = None if args.no_log else args.log
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
-                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=args.set)
+                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=overrides,
+                  baud=getattr(args, "baudrate", None), foxglove=getattr(args, "foxglove", None))
     print(format_summary(summary))
     return 0
 
