@@ -7,7 +7,7 @@ import time
 
 from navsvc.config import apply_overrides
 
-from .emitter import Emitter
+from .emitter import START_US, Emitter
 from .outputs import Pacer, open_sink, pump
 from .scenario import list_scenarios, load_scenario
 
@@ -30,13 +30,13 @@ def sim_command(args) -> int:
         now = time.monotonic()
         if live and now - last[0] >= 1.0:
             last[0] = now
-            print(f"\rsim {scenario.name}: t {(t_us - em.truth.time_us[0]) / 1e6:7.1f} s  {n} frames",
+            print(f"\rsim {scenario.name}: t {(t_us - START_US) / 1e6:7.1f} s  {n} frames",
                   end="", file=sys.stderr, flush=True)
 
-    biases = em.true_biases() if args.out.endswith(".mcap") else ()
-    with open_sink(args.out, meta, sysid=em.sysid, biases=biases) as sink:
+    to_mcap = args.out.endswith(".mcap")  # the errors drawn go with the truth into an MCAP log
+    with open_sink(args.out, meta, sysid=em.sysid, drawn=em.drawn_errors() if to_mcap else None) as sink:
         try:
-            n = pump(em.frames(), sink, None if args.fast else Pacer(), progress)
+            n = pump(em.stream(records=to_mcap), sink, None if args.fast else Pacer(), progress)
         finally:
             if live:
                 print(file=sys.stderr)

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
@@ -40,6 +41,7 @@ from .scenario import Scenario, load_scenario
 START_US = 1_000  # the run starts 1 ms after boot (a zero MAVLink timestamp means "none")
 UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at boot
 
+PIECE_S = 20.0  # seconds of run generated at a time: memory stays flat in the run's length
 _HB, _SYSTIME, _IMU, _GPS, _TRUTH = range(5)  # also the order of messages at equal times
 _MAV_TYPE = {"paper": 1, "survey": 1, "multirotor": 2, "drive": 10}  # FIXED_WING, QUADROTOR, GROUND_ROVER
 
@@ -84,24 +86,55 @@ class Emitter:
         # one independent stream per sensor: changing the GNSS leaves the IMU noise alone
         return np.random.default_rng(np.random.SeedSequence([self.seed, stream]))
 
+    def _truth_stream(self) -> trajectory.TruthStream:
+        return trajectory.TruthStream(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
+
     @cached_property
     def truth(self) -> trajectory.Truth:
-        """Full-precision truth at the IMU rate."""
+        """Full-precision truth at the IMU rate, the whole run at once (short runs, tests)."""
         return trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
 
     @cached_property
     def imu(self) -> imu_model.ImuData:
-        """The IMU model's output (SI, before wire quantisation) and its drawn errors."""
-        return imu_model.simulate_truth(self.scenario.imu, self.truth, self._rng(1))
+        """The IMU model's output (SI, before wire quantisation) and its drawn errors, whole."""
+        t = self.truth
+        return self._imu_stream(len(t)).rows(0, len(t), t.gyro_b, t.accel_b, t.mat_nb(), t)
 
     @cached_property
     def gnss(self) -> gnss_model.GnssData:
-        """The receiver's output (SI, before wire quantisation)."""
-        return gnss_model.simulate(self.scenario.gnss, self.truth, self.scenario.duration_s, self._rng(2))
+        """The receiver's output (SI, before wire quantisation), whole."""
+        g = self._gnss_stream(len(self.truth))
+        return g.fixes(0, g.n, self.truth)
+
+    def _imu_stream(self, n: int) -> imu_model.ImuStream:
+        return imu_model.ImuStream(self.scenario.imu, n, self._rng(1), key=(self.seed, 11))
+
+    def _gnss_stream(self, n: int) -> gnss_model.GnssStream:
+        dt_us = round(1e6 / self.scenario.imu.rate_hz)
+        return gnss_model.GnssStream(self.scenario.gnss, START_US, (n - 1) * dt_us, self.scenario.duration_s,
+                                     self._rng(2), key=(self.seed, 12))
+
+    def drawn_errors(self) -> dict[str, str]:
+        """The errors drawn once for the run (turn-on biases, scale factors, misalignment, mounting,
+        latencies...), as text for a log's metadata: with the truth records of :meth:`stream`, what a
+        run needs to judge the filter's own estimates of them."""
+        s = self._imu_stream(0)  # the one-off draws come first: no need to draw the run for them
+        out = {"seed": str(self.seed), "gyro_turn_on_bias_rad_s": str(s.g_on.tolist()),
+               "accel_turn_on_bias_m_s2": str(s.a_on.tolist()), "gyro_scale_factor": str(s.g_k.tolist()),
+               "accel_scale_factor": str(s.a_k.tolist())}
+        if s.real.on:
+            out.update(s.real.drawn())
+        real = gnss_model.realistic.GnssErrorsModel(self.scenario.gnss, (self.seed, 12))
+        out["gnss_latency_told_s"] = str(self.scenario.gnss.latency_s)
+        if real.on:
+            out.update(real.drawn())
+        return out
 
     def initial_truth(self) -> TruthSample:
         """The true state at the run's start (``START_US``), full precision: where the paper's INS starts."""
-        return self.truth_sample(0)
+        t = self._truth_stream().rows(0, 1)
+        return TruthSample(int(t.time_us[0]), float(t.lat[0]), float(t.lon[0]), float(t.alt[0]),
+                           tuple(map(float, t.vel_n[0])), tuple(map(float, t.quat_nb[0])))
 
     def truth_sample(self, i: int) -> TruthSample:
         """Full-precision truth at IMU epoch ``i``."""
@@ -111,150 +144,219 @@ class Emitter:
 
     def true_biases(self, every_us: int = 1_000_000) -> list[tuple[int, tuple, tuple]]:
         """(time_us, gyro bias rad/s, accel bias m/s^2) of the IMU model, every ``every_us`` from the start."""
-        t = self.truth.time_us
-        step = max(1, every_us // int(t[1] - t[0])) if len(t) > 1 else 1
-        err = self.imu.errors
-        return [(int(t[i]), tuple(map(float, err.gyro_bias_b[i])), tuple(map(float, err.accel_bias_b[i])))
-                for i in range(0, len(t), step)]
+        return [(t, r["gyro_bias_b"], r["accel_bias_b"]) for t, r in self.truth_records(every_us)
+                if r["kind"] == "imu"]
 
-    @cached_property
-    def _truth_index(self) -> np.ndarray:
-        step = 1
-        if self.scenario.truth.rate_hz > 0:
-            step = round(self.scenario.imu.rate_hz / self.scenario.truth.rate_hz)
-        return np.arange(0, len(self.truth), step)
+    def truth_records(self, every_us: int = 1_000_000) -> Iterator[tuple[int, dict]]:
+        """The drawn errors over the run, streamed: see :meth:`stream`."""
+        for t, item in self.stream(records=True, frames=False, every_us=every_us):
+            yield t, item
 
-    @cached_property
-    def _wire(self) -> dict:
-        t, m = self.truth, self.imu_msg
-        imu = wire.imu_fields(m, self.imu.gyro_b, self.imu.accel_b, self.imu.mag_b)
-        i = self._truth_index
+    def _pieces(self) -> Iterator[_Piece]:
+        """The run a piece at a time (``PIECE_S`` of it), each with its truth, IMU and GNSS arrays."""
+        sc = self.scenario
+        ts = self._truth_stream()
+        n = len(ts)
+        imu = self._imu_stream(n)
+        gnss = self._gnss_stream(n)
+        step = max(1, round(PIECE_S * sc.imu.rate_hz))
+        tstep = round(sc.imu.rate_hz / sc.truth.rate_hz) if sc.truth.rate_hz > 0 else 1
+        pending: list[gnss_model.GnssData] = []
+        a = 0
+        while a < n:
+            b = a + step if n - (a + step) >= 2 else n  # the last piece has two rows at least (interpolation)
+            last = b == n
+            tr = ts.rows(a, b)
+            data = imu.rows(a, b, tr.gyro_b, tr.accel_b, tr.mat_nb(), tr)
+            ja, jb = gnss.index_range(int(tr.time_us[0]), None if last else int(tr.time_us[b - a]))
+            pending.append(gnss.fixes(ja, jb, tr))
+            g = gnss_model.join(pending)
+            due = np.ones(len(g.time_us), bool) if last else g.time_us < tr.time_us[b - a]
+            pending = [gnss_model.take(g, ~due)]
+            t_end = int(tr.time_us[b - a]) if not last else int(tr.time_us[-1]) + 1
+            first_truth = -(-a // tstep) * tstep
+            yield _Piece(a, b, last, tr, data, gnss_model.take(g, due), np.arange(first_truth, b, tstep),
+                         int(tr.time_us[0]), t_end)
+            a = b
+
+    def _wire(self, p: _Piece) -> dict:
+        t, m = p.truth, self.imu_msg
+        imu = wire.imu_fields(m, p.imu.gyro_b, p.imu.accel_b, p.imu.mag_b)
+        i = p.truth_rows - p.a
         if self.scenario.truth.message == "sim_state":
             sim = wire.sim_state_fields(t.quat_nb[i], t.euler[i], t.accel_b[i], t.gyro_b[i], t.lat[i], t.lon[i],
                                         t.alt[i], t.vel_n[i])
         else:
             sim = wire.hil_state_fields(t.quat_nb[i], t.gyro_b[i], t.accel_b[i], t.lat[i], t.lon[i], t.alt[i],
                                         t.vel_n[i])
-        return {"imu": imu, "imu_time_us": wire.imu_time_us(m, t.time_us), "gps": wire.gps_fields(self.gnss),
+        return {"imu": imu, "imu_time_us": wire.imu_time_us(m, p.imu_time_us), "gps": wire.gps_fields(p.gnss),
                 "sim": sim}
 
-    def _events(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(time_us, kind, index) of every message, in emission order."""
-        t_imu = self.truth.time_us
-        t_hb = np.arange(START_US, int(t_imu[-1]) + 1, 1_000_000, dtype=np.int64)
-        parts = [(t_hb, _HB), (t_hb, _SYSTIME), (t_imu, _IMU), (self.gnss.time_us, _GPS),
-                 (t_imu[self._truth_index], _TRUTH)]
-        times = np.concatenate([p[0] for p in parts])
-        kinds = np.concatenate([np.full(len(p[0]), p[1]) for p in parts])
-        index = np.concatenate([np.arange(len(p[0])) for p in parts])
+    def _events(self, p: _Piece) -> Iterator[tuple[int, int, int]]:
+        """(time_us, kind, row in the piece) of every message of piece ``p``, in emission order."""
+        first_hb = START_US + -(-(p.t0_us - START_US) // 1_000_000) * 1_000_000
+        t_hb = np.arange(first_hb, min(p.t1_us, int(self._last_us) + 1), 1_000_000, dtype=np.int64)
+        t_imu = p.truth.time_us[:p.b - p.a]
+        parts = [(t_hb, _HB), (t_hb, _SYSTIME), (t_imu[p.imu_keep], _IMU), (p.gnss.time_us, _GPS),
+                 (t_imu[p.truth_rows[p.truth_keep] - p.a], _TRUTH)]
+        rows = [np.arange(len(t_hb)), np.arange(len(t_hb)), np.flatnonzero(p.imu_keep),
+                np.arange(len(p.gnss.time_us)), np.flatnonzero(p.truth_keep)]
+        times = np.concatenate([q[0] for q in parts])
+        kinds = np.concatenate([np.full(len(q[0]), q[1]) for q in parts])
+        index = np.concatenate(rows)
         order = np.lexsort((index, kinds, times))
-        return times[order], kinds[order], index[order]
+        yield from zip(times[order].tolist(), kinds[order].tolist(), index[order].tolist())
 
-    def _event_stream(self, block: int = 65536) -> Iterator[tuple[int, int, int]]:
-        """(time_us, kind, index) as Python ints, converted a block at a time."""
-        times, kinds, index = self._events()
-        for a in range(0, len(times), block):
-            yield from zip(times[a:a + block].tolist(), kinds[a:a + block].tolist(), index[a:a + block].tolist())
+    @cached_property
+    def _last_us(self) -> int:
+        ts = self._truth_stream()
+        return int(ts.time_us(len(ts) - 1, len(ts))[0])
 
     # ------------------------------------------------------------------ outputs
     def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """Typed samples in time order, as decoded from the wire fields (see :mod:`sitl.wire`)."""
-        w = self._wire
-        gyro, acc, mag = wire.decode_imu(self.imu_msg, w["imu"])
-        imu = _Rows({"t": w["imu_time_us"], "gyro": gyro, "acc": acc, "mag": mag})
-        g = wire.decode_gps(w["gps"])
-        gps = _Rows({"t": self.gnss.time_us, "fix": w["gps"]["fix_type"], "sats": w["gps"]["satellites_visible"],
-                     **{k: g[k] for k in ("lat", "lon", "alt", "speed", "course", "vel_ok", "h_acc", "v_acc",
-                                          "vel_acc", "acc_ok")}})
         hil = self.scenario.truth.message == "hil_state_quaternion"
-        d = wire.decode_hil_state(w["sim"]) if hil else wire.decode_sim_state(w["sim"])
-        # SIM_STATE takes the time of the IMU message before it; HIL_STATE_QUATERNION has its own
-        idx = self._truth_index
-        truth = _Rows({"t": self.truth.time_us[idx] if hil else w["imu_time_us"][idx], **d})
-        for _, k, i in self._event_stream():
-            if k == _IMU:
-                b, j = imu(i)
-                yield ImuSample(b["t"][j], tuple(b["gyro"][j]), tuple(b["acc"][j]), tuple(b["mag"][j]))
-            elif k == _GPS:
-                b, j = gps(i)
-                speed, course = b["speed"][j], b["course"][j]
-                vel = (speed * math.cos(course), speed * math.sin(course)) if b["vel_ok"][j] else None
-                acc_ok = b["acc_ok"][j]
-                yield GnssFix(b["t"][j], b["fix"][j], b["lat"][j], b["lon"][j], b["alt"][j], vel, None,
-                              b["h_acc"][j] if acc_ok else None, b["v_acc"][j] if acc_ok else None,
-                              b["vel_acc"][j] if acc_ok else None, b["sats"][j])
-            elif k == _TRUTH:
-                b, j = truth(i)
-                yield TruthSample(b["t"][j], b["lat"][j], b["lon"][j], b["alt"][j], tuple(b["vel_n"][j]),
-                                  tuple(b["quat"][j]))
+        for p in self._pieces():
+            w = self._wire(p)
+            gyro, acc, mag = wire.decode_imu(self.imu_msg, w["imu"])
+            imu = {"t": w["imu_time_us"].tolist(), "gyro": gyro.tolist(), "acc": acc.tolist(), "mag": mag.tolist()}
+            g = wire.decode_gps(w["gps"])
+            gps = {"t": p.gnss.time_us.tolist(), "fix": w["gps"]["fix_type"].tolist(),
+                   "sats": w["gps"]["satellites_visible"].tolist(),
+                   **{k: g[k].tolist() for k in ("lat", "lon", "alt", "speed", "course", "vel_ok", "h_acc",
+                                                 "v_acc", "vel_acc", "acc_ok")}}
+            d = wire.decode_hil_state(w["sim"]) if hil else wire.decode_sim_state(w["sim"])
+            # SIM_STATE takes the time of the IMU message before it; HIL_STATE_QUATERNION has its own
+            i = p.truth_rows - p.a
+            truth = {"t": (p.truth.time_us[i] if hil else w["imu_time_us"][i]).tolist(),
+                     **{k: v.tolist() for k, v in d.items()}}
+            for _, k, j in self._events(p):
+                if k == _IMU:
+                    yield ImuSample(imu["t"][j], tuple(imu["gyro"][j]), tuple(imu["acc"][j]), tuple(imu["mag"][j]))
+                elif k == _GPS:
+                    speed, course = gps["speed"][j], gps["course"][j]
+                    vel = (speed * math.cos(course), speed * math.sin(course)) if gps["vel_ok"][j] else None
+                    acc_ok = gps["acc_ok"][j]
+                    yield GnssFix(gps["t"][j], gps["fix"][j], gps["lat"][j], gps["lon"][j], gps["alt"][j], vel,
+                                  None, gps["h_acc"][j] if acc_ok else None, gps["v_acc"][j] if acc_ok else None,
+                                  gps["vel_acc"][j] if acc_ok else None, gps["sats"][j])
+                elif k == _TRUTH:
+                    yield TruthSample(truth["t"][j], truth["lat"][j], truth["lon"][j], truth["alt"][j],
+                                      tuple(truth["vel_n"][j]), tuple(truth["quat"][j]))
 
     def frames(self) -> Iterator[tuple[int, bytes]]:
         """(time_us, one MAVLink 2 frame) in time order; the same seed gives the same bytes."""
+        return self.stream()
+
+    def stream(self, records: bool = False, frames: bool = True,
+               every_us: int = 1_000_000) -> Iterator[tuple[int, bytes | dict]]:
+        """(time_us, MAVLink 2 frame) in time order and, with ``records``, (time_us, dict) truth
+        records of the errors drawn, interleaved in time: ``kind = "imu"`` every ``every_us``
+        (gyro and accelerometer bias, and what else the profile draws over time) and
+        ``kind = "gnss"`` per fix sent (its position error, NED m, and what the receiver drew)."""
         from pymavlink.dialects.v20 import common as mavlink2
 
         mav = mavlink2.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
-        w = self._wire
-        imu = _Rows({"t": self.truth.time_us, **w["imu"]})
-        gps = _Rows({"t": self.gnss.time_us, **w["gps"]})
-        sim = _Rows(w["sim"])
         mav_type = _MAV_TYPE.get(self.scenario.trajectory.kind, 0)
         imu_msg = self.imu_msg
         hil = self.scenario.truth.message == "hil_state_quaternion"
-        for t, k, i in self._event_stream():
-            if k == _IMU:
-                b, j = imu(i)
-                a, g, m = b["acc"][j], b["gyro"][j], b["mag"][j]
-                if imu_msg == "raw":
-                    msg = mavlink2.MAVLink_raw_imu_message(t, *a, *g, *m, 0, 0)
-                elif imu_msg == "highres":
-                    msg = mavlink2.MAVLink_highres_imu_message(t, *a, *g, *m, 0.0, 0.0, 0.0, 0.0, 0x1FF, 0)
+        dt_us = round(1e6 / self.scenario.imu.rate_hz)
+        rec_step = max(1, every_us // dt_us)
+        for p in self._pieces():
+            recs = self._records(p, rec_step) if records else []
+            r = 0
+            if not frames:
+                yield from recs
+                continue
+            w = self._wire(p)
+            imu = {k: v.tolist() for k, v in w["imu"].items()}
+            imu_t = p.imu_time_us.tolist()
+            gps = {k: v.tolist() for k, v in w["gps"].items()}
+            gps_t = p.gnss.time_us.tolist()
+            sim = {k: v.tolist() for k, v in w["sim"].items()}
+            for t, k, j in self._events(p):
+                while r < len(recs) and recs[r][0] <= t:
+                    yield recs[r]
+                    r += 1
+                if k == _IMU:
+                    a, g, m = imu["acc"][j], imu["gyro"][j], imu["mag"][j]
+                    ts = imu_t[j]
+                    if imu_msg == "raw":
+                        msg = mavlink2.MAVLink_raw_imu_message(ts, *a, *g, *m, 0, 0)
+                    elif imu_msg == "highres":
+                        msg = mavlink2.MAVLink_highres_imu_message(ts, *a, *g, *m, 0.0, 0.0, 0.0, 0.0, 0x1FF, 0)
+                    else:
+                        msg = mavlink2.MAVLink_scaled_imu_message(ts // 1000, *a, *g, *m, 0)
+                elif k == _TRUTH and hil:
+                    msg = mavlink2.MAVLink_hil_state_quaternion_message(
+                        t, sim["quat"][j], *sim["gyro"][j], sim["lat"][j], sim["lon"][j], sim["alt"][j],
+                        *sim["vel"][j], sim["airspeed"][j], sim["airspeed"][j], *sim["acc"][j])
+                elif k == _TRUTH:
+                    msg = mavlink2.MAVLink_sim_state_message(
+                        *sim["quat"][j], *sim["rpy"][j], *sim["acc"][j], *sim["gyro"][j], sim["lat_deg"][j],
+                        sim["lon_deg"][j], sim["alt"][j], 0.0, 0.0, *sim["vel"][j], sim["lat_int"][j],
+                        sim["lon_int"][j])
+                elif k == _GPS:
+                    msg = mavlink2.MAVLink_gps_raw_int_message(
+                        gps_t[j], gps["fix_type"][j], gps["lat"][j], gps["lon"][j], gps["alt"][j], gps["eph"][j],
+                        gps["epv"][j], gps["vel"][j], gps["cog"][j], gps["satellites_visible"][j],
+                        gps["alt_ellipsoid"][j], gps["h_acc"][j], gps["v_acc"][j], gps["vel_acc"][j], 0, 0)
+                elif k == _HB:
+                    msg = mavlink2.MAVLink_heartbeat_message(mav_type, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
+                                                             mavlink2.MAV_STATE_ACTIVE, 3)
                 else:
-                    msg = mavlink2.MAVLink_scaled_imu_message(t // 1000, *a, *g, *m, 0)
-            elif k == _TRUTH and hil:
-                b, j = sim(i)
-                msg = mavlink2.MAVLink_hil_state_quaternion_message(
-                    t, b["quat"][j], *b["gyro"][j], b["lat"][j], b["lon"][j], b["alt"][j],
-                    *b["vel"][j], b["airspeed"][j], b["airspeed"][j], *b["acc"][j])
-            elif k == _TRUTH:
-                b, j = sim(i)
-                msg = mavlink2.MAVLink_sim_state_message(
-                    *b["quat"][j], *b["rpy"][j], *b["acc"][j], *b["gyro"][j], b["lat_deg"][j], b["lon_deg"][j],
-                    b["alt"][j], 0.0, 0.0, *b["vel"][j], b["lat_int"][j], b["lon_int"][j])
-            elif k == _GPS:
-                b, j = gps(i)
-                msg = mavlink2.MAVLink_gps_raw_int_message(
-                    b["t"][j], b["fix_type"][j], b["lat"][j], b["lon"][j], b["alt"][j], b["eph"][j],
-                    b["epv"][j], b["vel"][j], b["cog"][j], b["satellites_visible"][j],
-                    b["alt_ellipsoid"][j], b["h_acc"][j], b["v_acc"][j], b["vel_acc"][j], 0, 0)
-            elif k == _HB:
-                msg = mavlink2.MAVLink_heartbeat_message(mav_type, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
-                                                         mavlink2.MAV_STATE_ACTIVE, 3)
-            else:
-                msg = mavlink2.MAVLink_system_time_message(UNIX_EPOCH_AT_BOOT_US + t, t // 1000)
-            frame = msg.pack(mav)
-            mav.seq = (mav.seq + 1) % 256
-            yield t, frame
+                    msg = mavlink2.MAVLink_system_time_message(UNIX_EPOCH_AT_BOOT_US + t, t // 1000)
+                frame = msg.pack(mav)
+                mav.seq = (mav.seq + 1) % 256
+                yield t, frame
+            yield from recs[r:]
+
+    def _records(self, p: _Piece, rec_step: int) -> list[tuple[int, dict]]:
+        """The truth records of piece ``p`` in time order (see :meth:`stream`)."""
+        rows = np.arange(-(-p.a // rec_step) * rec_step, p.b, rec_step)
+        e = p.imu.errors
+        out = []
+        for i in rows:
+            j = i - p.a
+            rec = {"kind": "imu", "gyro_bias_b": tuple(map(float, e.gyro_bias_b[j])),
+                   "accel_bias_b": tuple(map(float, e.accel_bias_b[j]))}
+            rec.update({k: (tuple(map(float, v[j])) if np.ndim(v[j]) else float(v[j]))
+                        for k, v in e.extra.items()})
+            out.append((int(p.truth.time_us[j]), rec))
+        g = p.gnss
+        for j in range(len(g.time_us)):
+            rec = {"kind": "gnss", "valid_us": int(g.valid_us[j]), "error_n_m": tuple(map(float, g.error_n[j])),
+                   "glitch_n_m": tuple(map(float, g.glitch_n[j]))}
+            rec.update({k: (tuple(map(float, v[j])) if np.ndim(v[j]) else v[j].item())
+                        for k, v in g.extra.items()})
+            out.append((int(g.time_us[j]), rec))
+        out.sort(key=lambda x: x[0])
+        return out
 
 
-class _Rows:
-    """Row ``i`` of equal-length arrays as Python values, converted a block at a time.
+@dataclass
+class _Piece:
+    """One piece of the run: IMU rows ``[a, b)`` and what is emitted in ``[t0_us, t1_us)``."""
 
-    Each stream is read in increasing order, so every block is converted once
-    and no stream is ever held whole as Python objects (a long run stays small).
-    Calling it gives ``(block, j)``: the block's lists by name, and the row in it.
-    """
+    a: int
+    b: int
+    last: bool
+    truth: trajectory.Truth  # rows a .. b (b when it exists)
+    imu: imu_model.ImuData  # rows a .. b - 1
+    gnss: gnss_model.GnssData  # the fixes delivered in the piece
+    truth_rows: np.ndarray  # the run's rows whose truth message is sent
+    t0_us: int
+    t1_us: int
 
-    __slots__ = ("_arrays", "_size", "_first", "_block")
+    @property
+    def imu_time_us(self) -> np.ndarray:
+        return self.imu.time_us if self.imu.time_us is not None else self.truth.time_us[:self.b - self.a]
 
-    def __init__(self, arrays: dict[str, np.ndarray], size: int = 4096):
-        self._arrays, self._size = arrays, size
-        self._first = -size
-        self._block: dict[str, list] = {}
+    @property
+    def imu_keep(self) -> np.ndarray:
+        return self.imu.keep if self.imu.keep is not None else np.ones(self.b - self.a, bool)
 
-    def __call__(self, i: int) -> tuple[dict[str, list], int]:
-        j = i - self._first
-        if not 0 <= j < self._size:
-            self._first = i - i % self._size
-            self._block = {k: a[self._first:self._first + self._size].tolist() for k, a in self._arrays.items()}
-            j = i - self._first
-        return self._block, j
+    @property
+    def truth_keep(self) -> np.ndarray:
+        """A truth message follows its IMU message: a dropped IMU sample takes its SIM_STATE with it."""
+        return self.imu_keep[self.truth_rows - self.a]

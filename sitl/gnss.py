@@ -15,13 +15,14 @@ degradation windows are half-open ``[start, end)`` in validity time.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from navsvc.config import param
 
-from .noise import gauss_markov
+from . import realistic
+from .noise import GaussMarkovStream, RunNormals
 from .trajectory import Truth, euler_to_dcm, interpolate, radii_np
 
 PROFILES = ("standard", "dgps", "ideal")
@@ -101,6 +102,16 @@ class GnssConfig:
     glitches: tuple = param((), doc="[[gnss.glitches]] start_s, duration_s, kind, offset_n_m")
     fix_drops: tuple = param((), doc="[[gnss.fix_drops]] start_s, end_s, fix_type")
     degradations: tuple = param((), doc="[[gnss.degradations]] start_s, end_s, noise_scale, satellites")
+    # realistic errors (sitl.realistic; README "Realistic errors"): all off by default
+    multipath_per_h: float = param(0.0, unit="1/h", lo=0.0, hi=360.0, doc="multipath bursts per hour")
+    multipath_sigma_m: float = param(3.0, unit="m", lo=0.0, hi=1000.0, doc="burst size (Rayleigh sigma)")
+    multipath_mean_s: float = param(8.0, unit="s", lo=0.1, hi=600.0, doc="mean burst length")
+    multipath_acc_factor: float = param(1.5, lo=1.0, hi=100.0, doc="h_acc growth in a burst (the error grows more)")
+    heavy_tail_dof: int = param(0, lo=0, hi=30, doc="Student-t white position noise (0: Gaussian)")
+    fix_mix: str = param("none", choices=("none", "consumer", "rtk"), doc="fix-type changes by time slot")
+    fix_slot_s: float = param(30.0, unit="s", lo=1.0, hi=1e5, doc="how long a fix type lasts")
+    h_acc_lie_pct: float = param(0.0, unit="%", lo=0.0, hi=100.0, doc="slots whose h_acc/v_acc say 0.4 x the truth")
+    latency_untold_s: float = param(0.0, unit="s", lo=0.0, hi=2.0, doc="delivery delay the operator is not told")
 
 
 LIST_ITEMS = {"outages": Window, "glitches": Glitch, "fix_drops": FixDrop, "degradations": Degradation}
@@ -125,6 +136,10 @@ class GnssData:
     satellites: np.ndarray
     error_n: np.ndarray  # (M, 3) position error applied (noise + glitch), NED m
     glitch_n: np.ndarray  # (M, 3) the glitch part of it
+    extra: dict = field(default_factory=dict)  # the realistic receiver's draws per fix, (M, ...) arrays by name
+
+
+_ARRAYS = [f for f in GnssData.__dataclass_fields__ if f != "extra"]
 
 
 def _us(s: float) -> int:
@@ -157,74 +172,129 @@ def _inside(t_us: np.ndarray, windows) -> np.ndarray:
     return m
 
 
+def take(g: GnssData, index) -> GnssData:
+    """The rows ``index`` (a mask, slice or index array) of ``g``."""
+    return GnssData(**{f: getattr(g, f)[index] for f in _ARRAYS}, extra={k: v[index] for k, v in g.extra.items()})
+
+
+def join(parts: list[GnssData]) -> GnssData:
+    return GnssData(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in _ARRAYS},
+                    extra={k: np.concatenate([p.extra[k] for p in parts]) for k in parts[0].extra})
+
+
+class GnssStream:
+    """The receiver over one run, a piece of validity time at a time (see :mod:`sitl.noise`).
+
+    ``end_us`` is the run's last truth time from its start. The draws (Gauss-Markov,
+    white position, white velocity: each ``(n, 3)``, in that order) come from ``rng``
+    as one draw of the whole run would give them, whatever the pieces.
+    """
+
+    def __init__(self, cfg: GnssConfig, start_us: int, end_us: int, duration_s: float,
+                 rng: np.random.Generator, key: tuple[int, ...] = (0,)):
+        self.cfg, self.start_us, self.duration_s = cfg, start_us, duration_s
+        self.period_us = _us(1.0 / cfg.rate_hz)
+        self.latency_us = _us(cfg.latency_s)
+        end = min(_us(duration_s), end_us)
+        self.n = n = max(0, (end - self.latency_us - _us(cfg.latency_untold_s)) // self.period_us)
+        dt = self.period_us * 1e-6
+        # Draw everything for every epoch (outages only hide fixes), so that adding an
+        # outage does not change the noise of the fixes that remain.
+        if n:
+            drive = RunNormals(rng, n, 3)
+            self._gm = GaussMarkovStream(drive, n, 3, dt, 1.0, cfg.pos_gm_tau_s, first=rng.standard_normal(3))
+        self._w_pos = RunNormals(rng, n, 3)
+        self._w_vel = RunNormals(rng, n, 3)
+        self._outages = outage_windows(cfg, duration_s)
+        self.real = realistic.GnssErrorsModel(cfg, key)
+        self._next = 0
+
+    def index_range(self, t0_us: int, t1_us: int | None) -> tuple[int, int]:
+        """The fixes valid in ``[t0_us, t1_us)`` of the run's time (``None``: to the end)."""
+        p = self.period_us
+        ja = max(0, -(-(t0_us - self.start_us) // p) - 1)
+        jb = self.n if t1_us is None else min(self.n, max(0, -(-(t1_us - self.start_us) // p) - 1))
+        return min(ja, jb), jb
+
+    def fixes(self, ja: int, jb: int, truth: Truth) -> GnssData:
+        """Fixes ``ja`` to ``jb`` (exclusive) from ``truth`` rows that span their validity times, in
+        delivery order (those an outage hides left out)."""
+        if ja != self._next:
+            raise ValueError(f"fixes from {ja}: the receiver is at {self._next}")
+        self._next = jb
+        cfg, m = self.cfg, jb - ja
+        valid = np.arange(ja + 1, jb + 1, dtype=np.int64) * self.period_us
+        gm = (self._gm.rows(ja, jb) if m else np.zeros((0, 3))) * [cfg.pos_gm_h_m, cfg.pos_gm_h_m, cfg.pos_gm_v_m]
+        w_pos = self._w_pos.rows(ja, jb)
+        w_vel = self._w_vel.rows(ja, jb)
+
+        scale = np.ones(m)
+        sats = np.full(m, cfg.satellites)
+        for d in cfg.degradations:
+            k = _inside(valid, [(_us(d.start_s), _us(d.end_s))])
+            scale[k] = d.noise_scale
+            sats[k] = d.satellites
+        pw = np.array([cfg.pos_white_h_m, cfg.pos_white_h_m, cfg.pos_white_v_m]) * scale[:, None]
+        vw = np.array([cfg.vel_white_h_m_s, cfg.vel_white_h_m_s, cfg.vel_white_v_m_s]) * scale[:, None]
+
+        glitch = np.zeros((m, 3))
+        for g in cfg.glitches:
+            a, b = _us(g.start_s), _us(g.start_s + g.duration_s)
+            k = (valid >= a) & (valid < b)
+            frac = np.ones(m) if g.kind == "step" else (valid - a) / max(b - a, 1)
+            glitch[k] += np.asarray(g.offset_n_m) * frac[k, None]
+        err = gm + w_pos * pw + glitch
+        verr = w_vel * vw
+        acc_factor, extra = 1.0, {}
+        if self.real.on:
+            add, acc_factor, fix_real, extra = self.real.apply(ja, valid, w_pos, pw, gm)
+            err = err + add
+            verr = verr * (extra["noise_scale"][:, None] if cfg.fix_mix != "none" else 1.0)
+
+        tr = interpolate(truth, valid + self.start_us) if m else {k: np.zeros((0, 3)) for k in (
+            "vel_n", "euler", "rate_nb_b")} | {k: np.zeros(0) for k in ("lat", "lon", "alt")}
+        vel = tr["vel_n"]
+        lat, lon, alt = tr["lat"], tr["lon"], tr["alt"]
+        lever = np.asarray(cfg.lever_arm_b_m, dtype=float)
+        shift = err  # NED offset of the reported position from the IMU's true one
+        if np.any(lever):  # the antenna is elsewhere: a true offset, not an error
+            mat = euler_to_dcm(tr["euler"])
+            shift = err + mat @ lever
+            vel = vel + np.einsum("nij,nj->ni", mat, np.cross(tr["rate_nb_b"], lever))
+        r_n, r_e = radii_np(lat)
+        lat, lon, alt = (lat + shift[:, 0] / (r_n + alt), lon + shift[:, 1] / ((r_e + alt) * np.cos(lat)),
+                         alt - shift[:, 2])
+        vel = vel + verr
+
+        fix = np.full(m, cfg.fix_type) if not (self.real.on and fix_real is not None) else fix_real
+        for d in cfg.fix_drops:
+            fix[_inside(valid, [(_us(d.start_s), _us(d.end_s))])] = d.fix_type
+        out = _inside(valid, self._outages)
+        if cfg.outage_mode == "nofix":
+            fix[out] = 1
+            sats[out] = 0
+            keep = np.ones(m, dtype=bool)
+        else:
+            keep = ~out
+
+        h_acc = np.hypot(pw[:, 0], cfg.pos_gm_h_m)
+        v_acc = np.hypot(pw[:, 2], cfg.pos_gm_v_m)
+        if self.real.on:
+            h_acc, v_acc = h_acc * acc_factor, v_acc * acc_factor
+        valid = valid + self.start_us
+        late = self.latency_us + _us(cfg.latency_untold_s)
+        return GnssData(time_us=valid[keep] + late, valid_us=valid[keep], fix_type=fix[keep],
+                        lat=lat[keep], lon=lon[keep], alt=alt[keep], vel_n=vel[keep], h_acc_m=h_acc[keep],
+                        v_acc_m=v_acc[keep], vel_acc_m_s=vw[keep, 0], hdop=(cfg.hdop * scale)[keep],
+                        vdop=(cfg.vdop * scale)[keep], satellites=sats[keep],
+                        error_n=err[keep], glitch_n=glitch[keep], extra={k: v[keep] for k, v in extra.items()})
+
+
 def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Generator) -> GnssData:
-    """Receiver output over the truth's time span, in delivery order.
+    """Receiver output over the truth's time span, in delivery order, in one piece.
 
     Schedules are in seconds of the run, which starts at ``truth.time_us[0]``.
     """
-    start_us = int(truth.time_us[0])
-    period_us = _us(1.0 / cfg.rate_hz)
-    latency_us = _us(cfg.latency_s)
-    end_us = min(_us(duration_s), int(truth.time_us[-1]) - start_us)
-    n = max(0, (end_us - latency_us) // period_us)
-    valid = np.arange(1, n + 1, dtype=np.int64) * period_us
-    dt = period_us * 1e-6
-
-    # Draw everything for every epoch (outages only hide fixes), so that adding an
-    # outage does not change the noise of the fixes that remain.
-    gm = gauss_markov(rng, n, 3, dt, 1.0, cfg.pos_gm_tau_s) * [cfg.pos_gm_h_m, cfg.pos_gm_h_m, cfg.pos_gm_v_m]
-    w_pos = rng.standard_normal((n, 3))
-    w_vel = rng.standard_normal((n, 3))
-
-    scale = np.ones(n)
-    sats = np.full(n, cfg.satellites)
-    for d in cfg.degradations:
-        m = _inside(valid, [(_us(d.start_s), _us(d.end_s))])
-        scale[m] = d.noise_scale
-        sats[m] = d.satellites
-    pw = np.array([cfg.pos_white_h_m, cfg.pos_white_h_m, cfg.pos_white_v_m]) * scale[:, None]
-    vw = np.array([cfg.vel_white_h_m_s, cfg.vel_white_h_m_s, cfg.vel_white_v_m_s]) * scale[:, None]
-
-    glitch = np.zeros((n, 3))
-    for g in cfg.glitches:
-        a, b = _us(g.start_s), _us(g.start_s + g.duration_s)
-        m = (valid >= a) & (valid < b)
-        frac = np.ones(n) if g.kind == "step" else (valid - a) / max(b - a, 1)
-        glitch[m] += np.asarray(g.offset_n_m) * frac[m, None]
-    err = gm + w_pos * pw + glitch
-    verr = w_vel * vw
-
-    tr = interpolate(truth, valid + start_us)
-    vel = tr["vel_n"]
-    lat, lon, alt = tr["lat"], tr["lon"], tr["alt"]
-    lever = np.asarray(cfg.lever_arm_b_m, dtype=float)
-    shift = err  # NED offset of the reported position from the IMU's true one
-    if np.any(lever):  # the antenna is elsewhere: a true offset, not an error
-        mat = euler_to_dcm(tr["euler"])
-        shift = err + mat @ lever
-        vel = vel + np.einsum("nij,nj->ni", mat, np.cross(tr["rate_nb_b"], lever))
-    r_n, r_e = radii_np(lat)
-    lat, lon, alt = (lat + shift[:, 0] / (r_n + alt), lon + shift[:, 1] / ((r_e + alt) * np.cos(lat)),
-                     alt - shift[:, 2])
-    vel = vel + verr
-
-    fix = np.full(n, cfg.fix_type)
-    for d in cfg.fix_drops:
-        fix[_inside(valid, [(_us(d.start_s), _us(d.end_s))])] = d.fix_type
-    out = _inside(valid, outage_windows(cfg, duration_s))
-    if cfg.outage_mode == "nofix":
-        fix[out] = 1
-        sats[out] = 0
-        keep = np.ones(n, dtype=bool)
-    else:
-        keep = ~out
-
-    h_acc = np.hypot(pw[:, 0], cfg.pos_gm_h_m)
-    v_acc = np.hypot(pw[:, 2], cfg.pos_gm_v_m)
-    valid = valid + start_us
-    return GnssData(time_us=valid[keep] + latency_us, valid_us=valid[keep], fix_type=fix[keep],
-                    lat=lat[keep], lon=lon[keep], alt=alt[keep], vel_n=vel[keep], h_acc_m=h_acc[keep],
-                    v_acc_m=v_acc[keep], vel_acc_m_s=vw[keep, 0], hdop=(cfg.hdop * scale)[keep],
-                    vdop=(cfg.vdop * scale)[keep], satellites=sats[keep],
-                    error_n=err[keep], glitch_n=glitch[keep])
-
+    start = int(truth.time_us[0])
+    g = GnssStream(cfg, start, int(truth.time_us[-1]) - start, duration_s, rng)
+    return g.fixes(0, g.n, truth)

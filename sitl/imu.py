@@ -17,22 +17,25 @@ interval): integrate them with the trapezoidal rule for second-order accuracy.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from navsvc.config import param
 
-from .noise import gauss_markov, white
+from . import realistic
+from .noise import GaussMarkovStream, RunNormals
 from .trajectory import Truth
 
 DEG = math.pi / 180.0
 G0 = 9.80665  # standard gravity: the "G" of milli-G fields
-PROFILES = ("consumer", "tactical", "ideal")
+PROFILES = ("consumer-model-matched", "consumer", "tactical", "ideal")
 MESSAGES = ("raw", "highres", "scaled")
 
 # Documented profiles; the dataclass defaults are the consumer MEMS one.
 PROFILE_VALUES: dict[str, dict] = {
+    # consumer MEMS whose every error is one the filter models (the old "consumer", kept as an alias)
+    "consumer-model-matched": {},
     "consumer": {},
     "tactical": {"gyro_bias_sigma_deg_s": 0.003, "gyro_bias_instability_deg_h": 0.5,
                  "gyro_bias_tau_s": 600.0, "gyro_arw_deg_sqrt_h": 0.05, "gyro_scale_sigma_pct": 0.01,
@@ -48,7 +51,7 @@ PROFILE_VALUES: dict[str, dict] = {
 class ImuConfig:
     """IMU, accelerometer and magnetometer model (defaults: consumer MEMS)."""
 
-    profile: str = param("consumer", choices=PROFILES, doc="preset the fields below start from")
+    profile: str = param("consumer-model-matched", choices=PROFILES, doc="preset the fields below start from")
     rate_hz: float = param(200.0, unit="Hz", lo=1.0, hi=2000.0)
     message: str = param("raw", choices=MESSAGES, doc="RAW_IMU | HIGHRES_IMU | SCALED_IMU")
     gyro_bias_sigma_deg_s: float = param(0.5, unit="deg/s", lo=0.0, hi=100.0, doc="turn-on bias, 1 sigma")
@@ -67,6 +70,25 @@ class ImuConfig:
                                      doc="local Earth field, NED (default: about 45 N 20 E)")
     mag_noise_gauss: float = param(0.002, unit="gauss", lo=0.0, hi=10.0, doc="white, per sample")
     mag_hard_iron_gauss: tuple = param((0.0, 0.0, 0.0), unit="gauss", doc="constant offset, FRD")
+    gyro_range_deg_s: float = param(2000.0, unit="deg/s", lo=1.0, hi=1e5, doc="full scale: readings clip here")
+    accel_range_g: float = param(16.0, unit="g", lo=0.1, hi=1000.0, doc="full scale: readings clip here")
+    # realistic errors (sitl.realistic; README "Realistic errors"): all off by default
+    vibration: str = param("none", choices=realistic.VIBRATIONS, doc="vibration spectrum of the vehicle")
+    vibration_scale: float = param(1.0, lo=0.0, hi=100.0, doc="vibration amplitudes times this")
+    misalignment_deg: float = param(0.0, unit="deg", lo=0.0, hi=10.0,
+                                    doc="axis misalignment and non-orthogonality, 1 sigma per term")
+    mounting_deg: tuple = param((0.0, 0.0, 0.0), unit="deg", doc="IMU in the body (roll, pitch, yaw), not told")
+    gyro_g_sens_deg_s_g: float = param(0.0, unit="deg/s/g", lo=0.0, hi=10.0, doc="g-sensitivity, 1 sigma per term")
+    temp_gyro_bias_deg_s: float = param(0.0, unit="deg/s", lo=0.0, hi=100.0, doc="warm-up bias change, 1 sigma")
+    temp_accel_bias_mg: float = param(0.0, unit="mg", lo=0.0, hi=1000.0, doc="warm-up bias change, 1 sigma")
+    temp_tau_s: float = param(180.0, unit="s", lo=1.0, hi=1e5, doc="warm-up time constant")
+    accel_lsb_mg: float = param(0.0, unit="mg", lo=0.0, hi=100.0, doc="sensor quantisation (0: none)")
+    gyro_lsb_deg_s: float = param(0.0, unit="deg/s", lo=0.0, hi=10.0, doc="sensor quantisation (0: none)")
+    time_jitter_us: float = param(0.0, unit="us", lo=0.0, hi=1e5, doc="stamp jitter, 1 sigma (within 1/3 period)")
+    drop_pct: float = param(0.0, unit="%", lo=0.0, hi=50.0, doc="samples never sent")
+    repeat_pct: float = param(0.0, unit="%", lo=0.0, hi=90.0, doc="samples that repeat the last one sent")
+    mag_soft_iron_pct: float = param(0.0, unit="%", lo=0.0, hi=50.0, doc="soft-iron matrix terms, 1 sigma")
+    mag_motor_gauss: tuple = param((0.0, 0.0, 0.0), unit="gauss", doc="motor-current field at full throttle, FRD")
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +99,7 @@ class ImuErrors:
     accel_bias_b: np.ndarray  # (N, 3) m/s^2
     gyro_scale: np.ndarray  # (3,)
     accel_scale: np.ndarray  # (3,)
+    extra: dict = field(default_factory=dict)  # the realistic errors over time, (N, ...) arrays by name
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,38 +108,84 @@ class ImuData:
     accel_b: np.ndarray  # (N, 3) m/s^2
     mag_b: np.ndarray  # (N, 3) gauss
     errors: ImuErrors
+    time_us: np.ndarray | None = None  # the stamps sent, when they are not the sample times (jitter)
+    keep: np.ndarray | None = None  # (N,) bool: the samples sent (the others are dropped)
+
+
+class ImuStream:
+    """The IMU model over one run of ``n`` samples, a piece at a time (see :mod:`sitl.noise`).
+
+    The legacy draws (turn-on biases, scale factors, then the Gauss-Markov and white
+    noise of each sensor, each one ``(n, 3)`` draw after the other) come out of
+    ``rng`` in today's order and values whatever the piece size; every error added
+    since (the realistic profiles) draws from its own keyed blocks, so switching it
+    on leaves the legacy numbers alone.
+    """
+
+    def __init__(self, cfg: ImuConfig, n: int, rng: np.random.Generator, key: tuple[int, ...] = (0,)):
+        self.cfg, self.n = cfg, n
+        self.dt = dt = 1.0 / cfg.rate_hz
+        self.g_on = rng.standard_normal(3) * cfg.gyro_bias_sigma_deg_s * DEG
+        self.a_on = rng.standard_normal(3) * cfg.accel_bias_sigma_mg * 1e-3 * G0
+        self.g_k = rng.standard_normal(3) * cfg.gyro_scale_sigma_pct * 1e-2
+        self.a_k = rng.standard_normal(3) * cfg.accel_scale_sigma_pct * 1e-2
+        self._g_gm = _gm(rng, n, dt, cfg.gyro_bias_instability_deg_h * DEG / 3600.0, cfg.gyro_bias_tau_s)
+        self._a_gm = _gm(rng, n, dt, cfg.accel_bias_instability_mg * 1e-3 * G0, cfg.accel_bias_tau_s)
+        self._g_w = _white(rng, n, cfg.gyro_arw_deg_sqrt_h * DEG / 60.0 / math.sqrt(dt))
+        self._a_w = _white(rng, n, cfg.accel_vrw_m_s_sqrt_h / 60.0 / math.sqrt(dt))
+        self._m_w = _white(rng, n, cfg.mag_noise_gauss)
+        self.real = realistic.ImuErrorsModel(cfg, n, key)
+
+    def rows(self, a: int, b: int, gyro_true: np.ndarray, accel_true: np.ndarray,
+             mat_nb: np.ndarray | None, truth=None) -> ImuData:
+        """Samples ``a`` to ``b`` (exclusive) from the truth's rows there (``truth`` for the
+        realistic errors that follow the vehicle: throttle, speed, time)."""
+        cfg, m = self.cfg, b - a
+        gyro_true, accel_true = gyro_true[:m], accel_true[:m]
+        g_bias = self.g_on + self._g_gm.rows(a, b) + np.asarray(cfg.gyro_bias_fixed_rad_s)
+        a_bias = self.a_on + self._a_gm.rows(a, b) + np.asarray(cfg.accel_bias_fixed_m_s2)
+        g_w, a_w, m_w = self._g_w.rows(a, b), self._a_w.rows(a, b), self._m_w.rows(a, b)
+        field_n = np.asarray(cfg.mag_field_n_gauss)
+        mag_true = np.tile(field_n, (m, 1)) if mat_nb is None else np.einsum("nji,j->ni", mat_nb[:m], field_n)
+        if not self.real.on:
+            gyro = (1.0 + self.g_k) * gyro_true + g_bias + g_w
+            accel = (1.0 + self.a_k) * accel_true + a_bias + a_w
+            mag = mag_true + np.asarray(cfg.mag_hard_iron_gauss) + m_w
+            gyro, accel = self.real.clip(gyro, accel)
+            return ImuData(gyro, accel, mag, ImuErrors(g_bias, a_bias, self.g_k, self.a_k))
+        return self.real.measure(a, b, self, gyro_true, accel_true, mag_true, g_bias, a_bias, g_w, a_w, m_w, truth)
+
+
+class _Zeros:
+    def rows(self, a: int, b: int) -> np.ndarray:
+        return np.zeros((b - a, 3))
+
+
+class _ScaledRows:
+    def __init__(self, src: RunNormals, scale: float):
+        self.src, self.scale = src, scale
+
+    def rows(self, a: int, b: int) -> np.ndarray:
+        return self.src.rows(a, b) * self.scale
+
+
+def _gm(rng, n, dt, sigma, tau):
+    if sigma <= 0 or n == 0:
+        return _Zeros()
+    drive = RunNormals(rng, n, 3)
+    return GaussMarkovStream(drive, n, 3, dt, sigma, tau, first=rng.standard_normal(3))
+
+
+def _white(rng, n, sigma):
+    return _ScaledRows(RunNormals(rng, n, 3), sigma) if sigma > 0 else _Zeros()
 
 
 def simulate(cfg: ImuConfig, gyro_true: np.ndarray, accel_true: np.ndarray, mat_nb: np.ndarray | None,
              rng: np.random.Generator) -> ImuData:
-    """Measure the true rates and specific force (N, 3) at ``cfg.rate_hz``.
+    """Measure the true rates and specific force (N, 3) at ``cfg.rate_hz``, in one piece.
 
     ``mat_nb`` (N, 3, 3) rotates the Earth field into the body; without it the
     magnetometer reads the field as if the body were level and north-facing.
     The draws come in a fixed order from ``rng``, so a seed fixes the run.
     """
-    n = len(gyro_true)
-    dt = 1.0 / cfg.rate_hz
-    g_on = rng.standard_normal(3) * cfg.gyro_bias_sigma_deg_s * DEG
-    a_on = rng.standard_normal(3) * cfg.accel_bias_sigma_mg * 1e-3 * G0
-    g_k = rng.standard_normal(3) * cfg.gyro_scale_sigma_pct * 1e-2
-    a_k = rng.standard_normal(3) * cfg.accel_scale_sigma_pct * 1e-2
-    g_gm = gauss_markov(rng, n, 3, dt, cfg.gyro_bias_instability_deg_h * DEG / 3600.0, cfg.gyro_bias_tau_s)
-    a_gm = gauss_markov(rng, n, 3, dt, cfg.accel_bias_instability_mg * 1e-3 * G0, cfg.accel_bias_tau_s)
-    g_w = white(rng, n, 3, cfg.gyro_arw_deg_sqrt_h * DEG / 60.0, dt)
-    a_w = white(rng, n, 3, cfg.accel_vrw_m_s_sqrt_h / 60.0, dt)
-    m_w = rng.standard_normal((n, 3)) * cfg.mag_noise_gauss if cfg.mag_noise_gauss > 0 else np.zeros((n, 3))
-
-    g_bias = g_on + g_gm + np.asarray(cfg.gyro_bias_fixed_rad_s)
-    a_bias = a_on + a_gm + np.asarray(cfg.accel_bias_fixed_m_s2)
-    gyro = (1.0 + g_k) * gyro_true + g_bias + g_w
-    accel = (1.0 + a_k) * accel_true + a_bias + a_w
-    field_n = np.asarray(cfg.mag_field_n_gauss)
-    mag_true = np.tile(field_n, (n, 1)) if mat_nb is None else np.einsum("nji,j->ni", mat_nb, field_n)
-    mag = mag_true + np.asarray(cfg.mag_hard_iron_gauss) + m_w
-    return ImuData(gyro, accel, mag, ImuErrors(g_bias, a_bias, g_k, a_k))
-
-
-def simulate_truth(cfg: ImuConfig, truth: Truth, rng: np.random.Generator) -> ImuData:
-    """:func:`simulate` on a trajectory's truth."""
-    return simulate(cfg, truth.gyro_b, truth.accel_b, truth.mat_nb(), rng)
+    return ImuStream(cfg, len(gyro_true), rng).rows(0, len(gyro_true), gyro_true, accel_true, mat_nb)

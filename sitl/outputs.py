@@ -46,22 +46,32 @@ class MavlinkSink:
 
 
 class McapSink:
-    """navsvc's MCAP logger: raw inbound frames, the run in the metadata, and (if given) the IMU's
-    true biases on ``/truth/biases`` interleaved in time order, for ``navsvc report``."""
+    """navsvc's MCAP logger: raw inbound frames, the run (and the errors drawn once) in the metadata,
+    and the emitter's truth records (:meth:`sitl.emitter.Emitter.stream`) as they come: the IMU's
+    true biases on ``/truth/biases`` (for ``navsvc report``), everything else the profile drew over
+    time on ``/truth/imu_errors`` and, per fix, on ``/truth/gnss_errors``."""
 
-    def __init__(self, path: str, metadata: dict[str, str], biases: list[tuple[int, tuple, tuple]] = ()):
+    def __init__(self, path: str, metadata: dict[str, str], drawn: dict[str, str] | None = None):
         from navsvc.io.mcaplog import McapLogger
 
-        self._log = McapLogger(path, {"sitl": metadata})
-        self._biases = list(biases)
-        self._next = 0
+        self._log = McapLogger(path, {"sitl": metadata, **({"sitl.errors": drawn} if drawn else {})})
         self.name = str(self._log.path)
 
-    def write(self, time_us: int, frame: bytes) -> None:
-        while self._next < len(self._biases) and self._biases[self._next][0] <= time_us:
-            self._log.truth_biases(*self._biases[self._next])
-            self._next += 1
-        self._log.raw(time_us, frame, "in")
+    def write(self, time_us: int, item: bytes | dict) -> None:
+        if isinstance(item, bytes):
+            self._log.raw(time_us, item, "in")
+            return
+        from navsvc.io.mcaplog import encode_json
+
+        rec = dict(item)
+        kind = rec.pop("kind")
+        if kind == "imu":
+            self._log.truth_biases(time_us, rec.pop("gyro_bias_b"), rec.pop("accel_bias_b"))
+            if not rec:
+                return
+        topic = "/truth/imu_errors" if kind == "imu" else "/truth/gnss_errors"
+        cid = self._log.channel(topic, f"sitl.{kind}_errors", {"type": "object"})
+        self._log.write(cid, time_us, encode_json({"time_us": time_us, **rec}))
 
     def close(self) -> None:
         self._log.close()
@@ -122,11 +132,11 @@ _CONNECTIONS = ("udpout:", "udpin:", "udp:", "udpbcast:", "tcp:", "tcpin:", "uds
                 "wss:", "wsserver:", "/dev/", "com")
 
 
-def open_sink(out: str, metadata: dict[str, str] | None = None, sysid: int = 1, biases=()):
-    """The sink for ``out``: ``*.mcap`` (with ``biases``, see :class:`McapSink`), ``*.tlog``, a
+def open_sink(out: str, metadata: dict[str, str] | None = None, sysid: int = 1, drawn: dict[str, str] | None = None):
+    """The sink for ``out``: ``*.mcap`` (with ``drawn``, see :class:`McapSink`), ``*.tlog``, a
     pymavlink connection (``udpout:``, ``tcp:``, a serial device), else a file of bare frames."""
     if out.endswith(".mcap"):
-        return McapSink(out, metadata or {}, biases)
+        return McapSink(out, metadata or {}, drawn)
     if out.endswith(".tlog"):
         return TlogSink(out)
     if out.lower().startswith(_CONNECTIONS):
@@ -134,8 +144,9 @@ def open_sink(out: str, metadata: dict[str, str] | None = None, sysid: int = 1, 
     return RawFileSink(out)
 
 
-def pump(frames: Iterable[tuple[int, bytes]], sink, pacer: Pacer | None = None, progress=None) -> int:
-    """Write every frame to ``sink`` (paced if ``pacer``); returns the number written.
+def pump(frames: Iterable[tuple[int, bytes | dict]], sink, pacer: Pacer | None = None, progress=None) -> int:
+    """Write every frame (and truth record, for an MCAP sink) to ``sink`` (paced if ``pacer``);
+    returns the number of frames written.
 
     ``progress(time_us, n)`` is called about once per simulated second.
     """
@@ -145,7 +156,7 @@ def pump(frames: Iterable[tuple[int, bytes]], sink, pacer: Pacer | None = None, 
         if pacer is not None:
             pacer.wait(t)
         sink.write(t, frame)
-        n += 1
+        n += isinstance(frame, bytes)
         if progress is not None and (next_report is None or t >= next_report):
             progress(t, n)
             next_report = t + 1_000_000

@@ -118,7 +118,7 @@ def _with_presets(mapping: dict) -> dict:
     m = dict(mapping)
     for key, presets, choose, default in (
             ("trajectory", KIND_DEFAULTS, "kind", "survey"),
-            ("imu", imu_model.PROFILE_VALUES, "profile", "consumer"),
+            ("imu", imu_model.PROFILE_VALUES, "profile", "consumer-model-matched"),
             ("gnss", gnss_model.PROFILE_VALUES, "profile", "standard")):
         sec = m.get(key, {})
         if isinstance(sec, dict):

@@ -243,15 +243,57 @@ def _drive(cfg: TrajectoryConfig) -> list[Segment]:
 
 def generate(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0) -> Truth:
     """Truth of ``cfg`` at ``rate_hz`` over ``cfg.duration_s`` inclusive; the run starts at ``start_us``."""
-    segs, mode = program(cfg)
-    dt_us = round(1e6 / rate_hz)
-    n = int(round(cfg.duration_s * 1e6)) // dt_us + 1
-    time_us = start_us + np.arange(n, dtype=np.int64) * dt_us
-    v0 = cfg.speed_m_s if cfg.kind in ("paper", "survey") else 0.0
-    alt0 = cfg.origin_alt_m + (cfg.altitude_m if cfg.kind in ("paper", "survey") else 0.0)
-    origin = (math.radians(cfg.origin_lat_deg), math.radians(cfg.origin_lon_deg), cfg.origin_alt_m)
-    return integrate(segs, mode, time_us, origin=origin, alt0=alt0, speed0=v0,
-                     course0=math.radians(cfg.heading_deg), smooth_s=cfg.smooth_s)
+    stream = TruthStream(cfg, rate_hz, start_us)
+    return stream.rows(0, len(stream))
+
+
+class TruthStream:
+    """The truth of :func:`generate`, computed a piece at a time, equal to the whole to the last bit.
+
+    Pieces are asked for in order (:meth:`rows` from where the last one ended). Each
+    piece starts its running integrals from the values the last one left at the
+    piece's start and sums in the same order as one pass over the whole run would,
+    so the piece size changes no bit; a one-sample halo either side gives the
+    thrust law's central differences the neighbours they would have had.
+    """
+
+    def __init__(self, cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0):
+        self.segs, self.mode = program(cfg)
+        self.dt_us = round(1e6 / rate_hz)
+        self.n = int(round(cfg.duration_s * 1e6)) // self.dt_us + 1
+        self.start_us = start_us
+        self.origin = (math.radians(cfg.origin_lat_deg), math.radians(cfg.origin_lon_deg), cfg.origin_alt_m)
+        self.kw = dict(alt0=cfg.origin_alt_m + (cfg.altitude_m if cfg.kind in ("paper", "survey") else 0.0),
+                       speed0=cfg.speed_m_s if cfg.kind in ("paper", "survey") else 0.0,
+                       course0=math.radians(cfg.heading_deg), smooth_s=cfg.smooth_s)
+        self._next = 0
+        self._carry: tuple[int, dict] = (0, {})
+
+    def __len__(self) -> int:
+        return self.n
+
+    def time_us(self, a: int, b: int) -> np.ndarray:
+        return self.start_us + np.arange(a, b, dtype=np.int64) * self.dt_us
+
+    def rows(self, a: int, b: int) -> Truth:
+        """Rows ``a`` to ``b`` (exclusive) plus row ``b`` when it exists; ``a`` is where the last piece ended."""
+        if a != self._next:
+            raise ValueError(f"truth rows from {a}: the stream is at {self._next}")
+        # a halo row either side, and the run's last or first three rows at its ends (the one-sided rule)
+        lo, hi = max(min(a - 1, self.n - 3), 0), min(max(b + 2, 3), self.n)
+        start, carry = self._carry
+        if start != lo:
+            raise ValueError(f"truth carry at {start}, piece starts at {lo}")
+        tr, sums = integrate(self.segs, self.mode, self.time_us(lo, hi), origin=self.origin,
+                             t0_us=self.start_us, carry=carry, n_total=self.n, **self.kw)
+        k = max(min(b - 1, self.n - 3), 0) - lo  # where the next piece starts
+        self._carry = (lo + k, {name: v[k] for name, v in sums.items()})
+        self._next = b
+        return _take(tr, a - lo, min(b + 1, self.n) - lo)
+
+
+def _take(tr: Truth, i: int, j: int) -> Truth:
+    return Truth(**{f: (getattr(tr, f)[i:j] if f != "origin" else tr.origin) for f in Truth.__dataclass_fields__})
 
 
 def _blend(x: np.ndarray, width: float) -> np.ndarray:
@@ -271,16 +313,42 @@ def _blend_rate(x: np.ndarray, width: float) -> np.ndarray:
 
 
 def _commands(segs: list[Segment], t: np.ndarray, width: float, course0: float) -> dict[str, np.ndarray]:
-    """Blended commands on ``t``, their time derivatives (``*_dot``) and the set course."""
+    """Blended commands on ``t``, their time derivatives (``*_dot``) and the set course.
+
+    A segment whose blend is over before ``t`` begins adds its whole step (the blend
+    is exactly 1 there, its rate exactly 0) and one that starts after ``t`` ends adds
+    nothing, so only the segments around the piece cost array work: a 24 h program
+    has thousands of them.
+    """
     names = ("accel", "course_rate", "accel_down", "yaw_rate")
     # the first segment's commands hold from before t = 0: no step at the start
     prev = {k: getattr(segs[0], k) for k in names}
-    out = {k: np.full_like(t, prev[k]) for k in names}
-    out.update({k + "_dot": np.zeros_like(t) for k in names})
-    course = np.full_like(t, course0)
+    base = dict(prev)
+    course_base = course0
     prev_course = course0
+    t_lo, t_hi = (float(t[0]), float(t[-1])) if len(t) else (0.0, 0.0)
+    margin = 0.5 * width + 1e-6
     start = 0.0
+    live = []
     for s in segs:
+        if start < t_lo - margin:  # over: the same sums, in the same order, as scalars
+            for k in names:
+                du = getattr(s, k) - prev[k]
+                if du:
+                    base[k] = base[k] + du * 1.0
+                prev[k] = getattr(s, k)
+            if s.course is not None:
+                course_base = course_base + (s.course - prev_course) * 1.0
+                prev_course = s.course
+        elif start <= t_hi + margin:
+            live.append((start, s))
+        else:
+            break
+        start += s.duration_s
+    out = {k: np.full_like(t, base[k]) for k in names}
+    out.update({k + "_dot": np.zeros_like(t) for k in names})
+    course = np.full_like(t, course_base)
+    for start, s in live:
         for k in names:
             du = getattr(s, k) - prev[k]
             if du:
@@ -291,15 +359,34 @@ def _commands(segs: list[Segment], t: np.ndarray, width: float, course0: float) 
             # set where the segment's ramps begin, so the speed is still zero
             course += (s.course - prev_course) * (t >= start - 0.5 * width)
             prev_course = s.course
-        start += s.duration_s
     out["course_set"] = course
     return out
 
 
-def _cumtrapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _cumtrapz(y: np.ndarray, t: np.ndarray, c: float = 0.0) -> np.ndarray:
+    """Running trapezoidal integral of ``y`` from ``c`` at ``t[0]`` (one sequential sum: a piece
+    started from the value the last piece left gives the same bits as the whole)."""
     out = np.empty_like(y)
-    out[0] = 0.0
-    np.cumsum(0.5 * (y[1:] + y[:-1]) * np.diff(t), out=out[1:])
+    out[0] = c
+    if len(y) > 1:
+        np.cumsum(np.concatenate([[c], 0.5 * (y[1:] + y[:-1]) * np.diff(t)]), out=out)
+    return out
+
+
+def _gradient(f: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """``np.gradient(f, t, edge_order=2)`` with its non-uniform rule always (numpy switches to the
+    uniform one when every step is equal, which a short piece's steps can be and the run's are not)."""
+    dx = np.diff(t)
+    out = np.empty_like(f)
+    dx1, dx2 = dx[:-1], dx[1:]
+    a, b, c = -dx2 / (dx1 * (dx1 + dx2)), (dx2 - dx1) / (dx1 * dx2), dx1 / (dx2 * (dx1 + dx2))
+    out[1:-1] = a * f[:-2] + b * f[1:-1] + c * f[2:]
+    dx1, dx2 = dx[0], dx[1]
+    a, b, c = -(2. * dx1 + dx2) / (dx1 * (dx1 + dx2)), (dx1 + dx2) / (dx1 * dx2), -dx1 / (dx2 * (dx1 + dx2))
+    out[0] = a * f[0] + b * f[1] + c * f[2]
+    dx1, dx2 = dx[-2], dx[-1]
+    a, b, c = dx2 / (dx1 * (dx1 + dx2)), -(dx2 + dx1) / (dx1 * dx2), (2. * dx2 + dx1) / (dx2 * (dx1 + dx2))
+    out[-1] = a * f[-3] + b * f[-2] + c * f[-1]
     return out
 
 
@@ -348,19 +435,31 @@ def euler_to_quat(euler: np.ndarray) -> np.ndarray:
 
 
 def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tuple[float, float, float],
-              alt0: float, speed0: float, course0: float, smooth_s: float) -> Truth:
-    """Integrate a motion program on the grid ``time_us`` (the program starts at its first time)
-    and derive the IMU truth.
+              alt0: float, speed0: float, course0: float, smooth_s: float, t0_us: int | None = None,
+              carry: dict | None = None, n_total: int | None = None) -> tuple[Truth, dict]:
+    """Integrate a motion program on the grid ``time_us`` and derive the IMU truth.
+
+    The program starts at ``t0_us`` (default: the grid's first time). A piece of a
+    longer run gives ``carry`` (the running integrals at its first row, from the
+    last piece) and ``n_total`` (the run's rows):
+    the returned running integrals let the caller carry on from any row.
 
     ``mode`` is the attitude law: ``flat`` (roll = pitch = 0, yaw = course),
     ``coordinated`` (fixed wing: bank for the turn, pitch along the flight path)
     or ``thrust`` (multirotor: body z against the specific force, yaw commanded).
     """
-    t = (time_us - time_us[0]) * 1e-6
+    c0 = carry or {}
+    sums: dict[str, np.ndarray] = {}
+
+    def run_sum(name, y):
+        sums[name] = _cumtrapz(y, t, c0.get(name, 0.0))
+        return sums[name]
+
+    t = (time_us - (time_us[0] if t0_us is None else t0_us)) * 1e-6
     c = _commands(segs, t, smooth_s, course0)
-    speed = speed0 + _cumtrapz(c["accel"], t)
-    course = c["course_set"] + _cumtrapz(c["course_rate"], t)
-    vel_d = _cumtrapz(c["accel_down"], t)
+    speed = speed0 + run_sum("speed", c["accel"])
+    course = c["course_set"] + run_sum("course", c["course_rate"])
+    vel_d = run_sum("vel_d", c["accel_down"])
     cc, sc = np.cos(course), np.sin(course)
     vel_n = np.stack([speed * cc, speed * sc, vel_d], axis=1)
     accel_n = np.stack([c["accel"] * cc - speed * c["course_rate"] * sc,
@@ -368,13 +467,13 @@ def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tu
 
     # Geodetic position; radii re-evaluated once at the first-pass latitude.
     lat0, lon0, _ = origin
-    alt = alt0 - _cumtrapz(vel_d, t)
+    alt = alt0 - run_sum("alt", vel_d)
     lat = np.full_like(t, lat0)
-    for _ in range(2):
+    for k in range(2):
         r_n, r_e = radii_np(lat)
-        lat = lat0 + _cumtrapz(vel_n[:, 0] / (r_n + alt), t)
+        lat = lat0 + run_sum(f"lat{k}", vel_n[:, 0] / (r_n + alt))
     r_n, r_e = radii_np(lat)
-    lon = lon0 + _cumtrapz(vel_n[:, 1] / ((r_e + alt) * np.cos(lat)), t)
+    lon = lon0 + run_sum("lon", vel_n[:, 1] / ((r_e + alt) * np.cos(lat)))
 
     g = gravity_np(lat, alt)
     w_ie = earth.RATE * np.stack([np.cos(lat), np.zeros_like(lat), -np.sin(lat)], axis=1)
@@ -394,7 +493,7 @@ def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tu
         pitch_rate = (vel_d * c["accel"] - v * c["accel_down"]) / (v**2 + vel_d**2)
         yaw, yaw_rate = course, c["course_rate"]
     elif mode == "thrust":
-        yaw = course0 + _cumtrapz(c["yaw_rate"], t)
+        yaw = course0 + run_sum("yaw", c["yaw_rate"])
         yaw_rate = c["yaw_rate"]
         f = accel_n - np.stack([np.zeros_like(g), np.zeros_like(g), g], axis=1)  # specific force, nav
         # body z points against f; express it in the yawed frame to read roll and pitch
@@ -404,9 +503,11 @@ def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tu
         zy = -sy * z[:, 0] + cy * z[:, 1]
         pitch = np.arctan2(zx, z[:, 2])
         roll = np.arctan2(-zy, np.hypot(zx, z[:, 2]))
-        # second-order central differences: consistent with a trapezoidal integration
-        roll_rate = np.gradient(roll, t, edge_order=2) if len(t) > 2 else np.zeros_like(t)
-        pitch_rate = np.gradient(pitch, t, edge_order=2) if len(t) > 2 else np.zeros_like(t)
+        # second-order central differences: consistent with a trapezoidal integration (a piece
+        # has a halo row either side but at the run's ends, where the one-sided rule applies)
+        whole = (n_total if n_total is not None else len(t)) > 2
+        roll_rate = _gradient(roll, t) if whole else np.zeros_like(t)
+        pitch_rate = _gradient(pitch, t) if whole else np.zeros_like(t)
     else:
         raise ValueError(f"unknown attitude mode {mode!r}")
     euler = np.stack([roll, pitch, yaw], axis=1)
@@ -422,7 +523,7 @@ def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tu
     accel_b = np.einsum("nji,nj->ni", mat_nb, f_n)
     return Truth(time_us=time_us, lat=lat, lon=lon, alt=alt, vel_n=vel_n, accel_n=accel_n, euler=euler,
                  rate_nb_b=rate_nb_b, quat_nb=euler_to_quat(euler), gyro_b=gyro_b, accel_b=accel_b,
-                 origin=origin)
+                 origin=origin), sums
 
 
 def interpolate(truth: Truth, time_us: np.ndarray) -> dict[str, np.ndarray]:

@@ -280,3 +280,20 @@ def test_reported_accuracies_match_the_errors_over_a_long_run():
     assert std[2] == pytest.approx(g.v_acc_m[0], rel=0.1)
     vel_err = g.vel_n - interpolate(e.truth, g.valid_us)["vel_n"]
     assert np.std(vel_err[:, :2], axis=0) == pytest.approx([g.vel_acc_m_s[0]] * 2, rel=0.05)
+
+
+@pytest.mark.parametrize("name", ["multirotor", "drive-tunnel", "survey-latency", "realistic-multirotor",
+                                  "realistic-pedestrian"])
+def test_the_run_is_the_same_whatever_its_pieces(monkeypatch, name):
+    # GIVEN one scenario and seed, generated in pieces of 20 s (the default), 0.37 s and 3 s
+    import sitl.emitter as emitter_module
+
+    def run(piece_s):
+        monkeypatch.setattr(emitter_module, "PIECE_S", piece_s)
+        em = Emitter(load_scenario(name, {"duration_s": 25.0}), seed=3)
+        return list(em.stream(records=True))
+    # THEN every frame and every truth record is the same (the draws do not depend on the pieces)
+    whole = run(20.0)
+    assert len(whole) > 10_000
+    assert run(0.37) == whole
+    assert run(3.0) == whole
