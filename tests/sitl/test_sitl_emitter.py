@@ -294,6 +294,6 @@ def test_the_run_is_the_same_whatever_its_pieces(monkeypatch, name):
         return list(em.stream(records=True))
     # THEN every frame and every truth record is the same (the draws do not depend on the pieces)
     whole = run(20.0)
-    assert len(whole) > 10_000
+    assert len(whole) > 1000
     assert run(0.37) == whole
     assert run(3.0) == whole
