@@ -75,8 +75,11 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("log")
     rp.add_argument("-o", "--output", required=True, help="output folder")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, soak")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "soak"))
+    b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
+                   help="scenarios: the sensors' errors (default realistic)")
+    b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
     b.add_argument("--seeds", type=int, default=None)
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")

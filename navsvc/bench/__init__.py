@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|soak``. Each prints a table and can write JSON."""
 
 from __future__ import annotations
 
@@ -38,6 +38,8 @@ def bench_command(args) -> int:
         from .scenarios import run
     elif args.which == "log":
         from .log import run
+    elif args.which == "soak":
+        from .soak import run
     else:
         from .speed import run
     return run(args)

@@ -8,7 +8,11 @@ whether it is inside the filter's own 3-sigma, the time to recover after each
 glitch, fixes rejected inside and outside glitches, and the NEES of position
 and velocity (6-dof, sampled every second after the first 30 s).
 
-Besides the built-in scenarios, two variants carry the issue's targets:
+The default sensors are the realistic ones (``--profile realistic``: the
+``realistic-*`` scenarios, whose errors the filter does not model);
+``--profile consumer-model-matched`` gives the table of before issue 15, whose
+errors are all ones the filter models. Besides the built-in scenarios, two
+variants carry the issue's targets:
 ``survey-outages-2min`` (30 s outages every 2 minutes after a 3-minute start)
 and ``survey-glitch-3x30m`` (three 30 m step glitches of 10 s).
 """
@@ -34,8 +38,13 @@ VARIANTS = {
         {"start_s": 300.0, "duration_s": 10.0, "kind": "step", "offset_n_m": [0.0, 30.0, 0.0]},
         {"start_s": 450.0, "duration_s": 10.0, "kind": "step", "offset_n_m": [-21.2, 21.2, 0.0]}]}),
 }
-SCENARIOS = ["survey", "survey-outage", "survey-glitch", "survey-latency", "survey-outages-2min",
-             "survey-glitch-3x30m", "multirotor", "multirotor-degraded", "drive", "drive-tunnel"]
+# The consumer profile whose every error is one the filter models (the table before issue 15)...
+MODEL_MATCHED = ["survey", "survey-outage", "survey-glitch", "survey-latency", "survey-outages-2min",
+                 "survey-glitch-3x30m", "multirotor", "multirotor-degraded", "drive", "drive-tunnel"]
+# ... and the errors real sensors have (sitl/realistic.py): the default since issue 15
+REALISTIC = ["realistic-multirotor", "realistic-car", "realistic-plane", "realistic-pedestrian"]
+PROFILES = {"realistic": REALISTIC, "consumer-model-matched": MODEL_MATCHED}
+SCENARIOS = REALISTIC
 NEES_EVERY_US = 1_000_000
 SETTLE_US = 30_000_000
 
@@ -131,7 +140,7 @@ def score(name: str, seeds: int, quick: bool = False) -> dict:
     out = {"scenario": name, "seeds": seeds}
     for k in cards[0]:
         vals = [c[k] for c in cards]
-        if k in ("outage_end_m", "outage_end_3sigma"):
+        if k in ("outage_end_m", "outage_end_3sigma", "aided_after_s"):
             out[k] = [v for c in vals for v in c]
         else:
             out[k] = float(np.nanmean(vals)) if not all(np.isnan(vals)) else float("nan")
@@ -141,6 +150,8 @@ def score(name: str, seeds: int, quick: bool = False) -> dict:
     out["outage_end_max_m"] = float(ends.max()) if ends.size else float("nan")
     out["outage_end_in_3sigma_pct"] = float(100 * inside.mean()) if inside.size else float("nan")
     out["outages"] = int(ends.size)
+    aided = np.array(out.pop("aided_after_s"))
+    out["aided_after_max_s"] = float(aided.max()) if aided.size else float("nan")
     return out
 
 
@@ -162,6 +173,12 @@ def card(fl: Flight, outages, glitches) -> dict:
     quiet = settled & ~np.array([in_glitch(x) for x in t], dtype=bool) if glitches else settled
     threshold = max(1.0, 2.0 * metrics.cep(h[quiet], 0.95))
     rec = [metrics.recovery_time_s(t, h, b, threshold) for _, b in glitches]
+    # aided again: the first fix fused (accepted or down-weighted) after each outage's end
+    fused = sorted(f.time_us for f, r in fl.fixes if r.outcome in (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED))
+    aided = []
+    for _, b in outages:
+        k = np.searchsorted(fused, b)
+        aided.append((fused[k] - b) / 1e6 if k < len(fused) else float("inf"))
     return {
         "h_rms_m": float(metrics.rms(h[settled])),
         "v_rms_m": float(metrics.rms(fl.pos_err[settled, 2])),
@@ -176,6 +193,7 @@ def card(fl: Flight, outages, glitches) -> dict:
         "rejected_good_pct": float(100.0 * rej_out / max(n_out, 1)),
         "resets": float(fl.nav.resets),
         "nees6_mean": float(np.mean(fl.nees)) if fl.nees.size else float("nan"),
+        "aided_after_s": aided,
     }
 
 
@@ -183,16 +201,18 @@ COLUMNS = [("scenario", "scenario"), ("h_rms_m", "h rms m"), ("v_rms_m", "v rms 
            ("cep95_m", "CEP95"), ("h_max_m", "h max"), ("outages", "outages"),
            ("outage_end_median_m", "out-end med m"), ("outage_end_in_3sigma_pct", "in 3sig %"),
            ("glitch_recovery_s", "recover s"), ("rejected_in_glitch", "rej in gl"),
-           ("rejected_good_pct", "rej good %"), ("resets", "resets"), ("nees6_mean", "NEES6")]
+           ("rejected_good_pct", "rej good %"), ("resets", "resets"), ("aided_after_max_s", "aided s"),
+           ("nees6_mean", "NEES6")]
 
 
 def run(args) -> int:
     seeds = args.seeds or (2 if args.quick else 5)
-    names = SCENARIOS
+    profile = getattr(args, "profile", None) or "realistic"
+    names = PROFILES[profile]
     rows = [score(n, seeds, args.quick) for n in names]
-    print(f"navsvc bench scenarios: {seeds} seed(s){' (quick: 240 s runs)' if args.quick else ''}, "
+    print(f"navsvc bench scenarios: {profile} sensors, {seeds} seed(s){' (quick: 240 s runs)' if args.quick else ''}, "
           f"filter defaults: {FilterConfig().model} model, {FilterConfig().scheme} scheme")
     print_table([h for _, h in COLUMNS], [[r.get(k, "") for k, _ in COLUMNS] for r in rows])
-    write_json(args.json, {"benchmark": "scenarios", "seeds": seeds, "quick": bool(args.quick),
+    write_json(args.json, {"benchmark": "scenarios", "profile": profile, "seeds": seeds, "quick": bool(args.quick),
                            "filter": to_dict(FilterConfig()), "rows": rows})
     return 0

@@ -1,0 +1,103 @@
+"""``navsvc bench soak``: a long survey at full speed, memory sampled, NEES watched for drift.
+
+The emitter streams the run in pieces (sitl.emitter.PIECE_S) and the navigator keeps a
+fixed state, so neither should grow with the run: the resident memory is sampled
+every ``window`` of simulated time, and the 6-dof NEES (position and velocity,
+every second after the first 30 s) and the horizontal error are averaged per
+window. Targets (issue 14): memory flat within 10 % after the first window, and no
+NEES drift (the last quarter's mean NEES against the first's).
+
+``--hours H`` sets the survey's length (default 24), ``--quick`` makes it 15 min.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .. import metrics
+from ..filter import Navigator
+from ..types import GnssFix, ImuSample, TruthSample
+from . import print_table, write_json
+from .scenarios import NEES_EVERY_US, SETTLE_US, operator_config
+
+WINDOW_US = 600_000_000  # one row per 10 min of flight
+
+
+def rss_mb() -> float:
+    """Resident memory of this process now, MB (Linux /proc; nan elsewhere)."""
+    try:
+        with open("/proc/self/statm") as f:
+            pages = int(f.read().split()[1])
+    except (OSError, ValueError, IndexError):
+        return float("nan")
+    import os
+    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+
+
+def soak(hours: float, seed: int = 1, window_us: int = WINDOW_US, scenario: str = "survey") -> dict:
+    from sitl.emitter import Emitter
+    from sitl.scenario import load_scenario
+
+    sc = load_scenario(scenario, {"duration_s": hours * 3600.0, "truth.rate_hz": 10.0})
+    em = Emitter(sc, seed=seed)
+    nav = Navigator(operator_config(sc))
+    rows, sol = [], None
+    t0 = time.monotonic()
+    w_end = None
+    nees, h2, n_imu = [], [], 0
+    next_nees = None
+    for s in em.samples():
+        if isinstance(s, ImuSample):
+            sol = nav.add_imu(s)
+            n_imu += 1
+        elif isinstance(s, GnssFix):
+            nav.add_gnss(s)
+        elif isinstance(s, TruthSample) and sol is not None and sol.time_us == s.time_us:
+            if w_end is None:
+                w_end = s.time_us + window_us
+                next_nees = s.time_us + SETTLE_US
+            if s.time_us >= next_nees:
+                next_nees += NEES_EVERY_US
+                e = metrics.ned_error(np.array([sol.lat_rad]), np.array([sol.lon_rad]), np.array([sol.alt_m]),
+                                      np.array([s.lat_rad]), np.array([s.lon_rad]), np.array([s.alt_m]))[0]
+                err6 = np.concatenate([e, np.subtract(sol.vel_n, s.vel_n)])
+                nees.append(float(metrics.nees(err6[None, :], nav.covariance_pos_vel()[None])[0]))
+                h2.append(e[0] ** 2 + e[1] ** 2)
+            if s.time_us >= w_end:
+                rows.append({"t_h": (s.time_us - em.initial_truth().time_us) / 3.6e9, "rss_mb": rss_mb(),
+                             "nees6_mean": float(np.mean(nees)) if nees else math.nan,
+                             "h_rms_m": float(math.sqrt(np.mean(h2))) if h2 else math.nan,
+                             "wall_s": time.monotonic() - t0, "imu_per_s": n_imu / max(time.monotonic() - t0, 1e-9)})
+                nees, h2 = [], []
+                w_end += window_us
+    if nees:
+        rows.append({"t_h": hours, "rss_mb": rss_mb(), "nees6_mean": float(np.mean(nees)),
+                     "h_rms_m": float(math.sqrt(np.mean(h2))), "wall_s": time.monotonic() - t0,
+                     "imu_per_s": n_imu / max(time.monotonic() - t0, 1e-9)})
+    rss = np.array([r["rss_mb"] for r in rows])
+    nv = np.array([r["nees6_mean"] for r in rows])
+    q = max(1, len(rows) // 4)
+    return {"hours": hours, "seed": seed, "scenario": scenario, "windows": rows,
+            "rss_first_mb": float(rss[0]) if rss.size else math.nan,
+            "rss_max_mb": float(rss.max()) if rss.size else math.nan,
+            "rss_growth_pct": float(100 * (rss.max() - rss[0]) / rss[0]) if rss.size else math.nan,
+            "nees_first_quarter": float(np.mean(nv[:q])) if nv.size else math.nan,
+            "nees_last_quarter": float(np.mean(nv[-q:])) if nv.size else math.nan,
+            "wall_s": time.monotonic() - t0, "resets": nav.resets}
+
+
+def run(args) -> int:
+    hours = args.hours if args.hours is not None else (0.25 if args.quick else 24.0)
+    r = soak(hours, window_us=WINDOW_US if hours >= 1 else 60_000_000)
+    print(f"navsvc bench soak: {hours:g} h of {r['scenario']} (seed {r['seed']}) in {r['wall_s']:.0f} s; "
+          f"memory {r['rss_first_mb']:.0f} MB after the first window, {r['rss_max_mb']:.0f} MB at most "
+          f"(+{r['rss_growth_pct']:.1f} %; target <= 10 %); NEES6 {r['nees_first_quarter']:.2f} in the first "
+          f"quarter, {r['nees_last_quarter']:.2f} in the last; {r['resets']} resets")
+    cols = [("t_h", "t h"), ("rss_mb", "RSS MB"), ("nees6_mean", "NEES6"), ("h_rms_m", "h rms m"),
+            ("wall_s", "wall s"), ("imu_per_s", "IMU/s")]
+    print_table([h for _, h in cols], [[w[k] for k, _ in cols] for w in r["windows"]])
+    write_json(args.json, {"benchmark": "soak", **r})
+    return 0
