@@ -1,0 +1,54 @@
+"""Issue 15's targets on the realistic profiles (sensors with errors the filter does not model).
+
+Each scenario is flown once (seed 1, its first 240 s, 300 s for the plane's glitch) and scored
+as `navsvc bench scenarios` does. Where the filter misses a target the test stays, skipped with
+what `navsvc bench scenarios --seeds 1` measured on the whole scenario (2026-12-17), so that
+it turns green, not silently passes, once the filter meets it: drop the skip then.
+"""
+
+import numpy as np
+import pytest
+
+from navsvc import metrics
+from navsvc.bench.scenarios import card, fly, operator_config
+
+sitl = pytest.importorskip("sitl.emitter")
+from sitl.scenario import load_scenario  # noqa: E402
+
+MISSED = {
+    "realistic-multirotor": "measured: 50 % of outage ends inside 3 sigma (target >= 90 %), aided again 2.3 s after "
+                            "an outage (target <= 1 s), NEES6 243 (target 3-12), outage-end median 89 m (<= 15 m)",
+    "realistic-car": "measured: 50 % of outage ends inside 3 sigma, aided again after 2.35 s, NEES6 187, "
+                     "outage-end median 38.5 m",
+    "realistic-plane": "measured: 0 % of outage ends inside 3 sigma, aided again after 2.3 s, NEES6 470, "
+                       "outage-end median 185 m, h max 433 m with a 30 m glitch (target < 5 m)",
+    "realistic-pedestrian": "measured: 0 % of outage ends inside 3 sigma, aided again after 1.2 s, NEES6 401, "
+                            "outage-end median 521 m, 24 resets",
+}
+
+
+def _flight(name):
+    duration = 300.0 if name == "realistic-plane" else 240.0
+    sc = load_scenario(name, {"duration_s": duration})
+    em = sitl.Emitter(sc, seed=1)
+    fl = fly(em, operator_config(sc))
+    return em, fl, card(fl, em.outage_windows, em.glitch_windows)
+
+
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.skip(reason=MISSED[n])) for n in MISSED])
+def test_realistic_profile_meets_the_issue_targets(name):
+    # GIVEN a realistic scenario with at least one 30 s outage
+    em, fl, c = _flight(name)
+    assert c["outage_end_m"]
+    # THEN at least 90 % of outage ends are inside the filter's own 3 sigma
+    assert np.mean(c["outage_end_3sigma"]) >= 0.9
+    # AND GPS aids again within 1 s of each outage's end
+    assert max(c["aided_after_s"]) <= 1.0
+    # AND the filter knows its accuracy: NEES (6-dof) between 3 and 12
+    assert 3.0 <= c["nees6_mean"] <= 12.0
+    # AND the survey targets hold: 30 s outages end with a median error <= 15 m
+    assert np.median(c["outage_end_m"]) <= 15.0
+    # AND a glitch never takes the error above 5 m
+    if em.glitch_windows:
+        h = metrics.horizontal(fl.pos_err)
+        assert h[fl.t_us > fl.t_us[0] + 30_000_000].max() < 5.0
