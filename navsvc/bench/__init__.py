@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak``. Each prints a table and can write JSON."""
 
 from __future__ import annotations
 
@@ -42,6 +42,8 @@ def bench_command(args) -> int:
         from .real import run
     elif args.which == "batch":
         from .batch import run
+    elif args.which == "soak":
+        from .soak import run
     else:
         from .speed import run
     return run(args)
