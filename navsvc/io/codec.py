@@ -210,7 +210,7 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
-               "out_of_order", "clock_jump_held", "bad_timestamp")
+               "stale", "clock_jump_held", "bad_timestamp", "no_timestamp")
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
 
 
@@ -457,7 +457,7 @@ class Decoder:
             return start
         msgid, sysid, compid, sid, st = hot
         clock = st._clock
-        if clock is None or st._last_raw is None:
+        if clock is None or st._last_raw is None or clock.run is not None:
             return start
         tl, ip = self.timeline, self._hot_ip
         extra, size = imurun.MESSAGES[msgid]
@@ -594,7 +594,8 @@ class Decoder:
             ok = name == self._gnss_sel and sensor_id == self._gnss_id
         else:
             ok = True
-        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}") if ok else None
+        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}", untimed=name == "SIM_STATE") \
+            if ok else None
 
     # --- sensor messages -> samples ----------------------------------------------------------
     # Each returns the sample, None (frame delivered without one) or False (dropped, counted).

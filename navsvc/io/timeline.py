@@ -2,7 +2,9 @@
 
 Every sample the codec hands on carries ``time_us`` on a single service
 timeline, computed from the timestamp inside the message (never from the
-wall clock, so a live run and its replay agree). The rules, per source (a
+wall clock, so a live run and its replay agree). Receive times, when the
+caller gives them (the live loop's monotonic clock, logged with the frames),
+only bound and measure; they never stamp a sample. The rules, per source (a
 MAVLink system/component) and per clock base:
 
 Clock base
@@ -15,38 +17,54 @@ Anchoring
     appears later is anchored at the latest service time emitted so far (it
     is taken to be "now"), unless the source's SYSTEM_TIME has tied its UNIX
     time to its boot time (:meth:`Timeline.relate`).
-Reboot
-    A raw time more than ``reboot_backstep_s`` before the clock's latest raw
-    time: the source rebooted. The clock is re-anchored so that service time
-    continues from the latest emitted time, advanced by the receive-time gap
-    when the caller gave receive times, else by the clock's last step.
-    Without receive times the reboot must be confirmed by the next sample
-    (as a jump must, below: the first is held back), so one corrupt stamp in
-    the past cannot re-anchor the clock. Counted ``clock_reboot``.
-Jump forward
-    A raw time more than ``jump_forward_s`` after the clock's latest: with
-    receive times, the service time advances by the receive-time gap (a
-    source clock that leapt is re-anchored; a real gap in the data advances
-    by the real gap). Without them the source's own step is trusted once the
-    next sample confirms it (continues within ``jump_forward_s`` of it): the
-    first sample after the jump is held back (dropped, ``clock_jump_held``),
-    so one corrupt far-future stamp cannot move the timeline. Counted
-    ``clock_jump``.
-Duplicates and reordering
-    Each stream (message type and sensor of one clock) must strictly
-    increase. A raw time equal to the stream's last is a ``duplicate``
-    (e.g. ArduPilot repeats GPS_RAW_INT of one fix at the stream rate); an
-    earlier one is ``out_of_order``. Both are dropped, so each stream the
-    filter sees is strictly monotonic. Different streams may interleave:
-    a GNSS fix is stamped with its measurement time, which may lie before
-    the latest IMU time by the receiver's latency.
+Stale, duplicate
+    Each stream (message type and sensor of one clock) strictly increases,
+    whichever link its frames came by. A raw time equal to the stream's last
+    is a ``duplicate`` (ArduPilot repeats GPS_RAW_INT of one fix at the
+    stream rate); an earlier one is ``stale`` (a late copy from a second
+    path, a forwarder's buffer). Both are dropped. Different streams may
+    interleave: a GNSS fix is stamped with its measurement time, which may
+    lie before the latest IMU time by the receiver's latency.
+Held runs: reboots and jumps
+    A sample that does not continue its clock -- more than
+    ``reboot_backstep_s`` behind the clock's latest, more than
+    ``jump_forward_s`` ahead of it, or (with receive times) further ahead of
+    the wall clock than ``ahead_slack_s`` -- is held back (dropped: ``stale``
+    when behind, ``clock_jump_held`` when ahead). It moves the clock only
+    once ``confirm_samples`` samples continue each other from it (each
+    within the clock's neighbourhood of the last, and with receive times not
+    running ahead of them: they advance at the sample rate):
+
+    - behind: a ``clock_reboot``, and only if no sample continued the old
+      clock meanwhile. A late copy of the stream (a second path) interleaves
+      with the live one and so never confirms, however long it runs. The
+      clock is re-anchored so that the run's first sample lands at the
+      latest service time plus the receive-time gap (else one step on).
+    - ahead beyond ``jump_forward_s``: a ``clock_jump``. With receive times
+      the service time advances by the receive-time gap (a source clock that
+      leapt), without them by the source's own step.
+    - ahead of the wall clock only (the first samples heard were delayed,
+      say by a socket's backlog, and fresher ones follow): taken at their
+      own time, and the bound moves up to them.
+
+    One corrupt stamp therefore never moves the timeline, nor do two.
+Gaps
+    With receive times, a raw step beyond ``jump_forward_s`` that the wall
+    clock saw too (not running ahead of it) is a real gap in the data: taken
+    at once, counted ``clock_gap``.
+Running ahead
+    With receive times, ``service - rx`` of every sample taken is at most
+    the largest such lead so far (the least-delayed sample) plus
+    ``ahead_slack_s``: a source clock cannot run ahead of the wall clock.
 No timestamp
-    A message without one (SIM_STATE, or a zero timestamp) takes the latest
-    service time emitted (nudged to keep its stream strictly increasing).
+    A sensor message whose timestamp is zero or absent is dropped,
+    ``no_timestamp``. Streams of messages that have no timestamp field
+    (SIM_STATE; ``Timeline.stream(..., untimed=True)``) take the latest
+    service time emitted (nudged to keep the stream strictly increasing).
 Impossible timestamps
     One beyond ``RAW_MAX_US`` (the year 2286 in UNIX time, 300 years since
-    boot), or below zero, is corrupt whatever its base: dropped, ``bad_timestamp``. Two such
-    stamps in a row could otherwise confirm a "jump" to them.
+    boot), or below zero, is corrupt whatever its base: dropped,
+    ``bad_timestamp``.
 """
 
 from __future__ import annotations
@@ -58,18 +76,37 @@ from ..config import param
 
 UNIX_MIN_US = 1_000_000_000_000_000  # 2001-09-09: below this, a timestamp is time since boot
 RAW_MAX_US = 10_000_000_000_000_000  # 2286-11-20: no clock gives more
+_BEHIND, _AHEAD = 0, 1
 
 
 @dataclass(frozen=True, slots=True)
 class TimelineConfig:
     reboot_backstep_s: float = param(2.0, unit="s", lo=0.1, hi=3600.0,
-                                     doc="a timestamp this far behind its clock's latest means a reboot")
+                                     doc="a timestamp this far behind its clock's latest may be a reboot")
     jump_forward_s: float = param(5.0, unit="s", lo=0.1, hi=86400.0,
-                                  doc="a timestamp this far ahead of its clock's latest is a jump")
+                                  doc="a timestamp this far ahead of its clock's latest may be a jump")
+    confirm_samples: int = param(10, lo=2, hi=10000,
+                                 doc="samples that must continue a reboot or jump before the clock moves")
+    ahead_slack_s: float = param(0.25, unit="s", lo=0.001, hi=3600.0,
+                                 doc="with receive times: how far a sample may run ahead of the "
+                                     "wall clock before it is held")
+
+
+class _Run:
+    """Held samples that may confirm a reboot (behind) or a jump (ahead)."""
+
+    __slots__ = ("kind", "first_raw", "last_raw", "first_rx", "last_rx", "n", "idle")
+
+    def __init__(self, kind: int, raw: int, rx: int | None):
+        self.kind = kind
+        self.first_raw = self.last_raw = raw
+        self.first_rx = self.last_rx = rx
+        self.n = 1
+        self.idle = 0  # samples of the clock taken since the run's last
 
 
 class _Clock:
-    __slots__ = ("unix", "offset", "last_raw", "last_rx", "last_step", "streams", "pending_jump")
+    __slots__ = ("unix", "offset", "last_raw", "last_rx", "last_step", "streams", "run")
 
     def __init__(self, unix: bool, offset: int, raw: int):
         self.unix = unix
@@ -78,7 +115,7 @@ class _Clock:
         self.last_rx: int | None = None
         self.last_step = 1
         self.streams: list[Stream] = []
-        self.pending_jump: int | None = None  # an unconfirmed forward jump (raw time)
+        self.run: _Run | None = None  # held samples, see the module docstring
 
 
 class Stream:
@@ -88,12 +125,13 @@ class Stream:
     the per-sample path is a few comparisons.
     """
 
-    __slots__ = ("_tl", "source", "name", "_clock", "_last_raw", "_last_t")
+    __slots__ = ("_tl", "source", "name", "untimed", "_clock", "_last_raw", "_last_t")
 
-    def __init__(self, timeline: "Timeline", source: tuple, name: str):
+    def __init__(self, timeline: "Timeline", source: tuple, name: str, untimed: bool = False):
         self._tl = timeline
         self.source = source
         self.name = name
+        self.untimed = untimed
         self._clock: _Clock | None = None
         self._last_raw: int | None = None
         self._last_t = -1
@@ -106,11 +144,14 @@ class Stream:
         raw_us : int or None
             The message's own timestamp in microseconds; None or 0 if it has none.
         rx_us : int, optional
-            Receive time (any monotonic microsecond clock, e.g. a tlog's stamps);
-            used only to measure gaps across reboots and jumps.
+            Receive time (a monotonic microsecond clock: the live loop's, or the
+            one logged with the frames); bounds and measures, never stamps.
         """
         tl = self._tl
         if not raw_us:
+            if not self.untimed:
+                tl.counts["no_timestamp"] += 1
+                return None
             t = tl._latest if tl._latest > self._last_t else self._last_t + 1
             t = max(t, 0)
             self._last_t = t
@@ -125,13 +166,24 @@ class Stream:
             clock = self._clock = tl._clock(self, raw_us)
         step = raw_us - clock.last_raw
         if step < -tl._reboot_us or step > tl._jump_us:
-            if not tl._clock_event(clock, step, raw_us, rx_us):
-                return None
-            step = 0
+            return tl._unusual(self, clock, raw_us, rx_us, step)
         last = self._last_raw
         if last is not None and raw_us <= last:
-            tl.counts["duplicate" if raw_us == last else "out_of_order"] += 1
+            tl.counts["duplicate" if raw_us == last else "stale"] += 1
             return None
+        if rx_us is not None and tl._lead is not None and raw_us + clock.offset - rx_us > tl._lead + tl._slack_us:
+            return tl._hold(self, clock, _AHEAD, raw_us, rx_us, step)
+        run = clock.run
+        if run is not None:
+            # the old clock goes on: what fell behind was late, not a reboot; a run ahead that
+            # no longer continues was a corrupt stamp
+            run.idle += 1
+            if run.kind == _BEHIND or run.idle > tl._confirm:
+                clock.run = None
+        return self._take(clock, raw_us, rx_us, step)
+
+    def _take(self, clock: _Clock, raw_us: int, rx_us: int | None, step: int) -> int:
+        tl = self._tl
         t = raw_us + clock.offset
         if t <= self._last_t:  # only after a re-anchor that lands behind this stream
             t = self._last_t + 1
@@ -142,6 +194,9 @@ class Stream:
             clock.last_raw = raw_us
         if rx_us is not None:
             clock.last_rx = rx_us
+            lead = t - rx_us
+            if tl._lead is None or lead > tl._lead:
+                tl._lead = lead
         if t > tl._latest:
             tl._latest = t
         return t
@@ -161,27 +216,35 @@ class Timeline:
         cfg = config or TimelineConfig()
         self._reboot_us = int(cfg.reboot_backstep_s * 1e6)
         self._jump_us = int(cfg.jump_forward_s * 1e6)
+        self._confirm = cfg.confirm_samples
+        self._slack_us = int(cfg.ahead_slack_s * 1e6)
         self.counts = counts if counts is not None else Counter()
         self._clocks: dict[tuple, _Clock] = {}
         self._streams: dict[tuple, Stream] = {}
         self._latest = -1
+        self._lead: int | None = None  # the largest service - receive time of a sample taken
 
     @property
     def latest_us(self) -> int | None:
         """The latest service time handed out, None before the first."""
         return None if self._latest < 0 else self._latest
 
-    def stream(self, source: tuple, name: str) -> Stream:
-        """The stream ``name`` of ``source`` (created on first use)."""
+    def stream(self, source: tuple, name: str, untimed: bool = False) -> Stream:
+        """The stream ``name`` of ``source`` (created on first use); ``untimed``: its message
+        has no timestamp field (it takes the latest service time)."""
         key = (source, name)
         s = self._streams.get(key)
         if s is None:
-            s = self._streams[key] = Stream(self, source, name)
+            s = self._streams[key] = Stream(self, source, name, untimed)
         return s
 
     def map(self, source: tuple, stream: str, raw_us: int | None, rx_us: int | None = None) -> int | None:
         """``self.stream(source, stream).map(raw_us, rx_us)``."""
         return self.stream(source, stream).map(raw_us, rx_us)
+
+    def held(self, stream: Stream) -> bool:
+        """Whether samples of ``stream``'s clock are being held (a reboot or jump unconfirmed)."""
+        return stream._clock is not None and stream._clock.run is not None
 
     def relate(self, source: tuple, unix_us: int, boot_us: int) -> None:
         """Tie ``source``'s UNIX clock to its boot clock (from SYSTEM_TIME).
@@ -214,48 +277,56 @@ class Timeline:
         stream._last_raw = None  # raw times of another base do not compare
         return clock
 
-    def _clock_event(self, clock: _Clock, step: int, raw_us: int, rx_us: int | None) -> bool:
-        """A reboot or a jump: re-anchor; False if the sample is to be held back."""
-        if step < 0:
-            if rx_us is None or clock.last_rx is None:
-                # without receive times a reboot, too, must be confirmed by the next sample
-                pending = clock.pending_jump
-                if pending is None or not 0 < raw_us - pending <= self._jump_us:
-                    clock.pending_jump = raw_us
-                    self.counts["clock_jump_held"] += 1
-                    return False
-                # service time continues as if the held sample had been taken, one step on
-                clock.offset = max(self._latest, 0) + max(1, clock.last_step) - pending
-                clock.last_raw = raw_us
-            else:
-                self._reanchor(clock, raw_us, rx_us)
-            self.counts["clock_reboot"] += 1
-            for s in clock.streams:
-                s._last_raw = None
-            clock.pending_jump = None
-            return True
-        if rx_us is not None and clock.last_rx is not None:
-            self.counts["clock_jump"] += 1
-            self._reanchor(clock, raw_us, rx_us)
-            return True
-        # Without receive times a jump must be confirmed by the next sample continuing from
-        # it: one corrupt far-future stamp is then dropped instead of moving the timeline.
-        pending = clock.pending_jump
-        if pending is not None and 0 < raw_us - pending <= self._jump_us:
-            self.counts["clock_jump"] += 1
-            clock.last_raw = raw_us
-            clock.pending_jump = None
-            return True
-        clock.pending_jump = raw_us
-        self.counts["clock_jump_held"] += 1
-        return False
+    def _unusual(self, stream: Stream, clock: _Clock, raw_us: int, rx_us: int | None, step: int) -> int | None:
+        """A sample beyond the clock's neighbourhood: a real gap (taken), else held."""
+        if step > 0 and rx_us is not None and clock.last_rx is not None and self._lead is not None \
+                and raw_us + clock.offset - rx_us <= self._lead + self._slack_us:
+            self.counts["clock_gap"] += 1
+            clock.run = None
+            return stream._take(clock, raw_us, rx_us, step)
+        return self._hold(stream, clock, _BEHIND if step < 0 else _AHEAD, raw_us, rx_us, step)
 
-    def _reanchor(self, clock: _Clock, raw_us: int, rx_us: int | None) -> None:
-        if rx_us is not None and clock.last_rx is not None:
-            advance = max(1, rx_us - clock.last_rx)
-        else:
-            advance = max(1, clock.last_step)
-        clock.offset = max(self._latest, 0) + advance - raw_us
+    def _follows(self, run: _Run, raw_us: int, rx_us: int | None) -> bool:
+        if not -self._reboot_us <= raw_us - run.last_raw <= self._jump_us:
+            return False
+        if rx_us is None or run.first_rx is None:
+            return True
+        return raw_us - run.first_raw <= rx_us - run.first_rx + self._slack_us
+
+    def _hold(self, stream: Stream, clock: _Clock, kind: int, raw_us: int, rx_us: int | None,
+              step: int) -> int | None:
+        """Hold a sample back, or take it as the one that confirms its run (module docstring)."""
+        run = clock.run
+        if run is None or run.kind != kind or not self._follows(run, raw_us, rx_us):
+            clock.run = _Run(kind, raw_us, rx_us)
+            self.counts["stale" if kind == _BEHIND else "clock_jump_held"] += 1
+            return None
+        run.n += 1
+        run.idle = 0
+        if raw_us > run.last_raw:
+            run.last_raw = raw_us
+        if rx_us is not None:
+            run.last_rx = rx_us
+        if run.n < self._confirm or run.last_raw == run.first_raw:
+            self.counts["stale" if kind == _BEHIND else "clock_jump_held"] += 1
+            return None
+        clock.run = None
+        if kind == _BEHIND or step > self._jump_us:
+            measured = run.first_rx is not None and clock.last_rx is not None
+            if measured or kind == _BEHIND:
+                # a jump without receive times keeps the offset: the source's own step is trusted
+                advance = max(1, run.first_rx - clock.last_rx) if measured else max(1, clock.last_step)
+                clock.offset = max(self._latest, 0) + advance - run.first_raw
+                for s in clock.streams:
+                    s._last_raw = None
+            self.counts["clock_reboot" if kind == _BEHIND else "clock_jump"] += 1
         clock.last_raw = raw_us
         if rx_us is not None:
-            clock.last_rx = rx_us
+            # the run kept to the wall clock: its lead is the new bound
+            lead = raw_us + clock.offset - rx_us
+            if self._lead is None or lead > self._lead:
+                self._lead = lead
+        if stream._last_raw is not None and raw_us <= stream._last_raw:
+            self.counts["duplicate" if raw_us == stream._last_raw else "stale"] += 1
+            return None
+        return stream._take(clock, raw_us, rx_us, 0)

@@ -27,19 +27,43 @@ def test_duplicate_and_reordered_samples_are_dropped_and_counted():
     tl = Timeline()
     out = feed(tl, [1000, 2000, 2000, 1500, 3000])
     assert out == [1000, 2000, None, None, 3000]
-    assert tl.counts == {"duplicate": 1, "out_of_order": 1}
+    assert tl.counts == {"duplicate": 1, "stale": 1}
 
 
 def test_reboot_continues_the_timeline():
     # GIVEN a source at 100 s boot time stepping 2.5 ms
-    tl = Timeline()
+    tl = Timeline(TimelineConfig(confirm_samples=3))
     before = feed(tl, [100_000_000, 100_002_500])
     # WHEN it reboots and starts again at 0.5 s
-    after = feed(tl, [500_000, 502_500, 505_000])
-    # THEN (no receive times) the first sample is held until the second confirms the reboot,
+    after = feed(tl, [500_000, 502_500, 505_000, 507_500])
+    # THEN (no receive times) the samples are held until a run of 3 confirms the reboot,
     # and service time continues as if the first had been one step on, at the source's pace
-    assert after == [None, before[-1] + 5000, before[-1] + 7500]
-    assert tl.counts["clock_reboot"] == 1 and tl.counts["clock_jump_held"] == 1
+    assert after == [None, None, before[-1] + 7500, before[-1] + 10_000]
+    assert tl.counts["clock_reboot"] == 1 and tl.counts["stale"] == 2
+
+
+def test_two_stale_frames_do_not_move_the_clock():
+    # GIVEN a steady stream WHEN two frames from 3 s ago arrive together, twice THEN both are
+    # dropped as stale and the stream goes on at its own times
+    tl = Timeline()
+    out = feed(tl, [10_000_000, 10_002_500, 7_000_000, 7_002_500, 10_005_000, 7_005_000, 7_007_500,
+                    10_007_500])
+    assert out == [10_000_000, 10_002_500, None, None, 10_005_000, None, None, 10_007_500]
+    assert tl.counts == {"stale": 4}
+
+
+def test_a_late_copy_of_the_stream_never_confirms_a_reboot():
+    # GIVEN a 200 Hz stream also delivered 3 s late by a second path, both with receive times
+    tl = Timeline()
+    out = []
+    for k in range(4000):
+        raw = 100_000_000 + k * 5000
+        out.append(tl.map(SRC, "RAW_IMU:0", raw, raw))
+        if k >= 600:  # the copy of the frame sent 3 s ago, arriving now
+            assert tl.map(SRC, "RAW_IMU:0", raw - 3_000_000, raw) is None
+    # THEN every live sample keeps its time, every late one is stale, and the clock never moved
+    assert out == [100_000_000 + k * 5000 for k in range(4000)]
+    assert tl.counts == {"stale": 3400}
 
 
 def test_one_corrupt_stamp_in_the_past_without_receive_times_is_dropped():
@@ -51,10 +75,11 @@ def test_one_corrupt_stamp_in_the_past_without_receive_times_is_dropped():
 
 def test_reboot_with_receive_times_measures_the_gap():
     # GIVEN receive times WHEN the source reboots after a 3 s silence THEN the gap is 3 s
-    tl = Timeline()
-    rx = [10_000_000, 10_002_500, 13_002_500]
-    out = feed(tl, [100_000_000, 100_002_500, 400_000], rx=rx)
-    assert out[2] == out[1] + 3_000_000
+    tl = Timeline(TimelineConfig(confirm_samples=2))
+    rx = [10_000_000, 10_002_500, 13_002_500, 13_005_000]
+    out = feed(tl, [100_000_000, 100_002_500, 400_000, 402_500], rx=rx)
+    assert out[2] is None and out[3] == out[1] + 3_002_500
+    assert tl.counts["clock_reboot"] == 1
 
 
 def test_small_backstep_is_not_a_reboot():
@@ -67,7 +92,7 @@ def test_small_backstep_is_not_a_reboot():
 
 def test_forward_jump_without_receive_times_trusts_the_source_once_confirmed():
     # GIVEN no receive times WHEN the clock leaps 60 s THEN the first sample is held, the next confirms
-    tl = Timeline(TimelineConfig(jump_forward_s=5.0))
+    tl = Timeline(TimelineConfig(jump_forward_s=5.0, confirm_samples=2))
     out = feed(tl, [1_000_000, 61_000_000, 61_002_500, 61_005_000])
     assert out == [1_000_000, None, 61_002_500, 61_005_000]
     assert tl.counts["clock_jump_held"] == 1 and tl.counts["clock_jump"] == 1
@@ -81,10 +106,40 @@ def test_one_far_future_timestamp_without_receive_times_is_dropped():
 
 
 def test_forward_jump_with_receive_times_is_reanchored():
-    # GIVEN receive times 2.5 ms apart WHEN the source clock leaps 60 s THEN service time moves 2.5 ms
+    # GIVEN receive times 2.5 ms apart WHEN the source clock leaps 60 s THEN the leap is held
+    # until a run confirms it, and service time then moves with the receive times
+    tl = Timeline(TimelineConfig(confirm_samples=2))
+    out = feed(tl, [1_000_000, 61_000_000, 61_002_500, 61_005_000], rx=[0, 2500, 5000, 7500])
+    assert out == [1_000_000, None, 1_005_000, 1_007_500] and tl.counts["clock_jump"] == 1
+
+
+def test_a_gap_the_wall_clock_saw_is_taken_at_once():
+    # GIVEN receive times WHEN the source falls silent for 10 s THEN the next sample keeps its time
     tl = Timeline()
-    out = feed(tl, [1_000_000, 61_000_000, 61_002_500], rx=[0, 2500, 5000])
-    assert out == [1_000_000, 1_002_500, 1_005_000] and tl.counts["clock_jump"] == 1
+    out = feed(tl, [1_000_000, 1_002_500, 11_002_500], rx=[0, 2500, 10_002_600])
+    assert out == [1_000_000, 1_002_500, 11_002_500] and tl.counts == {"clock_gap": 1}
+
+
+def test_a_source_clock_cannot_run_ahead_of_the_wall_clock():
+    # GIVEN receive times WHEN one sample claims 1 s more than the wall clock saw (a corrupt stamp
+    # inside the jump limit) THEN it is held, and does not block the samples after it
+    tl = Timeline()
+    out = feed(tl, [1_000_000, 1_002_500, 2_005_000, 1_005_000], rx=[0, 2500, 5000, 5000])
+    assert out == [1_000_000, 1_002_500, None, 1_005_000] and tl.counts == {"clock_jump_held": 1}
+
+
+def test_fresher_samples_after_delayed_ones_take_over():
+    # GIVEN a stream heard first through a path 3 s late WHEN the live path starts too
+    tl = Timeline(TimelineConfig(confirm_samples=5))
+    out_late, out_live = [], []
+    for k in range(100):
+        rx = 50_000_000 + k * 5000
+        out_late.append(tl.map(SRC, "RAW_IMU:0", rx - 3_000_000, rx))
+        if k >= 20:
+            out_live.append(tl.map(SRC, "RAW_IMU:0", rx, rx))
+    # THEN the live run is held for 5 samples, taken at its own times, and the late path is stale
+    assert out_live[:4] == [None] * 4 and out_live[4] == 50_000_000 + 24 * 5000
+    assert all(t is not None for t in out_live[4:]) and all(t is None for t in out_late[25:])
 
 
 def test_unix_clock_is_anchored_at_now():
@@ -98,8 +153,8 @@ def test_unix_clock_is_anchored_at_now():
 def test_untimed_messages_take_the_latest_time_and_stay_monotonic():
     tl = Timeline()
     feed(tl, [7_000_000])
-    assert tl.map(SRC, "SIM_STATE", None) == 7_000_000
-    assert tl.map(SRC, "SIM_STATE", 0) == 7_000_001
+    assert tl.stream(SRC, "SIM_STATE", untimed=True).map(None) == 7_000_000
+    assert tl.stream(SRC, "SIM_STATE", untimed=True).map(0) == 7_000_001
 
 
 def test_each_stream_is_strictly_monotonic_under_random_abuse():
@@ -124,7 +179,7 @@ def test_each_stream_is_strictly_monotonic_under_random_abuse():
         if out is not None:
             assert out > last.get(stream, -1)
             last[stream] = out
-    assert tl.counts["clock_reboot"] > 0 and tl.counts["duplicate"] + tl.counts["out_of_order"] > 0
+    assert tl.counts["clock_reboot"] > 0 and tl.counts["duplicate"] + tl.counts["stale"] > 0
 
 
 def test_decoder_stamps_samples_through_the_timeline():
@@ -132,15 +187,16 @@ def test_decoder_stamps_samples_through_the_timeline():
     rng = random.Random(41)
     m = mav()
     dec = Decoder()
-    times = [90_000_000, 90_002_500, 1_000_000, 1_002_500]
+    times = [90_000_000, 90_002_500] + [1_000_000 + 2500 * k for k in range(11)]
     out = []
     for t in times:
         msg = raw_imu(rng, t)
         msg.id = 0
         out += dec.feed(msg.pack(m))
-    stamps = [d.sample.time_us for d in out]
-    assert stamps == [90_000_000, 90_002_500, 90_007_500]  # the first after the reboot is held
-    assert dec.counts["clock_reboot"] == 1 and dec.counts["clock_jump_held"] == 1
+    stamps = [d.sample.time_us for d in out if d.sample is not None]
+    # the first 9 after the reboot are held; the 10th confirms it
+    assert stamps == [90_000_000, 90_002_500, 90_027_500, 90_030_000]
+    assert dec.counts["clock_reboot"] == 1 and dec.counts["stale"] == 9
     g = gps_raw_int(rng, 1_100_000)
     g.lat = g.lon = g.alt = 0
     assert dec.feed(g.pack(m))[0].sample.time_us == 90_105_000
@@ -176,10 +232,10 @@ def test_decoder_uses_the_vehicles_system_time_only():
 def test_untimed_messages_before_any_timestamp_do_not_start_the_timeline():
     # GIVEN SIM_STATE before any IMU WHEN the IMU arrives THEN the IMU still keeps its own numbers
     tl = Timeline()
-    assert tl.map(SRC, "SIM_STATE", None) == 0
-    assert tl.map(SRC, "SIM_STATE", None) == 1
+    assert tl.stream(SRC, "SIM_STATE", untimed=True).map(None) == 0
+    assert tl.stream(SRC, "SIM_STATE", untimed=True).map(None) == 1
     assert feed(tl, [5_000_000]) == [5_000_000]
-    assert tl.map(SRC, "SIM_STATE", None) == 5_000_000
+    assert tl.stream(SRC, "SIM_STATE", untimed=True).map(None) == 5_000_000
 
 
 def test_one_far_future_timestamp_with_receive_times_does_not_tear_the_timeline():
@@ -187,9 +243,9 @@ def test_one_far_future_timestamp_with_receive_times_does_not_tear_the_timeline(
     tl = Timeline()
     raw = [1_000_000, 1_002_500, 10**14, 1_007_500, 1_010_000]
     out = feed(tl, raw, rx=[0, 2500, 5000, 7500, 10_000])
-    # THEN the service time advances by the receive gaps throughout (a jump, then a "reboot" back)
-    assert out == [1_000_000, 1_002_500, 1_005_000, 1_007_500, 1_010_000]
-    assert tl.counts["clock_jump"] == 1 and tl.counts["clock_reboot"] == 1
+    # THEN it is held and dropped, and the clock goes on untouched
+    assert out == [1_000_000, 1_002_500, None, 1_007_500, 1_010_000]
+    assert tl.counts == {"clock_jump_held": 1}
 
 
 def test_impossible_timestamps_are_dropped_even_two_in_a_row():
