@@ -136,6 +136,9 @@ class CodecConfig:
                                      doc="RAW_IMU mag count -> gauss (ArduPilot: mgauss)")
     vehicle_sysid: int = param(0, lo=0, hi=255, doc="system whose sensors are used; 0 = first heard")
     vehicle_compid: int = param(0, lo=0, hi=255, doc="its component; 0 = any")
+    switch_frames: int = param(400, lo=1, hi=10**7,
+                               doc="auto vehicle or stream: frames another sends in a row, none from "
+                                   "the chosen one, before it takes over")
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
@@ -211,6 +214,7 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
                "stale", "clock_jump_held", "bad_timestamp", "no_timestamp")
+_NO_RIVAL = (None, 0)
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
 
 
@@ -321,6 +325,16 @@ class Decoder:
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
+        # what may be switched when its sender or stream falls silent (auto choices only)
+        self._auto = {"vehicle": not cfg.vehicle_sysid,
+                      "imu": cfg.imu_stream == "auto" and cfg.imu_sensor_id < 0,
+                      "gnss": cfg.gnss_stream == "auto" and cfg.gnss_sensor_id < 0}
+        self._autopilots: set[int] = set()  # systems whose HEARTBEAT names an autopilot
+        self._warned: set[int] = set()
+        # frames in a row from one system other than the vehicle / one unselected stream of a kind
+        self._rival = _NO_RIVAL
+        self._rival_imu = self._rival_gnss = _NO_RIVAL
+        self.notices: list[str] = []  # what the service should tell (vehicle chosen, switched, second one)
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
         self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
@@ -469,6 +483,7 @@ class Decoder:
             st._last_raw, st._last_t = int(ip[imurun.STREAM_LAST_RAW]), int(ip[imurun.STREAM_LAST_T])
             tl._latest = int(ip[imurun.LATEST])
             self.counts[SPECS[msgid].name] += j - start
+            self._rival = self._rival_imu = _NO_RIVAL
         return j
 
     @property
@@ -513,12 +528,12 @@ class Decoder:
         handler = self._handlers.get(spec.msgid)
         sample = None
         if handler is not None:
-            if sysid != self._vehicle:
-                if self._vehicle is None:
-                    self._vehicle = sysid
-            if sysid != self._vehicle or (self._vehicle_compid and compid != self._vehicle_compid):
+            if sysid != self._vehicle and not self._pick(sysid):
+                return None
+            if self._vehicle_compid and compid != self._vehicle_compid:
                 self.counts["other_vehicle"] += 1
                 return None
+            self._rival = _NO_RIVAL
             if plen < spec.size:
                 fields = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(spec.size - plen))
             else:
@@ -527,7 +542,11 @@ class Decoder:
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
-        if spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
+        if spec.msgid == 0:  # HEARTBEAT: an autopilot's (not a GCS's, not a companion's) confirms a vehicle
+            payload = frame[hlen:hlen + plen] + bytes(max(0, 9 - plen))
+            if payload[5] != mavlink2.MAV_AUTOPILOT_INVALID and payload[4] != mavlink2.MAV_TYPE_GCS:
+                self._autopilots.add(sysid)
+        elif spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
             unix_us, boot_ms = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen)))
             self.timeline.relate((sysid, compid), unix_us, boot_ms * 1000)
         elif spec.msgid == 76:  # COMMAND_LONG
@@ -564,7 +583,82 @@ class Decoder:
             return "GPS_GLOBAL_ORIGIN"
         return None
 
-    # --- stream selection ------------------------------------------------------------------
+    # --- vehicle and stream selection -------------------------------------------------------
+
+    def _pick(self, sysid: int) -> bool:
+        """Whether a sensor frame of ``sysid`` (not the vehicle) is taken: it becomes the vehicle.
+
+        The first sender heard is chosen at once; an autopilot (its HEARTBEAT says so) takes over
+        from a sender that is not one at its first frame, and any sender takes over from a
+        vehicle that fell silent once it has sent ``switch_frames`` frames in a row.
+        """
+        vehicle = self._vehicle
+        if vehicle is None:
+            self._vehicle = sysid
+            self.notices.append(f"vehicle: sysid {sysid}")
+            return True
+        if sysid not in self._warned:
+            self._warned.add(sysid)
+            self.notices.append(f"second vehicle: sysid {sysid} ignored, using {vehicle}")
+        rival, n = self._rival
+        n = n + 1 if rival == sysid else 1
+        self._rival = (sysid, n)
+        if self._auto["vehicle"]:
+            why = None
+            if sysid in self._autopilots and vehicle not in self._autopilots:
+                why = "not an autopilot"
+            elif n >= self.config.switch_frames:
+                why = "silent"
+            if why is not None:
+                self._vehicle = sysid
+                self._rival = _NO_RIVAL
+                self.counts["vehicle_switch"] += 1
+                self.notices.append(f"vehicle: sysid {vehicle} {why}, switched to {sysid}")
+                return True
+        self.counts["other_vehicle"] += 1
+        return False
+
+    @property
+    def vehicle(self) -> int | None:
+        """The system whose sensors are used (None until one is chosen)."""
+        return self._vehicle
+
+    def selection(self) -> str:
+        """The vehicle and streams in use, for the status line and the log."""
+        if self._vehicle is None:
+            return "vehicle -"
+        imu = f"{self._imu_sel}:{self._imu_id}" if self._imu_sel is not None else "-"
+        gnss = f"{self._gnss_sel}:{self._gnss_id}" if self._gnss_sel is not None else "-"
+        return f"vehicle {self._vehicle} {imu} {gnss}"
+
+    def _rival_frame(self, kind: str, key: tuple) -> bool:
+        """An unselected stream's frame: True if it takes over (it carried on while the
+        selected stream of its kind fell silent)."""
+        rival, n = getattr(self, "_rival_" + kind)
+        n = n + 1 if rival == key else 1
+        setattr(self, "_rival_" + kind, (key, n))
+        if not self._auto[kind] or n < self.config.switch_frames:
+            return False
+        name, _sysid, _compid, sensor_id = key
+        old = f"{self._imu_sel}:{self._imu_id}" if kind == "imu" else f"{self._gnss_sel}:{self._gnss_id}"
+        if kind == "imu":
+            self._imu_sel, self._imu_id = name, sensor_id
+        else:
+            self._gnss_sel, self._gnss_id = name, sensor_id
+        for k in [k for k in self._streams if self._kind_of(k[0]) == kind]:
+            del self._streams[k]  # chosen again on their next frame
+        setattr(self, "_rival_" + kind, _NO_RIVAL)
+        if kind == "imu":
+            self._hot = None
+        self.counts[f"{kind}_switch"] += 1
+        self.notices.append(f"{kind}: {old} silent, switched to {name}:{sensor_id}")
+        return True
+
+    @staticmethod
+    def _kind_of(name: str) -> str:
+        return "gnss" if name in ("GPS_RAW_INT", "GPS2_RAW", "GPS_INPUT") else \
+            "truth" if name in ("SIM_STATE", "HIL_STATE_QUATERNION") else "imu"
+
 
     def _stream(self, kind: str, key: tuple) -> Stream | None:
         """The timeline stream of a selected sensor stream, None if not selected (counted).
@@ -576,7 +670,12 @@ class Decoder:
         else:
             st = self._streams[key] = self._select(kind, *key)
         if st is None:
-            self.counts["unselected:" + key[0]] += 1
+            if kind != "truth" and self._rival_frame(kind, key):
+                st = self._streams[key] = self._select(kind, *key)
+            else:
+                self.counts["unselected:" + key[0]] += 1
+        elif kind == "gnss":
+            self._rival_gnss = _NO_RIVAL
         return st
 
     def _select(self, kind: str, name: str, sysid: int, compid: int, sensor_id: int) -> Stream | None:
@@ -614,6 +713,7 @@ class Decoder:
         t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.IDS[name], sysid, compid, sensor_id, st)
         return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
 
@@ -639,6 +739,7 @@ class Decoder:
         t = st.map(t, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.RAW_IMU, sysid, compid, sid, st)
         mag = None
         if xm or ym or zm:
