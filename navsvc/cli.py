@@ -1,21 +1,37 @@
 """The command line. Thin: parses, calls the owner of each command, maps errors to exit codes.
 
-Exit codes: 0 done, 1 failed while running, 2 bad usage or configuration
-(one clear line on stderr), 130 interrupted.
+Exit codes, each failure with one line on stderr:
+
+0 done; 1 failed while running (a link that cannot be opened or fails, a log
+that cannot be written or filled the disk, an input with nothing navsvc can
+use in it); 2 bad usage (a flag, a configuration or a file of the wrong kind:
+:class:`~navsvc.errors.UsageError`); 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from . import __version__
-from .errors import NavsvcError
+from .errors import NavsvcError, UsageError
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one clear line, exit 2
         self.exit(2, f"navsvc: {message}\n")
+
+
+def _seconds(text: str) -> float:
+    """A positive, finite number of seconds (argparse turns the ValueError into one line, exit 2)."""
+    v = float(text)
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(text)
+    return v
+
+
+_seconds.__name__ = "duration (positive seconds)"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -32,14 +48,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     run.add_argument("--config", help="FILE.toml")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one configuration field")
-    run.add_argument("--duration", type=float, help="stop after S seconds of data")
+    run.add_argument("--duration", type=_seconds, help="stop after S seconds of data")
     run.add_argument("--fast", action="store_true", help="do not pace the emitter in real time")
     run.add_argument("--quiet", action="store_true", help="no live status line")
 
     sim = sub.add_parser("sim", help="run the synthetic vehicle emitter on its own")
     sim.add_argument("--scenario", default="survey", help="NAME or FILE.toml")
     sim.add_argument("--seed", type=int, default=1)
-    sim.add_argument("--duration", type=float)
+    sim.add_argument("--duration", type=_seconds)
     sim.add_argument("--out", default="udpout:127.0.0.1:14550", help="pymavlink connection or FILE.mcap / FILE.tlog")
     sim.add_argument("--fast", action="store_true", help="as fast as possible instead of real time")
     sim.add_argument("--imu", choices=("raw", "highres", "scaled"), help="IMU message (default: the scenario's)")
@@ -120,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(args)
     except NavsvcError as exc:
         print(f"navsvc: {exc}", file=sys.stderr)
-        return 2
+        return 2 if isinstance(exc, UsageError) else 1
     except KeyboardInterrupt:
         return 130
 

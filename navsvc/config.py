@@ -37,6 +37,12 @@ def load_toml(path: str | Path) -> dict:
             return tomllib.load(f)
     except FileNotFoundError:
         raise ConfigError(f"{p}: no such configuration file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a directory, not a TOML file") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not a TOML file (it is not UTF-8 text)") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read: {exc.strerror or exc}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: malformed TOML: {exc}") from None
 
@@ -117,25 +123,37 @@ def _check(dotted: str, value: Any, f: dataclasses.Field, hint: Any, source: str
             value = int(value)
         if isinstance(default, float):
             value = float(value)
-        if not math.isfinite(value):
-            raise ConfigError(f"{where}: must be finite")
-        lo, hi = meta.get("lo"), meta.get("hi")
-        if (lo is not None and value < lo) or (hi is not None and value > hi):
-            rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]{unit}"
-            raise ConfigError(f"{where}: out of range {rng}")
+        _in_limits(where, value, meta, unit)
     elif isinstance(default, str):
         if not isinstance(value, str):
             raise ConfigError(f"{where}: must be a string")
     elif isinstance(default, tuple):
-        if not isinstance(value, (list, tuple)) or len(value) != len(default):
+        if not isinstance(value, (list, tuple)) or len(value) != len(default) or \
+                any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
             raise ConfigError(f"{where}: must be a list of {len(default)} numbers{unit}")
         value = tuple(float(v) for v in value)
+        for v in value:
+            _in_limits(where, v, meta, unit)
     elif default is None:
         pass  # optional values: checked by the owner where they are used
     choices = meta.get("choices")
     if choices is not None and value not in choices:
         raise ConfigError(f"{where}: must be one of {', '.join(map(str, choices))}")
     return value
+
+
+UNBOUNDED = 1e6  # the limit of a number that declares none: finite, and nothing a product overflows on
+
+
+def _in_limits(where: str, value: float, meta: Any, unit: str) -> None:
+    if not math.isfinite(value):
+        raise ConfigError(f"{where}: must be finite")
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is None and hi is None:
+        lo, hi = -UNBOUNDED, UNBOUNDED
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        rng = f"[{'-inf' if lo is None else lo}, {'inf' if hi is None else hi}]{unit}"
+        raise ConfigError(f"{where}: out of range {rng}")
 
 
 def to_dict(obj: Any) -> dict:

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from .config import apply_overrides, from_flat, to_dict
-from .errors import ConfigError, InputError
+from .errors import ConfigError, UsageError
 from .io.mcaplog import McapLogger, run_metadata
 from .io.mcapread import LogReader
 from .types import TruthSample
@@ -70,10 +70,12 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     """Replay ``path``; returns the summary (also written to the output log)."""
     p = Path(path)
     if not p.exists():
-        raise InputError(f"{p}: no such file")
+        raise UsageError(f"{p}: no such file")
+    if p.is_dir():
+        raise UsageError(f"{p}: is a directory, not a log")
     suffix = p.suffix.lower()
     if suffix not in (".mcap", ".tlog", ".bin"):
-        raise InputError(f"{p}: unknown log type (expected .mcap, .tlog or .BIN)")
+        raise UsageError(f"{p}: unknown log type (expected .mcap, .tlog or .BIN)")
     base = recorded_config(p) if suffix == ".mcap" else None
     # the input's frames are in the input log already: the output holds what the filter made
     told = ["output.log_raw=false", "output.log_decoded=false"]
@@ -192,4 +194,9 @@ def replay_command(args) -> int:
     summary = replay(args.log, output=args.output, config_file=args.config, overrides=args.set,
                      gps_outages=args.gps_outage, realtime=args.realtime, outs=args.out, quiet=args.quiet)
     print(format_summary(summary))
+    if summary["messages_in"] == 0 and summary["samples"] == 0:
+        # nothing in it to replay: the summary's note says what, and the run failed
+        note = (summary.get("import") or [f"{args.log}: nothing in it to replay"])[0]
+        print(f"navsvc: {note.strip()}", file=sys.stderr)
+        return 1
     return 0

@@ -10,6 +10,7 @@ status line, and a clean stop on SIGINT/SIGTERM.
 from __future__ import annotations
 
 import bisect
+import dataclasses
 import gc
 import math
 import signal
@@ -24,13 +25,19 @@ import numpy as np
 
 from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
-from .errors import InputError
+from .errors import ConfigError, UsageError
 from .filter import FilterConfig, Navigator
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
 from .scoring import TruthScore
 from .types import FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, TruthSample
+
+# STATUSTEXT severities (MAV_SEVERITY)
+_WARNING, _NOTICE = 4, 5
+TEXT_PERIOD_US = 5_000_000  # at most one STATUSTEXT of a kind per 5 s
+NO_DATA_TEXT_US = 2_000_000  # "no data from the vehicle" once it has been silent this long
+IDLE_HEALTH_US = 1_000_000  # silent this long: heartbeat and status go out by the wall clock
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,7 +77,19 @@ def load_config(path: str | None = None, overrides: Iterable[str] = (), base: di
     if overrides:
         mapping = apply_overrides(mapping, overrides)
         source = f"{source} + --set" if path else "--set"
-    return build(ServiceConfig, mapping, source=source)
+    cfg = build(ServiceConfig, mapping, source=source)
+    check_config(cfg, mapping, source)
+    return cfg
+
+
+def check_config(cfg: ServiceConfig, mapping: dict, source: str) -> None:
+    """The checks across fields, wherever a configuration is loaded (run, replay, config)."""
+    # the filter's own (FilterConfig.from_mapping holds them)
+    FilterConfig.from_mapping(mapping.get("filter"), source=f"{source} [filter]")
+    cfg.codec.key_bytes()  # raises on a key that is not 64 hex digits
+    if cfg.codec.min_alt_m >= cfg.codec.max_alt_m:
+        raise ConfigError(f"{source}: codec.min_alt_m = {cfg.codec.min_alt_m}: must be below "
+                          f"codec.max_alt_m = {cfg.codec.max_alt_m}")
 
 
 def _merge(a: dict, b: dict) -> dict:
@@ -153,13 +172,41 @@ class Pipeline:
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
+        self._text_last: dict[str, int] = {}  # STATUSTEXT kind -> time of the last sent
+        # after a time jump the INS holds its pre-gap state: no solution goes out until a fix
+        # fused after the jump (the time it was seen, else None)
+        self._jumps = 0
+        self._held_since: int | None = None
+        self._idle_us = -1  # health time last used while the source was silent
 
     # -- inputs ------------------------------------------------------------------------------
 
-    def feed(self, data: bytes, link: str = "in") -> None:
-        """Bytes from a link: any chunking."""
-        for d in self.decoder.feed(data, link):
+    def feed(self, data: bytes, link: str = "in", rx_us: int | None = None) -> None:
+        """Bytes from a link: any chunking. ``rx_us``: when they arrived (monotonic us; see
+        :meth:`navsvc.io.codec.Decoder.feed`)."""
+        for d in self.decoder.feed(data, link, rx_us):
             self.on_decoded(d)
+        if self.decoder.notices:
+            self._notices()
+
+    def _notices(self) -> None:
+        """The decoder's news (vehicle chosen or switched, a second vehicle): STATUSTEXT and log."""
+        for text in self.decoder.notices:
+            kind = text.partition(":")[0]
+            self.text(kind, _NOTICE if kind == "vehicle" else _WARNING, text, self.now_us)
+        self.decoder.notices.clear()
+
+    def text(self, kind: str, severity: int, text: str, time_us: int) -> None:
+        """STATUSTEXT ``text``, at most one of ``kind`` per 5 s of ``time_us`` (the rest counted
+        ``statustext_suppressed``); the log's /log gets every one."""
+        if self.logger:
+            self.logger.text(time_us, "info" if severity >= _NOTICE else "warning", text)
+        last = self._text_last.get(kind)
+        if last is not None and 0 <= time_us - last < TEXT_PERIOD_US:
+            self.counts["statustext_suppressed"] += 1
+            return
+        self._text_last[kind] = time_us
+        self._emit([self.encoder.pack("STATUSTEXT", (severity, text.encode()[:50], 0, 0), time_us)])
 
     def feed_frames(self, frames: list[bytes], link: str = "in") -> None:
         """Whole frames (a log's, one per message): the same as :meth:`feed` on each in turn.
@@ -347,6 +394,8 @@ class Pipeline:
     def _solution_out(self, sol: NavSolution) -> None:
         """What a new solution is for: the track, LOCAL_POSITION_NED and the log, each at its rate."""
         self._track_mode(sol.mode, sol.time_us)
+        if self._stale(sol):
+            return
         self.solution = sol
         if self.track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
                 and self._track_every.due(sol.time_us):
@@ -354,6 +403,41 @@ class Pipeline:
         self._emit(self.encoder.solution(sol))
         if self.logger and self._sol_every.due(sol.time_us):
             self.logger.solution(sol)
+
+    def _stale(self, sol: NavSolution) -> bool:
+        """Whether ``sol`` is the INS's pre-gap state carried over a time jump (held back until a
+        fix fused after the jump, which the navigator reports as a fresh ``time_since_fix_us``)."""
+        jumps = self.nav.rejected.get("imu: time jump", 0)
+        if jumps != self._jumps:
+            self._jumps = jumps
+            self._held_since = sol.time_us
+        since = self._held_since
+        if since is None:
+            return False
+        age = sol.time_since_fix_us
+        if age is not None and sol.time_us - age >= since:
+            self._held_since = None
+            return False
+        self.counts["held_after_jump"] += 1
+        return True
+
+    def idle(self, silent_us: int) -> None:
+        """The source has been silent for ``silent_us`` of wall time (the live loop's clock; the
+        pipeline itself has none): HEARTBEAT, and ESTIMATOR_STATUS saying there is no position,
+        go on at their rates, and "no data from the vehicle" is said after 2 s."""
+        if silent_us < IDLE_HEALTH_US or self.first_us is None:
+            return
+        t = self.now_us + silent_us
+        if t <= self._idle_us:
+            return
+        self._idle_us = t
+        st = self.status
+        if st is not None:
+            self._emit(self.encoder.status(dataclasses.replace(
+                st, time_us=t, mode=NavMode.WAITING, aligned=False, gps_glitch=False)))
+        self._emit(self.encoder.heartbeat(t))
+        if silent_us >= NO_DATA_TEXT_US:
+            self.text("no data", _WARNING, f"no data from the vehicle for {silent_us // 1_000_000} s", t)
 
     def _on_gnss(self, f: GnssFix) -> None:
         if self._outages_us and self._in_outage(f.time_us):
@@ -372,9 +456,14 @@ class Pipeline:
 
     def _events(self) -> None:
         for ev in self.nav.drain_events():
-            self._emit([self.encoder.event(ev)])
             if self.logger:
                 self.logger.event(ev)
+            last = self._text_last.get(ev.kind.value)
+            if last is not None and 0 <= ev.time_us - last < TEXT_PERIOD_US:
+                self.counts["statustext_suppressed"] += 1
+                continue
+            self._text_last[ev.kind.value] = ev.time_us
+            self._emit([self.encoder.event(ev)])
 
     def _answer_origin_request(self, d: Decoded) -> None:
         if self.nav.origin is None:
@@ -485,15 +574,28 @@ def sim_frames(scenario: str, seed: int) -> tuple[Iterator[tuple[int, bytes]], d
 def file_frames(path: str) -> Iterator[tuple[int, bytes]]:
     """Recorded frames (time_us, frame) of an MCAP or .tlog file, in file order."""
     p = Path(path)
+    if p.suffix.lower() in (".bin", ".ulg"):
+        raise UsageError(f"{p}: a flight log, not a link: use navsvc replay {p}")
     if not p.exists():
-        raise InputError(f"{p}: no such file")
+        raise UsageError(f"{p}: no such file")
+    if p.is_dir():
+        raise UsageError(f"{p}: is a directory, not a log")
     if p.suffix == ".mcap":
         from .io.mcapread import LogReader
         return mcap_frames(LogReader(p))
     if p.suffix == ".tlog":
         from .io.tlog import read_tlog
         return iter(read_tlog(p))
-    raise InputError(f"{p}: not a log navsvc can replay as a source (.mcap, .tlog)")
+    raise UsageError(f"{p}: not a log navsvc can replay as a source (.mcap, .tlog)")
+
+
+def _is_file_source(source: str) -> bool:
+    """Whether ``--source`` names a file (or a directory: refused) rather than a link: a
+    connection string is KIND:..., a serial device is not a regular file."""
+    if ":" in source and source.partition(":")[0].isalpha():
+        return False
+    p = Path(source)
+    return p.is_file() or p.is_dir() or p.suffix.lower() in (".mcap", ".tlog", ".bin", ".ulg")
 
 
 def mcap_frames(reader) -> Iterator[tuple[int, bytes]]:
@@ -504,19 +606,21 @@ def mcap_frames(reader) -> Iterator[tuple[int, bytes]]:
 class StatusLine:
     """A live status line on stderr, once a second of wall time."""
 
-    def __init__(self, pipeline: Pipeline, enabled: bool, stream=sys.stderr):
+    def __init__(self, pipeline: Pipeline, enabled: bool, stream=sys.stderr, clock=time.monotonic):
         self.p = pipeline
         self.enabled = enabled
         self.stream = stream
         self.tty = stream.isatty()
-        self._last = time.monotonic()
+        self._clock = clock
+        self._last = clock()
         self._last_in = 0
         self._last_out = 0
+        self.silent_s = 0.0  # how long the source has been silent (the live loop says)
 
     def tick(self, force: bool = False) -> None:
         if not self.enabled:
             return
-        now = time.monotonic()
+        now = self._clock()
         dt = now - self._last
         if dt < 1.0 and not force:
             return
@@ -526,12 +630,14 @@ class StatusLine:
         self._last, self._last_in, self._last_out = now, p.counts["in"], p.counts["out"]
         st = p.status
         mode = st.mode.name.lower() if st else "waiting"
+        if self.silent_s >= NO_DATA_TEXT_US / 1e6:
+            mode = f"no data {self.silent_s:.0f} s"
         acc = f"hacc {st.pos_horiz_sigma_m:5.2f} m vacc {st.pos_vert_sigma_m:5.2f} m" if st and st.aligned else "hacc   -"
         rej = sum(p.rejections().values())
         t = (p.now_us - p.first_us) / 1e6 if p.first_us is not None else 0.0
         line = (f"t {t:7.1f} s  in {rin:6.0f}/s  out {rout:5.0f}/s  {mode:<10} {acc}  "
                 f"fixes {p.counts['fix_accepted'] + p.counts['fix_downweighted']}/"
-                f"{p.counts['fix_rejected']} rejected  bad {rej}")
+                f"{p.counts['fix_rejected']} rejected  bad {rej}  {p.decoder.selection()}")
         if self.tty:
             self.stream.write("\r" + line + "\x1b[K")
         else:
@@ -566,23 +672,46 @@ class _Stop:
             signal.signal(sig, old)
 
 
+def _scenario_length(scenario: str, duration_s: float | None) -> tuple[float | None, str | None]:
+    """The emitter's run length for ``--duration``, and a note when the scenario is shorter."""
+    from sitl.scenario import load_scenario
+    try:
+        length = load_scenario(scenario).duration_s
+    except (UnicodeDecodeError, IsADirectoryError) as exc:
+        raise UsageError(f"{scenario}: not a scenario file ({type(exc).__name__})") from None
+    if duration_s is not None and duration_s > length:
+        return length, (f"--duration {duration_s:g} s is longer than scenario {scenario} "
+                        f"({length:g} s): running {length:g} s")
+    return duration_s, None
+
+
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
-        out_links=None, in_link=None) -> dict:
+        out_links=None, in_link=None, clock=time.monotonic) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
-    (the in-memory seam tests use). Returns the summary.
+    (the in-memory seam tests use). ``clock`` is the wall clock (monotonic seconds) of the
+    live loop: receive times, silence and the status line (tests pass a fake one). Returns
+    the summary.
     """
+    if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
+        raise UsageError(f"--duration {duration_s}: must be a positive number of seconds")
     info = {"source": source, "overrides": list(overrides) or None}
     frames = None
+    notes: list[str] = []
     link = in_link
     if link is None:
         if source == "sim":
+            duration_s, note = _scenario_length(scenario, duration_s)
+            if note:
+                notes.append(note)
+                if not quiet:
+                    print(f"navsvc: {note}", file=sys.stderr)
             frames, extra = sim_frames(scenario, seed)
             info.update(extra)
-        elif Path(source).suffix.lower() in (".mcap", ".tlog"):  # a serial device path is a link
+        elif _is_file_source(source):
             frames = file_frames(source)
         else:
             link = open_link(source)
@@ -599,7 +728,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     pipe = Pipeline(config, logger, send if links else None)
     # signed output must carry timestamps near the peers' clocks; the filter never sees this
     pipe.encoder.unix_offset_us = time.time_ns() // 1000
-    status = StatusLine(pipe, enabled=not quiet)
+    status = StatusLine(pipe, enabled=not quiet, clock=clock)
     if logger is not None and not quiet:
         print(f"navsvc {__version__}: logging to {logger.path}", file=sys.stderr)
     pacer = None if fast else Pacer()
@@ -620,34 +749,68 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                     if stop.requested or (end_us is not None and pipe.now_us >= end_us):
                         break
             else:
-                start = last_flush = time.monotonic()
-                while not stop.requested and not link.eof:
-                    for chunk in link.recv(0.1):
-                        pipe.feed(chunk, link.name)
-                    status.tick()
-                    if logger is not None and time.monotonic() - last_flush > 1.0:
-                        # log time stands still while the source is silent: flush by wall time
-                        logger.flush()
-                        last_flush = time.monotonic()
-                    if duration_s is not None and pipe.first_us is not None and \
-                            pipe.now_us - pipe.first_us >= duration_s * 1e6:
-                        break
-                    if duration_s is not None and pipe.first_us is None and time.monotonic() - start > duration_s:
-                        break
+                _live(pipe, link, logger, status, stop, duration_s, clock)
     finally:
         status.tick(force=True)
         status.end()
         summary = pipe.summary()
+        if link is not None:
+            for k, v in getattr(link, "counts", {}).items():
+                if k in LINK_REJECTIONS and v:
+                    summary["rejected"][f"link:{k}"] = v
+        if notes:
+            summary["notes"] = notes
         if logger is not None:
             # how long logging held the loop up at worst (wall time; a live run's own figure)
             summary["log_chunk_close_max_ms"] = round(logger.chunk_close_max_ms, 3)
             logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
             logger.close()
+            summary["log_failures"] = logger.failures
+            if logger.stopped:
+                summary["log_stopped"] = logger.last_error or "stopped"
         for lk in links:
             lk.close()
         if link is not None:
             link.close()
     return summary
+
+
+# link counts that are input lost (shown with the rejections)
+LINK_REJECTIONS = ("socket_drops", "truncated_datagrams")
+
+
+def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,
+          clock) -> None:
+    """The loop on a link: every chunk stamped with its receive time, and health by the wall clock
+    while the vehicle is silent."""
+    start = last_flush = last_data = clock()
+    samples = -1
+    datagrams = getattr(link, "datagrams", False)
+    name = link.name
+    while not stop.requested and not link.eof:
+        chunks = link.recv(0.1)
+        now = clock()
+        rx_us = int(now * 1e6)
+        for chunk in chunks:
+            pipe.feed(chunk, name, rx_us)
+            if datagrams:
+                # a datagram is whole: its tail is garbage, never the start of the next one's frame
+                pipe.decoder.flush(name)
+        if pipe.counts["samples"] != samples:
+            samples, last_data = pipe.counts["samples"], now
+        silent = now - last_data
+        pipe.idle(int(silent * 1e6))
+        status.silent_s = silent
+        status.tick()
+        if logger is not None and now - last_flush > 1.0:
+            # log time stands still while the source is silent: flush by wall time
+            logger.flush()
+            last_flush = now
+        if duration_s is not None and pipe.first_us is not None and \
+                pipe.now_us - pipe.first_us >= duration_s * 1e6:
+            break
+        if duration_s is not None and pipe.first_us is None and now - start > duration_s:
+            break
 
 
 def run_command(args) -> int:
@@ -656,11 +819,25 @@ def run_command(args) -> int:
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
                   log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=args.set)
     print(format_summary(summary))
+    if summary.get("log_stopped"):
+        print(f"navsvc: the log stopped ({summary['log_stopped']}): navigation ran on, the log is "
+              "cut short", file=sys.stderr)
+        return 1
+    if summary["messages_in"] == 0 and args.source != "sim":
+        print(f"navsvc: {args.source}: no MAVLink frames in it", file=sys.stderr)
+        return 1
     return 0
 
 
 def config_command(args) -> int:
-    """Print the configuration in force (the defaults, or a file with overrides) as commented TOML."""
+    """Print the configuration in force (the defaults, a file or a run's log, with overrides) as
+    commented TOML, once every check has passed."""
     from .config import to_toml
-    print(to_toml(ServiceConfig, load_config(args.config, args.set)), end="")
+    path, base = args.config, None
+    if path and Path(path).suffix.lower() == ".mcap" and Path(path).is_file():
+        from .replay import recorded_config
+        path, base = None, recorded_config(Path(args.config))
+        if base is None:
+            raise UsageError(f"{args.config}: holds no recorded configuration")
+    print(to_toml(ServiceConfig, load_config(path, args.set, base=base)), end="")
     return 0

@@ -17,7 +17,7 @@ import time
 from collections import Counter, deque
 from typing import Iterable, Protocol, runtime_checkable
 
-from ..errors import LinkError
+from ..errors import ConnectionStringError, LinkError
 
 
 @runtime_checkable
@@ -159,7 +159,7 @@ class MavlinkLink:
         self.closed = False
         kind, _, rest = connection.partition(":")
         if rest and kind.isalpha() and kind not in _KINDS:
-            raise LinkError(f"{connection}: unsupported connection type {kind!r} "
+            raise ConnectionStringError(f"{connection}: unsupported connection type {kind!r} "
                             "(udpin:, udpout:, tcp:, tcpin: or a serial DEVICE[,BAUD])")
         self._kind = kind if rest and kind in _KINDS else "serial"
         if self._kind == "udp":
@@ -179,7 +179,7 @@ class MavlinkLink:
     def _host_port(self, rest: str) -> tuple[str, int]:
         host, sep, port = rest.rpartition(":")
         if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
-            raise LinkError(f"{self.connection}: expected {self._kind}:HOST:PORT")
+            raise ConnectionStringError(f"{self.connection}: expected {self._kind}:HOST:PORT")
         return host or "0.0.0.0", int(port)
 
     def _fail(self, what: str, exc: OSError) -> LinkError:
@@ -244,7 +244,7 @@ class MavlinkLink:
         device, _, baud = spec.partition(",")
         if baud:
             if not baud.isdigit():
-                raise LinkError(f"{spec}: expected DEVICE[,BAUD]")
+                raise ConnectionStringError(f"{spec}: expected DEVICE[,BAUD]")
             self._baud = int(baud)
         self._device = device
         try:

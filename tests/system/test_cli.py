@@ -35,12 +35,12 @@ def test_bad_usage_exits_2_with_one_line(argv, message, capsys):
     assert message in err and len(err.splitlines()) == 1
 
 
-def test_a_port_already_in_use_exits_2(capsys):
+def test_a_port_already_in_use_is_a_runtime_failure_exit_1(capsys):
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.bind(("127.0.0.1", 0))
     port = s.getsockname()[1]
     try:
-        assert main(["run", "--source", f"udpin:127.0.0.1:{port}", "--no-log", "--quiet"]) == 2
+        assert main(["run", "--source", f"udpin:127.0.0.1:{port}", "--no-log", "--quiet"]) == 1
     finally:
         s.close()
     assert "port already in use" in capsys.readouterr().err
