@@ -191,8 +191,7 @@ class Pipeline:
 
     def _notices(self) -> None:
         """The decoder's news (vehicle chosen or switched, a second vehicle): STATUSTEXT and log."""
-        for text in self.decoder.notices:
-            kind = text.partition(":")[0]
+        for kind, text in self.decoder.notices:
             self.text(kind, _NOTICE if kind == "vehicle" else _WARNING, text, self.now_us)
         self.decoder.notices.clear()
 

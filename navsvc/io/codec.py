@@ -334,7 +334,8 @@ class Decoder:
         # frames in a row from one system other than the vehicle / one unselected stream of a kind
         self._rival = _NO_RIVAL
         self._rival_imu = self._rival_gnss = _NO_RIVAL
-        self.notices: list[str] = []  # what the service should tell (vehicle chosen, switched, second one)
+        # what the service should tell, (kind, text): the vehicle chosen or switched, a second one
+        self.notices: list[tuple[str, str]] = []
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
         self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
@@ -595,11 +596,8 @@ class Decoder:
         vehicle = self._vehicle
         if vehicle is None:
             self._vehicle = sysid
-            self.notices.append(f"vehicle: sysid {sysid}")
+            self.notices.append(("vehicle", f"vehicle: sysid {sysid}"))
             return True
-        if sysid not in self._warned:
-            self._warned.add(sysid)
-            self.notices.append(f"second vehicle: sysid {sysid} ignored, using {vehicle}")
         rival, n = self._rival
         n = n + 1 if rival == sysid else 1
         self._rival = (sysid, n)
@@ -613,8 +611,11 @@ class Decoder:
                 self._vehicle = sysid
                 self._rival = _NO_RIVAL
                 self.counts["vehicle_switch"] += 1
-                self.notices.append(f"vehicle: sysid {vehicle} {why}, switched to {sysid}")
+                self.notices.append(("vehicle switch", f"vehicle: sysid {vehicle} {why}, switched to {sysid}"))
                 return True
+        if sysid not in self._warned:
+            self._warned.add(sysid)
+            self.notices.append(("second vehicle", f"second vehicle: sysid {sysid} ignored, using {vehicle}"))
         self.counts["other_vehicle"] += 1
         return False
 
@@ -651,7 +652,7 @@ class Decoder:
         if kind == "imu":
             self._hot = None
         self.counts[f"{kind}_switch"] += 1
-        self.notices.append(f"{kind}: {old} silent, switched to {name}:{sensor_id}")
+        self.notices.append((f"{kind} switch", f"{kind}: {old} silent, switched to {name}:{sensor_id}"))
         return True
 
     @staticmethod

@@ -60,11 +60,14 @@ class MemoryLink:
         Where ``send`` delivers (see :meth:`pair`); sent bytes are also kept in ``sent``.
     open_ended : bool
         If True, ``eof`` stays False when the input is drained (more may be ``push``-ed).
+    datagrams : bool
+        Each chunk is a whole datagram, as UDP delivers (the service parses each on its own).
     """
 
     def __init__(self, chunks: Iterable[bytes] = (), *, batch: int = 64, name: str = "memory",
-                 peer: "MemoryLink | None" = None, open_ended: bool = False):
+                 peer: "MemoryLink | None" = None, open_ended: bool = False, datagrams: bool = False):
         self.name = name
+        self.datagrams = datagrams  # each chunk is whole (as a UDP datagram): parsed on its own
         self._in: deque[bytes] = deque(chunks)
         self._batch = batch
         self.peer = peer
@@ -120,6 +123,10 @@ DEFAULT_RCVBUF_BYTES = 4 << 20  # holds ~100k MAVLink frames: seconds of a 400 H
 _UDP_MAX = 65535
 _MAX_CHUNKS = 512  # per recv call, so a flood cannot starve the caller
 _KINDS = ("udp", "udpin", "udpout", "tcp", "tcpin")
+# Linux: SO_RXQ_OVFL makes recvmsg carry the socket's count of datagrams dropped for want of
+# buffer (a uint32 in ancillary data); Python's socket module does not name it
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if os.uname().sysname == "Linux" else None)
+_OVFL_SPACE = socket.CMSG_SPACE(4) if hasattr(socket, "CMSG_SPACE") else 0
 
 
 class MavlinkLink:
@@ -157,6 +164,7 @@ class MavlinkLink:
         self._dest: tuple | None = None  # udpout / tcp: where to
         self._next_retry = 0.0
         self.closed = False
+        self._ovfl = False  # the socket reports its drops (SO_RXQ_OVFL)
         kind, _, rest = connection.partition(":")
         if rest and kind.isalpha() and kind not in _KINDS:
             raise ConnectionStringError(f"{connection}: unsupported connection type {kind!r} "
@@ -164,6 +172,9 @@ class MavlinkLink:
         self._kind = kind if rest and kind in _KINDS else "serial"
         if self._kind == "udp":
             self._kind = "udpin"
+        # UDP delivers whole datagrams: the service parses each on its own, so a bad one's tail
+        # cannot swallow the next
+        self.datagrams = self._kind in ("udpin", "udpout")
         try:
             if self._kind == "serial":
                 self._open_serial(connection)
@@ -192,6 +203,12 @@ class MavlinkLink:
     def _tune(self, s: socket.socket) -> None:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self._rcvbuf)  # the kernel may cap it
         s.setblocking(False)
+        if s.type == socket.SOCK_DGRAM and _SO_RXQ_OVFL is not None and _OVFL_SPACE:
+            try:
+                s.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+                self._ovfl = True
+            except OSError:
+                self._ovfl = False
 
     def _open_udpin(self, host: str, port: int) -> None:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -312,7 +329,14 @@ class MavlinkLink:
         while len(out) < _MAX_CHUNKS:
             try:
                 if kind in ("udpin", "udpout"):
-                    data, addr = s.recvfrom(_UDP_MAX)
+                    if self._ovfl:
+                        data, anc, _flags, addr = s.recvmsg(_UDP_MAX, _OVFL_SPACE)
+                        for level, typ, cdata in anc:
+                            if level == socket.SOL_SOCKET and typ == _SO_RXQ_OVFL and len(cdata) >= 4:
+                                # the kernel's running total for this socket
+                                self.counts["socket_drops"] = int.from_bytes(cdata[:4], "little")
+                    else:
+                        data, addr = s.recvfrom(_UDP_MAX)
                     if kind == "udpin":
                         self._peers[addr] = time.monotonic()
                 else:

@@ -37,7 +37,9 @@ Held runs: reboots and jumps
 
     - behind: a ``clock_reboot``, and only if no sample continued the old
       clock meanwhile. A late copy of the stream (a second path) interleaves
-      with the live one and so never confirms, however long it runs. The
+      with the live one and so never confirms, however long it runs; with
+      receive times, a boot-time stamp larger than the time since the old
+      clock was last heard cannot be a new boot, and is stale at once. The
       clock is re-anchored so that the run's first sample lands at the
       latest service time plus the receive-time gap (else one step on).
     - ahead beyond ``jump_forward_s``: a ``clock_jump``. With receive times
@@ -297,6 +299,11 @@ class Timeline:
               step: int) -> int | None:
         """Hold a sample back, or take it as the one that confirms its run (module docstring)."""
         run = clock.run
+        if kind == _BEHIND and not clock.unix and rx_us is not None and clock.last_rx is not None \
+                and raw_us > rx_us - clock.last_rx + self._slack_us:
+            # a source that rebooted has been up no longer than it has been silent: this is late
+            self.counts["stale"] += 1
+            return None
         if run is None or run.kind != kind or not self._follows(run, raw_us, rx_us):
             clock.run = _Run(kind, raw_us, rx_us)
             self.counts["stale" if kind == _BEHIND else "clock_jump_held"] += 1
