@@ -511,6 +511,9 @@ class Pipeline:
             "fixes": {k[4:]: v for k, v in sorted(self.counts.items()) if k.startswith("fix_")},
             "mode_time_s": {k: round(v / 1e6, 3) for k, v in sorted(self.mode_time_us.items())},
         }
+        for k in ("statustext_suppressed", "held_after_jump"):
+            if self.counts[k]:
+                out[k] = self.counts[k]
         acc = self.score.summary()
         if acc:
             out["vs_truth"] = acc
@@ -528,6 +531,12 @@ def format_summary(s: dict) -> str:
     if s["mode_time_s"]:
         lines.append("time in mode: " + ", ".join(f"{k.lower()} {v:.1f} s" for k, v in s["mode_time_s"].items()))
     lines.append("rejected: " + (", ".join(f"{k} {v}" for k, v in s["rejected"].items()) or "none"))
+    if s.get("statustext_suppressed"):
+        lines.append(f"STATUSTEXT suppressed (over one per kind per 5 s): {s['statustext_suppressed']}")
+    if s.get("held_after_jump"):
+        lines.append(f"solutions held after a time jump (until a fix was fused): {s['held_after_jump']}")
+    for note in s.get("notes", []):
+        lines.append(note)
     acc = s.get("vs_truth")
     if acc:
         lines.append(f"vs truth: horizontal RMS {acc['horiz_rms_m']:.2f} m, CEP50 {acc['cep50_m']:.2f} m, "

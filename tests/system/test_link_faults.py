@@ -188,3 +188,29 @@ def test_garbage_and_good_frames_in_one_datagram_over_udp():
     taken = s["received"]["RAW_IMU"] + s["received"]["SIM_STATE"]
     assert taken == sum(1 for t, f in timed if f[7] in (27, 108) and t <= s["duration_s"] * 1e6 + 1000)
     assert s["rejected"]["truncated"] > 0
+
+
+def test_an_interleaved_spoofer_gets_at_most_one_text_per_kind_per_5_s():
+    # GIVEN a survey WHEN every GPS fix is followed by a spoofed one 550 m north, same system
+    frames = emitter_frames(40.0)
+    enc = Encoder(CodecConfig(own_sysid=1, own_compid=1))
+    dec = Decoder()
+    script = []
+    for t, f in frames:
+        script.append((t / 1e6, f))
+        out = dec.feed(f)
+        if f[7] == 24 and out:
+            m = out[0].message()
+            vals = [getattr(m, n) for n in m.ordered_fieldnames]
+            vals[0] += 1000  # just after the real fix: not stale
+            vals[1] += 50_000  # 0.005 deg of latitude
+            script.append((t / 1e6, enc.pack("GPS_RAW_INT", tuple(vals), t)))
+    s, rec, _ = live_run(script)
+    texts = [(w, " ".join(m.text.split(" ")[:3])) for w, m in rec.messages() if m.get_type() == "STATUSTEXT"]
+    # THEN texts of one kind are at least 5 s apart, and the rest are counted
+    by_kind: dict = {}
+    for w, kind in texts:
+        by_kind.setdefault(kind, []).append(w)
+    for kind, ws in by_kind.items():
+        assert all(b - a >= 4.9 for a, b in zip(ws, ws[1:])), (kind, ws)
+    assert s["statustext_suppressed"] > 100 and len(texts) < 25
