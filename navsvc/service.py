@@ -763,6 +763,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         status.end()
         summary = pipe.summary()
         if link is not None:
+            drops = link.socket_drops() if hasattr(link, "socket_drops") else None
+            if drops:
+                link.counts["socket_drops"] = max(drops, link.counts["socket_drops"])
             for k, v in getattr(link, "counts", {}).items():
                 if k in LINK_REJECTIONS and v:
                     summary["rejected"][f"link:{k}"] = v

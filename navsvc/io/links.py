@@ -444,6 +444,23 @@ class MavlinkLink:
         s = self._listen or self._sock
         return None if s is None else s.getsockname()[1]
 
+    def socket_drops(self) -> int | None:
+        """Datagrams the kernel dropped on this UDP socket for want of buffer, now (Linux:
+        ``/proc/net/udp``'s count for the socket's inode; the SO_RXQ_OVFL count that recv keeps
+        in ``counts`` comes only with the next datagram after a loss). None where not known."""
+        if self._sock is None or self._kind not in ("udpin", "udpout"):
+            return None
+        try:
+            inode = str(os.fstat(self._sock.fileno()).st_ino)
+            with open("/proc/net/udp") as f:
+                for line in f:
+                    cols = line.split()
+                    if len(cols) > 12 and cols[9] == inode:
+                        return int(cols[-1])
+        except (OSError, ValueError):
+            pass
+        return None
+
     @property
     def rcvbuf_bytes(self) -> int | None:
         """The receive buffer the kernel actually granted."""

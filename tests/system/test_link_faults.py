@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import random
 import socket
+import sys
 import threading
 
 import pytest
@@ -214,3 +215,25 @@ def test_an_interleaved_spoofer_gets_at_most_one_text_per_kind_per_5_s():
     for kind, ws in by_kind.items():
         assert all(b - a >= 4.9 for a, b in zip(ws, ws[1:])), (kind, ws)
     assert s["statustext_suppressed"] > 100 and len(texts) < 25
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="socket drop counts are Linux's")
+def test_datagrams_the_socket_dropped_are_counted():
+    # GIVEN a UDP link with a small buffer WHEN 20,000 datagrams arrive before it reads
+    link = MavlinkLink("udpin:127.0.0.1:0", rcvbuf_bytes=1 << 16)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for _ in range(20_000):
+        tx.sendto(bytes(52), ("127.0.0.1", link.local_port))
+    got = 0
+    while True:
+        chunks = link.recv(0.05)
+        if not chunks:
+            break
+        got += len(chunks)
+    tx.sendto(bytes(52), ("127.0.0.1", link.local_port))  # the next datagram carries the count
+    got += len(link.recv(0.5))
+    tx.close()
+    # THEN what was read and what the kernel dropped add up to what was sent
+    assert link.socket_drops() > 0 and got + link.socket_drops() == 20_001
+    assert link.counts["socket_drops"] == link.socket_drops()
+    link.close()
