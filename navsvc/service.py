@@ -683,10 +683,7 @@ class _Stop:
 def _scenario_length(scenario: str, duration_s: float | None) -> tuple[float | None, str | None]:
     """The emitter's run length for ``--duration``, and a note when the scenario is shorter."""
     from sitl.scenario import load_scenario
-    try:
-        length = load_scenario(scenario).duration_s
-    except (UnicodeDecodeError, IsADirectoryError) as exc:
-        raise UsageError(f"{scenario}: not a scenario file ({type(exc).__name__})") from None
+    length = load_scenario(scenario).duration_s
     if duration_s is not None and duration_s > length:
         return length, (f"--duration {duration_s:g} s is longer than scenario {scenario} "
                         f"({length:g} s): running {length:g} s")

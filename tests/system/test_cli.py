@@ -89,3 +89,55 @@ def test_a_recorded_log_is_a_source_too(tmp_path):
     summary = run(load_config(), source=str(golden), log=str(tmp_path / "again.mcap"), fast=True, quiet=True)
     assert summary["fixes"]["accepted"] > 100
     assert summary["vs_truth"]["horiz_rms_m"] < 3.0
+
+
+@pytest.fixture
+def odd_files(tmp_path):
+    binary = tmp_path / "blob.toml"
+    binary.write_bytes(bytes(range(256)) * 4)
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    empty = tmp_path / "empty.tlog"
+    empty.write_bytes(b"")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(os.urandom(4096))
+    return {"binary": str(binary), "folder": str(folder), "empty": str(empty), "junk": str(junk),
+            "bin": str(tmp_path / "FLIGHT.BIN")}
+
+
+@pytest.mark.parametrize("argv,code,message", [
+    (["run", "--config", "{binary}", "--no-log"], 2, "not a TOML file"),
+    (["run", "--config", "{folder}", "--no-log"], 2, "is a directory"),
+    (["run", "--scenario", "{binary}", "--no-log", "--quiet"], 2, "not a TOML file"),
+    (["run", "--source", "{bin}", "--no-log", "--quiet"], 2, "use navsvc replay"),
+    (["run", "--duration", "nan"], 2, "--duration"),
+    (["run", "--duration", "-5"], 2, "--duration"),
+    (["run", "--set", "filter.gps.lever_arm_b=[nan, 0, 0]"], 2, "filter.gps.lever_arm_b"),
+    (["config", "--set", "codec.signing_key=abc"], 2, "signing_key"),
+    (["config", "--config", "{binary}"], 2, "not a TOML file"),
+    (["run", "--source", "{empty}", "--no-log", "--quiet", "--fast"], 1, "no MAVLink frames"),
+    (["run", "--source", "{junk}", "--no-log", "--quiet", "--fast"], 1, "not an MCAP file"),
+    (["replay", "{empty}", "-o", "{folder}/x.mcap", "--quiet"], 1, "no MAVLink frames"),
+    (["replay", "{junk}", "-o", "{folder}/y.mcap", "--quiet"], 1, "not an MCAP file"),
+])
+def test_each_error_is_one_line_with_its_exit_code(odd_files, argv, code, message, capsys):
+    # GIVEN a file or value of the wrong kind WHEN the command runs THEN one line, exit 2 for
+    # usage and 1 for what fails while running
+    argv = [a.format(**odd_files) for a in argv]
+    try:
+        got = main(argv)
+    except SystemExit as e:
+        got = e.code
+    assert got == code
+    err = [line for line in capsys.readouterr().err.splitlines() if line.startswith("navsvc:")]
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_a_duration_longer_than_the_scenario_is_said_in_one_line():
+    # GIVEN the survey scenario WHEN --duration asks for more THEN its own length is used, and said
+    from navsvc.service import _scenario_length
+    length = load_scenario("survey").duration_s
+    used, note = _scenario_length("survey", length + 100.0)
+    assert used == length and note == (f"--duration {length + 100:g} s is longer than scenario survey "
+                                       f"({length:g} s): running {length:g} s")
+    assert _scenario_length("survey", 5.0) == (5.0, None)
