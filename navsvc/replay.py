@@ -106,7 +106,13 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         reader = None
         if suffix == ".mcap":
             reader = LogReader(p)
-            _replay_frames(pipe, mcap_frames(reader), pacer, quiet, p.stat().st_size)
+            if reader.metadata.get("navsvc", {}).get("rx_times") == "publish_time":
+                # a live run's log: the receive times it decided with go to the decoder again
+                for rx, link, frame in reader.raw_frames_rx():
+                    if link != "out":
+                        pipe.feed(frame, "in", rx)
+            else:
+                _replay_frames(pipe, mcap_frames(reader), pacer, quiet, p.stat().st_size)
         elif dataflash is None:
             _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size)
         else:

@@ -178,12 +178,15 @@ class Pipeline:
         self._jumps = 0
         self._held_since: int | None = None
         self._idle_us = -1  # health time last used while the source was silent
+        self.decoder.keep_dropped = self._log_raw
+        self._rx_us: int | None = None  # receive time of what is being fed
 
     # -- inputs ------------------------------------------------------------------------------
 
     def feed(self, data: bytes, link: str = "in", rx_us: int | None = None) -> None:
         """Bytes from a link: any chunking. ``rx_us``: when they arrived (monotonic us; see
         :meth:`navsvc.io.codec.Decoder.feed`)."""
+        self._rx_us = rx_us
         for d in self.decoder.feed(data, link, rx_us):
             self.on_decoded(d)
         if self.decoder.notices:
@@ -332,12 +335,16 @@ class Pipeline:
         return due_sol, due_now
 
     def on_decoded(self, d: Decoded) -> None:
+        if d.dropped:  # logged (with its receive time) so that a replay sees what the run saw
+            if self._log_raw:
+                self.logger.raw(self.now_us, d.frame, d.link or "in", self._rx_us)
+            return
         s = d.sample
         if s is not None and s.time_us > self.now_us:
             self._advance(s.time_us)
         self.counts["in"] += 1
         if self._log_raw:
-            self.logger.raw(self.now_us, d.frame, d.link or "in")
+            self.logger.raw(self.now_us, d.frame, d.link or "in", self._rx_us)
         if self._log_decoded:
             msg = d.message()
             if msg is not None:
@@ -720,6 +727,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             frames = file_frames(source)
         else:
             link = open_link(source)
+    if link is not None:
+        # raw frames carry their receive time as MCAP publish time, and the frames dropped too
+        info["rx_times"] = "publish_time"
     links = list(out_links) if out_links is not None else [open_link(o) for o in outputs]
 
     def send(frame: bytes) -> None:

@@ -237,6 +237,7 @@ class Decoded(NamedTuple):
     link: str = ""
     signed: bool = False
     request: str | None = None
+    dropped: bool = False  # a whole, CRC-valid frame the decoder dropped (``keep_dropped`` only)
 
     def message(self):
         """The pymavlink message object for this frame (decoded on demand, for logging), or None."""
@@ -366,6 +367,9 @@ class Decoder:
             115: self._hil_state_quaternion,
         }
         self._rx_us: int | None = None
+        # hand on the whole frames dropped too (marked ``dropped``), so a log of a live run holds
+        # every frame that could move the decoder's state, and its replay decides the same
+        self.keep_dropped = False
         # the IMU stream last accepted one by one, for imu_run: (msgid, sysid, compid, sensor id, Stream)
         self._hot: tuple | None = None
         self._hot_ip = np.zeros(imurun.N_INT, np.int64)
@@ -453,6 +457,8 @@ class Decoder:
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
                 out.append(d)
+            elif self.keep_dropped:
+                out.append(Decoded(frame, spec.name, spec.msgid, 0, 0, None, link, False, None, True))
         if i < n:
             self._bufs[link] = bytes(buf[i:])
         return out

@@ -27,7 +27,7 @@ import math
 from pathlib import Path
 
 from ..config import apply_overrides, build
-from ..errors import InputError
+from ..errors import UsageError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from .dataflash import DataflashConfig, ImportReport, open_dataflash
 from .mcaplog import McapLogger, flatten, run_metadata
@@ -112,7 +112,7 @@ def convert(path: str | Path, output: str | Path, config: DataflashConfig | None
     path = Path(path)
     suffix = path.suffix.lower()
     if Path(output).suffix.lower() != ".mcap":
-        raise InputError(f"{output}: convert writes MCAP: name the output FILE.mcap")
+        raise UsageError(f"{output}: convert writes MCAP: name the output FILE.mcap")
     if suffix in DATAFLASH_SUFFIXES:
         log = open_dataflash(path, config)
         samples, refs, summary = log.samples(), log.references(), log.report.summary()
@@ -127,7 +127,7 @@ def convert(path: str | Path, output: str | Path, config: DataflashConfig | None
         meta = {"import": flatten({"path": str(path), "codec": dict(counts), "used": found.used,
                                    "notes": list(found.notes)})}
     else:
-        raise InputError(f"{path}: convert reads ArduPilot .BIN or .tlog logs, not {path.suffix or 'this file'}")
+        raise UsageError(f"{path}: convert reads ArduPilot .BIN or .tlog logs, not {path.suffix or 'this file'}")
     meta.update(run_metadata(command="convert", source=str(path)))
     with McapLogger(output, meta) as logger:
         first = True

@@ -395,8 +395,9 @@ class McapLogger:
             self.stopped = True
             _close_quietly(self._file)  # what was flushed stays readable; the rest is lost
 
-    def write(self, cid: int, time_us: int, data: bytes) -> None:
-        """Write one message on channel ``cid``; never raises (a no-op once closed or stopped)."""
+    def write(self, cid: int, time_us: int, data: bytes, publish_us: int | None = None) -> None:
+        """Write one message on channel ``cid`` (``publish_us``: its publish time, else its log
+        time); never raises (a no-op once closed or stopped)."""
         if self.stopped or self._closed:
             return
         if time_us < 0:  # MCAP times are unsigned: a negative one would corrupt the chunk
@@ -404,7 +405,7 @@ class McapLogger:
             return
         t = time_us * 1000
         try:
-            self._writer.add_message(cid, t, data)
+            self._writer.add_message(cid, t, data, None if publish_us is None else publish_us * 1000)
             self.messages_written += 1
             if self._last_flush_ns is None:
                 self._last_flush_ns = t
@@ -478,14 +479,15 @@ class McapLogger:
 
     # ------------------------------------------------------------------ topics
 
-    def raw(self, time_us: int, frame: bytes, link: str = "in") -> None:
-        """One MAVLink frame exactly as received (or sent) on ``link``: ``/mavlink/raw/<link>``."""
+    def raw(self, time_us: int, frame: bytes, link: str = "in", rx_us: int | None = None) -> None:
+        """One MAVLink frame exactly as received (or sent) on ``link``: ``/mavlink/raw/<link>``;
+        ``rx_us``, when it was received (the live loop's monotonic clock), is its publish time."""
         cid = self._channels.get(f"/mavlink/raw/{link}")
         if cid is None:
             if self.stopped or self._closed:
                 return
             cid = self.channel(f"/mavlink/raw/{link}", "", None, encoding=RAW_ENCODING)
-        self.write(cid, time_us, bytes(frame))
+        self.write(cid, time_us, bytes(frame), rx_us)
 
     def mavlink(self, time_us: int, msg: Any, direction: str = "in") -> None:
         """A decoded pymavlink message on ``/mavlink/<direction>/<MSG_TYPE>``."""

@@ -280,8 +280,9 @@ class LogReader:
         return (f"truncated (no footer): read {self.readable_bytes} of {self.size} bytes, "
                 f"{self.chunks} complete chunks{span}{tail}")
 
-    def _iter(self, want=None) -> Iterator[tuple[_Channel, int, bytes]]:
-        """(channel, log_time_ns, data) of every message in file order.
+    def _iter(self, want=None, publish: bool = False) -> Iterator[tuple[_Channel, int, bytes]]:
+        """(channel, log_time_ns, data) of every message in file order (``publish``: the
+        publish time instead of the log time).
 
         ``want(channel) -> bool`` selects channels (decided once per channel).
         """
@@ -318,7 +319,9 @@ class LogReader:
                             if pos + ilen > n:
                                 raise ValueError("a record runs past the end of its chunk")
                             if iop == _OP_MESSAGE:
-                                cid, _, log_time, _ = msg_unpack(raw, pos)
+                                cid, _, log_time, pub_time = msg_unpack(raw, pos)
+                                if publish:
+                                    log_time = pub_time
                                 ch = selected.get(cid)
                                 if ch is not None:
                                     yield ch, log_time, raw[pos + 22:pos + ilen]
@@ -330,7 +333,9 @@ class LogReader:
                                 self._add_schema(raw, pos)
                             pos += ilen
                     elif op == _OP_MESSAGE:
-                        cid, _, log_time, _ = msg_unpack(body, 0)
+                        cid, _, log_time, pub_time = msg_unpack(body, 0)
+                        if publish:
+                            log_time = pub_time
                         ch = selected.get(cid)
                         if ch is not None:
                             yield ch, log_time, body[22:]
@@ -416,6 +421,13 @@ class LogReader:
         want = (lambda c: c.topic.startswith(RAW_PREFIX)) if link is None else \
             (lambda c: c.topic == RAW_PREFIX + link)
         for ch, t, data in self._iter(want):
+            yield t // 1000, ch.topic[skip:], data
+
+    def raw_frames_rx(self) -> Iterator[tuple[int, str, bytes]]:
+        """``(rx_us, link, frame)`` of every raw frame: the receive time a live run logged as the
+        publish time (for a log without them, the log time again)."""
+        skip = len(RAW_PREFIX)
+        for ch, t, data in self._iter(lambda c: c.topic.startswith(RAW_PREFIX), publish=True):
             yield t // 1000, ch.topic[skip:], data
 
     def messages(self, topics: list[str] | None = None) -> Iterator[tuple[str, int, dict]]:

@@ -110,15 +110,16 @@ class McapWriter:
         self._add_to_chunk(channel)
         return cid
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes) -> None:
-        """One message; its publish time is its log time (ns)."""
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int | None = None) -> None:
+        """One message; its publish time is its log time (ns) unless given."""
         chunk = self._chunk
         index = self._index.get(channel_id)
         if index is None:
             index = self._index[channel_id] = []
         index.append(log_time)
         index.append(len(chunk))
-        chunk += _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, 0, log_time, log_time)
+        chunk += _MESSAGE.pack(Opcode.MESSAGE, _MESSAGE_FIXED + len(data), channel_id, 0, log_time,
+                               log_time if publish_time is None else publish_time)
         chunk += data
         # the file's statistics are taken from the chunks' as each is closed
         if self._chunk_messages:

@@ -87,12 +87,12 @@ def emitter_frames(duration_s: float, seed: int = 3) -> list[tuple[int, bytes]]:
     return list(Emitter(load_scenario("survey", {"duration_s": duration_s}), seed=seed).frames())
 
 
-def live_run(script, overrides=()) -> tuple[dict, Recorder, Wall]:
+def live_run(script, overrides=(), log=None) -> tuple[dict, Recorder, Wall]:
     """``script`` through the live loop (``navsvc.service.run`` on a link), on a fake clock."""
     wall = Wall()
     rec = Recorder(wall)
     summary = run(load_config(overrides=list(overrides)), in_link=Script(script, wall), out_links=[rec],
-                  log=None, quiet=True, fast=True, clock=wall)
+                  log=log, quiet=True, fast=True, clock=wall)
     return summary, rec, wall
 
 

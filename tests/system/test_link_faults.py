@@ -237,3 +237,30 @@ def test_datagrams_the_socket_dropped_are_counted():
     assert link.socket_drops() > 0 and got + link.socket_drops() == 20_001
     assert link.counts["socket_drops"] == link.socket_drops()
     link.close()
+
+
+def test_a_live_run_through_faults_replays_to_the_same_solution(tmp_path):
+    # GIVEN a live run whose link brought a 3 s late second path, a stray sender and a reboot
+    # of the vehicle (its clock starting again at 0.5 s after a 2 s silence)
+    frames = emitter_frames(30.0)
+    script = [(t / 1e6, f) for t, f in frames if t < 15_000_000]
+    script += [(t / 1e6 + 3.0, f) for t, f in frames if 5_000_000 <= t < 15_000_000]
+    enc = Encoder(CodecConfig(own_sysid=1, own_compid=1))
+    dec = Decoder()
+    for t, f in frames:
+        d = dec.feed(f)
+        if t >= 15_000_000 and d and d[0].message() is not None and f[7] == 27:
+            m = d[0].message()
+            vals = [getattr(m, n) for n in m.ordered_fieldnames]
+            vals[0] = vals[0] - 15_000_000 + 500_000  # time_usec since the new boot
+            script.append((t / 1e6 + 2.0, enc.pack("RAW_IMU", tuple(vals), t)))
+    script.sort(key=lambda x: x[0])
+    live, _, _ = live_run(script, log=str(tmp_path / "live.mcap"))
+    assert live["received"].get("clock_reboot") == 1 and live["rejected"]["stale"] > 1000
+    # WHEN its log is replayed THEN the solution is the run's, to the byte
+    from navsvc.io.mcapread import LogReader
+    from navsvc.replay import replay
+    replay(tmp_path / "live.mcap", output=tmp_path / "re.mcap", quiet=True)
+    a = [m for _, _, m in LogReader(tmp_path / "live.mcap").records(["/navsvc/solution"])]
+    b = [m for _, _, m in LogReader(tmp_path / "re.mcap").records(["/navsvc/solution"])]
+    assert len(a) > 500 and a == b
