@@ -42,13 +42,20 @@ dropped and counted ``out_of_range:<TYPE>``.
 
 Choosing the vehicle
 --------------------
-Sensor messages come from one system: ``vehicle_sysid`` (0 = the first system
-heard sending a sensor message) and ``vehicle_compid`` (0 = any component of
-it); others are counted ``other_vehicle``. Our own (``own_sysid``,
-``own_compid``) frames are counted ``own_message``. Only one IMU stream and one
-GNSS stream (message type + sensor id) give samples: the ones configured, or
-the first heard; frames of the others are delivered with ``sample=None`` and
-counted ``unselected:<TYPE>``.
+Sensor messages come from one system: ``vehicle_sysid`` (0 = auto) and
+``vehicle_compid`` (0 = any component of it); others are counted
+``other_vehicle``. Our own (``own_sysid``, ``own_compid``) frames are counted
+``own_message``. Auto: the first system heard sending a sensor message is
+used; a system whose HEARTBEAT names an autopilot (not a GCS) takes over at
+its first sensor frame from one whose HEARTBEAT did not; any system takes
+over once it has sent ``switch_frames`` sensor frames in a row with none
+from the vehicle (it fell silent), counted ``vehicle_switch``. Only one IMU
+stream and one GNSS stream (message type + sensor id) give samples: the ones
+configured, or the first heard, replaced (auto only, ``imu_switch`` /
+``gnss_switch``) by another of the kind that sends ``switch_frames`` frames
+in a row while the selected one sends none; frames of the others are
+delivered with ``sample=None`` and counted ``unselected:<TYPE>``. Every
+choice, and a second vehicle heard, is queued in :attr:`Decoder.notices`.
 
 SYSTEM_TIME from the vehicle ties its UNIX clock to its boot clock, so GNSS
 stamped in UNIX time lands correctly beside IMU stamped in boot time.
@@ -76,7 +83,10 @@ everything else by reason (lower case): rejections (:meth:`Decoder.rejected`;
 ``garbage`` counts bytes, the rest frames; ``implausible:<TYPE>`` is a truth sample
 further from the last than its speed allows, unless the next confirms the jump)
 and clock events from the timeline (``clock_reboot``, ``clock_jump``,
-``clock_sync``) and ``unselected:<TYPE>``.
+``clock_gap``, ``clock_sync``), the choices (``vehicle_switch``, ...) and
+``unselected:<TYPE>``. With :attr:`Decoder.keep_dropped`, whole frames that
+are dropped after their CRC passed are delivered too, marked ``dropped``
+(for the raw log).
 
 Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
 1/197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY: a companion on the vehicle's system)
@@ -388,11 +398,10 @@ class Decoder:
         link : str
             Which link it came from: each link has its own reassembly buffer.
         rx_time_us : int, optional
-            When it was received (any monotonic us clock: ``time.monotonic_ns() //
-            1000`` live, the log time in a replay); used only to measure gaps
-            across source reboots and clock jumps (see timeline.py). Without it a
-            forward jump is taken at the source's word once a second sample
-            confirms it (the first is dropped, ``clock_jump_held``).
+            When it was received (a monotonic us clock: the live loop's, or the
+            one a live run logged); used only to measure gaps across reboots
+            and silences, and to bound how far a source clock may run ahead
+            (see timeline.py).
         """
         pending = self._bufs.pop(link, None)
         buf = pending + data if pending else data
