@@ -794,7 +794,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
 
 
 # link counts that are input lost (shown with the rejections)
-LINK_REJECTIONS = ("socket_drops", "truncated_datagrams")
+LINK_REJECTIONS = ("socket_drops",)
 
 
 def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,

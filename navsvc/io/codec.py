@@ -634,11 +634,6 @@ class Decoder:
         self.counts["other_vehicle"] += 1
         return False
 
-    @property
-    def vehicle(self) -> int | None:
-        """The system whose sensors are used (None until one is chosen)."""
-        return self._vehicle
-
     def selection(self) -> str:
         """The vehicle and streams in use, for the status line and the log."""
         if self._vehicle is None:

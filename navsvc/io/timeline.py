@@ -244,10 +244,6 @@ class Timeline:
         """``self.stream(source, stream).map(raw_us, rx_us)``."""
         return self.stream(source, stream).map(raw_us, rx_us)
 
-    def held(self, stream: Stream) -> bool:
-        """Whether samples of ``stream``'s clock are being held (a reboot or jump unconfirmed)."""
-        return stream._clock is not None and stream._clock.run is not None
-
     def relate(self, source: tuple, unix_us: int, boot_us: int) -> None:
         """Tie ``source``'s UNIX clock to its boot clock (from SYSTEM_TIME).
 
