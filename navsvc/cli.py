@@ -55,7 +55,7 @@ def _parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("sim", help="run the synthetic vehicle emitter on its own")
     sim.add_argument("--scenario", default="survey", help="NAME or FILE.toml")
     sim.add_argument("--seed", type=int, default=1)
-    sim.add_argument("--duration", type=_seconds)
+    sim.add_argument("--duration", type=float)
     sim.add_argument("--out", default="udpout:127.0.0.1:14550", help="pymavlink connection or FILE.mcap / FILE.tlog")
     sim.add_argument("--fast", action="store_true", help="as fast as possible instead of real time")
     sim.add_argument("--imu", choices=("raw", "highres", "scaled"), help="IMU message (default: the scenario's)")
