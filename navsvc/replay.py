@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from .config import apply_overrides, from_flat, to_dict
-from .errors import ConfigError, InputError
+from .errors import ConfigError, UsageError
 from .io.mcaplog import McapLogger, run_metadata
 from .io.mcapread import LogReader
 from .types import TruthSample
@@ -105,10 +105,12 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     """Replay ``path``; returns the summary (also written to the output log)."""
     p = Path(path)
     if not p.exists():
-        raise InputError(f"{p}: no such file")
+        raise UsageError(f"{p}: no such file")
+    if p.is_dir():
+        raise UsageError(f"{p}: is a directory, not a log")
     suffix = p.suffix.lower()
     if suffix not in LOG_TYPES:
-        raise InputError(f"{p}: unknown log type (expected .mcap, .tlog, .BIN or .ulg)")
+        raise UsageError(f"{p}: unknown log type (expected .mcap, .tlog, .BIN or .ulg)")
     base = recorded_config(p) if suffix == ".mcap" else None
     # the input's frames are in the input log already: the output holds what the filter made
     told = ["output.log_raw=false", "output.log_decoded=false"]
@@ -138,7 +140,13 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         if suffix == ".mcap":
             reader = LogReader(p)
             prog = _Progress(reader.start_time_us, reader.end_time_us, not quiet)
-            _replay_frames(pipe, mcap_frames(reader), pacer, prog)
+            if reader.metadata.get("navsvc", {}).get("rx_times") == "publish_time":
+                # a live run's log: the receive times it decided with go to the decoder again
+                for rx, link, frame in reader.raw_frames_rx():
+                    if link != "out":
+                        pipe.feed(frame, "in", rx)
+            else:
+                _replay_frames(pipe, mcap_frames(reader), pacer, prog)
         elif imported is None:
             # a tlog is its frames, each after an 8-byte time: its bytes count them
             _replay_frames(pipe, file_frames(str(p)), pacer, _Progress(0, p.stat().st_size, not quiet, by="bytes"))
@@ -240,4 +248,9 @@ def replay_command(args) -> int:
     summary = replay(args.log, output=args.output, config_file=args.config, overrides=args.set,
                      gps_outages=args.gps_outage, realtime=args.realtime, outs=args.out, quiet=args.quiet)
     print(format_summary(summary))
+    if summary["messages_in"] == 0 and summary["samples"] == 0:
+        # nothing in it to replay: the summary's note says what, and the run failed
+        note = (summary.get("import") or [f"{args.log}: nothing in it to replay"])[0]
+        print(f"navsvc: {note.strip()}", file=sys.stderr)
+        return 1
     return 0

@@ -42,13 +42,20 @@ dropped and counted ``out_of_range:<TYPE>``.
 
 Choosing the vehicle
 --------------------
-Sensor messages come from one system: ``vehicle_sysid`` (0 = the first system
-heard sending a sensor message) and ``vehicle_compid`` (0 = any component of
-it); others are counted ``other_vehicle``. Our own (``own_sysid``,
-``own_compid``) frames are counted ``own_message``. Only one IMU stream and one
-GNSS stream (message type + sensor id) give samples: the ones configured, or
-the first heard; frames of the others are delivered with ``sample=None`` and
-counted ``unselected:<TYPE>``.
+Sensor messages come from one system: ``vehicle_sysid`` (0 = auto) and
+``vehicle_compid`` (0 = any component of it); others are counted
+``other_vehicle``. Our own (``own_sysid``, ``own_compid``) frames are counted
+``own_message``. Auto: the first system heard sending a sensor message is
+used; a system whose HEARTBEAT names an autopilot (not a GCS) takes over at
+its first sensor frame from one whose HEARTBEAT did not; any system takes
+over once it has sent ``switch_frames`` sensor frames in a row with none
+from the vehicle (it fell silent), counted ``vehicle_switch``. Only one IMU
+stream and one GNSS stream (message type + sensor id) give samples: the ones
+configured, or the first heard, replaced (auto only, ``imu_switch`` /
+``gnss_switch``) by another of the kind that sends ``switch_frames`` frames
+in a row while the selected one sends none; frames of the others are
+delivered with ``sample=None`` and counted ``unselected:<TYPE>``. Every
+choice, and a second vehicle heard, is queued in :attr:`Decoder.notices`.
 
 SYSTEM_TIME from the vehicle ties its UNIX clock to its boot clock, so GNSS
 stamped in UNIX time lands correctly beside IMU stamped in boot time.
@@ -76,7 +83,10 @@ everything else by reason (lower case): rejections (:meth:`Decoder.rejected`;
 ``garbage`` counts bytes, the rest frames; ``implausible:<TYPE>`` is a truth sample
 further from the last than its speed allows, unless the next confirms the jump)
 and clock events from the timeline (``clock_reboot``, ``clock_jump``,
-``clock_sync``) and ``unselected:<TYPE>``.
+``clock_gap``, ``clock_sync``), the choices (``vehicle_switch``, ...) and
+``unselected:<TYPE>``. With :attr:`Decoder.keep_dropped`, whole frames that
+are dropped after their CRC passed are delivered too, marked ``dropped``
+(for the raw log).
 
 Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
 1/197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY: a companion on the vehicle's system)
@@ -137,6 +147,9 @@ class CodecConfig:
                                      doc="RAW_IMU mag count -> gauss (ArduPilot: mgauss)")
     vehicle_sysid: int = param(0, lo=0, hi=255, doc="system whose sensors are used; 0 = first heard")
     vehicle_compid: int = param(0, lo=0, hi=255, doc="its component; 0 = any")
+    switch_frames: int = param(400, lo=1, hi=10**7,
+                               doc="auto vehicle or stream: frames another sends in a row, none from "
+                                   "the chosen one, before it takes over")
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
@@ -211,7 +224,8 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
-               "out_of_order", "clock_jump_held", "bad_timestamp")
+               "stale", "clock_jump_held", "bad_timestamp", "no_timestamp")
+_NO_RIVAL = (None, 0)
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
 
 
@@ -246,6 +260,7 @@ class Decoded(NamedTuple):
     link: str = ""
     signed: bool = False
     request: str | None = None
+    dropped: bool = False  # a whole, CRC-valid frame the decoder dropped (``keep_dropped`` only)
 
     def message(self):
         """The pymavlink message object for this frame (decoded on demand, for logging), or None."""
@@ -334,6 +349,17 @@ class Decoder:
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
+        # what may be switched when its sender or stream falls silent (auto choices only)
+        self._auto = {"vehicle": not cfg.vehicle_sysid,
+                      "imu": cfg.imu_stream == "auto" and cfg.imu_sensor_id < 0,
+                      "gnss": cfg.gnss_stream == "auto" and cfg.gnss_sensor_id < 0}
+        self._autopilots: set[int] = set()  # systems whose HEARTBEAT names an autopilot
+        self._warned: set[int] = set()
+        # frames in a row from one system other than the vehicle / one unselected stream of a kind
+        self._rival = _NO_RIVAL
+        self._rival_imu = self._rival_gnss = _NO_RIVAL
+        # what the service should tell, (kind, text): the vehicle chosen or switched, a second one
+        self.notices: list[tuple[str, str]] = []
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
         self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
@@ -366,6 +392,9 @@ class Decoder:
         }
         self._wheel_last: dict[tuple, tuple[int, float]] = {}  # (sysid, compid) -> (raw time, distance)
         self._rx_us: int | None = None
+        # hand on the whole frames dropped too (marked ``dropped``), so a log of a live run holds
+        # every frame that could move the decoder's state, and its replay decides the same
+        self.keep_dropped = False
         # the IMU stream last accepted one by one, for imu_run: (msgid, sysid, compid, sensor id, Stream)
         self._hot: tuple | None = None
         self._hot_ip = np.zeros(imurun.N_INT, np.int64)
@@ -384,11 +413,10 @@ class Decoder:
         link : str
             Which link it came from: each link has its own reassembly buffer.
         rx_time_us : int, optional
-            When it was received (any monotonic us clock: ``time.monotonic_ns() //
-            1000`` live, the log time in a replay); used only to measure gaps
-            across source reboots and clock jumps (see timeline.py). Without it a
-            forward jump is taken at the source's word once a second sample
-            confirms it (the first is dropped, ``clock_jump_held``).
+            When it was received (a monotonic us clock: the live loop's, or the
+            one a live run logged); used only to measure gaps across reboots
+            and silences, and to bound how far a source clock may run ahead
+            (see timeline.py).
         """
         pending = self._bufs.pop(link, None)
         buf = pending + data if pending else data
@@ -453,6 +481,8 @@ class Decoder:
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
                 out.append(d)
+            elif self.keep_dropped:
+                out.append(Decoded(frame, spec.name, spec.msgid, 0, 0, None, link, False, None, True))
         if i < n:
             self._bufs[link] = bytes(buf[i:])
         return out
@@ -472,7 +502,7 @@ class Decoder:
             return start
         msgid, sysid, compid, sid, st = hot
         clock = st._clock
-        if clock is None or st._last_raw is None:
+        if clock is None or st._last_raw is None or clock.run is not None:
             return start
         tl, ip = self.timeline, self._hot_ip
         extra, size = imurun.MESSAGES[msgid]
@@ -484,6 +514,7 @@ class Decoder:
             st._last_raw, st._last_t = int(ip[imurun.STREAM_LAST_RAW]), int(ip[imurun.STREAM_LAST_T])
             tl._latest = int(ip[imurun.LATEST])
             self.counts[SPECS[msgid].name] += j - start
+            self._rival = self._rival_imu = _NO_RIVAL
         return j
 
     @property
@@ -528,12 +559,12 @@ class Decoder:
         handler = self._handlers.get(spec.msgid)
         sample = None
         if handler is not None:
-            if sysid != self._vehicle:
-                if self._vehicle is None:
-                    self._vehicle = sysid
-            if sysid != self._vehicle or (self._vehicle_compid and compid != self._vehicle_compid):
+            if sysid != self._vehicle and not self._pick(sysid):
+                return None
+            if self._vehicle_compid and compid != self._vehicle_compid:
                 self.counts["other_vehicle"] += 1
                 return None
+            self._rival = _NO_RIVAL
             if plen < spec.size:
                 fields = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(spec.size - plen))
             else:
@@ -542,7 +573,11 @@ class Decoder:
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
-        if spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
+        if spec.msgid == 0:  # HEARTBEAT: an autopilot's (not a GCS's, not a companion's) confirms a vehicle
+            payload = frame[hlen:hlen + plen] + bytes(max(0, 9 - plen))
+            if payload[5] != mavlink2.MAV_AUTOPILOT_INVALID and payload[4] != mavlink2.MAV_TYPE_GCS:
+                self._autopilots.add(sysid)
+        elif spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
             unix_us, boot_ms = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen)))
             self.timeline.relate((sysid, compid), unix_us, boot_ms * 1000)
         elif spec.msgid == 76:  # COMMAND_LONG
@@ -579,7 +614,77 @@ class Decoder:
             return "GPS_GLOBAL_ORIGIN"
         return None
 
-    # --- stream selection ------------------------------------------------------------------
+    # --- vehicle and stream selection -------------------------------------------------------
+
+    def _pick(self, sysid: int) -> bool:
+        """Whether a sensor frame of ``sysid`` (not the vehicle) is taken: it becomes the vehicle.
+
+        The first sender heard is chosen at once; an autopilot (its HEARTBEAT says so) takes over
+        from a sender that is not one at its first frame, and any sender takes over from a
+        vehicle that fell silent once it has sent ``switch_frames`` frames in a row.
+        """
+        vehicle = self._vehicle
+        if vehicle is None:
+            self._vehicle = sysid
+            self.notices.append(("vehicle", f"vehicle: sysid {sysid}"))
+            return True
+        rival, n = self._rival
+        n = n + 1 if rival == sysid else 1
+        self._rival = (sysid, n)
+        if self._auto["vehicle"]:
+            why = None
+            if sysid in self._autopilots and vehicle not in self._autopilots:
+                why = "not an autopilot"
+            elif n >= self.config.switch_frames:
+                why = "silent"
+            if why is not None:
+                self._vehicle = sysid
+                self._rival = _NO_RIVAL
+                self.counts["vehicle_switch"] += 1
+                self.notices.append(("vehicle switch", f"vehicle: sysid {vehicle} {why}, switched to {sysid}"))
+                return True
+        if sysid not in self._warned:
+            self._warned.add(sysid)
+            self.notices.append(("second vehicle", f"second vehicle: sysid {sysid} ignored, using {vehicle}"))
+        self.counts["other_vehicle"] += 1
+        return False
+
+    def selection(self) -> str:
+        """The vehicle and streams in use, for the status line and the log."""
+        if self._vehicle is None:
+            return "vehicle -"
+        imu = f"{self._imu_sel}:{self._imu_id}" if self._imu_sel is not None else "-"
+        gnss = f"{self._gnss_sel}:{self._gnss_id}" if self._gnss_sel is not None else "-"
+        return f"vehicle {self._vehicle} {imu} {gnss}"
+
+    def _rival_frame(self, kind: str, key: tuple) -> bool:
+        """An unselected stream's frame: True if it takes over (it carried on while the
+        selected stream of its kind fell silent)."""
+        rival, n = getattr(self, "_rival_" + kind)
+        n = n + 1 if rival == key else 1
+        setattr(self, "_rival_" + kind, (key, n))
+        if not self._auto[kind] or n < self.config.switch_frames:
+            return False
+        name, _sysid, _compid, sensor_id = key
+        old = f"{self._imu_sel}:{self._imu_id}" if kind == "imu" else f"{self._gnss_sel}:{self._gnss_id}"
+        if kind == "imu":
+            self._imu_sel, self._imu_id = name, sensor_id
+        else:
+            self._gnss_sel, self._gnss_id = name, sensor_id
+        for k in [k for k in self._streams if self._kind_of(k[0]) == kind]:
+            del self._streams[k]  # chosen again on their next frame
+        setattr(self, "_rival_" + kind, _NO_RIVAL)
+        if kind == "imu":
+            self._hot = None
+        self.counts[f"{kind}_switch"] += 1
+        self.notices.append((f"{kind} switch", f"{kind}: {old} silent, switched to {name}:{sensor_id}"))
+        return True
+
+    @staticmethod
+    def _kind_of(name: str) -> str:
+        return "gnss" if name in ("GPS_RAW_INT", "GPS2_RAW", "GPS_INPUT") else \
+            "truth" if name in ("SIM_STATE", "HIL_STATE_QUATERNION") else "imu"
+
 
     def _stream(self, kind: str, key: tuple) -> Stream | None:
         """The timeline stream of a selected sensor stream, None if not selected (counted).
@@ -591,7 +696,12 @@ class Decoder:
         else:
             st = self._streams[key] = self._select(kind, *key)
         if st is None:
-            self.counts["unselected:" + key[0]] += 1
+            if kind != "truth" and self._rival_frame(kind, key):
+                st = self._streams[key] = self._select(kind, *key)
+            else:
+                self.counts["unselected:" + key[0]] += 1
+        elif kind == "gnss":
+            self._rival_gnss = _NO_RIVAL
         return st
 
     def _select(self, kind: str, name: str, sysid: int, compid: int, sensor_id: int) -> Stream | None:
@@ -609,7 +719,8 @@ class Decoder:
             ok = name == self._gnss_sel and sensor_id == self._gnss_id
         else:
             ok = True
-        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}") if ok else None
+        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}", untimed=name == "SIM_STATE") \
+            if ok else None
 
     # --- sensor messages -> samples ----------------------------------------------------------
     # Each returns the sample, None (frame delivered without one) or False (dropped, counted).
@@ -628,6 +739,7 @@ class Decoder:
         t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.IDS[name], sysid, compid, sensor_id, st)
         return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
 
@@ -653,6 +765,7 @@ class Decoder:
         t = st.map(t, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.RAW_IMU, sysid, compid, sid, st)
         mag = None
         if xm or ym or zm:
