@@ -38,6 +38,16 @@ def parse_address(text: str | None) -> tuple[str, int]:
     return host.strip("[]") or DEFAULT_HOST, p
 
 
+def sdk():
+    """The foxglove-sdk module, or None if it is not installed (a folder named ``foxglove`` on the
+    path, such as this repository's layout folder, imports as an empty namespace: not the SDK)."""
+    try:
+        import foxglove
+    except ImportError:
+        return None
+    return foxglove if hasattr(foxglove, "start_server") else None
+
+
 class FoxgloveLive:
     """A Foxglove WebSocket server mirroring a logger's JSON channels.
 
@@ -55,10 +65,9 @@ class FoxgloveLive:
     """
 
     def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, name: str = "navsvc"):
-        try:
-            import foxglove
-        except ImportError:
-            raise NavsvcError("--foxglove needs foxglove-sdk: pip install 'navsvc[foxglove]'") from None
+        foxglove = sdk()
+        if foxglove is None:
+            raise NavsvcError("--foxglove needs foxglove-sdk: pip install 'navsvc[foxglove]'")
         self._fg = foxglove
         self._context = foxglove.Context()  # only the logger's channels reach this server
         try:

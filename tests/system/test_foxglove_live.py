@@ -13,6 +13,7 @@ import time
 
 import pytest
 
+from navsvc.io import foxglove_live
 from navsvc.io.foxglove_live import parse_address
 from navsvc.errors import NavsvcError
 
@@ -79,7 +80,8 @@ def _send_text(s: socket.socket, text: str) -> None:
 
 
 def test_a_client_receives_location_fixes_while_the_service_runs(tmp_path):
-    pytest.importorskip("foxglove", reason="the live view needs the optional foxglove-sdk (navsvc[foxglove])")
+    if foxglove_live.sdk() is None:
+        pytest.skip("the live view needs the optional foxglove-sdk (navsvc[foxglove])")
     from navsvc.io.foxglove_live import FoxgloveLive
     from navsvc.io.mcaplog import McapLogger
     from navsvc.service import Pipeline, load_config, sim_frames
@@ -121,7 +123,8 @@ def test_a_client_receives_location_fixes_while_the_service_runs(tmp_path):
 
 
 def test_run_with_foxglove_and_no_log_serves_and_stops(capsys):
-    pytest.importorskip("foxglove", reason="the live view needs the optional foxglove-sdk (navsvc[foxglove])")
+    if foxglove_live.sdk() is None:
+        pytest.skip("the live view needs the optional foxglove-sdk (navsvc[foxglove])")
     from navsvc.cli import main
     assert main(["run", "--fast", "--duration", "3", "--no-log", "--foxglove", "127.0.0.1:0"]) == 0
     out = capsys.readouterr()
