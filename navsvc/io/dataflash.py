@@ -38,6 +38,7 @@ from ..compare import local_ned
 from ..config import param
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
+from . import vehicleparams
 
 # numpy layout of each DataFlash format character (pymavlink DFReader.FORMAT_TO_STRUCT)
 _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H": "<u2", "i": "<i4",
@@ -141,19 +142,9 @@ class DataflashLog:
 
     @property
     def gps_latency_s(self) -> float | None:
-        """How late the GPS solution is when logged, from the log's parameters, if they say.
-
-        SITL: ``SIM_GPS_LAG_MS``, or ``SIM_GPS_DELAY`` samples at ``SIM_GPS_HZ``; a real
-        vehicle: ``GPS_DELAY_MS`` when set (0 means the driver's own, not logged).
-        """
-        p = self.params
-        if p.get("SIM_GPS_LAG_MS", 0) > 0:
-            return p["SIM_GPS_LAG_MS"] / 1000.0
-        if p.get("SIM_GPS_DELAY", 0) > 0 and p.get("SIM_GPS_HZ", 0) > 0:
-            return p["SIM_GPS_DELAY"] / p["SIM_GPS_HZ"]
-        if p.get("GPS_DELAY_MS", 0) > 0:
-            return p["GPS_DELAY_MS"] / 1000.0
-        return None
+        """How late the GPS solution is when logged, from the log's parameters, if they say
+        (see :func:`navsvc.io.vehicleparams.gps_latency_s`)."""
+        return vehicleparams.gps_latency_s(self.params)
 
     @property
     def imu_rate_hz(self) -> float | None:
@@ -165,33 +156,13 @@ class DataflashLog:
     @property
     def gps_error_free(self) -> bool:
         """A simulator's GPS with neither noise nor glitches (``SIM_GPS_NOISE`` 0): only its lag."""
-        p = self.params
-        noise = p.get("SIM_GPS_NOISE", p.get("SIM_GPS1_NOISE"))
-        glitch = any(p.get(f"SIM_GPS_GLITCH_{a}", 0.0) for a in "XYZ")
-        return noise == 0.0 and not glitch
+        return vehicleparams.gps_error_free(self.params)
 
-    def filter_settings(self) -> dict[str, float]:
-        """Filter configuration the log itself tells (``--set`` keys of the filter section).
-
-        The declination (``COMPASS_DEC``), the GPS latency, and, for a simulator
-        whose GPS has no error, no correlated GNSS error states: modelling 1 m of
-        correlated error that is not there costs 0.3-0.8 m on the shared SITL logs.
-        An IMU logged below 100 Hz is a sampled, not an integrated, signal: the
-        motion between samples is lost and acts on the INS like a wandering gyro
-        bias, so the gyro bias is let wander faster (5e-4 rad/s; with the default
-        2e-4 the 30 s outages of the shared logs end outside the filter's 3-sigma).
-        """
-        out = {}
-        if self.imu_rate_hz is not None and self.imu_rate_hz < 100.0:
-            out["imu.gyro_bias_sigma"] = 5e-4
-        if self.declination_rad is not None:
-            out["align.mag_declination_rad"] = self.declination_rad
-        if self.gps_latency_s is not None:
-            out["gps.latency_s"] = self.gps_latency_s
-        if self.gps_error_free:
-            out["gps.pos_gm_h_m"] = 0.0
-            out["gps.pos_gm_v_m"] = 0.0
-        return out
+    def filter_settings(self) -> dict[str, object]:
+        """Filter configuration the log itself tells (``--set`` keys of the filter section):
+        its parameters and IMU rate through the table a live vehicle's go through
+        (:func:`navsvc.io.vehicleparams.filter_settings`)."""
+        return vehicleparams.filter_settings(self.params, self.imu_rate_hz)
 
     def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """IMU, GNSS and truth samples in time order (IMU first at equal times)."""

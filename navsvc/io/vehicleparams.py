@@ -1,0 +1,102 @@
+"""What an autopilot's parameters tell the filter: one table for logs and live vehicles.
+
+The DataFlash importer (a log's ``PARM`` records) and the live parameter
+client (``PARAM_VALUE`` answers, :mod:`navsvc.io.vehicle`) both give a
+``{name: value}`` mapping to :func:`filter_settings`, so a replay of a
+``.BIN`` and a live run against the same vehicle are told the same things.
+
+What is read (first name that says something wins):
+
+- GPS latency: SITL's own lag (``SIM_GPS_LAG_MS``, or ``SIM_GPS_DELAY``
+  samples at ``SIM_GPS_HZ``: the simulator's truth), then the autopilot's
+  setting: ArduPilot ``GPS1_DELAY_MS`` / ``GPS_DELAY_MS`` (0 means the
+  driver's own, which no parameter tells), PX4 ``EKF2_GPS_DELAY`` (ms).
+- Antenna lever arm (body FRD, m): antenna position minus IMU position.
+  SITL ``SIM_GPS_POS_*`` - ``SIM_IMU_POS_*``; ArduPilot ``GPS_POS1_*`` -
+  ``INS_POS1_*``; PX4 ``EKF2_GPS_POS_*`` - ``EKF2_IMU_POS_*``. Set only
+  when not zero.
+- Declination: ArduPilot ``COMPASS_DEC`` (rad).
+- A simulator's GPS without noise or glitches (``SIM_GPS_NOISE`` 0): no
+  correlated GNSS error states.
+- The IMU rate (measured, not a parameter): below 100 Hz a faster gyro bias wander.
+"""
+
+from __future__ import annotations
+
+import math
+
+_AXES = "XYZ"
+# antenna and IMU positions, per autopilot: (antenna prefix, IMU prefix); SITL's first (its truth)
+_POSITIONS = (("SIM_GPS_POS_", "SIM_IMU_POS_"), ("GPS_POS1_", "INS_POS1_"), ("EKF2_GPS_POS_", "EKF2_IMU_POS_"))
+
+#: every parameter :func:`filter_settings` may read: what a live client asks the vehicle for
+PARAM_NAMES: tuple[str, ...] = (
+    "SIM_GPS_LAG_MS", "SIM_GPS_DELAY", "SIM_GPS_HZ", "SIM_GPS_NOISE", "SIM_GPS1_NOISE",
+    *(f"SIM_GPS_GLITCH_{a}" for a in _AXES),
+    "GPS1_DELAY_MS", "GPS_DELAY_MS", "EKF2_GPS_DELAY", "COMPASS_DEC",
+    *(f"{p}{a}" for pair in _POSITIONS for p in pair for a in _AXES),
+)
+
+SAMPLED_IMU_HZ = 100.0
+SAMPLED_IMU_GYRO_BIAS_SIGMA = 5e-4
+
+
+def gps_latency_s(p: dict[str, float]) -> float | None:
+    """How late the GPS solution is, if the parameters say (None: they do not)."""
+    if p.get("SIM_GPS_LAG_MS", 0) > 0:
+        return p["SIM_GPS_LAG_MS"] / 1000.0
+    if p.get("SIM_GPS_DELAY", 0) > 0 and p.get("SIM_GPS_HZ", 0) > 0:
+        return p["SIM_GPS_DELAY"] / p["SIM_GPS_HZ"]
+    for name in ("GPS1_DELAY_MS", "GPS_DELAY_MS", "EKF2_GPS_DELAY"):
+        if p.get(name, 0) > 0:
+            return p[name] / 1000.0
+    return None
+
+
+def lever_arm_b(p: dict[str, float]) -> tuple[float, float, float] | None:
+    """The antenna's position from the IMU in the body frame (FRD, m), if the parameters give
+    one that is not zero."""
+    for gps, imu in _POSITIONS:
+        if not any(f"{gps}{a}" in p for a in _AXES):
+            continue
+        arm = tuple(float(p.get(f"{gps}{a}", 0.0)) - float(p.get(f"{imu}{a}", 0.0)) for a in _AXES)
+        if any(arm) and all(map(math.isfinite, arm)):
+            return arm
+        return None  # this autopilot's parameters are present and say zero
+    return None
+
+
+def gps_error_free(p: dict[str, float]) -> bool:
+    """A simulator's GPS with neither noise nor glitches (``SIM_GPS_NOISE`` 0): only its lag."""
+    noise = p.get("SIM_GPS_NOISE", p.get("SIM_GPS1_NOISE"))
+    glitch = any(p.get(f"SIM_GPS_GLITCH_{a}", 0.0) for a in _AXES)
+    return noise == 0.0 and not glitch
+
+
+def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None) -> dict[str, object]:
+    """Filter configuration the parameters (and the IMU rate) tell, as keys of the filter
+    section (``gps.latency_s``...).
+
+    The declination, the GPS latency and lever arm, and, for a simulator whose GPS
+    has no error, no correlated GNSS error states: modelling 1 m of correlated error
+    that is not there costs 0.3-0.8 m on the shared SITL logs. An IMU below 100 Hz
+    is a sampled, not an integrated, signal: the motion between samples is lost and
+    acts on the INS like a wandering gyro bias, so the gyro bias is let wander faster
+    (5e-4 rad/s; with the default 2e-4 the 30 s outages of the shared logs end
+    outside the filter's 3-sigma).
+    """
+    out: dict[str, object] = {}
+    if imu_rate_hz is not None and imu_rate_hz < SAMPLED_IMU_HZ:
+        out["imu.gyro_bias_sigma"] = SAMPLED_IMU_GYRO_BIAS_SIGMA
+    if p.get("COMPASS_DEC") is not None:
+        out["align.mag_declination_rad"] = p["COMPASS_DEC"]
+    latency = gps_latency_s(p)
+    if latency is not None:
+        out["gps.latency_s"] = latency
+    arm = lever_arm_b(p)
+    if arm is not None:
+        out["gps.lever_arm_b"] = arm
+    if gps_error_free(p):
+        out["gps.pos_gm_h_m"] = 0.0
+        out["gps.pos_gm_v_m"] = 0.0
+    return out
