@@ -153,6 +153,8 @@ class Pipeline:
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
+        self.listener = None  # called with every accepted frame after the pipeline's own handling
+        self.note = ""  # what the status line adds (a vehicle link's warning)
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -276,6 +278,8 @@ class Pipeline:
             return -1, -1
         due_sol = self.encoder.next_solution_us() if positioned else _NEVER
         due_now = min(self._status_every.next_us, self.encoder.next_heartbeat_us())
+        if self.origin_sent:
+            due_now = min(due_now, self.encoder.next_origin_us())
         if positioned and self.track is not None:
             due_sol = min(due_sol, self._track_every.next_us)
         if self.logger:
@@ -300,6 +304,8 @@ class Pipeline:
             self.on_sample(s)
         if d.request == "GPS_GLOBAL_ORIGIN":
             self._answer_origin_request(d)
+        if self.listener is not None:  # a live vehicle link's client (navsvc.io.vehicle)
+            self.listener(d)
 
     def on_sample(self, s) -> None:
         """A typed sample (from the codec, or from an importer of non-MAVLink logs)."""
@@ -330,6 +336,9 @@ class Pipeline:
             self._solution_out(sol)
             if not self.origin_sent and self.nav.origin is not None:
                 self.origin_sent = True
+                self.encoder.origin_due(t)  # the repeats' grid starts here
+                self._emit([self.encoder.origin(*self.nav.origin, t)])
+            elif self.origin_sent and self.encoder.origin_due(t):
                 self._emit([self.encoder.origin(*self.nav.origin, t)])
         if self._status_every.due(t):
             st = self.nav.status()
@@ -361,6 +370,7 @@ class Pipeline:
         else:
             rep = self.nav.add_gnss(f)
         self.counts[f"fix_{rep.outcome.name.lower()}"] += 1
+        self.encoder.satellites = f.satellites or 0
         if self.logger:
             self.logger.gnss(f)
             self.logger.fix_report(rep)
@@ -532,6 +542,8 @@ class StatusLine:
         line = (f"t {t:7.1f} s  in {rin:6.0f}/s  out {rout:5.0f}/s  {mode:<10} {acc}  "
                 f"fixes {p.counts['fix_accepted'] + p.counts['fix_downweighted']}/"
                 f"{p.counts['fix_rejected']} rejected  bad {rej}")
+        if p.note:
+            line += "  " + p.note
         if self.tty:
             self.stream.write("\r" + line + "\x1b[K")
         else:
@@ -569,12 +581,20 @@ class _Stop:
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
-        out_links=None, in_link=None) -> dict:
+        out_links=None, in_link=None, explicit: Iterable[str] = ()) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
-    (the in-memory seam tests use). Returns the summary.
+    (the in-memory seam tests use). A live source link also carries our output (the
+    vehicle's autopilot and whoever it forwards to), and an output with the source's
+    connection string is that same link. ``explicit``: the configuration keys the user
+    gave (``filter.gps.latency_s``), which the vehicle's parameters do not override.
+    Returns the summary.
     """
+    from .io.vehicle import VehicleClient
+    from .warmup import warm_up
+
+    warm_up(config.filter)  # compile or load the kernels before any link opens: no stall at alignment
     info = {"source": source, "overrides": list(overrides) or None}
     frames = None
     link = in_link
@@ -586,7 +606,13 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             frames = file_frames(source)
         else:
             link = open_link(source)
-    links = list(out_links) if out_links is not None else [open_link(o) for o in outputs]
+    if out_links is not None:
+        links = list(out_links)
+    else:
+        links = [link if link is not None and o == source else open_link(o) for o in dict.fromkeys(outputs)]
+    peers = [lk for lk in links if lk is not link]  # output links whose requests we answer
+    if link is not None and link not in links:
+        links.insert(0, link)
 
     def send(frame: bytes) -> None:
         for lk in links:
@@ -597,6 +623,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         meta = run_metadata(to_dict(config), **info)
         logger = McapLogger.from_config(log, config.log, meta)
     pipe = Pipeline(config, logger, send if links else None)
+    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit)
+    if link is not None:
+        pipe.listener = vehicle.on_decoded
     # signed output must carry timestamps near the peers' clocks; the filter never sees this
     pipe.encoder.unix_offset_us = time.time_ns() // 1000
     status = StatusLine(pipe, enabled=not quiet)
@@ -610,11 +639,15 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         with _Stop() as stop:
             if frames is not None:
                 end_us = None
+                next_peer_poll = 0.0
                 for t, frame in frames:
                     if pacer is not None:
                         pacer.wait(t)
                     pipe.feed(frame, "in")
                     status.tick()
+                    if peers and time.monotonic() >= next_peer_poll:
+                        next_peer_poll = time.monotonic() + 0.02
+                        _poll_peers(peers, vehicle)
                     if end_us is None and duration_s is not None and pipe.first_us is not None:
                         end_us = pipe.first_us + int(duration_s * 1e6)
                     if stop.requested or (end_us is not None and pipe.now_us >= end_us):
@@ -622,8 +655,10 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             else:
                 start = last_flush = time.monotonic()
                 while not stop.requested and not link.eof:
-                    for chunk in link.recv(0.1):
+                    for chunk in link.recv(0.02 if peers else 0.1):
                         pipe.feed(chunk, link.name)
+                    vehicle.poll()
+                    _poll_peers(peers, vehicle)
                     status.tick()
                     if logger is not None and time.monotonic() - last_flush > 1.0:
                         # log time stands still while the source is silent: flush by wall time
@@ -650,11 +685,34 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     return summary
 
 
+def _poll_peers(peers, vehicle) -> None:
+    """Requests that came by the output links, answered there."""
+    for lk in peers:
+        for chunk in lk.recv(0.0):
+            vehicle.peer_frames(chunk, lk)
+
+
+def explicit_keys(path: str | None, overrides: Iterable[str]) -> set[str]:
+    """The dotted configuration keys a file and ``--set`` overrides give (``filter.gps.latency_s``)."""
+    keys = {o.partition("=")[0].strip() for o in overrides}
+
+    def walk(prefix: str, m: dict) -> None:
+        for k, v in m.items():
+            if isinstance(v, dict):
+                walk(f"{prefix}{k}.", v)
+            else:
+                keys.add(prefix + k)
+    if path:
+        walk("", load_toml(path))
+    return keys
+
+
 def run_command(args) -> int:
     config = load_config(args.config, args.set)
     log = None if args.no_log else args.log
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
-                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=args.set)
+                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=args.set,
+                  explicit=explicit_keys(args.config, args.set))
     print(format_summary(summary))
     return 0
 

@@ -166,6 +166,27 @@ class CodecConfig:
     heartbeat_hz: float = param(1.0, unit="Hz", lo=0.01, hi=100.0, doc="HEARTBEAT rate")
     odometry: bool = param(False, doc="also send ODOMETRY (with covariance) at the position rate")
     global_position_int: bool = param(False, doc="also send GLOBAL_POSITION_INT at the position rate")
+    odometry_frame: str = param("local_frd", choices=("local_frd", "local_ned"),
+                                doc="ODOMETRY frame_id (the numbers are NED about the origin either way): "
+                                    "local_frd, the only one ArduPilot takes, or local_ned (PX4 takes both)")
+    gps_input: bool = param(False, doc="also send the solution as GPS_INPUT (navsvc as the autopilot's GPS)")
+    gps_input_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0, doc="GPS_INPUT rate")
+    gps_input_id: int = param(0, lo=0, hi=255, doc="GPS_INPUT gps_id (the autopilot's GPS instance)")
+    gps_input_max_hacc_m: float = param(10.0, unit="m", lo=0.1, hi=10000.0,
+                                        doc="GPS_INPUT says 3D fix while the horizontal accuracy is at most this "
+                                            "(also in prediction mode), no fix beyond it")
+    origin_interval_s: float = param(10.0, unit="s", lo=0.0, hi=3600.0,
+                                     doc="GPS_GLOBAL_ORIGIN again this often once set (a late ground station can "
+                                         "place the vehicle); 0 = once, and on request")
+    request_streams: bool = param(True, doc="live links: ask the vehicle for its IMU message and GPS_RAW_INT at "
+                                            "request_imu_hz / request_gps_hz until they come (files: never)")
+    request_imu_hz: float = param(200.0, unit="Hz", lo=1.0, hi=10000.0, doc="IMU rate asked for")
+    request_gps_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0, doc="GPS_RAW_INT rate asked for")
+    read_params: bool = param(True, doc="live links: read the vehicle's GPS lag, antenna and IMU positions "
+                                        "(PARAM_REQUEST_READ) and use them from alignment on; a setting of "
+                                        "yours (--set, --config) wins")
+    param_wait_s: float = param(3.0, unit="s", lo=0.1, hi=60.0,
+                                doc="how long after asking the parameter answers are awaited")
     timeline: TimelineConfig = section(TimelineConfig)
 
     def key_bytes(self) -> bytes | None:
@@ -849,6 +870,17 @@ _EVENT_SEVERITY = {EventKind.ALIGNED: mavlink2.MAV_SEVERITY_INFO,
                    EventKind.INS_SUSPECT: mavlink2.MAV_SEVERITY_WARNING}
 
 
+_GPS_EPOCH_UNIX_US = 315_964_800_000_000  # 1980-01-06T00:00:00Z
+_GPS_LEAP_US = 18_000_000  # GPS - UTC since 2017-01-01
+_GPS_WEEK_US = 604_800_000_000
+
+
+def _never() -> Every:
+    e = Every(1.0)
+    e.next_us = 1 << 62
+    return e
+
+
 def _clamp_i16(v: float) -> int:
     return max(-INT16_MAX, min(INT16_MAX, int(round(v))))
 
@@ -888,9 +920,18 @@ class Encoder:
         self._pos_rate = Every(cfg.local_position_hz)
         self._status_rate = Every(cfg.estimator_status_hz)
         self._hb_rate = Every(cfg.heartbeat_hz)
+        self._origin_rate = Every(1.0 / cfg.origin_interval_s) if cfg.origin_interval_s > 0 else None
+        self._gps_input_rate = Every(cfg.gps_input_hz)
+        self._odom_frame = (mavlink2.MAV_FRAME_LOCAL_FRD if cfg.odometry_frame == "local_frd"
+                            else mavlink2.MAV_FRAME_LOCAL_NED)
+        self._odometry = cfg.odometry
+        self._gpi = cfg.global_position_int
         self._mode = NavMode.WAITING
         self._origin_alt_m: float | None = None
+        self.resets = 0  # position/velocity resets seen (ODOMETRY reset_counter)
+        self.satellites = 0  # of the last GNSS fix (GPS_INPUT)
         self.counts: Counter = Counter()
+        self.last: dict[str, bytes] = {}  # the last frame of each periodic output (REQUEST_MESSAGE)
 
     # --- frames ----------------------------------------------------------------------------
 
@@ -921,21 +962,39 @@ class Encoder:
         self.counts[name] += 1
         return frame
 
+    def pack_fields(self, name: str, time_us: int, **fields) -> bytes:
+        """One frame of message ``name`` from named fields (missing ones 0; arrays as lists)."""
+        cls = mavlink2.mavlink_map[_BY_NAME[name].msgid]
+        values = []
+        for fname, n in zip(cls.ordered_fieldnames, cls.array_lengths):
+            v = fields.get(fname, 0)
+            if n and not isinstance(v, (bytes, str)):
+                values.extend(v if v != 0 else [0] * n)
+            else:
+                values.append(v.encode() if isinstance(v, str) else v)
+        return self.pack(name, tuple(values), time_us)
+
     # --- messages --------------------------------------------------------------------------
 
     def solution(self, sol: NavSolution) -> list[bytes]:
-        """LOCAL_POSITION_NED at its rate, plus ODOMETRY / GLOBAL_POSITION_INT if enabled.
+        """LOCAL_POSITION_NED at its rate, plus ODOMETRY / GLOBAL_POSITION_INT if enabled, and
+        GPS_INPUT at its own rate if enabled.
 
         Nothing while the solution has no position (waiting, aligning).
         """
-        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION) or not self._pos_rate.due(sol.time_us):
+        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
             return []
+        gi = self.gps_input(sol) if self.config.gps_input else []
+        if not self._pos_rate.due(sol.time_us):
+            return gi
         t = sol.time_us
         (x, y, z), (vx, vy, vz) = sol.pos_n, sol.vel_n
         out = [self.pack("LOCAL_POSITION_NED", ((t // 1000) & 0xFFFF_FFFF, x, y, z, vx, vy, vz), t)]
-        if self.config.odometry:
-            out.append(self._odometry(sol))
-        if self.config.global_position_int:
+        self.last["LOCAL_POSITION_NED"] = out[0]
+        if self._odometry:
+            out.append(self._odometry_frame(sol))
+            self.last["ODOMETRY"] = out[-1]
+        if self._gpi:
             yaw = self._yaw(sol.quat_nb)
             hdg = int(round(math.degrees(yaw) * 100)) % 36000
             rel = -z if self._origin_alt_m is None else sol.alt_m - self._origin_alt_m
@@ -944,14 +1003,14 @@ class Encoder:
                 int(round(math.degrees(sol.lon_rad) * 1e7)), int(round(sol.alt_m * 1000)),
                 int(round(rel * 1000)), _clamp_i16(vx * 100), _clamp_i16(vy * 100),
                 _clamp_i16(vz * 100), hdg), t))
-        return out
+        return out + gi
 
     @staticmethod
     def _yaw(q: tuple) -> float:
         w, x, y, z = q
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
-    def _odometry(self, sol: NavSolution) -> bytes:
+    def _odometry_frame(self, sol: NavSolution) -> bytes:
         mat_nb = quat_to_dcm(sol.quat_nb)
         rows = [[float(mat_nb[r][c]) for c in range(3)] for r in range(3)]
         vel_b = [sum(rows[r][c] * sol.vel_n[r] for r in range(3)) for c in range(3)]
@@ -969,8 +1028,39 @@ class Encoder:
         return self.pack("ODOMETRY", (
             t, *sol.pos_n, *sol.quat_nb, *vel_b, nan, nan, nan,
             *_upper_triangle(pose), *_upper_triangle(vel_cov),
-            mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, 0,
+            self._odom_frame, mavlink2.MAV_FRAME_BODY_FRD, self.resets & 0xFF,
             mavlink2.MAV_ESTIMATOR_TYPE_GPS_INS, quality), t)
+
+    def gps_input(self, sol: NavSolution) -> list[bytes]:
+        """GPS_INPUT at its rate (``codec.gps_input``): the solution as a receiver's fix.
+
+        Accuracies are the filter's 1-sigma: horizontal sqrt(sN^2 + sE^2), vertical sD,
+        speed the largest velocity sigma. 3D fix while aided, and in prediction mode while
+        the horizontal accuracy is within ``gps_input_max_hacc_m``; no fix otherwise (so the
+        autopilot stops trusting it). No DOPs (flagged ignored): the filter has none.
+        GPS time from the UNIX time of the sample (``unix_offset_us``), when known.
+        """
+        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION) or not self._gps_input_rate.due(sol.time_us):
+            return []
+        t = sol.time_us
+        sn, se, sd = sol.pos_sigma_m
+        hacc = math.hypot(sn, se)
+        fix = 3 if hacc <= self.config.gps_input_max_hacc_m else 1
+        week = week_ms = 0
+        if self.unix_offset_us:
+            gps_us = t + self.unix_offset_us - _GPS_EPOCH_UNIX_US + _GPS_LEAP_US
+            week, rem = divmod(gps_us, _GPS_WEEK_US)
+            week_ms = rem // 1000
+        yaw = int(round(math.degrees(self._yaw(sol.quat_nb)) * 100)) % 36000 or 36000
+        frame = self.pack_fields(
+            "GPS_INPUT", t, time_usec=t, gps_id=self.config.gps_input_id,
+            ignore_flags=_GI_HDOP | _GI_VDOP, time_week_ms=week_ms, time_week=week, fix_type=fix,
+            lat=int(round(math.degrees(sol.lat_rad) * 1e7)), lon=int(round(math.degrees(sol.lon_rad) * 1e7)),
+            alt=sol.alt_m, vn=sol.vel_n[0], ve=sol.vel_n[1], vd=sol.vel_n[2],
+            speed_accuracy=max(sol.vel_sigma_m_s), horiz_accuracy=hacc, vert_accuracy=sd,
+            satellites_visible=min(self.satellites, 255), yaw=yaw)
+        self.last["GPS_INPUT"] = frame
+        return [frame]
 
     def status(self, st: FilterStatus, sol: NavSolution | None = None) -> list[bytes]:
         """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies).
@@ -979,6 +1069,7 @@ class Encoder:
         hand both over as it has them, and is not needed.
         """
         self._mode = st.mode
+        self.resets = max(self.resets, st.resets)
         if not self._status_rate.due(st.time_us):
             return []
         flags = _MODE_FLAGS.get(st.mode, 0)
@@ -988,9 +1079,11 @@ class Encoder:
             flags |= EST_GPS_GLITCH
         if st.ins_suspect:
             flags |= EST_ACCEL_ERROR
-        return [self.pack("ESTIMATOR_STATUS", (
+        frame = self.pack("ESTIMATOR_STATUS", (
             st.time_us, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, 0.0, 0.0, 0.0,
-            st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)]
+            st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)
+        self.last["ESTIMATOR_STATUS"] = frame
+        return [frame]
 
     def origin(self, lat_rad: float, lon_rad: float, alt_m: float, time_us: int) -> bytes:
         """GPS_GLOBAL_ORIGIN (send once the origin is set, and on request)."""
@@ -999,8 +1092,56 @@ class Encoder:
             int(round(math.degrees(lat_rad) * 1e7)), int(round(math.degrees(lon_rad) * 1e7)),
             int(round(alt_m * 1000)), time_us), time_us)
 
+    def origin_due(self, time_us: int) -> bool:
+        """Whether GPS_GLOBAL_ORIGIN is due again (``origin_interval_s``)."""
+        return self._origin_rate is not None and self._origin_rate.due(time_us)
+
+    def next_origin_us(self) -> int:
+        """The earliest time at which :meth:`origin_due` is True (-1: the next; never if off)."""
+        return self._origin_rate.next_us if self._origin_rate is not None else 1 << 62
+
+    def set_interval(self, name: str, interval_us: int) -> bool:
+        """A peer's SET_MESSAGE_INTERVAL for one of our outputs: ``interval_us`` > 0 that period,
+        0 the configured default, -1 off (the position messages go off with
+        LOCAL_POSITION_NED's rate). False for a message we do not send periodically."""
+        cfg = self.config
+        default = {"LOCAL_POSITION_NED": cfg.local_position_hz, "ODOMETRY": cfg.local_position_hz,
+                   "ESTIMATOR_STATUS": cfg.estimator_status_hz, "HEARTBEAT": cfg.heartbeat_hz,
+                   "GPS_INPUT": cfg.gps_input_hz, "GLOBAL_POSITION_INT": cfg.local_position_hz,
+                   "GPS_GLOBAL_ORIGIN": 1.0 / cfg.origin_interval_s if cfg.origin_interval_s else 0.0}
+        if name not in default:
+            return False
+        hz = default[name] if interval_us == 0 else (1e6 / interval_us if interval_us > 0 else -1.0)
+        on = hz >= 0 and not (name == "GPS_GLOBAL_ORIGIN" and hz == 0)
+        rate = Every(hz) if on else None
+        if name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ODOMETRY"):
+            # they share one rate grid: a rate for one sets it, "off" turns that one off
+            if name == "ODOMETRY":
+                self._odometry = on
+            elif name == "GLOBAL_POSITION_INT":
+                self._gpi = on
+            if on:
+                self._pos_rate = rate
+            elif name == "LOCAL_POSITION_NED":
+                self._pos_rate = _never()
+        elif name == "ESTIMATOR_STATUS":
+            self._status_rate = rate or _never()
+        elif name == "HEARTBEAT":
+            self._hb_rate = rate or _never()
+        elif name == "GPS_INPUT":
+            self._gps_input_rate = rate or _never()
+        else:
+            self._origin_rate = rate
+        return True
+
+    def statustext(self, text: str, severity: int, time_us: int) -> bytes:
+        """STATUSTEXT of our own (the vehicle link's notes), cut to the 50 bytes it holds."""
+        return self.pack("STATUSTEXT", (severity, text.encode("utf-8", "replace")[:50], 0, 0), time_us)
+
     def next_solution_us(self) -> int:
         """The earliest solution time at which :meth:`solution` sends anything (-1: the next)."""
+        if self.config.gps_input:
+            return min(self._pos_rate.next_us, self._gps_input_rate.next_us)
         return self._pos_rate.next_us
 
     def next_heartbeat_us(self) -> int:
@@ -1011,12 +1152,18 @@ class Encoder:
         """HEARTBEAT at its rate; custom_mode carries the NavMode."""
         if not self._hb_rate.due(time_us):
             return []
-        return [self.pack("HEARTBEAT", (
+        return [self.heartbeat_frame(time_us)]
+
+    def heartbeat_frame(self, time_us: int) -> bytes:
+        """One HEARTBEAT now, whatever its rate (an answer to REQUEST_MESSAGE)."""
+        return self.pack("HEARTBEAT", (
             int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
-            _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)]
+            _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)
 
     def event(self, ev: NavEvent) -> bytes:
         """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
+        if ev.kind == EventKind.RESET:
+            self.resets += 1
         text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
         # an event kind added later still goes out, as INFO
         severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)

@@ -49,7 +49,7 @@ def test_odometry_and_global_position_int():
     enc.origin(math.radians(44.8), math.radians(20.4), 100.0, 0)
     sol = solution(2_000_000)
     odo, gpi = parse(b"".join(enc.solution(sol)))[1:]
-    assert odo.get_type() == "ODOMETRY" and odo.frame_id == 1 and odo.child_frame_id == 12
+    assert odo.get_type() == "ODOMETRY" and odo.frame_id == 20 and odo.child_frame_id == 12  # LOCAL_FRD, BODY_FRD
     assert (odo.x, odo.y, odo.z) == pytest.approx(sol.pos_n)
     assert odo.q == pytest.approx(list(sol.quat_nb), abs=1e-6)
     assert odo.pose_covariance[0] == pytest.approx(0.25) and odo.pose_covariance[6] == pytest.approx(0.36)

@@ -1,0 +1,435 @@
+"""A live vehicle link: what navsvc asks the vehicle, and what it answers its peers.
+
+:class:`VehicleClient` runs beside the :class:`~navsvc.service.Pipeline` in a
+live run (never in a replay or on a file source: it reads the wall clock).
+It sees every frame the pipeline accepted from the vehicle's link
+(``Pipeline.listener``) and, from :meth:`VehicleClient.poll`, acts on the wall
+clock:
+
+Stream requests (``codec.request_streams``)
+    Once the vehicle's autopilot is heard (a HEARTBEAT with an autopilot type),
+    it is asked for its IMU message (the configured one; else HIGHRES_IMU from
+    PX4 and RAW_IMU from others) and GPS_RAW_INT at ``codec.request_imu_hz`` /
+    ``request_gps_hz`` with MAV_CMD_SET_MESSAGE_INTERVAL. A request the
+    autopilot does not ACK as accepted within a second is followed by
+    REQUEST_DATA_STREAM (RAW_SENSORS / EXTENDED_STATUS, older ArduPilot). The
+    rates are measured over each second; while one is under 80 % of the rate
+    asked the requests are repeated, every second for 5 s, then every 10 s,
+    and a warning (STATUSTEXT, the status line, the log) says what came. No
+    IMU for 2 s: a warning too.
+
+Parameters (``codec.read_params``)
+    PARAM_REQUEST_READ of every name :mod:`navsvc.io.vehicleparams` reads
+    (the PX4 ones from PX4, the others from anyone else), unanswered names
+    asked once more after a second. When all have answered, or
+    ``codec.param_wait_s`` has passed, :func:`~navsvc.io.vehicleparams.filter_settings`
+    turns them into filter settings; a setting given explicitly (``--set``,
+    ``--config``) wins. The filter's configuration is fixed when it is built,
+    so the settings are applied by building a new Navigator, but only while
+    the filter has produced no position yet (waiting or aligning); the IMU
+    and GNSS samples received so far are fed to it again, so it starts as if
+    it had known them from the first sample. Settings that come after the
+    first position are not applied, and a warning says so. What was read and
+    what was applied go to the log (``/navsvc/vehicle``) and a STATUSTEXT.
+    (A replay of the live log starts from the recorded configuration: give it
+    the applied settings with ``--set``.)
+
+Requests from peers (every link)
+    COMMAND_LONG addressed to us (or to every component, for messages we
+    send): MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
+    LOCAL_POSITION_NED, ODOMETRY, ESTIMATOR_STATUS, GPS_INPUT (the latest
+    one) is answered with COMMAND_ACK and the message;
+    MAV_CMD_SET_MESSAGE_INTERVAL for one of our outputs sets its rate
+    (:meth:`~navsvc.io.codec.Encoder.set_interval`). Other messages asked of
+    us alone are refused (MAV_RESULT_UNSUPPORTED). The answer goes back on the
+    link the request came by. (The vehicle link's GPS_GLOBAL_ORIGIN request
+    is the pipeline's own: it is in the log, and a replay answers it too.)
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable, Iterable
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from ..types import GnssFix, ImuSample, NavMode
+from . import vehicleparams
+from .codec import Decoded, Decoder
+
+_SET_MESSAGE_INTERVAL = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
+_REQUEST_MESSAGE = mavlink2.MAV_CMD_REQUEST_MESSAGE
+_ACCEPTED, _TEMP_REJECTED, _UNSUPPORTED = (mavlink2.MAV_RESULT_ACCEPTED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED,
+                                           mavlink2.MAV_RESULT_UNSUPPORTED)
+_WARNING, _INFO = mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_INFO
+_IMU_NAMES = ("RAW_IMU", "HIGHRES_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
+# REQUEST_DATA_STREAM groups of ArduPilot's: RAW_IMU is in RAW_SENSORS, GPS_RAW_INT in EXTENDED_STATUS
+_DATA_STREAM = {"RAW_IMU": mavlink2.MAV_DATA_STREAM_RAW_SENSORS, "SCALED_IMU": mavlink2.MAV_DATA_STREAM_RAW_SENSORS,
+                "SCALED_IMU2": mavlink2.MAV_DATA_STREAM_RAW_SENSORS,
+                "SCALED_IMU3": mavlink2.MAV_DATA_STREAM_RAW_SENSORS,
+                "GPS_RAW_INT": mavlink2.MAV_DATA_STREAM_EXTENDED_STATUS}
+_NAME_BY_ID = {cls.id: cls.msgname for cls in mavlink2.mavlink_map.values()}
+_ID_BY_NAME = {name: msgid for msgid, name in _NAME_BY_ID.items()}
+_ANSWERABLE = ("HEARTBEAT", "GPS_GLOBAL_ORIGIN", "LOCAL_POSITION_NED", "ODOMETRY", "ESTIMATOR_STATUS", "GPS_INPUT",
+               "GLOBAL_POSITION_INT")
+
+RATE_OK = 0.8  # a stream at this fraction of the rate asked has arrived
+FAST_RETRIES_S = 5.0  # repeat requests every second this long, then every SLOW_RETRY_S
+SLOW_RETRY_S = 10.0
+NO_IMU_S = 2.0
+KEEP_SAMPLES_S = 60.0  # samples kept for a rebuilt Navigator, at most this much data
+POLL_S = 0.02
+
+
+class _Stream:
+    """One stream asked of the vehicle: its message, rate, and how the asking goes."""
+
+    def __init__(self, name: str, hz: float):
+        self.name, self.hz = name, hz
+        self.first_ask: float | None = None
+        self.next_ask = 0.0
+        self.acked = False  # SET_MESSAGE_INTERVAL accepted
+        self.legacy_sent = False
+        self.rate_hz = 0.0  # measured over the last second
+        self.ok = False
+        self.warned = False
+        self.count0 = 0
+
+
+class VehicleClient:
+    """Stream requests, the parameter client and the request answerer of one live run.
+
+    Parameters
+    ----------
+    pipe : navsvc.service.Pipeline
+        The pipeline of the run (its encoder, filter, logger, counts).
+    to_vehicle : callable
+        Sends one frame on the vehicle's link.
+    explicit : iterable of str
+        Configuration keys given explicitly (``filter.gps.latency_s``): the vehicle's
+        parameters do not override them.
+    clock : callable
+        Wall clock in seconds (monotonic).
+    """
+
+    def __init__(self, pipe, to_vehicle: Callable[[bytes], None], explicit: Iterable[str] = (),
+                 clock: Callable[[], float] = time.monotonic):
+        self.pipe = pipe
+        self.cfg = pipe.config.codec
+        self._to_vehicle = to_vehicle
+        self._explicit = set(explicit)
+        self._clock = clock
+        self._own = (self.cfg.own_sysid, self.cfg.own_compid)
+        self.target: tuple[int, int] | None = None
+        self.autopilot: int | None = None
+        self.streams: list[_Stream] = []
+        self._last_poll = -1.0
+        self._last_window = None
+        self._last_imu_wall: float | None = None
+        self._imu_count = 0
+        self._no_imu_warned = False
+        self._start = clock()
+        # parameters
+        self.params: dict[str, float] = {}
+        self._asked: tuple[str, ...] = ()
+        self._param_first_ask: float | None = None
+        self._param_retried = False
+        self.params_done = not self.cfg.read_params
+        self.applied: dict[str, object] | None = None
+        self._kept: list = []  # samples for a rebuilt Navigator
+        self._keeping = self.cfg.read_params
+        self.notes: dict[str, str] = {}  # status-line notes by topic
+        self._peer_decoder: Decoder | None = None
+        self.answered = 0
+
+    # --- frames from the vehicle's link (Pipeline.listener) ---------------------------------
+
+    def on_decoded(self, d: Decoded) -> None:
+        s = d.sample
+        if s is not None:
+            if isinstance(s, ImuSample):
+                self._imu_count += 1
+                self._last_imu_wall = None  # stamped at the next poll (one clock read per poll)
+            if self._keeping and isinstance(s, (ImuSample, GnssFix)):
+                self._kept.append(s)
+                if s.time_us - self._kept[0].time_us > KEEP_SAMPLES_S * 1e6:
+                    self._keeping = False
+                    self._kept = []
+            return
+        t = d.msg_type
+        if t == "HEARTBEAT" and self.target is None:
+            self._heartbeat(d)
+        elif t == "PARAM_VALUE":
+            self._param_value(d)
+        elif t == "COMMAND_ACK":
+            self._command_ack(d)
+        elif t == "COMMAND_LONG" and d.request is None:
+            self.answer(d, None)
+
+    def _heartbeat(self, d: Decoded) -> None:
+        m = d.message()
+        if m is None or m.autopilot == mavlink2.MAV_AUTOPILOT_INVALID or m.type == mavlink2.MAV_TYPE_GCS:
+            return
+        want = self.cfg.vehicle_sysid
+        if (want and d.sysid != want) or (self.cfg.vehicle_compid and d.compid != self.cfg.vehicle_compid):
+            return
+        self.target = (d.sysid, d.compid)
+        self.autopilot = m.autopilot
+        px4 = m.autopilot == mavlink2.MAV_AUTOPILOT_PX4
+        if self.cfg.request_streams:
+            imu = self.cfg.imu_stream if self.cfg.imu_stream != "auto" else ("HIGHRES_IMU" if px4 else "RAW_IMU")
+            self.streams = [_Stream(imu, self.cfg.request_imu_hz),
+                            _Stream("GPS_RAW_INT", self.cfg.request_gps_hz)]
+        if self.cfg.read_params:
+            self._asked = tuple(n for n in vehicleparams.PARAM_NAMES if n.startswith("EKF2_") == px4)
+
+    def _param_value(self, d: Decoded) -> None:
+        if self.target is None or d.sysid != self.target[0]:
+            return
+        m = d.message()
+        if m is None:
+            return
+        name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else m.param_id
+        if name in self._asked and not self.params_done:
+            self.params[name] = float(m.param_value)
+
+    def _command_ack(self, d: Decoded) -> None:
+        m = d.message()
+        if m is None or m.command != _SET_MESSAGE_INTERVAL or m.result != _ACCEPTED:
+            return
+        for st in self.streams:  # the ACK does not say which message: the first one waiting
+            if not st.acked and st.first_ask is not None:
+                st.acked = True
+                break
+
+    # --- the wall-clock side ---------------------------------------------------------------
+
+    def poll(self) -> None:
+        """Requests, rate checks, the parameter deadline: call often (it returns at once
+        unless POLL_S has passed)."""
+        now = self._clock()
+        if now - self._last_poll < POLL_S:
+            return
+        self._last_poll = now
+        if self._last_imu_wall is None and self._imu_count:
+            self._last_imu_wall = now
+        self._check_imu(now)
+        if self.target is None:
+            return
+        if self._last_window is None:
+            self._last_window = now
+            for st in self.streams:
+                st.count0 = self._count(st.name)
+        elif now - self._last_window >= 1.0:
+            dt = now - self._last_window
+            self._last_window = now
+            for st in self.streams:
+                c = self._count(st.name)
+                st.rate_hz, st.count0 = (c - st.count0) / dt, c
+                self._rate_checked(st, now)
+        for st in self.streams:
+            if not st.ok and now >= st.next_ask:
+                self._ask_stream(st, now)
+        if not self.params_done:
+            self._params(now)
+
+    def _count(self, name: str) -> int:
+        return self.pipe.decoder.counts[name]
+
+    def _check_imu(self, now: float) -> None:
+        last = self._last_imu_wall if self._last_imu_wall is not None else self._start
+        if now - last >= NO_IMU_S:
+            if not self._no_imu_warned:
+                self._no_imu_warned = True
+                what = f"no IMU data for {now - last:.0f} s"
+                self.notes["imu"] = what
+                self._say(what, _WARNING)
+        elif self._no_imu_warned:
+            self._no_imu_warned = False
+            self.notes.pop("imu", None)
+            self._say("IMU data back", _INFO)
+        self.pipe.note = "  ".join(self.notes.values())
+
+    def _rate_checked(self, st: _Stream, now: float) -> None:
+        ok = st.rate_hz >= RATE_OK * st.hz
+        if ok and not st.ok and st.warned:
+            self.notes.pop(st.name, None)
+            self._say(f"{st.name} at {st.rate_hz:.0f} Hz as asked", _INFO)
+        if not ok and st.ok:  # it stopped (an autopilot reboot): ask again
+            st.first_ask, st.next_ask, st.acked, st.legacy_sent, st.warned = None, now, False, False, False
+        st.ok = ok
+        if ok:
+            st.warned = False
+        elif st.first_ask is not None and now - st.first_ask >= FAST_RETRIES_S and not st.warned:
+            st.warned = True
+            what = f"{st.name} {st.rate_hz:.0f} Hz, asked {st.hz:g}"
+            self.notes[st.name] = what
+            self._say(what, _WARNING)
+
+    def _ask_stream(self, st: _Stream, now: float) -> None:
+        sysid, compid = self.target
+        if st.first_ask is None:
+            st.first_ask = now
+        msgid = _ID_BY_NAME[st.name]
+        enc = self.pipe.encoder
+        t = self.pipe.now_us
+        self._send(enc.pack_fields("COMMAND_LONG", t, target_system=sysid, target_component=compid,
+                                   command=_SET_MESSAGE_INTERVAL, param1=float(msgid),
+                                   param2=float(round(1e6 / st.hz))))
+        if st.legacy_sent or (not st.acked and now > st.first_ask and st.name in _DATA_STREAM):
+            # no ACK to SET_MESSAGE_INTERVAL: an older firmware's stream groups
+            st.legacy_sent = True
+            self._send(enc.pack_fields("REQUEST_DATA_STREAM", t, target_system=sysid, target_component=compid,
+                                       req_stream_id=_DATA_STREAM[st.name],
+                                       req_message_rate=max(1, int(round(st.hz))), start_stop=1))
+        waited = now - st.first_ask
+        st.next_ask = now + (1.0 if waited < FAST_RETRIES_S else SLOW_RETRY_S)
+
+    def _params(self, now: float) -> None:
+        sysid, compid = self.target
+        enc, t = self.pipe.encoder, self.pipe.now_us
+        if self._param_first_ask is None:
+            self._param_first_ask = now
+            for name in self._asked:
+                self._send(enc.pack_fields("PARAM_REQUEST_READ", t, target_system=sysid, target_component=compid,
+                                           param_id=name, param_index=-1))
+            return
+        waited = now - self._param_first_ask
+        missing = [n for n in self._asked if n not in self.params]
+        if missing and waited >= 1.0 and not self._param_retried:
+            self._param_retried = True
+            for name in missing:
+                self._send(enc.pack_fields("PARAM_REQUEST_READ", t, target_system=sysid, target_component=compid,
+                                           param_id=name, param_index=-1))
+        imu_known = sum(isinstance(s, ImuSample) for s in self._kept) >= 20
+        if (not missing or waited >= self.cfg.param_wait_s) and (imu_known or waited >= 2 * self.cfg.param_wait_s
+                                                                 or not self._keeping):
+            self.params_done = True
+            self._apply()
+
+    # --- applying what the vehicle said ----------------------------------------------------
+
+    def _imu_rate_hz(self) -> float | None:
+        times = [s.time_us for s in self._kept if isinstance(s, ImuSample)]
+        if len(times) < 2:
+            return None
+        return 1e6 / statistics.median(b - a for a, b in zip(times, times[1:]))
+
+    def _apply(self) -> None:
+        from ..config import to_dict
+        from ..filter import Navigator
+        from ..service import load_config
+
+        pipe = self.pipe
+        told = {f"filter.{k}": v for k, v in vehicleparams.filter_settings(self.params, self._imu_rate_hz()).items()}
+        settings = {k: v for k, v in told.items() if k not in self._explicit}
+        kept_explicit = sorted(k for k in told if k in self._explicit)
+        positioned = pipe.nav.mode in (NavMode.AIDED, NavMode.PREDICTION) or not self._keeping
+        applied = bool(settings) and not positioned
+        if applied:
+            config = load_config(None, [f"{k}={v!r}" for k, v in settings.items()], base=to_dict(pipe.config))
+            pipe.config = config
+            pipe.nav = nav = Navigator(config.filter)
+            for s in self._kept:  # the new filter starts from the first sample, as if told from the start
+                if isinstance(s, ImuSample):
+                    nav.add_imu(s)
+                else:
+                    nav.add_gnss(s)
+        self.applied = settings if applied else {}
+        self._kept, self._keeping = [], False
+        record = {"params": self.params, "asked": list(self._asked), "settings": {k: _plain(v) for k, v in told.items()},
+                  "explicit_kept": kept_explicit, "applied": applied}
+        if pipe.logger is not None:
+            pipe.logger.json("/navsvc/vehicle", pipe.now_us, record, "navsvc.Vehicle", {"type": "object"})
+        lat = told.get("filter.gps.latency_s")
+        arm = told.get("filter.gps.lever_arm_b")
+        said = [f"{len(self.params)}/{len(self._asked)} params"]
+        if lat is not None:
+            said.append(f"GPS lag {lat * 1000:.0f} ms")
+        if arm is not None:
+            said.append("arm " + ",".join(f"{a:.2f}" for a in arm))
+        if not settings:
+            self._say("vehicle: " + ", ".join(said) + ": nothing to use", _INFO)
+        elif applied:
+            self._say("vehicle: " + ", ".join(said) + ": used", _INFO)
+        else:
+            self._say("vehicle params after alignment: not used", _WARNING)
+
+    # --- answering peers -------------------------------------------------------------------
+
+    def peer_frames(self, data: bytes, link) -> None:
+        """Bytes from a peer on an output link: requests answered on that link."""
+        if self._peer_decoder is None:
+            self._peer_decoder = Decoder(self.pipe.config.codec)
+        for d in self._peer_decoder.feed(data, link.name):
+            pipe = self.pipe
+            if pipe._log_decoded:
+                msg = d.message()
+                if msg is not None:
+                    pipe.logger.mavlink(pipe.now_us, msg, "in")
+            if d.msg_type == "COMMAND_LONG":
+                self.answer(d, link)
+
+    def answer(self, d: Decoded, link) -> None:
+        """A COMMAND_LONG from a peer (``link`` None: the vehicle's link)."""
+        m = d.message()
+        if m is None or m.command not in (_REQUEST_MESSAGE, _SET_MESSAGE_INTERVAL):
+            return
+        if m.target_system not in (0, self._own[0]) or m.target_component not in (0, self._own[1]):
+            return
+        name = _NAME_BY_ID.get(int(m.param1)) if m.param1 == m.param1 else None
+        ours = name in _ANSWERABLE
+        if m.target_component == 0 and not ours:
+            return  # for every component: the one that sends it answers
+        enc, pipe, t = self.pipe.encoder, self.pipe, self.pipe.now_us
+        frames = []
+        if m.command == _SET_MESSAGE_INTERVAL:
+            result = _ACCEPTED if ours and enc.set_interval(name, int(m.param2)) else _UNSUPPORTED
+            if result == _ACCEPTED and pipe.logger is not None:
+                pipe.logger.text(t, "INFO", f"{name} interval set to {int(m.param2)} us by "
+                                            f"{d.sysid}/{d.compid}")
+        elif not ours:
+            result = _UNSUPPORTED
+        elif name == "HEARTBEAT":
+            result, frames = _ACCEPTED, [enc.heartbeat_frame(t)]
+        elif name == "GPS_GLOBAL_ORIGIN":
+            if pipe.nav.origin is None:
+                result = _TEMP_REJECTED
+            else:
+                result, frames = _ACCEPTED, [enc.origin(*pipe.nav.origin, t)]
+        elif name in enc.last:
+            result, frames = _ACCEPTED, [enc.last[name]]
+        else:
+            result = _TEMP_REJECTED  # not made yet (before alignment) or not enabled
+        out = [enc.command_ack(m.command, result, d.sysid, d.compid, t), *frames]
+        for f in out:
+            if link is None:
+                self._send(f)
+            else:
+                link.send(f)
+                self._counted(f)
+        self.answered += 1
+
+    # --- sending ---------------------------------------------------------------------------
+
+    def _send(self, frame: bytes) -> None:
+        self._to_vehicle(frame)
+        self._counted(frame)
+
+    def _counted(self, frame: bytes) -> None:
+        pipe = self.pipe
+        pipe.counts["out"] += 1
+        if pipe._log_raw:
+            pipe.logger.raw(pipe.now_us, frame, "out")
+
+    def _say(self, text: str, severity: int) -> None:
+        """A STATUSTEXT to everyone, and the same line in the log."""
+        pipe = self.pipe
+        pipe._emit([pipe.encoder.statustext(text, severity, pipe.now_us)])
+        if pipe.logger is not None:
+            pipe.logger.text(pipe.now_us, "WARNING" if severity == _WARNING else "INFO", text)
+
+
+def _plain(v):
+    return list(v) if isinstance(v, tuple) else v

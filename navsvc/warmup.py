@@ -1,0 +1,35 @@
+"""Compile (first run) or load (later runs) the filter's numba kernels before a live run opens
+its links.
+
+numba compiles a kernel at its first call: on a fresh install that was about 8 s at
+the moment of alignment, a silence no live peer should see. :func:`warm_up` flies a
+throw-away :class:`~navsvc.filter.Navigator` with the run's own configuration (so the
+same kernels, for the same model) through levelling, alignment and GPS updates on a
+few seconds of a still, synthetic vehicle; the cache beside the package then holds
+them for every later start.
+"""
+
+from __future__ import annotations
+
+import math
+
+from .filter import FilterConfig, Navigator
+from .types import GnssFix, ImuSample, NavMode
+
+_G = 9.80665
+_IMU_HZ = 100
+_SECONDS = 4
+
+
+def warm_up(config: FilterConfig) -> NavMode:
+    """Run every kernel of a live run once; returns the mode reached (AIDED when all ran)."""
+    nav = Navigator(config)
+    lat, lon = math.radians(45.0), math.radians(15.0)
+    step_us = 1_000_000 // _IMU_HZ
+    for k in range(1, _SECONDS * _IMU_HZ + 1):
+        t = k * step_us
+        nav.add_imu(ImuSample(t, (0.0, 0.0, 0.0), (0.0, 0.0, -_G), (0.2, 0.0, 0.4)))
+        if k % (_IMU_HZ // 5) == 0:
+            nav.add_gnss(GnssFix(t, 3, lat, lon, 100.0, (0.0, 0.0), 0.0, 1.0, 2.0, 0.1, 10))
+        nav.drain_events()
+    return nav.mode
