@@ -154,6 +154,7 @@ class Pipeline:
         self._run = _RunBuffers(0)
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
         self.listener = None  # called with every accepted frame after the pipeline's own handling
+        self.hold = None  # True for a sample held back (a vehicle link awaiting the vehicle's parameters)
         self.note = ""  # what the status line adds (a vehicle link's warning)
 
     # -- inputs ------------------------------------------------------------------------------
@@ -309,6 +310,8 @@ class Pipeline:
 
     def on_sample(self, s) -> None:
         """A typed sample (from the codec, or from an importer of non-MAVLink logs)."""
+        if self.hold is not None and self.hold(s):
+            return
         self.counts["samples"] += 1
         if s.time_us > self.now_us:
             self._advance(s.time_us)
@@ -626,6 +629,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit)
     if link is not None:
         pipe.listener = vehicle.on_decoded
+        pipe.hold = vehicle.hold
     # signed output must carry timestamps near the peers' clocks; the filter never sees this
     pipe.encoder.unix_offset_us = time.time_ns() // 1000
     status = StatusLine(pipe, enabled=not quiet)

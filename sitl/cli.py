@@ -13,6 +13,8 @@ from .scenario import list_scenarios, load_scenario
 
 def sim_command(args) -> int:
     """Emit a scenario to ``args.out`` (real time unless ``args.fast``); returns the exit code."""
+    if getattr(args, "from_log", None):
+        return from_log_command(args)
     overrides = apply_overrides({}, getattr(args, "set", []))
     if args.duration is not None:
         overrides["duration_s"] = args.duration
@@ -52,4 +54,41 @@ def scenarios_command(args) -> int:
     width = max(len(n) for n, _ in rows)
     for name, desc in rows:
         print(f"{name:<{width}}  {desc}")
+    return 0
+
+
+def from_log_command(args) -> int:
+    """``navsvc sim --from LOG``: a recorded flight as a live vehicle on ``args.out``."""
+    from navsvc.errors import ConfigError
+    from navsvc.io.links import MavlinkLink
+
+    from .autopilot import Autopilot, play
+    from .fromlog import load_flight
+
+    if args.speed <= 0:
+        raise ConfigError(f"--speed {args.speed}: must be above 0")
+    imu = {"highres": "highres", None: "raw", "raw": "raw"}.get(args.imu)
+    if imu is None:
+        raise ConfigError(f"--imu {args.imu}: --from plays raw or highres")
+    flight = load_flight(args.from_log, imu=imu, sysid=args.sysid, compid=args.compid)
+    quiet = getattr(args, "quiet", False)
+    t_wall = time.monotonic()
+    if args.out.endswith((".mcap", ".tlog")):  # a file: every frame, nobody to answer
+        with open_sink(args.out, {"source": flight.source}, sysid=args.sysid) as sink:
+            n = pump(((t, f) for t, _name, f in flight.frames), sink, None if args.fast else Pacer())
+        name = sink.name
+    else:
+        ap = Autopilot(flight.params, args.autopilot, args.sysid, args.compid)
+        with MavlinkLink(args.out) as link:
+            if not quiet:
+                print(f"sim --from {flight.source}: {len(flight.frames)} frames, {len(flight.params)} parameters, "
+                      f"as {args.autopilot} on {args.out}"
+                      + (" (waiting to be asked for the IMU)" if args.autopilot == "ardupilot" else ""),
+                      file=sys.stderr)
+            n = play(flight, link, ap, speed=args.speed, fast=args.fast, duration_s=args.duration,
+                     own_heartbeat=not flight.source.lower().endswith(".tlog"))
+        name = args.out
+    if not quiet:
+        print(f"sim --from {flight.source}: {n} frames to {name} in {time.monotonic() - t_wall:.1f} s",
+              file=sys.stderr)
     return 0

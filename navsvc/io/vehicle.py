@@ -21,18 +21,20 @@ Stream requests (``codec.request_streams``)
 Parameters (``codec.read_params``)
     PARAM_REQUEST_READ of every name :mod:`navsvc.io.vehicleparams` reads
     (the PX4 ones from PX4, the others from anyone else), unanswered names
-    asked once more after a second. When all have answered, or
-    ``codec.param_wait_s`` has passed, :func:`~navsvc.io.vehicleparams.filter_settings`
-    turns them into filter settings; a setting given explicitly (``--set``,
-    ``--config``) wins. The filter's configuration is fixed when it is built,
-    so the settings are applied by building a new Navigator, but only while
-    the filter has produced no position yet (waiting or aligning); the IMU
-    and GNSS samples received so far are fed to it again, so it starts as if
-    it had known them from the first sample. Settings that come after the
-    first position are not applied, and a warning says so. What was read and
-    what was applied go to the log (``/navsvc/vehicle``) and a STATUSTEXT.
-    (A replay of the live log starts from the recorded configuration: give it
-    the applied settings with ``--set``.)
+    asked once more after a second. The filter's configuration is fixed when
+    it is built, so until the answers are in the IMU and GNSS samples are held
+    back from it (:meth:`VehicleClient.hold`), for a bounded time: all names
+    answered; or, after the second ask, 0.3 s without a new answer (an
+    autopilot does not answer a name it does not have); or
+    ``codec.param_wait_s`` after asking (also when no autopilot is heard in
+    that time). :func:`~navsvc.io.vehicleparams.filter_settings` then turns
+    the answers (and the held IMU's rate) into filter settings, a setting
+    given explicitly (``--set``, ``--config``) winning; the filter is built
+    with them and given the held samples in order, so it starts as if it had
+    been told from the first sample. Answers after that are not used. What
+    was read and what was applied go to the log (``/navsvc/vehicle``) and a
+    STATUSTEXT. (A replay of the live log starts from the recorded
+    configuration: give it the applied settings with ``--set``.)
 
 Requests from peers (every link)
     COMMAND_LONG addressed to us (or to every component, for messages we
@@ -54,7 +56,7 @@ from collections.abc import Callable, Iterable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ..types import GnssFix, ImuSample, NavMode
+from ..types import GnssFix, ImuSample
 from . import vehicleparams
 from .codec import Decoded, Decoder
 
@@ -78,7 +80,6 @@ RATE_OK = 0.8  # a stream at this fraction of the rate asked has arrived
 FAST_RETRIES_S = 5.0  # repeat requests every second this long, then every SLOW_RETRY_S
 SLOW_RETRY_S = 10.0
 NO_IMU_S = 2.0
-KEEP_SAMPLES_S = 60.0  # samples kept for a rebuilt Navigator, at most this much data
 POLL_S = 0.02
 
 
@@ -135,15 +136,23 @@ class VehicleClient:
         self._asked: tuple[str, ...] = ()
         self._param_first_ask: float | None = None
         self._param_retried = False
+        self._last_answer = 0.0
         self.params_done = not self.cfg.read_params
         self.applied: dict[str, object] | None = None
-        self._kept: list = []  # samples for a rebuilt Navigator
-        self._keeping = self.cfg.read_params
+        self._held: list = []  # samples held back from the filter until the parameters are in
         self.notes: dict[str, str] = {}  # status-line notes by topic
         self._peer_decoder: Decoder | None = None
         self.answered = 0
 
     # --- frames from the vehicle's link (Pipeline.listener) ---------------------------------
+
+    def hold(self, s) -> bool:
+        """Whether sample ``s`` is held back from the filter (Pipeline.hold): IMU and GNSS
+        samples while the vehicle's parameters are awaited."""
+        if self.params_done or not isinstance(s, (ImuSample, GnssFix)):
+            return False
+        self._held.append(s)
+        return True
 
     def on_decoded(self, d: Decoded) -> None:
         s = d.sample
@@ -151,11 +160,6 @@ class VehicleClient:
             if isinstance(s, ImuSample):
                 self._imu_count += 1
                 self._last_imu_wall = None  # stamped at the next poll (one clock read per poll)
-            if self._keeping and isinstance(s, (ImuSample, GnssFix)):
-                self._kept.append(s)
-                if s.time_us - self._kept[0].time_us > KEEP_SAMPLES_S * 1e6:
-                    self._keeping = False
-                    self._kept = []
             return
         t = d.msg_type
         if t == "HEARTBEAT" and self.target is None:
@@ -193,6 +197,9 @@ class VehicleClient:
         name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else m.param_id
         if name in self._asked and not self.params_done:
             self.params[name] = float(m.param_value)
+            self._last_answer = self._clock()
+            if all(n in self.params for n in self._asked):
+                self._finish_params()
 
     def _command_ack(self, d: Decoded) -> None:
         m = d.message()
@@ -216,6 +223,8 @@ class VehicleClient:
             self._last_imu_wall = now
         self._check_imu(now)
         if self.target is None:
+            if not self.params_done and now - self._start >= self.cfg.param_wait_s:
+                self._finish_params()  # no autopilot heard: nobody to ask
             return
         if self._last_window is None:
             self._last_window = now
@@ -299,62 +308,59 @@ class VehicleClient:
         missing = [n for n in self._asked if n not in self.params]
         if missing and waited >= 1.0 and not self._param_retried:
             self._param_retried = True
+            self._last_answer = now
             for name in missing:
                 self._send(enc.pack_fields("PARAM_REQUEST_READ", t, target_system=sysid, target_component=compid,
                                            param_id=name, param_index=-1))
-        imu_known = sum(isinstance(s, ImuSample) for s in self._kept) >= 20
-        if (not missing or waited >= self.cfg.param_wait_s) and (imu_known or waited >= 2 * self.cfg.param_wait_s
-                                                                 or not self._keeping):
-            self.params_done = True
-            self._apply()
+            return
+        quiet = self._param_retried and now - self._last_answer >= 0.3
+        if quiet or waited >= self.cfg.param_wait_s:
+            self._finish_params()
 
     # --- applying what the vehicle said ----------------------------------------------------
 
     def _imu_rate_hz(self) -> float | None:
-        times = [s.time_us for s in self._kept if isinstance(s, ImuSample)]
+        times = [s.time_us for s in self._held if isinstance(s, ImuSample)]
         if len(times) < 2:
             return None
         return 1e6 / statistics.median(b - a for a, b in zip(times, times[1:]))
 
-    def _apply(self) -> None:
+    def _finish_params(self) -> None:
+        """Build the filter with what the vehicle said, then give it the samples held back."""
         from ..config import to_dict
         from ..filter import Navigator
         from ..service import load_config
 
+        self.params_done = True
         pipe = self.pipe
+        if pipe.hold == self.hold:
+            pipe.hold = None  # nothing more to hold: no call per sample from here on
         told = {f"filter.{k}": v for k, v in vehicleparams.filter_settings(self.params, self._imu_rate_hz()).items()}
         settings = {k: v for k, v in told.items() if k not in self._explicit}
         kept_explicit = sorted(k for k in told if k in self._explicit)
-        positioned = pipe.nav.mode in (NavMode.AIDED, NavMode.PREDICTION) or not self._keeping
-        applied = bool(settings) and not positioned
-        if applied:
-            config = load_config(None, [f"{k}={v!r}" for k, v in settings.items()], base=to_dict(pipe.config))
+        if settings:
+            config = load_config(None, [f"{k}={_plain(v)!r}" for k, v in settings.items()],
+                                 base=to_dict(pipe.config))
             pipe.config = config
-            pipe.nav = nav = Navigator(config.filter)
-            for s in self._kept:  # the new filter starts from the first sample, as if told from the start
-                if isinstance(s, ImuSample):
-                    nav.add_imu(s)
-                else:
-                    nav.add_gnss(s)
-        self.applied = settings if applied else {}
-        self._kept, self._keeping = [], False
-        record = {"params": self.params, "asked": list(self._asked), "settings": {k: _plain(v) for k, v in told.items()},
-                  "explicit_kept": kept_explicit, "applied": applied}
+            pipe.nav = Navigator(config.filter)  # it has seen no sample yet: they were held
+        self.applied = settings
+        held, self._held = self._held, []
+        record = {"params": self.params, "asked": list(self._asked),
+                  "settings": {k: _plain(v) for k, v in told.items()}, "explicit_kept": kept_explicit,
+                  "applied": {k: _plain(v) for k, v in settings.items()}, "held_samples": len(held)}
         if pipe.logger is not None:
             pipe.logger.json("/navsvc/vehicle", pipe.now_us, record, "navsvc.Vehicle", {"type": "object"})
-        lat = told.get("filter.gps.latency_s")
-        arm = told.get("filter.gps.lever_arm_b")
-        said = [f"{len(self.params)}/{len(self._asked)} params"]
-        if lat is not None:
-            said.append(f"GPS lag {lat * 1000:.0f} ms")
-        if arm is not None:
-            said.append("arm " + ",".join(f"{a:.2f}" for a in arm))
-        if not settings:
-            self._say("vehicle: " + ", ".join(said) + ": nothing to use", _INFO)
-        elif applied:
-            self._say("vehicle: " + ", ".join(said) + ": used", _INFO)
-        else:
-            self._say("vehicle params after alignment: not used", _WARNING)
+        if self._asked:
+            lat = told.get("filter.gps.latency_s")
+            arm = told.get("filter.gps.lever_arm_b")
+            said = [f"{len(self.params)}/{len(self._asked)} params"]
+            if lat is not None:
+                said.append(f"GPS lag {lat * 1000:.0f} ms")
+            if arm is not None:
+                said.append("arm " + ",".join(f"{a:.2f}" for a in arm))
+            self._say("vehicle: " + ", ".join(said) + (": used" if settings else ": nothing to use"), _INFO)
+        for s in held:
+            pipe.on_sample(s)
 
     # --- answering peers -------------------------------------------------------------------
 
