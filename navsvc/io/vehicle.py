@@ -353,12 +353,13 @@ class VehicleClient:
         if self._asked:
             lat = told.get("filter.gps.latency_s")
             arm = told.get("filter.gps.lever_arm_b")
-            said = [f"{len(self.params)}/{len(self._asked)} params"]
+            said = [f"params {len(self.params)}/{len(self._asked)}:"]
             if lat is not None:
-                said.append(f"GPS lag {lat * 1000:.0f} ms")
+                said.append(f"lag {lat * 1000:.0f} ms")
             if arm is not None:
-                said.append("arm " + ",".join(f"{a:.2f}" for a in arm))
-            self._say("vehicle: " + ", ".join(said) + (": used" if settings else ": nothing to use"), _INFO)
+                said.append("arm " + ",".join(f"{a:.2g}" for a in arm))
+            said.append("used" if settings else "nothing to use")
+            self._say(" ".join(said), _INFO)  # 50 bytes at most: "params 20/23: lag 200 ms arm 0.2,0,-0.1 used"
         for s in held:
             pipe.on_sample(s)
 
