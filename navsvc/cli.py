@@ -80,8 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("log")
     rp.add_argument("-o", "--output", required=True, help="output folder")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, live")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "live"))
     b.add_argument("--seeds", type=int, default=None)
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")

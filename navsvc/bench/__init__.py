@@ -38,6 +38,8 @@ def bench_command(args) -> int:
         from .scenarios import run
     elif args.which == "log":
         from .log import run
+    elif args.which == "live":
+        from .live import run
     else:
         from .speed import run
     return run(args)

@@ -1,0 +1,296 @@
+"""``navsvc bench live``: navsvc as a live MAVLink component on loopback UDP.
+
+``navsvc run`` is started as its own process, as a user starts it (its MCAP log on,
+to a temporary folder), with ``codec.local_position_hz = 0`` (a LOCAL_POSITION_NED
+for every IMU sample), and the vehicle link's requests and parameter wait off
+(``codec.request_streams``/``read_params``: nobody here answers them). This process
+plays a still vehicle to it: RAW_IMU (with a magnetometer, so it aligns), GPS_RAW_INT
+at 5 Hz and HEARTBEAT, paced by the wall clock. Measured:
+
+- **latency**: from sending a RAW_IMU to receiving the LOCAL_POSITION_NED it caused
+  (matched by its ``time_boot_ms``), at 400 Hz, over the aligned samples; beside it,
+  in the same run, a bare pymavlink echo process (mavutil ``udpin`` receiving, sending a
+  LOCAL_POSITION_NED for each RAW_IMU) measured the same way: p50 / p99 / max;
+- **requests**: a MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) every second during the
+  latency run, to its COMMAND_ACK: p50 / max;
+- **CPU**: the navsvc process's user + system time at 400 Hz, per cent of one core, with
+  the default outputs (LOCAL_POSITION_NED at 50 Hz) and in the latency run (one per sample);
+- **rate**: the highest IMU rate of 1, 2, 5, 10, 20 kHz (in that order, stopping at the
+  first that loses) held for 20 s with no message lost, with the default outputs: every
+  frame sent counted in by navsvc (its own summary), none rejected.
+
+Wall-clock figures on a shared machine include other processes' time; run it on a
+quiet machine, once (it takes about 3 minutes; ``--quick``: 20 s, fewer samples).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from . import print_table, write_json
+
+IMU_HZ = 400
+RATES_HZ = (1000, 2000, 5000, 10000, 20000)
+_ECHO = """
+import sys
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as m2
+conn = mavutil.mavlink_connection(sys.argv[1], dialect="common", source_system=1, source_component=197)
+out = mavutil.mavlink_connection(sys.argv[2], dialect="common", source_system=1, source_component=197)
+while True:
+    m = conn.recv_match(type="RAW_IMU", blocking=True)
+    out.mav.local_position_ned_send(m.time_usec // 1000, 0, 0, 0, 0, 0, 0)
+"""
+
+
+def _free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+class _Vehicle:
+    """A still vehicle's frames, paced by the wall clock, and the replies' receive times."""
+
+    def __init__(self, rx_port: int):
+        from pymavlink.dialects.v20 import common as m2
+
+        self.m2 = m2
+        self.mav = m2.MAVLink(None, srcSystem=1, srcComponent=1)
+        self.tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.tx.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+        self.rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        self.rx.bind(("127.0.0.1", rx_port))
+        self.rx.setblocking(False)
+        self.parser = m2.MAVLink(None)
+        self.parser.robust_parsing = True
+
+    def pack(self, msg) -> bytes:
+        f = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return f
+
+    def imu(self, t_us: int) -> bytes:
+        return self.pack(self.m2.MAVLink_raw_imu_message(t_us, 0, 0, -1000, 0, 0, 0, 200, 0, 400, 0, 0))
+
+    def gps(self, t_us: int) -> bytes:
+        return self.pack(self.m2.MAVLink_gps_raw_int_message(t_us, 3, 448_000_000, 204_000_000, 100_000, 100, 150,
+                                                             0, 0, 12, 100_000, 800, 1500, 100))
+
+    def heartbeat(self) -> bytes:
+        return self.pack(self.m2.MAVLink_heartbeat_message(2, self.m2.MAV_AUTOPILOT_GENERIC, 0, 0, 4, 3))
+
+    def origin_request(self) -> bytes:
+        return self.pack(self.m2.MAVLink_command_long_message(1, 197, self.m2.MAV_CMD_REQUEST_MESSAGE, 0, 49.0,
+                                                              0, 0, 0, 0, 0, 0))
+
+    def replies(self, on_message) -> None:
+        while True:
+            try:
+                data = self.rx.recv(65535)
+            except BlockingIOError:
+                return
+            now = time.perf_counter()
+            for m in self.parser.parse_buffer(data) or []:
+                on_message(m, now)
+
+    def play(self, dest: tuple, rate_hz: float, seconds: float, *, requests: bool = False) -> dict:
+        """Frames at ``rate_hz`` for ``seconds``; returns the sent count and the replies' timings."""
+        sent_at: dict[int, float] = {}  # IMU time_boot_ms -> send time
+        lat, req = [], []
+        req_sent: list[float] = []
+
+        def on_message(m, now):
+            t = m.get_type()
+            if t == "LOCAL_POSITION_NED":
+                s = sent_at.pop(m.time_boot_ms, None)
+                if s is not None:
+                    lat.append(now - s)
+            elif t == "COMMAND_ACK" and m.command == self.m2.MAV_CMD_REQUEST_MESSAGE and req_sent:
+                req.append(now - req_sent.pop(0))
+
+        step_us = int(round(1e6 / rate_hz))
+        n_imu = int(seconds * rate_hz)
+        t0 = time.perf_counter()
+        t_us = 10_000_000
+        sent = 0
+        next_gps = next_hb = next_req = t_us
+        for k in range(n_imu):
+            due = t0 + k * step_us / 1e6
+            while True:
+                now = time.perf_counter()
+                if now >= due:
+                    break
+                self.replies(on_message)
+                if due - now > 0.0005:
+                    time.sleep(min(due - now - 0.0003, 0.002))
+            sent_at[(t_us // 1000) & 0xFFFFFFFF] = time.perf_counter()
+            self.tx.sendto(self.imu(t_us), dest)
+            frames = []
+            if t_us >= next_gps:
+                frames.append(self.gps(t_us))
+                next_gps += 200_000
+            if t_us >= next_hb:
+                frames.append(self.heartbeat())
+                next_hb += 1_000_000
+            for f in frames:
+                self.tx.sendto(f, dest)
+            if requests and t_us >= next_req and t_us > 15_000_000:
+                next_req = t_us + 1_000_000
+                req_sent.append(time.perf_counter())
+                self.tx.sendto(self.origin_request(), dest)
+                frames.append(b"")
+            sent += 1 + len(frames)
+            t_us += step_us
+            if len(sent_at) > 4096:  # replies that never come (before alignment): forget them
+                for key in sorted(sent_at)[:2048]:
+                    del sent_at[key]
+        end = time.perf_counter() + 1.0
+        while time.perf_counter() < end:
+            self.replies(on_message)
+            time.sleep(0.002)
+        return {"sent": sent, "latency_s": np.array(lat), "request_s": np.array(req)}
+
+    def close(self):
+        self.tx.close()
+        self.rx.close()
+
+
+def _navsvc(src_port: int, out_port: int, logdir: str, every_sample: bool):
+    cmd = [sys.executable, "-m", "navsvc", "run", "--source", f"udpin:127.0.0.1:{src_port}",
+           "--out", f"udpout:127.0.0.1:{out_port}", "--log", logdir, "--quiet",
+           "--set", "codec.request_streams=false", "--set", "codec.read_params=false"]
+    if every_sample:  # a LOCAL_POSITION_NED for every IMU sample: the latency of each
+        cmd += ["--set", "codec.local_position_hz=0"]
+    return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_ready(proc, seconds: float = 60.0) -> None:
+    """Until the process has its port open (warm-up done): its socket shows in /proc."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if proc.poll() is not None:
+            raise RuntimeError(f"navsvc run ended: {proc.stderr.read()}")
+        fds = os.listdir(f"/proc/{proc.pid}/fd")
+        if any(os.readlink(f"/proc/{proc.pid}/fd/{fd}").startswith("socket:") for fd in fds if _link_ok(proc, fd)):
+            time.sleep(0.3)
+            return
+        time.sleep(0.1)
+    raise RuntimeError("navsvc run did not open its link")
+
+
+def _link_ok(proc, fd) -> bool:
+    try:
+        os.readlink(f"/proc/{proc.pid}/fd/{fd}")
+        return True
+    except OSError:
+        return False
+
+
+def _cpu_s(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _stop(proc) -> str:
+    proc.send_signal(signal.SIGINT)
+    try:
+        out, _err = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _err = proc.communicate()
+    return out
+
+
+def _messages_in(summary: str) -> tuple[int, str]:
+    m = re.search(r"(\d+) messages in", summary)
+    rej = re.search(r"^rejected: (.*)$", summary, re.M)
+    return (int(m.group(1)) if m else -1), (rej.group(1) if rej else "?")
+
+
+def _pcts(a: np.ndarray) -> tuple[float, float, float]:
+    if len(a) == 0:
+        return (float("nan"),) * 3
+    return float(np.percentile(a, 50) * 1e3), float(np.percentile(a, 99) * 1e3), float(a.max() * 1e3)
+
+
+def measure(quick: bool = False) -> dict:
+    seconds = 8.0 if quick else 35.0  # the first ~8 s align; 35 s give >= 10,000 aligned samples at 400 Hz
+    rate_s = 3.0 if quick else 20.0
+    out_port, src_port = _free_port(), _free_port()
+    veh = _Vehicle(out_port)
+    result: dict = {}
+    with tempfile.TemporaryDirectory() as logdir:
+        # the echo, measured the same way in the same run
+        echo = subprocess.Popen([sys.executable, "-c", _ECHO, f"udpin:127.0.0.1:{src_port}",
+                                 f"udpout:127.0.0.1:{out_port}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(1.5)
+        e = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds / 2)
+        echo.kill()
+        echo.wait()
+        e50, e99, emax = _pcts(e["latency_s"])
+        proc = _navsvc(src_port, out_port, logdir, True)
+        _wait_ready(proc)
+        c0, w0 = _cpu_s(proc.pid), time.monotonic()
+        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds, requests=True)
+        cpu_every = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
+        n_in, rejected = _messages_in(_stop(proc))
+        proc = _navsvc(src_port, out_port, logdir, False)  # the default outputs
+        _wait_ready(proc)
+        c0, w0 = _cpu_s(proc.pid), time.monotonic()
+        veh.play(("127.0.0.1", src_port), IMU_HZ, seconds / 2)
+        cpu = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
+        _stop(proc)
+        l50, l99, lmax = _pcts(r["latency_s"])
+        q50, _q99, qmax = _pcts(r["request_s"])
+        result.update(latency_p50_ms=l50, latency_p99_ms=l99, latency_max_ms=lmax, latency_samples=len(r["latency_s"]),
+                      echo_p50_ms=e50, echo_p99_ms=e99, echo_max_ms=emax, echo_samples=len(e["latency_s"]),
+                      request_p50_ms=q50, request_max_ms=qmax, requests=len(r["request_s"]),
+                      cpu_pct_400hz=cpu, cpu_pct_400hz_every_sample=cpu_every, lost_400hz=r["sent"] - n_in)
+        held = 0
+        tried = []
+        for rate in RATES_HZ:
+            proc = _navsvc(src_port, out_port, logdir, False)
+            _wait_ready(proc)
+            p = veh.play(("127.0.0.1", src_port), rate, rate_s)
+            n_in, rejected = _messages_in(_stop(proc))
+            lost = p["sent"] - n_in
+            tried.append({"rate_hz": rate, "sent": p["sent"], "received": n_in, "lost": lost, "rejected": rejected})
+            if lost != 0 or rejected != "none":
+                break
+            held = rate
+        result.update(max_rate_hz=held, rate_runs=tried, rate_seconds=rate_s)
+    veh.close()
+    return result
+
+
+def run(args) -> int:
+    r = measure(quick=args.quick)
+    print_table(["", "p50 ms", "p99 ms", "max ms", "samples"], [
+        ["navsvc RAW_IMU -> LOCAL_POSITION_NED", r["latency_p50_ms"], r["latency_p99_ms"], r["latency_max_ms"],
+         r["latency_samples"]],
+        ["pymavlink echo", r["echo_p50_ms"], r["echo_p99_ms"], r["echo_max_ms"], r["echo_samples"]],
+        ["origin request -> COMMAND_ACK", r["request_p50_ms"], float("nan"), r["request_max_ms"], r["requests"]],
+    ])
+    print(f"CPU at {IMU_HZ} Hz: {r['cpu_pct_400hz']:.1f} % of one core with the default outputs, "
+          f"{r['cpu_pct_400hz_every_sample']:.1f} % with a LOCAL_POSITION_NED per sample; "
+          f"lost at {IMU_HZ} Hz: {r['lost_400hz']}")
+    for t in r["rate_runs"]:
+        print(f"{t['rate_hz']:>6} Hz for {r['rate_seconds']:.0f} s: sent {t['sent']}, received {t['received']}, "
+              f"lost {t['lost']}, rejected {t['rejected']}")
+    print(f"highest rate held with no loss: {r['max_rate_hz']} Hz")
+    write_json(args.json, r)
+    return 0
