@@ -1,0 +1,69 @@
+"""MAVProxy as a real peer of navsvc on loopback (GIVEN MAVProxy listening for a vehicle, WHEN
+navsvc runs with its output there, THEN MAVProxy detects the component, shows its STATUSTEXT, and
+forwards the origin navsvc sends when asked through it)."""
+
+import shutil
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+pytest.importorskip("MAVProxy", reason="MAVProxy (pip install mavproxy, 29 MB wheel: not in the test extra)")
+
+from pymavlink import mavutil  # noqa: E402
+
+
+def _port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    p = s.getsockname()[1]
+    s.close()
+    return p
+
+
+def test_mavproxy_sees_the_component_its_statustext_and_the_origin_on_request(tmp_path):
+    master, fwd = _port(), _port()
+    exe = shutil.which("mavproxy.py") or pytest.skip("mavproxy.py not on PATH")
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{fwd}", dialect="common", source_system=255,
+                                     source_component=190)
+    mp = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{master}", f"--out=udpout:127.0.0.1:{fwd}",
+                           "--non-interactive", "--no-state", "--target-system=1", "--target-component=197"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    nav = None
+    try:
+        time.sleep(3.0)  # MAVProxy's start-up
+        nav = subprocess.Popen([sys.executable, "-m", "navsvc", "run", "--scenario", "survey", "--duration", "30",
+                                "--out", f"udpout:127.0.0.1:{master}", "--no-log", "--quiet",
+                                "--set", "codec.origin_interval_s=0"], stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+        seen: dict[str, list] = {}
+        asked_at = None
+        end = time.monotonic() + 40
+        while time.monotonic() < end:
+            m = gcs.recv_match(blocking=True, timeout=0.5)
+            if m is None or m.get_srcComponent() != 197:
+                continue
+            t = m.get_type()
+            seen.setdefault(t, []).append((time.monotonic(), m))
+            if t == "GPS_GLOBAL_ORIGIN" and asked_at is None:  # the one sent at alignment: now ask for it
+                asked_at = time.monotonic()
+                gcs.mav.command_long_send(1, 197, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 49, 0, 0, 0, 0, 0, 0)
+            if asked_at is not None and len(seen.get("GPS_GLOBAL_ORIGIN", [])) >= 2:
+                break
+        acks = [m for _, m in seen.get("COMMAND_ACK", []) if m.command == mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE]
+        assert acks and acks[0].result == 0 and acks[0].target_system == 255
+        (t1, o1), (t2, o2) = seen["GPS_GLOBAL_ORIGIN"][:2]
+        assert o2.latitude == o1.latitude and t2 - asked_at < 1.0
+        assert any("aligned" in m.text for _, m in seen.get("STATUSTEXT", []))
+    finally:
+        for p in (nav, mp):
+            if p is not None:
+                p.terminate()
+        out = mp.communicate(timeout=20)[0]
+        if nav is not None:
+            nav.wait(10)
+        gcs.close()
+    assert "Detected vehicle 1:197" in out
+    assert "AP: aligned" in out  # MAVProxy's console shows our STATUSTEXT
