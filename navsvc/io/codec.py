@@ -1037,7 +1037,8 @@ class Encoder:
         Accuracies are the filter's 1-sigma: horizontal sqrt(sN^2 + sE^2), vertical sD,
         speed the largest velocity sigma. 3D fix while aided, and in prediction mode while
         the horizontal accuracy is within ``gps_input_max_hacc_m``; no fix otherwise (so the
-        autopilot stops trusting it). No DOPs (flagged ignored): the filter has none.
+        autopilot stops trusting it). No DOPs (flagged ignored): the filter has none. No yaw
+        (0): ArduPilot takes a yaw in GPS_INPUT as a dual-antenna heading, which ours is not.
         GPS time from the UNIX time of the sample (``unix_offset_us``), when known.
         """
         if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION) or not self._gps_input_rate.due(sol.time_us):
@@ -1051,14 +1052,13 @@ class Encoder:
             gps_us = t + self.unix_offset_us - _GPS_EPOCH_UNIX_US + _GPS_LEAP_US
             week, rem = divmod(gps_us, _GPS_WEEK_US)
             week_ms = rem // 1000
-        yaw = int(round(math.degrees(self._yaw(sol.quat_nb)) * 100)) % 36000 or 36000
         frame = self.pack_fields(
             "GPS_INPUT", t, time_usec=t, gps_id=self.config.gps_input_id,
             ignore_flags=_GI_HDOP | _GI_VDOP, time_week_ms=week_ms, time_week=week, fix_type=fix,
             lat=int(round(math.degrees(sol.lat_rad) * 1e7)), lon=int(round(math.degrees(sol.lon_rad) * 1e7)),
             alt=sol.alt_m, vn=sol.vel_n[0], ve=sol.vel_n[1], vd=sol.vel_n[2],
             speed_accuracy=max(sol.vel_sigma_m_s), horiz_accuracy=hacc, vert_accuracy=sd,
-            satellites_visible=min(self.satellites, 255), yaw=yaw)
+            satellites_visible=min(self.satellites, 255))
         self.last["GPS_INPUT"] = frame
         return [frame]
 

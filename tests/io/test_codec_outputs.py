@@ -37,6 +37,7 @@ def test_gps_input_with_the_filter_accuracies_and_a_fix_type_that_ends():
     assert (m.vn, m.ve, m.vd) == (3.0, 4.0, -0.5)
     assert math.isclose(m.horiz_accuracy, math.hypot(0.5, 0.6), rel_tol=1e-6) and m.vert_accuracy == 1.0
     assert m.ignore_flags == 2 | 4  # no DOPs
+    assert m.yaw == 0  # not a receiver heading: ArduPilot would fuse it as one
     assert m.time_week > 2000 and 0 < m.time_week_ms < 604_800_000
     big = dataclasses.replace(solution(3_000_000, NavMode.PREDICTION), pos_sigma_m=(4.0, 4.0, 6.0))
     assert parse(b"".join(enc.solution(big)))[-1].fix_type == 1  # prediction beyond the bound: no fix
