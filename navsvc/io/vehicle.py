@@ -26,8 +26,8 @@ Parameters (``codec.read_params``)
     back from it (:meth:`VehicleClient.hold`), for a bounded time: all names
     answered; or, after the second ask, 0.3 s without a new answer (an
     autopilot does not answer a name it does not have); or
-    ``codec.param_wait_s`` after asking (also when no autopilot is heard in
-    that time). :func:`~navsvc.io.vehicleparams.filter_settings` then turns
+    ``codec.param_wait_s`` after asking (or after the first sample, when no
+    autopilot has been heard by then). :func:`~navsvc.io.vehicleparams.filter_settings` then turns
     the answers (and the held IMU's rate) into filter settings, a setting
     given explicitly (``--set``, ``--config``) winning; the filter is built
     with them and given the held samples in order, so it starts as if it had
@@ -140,6 +140,7 @@ class VehicleClient:
         self.params_done = not self.cfg.read_params
         self.applied: dict[str, object] | None = None
         self._held: list = []  # samples held back from the filter until the parameters are in
+        self._first_held = 0.0
         self.notes: dict[str, str] = {}  # status-line notes by topic
         self._peer_decoder: Decoder | None = None
         self.answered = 0
@@ -151,6 +152,8 @@ class VehicleClient:
         samples while the vehicle's parameters are awaited."""
         if self.params_done or not isinstance(s, (ImuSample, GnssFix)):
             return False
+        if not self._held:
+            self._first_held = self._clock()  # the wait for an autopilot counts from the first sample
         self._held.append(s)
         return True
 
@@ -223,8 +226,8 @@ class VehicleClient:
             self._last_imu_wall = now
         self._check_imu(now)
         if self.target is None:
-            if not self.params_done and now - self._start >= self.cfg.param_wait_s:
-                self._finish_params()  # no autopilot heard: nobody to ask
+            if not self.params_done and self._held and now - self._first_held >= self.cfg.param_wait_s:
+                self._finish_params()  # samples, but no autopilot heard: nobody to ask
             return
         if self._last_window is None:
             self._last_window = now

@@ -139,9 +139,13 @@ def test_px4_is_asked_its_own_names_and_no_autopilot_means_no_wait():
     asked = {m.param_id for m in parse(b"".join(to_vehicle)) if m.get_type() == "PARAM_REQUEST_READ"}
     assert asked == {"EKF2_GPS_DELAY", *(f"EKF2_{w}_POS_{a}" for w in ("GPS", "IMU") for a in "XYZ")}
     pipe2, client2, clock2, _, _ = setup()
+    step(client2, clock2, 10.0)  # a link silent for a while: nothing to wait for yet
+    assert not client2.params_done
     pipe2.feed(vehicle_frames(raw_imu(1_000_000)))
     assert pipe2.counts["samples"] == 0
-    step(client2, clock2, 3.1)
+    step(client2, clock2, 2.9)
+    assert not client2.params_done
+    step(client2, clock2, 0.2)  # 3 s of samples and no autopilot heard: no more waiting
     assert client2.params_done and pipe2.counts["samples"] == 1
 
 
