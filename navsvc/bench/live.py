@@ -8,7 +8,9 @@ plays a still vehicle to it: RAW_IMU (with a magnetometer, so it aligns), GPS_RA
 at 5 Hz and HEARTBEAT, paced by the wall clock. Measured:
 
 - **latency**: from sending a RAW_IMU to receiving the LOCAL_POSITION_NED it caused
-  (matched by its ``time_boot_ms``), at 400 Hz, over the aligned samples; beside it,
+  (matched by its ``time_boot_ms``; a receiving thread stamps each datagram as it comes),
+  at 400 Hz, over the aligned samples, with navsvc's log on (as a user runs it) and
+  off (``--no-log``: what the log costs); beside it,
   in the same run, a bare pymavlink echo process (mavutil ``udpin`` receiving, sending a
   LOCAL_POSITION_NED for each RAW_IMU) measured the same way: p50 / p99 / max;
 - **requests**: a MAV_CMD_REQUEST_MESSAGE(GPS_GLOBAL_ORIGIN) every second during the
@@ -16,11 +18,11 @@ at 5 Hz and HEARTBEAT, paced by the wall clock. Measured:
 - **CPU**: the navsvc process's user + system time at 400 Hz, per cent of one core, with
   the default outputs (LOCAL_POSITION_NED at 50 Hz) and in the latency run (one per sample);
 - **rate**: the highest IMU rate of 1, 2, 5, 10, 20 kHz (in that order, stopping at the
-  first that loses) held for 20 s with no message lost, with the default outputs: every
-  frame sent counted in by navsvc (its own summary), none rejected.
+  first that loses) held for 20 s with no message lost, with the default outputs, log on
+  and off: every frame sent counted in by navsvc (its own summary), none rejected.
 
 Wall-clock figures on a shared machine include other processes' time; run it on a
-quiet machine, once (it takes about 3 minutes; ``--quick``: 20 s, fewer samples).
+quiet machine, once (it takes 5-7 minutes; ``--quick``: about a minute, fewer samples).
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 
 import numpy as np
@@ -73,7 +76,6 @@ class _Vehicle:
         self.rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.rx.bind(("127.0.0.1", rx_port))
-        self.rx.setblocking(False)
         self.parser = m2.MAVLink(None)
         self.parser.robust_parsing = True
 
@@ -96,31 +98,26 @@ class _Vehicle:
         return self.pack(self.m2.MAVLink_command_long_message(1, 197, self.m2.MAV_CMD_REQUEST_MESSAGE, 0, 49.0,
                                                               0, 0, 0, 0, 0, 0))
 
-    def replies(self, on_message) -> None:
-        while True:
+    def _receive(self, got: list, stop: threading.Event) -> None:
+        """A thread of its own, blocked on the socket: each datagram stamped as it arrives."""
+        self.rx.settimeout(0.05)
+        while not stop.is_set():
             try:
                 data = self.rx.recv(65535)
-            except BlockingIOError:
+            except (socket.timeout, BlockingIOError):
+                continue
+            except OSError:
                 return
-            now = time.perf_counter()
-            for m in self.parser.parse_buffer(data) or []:
-                on_message(m, now)
+            got.append((time.perf_counter(), data))
 
     def play(self, dest: tuple, rate_hz: float, seconds: float, *, requests: bool = False) -> dict:
         """Frames at ``rate_hz`` for ``seconds``; returns the sent count and the replies' timings."""
         sent_at: dict[int, float] = {}  # IMU time_boot_ms -> send time
-        lat, req = [], []
         req_sent: list[float] = []
-
-        def on_message(m, now):
-            t = m.get_type()
-            if t == "LOCAL_POSITION_NED":
-                s = sent_at.pop(m.time_boot_ms, None)
-                if s is not None:
-                    lat.append(now - s)
-            elif t == "COMMAND_ACK" and m.command == self.m2.MAV_CMD_REQUEST_MESSAGE and req_sent:
-                req.append(now - req_sent.pop(0))
-
+        got: list = []
+        stop = threading.Event()
+        rx = threading.Thread(target=self._receive, args=(got, stop), daemon=True)
+        rx.start()
         step_us = int(round(1e6 / rate_hz))
         n_imu = int(seconds * rate_hz)
         t0 = time.perf_counter()
@@ -130,37 +127,41 @@ class _Vehicle:
         for k in range(n_imu):
             due = t0 + k * step_us / 1e6
             while True:
-                now = time.perf_counter()
-                if now >= due:
+                ahead = due - time.perf_counter()
+                if ahead <= 0:
                     break
-                self.replies(on_message)
-                if due - now > 0.0005:
-                    time.sleep(min(due - now - 0.0003, 0.002))
+                if ahead > 0.0005:
+                    time.sleep(ahead - 0.0003)
             sent_at[(t_us // 1000) & 0xFFFFFFFF] = time.perf_counter()
             self.tx.sendto(self.imu(t_us), dest)
-            frames = []
+            sent += 1
             if t_us >= next_gps:
-                frames.append(self.gps(t_us))
+                self.tx.sendto(self.gps(t_us), dest)
                 next_gps += 200_000
+                sent += 1
             if t_us >= next_hb:
-                frames.append(self.heartbeat())
+                self.tx.sendto(self.heartbeat(), dest)
                 next_hb += 1_000_000
-            for f in frames:
-                self.tx.sendto(f, dest)
+                sent += 1
             if requests and t_us >= next_req and t_us > 15_000_000:
                 next_req = t_us + 1_000_000
                 req_sent.append(time.perf_counter())
                 self.tx.sendto(self.origin_request(), dest)
-                frames.append(b"")
-            sent += 1 + len(frames)
+                sent += 1
             t_us += step_us
-            if len(sent_at) > 4096:  # replies that never come (before alignment): forget them
-                for key in sorted(sent_at)[:2048]:
-                    del sent_at[key]
-        end = time.perf_counter() + 1.0
-        while time.perf_counter() < end:
-            self.replies(on_message)
-            time.sleep(0.002)
+        time.sleep(1.0)
+        stop.set()
+        rx.join()
+        lat, req = [], []
+        for now, data in got:
+            for m in self.parser.parse_buffer(data) or []:
+                t = m.get_type()
+                if t == "LOCAL_POSITION_NED":
+                    s = sent_at.get(m.time_boot_ms)
+                    if s is not None:
+                        lat.append(now - s)
+                elif t == "COMMAND_ACK" and m.command == self.m2.MAV_CMD_REQUEST_MESSAGE and req_sent:
+                    req.append(now - req_sent.pop(0))
         return {"sent": sent, "latency_s": np.array(lat), "request_s": np.array(req)}
 
     def close(self):
@@ -168,10 +169,11 @@ class _Vehicle:
         self.rx.close()
 
 
-def _navsvc(src_port: int, out_port: int, logdir: str, every_sample: bool):
+def _navsvc(src_port: int, out_port: int, logdir: str | None, every_sample: bool):
     cmd = [sys.executable, "-m", "navsvc", "run", "--source", f"udpin:127.0.0.1:{src_port}",
-           "--out", f"udpout:127.0.0.1:{out_port}", "--log", logdir, "--quiet",
+           "--out", f"udpout:127.0.0.1:{out_port}", "--quiet",
            "--set", "codec.request_streams=false", "--set", "codec.read_params=false"]
+    cmd += ["--log", logdir] if logdir is not None else ["--no-log"]
     if every_sample:  # a LOCAL_POSITION_NED for every IMU sample: the latency of each
         cmd += ["--set", "codec.local_position_hz=0"]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -242,37 +244,45 @@ def measure(quick: bool = False) -> dict:
         echo.kill()
         echo.wait()
         e50, e99, emax = _pcts(e["latency_s"])
-        proc = _navsvc(src_port, out_port, logdir, True)
-        _wait_ready(proc)
-        c0, w0 = _cpu_s(proc.pid), time.monotonic()
-        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds, requests=True)
-        cpu_every = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
-        n_in, rejected = _messages_in(_stop(proc))
+        for log in (logdir, None):  # as a user runs it (its log on), and without the log
+            proc = _navsvc(src_port, out_port, log, True)
+            _wait_ready(proc)
+            c0, w0 = _cpu_s(proc.pid), time.monotonic()
+            r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds, requests=True)
+            cpu_every = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
+            n_in, rejected = _messages_in(_stop(proc))
+            l50, l99, lmax = _pcts(r["latency_s"])
+            q50, _q99, qmax = _pcts(r["request_s"])
+            key = "" if log else "nolog_"
+            result.update({f"latency_{key}p50_ms": l50, f"latency_{key}p99_ms": l99, f"latency_{key}max_ms": lmax,
+                           f"latency_{key}samples": len(r["latency_s"]), f"request_{key}p50_ms": q50,
+                           f"request_{key}max_ms": qmax, f"requests_{key}n": len(r["request_s"]),
+                           f"cpu_pct_400hz_every_sample_{key}".rstrip("_"): cpu_every,
+                           f"lost_400hz_{key}".rstrip("_"): r["sent"] - n_in})
+        result.update(echo_p50_ms=e50, echo_p99_ms=e99, echo_max_ms=emax, echo_samples=len(e["latency_s"]))
         proc = _navsvc(src_port, out_port, logdir, False)  # the default outputs
         _wait_ready(proc)
         c0, w0 = _cpu_s(proc.pid), time.monotonic()
         veh.play(("127.0.0.1", src_port), IMU_HZ, seconds / 2)
-        cpu = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
+        result["cpu_pct_400hz"] = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
         _stop(proc)
-        l50, l99, lmax = _pcts(r["latency_s"])
-        q50, _q99, qmax = _pcts(r["request_s"])
-        result.update(latency_p50_ms=l50, latency_p99_ms=l99, latency_max_ms=lmax, latency_samples=len(r["latency_s"]),
-                      echo_p50_ms=e50, echo_p99_ms=e99, echo_max_ms=emax, echo_samples=len(e["latency_s"]),
-                      request_p50_ms=q50, request_max_ms=qmax, requests=len(r["request_s"]),
-                      cpu_pct_400hz=cpu, cpu_pct_400hz_every_sample=cpu_every, lost_400hz=r["sent"] - n_in)
-        held = 0
-        tried = []
-        for rate in RATES_HZ:
-            proc = _navsvc(src_port, out_port, logdir, False)
-            _wait_ready(proc)
-            p = veh.play(("127.0.0.1", src_port), rate, rate_s)
-            n_in, rejected = _messages_in(_stop(proc))
-            lost = p["sent"] - n_in
-            tried.append({"rate_hz": rate, "sent": p["sent"], "received": n_in, "lost": lost, "rejected": rejected})
-            if lost != 0 or rejected != "none":
-                break
-            held = rate
-        result.update(max_rate_hz=held, rate_runs=tried, rate_seconds=rate_s)
+        for log in (logdir, None):
+            held = 0
+            tried = []
+            for rate in RATES_HZ:
+                proc = _navsvc(src_port, out_port, log, False)
+                _wait_ready(proc)
+                p = veh.play(("127.0.0.1", src_port), rate, rate_s)
+                n_in, rejected = _messages_in(_stop(proc))
+                lost = p["sent"] - n_in
+                tried.append({"rate_hz": rate, "sent": p["sent"], "received": n_in, "lost": lost,
+                              "rejected": rejected})
+                if lost != 0 or rejected != "none":
+                    break
+                held = rate
+            key = "" if log else "_nolog"
+            result.update({f"max_rate_hz{key}": held, f"rate_runs{key}": tried})
+        result["rate_seconds"] = rate_s
     veh.close()
     return result
 
@@ -282,15 +292,21 @@ def run(args) -> int:
     print_table(["", "p50 ms", "p99 ms", "max ms", "samples"], [
         ["navsvc RAW_IMU -> LOCAL_POSITION_NED", r["latency_p50_ms"], r["latency_p99_ms"], r["latency_max_ms"],
          r["latency_samples"]],
+        ["the same, navsvc without its log", r["latency_nolog_p50_ms"], r["latency_nolog_p99_ms"],
+         r["latency_nolog_max_ms"], r["latency_nolog_samples"]],
         ["pymavlink echo", r["echo_p50_ms"], r["echo_p99_ms"], r["echo_max_ms"], r["echo_samples"]],
-        ["origin request -> COMMAND_ACK", r["request_p50_ms"], float("nan"), r["request_max_ms"], r["requests"]],
+        ["origin request -> COMMAND_ACK", r["request_p50_ms"], float("nan"), r["request_max_ms"], r["requests_n"]],
+        ["the same, without the log", r["request_nolog_p50_ms"], float("nan"), r["request_nolog_max_ms"],
+         r["requests_nolog_n"]],
     ])
-    print(f"CPU at {IMU_HZ} Hz: {r['cpu_pct_400hz']:.1f} % of one core with the default outputs, "
-          f"{r['cpu_pct_400hz_every_sample']:.1f} % with a LOCAL_POSITION_NED per sample; "
-          f"lost at {IMU_HZ} Hz: {r['lost_400hz']}")
-    for t in r["rate_runs"]:
-        print(f"{t['rate_hz']:>6} Hz for {r['rate_seconds']:.0f} s: sent {t['sent']}, received {t['received']}, "
-              f"lost {t['lost']}, rejected {t['rejected']}")
-    print(f"highest rate held with no loss: {r['max_rate_hz']} Hz")
+    print(f"CPU at {IMU_HZ} Hz (% of one core): {r['cpu_pct_400hz']:.1f} with the default outputs, "
+          f"{r['cpu_pct_400hz_every_sample']:.1f} with a LOCAL_POSITION_NED per sample, "
+          f"{r['cpu_pct_400hz_every_sample_nolog']:.1f} that without the log; "
+          f"lost at {IMU_HZ} Hz: {r['lost_400hz']} / {r['lost_400hz_nolog']}")
+    for key, what in (("", "with its log"), ("_nolog", "without its log")):
+        for t in r["rate_runs" + key]:
+            print(f"{what}: {t['rate_hz']:>6} Hz for {r['rate_seconds']:.0f} s: sent {t['sent']}, "
+                  f"received {t['received']}, lost {t['lost']}, rejected {t['rejected']}")
+        print(f"{what}: highest rate held with no loss: {r['max_rate_hz' + key]} Hz")
     write_json(args.json, r)
     return 0
