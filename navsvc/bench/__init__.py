@@ -44,6 +44,8 @@ def bench_command(args) -> int:
         from .batch import run
     elif args.which == "soak":
         from .soak import run
+    elif args.which == "live":
+        from .live import run
     else:
         from .speed import run
     return run(args)
