@@ -1,0 +1,40 @@
+"""The filter on data nobody here made (issue 12's targets that these datasets can judge), through
+the path a live run takes (``navsvc bench real``'s stream)."""
+
+import pytest
+
+from navsvc.bench import real
+
+
+def _dataset(name: str):
+    data = real.data_folder()
+    entry = next(e for e in real.registry() if e.name == name)
+    if entry.load is None or not (data / entry.path).exists():
+        pytest.skip(f"{name} not at {data}")
+    return entry.load(data / entry.path)
+
+
+def _row(ds, outage: bool, extra=()):
+    return next(r for r in real.run_dataset(ds, list(extra)) if (r["outage_s"] > 0) == outage)
+
+
+def test_the_car_constraints_halve_the_outage_drift():
+    # GIVEN the highway minute with a 20 s GPS outage, its CAN speed sent as WHEEL_DISTANCE
+    ds = _dataset("comma2k19")
+    # WHEN it runs with the defaults, and with filter.constraints off
+    on = _row(ds, True)
+    off = _row(ds, True, ["filter.constraints.enabled=false"])
+    # THEN the outage ends at most half as far off, inside the filter's own 3 sigma, and GPS is
+    # taken back at once (measured: 4.2 m against 27.7 m)
+    assert on["outage_end_median_m"] <= 0.5 * off["outage_end_median_m"]
+    assert on["end_inside_3sigma_frac"] == 1.0 and on["reacquire_max_s"] <= 1.0 and on["resets"] == 0
+
+
+def test_the_walker_aligns_and_comes_back_from_an_outage_without_a_reset():
+    # GIVEN the RTK walk with a 20 s outage (1.3 m/s, no magnetometer)
+    ds = _dataset("rtklib-walk")
+    full, cut = _row(ds, False), _row(ds, True)
+    # THEN it aligns from the course, follows the fixed epochs to decimetres, and the first fixes
+    # after the outage are fused, not rejected into a reset (measured 0.146 m, 3.0 m at the end)
+    assert full["h_rms_aided_m"] < 0.2
+    assert cut["reacquire_max_s"] <= 1.0 and cut["resets"] == 0 and cut["end_inside_3sigma_frac"] == 1.0
