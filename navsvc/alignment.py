@@ -100,11 +100,11 @@ def course_heading(f: GnssFix, a, vel_sigma: float) -> Heading:
 
 
 def initial_heading(lvl: Levelling, f: GnssFix, a, roll: float, pitch: float, moving: bool,
-                    vel_sigma: float) -> Heading | None:
+                    vel_sigma: float, declination: float) -> Heading | None:
     """The heading to start from, by the first source that has one (None: wait)."""
     if a.use_mag and lvl.mags:
         m = quat_to_dcm(euler_to_quat(roll, pitch, 0.0)) @ lvl.mag_median()
-        return Heading(math.atan2(-m[1], m[0]) + a.mag_declination_rad, a.yaw_sigma_mag_rad, "magnetometer")
+        return Heading(math.atan2(-m[1], m[0]) + declination, a.yaw_sigma_mag_rad, "magnetometer")
     if f.yaw_rad is not None and math.isfinite(f.yaw_rad):
         return Heading(f.yaw_rad, a.yaw_sigma_gps_rad, "receiver heading")
     if moving:

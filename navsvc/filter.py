@@ -60,7 +60,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth
+from . import earth, geomag
 from .config import build, param, section
 from .errors import ConfigError
 from .alignment import Levelling, course_heading, initial_heading
@@ -165,7 +165,10 @@ class AlignConfig:
                                     doc="speed for a heading from the GPS course (a walker's 1.3 m/s: 8 deg of "
                                         "noise on a 0.15 m/s velocity)")
     use_mag: bool = param(True, doc="heading from the magnetometer when the IMU has one")
-    mag_declination_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi, doc="magnetic declination")
+    mag_declination_rad: float = param(0.0, unit="rad", lo=-math.pi, hi=math.pi,
+                                       doc="magnetic declination (0: from the magnetic model, where it may)")
+    declination_from_model: bool = param(True, doc="with no declination set, the World Magnetic Model's at the "
+                                                   "first fix, when the date is known (a live link's clock)")
     tilt_sigma_rad: float = param(0.03, unit="rad", lo=1e-6, hi=1.0, doc="1-sigma of roll and pitch after levelling")
     yaw_sigma_mag_rad: float = param(0.1, unit="rad", lo=1e-6, hi=3.2, doc="1-sigma of a magnetometer heading")
     yaw_sigma_gps_rad: float = param(0.02, unit="rad", lo=1e-6, hi=3.2, doc="1-sigma of a receiver (dual antenna) heading")
@@ -340,6 +343,7 @@ class Navigator:
         self._held: tuple | None = None  # a sample dropped as a spike, to judge the next by
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
+        self._year: float | None = None
 
     def set_vehicle(self, kind: str | None) -> None:
         """The kind of vehicle a source says it is (one of VEHICLES but auto, or None: unknown);
@@ -694,7 +698,7 @@ class Navigator:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
         roll, pitch = lvl.level()
         sig_h, sig_v, sig_vel = self._gnss_fix.sigmas(f)
-        heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel)
+        heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel, self._declination(f))
         if heading is None:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelled, waiting for heading")
         q = euler_to_quat(roll, pitch, heading.yaw)
@@ -843,6 +847,25 @@ class Navigator:
                         max(r.r_scale for r in tests.values()), innov, innov_var)
         self._last_report = rep
         return rep
+
+    def _declination(self, f: GnssFix) -> float:
+        """``align.mag_declination_rad`` where it is set (not 0); else the World Magnetic Model's
+        at the fix, once :meth:`set_date` has told the date (the filter has no clock)."""
+        a = self.config.align
+        if a.mag_declination_rad != 0.0 or self._year is None or not a.declination_from_model:
+            return a.mag_declination_rad
+        try:
+            d = geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, self._year)
+        except ValueError:  # a date or place outside the model
+            self.rejected["align: no magnetic model for this date or place"] += 1
+            return 0.0
+        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
+                                     "magnetic declination %.1f deg (WMM)" % math.degrees(d)))
+        return d
+
+    def set_date(self, year: float) -> None:
+        """The decimal year (from a wall clock or a log's GPS time), for the magnetic model."""
+        self._year = year
 
     def _relearn_heading(self, f: GnssFix, vel_sigma: float) -> bool:
         """After a time jump, the heading from the GPS course, at speed (roll and pitch kept, the

@@ -20,7 +20,8 @@ from .io.mcaplog import McapLogger, run_metadata
 from .io.mcapread import LogReader
 from .types import TruthSample
 from .io.pacing import Pacer
-from .service import Pipeline, ServiceConfig, file_frames, format_summary, load_config, mcap_frames, open_link
+from .service import (Pipeline, ServiceConfig, decimal_year, file_frames, format_summary, load_config, mcap_frames,
+                      open_link)
 
 
 # the log types replay() reads (lower case): `navsvc batch` picks its inputs by these
@@ -140,6 +141,9 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         if suffix == ".mcap":
             reader = LogReader(p)
             prog = _Progress(reader.start_time_us, reader.end_time_us, not quiet)
+            date = reader.metadata.get("navsvc", {}).get("date")
+            if date:  # a live run's magnetic model date
+                pipe.set_date(decimal_year(date))
             if reader.metadata.get("navsvc", {}).get("rx_times") == "publish_time":
                 # a live run's log: the receive times it decided with go to the decoder again
                 for rx, link, frame in reader.raw_frames_rx():

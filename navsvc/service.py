@@ -10,6 +10,7 @@ status line, and a clean stop on SIGINT/SIGTERM.
 from __future__ import annotations
 
 import bisect
+import calendar
 import dataclasses
 import gc
 import math
@@ -138,7 +139,8 @@ class Pipeline:
         self.config = config
         # what-if outages: GNSS fixes in these windows (seconds from the first sample) never reach the filter
         self._outages_us = [(int(a * 1e6), int(b * 1e6)) for a, b in gps_outages_s]
-        self.nav = Navigator(config.filter)
+        self.year: float | None = None  # the date, where a clock tells it (the magnetic model's)
+        self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
         out = config.output
         # with no link and no raw or decoded log, what goes out is only counted
@@ -180,6 +182,7 @@ class Pipeline:
         self._jumps = 0
         self._held_since: int | None = None
         self._idle_us = -1  # health time last used while the source was silent
+        self.silent_us = 0  # the wall time since the source last sent a sample (the live loop's)
         self.decoder.keep_dropped = self._log_raw
         self._rx_us: int | None = None  # receive time of what is being fed
         self.listener = None  # called with every accepted frame after the pipeline's own handling
@@ -187,6 +190,17 @@ class Pipeline:
         self.note = ""  # what the status line adds (a vehicle link's warning)
 
     # -- inputs ------------------------------------------------------------------------------
+
+    def new_navigator(self, filter_config: FilterConfig) -> None:
+        """A navigator for this configuration (at start, or with a vehicle's parameters before
+        its first sample), told the date where one is known."""
+        self.nav = Navigator(filter_config)
+        if self.year is not None:
+            self.nav.set_date(self.year)
+
+    def set_date(self, year: float) -> None:
+        self.year = year
+        self.nav.set_date(year)
 
     def feed(self, data: bytes, link: str = "in", rx_us: int | None = None) -> None:
         """Bytes from a link: any chunking. ``rx_us``: when they arrived (monotonic us; see
@@ -213,7 +227,7 @@ class Pipeline:
             self.counts["statustext_suppressed"] += 1
             return
         self._text_last[kind] = time_us
-        self._emit([self.encoder.pack("STATUSTEXT", (severity, text.encode()[:50], 0, 0), time_us)])
+        self._emit(self.encoder.statustext(text, severity, time_us))
 
     def feed_frames(self, frames: list[bytes], link: str = "in") -> None:
         """Whole frames (a log's, one per message): the same as :meth:`feed` on each in turn.
@@ -347,7 +361,11 @@ class Pipeline:
                 self.logger.raw(self.now_us, d.frame, d.link or "in", self._rx_us)
             return
         s = d.sample
-        if s is not None and s.time_us > self.now_us:
+        # a sample held back (the vehicle's parameters awaited) moves no time on: it is given to
+        # the filter later, and its outputs are then made at its own time
+        if s is not None and self.hold is not None and self.hold(s):
+            s = None
+        elif s is not None and s.time_us > self.now_us:
             self._advance(s.time_us)
         self.counts["in"] += 1
         if self._log_raw:
@@ -449,6 +467,7 @@ class Pipeline:
         """The source has been silent for ``silent_us`` of wall time (the live loop's clock; the
         pipeline itself has none): HEARTBEAT, and ESTIMATOR_STATUS saying there is no position,
         go on at their rates, and "no data from the vehicle" is said after 2 s."""
+        self.silent_us = silent_us
         if silent_us < IDLE_HEALTH_US or self.first_us is None:
             return
         t = self.now_us + silent_us
@@ -783,11 +802,15 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if link is not None:
         # raw frames carry their receive time as MCAP publish time, and the frames dropped too
         info["rx_times"] = "publish_time"
+        # a live vehicle flies today: the magnetic model's date (a file or the emitter has its own
+        # date, or its own field); logged, so that the replay computes the same numbers
+        info["date"] = time.strftime("%Y-%m-%d", time.gmtime())
     if out_links is not None:
         links = list(out_links)
     else:
         links = [link if link is not None and o == source else open_link(o, baud) for o in dict.fromkeys(outputs)]
-    peers = [lk for lk in links if lk is not link]  # output links whose requests we answer
+    # output links whose requests we answer (a write-only sink, such as a recorder, has none)
+    peers = [lk for lk in links if lk is not link and hasattr(lk, "recv")]
     if link is not None and link not in links:
         links.insert(0, link)
 
@@ -807,7 +830,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         # the live view is fed by the logger: without a log it writes to nowhere
         logger = McapLogger.from_config(log if log is not None else os.devnull, config.log, meta, mirror=live)
     pipe = Pipeline(config, logger, send if links else None)
-    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit)
+    if "date" in info:
+        pipe.set_date(decimal_year(info["date"]))
+    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit, clock)
     if link is not None:
         pipe.listener = vehicle.on_decoded
         pipe.hold = vehicle.hold
@@ -839,6 +864,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                         break
             else:
                 _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers)
+                vehicle.end()
     finally:
         status.tick(force=True)
         status.end()
@@ -910,6 +936,13 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
             break
         if duration_s is not None and pipe.first_us is None and now - start > duration_s:
             break
+
+
+def decimal_year(date: str) -> float:
+    """``YYYY-MM-DD`` as a decimal year (the day's start), for the magnetic model."""
+    y, m, d = (int(v) for v in date.split("-"))
+    start = calendar.timegm((y, 1, 1, 0, 0, 0))
+    return y + (calendar.timegm((y, m, d, 0, 0, 0)) - start) / (calendar.timegm((y + 1, 1, 1, 0, 0, 0)) - start)
 
 
 def _poll_peers(peers, vehicle) -> None:

@@ -1285,9 +1285,18 @@ class Encoder:
             self._origin_rate = rate
         return True
 
-    def statustext(self, text: str, severity: int, time_us: int) -> bytes:
-        """STATUSTEXT of our own (the vehicle link's notes), cut to the 50 bytes it holds."""
-        return self.pack("STATUSTEXT", (severity, text.encode("utf-8", "replace")[:50], 0, 0), time_us)
+    def statustext(self, text: str, severity: int, time_us: int) -> list[bytes]:
+        """STATUSTEXT frames: one for a text of up to 50 bytes; a longer one in MAVLink 2 chunks
+        of 50 sharing a non-zero ``id``, numbered by ``chunk_seq``, the last shorter than 50 (an
+        empty one after a text that fills its last chunk), as QGroundControl and MAVProxy join
+        them."""
+        chunks = _utf8_chunks(text, 50)
+        if len(chunks) == 1:
+            return [self.pack("STATUSTEXT", (severity, chunks[0], 0, 0), time_us)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        self._text_id = self._text_id % 0xFFFF + 1
+        return [self.pack("STATUSTEXT", (severity, c, self._text_id, k), time_us) for k, c in enumerate(chunks)]
 
     def next_solution_us(self) -> int:
         """The earliest solution time at which :meth:`solution` sends anything (-1: the next)."""
@@ -1312,22 +1321,12 @@ class Encoder:
             _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)
 
     def event(self, ev: NavEvent) -> list[bytes]:
-        """STATUSTEXT frames for a mode change: one for a text of up to 50 bytes; a longer one
-        in MAVLink 2 chunks of 50 sharing a non-zero ``id``, numbered by ``chunk_seq``, the
-        last shorter than 50 (an empty one after a text that fills its last chunk), as
-        QGroundControl and MAVProxy join them."""
+        """STATUSTEXT frames for a mode change (:meth:`statustext`)."""
         if ev.kind == EventKind.RESET:
             self.resets += 1
-        text = ev.text or ev.kind.value
         # an event kind added later still goes out, as INFO
-        severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)
-        chunks = _utf8_chunks(text, 50)
-        if len(chunks) == 1:
-            return [self.pack("STATUSTEXT", (severity, chunks[0], 0, 0), ev.time_us)]
-        if len(chunks[-1]) == 50:
-            chunks.append(b"")
-        self._text_id = self._text_id % 0xFFFF + 1
-        return [self.pack("STATUSTEXT", (severity, c, self._text_id, k), ev.time_us) for k, c in enumerate(chunks)]
+        return self.statustext(ev.text or ev.kind.value, _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO),
+                               ev.time_us)
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:

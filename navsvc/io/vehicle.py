@@ -56,7 +56,7 @@ from collections.abc import Callable, Iterable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ..types import GnssFix, ImuSample
+from ..types import ImuSample
 from . import vehicleparams
 from .codec import Decoded, Decoder
 
@@ -148,9 +148,10 @@ class VehicleClient:
     # --- frames from the vehicle's link (Pipeline.listener) ---------------------------------
 
     def hold(self, s) -> bool:
-        """Whether sample ``s`` is held back from the filter (Pipeline.hold): IMU and GNSS
-        samples while the vehicle's parameters are awaited."""
-        if self.params_done or not isinstance(s, (ImuSample, GnssFix)):
+        """Whether sample ``s`` is held back from the filter (Pipeline.hold): every sample while
+        the vehicle's parameters are awaited (truth too: a sample let by would move the
+        pipeline's time past the held ones)."""
+        if self.params_done:
             return False
         if not self._held:
             self._first_held = self._clock()  # the wait for an autopilot counts from the first sample
@@ -212,6 +213,12 @@ class VehicleClient:
             if not st.acked and st.first_ask is not None:
                 st.acked = True
                 break
+
+    def end(self) -> None:
+        """The source ended: samples still held for parameters that never came go to the filter
+        (a source faster than the wait, such as a file or a burst, would otherwise lose them)."""
+        if not self.params_done and self._held:
+            self._finish_params()
 
     # --- the wall-clock side ---------------------------------------------------------------
 
@@ -331,7 +338,6 @@ class VehicleClient:
     def _finish_params(self) -> None:
         """Build the filter with what the vehicle said, then give it the samples held back."""
         from ..config import to_dict
-        from ..filter import Navigator
         from ..service import load_config
 
         self.params_done = True
@@ -345,7 +351,7 @@ class VehicleClient:
             config = load_config(None, [f"{k}={_plain(v)!r}" for k, v in settings.items()],
                                  base=to_dict(pipe.config))
             pipe.config = config
-            pipe.nav = Navigator(config.filter)  # it has seen no sample yet: they were held
+            pipe.new_navigator(config.filter)  # it has seen no sample yet: they were held
         self.applied = settings
         held, self._held = self._held, []
         record = {"params": self.params, "asked": list(self._asked),
@@ -434,11 +440,14 @@ class VehicleClient:
             pipe.logger.raw(pipe.now_us, frame, "out")
 
     def _say(self, text: str, severity: int) -> None:
-        """A STATUSTEXT to everyone, and the same line in the log."""
+        """A STATUSTEXT to everyone (rate-limited as every text is), and the same line in the
+        log; a warning is left to the pipeline's "no data from the vehicle" while the vehicle is
+        silent altogether."""
         pipe = self.pipe
-        pipe._emit([pipe.encoder.statustext(text, severity, pipe.now_us)])
-        if pipe.logger is not None:
-            pipe.logger.text(pipe.now_us, "WARNING" if severity == _WARNING else "INFO", text)
+        if severity == _WARNING and pipe.first_us is not None and pipe.silent_us >= NO_IMU_S * 1e6:
+            pipe.counts["statustext_suppressed"] += 1
+            return
+        pipe.text("vehicle: " + text.split(" ", 1)[0], severity, text, pipe.now_us)
 
 
 def _plain(v):

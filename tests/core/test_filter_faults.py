@@ -29,8 +29,10 @@ def flight(duration_s=150.0, mag=False):
     return truthgen.generate(duration_s=duration_s, seed=7, mag=mag)
 
 
-def fly(run, fixes=None, imu=None, cfg=None):
+def fly(run, fixes=None, imu=None, cfg=None, date=None):
     nav = Navigator(cfg or config())
+    if date is not None:
+        nav.set_date(date)
     sols, reps, events = [], [], []
     stream = truthgen.merged(dataclasses.replace(run, imu=imu) if imu is not None else run, fixes)
     for m in stream:
@@ -495,3 +497,20 @@ def test_a_single_no_fix_report_does_not_end_aiding():
     assert all(s.mode == NavMode.AIDED for s in sols if 59 * S <= s.time_us <= 62 * S)
     assert EventKind.GPS_LOST not in [e.kind for e in events]
 
+
+
+
+def test_the_magnetic_declination_comes_from_the_world_magnetic_model_once_the_date_is_known():
+    # GIVEN a resting start with a magnetometer (truthgen's field has no declination)
+    run = flight(mag=True)
+    # WHEN the navigator is told the date, and when it is not
+    nav_d, sols_d, _, ev_d = fly(run, date=2026.96)
+    nav_u, sols_u, _, ev_u = fly(run)
+    # THEN with the date the heading from the magnetometer adds the model's declination at the
+    # first fix (about 5 deg east at 45 N 20 E in 2026) and says so; without it the setting (0)
+    text = next(e.text for e in ev_d if "declination" in e.text)
+    deg = float(text.split()[2])
+    assert "(WMM)" in text and 4.0 < deg < 7.0
+    yaw_d, yaw_u = (quat_to_euler(s[0].quat_nb)[2] for s in (sols_d, sols_u))
+    assert math.degrees(wrap_pi(yaw_d - yaw_u)) == pytest.approx(deg, abs=0.05)
+    assert not any("declination" in e.text for e in ev_u)

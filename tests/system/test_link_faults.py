@@ -206,7 +206,9 @@ def test_an_interleaved_spoofer_gets_at_most_one_text_per_kind_per_5_s():
             vals[0] += 1000  # just after the real fix: not stale
             vals[1] += 50_000  # 0.005 deg of latitude
             script.append((t / 1e6, enc.pack("GPS_RAW_INT", tuple(vals), t)))
-    s, rec, _ = live_run(script)
+    # (no wait for the vehicle's parameters: the samples held meanwhile would come in a burst, and
+    # the texts are spaced by the data's time, not the wall's)
+    s, rec, _ = live_run(script, ["codec.read_params=false"])
     texts = [(w, " ".join(m.text.split(" ")[:3])) for w, m in rec.messages() if m.get_type() == "STATUSTEXT"]
     # THEN texts of one kind are at least 5 s apart, and the rest are counted
     by_kind: dict = {}
@@ -264,3 +266,17 @@ def test_a_live_run_through_faults_replays_to_the_same_solution(tmp_path):
     a = [m for _, _, m in LogReader(tmp_path / "live.mcap").records(["/navsvc/solution"])]
     b = [m for _, _, m in LogReader(tmp_path / "re.mcap").records(["/navsvc/solution"])]
     assert len(a) > 500 and a == b
+
+
+def test_a_live_runs_magnetic_model_date_is_the_days_and_its_replay_uses_it(tmp_path):
+    # GIVEN a live run on a link (the magnetic model needs the date: the wall clock's day)
+    frames = emitter_frames(20.0)
+    s1, rec1, _ = live_run([(t / 1e6, f) for t, f in frames], log=str(tmp_path / "live.mcap"))
+    s2, rec2, _ = live_run([(t / 1e6, f) for t, f in frames])
+    # THEN two runs the same day send the same positions (the date is the day's, not the second's)
+    assert positions(rec1) and [p[1:] for p in positions(rec1)] == [p[1:] for p in positions(rec2)]
+    texts = [m.text for _, m in rec1.messages() if m.get_type() == "STATUSTEXT"]
+    assert any("(WMM)" in t for t in texts)
+    # AND the log records the date, so that its replay uses the same model
+    from navsvc.io.mcapread import LogReader
+    assert LogReader(tmp_path / "live.mcap").metadata["navsvc"]["date"].count("-") == 2
