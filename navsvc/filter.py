@@ -121,8 +121,9 @@ class GpsConfig:
                                   "(the receiver's error budget); 0: fixes are white, no GNSS error states")
     pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
     pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
-    pos_floor_m: float = param(0.01, unit="m", lo=0.0, hi=100.0,
-                               doc="smallest position sigma believed (an RTK fixed solution's centimetre)")
+    pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
+    rtk_floor_m: float = param(0.01, unit="m", lo=0.0, hi=100.0,
+                               doc="the same for an RTK fixed solution (fix type 6): its centimetre")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
 
@@ -186,7 +187,8 @@ class AlignConfig:
 class ConstraintConfig:
     enabled: bool = param(True, doc="vehicle constraints: zero velocity and rate at rest, no sideways or vertical "
                                     "velocity for a car, odometer speed where a source gives it")
-    zupt: bool = param(True, doc="zero-velocity and zero-rate updates while the IMU is at rest (any vehicle)")
+    zupt: bool = param(True, doc="zero-velocity and zero-rate updates while the IMU is at rest (a car or a "
+                                 "pedestrian)")
     still_window_s: float = param(0.5, unit="s", lo=0.05, hi=10.0, doc="the IMU is judged at rest over this long")
     still_rate_sigma_rad_s: float = param(0.02, unit="rad/s", lo=1e-5, hi=1.0,
                                           doc="at rest: the rate's spread and its mean below this")
@@ -296,7 +298,6 @@ class Navigator:
                             (("zupt", 3), ("zaru", 3), ("nhc_lat", 1), ("nhc_vert", 1), ("odometer", 1))}
         self._speed: SpeedSample | None = None
         self._fix_speed = (-1, 0.0)  # (time, ground speed) of the last fix with a velocity
-        self._flown = False
         self.aiding: collections.Counter = collections.Counter()  # constraint updates fused, by kind
         self._constraints_on = c.enabled and cfg.model == "full"  # (the paper's model is kept as published)
         self._gnss_fix = GnssPosVel(self.model, cfg.gps)
@@ -897,17 +898,16 @@ class Navigator:
             self._still.add(dt, rate_b, force_b, w2, f2)
         t = ins.time_us
         fused = False
-        if c.zupt:
+        # at rest on the ground only: on the shared copter logs (ArduPilot and PX4 SITL) updates
+        # at rest, before take-off and in hover, made the solution worse (0.02 -> 0.19 m from EKF2
+        # and its GPS on the PX4 hop; 3x the outage drift on ArduPilot's)
+        if c.zupt and self.vehicle in ("car", "pedestrian"):
             rate = self._still.still(ins.gravity)
             # an IMU cannot tell rest from a smooth ride at constant velocity, nor a slow turn from
             # its bias: the INS (and a receiver that saw it moving a moment ago) must say it is slow
             vn, ve, vd = ins.vel_n
             fix_t, fix_speed = self._fix_speed
-            if fix_speed > 1.0 and self.vehicle not in ("car", "pedestrian"):
-                # a hover is no rest: an aircraft (or a vehicle that may be one) is still only
-                # before it first moves
-                self._flown = True
-            if rate is not None and not self._flown and vn * vn + ve * ve + vd * vd <= c.still_max_speed_m_s ** 2 and not (
+            if rate is not None and vn * vn + ve * ve + vd * vd <= c.still_max_speed_m_s ** 2 and not (
                     t - fix_t < 1_000_000 and fix_speed > c.still_max_speed_m_s):
                 fused |= self._fuse_constraint(*zero_velocity(to_full, (vn, ve, vd), c.zupt_sigma_m_s))
                 fused |= self._fuse_constraint(*zero_rate(to_full, rate, ins.mat_nb(), ins.lat, self._zaru_sigma))

@@ -21,7 +21,7 @@ import numpy as np
 
 from .error_models import ATT, BG, POS, VEL
 from .rotation import skew
-from .types import GnssFix
+from .types import FixType, GnssFix
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,7 +144,8 @@ class GnssPosVel:
             # the accuracies are totals; the correlated part is carried by the GNSS error states
             h = math.sqrt(max(h * h - g.pos_gm_h_m ** 2, 0.0))
             v = math.sqrt(max(v * v - g.pos_gm_v_m ** 2, 0.0))
-        return max(h, g.pos_floor_m), max(v, g.pos_floor_m), max(s, g.vel_floor_m_s)
+        floor = g.rtk_floor_m if f.fix_type == FixType.RTK_FIXED else g.pos_floor_m
+        return max(h, floor), max(v, floor), max(s, g.vel_floor_m_s)
 
     def lever_n(self, mat_nb: np.ndarray) -> np.ndarray | None:
         """The antenna's NED offset from the IMU (None without a lever arm)."""
