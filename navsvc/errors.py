@@ -32,3 +32,7 @@ class ConnectionStringError(LinkError, UsageError):
 
 class LogError(NavsvcError):
     """An MCAP log that cannot be written or read."""
+
+
+class FileKindError(LogError, UsageError):
+    """A file of another kind where a log was asked for (a usage error, exit 2)."""

@@ -37,7 +37,7 @@ import zlib
 from pathlib import Path
 from typing import Any, BinaryIO, Iterator, TypeVar, get_type_hints
 
-from ..errors import LogError
+from ..errors import FileKindError, LogError
 
 T = TypeVar("T")
 
@@ -141,7 +141,10 @@ class LogReader:
         except OSError as exc:
             raise LogError(f"cannot read log {self.path}: {exc.strerror or exc}") from None
         if head != MAGIC[:len(head)] or (len(head) == len(MAGIC) and head != MAGIC):
-            raise LogError(f"{self.path}: not an MCAP file")
+            # another kind of file where an MCAP was asked for is bad usage; a .mcap that is
+            # not one is a bad input
+            kind = LogError if self.path.suffix.lower() == ".mcap" else FileKindError
+            raise kind(f"{self.path}: not an MCAP file")
         self.complete = tail[-len(MAGIC):] == MAGIC and tail[0] == _OP_FOOTER if tail else False
         self.metadata: dict[str, dict[str, str]] = {}
         self.start_time_us: int | None = None
