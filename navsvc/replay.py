@@ -1,8 +1,9 @@
 """Replay: re-run the filter on a recorded log, as fast as possible or in real time.
 
 The input is an MCAP log of navsvc (its raw MAVLink frames, with the
-configuration it recorded), a telemetry log (.tlog) or an ArduPilot
-DataFlash log (.BIN, through :mod:`navsvc.io.dataflash`). Replaying an MCAP
+configuration it recorded), a telemetry log (.tlog), an ArduPilot
+DataFlash log (.BIN, through :mod:`navsvc.io.dataflash`) or a PX4 ULog
+(.ulg, through :mod:`navsvc.io.ulog`). Replaying an MCAP
 log with the configuration it was recorded with gives the same solution,
 byte for byte: the pipeline reads no clock.
 """
@@ -20,6 +21,10 @@ from .io.mcapread import LogReader
 from .types import TruthSample
 from .io.pacing import Pacer
 from .service import Pipeline, ServiceConfig, file_frames, format_summary, load_config, mcap_frames, open_link
+
+
+# the log types replay() reads (lower case): `navsvc batch` picks its inputs by these
+LOG_TYPES = (".mcap", ".tlog", ".bin", ".ulg")
 
 
 def parse_outage(text: str) -> tuple[float, float]:
@@ -43,25 +48,55 @@ def recorded_config(path: Path) -> dict | None:
 
 
 class _Progress:
-    def __init__(self, total: int, enabled: bool):
-        self.total, self.enabled = total, enabled and sys.stderr.isatty() and total > 0
-        self._last = 0.0
+    """A progress bar on a terminal, by log time (``by="time"``) or by bytes of a file read.
 
-    def tick(self, done: int) -> None:
+    A navsvc MCAP holds far more than the raw frames fed back (compressed, with
+    solutions and status), so its bytes say little: its log time does.
+    """
+
+    def __init__(self, start: int | None, end: int | None, enabled: bool, by: str = "time",
+                 stream=None):
+        self.stream = stream or sys.stderr
+        self.lo, self.hi, self.by = start or 0, end or 0, by
+        self.enabled = enabled and self.stream.isatty() and self.hi > self.lo
+        self._last = 0.0
+        self.pos = self.lo
+
+    def tick(self, pos: int) -> None:
+        self.pos = pos
         if not self.enabled:
             return
         now = time.monotonic()
         if now - self._last < 0.2:
             return
         self._last = now
-        frac = min(1.0, done / self.total)
+        self._draw()
+
+    def _draw(self) -> None:
+        frac = min(1.0, max(0.0, (self.pos - self.lo) / (self.hi - self.lo)))
         bar = "#" * int(frac * 30)
-        sys.stderr.write(f"\rreplay [{bar:<30}] {frac * 100:5.1f}%")
-        sys.stderr.flush()
+        where = (f" {(self.pos - self.lo) / 1e6:.1f}/{(self.hi - self.lo) / 1e6:.1f} s"
+                 if self.by == "time" else "")
+        self.stream.write(f"\rreplay [{bar:<30}] {frac * 100:5.1f}%{where}")
+        self.stream.flush()
 
     def end(self) -> None:
         if self.enabled:
-            sys.stderr.write("\r" + " " * 50 + "\r")
+            self._draw()  # where it ended: 100 % unless the log stopped short of its span
+            self.stream.write("\r" + " " * 64 + "\r")
+            self.stream.flush()
+
+
+def open_imported(p: Path):
+    """A ``.BIN`` or ``.ulg`` log imported as samples (DataflashLog, UlogLog), or None for MAVLink logs."""
+    suffix = p.suffix.lower()
+    if suffix == ".bin":
+        from .io.dataflash import open_dataflash
+        return open_dataflash(p)
+    if suffix == ".ulg":
+        from .io.ulog import open_ulog
+        return open_ulog(p)
+    return None
 
 
 def replay(path: str | Path, *, output: str | Path | None = None, config_file: str | None = None,
@@ -74,17 +109,15 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     if p.is_dir():
         raise UsageError(f"{p}: is a directory, not a log")
     suffix = p.suffix.lower()
-    if suffix not in (".mcap", ".tlog", ".bin"):
-        raise UsageError(f"{p}: unknown log type (expected .mcap, .tlog or .BIN)")
+    if suffix not in LOG_TYPES:
+        raise UsageError(f"{p}: unknown log type (expected .mcap, .tlog, .BIN or .ulg)")
     base = recorded_config(p) if suffix == ".mcap" else None
     # the input's frames are in the input log already: the output holds what the filter made
     told = ["output.log_raw=false", "output.log_decoded=false"]
-    dataflash = None
-    if suffix == ".bin":
-        from .io.dataflash import open_dataflash
-        dataflash = open_dataflash(p)
+    imported = open_imported(p)
+    if imported is not None:
         # what the log itself says (GPS latency, declination...); the user's --set still wins
-        told += [f"filter.{k}={v!r}" for k, v in dataflash.filter_settings().items()]
+        told += [f"filter.{k}={v!r}" for k, v in imported.filter_settings().items()]
     base = apply_overrides(base or {}, told)
     config = load_config(config_file, overrides, base=base)
     outages = [parse_outage(o) if isinstance(o, str) else tuple(o) for o in gps_outages]
@@ -106,31 +139,36 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         reader = None
         if suffix == ".mcap":
             reader = LogReader(p)
+            prog = _Progress(reader.start_time_us, reader.end_time_us, not quiet)
             if reader.metadata.get("navsvc", {}).get("rx_times") == "publish_time":
                 # a live run's log: the receive times it decided with go to the decoder again
                 for rx, link, frame in reader.raw_frames_rx():
                     if link != "out":
                         pipe.feed(frame, "in", rx)
             else:
-                _replay_frames(pipe, mcap_frames(reader), pacer, quiet, p.stat().st_size)
-        elif dataflash is None:
-            _replay_frames(pipe, file_frames(str(p)), pacer, quiet, p.stat().st_size)
+                _replay_frames(pipe, mcap_frames(reader), pacer, prog)
+        elif imported is None:
+            # a tlog is its frames, each after an 8-byte time: its bytes count them
+            _replay_frames(pipe, file_frames(str(p)), pacer, _Progress(0, p.stat().st_size, not quiet, by="bytes"))
         else:
-            for s in dataflash.samples():
+            prog = _Progress(imported.report.start_us, imported.report.end_us, not quiet)
+            for s in imported.samples():
                 if pacer is not None:
                     pacer.wait(s.time_us)
                 pipe.on_sample(s)
+                prog.tick(s.time_us)
                 if isinstance(s, TruthSample):
                     truth.append(s)
+            prog.end()
         summary = pipe.summary()
-        refs, notes = _references(p, dataflash, logger, truth)
+        refs, notes = _references(p, imported, logger, truth)
         if refs or truth:
             summary["comparison"] = _compare(pipe.track, refs, truth)
-        if dataflash is not None:
-            notes = [dataflash.report.summary(), *notes]
+        if imported is not None:
+            notes = [imported.report.summary(), *notes]
         elif reader is not None and (not reader.complete or reader.damaged or reader.orphaned):
             notes = [f"{p}: {reader.recovered}", *notes]
-        if dataflash is None and pipe.counts["in"] == 0:
+        if imported is None and pipe.counts["in"] == 0:
             notes = [f"{p}: no MAVLink frames received in it to replay (a replay's own output "
                      "log holds none: replay the log it was made from)", *notes]
         if notes:
@@ -142,14 +180,14 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     return summary
 
 
-def _references(p: Path, dataflash, logger, truth: list) -> tuple[dict, list[str]]:
+def _references(p: Path, imported, logger, truth: list) -> tuple[dict, list[str]]:
     """The log's reference solutions by source (written to the output log); a tlog's truth is
     added to ``truth``."""
     from .io.convert import log_reference
     refs: dict[str, list] = {}
     notes: list[str] = []
-    if dataflash is not None:
-        for r in dataflash.references():
+    if imported is not None:
+        for r in imported.references():
             refs.setdefault(r.source, []).append(r)
     elif p.suffix.lower() == ".tlog":
         from .io.tlogref import references_from_tlog
@@ -170,25 +208,35 @@ def _compare(track: list, refs: dict, truth: list) -> dict:
                         track_of(truth) if truth else None)
 
 
-def _replay_frames(pipe: Pipeline, frames, pacer, quiet: bool, size: int) -> None:
-    # progress by message count is unknown up front; bytes fed against the file size is close
-    prog = _Progress(size, not quiet)
+def _replay_frames(pipe: Pipeline, frames, pacer, prog: _Progress | None = None) -> None:
+    """Feed recorded frames, paced by ``pacer`` if given, moving ``prog`` along."""
+    by_bytes = prog is not None and prog.by == "bytes"
     if pacer is not None:
+        fed = 0
         for t, frame in frames:
             pacer.wait(t)
             pipe.feed(frame, "in")
+            if prog is not None:
+                fed += len(frame) + 8
+                prog.tick(fed if by_bytes else t)
+        if prog is not None:
+            prog.end()
         return
     fed = 0
     batch: list[bytes] = []
-    for _t, frame in frames:
+    t = 0
+    for t, frame in frames:
         batch.append(frame)
         if len(batch) == _BATCH:
             pipe.feed_frames(batch)
-            fed += sum(map(len, batch)) + 24 * _BATCH
+            if prog is not None:
+                fed += sum(map(len, batch)) + 8 * _BATCH
+                prog.tick(fed if by_bytes else t)
             batch = []
-            prog.tick(fed)
     pipe.feed_frames(batch)
-    prog.end()
+    if prog is not None:
+        prog.tick(prog.hi if by_bytes else t)
+        prog.end()
 
 
 # frames fed at a time: enough that the per-call costs vanish, few enough that the

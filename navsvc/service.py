@@ -13,6 +13,7 @@ import bisect
 import dataclasses
 import gc
 import math
+import os
 import signal
 import sys
 import time
@@ -25,13 +26,14 @@ import numpy as np
 
 from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
-from .errors import ConfigError, UsageError
+from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
-from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message
+from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
 from .scoring import TruthScore
-from .types import FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, TruthSample
+from .types import (FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, SpeedSample,
+                    TruthSample)
 
 # STATUSTEXT severities (MAV_SEVERITY)
 _WARNING, _NOTICE = 4, 5
@@ -351,6 +353,8 @@ class Pipeline:
                 self.logger.mavlink(self.now_us, msg, "in")
         if s is not None:
             self.on_sample(s)
+        elif d.msg_type == "HEARTBEAT" and self.nav.vehicle is None:
+            self.nav.set_vehicle(vehicle_kind(d.fields().get("type")))
         if d.request == "GPS_GLOBAL_ORIGIN":
             self._answer_origin_request(d)
 
@@ -363,6 +367,8 @@ class Pipeline:
             self._on_imu(s)
         elif isinstance(s, GnssFix):
             self._on_gnss(s)
+        elif isinstance(s, SpeedSample):
+            self.nav.add_speed(s)
         elif isinstance(s, TruthSample):
             self.score.truth(s, self.solution, self.nav.origin)
             # truth comes at the IMU rate; the log keeps it at the solution's rate
@@ -469,7 +475,7 @@ class Pipeline:
                 self.counts["statustext_suppressed"] += 1
                 continue
             self._text_last[ev.kind.value] = ev.time_us
-            self._emit([self.encoder.event(ev)])
+            self._emit(self.encoder.event(ev))
 
     def _answer_origin_request(self, d: Decoded) -> None:
         if self.nav.origin is None:
@@ -570,9 +576,29 @@ def format_summary(s: dict) -> str:
     return "\n".join(lines)
 
 
-def open_link(connection: str):
-    """A live MAVLink link for a pymavlink connection string (udpin:, udpout:, tcp:, tcpin:, serial)."""
+# pymavlink connection kinds navsvc does not open, and what to use instead
+_REFUSED_KINDS = {
+    "udpbcast": "broadcast output is not supported: name the ground station (udpout:HOST:PORT) "
+                "or let it connect (udpin:0.0.0.0:PORT)",
+    "mcast": "multicast is not supported: use udpin:0.0.0.0:PORT or udpout:HOST:PORT",
+}
+
+
+def open_link(connection: str, baud: int | None = None):
+    """A live MAVLink link for a pymavlink connection string (udpin:, udpout:, tcp:, tcpin:, serial).
+
+    ``baud`` (``--baudrate``) applies to a serial ``DEVICE`` given without its own ``,BAUD``.
+    """
     from .io.links import MavlinkLink
+    kind, sep, rest = connection.partition(":")
+    if sep and kind in _REFUSED_KINDS:
+        raise ConnectionStringError(f"{connection}: {_REFUSED_KINDS[kind]}")
+    if baud is not None:
+        if baud <= 0:
+            raise ConfigError(f"--baudrate {baud}: must be a positive number of bit/s")
+        serial = not (sep and kind.isalpha())
+        if serial and "," not in connection:
+            connection = f"{connection},{baud}"
     return MavlinkLink(connection)
 
 
@@ -700,9 +726,14 @@ def _scenario_length(scenario: str, duration_s: float | None) -> tuple[float | N
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
-        out_links=None, in_link=None, clock=time.monotonic) -> dict:
+        out_links=None, in_link=None, baud: int | None = None, foxglove: str | None = None,
+        live=None, clock=time.monotonic) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
+    ``foxglove`` (``HOST:PORT``, ``""`` for 127.0.0.1:8765) serves the log's topics live
+    over the Foxglove WebSocket protocol, even with no log written; ``live`` (a
+    :class:`~navsvc.io.foxglove_live.FoxgloveLive`) replaces it.
+    ``baud`` is the serial links' bit rate where their connection strings give none.
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
     (the in-memory seam tests use). ``clock`` is the wall clock (monotonic seconds) of the
     live loop: receive times, silence and the status line (tests pass a fake one). Returns
@@ -726,20 +757,27 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         elif _is_file_source(source):
             frames = file_frames(source)
         else:
-            link = open_link(source)
+            link = open_link(source, baud)
     if link is not None:
         # raw frames carry their receive time as MCAP publish time, and the frames dropped too
         info["rx_times"] = "publish_time"
-    links = list(out_links) if out_links is not None else [open_link(o) for o in outputs]
+    links = list(out_links) if out_links is not None else [open_link(o, baud) for o in outputs]
 
     def send(frame: bytes) -> None:
         for lk in links:
             lk.send(frame)
 
+    if live is None and foxglove is not None:
+        from .io.foxglove_live import FoxgloveLive, parse_address
+        live = FoxgloveLive(*parse_address(foxglove))
+        if not quiet:
+            print(f"navsvc: Foxglove live view on {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
+                  file=sys.stderr)
     logger = None
-    if log is not None:
+    if log is not None or live is not None:
         meta = run_metadata(to_dict(config), **info)
-        logger = McapLogger.from_config(log, config.log, meta)
+        # the live view is fed by the logger: without a log it writes to nowhere
+        logger = McapLogger.from_config(log if log is not None else os.devnull, config.log, meta, mirror=live)
     pipe = Pipeline(config, logger, send if links else None)
     # signed output must carry timestamps near the peers' clocks; the filter never sees this
     pipe.encoder.unix_offset_us = time.time_ns() // 1000
@@ -790,6 +828,10 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             lk.close()
         if link is not None:
             link.close()
+        if live is not None:
+            live.close()
+    if log is None:
+        summary.pop("log", None)
     return summary
 
 
@@ -832,10 +874,15 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
 
 
 def run_command(args) -> int:
-    config = load_config(args.config, args.set)
+    # --sysid/--compid are codec.own_sysid/own_compid; a --set of those still wins
+    ids = [f"codec.own_{k}={v}" for k, v in (("sysid", getattr(args, "sysid", None)),
+                                            ("compid", getattr(args, "compid", None))) if v is not None]
+    overrides = [*ids, *args.set]
+    config = load_config(args.config, overrides)
     log = None if args.no_log else args.log
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
-                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=args.set)
+                  log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=overrides,
+                  baud=getattr(args, "baudrate", None), foxglove=getattr(args, "foxglove", None))
     print(format_summary(summary))
     if summary.get("log_stopped"):
         print(f"navsvc: the log stopped ({summary['log_stopped']}): navigation ran on, the log is "

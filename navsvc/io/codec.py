@@ -116,7 +116,8 @@ from ..config import param, section
 from ..earth import radii
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
-from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
+from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
+                     TruthSample)
 from .pacing import Every
 from . import imurun
 from .timeline import Stream, Timeline, TimelineConfig
@@ -226,6 +227,18 @@ _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated",
                "stale", "clock_jump_held", "bad_timestamp", "no_timestamp")
 _NO_RIVAL = (None, 0)
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
+
+
+# HEARTBEAT type (MAV_TYPE) -> the kind of vehicle the filter knows (FilterConfig.vehicle)
+_VEHICLE_KINDS = {1: "plane", 2: "multirotor", 3: "multirotor", 4: "multirotor", 10: "car", 13: "multirotor",
+                  14: "multirotor", 15: "multirotor", 16: "plane", 19: "plane", 20: "plane", 21: "plane",
+                  22: "plane", 29: "multirotor"}
+
+
+def vehicle_kind(mav_type) -> str | None:
+    """The kind of vehicle a HEARTBEAT's ``type`` says (None: a kind the filter has no rules for,
+    a ground station, or a component)."""
+    return _VEHICLE_KINDS.get(mav_type)
 
 
 class Decoded(NamedTuple):
@@ -375,7 +388,9 @@ class Decoder:
             232: self._gps_input,
             108: self._sim_state,
             115: self._hil_state_quaternion,
+            9000: self._wheel_distance,
         }
+        self._wheel_last: dict[tuple, tuple[int, float]] = {}  # (sysid, compid) -> (raw time, distance)
         self._rx_us: int | None = None
         # hand on the whole frames dropped too (marked ``dropped``), so a log of a live run holds
         # every frame that could move the decoder's state, and its replay decides the same
@@ -874,6 +889,28 @@ class Decoder:
         return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt, vel_ne, vel_d,
                        h, v, sa, None if sats == 255 else sats, yaw_rad, from_dop, gps_id)
 
+    def _wheel_distance(self, f: tuple, sysid: int, compid: int):
+        """WHEEL_DISTANCE (cumulative metres per wheel) -> the mean wheel's speed since the last."""
+        t, dist, count = f[0], f[1:17], f[17]
+        if not 1 <= count <= 16 or t == 0:
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        d = sum(dist[:count]) / count
+        if not math.isfinite(d):
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        key = (sysid, compid)
+        last, self._wheel_last[key] = self._wheel_last.get(key), (t, d)
+        if last is None or t <= last[0]:
+            return None
+        st = self._stream("odometer", ("WHEEL_DISTANCE", sysid, compid, 0))
+        if st is None:
+            return None
+        tt = st.map(t, self._rx_us)
+        if tt is None:
+            return False
+        return SpeedSample(tt, abs(d - last[1]) / ((t - last[0]) * 1e-6))
+
     def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
                lon_deg: float, alt_m: float, vel: tuple, quat: tuple):
         vn, ve, vd = vel
@@ -997,6 +1034,7 @@ class Encoder:
         self._key = cfg.key_bytes()
         self.unix_offset_us = unix_offset_us
         self._seq = 0
+        self._text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self._sign_ts = 0
         self._pos_rate = Every(cfg.local_position_hz)
         self._status_rate = Every(cfg.estimator_status_hz)
@@ -1128,17 +1166,39 @@ class Encoder:
             int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
             _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)]
 
-    def event(self, ev: NavEvent) -> bytes:
-        """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
-        text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
+    def event(self, ev: NavEvent) -> list[bytes]:
+        """STATUSTEXT frames for a mode change: one for a text of up to 50 bytes; a longer one
+        in MAVLink 2 chunks of 50 sharing a non-zero ``id``, numbered by ``chunk_seq``, the
+        last shorter than 50 (an empty one after a text that fills its last chunk), as
+        QGroundControl and MAVProxy join them."""
+        text = ev.text or ev.kind.value
         # an event kind added later still goes out, as INFO
         severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)
-        return self.pack("STATUSTEXT", (severity, text, 0, 0), ev.time_us)
+        chunks = _utf8_chunks(text, 50)
+        if len(chunks) == 1:
+            return [self.pack("STATUSTEXT", (severity, chunks[0], 0, 0), ev.time_us)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        self._text_id = self._text_id % 0xFFFF + 1
+        return [self.pack("STATUSTEXT", (severity, c, self._text_id, k), ev.time_us) for k, c in enumerate(chunks)]
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:
         """COMMAND_ACK, e.g. for a MAV_CMD_REQUEST_MESSAGE we answered (result 0 = accepted)."""
         return self.pack("COMMAND_ACK", (command, result, 0, 0, target_sysid, target_compid), time_us)
+
+
+def _utf8_chunks(text: str, size: int) -> list[bytes]:
+    """``text`` as UTF-8 in pieces of at most ``size`` bytes, none splitting a character."""
+    out, cur = [], b""
+    for ch in text:
+        b = ch.encode("utf-8", "replace")
+        if len(cur) + len(b) > size:
+            out.append(cur)
+            cur = b""
+        cur += b
+    out.append(cur)
+    return out
 
 
 def decode_message(frame: bytes):
