@@ -177,7 +177,8 @@ def test_logs_with_nothing_to_plot_still_report(tmp_path, kind):
 def test_report_of_a_junk_file_is_one_clear_line(tmp_path, capsys, name, why):
     bad = tmp_path / name
     bad.write_bytes(b"\x00" * 100)
-    assert main(["report", str(bad), "-o", str(tmp_path / "rep")]) == 2
+    # a file of the kind asked for with nothing usable in it fails at run time: exit 1
+    assert main(["report", str(bad), "-o", str(tmp_path / "rep")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and why in err, err
 
