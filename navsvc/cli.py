@@ -69,6 +69,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
     sim.add_argument("--compid", type=int, default=1, help="MAVLink component id")
     sim.add_argument("--quiet", action="store_true")
+    sim.add_argument("--from", dest="from_log", metavar="LOG",
+                     help="play a recorded flight (.BIN, .tlog) as a live vehicle that answers requests")
+    sim.add_argument("--autopilot", choices=("generic", "ardupilot", "px4"), default="generic",
+                     help="with --from: what the vehicle says it is (ardupilot: no IMU until asked)")
+    sim.add_argument("--speed", type=float, default=1.0, help="with --from: play this many times real time")
 
     sub.add_parser("scenarios", help="list the built-in emitter scenarios")
 
@@ -114,8 +119,8 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")

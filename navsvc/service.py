@@ -182,6 +182,9 @@ class Pipeline:
         self._idle_us = -1  # health time last used while the source was silent
         self.decoder.keep_dropped = self._log_raw
         self._rx_us: int | None = None  # receive time of what is being fed
+        self.listener = None  # called with every accepted frame after the pipeline's own handling
+        self.hold = None  # True for a sample held back (a vehicle link awaiting the vehicle's parameters)
+        self.note = ""  # what the status line adds (a vehicle link's warning)
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -327,6 +330,8 @@ class Pipeline:
             return -1, -1
         due_sol = self.encoder.next_solution_us() if positioned else _NEVER
         due_now = min(self._status_every.next_us, self.encoder.next_heartbeat_us())
+        if self.origin_sent:
+            due_now = min(due_now, self.encoder.next_origin_us())
         if positioned and self.track is not None:
             due_sol = min(due_sol, self._track_every.next_us)
         if self.logger:
@@ -357,9 +362,13 @@ class Pipeline:
             self.nav.set_vehicle(vehicle_kind(d.fields().get("type")))
         if d.request == "GPS_GLOBAL_ORIGIN":
             self._answer_origin_request(d)
+        if self.listener is not None:  # a live vehicle link's client (navsvc.io.vehicle)
+            self.listener(d)
 
     def on_sample(self, s) -> None:
         """A typed sample (from the codec, or from an importer of non-MAVLink logs)."""
+        if self.hold is not None and self.hold(s):
+            return
         self.counts["samples"] += 1
         if s.time_us > self.now_us:
             self._advance(s.time_us)
@@ -389,6 +398,9 @@ class Pipeline:
             self._solution_out(sol)
             if not self.origin_sent and self.nav.origin is not None:
                 self.origin_sent = True
+                self.encoder.origin_due(t)  # the repeats' grid starts here
+                self._emit([self.encoder.origin(*self.nav.origin, t)])
+            elif self.origin_sent and self.encoder.origin_due(t):
                 self._emit([self.encoder.origin(*self.nav.origin, t)])
         if self._status_every.due(t):
             st = self.nav.status()
@@ -457,6 +469,7 @@ class Pipeline:
         else:
             rep = self.nav.add_gnss(f)
         self.counts[f"fix_{rep.outcome.name.lower()}"] += 1
+        self.encoder.satellites = f.satellites or 0
         if self.logger:
             self.logger.gnss(f)
             self.logger.fix_report(rep)
@@ -679,6 +692,8 @@ class StatusLine:
         line = (f"t {t:7.1f} s  in {rin:6.0f}/s  out {rout:5.0f}/s  {mode:<10} {acc}  "
                 f"fixes {p.counts['fix_accepted'] + p.counts['fix_downweighted']}/"
                 f"{p.counts['fix_rejected']} rejected  bad {rej}  {p.decoder.selection()}")
+        if p.note:
+            line += "  " + p.note
         if self.tty:
             self.stream.write("\r" + line + "\x1b[K")
         else:
@@ -727,7 +742,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
         out_links=None, in_link=None, baud: int | None = None, foxglove: str | None = None,
-        live=None, clock=time.monotonic) -> dict:
+        live=None, clock=time.monotonic, explicit: Iterable[str] = ()) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
     ``foxglove`` (``HOST:PORT``, ``""`` for 127.0.0.1:8765) serves the log's topics live
@@ -735,12 +750,19 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     :class:`~navsvc.io.foxglove_live.FoxgloveLive`) replaces it.
     ``baud`` is the serial links' bit rate where their connection strings give none.
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
-    (the in-memory seam tests use). ``clock`` is the wall clock (monotonic seconds) of the
-    live loop: receive times, silence and the status line (tests pass a fake one). Returns
-    the summary.
+    (the in-memory seam tests use). A live source link also carries our output (the
+    vehicle's autopilot and whoever it forwards to), and an output with the source's
+    connection string is that same link. ``explicit``: the configuration keys the user
+    gave (``filter.gps.latency_s``), which the vehicle's parameters do not override.
+    ``clock`` is the wall clock (monotonic seconds) of the live loop: receive times, silence
+    and the status line (tests pass a fake one). Returns the summary.
     """
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise UsageError(f"--duration {duration_s}: must be a positive number of seconds")
+    from .io.vehicle import VehicleClient
+    from .warmup import warm_up
+
+    warm_up(config.filter)  # compile or load the kernels before any link opens: no stall at alignment
     info = {"source": source, "overrides": list(overrides) or None}
     frames = None
     notes: list[str] = []
@@ -761,7 +783,13 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if link is not None:
         # raw frames carry their receive time as MCAP publish time, and the frames dropped too
         info["rx_times"] = "publish_time"
-    links = list(out_links) if out_links is not None else [open_link(o, baud) for o in outputs]
+    if out_links is not None:
+        links = list(out_links)
+    else:
+        links = [link if link is not None and o == source else open_link(o, baud) for o in dict.fromkeys(outputs)]
+    peers = [lk for lk in links if lk is not link]  # output links whose requests we answer
+    if link is not None and link not in links:
+        links.insert(0, link)
 
     def send(frame: bytes) -> None:
         for lk in links:
@@ -779,6 +807,10 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         # the live view is fed by the logger: without a log it writes to nowhere
         logger = McapLogger.from_config(log if log is not None else os.devnull, config.log, meta, mirror=live)
     pipe = Pipeline(config, logger, send if links else None)
+    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit)
+    if link is not None:
+        pipe.listener = vehicle.on_decoded
+        pipe.hold = vehicle.hold
     # signed output must carry timestamps near the peers' clocks; the filter never sees this
     pipe.encoder.unix_offset_us = time.time_ns() // 1000
     status = StatusLine(pipe, enabled=not quiet, clock=clock)
@@ -792,17 +824,21 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         with _Stop() as stop:
             if frames is not None:
                 end_us = None
+                next_peer_poll = 0.0
                 for t, frame in frames:
                     if pacer is not None:
                         pacer.wait(t)
                     pipe.feed(frame, "in")
                     status.tick()
+                    if peers and time.monotonic() >= next_peer_poll:
+                        next_peer_poll = time.monotonic() + 0.02
+                        _poll_peers(peers, vehicle)
                     if end_us is None and duration_s is not None and pipe.first_us is not None:
                         end_us = pipe.first_us + int(duration_s * 1e6)
                     if stop.requested or (end_us is not None and pipe.now_us >= end_us):
                         break
             else:
-                _live(pipe, link, logger, status, stop, duration_s, clock)
+                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers)
     finally:
         status.tick(force=True)
         status.end()
@@ -840,15 +876,16 @@ LINK_REJECTIONS = ("socket_drops",)
 
 
 def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,
-          clock) -> None:
-    """The loop on a link: every chunk stamped with its receive time, and health by the wall clock
-    while the vehicle is silent."""
+          clock, vehicle, peers) -> None:
+    """The loop on a link: every chunk stamped with its receive time, the vehicle client's
+    requests, the peers' requests answered, and health by the wall clock while the vehicle is
+    silent."""
     start = last_flush = last_data = clock()
     samples = -1
     datagrams = getattr(link, "datagrams", False)
     name = link.name
     while not stop.requested and not link.eof:
-        chunks = link.recv(0.1)
+        chunks = link.recv(0.02 if peers else 0.1)
         now = clock()
         rx_us = int(now * 1e6)
         for chunk in chunks:
@@ -856,6 +893,8 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
             if datagrams:
                 # a datagram is whole: its tail is garbage, never the start of the next one's frame
                 pipe.decoder.flush(name)
+        vehicle.poll()
+        _poll_peers(peers, vehicle)
         if pipe.counts["samples"] != samples:
             samples, last_data = pipe.counts["samples"], now
         silent = now - last_data
@@ -873,6 +912,28 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
             break
 
 
+def _poll_peers(peers, vehicle) -> None:
+    """Requests that came by the output links, answered there."""
+    for lk in peers:
+        for chunk in lk.recv(0.0):
+            vehicle.peer_frames(chunk, lk)
+
+
+def explicit_keys(path: str | None, overrides: Iterable[str]) -> set[str]:
+    """The dotted configuration keys a file and ``--set`` overrides give (``filter.gps.latency_s``)."""
+    keys = {o.partition("=")[0].strip() for o in overrides}
+
+    def walk(prefix: str, m: dict) -> None:
+        for k, v in m.items():
+            if isinstance(v, dict):
+                walk(f"{prefix}{k}.", v)
+            else:
+                keys.add(prefix + k)
+    if path:
+        walk("", load_toml(path))
+    return keys
+
+
 def run_command(args) -> int:
     # --sysid/--compid are codec.own_sysid/own_compid; a --set of those still wins
     ids = [f"codec.own_{k}={v}" for k, v in (("sysid", getattr(args, "sysid", None)),
@@ -882,7 +943,8 @@ def run_command(args) -> int:
     log = None if args.no_log else args.log
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
                   log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=overrides,
-                  baud=getattr(args, "baudrate", None), foxglove=getattr(args, "foxglove", None))
+                  baud=getattr(args, "baudrate", None), foxglove=getattr(args, "foxglove", None),
+                  explicit=explicit_keys(args.config, overrides))
     print(format_summary(summary))
     if summary.get("log_stopped"):
         print(f"navsvc: the log stopped ({summary['log_stopped']}): navigation ran on, the log is "
