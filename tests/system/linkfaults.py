@@ -69,6 +69,9 @@ class Recorder:
     def send(self, data: bytes) -> None:
         self.sent.append((self._wall.now, bytes(data)))
 
+    def recv(self, timeout_s: float = 0.0) -> list[bytes]:
+        return []  # a ground station that asks for nothing
+
     def close(self) -> None:
         pass
 
@@ -91,6 +94,8 @@ def live_run(script, overrides=(), log=None) -> tuple[dict, Recorder, Wall]:
     """``script`` through the live loop (``navsvc.service.run`` on a link), on a fake clock."""
     wall = Wall()
     rec = Recorder(wall)
+    # the emitter answers no parameter requests: the link's faults are tested, not that wait
+    overrides = ["codec.read_params=false", *overrides]
     summary = run(load_config(overrides=list(overrides)), in_link=Script(script, wall), out_links=[rec],
                   log=log, quiet=True, fast=True, clock=wall)
     return summary, rec, wall
