@@ -674,6 +674,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                     if duration_s is not None and pipe.first_us is None and time.monotonic() - start > duration_s:
                         break
     finally:
+        vehicle.finish()  # samples still held for the vehicle's parameters are not lost
         status.tick(force=True)
         status.end()
         summary = pipe.summary()

@@ -213,6 +213,11 @@ class VehicleClient:
                 st.acked = True
                 break
 
+    def finish(self) -> None:
+        """The link has ended: whatever was read is used, and the held samples go to the filter."""
+        if not self.params_done:
+            self._finish_params()
+
     # --- the wall-clock side ---------------------------------------------------------------
 
     def poll(self) -> None:
@@ -345,7 +350,9 @@ class VehicleClient:
             config = load_config(None, [f"{k}={_plain(v)!r}" for k, v in settings.items()],
                                  base=to_dict(pipe.config))
             pipe.config = config
+            old = pipe.nav
             pipe.nav = Navigator(config.filter)  # it has seen no sample yet: they were held
+            pipe.nav.set_vehicle(old.vehicle)  # what the source said it is, if anyone told the old one
         self.applied = settings
         held, self._held = self._held, []
         record = {"params": self.params, "asked": list(self._asked),
@@ -363,8 +370,11 @@ class VehicleClient:
                 said.append("arm " + ",".join(f"{a:.2g}" for a in arm))
             said.append("used" if settings else "nothing to use")
             self._say(" ".join(said), _INFO)  # 50 bytes at most: "params 20/23: lag 200 ms arm 0.2,0,-0.1 used"
-        for s in held:
+        latest = pipe.now_us
+        for s in held:  # each on its own time, as it would have gone (status, HEARTBEAT grids)
+            pipe.now_us = s.time_us
             pipe.on_sample(s)
+        pipe.now_us = max(latest, pipe.now_us)
 
     # --- answering peers -------------------------------------------------------------------
 

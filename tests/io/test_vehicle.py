@@ -177,3 +177,12 @@ def test_peer_requests_answered_on_their_link():
     client.peer_frames(vehicle_frames(request(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148, target=(1, 0)),
                                       sysid=255), gcs)
     assert gcs.sent == []
+
+
+def test_samples_held_when_the_link_ends_still_reach_the_filter():
+    pipe, client, clock, _, _ = setup(["codec.request_streams=false"])
+    pipe.feed(vehicle_frames(heartbeat(), *[raw_imu(1_000_000 + 40_000 * i) for i in range(10)]))
+    step(client, clock, 0.05)
+    assert pipe.counts["samples"] == 0
+    client.finish()
+    assert client.params_done and pipe.counts["samples"] == 10
