@@ -105,8 +105,9 @@ class VehicleClient:
     ----------
     pipe : navsvc.service.Pipeline
         The pipeline of the run (its encoder, filter, logger, counts).
-    to_vehicle : callable
-        Sends one frame on the vehicle's link.
+    to_vehicle : callable or None
+        Sends one frame on the vehicle's link; None when the source is not a link (the
+        emitter, a file): then it only answers peers.
     explicit : iterable of str
         Configuration keys given explicitly (``filter.gps.latency_s``): the vehicle's
         parameters do not override them.
@@ -137,7 +138,7 @@ class VehicleClient:
         self._param_first_ask: float | None = None
         self._param_retried = False
         self._last_answer = 0.0
-        self.params_done = not self.cfg.read_params
+        self.params_done = not self.cfg.read_params or to_vehicle is None  # no vehicle link: no one to ask
         self.applied: dict[str, object] | None = None
         self._held: list = []  # samples held back from the filter until the parameters are in
         self._first_held = 0.0
