@@ -29,6 +29,7 @@ import importlib.util
 import math
 import os
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -72,6 +73,7 @@ class Dataset:
     settings: dict = field(default_factory=dict)  # filter.* overrides a live run would get from the vehicle
     notes: list[str] = field(default_factory=list)
     counts: dict = field(default_factory=dict)  # bad rows of the reader, by reason
+    speed: list = field(default_factory=list)  # wheel speeds (SpeedSample), sent as WHEEL_DISTANCE
 
     @property
     def start_us(self) -> int:
@@ -143,8 +145,8 @@ def _car(path: Path) -> Dataset:
     seg = open_segment(path)
     return Dataset("comma2k19", "car", seg.imu, seg.gnss, track_of(seg.reference), "global_pose",
                    notes=["u-blox fixes without accuracy (sent as unknown); the pose is the camera's (lever arm "
-                          "ignored); CAN speed read, not sent"],
-                   counts=dict(seg.rejected))
+                          "ignored); CAN speed sent as WHEEL_DISTANCE"],
+                   counts=dict(seg.rejected), speed=seg.speed)
 
 
 def registry() -> list[Entry]:
@@ -188,8 +190,10 @@ def frames(ds: Dataset, withheld_us: list[tuple[int, int]]):
     mav_type = _MAV_TYPE.get(ds.vehicle, 0)
     events = [(s.time_us, 0, s) for s in ds.imu] + [(f.time_us, 1, f) for f in ds.gnss
                                                       if not any(a <= f.time_us < b for a, b in withheld_us)]
+    events += [(s.time_us, 2, s) for s in ds.speed]
     events.sort(key=lambda e: (e[0], e[1]))
     next_hb = events[0][0]
+    distance, last_speed_us = 0.0, None
     for t, kind, s in events:
         if t >= next_hb:
             msg = mav2.MAVLink_heartbeat_message(mav_type, mav2.MAV_AUTOPILOT_GENERIC, 0, 0, mav2.MAV_STATE_ACTIVE, 3)
@@ -201,8 +205,13 @@ def frames(ds: Dataset, withheld_us: list[tuple[int, int]]):
             m = m or (0.0, 0.0, 0.0)
             msg = mav2.MAVLink_highres_imu_message(t, *a, *g, *m, 0.0, 0.0, 0.0, 0.0, flags, 0)
             yield "imu", t, _pack(msg, mav)
-        else:
+        elif kind == 1:
             yield "gps", t, _pack(_gps_raw_int(mav2, s), mav)
+        else:  # the wheels' distance so far, as a rover's autopilot reports it
+            distance += s.speed_m_s * (t - last_speed_us) * 1e-6 if last_speed_us is not None else 0.0
+            last_speed_us = t
+            msg = mav2.MAVLink_wheel_distance_message(t, 1, [distance] + [0.0] * 15)
+            yield "speed", t, _pack(msg, mav)
 
 
 def _pack(msg, mav) -> bytes:
@@ -298,7 +307,7 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
     sol = Track(run.time_us, run.lla) if len(run.time_us) else None
     h_rms = peer_rms = None
     n_ref = 0
-    ends, inside = [], []
+    ends, inside, detail = [], [], []
     if sol is not None and run.aligned_us is not None:
         t, e = _errors_at_reference(sol, ds.reference)
         aided = (t >= run.aligned_us + int(SETTLE_S * 1e6))
@@ -325,7 +334,10 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
             ends.append(float(h[k]))
             j = int(np.clip(np.searchsorted(run.time_us, t[k]), 0, len(run.time_us) - 1))
             sn, se = run.sigma_ne[j]
-            inside.append(abs(e[k, 0]) <= 3 * sn and abs(e[k, 1]) <= 3 * se)
+            inside.append(bool(abs(e[k, 0]) <= 3 * sn and abs(e[k, 1]) <= 3 * se))
+            detail.append({"t_s": round((t[k] - ds.start_us) * 1e-6, 2), "err_n_m": round(float(e[k, 0]), 3),
+                           "err_e_m": round(float(e[k, 1]), 3), "sigma_n_m": round(float(sn), 3),
+                           "sigma_e_m": round(float(se), 3), "inside_3sigma": inside[-1]})
     reacq = []
     for _a, b in (windows_us if run.aligned_us is not None else []):
         after = [r.time_us for r in run.reports if r.time_us >= b and r.outcome in _FUSED]
@@ -355,6 +367,8 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
                                for k, v in ds.settings.items()] + [f"--set {x}" for x in extra]) or "defaults",
         "aligned_s": None if run.aligned_us is None else round((run.aligned_us - ds.start_us) * 1e-6, 2),
         "windows_s": [[round((a - ds.start_us) * 1e-6, 1), round((b - ds.start_us) * 1e-6, 1)] for a, b in windows_us],
+        "outage_ends": detail,
+        "fix_outcomes": dict(Counter(r.outcome.name.lower() for r in run.reports)),
         "inputs_dropped": run.rejections,  # by the codec and the filter, by reason
         "wall_s": round(run.wall_s, 2),
     })
@@ -411,7 +425,7 @@ def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
 # -- the command ---------------------------------------------------------------------------
 
 HEADERS = ["dataset", "outage s", "aided RMS m", "peer m", "end med m", "end max m", "in 3sig", "reacq s",
-           "resets", "rej frac", "NIS/dof", "n ref", "gap resets", "wall s"]
+           "resets", "rej frac", "NIS/dof", "n ref", "gap resets", "aligned s", "wall s"]
 
 
 def run(args) -> int:
@@ -445,7 +459,7 @@ def run(args) -> int:
         rows.extend(run_dataset(ds, extra))
     total = time.perf_counter() - t0
     table = [[r["dataset"], r["outage_s"], *(_na(r[k]) for k in KEYS[3:]), r["n_ref"], r["resets_after_time_jump"],
-              r["wall_s"]] for r in rows]
+              _na(r["aligned_s"]), r["wall_s"]] for r in rows]
     print_table(HEADERS, table)
     for n in not_run:
         print(f"not run: {n}")

@@ -42,13 +42,20 @@ dropped and counted ``out_of_range:<TYPE>``.
 
 Choosing the vehicle
 --------------------
-Sensor messages come from one system: ``vehicle_sysid`` (0 = the first system
-heard sending a sensor message) and ``vehicle_compid`` (0 = any component of
-it); others are counted ``other_vehicle``. Our own (``own_sysid``,
-``own_compid``) frames are counted ``own_message``. Only one IMU stream and one
-GNSS stream (message type + sensor id) give samples: the ones configured, or
-the first heard; frames of the others are delivered with ``sample=None`` and
-counted ``unselected:<TYPE>``.
+Sensor messages come from one system: ``vehicle_sysid`` (0 = auto) and
+``vehicle_compid`` (0 = any component of it); others are counted
+``other_vehicle``. Our own (``own_sysid``, ``own_compid``) frames are counted
+``own_message``. Auto: the first system heard sending a sensor message is
+used; a system whose HEARTBEAT names an autopilot (not a GCS) takes over at
+its first sensor frame from one whose HEARTBEAT did not; any system takes
+over once it has sent ``switch_frames`` sensor frames in a row with none
+from the vehicle (it fell silent), counted ``vehicle_switch``. Only one IMU
+stream and one GNSS stream (message type + sensor id) give samples: the ones
+configured, or the first heard, replaced (auto only, ``imu_switch`` /
+``gnss_switch``) by another of the kind that sends ``switch_frames`` frames
+in a row while the selected one sends none; frames of the others are
+delivered with ``sample=None`` and counted ``unselected:<TYPE>``. Every
+choice, and a second vehicle heard, is queued in :attr:`Decoder.notices`.
 
 SYSTEM_TIME from the vehicle ties its UNIX clock to its boot clock, so GNSS
 stamped in UNIX time lands correctly beside IMU stamped in boot time.
@@ -76,7 +83,10 @@ everything else by reason (lower case): rejections (:meth:`Decoder.rejected`;
 ``garbage`` counts bytes, the rest frames; ``implausible:<TYPE>`` is a truth sample
 further from the last than its speed allows, unless the next confirms the jump)
 and clock events from the timeline (``clock_reboot``, ``clock_jump``,
-``clock_sync``) and ``unselected:<TYPE>``.
+``clock_gap``, ``clock_sync``), the choices (``vehicle_switch``, ...) and
+``unselected:<TYPE>``. With :attr:`Decoder.keep_dropped`, whole frames that
+are dropped after their CRC passed are delivered too, marked ``dropped``
+(for the raw log).
 
 Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
 1/197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY: a companion on the vehicle's system)
@@ -106,7 +116,8 @@ from ..config import param, section
 from ..earth import radii
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
-from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
+from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
+                     TruthSample)
 from .pacing import Every
 from . import imurun
 from .timeline import Stream, Timeline, TimelineConfig
@@ -136,6 +147,9 @@ class CodecConfig:
                                      doc="RAW_IMU mag count -> gauss (ArduPilot: mgauss)")
     vehicle_sysid: int = param(0, lo=0, hi=255, doc="system whose sensors are used; 0 = first heard")
     vehicle_compid: int = param(0, lo=0, hi=255, doc="its component; 0 = any")
+    switch_frames: int = param(400, lo=1, hi=10**7,
+                               doc="auto vehicle or stream: frames another sends in a row, none from "
+                                   "the chosen one, before it takes over")
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
@@ -231,8 +245,21 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
-               "out_of_order", "clock_jump_held", "bad_timestamp")
+               "stale", "clock_jump_held", "bad_timestamp", "no_timestamp")
+_NO_RIVAL = (None, 0)
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
+
+
+# HEARTBEAT type (MAV_TYPE) -> the kind of vehicle the filter knows (FilterConfig.vehicle)
+_VEHICLE_KINDS = {1: "plane", 2: "multirotor", 3: "multirotor", 4: "multirotor", 10: "car", 13: "multirotor",
+                  14: "multirotor", 15: "multirotor", 16: "plane", 19: "plane", 20: "plane", 21: "plane",
+                  22: "plane", 29: "multirotor"}
+
+
+def vehicle_kind(mav_type) -> str | None:
+    """The kind of vehicle a HEARTBEAT's ``type`` says (None: a kind the filter has no rules for,
+    a ground station, or a component)."""
+    return _VEHICLE_KINDS.get(mav_type)
 
 
 class Decoded(NamedTuple):
@@ -254,6 +281,7 @@ class Decoded(NamedTuple):
     link: str = ""
     signed: bool = False
     request: str | None = None
+    dropped: bool = False  # a whole, CRC-valid frame the decoder dropped (``keep_dropped`` only)
 
     def message(self):
         """The pymavlink message object for this frame (decoded on demand, for logging), or None."""
@@ -342,6 +370,17 @@ class Decoder:
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
+        # what may be switched when its sender or stream falls silent (auto choices only)
+        self._auto = {"vehicle": not cfg.vehicle_sysid,
+                      "imu": cfg.imu_stream == "auto" and cfg.imu_sensor_id < 0,
+                      "gnss": cfg.gnss_stream == "auto" and cfg.gnss_sensor_id < 0}
+        self._autopilots: set[int] = set()  # systems whose HEARTBEAT names an autopilot
+        self._warned: set[int] = set()
+        # frames in a row from one system other than the vehicle / one unselected stream of a kind
+        self._rival = _NO_RIVAL
+        self._rival_imu = self._rival_gnss = _NO_RIVAL
+        # what the service should tell, (kind, text): the vehicle chosen or switched, a second one
+        self.notices: list[tuple[str, str]] = []
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
         self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
@@ -370,8 +409,13 @@ class Decoder:
             232: self._gps_input,
             108: self._sim_state,
             115: self._hil_state_quaternion,
+            9000: self._wheel_distance,
         }
+        self._wheel_last: dict[tuple, tuple[int, float]] = {}  # (sysid, compid) -> (raw time, distance)
         self._rx_us: int | None = None
+        # hand on the whole frames dropped too (marked ``dropped``), so a log of a live run holds
+        # every frame that could move the decoder's state, and its replay decides the same
+        self.keep_dropped = False
         # the IMU stream last accepted one by one, for imu_run: (msgid, sysid, compid, sensor id, Stream)
         self._hot: tuple | None = None
         self._hot_ip = np.zeros(imurun.N_INT, np.int64)
@@ -390,11 +434,10 @@ class Decoder:
         link : str
             Which link it came from: each link has its own reassembly buffer.
         rx_time_us : int, optional
-            When it was received (any monotonic us clock: ``time.monotonic_ns() //
-            1000`` live, the log time in a replay); used only to measure gaps
-            across source reboots and clock jumps (see timeline.py). Without it a
-            forward jump is taken at the source's word once a second sample
-            confirms it (the first is dropped, ``clock_jump_held``).
+            When it was received (a monotonic us clock: the live loop's, or the
+            one a live run logged); used only to measure gaps across reboots
+            and silences, and to bound how far a source clock may run ahead
+            (see timeline.py).
         """
         pending = self._bufs.pop(link, None)
         buf = pending + data if pending else data
@@ -459,6 +502,8 @@ class Decoder:
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
                 out.append(d)
+            elif self.keep_dropped:
+                out.append(Decoded(frame, spec.name, spec.msgid, 0, 0, None, link, False, None, True))
         if i < n:
             self._bufs[link] = bytes(buf[i:])
         return out
@@ -478,7 +523,7 @@ class Decoder:
             return start
         msgid, sysid, compid, sid, st = hot
         clock = st._clock
-        if clock is None or st._last_raw is None:
+        if clock is None or st._last_raw is None or clock.run is not None:
             return start
         tl, ip = self.timeline, self._hot_ip
         extra, size = imurun.MESSAGES[msgid]
@@ -490,6 +535,7 @@ class Decoder:
             st._last_raw, st._last_t = int(ip[imurun.STREAM_LAST_RAW]), int(ip[imurun.STREAM_LAST_T])
             tl._latest = int(ip[imurun.LATEST])
             self.counts[SPECS[msgid].name] += j - start
+            self._rival = self._rival_imu = _NO_RIVAL
         return j
 
     @property
@@ -534,12 +580,12 @@ class Decoder:
         handler = self._handlers.get(spec.msgid)
         sample = None
         if handler is not None:
-            if sysid != self._vehicle:
-                if self._vehicle is None:
-                    self._vehicle = sysid
-            if sysid != self._vehicle or (self._vehicle_compid and compid != self._vehicle_compid):
+            if sysid != self._vehicle and not self._pick(sysid):
+                return None
+            if self._vehicle_compid and compid != self._vehicle_compid:
                 self.counts["other_vehicle"] += 1
                 return None
+            self._rival = _NO_RIVAL
             if plen < spec.size:
                 fields = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(spec.size - plen))
             else:
@@ -548,7 +594,11 @@ class Decoder:
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
-        if spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
+        if spec.msgid == 0:  # HEARTBEAT: an autopilot's (not a GCS's, not a companion's) confirms a vehicle
+            payload = frame[hlen:hlen + plen] + bytes(max(0, 9 - plen))
+            if payload[5] != mavlink2.MAV_AUTOPILOT_INVALID and payload[4] != mavlink2.MAV_TYPE_GCS:
+                self._autopilots.add(sysid)
+        elif spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
             unix_us, boot_ms = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen)))
             self.timeline.relate((sysid, compid), unix_us, boot_ms * 1000)
         elif spec.msgid == 76:  # COMMAND_LONG
@@ -585,7 +635,77 @@ class Decoder:
             return "GPS_GLOBAL_ORIGIN"
         return None
 
-    # --- stream selection ------------------------------------------------------------------
+    # --- vehicle and stream selection -------------------------------------------------------
+
+    def _pick(self, sysid: int) -> bool:
+        """Whether a sensor frame of ``sysid`` (not the vehicle) is taken: it becomes the vehicle.
+
+        The first sender heard is chosen at once; an autopilot (its HEARTBEAT says so) takes over
+        from a sender that is not one at its first frame, and any sender takes over from a
+        vehicle that fell silent once it has sent ``switch_frames`` frames in a row.
+        """
+        vehicle = self._vehicle
+        if vehicle is None:
+            self._vehicle = sysid
+            self.notices.append(("vehicle", f"vehicle: sysid {sysid}"))
+            return True
+        rival, n = self._rival
+        n = n + 1 if rival == sysid else 1
+        self._rival = (sysid, n)
+        if self._auto["vehicle"]:
+            why = None
+            if sysid in self._autopilots and vehicle not in self._autopilots:
+                why = "not an autopilot"
+            elif n >= self.config.switch_frames:
+                why = "silent"
+            if why is not None:
+                self._vehicle = sysid
+                self._rival = _NO_RIVAL
+                self.counts["vehicle_switch"] += 1
+                self.notices.append(("vehicle switch", f"vehicle: sysid {vehicle} {why}, switched to {sysid}"))
+                return True
+        if sysid not in self._warned:
+            self._warned.add(sysid)
+            self.notices.append(("second vehicle", f"second vehicle: sysid {sysid} ignored, using {vehicle}"))
+        self.counts["other_vehicle"] += 1
+        return False
+
+    def selection(self) -> str:
+        """The vehicle and streams in use, for the status line and the log."""
+        if self._vehicle is None:
+            return "vehicle -"
+        imu = f"{self._imu_sel}:{self._imu_id}" if self._imu_sel is not None else "-"
+        gnss = f"{self._gnss_sel}:{self._gnss_id}" if self._gnss_sel is not None else "-"
+        return f"vehicle {self._vehicle} {imu} {gnss}"
+
+    def _rival_frame(self, kind: str, key: tuple) -> bool:
+        """An unselected stream's frame: True if it takes over (it carried on while the
+        selected stream of its kind fell silent)."""
+        rival, n = getattr(self, "_rival_" + kind)
+        n = n + 1 if rival == key else 1
+        setattr(self, "_rival_" + kind, (key, n))
+        if not self._auto[kind] or n < self.config.switch_frames:
+            return False
+        name, _sysid, _compid, sensor_id = key
+        old = f"{self._imu_sel}:{self._imu_id}" if kind == "imu" else f"{self._gnss_sel}:{self._gnss_id}"
+        if kind == "imu":
+            self._imu_sel, self._imu_id = name, sensor_id
+        else:
+            self._gnss_sel, self._gnss_id = name, sensor_id
+        for k in [k for k in self._streams if self._kind_of(k[0]) == kind]:
+            del self._streams[k]  # chosen again on their next frame
+        setattr(self, "_rival_" + kind, _NO_RIVAL)
+        if kind == "imu":
+            self._hot = None
+        self.counts[f"{kind}_switch"] += 1
+        self.notices.append((f"{kind} switch", f"{kind}: {old} silent, switched to {name}:{sensor_id}"))
+        return True
+
+    @staticmethod
+    def _kind_of(name: str) -> str:
+        return "gnss" if name in ("GPS_RAW_INT", "GPS2_RAW", "GPS_INPUT") else \
+            "truth" if name in ("SIM_STATE", "HIL_STATE_QUATERNION") else "imu"
+
 
     def _stream(self, kind: str, key: tuple) -> Stream | None:
         """The timeline stream of a selected sensor stream, None if not selected (counted).
@@ -597,7 +717,12 @@ class Decoder:
         else:
             st = self._streams[key] = self._select(kind, *key)
         if st is None:
-            self.counts["unselected:" + key[0]] += 1
+            if kind != "truth" and self._rival_frame(kind, key):
+                st = self._streams[key] = self._select(kind, *key)
+            else:
+                self.counts["unselected:" + key[0]] += 1
+        elif kind == "gnss":
+            self._rival_gnss = _NO_RIVAL
         return st
 
     def _select(self, kind: str, name: str, sysid: int, compid: int, sensor_id: int) -> Stream | None:
@@ -615,7 +740,8 @@ class Decoder:
             ok = name == self._gnss_sel and sensor_id == self._gnss_id
         else:
             ok = True
-        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}") if ok else None
+        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}", untimed=name == "SIM_STATE") \
+            if ok else None
 
     # --- sensor messages -> samples ----------------------------------------------------------
     # Each returns the sample, None (frame delivered without one) or False (dropped, counted).
@@ -634,6 +760,7 @@ class Decoder:
         t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.IDS[name], sysid, compid, sensor_id, st)
         return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
 
@@ -659,6 +786,7 @@ class Decoder:
         t = st.map(t, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.RAW_IMU, sysid, compid, sid, st)
         mag = None
         if xm or ym or zm:
@@ -781,6 +909,28 @@ class Decoder:
             return False
         return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt, vel_ne, vel_d,
                        h, v, sa, None if sats == 255 else sats, yaw_rad, from_dop, gps_id)
+
+    def _wheel_distance(self, f: tuple, sysid: int, compid: int):
+        """WHEEL_DISTANCE (cumulative metres per wheel) -> the mean wheel's speed since the last."""
+        t, dist, count = f[0], f[1:17], f[17]
+        if not 1 <= count <= 16 or t == 0:
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        d = sum(dist[:count]) / count
+        if not math.isfinite(d):
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        key = (sysid, compid)
+        last, self._wheel_last[key] = self._wheel_last.get(key), (t, d)
+        if last is None or t <= last[0]:
+            return None
+        st = self._stream("odometer", ("WHEEL_DISTANCE", sysid, compid, 0))
+        if st is None:
+            return None
+        tt = st.map(t, self._rx_us)
+        if tt is None:
+            return False
+        return SpeedSample(tt, abs(d - last[1]) / ((t - last[0]) * 1e-6))
 
     def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
                lon_deg: float, alt_m: float, vel: tuple, quat: tuple):
@@ -916,6 +1066,7 @@ class Encoder:
         self._key = cfg.key_bytes()
         self.unix_offset_us = unix_offset_us
         self._seq = 0
+        self._text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self._sign_ts = 0
         self._pos_rate = Every(cfg.local_position_hz)
         self._status_rate = Every(cfg.estimator_status_hz)
@@ -1160,19 +1311,41 @@ class Encoder:
             int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
             _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)
 
-    def event(self, ev: NavEvent) -> bytes:
-        """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
+    def event(self, ev: NavEvent) -> list[bytes]:
+        """STATUSTEXT frames for a mode change: one for a text of up to 50 bytes; a longer one
+        in MAVLink 2 chunks of 50 sharing a non-zero ``id``, numbered by ``chunk_seq``, the
+        last shorter than 50 (an empty one after a text that fills its last chunk), as
+        QGroundControl and MAVProxy join them."""
         if ev.kind == EventKind.RESET:
             self.resets += 1
-        text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
+        text = ev.text or ev.kind.value
         # an event kind added later still goes out, as INFO
         severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)
-        return self.pack("STATUSTEXT", (severity, text, 0, 0), ev.time_us)
+        chunks = _utf8_chunks(text, 50)
+        if len(chunks) == 1:
+            return [self.pack("STATUSTEXT", (severity, chunks[0], 0, 0), ev.time_us)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        self._text_id = self._text_id % 0xFFFF + 1
+        return [self.pack("STATUSTEXT", (severity, c, self._text_id, k), ev.time_us) for k, c in enumerate(chunks)]
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:
         """COMMAND_ACK, e.g. for a MAV_CMD_REQUEST_MESSAGE we answered (result 0 = accepted)."""
         return self.pack("COMMAND_ACK", (command, result, 0, 0, target_sysid, target_compid), time_us)
+
+
+def _utf8_chunks(text: str, size: int) -> list[bytes]:
+    """``text`` as UTF-8 in pieces of at most ``size`` bytes, none splitting a character."""
+    out, cur = [], b""
+    for ch in text:
+        b = ch.encode("utf-8", "replace")
+        if len(cur) + len(b) > size:
+            out.append(cur)
+            cur = b""
+        cur += b
+    out.append(cur)
+    return out
 
 
 def decode_message(frame: bytes):
