@@ -787,7 +787,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         links = list(out_links)
     else:
         links = [link if link is not None and o == source else open_link(o, baud) for o in dict.fromkeys(outputs)]
-    peers = [lk for lk in links if lk is not link]  # output links whose requests we answer
+    # output links whose requests we answer (a write-only one, such as a test's recorder, has none)
+    peers = [lk for lk in links if lk is not link and hasattr(lk, "recv")]
     if link is not None and link not in links:
         links.insert(0, link)
 
