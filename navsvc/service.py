@@ -809,7 +809,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         links = list(out_links)
     else:
         links = [link if link is not None and o == source else open_link(o, baud) for o in dict.fromkeys(outputs)]
-    # output links whose requests we answer (a write-only sink, such as a recorder, has none)
+    # output links whose requests we answer (a write-only one, such as a test's recorder, has none)
     peers = [lk for lk in links if lk is not link and hasattr(lk, "recv")]
     if link is not None and link not in links:
         links.insert(0, link)
@@ -864,8 +864,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                         break
             else:
                 _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers)
-                vehicle.end()
     finally:
+        vehicle.finish()  # samples still held for the vehicle's parameters are not lost
         status.tick(force=True)
         status.end()
         summary = pipe.summary()

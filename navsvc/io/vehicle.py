@@ -105,8 +105,9 @@ class VehicleClient:
     ----------
     pipe : navsvc.service.Pipeline
         The pipeline of the run (its encoder, filter, logger, counts).
-    to_vehicle : callable
-        Sends one frame on the vehicle's link.
+    to_vehicle : callable or None
+        Sends one frame on the vehicle's link; None when the source is not a link (the
+        emitter, a file): then it only answers peers.
     explicit : iterable of str
         Configuration keys given explicitly (``filter.gps.latency_s``): the vehicle's
         parameters do not override them.
@@ -137,7 +138,7 @@ class VehicleClient:
         self._param_first_ask: float | None = None
         self._param_retried = False
         self._last_answer = 0.0
-        self.params_done = not self.cfg.read_params
+        self.params_done = not self.cfg.read_params or to_vehicle is None  # no vehicle link: no one to ask
         self.applied: dict[str, object] | None = None
         self._held: list = []  # samples held back from the filter until the parameters are in
         self._first_held = 0.0
@@ -214,10 +215,9 @@ class VehicleClient:
                 st.acked = True
                 break
 
-    def end(self) -> None:
-        """The source ended: samples still held for parameters that never came go to the filter
-        (a source faster than the wait, such as a file or a burst, would otherwise lose them)."""
-        if not self.params_done and self._held:
+    def finish(self) -> None:
+        """The link has ended: whatever was read is used, and the held samples go to the filter."""
+        if not self.params_done:
             self._finish_params()
 
     # --- the wall-clock side ---------------------------------------------------------------
@@ -351,7 +351,9 @@ class VehicleClient:
             config = load_config(None, [f"{k}={_plain(v)!r}" for k, v in settings.items()],
                                  base=to_dict(pipe.config))
             pipe.config = config
+            old = pipe.nav
             pipe.new_navigator(config.filter)  # it has seen no sample yet: they were held
+            pipe.nav.set_vehicle(old.vehicle)  # what the source said it is, if anyone told the old one
         self.applied = settings
         held, self._held = self._held, []
         record = {"params": self.params, "asked": list(self._asked),
@@ -369,8 +371,11 @@ class VehicleClient:
                 said.append("arm " + ",".join(f"{a:.2g}" for a in arm))
             said.append("used" if settings else "nothing to use")
             self._say(" ".join(said), _INFO)  # 50 bytes at most: "params 20/23: lag 200 ms arm 0.2,0,-0.1 used"
-        for s in held:
+        latest = pipe.now_us
+        for s in held:  # each on its own time, as it would have gone (status, HEARTBEAT grids)
+            pipe.now_us = s.time_us
             pipe.on_sample(s)
+        pipe.now_us = max(latest, pipe.now_us)
 
     # --- answering peers -------------------------------------------------------------------
 
