@@ -153,6 +153,8 @@ class ImuStream:
             mag = mag_true + np.asarray(cfg.mag_hard_iron_gauss) + m_w
             gyro, accel = self.real.clip(gyro, accel)
             return ImuData(gyro, accel, mag, ImuErrors(g_bias, a_bias, self.g_k, self.a_k))
+        if truth is None:
+            raise ValueError("the realistic IMU errors follow the vehicle: give the truth rows")
         return self.real.measure(a, b, self, gyro_true, accel_true, mag_true, g_bias, a_bias, g_w, a_w, m_w, truth)
 
 

@@ -103,7 +103,7 @@ class ImuErrorsModel:
         """Base vibration frequency, vibration level (0-1) and throttle (0-1) per sample."""
         speed = np.linalg.norm(truth.vel_n[:m], axis=1)
         kind = self.cfg.vibration
-        if kind == "multirotor" or (kind == "none" and self.cfg.mag_motor_gauss and truth is not None):
+        if kind == "multirotor":
             airborne = (truth.alt[:m] - truth.origin[2] > 0.2) | (speed > 0.2)
             thrust = np.linalg.norm(accel_true, axis=1) / G0
             throttle = np.where(airborne, np.clip(0.5 * thrust, 0.0, 1.0), 0.0)
@@ -124,8 +124,7 @@ class ImuErrorsModel:
 
         cfg, m = self.cfg, b - a
         dt = s.dt
-        t = (truth.time_us[:m] - truth.time_us[0] + a * round(dt * 1e6)) * 1e-6 if truth is not None else \
-            np.arange(a, b) * dt
+        t = (truth.time_us[:m] - truth.time_us[0] + a * round(dt * 1e6)) * 1e-6  # seconds of the run
         base, level, throttle = self._base_hz(truth, accel_true, m)
         # the phase runs on (a sequential sum from where the last piece left it)
         cyc = np.cumsum(np.concatenate([[self._phase], base * dt]))
@@ -177,7 +176,7 @@ class ImuErrorsModel:
         if cfg.time_jitter_us:
             period = round(dt * 1e6)
             j = np.clip(np.rint(z[:, 0] * cfg.time_jitter_us), -(period // 3), period // 3).astype(np.int64)
-            stamps = (truth.time_us[:m] if truth is not None else np.arange(a, b) * period) + j
+            stamps = truth.time_us[:m] + j
         extra = {"vibration_accel_m_s2": vib_a, "vibration_gyro_rad_s": vib_g, "gyro_g_sens_rad_s": g_sens,
                  "clipped": clipped.astype(float), "repeated": rep.astype(float), "dropped": (~keep).astype(float),
                  "mag_interference_gauss": throttle[:, None] * np.asarray(cfg.mag_motor_gauss)}

@@ -38,7 +38,7 @@ def rss_mb() -> float:
 
 
 def soak(hours: float, seed: int = 1, window_us: int = WINDOW_US, scenario: str = "survey") -> dict:
-    from sitl.emitter import Emitter
+    from sitl.emitter import START_US, Emitter
     from sitl.scenario import load_scenario
 
     sc = load_scenario(scenario, {"duration_s": hours * 3600.0, "truth.rate_hz": 10.0})
@@ -67,7 +67,7 @@ def soak(hours: float, seed: int = 1, window_us: int = WINDOW_US, scenario: str 
                 nees.append(float(metrics.nees(err6[None, :], nav.covariance_pos_vel()[None])[0]))
                 h2.append(e[0] ** 2 + e[1] ** 2)
             if s.time_us >= w_end:
-                rows.append({"t_h": (s.time_us - em.initial_truth().time_us) / 3.6e9, "rss_mb": rss_mb(),
+                rows.append({"t_h": (s.time_us - START_US) / 3.6e9, "rss_mb": rss_mb(),
                              "nees6_mean": float(np.mean(nees)) if nees else math.nan,
                              "h_rms_m": float(math.sqrt(np.mean(h2))) if h2 else math.nan,
                              "wall_s": time.monotonic() - t0, "imu_per_s": n_imu / max(time.monotonic() - t0, 1e-9)})
