@@ -1,21 +1,37 @@
 """The command line. Thin: parses, calls the owner of each command, maps errors to exit codes.
 
-Exit codes: 0 done, 1 failed while running, 2 bad usage or configuration
-(one clear line on stderr), 130 interrupted.
+Exit codes, each failure with one line on stderr:
+
+0 done; 1 failed while running (a link that cannot be opened or fails, a log
+that cannot be written or filled the disk, an input with nothing navsvc can
+use in it); 2 bad usage (a flag, a configuration or a file of the wrong kind:
+:class:`~navsvc.errors.UsageError`); 130 interrupted.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from . import __version__
-from .errors import NavsvcError
+from .errors import NavsvcError, UsageError
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str):  # one clear line, exit 2
         self.exit(2, f"navsvc: {message}\n")
+
+
+def _seconds(text: str) -> float:
+    """A positive, finite number of seconds (argparse turns the ValueError into one line, exit 2)."""
+    v = float(text)
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(text)
+    return v
+
+
+_seconds.__name__ = "duration (positive seconds)"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -32,9 +48,14 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
     run.add_argument("--config", help="FILE.toml")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one configuration field")
-    run.add_argument("--duration", type=float, help="stop after S seconds of data")
+    run.add_argument("--duration", type=_seconds, help="stop after S seconds of data")
     run.add_argument("--fast", action="store_true", help="do not pace the emitter in real time")
     run.add_argument("--quiet", action="store_true", help="no live status line")
+    run.add_argument("--foxglove", nargs="?", const="", metavar="HOST:PORT",
+                     help="serve the topics live to Foxglove (default 127.0.0.1:8765; needs navsvc[foxglove])")
+    run.add_argument("--baudrate", type=int, help="serial bit rate where the device has no ,BAUD (default 115200)")
+    run.add_argument("--sysid", type=int, help="our MAVLink system id (codec.own_sysid, default 1)")
+    run.add_argument("--compid", type=int, help="our MAVLink component id (codec.own_compid, default 197)")
 
     sim = sub.add_parser("sim", help="run the synthetic vehicle emitter on its own")
     sim.add_argument("--scenario", default="survey", help="NAME or FILE.toml")
@@ -48,6 +69,11 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--sysid", type=int, default=1, help="MAVLink system id")
     sim.add_argument("--compid", type=int, default=1, help="MAVLink component id")
     sim.add_argument("--quiet", action="store_true")
+    sim.add_argument("--from", dest="from_log", metavar="LOG",
+                     help="play a recorded flight (.BIN, .tlog) as a live vehicle that answers requests")
+    sim.add_argument("--autopilot", choices=("generic", "ardupilot", "px4"), default="generic",
+                     help="with --from: what the vehicle says it is (ardupilot: no IMU until asked)")
+    sim.add_argument("--speed", type=float, default=1.0, help="with --from: play this many times real time")
 
     sub.add_parser("scenarios", help="list the built-in emitter scenarios")
 
@@ -55,7 +81,7 @@ def _parser() -> argparse.ArgumentParser:
     cfg.add_argument("--config", help="FILE.toml to check and print")
     cfg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
-    rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN)")
+    rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN, .ulg)")
     rep.add_argument("log")
     rep.add_argument("-o", "--output", help="output MCAP (default: beside the input, *-replay.mcap)")
     rep.add_argument("--config", help="FILE.toml")
@@ -65,18 +91,36 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--gps-outage", action="append", default=[], metavar="START:END", help="drop GPS between these seconds of the log")
     rep.add_argument("--quiet", action="store_true")
 
-    conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog to MCAP without running the filter")
+    conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog, or a PX4 .ulg, to MCAP without running the filter")
     conv.add_argument("log")
     conv.add_argument("-o", "--output", required=True)
     conv.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                      help="DataFlash importer setting, e.g. imu_instance=1, ekf_core=1")
+                      help="importer setting, e.g. imu_instance=1, ekf_core=1 (.BIN), imu_source=vehicle_imu (.ulg)")
 
     rp = sub.add_parser("report", help="figures and a summary of a log")
     rp.add_argument("log")
     rp.add_argument("-o", "--output", required=True, help="output folder")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, soak")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "soak"))
+    bt = sub.add_parser("batch", help="replay many logs, or fly a scenario's seeds, as Ray tasks; one table")
+    bt.add_argument("logs", nargs="*", metavar="LOG_OR_DIR", help="logs, or folders searched for the types replay reads")
+    bt.add_argument("-o", "--output", default="logs/batch", help="folder for each task's MCAP, report and result "
+                    "(what is done there is skipped; default logs/batch)")
+    bt.add_argument("--scenario", help="fly this emitter scenario's seeds instead of replaying logs")
+    bt.add_argument("--seeds", type=int, help="with --scenario: seeds 1..N (default 10)")
+    bt.add_argument("--quick", action="store_true", help="with --scenario: 240 s runs, as bench scenarios --quick")
+    bt.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one configuration field")
+    bt.add_argument("--gps-outage", action="append", default=[], metavar="START:END",
+                    help="drop GPS between these seconds of each log")
+    bt.add_argument("--workers", type=int, help="tasks at once (default: every CPU of the local Ray or the cluster)")
+    bt.add_argument("--address", help="Ray cluster to run on (auto or HEAD:6379 on a cluster node, ray://HEAD:10001 "
+                    "from outside; default: a local Ray)")
+    bt.add_argument("--json", help="write the table and the set's statistics to FILE.json")
+    bt.add_argument("--csv", help="write the table to FILE.csv")
+    bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
+    bt.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
@@ -85,6 +129,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="configuration override for every dataset (bench real only)")
+    b.add_argument("--data", help="batch: the shared data folder (default: ../shared/data beside the repository)")
     return p
 
 
@@ -110,6 +155,9 @@ def _dispatch(args) -> int:
     if args.command == "report":
         from .report import report_command
         return report_command(args)
+    if args.command == "batch":
+        from .batch import batch_command
+        return batch_command(args)
     if args.command == "bench":
         from .bench import bench_command
         return bench_command(args)
@@ -125,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(args)
     except NavsvcError as exc:
         print(f"navsvc: {exc}", file=sys.stderr)
-        return 2
+        return 2 if isinstance(exc, UsageError) else 1
     except KeyboardInterrupt:
         return 130
 

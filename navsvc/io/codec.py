@@ -42,13 +42,20 @@ dropped and counted ``out_of_range:<TYPE>``.
 
 Choosing the vehicle
 --------------------
-Sensor messages come from one system: ``vehicle_sysid`` (0 = the first system
-heard sending a sensor message) and ``vehicle_compid`` (0 = any component of
-it); others are counted ``other_vehicle``. Our own (``own_sysid``,
-``own_compid``) frames are counted ``own_message``. Only one IMU stream and one
-GNSS stream (message type + sensor id) give samples: the ones configured, or
-the first heard; frames of the others are delivered with ``sample=None`` and
-counted ``unselected:<TYPE>``.
+Sensor messages come from one system: ``vehicle_sysid`` (0 = auto) and
+``vehicle_compid`` (0 = any component of it); others are counted
+``other_vehicle``. Our own (``own_sysid``, ``own_compid``) frames are counted
+``own_message``. Auto: the first system heard sending a sensor message is
+used; a system whose HEARTBEAT names an autopilot (not a GCS) takes over at
+its first sensor frame from one whose HEARTBEAT did not; any system takes
+over once it has sent ``switch_frames`` sensor frames in a row with none
+from the vehicle (it fell silent), counted ``vehicle_switch``. Only one IMU
+stream and one GNSS stream (message type + sensor id) give samples: the ones
+configured, or the first heard, replaced (auto only, ``imu_switch`` /
+``gnss_switch``) by another of the kind that sends ``switch_frames`` frames
+in a row while the selected one sends none; frames of the others are
+delivered with ``sample=None`` and counted ``unselected:<TYPE>``. Every
+choice, and a second vehicle heard, is queued in :attr:`Decoder.notices`.
 
 SYSTEM_TIME from the vehicle ties its UNIX clock to its boot clock, so GNSS
 stamped in UNIX time lands correctly beside IMU stamped in boot time.
@@ -76,7 +83,10 @@ everything else by reason (lower case): rejections (:meth:`Decoder.rejected`;
 ``garbage`` counts bytes, the rest frames; ``implausible:<TYPE>`` is a truth sample
 further from the last than its speed allows, unless the next confirms the jump)
 and clock events from the timeline (``clock_reboot``, ``clock_jump``,
-``clock_sync``) and ``unselected:<TYPE>``.
+``clock_gap``, ``clock_sync``), the choices (``vehicle_switch``, ...) and
+``unselected:<TYPE>``. With :attr:`Decoder.keep_dropped`, whole frames that
+are dropped after their CRC passed are delivered too, marked ``dropped``
+(for the raw log).
 
 Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
 1/197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY: a companion on the vehicle's system)
@@ -106,7 +116,8 @@ from ..config import param, section
 from ..earth import radii
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
-from ..types import EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
+from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
+                     TruthSample)
 from .pacing import Every
 from . import imurun
 from .timeline import Stream, Timeline, TimelineConfig
@@ -136,6 +147,9 @@ class CodecConfig:
                                      doc="RAW_IMU mag count -> gauss (ArduPilot: mgauss)")
     vehicle_sysid: int = param(0, lo=0, hi=255, doc="system whose sensors are used; 0 = first heard")
     vehicle_compid: int = param(0, lo=0, hi=255, doc="its component; 0 = any")
+    switch_frames: int = param(400, lo=1, hi=10**7,
+                               doc="auto vehicle or stream: frames another sends in a row, none from "
+                                   "the chosen one, before it takes over")
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
@@ -166,6 +180,27 @@ class CodecConfig:
     heartbeat_hz: float = param(1.0, unit="Hz", lo=0.01, hi=100.0, doc="HEARTBEAT rate")
     odometry: bool = param(False, doc="also send ODOMETRY (with covariance) at the position rate")
     global_position_int: bool = param(False, doc="also send GLOBAL_POSITION_INT at the position rate")
+    odometry_frame: str = param("local_frd", choices=("local_frd", "local_ned"),
+                                doc="ODOMETRY frame_id (the numbers are NED about the origin either way): "
+                                    "local_frd, the only one ArduPilot takes, or local_ned (PX4 takes both)")
+    gps_input: bool = param(False, doc="also send the solution as GPS_INPUT (navsvc as the autopilot's GPS)")
+    gps_input_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0, doc="GPS_INPUT rate")
+    gps_input_id: int = param(0, lo=0, hi=255, doc="GPS_INPUT gps_id (the autopilot's GPS instance)")
+    gps_input_max_hacc_m: float = param(10.0, unit="m", lo=0.1, hi=10000.0,
+                                        doc="GPS_INPUT says 3D fix while the horizontal accuracy is at most this "
+                                            "(also in prediction mode), no fix beyond it")
+    origin_interval_s: float = param(10.0, unit="s", lo=0.0, hi=3600.0,
+                                     doc="GPS_GLOBAL_ORIGIN again this often once set (a late ground station can "
+                                         "place the vehicle); 0 = once, and on request")
+    request_streams: bool = param(True, doc="live links: ask the vehicle for its IMU message and GPS_RAW_INT at "
+                                            "request_imu_hz / request_gps_hz until they come (files: never)")
+    request_imu_hz: float = param(200.0, unit="Hz", lo=1.0, hi=10000.0, doc="IMU rate asked for")
+    request_gps_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0, doc="GPS_RAW_INT rate asked for")
+    read_params: bool = param(True, doc="live links: read the vehicle's GPS lag, antenna and IMU positions "
+                                        "(PARAM_REQUEST_READ) and use them from alignment on; a setting of "
+                                        "yours (--set, --config) wins")
+    param_wait_s: float = param(3.0, unit="s", lo=0.1, hi=60.0,
+                                doc="how long after asking the parameter answers are awaited")
     timeline: TimelineConfig = section(TimelineConfig)
 
     def key_bytes(self) -> bytes | None:
@@ -210,8 +245,21 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
-               "out_of_order", "clock_jump_held", "bad_timestamp")
+               "stale", "clock_jump_held", "bad_timestamp", "no_timestamp")
+_NO_RIVAL = (None, 0)
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
+
+
+# HEARTBEAT type (MAV_TYPE) -> the kind of vehicle the filter knows (FilterConfig.vehicle)
+_VEHICLE_KINDS = {1: "plane", 2: "multirotor", 3: "multirotor", 4: "multirotor", 10: "car", 13: "multirotor",
+                  14: "multirotor", 15: "multirotor", 16: "plane", 19: "plane", 20: "plane", 21: "plane",
+                  22: "plane", 29: "multirotor"}
+
+
+def vehicle_kind(mav_type) -> str | None:
+    """The kind of vehicle a HEARTBEAT's ``type`` says (None: a kind the filter has no rules for,
+    a ground station, or a component)."""
+    return _VEHICLE_KINDS.get(mav_type)
 
 
 class Decoded(NamedTuple):
@@ -233,6 +281,7 @@ class Decoded(NamedTuple):
     link: str = ""
     signed: bool = False
     request: str | None = None
+    dropped: bool = False  # a whole, CRC-valid frame the decoder dropped (``keep_dropped`` only)
 
     def message(self):
         """The pymavlink message object for this frame (decoded on demand, for logging), or None."""
@@ -321,6 +370,17 @@ class Decoder:
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
+        # what may be switched when its sender or stream falls silent (auto choices only)
+        self._auto = {"vehicle": not cfg.vehicle_sysid,
+                      "imu": cfg.imu_stream == "auto" and cfg.imu_sensor_id < 0,
+                      "gnss": cfg.gnss_stream == "auto" and cfg.gnss_sensor_id < 0}
+        self._autopilots: set[int] = set()  # systems whose HEARTBEAT names an autopilot
+        self._warned: set[int] = set()
+        # frames in a row from one system other than the vehicle / one unselected stream of a kind
+        self._rival = _NO_RIVAL
+        self._rival_imu = self._rival_gnss = _NO_RIVAL
+        # what the service should tell, (kind, text): the vehicle chosen or switched, a second one
+        self.notices: list[tuple[str, str]] = []
         self._accel2 = cfg.max_accel_m_s2 ** 2
         self._gyro2 = cfg.max_gyro_rad_s ** 2
         self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
@@ -349,8 +409,13 @@ class Decoder:
             232: self._gps_input,
             108: self._sim_state,
             115: self._hil_state_quaternion,
+            9000: self._wheel_distance,
         }
+        self._wheel_last: dict[tuple, tuple[int, float]] = {}  # (sysid, compid) -> (raw time, distance)
         self._rx_us: int | None = None
+        # hand on the whole frames dropped too (marked ``dropped``), so a log of a live run holds
+        # every frame that could move the decoder's state, and its replay decides the same
+        self.keep_dropped = False
         # the IMU stream last accepted one by one, for imu_run: (msgid, sysid, compid, sensor id, Stream)
         self._hot: tuple | None = None
         self._hot_ip = np.zeros(imurun.N_INT, np.int64)
@@ -369,11 +434,10 @@ class Decoder:
         link : str
             Which link it came from: each link has its own reassembly buffer.
         rx_time_us : int, optional
-            When it was received (any monotonic us clock: ``time.monotonic_ns() //
-            1000`` live, the log time in a replay); used only to measure gaps
-            across source reboots and clock jumps (see timeline.py). Without it a
-            forward jump is taken at the source's word once a second sample
-            confirms it (the first is dropped, ``clock_jump_held``).
+            When it was received (a monotonic us clock: the live loop's, or the
+            one a live run logged); used only to measure gaps across reboots
+            and silences, and to bound how far a source clock may run ahead
+            (see timeline.py).
         """
         pending = self._bufs.pop(link, None)
         buf = pending + data if pending else data
@@ -438,6 +502,8 @@ class Decoder:
             d = self._accept(frame, spec, hlen, plen, iflags, link)
             if d is not None:
                 out.append(d)
+            elif self.keep_dropped:
+                out.append(Decoded(frame, spec.name, spec.msgid, 0, 0, None, link, False, None, True))
         if i < n:
             self._bufs[link] = bytes(buf[i:])
         return out
@@ -457,7 +523,7 @@ class Decoder:
             return start
         msgid, sysid, compid, sid, st = hot
         clock = st._clock
-        if clock is None or st._last_raw is None:
+        if clock is None or st._last_raw is None or clock.run is not None:
             return start
         tl, ip = self.timeline, self._hot_ip
         extra, size = imurun.MESSAGES[msgid]
@@ -469,6 +535,7 @@ class Decoder:
             st._last_raw, st._last_t = int(ip[imurun.STREAM_LAST_RAW]), int(ip[imurun.STREAM_LAST_T])
             tl._latest = int(ip[imurun.LATEST])
             self.counts[SPECS[msgid].name] += j - start
+            self._rival = self._rival_imu = _NO_RIVAL
         return j
 
     @property
@@ -513,12 +580,12 @@ class Decoder:
         handler = self._handlers.get(spec.msgid)
         sample = None
         if handler is not None:
-            if sysid != self._vehicle:
-                if self._vehicle is None:
-                    self._vehicle = sysid
-            if sysid != self._vehicle or (self._vehicle_compid and compid != self._vehicle_compid):
+            if sysid != self._vehicle and not self._pick(sysid):
+                return None
+            if self._vehicle_compid and compid != self._vehicle_compid:
                 self.counts["other_vehicle"] += 1
                 return None
+            self._rival = _NO_RIVAL
             if plen < spec.size:
                 fields = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(spec.size - plen))
             else:
@@ -527,7 +594,11 @@ class Decoder:
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
-        if spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
+        if spec.msgid == 0:  # HEARTBEAT: an autopilot's (not a GCS's, not a companion's) confirms a vehicle
+            payload = frame[hlen:hlen + plen] + bytes(max(0, 9 - plen))
+            if payload[5] != mavlink2.MAV_AUTOPILOT_INVALID and payload[4] != mavlink2.MAV_TYPE_GCS:
+                self._autopilots.add(sysid)
+        elif spec.msgid == 2 and sysid == self._vehicle:  # SYSTEM_TIME: ties UNIX to boot time
             unix_us, boot_ms = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(max(0, spec.size - plen)))
             self.timeline.relate((sysid, compid), unix_us, boot_ms * 1000)
         elif spec.msgid == 76:  # COMMAND_LONG
@@ -564,7 +635,77 @@ class Decoder:
             return "GPS_GLOBAL_ORIGIN"
         return None
 
-    # --- stream selection ------------------------------------------------------------------
+    # --- vehicle and stream selection -------------------------------------------------------
+
+    def _pick(self, sysid: int) -> bool:
+        """Whether a sensor frame of ``sysid`` (not the vehicle) is taken: it becomes the vehicle.
+
+        The first sender heard is chosen at once; an autopilot (its HEARTBEAT says so) takes over
+        from a sender that is not one at its first frame, and any sender takes over from a
+        vehicle that fell silent once it has sent ``switch_frames`` frames in a row.
+        """
+        vehicle = self._vehicle
+        if vehicle is None:
+            self._vehicle = sysid
+            self.notices.append(("vehicle", f"vehicle: sysid {sysid}"))
+            return True
+        rival, n = self._rival
+        n = n + 1 if rival == sysid else 1
+        self._rival = (sysid, n)
+        if self._auto["vehicle"]:
+            why = None
+            if sysid in self._autopilots and vehicle not in self._autopilots:
+                why = "not an autopilot"
+            elif n >= self.config.switch_frames:
+                why = "silent"
+            if why is not None:
+                self._vehicle = sysid
+                self._rival = _NO_RIVAL
+                self.counts["vehicle_switch"] += 1
+                self.notices.append(("vehicle switch", f"vehicle: sysid {vehicle} {why}, switched to {sysid}"))
+                return True
+        if sysid not in self._warned:
+            self._warned.add(sysid)
+            self.notices.append(("second vehicle", f"second vehicle: sysid {sysid} ignored, using {vehicle}"))
+        self.counts["other_vehicle"] += 1
+        return False
+
+    def selection(self) -> str:
+        """The vehicle and streams in use, for the status line and the log."""
+        if self._vehicle is None:
+            return "vehicle -"
+        imu = f"{self._imu_sel}:{self._imu_id}" if self._imu_sel is not None else "-"
+        gnss = f"{self._gnss_sel}:{self._gnss_id}" if self._gnss_sel is not None else "-"
+        return f"vehicle {self._vehicle} {imu} {gnss}"
+
+    def _rival_frame(self, kind: str, key: tuple) -> bool:
+        """An unselected stream's frame: True if it takes over (it carried on while the
+        selected stream of its kind fell silent)."""
+        rival, n = getattr(self, "_rival_" + kind)
+        n = n + 1 if rival == key else 1
+        setattr(self, "_rival_" + kind, (key, n))
+        if not self._auto[kind] or n < self.config.switch_frames:
+            return False
+        name, _sysid, _compid, sensor_id = key
+        old = f"{self._imu_sel}:{self._imu_id}" if kind == "imu" else f"{self._gnss_sel}:{self._gnss_id}"
+        if kind == "imu":
+            self._imu_sel, self._imu_id = name, sensor_id
+        else:
+            self._gnss_sel, self._gnss_id = name, sensor_id
+        for k in [k for k in self._streams if self._kind_of(k[0]) == kind]:
+            del self._streams[k]  # chosen again on their next frame
+        setattr(self, "_rival_" + kind, _NO_RIVAL)
+        if kind == "imu":
+            self._hot = None
+        self.counts[f"{kind}_switch"] += 1
+        self.notices.append((f"{kind} switch", f"{kind}: {old} silent, switched to {name}:{sensor_id}"))
+        return True
+
+    @staticmethod
+    def _kind_of(name: str) -> str:
+        return "gnss" if name in ("GPS_RAW_INT", "GPS2_RAW", "GPS_INPUT") else \
+            "truth" if name in ("SIM_STATE", "HIL_STATE_QUATERNION") else "imu"
+
 
     def _stream(self, kind: str, key: tuple) -> Stream | None:
         """The timeline stream of a selected sensor stream, None if not selected (counted).
@@ -576,7 +717,12 @@ class Decoder:
         else:
             st = self._streams[key] = self._select(kind, *key)
         if st is None:
-            self.counts["unselected:" + key[0]] += 1
+            if kind != "truth" and self._rival_frame(kind, key):
+                st = self._streams[key] = self._select(kind, *key)
+            else:
+                self.counts["unselected:" + key[0]] += 1
+        elif kind == "gnss":
+            self._rival_gnss = _NO_RIVAL
         return st
 
     def _select(self, kind: str, name: str, sysid: int, compid: int, sensor_id: int) -> Stream | None:
@@ -594,7 +740,8 @@ class Decoder:
             ok = name == self._gnss_sel and sensor_id == self._gnss_id
         else:
             ok = True
-        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}") if ok else None
+        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}", untimed=name == "SIM_STATE") \
+            if ok else None
 
     # --- sensor messages -> samples ----------------------------------------------------------
     # Each returns the sample, None (frame delivered without one) or False (dropped, counted).
@@ -613,6 +760,7 @@ class Decoder:
         t = st.map(raw_us, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.IDS[name], sysid, compid, sensor_id, st)
         return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
 
@@ -638,6 +786,7 @@ class Decoder:
         t = st.map(t, self._rx_us)
         if t is None:
             return False
+        self._rival_imu = _NO_RIVAL
         self._hot = (imurun.RAW_IMU, sysid, compid, sid, st)
         mag = None
         if xm or ym or zm:
@@ -761,6 +910,28 @@ class Decoder:
         return GnssFix(tt, fix_type, lat_deg * _DEG, lon_deg * _DEG, alt, vel_ne, vel_d,
                        h, v, sa, None if sats == 255 else sats, yaw_rad, from_dop, gps_id)
 
+    def _wheel_distance(self, f: tuple, sysid: int, compid: int):
+        """WHEEL_DISTANCE (cumulative metres per wheel) -> the mean wheel's speed since the last."""
+        t, dist, count = f[0], f[1:17], f[17]
+        if not 1 <= count <= 16 or t == 0:
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        d = sum(dist[:count]) / count
+        if not math.isfinite(d):
+            self.counts["out_of_range:WHEEL_DISTANCE"] += 1
+            return False
+        key = (sysid, compid)
+        last, self._wheel_last[key] = self._wheel_last.get(key), (t, d)
+        if last is None or t <= last[0]:
+            return None
+        st = self._stream("odometer", ("WHEEL_DISTANCE", sysid, compid, 0))
+        if st is None:
+            return None
+        tt = st.map(t, self._rx_us)
+        if tt is None:
+            return False
+        return SpeedSample(tt, abs(d - last[1]) / ((t - last[0]) * 1e-6))
+
     def _truth(self, name: str, sysid: int, compid: int, raw_us: int, lat_deg: float,
                lon_deg: float, alt_m: float, vel: tuple, quat: tuple):
         vn, ve, vd = vel
@@ -849,6 +1020,17 @@ _EVENT_SEVERITY = {EventKind.ALIGNED: mavlink2.MAV_SEVERITY_INFO,
                    EventKind.INS_SUSPECT: mavlink2.MAV_SEVERITY_WARNING}
 
 
+_GPS_EPOCH_UNIX_US = 315_964_800_000_000  # 1980-01-06T00:00:00Z
+_GPS_LEAP_US = 18_000_000  # GPS - UTC since 2017-01-01
+_GPS_WEEK_US = 604_800_000_000
+
+
+def _never() -> Every:
+    e = Every(1.0)
+    e.next_us = 1 << 62
+    return e
+
+
 def _clamp_i16(v: float) -> int:
     return max(-INT16_MAX, min(INT16_MAX, int(round(v))))
 
@@ -884,13 +1066,23 @@ class Encoder:
         self._key = cfg.key_bytes()
         self.unix_offset_us = unix_offset_us
         self._seq = 0
+        self._text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self._sign_ts = 0
         self._pos_rate = Every(cfg.local_position_hz)
         self._status_rate = Every(cfg.estimator_status_hz)
         self._hb_rate = Every(cfg.heartbeat_hz)
+        self._origin_rate = Every(1.0 / cfg.origin_interval_s) if cfg.origin_interval_s > 0 else None
+        self._gps_input_rate = Every(cfg.gps_input_hz)
+        self._odom_frame = (mavlink2.MAV_FRAME_LOCAL_FRD if cfg.odometry_frame == "local_frd"
+                            else mavlink2.MAV_FRAME_LOCAL_NED)
+        self._odometry = cfg.odometry
+        self._gpi = cfg.global_position_int
         self._mode = NavMode.WAITING
         self._origin_alt_m: float | None = None
+        self.resets = 0  # position/velocity resets seen (ODOMETRY reset_counter)
+        self.satellites = 0  # of the last GNSS fix (GPS_INPUT)
         self.counts: Counter = Counter()
+        self.last: dict[str, bytes] = {}  # the last frame of each periodic output (REQUEST_MESSAGE)
 
     # --- frames ----------------------------------------------------------------------------
 
@@ -921,21 +1113,39 @@ class Encoder:
         self.counts[name] += 1
         return frame
 
+    def pack_fields(self, name: str, time_us: int, **fields) -> bytes:
+        """One frame of message ``name`` from named fields (missing ones 0; arrays as lists)."""
+        cls = mavlink2.mavlink_map[_BY_NAME[name].msgid]
+        values = []
+        for fname, n in zip(cls.ordered_fieldnames, cls.array_lengths):
+            v = fields.get(fname, 0)
+            if n and not isinstance(v, (bytes, str)):
+                values.extend(v if v != 0 else [0] * n)
+            else:
+                values.append(v.encode() if isinstance(v, str) else v)
+        return self.pack(name, tuple(values), time_us)
+
     # --- messages --------------------------------------------------------------------------
 
     def solution(self, sol: NavSolution) -> list[bytes]:
-        """LOCAL_POSITION_NED at its rate, plus ODOMETRY / GLOBAL_POSITION_INT if enabled.
+        """LOCAL_POSITION_NED at its rate, plus ODOMETRY / GLOBAL_POSITION_INT if enabled, and
+        GPS_INPUT at its own rate if enabled.
 
         Nothing while the solution has no position (waiting, aligning).
         """
-        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION) or not self._pos_rate.due(sol.time_us):
+        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
             return []
+        gi = self.gps_input(sol) if self.config.gps_input else []
+        if not self._pos_rate.due(sol.time_us):
+            return gi
         t = sol.time_us
         (x, y, z), (vx, vy, vz) = sol.pos_n, sol.vel_n
         out = [self.pack("LOCAL_POSITION_NED", ((t // 1000) & 0xFFFF_FFFF, x, y, z, vx, vy, vz), t)]
-        if self.config.odometry:
-            out.append(self._odometry(sol))
-        if self.config.global_position_int:
+        self.last["LOCAL_POSITION_NED"] = out[0]
+        if self._odometry:
+            out.append(self._odometry_frame(sol))
+            self.last["ODOMETRY"] = out[-1]
+        if self._gpi:
             yaw = self._yaw(sol.quat_nb)
             hdg = int(round(math.degrees(yaw) * 100)) % 36000
             rel = -z if self._origin_alt_m is None else sol.alt_m - self._origin_alt_m
@@ -944,14 +1154,14 @@ class Encoder:
                 int(round(math.degrees(sol.lon_rad) * 1e7)), int(round(sol.alt_m * 1000)),
                 int(round(rel * 1000)), _clamp_i16(vx * 100), _clamp_i16(vy * 100),
                 _clamp_i16(vz * 100), hdg), t))
-        return out
+        return out + gi
 
     @staticmethod
     def _yaw(q: tuple) -> float:
         w, x, y, z = q
         return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
-    def _odometry(self, sol: NavSolution) -> bytes:
+    def _odometry_frame(self, sol: NavSolution) -> bytes:
         mat_nb = quat_to_dcm(sol.quat_nb)
         rows = [[float(mat_nb[r][c]) for c in range(3)] for r in range(3)]
         vel_b = [sum(rows[r][c] * sol.vel_n[r] for r in range(3)) for c in range(3)]
@@ -969,8 +1179,39 @@ class Encoder:
         return self.pack("ODOMETRY", (
             t, *sol.pos_n, *sol.quat_nb, *vel_b, nan, nan, nan,
             *_upper_triangle(pose), *_upper_triangle(vel_cov),
-            mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_BODY_FRD, 0,
+            self._odom_frame, mavlink2.MAV_FRAME_BODY_FRD, self.resets & 0xFF,
             mavlink2.MAV_ESTIMATOR_TYPE_GPS_INS, quality), t)
+
+    def gps_input(self, sol: NavSolution) -> list[bytes]:
+        """GPS_INPUT at its rate (``codec.gps_input``): the solution as a receiver's fix.
+
+        Accuracies are the filter's 1-sigma: horizontal sqrt(sN^2 + sE^2), vertical sD,
+        speed the largest velocity sigma. 3D fix while aided, and in prediction mode while
+        the horizontal accuracy is within ``gps_input_max_hacc_m``; no fix otherwise (so the
+        autopilot stops trusting it). No DOPs (flagged ignored): the filter has none. No yaw
+        (0): ArduPilot takes a yaw in GPS_INPUT as a dual-antenna heading, which ours is not.
+        GPS time from the UNIX time of the sample (``unix_offset_us``), when known.
+        """
+        if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION) or not self._gps_input_rate.due(sol.time_us):
+            return []
+        t = sol.time_us
+        sn, se, sd = sol.pos_sigma_m
+        hacc = math.hypot(sn, se)
+        fix = 3 if hacc <= self.config.gps_input_max_hacc_m else 1
+        week = week_ms = 0
+        if self.unix_offset_us:
+            gps_us = t + self.unix_offset_us - _GPS_EPOCH_UNIX_US + _GPS_LEAP_US
+            week, rem = divmod(gps_us, _GPS_WEEK_US)
+            week_ms = rem // 1000
+        frame = self.pack_fields(
+            "GPS_INPUT", t, time_usec=t, gps_id=self.config.gps_input_id,
+            ignore_flags=_GI_HDOP | _GI_VDOP, time_week_ms=week_ms, time_week=week, fix_type=fix,
+            lat=int(round(math.degrees(sol.lat_rad) * 1e7)), lon=int(round(math.degrees(sol.lon_rad) * 1e7)),
+            alt=sol.alt_m, vn=sol.vel_n[0], ve=sol.vel_n[1], vd=sol.vel_n[2],
+            speed_accuracy=max(sol.vel_sigma_m_s), horiz_accuracy=hacc, vert_accuracy=sd,
+            satellites_visible=min(self.satellites, 255))
+        self.last["GPS_INPUT"] = frame
+        return [frame]
 
     def status(self, st: FilterStatus, sol: NavSolution | None = None) -> list[bytes]:
         """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies).
@@ -979,6 +1220,7 @@ class Encoder:
         hand both over as it has them, and is not needed.
         """
         self._mode = st.mode
+        self.resets = max(self.resets, st.resets)
         if not self._status_rate.due(st.time_us):
             return []
         flags = _MODE_FLAGS.get(st.mode, 0)
@@ -988,9 +1230,11 @@ class Encoder:
             flags |= EST_GPS_GLITCH
         if st.ins_suspect:
             flags |= EST_ACCEL_ERROR
-        return [self.pack("ESTIMATOR_STATUS", (
+        frame = self.pack("ESTIMATOR_STATUS", (
             st.time_us, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, 0.0, 0.0, 0.0,
-            st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)]
+            st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)
+        self.last["ESTIMATOR_STATUS"] = frame
+        return [frame]
 
     def origin(self, lat_rad: float, lon_rad: float, alt_m: float, time_us: int) -> bytes:
         """GPS_GLOBAL_ORIGIN (send once the origin is set, and on request)."""
@@ -999,8 +1243,56 @@ class Encoder:
             int(round(math.degrees(lat_rad) * 1e7)), int(round(math.degrees(lon_rad) * 1e7)),
             int(round(alt_m * 1000)), time_us), time_us)
 
+    def origin_due(self, time_us: int) -> bool:
+        """Whether GPS_GLOBAL_ORIGIN is due again (``origin_interval_s``)."""
+        return self._origin_rate is not None and self._origin_rate.due(time_us)
+
+    def next_origin_us(self) -> int:
+        """The earliest time at which :meth:`origin_due` is True (-1: the next; never if off)."""
+        return self._origin_rate.next_us if self._origin_rate is not None else 1 << 62
+
+    def set_interval(self, name: str, interval_us: int) -> bool:
+        """A peer's SET_MESSAGE_INTERVAL for one of our outputs: ``interval_us`` > 0 that period,
+        0 the configured default, -1 off (the position messages go off with
+        LOCAL_POSITION_NED's rate). False for a message we do not send periodically."""
+        cfg = self.config
+        default = {"LOCAL_POSITION_NED": cfg.local_position_hz, "ODOMETRY": cfg.local_position_hz,
+                   "ESTIMATOR_STATUS": cfg.estimator_status_hz, "HEARTBEAT": cfg.heartbeat_hz,
+                   "GPS_INPUT": cfg.gps_input_hz, "GLOBAL_POSITION_INT": cfg.local_position_hz,
+                   "GPS_GLOBAL_ORIGIN": 1.0 / cfg.origin_interval_s if cfg.origin_interval_s else 0.0}
+        if name not in default:
+            return False
+        hz = default[name] if interval_us == 0 else (1e6 / interval_us if interval_us > 0 else -1.0)
+        on = hz >= 0 and not (name == "GPS_GLOBAL_ORIGIN" and hz == 0)
+        rate = Every(hz) if on else None
+        if name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ODOMETRY"):
+            # they share one rate grid: a rate for one sets it, "off" turns that one off
+            if name == "ODOMETRY":
+                self._odometry = on
+            elif name == "GLOBAL_POSITION_INT":
+                self._gpi = on
+            if on:
+                self._pos_rate = rate
+            elif name == "LOCAL_POSITION_NED":
+                self._pos_rate = _never()
+        elif name == "ESTIMATOR_STATUS":
+            self._status_rate = rate or _never()
+        elif name == "HEARTBEAT":
+            self._hb_rate = rate or _never()
+        elif name == "GPS_INPUT":
+            self._gps_input_rate = rate or _never()
+        else:
+            self._origin_rate = rate
+        return True
+
+    def statustext(self, text: str, severity: int, time_us: int) -> bytes:
+        """STATUSTEXT of our own (the vehicle link's notes), cut to the 50 bytes it holds."""
+        return self.pack("STATUSTEXT", (severity, text.encode("utf-8", "replace")[:50], 0, 0), time_us)
+
     def next_solution_us(self) -> int:
         """The earliest solution time at which :meth:`solution` sends anything (-1: the next)."""
+        if self.config.gps_input:
+            return min(self._pos_rate.next_us, self._gps_input_rate.next_us)
         return self._pos_rate.next_us
 
     def next_heartbeat_us(self) -> int:
@@ -1011,21 +1303,49 @@ class Encoder:
         """HEARTBEAT at its rate; custom_mode carries the NavMode."""
         if not self._hb_rate.due(time_us):
             return []
-        return [self.pack("HEARTBEAT", (
-            int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
-            _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)]
+        return [self.heartbeat_frame(time_us)]
 
-    def event(self, ev: NavEvent) -> bytes:
-        """STATUSTEXT for a mode change (text cut to the 50 bytes the message holds)."""
-        text = (ev.text or ev.kind.value).encode("utf-8", "replace")[:50]
+    def heartbeat_frame(self, time_us: int) -> bytes:
+        """One HEARTBEAT now, whatever its rate (an answer to REQUEST_MESSAGE)."""
+        return self.pack("HEARTBEAT", (
+            int(self._mode), mavlink2.MAV_TYPE_ONBOARD_CONTROLLER, mavlink2.MAV_AUTOPILOT_INVALID, 0,
+            _MODE_STATE.get(self._mode, mavlink2.MAV_STATE_STANDBY), 3), time_us)
+
+    def event(self, ev: NavEvent) -> list[bytes]:
+        """STATUSTEXT frames for a mode change: one for a text of up to 50 bytes; a longer one
+        in MAVLink 2 chunks of 50 sharing a non-zero ``id``, numbered by ``chunk_seq``, the
+        last shorter than 50 (an empty one after a text that fills its last chunk), as
+        QGroundControl and MAVProxy join them."""
+        if ev.kind == EventKind.RESET:
+            self.resets += 1
+        text = ev.text or ev.kind.value
         # an event kind added later still goes out, as INFO
         severity = _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO)
-        return self.pack("STATUSTEXT", (severity, text, 0, 0), ev.time_us)
+        chunks = _utf8_chunks(text, 50)
+        if len(chunks) == 1:
+            return [self.pack("STATUSTEXT", (severity, chunks[0], 0, 0), ev.time_us)]
+        if len(chunks[-1]) == 50:
+            chunks.append(b"")
+        self._text_id = self._text_id % 0xFFFF + 1
+        return [self.pack("STATUSTEXT", (severity, c, self._text_id, k), ev.time_us) for k, c in enumerate(chunks)]
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:
         """COMMAND_ACK, e.g. for a MAV_CMD_REQUEST_MESSAGE we answered (result 0 = accepted)."""
         return self.pack("COMMAND_ACK", (command, result, 0, 0, target_sysid, target_compid), time_us)
+
+
+def _utf8_chunks(text: str, size: int) -> list[bytes]:
+    """``text`` as UTF-8 in pieces of at most ``size`` bytes, none splitting a character."""
+    out, cur = [], b""
+    for ch in text:
+        b = ch.encode("utf-8", "replace")
+        if len(cur) + len(b) > size:
+            out.append(cur)
+            cur = b""
+        cur += b
+    out.append(cur)
+    return out
 
 
 def decode_message(frame: bytes):
