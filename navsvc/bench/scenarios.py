@@ -140,7 +140,7 @@ def score(name: str, seeds: int, quick: bool = False) -> dict:
     out = {"scenario": name, "seeds": seeds}
     for k in cards[0]:
         vals = [c[k] for c in cards]
-        if k in ("outage_end_m", "outage_end_3sigma", "aided_after_s"):
+        if k in ("outage_end_m", "outage_end_3sigma"):
             out[k] = [v for c in vals for v in c]
         else:
             out[k] = float(np.nanmean(vals)) if not all(np.isnan(vals)) else float("nan")
@@ -150,8 +150,8 @@ def score(name: str, seeds: int, quick: bool = False) -> dict:
     out["outage_end_max_m"] = float(ends.max()) if ends.size else float("nan")
     out["outage_end_in_3sigma_pct"] = float(100 * inside.mean()) if inside.size else float("nan")
     out["outages"] = int(ends.size)
-    aided = np.array(out.pop("aided_after_s"))
-    out["aided_after_max_s"] = float(aided.max()) if aided.size else float("nan")
+    aided = [c["aided_after_max_s"] for c in cards if not math.isnan(c["aided_after_max_s"])]
+    out["aided_after_max_s"] = float(max(aided)) if aided else float("nan")
     return out
 
 
@@ -177,6 +177,8 @@ def card(fl: Flight, outages, glitches) -> dict:
     fused = sorted(f.time_us for f, r in fl.fixes if r.outcome in (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED))
     aided = []
     for _, b in outages:
+        if not t.size or b > t[-1]:  # the run ends inside the outage
+            continue
         k = np.searchsorted(fused, b)
         aided.append((fused[k] - b) / 1e6 if k < len(fused) else float("inf"))
     return {
@@ -193,7 +195,7 @@ def card(fl: Flight, outages, glitches) -> dict:
         "rejected_good_pct": float(100.0 * rej_out / max(n_out, 1)),
         "resets": float(fl.nav.resets),
         "nees6_mean": float(np.mean(fl.nees)) if fl.nees.size else float("nan"),
-        "aided_after_s": aided,
+        "aided_after_max_s": float(max(aided)) if aided else float("nan"),
     }
 
 

@@ -43,7 +43,7 @@ def test_realistic_profile_meets_the_issue_targets(name):
     # THEN at least 90 % of outage ends are inside the filter's own 3 sigma
     assert np.mean(c["outage_end_3sigma"]) >= 0.9
     # AND GPS aids again within 1 s of each outage's end
-    assert max(c["aided_after_s"]) <= 1.0
+    assert c["aided_after_max_s"] <= 1.0
     # AND the filter knows its accuracy: NEES (6-dof) between 3 and 12
     assert 3.0 <= c["nees6_mean"] <= 12.0
     # AND the survey targets hold: 30 s outages end with a median error <= 15 m
