@@ -481,9 +481,21 @@ def table_rows(results: list[dict]) -> tuple[list[str], list[dict]]:
     cols: list[str] = []
     for r in results:
         cols += [k for k in r.get("row", {}) if k not in cols]
+    # logs with different references: the comparisons side by side (navsvc against the truth, then
+    # against each reference, then each reference against the truth), the rest as they came
+    metric = ("_h_rms_m", "_h_max_m", "_v_rms_m")
+    cmp_cols = sorted((c for c in cols if _comparison(c)), key=lambda c: (
+        not c.startswith("vs_truth_"), not c.startswith("vs_"), c.rsplit("_", 3)[0],
+        next((i for i, m in enumerate(metric) if c.endswith(m)), len(metric)), c))
+    rest = [c for c in cols if not _comparison(c)]
+    cols = rest[:1] + cmp_cols + rest[1:] if rest[:1] == ["duration_s"] else cmp_cols + rest
     rows = [{"name": r["name"], "status": r["status"], **r.get("row", {}), "error": r.get("error", "")}
             for r in results]
     return ["name", "status", *cols, "error"], rows
+
+
+def _comparison(col: str) -> bool:
+    return col.startswith("vs_") or "_vs_" in col
 
 
 def to_json(b: BatchResult) -> dict:
