@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, InputError, LinkError, NavsvcError
+from .errors import ConfigError, LinkError, NavsvcError, UsageError
 
 INSTALL_HINT = "navsvc batch needs Ray: pip install 'navsvc[batch]' (or pip install -e '.[batch]' in a checkout)"
 LOG = "log"
@@ -89,13 +89,13 @@ def log_tasks(inputs, out_dir, *, overrides=(), gps_outages=(), report=False) ->
             files += found
         elif p.is_file():
             if p.suffix.lower() not in types:
-                raise InputError(f"{p}: unknown log type (navsvc replay reads {', '.join(types)})")
+                raise UsageError(f"{p}: unknown log type (navsvc replay reads {', '.join(types)})")
             files.append(p)
         else:
-            raise InputError(f"{p}: no such file or folder")
+            raise UsageError(f"{p}: no such file or folder")
     resolved = sorted({f.resolve() for f in files})
     if not resolved:
-        raise InputError("no logs found in " + " ".join(map(str, inputs)) + f" (looked for {', '.join(types)})")
+        raise UsageError("no logs found in " + " ".join(map(str, inputs)) + f" (looked for {', '.join(types)})")
     root = Path(os.path.commonpath([f.parent for f in resolved]))
     return [Task(f.relative_to(root).as_posix(), LOG, str(f), overrides=tuple(overrides),
                  gps_outages=tuple(tuple(o) for o in gps_outages), report=report, size=f.stat().st_size)

@@ -17,7 +17,7 @@ import pytest
 from navsvc import batch
 from navsvc.batch import LOG, Task, consistency, log_tasks, markdown, run_batch, seed_tasks, to_csv, to_json
 from navsvc.cli import main
-from navsvc.errors import InputError
+from navsvc.errors import UsageError
 
 GOLDEN = Path(__file__).resolve().parents[1] / "golden" / "survey-30s.mcap"
 SITL_LOG = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl" / "00000003.BIN"
@@ -63,9 +63,9 @@ def test_tasks_are_named_by_their_path_below_the_common_folder_and_skip_the_outp
     names = [t.name for t in log_tasks([inside], out)]
     assert names == ["a/flight.mcap", "b/broken.mcap", "b/flight.mcap"]
     assert [t.name for t in log_tasks([fleet / "a" / "flight.mcap"], tmp_path)] == ["flight.mcap"]
-    with pytest.raises(InputError, match="unknown log type"):
+    with pytest.raises(UsageError, match="unknown log type"):
         log_tasks([fleet / "b" / "notes.txt"], tmp_path)
-    with pytest.raises(InputError, match="no such file"):
+    with pytest.raises(UsageError, match="no such file"):
         log_tasks([fleet / "nope.BIN"], tmp_path)
 
 
@@ -195,9 +195,10 @@ def test_without_ray_the_command_says_how_to_install_it(monkeypatch, capsys, fle
     (["FLEET", "--set", "filter.nope=1"], "nope"),
     (["FLEET", "--gps-outage", "5"], "START:END"),
     (["FLEET", "--workers", "0"], "--workers 0"),
+    (["NOPE"], "no such file or folder"),
 ])
 def test_usage_errors_exit_2_with_one_line(argv, says, capsys, fleet, tmp_path):
-    argv = [str(fleet) if a == "FLEET" else a for a in argv]
+    argv = [str(fleet) if a == "FLEET" else str(tmp_path / "nope.BIN") if a == "NOPE" else a for a in argv]
     assert main(["batch", *argv, "-o", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0], err
