@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ConfigError, InputError, LinkError, NavsvcError
+from .errors import ConfigError, LinkError, NavsvcError, UsageError
 
 INSTALL_HINT = "navsvc batch needs Ray: pip install 'navsvc[batch]' (or pip install -e '.[batch]' in a checkout)"
 LOG = "log"
@@ -89,13 +89,13 @@ def log_tasks(inputs, out_dir, *, overrides=(), gps_outages=(), report=False) ->
             files += found
         elif p.is_file():
             if p.suffix.lower() not in types:
-                raise InputError(f"{p}: unknown log type (navsvc replay reads {', '.join(types)})")
+                raise UsageError(f"{p}: unknown log type (navsvc replay reads {', '.join(types)})")
             files.append(p)
         else:
-            raise InputError(f"{p}: no such file or folder")
+            raise UsageError(f"{p}: no such file or folder")
     resolved = sorted({f.resolve() for f in files})
     if not resolved:
-        raise InputError("no logs found in " + " ".join(map(str, inputs)) + f" (looked for {', '.join(types)})")
+        raise UsageError("no logs found in " + " ".join(map(str, inputs)) + f" (looked for {', '.join(types)})")
     root = Path(os.path.commonpath([f.parent for f in resolved]))
     return [Task(f.relative_to(root).as_posix(), LOG, str(f), overrides=tuple(overrides),
                  gps_outages=tuple(tuple(o) for o in gps_outages), report=report, size=f.stat().st_size)
@@ -481,9 +481,21 @@ def table_rows(results: list[dict]) -> tuple[list[str], list[dict]]:
     cols: list[str] = []
     for r in results:
         cols += [k for k in r.get("row", {}) if k not in cols]
+    # logs with different references: the comparisons side by side (navsvc against the truth, then
+    # against each reference, then each reference against the truth), the rest as they came
+    metric = ("_h_rms_m", "_h_max_m", "_v_rms_m")
+    cmp_cols = sorted((c for c in cols if _comparison(c)), key=lambda c: (
+        not c.startswith("vs_truth_"), not c.startswith("vs_"), c.rsplit("_", 3)[0],
+        next((i for i, m in enumerate(metric) if c.endswith(m)), len(metric)), c))
+    rest = [c for c in cols if not _comparison(c)]
+    cols = rest[:1] + cmp_cols + rest[1:] if rest[:1] == ["duration_s"] else cmp_cols + rest
     rows = [{"name": r["name"], "status": r["status"], **r.get("row", {}), "error": r.get("error", "")}
             for r in results]
     return ["name", "status", *cols, "error"], rows
+
+
+def _comparison(col: str) -> bool:
+    return col.startswith("vs_") or "_vs_" in col
 
 
 def to_json(b: BatchResult) -> dict:
