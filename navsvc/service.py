@@ -808,7 +808,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         # the live view is fed by the logger: without a log it writes to nowhere
         logger = McapLogger.from_config(log if log is not None else os.devnull, config.log, meta, mirror=live)
     pipe = Pipeline(config, logger, send if links else None)
-    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit)
+    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit, clock=clock)
     if link is not None:
         pipe.listener = vehicle.on_decoded
         pipe.hold = vehicle.hold
