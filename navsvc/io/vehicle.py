@@ -56,7 +56,7 @@ from collections.abc import Callable, Iterable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from ..types import ImuSample
+from ..types import GnssFix, ImuSample, TruthSample
 from . import vehicleparams
 from .codec import Decoded, Decoder
 
@@ -152,7 +152,7 @@ class VehicleClient:
         """Whether sample ``s`` is held back from the filter (Pipeline.hold): every sample while
         the vehicle's parameters are awaited (truth too: a sample let by would move the
         pipeline's time past the held ones)."""
-        if self.params_done:
+        if self.params_done or not isinstance(s, (ImuSample, GnssFix, TruthSample)):
             return False
         if not self._held:
             self._first_held = self._clock()  # the wait for an autopilot counts from the first sample

@@ -176,8 +176,10 @@ def test_garbage_and_good_frames_in_one_datagram_over_udp():
     result = {}
 
     def go():
-        result["s"] = run(load_config(), in_link=link, out_links=[], log=None, quiet=True, fast=True,
-                          duration_s=2.9)
+        # (no wait for the vehicle's parameters: held samples would move no time on before the
+        # 2.9 s of wall time that end a run that never saw its data start)
+        result["s"] = run(load_config(overrides=["codec.read_params=false"]), in_link=link, out_links=[], log=None,
+                          quiet=True, fast=True, duration_s=2.9)
 
     th = threading.Thread(target=go)
     th.start()
