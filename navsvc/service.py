@@ -934,7 +934,9 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
         if duration_s is not None and pipe.first_us is not None and \
                 pipe.now_us - pipe.first_us >= duration_s * 1e6:
             break
-        if duration_s is not None and pipe.first_us is None and now - start > duration_s:
+        # a source silent for as long as the run was to last has ended it (or one that never started)
+        if duration_s is not None and (pipe.first_us is None and now - start > duration_s
+                                       or pipe.first_us is not None and silent > max(5.0, duration_s)):
             break
 
 
