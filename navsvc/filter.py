@@ -60,7 +60,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth, geomag
+from . import earth, geomag, magnetometer
 from .config import build, param, section
 from .errors import ConfigError
 from .alignment import Levelling, course_heading, initial_heading
@@ -212,6 +212,27 @@ class ConstraintConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class MagConfig:
+    enabled: bool = param(True, doc="fuse the magnetometer's heading after alignment, when the declination is known "
+                                    "(set, or the World Magnetic Model's for a known date); the alignment's heading "
+                                    "is align.use_mag")
+    rate_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0,
+                           doc="rate of the heading updates (a local disturbance is not white: fused faster, "
+                               "it would be believed too much)")
+    heading_sigma_rad: float = param(0.1, unit="rad", lo=1e-4, hi=3.2, doc="1-sigma of a magnetometer heading")
+    strength_tol: float = param(0.2, lo=0.01, hi=10.0,
+                                doc="a field whose strength is off the expected by more than this fraction is "
+                                    "interference, not fused")
+    dip_tol_rad: float = param(0.15, unit="rad", lo=1e-3, hi=3.2,
+                               doc="the same for the field's dip angle")
+    course_tol_rad: float = param(0.5, unit="rad", lo=0.01, hi=3.2,
+                                  doc="a car or plane faster than course_min_speed heads where it goes: a magnetic "
+                                      "heading further than this from the GPS course is interference")
+    course_min_speed: float = param(5.0, unit="m/s", lo=0.1, hi=100.0, doc="speed for that check")
+    max_age_s: float = param(0.25, unit="s", lo=0.001, hi=10.0, doc="an older magnetometer sample is not fused")
+
+
+@dataclass(frozen=True, slots=True)
 class PaperConfig:
     drift_beta: float = param(1.0 / 300.0, unit="1/s", lo=1e-7, hi=100.0, doc="gyro drift Gauss-Markov rate (beta)")
     drift_sigma: float = param(2e-3, unit="rad/s", lo=1e-9, hi=1.0, doc="gyro drift Gauss-Markov sigma (A)")
@@ -230,6 +251,7 @@ class FilterConfig:
     gate: GateConfig = section(GateConfig)
     align: AlignConfig = section(AlignConfig)
     constraints: ConstraintConfig = section(ConstraintConfig)
+    mag: MagConfig = section(MagConfig)
     paper: PaperConfig = section(PaperConfig)
 
     @classmethod
@@ -297,7 +319,19 @@ class Navigator:
         self._cons_gates = {name: Gate(dof, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0) for name, dof in
                             (("zupt", 3), ("zaru", 3), ("nhc_lat", 1), ("nhc_vert", 1), ("odometer", 1))}
         self._speed: SpeedSample | None = None
-        self._fix_speed = (-1, 0.0)  # (time, ground speed) of the last fix with a velocity
+        self._fix_speed = (-1, 0.0, 0.0)  # (time, ground speed, course) of the last fix with a velocity
+        # the magnetometer in flight: the latest sample (time, field), the declination (None: not
+        # known, no fusion) and the expected field, both set at alignment
+        self._mag_on = cfg.mag.enabled and cfg.model == "full"
+        self._mag: tuple | None = None
+        self._mag_used_us = -1
+        self._next_mag_us = 0
+        self._mag_period_us = int(round(1e6 / cfg.mag.rate_hz))
+        self._mag_gate = Gate(1, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0)
+        self._decl: float | None = None
+        self._field: magnetometer.FieldCheck | None = None
+        self.mag_fused = 0
+        self._mag_ratio = 0.0
         self.aiding: collections.Counter = collections.Counter()  # constraint updates fused, by kind
         self._constraints_on = c.enabled and cfg.model == "full"  # (the paper's model is kept as published)
         self._gnss_fix = GnssPosVel(self.model, cfg.gps)
@@ -385,6 +419,8 @@ class Navigator:
             return None
         self._last_imu_us = t
         self._last_gyro = g
+        if s.mag_b is not None and self._mag_on:
+            self._mag = (t, s.mag_b)
         ins = self.ins
         if ins is None:
             self._lvl.add(s, self.config.align)
@@ -418,7 +454,8 @@ class Navigator:
         if self.mode == NavMode.AIDED and t - self._last_fused_us > self._timeout_us:
             self._enter_prediction(t, EventKind.GPS_LOST, f"no GPS fix for {self.config.gps.timeout_s:g} s")
 
-    def add_imu_run(self, time_us: np.ndarray, gyro_b: np.ndarray, accel_b: np.ndarray, start: int, stop: int) -> int:
+    def add_imu_run(self, time_us: np.ndarray, gyro_b: np.ndarray, accel_b: np.ndarray, start: int, stop: int,
+                    mag_b: np.ndarray | None = None) -> int:
         """Integrate samples ``start``..``stop - 1`` of a block for as long as :meth:`add_imu`
         would only integrate them, up to the first at which a covariance step or the GPS
         timeout falls due (one kernel call, no Python per sample).
@@ -428,6 +465,8 @@ class Navigator:
         time_us : int64 array
         gyro_b, accel_b : (n, 3) float arrays
             As in :class:`ImuSample`.
+        mag_b : (n, 3) float array, optional
+            The magnetometer, NaN where a sample has none.
 
         Returns
         -------
@@ -452,7 +491,18 @@ class Navigator:
             self._backward = 0
             self._held = None  # the kernel took a sample within the steps
             self._last_gyro = tuple(gyro_b[i - 1].tolist())
+            if mag_b is not None:
+                self._take_mag_run(time_us, mag_b, start, i)
         return i
+
+    def _take_mag_run(self, time_us: np.ndarray, mag_b: np.ndarray, start: int, stop: int) -> None:
+        """The last magnetometer sample of those a run took (rows of NaN have none)."""
+        if not self._mag_on:
+            return
+        have = np.flatnonzero(~np.isnan(mag_b[start:stop, 0]))
+        if have.size:
+            j = start + int(have[-1])
+            self._mag = (int(time_us[j]), tuple(mag_b[j].tolist()))
 
     def _next_step_us(self) -> int:
         due = self._last_cov_us + self._cov_period_us
@@ -517,7 +567,7 @@ class Navigator:
             pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
             vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
             fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets,
-            ins_suspect=self.gnss.suspect(t))
+            ins_suspect=self.gnss.suspect(t), mag_test_ratio=self._mag_ratio)
 
     def drain_events(self) -> list[NavEvent]:
         """Mode changes since the last call."""
@@ -559,6 +609,8 @@ class Navigator:
             out["q_scale"] = self._q_scale.scale
         if self.aiding:
             out["constraints_fused"] = dict(self.aiding)
+        if self.mag_fused:
+            out["mag_fused"] = self.mag_fused
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
         return out
 
@@ -602,7 +654,10 @@ class Navigator:
                              np.array(force_b), np.array(rate_b))
             phi, qd = self.model.transition(point, dt)
             self.kf.predict(phi, qd)
-        if motion is not None and self._constrain(*motion) and not self._cascade:
+        fused = motion is not None and self._constrain(*motion)
+        if self._mag_on and self._fuse_mag():
+            fused = True
+        if fused and not self._cascade:
             self._feedback()
         self._record()
         self._refresh_outputs()
@@ -699,7 +754,8 @@ class Navigator:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
         roll, pitch = lvl.level()
         sig_h, sig_v, sig_vel = self._gnss_fix.sigmas(f)
-        heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel, self._declination(f))
+        decl = self._declination(f)
+        heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel, 0.0 if decl is None else decl)
         if heading is None:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelled, waiting for heading")
         q = euler_to_quat(roll, pitch, heading.yaw)
@@ -722,6 +778,7 @@ class Navigator:
                     from_fix=True)
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
+        self._expect_field(f, decl)
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, "aligned: levelled, heading from %s %.1f deg"
                                      % (heading.source, math.degrees(heading.yaw))))
         return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {heading.source}")
@@ -762,7 +819,7 @@ class Navigator:
         self._bound_receiver_error(f)
         has_vel = f.vel_ne is not None
         if has_vel:
-            self._fix_speed = (f.time_us, math.hypot(*f.vel_ne))
+            self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
         sig_h, sig_v, sig_vel = meas.sigmas(f)
         gap_s = ctl.take_jump()
         if gap_s is not None:
@@ -849,20 +906,80 @@ class Navigator:
         self._last_report = rep
         return rep
 
-    def _declination(self, f: GnssFix) -> float:
+    def _declination(self, f: GnssFix) -> float | None:
         """``align.mag_declination_rad`` where it is set (not 0); else the World Magnetic Model's
-        at the fix, once :meth:`set_date` has told the date (the filter has no clock)."""
+        at the fix, once :meth:`set_date` has told the date (the filter has no clock); else None
+        (not known: the alignment takes 0)."""
         a = self.config.align
-        if a.mag_declination_rad != 0.0 or self._year is None or not a.declination_from_model:
+        if a.mag_declination_rad != 0.0:
             return a.mag_declination_rad
+        if self._year is None or not a.declination_from_model:
+            return None
         try:
             d = geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, self._year)
         except ValueError:  # a date or place outside the model
             self.rejected["align: no magnetic model for this date or place"] += 1
-            return 0.0
+            return None
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                      "magnetic declination %.1f deg (WMM)" % math.degrees(d)))
         return d
+
+    def _expect_field(self, f: GnssFix, decl: float | None) -> None:
+        """At alignment: the declination the magnetometer's heading is fused with (in flight only
+        where it is known: an unknown one would pull a heading that the GPS has right off by it),
+        and the field expected, the model's for a known date (else the first one read)."""
+        self._decl = decl
+        if not self._mag_on or decl is None:
+            return
+        expected = None
+        if self._year is not None:
+            try:
+                expected = geomag.field_ned(f.lat_rad, f.lon_rad, f.alt_m, self._year)
+            except ValueError:
+                pass
+        m = self.config.mag
+        self._field = magnetometer.FieldCheck(m.strength_tol, m.dip_tol_rad, expected)
+
+    def _fuse_mag(self) -> bool:
+        """The magnetometer's heading, when a fresh sample is due and its field is the Earth's
+        (:mod:`navsvc.magnetometer`); True if fused."""
+        ins, m = self.ins, self.config.mag
+        t = ins.time_us
+        if self._mag is None or t < self._next_mag_us or self._decl is None:
+            return False
+        tm, mag_b = self._mag
+        if tm <= self._mag_used_us or t - tm > m.max_age_s * 1e6:
+            return False
+        self._next_mag_us = t + self._mag_period_us
+        self._mag_used_us = tm
+        if not all(math.isfinite(v) for v in mag_b):
+            self.rejected["mag: non-finite value"] += 1
+            return False
+        mat = ins.mat_nb()
+        m_n = magnetometer.field_n(mat, mag_b)
+        why = self._field.reason(m_n)
+        y, H, groups = magnetometer.heading(self.model.to_full, m_n, self._decl, m.heading_sigma_rad)
+        if why is None and self.vehicle in ("car", "plane"):
+            fix_t, speed, course = self._fix_speed
+            if t - fix_t < 1_000_000 and speed >= m.course_min_speed:
+                mag_heading = math.atan2(mat[1, 0], mat[0, 0]) - y[0]
+                if abs(magnetometer.wrap(mag_heading - course)) > m.course_tol_rad:
+                    why = "mag: heading far from the GPS course (interference)"
+        if why is not None:
+            self.rejected[why] += 1
+            return False
+        kf = self.kf
+        fm = Formed.against(y, H, groups, kf.x, kf.P)
+        nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
+        res = self._mag_gate.test(nu_l, hph_l, groups[0].r_var)
+        self._nis["mag"] = res.nis
+        self._mag_ratio = res.test_ratio
+        if not res.passed:
+            self.rejected["mag: heading failed the gate"] += 1
+            return False
+        kf.update_rows(fm.nu, fm.hph, fm.pht, np.array([0]), np.array([groups[0].r_var]))
+        self.mag_fused += 1
+        return True
 
     def set_date(self, year: float) -> None:
         """The decimal year (from a wall clock or a log's GPS time), for the magnetic model."""
@@ -906,7 +1023,7 @@ class Navigator:
             # an IMU cannot tell rest from a smooth ride at constant velocity, nor a slow turn from
             # its bias: the INS (and a receiver that saw it moving a moment ago) must say it is slow
             vn, ve, vd = ins.vel_n
-            fix_t, fix_speed = self._fix_speed
+            fix_t, fix_speed, _ = self._fix_speed
             if rate is not None and vn * vn + ve * ve + vd * vd <= c.still_max_speed_m_s ** 2 and not (
                     t - fix_t < 1_000_000 and fix_speed > c.still_max_speed_m_s):
                 fused |= self._fuse_constraint(*zero_velocity(to_full, (vn, ve, vd), c.zupt_sigma_m_s))

@@ -274,7 +274,7 @@ class Pipeline:
         times = r.time_us[start:stop].tolist()
         k = start
         while k < stop:
-            k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop)
+            k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop, r.mag_b)
             # where the filter's steps fell due at the last sample taken, its outputs follow them
             steps = k2 > k and nav.steps_due()
             self._run_outputs(times, start, k, k2 - 1 if steps else k2)

@@ -178,6 +178,7 @@ class FilterStatus:
     fixes_rejected: int
     resets: int
     ins_suspect: bool = False  # resets so frequent lately that the IMU data look wrong
+    mag_test_ratio: float = 0.0  # of the last magnetometer heading
 
 
 @dataclass(frozen=True, slots=True)

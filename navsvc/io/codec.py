@@ -1231,7 +1231,7 @@ class Encoder:
         if st.ins_suspect:
             flags |= EST_ACCEL_ERROR
         frame = self.pack("ESTIMATOR_STATUS", (
-            st.time_us, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, 0.0, 0.0, 0.0,
+            st.time_us, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.mag_test_ratio, 0.0, 0.0,
             st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)
         self.last["ESTIMATOR_STATUS"] = frame
         return [frame]
