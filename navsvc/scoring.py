@@ -13,6 +13,7 @@ import numpy as np
 
 from . import metrics
 from .earth import LocalFrame
+from .schedule import Every
 from .types import NavMode, NavSolution, TruthSample
 
 _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
@@ -22,19 +23,19 @@ class TruthScore:
     """Accumulates position errors (NED, m) against truth, with the filter's own sigma."""
 
     def __init__(self, rate_hz: float = 20.0, max_dt_us: int = 2_500):
-        # scored at a fixed rate into a flat float array: an hour-long replay stays small
-        self.period_us = int(1e6 / rate_hz)
+        # scored at a fixed rate (the outputs' grid) into a flat float array: an hour-long replay
+        # stays small
+        self._rate = Every(rate_hz)
         self.max_dt_us = max_dt_us
-        self._next_us = 0
         self._rows = array("d")
         self._frame: LocalFrame | None = None
 
     def truth(self, t: TruthSample, sol: NavSolution | None, origin) -> None:
-        if t.time_us < self._next_us or sol is None or origin is None:
+        if t.time_us < self._rate.next_us or sol is None or origin is None:
             return
         if abs(sol.time_us - t.time_us) > self.max_dt_us or sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
             return
-        self._next_us = (t.time_us // self.period_us + 1) * self.period_us
+        self._rate.due(t.time_us)  # (a truth sample that cannot be scored leaves the epoch open)
         if self._frame is None or self._frame.origin != origin:
             self._frame = LocalFrame(origin)
         true_n = self._frame.ned(t.lat_rad, t.lon_rad, t.alt_m)

@@ -31,7 +31,8 @@ from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
-from .io.pacing import Every, Pacer
+from .io.pacing import Pacer
+from .schedule import Schedule
 from .scoring import TruthScore
 from .types import (FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, SpeedSample,
                     TruthSample)
@@ -107,9 +108,6 @@ _COUNTS_SCHEMA = {"type": "object", "additionalProperties": {"type": "integer"},
                   "description": "inputs dropped so far, by reason (codec reasons; filter:... for the filter's)"}
 
 
-_NEVER = 1 << 62
-
-
 class _RunBuffers:
     """Frame offsets and decoded samples of one block of :meth:`Pipeline.feed_frames`."""
 
@@ -143,23 +141,29 @@ class Pipeline:
         self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
         out = config.output
+        # every output rate, on one grid of sample time; by group, what the outputs after a sample
+        # wait for: "solution" (positioned solutions), "logged" (any solution), "pipeline" (the
+        # pipeline's time), "origin" (once the origin went out)
+        self.schedule = sch = Schedule()
         # with no link and no raw or decoded log, what goes out is only counted
         self.encoder = Encoder(config.codec, count_only=send is None and (
-            logger is None or not (out.log_raw or out.log_decoded)))
+            logger is None or not (out.log_raw or out.log_decoded)), schedule=sch)
         self.logger = logger
         self._send = send
         out = config.output
         self._log_raw = logger is not None and out.log_raw
         self._log_decoded = logger is not None and out.log_decoded
-        self._sol_every = Every(out.solution_log_hz)
-        self._truth_every = Every(out.solution_log_hz)
-        self._filter_every = Every(out.filter_log_hz) if out.filter_log_hz > 0 else None
-        self._counts_every = Every(1.0)
+        logged = "logged" if logger is not None else None
+        logged_now = "pipeline" if logger is not None else None
+        self._sol_every = sch.rate(out.solution_log_hz, logged)
+        self._truth_every = sch.rate(out.solution_log_hz)  # at truth samples' times
+        self._filter_every = sch.rate(out.filter_log_hz if out.filter_log_hz > 0 else None, logged_now)
+        self._counts_every = sch.rate(1.0, logged_now)
         # the status is computed as often as ESTIMATOR_STATUS goes out (0 Hz: every sample) and
         # logged at its own rate
         est_hz = config.codec.estimator_status_hz
-        self._status_every = Every(max(est_hz, out.status_log_hz) if est_hz > 0 else 0.0)
-        self._status_log_every = Every(out.status_log_hz)
+        self._status_every = sch.rate(max(est_hz, out.status_log_hz) if est_hz > 0 else 0.0, "pipeline")
+        self._status_log_every = sch.rate(out.status_log_hz)
         self.now_us = 0
         self.first_us: int | None = None
         self.solution: NavSolution | None = None
@@ -171,8 +175,8 @@ class Pipeline:
         self.score = TruthScore()
         # the positioned solution at 10 Hz of sample time when a list is set (replay compares it
         # with the log's own references)
-        self.track: list[NavSolution] | None = None
-        self._track_every = Every(10.0)
+        self._track: list[NavSolution] | None = None
+        self._track_every = sch.rate(10.0)
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
@@ -188,6 +192,17 @@ class Pipeline:
         self.listener = None  # called with every accepted frame after the pipeline's own handling
         self.hold = None  # True for a sample held back (a vehicle link awaiting the vehicle's parameters)
         self.note = ""  # what the status line adds (a vehicle link's warning)
+
+    @property
+    def track(self) -> list[NavSolution] | None:
+        return self._track
+
+    @track.setter
+    def track(self, track: list[NavSolution] | None) -> None:
+        self._track = track
+        self.schedule.remove(self._track_every, "solution")
+        if track is not None:
+            self.schedule.add(self._track_every, "solution")
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -342,17 +357,13 @@ class Pipeline:
         than count (-1: at once)."""
         if not self.origin_sent and self.nav.origin is not None:
             return -1, -1
-        due_sol = self.encoder.next_solution_us() if positioned else _NEVER
-        due_now = min(self._status_every.next_us, self.encoder.next_heartbeat_us())
+        sch = self.schedule
+        due_sol = sch.next_us("logged")
+        if positioned:
+            due_sol = min(due_sol, sch.next_us("solution"))
+        due_now = sch.next_us("pipeline")
         if self.origin_sent:
-            due_now = min(due_now, self.encoder.next_origin_us())
-        if positioned and self.track is not None:
-            due_sol = min(due_sol, self._track_every.next_us)
-        if self.logger:
-            due_sol = min(due_sol, self._sol_every.next_us)
-            due_now = min(due_now, self._counts_every.next_us)
-            if self._filter_every is not None:
-                due_now = min(due_now, self._filter_every.next_us)
+            due_now = min(due_now, sch.next_us("origin"))
         return due_sol, due_now
 
     def on_decoded(self, d: Decoded) -> None:
@@ -428,7 +439,7 @@ class Pipeline:
                 self.logger.status(st)
         if self.logger and self._counts_every.due(t):
             self.logger.json("/navsvc/rejections", t, self.rejections(), "navsvc.Rejections", _COUNTS_SCHEMA)
-        if self.logger and self._filter_every is not None and sol is not None and self._filter_every.due(t):
+        if self.logger and sol is not None and self._filter_every.due(t):
             self.logger.filter_inside(t, self.nav.inside())
         self._emit(self.encoder.heartbeat(t))
         self._events()
@@ -439,9 +450,9 @@ class Pipeline:
         if self._stale(sol):
             return
         self.solution = sol
-        if self.track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
+        if self._track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
                 and self._track_every.due(sol.time_us):
-            self.track.append(sol)
+            self._track.append(sol)
         self._emit(self.encoder.solution(sol))
         if self.logger and self._sol_every.due(sol.time_us):
             self.logger.solution(sol)

@@ -116,9 +116,9 @@ from ..config import param, section
 from ..earth import radii
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm
+from ..schedule import Schedule
 from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
                      TruthSample)
-from .pacing import Every
 from . import imurun
 from .timeline import Stream, Timeline, TimelineConfig
 
@@ -1025,12 +1025,6 @@ _GPS_LEAP_US = 18_000_000  # GPS - UTC since 2017-01-01
 _GPS_WEEK_US = 604_800_000_000
 
 
-def _never() -> Every:
-    e = Every(1.0)
-    e.next_us = 1 << 62
-    return e
-
-
 def _clamp_i16(v: float) -> int:
     return max(-INT16_MAX, min(INT16_MAX, int(round(v))))
 
@@ -1058,9 +1052,14 @@ class Encoder:
     count_only : bool
         Count the frames (``counts``) but build none: every method returns empty frames
         (a replay with no one to send to).
+    schedule : Schedule, optional
+        The run's schedule, where the rates go (group ``solution``: the position messages and
+        GPS_INPUT, due at solution times; ``pipeline``: HEARTBEAT; ``origin``: GPS_GLOBAL_ORIGIN's
+        repeats); by default the encoder's own.
     """
 
-    def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0, count_only: bool = False):
+    def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0, count_only: bool = False,
+                 schedule: Schedule | None = None):
         self.config = cfg = config or CodecConfig()
         self._count_only = count_only
         self._key = cfg.key_bytes()
@@ -1068,11 +1067,14 @@ class Encoder:
         self._seq = 0
         self._text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self._sign_ts = 0
-        self._pos_rate = Every(cfg.local_position_hz)
-        self._status_rate = Every(cfg.estimator_status_hz)
-        self._hb_rate = Every(cfg.heartbeat_hz)
-        self._origin_rate = Every(1.0 / cfg.origin_interval_s) if cfg.origin_interval_s > 0 else None
-        self._gps_input_rate = Every(cfg.gps_input_hz)
+        sch = schedule if schedule is not None else Schedule()
+        self._pos_rate = sch.rate(cfg.local_position_hz, "solution")
+        # asked by whoever makes the status (at this rate or faster), so in no group
+        self._status_rate = sch.rate(cfg.estimator_status_hz)
+        self._hb_rate = sch.rate(cfg.heartbeat_hz, "pipeline")
+        # group ``origin``: its grid starts with the first origin sent, and only then is it asked
+        self._origin_rate = sch.rate(1.0 / cfg.origin_interval_s if cfg.origin_interval_s > 0 else None, "origin")
+        self._gps_input_rate = sch.rate(cfg.gps_input_hz, "solution" if cfg.gps_input else None)
         self._odom_frame = (mavlink2.MAV_FRAME_LOCAL_FRD if cfg.odometry_frame == "local_frd"
                             else mavlink2.MAV_FRAME_LOCAL_NED)
         self._odometry = cfg.odometry
@@ -1245,11 +1247,7 @@ class Encoder:
 
     def origin_due(self, time_us: int) -> bool:
         """Whether GPS_GLOBAL_ORIGIN is due again (``origin_interval_s``)."""
-        return self._origin_rate is not None and self._origin_rate.due(time_us)
-
-    def next_origin_us(self) -> int:
-        """The earliest time at which :meth:`origin_due` is True (-1: the next; never if off)."""
-        return self._origin_rate.next_us if self._origin_rate is not None else 1 << 62
+        return self._origin_rate.due(time_us)
 
     def set_interval(self, name: str, interval_us: int) -> bool:
         """A peer's SET_MESSAGE_INTERVAL for one of our outputs: ``interval_us`` > 0 that period,
@@ -1264,25 +1262,24 @@ class Encoder:
             return False
         hz = default[name] if interval_us == 0 else (1e6 / interval_us if interval_us > 0 else -1.0)
         on = hz >= 0 and not (name == "GPS_GLOBAL_ORIGIN" and hz == 0)
-        rate = Every(hz) if on else None
+        rate = hz if on else None
+        # the rates change in place: the schedule that holds them sees the change
         if name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ODOMETRY"):
             # they share one rate grid: a rate for one sets it, "off" turns that one off
             if name == "ODOMETRY":
                 self._odometry = on
             elif name == "GLOBAL_POSITION_INT":
                 self._gpi = on
-            if on:
-                self._pos_rate = rate
-            elif name == "LOCAL_POSITION_NED":
-                self._pos_rate = _never()
+            if on or name == "LOCAL_POSITION_NED":
+                self._pos_rate.set_rate(rate)
         elif name == "ESTIMATOR_STATUS":
-            self._status_rate = rate or _never()
+            self._status_rate.set_rate(rate)
         elif name == "HEARTBEAT":
-            self._hb_rate = rate or _never()
+            self._hb_rate.set_rate(rate)
         elif name == "GPS_INPUT":
-            self._gps_input_rate = rate or _never()
+            self._gps_input_rate.set_rate(rate)
         else:
-            self._origin_rate = rate
+            self._origin_rate.set_rate(rate)
         return True
 
     def statustext(self, text: str, severity: int, time_us: int) -> list[bytes]:
@@ -1297,16 +1294,6 @@ class Encoder:
             chunks.append(b"")
         self._text_id = self._text_id % 0xFFFF + 1
         return [self.pack("STATUSTEXT", (severity, c, self._text_id, k), time_us) for k, c in enumerate(chunks)]
-
-    def next_solution_us(self) -> int:
-        """The earliest solution time at which :meth:`solution` sends anything (-1: the next)."""
-        if self.config.gps_input:
-            return min(self._pos_rate.next_us, self._gps_input_rate.next_us)
-        return self._pos_rate.next_us
-
-    def next_heartbeat_us(self) -> int:
-        """The earliest time at which :meth:`heartbeat` sends one (-1: the next)."""
-        return self._hb_rate.next_us
 
     def heartbeat(self, time_us: int) -> list[bytes]:
         """HEARTBEAT at its rate; custom_mode carries the NavMode."""

@@ -88,6 +88,7 @@ from .. import __version__
 from ..config import param
 from ..earth import radii
 from ..errors import LogError
+from ..schedule import Every
 from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from . import schemas
 from .mcapwrite import McapWriter
@@ -329,8 +330,9 @@ class McapLogger:
         self._last_flush_ns: int | None = None
         self._imu_every = imu_every
         self._imu_count = 0
-        self._fox_period_us = round(1e6 / foxglove_rate_hz) if foxglove_rate_hz > 0 else 0
-        self._fox_next_us: dict[str, int] = {}  # per group of Foxglove topics: when it is next due
+        # per group of Foxglove topics, on the outputs' grid of sample time
+        self._fox_solution = Every(foxglove_rate_hz)
+        self._fox_truth = Every(foxglove_rate_hz)
         self._truth: tuple[TruthSample | None, TruthSample | None] = (None, None)  # previous, latest
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -515,19 +517,12 @@ class McapLogger:
         self._json(f"/mavlink/{direction}/{mtype}", f"mavlink.{mtype}", schemas.mavlink_schema(type(msg)),
                    time_us, d)
 
-    def _foxglove_due(self, group: str, time_us: int) -> bool:
-        due = self._fox_next_us.get(group)
-        if due is not None and time_us < due:
-            return False
-        self._fox_next_us[group] = time_us + self._fox_period_us
-        return True
-
     def solution(self, sol: NavSolution) -> None:
         """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
         ``/navsvc/pose``, ``/tf`` and (with truth) ``/navsvc/error`` at ``foxglove_rate_hz``."""
         self._typed("/navsvc/solution", NavSolution, sol)
         t = sol.time_us
-        if not self._foxglove_due("solution", t):
+        if not self._fox_solution.due(t):
             return
         if self._truth[1] is not None and sol.mode in _POSITIONED:
             self._live_error(sol)
@@ -596,7 +591,7 @@ class McapLogger:
         """Ground truth on ``/truth``, and as a LocationFix on ``/truth/fix`` at ``foxglove_rate_hz``."""
         self._typed("/truth", TruthSample, t)
         self._truth = (self._truth[1], t)
-        if self._foxglove_due("truth", t.time_us):
+        if self._fox_truth.due(t.time_us):
             self._json("/truth/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t.time_us,
                        _location_fix(t.time_us, "truth", t.lat_rad, t.lon_rad, t.alt_m, None))
 

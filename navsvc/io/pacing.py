@@ -1,34 +1,12 @@
-"""Sample-time rates and wall-clock pacing: when to send or log, and when to let a frame go.
+"""Wall-clock pacing: when to let a recorded or simulated frame go.
 
-:class:`Every` decides on sample time alone (so a replay decides the same);
-:class:`Pacer` is the one place a recorded or simulated stream is held back to
-wall-clock speed.
+:class:`Pacer` is the one place a stream is held back to wall-clock speed. When an output is
+due is decided on sample time alone, in :mod:`navsvc.schedule`.
 """
 
 from __future__ import annotations
 
 import time
-
-
-class Every:
-    """True once per period of sample time; 0 Hz: always.
-
-    The due epochs stay on a fixed grid (multiples of the period), so a
-    replay of a log cut at any point picks the same epochs as the run.
-    """
-
-    __slots__ = ("period_us", "next_us")
-
-    def __init__(self, hz: float):
-        self.period_us = int(round(1e6 / hz)) if hz > 0 else 0
-        self.next_us = -1  # the earliest time that is due (-1: any)
-
-    def due(self, time_us: int) -> bool:
-        if time_us < self.next_us:
-            return False
-        if self.period_us:
-            self.next_us = (time_us // self.period_us + 1) * self.period_us
-        return True
 
 
 class Pacer:

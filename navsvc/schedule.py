@@ -1,0 +1,76 @@
+"""When a periodic output is due: one grid of sample time for every rate.
+
+Every rate of a run -- the MAVLink outputs (LOCAL_POSITION_NED, ESTIMATOR_STATUS, HEARTBEAT,
+GPS_INPUT, GPS_GLOBAL_ORIGIN), the log's topics, the Foxglove ones and the truth score -- is an
+:class:`Every`, due at the first sample at or after each multiple of its period. The due
+epochs therefore depend on sample time alone: a live run and its replay, or a replay of a log
+cut anywhere, pick the same epochs, and a rate that divides another's period falls on its
+epochs. A :class:`Schedule` holds the rates of one run by group, so that a batch of samples
+can be asked "when is anything of this group due next?" without knowing who wants what.
+
+No clock, no I/O: the pure core may use it too.
+"""
+
+from __future__ import annotations
+
+NEVER = 1 << 62  # a due time no sample reaches
+
+
+class Every:
+    """Due once per period of sample time, on the grid of its multiples; 0 Hz: always; None: never.
+
+    ``next_us`` is the earliest time that is due (-1: any).
+    """
+
+    __slots__ = ("period_us", "next_us")
+
+    def __init__(self, hz: float | None):
+        self.period_us = 0
+        self.next_us = -1
+        self.set_rate(hz)
+
+    def set_rate(self, hz: float | None) -> None:
+        """A new rate (None: off); the next sample is due, and the grid goes on from it."""
+        if hz is None:
+            self.period_us, self.next_us = 0, NEVER
+        else:
+            self.period_us = int(round(1e6 / hz)) if hz > 0 else 0
+            self.next_us = -1
+
+    def due(self, time_us: int) -> bool:
+        """Whether an output is due at ``time_us``; if so, the next one is a period on the grid."""
+        if time_us < self.next_us:
+            return False
+        if self.period_us:
+            self.next_us = (time_us // self.period_us + 1) * self.period_us
+        return True
+
+
+class Schedule:
+    """The rates of one run, by group (who asks is the group's business, not the schedule's)."""
+
+    def __init__(self):
+        self._groups: dict[str, list[Every]] = {}
+
+    def rate(self, hz: float | None, group: str | None = None) -> Every:
+        """A new rate, counted in ``group`` (None: asked only through the rate itself)."""
+        e = Every(hz)
+        if group is not None:
+            self.add(e, group)
+        return e
+
+    def add(self, rate: Every, group: str) -> None:
+        self._groups.setdefault(group, []).append(rate)
+
+    def remove(self, rate: Every, group: str) -> None:
+        rates = self._groups.get(group, [])
+        if rate in rates:
+            rates.remove(rate)
+
+    def next_us(self, group: str) -> int:
+        """The earliest time at which a rate of ``group`` is due (-1: the next sample; NEVER: none)."""
+        due = NEVER
+        for e in self._groups.get(group, ()):  # (asked after every output of a batch: kept plain)
+            if e.next_us < due:
+                due = e.next_us
+        return due
