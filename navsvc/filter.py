@@ -364,7 +364,7 @@ class Navigator:
         self._last_gyro = (0.0, 0.0, 0.0)
         self._last_report: FixReport | None = None
         self._ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}
-        self._nis: dict[str, float] = {}  # of the last fix, per group, per degree of freedom
+        self._nis: dict[str, float] = {}  # of the last update of each group, per degree of freedom
         self._lvl = Levelling()
         self._sig_pos = self._sig_vel = self._sig_att = _NAN3
         self._corr = None  # cascade output correction, refreshed when x changes
@@ -853,7 +853,7 @@ class Navigator:
         vel_name = groups[-1].name if has_vel else None
         self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
                         "vel": tests[vel_name].test_ratio if has_vel else 0.0}
-        self._nis = {n: r.nis / r.dof for n, r in tests.items()}
+        self._nis.update((n, r.nis / r.dof) for n, r in tests.items())
         vel_passed = tests[vel_name].passed if has_vel else None
         rejected_s = ctl.velocity_reset_due(vel_passed, pos_ok, f.time_us, nu_l, sig_h)
         if rejected_s is not None:
