@@ -70,7 +70,8 @@ from .gnss_control import GnssControl, Verdict
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
-from .strapdown import LIM_DUE, LIM_FORCE_STEP, LIM_LAST, LIM_RATE_STEP, OUT_COLS, Strapdown, correct, integrate
+from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
+                        RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate)
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution, SpeedSample)
 
@@ -370,12 +371,18 @@ class Navigator:
         self._corr = None  # cascade output correction, refreshed when x changes
         self._bias_out = (_NAN3, _NAN3)
         self.run_states = np.empty((0, OUT_COLS))
-        # add_imu's limits for the kernel (strapdown.LIM_*): rate, force, the longest gap, (per call)
-        # the next stop, the largest steps, and the last ordinary sample (both paths move it on)
+        # the IMU rules' limits and state for the kernel (strapdown.LIM_*): rate, force, the longest
+        # gap, (per call) the next stop, the largest steps, the last ordinary sample, and one
+        # dropped as a spike that the next may confirm (both add_imu and add_imu_run move them on)
         imu = cfg.imu
-        self._run_limits = np.array([self._max_rate, self._max_accel, self._max_gap_us, 0.0, imu.max_rate_step_rad_s,
-                                     imu.max_accel_step_m_s2] + [math.nan] * 6)
-        self._held: tuple | None = None  # a sample dropped as a spike, to judge the next by
+        lim = self._run_limits = np.full(N_LIM, math.nan)
+        lim[:6] = (self._max_rate, self._max_accel, self._max_gap_us, 0.0, imu.max_rate_step_rad_s,
+                   imu.max_accel_step_m_s2)
+        lim[LIM_HAVE_HELD] = 0.0
+        self._run_why = RUN_END  # why the last add_imu_run stopped (strapdown.RUN_*)
+        # add_imu's block of one, and the state judged in it before there is an INS
+        self._one = (np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, OUT_COLS)))
+        self._no_ins = np.zeros(N_STATE)
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
         self._year: float | None = None
@@ -397,55 +404,50 @@ class Navigator:
             The corrected navigation output at ``s.time_us``; None before
             alignment or when the sample is rejected (counted in ``rejected``).
         """
-        g, a = s.gyro_b, s.accel_b
-        gm, am = self._max_rate, self._max_accel
-        # one chained comparison per component also rejects NaN (every comparison is False)
-        if not (-gm < g[0] < gm and -gm < g[1] < gm and -gm < g[2] < gm
-                and -am < a[0] < am and -am < a[1] < am and -am < a[2] < am):
-            bad = not all(math.isfinite(v) for v in (*g, *a))
-            self.rejected["imu: non-finite value" if bad else "imu: value out of range"] += 1
+        t, g, a = s.time_us, s.gyro_b, s.accel_b
+        one_t, one_g, one_a, one_out = self._one
+        one_t[0] = t
+        one_g[0] = g
+        one_a[0] = a
+        last, ins = self._last_imu_us, self.ins
+        lim = self._run_limits
+        lim[LIM_DUE] = math.inf  # the steps due are taken below
+        prev = last if last is not None else t - 1  # (no sample before: any time follows)
+        # a block of one in the samples' one corridor (strapdown.integrate): the rules are there,
+        # what they found is acted on here
+        _, why = integrate(self._no_ins if ins is None else ins.s, prev, prev if ins is None else ins.time_us,
+                           one_t, one_g, one_a, 0, 1, lim, one_out, ins is not None)
+        if why == RUN_NOT_FINITE or why == RUN_RANGE:
+            self.rejected["imu: non-finite value" if why == RUN_NOT_FINITE else "imu: value out of range"] += 1
             return None
-        t = s.time_us
-        last = self._last_imu_us
-        if last is not None:
-            dt = t - last
-            if dt <= 0:
-                return self._backward_step(s)
-            self._backward = 0
-            if dt > self._max_gap_us:
-                self._run_limits[LIM_LAST:] = math.nan  # after a gap, any rate and force may follow
-                self._gap(t, dt)
-        if self._spike(g, a):
+        if why == RUN_BACKWARD:
+            return self._backward_step(s)
+        self._backward = 0
+        if why == RUN_SPIKE:
+            lim[LIM_HELD:LIM_HAVE_HELD] = (*g, *a)  # the next sample may confirm it
+            lim[LIM_HAVE_HELD] = 1.0
+            self.rejected["imu: spike"] += 1
             return None
+        if why == RUN_GAP:
+            self._gap(t, t - last)
+            # after a gap any rate and force may follow: this one is the last ordinary sample
+            lim[LIM_LAST:LIM_HELD] = (*g, *a)
+            lim[LIM_HAVE_HELD] = 0.0
+            if ins is not None:
+                ins.step(t, g, a)
+        elif ins is not None:
+            ins.time_us = t  # the kernel integrated it
         self._last_imu_us = t
         self._last_gyro = g
         if s.mag_b is not None and self._mag_on:
             self._mag = (t, s.mag_b)
-        ins = self.ins
         if ins is None:
             self._lvl.add(s, self.config.align)
             if self.mode == NavMode.WAITING and self._lvl.ready(self.config.align):
                 self.mode = NavMode.ALIGNING
             return None
-        ins.step(t, g, a)
         self._steps_at(t)
         return self._solution()
-
-    def _spike(self, g, a) -> bool:
-        """Whether the sample is dropped as a spike: a rate or force further from the last
-        sample's than the step limits allow, not confirmed by the sample dropped just before
-        it (two in a row that agree are a real change). The last sample moves on otherwise."""
-        lim = self._run_limits
-        if _within(g, a, lim[LIM_LAST:].tolist(), lim[LIM_RATE_STEP], lim[LIM_FORCE_STEP]):
-            self._held = None
-        else:
-            held, self._held = self._held, (*g, *a)
-            if held is None or not _within(g, a, held, lim[LIM_RATE_STEP], lim[LIM_FORCE_STEP]):
-                self.rejected["imu: spike"] += 1
-                return True
-            self._held = None
-        lim[LIM_LAST:] = (*g, *a)
-        return False
 
     def _steps_at(self, t: int) -> None:
         """What falls due with the sample at ``t``: the covariance step, the GPS timeout."""
@@ -479,17 +481,18 @@ class Navigator:
         """
         ins, last = self.ins, self._last_imu_us
         if ins is None or last is None or start >= stop:
+            self._run_why = RUN_END
             return start
         if self.run_states.shape[0] < len(time_us):
             self.run_states = np.empty((len(time_us), OUT_COLS))
         lim = self._run_limits
         lim[LIM_DUE] = self._next_step_us()
-        i = integrate(ins.s, last, time_us, gyro_b, accel_b, start, stop, lim, self.run_states)
+        i, self._run_why = integrate(ins.s, last, last, time_us, gyro_b, accel_b, start, stop, lim, self.run_states,
+                                     True)
         if i > start:
             t = int(time_us[i - 1])
             ins.time_us = self._last_imu_us = t
             self._backward = 0
-            self._held = None  # the kernel took a sample within the steps
             self._last_gyro = tuple(gyro_b[i - 1].tolist())
             if mag_b is not None:
                 self._take_mag_run(time_us, mag_b, start, i)
@@ -511,8 +514,9 @@ class Navigator:
         return due
 
     def steps_due(self) -> bool:
-        """Does a covariance step or the GPS timeout fall due at the last sample taken?"""
-        return self.ins is not None and self._last_imu_us is not None and self._last_imu_us >= self._next_step_us()
+        """Did the last :meth:`add_imu_run` end because a covariance step or the GPS timeout fell
+        due at the last sample it took?"""
+        return self._run_why == RUN_DUE
 
     def take_steps(self) -> None:
         """Do what :meth:`steps_due` says is due (as :meth:`add_imu` does before its output)."""
@@ -1247,10 +1251,3 @@ class Navigator:
         if self._frame is None:
             self._frame = earth.LocalFrame(self.origin)
         return self._frame.ned(lat, lon, alt)
-
-
-def _within(g, a, last, rate_step: float, force_step: float) -> bool:
-    """Rate ``g`` and force ``a`` each within the steps of ``last`` (6 floats; NaN: no limit)."""
-    return not (abs(g[0] - last[0]) > rate_step or abs(g[1] - last[1]) > rate_step
-                or abs(g[2] - last[2]) > rate_step or abs(a[0] - last[3]) > force_step
-                or abs(a[1] - last[4]) > force_step or abs(a[2] - last[5]) > force_step)

@@ -165,51 +165,86 @@ def _step1(s, prev_us, time_us, gx, gy, gz, ax, ay, az):
 # the layout of integrate's ``limits``
 LIM_RATE, LIM_FORCE, LIM_GAP, LIM_DUE, LIM_RATE_STEP, LIM_FORCE_STEP = 0, 1, 2, 3, 4, 5
 LIM_LAST = 6  # 6 floats: the last ordinary sample's rate and force (NaN: none to compare with)
+LIM_HELD = 12  # 6 floats: a sample dropped as a spike, which the next may confirm
+LIM_HAVE_HELD = 18  # 1.0 while LIM_HELD holds one
+N_LIM = 19
+# why integrate stopped at the sample it returns (the caller acts on it; nothing checks again)
+RUN_END = 0  # ``stop`` reached
+RUN_DUE = 1  # the last sample taken is at or after limits[LIM_DUE]: the navigator's steps are due
+RUN_NOT_FINITE = 2  # a rate or force is NaN or infinite: dropped
+RUN_RANGE = 3  # a rate or force at or beyond its limit: dropped
+RUN_BACKWARD = 4  # time not after the previous sample's
+RUN_GAP = 5  # a longer step than limits[LIM_GAP] (after it any rate and force may follow: the caller's to take)
+RUN_SPIKE = 6  # further from the last ordinary sample than the steps allow, not confirmed by the one held
 
 
 @njit(cache=True)
-def integrate(s, prev_us, time_us, gyro_b, accel_b, start, stop, limits, out):
-    """Integrate samples ``start``.. of a block while each is an ordinary one; returns the
-    index of the first that is not (or ``stop``).
+def _within(limits, at, gx, gy, gz, ax, ay, az):
+    """Rate and force each within the steps of the six floats at ``limits[at:]`` (NaN: no limit)."""
+    gs, fs = limits[LIM_RATE_STEP], limits[LIM_FORCE_STEP]
+    return not (abs(gx - limits[at]) > gs or abs(gy - limits[at + 1]) > gs or abs(gz - limits[at + 2]) > gs
+                or abs(ax - limits[at + 3]) > fs or abs(ay - limits[at + 4]) > fs or abs(az - limits[at + 5]) > fs)
 
-    An ordinary sample is one that the navigator integrates with no more checks: every rate
-    and force component strictly inside ``limits[LIM_RATE]`` and ``limits[LIM_FORCE]``
-    (which also fails NaN), each within ``limits[LIM_RATE_STEP]`` / ``limits[LIM_FORCE_STEP]``
-    of the last ordinary sample's (``limits[LIM_LAST:]``, moved on here) and a time step in
-    (0, ``limits[LIM_GAP]``] us. The first sample at or after ``limits[LIM_DUE]`` us (the
-    next covariance step or GPS timeout) is integrated and ends the run: the navigator's
-    steps due then come before its output. Row ``i`` of ``out`` gets the state after sample
-    ``i`` (``OUT_COLS``).
+
+@njit(cache=True)
+def integrate(s, prev_us, ins_us, time_us, gyro_b, accel_b, start, stop, limits, out, step):
+    """The IMU samples' one corridor: judge samples ``start``.. of a block and integrate each
+    ordinary one; returns (the index of the first not taken, or ``stop``; why, ``RUN_*``).
+
+    A live sample is a block of one. The rules, in this order, each stated here only:
+    every rate and force component strictly inside ``limits[LIM_RATE]`` and
+    ``limits[LIM_FORCE]`` (``RUN_NOT_FINITE``, ``RUN_RANGE``); a time step in
+    (0, ``limits[LIM_GAP]``] us after ``prev_us``, the last sample's time (``RUN_BACKWARD``,
+    ``RUN_GAP``); each component within
+    ``limits[LIM_RATE_STEP]`` / ``limits[LIM_FORCE_STEP]`` of the last ordinary sample's
+    (``limits[LIM_LAST:]``), or, if not, of the sample dropped just before it as a spike
+    (``limits[LIM_HELD:]``: two in a row that agree are a real change), else ``RUN_SPIKE``
+    (the caller holds it, to judge the next by). Nothing is changed for the sample a run
+    stops at but what its reason says. The first sample at or after ``limits[LIM_DUE]`` us
+    (the next covariance step or GPS timeout) is taken and ends the run (``RUN_DUE``): the
+    navigator's steps due then come before its output. With ``step`` the INS state ``s`` is
+    integrated (from ``ins_us``, the state's time, then from sample to sample) and row ``i`` of
+    ``out`` gets the state after sample ``i`` (``OUT_COLS``); without (before alignment),
+    samples are only judged.
     """
     gm, am, max_gap, due = limits[LIM_RATE], limits[LIM_FORCE], limits[LIM_GAP], limits[LIM_DUE]
-    gs, fs = limits[LIM_RATE_STEP], limits[LIM_FORCE_STEP]
     L = LIM_LAST
     i = start
     while i < stop:
         t = time_us[i]
-        dt = t - prev_us
-        if dt <= 0 or dt > max_gap:
-            break
         gx, gy, gz = gyro_b[i, 0], gyro_b[i, 1], gyro_b[i, 2]
         ax, ay, az = accel_b[i, 0], accel_b[i, 1], accel_b[i, 2]
+        # one chained comparison per component also fails NaN (every comparison is False)
         if not (-gm < gx < gm and -gm < gy < gm and -gm < gz < gm
                 and -am < ax < am and -am < ay < am and -am < az < am):
-            break
+            if (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz) and math.isfinite(ax)
+                    and math.isfinite(ay) and math.isfinite(az)):
+                return i, RUN_RANGE
+            return i, RUN_NOT_FINITE
+        dt = t - prev_us
+        if dt <= 0:
+            return i, RUN_BACKWARD
+        if dt > max_gap:
+            return i, RUN_GAP
         # (a comparison with NaN, no last sample, is False: no step to judge)
-        if (abs(gx - limits[L]) > gs or abs(gy - limits[L + 1]) > gs or abs(gz - limits[L + 2]) > gs
-                or abs(ax - limits[L + 3]) > fs or abs(ay - limits[L + 4]) > fs or abs(az - limits[L + 5]) > fs):
-            break
-        _step(s, dt * 1e-6, gx, gy, gz, ax, ay, az)
+        if _within(limits, L, gx, gy, gz, ax, ay, az):
+            limits[LIM_HAVE_HELD] = 0.0
+        elif limits[LIM_HAVE_HELD] != 0.0 and _within(limits, LIM_HELD, gx, gy, gz, ax, ay, az):
+            limits[LIM_HAVE_HELD] = 0.0
+        else:
+            return i, RUN_SPIKE
+        if step:
+            _step(s, (t - ins_us) * 1e-6, gx, gy, gz, ax, ay, az)
+            out[i, :10] = s[:10]
+            out[i, 10] = s[R_N]
+            out[i, 11] = s[R_E]
         limits[L], limits[L + 1], limits[L + 2] = gx, gy, gz
         limits[L + 3], limits[L + 4], limits[L + 5] = ax, ay, az
-        out[i, :10] = s[:10]
-        out[i, 10] = s[R_N]
-        out[i, 11] = s[R_E]
-        prev_us = t
+        prev_us = ins_us = t
         i += 1
         if t >= due:
-            break
-    return i
+            return i, RUN_DUE
+    return i, RUN_END
 
 
 @njit(cache=True)
