@@ -120,7 +120,7 @@ from ..schedule import Schedule
 from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
                      TruthSample)
 from . import imurun
-from .timeline import Stream, Timeline, TimelineConfig
+from .timeline import N_STEADY, Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
 UINT16_MAX = 0xFFFF
@@ -236,9 +236,6 @@ SPECS = _specs()
 _BY_NAME = {s.name: s for s in SPECS.values()}
 _MAGIC = re.compile(b"[\xfd\xfe]")
 
-_HIGHRES_ACCEL_GYRO = 0x3F
-_HIGHRES_MAG = 0x1C0
-
 # GPS_INPUT ignore_flags (GPS_INPUT_IGNORE_FLAGS)
 _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V_ACC = (
     1, 2, 4, 8, 16, 32, 64, 128)
@@ -344,10 +341,6 @@ def _next_valid(buf: bytes, i: int, n: int) -> int:
         i += 1
 
 
-def _not_finite(*values: float) -> bool:
-    return not all(map(math.isfinite, values))
-
-
 class Decoder:
     """Bytes in any chunking -> accepted frames with typed samples.
 
@@ -381,16 +374,15 @@ class Decoder:
         self._rival_imu = self._rival_gnss = _NO_RIVAL
         # what the service should tell, (kind, text): the vehicle chosen or switched, a second one
         self.notices: list[tuple[str, str]] = []
-        self._accel2 = cfg.max_accel_m_s2 ** 2
-        self._gyro2 = cfg.max_gyro_rad_s ** 2
         self._min_alt, self._max_alt = cfg.min_alt_m, cfg.max_alt_m
         self._speed2 = cfg.max_speed_m_s ** 2
-        self._accel_scale = cfg.raw_imu_accel_scale
-        # the same limits in RAW_IMU counts squared, so the check is integer arithmetic
-        self._raw_accel2 = (cfg.max_accel_m_s2 / cfg.raw_imu_accel_scale) ** 2
-        self._raw_gyro2 = (cfg.max_gyro_rad_s / cfg.raw_imu_gyro_scale) ** 2
-        self._gyro_scale = cfg.raw_imu_gyro_scale
-        self._mag_scale = cfg.raw_imu_mag_scale
+        # the IMU decoder's limits and scales (imurun.RAW_ACCEL2...): the RAW_IMU limits in counts
+        # squared (the check is integer arithmetic), its scales, the SI limits squared
+        self._imu_fp = np.array([(cfg.max_accel_m_s2 / cfg.raw_imu_accel_scale) ** 2,
+                                 (cfg.max_gyro_rad_s / cfg.raw_imu_gyro_scale) ** 2, cfg.raw_imu_accel_scale,
+                                 cfg.raw_imu_gyro_scale, cfg.raw_imu_mag_scale, cfg.max_accel_m_s2 ** 2,
+                                 cfg.max_gyro_rad_s ** 2])
+        self._imu_one = (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))  # gyro, accel, mag of one frame
         self._bufs: dict[str, bytes] = {}
         self._sig_ts: dict[tuple, int] = {}  # (link id, sysid, compid) -> last signature timestamp
         self._sig_newest = 0
@@ -398,13 +390,10 @@ class Decoder:
         # per truth stream: the last sample passed on, and one held back as implausible after it
         self._truth_last: dict[tuple, tuple] = {}
         self._truth_held: dict[tuple, tuple] = {}
+        # the sensor messages; the IMU ones (imurun.ROWS) are decoded by imurun, frame and all
         self._handlers = {
-            27: self._raw_imu,
-            26: lambda f, sysid, compid: self._scaled_imu(f, sysid, compid, "SCALED_IMU", 0),
-            116: lambda f, sysid, compid: self._scaled_imu(f, sysid, compid, "SCALED_IMU2", 1),
-            129: lambda f, sysid, compid: self._scaled_imu(f, sysid, compid, "SCALED_IMU3", 2),
+            **{msgid: None for msgid in imurun.ROWS},
             124: self._gps2_raw,
-            105: self._highres_imu,
             24: self._gps_raw_int,
             232: self._gps_input,
             108: self._sim_state,
@@ -416,11 +405,11 @@ class Decoder:
         # hand on the whole frames dropped too (marked ``dropped``), so a log of a live run holds
         # every frame that could move the decoder's state, and its replay decides the same
         self.keep_dropped = False
-        # the IMU stream last accepted one by one, for imu_run: (msgid, sysid, compid, sensor id, Stream)
-        self._hot: tuple | None = None
-        self._hot_ip = np.zeros(imurun.N_INT, np.int64)
-        self._hot_fp = np.array([self._raw_accel2, self._raw_gyro2, self._accel_scale, self._gyro_scale,
-                                 self._mag_scale, self._accel2, self._gyro2])
+        # the IMU stream last accepted one by one, for imu_run: its Stream, and (imurun.H_*) its row
+        # in imurun.TABLE, system, component and sensor id
+        self._hot: Stream | None = None
+        self._hot_id = np.zeros(imurun.N_HOT, np.int64)
+        self._steady = np.zeros(N_STEADY, np.int64)  # the hot stream's timeline state in a run
 
     # --- framing ---------------------------------------------------------------------------
 
@@ -518,35 +507,31 @@ class Decoder:
         (time_us int64, gyro_b, accel_b, mag_b (n, 3) float64, NaN when absent), filled for
         the frames taken. Only for frames without receive times (a replay).
         """
-        hot = self._hot
-        if hot is None or self._key is not None or link in self._bufs or self._rx_us is not None:
+        st = self._hot
+        if st is None or self._key is not None or link in self._bufs or self._rx_us is not None:
             return start
-        msgid, sysid, compid, sid, st = hot
-        clock = st._clock
-        if clock is None or st._last_raw is None or clock.run is not None:
+        if not st.steady(self._steady):  # the timeline's own rules first (a held run, ...)
             return start
-        tl, ip = self.timeline, self._hot_ip
-        extra, size = imurun.MESSAGES[msgid]
-        ip[:] = (msgid, extra, size, sysid, compid, sid, clock.unix, clock.offset, clock.last_raw, clock.last_step,
-                 st._last_raw, st._last_t, tl._latest, tl._reboot_us, tl._jump_us)
-        j = imurun.imu_run(buf, starts, lens, start, stop, ip, self._hot_fp, *out)
+        # any frame not taken goes to feed, which decodes it alone in the same decoder and acts on
+        # why it was not
+        j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, imurun.TABLE, self._imu_fp,
+                                 self._steady, *out)
         if j > start:
-            clock.last_raw, clock.last_step = int(ip[imurun.CLOCK_LAST_RAW]), int(ip[imurun.CLOCK_LAST_STEP])
-            st._last_raw, st._last_t = int(ip[imurun.STREAM_LAST_RAW]), int(ip[imurun.STREAM_LAST_T])
-            tl._latest = int(ip[imurun.LATEST])
-            self.counts[SPECS[msgid].name] += j - start
+            st.steady_taken(self._steady)
+            self.counts[imurun.NAMES[self._hot_id[imurun.H_ROW]]] += j - start
             self._rival = self._rival_imu = _NO_RIVAL
         return j
 
     @property
     def imu_run_sensor(self) -> int:
         """The sensor id of the samples :meth:`imu_run` decodes."""
-        return self._hot[3] if self._hot is not None else 0
+        return int(self._hot_id[imurun.H_SENSOR])
 
     @property
     def imu_run_id_byte(self) -> bytes:
         """The low byte of the message id :meth:`imu_run` decodes (b"" before the first)."""
-        return bytes((self._hot[0] & 0xFF,)) if self._hot is not None else b""
+        return bytes((int(imurun.TABLE[self._hot_id[imurun.H_ROW], imurun.MSGID]) & 0xFF,)) \
+            if self._hot is not None else b""
 
     def flush(self, link: str = "") -> None:
         """Drop what is buffered for ``link`` (end of a file or stream), counting it ``truncated``."""
@@ -577,20 +562,23 @@ class Decoder:
                     return None
             elif not self._signature_ok(frame, sysid, compid):
                 return None
-        handler = self._handlers.get(spec.msgid)
         sample = None
-        if handler is not None:
+        if spec.msgid in self._handlers:
+            handler = self._handlers[spec.msgid]
             if sysid != self._vehicle and not self._pick(sysid):
                 return None
             if self._vehicle_compid and compid != self._vehicle_compid:
                 self.counts["other_vehicle"] += 1
                 return None
             self._rival = _NO_RIVAL
-            if plen < spec.size:
-                fields = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(spec.size - plen))
+            if handler is None:  # an IMU message
+                sample = self._imu(frame, hlen, plen, sysid, compid, imurun.ROWS[spec.msgid])
             else:
-                fields = spec.unpacker.unpack_from(frame, hlen)
-            sample = handler(fields, sysid, compid)
+                if plen < spec.size:
+                    fields = spec.unpacker.unpack(frame[hlen:hlen + plen] + bytes(spec.size - plen))
+                else:
+                    fields = spec.unpacker.unpack_from(frame, hlen)
+                sample = handler(fields, sysid, compid)
             if sample is False:  # rejected; the handler counted why
                 return None
         self.counts[spec.name] += 1
@@ -746,12 +734,19 @@ class Decoder:
     # --- sensor messages -> samples ----------------------------------------------------------
     # Each returns the sample, None (frame delivered without one) or False (dropped, counted).
 
-    def _imu(self, name: str, sysid: int, compid: int, raw_us: int, sensor_id: int,
-             gx: float, gy: float, gz: float, ax: float, ay: float, az: float, mag: tuple | None):
-        if ax * ax + ay * ay + az * az > self._accel2 or gx * gx + gy * gy + gz * gz > self._gyro2:
+    def _imu(self, frame: bytes, hlen: int, plen: int, sysid: int, compid: int, row: int):
+        """An IMU frame, decoded alone by the one IMU decoder (imurun), which says what it found."""
+        gyro, accel, mag = self._imu_one
+        why, sid, raw_us = imurun.imu_one(np.frombuffer(frame, np.uint8), hlen, plen, row, imurun.TABLE,
+                                          self._imu_fp, gyro, accel, mag)
+        name = imurun.NAMES[row]
+        if why != imurun.OK:
+            if why == imurun.PARTIAL:  # the frame carries no sample
+                self.counts["partial:" + name] += 1
+                return None
             self.counts["out_of_range:" + name] += 1
             return False
-        key = (name, sysid, compid, sensor_id)
+        key = (name, sysid, compid, sid)
         st = self._streams.get(key)
         if st is None:
             st = self._stream("imu", key)
@@ -761,61 +756,12 @@ class Decoder:
         if t is None:
             return False
         self._rival_imu = _NO_RIVAL
-        self._hot = (imurun.IDS[name], sysid, compid, sensor_id, st)
-        return ImuSample(t, (gx, gy, gz), (ax, ay, az), mag, sensor_id)
-
-    def _raw_imu(self, f: tuple, sysid: int, compid: int):
-        # The hottest path (ArduPilot's IMU message at up to kHz): written out in full.
-        t, xa, ya, za, xg, yg, zg, xm, ym, zm, sid, _temp = f
-        # int16 axes pinned at a limit: the sensor was saturated, the value is wrong
-        if max(xa, ya, za, xg, yg, zg) >= INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -INT16_MAX:
-            self.counts["out_of_range:RAW_IMU"] += 1
-            return False
-        if xa * xa + ya * ya + za * za > self._raw_accel2 or xg * xg + yg * yg + zg * zg > self._raw_gyro2:
-            self.counts["out_of_range:RAW_IMU"] += 1
-            return False
-        sa, sg = self._accel_scale, self._gyro_scale
-        accel = (xa * sa, ya * sa, za * sa)
-        gyro = (xg * sg, yg * sg, zg * sg)
-        key = ("RAW_IMU", sysid, compid, sid)
-        st = self._streams.get(key)
-        if st is None:
-            st = self._stream("imu", key)
-            if st is None:
-                return None
-        t = st.map(t, self._rx_us)
-        if t is None:
-            return False
-        self._rival_imu = _NO_RIVAL
-        self._hot = (imurun.RAW_IMU, sysid, compid, sid, st)
-        mag = None
-        if xm or ym or zm:
-            sm = self._mag_scale
-            mag = (xm * sm, ym * sm, zm * sm)
-        return ImuSample(t, gyro, accel, mag, sid)
-
-    def _scaled_imu(self, f: tuple, sysid: int, compid: int, name: str, sensor_id: int):
-        t_ms, xa, ya, za, xg, yg, zg, xm, ym, zm, _temp = f
-        if max(xa, ya, za, xg, yg, zg) >= INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -INT16_MAX:
-            self.counts["out_of_range:" + name] += 1
-            return False
-        sa = G0 * 1e-3
-        mag = (xm * 1e-3, ym * 1e-3, zm * 1e-3) if (xm or ym or zm) else None
-        return self._imu(name, sysid, compid, t_ms * 1000, sensor_id, xg * 1e-3, yg * 1e-3,
-                         zg * 1e-3, xa * sa, ya * sa, za * sa, mag)
-
-    def _highres_imu(self, f: tuple, sysid: int, compid: int):
-        t, xa, ya, za, xg, yg, zg, xm, ym, zm, _p, _dp, _palt, _temp, updated, sid = f
-        if updated & _HIGHRES_ACCEL_GYRO != _HIGHRES_ACCEL_GYRO:
-            self.counts["partial:HIGHRES_IMU"] += 1
-            return None
-        if _not_finite(xa, ya, za, xg, yg, zg):
-            self.counts["out_of_range:HIGHRES_IMU"] += 1
-            return False
-        mag = None
-        if updated & _HIGHRES_MAG == _HIGHRES_MAG and not _not_finite(xm, ym, zm):
-            mag = (xm, ym, zm)
-        return self._imu("HIGHRES_IMU", sysid, compid, t, sid, xg, yg, zg, xa, ya, za, mag)
+        if st is not self._hot:
+            self._hot = st
+            self._hot_id[:] = (row, sysid, compid, sid)
+        m = mag[0].tolist()
+        return ImuSample(t, tuple(gyro[0].tolist()), tuple(accel[0].tolist()),
+                         None if math.isnan(m[0]) else tuple(m), sid)
 
     def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, speed2: float) -> bool:
         # comparisons with NaN are False, so these range tests reject non-finite values too

@@ -74,11 +74,45 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
+
 from ..config import param
 
 UNIX_MIN_US = 1_000_000_000_000_000  # 2001-09-09: below this, a timestamp is time since boot
 RAW_MAX_US = 10_000_000_000_000_000  # 2286-11-20: no clock gives more
 _BEHIND, _AHEAD = 0, 1
+
+# The steady state of one stream as an int64 array, for a compiled run of samples
+# (navsvc.io.imurun): its clock's base, offset, last raw time and step, the stream's last raw
+# and service times, the timeline's latest, and its reboot and jump bounds. Only the timeline
+# fills it (Stream.steady) and takes it back (Stream.steady_taken).
+ST_UNIX, ST_OFFSET, ST_CLOCK_LAST_RAW, ST_CLOCK_LAST_STEP, ST_LAST_RAW, ST_LAST_T, ST_LATEST, ST_REBOOT_US, \
+    ST_JUMP_US = range(9)
+N_STEADY = 9
+
+
+@njit(cache=True)
+def steady_time(st, raw_us):
+    """:meth:`Stream.map` of a sample in the steady state (a timed sample of the clock's base,
+    within the clock's neighbourhood, after the stream's last, no receive time, no held run),
+    moving ``st`` on; -1 for any other, which is :meth:`Stream.map`'s to take."""
+    if raw_us <= 0 or raw_us > RAW_MAX_US or (raw_us >= UNIX_MIN_US) != (st[ST_UNIX] != 0):
+        return -1
+    step = raw_us - st[ST_CLOCK_LAST_RAW]
+    if step < -st[ST_REBOOT_US] or step > st[ST_JUMP_US] or raw_us <= st[ST_LAST_RAW]:
+        return -1
+    t = raw_us + st[ST_OFFSET]
+    if t <= st[ST_LAST_T]:
+        return -1
+    st[ST_LAST_RAW] = raw_us
+    st[ST_LAST_T] = t
+    if step > 0:
+        st[ST_CLOCK_LAST_STEP] = step
+        st[ST_CLOCK_LAST_RAW] = raw_us
+    if t > st[ST_LATEST]:
+        st[ST_LATEST] = t
+    return t
 
 
 @dataclass(frozen=True, slots=True)
@@ -183,6 +217,24 @@ class Stream:
             if run.kind == _BEHIND or run.idle > tl._confirm:
                 clock.run = None
         return self._take(clock, raw_us, rx_us, step)
+
+    def steady(self, st: np.ndarray) -> bool:
+        """Fill ``st`` (``N_STEADY`` int64) with this stream's steady state for
+        :func:`steady_time`; False when it has none (no sample yet, a held run of its clock)."""
+        clock = self._clock
+        if clock is None or self._last_raw is None or clock.run is not None:
+            return False
+        tl = self._tl
+        st[:] = (clock.unix, clock.offset, clock.last_raw, clock.last_step, self._last_raw, self._last_t,
+                 tl._latest, tl._reboot_us, tl._jump_us)
+        return True
+
+    def steady_taken(self, st: np.ndarray) -> None:
+        """Take back the state :func:`steady_time` moved on from :meth:`steady`'s."""
+        clock, tl = self._clock, self._tl
+        clock.last_raw, clock.last_step = int(st[ST_CLOCK_LAST_RAW]), int(st[ST_CLOCK_LAST_STEP])
+        self._last_raw, self._last_t = int(st[ST_LAST_RAW]), int(st[ST_LAST_T])
+        tl._latest = int(st[ST_LATEST])
 
     def _take(self, clock: _Clock, raw_us: int, rx_us: int | None, step: int) -> int:
         tl = self._tl
