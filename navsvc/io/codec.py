@@ -1,11 +1,12 @@
 """The MAVLink codec: the only place MAVLink becomes typed samples, and back.
 
 Decoding is done here by hand for every message the dialect knows: framing
-(MAVLink 1 and 2, zero-truncated payloads, extension fields), the CRC with
-the message's CRC_EXTRA, the MAVLink 2 signature, then ``struct`` on the
-payload. Only the sensor messages become samples; pymavlink is used lazily,
-to give a decoded message object for logging (:meth:`Decoded.message`), and
-for the dialect's tables (ids, CRC_EXTRA, layouts).
+(MAVLink 1 and 2, zero-truncated payloads, extension fields) and the CRC with
+the message's CRC_EXTRA (their rules in :mod:`navsvc.io.framing`), the MAVLink 2
+signature, then ``struct`` on the payload, or for the IMU messages the one IMU
+decoder (:mod:`navsvc.io.imurun`). Only the sensor messages become samples;
+pymavlink is used lazily, to give a decoded message object for logging
+(:meth:`Decoded.message`), and for the dialect's tables (ids, CRC_EXTRA, layouts).
 
 Nothing here raises on bad input: every frame dropped is counted by reason
 in :attr:`Decoder.counts` and the parser resynchronises on the next magic
@@ -119,7 +120,8 @@ from ..rotation import quat_to_dcm
 from ..schedule import Schedule
 from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
                      TruthSample)
-from . import imurun
+from . import framing, imurun
+from .framing import CRC_EXTRAS, frame_at
 from .timeline import N_STEADY, Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
@@ -128,10 +130,9 @@ INT16_MAX = 0x7FFF
 _DEG = math.pi / 180.0
 _SIGN_EPOCH_US = 1_420_070_400_000_000  # 2015-01-01T00:00:00Z, the MAVLink signing epoch
 
-MAGIC_V1 = 0xFE
-MAGIC_V2 = 0xFD
-_IFLAG_SIGNED = 0x01
-_SIG_LEN = 13
+MAGIC_V1 = framing.MAGIC_V1
+MAGIC_V2 = framing.MAGIC_V2
+_IFLAG_SIGNED = framing.IFLAG_SIGNED
 _SIGN_NEW_STREAM_SLACK = 6_000_000  # one minute in the signature's 10 us units
 
 
@@ -303,28 +304,7 @@ def _pymav():
     return _PYMAV[0]
 
 
-def _frame_ok(buf: bytes, i: int, n: int) -> bool:
-    """Whether a whole frame with a good CRC starts at ``buf[i]``."""
-    if buf[i] == MAGIC_V2:
-        if n - i < 12 or buf[i + 2] & ~_IFLAG_SIGNED:
-            return False
-        plen, hlen = buf[i + 1], 10
-        flen = 12 + plen + (_SIG_LEN if buf[i + 2] else 0)
-        msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-    else:
-        if n - i < 8:
-            return False
-        plen, hlen = buf[i + 1], 6
-        flen = 8 + plen
-        msgid = buf[i + 5]
-    spec = SPECS.get(msgid)
-    if spec is None or n - i < flen:
-        return False
-    end = i + hlen + plen
-    return mcrf4xx(spec.crc_extra, mcrf4xx(buf[i + 1:end])) == buf[end] | (buf[end + 1] << 8)
-
-
-def _next_valid(buf: bytes, i: int, n: int) -> int:
+def _next_valid(buf: bytes, arr: np.ndarray, i: int, n: int) -> int:
     """Start of the first whole valid frame at or after ``i``, or -1.
 
     Asked only when the frame at hand is incomplete: if a later frame is whole
@@ -336,7 +316,7 @@ def _next_valid(buf: bytes, i: int, n: int) -> int:
         if m is None:
             return -1
         i = m.start()
-        if _frame_ok(buf, i, n):
+        if frame_at(arr, i, n, CRC_EXTRAS)[0] == framing.GOOD:
             return i
         i += 1
 
@@ -435,57 +415,43 @@ class Decoder:
         n = len(buf)
         i = 0
         counts = self.counts
+        arr = np.frombuffer(buf, np.uint8)
         while i < n:
             c = buf[i]
-            if c == MAGIC_V2:
-                if n - i < 12:
-                    break
-                plen = buf[i + 1]
-                iflags = buf[i + 2]
-                if iflags & ~_IFLAG_SIGNED:
-                    counts["bad_header"] += 1
-                    i += 1
-                    continue
-                hlen = 10
-                flen = 12 + plen + (_SIG_LEN if iflags else 0)
-                msgid = buf[i + 7] | (buf[i + 8] << 8) | (buf[i + 9] << 16)
-            elif c == MAGIC_V1:
-                if n - i < 8:
-                    break
-                plen = buf[i + 1]
-                iflags = 0
-                hlen = 6
-                flen = 8 + plen
-                msgid = buf[i + 5]
-            else:
+            if c != MAGIC_V2 and c != MAGIC_V1:
                 m = _MAGIC.search(buf, i)
                 j = m.start() if m else n
                 counts["garbage"] += j - i
                 i = j
                 continue
-            if n - i < flen:
-                k = _next_valid(buf, i + 1, n)
-                if k < 0:
+            # the framing's rules are framing.frame_at's; here, what each answer means for the stream
+            what, flen, hlen, plen, msgid, iflags = frame_at(arr, i, n, CRC_EXTRAS)
+            if what != framing.GOOD:
+                if what == framing.SHORT_HEADER:
                     break
-                counts["garbage"] += k - i  # a later frame is whole: this magic was noise
-                i = k
-                continue
-            spec = SPECS.get(msgid)
-            if spec is None:
-                # A whole frame of a message we do not know, if the next byte starts a frame;
-                # otherwise the magic was noise.
-                if i + flen == n or buf[i + flen] in (MAGIC_V1, MAGIC_V2):
-                    counts["unknown_msgid"] += 1
-                    i += flen
+                if what == framing.BAD_HEADER:
+                    counts["bad_header"] += 1
+                    i += 1
+                elif what == framing.INCOMPLETE:
+                    k = _next_valid(buf, arr, i + 1, n)
+                    if k < 0:
+                        break
+                    counts["garbage"] += k - i  # a later frame is whole: this magic was noise
+                    i = k
+                elif what == framing.UNKNOWN:
+                    # A whole frame of a message we do not know, if the next byte starts a frame;
+                    # otherwise the magic was noise.
+                    if i + flen == n or buf[i + flen] in (MAGIC_V1, MAGIC_V2):
+                        counts["unknown_msgid"] += 1
+                        i += flen
+                    else:
+                        counts["garbage"] += 1
+                        i += 1
                 else:
-                    counts["garbage"] += 1
+                    counts["bad_crc"] += 1
                     i += 1
                 continue
-            end = i + hlen + plen
-            if mcrf4xx(spec.crc_extra, mcrf4xx(buf[i + 1:end])) != buf[end] | (buf[end + 1] << 8):
-                counts["bad_crc"] += 1
-                i += 1
-                continue
+            spec = SPECS[msgid]
             frame = buf if flen == n and type(buf) is bytes else bytes(buf[i:i + flen])
             i += flen
             d = self._accept(frame, spec, hlen, plen, iflags, link)
@@ -514,8 +480,8 @@ class Decoder:
             return start
         # any frame not taken goes to feed, which decodes it alone in the same decoder and acts on
         # why it was not
-        j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, imurun.TABLE, self._imu_fp,
-                                 self._steady, *out)
+        j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, imurun.TABLE, CRC_EXTRAS,
+                                 self._imu_fp, self._steady, *out)
         if j > start:
             st.steady_taken(self._steady)
             self.counts[imurun.NAMES[self._hot_id[imurun.H_ROW]]] += j - start

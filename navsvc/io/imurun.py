@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 from pymavlink.dialects.v20 import common as mavlink2
 
+from .framing import GOOD, MAGIC_V2, frame_at
 from .timeline import steady_time
 
 # how a message carries its values (the spec's units, not the dialect's)
@@ -40,10 +41,10 @@ _MESSAGES = (("RAW_IMU", KIND_RAW, -1), ("SCALED_IMU", KIND_SCALED, 0), ("SCALED
              ("SCALED_IMU3", KIND_SCALED, 2), ("HIGHRES_IMU", KIND_HIGHRES, -1))
 _AXES = ("xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag")
 
-# a row of TABLE per message: its id and CRC_EXTRA, the full payload length, the kind, the
+# a row of TABLE per message (its CRC_EXTRA is framing's): its id, the full payload length, the kind, the
 # time field's offset and whether it is in ms, the sensor id's offset (-1: the message is the
 # sensor, FIXED_ID), fields_updated's offset (-1: none), the nine axes' offsets
-MSGID, CRC_EXTRA, SIZE, KIND, OFF_TIME, TIME_MS, OFF_ID, FIXED_ID, OFF_UPDATED, OFF_AXES = range(10)
+MSGID, SIZE, KIND, OFF_TIME, TIME_MS, OFF_ID, FIXED_ID, OFF_UPDATED, OFF_AXES = range(9)
 N_COLS = OFF_AXES + 9
 _AXIS_CODE = {KIND_RAW: "h", KIND_SCALED: "h", KIND_HIGHRES: "f"}
 
@@ -76,7 +77,7 @@ def _table() -> tuple[np.ndarray, tuple[str, ...]]:
                 raise ImportError(f"navsvc.io.imurun: {name}.{field} is not the {code!r} the decoder reads")
         if kind == KIND_HIGHRES and any(f[a][0] % 4 for a in _AXES):
             raise ImportError(f"navsvc.io.imurun: {name}'s floats are not aligned")
-        rows.append([cls.id, cls.crc_extra, cls.unpacker.size, kind, f[time_field][0], int(kind == KIND_SCALED),
+        rows.append([cls.id, cls.unpacker.size, kind, f[time_field][0], int(kind == KIND_SCALED),
                      f["id"][0] if "id" in want else -1, sensor,
                      f["fields_updated"][0] if kind == KIND_HIGHRES else -1, *(f[a][0] for a in _AXES)])
     return np.array(rows, np.int64), tuple(m[0] for m in _MESSAGES)
@@ -109,31 +110,14 @@ _HIGHRES_MAG = 0x1C0
 
 
 @njit(cache=True)
-def _crc(buf, start, end, extra):
-    crc = 0xFFFF
-    for k in range(start, end + 1):
-        b = buf[k] if k < end else extra
-        tmp = (b ^ (crc & 0xFF)) & 0xFF
-        tmp = (tmp ^ (tmp << 4)) & 0xFF
-        crc = ((crc >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
-    return crc
-
-
-@njit(cache=True)
-def _frame_of(buf, s, n, tab, hot):
-    """Whether ``buf[s:s + n]`` is a whole unsigned MAVLink 2 frame of the run's message and
-    source with a good CRC."""
-    if n < 12 or buf[s] != 0xFD:
-        return False
+def _frame_of(buf, s, n, tab, hot, extras):
+    """Whether ``buf[s:s + n]`` is a whole unsigned MAVLink 2 frame (framing.frame_at: a good
+    CRC) of the run's message and source."""
     row = hot[H_ROW]
-    plen = buf[s + 1]
-    msgid = tab[row, MSGID]
-    if (n != 12 + plen or plen > tab[row, SIZE] or buf[s + 2] != 0 or buf[s + 5] != hot[H_SYSID]
-            or buf[s + 6] != hot[H_COMPID] or buf[s + 7] != (msgid & 0xFF) or buf[s + 8] != ((msgid >> 8) & 0xFF)
-            or buf[s + 9] != (msgid >> 16)):
+    if n < 12 or buf[s] != MAGIC_V2 or buf[s + 2] != 0 or buf[s + 5] != hot[H_SYSID] or buf[s + 6] != hot[H_COMPID]:
         return False
-    end = s + 10 + plen
-    return _crc(buf, s + 1, end, tab[row, CRC_EXTRA]) == (np.int64(buf[end]) | (np.int64(buf[end + 1]) << 8))
+    what, flen, _hlen, _plen, msgid, _iflags = frame_at(buf, s, s + n, extras)
+    return what == GOOD and flen == n and msgid == tab[row, MSGID]
 
 
 @njit(cache=True)
@@ -221,11 +205,11 @@ def imu_one(frame, hlen, plen, row, tab, fp, out_gyro, out_accel, out_mag):
 
 
 @njit(cache=True)
-def imu_run(buf, starts, lens, start, stop, hot, tab, fp, steady, out_t, out_gyro, out_accel, out_mag):
+def imu_run(buf, starts, lens, start, stop, hot, tab, extras, fp, steady, out_t, out_gyro, out_accel, out_mag):
     """Decode frames ``start``.. of a block (``buf[starts[i]:][:lens[i]]``, one whole frame
     each) while each is an ordinary frame of the run's stream ``hot`` (module docstring);
     returns (the index of the first not taken, or ``stop``; why: OK, FRAME, VALUE, PARTIAL,
-    SENSOR, CLOCK). ``steady`` is the stream's timeline state, moved on for each frame taken
+    SENSOR, CLOCK). ``tab`` is TABLE, ``extras`` framing.CRC_EXTRAS. ``steady`` is the stream's timeline state, moved on for each frame taken
     (:func:`navsvc.io.timeline.steady_time`); times, rates, forces and magnetometer (NaN:
     none) go to the ``out_`` arrays."""
     p = np.zeros(_P_LEN, np.uint8)
@@ -233,7 +217,7 @@ def imu_run(buf, starts, lens, start, stop, hot, tab, fp, steady, out_t, out_gyr
     i = start
     while i < stop:
         s = starts[i]
-        if not _frame_of(buf, s, lens[i], tab, hot):
+        if not _frame_of(buf, s, lens[i], tab, hot, extras):
             return i, FRAME
         why, sensor, t_raw = _decode(buf, s + 10, buf[s + 1], row, tab, fp, p, i, out_gyro, out_accel, out_mag)
         if why != OK:
