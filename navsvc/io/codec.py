@@ -122,7 +122,7 @@ from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavM
                      TruthSample)
 from . import framing, imurun
 from .framing import CRC_EXTRAS, frame_at
-from .timeline import N_STEADY, Stream, Timeline, TimelineConfig
+from .timeline import Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
 UINT16_MAX = 0xFFFF
@@ -389,7 +389,6 @@ class Decoder:
         # in imurun.TABLE, system, component and sensor id
         self._hot: Stream | None = None
         self._hot_id = np.zeros(imurun.N_HOT, np.int64)
-        self._steady = np.zeros(N_STEADY, np.int64)  # the hot stream's timeline state in a run
 
     # --- framing ---------------------------------------------------------------------------
 
@@ -476,14 +475,14 @@ class Decoder:
         st = self._hot
         if st is None or self._key is not None or link in self._bufs or self._rx_us is not None:
             return start
-        if not st.steady(self._steady):  # the timeline's own rules first (a held run, ...)
+        state = st.run_state()  # the timeline's own state arrays, moved on by its rules in the run
+        if state is None:
             return start
         # any frame not taken goes to feed, which decodes it alone in the same decoder and acts on
         # why it was not
         j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, imurun.TABLE, CRC_EXTRAS,
-                                 self._imu_fp, self._steady, *out)
+                                 self._imu_fp, *state, *out)
         if j > start:
-            st.steady_taken(self._steady)
             self.counts[imurun.NAMES[self._hot_id[imurun.H_ROW]]] += j - start
             self._rival = self._rival_imu = _NO_RIVAL
         return j

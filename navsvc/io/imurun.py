@@ -14,7 +14,7 @@ again:
 
 A run (:func:`imu_run`) goes on for as long as each frame is a whole unsigned MAVLink 2 frame
 of the stream already selected (message, system, component, sensor) with a good CRC, its values
-good, and its timestamp in the timeline's steady state (:func:`navsvc.io.timeline.steady_time`);
+good, and its timestamp in the timeline's steady state (:func:`navsvc.io.timeline.map_time`);
 the first that is anything else ends it (``FRAME``, ``VALUE``, ``PARTIAL``, ``SENSOR``,
 ``CLOCK``), and the decoder takes that frame the usual way.
 
@@ -33,7 +33,7 @@ from numba import njit
 from pymavlink.dialects.v20 import common as mavlink2
 
 from .framing import GOOD, MAGIC_V2, frame_at
-from .timeline import steady_time
+from .timeline import TAKEN, map_time
 
 # how a message carries its values (the spec's units, not the dialect's)
 KIND_RAW, KIND_SCALED, KIND_HIGHRES = 0, 1, 2  # int16 x codec scales; int16 mG, mrad/s, mgauss; float32 SI
@@ -205,12 +205,13 @@ def imu_one(frame, hlen, plen, row, tab, fp, out_gyro, out_accel, out_mag):
 
 
 @njit(cache=True)
-def imu_run(buf, starts, lens, start, stop, hot, tab, extras, fp, steady, out_t, out_gyro, out_accel, out_mag):
+def imu_run(buf, starts, lens, start, stop, hot, tab, extras, fp, st_stream, st_clock, st_timeline, out_t, out_gyro,
+            out_accel, out_mag):
     """Decode frames ``start``.. of a block (``buf[starts[i]:][:lens[i]]``, one whole frame
     each) while each is an ordinary frame of the run's stream ``hot`` (module docstring);
     returns (the index of the first not taken, or ``stop``; why: OK, FRAME, VALUE, PARTIAL,
-    SENSOR, CLOCK). ``tab`` is TABLE, ``extras`` framing.CRC_EXTRAS. ``steady`` is the stream's timeline state, moved on for each frame taken
-    (:func:`navsvc.io.timeline.steady_time`); times, rates, forces and magnetometer (NaN:
+    SENSOR, CLOCK). ``tab`` is TABLE, ``extras`` framing.CRC_EXTRAS. ``st_*`` is the stream's timeline state
+    (:meth:`navsvc.io.timeline.Stream.run_state`), moved on for each frame taken; times, rates, forces and magnetometer (NaN:
     none) go to the ``out_`` arrays."""
     p = np.zeros(_P_LEN, np.uint8)
     row = hot[H_ROW]
@@ -224,8 +225,9 @@ def imu_run(buf, starts, lens, start, stop, hot, tab, extras, fp, steady, out_t,
             return i, why
         if sensor != hot[H_SENSOR]:
             return i, SENSOR
-        t = steady_time(steady, t_raw)
-        if t < 0:
+        # the timeline's rules, with no receive time and no held run: the steady state, or not
+        why, t = map_time(st_stream, st_clock, st_timeline, t_raw, 0, False, True, True)
+        if why != TAKEN:
             return i, CLOCK
         out_t[i] = t
         i += 1

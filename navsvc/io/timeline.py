@@ -83,36 +83,88 @@ UNIX_MIN_US = 1_000_000_000_000_000  # 2001-09-09: below this, a timestamp is ti
 RAW_MAX_US = 10_000_000_000_000_000  # 2286-11-20: no clock gives more
 _BEHIND, _AHEAD = 0, 1
 
-# The steady state of one stream as an int64 array, for a compiled run of samples
-# (navsvc.io.imurun): its clock's base, offset, last raw time and step, the stream's last raw
-# and service times, the timeline's latest, and its reboot and jump bounds. Only the timeline
-# fills it (Stream.steady) and takes it back (Stream.steady_taken).
-ST_UNIX, ST_OFFSET, ST_CLOCK_LAST_RAW, ST_CLOCK_LAST_STEP, ST_LAST_RAW, ST_LAST_T, ST_LATEST, ST_REBOOT_US, \
-    ST_JUMP_US = range(9)
-N_STEADY = 9
+# The state the per-sample rules read and move on lives in int64 arrays, so that the rules are
+# written once, compiled (map_time, take), for Stream.map and for a compiled run of samples
+# (navsvc.io.imurun) alike; the rest of this module reads it through properties.
+S_LAST_RAW, S_HAVE_LAST, S_LAST_T = range(3)  # a stream's
+N_S = 3
+C_UNIX, C_OFFSET, C_LAST_RAW, C_LAST_STEP, C_LAST_RX, C_HAVE_RX = range(6)  # a clock's
+N_C = 6
+T_LATEST, T_REBOOT_US, T_JUMP_US, T_SLACK_US, T_LEAD, T_HAVE_LEAD = range(6)  # the timeline's
+N_T = 6
+# what map_time found
+TAKEN, NEW_CLOCK, BAD_TIME, UNUSUAL, DUPLICATE, STALE, AHEAD, HELD_RUN = range(8)
 
 
 @njit(cache=True)
-def steady_time(st, raw_us):
-    """:meth:`Stream.map` of a sample in the steady state (a timed sample of the clock's base,
-    within the clock's neighbourhood, after the stream's last, no receive time, no held run),
-    moving ``st`` on; -1 for any other, which is :meth:`Stream.map`'s to take."""
-    if raw_us <= 0 or raw_us > RAW_MAX_US or (raw_us >= UNIX_MIN_US) != (st[ST_UNIX] != 0):
-        return -1
-    step = raw_us - st[ST_CLOCK_LAST_RAW]
-    if step < -st[ST_REBOOT_US] or step > st[ST_JUMP_US] or raw_us <= st[ST_LAST_RAW]:
-        return -1
-    t = raw_us + st[ST_OFFSET]
-    if t <= st[ST_LAST_T]:
-        return -1
-    st[ST_LAST_RAW] = raw_us
-    st[ST_LAST_T] = t
+def take(S, C, T, raw_us, rx_us, has_rx, step):
+    """Take a sample of the stream ``S`` of clock ``C``: its service time (moved past the
+    stream's last, which only a re-anchor that lands behind it needs), the state moved on."""
+    t = raw_us + C[C_OFFSET]
+    if t <= S[S_LAST_T]:
+        t = S[S_LAST_T] + 1
+    S[S_LAST_RAW] = raw_us
+    S[S_HAVE_LAST] = 1
+    S[S_LAST_T] = t
     if step > 0:
-        st[ST_CLOCK_LAST_STEP] = step
-        st[ST_CLOCK_LAST_RAW] = raw_us
-    if t > st[ST_LATEST]:
-        st[ST_LATEST] = t
+        C[C_LAST_STEP] = step
+        C[C_LAST_RAW] = raw_us
+    if has_rx:
+        C[C_LAST_RX] = rx_us
+        C[C_HAVE_RX] = 1
+        lead = t - rx_us
+        if T[T_HAVE_LEAD] == 0 or lead > T[T_LEAD]:
+            T[T_LEAD] = lead
+            T[T_HAVE_LEAD] = 1
+    if t > T[T_LATEST]:
+        T[T_LATEST] = t
     return t
+
+
+@njit(cache=True)
+def map_time(S, C, T, raw_us, rx_us, has_rx, has_clock, run_none):
+    """The rules of a timed sample (module docstring), up to where the steady state ends:
+    (TAKEN, its service time), or why not (NEW_CLOCK: none yet of its base; BAD_TIME; UNUSUAL:
+    beyond the clock's neighbourhood, with the step; DUPLICATE; STALE; AHEAD: ahead of the wall
+    clock, with the step; HELD_RUN: its clock holds a run, with the step), for
+    :meth:`Stream.map` to act on. ``raw_us`` beyond int64 comes as ``RAW_MAX_US + 1``."""
+    if raw_us > RAW_MAX_US or raw_us < 0:
+        return BAD_TIME, 0
+    if not has_clock or (raw_us >= UNIX_MIN_US) != (C[C_UNIX] != 0):
+        return NEW_CLOCK, 0
+    step = raw_us - C[C_LAST_RAW]
+    if step < -T[T_REBOOT_US] or step > T[T_JUMP_US]:
+        return UNUSUAL, step
+    if S[S_HAVE_LAST] != 0 and raw_us <= S[S_LAST_RAW]:
+        return (DUPLICATE if raw_us == S[S_LAST_RAW] else STALE), 0
+    if has_rx and T[T_HAVE_LEAD] != 0 and raw_us + C[C_OFFSET] - rx_us > T[T_LEAD] + T[T_SLACK_US]:
+        return AHEAD, step
+    if not run_none:
+        return HELD_RUN, step
+    return TAKEN, take(S, C, T, raw_us, rx_us, has_rx, step)
+
+
+def _int_field(index: int, doc: str) -> property:
+    def get(self) -> int:
+        return self.a.item(index)
+
+    def set(self, value: int) -> None:
+        self.a[index] = value
+
+    return property(get, set, doc=doc)
+
+
+def _optional_field(index: int, have: int, doc: str) -> property:
+    def get(self) -> int | None:
+        a = self.a
+        return a.item(index) if a[have] else None
+
+    def set(self, value: int | None) -> None:
+        a = self.a
+        a[have] = value is not None
+        a[index] = 0 if value is None else value
+
+    return property(get, set, doc=doc)
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,26 +194,35 @@ class _Run:
 
 
 class _Clock:
-    __slots__ = ("unix", "offset", "last_raw", "last_rx", "last_step", "streams", "run")
+    __slots__ = ("a", "streams", "run")
 
     def __init__(self, unix: bool, offset: int, raw: int):
-        self.unix = unix
-        self.offset = offset
-        self.last_raw = raw
-        self.last_rx: int | None = None
-        self.last_step = 1
+        self.a = np.zeros(N_C, np.int64)
+        self.a[:C_LAST_RX] = (unix, offset, raw, 1)
         self.streams: list[Stream] = []
         self.run: _Run | None = None  # held samples, see the module docstring
+
+    @property
+    def unix(self) -> bool:
+        return bool(self.a[C_UNIX])
+
+    offset = _int_field(C_OFFSET, "service = raw + offset")
+    last_raw = _int_field(C_LAST_RAW, "the clock's latest raw time")
+    last_step = _int_field(C_LAST_STEP, "its last step forward")
+    last_rx = _optional_field(C_LAST_RX, C_HAVE_RX, "receive time of its latest sample taken")
+
+
+_NO_CLOCK = np.zeros(N_C, np.int64)
 
 
 class Stream:
     """One sequence of samples (a message type and sensor of one source).
 
     Get one from :meth:`Timeline.stream` and call :meth:`map` per sample:
-    the per-sample path is a few comparisons.
+    the per-sample path is one compiled call (:func:`map_time`).
     """
 
-    __slots__ = ("_tl", "source", "name", "untimed", "_clock", "_last_raw", "_last_t")
+    __slots__ = ("_tl", "source", "name", "untimed", "_clock", "a")
 
     def __init__(self, timeline: "Timeline", source: tuple, name: str, untimed: bool = False):
         self._tl = timeline
@@ -169,8 +230,11 @@ class Stream:
         self.name = name
         self.untimed = untimed
         self._clock: _Clock | None = None
-        self._last_raw: int | None = None
-        self._last_t = -1
+        self.a = np.zeros(N_S, np.int64)
+        self.a[S_LAST_T] = -1
+
+    _last_raw = _optional_field(S_LAST_RAW, S_HAVE_LAST, "the stream's last raw time taken")
+    _last_t = _int_field(S_LAST_T, "its last service time")
 
     def map(self, raw_us: int | None, rx_us: int | None = None) -> int | None:
         """Service time of one sample stamped ``raw_us``, or None when dropped (counted).
@@ -194,66 +258,46 @@ class Stream:
             if 0 <= tl._latest < t:  # before any timed sample, the timeline is not started by this
                 tl._latest = t
             return t
-        if raw_us > RAW_MAX_US or raw_us < 0:
+        clock = self._clock
+        has_rx = rx_us is not None
+        raw = raw_us if raw_us <= RAW_MAX_US else RAW_MAX_US + 1  # (beyond int64 too)
+        why, v = map_time(self.a, _NO_CLOCK if clock is None else clock.a, tl.a, raw, rx_us if has_rx else 0,
+                          has_rx, clock is not None, clock is None or clock.run is None)
+        if why == NEW_CLOCK:
+            clock = self._clock = tl._clock(self, raw_us)
+            why, v = map_time(self.a, clock.a, tl.a, raw_us, rx_us if has_rx else 0, has_rx, True, clock.run is None)
+        if why == TAKEN:
+            return v
+        if why == BAD_TIME:
             tl.counts["bad_timestamp"] += 1
             return None
-        clock = self._clock
-        if clock is None or (raw_us >= UNIX_MIN_US) != clock.unix:
-            clock = self._clock = tl._clock(self, raw_us)
-        step = raw_us - clock.last_raw
-        if step < -tl._reboot_us or step > tl._jump_us:
-            return tl._unusual(self, clock, raw_us, rx_us, step)
-        last = self._last_raw
-        if last is not None and raw_us <= last:
-            tl.counts["duplicate" if raw_us == last else "stale"] += 1
+        if why == UNUSUAL:
+            return tl._unusual(self, clock, raw_us, rx_us, v)
+        if why == DUPLICATE or why == STALE:
+            tl.counts["duplicate" if why == DUPLICATE else "stale"] += 1
             return None
-        if rx_us is not None and tl._lead is not None and raw_us + clock.offset - rx_us > tl._lead + tl._slack_us:
-            return tl._hold(self, clock, _AHEAD, raw_us, rx_us, step)
+        if why == AHEAD:
+            return tl._hold(self, clock, _AHEAD, raw_us, rx_us, v)
+        # HELD_RUN: the old clock goes on: what fell behind was late, not a reboot; a run ahead
+        # that no longer continues was a corrupt stamp
         run = clock.run
-        if run is not None:
-            # the old clock goes on: what fell behind was late, not a reboot; a run ahead that
-            # no longer continues was a corrupt stamp
-            run.idle += 1
-            if run.kind == _BEHIND or run.idle > tl._confirm:
-                clock.run = None
-        return self._take(clock, raw_us, rx_us, step)
+        run.idle += 1
+        if run.kind == _BEHIND or run.idle > tl._confirm:
+            clock.run = None
+        return self._take(clock, raw_us, rx_us, v)
 
-    def steady(self, st: np.ndarray) -> bool:
-        """Fill ``st`` (``N_STEADY`` int64) with this stream's steady state for
-        :func:`steady_time`; False when it has none (no sample yet, a held run of its clock)."""
+    def run_state(self) -> tuple | None:
+        """The state arrays (stream, clock, timeline) for a compiled run of samples in the steady
+        state (:func:`map_time` without receive times); None while there is none (no clock yet,
+        or it holds a run)."""
         clock = self._clock
-        if clock is None or self._last_raw is None or clock.run is not None:
-            return False
-        tl = self._tl
-        st[:] = (clock.unix, clock.offset, clock.last_raw, clock.last_step, self._last_raw, self._last_t,
-                 tl._latest, tl._reboot_us, tl._jump_us)
-        return True
-
-    def steady_taken(self, st: np.ndarray) -> None:
-        """Take back the state :func:`steady_time` moved on from :meth:`steady`'s."""
-        clock, tl = self._clock, self._tl
-        clock.last_raw, clock.last_step = int(st[ST_CLOCK_LAST_RAW]), int(st[ST_CLOCK_LAST_STEP])
-        self._last_raw, self._last_t = int(st[ST_LAST_RAW]), int(st[ST_LAST_T])
-        tl._latest = int(st[ST_LATEST])
+        if clock is None or clock.run is not None:
+            return None
+        return self.a, clock.a, self._tl.a
 
     def _take(self, clock: _Clock, raw_us: int, rx_us: int | None, step: int) -> int:
-        tl = self._tl
-        t = raw_us + clock.offset
-        if t <= self._last_t:  # only after a re-anchor that lands behind this stream
-            t = self._last_t + 1
-        self._last_raw = raw_us
-        self._last_t = t
-        if step > 0:
-            clock.last_step = step
-            clock.last_raw = raw_us
-        if rx_us is not None:
-            clock.last_rx = rx_us
-            lead = t - rx_us
-            if tl._lead is None or lead > tl._lead:
-                tl._lead = lead
-        if t > tl._latest:
-            tl._latest = t
-        return t
+        has_rx = rx_us is not None
+        return take(self.a, clock.a, self._tl.a, raw_us, rx_us if has_rx else 0, has_rx, step)
 
 
 class Timeline:
@@ -275,8 +319,11 @@ class Timeline:
         self.counts = counts if counts is not None else Counter()
         self._clocks: dict[tuple, _Clock] = {}
         self._streams: dict[tuple, Stream] = {}
-        self._latest = -1
-        self._lead: int | None = None  # the largest service - receive time of a sample taken
+        self.a = np.zeros(N_T, np.int64)  # (T_*) the latest service time, the bounds, the lead
+        self.a[:T_LEAD] = (-1, self._reboot_us, self._jump_us, self._slack_us)
+
+    _latest = _int_field(T_LATEST, "the latest service time handed out (-1: none)")
+    _lead = _optional_field(T_LEAD, T_HAVE_LEAD, "the largest service - receive time of a sample taken")
 
     @property
     def latest_us(self) -> int | None:
