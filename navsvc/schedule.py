@@ -51,6 +51,7 @@ class Schedule:
 
     def __init__(self):
         self._groups: dict[str, list[Every]] = {}
+        self._joined: dict[tuple, list[Every]] = {}  # the rates of several groups, as asked
 
     def rate(self, hz: float | None, group: str | None = None) -> Every:
         """A new rate, counted in ``group`` (None: asked only through the rate itself)."""
@@ -61,16 +62,22 @@ class Schedule:
 
     def add(self, rate: Every, group: str) -> None:
         self._groups.setdefault(group, []).append(rate)
+        self._joined.clear()
 
     def remove(self, rate: Every, group: str) -> None:
         rates = self._groups.get(group, [])
         if rate in rates:
             rates.remove(rate)
+            self._joined.clear()
 
-    def next_us(self, group: str) -> int:
-        """The earliest time at which a rate of ``group`` is due (-1: the next sample; NEVER: none)."""
+    def next_us(self, *groups: str) -> int:
+        """The earliest time at which a rate of the ``groups`` is due (-1: the next sample; NEVER:
+        none)."""
+        rates = self._joined.get(groups)
+        if rates is None:
+            rates = self._joined[groups] = [e for g in groups for e in self._groups.get(g, ())]
         due = NEVER
-        for e in self._groups.get(group, ()):  # (asked after every output of a batch: kept plain)
+        for e in rates:  # (asked after every output of a batch: kept plain)
             if e.next_us < due:
                 due = e.next_us
         return due

@@ -358,12 +358,8 @@ class Pipeline:
         if not self.origin_sent and self.nav.origin is not None:
             return -1, -1
         sch = self.schedule
-        due_sol = sch.next_us("logged")
-        if positioned:
-            due_sol = min(due_sol, sch.next_us("solution"))
-        due_now = sch.next_us("pipeline")
-        if self.origin_sent:
-            due_now = min(due_now, sch.next_us("origin"))
+        due_sol = sch.next_us("logged", "solution") if positioned else sch.next_us("logged")
+        due_now = sch.next_us("pipeline", "origin") if self.origin_sent else sch.next_us("pipeline")
         return due_sol, due_now
 
     def on_decoded(self, d: Decoded) -> None:

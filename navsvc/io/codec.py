@@ -121,7 +121,7 @@ from ..schedule import Schedule
 from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
                      TruthSample)
 from . import framing, imurun
-from .framing import CRC_EXTRAS, frame_at
+from .framing import frame_at
 from .timeline import Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
@@ -316,7 +316,7 @@ def _next_valid(buf: bytes, arr: np.ndarray, i: int, n: int) -> int:
         if m is None:
             return -1
         i = m.start()
-        if frame_at(arr, i, n, CRC_EXTRAS)[0] == framing.GOOD:
+        if frame_at(arr, i, n)[0] == framing.GOOD:
             return i
         i += 1
 
@@ -424,7 +424,7 @@ class Decoder:
                 i = j
                 continue
             # the framing's rules are framing.frame_at's; here, what each answer means for the stream
-            what, flen, hlen, plen, msgid, iflags = frame_at(arr, i, n, CRC_EXTRAS)
+            what, flen, hlen, plen, msgid, iflags = frame_at(arr, i, n)
             if what != framing.GOOD:
                 if what == framing.SHORT_HEADER:
                     break
@@ -480,8 +480,7 @@ class Decoder:
             return start
         # any frame not taken goes to feed, which decodes it alone in the same decoder and acts on
         # why it was not
-        j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, imurun.TABLE, CRC_EXTRAS,
-                                 self._imu_fp, *state, *out)
+        j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, self._imu_fp, *state, *out)
         if j > start:
             self.counts[imurun.NAMES[self._hot_id[imurun.H_ROW]]] += j - start
             self._rival = self._rival_imu = _NO_RIVAL
@@ -702,8 +701,8 @@ class Decoder:
     def _imu(self, frame: bytes, hlen: int, plen: int, sysid: int, compid: int, row: int):
         """An IMU frame, decoded alone by the one IMU decoder (imurun), which says what it found."""
         gyro, accel, mag = self._imu_one
-        why, sid, raw_us = imurun.imu_one(np.frombuffer(frame, np.uint8), hlen, plen, row, imurun.TABLE,
-                                          self._imu_fp, gyro, accel, mag)
+        why, sid, raw_us = imurun.imu_one(np.frombuffer(frame, np.uint8), hlen, plen, row, self._imu_fp, gyro,
+                                          accel, mag)
         name = imurun.NAMES[row]
         if why != imurun.OK:
             if why == imurun.PARTIAL:  # the frame carries no sample

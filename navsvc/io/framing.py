@@ -20,13 +20,14 @@ SIG_LEN = 13
 
 
 def _crc_extras() -> np.ndarray:
-    out = np.full(max(mavlink2.mavlink_map) + 1, -1, np.int64)
+    out = np.full(max(mavlink2.mavlink_map) + 1, -1, np.int16)
     for msgid, cls in mavlink2.mavlink_map.items():
         out[msgid] = cls.crc_extra
     return out
 
 
-CRC_EXTRAS = _crc_extras()  # message id -> CRC_EXTRA, -1 for an id the dialect does not know
+# message id -> CRC_EXTRA, -1 for an id the dialect does not know (a constant of the compiled code)
+CRC_EXTRAS = _crc_extras()
 
 # what frame_at found
 GOOD = 0  # a whole frame of a known message with a good CRC
@@ -50,7 +51,7 @@ def crc(buf, start, end, extra):
 
 
 @njit(cache=True)
-def frame_at(buf, i, n, extras):
+def frame_at(buf, i, n):
     """The frame at the magic byte ``buf[i]`` of ``buf[:n]``: (what, GOOD...; frame length;
     header length; payload length; message id; incompatibility flags)."""
     if buf[i] == MAGIC_V2:
@@ -73,9 +74,9 @@ def frame_at(buf, i, n, extras):
         flen = 8 + plen
     if n - i < flen:
         return INCOMPLETE, flen, hlen, plen, msgid, iflags
-    if msgid >= extras.shape[0] or extras[msgid] < 0:
+    if msgid >= CRC_EXTRAS.shape[0] or CRC_EXTRAS[msgid] < 0:
         return UNKNOWN, flen, hlen, plen, msgid, iflags
     end = i + hlen + plen
-    if crc(buf, i + 1, end, extras[msgid]) != (np.int64(buf[end]) | (np.int64(buf[end + 1]) << 8)):
+    if crc(buf, i + 1, end, np.int64(CRC_EXTRAS[msgid])) != (np.int64(buf[end]) | (np.int64(buf[end + 1]) << 8)):
         return BAD_CRC, flen, hlen, plen, msgid, iflags
     return GOOD, flen, hlen, plen, msgid, iflags

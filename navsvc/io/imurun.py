@@ -110,14 +110,14 @@ _HIGHRES_MAG = 0x1C0
 
 
 @njit(cache=True)
-def _frame_of(buf, s, n, tab, hot, extras):
+def _frame_of(buf, s, n, hot):
     """Whether ``buf[s:s + n]`` is a whole unsigned MAVLink 2 frame (framing.frame_at: a good
     CRC) of the run's message and source."""
     row = hot[H_ROW]
     if n < 12 or buf[s] != MAGIC_V2 or buf[s + 2] != 0 or buf[s + 5] != hot[H_SYSID] or buf[s + 6] != hot[H_COMPID]:
         return False
-    what, flen, _hlen, _plen, msgid, _iflags = frame_at(buf, s, s + n, extras)
-    return what == GOOD and flen == n and msgid == tab[row, MSGID]
+    what, flen, _hlen, _plen, msgid, _iflags = frame_at(buf, s, s + n)
+    return what == GOOD and flen == n and msgid == TABLE[row, MSGID]
 
 
 @njit(cache=True)
@@ -135,47 +135,47 @@ def _uint(p, at, nbytes):
 
 
 @njit(cache=True)
-def _decode(buf, base, plen, row, tab, fp, p, i, out_gyro, out_accel, out_mag):
+def _decode(buf, base, plen, row, fp, p, i, out_gyro, out_accel, out_mag):
     """Decode the payload at ``buf[base:base + plen]`` (zero-padded to full length: MAVLink 2
     trims trailing zeros) of a ``TABLE[row]`` message into row ``i`` of the ``out_`` arrays;
     returns (OK, VALUE or PARTIAL; its sensor id; its raw timestamp, us)."""
-    size = tab[row, SIZE]
+    size = TABLE[row, SIZE]
     for k in range(size):
         p[k] = buf[base + k] if k < plen else 0
-    kind = tab[row, KIND]
-    sensor = tab[row, FIXED_ID] if tab[row, OFF_ID] < 0 else np.int64(p[tab[row, OFF_ID]])
-    if tab[row, TIME_MS]:
-        t_raw = _uint(p, tab[row, OFF_TIME], 4) * 1000
+    kind = TABLE[row, KIND]
+    sensor = TABLE[row, FIXED_ID] if TABLE[row, OFF_ID] < 0 else np.int64(p[TABLE[row, OFF_ID]])
+    if TABLE[row, TIME_MS]:
+        t_raw = _uint(p, TABLE[row, OFF_TIME], 4) * 1000
     else:
-        t_raw = _uint(p, tab[row, OFF_TIME], 8)
+        t_raw = _uint(p, TABLE[row, OFF_TIME], 8)
     mx = my = mz = math.nan
     if kind == KIND_HIGHRES:
-        updated = np.int64(p[tab[row, OFF_UPDATED]]) | (np.int64(p[tab[row, OFF_UPDATED] + 1]) << 8)
+        updated = np.int64(p[TABLE[row, OFF_UPDATED]]) | (np.int64(p[TABLE[row, OFF_UPDATED] + 1]) << 8)
         if updated & _HIGHRES_ACCEL_GYRO != _HIGHRES_ACCEL_GYRO:
             return PARTIAL, sensor, t_raw
         f = p.view(np.float32)
-        ax, ay, az = (np.float64(f[tab[row, OFF_AXES] >> 2]), np.float64(f[tab[row, OFF_AXES + 1] >> 2]),
-                      np.float64(f[tab[row, OFF_AXES + 2] >> 2]))
-        gx, gy, gz = (np.float64(f[tab[row, OFF_AXES + 3] >> 2]), np.float64(f[tab[row, OFF_AXES + 4] >> 2]),
-                      np.float64(f[tab[row, OFF_AXES + 5] >> 2]))
+        ax, ay, az = (np.float64(f[TABLE[row, OFF_AXES] >> 2]), np.float64(f[TABLE[row, OFF_AXES + 1] >> 2]),
+                      np.float64(f[TABLE[row, OFF_AXES + 2] >> 2]))
+        gx, gy, gz = (np.float64(f[TABLE[row, OFF_AXES + 3] >> 2]), np.float64(f[TABLE[row, OFF_AXES + 4] >> 2]),
+                      np.float64(f[TABLE[row, OFF_AXES + 5] >> 2]))
         if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az) and math.isfinite(gx)
                 and math.isfinite(gy) and math.isfinite(gz)):
             return VALUE, sensor, t_raw
         if ax * ax + ay * ay + az * az > fp[ACCEL2] or gx * gx + gy * gy + gz * gz > fp[GYRO2]:
             return VALUE, sensor, t_raw
-        m0, m1, m2 = (np.float64(f[tab[row, OFF_AXES + 6] >> 2]), np.float64(f[tab[row, OFF_AXES + 7] >> 2]),
-                      np.float64(f[tab[row, OFF_AXES + 8] >> 2]))
+        m0, m1, m2 = (np.float64(f[TABLE[row, OFF_AXES + 6] >> 2]), np.float64(f[TABLE[row, OFF_AXES + 7] >> 2]),
+                      np.float64(f[TABLE[row, OFF_AXES + 8] >> 2]))
         if updated & _HIGHRES_MAG == _HIGHRES_MAG and math.isfinite(m0) and math.isfinite(m1) \
                 and math.isfinite(m2):
             mx, my, mz = m0, m1, m2
     else:
-        xa, ya, za = _i16(p, tab[row, OFF_AXES]), _i16(p, tab[row, OFF_AXES + 1]), _i16(p, tab[row, OFF_AXES + 2])
-        xg, yg, zg = (_i16(p, tab[row, OFF_AXES + 3]), _i16(p, tab[row, OFF_AXES + 4]),
-                      _i16(p, tab[row, OFF_AXES + 5]))
+        xa, ya, za = _i16(p, TABLE[row, OFF_AXES]), _i16(p, TABLE[row, OFF_AXES + 1]), _i16(p, TABLE[row, OFF_AXES + 2])
+        xg, yg, zg = (_i16(p, TABLE[row, OFF_AXES + 3]), _i16(p, TABLE[row, OFF_AXES + 4]),
+                      _i16(p, TABLE[row, OFF_AXES + 5]))
         # an int16 axis pinned at a limit: the sensor was saturated, the value is wrong
         if (max(xa, ya, za, xg, yg, zg) >= _INT16_MAX or min(xa, ya, za, xg, yg, zg) <= -_INT16_MAX):
             return VALUE, sensor, t_raw
-        xm, ym, zm = _i16(p, tab[row, OFF_AXES + 6]), _i16(p, tab[row, OFF_AXES + 7]), _i16(p, tab[row, OFF_AXES + 8])
+        xm, ym, zm = _i16(p, TABLE[row, OFF_AXES + 6]), _i16(p, TABLE[row, OFF_AXES + 7]), _i16(p, TABLE[row, OFF_AXES + 8])
         if kind == KIND_RAW:
             # the limits in counts squared: integer arithmetic
             if xa * xa + ya * ya + za * za > fp[RAW_ACCEL2] or xg * xg + yg * yg + zg * zg > fp[RAW_GYRO2]:
@@ -197,20 +197,20 @@ def _decode(buf, base, plen, row, tab, fp, p, i, out_gyro, out_accel, out_mag):
 
 
 @njit(cache=True)
-def imu_one(frame, hlen, plen, row, tab, fp, out_gyro, out_accel, out_mag):
+def imu_one(frame, hlen, plen, row, fp, out_gyro, out_accel, out_mag):
     """One accepted frame of a ``TABLE[row]`` message (its payload at ``frame[hlen:]``, ``plen``
     bytes) into row 0 of the ``out_`` arrays: (OK, VALUE or PARTIAL; sensor id; raw time, us)."""
     p = np.zeros(_P_LEN, np.uint8)
-    return _decode(frame, hlen, plen, row, tab, fp, p, 0, out_gyro, out_accel, out_mag)
+    return _decode(frame, hlen, plen, row, fp, p, 0, out_gyro, out_accel, out_mag)
 
 
 @njit(cache=True)
-def imu_run(buf, starts, lens, start, stop, hot, tab, extras, fp, st_stream, st_clock, st_timeline, out_t, out_gyro,
-            out_accel, out_mag):
+def imu_run(buf, starts, lens, start, stop, hot, fp, st_stream, st_clock, st_timeline, out_t, out_gyro, out_accel,
+            out_mag):
     """Decode frames ``start``.. of a block (``buf[starts[i]:][:lens[i]]``, one whole frame
     each) while each is an ordinary frame of the run's stream ``hot`` (module docstring);
     returns (the index of the first not taken, or ``stop``; why: OK, FRAME, VALUE, PARTIAL,
-    SENSOR, CLOCK). ``tab`` is TABLE, ``extras`` framing.CRC_EXTRAS. ``st_*`` is the stream's timeline state
+    SENSOR, CLOCK). ``st_*`` is the stream's timeline state
     (:meth:`navsvc.io.timeline.Stream.run_state`), moved on for each frame taken; times, rates, forces and magnetometer (NaN:
     none) go to the ``out_`` arrays."""
     p = np.zeros(_P_LEN, np.uint8)
@@ -218,9 +218,9 @@ def imu_run(buf, starts, lens, start, stop, hot, tab, extras, fp, st_stream, st_
     i = start
     while i < stop:
         s = starts[i]
-        if not _frame_of(buf, s, lens[i], tab, hot, extras):
+        if not _frame_of(buf, s, lens[i], hot):
             return i, FRAME
-        why, sensor, t_raw = _decode(buf, s + 10, buf[s + 1], row, tab, fp, p, i, out_gyro, out_accel, out_mag)
+        why, sensor, t_raw = _decode(buf, s + 10, buf[s + 1], row, fp, p, i, out_gyro, out_accel, out_mag)
         if why != OK:
             return i, why
         if sensor != hot[H_SENSOR]:

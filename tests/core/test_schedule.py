@@ -46,6 +46,10 @@ def test_the_schedule_answers_for_a_group_and_sees_rates_changed_in_place():
     b.due(1_000)
     c.due(1_000)
     assert sch.next_us("solution") == 20_000
+    d = sch.rate(100.0, "pipeline")
+    assert sch.next_us("pipeline", "solution") == -1  # groups asked together
+    d.due(1_000)
+    assert sch.next_us("pipeline", "solution") == 10_000
     a.set_rate(None)
     assert sch.next_us("solution") == 100_000
     sch.remove(b, "solution")
