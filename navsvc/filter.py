@@ -71,7 +71,8 @@ from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
 from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
-                        RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate)
+                        RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
+                        integrate_one)
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution, SpeedSample)
 
@@ -380,9 +381,7 @@ class Navigator:
                    imu.max_accel_step_m_s2)
         lim[LIM_HAVE_HELD] = 0.0
         self._run_why = RUN_END  # why the last add_imu_run stopped (strapdown.RUN_*)
-        # add_imu's block of one, and the state judged in it before there is an INS
-        self._one = (np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, OUT_COLS)))
-        self._no_ins = np.zeros(N_STATE)
+        self._no_ins = np.zeros(N_STATE)  # the state add_imu's samples are judged with before an INS
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
         self._year: float | None = None
@@ -405,18 +404,13 @@ class Navigator:
             alignment or when the sample is rejected (counted in ``rejected``).
         """
         t, g, a = s.time_us, s.gyro_b, s.accel_b
-        one_t, one_g, one_a, one_out = self._one
-        one_t[0] = t
-        one_g[0] = g
-        one_a[0] = a
         last, ins = self._last_imu_us, self.ins
         lim = self._run_limits
-        lim[LIM_DUE] = math.inf  # the steps due are taken below
         prev = last if last is not None else t - 1  # (no sample before: any time follows)
-        # a block of one in the samples' one corridor (strapdown.integrate): the rules are there,
-        # what they found is acted on here
-        _, why = integrate(self._no_ins if ins is None else ins.s, prev, prev if ins is None else ins.time_us,
-                           one_t, one_g, one_a, 0, 1, lim, one_out, ins is not None)
+        # a block of one in the samples' one corridor (strapdown.integrate_one): the rules are
+        # there, what they found is acted on here (the steps due are taken below)
+        why = integrate_one(self._no_ins if ins is None else ins.s, prev, prev if ins is None else ins.time_us, t,
+                            g[0], g[1], g[2], a[0], a[1], a[2], lim, ins is not None)
         if why == RUN_NOT_FINITE or why == RUN_RANGE:
             self.rejected["imu: non-finite value" if why == RUN_NOT_FINITE else "imu: value out of range"] += 1
             return None

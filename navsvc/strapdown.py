@@ -186,12 +186,44 @@ def _within(limits, at, gx, gy, gz, ax, ay, az):
                 or abs(ax - limits[at + 3]) > fs or abs(ay - limits[at + 4]) > fs or abs(az - limits[at + 5]) > fs)
 
 
+@njit(cache=True, inline="always")
+def _take(s, prev_us, ins_us, t, gx, gy, gz, ax, ay, az, limits, step):
+    """The rules for one sample (:func:`integrate`); RUN_END when it is taken."""
+    gm, am = limits[LIM_RATE], limits[LIM_FORCE]
+    # one chained comparison per component also fails NaN (every comparison is False)
+    if not (-gm < gx < gm and -gm < gy < gm and -gm < gz < gm
+            and -am < ax < am and -am < ay < am and -am < az < am):
+        if (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz) and math.isfinite(ax)
+                and math.isfinite(ay) and math.isfinite(az)):
+            return RUN_RANGE
+        return RUN_NOT_FINITE
+    dt = t - prev_us
+    if dt <= 0:
+        return RUN_BACKWARD
+    if dt > limits[LIM_GAP]:
+        return RUN_GAP
+    # (a comparison with NaN, no last sample, is False: no step to judge)
+    if _within(limits, LIM_LAST, gx, gy, gz, ax, ay, az):
+        limits[LIM_HAVE_HELD] = 0.0
+    elif limits[LIM_HAVE_HELD] != 0.0 and _within(limits, LIM_HELD, gx, gy, gz, ax, ay, az):
+        limits[LIM_HAVE_HELD] = 0.0
+    else:
+        return RUN_SPIKE
+    if step:
+        _step(s, (t - ins_us) * 1e-6, gx, gy, gz, ax, ay, az)
+    L = LIM_LAST
+    limits[L], limits[L + 1], limits[L + 2] = gx, gy, gz
+    limits[L + 3], limits[L + 4], limits[L + 5] = ax, ay, az
+    return RUN_END
+
+
 @njit(cache=True)
 def integrate(s, prev_us, ins_us, time_us, gyro_b, accel_b, start, stop, limits, out, step):
     """The IMU samples' one corridor: judge samples ``start``.. of a block and integrate each
     ordinary one; returns (the index of the first not taken, or ``stop``; why, ``RUN_*``).
 
-    A live sample is a block of one. The rules, in this order, each stated here only:
+    A live sample is a block of one (:func:`integrate_one`). The rules, in this order, each stated
+    here only (in :func:`_take`):
     every rate and force component strictly inside ``limits[LIM_RATE]`` and
     ``limits[LIM_FORCE]`` (``RUN_NOT_FINITE``, ``RUN_RANGE``); a time step in
     (0, ``limits[LIM_GAP]``] us after ``prev_us``, the last sample's time (``RUN_BACKWARD``,
@@ -207,44 +239,30 @@ def integrate(s, prev_us, ins_us, time_us, gyro_b, accel_b, start, stop, limits,
     ``out`` gets the state after sample ``i`` (``OUT_COLS``); without (before alignment),
     samples are only judged.
     """
-    gm, am, max_gap, due = limits[LIM_RATE], limits[LIM_FORCE], limits[LIM_GAP], limits[LIM_DUE]
-    L = LIM_LAST
+    due = limits[LIM_DUE]
     i = start
     while i < stop:
         t = time_us[i]
-        gx, gy, gz = gyro_b[i, 0], gyro_b[i, 1], gyro_b[i, 2]
-        ax, ay, az = accel_b[i, 0], accel_b[i, 1], accel_b[i, 2]
-        # one chained comparison per component also fails NaN (every comparison is False)
-        if not (-gm < gx < gm and -gm < gy < gm and -gm < gz < gm
-                and -am < ax < am and -am < ay < am and -am < az < am):
-            if (math.isfinite(gx) and math.isfinite(gy) and math.isfinite(gz) and math.isfinite(ax)
-                    and math.isfinite(ay) and math.isfinite(az)):
-                return i, RUN_RANGE
-            return i, RUN_NOT_FINITE
-        dt = t - prev_us
-        if dt <= 0:
-            return i, RUN_BACKWARD
-        if dt > max_gap:
-            return i, RUN_GAP
-        # (a comparison with NaN, no last sample, is False: no step to judge)
-        if _within(limits, L, gx, gy, gz, ax, ay, az):
-            limits[LIM_HAVE_HELD] = 0.0
-        elif limits[LIM_HAVE_HELD] != 0.0 and _within(limits, LIM_HELD, gx, gy, gz, ax, ay, az):
-            limits[LIM_HAVE_HELD] = 0.0
-        else:
-            return i, RUN_SPIKE
+        why = _take(s, prev_us, ins_us, t, gyro_b[i, 0], gyro_b[i, 1], gyro_b[i, 2], accel_b[i, 0], accel_b[i, 1],
+                    accel_b[i, 2], limits, step)
+        if why != RUN_END:
+            return i, why
         if step:
-            _step(s, (t - ins_us) * 1e-6, gx, gy, gz, ax, ay, az)
             out[i, :10] = s[:10]
             out[i, 10] = s[R_N]
             out[i, 11] = s[R_E]
-        limits[L], limits[L + 1], limits[L + 2] = gx, gy, gz
-        limits[L + 3], limits[L + 4], limits[L + 5] = ax, ay, az
         prev_us = ins_us = t
         i += 1
         if t >= due:
             return i, RUN_DUE
     return i, RUN_END
+
+
+@njit(cache=True)
+def integrate_one(s, prev_us, ins_us, t, gx, gy, gz, ax, ay, az, limits, step):
+    """:func:`integrate` for a block of one sample given as numbers (a live sample: no arrays to
+    fill, no due time): RUN_END when it was taken, else why not."""
+    return _take(s, prev_us, ins_us, t, gx, gy, gz, ax, ay, az, limits, step)
 
 
 @njit(cache=True)

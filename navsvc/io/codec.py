@@ -304,7 +304,7 @@ def _pymav():
     return _PYMAV[0]
 
 
-def _next_valid(buf: bytes, arr: np.ndarray, i: int, n: int) -> int:
+def _next_valid(buf: bytes, i: int, n: int) -> int:
     """Start of the first whole valid frame at or after ``i``, or -1.
 
     Asked only when the frame at hand is incomplete: if a later frame is whole
@@ -316,7 +316,7 @@ def _next_valid(buf: bytes, arr: np.ndarray, i: int, n: int) -> int:
         if m is None:
             return -1
         i = m.start()
-        if frame_at(arr, i, n)[0] == framing.GOOD:
+        if frame_at(buf, i, n)[0] == framing.GOOD:
             return i
         i += 1
 
@@ -362,7 +362,6 @@ class Decoder:
                                  (cfg.max_gyro_rad_s / cfg.raw_imu_gyro_scale) ** 2, cfg.raw_imu_accel_scale,
                                  cfg.raw_imu_gyro_scale, cfg.raw_imu_mag_scale, cfg.max_accel_m_s2 ** 2,
                                  cfg.max_gyro_rad_s ** 2])
-        self._imu_one = (np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)))  # gyro, accel, mag of one frame
         self._bufs: dict[str, bytes] = {}
         self._sig_ts: dict[tuple, int] = {}  # (link id, sysid, compid) -> last signature timestamp
         self._sig_newest = 0
@@ -414,7 +413,6 @@ class Decoder:
         n = len(buf)
         i = 0
         counts = self.counts
-        arr = np.frombuffer(buf, np.uint8)
         while i < n:
             c = buf[i]
             if c != MAGIC_V2 and c != MAGIC_V1:
@@ -424,7 +422,7 @@ class Decoder:
                 i = j
                 continue
             # the framing's rules are framing.frame_at's; here, what each answer means for the stream
-            what, flen, hlen, plen, msgid, iflags = frame_at(arr, i, n)
+            what, flen, hlen, plen, msgid, iflags = frame_at(buf, i, n)
             if what != framing.GOOD:
                 if what == framing.SHORT_HEADER:
                     break
@@ -432,7 +430,7 @@ class Decoder:
                     counts["bad_header"] += 1
                     i += 1
                 elif what == framing.INCOMPLETE:
-                    k = _next_valid(buf, arr, i + 1, n)
+                    k = _next_valid(buf, i + 1, n)
                     if k < 0:
                         break
                     counts["garbage"] += k - i  # a later frame is whole: this magic was noise
@@ -700,9 +698,8 @@ class Decoder:
 
     def _imu(self, frame: bytes, hlen: int, plen: int, sysid: int, compid: int, row: int):
         """An IMU frame, decoded alone by the one IMU decoder (imurun), which says what it found."""
-        gyro, accel, mag = self._imu_one
-        why, sid, raw_us = imurun.imu_one(np.frombuffer(frame, np.uint8), hlen, plen, row, self._imu_fp, gyro,
-                                          accel, mag)
+        r = imurun.imu_one(frame, hlen, plen, row, self._imu_fp)
+        why, sid, raw_us = r[0], r[1], r[2]
         name = imurun.NAMES[row]
         if why != imurun.OK:
             if why == imurun.PARTIAL:  # the frame carries no sample
@@ -723,9 +720,7 @@ class Decoder:
         if st is not self._hot:
             self._hot = st
             self._hot_id[:] = (row, sysid, compid, sid)
-        m = mag[0].tolist()
-        return ImuSample(t, tuple(gyro[0].tolist()), tuple(accel[0].tolist()),
-                         None if math.isnan(m[0]) else tuple(m), sid)
+        return ImuSample(t, r[3:6], r[6:9], None if math.isnan(r[9]) else r[9:12], sid)
 
     def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, speed2: float) -> bool:
         # comparisons with NaN are False, so these range tests reject non-finite values too

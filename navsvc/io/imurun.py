@@ -197,11 +197,15 @@ def _decode(buf, base, plen, row, fp, p, i, out_gyro, out_accel, out_mag):
 
 
 @njit(cache=True)
-def imu_one(frame, hlen, plen, row, fp, out_gyro, out_accel, out_mag):
-    """One accepted frame of a ``TABLE[row]`` message (its payload at ``frame[hlen:]``, ``plen``
-    bytes) into row 0 of the ``out_`` arrays: (OK, VALUE or PARTIAL; sensor id; raw time, us)."""
+def imu_one(frame, hlen, plen, row, fp):
+    """One accepted frame (bytes) of a ``TABLE[row]`` message, its payload at ``frame[hlen:]``,
+    ``plen`` bytes: (OK, VALUE or PARTIAL; sensor id; raw time, us; gyro x, y, z; accel x, y, z;
+    mag x, y, z, NaN: none), the values valid with OK."""
     p = np.zeros(_P_LEN, np.uint8)
-    return _decode(frame, hlen, plen, row, fp, p, 0, out_gyro, out_accel, out_mag)
+    v = np.zeros((3, 1, 3))
+    why, sensor, t_raw = _decode(frame, hlen, plen, row, fp, p, 0, v[0], v[1], v[2])
+    return (why, sensor, t_raw, v[0, 0, 0], v[0, 0, 1], v[0, 0, 2], v[1, 0, 0], v[1, 0, 1], v[1, 0, 2],
+            v[2, 0, 0], v[2, 0, 1], v[2, 0, 2])
 
 
 @njit(cache=True)
