@@ -67,6 +67,7 @@ from .alignment import Levelling, course_heading, initial_heading
 from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate, zero_velocity
 from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
+from .lanes import LaneConfig
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
@@ -252,6 +253,7 @@ class FilterConfig:
     align: AlignConfig = section(AlignConfig)
     constraints: ConstraintConfig = section(ConstraintConfig)
     mag: MagConfig = section(MagConfig)
+    lanes: LaneConfig = section(LaneConfig)
     paper: PaperConfig = section(PaperConfig)
 
     @classmethod

@@ -156,7 +156,7 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
             _replay_frames(pipe, file_frames(str(p)), pacer, _Progress(0, p.stat().st_size, not quiet, by="bytes"))
         else:
             prog = _Progress(imported.report.start_us, imported.report.end_us, not quiet)
-            for s in imported.samples():
+            for s in imported.samples(lanes=True):
                 if pacer is not None:
                     pacer.wait(s.time_us)
                 pipe.on_sample(s)

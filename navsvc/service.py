@@ -29,12 +29,13 @@ from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
+from .lanes import LaneChooser
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
 from .scoring import TruthScore
-from .types import (FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, SpeedSample,
-                    TruthSample)
+from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent, NavMode,
+                    NavSolution, SpeedSample, TruthSample)
 
 # STATUSTEXT severities (MAV_SEVERITY)
 _WARNING, _NOTICE = 4, 5
@@ -197,10 +198,41 @@ class Pipeline:
         self.nav = Navigator(filter_config)
         if self.year is not None:
             self.nav.set_date(self.year)
+        # one navigator per IMU instance (navsvc.lanes): the first heard leads, the lead's is nav
+        self.lanes: dict[int, Navigator] = {}
+        self.lead_imu: int | None = None
+        self.chooser = LaneChooser(filter_config.lanes)
 
     def set_date(self, year: float) -> None:
         self.year = year
-        self.nav.set_date(year)
+        for nav in self._navigators():
+            nav.set_date(year)
+
+    def _navigators(self) -> list[Navigator]:
+        return list(self.lanes.values()) or [self.nav]
+
+    def _lane(self, sensor_id: int) -> Navigator | None:
+        """The navigator of an IMU instance's lane (made at its first sample), or None beyond
+        ``filter.lanes.count``."""
+        nav = self.lanes.get(sensor_id)
+        if nav is not None:
+            return nav
+        if self.lead_imu is None:
+            self.lead_imu = sensor_id if self.decoder.imu_sensor is None else self.decoder.imu_sensor
+            if sensor_id != self.lead_imu:
+                self.lanes[self.lead_imu] = self.nav
+                return self._lane(sensor_id)
+            nav = self.nav
+        elif len(self.lanes) >= self.nav.config.lanes.count:
+            return None
+        else:
+            nav = Navigator(self.nav.config)
+            if self.year is not None:
+                nav.set_date(self.year)
+            nav.set_vehicle(self.nav.vehicle)
+            nav.origin = self.nav.origin  # one origin for every lane's local positions
+        self.lanes[sensor_id] = nav
+        return nav
 
     def feed(self, data: bytes, link: str = "in", rx_us: int | None = None) -> None:
         """Bytes from a link: any chunking. ``rx_us``: when they arrived (monotonic us; see
@@ -272,6 +304,13 @@ class Pipeline:
     def _imu_run(self, start: int, stop: int) -> None:
         r, nav = self._run, self.nav
         times = r.time_us[start:stop].tolist()
+        sensor = self.decoder.imu_run_sensor
+        if self.lanes.get(sensor, nav) is not nav:  # a lane that does not lead: its samples one by one
+            for k in range(start, stop):
+                m = r.mag_b[k]
+                self.on_sample(ImuSample(times[k - start], tuple(r.gyro_b[k].tolist()), tuple(r.accel_b[k].tolist()),
+                                         None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
+            return
         k = start
         while k < stop:
             k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop, r.mag_b)
@@ -377,7 +416,9 @@ class Pipeline:
         if s is not None:
             self.on_sample(s)
         elif d.msg_type == "HEARTBEAT" and self.nav.vehicle is None:
-            self.nav.set_vehicle(vehicle_kind(d.fields().get("type")))
+            kind = vehicle_kind(d.fields().get("type"))
+            for nav in self._navigators():
+                nav.set_vehicle(kind)
         if d.request == "GPS_GLOBAL_ORIGIN":
             self._answer_origin_request(d)
         if self.listener is not None:  # a live vehicle link's client (navsvc.io.vehicle)
@@ -408,7 +449,16 @@ class Pipeline:
         self.now_us = t
 
     def _on_imu(self, s: ImuSample) -> None:
-        self._after_imu(self.nav.add_imu(s))
+        nav = self._lane(s.sensor_id)
+        if nav is None:
+            self.counts["imu_beyond_lanes"] += 1
+            return
+        self.chooser.imu(s.sensor_id, s.time_us)
+        if nav is self.nav:
+            self._after_imu(nav.add_imu(s))
+        else:  # a lane that does not lead: navigated, not output
+            nav.add_imu(s)
+            nav.drain_events()
 
     def _after_imu(self, sol: NavSolution | None) -> None:
         t = self.now_us
@@ -429,7 +479,7 @@ class Pipeline:
         if self.logger and self._counts_every.due(t):
             self.logger.json("/navsvc/rejections", t, self.rejections(), "navsvc.Rejections", _COUNTS_SCHEMA)
         if self.logger and self._filter_every is not None and sol is not None and self._filter_every.due(t):
-            self.logger.filter_inside(t, self.nav.inside())
+            self.logger.filter_inside(t, self._inside())
         self._emit(self.encoder.heartbeat(t))
         self._events()
 
@@ -487,12 +537,34 @@ class Pipeline:
             rep = FixReport(f.time_us, FixOutcome.SKIPPED, "injected outage", 0.0, 0.0, 1.0, (), ())
         else:
             rep = self.nav.add_gnss(f)
+            self._lanes_fix(f, rep)
         self.counts[f"fix_{rep.outcome.name.lower()}"] += 1
         self.encoder.satellites = f.satellites or 0
         if self.logger:
             self.logger.gnss(f)
             self.logger.fix_report(rep)
         self._events()
+
+    def _lanes_fix(self, f: GnssFix, rep: FixReport) -> None:
+        """The fix to the lanes that do not lead; their scores; a change of lead where due."""
+        if len(self.lanes) < 2:
+            return
+        self.chooser.fix(self.lead_imu, rep)
+        for sensor, nav in self.lanes.items():
+            if nav is not self.nav:
+                self.chooser.fix(sensor, nav.add_gnss(f))
+                nav.drain_events()
+        aided = {k for k, nav in self.lanes.items() if nav.mode == NavMode.AIDED}
+        pick = self.chooser.choose(f.time_us, self.lead_imu, aided)
+        if pick is None:
+            return
+        self.lead_imu, why = pick
+        self.nav = self.lanes[self.lead_imu]
+        self.counts["imu_switches"] += 1
+        text = f"IMU {self.lead_imu} leads: {why}"
+        if self.logger:
+            self.logger.event(NavEvent(f.time_us, EventKind.IMU_SWITCH, text))
+        self.text(EventKind.IMU_SWITCH.value, _WARNING, text, f.time_us)
 
     def _in_outage(self, t: int) -> bool:
         rel = t - (self.first_us or t)
@@ -535,6 +607,13 @@ class Pipeline:
 
     # -- the end -----------------------------------------------------------------------------
 
+    def _inside(self) -> dict:
+        out = self.nav.inside()
+        if len(self.lanes) > 1:
+            out["imu"] = self.lead_imu
+            out["lane_scores"] = {str(k): v for k, v in sorted(self.chooser.scores.items())}
+        return out
+
     def rejections(self) -> dict[str, int]:
         """Every input dropped so far, by reason: the codec's, then the filter's (``filter:``)."""
         out = dict(self.decoder.rejected())
@@ -556,7 +635,9 @@ class Pipeline:
             "fixes": {k[4:]: v for k, v in sorted(self.counts.items()) if k.startswith("fix_")},
             "mode_time_s": {k: round(v / 1e6, 3) for k, v in sorted(self.mode_time_us.items())},
         }
-        for k in ("statustext_suppressed", "held_after_jump"):
+        if self.lanes:
+            out["imu"] = {"lead": self.lead_imu, "lanes": sorted(self.lanes), "switches": self.counts["imu_switches"]}
+        for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes"):
             if self.counts[k]:
                 out[k] = self.counts[k]
         acc = self.score.summary()

@@ -147,6 +147,7 @@ class EventKind(enum.Enum):
     GLITCH = "gps glitch"
     RESET = "reset to gps"
     INS_SUSPECT = "ins suspect"  # resets so frequent that the IMU data, not the GPS, look wrong
+    IMU_SWITCH = "imu switch"  # another IMU instance's lane leads
 
 
 @dataclass(frozen=True, slots=True)

@@ -103,7 +103,7 @@ def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str):
     def load(path: Path) -> Dataset:
         log = open_log(path)
         imu, gnss, truth = [], [], []
-        for s in log.samples():
+        for s in log.samples(lanes=True):
             (imu if isinstance(s, ImuSample) else gnss if isinstance(s, GnssFix) else truth).append(s)
         peer = next((r for r in (log.references(p) for p in peers) if r), [])
         settings = {f"filter.{k}": v for k, v in log.filter_settings().items()}
@@ -203,7 +203,7 @@ def frames(ds: Dataset, withheld_us: list[tuple[int, int]]):
             g, a, m = s.gyro_b, s.accel_b, s.mag_b
             flags = 0x3F if m is None else 0x1FF
             m = m or (0.0, 0.0, 0.0)
-            msg = mav2.MAVLink_highres_imu_message(t, *a, *g, *m, 0.0, 0.0, 0.0, 0.0, flags, 0)
+            msg = mav2.MAVLink_highres_imu_message(t, *a, *g, *m, 0.0, 0.0, 0.0, 0.0, flags, s.sensor_id)
             yield "imu", t, _pack(msg, mav)
         elif kind == 1:
             yield "gps", t, _pack(_gps_raw_int(mav2, s), mav)

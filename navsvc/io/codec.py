@@ -157,6 +157,8 @@ class CodecConfig:
                                              "HIGHRES_IMU"),
                             doc="IMU message used; auto = first heard")
     imu_sensor_id: int = param(-1, lo=-1, hi=255, doc="IMU sensor id used; -1 = first heard")
+    imu_instances: int = param(3, lo=1, hi=3, doc="IMU instances given as samples: the one used, then the first "
+                                                  "heard of other sensor ids (the filter's lanes, filter.lanes)")
     gnss_stream: str = param("auto", choices=("auto", "GPS_RAW_INT", "GPS2_RAW", "GPS_INPUT"),
                              doc="GNSS message used; auto = first heard")
     gnss_sensor_id: int = param(-1, lo=-1, hi=255, doc="GNSS sensor id used; -1 = first heard")
@@ -368,6 +370,7 @@ class Decoder:
         self._vehicle_compid = cfg.vehicle_compid
         self._imu_sel = None if cfg.imu_stream == "auto" else cfg.imu_stream
         self._imu_id = None if cfg.imu_sensor_id < 0 else cfg.imu_sensor_id
+        self._imu_others: set[int] = set()  # sensor ids of the other IMU instances given
         self._gnss_sel = None if cfg.gnss_stream == "auto" else cfg.gnss_stream
         self._gnss_id = None if cfg.gnss_sensor_id < 0 else cfg.gnss_sensor_id
         # what may be switched when its sender or stream falls silent (auto choices only)
@@ -537,6 +540,11 @@ class Decoder:
             self.counts[SPECS[msgid].name] += j - start
             self._rival = self._rival_imu = _NO_RIVAL
         return j
+
+    @property
+    def imu_sensor(self) -> int | None:
+        """The sensor id of the IMU used (the others' samples feed the filter's lanes)."""
+        return self._imu_id
 
     @property
     def imu_run_sensor(self) -> int:
@@ -732,6 +740,10 @@ class Decoder:
             if self._imu_id is None:
                 self._imu_id = sensor_id
             ok = name == self._imu_sel and sensor_id == self._imu_id
+            if not ok and sensor_id != self._imu_id and sensor_id not in self._imu_others \
+                    and len(self._imu_others) < self.config.imu_instances - 1:
+                self._imu_others.add(sensor_id)
+                ok = True
         elif kind == "gnss":
             if self._gnss_sel is None:
                 self._gnss_sel = name

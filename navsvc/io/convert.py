@@ -129,7 +129,7 @@ def convert(path: str | Path, output: str | Path, config: DataflashConfig | None
         if config is None:
             config = build(DataflashConfig, apply_overrides({}, list(overrides)), source="--set")
         log = open_dataflash(path, config)
-        samples, refs, summary = log.samples(), log.references(), log.report.summary()
+        samples, refs, summary = log.samples(lanes=True), log.references(), log.report.summary()
         meta = {"import": report_metadata(log.report)}
     elif suffix in ULOG_SUFFIXES:
         from .ulog import UlogConfig, every_topic, open_ulog

@@ -66,6 +66,8 @@ class DataflashConfig:
     """Which instances of a DataFlash log to use."""
 
     imu_instance: int = param(-1, lo=-1, hi=15, doc="IMU instance; -1: the lowest the log has")
+    imu_lanes: int = param(3, lo=1, hi=3, doc="IMU instances given: the chosen one, then the others in order "
+                                              "(the filter's lanes, filter.lanes); 1: the chosen one only")
     gps_instance: int = param(-1, lo=-1, hi=15, doc="GPS instance; -1: the lowest the log has")
     mag_instance: int = param(-1, lo=-1, hi=15, doc="compass (MAG) instance; -1: the lowest the log has")
     mag_max_age_us: int = param(150_000, unit="us", lo=0, hi=2_000_000,
@@ -129,8 +131,10 @@ class DataflashLog:
     """
 
     def __init__(self, imu: dict | None, gnss: dict | None, truth: dict | None,
-                 references: list[ReferenceSample], report: ImportReport, params: dict[str, float]):
+                 references: list[ReferenceSample], report: ImportReport, params: dict[str, float],
+                 other_imus: list[dict] = ()):
         self._imu, self._gnss, self._truth = imu, gnss, truth
+        self._all_imu = _merged([imu, *other_imus]) if other_imus else imu
         self._references = references
         self.report = report
         self.params = params  # the autopilot's parameters (PARM), last value of each
@@ -164,9 +168,12 @@ class DataflashLog:
         (:func:`navsvc.io.vehicleparams.filter_settings`)."""
         return vehicleparams.filter_settings(self.params, self.imu_rate_hz)
 
-    def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
-        """IMU, GNSS and truth samples in time order (IMU first at equal times)."""
-        parts = [(ImuSample, self._imu, _imu_sample), (GnssFix, self._gnss, _gnss_fix),
+    def samples(self, lanes: bool = False) -> Iterator[ImuSample | GnssFix | TruthSample]:
+        """IMU, GNSS and truth samples in time order (IMU first at equal times). The chosen IMU
+        instance's alone, or with ``lanes`` the others' too (``imu_lanes``), told apart by their
+        ``sensor_id``: for a :class:`~navsvc.service.Pipeline`, which navigates each in a lane of
+        its own (a single Navigator fed two IMUs would take them for one)."""
+        parts = [(ImuSample, self._all_imu if lanes else self._imu, _imu_sample), (GnssFix, self._gnss, _gnss_fix),
                  (TruthSample, self._truth, _truth_sample)]
         parts = [p for p in parts if p[1] is not None]
         if not parts:
@@ -261,6 +268,7 @@ class _Importer:
         self.instances: dict[str, tuple] = {}
         self.chosen: dict[str, int] = {}
         self.notes: list[str] = []
+        self.other_imus: list[dict] = []  # the IMU instances not chosen, for the filter's lanes
         starts, lens = [], []
         for f in reader.formats.values():
             o = np.asarray(reader.offsets[f.type], dtype=np.int64)
@@ -302,7 +310,7 @@ class _Importer:
             origin=origin, gps_epoch_us=self.gps_epoch(tables.get("GPS")),
             truncated_bytes=int(len(self.data) - self.end_of_records), garbage_bytes=self.garbage[0],
             notes=tuple(self.notes))
-        return DataflashLog(imu, gnss, truth, refs, report, self.params(tables.get("PARM")))
+        return DataflashLog(imu, gnss, truth, refs, report, self.params(tables.get("PARM")), self.other_imus)
 
     # -- decoding ---------------------------------------------------------------------------
 
@@ -380,17 +388,41 @@ class _Importer:
         if t is None:
             self.notes.append("no IMU records: no inertial samples")
             return None
-        t = self.select("IMU", t, self.cfg.imu_instance)
+        raw, t = t, self.select("IMU", t, self.cfg.imu_instance)
         if t is None:
             return None
+        mag = self.mag_table(mag)
+        for inst in self.instances.get("IMU", ()):
+            if inst != self.chosen["IMU"] and len(self.other_imus) < self.cfg.imu_lanes - 1:
+                keep = raw["I"] == inst
+                self.dropped["IMU of other instances"] -= int(keep.sum())
+                self.other_imus.append(self.clean_imu({k: v[keep] for k, v in raw.items()}, mag))
+        if not self.dropped.get("IMU of other instances", 1):
+            del self.dropped["IMU of other instances"]
+        return self.clean_imu(t, mag)
+
+    def clean_imu(self, t: dict, mag: dict | None) -> dict:
+        """One instance's records without those flagged, not finite or repeating a time."""
         if "GH" in t and "AH" in t:
             t = self.keep("IMU", t, (t["GH"] != 0) & (t["AH"] != 0), "flagged unhealthy")
         vals = np.stack([t[c] for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")], axis=1)
         t = self.keep("IMU", t, np.isfinite(vals).all(axis=1), "not finite")
         t = self.keep("IMU", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
-        self.used["IMU"] = len(t["time_us"])
+        self.used["IMU"] = self.used.get("IMU", 0) + len(t["time_us"])
         t["mag"] = self.mag_at(mag, t["time_us"])
         return t
+
+    def mag_table(self, t: dict | None) -> dict | None:
+        """The compass instance used, its healthy records (None: none)."""
+        if t is None:
+            self.notes.append("no MAG records: IMU samples carry no magnetic field")
+            return None
+        t = self.select("MAG", t, self.cfg.mag_instance)
+        if t is None:
+            return None
+        if "Health" in t:
+            t = self.keep("MAG", t, t["Health"] != 0, "flagged unhealthy")
+        return t if len(t["time_us"]) else None
 
     def mag_at(self, t: dict | None, times: np.ndarray) -> np.ndarray:
         """The field (gauss, FRD) of the latest compass record at each IMU time; NaN where none is fresh.
@@ -399,14 +431,6 @@ class _Importer:
         """
         out = np.full((len(times), 3), np.nan)
         if t is None:
-            self.notes.append("no MAG records: IMU samples carry no magnetic field")
-            return out
-        t = self.select("MAG", t, self.cfg.mag_instance)
-        if t is None:
-            return out
-        if "Health" in t:
-            t = self.keep("MAG", t, t["Health"] != 0, "flagged unhealthy")
-        if not len(t["time_us"]):
             return out
         j = np.searchsorted(t["time_us"], times, side="right") - 1
         fresh = (j >= 0) & (times - t["time_us"][np.maximum(j, 0)] <= self.cfg.mag_max_age_us)
@@ -572,6 +596,14 @@ def _nearest(times: np.ndarray, t: np.ndarray) -> np.ndarray:
     hi = np.clip(np.searchsorted(times, t), 0, len(times) - 1)
     lo = np.maximum(hi - 1, 0)
     return np.where(np.abs(times[lo] - t) <= np.abs(times[hi] - t), lo, hi)
+
+
+def _merged(tables: list[dict]) -> dict:
+    """Instances' IMU tables as one, in time order (the first's sample first at equal times)."""
+    keys = [k for k in tables[0] if all(k in t for t in tables)]
+    out = {k: np.concatenate([t[k] for t in tables]) for k in keys}
+    order = np.argsort(out["time_us"], kind="stable")
+    return {k: v[order] for k, v in out.items()}
 
 
 def _imu_sample(c: dict, i: int) -> ImuSample:

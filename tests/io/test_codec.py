@@ -287,8 +287,12 @@ def test_scaled_imu2_imu3_and_gps2_raw_are_further_sensors():
     assert s.sensor_id == 1 and s.time_us == 5_000_000
     assert s.accel_b == pytest.approx((base.xacc * G * 1e-3, base.yacc * G * 1e-3, base.zacc * G * 1e-3))
     assert decode_one(imu3, CodecConfig(imu_stream="SCALED_IMU3")).sample.sensor_id == 2
-    dec = Decoder()  # auto: the first heard is used, the other is not
-    assert dec.feed(imu2)[0].sample.sensor_id == 1 and dec.feed(imu3)[0].sample is None
+    dec = Decoder()  # auto: the first heard is used, the other given for the filter's lanes
+    assert dec.feed(imu2)[0].sample.sensor_id == 1 and dec.feed(imu3)[0].sample.sensor_id == 2
+    assert dec.imu_sensor == 1
+    one = Decoder(CodecConfig(imu_instances=1))  # one instance only: the other is not given, counted
+    assert one.feed(imu2)[0].sample.sensor_id == 1 and one.feed(imu3)[0].sample is None
+    assert one.counts["unselected:SCALED_IMU3"] == 1
     g = gps_raw_int(rng, 7_000_000)
     gps2 = mavlink2.MAVLink_gps2_raw_message(
         g.time_usec, g.fix_type, g.lat, g.lon, g.alt, g.eph, g.epv, g.vel, g.cog, g.satellites_visible,

@@ -9,7 +9,7 @@ import pytest
 from navsvc.io.codec import CodecConfig, Decoder
 from navsvc.types import GnssFix
 
-from mavref import gps_raw_int, mav, raw_imu, sim_state
+from mavref import gps_raw_int, mav, raw_imu, scaled_imu, sim_state
 
 KEY = bytes(range(32))
 
@@ -168,17 +168,24 @@ def test_vehicle_selection_and_own_messages():
     assert fixed.feed(a) == [] and len(fixed.feed(other)) == 1
 
 
-def test_one_imu_stream_is_selected():
+def test_one_imu_stream_per_instance_is_selected():
     rng = random.Random(30)
     m = mav()
     dec = Decoder()
-    first = raw_imu(rng, 1000)
-    first.id = 1
-    second = raw_imu(rng, 1000)
-    second.id = 0
-    assert dec.feed(first.pack(m))[0].sample.sensor_id == 1
-    (d,) = dec.feed(second.pack(m))
+
+    def raw(sensor_id):
+        msg = raw_imu(rng, 1000)
+        msg.id = sensor_id
+        return msg.pack(m)
+
+    # GIVEN IMU 1 heard first, then IMU 0 and 2 (the filter's lanes), then a fourth
+    assert dec.feed(raw(1))[0].sample.sensor_id == 1 and dec.imu_sensor == 1
+    assert dec.feed(raw(0))[0].sample.sensor_id == 0 and dec.feed(raw(2))[0].sample.sensor_id == 2
+    (d,) = dec.feed(raw(3))
+    # THEN the fourth is not given, counted; nor a second stream of an instance already given
     assert d.sample is None and dec.counts["unselected:RAW_IMU"] == 1
+    again = scaled_imu(rng, 1000).pack(m)  # SCALED_IMU: instance 0, given by RAW_IMU already
+    assert dec.feed(again)[0].sample is None and dec.counts["unselected:SCALED_IMU"] == 1
 
 
 def test_duplicate_gps_raw_int_is_dropped():

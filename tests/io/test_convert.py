@@ -7,7 +7,7 @@ import jsonschema
 import pytest
 
 from navsvc.cli import main
-from navsvc.io.dataflash import open_dataflash
+from navsvc.io.dataflash import DataflashConfig, open_dataflash
 from navsvc.io.mcapread import LogReader
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
@@ -107,7 +107,7 @@ def test_a_tlog_converts_with_its_sensors_references_and_truth(tmp_path, capsys)
     out = tmp_path / "f4t.mcap"
     assert main(["convert", str(tlog), "-o", str(out)]) == 0
     assert "codec:" in capsys.readouterr().out
-    log = open_dataflash(DATA / "00000004.BIN")
+    log = open_dataflash(DATA / "00000004.BIN", DataflashConfig(imu_lanes=1))  # the tlog has IMU 0 alone
     topics = LogReader(out).topics()
     assert topics["/imu"] == log.report.used["IMU"]
     assert topics["/gnss"] == log.report.used["GPS"]
@@ -124,7 +124,8 @@ def test_a_tlog_converts_with_its_sensors_references_and_truth(tmp_path, capsys)
 
 def test_importer_settings_choose_the_instances_and_bad_ones_name_the_field(tmp_path, capsys):
     out = tmp_path / "imu1.mcap"
-    assert main(["convert", str(DATA / "00000004.BIN"), "-o", str(out), "--set", "imu_instance=1"]) == 0
+    assert main(["convert", str(DATA / "00000004.BIN"), "-o", str(out), "--set", "imu_instance=1", "--set",
+                 "imu_lanes=1"]) == 0
     assert "IMU 1 of [0, 1]" in capsys.readouterr().out
     assert {m["sensor_id"] for _, _, m in LogReader(out).messages(["/imu"])} == {1}
     assert main(["convert", str(DATA / "00000004.BIN"), "-o", str(out), "--set", "imu_instnce=1"]) == 2

@@ -31,9 +31,27 @@ def _raw(path, types):
 
 
 def _split(log):
+    """The IMU samples (the chosen instance's), the fixes, the truth, and every sample."""
     s = list(log.samples())
-    return ([x for x in s if isinstance(x, ImuSample)], [x for x in s if isinstance(x, GnssFix)],
-            [x for x in s if isinstance(x, TruthSample)], s)
+    return ([x for x in s if isinstance(x, ImuSample)],
+            [x for x in s if isinstance(x, GnssFix)], [x for x in s if isinstance(x, TruthSample)], s)
+
+
+def test_the_other_imu_instances_are_given_for_the_lanes(log4, raw4):
+    # GIVEN a log of two IMU instances
+    s = list(log4.samples(lanes=True))
+    assert {x.sensor_id for x in log4.samples() if isinstance(x, ImuSample)} == {0}  # for one navigator
+    by_id = {i: [x for x in s if isinstance(x, ImuSample) and x.sensor_id == i] for i in (0, 1)}
+    raw1 = [m for m in raw4["IMU"] if m["I"] == 1]
+    # THEN both come, each whole, in time order among the rest, each with the compass
+    assert len(by_id[1]) == len(raw1) and len(by_id[0]) == len(by_id[1])
+    assert [x.gyro_b for x in by_id[1]] == [(m["GyrX"], m["GyrY"], m["GyrZ"]) for m in raw1]
+    assert all(x.mag_b is not None for x in by_id[1][10:])
+    assert log4.report.used["IMU"] == 2 * len(raw1) and "IMU of other instances" not in log4.report.dropped
+    # AND with one lane asked for, the other is dropped and counted
+    one = open_dataflash(DATA / "00000004.BIN", DataflashConfig(imu_lanes=1))
+    assert {x.sensor_id for x in one.samples(lanes=True) if isinstance(x, ImuSample)} == {0}
+    assert one.report.dropped["IMU of other instances"] == len(raw1)
 
 
 @pytest.fixture(scope="module")
@@ -176,7 +194,7 @@ def test_both_logs_counts_order_and_summary(name):
     assert n_xkf1 + rep.dropped["XKF1 of other instances"] == count["XKF1"] and rep.instances["XKF1"] == (0, 1)
     assert abs(2 * n_xkf1 - count["XKF1"]) <= 1  # two cores at the same rate
     assert len(log.references("POS")) == count["POS"]
-    assert rep.used["IMU"] == len(imu) and rep.dropped["IMU of other instances"] == len(imu)
+    assert rep.used["IMU"] == 2 * len(imu) and "IMU of other instances" not in rep.dropped
     assert rep.missing == ("SIM2",)
     assert "BARO" in rep.skipped and "XKQ" in rep.skipped and "IMU" not in rep.skipped
     assert rep.origin == pytest.approx((math.radians(-35.3632621), math.radians(149.1652374), 584.09))
