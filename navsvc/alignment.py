@@ -20,6 +20,8 @@ from . import earth
 from .rotation import euler_to_quat, quat_to_dcm
 from .types import GnssFix, ImuSample
 
+NOISE_SAMPLES = 20  # fewer at rest say little of the noise
+NOISE_STEPS = 1000  # the latest steps kept
 # the magnetometer samples a heading at alignment is taken from (the most recent)
 MAG_SAMPLES = 512
 
@@ -34,15 +36,24 @@ class Levelling:
     """Running means of the IMU at rest, for levelling and a first gyro bias, and its recent
     magnetometer samples for a heading."""
 
-    __slots__ = ("count", "acc", "gyro", "mags", "t0", "t1", "static")
+    __slots__ = ("count", "acc", "gyro", "steps", "last", "mags", "t0", "t1", "static",
+                 "rest_noise")
 
     def __init__(self):
+        self.rest_noise = None  # the noise of the last window at rest that motion ended
+        self.count = 0
         self.reset()
 
     def reset(self) -> None:
+        if self.count:
+            self.rest_noise = self._density() or self.rest_noise
         self.count = 0
         self.acc = [0.0, 0.0, 0.0]
         self.gyro = [0.0, 0.0, 0.0]
+        # the steps between samples, for the noise at rest: white noise doubles in a step, a
+        # smooth motion (a walker's sway) hardly shows, and a jolt is trimmed off
+        self.steps: collections.deque = collections.deque(maxlen=NOISE_STEPS)
+        self.last = None
         self.mags: collections.deque = collections.deque(maxlen=MAG_SAMPLES)
         self.t0 = self.t1 = None
         self.static = True
@@ -58,9 +69,14 @@ class Levelling:
             self.t0 = s.time_us
         self.t1 = s.time_us
         self.count += 1
+        a_b, last = s.accel_b, self.last
         for i in range(3):
-            self.acc[i] += s.accel_b[i]
+            self.acc[i] += a_b[i]
             self.gyro[i] += g[i]
+        if last is not None:
+            self.steps.append((a_b[0] - last[0], a_b[1] - last[1], a_b[2] - last[2],
+                               g[0] - last[3], g[1] - last[4], g[2] - last[5]))
+        self.last = (*a_b, *g)
         if s.mag_b is not None and all(math.isfinite(v) for v in s.mag_b):
             self.mags.append(s.mag_b)
 
@@ -71,6 +87,23 @@ class Levelling:
         fx, fy, fz = (v / self.count for v in self.acc)
         # at rest the accelerometers read minus gravity: f_b = C_bn (0, 0, -g)
         return math.atan2(-fy, -fz), math.atan2(fx, math.hypot(fy, fz))
+
+    def noise_density(self) -> tuple[float, float] | None:
+        """The accelerometers' and gyros' white noise at rest (m/s^2/sqrt(Hz), rad/s/sqrt(Hz)):
+        the steps between samples (their RMS, the largest 1 % left out, over the square root of
+        2), RMS over the axes, times the square root of the sample interval; of this window, else of the last at rest before motion restarted
+        the levelling. None unless at rest over NOISE_SAMPLES samples or more."""
+        return self._density() or self.rest_noise
+
+    def _density(self) -> tuple[float, float] | None:
+        n = self.count
+        if not self.static or n < NOISE_SAMPLES or not self.t1 > self.t0:
+            return None
+        dt = (self.t1 - self.t0) * 1e-6 / (n - 1)
+        sq = np.sort(np.square(np.array(self.steps)), axis=0)
+        keep = len(sq) - max(1, len(sq) // 100)
+        var = sq[:keep].mean(axis=0) / 2.0
+        return tuple(float(np.sqrt(var[k:k + 3].mean() * dt)) for k in (0, 3))
 
     def mag_median(self) -> np.ndarray:
         """Per axis: one corrupt sample (a count pinned at its limit) cannot turn the heading,

@@ -245,6 +245,7 @@ class FullModel:
         self._q_c[9 + idx, 9 + idx] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
         self._q_c[12 + idx, 12 + idx] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
         self._q_imu_base = self._q_c.diagonal()[3:15].copy()
+        self._q_k = 1.0
         self._template = np.zeros((n, n))
         self._template[POS, VEL] = np.eye(3)
         self._template[9 + idx, 9 + idx] = -1.0 / noise.accel_bias_tau_s
@@ -260,9 +261,18 @@ class FullModel:
                 self._template[i, i] = -1.0 / tau
                 self._q_c[i, i] = 2.0 * sig * sig / tau
 
+    def raise_white_noise(self, accel_noise: float, gyro_noise: float) -> None:
+        """The velocity and angle random walks at least these (a noise measured at rest); the
+        adaptive scale applies on top."""
+        base = self._q_imu_base
+        base[0:3] = np.maximum(base[0:3], accel_noise ** 2)
+        base[3:6] = np.maximum(base[3:6], gyro_noise ** 2)
+        self.scale_imu_noise(self._q_k)
+
     def scale_imu_noise(self, k: float) -> None:
         """Scale the IMU's share of Q (velocity and angle random walk, bias instability; not the
         receiver's) by ``k`` against the configured one: the adaptive process noise."""
+        self._q_k = k
         d = self._q_imu_base * k
         i = np.arange(3, 15)
         self._q_c[i, i] = d

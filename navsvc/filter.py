@@ -105,6 +105,8 @@ class ImuConfig:
                                            "dropped, unless the next sample confirms it")
     max_accel_step_m_s2: float = param(100.0, unit="m/s^2", lo=0.1, hi=1e4,
                                        doc="the same for the specific force")
+    noise_from_rest: bool = param(True, doc="the white noises at least what the IMU shows at rest while levelling "
+                                           "(at most 10x the configured; never below them: motion adds to the noise)")
     rebase_count: int = param(20, lo=2, hi=10000,
                               doc="consecutive samples before a backward time step is taken as a new timeline")
 
@@ -334,6 +336,7 @@ class Navigator:
         self._field: magnetometer.FieldCheck | None = None
         self.mag_fused = 0
         self._mag_ratio = 0.0
+        self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
         self.aiding: collections.Counter = collections.Counter()  # constraint updates fused, by kind
         self._constraints_on = c.enabled and cfg.model == "full"  # (the paper's model is kept as published)
         self._gnss_fix = GnssPosVel(self.model, cfg.gps)
@@ -613,6 +616,8 @@ class Navigator:
             out["constraints_fused"] = dict(self.aiding)
         if self.mag_fused:
             out["mag_fused"] = self.mag_fused
+        if self.noise_at_rest is not None:
+            out["noise_at_rest"] = {"accel": self.noise_at_rest[0], "gyro": self.noise_at_rest[1]}
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
         return out
 
@@ -783,6 +788,7 @@ class Navigator:
         self._expect_field(f, decl)
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, "aligned: levelled, heading from %s %.1f deg"
                                      % (heading.source, math.degrees(heading.yaw))))
+        self._noise_at_rest()
         return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {heading.source}")
 
     # ------------------------------------------------------------------ LKF: the fix update
@@ -925,6 +931,22 @@ class Navigator:
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                      "magnetic declination %.1f deg (WMM)" % math.degrees(d)))
         return d
+
+    def _noise_at_rest(self) -> None:
+        """The IMU's white noise as measured while levelling at rest, where it is above the
+        configured (a noisier sensor than the defaults assume): Q takes it."""
+        imu = self.config.imu
+        measured = self._lvl.noise_density()
+        if not imu.noise_from_rest or measured is None or not hasattr(self.model, "raise_white_noise"):
+            return
+        self.noise_at_rest = measured
+        a = min(measured[0], 10.0 * imu.accel_noise)
+        g = min(measured[1], 10.0 * imu.gyro_noise)
+        if a > imu.accel_noise or g > imu.gyro_noise:
+            self.model.raise_white_noise(a, g)
+            self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
+                                         "IMU noise at rest: accel %.2g m/s^2/rtHz, gyro %.2g rad/s/rtHz (set: %.2g, %.2g)"
+                                         % (measured[0], measured[1], imu.accel_noise, imu.gyro_noise)))
 
     def _expect_field(self, f: GnssFix, decl: float | None) -> None:
         """At alignment: the declination the magnetometer's heading is fused with (in flight only

@@ -136,8 +136,9 @@ class UlogLog:
             out["gps.lever_arm_b"] = list(self.gps_lever_arm_b)
         return out
 
-    def samples(self) -> Iterator[ImuSample | GnssFix | TruthSample]:
-        """IMU, GNSS and truth samples in time order (IMU first at equal times)."""
+    def samples(self, lanes: bool = False) -> Iterator[ImuSample | GnssFix | TruthSample]:
+        """IMU, GNSS and truth samples in time order (IMU first at equal times). The chosen IMU
+        instance's alone, with or without ``lanes`` (the ULog's other instances are not read yet)."""
         return iter(self._samples)
 
     def references(self, source: str | None = None) -> list[ReferenceSample]:

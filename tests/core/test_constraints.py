@@ -74,3 +74,22 @@ def test_the_still_detector_waits_for_a_full_window():
     det = StillDetector(0.5, 0.02, 0.08)
     _feed(det, 0.3, lambda t: np.zeros(3), lambda t: np.array([0.0, 0.0, -9.81]))
     assert det.still(9.81) is None
+
+
+def test_the_noise_at_rest_is_measured_and_a_smooth_start_does_not_add_to_it():
+    from navsvc.alignment import Levelling
+    from navsvc.filter import AlignConfig
+    from navsvc.types import ImuSample
+    # GIVEN 2 s at 100 Hz of a resting IMU with white noise of known density, then a vehicle
+    # moving off at 1.5 m/s^2 (the gyros see nothing of it)
+    rng = np.random.default_rng(11)
+    rate, accel_density, gyro_density = 100.0, 4e-3, 3e-4
+    lvl = Levelling()
+    for k in range(400):
+        push = 1.5 if k >= 200 else 0.0
+        a = np.array([push, 0.0, -9.81]) + accel_density * math.sqrt(rate) * rng.normal(size=3)
+        g = gyro_density * math.sqrt(rate) * rng.normal(size=3)
+        lvl.add(ImuSample(k * 10_000, tuple(g), tuple(a)), AlignConfig())
+    # THEN the densities are the sensor's, within the spread of 400 samples
+    a_n, g_n = lvl.noise_density()
+    assert a_n == pytest.approx(accel_density, rel=0.1) and g_n == pytest.approx(gyro_density, rel=0.1)
