@@ -792,6 +792,8 @@ class StatusLine:
         line = (f"t {t:7.1f} s  in {rin:6.0f}/s  out {rout:5.0f}/s  {mode:<10} {acc}  "
                 f"fixes {p.counts['fix_accepted'] + p.counts['fix_downweighted']}/"
                 f"{p.counts['fix_rejected']} rejected  bad {rej}  {p.decoder.selection()}")
+        if len(p.lanes) > 1:
+            line += f"  imu {p.lead_imu} of {len(p.lanes)}"
         if p.note:
             line += "  " + p.note
         if self.tty:

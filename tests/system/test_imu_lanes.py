@@ -3,12 +3,13 @@ lanes meet it (the SITL logs with disturbed gyros that the issue names are not s
 fault is put into IMU 0 of a clean log, the other IMU left as logged)."""
 
 import dataclasses
+import io
 from pathlib import Path
 
 import pytest
 
 from navsvc.io.dataflash import open_dataflash
-from navsvc.service import Pipeline, load_config
+from navsvc.service import Pipeline, StatusLine, load_config
 from navsvc.types import EventKind, ImuSample
 
 DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
@@ -64,3 +65,7 @@ def test_a_drifting_gyro_on_imu_0_hands_the_lead_to_imu_1():
     assert one.nav.resets >= 1
     # AND without the fault IMU 0 leads throughout
     assert ok["imu"] == {"lead": 0, "lanes": [0, 1], "switches": 0}
+    # AND the status line says which IMU leads
+    out = io.StringIO()
+    StatusLine(lanes, True, stream=out).tick(force=True)
+    assert "imu 1 of 2" in out.getvalue()
