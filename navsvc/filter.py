@@ -125,8 +125,11 @@ class GpsConfig:
     pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
     pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
     pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
-    rtk_floor_m: float = param(0.01, unit="m", lo=0.0, hi=100.0,
-                               doc="the same for an RTK fixed solution (fix type 6): its centimetre")
+    # the RTK walk (bench real): 1 cm -> 0.137 m aided, 2 cm 0.033 m, 5 cm 0.049 m with the best
+    # outage end (2.3 m) and NIS (2.0), 10 cm 0.080 m: a fix's centimetres are not the INS's,
+    # whose IMU timing (13 ms at 1.3 m/s is 2 cm) and antenna offset add to them
+    rtk_floor_m: float = param(0.05, unit="m", lo=0.0, hi=100.0,
+                               doc="the same for an RTK fixed solution (fix type 6)")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
 

@@ -34,7 +34,9 @@ def test_the_walker_aligns_and_comes_back_from_an_outage_without_a_reset():
     # GIVEN the RTK walk with a 20 s outage (1.3 m/s, no magnetometer)
     ds = _dataset("rtklib-walk")
     full, cut = _row(ds, False), _row(ds, True)
-    # THEN it aligns from the course, follows the fixed epochs to decimetres, and the first fixes
-    # after the outage are fused, not rejected into a reset (measured 0.146 m, 3.0 m at the end)
-    assert full["h_rms_aided_m"] < 0.2
+    # THEN it aligns from the course, follows the fixed epochs to within issue 12's 0.10 m, its
+    # NIS within 0.5-2 per dof, and the first fixes after the outage are fused, not rejected
+    # into a reset (measured 0.049 m, NIS 1.98, 2.3 m at the end)
+    assert full["h_rms_aided_m"] <= 0.10
+    assert 0.5 <= full["nis_mean_per_dof"] <= 2.0
     assert cut["reacquire_max_s"] <= 1.0 and cut["resets"] == 0 and cut["end_inside_3sigma_frac"] == 1.0
