@@ -5,9 +5,11 @@ A bad IMU (a gyro that drifts, one shaken by vibration, a frozen sensor) makes i
 disagree with the GNSS: its fixes' test ratios climb while a good IMU's stay low. A lane's
 error score is the running mean of its fixes' larger test ratio (position, velocity). The lead
 changes when its score says it fails (above ``switch_score``: fixes outside the gate) and an
-aligned lane's score is a fraction (``switch_ratio``) of it, and not more often than every
+aided lane's score is a fraction (``switch_ratio``) of it, and not more often than every
 ``dwell_s``. A GNSS fault moves every lane's score together and changes nothing. A lead whose
-IMU falls silent hands over at once to an aligned lane that is not.
+IMU falls silent hands over at once to an aided lane that is not. A lane may lead only once it
+has a window of scored fixes and its IMU comes at least half as often as the lead's: a stray
+stream of an odd sensor id, a few frames now and then, is a lane but never leads.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from .config import param
 from .types import FixOutcome, FixReport
 
 _JUDGED = (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED, FixOutcome.REJECTED, FixOutcome.RESET)
+_INTERVAL_ALPHA = 0.05
 _RATIO_CAP = 10.0  # one wild fix moves a score by at most this over the window
 
 
@@ -41,10 +44,17 @@ class LaneChooser:
     def __init__(self, cfg: LaneConfig):
         self.cfg = cfg
         self.scores: dict[int, float] = {}
+        self._fixes: dict[int, int] = {}  # fixes scored, by lane
+        self._interval: dict[int, float] = {}  # the IMU's mean sample interval (us), by lane
         self._last_imu: dict[int, int] = {}
         self._switched_us: int | None = None
 
     def imu(self, lane: int, time_us: int) -> None:
+        last = self._last_imu.get(lane)
+        if last is not None and time_us > last:
+            mean = self._interval.get(lane)
+            dt = float(time_us - last)
+            self._interval[lane] = dt if mean is None else mean + (dt - mean) * _INTERVAL_ALPHA
         self._last_imu[lane] = time_us
 
     def fix(self, lane: int, rep: FixReport) -> None:
@@ -53,11 +63,13 @@ class LaneChooser:
         r = min(max(rep.test_ratio_pos, rep.test_ratio_vel), _RATIO_CAP)
         s = self.scores.get(lane)
         self.scores[lane] = r if s is None else s + (r - s) / self.cfg.score_window
+        self._fixes[lane] = self._fixes.get(lane, 0) + 1
 
     def choose(self, time_us: int, lead: int, aligned: set[int]) -> tuple[int, str] | None:
         """The lane to lead from now on, and why; None to keep ``lead``."""
         c, last = self.cfg, self._last_imu
-        alive = {k for k in aligned if k != lead and time_us - last.get(k, -1 << 62) <= c.silent_s * 1e6}
+        alive = {k for k in aligned if k != lead and time_us - last.get(k, -1 << 62) <= c.silent_s * 1e6
+                 and self._fixes.get(k, 0) >= c.score_window and self._steady(k, lead)}
         if not alive:
             return None
         best = min(alive, key=lambda k: self.scores.get(k, _RATIO_CAP))
@@ -70,6 +82,10 @@ class LaneChooser:
             return None
         return self._switch(time_us, best, f"IMU {lead} disagrees with the GPS (score {mine:.2f}, "
                                            f"IMU {best} {theirs:.2f})")
+
+    def _steady(self, lane: int, lead: int) -> bool:
+        mine, theirs = self._interval.get(lane), self._interval.get(lead)
+        return mine is not None and (theirs is None or mine <= 2.0 * theirs)
 
     def _switch(self, time_us: int, to: int, why: str) -> tuple[int, str]:
         self._switched_us = time_us

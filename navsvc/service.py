@@ -305,7 +305,7 @@ class Pipeline:
         r, nav = self._run, self.nav
         times = r.time_us[start:stop].tolist()
         sensor = self.decoder.imu_run_sensor
-        if self.lanes.get(sensor, nav) is not nav:  # a lane that does not lead: its samples one by one
+        if self.lead_imu is not None and sensor != self.lead_imu:  # another lane's: its samples one by one
             for k in range(start, stop):
                 m = r.mag_b[k]
                 self.on_sample(ImuSample(times[k - start], tuple(r.gyro_b[k].tolist()), tuple(r.accel_b[k].tolist()),

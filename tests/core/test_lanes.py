@@ -11,7 +11,10 @@ def _rep(ratio, outcome=FixOutcome.ACCEPTED):
 
 
 def _feed(ch, t, ratios):
+    """A fix to each lane at ``t``, after IMU samples at 100 Hz since the last."""
     for lane, r in ratios.items():
+        for k in range(20, 0, -1):
+            ch.imu(lane, t - k * S // 100)
         ch.imu(lane, t)
         ch.fix(lane, _rep(r, FixOutcome.REJECTED if r > 1 else FixOutcome.ACCEPTED))
 
@@ -56,7 +59,27 @@ def test_not_more_often_than_the_dwell_nor_to_a_lane_not_aided():
 
 def test_a_silent_lead_hands_over_at_once():
     ch = LaneChooser(LaneConfig(silent_s=0.5))
-    _feed(ch, 0, {0: 0.1, 1: 0.1})
-    ch.imu(1, S)
-    pick = ch.choose(S, 0, {0, 1})
+    for k in range(10):
+        _feed(ch, k * S // 5, {0: 0.1, 1: 0.1})
+    for k in range(1, 80):  # IMU 0 falls silent at 1.8 s, IMU 1 goes on
+        ch.imu(1, 9 * S // 5 + k * S // 100)
+    assert ch.choose(2 * S, 0, {0, 1}) is None
+    pick = ch.choose(2 * S + S // 2, 0, {0, 1})
     assert pick is not None and pick[0] == 1 and "silent" in pick[1]
+
+
+def test_a_sparse_or_new_lane_never_leads():
+    ch = LaneChooser(LaneConfig())
+    # GIVEN a lead at 100 Hz that fails, and a lane whose IMU comes at 5 Hz (a stray stream)
+    for k in range(500):
+        ch.imu(0, k * S // 100)
+        if k % 20 == 0:
+            ch.imu(7, k * S // 100)
+            ch.fix(0, _rep(5.0, FixOutcome.REJECTED))
+            ch.fix(7, _rep(0.1))
+    # THEN it does not lead; nor a steady lane with fewer than a window of fixes
+    assert ch.choose(5 * S, 0, {0, 7}) is None
+    new = LaneChooser(LaneConfig())
+    for k in range(9):
+        _feed(new, k * S // 5, {0: 5.0, 1: 0.1})
+    assert new.choose(2 * S, 0, {0, 1}) is None
