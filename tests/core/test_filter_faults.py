@@ -221,7 +221,8 @@ def test_time_going_backwards_jumping_and_gaps_never_poison_the_state():
 
 def test_heading_from_the_magnetometer_at_rest():
     # GIVEN an IMU with a magnetometer, at rest facing north when the first fix comes
-    run = flight(mag=True)
+    whole = flight(mag=True)
+    run = dataclasses.replace(whole, imu=whole.imu[:1000], fixes=[f for f in whole.fixes if f.time_us < 10 * S])
     declination = math.atan2(0.02, 0.22)  # of the generator's field
     nav, sols, reps, events = fly(run, cfg=config(align={"mag_declination_rad": declination}))
     # THEN it aligns before the vehicle moves, from the magnetometer, facing north
