@@ -236,6 +236,11 @@ class MagConfig:
                                       "heading further than this from the GPS course is interference")
     course_min_speed: float = param(5.0, unit="m/s", lo=0.1, hi=100.0, doc="speed for that check")
     max_age_s: float = param(0.25, unit="s", lo=0.001, hi=10.0, doc="an older magnetometer sample is not fused")
+    held_sigma_rad: float = param(0.02, unit="rad", lo=0.0, hi=3.2,
+                                  doc="with the heading known better than this (the GNSS holds it in motion), the "
+                                      "magnetometer is not fused: its offset from the INS heading is learnt, and taken "
+                                      "off when it is fused again (0: always fused, no offset)")
+    offset_window: float = param(50.0, unit="samples", lo=1.0, hi=1e6, doc="averaging window of that offset")
 
 
 @dataclass(frozen=True, slots=True)
@@ -337,6 +342,7 @@ class Navigator:
         self._mag_gate = Gate(1, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0)
         self._decl: float | None = None
         self._field: magnetometer.FieldCheck | None = None
+        self._mag_offset = magnetometer.HeadingOffset(cfg.mag.offset_window)
         self.mag_fused = 0
         self._mag_ratio = 0.0
         self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
@@ -619,6 +625,8 @@ class Navigator:
             out["constraints_fused"] = dict(self.aiding)
         if self.mag_fused:
             out["mag_fused"] = self.mag_fused
+        if self._mag_offset.count:
+            out["mag_heading_offset"] = self._mag_offset.value
         if self.noise_at_rest is not None:
             out["noise_at_rest"] = {"accel": self.noise_at_rest[0], "gyro": self.noise_at_rest[1]}
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
@@ -998,6 +1006,10 @@ class Navigator:
         kf = self.kf
         fm = Formed.against(y, H, groups, kf.x, kf.P)
         nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
+        if hph_l[0][0] < m.held_sigma_rad ** 2:  # the INS holds its heading: learn, do not fuse
+            self._mag_offset.learn(nu_l[0])
+            return False
+        fm.nu[0] = nu_l[0] = magnetometer.wrap(nu_l[0] - self._mag_offset.value)
         res = self._mag_gate.test(nu_l, hph_l, groups[0].r_var)
         self._nis["mag"] = res.nis
         self._mag_ratio = res.test_ratio

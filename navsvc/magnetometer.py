@@ -12,6 +12,12 @@ A magnetometer sees more than the Earth: motors, power lines, steel. What the Ea
 cannot be (:class:`FieldCheck`) is not fused: a field strength or a dip angle away from the
 expected (the World Magnetic Model's where the date is known, else what the sensor read at
 the start), or, on a vehicle that moves where it points, a heading far from the GPS course.
+
+What passes those checks can still be off by a few degrees, and steadily: soft iron, a sensor
+not square with the IMU, a motor's field at cruise. Fused while the GNSS holds the heading, it
+would pull a heading the GPS has right. So while the heading is known better than the
+magnetometer could tell it, the magnetometer is not fused: its offset from the INS heading is
+learnt (:class:`HeadingOffset`), and taken off when it is fused again (a hover, an outage).
 """
 
 from __future__ import annotations
@@ -47,6 +53,22 @@ def heading(to_full: np.ndarray, m_n, declination: float, sigma: float) -> tuple
     row[0, ATT] = (m_n[0] * m_n[2] / h2, m_n[1] * m_n[2] / h2, -1.0)
     y = wrap(math.atan2(m_n[1], m_n[0]) - declination)
     return [y], row @ to_full, [Group("mag", 0, 1, sigma * sigma)]
+
+
+class HeadingOffset:
+    """The running mean of the magnetometer's heading minus the INS's, over ``window`` samples."""
+
+    __slots__ = ("alpha", "value", "count")
+
+    def __init__(self, window: float):
+        self.alpha = 1.0 / window
+        self.value = 0.0
+        self.count = 0
+
+    def learn(self, y: float) -> None:
+        self.count += 1
+        # the first ones average equally, then exponentially
+        self.value += wrap(y - self.value) * max(self.alpha, 1.0 / self.count)
 
 
 class FieldCheck:

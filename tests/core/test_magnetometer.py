@@ -51,29 +51,52 @@ def _yaw_errors(run, sols):
     return np.array([wrap_pi(quat_to_euler(s.quat_nb)[2] - run.truth[idx[s.time_us], 6]) for s in sols])
 
 
-def _outage(mag_on, imu=None):
+def _outage(mag_on, imu=None, gyro_bias_sigma=None):
     run = flight(mag=True)
     fixes = [f for f in run.fixes if not 60 * S <= f.time_us < 120 * S]
-    nav, sols, _, _ = fly(run, fixes, imu=imu, cfg=config(align={"mag_declination_rad": DECLINATION},
-                                                          mag={"enabled": mag_on}))
+    sections = {"align": {"mag_declination_rad": DECLINATION}, "mag": {"enabled": mag_on}}
+    if gyro_bias_sigma is not None:
+        sections["imu"] = {"gyro_bias_sigma": gyro_bias_sigma}
+    nav, sols, _, _ = fly(run, fixes, imu=imu, cfg=config(**sections))
     t, pe, _ = truthgen.errors(sols, run)
     end = np.searchsorted(t, 119 * S)
     return nav, abs(_yaw_errors(run, sols)[end]), horizontal(pe)[end]
 
 
-def test_the_magnetometer_holds_the_heading_through_a_60_s_outage():
-    # GIVEN the flight with a magnetometer and no GPS from 60 s to 120 s (the gyros' z bias
-    # turns the heading)
-    # WHEN it is flown with the magnetometer's heading fused and without
-    nav, yaw_on, pos_on = _outage(True)
-    _, yaw_off, pos_off = _outage(False)
-    # THEN it was fused at its rate, and the heading and position at the outage end are better
-    # (measured: 0.05 deg and 18.9 m against 0.25 deg and 27.6 m)
-    assert nav.mag_fused > 4 * 100
+def test_the_magnetometer_holds_a_heading_the_ins_is_unsure_of_through_a_60_s_outage():
+    # GIVEN the flight with a magnetometer and no GPS from 60 s to 120 s, and a filter that takes
+    # its gyros' bias for unstable (3 mrad/s), so its heading soon grows uncertain in the outage
+    # WHEN it is flown with the magnetometer's heading and without
+    nav, _, pos_on = _outage(True, gyro_bias_sigma=3e-3)
+    _, _, pos_off = _outage(False, gyro_bias_sigma=3e-3)
+    # THEN it was fused, and the position at the outage end is better (measured 45 m against 80 m)
+    assert nav.mag_fused > 200
     assert not any(k.startswith("mag") for k in nav.rejected)
-    assert yaw_on < 0.5 * yaw_off
-    assert pos_on < 0.8 * pos_off
+    assert pos_on < 0.7 * pos_off
     assert nav.inside()["mag_fused"] == nav.mag_fused and "mag" in nav.inside()["nis_per_dof"]
+
+
+def test_while_the_ins_holds_its_heading_the_offset_is_learnt_not_fused():
+    # GIVEN the same flight with the filter's default gyros: the GNSS, then the gyros, hold the
+    # heading to better than mag.held_sigma_rad throughout
+    nav, _, pos_on = _outage(True)
+    _, _, pos_off = _outage(False)
+    # THEN the magnetometer is fused only at the start, its offset learnt near 0, and the
+    # position no worse (measured: 27 fused, 27.4 m against 27.6 m)
+    assert nav.mag_fused < 60
+    assert abs(nav.inside()["mag_heading_offset"]) < math.radians(0.1)
+    assert pos_on <= 1.02 * pos_off
+    # GIVEN a magnetometer 5 deg off (soft iron, a sensor not square with the IMU) and a filter
+    # unsure of its gyros, so that it is fused in the outage
+    c, s = math.cos(math.radians(5.0)), math.sin(math.radians(5.0))
+    turned = [dataclasses.replace(x, mag_b=(c * x.mag_b[0] - s * x.mag_b[1], s * x.mag_b[0] + c * x.mag_b[1],
+                                            x.mag_b[2])) for x in flight(mag=True).imu]
+    nav5, _, pos5 = _outage(True, imu=turned, gyro_bias_sigma=3e-3)
+    _, _, pos_none = _outage(False, gyro_bias_sigma=3e-3)
+    # THEN its offset is learnt while the GNSS holds the heading, taken off in the outage, and
+    # the position is no worse than without it (measured: offset 4.9 deg, 73 m against 80 m)
+    assert math.degrees(nav5.inside()["mag_heading_offset"]) == pytest.approx(5.0, abs=0.5)
+    assert nav5.mag_fused > 200 and pos5 <= pos_none
 
 
 def test_a_disturbed_field_is_counted_and_not_fused():
