@@ -68,6 +68,7 @@ from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate
 from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
 from .lanes import LaneConfig
+from .latency import LatencyEstimator
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
@@ -132,6 +133,8 @@ class GpsConfig:
                                doc="the same for an RTK fixed solution (fix type 6)")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
+    estimate_latency: bool = param(True, doc="with latency_s 0 (not told), estimate it online (0-0.5 s) from the "
+                                             "GPS velocity against the INS's, and use it once settled")
 
     lever_arm_b: tuple = param((0.0, 0.0, 0.0), unit="m", doc="antenna position in the body frame (FRD)")
     timeout_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="no fused fix for longer: prediction mode")
@@ -279,6 +282,9 @@ class FilterConfig:
 
 
 _NAN3 = (math.nan, math.nan, math.nan)
+LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
+LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
+LATENCY_CLEAR = 1.1  # ... and only where the latency in use fits this much worse
 _ZERO3 = np.zeros(3)
 
 
@@ -372,6 +378,9 @@ class Navigator:
         self._last_cov_us = 0
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
         self._history = InsHistory(2.0 + cfg.gps.latency_s, cfg.cov_rate_hz)
+        self._latency = LatencyEstimator() if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 else None
+        self._last_vel_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the latency
+        self.gps_latency_estimated_s: float | None = None
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
@@ -625,6 +634,9 @@ class Navigator:
             out["constraints_fused"] = dict(self.aiding)
         if self.mag_fused:
             out["mag_fused"] = self.mag_fused
+        if self._latency is not None and self._latency.count:
+            out["gps_latency_estimate_s"] = self._latency.estimate()
+            out["gps_latency_used_s"] = self._gnss_fix.latency_us * 1e-6
         if self._mag_offset.count:
             out["mag_heading_offset"] = self._mag_offset.value
         if self.noise_at_rest is not None:
@@ -837,6 +849,8 @@ class Navigator:
         y, H = meas.rows(ins, st, f, self._last_gyro)
         self._bound_receiver_error(f)
         has_vel = f.vel_ne is not None
+        if self._latency is not None and self.mode == NavMode.AIDED:
+            self._learn_latency(f)
         if has_vel:
             self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
         sig_h, sig_v, sig_vel = meas.sigmas(f)
@@ -958,6 +972,43 @@ class Navigator:
             self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                          "IMU noise at rest: accel %.2g m/s^2/rtHz, gyro %.2g rad/s/rtHz (set: %.2g, %.2g)"
                                          % (measured[0], measured[1], imu.accel_noise, imu.gyro_noise)))
+
+    def _learn_latency(self, f: GnssFix) -> None:
+        """The GPS position's step since the last fix against the INS's at the latencies of the
+        estimator's grid (:mod:`navsvc.latency`): the step, not the position, so that no error
+        of the INS position enters; the position's, not the velocity's, for a receiver whose
+        velocity is later than its position (time-differenced: half an epoch) has the
+        position's latency in its fixes."""
+        last, self._last_vel_fix = self._last_vel_fix, (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
+        if last is None or not 0 < f.time_us - last[0] <= 500_000:
+            return
+        lags = self._latency.grid * 1e6
+        times = np.concatenate([last[0] - lags[::-1], f.time_us - lags[::-1]])
+        pos = self._history.positions(self.ins, times)
+        if pos is None:  # the history is younger (a restart)
+            return
+        r_n, r_e = self.ins.radii
+        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
+        n = len(lags)
+        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
+        step_ins = ((pos[n:] - pos[:n]) * scale)[::-1]
+        dt = (f.time_us - last[0]) * 1e-6
+        est = self._latency
+        if not est.add(step_gps / dt, step_ins / dt) or est.count < LATENCY_SETTLED \
+                or est.count % LATENCY_SETTLED:
+            return
+        tau = est.estimate()
+        meas = self._gnss_fix
+        # the latency in use must fit clearly worse than the estimate: on the emitter's survey
+        # (white metre noise, no latency) the cost is flat, 0.7 % from end to end, and its least
+        # at 135 ms is noise; on the ArduPilot logs 0.2 s fits 55-135x better than 0
+        if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
+                or est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR:
+            return
+        meas.latency_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
+        self.gps_latency_estimated_s = meas.latency_us * 1e-6
+        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
+                                     "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)))
 
     def _expect_field(self, f: GnssFix, decl: float | None) -> None:
         """At alignment: the declination the magnetometer's heading is fused with (in flight only

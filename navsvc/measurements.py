@@ -102,6 +102,18 @@ class InsHistory:
         return carried(ins, t_us, tuple(a - c for a, c in zip(newer, o))), True
 
 
+    def positions(self, ins, t_us: np.ndarray) -> np.ndarray:
+        """The INS position (n x 3: lat, lon, alt) at each of ``t_us`` (sorted), interpolated;
+        None where the first is older than the history."""
+        if not self._states or t_us[0] < self._states[0][0]:
+            return None
+        o = self._off
+        rows = [(t, lat - o[1], lon - o[2], alt - o[3]) for t, lat, lon, alt, _, _, _ in self._states]
+        rows.append((ins.time_us, ins.lat, ins.lon, ins.alt))
+        a = np.array(rows)
+        return np.stack([np.interp(t_us, a[:, 0], a[:, k]) for k in (1, 2, 3)], axis=1)
+
+
 def carried(ins, t_us: int, st: tuple) -> tuple:
     """The INS state ``st`` (time, lat, lon, alt, vn, ve, vd) carried to ``t_us`` at its velocity."""
     t0, lat, lon, alt, vn, ve, vd = st

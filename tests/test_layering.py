@@ -7,7 +7,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "navsvc"
 CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", "strapdown", "alignment",
-        "measurements", "gnss_control", "constraints", "magnetometer", "lanes",
+        "measurements", "gnss_control", "constraints", "magnetometer", "lanes", "latency",
         "error_models", "kalman", "filter"]
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",
              "navsvc.io", "sitl", "threading"}

@@ -1,0 +1,42 @@
+"""The GPS latency estimator (navsvc.latency) on a motion whose lag is known."""
+
+import numpy as np
+import pytest
+
+from navsvc.latency import LatencyEstimator
+
+
+def _steps(est, lag_s, noise, seed=3, fixes=400, rate=5.0):
+    """Fix-to-fix mean velocities of a vehicle swinging 2 m/s at 0.3 Hz, the GPS's ``lag_s`` late,
+    against the INS's at every lag of the grid."""
+    rng = np.random.default_rng(seed)
+
+    def mean_v(t0, t1):  # the mean of 2 sin(2 pi 0.3 t) over [t0, t1]
+        w = 2 * np.pi * 0.3
+        return 2.0 * (np.cos(w * t0) - np.cos(w * t1)) / (w * (t1 - t0))
+
+    dt = 1.0 / rate
+    for k in range(1, fixes):
+        t = k * dt
+        gps = mean_v(t - dt - lag_s, t - lag_s) + noise * rng.normal()
+        ins = np.array([mean_v(t - dt - tau, t - tau) for tau in est.grid])
+        est.add(np.array([gps, 0.0, 0.0]), np.stack([ins, 0 * ins, 0 * ins], axis=1))
+
+
+@pytest.mark.parametrize("lag_s", [0.0, 0.11, 0.2, 0.37])
+def test_the_lag_of_a_swinging_motion_is_found(lag_s):
+    est = LatencyEstimator()
+    _steps(est, lag_s, noise=0.05)
+    assert est.count > 300
+    assert est.estimate() == pytest.approx(lag_s, abs=0.01)
+    assert est.gain(0.25 if lag_s < 0.1 else 0.0) > 1.1  # a wrong lag fits clearly worse
+
+
+def test_steady_motion_says_nothing_and_noise_alone_is_flat():
+    est = LatencyEstimator()
+    for _ in range(100):  # constant velocity: the INS's is the same at every lag
+        est.add(np.array([5.0, 0.0, 0.0]), np.tile([5.0, 0.0, 0.0], (len(est.grid), 1)))
+    assert est.count == 0 and est.estimate() is None
+    beyond = LatencyEstimator(max_s=0.5)
+    _steps(beyond, 0.8, noise=0.05)  # a lag beyond the grid has no minimum inside it
+    assert beyond.estimate() is None

@@ -1,0 +1,54 @@
+"""GIVEN/WHEN/THEN on a shared ArduPilot log: the GPS latency not told (a vehicle whose
+parameters were not read), estimated online (the log's simulated GPS lags 200 ms)."""
+
+from pathlib import Path
+
+import pytest
+
+from navsvc.io.dataflash import open_dataflash
+from navsvc.service import Pipeline, load_config
+
+DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+LOG = DATA / "00000004.BIN"
+pytestmark = pytest.mark.skipif(not LOG.exists(), reason=f"shared logs not at {LOG}")
+
+
+class _Events:
+    path = "memory"
+    failures = 0
+
+    def __init__(self):
+        self.texts = []
+
+    def event(self, ev):
+        self.texts.append(ev.text)
+
+    def __getattr__(self, name):  # every other topic: not kept
+        return lambda *a, **k: None
+
+
+def _replay(extra=()):
+    log = open_dataflash(LOG)
+    settings = {k: v for k, v in log.filter_settings().items() if k != "gps.latency_s"}
+    sets = [f"filter.{k}={v!r}" for k, v in settings.items()] + list(extra)
+    events = _Events()
+    pipe = Pipeline(load_config(None, sets + ["output.log_raw=false", "output.log_decoded=false"]), logger=events)
+    for s in log.samples(lanes=True):
+        pipe.on_sample(s)
+    pipe.texts = events.texts
+    return pipe
+
+
+def test_an_untold_gps_latency_is_estimated_and_used():
+    # GIVEN the log without its GPS_DELAY parameters: the filter is not told the 200 ms lag
+    # WHEN it is replayed with the online estimate (the default) and without
+    est, blind = _replay(), _replay(["filter.gps.estimate_latency=false"])
+    # THEN the estimate is the lag to 30 ms, used, said, and the solution is as good as told
+    # (measured: 206 ms estimated, 200 ms used; 0.16 m RMS, against 0.14 m told and 1.5 m blind)
+    inside = est.nav.inside()
+    assert inside["gps_latency_estimate_s"] == pytest.approx(0.2, abs=0.03)
+    assert est.nav.gps_latency_estimated_s == pytest.approx(0.2, abs=0.03)
+    assert any(t.startswith("GPS latency estimated: ") for t in est.texts)
+    assert not any("latency" in t for t in blind.texts)
+    got, alone = est.summary()["vs_truth"]["horiz_rms_m"], blind.summary()["vs_truth"]["horiz_rms_m"]
+    assert got < 0.3 and alone > 1.0
