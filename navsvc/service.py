@@ -29,7 +29,7 @@ from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
-from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
+from .io.codec import CodecConfig, Decoded, Decoder, Encoder, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
 from .scoring import TruthScore
@@ -371,9 +371,7 @@ class Pipeline:
         if self._log_raw:
             self.logger.raw(self.now_us, d.frame, d.link or "in", self._rx_us)
         if self._log_decoded:
-            msg = d.message()
-            if msg is not None:
-                self.logger.mavlink(self.now_us, msg, "in")
+            self.logger.mavlink(self.now_us, d.frame, "in")
         if s is not None:
             self.on_sample(s)
         elif d.msg_type == "HEARTBEAT" and self.nav.vehicle is None:
@@ -529,9 +527,7 @@ class Pipeline:
             if self._log_raw:
                 self.logger.raw(self.now_us, frame, "out")
             if self._log_decoded:
-                msg = decode_message(frame)
-                if msg is not None:
-                    self.logger.mavlink(self.now_us, msg, "out")
+                self.logger.mavlink(self.now_us, frame, "out")
 
     # -- the end -----------------------------------------------------------------------------
 

@@ -75,7 +75,9 @@ import dataclasses
 import datetime
 import json
 import logging
+import functools
 import math
+import struct
 import subprocess
 import typing
 from pathlib import Path
@@ -83,6 +85,7 @@ from typing import Any, BinaryIO
 
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
+from pymavlink.dialects.v20 import common as _MAVLINK2
 
 from .. import __version__
 from ..config import param
@@ -165,6 +168,31 @@ class _SampleEncoder:
             return data
         # the object's closing brace gives way to the name fields
         return b"".join([data[:-1], *(names[getattr(obj, n)] for n, names in self.enums), b"}"])
+
+
+@functools.cache
+def _row_maker(cls: type):
+    """A function from the values a pymavlink message class's struct unpacks (wire order) to the
+    fields its ``decode`` gives, as a dict in ``fieldnames`` order: arrays as lists, ``char[]`` as
+    text cut at the first NUL and decoded as ASCII with replacement (as its ``__init__`` does).
+
+    Made once per class, as one dict display (compiled, as :mod:`dataclasses` makes its methods):
+    a loop over the fields per frame cost as much as the pymavlink decode it replaces.
+    """
+    zeros = cls.unpacker.unpack(bytes(cls.unpacker.size))
+    items = []
+    for i, name in enumerate(cls.fieldnames):
+        order = cls.orders[i]
+        n = cls.lengths[order]
+        tip = sum(cls.lengths[:order])
+        if isinstance(zeros[tip], bytes):  # char[N]: one bytes value
+            expr = f"t[{tip}].split(b'\\x00', 1)[0].decode('ascii', errors='replace')"
+        elif n == 1:
+            expr = f"t[{tip}]"
+        else:
+            expr = f"list(t[{tip}:{tip + n}])"
+        items.append(f"{name!r}: {expr}")
+    return eval(f"lambda t: {{{', '.join(items)}}}")  # noqa: S307 (built from the dialect's own names)
 
 
 def _stamp(time_us: int) -> dict:
@@ -335,6 +363,7 @@ class McapLogger:
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._encoders: dict[type, _SampleEncoder] = {}
+        self._mav_kinds: dict[tuple[str, int], tuple | bool] = {}  # (direction, msgid) -> see _mav_kind
         self._closed = False
         self._mirror = mirror
         self._mirrored: dict[int, object] = {}  # channel id -> the mirror's handle
@@ -503,17 +532,56 @@ class McapLogger:
             cid = self.channel(f"/mavlink/raw/{link}", "", None, encoding=RAW_ENCODING)
         self.write(cid, time_us, bytes(frame), rx_us)
 
-    def mavlink(self, time_us: int, msg: Any, direction: str = "in") -> None:
-        """A decoded pymavlink message on ``/mavlink/<direction>/<MSG_TYPE>``."""
-        mtype = msg.get_type()
-        if mtype == "BAD_DATA":  # not a message; its bytes are on the raw topic
+    def mavlink(self, time_us: int, frame: bytes, direction: str = "in") -> None:
+        """One whole MAVLink frame (its CRC already checked) as JSON on
+        ``/mavlink/<direction>/<MSG_TYPE>``: the fields pymavlink's decode gives, in its order, and
+        ``_sysid``, ``_compid``, ``_seq``.
+
+        Made from the frame's bytes with the dialect's own struct and one dict per message type
+        (:func:`_row_maker`), not by decoding the frame again with pymavlink (its CRC check, header
+        parse and message object cost 8 of the 11 us a frame took here). A message the dialect
+        does not know is left to the raw topic.
+        """
+        if self.stopped or self._closed:
             return
-        d = {name: getattr(msg, name) for name in msg.fieldnames}
-        d["_sysid"] = msg.get_srcSystem()
-        d["_compid"] = msg.get_srcComponent()
-        d["_seq"] = msg.get_seq()
-        self._json(f"/mavlink/{direction}/{mtype}", f"mavlink.{mtype}", schemas.mavlink_schema(type(msg)),
-                   time_us, d)
+        if frame[0] == 0xFD:
+            hlen, msgid, seq, sysid, compid = 10, frame[7] | (frame[8] << 8) | (frame[9] << 16), frame[4], frame[5], \
+                frame[6]
+        else:
+            hlen, msgid, seq, sysid, compid = 6, frame[5], frame[2], frame[3], frame[4]
+        key = (direction, msgid)
+        kind = self._mav_kinds.get(key)
+        if kind is None:
+            kind = self._mav_kinds[key] = self._mav_kind(direction, msgid)
+        if not kind:
+            return
+        cid, unpacker, row = kind
+        plen = frame[1]
+        size = unpacker.size
+        try:
+            if plen < size:  # MAVLink 2 truncates trailing zeros (and MAVLink 1 has no extensions)
+                values = unpacker.unpack(frame[hlen:hlen + plen] + bytes(size - plen))
+            else:
+                values = unpacker.unpack_from(frame, hlen)
+            d = row(values)
+            d["_sysid"] = sysid
+            d["_compid"] = compid
+            d["_seq"] = seq
+            data = encode_json(d)
+        except (struct.error, TypeError, ValueError) as exc:
+            self._failed(f"encode /mavlink/{direction}/{msgid}", exc, stop=False)
+            return
+        self.write(cid, time_us, data)
+
+    def _mav_kind(self, direction: str, msgid: int) -> tuple | bool:
+        """(channel id, unpacker, row maker) of a message id's topic, registering it; False for an id
+        the dialect does not know."""
+        cls = _MAVLINK2.mavlink_map.get(msgid)
+        if cls is None:
+            return False
+        name = cls.msgname
+        cid = self.channel(f"/mavlink/{direction}/{name}", f"mavlink.{name}", schemas.mavlink_schema(cls))
+        return cid, cls.unpacker, _row_maker(cls)
 
     def _foxglove_due(self, group: str, time_us: int) -> bool:
         due = self._fox_next_us.get(group)

@@ -386,9 +386,7 @@ class VehicleClient:
         for d in self._peer_decoder.feed(data, link.name):
             pipe = self.pipe
             if pipe._log_decoded:
-                msg = d.message()
-                if msg is not None:
-                    pipe.logger.mavlink(pipe.now_us, msg, "in")
+                pipe.logger.mavlink(pipe.now_us, d.frame, "in")
             if d.msg_type == "COMMAND_LONG":
                 self.answer(d, link)
 

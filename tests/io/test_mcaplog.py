@@ -40,7 +40,7 @@ def _write_everything(path, n=400):
             msg = mavlink2.MAVLink_raw_imu_message(t, k, -k, 1000, 1, 2, 3, 4, 5, 6)
             frame = bytes(msg.pack(mav))
             log.raw(t, frame)
-            log.mavlink(t, msg)
+            log.mavlink(t, frame)
             imu = ImuSample(t, (0.001 * k, 0.0, -0.002), (0.1, -0.2, -9.81))
             log.imu(imu)
             sol = _solution(t, k)
@@ -111,6 +111,57 @@ def test_round_trip_gives_back_every_message(tmp_path):
 
     inside = next(d for _, _, d in reader.messages(["/navsvc/filter"]))
     assert inside["x"] == [0.0, 1.0, 2.0] and inside["p_diag"] == [1.0, None]  # inf -> null
+
+
+def _frame(cls, payload: bytes, v1: bool, signed: bool, seq: int) -> bytes:
+    """A frame of ``cls`` carrying ``payload`` as it comes off the wire (CRC right)."""
+    crc_of = lambda body: mavlink2.x25crc(body + bytes((cls.crc_extra,))).crc  # noqa: E731
+    if v1:
+        body = bytes((0xFE, len(payload), seq, 7, 42, cls.id)) + payload
+        return body + crc_of(body[1:]).to_bytes(2, "little")
+    body = bytes((0xFD, len(payload), 1 if signed else 0, 0, seq, 7, 42, cls.id & 0xFF, (cls.id >> 8) & 0xFF,
+                  cls.id >> 16)) + payload
+    frame = body + crc_of(body[1:]).to_bytes(2, "little")
+    return frame + bytes(13) if signed else frame
+
+
+def _as_pymavlink_decodes(frame: bytes) -> bytes:
+    """The JSON the logger wrote when it decoded each frame with pymavlink (its former way)."""
+    from navsvc.io.mcaplog import encode_json
+    msg = mavlink2.MAVLink(None).decode(bytearray(frame))
+    d = {name: getattr(msg, name) for name in msg.fieldnames}
+    d["_sysid"], d["_compid"], d["_seq"] = msg.get_srcSystem(), msg.get_srcComponent(), msg.get_seq()
+    return encode_json(d)
+
+
+def test_decoded_topics_are_what_pymavlink_decodes_for_every_message(tmp_path):
+    """The /mavlink/<dir>/<TYPE> JSON, made from the frame bytes, is byte for byte what decoding the
+    frame with pymavlink gave: every message of the dialect, random payloads (NaN floats, non-ASCII
+    text), MAVLink 1, MAVLink 2 truncated and signed."""
+    from mcap.reader import make_reader
+    rng = np.random.default_rng(5)
+    path = tmp_path / "mav.mcap"
+    want: dict[str, list[bytes]] = {}
+    with McapLogger(path) as log:
+        for k, cls in enumerate(mavlink2.mavlink_map.values()):
+            size = cls.unpacker.size
+            for case in range(4):
+                payload = rng.integers(0, 256, size, dtype=np.uint8).tobytes()
+                v1 = case == 0 and cls.id < 256
+                if case == 1:  # MAVLink 2 drops trailing zeros
+                    payload = payload[:max(1, size // 2)]
+                    payload = payload.rstrip(b"\0") or b"\0"
+                frame = _frame(cls, payload, v1, case == 2, (k + case) & 0xFF)
+                log.mavlink(1000 + k, frame, "out" if case == 3 else "in")
+                topic = f"/mavlink/{'out' if case == 3 else 'in'}/{cls.msgname}"
+                want.setdefault(topic, []).append(_as_pymavlink_decodes(frame))
+    got: dict[str, list[bytes]] = {}
+    with open(path, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            got.setdefault(channel.topic, []).append(message.data)
+    assert len(got) == len(want) > 2 * len(mavlink2.mavlink_map) - 10
+    for topic, data in want.items():
+        assert got[topic] == data, topic
 
 
 def test_foxglove_topics_carry_the_solution(tmp_path):

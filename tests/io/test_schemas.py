@@ -81,9 +81,9 @@ def test_every_logged_json_message_validates_against_its_schema(tmp_path):
             mavlink2.MAVLink_attitude_message(10, 0.1, -0.2, 3.0, 0.0, 0.0, float("nan"))]
     with McapLogger(path) as log:
         for k, m in enumerate(msgs):
-            m.pack(mav)  # sets the header (sysid, seq) as a received message has it
-            log.mavlink(1000 + k, m)
-            log.mavlink(1000 + k, m, direction="out")
+            frame = bytes(m.pack(mav))
+            log.mavlink(1000 + k, frame)
+            log.mavlink(1000 + k, frame, direction="out")
         t = 5000
         log.imu(ImuSample(t, (0.0, 0.1, 0.2), (0.0, 0.0, -9.8), mag_b=(0.2, 0.0, 0.4)))
         log.gnss(GnssFix(t, 3, 0.7, 0.2, 10.0, (1.0, 2.0), None, h_acc_m=1.0))
