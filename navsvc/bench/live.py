@@ -42,6 +42,7 @@ import numpy as np
 from . import print_table, write_json
 
 IMU_HZ = 400
+_MIN_SLEEP_S = 0.0005
 RATES_HZ = (1000, 2000, 5000, 10000, 20000)
 _ECHO = """
 import sys
@@ -119,36 +120,46 @@ class _Vehicle:
         rx = threading.Thread(target=self._receive, args=(got, stop), daemon=True)
         rx.start()
         step_us = int(round(1e6 / rate_hz))
-        n_imu = int(seconds * rate_hz)
-        t0 = time.perf_counter()
+        # every frame made before the clock starts: packing them as they go cost this process
+        # 5 us each, and its pacing must leave the cores to the process measured
+        plan = []  # per IMU sample: (its time_boot_ms, -1 for a request, None for others; frame)
         t_us = 10_000_000
-        sent = 0
         next_gps = next_hb = next_req = t_us
-        for k in range(n_imu):
-            due = t0 + k * step_us / 1e6
-            while True:
-                ahead = due - time.perf_counter()
-                if ahead <= 0:
-                    break
-                if ahead > 0.0005:
-                    time.sleep(ahead - 0.0003)
-            sent_at[(t_us // 1000) & 0xFFFFFFFF] = time.perf_counter()
-            self.tx.sendto(self.imu(t_us), dest)
-            sent += 1
+        for _ in range(int(seconds * rate_hz)):
+            group = [((t_us // 1000) & 0xFFFFFFFF, self.imu(t_us))]
             if t_us >= next_gps:
-                self.tx.sendto(self.gps(t_us), dest)
+                group.append((None, self.gps(t_us)))
                 next_gps += 200_000
-                sent += 1
             if t_us >= next_hb:
-                self.tx.sendto(self.heartbeat(), dest)
+                group.append((None, self.heartbeat()))
                 next_hb += 1_000_000
-                sent += 1
             if requests and t_us >= next_req and t_us > 15_000_000:
                 next_req = t_us + 1_000_000
-                req_sent.append(time.perf_counter())
-                self.tx.sendto(self.origin_request(), dest)
-                sent += 1
+                group.append((-1, self.origin_request()))
+            plan.append(group)
             t_us += step_us
+        sent = 0
+        clock, send = time.perf_counter, self.tx.sendto
+        t0 = clock()
+        k = 0
+        while k < len(plan):
+            # asleep until the next IMU frame is due (at least _MIN_SLEEP_S: above 2 kHz the
+            # frames go a few at a time, as a router batches them; spinning for exact spacing
+            # took a whole core from the process measured), then every frame due by now
+            ahead = t0 + k * step_us / 1e6 - clock()
+            if ahead > 0:
+                time.sleep(max(ahead, _MIN_SLEEP_S))
+            now = clock()
+            while k < len(plan) and t0 + k * step_us / 1e6 <= now:
+                for key, frame in plan[k]:
+                    if key is not None:
+                        if key < 0:
+                            req_sent.append(clock())
+                        else:
+                            sent_at[key] = clock()
+                    send(frame, dest)
+                    sent += 1
+                k += 1
         time.sleep(1.0)
         stop.set()
         rx.join()
@@ -185,20 +196,19 @@ def _wait_ready(proc, seconds: float = 60.0) -> None:
     while time.monotonic() < end:
         if proc.poll() is not None:
             raise RuntimeError(f"navsvc run ended: {proc.stderr.read()}")
-        fds = os.listdir(f"/proc/{proc.pid}/fd")
-        if any(os.readlink(f"/proc/{proc.pid}/fd/{fd}").startswith("socket:") for fd in fds if _link_ok(proc, fd)):
+        if any(_link(proc, fd).startswith("socket:") for fd in os.listdir(f"/proc/{proc.pid}/fd")):
             time.sleep(0.3)
             return
         time.sleep(0.1)
     raise RuntimeError("navsvc run did not open its link")
 
 
-def _link_ok(proc, fd) -> bool:
+def _link(proc, fd) -> str:
+    """What a file descriptor of ``proc`` is ("" for one closed since it was listed)."""
     try:
-        os.readlink(f"/proc/{proc.pid}/fd/{fd}")
-        return True
+        return os.readlink(f"/proc/{proc.pid}/fd/{fd}")
     except OSError:
-        return False
+        return ""
 
 
 def _cpu_s(pid: int) -> float:
