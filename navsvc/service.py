@@ -778,6 +778,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     from .warmup import warm_up
 
     warm_up(config.filter)  # compile or load the kernels before any link opens: no stall at alignment
+    if log is not None or foxglove is not None or live is not None:
+        from .io.mcaplog import warm_up as warm_up_log
+        warm_up_log()  # and what the log makes once per message type
     info = {"source": source, "overrides": list(overrides) or None}
     frames = None
     notes: list[str] = []

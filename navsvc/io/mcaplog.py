@@ -171,6 +171,27 @@ class _SampleEncoder:
 
 
 @functools.cache
+def _sample_encoder(cls: type) -> _SampleEncoder:
+    return _SampleEncoder(cls)
+
+
+_TYPED = (NavSolution, FixReport, GnssFix, ImuSample, TruthSample, FilterStatus, NavEvent)
+
+
+def warm_up() -> None:
+    """Make, before a live run's links open, what the log makes once per message type: the
+    typed samples' encoders and schemas, and every MAVLink message's row maker and schema.
+    Made at a type's first message instead, they held the first IMU frame, the first fix and the
+    alignment up 2-4 ms each (40 ms in all; here, on a quiet machine)."""
+    for cls in _TYPED:
+        _sample_encoder(cls)
+        schemas.dataclass_schema(cls)
+    for cls in _MAVLINK2.mavlink_map.values():
+        _row_maker(cls)
+        schemas.mavlink_schema(cls)
+
+
+@functools.cache
 def _row_maker(cls: type):
     """A function from the values a pymavlink message class's struct unpacks (wire order) to the
     fields its ``decode`` gives, as a dict in ``fieldnames`` order: arrays as lists, ``char[]`` as
@@ -509,7 +530,7 @@ class McapLogger:
             return
         enc = self._encoders.get(cls)
         if enc is None:
-            enc = self._encoders[cls] = _SampleEncoder(cls)
+            enc = self._encoders[cls] = _sample_encoder(cls)
         cid = self._channels.get(topic)
         if cid is None:  # the first of its kind: register it
             cid = self.channel(topic, f"navsvc.{cls.__name__}", schemas.dataclass_schema(cls))
