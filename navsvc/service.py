@@ -909,6 +909,8 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
     samples = -1
     datagrams = getattr(link, "datagrams", False)
     name = link.name
+    if logger is not None:
+        logger.defer()  # the log's chunk closes wait until what a frame caused has been sent
     while not stop.requested and not link.eof:
         chunks = link.recv(0.02 if peers else 0.1)
         now = clock()
@@ -926,10 +928,13 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
         pipe.idle(int(silent * 1e6))
         status.silent_s = silent
         status.tick()
-        if logger is not None and now - last_flush > 1.0:
-            # log time stands still while the source is silent: flush by wall time
-            logger.flush()
-            last_flush = now
+        if logger is not None:
+            if now - last_flush > 1.0:
+                # log time stands still while the source is silent: flush by wall time
+                logger.flush()
+                last_flush = now
+            else:
+                logger.idle()
         if duration_s is not None and pipe.first_us is not None and \
                 pipe.now_us - pipe.first_us >= duration_s * 1e6:
             break

@@ -59,7 +59,8 @@ Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
 progress is closed and flushed to the OS whenever ``flush_interval_s`` of
 log time has passed since the last flush (log time keeps a replay's file
 identical to the run's and needs no clock; a service that goes idle calls
-:meth:`McapLogger.flush`). After ``kill -9`` the file holds everything up to
+:meth:`McapLogger.flush`). A live loop has the closes wait (:meth:`McapLogger.defer`)
+until what a frame caused has been sent (:meth:`McapLogger.idle`). After ``kill -9`` the file holds everything up to
 the last flush; :class:`navsvc.io.mcapread.LogReader` reads such a file.
 There is no fsync: a kill loses nothing the OS has, a power cut may.
 
@@ -376,6 +377,8 @@ class McapLogger:
         self.stopped = False
         self._flush_ns = int(flush_interval_s * 1e9)
         self._last_flush_ns: int | None = None
+        self._deferred = False  # closes and flushes left to idle()
+        self._flush_due = False
         self._imu_every = imu_every
         self._imu_count = 0
         self._fox_period_us = round(1e6 / foxglove_rate_hz) if foxglove_rate_hz > 0 else 0
@@ -475,7 +478,29 @@ class McapLogger:
                 self._last_flush_ns = t
             elif t - self._last_flush_ns >= self._flush_ns:
                 self._last_flush_ns = t
+                if self._deferred:
+                    self._flush_due = True
+                else:
+                    self._writer.flush()
+        except OSError as exc:
+            self._failed("write", exc, stop=True)
+
+    def defer(self) -> None:
+        """From now on, chunks are closed and flushed only in :meth:`idle` (a live loop's: once a
+        frame's outputs have gone out), never in the middle of a frame's handling."""
+        self._deferred = True
+        self._writer.defer_close = True
+
+    def idle(self) -> None:
+        """Close the chunk in progress if full, flush if due (see :meth:`defer`)."""
+        if self.stopped or self._closed:
+            return
+        try:
+            if self._flush_due:
+                self._flush_due = False
                 self._writer.flush()
+            else:
+                self._writer.close_full()
         except OSError as exc:
             self._failed("write", exc, stop=True)
 

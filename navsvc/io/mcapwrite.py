@@ -73,6 +73,9 @@ class McapWriter:
         # loop waits that long (the most recent ones, and the longest of all)
         self.chunk_close_s: deque[tuple[float, float]] = deque(maxlen=4096)
         self.chunk_close_max_s = 0.0
+        # a live loop closes full chunks itself (close_full) once a frame's outputs are out, rather
+        # than in the middle of the frame's handling, where the close (0.3-0.6 ms) delays them
+        self.defer_close = False
         self._new_chunk()
 
     def _new_chunk(self) -> None:
@@ -130,7 +133,12 @@ class McapWriter:
         else:
             self._chunk_start = self._chunk_end = log_time
         self._chunk_messages += 1
-        if len(chunk) > self._chunk_size:
+        if len(chunk) > self._chunk_size and not self.defer_close:
+            self.close_full()
+
+    def close_full(self) -> None:
+        """Close the chunk in progress if it has reached the chunk size."""
+        if len(self._chunk) > self._chunk_size:
             t0, c0 = time.perf_counter(), time.thread_time()
             self._finish_chunk()
             self._timed(t0, c0)

@@ -335,3 +335,22 @@ def test_run_metadata_records_version_revision_and_info():
     if head.returncode != 0:
         pytest.skip("not a git checkout")
     assert nav["git_revision"].startswith(head.stdout.strip()[:7])
+
+
+def test_a_deferred_log_closes_and_flushes_only_when_idle(tmp_path):
+    """A live loop's log (defer) closes a full chunk, and flushes when due, only in idle(): never in
+    the middle of a frame's handling. What it holds reads back whole."""
+    path = tmp_path / "deferred.mcap"
+    frame = bytes(mavlink2.MAVLink_raw_imu_message(1, 2, 3, 4, 5, 6, 7, 8, 9, 10).pack(
+        mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)))
+    with McapLogger(path, chunk_size=4096, flush_interval_s=0.05) as log:
+        log.defer()
+        for k in range(400):  # 2 s of log time at 200 Hz: ~8 KiB per 0.05 s
+            log.raw(1_000_000 + 5000 * k, frame)
+        assert len(log.chunk_close_s) == 0  # full and past its flush time, but not idle yet
+        log.idle()
+        assert len(log.chunk_close_s) == 1 and os.path.getsize(path) > 4096  # the due flush
+        log.raw(2_995_000, frame)
+        log.idle()  # a small chunk, no flush due: left open
+        assert len(log.chunk_close_s) == 1
+    assert sum(1 for _ in LogReader(path).raw_frames()) == 401
