@@ -147,6 +147,7 @@ class EventKind(enum.Enum):
     GLITCH = "gps glitch"
     RESET = "reset to gps"
     INS_SUSPECT = "ins suspect"  # resets so frequent that the IMU data, not the GPS, look wrong
+    IMU_SWITCH = "imu switch"  # another IMU instance's lane leads
 
 
 @dataclass(frozen=True, slots=True)
@@ -178,6 +179,7 @@ class FilterStatus:
     fixes_rejected: int
     resets: int
     ins_suspect: bool = False  # resets so frequent lately that the IMU data look wrong
+    mag_test_ratio: float = 0.0  # of the last magnetometer heading
 
 
 @dataclass(frozen=True, slots=True)
