@@ -59,8 +59,9 @@ Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
 progress is closed and flushed to the OS whenever ``flush_interval_s`` of
 log time has passed since the last flush (log time keeps a replay's file
 identical to the run's and needs no clock; a service that goes idle calls
-:meth:`McapLogger.flush`). A live loop has the closes wait (:meth:`McapLogger.defer`)
-until what a frame caused has been sent (:meth:`McapLogger.idle`). After ``kill -9`` the file holds everything up to
+:meth:`McapLogger.flush`). A live loop has the closes wait
+(:meth:`McapLogger.defer`) until what a frame caused has been sent
+(:meth:`McapLogger.idle`). After ``kill -9`` the file holds everything up to
 the last flush; :class:`navsvc.io.mcapread.LogReader` reads such a file.
 There is no fsync: a kill loses nothing the OS has, a power cut may.
 
@@ -74,9 +75,9 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import json
 import logging
-import functools
 import math
 import struct
 import subprocess
@@ -183,7 +184,7 @@ def warm_up() -> None:
     """Make, before a live run's links open, what the log makes once per message type: the
     typed samples' encoders and schemas, and every MAVLink message's row maker and schema.
     Made at a type's first message instead, they held the first IMU frame, the first fix and the
-    alignment up 2-4 ms each (40 ms in all; here, on a quiet machine)."""
+    alignment up 2-4 ms more each (in-process, here); made here, all of them take about 45 ms."""
     for cls in _TYPED:
         _sample_encoder(cls)
         schemas.dataclass_schema(cls)
@@ -585,16 +586,16 @@ class McapLogger:
 
         Made from the frame's bytes with the dialect's own struct and one dict per message type
         (:func:`_row_maker`), not by decoding the frame again with pymavlink (its CRC check, header
-        parse and message object cost 8 of the 11 us a frame took here). A message the dialect
-        does not know is left to the raw topic.
+        parse and message object: a RAW_IMU's JSON took 23 us that way, 4.2 us this way, here).
+        A message the dialect does not know is left to the raw topic.
         """
         if self.stopped or self._closed:
             return
-        if frame[0] == 0xFD:
-            hlen, msgid, seq, sysid, compid = 10, frame[7] | (frame[8] << 8) | (frame[9] << 16), frame[4], frame[5], \
-                frame[6]
-        else:
-            hlen, msgid, seq, sysid, compid = 6, frame[5], frame[2], frame[3], frame[4]
+        if frame[0] == 0xFD:  # MAVLink 2: magic, len, flags x2, seq, sysid, compid, msgid x3
+            hlen, seq, sysid, compid = 10, frame[4], frame[5], frame[6]
+            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+        else:  # MAVLink 1: magic, len, seq, sysid, compid, msgid
+            hlen, seq, sysid, compid, msgid = 6, frame[2], frame[3], frame[4], frame[5]
         key = (direction, msgid)
         kind = self._mav_kinds.get(key)
         if kind is None:
