@@ -30,7 +30,7 @@ from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
 from .lanes import LaneChooser
-from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
+from .io.codec import CodecConfig, Decoded, Decoder, Encoder, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
 from .scoring import TruthScore
@@ -410,9 +410,7 @@ class Pipeline:
         if self._log_raw:
             self.logger.raw(self.now_us, d.frame, d.link or "in", self._rx_us)
         if self._log_decoded:
-            msg = d.message()
-            if msg is not None:
-                self.logger.mavlink(self.now_us, msg, "in")
+            self.logger.mavlink(self.now_us, d.frame, "in")
         if s is not None:
             self.on_sample(s)
         elif d.msg_type == "HEARTBEAT" and self.nav.vehicle is None:
@@ -601,9 +599,7 @@ class Pipeline:
             if self._log_raw:
                 self.logger.raw(self.now_us, frame, "out")
             if self._log_decoded:
-                msg = decode_message(frame)
-                if msg is not None:
-                    self.logger.mavlink(self.now_us, msg, "out")
+                self.logger.mavlink(self.now_us, frame, "out")
 
     # -- the end -----------------------------------------------------------------------------
 
@@ -865,6 +861,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     from .warmup import warm_up
 
     warm_up(config.filter)  # compile or load the kernels before any link opens: no stall at alignment
+    if log is not None or foxglove is not None or live is not None:
+        from .io.mcaplog import warm_up as warm_up_log
+        warm_up_log()  # and what the log makes once per message type
     info = {"source": source, "overrides": list(overrides) or None}
     frames = None
     notes: list[str] = []
@@ -993,6 +992,8 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
     samples = -1
     datagrams = getattr(link, "datagrams", False)
     name = link.name
+    if logger is not None:
+        logger.defer()  # the log's chunk closes wait until what a frame caused has been sent
     while not stop.requested and not link.eof:
         chunks = link.recv(0.02 if peers else 0.1)
         now = clock()
@@ -1010,10 +1011,13 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
         pipe.idle(int(silent * 1e6))
         status.silent_s = silent
         status.tick()
-        if logger is not None and now - last_flush > 1.0:
-            # log time stands still while the source is silent: flush by wall time
-            logger.flush()
-            last_flush = now
+        if logger is not None:
+            if now - last_flush > 1.0:
+                # log time stands still while the source is silent: flush by wall time
+                logger.flush()
+                last_flush = now
+            else:
+                logger.idle()
         if duration_s is not None and pipe.first_us is not None and \
                 pipe.now_us - pipe.first_us >= duration_s * 1e6:
             break
