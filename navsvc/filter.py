@@ -67,6 +67,8 @@ from .alignment import Levelling, course_heading, initial_heading
 from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate, zero_velocity
 from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
+from .lanes import LaneConfig
+from .latency import LatencyEstimator
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
@@ -106,6 +108,8 @@ class ImuConfig:
                                            "dropped, unless the next sample confirms it")
     max_accel_step_m_s2: float = param(100.0, unit="m/s^2", lo=0.1, hi=1e4,
                                        doc="the same for the specific force")
+    noise_from_rest: bool = param(True, doc="the white noises at least what the IMU shows at rest while levelling "
+                                           "(at most 10x the configured; never below them: motion adds to the noise)")
     rebase_count: int = param(20, lo=2, hi=10000,
                               doc="consecutive samples before a backward time step is taken as a new timeline")
 
@@ -124,10 +128,15 @@ class GpsConfig:
     pos_gm_v_m: float = param(2.0, unit="m", lo=0.0, hi=100.0, doc="correlated part of the vertical error")
     pos_gm_tau_s: float = param(60.0, unit="s", lo=1.0, hi=1e5, doc="correlation time of that part")
     pos_floor_m: float = param(0.1, unit="m", lo=0.0, hi=100.0, doc="smallest position sigma believed")
-    rtk_floor_m: float = param(0.01, unit="m", lo=0.0, hi=100.0,
-                               doc="the same for an RTK fixed solution (fix type 6): its centimetre")
+    # the RTK walk (bench real): 1 cm -> 0.137 m aided, 2 cm 0.033 m, 5 cm 0.049 m with the best
+    # outage end (2.3 m) and NIS (2.0), 10 cm 0.080 m: a fix's centimetres are not the INS's,
+    # whose IMU timing (13 ms at 1.3 m/s is 2 cm) and antenna offset add to them
+    rtk_floor_m: float = param(0.05, unit="m", lo=0.0, hi=100.0,
+                               doc="the same for an RTK fixed solution (fix type 6)")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
+    estimate_latency: bool = param(True, doc="with latency_s 0 (not told), estimate it online (0-0.5 s) from the "
+                                             "GPS velocity against the INS's, and use it once settled")
 
     lever_arm_b: tuple = param((0.0, 0.0, 0.0), unit="m", doc="antenna position in the body frame (FRD)")
     timeout_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="no fused fix for longer: prediction mode")
@@ -232,6 +241,11 @@ class MagConfig:
                                       "heading further than this from the GPS course is interference")
     course_min_speed: float = param(5.0, unit="m/s", lo=0.1, hi=100.0, doc="speed for that check")
     max_age_s: float = param(0.25, unit="s", lo=0.001, hi=10.0, doc="an older magnetometer sample is not fused")
+    held_sigma_rad: float = param(0.02, unit="rad", lo=0.0, hi=3.2,
+                                  doc="with the heading known better than this (the GNSS holds it in motion), the "
+                                      "magnetometer is not fused: its offset from the INS heading is learnt, and taken "
+                                      "off when it is fused again (0: always fused, no offset)")
+    offset_window: float = param(50.0, unit="samples", lo=1.0, hi=1e6, doc="averaging window of that offset")
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,6 +268,7 @@ class FilterConfig:
     align: AlignConfig = section(AlignConfig)
     constraints: ConstraintConfig = section(ConstraintConfig)
     mag: MagConfig = section(MagConfig)
+    lanes: LaneConfig = section(LaneConfig)
     paper: PaperConfig = section(PaperConfig)
 
     @classmethod
@@ -269,6 +284,9 @@ class FilterConfig:
 
 
 _NAN3 = (math.nan, math.nan, math.nan)
+LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
+LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
+LATENCY_CLEAR = 1.1  # ... and only where the latency in use fits this much worse
 _ZERO3 = np.zeros(3)
 
 
@@ -332,8 +350,10 @@ class Navigator:
         self._mag_gate = Gate(1, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0)
         self._decl: float | None = None
         self._field: magnetometer.FieldCheck | None = None
+        self._mag_offset = magnetometer.HeadingOffset(cfg.mag.offset_window)
         self.mag_fused = 0
         self._mag_ratio = 0.0
+        self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
         self.aiding: collections.Counter = collections.Counter()  # constraint updates fused, by kind
         self._constraints_on = c.enabled and cfg.model == "full"  # (the paper's model is kept as published)
         self._gnss_fix = GnssPosVel(self.model, cfg.gps)
@@ -360,6 +380,9 @@ class Navigator:
         self._last_cov_us = 0
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
         self._history = InsHistory(2.0 + cfg.gps.latency_s, cfg.cov_rate_hz)
+        self._latency = LatencyEstimator() if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 else None
+        self._last_vel_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the latency
+        self.gps_latency_estimated_s: float | None = None
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
@@ -609,6 +632,13 @@ class Navigator:
             out["constraints_fused"] = dict(self.aiding)
         if self.mag_fused:
             out["mag_fused"] = self.mag_fused
+        if self._latency is not None and self._latency.count:
+            out["gps_latency_estimate_s"] = self._latency.estimate()
+            out["gps_latency_used_s"] = self._gnss_fix.latency_us * 1e-6
+        if self._mag_offset.count:
+            out["mag_heading_offset"] = self._mag_offset.value
+        if self.noise_at_rest is not None:
+            out["noise_at_rest"] = {"accel": self.noise_at_rest[0], "gyro": self.noise_at_rest[1]}
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
         return out
 
@@ -779,6 +809,7 @@ class Navigator:
         self._expect_field(f, decl)
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, "aligned: levelled, heading from %s %.1f deg"
                                      % (heading.source, math.degrees(heading.yaw))))
+        self._noise_at_rest()
         return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {heading.source}")
 
     # ------------------------------------------------------------------ LKF: the fix update
@@ -816,6 +847,8 @@ class Navigator:
         y, H = meas.rows(ins, st, f, self._last_gyro)
         self._bound_receiver_error(f)
         has_vel = f.vel_ne is not None
+        if self._latency is not None and self.mode == NavMode.AIDED:
+            self._learn_latency(f)
         if has_vel:
             self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
         sig_h, sig_v, sig_vel = meas.sigmas(f)
@@ -922,6 +955,59 @@ class Navigator:
                                      "magnetic declination %.1f deg (WMM)" % math.degrees(d)))
         return d
 
+    def _noise_at_rest(self) -> None:
+        """The IMU's white noise as measured while levelling at rest, where it is above the
+        configured (a noisier sensor than the defaults assume): Q takes it."""
+        imu = self.config.imu
+        measured = self._lvl.noise_density()
+        if not imu.noise_from_rest or measured is None or not hasattr(self.model, "raise_white_noise"):
+            return
+        self.noise_at_rest = measured
+        a = min(measured[0], 10.0 * imu.accel_noise)
+        g = min(measured[1], 10.0 * imu.gyro_noise)
+        if a > imu.accel_noise or g > imu.gyro_noise:
+            self.model.raise_white_noise(a, g)
+            self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
+                                         "IMU noise at rest: accel %.2g m/s^2/rtHz, gyro %.2g rad/s/rtHz (set: %.2g, %.2g)"
+                                         % (measured[0], measured[1], imu.accel_noise, imu.gyro_noise)))
+
+    def _learn_latency(self, f: GnssFix) -> None:
+        """The GPS position's step since the last fix against the INS's at the latencies of the
+        estimator's grid (:mod:`navsvc.latency`): the step, not the position, so that no error
+        of the INS position enters; the position's, not the velocity's, for a receiver whose
+        velocity is later than its position (time-differenced: half an epoch) has the
+        position's latency in its fixes."""
+        last, self._last_vel_fix = self._last_vel_fix, (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
+        if last is None or not 0 < f.time_us - last[0] <= 500_000:
+            return
+        lags = self._latency.grid * 1e6
+        times = np.concatenate([last[0] - lags[::-1], f.time_us - lags[::-1]])
+        pos = self._history.positions(self.ins, times)
+        if pos is None:  # the history is younger (a restart)
+            return
+        r_n, r_e = self.ins.radii
+        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
+        n = len(lags)
+        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
+        step_ins = ((pos[n:] - pos[:n]) * scale)[::-1]
+        dt = (f.time_us - last[0]) * 1e-6
+        est = self._latency
+        if not est.add(step_gps / dt, step_ins / dt) or est.count < LATENCY_SETTLED \
+                or est.count % LATENCY_SETTLED:
+            return
+        tau = est.estimate()
+        meas = self._gnss_fix
+        # the latency in use must fit clearly worse than the estimate: on the emitter's survey
+        # (white metre noise, no latency) the cost is flat, 0.7 % from end to end, and its least
+        # at 135 ms is noise; on the ArduPilot logs 0.2 s fits 55-135x better than 0
+        if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
+                or est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR:
+            return
+        meas.latency_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
+        self.gps_latency_estimated_s = meas.latency_us * 1e-6
+        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
+                                     "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)))
+
     def _expect_field(self, f: GnssFix, decl: float | None) -> None:
         """At alignment: the declination the magnetometer's heading is fused with (in flight only
         where it is known: an unknown one would pull a heading that the GPS has right off by it),
@@ -969,6 +1055,10 @@ class Navigator:
         kf = self.kf
         fm = Formed.against(y, H, groups, kf.x, kf.P)
         nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
+        if hph_l[0][0] < m.held_sigma_rad ** 2:  # the INS holds its heading: learn, do not fuse
+            self._mag_offset.learn(nu_l[0])
+            return False
+        fm.nu[0] = nu_l[0] = magnetometer.wrap(nu_l[0] - self._mag_offset.value)
         res = self._mag_gate.test(nu_l, hph_l, groups[0].r_var)
         self._nis["mag"] = res.nis
         self._mag_ratio = res.test_ratio

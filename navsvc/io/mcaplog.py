@@ -59,7 +59,9 @@ Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
 progress is closed and flushed to the OS whenever ``flush_interval_s`` of
 log time has passed since the last flush (log time keeps a replay's file
 identical to the run's and needs no clock; a service that goes idle calls
-:meth:`McapLogger.flush`). After ``kill -9`` the file holds everything up to
+:meth:`McapLogger.flush`). A live loop has the closes wait
+(:meth:`McapLogger.defer`) until what a frame caused has been sent
+(:meth:`McapLogger.idle`). After ``kill -9`` the file holds everything up to
 the last flush; :class:`navsvc.io.mcapread.LogReader` reads such a file.
 There is no fsync: a kill loses nothing the OS has, a power cut may.
 
@@ -73,9 +75,11 @@ from __future__ import annotations
 
 import dataclasses
 import datetime
+import functools
 import json
 import logging
 import math
+import struct
 import subprocess
 import typing
 from pathlib import Path
@@ -83,6 +87,7 @@ from typing import Any, BinaryIO
 
 import orjson
 from mcap.well_known import MessageEncoding, SchemaEncoding
+from pymavlink.dialects.v20 import common as _MAVLINK2
 
 from .. import __version__
 from ..config import param
@@ -166,6 +171,52 @@ class _SampleEncoder:
             return data
         # the object's closing brace gives way to the name fields
         return b"".join([data[:-1], *(names[getattr(obj, n)] for n, names in self.enums), b"}"])
+
+
+@functools.cache
+def _sample_encoder(cls: type) -> _SampleEncoder:
+    return _SampleEncoder(cls)
+
+
+_TYPED = (NavSolution, FixReport, GnssFix, ImuSample, TruthSample, FilterStatus, NavEvent)
+
+
+def warm_up() -> None:
+    """Make, before a live run's links open, what the log makes once per message type: the
+    typed samples' encoders and schemas, and every MAVLink message's row maker and schema.
+    Made at a type's first message instead, they held the first IMU frame, the first fix and the
+    alignment up 2-4 ms more each (in-process, here); made here, all of them take about 45 ms."""
+    for cls in _TYPED:
+        _sample_encoder(cls)
+        schemas.dataclass_schema(cls)
+    for cls in _MAVLINK2.mavlink_map.values():
+        _row_maker(cls)
+        schemas.mavlink_schema(cls)
+
+
+@functools.cache
+def _row_maker(cls: type):
+    """A function from the values a pymavlink message class's struct unpacks (wire order) to the
+    fields its ``decode`` gives, as a dict in ``fieldnames`` order: arrays as lists, ``char[]`` as
+    text cut at the first NUL and decoded as ASCII with replacement (as its ``__init__`` does).
+
+    Made once per class, as one dict display (compiled, as :mod:`dataclasses` makes its methods):
+    a loop over the fields per frame cost as much as the pymavlink decode it replaces.
+    """
+    zeros = cls.unpacker.unpack(bytes(cls.unpacker.size))
+    items = []
+    for i, name in enumerate(cls.fieldnames):
+        order = cls.orders[i]
+        n = cls.lengths[order]
+        tip = sum(cls.lengths[:order])
+        if isinstance(zeros[tip], bytes):  # char[N]: one bytes value
+            expr = f"t[{tip}].split(b'\\x00', 1)[0].decode('ascii', errors='replace')"
+        elif n == 1:
+            expr = f"t[{tip}]"
+        else:
+            expr = f"list(t[{tip}:{tip + n}])"
+        items.append(f"{name!r}: {expr}")
+    return eval(f"lambda t: {{{', '.join(items)}}}")  # noqa: S307 (built from the dialect's own names)
 
 
 def _stamp(time_us: int) -> dict:
@@ -328,6 +379,8 @@ class McapLogger:
         self.stopped = False
         self._flush_ns = int(flush_interval_s * 1e9)
         self._last_flush_ns: int | None = None
+        self._deferred = False  # closes and flushes left to idle()
+        self._flush_due = False
         self._imu_every = imu_every
         self._imu_count = 0
         # per group of Foxglove topics, on the outputs' grid of sample time
@@ -337,6 +390,7 @@ class McapLogger:
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._encoders: dict[type, _SampleEncoder] = {}
+        self._mav_kinds: dict[tuple[str, int], tuple | bool] = {}  # (direction, msgid) -> see _mav_kind
         self._closed = False
         self._mirror = mirror
         self._mirrored: dict[int, object] = {}  # channel id -> the mirror's handle
@@ -427,7 +481,29 @@ class McapLogger:
                 self._last_flush_ns = t
             elif t - self._last_flush_ns >= self._flush_ns:
                 self._last_flush_ns = t
+                if self._deferred:
+                    self._flush_due = True
+                else:
+                    self._writer.flush()
+        except OSError as exc:
+            self._failed("write", exc, stop=True)
+
+    def defer(self) -> None:
+        """From now on, chunks are closed and flushed only in :meth:`idle` (a live loop's: once a
+        frame's outputs have gone out), never in the middle of a frame's handling."""
+        self._deferred = True
+        self._writer.defer_close = True
+
+    def idle(self) -> None:
+        """Close the chunk in progress if full, flush if due (see :meth:`defer`)."""
+        if self.stopped or self._closed:
+            return
+        try:
+            if self._flush_due:
+                self._flush_due = False
                 self._writer.flush()
+            else:
+                self._writer.close_full()
         except OSError as exc:
             self._failed("write", exc, stop=True)
 
@@ -482,7 +558,7 @@ class McapLogger:
             return
         enc = self._encoders.get(cls)
         if enc is None:
-            enc = self._encoders[cls] = _SampleEncoder(cls)
+            enc = self._encoders[cls] = _sample_encoder(cls)
         cid = self._channels.get(topic)
         if cid is None:  # the first of its kind: register it
             cid = self.channel(topic, f"navsvc.{cls.__name__}", schemas.dataclass_schema(cls))
@@ -505,17 +581,56 @@ class McapLogger:
             cid = self.channel(f"/mavlink/raw/{link}", "", None, encoding=RAW_ENCODING)
         self.write(cid, time_us, bytes(frame), rx_us)
 
-    def mavlink(self, time_us: int, msg: Any, direction: str = "in") -> None:
-        """A decoded pymavlink message on ``/mavlink/<direction>/<MSG_TYPE>``."""
-        mtype = msg.get_type()
-        if mtype == "BAD_DATA":  # not a message; its bytes are on the raw topic
+    def mavlink(self, time_us: int, frame: bytes, direction: str = "in") -> None:
+        """One whole MAVLink frame (its CRC already checked) as JSON on
+        ``/mavlink/<direction>/<MSG_TYPE>``: the fields pymavlink's decode gives, in its order, and
+        ``_sysid``, ``_compid``, ``_seq``.
+
+        Made from the frame's bytes with the dialect's own struct and one dict per message type
+        (:func:`_row_maker`), not by decoding the frame again with pymavlink (its CRC check, header
+        parse and message object: a RAW_IMU's JSON took 23 us that way, 4.2 us this way, here).
+        A message the dialect does not know is left to the raw topic.
+        """
+        if self.stopped or self._closed:
             return
-        d = {name: getattr(msg, name) for name in msg.fieldnames}
-        d["_sysid"] = msg.get_srcSystem()
-        d["_compid"] = msg.get_srcComponent()
-        d["_seq"] = msg.get_seq()
-        self._json(f"/mavlink/{direction}/{mtype}", f"mavlink.{mtype}", schemas.mavlink_schema(type(msg)),
-                   time_us, d)
+        if frame[0] == 0xFD:  # MAVLink 2: magic, len, flags x2, seq, sysid, compid, msgid x3
+            hlen, seq, sysid, compid = 10, frame[4], frame[5], frame[6]
+            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
+        else:  # MAVLink 1: magic, len, seq, sysid, compid, msgid
+            hlen, seq, sysid, compid, msgid = 6, frame[2], frame[3], frame[4], frame[5]
+        key = (direction, msgid)
+        kind = self._mav_kinds.get(key)
+        if kind is None:
+            kind = self._mav_kinds[key] = self._mav_kind(direction, msgid)
+        if not kind:
+            return
+        cid, unpacker, row = kind
+        plen = frame[1]
+        size = unpacker.size
+        try:
+            if plen < size:  # MAVLink 2 truncates trailing zeros (and MAVLink 1 has no extensions)
+                values = unpacker.unpack(frame[hlen:hlen + plen] + bytes(size - plen))
+            else:
+                values = unpacker.unpack_from(frame, hlen)
+            d = row(values)
+            d["_sysid"] = sysid
+            d["_compid"] = compid
+            d["_seq"] = seq
+            data = encode_json(d)
+        except (struct.error, TypeError, ValueError) as exc:
+            self._failed(f"encode /mavlink/{direction}/{msgid}", exc, stop=False)
+            return
+        self.write(cid, time_us, data)
+
+    def _mav_kind(self, direction: str, msgid: int) -> tuple | bool:
+        """(channel id, unpacker, row maker) of a message id's topic, registering it; False for an id
+        the dialect does not know."""
+        cls = _MAVLINK2.mavlink_map.get(msgid)
+        if cls is None:
+            return False
+        name = cls.msgname
+        cid = self.channel(f"/mavlink/{direction}/{name}", f"mavlink.{name}", schemas.mavlink_schema(cls))
+        return cid, cls.unpacker, _row_maker(cls)
 
     def solution(self, sol: NavSolution) -> None:
         """The solution on ``/navsvc/solution``, and for Foxglove ``/navsvc/solution/fix``,
