@@ -23,6 +23,8 @@ _SECONDS = 4
 
 def warm_up(config: FilterConfig) -> NavMode:
     """Run every kernel of a live run once; returns the mode reached (AIDED when all ran)."""
+    from .io.codec import warm_up as warm_up_decoder
+    warm_up_decoder()
     nav = Navigator(config)
     lat, lon = math.radians(45.0), math.radians(15.0)
     step_us = 1_000_000 // _IMU_HZ

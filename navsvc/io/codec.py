@@ -1251,6 +1251,20 @@ def _utf8_chunks(text: str, size: int) -> list[bytes]:
     return out
 
 
+def warm_up() -> None:
+    """Compile (first run) or load the decoder's kernels as a live link's frames call them -- the
+    framing (framing.frame_at), the IMU decoder (imurun.imu_one), the timeline's rules
+    (timeline.map_time, take) -- before a live run opens its links (:func:`navsvc.warmup.warm_up`):
+    on a fresh install each would be a compile of seconds at the first frame."""
+    from .timeline import N_C, N_S, N_T, take
+    enc = Encoder(CodecConfig(own_sysid=2, own_compid=1))
+    dec = Decoder()
+    for k in range(2):
+        dec.feed(enc.pack_fields("RAW_IMU", 0, time_usec=1000 + k, zacc=-1000), "warm", k)
+    # (the held-run and clock-gap paths take a sample directly)
+    take(np.zeros(N_S, np.int64), np.zeros(N_C, np.int64), np.zeros(N_T, np.int64), 1, 0, False, 0)
+
+
 def decode_message(frame: bytes):
     """The pymavlink message object of one complete frame (for logging what we sent), or None."""
     try:
