@@ -148,7 +148,7 @@ def _replay_log(task: Task, out_dir: Path) -> dict:
     row = log_row(s)
     out = {"row": row, "summary": s, "output": str(mcap)}
     if task.report:
-        from .report import report
+        from .analysis.report import report
         report(mcap, report_dir)
         out["report"] = str(report_dir)
     return out

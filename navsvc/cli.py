@@ -153,7 +153,7 @@ def _dispatch(args) -> int:
         from .io.convert import convert_command
         return convert_command(args)
     if args.command == "report":
-        from .report import report_command
+        from .analysis.report import report_command
         return report_command(args)
     if args.command == "batch":
         from .batch import batch_command

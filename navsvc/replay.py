@@ -207,7 +207,7 @@ def _references(p: Path, imported, logger, truth: list) -> tuple[dict, list[str]
 
 
 def _compare(track: list, refs: dict, truth: list) -> dict:
-    from .compare import side_by_side, track_of
+    from .analysis.compare import side_by_side, track_of
     return side_by_side(track_of(track), {k: track_of(v) for k, v in refs.items()},
                         track_of(truth) if truth else None)
 

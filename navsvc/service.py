@@ -32,7 +32,7 @@ from .filter import FilterConfig, Navigator
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
-from .scoring import TruthScore
+from .analysis.scoring import TruthScore
 from .types import (FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavMode, NavSolution, SpeedSample,
                     TruthSample)
 

@@ -22,7 +22,7 @@ def test_bench_speed_without_filterpy_says_how_to_install_it(monkeypatch):
 
 
 def test_report_without_matplotlib_says_how_to_install_it(monkeypatch, tmp_path):
-    from navsvc.report import report
+    from navsvc.analysis.report import report
 
     real = builtins.__import__
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import metrics
+from ..analysis import metrics
 from ..filter import FilterConfig
 from ..strapdown import Strapdown
 from ..types import ImuSample, TruthSample

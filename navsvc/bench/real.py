@@ -19,7 +19,7 @@ that, one window of min(20 s, a third of its length) centred in it.
 
 Scores are against the dataset's reference (SIM truth, the RTK-fixed epochs,
 comma's pose), at the reference's epochs with the solution interpolated to
-them (:func:`navsvc.compare.error_series`); the log's own autopilot estimate,
+them (:func:`navsvc.analysis.compare.error_series`); the log's own autopilot estimate,
 where there is one, is scored on the same epochs.
 """
 
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..compare import Track, error_series, track_of
+from ..analysis.compare import Track, error_series, track_of
 from ..errors import InputError, NavsvcError
 from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
 from . import print_table, write_json

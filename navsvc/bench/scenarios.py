@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import metrics
+from ..analysis import metrics
 from ..config import to_dict
 from ..filter import FilterConfig, Navigator
 from ..types import FixOutcome, GnssFix, ImuSample, TruthSample

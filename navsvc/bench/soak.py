@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from .. import metrics
+from ..analysis import metrics
 from ..filter import Navigator
 from ..types import GnssFix, ImuSample, TruthSample
 from . import print_table, write_json

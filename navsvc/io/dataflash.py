@@ -34,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..compare import local_ned
+from ..analysis.compare import local_ned
 from ..config import param
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample

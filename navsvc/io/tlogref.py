@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..compare import local_ned
+from ..analysis.compare import local_ned
 from ..rotation import euler_to_quat
 from ..types import ReferenceSample, TruthSample
 from .dataflash import location_offset

@@ -8,7 +8,7 @@ the bias feedback cut (see the commit that added them).
 import numpy as np
 import pytest
 
-from navsvc import metrics
+from navsvc.analysis import metrics
 from navsvc.bench import paper
 from navsvc.bench.scenarios import card, fly, operator_config
 from navsvc.types import FixOutcome

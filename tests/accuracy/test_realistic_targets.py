@@ -9,7 +9,7 @@ it turns green, not silently passes, once the filter meets it: drop the skip the
 import numpy as np
 import pytest
 
-from navsvc import metrics
+from navsvc.analysis import metrics
 from navsvc.bench.scenarios import card, fly, operator_config
 
 sitl = pytest.importorskip("sitl.emitter")

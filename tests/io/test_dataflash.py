@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from navsvc.compare import compare, track_of
+from navsvc.analysis.compare import compare, track_of
 from navsvc.errors import InputError
 from navsvc.io.dataflash import DataflashConfig, open_dataflash
 from navsvc.rotation import euler_to_quat

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from navsvc.compare import compare, local_ned, track_of
+from navsvc.analysis.compare import compare, local_ned, track_of
 from navsvc.errors import InputError
 from navsvc.io.tlogref import references_from_tlog, tlog_messages
 

@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("pyulog", reason="reading ULog needs pyulog (a base dependency)")
 
 from navsvc.cli import main  # noqa: E402
-from navsvc.compare import local_ned  # noqa: E402
+from navsvc.analysis.compare import local_ned  # noqa: E402
 from navsvc.errors import InputError  # noqa: E402
 from navsvc.io.mcapread import LogReader  # noqa: E402
 from navsvc.io.ulog import UlogConfig, _Importer, open_ulog, px4_reproject  # noqa: E402

@@ -8,7 +8,7 @@ import pytest
 
 from navsvc.bench import real
 from navsvc.cli import main
-from navsvc.compare import track_of
+from navsvc.analysis.compare import track_of
 from navsvc.types import FixType, GnssFix, ImuSample
 
 
@@ -94,7 +94,7 @@ def test_targets_name_the_rows_that_miss():
 def test_scores_of_a_known_run():
     """A run whose errors are set by hand: 1 m north while GPS is given, 5 m at the outage's end
     with a 1 m sigma (outside 3 sigma), the first fused fix 0.4 s after the outage."""
-    from navsvc.compare import Track
+    from navsvc.analysis.compare import Track
     from navsvc.earth import ned_to_lla
     from navsvc.types import FixOutcome, FixReport
 

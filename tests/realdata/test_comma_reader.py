@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from navsvc.bench.real import data_folder
-from navsvc.compare import compare, track_of
+from navsvc.analysis.compare import compare, track_of
 from navsvc.errors import InputError
 from navsvc.io.comma import open_segment
 

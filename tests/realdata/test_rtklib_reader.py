@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from navsvc.bench.real import data_folder
-from navsvc.compare import local_ned
+from navsvc.analysis.compare import local_ned
 from navsvc.errors import InputError
 from navsvc.io.rtklib import G0, read_imu_csv, read_pos, read_tag
 from navsvc.types import FixType

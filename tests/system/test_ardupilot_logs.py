@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from navsvc.bench import print_table
-from navsvc.compare import attitude_error, error_series, side_by_side, track_of
+from navsvc.analysis.compare import attitude_error, error_series, side_by_side, track_of
 from navsvc.config import apply_overrides
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.io.dataflash import open_dataflash

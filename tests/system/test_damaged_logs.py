@@ -18,7 +18,7 @@ import pytest
 from navsvc.errors import NavsvcError
 from navsvc.io.mcapread import LogReader
 from navsvc.replay import replay
-from navsvc.report import report
+from navsvc.analysis.report import report
 from navsvc.service import mcap_frames
 
 GOLDEN_INPUT = Path(__file__).resolve().parents[1] / "golden" / "survey-30s.mcap"

@@ -11,7 +11,7 @@ from navsvc.cli import main
 from navsvc.earth import ned_to_lla
 from navsvc.rotation import euler_to_quat, quat_mul
 from navsvc.io.mcaplog import McapLogger
-from navsvc.report import cep, outages, report, rms
+from navsvc.analysis.report import cep, outages, report, rms
 from navsvc.types import (EventKind, FixOutcome, FixReport, GnssFix, NavEvent, NavMode, NavSolution,
                           TruthSample)
 
@@ -217,11 +217,11 @@ def test_references_are_drawn_and_compared_and_index_html_holds_everything(tmp_p
     page = (out / "index.html").read_text()
     assert page.count("data:image/png;base64,") == len(s["figures"])
     assert "XKF1-truth" in page and "<table>" in page and "Side by side" in (out / "summary.md").read_text()
-    from navsvc.report import load
+    from navsvc.analysis.report import load
     assert len(load(path).filt) == 100  # the bias sigma band's data
 
 
-DATAFLASH = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "ardupilot-sitl" / "00000003.BIN"
+DATAFLASH = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl" / "00000003.BIN"
 
 
 @pytest.mark.skipif(not DATAFLASH.exists(), reason=f"shared data not found at {DATAFLASH}")

@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from navsvc import earth, metrics
+from navsvc import earth
+from navsvc.analysis import metrics
 
 
 def test_ned_error_of_a_known_offset():

@@ -41,10 +41,10 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
-from .earth import LocalFrame
-from .errors import InputError, LogError, NavsvcError
-from .io.mcapread import LogReader
-from .types import FixOutcome, NavMode
+from ..earth import LocalFrame
+from ..errors import InputError, LogError, NavsvcError
+from ..io.mcapread import LogReader
+from ..types import FixOutcome, NavMode
 
 _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
@@ -869,7 +869,7 @@ def report(log: str | Path, output: str | Path) -> dict:
         raise LogError(f"cannot create report folder {out}: {exc.strerror or exc}") from None
     replayed_from = None
     if Path(log).suffix.lower() in REPLAYED_SUFFIXES:
-        from .replay import replay
+        from ..replay import replay
         replayed_from = str(log)
         done = replay(log, output=out / "replay.mcap", quiet=True)
         if not done.get("samples"):

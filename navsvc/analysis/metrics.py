@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import earth
+from .. import earth
 
 
 def ned_error(lat, lon, alt, lat_true, lon_true, alt_true) -> np.ndarray:

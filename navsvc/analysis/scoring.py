@@ -12,8 +12,8 @@ from array import array
 import numpy as np
 
 from . import metrics
-from .earth import LocalFrame
-from .types import NavMode, NavSolution, TruthSample
+from ..earth import LocalFrame
+from ..types import NavMode, NavSolution, TruthSample
 
 _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
 

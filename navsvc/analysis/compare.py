@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth, metrics
+from .. import earth
+from . import metrics
 
 FRAMES = ("lla", "ned")
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from navsvc import earth
-from navsvc.compare import (Track, attitude_error, compare, error_series, local_ned, side_by_side, summarise,
+from navsvc.analysis.compare import (Track, attitude_error, compare, error_series, local_ned, side_by_side, summarise,
                             track_of)
 from navsvc.types import ReferenceSample
 
