@@ -1,13 +1,15 @@
 """The WGS-84 Earth: radii of curvature, normal gravity, Earth and transport rates,
 and conversions between geodetic coordinates, ECEF and local NED about an origin.
 
-Plain floats in, plain floats (or tuples) out: these run once per IMU sample.
+Plain floats in, plain floats (or tuples) out: these run once per IMU sample. The few
+``*_array`` forms take numpy arrays, for the analysis of whole tracks.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 A = 6378137.0  # semi-major axis, m
@@ -47,6 +49,21 @@ radii_jit = njit(cache=True)(radii)
 gravity_jit = njit(cache=True)(gravity)
 
 
+@njit(cache=True)
+def _radii_each(lat):
+    r_n, r_e = np.empty_like(lat), np.empty_like(lat)
+    for i in range(lat.shape[0]):
+        r_n[i], r_e[i] = radii_jit(lat[i])
+    return r_n, r_e
+
+
+def radii_array(lat) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`radii` of an array of latitudes: ``(R_N, R_E)``, each of ``lat``'s shape."""
+    lat = np.asarray(lat, dtype=float)
+    r_n, r_e = _radii_each(np.ascontiguousarray(lat.reshape(-1)))
+    return r_n.reshape(lat.shape), r_e.reshape(lat.shape)
+
+
 def earth_rate_n(lat: float) -> tuple[float, float, float]:
     """Earth rotation rate in the NED frame, rad/s."""
     return (RATE * math.cos(lat), 0.0, -RATE * math.sin(lat))
@@ -64,6 +81,15 @@ def lla_to_ecef(lat: float, lon: float, alt: float) -> tuple[float, float, float
     cl = math.cos(lat)
     return ((r_e + alt) * cl * math.cos(lon), (r_e + alt) * cl * math.sin(lon),
             (r_e * (1.0 - E2) + alt) * math.sin(lat))
+
+
+def lla_to_ecef_array(lat, lon, alt) -> np.ndarray:
+    """:func:`lla_to_ecef` of arrays: ``(3, n)`` metres."""
+    lat, lon, alt = (np.asarray(v, dtype=float) for v in (lat, lon, alt))
+    _, r_e = radii_array(lat)
+    cl = np.cos(lat)
+    return np.stack([(r_e + alt) * cl * np.cos(lon), (r_e + alt) * cl * np.sin(lon),
+                     (r_e * (1.0 - E2) + alt) * np.sin(lat)])
 
 
 def ecef_to_lla(x: float, y: float, z: float) -> tuple[float, float, float]:
@@ -99,6 +125,28 @@ def lla_to_ned(lat: float, lon: float, alt: float, origin: tuple[float, float, f
     return tuple(r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] for i in range(3))
 
 
+def lla_to_ned_array(lat, lon, alt, origin: tuple[float, float, float]) -> np.ndarray:
+    """:func:`lla_to_ned` of arrays: ``(n, 3)`` NED metres about ``origin = (lat, lon, alt)``."""
+    d = lla_to_ecef_array(lat, lon, alt) - np.array(lla_to_ecef(*origin))[:, None]
+    return (np.array(_mat_ne(origin[0], origin[1])) @ d).T
+
+
+@njit(cache=True)
+def ned_offset(lat: float, lon: float, alt: float, lat_ref: float, lon_ref: float, alt_ref: float,
+               ) -> tuple[float, float, float]:
+    """NED metres of a geodetic point from a reference point, in the NED frame at the reference.
+
+    Linearised about the reference: for the metres-sized differences it is used for (a
+    solution against its truth) it is exact to ~1e-6 of them and needs no ECEF round trip.
+    Compiled, so that the numba kernel of :func:`navsvc.truth.minus_truth` calls it too.
+    """
+    r_n, r_e = radii_jit(lat_ref)
+    d_lon = lon - lon_ref
+    if abs(d_lon) > math.pi:  # across the antimeridian (tested, not wrapped always: exact otherwise)
+        d_lon -= math.copysign(2.0 * math.pi, d_lon)
+    return ((lat - lat_ref) * (r_n + alt_ref), d_lon * (r_e + alt_ref) * math.cos(lat_ref), alt_ref - alt)
+
+
 class LocalFrame:
     """Local NED about a fixed ``origin = (lat, lon, alt)``, with the origin's ECEF point and
     rotation worked out once (:func:`lla_to_ned` redoes them on every call)."""
@@ -114,6 +162,8 @@ class LocalFrame:
         """Local NED position (m) of a geodetic point."""
         (x0, y0, z0), r = self._ecef0, self._r
         sl, cl = math.sin(lat), math.cos(lat)
+        # R_E inline, not through radii(): this runs for every solution, reuses sin(lat), and
+        # its exact arithmetic is what the golden replay's positions were made with
         r_e = A / math.sqrt(1.0 - E2 * sl * sl)
         k = (r_e + alt) * cl
         dx, dy, dz = k * math.cos(lon) - x0, k * math.sin(lon) - y0, (r_e * (1.0 - E2) + alt) * sl - z0

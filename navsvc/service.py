@@ -397,7 +397,7 @@ class Pipeline:
         elif isinstance(s, SpeedSample):
             self.nav.add_speed(s)
         elif isinstance(s, TruthSample):
-            self.score.truth(s, self.solution, self.nav.origin)
+            self.score.truth(s, self.solution)
             # truth comes at the IMU rate; the log keeps it at the solution's rate
             if self.logger and self._truth_every.due(s.time_us):
                 self.logger.truth(s)

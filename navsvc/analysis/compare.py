@@ -1,9 +1,9 @@
 """Comparison of a navigation solution with a reference track (truth, an autopilot's EKF).
 
-The reference is interpolated linearly in time to the solution's epochs; only
-epochs inside the reference's span and not inside one of its gaps are
-compared (no extrapolation). Errors are ``solution - reference`` in local NED
-metres about the reference's first point. Pure numpy: no I/O.
+The reference is paired with the solution's epochs by :func:`navsvc.truth.minus_truth`
+(interpolated linearly in time, inside its span and not inside one of its gaps, never
+extrapolated); errors are ``solution - reference`` in NED metres at the reference point.
+Pure numpy: no I/O.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import earth
+from .. import truth
 from . import metrics
 
 FRAMES = ("lla", "ned")
@@ -66,25 +66,6 @@ def track_of(samples: Iterable, frame: str = "lla") -> Track:
     return Track(t[keep], a[keep, 1:], frame)
 
 
-def local_ned(lat_rad, lon_rad, alt_m, origin: tuple[float, float, float]) -> np.ndarray:
-    """NED metres ``(n, 3)`` of geodetic points about ``origin = (lat, lon, alt)``, through ECEF.
-
-    The vectorised form of :func:`navsvc.earth.lla_to_ned`.
-    """
-    lat, lon, alt = (np.asarray(v, dtype=float) for v in (lat_rad, lon_rad, alt_m))
-    d = _ecef(lat, lon, alt) - _ecef(*(np.asarray(v, dtype=float) for v in origin))[..., None]
-    sl, cl = np.sin(origin[0]), np.cos(origin[0])
-    so, co = np.sin(origin[1]), np.cos(origin[1])
-    r = np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
-    return (r @ d).T
-
-
-def _ecef(lat, lon, alt) -> np.ndarray:
-    r_e = earth.A / np.sqrt(1.0 - earth.E2 * np.sin(lat) ** 2)
-    return np.stack([(r_e + alt) * np.cos(lat) * np.cos(lon), (r_e + alt) * np.cos(lat) * np.sin(lon),
-                     (r_e * (1.0 - earth.E2) + alt) * np.sin(lat)])
-
-
 def error_series(solution: Track, reference: Track, *, time_offset_us: int = 0,
                  max_gap_us: int = 1_000_000) -> tuple[np.ndarray, np.ndarray]:
     """Per-epoch error ``solution - reference`` in NED metres.
@@ -108,25 +89,9 @@ def error_series(solution: Track, reference: Track, *, time_offset_us: int = 0,
     """
     if solution.frame != reference.frame:
         raise ValueError(f"frames differ: solution is {solution.frame}, reference {reference.frame}")
-    empty = (np.zeros(0, np.int64), np.zeros((0, 3)))
-    if len(reference) < 2 or len(solution) == 0:
-        return empty
-    t_ref = reference.time_us + int(time_offset_us)
-    t = solution.time_us
-    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
-    j = np.clip(np.searchsorted(t_ref, t, side="right"), 1, len(t_ref) - 1)
-    # an epoch on a reference epoch needs no interval; one inside a gap is not compared
-    inside &= ((t_ref[j] - t_ref[j - 1]) <= max_gap_us) | (t == t_ref[j - 1]) | (t == t_ref[j])
-    t, j, sol = t[inside], j[inside], solution.pos[inside]
-    if len(t) == 0:
-        return empty
-    w = ((t - t_ref[j - 1]) / (t_ref[j] - t_ref[j - 1]))[:, None]
-    ref = reference.pos[j - 1] * (1.0 - w) + reference.pos[j] * w
-    if reference.frame == "ned":
-        return t, sol - ref
-    origin = tuple(reference.pos[0])
-    return t, (local_ned(sol[:, 0], sol[:, 1], sol[:, 2], origin)
-               - local_ned(ref[:, 0], ref[:, 1], ref[:, 2], origin))
+    e = truth.minus_truth(solution.time_us, solution.pos, reference.time_us + int(time_offset_us), reference.pos,
+                          frame=reference.frame, max_gap_us=max_gap_us)
+    return e.time_us, e.pos_ned
 
 
 def summarise(err_ned: np.ndarray) -> dict:

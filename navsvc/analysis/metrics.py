@@ -1,27 +1,15 @@
-"""Accuracy metrics: errors against truth, RMS, CEP, NEES, outage-end errors, recovery time.
+"""Accuracy metrics of error series: RMS, CEP, NEES, outage-end errors, recovery time.
 
-Pure numpy on arrays, shared by the benchmarks, replay summaries and reports.
-Errors are estimate minus truth in NED metres at the truth point.
+Pure numpy on arrays, shared by the benchmarks, replay summaries and reports. The errors
+themselves (estimate minus truth in NED metres at the truth point) come from
+:func:`navsvc.truth.minus_truth`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .. import earth
-
-
-def ned_error(lat, lon, alt, lat_true, lon_true, alt_true) -> np.ndarray:
-    """(N, 3) NED position error, m, of geodetic estimates against geodetic truth (rad, rad, m)."""
-    lat_true = np.asarray(lat_true, dtype=float)
-    s2 = np.sin(lat_true) ** 2
-    d = 1.0 - earth.E2 * s2
-    r_e = earth.A / np.sqrt(d)
-    r_n = r_e * (1.0 - earth.E2) / d
-    alt_true = np.asarray(alt_true, dtype=float)
-    return np.column_stack([(np.asarray(lat) - lat_true) * (r_n + alt_true),
-                            (np.asarray(lon) - np.asarray(lon_true)) * (r_e + alt_true) * np.cos(lat_true),
-                            -(np.asarray(alt) - alt_true)])
+from .. import truth
 
 
 def rms(x, axis=0) -> np.ndarray:
@@ -30,10 +18,7 @@ def rms(x, axis=0) -> np.ndarray:
     return np.sqrt(np.mean(x * x, axis=axis))
 
 
-def horizontal(err_n) -> np.ndarray:
-    """(N,) horizontal error magnitude from (N, >=2) NED errors."""
-    e = np.asarray(err_n, dtype=float)
-    return np.hypot(e[:, 0], e[:, 1])
+horizontal = truth.horizontal
 
 
 def cep(horiz, prob: float = 0.5) -> float:

@@ -22,12 +22,13 @@ end of each GPS outage; the side-by-side comparison with the references;
 log has one), and ``index.html``: the tables and every figure in one file
 (the pictures inside it), to open or send.
 
-Truth is interpolated linearly to the solution times; errors are taken only
-where a solution has a position (aided or prediction mode) inside the span of
-the truth. The local map's origin is the first truth sample (else the first
-solution, else the first fix). RMS and CEP are computed here (navsvc has no
-shared metrics module yet). A truncated log gives a report of what was
-recovered, and the summary says so.
+Errors are taken where a solution has a position (aided or prediction mode),
+with the truth paired to it by :func:`navsvc.truth.minus_truth` (interpolated
+linearly, inside its span and not across its gaps), as the run summary and the
+comparison do; RMS and CEP come from :mod:`navsvc.analysis.metrics`. The local
+map's origin is the first truth sample (else the first solution, else the first
+fix). A truncated log gives a report of what was recovered, and the summary
+says so.
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ import numpy as np
 from . import metrics
 from ..earth import LocalFrame
 from ..errors import InputError, LogError, NavsvcError
+from ..truth import minus_truth
 from ..io.mcapread import LogReader
 from ..types import FixOutcome, NavMode
 
@@ -438,27 +440,22 @@ def reference_errors(data: LogData) -> dict:
 
 
 def errors(data: LogData):
-    """Solution minus truth at the solution times: ``(t_us, pos_err, vel_err, pos_sigma, vel_sigma)``.
+    """Solution minus truth at the solution times, by :func:`navsvc.truth.minus_truth`:
+    ``(t_us, pos_err, vel_err, pos_sigma, vel_sigma)``.
 
-    ``None`` when there is no truth or no positioned solution inside its span.
+    ``None`` when there is no truth or no positioned solution it can be paired with.
     """
-    span = _truth_span(data)
-    if span is None:
+    if len(data.truth) < 2 or not len(data.sol):
         return None
-    order, tt, st, use = span
-    t_ned = data.truth.a("ned")[order]
-    t_vel = data.truth.a("vel")[order]
-    if not use.any():
+    lla = np.column_stack([data.sol.a("lat"), data.sol.a("lon"), data.sol.a("alt")])
+    use = np.nonzero(np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & np.isfinite(lla).all(axis=1))[0]
+    e = minus_truth(data.sol.a("t")[use].astype(np.int64), lla[use], data.truth.a("t").astype(np.int64),
+                    np.column_stack([data.truth.a("lat"), data.truth.a("lon"), data.truth.a("alt")]),
+                    vel_n=data.sol.a("vel")[use], truth_vel_n=data.truth.a("vel"))
+    if not len(e):
         return None
-    s_ned = data.sol.a("ned")[use]
-    s_vel = data.sol.a("vel")[use]
-    t = st[use]
-    truth_pos = np.column_stack([np.interp(t, tt, t_ned[:, k]) for k in range(3)])
-    truth_vel = np.column_stack([np.interp(t, tt, t_vel[:, k]) for k in range(3)])
-    ok = np.isfinite(s_ned).all(axis=1)
-    sp = data.sol.a("sp")[use]
-    sv = data.sol.a("sv")[use]
-    return t[ok], (s_ned - truth_pos)[ok], (s_vel - truth_vel)[ok], sp[ok], sv[ok]
+    k = use[e.index]
+    return e.time_us, e.pos_ned, e.vel_ned, data.sol.a("sp")[k], data.sol.a("sv")[k]
 
 
 # --------------------------------------------------------------------------- figures

@@ -1,8 +1,8 @@
 """Scoring a solution against truth as it runs (the emitter's SIM_STATE, a log's SIM).
 
-Each truth sample is compared with the solution of the same epoch (the
-emitter sends truth right after the IMU sample it belongs to); truth with no
-solution within ``max_dt_us`` is left out, not interpolated.
+At a fixed rate of solution time, the positioned solution and the two truth samples around it
+are kept; the errors come from :func:`navsvc.truth.minus_truth` over what was kept, so the
+run summary pairs truth with the solution as the report and the comparison do.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from array import array
 import numpy as np
 
 from . import metrics
-from ..earth import LocalFrame
+from ..truth import minus_truth
 from ..types import NavMode, NavSolution, TruthSample
 
 _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
@@ -21,30 +21,35 @@ _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
 class TruthScore:
     """Accumulates position errors (NED, m) against truth, with the filter's own sigma."""
 
-    def __init__(self, rate_hz: float = 20.0, max_dt_us: int = 2_500):
-        # scored at a fixed rate into a flat float array: an hour-long replay stays small
+    def __init__(self, rate_hz: float = 20.0):
+        # kept at a fixed rate in flat float arrays: an hour-long replay stays small
         self.period_us = int(1e6 / rate_hz)
-        self.max_dt_us = max_dt_us
         self._next_us = 0
-        self._rows = array("d")
-        self._frame: LocalFrame | None = None
+        self._sol = array("d")  # time_us, lat, lon, alt, sigma n, e, d, mode
+        self._truth = array("d")  # time_us, lat, lon, alt
+        self._last: TruthSample | None = None  # the truth sample before the one being handled
+        self._kept_us = -1  # the newest truth time kept
 
-    def truth(self, t: TruthSample, sol: NavSolution | None, origin) -> None:
-        if t.time_us < self._next_us or sol is None or origin is None:
+    def truth(self, t: TruthSample, sol: NavSolution | None) -> None:
+        prev, self._last = self._last, t
+        if sol is None or sol.time_us < self._next_us or sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
             return
-        if abs(sol.time_us - t.time_us) > self.max_dt_us or sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
-            return
-        self._next_us = (t.time_us // self.period_us + 1) * self.period_us
-        if self._frame is None or self._frame.origin != origin:
-            self._frame = LocalFrame(origin)
-        true_n = self._frame.ned(t.lat_rad, t.lon_rad, t.alt_m)
-        p = sol.pos_n
-        self._rows.extend((t.time_us, p[0] - true_n[0], p[1] - true_n[1], p[2] - true_n[2],
-                           *sol.pos_sigma_m, int(sol.mode)))
+        if not (sol.time_us == t.time_us or (prev is not None and prev.time_us <= sol.time_us <= t.time_us)):
+            return  # not between two truth samples (yet): a later truth may bracket it
+        self._next_us = (sol.time_us // self.period_us + 1) * self.period_us
+        self._sol.extend((sol.time_us, sol.lat_rad, sol.lon_rad, sol.alt_m, *sol.pos_sigma_m, int(sol.mode)))
+        for s in (prev, t):
+            if s is not None and s.time_us > self._kept_us:
+                self._truth.extend((s.time_us, s.lat_rad, s.lon_rad, s.alt_m))
+                self._kept_us = s.time_us
 
     def arrays(self) -> np.ndarray:
-        """Rows (time_us, err_n, err_e, err_d, sigma_n, sigma_e, sigma_d, mode)."""
-        return np.frombuffer(self._rows, dtype=float).reshape(-1, 8)
+        """Rows (time_us, err_n, err_e, err_d, sigma_n, sigma_e, sigma_d, mode) of the epochs
+        that :func:`navsvc.truth.minus_truth` could pair."""
+        sol = np.frombuffer(self._sol, dtype=float).reshape(-1, 8)
+        tr = np.frombuffer(self._truth, dtype=float).reshape(-1, 4)
+        e = minus_truth(sol[:, 0].astype(np.int64), sol[:, 1:4], tr[:, 0].astype(np.int64), tr[:, 1:4])
+        return np.column_stack([e.time_us.astype(float), e.pos_ned, sol[e.index, 4:8]])
 
     def summary(self, min_outage_s: float = 2.0) -> dict | None:
         """RMS, CEP50/95, max, share inside 3-sigma, and the error at the end of each outage.

@@ -21,6 +21,7 @@ from ..analysis import metrics
 from ..filter import FilterConfig
 from ..strapdown import Strapdown
 from ..types import ImuSample, TruthSample
+from ..truth import minus_truth
 from . import print_table, write_json
 from .scenarios import fly
 
@@ -67,16 +68,15 @@ def ins_only_rms(emitter) -> np.ndarray:
     """(x, y) RMS of the free INS started at the truth."""
     t0 = emitter.initial_truth()
     ins = Strapdown(t0.time_us, t0.lat_rad, t0.lon_rad, t0.alt_m, t0.vel_n, t0.quat_nb)
-    est, true = [], []
+    t_us, est, true = [], [], []
     for s in emitter.samples():
         if isinstance(s, ImuSample):
             ins.step(s.time_us, s.gyro_b, s.accel_b)
         elif isinstance(s, TruthSample) and s.time_us == ins.time_us:
+            t_us.append(s.time_us)
             est.append((ins.lat, ins.lon, ins.alt))
             true.append((s.lat_rad, s.lon_rad, s.alt_m))
-    e, t = np.array(est), np.array(true)
-    err = metrics.ned_error(e[:, 0], e[:, 1], e[:, 2], t[:, 0], t[:, 1], t[:, 2])
-    return metrics.rms(err[:, :2])
+    return metrics.rms(minus_truth(t_us, est, t_us, true).pos_ned[:, :2])
 
 
 def row(sensor_error: str, gps_hz: int, seeds: int) -> list[dict]:

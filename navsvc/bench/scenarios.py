@@ -28,6 +28,7 @@ from ..analysis import metrics
 from ..config import to_dict
 from ..filter import FilterConfig, Navigator
 from ..types import FixOutcome, GnssFix, ImuSample, TruthSample
+from ..truth import minus_truth
 from . import print_table, write_json
 
 VARIANTS = {
@@ -106,8 +107,10 @@ def fly(emitter, config: FilterConfig, start_at_truth: bool = False, nees_every_
                 nees_cov.append(nav.covariance_pos_vel())
                 nees_err.append(len(t_list) - 1)
     e, tr = np.array(est).reshape(-1, 6), np.array(true).reshape(-1, 6)
-    pos_err = metrics.ned_error(e[:, 0], e[:, 1], e[:, 2], tr[:, 0], tr[:, 1], tr[:, 2])
-    vel_err = e[:, 3:6] - tr[:, 3:6]
+    t_arr = np.array(t_list, dtype=np.int64)
+    err = minus_truth(t_arr, e[:, :3], t_arr, tr[:, :3], vel_n=e[:, 3:6], truth_vel_n=tr[:, 3:6])
+    # each solution is on its own truth epoch, so every epoch pairs: err is in t_list's order
+    pos_err, vel_err = err.pos_ned, err.vel_ned
     if nees_t:
         err6 = np.hstack([pos_err, vel_err])[nees_err]
         nees = metrics.nees(err6, np.array(nees_cov))

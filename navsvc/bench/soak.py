@@ -19,6 +19,7 @@ import numpy as np
 
 from ..analysis import metrics
 from ..filter import Navigator
+from ..truth import error_at
 from ..types import GnssFix, ImuSample, TruthSample
 from . import print_table, write_json
 from .scenarios import NEES_EVERY_US, SETTLE_US, operator_config
@@ -61,8 +62,8 @@ def soak(hours: float, seed: int = 1, window_us: int = WINDOW_US, scenario: str 
                 next_nees = s.time_us + SETTLE_US
             if s.time_us >= next_nees:
                 next_nees += NEES_EVERY_US
-                e = metrics.ned_error(np.array([sol.lat_rad]), np.array([sol.lon_rad]), np.array([sol.alt_m]),
-                                      np.array([s.lat_rad]), np.array([s.lon_rad]), np.array([s.alt_m]))[0]
+                e, _ = error_at(sol.time_us, (sol.lat_rad, sol.lon_rad, sol.alt_m), [s.time_us],
+                                [(s.lat_rad, s.lon_rad, s.alt_m)], [s.vel_n])
                 err6 = np.concatenate([e, np.subtract(sol.vel_n, s.vel_n)])
                 nees.append(float(metrics.nees(err6[None, :], nav.covariance_pos_vel()[None])[0]))
                 h2.append(e[0] ** 2 + e[1] ** 2)

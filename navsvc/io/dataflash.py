@@ -34,8 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.compare import local_ned
 from ..config import param
+from ..earth import lla_to_ned_array
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from . import vehicleparams
@@ -464,7 +464,7 @@ class _Importer:
             self.used["SIM2"] = len(sim2["time_us"])
         elif len(lat) > 2:
             # SIM has no velocity: central differences of its positions (1e-7 deg, ~1 cm, steps)
-            ned = local_ned(lat, lon, alt, (lat[0], lon[0], alt[0]))
+            ned = lla_to_ned_array(lat, lon, alt, (lat[0], lon[0], alt[0]))
             t["vel"] = np.gradient(ned, t["time_us"] * 1e-6, axis=0)
             self.notes.append("SIM has no velocity and there is no SIM2: truth velocity differenced from positions")
         else:

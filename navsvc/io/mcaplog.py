@@ -50,10 +50,11 @@ The Foxglove-only topics (``/navsvc/solution/fix``, ``/navsvc/pose``,
 (10 Hz) of log time, enough for a map and a 3-D view and a quarter of the
 cost of writing them with every 50 Hz solution.
 
-``/navsvc/error`` is for Foxglove's plots only: the solution minus the truth
-interpolated between the two latest truth samples (or carried by the latest
-truth velocity, at most ``_TRUTH_REACH_US`` ahead); ``navsvc report``
-computes its errors from the logged truth, not from this topic.
+``/navsvc/error`` is for Foxglove's plots only: the solution minus the two latest
+truth samples by :func:`navsvc.truth.minus_truth` (the rule the summary and the
+report use), which carries the latest along its velocity at most
+``_TRUTH_REACH_US`` ahead; ``navsvc report`` computes its errors from the
+logged truth, not from this topic.
 
 Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
 progress is closed and flushed to the OS whenever ``flush_interval_s`` of
@@ -86,8 +87,8 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 
 from .. import __version__
 from ..config import param
-from ..earth import radii
 from ..errors import LogError
+from ..truth import error_at
 from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from . import schemas
 from .mcapwrite import McapWriter
@@ -546,29 +547,19 @@ class McapLogger:
 
     def _live_error(self, sol: NavSolution) -> None:
         prev, last = self._truth
-        t = sol.time_us
-        if prev is not None and prev.time_us <= t <= last.time_us and last.time_us > prev.time_us:
-            f = (t - prev.time_us) / (last.time_us - prev.time_us)
-            lat = prev.lat_rad + f * (last.lat_rad - prev.lat_rad)
-            lon = prev.lon_rad + f * (last.lon_rad - prev.lon_rad)
-            alt = prev.alt_m + f * (last.alt_m - prev.alt_m)
-            vel = tuple(a + f * (b - a) for a, b in zip(prev.vel_n, last.vel_n))
-            shift = (0.0, 0.0, 0.0)
-        elif abs(t - last.time_us) <= _TRUTH_REACH_US:
-            lat, lon, alt, vel = last.lat_rad, last.lon_rad, last.alt_m, last.vel_n
-            dt = (t - last.time_us) * 1e-6
-            shift = (vel[0] * dt, vel[1] * dt, vel[2] * dt)
-        else:
+        pair = (last,) if prev is None else (prev, last)
+        # the truth of an epoch comes after its solution: the last one is carried along its velocity
+        e = error_at(sol.time_us, (sol.lat_rad, sol.lon_rad, sol.alt_m), [s.time_us for s in pair],
+                     [(s.lat_rad, s.lon_rad, s.alt_m) for s in pair], [s.vel_n for s in pair],
+                     reach_us=_TRUTH_REACH_US)
+        if e is None:
             return
-        # Errors are metres: the local linearisation is exact to ~1e-6 of them and 20x cheaper
-        # than going through ECEF.
-        r_n, r_e = radii(lat)
-        pos_err = ((sol.lat_rad - lat) * (r_n + alt) - shift[0],
-                   (sol.lon_rad - lon) * (r_e + alt) * math.cos(lat) - shift[1],
-                   (alt - sol.alt_m) - shift[2])
+        pos_err, vel = e
+        vel_err = tuple(a - b for a, b in zip(sol.vel_n, vel))
+        t = sol.time_us
         self._json("/navsvc/error", "navsvc.LiveError", LIVE_ERROR, t, {
             "time_us": t, "pos_err_ned_m": pos_err, "horiz_err_m": math.hypot(pos_err[0], pos_err[1]),
-            "vel_err_ned_m_s": tuple(a - b for a, b in zip(sol.vel_n, vel)),
+            "vel_err_ned_m_s": vel_err,
             "pos_3sigma_m": tuple(3.0 * x for x in sol.pos_sigma_m),
             "vel_3sigma_m_s": tuple(3.0 * x for x in sol.vel_sigma_m_s)})
 

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.compare import local_ned
+from ..earth import lla_to_ned_array
 from ..rotation import euler_to_quat
 from ..types import ReferenceSample, TruthSample
 from .dataflash import location_offset
@@ -132,7 +132,7 @@ def _simstate(msgs: list, offset: int, notes: list) -> list[TruthSample]:
     lat = np.radians([m.lat * 1e-7 for _, m in msgs])
     lon = np.radians([m.lng * 1e-7 for _, m in msgs])
     if len(t) > 2 and np.all(np.diff(t) > 0):
-        ne = local_ned(lat, lon, np.zeros(len(t)), (lat[0], lon[0], 0.0))[:, :2]
+        ne = lla_to_ned_array(lat, lon, np.zeros(len(t)), (lat[0], lon[0], 0.0))[:, :2]
         vel = np.gradient(ne, t * 1e-6, axis=0)
     else:
         vel = np.full((len(t), 2), np.nan)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from navsvc import earth
-from navsvc.analysis.compare import (Track, attitude_error, compare, error_series, local_ned, side_by_side, summarise,
-                            track_of)
+from navsvc.analysis.compare import (Track, attitude_error, compare, error_series, side_by_side, summarise,
+                                     track_of)
 from navsvc.types import ReferenceSample
 
 ORIGIN = (math.radians(-35.36), math.radians(149.17), 584.0)
@@ -18,13 +18,6 @@ def _lla_track(t_us, ned):
     return Track(t_us, lla)
 
 
-def test_local_ned_matches_the_scalar_conversion():
-    pts = [(120.0, -340.0, -50.0), (-2000.0, 15.0, 3.0), (0.0, 0.0, 0.0)]
-    lla = np.array([earth.ned_to_lla(p, ORIGIN) for p in pts])
-    got = local_ned(lla[:, 0], lla[:, 1], lla[:, 2], ORIGIN)
-    np.testing.assert_allclose(got, pts, atol=1e-6)
-
-
 def test_constant_offset_gives_exact_figures():
     t = np.arange(0, 60_000_000, 100_000)
     path = np.stack([t * 1e-5, np.zeros_like(t, float), -np.full(len(t), 10.0)], axis=1)
@@ -32,11 +25,14 @@ def test_constant_offset_gives_exact_figures():
     sol = _lla_track(t, path + [3.0, 4.0, -2.0])
     r = compare(sol, ref)
     assert r["n"] == len(t)
+    # the offset is made in the origin's NED frame, the errors are taken in the frame at each
+    # reference point, which turns by 600 m / R = 1e-4 rad along the track: 5e-4 m of 5 m at most
     for k in ("h_rms_m", "h_cep95_m", "h_max_m"):
-        assert r[k] == pytest.approx(5.0, abs=1e-5)
-    assert r["v_rms_m"] == pytest.approx(2.0, abs=1e-5)
+        assert r[k] == pytest.approx(5.0, abs=5e-4)
+    assert r["v_rms_m"] == pytest.approx(2.0, abs=5e-4)
     _, err = error_series(sol, ref)
-    np.testing.assert_allclose(err.mean(axis=0), [3.0, 4.0, -2.0], atol=1e-5)
+    np.testing.assert_allclose(err[0], [3.0, 4.0, -2.0], atol=1e-5)  # at the origin the frames agree
+    np.testing.assert_allclose(err.mean(axis=0), [3.0, 4.0, -2.0], atol=5e-4)
 
 
 def test_interpolation_between_sparse_reference_epochs_is_exact_on_a_line():

@@ -5,17 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from navsvc import earth
 from navsvc.analysis import metrics
-
-
-def test_ned_error_of_a_known_offset():
-    lat, lon, alt = math.radians(45.0), math.radians(20.0), 100.0
-    r_n, r_e = earth.radii(lat)
-    err = metrics.ned_error([lat + 3.0 / (r_n + alt)], [lon - 4.0 / ((r_e + alt) * math.cos(lat))], [alt - 2.0],
-                            [lat], [lon], [alt])
-    np.testing.assert_allclose(err, [[3.0, -4.0, 2.0]], atol=1e-6)
-    assert metrics.horizontal(err)[0] == pytest.approx(5.0)
 
 
 def test_rms_and_cep_of_gaussian_errors():

@@ -63,3 +63,22 @@ def test_local_frame_is_lla_to_ned_with_the_origin_worked_out_once():
         # THEN both give the point back to well under a millimetre
         assert frame.ned(*lla) == pytest.approx(earth.lla_to_ned(*lla, origin), abs=1e-6)
         assert frame.ned(*lla) == pytest.approx((n, e, d), abs=1e-4)
+
+
+def test_array_forms_match_the_scalar_ones():
+    origin = (math.radians(-35.36), math.radians(149.17), 584.0)
+    pts = [(120.0, -340.0, -50.0), (-2000.0, 15.0, 3.0), (0.0, 0.0, 0.0)]
+    lla = np.array([earth.ned_to_lla(p, origin) for p in pts])
+    np.testing.assert_allclose(earth.lla_to_ned_array(lla[:, 0], lla[:, 1], lla[:, 2], origin), pts, atol=1e-6)
+    r_n, r_e = earth.radii_array(lla[:, 0])
+    assert (r_n[1], r_e[1]) == earth.radii(lla[1, 0])
+
+
+def test_ned_offset_of_a_known_offset_and_across_the_antimeridian():
+    lat, alt = math.radians(45.0), 100.0
+    r_n, r_e = earth.radii(lat)
+    for lon in (math.radians(20.0), math.pi - 1e-7):
+        lon_sol = lon + 4.0 / ((r_e + alt) * math.cos(lat))
+        lon_sol = (lon_sol + math.pi) % (2 * math.pi) - math.pi  # past 180 deg it reads -180 + x
+        d = earth.ned_offset(lat + 3.0 / (r_n + alt), lon_sol, alt - 2.0, lat, lon, alt)
+        np.testing.assert_allclose(d, [3.0, 4.0, 2.0], atol=1e-6)

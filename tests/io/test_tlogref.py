@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from navsvc.analysis.compare import compare, local_ned, track_of
+from navsvc.analysis.compare import compare, track_of
+from navsvc.earth import lla_to_ned_array
 from navsvc.errors import InputError
 from navsvc.io.tlogref import references_from_tlog, tlog_messages
 
@@ -46,7 +47,7 @@ def test_field_units_and_the_timeline(tmp_path):
     assert gpi.alt_m == pytest.approx(584.09) and gpi.vel_n == pytest.approx((1.5, -2.5, 0.3))
     assert (lpn.source, lpn.time_us) == ("LOCAL_POSITION_NED", 5_100_000)
     assert lpn.alt_m == pytest.approx(594.09) and lpn.vel_n == pytest.approx((1.0, 2.0, -0.5))
-    ne = local_ned([lpn.lat_rad], [lpn.lon_rad], [lpn.alt_m], (gpi.lat_rad, gpi.lon_rad, gpi.alt_m))[0]
+    ne = lla_to_ned_array([lpn.lat_rad], [lpn.lon_rad], [lpn.alt_m], (gpi.lat_rad, gpi.lon_rad, gpi.alt_m))[0]
     np.testing.assert_allclose(ne[:2], (100.0, -50.0), rtol=4e-3)  # ArduPilot's sphere vs WGS-84
     (truth,) = got.truth
     assert truth.time_us == 5_150_200 - 200  # receive time less the median receive delay (300, 100 us)

@@ -10,7 +10,7 @@ import pytest
 pytest.importorskip("pyulog", reason="reading ULog needs pyulog (a base dependency)")
 
 from navsvc.cli import main  # noqa: E402
-from navsvc.analysis.compare import local_ned  # noqa: E402
+from navsvc.earth import lla_to_ned_array  # noqa: E402
 from navsvc.errors import InputError  # noqa: E402
 from navsvc.io.mcapread import LogReader  # noqa: E402
 from navsvc.io.ulog import UlogConfig, _Importer, open_ulog, px4_reproject  # noqa: E402
@@ -63,13 +63,13 @@ def test_ekf2_local_position_maps_onto_its_global_position(log):
     assert len(pairs) > 50
     a = np.array([[r.lat_rad, r.lon_rad, r.alt_m] for r, _ in pairs])
     b = np.array([[g.lat_rad, g.lon_rad, g.alt_m] for _, g in pairs])
-    d = local_ned(a[:, 0], a[:, 1], a[:, 2], tuple(b[0])) - local_ned(b[:, 0], b[:, 1], b[:, 2], tuple(b[0]))
+    d = lla_to_ned_array(a[:, 0], a[:, 1], a[:, 2], tuple(b[0])) - lla_to_ned_array(b[:, 0], b[:, 1], b[:, 2], tuple(b[0]))
     assert np.abs(d[:, :2]).max() < 0.02
 
 
 def test_px4_reprojection_agrees_with_wgs84_locally():
     lat, lon = px4_reproject(47.0, 8.0, np.array([100.0, 0.0, -300.0]), np.array([0.0, 200.0, 50.0]))
-    ned = local_ned(lat, lon, np.zeros(3), (math.radians(47.0), math.radians(8.0), 0.0))
+    ned = lla_to_ned_array(lat, lon, np.zeros(3), (math.radians(47.0), math.radians(8.0), 0.0))
     # PX4's sphere against WGS-84: within 0.5 % of the offset
     assert ned[:, 0] == pytest.approx([100.0, 0.0, -300.0], rel=5e-3, abs=0.5)
     assert ned[:, 1] == pytest.approx([0.0, 200.0, 50.0], rel=5e-3, abs=0.5)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from navsvc.bench.real import data_folder
-from navsvc.analysis.compare import local_ned
+from navsvc.earth import lla_to_ned_array
 from navsvc.errors import InputError
 from navsvc.io.rtklib import G0, read_imu_csv, read_pos, read_tag
 from navsvc.types import FixType
@@ -100,7 +100,7 @@ def test_fixed_and_float_positions_agree_within_metres(walk):
     """Where the solution switches between fixed and float, one epoch (0.25 s, 0.3 m of walking)
     apart, the positions are within a metre: the float epochs are usable fixes, not outliers."""
     f = pos.fixes
-    ned = local_ned([x.lat_rad for x in f], [x.lon_rad for x in f], [x.alt_m for x in f],
+    ned = lla_to_ned_array([x.lat_rad for x in f], [x.lon_rad for x in f], [x.alt_m for x in f],
                     (f[0].lat_rad, f[0].lon_rad, f[0].alt_m))
     switch = [i for i in range(1, len(f)) if f[i].fix_type != f[i - 1].fix_type]
     assert len(switch) >= 2
