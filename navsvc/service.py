@@ -29,7 +29,7 @@ from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
-from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, vehicle_kind
+from .io.codec import CodecConfig, Decoded, Decoder, Encoder, decode_message, msgid_low_byte, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .io.pacing import Every, Pacer
 from .analysis.scoring import TruthScore
@@ -264,7 +264,7 @@ class Pipeline:
             self.feed(frames[j], link)
             i = j + 1
             hot = self.decoder.imu_run_id_byte
-            while i < n and frames[i][7:8] != hot:
+            while i < n and msgid_low_byte(frames[i]) != hot:
                 self.feed(frames[i], link)
                 i += 1
                 hot = self.decoder.imu_run_id_byte

@@ -306,6 +306,19 @@ def _pymav():
     return _PYMAV[0]
 
 
+def frame_msgid(frame: bytes) -> int:
+    """The message id in the header of one whole frame (v2 or v1), or -1 for too short a one."""
+    if frame[:1] == b"\xfd":
+        return frame[7] | frame[8] << 8 | frame[9] << 16 if len(frame) >= 10 else -1
+    return frame[5] if len(frame) >= 6 else -1
+
+
+def msgid_low_byte(frame: bytes) -> bytes:
+    """The low byte of a v2 frame's message id (b"" for a shorter frame): a cheap hint, compared
+    with :attr:`Decoder.imu_run_id_byte`, of a frame that may start an IMU run."""
+    return frame[7:8]
+
+
 def _frame_ok(buf: bytes, i: int, n: int) -> bool:
     """Whether a whole frame with a good CRC starts at ``buf[i]``."""
     if buf[i] == MAGIC_V2:

@@ -78,14 +78,14 @@ def tlog_sensor_samples(path: str | Path) -> tuple[list, dict]:
     Returns the samples (receive order) and the codec's counts. Truth is left to
     :func:`navsvc.io.tlogref.references_from_tlog`, which also reads SIMSTATE.
     """
-    from .codec import Decoder
+    from .codec import Decoder, frame_msgid
     from .tlog import TlogReader
 
     reader = TlogReader(path)
     dec = Decoder()
     out = []
     for ts, frame in reader:
-        if _msgid(frame) in _UNTIMED_TRUTH:
+        if frame_msgid(frame) in _UNTIMED_TRUTH:
             # read by tlogref; fed to the codec first, an untimed message would pin its timeline at 0
             continue
         for d in dec.feed(frame, "tlog", rx_time_us=ts):
@@ -93,12 +93,6 @@ def tlog_sensor_samples(path: str | Path) -> tuple[list, dict]:
                 out.append(d.sample)
     counts = {k: v for k, v in (dec.counts + reader.counts).items() if v}
     return out, counts
-
-
-def _msgid(frame: bytes) -> int:
-    if frame[0] == 0xFD and len(frame) >= 10:
-        return frame[7] | frame[8] << 8 | frame[9] << 16
-    return frame[5] if len(frame) >= 6 else -1
 
 
 def report_metadata(report: ImportReport) -> dict[str, str]:
