@@ -49,6 +49,7 @@ radii_jit = njit(cache=True)(radii)
 gravity_jit = njit(cache=True)(gravity)
 
 
+# the array forms loop over the compiled scalar ones: one formula, not a numpy copy of it
 @njit(cache=True)
 def _radii_each(lat):
     r_n, r_e = np.empty_like(lat), np.empty_like(lat)
@@ -62,6 +63,20 @@ def radii_array(lat) -> tuple[np.ndarray, np.ndarray]:
     lat = np.asarray(lat, dtype=float)
     r_n, r_e = _radii_each(np.ascontiguousarray(lat.reshape(-1)))
     return r_n.reshape(lat.shape), r_e.reshape(lat.shape)
+
+
+@njit(cache=True)
+def _gravity_each(lat, alt):
+    g = np.empty_like(lat)
+    for i in range(lat.shape[0]):
+        g[i] = gravity_jit(lat[i], alt[i])
+    return g
+
+
+def gravity_array(lat, alt) -> np.ndarray:
+    """:func:`gravity` of arrays of latitude and height (broadcast together)."""
+    lat, alt = np.broadcast_arrays(np.asarray(lat, dtype=float), np.asarray(alt, dtype=float))
+    return _gravity_each(np.ascontiguousarray(lat.reshape(-1)), np.ascontiguousarray(alt.reshape(-1))).reshape(lat.shape)
 
 
 def earth_rate_n(lat: float) -> tuple[float, float, float]:

@@ -18,16 +18,23 @@ def skew(v) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def quat_mul(p, q) -> np.ndarray:
-    """Hamilton product p * q."""
+def quat_product(p, q) -> tuple:
+    """Hamilton product ``p * q`` of ``(w, x, y, z)`` quaternions, as its four components.
+
+    The one place the product is written out: plain floats in (per-sample callers, no array
+    made), or four arrays each (``quat_product(a.T, b.T)`` for ``(n, 4)`` arrays).
+    """
     pw, px, py, pz = p
     qw, qx, qy, qz = q
-    return np.array([
-        pw * qw - px * qx - py * qy - pz * qz,
-        pw * qx + px * qw + py * qz - pz * qy,
-        pw * qy - px * qz + py * qw + pz * qx,
-        pw * qz + px * qy - py * qx + pz * qw,
-    ])
+    return (pw * qw - px * qx - py * qy - pz * qz,
+            pw * qx + px * qw + py * qz - pz * qy,
+            pw * qy - px * qz + py * qw + pz * qx,
+            pw * qz + px * qy - py * qx + pz * qw)
+
+
+def quat_mul(p, q) -> np.ndarray:
+    """Hamilton product p * q."""
+    return np.array(quat_product(p, q))
 
 
 def quat_conj(q) -> np.ndarray:

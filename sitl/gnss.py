@@ -19,11 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navsvc import earth
 from navsvc.config import param
 
 from . import realistic
 from .noise import GaussMarkovStream, RunNormals
-from .trajectory import Truth, euler_to_dcm, interpolate, radii_np
+from .trajectory import Truth, euler_to_dcm, interpolate
 
 PROFILES = ("standard", "dgps", "ideal")
 
@@ -261,7 +262,7 @@ class GnssStream:
             mat = euler_to_dcm(tr["euler"])
             shift = err + mat @ lever
             vel = vel + np.einsum("nij,nj->ni", mat, np.cross(tr["rate_nb_b"], lever))
-        r_n, r_e = radii_np(lat)
+        r_n, r_e = earth.radii_array(lat)
         lat, lon, alt = (lat + shift[:, 0] / (r_n + alt), lon + shift[:, 1] / ((r_e + alt) * np.cos(lat)),
                          alt - shift[:, 2])
         vel = vel + verr

@@ -390,21 +390,6 @@ def _gradient(f: np.ndarray, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def radii_np(lat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Vectorised :func:`navsvc.earth.radii`."""
-    d = 1.0 - earth.E2 * np.sin(lat) ** 2
-    r_e = earth.A / np.sqrt(d)
-    return r_e * (1.0 - earth.E2) / d, r_e
-
-
-def gravity_np(lat: np.ndarray, alt: np.ndarray) -> np.ndarray:
-    """Vectorised :func:`navsvc.earth.gravity`."""
-    s2 = np.sin(lat) ** 2
-    g0 = earth.GAMMA_E * (1.0 + earth.K_SOM * s2) / np.sqrt(1.0 - earth.E2 * s2)
-    return g0 * (1.0 - 2.0 / earth.A * (1.0 + earth.F + earth.M_SOM - 2.0 * earth.F * s2) * alt
-                 + 3.0 / earth.A**2 * alt * alt)
-
-
 def euler_to_dcm(euler: np.ndarray) -> np.ndarray:
     """(N, 3) roll, pitch, yaw -> (N, 3, 3) body-to-NED DCMs (ZYX)."""
     r, p, y = euler[:, 0], euler[:, 1], euler[:, 2]
@@ -470,12 +455,12 @@ def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tu
     alt = alt0 - run_sum("alt", vel_d)
     lat = np.full_like(t, lat0)
     for k in range(2):
-        r_n, r_e = radii_np(lat)
+        r_n, r_e = earth.radii_array(lat)
         lat = lat0 + run_sum(f"lat{k}", vel_n[:, 0] / (r_n + alt))
-    r_n, r_e = radii_np(lat)
+    r_n, r_e = earth.radii_array(lat)
     lon = lon0 + run_sum("lon", vel_n[:, 1] / ((r_e + alt) * np.cos(lat)))
 
-    g = gravity_np(lat, alt)
+    g = earth.gravity_array(lat, alt)
     w_ie = earth.RATE * np.stack([np.cos(lat), np.zeros_like(lat), -np.sin(lat)], axis=1)
     w_en = np.stack([vel_n[:, 1] / (r_e + alt), -vel_n[:, 0] / (r_n + alt),
                      -vel_n[:, 1] * np.tan(lat) / (r_e + alt)], axis=1)
@@ -534,7 +519,7 @@ def interpolate(truth: Truth, time_us: np.ndarray) -> dict[str, np.ndarray]:
     h = t[i + 1] - t[i]
     s = (tq - t[i]) / h
     h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
-    r_n, r_e = radii_np(truth.lat)
+    r_n, r_e = earth.radii_array(truth.lat)
     rates = {"lat": truth.vel_n[:, 0] / (r_n + truth.alt),
              "lon": truth.vel_n[:, 1] / ((r_e + truth.alt) * np.cos(truth.lat)),
              "alt": -truth.vel_n[:, 2]}

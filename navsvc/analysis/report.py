@@ -46,6 +46,7 @@ from ..earth import LocalFrame
 from ..errors import InputError, LogError, NavsvcError
 from ..truth import minus_truth
 from ..io.mcapread import LogReader
+from ..rotation import quat_product
 from ..types import FixOutcome, NavMode
 
 _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
@@ -383,12 +384,7 @@ def attitude_difference(t, q, t_ref, q_ref, max_gap_us: int = 1_000_000):
     qt = q0 + f * (q1 - q0)
     qt /= np.linalg.norm(qt, axis=1)[:, None]
     # q_err = conj(q_ref) * q, then ZYX Euler angles of the (small) error rotation
-    w1, x1, y1, z1 = qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]
-    w2, x2, y2, z2 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
-    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
-    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
-    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    w, x, y, z = quat_product((qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]), np.asarray(q, dtype=float).T)
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))

@@ -72,6 +72,8 @@ def test_array_forms_match_the_scalar_ones():
     np.testing.assert_allclose(earth.lla_to_ned_array(lla[:, 0], lla[:, 1], lla[:, 2], origin), pts, atol=1e-6)
     r_n, r_e = earth.radii_array(lla[:, 0])
     assert (r_n[1], r_e[1]) == earth.radii(lla[1, 0])
+    lat, alt = np.array([0.0, 0.3, 0.78, 1.2]), np.array([0.0, 100.0, 500.0, 3000.0])
+    assert earth.gravity_array(lat, alt) == pytest.approx([earth.gravity(a, b) for a, b in zip(lat, alt)], rel=1e-15)
 
 
 def test_ned_offset_of_a_known_offset_and_across_the_antimeridian():

@@ -30,3 +30,10 @@ def test_rotvec_and_product():
 def test_skew_is_cross_product():
     a, b = np.array([1.0, 2, 3]), np.array([-0.5, 4, 1])
     assert rot.skew(a) @ b == pytest.approx(np.cross(a, b))
+
+
+def test_quat_product_of_arrays_is_the_product_of_each_row():
+    a = np.array([rot.euler_to_quat(0.1, -0.2, 0.3), rot.euler_to_quat(1.0, 0.5, -2.0)])
+    b = np.array([rot.rotvec_to_quat([0.0, 0.0, 0.7]), rot.rotvec_to_quat([0.2, -0.1, 0.05])])
+    got = np.column_stack(rot.quat_product(a.T, b.T))
+    np.testing.assert_allclose(got, [rot.quat_mul(p, q) for p, q in zip(a, b)], atol=1e-15)

@@ -14,13 +14,7 @@ from __future__ import annotations
 import math
 
 from navsvc import earth
-
-
-def _qmul(p, q):
-    pw, px, py, pz = p
-    qw, qx, qy, qz = q
-    return (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-            pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
+from navsvc.rotation import quat_product
 
 
 def _qrot(rx, ry, rz):
@@ -76,7 +70,7 @@ def integrate(imu, lat, lon, alt, vel_n, quat_nb):
         w_in = (earth.RATE * math.cos(lat) + v[1] / (r_e + alt), -v[0] / (r_n + alt),
                 -earth.RATE * math.sin(lat) - v[1] * math.tan(lat) / (r_e + alt))
         c0 = _dcm(q)
-        q1 = _qmul(_qmul(_qrot(*(-x * dt for x in w_in)), q), _qrot(*w))
+        q1 = quat_product(quat_product(_qrot(*(-x * dt for x in w_in)), q), _qrot(*w))
         n = math.sqrt(sum(x * x for x in q1))
         q1 = tuple(x / n for x in q1)
         c1 = _dcm(q1)

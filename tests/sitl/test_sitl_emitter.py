@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from navsvc import earth
 from navsvc.types import GnssFix, ImuSample, TruthSample
 from sitl.emitter import START_US, Emitter
 from sitl.scenario import load_scenario
-from sitl.trajectory import interpolate, radii_np
+from sitl.trajectory import interpolate
 
 G0 = 9.80665
 SHORT = {"trajectory": {"duration_s": 30.0}}
@@ -78,7 +79,7 @@ def _fix_offsets(e):
     alt = np.array([f.alt_m for f in fixes])
     t = np.array([f.time_us for f in fixes])
     tr = interpolate(e.truth, t - round(e.scenario.gnss.latency_s * 1e6))
-    r_n, r_e = radii_np(tr["lat"])
+    r_n, r_e = earth.radii_array(tr["lat"])
     d = np.stack([(lat - tr["lat"]) * (r_n + alt), (lon - tr["lon"]) * (r_e + alt) * np.cos(lat), tr["alt"] - alt], 1)
     return t, d, fixes
 

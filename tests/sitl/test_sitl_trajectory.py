@@ -10,7 +10,7 @@ from navsvc import earth
 from navsvc.types import ImuSample
 from sitl.emitter import Emitter
 from sitl.scenario import load_scenario
-from sitl.trajectory import KINDS, gravity_np, program, radii_np
+from sitl.trajectory import KINDS, program
 
 
 def _ins_errors(name, overrides=None):
@@ -21,7 +21,7 @@ def _ins_errors(name, overrides=None):
     out = refnav.integrate(imu, t0.lat_rad, t0.lon_rad, t0.alt_m, t0.vel_n, t0.quat_nb)
     tr = e.truth
     lat, lon, alt = (np.array([o[i] for o in out]) for i in (1, 2, 3))
-    r_n, r_e = radii_np(tr.lat)
+    r_n, r_e = earth.radii_array(tr.lat)
     return np.stack([(lat - tr.lat) * (r_n + tr.alt), (lon - tr.lon) * (r_e + tr.alt) * np.cos(tr.lat),
                      -(alt - tr.alt)], axis=1), e
 
@@ -76,7 +76,7 @@ def test_position_is_the_integral_of_velocity(kind):
     sc = load_scenario("survey-ideal", {"trajectory": {"kind": kind, "duration_s": 25.8 if kind == "paper" else 120.0}})
     tr = Emitter(sc).truth
     t = (tr.time_us - tr.time_us[0]) * 1e-6
-    r_n, r_e = radii_np(tr.lat)
+    r_n, r_e = earth.radii_array(tr.lat)
     vn = np.gradient(tr.lat, t) * (r_n + tr.alt)
     ve = np.gradient(tr.lon, t) * (r_e + tr.alt) * np.cos(tr.lat)
     vd = -np.gradient(tr.alt, t)
@@ -102,15 +102,6 @@ def test_static_multirotor_senses_gravity_and_earth_rate():
     assert t[-1] == pytest.approx(480.0)
 
 
-def test_vectorised_gravity_and_radii_match_earth():
-    lat = np.array([0.0, 0.3, 0.78, 1.2])
-    alt = np.array([0.0, 100.0, 500.0, 3000.0])
-    assert gravity_np(lat, alt) == pytest.approx([earth.gravity(a, b) for a, b in zip(lat, alt)], rel=1e-14)
-    r_n, r_e = radii_np(lat)
-    assert np.stack([r_n, r_e], 1) == pytest.approx(np.array([earth.radii(a) for a in lat]), rel=1e-14)
-
-
-@pytest.mark.parametrize("name,limit", [("survey-ideal", 1.0), ("paper", 0.01)])
 def test_navsvc_strapdown_reproduces_the_truth_from_ideal_sensors(name, limit):
     """The production mechanisation agrees with the emitter as the reference one does."""
     from navsvc.strapdown import Strapdown
@@ -125,7 +116,7 @@ def test_navsvc_strapdown_reproduces_the_truth_from_ideal_sensors(name, limit):
         pos.append((sd.lat, sd.lon, sd.alt))
     lat, lon, alt = np.array(pos).T
     tr = e.truth
-    r_n, r_e = radii_np(tr.lat)
+    r_n, r_e = earth.radii_array(tr.lat)
     d = np.stack([(lat - tr.lat) * (r_n + tr.alt), (lon - tr.lon) * (r_e + tr.alt) * np.cos(tr.lat), alt - tr.alt], 1)
     assert np.linalg.norm(d, axis=1).max() < limit
 
