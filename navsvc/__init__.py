@@ -21,17 +21,23 @@ Rotations
 Units
     SI and radians inside: metres, metres per second, m/s^2, rad, rad/s,
     seconds, gauss for magnetic field. A name carries its unit only where
-    it is not SI (``lat_dege7``, ``alt_mm``, ``eph_cm``); wire formats are
-    converted in ``navsvc.io.codec`` and nowhere else.
+    it is not SI (``lat_dege7``, ``alt_mm``, ``eph_cm``); wire and log formats
+    are converted at the edge, in ``navsvc.io``, and nowhere else: MAVLink
+    frames (a link's, a tlog's, an MCAP's raw frames) in ``navsvc.io.codec``,
+    each log format in its reader (``dataflash``, ``ulog``, ``comma``,
+    ``rtklib``; ``tlogref`` reads a tlog's autopilot solution and SIMSTATE
+    into references and truth with pymavlink).
 Time
     Integer microseconds ``time_us`` on one service timeline. The
     navigation core never reads the wall clock: a live run and its replay
     compute the same numbers.
 Layering
     The navigation core (``earth``, ``rotation``, ``types``, ``config``,
-    ``strapdown``, ``error_models``, ``kalman``, ``filter``) imports no
-    pymavlink, mcap, socket or clock. ``navsvc.io`` holds everything that
-    touches the outside world.
+    ``strapdown``, ``error_models``, ``kalman``, ``filter``, ``truth`` ...)
+    imports no pymavlink, mcap, socket or clock, nor ``navsvc.io`` or the
+    service. ``navsvc.io`` holds everything that touches the outside world and
+    imports nothing of ``navsvc.analysis`` (comparisons, metrics, the report),
+    which sits above both. tests/test_layering.py holds all three.
 
 The embedding API
 -----------------

@@ -5,7 +5,8 @@ Exit codes, each failure with one line on stderr:
 0 done; 1 failed while running (a link that cannot be opened or fails, a log
 that cannot be written or filled the disk, an input with nothing navsvc can
 use in it); 2 bad usage (a flag, a configuration or a file of the wrong kind:
-:class:`~navsvc.errors.UsageError`); 130 interrupted.
+:class:`~navsvc.errors.UsageError`); 130 interrupted (Ctrl-C) in any command
+but ``run``, which stops cleanly on SIGINT/SIGTERM and exits 0 or 1 as above.
 """
 
 from __future__ import annotations

@@ -1,8 +1,10 @@
 """Kalman mechanics: predict, Joseph-form update, chi-square gating and adaptive R.
 
-The hot path is plain numpy: filterpy's ``KalmanFilter`` does the same
-arithmetic with per-call overhead we do not need, and stays the reference
-the tests compare this module against step by step.
+The prediction is numpy matrix products; the Joseph-form update is a small
+numba kernel (Cholesky of S, the gain and the covariance multiplied out at
+O(n^2 m)). filterpy's ``KalmanFilter`` does the same arithmetic with per-call
+overhead we do not need, and stays the reference the tests compare this
+module against step by step.
 
 Gating and adaptive R, per measurement group (horizontal position, height,
 velocity) of one GNSS fix:

@@ -1,4 +1,7 @@
-"""The MAVLink codec: the only place MAVLink becomes typed samples, and back.
+"""The MAVLink codec: where MAVLink frames become typed samples, and samples frames.
+
+(The log readers beside it make samples from their own formats; io/tlogref.py
+reads a tlog's autopilot solution and SIMSTATE into references and truth.)
 
 Decoding is done here by hand for every message the dialect knows: framing
 (MAVLink 1 and 2, zero-truncated payloads, extension fields), the CRC with
