@@ -39,6 +39,7 @@ from ..earth import lla_to_ned_array
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from . import vehicleparams
+from .tables import TableImporter
 
 # numpy layout of each DataFlash format character (pymavlink DFReader.FORMAT_TO_STRUCT)
 _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H": "<u2", "i": "<i4",
@@ -249,18 +250,14 @@ def _quiet_stderr():
         os.close(saved)
 
 
-class _Importer:
+class _Importer(TableImporter):
     def __init__(self, path: Path, reader, cfg: DataflashConfig):
+        super().__init__()
         self.path, self.cfg = path, cfg
         self.formats = {f.name: f for f in reader.formats.values()}
         self.offsets = {f.name: np.asarray(reader.offsets[f.type], dtype=np.int64)
                         for f in reader.formats.values() if f.name != "FMT" and len(reader.offsets[f.type])}
         self.data = np.fromfile(path, dtype=np.uint8)  # a copy: DFReader's mmap must close cleanly
-        self.used: dict[str, int] = {}
-        self.dropped: dict[str, int] = {}
-        self.instances: dict[str, tuple] = {}
-        self.chosen: dict[str, int] = {}
-        self.notes: list[str] = []
         starts, lens = [], []
         for f in reader.formats.values():
             o = np.asarray(reader.offsets[f.type], dtype=np.int64)
@@ -351,22 +348,10 @@ class _Importer:
         field = _INSTANCE_FIELD[name]
         if field not in cols:
             return cols
-        present = tuple(int(i) for i in np.unique(cols[field]))
-        self.instances[name] = present
-        inst = present[0] if wanted < 0 else wanted
-        if inst not in present:
-            self.notes.append(f"{name}: instance {inst} not in the log (has {list(present)}): not used")
+        inst = self.choose(name, tuple(int(i) for i in np.unique(cols[field])), wanted)
+        if inst is None:
             return None
-        self.chosen[name] = inst
-        keep = cols[field] == inst
-        if not keep.all():
-            self.dropped[f"{name} of other instances"] = int((~keep).sum())
-        return {k: v[keep] for k, v in cols.items()}
-
-    def keep(self, name: str, cols: dict, good: np.ndarray, why: str) -> dict:
-        if not good.all():
-            self.dropped[f"{name} {why}"] = self.dropped.get(f"{name} {why}", 0) + int((~good).sum())
-        return {k: v[good] for k, v in cols.items()}
+        return self.keep(name, cols, cols[field] == inst, "of other instances")
 
     # -- message types ----------------------------------------------------------------------
 

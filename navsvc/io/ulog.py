@@ -40,6 +40,7 @@ from ..config import param
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from .dataflash import ImportReport
+from .tables import TableImporter
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 IMU_TOPICS = ("sensor_combined", "vehicle_imu")
@@ -183,17 +184,13 @@ def open_ulog(path: str | Path, config: UlogConfig | None = None) -> UlogLog:
     return _Importer(path, ulog, cfg).run()
 
 
-class _Importer:
+class _Importer(TableImporter):
     def __init__(self, path: Path, ulog, cfg: UlogConfig):
+        super().__init__()
         self.path, self.ulog, self.cfg = path, ulog, cfg
         self.topics: dict[str, dict[int, dict]] = {}
         for d in ulog.data_list:
             self.topics.setdefault(d.name, {})[d.multi_id] = d.data
-        self.used: dict[str, int] = {}
-        self.dropped: dict[str, int] = {}
-        self.instances: dict[str, tuple] = {}
-        self.chosen: dict[str, int] = {}
-        self.notes: list[str] = []
 
     def run(self) -> UlogLog:
         imu_topic = self.imu_topic()
@@ -247,17 +244,12 @@ class _Importer:
         inst = self.topics.get(topic)
         if not inst:
             return None
-        present = tuple(sorted(inst))
-        self.instances[topic] = present
-        i = present[0] if wanted < 0 else wanted
-        if i not in inst:
-            self.notes.append(f"{topic}: instance {i} not in the log (has {list(present)}): not used")
+        i = self.choose(topic, tuple(sorted(inst)), wanted)
+        if i is None:
             return None
-        self.chosen[topic] = i
-        for other in present:
+        for other, d in inst.items():
             if other != i:
-                self.dropped[f"{topic} of other instances"] = (
-                    self.dropped.get(f"{topic} of other instances", 0) + len(inst[other]["timestamp"]))
+                self.drop(f"{topic} of other instances", len(d["timestamp"]))
         return dict(inst[i])
 
     def need(self, topic: str, d: dict, fields: tuple) -> bool:
@@ -265,15 +257,8 @@ class _Importer:
         if lacking:
             self.notes.append(f"{topic}: no field {', '.join(lacking)} (a PX4 version navsvc does not know): "
                               "not used")
-            self.dropped[f"{topic} without {lacking[0]}"] = len(d["timestamp"])
+            self.drop(f"{topic} without {lacking[0]}", len(d["timestamp"]))
         return not lacking
-
-    def keep(self, topic: str, d: dict, good: np.ndarray, why: str) -> dict:
-        good = np.asarray(good, bool)
-        if not good.all():
-            key = f"{topic} {why}"
-            self.dropped[key] = self.dropped.get(key, 0) + int((~good).sum())
-        return {k: v[good] for k, v in d.items()}
 
     def increasing(self, topic: str, d: dict, key: str = "time_us") -> dict:
         t = d[key]
