@@ -16,7 +16,8 @@ The pairing rule
 The difference
     ``solution - truth`` in NED metres in the frame at the (interpolated) truth point
     (:func:`navsvc.earth.ned_offset`); horizontal is the norm of north and east, vertical is
-    the down error.
+    the down error. Attitude (:func:`attitude_minus_truth`): ``conj(q_truth) * q``, the truth
+    quaternion interpolated component-wise in one hemisphere and renormalised.
 
 No I/O: the core, ``navsvc.io`` and the analysis may all import it.
 """
@@ -29,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from .earth import ned_offset
+from .rotation import quat_product
 
 FRAMES = ("lla", "ned")
 
@@ -109,6 +111,50 @@ def minus_truth(time_us, pos, truth_time_us, truth_pos, *, vel_n=None, truth_vel
     return TruthErrors(idx, t[idx], err, vel)
 
 
+@dataclass(frozen=True, slots=True)
+class AttitudeErrors:
+    """Solution attitude relative to the truth's, ``q_err = conj(q_truth) * q`` (m, 4), at the
+    solution epochs ``index`` (m,) / ``time_us`` (m,) that could be paired."""
+
+    index: np.ndarray
+    time_us: np.ndarray
+    quat_err: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.time_us)
+
+    @property
+    def angle(self) -> np.ndarray:
+        """(m,) rotation angle of the error, rad (either sign of a quaternion)."""
+        return 2.0 * np.arccos(np.clip(np.abs(self.quat_err[:, 0]), 0.0, 1.0))
+
+
+def attitude_minus_truth(time_us, quat_nb, truth_time_us, truth_quat_nb, *,
+                         max_gap_us: int = 1_000_000) -> AttitudeErrors:
+    """The solution's attitude against the truth's, paired by the module's rule.
+
+    ``quat_nb`` (n, 4) and ``truth_quat_nb`` (k, 4) are ``(w, x, y, z)``, body -> NED, of any
+    sign and norm; truth epochs without a finite quaternion are left out. The truth is
+    interpolated component-wise (in one hemisphere) and renormalised.
+    """
+    t = np.asarray(time_us, dtype=np.int64).reshape(-1)
+    q = np.asarray(quat_nb, dtype=float).reshape(-1, 4)
+    tt = np.asarray(truth_time_us, dtype=np.int64).reshape(-1)
+    tq = np.asarray(truth_quat_nb, dtype=float).reshape(-1, 4)
+    good = np.isfinite(tq).all(axis=1)
+    tt, tq, _ = _usable(tt[good], tq[good], tq[good])
+    if len(tt) == 0 or len(t) == 0:
+        return AttitudeErrors(np.zeros(0, np.intp), np.zeros(0, np.int64), np.zeros((0, 4)))
+    idx, a, b, w = _brackets(t, tt, int(max_gap_us))
+    q0, q1 = tq[a], tq[b]
+    q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)  # the same hemisphere
+    qt = q0 + w[:, None] * (q1 - q0)
+    qt /= np.linalg.norm(qt, axis=1)[:, None]
+    qs = q[idx] / np.linalg.norm(q[idx], axis=1)[:, None]
+    err = np.column_stack(quat_product((qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]), qs.T))
+    return AttitudeErrors(idx, t[idx], err)
+
+
 def error_at(time_us: int, pos: tuple[float, float, float], truth_time_us, truth_pos, truth_vel_n, *,
              max_gap_us: int = 1_000_000, reach_us: int = 0):
     """:func:`minus_truth` of one geodetic solution epoch against a few truth samples, without
@@ -151,20 +197,26 @@ def _tidy(tt, tp) -> bool:
 # The pairing rule, for every caller: compiled so that the live plot's one epoch costs
 # microseconds and a report's hour of epochs a fraction of a second.
 @njit(cache=True)
-def _pair_one(ti, s0, s1, s2, tt, tp, tv, has_tv, geodetic, max_gap_us, reach_us):
-    """``(paired, error n, e, d, truth velocity n, e, d)`` of one solution epoch."""
+def _bracket(ti, tt, max_gap_us, reach_us, can_reach):
+    """``(paired, a, b, w, ahead_s)``: the truth at ``ti`` is ``(1 - w) truth[a] + w truth[b]``,
+    carried ``ahead_s`` seconds along its velocity."""
     k = tt.shape[0]
     b = min(max(np.searchsorted(tt, ti, side="right"), 1), k - 1)
     a = b - 1
-    ahead_s = 0.0
     if tt[0] <= ti <= tt[k - 1]:
         if tt[b] - tt[a] > max_gap_us and ti != tt[a] and ti != tt[b]:
-            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0  # inside a gap of the truth
-        w = (ti - tt[a]) / max(tt[b] - tt[a], 1)
-    elif has_tv and ti > tt[k - 1] and ti - tt[k - 1] <= reach_us:
-        w = 1.0
-        ahead_s = (ti - tt[k - 1]) * 1e-6
-    else:
+            return False, a, b, 0.0, 0.0  # inside a gap of the truth
+        return True, a, b, (ti - tt[a]) / max(tt[b] - tt[a], 1), 0.0
+    if can_reach and ti > tt[k - 1] and ti - tt[k - 1] <= reach_us:
+        return True, a, b, 1.0, (ti - tt[k - 1]) * 1e-6
+    return False, a, b, 0.0, 0.0
+
+
+@njit(cache=True)
+def _pair_one(ti, s0, s1, s2, tt, tp, tv, has_tv, geodetic, max_gap_us, reach_us):
+    """``(paired, error n, e, d, truth velocity n, e, d)`` of one solution epoch."""
+    ok, a, b, w, ahead_s = _bracket(ti, tt, max_gap_us, reach_us, has_tv)
+    if not ok:
         return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     r0 = tp[a, 0] * (1.0 - w) + tp[b, 0] * w
     r1 = tp[a, 1] * (1.0 - w) + tp[b, 1] * w
@@ -178,6 +230,20 @@ def _pair_one(ti, s0, s1, s2, tt, tp, tv, has_tv, geodetic, max_gap_us, reach_us
     v2 = tv[a, 2] * (1.0 - w) + tv[b, 2] * w
     # past the last truth epoch, that truth carried along its velocity
     return True, d0 - ahead_s * v0, d1 - ahead_s * v1, d2 - ahead_s * v2, v0, v1, v2
+
+
+@njit(cache=True)
+def _brackets(t, tt, max_gap_us):
+    """:func:`_bracket` of every epoch (no reach): ``(index, a, b, w)`` of those paired."""
+    n = t.shape[0]
+    idx, a_, b_, w_ = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n)
+    m = 0
+    for i in range(n):
+        ok, a, b, w, _ = _bracket(t[i], tt, max_gap_us, 0, False)
+        if ok:
+            idx[m], a_[m], b_[m], w_[m] = i, a, b, w
+            m += 1
+    return idx[:m], a_[:m], b_[:m], w_[:m]
 
 
 @njit(cache=True)

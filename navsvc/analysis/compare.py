@@ -148,29 +148,16 @@ def side_by_side(solution: Track, references: dict[str, Track], truth: Track | N
     return out
 
 
-def attitude_error(time_us, quat_nb, ref_time_us, ref_quat_nb, *, max_dt_us: int = 20_000) -> dict:
-    """Rotation angle between a solution's attitude and a reference's, at the reference epochs.
+def attitude_error(time_us, quat_nb, ref_time_us, ref_quat_nb, *, max_gap_us: int = 1_000_000) -> dict:
+    """Rotation angle between a solution's attitude and a reference's, at the solution's epochs.
 
-    Each reference epoch is paired with the nearest solution epoch within
-    ``max_dt_us`` (attitude is not interpolated). Quaternions are ``(n, 4)``
-    ``(w, x, y, z)`` body -> NED; the angle is ``2 acos |<q_ref, q>|``.
+    The reference is paired with the solution by :func:`navsvc.truth.attitude_minus_truth`
+    (interpolated, not across gaps over ``max_gap_us``). Quaternions are ``(n, 4)``
+    ``(w, x, y, z)`` body -> NED.
 
     Returns ``{"n", "att_rms_rad", "att_max_rad"}``.
     """
-    t = np.asarray(time_us, dtype=np.int64)
-    q = np.asarray(quat_nb, dtype=float).reshape(-1, 4)
-    tr = np.asarray(ref_time_us, dtype=np.int64)
-    qr = np.asarray(ref_quat_nb, dtype=float).reshape(-1, 4)
-    nan = float("nan")
-    if len(t) == 0 or len(tr) == 0:
-        return {"n": 0, "att_rms_rad": nan, "att_max_rad": nan}
-    hi = np.clip(np.searchsorted(t, tr), 0, len(t) - 1)
-    lo = np.maximum(hi - 1, 0)
-    j = np.where(np.abs(t[lo] - tr) <= np.abs(t[hi] - tr), lo, hi)
-    near = np.abs(t[j] - tr) <= max_dt_us
-    dot = np.abs(np.sum(q[j[near]] * qr[near], axis=1)) / (
-        np.linalg.norm(q[j[near]], axis=1) * np.linalg.norm(qr[near], axis=1))
-    ang = 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    ang = truth.attitude_minus_truth(time_us, quat_nb, ref_time_us, ref_quat_nb, max_gap_us=max_gap_us).angle
     if len(ang) == 0:
-        return {"n": 0, "att_rms_rad": nan, "att_max_rad": nan}
+        return {"n": 0, "att_rms_rad": float("nan"), "att_max_rad": float("nan")}
     return {"n": int(len(ang)), "att_rms_rad": float(np.sqrt(np.mean(ang**2))), "att_max_rad": float(ang.max())}

@@ -44,9 +44,8 @@ import numpy as np
 from . import metrics
 from ..earth import LocalFrame
 from ..errors import InputError, LogError, NavsvcError
-from ..truth import minus_truth
+from ..truth import attitude_minus_truth, minus_truth
 from ..io.mcapread import LogReader
-from ..rotation import quat_product
 from ..types import FixOutcome, NavMode
 
 _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
@@ -365,32 +364,21 @@ def attitude_errors(data: LogData):
 
 
 def attitude_difference(t, q, t_ref, q_ref, max_gap_us: int = 1_000_000):
-    """``q`` relative to ``q_ref`` as (roll, pitch, yaw) of ``q_ref^-1 * q``, rad, at the times ``t``.
+    """``q`` relative to ``q_ref`` as (roll, pitch, yaw) of ``q_ref^-1 * q``, rad, at the times ``t``,
+    paired by :func:`navsvc.truth.attitude_minus_truth`.
 
-    ``q_ref`` is interpolated component-wise (same hemisphere) and renormalised
-    at each ``t`` inside its span and not inside a gap longer than ``max_gap_us``.
     Returns ``(t kept, err (m, 3), index into t of the kept epochs)``.
     """
-    t = np.asarray(t, dtype=float)
-    good = np.isfinite(q_ref).all(axis=1)
-    t_ref, q_ref = np.asarray(t_ref, dtype=float)[good], q_ref[good]
-    if len(t_ref) < 2 or not len(t):
-        return np.empty(0), np.empty((0, 3)), np.empty(0, dtype=int)
-    i = np.clip(np.searchsorted(t_ref, t), 1, len(t_ref) - 1)
-    inside = (t >= t_ref[0]) & (t <= t_ref[-1]) & (t_ref[i] - t_ref[i - 1] <= max_gap_us)
-    q0, q1 = q_ref[i - 1], q_ref[i]
-    q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)  # the same hemisphere
-    f = ((t - t_ref[i - 1]) / np.maximum(t_ref[i] - t_ref[i - 1], 1))[:, None]
-    qt = q0 + f * (q1 - q0)
-    qt /= np.linalg.norm(qt, axis=1)[:, None]
-    # q_err = conj(q_ref) * q, then ZYX Euler angles of the (small) error rotation
-    w, x, y, z = quat_product((qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]), np.asarray(q, dtype=float).T)
+    e = attitude_minus_truth(np.asarray(t, dtype=np.int64), q, np.asarray(t_ref, dtype=np.int64), q_ref,
+                             max_gap_us=max_gap_us)
+    # ZYX Euler angles of the (small) error rotation
+    w, x, y, z = e.quat_err.T
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     err = np.column_stack([roll, pitch, yaw])
-    keep = np.nonzero(inside & np.isfinite(err).all(axis=1))[0]
-    return t[keep], err[keep], keep
+    keep = np.isfinite(err).all(axis=1)
+    return e.time_us[keep], err[keep], e.index[keep]
 
 
 def _track(s: _Series, positioned: np.ndarray | None = None):

@@ -106,14 +106,16 @@ def test_side_by_side_pairs_solution_references_and_truth():
     assert set(side_by_side(sol, {"XKF1": ekf})) == {"navsvc-XKF1"}
 
 
-def test_attitude_error_is_the_rotation_angle_at_the_nearest_epoch():
+def test_attitude_error_is_the_rotation_angle_against_the_interpolated_reference():
     from navsvc.rotation import euler_to_quat
 
     t = np.arange(0, 1_000_000, 10_000)
     q = np.array([euler_to_quat(0.0, 0.0, 0.001 * k) for k in range(len(t))])
-    ref_t = t[::10] + 3_000  # 3 ms off the solution's epochs
-    ref_q = np.array([euler_to_quat(0.0, 0.02, 0.001 * 10 * k) for k in range(len(ref_t))])
+    ref_t = t[::10] + 3_000  # 3 ms off the solution's epochs, at a tenth of the rate
+    ref_q = np.array([euler_to_quat(0.0, 0.02, 0.0001 * (tr - 3_000) / 1_000) for tr in ref_t])
+    # the reference yaws as the solution does, 3 ms late (0.3 mrad behind), pitched 0.02 rad
     r = attitude_error(t, q, ref_t, -ref_q)  # the sign of a quaternion does not matter
-    assert r["n"] == len(ref_t)
-    assert r["att_rms_rad"] == pytest.approx(0.02, abs=1e-6) and r["att_max_rad"] == pytest.approx(0.02, abs=1e-6)
-    assert attitude_error(t, q, ref_t + 50_000_000, ref_q)["n"] == 0  # nothing near enough
+    assert r["n"] == 90  # the solution epochs inside the reference's span, 3 ms to 903 ms
+    assert r["att_rms_rad"] == pytest.approx(math.hypot(0.02, 3e-4), abs=2e-6)
+    assert r["att_max_rad"] == pytest.approx(math.hypot(0.02, 3e-4), abs=2e-6)
+    assert attitude_error(t, q, ref_t + 50_000_000, ref_q)["n"] == 0  # no overlap: nothing compared
