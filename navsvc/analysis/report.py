@@ -396,7 +396,7 @@ def _track(s: _Series, positioned: np.ndarray | None = None):
 
 def reference_errors(data: LogData) -> dict:
     """For each reference: navsvc minus it at navsvc's epochs ``(t_us, err_ned, navsvc 1-sigma)``,
-    and, with truth, it minus the truth ``(t_us, err_ned)``, through :func:`navsvc.compare.error_series`."""
+    and, with truth, it minus the truth ``(t_us, err_ned)``, through :func:`navsvc.analysis.compare.error_series`."""
     from .compare import error_series
     out: dict = {}
     if not data.refs:
