@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
+from . import earth, truth
 from .filter import FilterConfig, Navigator
 from .types import GnssFix, ImuSample, NavMode
 
@@ -32,4 +35,10 @@ def warm_up(config: FilterConfig) -> NavMode:
         if k % (_IMU_HZ // 5) == 0:
             nav.add_gnss(GnssFix(t, 3, lat, lon, 100.0, (0.0, 0.0), 0.0, 1.0, 2.0, 0.1, 10))
         nav.drain_events()
+    # beside the filter: the emitter's array geodesy (a sim source), the live error plot's
+    # pairing and the run summary's
+    earth.radii_array(np.zeros(1))
+    earth.gravity_array(np.zeros(1), np.zeros(1))
+    truth.error_at(t, (lat, lon, 100.0), [t], [(lat, lon, 100.0)], [(0.0, 0.0, 0.0)])
+    truth.minus_truth([t], [(lat, lon, 100.0)], [t], [(lat, lon, 100.0)])
     return nav.mode
