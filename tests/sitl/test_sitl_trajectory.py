@@ -102,6 +102,7 @@ def test_static_multirotor_senses_gravity_and_earth_rate():
     assert t[-1] == pytest.approx(480.0)
 
 
+@pytest.mark.parametrize("name,limit", [("survey-ideal", 1.0), ("paper", 0.01)])
 def test_navsvc_strapdown_reproduces_the_truth_from_ideal_sensors(name, limit):
     """The production mechanisation agrees with the emitter as the reference one does."""
     from navsvc.strapdown import Strapdown
