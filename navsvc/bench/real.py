@@ -296,6 +296,8 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
 
 def _errors_at_reference(track: Track, reference: Track) -> tuple[np.ndarray, np.ndarray]:
     """(t, err NED) of ``track`` minus the reference, at the reference's epochs inside the track."""
+    # the one pairing with the roles swapped: a reference is scored only where it was measured
+    # (the RTK-fixed epochs), so the denser track is interpolated to it, never the other way
     t, e = error_series(reference, track)
     return t, -e
 
