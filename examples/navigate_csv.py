@@ -10,7 +10,9 @@ The CSV has one sample a row, in time order, with a header; ``kind`` says which:
     gnss,200000,,,,,,,,,,3,47.39,8.54,...  fix type, degrees, m AMSL, m/s NED, 1-sigma m and m/s (may be empty)
     truth,1000,...                         optional: the true position, to print the error
 
-Only the public API (``from navsvc import ...``) is used; see the README's "Embedding navsvc".
+Only the public API (``from navsvc import ...``) is used, and for the error against the truth
+``navsvc.truth.error_at``, the solution-minus-truth every navsvc figure comes from (not part of
+the versioned API); see the README's "Embedding navsvc".
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import sys
 from pathlib import Path
 
 from navsvc import FilterConfig, GnssFix, ImuSample, Navigator, NavMode
+from navsvc.truth import error_at
 
 COLUMNS = ["kind", "time_us", "gx", "gy", "gz", "ax", "ay", "az", "mx", "my", "mz", "fix", "lat_deg", "lon_deg",
            "alt_m", "vn", "ve", "vd", "h_acc", "v_acc", "vel_acc"]
@@ -101,19 +104,24 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {path}: {write_csv_from_emitter(path, args.seconds)} samples from the emitter")
 
     nav = Navigator(FilterConfig.from_mapping({"gps": {"latency_s": 0.0}}))
-    sol, next_print, errors = None, None, []
+    sol, next_print, errors, truths = None, None, [], []
     print(f"{'time s':>8} {'mode':<10} {'lat deg':>12} {'lon deg':>12} {'alt m':>8} {'sigma N/E m':>12} {'err m':>6}")
     for s in read_csv(path):
         if isinstance(s, ImuSample):
             sol = nav.add_imu(s) or sol
         elif isinstance(s, GnssFix):
             nav.add_gnss(s)
-        elif sol is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION):
+        else:
             _, t, lat, lon, alt = s
-            # the solution of the last IMU epoch, at most one IMU period before this truth
-            dn = (sol.lat_rad - lat) * 6_371_000.0
-            de = (sol.lon_rad - lon) * 6_371_000.0 * math.cos(lat)
-            err = math.hypot(dn, de)
+            truths = [*truths[-1:], (t, (lat, lon, alt))]
+            if sol is None or sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
+                continue
+            # the solution of the last IMU epoch, against the truth interpolated to it
+            e = error_at(sol.time_us, (sol.lat_rad, sol.lon_rad, sol.alt_m), [u for u, _ in truths],
+                         [p for _, p in truths], [(0.0, 0.0, 0.0)] * len(truths))
+            if e is None:
+                continue
+            err = math.hypot(e[0][0], e[0][1])
             errors.append(err)
             if next_print is None or t >= next_print:
                 next_print = t + int(args.every * 1e6)
