@@ -51,8 +51,8 @@ The Foxglove-only topics (``/navsvc/solution/fix``, ``/navsvc/pose``,
 cost of writing them with every 50 Hz solution.
 
 ``/navsvc/error`` is for Foxglove's plots only: the solution minus the two latest
-truth samples by :func:`navsvc.truth.minus_truth` (the rule the summary and the
-report use), which carries the latest along its velocity at most
+truth samples by :func:`navsvc.truth.error_at` (the pairing rule the summary and
+the report use), which carries the latest along its velocity at most
 ``_TRUTH_REACH_US`` ahead; ``navsvc report`` computes its errors from the
 logged truth, not from this topic.
 
