@@ -35,8 +35,9 @@ OUTAGE_S = {"00000004.BIN": (25.0, 55.0), "00000001.BIN": (80.0, 110.0)}  # mid-
 def _replay(name: str, use_latency: bool = True, outage_s: tuple | None = None) -> dict:
     log = open_dataflash(DATA / name)
     settings = {**log.filter_settings(), **FOR_25HZ_SAMPLED_IMU}
-    if not use_latency:
+    if not use_latency:  # neither told nor estimated
         settings.pop("gps.latency_s")
+        settings["gps.estimate_latency"] = False
     cfg = FilterConfig.from_mapping(apply_overrides({}, [f"{k}={v!r}" for k, v in settings.items()]))
     nav = Navigator(cfg)
     t0 = log.report.start_us

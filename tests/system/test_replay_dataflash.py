@@ -29,8 +29,9 @@ def test_bin_replay_compares_with_ekf3_and_truth(tmp_path):
 
 
 def test_the_users_set_wins_over_the_logs_settings(tmp_path):
-    # without the log's 0.2 s GPS latency the solution lags: much worse against truth
-    s = replay(LOG, output=tmp_path / "out.mcap", quiet=True, overrides=["filter.gps.latency_s=0.0"])
+    # without the log's 0.2 s GPS latency (and no estimate of it) the solution lags: much worse
+    s = replay(LOG, output=tmp_path / "out.mcap", quiet=True,
+               overrides=["filter.gps.latency_s=0.0", "filter.gps.estimate_latency=false"])
     assert s["comparison"]["navsvc-truth"]["h_rms_m"] > 0.6
 
 
