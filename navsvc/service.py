@@ -30,11 +30,11 @@ from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
 from .lanes import LaneChooser
-from .io.codec import CodecConfig, Decoded, Decoder, Encoder, vehicle_kind
+from .io.codec import CodecConfig, Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
+from .analysis.scoring import TruthScore
 from .io.pacing import Pacer
 from .schedule import Schedule
-from .scoring import TruthScore
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent, NavMode,
                     NavSolution, SpeedSample, TruthSample)
 
@@ -311,7 +311,7 @@ class Pipeline:
             self.feed(frames[j], link)
             i = j + 1
             hot = self.decoder.imu_run_id_byte
-            while i < n and frames[i][7:8] != hot:
+            while i < n and msgid_low_byte(frames[i]) != hot:
                 self.feed(frames[i], link)
                 i += 1
                 hot = self.decoder.imu_run_id_byte
@@ -443,7 +443,7 @@ class Pipeline:
         elif isinstance(s, SpeedSample):
             self.nav.add_speed(s)
         elif isinstance(s, TruthSample):
-            self.score.truth(s, self.solution, self.nav.origin)
+            self.score.truth(s, self.solution)
             # truth comes at the IMU rate; the log keeps it at the solution's rate
             if self.logger and self._truth_every.due(s.time_us):
                 self.logger.truth(s)

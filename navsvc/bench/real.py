@@ -19,7 +19,7 @@ that, one window of min(20 s, a third of its length) centred in it.
 
 Scores are against the dataset's reference (SIM truth, the RTK-fixed epochs,
 comma's pose), at the reference's epochs with the solution interpolated to
-them (:func:`navsvc.compare.error_series`); the log's own autopilot estimate,
+them (:func:`navsvc.analysis.compare.error_series`); the log's own autopilot estimate,
 where there is one, is scored on the same epochs.
 """
 
@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..compare import Track, error_series, track_of
+from ..analysis.compare import Track, error_series, track_of
 from ..errors import InputError, NavsvcError
 from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
 from . import print_table, write_json
@@ -296,6 +296,8 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
 
 def _errors_at_reference(track: Track, reference: Track) -> tuple[np.ndarray, np.ndarray]:
     """(t, err NED) of ``track`` minus the reference, at the reference's epochs inside the track."""
+    # the one pairing with the roles swapped: a reference is scored only where it was measured
+    # (the RTK-fixed epochs), so the denser track is interpolated to it, never the other way
     t, e = error_series(reference, track)
     return t, -e
 

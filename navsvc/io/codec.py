@@ -1,4 +1,7 @@
-"""The MAVLink codec: the only place MAVLink becomes typed samples, and back.
+"""The MAVLink codec: where MAVLink frames become typed samples, and samples frames.
+
+(The log readers beside it make samples from their own formats; io/tlogref.py
+reads a tlog's autopilot solution and SIMSTATE into references and truth.)
 
 Decoding is done here by hand for every message the dialect knows: framing
 (MAVLink 1 and 2, zero-truncated payloads, extension fields) and the CRC with
@@ -304,6 +307,19 @@ def _pymav():
     if not _PYMAV:
         _PYMAV.append(mavlink2.MAVLink(None))
     return _PYMAV[0]
+
+
+def frame_msgid(frame: bytes) -> int:
+    """The message id in the header of one whole frame (v2 or v1), or -1 for too short a one."""
+    if frame[:1] == b"\xfd":
+        return frame[7] | frame[8] << 8 | frame[9] << 16 if len(frame) >= 10 else -1
+    return frame[5] if len(frame) >= 6 else -1
+
+
+def msgid_low_byte(frame: bytes) -> bytes:
+    """The low byte of a v2 frame's message id (b"" for a shorter frame): a cheap hint, compared
+    with :attr:`Decoder.imu_run_id_byte`, of a frame that may start an IMU run."""
+    return frame[7:8]
 
 
 def _next_valid(buf: bytes, i: int, n: int) -> int:

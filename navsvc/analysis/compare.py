@@ -1,9 +1,9 @@
 """Comparison of a navigation solution with a reference track (truth, an autopilot's EKF).
 
-The reference is interpolated linearly in time to the solution's epochs; only
-epochs inside the reference's span and not inside one of its gaps are
-compared (no extrapolation). Errors are ``solution - reference`` in local NED
-metres about the reference's first point. Pure numpy: no I/O.
+The reference is paired with the solution's epochs by :func:`navsvc.truth.minus_truth`
+(interpolated linearly in time, inside its span and not inside one of its gaps, never
+extrapolated); errors are ``solution - reference`` in NED metres at the reference point.
+Pure numpy: no I/O.
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth, metrics
+from .. import truth
+from . import metrics
 
 FRAMES = ("lla", "ned")
 
@@ -65,25 +66,6 @@ def track_of(samples: Iterable, frame: str = "lla") -> Track:
     return Track(t[keep], a[keep, 1:], frame)
 
 
-def local_ned(lat_rad, lon_rad, alt_m, origin: tuple[float, float, float]) -> np.ndarray:
-    """NED metres ``(n, 3)`` of geodetic points about ``origin = (lat, lon, alt)``, through ECEF.
-
-    The vectorised form of :func:`navsvc.earth.lla_to_ned`.
-    """
-    lat, lon, alt = (np.asarray(v, dtype=float) for v in (lat_rad, lon_rad, alt_m))
-    d = _ecef(lat, lon, alt) - _ecef(*(np.asarray(v, dtype=float) for v in origin))[..., None]
-    sl, cl = np.sin(origin[0]), np.cos(origin[0])
-    so, co = np.sin(origin[1]), np.cos(origin[1])
-    r = np.array([[-sl * co, -sl * so, cl], [-so, co, 0.0], [-cl * co, -cl * so, -sl]])
-    return (r @ d).T
-
-
-def _ecef(lat, lon, alt) -> np.ndarray:
-    r_e = earth.A / np.sqrt(1.0 - earth.E2 * np.sin(lat) ** 2)
-    return np.stack([(r_e + alt) * np.cos(lat) * np.cos(lon), (r_e + alt) * np.cos(lat) * np.sin(lon),
-                     (r_e * (1.0 - earth.E2) + alt) * np.sin(lat)])
-
-
 def error_series(solution: Track, reference: Track, *, time_offset_us: int = 0,
                  max_gap_us: int = 1_000_000) -> tuple[np.ndarray, np.ndarray]:
     """Per-epoch error ``solution - reference`` in NED metres.
@@ -107,25 +89,9 @@ def error_series(solution: Track, reference: Track, *, time_offset_us: int = 0,
     """
     if solution.frame != reference.frame:
         raise ValueError(f"frames differ: solution is {solution.frame}, reference {reference.frame}")
-    empty = (np.zeros(0, np.int64), np.zeros((0, 3)))
-    if len(reference) < 2 or len(solution) == 0:
-        return empty
-    t_ref = reference.time_us + int(time_offset_us)
-    t = solution.time_us
-    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
-    j = np.clip(np.searchsorted(t_ref, t, side="right"), 1, len(t_ref) - 1)
-    # an epoch on a reference epoch needs no interval; one inside a gap is not compared
-    inside &= ((t_ref[j] - t_ref[j - 1]) <= max_gap_us) | (t == t_ref[j - 1]) | (t == t_ref[j])
-    t, j, sol = t[inside], j[inside], solution.pos[inside]
-    if len(t) == 0:
-        return empty
-    w = ((t - t_ref[j - 1]) / (t_ref[j] - t_ref[j - 1]))[:, None]
-    ref = reference.pos[j - 1] * (1.0 - w) + reference.pos[j] * w
-    if reference.frame == "ned":
-        return t, sol - ref
-    origin = tuple(reference.pos[0])
-    return t, (local_ned(sol[:, 0], sol[:, 1], sol[:, 2], origin)
-               - local_ned(ref[:, 0], ref[:, 1], ref[:, 2], origin))
+    e = truth.minus_truth(solution.time_us, solution.pos, reference.time_us + int(time_offset_us), reference.pos,
+                          frame=reference.frame, max_gap_us=max_gap_us)
+    return e.time_us, e.pos_ned
 
 
 def summarise(err_ned: np.ndarray) -> dict:
@@ -182,29 +148,16 @@ def side_by_side(solution: Track, references: dict[str, Track], truth: Track | N
     return out
 
 
-def attitude_error(time_us, quat_nb, ref_time_us, ref_quat_nb, *, max_dt_us: int = 20_000) -> dict:
-    """Rotation angle between a solution's attitude and a reference's, at the reference epochs.
+def attitude_error(time_us, quat_nb, ref_time_us, ref_quat_nb, *, max_gap_us: int = 1_000_000) -> dict:
+    """Rotation angle between a solution's attitude and a reference's, at the solution's epochs.
 
-    Each reference epoch is paired with the nearest solution epoch within
-    ``max_dt_us`` (attitude is not interpolated). Quaternions are ``(n, 4)``
-    ``(w, x, y, z)`` body -> NED; the angle is ``2 acos |<q_ref, q>|``.
+    The reference is paired with the solution by :func:`navsvc.truth.attitude_minus_truth`
+    (interpolated, not across gaps over ``max_gap_us``). Quaternions are ``(n, 4)``
+    ``(w, x, y, z)`` body -> NED.
 
     Returns ``{"n", "att_rms_rad", "att_max_rad"}``.
     """
-    t = np.asarray(time_us, dtype=np.int64)
-    q = np.asarray(quat_nb, dtype=float).reshape(-1, 4)
-    tr = np.asarray(ref_time_us, dtype=np.int64)
-    qr = np.asarray(ref_quat_nb, dtype=float).reshape(-1, 4)
-    nan = float("nan")
-    if len(t) == 0 or len(tr) == 0:
-        return {"n": 0, "att_rms_rad": nan, "att_max_rad": nan}
-    hi = np.clip(np.searchsorted(t, tr), 0, len(t) - 1)
-    lo = np.maximum(hi - 1, 0)
-    j = np.where(np.abs(t[lo] - tr) <= np.abs(t[hi] - tr), lo, hi)
-    near = np.abs(t[j] - tr) <= max_dt_us
-    dot = np.abs(np.sum(q[j[near]] * qr[near], axis=1)) / (
-        np.linalg.norm(q[j[near]], axis=1) * np.linalg.norm(qr[near], axis=1))
-    ang = 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+    ang = truth.attitude_minus_truth(time_us, quat_nb, ref_time_us, ref_quat_nb, max_gap_us=max_gap_us).angle
     if len(ang) == 0:
-        return {"n": 0, "att_rms_rad": nan, "att_max_rad": nan}
+        return {"n": 0, "att_rms_rad": float("nan"), "att_max_rad": float("nan")}
     return {"n": int(len(ang)), "att_rms_rad": float(np.sqrt(np.mean(ang**2))), "att_max_rad": float(ang.max())}

@@ -22,12 +22,13 @@ end of each GPS outage; the side-by-side comparison with the references;
 log has one), and ``index.html``: the tables and every figure in one file
 (the pictures inside it), to open or send.
 
-Truth is interpolated linearly to the solution times; errors are taken only
-where a solution has a position (aided or prediction mode) inside the span of
-the truth. The local map's origin is the first truth sample (else the first
-solution, else the first fix). RMS and CEP are computed here (navsvc has no
-shared metrics module yet). A truncated log gives a report of what was
-recovered, and the summary says so.
+Errors are taken where a solution has a position (aided or prediction mode),
+with the truth paired to it by :func:`navsvc.truth.minus_truth` (interpolated
+linearly, inside its span and not across its gaps), as the run summary and the
+comparison do; RMS and CEP come from :mod:`navsvc.analysis.metrics`. The local
+map's origin is the first truth sample (else the first solution, else the first
+fix). A truncated log gives a report of what was recovered, and the summary
+says so.
 """
 
 from __future__ import annotations
@@ -41,10 +42,11 @@ from pathlib import Path
 import numpy as np
 
 from . import metrics
-from .earth import LocalFrame
-from .errors import InputError, LogError, NavsvcError
-from .io.mcapread import LogReader
-from .types import FixOutcome, NavMode
+from ..earth import LocalFrame
+from ..errors import InputError, LogError, NavsvcError
+from ..truth import attitude_minus_truth, minus_truth
+from ..io.mcapread import LogReader
+from ..types import FixOutcome, NavMode
 
 _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
@@ -362,37 +364,21 @@ def attitude_errors(data: LogData):
 
 
 def attitude_difference(t, q, t_ref, q_ref, max_gap_us: int = 1_000_000):
-    """``q`` relative to ``q_ref`` as (roll, pitch, yaw) of ``q_ref^-1 * q``, rad, at the times ``t``.
+    """``q`` relative to ``q_ref`` as (roll, pitch, yaw) of ``q_ref^-1 * q``, rad, at the times ``t``,
+    paired by :func:`navsvc.truth.attitude_minus_truth`.
 
-    ``q_ref`` is interpolated component-wise (same hemisphere) and renormalised
-    at each ``t`` inside its span and not inside a gap longer than ``max_gap_us``.
     Returns ``(t kept, err (m, 3), index into t of the kept epochs)``.
     """
-    t = np.asarray(t, dtype=float)
-    good = np.isfinite(q_ref).all(axis=1)
-    t_ref, q_ref = np.asarray(t_ref, dtype=float)[good], q_ref[good]
-    if len(t_ref) < 2 or not len(t):
-        return np.empty(0), np.empty((0, 3)), np.empty(0, dtype=int)
-    i = np.clip(np.searchsorted(t_ref, t), 1, len(t_ref) - 1)
-    inside = (t >= t_ref[0]) & (t <= t_ref[-1]) & (t_ref[i] - t_ref[i - 1] <= max_gap_us)
-    q0, q1 = q_ref[i - 1], q_ref[i]
-    q1 = np.where((np.sum(q0 * q1, axis=1) < 0)[:, None], -q1, q1)  # the same hemisphere
-    f = ((t - t_ref[i - 1]) / np.maximum(t_ref[i] - t_ref[i - 1], 1))[:, None]
-    qt = q0 + f * (q1 - q0)
-    qt /= np.linalg.norm(qt, axis=1)[:, None]
-    # q_err = conj(q_ref) * q, then ZYX Euler angles of the (small) error rotation
-    w1, x1, y1, z1 = qt[:, 0], -qt[:, 1], -qt[:, 2], -qt[:, 3]
-    w2, x2, y2, z2 = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    w = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
-    x = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
-    y = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
-    z = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+    e = attitude_minus_truth(np.asarray(t, dtype=np.int64), q, np.asarray(t_ref, dtype=np.int64), q_ref,
+                             max_gap_us=max_gap_us)
+    # ZYX Euler angles of the (small) error rotation
+    w, x, y, z = e.quat_err.T
     roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
     pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
     yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     err = np.column_stack([roll, pitch, yaw])
-    keep = np.nonzero(inside & np.isfinite(err).all(axis=1))[0]
-    return t[keep], err[keep], keep
+    keep = np.isfinite(err).all(axis=1)
+    return e.time_us[keep], err[keep], e.index[keep]
 
 
 def _track(s: _Series, positioned: np.ndarray | None = None):
@@ -410,7 +396,7 @@ def _track(s: _Series, positioned: np.ndarray | None = None):
 
 def reference_errors(data: LogData) -> dict:
     """For each reference: navsvc minus it at navsvc's epochs ``(t_us, err_ned, navsvc 1-sigma)``,
-    and, with truth, it minus the truth ``(t_us, err_ned)``, through :func:`navsvc.compare.error_series`."""
+    and, with truth, it minus the truth ``(t_us, err_ned)``, through :func:`navsvc.analysis.compare.error_series`."""
     from .compare import error_series
     out: dict = {}
     if not data.refs:
@@ -438,27 +424,22 @@ def reference_errors(data: LogData) -> dict:
 
 
 def errors(data: LogData):
-    """Solution minus truth at the solution times: ``(t_us, pos_err, vel_err, pos_sigma, vel_sigma)``.
+    """Solution minus truth at the solution times, by :func:`navsvc.truth.minus_truth`:
+    ``(t_us, pos_err, vel_err, pos_sigma, vel_sigma)``.
 
-    ``None`` when there is no truth or no positioned solution inside its span.
+    ``None`` when there is no truth or no positioned solution it can be paired with.
     """
-    span = _truth_span(data)
-    if span is None:
+    if len(data.truth) < 2 or not len(data.sol):
         return None
-    order, tt, st, use = span
-    t_ned = data.truth.a("ned")[order]
-    t_vel = data.truth.a("vel")[order]
-    if not use.any():
+    lla = np.column_stack([data.sol.a("lat"), data.sol.a("lon"), data.sol.a("alt")])
+    use = np.nonzero(np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) & np.isfinite(lla).all(axis=1))[0]
+    e = minus_truth(data.sol.a("t")[use].astype(np.int64), lla[use], data.truth.a("t").astype(np.int64),
+                    np.column_stack([data.truth.a("lat"), data.truth.a("lon"), data.truth.a("alt")]),
+                    vel_n=data.sol.a("vel")[use], truth_vel_n=data.truth.a("vel"))
+    if not len(e):
         return None
-    s_ned = data.sol.a("ned")[use]
-    s_vel = data.sol.a("vel")[use]
-    t = st[use]
-    truth_pos = np.column_stack([np.interp(t, tt, t_ned[:, k]) for k in range(3)])
-    truth_vel = np.column_stack([np.interp(t, tt, t_vel[:, k]) for k in range(3)])
-    ok = np.isfinite(s_ned).all(axis=1)
-    sp = data.sol.a("sp")[use]
-    sv = data.sol.a("sv")[use]
-    return t[ok], (s_ned - truth_pos)[ok], (s_vel - truth_vel)[ok], sp[ok], sv[ok]
+    k = use[e.index]
+    return e.time_us, e.pos_ned, e.vel_ned, data.sol.a("sp")[k], data.sol.a("sv")[k]
 
 
 # --------------------------------------------------------------------------- figures
@@ -869,7 +850,7 @@ def report(log: str | Path, output: str | Path) -> dict:
         raise LogError(f"cannot create report folder {out}: {exc.strerror or exc}") from None
     replayed_from = None
     if Path(log).suffix.lower() in REPLAYED_SUFFIXES:
-        from .replay import replay
+        from ..replay import replay
         replayed_from = str(log)
         done = replay(log, output=out / "replay.mcap", quiet=True)
         if not done.get("samples"):
