@@ -35,10 +35,10 @@ OUTAGE_S = {"00000004.BIN": (25.0, 55.0), "00000001.BIN": (80.0, 110.0)}  # mid-
 def _replay(name: str, use_latency: bool = True, outage_s: tuple | None = None) -> dict:
     log = open_dataflash(DATA / name)
     settings = {**log.filter_settings(), **FOR_25HZ_SAMPLED_IMU}
+    overrides = [f"{k}={v!r}" for k, v in settings.items() if k != "gps.latency_s" or use_latency]
     if not use_latency:  # neither told nor estimated
-        settings.pop("gps.latency_s")
-        settings["gps.estimate_latency"] = False
-    cfg = FilterConfig.from_mapping(apply_overrides({}, [f"{k}={v!r}" for k, v in settings.items()]))
+        overrides.append("gps.estimate_latency=false")
+    cfg = FilterConfig.from_mapping(apply_overrides({}, overrides))
     nav = Navigator(cfg)
     t0 = log.report.start_us
     lo, hi = (t0 + int(s * 1e6) for s in outage_s) if outage_s else (None, None)
