@@ -36,7 +36,7 @@ def test_a_vehicle_that_streams_only_when_asked(tmp_path):
     th.start()
     try:
         summary = run(load_config(None, ["codec.request_imu_hz=200"]), source=f"udpin:127.0.0.1:{port}",
-                      in_link=source, log=str(tmp_path / "live.mcap"), duration_s=20, quiet=True,
+                      in_link=source, log=str(tmp_path / "live.mcap"), duration_s=8, quiet=True,
                       explicit=set())
     finally:
         done.set()

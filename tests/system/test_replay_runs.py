@@ -99,11 +99,19 @@ def _records(path):
     return [(topic, t, data) for topic, t, data in LogReader(path).records()]
 
 
+@pytest.fixture(scope="module")
+def one_by_one(frames, tmp_path_factory):
+    """The frame-by-frame replay of ``frames``, once for both block sizes: summary, track, records."""
+    path = tmp_path_factory.mktemp("one") / "one.mcap"
+    s_one, track_one, _ = _run(frames[1], path, None)
+    return s_one, track_one, _records(path)
+
+
 @pytest.mark.parametrize("block", [7, 1024])
-def test_runs_give_the_frame_by_frame_output(frames, tmp_path, block):
+def test_runs_give_the_frame_by_frame_output(frames, one_by_one, tmp_path, block):
     imu_msg, frames = frames
     name = _MESSAGES[imu_msg]
-    s_one, track_one, _ = _run(frames, tmp_path / "one.mcap", None)
+    s_one, track_one, a = one_by_one
     s_run, track_run, taken = _run(frames, tmp_path / "run.mcap", block)
     # most IMU frames went the hot way
     assert taken > 0.8 * s_one["received"][name], (taken, s_one["received"])
@@ -114,7 +122,7 @@ def test_runs_give_the_frame_by_frame_output(frames, tmp_path, block):
     assert s_one["mode_time_s"].get("PREDICTION", 0) > 10  # the outages were flown through
     assert s_run == s_one
     assert track_run == track_one and len(track_one) > 1000
-    a, b = _records(tmp_path / "one.mcap"), _records(tmp_path / "run.mcap")
+    b = _records(tmp_path / "run.mcap")
     assert len(a) > 10_000
     assert [r[:2] for r in a] == [r[:2] for r in b]
     assert a == b
