@@ -1,41 +1,24 @@
 """GIVEN/WHEN/THEN on a shared ArduPilot log: the GPS latency not told (a vehicle whose
 parameters were not read), estimated online (the log's simulated GPS lags 200 ms)."""
 
-from pathlib import Path
-
 import pytest
 
 from navsvc.io.dataflash import open_dataflash
 from navsvc.service import Pipeline, load_config
+from sharedlog import LOG, EventLog, needs_log
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
-LOG = DATA / "00000004.BIN"
-pytestmark = pytest.mark.skipif(not LOG.exists(), reason=f"shared logs not at {LOG}")
-
-
-class _Events:
-    path = "memory"
-    failures = 0
-
-    def __init__(self):
-        self.texts = []
-
-    def event(self, ev):
-        self.texts.append(ev.text)
-
-    def __getattr__(self, name):  # every other topic: not kept
-        return lambda *a, **k: None
+pytestmark = needs_log
 
 
 def _replay(extra=()):
     log = open_dataflash(LOG)
     settings = {k: v for k, v in log.filter_settings().items() if k != "gps.latency_s"}
     sets = [f"filter.{k}={v!r}" for k, v in settings.items()] + list(extra)
-    events = _Events()
+    events = EventLog()
     pipe = Pipeline(load_config(None, sets + ["output.log_raw=false", "output.log_decoded=false"]), logger=events)
     for s in log.samples(lanes=True):
         pipe.on_sample(s)
-    pipe.texts = events.texts
+    pipe.texts = [e.text for e in events.events]
     return pipe
 
 

@@ -4,37 +4,19 @@ fault is put into IMU 0 of a clean log, the other IMU left as logged)."""
 
 import dataclasses
 import io
-from pathlib import Path
-
-import pytest
 
 from navsvc.io.dataflash import open_dataflash
 from navsvc.service import Pipeline, StatusLine, load_config
 from navsvc.types import EventKind, ImuSample
+from sharedlog import LOG, EventLog, needs_log
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
-LOG = DATA / "00000004.BIN"
-pytestmark = pytest.mark.skipif(not LOG.exists(), reason=f"shared logs not at {LOG}")
-
-
-class _Events:
-    path = "memory"
-    failures = 0
-
-    def __init__(self):
-        self.events = []
-
-    def event(self, ev):
-        self.events.append(ev)
-
-    def __getattr__(self, name):  # every other topic: not kept
-        return lambda *a, **k: None
+pytestmark = needs_log
 
 
 def _replay(extra=(), fault_from_s=None, bias=0.05):
     log = open_dataflash(LOG)
     sets = [f"filter.{k}={v!r}" for k, v in log.filter_settings().items()] + list(extra)
-    logger = _Events()
+    logger = EventLog()
     pipe = Pipeline(load_config(None, sets + ["output.log_raw=false", "output.log_decoded=false"]), logger=logger)
     t0 = log.report.start_us
     for s in log.samples(lanes=True):

@@ -18,7 +18,7 @@ import pytest
 from navsvc.errors import ConfigError
 from navsvc.io.codec import CodecConfig, Decoder, Encoder
 from navsvc.io.links import MavlinkLink
-from navsvc.service import Pipeline, load_config, run
+from navsvc.service import load_config, run
 
 from linkfaults import emitter_frames, live_run, positions
 
