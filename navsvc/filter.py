@@ -71,7 +71,7 @@ from .lanes import LaneConfig
 from .latency import LatencyEstimator
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
-from .rotation import euler_to_quat, quat_to_dcm, quat_to_euler, rotvec_to_quat
+from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat
 from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
                         RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
                         integrate_one)
@@ -1322,9 +1322,7 @@ class Navigator:
             lon -= (c[1] + c[4] * k) / ((r_e + alt) * math.cos(lat))
             alt += c[2] + c[5] * k
             vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
-            (pw, px, py, pz), (qw, qx, qy, qz) = c[6], quat
-            quat = (pw * qw - px * qx - py * qy - pz * qz, pw * qx + px * qw + py * qz - pz * qy,
-                    pw * qy - px * qz + py * qw + pz * qx, pw * qz + px * qy - py * qx + pz * qw)
+            quat = quat_product(c[6], quat)
         since = None if self._last_fused_us is None else time_us - self._last_fused_us
         gb, ab = self._bias_out
         return NavSolution(time_us, self.mode, lat, lon, alt, self._local(lat, lon, alt), vel, quat,

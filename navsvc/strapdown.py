@@ -142,6 +142,8 @@ def _step(s, t, gx, gy, gz, ax, ay, az):
         a = math.sqrt(a2)
         rw, rs = math.cos(0.5 * a), math.sin(0.5 * a) / a
     rx, ry, rz = rs * px, rs * py, rs * pz
+    # rotation.quat_product written out: this kernel runs per IMU sample in nopython mode, where
+    # a call to the Python helper would not compile
     q1w = qw * rw - qx * rx - qy * ry - qz * rz
     q1x = qw * rx + qx * rw + qy * rz - qz * ry
     q1y = qw * ry - qx * rz + qy * rw + qz * rx
