@@ -245,6 +245,7 @@ class Run:
     time_us: np.ndarray
     lla: np.ndarray  # (n, 3)
     sigma_ne: np.ndarray  # (n, 2)
+    aided: np.ndarray  # (n,) bool: the solution was in aided mode (else prediction)
     reports: list[FixReport]
     resets: int
     aligned_us: int | None
@@ -272,7 +273,7 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
         return rep
 
     pipe.nav.add_gnss = recorded
-    t_out, lla, sig = [], [], []
+    t_out, lla, sig, mode = [], [], [], []
     aligned = None
     last = None
     t0 = time.perf_counter()
@@ -287,8 +288,10 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
                 t_out.append(sol.time_us)
                 lla.append((sol.lat_rad, sol.lon_rad, sol.alt_m))
                 sig.append(sol.pos_sigma_m[:2])
+                mode.append(sol.mode == NavMode.AIDED)
     wall = time.perf_counter() - t0
-    return Run(np.array(t_out, np.int64), np.array(lla).reshape(-1, 3), np.array(sig).reshape(-1, 2), reports,
+    return Run(np.array(t_out, np.int64), np.array(lla).reshape(-1, 3), np.array(sig).reshape(-1, 2),
+               np.array(mode, bool), reports,
                pipe.nav.status().resets, aligned, pipe.rejections(), wall)
 
 
@@ -315,6 +318,10 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         aided = (t >= run.aligned_us + int(SETTLE_S * 1e6))
         for a, b in windows_us:
             aided &= ~((t >= a) & (t < b))
+        # a reference epoch is aided where the solution then (the last output at or before it)
+        # had GPS: the output at the first fix after an outage is made before that fix is fused
+        last = np.clip(np.searchsorted(run.time_us, t, side="right") - 1, 0, len(run.time_us) - 1)
+        aided &= run.aided[last]
         h = np.hypot(e[:, 0], e[:, 1])
         n_ref = int(aided.sum())
         if n_ref:

@@ -93,7 +93,8 @@ def test_targets_name_the_rows_that_miss():
 
 def test_scores_of_a_known_run():
     """A run whose errors are set by hand: 1 m north while GPS is given, 5 m at the outage's end
-    with a 1 m sigma (outside 3 sigma), the first fused fix 0.4 s after the outage."""
+    with a 1 m sigma (outside 3 sigma), the first fused fix 0.4 s after the outage: the 3 m of the
+    four epochs before it are still prediction, not aided."""
     from navsvc.analysis.compare import Track
     from navsvc.earth import ned_to_lla
     from navsvc.types import FixOutcome, FixReport
@@ -103,18 +104,22 @@ def test_scores_of_a_known_run():
     ref = np.array([ned_to_lla((0.5 * k, 0.0, 0.0), origin) for k in range(len(t))])
     window = [(40_000_000, 60_000_000)]
     north = np.where((t >= 40_000_000) & (t < 60_000_000), 5.0, 1.0)
+    waiting = (t >= 60_000_000) & (t < 60_400_000)
+    north[waiting] = 3.0
     sol = np.array([ned_to_lla((0.5 * k + north[k], 0.0, 0.0), origin) for k in range(len(t))])
     fused = [FixReport(int(x), FixOutcome.ACCEPTED, "fused", 0.1, 0.1, 1.0, (1.0, 0.0, 0.0, 0.0, 0.0, 9.0),
                        (1.0,) * 6) for x in range(0, 100_000_001, 200_000) if not 40_000_000 <= x < 60_400_000]
     rejected = FixReport(95_000_000, FixOutcome.REJECTED, "gate", 2.0, 0.0, 1.0, (2.0, 0.0, 0.0, 0.0, 0.0, 0.0),
                          (1.0,) * 6)
     reports = sorted([*fused, rejected], key=lambda r: r.time_us)
-    run = real.Run(t, sol, np.ones((len(t), 2)), reports, 0, 0, {}, 0.0)
+    aided = ~((t >= 40_000_000) & (t < 60_400_000))
+    run = real.Run(t, sol, np.ones((len(t), 2)), aided, reports, 0, 0, {}, 0.0)
     ds = real.Dataset("known", "car", [ImuSample(0, (0.0,) * 3, (0.0,) * 3)],
                       [GnssFix(0, 3, *origin, None, None)], Track(t, ref), "by hand")
     row = real.score(ds, run, window)
     assert row["h_rms_aided_m"] == pytest.approx(1.0, abs=1e-3)
-    assert row["n_ref"] == len(t) - 100 - 200  # the first 10 s and the 20 s outage are not scored
+    # the first 10 s, the 20 s outage and the prediction before the first fix after it are not scored
+    assert row["n_ref"] == len(t) - 100 - 200 - int(waiting.sum())
     assert row["outage_end_max_m"] == pytest.approx(5.0, abs=1e-3)
     assert row["end_inside_3sigma_frac"] == 0.0
     assert row["reacquire_max_s"] == pytest.approx(0.4)
