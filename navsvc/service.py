@@ -17,6 +17,7 @@ import math
 import os
 import signal
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -843,6 +844,31 @@ def _scenario_length(scenario: str, duration_s: float | None) -> tuple[float | N
     return duration_s, None
 
 
+WARM_UP_NOTICE_S = 2.0  # a warm-up longer than this is compiling, not loading: say so
+
+
+def _warm_up(config: ServiceConfig, quiet: bool, logging: bool) -> None:
+    """Compile or load the kernels before any link opens (no stall at alignment), and what the
+    log makes once per message type; a first run on an install compiles for about a minute, and
+    says so rather than sit silent."""
+    from .warmup import warm_up
+    notice = None
+    if not quiet:
+        notice = threading.Timer(WARM_UP_NOTICE_S, print, ("navsvc: compiling the filter's kernels (a first "
+                                                           "run on this install: about a minute; later runs "
+                                                           "start at once)",), {"file": sys.stderr})
+        notice.daemon = True
+        notice.start()
+    try:
+        warm_up(config.filter)
+        if logging:
+            from .io.mcaplog import warm_up as warm_up_log
+            warm_up_log()
+    finally:
+        if notice is not None:
+            notice.cancel()
+
+
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
@@ -865,29 +891,25 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise UsageError(f"--duration {duration_s}: must be a positive number of seconds")
     from .io.vehicle import VehicleClient
-    from .warmup import warm_up
 
-    warm_up(config.filter)  # compile or load the kernels before any link opens: no stall at alignment
-    if log is not None or foxglove is not None or live is not None:
-        from .io.mcaplog import warm_up as warm_up_log
-        warm_up_log()  # and what the log makes once per message type
     info = {"source": source, "overrides": list(overrides) or None}
     frames = None
     notes: list[str] = []
     link = in_link
-    if link is None:
-        if source == "sim":
-            duration_s, note = _scenario_length(scenario, duration_s)
-            if note:
-                notes.append(note)
-                if not quiet:
-                    print(f"navsvc: {note}", file=sys.stderr)
-            frames, extra = sim_frames(scenario, seed)
-            info.update(extra)
-        elif _is_file_source(source):
-            frames = file_frames(source)
-        else:
-            link = open_link(source, baud)
+    # a wrong scenario or file is said before the kernels are prepared, which can take a minute
+    if link is None and source == "sim":
+        duration_s, note = _scenario_length(scenario, duration_s)
+        if note:
+            notes.append(note)
+            if not quiet:
+                print(f"navsvc: {note}", file=sys.stderr)
+        frames, extra = sim_frames(scenario, seed)
+        info.update(extra)
+    elif link is None and _is_file_source(source):
+        frames = file_frames(source)
+    _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
+    if link is None and frames is None:
+        link = open_link(source, baud)
     if link is not None:
         # raw frames carry their receive time as MCAP publish time, and the frames dropped too
         info["rx_times"] = "publish_time"

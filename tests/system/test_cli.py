@@ -141,3 +141,35 @@ def test_a_duration_longer_than_the_scenario_is_said_in_one_line():
     assert used == length and note == (f"--duration {length + 100:g} s is longer than scenario survey "
                                        f"({length:g} s): running {length:g} s")
     assert _scenario_length("survey", 5.0) == (5.0, None)
+
+
+def _slow_warm_up(monkeypatch, calls: list):
+    import navsvc.warmup
+
+    def slow(config):
+        calls.append(config)
+        time.sleep(0.3)
+
+    monkeypatch.setattr(navsvc.warmup, "warm_up", slow)
+    monkeypatch.setattr("navsvc.service.WARM_UP_NOTICE_S", 0.05)
+
+
+def test_a_slow_first_start_says_it_is_compiling(monkeypatch, capsys):
+    # GIVEN kernels that take a while to prepare (a first run on an install compiles them)
+    calls = []
+    _slow_warm_up(monkeypatch, calls)
+    # WHEN the service starts THEN it says why it is silent, once
+    run(load_config(None, []), source="sim", scenario="survey", log=None, duration_s=0.5, fast=True)
+    err = capsys.readouterr().err
+    assert calls and err.count("compiling the filter's kernels") == 1
+    # and --quiet keeps it quiet
+    run(load_config(None, []), source="sim", scenario="survey", log=None, duration_s=0.5, fast=True, quiet=True)
+    assert "compiling" not in capsys.readouterr().err
+
+
+def test_a_wrong_scenario_is_said_before_the_kernels_are_prepared(monkeypatch, capsys):
+    calls = []
+    _slow_warm_up(monkeypatch, calls)
+    assert main(["run", "--scenario", "no-such-scenario", "--no-log"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert not calls and "unknown scenario" in err and len(err.splitlines()) == 1
