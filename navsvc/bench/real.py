@@ -305,6 +305,27 @@ def _errors_at_reference(track: Track, reference: Track) -> tuple[np.ndarray, np
     return t, -e
 
 
+TIME_FIT_US = 100_000  # the time shifts tried (both ways) by time_fit, in steps of
+TIME_FIT_STEP_US = 5_000
+
+
+def time_fit(track: Track, reference: Track, epochs_us: np.ndarray) -> tuple[float, float] | None:
+    """(shift ms, horizontal RMS m) of ``track`` moved in time by the shift (within 100 ms) that
+    fits the reference best at ``epochs_us``: how much of an error is timing (a track that shows
+    where the vehicle was, late, fits at a negative shift; one ahead, at a positive), and what is
+    left of it once that is taken out. None where the best is at either end (no minimum within)."""
+    best = None
+    for shift in range(-TIME_FIT_US, TIME_FIT_US + 1, TIME_FIT_STEP_US):
+        t, e = _errors_at_reference(Track(track.time_us + shift, track.pos, track.frame), reference)
+        m = np.isin(t, epochs_us)
+        if m.sum() < 0.9 * len(epochs_us):  # a shift that loses epochs at the ends is not compared
+            continue
+        rms = float(np.sqrt(np.mean(e[m, 0] ** 2 + e[m, 1] ** 2)))
+        if best is None or rms < best[1]:
+            best = (shift * 1e-3, rms)
+    return None if best is None or abs(best[0]) * 1e3 >= TIME_FIT_US else best
+
+
 def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[str] = ()) -> dict:
     nan = None
     row = {"dataset": ds.name, "vehicle": ds.vehicle,
@@ -335,6 +356,13 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
                 peer_rms = float(np.sqrt(np.mean(hp ** 2)))
                 h_rms = float(np.sqrt(np.mean(hn ** 2)))  # on the same epochs as the peer
                 n_ref = len(common)
+        if not windows_us and n_ref:
+            scored = t[aided] if ds.peer is None else common
+            fit = time_fit(sol, ds.reference, scored)
+            row["time_fit"] = None if fit is None else {"shift_ms": fit[0], "h_rms_m": fit[1]}
+            if ds.peer is not None:
+                fit = time_fit(ds.peer, ds.reference, scored)
+                row["peer_time_fit"] = None if fit is None else {"shift_ms": fit[0], "h_rms_m": fit[1]}
         for a, b in windows_us:
             m = (t >= a) & (t < b)
             if not m.any():

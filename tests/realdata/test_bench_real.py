@@ -143,3 +143,23 @@ def test_registry_and_the_ardupilot_entry():
     assert ds.settings["filter.gps.latency_s"] == pytest.approx(0.2)
     assert ds.settings["filter.gps.pos_gm_h_m"] == 0.0
     assert 75 < ds.duration_s < 80
+
+
+def test_time_fit_finds_a_late_track_and_what_is_left():
+    from navsvc.analysis.compare import Track
+    from navsvc.earth import ned_to_lla
+
+    origin = (math.radians(40.0), math.radians(-105.0), 1600.0)
+    t = np.arange(0, 60_000_001, 100_000, dtype=np.int64)
+    ref = Track(t, np.array([ned_to_lla((10.0 * k * 0.1, 3.0 * math.sin(0.05 * k), 0.0), origin)
+                             for k in range(len(t))]))
+    # GIVEN a track that shows the reference 30 ms late, plus a 0.2 m offset east
+    ts = np.arange(0, 60_000_001, 10_000, dtype=np.int64)
+    late = (ts - 30_000) * 1e-6
+    track = Track(ts, np.array([ned_to_lla((10.0 * x, 3.0 * math.sin(0.5 * x) + 0.2, 0.0), origin) for x in late]))
+    epochs = t[(t > 1_000_000) & (t < 59_000_000)]
+    shift_ms, rms = real.time_fit(track, ref, epochs)
+    # THEN it fits 30 ms earlier, with the offset left (10 m/s x 30 ms = 0.3 m of it was timing)
+    assert shift_ms == pytest.approx(-30.0) and rms == pytest.approx(0.2, abs=0.01)
+    # and a track with no timing error has no minimum inside the span but at 0
+    assert real.time_fit(ref, ref, epochs)[0] == 0.0
