@@ -34,6 +34,7 @@ from .lanes import LaneChooser
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .analysis.scoring import TruthScore
+from .io.coalesce import Coalescer
 from .io.pacing import Pacer
 from .schedule import Schedule
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent, NavMode,
@@ -392,6 +393,11 @@ class Pipeline:
         self._last_taken = stop - 1
         self._track_mode(mode, t)
 
+    def next_output_us(self) -> int:
+        """The sample time at which the next output is due (-1: at once): until then a live
+        loop may leave the frames waiting in the link (:mod:`navsvc.io.coalesce`)."""
+        return min(self._next_due(self.nav.mode in (NavMode.AIDED, NavMode.PREDICTION)))
+
     def _next_due(self, positioned: bool) -> tuple[int, int]:
         """The earliest solution time and pipeline time at which :meth:`_after_imu` does more
         than count (-1: at once)."""
@@ -667,6 +673,8 @@ def format_summary(s: dict) -> str:
         lines.append(f"solutions held after a time jump (until a fix was fused): {s['held_after_jump']}")
     for note in s.get("notes", []):
         lines.append(note)
+    if s.get("naps"):
+        lines.append(f"read in batches between outputs: {s['naps']['count']} naps, {s['naps']['s']:.1f} s")
     acc = s.get("vs_truth")
     if acc:
         lines.append(f"vs truth: horizontal RMS {acc['horiz_rms_m']:.2f} m, CEP50 {acc['cep50_m']:.2f} m, "
@@ -873,7 +881,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
         out_links=None, in_link=None, baud: int | None = None, foxglove: str | None = None,
-        live=None, clock=time.monotonic, explicit: Iterable[str] = ()) -> dict:
+        live=None, clock=time.monotonic, sleep=time.sleep, explicit: Iterable[str] = ()) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
     ``foxglove`` (``HOST:PORT``, ``""`` for 127.0.0.1:8765) serves the log's topics live
@@ -886,7 +894,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     connection string is that same link. ``explicit``: the configuration keys the user
     gave (``filter.gps.latency_s``), which the vehicle's parameters do not override.
     ``clock`` is the wall clock (monotonic seconds) of the live loop: receive times, silence
-    and the status line (tests pass a fake one). Returns the summary.
+    and the status line (tests pass a fake one), and ``sleep`` its naps between outputs.
+    Returns the summary.
     """
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise UsageError(f"--duration {duration_s}: must be a positive number of seconds")
@@ -956,6 +965,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     # everything built so far lives for the whole run: out of the collector's sight, a full
     # collection no longer walks it (measured here: 115-160 ms pauses, in the middle of IMU processing)
     gc.freeze()
+    naps = Coalescer(config.codec.coalesce_margin_ms * 1e-3)
     try:
         with _Stop() as stop:
             if frames is not None:
@@ -974,7 +984,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                     if stop.requested or (end_us is not None and pipe.now_us >= end_us):
                         break
             else:
-                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers)
+                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep)
     finally:
         vehicle.finish()  # samples still held for the vehicle's parameters are not lost
         status.tick(force=True)
@@ -989,6 +999,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                     summary["rejected"][f"link:{k}"] = v
         if notes:
             summary["notes"] = notes
+        if naps.naps:
+            # (wall time the live loop slept between outputs, the frames left in the link)
+            summary["naps"] = {"count": naps.naps, "s": round(naps.napped_s, 3)}
         if logger is not None:
             # how long logging held the loop up at worst (wall time; a live run's own figure)
             summary["log_chunk_close_max_ms"] = round(logger.chunk_close_max_ms, 3)
@@ -1013,10 +1026,11 @@ LINK_REJECTIONS = ("socket_drops",)
 
 
 def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,
-          clock, vehicle, peers) -> None:
+          clock, vehicle, peers, naps: Coalescer, sleep) -> None:
     """The loop on a link: every chunk stamped with its receive time, the vehicle client's
     requests, the peers' requests answered, and health by the wall clock while the vehicle is
-    silent."""
+    silent. Between outputs it naps and reads what came meanwhile together (a frame read after
+    a nap is stamped when it is read)."""
     start = last_flush = last_data = clock()
     samples = -1
     datagrams = getattr(link, "datagrams", False)
@@ -1054,6 +1068,10 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
         if duration_s is not None and (pipe.first_us is None and now - start > duration_s
                                        or pipe.first_us is not None and silent > max(5.0, duration_s)):
             break
+        if chunks and pipe.first_us is not None:
+            nap = naps.nap_s(clock(), pipe.now_us, pipe.next_output_us())
+            if nap:
+                sleep(nap)
 
 
 def decimal_year(date: str) -> float:

@@ -233,6 +233,11 @@ def _messages_in(summary: str) -> tuple[int, str]:
     return (int(m.group(1)) if m else -1), (rej.group(1) if rej else "?")
 
 
+def _naps(summary: str) -> int:
+    m = re.search(r"read in batches between outputs: (\d+) naps", summary)
+    return int(m.group(1)) if m else 0
+
+
 def _pcts(a: np.ndarray) -> tuple[float, float, float]:
     if len(a) == 0:
         return (float("nan"),) * 3
@@ -273,9 +278,12 @@ def measure(quick: bool = False) -> dict:
         proc = _navsvc(src_port, out_port, logdir, False)  # the default outputs
         _wait_ready(proc)
         c0, w0 = _cpu_s(proc.pid), time.monotonic()
-        veh.play(("127.0.0.1", src_port), IMU_HZ, seconds / 2)
+        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds / 2)
         result["cpu_pct_400hz"] = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
-        _stop(proc)
+        # the default outputs' latency: that a frame's output is not held back by the naps between them
+        d50, d99, dmax = _pcts(r["latency_s"])
+        result.update(latency_default_p50_ms=d50, latency_default_p99_ms=d99, latency_default_max_ms=dmax,
+                      latency_default_samples=len(r["latency_s"]), naps_400hz=_naps(_stop(proc)))
         for log in (logdir, None):
             held = 0
             tried = []
@@ -304,6 +312,8 @@ def run(args) -> int:
          r["latency_samples"]],
         ["the same, navsvc without its log", r["latency_nolog_p50_ms"], r["latency_nolog_p99_ms"],
          r["latency_nolog_max_ms"], r["latency_nolog_samples"]],
+        [f"the same, default outputs ({r['naps_400hz']} naps)", r["latency_default_p50_ms"],
+         r["latency_default_p99_ms"], r["latency_default_max_ms"], r["latency_default_samples"]],
         ["pymavlink echo", r["echo_p50_ms"], r["echo_p99_ms"], r["echo_max_ms"], r["echo_samples"]],
         ["origin request -> COMMAND_ACK", r["request_p50_ms"], float("nan"), r["request_max_ms"], r["requests_n"]],
         ["the same, without the log", r["request_nolog_p50_ms"], float("nan"), r["request_nolog_max_ms"],

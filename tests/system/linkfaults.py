@@ -25,6 +25,9 @@ class Wall:
     def __call__(self) -> float:
         return self.now
 
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
 
 class Script:
     """Datagrams ``(wall_s, bytes)`` in order, delivered when the wall clock reaches them."""
@@ -97,7 +100,7 @@ def live_run(script, overrides=(), log=None) -> tuple[dict, Recorder, Wall]:
     # the emitter answers no parameter requests: the link's faults are tested, not that wait
     overrides = ["codec.read_params=false", *overrides]
     summary = run(load_config(overrides=list(overrides)), in_link=Script(script, wall), out_links=[rec],
-                  log=log, quiet=True, fast=True, clock=wall)
+                  log=log, quiet=True, fast=True, clock=wall, sleep=wall.sleep)
     return summary, rec, wall
 
 

@@ -282,3 +282,18 @@ def test_a_live_runs_magnetic_model_date_is_the_days_and_its_replay_uses_it(tmp_
     # AND the log records the date, so that its replay uses the same model
     from navsvc.io.mcapread import LogReader
     assert LogReader(tmp_path / "live.mcap").metadata["navsvc"]["date"].count("-") == 2
+
+
+def test_between_outputs_the_loop_naps_and_no_output_comes_later():
+    # GIVEN a 20 s survey (100 Hz IMU, LOCAL_POSITION_NED at 50 Hz) on the live loop
+    script = [(t / 1e6, f) for t, f in emitter_frames(20.0)]
+    # WHEN it runs waking for every frame, and with the default naps between outputs
+    eager, eager_rec, _ = live_run(script, ["codec.coalesce_margin_ms=0"])
+    napping, rec, _ = live_run(script)
+    # THEN it napped, between almost every pair of outputs, and the same positions went out at
+    # the same wall times: the frame that makes an output was read as it came
+    assert "naps" not in eager
+    n_pos = len(positions(rec))
+    assert napping["naps"]["count"] >= 0.8 * n_pos
+    assert positions(rec) == positions(eager_rec)
+    assert napping["messages_in"] == eager["messages_in"] and napping["rejected"] == eager["rejected"]
