@@ -10,6 +10,7 @@ mapping before building, so they are checked the same way.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -57,6 +58,19 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     except tomllib.TOMLDecodeError:
         value = raw.strip()
     return [k.strip() for k in key.split(".")], value
+
+
+def format_override(key: str, value: Any) -> str:
+    """``key=value`` with the value written as TOML: what :func:`parse_override` reads back."""
+    def lit(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(lit(x) for x in v) + "]"
+        if isinstance(v, str):
+            return json.dumps(v)
+        return repr(v)
+    return f"{key}={lit(value)}"
 
 
 def apply_overrides(mapping: dict, overrides: list[str]) -> dict:

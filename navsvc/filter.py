@@ -119,6 +119,9 @@ class GpsConfig:
     pos_sigma_m: float = param(2.5, unit="m", lo=0.01, hi=1000.0, doc="horizontal 1-sigma when the fix has none")
     alt_sigma_m: float = param(5.0, unit="m", lo=0.01, hi=1000.0, doc="vertical 1-sigma when the fix has none")
     vel_sigma_m_s: float = param(0.5, unit="m/s", lo=0.001, hi=100.0, doc="velocity 1-sigma when the fix has none")
+    receiver_accuracy: bool = param(True, doc="take the fixes' own accuracies (h_acc, v_acc, s_acc); false: every fix "
+                                              "at pos_sigma_m, alt_sigma_m, vel_sigma_m_s (a simulator's error-free "
+                                              "GPS, whose stated accuracy is a setting, not its error)")
     # A stand-alone receiver's error is mostly slow (atmosphere, orbits): 1 m / 2 m over a minute is
     # a typical single-frequency budget. Treating it as white would make the filter average it away
     # and report a 1-sigma several times too small; set 0 for DGPS/RTK or a noise-free simulator.

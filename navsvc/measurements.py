@@ -149,9 +149,12 @@ class GnssPosVel:
     def sigmas(self, f: GnssFix) -> tuple[float, float, float]:
         """(horizontal, vertical, velocity) white 1-sigma of the fix."""
         g = self._cfg
-        h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
-        v = f.v_acc_m if f.v_acc_m is not None and f.v_acc_m > 0 else g.alt_sigma_m
-        s = f.vel_acc_m_s if f.vel_acc_m_s is not None and f.vel_acc_m_s > 0 else g.vel_sigma_m_s
+        if g.receiver_accuracy:
+            h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
+            v = f.v_acc_m if f.v_acc_m is not None and f.v_acc_m > 0 else g.alt_sigma_m
+            s = f.vel_acc_m_s if f.vel_acc_m_s is not None and f.vel_acc_m_s > 0 else g.vel_sigma_m_s
+        else:
+            h, v, s = g.pos_sigma_m, g.alt_sigma_m, g.vel_sigma_m_s
         if self._model.gps_idx:
             # the accuracies are totals; the correlated part is carried by the GNSS error states
             h = math.sqrt(max(h * h - g.pos_gm_h_m ** 2, 0.0))

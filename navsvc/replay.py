@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from .config import apply_overrides, from_flat, to_dict
+from .config import apply_overrides, format_override, from_flat, to_dict
 from .errors import ConfigError, UsageError
 from .io.mcaplog import McapLogger, run_metadata
 from .io.mcapread import LogReader
@@ -118,7 +118,7 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     imported = open_imported(p)
     if imported is not None:
         # what the log itself says (GPS latency, declination...); the user's --set still wins
-        told += [f"filter.{k}={v!r}" for k, v in imported.filter_settings().items()]
+        told += [format_override(f"filter.{k}", v) for k, v in imported.filter_settings().items()]
     base = apply_overrides(base or {}, told)
     config = load_config(config_file, overrides, base=base)
     outages = [parse_outage(o) if isinstance(o, str) else tuple(o) for o in gps_outages]

@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.compare import Track, error_series, track_of
+from ..config import format_override
 from ..errors import InputError, NavsvcError
 from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
 from . import print_table, write_json
@@ -254,7 +255,7 @@ class Run:
 
 
 def _overrides(ds: Dataset, extra: list[str]) -> list[str]:
-    return [f"{k}={v!r}" for k, v in ds.settings.items()] + list(extra)
+    return [format_override(k, v) for k, v in ds.settings.items()] + list(extra)
 
 
 def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = ()) -> Run:
@@ -400,7 +401,8 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "n_ref": n_ref,
         "reference": ds.reference_name,
         "peer": ds.peer_name,
-        "settings": ", ".join([f"{k.removeprefix('filter.')}={v:g}" if isinstance(v, float) else f"{k}={v}"
+        "settings": ", ".join([f"{k.removeprefix('filter.')}={v:g}" if isinstance(v, float)
+                                else f"{k.removeprefix('filter.')}={v}"
                                for k, v in ds.settings.items()] + [f"--set {x}" for x in extra]) or "defaults",
         "aligned_s": None if run.aligned_us is None else round((run.aligned_us - ds.start_us) * 1e-6, 2),
         "windows_s": [[round((a - ds.start_us) * 1e-6, 1), round((b - ds.start_us) * 1e-6, 1)] for a, b in windows_us],

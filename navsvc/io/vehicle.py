@@ -337,7 +337,7 @@ class VehicleClient:
 
     def _finish_params(self) -> None:
         """Build the filter with what the vehicle said, then give it the samples held back."""
-        from ..config import to_dict
+        from ..config import format_override, to_dict
         from ..service import load_config
 
         self.params_done = True
@@ -348,7 +348,7 @@ class VehicleClient:
         settings = {k: v for k, v in told.items() if k not in self._explicit}
         kept_explicit = sorted(k for k in told if k in self._explicit)
         if settings:
-            config = load_config(None, [f"{k}={_plain(v)!r}" for k, v in settings.items()],
+            config = load_config(None, [format_override(k, v) for k, v in settings.items()],
                                  base=to_dict(pipe.config))
             pipe.config = config
             old = pipe.nav

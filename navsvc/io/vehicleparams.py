@@ -37,6 +37,14 @@ PARAM_NAMES: tuple[str, ...] = (
     *(f"{p}{a}" for pair in _POSITIONS for p in pair for a in _AXES),
 )
 
+# A simulator's GPS with no error: no correlated error states, and its fixes taken at the
+# smallest sigmas believed (gps.rtk_floor_m, gps.vel_floor_m_s) instead of the accuracy it
+# states (ArduPilot SITL's SIM_GPS_ACC, 0.3 m, is a setting). On the shared SITL logs with the
+# stated 0.3 m the filter kept 0.2 m behind its own fixes at 10 m/s (aided 0.13-0.15 m, its
+# output best 20 ms later); at these 0.02-0.035 m. At 0.02 m / 0.015 m/s: 0.10-0.12 m, NIS 4-5.
+SIMULATED_GPS = {"gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0, "gps.receiver_accuracy": False,
+                 "gps.pos_sigma_m": 0.05, "gps.alt_sigma_m": 0.05, "gps.vel_sigma_m_s": 0.03}
+
 SAMPLED_IMU_HZ = 100.0
 SAMPLED_IMU_GYRO_BIAS_SIGMA = 5e-4
 
@@ -78,8 +86,9 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None) -> di
     section (``gps.latency_s``...).
 
     The declination, the GPS latency and lever arm, and, for a simulator whose GPS
-    has no error, no correlated GNSS error states: modelling 1 m of correlated error
-    that is not there costs 0.3-0.8 m on the shared SITL logs. An IMU below 100 Hz
+    has no error, no correlated GNSS error states (modelling 1 m of correlated error
+    that is not there costs 0.3-0.8 m on the shared SITL logs) and its fixes at the
+    floors' sigmas (:data:`SIMULATED_GPS`). An IMU below 100 Hz
     is a sampled, not an integrated, signal: the motion between samples is lost and
     acts on the INS like a wandering gyro bias, so the gyro bias is let wander faster
     (5e-4 rad/s; with the default 2e-4 the 30 s outages of the shared logs end
@@ -97,6 +106,5 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None) -> di
     if arm is not None:
         out["gps.lever_arm_b"] = arm
     if gps_error_free(p):
-        out["gps.pos_gm_h_m"] = 0.0
-        out["gps.pos_gm_v_m"] = 0.0
+        out.update(SIMULATED_GPS)
     return out

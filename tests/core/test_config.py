@@ -4,7 +4,7 @@ from dataclasses import dataclass
 
 import pytest
 
-from navsvc.config import apply_overrides, build, param, section, to_dict
+from navsvc.config import apply_overrides, build, format_override, param, parse_override, section, to_dict
 from navsvc.errors import ConfigError
 
 
@@ -31,6 +31,15 @@ def test_override_is_checked_like_the_file():
     assert c.inner.noise_m == 2.0 and isinstance(c.inner.noise_m, float) and c.inner.model == "paper"
     with pytest.raises(ConfigError, match=r"inner\.noise_m = -1.*out of range \[0.0, 100.0\] m"):
         build(Outer, apply_overrides({}, ["inner.noise_m=-1"]), source="x.toml")
+
+
+@pytest.mark.parametrize("value", [False, True, 0.05, -3, "paper", "a \"quoted\" name", (0.5, 0.0, -0.2), [1, 2]])
+def test_a_formatted_override_reads_back_as_its_value(value):
+    # (Python's repr wrote False, which TOML reads as no boolean: a setting off could not be passed on)
+    keys, got = parse_override(format_override("filter.gps.x", value))
+    assert keys == ["filter", "gps", "x"]
+    assert got == (list(value) if isinstance(value, tuple) else value) and type(got) is (
+        list if isinstance(value, tuple) else type(value))
 
 
 @pytest.mark.parametrize("mapping,match", [

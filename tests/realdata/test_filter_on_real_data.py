@@ -40,3 +40,15 @@ def test_the_walker_aligns_and_comes_back_from_an_outage_without_a_reset():
     assert full["h_rms_aided_m"] <= 0.10 and cut["h_rms_aided_m"] <= 0.10
     assert 0.5 <= full["nis_mean_per_dof"] <= 2.0
     assert cut["reacquire_max_s"] <= 1.0 and cut["resets"] == 0 and cut["end_inside_3sigma_frac"] == 1.0
+
+
+def test_a_simulators_error_free_gps_is_followed_at_its_own_time():
+    # GIVEN ArduPilot SITL 00000004 (a noise-free GPS 200 ms late; it states 0.3 m, SIM_GPS_ACC)
+    ds = _dataset("ardupilot-00000004")
+    full = _row(ds, False)
+    # THEN taken at the floors' sigmas (the log's parameters say it has no error), the solution is
+    # within centimetres of the truth and fits it best at its own time tag (measured 0.018 m,
+    # 0 ms; at the stated 0.3 m: 0.140 m, its output best 15 ms later), a tenth of EKF3's RMS
+    assert full["h_rms_aided_m"] <= 0.05 and full["h_rms_aided_m"] <= 0.15 * full["peer_h_rms_aided_m"]
+    assert abs(full["time_fit"]["shift_ms"]) <= 5.0
+    assert full["resets"] == 0

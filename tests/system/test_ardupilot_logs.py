@@ -19,7 +19,7 @@ import pytest
 
 from navsvc.bench import print_table
 from navsvc.analysis.compare import attitude_error, error_series, side_by_side, track_of
-from navsvc.config import apply_overrides
+from navsvc.config import apply_overrides, format_override
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.io.dataflash import open_dataflash
 from navsvc.types import EventKind, FixOutcome, GnssFix, ImuSample, NavMode, TruthSample
@@ -35,7 +35,7 @@ OUTAGE_S = {"00000004.BIN": (25.0, 55.0), "00000001.BIN": (80.0, 110.0)}  # mid-
 def _replay(name: str, use_latency: bool = True, outage_s: tuple | None = None) -> dict:
     log = open_dataflash(DATA / name)
     settings = {**log.filter_settings(), **FOR_25HZ_SAMPLED_IMU}
-    overrides = [f"{k}={v!r}" for k, v in settings.items() if k != "gps.latency_s" or use_latency]
+    overrides = [format_override(k, v) for k, v in settings.items() if k != "gps.latency_s" or use_latency]
     if not use_latency:  # neither told nor estimated
         overrides.append("gps.estimate_latency=false")
     cfg = FilterConfig.from_mapping(apply_overrides({}, overrides))

@@ -3,6 +3,7 @@ parameters were not read), estimated online (the log's simulated GPS lags 200 ms
 
 import pytest
 
+from navsvc.config import format_override
 from navsvc.io.dataflash import open_dataflash
 from navsvc.service import Pipeline, load_config
 from sharedlog import LOG, EventLog, needs_log
@@ -13,7 +14,7 @@ pytestmark = needs_log
 def _replay(extra=()):
     log = open_dataflash(LOG)
     settings = {k: v for k, v in log.filter_settings().items() if k != "gps.latency_s"}
-    sets = [f"filter.{k}={v!r}" for k, v in settings.items()] + list(extra)
+    sets = [format_override(f"filter.{k}", v) for k, v in settings.items()] + list(extra)
     events = EventLog()
     pipe = Pipeline(load_config(None, sets + ["output.log_raw=false", "output.log_decoded=false"]), logger=events)
     for s in log.samples(lanes=True):
