@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-pytest.importorskip("MAVProxy", reason="MAVProxy (pip install mavproxy, 29 MB wheel: not in the test extra)")
+pytest.importorskip("MAVProxy", reason="MAVProxy (in the test extra: pip install -e '.[test]')")
 
 from pymavlink import mavutil  # noqa: E402
 
