@@ -189,6 +189,8 @@ class Pipeline:
         self._jumps = 0
         self._held_since: int | None = None
         self._idle_us = -1  # health time last used while the source was silent
+        # before any sample there is no sample time: the HEARTBEAT goes by the wall clock
+        self._unheard_hb = sch.rate(config.codec.heartbeat_hz)
         self.silent_us = 0  # the wall time since the source last sent a sample (the live loop's)
         self.decoder.keep_dropped = self._log_raw
         self._rx_us: int | None = None  # receive time of what is being fed
@@ -528,9 +530,16 @@ class Pipeline:
     def idle(self, silent_us: int) -> None:
         """The source has been silent for ``silent_us`` of wall time (the live loop's clock; the
         pipeline itself has none): HEARTBEAT, and ESTIMATOR_STATUS saying there is no position,
-        go on at their rates, and "no data from the vehicle" is said after 2 s."""
+        go on at their rates, and "no data from the vehicle" is said after 2 s. Before the
+        first sample the HEARTBEAT alone goes out, at its rate from the start."""
         self.silent_us = silent_us
-        if silent_us < IDLE_HEALTH_US or self.first_us is None:
+        if self.first_us is None:
+            # nothing heard yet (``silent_us`` is the time since the loop began): a ground
+            # station sees the component from the first second, whatever the vehicle sends
+            if self._unheard_hb.due(silent_us):
+                self._emit([self.encoder.heartbeat_frame(self.now_us)])
+            return
+        if silent_us < IDLE_HEALTH_US:
             return
         t = self.now_us + silent_us
         if t <= self._idle_us:

@@ -14,6 +14,7 @@ import sys
 import threading
 
 import pytest
+from pymavlink.dialects.v20 import common as mavlink2
 
 from navsvc.errors import ConfigError
 from navsvc.io.codec import CodecConfig, Decoder, Encoder
@@ -297,3 +298,18 @@ def test_between_outputs_the_loop_naps_and_no_output_comes_later():
     assert napping["naps"]["count"] >= 0.8 * n_pos
     assert positions(rec) == positions(eager_rec)
     assert napping["messages_in"] == eager["messages_in"] and napping["rejected"] == eager["rejected"]
+
+
+def test_before_any_sample_the_heartbeat_goes_out_from_the_first_second():
+    # GIVEN an autopilot that sends its HEARTBEAT and nothing else (no IMU streamed)
+    mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    hb = [(0.5 + i, mavlink2.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3).pack(mav)) for i in range(6)]
+    # WHEN navsvc runs on its link for those 6 s
+    s, rec, _ = live_run(hb)
+    sent = [(t, m) for t, m in rec.messages()]
+    beats = [t for t, m in sent if m.get_type() == "HEARTBEAT"]
+    # THEN a HEARTBEAT goes out within the first second and once a second after it (a ground
+    # station sees the component), and the missing IMU is said
+    assert beats[0] < 1.0 and len(beats) >= 5 and all(0.9 <= b - a <= 1.1 for a, b in zip(beats, beats[1:]))
+    assert any(m.get_type() == "STATUSTEXT" and "no IMU data" in m.text for _, m in sent)
+    assert s["samples"] == 0
