@@ -48,6 +48,14 @@ def recorded_config(path: Path) -> dict | None:
     return to_dict(from_flat(ServiceConfig, meta))
 
 
+def recorded_vehicle_settings(path: Path) -> dict:
+    """What a live run took from its vehicle's parameters (``/navsvc/vehicle``'s ``applied``,
+    dotted keys): the run applied them before its first sample, so its replay does too."""
+    for _t, _topic, rec in LogReader(path).messages(["/navsvc/vehicle"]):
+        return dict(rec.get("applied") or {})
+    return {}
+
+
 class _Progress:
     """A progress bar on a terminal, by log time (``by="time"``) or by bytes of a file read.
 
@@ -115,6 +123,8 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     base = recorded_config(p) if suffix == ".mcap" else None
     # the input's frames are in the input log already: the output holds what the filter made
     told = ["output.log_raw=false", "output.log_decoded=false"]
+    if suffix == ".mcap":
+        told += [format_override(k, v) for k, v in recorded_vehicle_settings(p).items()]
     imported = open_imported(p)
     if imported is not None:
         # what the log itself says (GPS latency, declination...); the user's --set still wins

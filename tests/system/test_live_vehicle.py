@@ -8,6 +8,7 @@ import pytest
 
 from navsvc.io.links import MavlinkLink
 from navsvc.io.mcapread import LogReader
+from navsvc.replay import replay
 from navsvc.service import load_config, run
 from sitl.autopilot import Autopilot, play
 from sitl.emitter import Emitter
@@ -49,3 +50,7 @@ def test_a_vehicle_that_streams_only_when_asked(tmp_path):
     assert records[0]["applied"]["filter.gps.latency_s"] == 0.2
     assert records[0]["applied"]["filter.gps.lever_arm_b"] == pytest.approx([0.5, 0.0, -0.2])  # float32 on the wire
     assert ap.counts.get("PARAM_VALUE", 0) >= 4
+    # AND its replay takes the settings the run took from the vehicle, and gives the run's solution
+    again = replay(tmp_path / "live.mcap", output=tmp_path / "again.mcap", quiet=True)
+    assert again["vs_truth"]["horiz_rms_m"] == pytest.approx(summary["vs_truth"]["horiz_rms_m"], rel=1e-6)
+    assert again["fixes"] == summary["fixes"]
