@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--compid", type=int, default=1, help="MAVLink component id")
     sim.add_argument("--quiet", action="store_true")
     sim.add_argument("--from", dest="from_log", metavar="LOG",
-                     help="play a recorded flight (.BIN, .tlog) as a live vehicle that answers requests")
+                     help="play a recorded flight (.BIN, .ulg, .tlog) as a live vehicle that answers requests")
     sim.add_argument("--autopilot", choices=("generic", "ardupilot", "px4"), default="generic",
                      help="with --from: what the vehicle says it is (ardupilot: no IMU until asked)")
     sim.add_argument("--speed", type=float, default=1.0, help="with --from: play this many times real time")

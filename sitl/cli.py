@@ -67,9 +67,9 @@ def from_log_command(args) -> int:
 
     if args.speed <= 0:
         raise ConfigError(f"--speed {args.speed}: must be above 0")
-    imu = {"highres": "highres", None: "raw", "raw": "raw"}.get(args.imu)
-    if imu is None:
+    if args.imu not in (None, "raw", "highres"):
         raise ConfigError(f"--imu {args.imu}: --from plays raw or highres")
+    imu = args.imu
     flight = load_flight(args.from_log, imu=imu, sysid=args.sysid, compid=args.compid)
     quiet = getattr(args, "quiet", False)
     t_wall = time.monotonic()

@@ -12,6 +12,9 @@ encoded here, not by navsvc's codec (a codec bug must not cancel itself out):
   (SIM_STATE has none, and lands on the nearest IMU sample's time);
 - SYSTEM_TIME once a second, tying the boot clock to a UNIX time.
 
+``.ulg`` (PX4 ULog): the same, from navsvc.io.ulog's samples, HIGHRES_IMU by default (what
+PX4 streams); its parameters (``EKF2_GPS_DELAY``...) are answered as the log has them.
+
 ``.tlog``: its frames as they are (they are a vehicle's own MAVLink).
 
 The log's parameters (``PARM`` records; a tlog's PARAM_VALUE frames) are what
@@ -20,11 +23,13 @@ the playing autopilot (:mod:`sitl.autopilot`) answers parameter requests with.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 from navsvc.errors import InputError
+from navsvc.io.timeline import UNIX_MIN_US
 
 from .emitter import UNIX_EPOCH_AT_BOOT_US
 
@@ -40,39 +45,49 @@ class LogFlight:
     source: str
 
 
-def load_flight(path: str | Path, imu: str = "raw", sysid: int = 1, compid: int = 1) -> LogFlight:
-    """The frames and parameters of a ``.BIN`` or ``.tlog`` flight."""
+def load_flight(path: str | Path, imu: str | None = None, sysid: int = 1, compid: int = 1) -> LogFlight:
+    """The frames and parameters of a ``.BIN``, ``.ulg`` or ``.tlog`` flight (``imu``: raw or
+    highres; None: the autopilot's own, RAW_IMU for a ``.BIN``, HIGHRES_IMU for a ``.ulg``)."""
     p = Path(path)
     if not p.exists():
         raise InputError(f"{p}: no such file")
     suffix = p.suffix.lower()
     if suffix == ".bin":
-        return _from_dataflash(p, imu, sysid, compid)
+        from navsvc.io.dataflash import open_dataflash
+        return _from_samples(open_dataflash(p), p, imu or "raw", sysid, compid)
+    if suffix == ".ulg":
+        from navsvc.io.ulog import open_ulog
+        return _from_samples(open_ulog(p), p, imu or "highres", sysid, compid)
     if suffix == ".tlog":
         return _from_tlog(p)
-    raise InputError(f"{p}: sim --from plays .BIN and .tlog logs")
+    raise InputError(f"{p}: sim --from plays .BIN, .ulg and .tlog logs")
 
 
-def _from_dataflash(p: Path, imu: str, sysid: int, compid: int) -> LogFlight:
+def _from_samples(log, p: Path, imu: str, sysid: int, compid: int) -> LogFlight:
+    """An imported log (DataflashLog, UlogLog: ``samples()`` and ``params``) as frames."""
     from pymavlink.dialects.v20 import common as mavlink2
 
-    from navsvc.io.dataflash import open_dataflash
     from navsvc.types import GnssFix, ImuSample, TruthSample
 
-    log = open_dataflash(p)
     mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
     out: list[tuple[int, str, bytes]] = []
     next_time = None
+    unix_at_boot = None  # a log on UNIX time (the ULog importer's) goes out on boot time
 
     def add(t: int, msg) -> None:
         out.append((t, msg.get_type(), msg.pack(mav)))
         mav.seq = (mav.seq + 1) % 256
 
     for s in log.samples():
+        if unix_at_boot is None:
+            # booted a second before the log's first sample, as a vehicle sends boot time
+            unix_at_boot = s.time_us - 1_000_000 if s.time_us >= UNIX_MIN_US else UNIX_EPOCH_AT_BOOT_US
+        if s.time_us >= UNIX_MIN_US:
+            s = dataclasses.replace(s, time_us=s.time_us - unix_at_boot)
         t = s.time_us
         if next_time is None or t >= next_time:
             next_time = (t // 1_000_000 + 1) * 1_000_000
-            add(t, mavlink2.MAVLink_system_time_message(UNIX_EPOCH_AT_BOOT_US + t, t // 1000))
+            add(t, mavlink2.MAVLink_system_time_message(unix_at_boot + t, t // 1000))
         if isinstance(s, ImuSample):
             add(t, _imu_message(mavlink2, s, imu))
         elif isinstance(s, GnssFix):
