@@ -48,6 +48,10 @@ _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H"
 # divisors rather than multipliers, as DFReader does, so both give the same doubles
 _DIVISOR = {"c": 100.0, "C": 100.0, "e": 100.0, "E": 100.0, "L": 1e7}
 
+# the firmware's name at the start of its first MSG ("ArduCopter V4.1.0-dev (0b517cfc)")
+_VEHICLE_OF_FIRMWARE = (("ArduCopter", "multirotor"), ("ArduPlane", "plane"), ("ArduRover", "car"),
+                        ("Rover", "car"))
+
 EKF_TYPES = ("XKF1", "NKF1")  # EKF3, and EKF2 (the default before ArduPilot 4.1): the same fields
 USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", *EKF_TYPES, "ORGN", "POS", "PARM")
 _INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C", "NKF1": "C"}
@@ -133,8 +137,9 @@ class DataflashLog:
 
     def __init__(self, imu: dict | None, gnss: dict | None, truth: dict | None,
                  references: list[ReferenceSample], report: ImportReport, params: dict[str, float],
-                 other_imus: list[dict] = ()):
+                 other_imus: list[dict] = (), vehicle: str | None = None):
         self._imu, self._gnss, self._truth = imu, gnss, truth
+        self.vehicle = vehicle  # filter.vehicle of the firmware that wrote the log, None if unknown
         self._all_imu = _merged([imu, *other_imus]) if other_imus else imu
         self._references = references
         self.report = report
@@ -166,8 +171,11 @@ class DataflashLog:
     def filter_settings(self) -> dict[str, object]:
         """Filter configuration the log itself tells (``--set`` keys of the filter section):
         its parameters and IMU rate through the table a live vehicle's go through
-        (:func:`navsvc.io.vehicleparams.filter_settings`)."""
-        return vehicleparams.filter_settings(self.params, self.imu_rate_hz)
+        (:func:`navsvc.io.vehicleparams.filter_settings`), and the vehicle's kind."""
+        out = vehicleparams.filter_settings(self.params, self.imu_rate_hz)
+        if self.vehicle is not None:
+            out["vehicle"] = self.vehicle
+        return out
 
     def samples(self, lanes: bool = False) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """IMU, GNSS and truth samples in time order (IMU first at equal times). The chosen IMU
@@ -307,7 +315,22 @@ class _Importer(TableImporter):
             origin=origin, gps_epoch_us=self.gps_epoch(tables.get("GPS")),
             truncated_bytes=int(len(self.data) - self.end_of_records), garbage_bytes=self.garbage[0],
             notes=tuple(self.notes))
-        return DataflashLog(imu, gnss, truth, refs, report, self.params(tables.get("PARM")), self.other_imus)
+        params = self.params(tables.get("PARM"))
+        return DataflashLog(imu, gnss, truth, refs, report, params, self.other_imus, self.vehicle(params))
+
+    def vehicle(self, params: dict[str, float]) -> str | None:
+        """``filter.vehicle`` of the firmware the log's first ``MSG`` names (ArduCopter,
+        ArduPlane, ArduRover), or None: a Rover that is a boat (``FRAME_CLASS`` 2) skids, and
+        ArduSub or a tracker is none of the kinds."""
+        msgs = self.table("MSG") if "MSG" in self.offsets else None
+        if not msgs or "Message" not in msgs:
+            return None
+        for raw in msgs["Message"][:20]:
+            text = bytes(raw).split(b"\0", 1)[0].decode("ascii", "replace")
+            for firmware, kind in _VEHICLE_OF_FIRMWARE:
+                if text.startswith(firmware):
+                    return None if kind == "car" and params.get("FRAME_CLASS") == 2 else kind
+        return None
 
     # -- decoding ---------------------------------------------------------------------------
 

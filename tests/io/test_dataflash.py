@@ -106,7 +106,7 @@ def test_parameters_are_read_from_parm(log4):
                                       "gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0,
                                       "gps.receiver_accuracy": False, "gps.pos_sigma_m": 0.05,
                                       "gps.alt_sigma_m": 0.05, "gps.vel_sigma_m_s": 0.03,
-                                      "imu.gyro_bias_sigma": 5e-4}
+                                      "imu.gyro_bias_sigma": 5e-4, "vehicle": "multirotor"}
 
 
 def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):
@@ -386,3 +386,15 @@ def test_the_summary_says_what_was_cut_and_missing(tmp_path):
     text = open_dataflash(p).report.summary()
     assert "missing: SIM, SIM2, XKF1/NKF1" in text
     assert "the last 26 bytes are a record cut short" in open_dataflash(DATA / "00000004.BIN").report.summary()
+
+
+@pytest.mark.parametrize("firmware,kind", [(b"ArduCopter", "multirotor"), (b"ArduRover ", "car"),
+                                           (b"ArduPlane ", "plane"), (b"ArduSub   ", None)])
+def test_the_vehicle_kind_is_the_firmware_the_log_names(tmp_path, firmware, kind):
+    # the shared log's first MSG ("ArduCopter V4.1.0-dev ...") with another firmware's name
+    data = (DATA / "00000004.BIN").read_bytes()
+    assert data.count(b"ArduCopter V") == 1
+    p = tmp_path / "other.BIN"
+    p.write_bytes(data.replace(b"ArduCopter", firmware))
+    log = open_dataflash(p)
+    assert log.vehicle == kind and log.filter_settings().get("vehicle") == kind
