@@ -15,15 +15,13 @@ from navsvc.bench.scenarios import card, fly, operator_config
 sitl = pytest.importorskip("sitl.emitter")
 from sitl.scenario import load_scenario  # noqa: E402
 
-MISSED = {
-    "realistic-multirotor": "measured: 50 % of outage ends inside 3 sigma (target >= 90 %), aided again 2.3 s after "
-                            "an outage (target <= 1 s), NEES6 243 (target 3-12), outage-end median 89 m (<= 15 m)",
-    "realistic-car": "measured: 50 % of outage ends inside 3 sigma, aided again after 2.35 s, NEES6 187, "
-                     "outage-end median 38.5 m",
-    "realistic-plane": "measured: 0 % of outage ends inside 3 sigma, aided again after 2.3 s, NEES6 470, "
-                       "outage-end median 185 m, h max 433 m with a 30 m glitch (target < 5 m)",
-    "realistic-pedestrian": "measured: 0 % of outage ends inside 3 sigma, aided again after 1.2 s, NEES6 401, "
-                            "outage-end median 521 m, 24 resets",
+MISSED = {  # as measured again on 2026-12-17, fourth session (aided again within 1 s is met now)
+    "realistic-multirotor": "measured: 0 % of outage ends inside 3 sigma (target >= 90 %), NEES6 121 (target 3-12), "
+                            "outage-end median 59.6 m (<= 15 m)",
+    "realistic-car": "measured: NEES6 3835, outage-end median 61.2 m",
+    "realistic-plane": "measured: 0 % of outage ends inside 3 sigma, NEES6 187, outage-end median 97.4 m, "
+                       "h max 126 m with a 30 m glitch (target < 5 m)",
+    "realistic-pedestrian": "measured: NEES6 311, outage-end median 98.7 m, 21 resets",
 }
 
 
