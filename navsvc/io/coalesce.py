@@ -6,15 +6,18 @@ Between two outputs nothing leaves the service, so the frames that come then can
 socket's buffer and be read together. The loop sleeps until just before the next output is due
 and is then woken by each frame again, so the frame that makes an output is read as it comes.
 
-The next output's time is in sample time; the wall time it falls at follows from the pace of
-the samples against the wall clock over the last second. A source slower than real time is
-taken as real time (a gap in the samples makes the pace look slow, and a nap too long would
-make an output late), and no nap is taken before the pace is known.
+When the next output's frame arrives follows from when the frames arrive: the wall time less
+the sample time, at its least over the last two seconds (the frames read with the least delay
+after they came; a loaded machine reads some late, and a nap timed from those would overshoot).
+Naps are taken only while the source runs at real time (its samples' pace against the wall
+clock over the last second within 10 %): a source played faster, or one that paused, leaves
+the loop woken by every frame.
 """
 
 from __future__ import annotations
 
-PACE_WINDOW_S = 1.0  # the pace is measured over about this much wall time
+PACE_WINDOW_S = 1.0  # the pace and the least offset are measured over windows of this wall time
+PACE_TOLERANCE = 0.1  # naps only at real time, within this
 MIN_NAP_S = 0.002  # shorter naps are not worth their syscall
 
 
@@ -24,7 +27,7 @@ class Coalescer:
     Parameters
     ----------
     margin_s : float
-        Wake this long before the next output is due (0: never nap).
+        Wake this long before the next output's frame is due to arrive (0: never nap).
     max_s : float
         Never nap longer: requests on the links are answered within this.
     """
@@ -32,26 +35,32 @@ class Coalescer:
     def __init__(self, margin_s: float, max_s: float = 0.05):
         self.margin_s = margin_s
         self.max_s = max_s
-        self._anchor: tuple[float, int] | None = None  # (wall s, sample us) a window ago
-        self._pace: float | None = None  # sample seconds per wall second
+        self._anchor: tuple[float, int] | None = None  # (wall s, sample us) at the window's start
+        self._real_time = False  # the last window's pace was real time
+        self._least = (float("inf"), float("inf"))  # least wall - sample (s): this window, the last
         self.naps = 0
         self.napped_s = 0.0
 
     def nap_s(self, wall_s: float, sample_us: int, due_us: int) -> float:
-        """How long to sleep now, at ``wall_s`` with the samples at ``sample_us``, the next
-        output due at sample time ``due_us`` (negative: due at once)."""
+        """How long to sleep now, at ``wall_s`` with the samples read up to ``sample_us``, the
+        next output due at sample time ``due_us`` (negative: due at once)."""
         if self.margin_s <= 0.0:
             return 0.0
+        offset = wall_s - sample_us * 1e-6
         if self._anchor is None:
             self._anchor = (wall_s, sample_us)
-            return 0.0
         w0, s0 = self._anchor
         if wall_s - w0 >= PACE_WINDOW_S:
-            self._pace = max(1.0, (sample_us - s0) * 1e-6 / (wall_s - w0))
+            pace = (sample_us - s0) * 1e-6 / (wall_s - w0)
+            self._real_time = abs(pace - 1.0) <= PACE_TOLERANCE
             self._anchor = (wall_s, sample_us)
-        if self._pace is None or due_us < 0:
+            self._least = (offset, self._least[0])
+        else:
+            self._least = (min(offset, self._least[0]), self._least[1])
+        if not self._real_time or due_us < 0:
             return 0.0
-        nap = min((due_us - sample_us) * 1e-6 / self._pace - self.margin_s, self.max_s)
+        arrives = due_us * 1e-6 + min(self._least)
+        nap = min(arrives - self.margin_s - wall_s, self.max_s)
         if nap < MIN_NAP_S:
             return 0.0
         self.naps += 1

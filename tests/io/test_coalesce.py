@@ -7,18 +7,19 @@ import pytest
 from navsvc.io.coalesce import Coalescer
 
 
-def paced(c: Coalescer, speed: float = 1.0, seconds: float = 1.0) -> tuple[float, int]:
-    """A source at ``speed`` times real time for ``seconds`` of wall time: (wall, sample time)."""
-    c.nap_s(0.0, 0, -1)
-    wall, sample = seconds, int(seconds * speed * 1e6)
-    c.nap_s(wall, sample, -1)
-    return wall, sample
+def paced(c: Coalescer, speed: float = 1.0, late_s: float = 0.0) -> tuple[float, int]:
+    """A source at ``speed`` times real time for a second of wall time, each frame read
+    ``late_s`` after it came (sample time 0 at wall time 10 s): (wall, sample time) now."""
+    for k in range(11):
+        wall = 10.0 + 0.1 * k
+        c.nap_s(wall + late_s, int(0.1 * k * speed * 1e6), -1)
+    return 11.0 + late_s, int(speed * 1e6)
 
 
 def test_no_nap_before_the_pace_is_known():
     c = Coalescer(0.003)
-    assert c.nap_s(0.0, 0, 20_000) == 0.0
-    assert c.nap_s(0.5, 500_000, 520_000) == 0.0
+    assert c.nap_s(10.0, 0, 20_000) == 0.0
+    assert c.nap_s(10.5, 500_000, 520_000) == 0.0
     assert c.naps == 0
 
 
@@ -27,6 +28,14 @@ def test_at_real_time_it_wakes_the_margin_before_the_next_output():
     wall, t = paced(c)
     assert c.nap_s(wall, t, t + 20_000) == pytest.approx(0.017)
     assert c.naps == 1 and c.napped_s == pytest.approx(0.017)
+
+
+def test_a_frame_read_late_does_not_make_the_nap_overshoot():
+    # the frames came at their sample times but this one was read 8 ms late (a loaded machine):
+    # the next output's frame comes 20 ms after this one came, 12 ms from now
+    c = Coalescer(0.003)
+    wall, t = paced(c)
+    assert c.nap_s(wall + 0.008, t, t + 20_000) == pytest.approx(0.009)
 
 
 def test_an_output_due_at_once_or_within_the_margin_means_no_nap():
@@ -43,17 +52,12 @@ def test_naps_are_capped_so_that_requests_are_still_answered():
     assert c.nap_s(wall, t, t + 1_000_000) == pytest.approx(0.05)
 
 
-def test_a_source_faster_than_real_time_shortens_the_nap():
+@pytest.mark.parametrize("speed", [4.0, 0.25])
+def test_a_source_off_real_time_is_read_frame_by_frame(speed):
+    # played faster (sim --speed 4) or paused: when its next frame comes is not known
     c = Coalescer(0.003)
-    wall, t = paced(c, speed=4.0)
-    assert c.nap_s(wall, t, t + 80_000) == pytest.approx(0.020 - 0.003)
-
-
-def test_a_source_slower_than_real_time_is_taken_as_real_time():
-    # a gap in the samples makes the pace look slow: a nap at that pace would overshoot the output
-    c = Coalescer(0.003)
-    wall, t = paced(c, speed=0.25)
-    assert c.nap_s(wall, t, t + 20_000) == pytest.approx(0.017)
+    wall, t = paced(c, speed=speed)
+    assert c.nap_s(wall, t, t + 80_000) == 0.0
 
 
 def test_margin_zero_never_naps():
