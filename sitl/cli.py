@@ -69,8 +69,7 @@ def from_log_command(args) -> int:
         raise ConfigError(f"--speed {args.speed}: must be above 0")
     if args.imu not in (None, "raw", "highres"):
         raise ConfigError(f"--imu {args.imu}: --from plays raw or highres")
-    imu = args.imu
-    flight = load_flight(args.from_log, imu=imu, sysid=args.sysid, compid=args.compid)
+    flight = load_flight(args.from_log, imu=args.imu, sysid=args.sysid, compid=args.compid)
     quiet = getattr(args, "quiet", False)
     t_wall = time.monotonic()
     if args.out.endswith((".mcap", ".tlog")):  # a file: every frame, nobody to answer

@@ -204,8 +204,9 @@ class CodecConfig:
     request_gps_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0, doc="GPS_RAW_INT rate asked for")
     coalesce_margin_ms: float = param(3.0, unit="ms", lo=0.0, hi=50.0,
                                       doc="live links: between outputs, sleep and read the frames that came "
-                                          "meanwhile together, waking this long before the next output is due "
-                                          "(a frame's output is not delayed; 0 = wake for every frame)")
+                                          "meanwhile together, waking this long before the next output's frame "
+                                          "should arrive (less CPU; on a loaded machine a late wake-up delays "
+                                          "that output; 0 = wake for every frame)")
     read_params: bool = param(True, doc="live links: read the vehicle's GPS lag, antenna and IMU positions "
                                         "(PARAM_REQUEST_READ) and use them from alignment on; a setting of "
                                         "yours (--set, --config) wins")

@@ -148,7 +148,7 @@ class DataflashLog:
     @property
     def declination_rad(self) -> float | None:
         """The autopilot's magnetic declination (``COMPASS_DEC``), if the log has it."""
-        return self.params.get("COMPASS_DEC")
+        return vehicleparams.declination_rad(self.params)
 
     @property
     def gps_latency_s(self) -> float | None:
@@ -172,10 +172,7 @@ class DataflashLog:
         """Filter configuration the log itself tells (``--set`` keys of the filter section):
         its parameters and IMU rate through the table a live vehicle's go through
         (:func:`navsvc.io.vehicleparams.filter_settings`), and the vehicle's kind."""
-        out = vehicleparams.filter_settings(self.params, self.imu_rate_hz)
-        if self.vehicle is not None:
-            out["vehicle"] = self.vehicle
-        return out
+        return vehicleparams.filter_settings(self.params, self.imu_rate_hz, self.vehicle)
 
     def samples(self, lanes: bool = False) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """IMU, GNSS and truth samples in time order (IMU first at equal times). The chosen IMU

@@ -40,6 +40,7 @@ from ..config import param
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from .dataflash import ImportReport
+from . import vehicleparams
 from .tables import TableImporter
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
@@ -88,54 +89,19 @@ class UlogLog:
         self.ulog = ulog  # pyulog's ULog, for every topic (convert)
 
     @property
-    def declination_rad(self) -> float | None:
-        """The declination EKF2 used (``EKF2_MAG_DECL``, deg in the log), if the log has it."""
-        d = self.params.get("EKF2_MAG_DECL")
-        return None if d is None else math.radians(d)
-
-    @property
-    def gps_latency_s(self) -> float | None:
-        """``EKF2_GPS_DELAY``: how late the GPS solution is when published."""
-        d = self.params.get("EKF2_GPS_DELAY")
-        return d / 1000.0 if d is not None and d > 0 else None
-
-    @property
-    def gps_lever_arm_b(self) -> tuple[float, float, float] | None:
-        """The antenna's position from the IMU (FRD, m), from ``EKF2_GPS_POS_*`` - ``EKF2_IMU_POS_*``."""
-        p = self.params
-        if not any(f"EKF2_GPS_POS_{a}" in p for a in "XYZ"):
-            return None
-        arm = tuple(float(p.get(f"EKF2_GPS_POS_{a}", 0.0)) - float(p.get(f"EKF2_IMU_POS_{a}", 0.0)) for a in "XYZ")
-        return arm if any(arm) else None
-
-    @property
     def imu_rate_hz(self) -> float | None:
         t = [s.time_us for s in self._samples if isinstance(s, ImuSample)]
         if len(t) < 2:
             return None
         return 1e6 / float(np.median(np.diff(t)))
 
-    def filter_settings(self) -> dict[str, float]:
-        """Filter configuration the log itself tells (``--set`` keys of the filter section).
-
-        The same table as the ArduPilot importer's: the declination, the GPS
-        latency and antenna position, and a faster gyro bias wander for an IMU
-        logged below 100 Hz (a sampled, not an integrated, signal); and the kind
-        of vehicle ``vehicle_status`` says it is.
-        """
-        out: dict = {}
-        if self.vehicle is not None:
-            out["vehicle"] = self.vehicle
-        rate = self.imu_rate_hz
-        if rate is not None and rate < 100.0:
-            out["imu.gyro_bias_sigma"] = 5e-4
-        if self.declination_rad is not None:
-            out["align.mag_declination_rad"] = self.declination_rad
-        if self.gps_latency_s is not None:
-            out["gps.latency_s"] = self.gps_latency_s
-        if self.gps_lever_arm_b is not None:
-            out["gps.lever_arm_b"] = list(self.gps_lever_arm_b)
-        return out
+    def filter_settings(self) -> dict[str, object]:
+        """Filter configuration the log itself tells (``--set`` keys of the filter section):
+        its parameters (``EKF2_GPS_DELAY``, ``EKF2_GPS_POS_*``, ``EKF2_MAG_DECL``...) and IMU
+        rate through the table a live vehicle's and a DataFlash log's go through
+        (:func:`navsvc.io.vehicleparams.filter_settings`), and the kind of vehicle
+        ``vehicle_status`` says it is."""
+        return vehicleparams.filter_settings(self.params, self.imu_rate_hz, self.vehicle)
 
     def samples(self, lanes: bool = False) -> Iterator[ImuSample | GnssFix | TruthSample]:
         """IMU, GNSS and truth samples in time order (IMU first at equal times). The chosen IMU

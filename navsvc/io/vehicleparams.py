@@ -49,6 +49,15 @@ SAMPLED_IMU_HZ = 100.0
 SAMPLED_IMU_GYRO_BIAS_SIGMA = 5e-4
 
 
+def declination_rad(p: dict[str, float]) -> float | None:
+    """The autopilot's magnetic declination, if the parameters give it: ArduPilot's
+    ``COMPASS_DEC`` (rad), PX4's ``EKF2_MAG_DECL`` (deg)."""
+    if p.get("COMPASS_DEC") is not None:
+        return p["COMPASS_DEC"]
+    d = p.get("EKF2_MAG_DECL")
+    return None if d is None else math.radians(d)
+
+
 def gps_latency_s(p: dict[str, float]) -> float | None:
     """How late the GPS solution is, if the parameters say (None: they do not)."""
     if p.get("SIM_GPS_LAG_MS", 0) > 0:
@@ -81,11 +90,12 @@ def gps_error_free(p: dict[str, float]) -> bool:
     return noise == 0.0 and not glitch
 
 
-def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None) -> dict[str, object]:
+def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
+                    vehicle: str | None = None) -> dict[str, object]:
     """Filter configuration the parameters (and the IMU rate) tell, as keys of the filter
     section (``gps.latency_s``...).
 
-    The declination, the GPS latency and lever arm, and, for a simulator whose GPS
+    The vehicle's kind where the caller knows it (a log's importer), the declination, the GPS latency and lever arm, and, for a simulator whose GPS
     has no error, no correlated GNSS error states (modelling 1 m of correlated error
     that is not there costs 0.3-0.8 m on the shared SITL logs) and its fixes at the
     floors' sigmas (:data:`SIMULATED_GPS`). An IMU below 100 Hz
@@ -97,8 +107,11 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None) -> di
     out: dict[str, object] = {}
     if imu_rate_hz is not None and imu_rate_hz < SAMPLED_IMU_HZ:
         out["imu.gyro_bias_sigma"] = SAMPLED_IMU_GYRO_BIAS_SIGMA
-    if p.get("COMPASS_DEC") is not None:
-        out["align.mag_declination_rad"] = p["COMPASS_DEC"]
+    if vehicle is not None:
+        out["vehicle"] = vehicle
+    decl = declination_rad(p)
+    if decl is not None:
+        out["align.mag_declination_rad"] = decl
     latency = gps_latency_s(p)
     if latency is not None:
         out["gps.latency_s"] = latency
