@@ -25,8 +25,11 @@ M_SOM = RATE**2 * A**2 * B / GM
 MEAN_RADIUS = 6371008.8  # m, for Schuler-period figures
 
 
-def radii(lat: float) -> tuple[float, float]:
-    """(meridian radius R_N, prime-vertical radius R_E) at geodetic latitude, m."""
+def radii(lat: float, sphere: float = 0.0) -> tuple[float, float]:
+    """(meridian radius R_N, prime-vertical radius R_E) at geodetic latitude, m: the WGS-84
+    ellipsoid's, or both ``sphere`` where that is not 0 (a simulator's spherical Earth)."""
+    if sphere > 0.0:
+        return sphere, sphere
     s2 = math.sin(lat) ** 2
     d = 1.0 - E2 * s2
     r_e = A / math.sqrt(d)
@@ -54,7 +57,7 @@ gravity_jit = njit(cache=True)(gravity)
 def _radii_each(lat):
     r_n, r_e = np.empty_like(lat), np.empty_like(lat)
     for i in range(lat.shape[0]):
-        r_n[i], r_e[i] = radii_jit(lat[i])
+        r_n[i], r_e[i] = radii_jit(lat[i], 0.0)
     return r_n, r_e
 
 

@@ -56,6 +56,10 @@ class NavPoint:
     gravity: float
     force_b: np.ndarray | None = None  # (3,) mean specific force, body (for scale factors)
     rate_b: np.ndarray | None = None  # (3,) mean angular rate, body
+    sphere: float = 0.0  # the Earth's radius where the INS takes it as a sphere, m (0: the WGS-84 ellipsoid)
+
+    def earth_radii(self) -> tuple[float, float]:
+        return earth.radii(self.lat, self.sphere)
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,10 +92,10 @@ _EYE = {n: np.eye(n) for n in range(10, 28)}
 
 
 @njit(cache=True)
-def _fill_full(f, lat, alt, vn, ve, force_n, gravity, mat_nb, force_b, rate_b, sa, sg):
-    """The variable terms of the full model's F into ``f`` (a copy of the template).
+def _fill_full(f, lat, alt, r_n, r_e, vn, ve, force_n, gravity, mat_nb, force_b, rate_b, sa, sg):
+    """The variable terms of the full model's F into ``f`` (a copy of the template), with the
+    Earth's radii at ``lat`` (``r_n``, ``r_e``: :func:`navsvc.earth.radii`, the INS's Earth).
     ``sa``, ``sg``: first index of the accelerometer and gyro scale-factor states, -1 if none."""
-    r_n, r_e = earth.radii_jit(lat)
     r_n += alt
     r_e += alt
     sl, cl = math.sin(lat), math.cos(lat)
@@ -141,7 +145,8 @@ def _full_propagate(s, template, q_c, sa, sg, x, P, work):
     m[2, 0], m[2, 1], m[2, 2] = 2 * (qx * qz - w * qy), 2 * (qy * qz + w * qx), 1 - 2 * (qx * qx + qy * qy)
     f, phi, tmp = work[0], work[1], work[2]
     f[:, :] = template
-    _fill_full(f, s[sd.LAT], s[sd.ALT], s[sd.VN], s[sd.VE], force_n, s[sd.GRAV], m, force_b, rate_b, sa, sg)
+    r_n, r_e = earth.radii_jit(s[sd.LAT], s[sd.SPHERE])
+    _fill_full(f, s[sd.LAT], s[sd.ALT], r_n, r_e, s[sd.VN], s[sd.VE], force_n, s[sd.GRAV], m, force_b, rate_b, sa, sg)
     n = f.shape[0]
     # Phi = I + F dt + (F dt)^2 / 2. F and Phi are sparse: each product sums over the nonzero
     # columns of a row only (in increasing order, as a dense loop skipping zeros would).
@@ -281,7 +286,8 @@ class FullModel:
         """F, the continuous-time error dynamics at ``p``."""
         f = self._template.copy()
         zero = np.zeros(3)
-        _fill_full(f, p.lat, p.alt, p.vel_n[0], p.vel_n[1], np.asarray(p.force_n, dtype=float), p.gravity,
+        r_n, r_e = p.earth_radii()
+        _fill_full(f, p.lat, p.alt, r_n, r_e, p.vel_n[0], p.vel_n[1], np.asarray(p.force_n, dtype=float), p.gravity,
                    np.asarray(p.mat_nb, dtype=float), zero if p.force_b is None else np.asarray(p.force_b, float),
                    zero if p.rate_b is None else np.asarray(p.rate_b, float), self._sa, self._sg)
         return f
@@ -366,7 +372,7 @@ class PaperModel:
         self._q_c = q
 
     def jacobian(self, p: NavPoint) -> np.ndarray:
-        r_n, r_e = earth.radii(p.lat)
+        r_n, r_e = p.earth_radii()
         radius = math.sqrt(r_n * r_e) + p.alt
         yaw = math.atan2(p.mat_nb[1, 0], p.mat_nb[0, 0])
         psi = -yaw

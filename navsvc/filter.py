@@ -265,6 +265,10 @@ class FilterConfig:
                              "as the vehicle's HEARTBEAT says (unknown until one does)")
     scheme: str = param("feedback", choices=("feedback", "cascade"), doc="integration scheme")
     cov_rate_hz: float = param(20.0, unit="Hz", lo=1.0, hi=1000.0, doc="covariance propagation rate")
+    earth_radius_m: float = param(0.0, unit="m", lo=0.0, hi=1e7,
+                                  doc="0: the WGS-84 ellipsoid; else the Earth is a sphere of this radius, as in "
+                                      "a simulator whose positions are on one (ArduPilot SITL: 6378100 m; on "
+                                      "the ellipsoid its fixes drift from its velocity by 0.3 % northward)")
     imu: ImuConfig = section(ImuConfig)
     gps: GpsConfig = section(GpsConfig)
     gate: GateConfig = section(GateConfig)
@@ -281,11 +285,15 @@ class FilterConfig:
         if cfg.gate.downweight_prob > cfg.gate.gate_prob:
             raise ConfigError(f"{source}: gate.downweight_prob = {cfg.gate.downweight_prob}: "
                               f"must not exceed gate.gate_prob = {cfg.gate.gate_prob}")
+        if 0.0 < cfg.earth_radius_m < EARTH_RADIUS_MIN_M:
+            raise ConfigError(f"{source}: earth_radius_m = {cfg.earth_radius_m}: not an Earth (0, or at least "
+                              f"{EARTH_RADIUS_MIN_M:g} m)")
         if cfg.imu.max_coast_s < cfg.imu.max_gap_s and cfg.imu.max_coast_s > 0.0:
             raise ConfigError(f"{source}: imu.max_coast_s = {cfg.imu.max_coast_s}: below imu.max_gap_s")
         return cfg
 
 
+EARTH_RADIUS_MIN_M = 6.0e6  # a sphere's radius below this is a mistake, not a model of the Earth
 _NAN3 = (math.nan, math.nan, math.nan)
 LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
 LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
@@ -649,7 +657,7 @@ class Navigator:
 
     def _start(self, time_us, lat, lon, alt, vel_n, quat_nb, pos_sigma, vel_sigma, att_sigma, gyro_bias=None,
                level_s=0.0, from_fix=False) -> None:
-        self.ins = Strapdown(time_us, lat, lon, alt, vel_n, quat_nb)
+        self.ins = Strapdown(time_us, lat, lon, alt, vel_n, quat_nb, self.config.earth_radius_m)
         imu = self.config.imu
         gyro_sigma = imu.gyro_bias_init_sigma
         if gyro_bias is not None:
@@ -682,7 +690,7 @@ class Navigator:
                 return
             rate_b, force_b = ins.take_body_means(dt)
             point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array(force_n), ins.gravity,
-                             np.array(force_b), np.array(rate_b))
+                             np.array(force_b), np.array(rate_b), ins.sphere)
             phi, qd = self.model.transition(point, dt)
             self.kf.predict(phi, qd)
         fused = motion is not None and self._constrain(*motion)
@@ -743,7 +751,7 @@ class Navigator:
         ins.take_force()
         ins.take_body_means(0.0)
         point = NavPoint(ins.lat, ins.alt, np.array(ins.vel_n), ins.mat_nb(), np.array((0.0, 0.0, -ins.gravity)),
-                         ins.gravity, np.zeros(3), np.zeros(3))
+                         ins.gravity, np.zeros(3), np.zeros(3), ins.sphere)
         phi, qd = self.model.transition(point, self._max_coast_us * 1e-6)
         self.kf.predict(phi, qd)
         self._last_cov_us = t
@@ -794,7 +802,7 @@ class Navigator:
         if f.vel_ne is not None:
             vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
         lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
-        r_n, r_e = earth.radii(lat)
+        r_n, r_e = earth.radii(lat, self.config.earth_radius_m)
         # the fix is of an earlier instant (latency): carry it to the IMU time with its velocity
         late = (self._last_imu_us - (f.time_us - self._gnss_fix.latency_us)) * 1e-6
         off = np.array(vel) * late

@@ -46,13 +46,14 @@ GYRO_GAIN, ACCEL_GAIN = 23, 26  # 1 - scale-factor correction: corrected = (meas
 DTH_B_SUM, DV_B_SUM, DV_N_SUM, DT_SUM = 29, 32, 35, 38  # increments since the last take_*
 R_N, R_E, GRAV, WIE_N, WIE_D, COUNT = 39, 40, 41, 42, 43, 44  # the slowly refreshed terms
 W2_SUM, F2_SUM = 45, 46  # time integrals of |rate|^2 and |force|^2 since the last take_motion
-N_STATE = 47
+SPHERE = 47  # the Earth's radius where it is a sphere, m (0: the WGS-84 ellipsoid): see earth.radii
+N_STATE = 48
 # a row of :func:`integrate`'s output per sample: the navigation state, then R_N, R_E
 OUT_COLS = 12
 
 @njit(cache=True)
 def _refresh(s):
-    s[R_N], s[R_E] = earth.radii_jit(s[LAT])
+    s[R_N], s[R_E] = earth.radii_jit(s[LAT], s[SPHERE])
     s[GRAV] = earth.gravity_jit(s[LAT], s[ALT])
     s[WIE_N] = earth.RATE * math.cos(s[LAT])
     s[WIE_D] = -earth.RATE * math.sin(s[LAT])
@@ -314,6 +315,8 @@ class Strapdown:
         NED velocity, m/s.
     quat_nb : sequence of 4 floats
         Attitude, body to nav, (w, x, y, z).
+    sphere : float
+        The Earth's radius where it is a sphere, m; 0 (the default): the WGS-84 ellipsoid.
 
     Attributes
     ----------
@@ -323,9 +326,10 @@ class Strapdown:
 
     __slots__ = ("time_us", "s")
 
-    def __init__(self, time_us: int, lat: float, lon: float, alt: float, vel_n, quat_nb):
+    def __init__(self, time_us: int, lat: float, lon: float, alt: float, vel_n, quat_nb, sphere: float = 0.0):
         self.time_us = int(time_us)
         s = self.s = np.zeros(N_STATE)
+        s[SPHERE] = sphere
         s[LAT], s[LON], s[ALT] = lat, lon, alt
         s[VN:VD + 1] = [float(v) for v in vel_n]
         s[QW:QZ + 1] = [float(v) for v in quat_nb]
@@ -340,6 +344,11 @@ class Strapdown:
     @property
     def gravity(self) -> float:
         return self.s.item(GRAV)
+
+    @property
+    def sphere(self) -> float:
+        """The Earth's radius where it is taken as a sphere, m (0: the WGS-84 ellipsoid)."""
+        return self.s.item(SPHERE)
 
     @property
     def radii(self) -> tuple[float, float]:

@@ -80,3 +80,10 @@ def test_toml_of_values_in_force():
     from navsvc.config import to_toml
     c = build(Outer, {"inner": {"rate_hz": 9}})
     assert build(Outer, tomllib.loads(to_toml(Outer, c))) == c
+
+
+def test_an_earth_radius_that_is_no_earth_is_refused():
+    from navsvc.filter import FilterConfig
+    assert FilterConfig.from_mapping({"earth_radius_m": 6378100.0}).earth_radius_m == 6378100.0
+    with pytest.raises(ConfigError, match=r"earth_radius_m = 6378\.1: not an Earth"):
+        FilterConfig.from_mapping({"earth_radius_m": 6378.1})

@@ -26,6 +26,11 @@ def test_radii_of_curvature():
     assert r_n == pytest.approx(r_e)
 
 
+def test_a_sphere_has_one_radius_everywhere():
+    assert earth.radii(math.radians(-35.0), 6378100.0) == (6378100.0, 6378100.0)
+    assert earth.radii(0.3, 0.0) == earth.radii(0.3)
+
+
 @pytest.mark.parametrize("lat,lon,alt", [(0.0, 0.0, 0.0), (0.785, -2.1, 1234.5), (-1.2, 3.0, -50.0), (1.55, 0.3, 8000.0)])
 def test_ecef_round_trip(lat, lon, alt):
     back = earth.ecef_to_lla(*earth.lla_to_ecef(lat, lon, alt))

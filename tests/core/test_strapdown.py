@@ -60,6 +60,25 @@ def test_schuler_period_of_a_velocity_error():
     assert period == pytest.approx(expected, rel=0.01)
 
 
+@pytest.mark.parametrize("sphere", [0.0, 6378100.0])
+def test_a_northward_run_moves_the_latitude_by_the_distance_over_the_radius(sphere):
+    # GIVEN an INS flying north at 10 m/s, its nav frame turning with it (the IMU reads the Earth
+    # and transport rates), on the ellipsoid or on a simulator's sphere
+    v, t_end = 10.0, 20.0
+    sd = Strapdown(0, LAT, LON, ALT, (v, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0), sphere)
+    r_n = earth.radii(LAT, sphere)[0] + ALT
+    gyro = (earth.earth_rate_n(LAT)[0], -v / r_n, earth.earth_rate_n(LAT)[2])
+    for k in range(int(t_end * 100) + 1):  # (the first sample starts the integration)
+        g = earth.gravity(sd.lat, sd.alt)
+        # the Coriolis reaction (vertical) of a northward velocity is nil: gravity alone
+        sd.step(k * 10_000, gyro, (0.0, 0.0, -g))
+        sd.alt, sd.vd = ALT, 0.0
+    # THEN the latitude has moved by v t over that radius (200 m: the sphere's 6378100 m at 45 deg
+    # is 0.3 % from the ellipsoid's 6367 km meridian radius, 0.6 m here)
+    assert (sd.lat - LAT) * r_n == pytest.approx(v * t_end, abs=2e-3)
+    assert sd.radii == pytest.approx(earth.radii(sd.lat, sphere), rel=1e-6)
+
+
 def test_constant_rate_rotation_is_exact():
     # GIVEN a body turning at a constant rate about a fixed body axis
     w = np.array([0.3, -0.5, 1.1])

@@ -1,6 +1,8 @@
 """The filter on data nobody here made (issue 12's targets that these datasets can judge), through
 the path a live run takes (``navsvc bench real``'s stream)."""
 
+import math
+
 import pytest
 
 from navsvc.bench import real
@@ -52,3 +54,22 @@ def test_a_simulators_error_free_gps_is_followed_at_its_own_time():
     assert full["h_rms_aided_m"] <= 0.05 and full["h_rms_aided_m"] <= 0.15 * full["peer_h_rms_aided_m"]
     assert abs(full["time_fit"]["shift_ms"]) <= 5.0
     assert full["resets"] == 0
+
+
+def test_on_arducopters_sphere_the_simulated_fixes_agree_with_their_velocity():
+    # GIVEN ArduPilot SITL 00000004, whose vehicle moves on a sphere of 6378100 m (RADIUS_OF_EARTH)
+    ds = _dataset("ardupilot-00000004")
+    north = {f.time_us: f.vel_ne[0] for f in ds.gnss if f.vel_ne is not None}
+
+    def along_track_innovation(extra):
+        run = real.stream(ds, [], extra)
+        nu = [r.innovation[0] * math.copysign(1.0, north[r.time_us]) for r in run.reports
+              if r.outcome in real._INNOVATED and abs(north.get(r.time_us, 0.0)) > 5.0]
+        return sum(nu) / len(nu)
+
+    # WHEN the INS takes the Earth as the ellipsoid, and as that sphere
+    # THEN on the ellipsoid the fixes fall behind the INS by 0.34 % of the northward distance
+    # between fixes, a bias the filter keeps correcting (measured +4.8 cm at 5-10 m/s); on the
+    # sphere it goes (measured -0.5 cm)
+    assert along_track_innovation([]) > 0.03
+    assert abs(along_track_innovation(["filter.earth_radius_m=6378100"])) < 0.01
