@@ -913,8 +913,12 @@ class Navigator:
             ctl.learn(nu_l, hph_l, groups, tests)
             if self._q_scale is not None and self.mode == NavMode.AIDED and not widened:
                 self._learn_q(nu_l, hph_l, groups, tests)
-        innov_var = tuple(hph_l[i][i] + s * s for i, s in zip(range(n_innov),
-                                                               (sig_h, sig_h, sig_v, sig_vel, sig_vel, sig_vel)))
+        # S as the update had it: R with the adaptive (and down-weighting) scale of its group; a
+        # row no group holds (the vertical velocity of a 2-D fix) at its nominal sigma
+        r_used = [sig_h * sig_h, sig_h * sig_h, sig_v * sig_v] + [sig_vel * sig_vel] * 3
+        for g in groups:
+            r_used[g.lo:g.hi] = [g.r_var * tests[g.name].r_scale] * (g.hi - g.lo)
+        innov_var = tuple(hph_l[i][i] + r_used[i] for i in range(n_innov))
         t = ins.time_us
         was_glitch = ctl.reject_since_us is not None
         verdict = ctl.position_verdict(pos_ok, f.time_us, nu_l)

@@ -116,7 +116,7 @@ class FixReport:
     test_ratio_vel: float
     r_scale: float  # adaptive scale applied to the nominal R
     innovation: tuple[float, ...]  # z - h(x): pos N,E,D [m], vel N,E[,D] [m/s]
-    innovation_var: tuple[float, ...]  # diagonal of H P H^T + R
+    innovation_var: tuple[float, ...]  # diagonal of H P H^T + R, R as fused (its adaptive scale in)
 
 
 @dataclass(frozen=True, slots=True)

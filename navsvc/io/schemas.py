@@ -137,7 +137,7 @@ _UNITS = {
     "gyro_b": "rad/s, body FRD", "accel_b": "m/s^2 specific force, body FRD", "mag_b": "gauss, body FRD",
     "h_acc_m": "m, 1-sigma", "v_acc_m": "m, 1-sigma", "vel_acc_m_s": "m/s, 1-sigma",
     "innovation": "pos N, E, D [m], vel N, E[, D] [m/s]",
-    "innovation_var": "diagonal of H P H^T + R, m^2 and (m/s)^2",
+    "innovation_var": "diagonal of H P H^T + R (R with its adaptive scale, as fused), m^2 and (m/s)^2",
     "pos_horiz_sigma_m": "m, 1-sigma", "pos_vert_sigma_m": "m, 1-sigma",
 }
 

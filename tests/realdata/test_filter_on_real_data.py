@@ -38,7 +38,8 @@ def test_the_walker_aligns_and_comes_back_from_an_outage_without_a_reset():
     full, cut = _row(ds, False), _row(ds, True)
     # THEN it aligns from the course, follows the fixed epochs to within issue 12's 0.10 m, its
     # NIS within 0.5-2 per dof, and the first fixes after the outage are fused, not rejected
-    # into a reset (measured 0.049 m, with the outage 0.050 m, NIS 1.98, 2.3 m at the end)
+    # into a reset (measured 0.049 m, with the outage 0.050 m, NIS 0.75 with R as fused, 2.3 m at
+    # the end)
     assert full["h_rms_aided_m"] <= 0.10 and cut["h_rms_aided_m"] <= 0.10
     assert 0.5 <= full["nis_mean_per_dof"] <= 2.0
     assert cut["reacquire_max_s"] <= 1.0 and cut["resets"] == 0 and cut["end_inside_3sigma_frac"] == 1.0
