@@ -531,13 +531,15 @@ class Pipeline:
         """The source has been silent for ``silent_us`` of wall time (the live loop's clock; the
         pipeline itself has none): HEARTBEAT, and ESTIMATOR_STATUS saying there is no position,
         go on at their rates, and "no data from the vehicle" is said after 2 s. Before the
-        first sample the HEARTBEAT alone goes out, at its rate from the start."""
+        first sample HEARTBEAT and an ESTIMATOR_STATUS with no solution go out together, at the
+        HEARTBEAT's rate from the start."""
         self.silent_us = silent_us
         if self.first_us is None:
             # nothing heard yet (``silent_us`` is the time since the loop began): a ground
             # station sees the component from the first second, whatever the vehicle sends
             if self._unheard_hb.due(silent_us):
-                self._emit([self.encoder.heartbeat_frame(self.now_us)])
+                self._emit([self.encoder.heartbeat_frame(self.now_us),
+                            self.encoder.status_frame(self.nav.status())])
             return
         if silent_us < IDLE_HEALTH_US:
             return

@@ -1163,6 +1163,11 @@ class Encoder:
         self.resets = max(self.resets, st.resets)
         if not self._status_rate.due(st.time_us):
             return []
+        return [self.status_frame(st)]
+
+    def status_frame(self, st: FilterStatus) -> bytes:
+        """One ESTIMATOR_STATUS of ``st`` now, whatever its rate (before any sample, by the wall
+        clock)."""
         flags = _MODE_FLAGS.get(st.mode, 0)
         if st.aligned:
             flags |= EST_ATTITUDE
@@ -1174,7 +1179,7 @@ class Encoder:
             st.time_us, st.vel_test_ratio, st.pos_test_ratio, st.hgt_test_ratio, st.mag_test_ratio, 0.0, 0.0,
             st.pos_horiz_sigma_m, st.pos_vert_sigma_m, flags), st.time_us)
         self.last["ESTIMATOR_STATUS"] = frame
-        return [frame]
+        return frame
 
     def origin(self, lat_rad: float, lon_rad: float, alt_m: float, time_us: int) -> bytes:
         """GPS_GLOBAL_ORIGIN (send once the origin is set, and on request)."""

@@ -309,7 +309,11 @@ def test_before_any_sample_the_heartbeat_goes_out_from_the_first_second():
     sent = [(t, m) for t, m in rec.messages()]
     beats = [t for t, m in sent if m.get_type() == "HEARTBEAT"]
     # THEN a HEARTBEAT goes out within the first second and once a second after it (a ground
-    # station sees the component), and the missing IMU is said
+    # station sees the component), each with an ESTIMATOR_STATUS that claims no solution, and
+    # the missing IMU is said
     assert beats[0] < 1.0 and len(beats) >= 5 and all(0.9 <= b - a <= 1.1 for a, b in zip(beats, beats[1:]))
+    status = [m for _, m in sent if m.get_type() == "ESTIMATOR_STATUS"]
+    assert len(status) >= len(beats) - 1
+    assert all(m.flags == 0 and math.isnan(m.pos_horiz_accuracy) for m in status)
     assert any(m.get_type() == "STATUSTEXT" and "no IMU data" in m.text for _, m in sent)
     assert s["samples"] == 0
