@@ -154,6 +154,10 @@ class GateConfig:
                                    doc="above this chi-square probability a fix is fused with a larger R")
     adapt_window: float = param(30.0, unit="fixes", lo=1.0, hi=1e5, doc="averaging window of the adaptive R")
     r_scale_max: float = param(25.0, lo=1.0, hi=1e4, doc="largest adaptive R scale")
+    r_scale_min_guessed: float = param(0.1, lo=1e-4, hi=1.0,
+                                       doc="smallest adaptive R scale of a fix whose accuracy is a guess (none "
+                                           "stated, so gps.pos_sigma_m..., or one made from its DOP); a stated "
+                                           "accuracy is the least R believed (1: never below)")
     q_scale_max: float = param(10.0, lo=1.0, hi=1e4,
                                doc="largest scale of the IMU's process noise the innovations may ask for (adaptive Q; "
                                    "1: Q as configured)")

@@ -48,6 +48,7 @@ class GnssControl:
                       "hgt": Gate(1, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                       "vel2": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                       "vel3": Gate(3, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max)}
+        self._guessed_min = g.r_scale_min_guessed
         self.reject_since_us: int | None = None
         self._reject_nu = (0.0, 0.0, 0.0, 0.0)  # horizontal position, velocity innovations then
         self.vel_reject_since_us: int | None = None
@@ -63,10 +64,12 @@ class GnssControl:
                 for g in groups}
 
     def learn(self, nu_l: list, hph_l: list, groups, tests: dict[str, GroupTest]) -> None:
-        """Feed the fused groups to their adaptive R."""
+        """Feed the fused groups to their adaptive R: a stated sigma is the least R believed, a
+        guessed one may shrink to ``gate.r_scale_min_guessed`` of its variance."""
         for g in groups:
             if tests[g.name].passed:
-                self.gates[g.name].learn(nu_l[g.lo:g.hi], [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]], g.r_var)
+                self.gates[g.name].learn(nu_l[g.lo:g.hi], [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]], g.r_var,
+                                         1.0 if g.stated else self._guessed_min)
 
     def receiver_error_stale(self, kf, gps_idx, H, nu_all, gm_h: float, gm_v: float, sig_h: float,
                              sig_v: float) -> bool:

@@ -17,7 +17,9 @@ velocity) of one GNSS fix:
 * a slow innovation-based estimate of the R scale (IAE, Mohamed & Schwarz 1999):
   ``k = (nu^T nu - tr(H P H^T)) / tr(R)``, exponentially averaged over the
   fused fixes and held in [1, r_scale_max], follows a receiver noisier than it
-  says; it is applied once it has averaged a full window of fixes.
+  says (and, where the sigma was only a guess, down to a floor below 1, one
+  less noisy than guessed); it is applied once it has averaged a full window of
+  fixes.
 """
 
 from __future__ import annotations
@@ -250,11 +252,12 @@ class Gate:
             scale = max(scale, (nis / self.soft * (tr_h + scale * tr_r) - tr_h) / tr_r)
         return GroupTest(nis, self.dof, ratio, scale, True, down)
 
-    def learn(self, nu, hph, r_var: float) -> None:
-        """Feed a fused innovation to the innovation-based R scale estimate."""
+    def learn(self, nu, hph, r_var: float, least: float = 1.0) -> None:
+        """Feed a fused innovation to the innovation-based R scale estimate, held in
+        [``least``, ``r_scale_max``]."""
         k = (sum(v * v for v in nu) - _trace(hph)) / (r_var * len(nu))
         s = (1.0 - self.alpha) * self._estimate + self.alpha * k
-        self._estimate = min(self.r_scale_max, max(1.0, s))
+        self._estimate = min(self.r_scale_max, max(least, s))
         self._count += 1
         # a handful of innovations says little about R: apply the estimate after a full window
         if self._count * self.alpha >= 1.0:

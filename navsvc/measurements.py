@@ -26,12 +26,14 @@ from .types import FixType, GnssFix
 
 @dataclass(frozen=True, slots=True)
 class Group:
-    """Rows ``lo:hi`` of a formed measurement, gated together (``r_var``: their nominal R)."""
+    """Rows ``lo:hi`` of a formed measurement, gated together (``r_var``: their nominal R;
+    ``stated``: whether it is what the source says of itself, not a configured guess)."""
 
     name: str
     lo: int
     hi: int
     r_var: float
+    stated: bool = True
 
 
 @dataclass(slots=True)
@@ -194,11 +196,18 @@ class GnssPosVel:
 
     def groups(self, f: GnssFix, sig_h: float, sig_v: float, sig_vel: float) -> list[Group]:
         """Horizontal position, height and (2-D or 3-D) velocity, each gated on its own."""
-        out = [Group("pos", 0, 2, sig_h * sig_h), Group("hgt", 2, 3, sig_v * sig_v)]
+        out = [Group("pos", 0, 2, sig_h * sig_h, self._stated(f.h_acc_m, f.acc_from_dop)),
+               Group("hgt", 2, 3, sig_v * sig_v, self._stated(f.v_acc_m, f.acc_from_dop))]
         if f.vel_ne is not None:
-            v2 = sig_vel * sig_vel
-            out.append(Group("vel3", 3, 6, v2) if self.uses_vel_d(f) else Group("vel2", 3, 5, v2))
+            v2, said = sig_vel * sig_vel, self._stated(f.vel_acc_m_s, False)
+            out.append(Group("vel3", 3, 6, v2, said) if self.uses_vel_d(f) else Group("vel2", 3, 5, v2, said))
         return out
+
+    def _stated(self, acc: float | None, from_dop: bool) -> bool:
+        """Is a group's sigma the receiver's own accuracy (or one set on purpose, with
+        ``receiver_accuracy`` off), rather than the default taken for one it did not give or
+        one made from its DOP?"""
+        return not self._cfg.receiver_accuracy or (acc is not None and acc > 0 and not from_dop)
 
     def uses_vel_d(self, f: GnssFix) -> bool:
         return f.vel_ne is not None and f.vel_d is not None and self._cfg.use_vel_d

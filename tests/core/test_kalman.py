@@ -94,3 +94,17 @@ def test_gate_rejects_outliers_downweights_large_and_learns_noisy_receiver():
     for _ in range(400):
         gate.learn(2.0 * rng.normal(size=3), hph, r_var)
     assert 3.0 < gate.r_scale < 5.0
+
+
+@pytest.mark.parametrize("least, low, high", [(1.0, 1.0, 1.0), (0.1, 0.2, 0.33)])
+def test_a_receiver_quieter_than_its_sigma_shrinks_r_only_down_to_the_least_given(least, low, high):
+    # GIVEN a 2-dof gate and fixes whose innovations have half the sigma R says (a quarter of
+    # its variance)
+    gate = Gate(2, 0.9999, 0.999, window=30, r_scale_max=25)
+    hph, r_var = 1e-4 * np.eye(2), 1.0
+    rng = np.random.default_rng(7)
+    # WHEN they are learnt with a stated sigma (least 1) and with a guessed one (least 0.1)
+    for _ in range(600):
+        gate.learn(0.5 * rng.normal(size=2), hph, r_var, least)
+    # THEN a stated sigma stays the least R believed; a guessed one follows the innovations down
+    assert low <= gate.r_scale <= high

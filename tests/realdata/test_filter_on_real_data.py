@@ -27,9 +27,12 @@ def test_the_car_constraints_halve_the_outage_drift():
     on = _row(ds, True)
     off = _row(ds, True, ["filter.constraints.enabled=false"])
     # THEN the outage ends at most half as far off, inside the filter's own 3 sigma, and GPS is
-    # taken back at once (measured: 4.2 m against 27.7 m)
+    # taken back at once (measured: 2.3 m against 27.7 m)
     assert on["outage_end_median_m"] <= 0.5 * off["outage_end_median_m"]
     assert on["end_inside_3sigma_frac"] == 1.0 and on["reacquire_max_s"] <= 1.0 and on["resets"] == 0
+    # AND its u-blox's fixes, which state no accuracy, are believed as their innovations say, not
+    # at the 2.5 m default held as the least (NIS per dof measured 0.19; 0.055 at the default)
+    assert on["nis_mean_per_dof"] >= 0.15
 
 
 def test_the_walker_aligns_and_comes_back_from_an_outage_without_a_reset():

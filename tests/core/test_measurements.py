@@ -1,0 +1,32 @@
+"""The GNSS measurement's groups: which sigmas are the receiver's and which are guesses."""
+
+import dataclasses
+
+import pytest
+
+from navsvc.error_models import FullModel, Noise
+from navsvc.filter import GpsConfig
+from navsvc.measurements import GnssPosVel
+from navsvc.types import GnssFix
+
+NOISE = Noise(2e-3, 2e-4, 5e-3, 300.0, 2e-4, 300.0)
+FIX = GnssFix(1_000_000, 3, 0.7, 0.2, 100.0, (1.0, 0.0), None, 1.5, 3.0, 0.2, 12)
+
+
+def _stated(fix: GnssFix, **gps) -> dict[str, bool]:
+    meas = GnssPosVel(FullModel(NOISE), dataclasses.replace(GpsConfig(), **gps))
+    return {g.name: g.stated for g in meas.groups(fix, *meas.sigmas(fix))}
+
+
+@pytest.mark.parametrize("fix, gps, want", [
+    (FIX, {}, {"pos": True, "hgt": True, "vel2": True}),
+    # a u-blox that gives no accuracy: the defaults are guesses
+    (dataclasses.replace(FIX, h_acc_m=None, v_acc_m=None, vel_acc_m_s=None), {},
+     {"pos": False, "hgt": False, "vel2": False}),
+    # accuracies made from HDOP/VDOP are guesses too; the speed accuracy was stated
+    (dataclasses.replace(FIX, acc_from_dop=True), {}, {"pos": False, "hgt": False, "vel2": True}),
+    # sigmas set on purpose (a simulator's GPS, receiver_accuracy off) are no guess
+    (dataclasses.replace(FIX, h_acc_m=None), {"receiver_accuracy": False}, {"pos": True, "hgt": True, "vel2": True}),
+])
+def test_a_group_says_whether_its_sigma_is_the_receivers(fix, gps, want):
+    assert _stated(fix, **gps) == want
