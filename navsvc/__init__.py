@@ -62,6 +62,10 @@ cheap (no numba compilation until a Navigator is made).
 
 __version__ = "0.2.0"
 
+from . import jitcache as _jitcache  # noqa: E402  (before any kernel loads: see its docstring)
+
+_jitcache.refresh()
+
 # public name -> module that defines it (imported lazily by __getattr__)
 _PUBLIC = {
     "Navigator": "filter", "FilterConfig": "filter",
