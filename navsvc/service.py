@@ -1080,9 +1080,11 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
                                        or pipe.first_us is not None and silent > max(5.0, duration_s)):
             break
         if chunks and pipe.first_us is not None:
-            nap = naps.nap_s(clock(), pipe.now_us, pipe.next_output_us())
+            before = clock()
+            nap = naps.nap_s(before, pipe.now_us, pipe.next_output_us())
             if nap:
                 sleep(nap)
+                naps.woke(max(0.0, clock() - before - nap))
 
 
 def decimal_year(date: str) -> float:

@@ -64,3 +64,16 @@ def test_margin_zero_never_naps():
     c = Coalescer(0.0)
     wall, t = paced(c)
     assert c.nap_s(wall, t, t + 20_000) == 0.0
+
+
+def test_late_wake_ups_end_the_naps_earlier_and_are_forgotten_slowly():
+    # GIVEN naps that ended 4 ms late (a loaded machine's wake-up)
+    c = Coalescer(0.003)
+    wall, t = paced(c)
+    c.woke(0.004)
+    # THEN the next nap ends the margin plus that lateness before the output's frame
+    assert c.nap_s(wall, t, t + 20_000) == pytest.approx(0.013)
+    # AND after 100 on-time naps half of it is still allowed for
+    for _ in range(100):
+        c.woke(0.0)
+    assert c.nap_s(wall, t, t + 20_000) == pytest.approx(0.015)
