@@ -42,3 +42,10 @@ def test_a_package_that_cannot_be_written_is_left_alone(tmp_path):
     (pkg / "__pycache__").rmdir()
     (pkg / "__pycache__").write_text("not a folder")  # the stamp cannot be written
     assert jitcache.refresh(pkg) is False
+
+
+def test_every_module_with_a_kernel_is_stamped():
+    # a kernel module left out of SOURCES would bring back the stale-cache fault for its callers
+    with_kernels = {str(p.relative_to(jitcache.PACKAGE)) for p in jitcache.PACKAGE.rglob("*.py")
+                    if "njit" in p.read_text() and p.name != "jitcache.py"}
+    assert with_kernels <= set(jitcache.SOURCES)
