@@ -327,6 +327,9 @@ def time_fit(track: Track, reference: Track, epochs_us: np.ndarray) -> tuple[flo
     return None if best is None or abs(best[0]) * 1e3 >= TIME_FIT_US else best
 
 
+_NIS_ROWS = ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e")  # the innovations GPS_RAW_INT can give
+
+
 def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[str] = ()) -> dict:
     nan = None
     row = {"dataset": ds.name, "vehicle": ds.vehicle,
@@ -386,6 +389,10 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
     # neither tested nor fused, so it is left out
     nis = [n * n / s for r in run.reports if r.outcome in _INNOVATED
            for n, s in zip(r.innovation[:5], r.innovation_var[:5]) if s > 0]
+    # the same per innovation row: which of them sits off 1 (a mean alone hides it)
+    by_row = {name: [r.innovation[i] ** 2 / r.innovation_var[i] for r in run.reports
+                     if r.outcome in _INNOVATED and len(r.innovation) > i and r.innovation_var[i] > 0]
+              for i, name in enumerate(_NIS_ROWS)}
     row.update({
         "h_rms_aided_m": h_rms,
         "peer_h_rms_aided_m": peer_rms,
@@ -398,6 +405,7 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "resets_after_time_jump": sum(r.outcome == FixOutcome.RESET and "time jump" in r.reason for r in run.reports),
         "good_fixes_rejected_frac": rejected / offered if offered else nan,
         "nis_mean_per_dof": float(np.mean(nis)) if nis else nan,
+        "nis_mean_by_row": {k: float(np.mean(v)) if v else nan for k, v in by_row.items()},
         "n_ref": n_ref,
         "reference": ds.reference_name,
         "peer": ds.peer_name,

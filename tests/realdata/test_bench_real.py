@@ -126,6 +126,9 @@ def test_scores_of_a_known_run():
     assert row["good_fixes_rejected_frac"] == pytest.approx(1 / len(reports))
     # nu^2/S over the five innovations GPS_RAW_INT can give: 1/5 per fused fix, 4/5 for the rejected one
     assert row["nis_mean_per_dof"] == pytest.approx((len(fused) * 0.2 + 0.8) / len(reports))
+    # AND per row: all of it on the north position (1 per fused fix, 4 for the rejected one)
+    assert row["nis_mean_by_row"] == pytest.approx(
+        {"pos_n": (len(fused) + 4.0) / len(reports), "pos_e": 0.0, "pos_d": 0.0, "vel_n": 0.0, "vel_e": 0.0})
 
 
 def test_registry_and_the_ardupilot_entry():
