@@ -1038,22 +1038,25 @@ LINK_REJECTIONS = ("socket_drops",)
 
 def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,
           clock, vehicle, peers, naps: Coalescer, sleep) -> None:
-    """The loop on a link: every chunk stamped with its receive time, the vehicle client's
-    requests, the peers' requests answered, and health by the wall clock while the vehicle is
-    silent. Between outputs it naps and reads what came meanwhile together (a frame read after
-    a nap is stamped when it is read)."""
+    """The loop on a link: every chunk stamped with its receive time (the kernel's, where the
+    link gives it on this loop's clock; else when it was read), the vehicle client's requests,
+    the peers' requests answered, and health by the wall clock while the vehicle is silent.
+    Between outputs it naps and reads what came meanwhile together."""
     start = last_flush = last_data = clock()
     samples = -1
     datagrams = getattr(link, "datagrams", False)
     name = link.name
+    # a link's receive times are time.monotonic's: a loop on another clock (a test's) keeps its own
+    kernel_times = clock is time.monotonic and hasattr(link, "rx_times")
     if logger is not None:
         logger.defer()  # the log's chunk closes wait until what a frame caused has been sent
     while not stop.requested and not link.eof:
         chunks = link.recv(0.02 if peers else 0.1)
         now = clock()
         rx_us = int(now * 1e6)
-        for chunk in chunks:
-            pipe.feed(chunk, name, rx_us)
+        stamps = link.rx_times if kernel_times and len(link.rx_times) == len(chunks) else None
+        for i, chunk in enumerate(chunks):
+            pipe.feed(chunk, name, rx_us if stamps is None else int(stamps[i] * 1e6))
             if datagrams:
                 # a datagram is whole: its tail is garbage, never the start of the next one's frame
                 pipe.decoder.flush(name)

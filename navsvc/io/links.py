@@ -13,6 +13,7 @@ import errno
 import os
 import select
 import socket
+import struct
 import time
 from collections import Counter, deque
 from typing import Iterable, Protocol, runtime_checkable
@@ -127,6 +128,12 @@ _KINDS = ("udp", "udpin", "udpout", "tcp", "tcpin")
 # buffer (a uint32 in ancillary data); Python's socket module does not name it
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if os.uname().sysname == "Linux" else None)
 _OVFL_SPACE = socket.CMSG_SPACE(4) if hasattr(socket, "CMSG_SPACE") else 0
+# and SO_TIMESTAMPNS the kernel's receive time of each datagram (a timespec, CLOCK_REALTIME): a
+# frame left in the buffer during a nap, or read late on a loaded machine, keeps the time it came.
+# Its number is 35 on Linux's generic ABI (x86, Arm), which Python does not name either.
+_SO_TIMESTAMPNS = 35 if os.uname().sysname == "Linux" and os.uname().machine in ("x86_64", "aarch64") else None
+_TS = struct.Struct("@qq")
+_TS_SPACE = socket.CMSG_SPACE(_TS.size) if hasattr(socket, "CMSG_SPACE") else 0
 
 
 class MavlinkLink:
@@ -165,6 +172,10 @@ class MavlinkLink:
         self._next_retry = 0.0
         self.closed = False
         self._ovfl = False  # the socket reports its drops (SO_RXQ_OVFL)
+        self._stamped = False  # and its datagrams' receive times (SO_TIMESTAMPNS)
+        # the receive time of each chunk the last recv returned, on time.monotonic's clock (s);
+        # empty where the link cannot tell (serial, TCP): the caller's own clock then
+        self.rx_times: list[float] = []
         kind, _, rest = connection.partition(":")
         if rest and kind.isalpha() and kind not in _KINDS:
             raise ConnectionStringError(f"{connection}: unsupported connection type {kind!r} "
@@ -209,6 +220,12 @@ class MavlinkLink:
                 self._ovfl = True
             except OSError:
                 self._ovfl = False
+        if s.type == socket.SOCK_DGRAM and _SO_TIMESTAMPNS is not None and self._ovfl:
+            try:
+                s.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self._stamped = True
+            except OSError:
+                self._stamped = False
 
     def _open_udpin(self, host: str, port: int) -> None:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -291,7 +308,9 @@ class MavlinkLink:
         return [s.fileno() for s in (self._sock, self._listen) if s is not None]
 
     def recv(self, timeout_s: float = 0.0) -> list[bytes]:
-        """The chunks that arrived, waiting at most ``timeout_s`` for the first."""
+        """The chunks that arrived, waiting at most ``timeout_s`` for the first (their receive
+        times in :attr:`rx_times`, where the link knows them)."""
+        self.rx_times = []
         if self.closed:
             return []
         if self._sock is None and self._serial is None:
@@ -326,15 +345,28 @@ class MavlinkLink:
                 out.append(bytes(data))
             return out
         s = self._sock
+        stamped = self._stamped
+        if stamped:
+            # the kernel's times are the wall clock's; the loop's are time.monotonic's
+            wall_minus_mono = time.time() - time.monotonic()
+        space = _OVFL_SPACE + (_TS_SPACE if stamped else 0)
         while len(out) < _MAX_CHUNKS:
             try:
                 if kind in ("udpin", "udpout"):
                     if self._ovfl:
-                        data, anc, _flags, addr = s.recvmsg(_UDP_MAX, _OVFL_SPACE)
+                        data, anc, _flags, addr = s.recvmsg(_UDP_MAX, space)
+                        rx = None
                         for level, typ, cdata in anc:
-                            if level == socket.SOL_SOCKET and typ == _SO_RXQ_OVFL and len(cdata) >= 4:
+                            if level != socket.SOL_SOCKET:
+                                continue
+                            if typ == _SO_RXQ_OVFL and len(cdata) >= 4:
                                 # the kernel's running total for this socket
                                 self.counts["socket_drops"] = int.from_bytes(cdata[:4], "little")
+                            elif typ == _SO_TIMESTAMPNS and len(cdata) >= _TS.size:
+                                sec, nsec = _TS.unpack_from(cdata)
+                                rx = sec + nsec * 1e-9 - wall_minus_mono
+                        if stamped:
+                            self.rx_times.append(time.monotonic() if rx is None else rx)
                     else:
                         data, addr = s.recvfrom(_UDP_MAX)
                     if kind == "udpin":

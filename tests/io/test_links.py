@@ -112,6 +112,29 @@ def test_udp_loopback_both_ways_through_the_codec():
 
 
 @needs_sockets
+@pytest.mark.skipif(os.uname().sysname != "Linux" or os.uname().machine not in ("x86_64", "aarch64"),
+                    reason="SO_TIMESTAMPNS's number is known for Linux's generic ABI only")
+def test_datagrams_read_late_keep_the_time_they_came():
+    # GIVEN three datagrams 20 ms apart, read together 60 ms after the last (a nap, a loaded machine)
+    with MavlinkLink("udpin:127.0.0.1:0") as server:
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sent = []
+        for f in imu_frames(3):
+            sent.append(time.monotonic())
+            tx.sendto(f, ("127.0.0.1", server.local_port))
+            time.sleep(0.02)
+        time.sleep(0.04)
+        read = time.monotonic()
+        chunks = recv_until(server, n_chunks=3)
+        tx.close()
+        # THEN each has the kernel's receive time on time.monotonic's clock, not the read's
+        assert len(chunks) == 3 and len(server.rx_times) == 3
+        for s, r in zip(sent, server.rx_times):
+            assert s <= r + 1e-4 and r - s < 0.01
+        assert read - server.rx_times[-1] > 0.03
+
+
+@needs_sockets
 def test_udp_source_that_disappears_and_comes_back():
     (f,) = imu_frames(1)
     with MavlinkLink("udpin:127.0.0.1:0") as server:
