@@ -205,8 +205,9 @@ class CodecConfig:
     coalesce_margin_ms: float = param(3.0, unit="ms", lo=0.0, hi=50.0,
                                       doc="live links: between outputs, sleep and read the frames that came "
                                           "meanwhile together, waking this long before the next output's frame "
-                                          "should arrive (less CPU; on a loaded machine a late wake-up delays "
-                                          "that output; 0 = wake for every frame)")
+                                          "should arrive, plus the recent worst lateness of a wake-up (less "
+                                          "CPU; on a loaded machine a wake-up later than that delays the "
+                                          "output; 0 = wake for every frame)")
     read_params: bool = param(True, doc="live links: read the vehicle's GPS lag, antenna and IMU positions "
                                         "(PARAM_REQUEST_READ) and use them from alignment on; a setting of "
                                         "yours (--set, --config) wins")
