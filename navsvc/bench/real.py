@@ -385,14 +385,13 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         reacq.append((after[0] - b) * 1e-6 if after else math.inf)
     offered = len(run.reports)
     rejected = sum(r.outcome == FixOutcome.REJECTED for r in run.reports)
-    # GPS_RAW_INT has no vertical velocity: a report's sixth innovation (INS vel D minus 0) was
-    # neither tested nor fused, so it is left out
-    nis = [n * n / s for r in run.reports if r.outcome in _INNOVATED
-           for n, s in zip(r.innovation[:5], r.innovation_var[:5]) if s > 0]
-    # the same per innovation row: which of them sits off 1 (a mean alone hides it)
+    # nu^2 / S per innovation row (a mean over all of them alone hides which sits off 1); GPS_RAW_INT
+    # has no vertical velocity: a report's sixth innovation (INS vel D minus 0) was neither tested
+    # nor fused, so it is left out
     by_row = {name: [r.innovation[i] ** 2 / r.innovation_var[i] for r in run.reports
                      if r.outcome in _INNOVATED and len(r.innovation) > i and r.innovation_var[i] > 0]
               for i, name in enumerate(_NIS_ROWS)}
+    nis = [v for values in by_row.values() for v in values]
     row.update({
         "h_rms_aided_m": h_rms,
         "peer_h_rms_aided_m": peer_rms,
