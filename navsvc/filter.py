@@ -939,7 +939,8 @@ class Navigator:
                 reason += "; velocity rejected"
         elif verdict is Verdict.RESET:
             outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % ctl.rejected_for_s(f.time_us)
-            self._reset(f, fm.nu, sig_h, sig_v, sig_vel, vel_passed is False, reason, True)
+            self._reset(f, fm.nu, sig_h, sig_v, sig_vel, vel_passed is False, reason, True,
+                        ctl.height_drift(nu_l, f.time_us))
         else:
             self.fixes_rejected += 1
             outcome, reason = FixOutcome.REJECTED, "position failed the gate" + (
@@ -1239,11 +1240,29 @@ class Navigator:
         return self._report(f.time_us, FixOutcome.RESET, reason)
 
     def _reset(self, f: GnssFix, nu, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool, reason: str,
-               suspect: bool) -> None:
+               suspect: bool, height_drift: float | None = None) -> None:
         """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET event
-        (``suspect``: one the fixes' rejection forced, which counts against the IMU)."""
+        (``suspect``: one the fixes' rejection forced, which counts against the IMU).
+
+        A fix without a vertical velocity (GPS_RAW_INT has none) gives the horizontal one only.
+        Where the rejected run's height drifted (``height_drift``, m/s), that drift is the
+        vertical velocity's error, and is taken out; else a car or a walker is taken as not
+        climbing, and another vehicle keeps its INS's. A zero put into a climbing copter had its
+        height run away, rejected, reset and running away again every ``gate.reset_after_s``
+        (ArduPilot SITL with its GPS lag not told: 100 s of 140 lost); its INS's velocity made
+        as unsure as the horizontal one was wrong followed the climb's late fixes (12 % of them
+        rejected, against 2 % kept as it was)."""
         self._doubt_attitude()
-        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_too)
+        has_vd = self._gnss_fix.uses_vel_d(f)
+        vel_rows = (3 if has_vd else 2) if vel_too else 0
+        vd, kf, i_vd = None, self.kf, self._vel_idx[2]
+        if not has_vd and height_drift is not None:
+            secs = self.gnss.rejected_for_s(f.time_us)
+            # two fixes' noise over the run, and half the drift for one that was not steady
+            vd = (height_drift, math.hypot(math.sqrt(2.0) * sig_v / secs, 0.5 * height_drift))
+        elif not has_vd and vel_too and self.vehicle in ("car", "pedestrian"):
+            vd = (nu[5] + kf.x[i_vd], sig_vel)  # the INS's vertical velocity against 0
+        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_rows, vd)
         self.gnss.forget()
         self._last_fused_us = f.time_us
         self.mode = NavMode.AIDED
@@ -1266,16 +1285,23 @@ class Navigator:
             kf.P[:, i] = 0.0
             kf.P[i, i] = var
 
-    def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_too: bool) -> None:
-        """Put the GPS position (and velocity) into the error state with the fix's own covariance."""
+    def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_rows: int, vd: tuple | None = None) -> None:
+        """Put the GPS position (and the first ``vel_rows`` of its velocity) into the error state
+        with the fix's own covariance; ``vd``: (value, 1-sigma) of the vertical velocity error
+        where the fix has none."""
         kf = self.kf
         idx = list(self._pos_idx)
         sig = [sig_h, sig_h, sig_v]
         vals = list(nu[0:3] + kf.x[idx])  # y = nu + H x: the measured INS-minus-GPS difference
-        if vel_too:
-            idx += self._vel_idx
-            sig += [sig_vel] * 3
-            vals += list(nu[3:6] + kf.x[self._vel_idx])
+        if vel_rows:
+            vel = self._vel_idx[:vel_rows]
+            idx += vel
+            sig += [sig_vel] * vel_rows
+            vals += list(nu[3:3 + vel_rows] + kf.x[vel])
+        if vd is not None and vel_rows < 3:
+            idx.append(self._vel_idx[2])
+            sig.append(vd[1])
+            vals.append(vd[0])
         kf.P[idx, :] = 0.0
         kf.P[:, idx] = 0.0
         for i, s, v in zip(idx, sig, vals):

@@ -50,7 +50,7 @@ class GnssControl:
                       "vel3": Gate(3, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max)}
         self._guessed_min = g.r_scale_min_guessed
         self.reject_since_us: int | None = None
-        self._reject_nu = (0.0, 0.0, 0.0, 0.0)  # horizontal position, velocity innovations then
+        self._reject_nu = (0.0, 0.0, 0.0, 0.0, 0.0)  # position N, E, D and velocity N, E innovations then
         self.vel_reject_since_us: int | None = None
         self.jump_us: int | None = None  # the length of a time jump not yet followed by a fix
         self._suspect_resets: collections.deque = collections.deque()  # times of recent forced resets
@@ -117,7 +117,7 @@ class GnssControl:
         if t0 is None or t_us - t0 < min_s * 1e6:
             return False
         secs = (t_us - t0) * 1e-6
-        n0, e0, vn0, ve0 = self._reject_nu
+        n0, e0, _d0, vn0, ve0 = self._reject_nu
         vn, ve = 0.5 * (vn0 + nu[3]), 0.5 * (ve0 + nu[4])
         off = math.hypot(nu[0] - n0 - vn * secs, nu[1] - e0 - ve * secs)
         return off <= 0.5 * math.hypot(vn, ve) * secs + 1.5 * sig_h
@@ -129,7 +129,7 @@ class GnssControl:
             return Verdict.FUSED
         if self.reject_since_us is None:
             self.reject_since_us = t_us
-            self._reject_nu = (nu_l[0], nu_l[1], nu_l[3], nu_l[4])
+            self._reject_nu = (nu_l[0], nu_l[1], nu_l[2], nu_l[3], nu_l[4])
             return Verdict.GLITCH
         if t_us - self.reject_since_us >= self.cfg.reset_after_s * 1e6:
             return Verdict.RESET
@@ -137,6 +137,15 @@ class GnssControl:
 
     def rejected_for_s(self, t_us: int) -> float:
         return (t_us - self.reject_since_us) * 1e-6
+
+    def height_drift(self, nu_l: list, t_us: int) -> float | None:
+        """How fast the height innovation moved (m/s, down) since the position was first
+        rejected: the INS's vertical velocity error over that run, which a fix without a
+        vertical velocity does not show otherwise (None under a second of rejections)."""
+        t0 = self.reject_since_us
+        if t0 is None or t_us - t0 < 1_000_000:
+            return None
+        return (nu_l[2] - self._reject_nu[2]) / ((t_us - t0) * 1e-6)
 
     def forget(self) -> None:
         """The INS was reset to GPS: no rejection runs on."""

@@ -390,6 +390,25 @@ def test_a_reset_after_rejections_also_relearns_the_attitude():
     assert horizontal(pe[t > 60 * S]).max() < 1.0
 
 
+def test_a_height_run_away_with_no_gps_vertical_velocity_is_reset_once_for_good():
+    # GIVEN fixes without a vertical velocity (GPS_RAW_INT's), their height good to 0.1 m, and
+    # 0.5 s of a 4 m/s^2 vertical force error at 30 s: 2 m/s of vertical velocity error, the
+    # height rejected from then on while the horizontal velocity passes
+    run = truthgen.generate(duration_s=150.0, seed=7, pos_sigma=0.1, alt_sigma=0.1, vel_sigma=0.03)
+    fixes = [dataclasses.replace(f, vel_d=None) for f in run.fixes]
+    imu = [s if not 3000 <= k < 3050 else dataclasses.replace(s, accel_b=(s.accel_b[0], s.accel_b[1],
+                                                                        s.accel_b[2] + 4.0))
+           for k, s in enumerate(run.imu)]
+    # WHEN the navigator flies it
+    nav, sols, reps, _ = fly(run, fixes, imu)
+    # THEN the reset after gate.reset_after_s takes the height's drift over the rejected run out
+    # of the vertical velocity too, and the height stays right (before: the velocity left as it
+    # was, a reset every 20 s, 4 of them, 20-40 m off in between)
+    assert nav.resets == 1
+    t, pe, _ = truthgen.errors(sols, run)
+    assert np.abs(pe[t > 55 * S, 2]).max() < 0.5
+
+
 def test_a_force_error_that_locks_the_velocity_out_ends_in_a_reset_within_seconds():
     # GIVEN 0.5 s of a 5 m/s^2 force error at 30 s (an accelerometer clipping, say): 2.5 m/s of
     # velocity error, so that the GPS velocity fails the gate, and the position after it

@@ -77,3 +77,17 @@ def test_on_arducopters_sphere_the_simulated_fixes_agree_with_their_velocity():
     # sphere it goes (measured -0.5 cm)
     assert along_track_innovation([]) > 0.03
     assert abs(along_track_innovation(["filter.earth_radius_m=6378100"])) < 0.01
+
+
+def test_a_vehicle_that_does_not_tell_its_gps_lag_is_followed_through_its_climbs():
+    # GIVEN ArduPilot SITL 00000002 (GPS 200 ms late) with that lag not told (gps.latency_s 0:
+    # what a vehicle whose parameters do not say gets), so that the climb after take-off fails
+    # the velocity gate and resets the INS before the lag is learnt
+    ds = _dataset("ardupilot-00000002")
+    full = _row(ds, False, ["filter.gps.latency_s=0"])
+    # THEN that reset takes the horizontal velocity only (GPS_RAW_INT has no vertical one: a zero
+    # put in for it sent the height away, rejected and reset every 20 s for 100 s, 94 % of the
+    # fixes rejected, 0.57 m RMS, EKF3 0.19 m), and the flight is followed from then on
+    # (measured: 1.9 % rejected, one reset, 0.118 m against EKF3's 0.406 m)
+    assert full["good_fixes_rejected_frac"] <= 0.05 and full["resets"] <= 1
+    assert full["h_rms_aided_m"] <= 0.5 * full["peer_h_rms_aided_m"]
