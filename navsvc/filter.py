@@ -302,6 +302,10 @@ _NAN3 = (math.nan, math.nan, math.nan)
 LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
 LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
 LATENCY_CLEAR = 1.1  # ... and only where the latency in use fits this much worse
+# fixes learn the latency only this long after GPS came back from an outage: while the INS
+# converges its velocity moves with the corrections, not the vehicle (ArduPilot 00000004 after a
+# 20 s outage: 220 -> 100 ms, lag 203)
+LATENCY_QUIET_US = 10_000_000
 _ZERO3 = np.zeros(3)
 
 
@@ -391,6 +395,7 @@ class Navigator:
         self._backward = 0
         self._last_fix_us: int | None = None
         self._back_us = 0  # the first fix after the last outage
+        self._outage_end_us = -LATENCY_QUIET_US  # the same, not counting the first of all
         self._last_fused_us: int | None = None
         self._last_cov_us = 0
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
@@ -569,6 +574,8 @@ class Navigator:
             return self._report(f.time_us, FixOutcome.SKIPPED, why)
         if self._last_fix_us is None or f.time_us - self._last_fix_us > self._timeout_us:
             self._back_us = f.time_us  # fixes come again after an outage (or the first of all)
+            if self._last_fix_us is not None:
+                self._outage_end_us = f.time_us
         self._last_fix_us = f.time_us
         if self.origin is None:
             self.origin = (f.lat_rad, f.lon_rad, f.alt_m)
@@ -862,8 +869,8 @@ class Navigator:
         y, H = meas.rows(ins, st, f, self._last_gyro)
         self._bound_receiver_error(f)
         has_vel = f.vel_ne is not None
-        if self._latency is not None and self.mode == NavMode.AIDED:
-            self._learn_latency(f)
+        learn_latency = self._latency is not None and self.mode == NavMode.AIDED \
+            and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
         if has_vel:
             self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
         sig_h, sig_v, sig_vel = meas.sigmas(f)
@@ -949,6 +956,8 @@ class Navigator:
                 self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
             elif self.mode == NavMode.AIDED:
                 self._enter_prediction(t, None, "GPS position rejected")
+        if learn_latency:  # after the update: a new latency applies from the next fix, formed with it
+            self._learn_latency(f)
         if not self._cascade:
             self._feedback()
         self._refresh_outputs()
@@ -1023,7 +1032,13 @@ class Navigator:
         if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
                 or est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR:
             return
-        meas.latency_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
+        new_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
+        # the INS was pulled towards fixes taken as of the old time: its position is off by up to
+        # its velocity times the change, along the track (in a 2 m/s climb, 0.4 m for 0.19 s:
+        # with P as it was, rejected for 20 s, then reset)
+        off = np.asarray(self.ins.vel_n) * ((new_us - meas.latency_us) * 1e-6)
+        self.kf.P[np.ix_(self._pos_idx, self._pos_idx)] += np.outer(off, off)
+        meas.latency_us = new_us
         self.gps_latency_estimated_s = meas.latency_us * 1e-6
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                      "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)))

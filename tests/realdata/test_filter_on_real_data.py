@@ -91,3 +91,19 @@ def test_a_vehicle_that_does_not_tell_its_gps_lag_is_followed_through_its_climbs
     # (measured: 1.9 % rejected, one reset, 0.118 m against EKF3's 0.406 m)
     assert full["good_fixes_rejected_frac"] <= 0.05 and full["resets"] <= 1
     assert full["h_rms_aided_m"] <= 0.5 * full["peer_h_rms_aided_m"]
+
+
+def test_a_gps_lag_learnt_in_flight_neither_locks_the_height_out_nor_is_unlearnt_after_an_outage():
+    # GIVEN ArduPilot SITL 00000001 and 00000004 with their GPS lag (200 ms) not told
+    # WHEN the lag is learnt in the climb (0 -> 190 ms on 00000001), the INS having followed the
+    # fixes taken as of the old time, and on 00000004 GPS comes back after a 20 s outage
+    one = _row(_dataset("ardupilot-00000001"), False, ["filter.gps.latency_s=0"])
+    four = _row(_dataset("ardupilot-00000004"), True, ["filter.gps.latency_s=0"])
+    # THEN the height, 0.4 m off at the new lag in a 2 m/s climb, is taken back, not rejected
+    # for 20 s into a reset (P widened along the track by the change: measured 0.2 % of the fixes
+    # rejected, no reset, 0.055 m; before 10 % rejected, a reset); and the fixes that converge
+    # the INS after the outage do not teach the lag (they had it at 100 ms: 0.71 m RMS; now 0.185
+    # m, EKF3 0.49 m)
+    assert one["good_fixes_rejected_frac"] <= 0.01 and one["resets"] == 0
+    assert one["h_rms_aided_m"] <= 0.5 * one["peer_h_rms_aided_m"]
+    assert four["h_rms_aided_m"] <= 0.5 * four["peer_h_rms_aided_m"]
