@@ -2,6 +2,7 @@
 navsvc runs with its output there, THEN MAVProxy detects the component, shows its STATUSTEXT, and
 forwards the origin navsvc sends when asked through it)."""
 
+import math
 import shutil
 import socket
 import subprocess
@@ -67,3 +68,47 @@ def test_mavproxy_sees_the_component_its_statustext_and_the_origin_on_request(tm
         gcs.close()
     assert "Detected vehicle 1:197" in out
     assert "AP: aligned" in out  # MAVProxy's console shows our STATUSTEXT
+
+
+def test_the_emitter_through_mavproxy_is_navigated(tmp_path):
+    # GIVEN the emitter as a vehicle whose link MAVProxy holds (its master), MAVProxy forwarding
+    # the vehicle's stream to navsvc, with its own GCS heartbeats and stream requests in it
+    vehicle, to_nav, to_gcs = _port(), _port(), _port()
+    exe = shutil.which("mavproxy.py") or pytest.skip("mavproxy.py not on PATH")
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{to_gcs}", dialect="common", source_system=255,
+                                     source_component=190)
+    mp = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{vehicle}", f"--out=udpout:127.0.0.1:{to_nav}",
+                           "--non-interactive", "--no-state"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    procs = [mp]
+    try:
+        time.sleep(3.0)  # MAVProxy's start-up
+        procs.append(subprocess.Popen([sys.executable, "-m", "navsvc", "run", "--source", f"udpin:127.0.0.1:{to_nav}",
+                                       "--out", f"udpout:127.0.0.1:{to_gcs}", "--no-log", "--quiet",
+                                       "--duration", "30"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        procs.append(subprocess.Popen([sys.executable, "-m", "navsvc", "sim", "--scenario", "survey", "--duration", "40",
+                                       "--out", f"udpout:127.0.0.1:{vehicle}", "--quiet"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        # WHEN navsvc has run on it for a while
+        positions, aided = [], []
+        end = time.monotonic() + 45
+        while time.monotonic() < end and len(positions) < 50:
+            m = gcs.recv_match(type=["LOCAL_POSITION_NED", "ESTIMATOR_STATUS"], blocking=True, timeout=0.5)
+            if m is None or m.get_srcComponent() != 197:
+                continue
+            if m.get_type() == "LOCAL_POSITION_NED":
+                positions.append(m)
+            elif m.flags & mavutil.mavlink.ESTIMATOR_POS_HORIZ_ABS:
+                aided.append(m)
+        # THEN it aligned on the forwarded stream and sends GPS-aided positions (the survey flies
+        # at some 20 m/s: speed is the check that the forwarded samples are the vehicle's)
+        assert len(positions) >= 50 and aided
+        assert aided[-1].pos_horiz_accuracy < 5.0
+        assert max(math.hypot(p.vx, p.vy) for p in positions) > 5.0
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        mp.communicate(timeout=20)
+        for p in procs[1:]:
+            p.wait(10)
+        gcs.close()
