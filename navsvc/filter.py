@@ -138,6 +138,10 @@ class GpsConfig:
                                doc="the same for an RTK fixed solution (fix type 6)")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
+    time_sigma_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,
+                                doc="1-sigma of a fix's time once the latency is taken off (its jitter, an error "
+                                    "in the latency): R grows along the track by the speed times it, and the "
+                                    "velocity's by the acceleration times it (0: the times are exact)")
     estimate_latency: bool = param(True, doc="with latency_s 0 (not told), estimate it online (0-0.5 s) from the "
                                              "GPS velocity against the INS's, and use it once settled")
 
@@ -302,6 +306,12 @@ _NAN3 = (math.nan, math.nan, math.nan)
 LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
 LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
 LATENCY_CLEAR = 1.1  # ... and only where the latency in use fits this much worse
+TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its velocity change over this
+# the latency's own uncertainty in that R where gps.time_sigma_s says the fix times matter: before
+# any estimate, that of one anywhere in 0-0.5 s with 0 in use (RMS 0.5 / sqrt 3); once learnt,
+# the spread measured on the ArduPilot SITL logs (170-220 ms learnt where the fixes are 203 ms late)
+LATENCY_UNKNOWN_SIGMA_S = 0.29
+LATENCY_LEARNT_SIGMA_S = 0.03
 # fixes learn the latency only this long after GPS came back from an outage: while the INS
 # converges its velocity moves with the corrections, not the vehicle (ArduPilot 00000004 after a
 # 20 s outage: 220 -> 100 ms, lag 203)
@@ -867,6 +877,8 @@ class Navigator:
         if too_old:
             self.rejected["gnss: older than the INS history"] += 1
         y, H = meas.rows(ins, st, f, self._last_gyro)
+        r_time = meas.timing(st, self._history.at(ins, st[0] - TIMING_SPAN_US)[0], self._latency_sigma()) \
+            if self.config.gps.time_sigma_s > 0.0 else None
         self._bound_receiver_error(f)
         has_vel = f.vel_ne is not None
         learn_latency = self._latency is not None and self.mode == NavMode.AIDED \
@@ -884,21 +896,21 @@ class Navigator:
                 why += ", heading from the GPS course"
             return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False)
         groups = meas.groups(f, sig_h, sig_v, sig_vel)
-        fm, nu_l, hph_l, tests = self._gated(y, H, groups)
+        fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
         pos_ok = tests["pos"].passed and tests["hgt"].passed
         gps_cfg = self.config.gps
         if not pos_ok and ctl.receiver_error_stale(kf, self.model.gps_idx, H, fm.nu, gps_cfg.pos_gm_h_m,
                                                    gps_cfg.pos_gm_v_m, sig_h, sig_v):
             self.rejected["gnss: receiver error states re-initialised"] += 1
             self._forget_receiver_error()
-            fm, nu_l, hph_l, tests = self._gated(y, H, groups)
+            fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
             pos_ok = tests["pos"].passed and tests["hgt"].passed
         widened = False
         since = f.time_us - self._last_fused_us if self._last_fused_us is not None else 0
         # (only where fixes did not come: a glitch, fixes that came and were rejected, is no outage)
         if not pos_ok and self.mode == NavMode.PREDICTION and since > self._timeout_us \
                 and f.time_us - self._back_us <= self._timeout_us:
-            out = self._widen_for_outage(y, H, groups, since)
+            out = self._widen_for_outage(y, H, groups, since, r_time)
             if out is not None:
                 fm, nu_l, hph_l, tests = out
                 pos_ok = widened = True
@@ -923,7 +935,7 @@ class Navigator:
             kf.update_rows(fm.nu, fm.hph, fm.pht, np.array(rows), np.array(r_diag))
             ctl.learn(nu_l, hph_l, groups, tests)
             if self._q_scale is not None and self.mode == NavMode.AIDED and not widened:
-                self._learn_q(nu_l, hph_l, groups, tests)
+                self._learn_q(nu_l, hph_l, groups, tests, r_time)
         # S as the update had it: R with the adaptive (and down-weighting) scale of its group; a
         # row no group holds (the vertical velocity of a 2-D fix) at its nominal sigma
         r_used = [sig_h * sig_h, sig_h * sig_h, sig_v * sig_v] + [sig_vel * sig_vel] * 3
@@ -999,6 +1011,13 @@ class Navigator:
             self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                          "IMU noise at rest: accel %.2g m/s^2/rtHz, gyro %.2g rad/s/rtHz (set: %.2g, %.2g)"
                                          % (measured[0], measured[1], imu.accel_noise, imu.gyro_noise)))
+
+    def _latency_sigma(self) -> float:
+        """How far off the latency in use may be: 0 where it was told, the estimator's spread
+        once it has learnt one, and before that that of one anywhere on its grid."""
+        if self._latency is None:
+            return 0.0
+        return LATENCY_UNKNOWN_SIGMA_S if self.gps_latency_estimated_s is None else LATENCY_LEARNT_SIGMA_S
 
     def _learn_latency(self, f: GnssFix) -> None:
         """The GPS position's step since the last fix against the INS's at the latencies of the
@@ -1180,16 +1199,22 @@ class Navigator:
             kf.update_rows(fm.nu, fm.hph, fm.pht, np.array(rows), np.array(r_diag))
         return bool(rows)
 
-    def _learn_q(self, nu_l: list, hph_l: list, groups, tests) -> None:
-        """Feed the fused, not down-weighted groups of a fix in steady aiding to the adaptive Q."""
+    def _learn_q(self, nu_l: list, hph_l: list, groups, tests, r_time: np.ndarray | None) -> None:
+        """Feed the fused, not down-weighted groups of a fix in steady aiding to the adaptive Q
+        (the timing part of R, which ``hph_l`` holds, moved to R's side)."""
         for g in groups:
             res = tests[g.name]
             if res.passed and not res.downweighted:
                 sub = [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]]
-                if self._q_scale.learn(nu_l[g.lo:g.hi], sub, g.r_var * res.r_scale * (g.hi - g.lo)):
+                r_total = g.r_var * res.r_scale * (g.hi - g.lo)
+                if r_time is not None:
+                    sub = (np.array(sub) - r_time[g.lo:g.hi, g.lo:g.hi]).tolist()
+                    r_total += float(np.trace(r_time[g.lo:g.hi, g.lo:g.hi]))
+                if self._q_scale.learn(nu_l[g.lo:g.hi], sub, r_total):
                     self.model.scale_imu_noise(self._q_scale.scale)
 
-    def _widen_for_outage(self, y: list, H: np.ndarray, groups, since_us: int) -> tuple | None:
+    def _widen_for_outage(self, y: list, H: np.ndarray, groups, since_us: int,
+                          r_time: np.ndarray | None) -> tuple | None:
         """After an outage of ``since_us``: would the fix pass against the INS widened by what an
         unmodelled acceleration error (``gate.outage_accel_m_s2``) can have done over it? If so,
         P keeps that widening (the filter was surer than it should have been) and the gated fix
@@ -1204,15 +1229,16 @@ class Navigator:
             kf.P[i, i] += pos_var
         for i in self._vel_idx:
             kf.P[i, i] += vel_var
-        out = self._gated(y, H, groups)
+        out = self._gated(y, H, groups, r_time)
         if out[3]["pos"].passed and out[3]["hgt"].passed:
             return out
         kf.P[:, :] = saved
         return None
 
-    def _gated(self, y: list, H: np.ndarray, groups) -> tuple:
-        """The measurement formed against the error state, and each group's gate verdict."""
-        fm = Formed.against(y, H, groups, self.kf.x, self.kf.P)
+    def _gated(self, y: list, H: np.ndarray, groups, r_time: np.ndarray | None = None) -> tuple:
+        """The measurement formed against the error state (``r_time``: the fix time's part of
+        R), and each group's gate verdict."""
+        fm = Formed.against(y, H, groups, self.kf.x, self.kf.P, r_time)
         nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
         return fm, nu_l, hph_l, self.gnss.gate(nu_l, hph_l, groups)
 

@@ -45,14 +45,19 @@ class Formed:
     H: np.ndarray
     nu: np.ndarray
     pht: np.ndarray
-    hph: np.ndarray
+    hph: np.ndarray  # H P H^T, plus ``r_more``
     groups: list
+    r_more: np.ndarray | None = None  # a full part of R, beside the groups' diagonal one
 
     @classmethod
-    def against(cls, y: list, H: np.ndarray, groups: list, x: np.ndarray, P: np.ndarray) -> "Formed":
+    def against(cls, y: list, H: np.ndarray, groups: list, x: np.ndarray, P: np.ndarray,
+                r_more: np.ndarray | None = None) -> "Formed":
+        """``r_more`` rides in ``hph``: the gate and the Joseph update see S = H P H^T + R
+        whole, and the kernel takes R's diagonal part alone."""
         nu = np.array(y) - H @ x
         pht = P @ H.T
-        return cls(y, H, nu, pht, H @ pht, groups)
+        hph = H @ pht
+        return cls(y, H, nu, pht, hph if r_more is None else hph + r_more, groups, r_more)
 
 
 class InsHistory:
@@ -163,6 +168,21 @@ class GnssPosVel:
             v = math.sqrt(max(v * v - g.pos_gm_v_m ** 2, 0.0))
         floor = g.rtk_floor_m if f.fix_type == FixType.RTK_FIXED else g.pos_floor_m
         return max(h, floor), max(v, floor), max(s, g.vel_floor_m_s)
+
+    def timing(self, st: tuple, before: tuple, latency_sigma: float = 0.0) -> np.ndarray | None:
+        """The part of R that the fix's time uncertainty (``gps.time_sigma_s``, and
+        ``latency_sigma`` for a latency being learnt) makes: a fix taken ``dt`` from the time
+        it is compared at is off by the velocity times ``dt`` in position and the acceleration
+        times ``dt`` in velocity, one error along the track for all six rows: ``g g^T
+        sigma_t^2``, ``g = (v, a)``, the INS's at the fix's time ``st`` and ``before`` it (a,
+        from the velocity change since). None where the time is taken as exact."""
+        if self._cfg.time_sigma_s <= 0.0:
+            return None
+        sig = math.hypot(self._cfg.time_sigma_s, latency_sigma)
+        span = (st[0] - before[0]) * 1e-6
+        acc = [(a - b) / span for a, b in zip(st[4:7], before[4:7])] if span > 0 else [0.0, 0.0, 0.0]
+        g = np.array([*st[4:7], *acc])
+        return np.outer(g, g) * (sig * sig)
 
     def lever_n(self, mat_nb: np.ndarray) -> np.ndarray | None:
         """The antenna's NED offset from the IMU (None without a lever arm)."""

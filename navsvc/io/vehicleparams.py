@@ -37,13 +37,20 @@ PARAM_NAMES: tuple[str, ...] = (
     *(f"{p}{a}" for pair in _POSITIONS for p in pair for a in _AXES),
 )
 
-# A simulator's GPS with no error: no correlated error states, and its fixes taken at the
-# smallest sigmas believed (gps.rtk_floor_m, gps.vel_floor_m_s) instead of the accuracy it
-# states (ArduPilot SITL's SIM_GPS_ACC, 0.3 m, is a setting). On the shared SITL logs with the
-# stated 0.3 m the filter kept 0.2 m behind its own fixes at 10 m/s (aided 0.13-0.15 m, its
-# output best 20 ms later); at these 0.02-0.035 m. At 0.02 m / 0.015 m/s: 0.10-0.12 m, NIS 4-5.
+# A simulator's GPS with no error: no correlated error states, and its fixes taken at their own
+# error instead of the accuracy it states (ArduPilot SITL's SIM_GPS_ACC, 0.3 m, is a setting; at
+# it the filter kept 0.2 m behind its own fixes at 10 m/s, aided 0.13-0.15 m). Against the SIM
+# truth the shared SITL fixes are 0.5 cm off across the track and 0.1-0.3 cm in hover, and fit
+# best 203.3 ms late where SIM_GPS_LAG_MS says 200, with 0.9 ms of jitter: 1 cm (the INS's own
+# centimetre beside it) and 3.5 ms of fix time (gps.time_sigma_s: R along the track grows with
+# the speed). bench real, against 5 cm and exact times: aided 0.010-0.024 m against
+# 0.018-0.035 m, NIS 0.24-0.39 against 0.10-0.23; outage ends 1.8-4.5 m against 1.2-4.4 m, and
+# 1.3-1.5 % of the fixes rejected after the outages of 01 and 21 (none before).
+# The velocity stays at 3 cm/s: tighter, the ellipsoid's 0.34 % between the fixes' positions
+# and velocities (filter.earth_radius_m) puts NIS 4-10 on the north position.
 SIMULATED_GPS = {"gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0, "gps.receiver_accuracy": False,
-                 "gps.pos_sigma_m": 0.05, "gps.alt_sigma_m": 0.05, "gps.vel_sigma_m_s": 0.03}
+                 "gps.pos_sigma_m": 0.01, "gps.alt_sigma_m": 0.01, "gps.vel_sigma_m_s": 0.03,
+                 "gps.pos_floor_m": 0.01, "gps.rtk_floor_m": 0.01, "gps.time_sigma_s": 0.0035}
 
 SAMPLED_IMU_HZ = 100.0
 SAMPLED_IMU_GYRO_BIAS_SIGMA = 5e-4

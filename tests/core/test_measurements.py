@@ -30,3 +30,22 @@ def _stated(fix: GnssFix, **gps) -> dict[str, bool]:
 ])
 def test_a_group_says_whether_its_sigma_is_the_receivers(fix, gps, want):
     assert _stated(fix, **gps) == want
+
+
+def test_a_fix_times_uncertainty_is_r_along_the_track():
+    # GIVEN the INS at the fix's time at 10 m/s north, 1 m/s down, having gained 2 m/s east in
+    # the 0.1 s before, and a fix time known to 5 ms (and a latency being learnt, to 12 ms)
+    st = (1_000_000, 0.7, 0.2, 100.0, 10.0, 0.0, 1.0)
+    before = (900_000, 0.7, 0.2, 100.1, 10.0, -0.2, 1.0)
+    meas = GnssPosVel(FullModel(NOISE), dataclasses.replace(GpsConfig(), time_sigma_s=0.005))
+    R = meas.timing(st, before, latency_sigma=0.012)
+    # THEN R is one error along the track for all six rows: (v, a) (v, a)^T sigma^2, the two
+    # sigmas added in quadrature (13 ms)
+    g = [10.0, 0.0, 1.0, 0.0, 2.0, 0.0]
+    assert R.shape == (6, 6)
+    for i in range(6):
+        for j in range(6):
+            assert R[i, j] == pytest.approx(g[i] * g[j] * 0.013 ** 2, abs=1e-12)
+    assert R[0, 0] == pytest.approx(0.13 ** 2)  # 13 cm along a 10 m/s track, nothing across it
+    # AND with the default (0) the times are exact: no such part
+    assert GnssPosVel(FullModel(NOISE), GpsConfig()).timing(st, before, 0.012) is None

@@ -104,8 +104,10 @@ def test_parameters_are_read_from_parm(log4):
     assert log4.imu_rate_hz == pytest.approx(25.0, rel=0.01)
     assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2,
                                       "gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0,
-                                      "gps.receiver_accuracy": False, "gps.pos_sigma_m": 0.05,
-                                      "gps.alt_sigma_m": 0.05, "gps.vel_sigma_m_s": 0.03,
+                                      "gps.receiver_accuracy": False, "gps.pos_sigma_m": 0.01,
+                                      "gps.alt_sigma_m": 0.01, "gps.vel_sigma_m_s": 0.03,
+                                      "gps.pos_floor_m": 0.01, "gps.rtk_floor_m": 0.01,
+                                      "gps.time_sigma_s": 0.0035,
                                       "imu.gyro_bias_sigma": 5e-4, "vehicle": "multirotor"}
 
 

@@ -52,12 +52,14 @@ def test_a_simulators_error_free_gps_is_followed_at_its_own_time():
     # GIVEN ArduPilot SITL 00000004 (a noise-free GPS 200 ms late; it states 0.3 m, SIM_GPS_ACC)
     ds = _dataset("ardupilot-00000004")
     full = _row(ds, False)
-    # THEN taken at the floors' sigmas (the log's parameters say it has no error), the solution is
-    # within centimetres of the truth and fits it best at its own time tag (measured 0.018 m,
-    # 0 ms; at the stated 0.3 m: 0.140 m, its output best 15 ms later), a tenth of EKF3's RMS
-    assert full["h_rms_aided_m"] <= 0.05 and full["h_rms_aided_m"] <= 0.15 * full["peer_h_rms_aided_m"]
+    # THEN taken at its own error (the log's parameters say it has none: 1 cm, and 3.5 ms of fix
+    # time, R growing along the track with the speed), the solution is within a centimetre of the
+    # truth and fits it best at its own time tag (measured 0.010 m, 0 ms, NIS 0.26; at 5 cm with
+    # exact times 0.018 m, NIS 0.14; at the stated 0.3 m 0.140 m, its output best 15 ms later),
+    # a fortieth of EKF3's RMS
+    assert full["h_rms_aided_m"] <= 0.015 and full["h_rms_aided_m"] <= 0.05 * full["peer_h_rms_aided_m"]
     assert abs(full["time_fit"]["shift_ms"]) <= 5.0
-    assert full["resets"] == 0
+    assert full["resets"] == 0 and full["nis_mean_per_dof"] >= 0.2
 
 
 def test_on_arducopters_sphere_the_simulated_fixes_agree_with_their_velocity():
@@ -79,12 +81,19 @@ def test_on_arducopters_sphere_the_simulated_fixes_agree_with_their_velocity():
     assert abs(along_track_innovation(["filter.earth_radius_m=6378100"])) < 0.01
 
 
+# fixes believed to 5 cm with no doubt about their time (the SITL logs' settings until 2026-12-22):
+# with the lag not told, what the reset and the lag-learning rules below had to cope with (the
+# logs' own settings now make such fixes as uncertain as the lag being learnt)
+TIGHT_UNTIMED = ["filter.gps.time_sigma_s=0", "filter.gps.pos_sigma_m=0.05", "filter.gps.alt_sigma_m=0.05",
+                 "filter.gps.pos_floor_m=0.05", "filter.gps.rtk_floor_m=0.05"]
+
+
 def test_a_vehicle_that_does_not_tell_its_gps_lag_is_followed_through_its_climbs():
     # GIVEN ArduPilot SITL 00000002 (GPS 200 ms late) with that lag not told (gps.latency_s 0:
     # what a vehicle whose parameters do not say gets), so that the climb after take-off fails
     # the velocity gate and resets the INS before the lag is learnt
     ds = _dataset("ardupilot-00000002")
-    full = _row(ds, False, ["filter.gps.latency_s=0"])
+    full = _row(ds, False, ["filter.gps.latency_s=0", *TIGHT_UNTIMED])
     # THEN that reset takes the horizontal velocity only (GPS_RAW_INT has no vertical one: a zero
     # put in for it sent the height away, rejected and reset every 20 s for 100 s, 94 % of the
     # fixes rejected, 0.57 m RMS, EKF3 0.19 m), and the flight is followed from then on
@@ -97,8 +106,8 @@ def test_a_gps_lag_learnt_in_flight_neither_locks_the_height_out_nor_is_unlearnt
     # GIVEN ArduPilot SITL 00000001 and 00000004 with their GPS lag (200 ms) not told
     # WHEN the lag is learnt in the climb (0 -> 190 ms on 00000001), the INS having followed the
     # fixes taken as of the old time, and on 00000004 GPS comes back after a 20 s outage
-    one = _row(_dataset("ardupilot-00000001"), False, ["filter.gps.latency_s=0"])
-    four = _row(_dataset("ardupilot-00000004"), True, ["filter.gps.latency_s=0"])
+    one = _row(_dataset("ardupilot-00000001"), False, ["filter.gps.latency_s=0", *TIGHT_UNTIMED])
+    four = _row(_dataset("ardupilot-00000004"), True, ["filter.gps.latency_s=0", *TIGHT_UNTIMED])
     # THEN the height, 0.4 m off at the new lag in a 2 m/s climb, is taken back, not rejected
     # for 20 s into a reset (P widened along the track by the change: measured 0.2 % of the fixes
     # rejected, no reset, 0.055 m; before 10 % rejected, a reset); and the fixes that converge
