@@ -147,6 +147,9 @@ class GnssPosVel:
         h[0:3, POS] = np.eye(3)
         h[3:6, VEL] = np.eye(3)
         self._H_base = h @ t
+        h_lag = np.zeros((6, 15))
+        h_lag[0:3, VEL] = np.eye(3)
+        self._H_vel_to_pos = h_lag @ t
         if model.gps_idx:
             self._H_base[0:3, model.gps_idx] -= np.eye(3)
         self._lever = np.array(gps_cfg.lever_arm_b, dtype=float)
@@ -196,6 +199,12 @@ class GnssPosVel:
         y = [(lat - f.lat_rad) * (r_n + alt), (lon - f.lon_rad) * (r_e + alt) * math.cos(lat), -(alt - f.alt_m)]
         v_ins = [vn, ve, vd]
         H = self._H_base
+        age = (ins.time_us - st[0]) * 1e-6
+        if age > 0.0:
+            # the error state is the INS's now, the fix is of its past: dp then = dp now - age dv
+            # (without it, a velocity corrected by a late fix left the position off by that
+            # correction times the lag: 0.18 m after an outage's 0.9 m/s at 200 ms)
+            H = H - age * self._H_vel_to_pos
         if self._has_lever:
             mat_nb = ins.mat_nb()
             arm_n = mat_nb @ self._lever

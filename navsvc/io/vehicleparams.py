@@ -43,9 +43,8 @@ PARAM_NAMES: tuple[str, ...] = (
 # truth the shared SITL fixes are 0.5 cm off across the track and 0.1-0.3 cm in hover, and fit
 # best 203.3 ms late where SIM_GPS_LAG_MS says 200, with 0.9 ms of jitter: 1 cm (the INS's own
 # centimetre beside it) and 3.5 ms of fix time (gps.time_sigma_s: R along the track grows with
-# the speed). bench real, against 5 cm and exact times: aided 0.010-0.024 m against
-# 0.018-0.035 m, NIS 0.24-0.39 against 0.10-0.23; outage ends 1.8-4.5 m against 1.2-4.4 m, and
-# 1.3-1.5 % of the fixes rejected after the outages of 01 and 21 (none before).
+# the speed). bench real, against 5 cm and exact times: aided 0.010-0.019 m against
+# 0.018-0.035 m, NIS 0.18-0.36 against 0.10-0.23; outage ends 1.7-4.3 m against 1.2-4.4 m.
 # The velocity stays at 3 cm/s: tighter, the ellipsoid's 0.34 % between the fixes' positions
 # and velocities (filter.earth_radius_m) puts NIS 4-10 on the north position.
 SIMULATED_GPS = {"gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0, "gps.receiver_accuracy": False,

@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import numpy as np
 import pytest
 
 from navsvc.error_models import FullModel, Noise
@@ -49,3 +50,20 @@ def test_a_fix_times_uncertainty_is_r_along_the_track():
     assert R[0, 0] == pytest.approx(0.13 ** 2)  # 13 cm along a 10 m/s track, nothing across it
     # AND with the default (0) the times are exact: no such part
     assert GnssPosVel(FullModel(NOISE), GpsConfig()).timing(st, before, 0.012) is None
+
+
+def test_a_late_fix_sees_the_error_state_as_it_was_when_the_fix_was_taken():
+    # GIVEN the INS now, 200 ms after the fix's measurement time, and the INS then
+    from navsvc.strapdown import Strapdown
+    meas = GnssPosVel(FullModel(NOISE), GpsConfig())
+    ins = Strapdown(1_200_000, 0.7, 0.2, 100.0, (10.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    then = (1_000_000, 0.7, 0.2, 100.0, 10.0, 0.0, 0.0)
+    # WHEN the fix's rows are formed against the error state, which is the INS's now
+    _, H = meas.rows(ins, then, FIX, (0.0, 0.0, 0.0))
+    _, H_now = meas.rows(ins, (1_200_000, *then[1:]), FIX, (0.0, 0.0, 0.0))
+    # THEN the position rows see the position error then: dp(now) - 0.2 s dv(now) (without it a
+    # velocity the fix corrects left the position off by the correction times the lag), and a
+    # fix of this instant sees it as it is
+    assert H[0:3, 3:6] == pytest.approx(-0.2 * np.eye(3))
+    assert H[0:3, 0:3] == pytest.approx(np.eye(3)) and H[3:6, 3:6] == pytest.approx(np.eye(3))
+    assert H_now[0:3, 3:6] == pytest.approx(np.zeros((3, 3)))

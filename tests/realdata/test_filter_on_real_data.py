@@ -116,3 +116,17 @@ def test_a_gps_lag_learnt_in_flight_neither_locks_the_height_out_nor_is_unlearnt
     assert one["good_fixes_rejected_frac"] <= 0.01 and one["resets"] == 0
     assert one["h_rms_aided_m"] <= 0.5 * one["peer_h_rms_aided_m"]
     assert four["h_rms_aided_m"] <= 0.5 * four["peer_h_rms_aided_m"]
+
+
+def test_the_fixes_after_an_outage_are_taken_at_once():
+    # GIVEN ArduPilot SITL 00000001 and 00000021 with 20 s outages, the fixes 200 ms late and
+    # believed to 1 cm
+    rows = [_row(_dataset(n), True) for n in ("ardupilot-00000001", "ardupilot-00000021")]
+    # THEN after each outage the first fix, which corrects a velocity that drifted by up to
+    # 0.9 m/s, leaves the position where that fix says, and every fix after it is fused: the
+    # error state is the INS's now, the fix of 200 ms before (before the fix's H said so, the
+    # position was left the correction times the lag off, 0.18 m, and 11 fixes were rejected
+    # for 2.2 s: 1.3-1.5 % of them; aided 0.017 / 0.015 m, now 0.010 m)
+    for r in rows:
+        assert r["good_fixes_rejected_frac"] == 0.0 and r["reacquire_max_s"] <= 0.25
+        assert r["h_rms_aided_m"] <= 0.013 and r["end_inside_3sigma_frac"] == 1.0
