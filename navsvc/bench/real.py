@@ -51,7 +51,7 @@ def data_folder() -> Path:
 
 KEYS = ("dataset", "vehicle", "outage_s", "h_rms_aided_m", "peer_h_rms_aided_m", "outage_end_median_m",
         "outage_end_max_m", "end_inside_3sigma_frac", "reacquire_max_s", "resets", "good_fixes_rejected_frac",
-        "nis_mean_per_dof")
+        "nis_mean_per_dof", "peer_nis_mean_per_dof")
 SETTLE_S = 10.0  # after alignment, not scored
 OUTAGE_S, OUTAGE_EVERY_S, OUTAGE_FIRST_S, OUTAGE_AFTER_S = 20.0, 60.0, 60.0, 10.0
 _MAV_TYPE = {"copter": 2, "car": 10, "pedestrian": 0}  # MAV_TYPE_QUADROTOR, GROUND_ROVER, GENERIC
@@ -75,6 +75,7 @@ class Dataset:
     notes: list[str] = field(default_factory=list)
     counts: dict = field(default_factory=dict)  # bad rows of the reader, by reason
     speed: list = field(default_factory=list)  # wheel speeds (SpeedSample), sent as WHEEL_DISTANCE
+    peer_nis: dict | None = None  # the peer's own GPS NIS per dof, by what it tests and "all", as it flew
 
     @property
     def start_us(self) -> int:
@@ -112,9 +113,10 @@ def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str):
         if not truth and not peer:
             raise InputError(f"{path}: neither truth nor the autopilot's estimate to score against")
         if truth:
+            # the ULog reader reads no EKF2 test ratios (this log's are too few and partly unfilled)
             return Dataset(name, "copter", imu, gnss, track_of(truth), "SIM truth",
                            track_of(peer) if peer else None, peer[0].source if peer else None,
-                           settings, [note], counts)
+                           settings, [note], counts, peer_nis=getattr(log, "ekf_nis", None) if peer else None)
         return Dataset(name, "copter", imu, gnss, track_of(peer), f"{peer[0].source} (no truth in the log)",
                        None, None, settings, [note], counts)
     return load
@@ -405,6 +407,10 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "good_fixes_rejected_frac": rejected / offered if offered else nan,
         "nis_mean_per_dof": float(np.mean(nis)) if nis else nan,
         "nis_mean_by_row": {k: float(np.mean(v)) if v else nan for k, v in by_row.items()},
+        # the autopilot had every fix: its consistency is beside the all-GPS row only
+        "peer_nis_mean_per_dof": ds.peer_nis["all"] if ds.peer_nis and not windows_us else nan,
+        "peer_nis_by_group": ({k: v for k, v in ds.peer_nis.items() if k != "all"}
+                              if ds.peer_nis and not windows_us else nan),
         "n_ref": n_ref,
         "reference": ds.reference_name,
         "peer": ds.peer_name,
@@ -471,7 +477,7 @@ def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
 # -- the command ---------------------------------------------------------------------------
 
 HEADERS = ["dataset", "outage s", "aided RMS m", "peer m", "end med m", "end max m", "in 3sig", "reacq s",
-           "resets", "rej frac", "NIS/dof", "n ref", "gap resets", "aligned s", "wall s"]
+           "resets", "rej frac", "NIS/dof", "peer NIS", "n ref", "gap resets", "aligned s", "wall s"]
 
 
 def run(args) -> int:

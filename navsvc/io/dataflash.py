@@ -14,7 +14,8 @@ What becomes what (time is ``TimeUS``, microseconds since the autopilot booted):
   AMSL, ``Spd`` m/s along ``GCrs`` deg, ``VZ`` m/s down; ``HAcc``/``VAcc`` m, ``SAcc`` m/s;
 - ``SIM`` (+ ``SIM2`` velocities) -> :class:`TruthSample`;
 - ``XKF1`` (one EKF3 core; ``NKF1`` for EKF2) about the ``ORGN`` origin, and ``POS`` ->
-  :class:`ReferenceSample` (``source`` is the message name).
+  :class:`ReferenceSample` (``source`` is the message name);
+- ``XKF4`` (``NKF4``) of that core -> ``DataflashLog.ekf_nis``: the EKF's own GPS NIS per dof.
 
 The GPS position in a log is the receiver's solution when it arrived: it lags
 the truth by the receiver's latency (200 ms in ArduPilot's SITL). The importer
@@ -53,8 +54,13 @@ _VEHICLE_OF_FIRMWARE = (("ArduCopter", "multirotor"), ("ArduPlane", "plane"), ("
                         ("Rover", "car"))
 
 EKF_TYPES = ("XKF1", "NKF1")  # EKF3, and EKF2 (the default before ArduPilot 4.1): the same fields
-USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", *EKF_TYPES, "ORGN", "POS", "PARM")
-_INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C", "NKF1": "C"}
+# their innovation test ratios: the GPS velocity's (SV), horizontal position's (SP) and height's (SH)
+EKF_RATIO_TYPES = ("XKF4", "NKF4")
+USED_TYPES = ("IMU", "MAG", "GPS", "GPA", "SIM", "SIM2", *EKF_TYPES, *EKF_RATIO_TYPES, "ORGN", "POS", "PARM")
+_INSTANCE_FIELD = {"IMU": "I", "MAG": "I", "GPS": "I", "GPA": "I", "XKF1": "C", "NKF1": "C", "XKF4": "C", "NKF4": "C"}
+# test ratio field -> (what it tests, the gate parameter after the EK3_/EK2_ prefix, its dof as fused)
+_RATIO_STEP = 0.01  # the logged root's resolution
+_RATIO_FIELDS = {"SP": ("pos_ne", "POS_I_GATE", 2), "SH": ("pos_d", "HGT_I_GATE", 1), "SV": ("vel", "VEL_I_GATE", 3)}
 _HEAD = (0xA3, 0x95)
 _FMT_TYPE = 0x80
 
@@ -77,7 +83,8 @@ class DataflashConfig:
     mag_instance: int = param(-1, lo=-1, hi=15, doc="compass (MAG) instance; -1: the lowest the log has")
     mag_max_age_us: int = param(150_000, unit="us", lo=0, hi=2_000_000,
                                 doc="an IMU sample carries the latest MAG record at most this old")
-    ekf_core: int = param(0, lo=0, hi=15, doc="EKF core whose XKF1 (NKF1) is the reference")
+    ekf_core: int = param(0, lo=0, hi=15, doc="EKF core whose XKF1 (NKF1) is the reference, and whose XKF4 (NKF4) "
+                                                 "test ratios give its NIS")
     gpa_match_us: int = param(100_000, unit="us", lo=0, hi=1_000_000,
                               doc="largest time between a GPS record and the GPA giving its accuracies")
 
@@ -137,8 +144,9 @@ class DataflashLog:
 
     def __init__(self, imu: dict | None, gnss: dict | None, truth: dict | None,
                  references: list[ReferenceSample], report: ImportReport, params: dict[str, float],
-                 other_imus: list[dict] = (), vehicle: str | None = None):
+                 other_imus: list[dict] = (), vehicle: str | None = None, ekf_nis: dict | None = None):
         self._imu, self._gnss, self._truth = imu, gnss, truth
+        self.ekf_nis = ekf_nis  # the autopilot EKF's own GPS NIS per dof (see _Importer.ekf_nis), None if not logged
         self.vehicle = vehicle  # filter.vehicle of the firmware that wrote the log, None if unknown
         self._all_imu = _merged([imu, *other_imus]) if other_imus else imu
         self._references = references
@@ -303,7 +311,7 @@ class _Importer(TableImporter):
         start = int(min(t[0] for t in times)) if times else None
         end = int(max(t[-1] for t in times)) if times else None
         skipped = {n: len(o) for n, o in sorted(self.offsets.items()) if n not in USED_TYPES}
-        missing = tuple(n for n in USED_TYPES if n not in tables and n not in EKF_TYPES)
+        missing = tuple(n for n in USED_TYPES if n not in tables and n not in EKF_TYPES + EKF_RATIO_TYPES)
         if not any(n in tables for n in EKF_TYPES):
             missing += ("/".join(EKF_TYPES),)
         report = ImportReport(
@@ -313,7 +321,8 @@ class _Importer(TableImporter):
             truncated_bytes=int(len(self.data) - self.end_of_records), garbage_bytes=self.garbage[0],
             notes=tuple(self.notes))
         params = self.params(tables.get("PARM"))
-        return DataflashLog(imu, gnss, truth, refs, report, params, self.other_imus, self.vehicle(params))
+        nis = next((n for n in (self.ekf_nis(name, tables.get(name), params) for name in EKF_RATIO_TYPES) if n), None)
+        return DataflashLog(imu, gnss, truth, refs, report, params, self.other_imus, self.vehicle(params), nis)
 
     def vehicle(self, params: dict[str, float]) -> str | None:
         """``filter.vehicle`` of the firmware the log's first ``MSG`` names (ArduCopter,
@@ -535,6 +544,39 @@ class _Importer(TableImporter):
                                               vel, quat)]
         self.used[name] = len(out)
         self.used["ORGN"] = len(orgn["time_us"])
+        return out
+
+    def ekf_nis(self, name: str, t: dict | None, params: dict[str, float]) -> dict | None:
+        """The autopilot EKF's GPS NIS per degree of freedom, by what it tests (``pos_ne``,
+        ``pos_d``, ``vel``), and their dof-weighted mean (``all``); None without the records.
+
+        Its test ratio is the squared innovations' sum over the sum of their variances and the
+        gate (in hundredths of a sigma, ``EK3_POS_I_GATE``...) squared: times that square it is
+        the NIS per dof. The log holds the ratio's square root cut to 0.01 (``int16(100 *
+        sqrt)``), so each record stands for a root anywhere in its 0.01 step, taken at that
+        step's mean square. Records before the first nonzero one (no GPS tested yet) are left
+        out, and a ratio whose gate the log does not give is not guessed."""
+        if t is None:
+            return None
+        t = self.select(name, t, self.cfg.ekf_core)
+        if t is None:
+            return None
+        prefix = "EK3_" if name == "XKF4" else "EK2_"
+        out, dof = {}, {}
+        for field, (what, gate_name, n) in _RATIO_FIELDS.items():
+            gate = params.get(prefix + gate_name)
+            if field not in t or not gate:
+                continue
+            root = t[field][np.isfinite(t[field])]
+            tested = np.nonzero(root > 0)[0]
+            if len(tested):
+                root = root[tested[0]:]
+                ratio = root ** 2 + _RATIO_STEP * root + _RATIO_STEP ** 2 / 3  # E[x^2], x uniform in [root, root + step)
+                out[what], dof[what] = float(np.mean(ratio)) * max(0.01 * gate, 1.0) ** 2, n
+        if not out:
+            return None
+        out["all"] = sum(out[k] * dof[k] for k in dof) / sum(dof.values())
+        self.used[name] = len(t["time_us"])
         return out
 
     def pos(self, t: dict | None) -> list[ReferenceSample]:

@@ -221,7 +221,7 @@ def test_other_instances_are_chosen_by_config():
     log = open_dataflash(DATA / "00000004.BIN", DataflashConfig(imu_instance=1, ekf_core=1))
     imu, _, _, _ = _split(log)
     assert imu and all(s.sensor_id == 1 for s in imu)
-    assert log.report.chosen == {"IMU": 1, "MAG": 0, "GPS": 0, "GPA": 0, "XKF1": 1}
+    assert log.report.chosen == {"IMU": 1, "MAG": 0, "GPS": 0, "GPA": 0, "XKF1": 1, "XKF4": 1}
     raw = _raw(DATA / "00000004.BIN", ["XKF1"])["XKF1"]
     core1 = [m for m in raw if m["C"] == 1]
     assert [r.vel_n for r in log.references("XKF1")] == [(m["VN"], m["VE"], m["VD"]) for m in core1]
@@ -400,3 +400,34 @@ def test_the_vehicle_kind_is_the_firmware_the_log_names(tmp_path, firmware, kind
     p.write_bytes(data.replace(b"ArduCopter", firmware))
     log = open_dataflash(p)
     assert log.vehicle == kind and log.filter_settings().get("vehicle") == kind
+
+
+def test_ekf3s_test_ratios_give_its_nis_per_dof(tmp_path):
+    # GIVEN the log with every XKF4 record's roots set: SV 0.10, SP 0.20, SH 0 (never tested)
+    r = DFReader.DFReader_binary(str(DATA / "00000004.BIN"))
+    fmt = next(f for f in r.formats.values() if f.name == "XKF4")
+    offsets = list(r.offsets[fmt.type])
+    r.close()
+    assert fmt.format.startswith("QBccc")  # TimeUS, C, then the int16 centi-roots SV, SP, SH
+    data = bytearray((DATA / "00000004.BIN").read_bytes())
+    for o in offsets:
+        data[o + 12:o + 18] = struct.pack("<hhh", 10, 20, 0)
+    p = tmp_path / "ratios.BIN"
+    p.write_bytes(bytes(data))
+    nis = open_dataflash(p).ekf_nis
+    # THEN each root stands for its 0.01 step's mean square, times the 5-sigma gate squared
+    vel, pos = (0.10 ** 2 + 0.01 * 0.10 + 1e-4 / 3) * 25, (0.20 ** 2 + 0.01 * 0.20 + 1e-4 / 3) * 25
+    assert nis == pytest.approx({"vel": vel, "pos_ne": pos, "all": (3 * vel + 2 * pos) / 5})
+    # AND a log without the records has none, and does not call them missing
+    bare = open_dataflash(_without(DATA / "00000004.BIN", {"XKF4"}, tmp_path / "noxkf4.BIN"))
+    assert bare.ekf_nis is None and "XKF4" not in bare.report.missing
+
+
+def test_ekf3s_nis_on_the_shared_log_is_its_innovations_over_its_noise(log4):
+    # EKF3 takes the GPS velocity at EK3_VELNE_M_NSE (0.3 m/s) at least, so its NIS is at most
+    # about its velocity innovations' mean square (XKF3) over that squared: its P makes it less,
+    # the logged roots' 0.01 steps a little more where the ratios are small (1.3x on 00000001)
+    raw = _raw(DATA / "00000004.BIN", ["XKF3"])["XKF3"]
+    iv = np.array([[m["IVN"], m["IVE"], m["IVD"]] for m in raw if m["C"] == 0])
+    bound = float(np.mean(iv ** 2)) / log4.params["EK3_VELNE_M_NSE"] ** 2
+    assert 0.3 * bound < log4.ekf_nis["vel"] < 1.5 * bound

@@ -1,5 +1,6 @@
 """``navsvc bench real``: the rows it writes, the frames it sends, the outage windows it chooses."""
 
+import dataclasses
 import json
 import math
 
@@ -9,6 +10,7 @@ import pytest
 from navsvc.bench import real
 from navsvc.cli import main
 from navsvc.analysis.compare import track_of
+from navsvc.io.dataflash import open_dataflash
 from navsvc.types import FixType, GnssFix, ImuSample
 
 
@@ -129,6 +131,11 @@ def test_scores_of_a_known_run():
     # AND per row: all of it on the north position (1 per fused fix, 4 for the rejected one)
     assert row["nis_mean_by_row"] == pytest.approx(
         {"pos_n": (len(fused) + 4.0) / len(reports), "pos_e": 0.0, "pos_d": 0.0, "vel_n": 0.0, "vel_e": 0.0})
+    assert row["peer_nis_mean_per_dof"] is None  # no peer
+    ds_peer = dataclasses.replace(ds, peer_nis={"pos_ne": 0.1, "vel": 0.3, "all": 0.2})
+    assert real.score(ds_peer, run, window)["peer_nis_mean_per_dof"] is None  # an outage row
+    full = real.score(ds_peer, run, [])
+    assert full["peer_nis_mean_per_dof"] == 0.2 and full["peer_nis_by_group"] == {"pos_ne": 0.1, "vel": 0.3}
 
 
 def test_registry_and_the_ardupilot_entry():
@@ -142,6 +149,9 @@ def test_registry_and_the_ardupilot_entry():
         pytest.skip(f"shared logs not at {path.parent}")
     ds = e.load(path)
     assert (ds.vehicle, ds.reference_name, ds.peer_name) == ("copter", "SIM truth", "XKF1")
+    # EKF3's own NIS goes beside the all-GPS row (it flew with every fix), not the outage rows
+    assert ds.peer_nis == pytest.approx(open_dataflash(path).ekf_nis) and set(ds.peer_nis) == {
+        "pos_ne", "pos_d", "vel", "all"}
     # what a live run reads from the vehicle's parameters: the SITL GPS's lag, and its lack of noise
     assert ds.settings["filter.gps.latency_s"] == pytest.approx(0.2)
     assert ds.settings["filter.gps.pos_gm_h_m"] == 0.0
