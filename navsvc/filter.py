@@ -69,6 +69,7 @@ from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
 from .lanes import LaneConfig
 from .latency import LatencyEstimator
+from .odometry import OdometerScale
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat
@@ -228,6 +229,9 @@ class ConstraintConfig:
                                              "the car)")
     nhc_vertical_sigma_m_s: float = param(0.1, unit="m/s", lo=1e-3, hi=10.0, doc="the same, vertical")
     odometer_sigma_m_s: float = param(0.1, unit="m/s", lo=1e-3, hi=10.0, doc="1-sigma of an odometer speed")
+    odometer_scale_sigma: float = param(0.03, lo=0.0, hi=0.5,
+                                        doc="1-sigma of the odometer's scale until it is fitted to the fixes' "
+                                            "ground speed (navsvc.odometry); 0: its speed taken as it is, no fit")
     rate_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0,
                            doc="rate of the non-holonomic and odometer updates (their errors are not white: "
                                "fused faster, they would be believed too much)")
@@ -368,6 +372,7 @@ class Navigator:
         self._cons_gates = {name: Gate(dof, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0) for name, dof in
                             (("zupt", 3), ("zaru", 3), ("nhc_lat", 1), ("nhc_vert", 1), ("odometer", 1))}
         self._speed: SpeedSample | None = None
+        self._odometer = OdometerScale(c.odometer_scale_sigma) if c.odometer_scale_sigma > 0.0 else None
         self._fix_speed = (-1, 0.0, 0.0)  # (time, ground speed, course) of the last fix with a velocity
         # the magnetometer in flight: the latest sample (time, field), the declination (None: not
         # known, no fusion) and the expected field, both set at alignment
@@ -599,6 +604,8 @@ class Navigator:
             self.rejected["speed: impossible value"] += 1
             return
         self._speed = s
+        if self._odometer is not None:
+            self._odometer.add_wheel(s)
 
     def initialize(self, time_us: int, lat_rad: float, lon_rad: float, alt_m: float, vel_n, quat_nb) -> None:
         """Start the INS at a known state, skipping alignment (the paper starts at truth)."""
@@ -662,6 +669,9 @@ class Navigator:
             out["q_scale"] = self._q_scale.scale
         if self.aiding:
             out["constraints_fused"] = dict(self.aiding)
+        if self._odometer is not None and self._speed is not None:
+            out["odometer_scale"] = self._odometer.scale
+            out["odometer_scale_sigma"] = self._odometer.sigma
         if self.mag_fused:
             out["mag_fused"] = self.mag_fused
         if self._latency is not None and self._latency.count:
@@ -970,6 +980,9 @@ class Navigator:
                 self._enter_prediction(t, None, "GPS position rejected")
         if learn_latency:  # after the update: a new latency applies from the next fix, formed with it
             self._learn_latency(f)
+        if self._odometer is not None and verdict is Verdict.FUSED and vel_passed \
+                and not tests[vel_name].downweighted:
+            self._odometer.learn(st[0], math.hypot(*f.vel_ne))
         if not self._cascade:
             self._feedback()
         self._refresh_outputs()
@@ -1177,8 +1190,11 @@ class Navigator:
                                                               c.nhc_lateral_sigma_m_s, c.nhc_vertical_sigma_m_s))
             sp = self._speed
             if sp is not None and 0 <= t - sp.time_us <= 2 * self._cons_period_us:
-                fused |= self._fuse_constraint(*odometer_speed(to_full, ins.mat_nb(), ins.vel_n, sp.speed_m_s,
-                                                               c.odometer_sigma_m_s))
+                speed, sigma = sp.speed_m_s, c.odometer_sigma_m_s
+                if self._odometer is not None:  # the wheels' scale, and how well it is known
+                    sigma = math.hypot(sigma, self._odometer.sigma * speed)
+                    speed *= self._odometer.scale
+                fused |= self._fuse_constraint(*odometer_speed(to_full, ins.mat_nb(), ins.vel_n, speed, sigma))
         return fused
 
     def _fuse_constraint(self, y: list, H: np.ndarray, groups) -> bool:

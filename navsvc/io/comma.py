@@ -13,8 +13,15 @@ What becomes what:
 - ``processed_log/GNSS/live_gnss_ublox`` (latitude deg, longitude deg, speed
   m/s, UTC ms, altitude m, bearing deg) -> :class:`~navsvc.types.GnssFix`, 3D,
   with no accuracy (the log has none). Stamped with the receiver's
-  measurement time (its UTC, turned into boot time by the GPS-to-boot offset
-  that ``global_pose`` records; the fixes arrive about 0.2 s after it).
+  measurement time: its UTC, turned into boot time by the receiver's own clock,
+  which ``raw_gnss_ublox`` shows (each epoch's GPS time of week beside the boot
+  time its measurements came at). The fixes arrive about 80 ms after it.
+  ``global_pose`` records a GPS-to-boot offset too, but 126 ms off the
+  receiver's: fixes put on boot time by it lead comma's pose by 125 ms (1.9 m
+  along the track at 15 m/s), where the pose itself keeps the IMU's time (its
+  yaw rate and lateral acceleration fit the gyro's and the accelerometer's best
+  at 0 +- 5 ms). Without raw measurements, the pose's offset is used (``clock``
+  says which).
 - ``processed_log/CAN/speed`` (m/s) -> :class:`SpeedSample`.
 - ``global_pose`` (ECEF positions of the camera) -> :class:`~navsvc.types.ReferenceSample`
   ``source="global_pose"``, latitude/longitude/ellipsoidal height. The
@@ -59,6 +66,7 @@ class CommaSegment:
     speed: list[SpeedSample]
     reference: list[ReferenceSample]
     gps_minus_boot_s: float  # GPS time (s since the GPS epoch) minus boot time
+    clock: str  # where that offset came from: "raw_gnss_ublox" or "global_pose"
     rejected: Counter = field(default_factory=Counter)
 
 
@@ -100,7 +108,15 @@ def open_segment(path: str | Path, gyro: str = "gyro") -> CommaSegment:
     ft = np.load(pose / "frame_times")
     fg = np.load(pose / "frame_gps_times")
     fp = np.load(pose / "frame_positions")
-    gps_minus_boot = float(np.median(fg[:, 0] * _WEEK_S + fg[:, 1] - ft))
+    gps_minus_boot, clock = float(np.median(fg[:, 0] * _WEEK_S + fg[:, 1] - ft)), "global_pose"
+    raw = log / "GNSS" / "raw_gnss_ublox"
+    if (raw / "t").exists() and (raw / "value").exists():
+        tr, vr = _load(log / "GNSS", "raw_gnss_ublox")
+        ok = np.isfinite(tr) & np.isfinite(vr[:, 1:3]).all(axis=1) if vr.ndim == 2 and vr.shape[1] >= 3 \
+            else np.zeros(len(tr), bool)
+        rejected["raw_gnss: non-finite or short"] += int((~ok).sum())
+        if ok.any():  # columns: satellite, GPS week, time of week, ...; a row per satellite
+            gps_minus_boot, clock = float(np.median(vr[ok, 1] * _WEEK_S + vr[ok, 2] - tr[ok])), "raw_gnss_ublox"
     ok = np.isfinite(ft) & np.isfinite(fp).all(axis=1)
     rejected["global_pose: non-finite"] += int((~ok).sum())
     ok = _increasing(ft, ok, rejected, "global_pose")
@@ -140,4 +156,4 @@ def open_segment(path: str | Path, gyro: str = "gyro") -> CommaSegment:
     ok = _increasing(ts, ok, rejected, "speed")
     speed = [SpeedSample(int(round(ts[i] * 1e6)), float(sp[i])) for i in np.nonzero(ok)[0]]
 
-    return CommaSegment(imu, gnss, speed, reference, gps_minus_boot, Counter({k: v for k, v in rejected.items() if v}))
+    return CommaSegment(imu, gnss, speed, reference, gps_minus_boot, clock, Counter({k: v for k, v in rejected.items() if v}))

@@ -27,12 +27,25 @@ def test_the_car_constraints_halve_the_outage_drift():
     on = _row(ds, True)
     off = _row(ds, True, ["filter.constraints.enabled=false"])
     # THEN the outage ends at most half as far off, inside the filter's own 3 sigma, and GPS is
-    # taken back at once (measured: 2.3 m against 27.7 m)
+    # taken back at once (measured: 1.93 m against 3.93 m)
     assert on["outage_end_median_m"] <= 0.5 * off["outage_end_median_m"]
     assert on["end_inside_3sigma_frac"] == 1.0 and on["reacquire_max_s"] <= 1.0 and on["resets"] == 0
     # AND its u-blox's fixes, which state no accuracy, are believed as their innovations say, not
-    # at the 2.5 m default held as the least (NIS per dof measured 0.19; 0.055 at the default)
-    assert on["nis_mean_per_dof"] >= 0.15
+    # at the 2.5 m default held as the least (NIS per dof measured 0.12; 0.026 at the default)
+    assert on["nis_mean_per_dof"] >= 0.1
+
+
+def test_the_car_wheels_scale_is_fitted_to_the_fixes():
+    # GIVEN the highway minute, whose CAN speed reads about 1 % below its u-blox (0.15 m/s at 15 m/s)
+    ds = _dataset("comma2k19")
+    # WHEN it runs with the wheels' scale fitted (the default), and with the speed taken as it is
+    fitted = _row(ds, True)
+    as_is = _row(ds, True, ["filter.constraints.odometer_scale_sigma=0"])
+    # THEN the outage ends nearer, inside 3 sigma where the unscaled run is not, and the aided
+    # error is a third (measured 1.93 m and 0.81 m, against 3.80 m outside 3 sigma and 2.06 m)
+    assert fitted["outage_end_median_m"] <= 0.7 * as_is["outage_end_median_m"]
+    assert fitted["end_inside_3sigma_frac"] == 1.0
+    assert fitted["h_rms_aided_m"] <= 0.5 * as_is["h_rms_aided_m"]
 
 
 def test_the_walker_aligns_and_comes_back_from_an_outage_without_a_reset():
