@@ -228,6 +228,9 @@ class ConstraintConfig:
                                          doc="1-sigma of the lateral velocity allowed (skid, an IMU not square with "
                                              "the car)")
     nhc_vertical_sigma_m_s: float = param(0.1, unit="m/s", lo=1e-3, hi=10.0, doc="the same, vertical")
+    nhc_pitch_sigma_rad: float = param(0.05, unit="rad", lo=0.0, hi=0.5,
+                                       doc="1-sigma of the IMU's pitch against the car's axes (a phone, a board "
+                                           "not squared up): the vertical one grows by it times the speed")
     odometer_sigma_m_s: float = param(0.1, unit="m/s", lo=1e-3, hi=10.0, doc="1-sigma of an odometer speed")
     odometer_scale_sigma: float = param(0.03, lo=0.0, hi=0.5,
                                         doc="1-sigma of the odometer's scale until it is fitted to the fixes' "
@@ -1186,8 +1189,13 @@ class Navigator:
         if t >= self._next_cons_us:
             self._next_cons_us = t + self._cons_period_us
             if c.nhc and self.vehicle == "car":
+                # an IMU pitched against the car sees that much of the speed as vertical, and a
+                # straight road cannot tell that pitch from the INS's: held tight, the constraint
+                # bends the INS's pitch to fit (the comma2k19 phone is pitched 3.8 deg)
+                vert = math.hypot(c.nhc_vertical_sigma_m_s,
+                                  c.nhc_pitch_sigma_rad * math.sqrt(sum(v * v for v in ins.vel_n)))
                 fused |= self._fuse_constraint(*non_holonomic(to_full, ins.mat_nb(), ins.vel_n,
-                                                              c.nhc_lateral_sigma_m_s, c.nhc_vertical_sigma_m_s))
+                                                              c.nhc_lateral_sigma_m_s, vert))
             sp = self._speed
             if sp is not None and 0 <= t - sp.time_us <= 2 * self._cons_period_us:
                 speed, sigma = sp.speed_m_s, c.odometer_sigma_m_s

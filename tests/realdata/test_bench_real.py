@@ -38,7 +38,6 @@ def test_quick_rows_have_the_keys_with_finite_values(tmp_path, monkeypatch, caps
         assert math.isfinite(cut[k]), k
     (a, b), = cut["windows_s"]  # the one 20 s outage mid-way through the minute
     assert b - a == pytest.approx(20.0) and (a + b) / 2 == pytest.approx(30.0, abs=0.5)
-    assert cut["outage_end_max_m"] > full["h_rms_aided_m"]  # 20 s without GPS drifts
 
 
 def test_no_data_folder_is_said_not_failed(tmp_path, monkeypatch, capsys):

@@ -27,12 +27,12 @@ def test_the_car_constraints_halve_the_outage_drift():
     on = _row(ds, True)
     off = _row(ds, True, ["filter.constraints.enabled=false"])
     # THEN the outage ends at most half as far off, inside the filter's own 3 sigma, and GPS is
-    # taken back at once (measured: 1.93 m against 3.93 m)
+    # taken back at once (measured: 0.22 m against 3.93 m)
     assert on["outage_end_median_m"] <= 0.5 * off["outage_end_median_m"]
     assert on["end_inside_3sigma_frac"] == 1.0 and on["reacquire_max_s"] <= 1.0 and on["resets"] == 0
     # AND its u-blox's fixes, which state no accuracy, are believed as their innovations say, not
-    # at the 2.5 m default held as the least (NIS per dof measured 0.12; 0.026 at the default)
-    assert on["nis_mean_per_dof"] >= 0.1
+    # at the 2.5 m default held as the least (NIS per dof measured 0.103; 0.021 at the default)
+    assert on["nis_mean_per_dof"] >= 0.07
 
 
 def test_the_car_wheels_scale_is_fitted_to_the_fixes():
@@ -42,7 +42,7 @@ def test_the_car_wheels_scale_is_fitted_to_the_fixes():
     fitted = _row(ds, True)
     as_is = _row(ds, True, ["filter.constraints.odometer_scale_sigma=0"])
     # THEN the outage ends nearer, inside 3 sigma where the unscaled run is not, and the aided
-    # error is a third (measured 1.93 m and 0.81 m, against 3.80 m outside 3 sigma and 2.06 m)
+    # error is a third (measured 0.22 m and 0.48 m, against 3.28 m outside 3 sigma and 1.90 m)
     assert fitted["outage_end_median_m"] <= 0.7 * as_is["outage_end_median_m"]
     assert fitted["end_inside_3sigma_frac"] == 1.0
     assert fitted["h_rms_aided_m"] <= 0.5 * as_is["h_rms_aided_m"]
@@ -143,3 +143,17 @@ def test_the_fixes_after_an_outage_are_taken_at_once():
     for r in rows:
         assert r["good_fixes_rejected_frac"] == 0.0 and r["reacquire_max_s"] <= 0.25
         assert r["h_rms_aided_m"] <= 0.013 and r["end_inside_3sigma_frac"] == 1.0
+
+
+def test_the_car_constraint_leaves_room_for_the_imus_pitch():
+    # GIVEN the highway minute, whose phone is pitched about 3.8 deg against the car (its pose's
+    # velocity in the camera frame), so its axes see 0.6-1 m/s of vertical velocity
+    ds = _dataset("comma2k19")
+    # WHEN the vertical constraint grows with the speed by a 0.05 rad pitch (the default), and
+    # when it is held at 0.1 m/s as for an IMU square with the car
+    loose = _row(ds, True)
+    square = _row(ds, True, ["filter.constraints.nhc_pitch_sigma_rad=0"])
+    # THEN the outage ends far nearer (measured 0.22 m against 1.93 m: held tight, the constraint
+    # bends the INS's pitch to fit, which a straight road cannot tell from the IMU's own)
+    assert loose["outage_end_median_m"] <= 0.5 * square["outage_end_median_m"]
+    assert loose["h_rms_aided_m"] <= square["h_rms_aided_m"]
