@@ -176,7 +176,8 @@ class ImuErrorsModel:
         if cfg.time_jitter_us:
             period = round(dt * 1e6)
             j = np.clip(np.rint(z[:, 0] * cfg.time_jitter_us), -(period // 3), period // 3).astype(np.int64)
-            stamps = truth.time_us[:m] + j
+            # not before boot: a run starts 1 ms after it (START_US), closer than a jitter may reach
+            stamps = np.maximum(truth.time_us[:m] + j, 1)
         extra = {"vibration_accel_m_s2": vib_a, "vibration_gyro_rad_s": vib_g, "gyro_g_sens_rad_s": g_sens,
                  "clipped": clipped.astype(float), "repeated": rep.astype(float), "dropped": (~keep).astype(float),
                  "mag_interference_gauss": throttle[:, None] * np.asarray(cfg.mag_motor_gauss)}

@@ -57,6 +57,15 @@ def test_repeated_and_dropped_samples_and_jitter():
     assert max(map(abs, off)) <= 5000 // 3 and np.std(off) == pytest.approx(400, rel=0.15)
 
 
+def test_a_jittered_first_stamp_stays_after_boot_and_every_frame_packs():
+    # GIVEN a jitter larger than the run's 1 ms start after boot (realistic-plane's was, and its
+    # first RAW_IMU failed to pack: a negative time_usec)
+    em = _em(**{"imu.time_jitter_us": 3000.0})
+    # THEN no stamp is before boot, and every frame is made
+    assert min(s.time_us for s in em.samples() if isinstance(s, ImuSample)) >= 1
+    assert sum(1 for _ in em.frames()) > 20 * 200
+
+
 def test_untold_latency_and_fix_types_and_the_truth_records():
     em = _em(**{"gnss.latency_untold_s": 0.1, "gnss.fix_mix": "rtk", "gnss.fix_slot_s": 2.0,
                 "gnss.multipath_per_h": 360.0})
