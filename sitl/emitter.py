@@ -43,7 +43,6 @@ UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TI
 
 PIECE_S = 20.0  # seconds of run generated at a time: memory stays flat in the run's length
 _HB, _SYSTIME, _IMU, _GPS, _TRUTH = range(5)  # also the order of messages at equal times
-_MAV_TYPE = {"paper": 1, "survey": 1, "multirotor": 2, "drive": 10}  # FIXED_WING, QUADROTOR, GROUND_ROVER
 
 
 class Emitter:
@@ -257,7 +256,7 @@ class Emitter:
         from pymavlink.dialects.v20 import common as mavlink2
 
         mav = mavlink2.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
-        mav_type = _MAV_TYPE.get(self.scenario.trajectory.kind, 0)
+        mav_type = self.scenario.mav_type
         imu_msg = self.imu_msg
         hil = self.scenario.truth.message == "hil_state_quaternion"
         dt_us = round(1e6 / self.scenario.imu.rate_hz)

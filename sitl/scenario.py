@@ -35,6 +35,11 @@ class TruthConfig:
                          doc="SIM_STATE (float velocity, no timestamp) or HIL_STATE_QUATERNION (cm/s, timestamped)")
 
 
+# MAV_FIXED_WING, QUADROTOR, GROUND_ROVER, and GENERIC for a walker (MAVLink has no type for one)
+_MAV_TYPE_OF_VEHICLE = {"plane": 1, "multirotor": 2, "car": 10, "pedestrian": 0}
+_VEHICLE_OF_KIND = {"paper": "plane", "survey": "plane", "multirotor": "multirotor", "drive": "car"}
+
+
 @dataclass(frozen=True, slots=True)
 class Scenario:
     """One checked scenario. ``source`` is where it was loaded from."""
@@ -45,11 +50,24 @@ class Scenario:
     imu: imu_model.ImuConfig = section(imu_model.ImuConfig)
     gnss: gnss_model.GnssConfig = section(gnss_model.GnssConfig)
     truth: TruthConfig = section(TruthConfig)
+    vehicle: str = param("auto", choices=("auto", *_MAV_TYPE_OF_VEHICLE),
+                         doc="what the vehicle is (its HEARTBEAT's type, and what its operator tells the filter); "
+                             "auto: by the trajectory's kind")
     source: str = param("", doc="set by the loader")
 
     @property
     def duration_s(self) -> float:
         return self.trajectory.duration_s
+
+    @property
+    def vehicle_kind(self) -> str:
+        """The kind of vehicle (``filter.vehicle``): as set, else the trajectory's kind's."""
+        return _VEHICLE_OF_KIND[self.trajectory.kind] if self.vehicle == "auto" else self.vehicle
+
+    @property
+    def mav_type(self) -> int:
+        """The HEARTBEAT ``type`` the emitter sends."""
+        return _MAV_TYPE_OF_VEHICLE[self.vehicle_kind]
 
 
 def _scenario_dir():

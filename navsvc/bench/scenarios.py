@@ -66,8 +66,9 @@ class Flight:
 
 def operator_config(scenario, mapping: dict | None = None) -> FilterConfig:
     """The filter configuration an operator of this vehicle would set: declination, lever arm, latency,
-    and the receiver's correlated error budget (from its data sheet: here the emitter's receiver model)."""
-    m = {"align": {}, "gps": {}}
+    and the receiver's correlated error budget (from its data sheet: here the emitter's receiver model),
+    and the kind of vehicle (as a live run hears from its HEARTBEAT, or is told for a walker)."""
+    m = {"align": {}, "gps": {}, "vehicle": scenario.vehicle_kind}
     g = scenario.gnss
     m["gps"].update(pos_gm_h_m=g.pos_gm_h_m, pos_gm_v_m=g.pos_gm_v_m, pos_gm_tau_s=g.pos_gm_tau_s)
     field_n = scenario.imu.mag_field_n_gauss

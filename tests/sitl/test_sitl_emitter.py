@@ -298,3 +298,18 @@ def test_the_run_is_the_same_whatever_its_pieces(monkeypatch, name):
     assert len(whole) > 1000
     assert run(0.37) == whole
     assert run(3.0) == whole
+
+
+@pytest.mark.parametrize("name,mav_type,kind", [("realistic-car", 10, "car"), ("realistic-pedestrian", 0, "pedestrian"),
+                                                ("realistic-plane", 1, "plane"), ("multirotor", 2, "multirotor")])
+def test_the_heartbeat_says_what_the_vehicle_is(name, mav_type, kind):
+    from navsvc.bench.scenarios import operator_config
+    from navsvc.io.codec import vehicle_kind
+
+    # the walker runs the drive's trajectory, but is no ground rover: MAVLink's generic type
+    sc = load_scenario(name, {"trajectory": {"duration_s": 2.0}})
+    beats = [m for _, m in _parse(Emitter(sc, seed=1).frames()) if m.get_type() == "HEARTBEAT"]
+    assert beats and {m.type for m in beats} == {mav_type}
+    # and the scenario bench's operator tells the filter what a live run hears (or, for the
+    # walker, what its operator knows)
+    assert operator_config(sc).vehicle == kind == (vehicle_kind(mav_type) or "pedestrian")
