@@ -41,6 +41,7 @@ from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from .dataflash import ImportReport
 from . import vehicleparams
+from .codec import vehicle_kind
 from .tables import TableImporter
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
@@ -54,9 +55,6 @@ USED_TOPICS = (*IMU_TOPICS, *GPS_TOPICS, *MAG_TOPICS, *EKF_TOPICS, *TRUTH_TOPICS
 # PX4's own spherical Earth for its local-position map projection (geo.h CONSTANTS_RADIUS_OF_EARTH)
 _PX4_EARTH_RADIUS_M = 6371000.0
 _RANK = {ImuSample: 0, GnssFix: 1, TruthSample: 2}  # order of samples at the same time_us
-# vehicle_status.system_type (MAV_TYPE) -> filter.vehicle
-_VEHICLE_OF_MAV_TYPE = {1: "plane", 2: "multirotor", 3: "multirotor", 4: "multirotor", 10: "car", 13: "multirotor",
-                        14: "multirotor", 15: "multirotor"}
 
 
 @dataclass(frozen=True, slots=True)
@@ -203,7 +201,7 @@ class _Importer(TableImporter):
         st = self.topics.get("vehicle_status", {}).get(0)
         if st is None or "system_type" not in st or not len(st["system_type"]):
             return None
-        return _VEHICLE_OF_MAV_TYPE.get(int(st["system_type"][-1]))
+        return vehicle_kind(int(st["system_type"][-1]))  # a MAV_TYPE, as a HEARTBEAT's
 
     # -- helpers ------------------------------------------------------------------------------
 
