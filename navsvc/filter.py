@@ -139,7 +139,7 @@ class GpsConfig:
                                doc="the same for an RTK fixed solution (fix type 6)")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
-    time_sigma_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,
+    time_sigma_s: float = param(0.01, unit="s", lo=0.0, hi=0.5,
                                 doc="1-sigma of a fix's time once the latency is taken off (its jitter, an error "
                                     "in the latency): R grows along the track by the speed times it, and the "
                                     "velocity's by the acceleration times it (0: the times are exact)")
@@ -421,6 +421,7 @@ class Navigator:
         self._latency = LatencyEstimator() if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 else None
         self._last_vel_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the latency
         self.gps_latency_estimated_s: float | None = None
+        self._latency_known = False  # the estimator has found a least cost and the lag in use fits it
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
@@ -1030,10 +1031,11 @@ class Navigator:
 
     def _latency_sigma(self) -> float:
         """How far off the latency in use may be: 0 where it was told, the estimator's spread
-        once it has learnt one, and before that that of one anywhere on its grid."""
+        once it has checked the one in use (learnt it, or found it fits as well as its best),
+        and before that that of one anywhere on its grid."""
         if self._latency is None:
             return 0.0
-        return LATENCY_UNKNOWN_SIGMA_S if self.gps_latency_estimated_s is None else LATENCY_LEARNT_SIGMA_S
+        return LATENCY_LEARNT_SIGMA_S if self._latency_known else LATENCY_UNKNOWN_SIGMA_S
 
     def _learn_latency(self, f: GnssFix) -> None:
         """The GPS position's step since the last fix against the INS's at the latencies of the
@@ -1061,6 +1063,7 @@ class Navigator:
             return
         tau = est.estimate()
         meas = self._gnss_fix
+        self._latency_known = tau is not None
         # the latency in use must fit clearly worse than the estimate: on the emitter's survey
         # (white metre noise, no latency) the cost is flat, 0.7 % from end to end, and its least
         # at 135 ms is noise; on the ArduPilot logs 0.2 s fits 55-135x better than 0

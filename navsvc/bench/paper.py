@@ -38,7 +38,7 @@ SCENARIO = {"acc_x": "accx", "acc_y": "accy", "gyro_z": "gyroz"}
 
 # What the paper's setting tells the filter: sensors pre-corrected from prior tests
 # except for the one error under test, which may be as large as the table's
-# (1 m/s^2, 0.01 rad/s), white DGPS. The IMU is otherwise ideal; the small white
+# (1 m/s^2, 0.01 rad/s), white DGPS at exact epochs. The IMU is otherwise ideal; the small white
 # noise terms only keep Q from being zero.
 # The paper's model has no heading error: once a gyro_z bias has turned the heading, its
 # predictions disagree with DGPS beyond any gate, and a gated filter would coast on a wrong
@@ -52,7 +52,7 @@ COMMON = {
     "imu": {"accel_noise": 2e-3, "gyro_noise": 2e-5, "accel_bias_init_sigma": 1.0, "gyro_bias_init_sigma": 0.02,
             "accel_bias_sigma": 1e-3, "accel_bias_tau_s": 1e5, "gyro_bias_sigma": 1e-5, "gyro_bias_tau_s": 1e5,
             "accel_scale_sigma": 0.0, "gyro_scale_sigma": 0.0},
-    "gps": {"pos_gm_h_m": 0.0, "pos_gm_v_m": 0.0, "timeout_s": 1.5},
+    "gps": {"pos_gm_h_m": 0.0, "pos_gm_v_m": 0.0, "timeout_s": 1.5, "time_sigma_s": 0.0},
     "paper": {"drift_beta": 1e-3, "drift_sigma": 0.02},
     "align": {"init_pos_sigma_m": 0.1, "init_vel_sigma_m_s": 0.05, "init_att_sigma_rad": 1e-3},
 }

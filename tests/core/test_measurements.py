@@ -48,8 +48,8 @@ def test_a_fix_times_uncertainty_is_r_along_the_track():
         for j in range(6):
             assert R[i, j] == pytest.approx(g[i] * g[j] * 0.013 ** 2, abs=1e-12)
     assert R[0, 0] == pytest.approx(0.13 ** 2)  # 13 cm along a 10 m/s track, nothing across it
-    # AND with the default (0) the times are exact: no such part
-    assert GnssPosVel(FullModel(NOISE), GpsConfig()).timing(st, before, 0.012) is None
+    # AND at 0 the times are exact: no such part
+    assert GnssPosVel(FullModel(NOISE), GpsConfig(time_sigma_s=0.0)).timing(st, before, 0.012) is None
 
 
 def test_a_late_fix_sees_the_error_state_as_it_was_when_the_fix_was_taken():
