@@ -139,7 +139,7 @@ class GpsConfig:
                                doc="the same for an RTK fixed solution (fix type 6)")
     vel_floor_m_s: float = param(0.03, unit="m/s", lo=0.0, hi=10.0, doc="smallest velocity sigma believed")
     latency_s: float = param(0.0, unit="s", lo=0.0, hi=1.0, doc="fix time minus measurement time")
-    time_sigma_s: float = param(0.01, unit="s", lo=0.0, hi=0.5,
+    time_sigma_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,
                                 doc="1-sigma of a fix's time once the latency is taken off (its jitter, an error "
                                     "in the latency): R grows along the track by the speed times it, and the "
                                     "velocity's by the acceleration times it (0: the times are exact)")

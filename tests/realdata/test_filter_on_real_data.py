@@ -54,15 +54,21 @@ def test_the_walker_aligns_and_comes_back_from_an_outage_without_a_reset():
     full, cut = _row(ds, False), _row(ds, True)
     # THEN it aligns from the course, follows the fixed epochs to within issue 12's 0.10 m, its
     # NIS within 0.5-2 per dof, and the first fixes after the outage are fused, not rejected
-    # into a reset (measured 0.049 m, with the outage 0.052 m, NIS 0.59 with R as fused, 0.71 m at
+    # into a reset (measured 0.049 m, with the outage 0.050 m, NIS 0.75 with R as fused, 2.3 m at
     # the end)
     assert full["h_rms_aided_m"] <= 0.10 and cut["h_rms_aided_m"] <= 0.10
     assert 0.5 <= full["nis_mean_per_dof"] <= 2.0
     assert cut["reacquire_max_s"] <= 1.0 and cut["resets"] == 0 and cut["end_inside_3sigma_frac"] == 1.0
-    # AND its untold lag, once checked (0 fits as well as the estimator's best), leaves R: the fix
-    # times' 10 ms alone ride along the track (the outage's end measured 0.71 m; 2.29 m while the
-    # 0.29 s of a lag not yet known stayed in R, as at time_sigma_s 0)
-    assert cut["outage_end_median_m"] <= 1.2
+
+
+def test_the_walks_untold_lag_once_checked_leaves_the_timing_r():
+    # GIVEN the RTK walk with its outage, its fix times uncertain by 10 ms (gps.time_sigma_s)
+    ds = _dataset("rtklib-walk")
+    cut = _row(ds, True, ["filter.gps.time_sigma_s=0.01"])
+    # THEN once the estimator has checked its untold lag (0 fits as well as its best), the lag's
+    # 0.29 s leaves R and only the 10 ms ride along the track: the outage's end measured 0.71 m
+    # (0.089 m aided and 2.8 m at the end while the 0.29 s stayed in R for good)
+    assert cut["outage_end_median_m"] <= 1.2 and cut["h_rms_aided_m"] <= 0.06
 
 
 def test_a_simulators_error_free_gps_is_followed_at_its_own_time():
