@@ -45,9 +45,8 @@ class Formed:
     H: np.ndarray
     nu: np.ndarray
     pht: np.ndarray
-    hph: np.ndarray  # H P H^T, plus ``r_more``
+    hph: np.ndarray  # H P H^T, plus the full part of R given to :meth:`against`
     groups: list
-    r_more: np.ndarray | None = None  # a full part of R, beside the groups' diagonal one
 
     @classmethod
     def against(cls, y: list, H: np.ndarray, groups: list, x: np.ndarray, P: np.ndarray,
@@ -57,7 +56,7 @@ class Formed:
         nu = np.array(y) - H @ x
         pht = P @ H.T
         hph = H @ pht
-        return cls(y, H, nu, pht, hph if r_more is None else hph + r_more, groups, r_more)
+        return cls(y, H, nu, pht, hph if r_more is None else hph + r_more, groups)
 
 
 class InsHistory:
