@@ -21,6 +21,7 @@ from pathlib import Path
 
 from navsvc.config import build, load_toml, param, section
 from navsvc.errors import ConfigError
+from navsvc.io.codec import MAV_TYPE_OF_VEHICLE
 
 from . import gnss as gnss_model
 from . import imu as imu_model
@@ -35,8 +36,6 @@ class TruthConfig:
                          doc="SIM_STATE (float velocity, no timestamp) or HIL_STATE_QUATERNION (cm/s, timestamped)")
 
 
-# MAV_FIXED_WING, QUADROTOR, GROUND_ROVER, and GENERIC for a walker (MAVLink has no type for one)
-_MAV_TYPE_OF_VEHICLE = {"plane": 1, "multirotor": 2, "car": 10, "pedestrian": 0}
 _VEHICLE_OF_KIND = {"paper": "plane", "survey": "plane", "multirotor": "multirotor", "drive": "car"}
 
 
@@ -50,7 +49,7 @@ class Scenario:
     imu: imu_model.ImuConfig = section(imu_model.ImuConfig)
     gnss: gnss_model.GnssConfig = section(gnss_model.GnssConfig)
     truth: TruthConfig = section(TruthConfig)
-    vehicle: str = param("auto", choices=("auto", *_MAV_TYPE_OF_VEHICLE),
+    vehicle: str = param("auto", choices=("auto", *MAV_TYPE_OF_VEHICLE),
                          doc="what the vehicle is (its HEARTBEAT's type, and what its operator tells the filter); "
                              "auto: by the trajectory's kind")
     source: str = param("", doc="set by the loader")
@@ -67,7 +66,7 @@ class Scenario:
     @property
     def mav_type(self) -> int:
         """The HEARTBEAT ``type`` the emitter sends."""
-        return _MAV_TYPE_OF_VEHICLE[self.vehicle_kind]
+        return MAV_TYPE_OF_VEHICLE[self.vehicle_kind]
 
 
 def _scenario_dir():

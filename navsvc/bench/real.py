@@ -39,6 +39,7 @@ import numpy as np
 from ..analysis.compare import Track, error_series, track_of
 from ..config import format_override
 from ..errors import InputError, NavsvcError
+from ..io.codec import MAV_TYPE_OF_VEHICLE
 from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
 from . import print_table, write_json
 
@@ -54,7 +55,8 @@ KEYS = ("dataset", "vehicle", "outage_s", "h_rms_aided_m", "peer_h_rms_aided_m",
         "nis_mean_per_dof", "peer_nis_mean_per_dof")
 SETTLE_S = 10.0  # after alignment, not scored
 OUTAGE_S, OUTAGE_EVERY_S, OUTAGE_FIRST_S, OUTAGE_AFTER_S = 20.0, 60.0, 60.0, 10.0
-_MAV_TYPE = {"copter": 2, "car": 10, "pedestrian": 0}  # MAV_TYPE_QUADROTOR, GROUND_ROVER, GENERIC
+_MAV_TYPE = {"copter": MAV_TYPE_OF_VEHICLE["multirotor"], "car": MAV_TYPE_OF_VEHICLE["car"],
+             "pedestrian": MAV_TYPE_OF_VEHICLE["pedestrian"]}  # by the dataset's vehicle
 _FUSED = (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED)
 _INNOVATED = (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED, FixOutcome.REJECTED)
 

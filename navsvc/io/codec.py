@@ -265,6 +265,10 @@ _VEHICLE_KINDS = {1: "plane", 2: "multirotor", 3: "multirotor", 4: "multirotor",
                   22: "plane", 29: "multirotor"}
 
 
+# ... and back: the type a vehicle of each kind sends (GENERIC for a walker: MAVLink has no type for one)
+MAV_TYPE_OF_VEHICLE = {"plane": 1, "multirotor": 2, "car": 10, "pedestrian": 0}
+
+
 def vehicle_kind(mav_type) -> str | None:
     """The kind of vehicle a HEARTBEAT's ``type`` says (None: a kind the filter has no rules for,
     a ground station, or a component)."""
