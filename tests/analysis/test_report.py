@@ -2,7 +2,6 @@
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from navsvc.io.mcaplog import McapLogger
 from navsvc.analysis.report import cep, outages, report, rms
 from navsvc.types import (EventKind, FixOutcome, FixReport, GnssFix, NavEvent, NavMode, NavSolution,
                           TruthSample)
+from navsvc.bench.real import data_folder
 
 ORIGIN = (0.78, 0.26, 100.0)
 R, SPEED = 200.0, 20.0
@@ -221,7 +221,7 @@ def test_references_are_drawn_and_compared_and_index_html_holds_everything(tmp_p
     assert len(load(path).filt) == 100  # the bias sigma band's data
 
 
-DATAFLASH = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl" / "00000003.BIN"
+DATAFLASH = data_folder() / "ardupilot-sitl" / "00000003.BIN"
 
 
 @pytest.mark.skipif(not DATAFLASH.exists(), reason=f"shared data not found at {DATAFLASH}")

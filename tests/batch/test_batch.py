@@ -18,9 +18,10 @@ from navsvc import batch
 from navsvc.batch import LOG, Task, consistency, log_tasks, markdown, run_batch, seed_tasks, to_csv, to_json
 from navsvc.cli import main
 from navsvc.errors import UsageError
+from navsvc.bench.real import data_folder
 
 GOLDEN = Path(__file__).resolve().parents[1] / "golden" / "survey-30s.mcap"
-SITL_LOG = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl" / "00000003.BIN"
+SITL_LOG = data_folder() / "ardupilot-sitl" / "00000003.BIN"
 
 
 class FakeExecutor:

@@ -20,8 +20,9 @@ from pymavlink import DFReader
 
 from navsvc.bench import print_table
 from navsvc.io.dataflash import USED_TYPES, open_dataflash
+from navsvc.bench.real import data_folder
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+DATA = data_folder() / "ardupilot-sitl"
 
 
 def _median_s(fn, repeat: int) -> tuple[float, object]:

@@ -1,7 +1,6 @@
 """navsvc convert: a DataFlash log to MCAP, read back."""
 
 import math
-from pathlib import Path
 
 import jsonschema
 import pytest
@@ -9,8 +8,9 @@ import pytest
 from navsvc.cli import main
 from navsvc.io.dataflash import DataflashConfig, open_dataflash
 from navsvc.io.mcapread import LogReader
+from navsvc.bench.real import data_folder
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+DATA = data_folder() / "ardupilot-sitl"
 pytestmark = pytest.mark.skipif(not (DATA / "00000004.BIN").exists(), reason=f"shared logs not at {DATA}")
 
 

@@ -12,8 +12,9 @@ from navsvc.errors import InputError
 from navsvc.io.dataflash import DataflashConfig, open_dataflash
 from navsvc.rotation import euler_to_quat
 from navsvc.types import GnssFix, ImuSample, ReferenceSample, TruthSample
+from navsvc.bench.real import data_folder
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+DATA = data_folder() / "ardupilot-sitl"
 LOGS = ["00000001.BIN", "00000004.BIN"]
 pytestmark = pytest.mark.skipif(not (DATA / LOGS[0]).exists(), reason=f"shared logs not at {DATA}")
 

@@ -3,7 +3,6 @@
 import math
 import random
 import struct
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,9 +11,10 @@ from navsvc.analysis.compare import compare, track_of
 from navsvc.earth import lla_to_ned_array
 from navsvc.errors import InputError
 from navsvc.io.tlogref import references_from_tlog, tlog_messages
+from navsvc.bench.real import data_folder
 
 mav2 = pytest.importorskip("pymavlink.dialects.v20.ardupilotmega")
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+DATA = data_folder() / "ardupilot-sitl"
 EPOCH_US = 1_700_000_000_000_000  # the ground station's clock when the autopilot booted
 
 

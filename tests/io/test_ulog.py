@@ -15,8 +15,9 @@ from navsvc.errors import InputError  # noqa: E402
 from navsvc.io.mcapread import LogReader  # noqa: E402
 from navsvc.io.ulog import UlogConfig, _Importer, open_ulog, px4_reproject  # noqa: E402
 from navsvc.types import GnssFix, ImuSample  # noqa: E402
+from navsvc.bench.real import data_folder  # noqa: E402
 
-LOG = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "px4-sitl" / "sample_px4_events.ulg"
+LOG = data_folder() / "px4-sitl" / "sample_px4_events.ulg"
 needs_log = pytest.mark.skipif(not LOG.exists(), reason=f"shared data not found at {LOG}")
 
 

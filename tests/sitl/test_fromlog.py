@@ -2,7 +2,6 @@
 ArduPilot and PX4 logs), and a PX4 one played into ``navsvc run`` over loopback UDP."""
 
 import threading
-from pathlib import Path
 
 import pytest
 
@@ -14,8 +13,9 @@ from navsvc.io.ulog import open_ulog
 from navsvc.service import load_config, run
 from sitl.autopilot import Autopilot, play
 from sitl.fromlog import load_flight
+from navsvc.bench.real import data_folder
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+DATA = data_folder()
 ULOG = DATA / "px4-sitl" / "sample_px4_events.ulg"
 BIN = DATA / "ardupilot-sitl" / "00000003.BIN"
 needs = pytest.mark.skipif(not (ULOG.exists() and BIN.exists()), reason=f"shared logs not at {DATA}")

@@ -1,11 +1,11 @@
 """For tests on the shared ArduPilot log 00000004.BIN: where it is, and a logger that keeps
 only the events a Pipeline logs."""
 
-from pathlib import Path
 
 import pytest
+from navsvc.bench.real import data_folder
 
-LOG = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl" / "00000004.BIN"
+LOG = data_folder() / "ardupilot-sitl" / "00000004.BIN"
 needs_log = pytest.mark.skipif(not LOG.exists(), reason=f"shared logs not at {LOG}")
 
 

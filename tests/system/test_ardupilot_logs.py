@@ -12,7 +12,6 @@ with 5e-4 rad/s every 30 s window tried on both logs ends at 0.2-0.6 of it.
 """
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,8 +22,9 @@ from navsvc.config import apply_overrides, format_override
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.io.dataflash import open_dataflash
 from navsvc.types import EventKind, FixOutcome, GnssFix, ImuSample, NavMode, TruthSample
+from navsvc.bench.real import data_folder
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+DATA = data_folder() / "ardupilot-sitl"
 LOGS = ["00000004.BIN", "00000001.BIN"]
 pytestmark = pytest.mark.skipif(not (DATA / LOGS[0]).exists(), reason=f"shared logs not at {DATA}")
 

@@ -5,15 +5,15 @@ compares navsvc, EKF3 (XKF1) and the simulator truth side by side, and navsvc is
 1.5x EKF3's horizontal RMS against the truth.
 """
 
-from pathlib import Path
 
 import pytest
 
 from navsvc.cli import main
 from navsvc.io.mcapread import LogReader
 from navsvc.replay import replay
+from navsvc.bench.real import data_folder
 
-DATA = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "ardupilot-sitl"
+DATA = data_folder() / "ardupilot-sitl"
 LOG = DATA / "00000004.BIN"
 pytestmark = pytest.mark.skipif(not LOG.exists(), reason=f"shared data not found at {DATA}")
 

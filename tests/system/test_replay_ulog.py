@@ -5,7 +5,6 @@ user would, THEN the summary compares navsvc with EKF2 (vehicle_local_position) 
 global position, and the two solutions agree to centimetres horizontally.
 """
 
-from pathlib import Path
 
 import pytest
 
@@ -14,8 +13,9 @@ pytest.importorskip("pyulog", reason="reading ULog needs pyulog (a base dependen
 from navsvc.cli import main  # noqa: E402
 from navsvc.io.mcapread import LogReader  # noqa: E402
 from navsvc.replay import replay  # noqa: E402
+from navsvc.bench.real import data_folder  # noqa: E402
 
-LOG = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "px4-sitl" / "sample_px4_events.ulg"
+LOG = data_folder() / "px4-sitl" / "sample_px4_events.ulg"
 pytestmark = pytest.mark.skipif(not LOG.exists(), reason=f"shared data not found at {LOG}")
 
 
