@@ -145,7 +145,13 @@ def render_scenarios(r: dict) -> list[str]:
             "The filter is told what an operator would tell it (the receiver's error budget, lever arm, the "
             "latency it states, the vehicle), not the sensors' hidden errors. \"aided again\" is the longest "
             "time from an outage's end to the first fused fix.", "",
-            *table([h for _, h in SCENARIO_COLUMNS], [[x.get(k) for k, _ in SCENARIO_COLUMNS] for x in r["rows"]])]
+            *table([h for _, h in SCENARIO_COLUMNS] + ["glitched fixes rejected", "glitch recovered s"],
+                   [[x.get(k) for k, _ in SCENARIO_COLUMNS] + _glitch(x) for x in r["rows"]])]
+
+
+def _glitch(x: dict) -> list:
+    n = x.get("fixes_in_glitch") or 0.0
+    return [f"{x['rejected_in_glitch']:.0f} of {n:.0f}" if n else None, x.get("glitch_recovery_s") if n else None]
 
 
 def render_speed(r: dict) -> list[str]:
