@@ -185,6 +185,28 @@ def render_log(r: dict) -> list[str]:
                     "close ms (CPU)", "frame µs median/p99.9/max"], rows)]
 
 
+def render_live(r: dict) -> list[str]:
+    lat = [["navsvc, RAW_IMU at 400 Hz to the LOCAL_POSITION_NED it causes", ""], ["the same, without its log", "nolog_"],
+           ["the default outputs (50 Hz)", "default_"], ["pymavlink echo (the floor)", "echo"]]
+    rows = []
+    for label, key in lat:
+        pre = "echo_" if key == "echo" else f"latency_{key}"
+        rows.append([label, r[f"{pre}p50_ms"], r[f"{pre}p99_ms"], r[f"{pre}max_ms"], r[f"{pre}samples"]])
+    rates = [[run["rate_hz"], run["sent"], run["received"], run["lost"], run["rejected"], log]
+             for log, key in (("with", "rate_runs"), ("without", "rate_runs_nolog")) for run in r[key]]
+    return ["navsvc on a loopback UDP link against a vehicle streaming RAW_IMU, beside a bare pymavlink echo "
+            "on the same link (whose latency is the machine's wake-up time).", "",
+            *table(["path", "p50 ms", "p99 ms", "max ms", "samples"], rows), "",
+            f"CPU at 400 Hz, % of one core: {fmt(r['cpu_pct_400hz'])} with the default outputs "
+            f"({fmt(r['naps_400hz'])} naps), {fmt(r['cpu_pct_400hz_every_sample'])} with a LOCAL_POSITION_NED per "
+            f"sample, {fmt(r['cpu_pct_400hz_every_sample_nolog'])} that without the log. Requests (the origin to its "
+            f"COMMAND_ACK, {r['requests_n']}): p50 {fmt(r['request_p50_ms'])} ms, max {fmt(r['request_max_ms'])} ms. "
+            f"Highest rate held for {fmt(r['rate_seconds'])} s with no loss: {fmt(r['max_rate_hz'])} Hz with the log, "
+            f"{fmt(r['max_rate_hz_nolog'])} Hz without. Targets: p99 ≤ 1 ms and ≤ 2x the echo's, CPU ≤ 10 %, "
+            "≥ 5 kHz held, requests answered within 100 ms.", "",
+            *table(["rate Hz", "sent", "received", "lost", "rejected", "log"], rates)]
+
+
 def render_figures(r: dict) -> list[str]:
     """A bench without a table of its own here: its top-level figures, one a line."""
     out = []
@@ -199,7 +221,8 @@ def render_figures(r: dict) -> list[str]:
 TITLES = {"paper": ("The paper's Table 1", render_paper), "real": ("Real data", render_real),
           "scenarios": ("Scenarios, realistic sensors", render_scenarios),
           "scenarios-mm": ("Scenarios, model-matched sensors", render_scenarios),
-          "speed": ("Speed and memory", render_speed), "log": ("Logging in a live run", render_log)}
+          "speed": ("Speed and memory", render_speed), "log": ("Logging in a live run", render_log),
+          "live": ("On a live link", render_live)}
 
 
 def render(bench_dir: Path = BENCH_DIR) -> str:
