@@ -71,6 +71,7 @@ from .lanes import LaneConfig
 from .latency import LatencyEstimator
 from .odometry import OdometerScale
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
+from .gnss_scatter import FixScatter
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat
 from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
@@ -145,6 +146,15 @@ class GpsConfig:
                                     "velocity's by the acceleration times it (0: the times are exact)")
     estimate_latency: bool = param(True, doc="with latency_s 0 (not told), estimate it online (0-0.5 s) from the "
                                              "GPS velocity against the INS's, and use it once settled")
+    error_model: str = param("auto", choices=("auto", "slow", "white"),
+                             doc="the receiver's error: slow (its accuracy split into a slow part, pos_gm_*, carried "
+                                 "by receiver-error states, and a white rest), white (no slow part: R at what the "
+                                 "fixes' steps against the INS's are seen to scatter by, navsvc.gnss_scatter, and no "
+                                 "adaptive R); auto: slow, with white navigated beside it on the same data and taking "
+                                 "the lead where the fixes' likelihood says so (navsvc.model_trial)")
+    scatter_floor_m: float = param(0.01, unit="m", lo=0.0, hi=100.0,
+                                   doc="the least position sigma a learnt scatter may bring the floors to (the INS's "
+                                       "own centimetre beside the fixes')")
 
     lever_arm_b: tuple = param((0.0, 0.0, 0.0), unit="m", doc="antenna position in the body frame (FRD)")
     timeout_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="no fused fix for longer: prediction mode")
@@ -351,7 +361,8 @@ class Navigator:
             self.model = PaperModel(noise, cfg.paper.drift_beta, cfg.paper.drift_sigma)
         else:
             gp = cfg.gps
-            gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if gp.pos_gm_h_m + gp.pos_gm_v_m > 0 else None
+            slow = gp.error_model != "white" and gp.pos_gm_h_m + gp.pos_gm_v_m > 0
+            gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if slow else None
             self.model = FullModel(noise, gps_bias, (cfg.imu.accel_scale_sigma, cfg.imu.gyro_scale_sigma))
         self._cascade = cfg.scheme == "cascade"
         # the model's one-call covariance step, where it has one
@@ -422,6 +433,11 @@ class Navigator:
         self._last_vel_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the latency
         self.gps_latency_estimated_s: float | None = None
         self._latency_known = False  # the estimator has found a least cost and the lag in use fits it
+        # the fixes' scatter is learnt for the white error model alone: the slow one keeps its floors
+        self._scatter = FixScatter() if cfg.gps.error_model == "white" and cfg.model == "full" else None
+        self._scatter_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the scatter
+        # learnt (horizontal, vertical) white sigmas, and their ratios to the stated accuracies (None: none stated)
+        self._scatter_floor: tuple | None = None
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
@@ -681,6 +697,9 @@ class Navigator:
         if self._latency is not None and self._latency.count:
             out["gps_latency_estimate_s"] = self._latency.estimate()
             out["gps_latency_used_s"] = self._gnss_fix.latency_us * 1e-6
+        if self._scatter is not None and self._scatter_floor is not None:
+            out["gps_scatter"] = {"white_m": list(self._scatter.white_sigma()), "floor_m": list(self._scatter_floor[:2]),
+                                  "stated_scale": list(self._scatter_floor[2:]), "steps": self._scatter.count}
         if self._mag_offset.count:
             out["mag_heading_offset"] = self._mag_offset.value
         if self.noise_at_rest is not None:
@@ -899,7 +918,9 @@ class Navigator:
             and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
         if has_vel:
             self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
-        sig_h, sig_v, sig_vel = meas.sigmas(f)
+        if self._scatter is not None:
+            self._learn_scatter(f)
+        sig_h, sig_v, sig_vel = meas.sigmas(f, self._scatter_floor)
         gap_s = ctl.take_jump()
         if gap_s is not None:
             # where the INS is, is not known after a time jump (a vehicle that went on moving is
@@ -1080,6 +1101,35 @@ class Navigator:
         self.gps_latency_estimated_s = meas.latency_us * 1e-6
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                      "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)))
+
+    @property
+    def scatter_learnt(self) -> bool:
+        """Whether the fixes' scatter is known (:mod:`navsvc.gnss_scatter`) and in use."""
+        return self._scatter_floor is not None
+
+    def _learn_scatter(self, f: GnssFix) -> None:
+        """The fix's step from the last one against the INS's over the same span (both at their
+        measurement times) to :class:`~navsvc.gnss_scatter.FixScatter`, while the INS is aided
+        and the latency in use is the one it will keep (a wrong one puts the velocity change
+        times its error into every step); once settled, the white sigma it bounds is the fixes'
+        (``gps.error_model`` white)."""
+        last = self._scatter_fix
+        self._scatter_fix = (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
+        if last is None or self.mode != NavMode.AIDED or (self._latency is not None and not self._latency_known):
+            return
+        lag = self._gnss_fix.latency_us
+        pos = self._history.positions(self.ins, np.array([last[0] - lag, f.time_us - lag]))
+        if pos is None:
+            return
+        r_n, r_e = self.ins.radii
+        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
+        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
+        if not self._scatter.add(f.time_us - last[0], step_gps, (pos[1] - pos[0]) * scale, (f.h_acc_m, f.v_acc_m)):
+            return
+        white = self._scatter.white_sigma()
+        if white is not None:
+            least = self.config.gps.scatter_floor_m
+            self._scatter_floor = (max(white[0], least), max(white[1], least), *self._scatter.stated_scale())
 
     def _expect_field(self, f: GnssFix, decl: float | None) -> None:
         """At alignment: the declination the magnetometer's heading is fused with (in flight only

@@ -155,8 +155,11 @@ class GnssPosVel:
         self._has_lever = bool(self._lever.any())
         self.latency_us = int(round(gps_cfg.latency_s * 1e6))
 
-    def sigmas(self, f: GnssFix) -> tuple[float, float, float]:
-        """(horizontal, vertical, velocity) white 1-sigma of the fix."""
+    def sigmas(self, f: GnssFix, learnt: tuple | None = None) -> tuple[float, float, float]:
+        """(horizontal, vertical, velocity) white 1-sigma of the fix; ``learnt`` (the white
+        error model's, :mod:`navsvc.gnss_scatter`): the (horizontal, vertical) sigmas the
+        fixes were seen to scatter by, below which the floors come down, and their ratios to
+        the accuracies stated (None: none), which scale each fix's own."""
         g = self._cfg
         if g.receiver_accuracy:
             h = f.h_acc_m if f.h_acc_m is not None and f.h_acc_m > 0 else g.pos_sigma_m
@@ -169,7 +172,13 @@ class GnssPosVel:
             h = math.sqrt(max(h * h - g.pos_gm_h_m ** 2, 0.0))
             v = math.sqrt(max(v * v - g.pos_gm_v_m ** 2, 0.0))
         floor = g.rtk_floor_m if f.fix_type == FixType.RTK_FIXED else g.pos_floor_m
-        return max(h, floor), max(v, floor), max(s, g.vel_floor_m_s)
+        floor_h = floor_v = floor
+        if learnt is not None:  # no slow part: the fixes are what they scatter by
+            floor_h, floor_v = min(floor, learnt[0]), min(floor, learnt[1])
+            stated = (f.h_acc_m, f.v_acc_m) if g.receiver_accuracy else (None, None)
+            h, v = (acc * k if k is not None and acc is not None and acc > 0 else white
+                    for acc, k, white in zip(stated, learnt[2:], learnt[:2]))
+        return max(h, floor_h), max(v, floor_v), max(s, g.vel_floor_m_s)
 
     def timing(self, st: tuple, before: tuple, latency_sigma: float = 0.0) -> np.ndarray | None:
         """The part of R that the fix's time uncertainty (``gps.time_sigma_s``, and

@@ -31,6 +31,7 @@ from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
 from .lanes import LaneChooser
+from .model_trial import ModelTrial
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
 from .analysis.scoring import TruthScore
@@ -124,6 +125,13 @@ class _RunBuffers:
         self.out = (self.time_us, self.gyro_b, self.accel_b, self.mag_b)
 
 
+def white_model(config: FilterConfig) -> FilterConfig:
+    """``config`` with the white GNSS error model (``gps.error_model``): R exactly what the fixes
+    scatter by, no adaptive R, so that the hypothesis is tested as it is stated."""
+    return dataclasses.replace(config, gps=dataclasses.replace(config.gps, error_model="white"),
+                               gate=dataclasses.replace(config.gate, r_scale_max=1.0))
+
+
 class Pipeline:
     """Bytes in, navigation out: decode, filter, encode, log. No wall clock.
 
@@ -179,6 +187,8 @@ class Pipeline:
         # the positioned solution at 10 Hz of sample time when a list is set (replay compares it
         # with the log's own references)
         self._track: list[NavSolution] | None = None
+        self.fix_reports: list[FixReport] | None = None  # when a list: every fix's report, as the lead made it
+        self._in_run = False  # inside _imu_run: its samples go to the shadow navigator after the lead's
         self._track_every = sch.rate(10.0)
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
@@ -214,9 +224,19 @@ class Pipeline:
     def new_navigator(self, filter_config: FilterConfig) -> None:
         """A navigator for this configuration (at start, or with a vehicle's parameters before
         its first sample), told the date where one is known."""
+        gps = filter_config.gps
+        auto = gps.error_model == "auto" and filter_config.model == "full" and gps.pos_gm_h_m + gps.pos_gm_v_m > 0
         self.nav = Navigator(filter_config)
+        # the receiver's error model (gps.error_model auto, navsvc.model_trial): the slow one leads,
+        # the white one is navigated beside it on the lead IMU's samples, and the fixes' likelihood
+        # says which leads
+        self.shadow: Navigator | None = Navigator(white_model(filter_config)) if auto else None
+        self.model_trial = ModelTrial() if auto else None
+        self.gnss_model = "white" if gps.error_model == "white" else "slow"
         if self.year is not None:
             self.nav.set_date(self.year)
+            if self.shadow is not None:
+                self.shadow.set_date(self.year)
         # one navigator per IMU instance (navsvc.lanes): the first heard leads, the lead's is nav
         self.lanes: dict[int, Navigator] = {}
         self.lead_imu: int | None = None
@@ -228,7 +248,8 @@ class Pipeline:
             nav.set_date(year)
 
     def _navigators(self) -> list[Navigator]:
-        return list(self.lanes.values()) or [self.nav]
+        navs = list(self.lanes.values()) or [self.nav]
+        return navs + [self.shadow] if self.shadow is not None else navs
 
     def _lane(self, sensor_id: int) -> Navigator | None:
         """The navigator of an IMU instance's lane (made at its first sample), or None beyond
@@ -331,6 +352,7 @@ class Pipeline:
                                          None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
             return
         k = start
+        self._in_run = True  # the shadow takes the run whole, after the lead (_shadow_run)
         while k < stop:
             k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop, r.mag_b)
             # where the filter's steps fell due at the last sample taken, its outputs follow them
@@ -350,6 +372,26 @@ class Pipeline:
                 k2 += 1
             k = k2
         self._settle()
+        self._in_run = False
+        if self.shadow is not None:
+            self._shadow_run(start, stop)
+
+    def _shadow_run(self, start: int, stop: int) -> None:
+        """The run's samples to the shadow navigator, as :meth:`_imu_run` gives them to the lead
+        (integrated a run at a time, a sample due for more the usual way); no outputs."""
+        r, nav = self._run, self.shadow
+        k = start
+        while k < stop:
+            k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop, r.mag_b)
+            if k2 > k and nav.steps_due():
+                nav.take_steps()
+            elif k2 < stop:
+                m = r.mag_b[k2]
+                nav.add_imu(ImuSample(int(r.time_us[k2]), tuple(r.gyro_b[k2].tolist()), tuple(r.accel_b[k2].tolist()),
+                                      None if math.isnan(m[0]) else tuple(m.tolist()), self.decoder.imu_run_sensor))
+                k2 += 1
+            k = k2
+        nav.drain_events()
 
     def _settle(self) -> None:
         """:attr:`solution` at the last sample a run took (made only when the run hands over:
@@ -451,6 +493,8 @@ class Pipeline:
             self._on_gnss(s)
         elif isinstance(s, SpeedSample):
             self.nav.add_speed(s)
+            if self.shadow is not None:
+                self.shadow.add_speed(s)
         elif isinstance(s, TruthSample):
             self.score.truth(s, self.solution)
             # truth comes at the IMU rate; the log keeps it at the solution's rate
@@ -470,6 +514,9 @@ class Pipeline:
         self.chooser.imu(s.sensor_id, s.time_us)
         if nav is self.nav:
             self._after_imu(nav.add_imu(s))
+            if self.shadow is not None and not self._in_run:
+                self.shadow.add_imu(s)
+                self.shadow.drain_events()
         else:  # a lane that does not lead: navigated, not output
             nav.add_imu(s)
             nav.drain_events()
@@ -493,7 +540,7 @@ class Pipeline:
         if self.logger and self._counts_every.due(t):
             self.logger.json("/navsvc/rejections", t, self.rejections(), "navsvc.Rejections", _COUNTS_SCHEMA)
         if self.logger and sol is not None and self._filter_every.due(t):
-            self.logger.filter_inside(t, self._inside())
+            self.logger.filter_inside(t, self.inside())
         self._emit(self.encoder.heartbeat(t))
         self._events()
 
@@ -560,13 +607,53 @@ class Pipeline:
             rep = FixReport(f.time_us, FixOutcome.SKIPPED, "injected outage", 0.0, 0.0, 1.0, (), ())
         else:
             rep = self.nav.add_gnss(f)
+            if self.shadow is not None:
+                self._shadow_fix(f, rep)
             self._lanes_fix(f, rep)
+        if self.fix_reports is not None:
+            self.fix_reports.append(rep)
         self.counts[f"fix_{rep.outcome.name.lower()}"] += 1
         self.encoder.satellites = f.satellites or 0
         if self.logger:
             self.logger.gnss(f)
             self.logger.fix_report(rep)
         self._events()
+
+    def _shadow_fix(self, f: GnssFix, rep: FixReport) -> None:
+        """The fix to the shadow navigator; both models' reports to the likelihood test (once the
+        white one knows what the fixes scatter by); its decision."""
+        shadow, mt = self.shadow, self.model_trial
+        other = shadow.add_gnss(f)
+        shadow.drain_events()
+        white = shadow if self.gnss_model == "slow" else self.nav
+        if not white.scatter_learnt:
+            return
+        mt.fix(rep, other) if self.gnss_model == "slow" else mt.fix(other, rep)
+        decision = mt.decide(self.gnss_model)
+        if decision is not None:
+            self._gnss_model_decided(decision, f.time_us)
+
+    def _gnss_model_decided(self, decision: str, time_us: int, why: str = "") -> None:
+        """The model ``decision`` names takes the lead, or ("drop") the white one is no longer
+        navigated."""
+        mt, shadow = self.model_trial, self.shadow
+        if decision in ("white", "slow"):
+            if self.lead_imu is not None and self.lanes.get(self.lead_imu) is self.nav:
+                self.lanes[self.lead_imu] = shadow
+            self.nav, self.shadow = shadow, self.nav
+            self.gnss_model = decision
+            self.counts["gnss_model_switches"] += 1
+        else:
+            self.shadow = None
+        white = self.nav if self.gnss_model == "white" else shadow
+        scatter = (white.inside().get("gps_scatter") if white is not None else None) or {}
+        floor = scatter.get("floor_m")
+        text = f"GNSS errors {'white' if self.gnss_model == 'white' else 'slow'}" + (
+            f" at {floor[0] * 100:.1f} cm" if self.gnss_model == "white" and floor else "") + (
+            f": {why}" if why else f" (log-likelihood ratio {mt.llr:+.0f} over {mt.fixes} fixes)")
+        if self.logger:
+            self.logger.event(NavEvent(time_us, EventKind.GNSS_MODEL, text))
+        self.text(EventKind.GNSS_MODEL.value, _NOTICE, text, time_us)
 
     def _lanes_fix(self, f: GnssFix, rep: FixReport) -> None:
         """The fix to the lanes that do not lead; their scores; a change of lead where due."""
@@ -583,6 +670,9 @@ class Pipeline:
             return
         self.lead_imu, why = pick
         self.nav = self.lanes[self.lead_imu]
+        if self.shadow is not None:  # the shadow navigated the old lead's IMU: the slow model goes on alone
+            self.gnss_model = "slow"
+            self._gnss_model_decided("drop", f.time_us, "the IMU changed")
         self.counts["imu_switches"] += 1
         text = f"IMU {self.lead_imu} leads: {why}"
         if self.logger:
@@ -628,8 +718,13 @@ class Pipeline:
 
     # -- the end -----------------------------------------------------------------------------
 
-    def _inside(self) -> dict:
+    def inside(self) -> dict:
+        """The leading navigator's inside figures, with the pipeline's own (lanes, the GNSS model)."""
         out = self.nav.inside()
+        out["gnss_model"] = self.gnss_model
+        if self.model_trial is not None:
+            out["gnss_model_trial"] = {"running": self.shadow is not None, "llr": self.model_trial.llr,
+                                       "fixes": self.model_trial.fixes}
         if len(self.lanes) > 1:
             out["imu"] = self.lead_imu
             out["lane_scores"] = {str(k): v for k, v in sorted(self.chooser.scores.items())}
@@ -658,6 +753,7 @@ class Pipeline:
         }
         if self.lanes:
             out["imu"] = {"lead": self.lead_imu, "lanes": sorted(self.lanes), "switches": self.counts["imu_switches"]}
+        out["gnss_model"] = self.gnss_model
         for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes"):
             if self.counts[k]:
                 out[k] = self.counts[k]

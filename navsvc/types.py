@@ -148,6 +148,7 @@ class EventKind(enum.Enum):
     RESET = "reset to gps"
     INS_SUSPECT = "ins suspect"  # resets so frequent that the IMU data, not the GPS, look wrong
     IMU_SWITCH = "imu switch"  # another IMU instance's lane leads
+    GNSS_MODEL = "gnss model"  # the receiver's error model the fixes support was chosen (navsvc.model_trial)
 
 
 @dataclass(frozen=True, slots=True)

@@ -12,7 +12,18 @@ in time order. The settings are :class:`~navsvc.service.ServiceConfig`'s
 defaults, plus, for ArduPilot logs, what a live run reads from the vehicle's
 parameters (:meth:`~navsvc.io.dataflash.DataflashLog.filter_settings`).
 
-Every dataset runs twice: with all its GPS, and with GPS outages withheld (the
+Every dataset is played twice over: told, with the settings its log's parameters give (what a
+live run reads from a vehicle that answers them), and blind (``"blind": true`` rows), as a live
+vehicle that tells nothing: the frames go through the
+:class:`~navsvc.io.vehicle.VehicleClient` a live run has (on the data's own clock), which asks
+for parameters that are never answered, so the filter is built with the defaults, the
+vehicle's kind from its HEARTBEAT and what the client measures itself (the IMU rate).
+
+Each dataset is in a family (ArduPilot, PX4, real) and a split: settings and models are chosen
+on the ``development`` half of each family; the ``validation`` half is reported beside it, to
+show what a change does on data nothing was chosen on.
+
+Each of those runs twice: with all its GPS, and with GPS outages withheld (the
 fixes inside the windows are never sent): 20 s every 60 s from the first minute
 while 10 s of GPS remain after the window, or, for a dataset too short for
 that, one window of min(20 s, a third of its length) centred in it.
@@ -50,13 +61,14 @@ def data_folder() -> Path:
     return Path(env) if env else Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 
-KEYS = ("dataset", "vehicle", "outage_s", "h_rms_aided_m", "peer_h_rms_aided_m", "outage_end_median_m",
+KEYS = ("dataset", "blind", "split", "family", "vehicle", "outage_s", "h_rms_aided_m", "peer_h_rms_aided_m", "outage_end_median_m",
         "outage_end_max_m", "end_inside_3sigma_frac", "reacquire_max_s", "resets", "good_fixes_rejected_frac",
         "nis_mean_per_dof", "peer_nis_mean_per_dof")
 SETTLE_S = 10.0  # after alignment, not scored
 OUTAGE_S, OUTAGE_EVERY_S, OUTAGE_FIRST_S, OUTAGE_AFTER_S = 20.0, 60.0, 60.0, 10.0
 _MAV_TYPE = {"copter": MAV_TYPE_OF_VEHICLE["multirotor"], "car": MAV_TYPE_OF_VEHICLE["car"],
              "pedestrian": MAV_TYPE_OF_VEHICLE["pedestrian"]}  # by the dataset's vehicle
+_MAV_AUTOPILOT = {"ardupilot": 3, "px4": 12, "generic": 0}  # MAV_AUTOPILOT_ARDUPILOTMEGA, _PX4, _GENERIC
 _FUSED = (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED)
 _INNOVATED = (FixOutcome.ACCEPTED, FixOutcome.DOWNWEIGHTED, FixOutcome.REJECTED)
 
@@ -78,6 +90,9 @@ class Dataset:
     counts: dict = field(default_factory=dict)  # bad rows of the reader, by reason
     speed: list = field(default_factory=list)  # wheel speeds (SpeedSample), sent as WHEEL_DISTANCE
     peer_nis: dict | None = None  # the peer's own GPS NIS per dof, by what it tests and "all", as it flew
+    autopilot: str = "generic"  # what its HEARTBEAT says: "ardupilot", "px4", "generic"
+    family: str = "real"  # its registry entry's
+    split: str = "development"
 
     @property
     def start_us(self) -> int:
@@ -96,11 +111,13 @@ class Entry:
     path: str  # relative to the data folder
     load: Callable[[Path], Dataset] | None  # None: no reader yet
     why_not: str = ""
+    family: str = "real"  # "ardupilot", "px4", "real": what the summary lines group by
+    split: str = "development"  # or "validation": no setting or model is chosen on it
 
 
 # -- readers into Datasets ------------------------------------------------------------------
 
-def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str):
+def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str, autopilot: str):
     """An autopilot's log (DataFlash, ULog): its samples, its simulator's truth as the reference
     (else its own estimate, which then is no peer), its EKF as the peer, and the filter settings
     its parameters tell (what a live run reads from the vehicle)."""
@@ -118,9 +135,10 @@ def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str):
             # the ULog reader reads no EKF2 test ratios (this log's are too few and partly unfilled)
             return Dataset(name, "copter", imu, gnss, track_of(truth), "SIM truth",
                            track_of(peer) if peer else None, peer[0].source if peer else None,
-                           settings, [note], counts, peer_nis=getattr(log, "ekf_nis", None) if peer else None)
+                           settings, [note], counts, peer_nis=getattr(log, "ekf_nis", None) if peer else None,
+                           autopilot=autopilot)
         return Dataset(name, "copter", imu, gnss, track_of(peer), f"{peer[0].source} (no truth in the log)",
-                       None, None, settings, [note], counts)
+                       None, None, settings, [note], counts, autopilot=autopilot)
     return load
 
 
@@ -154,18 +172,36 @@ def _car(path: Path) -> Dataset:
                    counts=dict(seg.rejected), speed=seg.speed)
 
 
+# The split, made once (2026-12-25) and kept: half of each family is validation. The ArduPilot
+# logs every earlier setting was chosen on (01, 02, 03, 04, 21) are development, with one of each
+# kind the corpus added (turbulent wind, a gyro attack, two GPS-attack flights, a short one); the
+# rest are validation. The walk and the car were both used for choosing settings before the split
+# existed, so the car's "validation" is not clean: it is marked so for the discipline from now on.
+ARDUPILOT_DEVELOPMENT = ("00000001", "00000002", "00000003", "00000004", "00000021", "00000169", "00000009",
+                         "00000052", "00000079", "00000018")
+ARDUPILOT_VALIDATION = ("00000166", "00000005", "00000006", "00000010", "00000098", "00000113", "00000094",
+                        "00000141", "00000153")
+PX4_LOGS = (("px4-sitl", "sample_px4_events.ulg", "development"),
+            ("px4-cube-orange", "sample_log_small.ulg", "validation"),
+            ("px4-fmu-v4pro", "sample_appended_multiple.ulg", "development"))
+
+
 def registry() -> list[Entry]:
     """Every dataset the bench knows, in the order it runs them; one more log is one more entry."""
     sitl_note = "IMU 0 at 25 Hz; the log's GPS, lagging SIM by one 5 Hz sample"
     entries = [Entry(f"ardupilot-{n}", f"ardupilot-sitl/{n}.BIN",
-                     _autopilot_log(f"ardupilot-{n}", _open_dataflash, ("XKF1", "NKF1"), sitl_note))
-               for n in ("00000001", "00000002", "00000004", "00000021", "00000003")]
-    entries.append(Entry("rtklib-walk", "rtklib-walk", _walk))
-    entries.append(Entry("comma2k19", "comma2k19/segment", _car))
+                     _autopilot_log(f"ardupilot-{n}", _open_dataflash, ("XKF1", "NKF1"), sitl_note, "ardupilot"),
+                     family="ardupilot", split=split)
+               for split, names in (("development", ARDUPILOT_DEVELOPMENT), ("validation", ARDUPILOT_VALIDATION))
+               for n in names]
+    entries.append(Entry("rtklib-walk", "rtklib-walk", _walk, family="real", split="development"))
+    entries.append(Entry("comma2k19", "comma2k19/segment", _car, family="real", split="validation"))
     have_ulog = importlib.util.find_spec("navsvc.io.ulog") is not None
-    entries.append(Entry("px4-sitl", "px4-sitl/sample_px4_events.ulg",
-                         _autopilot_log("px4-sitl", _open_ulog, ("EKF2",), "sensor_combined; EKF2 beside")
-                         if have_ulog else None, "" if have_ulog else "no ULog reader yet"))
+    for name, file, split in PX4_LOGS:
+        entries.append(Entry(name, f"px4-sitl/{file}",
+                             _autopilot_log(name, _open_ulog, ("EKF2",), "sensor_combined; EKF2 beside", "px4")
+                             if have_ulog else None, "" if have_ulog else "no ULog reader yet",
+                             family="px4", split=split))
     return entries
 
 
@@ -193,6 +229,7 @@ def frames(ds: Dataset, withheld_us: list[tuple[int, int]]):
 
     mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     mav_type = _MAV_TYPE.get(ds.vehicle, 0)
+    autopilot = _MAV_AUTOPILOT[ds.autopilot]
     events = [(s.time_us, 0, s) for s in ds.imu] + [(f.time_us, 1, f) for f in ds.gnss
                                                       if not any(a <= f.time_us < b for a, b in withheld_us)]
     events += [(s.time_us, 2, s) for s in ds.speed]
@@ -201,7 +238,7 @@ def frames(ds: Dataset, withheld_us: list[tuple[int, int]]):
     distance, last_speed_us = 0.0, None
     for t, kind, s in events:
         if t >= next_hb:
-            msg = mav2.MAVLink_heartbeat_message(mav_type, mav2.MAV_AUTOPILOT_GENERIC, 0, 0, mav2.MAV_STATE_ACTIVE, 3)
+            msg = mav2.MAVLink_heartbeat_message(mav_type, autopilot, 0, 0, mav2.MAV_STATE_ACTIVE, 3)
             yield "hb", t, _pack(msg, mav)
             next_hb = t + 1_000_000
         if kind == 0:
@@ -256,33 +293,47 @@ class Run:
     aligned_us: int | None
     rejections: dict
     wall_s: float
+    blind: bool = False
+    learnt: dict = field(default_factory=dict)  # blind: what the live client set from what it measured
+    lag_used_s: float | None = None  # the GPS latency the filter ended with
+    lag_estimate_s: float | None = None  # its own estimate of it, where it learnt one
+    inside: dict = field(default_factory=dict)  # the filter's own figures at the end (Navigator.inside)
 
 
 def _overrides(ds: Dataset, extra: list[str]) -> list[str]:
     return [format_override(k, v) for k, v in ds.settings.items()] + list(extra)
 
 
-def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = ()) -> Run:
+def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (), blind: bool = False) -> Run:
     """Feed the dataset frame by frame to a Pipeline with the default settings, plus
-    ``ds.settings`` (the vehicle's), plus ``extra`` (``--set`` overrides, last)."""
+    ``ds.settings`` (the vehicle's) unless ``blind``, plus ``extra`` (``--set`` overrides, last).
+
+    Blind, the frames also go to a live run's :class:`~navsvc.io.vehicle.VehicleClient` on the
+    data's clock (polled every 20 ms of it), whose requests go nowhere: the vehicle that answers
+    no parameter of the issue's streamed runs."""
+    from ..io.vehicle import POLL_S, VehicleClient
     from ..service import Pipeline, load_config
 
-    cfg = load_config(None, _overrides(ds, extra))
+    cfg = load_config(None, list(extra) if blind else _overrides(ds, extra))
     pipe = Pipeline(cfg)
+    client = None
+    now = [0.0]
+    if blind:
+        client = VehicleClient(pipe, lambda frame: None, clock=lambda: now[0])
+        pipe.listener, pipe.hold = client.on_decoded, client.hold
     reports: list[FixReport] = []
-    add_gnss = pipe.nav.add_gnss
-
-    def recorded(f):  # every fix that reaches the filter, with its report
-        rep = add_gnss(f)
-        reports.append(rep)
-        return rep
-
-    pipe.nav.add_gnss = recorded
+    pipe.fix_reports = reports  # every fix that reaches the filter, with the leading navigator's report
     t_out, lla, sig, mode = [], [], [], []
     aligned = None
     last = None
+    next_poll = None
     t0 = time.perf_counter()
-    for kind, _t, frame in frames(ds, withheld_us):
+    for kind, t, frame in frames(ds, withheld_us):
+        if client is not None:
+            now[0] = t * 1e-6
+            if next_poll is None or t >= next_poll:
+                client.poll()
+                next_poll = t + int(POLL_S * 1e6)
         pipe.feed(frame)
         sol = pipe.solution
         if kind == "imu" and sol is not None and sol is not last and sol.mode in (NavMode.AIDED, NavMode.PREDICTION):
@@ -294,10 +345,16 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
                 lla.append((sol.lat_rad, sol.lon_rad, sol.alt_m))
                 sig.append(sol.pos_sigma_m[:2])
                 mode.append(sol.mode == NavMode.AIDED)
+    if client is not None:
+        client.finish()
     wall = time.perf_counter() - t0
+    inside = pipe.inside()
+    lag_used = inside.get("gps_latency_used_s", cfg.filter.gps.latency_s)
     return Run(np.array(t_out, np.int64), np.array(lla).reshape(-1, 3), np.array(sig).reshape(-1, 2),
                np.array(mode, bool), reports,
-               pipe.nav.status().resets, aligned, pipe.rejections(), wall)
+               pipe.nav.status().resets, aligned, pipe.rejections(), wall, blind,
+               dict(client.applied or {}) if client is not None else {}, lag_used,
+               inside.get("gps_latency_estimate_s"), inside)
 
 
 # -- scores --------------------------------------------------------------------------------
@@ -336,7 +393,7 @@ _NIS_ROWS = ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e")  # the innovations GPS
 
 def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[str] = ()) -> dict:
     nan = None
-    row = {"dataset": ds.name, "vehicle": ds.vehicle,
+    row = {"dataset": ds.name, "blind": run.blind, "split": ds.split, "family": ds.family, "vehicle": ds.vehicle,
            "outage_s": round(sum(b - a for a, b in windows_us) * 1e-6, 1) if windows_us else 0.0}
     sol = Track(run.time_us, run.lla) if len(run.time_us) else None
     h_rms = peer_rms = None
@@ -414,11 +471,17 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "peer_nis_by_group": ({k: v for k, v in ds.peer_nis.items() if k != "all"}
                               if ds.peer_nis and not windows_us else nan),
         "n_ref": n_ref,
+        "lag_used_ms": None if run.lag_used_s is None else round(run.lag_used_s * 1e3, 1),
+        "lag_estimate_ms": None if run.lag_estimate_s is None else round(run.lag_estimate_s * 1e3, 1),
+        # the lag the log's parameters give (a simulator's: its truth), for the blind row to be judged by
+        "lag_told_ms": (round(ds.settings["filter.gps.latency_s"] * 1e3, 1)
+                        if "filter.gps.latency_s" in ds.settings else None),
+        "gps_scatter": run.inside.get("gps_scatter"),
+        "gnss_model": run.inside.get("gnss_model"),
+        "gnss_model_trial": run.inside.get("gnss_model_trial"),
         "reference": ds.reference_name,
         "peer": ds.peer_name,
-        "settings": ", ".join([f"{k.removeprefix('filter.')}={v:g}" if isinstance(v, float)
-                                else f"{k.removeprefix('filter.')}={v}"
-                               for k, v in ds.settings.items()] + [f"--set {x}" for x in extra]) or "defaults",
+        "settings": _said(run.learnt if run.blind else ds.settings, extra, run.blind),
         "aligned_s": None if run.aligned_us is None else round((run.aligned_us - ds.start_us) * 1e-6, 2),
         "windows_s": [[round((a - ds.start_us) * 1e-6, 1), round((b - ds.start_us) * 1e-6, 1)] for a, b in windows_us],
         "outage_ends": detail,
@@ -432,12 +495,23 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
     return row
 
 
-def run_dataset(ds: Dataset, extra: list[str] = ()) -> list[dict]:
-    """The dataset with all its GPS, then with the outages withheld: one row each."""
+def _said(settings: dict, extra, blind: bool) -> str:
+    """The settings a row ran with, as the table's settings line gives them."""
+    said = [f"{k.removeprefix('filter.')}={v:g}" if isinstance(v, float) else f"{k.removeprefix('filter.')}={v}"
+            for k, v in settings.items()] + [f"--set {x}" for x in extra]
+    if blind:
+        return "blind: " + (", ".join(said) if said else "defaults")
+    return ", ".join(said) or "defaults"
+
+
+def run_dataset(ds: Dataset, extra: list[str] = (), blind: tuple[bool, ...] = (False,)) -> list[dict]:
+    """The dataset with all its GPS, then with the outages withheld: one row each, told, then
+    blind, as ``blind`` lists them."""
     rows = []
-    for windows_s in ([], outage_windows(ds.duration_s)):
-        w_us = [(ds.start_us + int(a * 1e6), ds.start_us + int(b * 1e6)) for a, b in windows_s]
-        rows.append(score(ds, stream(ds, w_us, extra), w_us, extra))
+    for b in blind:
+        for windows_s in ([], outage_windows(ds.duration_s)):
+            w_us = [(ds.start_us + int(a * 1e6), ds.start_us + int(b_ * 1e6)) for a, b_ in windows_s]
+            rows.append(score(ds, stream(ds, w_us, extra, blind=b), w_us, extra))
     return rows
 
 
@@ -478,8 +552,99 @@ def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
 
 # -- the command ---------------------------------------------------------------------------
 
-HEADERS = ["dataset", "outage s", "aided RMS m", "peer m", "end med m", "end max m", "in 3sig", "reacq s",
-           "resets", "rej frac", "NIS/dof", "peer NIS", "n ref", "gap resets", "aligned s", "wall s"]
+HEADERS = ["dataset", "split", "told", "outage s", "aided RMS m", "peer m", "x peer", "x told", "end med m",
+           "end max m", "in 3sig", "reacq s", "resets", "rej frac", "NIS/dof", "peer NIS", "lag ms", "n ref",
+           "aligned s", "wall s"]
+RATIO_KEYS = ("h_rms_aided_m", "outage_end_median_m")  # what a blind row is held to its told row by
+
+
+def _ratio(a, b):
+    return None if a is None or b is None or b <= 0 else a / b
+
+
+def add_ratios(rows: list[dict]) -> None:
+    """Each row's aided RMS over its peer's (``x_peer``) and, for a blind row, its figures over the
+    told row's of the same dataset and outage setting (``x_told``: the aided RMS; ``x_told_end``:
+    the outage-end median)."""
+    told = {(r["dataset"], r["outage_s"]): r for r in rows if not r["blind"]}
+    for r in rows:
+        r["x_peer"] = _ratio(r["h_rms_aided_m"], r["peer_h_rms_aided_m"])
+        t = told.get((r["dataset"], r["outage_s"])) if r["blind"] else None
+        r["x_told"] = _ratio(r["h_rms_aided_m"], t["h_rms_aided_m"]) if t else None
+        r["x_told_end"] = _ratio(r["outage_end_median_m"], t["outage_end_median_m"]) if t else None
+
+
+def family_summary(rows: list[dict]) -> list[dict]:
+    """Per family, split and told/blind: the median and worst ratio to the autopilot's estimate
+    and (blind) to the told row."""
+    out = []
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["family"], r["split"], r["blind"]), []).append(r)
+    for (family, split, blind), rs in sorted(groups.items()):
+        item = {"family": family, "split": split, "blind": blind, "rows": len(rs)}
+        for key in ("x_peer", "x_told", "x_told_end"):
+            vals = [r[key] for r in rs if r.get(key) is not None]
+            item[f"{key}_median"] = float(np.median(vals)) if vals else None
+            item[f"{key}_worst"] = max(vals) if vals else None
+            item[f"{key}_worst_row"] = (max((r for r in rs if r.get(key) is not None), key=lambda r: r[key])["dataset"]
+                                        if vals else None)
+        out.append(item)
+    return out
+
+
+def targets_24(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
+    """(target, met, detail) for issue 24's targets that this bench measures."""
+    out = []
+
+    def check(name, vals, ok):
+        vals = [(r, v) for r, v in vals if v is not None]
+        if not vals:
+            out.append((name, None, "nothing measured"))
+            return
+        bad = [f"{r['dataset']}/{r['outage_s']:g}s{'/blind' if r['blind'] else ''} {v:.3g}" for r, v in vals
+               if not ok(v)]
+        out.append((name, not bad, "all rows" if not bad else "; ".join(bad)))
+
+    blind = [r for r in rows if r["blind"]]
+    check("blind within 1.25x of told (aided RMS)", [(r, r["x_told"]) for r in blind], lambda v: v <= 1.25)
+    check("blind within 1.25x of told (outage-end median)", [(r, r["x_told_end"]) for r in blind],
+          lambda v: v <= 1.25)
+    check("blind ArduPilot SITL rows <= 0.5x EKF3", [(r, r["x_peer"]) for r in blind if r["family"] == "ardupilot"],
+          lambda v: v <= 0.5)
+    check("no worse than EKF3 on any SITL log, told and blind",
+          [(r, r["x_peer"]) for r in rows if r["family"] == "ardupilot"], lambda v: v <= 1.0)
+    check("lag learnt within 20 ms of the simulator's (blind)",
+          [(r, None if r["lag_told_ms"] is None or r["lag_used_ms"] is None else abs(r["lag_used_ms"] - r["lag_told_ms"]))
+           for r in blind if r["family"] == "ardupilot" and r["outage_s"] == 0], lambda v: v <= 20.0)
+    check("NIS per dof <= 2 (never over-confident)", [(r, r["nis_mean_per_dof"]) for r in rows], lambda v: v <= 2.0)
+    check(">= 90 % of outage ends inside 3 sigma", [(r, r["end_inside_3sigma_frac"]) for r in rows],
+          lambda v: v >= 0.9)
+    check("no forced reset", [(r, r["resets"] - r.get("resets_after_time_jump", 0)) for r in rows], lambda v: v == 0)
+    check("re-acquisition within 1 s", [(r, r["reacquire_max_s"]) for r in rows], lambda v: v <= 1.0)
+    return out
+
+
+def select(entries: list[Entry], args) -> list[Entry]:
+    """The entries ``--quick``, ``--only`` and ``--split`` leave."""
+    if getattr(args, "quick", False):
+        entries = [e for e in entries if e.name == QUICK]
+    only = getattr(args, "only", None)
+    if only:
+        entries = [e for e in entries if any(o in e.name for o in only)]
+    split = getattr(args, "split", None)
+    if split:
+        entries = [e for e in entries if e.split == split]
+    return entries
+
+
+def modes(args) -> tuple[bool, ...]:
+    """Told and blind (the default), or one of them (``--told``, ``--blind``)."""
+    if getattr(args, "blind", False) and not getattr(args, "told", False):
+        return (True,)
+    if getattr(args, "told", False) and not getattr(args, "blind", False):
+        return (False,)
+    return (False, True)
 
 
 def run(args) -> int:
@@ -492,9 +657,10 @@ def run(args) -> int:
     if extra:  # a bad override is a usage error before minutes of running
         from ..service import load_config
         load_config(None, extra)
-    entries = registry()
-    if getattr(args, "quick", False):
-        entries = [e for e in entries if e.name == QUICK]
+    entries = select(registry(), args)
+    # a blind row is judged against its told row: with --blind alone the told rows run too, unprinted
+    wanted = modes(args)
+    runs = (False, True) if True in wanted else wanted
     rows, not_run, info = [], [], {}
     t0 = time.perf_counter()
     for e in entries:
@@ -507,25 +673,41 @@ def run(args) -> int:
         except NavsvcError as exc:  # a damaged or unexpected file is a row not run, not the end of the bench
             not_run.append(f"{e.name}: {exc}")
             continue
+        ds.family, ds.split = e.family, e.split
         info[ds.name] = {"reference": ds.reference_name, "peer": ds.peer_name, "notes": ds.notes,
                          "reader_counts": ds.counts, "imu": len(ds.imu), "gnss": len(ds.gnss),
-                         "duration_s": round(ds.duration_s, 1)}
-        rows.extend(run_dataset(ds, extra))
+                         "duration_s": round(ds.duration_s, 1), "family": e.family, "split": e.split}
+        rows.extend(run_dataset(ds, extra, runs))
     total = time.perf_counter() - t0
-    table = [[r["dataset"], r["outage_s"], *(_na(r[k]) for k in KEYS[3:]), r["n_ref"], r["resets_after_time_jump"],
-              _na(r["aligned_s"]), r["wall_s"]] for r in rows]
+    add_ratios(rows)
+    rows = [r for r in rows if r["blind"] in wanted]
+    table = [[r["dataset"], r["split"][:3], "blind" if r["blind"] else "told", r["outage_s"],
+              *(_na(r[k]) for k in ("h_rms_aided_m", "peer_h_rms_aided_m", "x_peer", "x_told", "outage_end_median_m",
+                                    "outage_end_max_m", "end_inside_3sigma_frac", "reacquire_max_s", "resets",
+                                    "good_fixes_rejected_frac", "nis_mean_per_dof", "peer_nis_mean_per_dof",
+                                    "lag_used_ms", "n_ref", "aligned_s")), r["wall_s"]] for r in rows]
     print_table(HEADERS, table)
     for n in not_run:
         print(f"not run: {n}")
     print("settings: " + "; ".join(f"{r['dataset']}: {r['settings']}" for r in rows if r["outage_s"] == 0))
-    print("targets (issue 12):")
-    tg = targets(rows)
-    for name, met, detail in tg:
-        print(f"  {'MET    ' if met else 'NOT MET' if met is False else 'n/a    '} {name}: {detail}")
+    families = family_summary(rows)
+    print("by family (ratios: median / worst, worst row):")
+    for f in families:
+        parts = [f"{f['family']} {f['split']} {'blind' if f['blind'] else 'told'} ({f['rows']} rows)"]
+        for key, label in (("x_peer", "x autopilot"), ("x_told", "x told"), ("x_told_end", "end x told")):
+            if f[f"{key}_median"] is not None:
+                parts.append(f"{label} {f[key + '_median']:.3g} / {f[key + '_worst']:.3g} {f[key + '_worst_row']}")
+        print("  " + "; ".join(parts))
+    tg, tg24 = targets(rows), targets_24(rows)
+    for title, items in (("targets (issue 12):", tg), ("targets (issue 24):", tg24)):
+        print(title)
+        for name, met, detail in items:
+            print(f"  {'MET    ' if met else 'NOT MET' if met is False else 'n/a    '} {name}: {detail}")
     print(f"{total:.1f} s")
-    write_json(getattr(args, "json", None), {"data": str(data), "rows": rows, "not_run": not_run, "datasets": info,
-                                             "targets": [{"target": n, "met": m, "detail": d} for n, m, d in tg],
-                                             "wall_s": round(total, 1)})
+    write_json(getattr(args, "json", None), {
+        "data": str(data), "rows": rows, "not_run": not_run, "datasets": info, "families": families,
+        "targets": [{"target": n, "met": m, "detail": d} for n, m, d in tg],
+        "targets_24": [{"target": n, "met": m, "detail": d} for n, m, d in tg24], "wall_s": round(total, 1)})
     return 0
 
 

@@ -330,10 +330,14 @@ class VehicleClient:
     # --- applying what the vehicle said ----------------------------------------------------
 
     def _imu_rate_hz(self) -> float | None:
-        times = [s.time_us for s in self._held if isinstance(s, ImuSample)]
-        if len(times) < 2:
+        """The held IMU's rate, of its first sensor alone: a second IMU's samples at the same
+        times (ArduPilot's two, one a lane each) are not a faster one."""
+        imu = [s for s in self._held if isinstance(s, ImuSample)]
+        times = [s.time_us for s in imu if s.sensor_id == imu[0].sensor_id] if imu else []
+        steps = [b - a for a, b in zip(times, times[1:]) if b > a]
+        if not steps:
             return None
-        return 1e6 / statistics.median(b - a for a, b in zip(times, times[1:]))
+        return 1e6 / statistics.median(steps)
 
     def _finish_params(self) -> None:
         """Build the filter with what the vehicle said, then give it the samples held back."""

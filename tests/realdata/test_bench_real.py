@@ -23,16 +23,28 @@ def test_quick_rows_have_the_keys_with_finite_values(tmp_path, monkeypatch, caps
     assert main(["bench", "real", "--quick", "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "targets (issue 12):" in text and "comma2k19" in text
-    rows = json.loads(out.read_text())["rows"]
-    assert [r["outage_s"] for r in rows] == [0.0, 20.0]
+    result = json.loads(out.read_text())
+    rows = result["rows"]
+    # told, then blind (a live vehicle that tells nothing), each with all GPS and with the outage
+    assert [(r["blind"], r["outage_s"]) for r in rows] == [(False, 0.0), (False, 20.0), (True, 0.0), (True, 20.0)]
     for r in rows:
         assert set(real.KEYS) <= set(r)
-        assert r["dataset"] == "comma2k19" and r["vehicle"] == "car" and r["settings"] == "defaults"
+        assert r["dataset"] == "comma2k19" and r["vehicle"] == "car"
+        assert (r["family"], r["split"]) == ("real", "validation")
+        assert r["settings"] == ("blind: defaults" if r["blind"] else "defaults")
         assert r["peer_h_rms_aided_m"] is None  # comma's log has no autopilot estimate
         for k in ("h_rms_aided_m", "resets", "good_fixes_rejected_frac", "nis_mean_per_dof"):
             assert math.isfinite(r[k]), k
         assert r["n_ref"] > 100
-    full, cut = rows
+        # a blind row is held to its told row; the car's log tells nothing, so the two differ only
+        # by the live client's wait for parameters that never come
+        assert (r["x_told"] is None) == (not r["blind"])
+    assert rows[2]["x_told"] == pytest.approx(rows[2]["h_rms_aided_m"] / rows[0]["h_rms_aided_m"])
+    assert {(f["family"], f["split"], f["blind"]) for f in result["families"]} == {
+        ("real", "validation", False), ("real", "validation", True)}
+    assert {t["target"] for t in result["targets_24"]} >= {"blind within 1.25x of told (aided RMS)",
+                                                          "lag learnt within 20 ms of the simulator's (blind)"}
+    full, cut = rows[:2]
     assert full["outage_end_median_m"] is None and full["reacquire_max_s"] is None
     for k in ("outage_end_median_m", "outage_end_max_m", "end_inside_3sigma_frac", "reacquire_max_s"):
         assert math.isfinite(cut[k]), k
@@ -140,6 +152,14 @@ def test_scores_of_a_known_run():
 def test_registry_and_the_ardupilot_entry():
     entries = {e.name: e for e in real.registry()}
     assert {"ardupilot-00000001", "rtklib-walk", "comma2k19", "px4-sitl"} <= set(entries)
+    # every shared log, half of each family marked validation (within one where the family is odd)
+    assert len([e for e in entries.values() if e.family == "ardupilot"]) == 19
+    for family in ("ardupilot", "px4", "real"):
+        split = [e.split for e in entries.values() if e.family == family]
+        assert abs(split.count("validation") - split.count("development")) <= 1, family
+    # the logs every earlier setting was chosen on are development
+    assert all(entries[f"ardupilot-{n}"].split == "development" for n in ("00000001", "00000002", "00000004",
+                                                                         "00000021", "00000003"))
     px4 = entries["px4-sitl"]
     assert (px4.load is None) == (px4.why_not == "no ULog reader yet")
     e = entries["ardupilot-00000004"]

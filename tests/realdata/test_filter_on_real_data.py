@@ -167,3 +167,35 @@ def test_the_car_constraint_leaves_room_for_the_imus_pitch():
     # bends the INS's pitch to fit, which a straight road cannot tell from the IMU's own)
     assert loose["outage_end_median_m"] <= 0.5 * square["outage_end_median_m"]
     assert loose["h_rms_aided_m"] <= square["h_rms_aided_m"]
+
+
+def _blind_row(ds, extra=()):
+    w_us: list = []
+    return real.score(ds, real.stream(ds, w_us, list(extra), blind=True), w_us, list(extra))
+
+
+def test_a_blind_simulator_is_found_white_and_followed_to_centimetres():
+    # GIVEN ArduPilot SITL 00000002 played as a live vehicle that tells nothing: its noise-free
+    # fixes state 0.3 m, and the default error model carries 1 m of slow receiver error
+    ds = _dataset("ardupilot-00000002")
+    slow = _blind_row(ds, ["filter.gps.error_model=slow"])
+    auto = _blind_row(ds)
+    # THEN the white model navigated beside the slow one finds the fixes stepping with the INS to
+    # millimetres (held at the 1 cm floor), the fixes' likelihood gives it the lead, and the
+    # aided error falls from metres to centimetres (measured 1.52 -> 0.051 m; EKF3 0.41 m)
+    assert (slow["gnss_model"], auto["gnss_model"]) == ("slow", "white")
+    assert max(auto["gps_scatter"]["white_m"]) < 0.01 and auto["gps_scatter"]["floor_m"] == [0.01, 0.01]
+    assert auto["gnss_model_trial"]["llr"] > 0 and auto["gnss_model_trial"]["running"]
+    assert auto["h_rms_aided_m"] <= 0.1 and auto["h_rms_aided_m"] <= 0.1 * slow["h_rms_aided_m"]
+    assert auto["resets"] == 0 and auto["nis_mean_per_dof"] <= 2.0
+
+
+def test_a_smoothed_receiver_keeps_the_slow_model():
+    # GIVEN the car's u-blox, whose fixes step as cleanly as a simulator's (1 cm at 10 Hz) but
+    # wander by decimetres against comma's pose
+    ds = _dataset("comma2k19")
+    row = _blind_row(ds)
+    # THEN the white model is refuted by the fixes' likelihood once they wander, and the slow
+    # model leads throughout: the car's figures are the slow model's
+    assert row["gnss_model"] == "slow" and not row["gnss_model_trial"]["running"]
+    assert row["gnss_model_trial"]["llr"] < 0
