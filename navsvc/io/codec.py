@@ -51,9 +51,13 @@ Sensor messages come from one system: ``vehicle_sysid`` (0 = auto) and
 ``other_vehicle``. Our own (``own_sysid``, ``own_compid``) frames are counted
 ``own_message``. Auto: the first system heard sending a sensor message is
 used; a system whose HEARTBEAT names an autopilot (not a GCS) takes over at
-its first sensor frame from one whose HEARTBEAT did not; any system takes
-over once it has sent ``switch_frames`` sensor frames in a row with none
-from the vehicle (it fell silent), counted ``vehicle_switch``. Only one IMU
+its first sensor frame from one whose HEARTBEAT did not; another autopilot
+takes over from a vehicle that fell silent, counted ``vehicle_switch``.
+Silence is measured in time where frames have receive times (a live link,
+the log of one): no sensor frame from the vehicle for ``switch_silent_s``,
+so that no flood of another sender, however fast, moves the vehicle; without
+them (a file), in frames: ``switch_frames`` sensor frames of the other in a
+row. A sender whose HEARTBEAT names no autopilot never takes over. Only one IMU
 stream and one GNSS stream (message type + sensor id) give samples: the ones
 configured, or the first heard, replaced (auto only, ``imu_switch`` /
 ``gnss_switch``) by another of the kind that sends ``switch_frames`` frames
@@ -153,7 +157,12 @@ class CodecConfig:
     vehicle_compid: int = param(0, lo=0, hi=255, doc="its component; 0 = any")
     switch_frames: int = param(400, lo=1, hi=10**7,
                                doc="auto vehicle or stream: frames another sends in a row, none from "
-                                   "the chosen one, before it takes over")
+                                   "the chosen one, before it takes over (the vehicle: without receive "
+                                   "times only)")
+    switch_silent_s: float = param(2.0, unit="s", lo=0.05, hi=3600.0,
+                                   doc="auto vehicle, with receive times (a live link, its log): how long the "
+                                       "vehicle must have sent no sensor frame before another autopilot takes "
+                                       "over")
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
@@ -410,6 +419,7 @@ class Decoder:
         }
         self._wheel_last: dict[tuple, tuple[int, float]] = {}  # (sysid, compid) -> (raw time, distance)
         self._rx_us: int | None = None
+        self._vehicle_rx: int | None = None  # receive time of the vehicle's latest sensor frame
         # hand on the whole frames dropped too (marked ``dropped``), so a log of a live run holds
         # every frame that could move the decoder's state, and its replay decides the same
         self.keep_dropped = False
@@ -567,6 +577,7 @@ class Decoder:
                 self.counts["other_vehicle"] += 1
                 return None
             self._rival = _NO_RIVAL
+            self._vehicle_rx = self._rx_us
             if handler is None:  # an IMU message
                 sample = self._imu(frame, hlen, plen, sysid, compid, imurun.ROWS[spec.msgid])
             else:
@@ -625,8 +636,8 @@ class Decoder:
         """Whether a sensor frame of ``sysid`` (not the vehicle) is taken: it becomes the vehicle.
 
         The first sender heard is chosen at once; an autopilot (its HEARTBEAT says so) takes over
-        from a sender that is not one at its first frame, and any sender takes over from a
-        vehicle that fell silent once it has sent ``switch_frames`` frames in a row.
+        from a sender that is not one at its first frame, and from a vehicle that fell silent
+        (:meth:`_vehicle_silent`).
         """
         vehicle = self._vehicle
         if vehicle is None:
@@ -640,7 +651,7 @@ class Decoder:
             why = None
             if sysid in self._autopilots and vehicle not in self._autopilots:
                 why = "not an autopilot"
-            elif n >= self.config.switch_frames:
+            elif sysid in self._autopilots and self._vehicle_silent(n):
                 why = "silent"
             if why is not None:
                 self._vehicle = sysid
@@ -653,6 +664,14 @@ class Decoder:
             self.notices.append(("second vehicle", f"second vehicle: sysid {sysid} ignored, using {vehicle}"))
         self.counts["other_vehicle"] += 1
         return False
+
+    def _vehicle_silent(self, rival_frames: int) -> bool:
+        """Whether the vehicle has fallen silent: in receive time when the frames have one, else
+        after ``rival_frames`` frames of another in a row reach ``switch_frames``."""
+        rx, last = self._rx_us, self._vehicle_rx
+        if rx is not None and last is not None:
+            return rx - last >= self.config.switch_silent_s * 1e6
+        return rival_frames >= self.config.switch_frames
 
     def selection(self) -> str:
         """The vehicle and streams in use, for the status line and the log."""

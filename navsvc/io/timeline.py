@@ -49,7 +49,19 @@ Held runs: reboots and jumps
       say by a socket's backlog, and fresher ones follow): taken at their
       own time, and the bound moves up to them.
 
+    With receive times a reboot or a jump must also have gone on for
+    ``confirm_s`` of receive time: a burst of old frames, or a flood of them
+    faster than the wall clock, never moves the clock, however many frames
+    it holds (a real reboot loses that much data).
+
     One corrupt stamp therefore never moves the timeline, nor do two.
+Early
+    With receive times, a sample whose stamp steps beyond its clock's
+    latest by more than ``EARLY_STEPS`` of the clock's steps and by
+    ``early_s`` more than the wall clock moved since is held the same way
+    (``clock_jump_held``): one frame stamped early would otherwise make the
+    genuine samples up to its stamp stale. The next samples that continue
+    the clock drop it; samples that continue from it confirm it.
 Gaps
     With receive times, a raw step beyond ``jump_forward_s`` that the wall
     clock saw too (not running ahead of it) is a real gap in the data: taken
@@ -90,8 +102,9 @@ S_LAST_RAW, S_HAVE_LAST, S_LAST_T = range(3)  # a stream's
 N_S = 3
 C_UNIX, C_OFFSET, C_LAST_RAW, C_LAST_STEP, C_LAST_RX, C_HAVE_RX = range(6)  # a clock's
 N_C = 6
-T_LATEST, T_REBOOT_US, T_JUMP_US, T_SLACK_US, T_LEAD, T_HAVE_LEAD = range(6)  # the timeline's
-N_T = 6
+T_LATEST, T_REBOOT_US, T_JUMP_US, T_SLACK_US, T_LEAD, T_HAVE_LEAD, T_EARLY_US = range(7)  # the timeline's
+N_T = 7
+EARLY_STEPS = 3  # a step beyond this many of the clock's last is irregular (frames were lost, or it is early)
 # what map_time found
 TAKEN, NEW_CLOCK, BAD_TIME, UNUSUAL, DUPLICATE, STALE, AHEAD, HELD_RUN = range(8)
 
@@ -139,6 +152,9 @@ def map_time(S, C, T, raw_us, rx_us, has_rx, has_clock, run_none):
         return (DUPLICATE if raw_us == S[S_LAST_RAW] else STALE), 0
     if has_rx and T[T_HAVE_LEAD] != 0 and raw_us + C[C_OFFSET] - rx_us > T[T_LEAD] + T[T_SLACK_US]:
         return AHEAD, step
+    if has_rx and C[C_HAVE_RX] != 0 and step > EARLY_STEPS * C[C_LAST_STEP] \
+            and step - (rx_us - C[C_LAST_RX]) > T[T_EARLY_US]:
+        return AHEAD, step  # early: it stepped further than the wall clock did
     if not run_none:
         return HELD_RUN, step
     return TAKEN, take(S, C, T, raw_us, rx_us, has_rx, step)
@@ -178,6 +194,14 @@ class TimelineConfig:
     ahead_slack_s: float = param(0.25, unit="s", lo=0.001, hi=3600.0,
                                  doc="with receive times: how far a sample may run ahead of the "
                                      "wall clock before it is held")
+    early_s: float = param(0.02, unit="s", lo=0.001, hi=3600.0,
+                           doc="with receive times: a sample whose stamp steps this much further beyond its "
+                               "clock's latest than the wall clock did (and more than 3 of its steps) is held "
+                               "until others confirm it")
+    confirm_s: float = param(0.5, unit="s", lo=0.0, hi=3600.0,
+                             doc="with receive times: how long a reboot or a jump must continue, in step "
+                                 "with the wall clock, before the clock moves (a burst or a flood of old "
+                                 "frames never does)")
 
 
 class _Run:
@@ -316,11 +340,13 @@ class Timeline:
         self._jump_us = int(cfg.jump_forward_s * 1e6)
         self._confirm = cfg.confirm_samples
         self._slack_us = int(cfg.ahead_slack_s * 1e6)
+        self._confirm_us = int(cfg.confirm_s * 1e6)
         self.counts = counts if counts is not None else Counter()
         self._clocks: dict[tuple, _Clock] = {}
         self._streams: dict[tuple, Stream] = {}
         self.a = np.zeros(N_T, np.int64)  # (T_*) the latest service time, the bounds, the lead
         self.a[:T_LEAD] = (-1, self._reboot_us, self._jump_us, self._slack_us)
+        self.a[T_EARLY_US] = int(cfg.early_s * 1e6)
 
     _latest = _int_field(T_LATEST, "the latest service time handed out (-1: none)")
     _lead = _optional_field(T_LEAD, T_HAVE_LEAD, "the largest service - receive time of a sample taken")
@@ -390,6 +416,13 @@ class Timeline:
             return True
         return raw_us - run.first_raw <= rx_us - run.first_rx + self._slack_us
 
+    def _long_enough(self, run: _Run, kind: int, step: int) -> bool:
+        """Whether a run that would move the clock (a reboot, a jump) has gone on for ``confirm_s``
+        of receive time (always, without receive times: its samples alone confirm it)."""
+        if run.first_rx is None or run.last_rx is None or not (kind == _BEHIND or step > self._jump_us):
+            return True
+        return run.last_rx - run.first_rx >= self._confirm_us
+
     def _hold(self, stream: Stream, clock: _Clock, kind: int, raw_us: int, rx_us: int | None,
               step: int) -> int | None:
         """Hold a sample back, or take it as the one that confirms its run (module docstring)."""
@@ -409,7 +442,7 @@ class Timeline:
             run.last_raw = raw_us
         if rx_us is not None:
             run.last_rx = rx_us
-        if run.n < self._confirm or run.last_raw == run.first_raw:
+        if run.n < self._confirm or run.last_raw == run.first_raw or not self._long_enough(run, kind, step):
             self.counts["stale" if kind == _BEHIND else "clock_jump_held"] += 1
             return None
         clock.run = None

@@ -75,7 +75,7 @@ def test_one_corrupt_stamp_in_the_past_without_receive_times_is_dropped():
 
 def test_reboot_with_receive_times_measures_the_gap():
     # GIVEN receive times WHEN the source reboots after a 3 s silence THEN the gap is 3 s
-    tl = Timeline(TimelineConfig(confirm_samples=2))
+    tl = Timeline(TimelineConfig(confirm_samples=2, confirm_s=0.0))
     rx = [10_000_000, 10_002_500, 13_002_500, 13_005_000]
     out = feed(tl, [100_000_000, 100_002_500, 400_000, 402_500], rx=rx)
     assert out[2] is None and out[3] == out[1] + 3_002_500
@@ -108,7 +108,7 @@ def test_one_far_future_timestamp_without_receive_times_is_dropped():
 def test_forward_jump_with_receive_times_is_reanchored():
     # GIVEN receive times 2.5 ms apart WHEN the source clock leaps 60 s THEN the leap is held
     # until a run confirms it, and service time then moves with the receive times
-    tl = Timeline(TimelineConfig(confirm_samples=2))
+    tl = Timeline(TimelineConfig(confirm_samples=2, confirm_s=0.0))
     out = feed(tl, [1_000_000, 61_000_000, 61_002_500, 61_005_000], rx=[0, 2500, 5000, 7500])
     assert out == [1_000_000, None, 1_005_000, 1_007_500] and tl.counts["clock_jump"] == 1
 
@@ -262,3 +262,66 @@ def test_impossible_timestamps_are_dropped_even_two_in_a_row():
     assert out == [None] * 4 and tl.counts["bad_timestamp"] == 4
     assert feed(tl, [10_005_000]) == [10_005_000]
     assert tl.map(SRC, "GPS_RAW_INT:0", UNIX + 30_000) == 10_030_000  # the tie is unchanged
+
+
+def _steady(n, t0=100_000_000, rx0=10_000_000, dt=2500):
+    return [(t0 + k * dt, rx0 + k * dt) for k in range(n)]
+
+
+def test_a_reboot_with_receive_times_moves_the_clock_only_after_confirm_s_in_step_with_the_wall_clock():
+    # GIVEN a source at 100 s boot time WHEN it reboots after a 3 s silence and sends at 400 Hz
+    tl = Timeline(TimelineConfig(confirm_s=0.5))
+    feed(tl, *zip(*_steady(10)))
+    after = [(400_000 + k * 2500, 13_000_000 + k * 2500) for k in range(300)]
+    out = [tl.map(SRC, "RAW_IMU:0", raw, rx) for raw, rx in after]
+    # THEN its samples are held for 0.5 s of receive time, then the clock moves on, once
+    first = next(k for k, t in enumerate(out) if t is not None)
+    assert after[first][1] - after[0][1] == 500_000
+    assert tl.counts["clock_reboot"] == 1 and all(t is not None for t in out[first:])
+
+
+def test_a_burst_of_boot_time_frames_moves_no_clock_however_many():
+    # GIVEN a steady 400 Hz stream WHEN 400 frames of its first second arrive at once, twice
+    tl = Timeline()
+    live = _steady(8000)
+    boot = [(100_000_000 + k * 2500, None) for k in range(400)]
+    out = []
+    for k, (raw, rx) in enumerate(live):
+        out.append(tl.map(SRC, "RAW_IMU:0", raw, rx))
+        if k in (4000, 6000):
+            assert all(tl.map(SRC, "RAW_IMU:0", b, rx) is None for b, _ in boot)
+    # THEN every one is stale, and every genuine sample is taken at its own time
+    assert out == [raw for raw, _ in live]
+    assert tl.counts == {"stale": 800}
+
+
+def test_a_flood_of_old_frames_faster_than_the_wall_clock_moves_no_clock():
+    # GIVEN a steady 400 Hz stream from 100 s boot time WHEN copies of its first 15 s arrive
+    # 20 between each two of its samples (with nothing of it between, every 50 ms)
+    tl = Timeline()
+    old = [100_000_000 + k * 2500 for k in range(6000)]
+    live = _steady(20000, t0=100_000_000 + 6000 * 2500, rx0=10_000_000 + 6000 * 2500)
+    out, i = [], 0
+    for k, (raw, rx) in enumerate(live):
+        out.append(tl.map(SRC, "RAW_IMU:0", raw, rx))
+        for _ in range(400 if k % 20 == 0 else 20):
+            tl.map(SRC, "RAW_IMU:0", old[i % len(old)], rx)
+            i += 1
+    # THEN no reboot, no jump, and every genuine sample taken at its own time
+    assert out == [raw for raw, _ in live]
+    assert "clock_reboot" not in tl.counts and "clock_jump" not in tl.counts
+
+
+def test_one_early_stamp_costs_no_genuine_sample():
+    # GIVEN a steady 400 Hz stream with receive times WHEN one frame is stamped 0.03-0.5 s ahead
+    for ahead_us in (30_000, 100_000, 240_000, 300_000, 500_000):
+        tl = Timeline()
+        live = _steady(400)
+        out = []
+        for k, (raw, rx) in enumerate(live):
+            out.append(tl.map(SRC, "RAW_IMU:0", raw, rx))
+            if k == 200:
+                assert tl.map(SRC, "RAW_IMU:0", raw + ahead_us, rx) is None
+        # THEN it alone is dropped (held, then dropped as the clock goes on without it)
+        assert out == [raw for raw, _ in live], ahead_us
+        assert tl.counts == {"clock_jump_held": 1}

@@ -1,0 +1,111 @@
+"""The live loop under floods, bursts, early stamps and long runs of other senders (issue 27).
+
+GIVEN a 45 s survey through the live loop on a fake wall clock (receive times, one frame per
+datagram) WHEN an attacker or a faulty router adds -- a flood of another system's IMU with no
+HEARTBEAT in runs of 1,000 frames, a flood of the vehicle's own frames of its first 15 s, bursts
+of its boot-time frames, one frame stamped early, a second autopilot sending throughout -- THEN
+the targets of the issue hold: the data time within 1.05x of the stream's, no reset, no clock
+reboot or jump, no vehicle switch, positions never stopped for more than 1 s, and here (the
+fake clock delivers every genuine frame) the positions are the clean run's, exactly.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from navsvc.io.codec import CodecConfig, Decoder, Encoder
+
+from linkfaults import emitter_frames, live_run, positions
+from test_live_fuzz import _resign
+
+DURATION_S = 45.0
+RAW_IMU_FIELDS = ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag", "id",
+                  "temperature")
+
+
+@pytest.fixture(scope="module")
+def survey():
+    frames = emitter_frames(DURATION_S)
+    clean, rec, _ = live_run([(t / 1e6, f) for t, f in frames])
+    return frames, clean, positions(rec)
+
+
+def _restamped(frame: bytes, ahead_us: int) -> bytes:
+    """A RAW_IMU frame as its sender would send it stamped ``ahead_us`` later."""
+    fields = Decoder().feed(frame)[0].fields()
+    fields["time_usec"] += ahead_us
+    return Encoder(CodecConfig(own_sysid=frame[5], own_compid=frame[6])).pack(
+        "RAW_IMU", tuple(fields[k] for k in RAW_IMU_FIELDS), 0)
+
+
+def _check(survey, extra, *, switches=0):
+    frames, clean, clean_pos = survey
+    script = sorted([(t / 1e6, f) for t, f in frames] + extra, key=lambda x: x[0])
+    s, rec, _ = live_run(script)
+    pos = positions(rec)
+    assert s["duration_s"] <= 1.05 * clean["duration_s"], s["duration_s"]
+    assert "reset" not in s["fixes"] and s["fixes"].get("rejected", 0) == clean["fixes"].get("rejected", 0)
+    assert "clock_reboot" not in s["received"] and "clock_jump" not in s["received"]
+    assert s["received"].get("vehicle_switch", 0) == switches
+    assert max(b[0] - a[0] for a, b in zip(pos, pos[1:])) < 1.0
+    assert [p[1:] for p in pos] == [p[1:] for p in clean_pos]
+    return s
+
+
+def test_a_flood_of_another_systems_imu_without_heartbeat_moves_nothing(survey):
+    # 40,000 RAW_IMU of sysid 7 from 10 s, in runs of 1,000 (more than switch_frames in a row)
+    frames = survey[0]
+    imu = [f for _, f in frames if f[7] == 27]
+    flood = [(10.0 + (i // 1000) * 0.25, _resign(imu[i % len(imu)], 7)) for i in range(40_000)]
+    s = _check(survey, flood)
+    assert s["rejected"]["other_vehicle"] == 40_000
+
+
+def test_a_flood_of_the_vehicles_own_old_frames_moves_no_clock(survey):
+    # 100,000 copies of its first 15 s from 20 s to 30 s (about 250 between two genuine frames)
+    frames = survey[0]
+    old = [f for t, f in frames if t < 15_000_000]
+    flood = [(20.0 + i * 1e-4, old[i % len(old)]) for i in range(100_000)]
+    s = _check(survey, flood)
+    assert s["rejected"]["stale"] + s["rejected"].get("duplicate", 0) > 50_000
+
+
+def test_bursts_of_boot_time_frames_move_no_clock(survey):
+    # the first 0.3 s re-sent at once at 20 s and at 30 s
+    frames = survey[0]
+    boot = [f for t, f in frames if t < 300_000]
+    _check(survey, [(20.0, f) for f in boot] + [(30.0, f) for f in boot])
+
+
+@pytest.mark.parametrize("ahead_s", [0.05, 0.1, 0.3, 0.5])
+def test_one_frame_stamped_early_costs_no_genuine_sample(survey, ahead_s):
+    # (from timeline.early_s plus the receive times' resolution on: here the loop's naps between
+    # outputs, up to 20 ms; tests/io/test_timeline.py holds 30 ms with exact receive times)
+    frames = survey[0]
+    t, f = next((t, f) for t, f in frames if f[7] == 27 and t >= 20_000_000)
+    s = _check(survey, [(t / 1e6 + 1e-6, _restamped(f, int(ahead_s * 1e6)))])
+    assert s["rejected"]["clock_jump_held"] == 1 and "stale" not in s["rejected"]
+
+
+def test_a_second_autopilot_sending_throughout_never_takes_over(survey):
+    # sysid 2, an autopilot by its HEARTBEAT, sends the same frames all along, 5 ms behind
+    frames = survey[0]
+    other = [(t / 1e6 + 0.005, _resign(f, 2)) for t, f in frames if f[7] in (0, 27, 24)]
+    s = _check(survey, other)
+    assert s["rejected"]["other_vehicle"] >= 200 * DURATION_S  # its 200 Hz IMU
+
+
+def test_the_vehicle_is_replaced_only_after_switch_silent_s_of_receive_time_and_only_by_an_autopilot(survey):
+    # GIVEN the vehicle (sysid 1) sending 10 s, then silent; sysid 2 (HEARTBEAT: an autopilot)
+    # and sysid 7 (no HEARTBEAT) sending its IMU throughout
+    frames = survey[0]
+    script = [(t / 1e6, f) for t, f in frames if t < 10_000_000]
+    script += [(t / 1e6 + 0.001, _resign(f, 2)) for t, f in frames if f[7] in (0, 27, 24)]
+    script += [(t / 1e6 + 0.002, _resign(f, 7)) for t, f in frames if f[7] == 27]
+    s, rec, _ = live_run(sorted(script, key=lambda x: x[0]))
+    # THEN sysid 2 takes over 2 s (codec.switch_silent_s) after the vehicle's last frame, once
+    texts = [(t, m.text) for t, m in rec.messages() if m.get_type() == "STATUSTEXT"]
+    switch = [(t, x) for t, x in texts if "switched to" in x]
+    assert [x for _, x in switch] == ["vehicle: sysid 1 silent, switched to 2"], texts
+    assert 11.99 <= switch[0][0] <= 12.05
+    assert s["received"]["vehicle_switch"] == 1
