@@ -658,7 +658,7 @@ class Pipeline:
         }
         if self.lanes:
             out["imu"] = {"lead": self.lead_imu, "lanes": sorted(self.lanes), "switches": self.counts["imu_switches"]}
-        for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes"):
+        for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes", "vehicle_param_refused"):
             if self.counts[k]:
                 out[k] = self.counts[k]
         acc = self.score.summary()

@@ -29,7 +29,10 @@ Parameters (``codec.read_params``)
     ``codec.param_wait_s`` after asking (or after the first sample, when no
     autopilot has been heard by then). :func:`~navsvc.io.vehicleparams.filter_settings` then turns
     the answers (and the held IMU's rate) into filter settings, a setting
-    given explicitly (``--set``, ``--config``) winning; the filter is built
+    given explicitly (``--set``, ``--config``) winning, each checked as ``--set``
+    is (:func:`~navsvc.io.vehicleparams.checked`): one the configuration refuses
+    (``COMPASS_DEC`` NaN) is left out, counted ``vehicle_param_refused`` and
+    logged with the reason, never fatal; the filter is built
     with them and given the held samples in order, so it starts as if it had
     been told from the first sample. Answers after that are not used. What
     was read and what was applied go to the log (``/navsvc/vehicle``) and a
@@ -347,9 +350,11 @@ class VehicleClient:
         told = {f"filter.{k}": v for k, v in vehicleparams.filter_settings(self.params, self._imu_rate_hz()).items()}
         settings = {k: v for k, v in told.items() if k not in self._explicit}
         kept_explicit = sorted(k for k in told if k in self._explicit)
+        base = to_dict(pipe.config)
+        settings, refused = vehicleparams.checked(settings, lambda o: load_config(None, o, base=base))
+        self._refused(refused)
         if settings:
-            config = load_config(None, [format_override(k, v) for k, v in settings.items()],
-                                 base=to_dict(pipe.config))
+            config = load_config(None, [format_override(k, v) for k, v in settings.items()], base=base)
             pipe.config = config
             old = pipe.nav
             pipe.new_navigator(config.filter)  # it has seen no sample yet: they were held
@@ -358,12 +363,13 @@ class VehicleClient:
         held, self._held = self._held, []
         record = {"params": self.params, "asked": list(self._asked),
                   "settings": {k: _plain(v) for k, v in told.items()}, "explicit_kept": kept_explicit,
-                  "applied": {k: _plain(v) for k, v in settings.items()}, "held_samples": len(held)}
+                  "applied": {k: _plain(v) for k, v in settings.items()}, "refused": refused,
+                  "held_samples": len(held)}
         if pipe.logger is not None:
             pipe.logger.json("/navsvc/vehicle", pipe.now_us, record, "navsvc.Vehicle", {"type": "object"})
         if self._asked:
-            lat = told.get("filter.gps.latency_s")
-            arm = told.get("filter.gps.lever_arm_b")
+            lat, arm = (told.get(k) if k not in refused else None
+                        for k in ("filter.gps.latency_s", "filter.gps.lever_arm_b"))
             said = [f"params {len(self.params)}/{len(self._asked)}:"]
             if lat is not None:
                 said.append(f"lag {lat * 1000:.0f} ms")
@@ -371,11 +377,23 @@ class VehicleClient:
                 said.append("arm " + ",".join(f"{a:.2g}" for a in arm))
             said.append("used" if settings else "nothing to use")
             self._say(" ".join(said), _INFO)  # 50 bytes at most: "params 20/23: lag 200 ms arm 0.2,0,-0.1 used"
+            if refused:  # "params: 1 refused, align.mag_declination_rad"
+                self._say(f"params: {len(refused)} refused, {next(iter(refused)).removeprefix('filter.')}",
+                          _WARNING)
         latest = pipe.now_us
         for s in held:  # each on its own time, as it would have gone (status, HEARTBEAT grids)
             pipe.now_us = s.time_us
             pipe.on_sample(s)
         pipe.now_us = max(latest, pipe.now_us)
+
+    def _refused(self, refused: dict[str, str]) -> None:
+        """Settings the vehicle's parameters told that the configuration refuses: counted
+        (``vehicle_param_refused``), each in the log with its reason; never fatal."""
+        pipe = self.pipe
+        for key, why in refused.items():
+            pipe.counts["vehicle_param_refused"] += 1
+            if pipe.logger is not None:
+                pipe.logger.text(pipe.now_us, "WARNING", f"vehicle parameters: {key} refused ({why})")
 
     # --- answering peers -------------------------------------------------------------------
 

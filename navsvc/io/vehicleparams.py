@@ -19,11 +19,19 @@ What is read (first name that says something wins):
 - A simulator's GPS without noise or glitches (``SIM_GPS_NOISE`` 0): no
   correlated GNSS error states.
 - The IMU rate (measured, not a parameter): below 100 Hz a faster gyro bias wander.
+
+What they tell is checked as ``--set`` is, setting by setting (:func:`checked`): a value the
+configuration refuses (``COMPASS_DEC`` NaN, an antenna 1e30 m away) is left out with the
+configuration's reason, and the others are used.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
+
+from ..config import format_override
+from ..errors import ConfigError
 
 _AXES = "XYZ"
 # antenna and IMU positions, per autopilot: (antenna prefix, IMU prefix); SITL's first (its truth)
@@ -127,3 +135,27 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
     if gps_error_free(p):
         out.update(SIMULATED_GPS)
     return out
+
+
+def checked(settings: dict[str, object], load: Callable[[Iterable[str]], object]) -> \
+        tuple[dict[str, object], dict[str, str]]:
+    """The settings (dotted keys: ``filter.gps.latency_s``) a configuration takes, and those it
+    refuses with its one-line reason: each tried alone with ``load`` (overrides -> a configuration,
+    raising :class:`~navsvc.errors.ConfigError`, as ``--set`` is loaded), then those kept together
+    (a check across fields refuses them all, with its reason)."""
+    kept: dict[str, object] = {}
+    refused: dict[str, str] = {}
+    for key, value in settings.items():
+        try:
+            load([format_override(key, value)])
+        except ConfigError as e:
+            refused[key] = str(e).removeprefix("--set: ")  # (the vehicle said it, not --set)
+        else:
+            kept[key] = value
+    if kept:
+        try:
+            load([format_override(k, v) for k, v in kept.items()])
+        except ConfigError as e:
+            refused.update({k: str(e).removeprefix("--set: ") for k in kept})
+            kept = {}
+    return kept, refused

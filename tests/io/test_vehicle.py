@@ -132,6 +132,34 @@ def test_parameters_are_asked_held_samples_wait_and_the_filter_gets_them():
     assert "params 4/23: lag 120 ms arm 0.2,0,0 used" in texts
 
 
+@pytest.mark.parametrize("bad", [("COMPASS_DEC", math.nan), ("GPS_POS1_X", 1e30), ("GPS_DELAY_MS", math.inf),
+                                 ("GPS_DELAY_MS", 1e12)])
+def test_a_parameter_the_configuration_refuses_is_left_out_counted_and_logged_never_fatal(bad):
+    # GIVEN the parameter wait WHEN the vehicle answers one hostile value beside good ones
+    pipe, client, clock, _, sent_all = setup(["codec.request_streams=false"])
+    pipe.feed(vehicle_frames(heartbeat()))
+    pipe.feed(vehicle_frames(*[raw_imu(1_000_000 + 5_000 * i) for i in range(30)]))
+    step(client, clock, 0.05)
+    good = [("GPS_DELAY_MS", 120.0), ("COMPASS_DEC", 0.2), ("GPS_POS1_X", 0.3)]
+    pipe.feed(vehicle_frames(*[param(n, v) for n, v in good if n != bad[0]], param(*bad)))
+    step(client, clock, 1.0)
+    step(client, clock, 0.4)
+    # THEN the others are used, the refused one is counted, and the filter runs on the held samples
+    assert client.params_done and pipe.counts["vehicle_param_refused"] == 1
+    cfg = pipe.nav.config
+    told = {"GPS_DELAY_MS": cfg.gps.latency_s == pytest.approx(0.12),
+            "COMPASS_DEC": cfg.align.mag_declination_rad == pytest.approx(0.2),
+            "GPS_POS1_X": cfg.gps.lever_arm_b == pytest.approx((0.3, 0.0, 0.0))}
+    assert all(ok for name, ok in told.items() if name != bad[0]), told
+    assert not told[bad[0]]
+    assert pipe.counts["samples"] == 30
+    assert len(client.applied) == 2
+    texts = [m.text for m in parse(b"".join(sent_all)) if m.get_type() == "STATUSTEXT"]
+    assert any(t.startswith("params 3/23") and t.endswith(" used") for t in texts), texts
+    assert any(t.startswith("params: 1 refused, ") for t in texts), texts
+    assert pipe.summary()["vehicle_param_refused"] == 1
+
+
 def test_px4_is_asked_its_own_names_and_no_autopilot_means_no_wait():
     pipe, client, clock, to_vehicle, _ = setup(["codec.request_streams=false"])
     pipe.feed(vehicle_frames(heartbeat(mavlink2.MAV_AUTOPILOT_PX4)))
