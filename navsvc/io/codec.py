@@ -217,6 +217,11 @@ class CodecConfig:
                                           "should arrive, plus the recent worst lateness of a wake-up (less "
                                           "CPU; on a loaded machine a wake-up later than that delays the "
                                           "output; 0 = wake for every frame)")
+    stream_control: str = param("vehicle_and_outputs",
+                                choices=("vehicle_and_outputs", "vehicle", "outputs", "anyone", "nobody"),
+                                doc="who may change our output rates (SET_MESSAGE_INTERVAL): the vehicle (its "
+                                    "autopilot, on its link) and peers on the output links (ground stations), "
+                                    "one of them, anyone, nobody; with signing_key set, only signed senders")
     read_params: bool = param(True, doc="live links: read the vehicle's GPS lag, antenna and IMU positions "
                                         "(PARAM_REQUEST_READ) and use them from alignment on; a setting of "
                                         "yours (--set, --config) wins")

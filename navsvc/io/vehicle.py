@@ -40,19 +40,26 @@ Parameters (``codec.read_params``)
     configuration: give it the applied settings with ``--set``.)
 
 Requests from peers (every link)
-    COMMAND_LONG addressed to us (or to every component, for messages we
-    send): MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
+    Every COMMAND_LONG or COMMAND_INT addressed to us gets a COMMAND_ACK;
+    one addressed to every component of our system only when it asks of a
+    message we send. MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
     LOCAL_POSITION_NED, ODOMETRY, ESTIMATOR_STATUS, GPS_INPUT (the latest
     one) is answered with COMMAND_ACK and the message;
     MAV_CMD_SET_MESSAGE_INTERVAL for one of our outputs sets its rate
-    (:meth:`~navsvc.io.codec.Encoder.set_interval`). Other messages asked of
-    us alone are refused (MAV_RESULT_UNSUPPORTED). The answer goes back on the
-    link the request came by. (The vehicle link's GPS_GLOBAL_ORIGIN request
+    (:meth:`~navsvc.io.codec.Encoder.set_interval`) if its sender may
+    (``codec.stream_control``: by default the vehicle's autopilot on its
+    link and anyone on an output link; with ``signing_key``, only signed
+    frames), else MAV_RESULT_DENIED, counted ``stream_control_refused`` and
+    logged; HEARTBEAT cannot be turned off (DENIED). Any other command, or
+    a message we do not send, MAV_RESULT_UNSUPPORTED. The answer goes back
+    on the link the request came by. REQUEST_DATA_STREAM changes none of
+    our rates (a router's periodic one is meant for the autopilot). (The vehicle link's GPS_GLOBAL_ORIGIN request
     is the pipeline's own: it is in the log, and a replay answers it too.)
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 from collections.abc import Callable, Iterable
@@ -67,6 +74,8 @@ _SET_MESSAGE_INTERVAL = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
 _REQUEST_MESSAGE = mavlink2.MAV_CMD_REQUEST_MESSAGE
 _ACCEPTED, _TEMP_REJECTED, _UNSUPPORTED = (mavlink2.MAV_RESULT_ACCEPTED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED,
                                            mavlink2.MAV_RESULT_UNSUPPORTED)
+_DENIED = mavlink2.MAV_RESULT_DENIED
+_COMMANDS = ("COMMAND_LONG", "COMMAND_INT")
 _WARNING, _INFO = mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_INFO
 _IMU_NAMES = ("RAW_IMU", "HIGHRES_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
 # REQUEST_DATA_STREAM groups of ArduPilot's: RAW_IMU is in RAW_SENSORS, GPS_RAW_INT in EXTENDED_STATUS
@@ -176,7 +185,7 @@ class VehicleClient:
             self._param_value(d)
         elif t == "COMMAND_ACK":
             self._command_ack(d)
-        elif t == "COMMAND_LONG" and d.request is None:
+        elif t in _COMMANDS and d.request is None:
             self.answer(d, None)
 
     def _heartbeat(self, d: Decoded) -> None:
@@ -405,27 +414,27 @@ class VehicleClient:
             pipe = self.pipe
             if pipe._log_decoded:
                 pipe.logger.mavlink(pipe.now_us, d.frame, "in")
-            if d.msg_type == "COMMAND_LONG":
+            if d.msg_type in _COMMANDS:
                 self.answer(d, link)
 
     def answer(self, d: Decoded, link) -> None:
-        """A COMMAND_LONG from a peer (``link`` None: the vehicle's link)."""
+        """A COMMAND_LONG or COMMAND_INT from a peer (``link`` None: the vehicle's link)."""
         m = d.message()
-        if m is None or m.command not in (_REQUEST_MESSAGE, _SET_MESSAGE_INTERVAL):
+        if m is None:
             return
         if m.target_system not in (0, self._own[0]) or m.target_component not in (0, self._own[1]):
             return
-        name = _NAME_BY_ID.get(int(m.param1)) if m.param1 == m.param1 else None
+        asks = m.command in (_REQUEST_MESSAGE, _SET_MESSAGE_INTERVAL)
+        name = _NAME_BY_ID.get(int(m.param1)) if asks and math.isfinite(m.param1) else None
         ours = name in _ANSWERABLE
         if m.target_component == 0 and not ours:
             return  # for every component: the one that sends it answers
         enc, pipe, t = self.pipe.encoder, self.pipe, self.pipe.now_us
         frames = []
-        if m.command == _SET_MESSAGE_INTERVAL:
-            result = _ACCEPTED if ours and enc.set_interval(name, int(m.param2)) else _UNSUPPORTED
-            if result == _ACCEPTED and pipe.logger is not None:
-                pipe.logger.text(t, "INFO", f"{name} interval set to {int(m.param2)} us by "
-                                            f"{d.sysid}/{d.compid}")
+        if not asks:
+            result = _UNSUPPORTED
+        elif m.command == _SET_MESSAGE_INTERVAL:
+            result = self._set_interval(d, link, name, m.param2) if ours else _UNSUPPORTED
         elif not ours:
             result = _UNSUPPORTED
         elif name == "HEARTBEAT":
@@ -447,6 +456,33 @@ class VehicleClient:
                 link.send(f)
                 self._counted(f)
         self.answered += 1
+
+    def may_control(self, d: Decoded, link) -> bool:
+        """Whether the sender of ``d`` (by ``link``; None: the vehicle's) may change our output
+        rates (``codec.stream_control``; with a signing key, a signed frame only)."""
+        if self.cfg.signing_key and not d.signed:
+            return False
+        mode = self.cfg.stream_control
+        vehicle = link is None and self.target is not None and d.sysid == self.target[0]
+        return mode == "anyone" or (mode in ("vehicle", "vehicle_and_outputs") and vehicle) or \
+            (mode in ("outputs", "vehicle_and_outputs") and link is not None)
+
+    def _set_interval(self, d: Decoded, link, name: str, interval: float) -> int:
+        """A SET_MESSAGE_INTERVAL for our output ``name``: its MAV_RESULT."""
+        pipe = self.pipe
+        us = int(interval) if math.isfinite(interval) and abs(interval) < 2**31 else None
+        if us is None or (name == "HEARTBEAT" and us < 0) or not self.may_control(d, link):
+            pipe.counts["stream_control_refused"] += 1
+            if pipe.logger is not None:
+                pipe.logger.text(pipe.now_us, "WARNING", f"{name} interval {interval:g} us from {d.sysid}/{d.compid} "
+                                                         f"on {'the vehicle link' if link is None else link.name} "
+                                                         "refused")
+            return _DENIED
+        if not pipe.encoder.set_interval(name, us):
+            return _UNSUPPORTED
+        if pipe.logger is not None:
+            pipe.logger.text(pipe.now_us, "INFO", f"{name} interval set to {us} us by {d.sysid}/{d.compid}")
+        return _ACCEPTED
 
     # --- sending ---------------------------------------------------------------------------
 

@@ -214,3 +214,71 @@ def test_samples_held_when_the_link_ends_still_reach_the_filter():
     assert pipe.counts["samples"] == 0
     client.finish()
     assert client.params_done and pipe.counts["samples"] == 10
+
+
+POS_OFF = (mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, -1)  # LOCAL_POSITION_NED off
+
+
+def _results(link):
+    return [(m.command, m.result) for m in parse(b"".join(link.sent)) if m.get_type() == "COMMAND_ACK"]
+
+
+def test_an_unsigned_stranger_on_the_vehicle_link_cannot_switch_the_outputs_off():
+    # GIVEN a run whose vehicle (sysid 1, an autopilot) is heard on its link
+    pipe, client, clock, to_vehicle, _ = setup(["codec.read_params=false", "codec.request_streams=false"])
+    pipe.feed(vehicle_frames(heartbeat()))
+    period = pipe.encoder._pos_rate.period_us
+    # WHEN sysid 255 asks there for LOCAL_POSITION_NED and HEARTBEAT off
+    pipe.feed(vehicle_frames(request(*POS_OFF), request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 0, -1), sysid=255))
+    # THEN both are DENIED, counted, and the rates stand
+    acks = [(m.command, m.result) for m in parse(b"".join(to_vehicle)) if m.get_type() == "COMMAND_ACK"]
+    assert acks == [(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink2.MAV_RESULT_DENIED)] * 2
+    assert pipe.counts["stream_control_refused"] == 2 and pipe.encoder._pos_rate.period_us == period
+    # AND the vehicle itself may: its request is ACCEPTED
+    pipe.feed(vehicle_frames(request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 100_000)))
+    assert pipe.encoder._pos_rate.period_us == 100_000
+
+
+@pytest.mark.parametrize("mode,vehicle_ok,gcs_ok", [("vehicle", True, False), ("outputs", False, True),
+                                                    ("nobody", False, False), ("anyone", True, True)])
+def test_who_may_change_the_outputs_is_configurable(mode, vehicle_ok, gcs_ok):
+    pipe, client, clock, to_vehicle, _ = setup(["codec.read_params=false", "codec.request_streams=false",
+                                                f"codec.stream_control={mode}"])
+    pipe.feed(vehicle_frames(heartbeat()))
+    pipe.feed(vehicle_frames(request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 100_000)))
+    assert (pipe.encoder._pos_rate.period_us == 100_000) == vehicle_ok
+    gcs = MemoryLink(name="gcs")
+    client.peer_frames(vehicle_frames(request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 50_000), sysid=255), gcs)
+    assert (pipe.encoder._pos_rate.period_us == 50_000) == gcs_ok
+    assert _results(gcs)[0][1] == (mavlink2.MAV_RESULT_ACCEPTED if gcs_ok else mavlink2.MAV_RESULT_DENIED)
+
+
+def test_with_signing_only_signed_senders_change_the_outputs():
+    from navsvc.io.codec import CodecConfig, Encoder
+    key = "ab" * 32
+    pipe, client, clock, _, _ = setup(["codec.read_params=false", "codec.request_streams=false",
+                                       f"codec.signing_key={key}", "codec.accept_unsigned=true"])
+    gcs = MemoryLink(name="gcs")
+    client.peer_frames(vehicle_frames(request(*POS_OFF), sysid=255), gcs)  # unsigned
+    signed = Encoder(CodecConfig(own_sysid=255, own_compid=190, signing_key=key))
+    client.peer_frames(signed.pack_fields("COMMAND_LONG", 1_000_000, target_system=1, target_component=197,
+                                          command=mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, param1=32.0,
+                                          param2=100_000.0), gcs)
+    assert [r for _, r in _results(gcs)] == [mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_ACCEPTED]
+    assert pipe.encoder._pos_rate.period_us == 100_000
+
+
+def test_every_command_addressed_to_us_gets_an_ack():
+    # GIVEN commands we do not carry out: reboot, mode, calibration, set home (LONG and INT),
+    # and one for the autopilot (component 1) and one for every component
+    pipe, client, clock, _, _ = setup(["codec.read_params=false"])
+    gcs = MemoryLink(name="gcs")
+    cmds = (mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, mavlink2.MAV_CMD_DO_SET_MODE,
+            mavlink2.MAV_CMD_PREFLIGHT_CALIBRATION, mavlink2.MAV_CMD_DO_SET_HOME)
+    msgs = [request(c, 1) for c in cmds]
+    msgs += [mavlink2.MAVLink_command_int_message(1, 197, 0, c, 0, 0, 1, 0, 0, 0, 0, 0, 0) for c in cmds]
+    msgs += [request(mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, target=(1, 1)),
+             request(mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, target=(1, 0))]
+    client.peer_frames(vehicle_frames(*msgs, sysid=255, compid=190), gcs)
+    # THEN each of ours is answered UNSUPPORTED, the others not at all
+    assert _results(gcs) == [(c, mavlink2.MAV_RESULT_UNSUPPORTED) for c in cmds] * 2
