@@ -659,7 +659,7 @@ class Pipeline:
         if self.lanes:
             out["imu"] = {"lead": self.lead_imu, "lanes": sorted(self.lanes), "switches": self.counts["imu_switches"]}
         for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes", "vehicle_param_refused",
-                  "stream_control_refused"):
+                  "stream_control_refused", "stream_reasserted"):
             if self.counts[k]:
                 out[k] = self.counts[k]
         acc = self.score.summary()

@@ -29,7 +29,7 @@ Held runs: reboots and jumps
     A sample that does not continue its clock -- more than
     ``reboot_backstep_s`` behind the clock's latest, more than
     ``jump_forward_s`` ahead of it, or (with receive times) further ahead of
-    the wall clock than ``ahead_slack_s`` -- is held back (dropped: ``stale``
+    the wall clock than ``early_s`` -- is held back (dropped: ``stale``
     when behind, ``clock_jump_held`` when ahead). It moves the clock only
     once ``confirm_samples`` samples continue each other from it (each
     within the clock's neighbourhood of the last, and with receive times not
@@ -45,7 +45,7 @@ Held runs: reboots and jumps
     - ahead beyond ``jump_forward_s``: a ``clock_jump``. With receive times
       the service time advances by the receive-time gap (a source clock that
       leapt), without them by the source's own step.
-    - ahead of the wall clock only (the first samples heard were delayed,
+    - ahead of the wall clock only (beyond ``early_s``) (the first samples heard were delayed,
       say by a socket's backlog, and fresher ones follow): taken at their
       own time, and the bound moves up to them.
 
@@ -56,11 +56,9 @@ Held runs: reboots and jumps
 
     One corrupt stamp therefore never moves the timeline, nor do two.
 Early
-    With receive times, a sample whose stamp steps beyond its clock's
-    latest by more than ``EARLY_STEPS`` of the clock's steps and by
-    ``early_s`` more than the wall clock moved since is held the same way
-    (``clock_jump_held``): one frame stamped early would otherwise make the
-    genuine samples up to its stamp stale. The next samples that continue
+    One frame stamped early, if taken, would make the genuine samples up to
+    its stamp stale: so no sample is taken further ahead of the wall clock
+    than ``early_s`` (see Running ahead). The next samples that continue
     the clock drop it; samples that continue from it confirm it.
 Gaps
     With receive times, a raw step beyond ``jump_forward_s`` that the wall
@@ -69,7 +67,9 @@ Gaps
 Running ahead
     With receive times, ``service - rx`` of every sample taken is at most
     the largest such lead so far (the least-delayed sample) plus
-    ``ahead_slack_s``: a source clock cannot run ahead of the wall clock.
+    ``early_s`` (20 ms): a source clock cannot run ahead of the wall clock.
+    A path that becomes faster than any before (the first samples came from
+    a backlog) costs ``confirm_samples`` samples while the bound moves up.
 No timestamp
     A sensor message whose timestamp is zero or absent is dropped,
     ``no_timestamp``. Streams of messages that have no timestamp field
@@ -104,7 +104,6 @@ C_UNIX, C_OFFSET, C_LAST_RAW, C_LAST_STEP, C_LAST_RX, C_HAVE_RX = range(6)  # a 
 N_C = 6
 T_LATEST, T_REBOOT_US, T_JUMP_US, T_SLACK_US, T_LEAD, T_HAVE_LEAD, T_EARLY_US = range(7)  # the timeline's
 N_T = 7
-EARLY_STEPS = 3  # a step beyond this many of the clock's last is irregular (frames were lost, or it is early)
 # what map_time found
 TAKEN, NEW_CLOCK, BAD_TIME, UNUSUAL, DUPLICATE, STALE, AHEAD, HELD_RUN = range(8)
 
@@ -150,11 +149,8 @@ def map_time(S, C, T, raw_us, rx_us, has_rx, has_clock, run_none):
         return UNUSUAL, step
     if S[S_HAVE_LAST] != 0 and raw_us <= S[S_LAST_RAW]:
         return (DUPLICATE if raw_us == S[S_LAST_RAW] else STALE), 0
-    if has_rx and T[T_HAVE_LEAD] != 0 and raw_us + C[C_OFFSET] - rx_us > T[T_LEAD] + T[T_SLACK_US]:
+    if has_rx and T[T_HAVE_LEAD] != 0 and raw_us + C[C_OFFSET] - rx_us > T[T_LEAD] + T[T_EARLY_US]:
         return AHEAD, step
-    if has_rx and C[C_HAVE_RX] != 0 and step > EARLY_STEPS * C[C_LAST_STEP] \
-            and step - (rx_us - C[C_LAST_RX]) > T[T_EARLY_US]:
-        return AHEAD, step  # early: it stepped further than the wall clock did
     if not run_none:
         return HELD_RUN, step
     return TAKEN, take(S, C, T, raw_us, rx_us, has_rx, step)
@@ -192,12 +188,12 @@ class TimelineConfig:
     confirm_samples: int = param(10, lo=2, hi=10000,
                                  doc="samples that must continue a reboot or jump before the clock moves")
     ahead_slack_s: float = param(0.25, unit="s", lo=0.001, hi=3600.0,
-                                 doc="with receive times: how far a sample may run ahead of the "
-                                     "wall clock before it is held")
+                                 doc="with receive times: how far a run of samples may get ahead of the wall "
+                                     "clock and still continue each other, or a source's boot time exceed its "
+                                     "silence, or a step the wall clock saw exceed it")
     early_s: float = param(0.02, unit="s", lo=0.001, hi=3600.0,
-                           doc="with receive times: a sample whose stamp steps this much further beyond its "
-                               "clock's latest than the wall clock did (and more than 3 of its steps) is held "
-                               "until others confirm it")
+                           doc="with receive times: how far a sample may run ahead of the wall clock (beyond "
+                               "the least-delayed sample so far) before it is held until others confirm it")
     confirm_s: float = param(0.5, unit="s", lo=0.0, hi=3600.0,
                              doc="with receive times: how long a reboot or a jump must continue, in step "
                                  "with the wall clock, before the clock moves (a burst or a flood of old "

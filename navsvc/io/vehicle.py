@@ -16,7 +16,12 @@ Stream requests (``codec.request_streams``)
     rates are measured over each second; while one is under 80 % of the rate
     asked the requests are repeated, every second for 5 s, then every 10 s,
     and a warning (STATUSTEXT, the status line, the log) says what came. No
-    IMU for 2 s: a warning too.
+    IMU for 2 s: a warning too. Once the IMU has come at its rate, a step in
+    its own sample times of ``PULLED_STEPS`` periods asked means someone else
+    pulled the rate down (a router's REQUEST_DATA_STREAM, as MAVProxy sends
+    every 15 s unless ``--streamrate=-1``; ArduPilot obeys it) or frames were
+    lost: the request is repeated at the next poll, counted
+    ``stream_reasserted``, and a warning says so.
 
 Parameters (``codec.read_params``)
     PARAM_REQUEST_READ of every name :mod:`navsvc.io.vehicleparams` reads
@@ -92,6 +97,7 @@ RATE_OK = 0.8  # a stream at this fraction of the rate asked has arrived
 FAST_RETRIES_S = 5.0  # repeat requests every second this long, then every SLOW_RETRY_S
 SLOW_RETRY_S = 10.0
 NO_IMU_S = 2.0
+PULLED_STEPS = 4  # an IMU step of this many periods asked: the rate was pulled down (or frames lost)
 POLL_S = 0.02
 
 
@@ -108,6 +114,8 @@ class _Stream:
         self.ok = False
         self.warned = False
         self.count0 = 0
+        self.last_us: int | None = None  # sample time of its latest sample (the IMU's)
+        self.step_us = 0  # a step in its samples that says the rate was pulled down (0: none)
 
 
 class VehicleClient:
@@ -177,6 +185,8 @@ class VehicleClient:
             if isinstance(s, ImuSample):
                 self._imu_count += 1
                 self._last_imu_wall = None  # stamped at the next poll (one clock read per poll)
+                if self.streams and d.msg_type == self.streams[0].name:
+                    self._imu_step(self.streams[0], s)
             return
         t = d.msg_type
         if t == "HEARTBEAT" and self.target is None:
@@ -260,6 +270,8 @@ class VehicleClient:
                 st.rate_hz, st.count0 = (c - st.count0) / dt, c
                 self._rate_checked(st, now)
         for st in self.streams:
+            if st.step_us:
+                self._reassert(st, now)
             if not st.ok and now >= st.next_ask:
                 self._ask_stream(st, now)
         if not self.params_done:
@@ -281,6 +293,24 @@ class VehicleClient:
             self.notes.pop("imu", None)
             self._say("IMU data back", _INFO)
         self.pipe.note = "  ".join(self.notes.values())
+
+    def _imu_step(self, st: _Stream, s: ImuSample) -> None:
+        """A step of ``PULLED_STEPS`` periods asked in the IMU's own times, once the stream had come
+        at its rate: someone else (a router's REQUEST_DATA_STREAM) has pulled it down, or frames
+        were lost. Asked again at the next poll, not at the end of the rate's second."""
+        if s.sensor_id != self.pipe.decoder.imu_sensor:
+            return
+        last, st.last_us = st.last_us, s.time_us
+        if last is not None and st.ok and s.time_us - last > PULLED_STEPS * 1e6 / st.hz:
+            st.ok = False
+            st.step_us = s.time_us - last
+
+    def _reassert(self, st: _Stream, now: float) -> None:
+        """Ask again at once for a stream whose rate fell behind navsvc's back, and say so."""
+        step_ms, st.step_us = st.step_us / 1000, 0
+        st.first_ask, st.next_ask, st.acked, st.legacy_sent, st.warned = None, now, False, False, False
+        self.pipe.counts["stream_reasserted"] += 1
+        self._say(f"{st.name} step {step_ms:.0f} ms, asked {st.hz:g} Hz again", _WARNING)
 
     def _rate_checked(self, st: _Stream, now: float) -> None:
         ok = st.rate_hz >= RATE_OK * st.hz
