@@ -112,3 +112,39 @@ def test_the_emitter_through_mavproxy_is_navigated(tmp_path):
         for p in procs[1:]:
             p.wait(10)
         gcs.close()
+
+
+def test_a_vehicle_that_obeys_mavproxys_stream_requests_is_asked_again_at_once(tmp_path):
+    # GIVEN an ArduPilot flight played as a vehicle that obeys stream requests (25 Hz IMU, its
+    # log's), behind MAVProxy, which asks it for everything at 4 Hz (its default --streamrate)
+    # every 15 s
+    from navsvc.bench.real import data_folder
+    from navsvc.service import load_config, run
+    flight = data_folder() / "ardupilot-sitl" / "00000004.BIN"
+    if not flight.exists():
+        pytest.skip(f"shared logs not at {flight.parent}")
+    vehicle, to_nav = _port(), _port()
+    exe = shutil.which("mavproxy.py") or pytest.skip("mavproxy.py not on PATH")
+    mp = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{vehicle}", f"--out=udpout:127.0.0.1:{to_nav}",
+                           "--non-interactive", "--no-state"],
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+    procs = [mp]
+    try:
+        time.sleep(3.0)  # MAVProxy's start-up
+        procs.append(subprocess.Popen([sys.executable, "-m", "navsvc", "sim", "--from", str(flight), "--autopilot",
+                                       "ardupilot", "--out", f"udpout:127.0.0.1:{vehicle}", "--quiet"],
+                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
+        # WHEN navsvc runs on MAVProxy's output for 32 s of data
+        s = run(load_config(None, ["codec.request_imu_hz=25"]), source=f"udpin:127.0.0.1:{to_nav}",
+                duration_s=32, quiet=True, log=None)
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            p.wait(10)
+    # THEN each pull-down was asked back at once: the IMU within 10 % of its 25 Hz (direct: 1,034
+    # in 40 s; MAVProxy asks twice in 32 s, and each costs the first 240 ms step). (The
+    # navigation is not held here: in one run of three the filter, overconfident after the
+    # bridged 240 ms gap of this 25 Hz sampled IMU in a turn, rejected the fixes for 21 s.)
+    assert s["stream_reasserted"] >= 1
+    assert s["received"]["RAW_IMU"] >= 0.9 * 25 * 32
