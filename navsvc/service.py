@@ -273,12 +273,16 @@ class Pipeline:
         ``statustext_suppressed``); the log's /log gets every one."""
         if self.logger:
             self.logger.text(time_us, "info" if severity >= _NOTICE else "warning", text)
-        last = self._text_last.get(kind)
-        if last is not None and 0 <= time_us - last < TEXT_PERIOD_US:
+        if not self._text_due(kind, time_us):
             self.counts["statustext_suppressed"] += 1
             return
         self._text_last[kind] = time_us
         self._emit(self.encoder.statustext(text, severity, time_us))
+
+    def _text_due(self, kind: str, time_us: int) -> bool:
+        """Whether a STATUSTEXT of ``kind`` may go at ``time_us`` (one per kind per 5 s)."""
+        last = self._text_last.get(kind)
+        return last is None or not 0 <= time_us - last < TEXT_PERIOD_US
 
     def feed_frames(self, frames: list[bytes], link: str = "in") -> None:
         """Whole frames (a log's, one per message): the same as :meth:`feed` on each in turn.
@@ -552,7 +556,8 @@ class Pipeline:
             self._emit(self.encoder.status(dataclasses.replace(
                 st, time_us=t, mode=NavMode.WAITING, aligned=False, gps_glitch=False)))
         self._emit(self.encoder.heartbeat(t))
-        if silent_us >= NO_DATA_TEXT_US:
+        if silent_us >= NO_DATA_TEXT_US and self._text_due("no data", t):
+            # (asked at every turn of the loop: the log's line too goes once per 5 s)
             self.text("no data", _WARNING, f"no data from the vehicle for {silent_us // 1_000_000} s", t)
 
     def _on_gnss(self, f: GnssFix) -> None:

@@ -109,3 +109,16 @@ def test_the_vehicle_is_replaced_only_after_switch_silent_s_of_receive_time_and_
     assert [x for _, x in switch] == ["vehicle: sysid 1 silent, switched to 2"], texts
     assert 11.99 <= switch[0][0] <= 12.05
     assert s["received"]["vehicle_switch"] == 1
+
+
+def test_a_silence_is_told_in_the_log_once_per_5_s(survey, tmp_path):
+    # GIVEN the survey WHEN the vehicle falls silent for 20 s from 20 s (its clock running on)
+    from navsvc.io.mcapread import LogReader
+    frames = survey[0]
+    s, rec, _ = live_run([(t / 1e6, f) for t, f in frames if not 20_000_000 <= t < 40_000_000],
+                         log=str(tmp_path / "live.mcap"))
+    # THEN the log says "no data" as often as the ground station is told: once per 5 s
+    lines = [m["message"] for _, _, m in LogReader(tmp_path / "live.mcap").messages(["/log"])
+             if "no data from the vehicle" in m["message"]]
+    texts = [m.text for _, m in rec.messages() if m.get_type() == "STATUSTEXT" and "no data" in m.text]
+    assert len(lines) == len(texts) and 3 <= len(lines) <= 5, lines
