@@ -122,3 +122,21 @@ def test_a_silence_is_told_in_the_log_once_per_5_s(survey, tmp_path):
              if "no data from the vehicle" in m["message"]]
     texts = [m.text for _, m in rec.messages() if m.get_type() == "STATUSTEXT" and "no data" in m.text]
     assert len(lines) == len(texts) and 3 <= len(lines) <= 5, lines
+
+
+def test_after_a_60_s_silence_no_position_is_more_than_3_sigma_off(tmp_path):
+    # GIVEN a survey whose vehicle falls silent for 60 s from 20 s (its clock running on: longer
+    # than the INS bridges, filter.imu.max_coast_s)
+    import math
+    from navsvc.io.mcapread import LogReader
+    frames = emitter_frames(100.0)
+    lo, hi = 20_000_000, 80_000_000
+    s, rec, _ = live_run([(t / 1e6, f) for t, f in frames if not lo <= t < hi], log=str(tmp_path / "live.mcap"))
+    # THEN nothing is sent from the pre-gap state (held until a fix is fused), and in the 10 s
+    # after, no position is more than 3 sigma off the truth
+    assert s["held_after_jump"] >= 1 and s["fixes"]["reset"] == 1
+    after = [m for _, _, m in LogReader(tmp_path / "live.mcap").messages(["/navsvc/error"])
+             if hi <= m["time_us"] < hi + 10_000_000]
+    assert len(after) > 90
+    ratios = [m["horiz_err_m"] / (math.hypot(*m["pos_3sigma_m"][:2]) / 3) for m in after]
+    assert max(ratios) < 3.0, max(ratios)
