@@ -47,6 +47,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--out", action="append", default=[], help="pymavlink connection to send the output to (repeatable)")
     run.add_argument("--log", default="logs", help="log folder or FILE.mcap (default: logs/)")
     run.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    run.add_argument("--log-max-mb", type=float, default=None, metavar="MB",
+                     help="cut the log into files of this size, each a whole MCAP (log.max_mb)")
     run.add_argument("--config", help="FILE.toml")
     run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one configuration field")
     run.add_argument("--duration", type=_seconds, help="stop after S seconds of data")

@@ -1126,9 +1126,11 @@ def explicit_keys(path: str | None, overrides: Iterable[str]) -> set[str]:
 
 
 def run_command(args) -> int:
-    # --sysid/--compid are codec.own_sysid/own_compid; a --set of those still wins
+    # --sysid/--compid are codec.own_sysid/own_compid, --log-max-mb log.max_mb; a --set of those still wins
     ids = [f"codec.own_{k}={v}" for k, v in (("sysid", getattr(args, "sysid", None)),
                                             ("compid", getattr(args, "compid", None))) if v is not None]
+    if getattr(args, "log_max_mb", None) is not None:
+        ids.append(f"log.max_mb={args.log_max_mb}")
     overrides = [*ids, *args.set]
     config = load_config(args.config, overrides)
     log = None if args.no_log else args.log

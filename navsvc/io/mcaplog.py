@@ -66,6 +66,14 @@ identical to the run's and needs no clock; a service that goes idle calls
 the last flush; :class:`navsvc.io.mcapread.LogReader` reads such a file.
 There is no fsync: a kill loses nothing the OS has, a power cut may.
 
+Size: with ``max_mb`` (``--log-max-mb``) the log is cut into segments:
+once a file holds that much (checked where a chunk closes) it is finished
+(summary and all) and the next is begun beside it, ``FILE-001.mcap``,
+``FILE-002.mcap``..., each with the run's metadata (configuration
+included) and its own schemas and channels, so each opens and replays on
+its own. Records written once (``/navsvc/vehicle``) are in the segment of
+their time. Old segments are not deleted: that is for log rotation outside.
+
 Failures: a log that cannot be created or written at open raises
 :class:`LogError`; a write failure later is counted in ``failures``, warned
 about once on the ``navsvc.log`` logger, and stops logging; the caller is
@@ -130,6 +138,9 @@ class LogConfig:
                                     doc="rate of the Foxglove-only topics (solution fix, pose, tf, live error, "
                                         "truth fix) in log time; 0 writes them with every sample "
                                         "(they cost ~30 us per solution)")
+    max_mb: float = param(0.0, unit="MB", lo=0.0, hi=1e7,
+                          doc="once a log file holds this much it is closed and the next one begun "
+                              "(FILE-001.mcap, ...), each a whole MCAP with the run's metadata; 0 = one file")
 
 
 def _default(o: Any) -> Any:
@@ -370,10 +381,14 @@ class McapLogger:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "lz4",
-                 imu_every: int = 1, foxglove_rate_hz: float = 10.0, mirror=None):
+                 imu_every: int = 1, foxglove_rate_hz: float = 10.0, mirror=None, max_bytes: int = 0):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")
         self.path: Path = resolve_path(path)
+        self.paths: list[Path] = [self.path]  # every segment written (max_bytes)
+        self._max_bytes = max_bytes
+        self._metadata = metadata or {}
+        self._chunk_size, self._compression = chunk_size, _COMPRESSION[compression]
         self.failures = 0
         self.messages_written = 0
         self.last_error: str | None = None
@@ -395,19 +410,44 @@ class McapLogger:
         self._closed = False
         self._mirror = mirror
         self._mirrored: dict[int, object] = {}  # channel id -> the mirror's handle
+        self._mirror_topics: dict[str, object] = {}  # topic -> the mirror's handle (kept across segments)
+        self._open()
+
+    def _open(self) -> None:
+        """Create ``self.path`` and start its MCAP with the metadata (raises LogError)."""
         try:
             self._file: BinaryIO = open(self.path, "wb")
         except OSError as exc:
             raise LogError(f"cannot create log {self.path}: {exc.strerror or exc}") from None
         try:
-            self._writer = McapWriter(self._file, chunk_size=chunk_size, compression=_COMPRESSION[compression])
+            self._writer = McapWriter(self._file, chunk_size=self._chunk_size, compression=self._compression)
+            self._writer.defer_close = self._deferred
             self._writer.start(profile="", library=f"navsvc {__version__}")
-            for name, data in (metadata or {}).items():
+            for name, data in self._metadata.items():
                 self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
             self._file.flush()
         except OSError as exc:
             _close_quietly(self._file)
             raise LogError(f"cannot write log {self.path}: {exc.strerror or exc}") from None
+
+    def _segment_full(self) -> None:
+        """After a chunk closed: with ``max_bytes``, a file that holds that much is finished and
+        the next segment begun (its channels registered again as they are written)."""
+        if not self._max_bytes or self._file.tell() < self._max_bytes:
+            return
+        self._writer.finish()
+        self._file.close()
+        first = self.paths[0]
+        self.path = first.with_name(f"{first.stem}-{len(self.paths):03d}{first.suffix}")
+        self.paths.append(self.path)
+        self._channels.clear()
+        self._schemas.clear()
+        self._mav_kinds.clear()
+        self._mirrored.clear()
+        try:
+            self._open()
+        except LogError as exc:
+            self._failed("rotate", exc, stop=True)
 
     @classmethod
     def from_config(cls, path: str | Path, cfg: LogConfig,
@@ -415,7 +455,7 @@ class McapLogger:
         """A logger configured by a :class:`LogConfig` section."""
         return cls(path, metadata, chunk_size=cfg.chunk_size, flush_interval_s=cfg.flush_interval_s,
                    compression=cfg.compression, imu_every=cfg.imu_every,
-                   foxglove_rate_hz=cfg.foxglove_rate_hz, mirror=mirror)
+                   foxglove_rate_hz=cfg.foxglove_rate_hz, mirror=mirror, max_bytes=int(cfg.max_mb * 1e6))
 
     # ------------------------------------------------------------------ plumbing
 
@@ -447,7 +487,9 @@ class McapLogger:
             return 0
         self._channels[topic] = cid
         if self._mirror is not None:
-            handle = self._mirror.channel(topic, encoding, schema_name, schema)
+            if topic not in self._mirror_topics:
+                self._mirror_topics[topic] = self._mirror.channel(topic, encoding, schema_name, schema)
+            handle = self._mirror_topics[topic]
             if handle is not None:
                 self._mirrored[cid] = handle
         return cid
@@ -486,6 +528,7 @@ class McapLogger:
                     self._flush_due = True
                 else:
                     self._writer.flush()
+                    self._segment_full()
         except OSError as exc:
             self._failed("write", exc, stop=True)
 
@@ -505,6 +548,7 @@ class McapLogger:
                 self._writer.flush()
             else:
                 self._writer.close_full()
+            self._segment_full()
         except OSError as exc:
             self._failed("write", exc, stop=True)
 
@@ -525,6 +569,7 @@ class McapLogger:
             return
         try:
             self._writer.flush()
+            self._segment_full()
         except OSError as exc:
             self._failed("flush", exc, stop=True)
 

@@ -354,3 +354,31 @@ def test_a_deferred_log_closes_and_flushes_only_when_idle(tmp_path):
         log.idle()  # a small chunk, no flush due: left open
         assert len(log.chunk_close_s) == 1
     assert sum(1 for _ in LogReader(path).raw_frames()) == 401
+
+
+def test_a_size_cap_cuts_the_log_into_segments_each_a_whole_mcap(tmp_path):
+    # GIVEN a live run's log capped at 0.2 MB WHEN 30 s of the survey go through the live loop
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).parents[1] / "system"))
+    from linkfaults import emitter_frames, live_run
+    from mcap.reader import make_reader
+    from navsvc.io.mcapread import LogReader
+    frames = [(t / 1e6, f) for t, f in emitter_frames(30.0)]
+    s, _, _ = live_run(frames, overrides=["log.max_mb=0.2"], log=str(tmp_path / "live.mcap"))
+    whole, _, _ = live_run(frames, log=str(tmp_path / "whole.mcap"))
+    segments = sorted(tmp_path.glob("live*.mcap"), key=lambda p: (p.name != "live.mcap", p.name))
+    # THEN several files, none much beyond the cap, each with its summary, metadata and schemas,
+    # and together every message of the uncapped log's
+    assert len(segments) >= 3 and segments[0].name == "live.mcap" and segments[1].name == "live-001.mcap"
+    assert all(p.stat().st_size < 0.2e6 + 70_000 for p in segments)
+    total = 0
+    for p in segments:
+        with open(p, "rb") as f:
+            summary = make_reader(f).get_summary()
+        assert summary is not None and summary.statistics.message_count > 0
+        assert "config" in {m.name for m in summary.metadata_indexes}
+        total += summary.statistics.message_count
+        assert sum(1 for _ in LogReader(p).messages(["/navsvc/solution"])) > 0
+    with open(tmp_path / "whole.mcap", "rb") as f:
+        assert total == make_reader(f).get_summary().statistics.message_count
