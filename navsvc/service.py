@@ -294,12 +294,16 @@ class Pipeline:
         ``statustext_suppressed``); the log's /log gets every one."""
         if self.logger:
             self.logger.text(time_us, "info" if severity >= _NOTICE else "warning", text)
-        last = self._text_last.get(kind)
-        if last is not None and 0 <= time_us - last < TEXT_PERIOD_US:
+        if not self._text_due(kind, time_us):
             self.counts["statustext_suppressed"] += 1
             return
         self._text_last[kind] = time_us
         self._emit(self.encoder.statustext(text, severity, time_us))
+
+    def _text_due(self, kind: str, time_us: int) -> bool:
+        """Whether a STATUSTEXT of ``kind`` may go at ``time_us`` (one per kind per 5 s)."""
+        last = self._text_last.get(kind)
+        return last is None or not 0 <= time_us - last < TEXT_PERIOD_US
 
     def feed_frames(self, frames: list[bytes], link: str = "in") -> None:
         """Whole frames (a log's, one per message): the same as :meth:`feed` on each in turn.
@@ -599,7 +603,8 @@ class Pipeline:
             self._emit(self.encoder.status(dataclasses.replace(
                 st, time_us=t, mode=NavMode.WAITING, aligned=False, gps_glitch=False)))
         self._emit(self.encoder.heartbeat(t))
-        if silent_us >= NO_DATA_TEXT_US:
+        if silent_us >= NO_DATA_TEXT_US and self._text_due("no data", t):
+            # (asked at every turn of the loop: the log's line too goes once per 5 s)
             self.text("no data", _WARNING, f"no data from the vehicle for {silent_us // 1_000_000} s", t)
 
     def _on_gnss(self, f: GnssFix) -> None:
@@ -754,7 +759,8 @@ class Pipeline:
         if self.lanes:
             out["imu"] = {"lead": self.lead_imu, "lanes": sorted(self.lanes), "switches": self.counts["imu_switches"]}
         out["gnss_model"] = self.gnss_model
-        for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes"):
+        for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes", "vehicle_param_refused",
+                  "stream_control_refused", "stream_reasserted", "gnss_model_switches"):
             if self.counts[k]:
                 out[k] = self.counts[k]
         acc = self.score.summary()
@@ -1216,9 +1222,11 @@ def explicit_keys(path: str | None, overrides: Iterable[str]) -> set[str]:
 
 
 def run_command(args) -> int:
-    # --sysid/--compid are codec.own_sysid/own_compid; a --set of those still wins
+    # --sysid/--compid are codec.own_sysid/own_compid, --log-max-mb log.max_mb; a --set of those still wins
     ids = [f"codec.own_{k}={v}" for k, v in (("sysid", getattr(args, "sysid", None)),
                                             ("compid", getattr(args, "compid", None))) if v is not None]
+    if getattr(args, "log_max_mb", None) is not None:
+        ids.append(f"log.max_mb={args.log_max_mb}")
     overrides = [*ids, *args.set]
     config = load_config(args.config, overrides)
     log = None if args.no_log else args.log

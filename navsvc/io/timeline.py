@@ -29,7 +29,7 @@ Held runs: reboots and jumps
     A sample that does not continue its clock -- more than
     ``reboot_backstep_s`` behind the clock's latest, more than
     ``jump_forward_s`` ahead of it, or (with receive times) further ahead of
-    the wall clock than ``ahead_slack_s`` -- is held back (dropped: ``stale``
+    the wall clock than ``early_s`` -- is held back (dropped: ``stale``
     when behind, ``clock_jump_held`` when ahead). It moves the clock only
     once ``confirm_samples`` samples continue each other from it (each
     within the clock's neighbourhood of the last, and with receive times not
@@ -45,11 +45,21 @@ Held runs: reboots and jumps
     - ahead beyond ``jump_forward_s``: a ``clock_jump``. With receive times
       the service time advances by the receive-time gap (a source clock that
       leapt), without them by the source's own step.
-    - ahead of the wall clock only (the first samples heard were delayed,
+    - ahead of the wall clock only (beyond ``early_s``) (the first samples heard were delayed,
       say by a socket's backlog, and fresher ones follow): taken at their
       own time, and the bound moves up to them.
 
+    With receive times a reboot or a jump must also have gone on for
+    ``confirm_s`` of receive time: a burst of old frames, or a flood of them
+    faster than the wall clock, never moves the clock, however many frames
+    it holds (a real reboot loses that much data).
+
     One corrupt stamp therefore never moves the timeline, nor do two.
+Early
+    One frame stamped early, if taken, would make the genuine samples up to
+    its stamp stale: so no sample is taken further ahead of the wall clock
+    than ``early_s`` (see Running ahead). The next samples that continue
+    the clock drop it; samples that continue from it confirm it.
 Gaps
     With receive times, a raw step beyond ``jump_forward_s`` that the wall
     clock saw too (not running ahead of it) is a real gap in the data: taken
@@ -57,7 +67,9 @@ Gaps
 Running ahead
     With receive times, ``service - rx`` of every sample taken is at most
     the largest such lead so far (the least-delayed sample) plus
-    ``ahead_slack_s``: a source clock cannot run ahead of the wall clock.
+    ``early_s`` (20 ms): a source clock cannot run ahead of the wall clock.
+    A path that becomes faster than any before (the first samples came from
+    a backlog) costs ``confirm_samples`` samples while the bound moves up.
 No timestamp
     A sensor message whose timestamp is zero or absent is dropped,
     ``no_timestamp``. Streams of messages that have no timestamp field
@@ -90,8 +102,8 @@ S_LAST_RAW, S_HAVE_LAST, S_LAST_T = range(3)  # a stream's
 N_S = 3
 C_UNIX, C_OFFSET, C_LAST_RAW, C_LAST_STEP, C_LAST_RX, C_HAVE_RX = range(6)  # a clock's
 N_C = 6
-T_LATEST, T_REBOOT_US, T_JUMP_US, T_SLACK_US, T_LEAD, T_HAVE_LEAD = range(6)  # the timeline's
-N_T = 6
+T_LATEST, T_REBOOT_US, T_JUMP_US, T_SLACK_US, T_LEAD, T_HAVE_LEAD, T_EARLY_US = range(7)  # the timeline's
+N_T = 7
 # what map_time found
 TAKEN, NEW_CLOCK, BAD_TIME, UNUSUAL, DUPLICATE, STALE, AHEAD, HELD_RUN = range(8)
 
@@ -137,7 +149,7 @@ def map_time(S, C, T, raw_us, rx_us, has_rx, has_clock, run_none):
         return UNUSUAL, step
     if S[S_HAVE_LAST] != 0 and raw_us <= S[S_LAST_RAW]:
         return (DUPLICATE if raw_us == S[S_LAST_RAW] else STALE), 0
-    if has_rx and T[T_HAVE_LEAD] != 0 and raw_us + C[C_OFFSET] - rx_us > T[T_LEAD] + T[T_SLACK_US]:
+    if has_rx and T[T_HAVE_LEAD] != 0 and raw_us + C[C_OFFSET] - rx_us > T[T_LEAD] + T[T_EARLY_US]:
         return AHEAD, step
     if not run_none:
         return HELD_RUN, step
@@ -176,8 +188,16 @@ class TimelineConfig:
     confirm_samples: int = param(10, lo=2, hi=10000,
                                  doc="samples that must continue a reboot or jump before the clock moves")
     ahead_slack_s: float = param(0.25, unit="s", lo=0.001, hi=3600.0,
-                                 doc="with receive times: how far a sample may run ahead of the "
-                                     "wall clock before it is held")
+                                 doc="with receive times: how far a run of samples may get ahead of the wall "
+                                     "clock and still continue each other, or a source's boot time exceed its "
+                                     "silence, or a step the wall clock saw exceed it")
+    early_s: float = param(0.02, unit="s", lo=0.001, hi=3600.0,
+                           doc="with receive times: how far a sample may run ahead of the wall clock (beyond "
+                               "the least-delayed sample so far) before it is held until others confirm it")
+    confirm_s: float = param(0.5, unit="s", lo=0.0, hi=3600.0,
+                             doc="with receive times: how long a reboot or a jump must continue, in step "
+                                 "with the wall clock, before the clock moves (a burst or a flood of old "
+                                 "frames never does)")
 
 
 class _Run:
@@ -316,11 +336,13 @@ class Timeline:
         self._jump_us = int(cfg.jump_forward_s * 1e6)
         self._confirm = cfg.confirm_samples
         self._slack_us = int(cfg.ahead_slack_s * 1e6)
+        self._confirm_us = int(cfg.confirm_s * 1e6)
         self.counts = counts if counts is not None else Counter()
         self._clocks: dict[tuple, _Clock] = {}
         self._streams: dict[tuple, Stream] = {}
         self.a = np.zeros(N_T, np.int64)  # (T_*) the latest service time, the bounds, the lead
         self.a[:T_LEAD] = (-1, self._reboot_us, self._jump_us, self._slack_us)
+        self.a[T_EARLY_US] = int(cfg.early_s * 1e6)
 
     _latest = _int_field(T_LATEST, "the latest service time handed out (-1: none)")
     _lead = _optional_field(T_LEAD, T_HAVE_LEAD, "the largest service - receive time of a sample taken")
@@ -390,6 +412,13 @@ class Timeline:
             return True
         return raw_us - run.first_raw <= rx_us - run.first_rx + self._slack_us
 
+    def _long_enough(self, run: _Run, kind: int, step: int) -> bool:
+        """Whether a run that would move the clock (a reboot, a jump) has gone on for ``confirm_s``
+        of receive time (always, without receive times: its samples alone confirm it)."""
+        if run.first_rx is None or run.last_rx is None or not (kind == _BEHIND or step > self._jump_us):
+            return True
+        return run.last_rx - run.first_rx >= self._confirm_us
+
     def _hold(self, stream: Stream, clock: _Clock, kind: int, raw_us: int, rx_us: int | None,
               step: int) -> int | None:
         """Hold a sample back, or take it as the one that confirms its run (module docstring)."""
@@ -409,7 +438,7 @@ class Timeline:
             run.last_raw = raw_us
         if rx_us is not None:
             run.last_rx = rx_us
-        if run.n < self._confirm or run.last_raw == run.first_raw:
+        if run.n < self._confirm or run.last_raw == run.first_raw or not self._long_enough(run, kind, step):
             self.counts["stale" if kind == _BEHIND else "clock_jump_held"] += 1
             return None
         clock.run = None

@@ -16,7 +16,12 @@ Stream requests (``codec.request_streams``)
     rates are measured over each second; while one is under 80 % of the rate
     asked the requests are repeated, every second for 5 s, then every 10 s,
     and a warning (STATUSTEXT, the status line, the log) says what came. No
-    IMU for 2 s: a warning too.
+    IMU for 2 s: a warning too. Once the IMU has come at its rate, a step in
+    its own sample times of ``PULLED_STEPS`` periods asked means someone else
+    pulled the rate down (a router's REQUEST_DATA_STREAM, as MAVProxy sends
+    every 15 s unless ``--streamrate=-1``; ArduPilot obeys it) or frames were
+    lost: the request is repeated at the next poll, counted
+    ``stream_reasserted``, and a warning says so.
 
 Parameters (``codec.read_params``)
     PARAM_REQUEST_READ of every name :mod:`navsvc.io.vehicleparams` reads
@@ -29,7 +34,10 @@ Parameters (``codec.read_params``)
     ``codec.param_wait_s`` after asking (or after the first sample, when no
     autopilot has been heard by then). :func:`~navsvc.io.vehicleparams.filter_settings` then turns
     the answers (and the held IMU's rate) into filter settings, a setting
-    given explicitly (``--set``, ``--config``) winning; the filter is built
+    given explicitly (``--set``, ``--config``) winning, each checked as ``--set``
+    is (:func:`~navsvc.io.vehicleparams.checked`): one the configuration refuses
+    (``COMPASS_DEC`` NaN) is left out, counted ``vehicle_param_refused`` and
+    logged with the reason, never fatal; the filter is built
     with them and given the held samples in order, so it starts as if it had
     been told from the first sample. Answers after that are not used. What
     was read and what was applied go to the log (``/navsvc/vehicle``) and a
@@ -37,19 +45,26 @@ Parameters (``codec.read_params``)
     configuration: give it the applied settings with ``--set``.)
 
 Requests from peers (every link)
-    COMMAND_LONG addressed to us (or to every component, for messages we
-    send): MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
+    Every COMMAND_LONG or COMMAND_INT addressed to us gets a COMMAND_ACK;
+    one addressed to every component of our system only when it asks of a
+    message we send. MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
     LOCAL_POSITION_NED, ODOMETRY, ESTIMATOR_STATUS, GPS_INPUT (the latest
     one) is answered with COMMAND_ACK and the message;
     MAV_CMD_SET_MESSAGE_INTERVAL for one of our outputs sets its rate
-    (:meth:`~navsvc.io.codec.Encoder.set_interval`). Other messages asked of
-    us alone are refused (MAV_RESULT_UNSUPPORTED). The answer goes back on the
-    link the request came by. (The vehicle link's GPS_GLOBAL_ORIGIN request
+    (:meth:`~navsvc.io.codec.Encoder.set_interval`) if its sender may
+    (``codec.stream_control``: by default the vehicle's autopilot on its
+    link and anyone on an output link; with ``signing_key``, only signed
+    frames), else MAV_RESULT_DENIED, counted ``stream_control_refused`` and
+    logged; HEARTBEAT cannot be turned off (DENIED). Any other command, or
+    a message we do not send, MAV_RESULT_UNSUPPORTED. The answer goes back
+    on the link the request came by. REQUEST_DATA_STREAM changes none of
+    our rates (a router's periodic one is meant for the autopilot). (The vehicle link's GPS_GLOBAL_ORIGIN request
     is the pipeline's own: it is in the log, and a replay answers it too.)
 """
 
 from __future__ import annotations
 
+import math
 import statistics
 import time
 from collections.abc import Callable, Iterable
@@ -64,6 +79,8 @@ _SET_MESSAGE_INTERVAL = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
 _REQUEST_MESSAGE = mavlink2.MAV_CMD_REQUEST_MESSAGE
 _ACCEPTED, _TEMP_REJECTED, _UNSUPPORTED = (mavlink2.MAV_RESULT_ACCEPTED, mavlink2.MAV_RESULT_TEMPORARILY_REJECTED,
                                            mavlink2.MAV_RESULT_UNSUPPORTED)
+_DENIED = mavlink2.MAV_RESULT_DENIED
+_COMMANDS = ("COMMAND_LONG", "COMMAND_INT")
 _WARNING, _INFO = mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_INFO
 _IMU_NAMES = ("RAW_IMU", "HIGHRES_IMU", "SCALED_IMU", "SCALED_IMU2", "SCALED_IMU3")
 # REQUEST_DATA_STREAM groups of ArduPilot's: RAW_IMU is in RAW_SENSORS, GPS_RAW_INT in EXTENDED_STATUS
@@ -80,6 +97,7 @@ RATE_OK = 0.8  # a stream at this fraction of the rate asked has arrived
 FAST_RETRIES_S = 5.0  # repeat requests every second this long, then every SLOW_RETRY_S
 SLOW_RETRY_S = 10.0
 NO_IMU_S = 2.0
+PULLED_STEPS = 4  # an IMU step of this many periods asked: the rate was pulled down (or frames lost)
 POLL_S = 0.02
 
 
@@ -96,6 +114,8 @@ class _Stream:
         self.ok = False
         self.warned = False
         self.count0 = 0
+        self.last_us: int | None = None  # sample time of its latest sample (the IMU's)
+        self.step_us = 0  # a step in its samples that says the rate was pulled down (0: none)
 
 
 class VehicleClient:
@@ -165,6 +185,8 @@ class VehicleClient:
             if isinstance(s, ImuSample):
                 self._imu_count += 1
                 self._last_imu_wall = None  # stamped at the next poll (one clock read per poll)
+                if self.streams and d.msg_type == self.streams[0].name:
+                    self._imu_step(self.streams[0], s)
             return
         t = d.msg_type
         if t == "HEARTBEAT" and self.target is None:
@@ -173,7 +195,7 @@ class VehicleClient:
             self._param_value(d)
         elif t == "COMMAND_ACK":
             self._command_ack(d)
-        elif t == "COMMAND_LONG" and d.request is None:
+        elif t in _COMMANDS and d.request is None:
             self.answer(d, None)
 
     def _heartbeat(self, d: Decoded) -> None:
@@ -248,6 +270,8 @@ class VehicleClient:
                 st.rate_hz, st.count0 = (c - st.count0) / dt, c
                 self._rate_checked(st, now)
         for st in self.streams:
+            if st.step_us:
+                self._reassert(st, now)
             if not st.ok and now >= st.next_ask:
                 self._ask_stream(st, now)
         if not self.params_done:
@@ -269,6 +293,24 @@ class VehicleClient:
             self.notes.pop("imu", None)
             self._say("IMU data back", _INFO)
         self.pipe.note = "  ".join(self.notes.values())
+
+    def _imu_step(self, st: _Stream, s: ImuSample) -> None:
+        """A step of ``PULLED_STEPS`` periods asked in the IMU's own times, once the stream had come
+        at its rate: someone else (a router's REQUEST_DATA_STREAM) has pulled it down, or frames
+        were lost. Asked again at the next poll, not at the end of the rate's second."""
+        if s.sensor_id != self.pipe.decoder.imu_sensor:
+            return
+        last, st.last_us = st.last_us, s.time_us
+        if last is not None and st.ok and s.time_us - last > PULLED_STEPS * 1e6 / st.hz:
+            st.ok = False
+            st.step_us = s.time_us - last
+
+    def _reassert(self, st: _Stream, now: float) -> None:
+        """Ask again at once for a stream whose rate fell behind navsvc's back, and say so."""
+        step_ms, st.step_us = st.step_us / 1000, 0
+        st.first_ask, st.next_ask, st.acked, st.legacy_sent, st.warned = None, now, False, False, False
+        self.pipe.counts["stream_reasserted"] += 1
+        self._say(f"{st.name} step {step_ms:.0f} ms, asked {st.hz:g} Hz again", _WARNING)
 
     def _rate_checked(self, st: _Stream, now: float) -> None:
         ok = st.rate_hz >= RATE_OK * st.hz
@@ -351,9 +393,11 @@ class VehicleClient:
         told = {f"filter.{k}": v for k, v in vehicleparams.filter_settings(self.params, self._imu_rate_hz()).items()}
         settings = {k: v for k, v in told.items() if k not in self._explicit}
         kept_explicit = sorted(k for k in told if k in self._explicit)
+        base = to_dict(pipe.config)
+        settings, refused = vehicleparams.checked(settings, lambda o: load_config(None, o, base=base))
+        self._refused(refused)
         if settings:
-            config = load_config(None, [format_override(k, v) for k, v in settings.items()],
-                                 base=to_dict(pipe.config))
+            config = load_config(None, [format_override(k, v) for k, v in settings.items()], base=base)
             pipe.config = config
             old = pipe.nav
             pipe.new_navigator(config.filter)  # it has seen no sample yet: they were held
@@ -362,12 +406,13 @@ class VehicleClient:
         held, self._held = self._held, []
         record = {"params": self.params, "asked": list(self._asked),
                   "settings": {k: _plain(v) for k, v in told.items()}, "explicit_kept": kept_explicit,
-                  "applied": {k: _plain(v) for k, v in settings.items()}, "held_samples": len(held)}
+                  "applied": {k: _plain(v) for k, v in settings.items()}, "refused": refused,
+                  "held_samples": len(held)}
         if pipe.logger is not None:
             pipe.logger.json("/navsvc/vehicle", pipe.now_us, record, "navsvc.Vehicle", {"type": "object"})
         if self._asked:
-            lat = told.get("filter.gps.latency_s")
-            arm = told.get("filter.gps.lever_arm_b")
+            lat, arm = (told.get(k) if k not in refused else None
+                        for k in ("filter.gps.latency_s", "filter.gps.lever_arm_b"))
             said = [f"params {len(self.params)}/{len(self._asked)}:"]
             if lat is not None:
                 said.append(f"lag {lat * 1000:.0f} ms")
@@ -375,11 +420,23 @@ class VehicleClient:
                 said.append("arm " + ",".join(f"{a:.2g}" for a in arm))
             said.append("used" if settings else "nothing to use")
             self._say(" ".join(said), _INFO)  # 50 bytes at most: "params 20/23: lag 200 ms arm 0.2,0,-0.1 used"
+            if refused:  # "params: 1 refused, align.mag_declination_rad"
+                self._say(f"params: {len(refused)} refused, {next(iter(refused)).removeprefix('filter.')}",
+                          _WARNING)
         latest = pipe.now_us
         for s in held:  # each on its own time, as it would have gone (status, HEARTBEAT grids)
             pipe.now_us = s.time_us
             pipe.on_sample(s)
         pipe.now_us = max(latest, pipe.now_us)
+
+    def _refused(self, refused: dict[str, str]) -> None:
+        """Settings the vehicle's parameters told that the configuration refuses: counted
+        (``vehicle_param_refused``), each in the log with its reason; never fatal."""
+        pipe = self.pipe
+        for key, why in refused.items():
+            pipe.counts["vehicle_param_refused"] += 1
+            if pipe.logger is not None:
+                pipe.logger.text(pipe.now_us, "WARNING", f"vehicle parameters: {key} refused ({why})")
 
     # --- answering peers -------------------------------------------------------------------
 
@@ -391,27 +448,27 @@ class VehicleClient:
             pipe = self.pipe
             if pipe._log_decoded:
                 pipe.logger.mavlink(pipe.now_us, d.frame, "in")
-            if d.msg_type == "COMMAND_LONG":
+            if d.msg_type in _COMMANDS:
                 self.answer(d, link)
 
     def answer(self, d: Decoded, link) -> None:
-        """A COMMAND_LONG from a peer (``link`` None: the vehicle's link)."""
+        """A COMMAND_LONG or COMMAND_INT from a peer (``link`` None: the vehicle's link)."""
         m = d.message()
-        if m is None or m.command not in (_REQUEST_MESSAGE, _SET_MESSAGE_INTERVAL):
+        if m is None:
             return
         if m.target_system not in (0, self._own[0]) or m.target_component not in (0, self._own[1]):
             return
-        name = _NAME_BY_ID.get(int(m.param1)) if m.param1 == m.param1 else None
+        asks = m.command in (_REQUEST_MESSAGE, _SET_MESSAGE_INTERVAL)
+        name = _NAME_BY_ID.get(int(m.param1)) if asks and math.isfinite(m.param1) else None
         ours = name in _ANSWERABLE
         if m.target_component == 0 and not ours:
             return  # for every component: the one that sends it answers
         enc, pipe, t = self.pipe.encoder, self.pipe, self.pipe.now_us
         frames = []
-        if m.command == _SET_MESSAGE_INTERVAL:
-            result = _ACCEPTED if ours and enc.set_interval(name, int(m.param2)) else _UNSUPPORTED
-            if result == _ACCEPTED and pipe.logger is not None:
-                pipe.logger.text(t, "INFO", f"{name} interval set to {int(m.param2)} us by "
-                                            f"{d.sysid}/{d.compid}")
+        if not asks:
+            result = _UNSUPPORTED
+        elif m.command == _SET_MESSAGE_INTERVAL:
+            result = self._set_interval(d, link, name, m.param2) if ours else _UNSUPPORTED
         elif not ours:
             result = _UNSUPPORTED
         elif name == "HEARTBEAT":
@@ -433,6 +490,33 @@ class VehicleClient:
                 link.send(f)
                 self._counted(f)
         self.answered += 1
+
+    def may_control(self, d: Decoded, link) -> bool:
+        """Whether the sender of ``d`` (by ``link``; None: the vehicle's) may change our output
+        rates (``codec.stream_control``; with a signing key, a signed frame only)."""
+        if self.cfg.signing_key and not d.signed:
+            return False
+        mode = self.cfg.stream_control
+        vehicle = link is None and self.target is not None and d.sysid == self.target[0]
+        return mode == "anyone" or (mode in ("vehicle", "vehicle_and_outputs") and vehicle) or \
+            (mode in ("outputs", "vehicle_and_outputs") and link is not None)
+
+    def _set_interval(self, d: Decoded, link, name: str, interval: float) -> int:
+        """A SET_MESSAGE_INTERVAL for our output ``name``: its MAV_RESULT."""
+        pipe = self.pipe
+        us = int(interval) if math.isfinite(interval) and abs(interval) < 2**31 else None
+        if us is None or (name == "HEARTBEAT" and us < 0) or not self.may_control(d, link):
+            pipe.counts["stream_control_refused"] += 1
+            if pipe.logger is not None:
+                pipe.logger.text(pipe.now_us, "WARNING", f"{name} interval {interval:g} us from {d.sysid}/{d.compid} "
+                                                         f"on {'the vehicle link' if link is None else link.name} "
+                                                         "refused")
+            return _DENIED
+        if not pipe.encoder.set_interval(name, us):
+            return _UNSUPPORTED
+        if pipe.logger is not None:
+            pipe.logger.text(pipe.now_us, "INFO", f"{name} interval set to {us} us by {d.sysid}/{d.compid}")
+        return _ACCEPTED
 
     # --- sending ---------------------------------------------------------------------------
 

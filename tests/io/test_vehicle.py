@@ -132,6 +132,34 @@ def test_parameters_are_asked_held_samples_wait_and_the_filter_gets_them():
     assert "params 4/23: lag 120 ms arm 0.2,0,0 used" in texts
 
 
+@pytest.mark.parametrize("bad", [("COMPASS_DEC", math.nan), ("GPS_POS1_X", 1e30), ("GPS_DELAY_MS", math.inf),
+                                 ("GPS_DELAY_MS", 1e12)])
+def test_a_parameter_the_configuration_refuses_is_left_out_counted_and_logged_never_fatal(bad):
+    # GIVEN the parameter wait WHEN the vehicle answers one hostile value beside good ones
+    pipe, client, clock, _, sent_all = setup(["codec.request_streams=false"])
+    pipe.feed(vehicle_frames(heartbeat()))
+    pipe.feed(vehicle_frames(*[raw_imu(1_000_000 + 5_000 * i) for i in range(30)]))
+    step(client, clock, 0.05)
+    good = [("GPS_DELAY_MS", 120.0), ("COMPASS_DEC", 0.2), ("GPS_POS1_X", 0.3)]
+    pipe.feed(vehicle_frames(*[param(n, v) for n, v in good if n != bad[0]], param(*bad)))
+    step(client, clock, 1.0)
+    step(client, clock, 0.4)
+    # THEN the others are used, the refused one is counted, and the filter runs on the held samples
+    assert client.params_done and pipe.counts["vehicle_param_refused"] == 1
+    cfg = pipe.nav.config
+    told = {"GPS_DELAY_MS": cfg.gps.latency_s == pytest.approx(0.12),
+            "COMPASS_DEC": cfg.align.mag_declination_rad == pytest.approx(0.2),
+            "GPS_POS1_X": cfg.gps.lever_arm_b == pytest.approx((0.3, 0.0, 0.0))}
+    assert all(ok for name, ok in told.items() if name != bad[0]), told
+    assert not told[bad[0]]
+    assert pipe.counts["samples"] == 30
+    assert len(client.applied) == 2
+    texts = [m.text for m in parse(b"".join(sent_all)) if m.get_type() == "STATUSTEXT"]
+    assert any(t.startswith("params 3/23") and t.endswith(" used") for t in texts), texts
+    assert any(t.startswith("params: 1 refused, ") for t in texts), texts
+    assert pipe.summary()["vehicle_param_refused"] == 1
+
+
 def test_px4_is_asked_its_own_names_and_no_autopilot_means_no_wait():
     pipe, client, clock, to_vehicle, _ = setup(["codec.request_streams=false"])
     pipe.feed(vehicle_frames(heartbeat(mavlink2.MAV_AUTOPILOT_PX4)))
@@ -186,3 +214,71 @@ def test_samples_held_when_the_link_ends_still_reach_the_filter():
     assert pipe.counts["samples"] == 0
     client.finish()
     assert client.params_done and pipe.counts["samples"] == 10
+
+
+POS_OFF = (mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, -1)  # LOCAL_POSITION_NED off
+
+
+def _results(link):
+    return [(m.command, m.result) for m in parse(b"".join(link.sent)) if m.get_type() == "COMMAND_ACK"]
+
+
+def test_an_unsigned_stranger_on_the_vehicle_link_cannot_switch_the_outputs_off():
+    # GIVEN a run whose vehicle (sysid 1, an autopilot) is heard on its link
+    pipe, client, clock, to_vehicle, _ = setup(["codec.read_params=false", "codec.request_streams=false"])
+    pipe.feed(vehicle_frames(heartbeat()))
+    period = pipe.encoder._pos_rate.period_us
+    # WHEN sysid 255 asks there for LOCAL_POSITION_NED and HEARTBEAT off
+    pipe.feed(vehicle_frames(request(*POS_OFF), request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 0, -1), sysid=255))
+    # THEN both are DENIED, counted, and the rates stand
+    acks = [(m.command, m.result) for m in parse(b"".join(to_vehicle)) if m.get_type() == "COMMAND_ACK"]
+    assert acks == [(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink2.MAV_RESULT_DENIED)] * 2
+    assert pipe.counts["stream_control_refused"] == 2 and pipe.encoder._pos_rate.period_us == period
+    # AND the vehicle itself may: its request is ACCEPTED
+    pipe.feed(vehicle_frames(request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 100_000)))
+    assert pipe.encoder._pos_rate.period_us == 100_000
+
+
+@pytest.mark.parametrize("mode,vehicle_ok,gcs_ok", [("vehicle", True, False), ("outputs", False, True),
+                                                    ("nobody", False, False), ("anyone", True, True)])
+def test_who_may_change_the_outputs_is_configurable(mode, vehicle_ok, gcs_ok):
+    pipe, client, clock, to_vehicle, _ = setup(["codec.read_params=false", "codec.request_streams=false",
+                                                f"codec.stream_control={mode}"])
+    pipe.feed(vehicle_frames(heartbeat()))
+    pipe.feed(vehicle_frames(request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 100_000)))
+    assert (pipe.encoder._pos_rate.period_us == 100_000) == vehicle_ok
+    gcs = MemoryLink(name="gcs")
+    client.peer_frames(vehicle_frames(request(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 32, 50_000), sysid=255), gcs)
+    assert (pipe.encoder._pos_rate.period_us == 50_000) == gcs_ok
+    assert _results(gcs)[0][1] == (mavlink2.MAV_RESULT_ACCEPTED if gcs_ok else mavlink2.MAV_RESULT_DENIED)
+
+
+def test_with_signing_only_signed_senders_change_the_outputs():
+    from navsvc.io.codec import CodecConfig, Encoder
+    key = "ab" * 32
+    pipe, client, clock, _, _ = setup(["codec.read_params=false", "codec.request_streams=false",
+                                       f"codec.signing_key={key}", "codec.accept_unsigned=true"])
+    gcs = MemoryLink(name="gcs")
+    client.peer_frames(vehicle_frames(request(*POS_OFF), sysid=255), gcs)  # unsigned
+    signed = Encoder(CodecConfig(own_sysid=255, own_compid=190, signing_key=key))
+    client.peer_frames(signed.pack_fields("COMMAND_LONG", 1_000_000, target_system=1, target_component=197,
+                                          command=mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, param1=32.0,
+                                          param2=100_000.0), gcs)
+    assert [r for _, r in _results(gcs)] == [mavlink2.MAV_RESULT_DENIED, mavlink2.MAV_RESULT_ACCEPTED]
+    assert pipe.encoder._pos_rate.period_us == 100_000
+
+
+def test_every_command_addressed_to_us_gets_an_ack():
+    # GIVEN commands we do not carry out: reboot, mode, calibration, set home (LONG and INT),
+    # and one for the autopilot (component 1) and one for every component
+    pipe, client, clock, _, _ = setup(["codec.read_params=false"])
+    gcs = MemoryLink(name="gcs")
+    cmds = (mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, mavlink2.MAV_CMD_DO_SET_MODE,
+            mavlink2.MAV_CMD_PREFLIGHT_CALIBRATION, mavlink2.MAV_CMD_DO_SET_HOME)
+    msgs = [request(c, 1) for c in cmds]
+    msgs += [mavlink2.MAVLink_command_int_message(1, 197, 0, c, 0, 0, 1, 0, 0, 0, 0, 0, 0) for c in cmds]
+    msgs += [request(mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, target=(1, 1)),
+             request(mavlink2.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 1, target=(1, 0))]
+    client.peer_frames(vehicle_frames(*msgs, sysid=255, compid=190), gcs)
+    # THEN each of ours is answered UNSUPPORTED, the others not at all
+    assert _results(gcs) == [(c, mavlink2.MAV_RESULT_UNSUPPORTED) for c in cmds] * 2
