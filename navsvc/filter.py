@@ -456,6 +456,11 @@ class Navigator:
 
     # ------------------------------------------------------------------ inputs
 
+    @property
+    def last_gyro_b(self) -> tuple:
+        """The latest IMU sample's angular rate as measured (rad/s, FRD; zeros before any)."""
+        return self._last_gyro
+
     def add_imu(self, s: ImuSample) -> NavSolution | None:
         """Integrate one IMU sample.
 

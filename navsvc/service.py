@@ -506,7 +506,7 @@ class Pipeline:
         if self._track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
                 and self._track_every.due(sol.time_us):
             self._track.append(sol)
-        self._emit(self.encoder.solution(sol))
+        self._emit(self.encoder.solution(sol, self.nav.last_gyro_b))
         if self.logger and self._sol_every.due(sol.time_us):
             self.logger.solution(sol)
 

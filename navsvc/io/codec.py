@@ -97,7 +97,8 @@ Messages out (:class:`Encoder`, MAVLink 2, ``own_sysid``/``own_compid``, default
 ----------------------------------------------------------------------------------
 LOCAL_POSITION_NED at ``local_position_hz`` (0 = every solution), plus
 ODOMETRY (pose and body-frame velocity covariance) and GLOBAL_POSITION_INT
-if enabled; ESTIMATOR_STATUS at ``estimator_status_hz``; HEARTBEAT at
+if enabled; ATTITUDE and ATTITUDE_QUATERNION at ``attitude_hz`` (off by default); GPS_INPUT at
+``gps_input_hz`` if enabled; ESTIMATOR_STATUS at ``estimator_status_hz``; HEARTBEAT at
 ``heartbeat_hz`` (custom_mode = NavMode); GPS_GLOBAL_ORIGIN; STATUSTEXT per
 event; COMMAND_ACK.
 """
@@ -119,7 +120,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from ..config import param, section
 from ..earth import radii
 from ..errors import ConfigError
-from ..rotation import quat_to_dcm
+from ..rotation import quat_to_dcm, quat_to_euler
 from ..schedule import Schedule
 from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
                      TruthSample)
@@ -189,6 +190,10 @@ class CodecConfig:
     odometry_frame: str = param("local_frd", choices=("local_frd", "local_ned"),
                                 doc="ODOMETRY frame_id (the numbers are NED about the origin either way): "
                                     "local_frd, the only one ArduPilot takes, or local_ned (PX4 takes both)")
+    attitude_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0,
+                               doc="ATTITUDE and ATTITUDE_QUATERNION rate; 0 = off (the autopilot sends its own: "
+                                   "two attitudes of one system make a ground station's horizon flicker; "
+                                   "answered to REQUEST_MESSAGE either way)")
     gps_input: bool = param(False, doc="also send the solution as GPS_INPUT (navsvc as the autopilot's GPS)")
     gps_input_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0, doc="GPS_INPUT rate")
     gps_input_id: int = param(0, lo=0, hi=255, doc="GPS_INPUT gps_id (the autopilot's GPS instance)")
@@ -1018,6 +1023,9 @@ class Encoder:
         # group ``origin``: its grid starts with the first origin sent, and only then is it asked
         self._origin_rate = sch.rate(1.0 / cfg.origin_interval_s if cfg.origin_interval_s > 0 else None, "origin")
         self._gps_input_rate = sch.rate(cfg.gps_input_hz, "solution" if cfg.gps_input else None)
+        self._att_rate = sch.rate(cfg.attitude_hz or None, "solution")
+        self._last_sol: NavSolution | None = None  # the latest positioned one (REQUEST_MESSAGE(ATTITUDE))
+        self._last_gyro_b = (0.0, 0.0, 0.0)
         self._odom_frame = (mavlink2.MAV_FRAME_LOCAL_FRD if cfg.odometry_frame == "local_frd"
                             else mavlink2.MAV_FRAME_LOCAL_NED)
         self._odometry = cfg.odometry
@@ -1072,15 +1080,20 @@ class Encoder:
 
     # --- messages --------------------------------------------------------------------------
 
-    def solution(self, sol: NavSolution) -> list[bytes]:
+    def solution(self, sol: NavSolution, gyro_b: tuple = (0.0, 0.0, 0.0)) -> list[bytes]:
         """LOCAL_POSITION_NED at its rate, plus ODOMETRY / GLOBAL_POSITION_INT if enabled, and
-        GPS_INPUT at its own rate if enabled.
+        ATTITUDE / ATTITUDE_QUATERNION and GPS_INPUT at their own rates if enabled. ``gyro_b``:
+        the latest gyro sample (rad/s, FRD): the attitude messages' rates are it less the
+        solution's gyro bias.
 
         Nothing while the solution has no position (waiting, aligning).
         """
         if sol.mode not in (NavMode.AIDED, NavMode.PREDICTION):
             return []
         gi = self.gps_input(sol) if self.config.gps_input else []
+        self._last_sol, self._last_gyro_b = sol, gyro_b
+        if self._att_rate.due(sol.time_us):
+            gi = self.attitude(sol, gyro_b) + gi
         if not self._pos_rate.due(sol.time_us):
             return gi
         t = sol.time_us
@@ -1127,13 +1140,38 @@ class Encoder:
             self._odom_frame, mavlink2.MAV_FRAME_BODY_FRD, self.resets & 0xFF,
             mavlink2.MAV_ESTIMATOR_TYPE_GPS_INS, quality), t)
 
+    def attitude(self, sol: NavSolution, gyro_b: tuple = (0.0, 0.0, 0.0)) -> list[bytes]:
+        """ATTITUDE and ATTITUDE_QUATERNION of ``sol`` now, whatever their rate: roll, pitch, yaw
+        of the body (FRD) in NED; its angular rate (rad/s) is ``gyro_b`` less the solution's gyro
+        bias."""
+        t = sol.time_us
+        ms = (t // 1000) & 0xFFFF_FFFF
+        roll, pitch, yaw = quat_to_euler(sol.quat_nb).tolist()
+        bias = sol.gyro_bias_b
+        p, q, r = gyro_b[0] - bias[0], gyro_b[1] - bias[1], gyro_b[2] - bias[2]
+        out = [self.pack("ATTITUDE", (ms, roll, pitch, yaw, p, q, r), t),
+               self.pack("ATTITUDE_QUATERNION", (ms, *sol.quat_nb, p, q, r, 0.0, 0.0, 0.0, 0.0), t)]
+        self.last["ATTITUDE"], self.last["ATTITUDE_QUATERNION"] = out
+        return out
+
+    def latest(self, name: str) -> bytes | None:
+        """The latest frame of periodic output ``name`` (an answer to REQUEST_MESSAGE), or None
+        before there is one; the attitude messages are made of the latest positioned solution
+        whether their stream is on or not."""
+        if name in ("ATTITUDE", "ATTITUDE_QUATERNION") and self._last_sol is not None:
+            att, quat = self.attitude(self._last_sol, self._last_gyro_b)
+            return att if name == "ATTITUDE" else quat
+        return self.last.get(name)
+
     def gps_input(self, sol: NavSolution) -> list[bytes]:
         """GPS_INPUT at its rate (``codec.gps_input``): the solution as a receiver's fix.
 
         Accuracies are the filter's 1-sigma: horizontal sqrt(sN^2 + sE^2), vertical sD,
         speed the largest velocity sigma. 3D fix while aided, and in prediction mode while
         the horizontal accuracy is within ``gps_input_max_hacc_m``; no fix otherwise (so the
-        autopilot stops trusting it). No DOPs (flagged ignored): the filter has none. No yaw
+        autopilot stops trusting it). HDOP and VDOP are the accuracies over ``gnss_uere_m`` (the
+        decoder's DOP x UERE rule read backwards: the filter has no satellite geometry), so an
+        autopilot's HDOP checks see the solution's quality. No yaw
         (0): ArduPilot takes a yaw in GPS_INPUT as a dual-antenna heading, which ours is not.
         GPS time from the UNIX time of the sample (``unix_offset_us``), when known.
         """
@@ -1150,13 +1188,19 @@ class Encoder:
             week_ms = rem // 1000
         frame = self.pack_fields(
             "GPS_INPUT", t, time_usec=t, gps_id=self.config.gps_input_id,
-            ignore_flags=_GI_HDOP | _GI_VDOP, time_week_ms=week_ms, time_week=week, fix_type=fix,
+            time_week_ms=week_ms, time_week=week, fix_type=fix,
             lat=int(round(math.degrees(sol.lat_rad) * 1e7)), lon=int(round(math.degrees(sol.lon_rad) * 1e7)),
+            hdop=self._dop(hacc), vdop=self._dop(sd),
             alt=sol.alt_m, vn=sol.vel_n[0], ve=sol.vel_n[1], vd=sol.vel_n[2],
             speed_accuracy=max(sol.vel_sigma_m_s), horiz_accuracy=hacc, vert_accuracy=sd,
             satellites_visible=min(self.satellites, 255))
         self.last["GPS_INPUT"] = frame
         return [frame]
+
+    def _dop(self, acc_m: float) -> float:
+        """A dilution of precision for accuracy ``acc_m``: ``acc_m / gnss_uere_m``, within
+        [0.01, 99.99] (GPS_INPUT's DOPs are floats; ArduPilot keeps them in hundredths)."""
+        return min(99.99, max(0.01, acc_m / self.config.gnss_uere_m))
 
     def status(self, st: FilterStatus, sol: NavSolution | None = None) -> list[bytes]:
         """ESTIMATOR_STATUS at its rate (flags, test ratios, 1-sigma accuracies).
@@ -1205,13 +1249,20 @@ class Encoder:
         default = {"LOCAL_POSITION_NED": cfg.local_position_hz, "ODOMETRY": cfg.local_position_hz,
                    "ESTIMATOR_STATUS": cfg.estimator_status_hz, "HEARTBEAT": cfg.heartbeat_hz,
                    "GPS_INPUT": cfg.gps_input_hz, "GLOBAL_POSITION_INT": cfg.local_position_hz,
-                   "GPS_GLOBAL_ORIGIN": 1.0 / cfg.origin_interval_s if cfg.origin_interval_s else 0.0}
+                   "GPS_GLOBAL_ORIGIN": 1.0 / cfg.origin_interval_s if cfg.origin_interval_s else 0.0,
+                   "ATTITUDE": cfg.attitude_hz, "ATTITUDE_QUATERNION": cfg.attitude_hz}
         if name not in default:
             return False
         hz = default[name] if interval_us == 0 else (1e6 / interval_us if interval_us > 0 else -1.0)
-        on = hz >= 0 and not (name == "GPS_GLOBAL_ORIGIN" and hz == 0)
-        rate = hz if on else None
-        # the rates change in place: the schedule that holds them sees the change
+        off = hz < 0 or (hz == 0 and name in ("GPS_GLOBAL_ORIGIN", "ATTITUDE", "ATTITUDE_QUATERNION"))
+        self.set_rate_hz(name, None if off else hz)
+        return True
+
+    def set_rate_hz(self, name: str, rate: float | None) -> None:
+        """Output ``name``'s rate in place (Hz; 0 every call; None off): the schedule that holds
+        it sees the change. (ATTITUDE and ATTITUDE_QUATERNION share one rate, as the position
+        messages do.)"""
+        on = rate is not None
         if name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ODOMETRY"):
             # they share one rate grid: a rate for one sets it, "off" turns that one off
             if name == "ODOMETRY":
@@ -1226,9 +1277,10 @@ class Encoder:
             self._hb_rate.set_rate(rate)
         elif name == "GPS_INPUT":
             self._gps_input_rate.set_rate(rate)
+        elif name in ("ATTITUDE", "ATTITUDE_QUATERNION"):
+            self._att_rate.set_rate(rate)
         else:
             self._origin_rate.set_rate(rate)
-        return True
 
     def statustext(self, text: str, severity: int, time_us: int) -> list[bytes]:
         """STATUSTEXT frames: one for a text of up to 50 bytes; a longer one in MAVLink 2 chunks

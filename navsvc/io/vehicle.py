@@ -40,7 +40,7 @@ Requests from peers (every link)
     COMMAND_LONG addressed to us (or to every component, for messages we
     send): MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
     LOCAL_POSITION_NED, ODOMETRY, ESTIMATOR_STATUS, GPS_INPUT (the latest
-    one) is answered with COMMAND_ACK and the message;
+    one), ATTITUDE, ATTITUDE_QUATERNION (of the latest solution) is answered with COMMAND_ACK and the message;
     MAV_CMD_SET_MESSAGE_INTERVAL for one of our outputs sets its rate
     (:meth:`~navsvc.io.codec.Encoder.set_interval`). Other messages asked of
     us alone are refused (MAV_RESULT_UNSUPPORTED). The answer goes back on the
@@ -74,7 +74,7 @@ _DATA_STREAM = {"RAW_IMU": mavlink2.MAV_DATA_STREAM_RAW_SENSORS, "SCALED_IMU": m
 _NAME_BY_ID = {cls.id: cls.msgname for cls in mavlink2.mavlink_map.values()}
 _ID_BY_NAME = {name: msgid for msgid, name in _NAME_BY_ID.items()}
 _ANSWERABLE = ("HEARTBEAT", "GPS_GLOBAL_ORIGIN", "LOCAL_POSITION_NED", "ODOMETRY", "ESTIMATOR_STATUS", "GPS_INPUT",
-               "GLOBAL_POSITION_INT")
+               "GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION")
 
 RATE_OK = 0.8  # a stream at this fraction of the rate asked has arrived
 FAST_RETRIES_S = 5.0  # repeat requests every second this long, then every SLOW_RETRY_S
@@ -417,8 +417,8 @@ class VehicleClient:
                 result = _TEMP_REJECTED
             else:
                 result, frames = _ACCEPTED, [enc.origin(*pipe.nav.origin, t)]
-        elif name in enc.last:
-            result, frames = _ACCEPTED, [enc.last[name]]
+        elif enc.latest(name) is not None:
+            result, frames = _ACCEPTED, [enc.latest(name)]
         else:
             result = _TEMP_REJECTED  # not made yet (before alignment) or not enabled
         out = [enc.command_ack(m.command, result, d.sysid, d.compid, t), *frames]

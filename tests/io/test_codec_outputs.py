@@ -1,10 +1,13 @@
 """Outputs an autopilot can fuse: ODOMETRY frames and reset_counter, GPS_INPUT, the origin repeated,
-rates set by a peer."""
+rates set by a peer; the attitude a ground station's horizon shows."""
 
 import dataclasses
 import math
 
+import pytest
+
 from navsvc.io.codec import CodecConfig, Encoder
+from navsvc.rotation import quat_to_euler
 from navsvc.types import EventKind, NavEvent, NavMode
 
 from mavref import parse
@@ -36,7 +39,9 @@ def test_gps_input_with_the_filter_accuracies_and_a_fix_type_that_ends():
     assert m.lat == round(44.8e7) and m.lon == round(20.4e7) and m.alt == 120.5
     assert (m.vn, m.ve, m.vd) == (3.0, 4.0, -0.5)
     assert math.isclose(m.horiz_accuracy, math.hypot(0.5, 0.6), rel_tol=1e-6) and m.vert_accuracy == 1.0
-    assert m.ignore_flags == 2 | 4  # no DOPs
+    assert m.ignore_flags == 0
+    # the DOPs are the accuracies over the UERE (4 m): what an autopilot's HDOP check reads
+    assert m.hdop == pytest.approx(math.hypot(0.5, 0.6) / 4.0, rel=1e-6) and m.vdop == pytest.approx(0.25)
     assert m.yaw == 0  # not a receiver heading: ArduPilot would fuse it as one
     assert m.time_week > 2000 and 0 < m.time_week_ms < 604_800_000
     big = dataclasses.replace(solution(3_000_000, NavMode.PREDICTION), pos_sigma_m=(4.0, 4.0, 6.0))
@@ -69,3 +74,33 @@ def test_origin_repeated_every_ten_seconds_of_a_run():
     assert 4 <= len(origins) <= 5
     gaps = {round((b.time_usec - a.time_usec) / 1e6) for a, b in zip(origins[1:], origins[2:])}
     assert gaps == {10}
+
+
+def test_attitude_at_its_rate_with_the_bias_corrected_rates():
+    enc = Encoder(CodecConfig(attitude_hz=10.0, local_position_hz=1.0))
+    sol = dataclasses.replace(solution(1_000_000), gyro_bias_b=(0.01, -0.02, 0.005))
+    frames = [f for k in range(100) for f in enc.solution(dataclasses.replace(sol, time_us=1_000_000 + 10_000 * k),
+                                                          (0.11, 0.18, -0.295))]
+    msgs = parse(b"".join(frames))
+    att = [m for m in msgs if m.get_type() == "ATTITUDE"]
+    quat = [m for m in msgs if m.get_type() == "ATTITUDE_QUATERNION"]
+    assert len(att) == len(quat) == 10  # 10 Hz over one second
+    roll, pitch, yaw = quat_to_euler(sol.quat_nb)
+    assert (att[0].roll, att[0].pitch, att[0].yaw) == pytest.approx((roll, pitch, yaw), abs=1e-6)
+    assert (att[0].rollspeed, att[0].pitchspeed, att[0].yawspeed) == pytest.approx((0.1, 0.2, -0.3), abs=1e-6)
+    assert (quat[0].q1, quat[0].q2, quat[0].q3, quat[0].q4) == pytest.approx(sol.quat_nb, abs=1e-6)
+    assert att[1].time_boot_ms - att[0].time_boot_ms == 100
+
+
+def test_attitude_off_by_default_yet_answered_and_a_peer_turns_it_on():
+    enc = Encoder(CodecConfig())
+    assert enc.latest("ATTITUDE") is None  # no solution yet: nothing to answer with
+    out = enc.solution(solution(1_000_000), (0.0, 0.0, 0.1))
+    assert {m.get_type() for m in parse(b"".join(out))} == {"LOCAL_POSITION_NED"}
+    asked = parse(enc.latest("ATTITUDE_QUATERNION"))[0]
+    assert asked.get_type() == "ATTITUDE_QUATERNION" and asked.yawspeed == pytest.approx(0.1)
+    assert enc.set_interval("ATTITUDE", 500_000)  # 2 Hz
+    frames = [f for k in range(100) for f in enc.solution(solution(2_000_000 + 10_000 * k))]
+    assert sum(m.get_type() == "ATTITUDE" for m in parse(b"".join(frames))) == 2
+    assert enc.set_interval("ATTITUDE_QUATERNION", 0)  # the configured rate: off
+    assert not any(m.get_type() == "ATTITUDE" for m in parse(b"".join(enc.solution(solution(4_000_000)))))
