@@ -207,7 +207,7 @@ def from_flat(cls: type, flat: dict[str, str], *, source: str = "log metadata") 
     mapping: dict = {}
     for key, text in flat.items():
         keys = key.split(".")
-        f = _field_at(cls, keys)
+        f = field_at(cls, keys)
         if f is None:
             continue
         if isinstance(f.default, str):
@@ -224,7 +224,8 @@ def from_flat(cls: type, flat: dict[str, str], *, source: str = "log metadata") 
     return build(cls, mapping, source=source)
 
 
-def _field_at(cls: type, keys: list[str]) -> dataclasses.Field | None:
+def field_at(cls: type, keys: list[str]) -> dataclasses.Field | None:
+    """The field of section ``cls`` at dotted ``keys`` (``["gps", "latency_s"]``), None if none."""
     for i, k in enumerate(keys):
         fields = {f.name: f for f in dataclasses.fields(cls)}
         f = fields.get(k)

@@ -892,7 +892,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
         out_links=None, in_link=None, baud: int | None = None, foxglove: str | None = None,
-        live=None, clock=time.monotonic, sleep=time.sleep, explicit: Iterable[str] = ()) -> dict:
+        live=None, clock=time.monotonic, sleep=time.sleep, explicit: Iterable[str] = (),
+        config_path: str | None = None) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
     ``foxglove`` (``HOST:PORT``, ``""`` for 127.0.0.1:8765) serves the log's topics live
@@ -902,7 +903,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
     (the in-memory seam tests use). A live source link also carries our output (the
     vehicle's autopilot and whoever it forwards to), and an output with the source's
-    connection string is that same link. ``explicit``: the configuration keys the user
+    connection string is that same link. ``config_path``: the ``--config`` file, where a
+    ground station's PARAM_SET is saved (:mod:`navsvc.io.mavparams`). ``explicit``: the configuration keys the user
     gave (``filter.gps.latency_s``), which the vehicle's parameters do not override.
     ``clock`` is the wall clock (monotonic seconds) of the live loop: receive times, silence
     and the status line (tests pass a fake one), and ``sleep`` its naps between outputs.
@@ -964,6 +966,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if "date" in info:
         pipe.set_date(decimal_year(info["date"]))
     vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit, clock)
+    vehicle.param_server = _param_server(config, pipe, config_path)
     if link is not None:
         pipe.listener = vehicle.on_decoded
         pipe.hold = vehicle.hold
@@ -1030,6 +1033,15 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if log is None:
         summary.pop("log", None)
     return summary
+
+
+def _param_server(config: ServiceConfig, pipe: Pipeline, config_path: str | None):
+    """navsvc's own MAVLink parameters for a run: echoes to every link, texts as the pipeline's."""
+    from .io.mavparams import ParamServer
+
+    def say(name: str, text: str, severity: int) -> None:
+        pipe.text(f"param {name}", severity, text, pipe.now_us)
+    return ParamServer(config, pipe.encoder, path=config_path, send_all=lambda f: pipe._emit([f]), say=say)
 
 
 # link counts that are input lost (shown with the rejections)
@@ -1129,7 +1141,7 @@ def run_command(args) -> int:
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
                   log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=overrides,
                   baud=getattr(args, "baudrate", None), foxglove=getattr(args, "foxglove", None),
-                  explicit=explicit_keys(args.config, overrides))
+                  explicit=explicit_keys(args.config, overrides), config_path=args.config)
     print(format_summary(summary))
     if summary.get("log_stopped"):
         print(f"navsvc: the log stopped ({summary['log_stopped']}): navigation ran on, the log is "

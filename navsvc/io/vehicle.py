@@ -46,6 +46,8 @@ Requests from peers (every link)
     us alone are refused (MAV_RESULT_UNSUPPORTED). The answer goes back on the
     link the request came by. (The vehicle link's GPS_GLOBAL_ORIGIN request
     is the pipeline's own: it is in the log, and a replay answers it too.)
+    PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET go to navsvc's own
+    parameters (:mod:`navsvc.io.mavparams`).
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from ..types import GnssFix, ImuSample, TruthSample
 from . import vehicleparams
 from .codec import Decoded, Decoder
+from .mavparams import REQUESTS as PARAM_REQUESTS
 
 _SET_MESSAGE_INTERVAL = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
 _REQUEST_MESSAGE = mavlink2.MAV_CMD_REQUEST_MESSAGE
@@ -145,6 +148,7 @@ class VehicleClient:
         self.notes: dict[str, str] = {}  # status-line notes by topic
         self._peer_decoder: Decoder | None = None
         self.answered = 0
+        self.param_server = None  # navsvc's own parameters (navsvc.io.mavparams.ParamServer), set by the run
 
     # --- frames from the vehicle's link (Pipeline.listener) ---------------------------------
 
@@ -175,6 +179,8 @@ class VehicleClient:
             self._command_ack(d)
         elif t == "COMMAND_LONG" and d.request is None:
             self.answer(d, None)
+        elif t in PARAM_REQUESTS and self.param_server is not None:
+            self.param_server.handle(d, self._send)
 
     def _heartbeat(self, d: Decoded) -> None:
         m = d.message()
@@ -389,6 +395,8 @@ class VehicleClient:
                 pipe.logger.mavlink(pipe.now_us, d.frame, "in")
             if d.msg_type == "COMMAND_LONG":
                 self.answer(d, link)
+            elif d.msg_type in PARAM_REQUESTS and self.param_server is not None:
+                self.param_server.handle(d, lambda f: (link.send(f), self._counted(f)))
 
     def answer(self, d: Decoded, link) -> None:
         """A COMMAND_LONG from a peer (``link`` None: the vehicle's link)."""
