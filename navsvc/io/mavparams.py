@@ -20,6 +20,10 @@ PARAM_REQUEST_LIST
     Every parameter as PARAM_VALUE (``param_count``, ``param_index`` in table order).
 PARAM_REQUEST_READ
     One, by name (``param_index`` -1) or by index; an unknown one is not answered.
+FILE_TRANSFER_PROTOCOL
+    Refused at once (NAK, unknown command): navsvc serves no files, and a ground
+    station that first asks for the parameter file (MAVProxy) falls back to
+    PARAM_REQUEST_LIST instead of waiting for a timeout.
 PARAM_SET
     Checked, then (1) saved to the TOML file the service was started with
     (``--config``; :func:`navsvc.configfile.save_setting` keeps the file's other
@@ -53,7 +57,8 @@ from ..config import apply_overrides, build, field_at, format_override, to_dict
 from ..errors import ConfigError
 from .codec import Decoded
 
-REQUESTS = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET")
+REQUESTS = ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET", "FILE_TRANSFER_PROTOCOL")
+_FTP_NAK, _FTP_UNKNOWN_COMMAND = 129, 7  # MAVLink FTP: the NAK opcode, its "unknown command" error
 NAME_MAX = 16  # PARAM_VALUE param_id: char[16]
 _REAL32, _INT32, _UINT8 = (mavlink2.MAV_PARAM_TYPE_REAL32, mavlink2.MAV_PARAM_TYPE_INT32,
                            mavlink2.MAV_PARAM_TYPE_UINT8)
@@ -253,6 +258,10 @@ class ParamServer:
         m = d.message()
         if m is None or m.target_system not in (0, self._own[0]) or m.target_component not in (0, self._own[1]):
             return
+        if d.msg_type == "FILE_TRANSFER_PROTOCOL":
+            if m.target_component == self._own[1] and m.payload[3] < _FTP_NAK - 1:  # a request, not a reply
+                reply(self._ftp_nak(m.payload, d.sysid, d.compid))
+            return
         if d.msg_type == "PARAM_REQUEST_LIST":
             for i, p in enumerate(PARAMS):
                 reply(self._value(p, i))
@@ -270,6 +279,16 @@ class ParamServer:
         if refusal:
             self._say(p.name, refusal, _WARNING)
             reply(self._value(p))
+
+    def _ftp_nak(self, payload: list[int], sysid: int, compid: int) -> bytes:
+        """MAVLink FTP refused at once: a ground station that asks for the parameter file first
+        (MAVProxy's ``param fetch``) falls back to PARAM_REQUEST_LIST instead of timing out."""
+        seq = (payload[0] | payload[1] << 8) + 1
+        nak = [seq & 0xFF, (seq >> 8) & 0xFF, payload[2], _FTP_NAK, 1, payload[3], 0, 0, 0, 0, 0, 0,
+               _FTP_UNKNOWN_COMMAND]
+        return self._enc.pack_fields("FILE_TRANSFER_PROTOCOL", 0, target_network=0,
+                                     target_system=sysid, target_component=compid,
+                                     payload=nak + [0] * (251 - len(nak)))
 
     def _value(self, p: Param, index: int | None = None) -> bytes:
         return self._enc.pack_fields("PARAM_VALUE", 0, param_id=p.name, param_value=value_of(p, self.config),

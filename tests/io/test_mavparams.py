@@ -172,3 +172,14 @@ def test_save_setting_edits_one_line_adds_missing_ones_and_rewrites_only_what_it
     assert tomllib.loads(p.read_text()) == {"filter": {"gps": {"latency_s": 0.25}}}
     assert tomllib.loads(dump_toml({"a": 1, "b": {"c": "x", "d": {"e": [1.0, 2.0]}}})) == \
         {"a": 1, "b": {"c": "x", "d": {"e": [1.0, 2.0]}}}
+
+
+def test_ftp_is_refused_at_once_so_a_ground_station_asks_for_the_list():
+    pipe, client, link, _, _ = setup()
+    payload = [7, 0, 3, 4, 0, 0, 0, 0, 0, 0, 0, 0] + [0] * 239  # seq 7, session 3, OpenFileRO
+    client.peer_frames(gcs(mavlink2.MAVLink_file_transfer_protocol_message(0, 1, 197, payload)), link)
+    (nak,) = answers(link)
+    assert (nak.target_system, nak.target_component) == (255, 190)
+    assert nak.payload[:6] == [8, 0, 3, 129, 1, 4] and nak.payload[12] == 7  # seq+1, NAK of OpenFileRO: unknown
+    client.peer_frames(gcs(mavlink2.MAVLink_file_transfer_protocol_message(0, 1, 0, payload)), link)
+    assert answers(link) == []  # to every component: the autopilot's to answer

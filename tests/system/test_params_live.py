@@ -71,3 +71,28 @@ def test_a_ground_station_lists_sets_and_sees_attitude(tmp_path):
         err = nav.communicate(timeout=20)[1]
         gcs.close()
     assert "Traceback" not in err
+
+
+def test_mavproxy_param_fetch_gets_every_parameter_without_an_ftp_timeout(tmp_path):
+    pytest = __import__("pytest")
+    pytest.importorskip("MAVProxy", reason="MAVProxy (in the test extra: pip install -e '.[test]')")
+    import shutil
+    exe = shutil.which("mavproxy.py") or pytest.skip("mavproxy.py not on PATH")
+    port = _port()
+    mp = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{port}", "--non-interactive", "--no-state",
+                           "--target-system=1", "--target-component=197", "--cmd=param fetch"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+    nav = None
+    try:
+        time.sleep(3.0)  # MAVProxy's start-up
+        nav = subprocess.Popen([sys.executable, "-m", "navsvc", "run", "--scenario", "survey", "--duration", "12",
+                                "--out", f"udpout:127.0.0.1:{port}", "--no-log", "--quiet"],
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        nav.wait(60)
+    finally:
+        if nav is not None and nav.poll() is None:
+            nav.terminate()
+        mp.terminate()
+        out = mp.communicate(timeout=20)[0]
+    assert f"Received {len(mavparams.PARAMS)} parameters" in out
+    assert "FTP: request timed out" not in out  # refused at once, so MAVProxy asked the list straight away
