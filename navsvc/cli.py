@@ -120,12 +120,17 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
+    from .bench import BENCHMARKS
+    b = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHMARKS),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Each benchmark prints a table (and --json FILE writes it):\n" +
+                       "\n".join(f"  {k:<10} {v}" for k, v in BENCHMARKS.items()))
+    b.add_argument("which", choices=tuple(BENCHMARKS), metavar="BENCHMARK", help=", ".join(BENCHMARKS))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
-    b.add_argument("--seeds", type=int, default=None)
+    b.add_argument("--seeds", type=int, default=None,
+                   help="paper, scenarios: seeds per row (default 20 and 5; --quick 2)")
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

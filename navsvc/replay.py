@@ -183,14 +183,22 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         elif reader is not None and (not reader.complete or reader.damaged or reader.orphaned):
             notes = [f"{p}: {reader.recovered}", *notes]
         if imported is None and pipe.counts["in"] == 0:
-            notes = [f"{p}: no MAVLink frames received in it to replay (a replay's own output "
-                     "log holds none: replay the log it was made from)", *notes]
+            if suffix == ".mcap":
+                why = "a replay's own output log holds none: replay the log it was made from"
+            else:
+                why = "rejected: " + (", ".join(f"{k} {v}" for k, v in sorted(pipe.rejections().items()))
+                                      or "nothing, it is empty")
+            notes = [f"{p}: no MAVLink frames received in it to replay ({why})", *notes]
         if notes:
             summary["import"] = notes
         logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
     for lk in links:
         lk.close()
-    summary["log"] = str(logger.path)
+    if summary["messages_in"] == 0 and summary["samples"] == 0:
+        Path(logger.path).unlink(missing_ok=True)  # nothing was replayed: no output log of nothing
+        summary.pop("log", None)
+    else:
+        summary["log"] = str(logger.path)
     return summary
 
 
@@ -261,10 +269,10 @@ _BATCH = 1024
 def replay_command(args) -> int:
     summary = replay(args.log, output=args.output, config_file=args.config, overrides=args.set,
                      gps_outages=args.gps_outage, realtime=args.realtime, outs=args.out, quiet=args.quiet)
-    print(format_summary(summary))
     if summary["messages_in"] == 0 and summary["samples"] == 0:
-        # nothing in it to replay: the summary's note says what, and the run failed
+        # nothing in it to replay: the note says what, once, and the run failed (no summary of nothing)
         note = (summary.get("import") or [f"{args.log}: nothing in it to replay"])[0]
         print(f"navsvc: {note.strip()}", file=sys.stderr)
         return 1
+    print(format_summary(summary))
     return 0

@@ -732,10 +732,23 @@ def open_link(connection: str, baud: int | None = None):
     if baud is not None:
         if baud <= 0:
             raise ConfigError(f"--baudrate {baud}: must be a positive number of bit/s")
-        serial = not (sep and kind.isalpha())
-        if serial and "," not in connection:
+        if _takes_baud(connection):
             connection = f"{connection},{baud}"
     return MavlinkLink(connection)
+
+
+def _takes_baud(connection: str) -> bool:
+    """Whether ``--baudrate`` applies to ``connection``: a serial device without its own ``,BAUD``."""
+    kind, sep, _ = connection.partition(":")
+    return not (sep and kind.isalpha()) and "," not in connection
+
+
+def _check_baud(baud: int | None, connections: Iterable[str]) -> None:
+    """``--baudrate`` with no serial link to take it is a mistake said, not a setting ignored."""
+    connections = list(connections)
+    if baud is not None and not any(_takes_baud(c) for c in connections):
+        raise UsageError(f"--baudrate {baud}: no serial link takes it ({', '.join(connections) or 'no link'}): "
+                         "it is for a serial DEVICE given without its own ,BAUD")
 
 
 # -- sources ---------------------------------------------------------------------------------
@@ -929,6 +942,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         info.update(extra)
     elif link is None and _is_file_source(source):
         frames = file_frames(source)
+    outputs = list(outputs)
+    if in_link is None and out_links is None:
+        _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
     _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
     if link is None and frames is None:
         link = open_link(source, baud)
@@ -1148,9 +1164,17 @@ def run_command(args) -> int:
               "cut short", file=sys.stderr)
         return 1
     if summary["messages_in"] == 0 and args.source != "sim":
-        print(f"navsvc: {args.source}: no MAVLink frames in it", file=sys.stderr)
+        print(f"navsvc: {args.source}: {_nothing_received(args.source, args.duration)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _nothing_received(source: str, duration_s: float | None) -> str:
+    """What a run that received nothing says of its source: a file held no frames, a link sent none."""
+    if _is_file_source(source):
+        return "no MAVLink frames in it"
+    return "no MAVLink frames received" + (f" in {duration_s:g} s" if duration_s else "") + \
+        " (is the vehicle sending to this address, and is it the right one?)"
 
 
 def config_command(args) -> int:

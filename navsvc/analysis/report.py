@@ -857,6 +857,9 @@ def report(log: str | Path, output: str | Path) -> dict:
             raise InputError(f"{log}: nothing in it to navigate with (no IMU or GNSS samples)")
         log = done["log"]
     data = load(log)
+    if not (len(data.sol) or len(data.gnss) or len(data.truth)):
+        raise InputError(f"{log}: nothing to report (no solution, GNSS fix or truth in it; a log of "
+                         "received frames alone is replayed first: navsvc replay)")
     summary = analyse(data)
     if replayed_from:
         summary["replayed_from"] = replayed_from

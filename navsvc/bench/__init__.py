@@ -1,9 +1,22 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live``. Each prints a table and can write JSON."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+# what each benchmark measures, for ``navsvc bench --help`` (each module's docstring says how)
+BENCHMARKS = {
+    "paper": "Table 1 of the seed paper side by side, both error models (--seeds per row, default 20)",
+    "scenarios": "a scorecard per emitter scenario: RMS, CEP, outage ends, NEES (--seeds each, default 5; "
+                 "--profile)",
+    "speed": "replay throughput against a pymavlink + filterpy pipeline, and memory over an hour",
+    "log": "what logging costs a live run, per chunk compression, and its longest hold-up",
+    "real": "every real dataset in the shared data through the live path, against its reference (--set)",
+    "batch": "navsvc batch on 1, 2 and every core of a local Ray cluster: speed-up and efficiency (--data)",
+    "soak": "a long survey at full speed: memory and NEES drift (--hours, default 24)",
+    "live": "navsvc run on loopback UDP: RAW_IMU -> LOCAL_POSITION_NED latency against a bare echo",
+}
 
 
 def print_table(headers: list[str], rows: list[list], file=None) -> None:

@@ -202,6 +202,10 @@ class MavlinkLink:
         host, sep, port = rest.rpartition(":")
         if not sep or not port.isdigit() or not 0 <= int(port) <= 65535:
             raise ConnectionStringError(f"{self.connection}: expected {self._kind}:HOST:PORT")
+        if int(port) == 0 and self._kind in ("udpout", "tcp"):
+            # (listening on port 0 takes any free port; sending to it reaches no one)
+            raise ConnectionStringError(f"{self.connection}: port 0 is not a destination: give the port "
+                                        f"the peer listens on ({self._kind}:HOST:PORT)")
         return host or "0.0.0.0", int(port)
 
     def _fail(self, what: str, exc: OSError) -> LinkError:
