@@ -969,7 +969,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
 
     if live is None and foxglove is not None:
         from .io.foxglove_live import FoxgloveLive, parse_address
-        live = FoxgloveLive(*parse_address(foxglove))
+        live = FoxgloveLive(*parse_address(foxglove), quiet=quiet)
         if not quiet:
             print(f"navsvc: Foxglove live view on {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
                   file=sys.stderr)

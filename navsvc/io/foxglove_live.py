@@ -9,6 +9,13 @@ while it flies, with the same layout (``foxglove/navsvc-layout.json``) as a
 recorded log. The server is foxglove-sdk's (``pip install 'navsvc[foxglove]'``);
 it runs on its own threads, and a client that is slow or gone never holds the
 service up. Raw MAVLink channels are not mirrored (they are not JSON).
+
+Clients may offer either name of the protocol: the SDK knows only
+``foxglove.sdk.v1``, so it listens on a loopback port behind a
+:class:`~navsvc.io.wsfront.SubprotocolFront` that lets ``foxglove.websocket.v1``
+clients in too. The SDK's own log lines (a client dropped, a connection reset)
+go through navsvc's logging as warnings, ``navsvc: foxglove live view: ...``,
+and are silent with ``--quiet``.
 """
 
 from __future__ import annotations
@@ -20,6 +27,29 @@ from ..errors import LinkError, NavsvcError
 
 _log = logging.getLogger(__name__)
 DEFAULT_HOST, DEFAULT_PORT = "127.0.0.1", 8765
+PROTOCOL_ALIASES = {"foxglove.websocket.v1": "foxglove.sdk.v1"}  # the old name -> the one the SDK knows
+_SDK_LOGGERS = ("foxglove", "tungstenite")  # where the SDK's Rust side logs (through pyo3-log)
+
+
+class _ToNavsvc(logging.Handler):
+    """The SDK's records, as navsvc's own warnings (a client's trouble is not navsvc's error)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        _log.log(min(record.levelno, logging.WARNING), "navsvc: foxglove live view: %s", record.getMessage())
+
+
+_TO_NAVSVC = _ToNavsvc()
+
+
+def route_sdk_logging(quiet: bool) -> None:
+    """The SDK's log lines through navsvc's logger (only warnings and worse; none when ``quiet``).
+    Set before the server starts: the SDK reads the levels once."""
+    for name in _SDK_LOGGERS:
+        lg = logging.getLogger(name)
+        lg.handlers[:] = [_TO_NAVSVC]
+        lg.propagate = False
+        lg.setLevel(logging.WARNING)
+    _log.setLevel(logging.ERROR if quiet else logging.NOTSET)
 
 
 def parse_address(text: str | None) -> tuple[str, int]:
@@ -55,6 +85,8 @@ class FoxgloveLive:
     ----------
     host, port : str, int
         Where to listen (port 0: any free port, see :attr:`port`).
+    quiet : bool
+        The SDK's log lines silent (``--quiet``).
 
     Raises
     ------
@@ -64,23 +96,31 @@ class FoxgloveLive:
         The server cannot listen there (address in use, no such address).
     """
 
-    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, name: str = "navsvc"):
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, name: str = "navsvc",
+                 quiet: bool = False):
         foxglove = sdk()
         if foxglove is None:
             raise NavsvcError("--foxglove needs foxglove-sdk: pip install 'navsvc[foxglove]'")
+        from .wsfront import SubprotocolFront
+        route_sdk_logging(quiet)
         self._fg = foxglove
         self._context = foxglove.Context()  # only the logger's channels reach this server
         try:
-            self._server = foxglove.start_server(name=name, host=host, port=port, context=self._context)
+            self._server = foxglove.start_server(name=name, host="127.0.0.1", port=0, context=self._context)
         except Exception as exc:  # the SDK raises its own error types for bind failures
-            raise LinkError(f"--foxglove {host}:{port}: cannot listen ({exc})") from None
+            raise LinkError(f"--foxglove: cannot start the server ({exc})") from None
+        try:
+            self._front = SubprotocolFront(host, port, self._server.port, PROTOCOL_ALIASES)
+        except LinkError as exc:
+            self._server.stop()
+            raise LinkError(f"--foxglove {exc}") from None
         self.host = host
         self.failures = 0
         self._closed = False
 
     @property
     def port(self) -> int:
-        return self._server.port
+        return self._front.port
 
     @property
     def url(self) -> str:
@@ -110,6 +150,7 @@ class FoxgloveLive:
     def close(self) -> None:
         if not self._closed:
             self._closed = True
+            self._front.close()
             self._server.stop()
 
     def __enter__(self) -> FoxgloveLive:
