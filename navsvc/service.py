@@ -756,9 +756,11 @@ def _check_baud(baud: int | None, connections: Iterable[str]) -> None:
 def sim_frames(scenario: str, seed: int) -> tuple[Iterator[tuple[int, bytes]], dict]:
     """The built-in emitter's frames (time_us, frame), and what to record about it."""
     from sitl.emitter import Emitter
-    from sitl.scenario import load_scenario
+    from sitl.scenario import EMITTER_DATE, load_scenario
     em = Emitter(load_scenario(scenario), seed=seed)
-    return em.frames(), {"source": "sim", "scenario": scenario, "seed": seed}
+    # the date its SYSTEM_TIME says, for the magnetic model as on a live link (logged: a replay
+    # of the run's log uses it too)
+    return em.frames(), {"source": "sim", "scenario": scenario, "seed": seed, "date": EMITTER_DATE}
 
 
 def file_frames(path: str) -> Iterator[tuple[int, bytes]]:

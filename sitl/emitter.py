@@ -36,10 +36,9 @@ from navsvc.types import GnssFix, ImuSample, TruthSample
 from . import gnss as gnss_model
 from . import imu as imu_model
 from . import trajectory, wire
-from .scenario import Scenario, load_scenario
+from .scenario import UNIX_EPOCH_AT_BOOT_US, Scenario, load_scenario  # noqa: F401  (its home is the scenario's)
 
 START_US = 1_000  # the run starts 1 ms after boot (a zero MAVLink timestamp means "none")
-UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at boot
 
 PIECE_S = 20.0  # seconds of run generated at a time: memory stays flat in the run's length
 _HB, _SYSTIME, _IMU, _GPS, _TRUTH = range(5)  # also the order of messages at equal times

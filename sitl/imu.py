@@ -67,7 +67,8 @@ class ImuConfig:
     accel_scale_sigma_pct: float = param(0.3, unit="%", lo=0.0, hi=20.0)
     accel_bias_fixed_m_s2: tuple = param((0.0, 0.0, 0.0), unit="m/s^2", doc="deterministic bias, FRD")
     mag_field_n_gauss: tuple = param((0.222, 0.017, 0.423), unit="gauss",
-                                     doc="local Earth field, NED (default: about 45 N 20 E)")
+                                     doc="local Earth field, NED; a scenario that gives none has the WMM's at "
+                                         "its origin on the emitter's date (sitl.scenario.model_field_n)")
     mag_noise_gauss: float = param(0.002, unit="gauss", lo=0.0, hi=10.0, doc="white, per sample")
     mag_hard_iron_gauss: tuple = param((0.0, 0.0, 0.0), unit="gauss", doc="constant offset, FRD")
     gyro_range_deg_s: float = param(2000.0, unit="deg/s", lo=1.0, hi=1e5, doc="full scale: readings clip here")

@@ -143,12 +143,29 @@ def _with_presets(mapping: dict) -> dict:
     return m
 
 
+UNIX_EPOCH_AT_BOOT_US = 1_767_225_600_000_000  # 2026-01-01T00:00:00Z: SYSTEM_TIME's wall clock at boot
+EMITTER_DATE = "2026-01-01"  # the day the emitter's SYSTEM_TIME says: its magnetic field's date
+
+
+def model_field_n(tr: TrajectoryConfig) -> tuple[float, float, float]:
+    """The WMM's field (NED, gauss) at the trajectory's origin on the emitter's date: what a
+    scenario's magnetometer measures unless it gives ``imu.mag_field_n_gauss``, so that navsvc,
+    told the date as on a live link, applies the declination the data have."""
+    import math
+
+    from navsvc import geomag
+    from navsvc.service import decimal_year
+    return geomag.field_ned(math.radians(tr.origin_lat_deg), math.radians(tr.origin_lon_deg), tr.origin_alt_m,
+                            decimal_year(EMITTER_DATE))
+
+
 def from_mapping(mapping: dict, source: str = "scenario") -> Scenario:
     """Check and build a scenario from a TOML-like mapping (``extends`` already resolved)."""
     m = dict(mapping)
     if "duration_s" in m:  # a top-level duration is the trajectory's (what --duration sets)
         m["trajectory"] = {**(m.get("trajectory") or {}), "duration_s": m.pop("duration_s")}
     m = _with_presets(m)
+    field_given = "mag_field_n_gauss" in m.get("imu", {})
     lists = {}
     g = m.get("gnss")
     if isinstance(g, dict):
@@ -173,6 +190,8 @@ def from_mapping(mapping: dict, source: str = "scenario") -> Scenario:
             built.append(item)
         items[key] = tuple(built)
     sc = dataclasses.replace(sc, gnss=dataclasses.replace(sc.gnss, **items), source=source)
+    if not field_given:
+        sc = dataclasses.replace(sc, imu=dataclasses.replace(sc.imu, mag_field_n_gauss=model_field_n(sc.trajectory)))
     _check_rates(sc, source)
     return sc
 

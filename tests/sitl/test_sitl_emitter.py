@@ -214,7 +214,28 @@ def test_magnetometer_reads_the_earth_field_in_the_body():
     from sitl.trajectory import euler_to_dcm
     field_b = np.einsum("nji,j->ni", euler_to_dcm(e.truth.euler), np.array(e.scenario.imu.mag_field_n_gauss))
     assert np.abs(e.imu.mag_b - field_b - [0.05, -0.02, 0.01]).max() < 1e-12
-    assert np.linalg.norm(e.imu.mag_b[0] - [0.05, -0.02, 0.01]) == pytest.approx(0.4775, abs=1e-3)
+    # the WMM's field at the origin (44.8 N 20.4 E) on the emitter's date, 2026-01-01: 0.4850 gauss, 5.56 deg east
+    assert np.linalg.norm(e.imu.mag_b[0] - [0.05, -0.02, 0.01]) == pytest.approx(0.4850, abs=1e-3)
+    north, east, _ = e.scenario.imu.mag_field_n_gauss
+    assert math.degrees(math.atan2(east, north)) == pytest.approx(5.56, abs=0.01)
+
+
+def test_the_emitters_field_is_the_one_navsvc_expects_on_its_date():
+    # GIVEN the default survey (its field the WMM's on the day its SYSTEM_TIME says)
+    from navsvc import geomag
+    from navsvc.service import decimal_year, sim_frames
+    from sitl.scenario import EMITTER_DATE
+    sc = load_scenario("survey")
+    _, info = sim_frames("survey", 1)
+    # WHEN navsvc runs it, THEN it is told that date (as a live link is told today's) ...
+    assert info["date"] == EMITTER_DATE
+    # ... and the declination its model gives there is the field's own
+    lat, lon = math.radians(sc.trajectory.origin_lat_deg), math.radians(sc.trajectory.origin_lon_deg)
+    north, east, _ = sc.imu.mag_field_n_gauss
+    assert geomag.declination_rad(lat, lon, sc.trajectory.origin_alt_m, decimal_year(info["date"])) == \
+        pytest.approx(math.atan2(east, north), abs=1e-9)
+    # a scenario that gives its own field keeps it (bench paper's)
+    assert load_scenario("paper").imu.mag_field_n_gauss == (0.222, 0.017, 0.423)
 
 
 def test_sensor_streams_are_independent():
