@@ -82,6 +82,11 @@ def _parser() -> argparse.ArgumentParser:
     cfg.add_argument("--config", help="FILE.toml to check and print")
     cfg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
+    wu = sub.add_parser("warm-up", help="compile the filter's kernels now (after install, in an image build), "
+                                        "so that the first run starts at once")
+    wu.add_argument("--config", help="FILE.toml (its filter model decides which kernels)")
+    wu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+
     rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN, .ulg)")
     rep.add_argument("log")
     rep.add_argument("-o", "--output", help="output MCAP (default: beside the input, *-replay.mcap)")
@@ -152,6 +157,9 @@ def _dispatch(args) -> int:
     if args.command == "config":
         from .service import config_command
         return config_command(args)
+    if args.command == "warm-up":
+        from .warmup import warm_up_command
+        return warm_up_command(args)
     if args.command == "replay":
         from .replay import replay_command
         return replay_command(args)

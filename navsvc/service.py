@@ -890,7 +890,8 @@ def _warm_up(config: ServiceConfig, quiet: bool, logging: bool) -> None:
     if not quiet:
         notice = threading.Timer(WARM_UP_NOTICE_S, print, ("navsvc: compiling the filter's kernels (a first "
                                                            "run on this install: about a minute; later runs "
-                                                           "start at once)",), {"file": sys.stderr})
+                                                           "start at once; `navsvc warm-up` does it ahead of "
+                                                           "time)",), {"file": sys.stderr})
         notice.daemon = True
         notice.start()
     try:

@@ -2,7 +2,9 @@
 its links.
 
 numba compiles a kernel at its first call: on a fresh install that was about 8 s at
-the moment of alignment, a silence no live peer should see. :func:`warm_up` flies a
+the moment of alignment, a silence no live peer should see. ``navsvc warm-up``
+(:func:`warm_up_command`) does it ahead of time: after ``pip install``, in a container
+image's build, in a systemd unit's ``ExecStartPre``. :func:`warm_up` flies a
 throw-away :class:`~navsvc.filter.Navigator` with the run's own configuration (so the
 same kernels, for the same model) through levelling, alignment and GPS updates on a
 few seconds of a still, synthetic vehicle; the cache beside the package then holds
@@ -12,6 +14,9 @@ them for every later start.
 from __future__ import annotations
 
 import math
+import os
+import sys
+import time
 
 import numpy as np
 
@@ -44,3 +49,23 @@ def warm_up(config: FilterConfig) -> NavMode:
     truth.error_at(t, (lat, lon, 100.0), [t], [(lat, lon, 100.0)], [(0.0, 0.0, 0.0)])
     truth.minus_truth([t], [(lat, lon, 100.0)], [t], [(lat, lon, 100.0)])
     return nav.mode
+
+
+def cache_dir() -> str:
+    """Where numba keeps the compiled kernels: ``$NUMBA_CACHE_DIR``, else beside the sources."""
+    return os.environ.get("NUMBA_CACHE_DIR") or os.path.join(os.path.dirname(os.path.abspath(__file__)), "__pycache__")
+
+
+def warm_up_command(args) -> int:
+    """``navsvc warm-up``: compile (or load) every kernel a run uses now, for the configuration
+    given (the model decides which), so that the next ``navsvc run`` starts at once."""
+    from .io.mcaplog import warm_up as warm_up_log
+    from .service import load_config
+    config = load_config(args.config, args.set)
+    t0 = time.perf_counter()
+    mode = warm_up(config.filter)
+    warm_up_log()
+    took = time.perf_counter() - t0
+    print(f"navsvc: kernels ready in {took:.1f} s ({mode.name.lower()} reached; cache: {cache_dir()})",
+          file=sys.stderr)
+    return 0
