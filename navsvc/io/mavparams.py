@@ -173,6 +173,15 @@ def describe() -> list[tuple[str, str, str, str, str]]:
     return rows
 
 
+def markdown_table() -> str:
+    """Every parameter as a Markdown table row, with its field's meaning (docs/30.md holds it)."""
+    rows = ["| name | field | type | unit, range | takes effect | meaning |", "|---|---|---|---|---|---|"]
+    for (name, key, kind, rng, effect), p in zip(describe(), PARAMS):
+        doc = field_of(p).metadata["doc"].replace("|", "/")
+        rows.append(f"| {name} | {key} | {kind} | {rng} | {effect} | {doc} |")
+    return "\n".join(rows) + "\n"
+
+
 def value_of(p: Param, config) -> float:
     """The wire value of ``p`` in ``config`` (a ServiceConfig)."""
     v: Any = config

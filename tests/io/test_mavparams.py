@@ -183,3 +183,9 @@ def test_ftp_is_refused_at_once_so_a_ground_station_asks_for_the_list():
     assert nak.payload[:6] == [8, 0, 3, 129, 1, 4] and nak.payload[12] == 7  # seq+1, NAK of OpenFileRO: unknown
     client.peer_frames(gcs(mavlink2.MAVLink_file_transfer_protocol_message(0, 1, 0, payload)), link)
     assert answers(link) == []  # to every component: the autopilot's to answer
+
+
+def test_the_documentation_lists_every_parameter_as_the_table_says():
+    from pathlib import Path
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "30.md").read_text()
+    assert mavparams.markdown_table() in doc
