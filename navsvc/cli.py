@@ -136,6 +136,7 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
     b.add_argument("--seeds", type=int, default=None,
                    help="paper, scenarios: seeds per row (default 20 and 5; --quick 2)")
+    b.add_argument("--repeats", type=int, default=None, help="live: latency runs with the log (default 5; --quick 2)")
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

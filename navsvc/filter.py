@@ -1148,8 +1148,10 @@ class Navigator:
         return True
 
     def set_date(self, year: float) -> None:
-        """The decimal year (from a wall clock or a log's GPS time), for the magnetic model."""
+        """The decimal year (from a wall clock or a log's GPS time), for the magnetic model (read
+        now, before the samples: its first use comes at alignment)."""
         self._year = year
+        geomag.load(year)
 
     def _relearn_heading(self, f: GnssFix, vel_sigma: float) -> bool:
         """After a time jump, the heading from the GPS course, at speed (roll and pitch kept, the

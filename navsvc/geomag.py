@@ -57,10 +57,22 @@ def field_ned(lat_rad: float, lon_rad: float, alt_m: float, year: float) -> tupl
     if not (math.isfinite(year) and _FIRST_YEAR <= year <= _LAST_YEAR):
         raise ValueError(f"year = {year!r}: the models pygeomag ships cover {_FIRST_YEAR:g} to {_LAST_YEAR:g}")
     lon = (lon + 180.0) % 360.0 - 180.0
-    # each five-year model from its epoch; 2030.0 itself is the end of WMM2025's span
-    span = min(int(year // 5 * 5), int(_LAST_YEAR) - 5)
-    r = _model(span).calculate(glat=lat, glon=lon, alt=alt_m / 1000.0, time=float(year))
+    r = _model(_span(year)).calculate(glat=lat, glon=lon, alt=alt_m / 1000.0, time=float(year))
     return (r.x / _NT_PER_GAUSS, r.y / _NT_PER_GAUSS, r.z / _NT_PER_GAUSS)
+
+
+def _span(year: float) -> int:
+    """The first year of the five-year model that holds ``year`` (2030.0 itself is the end of
+    WMM2025's span)."""
+    return min(int(year // 5 * 5), int(_LAST_YEAR) - 5)
+
+
+def load(year: float) -> None:
+    """Read the model that holds ``year`` now (its coefficients: about 30 ms), so that the first
+    field asked of it costs what every later one does (a live run asks at alignment, on its
+    sample path). A year outside the models is left to :func:`field_ned` to refuse."""
+    if math.isfinite(year) and _FIRST_YEAR <= year <= _LAST_YEAR:
+        _model(_span(year))
 
 
 def declination_rad(lat_rad: float, lon_rad: float, alt_m: float, year: float) -> float:

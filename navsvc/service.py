@@ -920,8 +920,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     (the in-memory seam tests use). A live source link also carries our output (the
     vehicle's autopilot and whoever it forwards to), and an output with the source's
     connection string is that same link. ``config_path``: the ``--config`` file, where a
-    ground station's PARAM_SET is saved (:mod:`navsvc.io.mavparams`). ``explicit``: the configuration keys the user
-    gave (``filter.gps.latency_s``), which the vehicle's parameters do not override.
+    ground station's PARAM_SET is saved (:mod:`navsvc.io.mavparams`). ``explicit``: the
+    configuration keys the user gave (``filter.gps.latency_s``), which the vehicle's
+    parameters do not override.
     ``clock`` is the wall clock (monotonic seconds) of the live loop: receive times, silence
     and the status line (tests pass a fake one), and ``sleep`` its naps between outputs.
     Returns the summary.

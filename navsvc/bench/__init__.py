@@ -15,7 +15,8 @@ BENCHMARKS = {
     "real": "every real dataset in the shared data through the live path, against its reference (--set)",
     "batch": "navsvc batch on 1, 2 and every core of a local Ray cluster: speed-up and efficiency (--data)",
     "soak": "a long survey at full speed: memory and NEES drift (--hours, default 24)",
-    "live": "navsvc run on loopback UDP: RAW_IMU -> LOCAL_POSITION_NED latency against a bare echo",
+    "live": "navsvc run on loopback UDP: RAW_IMU -> LOCAL_POSITION_NED latency against a bare echo, "
+            "--repeats times (default 5), the worst repeat and where its stalls fell",
 }
 
 

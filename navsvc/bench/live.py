@@ -21,8 +21,14 @@ at 5 Hz and HEARTBEAT, paced by the wall clock. Measured:
   first that loses) held for 20 s with no message lost, with the default outputs, log on
   and off: every frame sent counted in by navsvc (its own summary), none rejected.
 
+- **repeats**: the latency run with the log on again, ``--repeats`` times (default 5,
+  ``--quick`` 2), each beside an echo run of its own: p50 / p99 / max, p99 over that echo's,
+  the five worst samples with the second of the run they were sent in (a stall at
+  alignment, one every second, or one at random tell their causes apart), and the longest
+  log chunk close navsvc reported; the worst repeat's p99 ratio and max.
+
 Wall-clock figures on a shared machine include other processes' time; run it on a
-quiet machine, once (it takes 5-7 minutes; ``--quick``: about a minute, fewer samples).
+quiet machine, once (it takes 8-11 minutes; ``--quick``: about two, fewer samples).
 """
 
 from __future__ import annotations
@@ -163,7 +169,7 @@ class _Vehicle:
         time.sleep(1.0)
         stop.set()
         rx.join()
-        lat, req = [], []
+        lat, req, at = [], [], []
         for now, data in got:
             for m in self.parser.parse_buffer(data) or []:
                 t = m.get_type()
@@ -171,9 +177,10 @@ class _Vehicle:
                     s = sent_at.get(m.time_boot_ms)
                     if s is not None:
                         lat.append(now - s)
+                        at.append(s - t0)
                 elif t == "COMMAND_ACK" and m.command == self.m2.MAV_CMD_REQUEST_MESSAGE and req_sent:
                     req.append(now - req_sent.pop(0))
-        return {"sent": sent, "latency_s": np.array(lat), "request_s": np.array(req)}
+        return {"sent": sent, "latency_s": np.array(lat), "request_s": np.array(req), "sent_at_s": np.array(at)}
 
     def close(self):
         self.tx.close()
@@ -244,20 +251,56 @@ def _pcts(a: np.ndarray) -> tuple[float, float, float]:
     return float(np.percentile(a, 50) * 1e3), float(np.percentile(a, 99) * 1e3), float(a.max() * 1e3)
 
 
-def measure(quick: bool = False) -> dict:
+def _chunk_close_ms(summary: str) -> float:
+    m = re.search(r"longest chunk close ([\d.]+) ms", summary)
+    return float(m.group(1)) if m else float("nan")
+
+
+def _echo(veh: "_Vehicle", src_port: int, out_port: int, seconds: float) -> dict:
+    """The bare pymavlink echo, measured as navsvc is."""
+    echo = subprocess.Popen([sys.executable, "-c", _ECHO, f"udpin:127.0.0.1:{src_port}",
+                             f"udpout:127.0.0.1:{out_port}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    time.sleep(1.5)
+    e = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
+    echo.kill()
+    echo.wait()
+    return e
+
+
+WORST_SHOWN = 5  # the latencies of a repeat located in it: when the stalls came
+
+
+def _repeats(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds: float, n: int) -> list[dict]:
+    """The latency run with the log on, ``n`` times, each beside an echo run of its own: its
+    figures, its ratio to that echo, where its worst samples fell (seconds into the run: a
+    stall at alignment, or one every second, tells its cause apart) and the longest log chunk
+    close navsvc saw."""
+    out = []
+    for _ in range(n):
+        e50, e99, emax = _pcts(_echo(veh, src_port, out_port, seconds / 2)["latency_s"])
+        proc = _navsvc(src_port, out_port, logdir, True)
+        _wait_ready(proc)
+        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
+        summary = _stop(proc)
+        l50, l99, lmax = _pcts(r["latency_s"])
+        worst = np.argsort(r["latency_s"])[::-1][:WORST_SHOWN]
+        out.append({"p50_ms": l50, "p99_ms": l99, "max_ms": lmax, "samples": len(r["latency_s"]),
+                    "echo_p99_ms": e99, "echo_max_ms": emax, "p99_over_echo": l99 / e99,
+                    "worst_ms_at_s": [[float(r["latency_s"][i] * 1e3), float(r["sent_at_s"][i])] for i in worst],
+                    "chunk_close_max_ms": _chunk_close_ms(summary)})
+    return out
+
+
+def measure(quick: bool = False, repeats: int | None = None) -> dict:
     seconds = 8.0 if quick else 35.0  # the first ~8 s align; 35 s give >= 10,000 aligned samples at 400 Hz
     rate_s = 3.0 if quick else 20.0
+    repeats = repeats or (2 if quick else 5)
     out_port, src_port = _free_port(), _free_port()
     veh = _Vehicle(out_port)
     result: dict = {}
     with tempfile.TemporaryDirectory() as logdir:
         # the echo, measured the same way in the same run
-        echo = subprocess.Popen([sys.executable, "-c", _ECHO, f"udpin:127.0.0.1:{src_port}",
-                                 f"udpout:127.0.0.1:{out_port}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        time.sleep(1.5)
-        e = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds / 2)
-        echo.kill()
-        echo.wait()
+        e = _echo(veh, src_port, out_port, seconds / 2)
         e50, e99, emax = _pcts(e["latency_s"])
         for log in (logdir, None):  # as a user runs it (its log on), and without the log
             proc = _navsvc(src_port, out_port, log, True)
@@ -275,6 +318,9 @@ def measure(quick: bool = False) -> dict:
                            f"cpu_pct_400hz_every_sample_{key}".rstrip("_"): cpu_every,
                            f"lost_400hz_{key}".rstrip("_"): r["sent"] - n_in})
         result.update(echo_p50_ms=e50, echo_p99_ms=e99, echo_max_ms=emax, echo_samples=len(e["latency_s"]))
+        reps = result["repeats"] = _repeats(veh, src_port, out_port, logdir, seconds, repeats)
+        result.update(worst_repeat_p99_over_echo=max(r["p99_over_echo"] for r in reps),
+                      worst_repeat_max_ms=max(r["max_ms"] for r in reps))
         proc = _navsvc(src_port, out_port, logdir, False)  # the default outputs
         _wait_ready(proc)
         c0, w0 = _cpu_s(proc.pid), time.monotonic()
@@ -306,7 +352,7 @@ def measure(quick: bool = False) -> dict:
 
 
 def run(args) -> int:
-    r = measure(quick=args.quick)
+    r = measure(quick=args.quick, repeats=getattr(args, "repeats", None))
     print_table(["", "p50 ms", "p99 ms", "max ms", "samples"], [
         ["navsvc RAW_IMU -> LOCAL_POSITION_NED", r["latency_p50_ms"], r["latency_p99_ms"], r["latency_max_ms"],
          r["latency_samples"]],
@@ -328,5 +374,11 @@ def run(args) -> int:
             print(f"{what}: {t['rate_hz']:>6} Hz for {r['rate_seconds']:.0f} s: sent {t['sent']}, "
                   f"received {t['received']}, lost {t['lost']}, rejected {t['rejected']}")
         print(f"{what}: highest rate held with no loss: {r['max_rate_hz' + key]} Hz")
+    print(f"the latency run with the log, {len(r['repeats'])} times (each beside an echo run of its own):")
+    print_table(["repeat", "p50 ms", "p99 ms", "max ms", "echo p99 ms", "p99/echo", "chunk close ms",
+                 "worst (ms at s)"], [
+        [k + 1, x["p50_ms"], x["p99_ms"], x["max_ms"], x["echo_p99_ms"], x["p99_over_echo"], x["chunk_close_max_ms"],
+         " ".join(f"{ms:.1f}@{at:.1f}" for ms, at in x["worst_ms_at_s"])] for k, x in enumerate(r["repeats"])])
+    print(f"worst repeat: p99 {r['worst_repeat_p99_over_echo']:.2f}x its echo's, max {r['worst_repeat_max_ms']:.2f} ms")
     write_json(args.json, r)
     return 0

@@ -40,7 +40,8 @@ Requests from peers (every link)
     COMMAND_LONG addressed to us (or to every component, for messages we
     send): MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
     LOCAL_POSITION_NED, ODOMETRY, ESTIMATOR_STATUS, GPS_INPUT (the latest
-    one), ATTITUDE, ATTITUDE_QUATERNION (of the latest solution) is answered with COMMAND_ACK and the message;
+    one), ATTITUDE, ATTITUDE_QUATERNION (of the latest solution) is answered
+    with COMMAND_ACK and the message;
     MAV_CMD_SET_MESSAGE_INTERVAL for one of our outputs sets its rate
     (:meth:`~navsvc.io.codec.Encoder.set_interval`). Other messages asked of
     us alone are refused (MAV_RESULT_UNSUPPORTED). The answer goes back on the

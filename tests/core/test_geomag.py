@@ -6,6 +6,7 @@ import pytest
 
 pytest.importorskip("pygeomag", reason="navsvc.geomag wraps pygeomag (a base dependency)")
 
+from navsvc import geomag  # noqa: E402
 from navsvc.geomag import declination_rad, field_ned  # noqa: E402
 
 # WMM2025_TestValues.txt (NOAA NCEI, WMM2025COF.zip): year, height above the ellipsoid km,
@@ -44,3 +45,14 @@ def test_years_and_positions_outside_the_model_name_the_argument():
     assert field_ned(0.1, math.radians(200.0), 0.0, 2026.0) == pytest.approx(field_ned(0.1, math.radians(-160.0), 0.0, 2026.0))
     assert field_ned(0.7, 0.3, 0.0, 2030.0)[0] > 0.1
     assert field_ned(0.7, 0.3, 0.0, 2012.0)[0] > 0.1
+
+
+def test_load_reads_the_model_of_the_year_ahead_of_its_first_field():
+    geomag._model.cache_clear()
+    geomag.load(2026.5)
+    assert geomag._model.cache_info().currsize == 1
+    geomag.field_ned(0.78, 0.35, 100.0, 2026.9)  # the same five-year model: no second read
+    assert geomag._model.cache_info().misses == 1
+    geomag.load(float("nan"))  # outside the models: nothing read, and field_ned still says why
+    geomag.load(2040.0)
+    assert geomag._model.cache_info().misses == 1
