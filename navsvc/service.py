@@ -798,10 +798,10 @@ def mcap_frames(reader) -> Iterator[tuple[int, bytes]]:
 class StatusLine:
     """A live status line on stderr, once a second of wall time."""
 
-    def __init__(self, pipeline: Pipeline, enabled: bool, stream=sys.stderr, clock=time.monotonic):
+    def __init__(self, pipeline: Pipeline, enabled: bool, stream=None, clock=time.monotonic):
         self.p = pipeline
         self.enabled = enabled
-        self.stream = stream
+        self.stream = stream if stream is not None else sys.stderr  # the one in force now, not at import
         self.tty = stream.isatty()
         self._clock = clock
         self._last = clock()

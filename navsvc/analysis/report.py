@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from array import array
 from dataclasses import dataclass
 from pathlib import Path
@@ -857,9 +858,6 @@ def report(log: str | Path, output: str | Path) -> dict:
             raise InputError(f"{log}: nothing in it to navigate with (no IMU or GNSS samples)")
         log = done["log"]
     data = load(log)
-    if not (len(data.sol) or len(data.gnss) or len(data.truth)):
-        raise InputError(f"{log}: nothing to report (no solution, GNSS fix or truth in it; a log of "
-                         "received frames alone is replayed first: navsvc replay)")
     summary = analyse(data)
     if replayed_from:
         summary["replayed_from"] = replayed_from
@@ -871,9 +869,17 @@ def report(log: str | Path, output: str | Path) -> dict:
     return summary
 
 
+NAVIGATION_TOPICS = ("/navsvc/solution", "/gnss", "/truth")  # without any of them a report shows nothing
+
+
 def report_command(args) -> int:
-    """``navsvc report LOG -o DIR``."""
+    """``navsvc report LOG -o DIR``: exit 1 (one line) for a log with nothing to show, whose
+    report is still written (it says what the log holds)."""
     s = report(args.log, args.output)
+    if not any(s["messages_per_topic"].get(t) for t in NAVIGATION_TOPICS):
+        print(f"navsvc: {args.log}: nothing to report (no solution, GNSS fix or truth in it; a log of received "
+              f"frames alone is replayed first: navsvc replay); an empty report is in {args.output}", file=sys.stderr)
+        return 1
     print(f"navsvc report: {args.log}: {s['recovered']}")
     v = s["vs_truth"]
     if v is not None:

@@ -49,8 +49,8 @@ def test_a_report_of_an_empty_log_fails(tmp_path, capsys):
         pass
     assert main(["report", str(empty), "-o", str(tmp_path / "rep")]) == 1
     (line,) = _lines(capsys.readouterr().err)
-    assert "nothing to report" in line
-    assert not (tmp_path / "rep" / "summary.json").exists()
+    assert "nothing to report" in line and "an empty report is in" in line
+    assert (tmp_path / "rep" / "summary.json").exists()  # what the log holds, said there too
 
 
 @pytest.mark.parametrize("out", ["udpout:127.0.0.1:0", "tcp:127.0.0.1:0"])
