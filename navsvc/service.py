@@ -802,7 +802,7 @@ class StatusLine:
         self.p = pipeline
         self.enabled = enabled
         self.stream = stream if stream is not None else sys.stderr  # the one in force now, not at import
-        self.tty = stream.isatty()
+        self.tty = self.stream.isatty()
         self._clock = clock
         self._last = clock()
         self._last_in = 0
