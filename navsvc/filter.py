@@ -858,8 +858,11 @@ class Navigator:
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
         self._expect_field(f, decl)
-        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, "aligned: levelled, heading from %s %.1f deg"
-                                     % (heading.source, math.degrees(heading.yaw))))
+        said = "aligned: levelled, heading from %s %.1f deg" % (heading.source, math.degrees(heading.yaw))
+        if decl is not None and a.mag_declination_rad == 0.0:
+            # the model's declination in the same event (a second one of its kind would be rate-limited)
+            said += ", declination %.1f deg (WMM)" % math.degrees(decl)
+        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, said))
         self._noise_at_rest()
         return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {heading.source}")
 
@@ -1010,13 +1013,10 @@ class Navigator:
         if self._year is None or not a.declination_from_model:
             return None
         try:
-            d = geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, self._year)
+            return geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, self._year)
         except ValueError:  # a date or place outside the model
             self.rejected["align: no magnetic model for this date or place"] += 1
             return None
-        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
-                                     "magnetic declination %.1f deg (WMM)" % math.degrees(d)))
-        return d
 
     def _noise_at_rest(self) -> None:
         """The IMU's white noise as measured while levelling at rest, where it is above the

@@ -528,9 +528,10 @@ def test_the_magnetic_declination_comes_from_the_world_magnetic_model_once_the_d
     nav_u, sols_u, _, ev_u = fly(run)
     # THEN with the date the heading from the magnetometer adds the model's declination at the
     # first fix (about 5 deg east at 45 N 20 E in 2026) and says so; without it the setting (0)
-    text = next(e.text for e in ev_d if "declination" in e.text)
-    deg = float(text.split()[2])
-    assert "(WMM)" in text and 4.0 < deg < 7.0
+    (text,) = [e.text for e in ev_d if "declination" in e.text]  # said once, in the alignment's event
+    assert text.startswith("aligned: levelled, heading from magnetometer")
+    deg = float(text.rpartition("declination ")[2].split()[0])
+    assert text.endswith(" deg (WMM)") and 4.0 < deg < 7.0
     yaw_d, yaw_u = (quat_to_euler(s[0].quat_nb)[2] for s in (sols_d, sols_u))
     assert math.degrees(wrap_pi(yaw_d - yaw_u)) == pytest.approx(deg, abs=0.05)
     assert not any("declination" in e.text for e in ev_u)

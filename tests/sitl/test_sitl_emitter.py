@@ -334,3 +334,25 @@ def test_the_heartbeat_says_what_the_vehicle_is(name, mav_type, kind):
     # and the scenario bench's operator tells the filter what a live run hears (or, for the
     # walker, what its operator knows)
     assert operator_config(sc).vehicle == kind == (vehicle_kind(mav_type) or "pedestrian")
+
+
+def test_the_alignment_on_the_emitter_says_its_declination_in_its_one_statustext():
+    # GIVEN navsvc on the emitter, told its date WHEN it aligns THEN one STATUSTEXT says the
+    # alignment and the model's declination (two of one kind at once: the second was suppressed)
+    from pymavlink.dialects.v20 import common as mavlink2
+    from navsvc.service import Pipeline, decimal_year, load_config, sim_frames
+    sent = []
+    pipe = Pipeline(load_config(), None, sent.append)
+    frames, info = sim_frames("survey", 1)
+    pipe.set_date(decimal_year(info["date"]))
+    for t, frame in frames:
+        pipe.feed(frame)
+        if t > 5_000_000:
+            break
+    mav = mavlink2.MAVLink(None)
+    texts: dict = {}  # a long text's chunks share an id (0: a text of one frame)
+    for k, m in enumerate(m for m in mav.parse_buffer(b"".join(sent)) or [] if m.get_type() == "STATUSTEXT"):
+        texts[m.id or -k] = texts.get(m.id or -k, "") + m.text
+    aligned = [x for x in texts.values() if x.startswith("aligned")]
+    assert len(aligned) == 1 and aligned[0].endswith(", declination 5.6 deg (WMM)")
+    assert pipe.counts["statustext_suppressed"] == 0

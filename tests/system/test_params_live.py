@@ -95,4 +95,7 @@ def test_mavproxy_param_fetch_gets_every_parameter_without_an_ftp_timeout(tmp_pa
         mp.terminate()
         out = mp.communicate(timeout=20)[0]
     assert f"Received {len(mavparams.PARAMS)} parameters" in out
-    assert "FTP: request timed out" not in out  # refused at once, so MAVProxy asked the list straight away
+    # once navsvc is there, its FTP is refused at once and MAVProxy asks for the list (an FTP
+    # request sent before navsvc started, on a slow machine, times out against no one)
+    assert "Detected vehicle 1:197" in out
+    assert "FTP: request timed out" not in out.split("Detected vehicle 1:197", 1)[1]
