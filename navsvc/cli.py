@@ -84,6 +84,11 @@ def _parser() -> argparse.ArgumentParser:
     cfg.add_argument("--config", help="FILE.toml to check and print")
     cfg.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
+    wu = sub.add_parser("warm-up", help="compile the filter's kernels now (after install, in an image build), "
+                                        "so that the first run starts at once")
+    wu.add_argument("--config", help="FILE.toml (its filter model decides which kernels)")
+    wu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+
     rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN, .ulg)")
     rep.add_argument("log")
     rep.add_argument("-o", "--output", help="output MCAP (default: beside the input, *-replay.mcap)")
@@ -122,12 +127,18 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
+    from .bench import BENCHMARKS
+    b = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHMARKS),
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description="Each benchmark prints a table (and --json FILE writes it):\n" +
+                       "\n".join(f"  {k:<10} {v}" for k, v in BENCHMARKS.items()))
+    b.add_argument("which", choices=tuple(BENCHMARKS), metavar="BENCHMARK", help=", ".join(BENCHMARKS))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
-    b.add_argument("--seeds", type=int, default=None)
+    b.add_argument("--seeds", type=int, default=None,
+                   help="paper, scenarios: seeds per row (default 20 and 5; --quick 2)")
+    b.add_argument("--repeats", type=int, default=None, help="live: latency runs with the log (default 5; --quick 2)")
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -156,6 +167,9 @@ def _dispatch(args) -> int:
     if args.command == "config":
         from .service import config_command
         return config_command(args)
+    if args.command == "warm-up":
+        from .warmup import warm_up_command
+        return warm_up_command(args)
     if args.command == "replay":
         from .replay import replay_command
         return replay_command(args)

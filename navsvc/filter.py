@@ -472,6 +472,11 @@ class Navigator:
 
     # ------------------------------------------------------------------ inputs
 
+    @property
+    def last_gyro_b(self) -> tuple:
+        """The latest IMU sample's angular rate as measured (rad/s, FRD; zeros before any)."""
+        return self._last_gyro
+
     def add_imu(self, s: ImuSample) -> NavSolution | None:
         """Integrate one IMU sample.
 
@@ -872,8 +877,11 @@ class Navigator:
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
         self._expect_field(f, decl)
-        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, "aligned: levelled, heading from %s %.1f deg"
-                                     % (heading.source, math.degrees(heading.yaw))))
+        said = "aligned: levelled, heading from %s %.1f deg" % (heading.source, math.degrees(heading.yaw))
+        if decl is not None and a.mag_declination_rad == 0.0:
+            # the model's declination in the same event (a second one of its kind would be rate-limited)
+            said += ", declination %.1f deg (WMM)" % math.degrees(decl)
+        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, said))
         self._noise_at_rest()
         return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, f"aligned, heading from {heading.source}")
 
@@ -1026,13 +1034,10 @@ class Navigator:
         if self._year is None or not a.declination_from_model:
             return None
         try:
-            d = geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, self._year)
+            return geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, self._year)
         except ValueError:  # a date or place outside the model
             self.rejected["align: no magnetic model for this date or place"] += 1
             return None
-        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
-                                     "magnetic declination %.1f deg (WMM)" % math.degrees(d)))
-        return d
 
     def _noise_at_rest(self) -> None:
         """The IMU's white noise as measured while levelling at rest, where it is above the
@@ -1193,8 +1198,10 @@ class Navigator:
         return True
 
     def set_date(self, year: float) -> None:
-        """The decimal year (from a wall clock or a log's GPS time), for the magnetic model."""
+        """The decimal year (from a wall clock or a log's GPS time), for the magnetic model (read
+        now, before the samples: its first use comes at alignment)."""
         self._year = year
+        geomag.load(year)
 
     def _relearn_heading(self, f: GnssFix, vel_sigma: float) -> bool:
         """After a time jump, the heading from the GPS course, at speed (roll and pitch kept, the

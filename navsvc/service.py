@@ -557,7 +557,7 @@ class Pipeline:
         if self._track is not None and sol.mode in (NavMode.AIDED, NavMode.PREDICTION) \
                 and self._track_every.due(sol.time_us):
             self._track.append(sol)
-        self._emit(self.encoder.solution(sol))
+        self._emit(self.encoder.solution(sol, self.nav.last_gyro_b))
         if self.logger and self._sol_every.due(sol.time_us):
             self.logger.solution(sol)
 
@@ -834,10 +834,23 @@ def open_link(connection: str, baud: int | None = None):
     if baud is not None:
         if baud <= 0:
             raise ConfigError(f"--baudrate {baud}: must be a positive number of bit/s")
-        serial = not (sep and kind.isalpha())
-        if serial and "," not in connection:
+        if _takes_baud(connection):
             connection = f"{connection},{baud}"
     return MavlinkLink(connection)
+
+
+def _takes_baud(connection: str) -> bool:
+    """Whether ``--baudrate`` applies to ``connection``: a serial device without its own ``,BAUD``."""
+    kind, sep, _ = connection.partition(":")
+    return not (sep and kind.isalpha()) and "," not in connection
+
+
+def _check_baud(baud: int | None, connections: Iterable[str]) -> None:
+    """``--baudrate`` with no serial link to take it is a mistake said, not a setting ignored."""
+    connections = list(connections)
+    if baud is not None and not any(_takes_baud(c) for c in connections):
+        raise UsageError(f"--baudrate {baud}: no serial link takes it ({', '.join(connections) or 'no link'}): "
+                         "it is for a serial DEVICE given without its own ,BAUD")
 
 
 # -- sources ---------------------------------------------------------------------------------
@@ -845,9 +858,11 @@ def open_link(connection: str, baud: int | None = None):
 def sim_frames(scenario: str, seed: int) -> tuple[Iterator[tuple[int, bytes]], dict]:
     """The built-in emitter's frames (time_us, frame), and what to record about it."""
     from sitl.emitter import Emitter
-    from sitl.scenario import load_scenario
+    from sitl.scenario import EMITTER_DATE, load_scenario
     em = Emitter(load_scenario(scenario), seed=seed)
-    return em.frames(), {"source": "sim", "scenario": scenario, "seed": seed}
+    # the date its SYSTEM_TIME says, for the magnetic model as on a live link (logged: a replay
+    # of the run's log uses it too)
+    return em.frames(), {"source": "sim", "scenario": scenario, "seed": seed, "date": EMITTER_DATE}
 
 
 def file_frames(path: str) -> Iterator[tuple[int, bytes]]:
@@ -885,11 +900,11 @@ def mcap_frames(reader) -> Iterator[tuple[int, bytes]]:
 class StatusLine:
     """A live status line on stderr, once a second of wall time."""
 
-    def __init__(self, pipeline: Pipeline, enabled: bool, stream=sys.stderr, clock=time.monotonic):
+    def __init__(self, pipeline: Pipeline, enabled: bool, stream=None, clock=time.monotonic):
         self.p = pipeline
         self.enabled = enabled
-        self.stream = stream
-        self.tty = stream.isatty()
+        self.stream = stream if stream is not None else sys.stderr  # the one in force now, not at import
+        self.tty = self.stream.isatty()
         self._clock = clock
         self._last = clock()
         self._last_in = 0
@@ -977,7 +992,8 @@ def _warm_up(config: ServiceConfig, quiet: bool, logging: bool) -> None:
     if not quiet:
         notice = threading.Timer(WARM_UP_NOTICE_S, print, ("navsvc: compiling the filter's kernels (a first "
                                                            "run on this install: about a minute; later runs "
-                                                           "start at once)",), {"file": sys.stderr})
+                                                           "start at once; `navsvc warm-up` does it ahead of "
+                                                           "time)",), {"file": sys.stderr})
         notice.daemon = True
         notice.start()
     try:
@@ -994,7 +1010,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         outputs: Iterable[str] = (), log: str | None = "logs", duration_s: float | None = None,
         fast: bool = False, quiet: bool = False, overrides: Iterable[str] = (),
         out_links=None, in_link=None, baud: int | None = None, foxglove: str | None = None,
-        live=None, clock=time.monotonic, sleep=time.sleep, explicit: Iterable[str] = ()) -> dict:
+        live=None, clock=time.monotonic, sleep=time.sleep, explicit: Iterable[str] = (),
+        config_path: str | None = None) -> dict:
     """Run the service until the source ends, ``duration_s`` of data passed, or a stop signal.
 
     ``foxglove`` (``HOST:PORT``, ``""`` for 127.0.0.1:8765) serves the log's topics live
@@ -1004,8 +1021,10 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     ``out_links`` / ``in_link`` (Link objects) replace ``outputs`` / a connection ``source``
     (the in-memory seam tests use). A live source link also carries our output (the
     vehicle's autopilot and whoever it forwards to), and an output with the source's
-    connection string is that same link. ``explicit``: the configuration keys the user
-    gave (``filter.gps.latency_s``), which the vehicle's parameters do not override.
+    connection string is that same link. ``config_path``: the ``--config`` file, where a
+    ground station's PARAM_SET is saved (:mod:`navsvc.io.mavparams`). ``explicit``: the
+    configuration keys the user gave (``filter.gps.latency_s``), which the vehicle's
+    parameters do not override.
     ``clock`` is the wall clock (monotonic seconds) of the live loop: receive times, silence
     and the status line (tests pass a fake one), and ``sleep`` its naps between outputs.
     Returns the summary.
@@ -1029,6 +1048,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
         info.update(extra)
     elif link is None and _is_file_source(source):
         frames = file_frames(source)
+    outputs = list(outputs)
+    if in_link is None and out_links is None:
+        _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
     _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
     if link is None and frames is None:
         link = open_link(source, baud)
@@ -1053,7 +1075,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
 
     if live is None and foxglove is not None:
         from .io.foxglove_live import FoxgloveLive, parse_address
-        live = FoxgloveLive(*parse_address(foxglove))
+        live = FoxgloveLive(*parse_address(foxglove), quiet=quiet)
         if not quiet:
             print(f"navsvc: Foxglove live view on {live.url} (Foxglove: Open connection, Foxglove WebSocket)",
                   file=sys.stderr)
@@ -1066,6 +1088,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if "date" in info:
         pipe.set_date(decimal_year(info["date"]))
     vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit, clock)
+    vehicle.param_server = _param_server(config, pipe, config_path)
     if link is not None:
         pipe.listener = vehicle.on_decoded
         pipe.hold = vehicle.hold
@@ -1132,6 +1155,15 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if log is None:
         summary.pop("log", None)
     return summary
+
+
+def _param_server(config: ServiceConfig, pipe: Pipeline, config_path: str | None):
+    """navsvc's own MAVLink parameters for a run: echoes to every link, texts as the pipeline's."""
+    from .io.mavparams import ParamServer
+
+    def say(name: str, text: str, severity: int) -> None:
+        pipe.text(f"param {name}", severity, text, pipe.now_us)
+    return ParamServer(config, pipe.encoder, path=config_path, send_all=lambda f: pipe._emit([f]), say=say)
 
 
 # link counts that are input lost (shown with the rejections)
@@ -1233,16 +1265,24 @@ def run_command(args) -> int:
     summary = run(config, source=args.source, scenario=args.scenario, seed=args.seed, outputs=args.out,
                   log=log, duration_s=args.duration, fast=args.fast, quiet=args.quiet, overrides=overrides,
                   baud=getattr(args, "baudrate", None), foxglove=getattr(args, "foxglove", None),
-                  explicit=explicit_keys(args.config, overrides))
+                  explicit=explicit_keys(args.config, overrides), config_path=args.config)
     print(format_summary(summary))
     if summary.get("log_stopped"):
         print(f"navsvc: the log stopped ({summary['log_stopped']}): navigation ran on, the log is "
               "cut short", file=sys.stderr)
         return 1
     if summary["messages_in"] == 0 and args.source != "sim":
-        print(f"navsvc: {args.source}: no MAVLink frames in it", file=sys.stderr)
+        print(f"navsvc: {args.source}: {_nothing_received(args.source, args.duration)}", file=sys.stderr)
         return 1
     return 0
+
+
+def _nothing_received(source: str, duration_s: float | None) -> str:
+    """What a run that received nothing says of its source: a file held no frames, a link sent none."""
+    if _is_file_source(source):
+        return "no MAVLink frames in it"
+    return "no MAVLink frames received" + (f" in {duration_s:g} s" if duration_s else "") + \
+        " (is the vehicle sending to this address, and is it the right one?)"
 
 
 def config_command(args) -> int:

@@ -49,7 +49,8 @@ Requests from peers (every link)
     one addressed to every component of our system only when it asks of a
     message we send. MAV_CMD_REQUEST_MESSAGE for GPS_GLOBAL_ORIGIN, HEARTBEAT,
     LOCAL_POSITION_NED, ODOMETRY, ESTIMATOR_STATUS, GPS_INPUT (the latest
-    one) is answered with COMMAND_ACK and the message;
+    one), ATTITUDE, ATTITUDE_QUATERNION (of the latest solution) is answered
+    with COMMAND_ACK and the message;
     MAV_CMD_SET_MESSAGE_INTERVAL for one of our outputs sets its rate
     (:meth:`~navsvc.io.codec.Encoder.set_interval`) if its sender may
     (``codec.stream_control``: by default the vehicle's autopilot on its
@@ -60,6 +61,8 @@ Requests from peers (every link)
     on the link the request came by. REQUEST_DATA_STREAM changes none of
     our rates (a router's periodic one is meant for the autopilot). (The vehicle link's GPS_GLOBAL_ORIGIN request
     is the pipeline's own: it is in the log, and a replay answers it too.)
+    PARAM_REQUEST_LIST, PARAM_REQUEST_READ and PARAM_SET go to navsvc's own
+    parameters (:mod:`navsvc.io.mavparams`).
 """
 
 from __future__ import annotations
@@ -74,6 +77,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from ..types import GnssFix, ImuSample, TruthSample
 from . import vehicleparams
 from .codec import Decoded, Decoder
+from .mavparams import REQUESTS as PARAM_REQUESTS
 
 _SET_MESSAGE_INTERVAL = mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL
 _REQUEST_MESSAGE = mavlink2.MAV_CMD_REQUEST_MESSAGE
@@ -91,7 +95,7 @@ _DATA_STREAM = {"RAW_IMU": mavlink2.MAV_DATA_STREAM_RAW_SENSORS, "SCALED_IMU": m
 _NAME_BY_ID = {cls.id: cls.msgname for cls in mavlink2.mavlink_map.values()}
 _ID_BY_NAME = {name: msgid for msgid, name in _NAME_BY_ID.items()}
 _ANSWERABLE = ("HEARTBEAT", "GPS_GLOBAL_ORIGIN", "LOCAL_POSITION_NED", "ODOMETRY", "ESTIMATOR_STATUS", "GPS_INPUT",
-               "GLOBAL_POSITION_INT")
+               "GLOBAL_POSITION_INT", "ATTITUDE", "ATTITUDE_QUATERNION")
 
 RATE_OK = 0.8  # a stream at this fraction of the rate asked has arrived
 FAST_RETRIES_S = 5.0  # repeat requests every second this long, then every SLOW_RETRY_S
@@ -165,6 +169,7 @@ class VehicleClient:
         self.notes: dict[str, str] = {}  # status-line notes by topic
         self._peer_decoder: Decoder | None = None
         self.answered = 0
+        self.param_server = None  # navsvc's own parameters (navsvc.io.mavparams.ParamServer), set by the run
 
     # --- frames from the vehicle's link (Pipeline.listener) ---------------------------------
 
@@ -197,6 +202,8 @@ class VehicleClient:
             self._command_ack(d)
         elif t in _COMMANDS and d.request is None:
             self.answer(d, None)
+        elif t in PARAM_REQUESTS and self.param_server is not None:
+            self.param_server.handle(d, self._send)
 
     def _heartbeat(self, d: Decoded) -> None:
         m = d.message()
@@ -450,6 +457,8 @@ class VehicleClient:
                 pipe.logger.mavlink(pipe.now_us, d.frame, "in")
             if d.msg_type in _COMMANDS:
                 self.answer(d, link)
+            elif d.msg_type in PARAM_REQUESTS and self.param_server is not None:
+                self.param_server.handle(d, lambda f: (link.send(f), self._counted(f)))
 
     def answer(self, d: Decoded, link) -> None:
         """A COMMAND_LONG or COMMAND_INT from a peer (``link`` None: the vehicle's link)."""
@@ -478,8 +487,8 @@ class VehicleClient:
                 result = _TEMP_REJECTED
             else:
                 result, frames = _ACCEPTED, [enc.origin(*pipe.nav.origin, t)]
-        elif name in enc.last:
-            result, frames = _ACCEPTED, [enc.last[name]]
+        elif enc.latest(name) is not None:
+            result, frames = _ACCEPTED, [enc.latest(name)]
         else:
             result = _TEMP_REJECTED  # not made yet (before alignment) or not enabled
         out = [enc.command_ack(m.command, result, d.sysid, d.compid, t), *frames]
