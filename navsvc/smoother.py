@@ -1,0 +1,336 @@
+"""Fixed-interval smoothing of a navigator's run: Rauch-Tung-Striebel on the error state.
+
+The forward filter (:class:`navsvc.filter.Navigator`) is recorded at its covariance epochs by a
+:class:`Recorder` (the filter's ``recorder`` hook); after the run, :func:`backward` walks the
+checkpoints from the last epoch to the first and gives each epoch's error estimate and
+covariance conditioned on the whole log, and :func:`smooth_run` turns them into a smoothed
+solution with its own 1-sigma.
+
+The feedback scheme. After each update the estimated errors are fed back into the INS and
+zeroed, so each epoch's estimate refers to a different trajectory. Within epoch ``k`` the
+reference is the INS as it came out of the prediction, ``T_k(-)``; there the filter holds the
+prior ``x_k(-)``, ``P_k(-)`` and, after every update, feedback and reset of the epoch, the
+posterior ``x_k(+) = x_k(+f) + fb_k`` (``x_k(+f)``: what is left in the state after feedback,
+``fb_k``: the sum fed back). Between two epochs the INS carries ``T_k(+) = T_k(-) - fb_k`` to
+``T_{k+1}(-)``, and the error to ``Phi_{k+1} (x - fb_k)`` plus noise. In these coordinates the
+smoother is the plain RTS recursion (the feedback cancels):
+
+    C_k    = P_k(+) Phi_{k+1}^T P_{k+1}(-)^-1
+    xs_k   = x_k(+) + C_k (xs_{k+1} - x_{k+1}(-))
+    Ps_k   = P_k(+) + C_k (Ps_{k+1} - P_{k+1}(-)) C_k^T
+
+and the smoothed error of the INS as the filter left it at epoch ``k`` (its output) is
+``xs_k - fb_k``. The same holds in the cascade scheme, where ``fb`` is zero.
+
+Segments. A reset of the INS to a fix, an alignment or a time jump breaks the chain: the
+epoch after it has no transition from the one before (``link`` false), and the backward pass
+starts anew there, taking the filter's estimate at the end of each segment as it is. A fix the
+filter rejected was never fused: the smoother sees only what the filter used, so it stays out.
+
+Memory: a checkpoint is one epoch's x, P, Phi and prior (four n x n blocks for n error states,
+about 11 KB at n = 21) and its INS state. The recorder fills chunks of ``chunk_epochs`` and hands
+each full one to a :class:`CheckpointStore`; the backward pass takes them back last first. The
+store is the seam: :class:`MemoryCheckpoints` keeps them (tests, short runs), a store on disk
+(:mod:`navsvc.io.checkpoints`) keeps the memory of any length of log at two chunks. The
+smoothed output itself is compact: a few floats per epoch.
+
+Units and frames as everywhere in navsvc: NED, SI, radians, time in integer microseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from .strapdown import ACCEL_BIAS, ALT, GYRO_BIAS, LAT, LON, N_STATE, QW, QZ, VD, VN, correct
+
+
+@dataclass(slots=True)
+class Chunk:
+    """Checkpoints of ``count`` consecutive epochs (rows ``0..count-1`` of each array).
+
+    ``link[i]``: epoch i has a transition from epoch i - 1 (``phi``, ``x_prior``, ``P_prior``
+    are that transition's result, in epoch i's prediction); false at a segment's first epoch.
+    ``x``, ``P``: the posterior as the filter left it (after feedback); ``fb``: the sum fed back
+    at the epoch; ``nominal``: the INS state as the filter left it; ``mode``: the filter's mode.
+    """
+
+    time_us: np.ndarray  # (B,) int64
+    link: np.ndarray  # (B,) bool
+    mode: np.ndarray  # (B,) int8
+    nominal: np.ndarray  # (B, m)
+    x: np.ndarray  # (B, n)
+    fb: np.ndarray  # (B, n)
+    P: np.ndarray  # (B, n, n)
+    phi: np.ndarray  # (B, n, n)
+    x_prior: np.ndarray  # (B, n)
+    P_prior: np.ndarray  # (B, n, n)
+    count: int = 0
+
+    @classmethod
+    def empty(cls, epochs: int, n: int, m: int) -> "Chunk":
+        return cls(np.zeros(epochs, np.int64), np.zeros(epochs, bool), np.zeros(epochs, np.int8),
+                   np.zeros((epochs, m)), np.zeros((epochs, n)), np.zeros((epochs, n)), np.zeros((epochs, n, n)),
+                   np.zeros((epochs, n, n)), np.zeros((epochs, n)), np.zeros((epochs, n, n)))
+
+    FIELDS = ("time_us", "link", "mode", "nominal", "x", "fb", "P", "phi", "x_prior", "P_prior")
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The filled rows of every field (views)."""
+        return {f: getattr(self, f)[:self.count] for f in self.FIELDS}
+
+    @classmethod
+    def of(cls, arrays: dict[str, np.ndarray]) -> "Chunk":
+        return cls(**{f: arrays[f] for f in cls.FIELDS}, count=len(arrays["time_us"]))
+
+
+class CheckpointStore(Protocol):
+    """Where full chunks go during the forward pass and come back from, last first."""
+
+    def put(self, chunk: Chunk) -> None:
+        """Keep ``chunk`` (its filled rows); the caller reuses the chunk's arrays afterwards."""
+
+    def last_first(self) -> Iterator[Chunk]:
+        """The chunks kept, the last put first (each may be dropped once the next is asked for)."""
+
+
+class MemoryCheckpoints:
+    """A :class:`CheckpointStore` in memory: copies of the chunks in a list."""
+
+    def __init__(self):
+        self._chunks: list[Chunk] = []
+
+    def put(self, chunk: Chunk) -> None:
+        self._chunks.append(Chunk.of({k: v.copy() for k, v in chunk.arrays().items()}))
+
+    def last_first(self) -> Iterator[Chunk]:
+        while self._chunks:
+            yield self._chunks.pop()
+
+
+class Recorder:
+    """Records a filter's covariance epochs for :func:`backward`.
+
+    The filter calls, in this order within an epoch: :meth:`predicted` after its covariance
+    step; :meth:`fed_back` with what it resets into the INS; :meth:`split` when it resets the
+    INS to a fix; :meth:`settled` after every change of its state, with the state as it now is.
+    A :meth:`settled` at a new time without a :meth:`predicted` before it (an alignment, a time
+    jump) starts a segment. :meth:`finish` ends the recording.
+
+    Parameters
+    ----------
+    n : int
+        Error states.
+    store : CheckpointStore
+    nominal_size : int
+        Floats of the nominal state (the INS state array's ``N_STATE``).
+    chunk_epochs : int
+        Epochs per chunk (the memory the recorder and the backward pass hold is about two chunks).
+    """
+
+    def __init__(self, n: int, store: CheckpointStore, nominal_size: int = N_STATE, chunk_epochs: int = 2048):
+        if chunk_epochs < 1:
+            raise ValueError(f"chunk_epochs = {chunk_epochs}: must be at least 1")
+        self.n = n
+        self.store = store
+        self._chunk = Chunk.empty(chunk_epochs, n, nominal_size)
+        self._open = False  # row ``count`` of the chunk holds the epoch in progress
+        self._settled = False  # ... and it has a posterior
+        self.epochs = 0
+        self.segments = 0
+
+    def predicted(self, time_us: int, phi: np.ndarray, x: np.ndarray, P: np.ndarray) -> None:
+        """The filter's prediction to ``time_us``: ``phi`` the transition, ``x``, ``P`` the prior."""
+        self._commit()
+        c, i = self._chunk, self._chunk.count
+        c.time_us[i] = time_us
+        c.link[i] = self.epochs > 0  # (a prediction from nothing recorded links to nothing)
+        c.phi[i] = phi
+        c.x_prior[i] = x
+        c.P_prior[i] = P
+        c.fb[i] = 0.0
+        self._open, self._settled = True, False
+
+    def fed_back(self, dx: np.ndarray) -> None:
+        """The filter reset ``dx`` (its first ``len(dx)`` states) into the INS."""
+        if self._open:
+            self._chunk.fb[self._chunk.count, :len(dx)] += dx
+
+    def split(self) -> None:
+        """The INS was reset: the epoch in progress starts a segment."""
+        if self._open:
+            self._chunk.link[self._chunk.count] = False
+
+    def settled(self, time_us: int, nominal: np.ndarray, x: np.ndarray, P: np.ndarray, mode: int) -> None:
+        """The filter's state at ``time_us`` now: INS ``nominal``, error state ``x``, ``P``."""
+        c = self._chunk
+        if not self._open or c.time_us[c.count] != time_us:
+            self._commit()
+            i = c.count
+            c.time_us[i] = time_us
+            c.link[i] = False
+            c.phi[i] = 0.0
+            c.x_prior[i] = 0.0
+            c.P_prior[i] = 0.0
+            c.fb[i] = 0.0
+            self._open = True
+        i = c.count
+        c.nominal[i] = nominal
+        c.x[i] = x
+        c.P[i] = P
+        c.mode[i] = mode
+        self._settled = True
+
+    def finish(self) -> None:
+        """The run ended: the last epoch and the last chunk go to the store."""
+        self._commit()
+        if self._chunk.count:
+            self.store.put(self._chunk)
+            self._chunk.count = 0
+
+    def _commit(self) -> None:
+        if not self._open:
+            return
+        self._open = False
+        if not self._settled:  # a prediction nothing settled (cannot happen in the filter): dropped
+            return
+        c = self._chunk
+        self.segments += not c.link[c.count]
+        c.count += 1
+        self.epochs += 1
+        if c.count == len(c.time_us):
+            self.store.put(c)
+            c.count = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Smoothed:
+    """One epoch of the backward pass: the smoothed error of the filter's output (``d``, in the
+    filter's error-state layout) and its covariance ``P``; ``start``: the epoch starts a segment."""
+
+    time_us: int
+    d: np.ndarray
+    P: np.ndarray
+    start: bool
+
+
+def backward(store: CheckpointStore) -> Iterator[tuple[Chunk, int, Smoothed]]:
+    """The RTS backward pass over the checkpoints in ``store``, last epoch first.
+
+    Yields ``(chunk, row, smoothed)`` per epoch: the chunk and row of its checkpoint (valid until
+    the next item) and its :class:`Smoothed`.
+    """
+    nxt = None  # (link, phi, x_prior, P_prior, xs, Ps) of the epoch after
+    for chunk in store.last_first():
+        for i in range(chunk.count - 1, -1, -1):
+            xp = chunk.x[i] + chunk.fb[i]
+            Pp = chunk.P[i]
+            if nxt is None or not nxt[0]:
+                xs, Ps = xp, Pp.copy()
+            else:
+                _, phi, xm, Pm, xs1, Ps1 = nxt
+                gain = _solve(Pm, phi @ Pp).T  # C = P(+) Phi^T P(-)^-1
+                xs = xp + gain @ (xs1 - xm)
+                Ps = Pp + gain @ (Ps1 - Pm) @ gain.T
+                Ps = 0.5 * (Ps + Ps.T)
+            nxt = (bool(chunk.link[i]), chunk.phi[i].copy(), chunk.x_prior[i].copy(), chunk.P_prior[i].copy(),
+                   xs, Ps)
+            yield chunk, i, Smoothed(int(chunk.time_us[i]), xs - chunk.fb[i], Ps, not chunk.link[i])
+
+
+def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a^-1 b`` for a covariance ``a`` (least squares where it is singular: a state with no
+    spread left carries nothing back)."""
+    try:
+        return np.linalg.solve(a, b)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(a, b, rcond=None)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class SmoothedRun:
+    """The smoothed solution at the covariance epochs, in time order.
+
+    ``lla``: lat, lon (rad), height (m); ``vel_n`` m/s; ``quat_nb`` (w, x, y, z); the
+    ``*_sigma`` its own 1-sigma (position N, E, D m; velocity m/s; attitude rad, nav frame);
+    ``filter_pos_sigma``: the real-time filter's position 1-sigma at the same epochs;
+    ``gyro_bias_b``, ``accel_bias_b``: the smoothed sensor biases; ``mode``: the real-time
+    filter's :class:`navsvc.types.NavMode`; ``start``: the epoch starts a segment.
+    """
+
+    time_us: np.ndarray
+    lla: np.ndarray
+    vel_n: np.ndarray
+    quat_nb: np.ndarray
+    pos_sigma: np.ndarray
+    vel_sigma: np.ndarray
+    att_sigma: np.ndarray
+    filter_pos_sigma: np.ndarray
+    gyro_bias_b: np.ndarray
+    accel_bias_b: np.ndarray
+    mode: np.ndarray
+    start: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.time_us)
+
+    @property
+    def segments(self) -> int:
+        return int(self.start.sum())
+
+
+def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx, sg_idx) -> SmoothedRun:
+    """The smoothed navigation solution of a navigator's recorded run (``epochs`` of them):
+    each epoch's INS state corrected by its smoothed error through the feedback scheme's own
+    rule (:func:`navsvc.strapdown.correct`), with the smoothed covariance mapped to the full
+    error layout (``to_full``; ``sa_idx``, ``sg_idx``: the scale-factor states, if any)."""
+    out = {k: np.zeros((epochs, w)) for k, w in (("lla", 3), ("vel_n", 3), ("quat_nb", 4), ("pos_sigma", 3),
+                                                  ("vel_sigma", 3), ("att_sigma", 3), ("filter_pos_sigma", 3),
+                                                  ("gyro_bias_b", 3), ("accel_bias_b", 3))}
+    time_us = np.zeros(epochs, np.int64)
+    mode = np.zeros(epochs, np.int8)
+    start = np.zeros(epochs, bool)
+    t9 = to_full[:9]
+    zero3 = np.zeros(3)
+    k = epochs
+    for chunk, i, sm in backward(store):
+        k -= 1
+        if k < 0:
+            raise ValueError(f"the store holds more than the {epochs} epochs said")
+        s = chunk.nominal[i].copy()
+        d = sm.d
+        correct(s, to_full @ d, d[sa_idx] if len(sa_idx) else zero3, d[sg_idx] if len(sg_idx) else zero3)
+        time_us[k], mode[k], start[k] = sm.time_us, chunk.mode[i], sm.start
+        out["lla"][k] = (s[LAT], s[LON], s[ALT])
+        out["vel_n"][k] = s[VN:VD + 1]
+        out["quat_nb"][k] = s[QW:QZ + 1]
+        out["gyro_bias_b"][k] = s[GYRO_BIAS:GYRO_BIAS + 3]
+        out["accel_bias_b"][k] = s[ACCEL_BIAS:ACCEL_BIAS + 3]
+        sig = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t9, sm.P, t9), 0.0))
+        out["pos_sigma"][k], out["vel_sigma"][k], out["att_sigma"][k] = sig[0:3], sig[3:6], sig[6:9]
+        out["filter_pos_sigma"][k] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t9[:3], chunk.P[i], t9[:3]), 0.0))
+    if k != 0:
+        raise ValueError(f"the store holds {epochs - k} epochs, not the {epochs} said")
+    return SmoothedRun(time_us=time_us, mode=mode, start=start, **out)
+
+
+def checkpoint_bytes(n: int, nominal_size: int = N_STATE) -> int:
+    """Bytes one epoch's checkpoint takes (what a store on disk writes per epoch)."""
+    return 8 + 1 + 1 + 8 * (nominal_size + 3 * n + 3 * n * n)
+
+
+def in_sigma_fraction(err: np.ndarray, sigma: np.ndarray, k: float = 3.0) -> float:
+    """Fraction of epochs whose every component of ``err`` (m, d) lies within ``k`` times its
+    ``sigma`` (m, d); NaN components are left out of the test, epochs with none of them out of
+    the count."""
+    err, sigma = np.asarray(err, float), np.asarray(sigma, float)
+    have = np.isfinite(err) & np.isfinite(sigma)
+    rows = have.any(axis=1)
+    if not rows.any():
+        return math.nan
+    inside = np.where(have, np.abs(err) <= k * sigma, True).all(axis=1)
+    return float(inside[rows].mean())
