@@ -300,6 +300,10 @@ class FullModel:
         """
         return _full_propagate(ins_s, self._template, self._q_c, self._sa, self._sg, x, P, self._work)
 
+    def last_phi(self) -> np.ndarray:
+        """The transition of the last :meth:`propagate` (a view, valid until the next one)."""
+        return self._work[1]
+
     def transition(self, p: NavPoint, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """(Phi, Qd) over ``dt`` seconds about ``p``."""
         return _discretise(self.jacobian(p), self._q_c, dt)

@@ -447,6 +447,7 @@ class Navigator:
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
         self._year: float | None = None
+        self.recorder = None  # a smoother's checkpoints of the run (navsvc.smoother.Recorder); None: none kept
 
     def set_vehicle(self, kind: str | None) -> None:
         """The kind of vehicle a source says it is (one of VEHICLES but auto, or None: unknown);
@@ -719,6 +720,7 @@ class Navigator:
         if self._propagate is not None:
             if not self._propagate(ins.s, self.kf.x, self.kf.P):
                 return
+            phi = None
         else:
             force_n, dt = ins.take_force()
             if dt <= 0.0:
@@ -728,6 +730,8 @@ class Navigator:
                              np.array(force_b), np.array(rate_b), ins.sphere)
             phi, qd = self.model.transition(point, dt)
             self.kf.predict(phi, qd)
+        if self.recorder is not None:
+            self.recorder.predicted(ins.time_us, self.model.last_phi() if phi is None else phi, self.kf.x, self.kf.P)
         fused = motion is not None and self._constrain(*motion)
         if self._mag_on and self._fuse_mag():
             fused = True
@@ -761,6 +765,8 @@ class Navigator:
             gb = (gb[0] + cl[12], gb[1] + cl[13], gb[2] + cl[14])
             ab = (ab[0] + cl[9], ab[1] + cl[10], ab[2] + cl[11])
         self._bias_out = (gb, ab)
+        if self.recorder is not None:
+            self.recorder.settled(self.ins.time_us, self.ins.s, self.kf.x, self.kf.P, self.mode)
 
     def _gap(self, t: int, dt: int) -> None:
         """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
@@ -1321,6 +1327,8 @@ class Navigator:
         as unsure as the horizontal one was wrong followed the climb's late fixes (12 % of them
         rejected, against 2 % kept as it was)."""
         self._doubt_attitude()
+        if self.recorder is not None:
+            self.recorder.split()
         has_vd = self._gnss_fix.uses_vel_d(f)
         vel_rows = (3 if has_vd else 2) if vel_too else 0
         vd, kf, i_vd = None, self.kf, self._vel_idx[2]
@@ -1403,6 +1411,8 @@ class Navigator:
         ka = kf.x[m.sa_idx] if m.sa_idx else _ZERO3
         kg = kf.x[m.sg_idx] if m.sg_idx else _ZERO3
         dlat, dlon, dalt = correct(self.ins.s, full, ka, kg)
+        if self.recorder is not None:
+            self.recorder.fed_back(kf.x[:len(m.ins_idx)])
         kf.x[:len(m.ins_idx)] = 0.0  # the INS states come first
         self._history.shift(dlat, dlon, dalt, full.item(3), full.item(4), full.item(5))
 

@@ -334,3 +334,22 @@ def in_sigma_fraction(err: np.ndarray, sigma: np.ndarray, k: float = 3.0) -> flo
         return math.nan
     inside = np.where(have, np.abs(err) <= k * sigma, True).all(axis=1)
     return float(inside[rows].mean())
+
+
+def record(nav, store: CheckpointStore | None = None, chunk_epochs: int = 2048) -> Recorder:
+    """Start recording navigator ``nav`` (:class:`navsvc.filter.Navigator`) into ``store``
+    (default: in memory) for :func:`smooth`; before its first sample."""
+    nav.recorder = Recorder(nav.model.n, store if store is not None else MemoryCheckpoints(),
+                            chunk_epochs=chunk_epochs)
+    return nav.recorder
+
+
+def smooth(nav) -> SmoothedRun:
+    """The smoothed solution of the run :func:`record` recorded of ``nav`` (which stops recording)."""
+    rec = nav.recorder
+    if rec is None:
+        raise ValueError("the navigator was not recorded (smoother.record before its first sample)")
+    nav.recorder = None
+    rec.finish()
+    m = nav.model
+    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx)

@@ -153,6 +153,7 @@ def test_one_call_covariance_step_is_transition_then_predict(scale, gps):
     assert x == pytest.approx(x_ref, rel=1e-12, abs=1e-15)
     assert np.allclose(P, p_ref, rtol=1e-12, atol=1e-15 * np.abs(p_ref).max())
     assert np.array_equal(P, P.T)
+    np.testing.assert_allclose(model.last_phi(), phi, rtol=1e-12, atol=1e-15)  # the smoother's transition
     assert not model.propagate(sd.s, x, P)  # no time since
 
 
