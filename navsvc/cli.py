@@ -90,6 +90,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--realtime", action="store_true", help="pace the replay in real time")
     rep.add_argument("--out", action="append", default=[], help="re-emit the solution over MAVLink")
     rep.add_argument("--gps-outage", action="append", default=[], metavar="START:END", help="drop GPS between these seconds of the log")
+    rep.add_argument("--smooth", action="store_true",
+                     help="smooth the whole run after it (RTS): /navsvc/smoothed in the log, smoothed-* comparison rows")
     rep.add_argument("--quiet", action="store_true")
 
     conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog, or a PX4 .ulg, to MCAP without running the filter")

@@ -20,6 +20,7 @@ from .io.mcaplog import McapLogger, run_metadata
 from .io.mcapread import LogReader
 from .types import TruthSample
 from .io.pacing import Pacer
+from .smoothing import Smoothing
 from .service import (Pipeline, ServiceConfig, decimal_year, file_frames, format_summary, load_config, mcap_frames,
                       open_link)
 
@@ -110,8 +111,9 @@ def open_imported(p: Path):
 
 def replay(path: str | Path, *, output: str | Path | None = None, config_file: str | None = None,
            overrides=(), gps_outages=(), realtime: bool = False, outs=(), quiet: bool = False,
-           out_links=None) -> dict:
-    """Replay ``path``; returns the summary (also written to the output log)."""
+           out_links=None, smooth: bool = False) -> dict:
+    """Replay ``path``; returns the summary (also written to the output log). ``smooth``: the
+    run smoothed too (:mod:`navsvc.smoothing`), logged and compared beside the real-time one."""
     p = Path(path)
     if not p.exists():
         raise UsageError(f"{p}: no such file")
@@ -146,6 +148,7 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     with McapLogger.from_config(output, config.log, meta) as logger:
         pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages)
         pipe.track = []
+        smoothing = Smoothing(pipe) if smooth else None
         truth: list = []
         reader = None
         if suffix == ".mcap":
@@ -178,6 +181,8 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         refs, notes = _references(p, imported, logger, truth)
         if refs or truth:
             summary["comparison"] = _compare(pipe.track, refs, truth)
+        if smoothing is not None:
+            smoothing.finish(logger, summary, refs, truth)
         if imported is not None:
             notes = [imported.report.summary(), *notes]
         elif reader is not None and (not reader.complete or reader.damaged or reader.orphaned):
@@ -260,7 +265,8 @@ _BATCH = 1024
 
 def replay_command(args) -> int:
     summary = replay(args.log, output=args.output, config_file=args.config, overrides=args.set,
-                     gps_outages=args.gps_outage, realtime=args.realtime, outs=args.out, quiet=args.quiet)
+                     gps_outages=args.gps_outage, realtime=args.realtime, outs=args.out, quiet=args.quiet,
+                     smooth=args.smooth)
     print(format_summary(summary))
     if summary["messages_in"] == 0 and summary["samples"] == 0:
         # nothing in it to replay: the summary's note says what, and the run failed

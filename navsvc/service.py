@@ -197,6 +197,7 @@ class Pipeline:
         self.listener = None  # called with every accepted frame after the pipeline's own handling
         self.hold = None  # True for a sample held back (a vehicle link awaiting the vehicle's parameters)
         self.note = ""  # what the status line adds (a vehicle link's warning)
+        self.navigator_made = None  # called with each lane's navigator made after the first (replay --smooth)
 
     @property
     def track(self) -> list[NavSolution] | None:
@@ -250,6 +251,8 @@ class Pipeline:
                 nav.set_date(self.year)
             nav.set_vehicle(self.nav.vehicle)
             nav.origin = self.nav.origin  # one origin for every lane's local positions
+            if self.navigator_made is not None:
+                self.navigator_made(nav)
         self.lanes[sensor_id] = nav
         return nav
 
@@ -699,6 +702,9 @@ def format_summary(s: dict) -> str:
         for name, c in cmp_.items():
             lines.append(f"{name:<22} {c.get('h_rms_m', float('nan')):8.3f} {c.get('h_cep95_m', float('nan')):8.3f} "
                          f"{c.get('h_max_m', float('nan')):8.3f} {c.get('v_rms_m', float('nan')):8.3f} {c.get('n', 0):7d}")
+    sm = s.get("smoother")
+    if sm:
+        lines.append(f"smoothed: {sm['epochs']} epochs in {sm['segments']} segment(s) (resets split them)")
     if acc and acc.get("outage_ends"):
         for e in acc["outage_ends"]:
             lines.append(f"outage of {e['length_s']:.1f} s ending at {e['t_s']:.1f} s: horizontal error "

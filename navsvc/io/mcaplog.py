@@ -10,6 +10,9 @@ topic                          encoding      schema                       writte
 ``/navsvc/solution``           json          ``navsvc.NavSolution``       :meth:`McapLogger.solution`
 ``/navsvc/solution/fix``       json          ``foxglove.LocationFix``     :meth:`McapLogger.solution`
 ``/navsvc/pose``               json          ``foxglove.PoseInFrame``     :meth:`McapLogger.solution`
+``/navsvc/smoothed``           json          ``navsvc.NavSolution``       :meth:`McapLogger.smoothed`
+``/navsvc/smoothed/fix``       json          ``foxglove.LocationFix``     :meth:`McapLogger.smoothed`
+``/navsvc/smoothed/pose``      json          ``foxglove.PoseInFrame``     :meth:`McapLogger.smoothed`
 ``/tf``                        json          ``foxglove.FrameTransform``  :meth:`McapLogger.solution`
 ``/navsvc/fix_report``         json          ``navsvc.FixReport``         :meth:`McapLogger.fix_report`
 ``/gnss``, ``/gnss/fix``       json          ``navsvc.GnssFix``, LocFix   :meth:`McapLogger.gnss`
@@ -387,6 +390,7 @@ class McapLogger:
         # per group of Foxglove topics, on the outputs' grid of sample time
         self._fox_solution = Every(foxglove_rate_hz)
         self._fox_truth = Every(foxglove_rate_hz)
+        self._fox_smoothed = Every(foxglove_rate_hz)
         self._truth: tuple[TruthSample | None, TruthSample | None] = (None, None)  # previous, latest
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
@@ -642,18 +646,33 @@ class McapLogger:
             return
         if self._truth[1] is not None and sol.mode in _POSITIONED:
             self._live_error(sol)
-        self._json("/navsvc/solution/fix", "foxglove.LocationFix", schemas.LOCATION_FIX, t,
-                   _location_fix(t, "navsvc", sol.lat_rad, sol.lon_rad, sol.alt_m, sol.pos_sigma_m))
+        stamp, pos, rot = self._fix_and_pose(sol, "/navsvc/solution/fix", "navsvc", "/navsvc/pose")
+        self._json("/tf", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM, t,
+                   {"timestamp": stamp, "parent_frame_id": "enu", "child_frame_id": "base_link",
+                    "translation": pos, "rotation": rot})
+
+    def smoothed(self, sol: NavSolution) -> None:
+        """A smoothed solution (:mod:`navsvc.smoother`, written after the run, beside the real-time
+        one) on ``/navsvc/smoothed``, and for Foxglove ``/navsvc/smoothed/fix`` and
+        ``/navsvc/smoothed/pose`` at ``foxglove_rate_hz``."""
+        self._typed("/navsvc/smoothed", NavSolution, sol)
+        if self._fox_smoothed.due(sol.time_us):
+            self._fix_and_pose(sol, "/navsvc/smoothed/fix", "navsvc_smoothed", "/navsvc/smoothed/pose")
+
+    def _fix_and_pose(self, sol: NavSolution, fix_topic: str, fix_frame: str, pose_topic: str) -> tuple:
+        """A solution as a Foxglove LocationFix (with its 1-sigma) and a pose in ``enu``; the
+        pose's (stamp, position, rotation)."""
+        t = sol.time_us
+        self._json(fix_topic, "foxglove.LocationFix", schemas.LOCATION_FIX, t,
+                   _location_fix(t, fix_frame, sol.lat_rad, sol.lon_rad, sol.alt_m, sol.pos_sigma_m))
         n, e, d = sol.pos_n
         w, x, y, z = quat_enu_flu(sol.quat_nb)
         stamp = _stamp(t)
         pos = {"x": e, "y": n, "z": -d}
         rot = {"x": x, "y": y, "z": z, "w": w}
-        self._json("/navsvc/pose", "foxglove.PoseInFrame", schemas.POSE_IN_FRAME, t,
+        self._json(pose_topic, "foxglove.PoseInFrame", schemas.POSE_IN_FRAME, t,
                    {"timestamp": stamp, "frame_id": "enu", "pose": {"position": pos, "orientation": rot}})
-        self._json("/tf", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM, t,
-                   {"timestamp": stamp, "parent_frame_id": "enu", "child_frame_id": "base_link",
-                    "translation": pos, "rotation": rot})
+        return stamp, pos, rot
 
     def _live_error(self, sol: NavSolution) -> None:
         prev, last = self._truth
