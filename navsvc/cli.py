@@ -122,11 +122,12 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live, smooth")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live", "smooth"))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
-    b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
+    b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24); smooth: of the "
+                                                              "400 Hz flight (default 1)")
     b.add_argument("--seeds", type=int, default=None)
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")

@@ -45,6 +45,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from .strapdown import ACCEL_BIAS, ALT, GYRO_BIAS, LAT, LON, N_STATE, QW, QZ, VD, VN, correct
 
@@ -218,37 +219,66 @@ class Smoothed:
     start: bool
 
 
-def backward(store: CheckpointStore) -> Iterator[tuple[Chunk, int, Smoothed]]:
-    """The RTS backward pass over the checkpoints in ``store``, last epoch first.
+def backward_chunks(store: CheckpointStore) -> Iterator[tuple[Chunk, np.ndarray, np.ndarray]]:
+    """The RTS backward pass over the checkpoints in ``store``, one chunk at a time, last first.
 
-    Yields ``(chunk, row, smoothed)`` per epoch: the chunk and row of its checkpoint (valid until
-    the next item) and its :class:`Smoothed`.
+    Yields ``(chunk, d, Ps)``: the chunk, and for each of its epochs the smoothed error of the
+    filter's output ``d`` (count, n) and its covariance ``Ps`` (count, n, n), valid until the
+    next item. An epoch whose ``chunk.link`` is false starts a segment.
     """
-    nxt = None  # (link, phi, x_prior, P_prior, xs, Ps) of the epoch after
+    nxt = None  # (link, phi, x_prior, P_prior) of the epoch after the chunk; xs, Ps its smoothed
+    xs = Ps = None
     for chunk in store.last_first():
-        for i in range(chunk.count - 1, -1, -1):
-            xp = chunk.x[i] + chunk.fb[i]
-            Pp = chunk.P[i]
-            if nxt is None or not nxt[0]:
-                xs, Ps = xp, Pp.copy()
-            else:
-                _, phi, xm, Pm, xs1, Ps1 = nxt
-                gain = _solve(Pm, phi @ Pp).T  # C = P(+) Phi^T P(-)^-1
-                xs = xp + gain @ (xs1 - xm)
-                Ps = Pp + gain @ (Ps1 - Pm) @ gain.T
-                Ps = 0.5 * (Ps + Ps.T)
-            nxt = (bool(chunk.link[i]), chunk.phi[i].copy(), chunk.x_prior[i].copy(), chunk.P_prior[i].copy(),
-                   xs, Ps)
-            yield chunk, i, Smoothed(int(chunk.time_us[i]), xs - chunk.fb[i], Ps, not chunk.link[i])
+        n = chunk.x.shape[1]
+        if nxt is None:
+            nxt = (np.zeros(1, bool), np.zeros((n, n)), np.zeros(n), np.zeros((n, n)))
+            xs, Ps = np.zeros(n), np.zeros((n, n))
+        d = np.empty((chunk.count, n))
+        P_s = np.empty((chunk.count, n, n))
+        _rts_chunk(chunk.count, chunk.link, chunk.phi, chunk.x_prior, chunk.P_prior, chunk.x, chunk.fb, chunk.P,
+                   *nxt, xs, Ps, d, P_s)
+        nxt = (chunk.link[:1].copy(), chunk.phi[0].copy(), chunk.x_prior[0].copy(), chunk.P_prior[0].copy())
+        yield chunk, d, P_s
 
 
-def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+@njit(cache=True)
+def _rts_chunk(count, link, phi, x_prior, P_prior, x, fb, P, nxt_link, nxt_phi, nxt_xm, nxt_Pm, xs, Ps, d_out, Ps_out):
+    """The backward recursion over one chunk's epochs, last first. ``nxt_*``: the transition into
+    the epoch after the chunk (``nxt_link[0]`` false: none, or no link); ``xs``, ``Ps``: that
+    epoch's smoothed estimate (in its prediction's reference), replaced by the chunk's first."""
+    for i in range(count - 1, -1, -1):
+        if i == count - 1:
+            linked, phi_n, xm_n, Pm_n = nxt_link[0], nxt_phi, nxt_xm, nxt_Pm
+        else:
+            linked, phi_n, xm_n, Pm_n = link[i + 1], phi[i + 1], x_prior[i + 1], P_prior[i + 1]
+        xp = x[i] + fb[i]
+        if not linked:
+            xs[:] = xp
+            Ps[:, :] = P[i]
+        else:
+            gain = np.ascontiguousarray(_solve(Pm_n, phi_n @ P[i]).T)  # C = P(+) Phi^T P(-)^-1
+            xs[:] = xp + gain @ (xs - xm_n)
+            new = P[i] + gain @ (Ps - Pm_n) @ np.ascontiguousarray(gain.T)
+            Ps[:, :] = 0.5 * (new + new.T)
+        d_out[i] = xs - fb[i]
+        Ps_out[i] = Ps
+
+
+@njit(cache=True)
+def _solve(a, b):
     """``a^-1 b`` for a covariance ``a`` (least squares where it is singular: a state with no
     spread left carries nothing back)."""
     try:
         return np.linalg.solve(a, b)
-    except np.linalg.LinAlgError:
-        return np.linalg.lstsq(a, b, rcond=None)[0]
+    except Exception:
+        return np.linalg.lstsq(a, b)[0]
+
+
+def backward(store: CheckpointStore) -> Iterator[tuple[Chunk, int, Smoothed]]:
+    """:func:`backward_chunks` epoch by epoch, last first: ``(chunk, row, smoothed)``."""
+    for chunk, d, P_s in backward_chunks(store):
+        for i in range(chunk.count - 1, -1, -1):
+            yield chunk, i, Smoothed(int(chunk.time_us[i]), d[i], P_s[i], not chunk.link[i])
 
 
 @dataclass(frozen=True, slots=True)
@@ -294,28 +324,44 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
     time_us = np.zeros(epochs, np.int64)
     mode = np.zeros(epochs, np.int8)
     start = np.zeros(epochs, bool)
-    t9 = to_full[:9]
-    zero3 = np.zeros(3)
-    k = epochs
-    for chunk, i, sm in backward(store):
-        k -= 1
+    t9 = np.ascontiguousarray(to_full[:9])
+    sa, sg = np.asarray(sa_idx, np.int64), np.asarray(sg_idx, np.int64)
+    end = epochs
+    for chunk, d, P_s in backward_chunks(store):
+        k = end - chunk.count
         if k < 0:
             raise ValueError(f"the store holds more than the {epochs} epochs said")
-        s = chunk.nominal[i].copy()
-        d = sm.d
-        correct(s, to_full @ d, d[sa_idx] if len(sa_idx) else zero3, d[sg_idx] if len(sg_idx) else zero3)
-        time_us[k], mode[k], start[k] = sm.time_us, chunk.mode[i], sm.start
-        out["lla"][k] = (s[LAT], s[LON], s[ALT])
-        out["vel_n"][k] = s[VN:VD + 1]
-        out["quat_nb"][k] = s[QW:QZ + 1]
-        out["gyro_bias_b"][k] = s[GYRO_BIAS:GYRO_BIAS + 3]
-        out["accel_bias_b"][k] = s[ACCEL_BIAS:ACCEL_BIAS + 3]
-        sig = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t9, sm.P, t9), 0.0))
-        out["pos_sigma"][k], out["vel_sigma"][k], out["att_sigma"][k] = sig[0:3], sig[3:6], sig[6:9]
-        out["filter_pos_sigma"][k] = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", t9[:3], chunk.P[i], t9[:3]), 0.0))
-    if k != 0:
-        raise ValueError(f"the store holds {epochs - k} epochs, not the {epochs} said")
+        rows = slice(k, end)
+        end = k
+        s = chunk.nominal[:chunk.count].copy()
+        _correct_rows(s, d @ to_full.T, d, sa, sg)
+        time_us[rows], mode[rows], start[rows] = chunk.time_us[:chunk.count], chunk.mode[:chunk.count], \
+            ~chunk.link[:chunk.count]
+        out["lla"][rows] = s[:, [LAT, LON, ALT]]
+        out["vel_n"][rows] = s[:, VN:VD + 1]
+        out["quat_nb"][rows] = s[:, QW:QZ + 1]
+        out["gyro_bias_b"][rows] = s[:, GYRO_BIAS:GYRO_BIAS + 3]
+        out["accel_bias_b"][rows] = s[:, ACCEL_BIAS:ACCEL_BIAS + 3]
+        sig = np.sqrt(np.maximum(np.einsum("ij,bjk,ik->bi", t9, P_s, t9), 0.0))
+        out["pos_sigma"][rows], out["vel_sigma"][rows], out["att_sigma"][rows] = sig[:, 0:3], sig[:, 3:6], sig[:, 6:9]
+        P_f = chunk.P[:chunk.count]
+        out["filter_pos_sigma"][rows] = np.sqrt(np.maximum(np.einsum("ij,bjk,ik->bi", t9[:3], P_f, t9[:3]), 0.0))
+    if end != 0:
+        raise ValueError(f"the store holds {epochs - end} epochs, not the {epochs} said")
     return SmoothedRun(time_us=time_us, mode=mode, start=start, **out)
+
+
+@njit(cache=True)
+def _correct_rows(s, d_full, d, sa, sg):
+    """Each row of INS states ``s`` corrected in place by its row of ``d_full`` (the full layout)
+    and the scale-factor errors ``d[:, sa]``, ``d[:, sg]`` (none: empty index arrays)."""
+    ka, kg = np.zeros(3), np.zeros(3)
+    for r in range(s.shape[0]):
+        for j in range(sa.shape[0]):
+            ka[j] = d[r, sa[j]]
+        for j in range(sg.shape[0]):
+            kg[j] = d[r, sg[j]]
+        correct(s[r], d_full[r], ka, kg)
 
 
 def checkpoint_bytes(n: int, nominal_size: int = N_STATE) -> int:
