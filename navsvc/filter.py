@@ -1264,6 +1264,8 @@ class Navigator:
             kf.P[i, i] += vel_var
         out = self._gated(y, H, groups, r_time)
         if out[3]["pos"].passed and out[3]["hgt"].passed:
+            if self.recorder is not None:
+                self.recorder.widened(kf.P - saved)
             return out
         kf.P[:, :] = saved
         return None

@@ -27,7 +27,14 @@ epoch after it has no transition from the one before (``link`` false), and the b
 starts anew there, taking the filter's estimate at the end of each segment as it is. A fix the
 filter rejected was never fused: the smoother sees only what the filter used, so it stays out.
 
-Memory: a checkpoint is one epoch's x, P, Phi and prior (four n x n blocks for n error states,
+Other changes of P. Where the filter widens P before the first fix after an outage (the drift
+its model did not foresee), that is process noise of the epoch's prediction, and goes into the
+recorded prior (:meth:`Recorder.widened`). Where it widens P after an update (a new GPS
+latency) or re-initialises or bounds the receiver-error states before one, the smoother takes
+the state as the filter left it at the epoch as the epoch's estimate: exact for the first,
+an approximation for the others (their chain to the epoch before is kept).
+
+Memory: a checkpoint is one epoch's x, P, Phi and prior (three n x n blocks for n error states,
 about 11 KB at n = 21) and its INS state. The recorder fills chunks of ``chunk_epochs`` and hands
 each full one to a :class:`CheckpointStore`; the backward pass takes them back last first. The
 store is the seam: :class:`MemoryCheckpoints` keeps them (tests, short runs), a store on disk
@@ -117,8 +124,9 @@ class Recorder:
     """Records a filter's covariance epochs for :func:`backward`.
 
     The filter calls, in this order within an epoch: :meth:`predicted` after its covariance
-    step; :meth:`fed_back` with what it resets into the INS; :meth:`split` when it resets the
-    INS to a fix; :meth:`settled` after every change of its state, with the state as it now is.
+    step; :meth:`widened` where it adds process noise before a fix; :meth:`fed_back` with what
+    it resets into the INS; :meth:`split` when it resets the INS to a fix; :meth:`settled` after
+    every change of its state, with the state as it now is.
     A :meth:`settled` at a new time without a :meth:`predicted` before it (an alignment, a time
     jump) starts a segment. :meth:`finish` ends the recording.
 
@@ -160,6 +168,12 @@ class Recorder:
         """The filter reset ``dx`` (its first ``len(dx)`` states) into the INS."""
         if self._open:
             self._chunk.fb[self._chunk.count, :len(dx)] += dx
+
+    def widened(self, noise: np.ndarray) -> None:
+        """The filter added ``noise`` to P before the epoch's fix (an outage's unmodelled drift):
+        process noise of the epoch's prediction, so the prior the update had includes it."""
+        if self._open:
+            self._chunk.P_prior[self._chunk.count] += noise
 
     def split(self) -> None:
         """The INS was reset: the epoch in progress starts a segment."""

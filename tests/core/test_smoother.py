@@ -113,6 +113,36 @@ def test_feedback_scheme_smooths_to_what_the_state_filter_smooths():
     np.testing.assert_allclose(Ps, ref_P, rtol=1e-8, atol=1e-10)
 
 
+def test_noise_added_before_an_update_is_process_noise_of_that_prediction():
+    # GIVEN a run whose filter widens P by W at epoch 35 before its update (the outage's end)
+    F, Q, H, R, _truth, zs = linear_system(7)
+    W = np.diag([0.5, 0.5, 0.0, 0.2, 0.0, 0.0])
+    store = MemoryCheckpoints()
+    rec = Recorder(N, store, nominal_size=N)
+    kf = ErrorStateKalman(np.zeros(N), np.eye(N))
+    xf, Pf = [], []
+    for k, zk in enumerate(zs):
+        kf.predict(F, Q)
+        rec.predicted(k, F, kf.x, kf.P)
+        if k == 35:
+            kf.P = kf.P + W
+            rec.widened(W)
+        for z in zk:
+            update(kf, z, H, R)
+        rec.settled(k, np.zeros(N), kf.x, kf.P, 0)
+        xf.append(kf.x.copy())
+        Pf.append(kf.P.copy())
+    rec.finish()
+    # THEN the smoother is filterpy's with Q + W in that epoch's prediction (filterpy's Qs[k]
+    # is the noise from epoch k to k + 1)
+    Qs = [Q] * EPOCHS
+    Qs[34] = Q + W
+    ref_x, ref_P, _, _ = rts_smoother(np.array(xf), np.array(Pf), [F] * EPOCHS, Qs)
+    xs, Ps, _ = smoothed(store)
+    np.testing.assert_allclose(xs, ref_x, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(Ps, ref_P, rtol=1e-9, atol=1e-11)
+
+
 def test_a_reset_splits_the_interval():
     # GIVEN a run whose state is reset at epoch 30 (the recorder told so)
     F, Q, H, R, _truth, zs = linear_system(5)
