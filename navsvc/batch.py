@@ -56,6 +56,7 @@ class Task:
     gps_outages: tuple[tuple[float, float], ...] = ()
     report: bool = False
     quick: bool = False
+    smooth: bool = False  # replay --smooth: smoothed-* rows beside navsvc's
     size: int | None = None  # the log's size in bytes: a changed log is replayed again
 
     def spec(self) -> dict:
@@ -72,7 +73,7 @@ def log_types() -> tuple[str, ...]:
     return tuple(LOG_TYPES)
 
 
-def log_tasks(inputs, out_dir, *, overrides=(), gps_outages=(), report=False) -> list[Task]:
+def log_tasks(inputs, out_dir, *, overrides=(), gps_outages=(), report=False, smooth=False) -> list[Task]:
     """A task per log in ``inputs`` (files, or folders searched recursively for the log types
     replay reads), named by its path below the inputs' common folder.
 
@@ -98,7 +99,8 @@ def log_tasks(inputs, out_dir, *, overrides=(), gps_outages=(), report=False) ->
         raise UsageError("no logs found in " + " ".join(map(str, inputs)) + f" (looked for {', '.join(types)})")
     root = Path(os.path.commonpath([f.parent for f in resolved]))
     return [Task(f.relative_to(root).as_posix(), LOG, str(f), overrides=tuple(overrides),
-                 gps_outages=tuple(tuple(o) for o in gps_outages), report=report, size=f.stat().st_size)
+                 gps_outages=tuple(tuple(o) for o in gps_outages), report=report, size=f.stat().st_size,
+                 smooth=smooth)
             for f in resolved]
 
 
@@ -144,7 +146,7 @@ def _replay_log(task: Task, out_dir: Path) -> dict:
     _, mcap, report_dir = output_paths(out_dir, task.name)
     mcap.parent.mkdir(parents=True, exist_ok=True)
     s = replay(task.source, output=mcap, overrides=list(task.overrides), gps_outages=list(task.gps_outages),
-               quiet=True)
+               quiet=True, smooth=task.smooth)
     row = log_row(s)
     out = {"row": row, "summary": s, "output": str(mcap)}
     if task.report:
@@ -608,7 +610,8 @@ def batch_command(args) -> int:
             except ImportError:
                 raise ConfigError("--report needs matplotlib: pip install 'navsvc[report]'") from None
         outages = [parse_outage(o) for o in args.gps_outage]
-        tasks = log_tasks(args.logs, out_dir, overrides=args.set, gps_outages=outages, report=args.report)
+        tasks = log_tasks(args.logs, out_dir, overrides=args.set, gps_outages=outages, report=args.report,
+                          smooth=args.smooth)
     executor = RayExecutor(args.workers, args.address)  # without Ray: the install line, exit 2
     b = run_batch(tasks, out_dir, executor, progress=not args.quiet)
     print(markdown(b))

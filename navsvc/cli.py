@@ -114,6 +114,7 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one configuration field")
     bt.add_argument("--gps-outage", action="append", default=[], metavar="START:END",
                     help="drop GPS between these seconds of each log")
+    bt.add_argument("--smooth", action="store_true", help="replay each log with --smooth (smoothed_vs_* columns)")
     bt.add_argument("--workers", type=int, help="tasks at once (default: every CPU of the local Ray or the cluster)")
     bt.add_argument("--address", help="Ray cluster to run on (auto or HEAD:6379 on a cluster node, ray://HEAD:10001 "
                     "from outside; default: a local Ray)")

@@ -229,3 +229,12 @@ def test_the_command_prints_the_table_writes_json_and_csv_and_exits_1_on_a_faile
     assert [r["status"] for r in doc["rows"]] == ["ok", "failed", "ok"]
     assert len((tmp_path / "t.csv").read_text().splitlines()) == 4
     assert main(["batch", str(fleet / "a"), "-o", str(tmp_path / "out-a"), "--quiet"]) == 0
+
+
+@pytest.mark.skipif(not SITL_LOG.exists(), reason=f"shared data not found at {SITL_LOG}")
+def test_batch_smooth_adds_the_smoothed_columns(tmp_path):
+    b = run_batch(log_tasks([SITL_LOG], tmp_path, smooth=True), tmp_path, FakeExecutor(), progress=False)
+    (r,) = b.results
+    assert r["status"] == "ok", r.get("error")
+    assert {"smoothed_vs_truth_h_rms_m", "smoothed_vs_XKF1_h_rms_m", "vs_truth_h_rms_m"} <= set(r["row"])
+    assert r["summary"]["smoother"]["epochs"] > 0 and r["spec"]["smooth"] is True
