@@ -103,6 +103,7 @@ def _parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="figures and a summary of a log")
     rp.add_argument("log")
     rp.add_argument("-o", "--output", required=True, help="output folder")
+    rp.add_argument("--smooth", action="store_true", help="a flight log is replayed with --smooth: the smoothed figure")
 
     bt = sub.add_parser("batch", help="replay many logs, or fly a scenario's seeds, as Ray tasks; one table")
     bt.add_argument("logs", nargs="*", metavar="LOG_OR_DIR", help="logs, or folders searched for the types replay reads")

@@ -14,7 +14,11 @@ both truth and a reference; ``position_vs_reference`` and
 navsvc's +-3 sigma), ``biases`` (estimated with their +-3-sigma band, and
 true when the log has ``/truth/biases``), ``innovations`` (each component
 with its +-3-sigma gate, and the test ratios against the gate of 1),
-``mode`` (mode timeline and fix outcomes).
+``mode`` (mode timeline and fix outcomes); ``smoothed`` where the log has
+``/navsvc/smoothed`` (``replay --smooth``, or ``report --smooth`` of a flight log):
+the smoothed, the real-time and the autopilot's position error side by side,
+each with its own +-3-sigma band (against the truth, else against the first
+autopilot estimate).
 Summary: ``summary.md``, ``summary.json`` (duration, messages, time per
 mode, fix outcomes, and against truth: RMS, CEP50/95, max, the error at the
 end of each GPS outage; the side-by-side comparison with the references;
@@ -36,7 +40,7 @@ from __future__ import annotations
 import json
 import math
 from array import array
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -52,7 +56,7 @@ _POSITION_MODES = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _RAD_S_TO_DEG_H = 180.0 / math.pi * 3600.0
 _PLOT_POINTS = 20_000  # per line: more only slows matplotlib down (metrics use every epoch)
 _TOPICS = ["/navsvc/solution", "/truth", "/gnss", "/navsvc/fix_report", "/navsvc/event", "/truth/biases",
-           "/navsvc/summary", "/navsvc/filter"]
+           "/navsvc/summary", "/navsvc/filter", "/navsvc/smoothed"]
 _REFERENCE_PREFIX = "/reference/"
 # the autopilot's filter first: the one a reader compares with
 _REFERENCE_ORDER = ("XKF1", "NKF1", "EKF2")
@@ -161,12 +165,14 @@ class LogData:
     t0_us: int
     refs: dict  # source (XKF1, EKF2, POS, ...) -> _Series of the autopilot's solutions
     filt: _Series  # the filter's bias estimates with their 1-sigma (/navsvc/filter)
+    smoothed: _Series = field(default_factory=_Series)  # /navsvc/smoothed (replay --smooth)
 
 
 def load(path: str | Path) -> LogData:
     """Read the topics of a report from ``path`` (one pass)."""
     reader = LogReader(path)
     sol, truth, gnss, fixes, biases, filt = _Series(), _Series(), _Series(), _Series(), _Series(), _Series()
+    smoothed = _Series()
     events = []
     service_summary = None
     ref_topics = sorted(t for t in reader.topics() if t.startswith(_REFERENCE_PREFIX) and t.count("/") == 2)
@@ -177,7 +183,10 @@ def load(path: str | Path) -> LogData:
                 t=t, lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]), vel=_vec(d.get("vel_n")),
                 q=_vec(d.get("quat_nb"), 4))
             continue
-        if topic == "/navsvc/solution":
+        if topic == "/navsvc/smoothed":
+            smoothed.add(t=t, mode=d["mode"], lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]),
+                         sp=_vec(d["pos_sigma_m"]))
+        elif topic == "/navsvc/solution":
             sol.add(t=t, mode=d["mode"], lat=_nan(d["lat_rad"]), lon=_nan(d["lon_rad"]), alt=_nan(d["alt_m"]),
                     sp=_vec(d["pos_sigma_m"]), vel=_vec(d["vel_n"]), sv=_vec(d["vel_sigma_m_s"]),
                     q=_vec(d["quat_nb"], 4), sa=_vec(d["att_sigma_rad"]),
@@ -217,7 +226,7 @@ def load(path: str | Path) -> LogData:
     order = sorted(refs, key=lambda k: (_REFERENCE_ORDER.index(k) if k in _REFERENCE_ORDER else 99, k))
     refs = {k: refs[k] for k in order}
     data = LogData(reader, sol, truth, gnss, fixes, biases, [((t - t0) / 1e6, x) for t, x in events],
-                   service_summary, origin, t0, refs, filt)
+                   service_summary, origin, t0, refs, filt, smoothed)
     for s in (sol, truth, gnss, *refs.values()):
         _local(s, origin)
     return data
@@ -423,6 +432,19 @@ def reference_errors(data: LogData) -> dict:
     return out
 
 
+def against(s: _Series, reference) -> tuple | None:
+    """A solution series (positioned epochs) minus a reference :class:`~navsvc.analysis.compare.Track`
+    at its own epochs, by :func:`navsvc.truth.minus_truth`: ``(t_us, pos_err, pos_sigma)``, or None."""
+    if not len(s) or reference is None or len(reference) < 2:
+        return None
+    lla = np.column_stack([s.a("lat"), s.a("lon"), s.a("alt")])
+    use = np.nonzero(np.isin(s.a("mode").astype(int), _POSITION_MODES) & np.isfinite(lla).all(axis=1))[0]
+    e = minus_truth(s.a("t")[use].astype(np.int64), lla[use], reference.time_us, reference.pos)
+    if not len(e):
+        return None
+    return e.time_us, e.pos_ned, s.a("sp")[use[e.index]]
+
+
 def errors(data: LogData):
     """Solution minus truth at the solution times, by :func:`navsvc.truth.minus_truth`:
     ``(t_us, pos_err, vel_err, pos_sigma, vel_sigma)``.
@@ -611,6 +633,38 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         axes[0].set_title("Attitude: navsvc minus the autopilot's estimates")
         axes[-1].set_xlabel(xlabel)
         save(fig, "attitude_vs_reference")
+
+    # smoothed, real-time and the autopilot's estimate side by side, each with its sigma band
+    if len(data.smoothed):
+        truth = _track(data.truth) if len(data.truth) > 1 else None
+        first_ref = next(iter(data.refs), None)
+        base, base_name = (truth, "truth") if truth is not None else (
+            (_track(data.refs[first_ref]), first_ref) if first_ref else (None, None))
+        lines = [(name, against(s, base), color) for name, s, color in
+                 (("real time", data.sol, "tab:blue"), ("smoothed", data.smoothed, "tab:orange"))]
+        if truth is not None:
+            lines += [(name, (r["vs_truth"][0], r["vs_truth"][1], None), ref_colors.get(name, "0.4"))
+                      for name, r in ref_err.items() if "vs_truth" in r]
+        if any(e is not None for _n, e, _c in lines):
+            fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+            for k, (ax, axis) in enumerate(zip(axes, "NED")):
+                shade(ax)
+                for name, e, color in lines:
+                    if e is None:
+                        continue
+                    keep = thin(len(e[0]))
+                    t = e[0][keep] / 1e6
+                    if e[2] is not None:
+                        band = 3 * e[2][keep, k]
+                        ax.fill_between(t, -band, band, color=color, alpha=0.15, lw=0, label=f"{name} +-3 sigma")
+                    ax.plot(t, e[1][keep, k], color=color, lw=0.9, ls="-" if e[2] is not None else "--", label=name)
+                ax.set_ylabel(f"{axis} [m]")
+                ax.grid(True, alpha=0.3)
+            axes[0].legend(loc="upper right", fontsize=8)
+            axes[0].set_title(f"Position error vs {base_name}: smoothed, real time and the autopilot's "
+                              "(GPS outages shaded)")
+            axes[-1].set_xlabel(xlabel)
+            save(fig, "smoothed")
 
     # biases
     if len(data.sol):
@@ -828,11 +882,12 @@ def _jsonable(o):
     return o
 
 
-def report(log: str | Path, output: str | Path) -> dict:
+def report(log: str | Path, output: str | Path, smooth: bool = False) -> dict:
     """Write the figures, ``summary.md``, ``summary.json`` and ``index.html`` of ``log`` into ``output``.
 
     A flight log (``.BIN``, ``.ulg``, ``.tlog``) is replayed first, into
-    ``output/replay.mcap``, with the settings the log itself tells.
+    ``output/replay.mcap``, with the settings the log itself tells (``smooth``: with
+    ``replay --smooth``, for the ``smoothed`` figure).
 
     Returns
     -------
@@ -852,7 +907,7 @@ def report(log: str | Path, output: str | Path) -> dict:
     if Path(log).suffix.lower() in REPLAYED_SUFFIXES:
         from ..replay import replay
         replayed_from = str(log)
-        done = replay(log, output=out / "replay.mcap", quiet=True)
+        done = replay(log, output=out / "replay.mcap", quiet=True, smooth=smooth)
         if not done.get("samples"):
             raise InputError(f"{log}: nothing in it to navigate with (no IMU or GNSS samples)")
         log = done["log"]
@@ -870,7 +925,7 @@ def report(log: str | Path, output: str | Path) -> dict:
 
 def report_command(args) -> int:
     """``navsvc report LOG -o DIR``."""
-    s = report(args.log, args.output)
+    s = report(args.log, args.output, smooth=args.smooth)
     print(f"navsvc report: {args.log}: {s['recovered']}")
     v = s["vs_truth"]
     if v is not None:

@@ -229,3 +229,15 @@ def test_a_flight_log_is_replayed_on_the_fly(tmp_path):
     s = report(DATAFLASH, tmp_path / "rep")
     assert s["replayed_from"] == str(DATAFLASH) and (tmp_path / "rep" / "replay.mcap").exists()
     assert "XKF1-truth" in s["comparison"] and "position_vs_reference.png" in s["figures"]
+
+
+@pytest.mark.skipif(not DATAFLASH.exists(), reason=f"shared data not found at {DATAFLASH}")
+def test_a_flight_log_replayed_with_smooth_gets_the_smoothed_figure(tmp_path):
+    s = report(DATAFLASH, tmp_path / "rep", smooth=True)
+    assert "smoothed.png" in s["figures"] and "smoothed-truth" in s["comparison"]
+    png = tmp_path / "rep" / "smoothed.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_no_smoothed_figure_without_a_smoothed_solution(synthetic, tmp_path):
+    assert "smoothed.png" not in report(synthetic, tmp_path / "rep")["figures"]
