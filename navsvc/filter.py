@@ -1082,6 +1082,8 @@ class Navigator:
         # with P as it was, rejected for 20 s, then reset)
         off = np.asarray(self.ins.vel_n) * ((new_us - meas.latency_us) * 1e-6)
         self.kf.P[np.ix_(self._pos_idx, self._pos_idx)] += np.outer(off, off)
+        if self.recorder is not None:
+            self.recorder.widened(self._pos_idx, np.outer(off, off))
         meas.latency_us = new_us
         self.gps_latency_estimated_s = meas.latency_us * 1e-6
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
@@ -1265,7 +1267,7 @@ class Navigator:
         out = self._gated(y, H, groups, r_time)
         if out[3]["pos"].passed and out[3]["hgt"].passed:
             if self.recorder is not None:
-                self.recorder.widened(kf.P - saved)
+                self.recorder.widened(self._pos_idx + self._vel_idx, np.diag([pos_var] * 3 + [vel_var] * 3))
             return out
         kf.P[:, :] = saved
         return None
@@ -1296,6 +1298,8 @@ class Navigator:
                 kf.P[i, :] *= k
                 kf.P[:, i] *= k
                 kf.x[i] *= k
+                if self.recorder is not None:
+                    self.recorder.rescaled(i, k)
 
     def _forget_receiver_error(self) -> None:
         """The receiver's slow error back at its prior: a ramp glitch the gate let in snapped back."""
@@ -1305,6 +1309,8 @@ class Navigator:
         kf.P[:, gps] = 0.0
         for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
             kf.P[i, i] = s * s
+        if self.recorder is not None:
+            self.recorder.reinitialised(gps, kf.P[gps, gps])
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
                    reason: str, suspect: bool = True) -> FixReport:

@@ -27,12 +27,16 @@ epoch after it has no transition from the one before (``link`` false), and the b
 starts anew there, taking the filter's estimate at the end of each segment as it is. A fix the
 filter rejected was never fused: the smoother sees only what the filter used, so it stays out.
 
-Other changes of P. Where the filter widens P before the first fix after an outage (the drift
-its model did not foresee), that is process noise of the epoch's prediction, and goes into the
-recorded prior (:meth:`Recorder.widened`). Where it widens P after an update (a new GPS
-latency) or re-initialises or bounds the receiver-error states before one, the smoother takes
-the state as the filter left it at the epoch as the epoch's estimate: exact for the first,
-an approximation for the others (their chain to the epoch before is kept).
+Other changes of P. What the filter does to its prior before a fix is part of the epoch's
+transition ``x(-) <- A x(-)``, ``P(-) <- A P(-) A^T + N``, ``Phi <- A Phi``: the widening
+before the first fix after an outage (the drift its model did not foresee: ``N``), the
+receiver-error states bounded by an RTK fix (``A`` scales them) or re-initialised after a ramp
+glitch (``A`` drops them, ``N`` is their prior); the recorder applies each to the recorded
+prior (an approximation only where constraint updates came first at the same epoch). The
+widening after an update where a new GPS latency is taken (the offset along the track it
+leaves) is taken as noise of the same epoch's prediction too (the update came first: an
+approximation), so that no posterior is wider than its prior and the smoothed covariance
+never exceeds the filter's.
 
 Memory: a checkpoint is one epoch's x, P, Phi and prior (three n x n blocks for n error states,
 about 11 KB at n = 21) and its INS state. The recorder fills chunks of ``chunk_epochs`` and hands
@@ -124,7 +128,8 @@ class Recorder:
     """Records a filter's covariance epochs for :func:`backward`.
 
     The filter calls, in this order within an epoch: :meth:`predicted` after its covariance
-    step; :meth:`widened` where it adds process noise before a fix; :meth:`fed_back` with what
+    step; :meth:`widened`, :meth:`rescaled`, :meth:`reinitialised` where it changes its prior
+    before a fix (the epoch's transition then includes the change); :meth:`fed_back` with what
     it resets into the INS; :meth:`split` when it resets the INS to a fix; :meth:`settled` after
     every change of its state, with the state as it now is.
     A :meth:`settled` at a new time without a :meth:`predicted` before it (an alignment, a time
@@ -169,11 +174,33 @@ class Recorder:
         if self._open:
             self._chunk.fb[self._chunk.count, :len(dx)] += dx
 
-    def widened(self, noise: np.ndarray) -> None:
-        """The filter added ``noise`` to P before the epoch's fix (an outage's unmodelled drift):
-        process noise of the epoch's prediction, so the prior the update had includes it."""
+    def widened(self, idx, noise: np.ndarray) -> None:
+        """The filter added ``noise`` to the block ``idx`` of P at the epoch (an outage's
+        unmodelled drift, a new GPS latency's offset along the track): process noise of the
+        epoch's prediction."""
         if self._open:
-            self._chunk.P_prior[self._chunk.count] += noise
+            self._chunk.P_prior[self._chunk.count][np.ix_(idx, idx)] += noise
+
+    def rescaled(self, i: int, k: float) -> None:
+        """The filter scaled state ``i`` by ``k`` before the epoch's fix (x_i and P's row and column):
+        part of the epoch's transition."""
+        if self._open:
+            c, r = self._chunk, self._chunk.count
+            c.phi[r, i] *= k
+            c.x_prior[r, i] *= k
+            c.P_prior[r, i, :] *= k
+            c.P_prior[r, :, i] *= k
+
+    def reinitialised(self, idx, variances: np.ndarray) -> None:
+        """The filter set states ``idx`` back to zero with ``variances`` and no correlation before
+        the epoch's fix: their transition from the epoch before is dropped, their prior is that."""
+        if self._open:
+            c, r = self._chunk, self._chunk.count
+            c.phi[r, idx, :] = 0.0
+            c.x_prior[r, idx] = 0.0
+            c.P_prior[r, idx, :] = 0.0
+            c.P_prior[r, :, idx] = 0.0
+            c.P_prior[r, idx, idx] = variances
 
     def split(self) -> None:
         """The INS was reset: the epoch in progress starts a segment."""

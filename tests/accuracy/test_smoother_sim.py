@@ -89,3 +89,28 @@ def test_a_rejected_glitch_stays_rejected(flight):
     # THEN the smoothed track is not pulled toward the 30 m step, and the run is one segment
     assert _h(sm.pos_ned[_inside(sm.time_us, GLITCH)]).max() < 3.0
     assert nav.resets == 0 and run.segments == 1
+
+
+def test_resets_split_the_interval():
+    # GIVEN the survey with 3 s of IMU samples lost at 60 s: a time jump, after which the filter
+    # resets the INS to GPS (and, its heading taken anew from the course, resets it again)
+    sc = load_scenario("survey", {"trajectory.duration_s": 100.0})
+    nav = Navigator(operator_config(sc))
+    smoother.record(nav, chunk_epochs=300)
+    resets = []
+    for s in sitl.Emitter(sc, seed=1).samples():
+        if isinstance(s, ImuSample):
+            if not 60 * S <= s.time_us < 63 * S:
+                nav.add_imu(s)
+        elif isinstance(s, GnssFix) and nav.add_gnss(s).outcome == FixOutcome.RESET:
+            resets.append(nav.ins.time_us)
+    # WHEN smoothed
+    run = smoother.smooth(nav)
+    # THEN a segment starts at the alignment and at every reset, and no other
+    assert len(resets) == nav.resets >= 1
+    starts = run.time_us[run.start].tolist()
+    assert starts[1:] == resets and run.segments == len(resets) + 1
+    # AND each segment ends on the filter's own estimate: nothing after a reset reached back
+    ends = np.flatnonzero(run.start)[1:] - 1
+    np.testing.assert_allclose(run.pos_sigma[ends], run.filter_pos_sigma[ends], rtol=1e-12)
+    assert np.all(run.pos_sigma[ends + 2] < run.filter_pos_sigma[ends + 2])  # (and within, the smoother's own)

@@ -126,7 +126,7 @@ def test_noise_added_before_an_update_is_process_noise_of_that_prediction():
         rec.predicted(k, F, kf.x, kf.P)
         if k == 35:
             kf.P = kf.P + W
-            rec.widened(W)
+            rec.widened([0, 1, 3], W[np.ix_([0, 1, 3], [0, 1, 3])])
         for z in zk:
             update(kf, z, H, R)
         rec.settled(k, np.zeros(N), kf.x, kf.P, 0)
@@ -138,6 +138,49 @@ def test_noise_added_before_an_update_is_process_noise_of_that_prediction():
     Qs = [Q] * EPOCHS
     Qs[34] = Q + W
     ref_x, ref_P, _, _ = rts_smoother(np.array(xf), np.array(Pf), [F] * EPOCHS, Qs)
+    xs, Ps, _ = smoothed(store)
+    np.testing.assert_allclose(xs, ref_x, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(Ps, ref_P, rtol=1e-9, atol=1e-11)
+
+
+def test_states_rescaled_or_reinitialised_before_an_update_are_that_epoch_s_transition():
+    # GIVEN a run whose filter scales state 2 by 0.5 at epoch 40 and re-initialises states 4, 5
+    # at epoch 45 (the receiver-error states bounded by an RTK fix, forgotten after a glitch)
+    F, Q, H, R, _truth, zs = linear_system(8)
+    store = MemoryCheckpoints()
+    rec = Recorder(N, store, nominal_size=N, chunk_epochs=9)
+    kf = ErrorStateKalman(np.zeros(N), np.eye(N))
+    var = np.array([1.5, 0.7])
+    xf, Pf = [], []
+    for k, zk in enumerate(zs):
+        kf.predict(F, Q)
+        rec.predicted(k, F, kf.x, kf.P)
+        if k == 40:
+            kf.P[2, :] *= 0.5
+            kf.P[:, 2] *= 0.5
+            kf.x[2] *= 0.5
+            rec.rescaled(2, 0.5)
+        if k == 45:
+            kf.x[[4, 5]] = 0.0
+            kf.P[[4, 5], :] = 0.0
+            kf.P[:, [4, 5]] = 0.0
+            kf.P[[4, 5], [4, 5]] = var
+            rec.reinitialised([4, 5], var)
+        for z in zk:
+            update(kf, z, H, R)
+        rec.settled(k, np.zeros(N), kf.x, kf.P, 0)
+        xf.append(kf.x.copy())
+        Pf.append(kf.P.copy())
+    rec.finish()
+    # THEN the smoother is filterpy's with A F and A Q A^T + N in those epochs' predictions
+    Fs, Qs = [F] * EPOCHS, [Q] * EPOCHS
+    scale = np.eye(N)
+    scale[2, 2] = 0.5
+    drop = np.eye(N)
+    drop[[4, 5], [4, 5]] = 0.0
+    Fs[39], Qs[39] = scale @ F, scale @ Q @ scale.T
+    Fs[44], Qs[44] = drop @ F, drop @ Q @ drop.T + np.diag([0, 0, 0, 0, *var])
+    ref_x, ref_P, _, _ = rts_smoother(np.array(xf), np.array(Pf), Fs, Qs)
     xs, Ps, _ = smoothed(store)
     np.testing.assert_allclose(xs, ref_x, rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(Ps, ref_P, rtol=1e-9, atol=1e-11)
