@@ -75,7 +75,7 @@ def test_ardupilot_log_streamed_as_bench_real_does(monkeypatch):
     run = real.stream(ds, windows_us)
     got = scores(ds, run, windows_us, made[0].run())
     # THEN through the outage the smoothed solution is at least four times better (measured:
-    # 0.065 m against 1.65 m), and both are scored on the same epochs bench real scores
+    # 0.065 m against 1.65 m), and where aided within centimetres (0.027 m)
     assert got["outage_rms_m"] > 0.5
     assert got["smoothed_outage_rms_m"] < 0.25 * got["outage_rms_m"]
     assert 0.0 < got["smoothed_h_rms_aided_m"] < 0.1
