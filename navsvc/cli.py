@@ -97,6 +97,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--realtime", action="store_true", help="pace the replay in real time")
     rep.add_argument("--out", action="append", default=[], help="re-emit the solution over MAVLink")
     rep.add_argument("--gps-outage", action="append", default=[], metavar="START:END", help="drop GPS between these seconds of the log")
+    rep.add_argument("--smooth", action="store_true",
+                     help="smooth the whole run after it (RTS): /navsvc/smoothed in the log, smoothed-* comparison rows")
     rep.add_argument("--quiet", action="store_true")
 
     conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog, or a PX4 .ulg, to MCAP without running the filter")
@@ -108,6 +110,7 @@ def _parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="figures and a summary of a log")
     rp.add_argument("log")
     rp.add_argument("-o", "--output", required=True, help="output folder")
+    rp.add_argument("--smooth", action="store_true", help="a flight log is replayed with --smooth: the smoothed figure")
 
     bt = sub.add_parser("batch", help="replay many logs, or fly a scenario's seeds, as Ray tasks; one table")
     bt.add_argument("logs", nargs="*", metavar="LOG_OR_DIR", help="logs, or folders searched for the types replay reads")
@@ -119,6 +122,7 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override one configuration field")
     bt.add_argument("--gps-outage", action="append", default=[], metavar="START:END",
                     help="drop GPS between these seconds of each log")
+    bt.add_argument("--smooth", action="store_true", help="replay each log with --smooth (smoothed_vs_* columns)")
     bt.add_argument("--workers", type=int, help="tasks at once (default: every CPU of the local Ray or the cluster)")
     bt.add_argument("--address", help="Ray cluster to run on (auto or HEAD:6379 on a cluster node, ray://HEAD:10001 "
                     "from outside; default: a local Ray)")
@@ -135,7 +139,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("which", choices=tuple(BENCHMARKS), metavar="BENCHMARK", help=", ".join(BENCHMARKS))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
-    b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
+    b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24); smooth: of the "
+                                                              "400 Hz flight (default 1)")
     b.add_argument("--seeds", type=int, default=None,
                    help="paper, scenarios: seeds per row (default 20 and 5; --quick 2)")
     b.add_argument("--repeats", type=int, default=None, help="live: latency runs with the log (default 5; --quick 2)")

@@ -463,6 +463,7 @@ class Navigator:
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
         self._year: float | None = None
+        self.recorder = None  # a smoother's checkpoints of the run (navsvc.smoother.Recorder); None: none kept
 
     def set_vehicle(self, kind: str | None) -> None:
         """The kind of vehicle a source says it is (one of VEHICLES but auto, or None: unknown);
@@ -743,6 +744,7 @@ class Navigator:
         if self._propagate is not None:
             if not self._propagate(ins.s, self.kf.x, self.kf.P):
                 return
+            phi = None
         else:
             force_n, dt = ins.take_force()
             if dt <= 0.0:
@@ -752,6 +754,8 @@ class Navigator:
                              np.array(force_b), np.array(rate_b), ins.sphere)
             phi, qd = self.model.transition(point, dt)
             self.kf.predict(phi, qd)
+        if self.recorder is not None:
+            self.recorder.predicted(ins.time_us, self.model.last_phi() if phi is None else phi, self.kf.x, self.kf.P)
         fused = motion is not None and self._constrain(*motion)
         if self._mag_on and self._fuse_mag():
             fused = True
@@ -785,6 +789,8 @@ class Navigator:
             gb = (gb[0] + cl[12], gb[1] + cl[13], gb[2] + cl[14])
             ab = (ab[0] + cl[9], ab[1] + cl[10], ab[2] + cl[11])
         self._bias_out = (gb, ab)
+        if self.recorder is not None:
+            self.recorder.settled(self.ins.time_us, self.ins.s, self.kf.x, self.kf.P, self.mode)
 
     def _gap(self, t: int, dt: int) -> None:
         """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
@@ -1102,6 +1108,8 @@ class Navigator:
         # with P as it was, rejected for 20 s, then reset)
         off = np.asarray(self.ins.vel_n) * ((new_us - meas.latency_us) * 1e-6)
         self.kf.P[np.ix_(self._pos_idx, self._pos_idx)] += np.outer(off, off)
+        if self.recorder is not None:
+            self.recorder.widened(self._pos_idx, np.outer(off, off))
         meas.latency_us = new_us
         self.gps_latency_estimated_s = meas.latency_us * 1e-6
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
@@ -1315,6 +1323,8 @@ class Navigator:
             kf.P[i, i] += vel_var
         out = self._gated(y, H, groups, r_time)
         if out[3]["pos"].passed and out[3]["hgt"].passed:
+            if self.recorder is not None:
+                self.recorder.widened(self._pos_idx + self._vel_idx, np.diag([pos_var] * 3 + [vel_var] * 3))
             return out
         kf.P[:, :] = saved
         return None
@@ -1345,6 +1355,8 @@ class Navigator:
                 kf.P[i, :] *= k
                 kf.P[:, i] *= k
                 kf.x[i] *= k
+                if self.recorder is not None:
+                    self.recorder.rescaled(i, k)
 
     def _forget_receiver_error(self) -> None:
         """The receiver's slow error back at its prior: a ramp glitch the gate let in snapped back."""
@@ -1354,6 +1366,8 @@ class Navigator:
         kf.P[:, gps] = 0.0
         for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
             kf.P[i, i] = s * s
+        if self.recorder is not None:
+            self.recorder.reinitialised(gps, kf.P[gps, gps])
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
                    reason: str, suspect: bool = True) -> FixReport:
@@ -1378,6 +1392,8 @@ class Navigator:
         as unsure as the horizontal one was wrong followed the climb's late fixes (12 % of them
         rejected, against 2 % kept as it was)."""
         self._doubt_attitude()
+        if self.recorder is not None:
+            self.recorder.split()
         has_vd = self._gnss_fix.uses_vel_d(f)
         vel_rows = (3 if has_vd else 2) if vel_too else 0
         vd, kf, i_vd = None, self.kf, self._vel_idx[2]
@@ -1460,6 +1476,8 @@ class Navigator:
         ka = kf.x[m.sa_idx] if m.sa_idx else _ZERO3
         kg = kf.x[m.sg_idx] if m.sg_idx else _ZERO3
         dlat, dlon, dalt = correct(self.ins.s, full, ka, kg)
+        if self.recorder is not None:
+            self.recorder.fed_back(kf.x[:len(m.ins_idx)])
         kf.x[:len(m.ins_idx)] = 0.0  # the INS states come first
         self._history.shift(dlat, dlon, dalt, full.item(3), full.item(4), full.item(5))
 

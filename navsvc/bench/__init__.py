@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth``. Each prints a table and can write JSON."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ BENCHMARKS = {
     "soak": "a long survey at full speed: memory and NEES drift (--hours, default 24)",
     "live": "navsvc run on loopback UDP: RAW_IMU -> LOCAL_POSITION_NED latency against a bare echo, "
             "--repeats times (default 5), the worst repeat and where its stalls fell",
+    "smooth": "replay and replay --smooth of a 400 Hz survey: peak memory and time (--hours, default 1)",
 }
 
 
@@ -60,6 +61,8 @@ def bench_command(args) -> int:
         from .soak import run
     elif args.which == "live":
         from .live import run
+    elif args.which == "smooth":
+        from .smooth import run
     else:
         from .speed import run
     return run(args)
