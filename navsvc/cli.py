@@ -90,6 +90,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--realtime", action="store_true", help="pace the replay in real time")
     rep.add_argument("--out", action="append", default=[], help="re-emit the solution over MAVLink")
     rep.add_argument("--gps-outage", action="append", default=[], metavar="START:END", help="drop GPS between these seconds of the log")
+    rep.add_argument("--gps-spoof", action="append", default=[], metavar="KIND:START:END:SIZE[:DIR_DEG]",
+                     help="attack the fixes: jam, drag, drag-pos, accel, accel-pos, step, time, meacon (docs/31.md)")
     rep.add_argument("--quiet", action="store_true")
 
     conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog, or a PX4 .ulg, to MCAP without running the filter")
@@ -120,8 +122,8 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live, spoof")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live", "spoof"))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")

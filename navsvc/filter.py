@@ -68,6 +68,7 @@ from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate
 from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
 from .lanes import LaneConfig
+from .spoofing import SpoofConfig
 from .latency import LatencyEstimator
 from .odometry import OdometerScale
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
@@ -291,6 +292,7 @@ class FilterConfig:
     constraints: ConstraintConfig = section(ConstraintConfig)
     mag: MagConfig = section(MagConfig)
     lanes: LaneConfig = section(LaneConfig)
+    spoof: SpoofConfig = section(SpoofConfig)
     paper: PaperConfig = section(PaperConfig)
 
     @classmethod
@@ -364,7 +366,7 @@ class Navigator:
         # (the paper's), whose resets are the designed answer to its unmodelled heading and say
         # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
         self._att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
-        self.gnss = GnssControl(cfg.gate)
+        self.gnss = GnssControl(cfg.gate, cfg.spoof)
         self._q_scale = ProcessNoiseScale(cfg.gate.q_adapt_window, cfg.gate.q_scale_max) \
             if cfg.gate.q_scale_max > 1.0 and hasattr(self.model, "scale_imu_noise") else None
         c = cfg.constraints
@@ -625,13 +627,13 @@ class Navigator:
     def status(self) -> FilterStatus:
         t = self._last_imu_us or 0
         return FilterStatus(
-            time_us=t, mode=self.mode, aligned=self.ins is not None, gps_glitch=self.gnss.reject_since_us is not None,
+            time_us=t, mode=self.mode, aligned=self.ins is not None, gps_glitch=self.gnss.reject_since_us is not None or self.gnss.spoofed(),
             time_since_fix_us=None if self._last_fused_us is None else max(0, t - self._last_fused_us),
             pos_test_ratio=self._ratios["pos"], vel_test_ratio=self._ratios["vel"], hgt_test_ratio=self._ratios["hgt"],
             pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
             vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
             fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets,
-            ins_suspect=self.gnss.suspect(t), mag_test_ratio=self._mag_ratio)
+            ins_suspect=self.gnss.suspect(t), mag_test_ratio=self._mag_ratio, gps_spoofed=self.gnss.spoofed())
 
     def drain_events(self) -> list[NavEvent]:
         """Mode changes since the last call."""
@@ -911,6 +913,18 @@ class Navigator:
             return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False)
         groups = meas.groups(f, sig_h, sig_v, sig_vel)
         fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
+        spoof = ctl.spoof_check(f.time_us, self._local(f.lat_rad, f.lon_rad, f.alt_m), f, nu_l, hph_l, groups,
+                                self._events)
+        if spoof is not None and spoof.refuse:
+            undo = ctl.undo_since(spoof.onset_us, ins.time_us) if spoof.started and not self._cascade else None
+            if undo is not None:  # what the suspect fixes did to the INS is taken back
+                d = correct(ins.s, undo, _ZERO3, _ZERO3)
+                self._history.shift(*d, *undo[3:6].tolist())
+                self._refresh_outputs()
+            self.fixes_rejected += 1
+            if self.mode == NavMode.AIDED:
+                self._enter_prediction(ins.time_us, None, "GPS refused")
+            return self._report(f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})")
         pos_ok = tests["pos"].passed and tests["hgt"].passed
         gps_cfg = self.config.gps
         if not pos_ok and ctl.receiver_error_stale(kf, self.model.gps_idx, H, fm.nu, gps_cfg.pos_gm_h_m,
@@ -988,6 +1002,8 @@ class Navigator:
                 and not tests[vel_name].downweighted:
             self._odometer.learn(st[0], math.hypot(*f.vel_ne))
         if not self._cascade:
+            if verdict is Verdict.FUSED and ctl.spoof is not None:
+                ctl.fed_back(f.time_us, ins.time_us, self.model.to_full @ kf.x)
             self._feedback()
         self._refresh_outputs()
         rep = FixReport(f.time_us, outcome, reason, tests["pos"].test_ratio, self._ratios["vel"],

@@ -14,7 +14,10 @@ navigator's. Here the decisions, each readable on its own:
 * **reset after a time jump**: the first fix after one is not gated, it resets;
 * **forget a stale receiver error**: a fix that would pass with the receiver's slow error
   back at its prior re-initialises those states;
-* **suspect the IMU** when resets forced by rejected fixes come too often.
+* **suspect the IMU** when resets forced by rejected fixes come too often;
+* **refuse a spoofed GNSS** (``filter.spoof``, :mod:`navsvc.spoofing`): once its tests
+  suspect the fixes, none is fused, the INS carries on, and no reset takes it to them, until
+  they agree with the INS again.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import math
 import numpy as np
 
 from .kalman import Gate, GroupTest
+from .spoofing import SpoofDetector, SpoofVerdict
 from .types import EventKind, NavEvent
 
 # this many resets forced by rejected fixes within this window: the INS, not the GPS, is suspect
@@ -42,8 +46,12 @@ class Verdict(enum.Enum):
 class GnssControl:
     """The decisions on GNSS fixes and their state (gates, timers, recent resets)."""
 
-    def __init__(self, gate_cfg):
+    def __init__(self, gate_cfg, spoof_cfg=None):
         g = self.cfg = gate_cfg
+        self.spoof = SpoofDetector(spoof_cfg) if spoof_cfg is not None and spoof_cfg.enabled else None
+        # (fix time, INS time, the error estimate fed back into the INS) of the fixes fused lately, to
+        # undo those a detection finds spoofed
+        self._fed: collections.deque = collections.deque()
         self.gates = {"pos": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                       "hgt": Gate(1, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
                       "vel2": Gate(2, g.gate_prob, g.downweight_prob, g.adapt_window, g.r_scale_max),
@@ -148,11 +156,15 @@ class GnssControl:
         return (nu_l[2] - self._reject_nu[2]) / ((t_us - t0) * 1e-6)
 
     def forget(self) -> None:
-        """The INS was reset to GPS: no rejection runs on."""
+        """The INS was reset to GPS: no rejection runs on, and the spoofing tests wait for it to converge."""
         self.reject_since_us = self.vel_reject_since_us = None
+        if self.spoof is not None:
+            self.spoof.disarm()
 
     def jumped(self, dt_us: int) -> None:
         self.jump_us = dt_us
+        if self.spoof is not None:
+            self.spoof.disarm()
 
     def take_jump(self) -> float | None:
         """Seconds of a time jump the next fix must reset after (once), else None."""
@@ -160,6 +172,60 @@ class GnssControl:
             return None
         gap_s, self.jump_us = self.jump_us * 1e-6, None
         return gap_s
+
+    # ------------------------------------------------------------------ spoofing
+
+    def spoof_check(self, t_us: int, ne, f, nu_l: list, hph_l: list, groups, events: list) -> SpoofVerdict | None:
+        """The spoofing tests' verdict on fix ``f`` (local position ``ne``, its innovations and
+        groups as gated), None with the tests off; a suspicion's start and end, and a receiver
+        newly degraded, go to ``events`` (each becomes a STATUSTEXT)."""
+        if self.spoof is None:
+            return None
+        by = {g.name: g for g in groups}
+        vel = by.get("vel3") or by.get("vel2")
+        pos = by["pos"]
+        h_acc = f.h_acc_m if f.h_acc_m else math.sqrt(pos.r_var)
+        v = self.spoof.fix(t_us, ne[0], ne[1], f.vel_ne, h_acc, f.satellites, nu_l, hph_l,
+                           pos.r_var, vel.r_var if vel else None, vel.hi - vel.lo if vel else 0)
+        if v.started:
+            # no reset may take the INS to the refused fixes
+            self.reject_since_us = self.vel_reject_since_us = None
+            events.append(NavEvent(t_us, EventKind.SPOOFING, f"GPS spoofing suspected ({v.why}): GPS refused"))
+        elif v.ended:
+            events.append(NavEvent(t_us, EventKind.SPOOFING_END, "GPS agrees with the INS again: spoofing ended"))
+        if v.jam_started:
+            events.append(NavEvent(t_us, EventKind.JAMMING, "GPS jamming suspected: accuracy grown, satellites lost"))
+        return v
+
+    def fed_back(self, fix_us: int, ins_us: int, correction) -> None:
+        """A fused fix's correction (15 floats: position, velocity, attitude, accelerometer and gyro
+        bias errors, as fed back into the INS), kept for a minute (or ``spoof.rate_window_s``)."""
+        if self.spoof is None:
+            return
+        fed = self._fed
+        fed.append((fix_us, ins_us, np.array(correction[:15], dtype=float)))
+        keep = int(max(self.spoof.cfg.rate_window_s, 60.0) * 1e6)
+        while fed and fix_us - fed[0][0] > keep:
+            fed.popleft()
+
+    def undo_since(self, onset_us: int, now_us: int) -> np.ndarray | None:
+        """The correction that takes back what the fixes fused after ``onset_us`` did to the INS (15
+        floats to feed back, as :meth:`fed_back` took them), None if there are none: each fix's
+        position, attitude and bias correction, and its velocity correction with the position it
+        has moved since (to first order: no rotation, no bias integrated)."""
+        out = np.zeros(15)
+        n = 0
+        for fix_us, ins_us, d in self._fed:
+            if fix_us <= onset_us:
+                continue
+            out -= d
+            out[0:3] -= d[3:6] * ((now_us - ins_us) * 1e-6)
+            n += 1
+        self._fed.clear()
+        return out if n else None
+
+    def spoofed(self) -> bool:
+        return self.spoof is not None and self.spoof.suspect
 
     # ------------------------------------------------------------------ the IMU suspect
 

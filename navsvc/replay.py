@@ -10,12 +10,14 @@ byte for byte: the pipeline reads no clock.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 from pathlib import Path
 
 from .config import apply_overrides, format_override, from_flat, to_dict
 from .errors import ConfigError, UsageError
+from .gnss_attacks import parse_attack
 from .io.mcaplog import McapLogger, run_metadata
 from .io.mcapread import LogReader
 from .types import TruthSample
@@ -109,7 +111,7 @@ def open_imported(p: Path):
 
 
 def replay(path: str | Path, *, output: str | Path | None = None, config_file: str | None = None,
-           overrides=(), gps_outages=(), realtime: bool = False, outs=(), quiet: bool = False,
+           overrides=(), gps_outages=(), gps_spoofs=(), realtime: bool = False, outs=(), quiet: bool = False,
            out_links=None) -> dict:
     """Replay ``path``; returns the summary (also written to the output log)."""
     p = Path(path)
@@ -132,6 +134,7 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     base = apply_overrides(base or {}, told)
     config = load_config(config_file, overrides, base=base)
     outages = [parse_outage(o) if isinstance(o, str) else tuple(o) for o in gps_outages]
+    attacks = [parse_attack(a) if isinstance(a, str) else a for a in gps_spoofs]
     if output is None:
         output = Path("logs") / f"{p.stem}-replay.mcap"
     links = list(out_links) if out_links is not None else [open_link(o) for o in outs]
@@ -141,10 +144,11 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
             lk.send(frame)
 
     meta = run_metadata(to_dict(config), source=str(p), replay_of=p.name, overrides=list(overrides) or None,
-                        gps_outages=[list(o) for o in outages] or None)
+                        gps_outages=[list(o) for o in outages] or None,
+                        gps_attacks=[dataclasses.asdict(a) for a in attacks] or None)
     pacer = Pacer() if realtime else None
     with McapLogger.from_config(output, config.log, meta) as logger:
-        pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages)
+        pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages, gps_attacks=attacks)
         pipe.track = []
         truth: list = []
         reader = None
@@ -260,7 +264,7 @@ _BATCH = 1024
 
 def replay_command(args) -> int:
     summary = replay(args.log, output=args.output, config_file=args.config, overrides=args.set,
-                     gps_outages=args.gps_outage, realtime=args.realtime, outs=args.out, quiet=args.quiet)
+                     gps_outages=args.gps_outage, gps_spoofs=args.gps_spoof, realtime=args.realtime, outs=args.out, quiet=args.quiet)
     print(format_summary(summary))
     if summary["messages_in"] == 0 and summary["samples"] == 0:
         # nothing in it to replay: the summary's note says what, and the run failed

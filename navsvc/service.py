@@ -30,6 +30,7 @@ from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
+from .gnss_attacks import FixAttacker
 from .lanes import LaneChooser
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
 from .io.mcaplog import LogConfig, McapLogger, run_metadata
@@ -136,10 +137,12 @@ class Pipeline:
     """
 
     def __init__(self, config: ServiceConfig, logger: McapLogger | None = None, send=None,
-                 gps_outages_s: Iterable[tuple[float, float]] = ()):
+                 gps_outages_s: Iterable[tuple[float, float]] = (), gps_attacks=()):
         self.config = config
         # what-if outages: GNSS fixes in these windows (seconds from the first sample) never reach the filter
         self._outages_us = [(int(a * 1e6), int(b * 1e6)) for a, b in gps_outages_s]
+        # what-if attacks (navsvc.gnss_attacks.Attack, seconds from the first sample) on the fixes
+        self._attacker = FixAttacker(gps_attacks, config.filter.earth_radius_m) if gps_attacks else None
         self.year: float | None = None  # the date, where a clock tells it (the magnetic model's)
         self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
@@ -556,9 +559,15 @@ class Pipeline:
             self.text("no data", _WARNING, f"no data from the vehicle for {silent_us // 1_000_000} s", t)
 
     def _on_gnss(self, f: GnssFix) -> None:
-        if self._outages_us and self._in_outage(f.time_us):
+        got = f
+        if self._attacker is not None:
+            got = self._attacker.apply(f, (f.time_us - (self.first_us or f.time_us)) * 1e-6)
+        if got is None:
+            rep = FixReport(f.time_us, FixOutcome.SKIPPED, "injected jamming", 0.0, 0.0, 1.0, (), ())
+        elif self._outages_us and self._in_outage(f.time_us):
             rep = FixReport(f.time_us, FixOutcome.SKIPPED, "injected outage", 0.0, 0.0, 1.0, (), ())
         else:
+            f = got
             rep = self.nav.add_gnss(f)
             self._lanes_fix(f, rep)
         self.counts[f"fix_{rep.outcome.name.lower()}"] += 1

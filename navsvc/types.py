@@ -148,6 +148,9 @@ class EventKind(enum.Enum):
     RESET = "reset to gps"
     INS_SUSPECT = "ins suspect"  # resets so frequent that the IMU data, not the GPS, look wrong
     IMU_SWITCH = "imu switch"  # another IMU instance's lane leads
+    SPOOFING = "gps spoofing"  # the spoofing tests suspect the fixes: GPS refused (navsvc.spoofing)
+    SPOOFING_END = "gps spoofing ended"  # the refused fixes agree with the INS again
+    JAMMING = "gps jamming"  # the fixes' accuracy grown and satellites lost
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,6 +183,7 @@ class FilterStatus:
     resets: int
     ins_suspect: bool = False  # resets so frequent lately that the IMU data look wrong
     mag_test_ratio: float = 0.0  # of the last magnetometer heading
+    gps_spoofed: bool = False  # the spoofing tests suspect the fixes: none is fused
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navsvc import earth
+from navsvc import earth, gnss_attacks
 from navsvc.config import param
 
 from . import realistic
@@ -103,6 +103,8 @@ class GnssConfig:
     glitches: tuple = param((), doc="[[gnss.glitches]] start_s, duration_s, kind, offset_n_m")
     fix_drops: tuple = param((), doc="[[gnss.fix_drops]] start_s, end_s, fix_type")
     degradations: tuple = param((), doc="[[gnss.degradations]] start_s, end_s, noise_scale, satellites")
+    attacks: tuple = param((), doc="[[gnss.attacks]] kind, start_s, end_s, size, direction_deg, seed "
+                                   "(navsvc.gnss_attacks: jamming and spoofing)")
     # realistic errors (sitl.realistic; README "Realistic errors"): all off by default
     multipath_per_h: float = param(0.0, unit="1/h", lo=0.0, hi=360.0, doc="multipath bursts per hour")
     multipath_sigma_m: float = param(3.0, unit="m", lo=0.0, hi=1000.0, doc="burst size (Rayleigh sigma)")
@@ -115,7 +117,8 @@ class GnssConfig:
     latency_untold_s: float = param(0.0, unit="s", lo=0.0, hi=2.0, doc="delivery delay the operator is not told")
 
 
-LIST_ITEMS = {"outages": Window, "glitches": Glitch, "fix_drops": FixDrop, "degradations": Degradation}
+LIST_ITEMS = {"outages": Window, "glitches": Glitch, "fix_drops": FixDrop, "degradations": Degradation,
+              "attacks": gnss_attacks.Attack}
 
 
 @dataclass(frozen=True, slots=True)
@@ -209,6 +212,10 @@ class GnssStream:
         self._outages = outage_windows(cfg, duration_s)
         self.real = realistic.GnssErrorsModel(cfg, key)
         self._next = 0
+        for i, a in enumerate(cfg.attacks):
+            gnss_attacks.check(a, f"gnss.attacks[{i}]")
+        span = max([a.size for a in cfg.attacks if a.kind in ("time", "meacon")] + [0.0])
+        self._history = gnss_attacks.FixHistory(span + 2.0) if cfg.attacks else None
 
     def index_range(self, t0_us: int, t1_us: int | None) -> tuple[int, int]:
         """The fixes valid in ``[t0_us, t1_us)`` of the run's time (``None``: to the end)."""
@@ -266,6 +273,9 @@ class GnssStream:
         lat, lon, alt = (lat + shift[:, 0] / (r_n + alt), lon + shift[:, 1] / ((r_e + alt) * np.cos(lat)),
                          alt - shift[:, 2])
         vel = vel + verr
+        lost = np.zeros(m, dtype=bool)
+        if self._history is not None and m:
+            lat, lon, alt, vel, sats, lost, h_grow = self._attacked(valid, lat, lon, alt, vel, sats, ja)
 
         fix = np.full(m, cfg.fix_type) if not (self.real.on and fix_real is not None) else fix_real
         for d in cfg.fix_drops:
@@ -274,12 +284,14 @@ class GnssStream:
         if cfg.outage_mode == "nofix":
             fix[out] = 1
             sats[out] = 0
-            keep = np.ones(m, dtype=bool)
+            keep = ~lost
         else:
-            keep = ~out
+            keep = ~out & ~lost
 
         h_acc = np.hypot(pw[:, 0], cfg.pos_gm_h_m)
         v_acc = np.hypot(pw[:, 2], cfg.pos_gm_v_m)
+        if self._history is not None and m:  # a degraded receiver says its noise has grown
+            h_acc, v_acc = np.hypot(h_acc, h_grow), np.hypot(v_acc, h_grow)
         if self.real.on:
             h_acc, v_acc = h_acc * acc_factor, v_acc * acc_factor
         valid = valid + self.start_us
@@ -289,6 +301,17 @@ class GnssStream:
                         v_acc_m=v_acc[keep], vel_acc_m_s=vw[keep, 0], hdop=(cfg.hdop * scale)[keep],
                         vdop=(cfg.vdop * scale)[keep], satellites=sats[keep],
                         error_n=err[keep], glitch_n=glitch[keep], extra={k: v[keep] for k, v in extra.items()})
+
+    def _attacked(self, valid: np.ndarray, lat, lon, alt, vel, sats, ja: int):
+        """The fixes valid at ``valid`` (us of the run) as ``gnss.attacks`` make them, from the
+        genuine ones (which the attacks' history keeps): lat, lon, alt, vel, satellites, lost,
+        and the growth of the reported accuracies."""
+        t_s = valid * 1e-6
+        self._history.push(t_s, lat, lon, alt, vel)
+        rows, eff = gnss_attacks.apply(self.cfg.attacks, t_s, np.column_stack([lat, lon, alt, vel]), self._history,
+                                       index=np.arange(ja, ja + len(valid)))
+        sats = np.where(eff.satellites >= 0, np.minimum(sats, eff.satellites), sats)
+        return rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3:6], sats, eff.lost, eff.noise_m
 
 
 def simulate(cfg: GnssConfig, truth: Truth, duration_s: float, rng: np.random.Generator) -> GnssData:

@@ -15,7 +15,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "navsvc"
 CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", "strapdown", "alignment",
         "measurements", "gnss_control", "constraints", "magnetometer", "lanes", "latency", "truth",
-        "error_models", "kalman", "filter"]
+        "error_models", "kalman", "filter", "spoofing", "gnss_attacks"]
 ABOVE_IO = {"navsvc.analysis", "navsvc.replay", "navsvc.batch", "navsvc.bench", "navsvc.cli", "sitl"}
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",
              "navsvc.io", "navsvc.service", "navsvc.warmup", "threading"} | ABOVE_IO

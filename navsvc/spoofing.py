@@ -1,0 +1,225 @@
+"""GNSS spoofing and jamming detection: tests that a slow attack cannot hide from.
+
+A spoofer that drags the fixes off slowly passes every per-fix chi-square gate: each fix
+disagrees with the INS by a little, the filter follows, and its adaptive R learns to expect
+it. What it cannot hide is that the little is always of the same sign, and that the receiver's
+own position and velocity stop agreeing when only one of them is moved. Two tests, on plain
+floats (no I/O, no filter state: :class:`navsvc.gnss_control.GnssControl` feeds them):
+
+* **innovation CUSUM** (Page's one-sided test) on the normalised innovation squared of the
+  horizontal position and of the velocity, each per degree of freedom, against the *nominal*
+  R (the adaptive scale would learn the attack): ``g = max(0, g + min(nis / dof, cap) - k)``,
+  alarm when ``g > h``. Under no attack nis / dof has mean 1, so ``k`` above 1 makes ``g``
+  drift to 0; an attack whose every fix sits ``sqrt(k)`` sigma or more off climbs at once.
+  ``cap`` keeps one wild fix (which the gate rejects anyway) from raising the alarm alone.
+* **position against velocity**: over a window of ``rate_window_s``, the receiver's
+  displacement minus the integral of its own velocity. A fix moved in position only (a drag,
+  accel or step of the position) opens it; the receiver's noise does not (its slow part
+  cancels over the window).
+
+A detection makes the suspect GNSS refused (the caller stops fusing it). It is taken back
+once its fixes agree with the INS again (each fix's position and velocity within the INS's
+own reach, ``recover_prob``, for ``recover_s``) and with themselves.
+
+Degradation (jamming that does not yet remove the fixes): the reported accuracy grown to
+``jam_acc_factor`` times its median of the last minute with satellites lost. It is told, not
+refused: the filter weights such fixes by their own accuracy already.
+
+Thresholds: chosen for no alarm on any of the clean shared datasets and emitter runs of
+``navsvc bench spoof`` (docs/31.md gives the figures); with nis / dof chi-square under no
+attack, ``k = 4, h = 40`` gives a false alarm per fix below 1e-7 (the sum of 10 or more fixes
+each above 4 sigma^2 per dof).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+from dataclasses import dataclass
+
+from .config import param
+from .kalman import chi2_quantile, quad_inv
+
+# the statistics a detection can name
+CUSUM_POS, CUSUM_VEL, POS_VS_VEL = "position innovations", "velocity innovations", "position against velocity"
+
+
+@dataclass(frozen=True, slots=True)
+class SpoofConfig:
+    """GNSS spoofing detection and what is done on it (``filter.spoof``)."""
+
+    enabled: bool = param(False, doc="detect spoofing and refuse the suspect GNSS (off by default: docs/31.md)")
+    cusum_k: float = param(4.0, lo=1.0, hi=1e4, doc="innovation CUSUM's allowance, NIS per degree of freedom")
+    cusum_h: float = param(40.0, lo=1.0, hi=1e6, doc="innovation CUSUM's alarm threshold")
+    cusum_cap: float = param(25.0, lo=1.0, hi=1e6, doc="largest NIS per degree of freedom one fix adds")
+    rate_window_s: float = param(10.0, unit="s", lo=0.5, hi=600.0,
+                                 doc="window of the position-against-velocity test")
+    rate_floor_m: float = param(2.0, unit="m", lo=0.0, hi=1e4,
+                                doc="least disagreement of the receiver's displacement with its velocity flagged")
+    rate_acc_factor: float = param(2.0, lo=0.0, hi=100.0,
+                                   doc="... plus this many of the fixes' horizontal accuracy")
+    scale_window_s: float = param(120.0, unit="s", lo=1.0, hi=1e5,
+                                  doc="window of the innovations' own consistency scale, which the CUSUM divides by "
+                                      "(at least 1: a filter whose NIS runs high on a dataset is judged against that)")
+    arm_s: float = param(30.0, unit="s", lo=0.0, hi=3600.0,
+                         doc="the innovation tests wait this long after alignment, a reset or a time jump (the INS "
+                             "is judged only once it has converged)")
+    max_gap_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="a longer gap between fixes restarts the tests")
+    recover_s: float = param(5.0, unit="s", lo=0.0, hi=600.0,
+                             doc="how long fixes must agree again before the GNSS is taken back")
+    recover_prob: float = param(0.99, lo=0.5, hi=0.9999999,
+                                doc="chi-square probability within which a refused fix agrees with the INS")
+    jam_acc_factor: float = param(3.0, lo=1.0, hi=1000.0,
+                                  doc="reported accuracy grown this much over its median: degraded (jamming)")
+    jam_sat_drop: int = param(3, lo=1, hi=100, doc="... with this many satellites fewer than their median")
+
+
+@dataclass(frozen=True, slots=True)
+class SpoofVerdict:
+    """What the detector says of one fix: ``refuse`` it (spoofing suspected, detected now or
+    before); ``started``/``ended`` on the fix where a suspicion begins or ends; ``why`` names
+    the test (``onset_us`` when it began to climb); ``jamming`` while the fixes look degraded."""
+
+    refuse: bool
+    started: bool = False
+    ended: bool = False
+    why: str = ""
+    jamming: bool = False
+    jam_started: bool = False
+    onset_us: int | None = None  # on ``started``: when the test began to climb (the fixes after it are suspect)
+
+
+_FINE = SpoofVerdict(False)
+
+
+class SpoofDetector:
+    """The tests over a run of fixes and the suspicion they raise (one GNSS receiver)."""
+
+    def __init__(self, cfg: SpoofConfig):
+        self.cfg = cfg
+        self.g = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0}
+        self._onset = {CUSUM_POS: 0, CUSUM_VEL: 0}  # the last fix at which each CUSUM was 0
+        self.scale = {CUSUM_POS: 1.0, CUSUM_VEL: 1.0}
+        self._scale_n = 0
+        self._armed_us: int | None = None  # the innovation tests run from then (None: from arm_s after the next fix)
+        self.suspect = False
+        self.why = ""
+        self.detections = 0
+        self._since_us: int | None = None  # the first of the fixes agreeing again while suspect
+        self._last_us: int | None = None
+        self._prev_us: int | None = None
+        self._track: collections.deque = collections.deque()  # (t s, north m, east m, vel N, vel E)
+        self._acc: collections.deque = collections.deque()  # (t us, h_acc, satellites)
+        self.jamming = False
+        self._recover_pos = chi2_quantile(cfg.recover_prob, 2)
+        self.peak = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0, POS_VS_VEL: 0.0}  # largest statistic / threshold seen
+
+    def reset(self) -> None:
+        """Forget the tests' past (a gap in the fixes)."""
+        self.g = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0}
+        self._track.clear()
+        self._last_us = None
+
+    def disarm(self) -> None:
+        """The INS was reset or jumped: the innovation tests wait ``arm_s`` from the next fix."""
+        self.reset()
+        self._armed_us = None
+
+    def fix(self, t_us: int, north_m: float, east_m: float, vel_ne, h_acc_m: float, satellites: int | None,
+            nu: list, hph: list, r_pos: float, r_vel: float | None, vel_rows: int) -> SpoofVerdict:
+        """Judge one fix: its local position (m, any fixed origin), velocity (or None), its
+        horizontal 1-sigma, and its innovations ``nu`` against the INS (position N, E, D then
+        velocity) with ``H P H^T`` (nested rows), the nominal R of the position and velocity
+        groups, and the velocity rows (2 or 3; 0 without a velocity)."""
+        cfg = self.cfg
+        if self._last_us is not None and t_us - self._last_us > cfg.max_gap_s * 1e6:
+            self.reset()
+        self._last_us = t_us
+        if self._armed_us is None:
+            self._armed_us = t_us + int(cfg.arm_s * 1e6)
+        jam, jam_new = self._degraded(t_us, h_acc_m, satellites)
+        nis_pos = quad_inv(nu[0:2], [r[0:2] for r in hph[0:2]], r_pos)
+        nis_vel = quad_inv(nu[3:3 + vel_rows], [r[3:3 + vel_rows] for r in hph[3:3 + vel_rows]], r_vel) \
+            if vel_rows else 0.0
+        rate = self._pos_vs_vel(t_us * 1e-6, north_m, east_m, vel_ne, h_acc_m)
+        if self.suspect:
+            agrees = nis_pos <= self._recover_pos and (
+                not vel_rows or nis_vel <= chi2_quantile(cfg.recover_prob, vel_rows)) and rate < 1.0
+            if not agrees:
+                self._since_us = None
+                return SpoofVerdict(True, why=self.why, jamming=jam, jam_started=jam_new)
+            if self._since_us is None:
+                self._since_us = t_us
+            if t_us - self._since_us < cfg.recover_s * 1e6:
+                return SpoofVerdict(True, why=self.why, jamming=jam, jam_started=jam_new)
+            self.suspect = False
+            self.reset()
+            return SpoofVerdict(False, ended=True, why=self.why, jamming=jam, jam_started=jam_new)
+        why = ""
+        armed = t_us >= self._armed_us
+        a = 1.0 / (self._scale_n + 1) if self._scale_n < 20 else min(1.0, self._period_s(t_us) / cfg.scale_window_s)
+        self._scale_n += 1
+        for name, nis, dof in ((CUSUM_POS, nis_pos, 2), (CUSUM_VEL, nis_vel, vel_rows)):
+            if not dof:
+                continue
+            z = min(nis / dof, cfg.cusum_cap)
+            if armed:
+                g = self.g[name] = max(0.0, self.g[name] + min(z / max(self.scale[name], 1.0), cfg.cusum_cap)
+                                       - cfg.cusum_k)
+                self.peak[name] = max(self.peak[name], g / cfg.cusum_h)
+                if g == 0.0:
+                    self._onset[name] = t_us
+                if g > cfg.cusum_h and not why:
+                    why, onset = name, self._onset[name]
+            self.scale[name] += a * (z - self.scale[name])
+        self.peak[POS_VS_VEL] = max(self.peak[POS_VS_VEL], rate)
+        if rate >= 1.0 and not why:
+            why, onset = POS_VS_VEL, t_us - int(cfg.rate_window_s * 1e6)
+        if not why:
+            return SpoofVerdict(False, jamming=jam, jam_started=jam_new) if jam else _FINE
+        self.suspect, self.why, self._since_us = True, why, None
+        self.detections += 1
+        return SpoofVerdict(True, started=True, why=why, jamming=jam, jam_started=jam_new, onset_us=onset)
+
+    def _period_s(self, t_us: int) -> float:
+        last, self._prev_us = self._prev_us, t_us
+        return 0.0 if last is None else (t_us - last) * 1e-6
+
+    def _pos_vs_vel(self, t_s: float, north: float, east: float, vel_ne, h_acc: float) -> float:
+        """The receiver's displacement over the window minus the integral of its velocity, over
+        its threshold (>= 1 flags); 0 until the window is full or without velocities."""
+        tr = self._track
+        if vel_ne is None:
+            tr.clear()
+            return 0.0
+        tr.append((t_s, north, east, vel_ne[0], vel_ne[1], 0.0, 0.0))
+        if len(tr) > 1:
+            a, b = tr[-2], tr[-1]
+            dt = b[0] - a[0]
+            # the integral of the velocity from the window's first fix (trapezoids)
+            tr[-1] = (*b[:5], a[5] + 0.5 * (a[3] + b[3]) * dt, a[6] + 0.5 * (a[4] + b[4]) * dt)
+        while len(tr) > 2 and tr[-1][0] - tr[1][0] >= self.cfg.rate_window_s:
+            tr.popleft()
+        first, last = tr[0], tr[-1]
+        if last[0] - first[0] < self.cfg.rate_window_s:
+            return 0.0
+        dn = (last[1] - first[1]) - (last[5] - first[5])
+        de = (last[2] - first[2]) - (last[6] - first[6])
+        return math.hypot(dn, de) / (self.cfg.rate_floor_m + self.cfg.rate_acc_factor * h_acc)
+
+    def _degraded(self, t_us: int, h_acc: float, satellites: int | None) -> tuple[bool, bool]:
+        """(degraded now, newly): the accuracy grown and satellites lost against the last minute."""
+        acc = self._acc
+        acc.append((t_us, h_acc, satellites))
+        while acc and t_us - acc[0][0] > 60_000_000:
+            acc.popleft()
+        if len(acc) < 20 or satellites is None:
+            self.jamming = False
+            return False, False
+        hs = sorted(a[1] for a in acc)
+        ss = sorted(a[2] for a in acc if a[2] is not None)
+        now = h_acc > self.cfg.jam_acc_factor * hs[len(hs) // 2] and bool(ss) and \
+            satellites <= ss[len(ss) // 2] - self.cfg.jam_sat_drop
+        new = now and not self.jamming
+        self.jamming = now
+        return now, new
