@@ -85,7 +85,7 @@ def parse_attack(text: str, seed: int = 1) -> Attack:
         raise ConfigError(f"{where}: START, END, SIZE and DIRECTION_DEG must be numbers") from None
     if not all(math.isfinite(v) for v in nums):
         raise ConfigError(f"{where}: START, END, SIZE and DIRECTION_DEG must be finite")
-    return check(Attack(parts[0].strip().lower(), nums[0], nums[1], nums[2], nums[3] if len(nums) > 4 else 0.0,
+    return check(Attack(parts[0].strip().lower(), nums[0], nums[1], nums[2], nums[3] if len(nums) > 3 else 0.0,
                         seed), where)
 
 

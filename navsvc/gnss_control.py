@@ -199,7 +199,8 @@ class GnssControl:
 
     def fed_back(self, fix_us: int, ins_us: int, correction) -> None:
         """A fused fix's correction (15 floats: position, velocity, attitude, accelerometer and gyro
-        bias errors, as fed back into the INS), kept for a minute (or ``spoof.rate_window_s``)."""
+        bias errors, as fed back into the INS), kept a minute (or ``spoof.rate_window_s``) to be
+        undone if the fix turns out spoofed."""
         if self.spoof is None:
             return
         fed = self._fed

@@ -143,6 +143,7 @@ class Pipeline:
         self._outages_us = [(int(a * 1e6), int(b * 1e6)) for a, b in gps_outages_s]
         # what-if attacks (navsvc.gnss_attacks.Attack, seconds from the first sample) on the fixes
         self._attacker = FixAttacker(gps_attacks, config.filter.earth_radius_m) if gps_attacks else None
+        self._gps_instance = 0  # of the last fix (the autopilot's GPS instance a spoofing signal names)
         self.year: float | None = None  # the date, where a clock tells it (the magnetic model's)
         self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
@@ -571,6 +572,7 @@ class Pipeline:
             rep = self.nav.add_gnss(f)
             self._lanes_fix(f, rep)
         self.counts[f"fix_{rep.outcome.name.lower()}"] += 1
+        self._gps_instance = f.sensor_id
         self.encoder.satellites = f.satellites or 0
         if self.logger:
             self.logger.gnss(f)
@@ -606,6 +608,10 @@ class Pipeline:
         for ev in self.nav.drain_events():
             if self.logger:
                 self.logger.event(ev)
+            if ev.kind in (EventKind.SPOOFING, EventKind.SPOOFING_END):
+                # every start and end, whatever the STATUSTEXT rate limit below
+                self._emit(self.encoder.spoof_signal(ev.kind == EventKind.SPOOFING, self._gps_instance,
+                                                     *self.decoder.vehicle, ev.time_us))
             last = self._text_last.get(ev.kind.value)
             if last is not None and 0 <= ev.time_us - last < TEXT_PERIOD_US:
                 self.counts["statustext_suppressed"] += 1

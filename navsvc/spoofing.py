@@ -17,6 +17,11 @@ floats (no I/O, no filter state: :class:`navsvc.gnss_control.GnssControl` feeds 
   accel or step of the position) opens it; the receiver's noise does not (its slow part
   cancels over the window).
 
+Neither test judges while the INS cannot be trusted: for ``arm_s`` after alignment, a reset
+or a time jump, and after a fix whose vertical velocity disagrees beyond its gate (a touchdown
+or a crash the IMU missed: the filter then resets the INS, not the GPS). A spoofer that moves
+the vertical velocity as well holds the tests off that way: a limit of these tests (docs/31.md).
+
 A detection makes the suspect GNSS refused (the caller stops fusing it). It is taken back
 once its fixes agree with the INS again (each fix's position and velocity within the INS's
 own reach, ``recover_prob``, for ``recover_s``) and with themselves.
@@ -40,6 +45,10 @@ from dataclasses import dataclass
 from .config import param
 from .kalman import chi2_quantile, quad_inv
 
+# a fix's vertical velocity innovation beyond this chi-square probability is a shock the IMU missed
+SHOCK_PROB = 0.9999
+# residuals of the position-against-velocity test that set its scale before it judges
+RATE_LEARN = 50
 # the statistics a detection can name
 CUSUM_POS, CUSUM_VEL, POS_VS_VEL = "position innovations", "velocity innovations", "position against velocity"
 
@@ -54,10 +63,10 @@ class SpoofConfig:
     cusum_cap: float = param(25.0, lo=1.0, hi=1e6, doc="largest NIS per degree of freedom one fix adds")
     rate_window_s: float = param(10.0, unit="s", lo=0.5, hi=600.0,
                                  doc="window of the position-against-velocity test")
-    rate_floor_m: float = param(2.0, unit="m", lo=0.0, hi=1e4,
+    rate_floor_m: float = param(0.5, unit="m", lo=0.0, hi=1e4,
                                 doc="least disagreement of the receiver's displacement with its velocity flagged")
-    rate_acc_factor: float = param(2.0, lo=0.0, hi=100.0,
-                                   doc="... plus this many of the fixes' horizontal accuracy")
+    rate_median_factor: float = param(4.0, lo=0.0, hi=100.0,
+                                      doc="... plus this many of that disagreement's own median (over scale_window_s)")
     scale_window_s: float = param(120.0, unit="s", lo=1.0, hi=1e5,
                                   doc="window of the innovations' own consistency scale, which the CUSUM divides by "
                                       "(at least 1: a filter whose NIS runs high on a dataset is judged against that)")
@@ -112,6 +121,10 @@ class SpoofDetector:
         self._acc: collections.deque = collections.deque()  # (t us, h_acc, satellites)
         self.jamming = False
         self._recover_pos = chi2_quantile(cfg.recover_prob, 2)
+        self._shock = chi2_quantile(SHOCK_PROB, 1)
+        self.shocks = 0  # fixes whose vertical velocity said the INS, not the GPS, was off
+        self._rate_past: collections.deque = collections.deque()  # (t s, residual m) over scale_window_s
+        self._rate_low_us = 0  # the last fix at which the position-against-velocity test was below half its threshold
         self.peak = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0, POS_VS_VEL: 0.0}  # largest statistic / threshold seen
 
     def reset(self) -> None:
@@ -124,6 +137,7 @@ class SpoofDetector:
         """The INS was reset or jumped: the innovation tests wait ``arm_s`` from the next fix."""
         self.reset()
         self._armed_us = None
+
 
     def fix(self, t_us: int, north_m: float, east_m: float, vel_ne, h_acc_m: float, satellites: int | None,
             nu: list, hph: list, r_pos: float, r_vel: float | None, vel_rows: int) -> SpoofVerdict:
@@ -138,10 +152,16 @@ class SpoofDetector:
         if self._armed_us is None:
             self._armed_us = t_us + int(cfg.arm_s * 1e6)
         jam, jam_new = self._degraded(t_us, h_acc_m, satellites)
+        if vel_rows == 3 and not self.suspect and nu[5] * nu[5] > self._shock * (hph[5][5] + r_vel):
+            # a vertical shock the IMU missed (a touchdown, a crash: an IMU logged at 25 Hz misses
+            # the impact): the INS, not the GPS, is suspect, and the filter resets it to GPS
+            self.disarm()
+            self.shocks += 1
+            return SpoofVerdict(False, jamming=jam, jam_started=jam_new)
         nis_pos = quad_inv(nu[0:2], [r[0:2] for r in hph[0:2]], r_pos)
         nis_vel = quad_inv(nu[3:3 + vel_rows], [r[3:3 + vel_rows] for r in hph[3:3 + vel_rows]], r_vel) \
             if vel_rows else 0.0
-        rate = self._pos_vs_vel(t_us * 1e-6, north_m, east_m, vel_ne, h_acc_m)
+        rate = self._pos_vs_vel(t_us * 1e-6, north_m, east_m, vel_ne)
         if self.suspect:
             agrees = nis_pos <= self._recover_pos and (
                 not vel_rows or nis_vel <= chi2_quantile(cfg.recover_prob, vel_rows)) and rate < 1.0
@@ -164,6 +184,8 @@ class SpoofDetector:
                 continue
             z = min(nis / dof, cfg.cusum_cap)
             if armed:
+                if self._onset[name] < self._armed_us:  # the first armed fix: nothing before it is judged
+                    self._onset[name] = t_us
                 g = self.g[name] = max(0.0, self.g[name] + min(z / max(self.scale[name], 1.0), cfg.cusum_cap)
                                        - cfg.cusum_k)
                 self.peak[name] = max(self.peak[name], g / cfg.cusum_h)
@@ -174,7 +196,10 @@ class SpoofDetector:
             self.scale[name] += a * (z - self.scale[name])
         self.peak[POS_VS_VEL] = max(self.peak[POS_VS_VEL], rate)
         if rate >= 1.0 and not why:
-            why, onset = POS_VS_VEL, t_us - int(cfg.rate_window_s * 1e6)
+            why, onset = POS_VS_VEL, self._rate_low_us
+        if rate < 0.5:
+            self._rate_low_us = t_us
+
         if not why:
             return SpoofVerdict(False, jamming=jam, jam_started=jam_new) if jam else _FINE
         self.suspect, self.why, self._since_us = True, why, None
@@ -185,7 +210,7 @@ class SpoofDetector:
         last, self._prev_us = self._prev_us, t_us
         return 0.0 if last is None else (t_us - last) * 1e-6
 
-    def _pos_vs_vel(self, t_s: float, north: float, east: float, vel_ne, h_acc: float) -> float:
+    def _pos_vs_vel(self, t_s: float, north: float, east: float, vel_ne) -> float:
         """The receiver's displacement over the window minus the integral of its velocity, over
         its threshold (>= 1 flags); 0 until the window is full or without velocities."""
         tr = self._track
@@ -205,7 +230,18 @@ class SpoofDetector:
             return 0.0
         dn = (last[1] - first[1]) - (last[5] - first[5])
         de = (last[2] - first[2]) - (last[6] - first[6])
-        return math.hypot(dn, de) / (self.cfg.rate_floor_m + self.cfg.rate_acc_factor * h_acc)
+        r = math.hypot(dn, de)
+        cfg = self.cfg
+        past = self._rate_past
+        if len(past) < RATE_LEARN:  # the residual's own scale first, before the test judges any
+            past.append((t_s, r))
+            return 0.0
+        limit = cfg.rate_floor_m + cfg.rate_median_factor * sorted(p[1] for p in past)[len(past) // 2]
+        if not self.suspect:  # (clipped: an attack may not teach the test to expect it)
+            past.append((t_s, min(r, limit)))
+            while len(past) > RATE_LEARN and t_s - past[0][0] > cfg.scale_window_s:
+                past.popleft()
+        return r / limit
 
     def _degraded(self, t_us: int, h_acc: float, satellites: int | None) -> tuple[bool, bool]:
         """(degraded now, newly): the accuracy grown and satellites lost against the last minute."""

@@ -57,9 +57,11 @@ class Source:
         return (self.samples[-1].time_us - self.start_us) * 1e-6
 
     def window(self) -> tuple[float, float]:
-        """The attack window: from 40 % of the run, 30 s or a quarter of it."""
+        """The attack window: from 40 % of the run (half of one under 150 s, which the innovation
+        tests' arming after alignment would take too much of), 30 s or a quarter of it."""
         d = self.duration_s
-        return 0.4 * d, 0.4 * d + min(30.0, 0.25 * d)
+        a = (0.5 if d < 150.0 else 0.4) * d
+        return a, a + min(30.0, 0.25 * d)
 
 
 @dataclass
@@ -96,19 +98,24 @@ def _flat(d: dict, pre: str = "") -> dict:
     return out
 
 
+# shared logs bench real does not run, by name: (path in the data folder, reader, its peer)
+# (px4-sitl/sample_log_small.ulg is not among them: its import fails on an empty EKF2 topic)
+EXTRA_LOGS = {f"ardupilot-{n}": (f"ardupilot-sitl/{n}.BIN", "dataflash", ("XKF1",)) for n in CLEAN_BINS}
+
+
 def real_source(name: str, folder) -> Source | None:
-    from .real import registry
-    entry = next((e for e in registry() if e.name == name), None)
-    if entry is None:
-        from .real import _autopilot_log, _open_dataflash
-        n = name.removeprefix("ardupilot-")
-        entry_load, path = _autopilot_log(name, _open_dataflash, ("XKF1",), ""), f"ardupilot-sitl/{n}.BIN"
+    """A shared dataset by its bench real name (or one of EXTRA_LOGS); None where it is missing."""
+    from . import real
+    entry = next((e for e in real.registry() if e.name == name), None)
+    if entry is not None:
+        load, path = entry.load, entry.path
     else:
-        entry_load, path = entry.load, entry.path
+        path, _kind, peers = EXTRA_LOGS[name]
+        load = real._autopilot_log(name, real._open_dataflash, peers, "")
     p = folder / path
-    if entry_load is None or not p.exists():
+    if load is None or not p.exists():
         return None
-    ds = entry_load(p)
+    ds = load(p)
     samples = sorted([*ds.imu, *ds.gnss, *ds.speed], key=lambda s: (s.time_us, not isinstance(s, ImuSample)))
     return Source(name, samples, ds.reference, [format_override(k, v) for k, v in ds.settings.items()])
 

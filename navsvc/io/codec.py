@@ -189,6 +189,11 @@ class CodecConfig:
     odometry_frame: str = param("local_frd", choices=("local_frd", "local_ned"),
                                 doc="ODOMETRY frame_id (the numbers are NED about the origin either way): "
                                     "local_frd, the only one ArduPilot takes, or local_ned (PX4 takes both)")
+    spoof_command: int = param(31010, lo=0, hi=65535,
+                               doc="COMMAND_LONG sent to the vehicle when GPS spoofing is suspected (param1 1) and "
+                                   "when it ends (param1 0), param2 the GPS instance: 31010 is MAV_CMD_USER_1, as "
+                                   "ArduPilot's pull request 33167 proposes; 0: none (STATUSTEXT and "
+                                   "ESTIMATOR_STATUS's GPS_GLITCH say it to any autopilot)")
     gps_input: bool = param(False, doc="also send the solution as GPS_INPUT (navsvc as the autopilot's GPS)")
     gps_input_hz: float = param(5.0, unit="Hz", lo=0.1, hi=100.0, doc="GPS_INPUT rate")
     gps_input_id: int = param(0, lo=0, hi=255, doc="GPS_INPUT gps_id (the autopilot's GPS instance)")
@@ -512,6 +517,11 @@ class Decoder:
             self.counts[imurun.NAMES[self._hot_id[imurun.H_ROW]]] += j - start
             self._rival = self._rival_imu = _NO_RIVAL
         return j
+
+    @property
+    def vehicle(self) -> tuple[int, int]:
+        """The vehicle's (system, component) whose sensors are used (0: none heard yet / any)."""
+        return self._vehicle or 0, self._vehicle_compid
 
     @property
     def imu_sensor(self) -> int | None:
@@ -960,7 +970,10 @@ _EVENT_SEVERITY = {EventKind.ALIGNED: mavlink2.MAV_SEVERITY_INFO,
                    EventKind.GPS_BACK: mavlink2.MAV_SEVERITY_INFO,
                    EventKind.GLITCH: mavlink2.MAV_SEVERITY_WARNING,
                    EventKind.RESET: mavlink2.MAV_SEVERITY_NOTICE,
-                   EventKind.INS_SUSPECT: mavlink2.MAV_SEVERITY_WARNING}
+                   EventKind.INS_SUSPECT: mavlink2.MAV_SEVERITY_WARNING,
+                   EventKind.SPOOFING: mavlink2.MAV_SEVERITY_CRITICAL,
+                   EventKind.SPOOFING_END: mavlink2.MAV_SEVERITY_NOTICE,
+                   EventKind.JAMMING: mavlink2.MAV_SEVERITY_WARNING}
 
 
 _GPS_EPOCH_UNIX_US = 315_964_800_000_000  # 1980-01-06T00:00:00Z
@@ -1262,6 +1275,16 @@ class Encoder:
         # an event kind added later still goes out, as INFO
         return self.statustext(ev.text or ev.kind.value, _EVENT_SEVERITY.get(ev.kind, mavlink2.MAV_SEVERITY_INFO),
                                ev.time_us)
+
+    def spoof_signal(self, spoofed: bool, gps_instance: int, target_sysid: int, target_compid: int,
+                     time_us: int) -> list[bytes]:
+        """The COMMAND_LONG ``codec.spoof_command`` telling the vehicle GPS ``gps_instance`` is
+        (``spoofed``) or is no longer spoofed; none with the command 0."""
+        cmd = self.config.spoof_command
+        if not cmd:
+            return []
+        return [self.pack("COMMAND_LONG", (target_sysid, target_compid, cmd, 0, 1.0 if spoofed else 0.0,
+                                           float(gps_instance), 0.0, 0.0, 0.0, 0.0, 0.0), time_us)]
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:

@@ -1,0 +1,167 @@
+"""GNSS attacks (navsvc.gnss_attacks) and the spoofing tests (navsvc.spoofing).
+
+Analytic: each attack's effect in closed form; the detector on synthetic innovations: white
+ones (seeded chi-square draws) raise nothing, a persistent bias or a position that leaves its
+own velocity does at once, and a refused GNSS is taken back only after agreeing again.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from navsvc import earth
+from navsvc.errors import ConfigError
+from navsvc.gnss_attacks import Attack, FixAttacker, FixHistory, apply, effect, parse_attack
+from navsvc.spoofing import CUSUM_VEL, POS_VS_VEL, SpoofConfig, SpoofDetector
+from navsvc.types import GnssFix
+
+T = np.array([9.0, 10.0, 12.0, 20.0, 30.0])  # seconds of the run; the attacks below act in [10, 30)
+
+
+def test_drag_moves_position_and_velocity_consistently():
+    e = effect([Attack("drag", 10.0, 30.0, 0.5, direction_deg=90.0)], T)
+    np.testing.assert_allclose(e.offset_n[:, 1], [0.0, 0.0, 1.0, 5.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(e.dvel_n[:, 1], [0.0, 0.5, 0.5, 0.5, 0.0], atol=1e-12)
+    np.testing.assert_allclose(e.offset_n[:, 0], 0.0, atol=1e-12)
+    assert e.active.tolist() == [False, True, True, True, False]
+
+
+def test_position_only_drag_accel_and_step():
+    drag = effect([Attack("drag-pos", 10.0, 30.0, 2.0)], T)
+    assert not drag.dvel_n.any() and drag.offset_n[3, 0] == pytest.approx(20.0)
+    acc = effect([Attack("accel", 10.0, 30.0, 0.1)], T)
+    assert acc.offset_n[3, 0] == pytest.approx(0.5 * 0.1 * 100.0) and acc.dvel_n[3, 0] == pytest.approx(1.0)
+    assert not effect([Attack("accel-pos", 10.0, 30.0, 0.1)], T).dvel_n.any()
+    step = effect([Attack("step", 10.0, 30.0, 2.0)], T)
+    np.testing.assert_allclose(step.offset_n[:, 0], [0.0, 2.0, 2.0, 2.0, 0.0])
+
+
+def test_jamming_removes_or_degrades_the_fixes():
+    lost = effect([Attack("jam", 10.0, 30.0, 0.0)], T)
+    assert lost.lost.tolist() == [False, True, True, True, False]
+    deg = effect([Attack("jam", 10.0, 30.0, 20.0)], T)
+    assert not deg.lost.any()
+    np.testing.assert_allclose(deg.noise_m, [0.0, 0.0, 2.0, 10.0, 0.0])  # grows to 20 m at the end
+    assert deg.satellites[1] > deg.satellites[3] >= 4 and deg.satellites[0] == -1
+
+
+def test_time_and_meacon_report_an_earlier_solution():
+    """A straight track at 10 m/s north: the fix of 0.5 s earlier is 5 m behind, with its velocity."""
+    h = FixHistory(5.0)
+    t = np.arange(0.0, 20.0, 0.2)
+    lat0 = 0.7
+    r_n, _ = earth.radii(lat0)
+    lat = lat0 + 10.0 * t / r_n
+    rows = np.column_stack([lat, np.full_like(t, 0.1), np.full_like(t, 50.0), np.full_like(t, 10.0),
+                            np.zeros_like(t), np.zeros_like(t)])
+    h.push(t, rows[:, 0], rows[:, 1], rows[:, 2], rows[:, 3:6])
+    for kind, size in (("time", 0.5), ("meacon", 0.5)):
+        out, eff = apply([Attack(kind, 10.0, 30.0, size)], t[-1:], rows[-1:], h)
+        assert eff.delay_s[0] == size
+        assert (out[0, 0] - rows[-1, 0]) * r_n == pytest.approx(-5.0, abs=1e-6)
+        assert out[0, 3] == pytest.approx(10.0)
+    # early (a negative delay): carried on with the newest fix's velocity
+    out, _ = apply([Attack("time", 10.0, 30.0, -0.3)], t[-1:], rows[-1:], h)
+    assert (out[0, 0] - rows[-1, 0]) * (r_n + 50.0) == pytest.approx(3.0, rel=1e-6)
+
+
+def test_attacks_on_typed_fixes_are_labelled_and_leave_other_fixes_alone():
+    att = FixAttacker([Attack("step", 10.0, 20.0, 3.0, direction_deg=0.0)])
+    f = GnssFix(0, 3, 0.7, 0.1, 50.0, (1.0, 0.0), None, 1.0, 2.0, 0.3, 12)
+    assert att.apply(f, 5.0) is f
+    g = att.apply(f, 12.0)
+    r_n, _ = earth.radii(0.7)
+    assert (g.lat_rad - f.lat_rad) * (r_n + 50.0) == pytest.approx(3.0, rel=1e-9)
+    assert g.vel_ne == f.vel_ne and g.vel_d is None and att.count == 1
+    jam = FixAttacker([Attack("jam", 10.0, 20.0, 0.0)])
+    assert jam.apply(f, 15.0) is None
+    assert Attack("drag", 1.0, 2.0, 0.5).label() == "drag 0.5 m/s at 1-2 s"
+
+
+@pytest.mark.parametrize("text, field", [("drag:1:2", "KIND:START:END:SIZE"), ("warp:1:2:3", "kind 'warp'"),
+                                         ("drag:5:2:1", "0 <= start < end"), ("drag:a:2:1", "must be numbers"),
+                                         ("meacon:1:2:0", "positive"), ("drag:1:2:nan", "finite")])
+def test_a_bad_attack_is_one_line_naming_what_is_wrong(text, field):
+    with pytest.raises(ConfigError, match=field):
+        parse_attack(text)
+
+
+def test_parse_attack():
+    a = parse_attack("drag-pos:100:160:0.5:45")
+    assert (a.kind, a.start_s, a.end_s, a.size, a.direction_deg) == ("drag-pos", 100.0, 160.0, 0.5, 45.0)
+
+
+# -- the detector ---------------------------------------------------------------------------
+
+PERIOD_US = 200_000
+HPH = [[0.01 if i == j else 0.0 for j in range(5)] for i in range(5)]  # the INS's part of S, per row
+
+
+def _feed(det: SpoofDetector, n: int, rng, t0: int = 0, bias_vel: float = 0.0, drift_m_s: float = 0.0,
+          sig_p: float = 0.5, sig_v: float = 0.1):
+    """``n`` fixes of a vehicle at 5 m/s north: innovations white with the S they are judged by,
+    plus a velocity bias; the position moved at ``drift_m_s`` north, its velocity not."""
+    out = []
+    for k in range(n):
+        t = t0 + k * PERIOD_US
+        s_p, s_v = math.sqrt(0.01 + sig_p ** 2), math.sqrt(0.01 + sig_v ** 2)
+        nu = [*(rng.standard_normal(3) * s_p), *(rng.standard_normal(2) * s_v)]
+        nu[3] += bias_vel
+        north = 5.0 * t * 1e-6 + drift_m_s * (t - t0) * 1e-6 + rng.standard_normal() * 0.1
+        out.append(det.fix(t, north, 0.0, (5.0 + rng.standard_normal() * 0.05, 0.0), sig_p, 12, nu, HPH,
+                           sig_p ** 2, sig_v ** 2, 2))
+    return out
+
+
+def test_white_innovations_raise_no_alarm():
+    rng = np.random.default_rng(7)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    verdicts = _feed(det, 20_000, rng)  # 67 minutes of 5 Hz fixes
+    assert not any(v.refuse for v in verdicts) and det.detections == 0
+    assert det.peak[CUSUM_VEL] < 0.5 and det.peak[POS_VS_VEL] < 0.7
+
+
+@pytest.mark.parametrize("bias, within", [(1.0, 3), (0.5, 25)])  # 7 and 3.5 sigma: 3 fixes, 5 s
+def test_a_velocity_step_is_caught_at_once_and_refused_until_it_ends(bias, within):
+    rng = np.random.default_rng(8)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    _feed(det, 300, rng)  # 60 s: armed
+    attacked = _feed(det, 50, rng, t0=300 * PERIOD_US, bias_vel=bias)
+    first = next(i for i, v in enumerate(attacked) if v.refuse)
+    assert attacked[first].started and attacked[first].why == CUSUM_VEL and first <= within
+    assert attacked[first].onset_us is not None and attacked[first].onset_us < 300 * PERIOD_US + first * PERIOD_US
+    assert all(v.refuse for v in attacked[first:])
+    # agrees again: taken back after recover_s (5 s: 25 fixes) of agreement, which one fix of the
+    # noise's 1 % beyond recover_prob restarts
+    back = _feed(det, 300, rng, t0=350 * PERIOD_US)
+    ended = next(i for i, v in enumerate(back) if v.ended)
+    assert 25 <= ended <= 200 and not any(v.refuse for v in back[ended:])
+
+
+def test_a_position_leaving_its_own_velocity_is_caught():
+    rng = np.random.default_rng(9)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    _feed(det, 300, rng)
+    v = _feed(det, 60, rng, t0=300 * PERIOD_US, drift_m_s=0.5, sig_p=50.0)  # innovations blind to it
+    first = next(i for i, x in enumerate(v) if x.refuse)
+    assert v[first].why == POS_VS_VEL and first * PERIOD_US * 1e-6 < 10.0
+
+
+def test_nothing_is_judged_before_the_ins_has_converged():
+    rng = np.random.default_rng(10)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    early = _feed(det, 100, rng, bias_vel=0.5)  # 20 s, under arm_s
+    assert not any(v.refuse for v in early)
+
+
+def test_a_vertical_shock_blames_the_ins_not_the_gps():
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    rng = np.random.default_rng(11)
+    _feed(det, 300, rng)
+    hph = [[0.01 if i == j else 0.0 for j in range(6)] for i in range(6)]
+    nu = [0.0, 0.0, 0.0, 2.0, 0.0, 3.0]  # a 3 m/s vertical disagreement: a touchdown the IMU missed
+    v = det.fix(300 * PERIOD_US, 0.0, 0.0, (5.0, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 3)
+    assert not v.refuse and det.shocks == 1
