@@ -24,7 +24,10 @@ the vertical velocity as well holds the tests off that way: a limit of these tes
 
 A detection makes the suspect GNSS refused (the caller stops fusing it). It is taken back
 once its fixes agree with the INS again (each fix's position and velocity within the INS's
-own reach, ``recover_prob``, for ``recover_s``) and with themselves.
+own reach, ``recover_prob``, for ``recover_s``), with themselves (position against velocity),
+and the velocity disagreement the detection saw has gone (halved at least): the INS's own
+reach grows while it is alone, and a drag that continues would pass it in the end. The
+innovation tests then wait ``arm_s`` again while the INS converges on the fixes.
 
 Degradation (jamming that does not yet remove the fixes): the reported accuracy grown to
 ``jam_acc_factor`` times its median of the last minute with satellites lost. It is told, not
@@ -47,6 +50,10 @@ from .kalman import chi2_quantile, quad_inv
 
 # a fix's vertical velocity innovation beyond this chi-square probability is a shock the IMU missed
 SHOCK_PROB = 0.9999
+# how far back the velocity innovations are kept (an attack's onset to its detection)
+RECENT_US = 60_000_000
+# a detected velocity disagreement below this (m/s) is no offset to wait for the end of (a position attack's)
+VEL_OFFSET_MIN = 0.05
 # residuals of the position-against-velocity test that set its scale before it judges
 RATE_LEARN = 50
 # the statistics a detection can name
@@ -115,6 +122,8 @@ class SpoofDetector:
         self.why = ""
         self.detections = 0
         self._since_us: int | None = None  # the first of the fixes agreeing again while suspect
+        self._vel_nu: collections.deque = collections.deque()  # (t us, velocity innovation N, E) of the last fixes
+        self._offset = (0.0, 0.0)  # the mean velocity innovation from the detected attack's onset to its detection
         self._last_us: int | None = None
         self._prev_us: int | None = None
         self._track: collections.deque = collections.deque()  # (t s, north m, east m, vel N, vel E)
@@ -162,6 +171,11 @@ class SpoofDetector:
         nis_vel = quad_inv(nu[3:3 + vel_rows], [r[3:3 + vel_rows] for r in hph[3:3 + vel_rows]], r_vel) \
             if vel_rows else 0.0
         rate = self._pos_vs_vel(t_us * 1e-6, north_m, east_m, vel_ne)
+        vel_nu = (nu[3], nu[4]) if vel_rows else (0.0, 0.0)
+        recent = self._vel_nu
+        recent.append((t_us, *vel_nu))
+        while t_us - recent[0][0] > RECENT_US:
+            recent.popleft()
         if self.suspect:
             agrees = nis_pos <= self._recover_pos and (
                 not vel_rows or nis_vel <= chi2_quantile(cfg.recover_prob, vel_rows)) and rate < 1.0
@@ -170,10 +184,11 @@ class SpoofDetector:
                 return SpoofVerdict(True, why=self.why, jamming=jam, jam_started=jam_new)
             if self._since_us is None:
                 self._since_us = t_us
-            if t_us - self._since_us < cfg.recover_s * 1e6:
+            if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
                 return SpoofVerdict(True, why=self.why, jamming=jam, jam_started=jam_new)
             self.suspect = False
-            self.reset()
+            # the INS converges on the fixes again: judged once it has (arm_s)
+            self.disarm()
             return SpoofVerdict(False, ended=True, why=self.why, jamming=jam, jam_started=jam_new)
         why = ""
         armed = t_us >= self._armed_us
@@ -203,8 +218,23 @@ class SpoofDetector:
         if not why:
             return SpoofVerdict(False, jamming=jam, jam_started=jam_new) if jam else _FINE
         self.suspect, self.why, self._since_us = True, why, None
+        self._offset = self._mean_vel_nu(onset)
         self.detections += 1
         return SpoofVerdict(True, started=True, why=why, jamming=jam, jam_started=jam_new, onset_us=onset)
+
+    def _mean_vel_nu(self, since_us: int) -> tuple[float, float]:
+        """The mean velocity innovation (N, E) of the recent fixes after ``since_us``."""
+        rows = [r for r in self._vel_nu if r[0] >= since_us] or [self._vel_nu[-1]]
+        return sum(r[1] for r in rows) / len(rows), sum(r[2] for r in rows) / len(rows)
+
+    def _offset_gone(self) -> bool:
+        """Whether the velocity disagreement the detection saw has gone from the fixes agreeing
+        again: their mean velocity innovation within half of it. An INS whose velocity error
+        grows past an attack's cannot tell it from the attack by the gate alone (a drag of
+        0.5 m/s passes a 3-sigma gate once the INS's own velocity sigma passes 0.2 m/s); the
+        attack's end takes that offset with it."""
+        now = self._mean_vel_nu(self._since_us)
+        return math.hypot(*now) <= 0.5 * math.hypot(*self._offset) or math.hypot(*self._offset) < VEL_OFFSET_MIN
 
     def _period_s(self, t_us: int) -> float:
         last, self._prev_us = self._prev_us, t_us

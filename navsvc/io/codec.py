@@ -1283,8 +1283,9 @@ class Encoder:
         cmd = self.config.spoof_command
         if not cmd:
             return []
-        return [self.pack("COMMAND_LONG", (target_sysid, target_compid, cmd, 0, 1.0 if spoofed else 0.0,
-                                           float(gps_instance), 0.0, 0.0, 0.0, 0.0, 0.0), time_us)]
+        return [self.pack_fields("COMMAND_LONG", time_us, target_system=target_sysid, target_component=target_compid,
+                                 command=cmd, confirmation=0, param1=1.0 if spoofed else 0.0,
+                                 param2=float(gps_instance))]
 
     def command_ack(self, command: int, result: int, target_sysid: int, target_compid: int,
                     time_us: int) -> bytes:

@@ -1,0 +1,111 @@
+"""GNSS spoofing through the whole service: attacked fixes, detection, refusal, what goes out.
+
+GIVEN the emitter's survey (its receiver attacked through ``[[gnss.attacks]]``) or a recorded
+log (``navsvc replay --gps-spoof``), WHEN the service runs with ``filter.spoof.enabled``, THEN
+a drag is detected within seconds, its fixes are refused, the error at the attack's end is the
+plain outage's, the vehicle hears a STATUSTEXT, ESTIMATOR_STATUS's GPS_GLITCH and the
+MAV_CMD_USER_1 signal at the start and the end; a clean run says nothing; and the attack is
+labelled in the log.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from navsvc.bench import spoof as bench
+from navsvc.cli import main
+from navsvc.gnss_attacks import Attack
+from navsvc.io.links import MemoryLink
+from navsvc.io.mcapread import LogReader
+from navsvc.replay import replay
+from navsvc.types import EventKind
+
+GOLDEN = Path(__file__).resolve().parents[1] / "golden" / "survey-30s.mcap"
+ON = ["filter.spoof.enabled=true"]
+
+
+@pytest.fixture(scope="module")
+def survey():
+    return bench.emitter_source("survey", 150.0)
+
+
+def test_a_drag_on_the_emitter_is_caught_and_navigated_through_as_an_outage(survey):
+    a, b = 80.0, 110.0
+    att = bench.fly(survey, attacks=[Attack("drag", a, b, 0.5)])
+    out = bench.fly(survey, outages=[(a, b)])
+    t, h = bench.horizontal_error(att, survey.reference, survey.start_us)
+    to, ho = bench.horizontal_error(out, survey.reference, survey.start_us)
+    # (the fixes snapping back at the attack's end may be flagged again: a jump of the GPS)
+    assert att.detections and all(d[0] >= a for d in att.detections)
+    when, why = att.detections[0]
+    assert a <= when < a + 10.0 and why == "velocity innovations"
+    assert bench._at(t, h, when) < 10.0
+    assert bench._at(t, h, b) <= 1.2 * bench._at(to, ho, b)
+
+
+def test_a_clean_emitter_run_raises_no_alarm(survey):
+    assert bench.fly(survey).detections == []
+
+
+def test_the_same_attack_in_the_emitter_and_in_replay_moves_the_fixes_alike(survey):
+    """One home for the attack maths: the emitter's receiver and replay's override give the
+    same fixes (the emitter's own noise aside, which both keep)."""
+    from sitl.emitter import Emitter
+    from sitl.scenario import load_scenario
+    from navsvc.gnss_attacks import FixAttacker
+    from navsvc.types import GnssFix
+
+    attack = {"kind": "drag", "start_s": 20.0, "end_s": 40.0, "size": 1.0, "direction_deg": 30.0}
+    sc = load_scenario("survey", {"trajectory.duration_s": 50.0})
+    clean = [s for s in Emitter(sc, seed=3).samples() if isinstance(s, GnssFix)]
+    sc_att = load_scenario("survey", {"trajectory.duration_s": 50.0, "gnss.attacks": [attack]})
+    emitted = [s for s in Emitter(sc_att, seed=3).samples() if isinstance(s, GnssFix)]
+    attacker = FixAttacker([Attack(**attack)])
+    start = min(clean[0].time_us, 0)
+    # the emitter's attack times are of validity (its run starts at 0; these fixes are not late)
+    replayed = [attacker.apply(f, (f.time_us - start) * 1e-6) for f in clean]
+    d_pos = [(e.lat_rad - r.lat_rad, e.lon_rad - r.lon_rad) for e, r in zip(emitted, replayed)]
+    d_vel = [np.subtract(e.vel_ne, r.vel_ne) for e, r in zip(emitted, replayed)]
+    # within the wire's rounding: 1e-7 deg, 1 cm/s and 0.01 deg of course
+    assert len(emitted) == len(clean) and np.abs(d_pos).max() < 3e-9 and np.abs(d_vel).max() < 0.02
+    moved = [abs(e.lat_rad - c.lat_rad) for e, c in zip(emitted, clean)]
+    assert max(moved) > 1e-6 and moved[0] == 0.0
+
+
+def test_replay_of_a_log_with_an_attack_tells_the_vehicle(tmp_path):
+    link = MemoryLink()
+    out = tmp_path / "spoofed.mcap"
+    summary = replay(GOLDEN, output=out, quiet=True, out_links=[link],
+                     overrides=[*ON, "filter.spoof.arm_s=5"], gps_spoofs=["drag:12:22:2:90"])
+    frames = mavlink2.MAVLink(None)
+    msgs = [m for raw in link.sent for m in [frames.parse_char(raw)] if m is not None]
+    cmds = [m for m in msgs if m.get_type() == "COMMAND_LONG" and m.command == mavlink2.MAV_CMD_USER_1]
+    assert [c.param1 for c in cmds][:1] == [1.0] and cmds[0].param2 == 0.0
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert any("spoofing suspected" in t for t in texts)
+    glitch = [m for m in msgs if m.get_type() == "ESTIMATOR_STATUS" and m.flags & 1024]
+    assert glitch
+    reader = LogReader(out)
+    assert "drag" in reader.metadata["navsvc"]["gps_attacks"]
+    kinds = [rec["kind"] for _, _, rec in reader.messages(["/navsvc/event"])]
+    assert EventKind.SPOOFING.value in kinds or "SPOOFING" in kinds
+    assert summary["messages_out"] > 0
+
+
+def test_detection_off_by_default_leaves_the_replay_as_it_was(tmp_path):
+    a = replay(GOLDEN, output=tmp_path / "a.mcap", quiet=True)
+    b = replay(GOLDEN, output=tmp_path / "b.mcap", quiet=True, gps_spoofs=[])
+    sol = lambda p: [m for _, _, m in LogReader(p).messages(["/navsvc/solution"])]
+    assert sol(tmp_path / "a.mcap") == sol(tmp_path / "b.mcap") and a["samples"] == b["samples"]
+
+
+@pytest.mark.parametrize("spec, message", [("drag:1:2", "expected KIND:START:END:SIZE"),
+                                           ("nope:1:2:3", "kind 'nope'")])
+def test_a_bad_attack_on_the_command_line_is_one_line_exit_2(spec, message, capsys, tmp_path):
+    code = main(["replay", str(GOLDEN), "-o", str(tmp_path / "x.mcap"), "--quiet", "--gps-spoof", spec])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0]
