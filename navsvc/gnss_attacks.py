@@ -31,11 +31,13 @@ is carried from the nearest genuine fix with its velocity (first order in the ac
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from . import earth
 from .config import param
 from .errors import ConfigError
 
@@ -194,8 +196,6 @@ class FixHistory:
 
 def move(rows: np.ndarray, offset_n: np.ndarray, sphere: float = 0.0) -> np.ndarray:
     """``rows`` (n, >= 3: lat, lon, alt, ...) with their positions moved by ``offset_n`` (NED m)."""
-    from . import earth
-
     out = np.array(rows, dtype=float, copy=True)
     if sphere > 0.0:
         r_n = r_e = np.full(len(out), sphere)
@@ -245,8 +245,6 @@ class FixAttacker:
     def apply(self, f, t_s: float):
         """``f`` (a :class:`~navsvc.types.GnssFix` valid ``t_s`` into the run) as the attacks
         make it, or None where they drop it."""
-        import dataclasses
-
         vd = f.vel_d if f.vel_d is not None else 0.0
         vn, ve = f.vel_ne if f.vel_ne is not None else (0.0, 0.0)
         row = np.array([[f.lat_rad, f.lon_rad, f.alt_m, vn, ve, vd]])

@@ -17,8 +17,8 @@ floats (no I/O, no filter state: :class:`navsvc.gnss_control.GnssControl` feeds 
   accel or step of the position) opens it; the receiver's noise does not (its slow part
   cancels over the window).
 
-Neither test judges while the INS cannot be trusted: for ``arm_s`` after alignment, a reset
-or a time jump, and after a fix whose vertical velocity disagrees beyond its gate (a touchdown
+The innovation tests do not judge while the INS cannot be trusted: for ``arm_s`` after
+alignment, a reset, a time jump or a gap in the fixes (an outage, or jamming), and after a fix whose vertical velocity disagrees beyond its gate (a touchdown
 or a crash the IMU missed: the filter then resets the INS, not the GPS). A spoofer that moves
 the vertical velocity as well holds the tests off that way: a limit of these tests (docs/31.md).
 
@@ -80,7 +80,8 @@ class SpoofConfig:
     arm_s: float = param(30.0, unit="s", lo=0.0, hi=3600.0,
                          doc="the innovation tests wait this long after alignment, a reset or a time jump (the INS "
                              "is judged only once it has converged)")
-    max_gap_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="a longer gap between fixes restarts the tests")
+    max_gap_s: float = param(1.5, unit="s", lo=0.05, hi=60.0,
+                             doc="a longer gap between fixes restarts the tests (the innovation tests after arm_s)")
     recover_s: float = param(5.0, unit="s", lo=0.0, hi=600.0,
                              doc="how long fixes must agree again before the GNSS is taken back")
     recover_prob: float = param(0.99, lo=0.5, hi=0.9999999,
@@ -156,7 +157,9 @@ class SpoofDetector:
         groups, and the velocity rows (2 or 3; 0 without a velocity)."""
         cfg = self.cfg
         if self._last_us is not None and t_us - self._last_us > cfg.max_gap_s * 1e6:
-            self.reset()
+            # the INS was alone: it may have drifted past its own reach, and is judged once the
+            # fixes have brought it back (a real outage's end is no attack)
+            self.disarm()
         self._last_us = t_us
         if self._armed_us is None:
             self._armed_us = t_us + int(cfg.arm_s * 1e6)

@@ -4,8 +4,9 @@ A scenario file has the top-level keys ``name``, ``description``,
 ``extends`` (a built-in name or a file this one starts from) and
 ``duration_s`` (short for ``trajectory.duration_s``), and the tables
 ``[trajectory]``, ``[imu]``, ``[gnss]``, ``[truth]``; lists of windows go in
-``[[gnss.outages]]``, ``[[gnss.glitches]]``, ``[[gnss.fix_drops]]`` and
-``[[gnss.degradations]]``. ``trajectory.kind``, ``imu.profile`` and
+``[[gnss.outages]]``, ``[[gnss.glitches]]``, ``[[gnss.fix_drops]]``,
+``[[gnss.degradations]]`` and ``[[gnss.attacks]]`` (jamming and spoofing,
+:mod:`navsvc.gnss_attacks`). ``trajectory.kind``, ``imu.profile`` and
 ``gnss.profile`` choose presets that the other fields of the table override.
 Every field is checked (name, type, limits); a bad one raises
 :class:`navsvc.errors.ConfigError` naming the file, the field and the range.

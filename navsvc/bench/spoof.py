@@ -98,9 +98,9 @@ def _flat(d: dict, pre: str = "") -> dict:
     return out
 
 
-# shared logs bench real does not run, by name: (path in the data folder, reader, its peer)
+# the shared ArduPilot logs bench real does not run, by name: their path in the data folder
 # (px4-sitl/sample_log_small.ulg is not among them: its import fails on an empty EKF2 topic)
-EXTRA_LOGS = {f"ardupilot-{n}": (f"ardupilot-sitl/{n}.BIN", "dataflash", ("XKF1",)) for n in CLEAN_BINS}
+EXTRA_LOGS = {f"ardupilot-{n}": f"ardupilot-sitl/{n}.BIN" for n in CLEAN_BINS}
 
 
 def real_source(name: str, folder) -> Source | None:
@@ -110,8 +110,8 @@ def real_source(name: str, folder) -> Source | None:
     if entry is not None:
         load, path = entry.load, entry.path
     else:
-        path, _kind, peers = EXTRA_LOGS[name]
-        load = real._autopilot_log(name, real._open_dataflash, peers, "")
+        path = EXTRA_LOGS[name]
+        load = real._autopilot_log(name, real._open_dataflash, ("XKF1",), "")
     p = folder / path
     if load is None or not p.exists():
         return None
