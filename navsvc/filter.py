@@ -914,7 +914,7 @@ class Navigator:
         groups = meas.groups(f, sig_h, sig_v, sig_vel)
         fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
         spoof = ctl.spoof_check(f.time_us, self._local(f.lat_rad, f.lon_rad, f.alt_m), f, nu_l, hph_l, groups,
-                                self._events)
+                                self._events, self.vehicle)
         if spoof is not None and spoof.refuse:
             undo = ctl.undo_since(spoof.onset_us, ins.time_us) if spoof.started and not self._cascade else None
             if undo is not None:  # what the suspect fixes did to the INS is taken back

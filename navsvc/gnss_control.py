@@ -175,10 +175,11 @@ class GnssControl:
 
     # ------------------------------------------------------------------ spoofing
 
-    def spoof_check(self, t_us: int, ne, f, nu_l: list, hph_l: list, groups, events: list) -> SpoofVerdict | None:
+    def spoof_check(self, t_us: int, ne, f, nu_l: list, hph_l: list, groups, events: list,
+                    vehicle: str | None = None) -> SpoofVerdict | None:
         """The spoofing tests' verdict on fix ``f`` (local position ``ne``, its innovations and
         groups as gated), None with the tests off; a suspicion's start and end, and a receiver
-        newly degraded, go to ``events`` (each becomes a STATUSTEXT)."""
+        newly degraded, go to ``events`` (each becomes a STATUSTEXT). ``vehicle``: its kind, if known."""
         if self.spoof is None:
             return None
         by = {g.name: g for g in groups}
@@ -186,7 +187,8 @@ class GnssControl:
         pos = by["pos"]
         h_acc = f.h_acc_m if f.h_acc_m else math.sqrt(pos.r_var)
         v = self.spoof.fix(t_us, ne[0], ne[1], f.vel_ne, h_acc, f.satellites, nu_l, hph_l,
-                           pos.r_var, vel.r_var if vel else None, vel.hi - vel.lo if vel else 0)
+                           pos.r_var, vel.r_var if vel else None, vel.hi - vel.lo if vel else 0,
+                           shocks=vehicle not in ("car", "pedestrian"))
         if v.started:
             # no reset may take the INS to the refused fixes
             self.reject_since_us = self.vel_reject_since_us = None

@@ -19,7 +19,7 @@ floats (no I/O, no filter state: :class:`navsvc.gnss_control.GnssControl` feeds 
 
 The innovation tests do not judge while the INS cannot be trusted: for ``arm_s`` after
 alignment, a reset, a time jump or a gap in the fixes (an outage, or jamming), and after a fix whose vertical velocity disagrees beyond its gate (a touchdown
-or a crash the IMU missed: the filter then resets the INS, not the GPS). A spoofer that moves
+or a crash the IMU missed, on a vehicle that flies: the filter then resets the INS, not the GPS). A spoofer that moves
 the vertical velocity as well holds the tests off that way: a limit of these tests (docs/31.md).
 
 A detection makes the suspect GNSS refused (the caller stops fusing it). It is taken back
@@ -70,7 +70,7 @@ class SpoofConfig:
     cusum_cap: float = param(25.0, lo=1.0, hi=1e6, doc="largest NIS per degree of freedom one fix adds")
     rate_window_s: float = param(10.0, unit="s", lo=0.5, hi=600.0,
                                  doc="window of the position-against-velocity test")
-    rate_floor_m: float = param(0.5, unit="m", lo=0.0, hi=1e4,
+    rate_floor_m: float = param(1.0, unit="m", lo=0.0, hi=1e4,
                                 doc="least disagreement of the receiver's displacement with its velocity flagged")
     rate_median_factor: float = param(4.0, lo=0.0, hi=100.0,
                                       doc="... plus this many of that disagreement's own median (over scale_window_s)")
@@ -82,6 +82,9 @@ class SpoofConfig:
                              "is judged only once it has converged)")
     max_gap_s: float = param(1.5, unit="s", lo=0.05, hi=60.0,
                              doc="a longer gap between fixes restarts the tests (the innovation tests after arm_s)")
+    undo_max_s: float = param(6.0, unit="s", lo=0.0, hi=60.0,
+                              doc="a detection takes back what the fixes since its test began to climb fed into the "
+                                  "INS, up to this long before it (longer undoes good fixes too)")
     recover_s: float = param(5.0, unit="s", lo=0.0, hi=600.0,
                              doc="how long fixes must agree again before the GNSS is taken back")
     recover_prob: float = param(0.99, lo=0.5, hi=0.9999999,
@@ -150,11 +153,14 @@ class SpoofDetector:
 
 
     def fix(self, t_us: int, north_m: float, east_m: float, vel_ne, h_acc_m: float, satellites: int | None,
-            nu: list, hph: list, r_pos: float, r_vel: float | None, vel_rows: int) -> SpoofVerdict:
+            nu: list, hph: list, r_pos: float, r_vel: float | None, vel_rows: int,
+            shocks: bool = True) -> SpoofVerdict:
         """Judge one fix: its local position (m, any fixed origin), velocity (or None), its
         horizontal 1-sigma, and its innovations ``nu`` against the INS (position N, E, D then
         velocity) with ``H P H^T`` (nested rows), the nominal R of the position and velocity
-        groups, and the velocity rows (2 or 3; 0 without a velocity)."""
+        groups, and the velocity rows (2 or 3; 0 without a velocity). ``shocks``: a vehicle that
+        may land or crash (not a car or a walker, whose gait moves the vertical velocity at every
+        step): a vertical disagreement beyond its gate blames the INS."""
         cfg = self.cfg
         if self._last_us is not None and t_us - self._last_us > cfg.max_gap_s * 1e6:
             # the INS was alone: it may have drifted past its own reach, and is judged once the
@@ -164,7 +170,7 @@ class SpoofDetector:
         if self._armed_us is None:
             self._armed_us = t_us + int(cfg.arm_s * 1e6)
         jam, jam_new = self._degraded(t_us, h_acc_m, satellites)
-        if vel_rows == 3 and not self.suspect and nu[5] * nu[5] > self._shock * (hph[5][5] + r_vel):
+        if shocks and vel_rows == 3 and not self.suspect and nu[5] * nu[5] > self._shock * (hph[5][5] + r_vel):
             # a vertical shock the IMU missed (a touchdown, a crash: an IMU logged at 25 Hz misses
             # the impact): the INS, not the GPS, is suspect, and the filter resets it to GPS
             self.disarm()
@@ -221,6 +227,7 @@ class SpoofDetector:
         if not why:
             return SpoofVerdict(False, jamming=jam, jam_started=jam_new) if jam else _FINE
         self.suspect, self.why, self._since_us = True, why, None
+        onset = max(onset, t_us - int(cfg.undo_max_s * 1e6))
         self._offset = self._mean_vel_nu(onset)
         self.detections += 1
         return SpoofVerdict(True, started=True, why=why, jamming=jam, jam_started=jam_new, onset_us=onset)

@@ -37,6 +37,7 @@ CLEAN_BINS = ["00000002", "00000003", "00000004", "00000005", "00000006", "00000
               "00000021", "00000052", "00000079", "00000094", "00000098", "00000113", "00000141", "00000153",
               "00000166", "00000169"]
 ON = ["filter.spoof.enabled=true"]
+_VEHICLE = {"copter": "multirotor", "car": "car", "pedestrian": "pedestrian"}  # filter.vehicle by Dataset.vehicle
 
 
 @dataclass
@@ -117,7 +118,9 @@ def real_source(name: str, folder) -> Source | None:
         return None
     ds = load(p)
     samples = sorted([*ds.imu, *ds.gnss, *ds.speed], key=lambda s: (s.time_us, not isinstance(s, ImuSample)))
-    return Source(name, samples, ds.reference, [format_override(k, v) for k, v in ds.settings.items()])
+    # the kind of vehicle, which bench real's HEARTBEAT tells (the car's constraints, a walker's gait)
+    settings = {"filter.vehicle": _VEHICLE.get(ds.vehicle, "auto"), **ds.settings}
+    return Source(name, samples, ds.reference, [format_override(k, v) for k, v in settings.items()])
 
 
 def fly(src: Source, attacks=(), outages=(), extra=()) -> Flown:
