@@ -627,7 +627,8 @@ class Navigator:
     def status(self) -> FilterStatus:
         t = self._last_imu_us or 0
         return FilterStatus(
-            time_us=t, mode=self.mode, aligned=self.ins is not None, gps_glitch=self.gnss.reject_since_us is not None or self.gnss.spoofed(),
+            time_us=t, mode=self.mode, aligned=self.ins is not None,
+            gps_glitch=self.gnss.reject_since_us is not None or self.gnss.spoofed(),
             time_since_fix_us=None if self._last_fused_us is None else max(0, t - self._last_fused_us),
             pos_test_ratio=self._ratios["pos"], vel_test_ratio=self._ratios["vel"], hgt_test_ratio=self._ratios["hgt"],
             pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
@@ -899,6 +900,7 @@ class Navigator:
         has_vel = f.vel_ne is not None
         learn_latency = self._latency is not None and self.mode == NavMode.AIDED \
             and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
+        fix_speed = self._fix_speed
         if has_vel:
             self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
         sig_h, sig_v, sig_vel = meas.sigmas(f)
@@ -921,6 +923,7 @@ class Navigator:
                 d = correct(ins.s, undo, _ZERO3, _ZERO3)
                 self._history.shift(*d, *undo[3:6].tolist())
                 self._refresh_outputs()
+            self._fix_speed = fix_speed  # (a refused speed and course gate no other aid)
             self.fixes_rejected += 1
             if self.mode == NavMode.AIDED:
                 self._enter_prediction(ins.time_us, None, "GPS refused")

@@ -109,3 +109,18 @@ def test_a_bad_attack_on_the_command_line_is_one_line_exit_2(spec, message, caps
     code = main(["replay", str(GOLDEN), "-o", str(tmp_path / "x.mcap"), "--quiet", "--gps-spoof", spec])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and message in err[0]
+
+
+def test_bench_spoof_quick_json_format(tmp_path, capsys):
+    """`navsvc bench spoof --quick`: the table prints and the JSON holds the issue's columns."""
+    import json
+
+    out = tmp_path / "spoof.json"
+    assert main(["bench", "spoof", "--quick", "--json", str(out)]) == 0
+    assert "false alarms" in capsys.readouterr().out
+    result = json.loads(out.read_text())
+    keys = {"source", "attack", "size", "detected", "detect_s", "err_at_detect_m", "err_at_end_m", "outage_end_m"}
+    assert result["rows"] and all(keys <= set(r) for r in result["rows"])
+    assert all(c["false_alarms"] == 0 for c in result["false_alarms"])
+    drag = next(r for r in result["rows"] if r["source"] == "emitter-survey" and r["attack"] == "drag")
+    assert drag["detected"] and drag["detect_s"] < 10.0 and drag["err_at_end_m"] <= 1.2 * drag["outage_end_m"]
