@@ -99,6 +99,8 @@ def _parser() -> argparse.ArgumentParser:
     rep.add_argument("--gps-outage", action="append", default=[], metavar="START:END", help="drop GPS between these seconds of the log")
     rep.add_argument("--smooth", action="store_true",
                      help="smooth the whole run after it (RTS): /navsvc/smoothed in the log, smoothed-* comparison rows")
+    rep.add_argument("--gps-spoof", action="append", default=[], metavar="KIND:START:END:SIZE[:DIR_DEG]",
+                     help="attack the fixes: jam, drag, drag-pos, accel, accel-pos, step, time, meacon (docs/31.md)")
     rep.add_argument("--quiet", action="store_true")
 
     conv = sub.add_parser("convert", help="convert an ArduPilot .BIN or .tlog, or a PX4 .ulg, to MCAP without running the filter")

@@ -30,6 +30,7 @@ from . import __version__
 from .config import apply_overrides, build, load_toml, param, section, to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
+from .gnss_attacks import FixAttacker
 from .lanes import LaneChooser
 from .model_trial import ModelTrial
 from .io.codec import CodecConfig, Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
@@ -144,10 +145,13 @@ class Pipeline:
     """
 
     def __init__(self, config: ServiceConfig, logger: McapLogger | None = None, send=None,
-                 gps_outages_s: Iterable[tuple[float, float]] = ()):
+                 gps_outages_s: Iterable[tuple[float, float]] = (), gps_attacks=()):
         self.config = config
         # what-if outages: GNSS fixes in these windows (seconds from the first sample) never reach the filter
         self._outages_us = [(int(a * 1e6), int(b * 1e6)) for a, b in gps_outages_s]
+        # what-if attacks (navsvc.gnss_attacks.Attack, seconds from the first sample) on the fixes
+        self._attacker = FixAttacker(gps_attacks, config.filter.earth_radius_m) if gps_attacks else None
+        self._gps_instance = 0  # of the last fix (the autopilot's GPS instance a spoofing signal names)
         self.year: float | None = None  # the date, where a clock tells it (the magnetic model's)
         self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
@@ -611,9 +615,15 @@ class Pipeline:
             self.text("no data", _WARNING, f"no data from the vehicle for {silent_us // 1_000_000} s", t)
 
     def _on_gnss(self, f: GnssFix) -> None:
-        if self._outages_us and self._in_outage(f.time_us):
+        got = f
+        if self._attacker is not None:
+            got = self._attacker.apply(f, (f.time_us - (self.first_us or f.time_us)) * 1e-6)
+        if got is None:
+            rep = FixReport(f.time_us, FixOutcome.SKIPPED, "injected jamming", 0.0, 0.0, 1.0, (), ())
+        elif self._outages_us and self._in_outage(f.time_us):
             rep = FixReport(f.time_us, FixOutcome.SKIPPED, "injected outage", 0.0, 0.0, 1.0, (), ())
         else:
+            f = got
             rep = self.nav.add_gnss(f)
             if self.shadow is not None:
                 self._shadow_fix(f, rep)
@@ -621,6 +631,7 @@ class Pipeline:
         if self.fix_reports is not None:
             self.fix_reports.append(rep)
         self.counts[f"fix_{rep.outcome.name.lower()}"] += 1
+        self._gps_instance = f.sensor_id
         self.encoder.satellites = f.satellites or 0
         if self.logger:
             self.logger.gnss(f)
@@ -695,6 +706,10 @@ class Pipeline:
         for ev in self.nav.drain_events():
             if self.logger:
                 self.logger.event(ev)
+            if ev.kind in (EventKind.SPOOFING, EventKind.SPOOFING_END):
+                # every start and end, whatever the STATUSTEXT rate limit below
+                self._emit(self.encoder.spoof_signal(ev.kind == EventKind.SPOOFING, self._gps_instance,
+                                                     *self.decoder.vehicle, ev.time_us))
             last = self._text_last.get(ev.kind.value)
             if last is not None and 0 <= ev.time_us - last < TEXT_PERIOD_US:
                 self.counts["statustext_suppressed"] += 1

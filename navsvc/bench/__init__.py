@@ -1,4 +1,5 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth|spoof``. Each prints a table and
+can write JSON."""
 
 from __future__ import annotations
 
@@ -18,6 +19,8 @@ BENCHMARKS = {
     "live": "navsvc run on loopback UDP: RAW_IMU -> LOCAL_POSITION_NED latency against a bare echo, "
             "--repeats times (default 5), the worst repeat and where its stalls fell",
     "smooth": "replay and replay --smooth of a 400 Hz survey: peak memory and time (--hours, default 1)",
+    "spoof": "GNSS attacks on the emitter and real logs: detection, time to detect, error against the same "
+             "outage; false alarms per clean dataset",
 }
 
 
@@ -63,6 +66,8 @@ def bench_command(args) -> int:
         from .live import run
     elif args.which == "smooth":
         from .smooth import run
+    elif args.which == "spoof":
+        from .spoof import run
     else:
         from .speed import run
     return run(args)
