@@ -120,6 +120,13 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    cal = sub.add_parser("calibrate", help="measure the real sensors of the shared data (IMU noise, vibration, "
+                         "GNSS error, timing); write an emitter profile")
+    cal.add_argument("dataset", nargs="*", metavar="DATASET",
+                     help="dataset names of bench real, or a prefix (ardupilot), or all (default)")
+    cal.add_argument("--profile", metavar="FILE.toml", help="write the emitter scenario of these datasets' sensors")
+    cal.add_argument("--json", help="write every measurement to FILE.json")
+
     b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
     b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
@@ -159,6 +166,9 @@ def _dispatch(args) -> int:
     if args.command == "batch":
         from .batch import batch_command
         return batch_command(args)
+    if args.command == "calibrate":
+        from .analysis.calibrate import calibrate_command
+        return calibrate_command(args)
     if args.command == "bench":
         from .bench import bench_command
         return bench_command(args)

@@ -85,8 +85,8 @@ class Emitter:
         # one independent stream per sensor: changing the GNSS leaves the IMU noise alone
         return np.random.default_rng(np.random.SeedSequence([self.seed, stream]))
 
-    def _truth_stream(self) -> trajectory.TruthStream:
-        return trajectory.TruthStream(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
+    def _truth_stream(self):
+        return trajectory.stream_of(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
 
     @cached_property
     def truth(self) -> trajectory.Truth:

@@ -113,6 +113,8 @@ class GnssConfig:
     fix_slot_s: float = param(30.0, unit="s", lo=1.0, hi=1e5, doc="how long a fix type lasts")
     h_acc_lie_pct: float = param(0.0, unit="%", lo=0.0, hi=100.0, doc="slots whose h_acc/v_acc say 0.4 x the truth")
     latency_untold_s: float = param(0.0, unit="s", lo=0.0, hi=2.0, doc="delivery delay the operator is not told")
+    acc_report: float = param(1.0, lo=0.0, hi=1000.0,
+                              doc="reported h_acc/v_acc/vel_acc = the model's 1 sigma x this (0: none reported)")
 
 
 LIST_ITEMS = {"outages": Window, "glitches": Glitch, "fix_drops": FixDrop, "degradations": Degradation}
@@ -282,11 +284,15 @@ class GnssStream:
         v_acc = np.hypot(pw[:, 2], cfg.pos_gm_v_m)
         if self.real.on:
             h_acc, v_acc = h_acc * acc_factor, v_acc * acc_factor
+        vel_acc = vw[:, 0]
+        if cfg.acc_report != 1.0:  # a receiver whose accuracies are not its error's (0: it reports none)
+            h_acc, v_acc, vel_acc = (x * cfg.acc_report if cfg.acc_report else np.full(m, np.nan)
+                                     for x in (h_acc, v_acc, vel_acc))
         valid = valid + self.start_us
         late = self.latency_us + _us(cfg.latency_untold_s)
         return GnssData(time_us=valid[keep] + late, valid_us=valid[keep], fix_type=fix[keep],
                         lat=lat[keep], lon=lon[keep], alt=alt[keep], vel_n=vel[keep], h_acc_m=h_acc[keep],
-                        v_acc_m=v_acc[keep], vel_acc_m_s=vw[keep, 0], hdop=(cfg.hdop * scale)[keep],
+                        v_acc_m=v_acc[keep], vel_acc_m_s=vel_acc[keep], hdop=(cfg.hdop * scale)[keep],
                         vdop=(cfg.vdop * scale)[keep], satellites=sats[keep],
                         error_n=err[keep], glitch_n=glitch[keep], extra={k: v[keep] for k, v in extra.items()})
 

@@ -75,6 +75,12 @@ class ImuConfig:
     # realistic errors (sitl.realistic; README "Realistic errors"): all off by default
     vibration: str = param("none", choices=realistic.VIBRATIONS, doc="vibration spectrum of the vehicle")
     vibration_scale: float = param(1.0, lo=0.0, hi=100.0, doc="vibration amplitudes times this")
+    # vibration = "measured" (a profile written by navsvc calibrate): a line and a floor per axis, in motion
+    vibration_accel_m_s2: tuple = param((0.0, 0.0, 0.0), unit="m/s^2", doc="measured: broadband floor, rms per axis")
+    vibration_gyro_rad_s: tuple = param((0.0, 0.0, 0.0), unit="rad/s", doc="measured: broadband floor, rms per axis")
+    vibration_line_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0, doc="measured: the strongest line")
+    vibration_line_accel_m_s2: tuple = param((0.0, 0.0, 0.0), unit="m/s^2", doc="measured: its amplitude per axis")
+    vibration_line_gyro_rad_s: tuple = param((0.0, 0.0, 0.0), unit="rad/s", doc="measured: its amplitude per axis")
     misalignment_deg: float = param(0.0, unit="deg", lo=0.0, hi=10.0,
                                     doc="axis misalignment and non-orthogonality, 1 sigma per term")
     mounting_deg: tuple = param((0.0, 0.0, 0.0), unit="deg", doc="IMU in the body (roll, pitch, yaw), not told")

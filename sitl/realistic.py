@@ -18,7 +18,7 @@ from .noise import BlockNormals
 
 G0 = 9.80665
 DEG = math.pi / 180.0
-VIBRATIONS = ("none", "multirotor", "car", "plane", "walk")
+VIBRATIONS = ("none", "multirotor", "car", "plane", "walk", "measured")
 
 # Vibration lines per vehicle: (harmonic of the base frequency, accel amplitude FRD m/s^2,
 # gyro amplitude FRD rad/s), plus a broadband floor (accel, gyro rms per sample). The
@@ -70,7 +70,11 @@ class ImuErrorsModel:
         self.temp_a = rng.standard_normal(3) * cfg.temp_accel_bias_mg * 1e-3 * G0
         soft = rng.standard_normal((3, 3)) * cfg.mag_soft_iron_pct * 1e-2
         self.soft_iron = np.eye(3) + 0.5 * (soft + soft.T)
-        lines, self.floor = LINES.get(cfg.vibration, ([], (0.0, 0.0)))
+        if cfg.vibration == "measured":  # one line at a fixed frequency and a floor, per axis
+            lines = [(1.0, cfg.vibration_line_accel_m_s2, cfg.vibration_line_gyro_rad_s)]
+            self.floor = (np.asarray(cfg.vibration_accel_m_s2), np.asarray(cfg.vibration_gyro_rad_s))
+        else:
+            lines, self.floor = LINES.get(cfg.vibration, ([], (0.0, 0.0)))
         self.lines = [(h, np.array(a) * cfg.vibration_scale, np.array(g) * cfg.vibration_scale,
                        rng.uniform(0, 2 * math.pi, 3), rng.uniform(0, 2 * math.pi, 3)) for h, a, g in lines]
         self._broad = BlockNormals((*self.key, 1), 6)
@@ -116,6 +120,9 @@ class ImuErrorsModel:
             return np.full(m, 120.0), np.ones(m), np.clip(speed / 25.0, 0.0, 1.0)
         if kind == "walk":
             return np.full(m, 1.8), np.clip(speed / 1.2, 0.0, 1.0), np.zeros(m)
+        if kind == "measured":  # measured in motion (above 0.5 m/s, or 1 m above the start): so it is here
+            moving = (speed > 0.5) | (truth.alt[:m] - truth.origin[2] > 1.0)
+            return np.full(m, self.cfg.vibration_line_hz), moving.astype(float), np.clip(speed / 20.0, 0.0, 1.0)
         return np.zeros(m), np.zeros(m), np.clip(speed / 20.0, 0.0, 1.0)
 
     def measure(self, a, b, s, gyro_true, accel_true, mag_true, g_bias, a_bias, g_w, a_w, m_w, truth):

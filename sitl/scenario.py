@@ -179,6 +179,17 @@ def from_mapping(mapping: dict, source: str = "scenario") -> Scenario:
 
 def _check_rates(sc: Scenario, source: str) -> None:
     tr = sc.trajectory
+    if tr.kind == "recorded":
+        from .recorded import span_s
+        if not tr.file:
+            raise ConfigError(f"{source}: trajectory.file: kind 'recorded' needs the reference file to fly")
+        if sc.vehicle == "auto":
+            raise ConfigError(f"{source}: vehicle = 'auto': a recorded trajectory must say what the vehicle is "
+                              f"({', '.join(MAV_TYPE_OF_VEHICLE)})")
+        span = span_s(tr.file)
+        if tr.duration_s > span + 1e-6:
+            raise ConfigError(f"{source}: trajectory.duration_s = {tr.duration_s!r}: the recorded trajectory "
+                              f"lasts {span:.3f} s")
     if tr.kind in ("survey", "multirotor") and tr.smooth_s <= 0:
         # bank and tilt follow the commands: a step would be an instantaneous rotation
         raise ConfigError(f"{source}: trajectory.smooth_s = {tr.smooth_s!r}: must be > 0 for kind {tr.kind!r}"

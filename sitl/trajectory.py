@@ -33,7 +33,7 @@ from navsvc import earth
 from navsvc.config import param
 
 G0 = 9.80665  # standard gravity, m/s^2
-KINDS = ("paper", "survey", "multirotor", "drive")
+KINDS = ("paper", "survey", "multirotor", "drive")  # the motion programs
 
 # Per-kind defaults: a scenario file names a kind and overrides what it wants.
 KIND_DEFAULTS: dict[str, dict] = {
@@ -52,7 +52,7 @@ KIND_DEFAULTS: dict[str, dict] = {
 class TrajectoryConfig:
     """Where and how the vehicle moves. Fields a kind does not use are ignored (see README)."""
 
-    kind: str = param("survey", choices=KINDS, doc="the motion program")
+    kind: str = param("survey", choices=(*KINDS, "recorded"), doc="the motion program, or a recorded trajectory")
     duration_s: float = param(600.0, unit="s", lo=0.01, hi=86400.0, doc="length of the run")
     origin_lat_deg: float = param(44.8, unit="deg", lo=-85.0, hi=85.0)
     origin_lon_deg: float = param(20.4, unit="deg", lo=-180.0, hi=180.0)
@@ -69,6 +69,8 @@ class TrajectoryConfig:
     turn_deg: float = param(-270.0, unit="deg", lo=-3600.0, hi=3600.0, doc="paper: turn angle, + right")
     smooth_s: float = param(2.0, unit="s", lo=0.0, hi=30.0,
                             doc="blend width of command changes (0: steps, paper only)")
+    file: str = param("", doc="recorded: the reference to fly (sitl.recorded: an .npz of t_s, lat_deg, lon_deg, "
+                              "alt_m, optionally roll_deg, pitch_deg, yaw_deg, noise_m)")
 
 
 @dataclass(frozen=True, slots=True)
@@ -243,8 +245,17 @@ def _drive(cfg: TrajectoryConfig) -> list[Segment]:
 
 def generate(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0) -> Truth:
     """Truth of ``cfg`` at ``rate_hz`` over ``cfg.duration_s`` inclusive; the run starts at ``start_us``."""
-    stream = TruthStream(cfg, rate_hz, start_us)
+    stream = stream_of(cfg, rate_hz, start_us)
     return stream.rows(0, len(stream))
+
+
+def stream_of(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0):
+    """The truth of ``cfg`` a piece at a time: a :class:`TruthStream` of its motion program, or
+    for ``kind = "recorded"`` a :class:`sitl.recorded.RecordedStream` of its file."""
+    if cfg.kind == "recorded":
+        from .recorded import RecordedStream
+        return RecordedStream(cfg, rate_hz, start_us)
+    return TruthStream(cfg, rate_hz, start_us)
 
 
 class TruthStream:
@@ -495,7 +506,22 @@ def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tu
         pitch_rate = _gradient(pitch, t) if whole else np.zeros_like(t)
     else:
         raise ValueError(f"unknown attitude mode {mode!r}")
-    euler = np.stack([roll, pitch, yaw], axis=1)
+    return imu_truth(time_us, lat, lon, alt, vel_n, accel_n, np.stack([roll, pitch, yaw], axis=1),
+                     (roll_rate, pitch_rate, yaw_rate), origin, g=g, w_ie=w_ie, w_en=w_en), sums
+
+
+def imu_truth(time_us, lat, lon, alt, vel_n, accel_n, euler, euler_rates, origin, *, g=None, w_ie=None,
+              w_en=None) -> Truth:
+    """The truth of a motion (position, NED velocity and its derivative, Euler angles and their
+    rates) with what an ideal strapdown IMU measures of it (see the module docstring)."""
+    if g is None:
+        r_n, r_e = earth.radii_array(lat)
+        g = earth.gravity_array(lat, alt)
+        w_ie = earth.RATE * np.stack([np.cos(lat), np.zeros_like(lat), -np.sin(lat)], axis=1)
+        w_en = np.stack([vel_n[:, 1] / (r_e + alt), -vel_n[:, 0] / (r_n + alt),
+                         -vel_n[:, 1] * np.tan(lat) / (r_e + alt)], axis=1)
+    roll, pitch = euler[:, 0], euler[:, 1]
+    roll_rate, pitch_rate, yaw_rate = euler_rates
     cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
     rate_nb_b = np.stack([roll_rate - yaw_rate * sp,
                           pitch_rate * cr + yaw_rate * sr * cp,
@@ -508,7 +534,7 @@ def integrate(segs: list[Segment], mode: str, time_us: np.ndarray, *, origin: tu
     accel_b = np.einsum("nji,nj->ni", mat_nb, f_n)
     return Truth(time_us=time_us, lat=lat, lon=lon, alt=alt, vel_n=vel_n, accel_n=accel_n, euler=euler,
                  rate_nb_b=rate_nb_b, quat_nb=euler_to_quat(euler), gyro_b=gyro_b, accel_b=accel_b,
-                 origin=origin), sums
+                 origin=origin)
 
 
 def interpolate(truth: Truth, time_us: np.ndarray) -> dict[str, np.ndarray]:

@@ -63,6 +63,7 @@ def imu_time_us(message: str, time_us: np.ndarray) -> np.ndarray:
 def gps_fields(g) -> dict[str, np.ndarray]:
     """:class:`sitl.gnss.GnssData` -> GPS_RAW_INT wire arrays."""
     good = g.fix_type >= 2
+    told = np.isfinite(g.h_acc_m)  # a receiver that reports no accuracy (gnss.acc_report = 0) sends 0: unknown
     speed = np.hypot(g.vel_n[:, 0], g.vel_n[:, 1])
     cog = np.mod(_int(np.degrees(np.mod(np.arctan2(g.vel_n[:, 1], g.vel_n[:, 0]), 2 * math.pi)) * 100.0,
                       0, 36000), 36000)
@@ -78,9 +79,9 @@ def gps_fields(g) -> dict[str, np.ndarray]:
         "vel": np.where(good, _int(speed * 100.0, 0, 65534), UNKNOWN16),
         "cog": np.where(good, cog, UNKNOWN16),
         "satellites_visible": _int(g.satellites, 0, 255),
-        "h_acc": np.where(good, _int(np.maximum(g.h_acc_m, 0.01) * 1000.0, 0, 2**32 - 1), 0),
-        "v_acc": np.where(good, _int(np.maximum(g.v_acc_m, 0.01) * 1000.0, 0, 2**32 - 1), 0),
-        "vel_acc": np.where(good, _int(np.maximum(g.vel_acc_m_s, 0.01) * 1000.0, 0, 2**32 - 1), 0),
+        "h_acc": np.where(good & told, _int(np.maximum(np.nan_to_num(g.h_acc_m), 0.01) * 1000.0, 0, 2**32 - 1), 0),
+        "v_acc": np.where(good & told, _int(np.maximum(np.nan_to_num(g.v_acc_m), 0.01) * 1000.0, 0, 2**32 - 1), 0),
+        "vel_acc": np.where(good & told, _int(np.maximum(np.nan_to_num(g.vel_acc_m_s), 0.01) * 1000.0, 0, 2**32 - 1), 0),
     }
 
 
@@ -95,7 +96,7 @@ def decode_gps(f: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         "speed": f["vel"] * 0.01, "course": f["cog"] * 0.01 * DEG,
         "vel_ok": (f["vel"] != UNKNOWN16) & (f["cog"] != UNKNOWN16),
         "h_acc": f["h_acc"] * 1e-3, "v_acc": f["v_acc"] * 1e-3, "vel_acc": f["vel_acc"] * 1e-3,
-        "acc_ok": f["fix_type"] >= 2,
+        "acc_ok": (f["fix_type"] >= 2) & (f["h_acc"] > 0),
     }
 
 

@@ -1,0 +1,675 @@
+"""What a recording's sensors do, measured against its reference (``navsvc calibrate``).
+
+From one recording (IMU samples, GNSS fixes, a reference track and, where the log
+has it, the reference's attitude) this module measures:
+
+- **IMU noise** of each IMU instance from its stationary spans (1 s windows whose
+  specific-force norm varies by less than 0.15 m/s^2 and whose rate norm stays
+  under 0.05 rad/s, at least 5 s long): overlapping Allan deviation per axis
+  (``allantools.oadev``), the angle / velocity random walk (the median of
+  ``adev(tau) sqrt(tau)`` over ``tau <= 1 s``), the bias instability (minimum
+  adev / 0.664, and the tau where it is), the gyro bias at rest, and the
+  specific-force norm at rest minus gravity.
+- **Vibration** in motion: the part of the IMU the reference trajectory does not
+  explain. The reference gives the specific force ``|dv_n/dt - g_n|`` (its
+  positions through a smoothing spline) and the rotation rate (its attitude's,
+  else its course rate); norms are compared, so no attitude is needed. What is
+  left, less the white noise measured at rest, is the vibration; its spectrum
+  (Welch, per body axis) gives the strongest line above 0.5 Hz.
+- **GNSS error** against the reference (:func:`navsvc.analysis.compare.error_series`,
+  so only where the reference is dense enough): the delay that fits best (the
+  receiver's lag), then per axis the bias, the white part and a first-order
+  Gauss-Markov part (sigma, tau) from the error's autocorrelation, the velocity
+  error, and the reported accuracy over the actual error.
+- **Timing**: IMU period, its jitter, repeated and missing samples, the sensor's
+  quantisation step; GNSS period and jitter.
+
+Everything is SI and radians in the result (the profile converts to the emitter's
+units). The estimator is not involved: this is measurement of data.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import earth
+from .compare import Track, error_series
+
+G_TOL_M_S2 = 0.15  # stationary: the specific-force norm's std in a 1 s window below this
+RATE_TOL_RAD_S = 0.05  # ... and the rate norm below this
+MIN_SPAN_S = 5.0
+LAG_RANGE_S, LAG_STEP_S = 0.5, 0.01
+LINE_MIN_HZ = 0.5
+DEG = math.pi / 180.0
+
+
+@dataclass
+class Recording:
+    """What calibration reads: one IMU instance's samples, the fixes, the reference."""
+
+    name: str
+    vehicle: str
+    imu_t_us: np.ndarray  # (n,) int64
+    gyro: np.ndarray  # (n, 3) rad/s FRD
+    accel: np.ndarray  # (n, 3) m/s^2 FRD
+    gnss: list  # GnssFix
+    reference: Track  # lla
+    reference_name: str
+    attitude_t_us: np.ndarray | None = None  # the reference's attitude, where it has one
+    quat_nb: np.ndarray | None = None  # (m, 4) scalar first
+    sensor: int = 0
+    told_latency: bool = False  # the vehicle tells the filter its GNSS latency (its parameters do)
+    scored: bool = True  # the track is a reference to score against (else only where the vehicle was)
+    notes: list[str] = field(default_factory=list)
+
+
+# -- the reference's kinematics -------------------------------------------------------------
+
+def reference_kinematics(ref: Track, t_us: np.ndarray, noise_m: float = 0.01) -> dict[str, np.ndarray]:
+    """NED position (about the reference's first point), velocity and acceleration at ``t_us``
+    (inside the reference's span), from quintic smoothing splines of its positions
+    (``noise_m``: the reference's own noise, which sets how much the spline may smooth)."""
+    from scipy.interpolate import UnivariateSpline
+
+    t = (ref.time_us - ref.time_us[0]) * 1e-6
+    lat0, lon0, _ = ref.pos[0]
+    r_n, r_e = earth.radii(lat0)
+    ned = np.stack([(ref.pos[:, 0] - lat0) * (r_n + ref.pos[:, 2]),
+                    (ref.pos[:, 1] - lon0) * (r_e + ref.pos[:, 2]) * math.cos(lat0),
+                    -(ref.pos[:, 2] - ref.pos[0, 2])], axis=1)
+    tq = (np.asarray(t_us) - ref.time_us[0]) * 1e-6
+    out = {"pos": np.empty((len(tq), 3)), "vel": np.empty((len(tq), 3)), "acc": np.empty((len(tq), 3))}
+    for k in range(3):
+        s = UnivariateSpline(t, ned[:, k], k=5, s=len(t) * noise_m ** 2)
+        out["pos"][:, k], out["vel"][:, k], out["acc"][:, k] = s(tq), s(tq, 1), s(tq, 2)
+    out["lat"] = lat0 + out["pos"][:, 0] / (r_n + ref.pos[0, 2])
+    out["alt"] = ref.pos[0, 2] - out["pos"][:, 2]
+    return out
+
+
+def specific_force_norm(kin: dict[str, np.ndarray]) -> np.ndarray:
+    """``|dv_n/dt - g_n|`` of the reference (Coriolis and transport terms, below 1 mm/s^2 here, left out)."""
+    g = earth.gravity_array(kin["lat"], kin["alt"])
+    f = kin["acc"].copy()
+    f[:, 2] -= g
+    return np.linalg.norm(f, axis=1)
+
+
+def rate_norm(rec: Recording, t_us: np.ndarray, kin: dict[str, np.ndarray]) -> np.ndarray:
+    """The reference's rotation rate norm at ``t_us``: from its attitude where it has one
+    (quaternion differences), else its course rate (a ground vehicle's yaw rate)."""
+    if rec.quat_nb is not None and len(rec.quat_nb) > 2:
+        q = _continuous(rec.quat_nb)
+        dt = np.diff(rec.attitude_t_us) * 1e-6
+        dot = np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=1)), 0.0, 1.0)
+        w = 2.0 * np.arccos(dot) / dt
+        tm = 0.5 * (rec.attitude_t_us[1:] + rec.attitude_t_us[:-1])
+        return np.interp(t_us, tm, w)
+    v = kin["vel"]
+    course = np.unwrap(np.arctan2(v[:, 1], v[:, 0]))
+    speed = np.hypot(v[:, 0], v[:, 1])
+    rate = np.gradient(course, np.asarray(t_us) * 1e-6)
+    return np.where(speed > 0.5, np.abs(rate), 0.0)
+
+
+def _continuous(q: np.ndarray) -> np.ndarray:
+    """Quaternions with the sign of each chosen next to the last (q and -q are one rotation)."""
+    out = q.copy()
+    flip = np.sum(out[1:] * out[:-1], axis=1) < 0
+    sign = np.concatenate([[1.0], np.where(np.cumsum(flip) % 2, -1.0, 1.0)])
+    return out * sign[:, None]
+
+
+# -- IMU ------------------------------------------------------------------------------------
+
+def stationary_spans(t_us: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
+                     min_s: float = MIN_SPAN_S) -> list[tuple[int, int]]:
+    """Half-open ``[a, b)`` sample index spans at rest (see the module docstring)."""
+    if len(t_us) < 4:
+        return []
+    t = (t_us - t_us[0]) * 1e-6
+    win = np.floor(t).astype(np.int64)
+    fn, wn = np.linalg.norm(accel, axis=1), np.linalg.norm(gyro, axis=1)
+    still = np.zeros(win[-1] + 1, bool)
+    for k in np.unique(win):
+        m = win == k
+        if m.sum() >= 3:
+            still[k] = fn[m].std() < G_TOL_M_S2 and wn[m].max() < RATE_TOL_RAD_S
+    spans, k = [], 0
+    while k < len(still):
+        if still[k]:
+            j = k
+            while j < len(still) and still[j]:
+                j += 1
+            if j - k >= min_s:
+                idx = np.flatnonzero((win >= k) & (win < j))
+                spans.append((int(idx[0]), int(idx[-1]) + 1))
+            k = j
+        else:
+            k += 1
+    return spans
+
+
+def allan(x: np.ndarray, rate_hz: float) -> dict:
+    """Overlapping Allan deviation of a rate signal ``x`` (n,) sampled at ``rate_hz``: taus,
+    adev, the white-noise density (unit/sqrt(Hz)), the bias instability and its tau."""
+    try:
+        import allantools
+    except ImportError:
+        from ..errors import NavsvcError
+        raise NavsvcError("navsvc calibrate needs allantools: pip install 'navsvc[calibrate]'") from None
+
+    taus, adev, _, _ = allantools.oadev(np.asarray(x, float), rate=rate_hz, data_type="freq", taus="octave")
+    ok = np.isfinite(adev) & (adev > 0)
+    taus, adev = taus[ok], adev[ok]
+    if not len(taus):
+        return {"taus_s": [], "adev": [], "white": math.nan, "bias_instability": math.nan, "tau_min_s": math.nan}
+    short = taus <= 1.0
+    white = float(np.median(adev[short] * np.sqrt(taus[short]))) if short.any() else float(adev[0] * math.sqrt(taus[0]))
+    k = int(np.argmin(adev))
+    return {"taus_s": taus.tolist(), "adev": adev.tolist(), "white": white,
+            "bias_instability": float(adev[k] / 0.664), "tau_min_s": float(taus[k])}
+
+
+def imu_timing(t_us: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> dict:
+    """Period, jitter, repeated rows (a sensor that did not update), gaps, quantisation steps."""
+    dt = np.diff(t_us).astype(float)
+    period = float(np.median(dt)) if len(dt) else math.nan
+    regular = dt[(dt > 0.5 * period) & (dt < 1.5 * period)]
+    row = np.hstack([gyro, accel])
+    rep = np.all(row[1:] == row[:-1], axis=1)
+    return {"period_us": period, "rate_hz": 1e6 / period if period else math.nan,
+            "jitter_us": float(np.std(regular)) if len(regular) else math.nan,
+            "jitter_p99_us": float(np.percentile(np.abs(regular - period), 99)) if len(regular) else math.nan,
+            "repeat_frac": float(rep.mean()) if len(rep) else 0.0,
+            "gap_frac": float(np.sum(np.maximum(np.rint(dt / period) - 1, 0)) / max(len(dt), 1)) if period else 0.0,
+            "gyro_lsb_rad_s": _lsb(gyro), "accel_lsb_m_s2": _lsb(accel)}
+
+
+def _lsb(x: np.ndarray) -> float:
+    """The smallest step between distinct readings, per axis, at most: a quantised sensor's count
+    (NaN where the readings look continuous: more distinct values than a tenth of the samples)."""
+    steps = []
+    for k in range(x.shape[1]):
+        u = np.unique(x[:, k])
+        if len(u) < 3 or len(u) > 0.1 * len(x):
+            return math.nan
+        steps.append(float(np.min(np.diff(u))))
+    return max(steps)
+
+
+def imu_noise(rec: Recording) -> dict:
+    """Allan deviation and biases of the recording's IMU over its stationary spans."""
+    timing = imu_timing(rec.imu_t_us, rec.gyro, rec.accel)
+    spans = stationary_spans(rec.imu_t_us, rec.gyro, rec.accel)
+    out = {"timing": timing, "stationary_s": [round((rec.imu_t_us[b - 1] - rec.imu_t_us[a]) * 1e-6, 1)
+                                             for a, b in spans]}
+    if not spans:
+        out["allan"] = None
+        return out
+    a, b = max(spans, key=lambda s: s[1] - s[0])  # Allan needs one continuous span: the longest
+    rate = timing["rate_hz"]
+    res = {"span_s": [round((rec.imu_t_us[a] - rec.imu_t_us[0]) * 1e-6, 1),
+                      round((rec.imu_t_us[b - 1] - rec.imu_t_us[0]) * 1e-6, 1)]}
+    for name, x in (("gyro", rec.gyro[a:b]), ("accel", rec.accel[a:b])):
+        axes = [allan(x[:, k] - x[:, k].mean(), rate) for k in range(3)]
+        res[name] = {"white": [ax["white"] for ax in axes],
+                     "bias_instability": [ax["bias_instability"] for ax in axes],
+                     "tau_min_s": [ax["tau_min_s"] for ax in axes],
+                     "sample_std": x.std(axis=0).tolist(),
+                     "curves": [{"taus_s": ax["taus_s"], "adev": ax["adev"]} for ax in axes]}
+    res["gyro_bias_rad_s"] = rec.gyro[a:b].mean(axis=0).tolist()
+    t_mid = rec.imu_t_us[(a + b) // 2]
+    g = earth.gravity(float(np.interp(t_mid, rec.reference.time_us, rec.reference.pos[:, 0])),
+                      float(np.interp(t_mid, rec.reference.time_us, rec.reference.pos[:, 2])))
+    res["accel_norm_minus_g_m_s2"] = float(np.linalg.norm(rec.accel[a:b].mean(axis=0)) - g)
+    out["allan"] = res
+    return out
+
+
+def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
+    """The IMU in motion minus what the reference trajectory implies (see the module docstring)."""
+    from scipy.signal import welch
+
+    if not rec.scored or len(rec.reference) < 8:
+        return {"moving_s": 0.0}
+    t = rec.imu_t_us
+    inside = (t >= rec.reference.time_us[0]) & (t <= rec.reference.time_us[-1])
+    kin = reference_kinematics(rec.reference, t[inside], noise_m)
+    speed = np.linalg.norm(kin["vel"], axis=1)
+    moving = speed > 0.5
+    if rec.vehicle == "copter":  # a hovering multirotor vibrates: airborne counts as moving
+        moving |= kin["pos"][:, 2] < kin["pos"][:, 2].max() - 1.0
+    if moving.sum() < 50:
+        return {"moving_s": 0.0}
+    f_ref = specific_force_norm(kin)
+    w_ref = rate_norm(rec, t[inside], kin)
+    gyro, accel = rec.gyro[inside], rec.accel[inside]
+    rate = noise["timing"]["rate_hz"]
+    al = noise.get("allan")
+    # the white noise per sample at rest: what is left beyond it is vibration
+    n_g = np.asarray(al["gyro"]["sample_std"]) if al else np.zeros(3)
+    n_a = np.asarray(al["accel"]["sample_std"]) if al else np.zeros(3)
+    res_f = np.linalg.norm(accel, axis=1)[moving] - f_ref[moving]
+    # a norm's residual is the projection on the specific force's direction: one axis's worth
+    acc_axis = math.sqrt(max(float(np.var(res_f)) - float(np.mean(n_a ** 2)), 0.0))
+    w2 = np.sum(gyro[moving] ** 2, axis=1) - w_ref[moving] ** 2
+    gyro_axis = math.sqrt(max(float(np.mean(w2)) - float(np.sum(n_g ** 2)), 0.0) / 3.0)
+    # the spectrum per axis, of the signal less its 1 s mean (the trajectory's part there)
+    spectra = {}
+    for name, x in (("accel", accel), ("gyro", gyro)):
+        xm = x[moving]
+        k = max(1, int(round(rate)))
+        count = np.convolve(np.ones(len(xm)), np.ones(k), mode="same")  # fewer at the ends
+        smooth = np.stack([np.convolve(xm[:, i], np.ones(k), mode="same") / count for i in range(3)], axis=1)
+        hp = xm - smooth
+        nper = min(len(hp), int(8 * rate))
+        freqs, psd = welch(hp, fs=rate, nperseg=nper, axis=0)
+        band = freqs >= LINE_MIN_HZ
+        tot = psd[band].sum(axis=1)
+        j = int(np.argmax(tot)) if band.any() else 0
+        df = freqs[1] - freqs[0] if len(freqs) > 1 else 1.0
+        peak_hz = float(freqs[band][j]) if band.any() else math.nan
+        near = band & (np.abs(freqs - peak_hz) <= 1.5 * df)
+        # a sine of amplitude A carries A^2 / 2 of the one-sided PSD's integral
+        amp = np.sqrt(2.0 * psd[near].sum(axis=0) * df)
+        white = n_a if name == "accel" else n_g
+        floor = np.sqrt(np.maximum(hp.var(axis=0) - 0.5 * amp ** 2 - white ** 2, 0.0))
+        spectra[name] = {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(),
+                         "rms_above_1s": hp.std(axis=0).tolist(),
+                         "psd_hz": freqs[::max(1, len(freqs) // 64)].tolist(),
+                         "psd": psd[::max(1, len(freqs) // 64)].tolist()}
+    return {"moving_s": round(float(moving.sum()) / rate, 1), "accel_rms_per_axis_m_s2": acc_axis,
+            "gyro_rms_per_axis_rad_s": gyro_axis, "spectra": spectra}
+
+
+# -- GNSS -----------------------------------------------------------------------------------
+
+def _acf_fit(e: np.ndarray, dt: float) -> dict:
+    """Bias, white sigma and a Gauss-Markov (sigma, tau) of an error series ``e`` (n,) sampled
+    every ``dt``: the autocorrelation at lags k >= 1 is ``A exp(-k dt / tau)``; tau from a log-linear
+    fit while it is above 0.3 of the variance, A from lags 1 and 2; white^2 = variance - A."""
+    bias = float(np.mean(e))
+    x = e - bias
+    var = float(np.var(x))
+    n = len(x)
+    if n < 10 or var <= 0:
+        return {"bias": bias, "sigma": math.sqrt(max(var, 0.0)), "white": math.sqrt(max(var, 0.0)),
+                "gm": 0.0, "tau_s": math.nan}
+    lags = np.arange(1, min(n // 4, int(60.0 / dt) + 1))
+    acf = np.array([np.mean(x[:-k] * x[k:]) for k in lags])
+    pos = acf > 0.3 * var  # the well-measured part of the decay
+    run = int(np.argmin(pos)) if not pos.all() else len(pos)  # the first run of positive lags
+    if run < 2:
+        return {"bias": bias, "sigma": math.sqrt(var), "white": math.sqrt(var), "gm": 0.0, "tau_s": math.nan}
+    slope, _ = np.polyfit(lags[:run] * dt, np.log(acf[:run]), 1)
+    a = min(acf[0] ** 2 / acf[1], var)  # the decay's value at lag 0, from lags 1 and 2 (exact for one exponential)
+    tau = -1.0 / slope if slope < 0 else math.inf
+    return {"bias": bias, "sigma": math.sqrt(var), "white": math.sqrt(max(var - a, 0.0)), "gm": math.sqrt(a),
+            "tau_s": float(tau)}
+
+
+def gnss_error(rec: Recording, noise_m: float) -> dict:
+    """The receiver's error against the reference (see the module docstring)."""
+    fixes = [f for f in rec.gnss if f.fix_type >= 3]
+    if len(fixes) < 10:
+        return {"epochs": len(fixes)}
+    t = np.array([f.time_us for f in fixes], np.int64)
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    fixes = [f for f, k in zip(fixes, keep) if k]
+    t = t[keep]
+    pos = np.array([(f.lat_rad, f.lon_rad, f.alt_m) for f in fixes])
+    dt = np.diff(t) * 1e-6
+    best = None
+    for shift in np.arange(-LAG_RANGE_S, LAG_RANGE_S + 1e-9, LAG_STEP_S):
+        tt, e = error_series(Track(t + int(round(shift * 1e6)), pos), rec.reference)
+        if len(tt) < 0.5 * len(t):
+            continue
+        rms = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
+        if best is None or rms < best[1]:
+            best = (shift, rms)
+    if best is None:
+        return {"epochs": len(fixes), "paired": 0}
+    lag = -best[0]  # a fix moved back in time by the lag fits: it was late by it
+    tt, e = error_series(Track(t - int(round(lag * 1e6)), pos), rec.reference)
+    tt0, e0 = error_series(Track(t, pos), rec.reference)
+    period = float(np.median(dt))
+    axes = {ax: _acf_fit(e[:, k], period) for k, ax in enumerate(("n", "e", "d"))}
+    by_type = {}
+    types = np.array([f.fix_type for f in fixes])
+    tfix = t - int(round(lag * 1e6))
+    for ft in np.unique(types):
+        m = np.isin(tt, tfix[types == ft])
+        told = [f.h_acc_m for f, ty in zip(fixes, types) if ty == ft and f.h_acc_m]
+        by_type[int(ft)] = {"epochs": int((types == ft).sum()), "paired": int(m.sum()),
+                            "h_rms_m": float(np.sqrt(np.mean(e[m, 0] ** 2 + e[m, 1] ** 2))) if m.any() else None,
+                            "h_acc_median_m": float(np.median(told)) if told else None}
+    h_acc = np.array([f.h_acc_m for f in fixes if f.h_acc_m], float)
+    v_acc = np.array([f.v_acc_m for f in fixes if f.v_acc_m], float)
+    sig_h = math.sqrt(0.5 * float(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))  # per horizontal axis
+    vel = [(f.time_us - int(round(lag * 1e6)), *f.vel_ne) for f in fixes if f.vel_ne is not None]
+    vel_err = None
+    if len(vel) > 10:
+        v = np.array(vel)
+        inside = (v[:, 0] >= rec.reference.time_us[0]) & (v[:, 0] <= rec.reference.time_us[-1])
+        kin = reference_kinematics(rec.reference, v[inside, 0].astype(np.int64), noise_m)
+        dv = v[inside, 1:3] - kin["vel"][:, :2]
+        vel_err = {"h_rms_per_axis_m_s": float(np.sqrt(np.mean(dv ** 2) if len(dv) else math.nan)),
+                   "bias_ne_m_s": dv.mean(axis=0).tolist() if len(dv) else None}
+    return {"epochs": len(fixes), "paired": len(tt), "period_s": period * 1.0,
+            "period_jitter_ms": float(np.std(dt[(dt > 0.5 * period) & (dt < 1.5 * period)]) * 1e3),
+            "rate_hz": 1.0 / period, "lag_s": round(lag, 3),
+            "h_rms_m": best[1], "h_rms_at_zero_lag_m": float(np.sqrt(np.mean(e0[:, 0] ** 2 + e0[:, 1] ** 2))),
+            "v_rms_m": float(np.sqrt(np.mean(e[:, 2] ** 2))), "axes": axes, "by_fix_type": by_type,
+            "h_sigma_per_axis_m": sig_h,
+            "h_acc_median_m": float(np.median(h_acc)) if len(h_acc) else None,
+            "v_acc_median_m": float(np.median(v_acc)) if len(v_acc) else None,
+            "h_acc_over_error": float(np.median(h_acc) / sig_h) if len(h_acc) and sig_h > 0 else None,
+            "fix_types": {int(k): int(v) for k, v in zip(*np.unique(types, return_counts=True))},
+            "velocity": vel_err}
+
+
+REFERENCE_NOISE_M = {"SIM truth": 0.002, "global_pose": 0.05, "RTK-fixed epochs": 0.02}
+
+
+def calibrate(rec: Recording) -> dict:
+    """Every measurement of the recording (see the module docstring), as one mapping."""
+    noise_m = next((v for k, v in REFERENCE_NOISE_M.items() if rec.reference_name.startswith(k)), 0.05)
+    imu = imu_noise(rec)
+    return {"dataset": rec.name, "vehicle": rec.vehicle, "reference": rec.reference_name, "sensor": rec.sensor,
+            "told_latency": rec.told_latency,
+            "duration_s": round((rec.imu_t_us[-1] - rec.imu_t_us[0]) * 1e-6, 1), "imu": imu,
+            "vibration": vibration(rec, imu, noise_m), "gnss": gnss_error(rec, noise_m), "notes": rec.notes}
+
+
+# -- the recordings of the shared data ------------------------------------------------------
+
+HARDWARE_LOG = ("px4-cube-orange", "px4-sitl/sample_log_small.ulg")  # a real multirotor, no truth
+
+
+def recordings_of(ds, truth=None, told_latency: bool = False) -> list[Recording]:
+    """One :class:`Recording` per IMU instance of a :class:`navsvc.bench.real.Dataset`
+    (``truth``: the log's TruthSamples, for the reference's attitude)."""
+    att_t = quat = None
+    if truth:
+        att_t = np.array([s.time_us for s in truth], np.int64)
+        quat = np.array([s.quat_nb for s in truth], float)
+        keep = np.concatenate([[True], np.diff(att_t) > 0])
+        att_t, quat = att_t[keep], quat[keep]
+    out = []
+    for sensor in sorted({s.sensor_id for s in ds.imu}):
+        rows = [s for s in ds.imu if s.sensor_id == sensor]
+        t = np.array([s.time_us for s in rows], np.int64)
+        keep = np.concatenate([[True], np.diff(t) > 0])
+        gyro = np.array([s.gyro_b for s in rows], float)[keep]
+        accel = np.array([s.accel_b for s in rows], float)[keep]
+        out.append(Recording(ds.name, ds.vehicle, t[keep], gyro, accel, ds.gnss, ds.reference, ds.reference_name,
+                             att_t, quat, sensor, told_latency, list(ds.notes)))
+    return out
+
+
+def hardware_recording(path) -> Recording | None:
+    """The PX4 hardware log's IMU (``sensor_combined``) and GPS, read with pyulog: navsvc's ULog
+    importer stops on this log's ``vehicle_local_position``, none of whose rows is valid. Its
+    GPS is its only position (no reference): its IMU noise is measured, nothing against a track."""
+    from pyulog import ULog
+
+    u = ULog(str(path), ["sensor_combined", "vehicle_gps_position"])
+    d = {x.name: x.data for x in u.data_list}
+    sc, gp = d.get("sensor_combined"), d.get("vehicle_gps_position")
+    if sc is None or gp is None:
+        return None
+    t = sc["timestamp"].astype(np.int64)
+    gyro = np.stack([sc[f"gyro_rad[{i}]"] for i in range(3)], axis=1).astype(float)
+    accel = np.stack([sc[f"accelerometer_m_s2[{i}]"] for i in range(3)], axis=1).astype(float)
+    gt = gp["timestamp"].astype(np.int64)
+    keep = np.concatenate([[True], np.diff(gt) > 0])
+    pos = np.stack([np.radians(gp["lat"] * 1e-7), np.radians(gp["lon"] * 1e-7), gp["alt"] * 1e-3], axis=1)[keep]
+    return Recording(HARDWARE_LOG[0], "copter", t, gyro, accel, [], Track(gt[keep], pos), "its GPS (no reference)",
+                     scored=False, notes=["CubePilot Cube Orange on the bench: armed, outputs at 1000 us, no flight"])
+
+
+def load_recordings(data, names: list[str] | None = None) -> tuple[list[Recording], list[str]]:
+    """The shared data's recordings through bench real's readers, plus the PX4 hardware log
+    (reference: its own EKF2, good for vibration, not for GNSS error); and what was not read."""
+    from ..bench.real import Entry, registry
+    from ..errors import NavsvcError
+
+    entries = [e for e in registry() if e.name != "ardupilot-00000003"]  # 11 s on the ground: nothing to measure
+    entries.append(Entry(HARDWARE_LOG[0], HARDWARE_LOG[1], hardware_recording))
+    if names:
+        entries = [e for e in entries if e.name in names]
+    recs, not_read = [], []
+    for e in entries:
+        p = data / e.path
+        if e.load is None or not p.exists():
+            not_read.append(f"{e.name}: {e.why_not or 'not in ' + str(data)}")
+            continue
+        if e.name == HARDWARE_LOG[0]:
+            rec = hardware_recording(p)
+            if rec is None:
+                not_read.append(f"{e.name}: no sensor_combined")
+            else:
+                recs.append(rec)
+            continue
+        try:
+            ds = e.load(p)
+            truth = None
+            if p.suffix.upper() == ".BIN":
+                from ..io.dataflash import open_dataflash
+                from ..types import TruthSample
+                truth = [s for s in open_dataflash(p).samples() if isinstance(s, TruthSample)]
+        except (NavsvcError, IndexError) as exc:  # IndexError: the ULog reader on an empty topic
+            not_read.append(f"{e.name}: {type(exc).__name__}: {exc}")
+            continue
+        recs.extend(recordings_of(ds, truth, told_latency="filter.gps.latency_s" in ds.settings))
+    return recs, not_read
+
+
+# -- the emitter profile --------------------------------------------------------------------
+
+SCENARIO_VEHICLE = {"copter": "multirotor", "car": "car", "pedestrian": "pedestrian"}
+BASE = {"multirotor": ("multirotor", None), "car": ("drive", None),
+        # no walk among the built-in motion programs: the drive's, slowed to a walk
+        "pedestrian": (None, {"kind": "drive", "speed_m_s": 1.4, "accel_m_s2": 0.7, "turn_radius_m": 3.0})}
+G0 = 9.80665
+
+
+def _mean(values) -> float:
+    v = [float(x) for x in values if x is not None and math.isfinite(float(x))]
+    return float(np.mean(v)) if v else math.nan
+
+
+def profile(results: list[dict], name: str) -> tuple[dict, list[str]]:
+    """The emitter scenario (a mapping as a scenario file holds it) of the calibrated sensors of
+    ``results`` (one vehicle; several recordings are averaged), and a line of provenance per
+    field: measured (from which datasets) or not measured (left at the preset, or off)."""
+    vehicle = SCENARIO_VEHICLE[results[0]["vehicle"]]
+    src = ", ".join(sorted({r["dataset"] for r in results}))
+    imu, gnss, why = {"profile": "consumer-model-matched"}, {"profile": "standard"}, []
+
+    def put(table, key, value, how):
+        if value is None or (isinstance(value, float) and not math.isfinite(value)):
+            return
+        table[key] = round(value, 6) if isinstance(value, float) and key != "rate_hz" else value
+        why.append(f"{'imu' if table is imu else 'gnss'}.{key}: {how}")
+
+    tim = [r["imu"]["timing"] for r in results]
+    period = float(np.median([t["period_us"] for t in tim]))
+    put(imu, "rate_hz", 1e6 / round(period), f"median IMU period {round(period)} us ({src})")
+    put(imu, "time_jitter_us", _mean(t["jitter_us"] for t in tim), "std of the IMU period")
+    put(imu, "repeat_pct", 100 * _mean(t["repeat_frac"] for t in tim), "rows equal to the one before")
+    put(imu, "drop_pct", 100 * _mean(t["gap_frac"] for t in tim), "missing periods")
+    if all(math.isfinite(t["gyro_lsb_rad_s"]) for t in tim):
+        put(imu, "gyro_lsb_deg_s", math.degrees(_mean(t["gyro_lsb_rad_s"] for t in tim)), "smallest gyro step")
+    if all(math.isfinite(t["accel_lsb_m_s2"]) for t in tim):
+        put(imu, "accel_lsb_mg", 1e3 * _mean(t["accel_lsb_m_s2"] for t in tim) / G0, "smallest accel step")
+    al = [r["imu"]["allan"] for r in results if r["imu"]["allan"]]
+    if al:
+        at = f"Allan deviation at rest ({', '.join(sorted({r['dataset'] for r in results if r['imu']['allan']}))})"
+        put(imu, "gyro_arw_deg_sqrt_h", math.degrees(_mean(x for a in al for x in a["gyro"]["white"])) * 60.0, at)
+        put(imu, "accel_vrw_m_s_sqrt_h", _mean(x for a in al for x in a["accel"]["white"]) * 60.0, at)
+        put(imu, "gyro_bias_instability_deg_h",
+            math.degrees(_mean(x for a in al for x in a["gyro"]["bias_instability"])) * 3600.0, at)
+        put(imu, "gyro_bias_tau_s", max(_mean(x for a in al for x in a["gyro"]["tau_min_s"]), 1.0),
+            "tau of the Allan minimum")
+        put(imu, "accel_bias_instability_mg", 1e3 * _mean(x for a in al for x in a["accel"]["bias_instability"]) / G0, at)
+        put(imu, "accel_bias_tau_s", max(_mean(x for a in al for x in a["accel"]["tau_min_s"]), 1.0),
+            "tau of the Allan minimum")
+        put(imu, "gyro_bias_sigma_deg_s",
+            math.degrees(math.sqrt(_mean(x * x for a in al for x in a["gyro_bias_rad_s"]))), "gyro mean at rest")
+        put(imu, "accel_bias_sigma_mg", 1e3 * _mean(abs(a["accel_norm_minus_g_m_s2"]) for a in al) / G0,
+            "specific-force norm at rest minus gravity")
+    else:
+        imu.update(gyro_arw_deg_sqrt_h=0.0, accel_vrw_m_s_sqrt_h=0.0)
+        why.append("imu.gyro_arw_deg_sqrt_h, accel_vrw_m_s_sqrt_h: 0, not measured (no stationary span): the "
+                   "white noise is inside the measured vibration floor; biases left at the preset")
+    vib = [r["vibration"] for r in results if r["vibration"].get("spectra")]
+    if vib:
+        imu["vibration"] = "measured"
+        vs = ", ".join(sorted({r["dataset"] for r in results if r["vibration"].get("spectra")}))
+        for sensor, unit in (("accel", "m_s2"), ("gyro", "rad_s")):
+            sp = [v["spectra"][sensor] for v in vib]
+            put(imu, f"vibration_{sensor}_{unit}", tuple(round(_mean(s["floor"][k] for s in sp), 5) for k in range(3)),
+                f"in motion, the IMU less its 1 s mean less the white noise at rest, less the line ({vs})")
+            put(imu, f"vibration_line_{sensor}_{unit}",
+                tuple(round(_mean(s["peak_amplitude"][k] for s in sp), 5) for k in range(3)),
+                "amplitude of the strongest spectral line above 0.5 Hz")
+        put(imu, "vibration_line_hz", _mean(v["spectra"]["accel"]["peak_hz"] for v in vib), "its frequency")
+    gn = [r["gnss"] for r in results if r["gnss"].get("axes")]
+    if gn:
+        gs = ", ".join(sorted({r["dataset"] for r in results if r["gnss"].get("axes")}))
+        put(gnss, "rate_hz", round(_mean(g["rate_hz"] for g in gn), 3), f"median fix period ({gs})")
+        lag = _mean(g["lag_s"] for g in gn)
+        told = all(r.get("told_latency") for r in results)
+        put(gnss, "latency_s" if told else "latency_untold_s", max(round(lag, 3), 0.0),
+            "the delay that fits the reference best" + (" (the vehicle's parameters tell it)" if told else ""))
+        ax = [g["axes"] for g in gn]
+        zero_ref = all(g["h_rms_m"] == 0.0 for g in gn)
+        if zero_ref:  # the fixes are the reference (the walk's RTK): only the receiver's own sigmas say more
+            acc = [f["h_acc_median_m"] for g in gn for f in g["by_fix_type"].values() if f["h_acc_median_m"]]
+            put(gnss, "pos_white_h_m", _mean(acc), "not measurable (the fixes are the reference): the receiver's "
+                "own median sigma over fix types, an estimate")
+            put(gnss, "pos_gm_h_m", 0.0, "not measurable")
+            vs = [g["v_acc_median_m"] for g in gn if g.get("v_acc_median_m")]
+            put(gnss, "pos_white_v_m", _mean(vs), "the receiver's own median vertical sigma, an estimate")
+            put(gnss, "pos_gm_v_m", 0.0, "not measurable")
+        else:
+            put(gnss, "pos_white_h_m", _mean(a[k]["white"] for a in ax for k in "ne"), "white part of the error")
+            put(gnss, "pos_gm_h_m", _mean(a[k]["gm"] for a in ax for k in "ne"), "Gauss-Markov part of the error")
+            put(gnss, "pos_gm_tau_s", max(_mean(a[k]["tau_s"] for a in ax for k in "ne"), 1.0), "its time constant")
+            put(gnss, "pos_white_v_m", _mean(a["d"]["white"] for a in ax), "vertical white part")
+            put(gnss, "pos_gm_v_m", _mean(a["d"]["gm"] for a in ax), "vertical Gauss-Markov part")
+        put(gnss, "vel_white_h_m_s", _mean((g["velocity"] or {}).get("h_rms_per_axis_m_s") for g in gn),
+            "velocity error against the reference's")
+        types = {}
+        for g in gn:
+            for k, v in g["fix_types"].items():
+                types[k] = types.get(k, 0) + v
+        put(gnss, "fix_type", int(max(types, key=types.get)), "the commonest fix type")
+        ratio = [g["h_acc_over_error"] for g in gn if g["h_acc_over_error"]]
+        if all(g["h_acc_median_m"] is None for g in gn):
+            put(gnss, "acc_report", 0.0, "the receiver reports no accuracy")
+        elif ratio:
+            put(gnss, "acc_report", _mean(ratio), "reported h_acc over the error's sigma")
+    base, traj = BASE[vehicle]
+    out = {"name": name, "vehicle": vehicle,
+           "description": f"{vehicle} sensors calibrated by navsvc calibrate against {src}"}
+    if base:
+        out["extends"] = base
+    if traj:
+        out["trajectory"] = traj
+    out["imu"], out["gnss"] = imu, gnss
+    return out, why
+
+
+def profile_toml(mapping: dict, why: list[str]) -> str:
+    """A scenario file of ``mapping`` with its provenance in comments."""
+    from ..config import _toml_value
+
+    lines = ["# written by navsvc calibrate: what each value is and where it was measured"]
+    lines += [f"#   {w}" for w in why]
+    for k in ("name", "description", "vehicle", "extends"):
+        if k in mapping:
+            lines.append(f"{k} = {_toml_value(mapping[k])}")
+    for table in ("trajectory", "imu", "gnss"):
+        if table in mapping:
+            lines.append(f"\n[{table}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in mapping[table].items()]
+    return "\n".join(lines) + "\n"
+
+
+# -- the command ----------------------------------------------------------------------------
+
+HEADERS = ["dataset", "imu", "rate Hz", "jit us", "rep %", "rest s", "ARW deg/rt h", "VRW m/s/rt h", "gBI deg/h",
+           "aBI mg", "vib a m/s2", "vib g rad/s", "line Hz", "gnss Hz", "lag ms", "h rms m", "white m", "GM m",
+           "tau s", "acc/err"]
+
+
+def table_row(c: dict) -> list:
+    """One row of the printed table from a :func:`calibrate` result."""
+    im, al, v, g = c["imu"], c["imu"]["allan"], c["vibration"], c["gnss"]
+    t = im["timing"]
+    axes = g.get("axes") or {}
+
+    def hmean(key):
+        vals = [axes[k][key] for k in "ne" if k in axes]
+        return _mean(vals) if vals else None
+
+    sp = v.get("spectra") or {}
+    return [c["dataset"], c["sensor"], t["rate_hz"], t["jitter_us"], 100 * t["repeat_frac"],
+            round(max(im["stationary_s"]), 1) if im["stationary_s"] else 0.0,
+            math.degrees(_mean(al["gyro"]["white"])) * 60 if al else None,
+            _mean(al["accel"]["white"]) * 60 if al else None,
+            math.degrees(_mean(al["gyro"]["bias_instability"])) * 3600 if al else None,
+            1e3 * _mean(al["accel"]["bias_instability"]) / G0 if al else None,
+            _mean(sp["accel"]["floor"]) if sp else None, _mean(sp["gyro"]["floor"]) if sp else None,
+            sp["accel"]["peak_hz"] if sp else None, g.get("rate_hz"),
+            1e3 * g["lag_s"] if "lag_s" in g else None, g.get("h_rms_m"), hmean("white"), hmean("gm"),
+            hmean("tau_s"), g.get("h_acc_over_error")]
+
+
+def _select(recs: list[Recording], names: list[str]) -> list[Recording]:
+    """The recordings named (a name, or the start of names: ``ardupilot`` is every ArduPilot log)."""
+    if not names or names == ["all"]:
+        return recs
+    out = [r for r in recs if any(r.name == n or r.name.startswith(n) for n in names)]
+    if not out:
+        from ..errors import UsageError
+        known = ", ".join(sorted({r.name for r in recs}))
+        raise UsageError(f"calibrate: no dataset {', '.join(names)} (known: {known}; or a prefix, or all)")
+    return out
+
+
+def calibrate_command(args) -> int:
+    """``navsvc calibrate [DATASET...] [--profile FILE.toml] [--json FILE]``."""
+    from ..bench import print_table, write_json
+    from ..bench.real import data_folder
+    from ..errors import UsageError
+
+    data = data_folder()
+    if not data.is_dir():
+        raise UsageError(f"calibrate: no data folder at {data} (set NAVSVC_DATA)")
+    recs, not_read = load_recordings(data)
+    recs = _select(recs, list(args.dataset or []))
+    results = [calibrate(r) for r in recs]
+    print_table(HEADERS, [[("-" if x is None else x) for x in table_row(c)] for c in results])
+    for n in not_read:
+        print(f"not read: {n}")
+    out = {"data": str(data), "results": results, "not_read": not_read}
+    if args.profile:
+        first = [c for c in results if c["sensor"] == min(r["sensor"] for r in results)]  # the primary IMU
+        vehicles = {c["vehicle"] for c in first}
+        if len(vehicles) != 1:
+            raise UsageError(f"calibrate --profile: one kind of vehicle at a time (these are {', '.join(vehicles)})")
+        name = Path(args.profile).stem
+        mapping, why = profile(first, name)
+        Path(args.profile).write_text(profile_toml(mapping, why))
+        out["profile"] = {"file": args.profile, "mapping": mapping, "provenance": why}
+        print(f"wrote {args.profile}")
+    write_json(args.json, out)
+    return 0
