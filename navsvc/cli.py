@@ -127,8 +127,8 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument("--profile", metavar="FILE.toml", help="write the emitter scenario of these datasets' sensors")
     cal.add_argument("--json", help="write every measurement to FILE.json")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, simreal, batch, soak, live")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "simreal", "batch", "soak", "live"))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")

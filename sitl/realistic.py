@@ -142,7 +142,13 @@ class ImuErrorsModel:
             arg = 2 * math.pi * h * cyc[:, None]
             vib_a += amp_a * np.sin(arg + ph_a)
             vib_g += amp_g * np.sin(arg + ph_g)
-        broad = self._broad.rows(a, b)
+        if cfg.vibration == "measured":
+            # an oscillation, not a drift: the first difference of white rows, whose sum (the angle
+            # and velocity it adds) stays bounded, with the same rms per sample
+            w = self._broad.rows(a, b + 1)
+            broad = (w[1:] - w[:-1]) / math.sqrt(2.0)
+        else:
+            broad = self._broad.rows(a, b)
         vib_a += broad[:, :3] * self.floor[0] * cfg.vibration_scale
         vib_g += broad[:, 3:] * self.floor[1] * cfg.vibration_scale
         vib_a *= level[:, None]

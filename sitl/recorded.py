@@ -2,13 +2,16 @@
 
 The file (``trajectory.file``) is an ``.npz`` of a reference track: ``t_s`` (seconds,
 increasing), ``lat_deg``, ``lon_deg``, ``alt_m`` (ellipsoidal), optionally the
-attitude ``roll_deg``, ``pitch_deg``, ``yaw_deg`` (a simulator's truth), and
+attitude ``roll_deg``, ``pitch_deg``, ``yaw_deg`` and the velocity ``vn_m_s``, ``ve_m_s``,
+``vd_m_s`` (a simulator's truth), and
 ``noise_m``, the reference's own noise (default 0.01 m), which sets how much the
-position splines may smooth. :func:`write_reference` writes one.
+position splines may smooth. :func:`write_reference` writes one
+(:func:`navsvc.analysis.calibrate.reference_arrays` makes its arrays from a track).
 
 The positions (north, east, down about the first point) go through quintic
 smoothing splines; their first and second derivatives are the NED velocity and
-its rate on the IMU grid, and latitude, longitude and height are integrated from
+its rate on the IMU grid (with a velocity in the file, its spline and first
+derivative instead: the position is then only where the run starts), and latitude, longitude and height are integrated from
 that velocity as the motion programs' are, so a WGS-84 strapdown reproduces the
 truth. The attitude is the file's (splines of the unwrapped angles, whose
 derivatives are the Euler rates) or, without one, a ground vehicle's: level,
@@ -30,16 +33,11 @@ from navsvc.errors import ConfigError
 from .trajectory import Truth, _cumtrapz, _take, imu_truth
 
 MOVING_M_S = 0.5
+VEL_NOISE_M_S = 0.01  # how far a velocity spline may smooth a simulator's velocity
 
 
-def write_reference(path: str | Path, t_s, lat_deg, lon_deg, alt_m, euler_deg=None, noise_m: float = 0.01) -> None:
-    """Write a reference track for ``trajectory.file`` (``euler_deg``: (n, 3) roll, pitch, yaw)."""
-    arrays = {"t_s": np.asarray(t_s, float), "lat_deg": np.asarray(lat_deg, float),
-              "lon_deg": np.asarray(lon_deg, float), "alt_m": np.asarray(alt_m, float),
-              "noise_m": np.float64(noise_m)}
-    if euler_deg is not None:
-        e = np.asarray(euler_deg, float)
-        arrays.update(roll_deg=e[:, 0], pitch_deg=e[:, 1], yaw_deg=e[:, 2])
+def write_reference(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write a reference track for ``trajectory.file``: the arrays of the module docstring."""
     np.savez(path, **arrays)
 
 
@@ -105,9 +103,14 @@ def truth_of(ref: dict[str, np.ndarray], time_us: np.ndarray, start_us: int) -> 
                     -(ref["alt_m"] - alt0)], axis=1)
     noise = float(ref.get("noise_m", 0.01))
     vel_n, accel_n = np.empty((len(t), 3)), np.empty((len(t), 3))
-    for k in range(3):
-        s = UnivariateSpline(t_ref, ned[:, k], k=5, s=len(t_ref) * noise ** 2)
-        vel_n[:, k], accel_n[:, k] = s(t, 1), s(t, 2)
+    if "vn_m_s" in ref:  # a simulator's velocity: one derivative fewer than from the positions
+        for k, key in enumerate(("vn_m_s", "ve_m_s", "vd_m_s")):
+            s = UnivariateSpline(t_ref, ref[key], k=5, s=len(t_ref) * VEL_NOISE_M_S ** 2)
+            vel_n[:, k], accel_n[:, k] = s(t), s(t, 1)
+    else:
+        for k in range(3):
+            s = UnivariateSpline(t_ref, ned[:, k], k=5, s=len(t_ref) * noise ** 2)
+            vel_n[:, k], accel_n[:, k] = s(t, 1), s(t, 2)
     alt = alt0 - _cumtrapz(vel_n[:, 2], t)
     lat = np.full_like(t, lat0)
     for _ in range(2):

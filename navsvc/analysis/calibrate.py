@@ -61,6 +61,7 @@ class Recording:
     reference_name: str
     attitude_t_us: np.ndarray | None = None  # the reference's attitude, where it has one
     quat_nb: np.ndarray | None = None  # (m, 4) scalar first
+    vel_n: np.ndarray | None = None  # (m, 3) the simulator's velocity at attitude_t_us, where it has one
     sensor: int = 0
     told_latency: bool = False  # the vehicle tells the filter its GNSS latency (its parameters do)
     scored: bool = True  # the track is a reference to score against (else only where the vehicle was)
@@ -259,14 +260,23 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
     acc_axis = math.sqrt(max(float(np.var(res_f)) - float(np.mean(n_a ** 2)), 0.0))
     w2 = np.sum(gyro[moving] ** 2, axis=1) - w_ref[moving] ** 2
     gyro_axis = math.sqrt(max(float(np.mean(w2)) - float(np.sum(n_g ** 2)), 0.0) / 3.0)
-    # the spectrum per axis, of the signal less its 1 s mean (the trajectory's part there)
-    spectra = {}
-    for name, x in (("accel", accel), ("gyro", gyro)):
-        xm = x[moving]
+    # per axis: the IMU less the truth of the reference's motion where it has an attitude (the
+    # simulator's), else less its own 1 s mean (the trajectory's part at low frequency)
+    lag = None
+    if rec.quat_nb is not None:
+        lag, truth_b = _truth_imu(rec, t[inside], noise_m)
+        parts = {"accel": accel[moving] - truth_b["accel"][moving], "gyro": gyro[moving] - truth_b["gyro"][moving]}
+    else:
+        parts = {}
         k = max(1, int(round(rate)))
-        count = np.convolve(np.ones(len(xm)), np.ones(k), mode="same")  # fewer at the ends
-        smooth = np.stack([np.convolve(xm[:, i], np.ones(k), mode="same") / count for i in range(3)], axis=1)
-        hp = xm - smooth
+        for name, x in (("accel", accel), ("gyro", gyro)):
+            xm = x[moving]
+            count = np.convolve(np.ones(len(xm)), np.ones(k), mode="same")  # fewer at the ends
+            parts[name] = xm - np.stack([np.convolve(xm[:, i], np.ones(k), mode="same") / count
+                                         for i in range(3)], axis=1)
+    spectra = {}
+    for name, hp in parts.items():
+        hp = hp - hp.mean(axis=0)
         nper = min(len(hp), int(8 * rate))
         freqs, psd = welch(hp, fs=rate, nperseg=nper, axis=0)
         band = freqs >= LINE_MIN_HZ
@@ -280,11 +290,55 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
         white = n_a if name == "accel" else n_g
         floor = np.sqrt(np.maximum(hp.var(axis=0) - 0.5 * amp ** 2 - white ** 2, 0.0))
         spectra[name] = {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(),
-                         "rms_above_1s": hp.std(axis=0).tolist(),
+                         "rms": hp.std(axis=0).tolist(),
                          "psd_hz": freqs[::max(1, len(freqs) // 64)].tolist(),
                          "psd": psd[::max(1, len(freqs) // 64)].tolist()}
     return {"moving_s": round(float(moving.sum()) / rate, 1), "accel_rms_per_axis_m_s2": acc_axis,
-            "gyro_rms_per_axis_rad_s": gyro_axis, "spectra": spectra}
+            "gyro_rms_per_axis_rad_s": gyro_axis, "against": "truth" if lag is not None else "1 s mean",
+            "imu_lag_s": lag, "spectra": spectra}
+
+
+IMU_LAG_S = 0.1
+
+
+def reference_arrays(track: Track, att_t_us=None, quat_nb=None, noise_m: float = 0.01,
+                     vel_n=None) -> dict[str, np.ndarray]:
+    """A reference track (and the simulator's attitude and velocity, interpolated to its epochs) as
+    the arrays a recorded trajectory holds (:func:`sitl.recorded.read_reference`)."""
+    from ..rotation import quat_to_euler
+
+    out = {"t_s": (track.time_us - track.time_us[0]) * 1e-6, "lat_deg": np.degrees(track.pos[:, 0]),
+           "lon_deg": np.degrees(track.pos[:, 1]), "alt_m": track.pos[:, 2].copy(), "noise_m": np.float64(noise_m)}
+    if quat_nb is not None:
+        e = np.array([quat_to_euler(np.asarray(q)) for q in quat_nb])
+        e[:, 2] = np.unwrap(e[:, 2])
+        for k, key in enumerate(("roll_deg", "pitch_deg", "yaw_deg")):
+            out[key] = np.degrees(np.interp(track.time_us, att_t_us, e[:, k]))
+    if vel_n is not None:
+        for k, key in enumerate(("vn_m_s", "ve_m_s", "vd_m_s")):
+            out[key] = np.interp(track.time_us, att_t_us, vel_n[:, k])
+    return out
+
+
+def _truth_imu(rec: Recording, t_us: np.ndarray, noise_m: float) -> tuple[float, dict]:
+    """(lag s, what an ideal IMU on the reference's motion reads at ``t_us``): the lag, within
+    0.1 s, that fits the recording's gyro best (an IMU stamped late by it reads the motion then)."""
+    from sitl.recorded import truth_of
+
+    ref = reference_arrays(rec.reference, rec.attitude_t_us, rec.quat_nb, noise_m, rec.vel_n)
+    t0 = int(rec.reference.time_us[0])
+    lo, hi = rec.reference.time_us[0] + 200_000, rec.reference.time_us[-1] - 200_000
+    m = (t_us >= lo) & (t_us <= hi)
+    best = None
+    for shift in np.arange(-IMU_LAG_S, IMU_LAG_S + 1e-9, 0.005):
+        tr = truth_of(ref, t_us[m] - int(round(shift * 1e6)), t0)
+        err = float(np.mean((rec.gyro[np.searchsorted(rec.imu_t_us, t_us[m])] - tr.gyro_b) ** 2))
+        if best is None or err < best[1]:
+            best = (float(shift), err)
+    lag = best[0]
+    tq = np.clip(t_us - int(round(lag * 1e6)), rec.reference.time_us[0], rec.reference.time_us[-1])
+    tr = truth_of(ref, tq, t0)
+    return round(lag, 3), {"gyro": tr.gyro_b, "accel": tr.accel_b}
 
 
 # -- GNSS -----------------------------------------------------------------------------------
@@ -394,12 +448,7 @@ HARDWARE_LOG = ("px4-cube-orange", "px4-sitl/sample_log_small.ulg")  # a real mu
 def recordings_of(ds, truth=None, told_latency: bool = False) -> list[Recording]:
     """One :class:`Recording` per IMU instance of a :class:`navsvc.bench.real.Dataset`
     (``truth``: the log's TruthSamples, for the reference's attitude)."""
-    att_t = quat = None
-    if truth:
-        att_t = np.array([s.time_us for s in truth], np.int64)
-        quat = np.array([s.quat_nb for s in truth], float)
-        keep = np.concatenate([[True], np.diff(att_t) > 0])
-        att_t, quat = att_t[keep], quat[keep]
+    att_t, quat, vel = truth_arrays(truth)
     out = []
     for sensor in sorted({s.sensor_id for s in ds.imu}):
         rows = [s for s in ds.imu if s.sensor_id == sensor]
@@ -408,8 +457,18 @@ def recordings_of(ds, truth=None, told_latency: bool = False) -> list[Recording]
         gyro = np.array([s.gyro_b for s in rows], float)[keep]
         accel = np.array([s.accel_b for s in rows], float)[keep]
         out.append(Recording(ds.name, ds.vehicle, t[keep], gyro, accel, ds.gnss, ds.reference, ds.reference_name,
-                             att_t, quat, sensor, told_latency, list(ds.notes)))
+                             att_t, quat, vel, sensor, told_latency, list(ds.notes)))
     return out
+
+
+def truth_arrays(truth) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+    """(time_us, quat_nb, vel_n) of a log's TruthSamples, times strictly increasing; Nones without."""
+    if not truth:
+        return None, None, None
+    t = np.array([s.time_us for s in truth], np.int64)
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    return (t[keep], np.array([s.quat_nb for s in truth], float)[keep],
+            np.array([s.vel_n for s in truth], float)[keep])
 
 
 def hardware_recording(path) -> Recording | None:
@@ -457,17 +516,24 @@ def load_recordings(data, names: list[str] | None = None) -> tuple[list[Recordin
                 recs.append(rec)
             continue
         try:
-            ds = e.load(p)
-            truth = None
-            if p.suffix.upper() == ".BIN":
-                from ..io.dataflash import open_dataflash
-                from ..types import TruthSample
-                truth = [s for s in open_dataflash(p).samples() if isinstance(s, TruthSample)]
-        except (NavsvcError, IndexError) as exc:  # IndexError: the ULog reader on an empty topic
-            not_read.append(f"{e.name}: {type(exc).__name__}: {exc}")
+            ds, truth = load_with_truth(e, p)
+        except NavsvcError as exc:
+            not_read.append(f"{e.name}: {exc}")
             continue
         recs.extend(recordings_of(ds, truth, told_latency="filter.gps.latency_s" in ds.settings))
     return recs, not_read
+
+
+def load_with_truth(entry, path):
+    """(Dataset, its simulator's TruthSamples or None) of a bench real registry entry: the truth's
+    attitude, which the Dataset's reference track does not keep, from the DataFlash reader."""
+    ds = entry.load(path)
+    truth = None
+    if path.suffix.upper() == ".BIN":
+        from ..io.dataflash import open_dataflash
+        from ..types import TruthSample
+        truth = [s for s in open_dataflash(path).samples() if isinstance(s, TruthSample)]
+    return ds, truth
 
 
 # -- the emitter profile --------------------------------------------------------------------

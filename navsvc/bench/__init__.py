@@ -46,6 +46,8 @@ def bench_command(args) -> int:
         from .soak import run
     elif args.which == "live":
         from .live import run
+    elif args.which == "simreal":
+        from .simreal import run
     else:
         from .speed import run
     return run(args)
