@@ -156,24 +156,32 @@ def stationary_spans(t_us: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
 
 
 def allan(x: np.ndarray, rate_hz: float) -> dict:
-    """Overlapping Allan deviation of a rate signal ``x`` (n,) sampled at ``rate_hz``: taus,
-    adev, the white-noise density (unit/sqrt(Hz)), the bias instability and its tau."""
+    """Overlapping Allan deviation of a rate signal ``x`` (n,) sampled at ``rate_hz`` and its terms:
+    ``adev^2 = 3 Q^2 / tau^2 + N^2 / tau + (0.664 B)^2 + K^2 tau / 3`` fitted with non-negative
+    coefficients (IEEE 952's slopes -1, -1/2, 0, +1/2): ``bounded`` Q (quantisation, or an
+    oscillation whose integral stays bounded), ``white`` N (unit/sqrt(Hz): angle or velocity random
+    walk), ``bias_instability`` B (the flat floor), ``rate_walk`` K; and the tau of the minimum."""
     try:
         import allantools
     except ImportError:
         from ..errors import NavsvcError
         raise NavsvcError("navsvc calibrate needs allantools: pip install 'navsvc[calibrate]'") from None
+    from scipy.optimize import nnls
 
     taus, adev, _, _ = allantools.oadev(np.asarray(x, float), rate=rate_hz, data_type="freq", taus="octave")
     ok = np.isfinite(adev) & (adev > 0)
     taus, adev = taus[ok], adev[ok]
     if not len(taus):
-        return {"taus_s": [], "adev": [], "white": math.nan, "bias_instability": math.nan, "tau_min_s": math.nan}
-    short = taus <= 1.0
-    white = float(np.median(adev[short] * np.sqrt(taus[short]))) if short.any() else float(adev[0] * math.sqrt(taus[0]))
-    k = int(np.argmin(adev))
-    return {"taus_s": taus.tolist(), "adev": adev.tolist(), "white": white,
-            "bias_instability": float(adev[k] / 0.664), "tau_min_s": float(taus[k])}
+        return {"taus_s": [], "adev": [], "white": math.nan, "bounded": math.nan, "bias_instability": math.nan,
+                "rate_walk": math.nan, "tau_min_s": math.nan}
+    # relative least squares, each tau weighed by the square root of its number of clusters (the
+    # longest taus, of a few clusters, are the least certain)
+    basis = np.stack([3.0 / taus ** 2, 1.0 / taus, np.full_like(taus, 0.664 ** 2), taus / 3.0], axis=1)
+    w = np.sqrt(len(x) / (taus * rate_hz))
+    coef, _ = nnls(basis * (w / adev ** 2)[:, None], w)
+    q, n, b, k = np.sqrt(coef)
+    return {"taus_s": taus.tolist(), "adev": adev.tolist(), "white": float(n), "bounded": float(q),
+            "bias_instability": float(b), "rate_walk": float(k), "tau_min_s": float(taus[int(np.argmin(adev))])}
 
 
 def imu_timing(t_us: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> dict:
@@ -218,7 +226,7 @@ def imu_noise(rec: Recording) -> dict:
                       round((rec.imu_t_us[b - 1] - rec.imu_t_us[0]) * 1e-6, 1)]}
     for name, x in (("gyro", rec.gyro[a:b]), ("accel", rec.accel[a:b])):
         axes = [allan(x[:, k] - x[:, k].mean(), rate) for k in range(3)]
-        res[name] = {"white": [ax["white"] for ax in axes],
+        res[name] = {"white": [ax["white"] for ax in axes], "bounded": [ax["bounded"] for ax in axes],
                      "bias_instability": [ax["bias_instability"] for ax in axes],
                      "tau_min_s": [ax["tau_min_s"] for ax in axes],
                      "sample_std": x.std(axis=0).tolist(),
@@ -274,6 +282,21 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
             count = np.convolve(np.ones(len(xm)), np.ones(k), mode="same")  # fewer at the ends
             parts[name] = xm - np.stack([np.convolve(xm[:, i], np.ones(k), mode="same") / count
                                          for i in range(3)], axis=1)
+    # biases in motion where nothing else tells them: the norms' mean residual (the accelerometer's
+    # along the specific force), and a ground vehicle's gyro less its course rate (level assumed)
+    bias_motion = {"accel_norm_m_s2": float(np.mean(res_f))}
+    if rec.quat_nb is None and rec.vehicle in ("car",):
+        rate_z = np.gradient(np.unwrap(np.arctan2(kin["vel"][:, 1], kin["vel"][:, 0])), t[inside] * 1e-6)
+        bias_motion["gyro_rad_s"] = (gyro[moving].mean(axis=0) - [0.0, 0.0, float(np.mean(rate_z[moving]))]).tolist()
+    in_motion = None
+    if lag is not None:  # against a truth, the residual is the IMU's error in motion: its Allan deviation
+        in_motion = {"bias": {}}
+        for name, x in parts.items():
+            axes = [allan(x[:, k] - x[:, k].mean(), rate) for k in range(3)]
+            in_motion[name] = {"white": [ax["white"] for ax in axes], "bounded": [ax["bounded"] for ax in axes],
+                               "bias_instability": [ax["bias_instability"] for ax in axes],
+                               "tau_min_s": [ax["tau_min_s"] for ax in axes]}
+            in_motion["bias"][name] = x.mean(axis=0).tolist()
     spectra = {}
     for name, hp in parts.items():
         hp = hp - hp.mean(axis=0)
@@ -295,7 +318,7 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
                          "psd": psd[::max(1, len(freqs) // 64)].tolist()}
     return {"moving_s": round(float(moving.sum()) / rate, 1), "accel_rms_per_axis_m_s2": acc_axis,
             "gyro_rms_per_axis_rad_s": gyro_axis, "against": "truth" if lag is not None else "1 s mean",
-            "imu_lag_s": lag, "spectra": spectra}
+            "imu_lag_s": lag, "allan_in_motion": in_motion, "bias_in_motion": bias_motion, "spectra": spectra}
 
 
 IMU_LAG_S = 0.1
@@ -410,11 +433,17 @@ def gnss_error(rec: Recording, noise_m: float) -> dict:
     if len(vel) > 10:
         v = np.array(vel)
         inside = (v[:, 0] >= rec.reference.time_us[0]) & (v[:, 0] <= rec.reference.time_us[-1])
-        kin = reference_kinematics(rec.reference, v[inside, 0].astype(np.int64), noise_m)
-        dv = v[inside, 1:3] - kin["vel"][:, :2]
+        tv = v[inside, 0].astype(np.int64)
+        if rec.vel_n is not None:  # the simulator's own velocity
+            ref_v = np.stack([np.interp(tv, rec.attitude_t_us, rec.vel_n[:, k]) for k in range(2)], axis=1)
+        else:
+            ref_v = reference_kinematics(rec.reference, tv, noise_m)["vel"][:, :2]
+        dv = v[inside, 1:3] - ref_v
         vel_err = {"h_rms_per_axis_m_s": float(np.sqrt(np.mean(dv ** 2) if len(dv) else math.nan)),
                    "bias_ne_m_s": dv.mean(axis=0).tolist() if len(dv) else None}
-    return {"epochs": len(fixes), "paired": len(tt), "period_s": period * 1.0,
+    course = [math.atan2(f.vel_ne[1], f.vel_ne[0]) for f in fixes if f.vel_ne is not None and math.hypot(*f.vel_ne) > 2.0]
+    heading = math.atan2(np.mean(np.sin(course)), np.mean(np.cos(course))) if course else None
+    return {"epochs": len(fixes), "paired": len(tt), "period_s": period * 1.0, "mean_course_rad": heading,
             "period_jitter_ms": float(np.std(dt[(dt > 0.5 * period) & (dt < 1.5 * period)]) * 1e3),
             "rate_hz": 1.0 / period, "lag_s": round(lag, 3),
             "h_rms_m": best[1], "h_rms_at_zero_lag_m": float(np.sqrt(np.mean(e0[:, 0] ** 2 + e0[:, 1] ** 2))),
@@ -574,9 +603,16 @@ def profile(results: list[dict], name: str) -> tuple[dict, list[str]]:
         put(imu, "gyro_lsb_deg_s", math.degrees(_mean(t["gyro_lsb_rad_s"] for t in tim)), "smallest gyro step")
     if all(math.isfinite(t["accel_lsb_m_s2"]) for t in tim):
         put(imu, "accel_lsb_mg", 1e3 * _mean(t["accel_lsb_m_s2"] for t in tim) / G0, "smallest accel step")
-    al = [r["imu"]["allan"] for r in results if r["imu"]["allan"]]
-    if al:
+    moving = [r["vibration"].get("allan_in_motion") for r in results]
+    truth_ref = all(moving)
+    if truth_ref:  # the IMU against a simulator's truth in motion: its errors where the vehicle flies
+        al = [dict(m, gyro_bias_rad_s=m["bias"]["gyro"], accel_norm_minus_g_m_s2=float(np.linalg.norm(
+            m["bias"]["accel"]))) for m in moving]
+        at = f"Allan deviation in motion of the IMU less the truth ({src})"
+    else:
+        al = [r["imu"]["allan"] for r in results if r["imu"]["allan"]]
         at = f"Allan deviation at rest ({', '.join(sorted({r['dataset'] for r in results if r['imu']['allan']}))})"
+    if al:
         put(imu, "gyro_arw_deg_sqrt_h", math.degrees(_mean(x for a in al for x in a["gyro"]["white"])) * 60.0, at)
         put(imu, "accel_vrw_m_s_sqrt_h", _mean(x for a in al for x in a["accel"]["white"]) * 60.0, at)
         put(imu, "gyro_bias_instability_deg_h",
@@ -587,15 +623,26 @@ def profile(results: list[dict], name: str) -> tuple[dict, list[str]]:
         put(imu, "accel_bias_tau_s", max(_mean(x for a in al for x in a["accel"]["tau_min_s"]), 1.0),
             "tau of the Allan minimum")
         put(imu, "gyro_bias_sigma_deg_s",
-            math.degrees(math.sqrt(_mean(x * x for a in al for x in a["gyro_bias_rad_s"]))), "gyro mean at rest")
+            math.degrees(math.sqrt(_mean(x * x for a in al for x in a["gyro_bias_rad_s"]))), "gyro mean (at rest, or less the truth)")
         put(imu, "accel_bias_sigma_mg", 1e3 * _mean(abs(a["accel_norm_minus_g_m_s2"]) for a in al) / G0,
-            "specific-force norm at rest minus gravity")
+            "specific-force norm at rest minus gravity (or the mean less the truth)")
     else:
         imu.update(gyro_arw_deg_sqrt_h=0.0, accel_vrw_m_s_sqrt_h=0.0)
         why.append("imu.gyro_arw_deg_sqrt_h, accel_vrw_m_s_sqrt_h: 0, not measured (no stationary span): the "
-                   "white noise is inside the measured vibration floor; biases left at the preset")
+                   "white noise is inside the measured vibration floor; bias instability left at the preset")
+        bm = [r["vibration"].get("bias_in_motion") or {} for r in results]
+        if all("gyro_rad_s" in b for b in bm):
+            put(imu, "gyro_bias_sigma_deg_s", math.degrees(math.sqrt(_mean(x * x for b in bm for x in b["gyro_rad_s"]))),
+                "gyro mean in motion less the course rate (level vehicle)")
+        if all("accel_norm_m_s2" in b for b in bm):
+            put(imu, "accel_bias_sigma_mg", 1e3 * _mean(abs(b["accel_norm_m_s2"]) for b in bm) / G0,
+                "specific-force norm in motion less the reference's")
+    why.append("imu.gyro_scale_sigma_pct, accel_scale_sigma_pct: not measured, the preset's")
     vib = [r["vibration"] for r in results if r["vibration"].get("spectra")]
-    if vib:
+    if truth_ref:
+        why.append("imu.vibration: none: against the truth, what the IMU reads beyond the motion is in the "
+                   "Allan deviation in motion above")
+    elif vib:
         imu["vibration"] = "measured"
         vs = ", ".join(sorted({r["dataset"] for r in results if r["vibration"].get("spectra")}))
         for sensor, unit in (("accel", "m_s2"), ("gyro", "rad_s")):
@@ -630,6 +677,18 @@ def profile(results: list[dict], name: str) -> tuple[dict, list[str]]:
             put(gnss, "pos_gm_tau_s", max(_mean(a[k]["tau_s"] for a in ax for k in "ne"), 1.0), "its time constant")
             put(gnss, "pos_white_v_m", _mean(a["d"]["white"] for a in ax), "vertical white part")
             put(gnss, "pos_gm_v_m", _mean(a["d"]["gm"] for a in ax), "vertical Gauss-Markov part")
+        bias = np.array([_mean(a[k]["bias"] for a in ax) for k in "ned"])
+        sig = np.array([_mean(a[k]["sigma"] for a in ax) for k in "ned"])
+        course = [g.get("mean_course_rad") for g in gn]
+        if not zero_ref and all(c is not None for c in course) and len(gn) == 1 and np.any(np.abs(bias) > 3 * sig):
+            # an offset steady over the run, of a vehicle going one way: where the antenna is, from
+            # the reference's point (the car's pose is its camera's), in the body (FRD, level)
+            c = course[0]
+            lever = (bias[0] * math.cos(c) + bias[1] * math.sin(c), -bias[0] * math.sin(c) + bias[1] * math.cos(c),
+                     bias[2])
+            put(gnss, "lever_arm_b_m", tuple(round(float(x), 3) for x in lever),
+                "the error's mean, steady beyond 3 sigma: the antenna from the reference's point, not told the "
+                "filter (the vehicle went one way: a bias that turns with it is assumed)")
         put(gnss, "vel_white_h_m_s", _mean((g["velocity"] or {}).get("h_rms_per_axis_m_s") for g in gn),
             "velocity error against the reference's")
         types = {}

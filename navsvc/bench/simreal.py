@@ -17,7 +17,8 @@ truth's speed: the odometer's own errors are not modelled).
 
 A row per dataset and pass (all GPS; outages withheld) gives, real and simulated,
 the aided horizontal RMS, the outage-end median and the GPS NIS per degree of
-freedom, and their ratio sim / real. A profile agrees where every ratio is inside
+freedom (the simulation's: the mean over its seeds; its outage ends pooled over seeds), and their
+ratio sim / real. A profile agrees where every ratio is inside
 [1/1.5, 1.5]; one below says the simulation is kinder than the real sensors (an
 error the profile lacks), one above that it is harsher.
 """
@@ -126,6 +127,8 @@ def compare(ds: Dataset, sims: list[Dataset]) -> list[dict]:
             vals = [x.get(key) for x in sim]
             vals = [v for v in vals if v is not None and math.isfinite(v)]
             m = float(np.mean(vals)) if vals else None
+            if key == "outage_end_median_m" and vals:  # the median of every seed's ends, not of their medians
+                m = float(np.median([math.hypot(d["err_n_m"], d["err_e_m"]) for x in sim for d in x["outage_ends"]]))
             row["real"][key], row["sim"][key], row["sim_each"][key] = r, m, vals
             row["ratio"][key] = m / r if (m is not None and r and math.isfinite(r) and r > 0) else None
         for key in ("end_inside_3sigma_frac", "resets", "good_fixes_rejected_frac"):

@@ -128,7 +128,8 @@ def test_sitl_copter_measured_as_its_simulator_was_set():
     assert g["h_rms_m"] < 0.05 and g["h_rms_at_zero_lag_m"] > 1.0
     assert g["rate_hz"] == pytest.approx(5.0, rel=0.01)
     assert c["imu"]["timing"]["rate_hz"] == pytest.approx(25.0, rel=0.01)
-    assert c["imu"]["allan"] is not None and all(0 < w < 0.01 for w in c["imu"]["allan"]["gyro"]["white"])
+    white = c["imu"]["allan"]["gyro"]["white"]
+    assert all(0 <= w < 0.01 for w in white) and max(white) > 0
 
 
 @needs_data
