@@ -105,7 +105,8 @@ def test_profile_is_a_scenario_the_emitter_loads(tmp_path):
                       "stationary_s": [], "allan": None},
               "vibration": {"spectra": {s: {"floor": [0.1, 0.2, 0.3], "peak_amplitude": [0.0, 0.0, 0.4],
                                             "peak_hz": 2.0} for s in ("accel", "gyro")}},
-              "gnss": {"axes": {k: {"white": 0.1, "gm": 0.5, "tau_s": 5.0} for k in "ned"}, "rate_hz": 10.0,
+              "gnss": {"axes": {k: {"white": 0.1, "gm": 0.5, "tau_s": 5.0, "bias": 0.0, "sigma": 0.5} for k in "ned"},
+                       "rate_hz": 10.0, "mean_course_rad": 0.0,
                        "lag_s": 0.05, "h_rms_m": 0.5, "velocity": {"h_rms_per_axis_m_s": 0.1},
                        "fix_types": {3: 10}, "h_acc_over_error": None, "h_acc_median_m": None}}
     mapping, why = cal.profile([result], "calibrated-test")
