@@ -1,7 +1,8 @@
 """Issue 15's targets on the realistic profiles (sensors with errors the filter does not model).
 
 Each scenario is flown once (seed 1, its first 240 s, 300 s for the plane's glitch) and scored
-as `navsvc bench scenarios` does. Where the filter misses a target the test stays, skipped with
+as `navsvc bench scenarios` does. The multirotor, car and pedestrian are the profiles calibrated on
+the shared real data (issue 28). Where the filter misses a target the test stays, skipped with
 what `navsvc bench scenarios --seeds 1` measured on the whole scenario (2026-12-17), so that
 it turns green, not silently passes, once the filter meets it: drop the skip then.
 """
@@ -15,14 +16,15 @@ from navsvc.bench.scenarios import card, fly, operator_config
 sitl = pytest.importorskip("sitl.emitter")
 from sitl.scenario import load_scenario  # noqa: E402
 
-MISSED = {  # as measured again on 2026-12-17, fourth session (aided again within 1 s is met now)
-    "realistic-multirotor": "measured: 0 % of outage ends inside 3 sigma (target >= 90 %), NEES6 121 (target 3-12), "
-                            "outage-end median 59.6 m (<= 15 m)",
-    "realistic-car": "measured: NEES6 3835, outage-end median 61.2 m",
+MISSED = {  # realistic-plane: its estimates of issue 15; realistic-pedestrian: calibrated on the walk (issue 28)
     "realistic-plane": "measured: 0 % of outage ends inside 3 sigma, NEES6 187, outage-end median 97.4 m, "
                        "h max 126 m with a 30 m glitch (target < 5 m)",
-    "realistic-pedestrian": "measured: NEES6 311, outage-end median 98.7 m, 21 resets",
+    "realistic-pedestrian": "measured (2026-12-25, calibrated on the walk): 0 % of outage ends inside 3 sigma, "
+                            "NEES6 158, outage-end median 77.5 m, 1 reset",
 }
+# met since the profiles are calibrated on the real data (issue 28; bench scenarios --quick --seeds 1:
+# multirotor NEES6 3.44, car 7.5, every outage end inside 3 sigma, no reset)
+MET = ["realistic-multirotor", "realistic-car"]
 
 
 def _flight(name):
@@ -33,7 +35,7 @@ def _flight(name):
     return em, fl, card(fl, em.outage_windows, em.glitch_windows)
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.skip(reason=MISSED[n])) for n in MISSED])
+@pytest.mark.parametrize("name", MET + [pytest.param(n, marks=pytest.mark.skip(reason=MISSED[n])) for n in MISSED])
 def test_realistic_profile_meets_the_issue_targets(name):
     # GIVEN a realistic scenario with at least one 30 s outage
     em, fl, c = _flight(name)
