@@ -21,6 +21,7 @@ BENCHMARKS = {
     "smooth": "replay and replay --smooth of a 400 Hz survey: peak memory and time (--hours, default 1)",
     "spoof": "GNSS attacks on the emitter and real logs: detection, time to detect, error against the same "
              "outage; false alarms per clean dataset",
+    "simreal": "each real dataset's trajectory flown by the emitter with its calibrated profile: sim against real",
 }
 
 
@@ -68,6 +69,8 @@ def bench_command(args) -> int:
         from .smooth import run
     elif args.which == "spoof":
         from .spoof import run
+    elif args.which == "simreal":
+        from .simreal import run
     else:
         from .speed import run
     return run(args)
