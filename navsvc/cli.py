@@ -120,8 +120,8 @@ def _parser() -> argparse.ArgumentParser:
     bt.add_argument("--report", action="store_true", help="also draw each log's navsvc report figures")
     bt.add_argument("--quiet", action="store_true", help="no progress bar")
 
-    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live")
-    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live"))
+    b = sub.add_parser("bench", help="benchmarks: paper, scenarios, speed, log, real, batch, soak, live, fuzz")
+    b.add_argument("which", choices=("paper", "scenarios", "speed", "log", "real", "batch", "soak", "live", "fuzz"))
     b.add_argument("--profile", choices=("realistic", "consumer-model-matched"), default=None,
                    help="scenarios: the sensors' errors (default realistic)")
     b.add_argument("--hours", type=float, default=None, help="soak: hours of survey (default 24)")
@@ -130,7 +130,9 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="configuration override for every dataset (bench real only)")
-    b.add_argument("--data", help="batch: the shared data folder (default: ../shared/data beside the repository)")
+    b.add_argument("--cases", type=int, help="fuzz: damaged files to run (default 10,000; --quick 300)")
+    b.add_argument("--workers", type=int, help="fuzz: worker processes at once (default 1)")
+    b.add_argument("--data", help="batch, fuzz: the shared data folder (default: ../shared/data beside the repository)")
     return p
 
 

@@ -262,9 +262,25 @@ def replay_command(args) -> int:
     summary = replay(args.log, output=args.output, config_file=args.config, overrides=args.set,
                      gps_outages=args.gps_outage, realtime=args.realtime, outs=args.out, quiet=args.quiet)
     print(format_summary(summary))
-    if summary["messages_in"] == 0 and summary["samples"] == 0:
-        # nothing in it to replay: the summary's note says what, and the run failed
-        note = (summary.get("import") or [f"{args.log}: nothing in it to replay"])[0]
-        print(f"navsvc: {note.strip()}", file=sys.stderr)
+    why = nothing_to_navigate(summary, args.log)
+    if why:
+        print(f"navsvc: {why}", file=sys.stderr)
         return 1
     return 0
+
+
+def nothing_to_navigate(summary: dict, log) -> str | None:
+    """Why a replay's log gave the filter nothing to navigate with (one line), or None.
+
+    Nothing in it at all (the import note says what), no IMU sample (nothing to
+    propagate) or no GPS fix (an INS alone is never aligned): no solution to give.
+    The summary still says what the log held."""
+    if summary["messages_in"] == 0 and summary["samples"] == 0:
+        why = next((n.strip().removeprefix(f"{log}: ") for n in summary.get("import", ())
+                    if "\n" not in n.strip()), "no IMU or GNSS samples")
+        return f"{log}: nothing in it to navigate with: {why}"
+    if "imu" not in summary:  # the pipeline makes its IMU lanes at their first sample
+        return f"{log}: no IMU samples in it: nothing to navigate with"
+    if not summary["fixes"]:
+        return f"{log}: no GPS fixes in it: nothing to navigate with"
+    return None

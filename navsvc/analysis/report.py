@@ -850,11 +850,12 @@ def report(log: str | Path, output: str | Path) -> dict:
         raise LogError(f"cannot create report folder {out}: {exc.strerror or exc}") from None
     replayed_from = None
     if Path(log).suffix.lower() in REPLAYED_SUFFIXES:
-        from ..replay import replay
+        from ..replay import nothing_to_navigate, replay
         replayed_from = str(log)
         done = replay(log, output=out / "replay.mcap", quiet=True)
-        if not done.get("samples"):
-            raise InputError(f"{log}: nothing in it to navigate with (no IMU or GNSS samples)")
+        why = nothing_to_navigate(done, log)
+        if why:
+            raise InputError(why)
         log = done["log"]
     data = load(log)
     summary = analyse(data)

@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak``. Each prints a table and can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|fuzz``. Each prints a table and can write JSON."""
 
 from __future__ import annotations
 
@@ -46,6 +46,8 @@ def bench_command(args) -> int:
         from .soak import run
     elif args.which == "live":
         from .live import run
+    elif args.which == "fuzz":
+        from .fuzz import run
     else:
         from .speed import run
     return run(args)

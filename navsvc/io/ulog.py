@@ -155,6 +155,11 @@ class _Importer(TableImporter):
         self.path, self.ulog, self.cfg = path, ulog, cfg
         self.topics: dict[str, dict[int, dict]] = {}
         for d in ulog.data_list:
+            rows = len(d.data.get("timestamp", ()))
+            if rows == 0 or any(len(v) != rows for v in d.data.values()):
+                # pyulog leaves out topics with no records; a damaged file can still give one
+                self.notes.append(f"{d.name} {d.multi_id}: no whole records: not used")
+                continue
             self.topics.setdefault(d.name, {})[d.multi_id] = d.data
 
     def run(self) -> UlogLog:
@@ -176,9 +181,7 @@ class _Importer(TableImporter):
         samples.sort(key=lambda s: (s.time_us, _RANK[type(s)]))
         refs = self.ekf2() + self.gpos()
         refs.sort(key=lambda r: r.time_us)
-        params = {k: float(v) for k, v in self.ulog.initial_parameters.items()}
-        for _t, name, value in self.ulog.changed_parameters:
-            params[name] = float(value)
+        params = self.params()
         skipped = {n: sum(len(d["timestamp"]) for d in inst.values())
                    for n, inst in sorted(self.topics.items()) if n not in USED_TOPICS}
         missing = tuple(g for g in (IMU_TOPICS, GPS_TOPICS, MAG_TOPICS, EKF_TOPICS[:1], TRUTH_TOPICS[:1])
@@ -196,6 +199,25 @@ class _Importer(TableImporter):
             skipped=skipped, missing=missing, instances=self.instances, chosen=self.chosen, origin=origin,
             gps_epoch_us=None, truncated_bytes=0, garbage_bytes=0, notes=tuple(self.notes))
         return UlogLog(samples, refs, report, params, self.ulog, self.vehicle())
+
+    def params(self) -> dict[str, float]:
+        """The parameters, last value of each; one that is not a finite number (a damaged
+        file's) is left out and counted."""
+        out: dict[str, float] = {}
+        bad = 0
+        for name, value in [*self.ulog.initial_parameters.items(),
+                            *((n, v) for _t, n, v in self.ulog.changed_parameters)]:
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                v = math.nan
+            if math.isfinite(v):
+                out[name] = v
+            else:
+                bad += 1
+        if bad:
+            self.notes.append(f"{bad} parameter values are not numbers (damage): not used")
+        return out
 
     def vehicle(self) -> str | None:
         st = self.topics.get("vehicle_status", {}).get(0)
@@ -226,7 +248,10 @@ class _Importer(TableImporter):
         return not lacking
 
     def increasing(self, topic: str, d: dict, key: str = "time_us") -> dict:
+        """``d`` in time order, rows repeating an earlier time dropped (and counted)."""
         t = d[key]
+        if not len(t):
+            return d
         order = np.argsort(t, kind="stable")
         if np.any(order != np.arange(len(t))):
             self.notes.append(f"{topic}: records out of time order: sorted")
@@ -385,7 +410,10 @@ class _Importer(TableImporter):
     def ekf2(self) -> list[ReferenceSample]:
         topic = "vehicle_local_position"
         d = self.select(topic, 0)
-        if d is None or not self.need(topic, d, ("x", "y", "z", "ref_lat", "ref_lon", "ref_alt")):
+        if d is None:
+            self.notes.append("no vehicle_local_position: no EKF2 solution to compare with")
+            return []
+        if not self.need(topic, d, ("x", "y", "z", "ref_lat", "ref_lon", "ref_alt")):
             return []
         d["time_us"] = self.sample_time(d)
         ok = np.ones(len(d["time_us"]), bool)
@@ -395,6 +423,8 @@ class _Importer(TableImporter):
         d = self.keep(topic, d, ok, "without a global reference or not valid")
         d = self.increasing(topic, d)
         if not len(d["time_us"]):
+            self.notes.append("vehicle_local_position: EKF2 never had a valid global position "
+                              "(xy_global/z_global, xy_valid/z_valid): no EKF2 solution to compare with")
             return []
         lat, lon = px4_reproject(d["ref_lat"], d["ref_lon"], d["x"], d["y"])
         alt = d["ref_alt"].astype(float) - d["z"]

@@ -1,0 +1,441 @@
+"""``navsvc bench fuzz``: damaged files through every importer, as a user's command would meet them.
+
+Small seed logs of each kind navsvc reads (a PX4 ULog cut from the shared SITL log, the
+shared ULog with appended data, the shortest shared ArduPilot ``.BIN``, a ``.tlog`` and the
+golden ``.mcap``) are damaged at random (:func:`damage`), then put through ``replay``,
+``convert`` or ``report`` exactly as the command line runs them. Every case must end in one of
+
+- ``ok``: exit 0 (what was readable, replayed, converted or reported);
+- ``refused``: exit 1 with one line on stderr (what the file lacks or why it is not one);
+
+and is a defect otherwise: ``traceback`` (an exception escaped), ``bad exit`` (another exit
+code, or more than one line), ``hang`` (over the time limit) or ``died`` (the worker process
+was killed, e.g. out of memory). Cases run in a worker process with a memory limit, one at a
+time, so a hang or a crash is caught and the worker replaced.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import random
+import struct
+import tempfile
+import time
+import traceback
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+COMMANDS = ("replay", "convert", "report")
+KINDS = ("cut", "flip", "zeros", "repeat", "magic", "huge", "empty")
+DEFECTS = ("traceback", "bad exit", "hang", "died")
+# the command of each case, by weight: a report draws its figures (5-10 s a case, a replay 0.2-1 s)
+MIX = {"replay": 12, "convert": 6, "report": 1}
+TIME_LIMIT_S = 60.0
+MEMORY_LIMIT_BYTES = 3 << 30
+
+ULOG_HEADER = 16  # magic (7), version (1), timestamp (8)
+_SEED_TOPICS = ("sensor_combined", "vehicle_gps_position", "vehicle_magnetometer", "vehicle_local_position",
+                "vehicle_global_position", "vehicle_attitude", "vehicle_status", "telemetry_status", "vehicle_imu")
+
+
+# -- seeds -------------------------------------------------------------------------------------
+
+def make_seeds(data: Path, folder: Path, seconds: float = 3.0) -> dict[str, Path]:
+    """Small clean logs of each kind, written into ``folder``: ``seconds`` of the shared SITL
+    ULog (``ulg``), the shared ULog with appended data (``ulg-appended``), the shortest shared
+    ArduPilot log (``bin``), and ``seconds`` of the emitter's survey as navsvc's MCAP (``mcap``)
+    and as a tlog (``tlog``). Those whose shared source is missing are left out."""
+    folder.mkdir(parents=True, exist_ok=True)
+    out: dict[str, Path] = {}
+    px4 = data / "px4-sitl" / "sample_px4_events.ulg"
+    if px4.exists():
+        out["ulg"] = _ulog_seed(px4, folder / "seed.ulg", seconds)
+    appended = data / "px4-sitl" / "sample_appended_multiple.ulg"
+    if appended.exists():
+        out["ulg-appended"] = folder / "appended.ulg"
+        out["ulg-appended"].write_bytes(appended.read_bytes())
+    binlog = data / "ardupilot-sitl" / "00000003.BIN"
+    if binlog.exists():
+        out["bin"] = folder / "seed.BIN"
+        out["bin"].write_bytes(binlog.read_bytes())
+    mcap = folder / "seed.mcap"
+    _quiet_main(["sim", "--duration", f"{seconds}", "--fast", "--quiet", "--out", str(mcap)])
+    out["mcap"] = mcap
+    out["tlog"] = _tlog_seed(mcap, folder / "seed.tlog", seconds)
+    return out
+
+
+def _ulog_seed(src: Path, dst: Path, seconds: float) -> Path:
+    """``seconds`` of the used topics (and one multi-instance topic) once EKF2 has a global
+    position, with the log's parameters and text, written by pyulog."""
+    from pyulog import ULog
+    import numpy as np
+    u = ULog(str(src))
+    start = int(u.start_timestamp + 10e6)
+    end = start + int(seconds * 1e6)
+    keep = []
+    for d in u.data_list:
+        if d.name not in _SEED_TOPICS:
+            continue
+        t = d.data["timestamp"]
+        rows = (t >= start) & (t < end)
+        if rows.any():
+            d.data = {k: np.asarray(v)[rows] for k, v in d.data.items()}
+            keep.append(d)
+    u._data_list = keep
+    u.write_ulog(str(dst))
+    return dst
+
+
+def _tlog_seed(mcap: Path, dst: Path, seconds: float) -> Path:
+    """The first ``seconds`` of an MCAP log's received frames as a tlog (UNIX time stamps)."""
+    from ..io.mcapread import LogReader
+    from ..service import mcap_frames
+    frames = list(mcap_frames(LogReader(mcap)))
+    t0 = frames[0][0]
+    base = 1_700_000_000_000_000
+    with dst.open("wb") as f:
+        for t, frame in frames:
+            if t - t0 > seconds * 1e6:
+                break
+            f.write(struct.pack(">Q", base + t - t0) + frame)
+    return dst
+
+
+def _quiet_main(argv: list[str]) -> None:
+    from ..cli import main
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        if main(argv):
+            raise RuntimeError(f"navsvc {' '.join(argv)} failed")
+
+
+# -- damage ------------------------------------------------------------------------------------
+
+def damage(data: bytes, kind_of_file: str, rng: random.Random, kind: str | None = None) -> tuple[str, bytes]:
+    """``data`` (a clean log of ``kind_of_file``: ulg, bin, tlog, mcap) damaged one way; returns
+    the way (one of :data:`KINDS`) and the bytes. ``empty`` removes every record of one
+    topic or message type (a zero-row topic); for an MCAP, whose records the reader indexes
+    by chunk, it is a repeated block instead."""
+    kind = kind or rng.choice(KINDS)
+    b = bytearray(data)
+    n = len(b)
+    if kind == "cut":
+        del b[rng.randrange(n):]
+    elif kind == "flip":
+        for _ in range(rng.randint(1, 40)):
+            b[rng.randrange(n)] ^= 1 << rng.randrange(8)
+    elif kind == "zeros":
+        a = rng.randrange(n)
+        k = min(rng.randint(1, 20_000), n - a)
+        b[a:a + k] = bytes(k)
+    elif kind == "repeat":
+        a, c, k = rng.randrange(n), rng.randrange(n), rng.randint(1, 5000)
+        block = bytes(b[c:c + k])
+        if rng.random() < 0.5:
+            b[a:a + len(block)] = block  # copied over
+        else:
+            b[a:a] = block  # copied in
+    elif kind == "magic":
+        for i in rng.sample(range(min(8, n)), rng.randint(1, 3)):
+            b[i] = rng.randrange(256)
+    elif kind == "huge":
+        b = _huge(b, kind_of_file, rng)
+    elif kind == "empty":
+        if kind_of_file == "mcap":
+            return damage(data, kind_of_file, rng, "repeat")
+        b = _empty(b, kind_of_file, rng)
+    else:
+        raise ValueError(kind)
+    return kind, bytes(b)
+
+
+def _ulog_messages(b: bytes) -> list[tuple[int, int, int]]:
+    """(offset, size, type) of every ULog message after the header, up to the first that does not fit."""
+    out, i = [], ULOG_HEADER
+    while i + 3 <= len(b):
+        size, typ = struct.unpack_from("<HB", b, i)
+        if i + 3 + size > len(b):
+            break
+        out.append((i, size, typ))
+        i += 3 + size
+    return out
+
+
+def _dataflash_records(b: bytes) -> list[tuple[int, int, int]]:
+    """(offset, length, type) of every DataFlash record, the lengths from the log's own FMT."""
+    lengths, out, i = {0x80: 89}, [], 0
+    while i + 3 <= len(b) and b[i] == 0xA3 and b[i + 1] == 0x95 and b[i + 2] in lengths:
+        typ = b[i + 2]
+        if typ == 0x80 and i + 5 <= len(b):
+            lengths[b[i + 3]] = b[i + 4]
+        ln = lengths[typ]
+        if ln < 3:
+            break
+        out.append((i, ln, typ))
+        i += ln
+    return out
+
+
+def _tlog_entries(b: bytes) -> list[tuple[int, int, int]]:
+    """(offset, length, message id) of every tlog entry (stamp + frame)."""
+    out, i = [], 0
+    while i + 11 <= len(b):
+        c = b[i + 8]
+        if c == 0xFD:
+            ln = 8 + 12 + b[i + 9] + (13 if b[i + 10] & 1 else 0)
+            msgid = int.from_bytes(b[i + 15:i + 18], "little") if i + 18 <= len(b) else -1
+        elif c == 0xFE:
+            ln, msgid = 8 + 8 + b[i + 9], b[i + 13] if i + 14 <= len(b) else -1
+        else:
+            break
+        out.append((i, ln, msgid))
+        i += ln
+    return out
+
+
+def _mcap_records(b: bytes) -> list[tuple[int, int, int]]:
+    """(offset, length, opcode) of every MCAP record after the magic."""
+    out, i = [], 8
+    while i + 9 <= len(b):
+        op, ln = struct.unpack_from("<BQ", b, i)
+        if i + 9 + ln > len(b):
+            break
+        out.append((i, ln, op))
+        i += 9 + ln
+    return out
+
+
+def _huge(b: bytearray, kind_of_file: str, rng: random.Random) -> bytearray:
+    """A length field declaring far more than the file holds."""
+    if kind_of_file == "ulg":
+        msgs = _ulog_messages(b)
+        i, _size, typ = rng.choice(msgs)
+        formats = [m for m in msgs if m[2] == ord("F")]
+        if formats and rng.random() < 0.5:  # an array of a message format: "float[3]" -> "float[99999999]"
+            i, size, _ = rng.choice(formats)
+            text = bytes(b[i + 3:i + 3 + size])
+            k, j = text.find(b"["), text.find(b"]")
+            if 0 <= k < j:
+                text = text[:k + 1] + str(rng.choice((99_999_999, 65_535, 0))).encode() + text[j:]
+                b[i:i + 3 + size] = struct.pack("<HB", len(text), ord("F")) + text
+            return b
+        struct.pack_into("<H", b, i, 0xFFFF)
+    elif kind_of_file == "bin":
+        fmts = [r for r in _dataflash_records(b) if r[2] == 0x80]
+        i = rng.choice(fmts)[0]
+        b[i + 4] = rng.choice((0, 1, 255))
+    elif kind_of_file == "tlog":
+        i = rng.choice(_tlog_entries(b))[0]
+        if rng.random() < 0.5:
+            b[i + 9] = 255
+        else:
+            struct.pack_into(">Q", b, i, rng.randrange(1 << 63, 1 << 64))
+    else:
+        i = rng.choice(_mcap_records(b))[0]
+        struct.pack_into("<Q", b, i + 1, rng.randrange(1 << 32, 1 << 64))
+    return b
+
+
+def _empty(b: bytearray, kind_of_file: str, rng: random.Random) -> bytearray:
+    """Every record of one topic (ULog subscription) or message type removed."""
+    if kind_of_file == "ulg":
+        msgs = _ulog_messages(b)
+        ids = sorted({struct.unpack_from("<H", b, i + 3)[0] for i, _s, t in msgs if t == ord("D")})
+        gone = rng.choice(ids)
+        drop = [(i, s) for i, s, t in msgs if t == ord("D") and struct.unpack_from("<H", b, i + 3)[0] == gone]
+    elif kind_of_file == "bin":
+        recs = _dataflash_records(b)
+        gone = rng.choice(sorted({t for _i, _l, t in recs if t != 0x80}))
+        drop = [(i, ln - 3) for i, ln, t in recs if t == gone]
+    else:
+        ents = _tlog_entries(b)
+        gone = rng.choice(sorted({m for _i, _l, m in ents}))
+        drop = [(i, ln - 3) for i, ln, m in ents if m == gone]
+    for i, size in reversed(drop):
+        del b[i:i + 3 + size]
+    return b
+
+
+# -- running a case ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Outcome:
+    result: str  # ok, refused, or one of DEFECTS
+    line: str  # the stderr line, or what went wrong
+
+
+def run_command(command: str, path: Path, workdir: Path) -> Outcome:
+    """``navsvc COMMAND path`` in this process, as the command line runs it (output into ``workdir``)."""
+    from ..cli import main
+    argv = {"replay": ["replay", str(path), "-o", str(workdir / "out.mcap"), "--quiet"],
+            "convert": ["convert", str(path), "-o", str(workdir / "out.mcap")],
+            "report": ["report", str(path), "-o", str(workdir / "report")]}[command]
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            rc = main(argv)
+    except BaseException as exc:  # noqa: BLE001 - what the fuzz is looking for
+        where = traceback.extract_tb(exc.__traceback__)[-1]
+        return Outcome("traceback", f"{type(exc).__name__}: {str(exc)[:160]} "
+                                    f"({Path(where.filename).name}:{where.lineno})")
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    if rc == 0:
+        return Outcome("ok", "")
+    if rc == 1 and len(lines) == 1:
+        return Outcome("refused", lines[0])
+    return Outcome("bad exit", f"exit {rc}, {len(lines)} lines: {' | '.join(lines)[:200]}")
+
+
+def _worker(conn) -> None:
+    import resource
+    resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
+    import matplotlib
+    matplotlib.use("Agg")
+    while True:
+        job = conn.recv()
+        if job is None:
+            return
+        command, path, workdir = job
+        conn.send(run_command(command, Path(path), Path(workdir)))
+
+
+class Runner:
+    """Cases one at a time in a worker process; a hang or a death replaces the worker."""
+
+    def __init__(self, time_limit_s: float = TIME_LIMIT_S):
+        import multiprocessing
+        self.ctx = multiprocessing.get_context("spawn")
+        self.limit = time_limit_s
+        self.proc = None
+
+    def _start(self):
+        self.conn, child = self.ctx.Pipe()
+        self.proc = self.ctx.Process(target=_worker, args=(child,), daemon=True)
+        self.proc.start()
+
+    def run(self, command: str, path: Path, workdir: Path) -> Outcome:
+        if self.proc is None or not self.proc.is_alive():
+            self._start()
+        self.conn.send((command, str(path), str(workdir)))
+        if self.conn.poll(self.limit):
+            try:
+                return self.conn.recv()
+            except EOFError:
+                pass
+        else:
+            self.proc.kill()
+            self.proc.join()
+            self.proc = None
+            return Outcome("hang", f"over {self.limit:.0f} s")
+        self.proc.join()
+        code = self.proc.exitcode
+        self.proc = None
+        return Outcome("died", f"worker exit code {code}")
+
+    def close(self):
+        if self.proc is not None and self.proc.is_alive():
+            self.conn.send(None)
+            self.proc.join(5)
+            if self.proc.is_alive():
+                self.proc.kill()
+
+
+def commands_of(seed_name: str) -> tuple[str, ...]:
+    """The commands a seed's kind of file goes through (convert reads flight logs, not MCAP)."""
+    return tuple(c for c in COMMANDS if not (c == "convert" and file_kind(seed_name) == "mcap"))
+
+
+def cases(seeds: dict[str, Path], n: int, seed: int) -> list[tuple[str, str, str]]:
+    """``n`` cases (seed name, command, damage kind): every seed and kind in turn, the command
+    drawn by :data:`MIX`; the same for the same ``seed``."""
+    rng = random.Random(seed)
+    names = sorted(seeds)
+    out = []
+    for k in range(n):
+        name = names[k % len(names)]
+        cmds = commands_of(name)
+        out.append((name, rng.choices(cmds, [MIX[c] for c in cmds])[0], KINDS[(k // len(names)) % len(KINDS)]))
+    return out
+
+
+def file_kind(seed_name: str) -> str:
+    return seed_name.split("-")[0]
+
+
+def damaged_case(clean: bytes, seed_name: str, kind: str, seed: int, k: int) -> bytes:
+    """Case ``k``'s damaged bytes: its own random stream, so cases can run in any order."""
+    return damage(clean, file_kind(seed_name), random.Random(f"{seed}:{k}"), kind)[1]
+
+
+def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int = 1,
+         time_limit_s: float = TIME_LIMIT_S) -> list[dict]:
+    """Run ``n`` damaged copies of the seeds through the commands, ``workers`` worker processes
+    at once; one record per case (seed, command, kind, result, line, s), in case order."""
+    from concurrent.futures import ThreadPoolExecutor
+    clean = {k: p.read_bytes() for k, p in seeds.items()}
+    todo = cases(seeds, n, seed)
+    out: list[dict | None] = [None] * n
+
+    def lane(w: int) -> None:
+        runner = Runner(time_limit_s)
+        case_dir = folder / f"worker{w}"
+        case_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            for k in range(w, n, workers):
+                name, command, kind = todo[k]
+                path = case_dir / seeds[name].name
+                path.write_bytes(damaged_case(clean[name], name, kind, seed, k))
+                t0 = time.perf_counter()
+                o = runner.run(command, path, case_dir)
+                out[k] = {"case": k, "seed": name, "command": command, "kind": kind, "result": o.result,
+                          "line": o.line, "s": round(time.perf_counter() - t0, 3)}
+        finally:
+            runner.close()
+
+    with ThreadPoolExecutor(workers) as pool:
+        list(pool.map(lane, range(workers)))
+    return out
+
+
+def tally(results: list[dict]) -> dict:
+    """Counts by seed and command, and every defect."""
+    by = Counter((r["seed"], r["command"], r["result"]) for r in results)
+    rows = {}
+    for (s, c, res), v in by.items():
+        rows.setdefault((s, c), Counter())[res] += v
+    return {"cases": len(results),
+            "results": dict(Counter(r["result"] for r in results)),
+            "by_seed_command": [{"seed": s, "command": c, **dict(v)} for (s, c), v in sorted(rows.items())],
+            "defects": [r for r in results if r["result"] in DEFECTS],
+            "refusals": dict(Counter(r["line"].split(": ", 2)[-1][:80] for r in results
+                                     if r["result"] == "refused").most_common(12)),
+            "median_case_s": {c: _median([r["s"] for r in results if r["command"] == c]) for c in COMMANDS}}
+
+
+def _median(v: list[float]) -> float | None:
+    return sorted(v)[len(v) // 2] if v else None
+
+
+def run(args) -> int:
+    from . import print_table, write_json
+    from .real import data_folder
+    n = 300 if args.quick else (args.cases or 10_000)
+    with tempfile.TemporaryDirectory(prefix="navsvc-fuzz-") as tmp:
+        seeds = make_seeds(Path(args.data) if args.data else data_folder(), Path(tmp) / "seeds")
+        t0 = time.perf_counter()
+        results = fuzz(seeds, n, seed=1, folder=Path(tmp), workers=args.workers or 1)
+        wall = time.perf_counter() - t0
+    t = tally(results)
+    headers = ["seed", "command", "cases", "ok", "refused", *DEFECTS]
+    rows = [[r["seed"], r["command"], sum(r.get(k, 0) for k in ("ok", "refused", *DEFECTS)), r.get("ok", 0),
+             r.get("refused", 0), *(r.get(d, 0) for d in DEFECTS)] for r in t["by_seed_command"]]
+    print_table(headers, rows)
+    med = ", ".join(f"{c} {v} s" for c, v in t["median_case_s"].items() if v is not None)
+    print(f"{t['cases']} cases in {wall:.0f} s, {args.workers or 1} workers (median a case: {med}): "
+          + ", ".join(f"{k} {v}" for k, v in sorted(t["results"].items())))
+    for d in t["defects"][:20]:
+        print(f"  case {d['case']} {d['result']}: {d['seed']} {d['command']} {d['kind']}: {d['line']}")
+    write_json(args.json, {"bench": "fuzz", "wall_s": round(wall, 1), **t})
+    return 1 if t["defects"] else 0
