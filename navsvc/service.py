@@ -671,8 +671,10 @@ class Pipeline:
 
 
 def format_summary(s: dict) -> str:
-    lines = [f"{s['duration_s']:.1f} s of data, {s['messages_in']} messages in ({s['samples']} samples), "
-             f"{s['messages_out']} out"]
+    # a flight log's importer gives samples, not MAVLink messages: count what came in
+    came_in = (f"{s['samples']} samples in (read from the log, not MAVLink)" if s["samples"] and not s["messages_in"]
+               else f"{s['messages_in']} messages in ({s['samples']} samples)")
+    lines = [f"{s['duration_s']:.1f} s of data, {came_in}, {s['messages_out']} messages out"]
     if s["fixes"]:
         lines.append("GPS fixes: " + ", ".join(f"{k} {v}" for k, v in s["fixes"].items()))
     if s["mode_time_s"]:

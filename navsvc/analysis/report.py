@@ -250,6 +250,8 @@ def analyse(data: LogData) -> dict:
         "recovered": r.recovered,
         "metadata": r.metadata.get("navsvc", {}),
         "duration_s": _duration_s(r, data.t0_us, end_us),
+        "start_s": data.t0_us / 1e6,
+        "clock": clock_of(data.t0_us),
         "messages": sum(counts.values()),
         "messages_per_topic": counts,
         "service_summary": data.service_summary,
@@ -444,6 +446,16 @@ def errors(data: LogData):
 
 # --------------------------------------------------------------------------- figures
 
+# a clock past this (2001-09-09 as UNIX time, 31.7 years since boot) is a UNIX time
+UNIX_CLOCK_US = 1_000_000_000_000_000
+
+
+def clock_of(t0_us: int) -> str:
+    """What a log's time axis is, from its first time: PX4's SITL stamps its ULogs with the host's
+    UNIX time, an autopilot's own logs count from its boot."""
+    return "UNIX time, the log's own clock" if t0_us >= UNIX_CLOCK_US else "the autopilot's clock since boot"
+
+
 def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     import matplotlib
     matplotlib.use("Agg")
@@ -467,7 +479,7 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
     t0s = data.t0_us / 1e6
     secs = lambda s: s.a("t") / 1e6  # noqa: E731
     gaps = [(g["start_s"] + t0s, g["end_s"] + t0s) for g in summary["gps_outages"]]
-    xlabel = "log time [s] (the autopilot's clock since boot)"
+    xlabel = f"log time [s] ({clock_of(data.t0_us)})"
     ref_err = reference_errors(data)
     ref_colors = dict(zip(data.refs, ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive")))
 
@@ -718,7 +730,8 @@ def summary_blocks(s: dict) -> list[tuple]:
     if s.get("replayed_from"):
         items.append(f"replayed from: {s['replayed_from']}")
     items += [f"{k}: {meta[k]}" for k in ("scenario", "seed", "version", "git_revision", "source") if k in meta]
-    items.append(f"duration: {s['duration_s']:.2f} s, {s['messages']} messages")
+    items.append(f"duration: {s['duration_s']:.2f} s from {s['start_s']:.3f} s of {s['clock']}, "
+                 f"{s['messages']} messages")
     items.append(f"GNSS fixes: {s['fixes']} ("
                  + ", ".join(f"{k.lower()} {v}" for k, v in s["fix_outcomes"].items() if v) + ")")
     items.append(f"GPS outages: {len(s['gps_outages'])}"

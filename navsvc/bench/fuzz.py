@@ -288,6 +288,37 @@ def run_command(command: str, path: Path, workdir: Path) -> Outcome:
     return Outcome("bad exit", f"exit {rc}, {len(lines)} lines: {' | '.join(lines)[:200]}")
 
 
+def read_all(path: Path) -> int:
+    """Everything ``replay``, ``convert`` and ``report`` read of ``path`` without running the
+    filter or drawing: the import, every sample and reference, a ULog's every topic, an MCAP's
+    frames and report topics. Returns the items read; raises :class:`~navsvc.errors.NavsvcError`
+    where the file is refused."""
+    suffix = path.suffix.lower()
+    if suffix in (".ulg", ".bin"):
+        from ..replay import open_imported
+        log = open_imported(path)
+        n = sum(1 for _ in log.samples(lanes=True)) + len(log.references()) + len(log.report.summary())
+        if suffix == ".ulg":
+            from ..io.ulog import every_topic
+            n += sum(1 for _ in every_topic(log.ulog))
+        return n + len(log.filter_settings())
+    if suffix == ".tlog":
+        from ..io.convert import tlog_sensor_samples
+        from ..io.tlogref import references_from_tlog
+        from ..service import file_frames
+        found = references_from_tlog(path)
+        return (len(tlog_sensor_samples(path)[0]) + len(found.references) + len(found.truth)
+                + sum(1 for _ in file_frames(str(path))))
+    from ..analysis.report import analyse, load
+    from ..io.mcapread import LogReader
+    from ..replay import recorded_config, recorded_vehicle_settings
+    from ..service import mcap_frames
+    recorded_config(path)
+    recorded_vehicle_settings(path)
+    n = sum(1 for _ in mcap_frames(LogReader(path)))
+    return n + len(analyse(load(path)))
+
+
 def _worker(conn) -> None:
     import resource
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))

@@ -129,6 +129,10 @@ def convert(path: str | Path, output: str | Path, config: DataflashConfig | None
         from .ulog import UlogConfig, every_topic, open_ulog
         log = open_ulog(path, build(UlogConfig, apply_overrides({}, list(overrides)), source="--set"))
         samples, refs, summary = log.samples(), log.references(), log.report.summary()
+        topics = log.ulog.data_list
+        summary += (f"\n  written as logged, read or not: {sum(len(d.data['timestamp']) for d in topics)} records "
+                    f"of {len(topics)} topic instances on /px4/<topic>, {len(log.ulog.logged_messages)} "
+                    "text lines on /px4/log")
         meta = {"import": report_metadata(log.report)}
         extra = every_topic(log.ulog)
     elif suffix in TLOG_SUFFIXES:

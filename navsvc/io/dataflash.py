@@ -122,8 +122,8 @@ class ImportReport:
         if self.missing:
             lines.append("  missing: " + ", ".join(self.missing))
         if self.skipped:
-            lines.append(f"  skipped {sum(self.skipped.values())} records of {len(self.skipped)} "
-                         f"types not used: " + ", ".join(sorted(self.skipped)))
+            lines.append(f"  not read by navsvc: {sum(self.skipped.values())} records of {len(self.skipped)} "
+                         f"types: " + ", ".join(sorted(self.skipped)))
         if self.truncated_bytes:
             lines.append(f"  end: the last {self.truncated_bytes} bytes are a record cut short: ignored")
         if self.gps_epoch_us is not None and self.start_us is not None:

@@ -182,8 +182,10 @@ class _Importer(TableImporter):
         refs = self.ekf2() + self.gpos()
         refs.sort(key=lambda r: r.time_us)
         params = self.params()
+        # every topic neither read (used, or chosen among instances) nor dropped: an alternative
+        # not taken (sensor_gps beside vehicle_gps_position) counts here as well
         skipped = {n: sum(len(d["timestamp"]) for d in inst.values())
-                   for n, inst in sorted(self.topics.items()) if n not in USED_TOPICS}
+                   for n, inst in sorted(self.topics.items()) if n not in self.used and n not in self.instances}
         missing = tuple(g for g in (IMU_TOPICS, GPS_TOPICS, MAG_TOPICS, EKF_TOPICS[:1], TRUTH_TOPICS[:1])
                         if not any(t in self.topics for t in g))
         missing = tuple("/".join(g) for g in missing)

@@ -164,3 +164,23 @@ def test_every_row_dropped_leaves_an_empty_topic_not_an_error():
     log = _Importer(Path("n.ulg"), _fake({("sensor_combined", 0): sc, ("vehicle_local_position", 0): lp}),
                     UlogConfig()).run()
     assert log.report.dropped["sensor_combined not finite"] == 3 and not list(log.samples())
+
+
+@needs_logs
+def test_counts_say_what_they_count(tmp_path, capsys):
+    path = _ulog(tmp_path, "counts")
+    rc, out, _err = _run(capsys, "replay", str(path), "-o", str(tmp_path / "r.mcap"), "--quiet")
+    assert rc == 0
+    first = out.splitlines()[0]
+    assert "samples in (read from the log, not MAVLink)" in first and "messages out" in first
+    assert "0 messages in" not in first
+    rc, out, _err = _run(capsys, "convert", str(path), "-o", str(tmp_path / "c.mcap"))
+    # the topics navsvc does not read are still written, and the summary says so
+    assert "not read by navsvc:" in out and "written as logged, read or not:" in out
+    assert "types not used" not in out
+
+
+def test_a_report_names_its_clock():
+    from navsvc.analysis.report import clock_of
+    assert clock_of(1_710_773_350_354_000) == "UNIX time, the log's own clock"  # PX4 SITL's ULog
+    assert clock_of(104_000_000) == "the autopilot's clock since boot"  # an ArduPilot .BIN
