@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import io
 import random
+import signal
 import struct
 import tempfile
 import time
@@ -31,8 +32,11 @@ COMMANDS = ("replay", "convert", "report")
 KINDS = ("cut", "flip", "zeros", "repeat", "magic", "huge", "empty")
 DEFECTS = ("traceback", "bad exit", "hang", "died")
 # the command of each case, by weight: a report draws its figures (5-10 s a case, a replay 0.2-1 s)
-MIX = {"replay": 12, "convert": 6, "report": 1}
-TIME_LIMIT_S = 60.0
+MIX = {"replay": 30, "convert": 15, "report": 1}
+# the limit of a case, in CPU seconds of its worker (a loaded machine stretches wall time, not
+# this); wall time is cut at WALL_FACTOR times as much, for a worker blocked without using CPU
+TIME_LIMIT_S = 30.0
+WALL_FACTOR = 10
 MEMORY_LIMIT_BYTES = 3 << 30
 
 ULOG_HEADER = 16  # magic (7), version (1), timestamp (8)
@@ -42,7 +46,7 @@ _SEED_TOPICS = ("sensor_combined", "vehicle_gps_position", "vehicle_magnetometer
 
 # -- seeds -------------------------------------------------------------------------------------
 
-def make_seeds(data: Path, folder: Path, seconds: float = 3.0) -> dict[str, Path]:
+def make_seeds(data: Path, folder: Path, seconds: float = 2.0) -> dict[str, Path]:
     """Small clean logs of each kind, written into ``folder``: ``seconds`` of the shared SITL
     ULog (``ulg``), the shared ULog with appended data (``ulg-appended``), the shortest shared
     ArduPilot log (``bin``), and ``seconds`` of the emitter's survey as navsvc's MCAP (``mcap``)
@@ -319,7 +323,7 @@ def read_all(path: Path) -> int:
     return n + len(analyse(load(path)))
 
 
-def _worker(conn) -> None:
+def _worker(conn, cpu_limit_s: float) -> None:
     import resource
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
     import matplotlib
@@ -329,6 +333,10 @@ def _worker(conn) -> None:
         if job is None:
             return
         command, path, workdir = job
+        # SIGXCPU (which ends the process) once this case has used cpu_limit_s
+        used = resource.getrusage(resource.RUSAGE_SELF)
+        soft = int(used.ru_utime + used.ru_stime + cpu_limit_s) + 1
+        resource.setrlimit(resource.RLIMIT_CPU, (soft, resource.RLIM_INFINITY))
         conn.send(run_command(command, Path(path), Path(workdir)))
 
 
@@ -343,14 +351,14 @@ class Runner:
 
     def _start(self):
         self.conn, child = self.ctx.Pipe()
-        self.proc = self.ctx.Process(target=_worker, args=(child,), daemon=True)
+        self.proc = self.ctx.Process(target=_worker, args=(child, self.limit), daemon=True)
         self.proc.start()
 
     def run(self, command: str, path: Path, workdir: Path) -> Outcome:
         if self.proc is None or not self.proc.is_alive():
             self._start()
         self.conn.send((command, str(path), str(workdir)))
-        if self.conn.poll(self.limit):
+        if self.conn.poll(self.limit * WALL_FACTOR):
             try:
                 return self.conn.recv()
             except EOFError:
@@ -359,10 +367,12 @@ class Runner:
             self.proc.kill()
             self.proc.join()
             self.proc = None
-            return Outcome("hang", f"over {self.limit:.0f} s")
+            return Outcome("hang", f"over {self.limit * WALL_FACTOR:.0f} s of wall time")
         self.proc.join()
         code = self.proc.exitcode
         self.proc = None
+        if code == -signal.SIGXCPU:
+            return Outcome("hang", f"over {self.limit:.0f} s of CPU")
         return Outcome("died", f"worker exit code {code}")
 
     def close(self):
@@ -401,9 +411,10 @@ def damaged_case(clean: bytes, seed_name: str, kind: str, seed: int, k: int) -> 
 
 
 def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int = 1,
-         time_limit_s: float = TIME_LIMIT_S) -> list[dict]:
+         time_limit_s: float = TIME_LIMIT_S, progress=None) -> list[dict]:
     """Run ``n`` damaged copies of the seeds through the commands, ``workers`` worker processes
-    at once; one record per case (seed, command, kind, result, line, s), in case order."""
+    at once; one record per case (seed, command, kind, result, line, s), in case order.
+    ``progress(done)`` is called, from the workers' threads, after each case."""
     from concurrent.futures import ThreadPoolExecutor
     clean = {k: p.read_bytes() for k, p in seeds.items()}
     todo = cases(seeds, n, seed)
@@ -422,6 +433,8 @@ def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int =
                 o = runner.run(command, path, case_dir)
                 out[k] = {"case": k, "seed": name, "command": command, "kind": kind, "result": o.result,
                           "line": o.line, "s": round(time.perf_counter() - t0, 3)}
+                if progress:
+                    progress(out)
         finally:
             runner.close()
 
@@ -449,6 +462,21 @@ def _median(v: list[float]) -> float | None:
     return sorted(v)[len(v) // 2] if v else None
 
 
+def _every(step: int, t0: float):
+    """A progress callback printing the running counts every ``step`` cases."""
+    import threading
+    lock = threading.Lock()
+
+    def show(out: list) -> None:
+        with lock:
+            done = [r for r in out if r is not None]
+            if len(done) % step == 0:
+                counts = Counter(r["result"] for r in done)
+                print(f"{len(done)} cases, {time.perf_counter() - t0:.0f} s: "
+                      + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())), flush=True)
+    return show
+
+
 def run(args) -> int:
     from . import print_table, write_json
     from .real import data_folder
@@ -456,7 +484,8 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="navsvc-fuzz-") as tmp:
         seeds = make_seeds(Path(args.data) if args.data else data_folder(), Path(tmp) / "seeds")
         t0 = time.perf_counter()
-        results = fuzz(seeds, n, seed=1, folder=Path(tmp), workers=args.workers or 1)
+        results = fuzz(seeds, n, seed=1, folder=Path(tmp), workers=args.workers or 1,
+                       progress=None if args.quick else _every(500, t0))
         wall = time.perf_counter() - t0
     t = tally(results)
     headers = ["seed", "command", "cases", "ok", "refused", *DEFECTS]

@@ -226,14 +226,15 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
         # checked here: DFReader would print a line for every byte of a file that is not a log
         raise InputError(f"{path}: not a DataFlash log (it does not start with a FMT record)")
     try:
-        with _quiet_stderr():
+        with _quiet():
             reader = _index(path)
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except Exception as exc:  # DFReader raises bare Exceptions on malformed formats
         raise InputError(f"{path}: not a readable DataFlash log ({exc})") from exc
     try:
-        return _Importer(path, reader, cfg).run()
+        with _quiet():
+            return _Importer(path, reader, cfg).run()
     finally:
         reader.close()
 
@@ -254,8 +255,9 @@ def _index(path: Path):
 
 
 @contextlib.contextmanager
-def _quiet_stderr():
-    """Silence file descriptor 2: pymavlink's C indexer prints a line per bad byte of a damaged log.
+def _quiet():
+    """Silence file descriptor 2 and Python's stdout and stderr: pymavlink's C indexer prints a
+    line per bad byte of a damaged log, and its record parser a line per record it cannot parse.
 
     The damage is measured from the index instead (``ImportReport.garbage_bytes``).
     """
@@ -264,7 +266,8 @@ def _quiet_stderr():
     try:
         with open(os.devnull, "wb") as null:
             os.dup2(null.fileno(), 2)
-        yield
+        with open(os.devnull, "w") as null, contextlib.redirect_stdout(null), contextlib.redirect_stderr(null):
+            yield
     finally:
         os.dup2(saved, 2)
         os.close(saved)

@@ -28,7 +28,9 @@ declination EKF2 used (``EKF2_MAG_DECL`` deg): :meth:`UlogLog.filter_settings`.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import re
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -139,14 +141,36 @@ def open_ulog(path: str | Path, config: UlogConfig | None = None) -> UlogLog:
     if head != ULOG_MAGIC:
         raise InputError(f"{path}: not a PX4 ULog (it does not start with the ULog header)")
     try:
-        from pyulog import ULog
-    except ImportError:
-        raise InputError(f"{path}: reading ULog needs pyulog: pip install pyulog") from None
-    try:
-        ulog = ULog(str(path))
+        with open(os.devnull, "w") as null, contextlib.redirect_stdout(null):
+            # pyulog prints a line where it meets damage: the import report says so instead
+            ulog = _reader()(str(path))
     except Exception as exc:  # pyulog raises bare Exceptions and struct errors on damage
         raise InputError(f"{path}: not a readable ULog ({type(exc).__name__}: {exc})") from None
     return _Importer(path, ulog, cfg).run()
+
+
+def _reader():
+    """pyulog's ULog, made safe against a message that declares more than the file has left.
+
+    pyulog (1.3) takes a message in the definitions section larger than 10 kB for damage and
+    seeks back to one byte past its header; where the file ended inside it, fewer bytes were
+    read than it seeks back, so it reads the same messages again, for ever. Such a message
+    is the end of the file instead.
+    """
+    try:
+        from pyulog import ULog
+    except ImportError:
+        raise InputError("reading ULog needs pyulog: pip install pyulog") from None
+
+    class SafeULog(ULog):
+        def _check_packet_corruption(self, header):
+            corrupt = super()._check_packet_corruption(header)
+            f = self._file_handle
+            if corrupt and f.tell() >= os.fstat(f.fileno()).st_size:
+                return False  # nothing to seek back to: the next read ends the section
+            return corrupt
+
+    return SafeULog
 
 
 class _Importer(TableImporter):
@@ -154,19 +178,25 @@ class _Importer(TableImporter):
         super().__init__()
         self.path, self.ulog, self.cfg = path, ulog, cfg
         self.topics: dict[str, dict[int, dict]] = {}
+        center = log_center_us(ulog)
         for d in ulog.data_list:
             rows = len(d.data.get("timestamp", ()))
             if rows == 0 or any(len(v) != rows for v in d.data.values()):
                 # pyulog leaves out topics with no records; a damaged file can still give one
                 self.notes.append(f"{d.name} {d.multi_id}: no whole records: not used")
                 continue
-            self.topics.setdefault(d.name, {})[d.multi_id] = d.data
+            data = self.keep(d.name, d.data, plausible_times(d.data["timestamp"], center),
+                             "with a time far from the log's (damage)")
+            if len(data["timestamp"]):
+                self.topics.setdefault(d.name, {})[d.multi_id] = data
 
     def run(self) -> UlogLog:
         imu_topic = self.imu_topic()
         gps_topic = next((t for t in GPS_TOPICS if t in self.topics), None)
         if imu_topic is None and gps_topic is None:
-            raise InputError(f"{self.path}: no {'/'.join(IMU_TOPICS)} or {'/'.join(GPS_TOPICS)} topic: "
+            damaged = " (the file is damaged: these may be what could not be read)" if getattr(
+                self.ulog, "file_corruption", False) else ""
+            raise InputError(f"{self.path}: no {'/'.join(IMU_TOPICS)} or {'/'.join(GPS_TOPICS)} topic{damaged}: "
                              "not a vehicle log navsvc can use")
         samples: list = []
         if imu_topic is None:
@@ -505,6 +535,26 @@ def px4_reproject(ref_lat_deg, ref_lon_deg, x_m, y_m) -> tuple[np.ndarray, np.nd
     return lat, lon
 
 
+# a record's time more than this from the log's middle is damage (a bit flipped in its timestamp)
+PLAUSIBLE_SPAN_US = 86_400_000_000
+
+
+def log_center_us(ulog) -> int:
+    """The middle of a ULog's time: the median of its topics' median timestamps (one flipped
+    bit moves a record, not a median)."""
+    med = [np.median(t[t > 0]) for t in (d.data.get("timestamp", np.zeros(0)) for d in ulog.data_list)
+           if (t > 0).any()]
+    return int(np.median(med)) if med else 0
+
+
+def plausible_times(t: np.ndarray, center_us: int) -> np.ndarray:
+    """Which of the timestamps ``t`` (pyulog's uint64 us) are 0 (a topic PX4 published without
+    setting it) or within :data:`PLAUSIBLE_SPAN_US` of the log's ``center_us``: the others are
+    damage, and would not even fit an MCAP's time."""
+    t = np.asarray(t).astype(np.float64)
+    return (t == 0) | (np.abs(t - center_us) <= PLAUSIBLE_SPAN_US)
+
+
 def _nearest(times: np.ndarray, t: np.ndarray) -> np.ndarray:
     hi = np.clip(np.searchsorted(times, t), 0, len(times) - 1)
     lo = np.maximum(hi - 1, 0)
@@ -520,13 +570,15 @@ def _opt(v: float) -> float | None:
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
 
 
-def topic_messages(data) -> Iterator[tuple[int, dict]]:
+def topic_messages(data, center_us: int | None = None) -> Iterator[tuple[int, dict]]:
     """One pyulog topic instance as ``(time_us, message)``, its flattened fields nested again.
 
     pyulog names array and struct members ``gyro_rad[0]``, ``esc[1].esc_rpm``;
     Foxglove's plots address ``gyro_rad[0]`` and ``esc[1].esc_rpm`` of nested
-    JSON. Padding fields are left out; NaN becomes null when logged.
+    JSON. Padding fields are left out; NaN becomes null when logged. With
+    ``center_us`` (:func:`log_center_us`), records at implausible times are left out.
     """
+    keep = None if center_us is None else plausible_times(data.data["timestamp"], center_us)
     plan = []
     for name in data.data:
         if name == "timestamp" or "_padding" in name:
@@ -542,6 +594,8 @@ def topic_messages(data) -> Iterator[tuple[int, dict]]:
             plan.append((parts, data.data[name].tolist()))
     times = data.data["timestamp"].astype(np.int64).tolist()
     for i, t in enumerate(times):
+        if keep is not None and not keep[i]:
+            continue
         msg: dict = {"timestamp": t}
         for parts, col in plan:
             node = msg
@@ -573,16 +627,23 @@ def every_topic(ulog) -> Iterator[tuple[int, str, str, dict]]:
     Yields ``(time_us, topic, schema_name, message)``: ``/px4/<topic>`` (a
     multi instance above 0 as ``/px4/<topic>/<instance>``) with schema
     ``px4.<topic>``, and PX4's text lines as ``foxglove.Log`` on ``/px4/log``.
+    Records at implausible times (:func:`plausible_times`) are left out.
     """
     import heapq
+    center = log_center_us(ulog)
 
     def tagged(d):
         topic = f"/px4/{d.name}" + (f"/{d.multi_id}" if d.multi_id else "")
-        for t, m in topic_messages(d):
+        rows = len(d.data.get("timestamp", ()))
+        if rows == 0 or any(len(v) != rows for v in d.data.values()):
+            return
+        for t, m in topic_messages(d, center):
             yield t, topic, f"px4.{d.name}", m
 
     def text():
         for m in ulog.logged_messages:
+            if not plausible_times(np.array([int(m.timestamp)]), center)[0]:
+                continue
             level = int(m.log_level)
             level = level - ord("0") if level >= ord("0") else level  # stored as the ASCII digit
             sec, us = divmod(int(m.timestamp), 1_000_000)

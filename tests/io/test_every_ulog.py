@@ -18,6 +18,7 @@ pytest.importorskip("pyulog", reason="reading ULog needs pyulog (a base dependen
 
 from navsvc.bench.real import data_folder  # noqa: E402
 from navsvc.cli import main  # noqa: E402
+from navsvc.errors import InputError  # noqa: E402
 from navsvc.io.ulog import UlogConfig, _Importer, open_ulog  # noqa: E402
 
 PX4 = data_folder() / "px4-sitl"
@@ -184,3 +185,45 @@ def test_a_report_names_its_clock():
     from navsvc.analysis.report import clock_of
     assert clock_of(1_710_773_350_354_000) == "UNIX time, the log's own clock"  # PX4 SITL's ULog
     assert clock_of(104_000_000) == "the autopilot's clock since boot"  # an ArduPilot .BIN
+
+
+@needs_logs
+def test_a_flipped_timestamp_is_dropped_and_counted(tmp_path, capsys):
+    def flipped(ds):
+        sc = next(d for d in ds if d.name == "sensor_combined")
+        sc.data["timestamp"] = sc.data["timestamp"].copy()
+        sc.data["timestamp"][100] |= np.uint64(1 << 62)  # one bit: 146,000 years later
+        return ds
+    path = _ulog(tmp_path, "flipped", flipped)
+    log = open_ulog(path)
+    assert log.report.dropped["sensor_combined with a time far from the log's (damage)"] == 1
+    assert log.report.end_us - log.report.start_us < 5_000_000
+    rc, _out, err = _run(capsys, "convert", str(path), "-o", str(tmp_path / "c.mcap"))
+    assert rc == 0 and not err  # that record would not fit an MCAP's time
+
+
+@needs_logs
+def test_a_definition_declaring_more_than_the_file_holds_ends_it(tmp_path):
+    # GIVEN a ULog whose first format message declares 65535 bytes, cut 66,000 bytes after it:
+    # pyulog 1.3 alone steps through the rest a byte at a time and, once the 65535 bytes run
+    # past the end, seeks back before where it started, for ever
+    import signal
+    from navsvc.bench.fuzz import _ulog_messages
+    data = bytearray(_ulog(tmp_path, "whole").read_bytes())
+    i = next(off for off, _size, typ in _ulog_messages(data) if typ == ord("F"))
+    data[i:i + 2] = (0xFFFF).to_bytes(2, "little")
+    bad = tmp_path / "bad.ulg"
+    assert len(data) > i + 66_000
+    bad.write_bytes(bytes(data[:i + 66_000]))
+
+    def hang(*_):
+        raise TimeoutError("open_ulog did not return")
+    old = signal.signal(signal.SIGALRM, hang)
+    signal.alarm(60)
+    try:
+        # WHEN it is imported THEN it is refused with one line, soon
+        with pytest.raises(InputError, match="the file is damaged"):
+            open_ulog(bad)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, old)

@@ -25,7 +25,7 @@ from navsvc.errors import NavsvcError  # noqa: E402
 
 SEEDS = ("ulg", "ulg-appended", "bin", "tlog", "mcap")
 PER_KIND = 6  # damaged copies of each seed for each kind: 5 x 7 x 6 = 210 import cases
-LIMIT_S = 30
+LIMIT_S = 60  # wall seconds: a case takes well under 1 s of CPU
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +77,7 @@ def test_damaged_files_through_the_commands_end_in_exit_0_or_one_line(seeds, tmp
     # GIVEN 24 damaged copies, every seed and kind in turn (the bench's first 24 cases)
     files = {k: p for k, (p, _) in seeds.items()}
     # WHEN each goes through its command in a worker process with a time limit
-    results = fuzz.fuzz(files, 24, seed=5, folder=tmp_path, time_limit_s=120)
+    results = fuzz.fuzz(files, 24, seed=5, folder=tmp_path)
     # THEN none is a defect, and some were refused and some replayed
     assert [r for r in results if r["result"] in fuzz.DEFECTS] == []
     assert {r["result"] for r in results} == {"ok", "refused"}
