@@ -15,7 +15,7 @@ What is read (first name that says something wins):
   SITL ``SIM_GPS_POS_*`` - ``SIM_IMU_POS_*``; ArduPilot ``GPS_POS1_*`` -
   ``INS_POS1_*``; PX4 ``EKF2_GPS_POS_*`` - ``EKF2_IMU_POS_*``. Set only
   when not zero.
-- Declination: ArduPilot ``COMPASS_DEC`` (rad).
+- Declination: ArduPilot ``COMPASS_DEC`` (rad), PX4 ``EKF2_MAG_DECL`` (deg).
 - A simulator's GPS without noise or glitches (``SIM_GPS_NOISE`` 0): no
   correlated GNSS error states.
 - The IMU rate (measured, not a parameter): below 100 Hz a faster gyro bias wander.
@@ -33,7 +33,7 @@ _POSITIONS = (("SIM_GPS_POS_", "SIM_IMU_POS_"), ("GPS_POS1_", "INS_POS1_"), ("EK
 PARAM_NAMES: tuple[str, ...] = (
     "SIM_GPS_LAG_MS", "SIM_GPS_DELAY", "SIM_GPS_HZ", "SIM_GPS_NOISE", "SIM_GPS1_NOISE",
     *(f"SIM_GPS_GLITCH_{a}" for a in _AXES),
-    "GPS1_DELAY_MS", "GPS_DELAY_MS", "EKF2_GPS_DELAY", "COMPASS_DEC",
+    "GPS1_DELAY_MS", "GPS_DELAY_MS", "EKF2_GPS_DELAY", "COMPASS_DEC", "EKF2_MAG_DECL",
     *(f"{p}{a}" for pair in _POSITIONS for p in pair for a in _AXES),
 )
 

@@ -1,6 +1,7 @@
 """``navsvc sim --from``: a recorded flight as the MAVLink a live vehicle sends (the shared
 ArduPilot and PX4 logs), and a PX4 one played into ``navsvc run`` over loopback UDP."""
 
+import math
 import threading
 
 import pytest
@@ -70,4 +71,6 @@ def test_navsvc_runs_on_a_played_px4_flight_and_takes_its_gps_lag(tmp_path):
     from navsvc.io.mcapread import LogReader
     rec = next(m for _, _, m in LogReader(tmp_path / "px4.mcap").messages(["/navsvc/vehicle"]))
     assert rec["applied"]["filter.gps.latency_s"] == pytest.approx(0.11)
+    # and EKF2_MAG_DECL (3.323 deg), as a replay of the log takes it
+    assert rec["applied"]["filter.align.mag_declination_rad"] == pytest.approx(math.radians(3.323), abs=1e-5)
     assert summary["mode_time_s"].get("AIDED", 0) > 10 and summary["fixes"]["accepted"] > 50
