@@ -466,13 +466,15 @@ def _every(step: int, t0: float):
     """A progress callback printing the running counts every ``step`` cases."""
     import threading
     lock = threading.Lock()
+    calls = [0]
 
     def show(out: list) -> None:
         with lock:
-            done = [r for r in out if r is not None]
-            if len(done) % step == 0:
+            calls[0] += 1
+            if calls[0] % step == 0:
+                done = [r for r in out if r is not None]
                 counts = Counter(r["result"] for r in done)
-                print(f"{len(done)} cases, {time.perf_counter() - t0:.0f} s: "
+                print(f"{calls[0]} cases, {time.perf_counter() - t0:.0f} s: "
                       + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())), flush=True)
     return show
 
