@@ -21,6 +21,7 @@ import io
 import random
 import signal
 import struct
+import sys
 import tempfile
 import time
 import traceback
@@ -415,7 +416,9 @@ def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int =
     """Run ``n`` damaged copies of the seeds through the commands, ``workers`` worker processes
     at once; one record per case (seed, command, kind, result, line, s), in case order.
     ``progress(done)`` is called, from the workers' threads, after each case."""
+    import threading
     from concurrent.futures import ThreadPoolExecutor
+    stop = threading.Event()  # set when the bench is interrupted: each lane ends after its case
     clean = {k: p.read_bytes() for k, p in seeds.items()}
     todo = cases(seeds, n, seed)
     out: list[dict | None] = [None] * n
@@ -426,6 +429,8 @@ def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int =
         case_dir.mkdir(parents=True, exist_ok=True)
         try:
             for k in range(w, n, workers):
+                if stop.is_set():
+                    return
                 name, command, kind = todo[k]
                 path = case_dir / seeds[name].name
                 path.write_bytes(damaged_case(clean[name], name, kind, seed, k))
@@ -439,7 +444,11 @@ def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int =
             runner.close()
 
     with ThreadPoolExecutor(workers) as pool:
-        list(pool.map(lane, range(workers)))
+        try:
+            list(pool.map(lane, range(workers)))
+        except BaseException:
+            stop.set()
+            raise
     return out
 
 
@@ -483,6 +492,8 @@ def run(args) -> int:
     from . import print_table, write_json
     from .real import data_folder
     n = 300 if args.quick else (args.cases or 10_000)
+    # a SIGTERM ends the bench as an exception would: the workers are closed, not orphaned
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with tempfile.TemporaryDirectory(prefix="navsvc-fuzz-") as tmp:
         seeds = make_seeds(Path(args.data) if args.data else data_folder(), Path(tmp) / "seeds")
         t0 = time.perf_counter()
