@@ -424,7 +424,7 @@ class _Importer(TableImporter):
             t = self.keep("IMU", t, (t["GH"] != 0) & (t["AH"] != 0), "flagged unhealthy")
         vals = np.stack([t[c] for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")], axis=1)
         t = self.keep("IMU", t, np.isfinite(vals).all(axis=1), "not finite")
-        t = self.keep("IMU", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        t = self.one_per_time("IMU", t)
         self.used["IMU"] = self.used.get("IMU", 0) + len(t["time_us"])
         t["mag"] = self.mag_at(mag, t["time_us"])
         return t
@@ -484,14 +484,14 @@ class _Importer(TableImporter):
             self.used["GPA"] = int(hit.sum())
             if not hit.all():
                 self.dropped["GPS without a matching GPA"] = int((~hit).sum())
-        t = self.keep("GPS", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        t = self.one_per_time("GPS", t)
         self.used["GPS"] = len(t["time_us"])
         return t
 
     def truth(self, t: dict | None, sim2: dict | None) -> dict | None:
         if t is None:
             return None
-        t = self.keep("SIM", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        t = self.one_per_time("SIM", t)
         lat, lon, alt = np.radians(t["Lat"]), np.radians(t["Lng"]), t["Alt"]
         if all(c in t for c in ("Q1", "Q2", "Q3", "Q4")):
             q = np.stack([t[c] for c in ("Q1", "Q2", "Q3", "Q4")], axis=1)

@@ -24,6 +24,9 @@ class TableImporter:
         """The instance of ``name`` to read among ``present`` (ascending): ``wanted``, or with -1
         the lowest; None, with a note, when the one wanted is not in the log."""
         self.instances[name] = present
+        if not present:
+            self.notes.append(f"{name}: no whole records: not used")
+            return None
         inst = present[0] if wanted < 0 else wanted
         if inst not in present:
             self.notes.append(f"{name}: instance {inst} not in the log (has {list(present)}): not used")
@@ -42,3 +45,11 @@ class TableImporter:
         good = np.asarray(good, bool)
         self.drop(f"{name} {why}", int((~good).sum()))
         return {k: v[good] for k, v in cols.items()}
+
+    def one_per_time(self, name: str, cols: dict, key: str = "time_us") -> dict:
+        """The rows of ``cols`` (in time order) whose ``key`` is later than the row before's; the
+        others are counted as ``"<name> repeating a time"``. No rows: none."""
+        t = np.asarray(cols[key])
+        if not len(t):
+            return cols
+        return self.keep(name, cols, np.concatenate(([True], np.diff(t) > 0)), "repeating a time")

@@ -282,13 +282,11 @@ class _Importer(TableImporter):
     def increasing(self, topic: str, d: dict, key: str = "time_us") -> dict:
         """``d`` in time order, rows repeating an earlier time dropped (and counted)."""
         t = d[key]
-        if not len(t):
-            return d
         order = np.argsort(t, kind="stable")
         if np.any(order != np.arange(len(t))):
             self.notes.append(f"{topic}: records out of time order: sorted")
             d = {k: v[order] for k, v in d.items()}
-        return self.keep(topic, d, np.concatenate(([True], np.diff(d[key]) > 0)), "repeating a time")
+        return self.one_per_time(topic, d, key)
 
     @staticmethod
     def sample_time(d: dict) -> np.ndarray:
