@@ -40,7 +40,7 @@ from ..earth import lla_to_ned_array
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from . import vehicleparams
-from .tables import TableImporter
+from .tables import TableImporter, plausible_times
 
 # numpy layout of each DataFlash format character (pymavlink DFReader.FORMAT_TO_STRUCT)
 _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H": "<u2", "i": "<i4",
@@ -370,13 +370,18 @@ class _Importer(TableImporter):
                 v = v.astype(np.float64)
             cols[col] = v
         if "TimeUS" in cols:
-            cols["time_us"] = cols["TimeUS"].astype(np.int64)
+            raw = cols["TimeUS"]
         elif "TimeMS" in cols:
-            cols["time_us"] = cols["TimeMS"].astype(np.int64) * 1000
+            raw = cols["TimeMS"].astype(np.float64) * 1000
             self.notes.append(f"{name}: no TimeUS, timed by TimeMS (ms since boot)")
         else:
             self.notes.append(f"{name}: no TimeUS or TimeMS field: skipped")
             return None
+        if len(raw):  # about the type's median time: one flipped bit moves a record, not a median
+            cols = self.keep(name, cols, plausible_times(raw, float(np.median(raw))),
+                             "with a time far from the log's (damage)")
+            raw = cols["TimeUS"] if "TimeUS" in cols else cols["TimeMS"].astype(np.float64) * 1000
+        cols["time_us"] = np.asarray(raw).astype(np.int64)
         order = np.argsort(cols["time_us"], kind="stable")
         if np.any(order != np.arange(len(order))):
             self.notes.append(f"{name}: records out of time order (several boots in one file?): sorted")

@@ -9,6 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 
+# a record's time more than this from the log's middle is damage (a bit flipped in its timestamp)
+PLAUSIBLE_SPAN_US = 86_400_000_000
+
+
+def plausible_times(t, center_us: float) -> np.ndarray:
+    """Which of the timestamps ``t`` (a log's unsigned microseconds) are 0 (a topic PX4 published
+    without setting it) or within :data:`PLAUSIBLE_SPAN_US` of the log's ``center_us``: the
+    others are damage, and would not even fit an MCAP's time."""
+    t = np.asarray(t).astype(np.float64)
+    return (t == 0) | (np.abs(t - center_us) <= PLAUSIBLE_SPAN_US)
+
 
 class TableImporter:
     """Rows used and dropped (by reason), instances present and chosen, and notes."""

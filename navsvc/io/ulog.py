@@ -44,7 +44,7 @@ from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from .dataflash import ImportReport
 from . import vehicleparams
 from .codec import vehicle_kind
-from .tables import TableImporter
+from .tables import TableImporter, plausible_times
 
 ULOG_MAGIC = b"ULog\x01\x12\x35"
 IMU_TOPICS = ("sensor_combined", "vehicle_imu")
@@ -533,24 +533,12 @@ def px4_reproject(ref_lat_deg, ref_lon_deg, x_m, y_m) -> tuple[np.ndarray, np.nd
     return lat, lon
 
 
-# a record's time more than this from the log's middle is damage (a bit flipped in its timestamp)
-PLAUSIBLE_SPAN_US = 86_400_000_000
-
-
 def log_center_us(ulog) -> int:
     """The middle of a ULog's time: the median of its topics' median timestamps (one flipped
     bit moves a record, not a median)."""
     med = [np.median(t[t > 0]) for t in (d.data.get("timestamp", np.zeros(0)) for d in ulog.data_list)
            if (t > 0).any()]
     return int(np.median(med)) if med else 0
-
-
-def plausible_times(t: np.ndarray, center_us: int) -> np.ndarray:
-    """Which of the timestamps ``t`` (pyulog's uint64 us) are 0 (a topic PX4 published without
-    setting it) or within :data:`PLAUSIBLE_SPAN_US` of the log's ``center_us``: the others are
-    damage, and would not even fit an MCAP's time."""
-    t = np.asarray(t).astype(np.float64)
-    return (t == 0) | (np.abs(t - center_us) <= PLAUSIBLE_SPAN_US)
 
 
 def _nearest(times: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -53,3 +53,20 @@ def test_every_imu_record_dropped_is_counted_and_replay_says_so(tmp_path, capsys
     assert main(["replay", str(bad), "-o", str(tmp_path / "r.mcap"), "--quiet"]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no IMU samples in it" in err
+
+
+@needs_log
+def test_a_flipped_time_is_dropped_and_counted(tmp_path, capsys):
+    # GIVEN one IMU record whose TimeUS has its top bit flipped (TimeUS is the first field)
+    data = bytearray(BIN.read_bytes())
+    recs = _dataflash_records(data)
+    fmt = next(off for off, _l, t in recs if t == 0x80 and data[off + 5:off + 9].rstrip(b"\0") == b"IMU")
+    imu = [off for off, _l, t in recs if t == data[fmt + 3]]
+    data[imu[50] + 3 + 7] ^= 0x80
+    bad = tmp_path / "flip.BIN"
+    bad.write_bytes(bytes(data))
+    # WHEN it is imported and replayed THEN that record is counted, and the replay writes its log
+    log = open_dataflash(bad)
+    assert log.report.dropped["IMU with a time far from the log's (damage)"] == 1
+    assert main(["replay", str(bad), "-o", str(tmp_path / "r.mcap"), "--quiet"]) == 0
+    assert capsys.readouterr().err == ""
