@@ -233,7 +233,7 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
     except Exception as exc:  # DFReader raises bare Exceptions on malformed formats
         raise InputError(f"{path}: not a readable DataFlash log ({exc})") from exc
     try:
-        with _quiet():
+        with _quiet(), np.errstate(all="ignore"):  # damaged values are checked and counted, not warned
             return _Importer(path, reader, cfg).run()
     finally:
         reader.close()

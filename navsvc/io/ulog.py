@@ -146,7 +146,8 @@ def open_ulog(path: str | Path, config: UlogConfig | None = None) -> UlogLog:
             ulog = _reader()(str(path))
     except Exception as exc:  # pyulog raises bare Exceptions and struct errors on damage
         raise InputError(f"{path}: not a readable ULog ({type(exc).__name__}: {exc})") from None
-    return _Importer(path, ulog, cfg).run()
+    with np.errstate(all="ignore"):  # damaged values (NaN cast to int...) are checked and counted, not warned
+        return _Importer(path, ulog, cfg).run()
 
 
 def _reader():

@@ -137,7 +137,7 @@ def test_px4_is_asked_its_own_names_and_no_autopilot_means_no_wait():
     pipe.feed(vehicle_frames(heartbeat(mavlink2.MAV_AUTOPILOT_PX4)))
     step(client, clock, 0.05)
     asked = {m.param_id for m in parse(b"".join(to_vehicle)) if m.get_type() == "PARAM_REQUEST_READ"}
-    assert asked == {"EKF2_GPS_DELAY", *(f"EKF2_{w}_POS_{a}" for w in ("GPS", "IMU") for a in "XYZ")}
+    assert asked == {"EKF2_GPS_DELAY", "EKF2_MAG_DECL", *(f"EKF2_{w}_POS_{a}" for w in ("GPS", "IMU") for a in "XYZ")}
     pipe2, client2, clock2, _, _ = setup()
     step(client2, clock2, 10.0)  # a link silent for a while: nothing to wait for yet
     assert not client2.params_done
