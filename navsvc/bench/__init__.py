@@ -1,5 +1,5 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth|spoof``. Each prints a table and
-can write JSON."""
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth|spoof|simreal|fuzz``. Each prints
+a table and can write JSON."""
 
 from __future__ import annotations
 
@@ -22,6 +22,8 @@ BENCHMARKS = {
     "spoof": "GNSS attacks on the emitter and real logs: detection, time to detect, error against the same "
              "outage; false alarms per clean dataset",
     "simreal": "each real dataset's trajectory flown by the emitter with its calibrated profile: sim against real",
+    "fuzz": "damaged copies of every log kind through replay, convert and report: each ends cleanly or in one "
+            "line (--cases, default 10,000; --workers)",
 }
 
 
@@ -71,6 +73,8 @@ def bench_command(args) -> int:
         from .spoof import run
     elif args.which == "simreal":
         from .simreal import run
+    elif args.which == "fuzz":
+        from .fuzz import run
     else:
         from .speed import run
     return run(args)

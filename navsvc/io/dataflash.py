@@ -40,7 +40,7 @@ from ..earth import lla_to_ned_array
 from ..errors import InputError
 from ..types import GnssFix, ImuSample, ReferenceSample, TruthSample
 from . import vehicleparams
-from .tables import TableImporter
+from .tables import TableImporter, plausible_times
 
 # numpy layout of each DataFlash format character (pymavlink DFReader.FORMAT_TO_STRUCT)
 _DTYPE = {"a": ("<i2", (32,)), "b": "i1", "B": "u1", "g": "<f2", "h": "<i2", "H": "<u2", "i": "<i4",
@@ -122,8 +122,8 @@ class ImportReport:
         if self.missing:
             lines.append("  missing: " + ", ".join(self.missing))
         if self.skipped:
-            lines.append(f"  skipped {sum(self.skipped.values())} records of {len(self.skipped)} "
-                         f"types not used: " + ", ".join(sorted(self.skipped)))
+            lines.append(f"  not read by navsvc: {sum(self.skipped.values())} records of {len(self.skipped)} "
+                         f"types: " + ", ".join(sorted(self.skipped)))
         if self.truncated_bytes:
             lines.append(f"  end: the last {self.truncated_bytes} bytes are a record cut short: ignored")
         if self.gps_epoch_us is not None and self.start_us is not None:
@@ -226,14 +226,15 @@ def open_dataflash(path: str | Path, config: DataflashConfig | None = None) -> D
         # checked here: DFReader would print a line for every byte of a file that is not a log
         raise InputError(f"{path}: not a DataFlash log (it does not start with a FMT record)")
     try:
-        with _quiet_stderr():
+        with _quiet():
             reader = _index(path)
     except FileNotFoundError:
         raise InputError(f"{path}: no such file") from None
     except Exception as exc:  # DFReader raises bare Exceptions on malformed formats
         raise InputError(f"{path}: not a readable DataFlash log ({exc})") from exc
     try:
-        return _Importer(path, reader, cfg).run()
+        with _quiet(), np.errstate(all="ignore"):  # damaged values are checked and counted, not warned
+            return _Importer(path, reader, cfg).run()
     finally:
         reader.close()
 
@@ -254,8 +255,9 @@ def _index(path: Path):
 
 
 @contextlib.contextmanager
-def _quiet_stderr():
-    """Silence file descriptor 2: pymavlink's C indexer prints a line per bad byte of a damaged log.
+def _quiet():
+    """Silence file descriptor 2 and Python's stdout and stderr: pymavlink's C indexer prints a
+    line per bad byte of a damaged log, and its record parser a line per record it cannot parse.
 
     The damage is measured from the index instead (``ImportReport.garbage_bytes``).
     """
@@ -264,7 +266,8 @@ def _quiet_stderr():
     try:
         with open(os.devnull, "wb") as null:
             os.dup2(null.fileno(), 2)
-        yield
+        with open(os.devnull, "w") as null, contextlib.redirect_stdout(null), contextlib.redirect_stderr(null):
+            yield
     finally:
         os.dup2(saved, 2)
         os.close(saved)
@@ -367,13 +370,18 @@ class _Importer(TableImporter):
                 v = v.astype(np.float64)
             cols[col] = v
         if "TimeUS" in cols:
-            cols["time_us"] = cols["TimeUS"].astype(np.int64)
+            raw = cols["TimeUS"]
         elif "TimeMS" in cols:
-            cols["time_us"] = cols["TimeMS"].astype(np.int64) * 1000
+            raw = cols["TimeMS"].astype(np.float64) * 1000
             self.notes.append(f"{name}: no TimeUS, timed by TimeMS (ms since boot)")
         else:
             self.notes.append(f"{name}: no TimeUS or TimeMS field: skipped")
             return None
+        if len(raw):  # about the type's median time: one flipped bit moves a record, not a median
+            cols = self.keep(name, cols, plausible_times(raw, float(np.median(raw))),
+                             "with a time far from the log's (damage)")
+            raw = cols["TimeUS"] if "TimeUS" in cols else cols["TimeMS"].astype(np.float64) * 1000
+        cols["time_us"] = np.asarray(raw).astype(np.int64)
         order = np.argsort(cols["time_us"], kind="stable")
         if np.any(order != np.arange(len(order))):
             self.notes.append(f"{name}: records out of time order (several boots in one file?): sorted")
@@ -421,7 +429,7 @@ class _Importer(TableImporter):
             t = self.keep("IMU", t, (t["GH"] != 0) & (t["AH"] != 0), "flagged unhealthy")
         vals = np.stack([t[c] for c in ("GyrX", "GyrY", "GyrZ", "AccX", "AccY", "AccZ")], axis=1)
         t = self.keep("IMU", t, np.isfinite(vals).all(axis=1), "not finite")
-        t = self.keep("IMU", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        t = self.one_per_time("IMU", t)
         self.used["IMU"] = self.used.get("IMU", 0) + len(t["time_us"])
         t["mag"] = self.mag_at(mag, t["time_us"])
         return t
@@ -481,14 +489,14 @@ class _Importer(TableImporter):
             self.used["GPA"] = int(hit.sum())
             if not hit.all():
                 self.dropped["GPS without a matching GPA"] = int((~hit).sum())
-        t = self.keep("GPS", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        t = self.one_per_time("GPS", t)
         self.used["GPS"] = len(t["time_us"])
         return t
 
     def truth(self, t: dict | None, sim2: dict | None) -> dict | None:
         if t is None:
             return None
-        t = self.keep("SIM", t, np.concatenate(([True], np.diff(t["time_us"]) > 0)), "repeating a time")
+        t = self.one_per_time("SIM", t)
         lat, lon, alt = np.radians(t["Lat"]), np.radians(t["Lng"]), t["Alt"]
         if all(c in t for c in ("Q1", "Q2", "Q3", "Q4")):
             q = np.stack([t[c] for c in ("Q1", "Q2", "Q3", "Q4")], axis=1)

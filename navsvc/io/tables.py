@@ -9,6 +9,17 @@ from __future__ import annotations
 
 import numpy as np
 
+# a record's time more than this from the log's middle is damage (a bit flipped in its timestamp)
+PLAUSIBLE_SPAN_US = 86_400_000_000
+
+
+def plausible_times(t, center_us: float) -> np.ndarray:
+    """Which of the timestamps ``t`` (a log's unsigned microseconds) are 0 (a topic PX4 published
+    without setting it) or within :data:`PLAUSIBLE_SPAN_US` of the log's ``center_us``: the
+    others are damage, and would not even fit an MCAP's time."""
+    t = np.asarray(t).astype(np.float64)
+    return (t == 0) | (np.abs(t - center_us) <= PLAUSIBLE_SPAN_US)
+
 
 class TableImporter:
     """Rows used and dropped (by reason), instances present and chosen, and notes."""
@@ -24,6 +35,9 @@ class TableImporter:
         """The instance of ``name`` to read among ``present`` (ascending): ``wanted``, or with -1
         the lowest; None, with a note, when the one wanted is not in the log."""
         self.instances[name] = present
+        if not present:
+            self.notes.append(f"{name}: no whole records: not used")
+            return None
         inst = present[0] if wanted < 0 else wanted
         if inst not in present:
             self.notes.append(f"{name}: instance {inst} not in the log (has {list(present)}): not used")
@@ -42,3 +56,11 @@ class TableImporter:
         good = np.asarray(good, bool)
         self.drop(f"{name} {why}", int((~good).sum()))
         return {k: v[good] for k, v in cols.items()}
+
+    def one_per_time(self, name: str, cols: dict, key: str = "time_us") -> dict:
+        """The rows of ``cols`` (in time order) whose ``key`` is later than the row before's; the
+        others are counted as ``"<name> repeating a time"``. No rows: none."""
+        t = np.asarray(cols[key])
+        if not len(t):
+            return cols
+        return self.keep(name, cols, np.concatenate(([True], np.diff(t) > 0)), "repeating a time")
