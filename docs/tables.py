@@ -85,8 +85,9 @@ def render_paper(r: dict) -> list[str]:
             f"- `full` INS/GPS against the paper's: at most {worst[0]:.3f}x, on {worst[1]} (target 0.25x)."]
 
 
-REAL_COLUMNS = [("dataset", "dataset"), ("outage_s", "outage s"), ("h_rms_aided_m", "aided RMS m"),
-                ("peer_h_rms_aided_m", "EKF3 m"), ("outage_end_median_m", "end median m"),
+REAL_COLUMNS = [("dataset", "dataset"), ("split", "split"), ("told", "told"), ("outage_s", "outage s"),
+                ("h_rms_aided_m", "aided RMS m"), ("peer_h_rms_aided_m", "EKF3 m"), ("x_peer", "x EKF3"),
+                ("x_told", "x told"), ("gnss_model", "GNSS model"), ("outage_end_median_m", "end median m"),
                 ("outage_end_max_m", "end max m"), ("end_inside_3sigma_frac", "share of ends in 3σ"),
                 ("reacquire_max_s", "reacquire s"), ("resets", "resets"),
                 ("good_fixes_rejected_frac", "share rejected"), ("nis_mean_per_dof", "NIS/dof"),
@@ -109,7 +110,17 @@ def render_real(r: dict) -> list[str]:
            "EKF3 is the ArduPilot logs' own estimator (`XKF1`, core 0) on the same epochs; its NIS is from "
            "its `XKF4` test ratios (an upper end: the log keeps their square root to 0.01). A share "
            "of 1 is all of them.", "",
-           *table([h for _, h in REAL_COLUMNS], [[x.get(k) for k, _ in REAL_COLUMNS] for x in rows])]
+           *table([h for _, h in REAL_COLUMNS],
+                  [[x.get(k) if k != "told" else ("blind" if x.get("blind") else "told") for k, _ in REAL_COLUMNS]
+                   for x in rows])]
+    if r.get("families"):
+        out += ["", "By family, split and told/blind (a blind row: a live vehicle that answers no parameter): the "
+                "median and worst ratio to the autopilot's estimate and to the told row.", "",
+                *table(["family", "split", "told", "rows", "x EKF median", "x EKF worst", "x told median",
+                        "x told worst", "end x told median"],
+                       [[f["family"], f["split"], "blind" if f["blind"] else "told", f["rows"], f["x_peer_median"],
+                         f["x_peer_worst"], f["x_told_median"], f["x_told_worst"], f["x_told_end_median"]]
+                        for f in r["families"]])]
     fits = [x for x in rows if x.get("time_fit")]
     if fits:
         out += ["", "How much of it is timing: each track moved in time (within 100 ms, 5 ms steps) to fit "
@@ -129,6 +140,10 @@ def render_real(r: dict) -> list[str]:
     out += ["", "Targets (issue 12):", ""]
     out += [f"- {'met' if t['met'] else 'NOT MET' if t['met'] is False else 'n/a'}: {t['target']} ({t['detail']})"
             for t in r.get("targets", [])]
+    if r.get("targets_24"):
+        out += ["", "Targets (issue 24):", ""]
+        out += [f"- {'met' if t['met'] else 'NOT MET' if t['met'] is False else 'n/a'}: {t['target']} "
+                f"({t['detail']})" for t in r["targets_24"]]
     out += [f"- not run: {n}" for n in r.get("not_run", [])]
     return out
 
