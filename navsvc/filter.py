@@ -72,7 +72,7 @@ from .spoofing import SpoofConfig
 from .latency import LatencyEstimator
 from .odometry import OdometerScale
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
-from .gnss_scatter import FixScatter
+from .gnss_scatter import FixScatter, Scatter
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat
 from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
@@ -438,8 +438,7 @@ class Navigator:
         # the fixes' scatter is learnt for the white error model alone: the slow one keeps its floors
         self._scatter = FixScatter() if cfg.gps.error_model == "white" and cfg.model == "full" else None
         self._scatter_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the scatter
-        # learnt (horizontal, vertical) white sigmas, and their ratios to the stated accuracies (None: none stated)
-        self._scatter_floor: tuple | None = None
+        self._scattered: Scatter | None = None  # what the fixes scatter by, once learnt
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
@@ -706,9 +705,10 @@ class Navigator:
         if self._latency is not None and self._latency.count:
             out["gps_latency_estimate_s"] = self._latency.estimate()
             out["gps_latency_used_s"] = self._gnss_fix.latency_us * 1e-6
-        if self._scatter is not None and self._scatter_floor is not None:
-            out["gps_scatter"] = {"white_m": list(self._scatter.white_sigma()), "floor_m": list(self._scatter_floor[:2]),
-                                  "stated_scale": list(self._scatter_floor[2:]), "steps": self._scatter.count}
+        sc = self._scattered
+        if sc is not None:
+            out["gps_scatter"] = {"white_m": list(self._scatter.white_sigma()), "floor_m": [sc.sigma_h, sc.sigma_v],
+                                  "stated_scale": [sc.scale_h, sc.scale_v], "steps": self._scatter.count}
         if self._mag_offset.count:
             out["mag_heading_offset"] = self._mag_offset.value
         if self.noise_at_rest is not None:
@@ -938,7 +938,7 @@ class Navigator:
             self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
         if self._scatter is not None:
             self._learn_scatter(f)
-        sig_h, sig_v, sig_vel = meas.sigmas(f, self._scatter_floor)
+        sig_h, sig_v, sig_vel = meas.sigmas(f, self._scattered)
         gap_s = ctl.take_jump()
         if gap_s is not None:
             # where the INS is, is not known after a time jump (a vehicle that went on moving is
@@ -1097,16 +1097,10 @@ class Navigator:
         last, self._last_vel_fix = self._last_vel_fix, (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
         if last is None or not 0 < f.time_us - last[0] <= 500_000:
             return
-        lags = self._latency.grid * 1e6
-        times = np.concatenate([last[0] - lags[::-1], f.time_us - lags[::-1]])
-        pos = self._history.positions(self.ins, times)
-        if pos is None:  # the history is younger (a restart)
+        steps = self._step_against_ins(last, f, self._latency.grid * 1e6)
+        if steps is None:  # the history is younger (a restart)
             return
-        r_n, r_e = self.ins.radii
-        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
-        n = len(lags)
-        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
-        step_ins = ((pos[n:] - pos[:n]) * scale)[::-1]
+        step_gps, step_ins = steps
         dt = (f.time_us - last[0]) * 1e-6
         est = self._latency
         if not est.add(step_gps / dt, step_ins / dt) or est.count < LATENCY_SETTLED \
@@ -1134,10 +1128,24 @@ class Navigator:
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                      "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)))
 
+    def _step_against_ins(self, last: tuple, f: GnssFix, lags_us: np.ndarray) -> tuple | None:
+        """The GPS position's step from ``last`` (time, lat, lon, alt) to ``f`` (NED m, 3), and
+        the INS's over the same span taken ``lags_us`` earlier (n x 3, as ``lags_us``, which
+        rise); None where the span is older than the INS history."""
+        times = np.concatenate([last[0] - lags_us[::-1], f.time_us - lags_us[::-1]])
+        pos = self._history.positions(self.ins, times)
+        if pos is None:
+            return None
+        r_n, r_e = self.ins.radii
+        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
+        n = len(lags_us)
+        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
+        return step_gps, ((pos[n:] - pos[:n]) * scale)[::-1]
+
     @property
     def scatter_learnt(self) -> bool:
         """Whether the fixes' scatter is known (:mod:`navsvc.gnss_scatter`) and in use."""
-        return self._scatter_floor is not None
+        return self._scattered is not None
 
     def _learn_scatter(self, f: GnssFix) -> None:
         """The fix's step from the last one against the INS's over the same span (both at their
@@ -1149,19 +1157,12 @@ class Navigator:
         self._scatter_fix = (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
         if last is None or self.mode != NavMode.AIDED or (self._latency is not None and not self._latency_known):
             return
-        lag = self._gnss_fix.latency_us
-        pos = self._history.positions(self.ins, np.array([last[0] - lag, f.time_us - lag]))
-        if pos is None:
+        steps = self._step_against_ins(last, f, np.array([float(self._gnss_fix.latency_us)]))
+        if steps is None or not self._scatter.add(f.time_us - last[0], steps[0], steps[1][0], (f.h_acc_m, f.v_acc_m)):
             return
-        r_n, r_e = self.ins.radii
-        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
-        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
-        if not self._scatter.add(f.time_us - last[0], step_gps, (pos[1] - pos[0]) * scale, (f.h_acc_m, f.v_acc_m)):
-            return
-        white = self._scatter.white_sigma()
-        if white is not None:
-            least = self.config.gps.scatter_floor_m
-            self._scatter_floor = (max(white[0], least), max(white[1], least), *self._scatter.stated_scale())
+        learnt = self._scatter.learnt(self.config.gps.scatter_floor_m)
+        if learnt is not None:
+            self._scattered = learnt
 
     def _expect_field(self, f: GnssFix, decl: float | None) -> None:
         """At alignment: the declination the magnetometer's heading is fused with (in flight only

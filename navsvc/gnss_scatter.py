@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import collections
 import math
+from typing import NamedTuple
 
 import numpy as np
 
@@ -29,6 +30,16 @@ import numpy as np
 # median(z^2) = 0.455 s^2 for x, y, z ~ N(0, s^2)
 _MEDIAN_CHI2_2 = 2.0 * math.log(2.0)
 _MEDIAN_CHI2_1 = 0.4549364
+
+
+class Scatter(NamedTuple):
+    """What the fixes were seen to scatter by: the white 1-sigmas (m, at least the floor asked
+    for), and their ratios to the accuracies the fixes state (None: too few stated one)."""
+
+    sigma_h: float
+    sigma_v: float
+    scale_h: float | None
+    scale_v: float | None
 
 
 class FixScatter:
@@ -96,3 +107,11 @@ class FixScatter:
         for k, q in enumerate((self._stated_h, self._stated_v)):
             out.append(white[k] / float(np.median(q)) if white is not None and len(q) >= self.settled else None)
         return out[0], out[1]
+
+    def learnt(self, least: float) -> Scatter | None:
+        """The white sigmas, at least ``least``, with their ratios to the stated accuracies;
+        None until settled."""
+        white = self.white_sigma()
+        if white is None:
+            return None
+        return Scatter(max(white[0], least), max(white[1], least), *self.stated_scale())

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .error_models import ATT, BG, POS, VEL
+from .gnss_scatter import Scatter
 from .rotation import skew
 from .types import FixType, GnssFix
 
@@ -129,6 +130,12 @@ def carried(ins, t_us: int, st: tuple) -> tuple:
             vn, ve, vd)
 
 
+def _scaled(stated: float | None, scale: float | None, white: float) -> float:
+    """A fix's stated accuracy times what the fixes scatter by over what they state, else the
+    scatter itself."""
+    return stated * scale if scale is not None and stated is not None and stated > 0 else white
+
+
 class GnssPosVel:
     """GNSS position and velocity: ``y = INS at the antenna - GPS = dp - b + noise, dv + noise``.
 
@@ -155,7 +162,7 @@ class GnssPosVel:
         self._has_lever = bool(self._lever.any())
         self.latency_us = int(round(gps_cfg.latency_s * 1e6))
 
-    def sigmas(self, f: GnssFix, learnt: tuple | None = None) -> tuple[float, float, float]:
+    def sigmas(self, f: GnssFix, learnt: Scatter | None = None) -> tuple[float, float, float]:
         """(horizontal, vertical, velocity) white 1-sigma of the fix; ``learnt`` (the white
         error model's, :mod:`navsvc.gnss_scatter`): the (horizontal, vertical) sigmas the
         fixes were seen to scatter by, below which the floors come down, and their ratios to
@@ -174,10 +181,9 @@ class GnssPosVel:
         floor = g.rtk_floor_m if f.fix_type == FixType.RTK_FIXED else g.pos_floor_m
         floor_h = floor_v = floor
         if learnt is not None:  # no slow part: the fixes are what they scatter by
-            floor_h, floor_v = min(floor, learnt[0]), min(floor, learnt[1])
-            stated = (f.h_acc_m, f.v_acc_m) if g.receiver_accuracy else (None, None)
-            h, v = (acc * k if k is not None and acc is not None and acc > 0 else white
-                    for acc, k, white in zip(stated, learnt[2:], learnt[:2]))
+            floor_h, floor_v = min(floor, learnt.sigma_h), min(floor, learnt.sigma_v)
+            said_h, said_v = (f.h_acc_m, f.v_acc_m) if g.receiver_accuracy else (None, None)
+            h, v = _scaled(said_h, learnt.scale_h, learnt.sigma_h), _scaled(said_v, learnt.scale_v, learnt.sigma_v)
         return max(h, floor_h), max(v, floor_v), max(s, g.vel_floor_m_s)
 
     def timing(self, st: tuple, before: tuple, latency_sigma: float = 0.0) -> np.ndarray | None:

@@ -238,14 +238,12 @@ class Pipeline:
         self.shadow: Navigator | None = Navigator(white_model(filter_config)) if auto else None
         self.model_trial = ModelTrial() if auto else None
         self.gnss_model = "white" if gps.error_model == "white" else "slow"
-        if self.year is not None:
-            self.nav.set_date(self.year)
-            if self.shadow is not None:
-                self.shadow.set_date(self.year)
         # one navigator per IMU instance (navsvc.lanes): the first heard leads, the lead's is nav
         self.lanes: dict[int, Navigator] = {}
         self.lead_imu: int | None = None
         self.chooser = LaneChooser(filter_config.lanes)
+        if self.year is not None:
+            self.set_date(self.year)
 
     def set_date(self, year: float) -> None:
         self.year = year
@@ -647,7 +645,10 @@ class Pipeline:
         white = shadow if self.gnss_model == "slow" else self.nav
         if not white.scatter_learnt:
             return
-        mt.fix(rep, other) if self.gnss_model == "slow" else mt.fix(other, rep)
+        if self.gnss_model == "slow":
+            mt.fix(rep, other)
+        else:
+            mt.fix(other, rep)
         decision = mt.decide(self.gnss_model)
         if decision is not None:
             self._gnss_model_decided(decision, f.time_us)

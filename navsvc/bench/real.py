@@ -517,17 +517,24 @@ def run_dataset(ds: Dataset, extra: list[str] = (), blind: tuple[bool, ...] = (F
 
 # -- targets -------------------------------------------------------------------------------
 
-def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
-    """(target, met, detail) for each of issue 12's targets that this bench measures."""
-    out = []
-
+def _checker(out: list):
+    """``check(name, [(row, value)...], ok)``: appends (target, met, detail) to ``out``, the
+    detail naming the rows that miss (a blind row as such); rows without a value are not judged."""
     def check(name, vals, ok):
-        vals = [(r["dataset"], r["outage_s"], v) for r, v in vals if v is not None]
+        vals = [(r, v) for r, v in vals if v is not None]
         if not vals:
             out.append((name, None, "nothing measured"))
             return
-        bad = [f"{d}/{o:g}s {v:.3g}" for d, o, v in vals if not ok(v)]
+        bad = [f"{r['dataset']}/{r['outage_s']:g}s{'/blind' if r.get('blind') else ''} {v:.3g}" for r, v in vals
+               if not ok(v)]
         out.append((name, not bad, "all rows" if not bad else "; ".join(bad)))
+    return check
+
+
+def targets(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
+    """(target, met, detail) for each of issue 12's targets that this bench measures."""
+    out = []
+    check = _checker(out)
 
     check(">= 90 % of outage ends inside 3 sigma", [(r, r["end_inside_3sigma_frac"]) for r in rows],
           lambda v: v >= 0.9)
@@ -596,15 +603,7 @@ def family_summary(rows: list[dict]) -> list[dict]:
 def targets_24(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
     """(target, met, detail) for issue 24's targets that this bench measures."""
     out = []
-
-    def check(name, vals, ok):
-        vals = [(r, v) for r, v in vals if v is not None]
-        if not vals:
-            out.append((name, None, "nothing measured"))
-            return
-        bad = [f"{r['dataset']}/{r['outage_s']:g}s{'/blind' if r['blind'] else ''} {v:.3g}" for r, v in vals
-               if not ok(v)]
-        out.append((name, not bad, "all rows" if not bad else "; ".join(bad)))
+    check = _checker(out)
 
     blind = [r for r in rows if r["blind"]]
     check("blind within 1.25x of told (aided RMS)", [(r, r["x_told"]) for r in blind], lambda v: v <= 1.25)
