@@ -26,7 +26,7 @@ from pathlib import Path
 DOCS = Path(__file__).resolve().parent
 sys.path.insert(0, str(DOCS.parent))  # this checkout's navsvc, whatever is installed
 
-from navsvc.bench import _fmt as bench_fmt  # noqa: E402  (after the path it comes from)
+from navsvc.bench.table import fmt as bench_fmt  # noqa: E402  (after the path it comes from)
 
 BENCH_DIR = DOCS / "bench"
 OUT = DOCS / "benchmarks.md"
@@ -46,7 +46,7 @@ COMMANDS = {
 
 
 def fmt(v) -> str:
-    """As the benches print a figure (:func:`navsvc.bench._fmt`); ``-`` for a missing or NaN one."""
+    """As the benches print a figure (:func:`navsvc.bench.table.fmt`); ``-`` for a missing or NaN one."""
     if v is None or isinstance(v, float) and math.isnan(v):
         return "-"
     if isinstance(v, bool):

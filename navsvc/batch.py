@@ -585,7 +585,7 @@ def batch_command(args) -> int:
     """``navsvc batch``. Exit 0 when every task succeeded, 1 when some failed (each one's error
     is in the table), 2 for bad usage or no Ray."""
     from .replay import parse_outage
-    from .service import load_config
+    from .settings import load_config
     if args.scenario and args.logs:
         raise ConfigError("give logs or --scenario NAME --seeds N, not both")
     if not args.scenario and not args.logs:

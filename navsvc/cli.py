@@ -202,9 +202,39 @@ def _dispatch(args) -> int:
         from .analysis.calibrate import calibrate_command
         return calibrate_command(args)
     if args.command == "bench":
-        from .bench import bench_command
-        return bench_command(args)
+        return _bench(args)
     raise AssertionError(args.command)
+
+
+def _bench(args) -> int:
+    """``navsvc bench NAME``: each bench's ``run``; the fuzz bench is handed :func:`main`, the
+    command line it drives."""
+    if args.which == "paper":
+        from .bench.paper import run
+    elif args.which == "scenarios":
+        from .bench.scenarios import run
+    elif args.which == "log":
+        from .bench.log import run
+    elif args.which == "real":
+        from .bench.real import run
+    elif args.which == "batch":
+        from .bench.batch import run
+    elif args.which == "soak":
+        from .bench.soak import run
+    elif args.which == "live":
+        from .bench.live import run
+    elif args.which == "smooth":
+        from .bench.smooth import run
+    elif args.which == "spoof":
+        from .bench.spoof import run
+    elif args.which == "simreal":
+        from .bench.simreal import run
+    elif args.which == "fuzz":
+        from .bench.fuzz import run
+        return run(args, main)
+    else:
+        from .bench.speed import run
+    return run(args)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,6 +15,7 @@ motors, magnetised rock): a vehicle's magnetometer sees those too.
 
 from __future__ import annotations
 
+import calendar
 import math
 from functools import lru_cache
 
@@ -79,3 +80,10 @@ def declination_rad(lat_rad: float, lon_rad: float, alt_m: float, year: float) -
     """Magnetic declination (true to magnetic north, east positive), rad. See :func:`field_ned`."""
     n, e, _ = field_ned(lat_rad, lon_rad, alt_m, year)
     return math.atan2(e, n)
+
+
+def decimal_year(date: str) -> float:
+    """``YYYY-MM-DD`` as a decimal year (the day's start), for the magnetic model."""
+    y, m, d = (int(v) for v in date.split("-"))
+    start = calendar.timegm((y, 1, 1, 0, 0, 0))
+    return y + (calendar.timegm((y, m, d, 0, 0, 0)) - start) / (calendar.timegm((y + 1, 1, 1, 0, 0, 0)) - start)

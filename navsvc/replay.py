@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from .config import apply_overrides, format_override, from_flat, to_dict
+from .config import apply_overrides, format_override, to_dict
 from .errors import ConfigError, UsageError
 from .gnss_attacks import parse_attack
 from .io.mcaplog import McapLogger, run_metadata
@@ -23,8 +23,9 @@ from .io.mcapread import LogReader
 from .types import TruthSample
 from .io.pacing import Pacer
 from .smoothing import Smoothing
-from .service import (Pipeline, ServiceConfig, decimal_year, file_frames, format_summary, load_config, mcap_frames,
-                      open_link)
+from .geomag import decimal_year
+from .service import Pipeline, file_frames, format_summary, mcap_frames, open_link
+from .settings import load_config, recorded_config
 
 
 # the log types replay() reads (lower case): `navsvc batch` picks its inputs by these
@@ -41,14 +42,6 @@ def parse_outage(text: str) -> tuple[float, float]:
     if not sep or end <= start or start < 0:
         raise ConfigError(f"--gps-outage {text!r}: expected 0 <= START < END (seconds)")
     return start, end
-
-
-def recorded_config(path: Path) -> dict | None:
-    """The configuration an MCAP log was recorded with, as a nested mapping (None if absent)."""
-    meta = LogReader(path).metadata.get("config")
-    if not meta:
-        return None
-    return to_dict(from_flat(ServiceConfig, meta))
 
 
 def recorded_vehicle_settings(path: Path) -> dict:

@@ -10,7 +10,6 @@ status line, and a clean stop on SIGINT/SIGTERM.
 from __future__ import annotations
 
 import bisect
-import calendar
 import dataclasses
 import gc
 import math
@@ -21,24 +20,25 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
-from .config import apply_overrides, build, load_toml, param, section, to_dict
+from .config import to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
 from .filter import FilterConfig, Navigator
 from .gnss_attacks import FixAttacker
 from .lanes import LaneChooser
 from .model_trial import ModelTrial
-from .io.codec import CodecConfig, Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
-from .io.mcaplog import LogConfig, McapLogger, run_metadata
+from .io.codec import Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
+from .io.mcaplog import McapLogger, run_metadata
 from .analysis.scoring import TruthScore
 from .io.coalesce import Coalescer
 from .io.pacing import Pacer
+from .geomag import decimal_year
 from .schedule import Schedule
+from .settings import ServiceConfig, explicit_keys, load_config
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent, NavMode,
                     NavSolution, SpeedSample, TruthSample)
 
@@ -47,65 +47,6 @@ _WARNING, _NOTICE = 4, 5
 TEXT_PERIOD_US = 5_000_000  # at most one STATUSTEXT of a kind per 5 s
 NO_DATA_TEXT_US = 2_000_000  # "no data from the vehicle" once it has been silent this long
 IDLE_HEALTH_US = 1_000_000  # silent this long: heartbeat and status go out by the wall clock
-
-
-@dataclass(frozen=True, slots=True)
-class OutputConfig:
-    """What goes into the log besides the raw frames (section ``output``)."""
-
-    solution_log_hz: float = param(50.0, unit="Hz", lo=0.0, hi=10000.0,
-                                   doc="rate of /navsvc/solution in the log; 0 = every IMU sample")
-    filter_log_hz: float = param(10.0, unit="Hz", lo=0.0, hi=1000.0,
-                                 doc="rate of /navsvc/filter (state, covariance, innovations); 0 = off")
-    status_log_hz: float = param(5.0, unit="Hz", lo=0.1, hi=1000.0, doc="rate of /navsvc/status")
-    log_decoded: bool = param(True, doc="log every received and sent message decoded on /mavlink/<dir>/<TYPE>")
-    log_raw: bool = param(True, doc="log every received frame raw on /mavlink/raw/<link> (needed to replay)")
-
-
-@dataclass(frozen=True, slots=True)
-class ServiceConfig:
-    """The whole configuration: one TOML file with these sections."""
-
-    filter: FilterConfig = section(FilterConfig)
-    codec: CodecConfig = section(CodecConfig)
-    log: LogConfig = section(LogConfig)
-    output: OutputConfig = section(OutputConfig)
-
-
-def load_config(path: str | None = None, overrides: Iterable[str] = (), base: dict | None = None) -> ServiceConfig:
-    """The configuration from defaults, an optional TOML file and ``--set`` overrides.
-
-    ``base`` (a configuration recorded in a log) is applied first, then the file, then the overrides.
-    """
-    mapping = dict(base or {})
-    source = "config"
-    if path:
-        mapping = _merge(mapping, load_toml(path))
-        source = str(path)
-    overrides = list(overrides)
-    if overrides:
-        mapping = apply_overrides(mapping, overrides)
-        source = f"{source} + --set" if path else "--set"
-    cfg = build(ServiceConfig, mapping, source=source)
-    check_config(cfg, mapping, source)
-    return cfg
-
-
-def check_config(cfg: ServiceConfig, mapping: dict, source: str) -> None:
-    """The checks across fields, wherever a configuration is loaded (run, replay, config)."""
-    # the filter's own (FilterConfig.from_mapping holds them)
-    FilterConfig.from_mapping(mapping.get("filter"), source=f"{source} [filter]")
-    cfg.codec.key_bytes()  # raises on a key that is not 64 hex digits
-    if cfg.codec.min_alt_m >= cfg.codec.max_alt_m:
-        raise ConfigError(f"{source}: codec.min_alt_m = {cfg.codec.min_alt_m}: must be below "
-                          f"codec.max_alt_m = {cfg.codec.max_alt_m}")
-
-
-def _merge(a: dict, b: dict) -> dict:
-    out = dict(a)
-    for k, v in b.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
 
 
 _CMD_REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE
@@ -1248,33 +1189,11 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
                 naps.woke(max(0.0, clock() - before - nap))
 
 
-def decimal_year(date: str) -> float:
-    """``YYYY-MM-DD`` as a decimal year (the day's start), for the magnetic model."""
-    y, m, d = (int(v) for v in date.split("-"))
-    start = calendar.timegm((y, 1, 1, 0, 0, 0))
-    return y + (calendar.timegm((y, m, d, 0, 0, 0)) - start) / (calendar.timegm((y + 1, 1, 1, 0, 0, 0)) - start)
-
-
 def _poll_peers(peers, vehicle) -> None:
     """Requests that came by the output links, answered there."""
     for lk in peers:
         for chunk in lk.recv(0.0):
             vehicle.peer_frames(chunk, lk)
-
-
-def explicit_keys(path: str | None, overrides: Iterable[str]) -> set[str]:
-    """The dotted configuration keys a file and ``--set`` overrides give (``filter.gps.latency_s``)."""
-    keys = {o.partition("=")[0].strip() for o in overrides}
-
-    def walk(prefix: str, m: dict) -> None:
-        for k, v in m.items():
-            if isinstance(v, dict):
-                walk(f"{prefix}{k}.", v)
-            else:
-                keys.add(prefix + k)
-    if path:
-        walk("", load_toml(path))
-    return keys
 
 
 def run_command(args) -> int:
@@ -1315,7 +1234,7 @@ def config_command(args) -> int:
     from .config import to_toml
     path, base = args.config, None
     if path and Path(path).suffix.lower() == ".mcap" and Path(path).is_file():
-        from .replay import recorded_config
+        from .settings import recorded_config
         path, base = None, recorded_config(Path(args.config))
         if base is None:
             raise UsageError(f"{args.config}: holds no recorded configuration")

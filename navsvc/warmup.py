@@ -60,7 +60,7 @@ def warm_up_command(args) -> int:
     """``navsvc warm-up``: compile (or load) every kernel a run uses now, for the configuration
     given (the model decides which), so that the next ``navsvc run`` starts at once."""
     from .io.mcaplog import warm_up as warm_up_log
-    from .service import load_config
+    from .settings import load_config
     config = load_config(args.config, args.set)
     t0 = time.perf_counter()
     mode = warm_up(config.filter)

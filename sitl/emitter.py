@@ -35,7 +35,7 @@ from navsvc.types import GnssFix, ImuSample, TruthSample
 
 from . import gnss as gnss_model
 from . import imu as imu_model
-from . import trajectory, wire
+from . import recorded, trajectory, wire
 from .scenario import UNIX_EPOCH_AT_BOOT_US, Scenario, load_scenario  # noqa: F401  (its home is the scenario's)
 
 START_US = 1_000  # the run starts 1 ms after boot (a zero MAVLink timestamp means "none")
@@ -85,12 +85,18 @@ class Emitter:
         return np.random.default_rng(np.random.SeedSequence([self.seed, stream]))
 
     def _truth_stream(self):
-        return trajectory.stream_of(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
+        """The truth a piece at a time: a :class:`sitl.trajectory.TruthStream` of the motion
+        program, or for ``kind = "recorded"`` a :class:`sitl.recorded.RecordedStream` of its file."""
+        cfg, rate_hz = self.scenario.trajectory, self.scenario.imu.rate_hz
+        if cfg.kind == "recorded":
+            return recorded.RecordedStream(cfg, rate_hz, START_US)
+        return trajectory.TruthStream(cfg, rate_hz, START_US)
 
     @cached_property
     def truth(self) -> trajectory.Truth:
         """Full-precision truth at the IMU rate, the whole run at once (short runs, tests)."""
-        return trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
+        stream = self._truth_stream()
+        return stream.rows(0, len(stream))
 
     @cached_property
     def imu(self) -> imu_model.ImuData:

@@ -17,13 +17,14 @@ interval): integrate them with the trapezoidal rule for second-order accuracy.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from navsvc.config import param
 
 from . import realistic
+from .imudata import ImuData, ImuErrors
 from .noise import GaussMarkovStream, RunNormals
 from .trajectory import Truth
 
@@ -96,27 +97,6 @@ class ImuConfig:
     repeat_pct: float = param(0.0, unit="%", lo=0.0, hi=90.0, doc="samples that repeat the last one sent")
     mag_soft_iron_pct: float = param(0.0, unit="%", lo=0.0, hi=50.0, doc="soft-iron matrix terms, 1 sigma")
     mag_motor_gauss: tuple = param((0.0, 0.0, 0.0), unit="gauss", doc="motor-current field at full throttle, FRD")
-
-
-@dataclass(frozen=True, slots=True)
-class ImuErrors:
-    """The errors drawn for one run (for tests and for judging an estimator)."""
-
-    gyro_bias_b: np.ndarray  # (N, 3) total bias, rad/s (turn-on + Gauss-Markov + fixed)
-    accel_bias_b: np.ndarray  # (N, 3) m/s^2
-    gyro_scale: np.ndarray  # (3,)
-    accel_scale: np.ndarray  # (3,)
-    extra: dict = field(default_factory=dict)  # the realistic errors over time, (N, ...) arrays by name
-
-
-@dataclass(frozen=True, slots=True)
-class ImuData:
-    gyro_b: np.ndarray  # (N, 3) rad/s
-    accel_b: np.ndarray  # (N, 3) m/s^2
-    mag_b: np.ndarray  # (N, 3) gauss
-    errors: ImuErrors
-    time_us: np.ndarray | None = None  # the stamps sent, when they are not the sample times (jitter)
-    keep: np.ndarray | None = None  # (N,) bool: the samples sent (the others are dropped)
 
 
 class ImuStream:

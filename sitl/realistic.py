@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from .imudata import ImuData, ImuErrors
 from .noise import BlockNormals
 
 G0 = 9.80665
@@ -127,8 +128,6 @@ class ImuErrorsModel:
 
     def measure(self, a, b, s, gyro_true, accel_true, mag_true, g_bias, a_bias, g_w, a_w, m_w, truth):
         """The realistic measurement of rows ``a`` to ``b``; ``s`` is the legacy :class:`ImuStream`."""
-        from .imu import ImuData, ImuErrors
-
         cfg, m = self.cfg, b - a
         dt = s.dt
         t = (truth.time_us[:m] - truth.time_us[0] + a * round(dt * 1e6)) * 1e-6  # seconds of the run

@@ -155,9 +155,8 @@ def model_field_n(tr: TrajectoryConfig) -> tuple[float, float, float]:
     import math
 
     from navsvc import geomag
-    from navsvc.service import decimal_year
     return geomag.field_ned(math.radians(tr.origin_lat_deg), math.radians(tr.origin_lon_deg), tr.origin_alt_m,
-                            decimal_year(EMITTER_DATE))
+                            geomag.decimal_year(EMITTER_DATE))
 
 
 def from_mapping(mapping: dict, source: str = "scenario") -> Scenario:

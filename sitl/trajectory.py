@@ -244,18 +244,10 @@ def _drive(cfg: TrajectoryConfig) -> list[Segment]:
 # --------------------------------------------------------------------------- generation
 
 def generate(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0) -> Truth:
-    """Truth of ``cfg`` at ``rate_hz`` over ``cfg.duration_s`` inclusive; the run starts at ``start_us``."""
-    stream = stream_of(cfg, rate_hz, start_us)
+    """Truth of ``cfg``'s motion program at ``rate_hz`` over ``cfg.duration_s`` inclusive; the run
+    starts at ``start_us``. (A recorded trajectory is :mod:`sitl.recorded`'s; the emitter picks.)"""
+    stream = TruthStream(cfg, rate_hz, start_us)
     return stream.rows(0, len(stream))
-
-
-def stream_of(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0):
-    """The truth of ``cfg`` a piece at a time: a :class:`TruthStream` of its motion program, or
-    for ``kind = "recorded"`` a :class:`sitl.recorded.RecordedStream` of its file."""
-    if cfg.kind == "recorded":
-        from .recorded import RecordedStream
-        return RecordedStream(cfg, rate_hz, start_us)
-    return TruthStream(cfg, rate_hz, start_us)
 
 
 class TruthStream:

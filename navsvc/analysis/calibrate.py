@@ -772,7 +772,7 @@ def _select(recs: list[Recording], names: list[str]) -> list[Recording]:
 
 def calibrate_command(args) -> int:
     """``navsvc calibrate [DATASET...] [--profile FILE.toml] [--json FILE]``."""
-    from ..bench import print_table, write_json
+    from ..bench.table import print_table, write_json
     from ..bench.real import data_folder
     from ..errors import UsageError
 

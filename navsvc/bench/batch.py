@@ -31,7 +31,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import print_table, write_json
+from .table import print_table, write_json
 
 SHARED_DATA = Path(__file__).resolve().parents[3] / "shared" / "data"
 OUTAGES = ((), ((30.0, 50.0),), ((60.0, 80.0),), ((90.0, 110.0),))

@@ -12,6 +12,9 @@ and is a defect otherwise: ``traceback`` (an exception escaped), ``bad exit`` (a
 code, or more than one line), ``hang`` (over the time limit) or ``died`` (the worker process
 was killed, e.g. out of memory). Cases run in a worker process with a memory limit, one at a
 time, so a hang or a crash is caught and the worker replaced.
+
+The command line's entry point (:func:`navsvc.cli.main`) is handed in by the caller (``main``):
+the command line dispatches to this bench, which drives it in turn.
 """
 
 from __future__ import annotations
@@ -47,7 +50,7 @@ _SEED_TOPICS = ("sensor_combined", "vehicle_gps_position", "vehicle_magnetometer
 
 # -- seeds -------------------------------------------------------------------------------------
 
-def make_seeds(data: Path, folder: Path, seconds: float = 2.0) -> dict[str, Path]:
+def make_seeds(data: Path, folder: Path, seconds: float = 2.0, *, main) -> dict[str, Path]:
     """Small clean logs of each kind, written into ``folder``: ``seconds`` of the shared SITL
     ULog (``ulg``), the shared ULog with appended data (``ulg-appended``), the shortest shared
     ArduPilot log (``bin``), and ``seconds`` of the emitter's survey as navsvc's MCAP (``mcap``)
@@ -66,7 +69,7 @@ def make_seeds(data: Path, folder: Path, seconds: float = 2.0) -> dict[str, Path
         out["bin"] = folder / "seed.BIN"
         out["bin"].write_bytes(binlog.read_bytes())
     mcap = folder / "seed.mcap"
-    _quiet_main(["sim", "--duration", f"{seconds}", "--fast", "--quiet", "--out", str(mcap)])
+    _quiet_main(main, ["sim", "--duration", f"{seconds}", "--fast", "--quiet", "--out", str(mcap)])
     out["mcap"] = mcap
     out["tlog"] = _tlog_seed(mcap, folder / "seed.tlog", seconds)
     return out
@@ -109,8 +112,7 @@ def _tlog_seed(mcap: Path, dst: Path, seconds: float) -> Path:
     return dst
 
 
-def _quiet_main(argv: list[str]) -> None:
-    from ..cli import main
+def _quiet_main(main, argv: list[str]) -> None:
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
         if main(argv):
             raise RuntimeError(f"navsvc {' '.join(argv)} failed")
@@ -271,9 +273,9 @@ class Outcome:
     line: str  # the stderr line, or what went wrong
 
 
-def run_command(command: str, path: Path, workdir: Path) -> Outcome:
-    """``navsvc COMMAND path`` in this process, as the command line runs it (output into ``workdir``)."""
-    from ..cli import main
+def run_command(main, command: str, path: Path, workdir: Path) -> Outcome:
+    """``navsvc COMMAND path`` in this process, as the command line ``main`` runs it (output into
+    ``workdir``)."""
     argv = {"replay": ["replay", str(path), "-o", str(workdir / "out.mcap"), "--quiet"],
             "convert": ["convert", str(path), "-o", str(workdir / "out.mcap")],
             "report": ["report", str(path), "-o", str(workdir / "report")]}[command]
@@ -316,7 +318,8 @@ def read_all(path: Path) -> int:
                 + sum(1 for _ in file_frames(str(path))))
     from ..analysis.report import analyse, load
     from ..io.mcapread import LogReader
-    from ..replay import recorded_config, recorded_vehicle_settings
+    from ..replay import recorded_vehicle_settings
+    from ..settings import recorded_config
     from ..service import mcap_frames
     recorded_config(path)
     recorded_vehicle_settings(path)
@@ -324,7 +327,7 @@ def read_all(path: Path) -> int:
     return n + len(analyse(load(path)))
 
 
-def _worker(conn, cpu_limit_s: float) -> None:
+def _worker(conn, cpu_limit_s: float, main) -> None:
     import resource
     resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT_BYTES, MEMORY_LIMIT_BYTES))
     import matplotlib
@@ -338,13 +341,14 @@ def _worker(conn, cpu_limit_s: float) -> None:
         used = resource.getrusage(resource.RUSAGE_SELF)
         soft = int(used.ru_utime + used.ru_stime + cpu_limit_s) + 1
         resource.setrlimit(resource.RLIMIT_CPU, (soft, resource.RLIM_INFINITY))
-        conn.send(run_command(command, Path(path), Path(workdir)))
+        conn.send(run_command(main, command, Path(path), Path(workdir)))
 
 
 class Runner:
     """Cases one at a time in a worker process; a hang or a death replaces the worker."""
 
-    def __init__(self, time_limit_s: float = TIME_LIMIT_S):
+    def __init__(self, main, time_limit_s: float = TIME_LIMIT_S):
+        self.main = main
         import multiprocessing
         self.ctx = multiprocessing.get_context("spawn")
         self.limit = time_limit_s
@@ -352,7 +356,7 @@ class Runner:
 
     def _start(self):
         self.conn, child = self.ctx.Pipe()
-        self.proc = self.ctx.Process(target=_worker, args=(child, self.limit), daemon=True)
+        self.proc = self.ctx.Process(target=_worker, args=(child, self.limit, self.main), daemon=True)
         self.proc.start()
 
     def run(self, command: str, path: Path, workdir: Path) -> Outcome:
@@ -412,7 +416,7 @@ def damaged_case(clean: bytes, seed_name: str, kind: str, seed: int, k: int) -> 
 
 
 def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int = 1,
-         time_limit_s: float = TIME_LIMIT_S, progress=None) -> list[dict]:
+         time_limit_s: float = TIME_LIMIT_S, progress=None, *, main) -> list[dict]:
     """Run ``n`` damaged copies of the seeds through the commands, ``workers`` worker processes
     at once; one record per case (seed, command, kind, result, line, s), in case order.
     ``progress(done)`` is called, from the workers' threads, after each case."""
@@ -424,7 +428,7 @@ def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int =
     out: list[dict | None] = [None] * n
 
     def lane(w: int) -> None:
-        runner = Runner(time_limit_s)
+        runner = Runner(main, time_limit_s)
         case_dir = folder / f"worker{w}"
         case_dir.mkdir(parents=True, exist_ok=True)
         try:
@@ -488,17 +492,17 @@ def _every(step: int, t0: float):
     return show
 
 
-def run(args) -> int:
-    from . import print_table, write_json
+def run(args, main) -> int:
+    from .table import print_table, write_json
     from .real import data_folder
     n = 300 if args.quick else (args.cases or 10_000)
     # a SIGTERM ends the bench as an exception would: the workers are closed, not orphaned
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     with tempfile.TemporaryDirectory(prefix="navsvc-fuzz-") as tmp:
-        seeds = make_seeds(Path(args.data) if args.data else data_folder(), Path(tmp) / "seeds")
+        seeds = make_seeds(Path(args.data) if args.data else data_folder(), Path(tmp) / "seeds", main=main)
         t0 = time.perf_counter()
         results = fuzz(seeds, n, seed=1, folder=Path(tmp), workers=args.workers or 1,
-                       progress=None if args.quick else _every(500, t0))
+                       progress=None if args.quick else _every(500, t0), main=main)
         wall = time.perf_counter() - t0
     t = tally(results)
     headers = ["seed", "command", "cases", "ok", "refused", *DEFECTS]

@@ -45,7 +45,7 @@ import time
 
 import numpy as np
 
-from . import print_table, write_json
+from .table import print_table, write_json
 
 IMU_HZ = 400
 _MIN_SLEEP_S = 0.0005

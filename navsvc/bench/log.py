@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import print_table, write_json
+from .table import print_table, write_json
 
 TARGET_MS = 2.0
 COMPRESSIONS = ("lz4", "zstd", "none")

@@ -22,7 +22,7 @@ from ..filter import FilterConfig
 from ..strapdown import Strapdown
 from ..types import ImuSample, TruthSample
 from ..truth import minus_truth
-from . import print_table, write_json
+from .table import print_table, write_json
 from .scenarios import fly
 
 # Table 1 of the paper: (sensor error, f_GPS) -> INS x, y; INS/GPS x, y (m, RMS)

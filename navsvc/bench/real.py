@@ -52,7 +52,7 @@ from ..config import format_override
 from ..errors import InputError, NavsvcError
 from ..io.codec import MAV_TYPE_OF_VEHICLE
 from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
-from . import print_table, write_json
+from .table import print_table, write_json
 
 
 def data_folder() -> Path:

@@ -29,7 +29,7 @@ from ..config import to_dict
 from ..filter import FilterConfig, Navigator
 from ..types import FixOutcome, GnssFix, ImuSample, TruthSample
 from ..truth import minus_truth
-from . import print_table, write_json
+from .table import print_table, write_json
 
 VARIANTS = {
     "survey-outages-2min": ("survey", {"gnss.outage_period_s": 120.0, "gnss.outage_length_s": 30.0,

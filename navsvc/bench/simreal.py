@@ -36,7 +36,7 @@ import numpy as np
 from ..analysis.compare import Track
 from ..errors import NavsvcError
 from ..types import GnssFix, ImuSample, TruthSample
-from . import print_table, write_json
+from .table import print_table, write_json
 from .real import Dataset, data_folder, outage_windows, registry, score, stream
 
 PROFILE_OF = {  # real dataset -> its calibrated profile (datasets whose reference is truth or RTK or a pose)

@@ -20,7 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from . import print_table, write_json
+from .table import print_table, write_json
 
 IMU_HZ = 400
 TARGET_MB = 500.0

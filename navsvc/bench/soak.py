@@ -21,7 +21,7 @@ from ..analysis import metrics
 from ..filter import Navigator
 from ..truth import error_at
 from ..types import GnssFix, ImuSample, TruthSample
-from . import print_table, write_json
+from .table import print_table, write_json
 from .scenarios import NEES_EVERY_US, SETTLE_US, operator_config
 
 WINDOW_US = 600_000_000  # one row per 10 min of flight

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import print_table, write_json
+from .table import print_table, write_json
 from ..errors import NavsvcError
 from ..io.mcaplog import McapLogger
 

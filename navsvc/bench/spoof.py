@@ -23,7 +23,7 @@ from ..analysis.compare import Track, error_series, track_of
 from ..config import format_override
 from ..gnss_attacks import Attack, SIZE_UNIT
 from ..types import GnssFix, ImuSample, TruthSample
-from . import print_table, write_json
+from .table import print_table, write_json
 
 # (kind, size): drags and steps at and above the targets, a slow ramp, time spoofing,
 # a meacon, jamming (lost and degraded)

@@ -123,7 +123,7 @@ BY_NAME = {p.name: p for p in PARAMS}
 
 
 def _service_config() -> type:
-    from ..service import ServiceConfig  # (the service imports the I/O: late, not at import)
+    from ..settings import ServiceConfig  # late: it imports the whole estimator, the table does not need it
     return ServiceConfig
 
 
@@ -225,7 +225,7 @@ def _from_wire(p: Param, value: float, config) -> Any:
 
 def checked(config, key: str, value: Any, source: str):
     """``config`` with ``key`` set to ``value``, every check of ``--set`` passed (ConfigError)."""
-    from ..service import check_config
+    from ..settings import check_config
     override = format_override(key, list(value) if isinstance(value, tuple) else value)
     mapping = apply_overrides(to_dict(config), [override])
     new = build(_service_config(), mapping, source=source)

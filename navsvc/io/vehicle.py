@@ -391,7 +391,7 @@ class VehicleClient:
     def _finish_params(self) -> None:
         """Build the filter with what the vehicle said, then give it the samples held back."""
         from ..config import format_override, to_dict
-        from ..service import load_config
+        from ..settings import load_config
 
         self.params_done = True
         pipe = self.pipe

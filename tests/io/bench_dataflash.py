@@ -18,7 +18,7 @@ from pathlib import Path
 
 from pymavlink import DFReader
 
-from navsvc.bench import print_table
+from navsvc.bench.table import print_table
 from navsvc.io.dataflash import USED_TYPES, open_dataflash
 from navsvc.bench.real import data_folder
 

@@ -223,7 +223,8 @@ def test_magnetometer_reads_the_earth_field_in_the_body():
 def test_the_emitters_field_is_the_one_navsvc_expects_on_its_date():
     # GIVEN the default survey (its field the WMM's on the day its SYSTEM_TIME says)
     from navsvc import geomag
-    from navsvc.service import decimal_year, sim_frames
+    from navsvc.geomag import decimal_year
+    from navsvc.service import sim_frames
     from sitl.scenario import EMITTER_DATE
     sc = load_scenario("survey")
     _, info = sim_frames("survey", 1)
@@ -340,7 +341,8 @@ def test_the_alignment_on_the_emitter_says_its_declination_in_its_one_statustext
     # GIVEN navsvc on the emitter, told its date WHEN it aligns THEN one STATUSTEXT says the
     # alignment and the model's declination (two of one kind at once: the second was suppressed)
     from pymavlink.dialects.v20 import common as mavlink2
-    from navsvc.service import Pipeline, decimal_year, load_config, sim_frames
+    from navsvc.geomag import decimal_year
+    from navsvc.service import Pipeline, load_config, sim_frames
     sent = []
     pipe = Pipeline(load_config(), None, sent.append)
     frames, info = sim_frames("survey", 1)

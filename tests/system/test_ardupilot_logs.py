@@ -16,7 +16,7 @@ import math
 import numpy as np
 import pytest
 
-from navsvc.bench import print_table
+from navsvc.bench.table import print_table
 from navsvc.analysis.compare import attitude_error, error_series, side_by_side, track_of
 from navsvc.config import apply_overrides, format_override
 from navsvc.filter import FilterConfig, Navigator

@@ -20,6 +20,7 @@ import pytest
 pytest.importorskip("pyulog", reason="the ULog seed is written by pyulog (a base dependency)")
 
 from navsvc.bench import fuzz  # noqa: E402
+from navsvc.cli import main  # noqa: E402
 from navsvc.bench.real import data_folder  # noqa: E402
 from navsvc.errors import NavsvcError  # noqa: E402
 
@@ -30,7 +31,7 @@ LIMIT_S = 60  # wall seconds: a case takes well under 1 s of CPU
 
 @pytest.fixture(scope="module")
 def seeds(tmp_path_factory):
-    found = fuzz.make_seeds(data_folder(), tmp_path_factory.mktemp("seeds"), seconds=1.5)
+    found = fuzz.make_seeds(data_folder(), tmp_path_factory.mktemp("seeds"), seconds=1.5, main=main)
     if set(found) != set(SEEDS):
         pytest.skip(f"shared data not found at {data_folder()}")
     return {k: (p, p.read_bytes()) for k, p in found.items()}
@@ -77,7 +78,7 @@ def test_damaged_files_through_the_commands_end_in_exit_0_or_one_line(seeds, tmp
     # GIVEN 24 damaged copies, every seed and kind in turn (the bench's first 24 cases)
     files = {k: p for k, (p, _) in seeds.items()}
     # WHEN each goes through its command in a worker process with a time limit
-    results = fuzz.fuzz(files, 24, seed=5, folder=tmp_path)
+    results = fuzz.fuzz(files, 24, seed=5, folder=tmp_path, main=main)
     # THEN none is a defect, and some were refused and some replayed
     assert [r for r in results if r["result"] in fuzz.DEFECTS] == []
     assert {r["result"] for r in results} == {"ok", "refused"}
