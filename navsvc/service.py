@@ -31,7 +31,8 @@ from .filter import FilterConfig, Navigator
 from .gnss_attacks import FixAttacker
 from .lanes import LaneChooser
 from .model_trial import ModelTrial
-from .io.codec import Decoded, Decoder, Encoder, msgid_low_byte, vehicle_kind
+from .io.codec import Decoded, Decoder, Encoder, vehicle_kind
+from .io.framing import msgid_low_byte
 from .io.mcaplog import McapLogger, run_metadata
 from .analysis.scoring import TruthScore
 from .io.coalesce import Coalescer

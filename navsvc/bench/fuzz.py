@@ -32,6 +32,8 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..io.framing import frame_length, header
+
 COMMANDS = ("replay", "convert", "report")
 KINDS = ("cut", "flip", "zeros", "repeat", "magic", "huge", "empty")
 DEFECTS = ("traceback", "bad exit", "hang", "died")
@@ -189,16 +191,12 @@ def _tlog_entries(b: bytes) -> list[tuple[int, int, int]]:
     """(offset, length, message id) of every tlog entry (stamp + frame)."""
     out, i = [], 0
     while i + 11 <= len(b):
-        c = b[i + 8]
-        if c == 0xFD:
-            ln = 8 + 12 + b[i + 9] + (13 if b[i + 10] & 1 else 0)
-            msgid = int.from_bytes(b[i + 15:i + 18], "little") if i + 18 <= len(b) else -1
-        elif c == 0xFE:
-            ln, msgid = 8 + 8 + b[i + 9], b[i + 13] if i + 14 <= len(b) else -1
-        else:
+        ln = frame_length(b, i + 8, len(b))
+        if ln <= 0:
             break
-        out.append((i, ln, msgid))
-        i += ln
+        h = header(b, i + 8, len(b))
+        out.append((i, 8 + ln, h[6] if h[0] else -1))
+        i += 8 + ln
     return out
 
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from .table import print_table, write_json
 from ..errors import NavsvcError
+from ..io.framing import frame_msgid
 from ..io.mcaplog import McapLogger
 
 
@@ -52,7 +53,7 @@ def make_log(path: Path, minutes: float, imu_hz: float | None = None, seed: int 
     with McapLogger(path, {"navsvc": {"bench": "speed", "scenario": "survey"}}) as log:
         for t, frame in em.frames():
             log.raw(t, frame, "in")
-            if frame[7] in (26, 27, 105) and frame[8] == 0 and frame[9] == 0:  # IMU message ids
+            if frame_msgid(frame) in (26, 27, 105):  # RAW_IMU, SCALED_IMU, HIGHRES_IMU
                 n_imu += 1
     return n_imu
 

@@ -129,7 +129,7 @@ from ..schedule import Schedule
 from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
                      TruthSample)
 from . import framing, imurun
-from .framing import frame_at
+from .framing import frame_at, header
 from .timeline import Stream, Timeline, TimelineConfig
 
 G0 = 9.80665
@@ -341,19 +341,6 @@ def _pymav():
     if not _PYMAV:
         _PYMAV.append(mavlink2.MAVLink(None))
     return _PYMAV[0]
-
-
-def frame_msgid(frame: bytes) -> int:
-    """The message id in the header of one whole frame (v2 or v1), or -1 for too short a one."""
-    if frame[:1] == b"\xfd":
-        return frame[7] | frame[8] << 8 | frame[9] << 16 if len(frame) >= 10 else -1
-    return frame[5] if len(frame) >= 6 else -1
-
-
-def msgid_low_byte(frame: bytes) -> bytes:
-    """The low byte of a v2 frame's message id (b"" for a shorter frame): a cheap hint, compared
-    with :attr:`Decoder.imu_run_id_byte`, of a frame that may start an IMU run."""
-    return frame[7:8]
 
 
 def _next_valid(buf: bytes, i: int, n: int) -> int:
@@ -573,10 +560,7 @@ class Decoder:
 
     def _accept(self, frame: bytes, spec: _Spec, hlen: int, plen: int, iflags: int,
                 link: str) -> Decoded | None:
-        if hlen == 10:
-            sysid, compid = frame[5], frame[6]
-        else:
-            sysid, compid = frame[3], frame[4]
+        sysid, compid = header(frame, 0, len(frame))[4:6]
         own = self._own
         if sysid == own[0] and compid == own[1]:
             self.counts["own_message"] += 1

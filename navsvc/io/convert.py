@@ -78,7 +78,8 @@ def tlog_sensor_samples(path: str | Path) -> tuple[list, dict]:
     Returns the samples (receive order) and the codec's counts. Truth is left to
     :func:`navsvc.io.tlogref.references_from_tlog`, which also reads SIMSTATE.
     """
-    from .codec import Decoder, frame_msgid
+    from .codec import Decoder
+    from .framing import frame_msgid
     from .tlog import TlogReader
 
     reader = TlogReader(path)

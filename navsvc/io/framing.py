@@ -1,9 +1,13 @@
 """MAVLink framing and CRC, stated once: what the frame at a magic byte is.
 
-:func:`frame_at` reads the header at a magic byte (MAVLink 1 or 2, the MAVLink 2 signature's
-13 bytes), and says whether a whole frame is there, of a message the dialect knows, with a good
-CRC (the message's CRC_EXTRA from pymavlink's dialect, :data:`CRC_EXTRAS`); or why not. The
-codec's byte-stream parser (:meth:`navsvc.io.codec.Decoder.feed`) and the IMU runs
+:func:`header` reads a frame's header (MAVLink 1 or 2: lengths, flags, sequence, system,
+component, message id) and :func:`frame_length` its length from the first three bytes (the
+MAVLink 2 signature's 13 bytes counted); every reader of a header calls them, in Python (the
+codec's accepted frames, the decoded log topics, the tlog reader) or compiled from the same
+source (:data:`header_kernel`, :data:`frame_length_kernel`) inside the compiled code.
+:func:`frame_at` says whether a whole frame is at a magic byte, of a message the dialect knows,
+with a good CRC (the message's CRC_EXTRA from pymavlink's dialect, :data:`CRC_EXTRAS`); or why
+not. The codec's byte-stream parser (:meth:`navsvc.io.codec.Decoder.feed`) and the IMU runs
 (:mod:`navsvc.io.imurun`) both ask it, and act on its answer.
 """
 
@@ -50,28 +54,65 @@ def crc(buf, start, end, extra):
     return c
 
 
+def header(buf, i: int, n: int) -> tuple[int, int, int, int, int, int, int]:
+    """The header of the frame at the magic byte ``buf[i]`` of ``buf[:n]`` (bytes): (header
+    length, 10 or 6; payload length; incompatibility flags, 0 for MAVLink 1; sequence; system
+    id; component id; message id); all zero where ``buf[:n]`` is shorter than the header.
+
+    Written for both callers: plain indexing, fast on bytes in Python, and the same source
+    compiled (:data:`header_kernel`) types every field int64 (sums, not shifts, for that)."""
+    if n - i < 6 or (buf[i] == MAGIC_V2 and n - i < 10):
+        return 0, 0, 0, 0, 0, 0, 0
+    if buf[i] == MAGIC_V2:  # magic, len, incompat, compat, seq, sysid, compid, msgid x3
+        return 10, buf[i + 1], buf[i + 2], buf[i + 4], buf[i + 5], buf[i + 6], \
+            buf[i + 7] + buf[i + 8] * 256 + buf[i + 9] * 65536
+    return 6, buf[i + 1], 0, buf[i + 2], buf[i + 3], buf[i + 4], buf[i + 5]  # magic, len, seq, sysid, compid, msgid
+
+
+def frame_length(buf, i: int, n: int) -> int:
+    """The length of the frame at ``buf[i]`` from its first three bytes (magic, payload length,
+    MAVLink 2 incompatibility flags), the signature counted: -1 where fewer than three bytes are
+    there; 0 where ``buf[i]`` starts no frame (no magic byte, or flags this code does not know)."""
+    if n - i < 3:
+        return -1
+    if buf[i] == MAGIC_V2:
+        if buf[i + 2] & ~IFLAG_SIGNED:
+            return 0
+        return 12 + buf[i + 1] + (SIG_LEN if buf[i + 2] else 0)
+    if buf[i] == MAGIC_V1:
+        return 8 + buf[i + 1]
+    return 0
+
+
+def frame_msgid(frame: bytes) -> int:
+    """The message id in the header of one whole frame (v2 or v1), or -1 for too short a one."""
+    h = header(frame, 0, len(frame))
+    return h[6] if h[0] else -1
+
+
+def msgid_low_byte(frame: bytes) -> bytes:
+    """The low byte of a v2 frame's message id (b"" for a shorter frame): a cheap hint, compared
+    with :attr:`navsvc.io.codec.Decoder.imu_run_id_byte`, of a frame that may start an IMU run
+    (a slice of the header, not a parse of it: the run's kernel checks each frame whole)."""
+    return frame[7:8]
+
+
+# the same rules compiled, for the compiled code (the kernels call these, never a copy)
+header_kernel = njit(cache=True)(header)
+frame_length_kernel = njit(cache=True)(frame_length)
+
+
 @njit(cache=True)
 def frame_at(buf, i, n):
     """The frame at the magic byte ``buf[i]`` of ``buf[:n]``: (what, GOOD...; frame length;
     header length; payload length; message id; incompatibility flags)."""
-    if buf[i] == MAGIC_V2:
-        if n - i < 12:
-            return SHORT_HEADER, 0, 10, 0, 0, 0
-        plen = np.int64(buf[i + 1])
-        iflags = np.int64(buf[i + 2])
-        msgid = np.int64(buf[i + 7]) | (np.int64(buf[i + 8]) << 8) | (np.int64(buf[i + 9]) << 16)
-        if iflags & ~IFLAG_SIGNED:
-            return BAD_HEADER, 0, 10, plen, msgid, iflags
-        hlen = 10
-        flen = 12 + plen + (SIG_LEN if iflags else 0)
-    else:
-        if n - i < 8:
-            return SHORT_HEADER, 0, 6, 0, 0, 0
-        plen = np.int64(buf[i + 1])
-        iflags = np.int64(0)
-        msgid = np.int64(buf[i + 5])
-        hlen = 6
-        flen = 8 + plen
+    v2 = buf[i] == MAGIC_V2
+    if n - i < (12 if v2 else 8):
+        return SHORT_HEADER, 0, 10 if v2 else 6, 0, 0, 0
+    hlen, plen, iflags, _seq, _sysid, _compid, msgid = header_kernel(buf, i, n)
+    flen = frame_length_kernel(buf, i, n)
+    if flen == 0:
+        return BAD_HEADER, 0, hlen, plen, msgid, iflags
     if n - i < flen:
         return INCOMPLETE, flen, hlen, plen, msgid, iflags
     if msgid >= CRC_EXTRAS.shape[0] or CRC_EXTRAS[msgid] < 0:

@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit
 from pymavlink.dialects.v20 import common as mavlink2
 
-from .framing import GOOD, MAGIC_V2, frame_at
+from .framing import GOOD, MAGIC_V2, frame_at, header_kernel
 from .timeline import TAKEN, map_time
 
 # how a message carries its values (the spec's units, not the dialect's)
@@ -114,7 +114,10 @@ def _frame_of(buf, s, n, hot):
     """Whether ``buf[s:s + n]`` is a whole unsigned MAVLink 2 frame (framing.frame_at: a good
     CRC) of the run's message and source."""
     row = hot[H_ROW]
-    if n < 12 or buf[s] != MAGIC_V2 or buf[s + 2] != 0 or buf[s + 5] != hot[H_SYSID] or buf[s + 6] != hot[H_COMPID]:
+    if n < 12 or buf[s] != MAGIC_V2:
+        return False
+    _hlen, _plen, iflags, _seq, sysid, compid, _msgid = header_kernel(buf, s, s + n)
+    if iflags != 0 or sysid != hot[H_SYSID] or compid != hot[H_COMPID]:
         return False
     what, flen, _hlen, _plen, msgid, _iflags = frame_at(buf, s, s + n)
     return what == GOOD and flen == n and msgid == TABLE[row, MSGID]

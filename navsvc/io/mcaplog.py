@@ -108,6 +108,7 @@ from ..schedule import Every
 from ..truth import error_at
 from ..types import FilterStatus, FixReport, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, TruthSample
 from . import schemas
+from .framing import header
 from .mcapwrite import McapWriter
 
 _log = logging.getLogger("navsvc.log")
@@ -643,11 +644,7 @@ class McapLogger:
         """
         if self.stopped or self._closed:
             return
-        if frame[0] == 0xFD:  # MAVLink 2: magic, len, flags x2, seq, sysid, compid, msgid x3
-            hlen, seq, sysid, compid = 10, frame[4], frame[5], frame[6]
-            msgid = frame[7] | (frame[8] << 8) | (frame[9] << 16)
-        else:  # MAVLink 1: magic, len, seq, sysid, compid, msgid
-            hlen, seq, sysid, compid, msgid = 6, frame[2], frame[3], frame[4], frame[5]
+        hlen, plen, _iflags, seq, sysid, compid, msgid = header(frame, 0, len(frame))
         key = (direction, msgid)
         kind = self._mav_kinds.get(key)
         if kind is None:
@@ -655,7 +652,6 @@ class McapLogger:
         if not kind:
             return
         cid, unpacker, row = kind
-        plen = frame[1]
         size = unpacker.size
         try:
             if plen < size:  # MAVLink 2 truncates trailing zeros (and MAVLink 1 has no extensions)

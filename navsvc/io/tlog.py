@@ -14,23 +14,10 @@ from pathlib import Path
 from typing import BinaryIO, Iterator
 
 from ..errors import InputError
+from .framing import frame_length
 
 _STAMP = struct.Struct(">Q")
 _MAX_STAMP_STEP_US = 86_400_000_000  # a stamp more than a day from the last one is not a stamp
-
-
-def _frame_len(data: bytes, i: int) -> int:
-    """Length of the frame starting at ``data[i]`` from its header, or 0 if it is not one."""
-    if i + 3 > len(data):
-        return -1
-    c = data[i]
-    if c == 0xFD:
-        if data[i + 2] & ~1:
-            return 0
-        return 12 + data[i + 1] + (13 if data[i + 2] & 1 else 0)
-    if c == 0xFE:
-        return 8 + data[i + 1]
-    return 0
 
 
 class TlogReader:
@@ -59,7 +46,7 @@ class TlogReader:
                 self.counts["truncated_tail"] += 1
                 return
             (stamp,) = _STAMP.unpack_from(data, i)
-            flen = _frame_len(data, i + 8)
+            flen = frame_length(data, i + 8, n)
             plausible = last is None or abs(stamp - last) <= _MAX_STAMP_STEP_US
             if flen > 0 and plausible:
                 if i + 8 + flen > n:
@@ -85,7 +72,7 @@ class TlogReader:
                 return -1
             start = j - 8
             (stamp,) = _STAMP.unpack_from(data, start)
-            if (last is None or abs(stamp - last) <= _MAX_STAMP_STEP_US) and _frame_len(data, j) > 0:
+            if (last is None or abs(stamp - last) <= _MAX_STAMP_STEP_US) and frame_length(data, j, len(data)) > 0:
                 return start
             i = start + 1
 
