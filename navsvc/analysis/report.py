@@ -480,13 +480,31 @@ def clock_of(t0_us: int) -> str:
 
 
 def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
+    """Draw every figure the log has data for into ``out``; the PNG names written, in order."""
     import matplotlib
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    figs = _Figures(data, summary, out)
+    for draw in (figs.trajectory, figs.errors, figs.attitude_error, figs.position_vs_reference,
+                 figs.attitude_vs_reference, figs.smoothed, figs.biases, figs.innovations, figs.mode):
+        draw()
+    return figs.written
 
-    written = []
 
-    def save(fig, name):
+class _Figures:
+    """The report's figures of one log, one method each, on the log's own clock (seconds since
+    the autopilot booted, so times match its other tools), GPS outages shaded."""
+
+    def __init__(self, data: LogData, summary: dict, out: Path):
+        import matplotlib.pyplot as plt
+        self.plt, self.data, self.out = plt, data, out
+        self.written: list[str] = []
+        self.t0s = data.t0_us / 1e6
+        self.gaps = [(g["start_s"] + self.t0s, g["end_s"] + self.t0s) for g in summary["gps_outages"]]
+        self.xlabel = f"log time [s] ({clock_of(data.t0_us)})"
+        self.ref_err = reference_errors(data)
+        self.ref_colors = dict(zip(data.refs, ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive")))
+
+    def save(self, fig, name):
         from matplotlib.ticker import MaxNLocator
         fig.tight_layout()
         for ax in fig.axes:  # the log's seconds as they are (a SITL clock can read ~1.7e9 s): no offset
@@ -494,81 +512,88 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
             if ax.get_xscale() == "linear" and max(abs(x) for x in ax.get_xlim()) >= 1e4:
                 width_in = ax.get_position().width * fig.get_figwidth()
                 ax.xaxis.set_major_locator(MaxNLocator(nbins=max(2, int(width_in / 1.2))))
-        fig.savefig(out / f"{name}.png", dpi=110)
-        plt.close(fig)
-        written.append(f"{name}.png")
+        fig.savefig(self.out / f"{name}.png", dpi=110)
+        self.plt.close(fig)
+        self.written.append(f"{name}.png")
 
-    # the log's own clock (seconds since the autopilot booted), so times match its other tools
-    t0s = data.t0_us / 1e6
-    secs = lambda s: s.a("t") / 1e6  # noqa: E731
-    gaps = [(g["start_s"] + t0s, g["end_s"] + t0s) for g in summary["gps_outages"]]
-    xlabel = f"log time [s] ({clock_of(data.t0_us)})"
-    ref_err = reference_errors(data)
-    ref_colors = dict(zip(data.refs, ("tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive")))
+    @staticmethod
+    def secs(s):
+        return s.a("t") / 1e6
 
-    def shade(ax):
-        for a, b in gaps:
+    def shade(self, ax):
+        for a, b in self.gaps:
             ax.axvspan(a, b, color="0.85", zorder=0, lw=0)
 
+    @staticmethod
     def thin(n: int) -> slice:
         return slice(None, None, max(1, n // _PLOT_POINTS))
 
-    # trajectory
-    fig, ax = plt.subplots(figsize=(7, 6))
-    if len(data.truth):
-        ned = data.truth.a("ned")[thin(len(data.truth))]
-        ax.plot(ned[:, 1], ned[:, 0], color="k", lw=1.5, label="truth")
-    if len(data.sol):
-        ned = data.sol.a("ned").copy()
-        ned[~np.isin(data.sol.a("mode").astype(int), _POSITION_MODES)] = np.nan  # no position yet
-        ned = ned[thin(len(ned))]
-        ax.plot(ned[:, 1], ned[:, 0], color="tab:blue", lw=1.0, label="solution")
-    for name, ref in data.refs.items():
-        ned = ref.a("ned")[thin(len(ref))]
-        ax.plot(ned[:, 1], ned[:, 0], "--", color=ref_colors.get(name, "0.4"), lw=1.0, label=name)
-    if len(data.gnss):
-        ned = data.gnss.a("ned")
-        ax.plot(ned[:, 1], ned[:, 0], ".", ms=3, color="tab:orange", label="GPS")
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend()
-    ax.set_title("Trajectory (local NED about the first truth / solution point)")
-    save(fig, "trajectory")
+    def _three_axes(self, title: str, name: str, axes) -> None:
+        """Legend, title and time label of a figure of three stacked axes, then saved."""
+        axes[0].legend(loc="upper right", fontsize=8)
+        axes[0].set_title(title)
+        axes[-1].set_xlabel(self.xlabel)
+        self.save(axes[0].figure, name)
 
-    err = errors(data)
-    if err is not None:
+    def _sigma_band(self, ax, t, sigma3, label="navsvc +-3 sigma"):
+        ax.plot(t, sigma3, "--", color="tab:red", lw=0.8, label=label)
+        ax.plot(t, -sigma3, "--", color="tab:red", lw=0.8)
+
+    def trajectory(self):
+        data, thin = self.data, self.thin
+        fig, ax = self.plt.subplots(figsize=(7, 6))
+        if len(data.truth):
+            ned = data.truth.a("ned")[thin(len(data.truth))]
+            ax.plot(ned[:, 1], ned[:, 0], color="k", lw=1.5, label="truth")
+        if len(data.sol):
+            ned = data.sol.a("ned").copy()
+            ned[~np.isin(data.sol.a("mode").astype(int), _POSITION_MODES)] = np.nan  # no position yet
+            ned = ned[thin(len(ned))]
+            ax.plot(ned[:, 1], ned[:, 0], color="tab:blue", lw=1.0, label="solution")
+        for name, ref in data.refs.items():
+            ned = ref.a("ned")[thin(len(ref))]
+            ax.plot(ned[:, 1], ned[:, 0], "--", color=self.ref_colors.get(name, "0.4"), lw=1.0, label=name)
+        if len(data.gnss):
+            ned = data.gnss.a("ned")
+            ax.plot(ned[:, 1], ned[:, 0], ".", ms=3, color="tab:orange", label="GPS")
+        ax.set_xlabel("east [m]")
+        ax.set_ylabel("north [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(True, alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend()
+        ax.set_title("Trajectory (local NED about the first truth / solution point)")
+        self.save(fig, "trajectory")
+
+    def errors(self):
+        """Position and velocity error against truth, with navsvc's 3 sigma (and the autopilot's)."""
+        err = errors(self.data)
+        if err is None:
+            return
+        thin = self.thin
         keep = thin(len(err[0]))
         t_us, pos_err, vel_err, sp, sv = (x[keep] for x in err)
         t = t_us / 1e6
         for name, e, s, unit in (("position_error", pos_err, sp, "m"), ("velocity_error", vel_err, sv, "m/s")):
-            fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+            fig, axes = self.plt.subplots(3, 1, figsize=(9, 7), sharex=True)
             for k, (ax, axis) in enumerate(zip(axes, "NED")):
-                shade(ax)
+                self.shade(ax)
                 ax.plot(t, e[:, k], color="tab:blue", lw=0.9, label="navsvc")
-                ax.plot(t, 3 * s[:, k], "--", color="tab:red", lw=0.8, label="navsvc +-3 sigma")
-                ax.plot(t, -3 * s[:, k], "--", color="tab:red", lw=0.8)
+                self._sigma_band(ax, t, 3 * s[:, k])
                 if name == "position_error":
-                    for ref_name, r in ref_err.items():
+                    for ref_name, r in self.ref_err.items():
                         if "vs_truth" in r:
                             rt, re_ = r["vs_truth"]
                             keep_r = thin(len(rt))
-                            ax.plot(rt[keep_r] / 1e6, re_[keep_r, k], color=ref_colors.get(ref_name, "0.4"),
+                            ax.plot(rt[keep_r] / 1e6, re_[keep_r, k], color=self.ref_colors.get(ref_name, "0.4"),
                                     lw=0.8, alpha=0.8, label=ref_name)
                 ax.set_ylabel(f"{axis} [{unit}]")
                 ax.grid(True, alpha=0.3)
-            axes[0].legend(loc="upper right", fontsize=8)
-            axes[0].set_title(f"{name.replace('_', ' ').capitalize()} vs truth (GPS outages shaded)")
-            axes[-1].set_xlabel(xlabel)
-            save(fig, name)
+            self._three_axes(f"{name.replace('_', ' ').capitalize()} vs truth (GPS outages shaded)", name, axes)
 
-    att = attitude_errors(data)
-    if att is not None:
-        keep = thin(len(att[0]))
-        t_us, e, sa = (x[keep] for x in att)
-        t = t_us / 1e6
+    def _reference_attitude_errors(self) -> dict:
+        """Each reference's attitude minus truth's, where both have one."""
+        data = self.data
         span = _truth_span(data)
         ref_att = {}
         for ref_name, ref in data.refs.items():
@@ -578,77 +603,78 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
                 rt_, ra_, _ = attitude_difference(ref.a("t"), rq, tt, data.truth.a("q")[order])
                 if len(rt_):
                     ref_att[ref_name] = (rt_, ra_)
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        return ref_att
+
+    def attitude_error(self):
+        att = attitude_errors(self.data)
+        if att is None:
+            return
+        keep = self.thin(len(att[0]))
+        t_us, e, sa = (x[keep] for x in att)
+        t = t_us / 1e6
+        ref_att = self._reference_attitude_errors()
+        fig, axes = self.plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"))):
-            shade(ax)
+            self.shade(ax)
             ax.plot(t, np.degrees(e[:, k]), color="tab:blue", lw=0.9, label="navsvc")
             ax.plot(t, np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8, label="navsvc +-3 sigma")
             ax.plot(t, -np.degrees(3 * sa[:, k]), "--", color="tab:red", lw=0.8)
             for ref_name, (rt_, ra_) in ref_att.items():
-                ax.plot(rt_ / 1e6, np.degrees(ra_[:, k]), color=ref_colors.get(ref_name, "0.4"), lw=0.8,
+                ax.plot(rt_ / 1e6, np.degrees(ra_[:, k]), color=self.ref_colors.get(ref_name, "0.4"), lw=0.8,
                         alpha=0.8, label=ref_name)
             ax.set_ylabel(f"{name} [deg]")
             ax.grid(True, alpha=0.3)
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[0].set_title("Attitude error vs truth (GPS outages shaded)")
-        axes[-1].set_xlabel(xlabel)
-        save(fig, "attitude_error")
+        self._three_axes("Attitude error vs truth (GPS outages shaded)", "attitude_error", axes)
 
-    # navsvc against the autopilot's own estimates (the only comparison a real flight has)
-    vs = {k: v["vs_navsvc"] for k, v in ref_err.items() if "vs_navsvc" in v}
-    if vs:
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    def _against_references(self, diffs: dict, labels, unit: str, scale, title: str, name: str) -> None:
+        """navsvc minus each reference (``diffs``: name -> (t, difference, navsvc's sigma)) on three
+        axes, navsvc's 3 sigma drawn once; ``scale`` turns the values into ``unit``."""
+        fig, axes = self.plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         first = True
-        for ref_name, (rt_, re_, sp_) in vs.items():
-            keep_r = thin(len(rt_))
-            for k, (ax, axis) in enumerate(zip(axes, "NED")):
+        for ref_name, (rt_, re_, sp_) in diffs.items():
+            keep_r = self.thin(len(rt_))
+            for k, (ax, axis) in enumerate(zip(axes, labels)):
                 if first:
-                    shade(ax)
-                    ax.plot(rt_[keep_r] / 1e6, 3 * sp_[keep_r, k], "--", color="tab:red", lw=0.8,
+                    self.shade(ax)
+                    ax.plot(rt_[keep_r] / 1e6, scale(3 * sp_[keep_r, k]), "--", color="tab:red", lw=0.8,
                             label="navsvc +-3 sigma")
-                    ax.plot(rt_[keep_r] / 1e6, -3 * sp_[keep_r, k], "--", color="tab:red", lw=0.8)
-                    ax.set_ylabel(f"{axis} [m]")
+                    ax.plot(rt_[keep_r] / 1e6, -scale(3 * sp_[keep_r, k]), "--", color="tab:red", lw=0.8)
+                    ax.set_ylabel(f"{axis} [{unit}]")
                     ax.grid(True, alpha=0.3)
-                ax.plot(rt_[keep_r] / 1e6, re_[keep_r, k], color=ref_colors.get(ref_name, "0.4"), lw=0.9,
-                        label=f"navsvc - {ref_name}")
-            first = False
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[0].set_title("Position: navsvc minus the autopilot's estimates (GPS outages shaded)")
-        axes[-1].set_xlabel(xlabel)
-        save(fig, "position_vs_reference")
-    positioned = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) if len(data.sol) else None
-    att_vs = {}
-    if positioned is not None and positioned.any():
-        for ref_name, ref in data.refs.items():
-            rq = ref.a("q")
-            if np.isfinite(rq).all(axis=1).any():
-                at, ae, keep_a = attitude_difference(data.sol.a("t")[positioned], data.sol.a("q")[positioned],
-                                                     ref.a("t"), rq)
-                if len(at):
-                    att_vs[ref_name] = (at, ae, data.sol.a("sa")[positioned][keep_a])
-    if att_vs:
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-        first = True
-        for ref_name, (at, ae, sa_) in att_vs.items():
-            keep_r = thin(len(at))
-            for k, (ax, name) in enumerate(zip(axes, ("roll", "pitch", "yaw"))):
-                if first:
-                    shade(ax)
-                    ax.plot(at[keep_r] / 1e6, np.degrees(3 * sa_[keep_r, k]), "--", color="tab:red", lw=0.8,
-                            label="navsvc +-3 sigma")
-                    ax.plot(at[keep_r] / 1e6, -np.degrees(3 * sa_[keep_r, k]), "--", color="tab:red", lw=0.8)
-                    ax.set_ylabel(f"{name} [deg]")
-                    ax.grid(True, alpha=0.3)
-                ax.plot(at[keep_r] / 1e6, np.degrees(ae[keep_r, k]), color=ref_colors.get(ref_name, "0.4"),
+                ax.plot(rt_[keep_r] / 1e6, scale(re_[keep_r, k]), color=self.ref_colors.get(ref_name, "0.4"),
                         lw=0.9, label=f"navsvc - {ref_name}")
             first = False
-        axes[0].legend(loc="upper right", fontsize=8)
-        axes[0].set_title("Attitude: navsvc minus the autopilot's estimates")
-        axes[-1].set_xlabel(xlabel)
-        save(fig, "attitude_vs_reference")
+        self._three_axes(title, name, axes)
 
-    # smoothed, real-time and the autopilot's estimate side by side, each with its sigma band
-    if len(data.smoothed):
+    def position_vs_reference(self):
+        """navsvc against the autopilot's own estimates (the only comparison a real flight has)."""
+        vs = {k: v["vs_navsvc"] for k, v in self.ref_err.items() if "vs_navsvc" in v}
+        if vs:
+            self._against_references(vs, "NED", "m", lambda x: x,
+                                     "Position: navsvc minus the autopilot's estimates (GPS outages shaded)",
+                                     "position_vs_reference")
+
+    def attitude_vs_reference(self):
+        data = self.data
+        positioned = np.isin(data.sol.a("mode").astype(int), _POSITION_MODES) if len(data.sol) else None
+        att_vs = {}
+        if positioned is not None and positioned.any():
+            for ref_name, ref in data.refs.items():
+                rq = ref.a("q")
+                if np.isfinite(rq).all(axis=1).any():
+                    at, ae, keep_a = attitude_difference(data.sol.a("t")[positioned], data.sol.a("q")[positioned],
+                                                         ref.a("t"), rq)
+                    if len(at):
+                        att_vs[ref_name] = (at, ae, data.sol.a("sa")[positioned][keep_a])
+        if att_vs:
+            self._against_references(att_vs, ("roll", "pitch", "yaw"), "deg", np.degrees,
+                                     "Attitude: navsvc minus the autopilot's estimates", "attitude_vs_reference")
+
+    def smoothed(self):
+        """Smoothed, real-time and the autopilot's estimate side by side, each with its sigma band."""
+        data = self.data
+        if not len(data.smoothed):
+            return
         truth = _track(data.truth) if len(data.truth) > 1 else None
         first_ref = next(iter(data.refs), None)
         base, base_name = (truth, "truth") if truth is not None else (
@@ -656,42 +682,42 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         lines = [(name, against(s, base), color) for name, s, color in
                  (("real time", data.sol, "tab:blue"), ("smoothed", data.smoothed, "tab:orange"))]
         if truth is not None:
-            lines += [(name, (r["vs_truth"][0], r["vs_truth"][1], None), ref_colors.get(name, "0.4"))
-                      for name, r in ref_err.items() if "vs_truth" in r]
-        if any(e is not None for _n, e, _c in lines):
-            fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-            for k, (ax, axis) in enumerate(zip(axes, "NED")):
-                shade(ax)
-                for name, e, color in lines:
-                    if e is None:
-                        continue
-                    keep = thin(len(e[0]))
-                    t = e[0][keep] / 1e6
-                    if e[2] is not None:
-                        band = 3 * e[2][keep, k]
-                        ax.fill_between(t, -band, band, color=color, alpha=0.15, lw=0, label=f"{name} +-3 sigma")
-                    ax.plot(t, e[1][keep, k], color=color, lw=0.9, ls="-" if e[2] is not None else "--", label=name)
-                ax.set_ylabel(f"{axis} [m]")
-                ax.grid(True, alpha=0.3)
-            axes[0].legend(loc="upper right", fontsize=8)
-            axes[0].set_title(f"Position error vs {base_name}: smoothed, real time and the autopilot's "
-                              "(GPS outages shaded)")
-            axes[-1].set_xlabel(xlabel)
-            save(fig, "smoothed")
+            lines += [(name, (r["vs_truth"][0], r["vs_truth"][1], None), self.ref_colors.get(name, "0.4"))
+                      for name, r in self.ref_err.items() if "vs_truth" in r]
+        if not any(e is not None for _n, e, _c in lines):
+            return
+        fig, axes = self.plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        for k, (ax, axis) in enumerate(zip(axes, "NED")):
+            self.shade(ax)
+            for name, e, color in lines:
+                if e is None:
+                    continue
+                keep = self.thin(len(e[0]))
+                t = e[0][keep] / 1e6
+                if e[2] is not None:
+                    band = 3 * e[2][keep, k]
+                    ax.fill_between(t, -band, band, color=color, alpha=0.15, lw=0, label=f"{name} +-3 sigma")
+                ax.plot(t, e[1][keep, k], color=color, lw=0.9, ls="-" if e[2] is not None else "--", label=name)
+            ax.set_ylabel(f"{axis} [m]")
+            ax.grid(True, alpha=0.3)
+        self._three_axes(f"Position error vs {base_name}: smoothed, real time and the autopilot's "
+                         "(GPS outages shaded)", "smoothed", axes)
 
-    # biases
-    if len(data.sol):
-        keep = thin(len(data.sol))
+    def biases(self):
+        data, secs = self.data, self.secs
+        if not len(data.sol):
+            return
+        keep = self.thin(len(data.sol))
         t = secs(data.sol)[keep]
         bg = data.sol.a("bg")[keep] * _RAD_S_TO_DEG_H
         ba = data.sol.a("ba")[keep]
-        fig, axes = plt.subplots(2, 3, figsize=(11, 6), sharex=True)
+        fig, axes = self.plt.subplots(2, 3, figsize=(11, 6), sharex=True)
         tb = secs(data.biases) if len(data.biases) else None
         tf = secs(data.filt) if len(data.filt) else None
         for k, axis in enumerate("xyz"):
             for row, est, key, unit in ((0, bg, "bg", "deg/h"), (1, ba, "ba", "m/s^2")):
                 ax = axes[row, k]
-                shade(ax)
+                self.shade(ax)
                 scale = _RAD_S_TO_DEG_H if key == "bg" else 1.0
                 if tf is not None:  # the filter's own estimate and its +-3 sigma, at the filter log's rate
                     centre = data.filt.a(key)[:, k] * scale
@@ -707,19 +733,22 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
                 ax.grid(True, alpha=0.3)
         axes[0, 0].legend(fontsize=8)
         for ax in axes[1]:
-            ax.set_xlabel(xlabel)
+            ax.set_xlabel(self.xlabel)
         fig.suptitle("Sensor biases" + ("" if tb is not None else " (estimated; no truth biases in the log)"))
-        save(fig, "biases")
+        self.save(fig, "biases")
 
-    # innovations with their gates
-    if len(data.fixes):
-        t = secs(data.fixes)
+    def innovations(self):
+        """Innovations with their gates, and the test ratios."""
+        data = self.data
+        if not len(data.fixes):
+            return
+        t = self.secs(data.fixes)
         inno = data.fixes.a("inno")
         var = data.fixes.a("var")
         outcome = data.fixes.a("outcome").astype(int)
         comps = [k for k in range(6) if np.isfinite(inno[:, k]).any()]
         labels = ["pos N [m]", "pos E [m]", "pos D [m]", "vel N [m/s]", "vel E [m/s]", "vel D [m/s]"]
-        fig, axes = plt.subplots(len(comps) + 1, 1, figsize=(9, 1.6 * (len(comps) + 1) + 1), sharex=True)
+        fig, axes = self.plt.subplots(len(comps) + 1, 1, figsize=(9, 1.6 * (len(comps) + 1) + 1), sharex=True)
         axes = np.atleast_1d(axes)
         rejected = outcome == int(FixOutcome.REJECTED)
         for ax, k in zip(axes, comps):
@@ -737,31 +766,31 @@ def _figures(data: LogData, summary: dict, out: Path) -> list[str]:
         ax.set_ylabel("test ratio", fontsize=8)
         ax.legend(fontsize=7, loc="upper right")
         ax.grid(True, alpha=0.3)
-        ax.set_xlabel(xlabel)
+        ax.set_xlabel(self.xlabel)
         axes[0].set_title("Innovations with +-3 sigma gates (x: rejected), test ratios against the gate")
-        save(fig, "innovations")
+        self.save(fig, "innovations")
 
-    # mode timeline
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 4), sharex=True)
-    if len(data.sol):
-        # every mode change, whatever the thinning: the timeline is a step plot of them
-        mode = data.sol.a("mode")
-        change = np.nonzero(np.diff(mode))[0] + 1
-        idx = np.unique(np.concatenate(([0], change, [len(mode) - 1])))
-        ax1.step(secs(data.sol)[idx], mode[idx], where="post", color="tab:blue")
-    ax1.set_yticks([int(m) for m in NavMode], [m.name for m in NavMode])
-    ax1.grid(True, alpha=0.3)
-    shade(ax1)
-    for te, text in data.events:
-        ax1.axvline(te + t0s, color="0.5", lw=0.6, ls=":")
-    if len(data.fixes):
-        ax2.plot(secs(data.fixes), data.fixes.a("outcome"), "|", ms=8)
-    ax2.set_yticks([int(o) for o in FixOutcome], [o.name for o in FixOutcome], fontsize=7)
-    ax2.grid(True, alpha=0.3)
-    ax2.set_xlabel(xlabel)
-    ax1.set_title("Mode and GNSS fix outcomes")
-    save(fig, "mode")
-    return written
+    def mode(self):
+        """The mode timeline (every change, whatever the thinning) and the GNSS fix outcomes."""
+        data, secs = self.data, self.secs
+        fig, (ax1, ax2) = self.plt.subplots(2, 1, figsize=(9, 4), sharex=True)
+        if len(data.sol):
+            mode = data.sol.a("mode")
+            change = np.nonzero(np.diff(mode))[0] + 1
+            idx = np.unique(np.concatenate(([0], change, [len(mode) - 1])))
+            ax1.step(secs(data.sol)[idx], mode[idx], where="post", color="tab:blue")
+        ax1.set_yticks([int(m) for m in NavMode], [m.name for m in NavMode])
+        ax1.grid(True, alpha=0.3)
+        self.shade(ax1)
+        for te, text in data.events:
+            ax1.axvline(te + self.t0s, color="0.5", lw=0.6, ls=":")
+        if len(data.fixes):
+            ax2.plot(secs(data.fixes), data.fixes.a("outcome"), "|", ms=8)
+        ax2.set_yticks([int(o) for o in FixOutcome], [o.name for o in FixOutcome], fontsize=7)
+        ax2.grid(True, alpha=0.3)
+        ax2.set_xlabel(self.xlabel)
+        ax1.set_title("Mode and GNSS fix outcomes")
+        self.save(fig, "mode")
 
 
 # --------------------------------------------------------------------------- summary
