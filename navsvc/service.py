@@ -997,13 +997,78 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     """
     if duration_s is not None and not (math.isfinite(duration_s) and duration_s > 0):
         raise UsageError(f"--duration {duration_s}: must be a positive number of seconds")
+    info = {"source": source, "overrides": list(overrides) or None}
+    notes: list[str] = []
+    # a wrong scenario or file is said before the kernels are prepared, which can take a minute
+    frames, duration_s = _frames_source(in_link, source, scenario, seed, duration_s, quiet, info, notes)
+    outputs = list(outputs)
+    if in_link is None and out_links is None:
+        _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
+    _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
+    link = open_link(source, baud) if in_link is None and frames is None else in_link
+    if link is not None:
+        info.update(_live_info())
+    links, peers = _output_links(link, out_links, outputs, source, baud)
+    live, logger = _open_log(config, log, foxglove, live, quiet, info)
+    pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
+    status = StatusLine(pipe, enabled=not quiet, clock=clock)
+    pacer = None if fast else Pacer()
+    # everything built so far lives for the whole run: out of the collector's sight, a full
+    # collection no longer walks it (measured here: 115-160 ms pauses, in the middle of IMU processing)
+    gc.freeze()
+    naps = Coalescer(config.codec.coalesce_margin_ms * 1e-3)
+    try:
+        with _Stop() as stop:
+            if frames is not None:
+                _play(pipe, frames, pacer, status, stop, duration_s, vehicle, peers)
+            else:
+                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep)
+    finally:
+        summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps)
+        for closing in (*links, link, live):
+            if closing is not None:
+                closing.close()
+    if log is None:
+        summary.pop("log", None)
+    return summary
+
+
+def _live_info() -> dict:
+    """What a run on a link logs of itself: raw frames carry their receive time as MCAP publish
+    time (the frames dropped too), and a live vehicle flies today, the magnetic model's date (a
+    file or the emitter has its own date, or its own field), so that the replay computes the same
+    numbers."""
+    return {"rx_times": "publish_time", "date": time.strftime("%Y-%m-%d", time.gmtime())}
+
+
+def _pipeline(config: ServiceConfig, logger, links: list, link, date: str | None, explicit: Iterable[str], clock,
+              config_path: str | None):
+    """The run's Pipeline, sending to every link in ``links``, and the client of the vehicle on
+    the source ``link`` (None: nothing to ask) with its parameter server."""
     from .io.vehicle import VehicleClient
 
-    info = {"source": source, "overrides": list(overrides) or None}
-    frames = None
-    notes: list[str] = []
-    link = in_link
-    # a wrong scenario or file is said before the kernels are prepared, which can take a minute
+    def send(frame: bytes) -> None:
+        for lk in links:
+            lk.send(frame)
+
+    pipe = Pipeline(config, logger, send if links else None)
+    if date is not None:
+        pipe.set_date(decimal_year(date))
+    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit, clock)
+    vehicle.param_server = _param_server(config, pipe, config_path)
+    if link is not None:
+        pipe.listener = vehicle.on_decoded
+        pipe.hold = vehicle.hold
+    # signed output must carry timestamps near the peers' clocks; the filter never sees this
+    pipe.encoder.unix_offset_us = time.time_ns() // 1000
+    return pipe, vehicle
+
+
+def _frames_source(link, source: str, scenario: str, seed: int, duration_s: float | None, quiet: bool,
+                   info: dict, notes: list[str]) -> tuple[Iterator[tuple[int, bytes]] | None, float | None]:
+    """The frames of a source that is not a link (the emitter's ``scenario``, or a file), None
+    for a link; and the run's length (a scenario's own where none is given). What the emitter
+    says of its run goes into ``info``, a note on the length into ``notes``."""
     if link is None and source == "sim":
         duration_s, note = _scenario_length(scenario, duration_s)
         if note:
@@ -1012,33 +1077,29 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                 print(f"navsvc: {note}", file=sys.stderr)
         frames, extra = sim_frames(scenario, seed)
         info.update(extra)
-    elif link is None and _is_file_source(source):
-        frames = file_frames(source)
-    outputs = list(outputs)
-    if in_link is None and out_links is None:
-        _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
-    _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
-    if link is None and frames is None:
-        link = open_link(source, baud)
-    if link is not None:
-        # raw frames carry their receive time as MCAP publish time, and the frames dropped too
-        info["rx_times"] = "publish_time"
-        # a live vehicle flies today: the magnetic model's date (a file or the emitter has its own
-        # date, or its own field); logged, so that the replay computes the same numbers
-        info["date"] = time.strftime("%Y-%m-%d", time.gmtime())
+        return frames, duration_s
+    if link is None and _is_file_source(source):
+        return file_frames(source), duration_s
+    return None, duration_s
+
+
+def _output_links(link, out_links, outputs: list[str], source: str, baud: int | None) -> tuple[list, list]:
+    """Every link the output goes to (the source's link first, if it is one), and the output
+    links whose requests we answer (a write-only one, such as a test's recorder, has none). An
+    output with the source's connection string is the source's link."""
     if out_links is not None:
         links = list(out_links)
     else:
         links = [link if link is not None and o == source else open_link(o, baud) for o in dict.fromkeys(outputs)]
-    # output links whose requests we answer (a write-only one, such as a test's recorder, has none)
     peers = [lk for lk in links if lk is not link and hasattr(lk, "recv")]
     if link is not None and link not in links:
         links.insert(0, link)
+    return links, peers
 
-    def send(frame: bytes) -> None:
-        for lk in links:
-            lk.send(frame)
 
+def _open_log(config: ServiceConfig, log: str | None, foxglove: str | None, live, quiet: bool, info: dict):
+    """The Foxglove live view (``live``, or one served at ``foxglove``) and the logger, each None
+    where not asked for; the live view is fed by the logger, which without a log writes to nowhere."""
     if live is None and foxglove is not None:
         from .io.foxglove_live import FoxgloveLive, parse_address
         live = FoxgloveLive(*parse_address(foxglove), quiet=quiet)
@@ -1048,78 +1109,61 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     logger = None
     if log is not None or live is not None:
         meta = run_metadata(to_dict(config), **info)
-        # the live view is fed by the logger: without a log it writes to nowhere
         logger = McapLogger.from_config(log if log is not None else os.devnull, config.log, meta, mirror=live)
-    pipe = Pipeline(config, logger, send if links else None)
-    if "date" in info:
-        pipe.set_date(decimal_year(info["date"]))
-    vehicle = VehicleClient(pipe, link.send if link is not None else None, explicit, clock)
-    vehicle.param_server = _param_server(config, pipe, config_path)
+        if not quiet:
+            print(f"navsvc {__version__}: logging to {logger.path}", file=sys.stderr)
+    return live, logger
+
+
+def _play(pipe: Pipeline, frames, pacer, status: StatusLine, stop: _Stop, duration_s: float | None,
+          vehicle, peers) -> None:
+    """Feed a file's or the emitter's frames (paced unless ``pacer`` is None) until they end,
+    ``duration_s`` of data passed, or a stop; the output links' requests answered every 20 ms."""
+    end_us = None
+    next_peer_poll = 0.0
+    for t, frame in frames:
+        if pacer is not None:
+            pacer.wait(t)
+        pipe.feed(frame, "in")
+        status.tick()
+        if peers and time.monotonic() >= next_peer_poll:
+            next_peer_poll = time.monotonic() + 0.02
+            _poll_peers(peers, vehicle)
+        if end_us is None and duration_s is not None and pipe.first_us is not None:
+            end_us = pipe.first_us + int(duration_s * 1e6)
+        if stop.requested or (end_us is not None and pipe.now_us >= end_us):
+            break
+
+
+def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, notes: list[str],
+                 naps: Coalescer) -> dict:
+    """The end of a run: the samples still held for the vehicle's parameters fed (not lost), the
+    last status line, and the summary, with the source link's rejections, the notes, the naps and
+    the log's figures; written to the log as ``/navsvc/summary``, and the log closed."""
+    vehicle.finish()
+    status.tick(force=True)
+    status.end()
+    summary = pipe.summary()
     if link is not None:
-        pipe.listener = vehicle.on_decoded
-        pipe.hold = vehicle.hold
-    # signed output must carry timestamps near the peers' clocks; the filter never sees this
-    pipe.encoder.unix_offset_us = time.time_ns() // 1000
-    status = StatusLine(pipe, enabled=not quiet, clock=clock)
-    if logger is not None and not quiet:
-        print(f"navsvc {__version__}: logging to {logger.path}", file=sys.stderr)
-    pacer = None if fast else Pacer()
-    # everything built so far lives for the whole run: out of the collector's sight, a full
-    # collection no longer walks it (measured here: 115-160 ms pauses, in the middle of IMU processing)
-    gc.freeze()
-    naps = Coalescer(config.codec.coalesce_margin_ms * 1e-3)
-    try:
-        with _Stop() as stop:
-            if frames is not None:
-                end_us = None
-                next_peer_poll = 0.0
-                for t, frame in frames:
-                    if pacer is not None:
-                        pacer.wait(t)
-                    pipe.feed(frame, "in")
-                    status.tick()
-                    if peers and time.monotonic() >= next_peer_poll:
-                        next_peer_poll = time.monotonic() + 0.02
-                        _poll_peers(peers, vehicle)
-                    if end_us is None and duration_s is not None and pipe.first_us is not None:
-                        end_us = pipe.first_us + int(duration_s * 1e6)
-                    if stop.requested or (end_us is not None and pipe.now_us >= end_us):
-                        break
-            else:
-                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep)
-    finally:
-        vehicle.finish()  # samples still held for the vehicle's parameters are not lost
-        status.tick(force=True)
-        status.end()
-        summary = pipe.summary()
-        if link is not None:
-            drops = link.socket_drops() if hasattr(link, "socket_drops") else None
-            if drops:
-                link.counts["socket_drops"] = max(drops, link.counts["socket_drops"])
-            for k, v in getattr(link, "counts", {}).items():
-                if k in LINK_REJECTIONS and v:
-                    summary["rejected"][f"link:{k}"] = v
-        if notes:
-            summary["notes"] = notes
-        if naps.naps:
-            # (wall time the live loop slept between outputs, the frames left in the link)
-            summary["naps"] = {"count": naps.naps, "s": round(naps.napped_s, 3)}
-        if logger is not None:
-            # how long logging held the loop up at worst (wall time; a live run's own figure)
-            summary["log_chunk_close_max_ms"] = round(logger.chunk_close_max_ms, 3)
-            logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
-            logger.close()
-            summary["log_failures"] = logger.failures
-            if logger.stopped:
-                summary["log_stopped"] = logger.last_error or "stopped"
-        for lk in links:
-            lk.close()
-        if link is not None:
-            link.close()
-        if live is not None:
-            live.close()
-    if log is None:
-        summary.pop("log", None)
+        drops = link.socket_drops() if hasattr(link, "socket_drops") else None
+        if drops:
+            link.counts["socket_drops"] = max(drops, link.counts["socket_drops"])
+        for k, v in getattr(link, "counts", {}).items():
+            if k in LINK_REJECTIONS and v:
+                summary["rejected"][f"link:{k}"] = v
+    if notes:
+        summary["notes"] = notes
+    if naps.naps:
+        # (wall time the live loop slept between outputs, the frames left in the link)
+        summary["naps"] = {"count": naps.naps, "s": round(naps.napped_s, 3)}
+    if logger is not None:
+        # how long logging held the loop up at worst (wall time; a live run's own figure)
+        summary["log_chunk_close_max_ms"] = round(logger.chunk_close_max_ms, 3)
+        logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
+        logger.close()
+        summary["log_failures"] = logger.failures
+        if logger.stopped:
+            summary["log_stopped"] = logger.last_error or "stopped"
     return summary
 
 
