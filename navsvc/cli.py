@@ -40,6 +40,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"navsvc {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
+    _add_run(sub)
+    _add_sim(sub)
+    _add_configuration(sub)
+    _add_logs(sub)
+    _add_batch(sub)
+    _add_bench(sub)
+    return p
+
+
+def _add_run(sub) -> None:
+    """``navsvc run``: the service."""
     run = sub.add_parser("run", help="run the service (default source: the built-in emitter)")
     run.add_argument("--source", default="sim", help="sim | pymavlink connection (udpin:0.0.0.0:14550) | FILE (.mcap, .tlog)")
     run.add_argument("--scenario", default="survey", help="emitter scenario NAME or FILE.toml (with --source sim)")
@@ -60,6 +71,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--sysid", type=int, help="our MAVLink system id (codec.own_sysid, default 1)")
     run.add_argument("--compid", type=int, help="our MAVLink component id (codec.own_compid, default 197)")
 
+
+def _add_sim(sub) -> None:
+    """``navsvc sim``: the emitter on its own, or a recorded flight played as a vehicle."""
     sim = sub.add_parser("sim", help="run the synthetic vehicle emitter on its own")
     sim.add_argument("--scenario", default="survey", help="NAME or FILE.toml")
     sim.add_argument("--seed", type=int, default=1)
@@ -78,6 +92,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="with --from: what the vehicle says it is (ardupilot: no IMU until asked)")
     sim.add_argument("--speed", type=float, default=1.0, help="with --from: play this many times real time")
 
+
+def _add_configuration(sub) -> None:
+    """``navsvc scenarios``, ``config`` and ``warm-up``."""
     sub.add_parser("scenarios", help="list the built-in emitter scenarios")
 
     cfg = sub.add_parser("config", help="print the configuration (defaults, or a file with overrides) as TOML")
@@ -89,6 +106,9 @@ def _parser() -> argparse.ArgumentParser:
     wu.add_argument("--config", help="FILE.toml (its filter model decides which kernels)")
     wu.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
 
+
+def _add_logs(sub) -> None:
+    """``navsvc replay``, ``convert`` and ``report``: a log's commands."""
     rep = sub.add_parser("replay", help="re-run the filter on a log (.mcap, .tlog, .BIN, .ulg)")
     rep.add_argument("log")
     rep.add_argument("-o", "--output", help="output MCAP (default: beside the input, *-replay.mcap)")
@@ -114,6 +134,9 @@ def _parser() -> argparse.ArgumentParser:
     rp.add_argument("-o", "--output", required=True, help="output folder")
     rp.add_argument("--smooth", action="store_true", help="a flight log is replayed with --smooth: the smoothed figure")
 
+
+def _add_batch(sub) -> None:
+    """``navsvc batch`` and ``calibrate``: many logs at once."""
     bt = sub.add_parser("batch", help="replay many logs, or fly a scenario's seeds, as Ray tasks; one table")
     bt.add_argument("logs", nargs="*", metavar="LOG_OR_DIR", help="logs, or folders searched for the types replay reads")
     bt.add_argument("-o", "--output", default="logs/batch", help="folder for each task's MCAP, report and result "
@@ -140,6 +163,9 @@ def _parser() -> argparse.ArgumentParser:
     cal.add_argument("--profile", metavar="FILE.toml", help="write the emitter scenario of these datasets' sensors")
     cal.add_argument("--json", help="write every measurement to FILE.json")
 
+
+def _add_bench(sub) -> None:
+    """``navsvc bench NAME``: the benchmarks (their names and help from ``bench.BENCHMARKS``)."""
     from .bench import BENCHMARKS
     b = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHMARKS),
                        formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -167,7 +193,6 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--cases", type=int, help="fuzz: damaged files to run (default 10,000; --quick 300)")
     b.add_argument("--workers", type=int, help="fuzz: worker processes at once (default 1)")
     b.add_argument("--data", help="batch, fuzz: the shared data folder (default: ../shared/data beside the repository)")
-    return p
 
 
 def _dispatch(args) -> int:

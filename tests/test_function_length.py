@@ -15,7 +15,6 @@ LIMIT = 60
 ESTIMATOR = {"navigator.py", "filter.py", "measurements.py", "gnss_scatter.py", "model_trial.py"}
 # over the limit today: file:function -> its length now (shorten, then remove the row)
 OVER = {
-    "cli.py:_parser": 133,
     "analysis/calibrate.py:profile": 131,
     "bench/real.py:score": 102,
     "strapdown.py:_step": 98,
