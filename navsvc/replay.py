@@ -25,7 +25,7 @@ from .io.pacing import Pacer
 from .smoothing import Smoothing
 from .geomag import decimal_year
 from .service import Pipeline, file_frames, format_summary, mcap_frames, open_link
-from .settings import load_config, recorded_config
+from .settings import ServiceConfig, load_config, recorded_config
 
 
 # the log types replay() reads (lower case): `navsvc batch` picks its inputs by these
@@ -109,25 +109,9 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
            out_links=None, smooth: bool = False) -> dict:
     """Replay ``path``; returns the summary (also written to the output log). ``smooth``: the
     run smoothed too (:mod:`navsvc.smoothing`), logged and compared beside the real-time one."""
-    p = Path(path)
-    if not p.exists():
-        raise UsageError(f"{p}: no such file")
-    if p.is_dir():
-        raise UsageError(f"{p}: is a directory, not a log")
-    suffix = p.suffix.lower()
-    if suffix not in LOG_TYPES:
-        raise UsageError(f"{p}: unknown log type (expected .mcap, .tlog, .BIN or .ulg)")
-    base = recorded_config(p) if suffix == ".mcap" else None
-    # the input's frames are in the input log already: the output holds what the filter made
-    told = ["output.log_raw=false", "output.log_decoded=false"]
-    if suffix == ".mcap":
-        told += [format_override(k, v) for k, v in recorded_vehicle_settings(p).items()]
+    p = _log_path(path)
     imported = open_imported(p)
-    if imported is not None:
-        # what the log itself says (GPS latency, declination...); the user's --set still wins
-        told += [format_override(f"filter.{k}", v) for k, v in imported.filter_settings().items()]
-    base = apply_overrides(base or {}, told)
-    config = load_config(config_file, overrides, base=base)
+    config = _replay_config(p, imported, config_file, overrides)
     outages = [parse_outage(o) if isinstance(o, str) else tuple(o) for o in gps_outages]
     attacks = [parse_attack(a) if isinstance(a, str) else a for a in gps_spoofs]
     if output is None:
@@ -147,50 +131,14 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
         pipe.track = []
         smoothing = Smoothing(pipe) if smooth else None
         truth: list = []
-        reader = None
-        if suffix == ".mcap":
-            reader = LogReader(p)
-            prog = _Progress(reader.start_time_us, reader.end_time_us, not quiet)
-            date = reader.metadata.get("navsvc", {}).get("date")
-            if date:  # a live run's magnetic model date
-                pipe.set_date(decimal_year(date))
-            if reader.metadata.get("navsvc", {}).get("rx_times") == "publish_time":
-                # a live run's log: the receive times it decided with go to the decoder again
-                for rx, link, frame in reader.raw_frames_rx():
-                    if link != "out":
-                        pipe.feed(frame, "in", rx)
-            else:
-                _replay_frames(pipe, mcap_frames(reader), pacer, prog)
-        elif imported is None:
-            # a tlog is its frames, each after an 8-byte time: its bytes count them
-            _replay_frames(pipe, file_frames(str(p)), pacer, _Progress(0, p.stat().st_size, not quiet, by="bytes"))
-        else:
-            prog = _Progress(imported.report.start_us, imported.report.end_us, not quiet)
-            for s in imported.samples(lanes=True):
-                if pacer is not None:
-                    pacer.wait(s.time_us)
-                pipe.on_sample(s)
-                prog.tick(s.time_us)
-                if isinstance(s, TruthSample):
-                    truth.append(s)
-            prog.end()
+        reader = _feed_log(pipe, p, imported, pacer, quiet, truth)
         summary = pipe.summary()
         refs, notes = _references(p, imported, logger, truth)
         if refs or truth:
             summary["comparison"] = _compare(pipe.track, refs, truth)
         if smoothing is not None:
             smoothing.finish(logger, summary, refs, truth)
-        if imported is not None:
-            notes = [imported.report.summary(), *notes]
-        elif reader is not None and (not reader.complete or reader.damaged or reader.orphaned):
-            notes = [f"{p}: {reader.recovered}", *notes]
-        if imported is None and pipe.counts["in"] == 0:
-            if suffix == ".mcap":
-                why = "a replay's own output log holds none: replay the log it was made from"
-            else:
-                why = "rejected: " + (", ".join(f"{k} {v}" for k, v in sorted(pipe.rejections().items()))
-                                      or "nothing, it is empty")
-            notes = [f"{p}: no MAVLink frames received in it to replay ({why})", *notes]
+        notes = [*_import_notes(p, imported, reader, pipe), *notes]
         if notes:
             summary["import"] = notes
         logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
@@ -202,6 +150,85 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
     else:
         summary["log"] = str(logger.path)
     return summary
+
+
+def _log_path(path: str | Path) -> Path:
+    """``path`` as a log to replay; a UsageError where it is none (missing, a folder, not a type
+    replay reads)."""
+    p = Path(path)
+    if not p.exists():
+        raise UsageError(f"{p}: no such file")
+    if p.is_dir():
+        raise UsageError(f"{p}: is a directory, not a log")
+    if p.suffix.lower() not in LOG_TYPES:
+        raise UsageError(f"{p}: unknown log type (expected .mcap, .tlog, .BIN or .ulg)")
+    return p
+
+
+def _replay_config(p: Path, imported, config_file: str | None, overrides) -> ServiceConfig:
+    """The configuration a replay of ``p`` runs with: the one an MCAP log recorded and what its
+    run took from the vehicle, or what an imported log says of itself (GPS latency,
+    declination...), then the user's file and ``--set`` on top. The input's frames are in the
+    input log already: the output holds what the filter made."""
+    mcap = p.suffix.lower() == ".mcap"
+    base = recorded_config(p) if mcap else None
+    told = ["output.log_raw=false", "output.log_decoded=false"]
+    if mcap:
+        told += [format_override(k, v) for k, v in recorded_vehicle_settings(p).items()]
+    if imported is not None:
+        told += [format_override(f"filter.{k}", v) for k, v in imported.filter_settings().items()]
+    return load_config(config_file, overrides, base=apply_overrides(base or {}, told))
+
+
+def _feed_log(pipe: Pipeline, p: Path, imported, pacer, quiet: bool, truth: list):
+    """Feed the log's frames (an MCAP's or a tlog's) or its imported samples to ``pipe``, the truth
+    samples kept in ``truth``; the MCAP reader, or None."""
+    if p.suffix.lower() == ".mcap":
+        reader = LogReader(p)
+        prog = _Progress(reader.start_time_us, reader.end_time_us, not quiet)
+        date = reader.metadata.get("navsvc", {}).get("date")
+        if date:  # a live run's magnetic model date
+            pipe.set_date(decimal_year(date))
+        if reader.metadata.get("navsvc", {}).get("rx_times") == "publish_time":
+            # a live run's log: the receive times it decided with go to the decoder again
+            for rx, link, frame in reader.raw_frames_rx():
+                if link != "out":
+                    pipe.feed(frame, "in", rx)
+        else:
+            _replay_frames(pipe, mcap_frames(reader), pacer, prog)
+        return reader
+    if imported is None:
+        # a tlog is its frames, each after an 8-byte time: its bytes count them
+        _replay_frames(pipe, file_frames(str(p)), pacer, _Progress(0, p.stat().st_size, not quiet, by="bytes"))
+        return None
+    prog = _Progress(imported.report.start_us, imported.report.end_us, not quiet)
+    for s in imported.samples(lanes=True):
+        if pacer is not None:
+            pacer.wait(s.time_us)
+        pipe.on_sample(s)
+        prog.tick(s.time_us)
+        if isinstance(s, TruthSample):
+            truth.append(s)
+    prog.end()
+    return None
+
+
+def _import_notes(p: Path, imported, reader, pipe: Pipeline) -> list[str]:
+    """What the summary says of the input itself: the importer's report, a damaged MCAP's
+    recovery, or why nothing was replayed."""
+    notes = []
+    if imported is not None:
+        notes.append(imported.report.summary())
+    elif reader is not None and (not reader.complete or reader.damaged or reader.orphaned):
+        notes.append(f"{p}: {reader.recovered}")
+    if imported is None and pipe.counts["in"] == 0:
+        if p.suffix.lower() == ".mcap":
+            why = "a replay's own output log holds none: replay the log it was made from"
+        else:
+            why = "rejected: " + (", ".join(f"{k} {v}" for k, v in sorted(pipe.rejections().items()))
+                                  or "nothing, it is empty")
+        notes.insert(0, f"{p}: no MAVLink frames received in it to replay ({why})")
+    return notes
 
 
 def _references(p: Path, imported, logger, truth: list) -> tuple[dict, list[str]]:

@@ -16,9 +16,7 @@ ESTIMATOR = {"navigator.py", "filter.py", "measurements.py", "gnss_scatter.py", 
 # over the limit today: file:function -> its length now (shorten, then remove the row)
 OVER = {
     "analysis/calibrate.py:profile": 131,
-    "bench/real.py:score": 102,
     "strapdown.py:_step": 98,
-    "replay.py:replay": 98,
     "spoofing.py:fix": 79,
     "analysis/calibrate.py:vibration": 79,
     "bench/batch.py:run": 76,

@@ -392,6 +392,8 @@ _NIS_ROWS = ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e")  # the innovations GPS
 
 
 def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[str] = ()) -> dict:
+    """One row of the table: ``run`` of ``ds`` with GPS out in ``windows_us`` against its
+    reference (and beside the autopilot's own estimate, ``ds.peer``, on the same epochs)."""
     nan = None
     row = {"dataset": ds.name, "blind": run.blind, "split": ds.split, "family": ds.family, "vehicle": ds.vehicle,
            "outage_s": round(sum(b - a for a, b in windows_us) * 1e-6, 1) if windows_us else 0.0}
@@ -400,46 +402,96 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
     n_ref = 0
     ends, inside, detail = [], [], []
     if sol is not None and run.aligned_us is not None:
-        t, e = _errors_at_reference(sol, ds.reference)
-        aided = (t >= run.aligned_us + int(SETTLE_S * 1e6))
-        for a, b in windows_us:
-            aided &= ~((t >= a) & (t < b))
-        # a reference epoch is aided where the solution then (the last output at or before it)
-        # had GPS: the output at the first fix after an outage is made before that fix is fused
-        last = np.clip(np.searchsorted(run.time_us, t, side="right") - 1, 0, len(run.time_us) - 1)
-        aided &= run.aided[last]
-        h = np.hypot(e[:, 0], e[:, 1])
-        n_ref = int(aided.sum())
-        if n_ref:
-            h_rms = float(np.sqrt(np.mean(h[aided] ** 2)))
-        if ds.peer is not None and n_ref:
-            tp, ep = _errors_at_reference(ds.peer, ds.reference)
-            common = np.intersect1d(t[aided], tp)
-            if len(common):
-                hp = np.hypot(ep[:, 0], ep[:, 1])[np.isin(tp, common)]
-                hn = h[aided][np.isin(t[aided], common)]
-                peer_rms = float(np.sqrt(np.mean(hp ** 2)))
-                h_rms = float(np.sqrt(np.mean(hn ** 2)))  # on the same epochs as the peer
-                n_ref = len(common)
+        t, e, h, aided = _aided_errors(ds, run, sol, windows_us)
+        h_rms, peer_rms, n_ref, common = _rms_aided(ds, t, h, aided)
         if not windows_us and n_ref:
-            scored = t[aided] if ds.peer is None else common
-            fit = time_fit(sol, ds.reference, scored)
-            row["time_fit"] = None if fit is None else {"shift_ms": fit[0], "h_rms_m": fit[1]}
-            if ds.peer is not None:
-                fit = time_fit(ds.peer, ds.reference, scored)
-                row["peer_time_fit"] = None if fit is None else {"shift_ms": fit[0], "h_rms_m": fit[1]}
-        for a, b in windows_us:
-            m = (t >= a) & (t < b)
-            if not m.any():
-                continue
-            k = np.nonzero(m)[0][-1]
-            ends.append(float(h[k]))
-            j = int(np.clip(np.searchsorted(run.time_us, t[k]), 0, len(run.time_us) - 1))
-            sn, se = run.sigma_ne[j]
-            inside.append(bool(abs(e[k, 0]) <= 3 * sn and abs(e[k, 1]) <= 3 * se))
-            detail.append({"t_s": round((t[k] - ds.start_us) * 1e-6, 2), "err_n_m": round(float(e[k, 0]), 3),
-                           "err_e_m": round(float(e[k, 1]), 3), "sigma_n_m": round(float(sn), 3),
-                           "sigma_e_m": round(float(se), 3), "inside_3sigma": inside[-1]})
+            row.update(_time_fits(ds, sol, t[aided] if ds.peer is None else common))
+        ends, inside, detail = _outage_ends(ds, run, windows_us, t, e, h)
+    row.update({
+        "h_rms_aided_m": h_rms,
+        "peer_h_rms_aided_m": peer_rms,
+        "outage_end_median_m": float(np.median(ends)) if ends else nan,
+        "outage_end_max_m": float(np.max(ends)) if ends else nan,
+        "end_inside_3sigma_frac": float(np.mean(inside)) if inside else nan,
+    })
+    row.update(_fix_figures(ds, run, windows_us))
+    row["n_ref"] = n_ref
+    row.update(_run_facts(ds, run, windows_us, extra))
+    row["outage_ends"] = detail
+    row["fix_outcomes"] = dict(Counter(r.outcome.name.lower() for r in run.reports))
+    row["inputs_dropped"] = run.rejections  # by the codec and the filter, by reason
+    row["wall_s"] = round(run.wall_s, 2)
+    if math.isinf(row["reacquire_max_s"] or 0.0):
+        row["reacquire_max_s"] = None
+        row["never_reacquired"] = True
+    return row
+
+
+def _aided_errors(ds: Dataset, run: Run, sol: Track, windows_us) -> tuple:
+    """The solution's error at each reference epoch (t, NED error, horizontal error) and which
+    epochs are scored: aided, settled after the alignment, outside the outages."""
+    t, e = _errors_at_reference(sol, ds.reference)
+    aided = (t >= run.aligned_us + int(SETTLE_S * 1e6))
+    for a, b in windows_us:
+        aided &= ~((t >= a) & (t < b))
+    # a reference epoch is aided where the solution then (the last output at or before it)
+    # had GPS: the output at the first fix after an outage is made before that fix is fused
+    last = np.clip(np.searchsorted(run.time_us, t, side="right") - 1, 0, len(run.time_us) - 1)
+    aided &= run.aided[last]
+    return t, e, np.hypot(e[:, 0], e[:, 1]), aided
+
+
+def _rms_aided(ds: Dataset, t, h, aided) -> tuple:
+    """Horizontal RMS over the aided epochs, and the autopilot's beside it on the epochs both have
+    (then navsvc's on those too): (RMS, the peer's RMS or None, epochs, the common epochs)."""
+    h_rms = peer_rms = common = None
+    n_ref = int(aided.sum())
+    if n_ref:
+        h_rms = float(np.sqrt(np.mean(h[aided] ** 2)))
+    if ds.peer is not None and n_ref:
+        tp, ep = _errors_at_reference(ds.peer, ds.reference)
+        common = np.intersect1d(t[aided], tp)
+        if len(common):
+            hp = np.hypot(ep[:, 0], ep[:, 1])[np.isin(tp, common)]
+            hn = h[aided][np.isin(t[aided], common)]
+            peer_rms = float(np.sqrt(np.mean(hp ** 2)))
+            h_rms = float(np.sqrt(np.mean(hn ** 2)))  # on the same epochs as the peer
+            n_ref = len(common)
+    return h_rms, peer_rms, n_ref, common
+
+
+def _time_fits(ds: Dataset, sol: Track, scored) -> dict:
+    """The time shift that fits the solution (and the peer) best to the reference on ``scored``."""
+    fit = time_fit(sol, ds.reference, scored)
+    out = {"time_fit": None if fit is None else {"shift_ms": fit[0], "h_rms_m": fit[1]}}
+    if ds.peer is not None:
+        fit = time_fit(ds.peer, ds.reference, scored)
+        out["peer_time_fit"] = None if fit is None else {"shift_ms": fit[0], "h_rms_m": fit[1]}
+    return out
+
+
+def _outage_ends(ds: Dataset, run: Run, windows_us, t, e, h) -> tuple[list, list, list]:
+    """At each outage's last reference epoch: the horizontal error, whether it is inside 3 sigma,
+    and the detail row."""
+    ends, inside, detail = [], [], []
+    for a, b in windows_us:
+        m = (t >= a) & (t < b)
+        if not m.any():
+            continue
+        k = np.nonzero(m)[0][-1]
+        ends.append(float(h[k]))
+        j = int(np.clip(np.searchsorted(run.time_us, t[k]), 0, len(run.time_us) - 1))
+        sn, se = run.sigma_ne[j]
+        inside.append(bool(abs(e[k, 0]) <= 3 * sn and abs(e[k, 1]) <= 3 * se))
+        detail.append({"t_s": round((t[k] - ds.start_us) * 1e-6, 2), "err_n_m": round(float(e[k, 0]), 3),
+                       "err_e_m": round(float(e[k, 1]), 3), "sigma_n_m": round(float(sn), 3),
+                       "sigma_e_m": round(float(se), 3), "inside_3sigma": inside[-1]})
+    return ends, inside, detail
+
+
+def _fix_figures(ds: Dataset, run: Run, windows_us) -> dict:
+    """What became of the fixes: reacquisition after each outage, resets, rejections, the NIS."""
+    nan = None
     reacq = []
     for _a, b in (windows_us if run.aligned_us is not None else []):
         after = [r.time_us for r in run.reports if r.time_us >= b and r.outcome in _FUSED]
@@ -453,12 +505,7 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
                      if r.outcome in _INNOVATED and len(r.innovation) > i and r.innovation_var[i] > 0]
               for i, name in enumerate(_NIS_ROWS)}
     nis = [v for values in by_row.values() for v in values]
-    row.update({
-        "h_rms_aided_m": h_rms,
-        "peer_h_rms_aided_m": peer_rms,
-        "outage_end_median_m": float(np.median(ends)) if ends else nan,
-        "outage_end_max_m": float(np.max(ends)) if ends else nan,
-        "end_inside_3sigma_frac": float(np.mean(inside)) if inside else nan,
+    return {
         "reacquire_max_s": float(max(reacq)) if reacq else nan,
         "resets": run.resets,
         # a gap in the data longer than the INS may coast resets it to the next fix: not forced by fixes
@@ -470,7 +517,12 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "peer_nis_mean_per_dof": ds.peer_nis["all"] if ds.peer_nis and not windows_us else nan,
         "peer_nis_by_group": ({k: v for k, v in ds.peer_nis.items() if k != "all"}
                               if ds.peer_nis and not windows_us else nan),
-        "n_ref": n_ref,
+    }
+
+
+def _run_facts(ds: Dataset, run: Run, windows_us, extra) -> dict:
+    """What the run used and learnt: the lag, the GNSS model, the settings, when it aligned."""
+    return {
         "lag_used_ms": None if run.lag_used_s is None else round(run.lag_used_s * 1e3, 1),
         "lag_estimate_ms": None if run.lag_estimate_s is None else round(run.lag_estimate_s * 1e3, 1),
         # the lag the log's parameters give (a simulator's: its truth), for the blind row to be judged by
@@ -484,15 +536,7 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "settings": _said(run.learnt if run.blind else ds.settings, extra, run.blind),
         "aligned_s": None if run.aligned_us is None else round((run.aligned_us - ds.start_us) * 1e-6, 2),
         "windows_s": [[round((a - ds.start_us) * 1e-6, 1), round((b - ds.start_us) * 1e-6, 1)] for a, b in windows_us],
-        "outage_ends": detail,
-        "fix_outcomes": dict(Counter(r.outcome.name.lower() for r in run.reports)),
-        "inputs_dropped": run.rejections,  # by the codec and the filter, by reason
-        "wall_s": round(run.wall_s, 2),
-    })
-    if math.isinf(row["reacquire_max_s"] or 0.0):
-        row["reacquire_max_s"] = None
-        row["never_reacquired"] = True
-    return row
+    }
 
 
 def _said(settings: dict, extra, blind: bool) -> str:
