@@ -22,21 +22,29 @@ FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "sele
 IO_MODULES = sorted(p.stem for p in (PKG / "io").glob("*.py"))
 
 
-def _imports(path: Path, package: str = "navsvc") -> set[str]:
-    """Every module ``path`` imports (relative ones resolved against ``package``, the file's own),
-    and for ``from m import x`` also ``m.x`` (x may be a module)."""
-    tree = ast.parse(path.read_text())
-    names = set()
-    for node in ast.walk(tree):
+def _import_statements(path: Path, package: str):
+    """``(module, names)`` of every import in ``path``, functions' included: ``import m`` is
+    ``(m, None)``; ``from m import a, b`` is ``(m, [a, b])``, a relative ``m`` resolved against
+    ``package`` (the file's own)."""
+    for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.Import):
-            names.update(a.name for a in node.names)
+            for a in node.names:
+                yield a.name, None
         elif isinstance(node, ast.ImportFrom):
             mod = node.module or ""
             if node.level:
                 base = package.split(".")[:len(package.split(".")) - (node.level - 1)]
                 mod = ".".join(base + ([mod] if mod else []))
-            names.update(f"{mod}.{a.name}" for a in node.names)
-            names.add(mod)
+            yield mod, [a.name for a in node.names]
+
+
+def _imports(path: Path, package: str = "navsvc") -> set[str]:
+    """Every module ``path`` imports (relative ones resolved against ``package``, the file's own),
+    and for ``from m import x`` also ``m.x`` (x may be a module)."""
+    names = set()
+    for mod, froms in _import_statements(path, package):
+        names.add(mod)
+        names.update(f"{mod}.{a}" for a in froms or ())
     return names
 
 
@@ -96,15 +104,11 @@ def import_graph(mods: dict[str, tuple[Path, str]]) -> dict[str, set[str]]:
     graph = {}
     for name, (path, package) in mods.items():
         names = set()
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Import):
-                names.update(a.name for a in node.names)
-            elif isinstance(node, ast.ImportFrom):
-                mod = node.module or ""
-                if node.level:
-                    base = package.split(".")[:len(package.split(".")) - (node.level - 1)]
-                    mod = ".".join(base + ([mod] if mod else []))
-                names.update(f"{mod}.{a.name}" if f"{mod}.{a.name}" in mods else mod for a in node.names)
+        for mod, froms in _import_statements(path, package):
+            if froms is None:
+                names.add(mod)
+            else:
+                names.update(f"{mod}.{a}" if f"{mod}.{a}" in mods else mod for a in froms)
         deps = set()
         for imp in names:
             while imp and imp not in mods:
