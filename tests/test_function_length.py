@@ -15,7 +15,6 @@ LIMIT = 60
 ESTIMATOR = {"navigator.py", "filter.py", "measurements.py", "gnss_scatter.py", "model_trial.py"}
 # over the limit today: file:function -> its length now (shorten, then remove the row)
 OVER = {
-    "analysis/calibrate.py:profile": 131,
     "strapdown.py:_step": 98,
     "spoofing.py:fix": 79,
     "analysis/calibrate.py:vibration": 79,

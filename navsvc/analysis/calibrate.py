@@ -584,132 +584,163 @@ def profile(results: list[dict], name: str) -> tuple[dict, list[str]]:
     ``results`` (one vehicle; several recordings are averaged), and a line of provenance per
     field: measured (from which datasets) or not measured (left at the preset, or off)."""
     vehicle = SCENARIO_VEHICLE[results[0]["vehicle"]]
-    src = ", ".join(sorted({r["dataset"] for r in results}))
-    imu, gnss, why = {"profile": "consumer-model-matched"}, {"profile": "standard"}, []
-
-    def put(table, key, value, how):
-        if value is None or (isinstance(value, float) and not math.isfinite(value)):
-            return
-        table[key] = round(value, 6) if isinstance(value, float) and key != "rate_hz" else value
-        why.append(f"{'imu' if table is imu else 'gnss'}.{key}: {how}")
-
-    tim = [r["imu"]["timing"] for r in results]
-    period = float(np.median([t["period_us"] for t in tim]))
-    put(imu, "rate_hz", 1e6 / round(period), f"median IMU period {round(period)} us ({src})")
-    put(imu, "time_jitter_us", _mean(t["jitter_us"] for t in tim), "std of the IMU period")
-    put(imu, "repeat_pct", 100 * _mean(t["repeat_frac"] for t in tim), "rows equal to the one before")
-    put(imu, "drop_pct", 100 * _mean(t["gap_frac"] for t in tim), "missing periods")
-    if all(math.isfinite(t["gyro_lsb_rad_s"]) for t in tim):
-        put(imu, "gyro_lsb_deg_s", math.degrees(_mean(t["gyro_lsb_rad_s"] for t in tim)), "smallest gyro step")
-    if all(math.isfinite(t["accel_lsb_m_s2"]) for t in tim):
-        put(imu, "accel_lsb_mg", 1e3 * _mean(t["accel_lsb_m_s2"] for t in tim) / G0, "smallest accel step")
-    moving = [r["vibration"].get("allan_in_motion") for r in results]
-    truth_ref = all(moving)
-    if truth_ref:  # the IMU against a simulator's truth in motion: its errors where the vehicle flies
-        al = [dict(m, gyro_bias_rad_s=m["bias"]["gyro"], accel_norm_minus_g_m_s2=float(np.linalg.norm(
-            m["bias"]["accel"]))) for m in moving]
-        at = f"Allan deviation in motion of the IMU less the truth ({src})"
-    else:
-        al = [r["imu"]["allan"] for r in results if r["imu"]["allan"]]
-        at = f"Allan deviation at rest ({', '.join(sorted({r['dataset'] for r in results if r['imu']['allan']}))})"
-    if al:
-        put(imu, "gyro_arw_deg_sqrt_h", math.degrees(_mean(x for a in al for x in a["gyro"]["white"])) * 60.0, at)
-        put(imu, "accel_vrw_m_s_sqrt_h", _mean(x for a in al for x in a["accel"]["white"]) * 60.0, at)
-        put(imu, "gyro_bias_instability_deg_h",
-            math.degrees(_mean(x for a in al for x in a["gyro"]["bias_instability"])) * 3600.0, at)
-        put(imu, "gyro_bias_tau_s", max(_mean(x for a in al for x in a["gyro"]["tau_min_s"]), 1.0),
-            "tau of the Allan minimum")
-        put(imu, "accel_bias_instability_mg", 1e3 * _mean(x for a in al for x in a["accel"]["bias_instability"]) / G0, at)
-        put(imu, "accel_bias_tau_s", max(_mean(x for a in al for x in a["accel"]["tau_min_s"]), 1.0),
-            "tau of the Allan minimum")
-        put(imu, "gyro_bias_sigma_deg_s",
-            math.degrees(math.sqrt(_mean(x * x for a in al for x in a["gyro_bias_rad_s"]))), "gyro mean (at rest, or less the truth)")
-        put(imu, "accel_bias_sigma_mg", 1e3 * _mean(abs(a["accel_norm_minus_g_m_s2"]) for a in al) / G0,
-            "specific-force norm at rest minus gravity (or the mean less the truth)")
-    else:
-        imu.update(gyro_arw_deg_sqrt_h=0.0, accel_vrw_m_s_sqrt_h=0.0)
-        why.append("imu.gyro_arw_deg_sqrt_h, accel_vrw_m_s_sqrt_h: 0, not measured (no stationary span): the "
-                   "white noise is inside the measured vibration floor; bias instability left at the preset")
-        bm = [r["vibration"].get("bias_in_motion") or {} for r in results]
-        if all("gyro_rad_s" in b for b in bm):
-            put(imu, "gyro_bias_sigma_deg_s", math.degrees(math.sqrt(_mean(x * x for b in bm for x in b["gyro_rad_s"]))),
-                "gyro mean in motion less the course rate (level vehicle)")
-        if all("accel_norm_m_s2" in b for b in bm):
-            put(imu, "accel_bias_sigma_mg", 1e3 * _mean(abs(b["accel_norm_m_s2"]) for b in bm) / G0,
-                "specific-force norm in motion less the reference's")
-    why.append("imu.gyro_scale_sigma_pct, accel_scale_sigma_pct: not measured, the preset's")
-    vib = [r["vibration"] for r in results if r["vibration"].get("spectra")]
-    if truth_ref:
-        why.append("imu.vibration: none: against the truth, what the IMU reads beyond the motion is in the "
-                   "Allan deviation in motion above")
-    elif vib:
-        imu["vibration"] = "measured"
-        vs = ", ".join(sorted({r["dataset"] for r in results if r["vibration"].get("spectra")}))
-        for sensor, unit in (("accel", "m_s2"), ("gyro", "rad_s")):
-            sp = [v["spectra"][sensor] for v in vib]
-            put(imu, f"vibration_{sensor}_{unit}", tuple(round(_mean(s["floor"][k] for s in sp), 5) for k in range(3)),
-                f"in motion, the IMU less its 1 s mean less the white noise at rest, less the line ({vs})")
-            put(imu, f"vibration_line_{sensor}_{unit}",
-                tuple(round(_mean(s["peak_amplitude"][k] for s in sp), 5) for k in range(3)),
-                "amplitude of the strongest spectral line above 0.5 Hz")
-        put(imu, "vibration_line_hz", _mean(v["spectra"]["accel"]["peak_hz"] for v in vib), "its frequency")
-    gn = [r["gnss"] for r in results if r["gnss"].get("axes")]
-    if gn:
-        gs = ", ".join(sorted({r["dataset"] for r in results if r["gnss"].get("axes")}))
-        put(gnss, "rate_hz", round(_mean(g["rate_hz"] for g in gn), 3), f"median fix period ({gs})")
-        lag = _mean(g["lag_s"] for g in gn)
-        told = all(r.get("told_latency") for r in results)
-        put(gnss, "latency_s" if told else "latency_untold_s", max(round(lag, 3), 0.0),
-            "the delay that fits the reference best" + (" (the vehicle's parameters tell it)" if told else ""))
-        ax = [g["axes"] for g in gn]
-        zero_ref = all(g["h_rms_m"] == 0.0 for g in gn)
-        if zero_ref:  # the fixes are the reference (the walk's RTK): only the receiver's own sigmas say more
-            acc = [f["h_acc_median_m"] for g in gn for f in g["by_fix_type"].values() if f["h_acc_median_m"]]
-            put(gnss, "pos_white_h_m", _mean(acc), "not measurable (the fixes are the reference): the receiver's "
-                "own median sigma over fix types, an estimate")
-            put(gnss, "pos_gm_h_m", 0.0, "not measurable")
-            vs = [g["v_acc_median_m"] for g in gn if g.get("v_acc_median_m")]
-            put(gnss, "pos_white_v_m", _mean(vs), "the receiver's own median vertical sigma, an estimate")
-            put(gnss, "pos_gm_v_m", 0.0, "not measurable")
-        else:
-            put(gnss, "pos_white_h_m", _mean(a[k]["white"] for a in ax for k in "ne"), "white part of the error")
-            put(gnss, "pos_gm_h_m", _mean(a[k]["gm"] for a in ax for k in "ne"), "Gauss-Markov part of the error")
-            put(gnss, "pos_gm_tau_s", max(_mean(a[k]["tau_s"] for a in ax for k in "ne"), 1.0), "its time constant")
-            put(gnss, "pos_white_v_m", _mean(a["d"]["white"] for a in ax), "vertical white part")
-            put(gnss, "pos_gm_v_m", _mean(a["d"]["gm"] for a in ax), "vertical Gauss-Markov part")
-        bias = np.array([_mean(a[k]["bias"] for a in ax) for k in "ned"])
-        sig = np.array([_mean(a[k]["sigma"] for a in ax) for k in "ned"])
-        course = [g.get("mean_course_rad") for g in gn]
-        if not zero_ref and all(c is not None for c in course) and len(gn) == 1 and np.any(np.abs(bias) > 3 * sig):
-            # an offset steady over the run, of a vehicle going one way: where the antenna is, from
-            # the reference's point (the car's pose is its camera's), in the body (FRD, level)
-            c = course[0]
-            lever = (bias[0] * math.cos(c) + bias[1] * math.sin(c), -bias[0] * math.sin(c) + bias[1] * math.cos(c),
-                     bias[2])
-            put(gnss, "lever_arm_b_m", tuple(round(float(x), 3) for x in lever),
-                "the error's mean, steady beyond 3 sigma: the antenna from the reference's point, not told the "
-                "filter (the vehicle went one way: a bias that turns with it is assumed)")
-        put(gnss, "vel_white_h_m_s", _mean((g["velocity"] or {}).get("h_rms_per_axis_m_s") for g in gn),
-            "velocity error against the reference's")
-        types = {}
-        for g in gn:
-            for k, v in g["fix_types"].items():
-                types[k] = types.get(k, 0) + v
-        put(gnss, "fix_type", int(max(types, key=types.get)), "the commonest fix type")
-        ratio = [g["h_acc_over_error"] for g in gn if g["h_acc_over_error"]]
-        if all(g["h_acc_median_m"] is None for g in gn):
-            put(gnss, "acc_report", 0.0, "the receiver reports no accuracy")
-        elif ratio:
-            put(gnss, "acc_report", _mean(ratio), "reported h_acc over the error's sigma")
+    made = _Profile(results)
+    made.imu_timing()
+    truth_ref = made.imu_noise()
+    made.imu_vibration(truth_ref)
+    made.gnss_errors()
     base, traj = BASE[vehicle]
     out = {"name": name, "vehicle": vehicle,
-           "description": f"{vehicle} sensors calibrated by navsvc calibrate against {src}"}
+           "description": f"{vehicle} sensors calibrated by navsvc calibrate against {made.src}"}
     if base:
         out["extends"] = base
     if traj:
         out["trajectory"] = traj
-    out["imu"], out["gnss"] = imu, gnss
-    return out, why
+    out["imu"], out["gnss"] = made.imu, made.gnss
+    return out, made.why
+
+
+class _Profile:
+    """A profile's two tables being filled, field by field, each with its provenance line."""
+
+    def __init__(self, results: list[dict]):
+        self.results = results
+        self.src = ", ".join(sorted({r["dataset"] for r in results}))
+        self.imu, self.gnss, self.why = {"profile": "consumer-model-matched"}, {"profile": "standard"}, []
+
+    def put(self, table: str, key: str, value, how: str) -> None:
+        """``table.key = value`` (rounded), and why; nothing where the value was not measured."""
+        if value is None or (isinstance(value, float) and not math.isfinite(value)):
+            return
+        getattr(self, table)[key] = round(value, 6) if isinstance(value, float) and key != "rate_hz" else value
+        self.why.append(f"{table}.{key}: {how}")
+
+    def imu_timing(self):
+        """The IMU's rate, jitter, repeats, drops and resolution."""
+        put = self.put
+        tim = [r["imu"]["timing"] for r in self.results]
+        period = float(np.median([t["period_us"] for t in tim]))
+        put("imu", "rate_hz", 1e6 / round(period), f"median IMU period {round(period)} us ({self.src})")
+        put("imu", "time_jitter_us", _mean(t["jitter_us"] for t in tim), "std of the IMU period")
+        put("imu", "repeat_pct", 100 * _mean(t["repeat_frac"] for t in tim), "rows equal to the one before")
+        put("imu", "drop_pct", 100 * _mean(t["gap_frac"] for t in tim), "missing periods")
+        if all(math.isfinite(t["gyro_lsb_rad_s"]) for t in tim):
+            put("imu", "gyro_lsb_deg_s", math.degrees(_mean(t["gyro_lsb_rad_s"] for t in tim)), "smallest gyro step")
+        if all(math.isfinite(t["accel_lsb_m_s2"]) for t in tim):
+            put("imu", "accel_lsb_mg", 1e3 * _mean(t["accel_lsb_m_s2"] for t in tim) / G0, "smallest accel step")
+
+    def imu_noise(self):
+        """The IMU's white noise, bias instability and bias, from the Allan deviation (in motion
+        against a truth, or at rest); whether a truth was the reference."""
+        put, why = self.put, self.why
+        moving = [r["vibration"].get("allan_in_motion") for r in self.results]
+        truth_ref = all(moving)
+        if truth_ref:  # the IMU against a simulator's truth in motion: its errors where the vehicle flies
+            al = [dict(m, gyro_bias_rad_s=m["bias"]["gyro"], accel_norm_minus_g_m_s2=float(np.linalg.norm(
+                m["bias"]["accel"]))) for m in moving]
+            at = f"Allan deviation in motion of the IMU less the truth ({self.src})"
+        else:
+            al = [r["imu"]["allan"] for r in self.results if r["imu"]["allan"]]
+            at = f"Allan deviation at rest ({', '.join(sorted({r['dataset'] for r in self.results if r['imu']['allan']}))})"
+        if al:
+            put("imu", "gyro_arw_deg_sqrt_h", math.degrees(_mean(x for a in al for x in a["gyro"]["white"])) * 60.0, at)
+            put("imu", "accel_vrw_m_s_sqrt_h", _mean(x for a in al for x in a["accel"]["white"]) * 60.0, at)
+            put("imu", "gyro_bias_instability_deg_h",
+                math.degrees(_mean(x for a in al for x in a["gyro"]["bias_instability"])) * 3600.0, at)
+            put("imu", "gyro_bias_tau_s", max(_mean(x for a in al for x in a["gyro"]["tau_min_s"]), 1.0),
+                "tau of the Allan minimum")
+            put("imu", "accel_bias_instability_mg", 1e3 * _mean(x for a in al for x in a["accel"]["bias_instability"]) / G0, at)
+            put("imu", "accel_bias_tau_s", max(_mean(x for a in al for x in a["accel"]["tau_min_s"]), 1.0),
+                "tau of the Allan minimum")
+            put("imu", "gyro_bias_sigma_deg_s",
+                math.degrees(math.sqrt(_mean(x * x for a in al for x in a["gyro_bias_rad_s"]))), "gyro mean (at rest, or less the truth)")
+            put("imu", "accel_bias_sigma_mg", 1e3 * _mean(abs(a["accel_norm_minus_g_m_s2"]) for a in al) / G0,
+                "specific-force norm at rest minus gravity (or the mean less the truth)")
+        else:
+            self.imu.update(gyro_arw_deg_sqrt_h=0.0, accel_vrw_m_s_sqrt_h=0.0)
+            why.append("imu.gyro_arw_deg_sqrt_h, accel_vrw_m_s_sqrt_h: 0, not measured (no stationary span): the "
+                       "white noise is inside the measured vibration floor; bias instability left at the preset")
+            bm = [r["vibration"].get("bias_in_motion") or {} for r in self.results]
+            if all("gyro_rad_s" in b for b in bm):
+                put("imu", "gyro_bias_sigma_deg_s", math.degrees(math.sqrt(_mean(x * x for b in bm for x in b["gyro_rad_s"]))),
+                    "gyro mean in motion less the course rate (level vehicle)")
+            if all("accel_norm_m_s2" in b for b in bm):
+                put("imu", "accel_bias_sigma_mg", 1e3 * _mean(abs(b["accel_norm_m_s2"]) for b in bm) / G0,
+                    "specific-force norm in motion less the reference's")
+        why.append("imu.gyro_scale_sigma_pct, accel_scale_sigma_pct: not measured, the preset's")
+        return truth_ref
+
+    def imu_vibration(self, truth_ref):
+        """The vibration measured in motion (none against a truth: it is in the noise)."""
+        put, why = self.put, self.why
+        vib = [r["vibration"] for r in self.results if r["vibration"].get("spectra")]
+        if truth_ref:
+            why.append("imu.vibration: none: against the truth, what the IMU reads beyond the motion is in the "
+                       "Allan deviation in motion above")
+        elif vib:
+            self.imu["vibration"] = "measured"
+            vs = ", ".join(sorted({r["dataset"] for r in self.results if r["vibration"].get("spectra")}))
+            for sensor, unit in (("accel", "m_s2"), ("gyro", "rad_s")):
+                sp = [v["spectra"][sensor] for v in vib]
+                put("imu", f"vibration_{sensor}_{unit}", tuple(round(_mean(s["floor"][k] for s in sp), 5) for k in range(3)),
+                    f"in motion, the IMU less its 1 s mean less the white noise at rest, less the line ({vs})")
+                put("imu", f"vibration_line_{sensor}_{unit}",
+                    tuple(round(_mean(s["peak_amplitude"][k] for s in sp), 5) for k in range(3)),
+                    "amplitude of the strongest spectral line above 0.5 Hz")
+            put("imu", "vibration_line_hz", _mean(v["spectra"]["accel"]["peak_hz"] for v in vib), "its frequency")
+
+    def gnss_errors(self):
+        """The receiver's rate, lag, white and slow errors, lever arm, velocity error, fix type
+        and how its stated accuracy compares."""
+        put = self.put
+        gn = [r["gnss"] for r in self.results if r["gnss"].get("axes")]
+        if gn:
+            gs = ", ".join(sorted({r["dataset"] for r in self.results if r["gnss"].get("axes")}))
+            put("gnss", "rate_hz", round(_mean(g["rate_hz"] for g in gn), 3), f"median fix period ({gs})")
+            lag = _mean(g["lag_s"] for g in gn)
+            told = all(r.get("told_latency") for r in self.results)
+            put("gnss", "latency_s" if told else "latency_untold_s", max(round(lag, 3), 0.0),
+                "the delay that fits the reference best" + (" (the vehicle's parameters tell it)" if told else ""))
+            ax = [g["axes"] for g in gn]
+            zero_ref = all(g["h_rms_m"] == 0.0 for g in gn)
+            if zero_ref:  # the fixes are the reference (the walk's RTK): only the receiver's own sigmas say more
+                acc = [f["h_acc_median_m"] for g in gn for f in g["by_fix_type"].values() if f["h_acc_median_m"]]
+                put("gnss", "pos_white_h_m", _mean(acc), "not measurable (the fixes are the reference): the receiver's "
+                    "own median sigma over fix types, an estimate")
+                put("gnss", "pos_gm_h_m", 0.0, "not measurable")
+                vs = [g["v_acc_median_m"] for g in gn if g.get("v_acc_median_m")]
+                put("gnss", "pos_white_v_m", _mean(vs), "the receiver's own median vertical sigma, an estimate")
+                put("gnss", "pos_gm_v_m", 0.0, "not measurable")
+            else:
+                put("gnss", "pos_white_h_m", _mean(a[k]["white"] for a in ax for k in "ne"), "white part of the error")
+                put("gnss", "pos_gm_h_m", _mean(a[k]["gm"] for a in ax for k in "ne"), "Gauss-Markov part of the error")
+                put("gnss", "pos_gm_tau_s", max(_mean(a[k]["tau_s"] for a in ax for k in "ne"), 1.0), "its time constant")
+                put("gnss", "pos_white_v_m", _mean(a["d"]["white"] for a in ax), "vertical white part")
+                put("gnss", "pos_gm_v_m", _mean(a["d"]["gm"] for a in ax), "vertical Gauss-Markov part")
+            bias = np.array([_mean(a[k]["bias"] for a in ax) for k in "ned"])
+            sig = np.array([_mean(a[k]["sigma"] for a in ax) for k in "ned"])
+            course = [g.get("mean_course_rad") for g in gn]
+            if not zero_ref and all(c is not None for c in course) and len(gn) == 1 and np.any(np.abs(bias) > 3 * sig):
+                # an offset steady over the run, of a vehicle going one way: where the antenna is, from
+                # the reference's point (the car's pose is its camera's), in the body (FRD, level)
+                c = course[0]
+                lever = (bias[0] * math.cos(c) + bias[1] * math.sin(c), -bias[0] * math.sin(c) + bias[1] * math.cos(c),
+                         bias[2])
+                put("gnss", "lever_arm_b_m", tuple(round(float(x), 3) for x in lever),
+                    "the error's mean, steady beyond 3 sigma: the antenna from the reference's point, not told the "
+                    "filter (the vehicle went one way: a bias that turns with it is assumed)")
+            put("gnss", "vel_white_h_m_s", _mean((g["velocity"] or {}).get("h_rms_per_axis_m_s") for g in gn),
+                "velocity error against the reference's")
+            types = {}
+            for g in gn:
+                for k, v in g["fix_types"].items():
+                    types[k] = types.get(k, 0) + v
+            put("gnss", "fix_type", int(max(types, key=types.get)), "the commonest fix type")
+            ratio = [g["h_acc_over_error"] for g in gn if g["h_acc_over_error"]]
+            if all(g["h_acc_median_m"] is None for g in gn):
+                put("gnss", "acc_report", 0.0, "the receiver reports no accuracy")
+            elif ratio:
+                put("gnss", "acc_report", _mean(ratio), "reported h_acc over the error's sigma")
 
 
 def profile_toml(mapping: dict, why: list[str]) -> str:
