@@ -166,6 +166,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="real: only one half of the corpus")
     b.add_argument("--cases", type=int, help="fuzz: damaged files to run (default 10,000; --quick 300)")
     b.add_argument("--workers", type=int, help="fuzz: worker processes at once (default 1)")
+    b.add_argument("--case", type=int, action="append", metavar="K",
+                   help="fuzz: rerun only case K of the --cases run (its same damaged file; repeatable)")
     b.add_argument("--data", help="batch, fuzz: the shared data folder (default: ../shared/data beside the repository)")
     return p
 

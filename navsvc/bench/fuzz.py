@@ -412,23 +412,26 @@ def damaged_case(clean: bytes, seed_name: str, kind: str, seed: int, k: int) -> 
 
 
 def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int = 1,
-         time_limit_s: float = TIME_LIMIT_S, progress=None) -> list[dict]:
+         time_limit_s: float = TIME_LIMIT_S, progress=None, only: list[int] | None = None) -> list[dict]:
     """Run ``n`` damaged copies of the seeds through the commands, ``workers`` worker processes
     at once; one record per case (seed, command, kind, result, line, s), in case order.
-    ``progress(done)`` is called, from the workers' threads, after each case."""
+    ``only`` runs just those case numbers (the same damaged bytes as in the whole run; the
+    others are left out of the records). ``progress(records, record)`` is called, from the
+    workers' threads, after each case."""
     import threading
     from concurrent.futures import ThreadPoolExecutor
     stop = threading.Event()  # set when the bench is interrupted: each lane ends after its case
     clean = {k: p.read_bytes() for k, p in seeds.items()}
     todo = cases(seeds, n, seed)
     out: list[dict | None] = [None] * n
+    numbers = sorted(k for k in set(only) if 0 <= k < n) if only else list(range(n))
 
     def lane(w: int) -> None:
         runner = Runner(time_limit_s)
         case_dir = folder / f"worker{w}"
         case_dir.mkdir(parents=True, exist_ok=True)
         try:
-            for k in range(w, n, workers):
+            for k in numbers[w::workers]:
                 if stop.is_set():
                     return
                 name, command, kind = todo[k]
@@ -439,7 +442,7 @@ def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int =
                 out[k] = {"case": k, "seed": name, "command": command, "kind": kind, "result": o.result,
                           "line": o.line, "s": round(time.perf_counter() - t0, 3)}
                 if progress:
-                    progress(out)
+                    progress(out, out[k])
         finally:
             runner.close()
 
@@ -449,7 +452,7 @@ def fuzz(seeds: dict[str, Path], n: int, seed: int, folder: Path, workers: int =
         except BaseException:
             stop.set()
             raise
-    return out
+    return [r for r in out if r is not None]
 
 
 def tally(results: list[dict]) -> dict:
@@ -472,20 +475,27 @@ def _median(v: list[float]) -> float | None:
 
 
 def _every(step: int, t0: float):
-    """A progress callback printing the running counts every ``step`` cases."""
+    """A progress callback printing the running counts every ``step`` cases, and each defect
+    as it is found (a long run is worth reading before it ends)."""
     import threading
     lock = threading.Lock()
     calls = [0]
 
-    def show(out: list) -> None:
+    def show(out: list, rec: dict) -> None:
         with lock:
             calls[0] += 1
+            if rec["result"] in DEFECTS:
+                print(f"  {_defect_line(rec)}", flush=True)
             if calls[0] % step == 0:
                 done = [r for r in out if r is not None]
                 counts = Counter(r["result"] for r in done)
                 print(f"{calls[0]} cases, {time.perf_counter() - t0:.0f} s: "
                       + ", ".join(f"{k} {v}" for k, v in sorted(counts.items())), flush=True)
     return show
+
+
+def _defect_line(d: dict) -> str:
+    return f"case {d['case']} {d['result']}: {d['seed']} {d['command']} {d['kind']}: {d['line']}"
 
 
 def run(args) -> int:
@@ -498,7 +508,7 @@ def run(args) -> int:
         seeds = make_seeds(Path(args.data) if args.data else data_folder(), Path(tmp) / "seeds")
         t0 = time.perf_counter()
         results = fuzz(seeds, n, seed=1, folder=Path(tmp), workers=args.workers or 1,
-                       progress=None if args.quick else _every(500, t0))
+                       progress=None if args.quick else _every(500, t0), only=args.case)
         wall = time.perf_counter() - t0
     t = tally(results)
     headers = ["seed", "command", "cases", "ok", "refused", *DEFECTS]
@@ -509,6 +519,6 @@ def run(args) -> int:
     print(f"{t['cases']} cases in {wall:.0f} s, {args.workers or 1} workers (median a case: {med}): "
           + ", ".join(f"{k} {v}" for k, v in sorted(t["results"].items())))
     for d in t["defects"][:20]:
-        print(f"  case {d['case']} {d['result']}: {d['seed']} {d['command']} {d['kind']}: {d['line']}")
+        print(f"  {_defect_line(d)}")
     write_json(args.json, {"bench": "fuzz", "wall_s": round(wall, 1), **t})
     return 1 if t["defects"] else 0
