@@ -156,12 +156,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="configuration override for every dataset (bench real only)")
+                   help="configuration override for every dataset (bench real, fromlog)")
     b.add_argument("--blind", action="store_true",
                    help="real: only the blind rows (a live vehicle that tells nothing); default told and blind")
     b.add_argument("--told", action="store_true", help="real: only the told rows (the log's parameters given)")
     b.add_argument("--only", action="append", default=[], metavar="NAME",
-                   help="real: only the datasets whose name contains NAME (repeatable)")
+                   help="real, fromlog: only the datasets (logs) whose name contains NAME (repeatable)")
     b.add_argument("--split", choices=("development", "validation"), default=None,
                    help="real: only one half of the corpus")
     b.add_argument("--cases", type=int, help="fuzz: damaged files to run (default 10,000; --quick 300)")

@@ -43,6 +43,9 @@ class LogFlight:
     frames: list[tuple[int, str, bytes]]
     params: dict[str, float]
     source: str
+    # what was taken off the log's own times (a log on UNIX time goes out on boot time): a live
+    # run's solution plus this is on the log's clock
+    time_shift_us: int = 0
 
 
 def load_flight(path: str | Path, imu: str | None = None, sysid: int = 1, compid: int = 1) -> LogFlight:
@@ -73,6 +76,7 @@ def _from_samples(log, p: Path, imu: str, sysid: int, compid: int) -> LogFlight:
     out: list[tuple[int, str, bytes]] = []
     next_time = None
     unix_at_boot = None  # a log on UNIX time (the ULog importer's) goes out on boot time
+    shift = 0
 
     def add(t: int, msg) -> None:
         out.append((t, msg.get_type(), msg.pack(mav)))
@@ -83,6 +87,7 @@ def _from_samples(log, p: Path, imu: str, sysid: int, compid: int) -> LogFlight:
             # booted a second before the log's first sample, as a vehicle sends boot time
             unix_at_boot = s.time_us - 1_000_000 if s.time_us >= UNIX_MIN_US else UNIX_EPOCH_AT_BOOT_US
         if s.time_us >= UNIX_MIN_US:
+            shift = unix_at_boot
             s = dataclasses.replace(s, time_us=s.time_us - unix_at_boot)
         t = s.time_us
         if next_time is None or t >= next_time:
@@ -94,7 +99,7 @@ def _from_samples(log, p: Path, imu: str, sysid: int, compid: int) -> LogFlight:
             add(t, _gps_message(mavlink2, s))
         elif isinstance(s, TruthSample):
             add(t, _truth_message(mavlink2, s))
-    return LogFlight(out, dict(log.params), str(p))
+    return LogFlight(out, dict(log.params), str(p), shift)
 
 
 def _i16(v: float) -> int:

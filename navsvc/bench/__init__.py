@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth|spoof|simreal|fuzz``. Each prints
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth|spoof|simreal|fuzz|fromlog``. Each prints
 a table and can write JSON."""
 
 from __future__ import annotations
@@ -22,6 +22,8 @@ BENCHMARKS = {
     "spoof": "GNSS attacks on the emitter and real logs: detection, time to detect, error against the same "
              "outage; false alarms per clean dataset",
     "simreal": "each real dataset's trajectory flown by the emitter with its calibrated profile: sim against real",
+    "fromlog": "each shared ULog with GPS and two ArduPilot logs flown live (sim --from into navsvc run over "
+               "UDP) against their replay: live / replay of the RMS against the log's reference",
     "fuzz": "damaged copies of every log kind through replay, convert and report: each ends cleanly or in one "
             "line (--cases, default 10,000; --workers)",
 }
@@ -75,6 +77,8 @@ def bench_command(args) -> int:
         from .simreal import run
     elif args.which == "fuzz":
         from .fuzz import run
+    elif args.which == "fromlog":
+        from .fromlog import run
     else:
         from .speed import run
     return run(args)

@@ -130,7 +130,10 @@ def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str, autop
         settings = {f"filter.{k}": v for k, v in log.filter_settings().items()}
         counts = dict(getattr(log.report, "dropped", {}) or {})
         if not truth and not peer:
-            raise InputError(f"{path}: neither truth nor the autopilot's estimate to score against")
+            # the importer's own word on why there is no estimate (EKF2 never fused GPS...)
+            why = "; ".join(n for n in getattr(log.report, "notes", ()) if "compare with" in n)
+            raise InputError(f"{path}: neither truth nor the autopilot's estimate to score against"
+                             + (f" ({why})" if why else ""))
         if truth:
             # the ULog reader reads no EKF2 test ratios (this log's are too few and partly unfilled)
             return Dataset(name, "copter", imu, gnss, track_of(truth), "SIM truth",

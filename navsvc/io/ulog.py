@@ -455,7 +455,8 @@ class _Importer(TableImporter):
         d = self.increasing(topic, d)
         if not len(d["time_us"]):
             self.notes.append("vehicle_local_position: EKF2 never had a valid global position "
-                              "(xy_global/z_global, xy_valid/z_valid): no EKF2 solution to compare with")
+                              "(xy_global/z_global, xy_valid/z_valid)" + self.ekf2_gps_use()
+                              + ": no EKF2 solution to compare with")
             return []
         lat, lon = px4_reproject(d["ref_lat"], d["ref_lon"], d["x"], d["y"])
         alt = d["ref_alt"].astype(float) - d["z"]
@@ -468,6 +469,23 @@ class _Importer(TableImporter):
                                                        alt.tolist()))]
         self.used[topic] = len(out)
         return out
+
+    def ekf2_gps_use(self) -> str:
+        """Why EKF2 had no global position, as its ``estimator_status`` says (``""`` where it says
+        nothing): whether it ever fused GPS (``control_mode_flags`` bit 2, CS_GPS) and which of
+        its GPS quality checks failed (``gps_check_fail_flags``)."""
+        st = self.topics.get("estimator_status", {}).get(0)
+        if not st or "control_mode_flags" not in st or not len(st["control_mode_flags"]):
+            return ""
+        if np.any(st["control_mode_flags"].astype(np.uint64) & np.uint64(1 << _CS_GPS)):
+            return "; estimator_status: EKF2 fused GPS at times"
+        said = "; estimator_status: EKF2 never fused GPS"
+        if "gps_check_fail_flags" in st:
+            failed = int(np.bitwise_or.reduce(st["gps_check_fail_flags"].astype(np.uint64)))
+            names = [name for bit, name in enumerate(_GPS_CHECKS) if failed & (1 << bit)]
+            if names:
+                said += " (its GPS checks failed: " + ", ".join(names) + ")"
+        return said
 
     def gpos(self) -> list[ReferenceSample]:
         topic = "vehicle_global_position"
@@ -512,6 +530,12 @@ class _Importer(TableImporter):
                             (quat[i] or nanq) if quat else nanq)
                 for i, (ts, la, lo, al, v) in enumerate(zip(t.tolist(), d["lat"].tolist(), d["lon"].tolist(),
                                                             d["alt"].tolist(), vel.tolist()))]
+
+
+_CS_GPS = 2  # estimator_status.control_mode_flags: GPS fused
+# estimator_status.gps_check_fail_flags, by bit (PX4's GPS_CHECK_FAIL_*)
+_GPS_CHECKS = ("fix type", "satellite count", "PDOP", "horizontal error", "vertical error", "speed error",
+               "horizontal drift", "vertical drift", "horizontal speed", "vertical speed")
 
 
 def px4_reproject(ref_lat_deg, ref_lon_deg, x_m, y_m) -> tuple[np.ndarray, np.ndarray]:

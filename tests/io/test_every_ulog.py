@@ -132,6 +132,22 @@ def test_the_shared_hardware_logs(tmp_path, capsys):
     small = open_ulog(PX4 / "sample_log_small.ulg")
     assert small.report.used["vehicle_gps_position"] == 32 and not small.references("EKF2")
     assert any("dropped data 1 times" in n for n in small.report.notes)
+    # and the note says why, as its estimator_status does: EKF2 never fused GPS, two of its checks failing
+    assert any("EKF2 never fused GPS (its GPS checks failed: horizontal error, speed error)" in n
+               for n in small.report.notes)
+
+
+def test_why_ekf2_had_no_global_position_is_read_from_its_status():
+    t = np.arange(3) * 100_000
+    common = {("sensor_combined", 0): {"timestamp": t}}
+    fused = _fake({**common, ("estimator_status", 0): {"timestamp": t, "control_mode_flags": [3, 7, 7],
+                                                       "gps_check_fail_flags": [1, 0, 0]}})
+    assert _Importer(Path("x.ulg"), fused, UlogConfig()).ekf2_gps_use() == "; estimator_status: EKF2 fused GPS at times"
+    never = _fake({**common, ("estimator_status", 0): {"timestamp": t, "control_mode_flags": [3, 3, 3],
+                                                       "gps_check_fail_flags": [2, 0, 2 | 512]}})
+    assert _Importer(Path("x.ulg"), never, UlogConfig()).ekf2_gps_use() == \
+        "; estimator_status: EKF2 never fused GPS (its GPS checks failed: satellite count, vertical speed)"
+    assert _Importer(Path("x.ulg"), _fake(common), UlogConfig()).ekf2_gps_use() == ""
 
 
 def _fake(topics: dict, params=None):

@@ -49,6 +49,19 @@ def test_ardupilot_streams_no_imu_until_asked_then_at_the_rate_asked():
     assert Autopilot({}, "px4").wants("HIGHRES_IMU", 0)
 
 
+def test_a_rate_between_the_logs_is_kept_on_average_as_a_stream_scheduler_keeps_it():
+    # GIVEN a PX4 log's IMU at 250 Hz (every 4 ms) asked for at 200 Hz (5 ms, between two of its periods)
+    ap = Autopilot({}, "px4")
+    ap.handle(gcs(command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 105, 5_000)))
+    sent = [t for t in range(0, 1_000_000, 4_000) if ap.wants("HIGHRES_IMU", t)]
+    # THEN 200 a second go out (from the last one sent, every second frame would: 125 Hz)
+    assert len(sent) == 200
+    assert max(b - a for a, b in zip(sent, sent[1:])) == 8_000
+    # and after a gap in the log the schedule starts again at the next frame (no burst to catch up)
+    after = [t for t in range(3_000_000, 3_100_000, 4_000) if ap.wants("HIGHRES_IMU", t)]
+    assert len(after) == 20 and after[0] == 3_000_000
+
+
 def test_request_message_autopilot_version():
     ap = Autopilot({}, "px4")
     ack, version = parse(b"".join(ap.handle(gcs(command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148)))))
