@@ -13,8 +13,8 @@ as an ArduPilot), as a user would run them:
 Both runs' ``/navsvc/solution`` (aided and prediction) are scored the same way, with
 :func:`navsvc.analysis.compare.side_by_side`, against what the log holds: its simulator's
 truth where it has one, else the autopilot's estimate (EKF2, EKF3); and live against replay
-directly (the difference of the two tracks), which a log without either still has. A row's
-ratio is live / replay of the horizontal RMS against the reference (the target: at most
+directly (the difference of the two tracks), which a log without either still has; beside
+them, against the truth, the autopilot's own estimate. A row's ratio is live / replay of the horizontal RMS against the reference (the target: at most
 1.2). The live track is on the vehicle's boot clock (a ULog's UNIX time less what
 ``sim --from`` took off it, :attr:`sitl.fromlog.LogFlight.time_shift_us`); it is put back on
 the log's clock first.
@@ -178,10 +178,11 @@ def run(args) -> int:
                 print(f"{rel}: not in {data}, left out", file=sys.stderr)
                 continue
             rows.append(run_log(path, autopilot, Path(tmp) / str(k), getattr(args, "speed", None) or 1.0, args.set))
-    print_table(["log", "as", "reference", "replay h RMS", "live h RMS", "live/replay", "live-replay RMS",
-                 "live-replay max", "n replay/live"],
+    print_table(["log", "as", "reference", "replay h RMS", "live h RMS", "live/replay", "autopilot's",
+                 "live-replay RMS", "live-replay max", "n replay/live"],
                 [[r["log"], r["autopilot"], r["reference"] or "-", _na(r["replay_h_rms_m"]), _na(r["live_h_rms_m"]),
-                  _na(r["ratio"]), _na(r["live_vs_replay_h_rms_m"]), _na(r["live_vs_replay_h_max_m"]),
+                  _na(r["ratio"]), f"{r['peer']} {r['peer_h_rms_m']:.3g}" if r["peer_h_rms_m"] is not None else "-",
+                  _na(r["live_vs_replay_h_rms_m"]), _na(r["live_vs_replay_h_max_m"]),
                   f"{r['n_replay']}/{r['n_live']}"] for r in rows])
     for r in rows:
         print(f"  {r['log']} live: {' | '.join(r['live_summary'][:3])}")
