@@ -52,7 +52,7 @@ class Autopilot:
         self._parser.robust_parsing = True
         # message name -> interval in us (_OFF: not sent; absent: the log's rate)
         self.intervals: dict[str, int] = {n: _OFF for n in _IMU_NAMES} if kind == "ardupilot" else {}
-        self._due: dict[str, int] = {}  # message name -> the time its next frame is due
+        self._due: dict[str, tuple[int, int]] = {}  # message name -> (its next frame's time, for which interval)
         self.counts: dict[str, int] = {}
 
     @property
@@ -70,11 +70,14 @@ class Autopilot:
         # each frame is due one interval after the last one was due, not after it was sent, as an
         # autopilot's stream scheduler keeps its rate: a log at 250 Hz asked for 200 Hz sends four
         # frames in five (from the last sent, every second one: 125 Hz); a 10 % slack keeps a log
-        # rate just at the rate asked from being halved by jitter; after a gap the schedule restarts
-        due = self._due.get(name)
+        # rate just at the rate asked from being halved by jitter; after a gap, or once another
+        # rate is asked, the schedule starts again at the next frame
+        due, for_iv = self._due.get(name, (None, None))
+        if for_iv != iv:
+            due = None
         if due is not None and time_us < due - iv // 10:
             return False
-        self._due[name] = time_us + iv if due is None or time_us - due >= iv else due + iv
+        self._due[name] = (time_us + iv if due is None or time_us - due >= iv else due + iv, iv)
         return True
 
     def _pack(self, msg) -> bytes:

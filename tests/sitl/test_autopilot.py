@@ -60,6 +60,11 @@ def test_a_rate_between_the_logs_is_kept_on_average_as_a_stream_scheduler_keeps_
     # and after a gap in the log the schedule starts again at the next frame (no burst to catch up)
     after = [t for t in range(3_000_000, 3_100_000, 4_000) if ap.wants("HIGHRES_IMU", t)]
     assert len(after) == 20 and after[0] == 3_000_000
+    # and a rate asked again starts at once, not when the slower rate's next frame would have been due
+    ap.handle(gcs(command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 105, 250_000)))
+    assert ap.wants("HIGHRES_IMU", 4_000_000) and not ap.wants("HIGHRES_IMU", 4_004_000)
+    ap.handle(gcs(command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 105, 5_000)))
+    assert ap.wants("HIGHRES_IMU", 4_008_000)
 
 
 def test_request_message_autopilot_version():
