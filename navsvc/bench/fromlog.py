@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from ..analysis.compare import Track, compare, side_by_side, track_of
+from ..errors import LinkError
 from ..io.mcapread import LogReader
 from ..types import NavMode
 from . import print_table, write_json
@@ -103,18 +104,20 @@ def fly_live(path: Path, autopilot: str, folder: Path, speed: float = 1.0, overr
     sets = [a for o in overrides for a in ("--set", o)]
     run = subprocess.Popen(_navsvc("run", "--source", f"udpin:127.0.0.1:{port}", "--log", str(log), "--quiet", *sets),
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    sim = played = None
     try:
         t0 = time.monotonic()
         while not _bound(port):
             if run.poll() is not None or time.monotonic() - t0 > _START_S:
-                raise RuntimeError(f"navsvc run did not start listening: {run.communicate()[0][-400:]}")
+                break
             time.sleep(0.1)
-        t_play = time.monotonic()
-        sim = subprocess.run(_navsvc("sim", "--from", str(path), "--autopilot", autopilot, "--speed", f"{speed:g}",
-                                     "--out", f"udpout:127.0.0.1:{port}"),
-                             capture_output=True, text=True, env=env)
-        played = time.monotonic() - t_play
-        time.sleep(1.0)  # the last datagrams in
+        else:
+            t_play = time.monotonic()
+            sim = subprocess.run(_navsvc("sim", "--from", str(path), "--autopilot", autopilot, "--speed",
+                                         f"{speed:g}", "--out", f"udpout:127.0.0.1:{port}"),
+                                 capture_output=True, text=True, env=env)
+            played = time.monotonic() - t_play
+            time.sleep(1.0)  # the last datagrams in
     finally:
         if run.poll() is None:
             run.send_signal(signal.SIGTERM)
@@ -123,8 +126,11 @@ def fly_live(path: Path, autopilot: str, folder: Path, speed: float = 1.0, overr
         except subprocess.TimeoutExpired:
             run.kill()
             out = run.communicate()[0]
+    if sim is None:
+        raise LinkError(f"navsvc run did not start listening on udpin:127.0.0.1:{port}: "
+                        + " | ".join(out.strip().splitlines()[-3:]))
     if sim.returncode:
-        raise RuntimeError(f"sim --from {path.name} failed: {sim.stderr.strip()[-400:]}")
+        raise LinkError(f"sim --from {path.name} failed: " + " | ".join(sim.stderr.strip().splitlines()[-3:]))
     return {"log": log, "run": out.strip().splitlines(), "sim": sim.stderr.strip().splitlines(),
             "played_s": round(played, 1)}
 

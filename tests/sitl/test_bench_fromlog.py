@@ -38,3 +38,14 @@ def test_a_replays_solution_read_back_scores_as_the_replay_itself_does(tmp_path)
     assert truth is not None and "XKF1" in refs and len(track.time_us) > 100
     ours = compare(track, truth)["h_rms_m"]
     assert ours == pytest.approx(summary["comparison"]["navsvc-truth"]["h_rms_m"], rel=0.1)
+
+
+@needs
+def test_a_short_log_flown_live_is_scored_beside_its_replay(tmp_path):
+    # GIVEN the 11 s ArduPilot log played by sim --from (4x) into navsvc run, each its own process
+    from navsvc.bench.fromlog import run_log
+    row = run_log(BIN, "ardupilot", tmp_path, speed=4.0)
+    # THEN both runs navigated and are scored against the log's truth, the live one on the log's clock
+    assert row["reference"] == "truth" and row["n_live"] > 20 and row["n_replay"] > 20
+    assert row["replay_h_rms_m"] is not None and row["live_h_rms_m"] is not None
+    assert row["live_vs_replay_h_rms_m"] is not None and row["live_summary"]
