@@ -356,19 +356,16 @@ class Runner:
         self.proc.start()
 
     def run(self, command: str, path: Path, workdir: Path) -> Outcome:
-        if self.proc is None or not self.proc.is_alive():
-            self._start()
-        self.conn.send((command, str(path), str(workdir)))
-        if self.conn.poll(self.limit * WALL_FACTOR):
-            try:
-                return self.conn.recv()
-            except EOFError:
-                pass
-        else:
-            self.proc.kill()
-            self.proc.join()
-            self.proc = None
-            return Outcome("hang", f"over {self.limit * WALL_FACTOR:.0f} s of wall time")
+        try:
+            self._send((command, str(path), str(workdir)))
+            if not self.conn.poll(self.limit * WALL_FACTOR):
+                self.proc.kill()
+                self.proc.join()
+                self.proc = None
+                return Outcome("hang", f"over {self.limit * WALL_FACTOR:.0f} s of wall time")
+            return self.conn.recv()
+        except (EOFError, OSError):  # the worker's end closed or reset: it died
+            pass
         self.proc.join()
         code = self.proc.exitcode
         self.proc = None
@@ -376,9 +373,20 @@ class Runner:
             return Outcome("hang", f"over {self.limit:.0f} s of CPU")
         return Outcome("died", f"worker exit code {code}")
 
+    def _send(self, job: tuple) -> None:
+        if self.proc is None or not self.proc.is_alive():
+            self._start()
+        try:
+            self.conn.send(job)
+        except OSError:  # it died after its last case was answered: a new one, once
+            self.proc.join()
+            self._start()
+            self.conn.send(job)
+
     def close(self):
         if self.proc is not None and self.proc.is_alive():
-            self.conn.send(None)
+            with contextlib.suppress(OSError):
+                self.conn.send(None)
             self.proc.join(5)
             if self.proc.is_alive():
                 self.proc.kill()

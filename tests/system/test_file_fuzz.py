@@ -81,3 +81,27 @@ def test_damaged_files_through_the_commands_end_in_exit_0_or_one_line(seeds, tmp
     # THEN none is a defect, and some were refused and some replayed
     assert [r for r in results if r["result"] in fuzz.DEFECTS] == []
     assert {r["result"] for r in results} == {"ok", "refused"}
+
+
+def test_a_worker_that_dies_is_a_died_case_and_the_next_one_runs(tmp_path, monkeypatch):
+    # GIVEN a runner whose worker process exits at once (as one that fails to start does)
+    import os
+    runner = fuzz.Runner(5.0)
+    real_start = runner._start
+
+    def dying_start():
+        runner.conn, child = runner.ctx.Pipe()
+        runner.proc = runner.ctx.Process(target=os._exit, args=(3,), daemon=True)
+        runner.proc.start()
+        runner.proc.join()
+        child.close()
+    monkeypatch.setattr(runner, "_start", dying_start)
+    # WHEN a case is sent to it
+    out = runner.run("replay", tmp_path / "x.ulg", tmp_path)
+    # THEN the case is counted 'died' with the worker's exit code, not a crash of the bench (its
+    # pipe reset: ConnectionResetError, or a broken pipe), and the next case gets a worker
+    assert (out.result, out.line) == ("died", "worker exit code 3")
+    monkeypatch.setattr(runner, "_start", real_start)
+    (tmp_path / "x.ulg").write_bytes(b"not a ulog")
+    assert runner.run("replay", tmp_path / "x.ulg", tmp_path).result == "refused"
+    runner.close()
