@@ -182,16 +182,18 @@ def _add_bench(sub) -> None:
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="configuration override for every dataset (bench real only)")
+                   help="configuration override for every dataset (bench real, fromlog)")
     b.add_argument("--blind", action="store_true",
                    help="real: only the blind rows (a live vehicle that tells nothing); default told and blind")
     b.add_argument("--told", action="store_true", help="real: only the told rows (the log's parameters given)")
     b.add_argument("--only", action="append", default=[], metavar="NAME",
-                   help="real: only the datasets whose name contains NAME (repeatable)")
+                   help="real, fromlog: only the datasets (logs) whose name contains NAME (repeatable)")
     b.add_argument("--split", choices=("development", "validation"), default=None,
                    help="real: only one half of the corpus")
     b.add_argument("--cases", type=int, help="fuzz: damaged files to run (default 10,000; --quick 300)")
     b.add_argument("--workers", type=int, help="fuzz: worker processes at once (default 1)")
+    b.add_argument("--case", type=int, action="append", metavar="K",
+                   help="fuzz: rerun only case K of the --cases run (its same damaged file; repeatable)")
     b.add_argument("--data", help="batch, fuzz: the shared data folder (default: ../shared/data beside the repository)")
 
 
@@ -257,6 +259,8 @@ def _bench(args) -> int:
     elif args.which == "fuzz":
         from .bench.fuzz import run
         return run(args, main)
+    elif args.which == "fromlog":
+        from .bench.fromlog import run
     else:
         from .bench.speed import run
     return run(args)
