@@ -88,15 +88,22 @@ class Emitter:
         return trajectory.stream_of(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
 
     @cached_property
-    def truth(self) -> trajectory.Truth:
-        """Full-precision truth at the IMU rate, the whole run at once (short runs, tests)."""
-        return trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
+    def _whole(self) -> tuple[trajectory.Truth, imu_model.ImuData]:
+        t = trajectory.generate(self.scenario.trajectory, self.scenario.imu.rate_hz, START_US)
+        imu = self._imu_stream(len(t))
+        t = imu.real.moved(0, len(t), t)
+        return t, imu.rows(0, len(t), t.gyro_b, t.accel_b, t.mat_nb(), t)
 
-    @cached_property
+    @property
+    def truth(self) -> trajectory.Truth:
+        """Full-precision truth at the IMU rate, the whole run at once (short runs, tests); with the
+        body's vibration motion where the IMU has vibration lines (sitl.realistic.ImuErrorsModel.moved)."""
+        return self._whole[0]
+
+    @property
     def imu(self) -> imu_model.ImuData:
         """The IMU model's output (SI, before wire quantisation) and its drawn errors, whole."""
-        t = self.truth
-        return self._imu_stream(len(t)).rows(0, len(t), t.gyro_b, t.accel_b, t.mat_nb(), t)
+        return self._whole[1]
 
     @cached_property
     def gnss(self) -> gnss_model.GnssData:
@@ -130,7 +137,7 @@ class Emitter:
 
     def initial_truth(self) -> TruthSample:
         """The true state at the run's start (``START_US``), full precision: where the paper's INS starts."""
-        t = self._truth_stream().rows(0, 1)
+        t = self._imu_stream(1).real.moved(0, 1, self._truth_stream().rows(0, 1))
         return TruthSample(int(t.time_us[0]), float(t.lat[0]), float(t.lon[0]), float(t.alt[0]),
                            tuple(map(float, t.vel_n[0])), tuple(map(float, t.quat_nb[0])))
 
@@ -164,7 +171,7 @@ class Emitter:
         while a < n:
             b = a + step if n - (a + step) >= 2 else n  # the last piece has two rows at least (interpolation)
             last = b == n
-            tr = ts.rows(a, b)
+            tr = imu.real.moved(a, b, ts.rows(a, b))
             data = imu.rows(a, b, tr.gyro_b, tr.accel_b, tr.mat_nb(), tr)
             ja, jb = gnss.index_range(int(tr.time_us[0]), None if last else int(tr.time_us[b - a]))
             pending.append(gnss.fixes(ja, jb, tr))

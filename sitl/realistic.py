@@ -14,11 +14,18 @@ import math
 
 import numpy as np
 
+from navsvc import earth
+
 from .noise import BlockNormals
 
 G0 = 9.80665
 DEG = math.pi / 180.0
 VIBRATIONS = ("none", "multirotor", "car", "plane", "walk", "measured")
+WALK_FULL_M_S = 1.2  # the walk's gait is at full amplitude from this speed, in proportion below it
+# the measured kind is on in the motion it was measured in: from 0.5 m/s or 1 m above the start, ramped
+# over these (a smooth level: its rate enters the body's motion, see ImuErrorsModel.moved)
+MEASURED_SPEED_M_S, MEASURED_RAMP_M_S = 0.5, 0.5
+MEASURED_HEIGHT_M, MEASURED_RAMP_M = 1.0, 1.0
 
 # Vibration lines per vehicle: (harmonic of the base frequency, accel amplitude FRD m/s^2,
 # gyro amplitude FRD rad/s), plus a broadband floor (accel, gyro rms per sample). The
@@ -42,6 +49,14 @@ def _rot(rpy_rad) -> np.ndarray:
     return np.array([[cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
                      [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
                      [-sp, sr * cp, cr * cp]])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) cross-product matrices [v x] of (N, 3) rows."""
+    out = np.zeros((len(v), 3, 3))
+    out[:, 0, 1], out[:, 0, 2], out[:, 1, 2] = -v[:, 2], v[:, 1], -v[:, 0]
+    out[:, 1, 0], out[:, 2, 0], out[:, 2, 1] = v[:, 2], -v[:, 1], v[:, 0]
+    return out
 
 
 def _offdiag(rng, sigma) -> np.ndarray:
@@ -79,7 +94,8 @@ class ImuErrorsModel:
                        rng.uniform(0, 2 * math.pi, 3), rng.uniform(0, 2 * math.pi, 3)) for h, a, g in lines]
         self._broad = BlockNormals((*self.key, 1), 6)
         self._timing = BlockNormals((*self.key, 2), 3)
-        self._phase = 0.0  # the running phase of the base frequency, cycles
+        self._phase = 0.0  # the running phase of the base frequency, cycles (moved())
+        self._line = None  # (first row, line force, line rate) of the last piece moved()
         self._last = None  # the last sample (gyro, accel, mag) sent: what a repeated row repeats
         self._drop_z = _quantile(1.0 - cfg.drop_pct / 100.0)
         self._repeat_z = _quantile(1.0 - cfg.repeat_pct / 100.0)
@@ -119,29 +135,118 @@ class ImuErrorsModel:
         if kind == "plane":
             return np.full(m, 120.0), np.ones(m), np.clip(speed / 25.0, 0.0, 1.0)
         if kind == "walk":
-            return np.full(m, 1.8), np.clip(speed / 1.2, 0.0, 1.0), np.zeros(m)
+            return np.full(m, 1.8), np.clip(speed / WALK_FULL_M_S, 0.0, 1.0), np.zeros(m)
         if kind == "measured":  # measured in motion (above 0.5 m/s, or 1 m above the start): so it is here
-            moving = (speed > 0.5) | (truth.alt[:m] - truth.origin[2] > 1.0)
-            return np.full(m, self.cfg.vibration_line_hz), moving.astype(float), np.clip(speed / 20.0, 0.0, 1.0)
+            x_s, x_h = self._measured_level_args(truth, m)
+            moving = np.clip(np.maximum(x_s, x_h), 0.0, 1.0)
+            return np.full(m, self.cfg.vibration_line_hz), moving, np.clip(speed / 20.0, 0.0, 1.0)
         return np.zeros(m), np.zeros(m), np.clip(speed / 20.0, 0.0, 1.0)
 
+    def moved(self, a: int, b: int, truth):
+        """``truth`` (rows ``a`` on, :class:`sitl.trajectory.Truth`) with the vibration lines as what they
+        are, the body's own small motion: an attitude oscillation ``theta`` and a displacement ``dp`` in
+        the body axes, zero-mean, whose second derivative is each line. The truth's attitude, velocity
+        and position carry them, and the true rate and specific force are those of the moving body: the
+        rate plus ``theta``'s and less ``theta`` x rate, the force less ``theta`` x force (gravity seen
+        tilted) plus ``dp``'s. A line added to the sensed signals alone would tell a strapdown a motion
+        the truth does not have: a gyro line integrates to a tilt offset wherever it starts or stops
+        (up to amplitude / omega: 1.4 deg for a 0.25 rad/s gait at 1.6 Hz, a 0.24 m/s^2 error of
+        gravity), an accelerometer line to a velocity step, both outside any navigation filter's model.
+        Pieces are asked for in order (the lines' phase runs on from where the last piece left it)."""
+        from .trajectory import Truth, euler_to_quat
+
+        n = len(truth)
+        if not self.lines or n == 0:
+            return truth
+        dt = 1.0 / self.cfg.rate_hz
+        base, level, _ = self._base_hz(truth, truth.accel_b, n)
+        level_dot = self._level_rate(truth, n)
+        # the phase runs on (a sequential sum from where the last piece left it; a piece's halo row
+        # after b is not carried)
+        cyc = np.cumsum(np.concatenate([[self._phase], base * dt]))
+        self._phase = cyc[min(b - a, n)]
+        cyc = cyc[:n]
+        th, th_d, dp, dv, da = (np.zeros((n, 3)) for _ in range(5))
+        for h, amp_a, amp_g, ph_a, ph_g in self.lines:
+            arg = 2 * math.pi * h * cyc[:, None]
+            w = 2 * math.pi * h * base[:, None]
+            th -= amp_g / w * np.cos(arg + ph_g)
+            th_d += amp_g * np.sin(arg + ph_g)
+            dp -= amp_a / w ** 2 * np.sin(arg + ph_a)
+            dv -= amp_a / w * np.cos(arg + ph_a)
+            da += amp_a * np.sin(arg + ph_a)
+        lv, ld = level[:, None], level_dot[:, None]
+        theta, theta_d = lv * th, lv * th_d + ld * th
+        d_pos, d_vel, d_acc = lv * dp, lv * dv + ld * dp, lv * da + 2.0 * ld * dv
+        # the body b' is the nominal b turned by R = exp([theta x]); its rate is R^T w + J_r(theta) theta'
+        # (J_r = I - [theta x] / 2 + [theta x]^2 / 6: without the second term, lines on two axes out of
+        # phase would cone into a steady drift), its force R^T (f + the displacement's acceleration,
+        # with the nominal body's own turn rate in it)
+        mat = truth.mat_nb()
+        sk = _skew(theta)
+        ang = np.linalg.norm(theta, axis=1)[:, None, None]
+        small = ang < 1e-8
+        safe = np.where(small, 1.0, ang)
+        c1 = np.where(small, 1.0, np.sin(safe) / safe)
+        c2 = np.where(small, 0.5, (1.0 - np.cos(safe)) / safe ** 2)
+        rot_b = np.eye(3) + c1 * sk + c2 * (sk @ sk)  # Rodrigues
+        jr = np.eye(3) - 0.5 * sk + (sk @ sk) / 6.0
+        w_nb = truth.rate_nb_b
+        d_acc = d_acc + 2.0 * np.cross(w_nb, d_vel) + np.cross(w_nb, np.cross(w_nb, d_pos))
+        turn = np.einsum("nij,nj->ni", jr, theta_d)
+        rt = np.transpose(rot_b, (0, 2, 1))
+        gyro = np.einsum("nij,nj->ni", rt, truth.gyro_b) + turn
+        accel = np.einsum("nij,nj->ni", rt, truth.accel_b + d_acc)
+        rate = np.einsum("nij,nj->ni", rt, w_nb) + turn
+        self._line = (a, accel - truth.accel_b, gyro - truth.gyro_b)  # the lines' part, for measure()'s log
+        rot = mat @ rot_b
+        euler = np.stack([np.arctan2(rot[:, 2, 1], rot[:, 2, 2]), -np.arcsin(np.clip(rot[:, 2, 0], -1, 1)),
+                          np.arctan2(rot[:, 1, 0], rot[:, 0, 0])], axis=1)
+        euler[:, 2] = truth.euler[:, 2] + (euler[:, 2] - truth.euler[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        dp_n, dv_n, da_n = (np.einsum("nij,nj->ni", mat, x) for x in (d_pos, d_vel, d_acc))
+        r_n, r_e = earth.radii_array(truth.lat)
+        return Truth(truth.time_us, truth.lat + dp_n[:, 0] / (r_n + truth.alt),
+                     truth.lon + dp_n[:, 1] / ((r_e + truth.alt) * np.cos(truth.lat)), truth.alt - dp_n[:, 2],
+                     truth.vel_n + dv_n, truth.accel_n + da_n, euler,
+                     rate, euler_to_quat(euler),
+                     gyro, accel, truth.origin)
+
+    def _level_rate(self, truth, m) -> np.ndarray:
+        """The time derivative of ``_base_hz``'s level where it follows the motion smoothly (the walk,
+        the measured kind); 0 elsewhere (a multirotor's or engine's lines are fast: their angle and
+        displacement are micro-radians and micrometres, and their level steps with the motors)."""
+        kind = self.cfg.vibration
+        if kind not in ("walk", "measured"):
+            return np.zeros(m)
+        v = truth.vel_n[:m]
+        speed = np.linalg.norm(v, axis=1)
+        speed_dot = np.einsum("ni,ni->n", v, truth.accel_n[:m]) / np.maximum(speed, 1e-6)
+        if kind == "walk":
+            return np.where(speed < WALK_FULL_M_S, speed_dot / WALK_FULL_M_S, 0.0)
+        x_s, x_h = self._measured_level_args(truth, m)
+        x = np.maximum(x_s, x_h)
+        rate = np.where(x_s >= x_h, speed_dot / MEASURED_RAMP_M_S, -v[:, 2] / MEASURED_RAMP_M)
+        return np.where((x > 0.0) & (x < 1.0), rate, 0.0)
+
+    @staticmethod
+    def _measured_level_args(truth, m):
+        """The measured kind's level before clipping, by speed and by height: it ramps from 0 to 1
+        over ``MEASURED_RAMP_*`` about the motion it was measured in (above 0.5 m/s, or 1 m up)."""
+        speed = np.linalg.norm(truth.vel_n[:m], axis=1)
+        x_s = (speed - MEASURED_SPEED_M_S) / MEASURED_RAMP_M_S + 0.5
+        x_h = (truth.alt[:m] - truth.origin[2] - MEASURED_HEIGHT_M) / MEASURED_RAMP_M + 0.5
+        return x_s, x_h
+
     def measure(self, a, b, s, gyro_true, accel_true, mag_true, g_bias, a_bias, g_w, a_w, m_w, truth):
-        """The realistic measurement of rows ``a`` to ``b``; ``s`` is the legacy :class:`ImuStream`."""
+        """The realistic measurement of rows ``a`` to ``b``; ``s`` is the legacy :class:`ImuStream`.
+        The true rates and force are the moving body's (:meth:`moved`: the lines are in them)."""
         from .imu import ImuData, ImuErrors
 
         cfg, m = self.cfg, b - a
         dt = s.dt
         t = (truth.time_us[:m] - truth.time_us[0] + a * round(dt * 1e6)) * 1e-6  # seconds of the run
-        base, level, throttle = self._base_hz(truth, accel_true, m)
-        # the phase runs on (a sequential sum from where the last piece left it)
-        cyc = np.cumsum(np.concatenate([[self._phase], base * dt]))
-        self._phase = cyc[-1]
-        cyc = cyc[:-1]
+        _, level, throttle = self._base_hz(truth, accel_true, m)
         vib_a, vib_g = np.zeros((m, 3)), np.zeros((m, 3))
-        for h, amp_a, amp_g, ph_a, ph_g in self.lines:
-            arg = 2 * math.pi * h * cyc[:, None]
-            vib_a += amp_a * np.sin(arg + ph_a)
-            vib_g += amp_g * np.sin(arg + ph_g)
         if cfg.vibration == "measured":
             # an oscillation, not a drift: the first difference of white rows, whose sum (the angle
             # and velocity it adds) stays bounded, with the same rms per sample
@@ -153,6 +258,10 @@ class ImuErrorsModel:
         vib_g += broad[:, 3:] * self.floor[1] * cfg.vibration_scale
         vib_a *= level[:, None]
         vib_g *= level[:, None]
+        logged_a, logged_g = vib_a.copy(), vib_g.copy()
+        if self._line is not None and self._line[0] == a:
+            logged_a += self._line[1][:m]
+            logged_g += self._line[2][:m]
 
         warm = (1.0 - np.exp(-t / cfg.temp_tau_s))[:, None]
         g_bias = g_bias + warm * self.temp_g
@@ -191,7 +300,7 @@ class ImuErrorsModel:
             j = np.clip(np.rint(z[:, 0] * cfg.time_jitter_us), -(period // 3), period // 3).astype(np.int64)
             # not before boot: a run starts 1 ms after it (START_US), closer than a jitter may reach
             stamps = np.maximum(truth.time_us[:m] + j, 1)
-        extra = {"vibration_accel_m_s2": vib_a, "vibration_gyro_rad_s": vib_g, "gyro_g_sens_rad_s": g_sens,
+        extra = {"vibration_accel_m_s2": logged_a, "vibration_gyro_rad_s": logged_g, "gyro_g_sens_rad_s": g_sens,
                  "clipped": clipped.astype(float), "repeated": rep.astype(float), "dropped": (~keep).astype(float),
                  "mag_interference_gauss": throttle[:, None] * np.asarray(cfg.mag_motor_gauss)}
         if stamps is not None:
