@@ -66,12 +66,14 @@ def _mag_field_n(ds: Dataset, truth) -> tuple[float, float, float] | None:
     """The real magnetometer's field in NED (its readings rotated by the simulator's attitude, averaged)."""
     from ..rotation import quat_to_dcm
 
-    if ds.imu[0].mag_b is None:
-        return None
-    if not truth:
+    # any sample's, not the first's: on ArduPilot 00000002 and 00000021 the first IMU rows come before
+    # the compass's first, and a simulation without the magnetometer the real flight has aligns its
+    # heading on nothing (ideal sensors on 00000002: 13 resets, NIS 2,500)
+    rows = [s for s in ds.imu if s.mag_b is not None]
+    if not rows or not truth:
         return None
     tt = np.array([s.time_us for s in truth], np.int64)
-    rows = [s for s in ds.imu if s.sensor_id == ds.imu[0].sensor_id and s.mag_b is not None][::10]
+    rows = [s for s in rows if s.sensor_id == rows[0].sensor_id][::10]
     out = []
     for s in rows:
         k = int(np.clip(np.searchsorted(tt, s.time_us), 0, len(tt) - 1))
