@@ -89,6 +89,12 @@ class ImuConfig:
     temp_gyro_bias_deg_s: float = param(0.0, unit="deg/s", lo=0.0, hi=100.0, doc="warm-up bias change, 1 sigma")
     temp_accel_bias_mg: float = param(0.0, unit="mg", lo=0.0, hi=1000.0, doc="warm-up bias change, 1 sigma")
     temp_tau_s: float = param(180.0, unit="s", lo=1.0, hi=1e5, doc="warm-up time constant")
+    gyro_drift_deg_s_min: float = param(0.0, unit="deg/s/min", lo=0.0, hi=100.0,
+                                        doc="a drift ramp on every gyro axis alike, reversing every gyro_drift_time_min "
+                                            "(ArduPilot SITL's SIM_DRIFT_SPEED; 0: none)")
+    gyro_drift_time_min: float = param(5.0, unit="min", lo=0.01, hi=1e4, doc="its half period (SIM_DRIFT_TIME)")
+    gyro_drift_start_s: float = param(0.0, unit="s", lo=0.0, hi=1e7,
+                                      doc="the ramp's time at the run's start (SITL's: time since boot)")
     accel_lsb_mg: float = param(0.0, unit="mg", lo=0.0, hi=100.0, doc="sensor quantisation (0: none)")
     gyro_lsb_deg_s: float = param(0.0, unit="deg/s", lo=0.0, hi=10.0, doc="sensor quantisation (0: none)")
     time_jitter_us: float = param(0.0, unit="us", lo=0.0, hi=1e5, doc="stamp jitter, 1 sigma (within 1/3 period)")

@@ -74,6 +74,7 @@ class ImuErrorsModel:
         self._a_lim = cfg.accel_range_g * G0
         self.on = bool(cfg.vibration != "none" or cfg.misalignment_deg or any(cfg.mounting_deg)
                        or cfg.gyro_g_sens_deg_s_g or cfg.temp_gyro_bias_deg_s or cfg.temp_accel_bias_mg
+                       or cfg.gyro_drift_deg_s_min
                        or cfg.accel_lsb_mg or cfg.gyro_lsb_deg_s or cfg.time_jitter_us or cfg.drop_pct
                        or cfg.repeat_pct or cfg.mag_soft_iron_pct or any(cfg.mag_motor_gauss))
         rng = np.random.default_rng(np.random.SeedSequence([*self.key, 0]))
@@ -110,6 +111,8 @@ class ImuErrorsModel:
                 "gyro_g_sensitivity_rad_s_per_m_s2": str(self.g_sens.round(12).tolist()),
                 "temp_gyro_bias_end_rad_s": str(self.temp_g.tolist()),
                 "temp_accel_bias_end_m_s2": str(self.temp_a.tolist()), "temp_tau_s": str(c.temp_tau_s),
+                "gyro_drift_deg_s_min": str(c.gyro_drift_deg_s_min), "gyro_drift_time_min": str(c.gyro_drift_time_min),
+                "gyro_drift_start_s": str(c.gyro_drift_start_s),
                 "mag_soft_iron": str(self.soft_iron.round(9).tolist()),
                 "mag_motor_gauss": str(list(c.mag_motor_gauss)),
                 "time_jitter_us": str(c.time_jitter_us), "drop_pct": str(c.drop_pct),
@@ -237,6 +240,16 @@ class ImuErrorsModel:
         x_h = (truth.alt[:m] - truth.origin[2] - MEASURED_HEIGHT_M) / MEASURED_RAMP_M + 0.5
         return x_s, x_h
 
+    def _drift(self, t: np.ndarray) -> np.ndarray:
+        """The gyro drift ramp at seconds ``t`` of the run: a triangle of slope gyro_drift_deg_s_min per
+        minute, turning every gyro_drift_time_min, alike on every axis (as ArduPilot SITL's gyro_drift)."""
+        c = self.cfg
+        if not c.gyro_drift_deg_s_min:
+            return np.zeros(len(t))
+        period = 2.0 * c.gyro_drift_time_min
+        minutes = np.mod((t + c.gyro_drift_start_s) / 60.0, period)
+        return np.where(minutes < 0.5 * period, minutes, period - minutes) * c.gyro_drift_deg_s_min * DEG
+
     def measure(self, a, b, s, gyro_true, accel_true, mag_true, g_bias, a_bias, g_w, a_w, m_w, truth):
         """The realistic measurement of rows ``a`` to ``b``; ``s`` is the legacy :class:`ImuStream`.
         The true rates and force are the moving body's (:meth:`moved`: the lines are in them)."""
@@ -264,7 +277,7 @@ class ImuErrorsModel:
             logged_g += self._line[2][:m]
 
         warm = (1.0 - np.exp(-t / cfg.temp_tau_s))[:, None]
-        g_bias = g_bias + warm * self.temp_g
+        g_bias = g_bias + warm * self.temp_g + self._drift(t)[:, None]
         a_bias = a_bias + warm * self.temp_a
         g_sens = accel_true @ self.g_sens.T
         gyro_s = (gyro_true + vib_g) @ (self.mis_g @ self.mount).T

@@ -596,7 +596,10 @@ def profile(results: list[dict], name: str) -> tuple[dict, list[str]]:
     tim = [r["imu"]["timing"] for r in results]
     period = float(np.median([t["period_us"] for t in tim]))
     put(imu, "rate_hz", 1e6 / round(period), f"median IMU period {round(period)} us ({src})")
-    put(imu, "time_jitter_us", _mean(t["jitter_us"] for t in tim), "std of the IMU period")
+    # the emitter's jitter is each stamp's error, N(0, sigma): a period, the difference of two stamps,
+    # scatters by sqrt(2) sigma (emitted at 114 us: 163 us measured back)
+    put(imu, "time_jitter_us", _mean(t["jitter_us"] for t in tim) / math.sqrt(2.0),
+        "std of the IMU period over sqrt 2 (a period is two stamps' errors)")
     put(imu, "repeat_pct", 100 * _mean(t["repeat_frac"] for t in tim), "rows equal to the one before")
     put(imu, "drop_pct", 100 * _mean(t["gap_frac"] for t in tim), "missing periods")
     if all(math.isfinite(t["gyro_lsb_rad_s"]) for t in tim):

@@ -88,12 +88,14 @@ def simulate(ds: Dataset, truth, profile: str, seed: int, folder: Path) -> Datas
 
     ref = ds.reference
     span = (ref.time_us[-1] - ref.time_us[0]) * 1e-6
-    over = {"trajectory": {"kind": "recorded", "file": str(reference_file(ds, truth, folder)), "duration_s": span}}
+    shift = int(ref.time_us[0]) - START_US  # emitter time + shift = the real data's time
+    # a drift ramp of the profile runs on the real clock (SITL's, since boot)
+    over = {"trajectory": {"kind": "recorded", "file": str(reference_file(ds, truth, folder)), "duration_s": span},
+            "imu.gyro_drift_start_s": max(shift, 0) * 1e-6}
     field_n = _mag_field_n(ds, truth)
     if field_n is not None:
         over["imu.mag_field_n_gauss"] = list(field_n)
     em = Emitter(load_scenario(profile, over), seed=seed)
-    shift = int(ref.time_us[0]) - START_US  # emitter time + shift = the real data's time
     has_mag = field_n is not None
     imu, gnss, tt, pos, speed = [], [], [], [], []
     for s in em.samples():

@@ -141,3 +141,25 @@ def test_car_minute_has_no_rest_and_a_quantised_gyro():
     assert c["imu"]["timing"]["gyro_lsb_rad_s"] == pytest.approx(0.0012, rel=0.1)
     assert 0.2 < c["gnss"]["h_rms_m"] < 1.0
     assert c["gnss"]["h_acc_median_m"] is None
+
+
+def test_the_emitted_imu_timing_measures_back_as_the_profile_was_written():
+    # GIVEN a profile written from an IMU whose periods scatter by 160 us (calibrate measures the period's
+    # spread; the emitter's jitter is each stamp's error)
+    from sitl.emitter import Emitter
+    from sitl.scenario import load_scenario
+    from navsvc.types import ImuSample
+
+    result = {"dataset": "d", "vehicle": "copter", "sensor": 0,
+              "imu": {"timing": {"period_us": 40_000.0, "rate_hz": 25.0, "jitter_us": 160.0, "repeat_frac": 0.0,
+                                 "gap_frac": 0.0, "gyro_lsb_rad_s": math.nan, "accel_lsb_m_s2": math.nan},
+                      "stationary_s": [], "allan": None},
+              "vibration": {}, "gnss": {}}
+    mapping, _ = cal.profile([result], "calibrated-test")
+    em = Emitter(load_scenario("multirotor", {"duration_s": 120.0, "imu.rate_hz": 25.0,
+                                              "imu.time_jitter_us": mapping["imu"]["time_jitter_us"]}), seed=1)
+    imu = [s for s in em.samples() if isinstance(s, ImuSample)]
+    t = np.array([s.time_us for s in imu])
+    # THEN the emitted IMU's periods scatter as the measured ones did
+    got = cal.imu_timing(t, np.array([s.gyro_b for s in imu]), np.array([s.accel_b for s in imu]))["jitter_us"]
+    assert got == pytest.approx(160.0, rel=0.1)

@@ -122,3 +122,17 @@ def test_a_vibration_line_is_the_bodys_motion_a_strapdown_follows():
         e = quat_to_dcm(np.asarray(out[k][5])) @ quat_to_dcm(tr.quat_nb[i]).T
         assert np.degrees(np.abs([e[2, 1], e[0, 2], e[1, 0]])).max() < 0.05
         assert np.abs(np.asarray(out[k][4]) - tr.vel_n[i]).max() < 0.1
+
+
+def test_the_gyro_drift_ramp_is_sitls_triangle():
+    # GIVEN ArduPilot SITL's drift (SIM_DRIFT_SPEED 0.05 deg/s per minute, turning every SIM_DRIFT_TIME 5 min),
+    # a run starting 4 minutes after boot
+    em = _em("multirotor", duration_s=120.0, **{"imu.profile": "ideal", "imu.gyro_drift_deg_s_min": 0.05,
+                                                 "imu.gyro_drift_time_min": 5.0, "imu.gyro_drift_start_s": 240.0})
+    t = (em.truth.time_us - em.truth.time_us[0]) * 1e-6
+    bias = np.degrees(em.imu.errors.gyro_bias_b)
+    # THEN every axis drifts alike: up at 0.05 deg/s per minute to 0.25 deg/s at 5 min, then down
+    assert np.allclose(bias, bias[:, :1])
+    at = lambda s: bias[int(np.argmin(abs(t - s))), 0]
+    assert at(0.0) == pytest.approx(0.20, abs=1e-3) and at(60.0) == pytest.approx(0.25, abs=1e-3)
+    assert at(120.0) == pytest.approx(0.20, abs=1e-3)
