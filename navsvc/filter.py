@@ -65,7 +65,7 @@ from .config import build, param, section
 from .errors import ConfigError
 from .alignment import Levelling, course_heading, initial_heading
 from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate, zero_velocity
-from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
+from .error_models import ATT, N_FULL, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
 from .lanes import LaneConfig
 from .spoofing import SpoofConfig
@@ -74,7 +74,7 @@ from .odometry import OdometerScale
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .gnss_scatter import FixScatter, Scatter
 from .measurements import Formed, GnssPosVel, InsHistory
-from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat
+from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat, skew
 from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
                         RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
                         integrate_one)
@@ -423,6 +423,8 @@ class Navigator:
         self.mode = NavMode.WAITING
         self._events: list[NavEvent] = []
         self._last_imu_us: int | None = None
+        self._bridge_q: np.ndarray | None = None  # a bridged gap's noise, for the next covariance step
+        self._bridged: tuple | None = None  # the last bridged gap: (end, velocity and attitude 1-sigma added)
         self._backward = 0
         self._last_fix_us: int | None = None
         self._back_us = 0  # the first fix after the last outage
@@ -508,12 +510,10 @@ class Navigator:
             self.rejected["imu: spike"] += 1
             return None
         if why == RUN_GAP:
-            self._gap(t, t - last)
+            self._gap(t, t - last, g, a)
             # after a gap any rate and force may follow: this one is the last ordinary sample
             lim[LIM_LAST:LIM_HELD] = (*g, *a)
             lim[LIM_HAVE_HELD] = 0.0
-            if ins is not None:
-                ins.step(t, g, a)
         elif ins is not None:
             ins.time_us = t  # the kernel integrated it
         self._last_imu_us = t
@@ -757,6 +757,9 @@ class Navigator:
                              np.array(force_b), np.array(rate_b), ins.sphere)
             phi, qd = self.model.transition(point, dt)
             self.kf.predict(phi, qd)
+        if self._bridge_q is not None:
+            self.kf.add_noise(self._bridge_q)
+            self._bridge_q = None
         if self.recorder is not None:
             self.recorder.predicted(ins.time_us, self.model.last_phi() if phi is None else phi, self.kf.x, self.kf.P)
         fused = motion is not None and self._constrain(*motion)
@@ -795,16 +798,21 @@ class Navigator:
         if self.recorder is not None:
             self.recorder.settled(self.ins.time_us, self.ins.s, self.kf.x, self.kf.P, self.mode)
 
-    def _gap(self, t: int, dt: int) -> None:
-        """An IMU gap. Up to max_coast_s it is bridged: the next step integrates across it with
-        the rate and force taken linear between the samples either side (the covariance step
-        then covers the whole gap). A longer one is taken as a time jump: the INS holds its
-        state, P grows as over max_coast_s, the fix clock restarts, and the next fix resets
-        the INS position and velocity to GPS (:meth:`_reset_after_jump`).
+    def _gap(self, t: int, dt: int, rate_b, force_b) -> None:
+        """An IMU gap, ended by the sample ``rate_b``, ``force_b`` at ``t`` (which the INS then
+        takes). Up to max_coast_s it is bridged: the step integrates across it with the rate and
+        force taken linear between the samples either side, and the covariance step that covers
+        the gap adds what that line may miss (:meth:`_bridge_noise`). A longer one is taken as a
+        time jump: the INS holds its state, P grows as over max_coast_s, the fix clock restarts,
+        and the next fix resets the INS position and velocity to GPS (:meth:`_reset_after_jump`).
         """
         ins = self.ins
         if dt <= self._max_coast_us:
             self.rejected["imu: gap (bridged)"] += 1
+            if ins is not None:
+                mat_before = ins.mat_nb()
+                ins.step(t, rate_b, force_b)
+                self._bridge_noise(t, dt * 1e-6, rate_b, force_b, mat_before)
             return
         self.rejected["imu: time jump"] += 1
         if self._last_fused_us is not None:
@@ -826,6 +834,58 @@ class Navigator:
         self._history.clear()
         self._record()
         self._refresh_outputs()
+        ins.step(t, rate_b, force_b)  # the first sample of the new interval
+
+    def _bridge_noise(self, end_us: int, dt_s: float, rate_b, force_b, mat_before: np.ndarray) -> None:
+        """The attitude and velocity noise of a bridged gap, for the covariance step that covers
+        it. The samples are point samples (MAVLink's RAW_IMU, HIGHRES_IMU), not the integrated
+        increments an autopilot's own estimator reads, so the motion inside a gap is unseen.
+        Where the rate changed by ``dw`` across it, the change may have come anywhere in the gap:
+        the line's increment is then off by up to ``dw dt / 2`` each way; that bound is taken
+        as one sigma (a rate may overshoot both ends), per body axis, and the same for the force
+        and the velocity. The sensors' white noise over the gap (Q) is no measure of it: behind
+        MAVProxy a 240 ms gap at the start of a 100 deg/s roll left the INS 6 deg off in roll
+        and pitch with an attitude sigma of hundredths of a degree, and the fixes were rejected
+        for 20 s (ArduPilot SITL 00000004). In steady flight the ends agree and it adds nothing
+        that matters."""
+        last = self._run_limits[LIM_LAST:LIM_HELD]
+        if not np.isfinite(last).all():
+            return
+        half = 0.5 * dt_s
+        q = np.zeros((N_FULL, N_FULL))
+        dw = (np.subtract(rate_b, last[:3]) * half) ** 2
+        df = (np.subtract(force_b, last[3:]) * half) ** 2
+        # the body may have turned across the gap: its axes as before and after it, half each
+        # (a 14 deg roll in the gap put some of a pitch error into the heading)
+        mats = (mat_before, self.ins.mat_nb())
+        for c in mats:
+            q[ATT, ATT] += 0.5 * (c * dw) @ c.T
+            q[VEL, VEL] += 0.5 * (c * df) @ c.T
+        # taken as entering at the gap's middle and carried to its end by F's position-velocity
+        # and velocity-attitude terms (a velocity error from the gap has a position error with it)
+        carry = np.eye(N_FULL)
+        carry[POS, VEL] = half * np.eye(3)
+        carry[VEL, ATT] = half * skew(0.25 * (mats[0] + mats[1]) @ np.add(force_b, last[3:]))
+        q = carry @ q @ carry.T
+        d = q.diagonal()
+        self._bridged = (end_us, math.sqrt(d[VEL].max()), math.sqrt(d[ATT].max()))
+        t = self.model.to_full
+        q = t.T @ q @ t
+        self._bridge_q = q if self._bridge_q is None else self._bridge_q + q
+
+    def _before_bridge(self, st: tuple, sig_pos: float, sig_vel: float) -> bool:
+        """Is a fix of the time ``st[0]`` (its INS state) one to leave out because a bridged gap
+        came between then and now? H carries the error now back to the fix's time by F alone,
+        which is wrong across the bridge's noise: a height fix of the middle of a gap made a
+        0.5 m/s vertical velocity error 1.4 m/s. Such a fix is left out where what the bridge
+        may have added (its velocity sigma, and the attitude's, through gravity, over the fix's
+        age) is above the fix's own sigmas; else it is fused, its error below the fix's noise."""
+        b = self._bridged
+        if b is None or st[0] >= b[0]:
+            return False
+        age = (self.ins.time_us - st[0]) * 1e-6
+        unseen = math.hypot(b[1], self.ins.gravity * b[2] * age)
+        return unseen > sig_vel or unseen * age > sig_pos
 
     def _backward_step(self, s: ImuSample) -> None:
         self._backward += 1
@@ -939,6 +999,9 @@ class Navigator:
         if self._scatter is not None:
             self._learn_scatter(f)
         sig_h, sig_v, sig_vel = meas.sigmas(f, self._scattered)
+        if self._before_bridge(st, min(sig_h, sig_v), sig_vel):
+            self.rejected["gnss: of a time before a bridged IMU gap"] += 1
+            return self._report(f.time_us, FixOutcome.SKIPPED, "of a time before a bridged IMU gap")
         gap_s = ctl.take_jump()
         if gap_s is not None:
             # where the INS is, is not known after a time jump (a vehicle that went on moving is

@@ -46,6 +46,10 @@ class ErrorStateKalman:
             self.x = Phi @ self.x
         self.P = Phi @ self.P @ Phi.T + Qd
 
+    def add_noise(self, Qd: np.ndarray) -> None:
+        """P <- P + Qd: process noise no transition carries (in place)."""
+        self.P += Qd
+
     def innovation(self, y: np.ndarray, H: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nu, S): innovation ``y - H x`` and its covariance ``H P H^T + R``."""
         return y - H @ self.x, H @ self.P @ H.T + R

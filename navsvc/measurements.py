@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .error_models import ATT, BG, POS, VEL
+from .error_models import ATT, BA, BG, POS, VEL
 from .gnss_scatter import Scatter
 from .rotation import skew
 from .types import FixType, GnssFix
@@ -215,10 +215,21 @@ class GnssPosVel:
         H = self._H_base
         age = (ins.time_us - st[0]) * 1e-6
         if age > 0.0:
-            # the error state is the INS's now, the fix is of its past: dp then = dp now - age dv
-            # (without it, a velocity corrected by a late fix left the position off by that
-            # correction times the lag: 0.18 m after an outage's 0.9 m/s at 200 ms)
+            # the error state is the INS's now, the fix is of its past: x then = (I - F age +
+            # F^2 age^2 / 2) x now, to the terms that matter, with F's velocity rows [f_n x] phi
+            # + C_nb dba (f_n the mean specific force since, from the INS's velocity change):
+            # dp then = dp now - age dv + age^2 / 2 (...), dv then = dv now - age (...). Without
+            # the position's, a velocity corrected by a late fix left the position off by that
+            # correction times the lag (0.18 m after an outage's 0.9 m/s at 200 ms); without the
+            # velocity's, a tilt (left by a bridged IMU gap in a roll) grew the velocity error
+            # for 0.2 s more than the fix shows, and the fix put right some 60 % of it as all
             H = H - age * self._H_vel_to_pos
+            f_age = (ins.vn - vn, ins.ve - ve, ins.vd - vd - ins.gravity * age)
+            h_f = np.zeros((6, 15))
+            h_f[3:6, ATT] = skew(f_age)
+            h_f[3:6, BA] = ins.mat_nb() * age
+            h_f[0:3] = -0.5 * age * h_f[3:6]
+            H = H - h_f @ self._model.to_full
         if self._has_lever:
             mat_nb = ins.mat_nb()
             arm_n = mat_nb @ self._lever

@@ -11,7 +11,7 @@ import truthgen
 from navsvc.errors import ConfigError
 from navsvc.filter import FilterConfig, Navigator
 from navsvc.rotation import quat_to_euler, wrap_pi
-from navsvc.types import EventKind, FixOutcome, ImuSample, NavMode
+from navsvc.types import EventKind, FixOutcome, GnssFix, ImuSample, NavMode
 
 S = 1_000_000
 WHITE_GPS = {"gps": {"pos_gm_h_m": 0.0, "pos_gm_v_m": 0.0}}  # truthgen's fixes have white errors only
@@ -535,3 +535,52 @@ def test_the_magnetic_declination_comes_from_the_world_magnetic_model_once_the_d
     yaw_d, yaw_u = (quat_to_euler(s[0].quat_nb)[2] for s in (sols_d, sols_u))
     assert math.degrees(wrap_pi(yaw_d - yaw_u)) == pytest.approx(deg, abs=0.05)
     assert not any("declination" in e.text for e in ev_u)
+
+
+
+def _bridged(gyro_after, accel_after=(0.0, 0.0, -9.80665), cfg=None, gap=True):
+    """A navigator at rest facing north and its covariance's diagonal after a bridged 0.2 s IMU
+    gap (to 1.19 s) ended by a sample of ``gyro_after`` and ``accel_after`` (``gap`` False: the
+    samples at rest go on through it)."""
+    nav = Navigator(cfg or config())
+    nav.initialize(0, 0.7, 0.2, 100.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    for k in range(100 if gap else 119):
+        nav.add_imu(ImuSample(k * 10_000, (0.0, 0.0, 0.0), (0.0, 0.0, -9.80665)))
+    nav.add_imu(ImuSample(1_190_000, gyro_after, accel_after))
+    return nav, nav.kf.P.diagonal()
+
+
+def test_a_bridged_gap_adds_what_the_line_across_it_may_miss():
+    # GIVEN a gap of 0.2 s at rest, ended by a sample that rolls at 1 rad/s and is 4 m/s^2 lighter,
+    # and the same gap ended by a sample at rest
+    nav, after = _bridged((1.0, 0.0, 0.0), (0.0, 0.0, -5.80665))
+    _, still = _bridged((0.0, 0.0, 0.0))
+    # THEN it is bridged, and the roll the line across it may have missed (1 rad/s x 0.1 s each
+    # way) is in the attitude's variance as one sigma, and the force's in the vertical velocity
+    assert nav.rejected["imu: gap (bridged)"] == 1
+    assert after[6] - still[6] == pytest.approx(0.1 ** 2, rel=0.02)
+    assert after[5] - still[5] == pytest.approx(0.4 ** 2, rel=0.02)
+    # (carried from the gap's middle: a velocity error from it has a position error with it)
+    assert after[2] - still[2] == pytest.approx((0.4 * 0.1) ** 2, rel=0.02)
+    # AND a gap whose ends agree leaves the attitude and velocity variance about as the samples
+    # through it would have (one covariance step of 0.2 s instead of four of 50 ms)
+    _, through = _bridged((0.0, 0.0, 0.0), gap=False)
+    assert (still[3:9] < 1.1 * through[3:9]).all()
+
+
+def test_no_fix_of_a_time_before_a_bridged_gap_is_compared_across_its_noise():
+    # GIVEN the bridged roll above with fixes 0.1 s late, and a fix of 0.1 s before the gap's
+    # end, where the INS was
+    nav, _ = _bridged((1.0, 0.0, 0.0), cfg=config(gps={"latency_s": 0.1}))
+    ins = nav.ins
+    fix = GnssFix(1_190_000, 3, ins.lat, ins.lon, ins.alt, (0.0, 0.0), None, 0.5, 1.0, 0.1, 12)
+    # THEN it is left out and counted (the bridge's error then is not the error now carried back)
+    assert nav.add_gnss(fix).outcome == FixOutcome.SKIPPED
+    assert nav.rejected["gnss: of a time before a bridged IMU gap"] == 1
+    # AND a fix of a time after the gap is used
+    for k in range(1, 22):
+        nav.add_imu(ImuSample(1_190_000 + k * 10_000, (0.0, 0.0, 0.0), (0.0, 0.0, -9.80665)))
+    assert nav.add_gnss(dataclasses.replace(fix, time_us=1_400_000)).outcome != FixOutcome.SKIPPED
+    # AND where the gap's ends agree, nothing is left out
+    nav, _ = _bridged((0.0, 0.0, 0.0), cfg=config(gps={"latency_s": 0.1}))
+    assert nav.add_gnss(fix).outcome != FixOutcome.SKIPPED

@@ -67,3 +67,29 @@ def test_a_late_fix_sees_the_error_state_as_it_was_when_the_fix_was_taken():
     assert H[0:3, 3:6] == pytest.approx(-0.2 * np.eye(3))
     assert H[0:3, 0:3] == pytest.approx(np.eye(3)) and H[3:6, 3:6] == pytest.approx(np.eye(3))
     assert H_now[0:3, 3:6] == pytest.approx(np.zeros((3, 3)))
+
+
+def test_a_late_fix_carries_the_velocity_error_back_through_the_tilt_and_the_accelerometer():
+    # GIVEN the INS now, 200 ms after the fix's time, having sped up north at 2 m/s^2 since, and
+    # an error then of a tilt, an accelerometer bias and a velocity, grown to now by the model's
+    # own transition
+    from navsvc.error_models import NavPoint
+    from navsvc.strapdown import Strapdown
+    model = FullModel(NOISE)
+    meas = GnssPosVel(model, GpsConfig())
+    ins = Strapdown(1_200_000, 0.7, 0.2, 100.0, (10.4, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    then = (1_000_000, 0.7, 0.2, 100.0, 10.0, 0.0, 0.0)
+    force_n = np.array([2.0, 0.0, -ins.gravity])
+    point = NavPoint(0.7, 100.0, np.array([10.2, 0.0, 0.0]), np.eye(3), force_n, ins.gravity, force_n, np.zeros(3))
+    phi, _ = model.transition(point, 0.2)
+    x_then = np.zeros(model.n)
+    x_then[3:12] = (0.05, -0.03, 0.0, 0.01, -0.02, 0.0, 0.05, 0.02, 0.0)
+    x_now = phi @ x_then
+    # WHEN the fix's rows are formed against the error state now
+    _, H = meas.rows(ins, then, FIX, (0.0, 0.0, 0.0))
+    _, H0 = meas.rows(ins, (1_200_000, *then[1:]), FIX, (0.0, 0.0, 0.0))
+    # THEN they see the error as it was at the fix's time: the velocity 0.2 s x (g tilt + bias)
+    # less than now (2.4 cm/s north and 2 cm/s east here), to a few tenths of a mm/s
+    seen, was = H @ x_now, H0 @ x_then
+    assert np.abs(H0 @ x_now - was)[3:5].max() > 0.015
+    assert seen == pytest.approx(was, abs=5e-4)
