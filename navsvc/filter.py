@@ -841,19 +841,22 @@ class Navigator:
         it. The samples are point samples (MAVLink's RAW_IMU, HIGHRES_IMU), not the integrated
         increments an autopilot's own estimator reads, so the motion inside a gap is unseen.
         Where the rate changed by ``dw`` across it, the change may have come anywhere in the gap:
-        the line's increment is then off by up to ``dw dt / 2`` each way; that bound is taken
-        as one sigma (a rate may overshoot both ends), per body axis, and the same for the force
-        and the velocity. The sensors' white noise over the gap (Q) is no measure of it: behind
-        MAVProxy a 240 ms gap at the start of a 100 deg/s roll left the INS 6 deg off in roll
-        and pitch with an attitude sigma of hundredths of a degree, and the fixes were rejected
-        for 20 s (ArduPilot SITL 00000004). In steady flight the ends agree and it adds nothing
-        that matters."""
+        the line's increment is then off by up to ``dw dt / 2`` each way. Where the body turned
+        at either end, the turn may have peaked between them (two samples on a manoeuvre's
+        flanks): the line is then off by up to that end's rate times ``dt / 2``. The larger, per
+        body axis, is one sigma of the rotation; ``df dt / 2`` of the velocity. The sensors'
+        white noise over the gap (Q) is no measure of it: behind MAVProxy a 240 ms gap at the
+        start of a 100 deg/s roll left the INS 6 deg off in roll and pitch with an attitude
+        sigma of 0.6 deg, and the fixes were rejected for 20 s (ArduPilot SITL 00000004); one
+        across the roll's peak, 45 and 53 deg/s at its ends, missed 7 deg. In steady flight it
+        adds nothing that matters; a steady 20 deg/s turn gets 2.4 deg of heading sigma."""
         last = self._run_limits[LIM_LAST:LIM_HELD]
         if not np.isfinite(last).all():
             return
         half = 0.5 * dt_s
         q = np.zeros((N_FULL, N_FULL))
-        dw = (np.subtract(rate_b, last[:3]) * half) ** 2
+        w0, w1 = np.abs(last[:3]), np.abs(rate_b)
+        dw = (np.maximum(np.maximum(w0, w1), np.abs(np.subtract(rate_b, last[:3]))) * half) ** 2
         df = (np.subtract(force_b, last[3:]) * half) ** 2
         # the body may have turned across the gap: its axes as before and after it, half each
         # (a 14 deg roll in the gap put some of a pitch error into the heading)
@@ -1486,7 +1489,8 @@ class Navigator:
             vd = (height_drift, math.hypot(math.sqrt(2.0) * sig_v / secs, 0.5 * height_drift))
         elif not has_vd and vel_too and self.vehicle in ("car", "pedestrian"):
             vd = (nu[5] + kf.x[i_vd], sig_vel)  # the INS's vertical velocity against 0
-        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_rows, vd)
+        age = max(self.ins.time_us - (f.time_us - self._gnss_fix.latency_us), 0) * 1e-6
+        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
         self.gnss.forget()
         self._last_fused_us = f.time_us
         self.mode = NavMode.AIDED
@@ -1509,10 +1513,14 @@ class Navigator:
             kf.P[:, i] = 0.0
             kf.P[i, i] = var
 
-    def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_rows: int, vd: tuple | None = None) -> None:
+    def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_rows: int, vd: tuple | None = None,
+                      age_s: float = 0.0) -> None:
         """Put the GPS position (and the first ``vel_rows`` of its velocity) into the error state
         with the fix's own covariance; ``vd``: (value, 1-sigma) of the vertical velocity error
-        where the fix has none."""
+        where the fix has none. The fix is of ``age_s`` ago: a velocity error set here was there
+        over that time, and the position error now is the fix's plus what it moved since (without
+        it a reset after a bridged gap's tilt left the INS 0.5 m off, 2.6 m/s times 0.2 s, and
+        the next fixes were rejected for 20 s more)."""
         kf = self.kf
         idx = list(self._pos_idx)
         sig = [sig_h, sig_h, sig_v]
@@ -1526,6 +1534,8 @@ class Navigator:
             idx.append(self._vel_idx[2])
             sig.append(vd[1])
             vals.append(vd[0])
+        for k, i in enumerate(idx[3:]):
+            vals[k] += age_s * (vals[3 + k] - kf.x[i])
         kf.P[idx, :] = 0.0
         kf.P[:, idx] = 0.0
         for i, s, v in zip(idx, sig, vals):

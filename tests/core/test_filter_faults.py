@@ -562,10 +562,25 @@ def test_a_bridged_gap_adds_what_the_line_across_it_may_miss():
     assert after[5] - still[5] == pytest.approx(0.4 ** 2, rel=0.02)
     # (carried from the gap's middle: a velocity error from it has a position error with it)
     assert after[2] - still[2] == pytest.approx((0.4 * 0.1) ** 2, rel=0.02)
-    # AND a gap whose ends agree leaves the attitude and velocity variance about as the samples
-    # through it would have (one covariance step of 0.2 s instead of four of 50 ms)
+    # AND a gap whose ends agree at rest leaves the attitude and velocity variance about as the
+    # samples through it would have (one covariance step of 0.2 s instead of four of 50 ms)
     _, through = _bridged((0.0, 0.0, 0.0), gap=False)
     assert (still[3:9] < 1.1 * through[3:9]).all()
+
+
+def test_a_bridged_gap_between_two_samples_of_a_turn_allows_for_its_peak():
+    # GIVEN a gap whose ends both pitch at 1 rad/s (a manoeuvre's flanks: it may have peaked
+    # between them), against one at rest
+    nav = Navigator(config())
+    nav.initialize(0, 0.7, 0.2, 100.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    for k in range(99):
+        nav.add_imu(ImuSample(k * 10_000, (0.0, 0.0, 0.0), (0.0, 0.0, -9.80665)))
+    nav.add_imu(ImuSample(990_000, (0.0, 1.0, 0.0), (0.0, 0.0, -9.80665)))
+    nav.add_imu(ImuSample(1_190_000, (0.0, 1.0, 0.0), (0.0, 0.0, -9.80665)))
+    _, still = _bridged((0.0, 0.0, 0.0))
+    # THEN the pitch may be off by up to the ends' rate times half the gap: 0.1 rad, one sigma
+    # (the 10 ms of turning before the gap adds its own little)
+    assert nav.kf.P[7, 7] - still[7] == pytest.approx(0.1 ** 2, rel=0.05)
 
 
 def test_no_fix_of_a_time_before_a_bridged_gap_is_compared_across_its_noise():
@@ -584,3 +599,25 @@ def test_no_fix_of_a_time_before_a_bridged_gap_is_compared_across_its_noise():
     # AND where the gap's ends agree, nothing is left out
     nav, _ = _bridged((0.0, 0.0, 0.0), cfg=config(gps={"latency_s": 0.1}))
     assert nav.add_gnss(fix).outcome != FixOutcome.SKIPPED
+
+
+def test_a_reset_puts_the_ins_where_the_late_fix_says_it_is_now():
+    # GIVEN an INS at rest, fixes 0.2 s late, a time jump (the next fix resets the INS), and a
+    # fix after it of a vehicle going north at 2 m/s, stamped at the IMU's time
+    nav = Navigator(config(gps={"latency_s": 0.2}))
+    nav.initialize(0, 0.7, 0.2, 100.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    rest = ((0.0, 0.0, 0.0), (0.0, 0.0, -9.80665))
+    for k in range(100):
+        nav.add_imu(ImuSample(k * 10_000, *rest))
+    for k in range(20):
+        nav.add_imu(ImuSample(5 * S + k * 10_000, *rest))
+    t = 5 * S + 190_000
+    fix = GnssFix(t, 3, 0.7, 0.2, 100.0, (2.0, 0.0), None, 0.05, 0.1, 0.05, 12)
+    # WHEN it resets the INS
+    assert nav.add_gnss(fix).outcome == FixOutcome.RESET
+    # THEN the INS goes north at 2 m/s from where the fix was 0.2 s ago: 0.4 m north of it now
+    # (the fix's place, 0.4 m behind, made the next fixes disagree by that)
+    r_n, _ = nav.ins.radii
+    north = (nav.ins.lat - 0.7) * (r_n + nav.ins.alt)
+    assert nav.ins.vn == pytest.approx(2.0, abs=1e-6)
+    assert north == pytest.approx(0.4, abs=0.01)
