@@ -132,8 +132,9 @@ class LogConfig:
 
     chunk_size: int = param(64 * 1024, unit="B", lo=4096, hi=16 * 2**20,
                             doc="chunk size; closing a 64 KiB one holds the writer up 0.2-0.5 ms (lz4, navsvc bench log)")
-    flush_interval_s: float = param(1.0, unit="s", lo=0.05, hi=10.0,
-                                    doc="close and flush the chunk in progress after this much log time")
+    flush_interval_s: float = param(0.1, unit="s", lo=0.01, hi=10.0,
+                                    doc="close and flush the chunk in progress after this much log time: at most "
+                                        "this much data is lost to kill -9")
     compression: str = param("lz4", choices=("lz4", "zstd", "none"),
                              doc="chunk compression; lz4 closes a chunk in 2/3 of zstd's time, zstd's files are 1/3 smaller")
     imu_every: int = param(1, lo=1, hi=10000, doc="log every n-th IMU sample on /imu (raw frames keep all)")
@@ -383,7 +384,7 @@ class McapLogger:
     """
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
-                 chunk_size: int = 64 * 1024, flush_interval_s: float = 1.0, compression: str = "lz4",
+                 chunk_size: int = 64 * 1024, flush_interval_s: float = 0.1, compression: str = "lz4",
                  imu_every: int = 1, foxglove_rate_hz: float = 10.0, mirror=None, max_bytes: int = 0):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")

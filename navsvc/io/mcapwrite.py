@@ -10,11 +10,19 @@ statistics, the summary and the footer) is written with mcap's own record
 classes, in the same order and layout as its ``Writer`` with chunking, every
 index, repeated schemas and channels, statistics and summary offsets: given the
 same calls, the two write the same bytes (a test holds us to that).
+
+Memory: the summary's chunk indexes (one record per chunk, some 400 bytes with a
+few dozen channels) go to an unnamed temporary file as each chunk closes, and are
+copied into the summary at :meth:`finish` (the file is in the folder of the
+stream's file, where it has a name, else in the system's): a live log closes a chunk every 0.1 s
+of data, and held in memory they grew a day's run by hundreds of megabytes.
 """
 
 from __future__ import annotations
 
+import os
 import struct
+import tempfile
 import time
 import zlib
 from collections import deque
@@ -62,7 +70,8 @@ class McapWriter:
         self._records = RecordBuilder()  # records outside chunks, until written
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
-        self._chunk_indexes: list[ChunkIndex] = []
+        self._chunk_index_file: BinaryIO | None = None  # the chunk index records, until finish
+        self._chunk_count = 0
         self._metadata_indexes: list[MetadataIndex] = []
         self._message_counts: dict[int, int] = {}  # per channel, in the order first written
         self._message_count = 0
@@ -165,37 +174,54 @@ class McapWriter:
         DataEnd(0).write(self._records)
         self._write_records()
         start = self._stream.tell()
-        out = RecordBuilder()
+        length = crc = 0
         offsets: list[SummaryOffset] = []
 
-        def group(opcode: int, records) -> None:
-            begin = out.count
+        def put(block: bytes) -> None:
+            nonlocal length, crc
+            self._stream.write(block)
+            crc = zlib.crc32(block, crc)
+            length += len(block)
+
+        def group(opcode: int, records=(), blocks=()) -> None:
+            begin = length
+            out = RecordBuilder()
             for r in records:
                 r.write(out)
-            offsets.append(SummaryOffset(group_opcode=opcode, group_start=start + begin,
-                                         group_length=out.count - begin))
+            put(out.end())
+            for block in blocks:
+                put(block)
+            offsets.append(SummaryOffset(group_opcode=opcode, group_start=start + begin, group_length=length - begin))
 
         group(Opcode.SCHEMA, self._schemas.values())
         group(Opcode.CHANNEL, self._channels.values())
         group(Opcode.STATISTICS, [Statistics(
             message_count=self._message_count, schema_count=len(self._schemas),
             channel_count=len(self._channels), attachment_count=0, metadata_count=self._metadata_count,
-            chunk_count=len(self._chunk_indexes), message_start_time=self._start_time,
+            chunk_count=self._chunk_count, message_start_time=self._start_time,
             message_end_time=self._end_time, channel_message_counts=self._message_counts)])
-        group(Opcode.CHUNK_INDEX, self._chunk_indexes)
-        group(Opcode.ATTACHMENT_INDEX, [])
+        group(Opcode.CHUNK_INDEX, blocks=self._chunk_index_blocks())
+        group(Opcode.ATTACHMENT_INDEX)
         group(Opcode.METADATA_INDEX, self._metadata_indexes)
-        offset_start = start + out.count
+        offset_start = start + length
+        out = RecordBuilder()
         for o in offsets:
             o.write(out)
-        summary = out.end()
-        crc = zlib.crc32(summary)
-        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, start if summary else 0, offset_start), crc)
-        self._stream.write(summary)
-        Footer(summary_start=start if summary else 0, summary_offset_start=offset_start,
-               summary_crc=crc).write(self._records)
+        put(out.end())
+        crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 8 + 8 + 4, start, offset_start), crc)
+        Footer(summary_start=start, summary_offset_start=offset_start, summary_crc=crc).write(self._records)
         self._write_records()
         self._stream.write(MCAP0_MAGIC)
+
+    def _chunk_index_blocks(self):
+        """The chunk index records written so far, in blocks of 1 MiB (the temporary file closed)."""
+        f, self._chunk_index_file = self._chunk_index_file, None
+        if f is None:
+            return
+        with f:
+            f.seek(0)
+            while block := f.read(1 << 20):
+                yield block
 
     # ------------------------------------------------------------------ plumbing
 
@@ -232,11 +258,17 @@ class McapWriter:
             parts.append(struct.pack(f"<BQHI{len(flat)}Q", Opcode.MESSAGE_INDEX, 2 + 4 + n, cid, n, *flat))
             pos += 1 + 8 + 2 + 4 + n
         self._stream.write(b"".join(parts))
-        self._chunk_indexes.append(ChunkIndex(
-            message_start_time=self._chunk_start, message_end_time=self._chunk_end,
-            chunk_start_offset=chunk_offset, chunk_length=chunk_length, message_index_offsets=offsets,
-            message_index_length=pos, compression=self._compression, compressed_size=len(packed),
-            uncompressed_size=len(data)))
+        rb = RecordBuilder()
+        ChunkIndex(message_start_time=self._chunk_start, message_end_time=self._chunk_end,
+                   chunk_start_offset=chunk_offset, chunk_length=chunk_length, message_index_offsets=offsets,
+                   message_index_length=pos, compression=self._compression, compressed_size=len(packed),
+                   uncompressed_size=len(data)).write(rb)
+        if self._chunk_index_file is None:  # beside the file written, where it has a name
+            name = getattr(self._stream, "name", None)
+            self._chunk_index_file = tempfile.TemporaryFile(
+                dir=os.path.dirname(os.path.abspath(name)) if isinstance(name, (str, os.PathLike)) else None)
+        self._chunk_index_file.write(rb.end())
+        self._chunk_count += 1
         counts = self._message_counts
         for cid, flat in self._index.items():
             counts[cid] = counts.get(cid, 0) + len(flat) // 2
