@@ -155,6 +155,8 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--repeats", type=int, default=None, help="live: latency runs with the log (default 5; --quick 2)")
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
+    b.add_argument("--live", action="store_true",
+                   help="soak: navsvc run with its log on the emitter over UDP in real time (--hours, default 4)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="configuration override for every dataset (bench real only)")
     b.add_argument("--blind", action="store_true",

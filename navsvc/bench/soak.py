@@ -8,6 +8,11 @@ window. Targets (issue 14): memory flat within 10 % after the first window, and 
 NEES drift (the last quarter's mean NEES against the first's).
 
 ``--hours H`` sets the survey's length (default 24), ``--quick`` makes it 15 min.
+
+``--live``: the real loop instead, :func:`live_soak`: ``navsvc run`` with its log, fed by
+``navsvc sim`` over loopback UDP in real time (``--hours``, default 4; ``--quick`` 3 min),
+its memory, CPU and log size sampled every 10 min of wall time; the memory's growth is
+the slope after the first sample (target, issue 27: under 5 MB per hour over 4 h).
 """
 
 from __future__ import annotations
@@ -91,6 +96,8 @@ def soak(hours: float, seed: int = 1, window_us: int = WINDOW_US, scenario: str 
 
 
 def run(args) -> int:
+    if args.live:
+        return run_live(args)
     hours = args.hours if args.hours is not None else (0.25 if args.quick else 24.0)
     r = soak(hours, window_us=WINDOW_US if hours >= 1 else 60_000_000)
     print(f"navsvc bench soak: {hours:g} h of {r['scenario']} (seed {r['seed']}) in {r['wall_s']:.0f} s; "
@@ -101,4 +108,99 @@ def run(args) -> int:
             ("wall_s", "wall s"), ("imu_per_s", "IMU/s")]
     print_table([h for _, h in cols], [[w[k] for k, _ in cols] for w in r["windows"]])
     write_json(args.json, {"benchmark": "soak", **r})
+    return 0
+
+
+def _proc_sample(pid: int) -> tuple[float, float]:
+    """(resident MB, CPU seconds so far) of process ``pid`` (Linux /proc; nan elsewhere)."""
+    import os
+    try:
+        with open(f"/proc/{pid}/statm") as f:
+            rss = int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1e6
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return math.nan, math.nan
+    return rss, cpu
+
+
+def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", folder: str | None = None) -> dict:
+    """``navsvc run`` with its log, fed over loopback UDP by ``navsvc sim`` in real time, for
+    ``hours`` from its first log bytes: its resident memory, CPU and log size sampled every
+    ``window_s`` of wall time;
+    at the end it is stopped (SIGTERM) and its summary read from its log (accuracy against
+    the emitter's truth, the share of it inside 3 sigma)."""
+    import os
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from ..io.mcapread import LogReader
+
+    def port() -> int:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    tmp = tempfile.TemporaryDirectory(prefix="navsvc-soak-") if folder is None else None
+    where = Path(folder or tmp.name)
+    log = where / "soak.mcap"
+    p_in = port()
+    seconds = hours * 3600.0
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    nav = subprocess.Popen([sys.executable, "-m", "navsvc", "run", "--source", f"udpin:127.0.0.1:{p_in}", "--log",
+                            str(log), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    sim = subprocess.Popen([sys.executable, "-m", "navsvc", "sim", "--scenario", scenario, "--duration",
+                            str(seconds + 130.0), "--out", f"udpout:127.0.0.1:{p_in}", "--quiet"], **quiet)
+    rows = []
+    try:
+        ready = time.monotonic() + 120.0  # the service's start (imports, the first frames) is not soaked
+        while time.monotonic() < ready and nav.poll() is None and not (log.exists() and log.stat().st_size > 0):
+            time.sleep(0.2)
+        t0 = time.monotonic()
+        next_at = t0 + min(window_s, seconds)
+        while time.monotonic() - t0 < seconds and nav.poll() is None:
+            time.sleep(max(0.0, min(next_at, t0 + seconds) - time.monotonic()))
+            rss, cpu = _proc_sample(nav.pid)
+            wall = time.monotonic() - t0
+            size = sum(f.stat().st_size for f in where.glob("soak*.mcap"))
+            rows.append({"t_h": wall / 3600.0, "rss_mb": rss, "cpu_pct": 100.0 * cpu / wall if wall > 0 else math.nan,
+                         "log_mb": size / 1e6})
+            next_at += window_s
+    finally:
+        sim.terminate()
+        nav.send_signal(signal.SIGTERM)
+        out = nav.communicate(timeout=120)[0]
+        sim.wait(30)
+    summary = next((m for _, _, m in LogReader(log).messages(["/navsvc/summary"])), {}) if log.exists() else {}
+    if tmp is not None:
+        tmp.cleanup()
+    t = np.array([r["t_h"] for r in rows])
+    rss = np.array([r["rss_mb"] for r in rows])
+    later = t > t[0] if t.size else t
+    slope = float(np.polyfit(t[later], rss[later], 1)[0]) if later.sum() >= 2 else math.nan
+    acc = summary.get("vs_truth", {})
+    return {"hours": hours, "scenario": scenario, "windows": rows, "rss_slope_mb_per_h": slope,
+            "rss_first_mb": float(rss[0]) if rss.size else math.nan,
+            "rss_last_mb": float(rss[-1]) if rss.size else math.nan,
+            "horiz_rms_m": acc.get("horiz_rms_m", math.nan), "inside_3sigma": acc.get("inside_3sigma", math.nan),
+            "resets": summary.get("fixes", {}).get("reset", 0), "exit": nav.returncode,
+            "wall_s": time.monotonic() - t0, "stdout_tail": out.strip().splitlines()[-3:] if out else []}
+
+
+def run_live(args) -> int:
+    hours = args.hours if args.hours is not None else (0.05 if args.quick else 4.0)
+    window = 600.0 if hours >= 2 else max(30.0, hours * 3600.0 / 18)
+    r = live_soak(hours, window_s=window)
+    print(f"navsvc bench soak --live: navsvc run with its log on the emitter over UDP for {hours:g} h "
+          f"({r['wall_s']:.0f} s): memory {r['rss_first_mb']:.0f} MB at the first sample, {r['rss_last_mb']:.0f} MB "
+          f"at the last, growth {r['rss_slope_mb_per_h']:.1f} MB/h after the first (target < 5 MB/h over 4 h); "
+          f"horizontal RMS {r['horiz_rms_m']:.2f} m, {r['inside_3sigma']:.0%} inside 3 sigma, {r['resets']} resets")
+    cols = [("t_h", "t h"), ("rss_mb", "RSS MB"), ("cpu_pct", "CPU %"), ("log_mb", "log MB")]
+    print_table([h for _, h in cols], [[w[k] for k, _ in cols] for w in r["windows"]])
+    write_json(args.json, {"benchmark": "soak-live", **r})
     return 0
