@@ -17,13 +17,14 @@ class PlayedLink:
     """The vehicle's link: ``flight`` (a :class:`sitl.fromlog.LogFlight`) played by ``autopilot``.
 
     ``router_every_s``: a router's REQUEST_DATA_STREAM(ALL, ``router_hz``) to the vehicle this
-    often (wall time from the flight's start; None: no router).
+    often (wall time from the flight's start; None: no router), the first ``router_first_s``
+    after the start (default: ``router_every_s``).
     """
 
     datagrams = True
 
     def __init__(self, flight, autopilot, wall: Wall, *, router_every_s: float | None = None,
-                 router_hz: int = 4, name: str = "udp"):
+                 router_hz: int = 4, router_first_s: float | None = None, name: str = "udp"):
         self.name = name
         self._frames = flight.frames
         self._i = 0
@@ -34,6 +35,7 @@ class PlayedLink:
         self._t0 = flight.frames[0][0]
         self._hb_next = 0.0
         self._router_every = router_every_s
+        self._router_first = router_every_s if router_first_s is None else router_first_s
         self._router_next: float | None = None
         self._router = mavlink2.MAVLink(None, srcSystem=255, srcComponent=230)
         self._router_hz = router_hz
@@ -50,7 +52,7 @@ class PlayedLink:
         if self._start is None and (ap.kind != "ardupilot" or ap.imu_asked):
             self._start = wall.now
             if self._router_every is not None:
-                self._router_next = wall.now + self._router_every
+                self._router_next = wall.now + self._router_first
         out = list(self._replies)
         self._replies.clear()
         due = self._due()

@@ -143,8 +143,9 @@ def test_a_vehicle_that_obeys_mavproxys_stream_requests_is_asked_again_at_once(t
         for p in procs:
             p.wait(10)
     # THEN each pull-down was asked back at once: the IMU within 10 % of its 25 Hz (direct: 1,034
-    # in 40 s; MAVProxy asks twice in 32 s, and each costs the first 240 ms step). (The
-    # navigation is not held here: in one run of three the filter, overconfident after the
-    # bridged 240 ms gap of this 25 Hz sampled IMU in a turn, rejected the fixes for 21 s.)
+    # in 40 s; MAVProxy asks twice in 32 s, and each costs the first 240 ms step)
     assert s["stream_reasserted"] >= 1
     assert s["received"]["RAW_IMU"] >= 0.9 * 25 * 32
+    # AND the bridged gaps cost no reset and no time in prediction (before the bridge's noise, 3
+    # runs of 7 reset after a gap in a roll)
+    assert "reset" not in s["fixes"] and "PREDICTION" not in s["mode_time_s"]

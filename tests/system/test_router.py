@@ -47,3 +47,39 @@ def test_a_router_pulling_the_imu_down_is_answered_at_once(direct, tmp_path):
     assert s["vs_truth"]["horiz_rms_m"] <= 1.1 * direct["vs_truth"]["horiz_rms_m"]
     logged = [m for _, _, m in LogReader(tmp_path / "live.mcap").messages(["/log"])]
     assert sum("asked 200 Hz again" in m["message"] for m in logged) == link.router_requests
+
+
+@pytest.fixture(scope="module")
+def ardupilot_flight():
+    from navsvc.bench.real import data_folder
+    from sitl.fromlog import load_flight
+    path = data_folder() / "ardupilot-sitl" / "00000004.BIN"
+    if not path.exists():
+        pytest.skip(f"shared logs not at {path.parent}")
+    return load_flight(path)
+
+
+def _played(flight, router_first_s=None, every_s=23.0, seconds=36):
+    ap = Autopilot(flight.params, "ardupilot")
+    wall = Wall()
+    link = PlayedLink(flight, ap, wall, router_every_s=None if router_first_s is None else every_s,
+                      router_first_s=router_first_s)
+    s = run(load_config(overrides=["codec.request_imu_hz=25"]), in_link=link, out_links=[Recorder(wall)], log=None,
+            quiet=True, fast=True, clock=wall, sleep=wall.sleep, duration_s=seconds)
+    return s, link
+
+
+def test_a_pull_down_across_a_roll_and_a_climb_is_bridged_without_a_reset(ardupilot_flight):
+    # GIVEN ArduPilot SITL's 00000004 (25 Hz IMU) played by a vehicle that obeys the router,
+    # whose 4 Hz pull-downs fall 9.08 s and 32.08 s into it: a 240 ms IMU gap across the peak
+    # of a 100 deg/s roll (the INS misses 7 deg of it) and one at the start of a climb
+    direct, _ = _played(ardupilot_flight)
+    s, link = _played(ardupilot_flight, router_first_s=9.08)
+    assert link.router_requests == 2 and s["stream_reasserted"] >= 2
+    # THEN the fixes after each gap are taken: no reset, no time in prediction (before the
+    # bridge's noise: 12 resets, 22 s in prediction, 2.8 m RMS), and the solution about the
+    # direct run's (1.09x measured; at other phases of the roll up to 1.7x over these 36 s, the
+    # tilt the gap left traded for accelerometer bias in the hover after it)
+    assert "reset" not in s["fixes"] and "rejected" not in s["fixes"]
+    assert "PREDICTION" not in s["mode_time_s"]
+    assert s["vs_truth"]["horiz_rms_m"] <= 1.2 * direct["vs_truth"]["horiz_rms_m"]
