@@ -34,13 +34,7 @@ WINDOW_US = 600_000_000  # one row per 10 min of flight
 
 def rss_mb() -> float:
     """Resident memory of this process now, MB (Linux /proc; nan elsewhere)."""
-    try:
-        with open("/proc/self/statm") as f:
-            pages = int(f.read().split()[1])
-    except (OSError, ValueError, IndexError):
-        return float("nan")
-    import os
-    return pages * os.sysconf("SC_PAGE_SIZE") / 1e6
+    return _proc_sample("self")[0]
 
 
 def soak(hours: float, seed: int = 1, window_us: int = WINDOW_US, scenario: str = "survey") -> dict:
@@ -111,8 +105,9 @@ def run(args) -> int:
     return 0
 
 
-def _proc_sample(pid: int) -> tuple[float, float]:
-    """(resident MB, CPU seconds so far) of process ``pid`` (Linux /proc; nan elsewhere)."""
+def _proc_sample(pid: int | str) -> tuple[float, float]:
+    """(resident MB, CPU seconds so far) of process ``pid`` ("self": this one; Linux /proc, nan
+    elsewhere)."""
     import os
     try:
         with open(f"/proc/{pid}/statm") as f:
