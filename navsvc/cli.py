@@ -164,6 +164,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="real: only the datasets whose name contains NAME (repeatable)")
     b.add_argument("--split", choices=("development", "validation"), default=None,
                    help="real: only one half of the corpus")
+    b.add_argument("--smooth", action="store_true",
+                   help="real: smooth each pass after it too (the smoothed columns and issue 29's targets)")
     b.add_argument("--cases", type=int, help="fuzz: damaged files to run (default 10,000; --quick 300)")
     b.add_argument("--workers", type=int, help="fuzz: worker processes at once (default 1)")
     b.add_argument("--data", help="batch, fuzz: the shared data folder (default: ../shared/data beside the repository)")

@@ -298,15 +298,20 @@ class Run:
     lag_used_s: float | None = None  # the GPS latency the filter ended with
     lag_estimate_s: float | None = None  # its own estimate of it, where it learnt one
     inside: dict = field(default_factory=dict)  # the filter's own figures at the end (Navigator.inside)
+    smoothed: object = None  # with --smooth: the lead lane's run smoothed (navsvc.smoother.SmoothedRun)
+    smooth_wall_s: float | None = None  # ... and the backward pass's time
 
 
 def _overrides(ds: Dataset, extra: list[str]) -> list[str]:
     return [format_override(k, v) for k, v in ds.settings.items()] + list(extra)
 
 
-def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (), blind: bool = False) -> Run:
+def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (), blind: bool = False,
+           smooth: bool = False) -> Run:
     """Feed the dataset frame by frame to a Pipeline with the default settings, plus
     ``ds.settings`` (the vehicle's) unless ``blind``, plus ``extra`` (``--set`` overrides, last).
+    ``smooth``: the pipeline's navigators recorded as ``replay --smooth`` records them, and the
+    run smoothed after it (:class:`navsvc.smoothing.Smoothing`).
 
     Blind, the frames also go to a live run's :class:`~navsvc.io.vehicle.VehicleClient` on the
     data's clock (polled every 20 ms of it), whose requests go nowhere: the vehicle that answers
@@ -316,6 +321,10 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
 
     cfg = load_config(None, list(extra) if blind else _overrides(ds, extra))
     pipe = Pipeline(cfg)
+    smoothing = None
+    if smooth:
+        from ..smoothing import Smoothing
+        smoothing = Smoothing(pipe)
     client = None
     now = [0.0]
     if blind:
@@ -348,13 +357,17 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
     if client is not None:
         client.finish()
     wall = time.perf_counter() - t0
+    smoothed = smooth_wall = None
+    if smoothing is not None:
+        smoothed = smoothing.run()
+        smooth_wall = time.perf_counter() - t0 - wall
     inside = pipe.inside()
     lag_used = inside.get("gps_latency_used_s", cfg.filter.gps.latency_s)
     return Run(np.array(t_out, np.int64), np.array(lla).reshape(-1, 3), np.array(sig).reshape(-1, 2),
                np.array(mode, bool), reports,
                pipe.nav.status().resets, aligned, pipe.rejections(), wall, blind,
                dict(client.applied or {}) if client is not None else {}, lag_used,
-               inside.get("gps_latency_estimate_s"), inside)
+               inside.get("gps_latency_estimate_s"), inside, smoothed, smooth_wall)
 
 
 # -- scores --------------------------------------------------------------------------------
@@ -392,6 +405,7 @@ _NIS_ROWS = ("pos_n", "pos_e", "pos_d", "vel_n", "vel_e")  # the innovations GPS
 
 
 def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[str] = ()) -> dict:
+    from .smoothed import scores as smoothed_scores
     nan = None
     row = {"dataset": ds.name, "blind": run.blind, "split": ds.split, "family": ds.family, "vehicle": ds.vehicle,
            "outage_s": round(sum(b - a for a, b in windows_us) * 1e-6, 1) if windows_us else 0.0}
@@ -488,6 +502,9 @@ def score(ds: Dataset, run: Run, windows_us: list[tuple[int, int]], extra: list[
         "fix_outcomes": dict(Counter(r.outcome.name.lower() for r in run.reports)),
         "inputs_dropped": run.rejections,  # by the codec and the filter, by reason
         "wall_s": round(run.wall_s, 2),
+        # with --smooth: the backward pass's time (the forward pass recording is in wall_s)
+        "smooth_wall_s": None if run.smooth_wall_s is None else round(run.smooth_wall_s, 2),
+        **smoothed_scores(ds, run, windows_us, run.smoothed),
     })
     if math.isinf(row["reacquire_max_s"] or 0.0):
         row["reacquire_max_s"] = None
@@ -504,14 +521,14 @@ def _said(settings: dict, extra, blind: bool) -> str:
     return ", ".join(said) or "defaults"
 
 
-def run_dataset(ds: Dataset, extra: list[str] = (), blind: tuple[bool, ...] = (False,)) -> list[dict]:
+def run_dataset(ds: Dataset, extra: list[str] = (), blind: tuple[bool, ...] = (False,), smooth: bool = False) -> list[dict]:
     """The dataset with all its GPS, then with the outages withheld: one row each, told, then
-    blind, as ``blind`` lists them."""
+    blind, as ``blind`` lists them; ``smooth``: each pass smoothed too (the smoothed columns)."""
     rows = []
     for b in blind:
         for windows_s in ([], outage_windows(ds.duration_s)):
             w_us = [(ds.start_us + int(a * 1e6), ds.start_us + int(b_ * 1e6)) for a, b_ in windows_s]
-            rows.append(score(ds, stream(ds, w_us, extra, blind=b), w_us, extra))
+            rows.append(score(ds, stream(ds, w_us, extra, blind=b, smooth=smooth), w_us, extra))
     return rows
 
 
@@ -624,6 +641,27 @@ def targets_24(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
     return out
 
 
+def targets_29(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
+    """(target, met, detail) for issue 29's targets (the smoother's, on the rows with outages;
+    nothing measured without ``--smooth``)."""
+    out = []
+    check = _checker(out)
+
+    outages = [r for r in rows if r["outage_s"] > 0]
+    check("smoothed outage RMS <= 1/4 of real time's",
+          [(r, _ratio(r["smoothed_outage_rms_m"], r["outage_rms_m"])) for r in outages], lambda v: v <= 0.25)
+    check(">= 90 % of smoothed epochs inside their 3 sigma", [(r, r["smoothed_in_3sigma_frac"]) for r in outages],
+          lambda v: v >= 0.9)
+    check("smoothed aided RMS <= real time's (m over)",
+          [(r, None if r["smoothed_h_rms_aided_m"] is None or r["h_rms_aided_m"] is None
+            else r["smoothed_h_rms_aided_m"] - r["h_rms_aided_m"]) for r in outages], lambda v: v <= 0.0)
+    return out
+
+
+SMOOTH_HEADERS = ["dataset", "told", "outage s", "aided RMS m", "smoothed m", "outage RMS m", "smoothed m",
+                  "x real time", "sm in 3sig", "wall s", "smooth s"]
+
+
 def select(entries: list[Entry], args) -> list[Entry]:
     """The entries ``--quick``, ``--only`` and ``--split`` leave."""
     if getattr(args, "quick", False):
@@ -660,6 +698,7 @@ def run(args) -> int:
     # a blind row is judged against its told row: with --blind alone the told rows run too, unprinted
     wanted = modes(args)
     runs = (False, True) if True in wanted else wanted
+    smooth = bool(getattr(args, "smooth", False))
     rows, not_run, info = [], [], {}
     t0 = time.perf_counter()
     for e in entries:
@@ -676,7 +715,7 @@ def run(args) -> int:
         info[ds.name] = {"reference": ds.reference_name, "peer": ds.peer_name, "notes": ds.notes,
                          "reader_counts": ds.counts, "imu": len(ds.imu), "gnss": len(ds.gnss),
                          "duration_s": round(ds.duration_s, 1), "family": e.family, "split": e.split}
-        rows.extend(run_dataset(ds, extra, runs))
+        rows.extend(run_dataset(ds, extra, runs, smooth))
     total = time.perf_counter() - t0
     add_ratios(rows)
     rows = [r for r in rows if r["blind"] in wanted]
@@ -686,6 +725,14 @@ def run(args) -> int:
                                     "good_fixes_rejected_frac", "nis_mean_per_dof", "peer_nis_mean_per_dof",
                                     "lag_used_ms", "n_ref", "aligned_s")), r["wall_s"]] for r in rows]
     print_table(HEADERS, table)
+    if smooth:
+        print("smoothed (RTS after each pass):")
+        print_table(SMOOTH_HEADERS, [[r["dataset"], "blind" if r["blind"] else "told", r["outage_s"],
+                                      *(_na(r[k]) for k in ("h_rms_aided_m", "smoothed_h_rms_aided_m", "outage_rms_m",
+                                                            "smoothed_outage_rms_m")),
+                                      _na(_ratio(r["smoothed_outage_rms_m"], r["outage_rms_m"])),
+                                      _na(r["smoothed_in_3sigma_frac"]), r["wall_s"], _na(r["smooth_wall_s"])]
+                                     for r in rows])
     for n in not_run:
         print(f"not run: {n}")
     print("settings: " + "; ".join(f"{r['dataset']}: {r['settings']}" for r in rows if r["outage_s"] == 0))
@@ -697,8 +744,9 @@ def run(args) -> int:
             if f[f"{key}_median"] is not None:
                 parts.append(f"{label} {f[key + '_median']:.3g} / {f[key + '_worst']:.3g} {f[key + '_worst_row']}")
         print("  " + "; ".join(parts))
-    tg, tg24 = targets(rows), targets_24(rows)
-    for title, items in (("targets (issue 12):", tg), ("targets (issue 24):", tg24)):
+    tg, tg24, tg29 = targets(rows), targets_24(rows), targets_29(rows)
+    for title, items in (("targets (issue 12):", tg), ("targets (issue 24):", tg24),
+                         ("targets (issue 29, --smooth):", tg29 if smooth else [])):
         print(title)
         for name, met, detail in items:
             print(f"  {'MET    ' if met else 'NOT MET' if met is False else 'n/a    '} {name}: {detail}")
@@ -706,7 +754,8 @@ def run(args) -> int:
     write_json(getattr(args, "json", None), {
         "data": str(data), "rows": rows, "not_run": not_run, "datasets": info, "families": families,
         "targets": [{"target": n, "met": m, "detail": d} for n, m, d in tg],
-        "targets_24": [{"target": n, "met": m, "detail": d} for n, m, d in tg24], "wall_s": round(total, 1)})
+        "targets_24": [{"target": n, "met": m, "detail": d} for n, m, d in tg24],
+        "targets_29": [{"target": n, "met": m, "detail": d} for n, m, d in tg29], "wall_s": round(total, 1)})
     return 0
 
 

@@ -27,8 +27,7 @@ import numpy as np
 from ..analysis.compare import Track, error_series
 from ..smoother import SmoothedRun, in_sigma_fraction
 from ..smoothing import positioned, track
-
-SETTLE_S = 10.0  # bench real's: after alignment, not scored
+from .real import SETTLE_S
 
 
 def _at_reference(tr: Track, reference: Track) -> tuple[np.ndarray, np.ndarray]:
@@ -41,26 +40,36 @@ def _rms_h(e: np.ndarray) -> float | None:
     return float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2))) if len(e) else None
 
 
-def scores(ds, run, windows_us: list[tuple[int, int]], smoothed: SmoothedRun) -> dict:
-    """bench real's smoothed columns for one pass (see the module docstring)."""
+def _in_windows(t: np.ndarray, windows_us: list[tuple[int, int]]) -> np.ndarray:
+    out = np.zeros(len(t), bool)
+    for a, b in windows_us:
+        out |= (t >= a) & (t < b)
+    return out
+
+
+def scores(ds, run, windows_us: list[tuple[int, int]], smoothed: SmoothedRun | None) -> dict:
+    """bench real's smoothed columns for one pass (see the module docstring); without a smoothed
+    run (``None``: bench real without ``--smooth``) only ``outage_rms_m``, at every reference
+    epoch inside the windows the real-time solution covers."""
     out = {"outage_rms_m": None, "smoothed_outage_rms_m": None, "smoothed_h_rms_aided_m": None,
            "smoothed_in_3sigma_frac": None}
-    if run.aligned_us is None or not len(run.time_us) or not positioned(smoothed).any():
+    if run.aligned_us is None or not len(run.time_us):
         return out
     ref = ds.reference
     t_rt, e_rt = _at_reference(Track(run.time_us, run.lla), ref)
+    if smoothed is None or not positioned(smoothed).any():
+        outage = _in_windows(t_rt, windows_us)
+        out["outage_rms_m"] = _rms_h(e_rt[outage])
+        return out
     t_sm, e_sm = _at_reference(track(smoothed), ref)
     common = np.intersect1d(t_rt, t_sm)
     e_rt = e_rt[np.isin(t_rt, common)]
     e_sm = e_sm[np.isin(t_sm, common)]
     t = common
     settled = t >= run.aligned_us + int(SETTLE_S * 1e6)
-    outage = np.zeros(len(t), bool)
-    for a, b in windows_us:
-        outage |= (t >= a) & (t < b)
-    if windows_us and outage.any():
-        out["outage_rms_m"] = _rms_h(e_rt[outage])
-        out["smoothed_outage_rms_m"] = _rms_h(e_sm[outage])
+    outage = _in_windows(t, windows_us)
+    out["outage_rms_m"] = _rms_h(e_rt[outage])
+    out["smoothed_outage_rms_m"] = _rms_h(e_sm[outage])
     # bench real's aided epochs: the real-time output then (the last at or before) had GPS
     last = np.clip(np.searchsorted(run.time_us, t, side="right") - 1, 0, len(run.time_us) - 1)
     aided = settled & ~outage & run.aided[last]

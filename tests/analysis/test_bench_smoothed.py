@@ -4,12 +4,11 @@ an ArduPilot SITL log streamed as bench real streams it, with a smoother on its 
 import numpy as np
 import pytest
 
-from navsvc import earth, service
+from navsvc import earth
 from navsvc.analysis.compare import Track
 from navsvc.bench import real
 from navsvc.bench.smoothed import scores
 from navsvc.smoother import SmoothedRun
-from navsvc.smoothing import Smoothing
 from navsvc.types import NavMode
 
 ORIGIN = (0.8, 0.2, 100.0)
@@ -52,28 +51,24 @@ def test_scores_are_the_errors_made_up():
     assert got["smoothed_in_3sigma_frac"] == pytest.approx(1 - in_out.sum() / settled.sum(), abs=1e-9)
     # AND a pass without windows has no outage figures
     assert scores(ds, run, [], sm)["outage_rms_m"] is None
+    # AND without a smoothed run (bench real without --smooth) the real-time outage RMS alone
+    assert scores(ds, run, [(40 * S, 60 * S)], None) == {**dict.fromkeys(got), "outage_rms_m": got["outage_rms_m"]}
 
 
 LOG = real.data_folder() / "ardupilot-sitl" / "00000004.BIN"
 
 
 @pytest.mark.skipif(not LOG.exists(), reason=f"shared data not found at {LOG}")
-def test_ardupilot_log_streamed_as_bench_real_does(monkeypatch):
-    # GIVEN bench real's stream of 00000004.BIN with its outage, a smoother on its pipeline (the
-    # two lines bench real takes to call it)
-    made = []
-
-    class Smoothed(service.Pipeline):
-        def __init__(self, *a, **k):
-            super().__init__(*a, **k)
-            made.append(Smoothing(self))
-
-    monkeypatch.setattr(service, "Pipeline", Smoothed)
+def test_ardupilot_log_streamed_as_bench_real_does():
+    # GIVEN bench real's stream of 00000004.BIN with its outage, smoothed (bench real --smooth)
     entry = next(e for e in real.registry() if e.name == "ardupilot-00000004")
     ds = entry.load(LOG)
     windows_us = [(ds.start_us + int(a * S), ds.start_us + int(b * S)) for a, b in real.outage_windows(ds.duration_s)]
-    run = real.stream(ds, windows_us)
-    got = scores(ds, run, windows_us, made[0].run())
+    run = real.stream(ds, windows_us, smooth=True)
+    row = real.score(ds, run, windows_us)
+    got = {k: row[k] for k in ("outage_rms_m", "smoothed_outage_rms_m", "smoothed_h_rms_aided_m",
+                               "smoothed_in_3sigma_frac")}
+    assert got == scores(ds, run, windows_us, run.smoothed)
     # THEN through the outage the smoothed solution is at least four times better (measured:
     # 0.065 m against 1.65 m), and where aided within centimetres (0.027 m)
     assert got["outage_rms_m"] > 0.5

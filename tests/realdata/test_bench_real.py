@@ -104,6 +104,25 @@ def test_targets_name_the_rows_that_miss():
     assert met["RTK walk aided RMS <= 0.10 m"][0] is None
 
 
+def test_smoothed_targets_judge_the_outage_rows():
+    # GIVEN two outage rows, one the smoother serves (0.1 of the outage RMS, 95 % inside 3 sigma,
+    # aided no worse), one it does not, and an all-GPS row that would miss each target
+    row = dict.fromkeys(real.KEYS)
+    good = {**row, "dataset": "a", "outage_s": 20.0, "outage_rms_m": 2.0, "smoothed_outage_rms_m": 0.2,
+            "smoothed_in_3sigma_frac": 0.95, "h_rms_aided_m": 0.02, "smoothed_h_rms_aided_m": 0.01}
+    bad = {**good, "dataset": "b", "smoothed_outage_rms_m": 1.0, "smoothed_in_3sigma_frac": 0.6,
+           "smoothed_h_rms_aided_m": 0.03}
+    all_gps = {**bad, "dataset": "c", "outage_s": 0.0, "outage_rms_m": None, "smoothed_outage_rms_m": None}
+    met = {name: (ok, detail) for name, ok, detail in real.targets_29([good, bad, all_gps])}
+    # THEN each target names the outage row that misses, with its figure
+    assert met["smoothed outage RMS <= 1/4 of real time's"] == (False, "b/20s 0.5")
+    assert met[">= 90 % of smoothed epochs inside their 3 sigma"] == (False, "b/20s 0.6")
+    assert met["smoothed aided RMS <= real time's (m over)"] == (False, "b/20s 0.01")
+    # AND without --smooth nothing is judged
+    plain = {**good, "smoothed_outage_rms_m": None, "smoothed_in_3sigma_frac": None, "smoothed_h_rms_aided_m": None}
+    assert all(ok is None for _n, ok, _d in real.targets_29([plain]))
+
+
 def test_scores_of_a_known_run():
     """A run whose errors are set by hand: 1 m north while GPS is given, 5 m at the outage's end
     with a 1 m sigma (outside 3 sigma), the first fused fix 0.4 s after the outage: the 3 m of the
