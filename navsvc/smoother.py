@@ -354,11 +354,13 @@ class SmoothedRun:
         return int(self.start.sum())
 
 
-def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx, sg_idx) -> SmoothedRun:
+def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx, sg_idx,
+               time_sigma_s: float = 0.0) -> SmoothedRun:
     """The smoothed navigation solution of a navigator's recorded run (``epochs`` of them):
     each epoch's INS state corrected by its smoothed error through the feedback scheme's own
     rule (:func:`navsvc.strapdown.correct`), with the smoothed covariance mapped to the full
-    error layout (``to_full``; ``sa_idx``, ``sg_idx``: the scale-factor states, if any)."""
+    error layout (``to_full``; ``sa_idx``, ``sg_idx``: the scale-factor states, if any), and
+    its sigma widened by the fix times' error ``time_sigma_s`` (:func:`fix_time_spread`)."""
     out = {k: np.zeros((epochs, w)) for k, w in (("lla", 3), ("vel_n", 3), ("quat_nb", 4), ("pos_sigma", 3),
                                                   ("vel_sigma", 3), ("att_sigma", 3), ("filter_pos_sigma", 3),
                                                   ("gyro_bias_b", 3), ("accel_bias_b", 3))}
@@ -389,7 +391,35 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
         out["filter_pos_sigma"][rows] = np.sqrt(np.maximum(np.einsum("ij,bjk,ik->bi", t9[:3], P_f, t9[:3]), 0.0))
     if end != 0:
         raise ValueError(f"the store holds {epochs - end} epochs, not the {epochs} said")
+    if time_sigma_s > 0.0:
+        pos_var, vel_var = fix_time_spread(time_us, start, out["vel_n"], time_sigma_s)
+        out["pos_sigma"] = np.sqrt(out["pos_sigma"] ** 2 + pos_var)
+        out["vel_sigma"] = np.sqrt(out["vel_sigma"] ** 2 + vel_var)
     return SmoothedRun(time_us=time_us, mode=mode, start=start, **out)
+
+
+def fix_time_spread(time_us: np.ndarray, start: np.ndarray, vel_n: np.ndarray,
+                    time_sigma_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The variances (E, 3 each: N, E, D) that an error ``time_sigma_s`` of the fixes' times adds
+    to a smoothed position and velocity: the solution follows its fixes, so it is off along the
+    track by the velocity times that error, and its velocity by the acceleration times it (the
+    filter's rule for a fix's timing R, :meth:`navsvc.measurements.GnssPosVel.timing`, on the
+    diagonal). The filter takes the error as white, one draw per fix; after the fact it is
+    taken as one draw for the whole run (an error of the latency told: more fixes do not average
+    it down), so it is added to the smoothed covariance whole. The acceleration is the smoothed
+    velocity's change between epochs, within each segment."""
+    t = np.asarray(time_us, np.int64)
+    acc = np.zeros_like(vel_n)
+    if len(t) > 1:
+        dt = np.diff(t) * 1e-6
+        ok = (dt > 0.0) & ~np.asarray(start[1:], bool)  # a step k -> k+1 within a segment, time going on
+        step = np.zeros_like(vel_n[1:])
+        step[ok] = (vel_n[1:][ok] - vel_n[:-1][ok]) / dt[ok, None]
+        acc[1:][ok] = step[ok]  # each epoch's from the one before it
+        first = np.concatenate([ok, [False]]) & ~np.concatenate([[False], ok])  # none before: from the one after
+        acc[first] = step[np.flatnonzero(first)]
+    s2 = time_sigma_s * time_sigma_s
+    return vel_n * vel_n * s2, acc * acc * s2
 
 
 @njit(cache=True)
@@ -439,4 +469,11 @@ def smooth(nav) -> SmoothedRun:
     nav.recorder = None
     rec.finish()
     m = nav.model
-    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx)
+    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx, fix_time_sigma(nav))
+
+
+def fix_time_sigma(nav) -> float:
+    """The 1-sigma of ``nav``'s fix times as its GPS R took it at the end of the run: where
+    ``gps.time_sigma_s`` says they matter, that and the spread of a latency being learnt."""
+    sigma = nav.config.gps.time_sigma_s
+    return math.hypot(sigma, nav._latency_sigma()) if sigma > 0.0 else 0.0

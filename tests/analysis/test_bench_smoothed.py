@@ -70,8 +70,10 @@ def test_ardupilot_log_streamed_as_bench_real_does():
                                "smoothed_in_3sigma_frac")}
     assert got == scores(ds, run, windows_us, run.smoothed)
     # THEN through the outage the smoothed solution is at least four times better (measured:
-    # 0.065 m against 1.65 m), and where aided within centimetres (0.027 m)
+    # 0.065 m against 1.65 m), where aided within centimetres (0.027 m), and inside its own 3 sigma
+    # at 90 % of the epochs (measured 0.935; 0.53 before the fix time's 3.5 ms was taken as one
+    # error of the latency for the whole log, not white)
     assert got["outage_rms_m"] > 0.5
     assert got["smoothed_outage_rms_m"] < 0.25 * got["outage_rms_m"]
     assert 0.0 < got["smoothed_h_rms_aided_m"] < 0.1
-    assert 0.0 <= got["smoothed_in_3sigma_frac"] <= 1.0
+    assert got["smoothed_in_3sigma_frac"] >= 0.9

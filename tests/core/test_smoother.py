@@ -6,7 +6,7 @@ import pytest
 from filterpy.kalman import rts_smoother
 
 from navsvc.kalman import ErrorStateKalman
-from navsvc.smoother import MemoryCheckpoints, Recorder, backward, in_sigma_fraction
+from navsvc.smoother import MemoryCheckpoints, Recorder, backward, fix_time_spread, in_sigma_fraction
 
 N, M, EPOCHS = 6, 2, 60
 
@@ -237,6 +237,23 @@ def test_in_sigma_fraction_counts_epochs_with_every_component_inside():
     sigma = np.ones((4, 3))
     assert in_sigma_fraction(err, sigma) == pytest.approx(2 / 3)
     assert np.isnan(in_sigma_fraction(err[2:3], sigma[2:3]))
+
+
+def test_fix_time_error_spreads_along_the_track_by_velocity_and_acceleration():
+    # GIVEN epochs every 0.1 s accelerating north at 2 m/s^2 from 1 m/s, east at a steady 3 m/s,
+    # a segment starting at epoch 4 (the east speed stepped to 5 m/s there), and 10 ms of fix time
+    t_us = np.arange(8) * 100_000
+    vn = 1.0 + 2.0 * t_us * 1e-6
+    ve = np.where(np.arange(8) < 4, 3.0, 5.0)
+    vel = np.stack([vn, ve, np.zeros(8)], 1)
+    start = np.arange(8) % 4 == 0
+    # WHEN spread
+    pos_var, vel_var = fix_time_spread(t_us, start, vel, 0.01)
+    # THEN the position's is the velocity times 10 ms, squared; the velocity's the acceleration's,
+    # the step between segments not taken for one (each segment's first epoch: from the one after)
+    np.testing.assert_allclose(pos_var, (vel * 0.01) ** 2)
+    np.testing.assert_allclose(vel_var[:, 0], (2.0 * 0.01) ** 2)
+    np.testing.assert_allclose(vel_var[:, 1:], 0.0, atol=1e-20)
 
 
 def test_recorder_refuses_an_empty_chunk():
