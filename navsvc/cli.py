@@ -152,7 +152,9 @@ def _parser() -> argparse.ArgumentParser:
                                                               "400 Hz flight (default 1)")
     b.add_argument("--seeds", type=int, default=None,
                    help="paper, scenarios: seeds per row (default 20 and 5; --quick 2)")
-    b.add_argument("--repeats", type=int, default=None, help="live: latency runs with the log (default 5; --quick 2)")
+    b.add_argument("--repeats", type=int, default=None,
+                   help="live: latency runs with the log (default 5; --quick 2); smooth: pairs of replays in turn "
+                        "(default 1)")
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

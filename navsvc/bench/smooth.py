@@ -8,7 +8,9 @@ smoothed run the checkpoints it wrote to disk and the epochs it smoothed.
 
 Issue 29's targets: with the smoother the process stays under 500 MB for an hour at 400 Hz, and
 takes at most twice the time of the replay alone (the ratio of CPU times: wall times on a shared
-machine include other processes' time; both are reported).
+machine include other processes' time; both are reported). ``--repeats N`` runs N pairs in turn
+(replay, replay --smooth, then replay --smooth, replay, ...) and compares the sums, so that a
+load on the machine that changes over the runs weighs on both kinds alike.
 """
 
 from __future__ import annotations
@@ -73,25 +75,38 @@ def _env() -> dict:
 def run(args) -> int:
     hours = args.hours if args.hours is not None else (0.05 if args.quick else 1.0)
     seconds = hours * 3600.0
+    pairs = max(1, getattr(args, "repeats", None) or 1)
+    runs: dict[bool, list[dict]] = {False: [], True: []}
     with tempfile.TemporaryDirectory() as d:
         flight = Path(d) / "survey.mcap"
         made_s = make_flight(flight, seconds)
-        plain = time_replay(flight, Path(d) / "plain.mcap", smooth=False)
-        smoothed = time_replay(flight, Path(d) / "smoothed.mcap", smooth=True)
+        # pairs in turn, replay first then last (ABBA...): a load on the machine that grows or
+        # shrinks over the runs weighs on both alike
+        for k in range(pairs):
+            for smooth in ((False, True) if k % 2 == 0 else (True, False)):
+                runs[smooth].append(time_replay(flight, Path(d) / f"{k}-{smooth}.mcap", smooth=smooth))
+    plain, smoothed = (_total(runs[False]), _total(runs[True]))
     ratio_cpu = smoothed["cpu_s"] / plain["cpu_s"]
     ratio_wall = smoothed["wall_s"] / plain["wall_s"]
     mem_ok = smoothed["max_rss_mb"] < TARGET_MB
     time_ok = ratio_cpu <= TARGET_RATIO
     print(f"bench smooth: survey {seconds / 60:g} min at {IMU_HZ} Hz ({seconds * IMU_HZ:,.0f} IMU samples; "
-          f"made in {made_s:.0f} s), each run in its own process")
+          f"made in {made_s:.0f} s), each run in its own process, {pairs} pair(s) in turn")
     print_table(["run", "wall s", "CPU s", "peak MB", "epochs", "checkpoints MB"],
                 [[r["run"], r["wall_s"], r["cpu_s"], r["max_rss_mb"], r.get("epochs", ""), r.get("checkpoint_mb", "")]
-                 for r in (plain, smoothed)])
+                 for r in runs[False] + runs[True]])
     print(f"target: peak memory < {TARGET_MB:g} MB: {smoothed['max_rss_mb']:.0f} MB: {'met' if mem_ok else 'MISSED'}; "
           f"time <= {TARGET_RATIO:g}x the replay: {ratio_cpu:.2f}x CPU ({ratio_wall:.2f}x wall): "
           f"{'met' if time_ok else 'MISSED'}")
     write_json(args.json, {"benchmark": "smooth", "hours": hours, "imu_hz": IMU_HZ, "cpu_count": os.cpu_count(),
-                           "target_mb": TARGET_MB, "target_ratio": TARGET_RATIO, "runs": [plain, smoothed],
+                           "target_mb": TARGET_MB, "target_ratio": TARGET_RATIO, "pairs": pairs,
+                           "runs": runs[False] + runs[True],
                            "ratio_cpu": round(ratio_cpu, 3), "ratio_wall": round(ratio_wall, 3),
                            "memory_met": mem_ok, "time_met": time_ok})
     return 0
+
+
+def _total(rows: list[dict]) -> dict:
+    """The runs of one kind together: times summed, the peak memory the largest."""
+    return {"wall_s": sum(r["wall_s"] for r in rows), "cpu_s": sum(r["cpu_s"] for r in rows),
+            "max_rss_mb": max(r["max_rss_mb"] for r in rows)}

@@ -30,7 +30,9 @@ def test_disk_store_gives_what_the_memory_store_gives_and_cleans_up(tmp_path):
     _record(mem)
     with DiskCheckpoints(tmp_path) as disk:
         _record(disk)
-        assert len(list(disk.path.iterdir())) == 5 and disk.bytes_written > 0  # 23 epochs in chunks of 5
+        disk.flush()
+        assert len(list(disk.path.iterdir())) == 5  # 23 epochs in chunks of 5
+        assert disk.bytes_written == sum(f.stat().st_size for f in disk.path.iterdir())
         got = [(s.time_us, s.d, s.P, s.start) for _c, _i, s in backward(disk)]
         assert not any(disk.path.iterdir())  # each file goes once read
         path = disk.path
@@ -41,6 +43,16 @@ def test_disk_store_gives_what_the_memory_store_gives_and_cleans_up(tmp_path):
         np.testing.assert_array_equal(g[2], w[2])
         assert g[3] == w[3]
     assert not path.exists()
+
+
+def test_a_write_that_fails_is_a_one_line_error(tmp_path):
+    # GIVEN a store whose directory went away while the run was recorded (a disk taken away)
+    with DiskCheckpoints(tmp_path) as disk:
+        disk.path.rmdir()
+        # WHEN its chunks are written and read back THEN the failure is one LogError naming the file
+        with pytest.raises(LogError, match="cannot write the smoother's checkpoints to .*000000.bin"):
+            _record(disk)
+            list(backward(disk))
 
 
 def test_a_store_where_none_can_be_made_is_a_one_line_error(tmp_path):
