@@ -153,6 +153,8 @@ class Pipeline:
         self._attacker = FixAttacker(gps_attacks, config.filter.earth_radius_m) if gps_attacks else None
         self._gps_instance = 0  # of the last fix (the autopilot's GPS instance a spoofing signal names)
         self.year: float | None = None  # the date, where a clock tells it (the magnetic model's)
+        # called with each navigator made after the first (a lane's, a vehicle's parameters'): replay --smooth
+        self.navigator_made = None
         self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
         out = config.output
@@ -211,7 +213,6 @@ class Pipeline:
         self.listener = None  # called with every accepted frame after the pipeline's own handling
         self.hold = None  # True for a sample held back (a vehicle link awaiting the vehicle's parameters)
         self.note = ""  # what the status line adds (a vehicle link's warning)
-        self.navigator_made = None  # called with each lane's navigator made after the first (replay --smooth)
 
     @property
     def track(self) -> list[NavSolution] | None:
@@ -244,6 +245,9 @@ class Pipeline:
         self.chooser = LaneChooser(filter_config.lanes)
         if self.year is not None:
             self.set_date(self.year)
+        if self.navigator_made is not None:
+            for nav in self._navigators():
+                self.navigator_made(nav)
 
     def set_date(self, year: float) -> None:
         self.year = year

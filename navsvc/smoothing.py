@@ -55,6 +55,7 @@ class Smoothing:
         """The lead lane's run smoothed; every lane's checkpoints are removed."""
         lead = self._pipe.nav
         self._pipe.navigator_made = None
+        smoothed = None
         try:
             for nav, store in self._stores:
                 if nav is lead:
@@ -64,6 +65,8 @@ class Smoothing:
         finally:
             for _nav, store in self._stores:
                 store.close()
+        if smoothed is None:  # a navigator made some way the pipeline did not tell
+            raise ValueError("the lead navigator was not recorded: nothing to smooth")
         return smoothed
 
     def finish(self, logger, summary: dict, refs: dict, truth: list) -> smoother.SmoothedRun:

@@ -77,3 +77,18 @@ def test_ardupilot_log_streamed_as_bench_real_does():
     assert got["smoothed_outage_rms_m"] < 0.25 * got["outage_rms_m"]
     assert 0.0 < got["smoothed_h_rms_aided_m"] < 0.1
     assert got["smoothed_in_3sigma_frac"] >= 0.9
+
+
+def test_a_navigator_made_anew_for_the_vehicle_is_recorded_too():
+    # GIVEN a pipeline smoothed from the start, whose navigator a live client then makes anew
+    # with what it measured of the vehicle (bench real's blind rows, before the first sample)
+    from navsvc import service
+    from navsvc.smoothing import Smoothing
+
+    pipe = service.Pipeline(service.load_config(None, []))
+    smoothing = Smoothing(pipe)
+    first = pipe.nav
+    pipe.new_navigator(service.load_config(None, ["filter.imu.gyro_noise=0.001"]).filter)
+    # THEN the new one is the one recorded, and smoothing its (empty) run gives nothing, not an error
+    assert pipe.nav is not first and pipe.nav.recorder is not None
+    assert len(smoothing.run()) == 0
