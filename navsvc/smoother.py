@@ -473,7 +473,9 @@ def smooth(nav) -> SmoothedRun:
 
 
 def fix_time_sigma(nav) -> float:
-    """The 1-sigma of ``nav``'s fix times as its GPS R took it at the end of the run: where
-    ``gps.time_sigma_s`` says they matter, that and the spread of a latency being learnt."""
-    sigma = nav.config.gps.time_sigma_s
-    return math.hypot(sigma, nav._latency_sigma()) if sigma > 0.0 else 0.0
+    """The 1-sigma of ``nav``'s fix times at the end of the run: ``gps.time_sigma_s`` and the
+    spread of the latency it learnt (none where the latency was told). The filter's R takes the
+    latter only where ``gps.time_sigma_s`` says the times matter; the smoothed solution follows
+    its fixes whatever R was, so a latency learnt to within its spread shifts it along the track
+    by as much."""
+    return math.hypot(nav.config.gps.time_sigma_s, nav._latency_sigma())

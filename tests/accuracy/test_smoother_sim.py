@@ -55,19 +55,29 @@ def _h(err):
     return metrics.horizontal(err)
 
 
+def _rts_sigma(run, nav):
+    """The smoothed position sigma of the RTS pass alone: without the fix times' error
+    (smoother.fix_time_spread: the latency this survey learns, to within the filter's 30 ms),
+    which the filter's own sigma does not hold."""
+    pos_var, _ = smoother.fix_time_spread(run.time_us, run.start, run.vel_n, smoother.fix_time_sigma(nav))
+    assert smoother.fix_time_sigma(nav) > 0.0 and np.all(run.pos_sigma ** 2 >= pos_var)
+    return np.sqrt(run.pos_sigma ** 2 - pos_var)
+
+
 def _inside(t, window):
     return (t >= window[0]) & (t < window[1])
 
 
 def test_smoothed_error_is_inside_its_own_3_sigma(flight):
-    run, sm, _rt, _rep, _nav = flight
-    sigma = run.pos_sigma[np.searchsorted(run.time_us, sm.time_us)]
+    run, sm, _rt, _rep, nav = flight
+    # (the RTS pass's sigma alone: what the fix times add only widens it)
+    sigma = _rts_sigma(run, nav)[np.searchsorted(run.time_us, sm.time_us)]
     assert len(sm.time_us) > 0.9 * len(run)
     assert smoother.in_sigma_fraction(sm.pos_ned, sigma) >= 0.9
 
 
 def test_smoothed_beats_the_filter_through_the_outage(flight):
-    run, sm, rt, _rep, _nav = flight
+    run, sm, rt, _rep, nav = flight
     out_s, out_r = _inside(sm.time_us, OUTAGE), _inside(rt.time_us, OUTAGE)
     rms_s, rms_r = metrics.rms(_h(sm.pos_ned[out_s])), metrics.rms(_h(rt.pos_ned[out_r]))
     # THEN the outage's error is a fraction of the real-time one, and no worse where aided
@@ -76,10 +86,11 @@ def test_smoothed_beats_the_filter_through_the_outage(flight):
     assert rms_s < 0.7 * rms_r
     assert _h(sm.pos_ned[out_s]).max() < 0.5 * _h(rt.pos_ned[out_r]).max()
     assert metrics.rms(_h(sm.pos_ned[~out_s])) <= metrics.rms(_h(rt.pos_ned[~out_r]))
-    # AND it knows it: its sigma never above the filter's, far below it at the outage's end
-    assert np.all(run.pos_sigma <= run.filter_pos_sigma * (1 + 1e-9) + 1e-12)
+    # AND it knows it: its RTS sigma never above the filter's, far below it at the outage's end
+    rts = _rts_sigma(run, nav)
+    assert np.all(rts <= run.filter_pos_sigma * (1 + 1e-9) + 1e-9)
     end = np.searchsorted(run.time_us, OUTAGE[1]) - 1
-    assert run.pos_sigma[end, 0] < 0.3 * run.filter_pos_sigma[end, 0]
+    assert rts[end, 0] < 0.3 * run.filter_pos_sigma[end, 0]
 
 
 def test_a_rejected_glitch_stays_rejected(flight):
@@ -112,5 +123,6 @@ def test_resets_split_the_interval():
     assert starts[1:] == resets and run.segments == len(resets) + 1
     # AND each segment ends on the filter's own estimate: nothing after a reset reached back
     ends = np.flatnonzero(run.start)[1:] - 1
-    np.testing.assert_allclose(run.pos_sigma[ends], run.filter_pos_sigma[ends], rtol=1e-12)
-    assert np.all(run.pos_sigma[ends + 2] < run.filter_pos_sigma[ends + 2])  # (and within, the smoother's own)
+    rts = _rts_sigma(run, nav)
+    np.testing.assert_allclose(rts[ends], run.filter_pos_sigma[ends], rtol=1e-9)
+    assert np.all(rts[ends + 2] < run.filter_pos_sigma[ends + 2])  # (and within, the smoother's own)
