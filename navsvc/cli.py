@@ -178,7 +178,9 @@ def _add_bench(sub) -> None:
                                                               "400 Hz flight (default 1)")
     b.add_argument("--seeds", type=int, default=None,
                    help="paper, scenarios: seeds per row (default 20 and 5; --quick 2)")
-    b.add_argument("--repeats", type=int, default=None, help="live: latency runs with the log (default 5; --quick 2)")
+    b.add_argument("--repeats", type=int, default=None,
+                   help="live: latency runs with the log (default 5; --quick 2); smooth: pairs of replays in turn "
+                        "(default 1)")
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--live", action="store_true",
@@ -192,6 +194,8 @@ def _add_bench(sub) -> None:
                    help="real, fromlog: only the datasets (logs) whose name contains NAME (repeatable)")
     b.add_argument("--split", choices=("development", "validation"), default=None,
                    help="real: only one half of the corpus")
+    b.add_argument("--smooth", action="store_true",
+                   help="real: smooth each pass after it too (the smoothed columns and issue 29's targets)")
     b.add_argument("--cases", type=int, help="fuzz: damaged files to run (default 10,000; --quick 300)")
     b.add_argument("--workers", type=int, help="fuzz: worker processes at once (default 1)")
     b.add_argument("--case", type=int, action="append", metavar="K",

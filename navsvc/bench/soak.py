@@ -120,6 +120,26 @@ def _proc_sample(pid: int | str) -> tuple[float, float]:
     return rss, cpu
 
 
+def _sample_live(nav, log, seconds: float, window_s: float, rows: list) -> float:
+    """Once ``nav`` has written its first log bytes (at most 120 s: its start is not soaked),
+    its resident memory, CPU and log size every ``window_s`` of wall time for ``seconds``,
+    appended to ``rows`` as they come; the wall time the soak started at."""
+    ready = time.monotonic() + 120.0
+    while time.monotonic() < ready and nav.poll() is None and not (log.exists() and log.stat().st_size > 0):
+        time.sleep(0.2)
+    t0 = time.monotonic()
+    next_at = t0 + min(window_s, seconds)
+    while time.monotonic() - t0 < seconds and nav.poll() is None:
+        time.sleep(max(0.0, min(next_at, t0 + seconds) - time.monotonic()))
+        rss, cpu = _proc_sample(nav.pid)
+        wall = time.monotonic() - t0
+        size = sum(f.stat().st_size for f in log.parent.glob("soak*.mcap"))
+        rows.append({"t_h": wall / 3600.0, "rss_mb": rss, "cpu_pct": 100.0 * cpu / wall if wall > 0 else math.nan,
+                     "log_mb": size / 1e6})
+        next_at += window_s
+    return t0
+
+
 def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", folder: str | None = None) -> dict:
     """``navsvc run`` with its log, fed over loopback UDP by ``navsvc sim`` in real time, for
     ``hours`` from its first log bytes: its resident memory, CPU and log size sampled every
@@ -152,20 +172,9 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
     sim = subprocess.Popen([sys.executable, "-m", "navsvc", "sim", "--scenario", scenario, "--duration",
                             str(seconds + 130.0), "--out", f"udpout:127.0.0.1:{p_in}", "--quiet"], **quiet)
     rows = []
+    t0 = time.monotonic()
     try:
-        ready = time.monotonic() + 120.0  # the service's start (imports, the first frames) is not soaked
-        while time.monotonic() < ready and nav.poll() is None and not (log.exists() and log.stat().st_size > 0):
-            time.sleep(0.2)
-        t0 = time.monotonic()
-        next_at = t0 + min(window_s, seconds)
-        while time.monotonic() - t0 < seconds and nav.poll() is None:
-            time.sleep(max(0.0, min(next_at, t0 + seconds) - time.monotonic()))
-            rss, cpu = _proc_sample(nav.pid)
-            wall = time.monotonic() - t0
-            size = sum(f.stat().st_size for f in where.glob("soak*.mcap"))
-            rows.append({"t_h": wall / 3600.0, "rss_mb": rss, "cpu_pct": 100.0 * cpu / wall if wall > 0 else math.nan,
-                         "log_mb": size / 1e6})
-            next_at += window_s
+        t0 = _sample_live(nav, log, seconds, window_s, rows)
     finally:
         sim.terminate()
         nav.send_signal(signal.SIGTERM)

@@ -4,12 +4,12 @@ an ArduPilot SITL log streamed as bench real streams it, with a smoother on its 
 import numpy as np
 import pytest
 
-from navsvc import earth, service
+from navsvc import earth
 from navsvc.analysis.compare import Track
 from navsvc.bench import real
+from navsvc.bench.real import SETTLE_S
 from navsvc.bench.smoothed import scores
 from navsvc.smoother import SmoothedRun
-from navsvc.smoothing import Smoothing
 from navsvc.types import NavMode
 
 ORIGIN = (0.8, 0.2, 100.0)
@@ -42,7 +42,7 @@ def test_scores_are_the_errors_made_up():
                    0, {}, 0.0)
     sm = _smoothed(t, _lla(ts, np.where(out, 0.2, 0.05)), np.where(out, 0.05, 0.1))
     # WHEN scored with that outage window
-    got = scores(ds, run, [(40 * S, 60 * S)], sm)
+    got = scores(ds, run, [(40 * S, 60 * S)], sm, SETTLE_S)
     # THEN the RMS are the offsets, and the epochs outside 3 sigma are the outage's
     assert got["outage_rms_m"] == pytest.approx(1.0, abs=1e-6)
     assert got["smoothed_outage_rms_m"] == pytest.approx(0.2, abs=1e-6)
@@ -51,32 +51,45 @@ def test_scores_are_the_errors_made_up():
     in_out = settled & (t_ref >= 40 * S) & (t_ref < 60 * S)
     assert got["smoothed_in_3sigma_frac"] == pytest.approx(1 - in_out.sum() / settled.sum(), abs=1e-9)
     # AND a pass without windows has no outage figures
-    assert scores(ds, run, [], sm)["outage_rms_m"] is None
+    assert scores(ds, run, [], sm, SETTLE_S)["outage_rms_m"] is None
+    # AND without a smoothed run (bench real without --smooth) the real-time outage RMS alone
+    assert scores(ds, run, [(40 * S, 60 * S)], None, SETTLE_S) == {**dict.fromkeys(got), "outage_rms_m": got["outage_rms_m"]}
 
 
 LOG = real.data_folder() / "ardupilot-sitl" / "00000004.BIN"
 
 
 @pytest.mark.skipif(not LOG.exists(), reason=f"shared data not found at {LOG}")
-def test_ardupilot_log_streamed_as_bench_real_does(monkeypatch):
-    # GIVEN bench real's stream of 00000004.BIN with its outage, a smoother on its pipeline (the
-    # two lines bench real takes to call it)
-    made = []
-
-    class Smoothed(service.Pipeline):
-        def __init__(self, *a, **k):
-            super().__init__(*a, **k)
-            made.append(Smoothing(self))
-
-    monkeypatch.setattr(service, "Pipeline", Smoothed)
+def test_ardupilot_log_streamed_as_bench_real_does():
+    # GIVEN bench real's stream of 00000004.BIN with its outage, smoothed (bench real --smooth)
     entry = next(e for e in real.registry() if e.name == "ardupilot-00000004")
     ds = entry.load(LOG)
     windows_us = [(ds.start_us + int(a * S), ds.start_us + int(b * S)) for a, b in real.outage_windows(ds.duration_s)]
-    run = real.stream(ds, windows_us)
-    got = scores(ds, run, windows_us, made[0].run())
+    run = real.stream(ds, windows_us, smooth=True)
+    row = real.score(ds, run, windows_us)
+    got = {k: row[k] for k in ("outage_rms_m", "smoothed_outage_rms_m", "smoothed_h_rms_aided_m",
+                               "smoothed_in_3sigma_frac")}
+    assert got == scores(ds, run, windows_us, run.smoothed, SETTLE_S)
     # THEN through the outage the smoothed solution is at least four times better (measured:
-    # 0.065 m against 1.65 m), and where aided within centimetres (0.027 m)
+    # 0.065 m against 1.65 m), where aided within centimetres (0.027 m), and inside its own 3 sigma
+    # at 90 % of the epochs (measured 0.935; 0.53 before the fix time's 3.5 ms was taken as one
+    # error of the latency for the whole log, not white)
     assert got["outage_rms_m"] > 0.5
     assert got["smoothed_outage_rms_m"] < 0.25 * got["outage_rms_m"]
     assert 0.0 < got["smoothed_h_rms_aided_m"] < 0.1
-    assert 0.0 <= got["smoothed_in_3sigma_frac"] <= 1.0
+    assert got["smoothed_in_3sigma_frac"] >= 0.9
+
+
+def test_a_navigator_made_anew_for_the_vehicle_is_recorded_too():
+    # GIVEN a pipeline smoothed from the start, whose navigator a live client then makes anew
+    # with what it measured of the vehicle (bench real's blind rows, before the first sample)
+    from navsvc import service
+    from navsvc.smoothing import Smoothing
+
+    pipe = service.Pipeline(service.load_config(None, []))
+    smoothing = Smoothing(pipe)
+    first = pipe.nav
+    pipe.new_navigator(service.load_config(None, ["filter.imu.gyro_noise=0.001"]).filter)
+    # THEN the new one is the one recorded, and smoothing its (empty) run gives nothing, not an error
+    assert pipe.nav is not first and pipe.nav.recorder is not None
+    assert len(smoothing.run()) == 0
