@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import collections
 import math
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -963,6 +964,9 @@ class Navigator:
             if self.mode == NavMode.AIDED:
                 self._enter_prediction(ins.time_us, None, "GPS refused")
             return self._report(f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})")
+        if spoof is not None and spoof.refuse_vel and has_vel:  # the receiver's velocity alone is suspect
+            vn = groups[-1].name
+            tests[vn] = dataclasses.replace(tests[vn], passed=False, downweighted=False)
         pos_ok = tests["pos"].passed and tests["hgt"].passed
         gps_cfg = self.config.gps
         if not pos_ok and ctl.receiver_error_stale(kf, self.model.gps_idx, H, fm.nu, gps_cfg.pos_gm_h_m,

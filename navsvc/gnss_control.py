@@ -186,14 +186,21 @@ class GnssControl:
         vel = by.get("vel3") or by.get("vel2")
         pos = by["pos"]
         h_acc = f.h_acc_m if f.h_acc_m else math.sqrt(pos.r_var)
+        vel_only = self.spoof.vel_only
         v = self.spoof.fix(t_us, ne[0], ne[1], f.vel_ne, h_acc, f.satellites, nu_l, hph_l,
                            pos.r_var, vel.r_var if vel else None, vel.hi - vel.lo if vel else 0,
                            shocks=vehicle not in ("car", "pedestrian"))
         if v.started:
             # no reset may take the INS to the refused fixes
             self.reject_since_us = self.vel_reject_since_us = None
-            events.append(NavEvent(t_us, EventKind.SPOOFING, f"GPS spoofing suspected ({v.why}): GPS refused"))
-        elif v.ended:
+            if not v.quiet:
+                events.append(NavEvent(t_us, EventKind.SPOOFING, f"GPS spoofing suspected ({v.why}): GPS refused"))
+        elif v.narrowed:
+            events.append(NavEvent(t_us, EventKind.SPOOFING_END, "GPS position agrees with the INS again: fused; "
+                                   "its velocity, which disagrees with it, still refused"))
+        elif v.ended and vel_only:
+            events.append(NavEvent(t_us, EventKind.GPS_BACK, "GPS velocity agrees with the INS again: fused"))
+        elif v.ended and not v.quiet:
             events.append(NavEvent(t_us, EventKind.SPOOFING_END, "GPS agrees with the INS again: spoofing ended"))
         if v.jam_started:
             events.append(NavEvent(t_us, EventKind.JAMMING, "GPS jamming suspected: accuracy grown, satellites lost"))

@@ -12,10 +12,11 @@ floats (no I/O, no filter state: :class:`navsvc.gnss_control.GnssControl` feeds 
   alarm when ``g > h``. Under no attack nis / dof has mean 1, so ``k`` above 1 makes ``g``
   drift to 0; an attack whose every fix sits ``sqrt(k)`` sigma or more off climbs at once.
   ``cap`` keeps one wild fix (which the gate rejects anyway) from raising the alarm alone.
-* **position against velocity**: over a window of ``rate_window_s``, the receiver's
-  displacement minus the integral of its own velocity. A fix moved in position only (a drag,
-  accel or step of the position) opens it; the receiver's noise does not (its slow part
-  cancels over the window).
+* **position against velocity**: the receiver's displacement minus the integral of its own
+  velocity, over a window of ``rate_window_s`` (a position drifting off alone: drag-pos,
+  accel-pos) and over the last step between two fixes (a jump: a step, a time or meacon jump,
+  which a receiver whose own error is smooth from fix to fix shows clearly). Each is judged
+  against its own median: the receiver's noise does not open it.
 
 The innovation tests do not judge while the INS cannot be trusted: for ``arm_s`` after
 alignment, a reset, a time jump or a gap in the fixes (an outage, or jamming), and after a fix whose vertical velocity disagrees beyond its gate (a touchdown
@@ -24,10 +25,22 @@ the vertical velocity as well holds the tests off that way: a limit of these tes
 
 A detection makes the suspect GNSS refused (the caller stops fusing it). It is taken back
 once its fixes agree with the INS again (each fix's position and velocity within the INS's
-own reach, ``recover_prob``, for ``recover_s``), with themselves (position against velocity),
-and the velocity disagreement the detection saw has gone (halved at least): the INS's own
-reach grows while it is alone, and a drag that continues would pass it in the end. The
-innovation tests then wait ``arm_s`` again while the INS converges on the fixes.
+own reach, ``recover_prob``, for ``recover_s``), with themselves (position against velocity,
+over the fixes since the last that did not agree), and the velocity disagreement the
+detection saw has gone (halved at least, where it was beyond the noise of its mean): the
+INS's own reach grows while it is alone, and a drag that continues would pass it in the end.
+Where the detection saw the positions jump beyond the INS's reach (a step, a glitch), each
+fix must also be nearer to no jump than to the jump seen (a held step stays refused however
+far the reach grows), and the first fix that agrees is taken back at once (a glitch that
+ends is re-acquired at its end); that end is told once no fix at the jump's offset has come
+back for ``recover_s`` (one that does resumes the suspicion untold: a spoofer interleaving its
+fixes with the real ones). The innovation tests then wait ``arm_s`` again while the INS
+converges on the fixes.
+
+A suspicion the velocity raised narrows to the velocity when, for ``recover_s``, the
+positions stay with the INS while the velocity innovations would have moved them (a drag
+moves the receiver's position with its velocity; a receiver velocity fault moves the velocity
+alone): the positions are fused again, the velocity refused until it agrees for ``recover_s``.
 
 Degradation (jamming that does not yet remove the fixes): the reported accuracy grown to
 ``jam_acc_factor`` times its median of the last minute with satellites lost. It is told, not
@@ -54,6 +67,8 @@ SHOCK_PROB = 0.9999
 RECENT_US = 60_000_000
 # a detected velocity disagreement below this (m/s) is no offset to wait for the end of (a position attack's)
 VEL_OFFSET_MIN = 0.05
+# a velocity disagreement that would have moved the position less than this (m) is no receiver velocity fault
+VEL_FAULT_MIN_M = 2.0
 # residuals of the position-against-velocity test that set its scale before it judges
 RATE_LEARN = 50
 # the statistics a detection can name
@@ -64,7 +79,8 @@ CUSUM_POS, CUSUM_VEL, POS_VS_VEL = "position innovations", "velocity innovations
 class SpoofConfig:
     """GNSS spoofing detection and what is done on it (``filter.spoof``)."""
 
-    enabled: bool = param(False, doc="detect spoofing and refuse the suspect GNSS (off by default: docs/31.md)")
+    enabled: bool = param(True, doc="detect spoofing and refuse the suspect GNSS (false: the glitch policy alone, "
+                                    "which resets the INS to a held step after gate.reset_after_s)")
     cusum_k: float = param(4.0, lo=1.0, hi=1e4, doc="innovation CUSUM's allowance, NIS per degree of freedom")
     cusum_h: float = param(40.0, lo=1.0, hi=1e6, doc="innovation CUSUM's alarm threshold")
     cusum_cap: float = param(25.0, lo=1.0, hi=1e6, doc="largest NIS per degree of freedom one fix adds")
@@ -107,6 +123,9 @@ class SpoofVerdict:
     jamming: bool = False
     jam_started: bool = False
     onset_us: int | None = None  # on ``started``: when the test began to climb (the fixes after it are suspect)
+    refuse_vel: bool = False  # the fix's position may be fused, its velocity not (a receiver velocity fault)
+    quiet: bool = False  # a start or end not to be told (the start of the same attack again, an end not yet sure)
+    narrowed: bool = False  # on the fix where a suspicion narrows to the velocity (the position agrees again)
 
 
 _FINE = SpoofVerdict(False)
@@ -126,8 +145,15 @@ class SpoofDetector:
         self.why = ""
         self.detections = 0
         self._since_us: int | None = None  # the first of the fixes agreeing again while suspect
-        self._vel_nu: collections.deque = collections.deque()  # (t us, velocity innovation N, E) of the last fixes
+        # (t us, position innovation N, E, velocity innovation N, E) of the last fixes
+        self._recent: collections.deque = collections.deque()
         self._offset = (0.0, 0.0)  # the mean velocity innovation from the detected attack's onset to its detection
+        self._pos_offset = (0.0, 0.0)  # ... and the mean horizontal position innovation
+        self._jumped = False  # the detected positions were beyond the INS's reach
+        self._offset_seen = False  # the detected velocity offset is beyond the noise of its mean
+        self.vel_only = False  # the suspicion narrowed to the velocity: positions fused again
+        self._fault_since_us: int | None = None  # the positions agree with the INS since then (while suspect)
+        self._end_pending_us: int | None = None  # taken back then, the end not told yet
         self._last_us: int | None = None
         self._prev_us: int | None = None
         self._track: collections.deque = collections.deque()  # (t s, north m, east m, vel N, vel E)
@@ -137,6 +163,7 @@ class SpoofDetector:
         self._shock = chi2_quantile(SHOCK_PROB, 1)
         self.shocks = 0  # fixes whose vertical velocity said the INS, not the GPS, was off
         self._rate_past: collections.deque = collections.deque()  # (t s, residual m) over scale_window_s
+        self._jump_past: collections.deque = collections.deque()  # ... of one step between fixes
         self._rate_low_us = 0  # the last fix at which the position-against-velocity test was below half its threshold
         self.peak = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0, POS_VS_VEL: 0.0}  # largest statistic / threshold seen
 
@@ -179,31 +206,52 @@ class SpoofDetector:
         nis_pos = quad_inv(nu[0:2], [r[0:2] for r in hph[0:2]], r_pos)
         nis_vel = quad_inv(nu[3:3 + vel_rows], [r[3:3 + vel_rows] for r in hph[3:3 + vel_rows]], r_vel) \
             if vel_rows else 0.0
-        rate = self._pos_vs_vel(t_us * 1e-6, north_m, east_m, vel_ne)
-        vel_nu = (nu[3], nu[4]) if vel_rows else (0.0, 0.0)
-        recent = self._vel_nu
-        recent.append((t_us, *vel_nu))
+        recent = self._recent
+        recent.append((t_us, nu[0], nu[1], *((nu[3], nu[4]) if vel_rows else (0.0, 0.0))))
         while t_us - recent[0][0] > RECENT_US:
             recent.popleft()
+        pos_in = nis_pos <= self._recover_pos
+        vel_in = not vel_rows or nis_vel <= chi2_quantile(cfg.recover_prob, vel_rows)
         if self.suspect:
-            agrees = nis_pos <= self._recover_pos and (
-                not vel_rows or nis_vel <= chi2_quantile(cfg.recover_prob, vel_rows)) and rate < 1.0
-            if not agrees:
-                self._since_us = None
-                return SpoofVerdict(True, why=self.why, jamming=jam, jam_started=jam_new)
-            if self._since_us is None:
-                self._since_us = t_us
-            if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
-                return SpoofVerdict(True, why=self.why, jamming=jam, jam_started=jam_new)
-            self.suspect = False
-            # the INS converges on the fixes again: judged once it has (arm_s)
-            self.disarm()
-            return SpoofVerdict(False, ended=True, why=self.why, jamming=jam, jam_started=jam_new)
-        why = ""
+            v = self._suspect_fix(t_us, north_m, east_m, vel_ne, nu, hph, r_pos, r_vel, pos_in, vel_in, nis_pos,
+                                  nis_vel, vel_rows)
+            if v.started or v.refuse or v.ended or v.narrowed:
+                return SpoofVerdict(v.refuse, started=v.started, ended=v.ended, why=self.why, jamming=jam,
+                                    jam_started=jam_new, onset_us=v.onset_us, refuse_vel=v.refuse_vel,
+                                    narrowed=v.narrowed, quiet=v.quiet)
+            return SpoofVerdict(False, refuse_vel=v.refuse_vel, why=self.why, jamming=jam, jam_started=jam_new)
+        pending = self._end_pending_us
+        if pending is not None and self._jumped and not pos_in and not self._nearer_none(nu):
+            # a jump taken back on one fix, and a fix beyond the INS's reach at the same offset
+            # again: the same attack (a spoofer interleaving its fixes with the real ones)
+            self.suspect, self._since_us, self._end_pending_us = True, None, None
+            self._track.clear()
+            return SpoofVerdict(True, started=True, why=self.why, jamming=jam, jam_started=jam_new, onset_us=t_us,
+                                quiet=True)
+        rate = self._pos_vs_vel(t_us * 1e-6, north_m, east_m, vel_ne)
+        found = self._judge(t_us, nis_pos, nis_vel, vel_rows, rate)
+        if found is None:
+            if pending is not None and t_us - pending >= cfg.recover_s * 1e6:
+                # taken back recover_s ago and not suspected again since: the end is told now
+                self._end_pending_us = None
+                return SpoofVerdict(False, ended=True, why=self.why, jamming=jam, jam_started=jam_new)
+            return SpoofVerdict(False, jamming=jam, jam_started=jam_new) if jam else _FINE
+        why, onset = found
+        onset = self._suspect_from(why, onset, t_us, nu, hph, r_pos, r_vel)
+        return SpoofVerdict(True, started=True, why=why, jamming=jam, jam_started=jam_new, onset_us=onset,
+                            quiet=pending is not None)
+
+    def _judge(self, t_us: int, nis_pos: float, nis_vel: float, vel_rows: int, rate: float,
+               position_only: bool = False) -> tuple[str, int] | None:
+        """The tests' step on one fix not refused: (the test that alarms, when it began to
+        climb), or None. ``position_only``: the velocity is already refused (its CUSUM and the
+        position-against-velocity test, which a wrong velocity opens, are not run)."""
+        cfg = self.cfg
+        found = None
         armed = t_us >= self._armed_us
         a = 1.0 / (self._scale_n + 1) if self._scale_n < 20 else min(1.0, self._period_s(t_us) / cfg.scale_window_s)
         self._scale_n += 1
-        for name, nis, dof in ((CUSUM_POS, nis_pos, 2), (CUSUM_VEL, nis_vel, vel_rows)):
+        for name, nis, dof in ((CUSUM_POS, nis_pos, 2), (CUSUM_VEL, nis_vel, 0 if position_only else vel_rows)):
             if not dof:
                 continue
             z = min(nis / dof, cfg.cusum_cap)
@@ -215,27 +263,127 @@ class SpoofDetector:
                 self.peak[name] = max(self.peak[name], g / cfg.cusum_h)
                 if g == 0.0:
                     self._onset[name] = t_us
-                if g > cfg.cusum_h and not why:
-                    why, onset = name, self._onset[name]
+                if g > cfg.cusum_h and found is None:
+                    found = name, self._onset[name]
             self.scale[name] += a * (z - self.scale[name])
+        if position_only:
+            return found
         self.peak[POS_VS_VEL] = max(self.peak[POS_VS_VEL], rate)
-        if rate >= 1.0 and not why:
-            why, onset = POS_VS_VEL, self._rate_low_us
+        if rate >= 1.0 and found is None:
+            found = POS_VS_VEL, self._rate_low_us
         if rate < 0.5:
             self._rate_low_us = t_us
+        return found
 
-        if not why:
-            return SpoofVerdict(False, jamming=jam, jam_started=jam_new) if jam else _FINE
-        self.suspect, self.why, self._since_us = True, why, None
+    def _suspect_from(self, why: str, onset: int, t_us: int, nu: list, hph: list, r_pos: float,
+                      r_vel: float | None) -> int:
+        """Enter the suspicion ``why`` raised at ``t_us``: the disagreement it saw (the mean
+        position and velocity innovations since ``onset``, at most ``undo_max_s`` back) is what
+        must go before the GNSS is taken back. Returns the onset used."""
+        cfg = self.cfg
+        self.suspect, self.vel_only, self.why, self._since_us = True, False, why, None
+        self._end_pending_us = None
         onset = max(onset, t_us - int(cfg.undo_max_s * 1e6))
-        self._offset = self._mean_vel_nu(onset)
+        rows = [r for r in self._recent if r[0] >= onset] or [self._recent[-1]]
+        mean = [sum(r[i] for r in rows) / len(rows) for i in range(1, 5)]
+        self._pos_offset, self._offset = (mean[0], mean[1]), (mean[2], mean[3])
+        # an offset within the noise of its mean is none to wait for the end of
+        sig = 3.0 * math.sqrt(r_vel / len(rows)) if r_vel else math.inf
+        self._offset_seen = math.hypot(*self._offset) >= max(VEL_OFFSET_MIN, sig)
+        # a jump: the positions the detection saw were beyond the INS's reach (a step, not a drift)
+        self._jumped = quad_inv(list(self._pos_offset), [r[0:2] for r in hph[0:2]], r_pos) > self._recover_pos
+        self._fault_since_us = None
+        self._track.clear()
         self.detections += 1
-        return SpoofVerdict(True, started=True, why=why, jamming=jam, jam_started=jam_new, onset_us=onset)
+        return onset
+
+    def _suspect_fix(self, t_us: int, north_m: float, east_m: float, vel_ne, nu: list, hph: list, r_pos: float,
+                     r_vel: float | None, pos_in: bool, vel_in: bool, nis_pos: float, nis_vel: float, vel_rows: int) -> SpoofVerdict:
+        """One fix while suspect: refused until the fixes agree again; narrowed to the velocity
+        where the receiver's positions agree with the INS and only its velocity is wrong."""
+        cfg = self.cfg
+        if self.vel_only:
+            # the positions are fused (and judged: the position CUSUM goes on), the velocity not
+            found = self._judge(t_us, nis_pos, nis_vel, vel_rows, 0.0, position_only=True)
+            if found is not None:
+                onset = self._suspect_from(found[0], found[1], t_us, nu, hph, r_pos, r_vel)
+                return SpoofVerdict(True, started=True, onset_us=onset)
+            if not vel_in:
+                self._since_us = None
+                return SpoofVerdict(False, refuse_vel=True)
+            if self._since_us is None:
+                self._since_us = t_us
+            if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
+                return SpoofVerdict(False, refuse_vel=True)
+            return self._end()
+        # nearer to no attack than to the attack the detection saw (a held step stays refused
+        # however far the INS's own reach grows; its end takes it away)
+        nearer = not self._jumped or self._nearer_none(nu)
+        self._narrow_to_velocity(t_us, pos_in, r_pos, vel_rows)
+        if self.vel_only:
+            return SpoofVerdict(False, narrowed=True, refuse_vel=True)
+        if not (pos_in and vel_in and nearer):
+            self._since_us = None
+            self._track.clear()  # the fixes' agreement with themselves is judged from the next one
+            return SpoofVerdict(True)
+        rate = self._pos_vs_vel(t_us * 1e-6, north_m, east_m, vel_ne, partial=True)
+        if rate >= 1.0:
+            self._since_us = None
+            self._track.clear()
+            return SpoofVerdict(True)
+        if self._since_us is None:
+            self._since_us = t_us
+        if self._jumped and self._offset_gone():
+            return self._end(t_us)  # a jump that jumped back: the glitch has ended (told once it stays so)
+        if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
+            return SpoofVerdict(True)
+        return self._end()
+
+    def _nearer_none(self, nu: list) -> bool:
+        """Whether the position innovation is nearer to no attack than to the offset detected."""
+        off = self._pos_offset
+        return nu[0] * off[0] + nu[1] * off[1] < 0.5 * (off[0] ** 2 + off[1] ** 2)
+
+    def _narrow_to_velocity(self, t_us: int, pos_in: bool, r_pos: float, vel_rows: int) -> None:
+        """A suspicion the velocity raised narrows to it when, for ``recover_s``, each position
+        agrees with the INS and the position innovations stay where they were while the velocity
+        innovations would have moved them (a drag moves both alike: the receiver's position
+        follows its velocity; a receiver velocity fault moves the velocity alone)."""
+        if self.why == CUSUM_POS or not vel_rows or not pos_in:
+            self._fault_since_us = None
+            return
+        if self._fault_since_us is None:
+            self._fault_since_us = t_us
+        if t_us - self._fault_since_us < self.cfg.recover_s * 1e6:
+            return
+        rows = [r for r in self._recent if r[0] >= self._fault_since_us]
+        moved = math.hypot(rows[-1][1] - rows[0][1], rows[-1][2] - rows[0][2])
+        dn = de = 0.0
+        for p, q in zip(rows, rows[1:]):
+            dt = (q[0] - p[0]) * 1e-6
+            dn += 0.5 * (p[3] + q[3]) * dt
+            de += 0.5 * (p[4] + q[4]) * dt
+        would = math.hypot(dn, de)
+        if would >= max(VEL_FAULT_MIN_M, 4.0 * math.sqrt(r_pos)) and moved <= 0.5 * would:
+            self.vel_only, self._since_us = True, None
+            self.g[CUSUM_POS] = 0.0
+            self._onset[CUSUM_POS] = t_us
+
+    def _end(self, pending_us: int | None = None) -> SpoofVerdict:
+        """The GNSS taken back. ``pending_us``: at once, on one fix's agreement (a glitch that
+        jumped back): the end is told only once no suspicion has come back for ``recover_s``
+        (a spoofer that interleaves its fixes with the real ones would otherwise start and end
+        a suspicion on every pair of fixes); one that comes back meanwhile is not told again."""
+        self.suspect = self.vel_only = False
+        self._end_pending_us = pending_us
+        # the INS converges on the fixes again: judged once it has (arm_s)
+        self.disarm()
+        return SpoofVerdict(False, ended=True, quiet=pending_us is not None)
 
     def _mean_vel_nu(self, since_us: int) -> tuple[float, float]:
         """The mean velocity innovation (N, E) of the recent fixes after ``since_us``."""
-        rows = [r for r in self._vel_nu if r[0] >= since_us] or [self._vel_nu[-1]]
-        return sum(r[1] for r in rows) / len(rows), sum(r[2] for r in rows) / len(rows)
+        rows = [r for r in self._recent if r[0] >= since_us] or [self._recent[-1]]
+        return sum(r[3] for r in rows) / len(rows), sum(r[4] for r in rows) / len(rows)
 
     def _offset_gone(self) -> bool:
         """Whether the velocity disagreement the detection saw has gone from the fixes agreeing
@@ -244,15 +392,16 @@ class SpoofDetector:
         0.5 m/s passes a 3-sigma gate once the INS's own velocity sigma passes 0.2 m/s); the
         attack's end takes that offset with it."""
         now = self._mean_vel_nu(self._since_us)
-        return math.hypot(*now) <= 0.5 * math.hypot(*self._offset) or math.hypot(*self._offset) < VEL_OFFSET_MIN
+        return not self._offset_seen or math.hypot(*now) <= 0.5 * math.hypot(*self._offset)
 
     def _period_s(self, t_us: int) -> float:
         last, self._prev_us = self._prev_us, t_us
         return 0.0 if last is None else (t_us - last) * 1e-6
 
-    def _pos_vs_vel(self, t_s: float, north: float, east: float, vel_ne) -> float:
+    def _pos_vs_vel(self, t_s: float, north: float, east: float, vel_ne, partial: bool = False) -> float:
         """The receiver's displacement over the window minus the integral of its velocity, over
-        its threshold (>= 1 flags); 0 until the window is full or without velocities."""
+        its threshold (>= 1 flags); 0 until the window is full (``partial``: over the fixes it
+        holds) or without velocities."""
         tr = self._track
         if vel_ne is None:
             tr.clear()
@@ -265,18 +414,23 @@ class SpoofDetector:
             tr[-1] = (*b[:5], a[5] + 0.5 * (a[3] + b[3]) * dt, a[6] + 0.5 * (a[4] + b[4]) * dt)
         while len(tr) > 2 and tr[-1][0] - tr[1][0] >= self.cfg.rate_window_s:
             tr.popleft()
+        # the last step between two fixes (a jump), and the whole window (a drift)
+        jump = self._over_limit(t_s, tr[-2] if len(tr) > 1 else tr[-1], tr[-1], self._jump_past, partial)
         first, last = tr[0], tr[-1]
-        if last[0] - first[0] < self.cfg.rate_window_s:
-            return 0.0
-        dn = (last[1] - first[1]) - (last[5] - first[5])
-        de = (last[2] - first[2]) - (last[6] - first[6])
-        r = math.hypot(dn, de)
+        if last[0] - first[0] < self.cfg.rate_window_s and not partial:
+            return jump
+        return max(jump, self._over_limit(t_s, first, last, self._rate_past, partial))
+
+    def _over_limit(self, t_s: float, first: tuple, last: tuple, past: collections.deque, partial: bool) -> float:
+        """The displacement from fix ``first`` to ``last`` minus the integral of the velocity,
+        over its limit: ``rate_floor_m`` plus ``rate_median_factor`` times the median of the
+        same residual over ``scale_window_s`` (``past``, learnt first: 0 until it is)."""
         cfg = self.cfg
-        past = self._rate_past
-        if len(past) < RATE_LEARN:  # the residual's own scale first, before the test judges any
+        r = math.hypot((last[1] - first[1]) - (last[5] - first[5]), (last[2] - first[2]) - (last[6] - first[6]))
+        if len(past) < RATE_LEARN and not partial:  # the residual's own scale first, before the test judges any
             past.append((t_s, r))
             return 0.0
-        limit = cfg.rate_floor_m + cfg.rate_median_factor * sorted(p[1] for p in past)[len(past) // 2]
+        limit = cfg.rate_floor_m + cfg.rate_median_factor * (sorted(p[1] for p in past)[len(past) // 2] if past else 0.0)
         if not self.suspect:  # (clipped: an attack may not teach the test to expect it)
             past.append((t_s, min(r, limit)))
             while len(past) > RATE_LEARN and t_s - past[0][0] > cfg.scale_window_s:

@@ -117,14 +117,15 @@ def test_gps_lost_for_60_s():
     assert by_t[130 * S].mode == NavMode.AIDED
 
 
-def test_a_10_s_30_m_glitch_is_rejected_and_ridden_out():
+@pytest.mark.parametrize("spoof", [False, True])
+def test_a_10_s_30_m_glitch_is_rejected_and_ridden_out(spoof):
     # GIVEN three 10 s 30 m step glitches
     run = flight()
     windows = [(40 * S, 50 * S), (80 * S, 90 * S), (110 * S, 120 * S)]
     inside = lambda t: any(a <= t < b for a, b in windows)
     fixes = [shifted(f, 30.0) if inside(f.time_us) else f for f in run.fixes]
-    # WHEN the navigator flies it
-    nav, sols, reps, events = fly(run, fixes)
+    # WHEN the navigator flies it, with the spoofing tests on (the default) or off
+    nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": spoof}))
     t, pe, _ = truthgen.errors(sols, run)
     # THEN every glitched fix is rejected, no good one is, and there is no reset
     for f, r in reps:
@@ -132,7 +133,11 @@ def test_a_10_s_30_m_glitch_is_rejected_and_ridden_out():
             continue
         assert (r.outcome == FixOutcome.REJECTED) == inside(f.time_us), (f.time_us, r)
     assert nav.status().resets == 0
-    assert EventKind.GLITCH in [e.kind for e in events]
+    kinds = [e.kind for e in events]
+    if spoof:  # a step is what a spoofer does: refused as one, and taken back at the first fix after it
+        assert kinds.count(EventKind.SPOOFING) == kinds.count(EventKind.SPOOFING_END) == 3
+    else:
+        assert EventKind.GLITCH in kinds
     # AND the horizontal error never exceeds 5 m
     assert horizontal(pe[t > 10 * S]).max() < 5.0
 
@@ -141,8 +146,8 @@ def test_a_persistent_glitch_ends_in_a_reset_to_gps():
     # GIVEN a 30 m offset from 60 s to the end
     run = flight()
     fixes = [shifted(f, 30.0) if f.time_us >= 60 * S else f for f in run.fixes]
-    # WHEN the navigator flies it
-    nav, sols, reps, events = fly(run, fixes)
+    # WHEN the navigator flies it with the spoofing tests off
+    nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": False}))
     t, pe, _ = truthgen.errors(sols, run)
     # THEN it rejects for the configured time, then resets once and follows the new GPS
     resets = [(f.time_us, r) for f, r in reps if r.outcome == FixOutcome.RESET]
@@ -152,6 +157,23 @@ def test_a_persistent_glitch_ends_in_a_reset_to_gps():
     late = t > 100 * S
     assert np.abs(pe[late, 0] - 30.0).max() < 1.5
     assert nav.status().mode == NavMode.AIDED
+
+
+def test_a_persistent_step_is_refused_as_spoofing_and_never_reset_to():
+    # GIVEN the same 30 m offset from 60 s to the end
+    run = flight()
+    fixes = [shifted(f, 30.0) if f.time_us >= 60 * S else f for f in run.fixes]
+    # WHEN the navigator flies it with the spoofing tests on (the default)
+    nav, sols, reps, events = fly(run, fixes)
+    t, pe, _ = truthgen.errors(sols, run)
+    # THEN the step is refused as spoofing however far the INS's own reach grows: no reset takes
+    # the INS to it, and the solution is the INS's alone, as if the fixes had stopped at 60 s
+    assert nav.resets == 0 and nav.status().gps_spoofed
+    assert all(r.reason.startswith("refused: spoofing") for f, r in reps if f.time_us >= 60.5 * S)
+    _, lost, _, _ = fly(run, [f for f in run.fixes if f.time_us < 60 * S])
+    t_out, pe_out, _ = truthgen.errors(lost, run)
+    end = horizontal(pe[-1:])[0]
+    assert end == pytest.approx(horizontal(pe_out[-1:])[0], rel=0.2) and abs(pe[-1, 0] - 30.0) > 5.0
 
 
 def test_fix_type_drop_is_prediction_mode():
@@ -433,10 +455,15 @@ def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
     fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
              for f in run.fixes]
     # WHEN the navigator flies it
-    nav, sols, reps, _ = fly(run, fixes)
-    # THEN the velocity is rejected and the positions fused: no reset to the wrong velocity
-    bad = [r for f, r in reps if 61 * S <= f.time_us < 90 * S]
+    nav, sols, reps, events = fly(run, fixes)
+    # THEN the spoofing tests refuse the fixes at first (a drag starts the same way), and once
+    # the positions have stayed with the INS for recover_s (5 s) while the velocity would have
+    # moved them 15 m, only the velocity is refused: the positions are fused to the fault's end,
+    # no reset to the wrong velocity
+    bad = [r for f, r in reps if 66 * S <= f.time_us < 90 * S]
     assert all("velocity rejected" in r.reason and r.outcome != FixOutcome.REJECTED for r in bad)
+    assert sum(r.outcome == FixOutcome.REJECTED for f, r in reps) <= 30  # at most 6 s of 5 Hz fixes
+    assert EventKind.SPOOFING_END in [e.kind for e in events]
     assert nav.resets == 0
     t, pe, _ = truthgen.errors(sols, run)
     assert horizontal(pe[t > 30 * S]).max() < 1.5

@@ -101,15 +101,19 @@ HPH = [[0.01 if i == j else 0.0 for j in range(5)] for i in range(5)]  # the INS
 
 
 def _feed(det: SpoofDetector, n: int, rng, t0: int = 0, bias_vel: float = 0.0, drift_m_s: float = 0.0,
-          sig_p: float = 0.5, sig_v: float = 0.1):
+          sig_p: float = 0.5, sig_v: float = 0.1, drag: bool = True):
     """``n`` fixes of a vehicle at 5 m/s north: innovations white with the S they are judged by,
-    plus a velocity bias; the position moved at ``drift_m_s`` north, its velocity not."""
+    plus a velocity bias (with the position it moves when ``drag``: a drag of the position and
+    velocity both; else the velocity's alone, a receiver velocity fault); the position moved at
+    ``drift_m_s`` north, its velocity not."""
     out = []
     for k in range(n):
         t = t0 + k * PERIOD_US
         s_p, s_v = math.sqrt(0.01 + sig_p ** 2), math.sqrt(0.01 + sig_v ** 2)
         nu = [*(rng.standard_normal(3) * s_p), *(rng.standard_normal(2) * s_v)]
         nu[3] += bias_vel
+        if drag:
+            nu[0] += bias_vel * (t - t0) * 1e-6
         north = 5.0 * t * 1e-6 + drift_m_s * (t - t0) * 1e-6 + rng.standard_normal() * 0.1
         out.append(det.fix(t, north, 0.0, (5.0 + rng.standard_normal() * 0.05, 0.0), sig_p, 12, nu, HPH,
                            sig_p ** 2, sig_v ** 2, 2))
@@ -139,6 +143,41 @@ def test_a_velocity_step_is_caught_at_once_and_refused_until_it_ends(bias, withi
     back = _feed(det, 300, rng, t0=350 * PERIOD_US)
     ended = next(i for i, v in enumerate(back) if v.ended)
     assert 25 <= ended <= 200 and not any(v.refuse for v in back[ended:])
+
+
+def test_a_velocity_wrong_alone_narrows_the_refusal_to_the_velocity():
+    """A velocity fault starts as a drag does; once the positions have stayed with the INS for
+    recover_s while the velocity would have moved them, only the velocity is refused."""
+    rng = np.random.default_rng(12)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    _feed(det, 300, rng)
+    v = _feed(det, 100, rng, t0=300 * PERIOD_US, bias_vel=1.0, drag=False)
+    first = next(i for i, x in enumerate(v) if x.refuse)
+    narrowed = next(i for i, x in enumerate(v) if x.narrowed)
+    assert v[first].started and 25 <= narrowed - first <= 35
+    assert all(x.refuse_vel and not x.refuse for x in v[narrowed:]) and det.vel_only
+    back = _feed(det, 200, rng, t0=400 * PERIOD_US)
+    ended = next(i for i, x in enumerate(back) if x.ended)
+    assert 25 <= ended <= 150 and not any(x.refuse or x.refuse_vel for x in back[ended:])
+
+
+def test_a_step_is_refused_while_it_lasts_and_taken_back_at_its_end():
+    """A step beyond the INS's reach stays refused however the reach grows (each fix nearer the
+    step than no step), and the first fix after it ends is taken back at once."""
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    rng = np.random.default_rng(13)
+    _feed(det, 300, rng)
+    hph = [row[:] for row in HPH]
+    step = []
+    for k in range(150):  # 30 s of a 10 m step, the INS's reach grown to 20 m
+        t = (300 + k) * PERIOD_US
+        hph[0][0] = hph[1][1] = min(400.0, 0.01 + k)
+        nu = [10.0 + rng.standard_normal() * 0.5, rng.standard_normal() * 0.5, 0.0, 0.0, 0.0]
+        step.append(det.fix(t, 5.0 * t * 1e-6 + 10.0, 0.0, (5.0, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 2))
+    assert step[0].started and all(x.refuse for x in step)
+    t = 450 * PERIOD_US
+    end = det.fix(t, 5.0 * t * 1e-6, 0.0, (5.0, 0.0), 0.5, 12, [0.3, -0.2, 0.0, 0.0, 0.0], hph, 0.25, 0.01, 2)
+    assert end.ended and not end.refuse
 
 
 def test_a_position_leaving_its_own_velocity_is_caught():
