@@ -101,11 +101,11 @@ HPH = [[0.01 if i == j else 0.0 for j in range(5)] for i in range(5)]  # the INS
 
 
 def _feed(det: SpoofDetector, n: int, rng, t0: int = 0, bias_vel: float = 0.0, drift_m_s: float = 0.0,
-          sig_p: float = 0.5, sig_v: float = 0.1, drag: bool = True):
+          sig_p: float = 0.5, sig_v: float = 0.1, drag: bool = True, step_m: float = 0.0):
     """``n`` fixes of a vehicle at 5 m/s north: innovations white with the S they are judged by,
     plus a velocity bias (with the position it moves when ``drag``: a drag of the position and
     velocity both; else the velocity's alone, a receiver velocity fault); the position moved at
-    ``drift_m_s`` north, its velocity not."""
+    ``drift_m_s`` north (or by ``step_m`` at once), its velocity not."""
     out = []
     for k in range(n):
         t = t0 + k * PERIOD_US
@@ -114,7 +114,7 @@ def _feed(det: SpoofDetector, n: int, rng, t0: int = 0, bias_vel: float = 0.0, d
         nu[3] += bias_vel
         if drag:
             nu[0] += bias_vel * (t - t0) * 1e-6
-        north = 5.0 * t * 1e-6 + drift_m_s * (t - t0) * 1e-6 + rng.standard_normal() * 0.1
+        north = 5.0 * t * 1e-6 + drift_m_s * (t - t0) * 1e-6 + step_m + rng.standard_normal() * 0.1
         out.append(det.fix(t, north, 0.0, (5.0 + rng.standard_normal() * 0.05, 0.0), sig_p, 12, nu, HPH,
                            sig_p ** 2, sig_v ** 2, 2))
     return out
@@ -187,6 +187,17 @@ def test_a_position_leaving_its_own_velocity_is_caught():
     v = _feed(det, 60, rng, t0=300 * PERIOD_US, drift_m_s=0.5, sig_p=50.0)  # innovations blind to it
     first = next(i for i, x in enumerate(v) if x.refuse)
     assert v[first].why == POS_VS_VEL and first * PERIOD_US * 1e-6 < 10.0
+
+
+def test_a_position_that_jumps_from_its_own_velocity_is_caught_at_once():
+    """A 2 m step of a receiver smooth from fix to fix (0.1 m): the one-step residual's limit is
+    1 m plus 4 of its median (the window's test held off by a window longer than the run, the
+    innovations blind to it here)."""
+    rng = np.random.default_rng(14)
+    det = SpoofDetector(SpoofConfig(enabled=True, rate_window_s=600.0))
+    _feed(det, 300, rng)
+    v = _feed(det, 10, rng, t0=300 * PERIOD_US, step_m=2.0, sig_p=50.0)
+    assert v[0].started and v[0].why == POS_VS_VEL
 
 
 def test_nothing_is_judged_before_the_ins_has_converged():
