@@ -16,7 +16,7 @@ ESTIMATOR = {"navigator.py", "filter.py", "measurements.py", "gnss_scatter.py", 
 # over the limit today: file:function -> its length now (shorten, then remove the row)
 OVER = {
     "strapdown.py:_step": 98,
-    "spoofing.py:fix": 79,
+    "spoofing.py:fix": 61,
     "analysis/calibrate.py:vibration": 79,
     "bench/batch.py:run": 76,
     "error_models.py:_full_propagate": 75,
