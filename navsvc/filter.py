@@ -328,7 +328,8 @@ LATENCY_CLEAR = 1.1  # ... and only where the latency in use fits this much wors
 TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its velocity change over this
 # the latency's own uncertainty in that R where gps.time_sigma_s says the fix times matter: before
 # any estimate, that of one anywhere in 0-0.5 s with 0 in use (RMS 0.5 / sqrt 3); once learnt,
-# the spread measured on the ArduPilot SITL logs (170-220 ms learnt where the fixes are 203 ms late)
+# the spread measured on the ArduPilot SITL logs (190-200 ms used, 189-199 ms estimated, where the
+# fixes are 200 ms late)
 LATENCY_UNKNOWN_SIGMA_S = 0.29
 LATENCY_LEARNT_SIGMA_S = 0.03
 # fixes learn the latency only this long after GPS came back from an outage: while the INS
@@ -1096,24 +1097,27 @@ class Navigator:
         position's latency in its fixes."""
         last, self._last_vel_fix = self._last_vel_fix, (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
         if last is None or not 0 < f.time_us - last[0] <= 500_000:
+            self._latency.restart()
             return
-        steps = self._step_against_ins(last, f, self._latency.grid * 1e6)
+        steps = self._step_against_ins(last, f, self._latency.grid * 1e6, free=True)
         if steps is None:  # the history is younger (a restart)
+            self._latency.restart()
             return
         step_gps, step_ins = steps
         dt = (f.time_us - last[0]) * 1e-6
         est = self._latency
-        if not est.add(step_gps / dt, step_ins / dt) or est.count < LATENCY_SETTLED \
+        if not est.add(step_gps / dt, step_ins / dt, self._history.chain) or est.count < LATENCY_SETTLED \
                 or est.count % LATENCY_SETTLED:
             return
         tau = est.estimate()
         meas = self._gnss_fix
         self._latency_known = tau is not None
-        # the latency in use must fit clearly worse than the estimate: on the emitter's survey
-        # (white metre noise, no latency) the cost is flat, 0.7 % from end to end, and its least
-        # at 135 ms is noise; on the ArduPilot logs 0.2 s fits 55-135x better than 0
+        # the latency configured (0) must fit clearly worse than the estimate before any is
+        # used: on the emitter's survey (white metre noise, no latency) the cost is flat, 0.7 %
+        # from end to end, and its least at 135 ms is noise; on the ArduPilot logs 0.2 s fits
+        # 1.3-2x better than 0. Once one is used, the estimate is followed to the grid's step.
         if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
-                or est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR:
+                or (self.gps_latency_estimated_s is None and est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR):
             return
         new_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
         # the INS was pulled towards fixes taken as of the old time: its position is off by up to
@@ -1128,19 +1132,21 @@ class Navigator:
         self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
                                      "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)))
 
-    def _step_against_ins(self, last: tuple, f: GnssFix, lags_us: np.ndarray) -> tuple | None:
+    def _step_against_ins(self, last: tuple, f: GnssFix, lags_us: np.ndarray, free: bool = False) -> tuple | None:
         """The GPS position's step from ``last`` (time, lat, lon, alt) to ``f`` (NED m, 3), and
         the INS's over the same span taken ``lags_us`` earlier (n x 3, as ``lags_us``, which
-        rise); None where the span is older than the INS history."""
+        rise), the free INS's where ``free`` (:meth:`InsHistory.free_positions`); None where the
+        span is older than the INS history."""
         times = np.concatenate([last[0] - lags_us[::-1], f.time_us - lags_us[::-1]])
-        pos = self._history.positions(self.ins, times)
-        if pos is None:
-            return None
         r_n, r_e = self.ins.radii
         scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
+        pos = (self._history.free_positions if free else self._history.positions)(self.ins, times)
+        if pos is None:
+            return None
         n = len(lags_us)
         step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
-        return step_gps, ((pos[n:] - pos[:n]) * scale)[::-1]
+        step_ins = pos[n:] - pos[:n]
+        return step_gps, (step_ins if free else step_ins * scale)[::-1]
 
     @property
     def scatter_learnt(self) -> bool:
@@ -1163,6 +1169,7 @@ class Navigator:
         learnt = self._scatter.learnt(self.config.gps.scatter_floor_m)
         if learnt is not None:
             self._scattered = learnt
+
 
     def _expect_field(self, f: GnssFix, decl: float | None) -> None:
         """At alignment: the declination the magnetometer's heading is fused with (in flight only

@@ -2,38 +2,59 @@
 when the INS's did.
 
 The INS velocity changes the moment the IMU feels an acceleration; a receiver reports the same
-change its latency later. For each fix taken while the vehicle's velocity is changing, the
-squared difference between the GPS velocity and the INS velocity at ``t_fix - tau`` is added,
-for every ``tau`` of a grid from 0 to ``max_s``, to a running mean; the latency is where that
-mean is least (refined between grid points by a parabola). In steady motion every ``tau`` fits
-alike, so only fixes with a velocity change over the grid's span count. Unlike the position
-innovation's projection on the velocity (tried: it drifted 20-45 ms above the known lag of the
-ArduPilot logs, other errors along the track leaking into it), the velocity differences hold no
-position error; an INS velocity pulled towards late fixes by the filter lags a little itself,
-which biases the estimate low, never past the true lag.
+change its latency later. Each fix gives its mean velocity since the last fix (its position
+step over the time), and the INS gives its own over the same span taken ``tau`` earlier, for
+every ``tau`` of a grid from 0 to ``max_s``. The INS's is the free INS's: its mechanisation
+alone, never pulled by a fix's correction, for an INS corrected towards fixes taken as of a
+wrong time lags with them, and fits a lag between its own and the true one. The free INS's
+velocity is off by what its mechanisation drifted by, nearly the same over a few seconds: over
+the last ``block`` fixes, the difference between the two, less its mean over them, is squared
+and added to a running mean for every ``tau``. The latency is where that mean is least (refined
+between grid points by a parabola). In steady motion every ``tau`` fits alike, so only blocks
+over which the velocity changed count.
 """
 
 from __future__ import annotations
+
+import collections
 
 import numpy as np
 
 
 class LatencyEstimator:
-    __slots__ = ("grid", "cost", "count", "alpha", "min_change", "_hist")
+    __slots__ = ("grid", "cost", "count", "alpha", "min_change", "_block", "_chain")
 
-    def __init__(self, max_s: float = 0.5, step_s: float = 0.01, window: float = 200.0, min_change: float = 0.1):
+    def __init__(self, max_s: float = 0.5, step_s: float = 0.01, window: float = 200.0, min_change: float = 0.1,
+                 block: int = 20):
         self.grid = np.arange(0.0, max_s + step_s / 2, step_s)
         self.cost = np.zeros(len(self.grid))
         self.count = 0
         self.alpha = 1.0 / window
         self.min_change = min_change
+        self._block: collections.deque = collections.deque(maxlen=block)
+        self._chain = None
 
-    def add(self, v_gps, v_ins: np.ndarray) -> bool:
-        """One fix's velocity (3) against the INS's at the grid's lags (n x 3, as ``grid``); True
-        if it counted (the INS velocity changed by ``min_change`` or more over the grid)."""
-        if np.abs(v_ins - v_ins[0]).sum(axis=1).max() < self.min_change:
+    def restart(self) -> None:
+        """The next fix starts a new block (the last was not its neighbour: an outage between)."""
+        self._block.clear()
+
+    def add(self, v_gps, v_ins: np.ndarray, chain: int = 0) -> bool:
+        """One fix's mean velocity (3) against the free INS's at the grid's lags (n x 3, as
+        ``grid``) over the same span; ``chain`` names the INS history the INS's come from (a
+        new one, after the INS restarted, starts the block anew, as :meth:`restart` does). True
+        if it counted: the block
+        is full and the INS velocity changed by ``min_change`` or more over it."""
+        if chain != self._chain:
+            self._block.clear()
+            self._chain = chain
+        self._block.append((np.asarray(v_ins, dtype=float), np.asarray(v_gps, dtype=float)))
+        if len(self._block) < self._block.maxlen:
             return False
-        e = np.sum((v_ins - np.asarray(v_gps, dtype=float)) ** 2, axis=1)
+        w = np.array([b[0] for b in self._block])  # (block, n, 3)
+        if np.ptp(w, axis=(0, 1)).max() < self.min_change:
+            return False
+        d = w - np.array([b[1] for b in self._block])[:, None, :]
+        e = np.sum((d - d.mean(axis=0)) ** 2, axis=(0, 2)) / len(d)
         self.count += 1
         a = max(self.alpha, 1.0 / self.count)
         self.cost += a * (e - self.cost)

@@ -65,17 +65,21 @@ class InsHistory:
     seconds, for measurements that refer to the past (a GNSS fix's latency).
 
     States are stored plus the corrections applied since (:meth:`shift`), so that a feedback
-    reset need not rewrite the history.
+    reset need not rewrite the history; the velocities stored are therefore the INS's as if it
+    had never been corrected (:meth:`free_positions`). ``chain`` counts the clears: states of one
+    chain follow each other without a jump.
     """
 
-    __slots__ = ("_states", "_off")
+    __slots__ = ("_states", "_off", "chain")
 
     def __init__(self, seconds: float, rate_hz: float):
         self._states: collections.deque = collections.deque(maxlen=int(rate_hz * seconds) + 2)
         self._off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        self.chain = 0
 
     def clear(self) -> None:
         self._states.clear()
+        self.chain += 1
 
     def record(self, ins) -> None:
         o = self._off
@@ -119,6 +123,22 @@ class InsHistory:
         rows.append((ins.time_us, ins.lat, ins.lon, ins.alt))
         a = np.array(rows)
         return np.stack([np.interp(t_us, a[:, 0], a[:, k]) for k in (1, 2, 3)], axis=1)
+
+    def free_positions(self, ins, t_us: np.ndarray) -> np.ndarray | None:
+        """Where the INS would be (n x 3, NED m from a point of the history's own) at each of
+        ``t_us`` (sorted) had no fix ever corrected its velocity: its mechanisation alone, with
+        the attitude and biases as corrected. Differences of these hold nothing the fixes put in
+        the INS, where :meth:`positions` holds the velocity corrections made since. None where
+        the first is older than the history."""
+        if not self._states or t_us[0] < self._states[0][0]:
+            return None
+        o = self._off
+        a = np.array([(t, vn, ve, vd) for t, _, _, _, vn, ve, vd in self._states]
+                     + [(ins.time_us, ins.vn + o[4], ins.ve + o[5], ins.vd + o[6])])
+        dt = np.diff(a[:, 0]) * 1e-6
+        p = np.zeros((len(a), 3))
+        p[1:] = np.cumsum(0.5 * (a[1:, 1:] + a[:-1, 1:]) * dt[:, None], axis=0)
+        return np.stack([np.interp(t_us, a[:, 0], p[:, k]) for k in range(3)], axis=1)
 
 
 def carried(ins, t_us: int, st: tuple) -> tuple:

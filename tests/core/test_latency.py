@@ -6,9 +6,9 @@ import pytest
 from navsvc.latency import LatencyEstimator
 
 
-def _steps(est, lag_s, noise, seed=3, fixes=400, rate=5.0):
+def _steps(est, lag_s, noise, seed=3, fixes=400, rate=5.0, drift=0.0):
     """Fix-to-fix mean velocities of a vehicle swinging 2 m/s at 0.3 Hz, the GPS's ``lag_s`` late,
-    against the INS's at every lag of the grid."""
+    against the INS's at every lag of the grid (off by ``drift`` m/s per second of the run)."""
     rng = np.random.default_rng(seed)
 
     def mean_v(t0, t1):  # the mean of 2 sin(2 pi 0.3 t) over [t0, t1]
@@ -19,7 +19,7 @@ def _steps(est, lag_s, noise, seed=3, fixes=400, rate=5.0):
     for k in range(1, fixes):
         t = k * dt
         gps = mean_v(t - dt - lag_s, t - lag_s) + noise * rng.normal()
-        ins = np.array([mean_v(t - dt - tau, t - tau) for tau in est.grid])
+        ins = np.array([mean_v(t - dt - tau, t - tau) for tau in est.grid]) + drift * t
         est.add(np.array([gps, 0.0, 0.0]), np.stack([ins, 0 * ins, 0 * ins], axis=1))
 
 
@@ -40,3 +40,22 @@ def test_steady_motion_says_nothing_and_noise_alone_is_flat():
     beyond = LatencyEstimator(max_s=0.5)
     _steps(beyond, 0.8, noise=0.05)  # a lag beyond the grid has no minimum inside it
     assert beyond.estimate() is None
+
+
+def test_a_drifting_free_ins_still_gives_the_lag():
+    # GIVEN an INS whose velocity drifts off by 0.02 m/s per second (its mechanisation alone:
+    # a tilt error), against GPS 0.2 s late
+    est = LatencyEstimator()
+    _steps(est, 0.2, noise=0.05, drift=0.02)
+    # THEN the drift, the same over a block of fixes, leaves the lag where it is
+    assert est.estimate() == pytest.approx(0.2, abs=0.01)
+
+
+def test_a_new_history_starts_the_block_anew():
+    est = LatencyEstimator(block=4)
+    row = np.stack([np.linspace(0.0, 1.0, len(est.grid))] + [np.zeros(len(est.grid))] * 2, axis=1)
+    for _ in range(3):
+        assert not est.add(np.zeros(3), row, chain=0)
+    # the fourth fix of the chain fills the block; one from a new chain (the INS restarted) does not
+    assert not est.add(np.zeros(3), row, chain=1)
+    assert [est.add(np.zeros(3), row, chain=1) for _ in range(3)] == [False, False, True]
