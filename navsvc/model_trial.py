@@ -59,13 +59,18 @@ class ModelTrial:
         Fixes scored on both before any decision.
     min_s : float
         Seconds of them: a slow error shows over its own correlation time, not over a number of
-        fixes (a smoothed receiver's looked white for 20 s on the car).
+        fixes. A white lead the fixes then refute goes back to the slow model at -threshold
+        (on the car's smoothed receiver the ratio sat at +cap for 10 s and fell to -cap in the
+        next 10; on the walk it crossed zero three times in 35 s), so the wait only has to keep
+        a first lead from being taken on luck; every second of it, a simulator's noise-free
+        fixes are navigated as a stand-alone receiver's (0.25 m where the white model keeps
+        0.01 m, on ArduPilot SITL 00000004).
     """
 
     __slots__ = ("threshold", "cap", "min_fixes", "min_us", "llr", "fixes", "first_us", "last_us")
 
-    def __init__(self, threshold: float = math.log(1e4), cap: float = 4 * math.log(1e4), min_fixes: int = 50,
-                 min_s: float = 30.0):
+    def __init__(self, threshold: float = math.log(1e4), cap: float = 4 * math.log(1e4), min_fixes: int = 25,
+                 min_s: float = 10.0):
         self.threshold, self.cap, self.min_fixes = threshold, cap, min_fixes
         self.min_us = int(min_s * 1e6)
         self.llr = 0.0  # white minus slow
