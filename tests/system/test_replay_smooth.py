@@ -26,7 +26,9 @@ def sim_logs(tmp_path_factory):
     out = {}
     for ext in ("mcap", "tlog"):
         out[ext] = d / f"survey.{ext}"
-        assert main(["sim", "--scenario", "survey", "--duration", "40", "--set", "gnss.outages=[{start_s=20.0,end_s=28.0}]",
+        # 70 s: long enough for the lag estimate to settle (its 20-fix blocks count where the
+        # velocity changes); unsettled, the smoothed sigma rightly carries a lag anywhere in 0-0.5 s
+        assert main(["sim", "--scenario", "survey", "--duration", "70", "--set", "gnss.outages=[{start_s=20.0,end_s=28.0}]",
                      "--fast", "--quiet", "--out", str(out[ext])]) == 0
     return out
 
