@@ -27,8 +27,6 @@ OVER = {
     "bench/live.py:play": 64,
     "analysis/report.py:analyse": 64,
     "analysis/calibrate.py:gnss_error": 64,
-    "io/convert.py:convert": 62,
-    "bench/real.py:run": 62,
     "analysis/report.py:load": 62,
     "bench/speed.py:time_straightforward": 61,
 }

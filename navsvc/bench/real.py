@@ -704,8 +704,35 @@ def run(args) -> int:
     # a blind row is judged against its told row: with --blind alone the told rows run too, unprinted
     wanted = modes(args)
     runs = (False, True) if True in wanted else wanted
-    rows, not_run, info = [], [], {}
     t0 = time.perf_counter()
+    rows, not_run, info = _run_entries(entries, data, extra, runs)
+    total = time.perf_counter() - t0
+    add_ratios(rows)
+    rows = [r for r in rows if r["blind"] in wanted]
+    table = [[r["dataset"], r["split"][:3], "blind" if r["blind"] else "told", r["outage_s"],
+              *(_na(r[k]) for k in ("h_rms_aided_m", "peer_h_rms_aided_m", "x_peer", "x_told", "outage_end_median_m",
+                                    "outage_end_max_m", "end_inside_3sigma_frac", "reacquire_max_s", "resets",
+                                    "good_fixes_rejected_frac", "nis_mean_per_dof", "peer_nis_mean_per_dof",
+                                    "lag_used_ms", "n_ref", "aligned_s")), r["wall_s"]] for r in rows]
+    print_table(HEADERS, table)
+    for n in not_run:
+        print(f"not run: {n}")
+    print("settings: " + "; ".join(f"{r['dataset']}: {r['settings']}" for r in rows if r["outage_s"] == 0))
+    families = family_summary(rows)
+    tg, tg24 = targets(rows), targets_24(rows)
+    _print_summaries(families, (("targets (issue 12):", tg), ("targets (issue 24):", tg24)))
+    print(f"{total:.1f} s")
+    write_json(getattr(args, "json", None), {
+        "data": str(data), "rows": rows, "not_run": not_run, "datasets": info, "families": families,
+        "targets": [{"target": n, "met": m, "detail": d} for n, m, d in tg],
+        "targets_24": [{"target": n, "met": m, "detail": d} for n, m, d in tg24], "wall_s": round(total, 1)})
+    return 0
+
+
+def _run_entries(entries, data: Path, extra: list[str], runs) -> tuple[list[dict], list[str], dict]:
+    """Every dataset of ``entries`` found under ``data`` loaded and run (told and blind as ``runs``
+    says): the rows, the datasets not run and why, and what each dataset held."""
+    rows, not_run, info = [], [], {}
     for e in entries:
         p = data / e.path
         if e.load is None or not p.exists():
@@ -721,19 +748,11 @@ def run(args) -> int:
                          "reader_counts": ds.counts, "imu": len(ds.imu), "gnss": len(ds.gnss),
                          "duration_s": round(ds.duration_s, 1), "family": e.family, "split": e.split}
         rows.extend(run_dataset(ds, extra, runs))
-    total = time.perf_counter() - t0
-    add_ratios(rows)
-    rows = [r for r in rows if r["blind"] in wanted]
-    table = [[r["dataset"], r["split"][:3], "blind" if r["blind"] else "told", r["outage_s"],
-              *(_na(r[k]) for k in ("h_rms_aided_m", "peer_h_rms_aided_m", "x_peer", "x_told", "outage_end_median_m",
-                                    "outage_end_max_m", "end_inside_3sigma_frac", "reacquire_max_s", "resets",
-                                    "good_fixes_rejected_frac", "nis_mean_per_dof", "peer_nis_mean_per_dof",
-                                    "lag_used_ms", "n_ref", "aligned_s")), r["wall_s"]] for r in rows]
-    print_table(HEADERS, table)
-    for n in not_run:
-        print(f"not run: {n}")
-    print("settings: " + "; ".join(f"{r['dataset']}: {r['settings']}" for r in rows if r["outage_s"] == 0))
-    families = family_summary(rows)
+    return rows, not_run, info
+
+
+def _print_summaries(families: list[dict], target_lists) -> None:
+    """The summary per family (ratios: median / worst, worst row), then each list of targets."""
     print("by family (ratios: median / worst, worst row):")
     for f in families:
         parts = [f"{f['family']} {f['split']} {'blind' if f['blind'] else 'told'} ({f['rows']} rows)"]
@@ -741,17 +760,10 @@ def run(args) -> int:
             if f[f"{key}_median"] is not None:
                 parts.append(f"{label} {f[key + '_median']:.3g} / {f[key + '_worst']:.3g} {f[key + '_worst_row']}")
         print("  " + "; ".join(parts))
-    tg, tg24 = targets(rows), targets_24(rows)
-    for title, items in (("targets (issue 12):", tg), ("targets (issue 24):", tg24)):
+    for title, items in target_lists:
         print(title)
         for name, met, detail in items:
             print(f"  {'MET    ' if met else 'NOT MET' if met is False else 'n/a    '} {name}: {detail}")
-    print(f"{total:.1f} s")
-    write_json(getattr(args, "json", None), {
-        "data": str(data), "rows": rows, "not_run": not_run, "datasets": info, "families": families,
-        "targets": [{"target": n, "met": m, "detail": d} for n, m, d in tg],
-        "targets_24": [{"target": n, "met": m, "detail": d} for n, m, d in tg24], "wall_s": round(total, 1)})
-    return 0
 
 
 def _na(v):

@@ -150,20 +150,26 @@ def convert(path: str | Path, output: str | Path, config: DataflashConfig | None
                          f"not {path.suffix or 'this file'}")
     meta.update(run_metadata(command="convert", source=str(path)))
     with McapLogger(output, meta) as logger:
-        first = True
-        ours = ((s.time_us, s) for s in heapq.merge(samples, refs, key=lambda s: s.time_us))
-        for entry in heapq.merge(ours, extra, key=lambda x: x[0]):
-            if first:
-                logger.text(entry[0], "info", summary, name="navsvc.convert")
-                first = False
-            if len(entry) == 4:  # a log's topic as it is: time, topic, schema name, message
-                t, topic, schema_name, msg = entry
-                logger.json(topic, t, msg, schema_name, _LOG_TOPIC_SCHEMA if topic != "/px4/log" else LOG)
-            elif isinstance(entry[1], ReferenceSample):
-                log_reference(logger, entry[1])
-            else:
-                log_sample(logger, entry[1])
+        _write_in_time_order(logger, samples, refs, extra, summary)
         return logger.path, summary, logger.messages_written
+
+
+def _write_in_time_order(logger: McapLogger, samples, refs, extra, summary: str) -> None:
+    """The samples, references and a log's own topics (``extra``: time, topic, schema name,
+    message) merged in time order into the log, the import summary first as a text."""
+    first = True
+    ours = ((s.time_us, s) for s in heapq.merge(samples, refs, key=lambda s: s.time_us))
+    for entry in heapq.merge(ours, extra, key=lambda x: x[0]):
+        if first:
+            logger.text(entry[0], "info", summary, name="navsvc.convert")
+            first = False
+        if len(entry) == 4:  # a log's topic as it is
+            t, topic, schema_name, msg = entry
+            logger.json(topic, t, msg, schema_name, _LOG_TOPIC_SCHEMA if topic != "/px4/log" else LOG)
+        elif isinstance(entry[1], ReferenceSample):
+            log_reference(logger, entry[1])
+        else:
+            log_sample(logger, entry[1])
 
 
 def convert_command(args) -> int:
