@@ -25,9 +25,7 @@ OVER = {
     "io/mcapread.py:_iter": 67,
     "io/comma.py:open_segment": 67,
     "bench/live.py:play": 64,
-    "analysis/report.py:analyse": 64,
     "analysis/calibrate.py:gnss_error": 64,
-    "analysis/report.py:load": 62,
     "bench/speed.py:time_straightforward": 61,
 }
 

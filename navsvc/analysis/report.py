@@ -214,14 +214,7 @@ def load(path: str | Path) -> LogData:
             if all(k in p for k in keys):
                 sd = [math.sqrt(max(_nan(p[k]), 0.0)) for k in keys]
                 filt.add(t=t, bg=_vec(d["gyro_bias_b"]), ba=_vec(d["accel_bias_b"]), sbg=sd[:3], sba=sd[3:])
-    origin = None
-    for s in (truth, sol, gnss):
-        lat, lon, alt = s.a("lat"), s.a("lon"), s.a("alt")
-        ok = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
-        if ok.any():
-            i = int(np.argmax(ok))
-            origin = (float(lat[i]), float(lon[i]), float(alt[i]))
-            break
+    origin = _first_position(truth, sol, gnss)
     starts = [int(s.a("t")[0]) for s in (sol, truth, gnss, fixes) if len(s)]
     t0 = min(starts) if starts else (reader.start_time_us or 0)
     order = sorted(refs, key=lambda k: (_REFERENCE_ORDER.index(k) if k in _REFERENCE_ORDER else 99, k))
@@ -231,6 +224,17 @@ def load(path: str | Path) -> LogData:
     for s in (sol, truth, gnss, *refs.values()):
         _local(s, origin)
     return data
+
+
+def _first_position(*series: _Series) -> tuple[float, float, float] | None:
+    """The first finite (lat, lon, alt) of the first of ``series`` that has one: the local origin."""
+    for s in series:
+        lat, lon, alt = s.a("lat"), s.a("lon"), s.a("alt")
+        ok = np.isfinite(lat) & np.isfinite(lon) & np.isfinite(alt)
+        if ok.any():
+            i = int(np.argmax(ok))
+            return float(lat[i]), float(lon[i]), float(alt[i])
+    return None
 
 
 def _local(s: _Series, origin) -> None:
@@ -285,6 +289,13 @@ def analyse(data: LogData) -> dict:
     if err is None:
         out["vs_truth"] = None
         return out
+    out["vs_truth"] = _vs_truth(data, err, gaps)
+    return out
+
+
+def _vs_truth(data: LogData, err: tuple, gaps) -> dict:
+    """The solution against truth: RMS, CEP, maxima, the share inside 3 sigma, the attitude, and
+    the error at each GPS outage's end."""
     t, pos_err, vel_err, _, _ = err
     horiz = np.hypot(pos_err[:, 0], pos_err[:, 1])
     outage_end = []
@@ -294,7 +305,7 @@ def analyse(data: LogData) -> dict:
             i = before[-1]
             outage_end.append({"end_s": (b - data.t0_us) / 1e6, "length_s": (b - a) / 1e6,
                                "horizontal_error_m": float(horiz[i]), "error_ned_m": pos_err[i].tolist()})
-    out["vs_truth"] = {
+    return {
         "epochs": int(t.size),
         "rms_pos_ned_m": [rms(pos_err[:, k]) for k in range(3)],
         "rms_horizontal_m": rms(horiz),
@@ -308,7 +319,6 @@ def analyse(data: LogData) -> dict:
         "rms_attitude_deg": _rms_attitude_deg(data),
         "outage_end": outage_end,
     }
-    return out
 
 
 def _comparison(data: LogData) -> dict:
