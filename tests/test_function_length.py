@@ -17,15 +17,12 @@ ESTIMATOR = {"navigator.py", "filter.py", "measurements.py", "gnss_scatter.py", 
 OVER = {
     "strapdown.py:_step": 98,
     "spoofing.py:fix": 79,
-    "analysis/calibrate.py:vibration": 79,
-    "bench/batch.py:run": 76,
     "error_models.py:_full_propagate": 75,
     "service.py:__init__": 68,
     "io/codec.py:feed": 68,
     "io/mcapread.py:_iter": 67,
     "io/comma.py:open_segment": 67,
     "bench/live.py:play": 64,
-    "analysis/calibrate.py:gnss_error": 64,
     "bench/speed.py:time_straightforward": 61,
 }
 

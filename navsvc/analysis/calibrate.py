@@ -242,8 +242,6 @@ def imu_noise(rec: Recording) -> dict:
 
 def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
     """The IMU in motion minus what the reference trajectory implies (see the module docstring)."""
-    from scipy.signal import welch
-
     if not rec.scored or len(rec.reference) < 8:
         return {"moving_s": 0.0}
     t = rec.imu_t_us
@@ -288,37 +286,49 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
     if rec.quat_nb is None and rec.vehicle in ("car",):
         rate_z = np.gradient(np.unwrap(np.arctan2(kin["vel"][:, 1], kin["vel"][:, 0])), t[inside] * 1e-6)
         bias_motion["gyro_rad_s"] = (gyro[moving].mean(axis=0) - [0.0, 0.0, float(np.mean(rate_z[moving]))]).tolist()
-    in_motion = None
-    if lag is not None:  # against a truth, the residual is the IMU's error in motion: its Allan deviation
-        in_motion = {"bias": {}}
-        for name, x in parts.items():
-            axes = [allan(x[:, k] - x[:, k].mean(), rate) for k in range(3)]
-            in_motion[name] = {"white": [ax["white"] for ax in axes], "bounded": [ax["bounded"] for ax in axes],
-                               "bias_instability": [ax["bias_instability"] for ax in axes],
-                               "tau_min_s": [ax["tau_min_s"] for ax in axes]}
-            in_motion["bias"][name] = x.mean(axis=0).tolist()
-    spectra = {}
-    for name, hp in parts.items():
-        hp = hp - hp.mean(axis=0)
-        nper = min(len(hp), int(8 * rate))
-        freqs, psd = welch(hp, fs=rate, nperseg=nper, axis=0)
-        band = freqs >= LINE_MIN_HZ
-        tot = psd[band].sum(axis=1)
-        j = int(np.argmax(tot)) if band.any() else 0
-        df = freqs[1] - freqs[0] if len(freqs) > 1 else 1.0
-        peak_hz = float(freqs[band][j]) if band.any() else math.nan
-        near = band & (np.abs(freqs - peak_hz) <= 1.5 * df)
-        # a sine of amplitude A carries A^2 / 2 of the one-sided PSD's integral
-        amp = np.sqrt(2.0 * psd[near].sum(axis=0) * df)
-        white = n_a if name == "accel" else n_g
-        floor = np.sqrt(np.maximum(hp.var(axis=0) - 0.5 * amp ** 2 - white ** 2, 0.0))
-        spectra[name] = {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(),
-                         "rms": hp.std(axis=0).tolist(),
-                         "psd_hz": freqs[::max(1, len(freqs) // 64)].tolist(),
-                         "psd": psd[::max(1, len(freqs) // 64)].tolist()}
+    # against a truth, the residual is the IMU's error in motion: its Allan deviation
+    in_motion = _allan_in_motion(parts, rate) if lag is not None else None
+    spectra = {name: _spectrum(hp, rate, n_a if name == "accel" else n_g) for name, hp in parts.items()}
     return {"moving_s": round(float(moving.sum()) / rate, 1), "accel_rms_per_axis_m_s2": acc_axis,
             "gyro_rms_per_axis_rad_s": gyro_axis, "against": "truth" if lag is not None else "1 s mean",
             "imu_lag_s": lag, "allan_in_motion": in_motion, "bias_in_motion": bias_motion, "spectra": spectra}
+
+
+def _allan_in_motion(parts: dict, rate: float) -> dict:
+    """Each sensor's residual against a truth in motion (``parts``: name -> (N, 3)): its Allan
+    deviation per axis and its mean (the bias in motion)."""
+    in_motion = {"bias": {}}
+    for name, x in parts.items():
+        axes = [allan(x[:, k] - x[:, k].mean(), rate) for k in range(3)]
+        in_motion[name] = {"white": [ax["white"] for ax in axes], "bounded": [ax["bounded"] for ax in axes],
+                           "bias_instability": [ax["bias_instability"] for ax in axes],
+                           "tau_min_s": [ax["tau_min_s"] for ax in axes]}
+        in_motion["bias"][name] = x.mean(axis=0).tolist()
+    return in_motion
+
+
+def _spectrum(hp: np.ndarray, rate: float, white: np.ndarray) -> dict:
+    """The vibration of one sensor's residual in motion ((N, 3), at ``rate``): its strongest line
+    above LINE_MIN_HZ (frequency, amplitude per axis) and the floor left beyond the line and the
+    white noise at rest (``white``, per axis), the RMS and a thinned PSD."""
+    from scipy.signal import welch
+
+    hp = hp - hp.mean(axis=0)
+    nper = min(len(hp), int(8 * rate))
+    freqs, psd = welch(hp, fs=rate, nperseg=nper, axis=0)
+    band = freqs >= LINE_MIN_HZ
+    tot = psd[band].sum(axis=1)
+    j = int(np.argmax(tot)) if band.any() else 0
+    df = freqs[1] - freqs[0] if len(freqs) > 1 else 1.0
+    peak_hz = float(freqs[band][j]) if band.any() else math.nan
+    near = band & (np.abs(freqs - peak_hz) <= 1.5 * df)
+    # a sine of amplitude A carries A^2 / 2 of the one-sided PSD's integral
+    amp = np.sqrt(2.0 * psd[near].sum(axis=0) * df)
+    floor = np.sqrt(np.maximum(hp.var(axis=0) - 0.5 * amp ** 2 - white ** 2, 0.0))
+    return {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(),
+            "rms": hp.std(axis=0).tolist(),
+            "psd_hz": freqs[::max(1, len(freqs) // 64)].tolist(),
+            "psd": psd[::max(1, len(freqs) // 64)].tolist()}
 
 
 IMU_LAG_S = 0.1
@@ -428,19 +438,7 @@ def gnss_error(rec: Recording, noise_m: float) -> dict:
     h_acc = np.array([f.h_acc_m for f in fixes if f.h_acc_m], float)
     v_acc = np.array([f.v_acc_m for f in fixes if f.v_acc_m], float)
     sig_h = math.sqrt(0.5 * float(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))  # per horizontal axis
-    vel = [(f.time_us - int(round(lag * 1e6)), *f.vel_ne) for f in fixes if f.vel_ne is not None]
-    vel_err = None
-    if len(vel) > 10:
-        v = np.array(vel)
-        inside = (v[:, 0] >= rec.reference.time_us[0]) & (v[:, 0] <= rec.reference.time_us[-1])
-        tv = v[inside, 0].astype(np.int64)
-        if rec.vel_n is not None:  # the simulator's own velocity
-            ref_v = np.stack([np.interp(tv, rec.attitude_t_us, rec.vel_n[:, k]) for k in range(2)], axis=1)
-        else:
-            ref_v = reference_kinematics(rec.reference, tv, noise_m)["vel"][:, :2]
-        dv = v[inside, 1:3] - ref_v
-        vel_err = {"h_rms_per_axis_m_s": float(np.sqrt(np.mean(dv ** 2) if len(dv) else math.nan)),
-                   "bias_ne_m_s": dv.mean(axis=0).tolist() if len(dv) else None}
+    vel_err = _velocity_error(rec, fixes, lag, noise_m)
     course = [math.atan2(f.vel_ne[1], f.vel_ne[0]) for f in fixes if f.vel_ne is not None and math.hypot(*f.vel_ne) > 2.0]
     heading = math.atan2(np.mean(np.sin(course)), np.mean(np.cos(course))) if course else None
     return {"epochs": len(fixes), "paired": len(tt), "period_s": period * 1.0, "mean_course_rad": heading,
@@ -454,6 +452,24 @@ def gnss_error(rec: Recording, noise_m: float) -> dict:
             "h_acc_over_error": float(np.median(h_acc) / sig_h) if len(h_acc) and sig_h > 0 else None,
             "fix_types": {int(k): int(v) for k, v in zip(*np.unique(types, return_counts=True))},
             "velocity": vel_err}
+
+
+def _velocity_error(rec: Recording, fixes: list, lag: float, noise_m: float) -> dict | None:
+    """The fixes' horizontal velocity (moved back by ``lag``) against the reference's (the
+    simulator's own where the log has it): RMS per axis and mean; None with 10 or fewer."""
+    vel = [(f.time_us - int(round(lag * 1e6)), *f.vel_ne) for f in fixes if f.vel_ne is not None]
+    if len(vel) <= 10:
+        return None
+    v = np.array(vel)
+    inside = (v[:, 0] >= rec.reference.time_us[0]) & (v[:, 0] <= rec.reference.time_us[-1])
+    tv = v[inside, 0].astype(np.int64)
+    if rec.vel_n is not None:  # the simulator's own velocity
+        ref_v = np.stack([np.interp(tv, rec.attitude_t_us, rec.vel_n[:, k]) for k in range(2)], axis=1)
+    else:
+        ref_v = reference_kinematics(rec.reference, tv, noise_m)["vel"][:, :2]
+    dv = v[inside, 1:3] - ref_v
+    return {"h_rms_per_axis_m_s": float(np.sqrt(np.mean(dv ** 2) if len(dv) else math.nan)),
+            "bias_ne_m_s": dv.mean(axis=0).tolist() if len(dv) else None}
 
 
 REFERENCE_NOISE_M = {"SIM truth": 0.002, "global_pose": 0.05, "RTK-fixed epochs": 0.02}

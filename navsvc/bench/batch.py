@@ -123,6 +123,34 @@ def _idle_pct(a, b) -> float:
     return 100.0 * (d[3] + d[4]) / max(sum(d[:8]), 1)
 
 
+def _rounds(tasks, cpus: int, counts: list[int], rounds: int) -> tuple[dict, list[dict]]:
+    """The start-up of a local Ray with ``cpus`` workers, then ``rounds`` measurements of each
+    worker count in ``counts``; the counts take turns, so a change in the machine's other load
+    falls on each."""
+    every = []
+    with tempfile.TemporaryDirectory() as d:
+        up = start_up(tasks, cpus)
+        try:
+            for k in range(rounds):
+                for n in counts:
+                    every.append({"round": k, **measure(tasks, n, Path(d) / f"r{k}-w{n}")})
+        finally:
+            up["executor"].__exit__(None, None, None)
+    return up, every
+
+
+def _print_runs(every: list[dict], cpus: int) -> None:
+    """A row per measured run, and what its cores-used column means."""
+    print_table(["workers", "round", "load before", "machine idle %", "wall s", "tasks/s", "log s per s",
+                 "speedup", "cores used", "task CPU s", "worker pids", "failed", "JSON same as 1"],
+                [[f"{r['workers']}{' (all)' if r['workers'] == cpus else ''}", r["round"], r["load_avg_1min"],
+                  r["machine_idle_pct"], r["wall_s"], r["tasks_per_s"], r["data_s_per_s"], r["speedup"],
+                  r["cores_used"], r["task_cpu_s_total"], r["pids"], r["failed"],
+                  "yes" if r["json_identical"] else "NO"] for r in every])
+    print("(cores used: the tasks' CPU time over the wall time, at most the worker count; below it the "
+          "tasks waited for a core: on a shared machine with no idle time, other sessions' load)")
+
+
 def run(args) -> int:
     try:
         import ray  # noqa: F401
@@ -134,16 +162,7 @@ def run(args) -> int:
     cpus = os.cpu_count() or 1
     counts = sorted({1, min(2, cpus), cpus})
     rounds = 1 if args.quick else 2
-    every = []
-    with tempfile.TemporaryDirectory() as d:
-        up = start_up(tasks, cpus)
-        try:
-            # the worker counts take turns, so a change in the machine's other load falls on each
-            for k in range(rounds):
-                for n in counts:
-                    every.append({"round": k, **measure(tasks, n, Path(d) / f"r{k}-w{n}")})
-        finally:
-            up["executor"].__exit__(None, None, None)
+    up, every = _rounds(tasks, cpus, counts, rounds)
     # each count's best round: the one least slowed by other processes
     runs = [min((r for r in every if r["workers"] == n), key=lambda r: r["wall_s"]) for n in counts]
     one = runs[0]
@@ -155,14 +174,7 @@ def run(args) -> int:
         r["json_identical"] = r["json"] == one["json"]
     print(f"bench batch: {len(tasks)} tasks ({what}), local Ray with {cpus} CPUs, best of {rounds} round(s) per "
           f"worker count; start-up {up['init_s']:.1f} s (ray.init) + {up['warm_s']:.1f} s (warming {cpus} workers)")
-    print_table(["workers", "round", "load before", "machine idle %", "wall s", "tasks/s", "log s per s",
-                 "speedup", "cores used", "task CPU s", "worker pids", "failed", "JSON same as 1"],
-                [[f"{r['workers']}{' (all)' if r['workers'] == cpus else ''}", r["round"], r["load_avg_1min"],
-                  r["machine_idle_pct"], r["wall_s"], r["tasks_per_s"], r["data_s_per_s"], r["speedup"],
-                  r["cores_used"], r["task_cpu_s_total"], r["pids"], r["failed"],
-                  "yes" if r["json_identical"] else "NO"] for r in every])
-    print("(cores used: the tasks' CPU time over the wall time, at most the worker count; below it the "
-          "tasks waited for a core: on a shared machine with no idle time, other sessions' load)")
+    _print_runs(every, cpus)
     two = next((r for r in runs if r["workers"] == 2), None)
     frac = overhead_s / replay60_s
     print(f"a 60 s log's replay takes {replay60_s:.2f} s inside a task; overhead per task (1 worker: wall less "
