@@ -21,7 +21,6 @@ OVER = {
     "service.py:__init__": 68,
     "io/codec.py:feed": 68,
     "io/mcapread.py:_iter": 67,
-    "io/comma.py:open_segment": 67,
     "bench/live.py:play": 64,
     "bench/speed.py:time_straightforward": 61,
 }

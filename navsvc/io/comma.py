@@ -90,6 +90,22 @@ def _increasing(t: np.ndarray, ok: np.ndarray, rejected: Counter, what: str) -> 
     return keep
 
 
+def _gps_minus_boot(log: Path, ft: np.ndarray, fg: np.ndarray, rejected: Counter) -> tuple[float, str]:
+    """GPS time less boot time, s, and what told it: the raw u-blox measurements' own times where
+    the segment's ``log`` has them (a row per satellite: satellite, GPS week, time of week, ...),
+    else the pose frames' (``ft`` boot times, ``fg`` GPS week and time of week)."""
+    gps_minus_boot, clock = float(np.median(fg[:, 0] * _WEEK_S + fg[:, 1] - ft)), "global_pose"
+    raw = log / "GNSS" / "raw_gnss_ublox"
+    if (raw / "t").exists() and (raw / "value").exists():
+        tr, vr = _load(log / "GNSS", "raw_gnss_ublox")
+        ok = np.isfinite(tr) & np.isfinite(vr[:, 1:3]).all(axis=1) if vr.ndim == 2 and vr.shape[1] >= 3 \
+            else np.zeros(len(tr), bool)
+        rejected["raw_gnss: non-finite or short"] += int((~ok).sum())
+        if ok.any():
+            gps_minus_boot, clock = float(np.median(vr[ok, 1] * _WEEK_S + vr[ok, 2] - tr[ok])), "raw_gnss_ublox"
+    return gps_minus_boot, clock
+
+
 def open_segment(path: str | Path, gyro: str = "gyro") -> CommaSegment:
     """Read a segment folder (the one holding ``processed_log`` and ``global_pose``).
 
@@ -108,15 +124,7 @@ def open_segment(path: str | Path, gyro: str = "gyro") -> CommaSegment:
     ft = np.load(pose / "frame_times")
     fg = np.load(pose / "frame_gps_times")
     fp = np.load(pose / "frame_positions")
-    gps_minus_boot, clock = float(np.median(fg[:, 0] * _WEEK_S + fg[:, 1] - ft)), "global_pose"
-    raw = log / "GNSS" / "raw_gnss_ublox"
-    if (raw / "t").exists() and (raw / "value").exists():
-        tr, vr = _load(log / "GNSS", "raw_gnss_ublox")
-        ok = np.isfinite(tr) & np.isfinite(vr[:, 1:3]).all(axis=1) if vr.ndim == 2 and vr.shape[1] >= 3 \
-            else np.zeros(len(tr), bool)
-        rejected["raw_gnss: non-finite or short"] += int((~ok).sum())
-        if ok.any():  # columns: satellite, GPS week, time of week, ...; a row per satellite
-            gps_minus_boot, clock = float(np.median(vr[ok, 1] * _WEEK_S + vr[ok, 2] - tr[ok])), "raw_gnss_ublox"
+    gps_minus_boot, clock = _gps_minus_boot(log, ft, fg, rejected)
     ok = np.isfinite(ft) & np.isfinite(fp).all(axis=1)
     rejected["global_pose: non-finite"] += int((~ok).sum())
     ok = _increasing(ft, ok, rejected, "global_pose")
