@@ -17,18 +17,11 @@ ESTIMATOR = {"navigator.py", "filter.py", "measurements.py", "gnss_scatter.py", 
 OVER = {
     "strapdown.py:_step": 98,
     "spoofing.py:fix": 61,
-    "analysis/calibrate.py:vibration": 79,
-    "bench/batch.py:run": 76,
     "error_models.py:_full_propagate": 75,
     "service.py:__init__": 68,
     "io/codec.py:feed": 68,
     "io/mcapread.py:_iter": 67,
-    "io/comma.py:open_segment": 67,
     "bench/live.py:play": 64,
-    "analysis/report.py:analyse": 64,
-    "analysis/calibrate.py:gnss_error": 64,
-    "io/convert.py:convert": 62,
-    "analysis/report.py:load": 62,
     "bench/speed.py:time_straightforward": 61,
 }
 
