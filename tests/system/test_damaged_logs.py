@@ -131,11 +131,16 @@ def test_randomly_damaged_output_logs_still_report(tmp_path, seed):
 
 
 def test_the_report_of_a_damaged_log_says_so(tmp_path):
-    # GIVEN a replay's output log with one middle chunk's data zeroed
+    # GIVEN a replay's output log with one middle chunk's data zeroed (64 bytes in its middle)
+    from mcap.reader import make_reader
     out = tmp_path / "out.mcap"
     replay(GOLDEN_INPUT, output=out, quiet=True)
+    with open(out, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    middle = chunks[len(chunks) // 2]
+    at = middle.chunk_start_offset + middle.chunk_length // 2
     data = bytearray(out.read_bytes())
-    data[len(data) // 2:len(data) // 2 + 64] = bytes(64)
+    data[at:at + 64] = bytes(64)
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     # WHEN it is reported
