@@ -324,7 +324,7 @@ EARTH_RADIUS_MIN_M = 6.0e6  # a sphere's radius below this is a mistake, not a m
 _NAN3 = (math.nan, math.nan, math.nan)
 LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
 LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
-LATENCY_CLEAR = 1.1  # ... and only where the latency in use fits this much worse
+LATENCY_CLEAR = 1.5  # ... and only where the latency in use fits this much worse
 TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its velocity change over this
 # the latency's own uncertainty in that R where gps.time_sigma_s says the fix times matter: before
 # any estimate, that of one anywhere in 0-0.5 s with 0 in use (RMS 0.5 / sqrt 3); once learnt,
@@ -1111,7 +1111,9 @@ class Navigator:
         self._latency_known = tau is not None
         # the latency in use must fit clearly worse than the estimate: on the emitter's survey
         # (white metre noise, no latency) the cost is flat, 0.7 % from end to end, and its least
-        # at 135 ms is noise; on the ArduPilot logs 0.2 s fits 55-135x better than 0
+        # at 135 ms is noise; on the emitted walk (a gait, centimetre fixes, no latency) an early
+        # check took 70 ms at 1.1x, which then held (over all 240 s 0 fits 11 % worse than the
+        # least, at 18 ms, and 70 ms 3 %); on the ArduPilot logs 0.2 s fits 55-135x better than 0
         if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
                 or est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR:
             return
