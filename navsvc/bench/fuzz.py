@@ -35,9 +35,12 @@ DEFECTS = ("traceback", "bad exit", "hang", "died")
 # the command of each case, by weight: a report draws its figures (5-10 s a case, a replay 0.2-1 s)
 MIX = {"replay": 30, "convert": 15, "report": 1}
 # the limit of a case, in CPU seconds of its worker (a loaded machine stretches wall time, not
-# this); wall time is cut at WALL_FACTOR times as much, for a worker blocked without using CPU
+# this); a worker blocked without using CPU is cut once it has used none for STALL_S of wall
+# time. A wall limit alone (it was 300 s) calls a slow case a hang on a machine whose cores other
+# processes hold: two `report`s of a 10,000-case run were cut so while the suite ran beside it
 TIME_LIMIT_S = 30.0
-WALL_FACTOR = 10
+STALL_S = 60.0
+STALL_CPU_S = 0.02  # CPU seconds a worker that is working uses in STALL_S, at the least
 MEMORY_LIMIT_BYTES = 3 << 30
 
 ULOG_HEADER = 16  # magic (7), version (1), timestamp (8)
@@ -341,13 +344,24 @@ def _worker(conn, cpu_limit_s: float) -> None:
         conn.send(run_command(command, Path(path), Path(workdir)))
 
 
+def _cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of process ``pid`` (Linux's /proc), or None where it cannot be read."""
+    import os
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 class Runner:
     """Cases one at a time in a worker process; a hang or a death replaces the worker."""
 
-    def __init__(self, time_limit_s: float = TIME_LIMIT_S):
+    def __init__(self, time_limit_s: float = TIME_LIMIT_S, stall_s: float = STALL_S):
         import multiprocessing
         self.ctx = multiprocessing.get_context("spawn")
         self.limit = time_limit_s
+        self.stall_s = stall_s
         self.proc = None
 
     def _start(self):
@@ -358,11 +372,11 @@ class Runner:
     def run(self, command: str, path: Path, workdir: Path) -> Outcome:
         try:
             self._send((command, str(path), str(workdir)))
-            if not self.conn.poll(self.limit * WALL_FACTOR):
+            if not self._answered():
                 self.proc.kill()
                 self.proc.join()
                 self.proc = None
-                return Outcome("hang", f"over {self.limit * WALL_FACTOR:.0f} s of wall time")
+                return Outcome("hang", f"no CPU used for {self.stall_s:.0f} s of wall time (blocked)")
             return self.conn.recv()
         except (EOFError, OSError):  # the worker's end closed or reset: it died
             pass
@@ -372,6 +386,17 @@ class Runner:
         if code == -signal.SIGXCPU:
             return Outcome("hang", f"over {self.limit:.0f} s of CPU")
         return Outcome("died", f"worker exit code {code}")
+
+    def _answered(self) -> bool:
+        """Wait for the worker's answer while it uses CPU (its CPU limit ends a case that computes
+        too long); False once it used none for ``stall_s`` of wall time."""
+        used = _cpu_s(self.proc.pid)
+        while not self.conn.poll(self.stall_s):
+            now = _cpu_s(self.proc.pid)
+            if now is None or used is None or now - used < STALL_CPU_S:
+                return False
+            used = now
+        return True
 
     def _send(self, job: tuple) -> None:
         if self.proc is None or not self.proc.is_alive():

@@ -105,3 +105,29 @@ def test_a_worker_that_dies_is_a_died_case_and_the_next_one_runs(tmp_path, monke
     (tmp_path / "x.ulg").write_bytes(b"not a ulog")
     assert runner.run("replay", tmp_path / "x.ulg", tmp_path).result == "refused"
     runner.close()
+
+
+def test_a_worker_is_a_hang_once_it_stops_using_cpu_not_while_it_computes_slowly():
+    import threading
+    import time
+    runner = fuzz.Runner(stall_s=0.5)
+    runner.conn, _other = runner.ctx.Pipe()
+    # GIVEN a worker blocked without using CPU: a hang within a few stall windows
+    runner.proc = runner.ctx.Process(target=time.sleep, args=(60,), daemon=True)
+    runner.proc.start()
+    t0 = time.monotonic()
+    assert runner._answered() is False and time.monotonic() - t0 < 10
+    runner.proc.kill()
+    runner.proc.join()
+    # GIVEN one computing (its CPU limit, not the wall clock, ends it): still waited for
+    runner.proc = runner.ctx.Process(target=sum, args=(range(10**11),), daemon=True)
+    runner.proc.start()
+    said = []
+    waiting = threading.Thread(target=lambda: said.append(runner._answered()), daemon=True)
+    waiting.start()
+    waiting.join(3.0)
+    assert said == []
+    runner.proc.kill()  # and once it stops, it is one
+    runner.proc.join()
+    waiting.join(10)
+    assert said == [False]
