@@ -82,6 +82,14 @@ class _Channel:
         self.topic, self.encoding, self.schema_id = topic, encoding, schema_id
 
 
+def _channel(buf: bytes, pos: int) -> tuple[int, _Channel]:
+    """The id and channel of the Channel record at ``pos`` (struct.error, UnicodeDecodeError if damaged)."""
+    cid, sid = struct.unpack_from("<HH", buf, pos)
+    topic, q = _string(buf, pos + 4)
+    enc, _q = _string(buf, q)
+    return cid, _Channel(topic, enc, sid)
+
+
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
     if compression == "zstd":
         import zstandard
@@ -294,10 +302,7 @@ class LogReader:
         self.orphaned = 0
 
         def add_channel(body: bytes, p: int) -> None:
-            cid, sid = struct.unpack_from("<HH", body, p)
-            topic, q = _string(body, p + 4)
-            enc, q = _string(body, q)
-            ch = _Channel(topic, enc, sid)
+            cid, ch = _channel(body, p)
             channels[cid] = ch
             if want is None or want(ch):
                 selected[cid] = ch
@@ -381,7 +386,7 @@ class LogReader:
         try:
             for op, pos in records:
                 if op == _OP_CHANNEL:
-                    _string(summary, pos + 4)  # it must parse
+                    _channel(summary, pos)  # it must parse, as the reading will parse it
                     out.append((summary, pos))
                 elif op == _OP_SCHEMA:
                     self._add_schema(summary, pos)
@@ -475,8 +480,8 @@ class LogReader:
         try:
             for op, pos in records:
                 if op == _OP_CHANNEL:
-                    cid = _U16.unpack_from(summary, pos)[0]
-                    topics[cid] = _string(summary, pos + 4)[0]
+                    cid, ch = _channel(summary, pos)
+                    topics[cid] = ch.topic
                 elif op == _OP_STATISTICS:
                     p = pos + 8 + 2 + 4 * 4 + 8 + 8
                     (n,) = _U32.unpack_from(summary, p)

@@ -256,3 +256,25 @@ def test_random_damage_never_raises_while_reading(tmp_path, crcs):
         list(reader.messages())  # never raises: damage ends the reading (or a message is skipped)
         reader.topics()
         reader.schemas()
+
+
+def test_a_summary_channel_whose_encoding_is_damaged_is_read_from_the_data_instead(full_log, tmp_path):
+    # GIVEN the log with one byte of a summary Channel record's message encoding made invalid UTF-8
+    # (the fuzz bench's case 5081 of 10,000: a bit flip there ended replay in UnicodeDecodeError)
+    import struct
+    b = bytearray(full_log.read_bytes())
+    summary_start = struct.unpack_from("<Q", b, len(b) - 8 - 20)[0]
+    pos = summary_start
+    while b[pos] != 0x04:  # the first Channel record of the summary
+        pos += 9 + struct.unpack_from("<Q", b, pos + 1)[0]
+    body = pos + 9
+    topic_len = struct.unpack_from("<I", b, body + 4)[0]
+    encoding = body + 4 + 4 + topic_len
+    assert struct.unpack_from("<I", b, encoding)[0] > 0
+    b[encoding + 4] = 0xD6
+    bad = tmp_path / "bad-summary.mcap"
+    bad.write_bytes(bytes(b))
+    # THEN every record is read as from the clean file (the channels from the data section), no exception
+    reader = LogReader(bad)
+    assert _all(reader) == _all(LogReader(full_log))
+    assert reader.topics() == LogReader(full_log).topics()
