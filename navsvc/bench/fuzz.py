@@ -9,9 +9,9 @@ golden ``.mcap``) are damaged at random (:func:`damage`), then put through ``rep
 - ``refused``: exit 1 with one line on stderr (what the file lacks or why it is not one);
 
 and is a defect otherwise: ``traceback`` (an exception escaped), ``bad exit`` (another exit
-code, or more than one line), ``hang`` (over the time limit) or ``died`` (the worker process
-was killed, e.g. out of memory). Cases run in a worker process with a memory limit, one at a
-time, so a hang or a crash is caught and the worker replaced.
+code, or more than one line), ``hang`` (over its CPU limit, or blocked using no CPU) or
+``died`` (the worker process was killed, e.g. out of memory). Cases run in a worker process
+with a memory limit, one at a time, so a hang or a crash is caught and the worker replaced.
 """
 
 from __future__ import annotations
