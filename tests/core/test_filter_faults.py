@@ -124,7 +124,7 @@ def test_a_10_s_30_m_glitch_is_rejected_and_ridden_out(spoof):
     windows = [(40 * S, 50 * S), (80 * S, 90 * S), (110 * S, 120 * S)]
     inside = lambda t: any(a <= t < b for a, b in windows)
     fixes = [shifted(f, 30.0) if inside(f.time_us) else f for f in run.fixes]
-    # WHEN the navigator flies it, with the spoofing tests on (the default) or off
+    # WHEN the navigator flies it, with the spoofing tests on or off (the default)
     nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": spoof}))
     t, pe, _ = truthgen.errors(sols, run)
     # THEN every glitched fix is rejected, no good one is, and there is no reset
@@ -163,8 +163,8 @@ def test_a_persistent_step_is_refused_as_spoofing_and_never_reset_to():
     # GIVEN the same 30 m offset from 60 s to the end
     run = flight()
     fixes = [shifted(f, 30.0) if f.time_us >= 60 * S else f for f in run.fixes]
-    # WHEN the navigator flies it with the spoofing tests on (the default)
-    nav, sols, reps, events = fly(run, fixes)
+    # WHEN the navigator flies it with the spoofing tests on
+    nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": True}))
     t, pe, _ = truthgen.errors(sols, run)
     # THEN the step is refused as spoofing however far the INS's own reach grows: no reset takes
     # the INS to it, and the solution is the INS's alone, as if the fixes had stopped at 60 s
@@ -454,8 +454,23 @@ def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
     run = flight()
     fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
              for f in run.fixes]
-    # WHEN the navigator flies it
-    nav, sols, reps, events = fly(run, fixes)
+    # WHEN the navigator flies it (the spoofing tests off, the default)
+    nav, sols, reps, _ = fly(run, fixes)
+    # THEN the velocity is rejected and the positions fused: no reset to the wrong velocity
+    bad = [r for f, r in reps if 61 * S <= f.time_us < 90 * S]
+    assert all("velocity rejected" in r.reason and r.outcome != FixOutcome.REJECTED for r in bad)
+    assert nav.resets == 0
+    t, pe, _ = truthgen.errors(sols, run)
+    assert horizontal(pe[t > 30 * S]).max() < 1.5
+
+
+def test_a_receiver_velocity_that_is_wrong_narrows_the_spoofing_refusal_to_the_velocity():
+    # GIVEN the same fixes, their velocity 3 m/s off east from 60 s to 90 s
+    run = flight()
+    fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
+             for f in run.fixes]
+    # WHEN the navigator flies it with the spoofing tests on
+    nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": True}))
     # THEN the spoofing tests refuse the fixes at first (a drag starts the same way), and once
     # the positions have stayed with the INS for recover_s (5 s) while the velocity would have
     # moved them 15 m, only the velocity is refused: the positions are fused to the fault's end,

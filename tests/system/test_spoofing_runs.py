@@ -1,7 +1,7 @@
 """GNSS spoofing through the whole service: attacked fixes, detection, refusal, what goes out.
 
 GIVEN the emitter's survey (its receiver attacked through ``[[gnss.attacks]]``) or a recorded
-log (``navsvc replay --gps-spoof``), WHEN the service runs (``filter.spoof.enabled``, the default), THEN
+log (``navsvc replay --gps-spoof``), WHEN the service runs with ``filter.spoof.enabled``, THEN
 a drag is detected within seconds, its fixes are refused, the error at the attack's end is the
 plain outage's, the vehicle hears a STATUSTEXT, ESTIMATOR_STATUS's GPS_GLITCH and the
 MAV_CMD_USER_1 signal at the start and the end; a clean run says nothing; and the attack is
@@ -96,9 +96,9 @@ def test_replay_of_a_log_with_an_attack_tells_the_vehicle(tmp_path):
     assert summary["messages_out"] > 0
 
 
-def test_detection_on_by_default_leaves_a_clean_replay_as_it_was_without(tmp_path):
+def test_detection_off_by_default_leaves_the_replay_as_it_was(tmp_path):
     a = replay(GOLDEN, output=tmp_path / "a.mcap", quiet=True)
-    b = replay(GOLDEN, output=tmp_path / "b.mcap", quiet=True, overrides=["filter.spoof.enabled=false"])
+    b = replay(GOLDEN, output=tmp_path / "b.mcap", quiet=True, gps_spoofs=[])
     sol = lambda p: [m for _, _, m in LogReader(p).messages(["/navsvc/solution"])]
     assert sol(tmp_path / "a.mcap") == sol(tmp_path / "b.mcap") and a["samples"] == b["samples"]
 
