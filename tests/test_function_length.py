@@ -20,7 +20,7 @@ OVER = {
     "error_models.py:_full_propagate": 75,
     "service.py:__init__": 68,
     "io/codec.py:feed": 68,
-    "io/mcapread.py:_iter": 67,
+    "io/mcapread.py:_iter": 64,
     "bench/live.py:play": 64,
     "bench/speed.py:time_straightforward": 61,
 }
