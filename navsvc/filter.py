@@ -1170,13 +1170,13 @@ class Navigator:
             self._latency.restart()
             return
         steps = self._step_against_ins(last, f, self._latency.grid * 1e6, free=True)
-        if steps is None:  # the history is younger (a restart)
+        if steps is None:  # the history is younger (the INS restarted after the last fix)
             self._latency.restart()
             return
         step_gps, step_ins = steps
         dt = (f.time_us - last[0]) * 1e-6
         est = self._latency
-        if not est.add(step_gps / dt, step_ins / dt, self._history.chain) or est.count < LATENCY_SETTLED \
+        if not est.add(step_gps / dt, step_ins / dt) or est.count < LATENCY_SETTLED \
                 or est.count % LATENCY_SETTLED:
             return
         tau = est.estimate()

@@ -22,7 +22,7 @@ import numpy as np
 
 
 class LatencyEstimator:
-    __slots__ = ("grid", "cost", "count", "alpha", "min_change", "_block", "_chain")
+    __slots__ = ("grid", "cost", "count", "alpha", "min_change", "_block")
 
     def __init__(self, max_s: float = 0.5, step_s: float = 0.01, window: float = 200.0, min_change: float = 0.1,
                  block: int = 20):
@@ -32,21 +32,16 @@ class LatencyEstimator:
         self.alpha = 1.0 / window
         self.min_change = min_change
         self._block: collections.deque = collections.deque(maxlen=block)
-        self._chain = None
 
     def restart(self) -> None:
-        """The next fix starts a new block (the last was not its neighbour: an outage between)."""
+        """The next fix starts a new block: the last was not its neighbour (an outage between),
+        or the INS history no longer reaches it (the INS restarted)."""
         self._block.clear()
 
-    def add(self, v_gps, v_ins: np.ndarray, chain: int = 0) -> bool:
+    def add(self, v_gps, v_ins: np.ndarray) -> bool:
         """One fix's mean velocity (3) against the free INS's at the grid's lags (n x 3, as
-        ``grid``) over the same span; ``chain`` names the INS history the INS's come from (a
-        new one, after the INS restarted, starts the block anew, as :meth:`restart` does). True
-        if it counted: the block
-        is full and the INS velocity changed by ``min_change`` or more over it."""
-        if chain != self._chain:
-            self._block.clear()
-            self._chain = chain
+        ``grid``) over the same span. True if it counted: the block is full and the INS velocity
+        changed by ``min_change`` or more over it."""
         self._block.append((np.asarray(v_ins, dtype=float), np.asarray(v_gps, dtype=float)))
         if len(self._block) < self._block.maxlen:
             return False

@@ -66,20 +66,17 @@ class InsHistory:
 
     States are stored plus the corrections applied since (:meth:`shift`), so that a feedback
     reset need not rewrite the history; the velocities stored are therefore the INS's as if it
-    had never been corrected (:meth:`free_positions`). ``chain`` counts the clears: states of one
-    chain follow each other without a jump.
+    had never been corrected (:meth:`free_positions`).
     """
 
-    __slots__ = ("_states", "_off", "chain")
+    __slots__ = ("_states", "_off")
 
     def __init__(self, seconds: float, rate_hz: float):
         self._states: collections.deque = collections.deque(maxlen=int(rate_hz * seconds) + 2)
         self._off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-        self.chain = 0
 
     def clear(self) -> None:
         self._states.clear()
-        self.chain += 1
 
     def record(self, ins) -> None:
         o = self._off
@@ -116,13 +113,13 @@ class InsHistory:
     def positions(self, ins, t_us: np.ndarray) -> np.ndarray:
         """The INS position (n x 3: lat, lon, alt) at each of ``t_us`` (sorted), interpolated;
         None where the first is older than the history."""
-        if not self._states or t_us[0] < self._states[0][0]:
+        if not self._covers(t_us):
             return None
         o = self._off
         rows = [(t, lat - o[1], lon - o[2], alt - o[3]) for t, lat, lon, alt, _, _, _ in self._states]
         rows.append((ins.time_us, ins.lat, ins.lon, ins.alt))
         a = np.array(rows)
-        return np.stack([np.interp(t_us, a[:, 0], a[:, k]) for k in (1, 2, 3)], axis=1)
+        return _at_times(t_us, a[:, 0], a[:, 1:])
 
     def free_positions(self, ins, t_us: np.ndarray) -> np.ndarray | None:
         """Where the INS would be (n x 3, NED m from a point of the history's own) at each of
@@ -130,7 +127,7 @@ class InsHistory:
         the attitude and biases as corrected. Differences of these hold nothing the fixes put in
         the INS, where :meth:`positions` holds the velocity corrections made since. None where
         the first is older than the history."""
-        if not self._states or t_us[0] < self._states[0][0]:
+        if not self._covers(t_us):
             return None
         o = self._off
         a = np.array([(t, vn, ve, vd) for t, _, _, _, vn, ve, vd in self._states]
@@ -138,7 +135,16 @@ class InsHistory:
         dt = np.diff(a[:, 0]) * 1e-6
         p = np.zeros((len(a), 3))
         p[1:] = np.cumsum(0.5 * (a[1:, 1:] + a[:-1, 1:]) * dt[:, None], axis=0)
-        return np.stack([np.interp(t_us, a[:, 0], p[:, k]) for k in range(3)], axis=1)
+        return _at_times(t_us, a[:, 0], p)
+
+    def _covers(self, t_us: np.ndarray) -> bool:
+        """Whether the history reaches back to the first of ``t_us`` (sorted)."""
+        return bool(self._states) and t_us[0] >= self._states[0][0]
+
+
+def _at_times(t_us: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Each column of ``values`` (at ``times``) interpolated at ``t_us``: len(t_us) x columns."""
+    return np.stack([np.interp(t_us, times, values[:, k]) for k in range(values.shape[1])], axis=1)
 
 
 def carried(ins, t_us: int, st: tuple) -> tuple:

@@ -39,8 +39,15 @@ def test_free_positions_hold_no_velocity_correction():
     assert h.free_positions(now, np.array([-1])) is None  # older than the history
 
 
-def test_a_clear_starts_a_new_chain():
-    h = InsHistory(1.0, 10.0)
-    first = h.chain
+def test_after_a_clear_nothing_before_it_is_reached():
+    # a block of the latency estimator must not span an INS restart: the history cleared at
+    # 1 s no longer reaches a fix-to-fix step that began before it
+    h = InsHistory(5.0, 10.0)
+    for k in range(11):
+        h.record(_ins(k * 100_000, 1.0, 0.1 * k))
     h.clear()
-    assert h.chain == first + 1
+    h.record(_ins(1_000_000, 1.0, 1.0))
+    now = _ins(1_200_000, 1.0, 1.2)
+    assert h.free_positions(now, np.array([900_000, 1_100_000])) is None
+    assert h.positions(now, np.array([900_000, 1_100_000])) is None
+    assert h.free_positions(now, np.array([1_000_000, 1_100_000])) is not None

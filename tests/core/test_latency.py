@@ -51,11 +51,12 @@ def test_a_drifting_free_ins_still_gives_the_lag():
     assert est.estimate() == pytest.approx(0.2, abs=0.01)
 
 
-def test_a_new_history_starts_the_block_anew():
+def test_a_restart_starts_the_block_anew():
     est = LatencyEstimator(block=4)
     row = np.stack([np.linspace(0.0, 1.0, len(est.grid))] + [np.zeros(len(est.grid))] * 2, axis=1)
     for _ in range(3):
-        assert not est.add(np.zeros(3), row, chain=0)
-    # the fourth fix of the chain fills the block; one from a new chain (the INS restarted) does not
-    assert not est.add(np.zeros(3), row, chain=1)
-    assert [est.add(np.zeros(3), row, chain=1) for _ in range(3)] == [False, False, True]
+        assert not est.add(np.zeros(3), row)
+    # the fourth fix would fill the block; after a restart (an outage, the INS restarted) it does not
+    est.restart()
+    assert not est.add(np.zeros(3), row)
+    assert [est.add(np.zeros(3), row) for _ in range(3)] == [False, False, True]
