@@ -30,7 +30,7 @@ import numpy as np
 from navsvc import earth
 from navsvc.errors import ConfigError
 
-from .trajectory import Truth, _cumtrapz, _take, imu_truth
+from .trajectory import PieceStream, Truth, _cumtrapz, _take, imu_truth
 
 MOVING_M_S = 0.5
 VEL_NOISE_M_S = 0.01  # how far a velocity spline may smooth a simulator's velocity
@@ -62,29 +62,18 @@ def span_s(path: str | Path) -> float:
     return float(t[-1] - t[0])
 
 
-class RecordedStream:
+class RecordedStream(PieceStream):
     """The truth of a recorded trajectory with :class:`sitl.trajectory.TruthStream`'s interface
     (the whole run is computed at once: a recording is minutes, not hours)."""
 
     def __init__(self, cfg, rate_hz: float, start_us: int = 0):
+        super().__init__(cfg.duration_s, rate_hz, start_us)
         ref = read_reference(cfg.file)
-        self.dt_us = round(1e6 / rate_hz)
-        self.n = int(round(cfg.duration_s * 1e6)) // self.dt_us + 1
-        self.start_us = start_us
-        self._truth = truth_of(ref, start_us + np.arange(self.n, dtype=np.int64) * self.dt_us, start_us)
-        self._next = 0
-
-    def __len__(self) -> int:
-        return self.n
-
-    def time_us(self, a: int, b: int) -> np.ndarray:
-        return self.start_us + np.arange(a, b, dtype=np.int64) * self.dt_us
+        self._truth = truth_of(ref, self.time_us(0, self.n), start_us)
 
     def rows(self, a: int, b: int) -> Truth:
         """Rows ``a`` to ``b`` (exclusive) plus row ``b`` when it exists."""
-        if a != self._next:
-            raise ValueError(f"truth rows from {a}: the stream is at {self._next}")
-        self._next = b
+        self._advance(a, b)
         return _take(self._truth, a, min(b + 1, self.n))
 
 

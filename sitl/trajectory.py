@@ -250,7 +250,30 @@ def generate(cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0) -> Truth:
     return stream.rows(0, len(stream))
 
 
-class TruthStream:
+class PieceStream:
+    """Truth rows at ``rate_hz`` from ``start_us`` over ``duration_s``, asked for a piece at a
+    time and in order: what :class:`TruthStream` and :class:`sitl.recorded.RecordedStream` share."""
+
+    def __init__(self, duration_s: float, rate_hz: float, start_us: int):
+        self.dt_us = round(1e6 / rate_hz)
+        self.n = int(round(duration_s * 1e6)) // self.dt_us + 1
+        self.start_us = start_us
+        self._next = 0
+
+    def __len__(self) -> int:
+        return self.n
+
+    def time_us(self, a: int, b: int) -> np.ndarray:
+        return self.start_us + np.arange(a, b, dtype=np.int64) * self.dt_us
+
+    def _advance(self, a: int, b: int) -> None:
+        """Rows ``a`` to ``b`` are the next piece: ``a`` must be where the last one ended."""
+        if a != self._next:
+            raise ValueError(f"truth rows from {a}: the stream is at {self._next}")
+        self._next = b
+
+
+class TruthStream(PieceStream):
     """The truth of :func:`generate`, computed a piece at a time, equal to the whole to the last bit.
 
     Pieces are asked for in order (:meth:`rows` from where the last one ended). Each
@@ -261,27 +284,17 @@ class TruthStream:
     """
 
     def __init__(self, cfg: TrajectoryConfig, rate_hz: float, start_us: int = 0):
+        super().__init__(cfg.duration_s, rate_hz, start_us)
         self.segs, self.mode = program(cfg)
-        self.dt_us = round(1e6 / rate_hz)
-        self.n = int(round(cfg.duration_s * 1e6)) // self.dt_us + 1
-        self.start_us = start_us
         self.origin = (math.radians(cfg.origin_lat_deg), math.radians(cfg.origin_lon_deg), cfg.origin_alt_m)
         self.kw = dict(alt0=cfg.origin_alt_m + (cfg.altitude_m if cfg.kind in ("paper", "survey") else 0.0),
                        speed0=cfg.speed_m_s if cfg.kind in ("paper", "survey") else 0.0,
                        course0=math.radians(cfg.heading_deg), smooth_s=cfg.smooth_s)
-        self._next = 0
         self._carry: tuple[int, dict] = (0, {})
-
-    def __len__(self) -> int:
-        return self.n
-
-    def time_us(self, a: int, b: int) -> np.ndarray:
-        return self.start_us + np.arange(a, b, dtype=np.int64) * self.dt_us
 
     def rows(self, a: int, b: int) -> Truth:
         """Rows ``a`` to ``b`` (exclusive) plus row ``b`` when it exists; ``a`` is where the last piece ended."""
-        if a != self._next:
-            raise ValueError(f"truth rows from {a}: the stream is at {self._next}")
+        self._advance(a, b)
         # a halo row either side, and the run's last or first three rows at its ends (the one-sided rule)
         lo, hi = max(min(a - 1, self.n - 3), 0), min(max(b + 2, 3), self.n)
         start, carry = self._carry
@@ -291,7 +304,6 @@ class TruthStream:
                              t0_us=self.start_us, carry=carry, n_total=self.n, **self.kw)
         k = max(min(b - 1, self.n - 3), 0) - lo  # where the next piece starts
         self._carry = (lo + k, {name: v[k] for name, v in sums.items()})
-        self._next = b
         return _take(tr, a - lo, min(b + 1, self.n) - lo)
 
 
