@@ -202,7 +202,37 @@ def _full_propagate(s, template, q_c, sa, sg, x, P, work):
             acc += q_c[i, j] * dt
             P[i, j] = acc
             P[j, i] = acc
+    add_sampling_noise(s, m, P, 3, 6)
     return True
+
+
+@njit(cache=True)
+def add_sampling_noise(s, m, P, vel, att):
+    """Add to ``P`` (velocity block at ``vel``, attitude at ``att``) what the INS's
+    linear-in-time sample model missed since the last covariance step, and restart the sums.
+
+    Point samples (MAVLink's RAW_IMU, HIGHRES_IMU; ArduPilot's logged IMU at 25 Hz) do not hold
+    the motion between them. Over an interval of ``T`` where three samples bend by a second
+    difference ``d2``, the increment the linear model integrates is off by ``T d2 / 12`` (exact
+    for a quadratic), a velocity or an angle. The strapdown sums ``(T d2)^2`` per body axis
+    (``strapdown.CURV_F``, ``CURV_W``); divided by 144 and turned into the nav frame by ``m``
+    (body to nav), they are the step's noise. In smooth flight at 25 Hz, or at 400 Hz, it is
+    far below the sensors' white noise; in turbulence at 25 Hz (ArduPilot SITL's SIM_WIND_TURB)
+    the white noise was 50 times short of what the fixes showed."""
+    k = 1.0 / 144.0
+    for i in range(3):
+        for j in range(3):
+            qv = 0.0
+            qa = 0.0
+            for c in range(3):
+                mm = m[i, c] * m[j, c]
+                qv += mm * s[sd.CURV_F + c]
+                qa += mm * s[sd.CURV_W + c]
+            P[vel + i, vel + j] += k * qv
+            P[att + i, att + j] += k * qa
+    for c in range(3):
+        s[sd.CURV_F + c] = 0.0
+        s[sd.CURV_W + c] = 0.0
 
 
 class FullModel:

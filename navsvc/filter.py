@@ -813,7 +813,9 @@ class Navigator:
             self.rejected["imu: gap (bridged)"] += 1
             if ins is not None:
                 mat_before = ins.mat_nb()
+                ins.forget_bends()  # across the gap the bridge noise is what the line misses
                 ins.step(t, rate_b, force_b)
+                ins.forget_bends()
                 self._bridge_noise(t, dt * 1e-6, rate_b, force_b, mat_before)
             return
         self.rejected["imu: time jump"] += 1

@@ -47,7 +47,11 @@ DTH_B_SUM, DV_B_SUM, DV_N_SUM, DT_SUM = 29, 32, 35, 38  # increments since the l
 R_N, R_E, GRAV, WIE_N, WIE_D, COUNT = 39, 40, 41, 42, 43, 44  # the slowly refreshed terms
 W2_SUM, F2_SUM = 45, 46  # time integrals of |rate|^2 and |force|^2 since the last take_motion
 SPHERE = 47  # the Earth's radius where it is a sphere, m (0: the WGS-84 ellipsoid): see earth.radii
-N_STATE = 48
+# the last interval's change of rate and force (body axes), 1.0 in HAVE_D once they hold one, and
+# per body axis the sums of (T x the change of that change)^2 since the last covariance step: the
+# curvature the linear-in-time model misses (error_models.add_sampling_noise)
+D_W, D_F, HAVE_D, CURV_W, CURV_F = 48, 51, 54, 55, 58
+N_STATE = 61
 # a row of :func:`integrate`'s output per sample: the navigation state, then R_N, R_E
 OUT_COLS = 12
 
@@ -74,7 +78,9 @@ def _step(s, t, gx, gy, gz, ax, ay, az):
     s[F0], s[F0 + 1], s[F0 + 2] = f1x, f1y, f1z
     if s[HAVE0] == 0.0:
         s[HAVE0] = 1.0
+        s[HAVE_D] = 0.0
         return 0.0
+    _curvature(s, t, w1x - w0x, w1y - w0y, w1z - w0z, f1x - f0x, f1y - f0y, f1z - f0z)
 
     # increments of the linear-in-time rate and force model
     h = 0.5 * t
@@ -158,6 +164,31 @@ def _step(s, t, gx, gy, gz, ax, ay, az):
     k = 1.0 / math.sqrt(q2w * q2w + q2x * q2x + q2y * q2y + q2z * q2z)
     s[QW], s[QX], s[QY], s[QZ] = q2w * k, q2x * k, q2y * k, q2z * k
     return t
+
+
+@njit(cache=True, inline="always")
+def _curvature(s, t, dwx, dwy, dwz, dfx, dfy, dfz):
+    """Add this interval's curvature to the sums: ``t`` times the change of the sample-to-sample
+    change (a second difference), squared, per body axis. Between samples the rate and force are
+    taken as linear; over an interval where they bend by a second difference ``d2`` (a quadratic
+    through three samples) that misses ``t d2 / 12`` of the increment, which is the noise
+    error_models adds for it. Point samples at 25 Hz in turbulence bend most between samples."""
+    if s[HAVE_D] != 0.0:
+        e = (dwx - s[D_W]) * t
+        s[CURV_W] += e * e
+        e = (dwy - s[D_W + 1]) * t
+        s[CURV_W + 1] += e * e
+        e = (dwz - s[D_W + 2]) * t
+        s[CURV_W + 2] += e * e
+        e = (dfx - s[D_F]) * t
+        s[CURV_F] += e * e
+        e = (dfy - s[D_F + 1]) * t
+        s[CURV_F + 1] += e * e
+        e = (dfz - s[D_F + 2]) * t
+        s[CURV_F + 2] += e * e
+    s[D_W], s[D_W + 1], s[D_W + 2] = dwx, dwy, dwz
+    s[D_F], s[D_F + 1], s[D_F + 2] = dfx, dfy, dfz
+    s[HAVE_D] = 1.0
 
 
 @njit(cache=True)
@@ -353,6 +384,11 @@ class Strapdown:
     @property
     def radii(self) -> tuple[float, float]:
         return self.s.item(R_N), self.s.item(R_E)
+
+    def forget_bends(self) -> None:
+        """Count no curvature until two more intervals have passed (across a bridged gap, whose
+        own noise is the bridge's)."""
+        self.s[HAVE_D] = 0.0
 
     def restart(self, time_us: int) -> None:
         """Forget the previous sample: the next one starts a new interval (after a gap)."""

@@ -10,7 +10,7 @@ from navsvc import earth
 from navsvc.error_models import (BA, BG, FullModel, NavPoint, Noise, PaperModel, P_BX, P_PHIY,
                                  P_VX, P_VY, P_WX)
 from navsvc.rotation import euler_to_quat, quat_conj, quat_mul, quat_to_rotvec, rotvec_to_quat
-from navsvc.strapdown import Strapdown
+from navsvc.strapdown import CURV_F, CURV_W, Strapdown
 
 NOISE = Noise(1e-3, 1e-4, 1e-2, 300.0, 1e-4, 300.0)
 LAT, LON, ALT = math.radians(50.0), math.radians(10.0), 300.0
@@ -155,6 +155,37 @@ def test_one_call_covariance_step_is_transition_then_predict(scale, gps):
     assert np.array_equal(P, P.T)
     np.testing.assert_allclose(model.last_phi(), phi, rtol=1e-12, atol=1e-15)  # the smoother's transition
     assert not model.propagate(sd.s, x, P)  # no time since
+
+
+def test_the_covariance_step_adds_what_the_samples_bent_by():
+    # GIVEN an INS that integrated 10 samples of a rate and force that bend between samples
+    model = FullModel(NOISE)
+    sd = Strapdown(0, LAT, LON, ALT, V0, Q0)
+    for k in range(11):
+        wob = 0.3 * (-1) ** k  # an alternating swing: the largest second difference there is
+        sd.step(k * 40_000, (GYRO[0] + wob, GYRO[1], GYRO[2] - wob), (ACCEL[0], ACCEL[1] + 5 * wob, ACCEL[2]))
+    curv_w, curv_f = sd.s[CURV_W:CURV_W + 3].copy(), sd.s[CURV_F:CURV_F + 3].copy()
+    assert curv_w[0] > 0.0 and curv_f[1] > 0.0 and curv_w[1] == 0.0
+    ref = _copy(sd)
+    force_n, dt = ref.take_force()
+    rate_b, force_b = ref.take_body_means(dt)
+    point = NavPoint(sd.lat, sd.alt, np.array(sd.vel_n), sd.mat_nb(), np.array(force_n), sd.gravity,
+                     np.array(force_b), np.array(rate_b))
+    phi, qd = model.transition(point, dt)
+    P = np.eye(model.n) * 1e-4
+    x = np.zeros(model.n)
+    p_ref = phi @ P @ phi.T + qd
+    # WHEN the kernel takes the step
+    assert model.propagate(sd.s, x, P)
+    # THEN P got the transition's and, on velocity and attitude, the sums over 144 turned into
+    # the nav frame by the attitude; and the sums restart
+    m = sd.mat_nb()
+    extra = P - p_ref
+    np.testing.assert_allclose(extra[3:6, 3:6], (m * curv_f) @ m.T / 144.0, rtol=1e-9, atol=1e-18)
+    np.testing.assert_allclose(extra[6:9, 6:9], (m * curv_w) @ m.T / 144.0, rtol=1e-9, atol=1e-18)
+    extra[3:6, 3:6] = extra[6:9, 6:9] = 0.0
+    assert np.abs(extra).max() <= 1e-12 * np.abs(p_ref).max()
+    assert not sd.s[CURV_W:CURV_W + 3].any() and not sd.s[CURV_F:CURV_F + 3].any()
 
 
 def _copy(sd: Strapdown) -> Strapdown:

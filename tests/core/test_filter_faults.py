@@ -387,12 +387,15 @@ def test_single_sample_imu_spikes_are_dropped_and_a_real_step_is_kept():
 
 
 def test_a_reset_after_rejections_also_relearns_the_attitude():
-    # GIVEN a 30 rad/s gyro spike at 30 s let through (step limits off): a 0.15 rad attitude
-    # error that makes the fixes fail the gate
+    # GIVEN a gyro 3 rad/s off for 50 ms at 30 s, let through (step limits off): a 0.15 rad
+    # attitude error that makes the fixes fail the gate. (A one-sample 30 rad/s spike gives the
+    # same error, but the samples show it bending: the curvature noise then widens the attitude
+    # by 0.06 rad, and the fixes are taken without a reset.)
     run = flight()
     imu = list(run.imu)
-    s = imu[3000]
-    imu[3000] = dataclasses.replace(s, gyro_b=(s.gyro_b[0], s.gyro_b[1] + 30.0, s.gyro_b[2]))
+    for k in range(3000, 3005):
+        s = imu[k]
+        imu[k] = dataclasses.replace(s, gyro_b=(s.gyro_b[0], s.gyro_b[1] + 3.0, s.gyro_b[2]))
     no_steps = {"max_rate_step_rad_s": 1000.0, "max_accel_step_m_s2": 10000.0}
     # WHEN the velocity, too, is rejected for gate.vel_reset_after_s (2 s) and the position
     # drifts away as the velocity says

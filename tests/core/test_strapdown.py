@@ -1,5 +1,6 @@
 """Analytic tests of the mechanisation: a resting INS stays at rest, the Schuler period,
-exact attitude for a constant rate, and the coning correction for a coning motion."""
+exact attitude for a constant rate, the coning correction for a coning motion, and the curvature
+the linear sample model misses."""
 
 import math
 
@@ -8,7 +9,7 @@ import pytest
 
 from navsvc import earth
 from navsvc.rotation import quat_mul, quat_to_dcm, rotvec_to_quat, euler_to_quat
-from navsvc.strapdown import W0, Strapdown
+from navsvc.strapdown import CURV_F, CURV_W, W0, Strapdown
 
 LAT, LON, ALT = math.radians(45.0), math.radians(20.0), 100.0
 
@@ -119,3 +120,40 @@ def test_coning_correction_beats_plain_integration():
     # THEN the two-sample coning term removes most of the drift of plain integration
     with_coning, without = run(True), run(False)
     assert with_coning < 0.2 * without
+
+
+def test_the_curvature_sums_are_the_error_the_linear_sample_model_makes():
+    # GIVEN a roll rate rising as c t^2 (and a force along x as k t^2), point-sampled at 25 Hz,
+    # at the equator facing north (the gyro also senses the Earth's rate, about x)
+    c, k, T, n = 0.5, 2.0, 0.04, 50
+    sd = Strapdown(0, 0.0, 0.0, 0.0, (0, 0, 0), (1, 0, 0, 0))
+    for i in range(n + 1):
+        t = i * T
+        sd.step(round(t * 1e6), (c * t * t + earth.RATE, 0.0, 0.0), (k * t * t, 0.0, 0.0))
+    # THEN the linear model's roll angle is short of c t^3 / 3 by c T^3 / 6 an interval (the
+    # trapezoid on a parabola), and the sums hold (T d2)^2 = (2 c T^3)^2 an interval after the
+    # first (d2 = 2 c T^2): the sampling noise sqrt(sum / 144) an interval is that error
+    t_end = n * T
+    roll = 2.0 * math.atan2(sd.quat_nb[1], sd.quat_nb[0])
+    per_interval = c * T ** 3 / 6.0
+    assert roll - c * t_end ** 3 / 3.0 == pytest.approx(n * per_interval, rel=1e-3)
+    assert sd.s[CURV_W] == pytest.approx((n - 1) * (2.0 * c * T ** 3) ** 2, rel=1e-9)
+    assert math.sqrt(sd.s[CURV_W] / 144.0 / (n - 1)) == pytest.approx(per_interval, rel=1e-9)
+    assert sd.s[CURV_F] == pytest.approx((n - 1) * (2.0 * k * T ** 3) ** 2, rel=1e-9)
+    assert sd.s[CURV_W + 1] == sd.s[CURV_W + 2] == sd.s[CURV_F + 1] == 0.0
+
+
+def test_a_linear_rate_bends_nothing_and_a_restart_starts_the_differences_again():
+    # GIVEN a rate and force linear in time: the sample model is exact, nothing is missed
+    sd = Strapdown(0, 0.0, 0.0, 0.0, (0, 0, 0), (1, 0, 0, 0))
+    for i in range(20):
+        sd.step(i * 40_000, (0.1 * i, -0.05 * i, 0.02 * i), (0.3 * i, 0.0, -9.8))
+    assert np.allclose(sd.s[CURV_W:CURV_W + 3], 0.0, atol=1e-20)
+    assert np.allclose(sd.s[CURV_F:CURV_F + 3], 0.0, atol=1e-20)
+    # WHEN the INS restarts (a gap) and the rate then jumps: the first two samples after it
+    # hold no second difference, so nothing across the gap is counted here (the bridge is)
+    before = sd.s[CURV_W]
+    sd.restart(20 * 40_000)
+    sd.step(21 * 40_000, (5.0, 0.0, 0.0), (0.0, 0.0, -9.8))
+    sd.step(22 * 40_000, (5.0, 0.0, 0.0), (0.0, 0.0, -9.8))
+    assert sd.s[CURV_W] == before

@@ -199,3 +199,17 @@ def test_a_smoothed_receiver_keeps_the_slow_model():
     # model leads throughout: the car's figures are the slow model's
     assert row["gnss_model"] == "slow" and not row["gnss_model_trial"]["running"]
     assert row["gnss_model_trial"]["llr"] < 0
+
+
+def test_in_turbulence_the_curvature_between_25_hz_samples_is_in_the_process_noise():
+    # GIVEN ArduPilot SITL 00000169 (a mission in a 10 m/s wind with SIM_WIND_TURB 10), its IMU
+    # logged as point samples at 25 Hz, its noise-free fixes told at 1 cm
+    ds = _dataset("ardupilot-00000169")
+    full = _row(ds, False)
+    # THEN the INS's error from the motion between samples (the rate and force bend by up to
+    # metres per second squared from one sample to the next) is in P, so the fixes fit what P
+    # says and none is rejected into a reset (measured 0.045 m, NIS 0.98 per dof, no reset;
+    # without it 0.214 m, NIS 282, 6 resets, 89 % of the fixes rejected)
+    assert full["resets"] == 0 and full["good_fixes_rejected_frac"] <= 0.02
+    assert full["nis_mean_per_dof"] <= 2.0
+    assert full["h_rms_aided_m"] <= 0.25 * full["peer_h_rms_aided_m"]
