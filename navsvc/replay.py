@@ -201,6 +201,9 @@ def _feed_log(pipe: Pipeline, p: Path, imported, pacer, quiet: bool, truth: list
         # a tlog is its frames, each after an 8-byte time: its bytes count them
         _replay_frames(pipe, file_frames(str(p)), pacer, _Progress(0, p.stat().st_size, not quiet, by="bytes"))
         return None
+    date = getattr(imported.report, "start_date", None)
+    if date:  # the flight's own date, from its GPS time: the magnetic model's, as a live run's today
+        pipe.set_date(decimal_year(date))
     prog = _Progress(imported.report.start_us, imported.report.end_us, not quiet)
     for s in imported.samples(lanes=True):
         if pacer is not None:

@@ -50,6 +50,7 @@ import numpy as np
 from ..analysis.compare import Track, error_series, track_of
 from ..config import format_override
 from ..errors import InputError, NavsvcError
+from ..geomag import decimal_year
 from ..io.codec import MAV_TYPE_OF_VEHICLE
 from ..types import FixOutcome, FixReport, GnssFix, ImuSample, NavMode
 from .table import print_table, write_json
@@ -93,6 +94,7 @@ class Dataset:
     autopilot: str = "generic"  # what its HEARTBEAT says: "ardupilot", "px4", "generic"
     family: str = "real"  # its registry entry's
     split: str = "development"
+    date: str | None = None  # YYYY-MM-DD it was recorded on, where the log tells (its GPS time)
 
     @property
     def start_us(self) -> int:
@@ -129,6 +131,7 @@ def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str, autop
         peer = next((r for r in (log.references(p) for p in peers) if r), [])
         settings = {f"filter.{k}": v for k, v in log.filter_settings().items()}
         counts = dict(getattr(log.report, "dropped", {}) or {})
+        date = getattr(log.report, "start_date", None)
         if not truth and not peer:
             # the importer's own word on why there is no estimate (EKF2 never fused GPS...)
             why = "; ".join(n for n in getattr(log.report, "notes", ()) if "compare with" in n)
@@ -139,9 +142,9 @@ def _autopilot_log(name: str, open_log, peers: tuple[str, ...], note: str, autop
             return Dataset(name, "copter", imu, gnss, track_of(truth), "SIM truth",
                            track_of(peer) if peer else None, peer[0].source if peer else None,
                            settings, [note], counts, peer_nis=getattr(log, "ekf_nis", None) if peer else None,
-                           autopilot=autopilot)
+                           autopilot=autopilot, date=date)
         return Dataset(name, "copter", imu, gnss, track_of(peer), f"{peer[0].source} (no truth in the log)",
-                       None, None, settings, [note], counts, autopilot=autopilot)
+                       None, None, settings, [note], counts, autopilot=autopilot, date=date)
     return load
 
 
@@ -354,6 +357,8 @@ def stream(ds: Dataset, withheld_us: list[tuple[int, int]], extra: list[str] = (
 
     cfg = load_config(None, list(extra) if blind else _overrides(ds, extra))
     pipe = Pipeline(cfg)
+    if ds.date:  # a live run has its clock: the day it flew is the magnetic model's date
+        pipe.set_date(decimal_year(ds.date))
     smoothing = None
     if smooth:
         from ..smoothing import Smoothing

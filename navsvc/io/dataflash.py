@@ -108,6 +108,13 @@ class ImportReport:
     garbage_bytes: int  # bytes between records that frame none (damage)
     notes: tuple  # one line per thing a user should know
 
+    @property
+    def start_date(self) -> str | None:
+        """The UTC date (``YYYY-MM-DD``) the samples start on, from the GPS time; None without one."""
+        if self.gps_epoch_us is None or self.start_us is None:
+            return None
+        return f"{_utc(self.gps_epoch_us + self.start_us):%Y-%m-%d}"
+
     def summary(self) -> str:
         """A few human-readable lines."""
         dur = "" if self.start_us is None else f", {(self.end_us - self.start_us) / 1e6:.1f} s"
