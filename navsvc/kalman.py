@@ -66,8 +66,10 @@ class ErrorStateKalman:
     def update_rows(self, nu_all: np.ndarray, hph_all: np.ndarray, pht_all: np.ndarray, rows: np.ndarray,
                     r_diag: np.ndarray) -> None:
         """:meth:`update` with the rows ``rows`` of a measurement whose innovations ``nu_all``,
-        ``H P H^T`` and ``P H^T`` are worked out for all its rows, and a diagonal R (``r_diag``,
-        one per row taken): the subsets are gathered inside the kernel."""
+        ``H P H^T`` and ``P H^T`` are worked out for all its rows, and R's diagonal (``r_diag``,
+        one per row taken): the subsets are gathered inside the kernel. A correlated part of R
+        may ride in ``hph_all``: the Joseph form is then the one with the full R, since its
+        K R K^T term is taken as K S K^T - K H P H^T K^T."""
         if not _joseph_rows(self.x, self.P, nu_all, hph_all, pht_all, rows, r_diag):
             raise np.linalg.LinAlgError("innovation covariance is not positive definite")
 

@@ -52,8 +52,9 @@ class Formed:
     @classmethod
     def against(cls, y: list, H: np.ndarray, groups: list, x: np.ndarray, P: np.ndarray,
                 r_more: np.ndarray | None = None) -> "Formed":
-        """``r_more`` rides in ``hph``: the gate and the Joseph update see S = H P H^T + R
-        whole, and the kernel takes R's diagonal part alone."""
+        """``r_more`` (a full, correlated part of R) rides in ``hph``: the gate sees S = H P H^T
+        + R whole, and so does the Joseph update, which is given R's diagonal rest alone and
+        takes K R K^T from S (the correlated part in it exactly as a full R would be)."""
         nu = np.array(y) - H @ x
         pht = P @ H.T
         hph = H @ pht

@@ -108,3 +108,34 @@ def test_a_receiver_quieter_than_its_sigma_shrinks_r_only_down_to_the_least_give
         gate.learn(0.5 * rng.normal(size=2), hph, r_var, least)
     # THEN a stated sigma stays the least R believed; a guessed one follows the innovations down
     assert low <= gate.r_scale <= high
+
+
+@pytest.mark.parametrize("rows", [[0, 1, 2, 3, 4, 5], [0, 1, 2], [0, 1, 3, 4]])
+def test_a_correlated_part_of_r_riding_in_hph_is_the_joseph_update_with_the_full_r(rows):
+    # GIVEN a 6-row measurement whose R is a diagonal plus one correlated error for all six rows
+    # (a fix time's: (v, a) (v, a)^T sigma_t^2), as the navigator forms it: the correlated part
+    # added to H P H^T, the diagonal handed to the kernel
+    rng = np.random.default_rng(10 + len(rows))
+    n = 18
+    x0, P0 = rng.normal(size=n), random_spd(rng, n)
+    H_all, z_all = rng.normal(size=(6, n)), rng.normal(size=6)
+    g = rng.normal(size=6) * 2.0
+    r_corr = np.outer(g, g)
+    r_diag = rng.uniform(0.5, 2.0, size=len(rows))
+    ref = KalmanFilter(dim_x=n, dim_z=len(rows))
+    ref.x, ref.P = x0.copy().reshape(n, 1), P0.copy()
+    ref.H, ref.R = H_all[rows], np.diag(r_diag) + r_corr[np.ix_(rows, rows)]
+    ours = ErrorStateKalman(x0, P0)
+    # WHEN the chosen rows are fused
+    pht = P0 @ H_all.T
+    ours.update_rows(z_all - H_all @ x0, H_all @ pht + r_corr, pht, np.array(rows), r_diag)
+    ref.update(z_all[rows].reshape(-1, 1))
+    # THEN it is filterpy's Joseph-form update with the full R: the same gain, and the same P
+    np.testing.assert_allclose(ours.x, ref.x.ravel(), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(ours.P, ref.P, rtol=1e-8, atol=1e-10)
+    # AND not the one with R's diagonal alone (the correlated part does move P)
+    diag_only = KalmanFilter(dim_x=n, dim_z=len(rows))
+    diag_only.x, diag_only.P = x0.copy().reshape(n, 1), P0.copy()
+    diag_only.H, diag_only.R = H_all[rows], np.diag(r_diag + np.diag(r_corr)[rows])
+    diag_only.update(z_all[rows].reshape(-1, 1))
+    assert np.abs(ours.P - diag_only.P).max() > 1e-3
