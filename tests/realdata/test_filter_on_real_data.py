@@ -3,8 +3,11 @@ the path a live run takes (``navsvc bench real``'s stream)."""
 
 import math
 
+import numpy as np
 import pytest
 
+from navsvc import earth
+from navsvc.analysis.compare import Track, error_series
 from navsvc.bench import real
 
 
@@ -85,23 +88,45 @@ def test_a_simulators_error_free_gps_is_followed_at_its_own_time():
     assert full["resets"] == 0 and full["nis_mean_per_dof"] >= 0.2
 
 
+def _along_track_shift_ms(ds, run) -> float:
+    """How far ahead of the reference the run is along the track, as a time: the least-squares
+    ``shift`` of ``along-track error = speed * shift`` over the epochs above 2 m/s."""
+    t, e = error_series(ds.reference, Track(run.time_us, run.lla))
+    ref = ds.reference
+    r_n, r_e = earth.radii(float(ref.pos[0, 0]))
+    tt = ref.time_us * 1e-6
+    vn = np.gradient(ref.pos[:, 0] * r_n, tt)[np.searchsorted(ref.time_us, t)]
+    ve = np.gradient(ref.pos[:, 1] * r_e * math.cos(ref.pos[0, 0]), tt)[np.searchsorted(ref.time_us, t)]
+    speed = np.hypot(vn, ve)
+    m = speed > 2.0
+    along = -(e[m, 0] * vn[m] + e[m, 1] * ve[m]) / speed[m]  # (error_series: reference minus run)
+    return float(np.sum(along * speed[m]) / np.sum(speed[m] ** 2) * 1e3)
+
+
 def test_on_arducopters_sphere_the_simulated_fixes_agree_with_their_velocity():
     # GIVEN ArduPilot SITL 00000004, whose vehicle moves on a sphere of 6378100 m (RADIUS_OF_EARTH)
+    # and whose fixes are 203.3 ms late against the SIM truth where SIM_GPS_DELAY says 200 ms
     ds = _dataset("ardupilot-00000004")
     north = {f.time_us: f.vel_ne[0] for f in ds.gnss if f.vel_ne is not None}
 
-    def along_track_innovation(extra):
+    def along_track(extra):
         run = real.stream(ds, [], extra)
         nu = [r.innovation[0] * math.copysign(1.0, north[r.time_us]) for r in run.reports
               if r.outcome in real._INNOVATED and abs(north.get(r.time_us, 0.0)) > 5.0]
-        return sum(nu) / len(nu)
+        return sum(nu) / len(nu), _along_track_shift_ms(ds, run)
 
-    # WHEN the INS takes the Earth as the ellipsoid, and as that sphere
+    # WHEN the INS takes the Earth as the ellipsoid, and as that sphere (the log's settings: 200 ms)
+    ellipsoid, sphere = along_track([]), along_track(["filter.earth_radius_m=6378100"])
     # THEN on the ellipsoid the fixes fall behind the INS by 0.34 % of the northward distance
     # between fixes, a bias the filter keeps correcting (measured +4.8 cm at 5-10 m/s); on the
     # sphere it goes (measured -0.5 cm)
-    assert along_track_innovation([]) > 0.03
-    assert abs(along_track_innovation(["filter.earth_radius_m=6378100"])) < 0.01
+    assert ellipsoid[0] > 0.03
+    assert abs(sphere[0]) < 0.01
+    # AND that correction is what keeps the real time on the truth (measured +0.06 ms along the
+    # track) though its fixes lag it by 3.3 ms more than told: on the sphere the real time follows
+    # its fixes as the smoothed does (-3.7 ms)
+    assert abs(ellipsoid[1]) < 1.0
+    assert -5.0 < sphere[1] < -2.5
 
 
 # fixes believed to 5 cm with no doubt about their time (the SITL logs' settings until 2026-12-22):
