@@ -747,7 +747,7 @@ class Navigator:
         self._last_cov_us = ins.time_us
         motion = ins.motion() if self._constraints_on else None
         if self._propagate is not None:
-            if not self._propagate(ins.s, self.kf.x, self.kf.P):
+            if not self.kf.predict_with(self._propagate, ins.s):
                 return
             phi = None
         else:
@@ -1195,7 +1195,7 @@ class Navigator:
         # its velocity times the change, along the track (in a 2 m/s climb, 0.4 m for 0.19 s:
         # with P as it was, rejected for 20 s, then reset)
         off = np.asarray(self.ins.vel_n) * ((new_us - meas.latency_us) * 1e-6)
-        self.kf.P[np.ix_(self._pos_idx, self._pos_idx)] += np.outer(off, off)
+        self.kf.inflate_block(self._pos_idx, np.outer(off, off))
         if self.recorder is not None:
             self.recorder.widened(self._pos_idx, np.outer(off, off))
         meas.latency_us = new_us
@@ -1325,10 +1325,7 @@ class Navigator:
         ins.qw, ins.qx, ins.qy, ins.qz = q.tolist()
         yaw = next((i for i, axis in self._att_idx if axis == 2), None)
         if yaw is not None:
-            kf.x[yaw] = 0.0
-            kf.P[yaw, :] = 0.0
-            kf.P[:, yaw] = 0.0
-            kf.P[yaw, yaw] = heading.sigma ** 2
+            kf.set_states([yaw], [heading.sigma ** 2], [0.0])
         return True
 
     def _constrain(self, dt: float, rate_b, force_b, w2: float, f2: float) -> bool:
@@ -1413,18 +1410,16 @@ class Navigator:
         if a <= 0.0:
             return None
         kf, t = self.kf, since_us * 1e-6
-        saved = kf.P.copy()
+        saved = kf.saved()
         pos_var, vel_var = (0.5 * a * t * t) ** 2, (a * t) ** 2
-        for i in self._pos_idx:
-            kf.P[i, i] += pos_var
-        for i in self._vel_idx:
-            kf.P[i, i] += vel_var
+        kf.inflate(self._pos_idx, pos_var)
+        kf.inflate(self._vel_idx, vel_var)
         out = self._gated(y, H, groups, r_time)
         if out[3]["pos"].passed and out[3]["hgt"].passed:
             if self.recorder is not None:
                 self.recorder.widened(self._pos_idx + self._vel_idx, np.diag([pos_var] * 3 + [vel_var] * 3))
             return out
-        kf.P[:, :] = saved
+        kf.restore(saved)
         return None
 
     def _gated(self, y: list, H: np.ndarray, groups, r_time: np.ndarray | None = None) -> tuple:
@@ -1450,20 +1445,14 @@ class Navigator:
             var = kf.P[i, i]
             if var > acc * acc:
                 k = acc / math.sqrt(var)
-                kf.P[i, :] *= k
-                kf.P[:, i] *= k
-                kf.x[i] *= k
+                kf.scale_state(i, k)
                 if self.recorder is not None:
                     self.recorder.rescaled(i, k)
 
     def _forget_receiver_error(self) -> None:
         """The receiver's slow error back at its prior: a ramp glitch the gate let in snapped back."""
         kf, g, gps = self.kf, self.config.gps, self.model.gps_idx
-        kf.x[gps] = 0.0
-        kf.P[gps, :] = 0.0
-        kf.P[:, gps] = 0.0
-        for i, s in zip(gps, (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)):
-            kf.P[i, i] = s * s
+        kf.set_states(gps, [s * s for s in (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)], [0.0] * len(gps))
         if self.recorder is not None:
             self.recorder.reinitialised(gps, kf.P[gps, gps])
 
@@ -1520,10 +1509,7 @@ class Navigator:
         a, kf = self.config.align, self.kf
         sigmas = (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)
         for i, axis in self._att_idx:
-            var = max(kf.P[i, i], sigmas[axis] ** 2)
-            kf.P[i, :] = 0.0
-            kf.P[:, i] = 0.0
-            kf.P[i, i] = var
+            kf.set_states([i], [max(kf.P[i, i], sigmas[axis] ** 2)])
 
     def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_rows: int, vd: tuple | None = None,
                       age_s: float = 0.0) -> None:
@@ -1548,11 +1534,7 @@ class Navigator:
             vals.append(vd[0])
         for k, i in enumerate(idx[3:]):
             vals[k] += age_s * (vals[3 + k] - kf.x[i])
-        kf.P[idx, :] = 0.0
-        kf.P[:, idx] = 0.0
-        for i, s, v in zip(idx, sig, vals):
-            kf.P[i, i] = s * s
-            kf.x[i] = v
+        kf.set_states(idx, [s * s for s in sig], vals)
         self._tie_to_gps()
 
     def _tie_to_gps(self) -> None:
@@ -1561,17 +1543,8 @@ class Navigator:
         (INS = truth + b + w, so cov(dp, b) = P_b: without this P would claim the INS
         knows where it is to the white noise alone.)
         """
-        kf, gps = self.kf, self.model.gps_idx
-        if not gps:
-            return
-        kf.x[gps] = 0.0
-        p_b = np.diag(kf.P)[gps].copy()
-        kf.P[gps, :] = 0.0
-        kf.P[:, gps] = 0.0
-        for i, j, pb in zip(self._pos_idx, gps, p_b):
-            kf.P[j, j] = pb
-            kf.P[i, j] = kf.P[j, i] = pb
-            kf.P[i, i] += pb
+        if self.model.gps_idx:
+            self.kf.tie(self._pos_idx, self.model.gps_idx)
 
     def _feedback(self) -> None:
         """Reset the estimated errors into the INS and the biases into its sensor corrections."""
@@ -1583,7 +1556,7 @@ class Navigator:
         dlat, dlon, dalt = correct(self.ins.s, full, ka, kg)
         if self.recorder is not None:
             self.recorder.fed_back(kf.x[:len(m.ins_idx)])
-        kf.x[:len(m.ins_idx)] = 0.0  # the INS states come first
+        kf.clear_states(len(m.ins_idx))  # the INS states come first
         self._history.shift(dlat, dlon, dalt, full.item(3), full.item(4), full.item(5))
 
     def _enter_prediction(self, t: int, kind: EventKind | None, why: str) -> None:

@@ -71,6 +71,64 @@ class ErrorStateKalman:
         if not _joseph_rows(self.x, self.P, nu_all, hph_all, pht_all, rows, r_diag):
             raise np.linalg.LinAlgError("innovation covariance is not positive definite")
 
+    # The reset primitives: every change to x and P besides predict and update goes through
+    # one of these, so that what a reset does to the covariance is stated once, here.
+
+    def predict_with(self, kernel, *args) -> bool:
+        """A model's in-place covariance step: ``kernel(*args, x, P)`` (its own truth value)."""
+        return kernel(*args, self.x, self.P)
+
+    def set_states(self, idx, variances, values=None) -> None:
+        """States ``idx`` known anew: uncorrelated with every other, variance ``variances``,
+        value ``values`` (None: kept)."""
+        self.P[idx, :] = 0.0
+        self.P[:, idx] = 0.0
+        for k, i in enumerate(idx):
+            self.P[i, i] = variances[k]
+            if values is not None:
+                self.x[i] = values[k]
+
+    def inflate(self, idx, var: float) -> None:
+        """P[i, i] += ``var`` for each of ``idx``: an error grown that no transition carried."""
+        for i in idx:
+            self.P[i, i] += var
+
+    def inflate_block(self, idx, block: np.ndarray) -> None:
+        """P[idx, idx] += ``block``."""
+        self.P[np.ix_(idx, idx)] += block
+
+    def scale_state(self, i: int, k: float) -> None:
+        """State ``i`` and its row and column of P times ``k`` (a congruence: P stays positive)."""
+        self.P[i, :] *= k
+        self.P[:, i] *= k
+        self.x[i] *= k
+
+    def tie(self, states, biases) -> None:
+        """Each of ``states`` was just set from a measurement that holds the bias of the same
+        place in ``biases``: the biases go back to zero, keep their variance and lose every
+        correlation but the one with their state (``x_i = truth + b_j``: cov(x_i, b_j) = P_jj,
+        and P_ii grows by it)."""
+        self.x[biases] = 0.0
+        p_b = np.diag(self.P)[biases].copy()
+        self.P[biases, :] = 0.0
+        self.P[:, biases] = 0.0
+        for i, j, pb in zip(states, biases, p_b):
+            self.P[j, j] = pb
+            self.P[i, j] = self.P[j, i] = pb
+            self.P[i, i] += pb
+
+    def clear_states(self, stop: int) -> None:
+        """x[:stop] = 0: those errors were fed back into what they are the errors of."""
+        self.x[:stop] = 0.0
+
+    def saved(self) -> np.ndarray:
+        """A copy of P, for :meth:`restore`."""
+        return self.P.copy()
+
+    def restore(self, P: np.ndarray) -> None:
+        """P back to what :meth:`saved` copied (a tried widening not kept)."""
+        self.P[:, :] = P
+
 
 @njit(cache=True)
 def _joseph_rows(x, P, nu_all, hph_all, pht_all, rows, r_diag):

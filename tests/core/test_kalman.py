@@ -108,3 +108,48 @@ def test_a_receiver_quieter_than_its_sigma_shrinks_r_only_down_to_the_least_give
         gate.learn(0.5 * rng.normal(size=2), hph, r_var, least)
     # THEN a stated sigma stays the least R believed; a guessed one follows the innovations down
     assert low <= gate.r_scale <= high
+
+
+def _spd(n, seed=0):
+    a = np.random.default_rng(seed).normal(size=(n, n))
+    return a @ a.T + n * np.eye(n)
+
+
+def test_set_states_decorrelates_and_sets_value_and_variance():
+    kf = ErrorStateKalman(np.arange(5.0), _spd(5))
+    before = kf.P.copy()
+    kf.set_states([1, 3], [4.0, 9.0], [0.5, -0.5])
+    assert kf.P[1, 1] == 4.0 and kf.P[3, 3] == 9.0 and kf.x[1] == 0.5 and kf.x[3] == -0.5
+    assert not kf.P[1, [0, 2, 3, 4]].any() and not kf.P[[0, 1, 2, 4], 3].any()
+    keep = [0, 2, 4]
+    assert (kf.P[np.ix_(keep, keep)] == before[np.ix_(keep, keep)]).all()
+    kf.set_states([0], [2.0])  # the value kept
+    assert kf.x[0] == 0.0 and kf.P[0, 0] == 2.0
+
+
+def test_scale_state_is_a_congruence():
+    kf = ErrorStateKalman(np.ones(4), _spd(4, 1))
+    want = np.diag([1.0, 0.5, 1.0, 1.0])
+    p = want @ kf.P @ want
+    kf.scale_state(1, 0.5)
+    assert np.allclose(kf.P, p) and kf.x[1] == 0.5
+    assert np.linalg.eigvalsh(kf.P).min() > 0.0
+
+
+def test_tie_gives_each_state_its_bias_covariance():
+    kf = ErrorStateKalman(np.ones(4), _spd(4, 2))
+    p_b, p_s = kf.P[3, 3], kf.P[0, 0]
+    kf.tie([0], [3])
+    assert kf.x[3] == 0.0 and kf.P[3, 3] == p_b and kf.P[0, 3] == kf.P[3, 0] == p_b
+    assert kf.P[0, 0] == p_s + p_b and not kf.P[3, 1:3].any()
+    assert np.linalg.eigvalsh(kf.P).min() > 0.0
+
+
+def test_inflate_saved_and_restore():
+    kf = ErrorStateKalman(np.zeros(3), _spd(3, 3))
+    saved = kf.saved()
+    kf.inflate([0, 2], 1.5)
+    kf.inflate_block([1, 2], np.ones((2, 2)))
+    assert kf.P[0, 0] == saved[0, 0] + 1.5 and kf.P[1, 2] == saved[1, 2] + 1.0
+    kf.restore(saved)
+    assert (kf.P == saved).all()
