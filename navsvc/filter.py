@@ -61,17 +61,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import earth, geomag, magnetometer
+from . import earth, geomag
 from .config import build, param, section
 from .errors import ConfigError
 from .alignment import Levelling, course_heading, initial_heading
-from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate, zero_velocity
+from .aiding import AtRest, Epoch, MagHeading, NonHolonomic, Odometer, ZeroRate, ZeroVelocity
 from .error_models import ATT, N_FULL, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
 from .lanes import LaneConfig
 from .spoofing import SpoofConfig
 from .latency import LatencyEstimator
-from .odometry import OdometerScale
 from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .gnss_scatter import FixScatter, Scatter
 from .measurements import Formed, GnssPosVel, InsHistory
@@ -382,32 +381,12 @@ class Navigator:
         self.gnss = GnssControl(cfg.gate, cfg.spoof)
         self._q_scale = ProcessNoiseScale(cfg.gate.q_adapt_window, cfg.gate.q_scale_max) \
             if cfg.gate.q_scale_max > 1.0 and hasattr(self.model, "scale_imu_noise") else None
-        c = cfg.constraints
-        self._still = StillDetector(c.still_window_s, c.still_rate_sigma_rad_s, c.still_force_sigma_m_s2)
-        self._zaru_sigma = math.sqrt(cfg.imu.gyro_noise ** 2 / c.still_window_s + c.zaru_floor_rad_s ** 2)
-        self._cons_period_us = int(round(1e6 / c.rate_hz))
-        self._next_cons_us = 0
-        self._cons_gates = {name: Gate(dof, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0) for name, dof in
-                            (("zupt", 3), ("zaru", 3), ("nhc_lat", 1), ("nhc_vert", 1), ("odometer", 1))}
-        self._speed: SpeedSample | None = None
-        self._odometer = OdometerScale(c.odometer_scale_sigma) if c.odometer_scale_sigma > 0.0 else None
+        self.rejected: collections.Counter = collections.Counter()
         self._fix_speed = (-1, 0.0, 0.0)  # (time, ground speed, course) of the last fix with a velocity
-        # the magnetometer in flight: the latest sample (time, field), the declination (None: not
-        # known, no fusion) and the expected field, both set at alignment
-        self._mag_on = cfg.mag.enabled and cfg.model == "full"
-        self._mag: tuple | None = None
-        self._mag_used_us = -1
-        self._next_mag_us = 0
-        self._mag_period_us = int(round(1e6 / cfg.mag.rate_hz))
-        self._mag_gate = Gate(1, cfg.gate.gate_prob, cfg.gate.gate_prob, 1.0, 1.0)
-        self._decl: float | None = None
-        self._field: magnetometer.FieldCheck | None = None
-        self._mag_offset = magnetometer.HeadingOffset(cfg.mag.offset_window)
-        self.mag_fused = 0
-        self._mag_ratio = 0.0
+        self.aiding: collections.Counter = collections.Counter()  # the epoch sources' groups fused, by name
+        self._odometer, self._mag, self._epoch_sources = self._aid_sources(cfg)
         self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
-        self.aiding: collections.Counter = collections.Counter()  # constraint updates fused, by kind
-        self._constraints_on = c.enabled and cfg.model == "full"  # (the paper's model is kept as published)
+        self._constraints_on = cfg.constraints.enabled and cfg.model == "full"  # (the paper's model as published)
         self._gnss_fix = GnssPosVel(self.model, cfg.gps)
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
@@ -419,7 +398,6 @@ class Navigator:
         if cfg.align.use_origin:
             self.origin = (math.radians(cfg.align.origin_lat_deg), math.radians(cfg.align.origin_lon_deg),
                            cfg.align.origin_alt_m)
-        self.rejected: collections.Counter = collections.Counter()
         self.ins: Strapdown | None = None
         self.kf: ErrorStateKalman | None = None
         self.mode = NavMode.WAITING
@@ -469,6 +447,30 @@ class Navigator:
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
         self._year: float | None = None
         self.recorder = None  # a smoother's checkpoints of the run (navsvc.smoother.Recorder); None: none kept
+
+    def _aid_sources(self, cfg: FilterConfig) -> tuple:
+        """The odometer (its scale is learnt from the fixes with the constraints off too), the
+        magnetometer (None: off), and the sources asked at every covariance epoch, in order."""
+        c, gate, fused = cfg.constraints, cfg.gate.gate_prob, self.aiding
+        odometer = Odometer(c, gate, fused, self.rejected)
+        mag = MagHeading(cfg.mag, gate, fused, self.rejected) if cfg.mag.enabled and cfg.model == "full" else None
+        sources = []
+        if c.enabled and cfg.model == "full":  # (the paper's model is kept as published)
+            if c.zupt:
+                rest = AtRest(c)
+                sources += [ZeroVelocity(c, gate, rest, fused, self.rejected),
+                            ZeroRate(c, cfg.imu.gyro_noise, gate, rest, fused, self.rejected)]
+            if c.nhc:
+                sources.append(NonHolonomic(c, gate, fused, self.rejected))
+            sources.append(odometer)
+        if mag is not None:
+            sources.append(mag)
+        return odometer, mag, sources
+
+    @property
+    def mag_fused(self) -> int:
+        """Magnetometer headings fused."""
+        return self.aiding["mag"]
 
     def set_vehicle(self, kind: str | None) -> None:
         """The kind of vehicle a source says it is (one of VEHICLES but auto, or None: unknown);
@@ -520,8 +522,8 @@ class Navigator:
             ins.time_us = t  # the kernel integrated it
         self._last_imu_us = t
         self._last_gyro = g
-        if s.mag_b is not None and self._mag_on:
-            self._mag = (t, s.mag_b)
+        if s.mag_b is not None and self._mag is not None:
+            self._mag.add(t, s.mag_b)
         if ins is None:
             self._lvl.add(s, self.config.align)
             if self.mode == NavMode.WAITING and self._lvl.ready(self.config.align):
@@ -575,18 +577,9 @@ class Navigator:
             ins.time_us = self._last_imu_us = t
             self._backward = 0
             self._last_gyro = tuple(gyro_b[i - 1].tolist())
-            if mag_b is not None:
-                self._take_mag_run(time_us, mag_b, start, i)
+            if mag_b is not None and self._mag is not None:
+                self._mag.add_run(time_us, mag_b, start, i)
         return i
-
-    def _take_mag_run(self, time_us: np.ndarray, mag_b: np.ndarray, start: int, stop: int) -> None:
-        """The last magnetometer sample of those a run took (rows of NaN have none)."""
-        if not self._mag_on:
-            return
-        have = np.flatnonzero(~np.isnan(mag_b[start:stop, 0]))
-        if have.size:
-            j = start + int(have[-1])
-            self._mag = (int(time_us[j]), tuple(mag_b[j].tolist()))
 
     def _next_step_us(self) -> int:
         due = self._last_cov_us + self._cov_period_us
@@ -629,12 +622,7 @@ class Navigator:
 
     def add_speed(self, s: SpeedSample) -> None:
         """An odometer or wheel speed: fused at the next constraint epoch while it is recent."""
-        if not (math.isfinite(s.speed_m_s) and 0.0 <= s.speed_m_s < 200.0):
-            self.rejected["speed: impossible value"] += 1
-            return
-        self._speed = s
-        if self._odometer is not None:
-            self._odometer.add_wheel(s)
+        self._odometer.add(s)
 
     def initialize(self, time_us: int, lat_rad: float, lon_rad: float, alt_m: float, vel_n, quat_nb) -> None:
         """Start the INS at a known state, skipping alignment (the paper starts at truth)."""
@@ -657,7 +645,7 @@ class Navigator:
             pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
             vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
             fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets,
-            ins_suspect=self.gnss.suspect(t), mag_test_ratio=self._mag_ratio, gps_spoofed=self.gnss.spoofed())
+            ins_suspect=self.gnss.suspect(t), mag_test_ratio=self._mag.status.test_ratio if self._mag else 0.0, gps_spoofed=self.gnss.spoofed())
 
     def drain_events(self) -> list[NavEvent]:
         """Mode changes since the last call."""
@@ -698,12 +686,13 @@ class Navigator:
         if self._q_scale is not None:
             out["q_scale"] = self._q_scale.scale
         if self.aiding:
-            out["constraints_fused"] = dict(self.aiding)
-        if self._odometer is not None and self._speed is not None:
-            out["odometer_scale"] = self._odometer.scale
-            out["odometer_scale_sigma"] = self._odometer.sigma
-        if self.mag_fused:
-            out["mag_fused"] = self.mag_fused
+            out["aid_fused"] = dict(self.aiding)
+        out["aid"] = {src.status.name: src.status.as_dict() for src in self._epoch_sources}
+        out.update(self._odometer.inside())
+        if self._mag is not None:
+            out.update(self._mag.inside())
+            if self._mag.status.nis:
+                out["nis_per_dof"]["mag"] = self._mag.status.nis["mag"]
         if self._latency is not None and self._latency.count:
             out["gps_latency_estimate_s"] = self._latency.estimate()
             out["gps_latency_used_s"] = self._gnss_fix.latency_us * 1e-6
@@ -711,8 +700,6 @@ class Navigator:
         if sc is not None:
             out["gps_scatter"] = {"white_m": list(self._scatter.white_sigma()), "floor_m": [sc.sigma_h, sc.sigma_v],
                                   "stated_scale": [sc.scale_h, sc.scale_v], "steps": self._scatter.count}
-        if self._mag_offset.count:
-            out["mag_heading_offset"] = self._mag_offset.value
         if self.noise_at_rest is not None:
             out["noise_at_rest"] = {"accel": self.noise_at_rest[0], "gyro": self.noise_at_rest[1]}
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
@@ -764,10 +751,8 @@ class Navigator:
             self._bridge_q = None
         if self.recorder is not None:
             self.recorder.predicted(ins.time_us, self.model.last_phi() if phi is None else phi, self.kf.x, self.kf.P)
-        fused = motion is not None and self._constrain(*motion)
-        if self._mag_on and self._fuse_mag():
-            fused = True
-        if fused and not self._cascade:
+        if self._epoch_sources and self._aid(Epoch(ins.time_us, ins, self.model.to_full, self.vehicle,
+                                                   self._fix_speed, motion)) and not self._cascade:
             self._feedback()
         self._record()
         self._refresh_outputs()
@@ -950,7 +935,8 @@ class Navigator:
                     from_fix=True)
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
-        self._expect_field(f, decl)
+        if self._mag is not None:
+            self._mag.aligned(f, decl, self._year)
         said = "aligned: levelled, heading from %s %.1f deg" % (heading.source, math.degrees(heading.yaw))
         if decl is not None and a.mag_declination_rad == 0.0:
             # the model's declination in the same event (a second one of its kind would be rate-limited)
@@ -1107,8 +1093,7 @@ class Navigator:
                 self._enter_prediction(t, None, "GPS position rejected")
         if learn_latency:  # after the update: a new latency applies from the next fix, formed with it
             self._learn_latency(f)
-        if self._odometer is not None and verdict is Verdict.FUSED and vel_passed \
-                and not tests[vel_name].downweighted:
+        if verdict is Verdict.FUSED and vel_passed and not tests[vel_name].downweighted:
             self._odometer.learn(st[0], math.hypot(*f.vel_ne))
         if not self._cascade:
             if verdict is Verdict.FUSED and ctl.spoof is not None:
@@ -1242,67 +1227,6 @@ class Navigator:
             self._scattered = learnt
 
 
-    def _expect_field(self, f: GnssFix, decl: float | None) -> None:
-        """At alignment: the declination the magnetometer's heading is fused with (in flight only
-        where it is known: an unknown one would pull a heading that the GPS has right off by it),
-        and the field expected, the model's for a known date (else the first one read)."""
-        self._decl = decl
-        if not self._mag_on or decl is None:
-            return
-        expected = None
-        if self._year is not None:
-            try:
-                expected = geomag.field_ned(f.lat_rad, f.lon_rad, f.alt_m, self._year)
-            except ValueError:
-                pass
-        m = self.config.mag
-        self._field = magnetometer.FieldCheck(m.strength_tol, m.dip_tol_rad, expected)
-
-    def _fuse_mag(self) -> bool:
-        """The magnetometer's heading, when a fresh sample is due and its field is the Earth's
-        (:mod:`navsvc.magnetometer`); True if fused."""
-        ins, m = self.ins, self.config.mag
-        t = ins.time_us
-        if self._mag is None or t < self._next_mag_us or self._decl is None:
-            return False
-        tm, mag_b = self._mag
-        if tm <= self._mag_used_us or t - tm > m.max_age_s * 1e6:
-            return False
-        self._next_mag_us = t + self._mag_period_us
-        self._mag_used_us = tm
-        if not all(math.isfinite(v) for v in mag_b):
-            self.rejected["mag: non-finite value"] += 1
-            return False
-        mat = ins.mat_nb()
-        m_n = magnetometer.field_n(mat, mag_b)
-        why = self._field.reason(m_n)
-        y, H, groups = magnetometer.heading(self.model.to_full, m_n, self._decl, m.heading_sigma_rad)
-        if why is None and self.vehicle in ("car", "plane"):
-            fix_t, speed, course = self._fix_speed
-            if t - fix_t < 1_000_000 and speed >= m.course_min_speed:
-                mag_heading = math.atan2(mat[1, 0], mat[0, 0]) - y[0]
-                if abs(magnetometer.wrap(mag_heading - course)) > m.course_tol_rad:
-                    why = "mag: heading far from the GPS course (interference)"
-        if why is not None:
-            self.rejected[why] += 1
-            return False
-        kf = self.kf
-        fm = Formed.against(y, H, groups, kf.x, kf.P)
-        nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
-        if hph_l[0][0] < m.held_sigma_rad ** 2:  # the INS holds its heading: learn, do not fuse
-            self._mag_offset.learn(nu_l[0])
-            return False
-        fm.nu[0] = nu_l[0] = magnetometer.wrap(nu_l[0] - self._mag_offset.value)
-        res = self._mag_gate.test(nu_l, hph_l, groups[0].r_var)
-        self._nis["mag"] = res.nis
-        self._mag_ratio = res.test_ratio
-        if not res.passed:
-            self.rejected["mag: heading failed the gate"] += 1
-            return False
-        kf.update_rows(fm.nu, fm.hph, fm.pht, np.array([0]), np.array([groups[0].r_var]))
-        self.mag_fused += 1
-        return True
-
     def set_date(self, year: float) -> None:
         """The decimal year (from a wall clock or a log's GPS time), for the magnetic model (read
         now, before the samples: its first use comes at alignment)."""
@@ -1328,63 +1252,24 @@ class Navigator:
             kf.set_states([yaw], [heading.sigma ** 2], [0.0])
         return True
 
-    def _constrain(self, dt: float, rate_b, force_b, w2: float, f2: float) -> bool:
-        """The constraints due at this covariance epoch (:mod:`navsvc.constraints`); True if any
-        was fused."""
-        c, ins, to_full = self.config.constraints, self.ins, self.model.to_full
-        if dt > 0.0:
-            self._still.add(dt, rate_b, force_b, w2, f2)
-        t = ins.time_us
-        fused = False
-        # at rest on the ground only: on the shared copter logs (ArduPilot and PX4 SITL) updates
-        # at rest, before take-off and in hover, made the solution worse (0.02 -> 0.19 m from EKF2
-        # and its GPS on the PX4 hop; 3x the outage drift on ArduPilot's)
-        if c.zupt and self.vehicle in ("car", "pedestrian"):
-            rate = self._still.still(ins.gravity)
-            # an IMU cannot tell rest from a smooth ride at constant velocity, nor a slow turn from
-            # its bias: the INS (and a receiver that saw it moving a moment ago) must say it is slow
-            vn, ve, vd = ins.vel_n
-            fix_t, fix_speed, _ = self._fix_speed
-            if rate is not None and vn * vn + ve * ve + vd * vd <= c.still_max_speed_m_s ** 2 and not (
-                    t - fix_t < 1_000_000 and fix_speed > c.still_max_speed_m_s):
-                fused |= self._fuse_constraint(*zero_velocity(to_full, (vn, ve, vd), c.zupt_sigma_m_s))
-                fused |= self._fuse_constraint(*zero_rate(to_full, rate, ins.mat_nb(), ins.lat, self._zaru_sigma))
-        if t >= self._next_cons_us:
-            self._next_cons_us = t + self._cons_period_us
-            if c.nhc and self.vehicle == "car":
-                # an IMU pitched against the car sees that much of the speed as vertical, and a
-                # straight road cannot tell that pitch from the INS's: held tight, the constraint
-                # bends the INS's pitch to fit (the comma2k19 phone is pitched 3.8 deg)
-                vert = math.hypot(c.nhc_vertical_sigma_m_s,
-                                  c.nhc_pitch_sigma_rad * math.sqrt(sum(v * v for v in ins.vel_n)))
-                fused |= self._fuse_constraint(*non_holonomic(to_full, ins.mat_nb(), ins.vel_n,
-                                                              c.nhc_lateral_sigma_m_s, vert))
-            sp = self._speed
-            if sp is not None and 0 <= t - sp.time_us <= 2 * self._cons_period_us:
-                speed, sigma = sp.speed_m_s, c.odometer_sigma_m_s
-                if self._odometer is not None:  # the wheels' scale, and how well it is known
-                    sigma = math.hypot(sigma, self._odometer.sigma * speed)
-                    speed *= self._odometer.scale
-                fused |= self._fuse_constraint(*odometer_speed(to_full, ins.mat_nb(), ins.vel_n, speed, sigma))
+    def _aid(self, ep: Epoch) -> bool:
+        """The one fuse loop: each due source in turn is formed, gated and decided on, and the
+        groups it takes are fused; True if any was."""
+        kf, fused = self.kf, False
+        for src in self._epoch_sources:
+            if not src.due(ep):
+                continue
+            fm = src.form(ep, kf)
+            if fm is None:
+                continue
+            tests = src.gate(fm)
+            take = src.decide(fm, tests)
+            if take:
+                rows, r_diag = src.rows(take, tests)
+                kf.update_rows(fm.nu, fm.hph, fm.pht, rows, r_diag)
+                fused = True
+            src.record(ep.t, fm, tests, take)
         return fused
-
-    def _fuse_constraint(self, y: list, H: np.ndarray, groups) -> bool:
-        """Gate and fuse one constraint's groups; counted by kind (fused) or reason (refused)."""
-        kf = self.kf
-        fm = Formed.against(y, H, groups, kf.x, kf.P)
-        nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
-        rows, r_diag = [], []
-        for g in groups:
-            res = self._cons_gates[g.name].test(nu_l[g.lo:g.hi], [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]], g.r_var)
-            if res.passed:
-                rows += range(g.lo, g.hi)
-                r_diag += [g.r_var] * (g.hi - g.lo)
-                self.aiding[g.name] += 1
-            else:
-                self.rejected[f"constraint: {g.name} failed the gate"] += 1
-        if rows:
-            kf.update_rows(fm.nu, fm.hph, fm.pht, np.array(rows), np.array(r_diag))
-        return bool(rows)
 
     def _learn_q(self, nu_l: list, hph_l: list, groups, tests, r_time: np.ndarray | None) -> None:
         """Feed the fused, not down-weighted groups of a fix in steady aiding to the adaptive Q

@@ -73,7 +73,9 @@ def test_the_magnetometer_holds_a_heading_the_ins_is_unsure_of_through_a_60_s_ou
     assert nav.mag_fused > 200
     assert not any(k.startswith("mag") for k in nav.rejected)
     assert pos_on < 0.7 * pos_off
-    assert nav.inside()["mag_fused"] == nav.mag_fused and "mag" in nav.inside()["nis_per_dof"]
+    inside = nav.inside()
+    assert inside["aid"]["mag"]["fused_count"] == inside["aid_fused"]["mag"] == nav.mag_fused
+    assert "mag" in inside["nis_per_dof"]
 
 
 def test_while_the_ins_holds_its_heading_the_offset_is_learnt_not_fused():
