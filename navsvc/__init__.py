@@ -33,7 +33,7 @@ Time
     compute the same numbers.
 Layering
     The navigation core (``earth``, ``rotation``, ``types``, ``config``,
-    ``strapdown``, ``error_models``, ``kalman``, ``filter``, ``truth`` ...)
+    ``strapdown``, ``error_models``, ``kalman``, ``filter``, ``navigator``, ``aiding``, ``truth`` ...)
     imports no pymavlink, mcap, socket or clock, nor ``navsvc.io`` or the
     service. ``navsvc.io`` holds everything that touches the outside world and
     imports nothing of ``navsvc.analysis`` (comparisons, metrics, the report),
@@ -68,7 +68,7 @@ _jitcache.refresh()
 
 # public name -> module that defines it (imported lazily by __getattr__)
 _PUBLIC = {
-    "Navigator": "filter", "FilterConfig": "filter",
+    "Navigator": "navigator", "FilterConfig": "filter",
     "ImuSample": "types", "GnssFix": "types", "TruthSample": "types", "ReferenceSample": "types",
     "NavSolution": "types", "NavMode": "types", "FixReport": "types", "FixOutcome": "types",
     "FilterStatus": "types", "NavEvent": "types", "EventKind": "types", "FixType": "types",

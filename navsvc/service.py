@@ -27,7 +27,8 @@ import numpy as np
 from . import __version__
 from .config import to_dict
 from .errors import ConfigError, ConnectionStringError, UsageError
-from .filter import FilterConfig, Navigator
+from .filter import FilterConfig
+from .navigator import Navigator
 from .gnss_attacks import FixAttacker
 from .lanes import LaneChooser
 from .model_trial import ModelTrial
@@ -260,7 +261,7 @@ class Pipeline:
 
         Runs of IMU frames (RAW_IMU, HIGHRES_IMU, SCALED_IMU/2/3) are decoded and integrated a run at a time
         (the decoder's :meth:`~navsvc.io.codec.Decoder.imu_run` and the filter's
-        :meth:`~navsvc.filter.Navigator.add_imu_run`), the outputs made only at the samples
+        :meth:`~navsvc.navigator.Navigator.add_imu_run`), the outputs made only at the samples
         where one is due; any other frame goes through :meth:`feed`.
         """
         if not self._fast:  # every frame is logged on its own

@@ -1,6 +1,6 @@
 """Fixed-interval smoothing of a navigator's run: Rauch-Tung-Striebel on the error state.
 
-The forward filter (:class:`navsvc.filter.Navigator`) is recorded at its covariance epochs by a
+The forward filter (:class:`navsvc.navigator.Navigator`) is recorded at its covariance epochs by a
 :class:`Recorder` (the filter's ``recorder`` hook); after the run, :func:`backward` walks the
 checkpoints from the last epoch to the first and gives each epoch's error estimate and
 covariance conditioned on the whole log, and :func:`smooth_run` turns them into a smoothed
@@ -454,7 +454,7 @@ def in_sigma_fraction(err: np.ndarray, sigma: np.ndarray, k: float = 3.0) -> flo
 
 
 def record(nav, store: CheckpointStore | None = None, chunk_epochs: int = 2048) -> Recorder:
-    """Start recording navigator ``nav`` (:class:`navsvc.filter.Navigator`) into ``store``
+    """Start recording navigator ``nav`` (:class:`navsvc.navigator.Navigator`) into ``store``
     (default: in memory) for :func:`smooth`; before its first sample."""
     nav.recorder = Recorder(nav.model.n, store if store is not None else MemoryCheckpoints(),
                             chunk_epochs=chunk_epochs)

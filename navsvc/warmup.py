@@ -5,7 +5,7 @@ numba compiles a kernel at its first call: on a fresh install that was about 8 s
 the moment of alignment, a silence no live peer should see. ``navsvc warm-up``
 (:func:`warm_up_command`) does it ahead of time: after ``pip install``, in a container
 image's build, in a systemd unit's ``ExecStartPre``. :func:`warm_up` flies a
-throw-away :class:`~navsvc.filter.Navigator` with the run's own configuration (so the
+throw-away :class:`~navsvc.navigator.Navigator` with the run's own configuration (so the
 same kernels, for the same model) through levelling, alignment and GPS updates on a
 few seconds of a still, synthetic vehicle; the cache beside the package then holds
 them for every later start.
@@ -21,7 +21,8 @@ import time
 import numpy as np
 
 from . import earth, truth
-from .filter import FilterConfig, Navigator
+from .filter import FilterConfig
+from .navigator import Navigator
 from .types import GnssFix, ImuSample, NavMode
 
 _G = 9.80665

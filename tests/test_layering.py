@@ -15,7 +15,8 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "navsvc"
 CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", "strapdown", "alignment",
         "measurements", "gnss_control", "constraints", "magnetometer", "lanes", "latency", "truth",
-        "error_models", "kalman", "filter", "smoother", "spoofing", "gnss_attacks", "gnss_scatter", "model_trial"]
+        "error_models", "kalman", "filter", "navigator", "smoother", "spoofing", "gnss_attacks", "gnss_scatter",
+        "model_trial"] + sorted(f"aiding/{p.stem}" for p in (PKG / "aiding").glob("*.py"))
 ABOVE_IO = {"navsvc.service", "navsvc.analysis", "navsvc.replay", "navsvc.batch", "navsvc.bench", "navsvc.cli", "sitl"}
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",
              "navsvc.io", "navsvc.settings", "navsvc.warmup", "threading"} | ABOVE_IO
@@ -57,7 +58,8 @@ def test_core_module_imports_no_io(name):
     path = PKG / f"{name}.py"
     if not path.exists():
         pytest.skip(f"{name}.py not written yet")
-    bad = _bad(_imports(path), FORBIDDEN)
+    package = ".".join(["navsvc", *name.split("/")[:-1]])  # a sub-package's relative imports resolve there
+    bad = _bad(_imports(path, package), FORBIDDEN)
     assert not bad, f"navsvc/{name}.py imports {sorted(bad)}"
 
 

@@ -26,7 +26,8 @@ import numpy as np
 
 from ..analysis import metrics
 from ..config import to_dict
-from ..filter import FilterConfig, Navigator
+from ..filter import FilterConfig
+from ..navigator import Navigator
 from ..types import FixOutcome, GnssFix, ImuSample, TruthSample
 from ..truth import minus_truth
 from .table import print_table, write_json

@@ -23,7 +23,7 @@ import time
 import numpy as np
 
 from ..analysis import metrics
-from ..filter import Navigator
+from ..navigator import Navigator
 from ..truth import error_at
 from ..types import GnssFix, ImuSample, TruthSample
 from .table import print_table, write_json

@@ -10,7 +10,7 @@ import pytest
 from navsvc import smoother, truth
 from navsvc.analysis import metrics
 from navsvc.bench.scenarios import operator_config
-from navsvc.filter import Navigator
+from navsvc.navigator import Navigator
 from navsvc.types import FixOutcome, GnssFix, ImuSample, NavMode, TruthSample
 
 sitl = pytest.importorskip("sitl.emitter")

@@ -9,7 +9,8 @@ import pytest
 
 import truthgen
 from navsvc.errors import ConfigError
-from navsvc.filter import FilterConfig, Navigator
+from navsvc.filter import FilterConfig
+from navsvc.navigator import Navigator
 from navsvc.rotation import quat_to_euler, wrap_pi
 from navsvc.types import EventKind, FixOutcome, GnssFix, ImuSample, NavMode
 

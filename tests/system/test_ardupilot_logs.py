@@ -19,7 +19,8 @@ import pytest
 from navsvc.bench.table import print_table
 from navsvc.analysis.compare import attitude_error, error_series, side_by_side, track_of
 from navsvc.config import apply_overrides, format_override
-from navsvc.filter import FilterConfig, Navigator
+from navsvc.filter import FilterConfig
+from navsvc.navigator import Navigator
 from navsvc.io.dataflash import open_dataflash
 from navsvc.types import EventKind, FixOutcome, GnssFix, ImuSample, NavMode, TruthSample
 from navsvc.bench.real import data_folder

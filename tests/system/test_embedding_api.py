@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def test_every_public_name_resolves_and_nothing_else_does():
     for name in navsvc.__all__:
         assert getattr(navsvc, name) is not None, name
-    assert navsvc.Navigator.__module__ == "navsvc.filter" and navsvc.GnssFix.__module__ == "navsvc.types"
+    assert navsvc.Navigator.__module__ == "navsvc.navigator" and navsvc.GnssFix.__module__ == "navsvc.types"
     try:
         navsvc.NoSuchThing
     except AttributeError as exc:
