@@ -56,20 +56,17 @@ from __future__ import annotations
 
 import collections
 import math
-import dataclasses
 
 import numpy as np
 
 from . import earth, geomag
 from .filter import FilterConfig
 from .alignment import Levelling, course_heading, initial_heading
-from .aiding import AtRest, Epoch, MagHeading, NonHolonomic, Odometer, ZeroRate, ZeroVelocity
+from .aiding import AtRest, Epoch, GnssSource, MagHeading, NonHolonomic, Odometer, ZeroRate, ZeroVelocity, full_rows
 from .error_models import ATT, N_FULL, POS, VEL, FullModel, NavPoint, Noise, PaperModel
-from .gnss_control import GnssControl, Verdict
-from .latency import LatencyEstimator
-from .kalman import ErrorStateKalman, ProcessNoiseScale
-from .gnss_scatter import FixScatter, Scatter
-from .measurements import Formed, GnssPosVel, InsHistory
+from .gnss_control import Verdict
+from .kalman import ErrorStateKalman
+from .measurements import InsHistory
 from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat, skew
 from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
                         RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
@@ -79,16 +76,6 @@ from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, Imu
 
 
 _NAN3 = (math.nan, math.nan, math.nan)
-LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
-LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
-LATENCY_CLEAR = 1.5  # ... and only where the latency in use fits this much worse
-TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its velocity change over this
-# the latency's own uncertainty in that R where gps.time_sigma_s says the fix times matter: before
-# any estimate, that of one anywhere in 0-0.5 s with 0 in use (RMS 0.5 / sqrt 3); once learnt,
-# the spread measured on the ArduPilot SITL logs (190-200 ms used, 189-199 ms estimated, where the
-# fixes are 200 ms late)
-LATENCY_UNKNOWN_SIGMA_S = 0.29
-LATENCY_LEARNT_SIGMA_S = 0.03
 # fixes learn the latency only this long after GPS came back from an outage: while the INS
 # converges its velocity moves with the corrections, not the vehicle (ArduPilot 00000004 after a
 # 20 s outage: 220 -> 100 ms, lag 203)
@@ -129,22 +116,18 @@ class Navigator:
         self._propagate = getattr(self.model, "propagate", None)
         t = self.model.to_full
         self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
-        self._pos_idx = [int(np.argmax(t[i])) for i in range(3)]
-        self._vel_idx = [int(np.argmax(t[3 + i])) for i in range(3)]
+        self._pos_idx, self._vel_idx = full_rows(t, range(3)), full_rows(t, range(3, 6))
         # (state, axis) of the attitude errors a reset doubts: none in a model without a heading error
         # (the paper's), whose resets are the designed answer to its unmodelled heading and say
         # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
         self._att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
-        self.gnss = GnssControl(cfg.gate, cfg.spoof)
-        self._q_scale = ProcessNoiseScale(cfg.gate.q_adapt_window, cfg.gate.q_scale_max) \
-            if cfg.gate.q_scale_max > 1.0 and hasattr(self.model, "scale_imu_noise") else None
         self.rejected: collections.Counter = collections.Counter()
-        self._fix_speed = (-1, 0.0, 0.0)  # (time, ground speed, course) of the last fix with a velocity
-        self.aiding: collections.Counter = collections.Counter()  # the epoch sources' groups fused, by name
+        self.aiding: collections.Counter = collections.Counter()  # every source's groups fused, by name
+        self._gnss = GnssSource(self.model, cfg, self.aiding, self.rejected)
+        self.gnss = self._gnss.ctl  # the decisions on the fixes, and their timers
         self._odometer, self._mag, self._epoch_sources = self._aid_sources(cfg)
         self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
         self._constraints_on = cfg.constraints.enabled and cfg.model == "full"  # (the paper's model as published)
-        self._gnss_fix = GnssPosVel(self.model, cfg.gps)
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
         self._max_gap_us = int(round(cfg.imu.max_gap_s * 1e6))
@@ -170,21 +153,11 @@ class Navigator:
         self._last_cov_us = 0
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
         self._history = InsHistory(2.0 + cfg.gps.latency_s, cfg.cov_rate_hz)
-        self._latency = LatencyEstimator() if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 else None
-        self._last_vel_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the latency
-        self.gps_latency_estimated_s: float | None = None
-        self._latency_known = False  # the estimator has found a least cost and the lag in use fits it
-        # the fixes' scatter is learnt for the white error model alone: the slow one keeps its floors
-        self._scatter = FixScatter() if cfg.gps.error_model == "white" and cfg.model == "full" else None
-        self._scatter_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the scatter
-        self._scattered: Scatter | None = None  # what the fixes scatter by, once learnt
         self.fixes_accepted = 0
         self.fixes_rejected = 0
         self.resets = 0
         self._last_gyro = (0.0, 0.0, 0.0)
         self._last_report: FixReport | None = None
-        self._ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}
-        self._nis: dict[str, float] = {}  # of the last update of each group, per degree of freedom
         self._lvl = Levelling()
         self._sig_pos = self._sig_vel = self._sig_att = _NAN3
         self._corr = None  # cascade output correction, refreshed when x changes
@@ -223,6 +196,10 @@ class Navigator:
         if mag is not None:
             sources.append(mag)
         return odometer, mag, sources
+
+    def _sources(self) -> list:
+        """Every source, GNSS first (the odometer also where it is not fused: its scale is learnt)."""
+        return [self._gnss] + [s for s in self._epoch_sources if s is not self._odometer] + [self._odometer]
 
     @property
     def mag_fused(self) -> int:
@@ -360,7 +337,7 @@ class Navigator:
 
     def add_gnss(self, f: GnssFix) -> FixReport:
         """Use one GNSS fix; every fix gets a report of what became of it."""
-        why = self._check_fix(f)
+        why = self._gnss.check(f, self._last_fix_us)
         if why is not None:
             # (a receiver that reports no fix once, then fixes again, has not lost GPS: the GPS
             # timeout, not a single report, ends aiding)
@@ -393,12 +370,12 @@ class Navigator:
     # ------------------------------------------------------------------ outputs
 
     def status(self) -> FilterStatus:
-        t = self._last_imu_us or 0
+        t, ratios = self._last_imu_us or 0, self._gnss.ratios
         return FilterStatus(
             time_us=t, mode=self.mode, aligned=self.ins is not None,
             gps_glitch=self.gnss.reject_since_us is not None or self.gnss.spoofed(),
             time_since_fix_us=None if self._last_fused_us is None else max(0, t - self._last_fused_us),
-            pos_test_ratio=self._ratios["pos"], vel_test_ratio=self._ratios["vel"], hgt_test_ratio=self._ratios["hgt"],
+            pos_test_ratio=ratios["pos"], vel_test_ratio=ratios["vel"], hgt_test_ratio=ratios["hgt"],
             pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
             vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
             fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets,
@@ -438,25 +415,15 @@ class Navigator:
             out["innovation"] = list(r.innovation)
             out["innovation_var"] = list(r.innovation_var)
             out["last_fix_outcome"] = r.outcome.name
-        out["test_ratio"] = dict(self._ratios)
-        out["nis_per_dof"] = dict(self._nis)
-        if self._q_scale is not None:
-            out["q_scale"] = self._q_scale.scale
+        out.update(self._gnss.inside())
         if self.aiding:
             out["aid_fused"] = dict(self.aiding)
-        out["aid"] = {src.status.name: src.status.as_dict() for src in self._epoch_sources}
+        out["aid"] = {src.status.name: src.status.as_dict() for src in self._sources()}
         out.update(self._odometer.inside())
         if self._mag is not None:
             out.update(self._mag.inside())
             if self._mag.status.nis:
                 out["nis_per_dof"]["mag"] = self._mag.status.nis["mag"]
-        if self._latency is not None and self._latency.count:
-            out["gps_latency_estimate_s"] = self._latency.estimate()
-            out["gps_latency_used_s"] = self._gnss_fix.latency_us * 1e-6
-        sc = self._scattered
-        if sc is not None:
-            out["gps_scatter"] = {"white_m": list(self._scatter.white_sigma()), "floor_m": [sc.sigma_h, sc.sigma_v],
-                                  "stated_scale": [sc.scale_h, sc.scale_v], "steps": self._scatter.count}
         if self.noise_at_rest is not None:
             out["noise_at_rest"] = {"accel": self.noise_at_rest[0], "gyro": self.noise_at_rest[1]}
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}
@@ -509,7 +476,7 @@ class Navigator:
         if self.recorder is not None:
             self.recorder.predicted(ins.time_us, self.model.last_phi() if phi is None else phi, self.kf.x, self.kf.P)
         if self._epoch_sources and self._aid(Epoch(ins.time_us, ins, self.model.to_full, self.vehicle,
-                                                   self._fix_speed, motion)) and not self._cascade:
+                                                   self._gnss.fix_speed, motion)) and not self._cascade:
             self._feedback()
         self._record()
         self._refresh_outputs()
@@ -667,7 +634,7 @@ class Navigator:
         if not lvl.ready(a) and not moving:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
         roll, pitch = lvl.level()
-        sig_h, sig_v, sig_vel = self._gnss_fix.sigmas(f)
+        sig_h, sig_v, sig_vel = self._gnss.meas.sigmas(f)
         decl = self._declination(f)
         heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel, 0.0 if decl is None else decl)
         if heading is None:
@@ -679,9 +646,9 @@ class Navigator:
         lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
         r_n, r_e = earth.radii(lat, self.config.earth_radius_m)
         # the fix is of an earlier instant (latency): carry it to the IMU time with its velocity
-        late = (self._last_imu_us - (f.time_us - self._gnss_fix.latency_us)) * 1e-6
+        late = (self._last_imu_us - (f.time_us - self._gnss.meas.latency_us)) * 1e-6
         off = np.array(vel) * late
-        lever_n = self._gnss_fix.lever_n(quat_to_dcm(q))
+        lever_n = self._gnss.meas.lever_n(quat_to_dcm(q))
         if lever_n is not None:
             off -= lever_n
         lat += float(off[0]) / (r_n + alt)
@@ -704,163 +671,113 @@ class Navigator:
 
     # ------------------------------------------------------------------ LKF: the fix update
 
-    def _check_fix(self, f: GnssFix) -> str | None:
-        if f.fix_type < self.config.gps.min_fix_type:
-            return f"fix type {f.fix_type} below {self.config.gps.min_fix_type}"
-        vals = [f.lat_rad, f.lon_rad, f.alt_m]
-        if f.vel_ne is not None:
-            vals += list(f.vel_ne)
-        if f.vel_d is not None:
-            vals.append(f.vel_d)
-        if not all(math.isfinite(v) for v in vals):
-            return "non-finite value"
-        if abs(f.lat_rad) > math.pi / 2 or abs(f.lon_rad) > 2 * math.pi or not -2000.0 < f.alt_m < 1e5:
-            return "impossible position"
-        if f.vel_ne is not None and math.hypot(*f.vel_ne) > 1000.0 or f.vel_d is not None and abs(f.vel_d) > 1000.0:
-            return "impossible velocity"
-        for acc in (f.h_acc_m, f.v_acc_m, f.vel_acc_m_s):
-            if acc is not None and not (acc >= 0.0 and math.isfinite(acc)):
-                return "impossible accuracy"
-        if self._last_fix_us is not None and f.time_us <= self._last_fix_us:
-            return "time not increasing"
-        return None
-
     def _lkf_update(self, f: GnssFix) -> FixReport:
-        """Fuse one fix: z - H x* - H dx(-), gated per group, adaptive R, Joseph form. The
-        measurement is :class:`GnssPosVel`'s; what becomes of it, :class:`GnssControl`'s."""
-        ins, kf, ctl, meas = self.ins, self.kf, self.gnss, self._gnss_fix
+        """Fuse one fix (:class:`navsvc.aiding.gnss.GnssSource`): formed against the INS at its
+        measurement time, gated per group, decided on by :class:`GnssControl`; fused (adaptive
+        R, Joseph form) or the INS reset to it."""
+        ins, kf, src, ctl = self.ins, self.kf, self._gnss, self.gnss
         if ins.time_us > self._last_cov_us:
             self._ins_error_estimator()
-        st, too_old = self._history.at(ins, f.time_us - meas.latency_us)
-        if too_old:
-            self.rejected["gnss: older than the INS history"] += 1
-        y, H = meas.rows(ins, st, f, self._last_gyro)
-        r_time = meas.timing(st, self._history.at(ins, st[0] - TIMING_SPAN_US)[0], self._latency_sigma()) \
-            if self.config.gps.time_sigma_s > 0.0 else None
-        self._bound_receiver_error(f)
-        has_vel = f.vel_ne is not None
-        learn_latency = self._latency is not None and self.mode == NavMode.AIDED \
-            and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
-        fix_speed = self._fix_speed
-        if has_vel:
-            self._fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
-        if self._scatter is not None:
-            self._learn_scatter(f)
-        sig_h, sig_v, sig_vel = meas.sigmas(f, self._scattered)
-        if self._before_bridge(st, min(sig_h, sig_v), sig_vel):
+        aided = self.mode == NavMode.AIDED
+        learn_latency = src.latency is not None and aided and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
+        fx = src.form(f, ins, kf, self._history, self._last_gyro, aided, self.recorder)
+        if self._before_bridge(fx.st, min(fx.sig_h, fx.sig_v), fx.sig_vel):
             self.rejected["gnss: of a time before a bridged IMU gap"] += 1
             return self._report(f.time_us, FixOutcome.SKIPPED, "of a time before a bridged IMU gap")
         gap_s = ctl.take_jump()
         if gap_s is not None:
-            # where the INS is, is not known after a time jump (a vehicle that went on moving is
-            # anywhere within its speed times the gap), nor its heading if it turned: the fix is
-            # not gated against it, it resets it, and the heading is taken anew where it can be
-            why = "INS reset to GPS after a time jump of %.1f s" % gap_s
-            if self._relearn_heading(f, sig_vel):
-                why += ", heading from the GPS course"
-            return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False)
-        groups = meas.groups(f, sig_h, sig_v, sig_vel)
-        fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
-        spoof = ctl.spoof_check(f.time_us, self._local(f.lat_rad, f.lon_rad, f.alt_m), f, nu_l, hph_l, groups,
-                                self._events, self.vehicle)
+            return self._reset_after_jump(fx, gap_s)
+        src.gate_fix(fx, kf)
+        spoof = src.spoof_check(fx, self._local(f.lat_rad, f.lon_rad, f.alt_m), self._events, self.vehicle)
         if spoof is not None and spoof.refuse:
-            undo = ctl.undo_since(spoof.onset_us, ins.time_us) if spoof.started and not self._cascade else None
-            if undo is not None:  # what the suspect fixes did to the INS is taken back
-                d = correct(ins.s, undo, _ZERO3, _ZERO3)
-                self._history.shift(*d, *undo[3:6].tolist())
-                self._refresh_outputs()
-            self._fix_speed = fix_speed  # (a refused speed and course gate no other aid)
-            self.fixes_rejected += 1
-            if self.mode == NavMode.AIDED:
-                self._enter_prediction(ins.time_us, None, "GPS refused")
-            return self._report(f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})")
-        if spoof is not None and spoof.refuse_vel and has_vel:  # the receiver's velocity alone is suspect
-            vn = groups[-1].name
-            tests[vn] = dataclasses.replace(tests[vn], passed=False, downweighted=False)
-        pos_ok = tests["pos"].passed and tests["hgt"].passed
-        gps_cfg = self.config.gps
-        if not pos_ok and ctl.receiver_error_stale(kf, self.model.gps_idx, H, fm.nu, gps_cfg.pos_gm_h_m,
-                                                   gps_cfg.pos_gm_v_m, sig_h, sig_v):
-            self.rejected["gnss: receiver error states re-initialised"] += 1
-            self._forget_receiver_error()
-            fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
-            pos_ok = tests["pos"].passed and tests["hgt"].passed
-        widened = False
+            return self._refuse_spoofed(fx, spoof)
+        pos_ok = src.position_passes(fx, kf, self.recorder)
         since = f.time_us - self._last_fused_us if self._last_fused_us is not None else 0
         # (only where fixes did not come: a glitch, fixes that came and were rejected, is no outage)
-        if not pos_ok and self.mode == NavMode.PREDICTION and since > self._timeout_us \
-                and f.time_us - self._back_us <= self._timeout_us:
-            out = self._widen_for_outage(y, H, groups, since, r_time)
-            if out is not None:
-                fm, nu_l, hph_l, tests = out
-                pos_ok = widened = True
-                self.rejected["gnss: P widened to the outage's reach, fused"] += 1
-        vel_name = groups[-1].name if has_vel else None
-        self._ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
-                        "vel": tests[vel_name].test_ratio if has_vel else 0.0}
-        self._nis.update((n, r.nis / r.dof) for n, r in tests.items())
-        vel_passed = tests[vel_name].passed if has_vel else None
-        rejected_s = ctl.velocity_reset_due(vel_passed, pos_ok, f.time_us, nu_l, sig_h)
+        widened = not pos_ok and self.mode == NavMode.PREDICTION and since > self._timeout_us \
+            and f.time_us - self._back_us <= self._timeout_us and src.widen_for_outage(fx, kf, since, self.recorder)
+        pos_ok = pos_ok or widened
+        vel_passed = src.tested(fx)
+        rejected_s = ctl.velocity_reset_due(vel_passed, pos_ok, f.time_us, fx.nu_l, fx.sig_h)
         if rejected_s is not None:
-            return self._reset_fix(f, fm.nu, sig_h, sig_v, sig_vel, True,
+            return self._reset_fix(f, fx.fm.nu, fx.sig_h, fx.sig_v, fx.sig_vel, True,
                                    "velocity rejected for %.1f s: INS reset to GPS" % rejected_s)
-        n_innov = 6 if has_vel else 3
-        innov = tuple(nu_l[:n_innov])
-        rows, r_diag = [], []
-        for g in groups:
-            if tests[g.name].passed:
-                rows += range(g.lo, g.hi)
-                r_diag += [g.r_var * tests[g.name].r_scale] * (g.hi - g.lo)
-        if rows:
-            kf.update_rows(fm.nu, fm.hph, fm.pht, np.array(rows), np.array(r_diag))
-            ctl.learn(nu_l, hph_l, groups, tests)
-            if self._q_scale is not None and self.mode == NavMode.AIDED and not widened:
-                self._learn_q(nu_l, hph_l, groups, tests, r_time)
-        # S as the update had it: R with the adaptive (and down-weighting) scale of its group; a
-        # row no group holds (the vertical velocity of a 2-D fix) at its nominal sigma
-        r_used = [sig_h * sig_h, sig_h * sig_h, sig_v * sig_v] + [sig_vel * sig_vel] * 3
-        for g in groups:
-            r_used[g.lo:g.hi] = [g.r_var * tests[g.name].r_scale] * (g.hi - g.lo)
-        innov_var = tuple(hph_l[i][i] + r_used[i] for i in range(n_innov))
-        t = ins.time_us
+        if self._fuse(src, fx.fm, fx.tests, f.time_us):
+            src.learn(fx, self.mode == NavMode.AIDED and not widened)
+        innov, innov_var = src.innovations(fx)
+        verdict, outcome, reason = self._verdict(fx, pos_ok, vel_passed)
+        if learn_latency:  # after the update: a new latency applies from the next fix, formed with it
+            said = src.learn_latency(f, ins, kf, self._history, self.recorder)
+            if said is not None:
+                self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, said))
+        if verdict is Verdict.FUSED and vel_passed and not fx.tests[fx.vel_name].downweighted:
+            self._odometer.learn(fx.st[0], math.hypot(*f.vel_ne))
+        if not self._cascade:
+            if verdict is Verdict.FUSED and ctl.spoof is not None:
+                ctl.fed_back(f.time_us, ins.time_us, self.model.to_full @ kf.x)
+            self._feedback()
+        self._refresh_outputs()
+        rep = FixReport(f.time_us, outcome, reason, fx.tests["pos"].test_ratio, src.ratios["vel"],
+                        src.largest_r_scale(fx), innov, innov_var)
+        self._last_report = rep
+        return rep
+
+    def _verdict(self, fx, pos_ok: bool, vel_passed: bool | None) -> tuple:
+        """The position's fate (:meth:`GnssControl.position_verdict`) acted on: the mode, the
+        counts, the events, a reset; (verdict, outcome, reason)."""
+        f, ctl, t = fx.f, self.gnss, self.ins.time_us
         was_glitch = ctl.reject_since_us is not None
-        verdict = ctl.position_verdict(pos_ok, f.time_us, nu_l)
+        verdict = ctl.position_verdict(pos_ok, f.time_us, fx.nu_l)
         if verdict is Verdict.FUSED:
             self._last_fused_us = f.time_us
             self.fixes_accepted += 1
             if was_glitch or self.mode != NavMode.AIDED:
                 self._events.append(NavEvent(t, EventKind.GPS_BACK, "GPS fixes fused again"))
             self.mode = NavMode.AIDED
-            down = [g.name for g in groups if tests[g.name].downweighted]
+            down = self._gnss.down_weighted(fx)
             outcome = FixOutcome.DOWNWEIGHTED if down else FixOutcome.ACCEPTED
             reason = "fused" if not down else "fused with larger R: " + ", ".join(down)
             if vel_passed is False:
                 reason += "; velocity rejected"
-        elif verdict is Verdict.RESET:
-            outcome, reason = FixOutcome.RESET, "rejected for %.1f s: INS reset to GPS" % ctl.rejected_for_s(f.time_us)
-            self._reset(f, fm.nu, sig_h, sig_v, sig_vel, vel_passed is False, reason, True,
-                        ctl.height_drift(nu_l, f.time_us))
-        else:
-            self.fixes_rejected += 1
-            outcome, reason = FixOutcome.REJECTED, "position failed the gate" + (
-                "; velocity fused" if vel_passed else "")
-            if verdict is Verdict.GLITCH:
-                self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
-            elif self.mode == NavMode.AIDED:
-                self._enter_prediction(t, None, "GPS position rejected")
-        if learn_latency:  # after the update: a new latency applies from the next fix, formed with it
-            self._learn_latency(f)
-        if verdict is Verdict.FUSED and vel_passed and not tests[vel_name].downweighted:
-            self._odometer.learn(st[0], math.hypot(*f.vel_ne))
-        if not self._cascade:
-            if verdict is Verdict.FUSED and ctl.spoof is not None:
-                ctl.fed_back(f.time_us, ins.time_us, self.model.to_full @ kf.x)
-            self._feedback()
-        self._refresh_outputs()
-        rep = FixReport(f.time_us, outcome, reason, tests["pos"].test_ratio, self._ratios["vel"],
-                        max(r.r_scale for r in tests.values()), innov, innov_var)
-        self._last_report = rep
-        return rep
+            return verdict, outcome, reason
+        if verdict is Verdict.RESET:
+            reason = "rejected for %.1f s: INS reset to GPS" % ctl.rejected_for_s(f.time_us)
+            self._reset(f, fx.fm.nu, fx.sig_h, fx.sig_v, fx.sig_vel, vel_passed is False, reason, True,
+                        ctl.height_drift(fx.nu_l, f.time_us))
+            return verdict, FixOutcome.RESET, reason
+        self.fixes_rejected += 1
+        reason = "position failed the gate" + ("; velocity fused" if vel_passed else "")
+        if verdict is Verdict.GLITCH:
+            self._events.append(NavEvent(t, EventKind.GLITCH, "GPS position disagrees with the INS: rejected"))
+        elif self.mode == NavMode.AIDED:
+            self._enter_prediction(t, None, "GPS position rejected")
+        return verdict, FixOutcome.REJECTED, reason
+
+    def _reset_after_jump(self, fx, gap_s: float) -> FixReport:
+        """Where the INS is, is not known after a time jump (a vehicle that went on moving is
+        anywhere within its speed times the gap), nor its heading if it turned: the first fix
+        is not gated against it, it resets it, and the heading is taken anew where it can be."""
+        f = fx.f
+        why = "INS reset to GPS after a time jump of %.1f s" % gap_s
+        if self._relearn_heading(f, fx.sig_vel):
+            why += ", heading from the GPS course"
+        return self._reset_fix(f, np.array(fx.y) - fx.H @ self.kf.x, fx.sig_h, fx.sig_v, fx.sig_vel,
+                               f.vel_ne is not None, why, suspect=False)
+
+    def _refuse_spoofed(self, fx, spoof) -> FixReport:
+        """A fix the spoofing tests refuse: what the suspect fixes since the onset did to the
+        INS is taken back (feedback scheme), and the INS carries on alone."""
+        ins, ctl = self.ins, self.gnss
+        undo = ctl.undo_since(spoof.onset_us, ins.time_us) if spoof.started and not self._cascade else None
+        if undo is not None:
+            d = correct(ins.s, undo, _ZERO3, _ZERO3)
+            self._history.shift(*d, *undo[3:6].tolist())
+            self._refresh_outputs()
+        self._gnss.fix_speed = fx.fix_speed_before  # (a refused speed and course gate no other aid)
+        self.fixes_rejected += 1
+        if self.mode == NavMode.AIDED:
+            self._enter_prediction(ins.time_us, None, "GPS refused")
+        return self._report(fx.f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})")
 
     def _declination(self, f: GnssFix) -> float | None:
         """``align.mag_declination_rad`` where it is set (not 0); else the World Magnetic Model's
@@ -893,96 +810,19 @@ class Navigator:
                                          "IMU noise at rest: accel %.2g m/s^2/rtHz, gyro %.2g rad/s/rtHz (set: %.2g, %.2g)"
                                          % (measured[0], measured[1], imu.accel_noise, imu.gyro_noise)))
 
-    def _latency_sigma(self) -> float:
-        """How far off the latency in use may be: 0 where it was told, the estimator's spread
-        once it has checked the one in use (learnt it, or found it fits as well as its best),
-        and before that that of one anywhere on its grid."""
-        if self._latency is None:
-            return 0.0
-        return LATENCY_LEARNT_SIGMA_S if self._latency_known else LATENCY_UNKNOWN_SIGMA_S
-
-    def _learn_latency(self, f: GnssFix) -> None:
-        """The GPS position's step since the last fix against the INS's at the latencies of the
-        estimator's grid (:mod:`navsvc.latency`): the step, not the position, so that no error
-        of the INS position enters; the position's, not the velocity's, for a receiver whose
-        velocity is later than its position (time-differenced: half an epoch) has the
-        position's latency in its fixes."""
-        last, self._last_vel_fix = self._last_vel_fix, (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
-        if last is None or not 0 < f.time_us - last[0] <= 500_000:
-            self._latency.restart()
-            return
-        steps = self._step_against_ins(last, f, self._latency.grid * 1e6, free=True)
-        if steps is None:  # the history is younger (the INS restarted after the last fix)
-            self._latency.restart()
-            return
-        step_gps, step_ins = steps
-        dt = (f.time_us - last[0]) * 1e-6
-        est = self._latency
-        if not est.add(step_gps / dt, step_ins / dt) or est.count < LATENCY_SETTLED \
-                or est.count % LATENCY_SETTLED:
-            return
-        tau = est.estimate()
-        meas = self._gnss_fix
-        self._latency_known = tau is not None
-        # the latency configured (0) must fit clearly worse than the estimate before any is
-        # used: on the emitter's survey (white metre noise, no latency) the cost is flat, 0.7 %
-        # from end to end, and its least at 135 ms is noise; on the emitted walk (a gait,
-        # centimetre fixes, no latency) an early check took 70 ms at 1.1x; on the ArduPilot logs
-        # 0.2 s fits 1.3-2x better than 0. Once one is used, the estimate is followed to the grid's step.
-        if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
-                or (self.gps_latency_estimated_s is None and est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR):
-            return
-        new_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
-        # the INS was pulled towards fixes taken as of the old time: its position is off by up to
-        # its velocity times the change, along the track (in a 2 m/s climb, 0.4 m for 0.19 s:
-        # with P as it was, rejected for 20 s, then reset)
-        off = np.asarray(self.ins.vel_n) * ((new_us - meas.latency_us) * 1e-6)
-        self.kf.inflate_block(self._pos_idx, np.outer(off, off))
-        if self.recorder is not None:
-            self.recorder.widened(self._pos_idx, np.outer(off, off))
-        meas.latency_us = new_us
-        self.gps_latency_estimated_s = meas.latency_us * 1e-6
-        self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED,
-                                     "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)))
-
-    def _step_against_ins(self, last: tuple, f: GnssFix, lags_us: np.ndarray, free: bool = False) -> tuple | None:
-        """The GPS position's step from ``last`` (time, lat, lon, alt) to ``f`` (NED m, 3), and
-        the INS's over the same span taken ``lags_us`` earlier (n x 3, as ``lags_us``, which
-        rise), the free INS's where ``free`` (:meth:`InsHistory.free_positions`); None where the
-        span is older than the INS history."""
-        times = np.concatenate([last[0] - lags_us[::-1], f.time_us - lags_us[::-1]])
-        r_n, r_e = self.ins.radii
-        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
-        pos = (self._history.free_positions if free else self._history.positions)(self.ins, times)
-        if pos is None:
-            return None
-        n = len(lags_us)
-        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
-        step_ins = pos[n:] - pos[:n]
-        return step_gps, (step_ins if free else step_ins * scale)[::-1]
-
     @property
     def scatter_learnt(self) -> bool:
         """Whether the fixes' scatter is known (:mod:`navsvc.gnss_scatter`) and in use."""
-        return self._scattered is not None
+        return self._gnss.scattered is not None
 
-    def _learn_scatter(self, f: GnssFix) -> None:
-        """The fix's step from the last one against the INS's over the same span (both at their
-        measurement times) to :class:`~navsvc.gnss_scatter.FixScatter`, while the INS is aided
-        and the latency in use is the one it will keep (a wrong one puts the velocity change
-        times its error into every step); once settled, the white sigma it bounds is the fixes'
-        (``gps.error_model`` white)."""
-        last = self._scatter_fix
-        self._scatter_fix = (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
-        if last is None or self.mode != NavMode.AIDED or (self._latency is not None and not self._latency_known):
-            return
-        steps = self._step_against_ins(last, f, np.array([float(self._gnss_fix.latency_us)]))
-        if steps is None or not self._scatter.add(f.time_us - last[0], steps[0], steps[1][0], (f.h_acc_m, f.v_acc_m)):
-            return
-        learnt = self._scatter.learnt(self.config.gps.scatter_floor_m)
-        if learnt is not None:
-            self._scattered = learnt
+    @property
+    def gps_latency_estimated_s(self) -> float | None:
+        """The GPS latency in use once estimated online (None: told, or not yet estimated)."""
+        return self._gnss.latency_estimated_s
 
+    def latency_sigma(self) -> float:
+        """How far off the GPS latency in use may be (s; :meth:`GnssSource.latency_sigma`)."""
+        return self._gnss.latency_sigma()
 
     def set_date(self, year: float) -> None:
         """The decimal year (from a wall clock or a log's GPS time), for the magnetic model (read
@@ -1012,91 +852,23 @@ class Navigator:
     def _aid(self, ep: Epoch) -> bool:
         """The one fuse loop: each due source in turn is formed, gated and decided on, and the
         groups it takes are fused; True if any was."""
-        kf, fused = self.kf, False
+        fused = False
         for src in self._epoch_sources:
-            if not src.due(ep):
-                continue
-            fm = src.form(ep, kf)
-            if fm is None:
-                continue
-            tests = src.gate(fm)
-            take = src.decide(fm, tests)
-            if take:
-                rows, r_diag = src.rows(take, tests)
-                kf.update_rows(fm.nu, fm.hph, fm.pht, rows, r_diag)
-                fused = True
-            src.record(ep.t, fm, tests, take)
+            if src.due(ep):
+                fm = src.form(ep, self.kf)
+                if fm is not None and self._fuse(src, fm, src.gate(fm), ep.t):
+                    fused = True
         return fused
 
-    def _learn_q(self, nu_l: list, hph_l: list, groups, tests, r_time: np.ndarray | None) -> None:
-        """Feed the fused, not down-weighted groups of a fix in steady aiding to the adaptive Q
-        (the timing part of R, which ``hph_l`` holds, moved to R's side)."""
-        for g in groups:
-            res = tests[g.name]
-            if res.passed and not res.downweighted:
-                sub = [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]]
-                r_total = g.r_var * res.r_scale * (g.hi - g.lo)
-                if r_time is not None:
-                    sub = (np.array(sub) - r_time[g.lo:g.hi, g.lo:g.hi]).tolist()
-                    r_total += float(np.trace(r_time[g.lo:g.hi, g.lo:g.hi]))
-                if self._q_scale.learn(nu_l[g.lo:g.hi], sub, r_total):
-                    self.model.scale_imu_noise(self._q_scale.scale)
-
-    def _widen_for_outage(self, y: list, H: np.ndarray, groups, since_us: int,
-                          r_time: np.ndarray | None) -> tuple | None:
-        """After an outage of ``since_us``: would the fix pass against the INS widened by what an
-        unmodelled acceleration error (``gate.outage_accel_m_s2``) can have done over it? If so,
-        P keeps that widening (the filter was surer than it should have been) and the gated fix
-        is returned, to be fused; else P is left as it was and None is returned."""
-        a = self.config.gate.outage_accel_m_s2
-        if a <= 0.0:
-            return None
-        kf, t = self.kf, since_us * 1e-6
-        saved = kf.saved()
-        pos_var, vel_var = (0.5 * a * t * t) ** 2, (a * t) ** 2
-        kf.inflate(self._pos_idx, pos_var)
-        kf.inflate(self._vel_idx, vel_var)
-        out = self._gated(y, H, groups, r_time)
-        if out[3]["pos"].passed and out[3]["hgt"].passed:
-            if self.recorder is not None:
-                self.recorder.widened(self._pos_idx + self._vel_idx, np.diag([pos_var] * 3 + [vel_var] * 3))
-            return out
-        kf.restore(saved)
-        return None
-
-    def _gated(self, y: list, H: np.ndarray, groups, r_time: np.ndarray | None = None) -> tuple:
-        """The measurement formed against the error state (``r_time``: the fix time's part of
-        R), and each group's gate verdict."""
-        fm = Formed.against(y, H, groups, self.kf.x, self.kf.P, r_time)
-        nu_l, hph_l = fm.nu.tolist(), fm.hph.tolist()
-        return fm, nu_l, hph_l, self.gnss.gate(nu_l, hph_l, groups)
-
-    def _bound_receiver_error(self, f: GnssFix) -> None:
-        """A fix whose stated accuracy is below the receiver's slow error (``gps.pos_gm_*``: an RTK
-        or DGPS fix from a receiver configured for stand-alone errors) bounds that error: the
-        receiver-error states' spread is cut to the accuracy, their correlations with it (a
-        congruence, so P stays positive), else fixes good to centimetres would be taken as good
-        to a metre."""
-        gps = self.model.gps_idx
-        if not gps:
-            return
-        kf = self.kf
-        for i, acc in zip(gps, (f.h_acc_m, f.h_acc_m, f.v_acc_m)):
-            if acc is None or not acc > 0.0:
-                continue
-            var = kf.P[i, i]
-            if var > acc * acc:
-                k = acc / math.sqrt(var)
-                kf.scale_state(i, k)
-                if self.recorder is not None:
-                    self.recorder.rescaled(i, k)
-
-    def _forget_receiver_error(self) -> None:
-        """The receiver's slow error back at its prior: a ramp glitch the gate let in snapped back."""
-        kf, g, gps = self.kf, self.config.gps, self.model.gps_idx
-        kf.set_states(gps, [s * s for s in (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)], [0.0] * len(gps))
-        if self.recorder is not None:
-            self.recorder.reinitialised(gps, kf.P[gps, gps])
+    def _fuse(self, src, fm, tests: dict, t: int) -> bool:
+        """What ``src`` decides to take of a gated measurement, fused (Joseph form), and its
+        status record filled; True if any group was fused. Every source's update goes here."""
+        take = src.decide(fm, tests)
+        if take:
+            rows, r_diag = src.rows(take, tests)
+            self.kf.update_rows(fm.nu, fm.hph, fm.pht, rows, r_diag)
+        src.record(t, fm, tests, take)
+        return bool(take)
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
                    reason: str, suspect: bool = True) -> FixReport:
@@ -1123,7 +895,7 @@ class Navigator:
         self._doubt_attitude()
         if self.recorder is not None:
             self.recorder.split()
-        has_vd = self._gnss_fix.uses_vel_d(f)
+        has_vd = self._gnss.meas.uses_vel_d(f)
         vel_rows = (3 if has_vd else 2) if vel_too else 0
         vd, kf, i_vd = None, self.kf, self._vel_idx[2]
         if not has_vd and height_drift is not None:
@@ -1132,7 +904,7 @@ class Navigator:
             vd = (height_drift, math.hypot(math.sqrt(2.0) * sig_v / secs, 0.5 * height_drift))
         elif not has_vd and vel_too and self.vehicle in ("car", "pedestrian"):
             vd = (nu[5] + kf.x[i_vd], sig_vel)  # the INS's vertical velocity against 0
-        age = max(self.ins.time_us - (f.time_us - self._gnss_fix.latency_us), 0) * 1e-6
+        age = max(self.ins.time_us - (f.time_us - self._gnss.meas.latency_us), 0) * 1e-6
         self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
         self.gnss.forget()
         self._last_fused_us = f.time_us

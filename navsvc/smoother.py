@@ -478,4 +478,4 @@ def fix_time_sigma(nav) -> float:
     latter only where ``gps.time_sigma_s`` says the times matter; the smoothed solution follows
     its fixes whatever R was, so a latency learnt to within its spread shifts it along the track
     by as much."""
-    return math.hypot(nav.config.gps.time_sigma_s, nav._latency_sigma())
+    return math.hypot(nav.config.gps.time_sigma_s, nav.latency_sigma())

@@ -31,6 +31,11 @@ from ..kalman import Gate, GroupTest
 from ..measurements import Formed, Group
 
 
+def full_rows(to_full: np.ndarray, rows) -> list[int]:
+    """The error-state index of each of the full model's ``rows`` (0-2 position, 3-5 velocity)."""
+    return [int(np.argmax(to_full[i])) for i in rows]
+
+
 @dataclass(slots=True)
 class AidStatus:
     """One source's last attempt, the same record for every source (PX4's
@@ -82,6 +87,7 @@ class AidSource:
     """
 
     downweights = False
+    counts_refusals = True  # a group that fails its gate is counted in ``rejected`` (by :meth:`failed`)
 
     def __init__(self, name: str, gates: dict[str, Gate], fused: collections.Counter,
                  rejected: collections.Counter):
@@ -147,7 +153,7 @@ class AidSource:
         for g in fm.groups:
             if g.name in names:
                 self._fused[g.name] += 1
-            else:
+            elif self.counts_refusals:
                 self._rejected[self.failed(g)] += 1
         st.fused = bool(take)
         st.reason = "" if len(take) == len(fm.groups) else "failed the gate: " + ", ".join(

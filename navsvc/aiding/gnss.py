@@ -1,0 +1,366 @@
+"""GNSS position and velocity as an aid source: a fix formed, gated, and what the gate and
+the fixes' own history teach (the receiver's latency, its scatter, the process noise).
+
+The maths (``y``, ``H``, ``R`` of a fix) is :class:`navsvc.measurements.GnssPosVel`'s; the
+decisions on a gated fix (glitch, reset, spoofing, the timers) are
+:class:`navsvc.gnss_control.GnssControl`'s; the navigator fuses or resets with what they say
+(:meth:`navsvc.navigator.Navigator._lkf_update`). What this source owns besides:
+
+* the INS at the fix's measurement time (``time_us - latency``) from the INS history;
+* the receiver-error states bounded by a fix that states a smaller accuracy, and forgotten when
+  good fixes disagree only with them;
+* P widened after an outage by what an unmodelled acceleration can have done over it, where
+  the first fix then passes;
+* the latency estimate (:mod:`navsvc.latency`), the fixes' scatter (:mod:`navsvc.gnss_scatter`)
+  and the adaptive process noise (:class:`navsvc.kalman.ProcessNoiseScale`), each learnt from
+  the fixes.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..gnss_control import GnssControl
+from ..gnss_scatter import FixScatter, Scatter
+from ..kalman import ProcessNoiseScale
+from ..latency import LatencyEstimator
+from ..measurements import Formed, GnssPosVel
+from ..types import GnssFix
+from .source import AidSource, full_rows
+
+LATENCY_SETTLED = 30  # fixes with a velocity change before a latency estimate is used, and between updates
+LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by as much
+LATENCY_CLEAR = 1.5  # ... and only where the latency in use fits this much worse
+TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its velocity change over this
+# the latency's own uncertainty in that R where gps.time_sigma_s says the fix times matter: before
+# any estimate, that of one anywhere in 0-0.5 s with 0 in use (RMS 0.5 / sqrt 3); once learnt,
+# the spread measured on the ArduPilot SITL logs (190-200 ms used, 189-199 ms estimated, where the
+# fixes are 200 ms late)
+LATENCY_UNKNOWN_SIGMA_S = 0.29
+LATENCY_LEARNT_SIGMA_S = 0.03
+LATENCY_PAIR_US = 500_000  # consecutive fixes further apart than this give no step for the latency
+
+
+@dataclass(slots=True)
+class FixFormed:
+    """One fix formed against the INS: the INS at its measurement time ``st``, ``y`` and ``H``,
+    the timing part of R, the white sigmas and the groups; once gated, the formed measurement
+    ``fm`` (with ``nu_l``, ``hph_l`` as floats) and each group's test."""
+
+    f: GnssFix
+    st: tuple
+    y: list
+    H: np.ndarray
+    r_time: np.ndarray | None
+    sig_h: float
+    sig_v: float
+    sig_vel: float
+    groups: list
+    fix_speed_before: tuple
+    fm: Formed | None = None
+    nu_l: list | None = None
+    hph_l: list | None = None
+    tests: dict | None = None
+
+    @property
+    def vel_name(self) -> str | None:
+        return self.groups[-1].name if self.f.vel_ne is not None else None
+
+    def pos_ok(self) -> bool:
+        return self.tests["pos"].passed and self.tests["hgt"].passed
+
+
+class GnssSource(AidSource):
+    """GNSS position and velocity (``model``: the error model; ``cfg``: the FilterConfig)."""
+
+    downweights = True
+    counts_refusals = False  # a fix's fate is the navigator's verdict, counted in its fixes_rejected
+
+    def __init__(self, model, cfg, fused: collections.Counter, rejected: collections.Counter):
+        self.ctl = GnssControl(cfg.gate, cfg.spoof)
+        super().__init__("gnss", self.ctl.gates, fused, rejected)
+        self.meas = GnssPosVel(model, cfg.gps)
+        self._model, self._gps, self._gate_cfg = model, cfg.gps, cfg.gate
+        self._pos_idx = full_rows(model.to_full, range(3))
+        self._vel_idx = full_rows(model.to_full, range(3, 6))
+        self.q_scale = ProcessNoiseScale(cfg.gate.q_adapt_window, cfg.gate.q_scale_max) \
+            if cfg.gate.q_scale_max > 1.0 and hasattr(model, "scale_imu_noise") else None
+        self.latency = LatencyEstimator() if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 else None
+        self._last_vel_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the latency
+        self.latency_estimated_s: float | None = None
+        self._latency_known = False  # the estimator has found a least cost and the lag in use fits it
+        # the fixes' scatter is learnt for the white error model alone: the slow one keeps its floors
+        self._scatter = FixScatter() if cfg.gps.error_model == "white" and cfg.model == "full" else None
+        self._scatter_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the scatter
+        self.scattered: Scatter | None = None  # what the fixes scatter by, once learnt
+        self.fix_speed = (-1, 0.0, 0.0)  # (time, ground speed, course) of the last fix with a velocity
+        self.ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}  # of the last fix tested
+        self.nis: dict[str, float] = {}  # of the last test of each group, per degree of freedom
+
+    # ------------------------------------------------------------------ forming
+
+    def check(self, f: GnssFix, last_fix_us: int | None) -> str | None:
+        """Why a fix is unusable (counted, reported SKIPPED), or None."""
+        if f.fix_type < self._gps.min_fix_type:
+            return f"fix type {f.fix_type} below {self._gps.min_fix_type}"
+        vals = [f.lat_rad, f.lon_rad, f.alt_m]
+        if f.vel_ne is not None:
+            vals += list(f.vel_ne)
+        if f.vel_d is not None:
+            vals.append(f.vel_d)
+        if not all(math.isfinite(v) for v in vals):
+            return "non-finite value"
+        if abs(f.lat_rad) > math.pi / 2 or abs(f.lon_rad) > 2 * math.pi or not -2000.0 < f.alt_m < 1e5:
+            return "impossible position"
+        if f.vel_ne is not None and math.hypot(*f.vel_ne) > 1000.0 or f.vel_d is not None and abs(f.vel_d) > 1000.0:
+            return "impossible velocity"
+        for acc in (f.h_acc_m, f.v_acc_m, f.vel_acc_m_s):
+            if acc is not None and not (acc >= 0.0 and math.isfinite(acc)):
+                return "impossible accuracy"
+        if last_fix_us is not None and f.time_us <= last_fix_us:
+            return "time not increasing"
+        return None
+
+    def form(self, f: GnssFix, ins, kf, history, last_gyro, aided: bool, recorder=None) -> FixFormed:
+        """The fix against the INS at its measurement time (``aided``: the navigator is, for
+        the scatter's learning); the receiver's slow error bounded by it first."""
+        meas = self.meas
+        st, too_old = history.at(ins, f.time_us - meas.latency_us)
+        if too_old:
+            self._rejected["gnss: older than the INS history"] += 1
+        y, H = meas.rows(ins, st, f, last_gyro)
+        r_time = meas.timing(st, history.at(ins, st[0] - TIMING_SPAN_US)[0], self.latency_sigma()) \
+            if self._gps.time_sigma_s > 0.0 else None
+        self._bound_receiver_error(f, kf, recorder)
+        before = self.fix_speed
+        if f.vel_ne is not None:
+            self.fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
+        if self._scatter is not None:
+            self._learn_scatter(f, ins, history, aided)
+        sig_h, sig_v, sig_vel = meas.sigmas(f, self.scattered)
+        return FixFormed(f, st, y, H, r_time, sig_h, sig_v, sig_vel, meas.groups(f, sig_h, sig_v, sig_vel), before)
+
+    def gate_fix(self, fx: FixFormed, kf) -> FixFormed:
+        """``fx`` formed against the error state (the fix time's part of R in S) and gated."""
+        fm = Formed.against(fx.y, fx.H, fx.groups, kf.x, kf.P, fx.r_time)
+        fx.fm, fx.nu_l, fx.hph_l = fm, fm.nu.tolist(), fm.hph.tolist()
+        fx.tests = self.ctl.gate(fx.nu_l, fx.hph_l, fx.groups)
+        return fx
+
+    def spoof_check(self, fx: FixFormed, ne, events: list, vehicle: str | None):
+        """The spoofing tests' verdict (None: off); the velocity's test failed where it alone is
+        suspect."""
+        f = fx.f
+        spoof = self.ctl.spoof_check(f.time_us, ne, f, fx.nu_l, fx.hph_l, fx.groups, events, vehicle)
+        if spoof is not None and not spoof.refuse and spoof.refuse_vel and f.vel_ne is not None:
+            vn = fx.vel_name
+            fx.tests[vn] = dataclasses.replace(fx.tests[vn], passed=False, downweighted=False)
+        return spoof
+
+    def position_passes(self, fx: FixFormed, kf, recorder=None) -> bool:
+        """Whether the position and height pass; where they fail only against the receiver's slow
+        error, that error is forgotten and the fix gated again."""
+        if fx.pos_ok():
+            return True
+        g = self._gps
+        if not self.ctl.receiver_error_stale(kf, self._model.gps_idx, fx.H, fx.fm.nu, g.pos_gm_h_m, g.pos_gm_v_m,
+                                             fx.sig_h, fx.sig_v):
+            return False
+        self._rejected["gnss: receiver error states re-initialised"] += 1
+        gps = self._model.gps_idx
+        kf.set_states(gps, [s * s for s in (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)], [0.0] * len(gps))
+        if recorder is not None:
+            recorder.reinitialised(gps, kf.P[gps, gps])
+        return self.gate_fix(fx, kf).pos_ok()
+
+    def widen_for_outage(self, fx: FixFormed, kf, since_us: int, recorder=None) -> bool:
+        """After an outage of ``since_us``: would the fix pass against the INS widened by what an
+        unmodelled acceleration error (``gate.outage_accel_m_s2``) can have done over it? If so,
+        P keeps that widening (the filter was surer than it should have been) and ``fx`` is
+        gated against it, to be fused; else P is left as it was."""
+        a = self._gate_cfg.outage_accel_m_s2
+        if a <= 0.0:
+            return False
+        t = since_us * 1e-6
+        saved = kf.saved()
+        pos_var, vel_var = (0.5 * a * t * t) ** 2, (a * t) ** 2
+        kf.inflate(self._pos_idx, pos_var)
+        kf.inflate(self._vel_idx, vel_var)
+        trial = self.gate_fix(dataclasses.replace(fx), kf)
+        if not trial.pos_ok():
+            kf.restore(saved)
+            return False
+        fx.fm, fx.nu_l, fx.hph_l, fx.tests = trial.fm, trial.nu_l, trial.hph_l, trial.tests
+        self._rejected["gnss: P widened to the outage's reach, fused"] += 1
+        if recorder is not None:
+            recorder.widened(self._pos_idx + self._vel_idx, np.diag([pos_var] * 3 + [vel_var] * 3))
+        return True
+
+    def _bound_receiver_error(self, f: GnssFix, kf, recorder) -> None:
+        """A fix whose stated accuracy is below the receiver's slow error (``gps.pos_gm_*``: an RTK
+        or DGPS fix from a receiver configured for stand-alone errors) bounds that error: the
+        receiver-error states' spread is cut to the accuracy, their correlations with it (a
+        congruence, so P stays positive), else fixes good to centimetres would be taken as good
+        to a metre."""
+        for i, acc in zip(self._model.gps_idx, (f.h_acc_m, f.h_acc_m, f.v_acc_m)):
+            if acc is None or not acc > 0.0:
+                continue
+            var = kf.P[i, i]
+            if var > acc * acc:
+                k = acc / math.sqrt(var)
+                kf.scale_state(i, k)
+                if recorder is not None:
+                    recorder.rescaled(i, k)
+
+    # ------------------------------------------------------------------ the tests, the update
+
+    def tested(self, fx: FixFormed) -> bool | None:
+        """The tests into the ratios and NIS the status shows; whether the velocity passed (None:
+        the fix has none)."""
+        tests, vn = fx.tests, fx.vel_name
+        self.ratios = {"pos": tests["pos"].test_ratio, "hgt": tests["hgt"].test_ratio,
+                       "vel": tests[vn].test_ratio if vn else 0.0}
+        self.nis.update((n, r.nis / r.dof) for n, r in tests.items())
+        return tests[vn].passed if vn else None
+
+    def learn(self, fx: FixFormed, learn_q: bool) -> None:
+        """A fused fix's groups to their adaptive R; to the process noise too where ``learn_q``
+        (steady aiding)."""
+        self.ctl.learn(fx.nu_l, fx.hph_l, fx.groups, fx.tests)
+        if self.q_scale is not None and learn_q:
+            self._learn_q(fx)
+
+    def _learn_q(self, fx: FixFormed) -> None:
+        """Feed the fused, not down-weighted groups of a fix in steady aiding to the adaptive Q
+        (the timing part of R, which ``hph_l`` holds, moved to R's side)."""
+        r_time = fx.r_time
+        for g in fx.groups:
+            res = fx.tests[g.name]
+            if res.passed and not res.downweighted:
+                sub = [r[g.lo:g.hi] for r in fx.hph_l[g.lo:g.hi]]
+                r_total = g.r_var * res.r_scale * (g.hi - g.lo)
+                if r_time is not None:
+                    sub = (np.array(sub) - r_time[g.lo:g.hi, g.lo:g.hi]).tolist()
+                    r_total += float(np.trace(r_time[g.lo:g.hi, g.lo:g.hi]))
+                if self.q_scale.learn(fx.nu_l[g.lo:g.hi], sub, r_total):
+                    self._model.scale_imu_noise(self.q_scale.scale)
+
+    def innovations(self, fx: FixFormed) -> tuple[tuple, tuple]:
+        """The innovation and its variance per row (position, and velocity where the fix has
+        one), S as the update had it: R with the adaptive (and down-weighting) scale of its
+        group; a row no group holds (the vertical velocity of a 2-D fix) at its nominal sigma."""
+        n = 6 if fx.f.vel_ne is not None else 3
+        r_used = [fx.sig_h * fx.sig_h, fx.sig_h * fx.sig_h, fx.sig_v * fx.sig_v] + [fx.sig_vel * fx.sig_vel] * 3
+        for g in fx.groups:
+            r_used[g.lo:g.hi] = [g.r_var * fx.tests[g.name].r_scale] * (g.hi - g.lo)
+        return tuple(fx.nu_l[:n]), tuple(fx.hph_l[i][i] + r_used[i] for i in range(n))
+
+    @staticmethod
+    def down_weighted(fx: FixFormed) -> list[str]:
+        return [g.name for g in fx.groups if fx.tests[g.name].downweighted]
+
+    def largest_r_scale(self, fx: FixFormed) -> float:
+        return max(r.r_scale for r in fx.tests.values())
+
+    # ------------------------------------------------------------------ learnt from the fixes
+
+    def latency_sigma(self) -> float:
+        """How far off the latency in use may be: 0 where it was told, the estimator's spread
+        once it has checked the one in use (learnt it, or found it fits as well as its best),
+        and before that that of one anywhere on its grid."""
+        if self.latency is None:
+            return 0.0
+        return LATENCY_LEARNT_SIGMA_S if self._latency_known else LATENCY_UNKNOWN_SIGMA_S
+
+    def learn_latency(self, f: GnssFix, ins, kf, history, recorder=None) -> str | None:
+        """The GPS position's step since the last fix against the INS's at the latencies of the
+        estimator's grid (:mod:`navsvc.latency`): the step, not the position, so that no error
+        of the INS position enters; the position's, not the velocity's, for a receiver whose
+        velocity is later than its position (time-differenced: half an epoch) has the
+        position's latency in its fixes. A message when a new latency is taken into use."""
+        last, self._last_vel_fix = self._last_vel_fix, (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
+        est = self.latency
+        steps = None
+        if last is not None and 0 < f.time_us - last[0] <= LATENCY_PAIR_US:
+            steps = self._step_against_ins(last, f, ins, history, est.grid * 1e6, free=True)
+        if steps is None:  # no step, or the history is younger (the INS restarted after the last fix)
+            est.restart()
+            return None
+        dt = (f.time_us - last[0]) * 1e-6
+        if not est.add(steps[0] / dt, steps[1] / dt) or est.count < LATENCY_SETTLED or est.count % LATENCY_SETTLED:
+            return None
+        tau = est.estimate()
+        meas = self.meas
+        self._latency_known = tau is not None
+        # the latency configured (0) must fit clearly worse than the estimate before any is
+        # used: on the emitter's survey (white metre noise, no latency) the cost is flat, 0.7 %
+        # from end to end, and its least at 135 ms is noise; on the emitted walk (a gait,
+        # centimetre fixes, no latency) an early check took 70 ms at 1.1x; on the ArduPilot logs
+        # 0.2 s fits 1.3-2x better than 0. Once one is used, the estimate is followed to the grid's step.
+        if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
+                or (self.latency_estimated_s is None and est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR):
+            return None
+        new_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
+        # the INS was pulled towards fixes taken as of the old time: its position is off by up to
+        # its velocity times the change, along the track (in a 2 m/s climb, 0.4 m for 0.19 s:
+        # with P as it was, rejected for 20 s, then reset)
+        off = np.asarray(ins.vel_n) * ((new_us - meas.latency_us) * 1e-6)
+        kf.inflate_block(self._pos_idx, np.outer(off, off))
+        if recorder is not None:
+            recorder.widened(self._pos_idx, np.outer(off, off))
+        meas.latency_us = new_us
+        self.latency_estimated_s = meas.latency_us * 1e-6
+        return "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)
+
+    def _step_against_ins(self, last: tuple, f: GnssFix, ins, history, lags_us: np.ndarray,
+                          free: bool = False) -> tuple | None:
+        """The GPS position's step from ``last`` (time, lat, lon, alt) to ``f`` (NED m, 3), and
+        the INS's over the same span taken ``lags_us`` earlier (n x 3, as ``lags_us``, which
+        rise), the free INS's where ``free`` (:meth:`InsHistory.free_positions`); None where the
+        span is older than the INS history."""
+        times = np.concatenate([last[0] - lags_us[::-1], f.time_us - lags_us[::-1]])
+        r_n, r_e = ins.radii
+        scale = np.array([r_n + f.alt_m, (r_e + f.alt_m) * math.cos(f.lat_rad), -1.0])
+        pos = (history.free_positions if free else history.positions)(ins, times)
+        if pos is None:
+            return None
+        n = len(lags_us)
+        step_gps = np.array([f.lat_rad - last[1], f.lon_rad - last[2], f.alt_m - last[3]]) * scale
+        step_ins = pos[n:] - pos[:n]
+        return step_gps, (step_ins if free else step_ins * scale)[::-1]
+
+    def _learn_scatter(self, f: GnssFix, ins, history, aided: bool) -> None:
+        """The fix's step from the last one against the INS's over the same span (both at their
+        measurement times) to :class:`~navsvc.gnss_scatter.FixScatter`, while the INS is aided
+        and the latency in use is the one it will keep (a wrong one puts the velocity change
+        times its error into every step); once settled, the white sigma it bounds is the fixes'
+        (``gps.error_model`` white)."""
+        last = self._scatter_fix
+        self._scatter_fix = (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
+        if last is None or not aided or (self.latency is not None and not self._latency_known):
+            return
+        steps = self._step_against_ins(last, f, ins, history, np.array([float(self.meas.latency_us)]))
+        if steps is None or not self._scatter.add(f.time_us - last[0], steps[0], steps[1][0], (f.h_acc_m, f.v_acc_m)):
+            return
+        learnt = self._scatter.learnt(self._gps.scatter_floor_m)
+        if learnt is not None:
+            self.scattered = learnt
+
+    def inside(self) -> dict:
+        """What the log shows of the source besides its status record."""
+        out = {"test_ratio": dict(self.ratios), "nis_per_dof": dict(self.nis)}
+        if self.q_scale is not None:
+            out["q_scale"] = self.q_scale.scale
+        if self.latency is not None and self.latency.count:
+            out["gps_latency_estimate_s"] = self.latency.estimate()
+            out["gps_latency_used_s"] = self.meas.latency_us * 1e-6
+        sc = self.scattered
+        if sc is not None:
+            out["gps_scatter"] = {"white_m": list(self._scatter.white_sigma()), "floor_m": [sc.sigma_h, sc.sigma_v],
+                                  "stated_scale": [sc.scale_h, sc.scale_v], "steps": self._scatter.count}
+        return out
