@@ -16,7 +16,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import earth
+from . import earth, geomag
 from .rotation import euler_to_quat, quat_to_dcm
 from .types import GnssFix, ImuSample
 
@@ -143,3 +143,66 @@ def initial_heading(lvl: Levelling, f: GnssFix, a, roll: float, pitch: float, mo
     if moving:
         return course_heading(f, a, vel_sigma)
     return None
+
+
+class Start(NamedTuple):
+    """The INS's start from a fix: its state at the IMU time and its 1-sigmas."""
+
+    lat: float
+    lon: float
+    alt: float
+    vel_n: tuple
+    quat_nb: np.ndarray
+    pos_sigma: float
+    vel_sigma: float
+    att_sigma: tuple  # roll, pitch, heading
+    gyro_bias: tuple | None
+    level_s: float
+    heading: Heading
+    declination: float | None  # as :func:`declination` gave it (None: not known)
+
+
+def start_at_fix(lvl: Levelling, f: GnssFix, a, meas, declination_of, imu_us: int,
+                 earth_radius_m: float) -> Start | str:
+    """Where the INS starts from ``f`` at the IMU time ``imu_us`` (``meas``: the GNSS
+    measurement, for the fix's sigmas, latency and lever arm; ``declination_of()``: the
+    magnetic declination, asked once levelled), or why it cannot yet (levelling, waiting for a
+    heading). The fix is of an earlier instant (its latency): it is carried to the
+    IMU time with its velocity, and from the antenna to the IMU."""
+    speed = math.hypot(*f.vel_ne) if f.vel_ne is not None else 0.0
+    moving = speed >= a.course_min_speed
+    if not lvl.ready(a) and not moving:
+        return "levelling"
+    roll, pitch = lvl.level()
+    sig_h, _, sig_vel = meas.sigmas(f)
+    decl = declination_of()
+    heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel, 0.0 if decl is None else decl)
+    if heading is None:
+        return "levelled, waiting for heading"
+    q = euler_to_quat(roll, pitch, heading.yaw)
+    vel = (0.0, 0.0, 0.0)
+    if f.vel_ne is not None:
+        vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
+    lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
+    r_n, r_e = earth.radii(lat, earth_radius_m)
+    late = (imu_us - (f.time_us - meas.latency_us)) * 1e-6
+    off = np.array(vel) * late
+    lever_n = meas.lever_n(quat_to_dcm(q))
+    if lever_n is not None:
+        off -= lever_n
+    lat += float(off[0]) / (r_n + alt)
+    lon += float(off[1]) / ((r_e + alt) * math.cos(lat))
+    alt -= float(off[2])
+    return Start(lat, lon, alt, vel, q, sig_h, sig_vel, (a.tilt_sigma_rad, a.tilt_sigma_rad, heading.sigma),
+                 lvl.gyro_bias(q, lat), lvl.span_s(), heading, decl)
+
+
+def declination(a, year: float | None, f: GnssFix) -> float | None:
+    """``align.mag_declination_rad`` where it is set (not 0); else the World Magnetic Model's at
+    the fix, for a known date (the filter has no clock); else None (not known: the alignment
+    takes 0). ValueError for a date or place outside the model."""
+    if a.mag_declination_rad != 0.0:
+        return a.mag_declination_rad
+    if year is None or not a.declination_from_model:
+        return None
+    return geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, year)

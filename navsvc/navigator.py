@@ -61,13 +61,15 @@ import numpy as np
 
 from . import earth, geomag
 from .filter import FilterConfig
-from .alignment import Levelling, course_heading, initial_heading
-from .aiding import AtRest, Epoch, GnssSource, MagHeading, NonHolonomic, Odometer, ZeroRate, ZeroVelocity, full_rows
-from .error_models import ATT, N_FULL, POS, VEL, FullModel, NavPoint, Noise, PaperModel
+from .alignment import Levelling, declination, start_at_fix
+from .aiding import AtRest, Epoch, GnssSource, MagHeading, NonHolonomic, Odometer, ZeroRate, ZeroVelocity
+from .reset import Resets
+from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
+from .imugap import GapBridge
 from .gnss_control import Verdict
 from .kalman import ErrorStateKalman
 from .measurements import InsHistory
-from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat, skew
+from .rotation import quat_product, rotvec_to_quat
 from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
                         RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
                         integrate_one)
@@ -116,11 +118,7 @@ class Navigator:
         self._propagate = getattr(self.model, "propagate", None)
         t = self.model.to_full
         self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
-        self._pos_idx, self._vel_idx = full_rows(t, range(3)), full_rows(t, range(3, 6))
-        # (state, axis) of the attitude errors a reset doubts: none in a model without a heading error
-        # (the paper's), whose resets are the designed answer to its unmodelled heading and say
-        # nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
-        self._att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
+        self._resets = Resets(self.model, cfg.align)
         self.rejected: collections.Counter = collections.Counter()
         self.aiding: collections.Counter = collections.Counter()  # every source's groups fused, by name
         self._gnss = GnssSource(self.model, cfg, self.aiding, self.rejected)
@@ -143,8 +141,7 @@ class Navigator:
         self.mode = NavMode.WAITING
         self._events: list[NavEvent] = []
         self._last_imu_us: int | None = None
-        self._bridge_q: np.ndarray | None = None  # a bridged gap's noise, for the next covariance step
-        self._bridged: tuple | None = None  # the last bridged gap: (end, velocity and attitude 1-sigma added)
+        self._bridge = GapBridge(self.model.to_full)  # the bridged IMU gaps' noise
         self._backward = 0
         self._last_fix_us: int | None = None
         self._back_us = 0  # the first fix after the last outage
@@ -446,7 +443,7 @@ class Navigator:
                                            (imu.accel_bias_init_sigma,) * 3, (gyro_sigma,) * 3)
         self.kf = ErrorStateKalman(np.zeros(self.model.n), p0)
         if from_fix:
-            self._tie_to_gps()
+            self._resets.tie_to_gps(self.kf)
         self._last_cov_us = time_us
         self._history.clear()
         self._record()
@@ -470,9 +467,9 @@ class Navigator:
                              np.array(force_b), np.array(rate_b), ins.sphere)
             phi, qd = self.model.transition(point, dt)
             self.kf.predict(phi, qd)
-        if self._bridge_q is not None:
-            self.kf.add_noise(self._bridge_q)
-            self._bridge_q = None
+        q = self._bridge.take()
+        if q is not None:
+            self.kf.add_noise(q)
         if self.recorder is not None:
             self.recorder.predicted(ins.time_us, self.model.last_phi() if phi is None else phi, self.kf.x, self.kf.P)
         if self._epoch_sources and self._aid(Epoch(ins.time_us, ins, self.model.to_full, self.vehicle,
@@ -513,7 +510,7 @@ class Navigator:
         """An IMU gap, ended by the sample ``rate_b``, ``force_b`` at ``t`` (which the INS then
         takes). Up to max_coast_s it is bridged: the step integrates across it with the rate and
         force taken linear between the samples either side, and the covariance step that covers
-        the gap adds what that line may miss (:meth:`_bridge_noise`). A longer one is taken as a
+        the gap adds what that line may miss (:class:`navsvc.imugap.GapBridge`). A longer one is taken as a
         time jump: the INS holds its state, P grows as over max_coast_s, the fix clock restarts,
         and the next fix resets the INS position and velocity to GPS (:meth:`_reset_after_jump`).
         """
@@ -523,7 +520,8 @@ class Navigator:
             if ins is not None:
                 mat_before = ins.mat_nb()
                 ins.step(t, rate_b, force_b)
-                self._bridge_noise(t, dt * 1e-6, rate_b, force_b, mat_before)
+                self._bridge.add(t, dt * 1e-6, self._run_limits[LIM_LAST:LIM_HELD], rate_b, force_b, mat_before,
+                                 ins.mat_nb())
             return
         self.rejected["imu: time jump"] += 1
         if self._last_fused_us is not None:
@@ -546,60 +544,6 @@ class Navigator:
         self._record()
         self._refresh_outputs()
         ins.step(t, rate_b, force_b)  # the first sample of the new interval
-
-    def _bridge_noise(self, end_us: int, dt_s: float, rate_b, force_b, mat_before: np.ndarray) -> None:
-        """The attitude and velocity noise of a bridged gap, for the covariance step that covers
-        it. The samples are point samples (MAVLink's RAW_IMU, HIGHRES_IMU), not the integrated
-        increments an autopilot's own estimator reads, so the motion inside a gap is unseen.
-        Where the rate changed by ``dw`` across it, the change may have come anywhere in the gap:
-        the line's increment is then off by up to ``dw dt / 2`` each way. Where the body turned
-        at either end, the turn may have peaked between them (two samples on a manoeuvre's
-        flanks): the line is then off by up to that end's rate times ``dt / 2``. The larger, per
-        body axis, is one sigma of the rotation; ``df dt / 2`` of the velocity. The sensors'
-        white noise over the gap (Q) is no measure of it: behind MAVProxy a 240 ms gap at the
-        start of a 100 deg/s roll left the INS 6 deg off in roll and pitch with an attitude
-        sigma of 0.6 deg, and the fixes were rejected for 20 s (ArduPilot SITL 00000004); one
-        across the roll's peak, 45 and 53 deg/s at its ends, missed 7 deg. In steady flight it
-        adds nothing that matters; a steady 20 deg/s turn gets 2.4 deg of heading sigma."""
-        last = self._run_limits[LIM_LAST:LIM_HELD]
-        if not np.isfinite(last).all():
-            return
-        half = 0.5 * dt_s
-        q = np.zeros((N_FULL, N_FULL))
-        w0, w1 = np.abs(last[:3]), np.abs(rate_b)
-        dw = (np.maximum(np.maximum(w0, w1), np.abs(np.subtract(rate_b, last[:3]))) * half) ** 2
-        df = (np.subtract(force_b, last[3:]) * half) ** 2
-        # the body may have turned across the gap: its axes as before and after it, half each
-        # (a 14 deg roll in the gap put some of a pitch error into the heading)
-        mats = (mat_before, self.ins.mat_nb())
-        for c in mats:
-            q[ATT, ATT] += 0.5 * (c * dw) @ c.T
-            q[VEL, VEL] += 0.5 * (c * df) @ c.T
-        # taken as entering at the gap's middle and carried to its end by F's position-velocity
-        # and velocity-attitude terms (a velocity error from the gap has a position error with it)
-        carry = np.eye(N_FULL)
-        carry[POS, VEL] = half * np.eye(3)
-        carry[VEL, ATT] = half * skew(0.25 * (mats[0] + mats[1]) @ np.add(force_b, last[3:]))
-        q = carry @ q @ carry.T
-        d = q.diagonal()
-        self._bridged = (end_us, math.sqrt(d[VEL].max()), math.sqrt(d[ATT].max()))
-        t = self.model.to_full
-        q = t.T @ q @ t
-        self._bridge_q = q if self._bridge_q is None else self._bridge_q + q
-
-    def _before_bridge(self, st: tuple, sig_pos: float, sig_vel: float) -> bool:
-        """Is a fix of the time ``st[0]`` (its INS state) one to leave out because a bridged gap
-        came between then and now? H carries the error now back to the fix's time by F alone,
-        which is wrong across the bridge's noise: a height fix of the middle of a gap made a
-        0.5 m/s vertical velocity error 1.4 m/s. Such a fix is left out where what the bridge
-        may have added (its velocity sigma, and the attitude's, through gravity, over the fix's
-        age) is above the fix's own sigmas; else it is fused, its error below the fix's noise."""
-        b = self._bridged
-        if b is None or st[0] >= b[0]:
-            return False
-        age = (self.ins.time_us - st[0]) * 1e-6
-        unseen = math.hypot(b[1], self.ins.gravity * b[2] * age)
-        return unseen > sig_vel or unseen * age > sig_pos
 
     def _backward_step(self, s: ImuSample) -> None:
         self._backward += 1
@@ -626,39 +570,20 @@ class Navigator:
     # ------------------------------------------------------------------ alignment
 
     def _align(self, f: GnssFix) -> FixReport:
+        """The INS started from the fix once levelled and a heading is known
+        (:func:`navsvc.alignment.start_at_fix`)."""
         lvl, a = self._lvl, self.config.align
         if self._last_imu_us is None or lvl.count == 0:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "waiting for IMU data")
-        speed = math.hypot(*f.vel_ne) if f.vel_ne is not None else 0.0
-        moving = speed >= a.course_min_speed
-        if not lvl.ready(a) and not moving:
-            return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelling")
-        roll, pitch = lvl.level()
-        sig_h, sig_v, sig_vel = self._gnss.meas.sigmas(f)
-        decl = self._declination(f)
-        heading = initial_heading(lvl, f, a, roll, pitch, moving, sig_vel, 0.0 if decl is None else decl)
-        if heading is None:
-            return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "levelled, waiting for heading")
-        q = euler_to_quat(roll, pitch, heading.yaw)
-        vel = (0.0, 0.0, 0.0)
-        if f.vel_ne is not None:
-            vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
-        lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
-        r_n, r_e = earth.radii(lat, self.config.earth_radius_m)
-        # the fix is of an earlier instant (latency): carry it to the IMU time with its velocity
-        late = (self._last_imu_us - (f.time_us - self._gnss.meas.latency_us)) * 1e-6
-        off = np.array(vel) * late
-        lever_n = self._gnss.meas.lever_n(quat_to_dcm(q))
-        if lever_n is not None:
-            off -= lever_n
-        lat += float(off[0]) / (r_n + alt)
-        lon += float(off[1]) / ((r_e + alt) * math.cos(lat))
-        alt -= float(off[2])
-        self._start(self._last_imu_us, lat, lon, alt, vel, q, sig_h, sig_vel,
-                    (a.tilt_sigma_rad, a.tilt_sigma_rad, heading.sigma), lvl.gyro_bias(q, lat), lvl.span_s(),
-                    from_fix=True)
+        st = start_at_fix(lvl, f, a, self._gnss.meas, lambda: self._declination(f), self._last_imu_us,
+                          self.config.earth_radius_m)
+        if isinstance(st, str):
+            return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, st)
+        self._start(self._last_imu_us, st.lat, st.lon, st.alt, st.vel_n, st.quat_nb, st.pos_sigma, st.vel_sigma,
+                    st.att_sigma, st.gyro_bias, st.level_s, from_fix=True)
         self.mode = NavMode.AIDED
         self._last_fused_us = f.time_us
+        decl, heading = st.declination, st.heading
         if self._mag is not None:
             self._mag.aligned(f, decl, self._year)
         said = "aligned: levelled, heading from %s %.1f deg" % (heading.source, math.degrees(heading.yaw))
@@ -681,7 +606,7 @@ class Navigator:
         aided = self.mode == NavMode.AIDED
         learn_latency = src.latency is not None and aided and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
         fx = src.form(f, ins, kf, self._history, self._last_gyro, aided, self.recorder)
-        if self._before_bridge(fx.st, min(fx.sig_h, fx.sig_v), fx.sig_vel):
+        if self._bridge.hides(fx.st[0], ins, min(fx.sig_h, fx.sig_v), fx.sig_vel):
             self.rejected["gnss: of a time before a bridged IMU gap"] += 1
             return self._report(f.time_us, FixOutcome.SKIPPED, "of a time before a bridged IMU gap")
         gap_s = ctl.take_jump()
@@ -759,7 +684,7 @@ class Navigator:
         is not gated against it, it resets it, and the heading is taken anew where it can be."""
         f = fx.f
         why = "INS reset to GPS after a time jump of %.1f s" % gap_s
-        if self._relearn_heading(f, fx.sig_vel):
+        if not self._cascade and self._resets.heading_from_course(self.ins, self.kf, f, fx.sig_vel, self.vehicle):
             why += ", heading from the GPS course"
         return self._reset_fix(f, np.array(fx.y) - fx.H @ self.kf.x, fx.sig_h, fx.sig_v, fx.sig_vel,
                                f.vel_ne is not None, why, suspect=False)
@@ -780,16 +705,9 @@ class Navigator:
         return self._report(fx.f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})")
 
     def _declination(self, f: GnssFix) -> float | None:
-        """``align.mag_declination_rad`` where it is set (not 0); else the World Magnetic Model's
-        at the fix, once :meth:`set_date` has told the date (the filter has no clock); else None
-        (not known: the alignment takes 0)."""
-        a = self.config.align
-        if a.mag_declination_rad != 0.0:
-            return a.mag_declination_rad
-        if self._year is None or not a.declination_from_model:
-            return None
+        """The declination the alignment and the magnetometer take (:func:`navsvc.alignment.declination`)."""
         try:
-            return geomag.declination_rad(f.lat_rad, f.lon_rad, f.alt_m, self._year)
+            return declination(self.config.align, self._year, f)
         except ValueError:  # a date or place outside the model
             self.rejected["align: no magnetic model for this date or place"] += 1
             return None
@@ -830,25 +748,6 @@ class Navigator:
         self._year = year
         geomag.load(year)
 
-    def _relearn_heading(self, f: GnssFix, vel_sigma: float) -> bool:
-        """After a time jump, the heading from the GPS course, at speed (roll and pitch kept, the
-        heading's uncertainty an alignment's from the course). A vehicle can turn any amount in
-        a gap; the INS's old heading would then keep it rejecting good fixes for good."""
-        a = self.config.align
-        # a multirotor's course says nothing of its heading (it flies sideways as well as ahead)
-        if self._cascade or self.vehicle == "multirotor" or f.vel_ne is None \
-                or math.hypot(*f.vel_ne) < a.course_min_speed:
-            return False
-        ins, kf = self.ins, self.kf
-        roll, pitch, _ = quat_to_euler(ins.quat_nb).tolist()
-        heading = course_heading(f, a, vel_sigma)
-        q = euler_to_quat(roll, pitch, heading.yaw)
-        ins.qw, ins.qx, ins.qy, ins.qz = q.tolist()
-        yaw = next((i for i, axis in self._att_idx if axis == 2), None)
-        if yaw is not None:
-            kf.set_states([yaw], [heading.sigma ** 2], [0.0])
-        return True
-
     def _aid(self, ep: Epoch) -> bool:
         """The one fuse loop: each due source in turn is formed, gated and decided on, and the
         groups it takes are fused; True if any was."""
@@ -884,28 +783,19 @@ class Navigator:
         """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET event
         (``suspect``: one the fixes' rejection forced, which counts against the IMU).
 
-        A fix without a vertical velocity (GPS_RAW_INT has none) gives the horizontal one only.
-        Where the rejected run's height drifted (``height_drift``, m/s), that drift is the
-        vertical velocity's error, and is taken out; else a car or a walker is taken as not
-        climbing, and another vehicle keeps its INS's. A zero put into a climbing copter had its
-        height run away, rejected, reset and running away again every ``gate.reset_after_s``
-        (ArduPilot SITL with its GPS lag not told: 100 s of 140 lost); its INS's velocity made
-        as unsure as the horizontal one was wrong followed the climb's late fixes (12 % of them
-        rejected, against 2 % kept as it was)."""
-        self._doubt_attitude()
+        A fix without a vertical velocity (GPS_RAW_INT has none) gives the horizontal one only,
+        and the vertical is as :meth:`Resets.vertical` says (``height_drift``: m/s of the
+        rejected run's height)."""
+        kf, resets = self.kf, self._resets
+        resets.doubt_attitude(kf)
         if self.recorder is not None:
             self.recorder.split()
         has_vd = self._gnss.meas.uses_vel_d(f)
         vel_rows = (3 if has_vd else 2) if vel_too else 0
-        vd, kf, i_vd = None, self.kf, self._vel_idx[2]
-        if not has_vd and height_drift is not None:
-            secs = self.gnss.rejected_for_s(f.time_us)
-            # two fixes' noise over the run, and half the drift for one that was not steady
-            vd = (height_drift, math.hypot(math.sqrt(2.0) * sig_v / secs, 0.5 * height_drift))
-        elif not has_vd and vel_too and self.vehicle in ("car", "pedestrian"):
-            vd = (nu[5] + kf.x[i_vd], sig_vel)  # the INS's vertical velocity against 0
+        secs = self.gnss.rejected_for_s(f.time_us) if height_drift is not None else 0.0
+        vd = resets.vertical(kf, nu, has_vd, vel_too, height_drift, secs, sig_v, sig_vel, self.vehicle)
         age = max(self.ins.time_us - (f.time_us - self._gnss.meas.latency_us), 0) * 1e-6
-        self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
+        resets.to_gps(kf, nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
         self.gnss.forget()
         self._last_fused_us = f.time_us
         self.mode = NavMode.AIDED
@@ -915,50 +805,6 @@ class Navigator:
         ev = self.gnss.count_reset(t, suspect)
         if ev is not None:
             self._events.append(ev)
-
-    def _doubt_attitude(self) -> None:
-        """Make the attitude at least as uncertain as after an alignment from the course, with no
-        correlations, so that the fixes that follow put it right in seconds (on every reset: after
-        a time jump, or when the INS went so wrong that the fixes were rejected)."""
-        a, kf = self.config.align, self.kf
-        sigmas = (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)
-        for i, axis in self._att_idx:
-            kf.set_states([i], [max(kf.P[i, i], sigmas[axis] ** 2)])
-
-    def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_rows: int, vd: tuple | None = None,
-                      age_s: float = 0.0) -> None:
-        """Put the GPS position (and the first ``vel_rows`` of its velocity) into the error state
-        with the fix's own covariance; ``vd``: (value, 1-sigma) of the vertical velocity error
-        where the fix has none. The fix is of ``age_s`` ago: a velocity error set here was there
-        over that time, and the position error now is the fix's plus what it moved since (without
-        it a reset after a bridged gap's tilt left the INS 0.5 m off, 2.6 m/s times 0.2 s, and
-        the next fixes were rejected for 20 s more)."""
-        kf = self.kf
-        idx = list(self._pos_idx)
-        sig = [sig_h, sig_h, sig_v]
-        vals = list(nu[0:3] + kf.x[idx])  # y = nu + H x: the measured INS-minus-GPS difference
-        if vel_rows:
-            vel = self._vel_idx[:vel_rows]
-            idx += vel
-            sig += [sig_vel] * vel_rows
-            vals += list(nu[3:3 + vel_rows] + kf.x[vel])
-        if vd is not None and vel_rows < 3:
-            idx.append(self._vel_idx[2])
-            sig.append(vd[1])
-            vals.append(vd[0])
-        for k, i in enumerate(idx[3:]):
-            vals[k] += age_s * (vals[3 + k] - kf.x[i])
-        kf.set_states(idx, [s * s for s in sig], vals)
-        self._tie_to_gps()
-
-    def _tie_to_gps(self) -> None:
-        """The INS position was just set from a fix: its error is the fix's, receiver's slow part included.
-
-        (INS = truth + b + w, so cov(dp, b) = P_b: without this P would claim the INS
-        knows where it is to the white noise alone.)
-        """
-        if self.model.gps_idx:
-            self.kf.tie(self._pos_idx, self.model.gps_idx)
 
     def _feedback(self) -> None:
         """Reset the estimated errors into the INS and the biases into its sensor corrections."""

@@ -1,0 +1,109 @@
+"""Resets of the error state to a fix: what a reset takes from the fix, and what it doubts.
+
+A reset is the navigator's answer where fusing a fix is not (after a time jump, after fixes
+rejected for ``gate.reset_after_s``, on an INS drifting away): the GPS position (and what it
+measures of the velocity) is put into the error state with the fix's own covariance, the
+receiver's slow error tied to it, and the attitude made as uncertain as an alignment's. Every
+change to x and P goes through the filter's primitives (:class:`navsvc.kalman.ErrorStateKalman`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .alignment import course_heading
+from .aiding.source import full_rows
+from .rotation import euler_to_quat, quat_to_euler
+
+LEVEL_VEHICLES = ("car", "pedestrian")  # taken as not climbing where a fix gives no vertical velocity
+NO_COURSE_HEADING = ("multirotor",)  # its course says nothing of its heading (it flies sideways as well)
+
+
+class Resets:
+    """The reset rules of one error model (``model``) and alignment configuration (``align``)."""
+
+    def __init__(self, model, align):
+        t = model.to_full
+        self.pos_idx, self.vel_idx = full_rows(t, range(3)), full_rows(t, range(3, 6))
+        # (state, axis) of the attitude errors a reset doubts: none in a model without a heading
+        # error (the paper's), whose resets are the designed answer to its unmodelled heading and
+        # say nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
+        self.att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
+        self._gps_idx = model.gps_idx
+        self._align = align
+
+    def doubt_attitude(self, kf) -> None:
+        """Make the attitude at least as uncertain as after an alignment from the course, with no
+        correlations, so that the fixes that follow put it right in seconds (on every reset: after
+        a time jump, or when the INS went so wrong that the fixes were rejected)."""
+        a = self._align
+        sigmas = (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)
+        for i, axis in self.att_idx:
+            kf.set_states([i], [max(kf.P[i, i], sigmas[axis] ** 2)])
+
+    def vertical(self, kf, nu, has_vd: bool, vel_too: bool, height_drift: float | None, rejected_s: float,
+                 sig_v: float, sig_vel: float, vehicle: str | None) -> tuple | None:
+        """(value, 1-sigma) of the vertical velocity error to reset to where the fix has none, or
+        None (kept). Where the rejected run's height drifted (``height_drift``, m/s, over
+        ``rejected_s``), that drift is the vertical velocity's error; else a car or a walker is
+        taken as not climbing, and another vehicle keeps its INS's. A zero put into a climbing
+        copter had its height run away, rejected, reset and running away again every
+        ``gate.reset_after_s`` (ArduPilot SITL with its GPS lag not told: 100 s of 140 lost)."""
+        if has_vd:
+            return None
+        if height_drift is not None:
+            # two fixes' noise over the run, and half the drift for one that was not steady
+            return height_drift, math.hypot(math.sqrt(2.0) * sig_v / rejected_s, 0.5 * height_drift)
+        if vel_too and vehicle in LEVEL_VEHICLES:
+            return nu[5] + kf.x[self.vel_idx[2]], sig_vel  # the INS's vertical velocity against 0
+        return None
+
+    def to_gps(self, kf, nu, sig_h, sig_v, sig_vel, vel_rows: int, vd: tuple | None = None,
+               age_s: float = 0.0) -> None:
+        """Put the GPS position (and the first ``vel_rows`` of its velocity) into the error state
+        with the fix's own covariance; ``vd``: (value, 1-sigma) of the vertical velocity error
+        where the fix has none. The fix is of ``age_s`` ago: a velocity error set here was there
+        over that time, and the position error now is the fix's plus what it moved since (without
+        it a reset after a bridged gap's tilt left the INS 0.5 m off, 2.6 m/s times 0.2 s, and
+        the next fixes were rejected for 20 s more)."""
+        idx = list(self.pos_idx)
+        sig = [sig_h, sig_h, sig_v]
+        vals = list(nu[0:3] + kf.x[idx])  # y = nu + H x: the measured INS-minus-GPS difference
+        if vel_rows:
+            vel = self.vel_idx[:vel_rows]
+            idx += vel
+            sig += [sig_vel] * vel_rows
+            vals += list(nu[3:3 + vel_rows] + kf.x[vel])
+        if vd is not None and vel_rows < 3:
+            idx.append(self.vel_idx[2])
+            sig.append(vd[1])
+            vals.append(vd[0])
+        for k, i in enumerate(idx[3:]):
+            vals[k] += age_s * (vals[3 + k] - kf.x[i])
+        kf.set_states(idx, [s * s for s in sig], vals)
+        self.tie_to_gps(kf)
+
+    def tie_to_gps(self, kf) -> None:
+        """The INS position was just set from a fix: its error is the fix's, the receiver's slow
+        part included (INS = truth + b + w, so cov(dp, b) = P_b: without this P would claim the
+        INS knows where it is to the white noise alone)."""
+        if self._gps_idx:
+            kf.tie(self.pos_idx, self._gps_idx)
+
+    def heading_from_course(self, ins, kf, f, vel_sigma: float, vehicle: str | None) -> bool:
+        """After a time jump, the heading from the GPS course, at speed (roll and pitch kept, the
+        heading's uncertainty an alignment's from the course); True if taken. A vehicle can turn
+        any amount in a gap; the INS's old heading would then keep it rejecting good fixes for good."""
+        a = self._align
+        if vehicle in NO_COURSE_HEADING or f.vel_ne is None or math.hypot(*f.vel_ne) < a.course_min_speed:
+            return False
+        roll, pitch, _ = quat_to_euler(ins.quat_nb).tolist()
+        heading = course_heading(f, a, vel_sigma)
+        q = euler_to_quat(roll, pitch, heading.yaw)
+        ins.qw, ins.qx, ins.qy, ins.qz = q.tolist()
+        yaw = next((i for i, axis in self.att_idx if axis == 2), None)
+        if yaw is not None:
+            kf.set_states([yaw], [heading.sigma ** 2], [0.0])
+        return True
