@@ -11,6 +11,7 @@ import math
 from dataclasses import dataclass
 
 from .config import build, param, section
+from .error_models import FullModel, Noise, PaperModel
 from .errors import ConfigError
 from .lanes import LaneConfig
 from .spoofing import SpoofConfig
@@ -255,3 +256,18 @@ class FilterConfig:
 
 
 EARTH_RADIUS_MIN_M = 6.0e6  # a sphere's radius below this is a mistake, not a model of the Earth
+
+
+def error_model(cfg: FilterConfig):
+    """The INS error model ``cfg.model`` names, with the IMU's noise and, for the full model,
+    the receiver's slow error (``gps.pos_gm_*``, not with the white GNSS model) and the scale
+    factors."""
+    imu = cfg.imu
+    noise = Noise(imu.accel_noise, imu.gyro_noise, imu.accel_bias_sigma, imu.accel_bias_tau_s, imu.gyro_bias_sigma,
+                  imu.gyro_bias_tau_s)
+    if cfg.model == "paper":
+        return PaperModel(noise, cfg.paper.drift_beta, cfg.paper.drift_sigma)
+    gp = cfg.gps
+    slow = gp.error_model != "white" and gp.pos_gm_h_m + gp.pos_gm_v_m > 0
+    gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if slow else None
+    return FullModel(noise, gps_bias, (imu.accel_scale_sigma, imu.gyro_scale_sigma))

@@ -1,55 +1,21 @@
-"""The INS/GNSS navigator: alignment, the INS error estimator and its LKF, prediction mode.
+"""The INS/GNSS navigator: the INS, its error estimator and the loop over the aid sources.
 
-The structure is the paper's (Stancic, Fig. 3), with names that follow it:
+The structure is the paper's (Stancic, Fig. 3): the **INS** (:class:`navsvc.strapdown.Strapdown`)
+integrates every IMU sample; the **INS error estimator** (:meth:`Navigator._ins_error_estimator`)
+propagates the error model (``paper`` or ``full``, :mod:`navsvc.error_models`) at ``cov_rate_hz``;
+the **LKF**, linearised about the INS trajectory, fuses the measurements of the aid sources
+(:mod:`navsvc.aiding`): at each covariance epoch every source due (constraints, magnetometer) in
+one loop (:meth:`Navigator._aid`), and each GNSS fix as it comes (:meth:`Navigator._lkf_update`);
+each is formed, gated, decided on, and fused through the one update (:meth:`Navigator._fuse`) or
+the INS reset to the fix (:class:`navsvc.reset.Resets`). ``P`` is changed only by the filter's
+primitives (:class:`navsvc.kalman.ErrorStateKalman`).
 
-* the **INS** (:class:`navsvc.strapdown.Strapdown`) integrates every IMU sample;
-* the **INS error estimator** propagates the error model (``paper`` or ``full``,
-  :mod:`navsvc.error_models`) between fixes: the state at the IMU rate only
-  matters for the output, so the covariance is propagated at ``cov_rate_hz``
-  with the transition accumulated over the IMU samples in between;
-* the **INS error estimator** step is :meth:`Navigator._ins_error_estimator`;
-* the **LKF** (:meth:`Navigator._lkf_update`), linearised about the INS
-  trajectory, fuses GNSS position and velocity at the fix epochs
-  (``dx(+) = dx(-) + K (z - H x* - H dx(-))``, x* being the INS solution, with the
-  lever arm and the fix latency modelled in ``H`` and ``x*``), gated and with
-  adaptive R (:mod:`navsvc.kalman`).
-
-Measurement modelling: the fix refers to ``time_us - gps.latency_s``; the INS
-state at that instant comes from a short history kept at the covariance
-epochs (interpolated), so a late fix is compared with where the INS was, not
-where it is. The lever arm enters ``H`` through the attitude (and gyro bias,
-for the velocity). The receiver's accuracies are taken as totals: their
-correlated part (``gps.pos_gm_*``) is carried by three GNSS error states of
-the ``full`` model, the rest is white R.
-
-Schemes:
-
-* ``cascade`` (the paper's feedforward): the INS is never touched; the output is
-  the INS corrected by the estimated errors. Its linearisation goes stale as the
-  INS drifts (attitude errors from gyro bias grow without bound), so it suits
-  short runs like the paper's 26 s.
-* ``feedback`` (default): after every LKF update the estimated errors are reset
-  into the INS and the biases into its sensor corrections, so the error state
-  stays small and linear on runs of any length.
-
-Prediction mode: when no fix has been fused for ``gps.timeout_s``, or the fix
-type drops below 3, or the fixes are rejected, the output is the INS
-corrected by the predicted errors, marked PREDICTION, with the time since the
-last fix and the predicted 1-sigma.
-
-Persistent glitch: a fix whose position fails the gate is rejected and the INS
-carries on; only when every fix for ``gate.reset_after_s`` has been rejected is
-the INS reset to GPS. The default, 20 s, rides out glitches of 10 s or more
-(multipath and short spoofing events) while the INS, still calibrated by the
-velocity fixes that keep passing, drifts by well under the gate; an INS whose
-position really went wrong widens its own gate as P grows, and is caught by
-the reset at the latest after that time. When the fixes disagree only with
-the GNSS error states (a ramp glitch that crept in, then snapped back), those
-states are re-initialised instead, and the fix is fused.
-
-Default scheme: ``feedback``. On the paper's 26 s flight both schemes do
-about as well; on the 10-minute survey the cascade's attitude error from an
-uncorrected 0.5 deg/s gyro bias leaves the linear range within a minute.
+Schemes: ``feedback`` (default) resets the estimated errors into the INS after every update, so
+the error state stays small and linear on runs of any length; ``cascade`` (the paper's
+feedforward) never touches the INS and outputs it corrected by the estimated errors (short runs).
+Prediction mode: no fix fused for ``gps.timeout_s``, a fix type below 3, or the fixes rejected:
+the output is the INS (corrected), marked PREDICTION, with its predicted 1-sigma.
+docs/architecture.md has the loop, the protocol and how to add a measurement.
 """
 
 from __future__ import annotations
@@ -60,24 +26,24 @@ import math
 import numpy as np
 
 from . import earth, geomag
-from .filter import FilterConfig
+from .filter import FilterConfig, error_model
 from .alignment import Levelling, declination, start_at_fix
 from .aiding import AtRest, Epoch, GnssSource, MagHeading, NonHolonomic, Odometer, ZeroRate, ZeroVelocity
 from .reset import Resets
-from .error_models import ATT, FullModel, NavPoint, Noise, PaperModel
+from .error_models import NavPoint
 from .imugap import GapBridge
 from .gnss_control import Verdict
 from .kalman import ErrorStateKalman
 from .measurements import InsHistory
-from .rotation import quat_product, rotvec_to_quat
-from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
+from .nav_output import OutputCache
+from .rotation import quat_product
+from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
                         RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
-                        integrate_one)
+                        integrate_one, run_limits)
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution, SpeedSample)
 
 
-_NAN3 = (math.nan, math.nan, math.nan)
 # fixes learn the latency only this long after GPS came back from an outage: while the INS
 # converges its velocity moves with the corrections, not the vehicle (ArduPilot 00000004 after a
 # 20 s outage: 220 -> 100 ms, lag 203)
@@ -104,20 +70,10 @@ class Navigator:
     def __init__(self, config: FilterConfig | None = None):
         cfg = config or FilterConfig()
         self.config = cfg
-        noise = Noise(cfg.imu.accel_noise, cfg.imu.gyro_noise, cfg.imu.accel_bias_sigma, cfg.imu.accel_bias_tau_s,
-                      cfg.imu.gyro_bias_sigma, cfg.imu.gyro_bias_tau_s)
-        if cfg.model == "paper":
-            self.model = PaperModel(noise, cfg.paper.drift_beta, cfg.paper.drift_sigma)
-        else:
-            gp = cfg.gps
-            slow = gp.error_model != "white" and gp.pos_gm_h_m + gp.pos_gm_v_m > 0
-            gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if slow else None
-            self.model = FullModel(noise, gps_bias, (cfg.imu.accel_scale_sigma, cfg.imu.gyro_scale_sigma))
+        self.model = error_model(cfg)
         self._cascade = cfg.scheme == "cascade"
-        # the model's one-call covariance step, where it has one
-        self._propagate = getattr(self.model, "propagate", None)
-        t = self.model.to_full
-        self._identity_map = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15
+        self._propagate = getattr(self.model, "propagate", None)  # the model's one-call covariance step, if any
+        self._out = OutputCache(self.model, self._cascade)
         self._resets = Resets(self.model, cfg.align)
         self.rejected: collections.Counter = collections.Counter()
         self.aiding: collections.Counter = collections.Counter()  # every source's groups fused, by name
@@ -128,10 +84,7 @@ class Navigator:
         self._constraints_on = cfg.constraints.enabled and cfg.model == "full"  # (the paper's model as published)
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
-        self._max_gap_us = int(round(cfg.imu.max_gap_s * 1e6))
-        self._max_rate, self._max_accel = cfg.imu.max_rate_rad_s, cfg.imu.max_accel_m_s2
         self._max_coast_us = int(round(cfg.imu.max_coast_s * 1e6))
-
         self.origin: tuple[float, float, float] | None = None
         if cfg.align.use_origin:
             self.origin = (math.radians(cfg.align.origin_lat_deg), math.radians(cfg.align.origin_lon_deg),
@@ -156,18 +109,8 @@ class Navigator:
         self._last_gyro = (0.0, 0.0, 0.0)
         self._last_report: FixReport | None = None
         self._lvl = Levelling()
-        self._sig_pos = self._sig_vel = self._sig_att = _NAN3
-        self._corr = None  # cascade output correction, refreshed when x changes
-        self._bias_out = (_NAN3, _NAN3)
         self.run_states = np.empty((0, OUT_COLS))
-        # the IMU rules' limits and state for the kernel (strapdown.LIM_*): rate, force, the longest
-        # gap, (per call) the next stop, the largest steps, the last ordinary sample, and one
-        # dropped as a spike that the next may confirm (both add_imu and add_imu_run move them on)
-        imu = cfg.imu
-        lim = self._run_limits = np.full(N_LIM, math.nan)
-        lim[:6] = (self._max_rate, self._max_accel, self._max_gap_us, 0.0, imu.max_rate_step_rad_s,
-                   imu.max_accel_step_m_s2)
-        lim[LIM_HAVE_HELD] = 0.0
+        self._run_limits = run_limits(cfg.imu)  # the IMU rules' limits and state for the kernel (add_imu moves them on)
         self._run_why = RUN_END  # why the last add_imu_run stopped (strapdown.RUN_*)
         self._no_ins = np.zeros(N_STATE)  # the state add_imu's samples are judged with before an INS
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
@@ -367,16 +310,17 @@ class Navigator:
     # ------------------------------------------------------------------ outputs
 
     def status(self) -> FilterStatus:
-        t, ratios = self._last_imu_us or 0, self._gnss.ratios
+        t, ratios, o = self._last_imu_us or 0, self._gnss.ratios, self._out
         return FilterStatus(
             time_us=t, mode=self.mode, aligned=self.ins is not None,
             gps_glitch=self.gnss.reject_since_us is not None or self.gnss.spoofed(),
             time_since_fix_us=None if self._last_fused_us is None else max(0, t - self._last_fused_us),
             pos_test_ratio=ratios["pos"], vel_test_ratio=ratios["vel"], hgt_test_ratio=ratios["hgt"],
-            pos_horiz_sigma_m=math.hypot(self._sig_pos[0], self._sig_pos[1]), pos_vert_sigma_m=self._sig_pos[2],
-            vel_sigma_m_s=math.sqrt(sum(v * v for v in self._sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
+            pos_horiz_sigma_m=math.hypot(o.sig_pos[0], o.sig_pos[1]), pos_vert_sigma_m=o.sig_pos[2],
+            vel_sigma_m_s=math.sqrt(sum(v * v for v in o.sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
             fixes_accepted=self.fixes_accepted, fixes_rejected=self.fixes_rejected, resets=self.resets,
-            ins_suspect=self.gnss.suspect(t), mag_test_ratio=self._mag.status.test_ratio if self._mag else 0.0, gps_spoofed=self.gnss.spoofed())
+            ins_suspect=self.gnss.suspect(t), mag_test_ratio=self._mag.status.test_ratio if self._mag else 0.0,
+            gps_spoofed=self.gnss.spoofed())
 
     def drain_events(self) -> list[NavEvent]:
         """Mode changes since the last call."""
@@ -395,18 +339,7 @@ class Navigator:
         out = {"mode": self.mode.name, "model": self.model.name, "scheme": self.config.scheme,
                "rejected": dict(self.rejected)}
         if self.kf is not None:
-            names, ins = self.model.names, self.ins
-            x = self.kf.x.tolist()
-            out["state"] = dict(zip(names, x))
-            out["p_diag"] = dict(zip(names, self.kf.P.diagonal().tolist()))
-            full = x if self._identity_map else (self.model.to_full @ self.kf.x).tolist()
-            gb, ab = ins.gyro_bias_b, ins.accel_bias_b
-            out["gyro_bias_b"] = [gb[0] + full[12], gb[1] + full[13], gb[2] + full[14]]
-            out["accel_bias_b"] = [ab[0] + full[9], ab[1] + full[10], ab[2] + full[11]]
-            # scale-factor corrections applied so far (feedback scheme): corrected = (measured - bias) * (1 - k)
-            ga, gg = ins.accel_gain_b, ins.gyro_gain_b
-            out["accel_scale_b"] = [1.0 - ga[0], 1.0 - ga[1], 1.0 - ga[2]]
-            out["gyro_scale_b"] = [1.0 - gg[0], 1.0 - gg[1], 1.0 - gg[2]]
+            out.update(self._out.state_inside(self.model, self.kf, self.ins))
         r = self._last_report
         if r is not None:
             out["innovation"] = list(r.innovation)
@@ -482,27 +415,8 @@ class Navigator:
         self._history.record(self.ins)
 
     def _refresh_outputs(self) -> None:
-        """Cache what the per-sample output needs from P, x and the INS biases (they change only
-        here and at fixes)."""
-        t = self.model.to_full
-        if self._identity_map:
-            d = self.kf.P.diagonal()[:9].tolist()
-        else:
-            d = np.einsum("ij,jk,ik->i", t[:9], self.kf.P, t[:9]).tolist()
-        d = [math.sqrt(max(v, 0.0)) for v in d]
-        self._sig_pos = (d[0], d[1], d[2])
-        self._sig_vel = (d[3], d[4], d[5])
-        self._sig_att = (d[6], d[7], d[8])
-        gb, ab = self.ins.gyro_bias_b, self.ins.accel_bias_b
-        if self._cascade:
-            c = t @ self.kf.x
-            cq = rotvec_to_quat(c[ATT])
-            cl = c.tolist()
-            self._corr = (*cl[0:6], tuple(cq.tolist()), self.ins.time_us)
-            # the output's biases: the INS's plus the estimated errors
-            gb = (gb[0] + cl[12], gb[1] + cl[13], gb[2] + cl[14])
-            ab = (ab[0] + cl[9], ab[1] + cl[10], ab[2] + cl[11])
-        self._bias_out = (gb, ab)
+        """Cache what the per-sample output needs (:class:`navsvc.nav_output.OutputCache`)."""
+        self._out.refresh(self.kf, self.ins)
         if self.recorder is not None:
             self.recorder.settled(self.ins.time_us, self.ins.s, self.kf.x, self.kf.P, self.mode)
 
@@ -839,7 +753,8 @@ class Navigator:
         lat, lon, alt, vn, ve, vd, qw, qx, qy, qz, r_n, r_e = st
         vel = (vn, ve, vd)
         quat = (qw, qx, qy, qz)
-        c = self._corr
+        o = self._out
+        c = o.corr
         if c is not None:
             # cascade: the INS corrected by the estimated (or, in prediction mode, predicted) errors
             # the errors were estimated at the last covariance step: carry the position ones on
@@ -850,9 +765,9 @@ class Navigator:
             vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
             quat = quat_product(c[6], quat)
         since = None if self._last_fused_us is None else time_us - self._last_fused_us
-        gb, ab = self._bias_out
+        gb, ab = o.bias_out
         return NavSolution(time_us, self.mode, lat, lon, alt, self._local(lat, lon, alt), vel, quat,
-                           self._sig_pos, self._sig_vel, self._sig_att, gb, ab, since)
+                           o.sig_pos, o.sig_vel, o.sig_att, gb, ab, since)
 
     def _local(self, lat: float, lon: float, alt: float) -> tuple[float, float, float]:
         """NED about the origin."""

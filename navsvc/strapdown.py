@@ -171,6 +171,17 @@ LIM_LAST = 6  # 6 floats: the last ordinary sample's rate and force (NaN: none t
 LIM_HELD = 12  # 6 floats: a sample dropped as a spike, which the next may confirm
 LIM_HAVE_HELD = 18  # 1.0 while LIM_HELD holds one
 N_LIM = 19
+
+
+def run_limits(imu) -> np.ndarray:
+    """The limits array of :func:`integrate` for the ``filter.imu`` settings ``imu``: rate,
+    force, the longest gap (µs), (per call) the next stop, the largest steps, no last sample
+    and none held yet."""
+    lim = np.full(N_LIM, math.nan)
+    lim[:6] = (imu.max_rate_rad_s, imu.max_accel_m_s2, int(round(imu.max_gap_s * 1e6)), 0.0, imu.max_rate_step_rad_s,
+               imu.max_accel_step_m_s2)
+    lim[LIM_HAVE_HELD] = 0.0
+    return lim
 # why integrate stopped at the sample it returns (the caller acts on it; nothing checks again)
 RUN_END = 0  # ``stop`` reached
 RUN_DUE = 1  # the last sample taken is at or after limits[LIM_DUE]: the navigator's steps are due

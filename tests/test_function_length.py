@@ -1,9 +1,9 @@
 """No function in ``navsvc/`` over 60 lines, so that each reads as one step.
 
 A function's length is its lines from ``def`` to its last line, docstring included. The
-estimator's files being cut into the aid-source loop (issue 25) are left out whole; the
-functions still over the limit are listed with their length today, so the list can only
-shrink: a listed function may not grow, and one that has come under the limit must leave it.
+estimator's files still being restructured (issue 25) are left out whole; the functions still
+over the limit are listed with their length today, so the list can only shrink: a listed
+function may not grow, and one that has come under the limit must leave it.
 """
 
 import ast
@@ -11,8 +11,8 @@ from pathlib import Path
 
 PKG = Path(__file__).resolve().parents[1] / "navsvc"
 LIMIT = 60
-# the estimator's files under restructuring (issue 25 items 1-2): their functions are the loop's
-ESTIMATOR = {"navigator.py", "filter.py", "measurements.py", "gnss_scatter.py", "model_trial.py"}
+# the estimator's files still under restructuring (issue 25): the GNSS model trial and scatter
+ESTIMATOR = {"gnss_scatter.py", "model_trial.py"}
 # over the limit today: file:function -> its length now (shorten, then remove the row)
 OVER = {
     "strapdown.py:_step": 98,
