@@ -141,6 +141,13 @@ class Navigator:
         """Every source, GNSS first (the odometer also where it is not fused: its scale is learnt)."""
         return [self._gnss] + [s for s in self._epoch_sources if s is not self._odometer] + [self._odometer]
 
+    def aid_summary(self) -> dict:
+        """Each source that was asked: fused and refused counts and its last test ratio (the
+        run's summary; the log has the whole status records)."""
+        return {src.status.name: {"fused": src.status.fused_count, "refused": src.status.refused_count,
+                                  "test_ratio": src.status.test_ratio}
+                for src in self._sources() if src.status.fused_count or src.status.refused_count}
+
     @property
     def mag_fused(self) -> int:
         """Magnetometer headings fused."""

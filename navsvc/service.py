@@ -724,6 +724,7 @@ class Pipeline:
         if self.lanes:
             out["imu"] = {"lead": self.lead_imu, "lanes": sorted(self.lanes), "switches": self.counts["imu_switches"]}
         out["gnss_model"] = self.gnss_model
+        out["aid"] = self.nav.aid_summary()  # every aid source the same way (navsvc.aiding)
         for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes", "vehicle_param_refused",
                   "stream_control_refused", "stream_reasserted", "gnss_model_switches"):
             if self.counts[k]:
