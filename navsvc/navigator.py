@@ -352,15 +352,14 @@ class Navigator:
             out["innovation"] = list(r.innovation)
             out["innovation_var"] = list(r.innovation_var)
             out["last_fix_outcome"] = r.outcome.name
-        out.update(self._gnss.inside())
+        sources = self._sources()
+        for src in sources:
+            out.update(src.inside())
+        for src in sources[1:]:  # (GNSS's are those of every group it has tested, in its inside)
+            out["nis_per_dof"].update(src.status.nis)
         if self.aiding:
             out["aid_fused"] = dict(self.aiding)
-        out["aid"] = {src.status.name: src.status.as_dict() for src in self._sources()}
-        out.update(self._odometer.inside())
-        if self._mag is not None:
-            out.update(self._mag.inside())
-            if self._mag.status.nis:
-                out["nis_per_dof"]["mag"] = self._mag.status.nis["mag"]
+        out["aid"] = {src.status.name: src.status.as_dict() for src in sources}
         if self.noise_at_rest is not None:
             out["noise_at_rest"] = {"accel": self.noise_at_rest[0], "gyro": self.noise_at_rest[1]}
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}

@@ -50,7 +50,7 @@ class AidStatus:
     innovation_variance: tuple = ()  # diagonal of H P H^T + R
     test_ratio: float = 0.0  # the largest of its groups' (NIS / gate threshold)
     ratios: dict = field(default_factory=dict)  # by group
-    nis: dict = field(default_factory=dict)  # normalised innovation squared by group
+    nis: dict = field(default_factory=dict)  # normalised innovation squared per degree of freedom, by group
     fused: bool = False
     reason: str = ""  # why not fused ("" when fused)
     last_fused_us: int | None = None
@@ -147,7 +147,7 @@ class AidSource:
         st.innovation = tuple(fm.nu.tolist())
         st.innovation_variance = tuple(h + v for h, v in zip(hph, r))
         st.ratios = {n: res.test_ratio for n, res in tests.items()}
-        st.nis = {n: res.nis for n, res in tests.items()}
+        st.nis = {n: res.nis / res.dof for n, res in tests.items()}
         st.test_ratio = max(st.ratios.values(), default=0.0)
         names = {g.name for g in take}
         for g in fm.groups:
@@ -163,6 +163,10 @@ class AidSource:
             st.fused_count += 1
         else:
             st.refused_count += 1
+
+    def inside(self) -> dict:
+        """What the log shows of the source besides its status record (none by default)."""
+        return {}
 
     def refuse(self, t: int, reason: str, counted: bool = True) -> None:
         """Not formed at ``t``: ``reason`` in the status (and counted, unless ``counted`` is
