@@ -12,9 +12,9 @@ from .source import AidSource
 
 class ConstraintSource(AidSource):
     """A constraint with the groups ``dofs`` (name -> degrees of freedom), gated at
-    ``gate_prob``, fused only for the vehicle kinds ``vehicles``."""
+    ``gate_prob``, fused only for the vehicle kinds ``vehicles`` (None: any)."""
 
-    def __init__(self, name: str, dofs: dict[str, int], gate_prob: float, vehicles: tuple,
+    def __init__(self, name: str, dofs: dict[str, int], gate_prob: float, vehicles: tuple | None,
                  fused: collections.Counter, rejected: collections.Counter):
         super().__init__(name, {g: Gate(d, gate_prob, gate_prob, 1.0, 1.0) for g, d in dofs.items()}, fused,
                          rejected)

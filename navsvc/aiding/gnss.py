@@ -76,7 +76,13 @@ class FixFormed:
 
 
 class GnssSource(AidSource):
-    """GNSS position and velocity (``model``: the error model; ``cfg``: the FilterConfig)."""
+    """GNSS position and velocity (``model``: the error model; ``cfg``: the FilterConfig).
+
+    Not an epoch source: a fix is fused as it comes, so it is formed from the fix
+    (:meth:`form`), gated (:meth:`gate_fix`), decided on between the steps (the spoofing
+    tests, the receiver's stale error, the outage widening: :class:`GnssControl`'s rules) and
+    fused by the navigator's one update path; :meth:`record` and the counts are the base's.
+    """
 
     downweights = True
     counts_refusals = False  # a fix's fate is the navigator's verdict, counted in its fixes_rejected

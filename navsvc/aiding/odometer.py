@@ -18,7 +18,7 @@ MAX_SPEED_M_S = 200.0  # a wheel speed at or above this is not a vehicle's
 
 class Odometer(ConstraintSource):
     def __init__(self, cfg, gate_prob: float, fused, rejected):
-        super().__init__("odometer", {"odometer": 1}, gate_prob, (), fused, rejected)
+        super().__init__("odometer", {"odometer": 1}, gate_prob, None, fused, rejected)
         self._sigma = cfg.odometer_sigma_m_s
         self._every = Every(cfg.rate_hz)
         self.speed: SpeedSample | None = None
