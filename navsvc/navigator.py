@@ -28,7 +28,7 @@ import numpy as np
 from . import earth, geomag
 from .filter import FilterConfig, error_model
 from .alignment import Levelling, declination, start_at_fix
-from .aiding import AtRest, Epoch, GnssSource, MagHeading, NonHolonomic, Odometer, ZeroRate, ZeroVelocity
+from .aiding import Epoch, GnssSource, epoch_sources
 from .reset import Resets
 from .error_models import NavPoint
 from .imugap import GapBridge
@@ -79,7 +79,7 @@ class Navigator:
         self.aiding: collections.Counter = collections.Counter()  # every source's groups fused, by name
         self._gnss = GnssSource(self.model, cfg, self.aiding, self.rejected)
         self.gnss = self._gnss.ctl  # the decisions on the fixes, and their timers
-        self._odometer, self._mag, self._epoch_sources = self._aid_sources(cfg)
+        self._odometer, self._mag, self._epoch_sources = epoch_sources(cfg, self.aiding, self.rejected)
         self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
         self._constraints_on = cfg.constraints.enabled and cfg.model == "full"  # (the paper's model as published)
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
@@ -117,25 +117,6 @@ class Navigator:
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
         self._year: float | None = None
         self.recorder = None  # a smoother's checkpoints of the run (navsvc.smoother.Recorder); None: none kept
-
-    def _aid_sources(self, cfg: FilterConfig) -> tuple:
-        """The odometer (its scale is learnt from the fixes with the constraints off too), the
-        magnetometer (None: off), and the sources asked at every covariance epoch, in order."""
-        c, gate, fused = cfg.constraints, cfg.gate.gate_prob, self.aiding
-        odometer = Odometer(c, gate, fused, self.rejected)
-        mag = MagHeading(cfg.mag, gate, fused, self.rejected) if cfg.mag.enabled and cfg.model == "full" else None
-        sources = []
-        if c.enabled and cfg.model == "full":  # (the paper's model is kept as published)
-            if c.zupt:
-                rest = AtRest(c)
-                sources += [ZeroVelocity(c, gate, rest, fused, self.rejected),
-                            ZeroRate(c, cfg.imu.gyro_noise, gate, rest, fused, self.rejected)]
-            if c.nhc:
-                sources.append(NonHolonomic(c, gate, fused, self.rejected))
-            sources.append(odometer)
-        if mag is not None:
-            sources.append(mag)
-        return odometer, mag, sources
 
     def _sources(self) -> list:
         """Every source, GNSS first (the odometer also where it is not fused: its scale is learnt)."""

@@ -22,5 +22,29 @@ from .source import AidSource, AidStatus, Epoch, full_rows
 from .zaru import ZeroRate
 from .zupt import ZeroVelocity
 
+
+
+def epoch_sources(cfg, fused, rejected) -> tuple:
+    """The sources of a navigator configured by ``cfg`` (a FilterConfig), reporting into its
+    counters ``fused`` and ``rejected``: the odometer (its scale is learnt from the fixes with the
+    constraints off too), the magnetometer (None: off), and the sources asked at every covariance
+    epoch, in the order they are fused (the order is part of the numbers)."""
+    c, gate = cfg.constraints, cfg.gate.gate_prob
+    odometer = Odometer(c, gate, fused, rejected)
+    mag = MagHeading(cfg.mag, gate, fused, rejected) if cfg.mag.enabled and cfg.model == "full" else None
+    sources = []
+    if c.enabled and cfg.model == "full":  # (the paper's model is kept as published)
+        if c.zupt:
+            rest = AtRest(c)
+            sources += [ZeroVelocity(c, gate, rest, fused, rejected),
+                        ZeroRate(c, cfg.imu.gyro_noise, gate, rest, fused, rejected)]
+        if c.nhc:
+            sources.append(NonHolonomic(c, gate, fused, rejected))
+        sources.append(odometer)
+    if mag is not None:
+        sources.append(mag)
+    return odometer, mag, sources
+
+
 __all__ = ["AidSource", "AidStatus", "AtRest", "Epoch", "GnssSource", "MagHeading", "NonHolonomic", "Odometer",
-           "ZeroRate", "ZeroVelocity", "full_rows"]
+           "ZeroRate", "ZeroVelocity", "epoch_sources", "full_rows"]
