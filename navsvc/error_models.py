@@ -199,9 +199,7 @@ def _full_propagate(s, template, q_c, sa, sg, x, P, work):
             for c in range(count[j]):
                 k = cols[j, c]
                 acc += tmp[i, k] * phi[j, k]
-            acc += q_c[i, j] * dt
-            P[i, j] = acc
-            P[j, i] = acc
+            P[i, j] = P[j, i] = acc + q_c[i, j] * dt
     add_sampling_noise(s, m, P, 3, 6)
     return True
 

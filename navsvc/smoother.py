@@ -1,6 +1,6 @@
 """Fixed-interval smoothing of a navigator's run: Rauch-Tung-Striebel on the error state.
 
-The forward filter (:class:`navsvc.filter.Navigator`) is recorded at its covariance epochs by a
+The forward filter (:class:`navsvc.navigator.Navigator`) is recorded at its covariance epochs by a
 :class:`Recorder` (the filter's ``recorder`` hook); after the run, :func:`backward` walks the
 checkpoints from the last epoch to the first and gives each epoch's error estimate and
 covariance conditioned on the whole log, and :func:`smooth_run` turns them into a smoothed
@@ -454,7 +454,7 @@ def in_sigma_fraction(err: np.ndarray, sigma: np.ndarray, k: float = 3.0) -> flo
 
 
 def record(nav, store: CheckpointStore | None = None, chunk_epochs: int = 2048) -> Recorder:
-    """Start recording navigator ``nav`` (:class:`navsvc.filter.Navigator`) into ``store``
+    """Start recording navigator ``nav`` (:class:`navsvc.navigator.Navigator`) into ``store``
     (default: in memory) for :func:`smooth`; before its first sample."""
     nav.recorder = Recorder(nav.model.n, store if store is not None else MemoryCheckpoints(),
                             chunk_epochs=chunk_epochs)
@@ -478,4 +478,4 @@ def fix_time_sigma(nav) -> float:
     latter only where ``gps.time_sigma_s`` says the times matter; the smoothed solution follows
     its fixes whatever R was, so a latency learnt to within its spread shifts it along the track
     by as much."""
-    return math.hypot(nav.config.gps.time_sigma_s, nav._latency_sigma())
+    return math.hypot(nav.config.gps.time_sigma_s, nav.latency_sigma())

@@ -78,13 +78,11 @@ def _step(s, t, gx, gy, gz, ax, ay, az):
     s[F0], s[F0 + 1], s[F0 + 2] = f1x, f1y, f1z
     if s[HAVE0] == 0.0:
         s[HAVE0] = 1.0
-        s[HAVE_D] = 0.0
         return 0.0
     _curvature(s, t, w1x - w0x, w1y - w0y, w1z - w0z, f1x - f0x, f1y - f0y, f1z - f0z)
 
     # increments of the linear-in-time rate and force model
-    h = 0.5 * t
-    c = t * t / 12.0
+    h, c = 0.5 * t, t * t / 12.0
     ax_, ay_, az_ = (w0x + w1x) * h, (w0y + w1y) * h, (w0z + w1z) * h
     vx, vy, vz = (f0x + f1x) * h, (f0y + f1y) * h, (f0z + f1z) * h
     px = ax_ + c * (w0y * w1z - w0z * w1y)
@@ -202,6 +200,17 @@ LIM_LAST = 6  # 6 floats: the last ordinary sample's rate and force (NaN: none t
 LIM_HELD = 12  # 6 floats: a sample dropped as a spike, which the next may confirm
 LIM_HAVE_HELD = 18  # 1.0 while LIM_HELD holds one
 N_LIM = 19
+
+
+def run_limits(imu) -> np.ndarray:
+    """The limits array of :func:`integrate` for the ``filter.imu`` settings ``imu``: rate,
+    force, the longest gap (µs), (per call) the next stop, the largest steps, no last sample
+    and none held yet."""
+    lim = np.full(N_LIM, math.nan)
+    lim[:6] = (imu.max_rate_rad_s, imu.max_accel_m_s2, int(round(imu.max_gap_s * 1e6)), 0.0, imu.max_rate_step_rad_s,
+               imu.max_accel_step_m_s2)
+    lim[LIM_HAVE_HELD] = 0.0
+    return lim
 # why integrate stopped at the sample it returns (the caller acts on it; nothing checks again)
 RUN_END = 0  # ``stop`` reached
 RUN_DUE = 1  # the last sample taken is at or after limits[LIM_DUE]: the navigator's steps are due
@@ -392,7 +401,7 @@ class Strapdown:
 
     def restart(self, time_us: int) -> None:
         """Forget the previous sample: the next one starts a new interval (after a gap)."""
-        self.s[HAVE0] = 0.0
+        self.s[HAVE0] = self.s[HAVE_D] = 0.0
         self.time_us = int(time_us)
 
     def step(self, time_us: int, gyro_b, accel_b) -> float:

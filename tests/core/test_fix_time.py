@@ -13,7 +13,8 @@ import pytest
 
 import truthgen
 from navsvc import earth, smoother
-from navsvc.filter import FilterConfig, Navigator
+from navsvc.filter import FilterConfig
+from navsvc.navigator import Navigator
 from navsvc.types import ImuSample
 
 LATENCY_US = 200_000
