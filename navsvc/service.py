@@ -16,7 +16,6 @@ import math
 import os
 import signal
 import sys
-import threading
 import time
 from collections import Counter
 from collections.abc import Iterable, Iterator
@@ -949,30 +948,24 @@ def _scenario_length(scenario: str, duration_s: float | None) -> tuple[float | N
     return duration_s, None
 
 
-WARM_UP_NOTICE_S = 2.0  # a warm-up longer than this is compiling, not loading: say so
-
-
-def _warm_up(config: ServiceConfig, quiet: bool, logging: bool) -> None:
-    """Compile or load the kernels before any link opens (no stall at alignment), and what the
-    log makes once per message type; a first run on an install compiles for about a minute, and
-    says so rather than sit silent."""
-    from .warmup import warm_up
-    notice = None
-    if not quiet:
-        notice = threading.Timer(WARM_UP_NOTICE_S, print, ("navsvc: compiling the filter's kernels (a first "
-                                                           "run on this install: about a minute; later runs "
-                                                           "start at once; `navsvc warm-up` does it ahead of "
-                                                           "time)",), {"file": sys.stderr})
-        notice.daemon = True
-        notice.start()
-    try:
-        warm_up(config.filter)
-        if logging:
-            from .io.mcaplog import warm_up as warm_up_log
-            warm_up_log()
-    finally:
-        if notice is not None:
-            notice.cancel()
+def _warm_up(config: ServiceConfig, quiet: bool, logging: bool):
+    """Load the kernels before any link opens (no stall at alignment), and what the log makes
+    once per message type. Where the cache lacks one (a first run on an install), they compile
+    in a child process while the run navigates on their plain Python: returned (to close at the
+    end of the run), else None."""
+    from .warmup import compile_in_background, load_cached
+    background = None
+    if not load_cached(config.filter):
+        say = None if quiet else (lambda line: print(line, file=sys.stderr))
+        if say:
+            say("navsvc: compiling the filter's kernels in the background (a first run on this install: "
+                "a minute or two); navigating meanwhile on their plain Python; `navsvc warm-up` does it "
+                "ahead of time")
+        background = compile_in_background(config.filter, say)
+    if logging:
+        from .io.mcaplog import warm_up as warm_up_log
+        warm_up_log()
+    return background
 
 
 def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey", seed: int = 1,
@@ -1007,7 +1000,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     outputs = list(outputs)
     if in_link is None and out_links is None:
         _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
-    _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
+    kernels = _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
     link = open_link(source, baud) if in_link is None and frames is None else in_link
     if link is not None:
         info.update(_live_info())
@@ -1028,7 +1021,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
                 _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep)
     finally:
         summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps)
-        for closing in (*links, link, live):
+        for closing in (*links, link, live, kernels):
             if closing is not None:
                 closing.close()
     if log is None:

@@ -18,7 +18,7 @@ CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", 
         "error_models", "kalman", "filter", "smoother", "spoofing", "gnss_attacks", "gnss_scatter", "model_trial"]
 ABOVE_IO = {"navsvc.service", "navsvc.analysis", "navsvc.replay", "navsvc.batch", "navsvc.bench", "navsvc.cli", "sitl"}
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",
-             "navsvc.io", "navsvc.settings", "navsvc.warmup", "threading"} | ABOVE_IO
+             "navsvc.io", "navsvc.settings", "navsvc.warmup", "navsvc.jitswap", "threading"} | ABOVE_IO
 IO_MODULES = sorted(p.stem for p in (PKG / "io").glob("*.py"))
 
 

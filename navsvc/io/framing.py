@@ -47,7 +47,7 @@ def crc(buf, start, end, extra):
     """MAVLink's CRC (X.25, MCRF4XX) of ``buf[start:end]`` and then the byte ``extra``."""
     c = 0xFFFF
     for k in range(start, end + 1):
-        b = buf[k] if k < end else extra
+        b = np.int64(buf[k]) if k < end else extra  # int64 (a uint8 would lose tmp << 8 in plain Python)
         tmp = (b ^ (c & 0xFF)) & 0xFF
         tmp = (tmp ^ (tmp << 4)) & 0xFF
         c = ((c >> 8) ^ (tmp << 8) ^ (tmp << 3) ^ (tmp >> 4)) & 0xFFFF
@@ -59,14 +59,16 @@ def header(buf, i: int, n: int) -> tuple[int, int, int, int, int, int, int]:
     length, 10 or 6; payload length; incompatibility flags, 0 for MAVLink 1; sequence; system
     id; component id; message id); all zero where ``buf[:n]`` is shorter than the header.
 
-    Written for both callers: plain indexing, fast on bytes in Python, and the same source
-    compiled (:data:`header_kernel`) types every field int64 (sums, not shifts, for that)."""
+    Written for every caller: on bytes in Python, on a uint8 array compiled
+    (:data:`header_kernel`) or as plain Python (:mod:`navsvc.jitswap`): each byte is taken
+    through ``int`` before any arithmetic (an int64 compiled, a Python int in Python; numpy's
+    uint8 would overflow or wrap), and every field comes out so."""
     if n - i < 6 or (buf[i] == MAGIC_V2 and n - i < 10):
         return 0, 0, 0, 0, 0, 0, 0
     if buf[i] == MAGIC_V2:  # magic, len, incompat, compat, seq, sysid, compid, msgid x3
-        return 10, buf[i + 1], buf[i + 2], buf[i + 4], buf[i + 5], buf[i + 6], \
-            buf[i + 7] + buf[i + 8] * 256 + buf[i + 9] * 65536
-    return 6, buf[i + 1], 0, buf[i + 2], buf[i + 3], buf[i + 4], buf[i + 5]  # magic, len, seq, sysid, compid, msgid
+        return 10, int(buf[i + 1]), int(buf[i + 2]), int(buf[i + 4]), int(buf[i + 5]), int(buf[i + 6]), \
+            int(buf[i + 7]) + int(buf[i + 8]) * 256 + int(buf[i + 9]) * 65536
+    return 6, int(buf[i + 1]), 0, int(buf[i + 2]), int(buf[i + 3]), int(buf[i + 4]), int(buf[i + 5])  # magic, len, seq, sysid, compid, msgid
 
 
 def frame_length(buf, i: int, n: int) -> int:
@@ -75,12 +77,12 @@ def frame_length(buf, i: int, n: int) -> int:
     there; 0 where ``buf[i]`` starts no frame (no magic byte, or flags this code does not know)."""
     if n - i < 3:
         return -1
-    if buf[i] == MAGIC_V2:
-        if buf[i + 2] & ~IFLAG_SIGNED:
+    if buf[i] == MAGIC_V2:  # (the bytes through int, as in header)
+        if int(buf[i + 2]) & ~IFLAG_SIGNED:
             return 0
-        return 12 + buf[i + 1] + (SIG_LEN if buf[i + 2] else 0)
+        return 12 + int(buf[i + 1]) + (SIG_LEN if buf[i + 2] else 0)
     if buf[i] == MAGIC_V1:
-        return 8 + buf[i + 1]
+        return 8 + int(buf[i + 1])
     return 0
 
 

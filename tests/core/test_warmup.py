@@ -4,6 +4,7 @@ each compile was a stall of seconds, at alignment). In a fresh interpreter, so t
 has loaded them first."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -46,3 +47,36 @@ def test_after_warm_up_a_live_run_compiles_nothing():
 def test_without_it_the_run_would_load_kernels_midway():
     r = _run("cold")
     assert r["after"] != r["before"]  # what the test above would see if warm_up did nothing
+
+
+def test_a_first_run_on_an_empty_cache_navigates_at_once_on_plain_python(tmp_path):
+    # GIVEN numba's cache empty (a fresh install) WHEN navsvc runs 3 s of the emitter's survey
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-m", "navsvc", "run", "--duration", "3", "--fast", "--no-log"],
+                         capture_output=True, text=True, env=env, timeout=300, cwd=tmp_path)
+    # THEN it navigated (aided) without waiting for the compile, which it said was going on
+    assert out.returncode == 0, out.stderr
+    assert "compiling the filter's kernels in the background" in out.stderr
+    assert "kernels compiled in the background" not in out.stderr  # (minutes of CPU: not in 3 s)
+    assert "time in mode: aided" in out.stdout
+
+
+def test_the_background_compile_puts_the_compiled_kernels_in_place(capsys):
+    # GIVEN kernels the child finds in the cache (this session's) WHEN compiled in the background
+    from navsvc import jitswap
+    from navsvc.filter import FilterConfig
+    from navsvc.warmup import compile_in_background
+    kernels = jitswap.dispatchers()
+    said = []
+    bg = compile_in_background(FilterConfig(), said.append)
+    try:
+        import navsvc.strapdown
+        assert navsvc.strapdown.integrate is kernels["navsvc.strapdown.integrate"].py_func  # meanwhile
+        assert bg.wait(240)
+    finally:
+        bg.close()
+    # THEN the dispatchers are back, loaded with what the child compiled, and it was said
+    assert bg.failed is None and bg.done_s is not None
+    assert jitswap.dispatchers() == kernels
+    assert kernels["navsvc.strapdown.integrate_one"].signatures and kernels["navsvc.io.framing.frame_at"].signatures
+    assert len(said) == 1 and said[0].startswith("navsvc: kernels compiled in the background in")

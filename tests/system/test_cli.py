@@ -143,33 +143,47 @@ def test_a_duration_longer_than_the_scenario_is_said_in_one_line():
     assert _scenario_length("survey", 5.0) == (5.0, None)
 
 
-def _slow_warm_up(monkeypatch, calls: list):
+class _FakeBackground:
+    def __init__(self, config, say):
+        self.closed = False
+
+    def close(self):
+        self.closed = True
+
+
+def _cold_cache(monkeypatch, calls: list):
+    """Kernels not in numba's cache (a first run on an install): the background compile faked."""
     import navsvc.warmup
 
-    def slow(config):
+    def cold(config):
         calls.append(config)
-        time.sleep(0.3)
+        return False
 
-    monkeypatch.setattr(navsvc.warmup, "warm_up", slow)
-    monkeypatch.setattr("navsvc.service.WARM_UP_NOTICE_S", 0.05)
+    started = []
+    monkeypatch.setattr(navsvc.warmup, "load_cached", cold)
+    monkeypatch.setattr(navsvc.warmup, "compile_in_background",
+                        lambda config, say: started.append(_FakeBackground(config, say)) or started[-1])
+    return started
 
 
-def test_a_slow_first_start_says_it_is_compiling(monkeypatch, capsys):
-    # GIVEN kernels that take a while to prepare (a first run on an install compiles them)
+def test_a_first_start_compiles_in_the_background_and_says_so_once(monkeypatch, capsys):
+    # GIVEN kernels that are not in the cache yet (a first run on an install)
     calls = []
-    _slow_warm_up(monkeypatch, calls)
-    # WHEN the service starts THEN it says why it is silent, once
+    started = _cold_cache(monkeypatch, calls)
+    # WHEN the service starts THEN it runs at once, says once why it is slower for a while, and
+    # ends the background compile with the run
     run(load_config(None, []), source="sim", scenario="survey", log=None, duration_s=0.5, fast=True)
     err = capsys.readouterr().err
-    assert calls and err.count("compiling the filter's kernels") == 1
+    assert calls and err.count("compiling the filter's kernels in the background") == 1
+    assert len(started) == 1 and started[0].closed
     # and --quiet keeps it quiet
     run(load_config(None, []), source="sim", scenario="survey", log=None, duration_s=0.5, fast=True, quiet=True)
-    assert "compiling" not in capsys.readouterr().err
+    assert "compiling" not in capsys.readouterr().err and started[-1].closed
 
 
 def test_a_wrong_scenario_is_said_before_the_kernels_are_prepared(monkeypatch, capsys):
     calls = []
-    _slow_warm_up(monkeypatch, calls)
+    _cold_cache(monkeypatch, calls)
     assert main(["run", "--scenario", "no-such-scenario", "--no-log"]) == 2
     err = capsys.readouterr().err.strip()
     assert not calls and "unknown scenario" in err and len(err.splitlines()) == 1
