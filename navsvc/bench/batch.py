@@ -40,8 +40,9 @@ TARGET_OVERHEAD = 0.10
 FLEET = 10_000
 
 
-def bench_tasks(data: Path = SHARED_DATA):
-    """The 20 tasks: the shared SITL logs in ``data`` x 4 outage settings, or 20 emitter seeds."""
+def bench_tasks(data: Path = SHARED_DATA, limit: int | None = None):
+    """The shared SITL logs in ``data`` x 4 outage settings (the first ``limit`` of them, if
+    given: each log once before any twice), or 20 emitter seeds."""
     from ..batch import LOG, Task, seed_tasks
     sitl = Path(data) / "ardupilot-sitl"
     logs = sorted(sitl.glob("*.BIN")) if sitl.is_dir() else []
@@ -51,7 +52,8 @@ def bench_tasks(data: Path = SHARED_DATA):
     for o in OUTAGES:
         tag = "no-outage" if not o else "outage-%g-%g" % o[0]
         tasks += [Task(f"{p.name}+{tag}", LOG, str(p), gps_outages=o, size=p.stat().st_size) for p in logs]
-    return f"{len(logs)} SITL logs x {len(OUTAGES)} outage settings", tasks[:20]
+    what = f"{len(logs)} SITL logs x {len(OUTAGES)} outage settings"
+    return (what if limit is None or limit >= len(tasks) else f"{what}, the first {limit}"), tasks[:limit]
 
 
 def warm(log: str | None) -> int:
@@ -101,8 +103,33 @@ def measure(tasks, workers: int, folder: Path) -> dict:
             "tasks_per_s": len(b.results) / wall, "data_s_per_s": data_s / wall,
             "idle_or_overhead_per_task_s": (workers * wall - inside) / len(b.results),
             "pids": len({r["timing"]["pid"] for r in b.results}),
+            "busiest_worker_cpu_s": max(_cpu_by_worker(b.results).values()),
             "result_bytes_mean": sum(len(json.dumps(r)) for r in b.results) / len(b.results),
             "json": json.dumps(to_json(b), sort_keys=True)}
+
+
+def _cpu_by_worker(results: list[dict]) -> dict[int, float]:
+    """CPU seconds inside the tasks, by worker process."""
+    out: dict[int, float] = {}
+    for r in results:
+        out[r["timing"]["pid"]] = out.get(r["timing"]["pid"], 0.0) + r["timing"]["cpu_s"]
+    return out
+
+
+def on_the_work(one: dict, run: dict) -> dict:
+    """The speed-up of ``run`` over ``one`` on the work itself, from the CPU the tasks used
+    rather than the wall time (which, on a machine other sessions share, says what the
+    scheduler gave): ``cpu_per_task`` (``run``'s CPU per task over ``one``'s: above 1, the
+    workers slow each other), ``split`` (the busiest worker's share of the CPU times the worker
+    count: 1 is an even split), and ``speedup``: one worker's CPU over the busiest worker's,
+    each with its overhead per task, what ``run`` would give with a free core per worker."""
+    n = run["tasks"]
+    cpu_per_task = (run["task_cpu_s_total"] / n) / (one["task_cpu_s_total"] / one["tasks"])
+    overhead = max(one["idle_or_overhead_per_task_s"], 0.0)
+    busiest = run["busiest_worker_cpu_s"]
+    return {"cpu_per_task": cpu_per_task, "split": busiest * run["workers"] / run["task_cpu_s_total"],
+            "speedup": (one["task_cpu_s_total"] + overhead * one["tasks"])
+            / (busiest + overhead * n / run["workers"])}
 
 
 def _cpu_ticks() -> list[int] | None:
@@ -158,7 +185,9 @@ def run(args) -> int:
         from ..batch import INSTALL_HINT
         from ..errors import ConfigError
         raise ConfigError(INSTALL_HINT) from None
-    what, tasks = bench_tasks(Path(args.data) if getattr(args, "data", None) else SHARED_DATA)
+    # the whole corpus in each pass (a workload of minutes per worker count); --quick: 20 tasks
+    what, tasks = bench_tasks(Path(args.data) if getattr(args, "data", None) else SHARED_DATA,
+                              limit=20 if args.quick else None)
     cpus = os.cpu_count() or 1
     counts = sorted({1, min(2, cpus), cpus})
     rounds = 1 if args.quick else 2
@@ -186,9 +215,15 @@ def run(args) -> int:
           f"{len(tasks)} = {100 * startup_s / len(tasks) / replay60_s:.0f} % of a 60 s log's replay (it vanishes "
           f"over a fleet: {100 * startup_s / FLEET / replay60_s:.2f} % over {FLEET:,} logs)")
     if two is not None:
-        print(f"2 workers: {two['speedup']:.2f}x the throughput of 1 (target >= {TARGET_SPEEDUP}: "
-              f"{'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}, best rounds); JSON identical across "
-              f"worker counts and rounds: {'yes' if all(r['json_identical'] for r in every) else 'NO'}")
+        work = on_the_work(one, two)
+        two["on_the_work"] = work
+        print(f"2 workers: {two['speedup']:.2f}x the throughput of 1 in wall time (best rounds; target >= "
+              f"{TARGET_SPEEDUP}: {'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}, the cores the tasks "
+              f"were given {one['cores_used']:.2f} and {two['cores_used']:.2f}); on the work itself "
+              f"{work['speedup']:.2f}x (the CPU per task {work['cpu_per_task']:.2f}x one worker's, the busiest "
+              f"worker {work['split']:.2f}x an even share: what a free core per worker would give; target >= "
+              f"{TARGET_SPEEDUP}: {'met' if work['speedup'] >= TARGET_SPEEDUP else 'MISSED'}); JSON identical "
+              f"across worker counts and rounds: {'yes' if all(r['json_identical'] for r in every) else 'NO'}")
     # a core's rate: seconds of log per CPU second inside the tasks (a shared machine's wall
     # time would count other sessions' load), plus the measured overhead per task
     per_core = one["data_s"] / one["task_cpu_s_total"]
@@ -208,6 +243,7 @@ def run(args) -> int:
                                        "fraction_of_60s_replay_per_task": startup_s / len(tasks) / replay60_s},
                            "rounds": rounds,
                            "targets": {"speedup_2_workers": TARGET_SPEEDUP, "overhead_fraction": TARGET_OVERHEAD},
-                           "best": [{"workers": r["workers"], "round": r["round"], "speedup": r["speedup"]} for r in runs],
+                           "best": [{"workers": r["workers"], "round": r["round"], "speedup": r["speedup"],
+                                     "on_the_work": r.get("on_the_work")} for r in runs],
                            "runs": every})
     return 0

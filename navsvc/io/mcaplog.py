@@ -285,11 +285,14 @@ def flatten(mapping: dict, prefix: str = "") -> dict[str, str]:
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def git_revision() -> str | None:
     """The git revision of the navsvc source tree, or None when it is not a checkout.
 
     Only a checkout whose top level holds this very package counts (an installed
-    copy inside some other repository, e.g. a venv in a checkout, does not).
+    copy inside some other repository, e.g. a venv in a checkout, does not). Asked
+    once per process (the code running is what was imported): two ``git`` processes
+    per log were a batch task's largest fixed cost (about 0.1 s on a busy machine).
     """
     package = Path(__file__).resolve().parents[1]
 

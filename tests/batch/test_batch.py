@@ -215,6 +215,24 @@ def test_bench_batch_tasks_are_the_shared_logs_times_four_outages_or_seeds(tmp_p
     assert {t.gps_outages for t in tasks} == {(), ((30.0, 50.0),), ((60.0, 80.0),), ((90.0, 110.0),)}
     what, tasks = bench_tasks(tmp_path / "nothing")
     assert len(tasks) == 20 and all(t.kind == "seed" and t.quick for t in tasks)
+    # --quick: the first of them, every log once before any twice
+    what, tasks = bench_tasks(tmp_path, limit=3)
+    assert [t.gps_outages for t in tasks[:2]] == [(), ()] and len(tasks) == 3 and what.endswith("the first 3")
+
+
+def test_bench_batch_on_the_work_itself_is_from_the_cpu_each_worker_used():
+    from navsvc.bench.batch import on_the_work
+    one = {"workers": 1, "tasks": 10, "task_cpu_s_total": 20.0, "busiest_worker_cpu_s": 20.0,
+           "idle_or_overhead_per_task_s": 0.1}
+    # an even split at the same CPU per task: the worker count, less the overhead's share
+    even = {"workers": 2, "tasks": 10, "task_cpu_s_total": 20.0, "busiest_worker_cpu_s": 10.0}
+    w = on_the_work(one, even)
+    assert w["cpu_per_task"] == 1.0 and w["split"] == 1.0 and w["speedup"] == pytest.approx(21.0 / 10.5)
+    # one worker with three quarters of the work, and each task 10 % dearer beside another
+    uneven = {"workers": 2, "tasks": 10, "task_cpu_s_total": 22.0, "busiest_worker_cpu_s": 16.5}
+    w = on_the_work(one, uneven)
+    assert w["cpu_per_task"] == pytest.approx(1.1) and w["split"] == pytest.approx(1.5)
+    assert w["speedup"] == pytest.approx(21.0 / 17.0)
 
 
 def test_the_command_prints_the_table_writes_json_and_csv_and_exits_1_on_a_failed_log(fleet, tmp_path, monkeypatch,
