@@ -325,6 +325,8 @@ def test_live_error_is_solution_minus_interpolated_truth(tmp_path):
 
 
 def test_run_metadata_records_version_revision_and_info():
+    from navsvc.io.mcaplog import git_revision
+    git_revision.cache_clear()  # (asked once per process: this one may have asked before a commit)
     meta = run_metadata({"a": {"b": 2}}, scenario="survey", seed=4, overrides=["a.b=2"], missing=None)
     nav = meta["navsvc"]
     assert nav["version"] and nav["scenario"] == "survey" and nav["seed"] == "4"
