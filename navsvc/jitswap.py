@@ -1,6 +1,6 @@
 """The kernels as plain Python while numba compiles them, and back.
 
-Every kernel is one Python function that numba compiles (``njit``); the dispatcher numba
+Every kernel is one Python function that numba compiles; the dispatcher numba
 makes keeps that function as ``py_func``, and the function reads the other kernels it calls
 through its module's globals. :func:`use_python` puts each kernel's own function in place of
 its dispatcher in every module that holds it (the kernel modules and those that imported a

@@ -1,7 +1,8 @@
 """``navsvc bench batch``: how `navsvc batch` scales on the machine at hand.
 
-The same 20 tasks (the five shared ArduPilot SITL logs, each with no GPS outage and with three
-different 20 s outages; without ``../shared/data``, 20 seeds of the emitter's ``survey`` at 240 s)
+The same tasks (every shared ArduPilot SITL log, each with no GPS outage and with three
+different 20 s outages, 76 here; ``--quick`` the first 20; without ``../shared/data``, 20 seeds
+of the emitter's ``survey`` at 240 s)
 run through :func:`navsvc.batch.run_batch` on one local Ray with a CPU per core, at most 1, 2
 and every CPU's worth of tasks in flight, each batch into a fresh folder. The worker counts take
 turns over two rounds (one with ``--quick``) and each count's best round is the figure, so a
@@ -178,6 +179,19 @@ def _print_runs(every: list[dict], cpus: int) -> None:
           "tasks waited for a core: on a shared machine with no idle time, other sessions' load)")
 
 
+def _print_two(one: dict, two: dict, every: list[dict]) -> None:
+    """2 workers against 1: in wall time, and on the work itself (into ``two["on_the_work"]``)."""
+    work = on_the_work(one, two)
+    two["on_the_work"] = work
+    print(f"2 workers: {two['speedup']:.2f}x the throughput of 1 in wall time (best rounds; target >= "
+          f"{TARGET_SPEEDUP}: {'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}, the cores the tasks "
+          f"were given {one['cores_used']:.2f} and {two['cores_used']:.2f}); on the work itself "
+          f"{work['speedup']:.2f}x (the CPU per task {work['cpu_per_task']:.2f}x one worker's, the busiest "
+          f"worker {work['split']:.2f}x an even share: what a free core per worker would give; target >= "
+          f"{TARGET_SPEEDUP}: {'met' if work['speedup'] >= TARGET_SPEEDUP else 'MISSED'}); JSON identical "
+          f"across worker counts and rounds: {'yes' if all(r['json_identical'] for r in every) else 'NO'}")
+
+
 def run(args) -> int:
     try:
         import ray  # noqa: F401
@@ -185,9 +199,8 @@ def run(args) -> int:
         from ..batch import INSTALL_HINT
         from ..errors import ConfigError
         raise ConfigError(INSTALL_HINT) from None
-    # the whole corpus in each pass (a workload of minutes per worker count); --quick: 20 tasks
-    what, tasks = bench_tasks(Path(args.data) if getattr(args, "data", None) else SHARED_DATA,
-                              limit=20 if args.quick else None)
+    what, tasks = bench_tasks(  # the whole corpus in each pass (minutes per worker count); --quick: 20 tasks
+        Path(args.data) if getattr(args, "data", None) else SHARED_DATA, limit=20 if args.quick else None)
     cpus = os.cpu_count() or 1
     counts = sorted({1, min(2, cpus), cpus})
     rounds = 1 if args.quick else 2
@@ -215,15 +228,7 @@ def run(args) -> int:
           f"{len(tasks)} = {100 * startup_s / len(tasks) / replay60_s:.0f} % of a 60 s log's replay (it vanishes "
           f"over a fleet: {100 * startup_s / FLEET / replay60_s:.2f} % over {FLEET:,} logs)")
     if two is not None:
-        work = on_the_work(one, two)
-        two["on_the_work"] = work
-        print(f"2 workers: {two['speedup']:.2f}x the throughput of 1 in wall time (best rounds; target >= "
-              f"{TARGET_SPEEDUP}: {'met' if two['speedup'] >= TARGET_SPEEDUP else 'MISSED'}, the cores the tasks "
-              f"were given {one['cores_used']:.2f} and {two['cores_used']:.2f}); on the work itself "
-              f"{work['speedup']:.2f}x (the CPU per task {work['cpu_per_task']:.2f}x one worker's, the busiest "
-              f"worker {work['split']:.2f}x an even share: what a free core per worker would give; target >= "
-              f"{TARGET_SPEEDUP}: {'met' if work['speedup'] >= TARGET_SPEEDUP else 'MISSED'}); JSON identical "
-              f"across worker counts and rounds: {'yes' if all(r['json_identical'] for r in every) else 'NO'}")
+        _print_two(one, two, every)
     # a core's rate: seconds of log per CPU second inside the tasks (a shared machine's wall
     # time would count other sessions' load), plus the measured overhead per task
     per_core = one["data_s"] / one["task_cpu_s_total"]
