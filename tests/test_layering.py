@@ -19,7 +19,7 @@ CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", 
         "model_trial"] + sorted(f"aiding/{p.stem}" for p in (PKG / "aiding").glob("*.py"))
 ABOVE_IO = {"navsvc.service", "navsvc.analysis", "navsvc.replay", "navsvc.batch", "navsvc.bench", "navsvc.cli", "sitl"}
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",
-             "navsvc.io", "navsvc.settings", "navsvc.warmup", "threading"} | ABOVE_IO
+             "navsvc.io", "navsvc.settings", "navsvc.warmup", "navsvc.jitswap", "threading"} | ABOVE_IO
 IO_MODULES = sorted(p.stem for p in (PKG / "io").glob("*.py"))
 
 
