@@ -80,6 +80,10 @@ class ImuConfig:
     # vibration = "measured" (a profile written by navsvc calibrate): a line and a floor per axis, in motion
     vibration_accel_m_s2: tuple = param((0.0, 0.0, 0.0), unit="m/s^2", doc="measured: broadband floor, rms per axis")
     vibration_gyro_rad_s: tuple = param((0.0, 0.0, 0.0), unit="rad/s", doc="measured: broadband floor, rms per axis")
+    vibration_floor_accel_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0,
+                                            doc="measured: the accel floor's band (0: white rows' first difference)")
+    vibration_floor_gyro_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0,
+                                           doc="measured: the gyro floor's band (0: white rows' first difference)")
     vibration_line_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0, doc="measured: the strongest line")
     vibration_line_accel_m_s2: tuple = param((0.0, 0.0, 0.0), unit="m/s^2", doc="measured: its amplitude per axis")
     vibration_line_gyro_rad_s: tuple = param((0.0, 0.0, 0.0), unit="rad/s", doc="measured: its amplitude per axis")

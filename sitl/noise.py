@@ -145,3 +145,56 @@ class GaussMarkovStream:
                 self._state, self._sum = x[-1], np.zeros(self.dim)
             i += k1 - k0
         return out
+
+
+BAND_STAGES = 3  # first-order low-pass stages of a band-limited floor
+
+
+class BandFloor:
+    """A vibration floor of unit rms per row whose spectrum is a band about ``hz``: the first
+    difference of white rows low-passed by BAND_STAGES first-order stages at ``hz`` (rising as f^2
+    below it, falling as f^-4 above), so its sum (the angle or velocity it adds) stays bounded. A
+    first difference of white rows alone is largest at Nyquist, where a body's vibration (the walk's:
+    1.5-10 Hz, 1e4 below at 40 Hz) is not: under stamp jitter its sample-to-sample change integrates
+    into a random walk ten times the sensor's.
+
+    ``drive`` gives the standard normal rows (columns ``cols`` of them); rows are asked in order,
+    piece after piece, as :class:`GaussMarkovStream`'s.
+    """
+
+    def __init__(self, drive, cols, n: int, dt: float, hz: float):
+        tau = 1.0 / (2.0 * math.pi * hz)
+        src = _Columns(drive, cols)
+        for _ in range(BAND_STAGES):
+            src = GaussMarkovStream(src, n + 1, len(cols), dt, 1.0, tau)
+        self._x, self._prev = src, None
+        self.scale = 1.0 / band_floor_std(dt, hz)
+
+    def rows(self, a: int, b: int) -> np.ndarray:
+        x = self._x.rows(a, b + 1) if a == 0 else np.concatenate([self._prev, self._x.rows(a + 1, b + 1)])
+        self._prev = x[-1:]
+        return np.diff(x, axis=0) * self.scale
+
+
+def band_floor_std(dt: float, hz: float) -> float:
+    """The rms of :class:`BandFloor`'s difference before scaling, from its stages' impulse response."""
+    phi = math.exp(-2.0 * math.pi * hz * dt)
+    k = np.arange(max(64, int(60.0 / max(1.0 - phi, 1e-9))))
+    h1 = math.sqrt(1.0 - phi * phi) * phi ** k
+    h = h1.copy()
+    for _ in range(BAND_STAGES - 1):
+        h = np.convolve(h, h1)[:len(k)]
+    return float(np.sqrt(np.sum(np.diff(np.concatenate([[0.0], h])) ** 2)))
+
+
+def band_floor_psd(freqs: np.ndarray, rate_hz: float, hz: float) -> np.ndarray:
+    """The shape of :class:`BandFloor`'s spectrum at ``freqs`` (unscaled)."""
+    return np.sin(np.pi * freqs / rate_hz) ** 2 / (1.0 + (freqs / hz) ** 2) ** BAND_STAGES
+
+
+class _Columns:
+    def __init__(self, src, cols):
+        self.src, self.cols = src, list(cols)
+
+    def rows(self, a: int, b: int) -> np.ndarray:
+        return self.src.rows(a, b)[:, self.cols]

@@ -17,7 +17,7 @@ import numpy as np
 from navsvc import earth
 
 from .imudata import ImuData, ImuErrors
-from .noise import BlockNormals
+from .noise import BandFloor, BlockNormals
 
 G0 = 9.80665
 DEG = math.pi / 180.0
@@ -95,6 +95,10 @@ class ImuErrorsModel:
         self.lines = [(h, np.array(a) * cfg.vibration_scale, np.array(g) * cfg.vibration_scale,
                        rng.uniform(0, 2 * math.pi, 3), rng.uniform(0, 2 * math.pi, 3)) for h, a, g in lines]
         self._broad = BlockNormals((*self.key, 1), 6)
+        # a measured floor with its band (calibrate's), else the first difference of white rows
+        self._bands = [BandFloor(self._broad, cols, n, 1.0 / cfg.rate_hz, hz) if hz else None
+                       for cols, hz in (((0, 1, 2), cfg.vibration_floor_accel_hz), ((3, 4, 5), cfg.vibration_floor_gyro_hz))
+                       ] if cfg.vibration == "measured" else [None, None]
         self._timing = BlockNormals((*self.key, 2), 3)
         self._phase = 0.0  # the running phase of the base frequency, cycles (moved())
         self._line = None  # (first row, line force, line rate) of the last piece moved()
@@ -261,9 +265,13 @@ class ImuErrorsModel:
         vib_a, vib_g = np.zeros((m, 3)), np.zeros((m, 3))
         if cfg.vibration == "measured":
             # an oscillation, not a drift: the first difference of white rows, whose sum (the angle
-            # and velocity it adds) stays bounded, with the same rms per sample
+            # and velocity it adds) stays bounded, with the same rms per sample; low-passed first
+            # where its band was measured (sitl.noise.BandFloor)
             w = self._broad.rows(a, b + 1)
             broad = (w[1:] - w[:-1]) / math.sqrt(2.0)
+            for cols, band in zip((slice(0, 3), slice(3, 6)), self._bands):
+                if band is not None:
+                    broad[:, cols] = band.rows(a, b)
         else:
             broad = self._broad.rows(a, b)
         vib_a += broad[:, :3] * self.floor[0] * cfg.vibration_scale

@@ -42,7 +42,9 @@ from .compare import Track, error_series
 G_TOL_M_S2 = 0.15  # stationary: the specific-force norm's std in a 1 s window below this
 RATE_TOL_RAD_S = 0.05  # ... and the rate norm below this
 MIN_SPAN_S = 5.0
-LAG_RANGE_S, LAG_STEP_S = 0.5, 0.01
+GM_MIN_TAU_S = 1.0  # the shortest bias-instability time constant fitted
+REST_SPEED_M_S, MIN_REST_FIXES = 0.1, 20  # the fixes' velocity noise at rest, where there are enough of them
+LAG_RANGE_S, LAG_STEP_S, LAG_FINE_S = 0.5, 0.01, 0.001
 LINE_MIN_HZ = 0.5
 DEG = math.pi / 180.0
 
@@ -63,7 +65,7 @@ class Recording:
     quat_nb: np.ndarray | None = None  # (m, 4) scalar first
     vel_n: np.ndarray | None = None  # (m, 3) the simulator's velocity at attitude_t_us, where it has one
     sensor: int = 0
-    told_latency: bool = False  # the vehicle tells the filter its GNSS latency (its parameters do)
+    told_latency: float | None = None  # the GNSS latency the vehicle tells the filter (its parameters), s
     scored: bool = True  # the track is a reference to score against (else only where the vehicle was)
     notes: list[str] = field(default_factory=list)
 
@@ -155,6 +157,9 @@ def stationary_spans(t_us: np.ndarray, gyro: np.ndarray, accel: np.ndarray,
     return spans
 
 
+ALLAN_TERMS = ("white", "bounded", "bias_instability", "tau_min_s", "gm_sigma", "gm_tau_s")
+
+
 def allan(x: np.ndarray, rate_hz: float) -> dict:
     """Overlapping Allan deviation of a rate signal ``x`` (n,) sampled at ``rate_hz`` and its terms:
     ``adev^2 = 3 Q^2 / tau^2 + N^2 / tau + (0.664 B)^2 + K^2 tau / 3`` fitted with non-negative
@@ -173,15 +178,49 @@ def allan(x: np.ndarray, rate_hz: float) -> dict:
     taus, adev = taus[ok], adev[ok]
     if not len(taus):
         return {"taus_s": [], "adev": [], "white": math.nan, "bounded": math.nan, "bias_instability": math.nan,
-                "rate_walk": math.nan, "tau_min_s": math.nan}
+                "rate_walk": math.nan, "tau_min_s": math.nan, "gm_sigma": math.nan, "gm_tau_s": math.nan}
     # relative least squares, each tau weighed by the square root of its number of clusters (the
     # longest taus, of a few clusters, are the least certain)
     basis = np.stack([3.0 / taus ** 2, 1.0 / taus, np.full_like(taus, 0.664 ** 2), taus / 3.0], axis=1)
     w = np.sqrt(len(x) / (taus * rate_hz))
     coef, _ = nnls(basis * (w / adev ** 2)[:, None], w)
     q, n, b, k = np.sqrt(coef)
+    gm_sigma, gm_tau = _gauss_markov_fit(taus, adev, w)
     return {"taus_s": taus.tolist(), "adev": adev.tolist(), "white": float(n), "bounded": float(q),
-            "bias_instability": float(b), "rate_walk": float(k), "tau_min_s": float(taus[int(np.argmin(adev))])}
+            "bias_instability": float(b), "rate_walk": float(k), "tau_min_s": float(taus[int(np.argmin(adev))]),
+            "gm_sigma": gm_sigma, "gm_tau_s": gm_tau}
+
+
+def gauss_markov_avar(taus: np.ndarray, tau_c: float) -> np.ndarray:
+    """Allan variance of a first-order Gauss-Markov process of unit sigma and correlation time
+    ``tau_c``: ``(2 T / tau) (1 - (T / 2 tau) (3 - 4 exp(-tau / T) + exp(-2 tau / T)))``; it peaks at
+    0.617 sigma at tau = 1.89 T and falls as white noise beyond, so it has no flat floor."""
+    r = taus / tau_c
+    return (2.0 * tau_c / taus) * (1.0 - (3.0 - 4.0 * np.exp(-r) + np.exp(-2.0 * r)) / (2.0 * r))
+
+
+def _gauss_markov_fit(taus: np.ndarray, adev: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+    """(sigma, tau) of the Gauss-Markov bias whose Allan deviation, with the bounded, white and rate
+    walk terms, fits the curve best (a search over tau, the rest non-negative least squares): what
+    the emitter draws as its bias instability. The floor coefficient B is no such sigma: an emitted
+    Gauss-Markov's fit returns a third of its sigma or less, and its curve's minimum lies at the
+    longest tau, not at its time constant."""
+    from scipy.optimize import nnls
+
+    if len(taus) < 6:
+        return math.nan, math.nan
+    best = None
+    # a hump inside the curve, two octaves from its end (one there is a drift) and at 1 s or more (one
+    # of a few samples is the sensor's own low-pass, not a bias: the walk's IMU at rest fits one at 24 ms)
+    lo, hi = max(2.0 * taus[0], GM_MIN_TAU_S), taus[-1] / 4.0
+    if lo >= hi:
+        return 0.0, math.nan
+    for tau_c in np.geomspace(lo, hi, 60):
+        basis = np.stack([3.0 / taus ** 2, 1.0 / taus, gauss_markov_avar(taus, tau_c), taus / 3.0], axis=1)
+        coef, res = nnls(basis * (w / adev ** 2)[:, None], w)
+        if best is None or res < best[0]:
+            best = (res, float(tau_c), float(math.sqrt(coef[2])))
+    return best[2], best[1]
 
 
 def imu_timing(t_us: np.ndarray, gyro: np.ndarray, accel: np.ndarray) -> dict:
@@ -211,10 +250,49 @@ def _lsb(x: np.ndarray) -> float:
     return max(steps)
 
 
-def imu_noise(rec: Recording) -> dict:
-    """Allan deviation and biases of the recording's IMU over its stationary spans."""
-    timing = imu_timing(rec.imu_t_us, rec.gyro, rec.accel)
+def moving(rec: Recording, kin: dict[str, np.ndarray]) -> np.ndarray:
+    """Where the reference says the vehicle moves (``kin`` over the recording's span): above 0.5 m/s,
+    or (a multirotor) airborne, more than 1 m above both its first and its last point (where it took
+    off and landed, which may differ in height): a hovering multirotor holds its place by control,
+    not at rest."""
+    out = np.linalg.norm(kin["vel"], axis=1) > 0.5
+    if rec.vehicle == "copter":
+        out |= kin["pos"][:, 2] < min(kin["pos"][0, 2], kin["pos"][-1, 2]) - 1.0
+    return out
+
+
+def _rest_spans(rec: Recording, noise_m: float) -> list[tuple[int, int]]:
+    """The IMU's stationary spans (:func:`stationary_spans`), cut where the reference moves (a
+    hover is still to the IMU's own test: its Allan deviation would be the control's motion)."""
     spans = stationary_spans(rec.imu_t_us, rec.gyro, rec.accel)
+    if not rec.scored or len(rec.reference) < 8 or not spans:
+        return spans
+    t = rec.imu_t_us
+    inside = (t >= rec.reference.time_us[0]) & (t <= rec.reference.time_us[-1])
+    still = np.ones(len(t), bool)  # beyond the reference's span the IMU's own test stands
+    still[inside] = ~moving(rec, reference_kinematics(rec.reference, t[inside], noise_m))
+    period_s = float(np.median(np.diff(t))) * 1e-6
+    out = []
+    for a, b in spans:
+        k = a
+        while k < b:
+            if not still[k]:
+                k += 1
+                continue
+            j = k
+            while j < b and still[j]:
+                j += 1
+            if (j - k) * period_s >= MIN_SPAN_S - 0.5 * period_s:
+                out.append((k, j))
+            k = j
+    return out
+
+
+def imu_noise(rec: Recording, noise_m: float = 0.01) -> dict:
+    """Allan deviation and biases of the recording's IMU over its stationary spans (where its
+    reference, if it has one, is at rest too)."""
+    timing = imu_timing(rec.imu_t_us, rec.gyro, rec.accel)
+    spans = _rest_spans(rec, noise_m)
     out = {"timing": timing, "stationary_s": [round((rec.imu_t_us[b - 1] - rec.imu_t_us[a]) * 1e-6, 1)
                                              for a, b in spans]}
     if not spans:
@@ -226,9 +304,7 @@ def imu_noise(rec: Recording) -> dict:
                       round((rec.imu_t_us[b - 1] - rec.imu_t_us[0]) * 1e-6, 1)]}
     for name, x in (("gyro", rec.gyro[a:b]), ("accel", rec.accel[a:b])):
         axes = [allan(x[:, k] - x[:, k].mean(), rate) for k in range(3)]
-        res[name] = {"white": [ax["white"] for ax in axes], "bounded": [ax["bounded"] for ax in axes],
-                     "bias_instability": [ax["bias_instability"] for ax in axes],
-                     "tau_min_s": [ax["tau_min_s"] for ax in axes],
+        res[name] = {**{key: [ax[key] for ax in axes] for key in ALLAN_TERMS},
                      "sample_std": x.std(axis=0).tolist(),
                      "curves": [{"taus_s": ax["taus_s"], "adev": ax["adev"]} for ax in axes]}
     res["gyro_bias_rad_s"] = rec.gyro[a:b].mean(axis=0).tolist()
@@ -247,11 +323,8 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
     t = rec.imu_t_us
     inside = (t >= rec.reference.time_us[0]) & (t <= rec.reference.time_us[-1])
     kin = reference_kinematics(rec.reference, t[inside], noise_m)
-    speed = np.linalg.norm(kin["vel"], axis=1)
-    moving = speed > 0.5
-    if rec.vehicle == "copter":  # a hovering multirotor vibrates: airborne counts as moving
-        moving |= kin["pos"][:, 2] < kin["pos"][:, 2].max() - 1.0
-    if moving.sum() < 50:
+    going = moving(rec, kin)  # a hovering multirotor vibrates: airborne counts as moving
+    if going.sum() < 50:
         return {"moving_s": 0.0}
     f_ref = specific_force_norm(kin)
     w_ref = rate_norm(rec, t[inside], kin)
@@ -261,22 +334,22 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
     # the white noise per sample at rest: what is left beyond it is vibration
     n_g = np.asarray(al["gyro"]["sample_std"]) if al else np.zeros(3)
     n_a = np.asarray(al["accel"]["sample_std"]) if al else np.zeros(3)
-    res_f = np.linalg.norm(accel, axis=1)[moving] - f_ref[moving]
+    res_f = np.linalg.norm(accel, axis=1)[going] - f_ref[going]
     # a norm's residual is the projection on the specific force's direction: one axis's worth
     acc_axis = math.sqrt(max(float(np.var(res_f)) - float(np.mean(n_a ** 2)), 0.0))
-    w2 = np.sum(gyro[moving] ** 2, axis=1) - w_ref[moving] ** 2
+    w2 = np.sum(gyro[going] ** 2, axis=1) - w_ref[going] ** 2
     gyro_axis = math.sqrt(max(float(np.mean(w2)) - float(np.sum(n_g ** 2)), 0.0) / 3.0)
     # per axis: the IMU less the truth of the reference's motion where it has an attitude (the
     # simulator's), else less its own 1 s mean (the trajectory's part at low frequency)
     lag = None
     if rec.quat_nb is not None:
         lag, truth_b = _truth_imu(rec, t[inside], noise_m)
-        parts = {"accel": accel[moving] - truth_b["accel"][moving], "gyro": gyro[moving] - truth_b["gyro"][moving]}
+        parts = {"accel": accel[going] - truth_b["accel"][going], "gyro": gyro[going] - truth_b["gyro"][going]}
     else:
         parts = {}
         k = max(1, int(round(rate)))
         for name, x in (("accel", accel), ("gyro", gyro)):
-            xm = x[moving]
+            xm = x[going]
             count = np.convolve(np.ones(len(xm)), np.ones(k), mode="same")  # fewer at the ends
             parts[name] = xm - np.stack([np.convolve(xm[:, i], np.ones(k), mode="same") / count
                                          for i in range(3)], axis=1)
@@ -285,13 +358,15 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
     bias_motion = {"accel_norm_m_s2": float(np.mean(res_f))}
     if rec.quat_nb is None and rec.vehicle in ("car",):
         rate_z = np.gradient(np.unwrap(np.arctan2(kin["vel"][:, 1], kin["vel"][:, 0])), t[inside] * 1e-6)
-        bias_motion["gyro_rad_s"] = (gyro[moving].mean(axis=0) - [0.0, 0.0, float(np.mean(rate_z[moving]))]).tolist()
+        bias_motion["gyro_rad_s"] = (gyro[going].mean(axis=0) - [0.0, 0.0, float(np.mean(rate_z[going]))]).tolist()
     # against a truth, the residual is the IMU's error in motion: its Allan deviation
     in_motion = _allan_in_motion(parts, rate) if lag is not None else None
     spectra = {name: _spectrum(hp, rate, n_a if name == "accel" else n_g) for name, hp in parts.items()}
-    return {"moving_s": round(float(moving.sum()) / rate, 1), "accel_rms_per_axis_m_s2": acc_axis,
+    return {"moving_s": round(float(going.sum()) / rate, 1), "accel_rms_per_axis_m_s2": acc_axis,
             "gyro_rms_per_axis_rad_s": gyro_axis, "against": "truth" if lag is not None else "1 s mean",
-            "imu_lag_s": lag, "allan_in_motion": in_motion, "bias_in_motion": bias_motion, "spectra": spectra}
+            "imu_lag_s": lag, "truth_rate_hz": (1e6 / float(np.median(np.diff(rec.attitude_t_us)))
+                                                if rec.attitude_t_us is not None else None),
+            "allan_in_motion": in_motion, "bias_in_motion": bias_motion, "spectra": spectra}
 
 
 def _allan_in_motion(parts: dict, rate: float) -> dict:
@@ -300,9 +375,7 @@ def _allan_in_motion(parts: dict, rate: float) -> dict:
     in_motion = {"bias": {}}
     for name, x in parts.items():
         axes = [allan(x[:, k] - x[:, k].mean(), rate) for k in range(3)]
-        in_motion[name] = {"white": [ax["white"] for ax in axes], "bounded": [ax["bounded"] for ax in axes],
-                           "bias_instability": [ax["bias_instability"] for ax in axes],
-                           "tau_min_s": [ax["tau_min_s"] for ax in axes]}
+        in_motion[name] = {key: [ax[key] for ax in axes] for key in ALLAN_TERMS}
         in_motion["bias"][name] = x.mean(axis=0).tolist()
     return in_motion
 
@@ -326,9 +399,28 @@ def _spectrum(hp: np.ndarray, rate: float, white: np.ndarray) -> dict:
     amp = np.sqrt(2.0 * psd[near].sum(axis=0) * df)
     floor = np.sqrt(np.maximum(hp.var(axis=0) - 0.5 * amp ** 2 - white ** 2, 0.0))
     return {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(),
+            "band_hz": _floor_band_hz(freqs[band & ~near], tot[~near[band]] if band.any() else tot, rate),
             "rms": hp.std(axis=0).tolist(),
             "psd_hz": freqs[::max(1, len(freqs) // 64)].tolist(),
             "psd": psd[::max(1, len(freqs) // 64)].tolist()}
+
+
+def _floor_band_hz(freqs: np.ndarray, psd: np.ndarray, rate: float) -> float:
+    """The band (sitl.noise.BandFloor's corner) whose spectrum has the floor's median frequency:
+    the frequency below which half the floor's power (``psd`` at ``freqs``, the line left out) lies."""
+    from sitl.noise import band_floor_psd
+
+    if len(freqs) < 4 or not np.any(psd > 0):
+        return math.nan
+
+    def median_hz(p):
+        c = np.cumsum(p)
+        return float(freqs[int(np.searchsorted(c, 0.5 * c[-1]))])
+
+    target = median_hz(psd)
+    grid = np.geomspace(0.2, 0.5 * rate, 200)
+    got = np.array([median_hz(band_floor_psd(freqs, rate, hz)) for hz in grid])
+    return float(grid[int(np.argmin(np.abs(got - target)))])
 
 
 IMU_LAG_S = 0.1
@@ -363,10 +455,14 @@ def _truth_imu(rec: Recording, t_us: np.ndarray, noise_m: float) -> tuple[float,
     lo, hi = rec.reference.time_us[0] + 200_000, rec.reference.time_us[-1] - 200_000
     m = (t_us >= lo) & (t_us <= hi)
     best = None
+    gyro = rec.gyro[np.searchsorted(rec.imu_t_us, t_us[m])]
     for shift in np.arange(-IMU_LAG_S, IMU_LAG_S + 1e-9, 0.005):
-        tr = truth_of(ref, t_us[m] - int(round(shift * 1e6)), t0)
-        err = float(np.mean((rec.gyro[np.searchsorted(rec.imu_t_us, t_us[m])] - tr.gyro_b) ** 2))
+        err = float(np.mean((gyro - truth_of(ref, t_us[m] - int(round(shift * 1e6)), t0).gyro_b) ** 2))
         if best is None or err < best[1]:
+            best = (float(shift), err)
+    for shift in best[0] + np.arange(-0.004, 0.0041, LAG_FINE_S):  # to the GNSS lag's resolution
+        err = float(np.mean((gyro - truth_of(ref, t_us[m] - int(round(shift * 1e6)), t0).gyro_b) ** 2))
+        if err < best[1]:
             best = (float(shift), err)
     lag = best[0]
     tq = np.clip(t_us - int(round(lag * 1e6)), rec.reference.time_us[0], rec.reference.time_us[-1])
@@ -412,13 +508,21 @@ def gnss_error(rec: Recording, noise_m: float) -> dict:
     pos = np.array([(f.lat_rad, f.lon_rad, f.alt_m) for f in fixes])
     dt = np.diff(t) * 1e-6
     best = None
-    for shift in np.arange(-LAG_RANGE_S, LAG_RANGE_S + 1e-9, LAG_STEP_S):
-        tt, e = error_series(Track(t + int(round(shift * 1e6)), pos), rec.reference)
-        if len(tt) < 0.5 * len(t):
-            continue
-        rms = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
-        if best is None or rms < best[1]:
-            best = (shift, rms)
+    # a grid of LAG_STEP_S, then LAG_FINE_S about its best: at 10 m/s a lag 4 ms off is 4 cm of error
+    # (the SITL copters' fixes fit their truth to 2.1 cm at 200 ms, to 0.8-1.0 cm at 204 ms)
+    coarse = np.arange(-LAG_RANGE_S, LAG_RANGE_S + 1e-9, LAG_STEP_S)
+    for grid in (coarse, None):
+        if grid is None:
+            if best is None:
+                break
+            grid = best[0] + np.arange(-LAG_STEP_S, LAG_STEP_S + 1e-9, LAG_FINE_S)
+        for shift in grid:
+            tt, e = error_series(Track(t + int(round(shift * 1e6)), pos), rec.reference)
+            if len(tt) < 0.5 * len(t):
+                continue
+            rms = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
+            if best is None or rms < best[1]:
+                best = (float(shift), rms)
     if best is None:
         return {"epochs": len(fixes), "paired": 0}
     lag = -best[0]  # a fix moved back in time by the lag fits: it was late by it
@@ -437,6 +541,7 @@ def gnss_error(rec: Recording, noise_m: float) -> dict:
                             "h_acc_median_m": float(np.median(told)) if told else None}
     h_acc = np.array([f.h_acc_m for f in fixes if f.h_acc_m], float)
     v_acc = np.array([f.v_acc_m for f in fixes if f.v_acc_m], float)
+    s_acc = np.array([f.vel_acc_m_s for f in fixes if f.vel_acc_m_s], float)
     sig_h = math.sqrt(0.5 * float(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))  # per horizontal axis
     vel_err = _velocity_error(rec, fixes, lag, noise_m)
     course = [math.atan2(f.vel_ne[1], f.vel_ne[0]) for f in fixes if f.vel_ne is not None and math.hypot(*f.vel_ne) > 2.0]
@@ -449,9 +554,14 @@ def gnss_error(rec: Recording, noise_m: float) -> dict:
             "h_sigma_per_axis_m": sig_h,
             "h_acc_median_m": float(np.median(h_acc)) if len(h_acc) else None,
             "v_acc_median_m": float(np.median(v_acc)) if len(v_acc) else None,
+            "vel_acc_median_m_s": float(np.median(s_acc)) if len(s_acc) else None,
             "h_acc_over_error": float(np.median(h_acc) / sig_h) if len(h_acc) and sig_h > 0 else None,
             "fix_types": {int(k): int(v) for k, v in zip(*np.unique(types, return_counts=True))},
             "velocity": vel_err}
+
+
+def _rms(d: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(d ** 2))) if len(d) else math.nan
 
 
 def _velocity_error(rec: Recording, fixes: list, lag: float, noise_m: float) -> dict | None:
@@ -468,8 +578,12 @@ def _velocity_error(rec: Recording, fixes: list, lag: float, noise_m: float) -> 
     else:
         ref_v = reference_kinematics(rec.reference, tv, noise_m)["vel"][:, :2]
     dv = v[inside, 1:3] - ref_v
-    return {"h_rms_per_axis_m_s": float(np.sqrt(np.mean(dv ** 2) if len(dv) else math.nan)),
-            "bias_ne_m_s": dv.mean(axis=0).tolist() if len(dv) else None}
+    # at rest the reference's own velocity is steadiest: in motion a 10 Hz truth's interpolation, or
+    # a spline's smoothing of a gait, is in the difference too (the SITL copters: 0.028 m/s in motion,
+    # 0.010 at rest), while a receiver's Doppler noise does not grow with the motion
+    rest = np.linalg.norm(ref_v, axis=1) < REST_SPEED_M_S
+    return {"h_rms_per_axis_m_s": _rms(dv), "at_rest_h_rms_per_axis_m_s": _rms(dv[rest]) if rest.sum() >= MIN_REST_FIXES
+            else None, "rest_fixes": int(rest.sum()), "bias_ne_m_s": dv.mean(axis=0).tolist() if len(dv) else None}
 
 
 REFERENCE_NOISE_M = {"SIM truth": 0.002, "global_pose": 0.05, "RTK-fixed epochs": 0.02}
@@ -478,7 +592,7 @@ REFERENCE_NOISE_M = {"SIM truth": 0.002, "global_pose": 0.05, "RTK-fixed epochs"
 def calibrate(rec: Recording) -> dict:
     """Every measurement of the recording (see the module docstring), as one mapping."""
     noise_m = next((v for k, v in REFERENCE_NOISE_M.items() if rec.reference_name.startswith(k)), 0.05)
-    imu = imu_noise(rec)
+    imu = imu_noise(rec, noise_m)
     return {"dataset": rec.name, "vehicle": rec.vehicle, "reference": rec.reference_name, "sensor": rec.sensor,
             "told_latency": rec.told_latency,
             "duration_s": round((rec.imu_t_us[-1] - rec.imu_t_us[0]) * 1e-6, 1), "imu": imu,
@@ -490,7 +604,7 @@ def calibrate(rec: Recording) -> dict:
 HARDWARE_LOG = ("px4-cube-orange", "px4-sitl/sample_log_small.ulg")  # a real multirotor, no truth
 
 
-def recordings_of(ds, truth=None, told_latency: bool = False) -> list[Recording]:
+def recordings_of(ds, truth=None, told_latency: float | None = None) -> list[Recording]:
     """One :class:`Recording` per IMU instance of a :class:`navsvc.bench.real.Dataset`
     (``truth``: the log's TruthSamples, for the reference's attitude)."""
     att_t, quat, vel = truth_arrays(truth)
@@ -565,7 +679,7 @@ def load_recordings(data, names: list[str] | None = None) -> tuple[list[Recordin
         except NavsvcError as exc:
             not_read.append(f"{e.name}: {exc}")
             continue
-        recs.extend(recordings_of(ds, truth, told_latency="filter.gps.latency_s" in ds.settings))
+        recs.extend(recordings_of(ds, truth, told_latency=ds.settings.get("filter.gps.latency_s")))
     return recs, not_read
 
 
@@ -654,7 +768,16 @@ class _Profile:
         put, why = self.put, self.why
         moving = [r["vibration"].get("allan_in_motion") for r in self.results]
         truth_ref = all(moving)
-        if truth_ref:  # the IMU against a simulator's truth in motion: its errors where the vehicle flies
+        # a truth slower than the IMU leaves its interpolation in the residual (the SITL copters' 10 Hz
+        # SIM against their 25 Hz IMU: VRW 1.39 m/s/rt h in flight, 0.01-0.02 on the ground): at rest then
+        slow = [r for r in self.results if (r["vibration"].get("truth_rate_hz") or 0.0)
+                < 0.99 * r["imu"]["timing"]["rate_hz"]]
+        in_motion = truth_ref
+        if truth_ref and slow and all(r["imu"]["allan"] for r in self.results):
+            in_motion = False
+            why.append(f"imu noise at rest, not in motion against the truth: its rate is below the IMU's "
+                       f"({', '.join(sorted({r['dataset'] for r in slow}))})")
+        if in_motion:  # the IMU against a simulator's truth in motion: its errors where the vehicle flies
             al = [dict(m, gyro_bias_rad_s=m["bias"]["gyro"], accel_norm_minus_g_m_s2=float(np.linalg.norm(
                 m["bias"]["accel"]))) for m in moving]
             at = f"Allan deviation in motion of the IMU less the truth ({self.src})"
@@ -664,13 +787,12 @@ class _Profile:
         if al:
             put("imu", "gyro_arw_deg_sqrt_h", math.degrees(_mean(x for a in al for x in a["gyro"]["white"])) * 60.0, at)
             put("imu", "accel_vrw_m_s_sqrt_h", _mean(x for a in al for x in a["accel"]["white"]) * 60.0, at)
+            gm = "the Gauss-Markov term fitted to that Allan deviation (sigma, tau), as the emitter draws it"
             put("imu", "gyro_bias_instability_deg_h",
-                math.degrees(_mean(x for a in al for x in a["gyro"]["bias_instability"])) * 3600.0, at)
-            put("imu", "gyro_bias_tau_s", max(_mean(x for a in al for x in a["gyro"]["tau_min_s"]), 1.0),
-                "tau of the Allan minimum")
-            put("imu", "accel_bias_instability_mg", 1e3 * _mean(x for a in al for x in a["accel"]["bias_instability"]) / G0, at)
-            put("imu", "accel_bias_tau_s", max(_mean(x for a in al for x in a["accel"]["tau_min_s"]), 1.0),
-                "tau of the Allan minimum")
+                math.degrees(_mean(x for a in al for x in a["gyro"]["gm_sigma"])) * 3600.0, gm)
+            put("imu", "gyro_bias_tau_s", max(_mean(x for a in al for x in a["gyro"]["gm_tau_s"]), 1.0), "its tau")
+            put("imu", "accel_bias_instability_mg", 1e3 * _mean(x for a in al for x in a["accel"]["gm_sigma"]) / G0, gm)
+            put("imu", "accel_bias_tau_s", max(_mean(x for a in al for x in a["accel"]["gm_tau_s"]), 1.0), "its tau")
             put("imu", "gyro_bias_sigma_deg_s",
                 math.degrees(math.sqrt(_mean(x * x for a in al for x in a["gyro_bias_rad_s"]))), "gyro mean (at rest, or less the truth)")
             put("imu", "accel_bias_sigma_mg", 1e3 * _mean(abs(a["accel_norm_minus_g_m_s2"]) for a in al) / G0,
@@ -694,8 +816,9 @@ class _Profile:
         put, why = self.put, self.why
         vib = [r["vibration"] for r in self.results if r["vibration"].get("spectra")]
         if truth_ref:
-            why.append("imu.vibration: none: against the truth, what the IMU reads beyond the motion is in the "
-                       "Allan deviation in motion above")
+            why.append("imu.vibration: none: against the truth, what the IMU reads beyond the motion is in its "
+                       "Allan deviation in motion (or, against a truth slower than the IMU, not told from the "
+                       "truth's interpolation; the 1 s mean would take the flight's own motion for it)")
         elif vib:
             self.imu["vibration"] = "measured"
             vs = ", ".join(sorted({r["dataset"] for r in self.results if r["vibration"].get("spectra")}))
@@ -707,6 +830,9 @@ class _Profile:
                     tuple(round(_mean(s["peak_amplitude"][k] for s in sp), 5) for k in range(3)),
                     "amplitude of the strongest spectral line above 0.5 Hz")
             put("imu", "vibration_line_hz", _mean(v["spectra"]["accel"]["peak_hz"] for v in vib), "its frequency")
+            for sensor in ("accel", "gyro"):
+                put("imu", f"vibration_floor_{sensor}_hz", _mean(v["spectra"][sensor].get("band_hz") for v in vib),
+                    "the floor's band: the one whose median frequency is the floor spectrum's (the line left out)")
 
     def gnss_errors(self):
         """The receiver's rate, lag, white and slow errors, lever arm, velocity error, fix type
@@ -716,10 +842,16 @@ class _Profile:
         if gn:
             gs = ", ".join(sorted({r["dataset"] for r in self.results if r["gnss"].get("axes")}))
             put("gnss", "rate_hz", round(_mean(g["rate_hz"] for g in gn), 3), f"median fix period ({gs})")
-            lag = _mean(g["lag_s"] for g in gn)
-            told = all(r.get("told_latency") for r in self.results)
-            put("gnss", "latency_s" if told else "latency_untold_s", max(round(lag, 3), 0.0),
-                "the delay that fits the reference best" + (" (the vehicle's parameters tell it)" if told else ""))
+            told = [r.get("told_latency") for r in self.results]
+            if all(x is not None for x in told):
+                # the filter fuses the fixes on the IMU's clock, which the reference need not share: the SITL
+                # copters' fixes fit their SIM truth best 203 ms late, their IMU 5-6 ms late, yet only the
+                # told 200 ms flies their trajectory as the real filter does (197 or 204 ms: 2-3x its RMS)
+                put("gnss", "latency_s", _mean(told), f"what the vehicle's parameters tell (the delay that fits the "
+                    f"reference best: {_mean(g['lag_s'] for g in gn):.3f} s)")
+            else:
+                put("gnss", "latency_untold_s", max(round(_mean(g["lag_s"] for g in gn), 3), 0.0),
+                    "the delay that fits the reference best")
             ax = [g["axes"] for g in gn]
             zero_ref = all(g["h_rms_m"] == 0.0 for g in gn)
             if zero_ref:  # the fixes are the reference (the walk's RTK): only the receiver's own sigmas say more
@@ -748,8 +880,19 @@ class _Profile:
                 put("gnss", "lever_arm_b_m", tuple(round(float(x), 3) for x in lever),
                     "the error's mean, steady beyond 3 sigma: the antenna from the reference's point, not told the "
                     "filter (the vehicle went one way: a bias that turns with it is assumed)")
-            put("gnss", "vel_white_h_m_s", _mean((g["velocity"] or {}).get("h_rms_per_axis_m_s") for g in gn),
-                "velocity error against the reference's")
+            vel = [g["velocity"] or {} for g in gn]
+            said = [g.get("vel_acc_median_m_s") for g in gn]
+            if zero_ref and all(said):
+                # the emitter reports what it draws: the real receiver's stated sigma is what the filter
+                # is told (the walk's RTKLIB 0.05 m/s; 0.011 at rest against the spline of its own fixes)
+                put("gnss", "vel_white_h_m_s", _mean(said), "the fixes are the reference: the receiver's own "
+                    "median velocity sigma, an estimate, as the position's")
+            elif all(v.get("at_rest_h_rms_per_axis_m_s") is not None for v in vel):
+                put("gnss", "vel_white_h_m_s", _mean(v["at_rest_h_rms_per_axis_m_s"] for v in vel),
+                    "velocity error against the reference's at rest (in motion the reference's own is in it)")
+            else:
+                put("gnss", "vel_white_h_m_s", _mean(v.get("h_rms_per_axis_m_s") for v in vel),
+                    "velocity error against the reference's in motion (too few fixes at rest)")
             types = {}
             for g in gn:
                 for k, v in g["fix_types"].items():

@@ -26,6 +26,32 @@ def test_allan_white_noise_density_is_recovered():
     assert got["tau_min_s"] >= 0.1 * len(x) / rate
 
 
+@pytest.mark.parametrize("sigma, tau_s", [(5e-4, 5.0), (1e-4, 20.0), (2e-3, 60.0)])
+def test_an_emitted_gauss_markov_bias_measures_back_as_the_profile_writes_it(sigma, tau_s):
+    # GIVEN the emitter's bias instability (its Gauss-Markov generator) over white noise, 1 h at 50 Hz
+    from sitl.noise import gauss_markov, white
+
+    rate = 50.0
+    rng = np.random.default_rng(3)
+    n = int(3600 * rate)
+    x = gauss_markov(rng, n, 1, 1 / rate, sigma, tau_s)[:, 0] + white(rng, n, 1, 1e-4, 1 / rate)[:, 0]
+    # WHEN calibrate measures it
+    got = cal.allan(x, rate)
+    # THEN the Gauss-Markov term (what a profile writes) is the one emitted, where the floor
+    # coefficient B (what profiles wrote before) is a fraction of it
+    assert got["gm_sigma"] == pytest.approx(sigma, rel=0.2)
+    assert got["gm_tau_s"] == pytest.approx(tau_s, rel=0.35)
+    assert got["white"] == pytest.approx(1e-4, rel=0.2)
+    assert got["bias_instability"] < 0.8 * sigma
+
+
+def test_gauss_markov_allan_curve_peaks_where_the_literature_says():
+    taus = np.geomspace(0.01, 1000.0, 20_000)
+    avar = cal.gauss_markov_avar(taus, 1.0)
+    k = int(np.argmax(avar))
+    assert taus[k] == pytest.approx(1.89, rel=0.01) and math.sqrt(avar[k]) == pytest.approx(0.617, rel=0.01)
+
+
 def test_stationary_span_found_between_motion():
     rate = 50.0
     t = (np.arange(int(40 * rate)) / rate * 1e6).astype(np.int64)

@@ -76,3 +76,23 @@ def test_gauss_markov_is_stationary_with_the_configured_correlation():
     lag = 60  # 30 s
     r = np.mean(x[lag:] * x[:-lag]) / np.var(x)
     assert r == pytest.approx(math.exp(-1.0), abs=0.05)
+
+
+def test_band_floor_is_unit_rms_bounded_and_banded_and_the_same_in_pieces():
+    # GIVEN the band-limited floor of a measured vibration at 83 Hz, a 3.6 Hz band (the walk's accel)
+    from scipy.signal import welch
+
+    from sitl.noise import BandFloor, BlockNormals
+
+    rate, hz, n = 83.3, 3.6, 40_000
+    whole = BandFloor(BlockNormals((7, 1), 6), (0, 1, 2), n, 1 / rate, hz).rows(0, n)
+    pieced = BandFloor(BlockNormals((7, 1), 6), (0, 1, 2), n, 1 / rate, hz)
+    parts = np.concatenate([pieced.rows(a, min(a + 1666, n)) for a in range(0, n, 1666)])
+    # THEN it is one rms per row, its sum (the velocity it adds) stays bounded, its power lies in the
+    # band (not at Nyquist, where white rows' first difference has it), and pieces give the same rows
+    assert np.allclose(parts, whole)
+    assert whole.std(axis=0) == pytest.approx(np.ones(3), rel=0.05)
+    assert np.abs(np.cumsum(whole, axis=0)).max() < 20.0 * np.cumsum(whole, axis=0).std()
+    f, p = welch(whole[:, 0], fs=rate, nperseg=1024)
+    assert 1.0 < f[np.argmax(p)] < 6.0
+    assert p[f > 30.0].mean() < 1e-2 * p.max()  # white rows' first difference: largest there
