@@ -81,9 +81,11 @@ class ImuConfig:
     vibration_accel_m_s2: tuple = param((0.0, 0.0, 0.0), unit="m/s^2", doc="measured: broadband floor, rms per axis")
     vibration_gyro_rad_s: tuple = param((0.0, 0.0, 0.0), unit="rad/s", doc="measured: broadband floor, rms per axis")
     vibration_floor_accel_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0,
-                                            doc="measured: the accel floor's band (0: white rows' first difference)")
+                                            doc="measured: the accel floor's band, as the body's motion (0: on the sensed signals, "
+                                                "white rows' first difference)")
     vibration_floor_gyro_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0,
-                                           doc="measured: the gyro floor's band (0: white rows' first difference)")
+                                           doc="measured: the gyro floor's band, as the body's motion (0: on the sensed signals, "
+                                               "white rows' first difference)")
     vibration_line_hz: float = param(0.0, unit="Hz", lo=0.0, hi=1000.0, doc="measured: the strongest line")
     vibration_line_accel_m_s2: tuple = param((0.0, 0.0, 0.0), unit="m/s^2", doc="measured: its amplitude per axis")
     vibration_line_gyro_rad_s: tuple = param((0.0, 0.0, 0.0), unit="rad/s", doc="measured: its amplitude per axis")

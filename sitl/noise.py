@@ -147,49 +147,59 @@ class GaussMarkovStream:
         return out
 
 
-BAND_STAGES = 3  # first-order low-pass stages of a band-limited floor
+class BandStream:
+    """A band-limited process ``x``: white rows (columns ``cols`` of ``drive``'s)
+    low-passed by ``stages`` first-order stages at ``hz``, rows asked in order as
+    :class:`GaussMarkovStream`'s. Its ``order``-th difference over ``dt`` is a band about ``hz``
+    (rising as f^(2 order) below it, falling as f^(2 order - 2 stages) above): a vibration's
+    displacement whose rate or force (the difference) is the vibration."""
 
-
-class BandFloor:
-    """A vibration floor of unit rms per row whose spectrum is a band about ``hz``: the first
-    difference of white rows low-passed by BAND_STAGES first-order stages at ``hz`` (rising as f^2
-    below it, falling as f^-4 above), so its sum (the angle or velocity it adds) stays bounded. A
-    first difference of white rows alone is largest at Nyquist, where a body's vibration (the walk's:
-    1.5-10 Hz, 1e4 below at 40 Hz) is not: under stamp jitter its sample-to-sample change integrates
-    into a random walk ten times the sensor's.
-
-    ``drive`` gives the standard normal rows (columns ``cols`` of them); rows are asked in order,
-    piece after piece, as :class:`GaussMarkovStream`'s.
-    """
-
-    def __init__(self, drive, cols, n: int, dt: float, hz: float):
+    def __init__(self, drive, cols, n: int, dt: float, hz: float, stages: int):
         tau = 1.0 / (2.0 * math.pi * hz)
         src = _Columns(drive, cols)
-        for _ in range(BAND_STAGES):
-            src = GaussMarkovStream(src, n + 1, len(cols), dt, 1.0, tau)
-        self._x, self._prev = src, None
-        self.scale = 1.0 / band_floor_std(dt, hz)
+        for _ in range(stages):
+            src = GaussMarkovStream(src, n, len(cols), dt, 1.0, tau)
+        self._src, self.dt, self.hz, self.stages = src, dt, hz, stages
+        self._buf, self._start = np.zeros((0, len(cols))), 0  # rows kept from _start on
+        self._std: dict[int, float] = {}
 
     def rows(self, a: int, b: int) -> np.ndarray:
-        x = self._x.rows(a, b + 1) if a == 0 else np.concatenate([self._prev, self._x.rows(a + 1, b + 1)])
-        self._prev = x[-1:]
-        return np.diff(x, axis=0) * self.scale
+        """Rows ``a - 2`` to ``b`` (two before, for the differences; before the first, the first), any
+        ``a`` at or after the last call's; rows past the end of the last call are drawn."""
+        end = self._start + len(self._buf)
+        if b > end:
+            new = self._src.rows(end, b)
+            self._buf = np.concatenate([self._buf, new]) if len(self._buf) else new
+        lo = a - 2 - self._start
+        out = self._buf[max(lo, 0):b - self._start]
+        if lo < 0:
+            out = np.concatenate([np.repeat(self._buf[:1], -lo, axis=0), out])
+        keep = max(a - 2 - self._start, 0)
+        self._buf, self._start = self._buf[keep:], self._start + keep
+        return out
+
+    def diff_std(self, order: int) -> float:
+        """The rms of the process's ``order``-th difference (not over dt; 0: of the process), from its
+        stages' impulse response."""
+        if order not in self._std:
+            self._std[order] = self._impulse_std(order)
+        return self._std[order]
+
+    def _impulse_std(self, order: int) -> float:
+        phi = math.exp(-2.0 * math.pi * self.hz * self.dt)
+        k = np.arange(max(64, int(60.0 / max(1.0 - phi, 1e-9))))
+        h1 = math.sqrt(1.0 - phi * phi) * phi ** k
+        h = h1.copy()
+        for _ in range(self.stages - 1):
+            h = np.convolve(h, h1)[:len(k)]
+        for _ in range(order):
+            h = np.diff(np.concatenate([[0.0], h]))
+        return float(np.sqrt(np.sum(h ** 2)))
 
 
-def band_floor_std(dt: float, hz: float) -> float:
-    """The rms of :class:`BandFloor`'s difference before scaling, from its stages' impulse response."""
-    phi = math.exp(-2.0 * math.pi * hz * dt)
-    k = np.arange(max(64, int(60.0 / max(1.0 - phi, 1e-9))))
-    h1 = math.sqrt(1.0 - phi * phi) * phi ** k
-    h = h1.copy()
-    for _ in range(BAND_STAGES - 1):
-        h = np.convolve(h, h1)[:len(k)]
-    return float(np.sqrt(np.sum(np.diff(np.concatenate([[0.0], h])) ** 2)))
-
-
-def band_floor_psd(freqs: np.ndarray, rate_hz: float, hz: float) -> np.ndarray:
-    """The shape of :class:`BandFloor`'s spectrum at ``freqs`` (unscaled)."""
-    return np.sin(np.pi * freqs / rate_hz) ** 2 / (1.0 + (freqs / hz) ** 2) ** BAND_STAGES
+def band_psd(freqs: np.ndarray, rate_hz: float, hz: float, stages: int, order: int) -> np.ndarray:
+    """The shape of a :class:`BandStream`'s ``order``-th difference's spectrum at ``freqs`` (unscaled)."""
+    return np.sin(np.pi * freqs / rate_hz) ** (2 * order) / (1.0 + (freqs / hz) ** 2) ** stages
 
 
 class _Columns:

@@ -17,7 +17,7 @@ import numpy as np
 from navsvc import earth
 
 from .imudata import ImuData, ImuErrors
-from .noise import BandFloor, BlockNormals
+from .noise import BandStream, BlockNormals
 
 G0 = 9.80665
 DEG = math.pi / 180.0
@@ -95,10 +95,15 @@ class ImuErrorsModel:
         self.lines = [(h, np.array(a) * cfg.vibration_scale, np.array(g) * cfg.vibration_scale,
                        rng.uniform(0, 2 * math.pi, 3), rng.uniform(0, 2 * math.pi, 3)) for h, a, g in lines]
         self._broad = BlockNormals((*self.key, 1), 6)
-        # a measured floor with its band (calibrate's), else the first difference of white rows
-        self._bands = [BandFloor(self._broad, cols, n, 1.0 / cfg.rate_hz, hz) if hz else None
-                       for cols, hz in (((0, 1, 2), cfg.vibration_floor_accel_hz), ((3, 4, 5), cfg.vibration_floor_gyro_hz))
-                       ] if cfg.vibration == "measured" else [None, None]
+        # a measured floor with its band (calibrate's) is the body's motion (moved()): a displacement
+        # whose second difference is the force, an angle whose first is the rate, each falling as f^-4
+        # above the band; without one, the first difference of white rows on the sensed signals
+        dt = 1.0 / cfg.rate_hz
+        measured = cfg.vibration == "measured"
+        self._bands = (BandStream(self._broad, (0, 1, 2), n, dt, cfg.vibration_floor_accel_hz, 4)
+                       if measured and cfg.vibration_floor_accel_hz else None,
+                       BandStream(self._broad, (3, 4, 5), n, dt, cfg.vibration_floor_gyro_hz, 3)
+                       if measured and cfg.vibration_floor_gyro_hz else None)
         self._timing = BlockNormals((*self.key, 2), 3)
         self._phase = 0.0  # the running phase of the base frequency, cycles (moved())
         self._line = None  # (first row, line force, line rate) of the last piece moved()
@@ -164,7 +169,7 @@ class ImuErrorsModel:
         from .trajectory import Truth, euler_to_quat
 
         n = len(truth)
-        if not self.lines or n == 0:
+        if (not self.lines and not any(self._bands)) or n == 0:
             return truth
         dt = 1.0 / self.cfg.rate_hz
         base, level, _ = self._base_hz(truth, truth.accel_b, n)
@@ -183,6 +188,7 @@ class ImuErrorsModel:
             dp -= amp_a / w ** 2 * np.sin(arg + ph_a)
             dv -= amp_a / w * np.cos(arg + ph_a)
             da += amp_a * np.sin(arg + ph_a)
+        self._add_bands(a, n, dt, th, th_d, dp, dv, da)
         lv, ld = level[:, None], level_dot[:, None]
         theta, theta_d = lv * th, lv * th_d + ld * th
         d_pos, d_vel, d_acc = lv * dp, lv * dv + ld * dp, lv * da + 2.0 * ld * dv
@@ -218,6 +224,22 @@ class ImuErrorsModel:
                      truth.vel_n + dv_n, truth.accel_n + da_n, euler,
                      rate, euler_to_quat(euler),
                      gyro, accel, truth.origin)
+
+    def _add_bands(self, a, n, dt, th, th_d, dp, dv, da) -> None:
+        """The measured floors with a band (sitl.noise.BandStream), as motion of rows ``a`` to ``a + n``:
+        the gyro's an angle ``dt x / s1`` whose backward difference over dt (what the gyro senses and a
+        strapdown sums back to the angle) has the floor's rms; the accelerometer's a displacement whose
+        second difference over dt^2 has it."""
+        (acc, gyr), c = self._bands, self.cfg
+        if gyr is not None:
+            x = gyr.rows(a, a + n) * (np.asarray(c.vibration_gyro_rad_s) * c.vibration_scale / gyr.diff_std(1))
+            th += dt * x[2:]
+            th_d += x[2:] - x[1:-1]
+        if acc is not None:
+            y = acc.rows(a, a + n) * (np.asarray(c.vibration_accel_m_s2) * c.vibration_scale / acc.diff_std(2))
+            dp += dt * dt * y[2:]
+            dv += dt * (y[2:] - y[1:-1])
+            da += y[2:] - 2.0 * y[1:-1] + y[:-2]
 
     def _level_rate(self, truth, m) -> np.ndarray:
         """The time derivative of ``_base_hz``'s level where it follows the motion smoothly (the walk,
@@ -265,13 +287,12 @@ class ImuErrorsModel:
         vib_a, vib_g = np.zeros((m, 3)), np.zeros((m, 3))
         if cfg.vibration == "measured":
             # an oscillation, not a drift: the first difference of white rows, whose sum (the angle
-            # and velocity it adds) stays bounded, with the same rms per sample; low-passed first
-            # where its band was measured (sitl.noise.BandFloor)
+            # and velocity it adds) stays bounded, with the same rms per sample
             w = self._broad.rows(a, b + 1)
             broad = (w[1:] - w[:-1]) / math.sqrt(2.0)
             for cols, band in zip((slice(0, 3), slice(3, 6)), self._bands):
-                if band is not None:
-                    broad[:, cols] = band.rows(a, b)
+                if band is not None:  # the body's motion: in moved()'s lines part
+                    broad[:, cols] = 0.0
         else:
             broad = self._broad.rows(a, b)
         vib_a += broad[:, :3] * self.floor[0] * cfg.vibration_scale

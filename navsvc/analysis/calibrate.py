@@ -361,7 +361,7 @@ def vibration(rec: Recording, noise: dict, noise_m: float) -> dict:
         bias_motion["gyro_rad_s"] = (gyro[going].mean(axis=0) - [0.0, 0.0, float(np.mean(rate_z[going]))]).tolist()
     # against a truth, the residual is the IMU's error in motion: its Allan deviation
     in_motion = _allan_in_motion(parts, rate) if lag is not None else None
-    spectra = {name: _spectrum(hp, rate, n_a if name == "accel" else n_g) for name, hp in parts.items()}
+    spectra = {name: _spectrum(hp, rate, n_a if name == "accel" else n_g, name) for name, hp in parts.items()}
     return {"moving_s": round(float(going.sum()) / rate, 1), "accel_rms_per_axis_m_s2": acc_axis,
             "gyro_rms_per_axis_rad_s": gyro_axis, "against": "truth" if lag is not None else "1 s mean",
             "imu_lag_s": lag, "truth_rate_hz": (1e6 / float(np.median(np.diff(rec.attitude_t_us)))
@@ -380,7 +380,7 @@ def _allan_in_motion(parts: dict, rate: float) -> dict:
     return in_motion
 
 
-def _spectrum(hp: np.ndarray, rate: float, white: np.ndarray) -> dict:
+def _spectrum(hp: np.ndarray, rate: float, white: np.ndarray, sensor: str) -> dict:
     """The vibration of one sensor's residual in motion ((N, 3), at ``rate``): its strongest line
     above LINE_MIN_HZ (frequency, amplitude per axis) and the floor left beyond the line and the
     white noise at rest (``white``, per axis), the RMS and a thinned PSD."""
@@ -399,16 +399,21 @@ def _spectrum(hp: np.ndarray, rate: float, white: np.ndarray) -> dict:
     amp = np.sqrt(2.0 * psd[near].sum(axis=0) * df)
     floor = np.sqrt(np.maximum(hp.var(axis=0) - 0.5 * amp ** 2 - white ** 2, 0.0))
     return {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(),
-            "band_hz": _floor_band_hz(freqs[band & ~near], tot[~near[band]] if band.any() else tot, rate),
+            "band_hz": _floor_band_hz(freqs[band & ~near], tot[~near[band]] if band.any() else tot, rate, sensor),
             "rms": hp.std(axis=0).tolist(),
             "psd_hz": freqs[::max(1, len(freqs) // 64)].tolist(),
             "psd": psd[::max(1, len(freqs) // 64)].tolist()}
 
 
-def _floor_band_hz(freqs: np.ndarray, psd: np.ndarray, rate: float) -> float:
-    """The band (sitl.noise.BandFloor's corner) whose spectrum has the floor's median frequency:
+FLOOR_BAND = {"accel": (4, 2), "gyro": (3, 1)}  # the emitter's floor motion: stages, difference (sitl.realistic)
+
+
+def _floor_band_hz(freqs: np.ndarray, psd: np.ndarray, rate: float, sensor: str) -> float:
+    """The band (sitl.noise.BandStream's corner) whose spectrum has the floor's median frequency:
     the frequency below which half the floor's power (``psd`` at ``freqs``, the line left out) lies."""
-    from sitl.noise import band_floor_psd
+    from sitl.noise import band_psd
+
+    stages, order = FLOOR_BAND[sensor]
 
     if len(freqs) < 4 or not np.any(psd > 0):
         return math.nan
@@ -419,7 +424,7 @@ def _floor_band_hz(freqs: np.ndarray, psd: np.ndarray, rate: float) -> float:
 
     target = median_hz(psd)
     grid = np.geomspace(0.2, 0.5 * rate, 200)
-    got = np.array([median_hz(band_floor_psd(freqs, rate, hz)) for hz in grid])
+    got = np.array([median_hz(band_psd(freqs, rate, hz, stages, order)) for hz in grid])
     return float(grid[int(np.argmin(np.abs(got - target)))])
 
 

@@ -16,18 +16,16 @@ from navsvc.bench.scenarios import card, fly, operator_config
 sitl = pytest.importorskip("sitl.emitter")
 from sitl.scenario import load_scenario  # noqa: E402
 
-MISSED = {  # realistic-plane: its estimates of issue 15; realistic-pedestrian: calibrated on the walk (issue 28)
+MISSED = {  # realistic-plane: its estimates of issue 15 (no plane among the shared data)
     "realistic-plane": "measured: 0 % of outage ends inside 3 sigma, NEES6 187, outage-end median 97.4 m, "
                        "h max 126 m with a 30 m glitch (target < 5 m)",
-    "realistic-pedestrian": "measured (2026-12-25, gait as the body's motion, latency switched only where it fits "
-                            "1.5x better): 100 % of outage ends inside 3 sigma, NEES6 39, outage-end median 38.8 m, "
-                            "no reset; what is left is the blue vibration floor under the 1.9 ms stamp jitter "
-                            "(without the jitter NEES6 2.1: docs/28.md, 'Emitter or filter')",
 }
-# met since the profiles are calibrated on the real data (issue 28; bench scenarios --quick --seeds 1:
-# multirotor NEES6 3.44, car 4.76 since vibration lines are the body's motion (7.5 before), every outage end inside
-# 3 sigma, no reset)
-MET = ["realistic-multirotor", "realistic-car"]
+# met since the profiles are calibrated on the real data (issue 28; this test's flights, seed 1, 240 s): multirotor
+# NEES6 3.44, car 5.04; the pedestrian 8.77 (39 before its vibration floor was the body's motion in its measured
+# band, sitl.noise.BandStream: the floor of white rows' first difference, largest at Nyquist, under its 1.9 ms
+# stamp jitter integrated into a velocity random walk ten times the sensor's); every outage end inside 3 sigma,
+# no reset
+MET = ["realistic-multirotor", "realistic-car", "realistic-pedestrian"]
 
 
 def _flight(name):

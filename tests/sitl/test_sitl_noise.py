@@ -78,21 +78,26 @@ def test_gauss_markov_is_stationary_with_the_configured_correlation():
     assert r == pytest.approx(math.exp(-1.0), abs=0.05)
 
 
-def test_band_floor_is_unit_rms_bounded_and_banded_and_the_same_in_pieces():
-    # GIVEN the band-limited floor of a measured vibration at 83 Hz, a 3.6 Hz band (the walk's accel)
+def test_a_band_stream_differenced_is_a_band_and_the_same_in_pieces():
+    # GIVEN the walk's accelerometer floor band (3.6 Hz at 83 Hz): a displacement of four stages
     from scipy.signal import welch
 
-    from sitl.noise import BandFloor, BlockNormals
+    from sitl.noise import BandStream, BlockNormals
 
     rate, hz, n = 83.3, 3.6, 40_000
-    whole = BandFloor(BlockNormals((7, 1), 6), (0, 1, 2), n, 1 / rate, hz).rows(0, n)
-    pieced = BandFloor(BlockNormals((7, 1), 6), (0, 1, 2), n, 1 / rate, hz)
-    parts = np.concatenate([pieced.rows(a, min(a + 1666, n)) for a in range(0, n, 1666)])
-    # THEN it is one rms per row, its sum (the velocity it adds) stays bounded, its power lies in the
-    # band (not at Nyquist, where white rows' first difference has it), and pieces give the same rows
-    assert np.allclose(parts, whole)
-    assert whole.std(axis=0) == pytest.approx(np.ones(3), rel=0.05)
-    assert np.abs(np.cumsum(whole, axis=0)).max() < 20.0 * np.cumsum(whole, axis=0).std()
-    f, p = welch(whole[:, 0], fs=rate, nperseg=1024)
+    whole = BandStream(BlockNormals((7, 1), 6), (0, 1, 2), n, 1 / rate, hz, 4).rows(0, n)
+    pieced = BandStream(BlockNormals((7, 1), 6), (0, 1, 2), n, 1 / rate, hz, 4)
+    # pieces overlapping by a row, as the emitter asks them (a halo row after each)
+    parts = [pieced.rows(a, min(a + 1667, n)) for a in range(0, n, 1666)]
+    got = np.concatenate([parts[0]] + [p[3:] for p in parts[1:]])
+    # THEN pieces give the rows the whole run does (two before the first: the first repeated)
+    assert np.allclose(got[:len(whole)], whole)
+    # and its second difference (the force) has the rms diff_std says, its power in the band: not at
+    # Nyquist, where white rows' first difference has its most
+    y = whole[2:]
+    d2 = y[2:] - 2 * y[1:-1] + y[:-2]
+    assert d2.std() == pytest.approx(BandStream(BlockNormals((7, 1), 6), (0, 1, 2), n, 1 / rate, hz, 4).diff_std(2),
+                                     rel=0.05)
+    f, p = welch(d2[:, 0], fs=rate, nperseg=1024)
     assert 1.0 < f[np.argmax(p)] < 6.0
-    assert p[f > 30.0].mean() < 1e-2 * p.max()  # white rows' first difference: largest there
+    assert p[f > 30.0].mean() < 1e-2 * p.max()

@@ -95,29 +95,36 @@ def test_misalignment_mounting_and_warm_up_move_the_readings():
     assert np.linalg.norm(b[-1]) > np.linalg.norm(b[10]) > 0
 
 
-def test_a_vibration_line_is_the_bodys_motion_a_strapdown_follows():
-    # GIVEN the calibrated walker's gait (a 1.6 Hz line of 0.07-0.25 rad/s and 0.3-0.55 m/s^2 per axis) on an
+@pytest.mark.parametrize("part", ["line", "floor band"])
+def test_a_vibration_line_is_the_bodys_motion_a_strapdown_follows(part):
+    # GIVEN the calibrated walker's gait (a 1.6 Hz line of 0.07-0.25 rad/s and 0.3-0.55 m/s^2 per axis), or
+    # its floor with the band calibrate measured (2.7 Hz, 0.46-0.70 m/s^2; 1.5 Hz, 0.14-0.15 rad/s), on an
     # otherwise ideal IMU at its 83 Hz, switched on and off as the walker starts and stops
     from navsvc.rotation import quat_to_dcm
 
+    # (the floor at 400 Hz: a random turning of 1-4 deg at 1.5 Hz, sampled at 83 Hz, not integrated, leaves the
+    # strapdown 0.2 deg and 0.4 m/s off in the minute, 0.03 deg and 0.02 m/s at 400 Hz: the sampling's, not the
+    # emitter's)
+    other = ({"imu.vibration_accel_m_s2": [0.0] * 3, "imu.vibration_gyro_rad_s": [0.0] * 3} if part == "line" else
+             {"imu.vibration_line_accel_m_s2": [0.0] * 3, "imu.vibration_line_gyro_rad_s": [0.0] * 3,
+              "imu.rate_hz": 400.0})
     ideal = {f"imu.{k}": 0.0 for k in ("gyro_arw_deg_sqrt_h", "accel_vrw_m_s_sqrt_h", "gyro_bias_sigma_deg_s",
                                        "accel_bias_sigma_mg", "accel_bias_instability_mg", "gyro_scale_sigma_pct",
                                        "accel_scale_sigma_pct", "mag_noise_gauss", "time_jitter_us", "accel_lsb_mg")}
     em = Emitter(load_scenario("calibrated-pedestrian", {"duration_s": 60.0, "imu.message": "highres", **ideal,
-                                                         "imu.vibration_accel_m_s2": [0.0] * 3,
-                                                         "imu.vibration_gyro_rad_s": [0.0] * 3}), seed=1)
+                                                         **other}), seed=1)
     imu = [s for s in em.samples() if isinstance(s, ImuSample)]
     t0 = em.initial_truth()
     out = refnav.integrate(imu, t0.lat_rad, t0.lon_rad, t0.alt_m, t0.vel_n, t0.quat_nb)
     tr = em.truth
-    # THEN the truth tilts with the gait (about 1.4 deg in pitch) ...
+    # THEN the truth tilts with the gait (about 1.4 deg in pitch; the floor 0.3 deg) ...
     moving = np.linalg.norm(tr.vel_n, axis=1) > 1.0
-    assert np.degrees(np.abs(tr.euler[moving, 1])).max() > 1.0
+    assert np.degrees(np.abs(tr.euler[moving, 1])).max() > (1.0 if part == "line" else 0.2)
     # AND a strapdown on the sensed rates and forces stays with it: no tilt offset where the gait starts
     # or stops (as lines on the sensed signals alone gave: up to amplitude / omega, and 4.7 m/s of velocity
     # error after this minute), the velocity within 0.1 m/s (sampled at 83 Hz, not integrated, the gait
     # leaves about 1 mm/s^2 of drift, as it would in a real IMU sampled so)
-    for k in range(0, len(out), 830):
+    for k in range(0, len(out), 10 * int(round(em.scenario.imu.rate_hz))):
         i = int(np.searchsorted(tr.time_us, out[k][0]))
         e = quat_to_dcm(np.asarray(out[k][5])) @ quat_to_dcm(tr.quat_nb[i]).T
         assert np.degrees(np.abs([e[2, 1], e[0, 2], e[1, 0]])).max() < 0.05
