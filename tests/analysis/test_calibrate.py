@@ -157,6 +157,12 @@ def test_sitl_copter_measured_as_its_simulator_was_set():
     assert c["imu"]["timing"]["rate_hz"] == pytest.approx(25.0, rel=0.01)
     white = c["imu"]["allan"]["gyro"]["white"]
     assert all(0 <= w < 0.01 for w in white) and max(white) > 0
+    # at rest means on the ground (before take-off: 0-5 s of this log), not the hover the IMU's own stillness
+    # test lets in, whose control motion read as ARW 1.4 deg/rt h: SITL's own floor is below 0.1
+    assert c["imu"]["allan"]["span_s"][1] < 6.0
+    assert math.degrees(white[0]) * 60.0 < 0.1
+    # and the fixes fit their truth to 1 ms of lag: 203 ms, under a centimetre (2.1 cm at 200 ms)
+    assert g["lag_s"] == pytest.approx(0.203, abs=0.0015) and g["h_rms_m"] < 0.01
 
 
 @needs_data
