@@ -501,6 +501,27 @@ def _acf_fit(e: np.ndarray, dt: float) -> dict:
             "tau_s": float(tau)}
 
 
+def _best_lag(t: np.ndarray, pos: np.ndarray, reference: Track) -> tuple[float, float] | None:
+    """(shift s, horizontal RMS) of the fixes (times ``t``, positions ``pos``) that fits the reference best."""
+    best = None
+    # a grid of LAG_STEP_S, then LAG_FINE_S about its best: at 10 m/s a lag 4 ms off is 4 cm of error
+    # (the SITL copters' fixes fit their truth to 2.1 cm at 200 ms, to 0.8-1.0 cm at 204 ms)
+    coarse = np.arange(-LAG_RANGE_S, LAG_RANGE_S + 1e-9, LAG_STEP_S)
+    for grid in (coarse, None):
+        if grid is None:
+            if best is None:
+                break
+            grid = best[0] + np.arange(-LAG_STEP_S, LAG_STEP_S + 1e-9, LAG_FINE_S)
+        for shift in grid:
+            tt, e = error_series(Track(t + int(round(shift * 1e6)), pos), reference)
+            if len(tt) < 0.5 * len(t):
+                continue
+            rms = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
+            if best is None or rms < best[1]:
+                best = (float(shift), rms)
+    return best
+
+
 def gnss_error(rec: Recording, noise_m: float) -> dict:
     """The receiver's error against the reference (see the module docstring)."""
     fixes = [f for f in rec.gnss if f.fix_type >= 3]
@@ -512,22 +533,7 @@ def gnss_error(rec: Recording, noise_m: float) -> dict:
     t = t[keep]
     pos = np.array([(f.lat_rad, f.lon_rad, f.alt_m) for f in fixes])
     dt = np.diff(t) * 1e-6
-    best = None
-    # a grid of LAG_STEP_S, then LAG_FINE_S about its best: at 10 m/s a lag 4 ms off is 4 cm of error
-    # (the SITL copters' fixes fit their truth to 2.1 cm at 200 ms, to 0.8-1.0 cm at 204 ms)
-    coarse = np.arange(-LAG_RANGE_S, LAG_RANGE_S + 1e-9, LAG_STEP_S)
-    for grid in (coarse, None):
-        if grid is None:
-            if best is None:
-                break
-            grid = best[0] + np.arange(-LAG_STEP_S, LAG_STEP_S + 1e-9, LAG_FINE_S)
-        for shift in grid:
-            tt, e = error_series(Track(t + int(round(shift * 1e6)), pos), rec.reference)
-            if len(tt) < 0.5 * len(t):
-                continue
-            rms = float(np.sqrt(np.mean(e[:, 0] ** 2 + e[:, 1] ** 2)))
-            if best is None or rms < best[1]:
-                best = (float(shift), rms)
+    best = _best_lag(t, pos, rec.reference)
     if best is None:
         return {"epochs": len(fixes), "paired": 0}
     lag = -best[0]  # a fix moved back in time by the lag fits: it was late by it
@@ -885,19 +891,7 @@ class _Profile:
                 put("gnss", "lever_arm_b_m", tuple(round(float(x), 3) for x in lever),
                     "the error's mean, steady beyond 3 sigma: the antenna from the reference's point, not told the "
                     "filter (the vehicle went one way: a bias that turns with it is assumed)")
-            vel = [g["velocity"] or {} for g in gn]
-            said = [g.get("vel_acc_median_m_s") for g in gn]
-            if zero_ref and all(said):
-                # the emitter reports what it draws: the real receiver's stated sigma is what the filter
-                # is told (the walk's RTKLIB 0.05 m/s; 0.011 at rest against the spline of its own fixes)
-                put("gnss", "vel_white_h_m_s", _mean(said), "the fixes are the reference: the receiver's own "
-                    "median velocity sigma, an estimate, as the position's")
-            elif all(v.get("at_rest_h_rms_per_axis_m_s") is not None for v in vel):
-                put("gnss", "vel_white_h_m_s", _mean(v["at_rest_h_rms_per_axis_m_s"] for v in vel),
-                    "velocity error against the reference's at rest (in motion the reference's own is in it)")
-            else:
-                put("gnss", "vel_white_h_m_s", _mean(v.get("h_rms_per_axis_m_s") for v in vel),
-                    "velocity error against the reference's in motion (too few fixes at rest)")
+            self.gnss_velocity(gn, zero_ref)
             types = {}
             for g in gn:
                 for k, v in g["fix_types"].items():
@@ -908,6 +902,25 @@ class _Profile:
                 put("gnss", "acc_report", 0.0, "the receiver reports no accuracy")
             elif ratio:
                 put("gnss", "acc_report", _mean(ratio), "reported h_acc over the error's sigma")
+
+
+    def gnss_velocity(self, gn: list[dict], zero_ref: bool):
+        """The fixes' velocity noise: at rest against the reference, or the receiver's own where the
+        fixes are the reference, else in motion."""
+        put = self.put
+        vel = [g["velocity"] or {} for g in gn]
+        said = [g.get("vel_acc_median_m_s") for g in gn]
+        if zero_ref and all(said):
+            # the emitter reports what it draws: the real receiver's stated sigma is what the filter
+            # is told (the walk's RTKLIB 0.05 m/s; 0.011 at rest against the spline of its own fixes)
+            put("gnss", "vel_white_h_m_s", _mean(said), "the fixes are the reference: the receiver's own "
+                "median velocity sigma, an estimate, as the position's")
+        elif all(v.get("at_rest_h_rms_per_axis_m_s") is not None for v in vel):
+            put("gnss", "vel_white_h_m_s", _mean(v["at_rest_h_rms_per_axis_m_s"] for v in vel),
+                "velocity error against the reference's at rest (in motion the reference's own is in it)")
+        else:
+            put("gnss", "vel_white_h_m_s", _mean(v.get("h_rms_per_axis_m_s") for v in vel),
+                "velocity error against the reference's in motion (too few fixes at rest)")
 
 
 def profile_toml(mapping: dict, why: list[str]) -> str:
