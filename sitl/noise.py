@@ -145,3 +145,66 @@ class GaussMarkovStream:
                 self._state, self._sum = x[-1], np.zeros(self.dim)
             i += k1 - k0
         return out
+
+
+class BandStream:
+    """A band-limited process ``x``: white rows (columns ``cols`` of ``drive``'s)
+    low-passed by ``stages`` first-order stages at ``hz``, rows asked in order as
+    :class:`GaussMarkovStream`'s. Its ``order``-th difference over ``dt`` is a band about ``hz``
+    (rising as f^(2 order) below it, falling as f^(2 order - 2 stages) above): a vibration's
+    displacement whose rate or force (the difference) is the vibration."""
+
+    def __init__(self, drive, cols, n: int, dt: float, hz: float, stages: int):
+        tau = 1.0 / (2.0 * math.pi * hz)
+        src = _Columns(drive, cols)
+        for _ in range(stages):
+            src = GaussMarkovStream(src, n, len(cols), dt, 1.0, tau)
+        self._src, self.dt, self.hz, self.stages = src, dt, hz, stages
+        self._buf, self._start = np.zeros((0, len(cols))), 0  # rows kept from _start on
+        self._std: dict[int, float] = {}
+
+    def rows(self, a: int, b: int) -> np.ndarray:
+        """Rows ``a - 2`` to ``b`` (two before, for the differences; before the first, the first), any
+        ``a`` at or after the last call's; rows past the end of the last call are drawn."""
+        end = self._start + len(self._buf)
+        if b > end:
+            new = self._src.rows(end, b)
+            self._buf = np.concatenate([self._buf, new]) if len(self._buf) else new
+        lo = a - 2 - self._start
+        out = self._buf[max(lo, 0):b - self._start]
+        if lo < 0:
+            out = np.concatenate([np.repeat(self._buf[:1], -lo, axis=0), out])
+        keep = max(a - 2 - self._start, 0)
+        self._buf, self._start = self._buf[keep:], self._start + keep
+        return out
+
+    def diff_std(self, order: int) -> float:
+        """The rms of the process's ``order``-th difference (not over dt; 0: of the process), from its
+        stages' impulse response."""
+        if order not in self._std:
+            self._std[order] = self._impulse_std(order)
+        return self._std[order]
+
+    def _impulse_std(self, order: int) -> float:
+        phi = math.exp(-2.0 * math.pi * self.hz * self.dt)
+        k = np.arange(max(64, int(60.0 / max(1.0 - phi, 1e-9))))
+        h1 = math.sqrt(1.0 - phi * phi) * phi ** k
+        h = h1.copy()
+        for _ in range(self.stages - 1):
+            h = np.convolve(h, h1)[:len(k)]
+        for _ in range(order):
+            h = np.diff(np.concatenate([[0.0], h]))
+        return float(np.sqrt(np.sum(h ** 2)))
+
+
+def band_psd(freqs: np.ndarray, rate_hz: float, hz: float, stages: int, order: int) -> np.ndarray:
+    """The shape of a :class:`BandStream`'s ``order``-th difference's spectrum at ``freqs`` (unscaled)."""
+    return np.sin(np.pi * freqs / rate_hz) ** (2 * order) / (1.0 + (freqs / hz) ** 2) ** stages
+
+
+class _Columns:
+    def __init__(self, src, cols):
+        self.src, self.cols = src, list(cols)
+
+    def rows(self, a: int, b: int) -> np.ndarray:
+        return self.src.rows(a, b)[:, self.cols]
