@@ -47,7 +47,10 @@ def parse_outage(text: str) -> tuple[float, float]:
 def recorded_vehicle_settings(path: Path) -> dict:
     """What a live run took from its vehicle's parameters (``/navsvc/vehicle``'s ``applied``,
     dotted keys): the run applied them before its first sample, so its replay does too."""
-    for _t, _topic, rec in LogReader(path).messages(["/navsvc/vehicle"]):
+    reader = LogReader(path)
+    if reader.complete and not reader.damaged and "/navsvc/vehicle" not in reader.topics():
+        return {}  # (the summary's counts say so: no pass over the file)
+    for _t, _topic, rec in reader.messages(["/navsvc/vehicle"]):
         return dict(rec.get("applied") or {})
     return {}
 
@@ -126,7 +129,9 @@ def replay(path: str | Path, *, output: str | Path | None = None, config_file: s
                         gps_outages=[list(o) for o in outages] or None,
                         gps_attacks=[dataclasses.asdict(a) for a in attacks] or None)
     pacer = Pacer() if realtime else None
-    with McapLogger.from_config(output, config.log, meta) as logger:
+    # at full speed nothing follows the output as it grows and a kill loses nothing the input
+    # does not hold: its chunks close when full
+    with McapLogger.from_config(output, config.log, meta, timed_flush=realtime) as logger:
         pipe = Pipeline(config, logger, send if links else None, gps_outages_s=outages, gps_attacks=attacks)
         pipe.track = []
         smoothing = Smoothing(pipe) if smooth else None

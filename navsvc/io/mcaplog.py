@@ -63,7 +63,10 @@ Crash safety: chunks of ``chunk_size`` bytes (64 KiB), and the chunk in
 progress is closed and flushed to the OS whenever ``flush_interval_s`` of
 log time has passed since the last flush (log time keeps a replay's file
 identical to the run's and needs no clock; a service that goes idle calls
-:meth:`McapLogger.flush`). A live loop has the closes wait
+:meth:`McapLogger.flush`). A replay at full speed (``flush_interval_s`` None)
+closes its chunks only when full: its input survives a kill, and 0.1 s of
+log time is a few milliseconds of its wall time (a chunk closed that often
+was the largest cost of its log). A live loop has the closes wait
 (:meth:`McapLogger.defer`) until what a frame caused has been sent
 (:meth:`McapLogger.idle`). After ``kill -9`` the file holds everything up to
 the last flush; :class:`navsvc.io.mcapread.LogReader` reads such a file.
@@ -366,8 +369,9 @@ class McapLogger:
         Metadata records written at open, e.g. :func:`run_metadata`.
     chunk_size : int
         Chunk size in bytes.
-    flush_interval_s : float
-        Log time after which the chunk in progress is closed and flushed.
+    flush_interval_s : float or None
+        Log time after which the chunk in progress is closed and flushed; None: chunks close
+        only when full (a replay at full speed).
     compression : {"lz4", "zstd", "none"}
     imu_every : int
         Write every n-th IMU sample on ``/imu``.
@@ -385,7 +389,7 @@ class McapLogger:
     """
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
-                 chunk_size: int = 64 * 1024, flush_interval_s: float = 0.1, compression: str = "lz4",
+                 chunk_size: int = 64 * 1024, flush_interval_s: float | None = 0.1, compression: str = "lz4",
                  imu_every: int = 1, foxglove_rate_hz: float = 10.0, mirror=None, max_bytes: int = 0):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")
@@ -398,7 +402,7 @@ class McapLogger:
         self.messages_written = 0
         self.last_error: str | None = None
         self.stopped = False
-        self._flush_ns = int(flush_interval_s * 1e9)
+        self._flush_ns = None if flush_interval_s is None else int(flush_interval_s * 1e9)
         self._last_flush_ns: int | None = None
         self._deferred = False  # closes and flushes left to idle()
         self._flush_due = False
@@ -456,10 +460,12 @@ class McapLogger:
             self._failed("rotate", exc, stop=True)
 
     @classmethod
-    def from_config(cls, path: str | Path, cfg: LogConfig,
-                    metadata: dict[str, dict[str, str]] | None = None, mirror=None) -> McapLogger:
-        """A logger configured by a :class:`LogConfig` section."""
-        return cls(path, metadata, chunk_size=cfg.chunk_size, flush_interval_s=cfg.flush_interval_s,
+    def from_config(cls, path: str | Path, cfg: LogConfig, metadata: dict[str, dict[str, str]] | None = None,
+                    mirror=None, timed_flush: bool = True) -> McapLogger:
+        """A logger configured by a :class:`LogConfig` section (``timed_flush`` False: chunks
+        close only when full, whatever ``flush_interval_s``)."""
+        return cls(path, metadata, chunk_size=cfg.chunk_size,
+                   flush_interval_s=cfg.flush_interval_s if timed_flush else None,
                    compression=cfg.compression, imu_every=cfg.imu_every,
                    foxglove_rate_hz=cfg.foxglove_rate_hz, mirror=mirror, max_bytes=int(cfg.max_mb * 1e6))
 
@@ -526,7 +532,10 @@ class McapLogger:
         try:
             self._writer.add_message(cid, t, data, None if publish_us is None else publish_us * 1000)
             self.messages_written += 1
-            if self._last_flush_ns is None:
+            if self._flush_ns is None:  # closed when full (by the writer): a segment may be full
+                if self._max_bytes:
+                    self._segment_full()
+            elif self._last_flush_ns is None:
                 self._last_flush_ns = t
             elif t - self._last_flush_ns >= self._flush_ns:
                 self._last_flush_ns = t

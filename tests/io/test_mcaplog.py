@@ -356,6 +356,29 @@ def test_a_deferred_log_closes_and_flushes_only_when_idle(tmp_path):
     assert sum(1 for _ in LogReader(path).raw_frames()) == 401
 
 
+def test_an_untimed_log_closes_its_chunks_only_when_full(tmp_path):
+    """A replay at full speed (flush_interval_s None) closes a chunk when it is full, never by log
+    time; with a size cap it still starts the next segment where a chunk closed."""
+    frame = bytes(mavlink2.MAVLink_raw_imu_message(1, 2, 3, 4, 5, 6, 7, 8, 9, 10).pack(
+        mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)))
+    timed, untimed = tmp_path / "timed.mcap", tmp_path / "untimed.mcap"
+    for path, interval in ((timed, 0.05), (untimed, None)):
+        with McapLogger(path, chunk_size=4096, flush_interval_s=interval) as log:
+            for k in range(2000):  # 10 s of log time at 200 Hz, ~130 KiB of records
+                log.raw(1_000_000 + 5000 * k, frame)
+    chunks = {p: LogReader(p).chunks for p in (timed, untimed)}
+    assert chunks[timed] >= 199  # one per 0.05 s
+    assert 25 <= chunks[untimed] <= 40  # one per 4 KiB
+    assert [f for _, _, f in LogReader(untimed).raw_frames()] == [f for _, _, f in LogReader(timed).raw_frames()]
+    capped = tmp_path / "capped.mcap"
+    with McapLogger(capped, chunk_size=4096, flush_interval_s=None, max_bytes=8000) as log:
+        for k in range(2000):
+            log.raw(1_000_000 + 5000 * k, frame)
+    segments = sorted(tmp_path.glob("capped*.mcap"))
+    assert len(segments) >= 2
+    assert sum(sum(1 for _ in LogReader(p).raw_frames()) for p in segments) == 2000
+
+
 def test_a_size_cap_cuts_the_log_into_segments_each_a_whole_mcap(tmp_path):
     # GIVEN a live run's log capped at 0.2 MB WHEN 30 s of the survey go through the live loop
     import sys
