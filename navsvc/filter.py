@@ -583,6 +583,9 @@ class Navigator:
         """The last magnetometer sample of those a run took (rows of NaN have none)."""
         if not self._mag_on:
             return
+        if not math.isnan(mag_b[stop - 1, 0]):  # (as a rule every sample has one)
+            self._mag = (int(time_us[stop - 1]), tuple(mag_b[stop - 1].tolist()))
+            return
         have = np.flatnonzero(~np.isnan(mag_b[start:stop, 0]))
         if have.size:
             j = start + int(have[-1])

@@ -42,12 +42,16 @@ class LatencyEstimator:
         """One fix's mean velocity (3) against the free INS's at the grid's lags (n x 3, as
         ``grid``) over the same span. True if it counted: the block is full and the INS velocity
         changed by ``min_change`` or more over it."""
-        self._block.append((np.asarray(v_ins, dtype=float), np.asarray(v_gps, dtype=float)))
+        v = np.asarray(v_ins, dtype=float)
+        # each fix's extremes over the lags, kept beside it: the block's change is the spread of
+        # those (max and min are exact in any order), not a pass over the whole block
+        self._block.append((v, np.asarray(v_gps, dtype=float), np.concatenate([v.max(axis=0), v.min(axis=0)])))
         if len(self._block) < self._block.maxlen:
             return False
-        w = np.array([b[0] for b in self._block])  # (block, n, 3)
-        if np.ptp(w, axis=(0, 1)).max() < self.min_change:
+        ext = np.array([b[2] for b in self._block])  # (block, 6): max then min of each axis
+        if (ext[:, :3].max(axis=0) - ext[:, 3:].min(axis=0)).max() < self.min_change:
             return False
+        w = np.array([b[0] for b in self._block])  # (block, n, 3)
         d = w - np.array([b[1] for b in self._block])[:, None, :]
         e = np.sum((d - d.mean(axis=0)) ** 2, axis=(0, 2)) / len(d)
         self.count += 1

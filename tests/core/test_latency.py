@@ -60,3 +60,26 @@ def test_a_restart_starts_the_block_anew():
     est.restart()
     assert not est.add(np.zeros(3), row)
     assert [est.add(np.zeros(3), row) for _ in range(3)] == [False, False, True]
+
+
+def test_a_block_counts_as_its_definition_says():
+    """Reference: a full block counts where the INS velocity's range over the block and the lags
+    (numpy's ptp) reaches min_change, and adds the mean squared deviation of GPS minus INS from
+    its block mean, bit for bit."""
+    rng = np.random.default_rng(5)
+    est = LatencyEstimator(block=5)
+    n = len(est.grid)
+    block, cost, count = [], np.zeros(n), 0
+    for k in range(300):
+        scale = 0.01 if (k // 30) % 2 else 1.0  # stretches of steady motion and of manoeuvres
+        gps, ins = rng.normal(size=3) * scale, 3.0 + rng.normal(size=(n, 3)) * scale
+        block = (block + [(ins, gps)])[-5:]
+        w = np.array([b[0] for b in block])
+        counts = len(block) == 5 and np.ptp(w, axis=(0, 1)).max() >= est.min_change
+        if counts:
+            d = w - np.array([b[1] for b in block])[:, None, :]
+            count += 1
+            cost += max(est.alpha, 1.0 / count) * (np.sum((d - d.mean(axis=0)) ** 2, axis=(0, 2)) / 5 - cost)
+        assert est.add(gps, ins) == counts
+        assert np.array_equal(est.cost, cost)
+    assert 0 < count < 270
