@@ -38,7 +38,7 @@ from .analysis.scoring import TruthScore
 from .io.coalesce import Coalescer
 from .io.pacing import Pacer
 from .geomag import decimal_year
-from .schedule import Schedule
+from .schedule import OutputPlan
 from .settings import ServiceConfig, explicit_keys, load_config
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent, NavMode,
                     NavSolution, SpeedSample, TruthSample)
@@ -99,29 +99,21 @@ class Pipeline:
         self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
         out = config.output
-        # every output rate, on one grid of sample time; by group, what the outputs after a sample
-        # wait for: "solution" (positioned solutions), "logged" (any solution), "pipeline" (the
-        # pipeline's time), "origin" (once the origin went out)
-        self.schedule = sch = Schedule()
+        # every output rate, on one grid of sample time, owned by the plan (navsvc.schedule); the
+        # encoder, the logger and the score are its sinks
+        self.plan = plan = OutputPlan(config.codec, out, config.log, logged=logger is not None)
+        self.schedule = plan.schedule
         # with no link and no raw or decoded log, what goes out is only counted
         self.encoder = Encoder(config.codec, count_only=send is None and (
-            logger is None or not (out.log_raw or out.log_decoded)), schedule=sch)
+            logger is None or not (out.log_raw or out.log_decoded)), plan=plan)
         self.logger = logger
+        if logger is not None:
+            logger.follow(plan)
         self._send = send
-        out = config.output
         self._log_raw = logger is not None and out.log_raw
         self._log_decoded = logger is not None and out.log_decoded
-        logged = "logged" if logger is not None else None
-        logged_now = "pipeline" if logger is not None else None
-        self._sol_every = sch.rate(out.solution_log_hz, logged)
-        self._truth_every = sch.rate(out.solution_log_hz)  # at truth samples' times
-        self._filter_every = sch.rate(out.filter_log_hz if out.filter_log_hz > 0 else None, logged_now)
-        self._counts_every = sch.rate(1.0, logged_now)
-        # the status is computed as often as ESTIMATOR_STATUS goes out (0 Hz: every sample) and
-        # logged at its own rate
-        est_hz = config.codec.estimator_status_hz
-        self._status_every = sch.rate(max(est_hz, out.status_log_hz) if est_hz > 0 else 0.0, "pipeline")
-        self._status_log_every = sch.rate(out.status_log_hz)
+        self._sol_every, self._truth_every, self._filter_every = plan.solution_log, plan.truth_log, plan.filter_log
+        self._counts_every, self._status_every, self._status_log_every = plan.counts_log, plan.status, plan.status_log
         self.now_us = 0
         self.first_us: int | None = None
         self.solution: NavSolution | None = None
@@ -130,13 +122,13 @@ class Pipeline:
         self.counts: Counter = Counter()  # messages in/out, fixes by outcome
         self.mode_time_us: Counter = Counter()
         self._last_mode_t: int | None = None
-        self.score = TruthScore()
+        self.score = TruthScore(rate=plan.truth_score)
         # the positioned solution at 10 Hz of sample time when a list is set (replay compares it
         # with the log's own references)
         self._track: list[NavSolution] | None = None
         self.fix_reports: list[FixReport] | None = None  # when a list: every fix's report, as the lead made it
         self._in_run = False  # inside _imu_run: its samples go to the shadow navigator after the lead's
-        self._track_every = sch.rate(10.0)
+        self._track_every = plan.track
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
@@ -146,8 +138,7 @@ class Pipeline:
         self._jumps = 0
         self._held_since: int | None = None
         self._idle_us = -1  # health time last used while the source was silent
-        # before any sample there is no sample time: the HEARTBEAT goes by the wall clock
-        self._unheard_hb = sch.rate(config.codec.heartbeat_hz)
+        self._unheard_hb = plan.unheard_heartbeat  # (by the wall clock: no sample time yet)
         self.silent_us = 0  # the wall time since the source last sent a sample (the live loop's)
         self.decoder.keep_dropped = self._log_raw
         self._rx_us: int | None = None  # receive time of what is being fed

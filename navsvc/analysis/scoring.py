@@ -22,9 +22,10 @@ _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
 class TruthScore:
     """Accumulates position errors (NED, m) against truth, with the filter's own sigma."""
 
-    def __init__(self, rate_hz: float = 20.0):
-        # kept at a fixed rate (the outputs' grid) in flat float arrays: an hour-long replay stays small
-        self._rate = Every(rate_hz)
+    def __init__(self, rate_hz: float = 20.0, rate: Every | None = None):
+        # kept at a fixed rate (the outputs' grid; ``rate``: a run's, from its output plan) in flat
+        # float arrays: an hour-long replay stays small
+        self._rate = rate if rate is not None else Every(rate_hz)
         self._sol = array("d")  # time_us, lat, lon, alt, sigma n, e, d, mode
         self._truth = array("d")  # time_us, lat, lon, alt
         self._last: TruthSample | None = None  # the truth sample before the one being handled

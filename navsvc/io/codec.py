@@ -125,7 +125,7 @@ from ..config import param, section
 from ..earth import radii
 from ..errors import ConfigError
 from ..rotation import quat_to_dcm, quat_to_euler
-from ..schedule import Schedule
+from ..schedule import OutputPlan
 from ..types import (EventKind, FilterStatus, GnssFix, ImuSample, NavEvent, NavMode, NavSolution, SpeedSample,
                      TruthSample)
 from . import framing, imurun
@@ -1021,14 +1021,13 @@ class Encoder:
     count_only : bool
         Count the frames (``counts``) but build none: every method returns empty frames
         (a replay with no one to send to).
-    schedule : Schedule, optional
-        The run's schedule, where the rates go (group ``solution``: the position messages and
-        GPS_INPUT, due at solution times; ``pipeline``: HEARTBEAT; ``origin``: GPS_GLOBAL_ORIGIN's
-        repeats); by default the encoder's own.
+    plan : OutputPlan, optional
+        The run's output plan, which owns the rates (:class:`navsvc.schedule.OutputPlan`); by
+        default one of the encoder's own, from ``config``.
     """
 
     def __init__(self, config: CodecConfig | None = None, unix_offset_us: int = 0, count_only: bool = False,
-                 schedule: Schedule | None = None):
+                 plan: OutputPlan | None = None):
         self.config = cfg = config or CodecConfig()
         self._count_only = count_only
         self._key = cfg.key_bytes()
@@ -1036,15 +1035,9 @@ class Encoder:
         self._seq = 0
         self._text_id = 0  # the id of the last STATUSTEXT sent in chunks
         self._sign_ts = 0
-        sch = schedule if schedule is not None else Schedule()
-        self._pos_rate = sch.rate(cfg.local_position_hz, "solution")
-        # asked by whoever makes the status (at this rate or faster), so in no group
-        self._status_rate = sch.rate(cfg.estimator_status_hz)
-        self._hb_rate = sch.rate(cfg.heartbeat_hz, "pipeline")
-        # group ``origin``: its grid starts with the first origin sent, and only then is it asked
-        self._origin_rate = sch.rate(1.0 / cfg.origin_interval_s if cfg.origin_interval_s > 0 else None, "origin")
-        self._gps_input_rate = sch.rate(cfg.gps_input_hz, "solution" if cfg.gps_input else None)
-        self._att_rate = sch.rate(cfg.attitude_hz or None, "solution")
+        plan = plan if plan is not None else OutputPlan(cfg)
+        self._pos_rate, self._status_rate, self._hb_rate = plan.local_position, plan.estimator_status, plan.heartbeat
+        self._origin_rate, self._gps_input_rate, self._att_rate = plan.origin, plan.gps_input, plan.attitude
         self._last_sol: NavSolution | None = None  # the latest positioned one (REQUEST_MESSAGE(ATTITUDE))
         self._last_gyro_b = (0.0, 0.0, 0.0)
         self._odom_frame = (mavlink2.MAV_FRAME_LOCAL_FRD if cfg.odometry_frame == "local_frd"

@@ -408,7 +408,7 @@ class McapLogger:
         self._flush_due = False
         self._imu_every = imu_every
         self._imu_count = 0
-        # per group of Foxglove topics, on the outputs' grid of sample time
+        # per group of Foxglove topics, on the outputs' grid of sample time (a run's own: follow())
         self._fox_solution = Every(foxglove_rate_hz)
         self._fox_truth = Every(foxglove_rate_hz)
         self._fox_smoothed = Every(foxglove_rate_hz)
@@ -468,6 +468,11 @@ class McapLogger:
                    flush_interval_s=cfg.flush_interval_s if timed_flush else None,
                    compression=cfg.compression, imu_every=cfg.imu_every,
                    foxglove_rate_hz=cfg.foxglove_rate_hz, mirror=mirror, max_bytes=int(cfg.max_mb * 1e6))
+
+    def follow(self, plan) -> None:
+        """Write the Foxglove topics at the rates of a run's :class:`~navsvc.schedule.OutputPlan`
+        (its ``log.foxglove_rate_hz``), which owns them from now on."""
+        self._fox_solution, self._fox_truth, self._fox_smoothed = plan.fox_solution, plan.fox_truth, plan.fox_smoothed
 
     # ------------------------------------------------------------------ plumbing
 

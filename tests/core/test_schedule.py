@@ -77,3 +77,27 @@ def test_foxglove_topics_fall_on_the_grid_of_the_solution_log(tmp_path):
     # after the last one taken: that drifts off the grid by the sample phase)
     assert fox == _due_times(Every(10.0), times)
     assert len(fox) == 20 and all(t % 100_000 == 2_000 for t in fox[1:]), fox[:5]
+
+
+def test_one_output_plan_owns_every_rate_of_a_run(tmp_path):
+    """Every rate the pipeline, its encoder, its logger and its truth score ask is an object of the
+    run's OutputPlan, and a rate changed through a sink (a ground station's message interval) is
+    the plan's, seen by its schedule."""
+    from navsvc.schedule import OutputPlan
+    from navsvc.service import Pipeline
+    from navsvc.settings import load_config
+
+    with McapLogger(tmp_path / "plan.mcap") as log:
+        pipe = Pipeline(load_config(), log)
+        owned = {id(v) for v in vars(pipe.plan).values() if isinstance(v, Every)}
+        for sink in (pipe, pipe.encoder, log, pipe.score):
+            asked = {k: v for k, v in vars(sink).items() if isinstance(v, Every)}
+            assert asked and all(id(v) in owned for v in asked.values()), (type(sink).__name__, asked)
+        assert isinstance(pipe.plan, OutputPlan)
+        pipe.encoder.set_rate_hz("LOCAL_POSITION_NED", 2.0)
+        assert pipe.plan.local_position.period_us == 500_000
+        pipe.encoder.set_rate_hz("LOCAL_POSITION_NED", None)
+        pipe.plan.attitude.set_rate(None)
+        pipe.plan.gps_input.set_rate(None)
+        pipe.schedule.remove(pipe.plan.track, "solution")
+        assert pipe.schedule.next_us("solution") == NEVER
