@@ -464,6 +464,7 @@ class Navigator:
                    imu.max_accel_step_m_s2)
         lim[LIM_HAVE_HELD] = 0.0
         self._run_why = RUN_END  # why the last add_imu_run stopped (strapdown.RUN_*)
+        self._run_last = 0  # the row of run_states of the last sample it took
         self._no_ins = np.zeros(N_STATE)  # the state add_imu's samples are judged with before an INS
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
         self.vehicle = None if cfg.vehicle == "auto" else cfg.vehicle
@@ -572,6 +573,7 @@ class Navigator:
                                      True)
         if i > start:
             t = int(time_us[i - 1])
+            self._run_last = i - 1
             ins.time_us = self._last_imu_us = t
             self._backward = 0
             self._last_gyro = tuple(gyro_b[i - 1].tolist())
@@ -603,8 +605,11 @@ class Navigator:
         return self._run_why == RUN_DUE
 
     def take_steps(self) -> None:
-        """Do what :meth:`steps_due` says is due (as :meth:`add_imu` does before its output)."""
+        """Do what :meth:`steps_due` says is due (as :meth:`add_imu` does before its output); the
+        last sample's row of :attr:`run_states` is then the state after them (a feedback reset
+        corrects the INS), as :meth:`add_imu`'s output is."""
         self._steps_at(self._last_imu_us)
+        self.run_states[self._run_last] = self.ins.nav_state()
 
     def solution_at(self, time_us: int, state: list[float]) -> NavSolution:
         """The output for a sample taken by :meth:`add_imu_run`: ``state`` is its row of

@@ -48,6 +48,7 @@ _WARNING, _NOTICE = 4, 5
 TEXT_PERIOD_US = 5_000_000  # at most one STATUSTEXT of a kind per 5 s
 NO_DATA_TEXT_US = 2_000_000  # "no data from the vehicle" once it has been silent this long
 IDLE_HEALTH_US = 1_000_000  # silent this long: heartbeat and status go out by the wall clock
+_NAN3 = (math.nan, math.nan, math.nan)  # a block row's magnetometer where the sample has none
 
 
 _CMD_REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE
@@ -131,6 +132,7 @@ class Pipeline:
         self._track_every = plan.track
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
+        self._one = self._blk = _RunBuffers(1)  # a sample that came alone; the block being taken
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
         self._text_last: dict[str, int] = {}  # STATUSTEXT kind -> time of the last sent
         # after a time jump the INS holds its pre-gap state: no solution goes out until a fix
@@ -286,10 +288,14 @@ class Pipeline:
                 i += 1
                 hot = self.decoder.imu_run_id_byte
 
-    def _imu_run(self, start: int, stop: int) -> None:
-        r, nav = self._run, self.nav
+    def _imu_run(self, start: int, stop: int, one: ImuSample | None = None) -> None:
+        """Samples ``start``..``stop - 1`` of a block through the filter's block path
+        (:meth:`~navsvc.filter.Navigator.add_imu_run`), the outputs at the samples where one is
+        due. ``one``: the block is that sample alone (:meth:`_block_of_one`), counted as it came."""
+        r = self._blk = self._one if one is not None else self._run
+        nav = self.nav
         times = r.time_us[start:stop].tolist()
-        sensor = self.decoder.imu_run_sensor
+        sensor = self.decoder.imu_run_sensor if one is None else one.sensor_id
         if self.lead_imu is not None and sensor != self.lead_imu:  # another lane's: its samples one by one
             for k in range(start, stop):
                 m = r.mag_b[k]
@@ -307,24 +313,36 @@ class Pipeline:
                 nav.take_steps()
                 self._run_outputs(times, start, k2 - 1, k2)
                 self._events()
-            elif k2 < stop:  # due for more than an integration: the sample goes the usual way
+            elif k2 < stop:  # due for more than an integration: the filter's rules, one sample
                 self._settle()
-                m = r.mag_b[k2]
-                self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
-                                         tuple(r.accel_b[k2].tolist()),
-                                         None if math.isnan(m[0]) else tuple(m.tolist()),
-                                         self.decoder.imu_run_sensor))
+                if one is not None:
+                    self._after_imu(nav.add_imu(one))
+                else:
+                    m = r.mag_b[k2]
+                    self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
+                                             tuple(r.accel_b[k2].tolist()),
+                                             None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
                 k2 += 1
             k = k2
         self._settle()
         self._in_run = False
         if self.shadow is not None:
-            self._shadow_run(start, stop)
+            self._shadow_run(start, stop, sensor)
 
-    def _shadow_run(self, start: int, stop: int) -> None:
+    def _block_of_one(self, s: ImuSample) -> None:
+        """A lead IMU sample that came alone (a live datagram's, a frame logged on its own): a
+        block of one through :meth:`_imu_run`, the corridor of a log's runs."""
+        b = self._one
+        b.time_us[0] = s.time_us
+        b.gyro_b[0] = s.gyro_b
+        b.accel_b[0] = s.accel_b
+        b.mag_b[0] = s.mag_b if s.mag_b is not None else _NAN3
+        self._imu_run(0, 1, s)
+
+    def _shadow_run(self, start: int, stop: int, sensor: int) -> None:
         """The run's samples to the shadow navigator, as :meth:`_imu_run` gives them to the lead
         (integrated a run at a time, a sample due for more the usual way); no outputs."""
-        r, nav = self._run, self.shadow
+        r, nav = self._blk, self.shadow
         k = start
         while k < stop:
             k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop, r.mag_b)
@@ -333,7 +351,7 @@ class Pipeline:
             elif k2 < stop:
                 m = r.mag_b[k2]
                 nav.add_imu(ImuSample(int(r.time_us[k2]), tuple(r.gyro_b[k2].tolist()), tuple(r.accel_b[k2].tolist()),
-                                      None if math.isnan(m[0]) else tuple(m.tolist()), self.decoder.imu_run_sensor))
+                                      None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
                 k2 += 1
             k = k2
         nav.drain_events()
@@ -344,19 +362,20 @@ class Pipeline:
         j, self._last_taken = self._last_taken, None
         if j is None:
             return
-        t = int(self._run.time_us[j])
+        t = int(self._blk.time_us[j])
         if self.solution is None or self.solution.time_us != t:
             self.solution = self.nav.solution_at(t, self.nav.run_states[j].tolist())
 
     def _run_outputs(self, times: list[int], base: int, k: int, stop: int) -> None:
-        """What :meth:`_on_imu` does for samples ``k``..``stop - 1`` that the filter only
-        integrated: the outputs at the samples where one is due, the counts for all."""
+        """The outputs of samples ``k``..``stop - 1`` that the filter only integrated, at the
+        samples where one is due; the counts for all (a block of one was counted as it came)."""
         if k >= stop:
             return
         nav = self.nav
         mode = nav.mode
         positioned = mode in (NavMode.AIDED, NavMode.PREDICTION)
-        self.counts["samples"] += stop - k
+        if self._blk is self._run:
+            self.counts["samples"] += stop - k
         self._track_mode(mode, times[k - base])
         i = k
         while i < stop:
@@ -457,11 +476,10 @@ class Pipeline:
             self.counts["imu_beyond_lanes"] += 1
             return
         self.chooser.imu(s.sensor_id, s.time_us)
-        if nav is self.nav:
+        if nav is self.nav and self._in_run:  # a sample a run handed back: the filter's rules
             self._after_imu(nav.add_imu(s))
-            if self.shadow is not None and not self._in_run:
-                self.shadow.add_imu(s)
-                self.shadow.drain_events()
+        elif nav is self.nav:
+            self._block_of_one(s)
         else:  # a lane that does not lead: navigated, not output
             nav.add_imu(s)
             nav.drain_events()
