@@ -42,6 +42,9 @@ def warm_up(config: FilterConfig) -> NavMode:
         if k % (_IMU_HZ // 5) == 0:
             nav.add_gnss(GnssFix(t, 3, lat, lon, 100.0, (0.0, 0.0), 0.0, 1.0, 2.0, 0.1, 10))
         nav.drain_events()
+    # the block path the pipeline takes every lead sample through (a block of one, navsvc.service)
+    t += step_us
+    nav.add_imu_run(np.array([t], np.int64), np.zeros((1, 3)), np.array([[0.0, 0.0, -_G]]), 0, 1, np.full((1, 3), np.nan))
     # beside the filter: the emitter's array geodesy (a sim source), the live error plot's
     # pairing and the run summary's
     earth.radii_array(np.zeros(1))
