@@ -38,7 +38,7 @@ from .analysis.scoring import TruthScore
 from .io.coalesce import Coalescer
 from .io.pacing import Pacer
 from .geomag import decimal_year
-from .schedule import Schedule
+from .schedule import OutputPlan
 from .settings import ServiceConfig, explicit_keys, load_config
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent, NavMode,
                     NavSolution, SpeedSample, TruthSample)
@@ -48,6 +48,7 @@ _WARNING, _NOTICE = 4, 5
 TEXT_PERIOD_US = 5_000_000  # at most one STATUSTEXT of a kind per 5 s
 NO_DATA_TEXT_US = 2_000_000  # "no data from the vehicle" once it has been silent this long
 IDLE_HEALTH_US = 1_000_000  # silent this long: heartbeat and status go out by the wall clock
+_NAN3 = (math.nan, math.nan, math.nan)  # a block row's magnetometer where the sample has none
 
 
 _CMD_REQUEST_MESSAGE = 512  # MAV_CMD_REQUEST_MESSAGE
@@ -99,29 +100,21 @@ class Pipeline:
         self.new_navigator(config.filter)
         self.decoder = Decoder(config.codec)
         out = config.output
-        # every output rate, on one grid of sample time; by group, what the outputs after a sample
-        # wait for: "solution" (positioned solutions), "logged" (any solution), "pipeline" (the
-        # pipeline's time), "origin" (once the origin went out)
-        self.schedule = sch = Schedule()
+        # every output rate, on one grid of sample time, owned by the plan (navsvc.schedule); the
+        # encoder, the logger and the score are its sinks
+        self.plan = plan = OutputPlan(config.codec, out, config.log, logged=logger is not None)
+        self.schedule = plan.schedule
         # with no link and no raw or decoded log, what goes out is only counted
         self.encoder = Encoder(config.codec, count_only=send is None and (
-            logger is None or not (out.log_raw or out.log_decoded)), schedule=sch)
+            logger is None or not (out.log_raw or out.log_decoded)), plan=plan)
         self.logger = logger
+        if logger is not None:
+            logger.follow(plan)
         self._send = send
-        out = config.output
         self._log_raw = logger is not None and out.log_raw
         self._log_decoded = logger is not None and out.log_decoded
-        logged = "logged" if logger is not None else None
-        logged_now = "pipeline" if logger is not None else None
-        self._sol_every = sch.rate(out.solution_log_hz, logged)
-        self._truth_every = sch.rate(out.solution_log_hz)  # at truth samples' times
-        self._filter_every = sch.rate(out.filter_log_hz if out.filter_log_hz > 0 else None, logged_now)
-        self._counts_every = sch.rate(1.0, logged_now)
-        # the status is computed as often as ESTIMATOR_STATUS goes out (0 Hz: every sample) and
-        # logged at its own rate
-        est_hz = config.codec.estimator_status_hz
-        self._status_every = sch.rate(max(est_hz, out.status_log_hz) if est_hz > 0 else 0.0, "pipeline")
-        self._status_log_every = sch.rate(out.status_log_hz)
+        self._sol_every, self._truth_every, self._filter_every = plan.solution_log, plan.truth_log, plan.filter_log
+        self._counts_every, self._status_every, self._status_log_every = plan.counts_log, plan.status, plan.status_log
         self.now_us = 0
         self.first_us: int | None = None
         self.solution: NavSolution | None = None
@@ -130,15 +123,16 @@ class Pipeline:
         self.counts: Counter = Counter()  # messages in/out, fixes by outcome
         self.mode_time_us: Counter = Counter()
         self._last_mode_t: int | None = None
-        self.score = TruthScore()
+        self.score = TruthScore(rate=plan.truth_score)
         # the positioned solution at 10 Hz of sample time when a list is set (replay compares it
         # with the log's own references)
         self._track: list[NavSolution] | None = None
         self.fix_reports: list[FixReport] | None = None  # when a list: every fix's report, as the lead made it
         self._in_run = False  # inside _imu_run: its samples go to the shadow navigator after the lead's
-        self._track_every = sch.rate(10.0)
+        self._track_every = plan.track
         self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
+        self._one = self._blk = _RunBuffers(1)  # a sample that came alone; the block being taken
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
         self._text_last: dict[str, int] = {}  # STATUSTEXT kind -> time of the last sent
         # after a time jump the INS holds its pre-gap state: no solution goes out until a fix
@@ -146,8 +140,7 @@ class Pipeline:
         self._jumps = 0
         self._held_since: int | None = None
         self._idle_us = -1  # health time last used while the source was silent
-        # before any sample there is no sample time: the HEARTBEAT goes by the wall clock
-        self._unheard_hb = sch.rate(config.codec.heartbeat_hz)
+        self._unheard_hb = plan.unheard_heartbeat  # (by the wall clock: no sample time yet)
         self.silent_us = 0  # the wall time since the source last sent a sample (the live loop's)
         self.decoder.keep_dropped = self._log_raw
         self._rx_us: int | None = None  # receive time of what is being fed
@@ -295,10 +288,14 @@ class Pipeline:
                 i += 1
                 hot = self.decoder.imu_run_id_byte
 
-    def _imu_run(self, start: int, stop: int) -> None:
-        r, nav = self._run, self.nav
+    def _imu_run(self, start: int, stop: int, one: ImuSample | None = None) -> None:
+        """Samples ``start``..``stop - 1`` of a block through the filter's block path
+        (:meth:`~navsvc.filter.Navigator.add_imu_run`), the outputs at the samples where one is
+        due. ``one``: the block is that sample alone (:meth:`_block_of_one`), counted as it came."""
+        r = self._blk = self._one if one is not None else self._run
+        nav = self.nav
         times = r.time_us[start:stop].tolist()
-        sensor = self.decoder.imu_run_sensor
+        sensor = self.decoder.imu_run_sensor if one is None else one.sensor_id
         if self.lead_imu is not None and sensor != self.lead_imu:  # another lane's: its samples one by one
             for k in range(start, stop):
                 m = r.mag_b[k]
@@ -316,24 +313,36 @@ class Pipeline:
                 nav.take_steps()
                 self._run_outputs(times, start, k2 - 1, k2)
                 self._events()
-            elif k2 < stop:  # due for more than an integration: the sample goes the usual way
+            elif k2 < stop:  # due for more than an integration: the filter's rules, one sample
                 self._settle()
-                m = r.mag_b[k2]
-                self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
-                                         tuple(r.accel_b[k2].tolist()),
-                                         None if math.isnan(m[0]) else tuple(m.tolist()),
-                                         self.decoder.imu_run_sensor))
+                if one is not None:
+                    self._after_imu(nav.add_imu(one))
+                else:
+                    m = r.mag_b[k2]
+                    self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
+                                             tuple(r.accel_b[k2].tolist()),
+                                             None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
                 k2 += 1
             k = k2
         self._settle()
         self._in_run = False
         if self.shadow is not None:
-            self._shadow_run(start, stop)
+            self._shadow_run(start, stop, sensor)
 
-    def _shadow_run(self, start: int, stop: int) -> None:
+    def _block_of_one(self, s: ImuSample) -> None:
+        """A lead IMU sample that came alone (a live datagram's, a frame logged on its own): a
+        block of one through :meth:`_imu_run`, the corridor of a log's runs."""
+        b = self._one
+        b.time_us[0] = s.time_us
+        b.gyro_b[0] = s.gyro_b
+        b.accel_b[0] = s.accel_b
+        b.mag_b[0] = s.mag_b if s.mag_b is not None else _NAN3
+        self._imu_run(0, 1, s)
+
+    def _shadow_run(self, start: int, stop: int, sensor: int) -> None:
         """The run's samples to the shadow navigator, as :meth:`_imu_run` gives them to the lead
         (integrated a run at a time, a sample due for more the usual way); no outputs."""
-        r, nav = self._run, self.shadow
+        r, nav = self._blk, self.shadow
         k = start
         while k < stop:
             k2 = nav.add_imu_run(r.time_us, r.gyro_b, r.accel_b, k, stop, r.mag_b)
@@ -342,7 +351,7 @@ class Pipeline:
             elif k2 < stop:
                 m = r.mag_b[k2]
                 nav.add_imu(ImuSample(int(r.time_us[k2]), tuple(r.gyro_b[k2].tolist()), tuple(r.accel_b[k2].tolist()),
-                                      None if math.isnan(m[0]) else tuple(m.tolist()), self.decoder.imu_run_sensor))
+                                      None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
                 k2 += 1
             k = k2
         nav.drain_events()
@@ -353,19 +362,20 @@ class Pipeline:
         j, self._last_taken = self._last_taken, None
         if j is None:
             return
-        t = int(self._run.time_us[j])
+        t = int(self._blk.time_us[j])
         if self.solution is None or self.solution.time_us != t:
             self.solution = self.nav.solution_at(t, self.nav.run_states[j].tolist())
 
     def _run_outputs(self, times: list[int], base: int, k: int, stop: int) -> None:
-        """What :meth:`_on_imu` does for samples ``k``..``stop - 1`` that the filter only
-        integrated: the outputs at the samples where one is due, the counts for all."""
+        """The outputs of samples ``k``..``stop - 1`` that the filter only integrated, at the
+        samples where one is due; the counts for all (a block of one was counted as it came)."""
         if k >= stop:
             return
         nav = self.nav
         mode = nav.mode
         positioned = mode in (NavMode.AIDED, NavMode.PREDICTION)
-        self.counts["samples"] += stop - k
+        if self._blk is self._run:
+            self.counts["samples"] += stop - k
         self._track_mode(mode, times[k - base])
         i = k
         while i < stop:
@@ -466,11 +476,10 @@ class Pipeline:
             self.counts["imu_beyond_lanes"] += 1
             return
         self.chooser.imu(s.sensor_id, s.time_us)
-        if nav is self.nav:
+        if nav is self.nav and self._in_run:  # a sample a run handed back: the filter's rules
             self._after_imu(nav.add_imu(s))
-            if self.shadow is not None and not self._in_run:
-                self.shadow.add_imu(s)
-                self.shadow.drain_events()
+        elif nav is self.nav:
+            self._block_of_one(s)
         else:  # a lane that does not lead: navigated, not output
             nav.add_imu(s)
             nav.drain_events()

@@ -42,6 +42,9 @@ class MagHeading(AidSource):
 
     def add_run(self, time_us: np.ndarray, mag_b: np.ndarray, start: int, stop: int) -> None:
         """The last sample of a run's rows ``start:stop`` (rows of NaN have none)."""
+        if not math.isnan(mag_b[stop - 1, 0]):  # (as a rule every sample has one)
+            self._sample = (int(time_us[stop - 1]), tuple(mag_b[stop - 1].tolist()))
+            return
         have = np.flatnonzero(~np.isnan(mag_b[start:stop, 0]))
         if have.size:
             j = start + int(have[-1])
