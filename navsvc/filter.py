@@ -76,7 +76,7 @@ from .kalman import ErrorStateKalman, Gate, ProcessNoiseScale
 from .gnss_scatter import FixScatter, Scatter
 from .measurements import Formed, GnssPosVel, InsHistory
 from .rotation import euler_to_quat, quat_product, quat_to_dcm, quat_to_euler, rotvec_to_quat, skew
-from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
+from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_JOLT_ATT, LIM_JOLT_VEL, LIM_LAST, N_LIM, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
                         RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
                         integrate_one)
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
@@ -463,6 +463,7 @@ class Navigator:
         lim[:6] = (self._max_rate, self._max_accel, self._max_gap_us, 0.0, imu.max_rate_step_rad_s,
                    imu.max_accel_step_m_s2)
         lim[LIM_HAVE_HELD] = 0.0
+        lim[LIM_JOLT_ATT] = lim[LIM_JOLT_VEL] = 0.0
         self._run_why = RUN_END  # why the last add_imu_run stopped (strapdown.RUN_*)
         self._no_ins = np.zeros(N_STATE)  # the state add_imu's samples are judged with before an INS
         self._frame: earth.LocalFrame | None = None  # about the origin, made on first use
@@ -811,6 +812,7 @@ class Navigator:
         ins = self.ins
         if dt <= self._max_coast_us:
             self.rejected["imu: gap (bridged)"] += 1
+            self.gnss.ins_doubted("a bridged IMU gap")
             if ins is not None:
                 mat_before = ins.mat_nb()
                 ins.step(t, rate_b, force_b)
@@ -1004,10 +1006,13 @@ class Navigator:
         if self._scatter is not None:
             self._learn_scatter(f)
         sig_h, sig_v, sig_vel = meas.sigmas(f, self._scattered)
+        if f.time_us - meas.latency_us - ins.time_us > self._max_gap_us:
+            # a fix of a time the IMU has not reached: the IMU is late or silent, the INS stale
+            ctl.ins_doubted("a fix ahead of the IMU")
         if self._before_bridge(st, min(sig_h, sig_v), sig_vel):
             self.rejected["gnss: of a time before a bridged IMU gap"] += 1
             return self._report(f.time_us, FixOutcome.SKIPPED, "of a time before a bridged IMU gap")
-        gap_s = ctl.take_jump()
+        gap_s = ctl.take_jump(f.time_us, self._events)
         if gap_s is not None:
             # where the INS is, is not known after a time jump (a vehicle that went on moving is
             # anywhere within its speed times the gap), nor its heading if it turned: the fix is
@@ -1018,6 +1023,9 @@ class Navigator:
             return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False)
         groups = meas.groups(f, sig_h, sig_v, sig_vel)
         fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
+        lim = self._run_limits  # the IMU's steps since the last fix (strapdown.LIM_JOLT_*)
+        ctl.imu_steps(float(lim[LIM_JOLT_ATT]), float(lim[LIM_JOLT_VEL]))
+        lim[LIM_JOLT_ATT] = lim[LIM_JOLT_VEL] = 0.0
         spoof = ctl.spoof_check(f.time_us, self._local(f.lat_rad, f.lon_rad, f.alt_m), f, nu_l, hph_l, groups,
                                 self._events, self.vehicle)
         if spoof is not None and spoof.refuse:
@@ -1030,7 +1038,10 @@ class Navigator:
             self.fixes_rejected += 1
             if self.mode == NavMode.AIDED:
                 self._enter_prediction(ins.time_us, None, "GPS refused")
-            return self._report(f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})")
+            # (with the gate's test ratios: a refusal is still the fix's disagreement with this INS,
+            # which the lane chooser weighs: an IMU at fault disagrees with GPS in its lane alone)
+            return self._report(f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})",
+                                tests["pos"].test_ratio, tests[groups[-1].name].test_ratio if has_vel else 0.0)
         if spoof is not None and spoof.refuse_vel and has_vel:  # the receiver's velocity alone is suspect
             vn = groups[-1].name
             tests[vn] = dataclasses.replace(tests[vn], passed=False, downweighted=False)
@@ -1592,8 +1603,9 @@ class Navigator:
             self._events.append(NavEvent(t, kind, why))
         self._events.append(NavEvent(t, EventKind.PREDICTION, f"prediction mode: {why}"))
 
-    def _report(self, t: int, outcome: FixOutcome, reason: str) -> FixReport:
-        rep = FixReport(t, outcome, reason, 0.0, 0.0, self.gnss.gates["pos"].r_scale, (), ())
+    def _report(self, t: int, outcome: FixOutcome, reason: str, ratio_pos: float = 0.0,
+                ratio_vel: float = 0.0) -> FixReport:
+        rep = FixReport(t, outcome, reason, ratio_pos, ratio_vel, self.gnss.gates["pos"].r_scale, (), ())
         self._last_report = rep
         return rep
 

@@ -161,16 +161,35 @@ class GnssControl:
         if self.spoof is not None:
             self.spoof.disarm()
 
+    def imu_steps(self, att_rad: float, vel_m_s: float) -> None:
+        """The largest steps of the IMU's rate and force between two samples since the last fix,
+        times their interval (what the sampling cannot resolve may be in the INS): beyond
+        ``spoof.jolt_att_rad`` or ``spoof.jolt_vel_m_s`` the INS, not the GNSS, is suspect."""
+        sp = self.spoof
+        if sp is not None and (att_rad > sp.cfg.jolt_att_rad or vel_m_s > sp.cfg.jolt_vel_m_s):
+            self.ins_doubted("an IMU step the sampling cannot resolve")
+
+    def ins_doubted(self, why: str) -> None:
+        """The INS may have taken an error its covariance does not hold (an impact or flip the IMU
+        sampled too slowly, a bridged IMU gap): the spoofing tests wait for it to converge again."""
+        if self.spoof is not None:
+            self.spoof.doubt(why)
+
     def jumped(self, dt_us: int) -> None:
         self.jump_us = dt_us
         if self.spoof is not None:
             self.spoof.disarm()
 
-    def take_jump(self) -> float | None:
-        """Seconds of a time jump the next fix must reset after (once), else None."""
+    def take_jump(self, t_us: int, events: list) -> float | None:
+        """Seconds of a time jump the next fix must reset after (once), else None. A spoofing
+        suspicion held is dropped then (told in ``events``): the INS was lost, and is reset to
+        the fixes, with nothing to judge them against until it converges again."""
         if self.jump_us is None:
             return None
         gap_s, self.jump_us = self.jump_us * 1e-6, None
+        if self.spoof is not None and self.spoof.drop():
+            events.append(NavEvent(t_us, EventKind.SPOOFING_END, "INS lost in an IMU time jump and reset to GPS: "
+                                   "the spoofing suspicion dropped"))
         return gap_s
 
     # ------------------------------------------------------------------ spoofing
@@ -198,6 +217,9 @@ class GnssControl:
         elif v.narrowed:
             events.append(NavEvent(t_us, EventKind.SPOOFING_END, "GPS position agrees with the INS again: fused; "
                                    "its velocity, which disagrees with it, still refused"))
+        elif v.ended and v.ins_fault:
+            events.append(NavEvent(t_us, EventKind.SPOOFING_END, "the INS diverges from GPS faster than it can "
+                                   "drift: the INS is at fault, not GPS; GPS fused again"))
         elif v.ended and vel_only:
             events.append(NavEvent(t_us, EventKind.GPS_BACK, "GPS velocity agrees with the INS again: fused"))
         elif v.ended and not v.quiet:

@@ -55,6 +55,7 @@ each above 4 sigma^2 per dof).
 from __future__ import annotations
 
 import collections
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -69,6 +70,9 @@ RECENT_US = 60_000_000
 VEL_OFFSET_MIN = 0.05
 # a velocity disagreement that would have moved the position less than this (m) is no receiver velocity fault
 VEL_FAULT_MIN_M = 2.0
+# while refused, a velocity NIS (against the INS's grown P) this many times the least seen since the
+# detection, and the gate's, on DIVERGE_FIXES fixes in a row: the INS diverges, the GNSS did not do it
+DIVERGE_FACTOR, DIVERGE_FIXES, DIVERGE_PROB = 10.0, 5, 0.9999
 # residuals of the position-against-velocity test that set its scale before it judges
 RATE_LEARN = 50
 # the statistics a detection can name
@@ -109,6 +113,11 @@ class SpoofConfig:
     jam_acc_factor: float = param(3.0, lo=1.0, hi=1000.0,
                                   doc="reported accuracy grown this much over its median: degraded (jamming)")
     jam_sat_drop: int = param(3, lo=1, hi=100, doc="... with this many satellites fewer than their median")
+    jolt_att_rad: float = param(0.02, unit="rad", lo=0.0, hi=10.0,
+                                doc="a step of the IMU's rate between two samples, times their interval, beyond "
+                                    "this makes the INS suspect, not the GNSS: the innovation tests wait arm_s")
+    jolt_vel_m_s: float = param(0.3, unit="m/s", lo=0.0, hi=1e3,
+                                doc="... and a step of its specific force, times their interval, beyond this")
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +136,7 @@ class SpoofVerdict:
     refuse_vel: bool = False  # the fix's position may be fused, its velocity not (a receiver velocity fault)
     quiet: bool = False  # a start or end not to be told (the start of the same attack again, an end not yet sure)
     narrowed: bool = False  # on the fix where a suspicion narrows to the velocity (the position agrees again)
+    ins_fault: bool = False  # on ``ended``: the INS diverged from the fixes (it, not the GNSS, was at fault)
 
 
 _FINE = SpoofVerdict(False)
@@ -163,10 +173,14 @@ class SpoofDetector:
         self._recover_pos = chi2_quantile(cfg.recover_prob, 2)
         self._shock = chi2_quantile(SHOCK_PROB, 1)
         self.shocks = 0  # fixes whose vertical velocity said the INS, not the GPS, was off
+        self.doubts: dict[str, int] = {}  # the INS's own doubts (ins_doubted) by why
         self._rate_past: collections.deque = collections.deque()  # (t s, residual m) over scale_window_s
         self._jump_past: collections.deque = collections.deque()  # ... of one step between fixes
         self._rate_low_us = 0  # the last fix at which the position-against-velocity test was below half its threshold
         self.peak = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0, POS_VS_VEL: 0.0}  # largest statistic / threshold seen
+        self._nis_least = math.inf  # the least NIS of the refused fixes since the detection (velocity, else position)
+        self._diverging = 0  # refused fixes in a row whose NIS says the INS diverges
+        self.diverged = 0  # suspicions ended because the INS, not the GNSS, diverged
 
     def reset(self) -> None:
         """Forget the tests' past (a gap in the fixes)."""
@@ -178,6 +192,22 @@ class SpoofDetector:
         """The INS was reset or jumped: the innovation tests wait ``arm_s`` from the next fix."""
         self.reset()
         self._armed_us = None
+
+    def drop(self) -> bool:
+        """The INS was lost (a time jump) and is reset to the fixes: a suspicion held is dropped
+        (True if one was), and the tests wait ``arm_s``."""
+        held = self.suspect or self._end_pending_us is not None
+        self.suspect = self.vel_only = False
+        self._end_pending_us = None
+        self.disarm()
+        return held
+
+    def doubt(self, why: str) -> None:
+        """The INS, not the GNSS, is suspect (``why``, counted in ``doubts``): disarmed, unless a
+        suspicion is already held (an attack's refusal is not lifted by the INS's own doubt)."""
+        self.doubts[why] = self.doubts.get(why, 0) + 1
+        if not self.suspect:
+            self.disarm()
 
 
     def fix(self, t_us: int, north_m: float, east_m: float, vel_ne, h_acc_m: float, satellites: int | None,
@@ -219,7 +249,7 @@ class SpoofDetector:
             if v.started or v.refuse or v.ended or v.narrowed:
                 return SpoofVerdict(v.refuse, started=v.started, ended=v.ended, why=self.why, jamming=jam,
                                     jam_started=jam_new, onset_us=v.onset_us, refuse_vel=v.refuse_vel,
-                                    narrowed=v.narrowed, quiet=v.quiet)
+                                    narrowed=v.narrowed, quiet=v.quiet, ins_fault=v.ins_fault)
             return SpoofVerdict(False, refuse_vel=v.refuse_vel, why=self.why, jamming=jam, jam_started=jam_new)
         pending = self._end_pending_us
         if pending is not None and self._jumped and not pos_in and not self._nearer_none(nu):
@@ -295,6 +325,7 @@ class SpoofDetector:
         self._jumped = quad_inv(list(self._pos_offset), [r[0:2] for r in hph[0:2]], r_pos) > self._recover_pos
         self._fault_since_us = None
         self._track.clear()
+        self._nis_least, self._diverging = math.inf, 0
         self.detections += 1
         return onset
 
@@ -317,6 +348,9 @@ class SpoofDetector:
             if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
                 return SpoofVerdict(False, refuse_vel=True)
             return self._end()
+        if self._ins_diverges(nis_vel if vel_rows else nis_pos, vel_rows or 2):
+            self.diverged += 1
+            return dataclasses.replace(self._end(), ins_fault=True)
         # nearer to no attack than to the attack the detection saw (a held step stays refused
         # however far the INS's own reach grows; its end takes it away)
         nearer = not self._jumped or self._nearer_none(nu)
@@ -339,6 +373,23 @@ class SpoofDetector:
         if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
             return SpoofVerdict(True)
         return self._end()
+
+    def _ins_diverges(self, nis: float, dof: int) -> bool:
+        """Whether the INS, alone while the GNSS is refused, diverges from the fixes faster than
+        its own covariance grows: their NIS against it (``nis``, velocity where the fixes have one)
+        ``DIVERGE_FACTOR`` times the least since the detection and the gate, on ``DIVERGE_FIXES``
+        in a row. An attack cannot do that: a drag or a step held is a disagreement that the
+        INS's growing P makes smaller, a constant-acceleration drag one that stays within a
+        factor of its first (its offset and the INS's reach both grow with time); an INS that
+        took an error it does not know of (a gyro fault, an impact the IMU missed) drifts
+        quadratically and passes it within seconds. The suspicion then ends, told as such, and
+        the glitch policy resets the INS to the fixes."""
+        least = self._nis_least = min(self._nis_least, nis)
+        if nis > DIVERGE_FACTOR * max(least, chi2_quantile(DIVERGE_PROB, dof)):
+            self._diverging += 1
+        else:
+            self._diverging = 0
+        return self._diverging >= DIVERGE_FIXES
 
     def _nearer_none(self, nu: list) -> bool:
         """Whether the position innovation is nearer to no attack than to the offset detected."""

@@ -170,7 +170,11 @@ LIM_RATE, LIM_FORCE, LIM_GAP, LIM_DUE, LIM_RATE_STEP, LIM_FORCE_STEP = 0, 1, 2, 
 LIM_LAST = 6  # 6 floats: the last ordinary sample's rate and force (NaN: none to compare with)
 LIM_HELD = 12  # 6 floats: a sample dropped as a spike, which the next may confirm
 LIM_HAVE_HELD = 18  # 1.0 while LIM_HELD holds one
-N_LIM = 19
+# the largest step of the rate and of the force between two samples taken, times their interval
+# (rad, m/s; the infinity norm), since the caller last set them to 0: what a rate or force the
+# sampling cannot resolve (an impact, a flip) may have put into the attitude and velocity
+LIM_JOLT_ATT, LIM_JOLT_VEL = 19, 20
+N_LIM = 21
 # why integrate stopped at the sample it returns (the caller acts on it; nothing checks again)
 RUN_END = 0  # ``stop`` reached
 RUN_DUE = 1  # the last sample taken is at or after limits[LIM_DUE]: the navigator's steps are due
@@ -215,6 +219,14 @@ def _take(s, prev_us, ins_us, t, gx, gy, gz, ax, ay, az, limits, step):
     if step:
         _step(s, (t - ins_us) * 1e-6, gx, gy, gz, ax, ay, az)
     L = LIM_LAST
+    # (NaN, no last sample: max keeps the old value, as NaN compares False)
+    dts = dt * 1e-6
+    ja = max(abs(gx - limits[L]), abs(gy - limits[L + 1]), abs(gz - limits[L + 2])) * dts
+    jv = max(abs(ax - limits[L + 3]), abs(ay - limits[L + 4]), abs(az - limits[L + 5])) * dts
+    if ja > limits[LIM_JOLT_ATT]:
+        limits[LIM_JOLT_ATT] = ja
+    if jv > limits[LIM_JOLT_VEL]:
+        limits[LIM_JOLT_VEL] = jv
     limits[L], limits[L + 1], limits[L + 2] = gx, gy, gz
     limits[L + 3], limits[L + 4], limits[L + 5] = ax, ay, az
     return RUN_END

@@ -215,3 +215,67 @@ def test_a_vertical_shock_blames_the_ins_not_the_gps():
     nu = [0.0, 0.0, 0.0, 2.0, 0.0, 3.0]  # a 3 m/s vertical disagreement: a touchdown the IMU missed
     v = det.fix(300 * PERIOD_US, 0.0, 0.0, (5.0, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 3)
     assert not v.refuse and det.shocks == 1
+
+
+def test_the_ins_doubting_itself_holds_the_innovation_tests_off():
+    """An impact the IMU sampled too slowly (navsvc.gnss_control.GnssControl.imu_steps) or a
+    bridged IMU gap: the INS, not the GPS, is suspect; a velocity step right after it is no
+    alarm, and the tests judge again arm_s later."""
+    rng = np.random.default_rng(15)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    _feed(det, 300, rng)
+    det.doubt("an IMU step the sampling cannot resolve")
+    after = _feed(det, 25, rng, t0=300 * PERIOD_US, bias_vel=1.0)  # 5 s, under arm_s
+    assert not any(v.refuse for v in after) and det.doubts == {"an IMU step the sampling cannot resolve": 1}
+    _feed(det, 200, rng, t0=325 * PERIOD_US)  # 40 s: armed again
+    later = _feed(det, 25, rng, t0=525 * PERIOD_US, bias_vel=1.0)
+    assert any(v.started for v in later)
+
+
+def _refused(det, k0: int, n: int, rng, vel_of) -> list:
+    """``n`` fixes from fix ``k0`` whose velocity innovation is ``vel_of(seconds)`` north, the
+    INS's velocity sigma grown as an INS alone's (0.1 m/s + 0.05 m/s per s)."""
+    out, moved = [], 0.0
+    for k in range(n):
+        t = (k0 + k) * PERIOD_US
+        s = k * PERIOD_US * 1e-6
+        hph = [row[:] for row in HPH]
+        hph[3][3] = hph[4][4] = (0.1 + 0.05 * s) ** 2
+        hph[0][0] = hph[1][1] = (0.5 + 0.05 * s * s) ** 2
+        dv = vel_of(s)
+        moved += dv * PERIOD_US * 1e-6  # the position innovation follows the velocity's
+        nu = [moved + rng.standard_normal() * 0.5, rng.standard_normal() * 0.5, 0.0,
+              dv + rng.standard_normal() * 0.1, rng.standard_normal() * 0.1]
+        out.append(det.fix(t, 5.0 * t * 1e-6, 0.0, (5.0, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 2))
+    return out
+
+
+@pytest.mark.parametrize("kind, ins_fault", [("diverging INS", True), ("drag", False), ("accel", False)])
+def test_an_ins_that_diverges_while_alone_is_blamed_not_the_gps(kind, ins_fault):
+    """While the GPS is refused the INS is alone: a drag (a constant velocity offset) or a
+    constant-acceleration drag stays within a factor of its first NIS against the INS's growing
+    reach; an INS that diverges (a gyro fault: its velocity error growing as t^2) passes it
+    tenfold within seconds, and the suspicion ends as the INS's fault."""
+    rng = np.random.default_rng(16)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    _feed(det, 300, rng)
+    assert any(x.started for x in _feed(det, 5, rng, t0=300 * PERIOD_US, bias_vel=1.0)) and det.suspect
+    vel_of = {"diverging INS": lambda s: 1.0 + 0.5 * s * s, "drag": lambda s: 1.0,
+              "accel": lambda s: 1.0 + 0.1 * s}[kind]
+    v = _refused(det, 305, 150, rng, vel_of)  # 30 s
+    ended = [x for x in v if x.ended]
+    if ins_fault:
+        assert ended and ended[0].ins_fault and det.diverged == 1 and not v[-1].refuse
+    else:
+        assert not ended and all(x.refuse for x in v) and det.diverged == 0
+
+
+def test_an_ins_lost_in_a_time_jump_drops_the_suspicion():
+    rng = np.random.default_rng(17)
+    det = SpoofDetector(SpoofConfig(enabled=True))
+    _feed(det, 300, rng)
+    v = _feed(det, 20, rng, t0=300 * PERIOD_US, bias_vel=1.0)
+    assert det.suspect and any(x.started for x in v)
+    assert det.drop() and not det.suspect and not det.drop()
+    after = _feed(det, 100, rng, t0=320 * PERIOD_US, bias_vel=1.0)  # the INS converging again: not judged
+    assert not any(x.refuse for x in after)
