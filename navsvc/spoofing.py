@@ -19,9 +19,15 @@ floats (no I/O, no filter state: :class:`navsvc.gnss_control.GnssControl` feeds 
   against its own median: the receiver's noise does not open it.
 
 The innovation tests do not judge while the INS cannot be trusted: for ``arm_s`` after
-alignment, a reset, a time jump or a gap in the fixes (an outage, or jamming), and after a fix whose vertical velocity disagrees beyond its gate (a touchdown
-or a crash the IMU missed, on a vehicle that flies: the filter then resets the INS, not the GPS). A spoofer that moves
-the vertical velocity as well holds the tests off that way: a limit of these tests (docs/31.md).
+alignment, a reset, a time jump or a gap in the fixes (an outage, or jamming), after a fix
+whose vertical velocity disagrees beyond its gate (a touchdown or a crash the IMU missed, on a
+vehicle that flies: the filter then resets the INS, not the GPS), and after the INS doubts
+itself (:meth:`SpoofDetector.doubt`: an IMU step its sampling cannot resolve, a bridged IMU
+gap, a fix ahead of the IMU). A suspicion held ends as the INS's fault when the INS, alone,
+diverges from the fixes faster than its covariance grows (an attack only moves the fixes; a
+gyro fault or an impact missed drifts as t^2). A spoofer that moves the vertical velocity as
+well, or attacks through the vehicle's impacts, holds the tests off that way: limits of these
+tests (docs/31.md).
 
 A detection makes the suspect GNSS refused (the caller stops fusing it). It is taken back
 once its fixes agree with the INS again (each fix's position and velocity within the INS's
@@ -83,9 +89,8 @@ CUSUM_POS, CUSUM_VEL, POS_VS_VEL = "position innovations", "velocity innovations
 class SpoofConfig:
     """GNSS spoofing detection and what is done on it (``filter.spoof``)."""
 
-    enabled: bool = param(False, doc="detect spoofing and refuse the suspect GNSS (off by default: docs/31.md; "
-                                     "off, the glitch policy alone resets the INS to a held step after "
-                                     "gate.reset_after_s)")
+    enabled: bool = param(True, doc="detect spoofing and refuse the suspect GNSS (off: the glitch policy alone, "
+                                    "which resets the INS to a held step after gate.reset_after_s)")
     cusum_k: float = param(4.0, lo=1.0, hi=1e4, doc="innovation CUSUM's allowance, NIS per degree of freedom")
     cusum_h: float = param(40.0, lo=1.0, hi=1e6, doc="innovation CUSUM's alarm threshold")
     cusum_cap: float = param(25.0, lo=1.0, hi=1e6, doc="largest NIS per degree of freedom one fix adds")

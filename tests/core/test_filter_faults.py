@@ -124,7 +124,7 @@ def test_a_10_s_30_m_glitch_is_rejected_and_ridden_out(spoof):
     windows = [(40 * S, 50 * S), (80 * S, 90 * S), (110 * S, 120 * S)]
     inside = lambda t: any(a <= t < b for a, b in windows)
     fixes = [shifted(f, 30.0) if inside(f.time_us) else f for f in run.fixes]
-    # WHEN the navigator flies it, with the spoofing tests on or off (the default)
+    # WHEN the navigator flies it, with the spoofing tests on (the default) or off
     nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": spoof}))
     t, pe, _ = truthgen.errors(sols, run)
     # THEN every glitched fix is rejected, no good one is, and there is no reset
@@ -454,8 +454,8 @@ def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
     run = flight()
     fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
              for f in run.fixes]
-    # WHEN the navigator flies it (the spoofing tests off, the default)
-    nav, sols, reps, _ = fly(run, fixes)
+    # WHEN the navigator flies it with the spoofing tests off (the glitch policy alone)
+    nav, sols, reps, _ = fly(run, fixes, cfg=config(spoof={"enabled": False}))
     # THEN the velocity is rejected and the positions fused: no reset to the wrong velocity
     bad = [r for f, r in reps if 61 * S <= f.time_us < 90 * S]
     assert all("velocity rejected" in r.reason and r.outcome != FixOutcome.REJECTED for r in bad)
