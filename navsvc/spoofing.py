@@ -89,8 +89,9 @@ CUSUM_POS, CUSUM_VEL, POS_VS_VEL = "position innovations", "velocity innovations
 class SpoofConfig:
     """GNSS spoofing detection and what is done on it (``filter.spoof``)."""
 
-    enabled: bool = param(True, doc="detect spoofing and refuse the suspect GNSS (off: the glitch policy alone, "
-                                    "which resets the INS to a held step after gate.reset_after_s)")
+    enabled: bool = param(False, doc="detect spoofing and refuse the suspect GNSS (off by default: docs/31.md; "
+                                     "off, the glitch policy alone resets the INS to a held step after "
+                                     "gate.reset_after_s)")
     cusum_k: float = param(4.0, lo=1.0, hi=1e4, doc="innovation CUSUM's allowance, NIS per degree of freedom")
     cusum_h: float = param(40.0, lo=1.0, hi=1e6, doc="innovation CUSUM's alarm threshold")
     cusum_cap: float = param(25.0, lo=1.0, hi=1e6, doc="largest NIS per degree of freedom one fix adds")

@@ -124,7 +124,7 @@ def test_a_10_s_30_m_glitch_is_rejected_and_ridden_out(spoof):
     windows = [(40 * S, 50 * S), (80 * S, 90 * S), (110 * S, 120 * S)]
     inside = lambda t: any(a <= t < b for a, b in windows)
     fixes = [shifted(f, 30.0) if inside(f.time_us) else f for f in run.fixes]
-    # WHEN the navigator flies it, with the spoofing tests on (the default) or off
+    # WHEN the navigator flies it, with the spoofing tests on or off (the default)
     nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": spoof}))
     t, pe, _ = truthgen.errors(sols, run)
     # THEN every glitched fix is rejected, no good one is, and there is no reset
