@@ -37,9 +37,9 @@ from .kalman import ErrorStateKalman
 from .measurements import InsHistory
 from .nav_output import OutputCache
 from .rotation import quat_product
-from .strapdown import (LIM_DUE, LIM_HAVE_HELD, LIM_HELD, LIM_LAST, N_STATE, OUT_COLS, RUN_BACKWARD, RUN_DUE,
-                        RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE, Strapdown, correct, integrate,
-                        integrate_one, run_limits)
+from .strapdown import (LIM_DUE, LIM_GAP, LIM_HAVE_HELD, LIM_HELD, LIM_JOLT_ATT, LIM_JOLT_VEL, LIM_LAST, N_STATE,
+                        OUT_COLS, RUN_BACKWARD, RUN_DUE, RUN_END, RUN_GAP, RUN_NOT_FINITE, RUN_RANGE, RUN_SPIKE,
+                        Strapdown, correct, integrate, integrate_one, run_limits)
 from .types import (EventKind, FilterStatus, FixOutcome, FixReport, GnssFix, ImuSample, NavEvent,
                     NavMode, NavSolution, SpeedSample)
 
@@ -423,6 +423,7 @@ class Navigator:
         ins = self.ins
         if dt <= self._max_coast_us:
             self.rejected["imu: gap (bridged)"] += 1
+            self.gnss.ins_doubted("a bridged IMU gap")
             if ins is not None:
                 mat_before = ins.mat_nb()
                 ins.forget_bends()  # across the gap the bridge noise is what the line misses
@@ -514,13 +515,19 @@ class Navigator:
         aided = self.mode == NavMode.AIDED
         learn_latency = src.latency is not None and aided and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
         fx = src.form(f, ins, kf, self._history, self._last_gyro, aided, self.recorder)
+        if f.time_us - src.meas.latency_us - ins.time_us > self._run_limits[LIM_GAP]:
+            # a fix of a time the IMU has not reached: the IMU is late or silent, the INS stale
+            ctl.ins_doubted("a fix ahead of the IMU")
         if self._bridge.hides(fx.st[0], ins, min(fx.sig_h, fx.sig_v), fx.sig_vel):
             self.rejected["gnss: of a time before a bridged IMU gap"] += 1
             return self._report(f.time_us, FixOutcome.SKIPPED, "of a time before a bridged IMU gap")
-        gap_s = ctl.take_jump()
+        gap_s = ctl.take_jump(f.time_us, self._events)
         if gap_s is not None:
             return self._reset_after_jump(fx, gap_s)
         src.gate_fix(fx, kf)
+        lim = self._run_limits  # the IMU's steps since the last fix (strapdown.LIM_JOLT_*)
+        ctl.imu_steps(float(lim[LIM_JOLT_ATT]), float(lim[LIM_JOLT_VEL]))
+        lim[LIM_JOLT_ATT] = lim[LIM_JOLT_VEL] = 0.0
         spoof = src.spoof_check(fx, self._local(f.lat_rad, f.lon_rad, f.alt_m), self._events, self.vehicle)
         if spoof is not None and spoof.refuse:
             return self._refuse_spoofed(fx, spoof)
@@ -610,7 +617,11 @@ class Navigator:
         self.fixes_rejected += 1
         if self.mode == NavMode.AIDED:
             self._enter_prediction(ins.time_us, None, "GPS refused")
-        return self._report(fx.f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})")
+        # (with the gate's test ratios: a refusal is still the fix's disagreement with this INS,
+        # which the lane chooser weighs: an IMU at fault disagrees with GPS in its lane alone)
+        vn = fx.vel_name
+        return self._report(fx.f.time_us, FixOutcome.REJECTED, f"refused: spoofing suspected ({spoof.why})",
+                            fx.tests["pos"].test_ratio, fx.tests[vn].test_ratio if vn is not None else 0.0)
 
     def _declination(self, f: GnssFix) -> float | None:
         """The declination the alignment and the magnetometer take (:func:`navsvc.alignment.declination`)."""
@@ -733,8 +744,9 @@ class Navigator:
             self._events.append(NavEvent(t, kind, why))
         self._events.append(NavEvent(t, EventKind.PREDICTION, f"prediction mode: {why}"))
 
-    def _report(self, t: int, outcome: FixOutcome, reason: str) -> FixReport:
-        rep = FixReport(t, outcome, reason, 0.0, 0.0, self.gnss.gates["pos"].r_scale, (), ())
+    def _report(self, t: int, outcome: FixOutcome, reason: str, ratio_pos: float = 0.0,
+                ratio_vel: float = 0.0) -> FixReport:
+        rep = FixReport(t, outcome, reason, ratio_pos, ratio_vel, self.gnss.gates["pos"].r_scale, (), ())
         self._last_report = rep
         return rep
 

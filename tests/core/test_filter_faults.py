@@ -458,8 +458,8 @@ def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
     run = flight()
     fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
              for f in run.fixes]
-    # WHEN the navigator flies it (the spoofing tests off, the default)
-    nav, sols, reps, _ = fly(run, fixes)
+    # WHEN the navigator flies it with the spoofing tests off (the glitch policy alone)
+    nav, sols, reps, _ = fly(run, fixes, cfg=config(spoof={"enabled": False}))
     # THEN the velocity is rejected and the positions fused: no reset to the wrong velocity
     bad = [r for f, r in reps if 61 * S <= f.time_us < 90 * S]
     assert all("velocity rejected" in r.reason and r.outcome != FixOutcome.REJECTED for r in bad)
