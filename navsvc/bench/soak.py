@@ -25,11 +25,14 @@ import numpy as np
 from ..analysis import metrics
 from ..filter import Navigator
 from ..truth import error_at
-from ..types import GnssFix, ImuSample, TruthSample
+from ..types import EventKind, GnssFix, ImuSample, TruthSample
 from .table import print_table, write_json
 from .scenarios import NEES_EVERY_US, SETTLE_US, operator_config
 
 WINDOW_US = 600_000_000  # one row per 10 min of flight
+# a reset the data called for: the INS reset to the first fix after an IMU gap too long to bridge
+# (the filter's reason says so, as bench real counts it)
+JUMP_RESET = "after a time jump"
 
 
 def rss_mb() -> float:
@@ -121,12 +124,10 @@ def _proc_sample(pid: int | str) -> tuple[float, float]:
 
 
 def _sample_live(nav, log, seconds: float, window_s: float, rows: list) -> float:
-    """Once ``nav`` has written its first log bytes (at most 120 s: its start is not soaked),
-    its resident memory, CPU and log size every ``window_s`` of wall time for ``seconds``,
-    appended to ``rows`` as they come; the wall time the soak started at."""
-    ready = time.monotonic() + 120.0
-    while time.monotonic() < ready and nav.poll() is None and not (log.exists() and log.stat().st_size > 0):
-        time.sleep(0.2)
+    """From now (the service started, :func:`_await_log`: its start is not soaked), its resident
+    memory, CPU and log size every ``window_s`` of wall time for ``seconds``, appended to ``rows``
+    as they come, with the machine's load average; the wall time the soak started at."""
+    import os
     t0 = time.monotonic()
     next_at = t0 + min(window_s, seconds)
     while time.monotonic() - t0 < seconds and nav.poll() is None:
@@ -135,9 +136,19 @@ def _sample_live(nav, log, seconds: float, window_s: float, rows: list) -> float
         wall = time.monotonic() - t0
         size = sum(f.stat().st_size for f in log.parent.glob("soak*.mcap"))
         rows.append({"t_h": wall / 3600.0, "rss_mb": rss, "cpu_pct": 100.0 * cpu / wall if wall > 0 else math.nan,
-                     "log_mb": size / 1e6})
+                     "log_mb": size / 1e6, "load": os.getloadavg()[0]})
         next_at += window_s
     return t0
+
+
+def _await_log(nav, log, limit_s: float) -> None:
+    """Until ``nav`` has opened its ``log`` (which it does once its link listens and its kernels
+    are compiled: a cold numba cache takes a minute or two on a loaded machine), at most
+    ``limit_s``. The emitter starts after it: started beside it, its first minutes went to a
+    port nobody read, and the service aligned in flight."""
+    end = time.monotonic() + limit_s
+    while time.monotonic() < end and nav.poll() is None and not (log.exists() and log.stat().st_size > 0):
+        time.sleep(0.2)
 
 
 def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", folder: str | None = None) -> dict:
@@ -169,6 +180,7 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
     quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
     nav = subprocess.Popen([sys.executable, "-m", "navsvc", "run", "--source", f"udpin:127.0.0.1:{p_in}", "--log",
                             str(log), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    _await_log(nav, log, 300.0)
     sim = subprocess.Popen([sys.executable, "-m", "navsvc", "sim", "--scenario", scenario, "--duration",
                             str(seconds + 130.0), "--out", f"udpout:127.0.0.1:{p_in}", "--quiet"], **quiet)
     rows = []
@@ -180,7 +192,15 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
         nav.send_signal(signal.SIGTERM)
         out = nav.communicate(timeout=120)[0]
         sim.wait(30)
-    summary = next((m for _, _, m in LogReader(log).messages(["/navsvc/summary"])), {}) if log.exists() else {}
+    summary, resets, stalls = {}, [], 0
+    if log.exists():
+        for topic, t, m in LogReader(log).messages(["/navsvc/summary", "/navsvc/event", "/log"]):
+            if topic == "/navsvc/summary":
+                summary = m
+            elif topic == "/navsvc/event" and m.get("kind_name") == EventKind.RESET.value:
+                resets.append({"t_s": t * 1e-6, "why": m.get("text", "")})
+            elif topic == "/log" and str(m.get("message", "")).startswith("no IMU data for"):
+                stalls += 1
     if tmp is not None:
         tmp.cleanup()
     t = np.array([r["t_h"] for r in rows])
@@ -188,11 +208,16 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
     later = t > t[0] if t.size else t
     slope = float(np.polyfit(t[later], rss[later], 1)[0]) if later.sum() >= 2 else math.nan
     acc = summary.get("vs_truth", {})
+    rejected = summary.get("rejected", {})
     return {"hours": hours, "scenario": scenario, "windows": rows, "rss_slope_mb_per_h": slope,
             "rss_first_mb": float(rss[0]) if rss.size else math.nan,
             "rss_last_mb": float(rss[-1]) if rss.size else math.nan,
             "horiz_rms_m": acc.get("horiz_rms_m", math.nan), "inside_3sigma": acc.get("inside_3sigma", math.nan),
-            "resets": summary.get("fixes", {}).get("reset", 0), "exit": nav.returncode,
+            "resets": summary.get("fixes", {}).get("reset", 0), "reset_events": resets,
+            "resets_unexplained": sum(JUMP_RESET not in r["why"] for r in resets),
+            "socket_drops": rejected.get("link:socket_drops", 0), "imu_time_jumps": rejected.get("filter:imu: time jump", 0),
+            "imu_silences": stalls,
+            "exit": nav.returncode,
             "wall_s": time.monotonic() - t0, "stdout_tail": out.strip().splitlines()[-3:] if out else []}
 
 
@@ -203,8 +228,13 @@ def run_live(args) -> int:
     print(f"navsvc bench soak --live: navsvc run with its log on the emitter over UDP for {hours:g} h "
           f"({r['wall_s']:.0f} s): memory {r['rss_first_mb']:.0f} MB at the first sample, {r['rss_last_mb']:.0f} MB "
           f"at the last, growth {r['rss_slope_mb_per_h']:.1f} MB/h after the first (target < 5 MB/h over 4 h); "
-          f"horizontal RMS {r['horiz_rms_m']:.2f} m, {r['inside_3sigma']:.0%} inside 3 sigma, {r['resets']} resets")
-    cols = [("t_h", "t h"), ("rss_mb", "RSS MB"), ("cpu_pct", "CPU %"), ("log_mb", "log MB")]
+          f"horizontal RMS {r['horiz_rms_m']:.2f} m, {r['inside_3sigma']:.0%} inside 3 sigma, {r['resets']} resets "
+          f"({r['resets'] - r['resets_unexplained']} after an IMU time jump: {r['imu_time_jumps']} time jumps, "
+          f"{r['socket_drops']} datagrams dropped by the socket, {r['imu_silences']} IMU silences of 2 s or more)")
+    for e in r["reset_events"]:
+        if JUMP_RESET not in e["why"]:
+            print(f"  reset at {e['t_s']:.1f} s: {e['why']}")
+    cols = [("t_h", "t h"), ("rss_mb", "RSS MB"), ("cpu_pct", "CPU %"), ("log_mb", "log MB"), ("load", "load")]
     print_table([h for _, h in cols], [[w[k] for k, _ in cols] for w in r["windows"]])
     write_json(args.json, {"benchmark": "soak-live", **r})
     return 0

@@ -29,3 +29,6 @@ def test_live_soak_samples_the_running_service_and_its_log():
     assert all(b["log_mb"] > a["log_mb"] > 0 for a, b in zip(w, w[1:]))
     assert r["exit"] == 0 and r["resets"] == 0 and math.isfinite(r["horiz_rms_m"]) and r["inside_3sigma"] > 0.5
     assert math.isfinite(r["rss_slope_mb_per_h"])
+    # and what would explain a reset was read back too: none here, nor a reset to explain
+    assert r["reset_events"] == [] and r["resets_unexplained"] == 0
+    assert r["imu_time_jumps"] == 0 and r["socket_drops"] >= 0 and all(x["load"] >= 0 for x in w)
