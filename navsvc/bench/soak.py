@@ -151,6 +151,24 @@ def _await_log(nav, log, limit_s: float) -> None:
         time.sleep(0.2)
 
 
+def _read_back(log) -> tuple[dict, list[dict], int]:
+    """From the soaked service's log: its summary, each reset (time and reason) and how many
+    times the vehicle client said the IMU had gone silent (2 s or more of wall time)."""
+    from ..io.mcapread import LogReader
+
+    summary, resets, stalls = {}, [], 0
+    if not log.exists():
+        return summary, resets, stalls
+    for topic, t, m in LogReader(log).messages(["/navsvc/summary", "/navsvc/event", "/log"]):
+        if topic == "/navsvc/summary":
+            summary = m
+        elif topic == "/navsvc/event" and m.get("kind") == EventKind.RESET.value:
+            resets.append({"t_s": t * 1e-6, "why": m.get("text", "")})
+        elif topic == "/log" and str(m.get("message", "")).startswith("no IMU data for"):
+            stalls += 1
+    return summary, resets, stalls
+
+
 def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", folder: str | None = None) -> dict:
     """``navsvc run`` with its log, fed over loopback UDP by ``navsvc sim`` in real time, for
     ``hours`` from its first log bytes: its resident memory, CPU and log size sampled every
@@ -164,8 +182,6 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
     import sys
     import tempfile
     from pathlib import Path
-
-    from ..io.mcapread import LogReader
 
     def port() -> int:
         with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
@@ -192,15 +208,7 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
         nav.send_signal(signal.SIGTERM)
         out = nav.communicate(timeout=120)[0]
         sim.wait(30)
-    summary, resets, stalls = {}, [], 0
-    if log.exists():
-        for topic, t, m in LogReader(log).messages(["/navsvc/summary", "/navsvc/event", "/log"]):
-            if topic == "/navsvc/summary":
-                summary = m
-            elif topic == "/navsvc/event" and m.get("kind_name") == EventKind.RESET.value:
-                resets.append({"t_s": t * 1e-6, "why": m.get("text", "")})
-            elif topic == "/log" and str(m.get("message", "")).startswith("no IMU data for"):
-                stalls += 1
+    summary, resets, stalls = _read_back(log)
     if tmp is not None:
         tmp.cleanup()
     t = np.array([r["t_h"] for r in rows])

@@ -32,3 +32,23 @@ def test_live_soak_samples_the_running_service_and_its_log():
     # and what would explain a reset was read back too: none here, nor a reset to explain
     assert r["reset_events"] == [] and r["resets_unexplained"] == 0
     assert r["imu_time_jumps"] == 0 and r["socket_drops"] >= 0 and all(x["load"] >= 0 for x in w)
+
+
+def test_the_live_soak_reads_each_reset_and_silence_back_from_the_log(tmp_path):
+    # GIVEN a service's log with a reset after a time jump, one after rejected fixes, an IMU
+    # silence and the summary
+    from navsvc.bench.soak import JUMP_RESET, _read_back
+    from navsvc.io.mcaplog import McapLogger
+    from navsvc.types import EventKind, NavEvent
+    path = tmp_path / "soak.mcap"
+    with McapLogger(path) as log:
+        log.event(NavEvent(1_000_000, EventKind.RESET, "INS reset to GPS after a time jump of 4.3 s"))
+        log.event(NavEvent(2_000_000, EventKind.GPS_LOST, "no GPS fix for 1.5 s"))
+        log.text(2_500_000, "warning", "no IMU data for 2 s")
+        log.event(NavEvent(3_000_000, EventKind.RESET, "velocity rejected for 4.2 s: INS reset to GPS"))
+        log.json("/navsvc/summary", 4_000_000, {"fixes": {"reset": 2}}, "navsvc.Summary", {"type": "object"})
+    # WHEN it is read back
+    summary, resets, silences = _read_back(path)
+    # THEN both resets come with their times and reasons, one of them told apart as the data's
+    assert summary == {"fixes": {"reset": 2}} and silences == 1
+    assert [(r["t_s"], JUMP_RESET in r["why"]) for r in resets] == [(1.0, True), (3.0, False)]
