@@ -32,6 +32,13 @@ class Heading(NamedTuple):
     source: str  # "magnetometer", "receiver heading", "GPS course"
 
 
+def level(force_b) -> tuple[float, float]:
+    """Roll and pitch (rad) of a body at rest whose mean specific force is ``force_b`` (FRD):
+    at rest the accelerometers read minus gravity, ``f_b = C_bn (0, 0, -g)``."""
+    fx, fy, fz = force_b
+    return math.atan2(-fy, -fz), math.atan2(fx, math.hypot(fy, fz))
+
+
 class Levelling:
     """Running means of the IMU at rest, for levelling and a first gyro bias, and its recent
     magnetometer samples for a heading."""
@@ -84,9 +91,7 @@ class Levelling:
         return self.count > 0 and (self.t1 - self.t0) >= a.level_time_s * 1e6
 
     def level(self) -> tuple[float, float]:
-        fx, fy, fz = (v / self.count for v in self.acc)
-        # at rest the accelerometers read minus gravity: f_b = C_bn (0, 0, -g)
-        return math.atan2(-fy, -fz), math.atan2(fx, math.hypot(fy, fz))
+        return level(tuple(v / self.count for v in self.acc))
 
     def noise_density(self) -> tuple[float, float] | None:
         """The accelerometers' and gyros' white noise at rest (m/s^2/sqrt(Hz), rad/s/sqrt(Hz)):

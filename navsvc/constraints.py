@@ -61,6 +61,12 @@ class StillDetector:
             for i in range(9):
                 s[i] -= old[i]
 
+    def mean_force(self) -> tuple:
+        """The mean specific force over the window (m/s^2, body axes)."""
+        s = self._sum
+        t = s[0] if s[0] > 0.0 else 1.0
+        return s[4] / t, s[5] / t, s[6] / t
+
     def still(self, gravity: float) -> tuple | None:
         """The mean rate over the window if the IMU is at rest there, else None."""
         s = self._sum

@@ -64,7 +64,7 @@ import numpy as np
 from . import earth, geomag, magnetometer
 from .config import build, param, section
 from .errors import ConfigError
-from .alignment import Levelling, course_heading, initial_heading
+from .alignment import Levelling, course_heading, initial_heading, level
 from .constraints import StillDetector, non_holonomic, odometer_speed, zero_rate, zero_velocity
 from .error_models import ATT, N_FULL, POS, VEL, FullModel, NavPoint, Noise, PaperModel
 from .gnss_control import GnssControl, Verdict
@@ -825,6 +825,7 @@ class Navigator:
             self._lvl.reset()
             return
         self.gnss.jumped(dt)
+        self._still.reset()  # (rest before the jump says nothing of after it)
         ins.restart(t)
         ins.take_force()
         ins.take_body_means(0.0)
@@ -1318,18 +1319,23 @@ class Navigator:
         if self._cascade or self.vehicle == "multirotor" or f.vel_ne is None \
                 or math.hypot(*f.vel_ne) < a.course_min_speed:
             return False
-        ins, kf = self.ins, self.kf
+        ins = self.ins
         roll, pitch, _ = quat_to_euler(ins.quat_nb).tolist()
         heading = course_heading(f, a, vel_sigma)
         q = euler_to_quat(roll, pitch, heading.yaw)
         ins.qw, ins.qx, ins.qy, ins.qz = q.tolist()
-        yaw = next((i for i, axis in self._att_idx if axis == 2), None)
-        if yaw is not None:
-            kf.x[yaw] = 0.0
-            kf.P[yaw, :] = 0.0
-            kf.P[:, yaw] = 0.0
-            kf.P[yaw, yaw] = heading.sigma ** 2
+        for i, axis in self._att_idx:
+            if axis == 2:
+                self._restart_error(i, heading.sigma)
         return True
+
+    def _restart_error(self, i: int, sigma: float) -> None:
+        """Error state ``i`` after its part of the INS was set anew: zero, ``sigma``, no correlations."""
+        kf = self.kf
+        kf.x[i] = 0.0
+        kf.P[i, :] = 0.0
+        kf.P[:, i] = 0.0
+        kf.P[i, i] = sigma * sigma
 
     def _constrain(self, dt: float, rate_b, force_b, w2: float, f2: float) -> bool:
         """The constraints due at this covariance epoch (:mod:`navsvc.constraints`); True if any
@@ -1490,6 +1496,7 @@ class Navigator:
         as unsure as the horizontal one was wrong followed the climb's late fixes (12 % of them
         rejected, against 2 % kept as it was)."""
         self._doubt_attitude()
+        rest = self._level_at_rest(f)
         if self.recorder is not None:
             self.recorder.split()
         has_vd = self._gnss_fix.uses_vel_d(f)
@@ -1502,6 +1509,15 @@ class Navigator:
         elif not has_vd and vel_too and self.vehicle in ("car", "pedestrian"):
             vd = (nu[5] + kf.x[i_vd], sig_vel)  # the INS's vertical velocity against 0
         age = max(self.ins.time_us - (f.time_us - self._gnss_fix.latency_us), 0) * 1e-6
+        if rest and vel_too:
+            # at rest nothing moved since the fix: the INS's velocity now is all error (what it
+            # gained since the fix's time came of the tilt just levelled), and it is not climbing;
+            # the position carried over the fix's age by it, as it moved the INS meanwhile
+            nu, v = np.array(nu, float), self.ins.vel_n
+            for k in range(vel_rows):
+                nu[3 + k] = v[k] - kf.x[self._vel_idx[k]]
+            if vel_rows < 3:
+                vd = (v[2], sig_vel)
         self._reset_to_gps(nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
         self.gnss.forget()
         self._last_fused_us = f.time_us
@@ -1524,6 +1540,29 @@ class Navigator:
             kf.P[i, :] = 0.0
             kf.P[:, i] = 0.0
             kf.P[i, i] = var
+
+    def _level_at_rest(self, f: GnssFix) -> bool:
+        """At a reset to the fix ``f`` with the vehicle at rest (the IMU still over the
+        :class:`~navsvc.constraints.StillDetector`'s window, and the fix, if it has a velocity,
+        slower than ``constraints.still_max_speed_m_s``: an IMU cannot tell rest from a steady
+        cruise), roll and pitch from the window's mean force, as levelling at alignment takes
+        them (the heading kept, their sigma a levelling's); True if it did. Doubting the
+        attitude gives the tilt an alignment's sigma, which cannot bring back one gone wrong by
+        tens of degrees: after the crash in ArduPilot SITL 00000113 (bounces at 260 deg/s and
+        15 g, sampled at 25 Hz) the INS lay 21 deg off in pitch on the ground and was reset
+        three times in 5 s."""
+        if self._cascade or not self._constraints_on or self._still.still(self.ins.gravity) is None:
+            return False
+        if f.vel_ne is not None and math.hypot(*f.vel_ne) > self.config.constraints.still_max_speed_m_s:
+            return False
+        ins = self.ins
+        roll, pitch = level(self._still.mean_force())
+        yaw = quat_to_euler(ins.quat_nb).tolist()[2]
+        ins.qw, ins.qx, ins.qy, ins.qz = euler_to_quat(roll, pitch, yaw).tolist()
+        for i, axis in self._att_idx:
+            if axis < 2:
+                self._restart_error(i, self.config.align.tilt_sigma_rad)
+        return True
 
     def _reset_to_gps(self, nu, sig_h, sig_v, sig_vel, vel_rows: int, vd: tuple | None = None,
                       age_s: float = 0.0) -> None:

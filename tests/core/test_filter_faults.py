@@ -10,7 +10,7 @@ import pytest
 import truthgen
 from navsvc.errors import ConfigError
 from navsvc.filter import FilterConfig, Navigator
-from navsvc.rotation import quat_to_euler, wrap_pi
+from navsvc.rotation import euler_to_quat, quat_to_euler, wrap_pi
 from navsvc.types import EventKind, FixOutcome, GnssFix, ImuSample, NavMode
 
 S = 1_000_000
@@ -663,3 +663,32 @@ def test_a_reset_puts_the_ins_where_the_late_fix_says_it_is_now():
     north = (nav.ins.lat - 0.7) * (r_n + nav.ins.alt)
     assert nav.ins.vn == pytest.approx(2.0, abs=1e-6)
     assert north == pytest.approx(0.4, abs=0.01)
+
+
+def _reset_at_rest_after_a_jump(fix_speed_m_s):
+    """An INS initialised 20 deg off in pitch on an IMU at rest and level, a 5 s time jump, 0.6 s
+    more at rest (the still window is 0.5 s), then the fix that resets it: its pitch and velocity."""
+    nav = Navigator(config())
+    nav.initialize(0, 0.7, 0.2, 100.0, (0.0, 0.0, 0.0), tuple(euler_to_quat(0.0, math.radians(20.0), 0.0)))
+    rest = ((0.0, 0.0, 0.0), (0.0, 0.0, -9.80665))
+    for k in range(100):
+        nav.add_imu(ImuSample(k * 10_000, *rest))
+    for k in range(60):
+        nav.add_imu(ImuSample(6 * S + k * 10_000, *rest))
+    fix = GnssFix(6 * S + 590_000, 3, 0.7, 0.2, 100.0, (fix_speed_m_s, 0.0), None, 0.05, 0.1, 0.05, 12)
+    assert nav.add_gnss(fix).outcome == FixOutcome.RESET
+    return math.degrees(quat_to_euler(nav.ins.quat_nb)[1]), np.array(nav.ins.vel_n)
+
+
+def test_a_reset_at_rest_levels_the_ins_from_its_accelerometers():
+    # GIVEN an INS whose pitch went 20 deg wrong (a crash's bounces, sampled at 25 Hz, left
+    # ArduPilot SITL 00000113 so on the ground), reset while the IMU and the fix say it is at rest
+    pitch, vel = _reset_at_rest_after_a_jump(0.0)
+    # THEN roll and pitch come from the mean force, as at alignment, and the velocity the INS
+    # gained from the tilt meanwhile is taken out in all three axes (it was reset to the fix's
+    # difference of 0.2 s ago, and kept its vertical one: three resets in 5 s)
+    assert abs(pitch) < 0.01 and np.abs(vel).max() < 1e-6
+    # WHEN the fix says it moves (an IMU cannot tell a steady cruise from rest)
+    pitch, _ = _reset_at_rest_after_a_jump(2.0)
+    # THEN the attitude is left to the fixes that follow
+    assert pitch == pytest.approx(20.0, abs=0.01)
