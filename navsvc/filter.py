@@ -105,6 +105,9 @@ class ImuConfig:
     max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
     max_coast_s: float = param(1.0, unit="s", lo=0.0, hi=60.0,
                                doc="gaps up to this are integrated across; longer ones are time jumps")
+    jump_tilt_sigma_rad: float = param(0.3, unit="rad", lo=1e-3, hi=1.5,
+                                       doc="1-sigma of roll and pitch at the reset after a time jump, the fix "
+                                           "moving: the vehicle may have banked or levelled in it")
     max_rate_rad_s: float = param(40.0, unit="rad/s", lo=1.0, hi=1e3, doc="larger rates are rejected")
     max_accel_m_s2: float = param(400.0, unit="m/s^2", lo=10.0, hi=1e4, doc="larger forces are rejected")
     max_rate_step_rad_s: float = param(10.0, unit="rad/s", lo=0.01, hi=1e3,
@@ -1016,7 +1019,8 @@ class Navigator:
             why = "INS reset to GPS after a time jump of %.1f s" % gap_s
             if self._relearn_heading(f, sig_vel):
                 why += ", heading from the GPS course"
-            return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False)
+            return self._reset_fix(f, np.array(y) - H @ kf.x, sig_h, sig_v, sig_vel, has_vel, why, suspect=False,
+                                   jumped=True)
         groups = meas.groups(f, sig_h, sig_v, sig_vel)
         fm, nu_l, hph_l, tests = self._gated(y, H, groups, r_time)
         spoof = ctl.spoof_check(f.time_us, self._local(f.lat_rad, f.lon_rad, f.alt_m), f, nu_l, hph_l, groups,
@@ -1329,6 +1333,11 @@ class Navigator:
                 self._restart_error(i, heading.sigma)
         return True
 
+    def _fix_moving(self, f: GnssFix) -> bool:
+        """Whether the fix's velocity says the vehicle moves (faster than
+        ``constraints.still_max_speed_m_s``); False for a fix without one."""
+        return f.vel_ne is not None and math.hypot(*f.vel_ne) > self.config.constraints.still_max_speed_m_s
+
     def _restart_error(self, i: int, sigma: float) -> None:
         """Error state ``i`` after its part of the INS was set anew: zero, ``sigma``, no correlations."""
         kf = self.kf
@@ -1474,18 +1483,23 @@ class Navigator:
             self.recorder.reinitialised(gps, kf.P[gps, gps])
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
-                   reason: str, suspect: bool = True) -> FixReport:
+                   reason: str, suspect: bool = True, jumped: bool = False) -> FixReport:
         """A fix that only resets the INS (nothing else of it is fused): its report."""
-        self._reset(f, nu, sig_h, sig_v, sig_vel, vel_too, reason, suspect)
+        self._reset(f, nu, sig_h, sig_v, sig_vel, vel_too, reason, suspect, jumped=jumped)
         if not self._cascade:
             self._feedback()
         self._refresh_outputs()
         return self._report(f.time_us, FixOutcome.RESET, reason)
 
     def _reset(self, f: GnssFix, nu, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool, reason: str,
-               suspect: bool, height_drift: float | None = None) -> None:
+               suspect: bool, height_drift: float | None = None, jumped: bool = False) -> None:
         """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET event
-        (``suspect``: one the fixes' rejection forced, which counts against the IMU).
+        (``suspect``: one the fixes' rejection forced, which counts against the IMU). After a
+        time jump (``jumped``) in motion roll and pitch are doubted by ``imu.jump_tilt_sigma_rad``
+        (on the ground, after a gap before take-off, an alignment's sigma stays): held
+        across a 4.3 s jump, a survey plane's 27 deg of bank in a turn stayed in the INS on the
+        straight leg after it, with an alignment's 1.7 deg of sigma, and the fixes were rejected
+        until a second reset 4.4 s later (23.8 m off).
 
         A fix without a vertical velocity (GPS_RAW_INT has none) gives the horizontal one only.
         Where the rejected run's height drifted (``height_drift``, m/s), that drift is the
@@ -1495,7 +1509,7 @@ class Navigator:
         (ArduPilot SITL with its GPS lag not told: 100 s of 140 lost); its INS's velocity made
         as unsure as the horizontal one was wrong followed the climb's late fixes (12 % of them
         rejected, against 2 % kept as it was)."""
-        self._doubt_attitude()
+        self._doubt_attitude(self.config.imu.jump_tilt_sigma_rad if jumped and self._fix_moving(f) else None)
         rest = self._level_at_rest(f)
         if self.recorder is not None:
             self.recorder.split()
@@ -1529,12 +1543,14 @@ class Navigator:
         if ev is not None:
             self._events.append(ev)
 
-    def _doubt_attitude(self) -> None:
-        """Make the attitude at least as uncertain as after an alignment from the course, with no
-        correlations, so that the fixes that follow put it right in seconds (on every reset: after
-        a time jump, or when the INS went so wrong that the fixes were rejected)."""
+    def _doubt_attitude(self, tilt_sigma: float | None = None) -> None:
+        """Make the attitude at least as uncertain as after an alignment from the course (roll
+        and pitch ``tilt_sigma`` if given), with no correlations, so that the fixes that follow
+        put it right in seconds (on every reset: after a time jump, or when the INS went so wrong
+        that the fixes were rejected)."""
         a, kf = self.config.align, self.kf
-        sigmas = (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)
+        tilt = a.tilt_sigma_rad if tilt_sigma is None else tilt_sigma
+        sigmas = (tilt, tilt, a.yaw_sigma_course_rad)
         for i, axis in self._att_idx:
             var = max(kf.P[i, i], sigmas[axis] ** 2)
             kf.P[i, :] = 0.0
@@ -1553,7 +1569,7 @@ class Navigator:
         three times in 5 s."""
         if self._cascade or not self._constraints_on or self._still.still(self.ins.gravity) is None:
             return False
-        if f.vel_ne is not None and math.hypot(*f.vel_ne) > self.config.constraints.still_max_speed_m_s:
+        if self._fix_moving(f):
             return False
         ins = self.ins
         roll, pitch = level(self._still.mean_force())
