@@ -79,7 +79,7 @@ class Navigator:
         self.aiding: collections.Counter = collections.Counter()  # every source's groups fused, by name
         self._gnss = GnssSource(self.model, cfg, self.aiding, self.rejected)
         self.gnss = self._gnss.ctl  # the decisions on the fixes, and their timers
-        self._odometer, self._mag, self._epoch_sources = epoch_sources(cfg, self.aiding, self.rejected)
+        self._odometer, self._mag, self._epoch_sources, self._rest = epoch_sources(cfg, self.aiding, self.rejected)
         self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
         self._constraints_on = cfg.constraints.enabled and cfg.model == "full"  # (the paper's model as published)
         self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
@@ -392,9 +392,12 @@ class Navigator:
             self.kf.add_noise(q)
         if self.recorder is not None:
             self.recorder.predicted(ins.time_us, self.model.last_phi() if phi is None else phi, self.kf.x, self.kf.P)
-        if self._epoch_sources and self._aid(Epoch(ins.time_us, ins, self.model.to_full, self.vehicle,
-                                                   self._gnss.fix_speed, motion)) and not self._cascade:
-            self._feedback()
+        if self._epoch_sources:
+            ep = Epoch(ins.time_us, ins, self.model.to_full, self.vehicle, self._gnss.fix_speed, motion)
+            if self._rest is not None:
+                self._rest.mean_rate(ep)  # the still window fed every epoch (a reset levels from it)
+            if self._aid(ep) and not self._cascade:
+                self._feedback()
         self._record()
         self._refresh_outputs()
 
@@ -435,6 +438,8 @@ class Navigator:
             self._lvl.reset()
             return
         self.gnss.jumped(dt)
+        if self._rest is not None:
+            self._rest.restart()  # (rest before the jump says nothing of after it)
         ins.restart(t)
         ins.take_force()
         ins.take_body_means(0.0)
@@ -590,7 +595,7 @@ class Navigator:
         if not self._cascade and self._resets.heading_from_course(self.ins, self.kf, f, fx.sig_vel, self.vehicle):
             why += ", heading from the GPS course"
         return self._reset_fix(f, np.array(fx.y) - fx.H @ self.kf.x, fx.sig_h, fx.sig_v, fx.sig_vel,
-                               f.vel_ne is not None, why, suspect=False)
+                               f.vel_ne is not None, why, suspect=False, jumped=True)
 
     def _refuse_spoofed(self, fx, spoof) -> FixReport:
         """A fix the spoofing tests refuse: what the suspect fixes since the onset did to the
@@ -673,24 +678,31 @@ class Navigator:
         return bool(take)
 
     def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
-                   reason: str, suspect: bool = True) -> FixReport:
+                   reason: str, suspect: bool = True, jumped: bool = False) -> FixReport:
         """A fix that only resets the INS (nothing else of it is fused): its report."""
-        self._reset(f, nu, sig_h, sig_v, sig_vel, vel_too, reason, suspect)
+        self._reset(f, nu, sig_h, sig_v, sig_vel, vel_too, reason, suspect, jumped=jumped)
         if not self._cascade:
             self._feedback()
         self._refresh_outputs()
         return self._report(f.time_us, FixOutcome.RESET, reason)
 
     def _reset(self, f: GnssFix, nu, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool, reason: str,
-               suspect: bool, height_drift: float | None = None) -> None:
+               suspect: bool, height_drift: float | None = None, jumped: bool = False) -> None:
         """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET event
-        (``suspect``: one the fixes' rejection forced, which counts against the IMU).
+        (``suspect``: one the fixes' rejection forced, which counts against the IMU). After a
+        time jump (``jumped``) in motion roll and pitch are doubted by ``imu.jump_tilt_sigma_rad``
+        (on the ground, after a gap before take-off, an alignment's sigma stays): held
+        across a 4.3 s jump, a survey plane's 27 deg of bank in a turn stayed in the INS on the
+        straight leg after it, with an alignment's 1.7 deg of sigma, and the fixes were rejected
+        until a second reset 4.4 s later (23.8 m off). At rest the INS is levelled
+        (:meth:`_level_at_rest`).
 
         A fix without a vertical velocity (GPS_RAW_INT has none) gives the horizontal one only,
         and the vertical is as :meth:`Resets.vertical` says (``height_drift``: m/s of the
         rejected run's height)."""
         kf, resets = self.kf, self._resets
-        resets.doubt_attitude(kf)
+        resets.doubt_attitude(kf, self.config.imu.jump_tilt_sigma_rad if jumped and self._fix_moving(f) else None)
+        rest = self._level_at_rest(f)
         if self.recorder is not None:
             self.recorder.split()
         has_vd = self._gnss.meas.uses_vel_d(f)
@@ -698,6 +710,8 @@ class Navigator:
         secs = self.gnss.rejected_for_s(f.time_us) if height_drift is not None else 0.0
         vd = resets.vertical(kf, nu, has_vd, vel_too, height_drift, secs, sig_v, sig_vel, self.vehicle)
         age = max(self.ins.time_us - (f.time_us - self._gnss.meas.latency_us), 0) * 1e-6
+        if rest and vel_too:
+            nu, vd = resets.at_rest(kf, self.ins, nu, vel_rows, vd, sig_vel)
         resets.to_gps(kf, nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
         self.gnss.forget()
         self._last_fused_us = f.time_us
@@ -708,6 +722,24 @@ class Navigator:
         ev = self.gnss.count_reset(t, suspect)
         if ev is not None:
             self._events.append(ev)
+
+    def _fix_moving(self, f: GnssFix) -> bool:
+        """Whether the fix's velocity says the vehicle moves (faster than
+        ``constraints.still_max_speed_m_s``); False for a fix without one."""
+        return f.vel_ne is not None and math.hypot(*f.vel_ne) > self.config.constraints.still_max_speed_m_s
+
+    def _level_at_rest(self, f: GnssFix) -> bool:
+        """At a reset to the fix ``f`` with the vehicle at rest (the IMU still over the rest
+        detector's window, and the fix, if it has a velocity, not moving: an IMU cannot tell rest
+        from a steady cruise), the INS levelled from the window's mean force
+        (:meth:`Resets.level`); True if it was."""
+        if self._cascade or self._rest is None or self._fix_moving(f):
+            return False
+        force = self._rest.still_force(self.ins.gravity)
+        if force is None:
+            return False
+        self._resets.level(self.ins, self.kf, force)
+        return True
 
     def _feedback(self) -> None:
         """Reset the estimated errors into the INS and the biases into its sensor corrections."""
