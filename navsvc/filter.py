@@ -39,6 +39,9 @@ class ImuConfig:
     max_gap_s: float = param(0.1, unit="s", lo=1e-3, hi=10.0, doc="longer sample intervals are gaps")
     max_coast_s: float = param(1.0, unit="s", lo=0.0, hi=60.0,
                                doc="gaps up to this are integrated across; longer ones are time jumps")
+    jump_tilt_sigma_rad: float = param(0.3, unit="rad", lo=1e-3, hi=1.5,
+                                       doc="1-sigma of roll and pitch at the reset after a time jump, the fix "
+                                           "moving: the vehicle may have banked or levelled in it")
     max_rate_rad_s: float = param(40.0, unit="rad/s", lo=1.0, hi=1e3, doc="larger rates are rejected")
     max_accel_m_s2: float = param(400.0, unit="m/s^2", lo=10.0, hi=1e4, doc="larger forces are rejected")
     max_rate_step_rad_s: float = param(10.0, unit="rad/s", lo=0.01, hi=1e3,

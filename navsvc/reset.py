@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .alignment import course_heading
+from .alignment import course_heading, level
 from .aiding.source import full_rows
 from .rotation import euler_to_quat, quat_to_euler
 
@@ -34,14 +34,39 @@ class Resets:
         self._gps_idx = model.gps_idx
         self._align = align
 
-    def doubt_attitude(self, kf) -> None:
-        """Make the attitude at least as uncertain as after an alignment from the course, with no
-        correlations, so that the fixes that follow put it right in seconds (on every reset: after
-        a time jump, or when the INS went so wrong that the fixes were rejected)."""
+    def doubt_attitude(self, kf, tilt_sigma: float | None = None) -> None:
+        """Make the attitude at least as uncertain as after an alignment from the course (roll
+        and pitch ``tilt_sigma`` if given), with no correlations, so that the fixes that follow
+        put it right in seconds (on every reset: after a time jump, or when the INS went so wrong
+        that the fixes were rejected)."""
         a = self._align
-        sigmas = (a.tilt_sigma_rad, a.tilt_sigma_rad, a.yaw_sigma_course_rad)
+        tilt = a.tilt_sigma_rad if tilt_sigma is None else tilt_sigma
+        sigmas = (tilt, tilt, a.yaw_sigma_course_rad)
         for i, axis in self.att_idx:
             kf.set_states([i], [max(kf.P[i, i], sigmas[axis] ** 2)])
+
+    def level(self, ins, kf, force_b) -> None:
+        """Roll and pitch of the INS from the mean specific force ``force_b`` of an IMU at rest,
+        as levelling at alignment takes them (the heading kept), their errors restarted at zero
+        with a levelling's sigma. Doubting the attitude gives the tilt an alignment's sigma,
+        which cannot bring back one gone wrong by tens of degrees: after the crash in ArduPilot
+        SITL 00000113 (bounces at 260 deg/s and 15 g, sampled at 25 Hz) the INS lay 21 deg off
+        in pitch on the ground and was reset three times in 5 s."""
+        roll, pitch = level(force_b)
+        yaw = quat_to_euler(ins.quat_nb).tolist()[2]
+        ins.qw, ins.qx, ins.qy, ins.qz = euler_to_quat(roll, pitch, yaw).tolist()
+        tilt = [i for i, axis in self.att_idx if axis < 2]
+        kf.set_states(tilt, [self._align.tilt_sigma_rad ** 2] * len(tilt), [0.0] * len(tilt))
+
+    def at_rest(self, kf, ins, nu, vel_rows: int, vd: tuple | None, sig_vel: float) -> tuple:
+        """(nu, vd) of a reset with the vehicle at rest: nothing moved since the fix, so the
+        INS's velocity now is all error (what it gained since the fix's time came of the tilt
+        just levelled), and it is not climbing; :meth:`to_gps` then carries the position over
+        the fix's age by it, as it moved the INS meanwhile."""
+        nu, v = np.array(nu, float), ins.vel_n
+        for k in range(vel_rows):
+            nu[3 + k] = v[k] - kf.x[self.vel_idx[k]]
+        return nu, ((v[2], sig_vel) if vel_rows < 3 else vd)
 
     def vertical(self, kf, nu, has_vd: bool, vel_too: bool, height_drift: float | None, rejected_s: float,
                  sig_v: float, sig_vel: float, vehicle: str | None) -> tuple | None:

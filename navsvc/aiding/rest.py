@@ -20,6 +20,16 @@ class AtRest:
         self._seen: Epoch | None = None
         self._rate: tuple | None = None
 
+    def restart(self) -> None:
+        """Forget the window (after a time jump: rest before it says nothing of after it)."""
+        self._still.reset()
+        self._seen = self._rate = None
+
+    def still_force(self, gravity: float) -> tuple | None:
+        """The window's mean specific force (m/s^2, body axes) if the IMU is still over it, else
+        None (the IMU alone: the INS's and the fixes' speed are not asked)."""
+        return self._still.mean_force() if self._still.still(gravity) is not None else None
+
     def mean_rate(self, ep: Epoch) -> tuple | None:
         """The window's mean rate if at rest at ``ep``, else None (the detector fed once an epoch)."""
         if ep is self._seen:
