@@ -171,21 +171,13 @@ def _curvature(s, t, dwx, dwy, dwz, dfx, dfy, dfz):
     taken as linear; over an interval where they bend by a second difference ``d2`` (a quadratic
     through three samples) that misses ``t d2 / 12`` of the increment, which is the noise
     error_models adds for it. Point samples at 25 Hz in turbulence bend most between samples."""
+    d = (dwx, dwy, dwz, dfx, dfy, dfz)  # (D_F follows D_W, and CURV_F CURV_W)
     if s[HAVE_D] != 0.0:
-        e = (dwx - s[D_W]) * t
-        s[CURV_W] += e * e
-        e = (dwy - s[D_W + 1]) * t
-        s[CURV_W + 1] += e * e
-        e = (dwz - s[D_W + 2]) * t
-        s[CURV_W + 2] += e * e
-        e = (dfx - s[D_F]) * t
-        s[CURV_F] += e * e
-        e = (dfy - s[D_F + 1]) * t
-        s[CURV_F + 1] += e * e
-        e = (dfz - s[D_F + 2]) * t
-        s[CURV_F + 2] += e * e
-    s[D_W], s[D_W + 1], s[D_W + 2] = dwx, dwy, dwz
-    s[D_F], s[D_F + 1], s[D_F + 2] = dfx, dfy, dfz
+        for c in range(6):
+            e = (d[c] - s[D_W + c]) * t
+            s[CURV_W + c] += e * e
+    for c in range(6):
+        s[D_W + c] = d[c]
     s[HAVE_D] = 1.0
 
 

@@ -141,12 +141,7 @@ def test_one_call_covariance_step_is_transition_then_predict(scale, gps):
     P = a @ a.T
     x = rng.normal(size=model.n)
     # WHEN the step goes through the kernel and through transition() and a numpy predict
-    ref = _copy(sd)
-    force_n, dt = ref.take_force()
-    rate_b, force_b = ref.take_body_means(dt)
-    point = NavPoint(sd.lat, sd.alt, np.array(sd.vel_n), sd.mat_nb(), np.array(force_n), sd.gravity,
-                     np.array(force_b), np.array(rate_b))
-    phi, qd = model.transition(point, dt)
+    phi, qd = _reference_step(model, sd)
     x_ref, p_ref = phi @ x, phi @ P @ phi.T + qd
     assert model.propagate(sd.s, x, P)
     # THEN they agree to rounding, and the kernel took the increment sums
@@ -166,12 +161,7 @@ def test_the_covariance_step_adds_what_the_samples_bent_by():
         sd.step(k * 40_000, (GYRO[0] + wob, GYRO[1], GYRO[2] - wob), (ACCEL[0], ACCEL[1] + 5 * wob, ACCEL[2]))
     curv_w, curv_f = sd.s[CURV_W:CURV_W + 3].copy(), sd.s[CURV_F:CURV_F + 3].copy()
     assert curv_w[0] > 0.0 and curv_f[1] > 0.0 and curv_w[1] == 0.0
-    ref = _copy(sd)
-    force_n, dt = ref.take_force()
-    rate_b, force_b = ref.take_body_means(dt)
-    point = NavPoint(sd.lat, sd.alt, np.array(sd.vel_n), sd.mat_nb(), np.array(force_n), sd.gravity,
-                     np.array(force_b), np.array(rate_b))
-    phi, qd = model.transition(point, dt)
+    phi, qd = _reference_step(model, sd)
     P = np.eye(model.n) * 1e-4
     x = np.zeros(model.n)
     p_ref = phi @ P @ phi.T + qd
@@ -186,6 +176,16 @@ def test_the_covariance_step_adds_what_the_samples_bent_by():
     extra[3:6, 3:6] = extra[6:9, 6:9] = 0.0
     assert np.abs(extra).max() <= 1e-12 * np.abs(p_ref).max()
     assert not sd.s[CURV_W:CURV_W + 3].any() and not sd.s[CURV_F:CURV_F + 3].any()
+
+
+def _reference_step(model, sd: Strapdown):
+    """(Phi, Qd) of the covariance step the kernel would take now, by transition() on a copy."""
+    ref = _copy(sd)
+    force_n, dt = ref.take_force()
+    rate_b, force_b = ref.take_body_means(dt)
+    point = NavPoint(sd.lat, sd.alt, np.array(sd.vel_n), sd.mat_nb(), np.array(force_n), sd.gravity,
+                     np.array(force_b), np.array(rate_b))
+    return model.transition(point, dt)
 
 
 def _copy(sd: Strapdown) -> Strapdown:
