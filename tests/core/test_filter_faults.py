@@ -452,12 +452,17 @@ def test_a_force_error_that_locks_the_velocity_out_ends_in_a_reset_within_second
     assert horizontal(pe[t > 40 * S]).max() < 1.0
 
 
+def _velocity_3_east_from_60_to_90_s(run):
+    """The run's fixes with their velocity 3 m/s off east from 60 s to 90 s, the positions right."""
+    return [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
+            for f in run.fixes]
+
+
 def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
     # GIVEN fixes whose velocity is 3 m/s off east from 60 s to 90 s (a receiver fault), the
     # positions right
     run = flight()
-    fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
-             for f in run.fixes]
+    fixes = _velocity_3_east_from_60_to_90_s(run)
     # WHEN the navigator flies it with the spoofing tests off (the glitch policy alone)
     nav, sols, reps, _ = fly(run, fixes, cfg=config(spoof={"enabled": False}))
     # THEN the velocity is rejected and the positions fused: no reset to the wrong velocity
@@ -471,8 +476,7 @@ def test_a_receiver_velocity_that_is_wrong_is_ignored_not_reset_to():
 def test_a_receiver_velocity_that_is_wrong_narrows_the_spoofing_refusal_to_the_velocity():
     # GIVEN the same fixes, their velocity 3 m/s off east from 60 s to 90 s
     run = flight()
-    fixes = [f if not 60 * S <= f.time_us < 90 * S else dataclasses.replace(f, vel_ne=(f.vel_ne[0], f.vel_ne[1] + 3.0))
-             for f in run.fixes]
+    fixes = _velocity_3_east_from_60_to_90_s(run)
     # WHEN the navigator flies it with the spoofing tests on
     nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": True}))
     # THEN the spoofing tests refuse the fixes at first (a drag starts the same way), and once
