@@ -312,16 +312,31 @@ class GnssSource(AidSource):
                 or (self.latency_estimated_s is None and est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR):
             return None
         new_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
-        # the INS was pulled towards fixes taken as of the old time: its position is off by up to
-        # its velocity times the change, along the track (in a 2 m/s climb, 0.4 m for 0.19 s:
-        # with P as it was, rejected for 20 s, then reset)
-        off = np.asarray(ins.vel_n) * ((new_us - meas.latency_us) * 1e-6)
-        kf.inflate_block(self._pos_idx, np.outer(off, off))
-        if recorder is not None:
-            recorder.widened(self._pos_idx, np.outer(off, off))
+        self.latency_changed(kf, np.asarray(ins.vel_n) * ((new_us - meas.latency_us) * 1e-6), recorder)
         meas.latency_us = new_us
         self.latency_estimated_s = meas.latency_us * 1e-6
         return "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)
+
+    def latency_changed(self, kf, off: np.ndarray, recorder=None) -> None:
+        """The latency in use changes, which moves each fix's place on the track by ``off``
+        (NED m: the velocity times the change). The INS was pulled towards fixes taken as of the
+        old time, so its position is doubted by ``off`` (in a 2 m/s climb, 0.4 m for 0.19 s:
+        with P as it was, rejected for 20 s, then reset). The receiver-error states learnt from
+        those fixes hold that time's error, not the receiver's: they go back to their prior, and
+        the position, which followed the fixes less them, is doubted by what they held too
+        (ArduPilot 00000005 told nothing: they kept 0.7 m for 20 s after the latency was learnt)."""
+        widen = np.outer(off, off)
+        gps = self._model.gps_idx
+        if gps:
+            b = kf.x[gps].copy()
+            widen += np.outer(b, b)
+            g = self._gps
+            kf.set_states(gps, [s * s for s in (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)], [0.0] * len(gps))
+            if recorder is not None:
+                recorder.reinitialised(gps, kf.P[gps, gps])
+        kf.inflate_block(self._pos_idx, widen)
+        if recorder is not None:
+            recorder.widened(self._pos_idx, widen)
 
     def _step_against_ins(self, last: tuple, f: GnssFix, ins, history, lags_us: np.ndarray,
                           free: bool = False) -> tuple | None:

@@ -83,3 +83,30 @@ def test_a_block_counts_as_its_definition_says():
         assert est.add(gps, ins) == counts
         assert np.array_equal(est.cost, cost)
     assert 0 < count < 270
+
+
+def test_a_new_latency_forgets_the_receiver_error_learnt_with_the_old():
+    # GIVEN a navigator with the slow receiver-error states, which took up 0.7 m while its fixes
+    # were taken as of the wrong time
+    from navsvc.filter import FilterConfig
+    from navsvc.navigator import Navigator
+
+    nav = Navigator(FilterConfig())
+    nav.initialize(0, 0.7, 0.2, 100.0, (0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+    src, kf = nav._gnss, nav.kf
+    gps, pos = list(nav.model.gps_idx), src._pos_idx
+    assert gps, "the default model carries the receiver's slow error"
+    kf.x[gps] = [0.7, 0.6, 0.1]
+    kf.P[gps[0], pos[0]] = kf.P[pos[0], gps[0]] = 0.001
+    before = kf.P[np.ix_(pos, pos)].copy()
+    off = np.array([1.0, 0.5, 0.0])
+    # WHEN the latency in use changes by what moves the fixes by ``off``
+    src.latency_changed(kf, off)
+    # THEN those states are back at their prior, uncorrelated, and the position is doubted by
+    # the offset and by what they held
+    g = nav.config.gps
+    assert np.all(kf.x[gps] == 0.0)
+    assert np.allclose(np.diag(kf.P)[gps], [g.pos_gm_h_m ** 2, g.pos_gm_h_m ** 2, g.pos_gm_v_m ** 2])
+    assert kf.P[gps[0], pos[0]] == 0.0
+    b = np.array([0.7, 0.6, 0.1])
+    assert np.allclose(kf.P[np.ix_(pos, pos)] - before, np.outer(off, off) + np.outer(b, b))
