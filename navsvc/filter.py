@@ -233,6 +233,9 @@ class FilterConfig:
                                   doc="0: the WGS-84 ellipsoid; else the Earth is a sphere of this radius, as in "
                                       "a simulator whose positions are on one (ArduPilot SITL: 6378100 m; on "
                                       "the ellipsoid its fixes drift from its velocity by 0.3 % northward)")
+    learn_earth: bool = param(True, doc="with earth_radius_m 0, learn from the fixes' positions against their "
+                                        "velocities whether they lie on a sphere instead (navsvc.fix_earth), and "
+                                        "take it where they do")
     imu: ImuConfig = section(ImuConfig)
     gps: GpsConfig = section(GpsConfig)
     gate: GateConfig = section(GateConfig)

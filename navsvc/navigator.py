@@ -355,7 +355,7 @@ class Navigator:
 
     def _start(self, time_us, lat, lon, alt, vel_n, quat_nb, pos_sigma, vel_sigma, att_sigma, gyro_bias=None,
                level_s=0.0, from_fix=False) -> None:
-        self.ins = Strapdown(time_us, lat, lon, alt, vel_n, quat_nb, self.config.earth_radius_m)
+        self.ins = Strapdown(time_us, lat, lon, alt, vel_n, quat_nb, self._gnss.sphere_m)
         imu = self.config.imu
         gyro_sigma = imu.gyro_bias_init_sigma
         if gyro_bias is not None:
@@ -490,7 +490,7 @@ class Navigator:
         if self._last_imu_us is None or lvl.count == 0:
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, "waiting for IMU data")
         st = start_at_fix(lvl, f, a, self._gnss.meas, lambda: self._declination(f), self._last_imu_us,
-                          self.config.earth_radius_m)
+                          self._gnss.sphere_m)
         if isinstance(st, str):
             return self._report(f.time_us, FixOutcome.USED_FOR_ALIGNMENT, st)
         self._start(self._last_imu_us, st.lat, st.lon, st.alt, st.vel_n, st.quat_nb, st.pos_sigma, st.vel_sigma,
@@ -551,6 +551,10 @@ class Navigator:
             src.learn(fx, self.mode == NavMode.AIDED and not widened)
         innov, innov_var = src.innovations(fx)
         verdict, outcome, reason = self._verdict(fx, pos_ok, vel_passed)
+        if verdict is Verdict.FUSED:
+            said = src.learn_earth(f, ins, kf, self.recorder)
+            if said is not None:
+                self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, said))
         if learn_latency:  # after the update: a new latency applies from the next fix, formed with it
             said = src.learn_latency(f, ins, kf, self._history, self.recorder)
             if said is not None:

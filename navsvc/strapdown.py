@@ -397,6 +397,12 @@ class Strapdown:
         """The Earth's radius where it is taken as a sphere, m (0: the WGS-84 ellipsoid)."""
         return self.s.item(SPHERE)
 
+    @sphere.setter
+    def sphere(self, radius_m: float) -> None:
+        """Take the Earth as a sphere of ``radius_m`` from now on (0: the ellipsoid)."""
+        self.s[SPHERE] = radius_m
+        self.refresh_earth()
+
     @property
     def radii(self) -> tuple[float, float]:
         return self.s.item(R_N), self.s.item(R_E)

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..fix_earth import FixEarth
 from ..gnss_control import GnssControl
 from ..gnss_scatter import FixScatter, Scatter
 from ..kalman import ProcessNoiseScale
@@ -103,6 +104,8 @@ class GnssSource(AidSource):
         # the fixes' scatter is learnt for the white error model alone: the slow one keeps its floors
         self._scatter = FixScatter() if cfg.gps.error_model == "white" and cfg.model == "full" else None
         self._scatter_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the scatter
+        self.sphere_m = cfg.earth_radius_m  # the Earth the INS takes: told, or learnt from the fixes
+        self._earth = FixEarth() if cfg.learn_earth and cfg.earth_radius_m == 0.0 and cfg.model == "full" else None
         self.scattered: Scatter | None = None  # what the fixes scatter by, once learnt
         self.fix_speed = (-1, 0.0, 0.0)  # (time, ground speed, course) of the last fix with a velocity
         self.ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}  # of the last fix tested
@@ -312,22 +315,46 @@ class GnssSource(AidSource):
                 or (self.latency_estimated_s is None and est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR):
             return None
         new_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
-        self.latency_changed(kf, np.asarray(ins.vel_n) * ((new_us - meas.latency_us) * 1e-6), recorder)
+        # the first latency learnt replaces fixes taken as of their stamps, off by the whole of
+        # it: the receiver states hold mostly that; a later one moves them by a few centimetres
+        # and the states hold mostly the receiver's own slow error, kept (the car minute: forgotten
+        # at 50 -> 20 ms too, 0.37 -> 0.51 m)
+        self.remodelled(kf, np.asarray(ins.vel_n) * ((new_us - meas.latency_us) * 1e-6),
+                        self.latency_estimated_s is None, recorder)
         meas.latency_us = new_us
         self.latency_estimated_s = meas.latency_us * 1e-6
         return "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)
 
-    def latency_changed(self, kf, off: np.ndarray, recorder=None) -> None:
-        """The latency in use changes, which moves each fix's place on the track by ``off``
-        (NED m: the velocity times the change). The INS was pulled towards fixes taken as of the
-        old time, so its position is doubted by ``off`` (in a 2 m/s climb, 0.4 m for 0.19 s:
-        with P as it was, rejected for 20 s, then reset). The receiver-error states learnt from
-        those fixes hold that time's error, not the receiver's: they go back to their prior, and
-        the position, which followed the fixes less them, is doubted by what they held too
-        (ArduPilot 00000005 told nothing: they kept 0.7 m for 20 s after the latency was learnt)."""
+    def learn_earth(self, f: GnssFix, ins, kf, recorder=None) -> str | None:
+        """A fused fix to :class:`~navsvc.fix_earth.FixEarth`; where it first finds the fixes on a
+        sphere, the INS takes that sphere from now on, the fixes are :meth:`remodelled` and a
+        message says so; the sphere it refines after, the INS follows."""
+        if self._earth is None or f.vel_ne is None:
+            return None
+        first = self.sphere_m == 0.0
+        sphere = self._earth.add(f.time_us, f.lat_rad, f.lon_rad, f.alt_m, f.vel_ne)
+        if sphere is None:
+            return None
+        self.sphere_m = ins.sphere = sphere
+        if not first:  # refined by the fixes since: the INS follows, nothing else is learnt anew
+            return None
+        self.remodelled(kf, np.zeros(3), True, recorder)
+        return "GNSS fixes on a sphere of %.1f km, not the WGS-84 ellipsoid (a simulator's Earth): the INS takes it" \
+            % (sphere / 1000.0)
+
+    def remodelled(self, kf, off: np.ndarray, forget: bool = True, recorder=None) -> None:
+        """The fixes are taken differently from now on: a new latency moves each fix's place on
+        the track by ``off`` (NED m: the velocity times the change), a new Earth (``off`` 0)
+        changes how their positions and velocities fit. The INS was pulled towards fixes taken
+        the old way, so its position is doubted by ``off`` (in a 2 m/s climb, 0.4 m for 0.19 s:
+        with P as it was, rejected for 20 s, then reset). Where ``forget``, what the
+        receiver-error states learnt from those fixes is that way's error, not the receiver's:
+        they go back to their prior, and the position, which followed the fixes less them, is
+        doubted by what they held too (ArduPilot 00000005 told nothing: they kept 0.7 m for
+        20 s after the latency was learnt)."""
         widen = np.outer(off, off)
         gps = self._model.gps_idx
-        if gps:
+        if gps and forget:
             b = kf.x[gps].copy()
             widen += np.outer(b, b)
             g = self._gps

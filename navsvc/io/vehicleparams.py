@@ -72,12 +72,19 @@ def declination_rad(p: dict[str, float]) -> float | None:
     return None if d is None else math.radians(d)
 
 
+# ArduPilot SITL's fixes are later than its lag parameters say: against the SIM truth the shared
+# logs' fit best 203.3 ms late where they say 200 (0.9 ms of jitter). Once the INS takes the
+# simulator's sphere (navsvc.fix_earth) nothing else hides those 3.3 ms: 3.3 cm at 10 m/s, aided
+# 0.010 -> 0.023 m told the parameters' 200 ms, 0.013 m told 203.3
+SITL_FIX_LATE_S = 0.0033
+
+
 def gps_latency_s(p: dict[str, float]) -> float | None:
     """How late the GPS solution is, if the parameters say (None: they do not)."""
     if p.get("SIM_GPS_LAG_MS", 0) > 0:
-        return p["SIM_GPS_LAG_MS"] / 1000.0
+        return p["SIM_GPS_LAG_MS"] / 1000.0 + SITL_FIX_LATE_S
     if p.get("SIM_GPS_DELAY", 0) > 0 and p.get("SIM_GPS_HZ", 0) > 0:
-        return p["SIM_GPS_DELAY"] / p["SIM_GPS_HZ"]
+        return p["SIM_GPS_DELAY"] / p["SIM_GPS_HZ"] + SITL_FIX_LATE_S
     for name in ("GPS1_DELAY_MS", "GPS_DELAY_MS", "EKF2_GPS_DELAY"):
         if p.get(name, 0) > 0:
             return p[name] / 1000.0

@@ -101,7 +101,7 @@ def test_a_new_latency_forgets_the_receiver_error_learnt_with_the_old():
     before = kf.P[np.ix_(pos, pos)].copy()
     off = np.array([1.0, 0.5, 0.0])
     # WHEN the latency in use changes by what moves the fixes by ``off``
-    src.latency_changed(kf, off)
+    src.remodelled(kf, off)
     # THEN those states are back at their prior, uncorrelated, and the position is doubted by
     # the offset and by what they held
     g = nav.config.gps
@@ -110,3 +110,9 @@ def test_a_new_latency_forgets_the_receiver_error_learnt_with_the_old():
     assert kf.P[gps[0], pos[0]] == 0.0
     b = np.array([0.7, 0.6, 0.1])
     assert np.allclose(kf.P[np.ix_(pos, pos)] - before, np.outer(off, off) + np.outer(b, b))
+    # AND WHEN a later latency refines it, what the states hold is the receiver's: kept
+    kf.x[gps] = b
+    held, before = kf.P[np.ix_(gps, gps)].copy(), kf.P[np.ix_(pos, pos)].copy()
+    src.remodelled(kf, off, forget=False)
+    assert np.all(kf.x[gps] == b) and np.array_equal(kf.P[np.ix_(gps, gps)], held)
+    assert np.allclose(kf.P[np.ix_(pos, pos)] - before, np.outer(off, off))

@@ -97,13 +97,14 @@ def test_each_imu_sample_carries_the_latest_compass_reading_in_gauss(log4, raw4)
 def test_parameters_are_read_from_parm(log4):
     assert log4.params["SIM_GPS_DELAY"] == 1.0 and log4.params["SIM_GPS_HZ"] == 5.0
     assert log4.declination_rad == pytest.approx(0.2076, abs=1e-4)
-    # SITL delays its GPS by SIM_GPS_DELAY samples at SIM_GPS_HZ: the 200 ms the data README measured
-    assert log4.gps_latency_s == pytest.approx(0.2)
+    # SITL delays its GPS by SIM_GPS_DELAY samples at SIM_GPS_HZ (the 200 ms the data README
+    # measured), and its fixes come 3.3 ms later still (vehicleparams.SITL_FIX_LATE_S)
+    assert log4.gps_latency_s == pytest.approx(0.2033)
     # SIM_GPS_NOISE 0 and no glitch: the simulated GPS has no error but its lag
     assert log4.gps_error_free
     # and its IMU is logged at 25 Hz: sampled, so the gyro bias may wander faster
     assert log4.imu_rate_hz == pytest.approx(25.0, rel=0.01)
-    assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2,
+    assert log4.filter_settings() == {"align.mag_declination_rad": log4.declination_rad, "gps.latency_s": 0.2033,
                                       "gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0,
                                       "gps.receiver_accuracy": False, "gps.pos_sigma_m": 0.01,
                                       "gps.alt_sigma_m": 0.01, "gps.vel_sigma_m_s": 0.03,

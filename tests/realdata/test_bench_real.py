@@ -191,7 +191,7 @@ def test_registry_and_the_ardupilot_entry():
     assert ds.peer_nis == pytest.approx(open_dataflash(path).ekf_nis) and set(ds.peer_nis) == {
         "pos_ne", "pos_d", "vel", "all"}
     # what a live run reads from the vehicle's parameters: the SITL GPS's lag, and its lack of noise
-    assert ds.settings["filter.gps.latency_s"] == pytest.approx(0.2)
+    assert ds.settings["filter.gps.latency_s"] == pytest.approx(0.2033)
     assert ds.settings["filter.gps.pos_gm_h_m"] == 0.0
     assert 75 < ds.duration_s < 80
 

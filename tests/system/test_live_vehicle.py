@@ -47,7 +47,7 @@ def test_a_vehicle_that_streams_only_when_asked(tmp_path):
     assert summary["mode_time_s"].get("AIDED", 0) > 10
     assert summary["vs_truth"]["horiz_rms_m"] < 2.0
     records = [m for _, _, m in LogReader(tmp_path / "live.mcap").messages(["/navsvc/vehicle"])]
-    assert records[0]["applied"]["filter.gps.latency_s"] == 0.2
+    assert records[0]["applied"]["filter.gps.latency_s"] == pytest.approx(0.2033)  # SIM_GPS_LAG_MS, and SITL_FIX_LATE_S
     assert records[0]["applied"]["filter.gps.lever_arm_b"] == pytest.approx([0.5, 0.0, -0.2])  # float32 on the wire
     assert ap.counts.get("PARAM_VALUE", 0) >= 4
     # AND its replay takes the settings the run took from the vehicle, and gives the run's solution
