@@ -5,6 +5,11 @@ rejected for ``gate.reset_after_s``, on an INS drifting away): the GPS position 
 measures of the velocity) is put into the error state with the fix's own covariance, the
 receiver's slow error tied to it, and the attitude made as uncertain as an alignment's. Every
 change to x and P goes through the filter's primitives (:class:`navsvc.kalman.ErrorStateKalman`).
+
+:class:`Resets` holds the rules of one error model; :class:`FixResets` is the navigator's act of
+a reset (a part of :class:`navsvc.navigator.Navigator`, its state the navigator's): the rules
+applied in order, the INS levelled where the vehicle is at rest, and the bookkeeping after (the
+mode, ``_last_fused_us``, ``resets``, the RESET event, the smoother's split, the fix's report).
 """
 
 from __future__ import annotations
@@ -16,6 +21,7 @@ import numpy as np
 from .alignment import course_heading, level
 from .aiding.source import full_rows
 from .rotation import euler_to_quat, quat_to_euler
+from .types import EventKind, FixOutcome, FixReport, GnssFix, NavEvent, NavMode
 
 LEVEL_VEHICLES = ("car", "pedestrian")  # taken as not climbing where a fix gives no vertical velocity
 NO_COURSE_HEADING = ("multirotor",)  # its course says nothing of its heading (it flies sideways as well)
@@ -131,4 +137,72 @@ class Resets:
         yaw = next((i for i, axis in self.att_idx if axis == 2), None)
         if yaw is not None:
             kf.set_states([yaw], [heading.sigma ** 2], [0.0])
+        return True
+
+
+class FixResets:
+    """The resets of the navigator to a fix (a mixin of :class:`navsvc.navigator.Navigator`)."""
+
+    def _reset_fix(self, f: GnssFix, nu: np.ndarray, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool,
+                   reason: str, suspect: bool = True, jumped: bool = False) -> FixReport:
+        """A fix that only resets the INS (nothing else of it is fused): its report."""
+        self._reset(f, nu, sig_h, sig_v, sig_vel, vel_too, reason, suspect, jumped=jumped)
+        if not self._cascade:
+            self._feedback()
+        self._refresh_outputs()
+        return self._report(f.time_us, FixOutcome.RESET, reason)
+
+    def _reset(self, f: GnssFix, nu, sig_h: float, sig_v: float, sig_vel: float, vel_too: bool, reason: str,
+               suspect: bool, height_drift: float | None = None, jumped: bool = False) -> None:
+        """Reset the INS position (and velocity) to the fix, doubting its attitude: a RESET event
+        (``suspect``: one the fixes' rejection forced, which counts against the IMU). After a
+        time jump (``jumped``) in motion roll and pitch are doubted by ``imu.jump_tilt_sigma_rad``
+        (on the ground, after a gap before take-off, an alignment's sigma stays): held
+        across a 4.3 s jump, a survey plane's 27 deg of bank in a turn stayed in the INS on the
+        straight leg after it, with an alignment's 1.7 deg of sigma, and the fixes were rejected
+        until a second reset 4.4 s later (23.8 m off). At rest the INS is levelled
+        (:meth:`_level_at_rest`).
+
+        A fix without a vertical velocity (GPS_RAW_INT has none) gives the horizontal one only,
+        and the vertical is as :meth:`Resets.vertical` says (``height_drift``: m/s of the
+        rejected run's height)."""
+        kf, resets = self.kf, self._resets
+        resets.doubt_attitude(kf, self.config.imu.jump_tilt_sigma_rad if jumped and self._fix_moving(f) else None)
+        rest = self._level_at_rest(f)
+        if self.recorder is not None:
+            self.recorder.split()
+        has_vd = self._gnss.meas.uses_vel_d(f)
+        vel_rows = (3 if has_vd else 2) if vel_too else 0
+        secs = self.gnss.rejected_for_s(f.time_us) if height_drift is not None else 0.0
+        vd = resets.vertical(kf, nu, has_vd, vel_too, height_drift, secs, sig_v, sig_vel, self.vehicle)
+        age = max(self.ins.time_us - (f.time_us - self._gnss.meas.latency_us), 0) * 1e-6
+        if rest and vel_too:
+            nu, vd = resets.at_rest(kf, self.ins, nu, vel_rows, vd, sig_vel)
+        resets.to_gps(kf, nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
+        self.gnss.forget()
+        self._last_fused_us = f.time_us
+        self.mode = NavMode.AIDED
+        t = self.ins.time_us
+        self._events.append(NavEvent(t, EventKind.RESET, reason))
+        self.resets += 1
+        ev = self.gnss.count_reset(t, suspect)
+        if ev is not None:
+            self._events.append(ev)
+
+    def _fix_moving(self, f: GnssFix) -> bool:
+        """Whether the fix's velocity says the vehicle moves (faster than
+        ``constraints.still_max_speed_m_s``); False for a fix without one."""
+        return f.vel_ne is not None and math.hypot(*f.vel_ne) > self.config.constraints.still_max_speed_m_s
+
+    def _level_at_rest(self, f: GnssFix) -> bool:
+        """At a reset to the fix ``f`` with the vehicle at rest (the IMU still over the rest
+        detector's window, and the fix, if it has a velocity, not moving: an IMU cannot tell rest
+        from a steady cruise), the INS levelled from the window's mean force
+        (:meth:`Resets.level`); True if it was."""
+        if self._cascade or self._rest is None or self._fix_moving(f):
+            return False
+        force = self._rest.still_force(self.ins.gravity)
+        if force is None:
+            return False
+        self._resets.level(self.ins, self.kf, force)
         return True

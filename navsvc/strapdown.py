@@ -315,6 +315,9 @@ def integrate_one(s, prev_us, ins_us, t, gx, gy, gz, ax, ay, az, limits, step):
     return _take(s, prev_us, ins_us, t, gx, gy, gz, ax, ay, az, limits, step)
 
 
+ZERO3 = np.zeros(3)  # no scale-factor error: :func:`correct`'s ``accel_scale``, ``gyro_scale`` where none is estimated
+
+
 @njit(cache=True)
 def correct(s, d, accel_scale, gyro_scale):
     """Take estimated errors out of the state, in place (the feedback scheme's reset).

@@ -103,14 +103,14 @@ def test_the_framing_and_imu_kernels_agree_with_their_python_on_damaged_frames()
 def test_restore_puts_every_dispatcher_back_where_the_swap_took_it():
     from numba.core.dispatcher import Dispatcher
 
-    import navsvc.navigator
+    import navsvc.imu_intake
     import navsvc.io.codec
     kernels = jitswap.dispatchers()
     assert len(kernels) >= 30 and all(isinstance(d, Dispatcher) for d in kernels.values())
-    held = navsvc.navigator.integrate, navsvc.io.codec.frame_at  # kernels imported by name elsewhere
+    held = navsvc.imu_intake.integrate, navsvc.io.codec.frame_at  # kernels imported by name elsewhere
     swap = jitswap.use_python()
-    assert navsvc.navigator.integrate is held[0].py_func and navsvc.io.codec.frame_at is held[1].py_func
+    assert navsvc.imu_intake.integrate is held[0].py_func and navsvc.io.codec.frame_at is held[1].py_func
     assert swap.restore() >= len(kernels)
-    assert (navsvc.navigator.integrate, navsvc.io.codec.frame_at) == held
+    assert (navsvc.imu_intake.integrate, navsvc.io.codec.frame_at) == held
     assert jitswap.dispatchers() == kernels
     assert swap.restore() == 0  # once
