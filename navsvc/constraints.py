@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from . import earth
-from .error_models import ATT, BG, VEL
+from .state_layout import ATT, BG, N_FULL, VEL
 from .measurements import Group
 from .rotation import skew
 
@@ -87,7 +87,7 @@ class StillDetector:
 
 def zero_velocity(to_full: np.ndarray, vel_n, sigma: float) -> tuple[list, np.ndarray, list[Group]]:
     """y = v_ins (the velocity is zero)."""
-    h = np.zeros((3, 15))
+    h = np.zeros((3, N_FULL))
     h[:, VEL] = np.eye(3)
     return list(vel_n), h @ to_full, [Group("zupt", 0, 3, sigma * sigma)]
 
@@ -96,7 +96,7 @@ def zero_rate(to_full: np.ndarray, mean_rate_b, mat_nb: np.ndarray, lat: float,
               sigma: float) -> tuple[list, np.ndarray, list[Group]]:
     """y = mean corrected rate - Earth rate, in the body frame (= the gyro bias not yet corrected)."""
     w_ie_b = mat_nb.T @ np.array(earth.earth_rate_n(lat))
-    h = np.zeros((3, 15))
+    h = np.zeros((3, N_FULL))
     h[:, BG] = np.eye(3)
     return (np.asarray(mean_rate_b) - w_ie_b).tolist(), h @ to_full, [Group("zaru", 0, 3, sigma * sigma)]
 
@@ -106,7 +106,7 @@ def _body_velocity_rows(mat_nb: np.ndarray, vel_n, rows) -> tuple[np.ndarray, np
     c_bn = mat_nb.T
     v_n = np.asarray(vel_n, dtype=float)
     v_b = c_bn @ v_n
-    h = np.zeros((len(rows), 15))
+    h = np.zeros((len(rows), N_FULL))
     h[:, VEL] = c_bn[rows]
     h[:, ATT] = -(c_bn @ skew(v_n))[rows]
     return v_b[rows], h

@@ -1,8 +1,9 @@
 """INS error models: the state, its dynamics F, noise Q and how it maps onto the INS.
 
-Every model maps its state onto one common error vector (the ``full`` layout
-below) through ``to_full``, so the filter applies corrections, builds
-measurements and reports covariances the same way for every model.
+Every model maps its state onto one common error vector (the ``full`` layout,
+named once in :mod:`navsvc.state_layout`) through ``to_full``, so the filter
+applies corrections, builds measurements and reports covariances the same way
+for every model: the full model is the layout and its tail, the paper's a view.
 
 Error definitions (INS minus truth), ``full`` layout, 15 states:
 
@@ -33,15 +34,8 @@ from numba import njit
 
 from . import earth
 from . import strapdown as sd
-
-POS = slice(0, 3)
-VEL = slice(3, 6)
-ATT = slice(6, 9)
-BA = slice(9, 12)
-BG = slice(12, 15)
-N_FULL = 15
-FULL_NAMES = ("dpos_n", "dpos_e", "dpos_d", "dvel_n", "dvel_e", "dvel_d", "att_n", "att_e", "att_d",
-              "accel_bias_x", "accel_bias_y", "accel_bias_z", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z")
+from .state_layout import (ACCEL_SCALE, ATT, BA, BG, FULL_NAMES, GPS_BIAS, GYRO_SCALE, N_FULL, P_BX, P_BY, P_PHIX,
+                           P_PHIY, P_RX, P_RY, P_RZ, P_VX, P_VY, P_VZ, P_WX, P_WY, PAPER, POS, VEL)
 
 
 @dataclass(frozen=True, slots=True)
@@ -233,6 +227,15 @@ def add_sampling_noise(s, m, P, vel, att):
         s[sd.CURV_W + c] = 0.0
 
 
+# the IMU's share of the full model's Q (velocity and angle random walk, the biases' instability)
+_IMU_Q = slice(VEL.start, BG.stop)
+
+
+def _in_imu_q(part: slice) -> slice:
+    """Where a part of the layout lies in the IMU's share of Q."""
+    return slice(part.start - _IMU_Q.start, part.stop - _IMU_Q.start)
+
+
 class FullModel:
     """The 3-D error model: position, velocity, attitude incl. heading, accelerometer and gyro biases
     (15 states), plus, when ``gps_bias`` is given, the GNSS position error's slowly varying part.
@@ -257,32 +260,32 @@ class FullModel:
         # scale-factor errors: a 0.5 % gyro scale error turns every 180-degree turn into 16 mrad of heading
         if scale_sigma[0] > 0:
             self.sa_idx = list(range(len(names), len(names) + 3))
-            names += ["accel_scale_x", "accel_scale_y", "accel_scale_z"]
+            names += ACCEL_SCALE
             self._scale_sigma += (scale_sigma[0],) * 3
         if scale_sigma[1] > 0:
             self.sg_idx = list(range(len(names), len(names) + 3))
-            names += ["gyro_scale_x", "gyro_scale_y", "gyro_scale_z"]
+            names += GYRO_SCALE
             self._scale_sigma += (scale_sigma[1],) * 3
         self.ins_idx = list(range(len(names)))
         self.gps_idx = list(range(len(names), len(names) + 3)) if gps_bias else []
         if gps_bias:
-            names += ["gps_bias_n", "gps_bias_e", "gps_bias_d"]
+            names += GPS_BIAS
         n = len(names)
         self.n = n
         self.names = tuple(names)
         self.to_full = np.eye(N_FULL, n)
         self._q_c = np.zeros((n, n))
-        idx = np.arange(3)
-        self._q_c[3 + idx, 3 + idx] = noise.accel_noise ** 2
-        self._q_c[6 + idx, 6 + idx] = noise.gyro_noise ** 2
-        self._q_c[9 + idx, 9 + idx] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
-        self._q_c[12 + idx, 12 + idx] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
-        self._q_imu_base = self._q_c.diagonal()[3:15].copy()
+        vel, att, ba, bg = (np.arange(s.start, s.stop) for s in (VEL, ATT, BA, BG))
+        self._q_c[vel, vel] = noise.accel_noise ** 2
+        self._q_c[att, att] = noise.gyro_noise ** 2
+        self._q_c[ba, ba] = 2.0 * noise.accel_bias_sigma ** 2 / noise.accel_bias_tau_s
+        self._q_c[bg, bg] = 2.0 * noise.gyro_bias_sigma ** 2 / noise.gyro_bias_tau_s
+        self._q_imu_base = self._q_c.diagonal()[_IMU_Q].copy()
         self._q_k = 1.0
         self._template = np.zeros((n, n))
         self._template[POS, VEL] = np.eye(3)
-        self._template[9 + idx, 9 + idx] = -1.0 / noise.accel_bias_tau_s
-        self._template[12 + idx, 12 + idx] = -1.0 / noise.gyro_bias_tau_s
+        self._template[ba, ba] = -1.0 / noise.accel_bias_tau_s
+        self._template[bg, bg] = -1.0 / noise.gyro_bias_tau_s
         self._sa = self.sa_idx[0] if self.sa_idx else -1
         self._sg = self.sg_idx[0] if self.sg_idx else -1
         self._work = np.zeros((3, n, n))  # F, Phi and Phi P for the kernel
@@ -298,8 +301,9 @@ class FullModel:
         """The velocity and angle random walks at least these (a noise measured at rest); the
         adaptive scale applies on top."""
         base = self._q_imu_base
-        base[0:3] = np.maximum(base[0:3], accel_noise ** 2)
-        base[3:6] = np.maximum(base[3:6], gyro_noise ** 2)
+        vel, att = _in_imu_q(VEL), _in_imu_q(ATT)
+        base[vel] = np.maximum(base[vel], accel_noise ** 2)
+        base[att] = np.maximum(base[att], gyro_noise ** 2)
         self.scale_imu_noise(self._q_k)
 
     def scale_imu_noise(self, k: float) -> None:
@@ -307,7 +311,7 @@ class FullModel:
         receiver's) by ``k`` against the configured one: the adaptive process noise."""
         self._q_k = k
         d = self._q_imu_base * k
-        i = np.arange(3, 15)
+        i = np.arange(_IMU_Q.start, _IMU_Q.stop)
         self._q_c[i, i] = d
 
     def jacobian(self, p: NavPoint) -> np.ndarray:
@@ -343,10 +347,9 @@ class FullModel:
         return np.diag(np.asarray(d, dtype=float) ** 2)
 
 
-# The paper's model, one block per horizontal channel (x = north, y = east), then the
-# simple vertical channel.
-PAPER_NAMES = ("dRx", "dVx", "Phi_y", "w_x", "B_x", "dRy", "dVy", "Phi_x", "w_y", "B_y", "dRz", "dVz")
-P_RX, P_VX, P_PHIY, P_WX, P_BX, P_RY, P_VY, P_PHIX, P_WY, P_BY, P_RZ, P_VZ = range(12)
+# The paper's model: one block per horizontal channel (x = north, y = east), then the simple
+# vertical channel; its state is a view of the layout (state_layout.PAPER, P_* its places).
+PAPER_NAMES = PAPER.names
 
 
 class PaperModel:
@@ -365,7 +368,7 @@ class PaperModel:
 
     The paper's psi turns the other way from our yaw (its equations rotate body
     to nav by -psi): psi = -yaw. With that, its tilts are the negatives of our
-    phi-angle errors (Phi_x = -phi_N, Phi_y = -phi_E), which ``to_full`` encodes.
+    phi-angle errors (Phi_x = -phi_N, Phi_y = -phi_E), which the view (``to_full``) encodes.
     There is no heading error and no vertical gyro drift: that is the model.
 
     Vertical channel (the paper is 2-D): two extra decoupled states dRz, dVz
@@ -375,26 +378,18 @@ class PaperModel:
     """
 
     name = "paper"
-    n = 12
+    n = PAPER.n
     names = PAPER_NAMES
     gps_idx: list = []  # the paper's DGPS error is white
     sa_idx: list = []  # nor does it model scale factors
     sg_idx: list = []
-    ins_idx = list(range(12))
+    ins_idx = list(range(PAPER.n))
 
     def __init__(self, noise: Noise, drift_beta: float, drift_sigma: float):
         self.noise = noise
         self.beta = drift_beta
         self.drift_sigma = drift_sigma  # the paper's A
-        t = np.zeros((N_FULL, self.n))
-        t[0, P_RX] = t[3, P_VX] = 1.0
-        t[1, P_RY] = t[4, P_VY] = 1.0
-        t[2, P_RZ] = t[5, P_VZ] = 1.0
-        t[6, P_PHIX] = -1.0
-        t[7, P_PHIY] = -1.0
-        t[12, P_WX] = t[13, P_WY] = 1.0
-        t[9, P_BX] = t[10, P_BY] = 1.0
-        self.to_full = t
+        self.to_full = PAPER.to_full()
         q = np.zeros((self.n, self.n))
         q[P_VX, P_VX] = q[P_VY, P_VY] = q[P_VZ, P_VZ] = noise.accel_noise ** 2
         q[P_PHIX, P_PHIX] = q[P_PHIY, P_PHIY] = noise.gyro_noise ** 2

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .error_models import ATT, N_FULL, POS, VEL
+from .state_layout import ATT, N_FULL, POS, VEL
 from .rotation import skew
 
 

@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .error_models import ATT
+from .state_layout import ATT, N_FULL
 from .measurements import Group
 
 
@@ -49,7 +49,7 @@ def wrap(a: float) -> float:
 def heading(to_full: np.ndarray, m_n, declination: float, sigma: float) -> tuple[list, np.ndarray, list[Group]]:
     """``y = H dx + v`` for the heading in a field ``m_n`` (NED by the INS attitude)."""
     h2 = m_n[0] * m_n[0] + m_n[1] * m_n[1]
-    row = np.zeros((1, 15))
+    row = np.zeros((1, N_FULL))
     row[0, ATT] = (m_n[0] * m_n[2] / h2, m_n[1] * m_n[2] / h2, -1.0)
     y = wrap(math.atan2(m_n[1], m_n[0]) - declination)
     return [y], row @ to_full, [Group("mag", 0, 1, sigma * sigma)]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .error_models import ATT, BA, BG, POS, VEL
+from .state_layout import ATT, BA, BG, POS, VEL
 from .gnss_scatter import Scatter
 from .rotation import skew
 from .types import FixType, GnssFix

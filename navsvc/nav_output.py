@@ -17,11 +17,16 @@ import math
 import numpy as np
 
 from . import earth
-from .error_models import ATT
+from .state_layout import ATT, BA, BG, N_FULL, POS, VEL
 from .rotation import quat_product, rotvec_to_quat
 from .types import FilterStatus, NavEvent, NavSolution
 
 NAN3 = (math.nan, math.nan, math.nan)
+
+
+def _plus(a, b) -> tuple:
+    """The sum of two 3-vectors (a bias and its estimated error), as floats."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
 class OutputCache:
@@ -33,7 +38,7 @@ class OutputCache:
 
     def __init__(self, model, cascade: bool):
         t = self._to_full = model.to_full
-        self.identity = bool((t == np.eye(15, t.shape[1])).all()) and t.shape[1] >= 15  # x is the 15 first
+        self.identity = bool((t == np.eye(N_FULL, t.shape[1])).all()) and t.shape[1] >= N_FULL  # x: the layout first
         self._cascade = cascade
         self.sig_pos = self.sig_vel = self.sig_att = NAN3
         self.corr = None
@@ -42,22 +47,22 @@ class OutputCache:
     def refresh(self, kf, ins) -> None:
         t = self._to_full
         if self.identity:
-            d = kf.P.diagonal()[:9].tolist()
+            d = kf.P.diagonal()[:ATT.stop].tolist()
         else:
-            d = np.einsum("ij,jk,ik->i", t[:9], kf.P, t[:9]).tolist()
+            d = np.einsum("ij,jk,ik->i", t[:ATT.stop], kf.P, t[:ATT.stop]).tolist()
         d = [math.sqrt(max(v, 0.0)) for v in d]
-        self.sig_pos = (d[0], d[1], d[2])
-        self.sig_vel = (d[3], d[4], d[5])
-        self.sig_att = (d[6], d[7], d[8])
+        self.sig_pos = tuple(d[POS])
+        self.sig_vel = tuple(d[VEL])
+        self.sig_att = tuple(d[ATT])
         gb, ab = ins.gyro_bias_b, ins.accel_bias_b
         if self._cascade:
             c = t @ kf.x
             cq = rotvec_to_quat(c[ATT])
             cl = c.tolist()
-            self.corr = (*cl[0:6], tuple(cq.tolist()), ins.time_us)
+            self.corr = (*cl[POS], *cl[VEL], tuple(cq.tolist()), ins.time_us)
             # the output's biases: the INS's plus the estimated errors
-            gb = (gb[0] + cl[12], gb[1] + cl[13], gb[2] + cl[14])
-            ab = (ab[0] + cl[9], ab[1] + cl[10], ab[2] + cl[11])
+            gb = _plus(gb, cl[BG])
+            ab = _plus(ab, cl[BA])
         self.bias_out = (gb, ab)
 
     def state_inside(self, model, kf, ins) -> dict:
@@ -69,8 +74,8 @@ class OutputCache:
         # scale-factor corrections applied so far (feedback scheme): corrected = (measured - bias) * (1 - k)
         ga, gg = ins.accel_gain_b, ins.gyro_gain_b
         return {"state": dict(zip(names, x)), "p_diag": dict(zip(names, kf.P.diagonal().tolist())),
-                "gyro_bias_b": [gb[0] + full[12], gb[1] + full[13], gb[2] + full[14]],
-                "accel_bias_b": [ab[0] + full[9], ab[1] + full[10], ab[2] + full[11]],
+                "gyro_bias_b": list(_plus(gb, full[BG])),
+                "accel_bias_b": list(_plus(ab, full[BA])),
                 "accel_scale_b": [1.0 - ga[0], 1.0 - ga[1], 1.0 - ga[2]],
                 "gyro_scale_b": [1.0 - gg[0], 1.0 - gg[1], 1.0 - gg[2]]}
 
@@ -107,7 +112,7 @@ class NavOutputs:
         """6x6 covariance of the output's NED position and velocity errors (m, m/s)."""
         if self.kf is None:
             return np.full((6, 6), np.nan)
-        t = self.model.to_full[0:6]
+        t = self.model.to_full[POS.start:VEL.stop]
         return t @ self.kf.P @ t.T
 
     def inside(self) -> dict:

@@ -42,6 +42,7 @@ from .alignment import Levelling
 from .aiding import Epoch, GnssSource, epoch_sources
 from .reset import FixResets, Resets
 from .error_models import NavPoint
+from .state_layout import VEL
 from .fix_update import LATENCY_QUIET_US, FixUpdate
 from .imu_intake import ImuIntake
 from .imugap import GapBridge
@@ -252,7 +253,7 @@ class Navigator(ImuIntake, FixUpdate, FixResets, InsStart, NavOutputs):
         if self.recorder is not None:
             self.recorder.fed_back(kf.x[:len(m.ins_idx)])
         kf.clear_states(len(m.ins_idx))  # the INS states come first
-        self._history.shift(dlat, dlon, dalt, full.item(3), full.item(4), full.item(5))
+        self._history.shift(dlat, dlon, dalt, *full[VEL].tolist())
 
     def _enter_prediction(self, t: int, kind: EventKind | None, why: str) -> None:
         self.mode = NavMode.PREDICTION

@@ -21,6 +21,7 @@ import numpy as np
 from .alignment import course_heading, level
 from .aiding.source import full_rows
 from .rotation import euler_to_quat, quat_to_euler
+from .state_layout import ATT, POS, VEL, rows_of
 from .types import EventKind, FixOutcome, FixReport, GnssFix, NavEvent, NavMode
 
 LEVEL_VEHICLES = ("car", "pedestrian")  # taken as not climbing where a fix gives no vertical velocity
@@ -32,11 +33,11 @@ class Resets:
 
     def __init__(self, model, align):
         t = model.to_full
-        self.pos_idx, self.vel_idx = full_rows(t, range(3)), full_rows(t, range(3, 6))
+        self.pos_idx, self.vel_idx = full_rows(t, rows_of(POS)), full_rows(t, rows_of(VEL))
         # (state, axis) of the attitude errors a reset doubts: none in a model without a heading
         # error (the paper's), whose resets are the designed answer to its unmodelled heading and
         # say nothing of its tilt (doubting it there made bench paper's 5 Hz gyro_z row up to 2.6x worse)
-        self.att_idx = [(int(np.argmax(np.abs(t[6 + i]))), i) for i in range(3)] if t[6:9].any(axis=1).all() else []
+        self.att_idx = [(int(np.argmax(np.abs(t[ATT.start + i]))), i) for i in range(3)] if t[ATT].any(axis=1).all() else []
         self._gps_idx = model.gps_idx
         self._align = align
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from navsvc import earth
-from navsvc.error_models import (BA, BG, FullModel, NavPoint, Noise, PaperModel, P_BX, P_PHIY,
-                                 P_VX, P_VY, P_WX)
+from navsvc.error_models import FullModel, NavPoint, Noise, PaperModel
+from navsvc.state_layout import BA, BG, P_BX, P_PHIY, P_VX, P_VY, P_WX
 from navsvc.rotation import euler_to_quat, quat_conj, quat_mul, quat_to_rotvec, rotvec_to_quat
 from navsvc.strapdown import CURV_F, CURV_W, Strapdown
 
