@@ -7,7 +7,7 @@ refused as spoofed, the timers); what they say is acted on here: the fusion thro
 navigator's one update (``_fuse``), the mode and its events, the counts, the fix's report.
 
 Contract: a part of :class:`navsvc.navigator.Navigator` (its state is the navigator's). It
-writes the mode, ``_last_fused_us``, ``fixes_accepted``, ``fixes_rejected``, ``_last_report``
+writes the mode, the fix clock's last fused fix, ``fixes_accepted``, ``fixes_rejected``, ``_last_report``
 and the IMU steps' jolt sums of ``_run_limits``; ``P`` and ``x`` change only through the
 filter's primitives (the update, the resets of :mod:`navsvc.reset`, the feedback).
 """
@@ -22,12 +22,6 @@ from .gnss_control import Verdict
 from .strapdown import LIM_GAP, LIM_JOLT_ATT, LIM_JOLT_VEL, ZERO3, correct
 from .types import EventKind, FixOutcome, FixReport, GnssFix, NavEvent, NavMode
 
-# fixes learn the latency only this long after GPS came back from an outage: while the INS
-# converges its velocity moves with the corrections, not the vehicle (ArduPilot 00000004 after a
-# 20 s outage: 220 -> 100 ms, lag 203)
-LATENCY_QUIET_US = 10_000_000
-
-
 class FixUpdate:
     """The GNSS fix update of the navigator (a mixin of :class:`navsvc.navigator.Navigator`)."""
 
@@ -35,11 +29,11 @@ class FixUpdate:
         """Fuse one fix (:class:`navsvc.aiding.gnss.GnssSource`): formed against the INS at its
         measurement time, gated per group, decided on by :class:`GnssControl`; fused (adaptive
         R, Joseph form) or the INS reset to it."""
-        ins, kf, src, ctl = self.ins, self.kf, self._gnss, self.gnss
+        ins, kf, src, ctl, clock = self.ins, self.kf, self._gnss, self.gnss, self._fix_clock
         if ins.time_us > self._last_cov_us:
             self._ins_error_estimator()
         aided = self.mode == NavMode.AIDED
-        learn_latency = src.latency is not None and aided and f.time_us - self._outage_end_us >= LATENCY_QUIET_US
+        learn_latency = src.latency is not None and aided and clock.settled(f.time_us)
         fx = src.form(f, ins, kf, self._history, self._last_gyro, aided, self.recorder)
         if f.time_us - src.meas.latency_us - ins.time_us > self._run_limits[LIM_GAP]:
             # a fix of a time the IMU has not reached: the IMU is late or silent, the INS stale
@@ -58,10 +52,10 @@ class FixUpdate:
         if spoof is not None and spoof.refuse:
             return self._refuse_spoofed(fx, spoof)
         pos_ok = src.position_passes(fx, kf, self.recorder)
-        since = f.time_us - self._last_fused_us if self._last_fused_us is not None else 0
+        since = clock.since_fused(f.time_us) or 0
         # (only where fixes did not come: a glitch, fixes that came and were rejected, is no outage)
-        widened = not pos_ok and self.mode == NavMode.PREDICTION and since > self._timeout_us \
-            and f.time_us - self._back_us <= self._timeout_us and src.widen_for_outage(fx, kf, since, self.recorder)
+        widened = not pos_ok and self.mode == NavMode.PREDICTION and clock.back_after_outage(f.time_us, since) \
+            and src.widen_for_outage(fx, kf, since, self.recorder)
         pos_ok = pos_ok or widened
         vel_passed = src.tested(fx)
         rejected_s = ctl.velocity_reset_due(vel_passed, pos_ok, f.time_us, fx.nu_l, fx.sig_h)
@@ -95,7 +89,7 @@ class FixUpdate:
         was_glitch = ctl.reject_since_us is not None
         verdict = ctl.position_verdict(pos_ok, f.time_us, fx.nu_l)
         if verdict is Verdict.FUSED:
-            self._last_fused_us = f.time_us
+            self._fix_clock.fused(f.time_us)
             self.fixes_accepted += 1
             if was_glitch or self.mode != NavMode.AIDED:
                 self._events.append(NavEvent(t, EventKind.GPS_BACK, "GPS fixes fused again"))

@@ -1,4 +1,4 @@
-"""The navigator's IMU intake: each sample (or run of samples) judged, integrated, and what falls due with it.
+"""The navigator's IMU intake: each sample or run judged, integrated, and what falls due with it.
 
 One corridor for every sample (:mod:`navsvc.strapdown`'s kernel): :meth:`ImuIntake.add_imu`
 takes one sample, :meth:`ImuIntake.add_imu_run` a run of a block in one kernel call up to the
@@ -9,9 +9,10 @@ went back followed to its new timeline (:meth:`ImuIntake._backward_step`).
 
 Contract: a part of :class:`navsvc.navigator.Navigator` (its state is the navigator's). It moves
 the IMU clock (``_last_imu_us``, ``_last_gyro``, ``_backward``, ``run_states``, ``_run_why``,
-``_run_last``, the kernel's ``_run_limits``), restarts the fix clock on a time jump or a new
-timeline (``_last_fix_us``, ``_last_fused_us``, ``_last_cov_us``), and changes ``P`` only
-through the filter's primitives (``kf.predict``) and the navigator's error estimator.
+``_run_last``, the kernel's ``_run_limits``), restarts the fix clock
+(:class:`navsvc.fix_clock.FixClock`) and ``_last_cov_us`` on a time jump or a new timeline, and
+changes ``P`` only through the filter's primitives (``kf.predict``) and the navigator's error
+estimator.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ class ImuIntake:
         """What falls due with the sample at ``t``: the covariance step, the GPS timeout."""
         if t - self._last_cov_us >= self._cov_period_us:
             self._ins_error_estimator()
-        if self.mode == NavMode.AIDED and t - self._last_fused_us > self._timeout_us:
+        if self.mode == NavMode.AIDED and self._fix_clock.lost(t):
             self._enter_prediction(t, EventKind.GPS_LOST, f"no GPS fix for {self.config.gps.timeout_s:g} s")
 
     def add_imu_run(self, time_us: np.ndarray, gyro_b: np.ndarray, accel_b: np.ndarray, start: int, stop: int,
@@ -132,7 +133,7 @@ class ImuIntake:
     def _next_step_us(self) -> int:
         due = self._last_cov_us + self._cov_period_us
         if self.mode == NavMode.AIDED:
-            due = min(due, self._last_fused_us + self._timeout_us + 1)
+            due = min(due, self._fix_clock.lost_at_us())
         return due
 
     def steps_due(self) -> bool:
@@ -173,10 +174,7 @@ class ImuIntake:
                                  ins.mat_nb())
             return
         self.rejected["imu: time jump"] += 1
-        if self._last_fused_us is not None:
-            # the fix clock is on the old timeline: prediction mode until the next fix
-            self._last_fused_us = t - self._timeout_us - 1
-        self._last_fix_us = None
+        self._fix_clock.restart(t)  # (the fixes' times are of the old timeline: prediction until the next fix)
         if ins is None:
             self._lvl.reset()
             return
@@ -205,9 +203,7 @@ class ImuIntake:
         self.rejected["imu: new timeline"] += 1
         self._backward = 0
         self._last_imu_us = s.time_us
-        self._last_fix_us = None
-        if self._last_fused_us is not None:
-            self._last_fused_us = s.time_us - self._timeout_us - 1
+        self._fix_clock.restart(s.time_us)
         if self.ins is not None:
             self.ins.restart(s.time_us)
             self.ins.step(s.time_us, s.gyro_b, s.accel_b)

@@ -8,7 +8,7 @@ IMU noise measured at rest where it is above the configured (:meth:`InsStart._no
 
 Contract: a part of :class:`navsvc.navigator.Navigator` (its state is the navigator's). It makes
 ``ins`` and ``kf`` (``P0`` from the model's initial covariance, tied to the fix through
-:meth:`navsvc.reset.Resets.tie_to_gps`), and sets the mode, ``origin``, ``_last_fused_us``,
+:meth:`navsvc.reset.Resets.tie_to_gps`), and sets the mode, ``origin``, the fix clock's last fused fix,
 ``_last_cov_us``, ``noise_at_rest`` and ``_year``.
 """
 
@@ -71,7 +71,7 @@ class InsStart:
         self._start(self._last_imu_us, st.lat, st.lon, st.alt, st.vel_n, st.quat_nb, st.pos_sigma, st.vel_sigma,
                     st.att_sigma, st.gyro_bias, st.level_s, from_fix=True)
         self.mode = NavMode.AIDED
-        self._last_fused_us = f.time_us
+        self._fix_clock.fused(f.time_us)
         decl, heading = st.declination, st.heading
         if self._mag is not None:
             self._mag.aligned(f, decl, self._year)

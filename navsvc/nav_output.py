@@ -92,10 +92,11 @@ class NavOutputs:
 
     def status(self) -> FilterStatus:
         t, ratios, o = self._last_imu_us or 0, self._gnss.ratios, self._out
+        since = self._fix_clock.since_fused(t)
         return FilterStatus(
             time_us=t, mode=self.mode, aligned=self.ins is not None,
             gps_glitch=self.gnss.reject_since_us is not None or self.gnss.spoofed(),
-            time_since_fix_us=None if self._last_fused_us is None else max(0, t - self._last_fused_us),
+            time_since_fix_us=None if since is None else max(0, since),
             pos_test_ratio=ratios["pos"], vel_test_ratio=ratios["vel"], hgt_test_ratio=ratios["hgt"],
             pos_horiz_sigma_m=math.hypot(o.sig_pos[0], o.sig_pos[1]), pos_vert_sigma_m=o.sig_pos[2],
             vel_sigma_m_s=math.sqrt(sum(v * v for v in o.sig_vel)), r_scale=self.gnss.gates["pos"].r_scale,
@@ -157,7 +158,8 @@ class NavOutputs:
             alt += c[2] + c[5] * k
             vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
             quat = quat_product(c[6], quat)
-        since = None if self._last_fused_us is None else time_us - self._last_fused_us
+        fused = self._fix_clock.fused_us
+        since = None if fused is None else time_us - fused
         gb, ab = o.bias_out
         return NavSolution(time_us, self.mode, lat, lon, alt, self._local(lat, lon, alt), vel, quat,
                            o.sig_pos, o.sig_vel, o.sig_att, gb, ab, since)

@@ -11,7 +11,8 @@ the INS reset to the fix (:class:`navsvc.reset.Resets`). ``P`` is changed only b
 primitives (:class:`navsvc.kalman.ErrorStateKalman`).
 
 This module holds the state and the loop (the error estimator, the fuse loop, the feedback);
-each other concept of the navigator is a part in its own module, on the navigator's state:
+the GPS timeout's times are the fix clock's (:class:`navsvc.fix_clock.FixClock`); each other
+concept of the navigator is a part in its own module, on the navigator's state:
 
 | part | module | owns |
 |---|---|---|
@@ -43,7 +44,8 @@ from .aiding import Epoch, GnssSource, epoch_sources
 from .reset import FixResets, Resets
 from .error_models import NavPoint
 from .state_layout import VEL
-from .fix_update import LATENCY_QUIET_US, FixUpdate
+from .fix_clock import FixClock
+from .fix_update import FixUpdate
 from .imu_intake import ImuIntake
 from .imugap import GapBridge
 from .ins_start import InsStart
@@ -85,7 +87,6 @@ class Navigator(ImuIntake, FixUpdate, FixResets, InsStart, NavOutputs):
         self._odometer, self._mag, self._epoch_sources, self._rest = epoch_sources(cfg, self.aiding, self.rejected)
         self.noise_at_rest: tuple[float, float] | None = None  # (accel, gyro) white noise measured at levelling
         self._constraints_on = cfg.constraints.enabled and cfg.model == "full"  # (the paper's model as published)
-        self._timeout_us = int(round(cfg.gps.timeout_s * 1e6))
         self._cov_period_us = int(round(1e6 / cfg.cov_rate_hz))
         self._max_coast_us = int(round(cfg.imu.max_coast_s * 1e6))
         self.origin: tuple[float, float, float] | None = None
@@ -99,10 +100,7 @@ class Navigator(ImuIntake, FixUpdate, FixResets, InsStart, NavOutputs):
         self._last_imu_us: int | None = None
         self._bridge = GapBridge(self.model.to_full)  # the bridged IMU gaps' noise
         self._backward = 0
-        self._last_fix_us: int | None = None
-        self._back_us = 0  # the first fix after the last outage
-        self._outage_end_us = -LATENCY_QUIET_US  # the same, not counting the first of all
-        self._last_fused_us: int | None = None
+        self._fix_clock = FixClock(cfg.gps.timeout_s)  # when fixes came and were fused: the GPS timeout
         self._last_cov_us = 0
         # INS states at the covariance epochs over the last ~2 s, for fixes that refer to the past
         self._history = InsHistory(2.0 + cfg.gps.latency_s, cfg.cov_rate_hz)
@@ -141,17 +139,13 @@ class Navigator(ImuIntake, FixUpdate, FixResets, InsStart, NavOutputs):
 
     def add_gnss(self, f: GnssFix) -> FixReport:
         """Use one GNSS fix; every fix gets a report of what became of it."""
-        why = self._gnss.check(f, self._last_fix_us)
+        why = self._gnss.check(f, self._fix_clock.heard_us)
         if why is not None:
             # (a receiver that reports no fix once, then fixes again, has not lost GPS: the GPS
             # timeout, not a single report, ends aiding)
             self.rejected["gnss: " + why] += 1
             return self._report(f.time_us, FixOutcome.SKIPPED, why)
-        if self._last_fix_us is None or f.time_us - self._last_fix_us > self._timeout_us:
-            self._back_us = f.time_us  # fixes come again after an outage (or the first of all)
-            if self._last_fix_us is not None:
-                self._outage_end_us = f.time_us
-        self._last_fix_us = f.time_us
+        self._fix_clock.heard(f.time_us)
         if self.origin is None:
             self.origin = (f.lat_rad, f.lon_rad, f.alt_m)
         if self.ins is None:

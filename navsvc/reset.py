@@ -9,7 +9,7 @@ change to x and P goes through the filter's primitives (:class:`navsvc.kalman.Er
 :class:`Resets` holds the rules of one error model; :class:`FixResets` is the navigator's act of
 a reset (a part of :class:`navsvc.navigator.Navigator`, its state the navigator's): the rules
 applied in order, the INS levelled where the vehicle is at rest, and the bookkeeping after (the
-mode, ``_last_fused_us``, ``resets``, the RESET event, the smoother's split, the fix's report).
+mode, the fix clock, ``resets``, the RESET event, the smoother's split, the fix's report).
 """
 
 from __future__ import annotations
@@ -181,7 +181,7 @@ class FixResets:
             nu, vd = resets.at_rest(kf, self.ins, nu, vel_rows, vd, sig_vel)
         resets.to_gps(kf, nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)
         self.gnss.forget()
-        self._last_fused_us = f.time_us
+        self._fix_clock.fused(f.time_us)
         self.mode = NavMode.AIDED
         t = self.ins.time_us
         self._events.append(NavEvent(t, EventKind.RESET, reason))
