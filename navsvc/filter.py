@@ -85,6 +85,11 @@ class GpsConfig:
                                     "velocity's by the acceleration times it (0: the times are exact)")
     estimate_latency: bool = param(True, doc="with latency_s 0 (not told), estimate it online (0-0.5 s) from the "
                                              "GPS velocity against the INS's, and use it once settled")
+    latency_prior_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,
+                                   doc="with latency_s 0 and estimate_latency: the latency used until one is "
+                                       "learnt; a live run sets it from the vehicle's HEARTBEAT to what its "
+                                       "autopilot assumes of a receiver it does not know (ArduPilot 0.1 s, PX4 "
+                                       "0.11 s; others 0)")
     error_model: str = param("auto", choices=("auto", "slow", "white"),
                              doc="the receiver's error: slow (its accuracy split into a slow part, pos_gm_*, carried "
                                  "by receiver-error states, and a white rest), white (no slow part: R at what the "

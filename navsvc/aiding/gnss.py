@@ -39,10 +39,10 @@ LATENCY_STEP_US = 10_000  # the estimate is used to 10 ms, and changed only by a
 LATENCY_CLEAR = 1.5  # ... and only where the latency in use fits this much worse
 TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its velocity change over this
 # the latency's own uncertainty in that R where gps.time_sigma_s says the fix times matter: before
-# any estimate, that of one anywhere in 0-0.5 s with 0 in use (RMS 0.5 / sqrt 3); once learnt,
+# any estimate, that of one anywhere in 0-0.5 s about the one in use (the RMS, 0.29 s about 0); once learnt,
 # the spread measured on the ArduPilot SITL logs (190-200 ms used, 189-199 ms estimated, where the
 # fixes are 200 ms late)
-LATENCY_UNKNOWN_SIGMA_S = 0.29
+LATENCY_MAX_S = 0.5  # the estimator's grid ends here: a latency not yet learnt is taken to be anywhere below
 LATENCY_LEARNT_SIGMA_S = 0.03
 LATENCY_PAIR_US = 500_000  # consecutive fixes further apart than this give no step for the latency
 
@@ -97,7 +97,10 @@ class GnssSource(AidSource):
         self._vel_idx = full_rows(model.to_full, range(3, 6))
         self.q_scale = ProcessNoiseScale(cfg.gate.q_adapt_window, cfg.gate.q_scale_max) \
             if cfg.gate.q_scale_max > 1.0 and hasattr(model, "scale_imu_noise") else None
-        self.latency = LatencyEstimator() if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 else None
+        self.latency = LatencyEstimator(LATENCY_MAX_S) if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 \
+            else None
+        if self.latency is not None:  # until one is learnt, the vehicle's autopilot's assumption (or 0)
+            self.meas.latency_us = int(round(cfg.gps.latency_prior_s * 1e6))
         self._last_vel_fix: tuple | None = None  # (time, lat, lon, alt) of the last fix, for the latency
         self.latency_estimated_s: float | None = None
         self._latency_known = False  # the estimator has found a least cost and the lag in use fits it
@@ -284,7 +287,10 @@ class GnssSource(AidSource):
         and before that that of one anywhere on its grid."""
         if self.latency is None:
             return 0.0
-        return LATENCY_LEARNT_SIGMA_S if self._latency_known else LATENCY_UNKNOWN_SIGMA_S
+        if self._latency_known:
+            return LATENCY_LEARNT_SIGMA_S
+        u = self.meas.latency_us * 1e-6  # the RMS of (tau - u) for tau uniform in [0, LATENCY_MAX_S]
+        return math.sqrt(((LATENCY_MAX_S - u) ** 3 + u ** 3) / (3.0 * LATENCY_MAX_S))
 
     def learn_latency(self, f: GnssFix, ins, kf, history, recorder=None) -> str | None:
         """The GPS position's step since the last fix against the INS's at the latencies of the

@@ -397,7 +397,8 @@ class VehicleClient:
         pipe = self.pipe
         if pipe.hold == self.hold:
             pipe.hold = None  # nothing more to hold: no call per sample from here on
-        told = {f"filter.{k}": v for k, v in vehicleparams.filter_settings(self.params, self._imu_rate_hz()).items()}
+        said = vehicleparams.filter_settings(self.params, self._imu_rate_hz(), autopilot=self.autopilot)
+        told = {f"filter.{k}": v for k, v in said.items()}
         settings = {k: v for k, v in told.items() if k not in self._explicit}
         kept_explicit = sorted(k for k in told if k in self._explicit)
         base = to_dict(pipe.config)

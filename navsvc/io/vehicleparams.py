@@ -111,12 +111,20 @@ def gps_error_free(p: dict[str, float]) -> bool:
     return noise == 0.0 and not glitch
 
 
+# What an autopilot assumes of the lag of a receiver it does not know (MAV_AUTOPILOT: ArduPilot's
+# AP_GPS::get_lag fallback, PX4's EKF2_GPS_DELAY default), for a vehicle that tells none: the
+# latency navsvc uses until it has learnt one (gps.latency_prior_s)
+AUTOPILOT_GPS_LAG_S = {3: 0.1, 12: 0.11}
+
+
 def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
-                    vehicle: str | None = None) -> dict[str, object]:
+                    vehicle: str | None = None, autopilot: int | None = None) -> dict[str, object]:
     """Filter configuration the parameters (and the IMU rate) tell, as keys of the filter
     section (``gps.latency_s``...).
 
-    The vehicle's kind where the caller knows it (a log's importer), the declination, the GPS latency and lever arm, and, for a simulator whose GPS
+    The vehicle's kind where the caller knows it (a log's importer), the declination, the GPS
+    latency (or, where none is told, what the HEARTBEAT's ``autopilot`` assumes until one is
+    learnt) and lever arm, and, for a simulator whose GPS
     has no error, no correlated GNSS error states (modelling 1 m of correlated error
     that is not there costs 0.3-0.8 m on the shared SITL logs) and its fixes at the
     floors' sigmas (:data:`SIMULATED_GPS`). An IMU below 100 Hz
@@ -136,6 +144,8 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
     latency = gps_latency_s(p)
     if latency is not None:
         out["gps.latency_s"] = latency
+    elif autopilot in AUTOPILOT_GPS_LAG_S:
+        out["gps.latency_prior_s"] = AUTOPILOT_GPS_LAG_S[autopilot]
     arm = lever_arm_b(p)
     if arm is not None:
         out["gps.lever_arm_b"] = arm
