@@ -282,13 +282,13 @@ class RayExecutor:
         """Yield ``(task, result)`` as tasks finish; at most :meth:`slots` run at once. A task
         whose worker dies yields a failed result (the exception's text)."""
         ray = self.ray
-        remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+        remote = ray.remote(num_cpus=1, max_retries=0)(_on_node)
         queue, pending = deque(tasks), {}
         limit = self.slots()
         while queue or pending:
             while queue and len(pending) < limit:
                 t = queue.popleft()
-                pending[remote.remote(t, *args)] = t
+                pending[remote.remote(fn, t, *args)] = t
             done, _ = ray.wait(list(pending), num_returns=1)
             for ref in done:
                 t = pending.pop(ref)
@@ -298,6 +298,21 @@ class RayExecutor:
                     yield t, _jsonable({"name": t.name, "kind": t.kind, "source": t.source, "status": "failed",
                                         "error": f"{type(exc).__name__}: {str(exc).strip().splitlines()[0]}",
                                         "spec": t.spec()})
+
+
+def _on_node(fn, task, *args) -> dict:
+    """``fn(task, *args)`` in a Ray worker, its result's timing told which node ran it (Ray's
+    node id: a cluster's nodes may share a host name)."""
+    import ray
+    result = fn(task, *args)
+    result.setdefault("timing", {})["node"] = ray.get_runtime_context().get_node_id()
+    return result
+
+
+def nodes(results: list[dict]) -> int:
+    """How many Ray nodes ran the tasks of ``results`` (0: none said, a batch of reused results
+    or of another executor)."""
+    return len({r["timing"]["node"] for r in results if "node" in r.get("timing", {})})
 
 
 # ------------------------------------------------------------------ the driver
@@ -556,7 +571,8 @@ def markdown(b: BatchResult) -> str:
     lines += ["| " + " | ".join(_cell(r.get(c)) for c in shown) + " |" for r in rows]
     n_ok = len(b.results) - len(b.failed())
     lines += ["", f"{len(b.results)} {'logs' if b.kind == LOG else 'seeds'}: {n_ok} ok, {len(b.failed())} failed"
-              + (f" ({b.reused} reused from the output folder)" if b.reused else "")]
+              + (f" ({b.reused} reused from the output folder)" if b.reused else "")
+              + (f", on {nodes(b.results)} Ray nodes" if nodes(b.results) > 1 else "")]
     stats = set_stats(b.results)
     if stats:
         lines += ["", "| over the set | n | median | p95 | worst | worst task |", "|---|---|---|---|---|---|"]
