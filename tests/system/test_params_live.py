@@ -73,29 +73,52 @@ def test_a_ground_station_lists_sets_and_sees_attitude(tmp_path):
     assert "Traceback" not in err
 
 
+def _lines_until(proc, wanted: str, timeout: float) -> str:
+    """``proc``'s output (stdout, text) until a line holds ``wanted`` or ``timeout`` passed."""
+    import threading
+    lines, seen = [], threading.Event()
+
+    def read():
+        for line in proc.stdout:
+            lines.append(line)
+            if wanted in line:
+                seen.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    seen.wait(timeout)
+    return "".join(lines)
+
+
 def test_mavproxy_param_fetch_gets_every_parameter_without_an_ftp_timeout(tmp_path):
     pytest = __import__("pytest")
     pytest.importorskip("MAVProxy", reason="MAVProxy (in the test extra: pip install -e '.[test]')")
     import shutil
     exe = shutil.which("mavproxy.py") or pytest.skip("mavproxy.py not on PATH")
+    # GIVEN navsvc sending (its first frame seen here: its start takes tens of seconds on a busy
+    # machine, longer than MAVProxy's FTP retries of a request sent before anyone listened)
     port = _port()
-    mp = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{port}", "--non-interactive", "--no-state",
-                           "--target-system=1", "--target-component=197", "--cmd=param fetch"],
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
-    nav = None
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", port))
+    probe.settimeout(180)
+    nav = subprocess.Popen([sys.executable, "-m", "navsvc", "run", "--scenario", "survey", "--duration", "120",
+                            "--out", f"udpout:127.0.0.1:{port}", "--no-log", "--quiet"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    mp = None
     try:
-        time.sleep(3.0)  # MAVProxy's start-up
-        nav = subprocess.Popen([sys.executable, "-m", "navsvc", "run", "--scenario", "survey", "--duration", "12",
-                                "--out", f"udpout:127.0.0.1:{port}", "--no-log", "--quiet"],
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        nav.wait(60)
+        probe.recv(2048)
+        probe.close()
+        # WHEN MAVProxy starts on that port and fetches the parameters
+        mp = subprocess.Popen([sys.executable, exe, f"--master=udpin:127.0.0.1:{port}", "--non-interactive",
+                               "--no-state", "--target-system=1", "--target-component=197", "--cmd=param fetch"],
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path)
+        out = _lines_until(mp, f"Received {len(mavparams.PARAMS)} parameters", 90)
     finally:
-        if nav is not None and nav.poll() is None:
-            nav.terminate()
-        mp.terminate()
-        out = mp.communicate(timeout=20)[0]
-    assert f"Received {len(mavparams.PARAMS)} parameters" in out
-    # once navsvc is there, its FTP is refused at once and MAVProxy asks for the list (an FTP
-    # request sent before navsvc started, on a slow machine, times out against no one)
+        nav.terminate()
+        nav.wait(30)
+        if mp is not None:
+            mp.terminate()
+            mp.wait(30)
+    # THEN its FTP request is refused at once and it asks for the list, which comes whole
     assert "Detected vehicle 1:197" in out
-    assert "FTP: request timed out" not in out.split("Detected vehicle 1:197", 1)[1]
+    assert f"Received {len(mavparams.PARAMS)} parameters" in out
+    assert "FTP: request timed out" not in out
