@@ -37,6 +37,7 @@ from .io.mcaplog import McapLogger, run_metadata
 from .analysis.scoring import TruthScore
 from .io.coalesce import Coalescer
 from .io.pacing import Pacer
+from .gcpauses import GcPauses
 from .geomag import decimal_year
 from .schedule import OutputPlan
 from .settings import ServiceConfig, explicit_keys, load_config
@@ -764,6 +765,10 @@ def format_summary(s: dict) -> str:
         lines.append(note)
     if s.get("naps"):
         lines.append(f"read in batches between outputs: {s['naps']['count']} naps, {s['naps']['s']:.1f} s")
+    if s.get("gc", {}).get("collections"):
+        g = s["gc"]
+        lines.append(f"garbage collections: {g['collections']}, {g['total_ms']:.1f} ms in all, the longest "
+                     f"{g['max_ms']:.2f} ms (generation {g['max_generation']})")
     acc = s.get("vs_truth")
     if acc:
         lines.append(f"vs truth: horizontal RMS {acc['horiz_rms_m']:.2f} m, CEP50 {acc['cep50_m']:.2f} m, "
@@ -1023,6 +1028,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     # everything built so far lives for the whole run: out of the collector's sight, a full
     # collection no longer walks it (measured here: 115-160 ms pauses, in the middle of IMU processing)
     gc.freeze()
+    pauses = GcPauses()
     naps = Coalescer(config.codec.coalesce_margin_ms * 1e-3)
     try:
         with _Stop() as stop:
@@ -1031,7 +1037,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             else:
                 _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep)
     finally:
-        summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps)
+        summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps, pauses)
         for closing in (*links, link, live, kernels):
             if closing is not None:
                 closing.close()
@@ -1143,10 +1149,12 @@ def _play(pipe: Pipeline, frames, pacer, status: StatusLine, stop: _Stop, durati
 
 
 def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, notes: list[str],
-                 naps: Coalescer) -> dict:
+                 naps: Coalescer, pauses: GcPauses) -> dict:
     """The end of a run: the samples still held for the vehicle's parameters fed (not lost), the
-    last status line, and the summary, with the source link's rejections, the notes, the naps and
-    the log's figures; written to the log as ``/navsvc/summary``, and the log closed."""
+    last status line, and the summary, with the source link's rejections, the notes, the naps, the
+    garbage collections and the log's figures; written to the log as ``/navsvc/summary``, and the
+    log closed."""
+    pauses.close()
     vehicle.finish()
     status.tick(force=True)
     status.end()
@@ -1163,6 +1171,7 @@ def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, note
     if naps.naps:
         # (wall time the live loop slept between outputs, the frames left in the link)
         summary["naps"] = {"count": naps.naps, "s": round(naps.napped_s, 3)}
+    summary["gc"] = pauses.summary()  # (wall time the loop's collections held it up)
     if logger is not None:
         # how long logging held the loop up at worst (wall time; a live run's own figure)
         summary["log_chunk_close_max_ms"] = round(logger.chunk_close_max_ms, 3)

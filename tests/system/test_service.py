@@ -72,6 +72,9 @@ def test_log_holds_inputs_solution_and_config(live):
     logged = next(m for _, _, m in r.messages(["/navsvc/summary"]))
     assert logged["log_chunk_close_max_ms"] == summary["log_chunk_close_max_ms"] > 0
     assert "longest chunk close" in format_summary(summary)
+    # and how long garbage collection held it up (a live loop makes objects: it collects)
+    assert summary["gc"]["collections"] > 0 and summary["gc"]["max_ms"] > 0
+    assert "garbage collections: " in format_summary(summary)
 
 
 def test_replay_reproduces_the_solution_topic_exactly(live, tmp_path):
