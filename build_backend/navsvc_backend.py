@@ -40,7 +40,8 @@ def get_requires_for_build_editable(config_settings=None) -> list[str]:
 def compile_kernels() -> bool:
     """``navsvc warm-up`` on this source tree, in the build's Python; True if it compiled. Its
     lines go to stderr (pip shows them with ``-v``)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    # pip's build environment is on PYTHONPATH already (its site folder): the tree goes first
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (str(ROOT), os.environ.get("PYTHONPATH")) if p)}
     print("navsvc: compiling the filter's kernels for this install (navsvc warm-up)", file=sys.stderr)
     try:
         done = subprocess.run([sys.executable, "-m", "navsvc", "warm-up"], cwd=ROOT, env=env, timeout=3600)

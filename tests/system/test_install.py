@@ -4,7 +4,8 @@ GIVEN a fresh copy of the sources (no numba cache in it), WHEN the build backend
 runs there (build_backend/navsvc_backend.py: setuptools' editable wheel, then this), THEN it
 compiled the kernels into the tree, and a first `navsvc run` of that tree finds every kernel in
 the cache (it says nothing of compiling) and navigates. The backend asks pip for the run-time
-dependencies in its build environment; here they are this environment's. (setuptools' own wheel
+dependencies in its build environment; here they are this environment's, on PYTHONPATH as pip puts
+them (the hook must keep them there for navsvc warm-up). (setuptools' own wheel
 is left out: this environment's setuptools is older than the one pip puts in a build
 environment. A real `pip install -e .` on a clean clone was run by hand: docs/30.md.)
 """
@@ -13,6 +14,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -27,13 +29,24 @@ def _fresh_copy(dest: Path) -> Path:
     return dest
 
 
+def _build_python() -> tuple[str, str]:
+    """An interpreter and the PYTHONPATH that give it the dependencies as pip's build environment
+    does (the base Python, this environment's site folder on PYTHONPATH); in no virtual
+    environment, this Python."""
+    base = Path(sys.base_prefix) / "bin" / "python3"
+    if sys.prefix == sys.base_prefix or not base.exists():
+        return sys.executable, ""
+    return str(base), sysconfig.get_paths()["purelib"]
+
+
 def test_an_editable_install_compiles_the_kernels_that_the_first_run_loads(tmp_path):
     tree = _fresh_copy(tmp_path / "clone")
+    python, site = _build_python()
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "PYTHONPATH")}
     hook = ("import sys; sys.path.insert(0, 'build_backend'); import navsvc_backend as b; "
             "print(b.get_requires_for_build_editable()); print(b.compile_kernels())")
-    built = subprocess.run([sys.executable, "-c", hook], cwd=tree, env=env, capture_output=True, text=True,
-                           timeout=1800)
+    built = subprocess.run([python, "-c", hook], cwd=tree, env={**env, "PYTHONPATH": site}, capture_output=True,
+                           text=True, timeout=1800)
     assert built.returncode == 0, built.stderr[-2000:]
     requires, compiled = built.stdout.splitlines()[-2:]
     assert "numba" in requires and compiled == "True"
