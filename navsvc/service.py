@@ -37,7 +37,7 @@ from .io.mcaplog import McapLogger, run_metadata
 from .analysis.scoring import TruthScore
 from .io.coalesce import Coalescer
 from .io.pacing import Pacer
-from .gcpauses import GcPauses
+from .holdups import Holdups
 from .geomag import decimal_year
 from .schedule import OutputPlan
 from .settings import ServiceConfig, explicit_keys, load_config
@@ -769,6 +769,9 @@ def format_summary(s: dict) -> str:
         g = s["gc"]
         lines.append(f"garbage collections: {g['collections']}, {g['total_ms']:.1f} ms in all, the longest "
                      f"{g['max_ms']:.2f} ms (generation {g['max_generation']})")
+    if s.get("worst_turns"):
+        lines.append("slowest loop turns (wall / CPU ms at s of data): " + " ".join(
+            f"{w['wall_ms']:.1f}/{w['cpu_ms']:.1f}@{w['t_us'] / 1e6:.1f}" for w in s["worst_turns"]))
     acc = s.get("vs_truth")
     if acc:
         lines.append(f"vs truth: horizontal RMS {acc['horiz_rms_m']:.2f} m, CEP50 {acc['cep50_m']:.2f} m, "
@@ -1028,16 +1031,16 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     # everything built so far lives for the whole run: out of the collector's sight, a full
     # collection no longer walks it (measured here: 115-160 ms pauses, in the middle of IMU processing)
     gc.freeze()
-    pauses = GcPauses()
+    holdups = Holdups()
     naps = Coalescer(config.codec.coalesce_margin_ms * 1e-3)
     try:
         with _Stop() as stop:
             if frames is not None:
                 _play(pipe, frames, pacer, status, stop, duration_s, vehicle, peers)
             else:
-                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep)
+                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep, holdups)
     finally:
-        summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps, pauses)
+        summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps, holdups)
         for closing in (*links, link, live, kernels):
             if closing is not None:
                 closing.close()
@@ -1149,12 +1152,12 @@ def _play(pipe: Pipeline, frames, pacer, status: StatusLine, stop: _Stop, durati
 
 
 def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, notes: list[str],
-                 naps: Coalescer, pauses: GcPauses) -> dict:
+                 naps: Coalescer, holdups: Holdups) -> dict:
     """The end of a run: the samples still held for the vehicle's parameters fed (not lost), the
-    last status line, and the summary, with the source link's rejections, the notes, the naps, the
-    garbage collections and the log's figures; written to the log as ``/navsvc/summary``, and the
-    log closed."""
-    pauses.close()
+    last status line, and the summary, with the source link's rejections, the notes, the naps, what
+    held the loop up and the log's figures; written to the log as ``/navsvc/summary``, and the log
+    closed."""
+    holdups.close()
     vehicle.finish()
     status.tick(force=True)
     status.end()
@@ -1171,7 +1174,7 @@ def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, note
     if naps.naps:
         # (wall time the live loop slept between outputs, the frames left in the link)
         summary["naps"] = {"count": naps.naps, "s": round(naps.napped_s, 3)}
-    summary["gc"] = pauses.summary()  # (wall time the loop's collections held it up)
+    summary.update(holdups.summary())  # (wall time: the loop's collections and slowest turns)
     if logger is not None:
         # how long logging held the loop up at worst (wall time; a live run's own figure)
         summary["log_chunk_close_max_ms"] = round(logger.chunk_close_max_ms, 3)
@@ -1197,7 +1200,7 @@ LINK_REJECTIONS = ("socket_drops",)
 
 
 def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,
-          clock, vehicle, peers, naps: Coalescer, sleep) -> None:
+          clock, vehicle, peers, naps: Coalescer, sleep, holdups: Holdups) -> None:
     """The loop on a link: every chunk stamped with its receive time (the kernel's, where the
     link gives it on this loop's clock; else when it was read), the vehicle client's requests,
     the peers' requests answered, and health by the wall clock while the vehicle is silent.
@@ -1213,6 +1216,7 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
     while not stop.requested and not link.eof:
         chunks = link.recv(0.02 if peers else 0.1)
         now = clock()
+        turn = holdups.turn_start()
         rx_us = int(now * 1e6)
         stamps = link.rx_times if kernel_times and len(link.rx_times) == len(chunks) else None
         for i, chunk in enumerate(chunks):
@@ -1235,6 +1239,7 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
                 last_flush = now
             else:
                 logger.idle()
+        holdups.turn_end(turn, None if pipe.first_us is None else pipe.now_us - pipe.first_us)
         if duration_s is not None and pipe.first_us is not None and \
                 pipe.now_us - pipe.first_us >= duration_s * 1e6:
             break

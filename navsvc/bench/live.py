@@ -25,7 +25,8 @@ at 5 Hz and HEARTBEAT, paced by the wall clock. Measured:
   ``--quick`` 2), each beside an echo run of its own: p50 / p99 / max, p99 over that echo's,
   the five worst samples with the second of the run they were sent in (a stall at
   alignment, one every second, or one at random tell their causes apart), and the longest
-  log chunk close and garbage collection navsvc reported; the worst repeat's p99 ratio and max.
+  log chunk close, garbage collection and loop turn navsvc reported (the turn's CPU beside
+  its wall time: far less, and the machine held it); the worst repeat's p99 ratio and max.
 
 Wall-clock figures on a shared machine include other processes' time; run it on a
 quiet machine, once (it takes 8-11 minutes; ``--quick``: about two, fewer samples).
@@ -261,6 +262,12 @@ def _gc_max_ms(summary: str) -> float:
     return float(m.group(1)) if m else float("nan")
 
 
+def _slowest_turn_ms(summary: str) -> tuple[float, float]:
+    """navsvc's slowest loop turn: its wall and CPU ms (CPU far below wall: the machine held it)."""
+    m = re.search(r"^slowest loop turns \(wall / CPU ms at s of data\): ([\d.]+)/([\d.]+)@", summary, re.M)
+    return (float(m.group(1)), float(m.group(2))) if m else (float("nan"), float("nan"))
+
+
 def _echo(veh: "_Vehicle", src_port: int, out_port: int, seconds: float) -> dict:
     """The bare pymavlink echo, measured as navsvc is."""
     echo = subprocess.Popen([sys.executable, "-c", _ECHO, f"udpin:127.0.0.1:{src_port}",
@@ -292,7 +299,8 @@ def _repeats(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds
         out.append({"p50_ms": l50, "p99_ms": l99, "max_ms": lmax, "samples": len(r["latency_s"]),
                     "echo_p99_ms": e99, "echo_max_ms": emax, "p99_over_echo": l99 / e99,
                     "worst_ms_at_s": [[float(r["latency_s"][i] * 1e3), float(r["sent_at_s"][i])] for i in worst],
-                    "chunk_close_max_ms": _chunk_close_ms(summary), "gc_max_ms": _gc_max_ms(summary)})
+                    "chunk_close_max_ms": _chunk_close_ms(summary), "gc_max_ms": _gc_max_ms(summary),
+                    "slowest_turn_ms": _slowest_turn_ms(summary)})
     return out
 
 
@@ -381,9 +389,9 @@ def run(args) -> int:
         print(f"{what}: highest rate held with no loss: {r['max_rate_hz' + key]} Hz")
     print(f"the latency run with the log, {len(r['repeats'])} times (each beside an echo run of its own):")
     print_table(["repeat", "p50 ms", "p99 ms", "max ms", "echo p99 ms", "p99/echo", "chunk close ms", "gc max ms",
-                 "worst (ms at s)"], [
+                 "slowest turn ms (CPU)", "worst (ms at s)"], [
         [k + 1, x["p50_ms"], x["p99_ms"], x["max_ms"], x["echo_p99_ms"], x["p99_over_echo"], x["chunk_close_max_ms"],
-         x["gc_max_ms"], " ".join(f"{ms:.1f}@{at:.1f}" for ms, at in x["worst_ms_at_s"])] for k, x in enumerate(r["repeats"])])
+         x["gc_max_ms"], "{:.1f} ({:.1f})".format(*x["slowest_turn_ms"]), " ".join(f"{ms:.1f}@{at:.1f}" for ms, at in x["worst_ms_at_s"])] for k, x in enumerate(r["repeats"])])
     print(f"worst repeat: p99 {r['worst_repeat_p99_over_echo']:.2f}x its echo's, max {r['worst_repeat_max_ms']:.2f} ms")
     write_json(args.json, r)
     return 0

@@ -72,9 +72,14 @@ def test_log_holds_inputs_solution_and_config(live):
     logged = next(m for _, _, m in r.messages(["/navsvc/summary"]))
     assert logged["log_chunk_close_max_ms"] == summary["log_chunk_close_max_ms"] > 0
     assert "longest chunk close" in format_summary(summary)
-    # and how long garbage collection held it up (a live loop makes objects: it collects)
+    # and what held its loop up: garbage collection (a live loop makes objects: it collects) and
+    # its slowest turns, with the CPU spent in them
     assert summary["gc"]["collections"] > 0 and summary["gc"]["max_ms"] > 0
+    turns = summary["worst_turns"]
+    assert turns and all(t["wall_ms"] >= 0 and t["cpu_ms"] >= 0 for t in turns)
+    assert [t["wall_ms"] for t in turns] == sorted((t["wall_ms"] for t in turns), reverse=True)
     assert "garbage collections: " in format_summary(summary)
+    assert "slowest loop turns (wall / CPU ms at s of data): " in format_summary(summary)
 
 
 def test_replay_reproduces_the_solution_topic_exactly(live, tmp_path):
