@@ -232,8 +232,8 @@ class McapWriter:
         rb = RecordBuilder()
         record.write(rb)
         self._chunk += rb.end()
-        if len(self._chunk) > self._chunk_size:
-            self._finish_chunk()
+        if len(self._chunk) > self._chunk_size and not self.defer_close:
+            self.close_full()
 
     def _finish_chunk(self) -> None:
         if not self._chunk_messages:

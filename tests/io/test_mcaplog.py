@@ -350,6 +350,9 @@ def test_a_deferred_log_closes_and_flushes_only_when_idle(tmp_path):
         for k in range(400):  # 2 s of log time at 200 Hz: ~8 KiB per 0.05 s
             log.raw(1_000_000 + 5000 * k, frame)
         assert len(log.chunk_close_s) == 0  # full and past its flush time, but not idle yet
+        # a topic's first message (its schema and channel records) does not close the full chunk either
+        log.text(2_990_000, "info", "a new topic in the middle of a frame")
+        assert len(log._writer._chunk) > 4096 and len(log.chunk_close_s) == 0
         log.idle()
         assert len(log.chunk_close_s) == 1 and os.path.getsize(path) > 4096  # the due flush
         log.raw(2_995_000, frame)
