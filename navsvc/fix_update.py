@@ -7,9 +7,10 @@ refused as spoofed, the timers); what they say is acted on here: the fusion thro
 navigator's one update (``_fuse``), the mode and its events, the counts, the fix's report.
 
 Contract: a part of :class:`navsvc.navigator.Navigator` (its state is the navigator's). It
-writes the mode, the fix clock's last fused fix, ``fixes_accepted``, ``fixes_rejected``, ``_last_report``
-and the IMU steps' jolt sums of ``_run_limits``; ``P`` and ``x`` change only through the
-filter's primitives (the update, the resets of :mod:`navsvc.reset`, the feedback).
+writes the mode, the fix clock's last fused fix, ``fixes_accepted``, ``fixes_rejected``,
+``_last_report``, the counts in ``rejected`` and the IMU steps' jolt sums of ``_run_limits``;
+``P`` and ``x`` change only through the filter's primitives (the update, the resets of
+:mod:`navsvc.reset`, the feedback). ``tests/test_navigator_size.py`` holds what it assigns.
 """
 
 from __future__ import annotations

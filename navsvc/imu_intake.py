@@ -10,9 +10,10 @@ went back followed to its new timeline (:meth:`ImuIntake._backward_step`).
 Contract: a part of :class:`navsvc.navigator.Navigator` (its state is the navigator's). It moves
 the IMU clock (``_last_imu_us``, ``_last_gyro``, ``_backward``, ``run_states``, ``_run_why``,
 ``_run_last``, the kernel's ``_run_limits``), restarts the fix clock
-(:class:`navsvc.fix_clock.FixClock`) and ``_last_cov_us`` on a time jump or a new timeline, and
-changes ``P`` only through the filter's primitives (``kf.predict``) and the navigator's error
-estimator.
+(:class:`navsvc.fix_clock.FixClock`) and ``_last_cov_us`` on a time jump or a new timeline,
+counts the samples it drops in ``rejected``, moves the mode from WAITING to ALIGNING once
+levelled, and changes ``P`` only through the filter's primitives (``kf.predict``) and the
+navigator's error estimator (``tests/test_navigator_size.py`` holds what it assigns).
 """
 
 from __future__ import annotations

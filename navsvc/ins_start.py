@@ -8,8 +8,10 @@ IMU noise measured at rest where it is above the configured (:meth:`InsStart._no
 
 Contract: a part of :class:`navsvc.navigator.Navigator` (its state is the navigator's). It makes
 ``ins`` and ``kf`` (``P0`` from the model's initial covariance, tied to the fix through
-:meth:`navsvc.reset.Resets.tie_to_gps`), and sets the mode, ``origin``, the fix clock's last fused fix,
-``_last_cov_us``, ``noise_at_rest`` and ``_year``.
+:meth:`navsvc.reset.Resets.tie_to_gps`), and sets the mode, ``origin``, the fix clock's last
+fused fix, ``_last_imu_us``, ``_last_cov_us``, ``noise_at_rest``, ``_year`` and the count of a
+date or place outside the magnetic model in ``rejected`` (``tests/test_navigator_size.py`` holds
+what it assigns).
 """
 
 from __future__ import annotations

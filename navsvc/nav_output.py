@@ -6,8 +6,9 @@ worked out there (:meth:`OutputCache.refresh`), not at every IMU sample.
 
 :class:`NavOutputs` assembles the navigator's outputs from that cache and the INS (a part of
 :class:`navsvc.navigator.Navigator`, its state the navigator's; it reads it and changes nothing
-of the estimate): the per-sample solution, the status, the events drained, the position and
-velocity covariance, and what the log holds of the filter (``inside``, ``aid_summary``).
+of the estimate, writing only the events it drains and the local frame it makes on first use):
+the per-sample solution, the status, the events drained, the position and velocity covariance,
+and what the log holds of the filter (``inside``, ``aid_summary``).
 """
 
 from __future__ import annotations
