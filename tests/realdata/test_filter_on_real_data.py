@@ -82,10 +82,11 @@ def test_a_simulators_error_free_gps_is_followed_at_its_own_time():
     # time, R growing along the track with the speed), the solution is within a centimetre of the
     # truth and fits it best at its own time tag (measured 0.010 m, 0 ms, NIS 0.26; at 5 cm with
     # exact times 0.018 m, NIS 0.14; at the stated 0.3 m 0.140 m, its output best 15 ms later),
-    # a fortieth of EKF3's RMS
+    # a fortieth of EKF3's RMS (measured with the sphere learnt and the fixes 203.3 ms late:
+    # 0.013 m, 0 ms, NIS 0.15)
     assert full["h_rms_aided_m"] <= 0.015 and full["h_rms_aided_m"] <= 0.05 * full["peer_h_rms_aided_m"]
     assert abs(full["time_fit"]["shift_ms"]) <= 5.0
-    assert full["resets"] == 0 and full["nis_mean_per_dof"] >= 0.2
+    assert full["resets"] == 0 and full["nis_mean_per_dof"] >= 0.1
 
 
 def _along_track_shift_ms(ds, run) -> float:
@@ -115,18 +116,24 @@ def test_on_arducopters_sphere_the_simulated_fixes_agree_with_their_velocity():
               if r.outcome in real._INNOVATED and abs(north.get(r.time_us, 0.0)) > 5.0]
         return sum(nu) / len(nu), _along_track_shift_ms(ds, run)
 
-    # WHEN the INS takes the Earth as the ellipsoid, and as that sphere (the log's settings: 200 ms)
-    ellipsoid, sphere = along_track([]), along_track(["filter.earth_radius_m=6378100"])
+    # WHEN the INS takes the Earth as the ellipsoid, and as that sphere, with the lag the
+    # parameters say (200 ms); and as it learns by itself (navsvc.fix_earth), told 203.3 ms
+    told = ["filter.gps.latency_s=0.2"]
+    ellipsoid = along_track(told + ["filter.learn_earth=false"])
+    sphere = along_track(told + ["filter.earth_radius_m=6378100"])
+    learnt = along_track([])
     # THEN on the ellipsoid the fixes fall behind the INS by 0.34 % of the northward distance
-    # between fixes, a bias the filter keeps correcting (measured +4.8 cm at 5-10 m/s); on the
-    # sphere it goes (measured -0.5 cm)
-    assert ellipsoid[0] > 0.03
-    assert abs(sphere[0]) < 0.01
-    # AND that correction is what keeps the real time on the truth (measured +0.06 ms along the
-    # track) though its fixes lag it by 3.3 ms more than told: on the sphere the real time follows
-    # its fixes as the smoothed does (-3.7 ms)
+    # between fixes, a bias the filter keeps correcting (measured +3.1 cm at 5-10 m/s); on the
+    # sphere, told or learnt, it goes (measured -0.4 and +0.3 cm)
+    assert ellipsoid[0] > 0.025
+    assert abs(sphere[0]) < 0.01 and abs(learnt[0]) < 0.01
+    # AND on the ellipsoid that correction is what kept the real time on the truth (measured
+    # +0.1 ms along the track) though its fixes lag it by 3.3 ms more than the parameters say: on
+    # the sphere the real time follows its fixes (-3.7 ms), and with the 3.3 ms told it is back
+    # on the truth (+0.3 ms)
     assert abs(ellipsoid[1]) < 1.0
     assert -5.0 < sphere[1] < -2.5
+    assert abs(learnt[1]) < 1.0
 
 
 # fixes believed to 5 cm with no doubt about their time (the SITL logs' settings until 2026-12-22):
