@@ -16,13 +16,11 @@ over which the velocity changed count.
 
 from __future__ import annotations
 
-import collections
-
 import numpy as np
 
 
 class LatencyEstimator:
-    __slots__ = ("grid", "cost", "count", "alpha", "min_change", "_block")
+    __slots__ = ("grid", "cost", "count", "alpha", "min_change", "block", "_v", "_g", "_ext", "_lo", "_hi")
 
     def __init__(self, max_s: float = 0.5, step_s: float = 0.01, window: float = 200.0, min_change: float = 0.1,
                  block: int = 20):
@@ -31,29 +29,48 @@ class LatencyEstimator:
         self.count = 0
         self.alpha = 1.0 / window
         self.min_change = min_change
-        self._block: collections.deque = collections.deque(maxlen=block)
+        self.block = block
+        # the last ``block`` fixes, oldest first, at rows _lo.._hi - 1 of buffers twice as long
+        # (moved to the front when full): the block is a C-contiguous view, as numpy's array of
+        # them would be, so its sums run in the same order
+        self._v = np.empty((2 * block, len(self.grid), 3))  # the INS's velocities over the lags
+        self._g = np.empty((2 * block, 3))  # the fix's
+        self._ext = np.empty((2 * block, 6))  # each fix's maxima then minima over the lags
+        self._lo = self._hi = 0
 
     def restart(self) -> None:
         """The next fix starts a new block: the last was not its neighbour (an outage between),
         or the INS history no longer reaches it (the INS restarted)."""
-        self._block.clear()
+        self._lo = self._hi = 0
 
     def add(self, v_gps, v_ins: np.ndarray) -> bool:
         """One fix's mean velocity (3) against the free INS's at the grid's lags (n x 3, as
         ``grid``) over the same span. True if it counted: the block is full and the INS velocity
         changed by ``min_change`` or more over it."""
-        v = np.asarray(v_ins, dtype=float)
+        n, lo, hi = self.block, self._lo, self._hi
+        if hi == 2 * n:
+            keep = hi - lo
+            for b in (self._v, self._g, self._ext):
+                b[:keep] = b[lo:hi]
+            lo, hi = 0, keep
+        v = self._v[hi]
+        v[...] = v_ins
+        self._g[hi] = v_gps
         # each fix's extremes over the lags, kept beside it: the block's change is the spread of
         # those (max and min are exact in any order), not a pass over the whole block
-        self._block.append((v, np.asarray(v_gps, dtype=float), np.concatenate([v.max(axis=0), v.min(axis=0)])))
-        if len(self._block) < self._block.maxlen:
+        e = self._ext[hi]
+        v.max(axis=0, out=e[:3])
+        v.min(axis=0, out=e[3:])
+        hi += 1
+        lo = max(lo, hi - n)
+        self._lo, self._hi = lo, hi
+        if hi - lo < n:
             return False
-        ext = np.array([b[2] for b in self._block])  # (block, 6): max then min of each axis
+        ext = self._ext[lo:hi]
         if (ext[:, :3].max(axis=0) - ext[:, 3:].min(axis=0)).max() < self.min_change:
             return False
-        w = np.array([b[0] for b in self._block])  # (block, n, 3)
-        d = w - np.array([b[1] for b in self._block])[:, None, :]
-        e = np.sum((d - d.mean(axis=0)) ** 2, axis=(0, 2)) / len(d)
+        d = self._v[lo:hi] - self._g[lo:hi, None, :]
+        e = np.sum((d - d.mean(axis=0)) ** 2, axis=(0, 2)) / n
         self.count += 1
         a = max(self.alpha, 1.0 / self.count)
         self.cost += a * (e - self.cost)

@@ -13,7 +13,6 @@ measurement.
 
 from __future__ import annotations
 
-import collections
 import math
 from dataclasses import dataclass
 
@@ -70,19 +69,30 @@ class InsHistory:
     had never been corrected (:meth:`free_positions`).
     """
 
-    __slots__ = ("_states", "_off")
+    __slots__ = ("_buf", "_cap", "_lo", "_hi", "_off")
 
     def __init__(self, seconds: float, rate_hz: float):
-        self._states: collections.deque = collections.deque(maxlen=int(rate_hz * seconds) + 2)
+        self._cap = int(rate_hz * seconds) + 2
+        # the last _cap states (time, lat, lon, alt, vn, ve, vd: the time in us, exact as a
+        # float), oldest first, at rows _lo.._hi - 1 of a buffer twice as long plus the row
+        # after them, where :meth:`free_positions` puts the INS now (moved to the front when
+        # full): one array for numpy's passes, not a row of Python floats per state
+        self._buf = np.empty((2 * self._cap + 1, 7))
+        self._lo = self._hi = 0
         self._off = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 
     def clear(self) -> None:
-        self._states.clear()
+        self._lo = self._hi = 0
 
     def record(self, ins) -> None:
-        o = self._off
-        self._states.append((ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4],
-                             ins.ve + o[5], ins.vd + o[6]))
+        o, lo, hi = self._off, self._lo, self._hi
+        if hi == 2 * self._cap:
+            self._buf[:hi - lo] = self._buf[lo:hi]
+            lo, hi = 0, hi - lo
+        self._buf[hi] = (ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4],
+                         ins.ve + o[5], ins.vd + o[6])
+        hi += 1
+        self._lo, self._hi = max(lo, hi - self._cap), hi
 
     def shift(self, dlat: float, dlon: float, dalt: float, dvn: float, dve: float, dvd: float) -> None:
         """The INS was corrected by these amounts (removed from it): every stored state is too."""
@@ -94,32 +104,39 @@ class InsHistory:
         o[5] += dve
         o[6] += dvd
 
+    def _state(self, k: int) -> list:
+        """Stored state ``k`` (time as an int, as recorded)."""
+        st = self._buf[k].tolist()
+        st[0] = int(st[0])
+        return st
+
     def at(self, ins, t_us: int) -> tuple[tuple, bool]:
         """The INS state at ``t_us``, interpolated, or carried at its velocity beyond either end;
         and whether ``t_us`` was older than the history (after a restart)."""
-        if t_us >= ins.time_us or not self._states:
+        lo, hi = self._lo, self._hi
+        if t_us >= ins.time_us or hi == lo:
             return carried(ins, t_us, (ins.time_us, ins.lat, ins.lon, ins.alt, ins.vn, ins.ve, ins.vd)), False
         o = self._off
-        newer = (ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4], ins.ve + o[5],
-                 ins.vd + o[6])
-        for older in reversed(self._states):
-            if older[0] <= t_us:
-                span = newer[0] - older[0]
-                w = (t_us - older[0]) / span if span > 0 else 0.0
-                return tuple(a + w * (b - a) - c for a, b, c in zip(older, newer, o)), False
-            newer = older
-        return carried(ins, t_us, tuple(a - c for a, c in zip(newer, o))), True
-
+        older = np.flatnonzero(self._buf[lo:hi, 0] <= t_us)  # the newest at or before t_us
+        if not len(older):
+            return carried(ins, t_us, tuple(a - c for a, c in zip(self._state(lo), o))), True
+        k = lo + int(older[-1])
+        older = self._state(k)
+        newer = self._state(k + 1) if k + 1 < hi else (
+            ins.time_us, ins.lat + o[1], ins.lon + o[2], ins.alt + o[3], ins.vn + o[4], ins.ve + o[5], ins.vd + o[6])
+        span = newer[0] - older[0]
+        w = (t_us - older[0]) / span if span > 0 else 0.0
+        return tuple(a + w * (b - a) - c for a, b, c in zip(older, newer, o)), False
 
     def positions(self, ins, t_us: np.ndarray) -> np.ndarray:
         """The INS position (n x 3: lat, lon, alt) at each of ``t_us`` (sorted), interpolated;
         None where the first is older than the history."""
         if not self._covers(t_us):
             return None
-        o = self._off
-        rows = [(t, lat - o[1], lon - o[2], alt - o[3]) for t, lat, lon, alt, _, _, _ in self._states]
-        rows.append((ins.time_us, ins.lat, ins.lon, ins.alt))
-        a = np.array(rows)
+        lo, hi, o = self._lo, self._hi, self._off
+        a = self._buf[lo:hi + 1, :4].copy()
+        a[:-1, 1:] -= o[1:4]
+        a[-1] = (ins.time_us, ins.lat, ins.lon, ins.alt)
         return _at_times(t_us, a[:, 0], a[:, 1:])
 
     def free_positions(self, ins, t_us: np.ndarray) -> np.ndarray | None:
@@ -130,17 +147,19 @@ class InsHistory:
         the first is older than the history."""
         if not self._covers(t_us):
             return None
-        o = self._off
-        a = np.array([(t, vn, ve, vd) for t, _, _, _, vn, ve, vd in self._states]
-                     + [(ins.time_us, ins.vn + o[4], ins.ve + o[5], ins.vd + o[6])])
-        dt = np.diff(a[:, 0]) * 1e-6
+        o, hi = self._off, self._hi
+        self._buf[hi, 0] = ins.time_us
+        self._buf[hi, 4:] = (ins.vn + o[4], ins.ve + o[5], ins.vd + o[6])
+        a = self._buf[self._lo:hi + 1]
+        t, v = a[:, 0], a[:, 4:]
+        dt = np.diff(t) * 1e-6
         p = np.zeros((len(a), 3))
-        p[1:] = np.cumsum(0.5 * (a[1:, 1:] + a[:-1, 1:]) * dt[:, None], axis=0)
-        return _at_times(t_us, a[:, 0], p)
+        p[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * dt[:, None], axis=0)
+        return _at_times(t_us, t, p)
 
     def _covers(self, t_us: np.ndarray) -> bool:
         """Whether the history reaches back to the first of ``t_us`` (sorted)."""
-        return bool(self._states) and t_us[0] >= self._states[0][0]
+        return self._hi > self._lo and t_us[0] >= self._buf[self._lo, 0]
 
 
 def _at_times(t_us: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.ndarray:
