@@ -50,12 +50,20 @@ class LaneChooser:
         self._switched_us: int | None = None
 
     def imu(self, lane: int, time_us: int) -> None:
-        last = self._last_imu.get(lane)
-        if last is not None and time_us > last:
-            mean = self._interval.get(lane)
-            dt = float(time_us - last)
-            self._interval[lane] = dt if mean is None else mean + (dt - mean) * _INTERVAL_ALPHA
-        self._last_imu[lane] = time_us
+        self.imus(lane, (time_us,))
+
+    def imus(self, lane: int, times) -> None:
+        """A lane's IMU sample times, in order: its last, and the mean interval between them."""
+        last, mean = self._last_imu.get(lane), self._interval.get(lane)
+        for t in times:
+            if last is not None and t > last:
+                dt = float(t - last)
+                mean = dt if mean is None else mean + (dt - mean) * _INTERVAL_ALPHA
+            last = t
+        if mean is not None:
+            self._interval[lane] = mean
+        if last is not None:
+            self._last_imu[lane] = last
 
     def fix(self, lane: int, rep: FixReport) -> None:
         if rep.outcome not in _JUDGED:

@@ -68,6 +68,12 @@ class _RunBuffers:
         self.mag_b = np.zeros((n, 3))
         self.out = (self.time_us, self.gyro_b, self.accel_b, self.mag_b)
 
+    def sample(self, k: int, sensor: int) -> ImuSample:
+        """Sample ``k`` as a typed sample (for the filter's rules one sample at a time)."""
+        m = self.mag_b[k]
+        return ImuSample(int(self.time_us[k]), tuple(self.gyro_b[k].tolist()), tuple(self.accel_b[k].tolist()),
+                         None if math.isnan(m[0]) else tuple(m.tolist()), sensor)
+
 
 def white_model(config: FilterConfig) -> FilterConfig:
     """``config`` with the white GNSS error model (``gps.error_model``): R exactly what the fixes
@@ -130,7 +136,6 @@ class Pipeline:
         self.fix_reports: list[FixReport] | None = None  # when a list: every fix's report, as the lead made it
         self._in_run = False  # inside _imu_run: its samples go to the shadow navigator after the lead's
         self._track_every = plan.track
-        self._fast = logger is None or not (out.log_raw or out.log_decoded)
         self._run = _RunBuffers(0)
         self._one = self._blk = _RunBuffers(1)  # a sample that came alone; the block being taken
         self._last_taken: int | None = None  # index in the run buffers of the sample to settle
@@ -219,10 +224,10 @@ class Pipeline:
 
     def feed(self, data: bytes, link: str = "in", rx_us: int | None = None) -> None:
         """Bytes from a link: any chunking. ``rx_us``: when they arrived (monotonic us; see
-        :meth:`navsvc.io.codec.Decoder.feed`)."""
+        :meth:`navsvc.io.codec.Decoder.feed`). Their whole frames go the way of a log's
+        (:meth:`feed_frames`): a datagram is a block."""
         self._rx_us = rx_us
-        for d in self.decoder.feed(data, link, rx_us):
-            self.on_decoded(d)
+        self._frames(self.decoder.frames(data, link, rx_us), link, False)
         if self.decoder.notices:
             self._notices()
 
@@ -249,44 +254,86 @@ class Pipeline:
         return last is None or not 0 <= time_us - last < TEXT_PERIOD_US
 
     def feed_frames(self, frames: list[bytes], link: str = "in") -> None:
-        """Whole frames (a log's, one per message): the same as :meth:`feed` on each in turn.
+        """Whole frames (a log's, one per message, unchecked): the same as :meth:`feed` on each
+        in turn.
 
         Runs of IMU frames (RAW_IMU, HIGHRES_IMU, SCALED_IMU/2/3) are decoded and integrated a run at a time
         (the decoder's :meth:`~navsvc.io.codec.Decoder.imu_run` and the filter's
         :meth:`~navsvc.navigator.Navigator.add_imu_run`), the outputs made only at the samples
         where one is due; any other frame goes through :meth:`feed`.
         """
-        if not self._fast:  # every frame is logged on its own
-            for f in frames:
-                self.feed(f, link)
-            return
+        self._rx_us = None
+        self._frames(frames, link, True)
+
+    def _frames(self, frames: list[bytes], link: str, logged: bool) -> None:
+        """The block path of :meth:`feed` (the decoder's whole frames of a datagram or chunk) and
+        of :meth:`feed_frames` (``logged``: a log's frames, each framed again where not in a run)."""
         n = len(frames)
         if n == 0:
+            return
+        if self.hold is not None:  # samples held back one by one (a vehicle link's)
+            for f in frames:
+                self._frame(f, link, logged)
             return
         if self._run.size < n:
             self._run = _RunBuffers(n)
         r = self._run
         lens = np.fromiter(map(len, frames), np.int64, n)
         r.starts[0] = 0
-        np.cumsum(lens[:-1], out=r.starts[1:n])
-        buf = np.frombuffer(b"".join(frames), np.uint8)
+        if n > 1:
+            np.cumsum(lens[:-1], out=r.starts[1:n])
+        buf = np.frombuffer(b"".join(frames) if n > 1 else frames[0], np.uint8)
+        dec = self.decoder
         i = 0
         while i < n:
-            j = self.decoder.imu_run(buf, r.starts, lens, i, n, link, r.out)
-            if j > i:
-                self.counts["in"] += j - i
-                self._imu_run(i, j)
-            if j == n:
-                break
-            # frame j is not for the run: the usual way, and so are the ones after it up to the
-            # next that may start one (the IMU message's id byte)
-            self.feed(frames[j], link)
-            i = j + 1
-            hot = self.decoder.imu_run_id_byte
+            # a frame that may not start a run (not the IMU message's id byte) the usual way
+            hot = dec.imu_run_id_byte
             while i < n and msgid_low_byte(frames[i]) != hot:
-                self.feed(frames[i], link)
+                self._frame(frames[i], link, logged)
                 i += 1
-                hot = self.decoder.imu_run_id_byte
+                hot = dec.imu_run_id_byte
+            if i == n:
+                break
+            j = i if logged and dec.pending(link) else dec.imu_run(buf, r.starts, lens, i, n, link, r.out)
+            if j > i:
+                self._run_frames(frames, i, j, link)
+                self._imu_run(i, j)
+                if self.listener is not None:
+                    self._heard(frames, i, j, link)
+            if j < n:  # frame j is not for the run
+                self._frame(frames[j], link, logged)
+            i = j + 1
+
+    def _frame(self, frame: bytes, link: str, logged: bool) -> None:
+        """One frame the usual way: a log's through :meth:`feed` (framed: it may be damaged),
+        one of the decoder's :meth:`~navsvc.io.codec.Decoder.frames` accepted as it is."""
+        if logged:
+            self.feed(frame, link)
+            return
+        d = self.decoder.accept(frame, link)
+        if d is not None:
+            self.on_decoded(d)
+
+    def _run_frames(self, frames: list[bytes], start: int, stop: int, link: str) -> None:
+        """What :meth:`on_decoded` does with each frame of a run before its sample: counted in,
+        logged at the time it moves the pipeline to."""
+        self.counts["in"] += stop - start
+        r = self._run
+        if self._log_raw or self._log_decoded:
+            t = self.now_us
+            for k, tk in enumerate(r.time_us[start:stop].tolist(), start):
+                t = max(t, tk)
+                if self._log_raw:
+                    self.logger.raw(t, frames[k], link, self._rx_us)
+                if self._log_decoded:
+                    self.logger.mavlink(t, frames[k], "in")
+
+    def _heard(self, frames: list[bytes], start: int, stop: int, link: str) -> None:
+        """A run's frames to the listener, after the pipeline took them, as :meth:`on_decoded` does."""
+        dec, r = self.decoder, self._run
+        sensor = dec.imu_run_sensor
+        for k in range(start, stop):
+            self.listener(dec.decoded(frames[k], r.sample(k, sensor), link))
 
     def _imu_run(self, start: int, stop: int, one: ImuSample | None = None) -> None:
         """Samples ``start``..``stop - 1`` of a block through the filter's block path
@@ -298,10 +345,9 @@ class Pipeline:
         sensor = self.decoder.imu_run_sensor if one is None else one.sensor_id
         if self.lead_imu is not None and sensor != self.lead_imu:  # another lane's: its samples one by one
             for k in range(start, stop):
-                m = r.mag_b[k]
-                self.on_sample(ImuSample(times[k - start], tuple(r.gyro_b[k].tolist()), tuple(r.accel_b[k].tolist()),
-                                         None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
+                self.on_sample(r.sample(k, sensor))
             return
+        self.chooser.imus(sensor, times)
         k = start
         self._in_run = True  # the shadow takes the run whole, after the lead (_shadow_run)
         while k < stop:
@@ -318,10 +364,7 @@ class Pipeline:
                 if one is not None:
                     self._after_imu(nav.add_imu(one))
                 else:
-                    m = r.mag_b[k2]
-                    self.on_sample(ImuSample(times[k2 - start], tuple(r.gyro_b[k2].tolist()),
-                                             tuple(r.accel_b[k2].tolist()),
-                                             None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
+                    self.on_sample(r.sample(k2, sensor))
                 k2 += 1
             k = k2
         self._settle()
@@ -349,9 +392,7 @@ class Pipeline:
             if k2 > k and nav.steps_due():
                 nav.take_steps()
             elif k2 < stop:
-                m = r.mag_b[k2]
-                nav.add_imu(ImuSample(int(r.time_us[k2]), tuple(r.gyro_b[k2].tolist()), tuple(r.accel_b[k2].tolist()),
-                                      None if math.isnan(m[0]) else tuple(m.tolist()), sensor))
+                nav.add_imu(r.sample(k2, sensor))
                 k2 += 1
             k = k2
         nav.drain_events()
@@ -475,12 +516,12 @@ class Pipeline:
         if nav is None:
             self.counts["imu_beyond_lanes"] += 1
             return
-        self.chooser.imu(s.sensor_id, s.time_us)
         if nav is self.nav and self._in_run:  # a sample a run handed back: the filter's rules
             self._after_imu(nav.add_imu(s))
         elif nav is self.nav:
             self._block_of_one(s)
-        else:  # a lane that does not lead: navigated, not output
+        else:  # a lane that does not lead: navigated, not output (the lead's runs tell the chooser theirs)
+            self.chooser.imu(s.sensor_id, s.time_us)
             nav.add_imu(s)
             nav.drain_events()
 

@@ -18,7 +18,6 @@ OVER = {
     "strapdown.py:_step": 98,
     "spoofing.py:fix": 61,
     "error_models.py:_full_propagate": 74,
-    "io/codec.py:feed": 68,
     "io/mcapread.py:_iter": 64,
     "bench/live.py:play": 64,
     "bench/speed.py:time_straightforward": 61,

@@ -428,12 +428,14 @@ class Decoder:
         # the IMU stream last accepted one by one, for imu_run: its Stream, and (imurun.H_*) its row
         # in imurun.TABLE, system, component and sensor id
         self._hot: Stream | None = None
+        self._hot_byte = b""  # the low byte of its message id (imu_run_id_byte)
         self._hot_id = np.zeros(imurun.N_HOT, np.int64)
 
     # --- framing ---------------------------------------------------------------------------
 
     def feed(self, data: bytes, link: str = "", rx_time_us: int | None = None) -> list[Decoded]:
-        """Parse ``data`` (any chunk of a byte stream) and return the complete, accepted frames.
+        """Parse ``data`` (any chunk of a byte stream) and return the complete, accepted frames:
+        :meth:`frames`, then :meth:`accept` on each.
 
         Parameters
         ----------
@@ -447,10 +449,21 @@ class Decoder:
             and silences, and to bound how far a source clock may run ahead
             (see timeline.py).
         """
+        out: list[Decoded] = []
+        for frame in self.frames(data, link, rx_time_us):
+            d = self.accept(frame, link)
+            if d is not None:
+                out.append(d)
+        return out
+
+    def frames(self, data: bytes, link: str = "", rx_time_us: int | None = None) -> list[bytes]:
+        """The whole frames (good CRC) in ``data``, after what ``link`` left over, in order: the
+        framing's rejections counted, an incomplete frame at the end kept for the next call. As
+        :meth:`feed`, which takes them on to :meth:`accept`; ``rx_time_us`` holds for them all."""
         pending = self._bufs.pop(link, None)
         buf = pending + data if pending else data
         self._rx_us = rx_time_us
-        out: list[Decoded] = []
+        out: list[bytes] = []
         n = len(buf)
         i = 0
         counts = self.counts
@@ -489,17 +502,30 @@ class Decoder:
                     counts["bad_crc"] += 1
                     i += 1
                 continue
-            spec = SPECS[msgid]
-            frame = buf if flen == n and type(buf) is bytes else bytes(buf[i:i + flen])
+            out.append(buf if flen == n and type(buf) is bytes else bytes(buf[i:i + flen]))
             i += flen
-            d = self._accept(frame, spec, hlen, plen, iflags, link)
-            if d is not None:
-                out.append(d)
-            elif self.keep_dropped:
-                out.append(Decoded(frame, spec.name, spec.msgid, 0, 0, None, link, False, None, True))
         if i < n:
             self._bufs[link] = bytes(buf[i:])
         return out
+
+    def accept(self, frame: bytes, link: str = "") -> Decoded | None:
+        """One whole frame of :meth:`frames` (received at the time given there), decoded and
+        checked; None where dropped (a Decoded marked ``dropped`` with ``keep_dropped``)."""
+        hlen, plen, iflags, _seq, _sysid, _compid, msgid = header(frame, 0, len(frame))
+        spec = SPECS[msgid]
+        d = self._accept(frame, spec, hlen, plen, iflags, link)
+        if d is None and self.keep_dropped:
+            return Decoded(frame, spec.name, spec.msgid, 0, 0, None, link, False, None, True)
+        return d
+
+    def decoded(self, frame: bytes, sample: ImuSample, link: str = "") -> Decoded:
+        """What :meth:`accept` gives for a frame :meth:`imu_run` took, with its ``sample``."""
+        _hlen, _plen, iflags, _seq, sysid, compid, msgid = header(frame, 0, len(frame))
+        return Decoded(frame, SPECS[msgid].name, msgid, sysid, compid, sample, link, bool(iflags))
+
+    def pending(self, link: str = "") -> bool:
+        """Whether ``link`` left the start of a frame over (the next bytes are joined to it)."""
+        return link in self._bufs
 
     def imu_run(self, buf: np.ndarray, starts: np.ndarray, lens: np.ndarray, start: int, stop: int, link: str,
                 out: tuple) -> int:
@@ -509,20 +535,25 @@ class Decoder:
 
         Returns the index of the first frame not taken; give it to :meth:`feed`. ``out`` is
         (time_us int64, gyro_b, accel_b, mag_b (n, 3) float64, NaN when absent), filled for
-        the frames taken. Only for frames without receive times (a replay).
+        the frames taken, as received at the time :meth:`frames` was given (None: a log's, with
+        none); not where ``link`` left the start of a frame over (:meth:`pending`: the caller's to
+        ask, for whole frames of :meth:`frames` come before it).
         """
         st = self._hot
-        if st is None or self._key is not None or link in self._bufs or self._rx_us is not None:
+        if st is None or self._key is not None:
             return start
         state = st.run_state()  # the timeline's own state arrays, moved on by its rules in the run
         if state is None:
             return start
         # any frame not taken goes to feed, which decodes it alone in the same decoder and acts on
         # why it was not
-        j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, self._imu_fp, *state, *out)
+        rx = self._rx_us
+        j, _why = imurun.imu_run(buf, starts, lens, start, stop, self._hot_id, self._imu_fp, *state, *out,
+                                 0 if rx is None else rx, rx is not None)
         if j > start:
             self.counts[imurun.NAMES[self._hot_id[imurun.H_ROW]]] += j - start
             self._rival = self._rival_imu = _NO_RIVAL
+            self._vehicle_rx = rx
         return j
 
     @property
@@ -543,8 +574,7 @@ class Decoder:
     @property
     def imu_run_id_byte(self) -> bytes:
         """The low byte of the message id :meth:`imu_run` decodes (b"" before the first)."""
-        return bytes((int(imurun.TABLE[self._hot_id[imurun.H_ROW], imurun.MSGID]) & 0xFF,)) \
-            if self._hot is not None else b""
+        return self._hot_byte
 
     def flush(self, link: str = "") -> None:
         """Drop what is buffered for ``link`` (end of a file or stream), counting it ``truncated``."""
@@ -703,7 +733,7 @@ class Decoder:
             del self._streams[k]  # chosen again on their next frame
         setattr(self, "_rival_" + kind, _NO_RIVAL)
         if kind == "imu":
-            self._hot = None
+            self._hot, self._hot_byte = None, b""
         self.counts[f"{kind}_switch"] += 1
         self.notices.append((f"{kind} switch", f"{kind}: {old} silent, switched to {name}:{sensor_id}"))
         return True
@@ -781,6 +811,7 @@ class Decoder:
         if st is not self._hot:
             self._hot = st
             self._hot_id[:] = (row, sysid, compid, sid)
+            self._hot_byte = bytes((int(imurun.TABLE[row, imurun.MSGID]) & 0xFF,))
         return ImuSample(t, r[3:6], r[6:9], None if math.isnan(r[9]) else r[9:12], sid)
 
     def _fix_ok(self, name: str, lat_deg: float, lon_deg: float, alt_m: float, speed2: float) -> bool:
@@ -1362,13 +1393,18 @@ def _utf8_chunks(text: str, size: int) -> list[bytes]:
 def warm_up() -> None:
     """Compile (first run) or load the decoder's kernels as a live link's frames call them -- the
     framing (framing.frame_at), the IMU decoder (imurun.imu_one), the timeline's rules
-    (timeline.map_time, take) -- before a live run opens its links (:func:`navsvc.warmup.warm_up`):
-    on a fresh install each would be a compile of seconds at the first frame."""
+    (timeline.map_time, take), the run decoder a datagram's frames go to (imurun.imu_run) --
+    before a live run opens its links (:func:`navsvc.warmup.warm_up`): on a fresh install each
+    would be a compile of seconds at the first frame."""
     from .timeline import N_C, N_S, N_T, take
     enc = Encoder(CodecConfig(own_sysid=2, own_compid=1))
     dec = Decoder()
+    frames = [enc.pack_fields("RAW_IMU", 0, time_usec=1000 + k, zacc=-1000) for k in range(3)]
     for k in range(2):
-        dec.feed(enc.pack_fields("RAW_IMU", 0, time_usec=1000 + k, zacc=-1000), "warm", k)
+        dec.feed(frames[k], "warm", k)
+    (last,) = dec.frames(frames[2], "warm", 2)
+    dec.imu_run(np.frombuffer(last, np.uint8), np.zeros(1, np.int64), np.array([len(last)], np.int64), 0, 1, "warm",
+                (np.zeros(1, np.int64), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3))))
     # (the held-run and clock-gap paths take a sample directly)
     take(np.zeros(N_S, np.int64), np.zeros(N_C, np.int64), np.zeros(N_T, np.int64), 1, 0, False, 0)
 

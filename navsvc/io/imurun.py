@@ -213,13 +213,13 @@ def imu_one(frame, hlen, plen, row, fp):
 
 @njit(cache=True)
 def imu_run(buf, starts, lens, start, stop, hot, fp, st_stream, st_clock, st_timeline, out_t, out_gyro, out_accel,
-            out_mag):
+            out_mag, rx_us, has_rx):
     """Decode frames ``start``.. of a block (``buf[starts[i]:][:lens[i]]``, one whole frame
     each) while each is an ordinary frame of the run's stream ``hot`` (module docstring);
     returns (the index of the first not taken, or ``stop``; why: OK, FRAME, VALUE, PARTIAL,
     SENSOR, CLOCK). ``st_*`` is the stream's timeline state
     (:meth:`navsvc.io.timeline.Stream.run_state`), moved on for each frame taken; times, rates, forces and magnetometer (NaN:
-    none) go to the ``out_`` arrays."""
+    none) go to the ``out_`` arrays. ``rx_us`` (where ``has_rx``): when the frames were received."""
     p = np.zeros(_P_LEN, np.uint8)
     row = hot[H_ROW]
     i = start
@@ -232,8 +232,8 @@ def imu_run(buf, starts, lens, start, stop, hot, fp, st_stream, st_clock, st_tim
             return i, why
         if sensor != hot[H_SENSOR]:
             return i, SENSOR
-        # the timeline's rules, with no receive time and no held run: the steady state, or not
-        why, t = map_time(st_stream, st_clock, st_timeline, t_raw, 0, False, True, True)
+        # the timeline's rules, with no held run: the steady state, or not
+        why, t = map_time(st_stream, st_clock, st_timeline, t_raw, rx_us, has_rx, True, True)
         if why != TAKEN:
             return i, CLOCK
         out_t[i] = t
