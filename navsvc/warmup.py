@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from . import earth, truth
+from . import earth, latency, truth
 from .filter import FilterConfig
 from .navigator import Navigator
 from .types import GnssFix, ImuSample, NavMode
@@ -53,6 +53,8 @@ def warm_up(config: FilterConfig) -> NavMode:
     # the block path the pipeline takes every lead sample through (a block of one, navsvc.service)
     t += step_us
     nav.add_imu_run(np.array([t], np.int64), np.zeros((1, 3)), np.array([[0.0, 0.0, -_G]]), 0, 1, np.full((1, 3), np.nan))
+    # the GPS latency estimator's block, which a few seconds at rest do not fill
+    latency.block_cost(np.zeros((2, 1, 3)), np.zeros((2, 3)))
     # beside the filter: the emitter's array geodesy (a sim source), the live error plot's
     # pairing and the run summary's
     earth.radii_array(np.zeros(1))
