@@ -201,6 +201,8 @@ def _add_bench(sub) -> None:
     b.add_argument("--case", type=int, action="append", metavar="K",
                    help="fuzz: rerun only case K of the --cases run (its same damaged file; repeatable)")
     b.add_argument("--data", help="batch, fuzz: the shared data folder (default: ../shared/data beside the repository)")
+    b.add_argument("--baseline", metavar="DIR",
+                   help="speed: also replay the log with the navsvc checked out in DIR (another commit), in turn")
 
 
 def _dispatch(args) -> int:

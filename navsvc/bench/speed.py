@@ -13,6 +13,10 @@
    with the log).
 
 Both throughputs come from the same run, so their ratio is what to compare across machines.
+With ``--baseline DIR`` the same log is replayed too by the navsvc of another checkout (DIR: a
+``git worktree`` or ``git archive`` of the commit to compare with) and by this one, each in a
+child process of its own, in turn: ``baseline_ratio`` is this one's throughput over the
+baseline's, both measured the same way in one run.
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from ..io.mcaplog import McapLogger
 
 
 REPEAT = 3
+_CHECKOUT = Path(__file__).resolve().parents[2]  # this navsvc's (for --baseline's child processes)
 
 
 def make_log(path: Path, minutes: float, imu_hz: float | None = None, seed: int = 1) -> int:
@@ -63,6 +68,37 @@ def time_navsvc(log: Path, out: Path) -> tuple[float, dict]:
     t0 = time.perf_counter()
     summary = replay(log, output=out, quiet=True)
     return time.perf_counter() - t0, summary
+
+
+_BASELINE = """import sys, time
+from pathlib import Path
+from navsvc.replay import replay
+for _ in range(2):  # the first loads (or compiles) its kernels, as the in-process run's first does
+    t0 = time.perf_counter()
+    replay(Path(sys.argv[1]), output=Path(sys.argv[2]), quiet=True)
+print(time.perf_counter() - t0)
+"""
+
+
+def time_child(tree: Path, log: Path, out: Path) -> float:
+    """Seconds of a replay of ``log`` by the navsvc at ``tree``, in a child process (its second)."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    res = subprocess.run([sys.executable, "-c", _BASELINE, str(log), str(out)], env=env, capture_output=True,
+                         text=True, cwd=tree)
+    if res.returncode:
+        last = (res.stderr.strip().splitlines() or ["no output"])[-1]
+        raise NavsvcError(f"--baseline {tree}: its replay failed: {last}")
+    return float(res.stdout.split()[-1])
+
+
+def _baseline(args) -> Path | None:
+    """``--baseline``'s checkout, checked before anything is timed."""
+    if not getattr(args, "baseline", None):
+        return None
+    tree = Path(args.baseline).resolve()
+    if not (tree / "navsvc" / "replay.py").is_file():
+        raise NavsvcError(f"--baseline {tree}: no navsvc checkout there (navsvc/replay.py)")
+    return tree
 
 
 def time_stages(log: Path) -> dict[str, float]:
@@ -170,6 +206,7 @@ def _need_filterpy() -> None:
 
 def run(args) -> int:
     _need_filterpy()
+    baseline = _baseline(args)
     minutes = 2.0 if args.quick else 10.0
     mem_minutes = 5.0 if args.quick else 60.0
     with tempfile.TemporaryDirectory() as d:
@@ -177,11 +214,14 @@ def run(args) -> int:
         n_imu = make_log(log, minutes)
         # best of REPEAT, the two pipelines interleaved: the machines are shared, and the
         # fastest run is the one least disturbed by others
-        t_nav = t_ref = math.inf
+        t_nav = t_ref = t_base = t_own = math.inf
         for _ in range(REPEAT):
             t, summary = time_navsvc(log, Path(d) / "navsvc-out.mcap")
             t_nav = min(t_nav, t)
             t_ref = min(t_ref, time_straightforward(log, Path(d) / "ref-out.mcap"))
+            if baseline is not None:
+                t_own = min(t_own, time_child(_CHECKOUT, log, Path(d) / "own-out.mcap"))
+                t_base = min(t_base, time_child(baseline, log, Path(d) / "baseline-out.mcap"))
         runs = [time_stages(log) for _ in range(REPEAT)]
         stages = {k: min(r[k] for r in runs) for k in runs[0]}
     mem_mb, mem_imu = peak_memory_mb(mem_minutes, 400.0)
@@ -191,6 +231,9 @@ def run(args) -> int:
         ["navsvc replay", n_imu, t_nav, nav_rate, nav_rate / ref_rate],
         ["straightforward", n_imu, t_ref, ref_rate, 1.0],
     ]
+    base_rate = n_imu / t_base if baseline is not None else None
+    if base_rate is not None:
+        rows.insert(1, [f"baseline replay ({baseline.name})", n_imu, t_base, base_rate, base_rate / ref_rate])
     print(f"bench speed: survey {minutes:g} min, IMU 200 Hz, GPS 5 Hz, truth 10 Hz, solution 50 Hz to MCAP "
           f"(1 core, best of {REPEAT})")
     print_table(["pipeline", "imu msgs", "seconds", "imu msg/s", "ratio"], rows)
@@ -200,6 +243,9 @@ def run(args) -> int:
     print_table(["read MCAP", "decode + filter + outputs", "MCAP logging", "total"],
                 [[per["read"], per["read+pipeline"] - per["read"], total - per["read+pipeline"], total]])
     print(f"peak memory, replay of a {mem_minutes:g}-minute 400 Hz log ({mem_imu} IMU msgs): {mem_mb:.0f} MB")
+    if base_rate is not None:
+        print(f"navsvc replay against the baseline's, each in a child process: {t_base / t_own:.2f}x "
+              f"({t_own:.2f} s against {t_base:.2f} s)")
     print("targets: >= 100,000 IMU msg/s, >= 5x the straightforward pipeline, < 300 MB for 1 h at 400 Hz")
     write_json(args.json, {
         "benchmark": "speed", "log_minutes": minutes, "imu_messages": n_imu,
@@ -210,5 +256,7 @@ def run(args) -> int:
         "memory_log_minutes": mem_minutes, "memory_imu_hz": 400, "memory_imu_messages": mem_imu,
         "peak_rss_mb": mem_mb, "cpu_count": os.cpu_count(),
         "navsvc_horiz_rms_m": (summary.get("vs_truth") or {}).get("horiz_rms_m"),
+        **({"baseline": str(baseline), "baseline_s": t_base, "baseline_imu_msgs_per_s": base_rate,
+            "child_s": t_own, "baseline_ratio": t_base / t_own} if base_rate is not None else {}),
     })
     return 0
