@@ -17,6 +17,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .error_models import ATT, BA, BG, POS, VEL
 from .gnss_scatter import Scatter
@@ -151,15 +152,50 @@ class InsHistory:
         self._buf[hi, 0] = ins.time_us
         self._buf[hi, 4:] = (ins.vn + o[4], ins.ve + o[5], ins.vd + o[6])
         a = self._buf[self._lo:hi + 1]
-        t, v = a[:, 0], a[:, 4:]
-        dt = np.diff(t) * 1e-6
-        p = np.zeros((len(a), 3))
-        p[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * dt[:, None], axis=0)
-        return _at_times(t_us, t, p)
+        return free_at(np.asarray(t_us, dtype=np.float64), a[:, 0], a[:, 4:])
 
     def _covers(self, t_us: np.ndarray) -> bool:
         """Whether the history reaches back to the first of ``t_us`` (sorted)."""
         return self._hi > self._lo and t_us[0] >= self._buf[self._lo, 0]
+
+
+@njit(cache=True)
+def free_at(t_us, times, vel):
+    """The positions (n x 3) at ``t_us`` (sorted) of velocities ``vel`` (m x 3) at ``times``
+    (us, rising), integrated by trapezoids from the first: numpy's ``cumsum`` of the trapezoids
+    and ``interp`` of each column at ``t_us`` (its value at a node, its ends beyond them), in
+    their arithmetic, bit for bit."""
+    m = len(times)
+    p = np.zeros((m, 3))
+    for i in range(1, m):
+        dt = (times[i] - times[i - 1]) * 1e-6
+        for c in range(3):
+            x = 0.5 * (vel[i, c] + vel[i - 1, c]) * dt
+            p[i, c] = x if i == 1 else p[i - 1, c] + x
+    out = np.empty((len(t_us), 3))
+    j = 0
+    for q in range(len(t_us)):
+        x = t_us[q]
+        if x < times[0] or x >= times[m - 1]:
+            k = 0 if x < times[0] else m - 1
+            out[q, 0], out[q, 1], out[q, 2] = p[k, 0], p[k, 1], p[k, 2]
+            continue
+        while j > 0 and times[j] > x:
+            j -= 1
+        while times[j + 1] <= x:
+            j += 1
+        for c in range(3):
+            if times[j] == x:
+                out[q, c] = p[j, c]
+                continue
+            slope = (p[j + 1, c] - p[j, c]) / (times[j + 1] - times[j])
+            r = slope * (x - times[j]) + p[j, c]
+            if math.isnan(r):  # (numpy's way out of an infinite slope)
+                r = slope * (x - times[j + 1]) + p[j + 1, c]
+                if math.isnan(r) and p[j, c] == p[j + 1, c]:
+                    r = p[j, c]
+            out[q, c] = r
+    return out
 
 
 def _at_times(t_us: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.ndarray:

@@ -269,32 +269,22 @@ class Pipeline:
         """The block path of :meth:`feed` (the decoder's whole frames of a datagram or chunk) and
         of :meth:`feed_frames` (``logged``: a log's frames, each framed again where not in a run)."""
         n = len(frames)
-        if n == 0:
-            return
-        if self.hold is not None:  # samples held back one by one (a vehicle link's)
-            for f in frames:
-                self._frame(f, link, logged)
-            return
-        if self._run.size < n:
-            self._run = _RunBuffers(n)
-        r = self._run
-        lens = np.fromiter(map(len, frames), np.int64, n)
-        r.starts[0] = 0
-        if n > 1:
-            np.cumsum(lens[:-1], out=r.starts[1:n])
-        buf = np.frombuffer(b"".join(frames) if n > 1 else frames[0], np.uint8)
         dec = self.decoder
+        block = None
         i = 0
         while i < n:
-            # a frame that may not start a run (not the IMU message's id byte) the usual way
+            # a frame that may not start a run (not the IMU message's id byte; any while a vehicle
+            # link holds samples back) the usual way
             hot = dec.imu_run_id_byte
-            while i < n and msgid_low_byte(frames[i]) != hot:
+            while i < n and (self.hold is not None or msgid_low_byte(frames[i]) != hot):
                 self._frame(frames[i], link, logged)
                 i += 1
                 hot = dec.imu_run_id_byte
             if i == n:
                 break
-            j = i if logged and dec.pending(link) else dec.imu_run(buf, r.starts, lens, i, n, link, r.out)
+            if block is None:
+                block = self._block(frames)
+            j = i if logged and dec.pending(link) else dec.imu_run(*block, i, n, link, self._run.out)
             if j > i:
                 self._run_frames(frames, i, j, link)
                 self._imu_run(i, j)
@@ -304,13 +294,29 @@ class Pipeline:
                 self._frame(frames[j], link, logged)
             i = j + 1
 
+    def _block(self, frames: list[bytes]) -> tuple:
+        """The frames as one byte array with each one's start and length (for the run decoder)."""
+        n = len(frames)
+        if self._run.size < n:
+            self._run = _RunBuffers(n)
+        r = self._run
+        lens = np.fromiter(map(len, frames), np.int64, n)
+        r.starts[0] = 0
+        if n > 1:
+            np.cumsum(lens[:-1], out=r.starts[1:n])
+        return np.frombuffer(b"".join(frames) if n > 1 else frames[0], np.uint8), r.starts, lens
+
     def _frame(self, frame: bytes, link: str, logged: bool) -> None:
-        """One frame the usual way: a log's through :meth:`feed` (framed: it may be damaged),
-        one of the decoder's :meth:`~navsvc.io.codec.Decoder.frames` accepted as it is."""
+        """One frame the usual way: a log's framed again (it may be damaged), one of the decoder's
+        :meth:`~navsvc.io.codec.Decoder.frames` accepted as it is."""
+        dec = self.decoder
         if logged:
-            self.feed(frame, link)
+            for d in dec.feed(frame, link):
+                self.on_decoded(d)
+            if dec.notices:
+                self._notices()
             return
-        d = self.decoder.accept(frame, link)
+        d = dec.accept(frame, link)
         if d is not None:
             self.on_decoded(d)
 

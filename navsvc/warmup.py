@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from . import earth, latency, truth
+from . import earth, latency, measurements, truth
 from .filter import FilterConfig
 from .navigator import Navigator
 from .types import GnssFix, ImuSample, NavMode
@@ -55,6 +55,8 @@ def warm_up(config: FilterConfig) -> NavMode:
     nav.add_imu_run(np.array([t], np.int64), np.zeros((1, 3)), np.array([[0.0, 0.0, -_G]]), 0, 1, np.full((1, 3), np.nan))
     # the GPS latency estimator's block, which a few seconds at rest do not fill
     latency.block_cost(np.zeros((2, 1, 3)), np.zeros((2, 3)))
+    history = np.zeros((2, 7))
+    measurements.free_at(np.zeros(2), history[:, 0], history[:, 4:])
     # beside the filter: the emitter's array geodesy (a sim source), the live error plot's
     # pairing and the run summary's
     earth.radii_array(np.zeros(1))

@@ -51,3 +51,22 @@ def test_after_a_clear_nothing_before_it_is_reached():
     assert h.free_positions(now, np.array([900_000, 1_100_000])) is None
     assert h.positions(now, np.array([900_000, 1_100_000])) is None
     assert h.free_positions(now, np.array([1_000_000, 1_100_000])) is not None
+
+
+def test_the_free_positions_kernel_is_numpy_s_arithmetic_bit_for_bit():
+    """Reference: numpy's cumsum of the trapezoids and interp of each column (its value at a
+    node, its end values beyond the ends), on random histories, at times on and off the nodes."""
+    from navsvc.measurements import free_at
+    rng = np.random.default_rng(2)
+    for trial in range(300):
+        n = int(rng.integers(2, 60))
+        t = np.cumsum(rng.integers(1, 100_000, n)).astype(float) + 1e9
+        if trial % 5 == 0:
+            t[-1] = t[-2]  # the INS now at the last state's time
+        v = rng.normal(size=(n, 3)) * 10 ** rng.uniform(-2, 2)
+        tq = np.sort(np.concatenate([rng.uniform(t[0] - 1e5, t[-1] + 1e5, 90), t[rng.integers(0, n, 12)]]))
+        dt = np.diff(t) * 1e-6
+        p = np.zeros((n, 3))
+        p[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * dt[:, None], axis=0)
+        want = np.stack([np.interp(tq, t, p[:, k]) for k in range(3)], axis=1)
+        assert free_at(tq, t, v).tobytes() == want.tobytes()
