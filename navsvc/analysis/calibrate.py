@@ -398,11 +398,24 @@ def _spectrum(hp: np.ndarray, rate: float, white: np.ndarray, sensor: str) -> di
     # a sine of amplitude A carries A^2 / 2 of the one-sided PSD's integral
     amp = np.sqrt(2.0 * psd[near].sum(axis=0) * df)
     floor = np.sqrt(np.maximum(hp.var(axis=0) - 0.5 * amp ** 2 - white ** 2, 0.0))
-    return {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(),
-            "band_hz": _floor_band_hz(freqs[band & ~near], tot[~near[band]] if band.any() else tot, rate, sensor),
+    band_hz = _floor_band_hz(freqs[band & ~near], tot[~near[band]] if band.any() else tot, rate, sensor)
+    return {"peak_hz": peak_hz, "peak_amplitude": amp.tolist(), "floor": floor.tolist(), "band_hz": band_hz,
+            "white_bound": _white_bound(freqs, psd, band_hz),
             "rms": hp.std(axis=0).tolist(),
             "psd_hz": freqs[::max(1, len(freqs) // 64)].tolist(),
             "psd": psd[::max(1, len(freqs) // 64)].tolist()}
+
+
+def _white_bound(freqs: np.ndarray, psd: np.ndarray, band_hz: float) -> float:
+    """The most white noise (per root hertz) a residual in motion can hold: the least axis's median
+    one-sided PSD ``G`` above twice the floor's band (or the top half of the spectrum, if lower: a
+    white floor is its own bound), as ``sqrt(G / 2)`` (white noise of density N has ``G = 2 N^2``).
+    The vibration adds to it, so it bounds the sensor's white noise from above."""
+    half = 0.5 * freqs[-1]
+    top = freqs >= (min(2.0 * band_hz, half) if math.isfinite(band_hz) else half)
+    if top.sum() < 4:
+        return math.nan
+    return math.sqrt(0.5 * float(np.min(np.median(psd[top], axis=0))))
 
 
 FLOOR_BAND = {"accel": (4, 2), "gyro": (3, 1)}  # the emitter's floor motion: stages, difference (sitl.realistic)
@@ -809,9 +822,8 @@ class _Profile:
             put("imu", "accel_bias_sigma_mg", 1e3 * _mean(abs(a["accel_norm_minus_g_m_s2"]) for a in al) / G0,
                 "specific-force norm at rest minus gravity (or the mean less the truth)")
         else:
-            self.imu.update(gyro_arw_deg_sqrt_h=0.0, accel_vrw_m_s_sqrt_h=0.0)
-            why.append("imu.gyro_arw_deg_sqrt_h, accel_vrw_m_s_sqrt_h: 0, not measured (no stationary span): the "
-                       "white noise is inside the measured vibration floor; bias instability left at the preset")
+            self._white_in_motion()
+            why.append("imu bias instability: not measured (no stationary span), left at the preset")
             bm = [r["vibration"].get("bias_in_motion") or {} for r in self.results]
             if all("gyro_rad_s" in b for b in bm):
                 put("imu", "gyro_bias_sigma_deg_s", math.degrees(math.sqrt(_mean(x * x for b in bm for x in b["gyro_rad_s"]))),
@@ -821,6 +833,26 @@ class _Profile:
                     "specific-force norm in motion less the reference's")
         why.append("imu.gyro_scale_sigma_pct, accel_scale_sigma_pct: not measured, the preset's")
         return truth_ref
+
+    def _white_in_motion(self):
+        """The white noises where the IMU was never at rest: the preset's, or the in-motion spectrum's
+        bound (:func:`_white_bound`) where that is lower. A real sensor has white noise at rest too; none
+        would leave a quantised gyro reading one constant count there (comma2k19's 0.069 deg/s), whose
+        rounding then passes for the bias where the vehicle stops."""
+        from sitl.imu import ImuConfig
+
+        preset = ImuConfig()
+        for sensor, key, unit, scale in (("gyro", "gyro_arw_deg_sqrt_h", "deg/rt h", math.degrees(1.0) * 60.0),
+                                         ("accel", "accel_vrw_m_s_sqrt_h", "m/s/rt h", 60.0)):
+            bound = _mean(r["vibration"]["spectra"][sensor].get("white_bound") for r in self.results
+                          if r["vibration"].get("spectra")) * scale
+            have = getattr(preset, key)
+            if math.isfinite(bound) and bound < have:
+                self.put("imu", key, bound, f"not measured at rest (no stationary span): the in-motion spectrum's "
+                         f"bound, below the preset's {have:g} {unit}")
+            else:
+                self.why.append(f"imu.{key}: not measured at rest (no stationary span): the preset's {have:g} {unit} "
+                                f"(the in-motion spectrum bounds it by {bound:.3g})")
 
     def imu_vibration(self, truth_ref):
         """The vibration measured in motion (none against a truth: it is in the noise)."""

@@ -22,14 +22,26 @@ MISSED = {  # realistic-plane: its estimates of issue 15 (no plane among the sha
     # calibrated on the SITL copters as they are (issue 28): an IMU 30x quieter than the filter's defaults, fixes
     # whose h_acc (0.3 m) is 55x their error; the filter, under-confident, is not inside the NEES band
     "realistic-multirotor": "measured (2026-12-25, seed 1, 240 s): NEES6 0.65 (target 3-12; 1.1 told the "
-                            "profile's IMU noise, 2.2 told the logs' own GPS sigmas, as bench real tells them: the "
-                            "adaptive R and Q only scale up), every outage end inside 3 sigma, median 2.5 m, no reset",
+                            "profile's IMU noise, 2.2 told the logs' own GPS sigmas, as bench real tells them; Q and "
+                            "R let scale below 1 from the innovations do not learn, they pin at their floor: Q at "
+                            "0.01 gives NEES6 27.5 and an outage end outside 3 sigma, R alone at 0.01 gives 0.99), "
+                            "every outage end inside 3 sigma, no reset",
+    # its gyro now has white noise (calibrate: the car minute is never at rest, so the preset's, under the in-motion
+    # spectrum's bound): before, a noise-free gyro quantised at 0.069 deg/s read one constant count whenever the car
+    # stopped, the zero-rate update took that rounding for the bias (0.04 deg/s off on seed 2), and the errors
+    # it made (NEES6 5.04, h RMS 1.43 m) hid a filter that is under-confident on this car
+    "realistic-car": "measured (2026-12-25, seed 1, 240 s): NEES6 2.37 (target 3-12), h RMS 1.17 m, every outage "
+                     "end inside 3 sigma, no reset. Under-confident: the receiver states no accuracy and the "
+                     "adaptive R may shrink the guessed 2.5 m to 0.1 of its variance only (gate.r_scale_min_guessed); "
+                     "at 0.01 this flight gives NEES6 3.41 and h RMS 0.55 m, but on the real car minute (bench real "
+                     "--only comma2k19) the outage end goes 0.81 -> 1.48 m told, 0.91 -> 1.38 m blind",
 }
-# met since the profiles are calibrated on the real data (issue 28; this test's flights, seed 1, 240 s): the car
-# NEES6 5.04; the pedestrian 8.77 (39 before its vibration floor was the body's motion in its measured band,
-# sitl.noise.BandStream: the floor of white rows' first difference, largest at Nyquist, under its 1.9 ms stamp
-# jitter integrated into a velocity random walk ten times the sensor's); every outage end inside 3 sigma, no reset
-MET = ["realistic-car", "realistic-pedestrian"]
+# met since the profiles are calibrated on the real data (issue 28; this test's flights, seed 1, 240 s): the
+# pedestrian 5.52 (8.77 before the curvature noise, 39 before its vibration floor was the body's motion in its
+# measured band, sitl.noise.BandStream: the floor of white rows' first difference, largest at Nyquist, under its
+# 1.9 ms stamp jitter integrated into a velocity random walk ten times the sensor's); its outage end inside 3 sigma,
+# no reset
+MET = ["realistic-pedestrian"]
 
 
 def _flight(name):

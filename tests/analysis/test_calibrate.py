@@ -120,6 +120,24 @@ def test_vibration_line_and_floor_are_measured():
     assert sp["peak_amplitude"][2] == pytest.approx(0.5, rel=0.15)
     assert np.allclose(sp["floor"], 0.2, rtol=0.15)
     assert got["spectra"]["gyro"]["floor"][0] == pytest.approx(0.01, rel=0.2)
+    # AND a white floor bounds the white noise by its own density: rms / sqrt(rate) per root hertz
+    assert got["spectra"]["accel"]["white_bound"] == pytest.approx(0.2 / math.sqrt(rate), rel=0.15)
+    assert got["spectra"]["gyro"]["white_bound"] == pytest.approx(0.01 / math.sqrt(rate), rel=0.15)
+
+
+def test_white_noise_under_a_low_vibration_band_is_bounded_from_above():
+    """A residual in motion of white noise under a 2 Hz band of vibration ten times stronger: the bound is
+    the white noise's density, not the band's."""
+    from scipy.signal import butter, lfilter
+
+    rate, n = 100.0, 8000
+    rng = np.random.default_rng(5)
+    b, a = butter(6, 2.0 / (rate / 2))
+    band = lfilter(b, a, rng.standard_normal((n, 3)), axis=0)
+    x = 0.3 * band / band.std(axis=0) + 0.003 * rng.standard_normal((n, 3))
+    sp = cal._spectrum(x, rate, np.zeros(3), "gyro")
+    assert sp["band_hz"] < 5.0
+    assert sp["white_bound"] == pytest.approx(0.003 / math.sqrt(rate), rel=0.2)
 
 
 def test_profile_is_a_scenario_the_emitter_loads(tmp_path):
@@ -141,7 +159,9 @@ def test_profile_is_a_scenario_the_emitter_loads(tmp_path):
     sc = load_scenario(str(path))
     assert sc.imu.vibration == "measured" and sc.imu.vibration_line_accel_m_s2 == (0.0, 0.0, 0.4)
     assert sc.gnss.acc_report == 0.0 and sc.gnss.latency_untold_s == 0.05 and sc.gnss.pos_gm_h_m == 0.5
-    assert sc.imu.gyro_arw_deg_sqrt_h == 0.0  # no rest: the white noise is in the floor
+    # no rest, no spectrum to bound it: the preset's white noise (none would leave a quantised gyro at rest
+    # reading one count, whose rounding would pass for its bias)
+    assert sc.imu.gyro_arw_deg_sqrt_h == 0.3 and sc.imu.accel_vrw_m_s_sqrt_h == 0.05
     assert any("not measured" in w for w in why)
 
 
