@@ -180,7 +180,7 @@ def _add_bench(sub) -> None:
                    help="paper, scenarios: seeds per row (default 20 and 5; --quick 2)")
     b.add_argument("--repeats", type=int, default=None,
                    help="live: latency runs with the log (default 5; --quick 2); smooth: pairs of replays in turn "
-                        "(default 1)")
+                        "(default 1); hostile: rounds of the probes (default 1)")
     b.add_argument("--json", help="write the results to FILE")
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--live", action="store_true",
@@ -191,7 +191,8 @@ def _add_bench(sub) -> None:
                    help="real: only the blind rows (a live vehicle that tells nothing); default told and blind")
     b.add_argument("--told", action="store_true", help="real: only the told rows (the log's parameters given)")
     b.add_argument("--only", action="append", default=[], metavar="NAME",
-                   help="real, fromlog: only the datasets (logs) whose name contains NAME (repeatable)")
+                   help="real, fromlog: only the datasets (logs) whose name contains NAME; hostile: the probes "
+                        "(repeatable)")
     b.add_argument("--split", choices=("development", "validation"), default=None,
                    help="real: only one half of the corpus")
     b.add_argument("--smooth", action="store_true",
@@ -267,6 +268,8 @@ def _bench(args) -> int:
         return run(args, main)
     elif args.which == "fromlog":
         from .bench.fromlog import run
+    elif args.which == "hostile":
+        from .bench.hostile import run
     else:
         from .bench.speed import run
     return run(args)

@@ -1,4 +1,4 @@
-"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth|spoof|simreal|fuzz|fromlog``. Each prints
+"""Benchmarks: ``navsvc bench paper|scenarios|speed|log|real|batch|soak|live|smooth|spoof|simreal|fuzz|fromlog|hostile``. Each prints
 a table and can write JSON."""
 
 from __future__ import annotations
@@ -21,6 +21,8 @@ BENCHMARKS = {
     "simreal": "each real dataset's trajectory flown by the emitter with its calibrated profile: sim against real",
     "fromlog": "each shared ULog with GPS and two ArduPilot logs flown live (sim --from into navsvc run over "
                "UDP) against their replay: live / replay of the RMS against the log's reference",
+    "hostile": "issue 27's probes over loopback UDP against navsvc run: floods, bursts, early stamps, hostile "
+               "parameters and commands, a 60 s silence, MAVProxy pulling the IMU down, kill -9 (--only, --repeats)",
     "fuzz": "damaged copies of every log kind through replay, convert and report: each ends cleanly or in one "
             "line (--cases, default 10,000; --workers)",
 }

@@ -13,14 +13,12 @@ from __future__ import annotations
 
 import pytest
 
-from navsvc.io.codec import CodecConfig, Decoder, Encoder
+from navsvc.bench.hostile import restamped
 
 from linkfaults import emitter_frames, live_run, positions
 from test_live_fuzz import _resign
 
 DURATION_S = 45.0
-RAW_IMU_FIELDS = ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag", "id",
-                  "temperature")
 
 
 @pytest.fixture(scope="module")
@@ -28,14 +26,6 @@ def survey():
     frames = emitter_frames(DURATION_S)
     clean, rec, _ = live_run([(t / 1e6, f) for t, f in frames])
     return frames, clean, positions(rec)
-
-
-def _restamped(frame: bytes, ahead_us: int) -> bytes:
-    """A RAW_IMU frame as its sender would send it stamped ``ahead_us`` later."""
-    fields = Decoder().feed(frame)[0].fields()
-    fields["time_usec"] += ahead_us
-    return Encoder(CodecConfig(own_sysid=frame[5], own_compid=frame[6])).pack(
-        "RAW_IMU", tuple(fields[k] for k in RAW_IMU_FIELDS), 0)
 
 
 def _check(survey, extra, *, switches=0):
@@ -83,7 +73,7 @@ def test_one_frame_stamped_early_costs_no_genuine_sample(survey, ahead_s):
     # outputs, up to 20 ms; tests/io/test_timeline.py holds 30 ms with exact receive times)
     frames = survey[0]
     t, f = next((t, f) for t, f in frames if f[7] == 27 and t >= 20_000_000)
-    s = _check(survey, [(t / 1e6 + 1e-6, _restamped(f, int(ahead_s * 1e6)))])
+    s = _check(survey, [(t / 1e6 + 1e-6, restamped(f, int(ahead_s * 1e6)))])
     assert s["rejected"]["clock_jump_held"] == 1 and "stale" not in s["rejected"]
 
 

@@ -67,13 +67,13 @@ def test_floods_bursts_and_an_early_stamp_over_udp_move_neither_vehicle_nor_cloc
     import time
 
     from linkfaults import emitter_frames
-    from test_live_floods import _restamped
+    from navsvc.bench.hostile import restamped
     from test_live_fuzz import _resign
 
     frames = emitter_frames(14.0)
     imu = [f for _, f in frames if f[7] == 27]
     boot = [f for t, f in frames if t < 300_000]
-    early = _restamped(next(f for t, f in frames if f[7] == 27 and t >= 9_000_000), 300_000)
+    early = restamped(next(f for t, f in frames if f[7] == 27 and t >= 9_000_000), 300_000)
     source = MavlinkLink("udpin:127.0.0.1:0")
     port = source.local_port
     done = threading.Event()
