@@ -734,7 +734,7 @@ class Pipeline:
         out["gnss_model"] = self.gnss_model
         out["aid"] = self.nav.aid_summary()  # every aid source the same way (navsvc.aiding)
         for k in ("statustext_suppressed", "held_after_jump", "imu_beyond_lanes", "vehicle_param_refused",
-                  "stream_control_refused", "stream_reasserted", "gnss_model_switches"):
+                  "stream_control_refused", "stream_reasserted", "imu_lost_upstream", "gnss_model_switches"):
             if self.counts[k]:
                 out[k] = self.counts[k]
         acc = self.score.summary()

@@ -51,7 +51,7 @@ from pathlib import Path
 
 from ..io.mcapread import LogReader
 from ..types import EventKind
-from .soak import _await_log
+from .soak import _await_log, _proc_sample
 from .table import print_table, write_json
 
 STREAM_S = 45.0
@@ -210,13 +210,14 @@ def _mavproxy(master: int, out: int, folder: Path):
     return p
 
 
-def run_probe(probe: Probe, frames, folder: Path) -> dict:
-    """``probe`` against ``navsvc run`` over loopback UDP; its figures."""
+def run_probe(probe: Probe, frames, folder: Path, suffix: str = "") -> dict:
+    """``probe`` against ``navsvc run`` over loopback UDP, its log ``folder/NAME{suffix}.mcap``;
+    its figures."""
     port = _port()
     vehicle_port = _port() if probe.router else port
     ear = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     ear.bind(("127.0.0.1", 0))
-    log = folder / f"{probe.name}.mcap"
+    log = folder / f"{probe.name}{suffix}.mcap"
     nav = subprocess.Popen(_navsvc("run", "--source", f"udpin:127.0.0.1:{port}", "--out",
                                    f"udpout:127.0.0.1:{ear.getsockname()[1]}", "--log", str(log), "--quiet"),
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -229,9 +230,11 @@ def run_probe(probe: Probe, frames, folder: Path) -> dict:
     try:
         _await_log(nav, log, 300.0)
         router = _mavproxy(vehicle_port, port, folder) if probe.router else None
+        cpu0 = _proc_sample(nav.pid)[1]
         sent = _send(tx, ("127.0.0.1", vehicle_port), [x for x in frames if x[0] <= probe.stream_s * 1e6], probe,
                      stop)
         time.sleep(1.0)  # the last datagrams in
+        sent["cpu_s"] = _proc_sample(nav.pid)[1] - cpu0  # the service's CPU time over the stream
     finally:
         stop.set()
         if router is not None:
@@ -246,7 +249,7 @@ def run_probe(probe: Probe, frames, folder: Path) -> dict:
             said = nav.communicate()[0]
         out_ear.close()
         tx_ear.close()
-    return _figures(probe, log, sent, out_ear, tx_ear, nav.returncode, said)
+    return {**_figures(probe, log, sent, out_ear, tx_ear, nav.returncode, said), "round": suffix}
 
 
 def _figures(probe: Probe, log: Path, sent: dict, out_ear: _Ear, tx_ear: _Ear, code: int, said: str) -> dict:
@@ -273,9 +276,12 @@ def _figures(probe: Probe, log: Path, sent: dict, out_ear: _Ear, tx_ear: _Ear, c
            "reboots": rec.get("clock_reboot", 0), "jumps": rec.get("clock_jump", 0),
            "switches": rec.get("vehicle_switch", 0), "stale": rej.get("stale", 0),
            "socket_drops": rej.get("link:socket_drops", 0), "held": rec.get("clock_jump_held", 0),
+           "imu_jumps": rej.get("filter:imu: time jump", 0), "imu": rec.get("RAW_IMU", 0),
+           "imu_lost_upstream": summary.get("imu_lost_upstream", 0),
            "prediction_s": summary.get("mode_time_s", {}).get("PREDICTION", 0.0),
            "own_truth_h_rms_m": acc.get("horiz_rms_m", math.nan),
-           "positions": len(pos), "max_gap_s": max((b - a for a, b in spans), default=math.nan),
+           "cpu_pct": 100.0 * sent.get("cpu_s", math.nan) / (sent["end"] - t0), "positions": len(pos),
+           "max_gap_s": max((b - a for a, b in spans), default=math.nan),
            "param_refused": summary.get("vehicle_param_refused", 0),
            "control_refused": summary.get("stream_control_refused", 0),
            "acks": sorted((m.command, m.result) for _, m in tx_ear.of("COMMAND_ACK")),
@@ -426,20 +432,25 @@ def run(args) -> int:
     chosen = [p for p in probes(frames) if (p.name == "clean" or not only or any(o in p.name for o in only))
               and not (p.router and shutil.which("mavproxy.py") is None)]
     rows, clean = [], None
-    with tempfile.TemporaryDirectory(prefix="navsvc-hostile-") as tmp:
-        for _ in range(repeats):
+    # the probes' logs are kept beside --json (FILE.logs/), else in a folder removed at the end
+    keep = Path(args.json).with_suffix(".logs") if args.json else None
+    with tempfile.TemporaryDirectory(prefix="navsvc-hostile-") as scratch:
+        tmp = str(keep) if keep is not None else scratch
+        Path(tmp).mkdir(parents=True, exist_ok=True)
+        for k in range(repeats):
             for p in chosen:
-                r = run_probe(p, frames, Path(tmp))
+                r = run_probe(p, frames, Path(tmp), "" if k == 0 else f"-{k}")
                 clean = r if p.name == "clean" else clean
                 # (the silence's stream outlasts the clean one's; nothing hostile in its truth)
-                r.update(score(Path(tmp) / f"{p.name}.mcap", Path(tmp) / f"{p.name if p.quiet else 'clean'}.mcap"))
-                rows.append(r)
+                r.update(score(Path(tmp) / f"{p.name}{r['round']}.mcap",
+                               Path(tmp) / f"{p.name if p.quiet else 'clean'}{r['round']}.mcap"))
+                rows.append({**r, "verdict": verdict(r, clean)})
             if not only or any(o in "mavproxy" for o in only):
                 rows.append(mavproxy(Path(tmp)))
             if not only or any(o in "kill9" for o in only):
                 rows.append({"probe": "kill9", "item": "10", "lost_s": kill9(Path(tmp)), "load": os.getloadavg()[0]})
     for r in rows:
-        r["verdict"] = verdict(r, clean)
+        r.setdefault("verdict", verdict(r, None))
     _print(rows)
     write_json(args.json, {"benchmark": "hostile", "rows": rows})
     return 0
@@ -447,8 +458,9 @@ def run(args) -> int:
 
 def _print(rows: list[dict]) -> None:
     cols = [("item", "item"), ("probe", "probe"), ("data_s", "data s"), ("resets", "resets"), ("reboots", "reboots"),
-            ("jumps", "jumps"), ("switches", "switch"), ("stale", "stale"), ("socket_drops", "drops"),
-            ("prediction_s", "pred s"), ("h_rms_m", "h RMS m"), ("max_gap_s", "gap s"), ("load", "load"),
+            ("jumps", "jumps"), ("imu_jumps", "IMU jumps"), ("switches", "switch"), ("stale", "stale"), ("socket_drops", "drops"),
+            ("prediction_s", "pred s"), ("h_rms_m", "h RMS m"), ("max_gap_s", "gap s"), ("cpu_pct", "CPU %"),
+            ("load", "load"),
             ("verdict", "")]
     probes_ = [r for r in rows if "data_s" in r]
     print_table([h for _, h in cols], [[r.get(k, "") for k, _ in cols] for r in probes_])
@@ -457,11 +469,14 @@ def _print(rows: list[dict]) -> None:
             print(f"  {r['probe']}: exit {r['exit']}, {r['param_refused']} parameter(s) refused")
         elif r["item"] == "6":
             print(f"  control: {r['control_refused']} refused, ACKs (command, result) {r['acks']}")
+        elif r["probe"] == "mavproxy_fwd":
+            print(f"  mavproxy_fwd: RAW_IMU {r['imu']} in of {r['sent']} frames sent, {r['imu_lost_upstream']} counted "
+                  f"lost on the way; {r['socket_drops']} dropped by navsvc's socket")
         elif r["item"] == "8":
             print(f"  silence_60: {r['positions_in_silence']} positions sent in the silence; "
                   f"{r['after_silence_n']} logged in the 5 s after, at most {r['after_silence_max_sigmas']:.2f} "
                   f"sigma off: {r['verdict']}")
-        elif r["item"] == "7":
+        elif r["probe"] == "mavproxy":
             if r.get("skipped"):
                 print(f"  mavproxy: skipped ({r['skipped']})")
             else:

@@ -21,7 +21,13 @@ Stream requests (``codec.request_streams``)
     pulled the rate down (a router's REQUEST_DATA_STREAM, as MAVProxy sends
     every 15 s unless ``--streamrate=-1``; ArduPilot obeys it) or frames were
     lost: the request is repeated at the next poll, counted
-    ``stream_reasserted``, and a warning says so.
+    ``stream_reasserted``, and a warning says so. The IMU's own sample times
+    also tell a vehicle that sends less from frames lost on the way (a router
+    that cannot keep up, such as MAVProxy on a busy computer, or a radio):
+    their period (the steps of one period: the median of those within 1.5x
+    the smallest) is the vehicle's rate; where it is the rate asked and fewer
+    samples came, the difference is counted ``imu_lost_upstream`` and the
+    warning names the path, not the vehicle.
 
 Parameters (``codec.read_params``)
     PARAM_REQUEST_READ of every name :mod:`navsvc.io.vehicleparams` reads
@@ -120,6 +126,21 @@ class _Stream:
         self.count0 = 0
         self.last_us: int | None = None  # sample time of its latest sample (the IMU's)
         self.step_us = 0  # a step in its samples that says the rate was pulled down (0: none)
+        self.steps: list[int] = []  # the IMU's steps in its own times over the rate's second
+        self.own_hz = 0.0  # the rate those times say the vehicle sends at (0: not known)
+
+
+def own_rate_hz(steps: list[int]) -> float:
+    """The rate a stream was sent at, from the steps between the samples received (us, in the
+    sender's own times): one period is the median of the steps within 1.5x the smallest (frames
+    lost on the way make steps of several periods; a sender's jitter, steps a little apart);
+    0 where there are fewer than 2 steps."""
+    if len(steps) < 2:
+        return 0.0
+    least = min(steps)
+    if least <= 0:
+        return 0.0
+    return 1e6 / statistics.median([d for d in steps if d <= 1.5 * least])
 
 
 class VehicleClient:
@@ -275,6 +296,8 @@ class VehicleClient:
             for st in self.streams:
                 c = self._count(st.name)
                 st.rate_hz, st.count0 = (c - st.count0) / dt, c
+                st.own_hz, st.steps = own_rate_hz(st.steps), []
+                self._lost_upstream(st, dt)
                 self._rate_checked(st, now)
         for st in self.streams:
             if st.step_us:
@@ -308,6 +331,8 @@ class VehicleClient:
         if s.sensor_id != self.pipe.decoder.imu_sensor:
             return
         last, st.last_us = st.last_us, s.time_us
+        if last is not None:
+            st.steps.append(s.time_us - last)
         if last is not None and st.ok and s.time_us - last > PULLED_STEPS * 1e6 / st.hz:
             st.ok = False
             st.step_us = s.time_us - last
@@ -318,6 +343,12 @@ class VehicleClient:
         st.first_ask, st.next_ask, st.acked, st.legacy_sent, st.warned = None, now, False, False, False
         self.pipe.counts["stream_reasserted"] += 1
         self._say(f"{st.name} step {step_ms:.0f} ms, asked {st.hz:g} Hz again", _WARNING)
+
+    def _lost_upstream(self, st: _Stream, dt: float) -> None:
+        """Samples of the second just ended that the vehicle sent at the rate asked but that did
+        not come (its own times say the rate: see :func:`own_rate_hz`), counted."""
+        if st.own_hz >= RATE_OK * st.hz and st.rate_hz < RATE_OK * st.own_hz:
+            self.pipe.counts["imu_lost_upstream"] += round((st.own_hz - st.rate_hz) * dt)
 
     def _rate_checked(self, st: _Stream, now: float) -> None:
         ok = st.rate_hz >= RATE_OK * st.hz
@@ -332,6 +363,8 @@ class VehicleClient:
         elif st.first_ask is not None and now - st.first_ask >= FAST_RETRIES_S and not st.warned:
             st.warned = True
             what = f"{st.name} {st.rate_hz:.0f} Hz, asked {st.hz:g}"
+            if st.own_hz >= RATE_OK * st.hz:  # the vehicle sends as asked: the path loses them
+                what += f": {1 - st.rate_hz / st.own_hz:.0%} lost on the way"
             self.notes[st.name] = what
             self._say(what, _WARNING)
 

@@ -40,6 +40,8 @@ def test_a_router_pulling_the_imu_down_is_answered_at_once(direct, tmp_path):
     texts = [m.text for _, m in rec.messages() if m.get_type() == "STATUSTEXT"]
     assert any(t.startswith("RAW_IMU step ") and t.endswith("asked 200 Hz again") for t in texts), texts
     assert s["received"]["RAW_IMU"] >= 0.98 * direct["received"]["RAW_IMU"]
+    # (the vehicle sent less: nothing was lost on the way)
+    assert "imu_lost_upstream" not in s
     # AND the navigation is within 1.1x of the direct run's, no reset, no time in prediction
     assert s["fixes"]["accepted"] >= 0.95 * direct["fixes"]["accepted"]
     assert "reset" not in s["fixes"] and "rejected" not in s["fixes"]
