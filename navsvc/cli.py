@@ -186,7 +186,7 @@ def _add_bench(sub) -> None:
     b.add_argument("--live", action="store_true",
                    help="soak: navsvc run with its log on the emitter over UDP in real time (--hours, default 4)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="configuration override for every dataset (bench real, fromlog)")
+                   help="configuration override for every dataset (bench real, fromlog) or probe (hostile)")
     b.add_argument("--blind", action="store_true",
                    help="real: only the blind rows (a live vehicle that tells nothing); default told and blind")
     b.add_argument("--told", action="store_true", help="real: only the told rows (the log's parameters given)")

@@ -30,7 +30,7 @@ longest wall-time gap between two positions while the vehicle sends. The issue's
 (items 1-5): data time within 1.05x, no reset, no clock reboot, error within 2x the clean
 run's, positions never stopped more than 1 s; 7: within 1.1x of direct, no reset; 8: no
 position in the 5 s after the silence more than 3 sigma off (per horizontal axis); 10: at most
-0.1 s of log lost. ``--only NAME`` runs the probes whose name contains NAME (``clean`` always,
+0.1 s of log lost. ``--set KEY=VALUE`` goes to each probe's ``navsvc run``; ``--only NAME`` runs the probes whose name contains NAME (``clean`` always,
 where a ratio needs it); ``--repeats N`` repeats each. Real time: about 20 minutes in all, on a
 shared machine its figures include the others' load (the load average is beside each row).
 """
@@ -210,16 +210,17 @@ def _mavproxy(master: int, out: int, folder: Path):
     return p
 
 
-def run_probe(probe: Probe, frames, folder: Path, suffix: str = "") -> dict:
-    """``probe`` against ``navsvc run`` over loopback UDP, its log ``folder/NAME{suffix}.mcap``;
-    its figures."""
+def run_probe(probe: Probe, frames, folder: Path, suffix: str = "", overrides=()) -> dict:
+    """``probe`` against ``navsvc run`` over loopback UDP (``overrides``: its ``--set``), its log
+    ``folder/NAME{suffix}.mcap``; its figures."""
     port = _port()
     vehicle_port = _port() if probe.router else port
     ear = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     ear.bind(("127.0.0.1", 0))
     log = folder / f"{probe.name}{suffix}.mcap"
     nav = subprocess.Popen(_navsvc("run", "--source", f"udpin:127.0.0.1:{port}", "--out",
-                                   f"udpout:127.0.0.1:{ear.getsockname()[1]}", "--log", str(log), "--quiet"),
+                                   f"udpout:127.0.0.1:{ear.getsockname()[1]}", "--log", str(log), "--quiet",
+                                   *[a for o in overrides for a in ("--set", o)]),
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     out_ear = _Ear(ear)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -439,7 +440,7 @@ def run(args) -> int:
         Path(tmp).mkdir(parents=True, exist_ok=True)
         for k in range(repeats):
             for p in chosen:
-                r = run_probe(p, frames, Path(tmp), "" if k == 0 else f"-{k}")
+                r = run_probe(p, frames, Path(tmp), "" if k == 0 else f"-{k}", args.set)
                 clean = r if p.name == "clean" else clean
                 # (the silence's stream outlasts the clean one's; nothing hostile in its truth)
                 r.update(score(Path(tmp) / f"{p.name}{r['round']}.mcap",
