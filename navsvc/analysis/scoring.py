@@ -17,12 +17,15 @@ from ..truth import minus_truth
 from ..types import NavMode, NavSolution, TruthSample
 
 _AIDED, _PRED = int(NavMode.AIDED), int(NavMode.PREDICTION)
+# epochs kept at most (about 1.8 h at 20 Hz, 17 MB with their truth): a longer run keeps every
+# other one and halves its rate, and again (a week-long simulation grew 9 MB an hour, for good)
+MAX_EPOCHS = 1 << 17
 
 
 class TruthScore:
     """Accumulates position errors (NED, m) against truth, with the filter's own sigma."""
 
-    def __init__(self, rate_hz: float = 20.0, rate: Every | None = None):
+    def __init__(self, rate_hz: float = 20.0, rate: Every | None = None, max_epochs: int = MAX_EPOCHS):
         # kept at a fixed rate (the outputs' grid; ``rate``: a run's, from its output plan) in flat
         # float arrays: an hour-long replay stays small
         self._rate = rate if rate is not None else Every(rate_hz)
@@ -30,6 +33,7 @@ class TruthScore:
         self._truth = array("d")  # time_us, lat, lon, alt
         self._last: TruthSample | None = None  # the truth sample before the one being handled
         self._kept_us = -1  # the newest truth time kept
+        self._max = max_epochs
 
     def truth(self, t: TruthSample, sol: NavSolution | None) -> None:
         prev, self._last = self._last, t
@@ -43,6 +47,21 @@ class TruthScore:
             if s is not None and s.time_us > self._kept_us:
                 self._truth.extend((s.time_us, s.lat_rad, s.lon_rad, s.alt_m))
                 self._kept_us = s.time_us
+        if len(self._sol) >= 8 * self._max:
+            self._thin()
+
+    def _thin(self) -> None:
+        """Every other epoch kept, with the truth samples either side of each (what pairs them),
+        and the rate halved on the same grid: the memory stays bounded, the statistics those of
+        epochs spread evenly over the run."""
+        sol = np.frombuffer(self._sol, dtype=float).reshape(-1, 8)[::2]
+        tr = np.frombuffer(self._truth, dtype=float).reshape(-1, 4)
+        before = np.searchsorted(tr[:, 0], sol[:, 0], side="right") - 1
+        after = np.searchsorted(tr[:, 0], sol[:, 0], side="left")
+        keep = np.unique(np.clip(np.concatenate([before, after]), 0, len(tr) - 1))
+        self._sol = array("d", sol.ravel().tolist())
+        self._truth = array("d", tr[keep].ravel().tolist())
+        self._rate.period_us *= 2
 
     def arrays(self) -> np.ndarray:
         """Rows (time_us, err_n, err_e, err_d, sigma_n, sigma_e, sigma_d, mode) of the epochs
