@@ -48,7 +48,8 @@ class GnssControl:
 
     def __init__(self, gate_cfg, spoof_cfg=None):
         g = self.cfg = gate_cfg
-        self.spoof = SpoofDetector(spoof_cfg) if spoof_cfg is not None and spoof_cfg.enabled else None
+        self.spoof = SpoofDetector(spoof_cfg, g.outage_accel_m_s2) \
+            if spoof_cfg is not None and spoof_cfg.enabled else None
         # (fix time, INS time, the error estimate fed back into the INS) of the fixes fused lately, to
         # undo those a detection finds spoofed
         self._fed: collections.deque = collections.deque()

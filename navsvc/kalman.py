@@ -235,6 +235,14 @@ def chi2_quantile(prob: float, dof: int) -> float:
     return 0.5 * (lo + hi)
 
 
+def unaided_reach(accel_m_s2: float, t_s: float) -> tuple[float, float]:
+    """(position, velocity) variance per axis, m^2 and (m/s)^2, of what an acceleration error of
+    ``accel_m_s2`` that the INS does not model can have done over ``t_s`` alone: ``(a t^2 / 2)^2``
+    and ``(a t)^2``. What an outage's end (``gate.outage_accel_m_s2``) and a refused GNSS's
+    recovery widen the INS's reach by: a realistic IMU drifts faster than its P says."""
+    return (0.5 * accel_m_s2 * t_s * t_s) ** 2, (accel_m_s2 * t_s) ** 2
+
+
 def quad_inv(nu, hph, add: float = 0.0) -> float:
     """``nu^T (hph + add I)^-1 nu`` for a small (k <= 3) symmetric ``hph``, in closed form
     (Cholesky for k = 3); infinite when ``hph + add I`` is not positive definite.

@@ -66,7 +66,7 @@ import math
 from dataclasses import dataclass
 
 from .config import param
-from .kalman import chi2_quantile, quad_inv
+from .kalman import chi2_quantile, quad_inv, unaided_reach
 
 # a fix's vertical velocity innovation beyond this chi-square probability is a shock the IMU missed
 SHOCK_PROB = 0.9999
@@ -79,6 +79,10 @@ VEL_FAULT_MIN_M = 2.0
 # while refused, a velocity NIS (against the INS's grown P) this many times the least seen since the
 # detection, and the gate's, on DIVERGE_FIXES fixes in a row: the INS diverges, the GNSS did not do it
 DIVERGE_FACTOR, DIVERGE_FIXES, DIVERGE_PROB = 10.0, 5, 0.9999
+# a detected offset (velocity, or a jump's position) within this many of the INS's own sigmas (its
+# P alone) is one it can no longer tell from its own error: a test between the two is wrong 40 %
+# of the time (a coin toss), and refusing on would hold a wrong detection for ever while it drifts
+UNTOLD_SIGMAS = 0.5
 # residuals of the position-against-velocity test that set its scale before it judges
 RATE_LEARN = 50
 # the statistics a detection can name
@@ -151,8 +155,12 @@ _FINE = SpoofVerdict(False)
 class SpoofDetector:
     """The tests over a run of fixes and the suspicion they raise (one GNSS receiver)."""
 
-    def __init__(self, cfg: SpoofConfig):
+    def __init__(self, cfg: SpoofConfig, reach_accel_m_s2: float = 0.0):
         self.cfg = cfg
+        # the unmodelled acceleration error a refused GNSS's recovery widens the INS's reach by
+        # (gate.outage_accel_m_s2, as an outage's end does)
+        self._reach_accel = reach_accel_m_s2
+        self._alone_us = 0  # the INS alone since then (the suspicion's onset, what the fixes fed in undone)
         self.g = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0}
         self._onset = {CUSUM_POS: 0, CUSUM_VEL: 0}  # the last fix at which each CUSUM was 0
         self.scale = {CUSUM_POS: 1.0, CUSUM_VEL: 1.0}
@@ -321,9 +329,10 @@ class SpoofDetector:
         self.suspect, self.vel_only, self.why, self._since_us = True, False, why, None
         self._end_pending_us = None
         onset = max(onset, t_us - int(cfg.undo_max_s * 1e6))
-        rows = [r for r in self._recent if r[0] >= onset] or [self._recent[-1]]
+        rows = [r for r in self._recent if r[0] > onset] or [self._recent[-1]]  # (the onset fix was not suspect)
         mean = [sum(r[i] for r in rows) / len(rows) for i in range(1, 5)]
         self._pos_offset, self._offset = (mean[0], mean[1]), (mean[2], mean[3])
+        self._alone_us = onset
         # an offset within the noise of its mean is none to wait for the end of
         sig = 3.0 * math.sqrt(r_vel / len(rows)) if r_vel else math.inf
         self._offset_seen = math.hypot(*self._offset) >= max(VEL_OFFSET_MIN, sig)
@@ -351,18 +360,22 @@ class SpoofDetector:
                 return SpoofVerdict(False, refuse_vel=True)
             if self._since_us is None:
                 self._since_us = t_us
-            if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
+            if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph):
                 return SpoofVerdict(False, refuse_vel=True)
             return self._end()
         if self._ins_diverges(nis_vel if vel_rows else nis_pos, vel_rows or 2):
             self.diverged += 1
             return dataclasses.replace(self._end(), ins_fault=True)
         # nearer to no attack than to the attack the detection saw (a held step stays refused
-        # however far the INS's own reach grows; its end takes it away)
-        nearer = not self._jumped or self._nearer_none(nu)
+        # however far the INS's own reach grows, until the INS's own sigma passes the step
+        # itself: it can no longer tell the step from its own drift then; the step's end takes
+        # it away)
+        back = self._jumped and self._nearer_none(nu)
+        nearer = not self._jumped or back or self._untold(self._pos_offset, hph, 0)
         self._narrow_to_velocity(t_us, pos_in, r_pos, vel_rows)
         if self.vel_only:
             return SpoofVerdict(False, narrowed=True, refuse_vel=True)
+        pos_in, vel_in = self._within_reach(t_us, nu, hph, r_pos, r_vel, vel_rows)
         if not (pos_in and vel_in and nearer):
             self._since_us = None
             self._track.clear()  # the fixes' agreement with themselves is judged from the next one
@@ -374,9 +387,9 @@ class SpoofDetector:
             return SpoofVerdict(True)
         if self._since_us is None:
             self._since_us = t_us
-        if self._jumped and self._offset_gone():
+        if back and self._offset_gone(hph):
             return self._end(t_us)  # a jump that jumped back: the glitch has ended (told once it stays so)
-        if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone():
+        if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph):
             return SpoofVerdict(True)
         return self._end()
 
@@ -443,14 +456,40 @@ class SpoofDetector:
         rows = [r for r in self._recent if r[0] >= since_us] or [self._recent[-1]]
         return sum(r[3] for r in rows) / len(rows), sum(r[4] for r in rows) / len(rows)
 
-    def _offset_gone(self) -> bool:
+    def _offset_gone(self, hph: list) -> bool:
         """Whether the velocity disagreement the detection saw has gone from the fixes agreeing
-        again: their mean velocity innovation within half of it. An INS whose velocity error
-        grows past an attack's cannot tell it from the attack by the gate alone (a drag of
-        0.5 m/s passes a 3-sigma gate once the INS's own velocity sigma passes 0.2 m/s); the
-        attack's end takes that offset with it."""
+        again: their mean velocity innovation within half of it, or the offset itself within
+        ``UNTOLD_SIGMAS`` of the INS's own velocity sigma (:meth:`_untold`). An INS whose velocity error grows
+        past an attack's cannot tell it from the attack by the gate alone (a drag of 0.5 m/s
+        passes a 3-sigma gate once the INS's own velocity sigma passes 0.2 m/s); the attack's
+        end takes that offset with it, and until the INS's sigma passes the offset itself its
+        mean is what tells."""
+        if not self._offset_seen:
+            return True
+        if self._untold(self._offset, hph, 3):
+            return True
         now = self._mean_vel_nu(self._since_us)
-        return not self._offset_seen or math.hypot(*now) <= 0.5 * math.hypot(*self._offset)
+        return math.hypot(*now) <= 0.5 * math.hypot(*self._offset)
+
+    @staticmethod
+    def _untold(offset, hph: list, row: int) -> bool:
+        """Whether the horizontal ``offset`` (of rows ``row``, ``row + 1`` of ``hph``) is within
+        ``UNTOLD_SIGMAS`` of the INS's own sigma (``H P H^T``, no R, no widening): the INS can no
+        longer tell it from its own error."""
+        return quad_inv(list(offset), [r[row:row + 2] for r in hph[row:row + 2]]) <= UNTOLD_SIGMAS ** 2
+
+    def _within_reach(self, t_us: int, nu: list, hph: list, r_pos: float, r_vel: float | None,
+                      vel_rows: int) -> tuple[bool, bool]:
+        """(position, velocity) of a refused fix within the INS's reach: chi-square
+        ``recover_prob`` against its P widened by what an unmodelled acceleration error can have
+        done since the INS was left alone (:func:`navsvc.kalman.unaided_reach`, the outage's rule:
+        a realistic IMU, alone, drifts faster than its P says, and a wrong detection's fixes
+        would otherwise never be within it)."""
+        pos_var, vel_var = unaided_reach(self._reach_accel, max(0, t_us - self._alone_us) * 1e-6)
+        pos_in = quad_inv(nu[0:2], [r[0:2] for r in hph[0:2]], r_pos + pos_var) <= self._recover_pos
+        vel_in = not vel_rows or quad_inv(nu[3:3 + vel_rows], [r[3:3 + vel_rows] for r in hph[3:3 + vel_rows]],
+                                          r_vel + vel_var) <= chi2_quantile(self.cfg.recover_prob, vel_rows)
+        return pos_in, vel_in
 
     def _period_s(self, t_us: int) -> float:
         last, self._prev_us = self._prev_us, t_us

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..gnss_control import GnssControl
 from ..gnss_scatter import FixScatter, Scatter
-from ..kalman import ProcessNoiseScale
+from ..kalman import ProcessNoiseScale, unaided_reach
 from ..latency import LatencyEstimator
 from ..measurements import Formed, GnssPosVel
 from ..types import GnssFix
@@ -192,9 +192,8 @@ class GnssSource(AidSource):
         a = self._gate_cfg.outage_accel_m_s2
         if a <= 0.0:
             return False
-        t = since_us * 1e-6
         saved = kf.saved()
-        pos_var, vel_var = (0.5 * a * t * t) ** 2, (a * t) ** 2
+        pos_var, vel_var = unaided_reach(a, since_us * 1e-6)
         kf.inflate(self._pos_idx, pos_var)
         kf.inflate(self._vel_idx, vel_var)
         trial = self.gate_fix(dataclasses.replace(fx), kf)

@@ -167,14 +167,21 @@ def test_a_persistent_step_is_refused_as_spoofing_and_never_reset_to():
     # WHEN the navigator flies it with the spoofing tests on
     nav, sols, reps, events = fly(run, fixes, cfg=config(spoof={"enabled": True}))
     t, pe, _ = truthgen.errors(sols, run)
-    # THEN the step is refused as spoofing however far the INS's own reach grows: no reset takes
-    # the INS to it, and the solution is the INS's alone, as if the fixes had stopped at 60 s
-    assert nav.resets == 0 and nav.status().gps_spoofed
-    assert all(r.reason.startswith("refused: spoofing") for f, r in reps if f.time_us >= 60.5 * S)
     _, lost, _, _ = fly(run, [f for f in run.fixes if f.time_us < 60 * S])
     t_out, pe_out, _ = truthgen.errors(lost, run)
-    end = horizontal(pe[-1:])[0]
-    assert end == pytest.approx(horizontal(pe_out[-1:])[0], rel=0.2) and abs(pe[-1, 0] - 30.0) > 5.0
+    sig = {s.time_us: math.hypot(*s.pos_sigma_m[:2]) / math.sqrt(2.0) for s in lost}
+    # THEN the step is refused as spoofing while the INS can tell it from its own drift (its own
+    # sigma under twice the step: the INS alone is then as if the fixes had stopped at 60 s), no
+    # reset takes the INS to it, and once the INS can no longer tell (its sigma past 60 m, its
+    # error past 40 m) the fixes are taken back: the step's 30 m then, not the INS alone's drift
+    assert nav.resets == 0 and not nav.status().gps_spoofed
+    back = next(f.time_us for f, r in reps if f.time_us >= 60.5 * S and not r.reason.startswith("refused"))
+    assert all(r.reason.startswith("refused: spoofing") for f, r in reps if 60.5 * S <= f.time_us < back)
+    assert sig[max(k for k in sig if k <= back)] >= 55.0 and back > 120 * S
+    np.testing.assert_allclose(pe[t < back], pe_out[t_out < back], atol=1e-9)
+    end, end_out = horizontal(pe[-1:])[0], horizontal(pe_out[-1:])[0]
+    assert end == pytest.approx(30.0, abs=3.0) and end < 0.5 * end_out
+    assert any(e.kind == EventKind.SPOOFING_END for e in events)
 
 
 def test_fix_type_drop_is_prediction_mode():

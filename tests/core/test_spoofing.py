@@ -161,23 +161,48 @@ def test_a_velocity_wrong_alone_narrows_the_refusal_to_the_velocity():
     assert 25 <= ended <= 150 and not any(x.refuse or x.refuse_vel for x in back[ended:])
 
 
+def _step(det, k0: int, n: int, rng, sigma_of, step_m: float = 10.0) -> list:
+    """``n`` fixes from fix ``k0`` stepped ``step_m`` north, the INS's position sigma
+    ``sigma_of(k)`` (its k-th fix)."""
+    hph, out = [row[:] for row in HPH], []
+    for k in range(n):
+        t = (k0 + k) * PERIOD_US
+        hph[0][0] = hph[1][1] = sigma_of(k) ** 2
+        nu = [step_m + rng.standard_normal() * 0.5, rng.standard_normal() * 0.5, 0.0, 0.0, 0.0]
+        out.append(det.fix(t, 5.0 * t * 1e-6 + step_m, 0.0, (5.0, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 2))
+    return out
+
+
 def test_a_step_is_refused_while_it_lasts_and_taken_back_at_its_end():
     """A step beyond the INS's reach stays refused however the reach grows (each fix nearer the
-    step than no step), and the first fix after it ends is taken back at once."""
-    det = SpoofDetector(SpoofConfig(enabled=True))
+    step than no step; the reach widened by the outage's unmodelled acceleration too), while
+    the INS's own sigma is under the step; the first fix after it ends is taken back at once."""
+    det = SpoofDetector(SpoofConfig(enabled=True), reach_accel_m_s2=0.1)
     rng = np.random.default_rng(13)
     _feed(det, 300, rng)
-    hph = [row[:] for row in HPH]
-    step = []
-    for k in range(150):  # 30 s of a 10 m step, the INS's reach grown to 20 m
-        t = (300 + k) * PERIOD_US
-        hph[0][0] = hph[1][1] = min(400.0, 0.01 + k)
-        nu = [10.0 + rng.standard_normal() * 0.5, rng.standard_normal() * 0.5, 0.0, 0.0, 0.0]
-        step.append(det.fix(t, 5.0 * t * 1e-6 + 10.0, 0.0, (5.0, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 2))
+    step = _step(det, 300, 150, rng, lambda k: min(8.0, 0.1 + 0.1 * k))  # 30 s, the INS's sigma grown to 8 m
     assert step[0].started and all(x.refuse for x in step)
     t = 450 * PERIOD_US
+    hph = [row[:] for row in HPH]
+    hph[0][0] = hph[1][1] = 64.0
     end = det.fix(t, 5.0 * t * 1e-6, 0.0, (5.0, 0.0), 0.5, 12, [0.3, -0.2, 0.0, 0.0, 0.0], hph, 0.25, 0.01, 2)
     assert end.ended and not end.refuse
+
+
+def test_a_step_the_ins_can_no_longer_tell_from_its_own_drift_is_taken_back():
+    """Once the INS's own position sigma passes twice the step the detection saw, it cannot tell
+    the step from its own drift (a small receiver jump taken for a step while the INS, alone,
+    drifts): the fixes are taken back once they agree with themselves and the INS's reach for
+    ``recover_s``, not at once."""
+    det = SpoofDetector(SpoofConfig(enabled=True), reach_accel_m_s2=0.1)
+    rng = np.random.default_rng(13)
+    _feed(det, 300, rng)
+    step = _step(det, 300, 150, rng, lambda k: 0.1 + 0.2 * k)  # the INS's sigma passes 20 m at 20 s
+    ended = [k for k, x in enumerate(step) if x.ended]
+    assert step[0].started and ended and not step[ended[0]].quiet
+    # refused while the sigma was under twice the step, taken back recover_s after it passed it
+    # (the step seen is the mean of the first fixes refused: 10 m within their noise)
+    assert all(x.refuse for x in step[:95]) and 95 + 25 <= ended[0] <= 99 + 30 and not step[-1].refuse
 
 
 def test_a_position_leaving_its_own_velocity_is_caught():
@@ -232,16 +257,16 @@ def test_the_ins_doubting_itself_holds_the_innovation_tests_off():
     assert any(v.started for v in later)
 
 
-def _refused(det, k0: int, n: int, rng, vel_of) -> list:
+def _refused(det, k0: int, n: int, rng, vel_of, sig_rate: float = 0.02) -> list:
     """``n`` fixes from fix ``k0`` whose velocity innovation is ``vel_of(seconds)`` north, the
-    INS's velocity sigma grown as an INS alone's (0.1 m/s + 0.05 m/s per s)."""
+    INS's velocity sigma grown as an INS alone's (0.1 m/s + ``sig_rate`` m/s per s)."""
     out, moved = [], 0.0
     for k in range(n):
         t = (k0 + k) * PERIOD_US
         s = k * PERIOD_US * 1e-6
         hph = [row[:] for row in HPH]
-        hph[3][3] = hph[4][4] = (0.1 + 0.05 * s) ** 2
-        hph[0][0] = hph[1][1] = (0.5 + 0.05 * s * s) ** 2
+        hph[3][3] = hph[4][4] = (0.1 + sig_rate * s) ** 2
+        hph[0][0] = hph[1][1] = (0.5 + 0.5 * sig_rate * s * s) ** 2
         dv = vel_of(s)
         moved += dv * PERIOD_US * 1e-6  # the position innovation follows the velocity's
         nu = [moved + rng.standard_normal() * 0.5, rng.standard_normal() * 0.5, 0.0,
@@ -255,9 +280,10 @@ def test_an_ins_that_diverges_while_alone_is_blamed_not_the_gps(kind, ins_fault)
     """While the GPS is refused the INS is alone: a drag (a constant velocity offset) or a
     constant-acceleration drag stays within a factor of its first NIS against the INS's growing
     reach; an INS that diverges (a gyro fault: its velocity error growing as t^2) passes it
-    tenfold within seconds, and the suspicion ends as the INS's fault."""
+    tenfold within seconds, and the suspicion ends as the INS's fault. (The drags stay refused
+    while the INS's own velocity sigma, 0.1 m/s + 0.02 m/s per s, is under their 1 m/s.)"""
     rng = np.random.default_rng(16)
-    det = SpoofDetector(SpoofConfig(enabled=True))
+    det = SpoofDetector(SpoofConfig(enabled=True), reach_accel_m_s2=0.1)
     _feed(det, 300, rng)
     assert any(x.started for x in _feed(det, 5, rng, t0=300 * PERIOD_US, bias_vel=1.0)) and det.suspect
     vel_of = {"diverging INS": lambda s: 1.0 + 0.5 * s * s, "drag": lambda s: 1.0,
@@ -268,6 +294,32 @@ def test_an_ins_that_diverges_while_alone_is_blamed_not_the_gps(kind, ins_fault)
         assert ended and ended[0].ins_fault and det.diverged == 1 and not v[-1].refuse
     else:
         assert not ended and all(x.refuse for x in v) and det.diverged == 0
+
+
+@pytest.mark.parametrize("offset, taken_back", [(0.5, True), (1.0, False)])
+def test_a_wrong_detection_is_taken_back_once_the_ins_cannot_tell(offset, taken_back):
+    """A detection raised by the INS's own velocity error (``offset`` m/s beyond its P), the INS
+    then drifting on in the same direction three times as fast as its P says (a realistic IMU
+    alone: 0.2 m/s^2 against a sigma growing 0.06 m/s per s), the fixes true and consistent: the
+    fixes are within the INS's reach widened by the outage's unmodelled acceleration, and once
+    its own velocity sigma passes twice the offset (15 s for 0.5 m/s) it can no longer tell, so
+    they are taken back then (they have agreed for recover_s), not as an INS fault (the NIS stays
+    flat). The same fixes with an offset the INS still resolves after 25 s (1 m/s: a drag) stay
+    refused."""
+    rng = np.random.default_rng(21)
+    det = SpoofDetector(SpoofConfig(enabled=True), reach_accel_m_s2=0.1)
+    _feed(det, 300, rng)
+    v = _feed(det, 40, rng, t0=300 * PERIOD_US, bias_vel=offset)
+    k0 = 300 + next(i for i, x in enumerate(v) if x.started) + 1
+    assert det.suspect
+    v = _refused(det, k0, 125, rng, lambda s: offset + 0.2 * s, sig_rate=0.06)  # 25 s
+    ended = [k for k, x in enumerate(v) if x.ended]
+    assert det.diverged == 0
+    if taken_back:
+        sec = ended[0] * PERIOD_US * 1e-6
+        assert 15.0 <= sec <= 17.0 and not v[ended[0]].ins_fault and not det.suspect
+    else:
+        assert not ended and all(x.refuse for x in v)
 
 
 def test_an_ins_lost_in_a_time_jump_drops_the_suspicion():
