@@ -78,7 +78,7 @@ class GnssControl:
         for g in groups:
             if tests[g.name].passed:
                 self.gates[g.name].learn(nu_l[g.lo:g.hi], [r[g.lo:g.hi] for r in hph_l[g.lo:g.hi]], g.r_var,
-                                         1.0 if g.stated else self._guessed_min)
+                                         self._floor(g))
 
     def receiver_error_stale(self, kf, gps_idx, H, nu_all, gm_h: float, gm_v: float, sig_h: float,
                              sig_v: float) -> bool:
@@ -209,7 +209,8 @@ class GnssControl:
         vel_only = self.spoof.vel_only
         v = self.spoof.fix(t_us, ne[0], ne[1], f.vel_ne, h_acc, f.satellites, nu_l, hph_l,
                            pos.r_var, vel.r_var if vel else None, vel.hi - vel.lo if vel else 0,
-                           shocks=vehicle not in ("car", "pedestrian"))
+                           shocks=vehicle not in ("car", "pedestrian"),
+                           scale_floor=(1.0, self._floor(vel) if vel else 1.0))
         if v.started:
             # no reset may take the INS to the refused fixes
             self.reject_since_us = self.vel_reject_since_us = None
@@ -228,6 +229,14 @@ class GnssControl:
         if v.jam_started:
             events.append(NavEvent(t_us, EventKind.JAMMING, "GPS jamming suspected: accuracy grown, satellites lost"))
         return v
+
+    def _floor(self, group) -> float:
+        """The least scale of a group's adaptive R: 1 for a stated accuracy,
+        ``gate.r_scale_min_guessed`` for a guessed one. The spoofing CUSUM of the velocity judges
+        by it too (a velocity's scatter is its white noise); the position's is held at 1 (a
+        guessed position sigma holds the receiver's slow error, which its states take from the
+        innovations: their small scatter fix to fix is no measure of how far a fix may be off)."""
+        return 1.0 if group.stated else self._guessed_min
 
     def fed_back(self, fix_us: int, ins_us: int, correction) -> None:
         """A fused fix's correction (15 floats: position, velocity, attitude, accelerometer and gyro

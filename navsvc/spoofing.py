@@ -164,6 +164,7 @@ class SpoofDetector:
         self.g = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0}
         self._onset = {CUSUM_POS: 0, CUSUM_VEL: 0}  # the last fix at which each CUSUM was 0
         self.scale = {CUSUM_POS: 1.0, CUSUM_VEL: 1.0}
+        self._floor = {CUSUM_POS: 1.0, CUSUM_VEL: 1.0}  # the least scale (fix's scale_floor)
         self._scale_n = 0
         self._armed_us: int | None = None  # the innovation tests run from then (None: from arm_s after the next fix)
         self.suspect = False
@@ -226,14 +227,18 @@ class SpoofDetector:
 
     def fix(self, t_us: int, north_m: float, east_m: float, vel_ne, h_acc_m: float, satellites: int | None,
             nu: list, hph: list, r_pos: float, r_vel: float | None, vel_rows: int,
-            shocks: bool = True) -> SpoofVerdict:
+            shocks: bool = True, scale_floor: tuple[float, float] = (1.0, 1.0)) -> SpoofVerdict:
         """Judge one fix: its local position (m, any fixed origin), velocity (or None), its
         horizontal 1-sigma, and its innovations ``nu`` against the INS (position N, E, D then
         velocity) with ``H P H^T`` (nested rows), the nominal R of the position and velocity
         groups, and the velocity rows (2 or 3; 0 without a velocity). ``shocks``: a vehicle that
         may land or crash (not a car or a walker, whose gait moves the vertical velocity at every
-        step): a vertical disagreement beyond its gate blames the INS."""
+        step): a vertical disagreement beyond its gate blames the INS. ``scale_floor``: the least
+        consistency scale the CUSUM divides by (position, velocity): 1 where the receiver states
+        its accuracy, the adaptive R's least scale where the velocity's R is a guess (a car whose
+        fixes carry none: a 1 m/s drag is 2 sigma of a guessed 0.5 m/s, but 10 of its scatter)."""
         cfg = self.cfg
+        self._floor = {CUSUM_POS: scale_floor[0], CUSUM_VEL: scale_floor[1]}
         if self._last_us is not None and t_us - self._last_us > cfg.max_gap_s * 1e6:
             # the INS was alone: it may have drifted past its own reach, and is judged once the
             # fixes have brought it back (a real outage's end is no attack)
@@ -303,7 +308,7 @@ class SpoofDetector:
             if armed:
                 if self._onset[name] < self._armed_us:  # the first armed fix: nothing before it is judged
                     self._onset[name] = t_us
-                g = self.g[name] = max(0.0, self.g[name] + min(z / max(self.scale[name], 1.0), cfg.cusum_cap)
+                g = self.g[name] = max(0.0, self.g[name] + min(z / max(self.scale[name], self._floor[name]), cfg.cusum_cap)
                                        - cfg.cusum_k)
                 self.peak[name] = max(self.peak[name], g / cfg.cusum_h)
                 if g == 0.0:

@@ -73,12 +73,14 @@ class Flown:
     wall_s: float
 
 
-def emitter_source(name: str, duration_s: float, seed: int = 1) -> Source:
+def emitter_source(name: str, duration_s: float, seed: int = 1, overrides: dict | None = None) -> Source:
+    """The emitter's scenario ``name`` (with ``overrides``, as ``load_scenario`` takes them) for
+    ``duration_s``: its samples, its truth, the settings its operator would give."""
     from sitl.emitter import Emitter
     from sitl.scenario import load_scenario
 
     from .scenarios import operator_config
-    sc = load_scenario(name, {"trajectory.duration_s": duration_s})
+    sc = load_scenario(name, {"trajectory.duration_s": duration_s, **(overrides or {})})
     samples = list(Emitter(sc, seed=seed).samples())
     truth = [s for s in samples if isinstance(s, TruthSample)]
     cfg = operator_config(sc)
@@ -123,12 +125,13 @@ def real_source(name: str, folder) -> Source | None:
     return Source(name, samples, ds.reference, [format_override(k, v) for k, v in settings.items()])
 
 
-def fly(src: Source, attacks=(), outages=(), extra=()) -> Flown:
-    """The source through a Pipeline with ``attacks`` (or ``outages``) in its fixes."""
+def fly(src: Source, attacks=(), outages=(), extra=(), send=None) -> Flown:
+    """The source through a Pipeline with ``attacks`` (or ``outages``) in its fixes; ``send``
+    takes each MAVLink frame the service sends the vehicle."""
     from ..service import Pipeline, load_config
 
     cfg = load_config(None, [*src.settings, *ON, *extra])
-    pipe = Pipeline(cfg, gps_outages_s=outages, gps_attacks=attacks)
+    pipe = Pipeline(cfg, send=send, gps_outages_s=outages, gps_attacks=attacks)
     pipe.track = []
     detections, jams = [], []
     count, jam = 0, False

@@ -124,3 +124,36 @@ def test_bench_spoof_quick_json_format(tmp_path, capsys):
     assert all(c["false_alarms"] == 0 for c in result["false_alarms"])
     drag = next(r for r in result["rows"] if r["source"] == "emitter-survey" and r["attack"] == "drag")
     assert drag["detected"] and drag["detect_s"] < 10.0 and drag["err_at_end_m"] <= 1.2 * drag["outage_end_m"]
+
+
+def test_the_car_drag_off_of_issue_31_is_flagged_and_its_error_bounded():
+    """Issue 31's measurement: a car's fixes dragged north at 1 m/s for 60 s, position and
+    velocity moved consistently (there: navsvc followed, 61.8 m off, never flagged). GIVEN the
+    emitter's realistic car (the sensors calibrated on comma2k19: fixes that state no accuracy,
+    so a 1 m/s drag is 2 sigma of the guessed 0.5 m/s but ten of the fixes' own scatter) WHEN
+    its fixes are dragged from 80 s to 140 s THEN the drag is flagged within a second (the
+    vehicle hears STATUSTEXT, ESTIMATOR_STATUS GPS_GLITCH and MAV_CMD_USER_1 at the start and
+    the end), its fixes are refused, and the error while attacked is the same outage's."""
+    src = bench.emitter_source("realistic-car", 170.0, overrides={"gnss.outages": []})
+    a, b = 80.0, 140.0
+    frames = []
+    att = bench.fly(src, attacks=[Attack("drag", a, b, 1.0)], send=frames.append)
+    out = bench.fly(src, outages=[(a, b)])
+    t, h = bench.horizontal_error(att, src.reference, src.start_us)
+    to, ho = bench.horizontal_error(out, src.reference, src.start_us)
+    assert att.detections and a <= att.detections[0][0] < a + 1.0
+    assert att.detections[0][1] == "velocity innovations"
+    # the error while attacked: 1.52 m at worst (followed, the drag would have put it 60 m off),
+    # against the plain outage's 0.84 m (what the fused fixes before the detection fed in is
+    # taken back to first order: a residual of about 0.01 m/s)
+    inside, inside_out = (t >= a) & (t <= b), (to >= a) & (to <= b)
+    assert h[inside].max() <= 2.0 and ho[inside_out].max() <= 2.0
+    assert bench._at(t, h, b) <= 2.0 and bench._at(t, h, b + 10.0) < 1.0  # taken back after its end
+    parse = mavlink2.MAVLink(None)
+    msgs = [m for raw in frames for m in [parse.parse_char(raw)] if m is not None]
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert any("spoofing suspected (velocity innovations)" in x for x in texts)
+    assert any("spoofing ended" in x for x in texts)
+    assert any(m.get_type() == "ESTIMATOR_STATUS" and m.flags & mavlink2.ESTIMATOR_GPS_GLITCH for m in msgs)
+    cmds = [m.param1 for m in msgs if m.get_type() == "COMMAND_LONG" and m.command == mavlink2.MAV_CMD_USER_1]
+    assert cmds[:2] == [1.0, 0.0]
