@@ -233,16 +233,12 @@ class SpoofDetector:
         velocity) with ``H P H^T`` (nested rows), the nominal R of the position and velocity
         groups, and the velocity rows (2 or 3; 0 without a velocity). ``shocks``: a vehicle that
         may land or crash (not a car or a walker, whose gait moves the vertical velocity at every
-        step): a vertical disagreement beyond its gate blames the INS. ``scale_floor``: the least
-        consistency scale the CUSUM divides by (position, velocity): 1 where the receiver states
-        its accuracy, the adaptive R's least scale where the velocity's R is a guess (a car whose
-        fixes carry none: a 1 m/s drag is 2 sigma of a guessed 0.5 m/s, but 10 of its scatter)."""
+        step): a vertical disagreement beyond its gate blames the INS. ``scale_floor``: the
+        least consistency scale the CUSUM divides by (position, velocity; GnssControl._floor)."""
         cfg = self.cfg
         self._floor = {CUSUM_POS: scale_floor[0], CUSUM_VEL: scale_floor[1]}
         if self._last_us is not None and t_us - self._last_us > cfg.max_gap_s * 1e6:
-            # the INS was alone: it may have drifted past its own reach, and is judged once the
-            # fixes have brought it back (a real outage's end is no attack)
-            self.disarm()
+            self.disarm()  # the INS was alone: judged once the fixes have brought it back (an outage is no attack)
         self._last_us = t_us
         if self._armed_us is None:
             self._armed_us = t_us + int(cfg.arm_s * 1e6)
@@ -365,7 +361,7 @@ class SpoofDetector:
                 return SpoofVerdict(False, refuse_vel=True)
             if self._since_us is None:
                 self._since_us = t_us
-            if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph):
+            if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph, r_vel):
                 return SpoofVerdict(False, refuse_vel=True)
             return self._end()
         if self._ins_diverges(nis_vel if vel_rows else nis_pos, vel_rows or 2):
@@ -376,7 +372,8 @@ class SpoofDetector:
         # itself: it can no longer tell the step from its own drift then; the step's end takes
         # it away)
         back = self._jumped and self._nearer_none(nu)
-        nearer = not self._jumped or back or self._untold(self._pos_offset, hph, 0)
+        nearer = not self._jumped or back or self._untold(self._pos_offset, hph, 0) or \
+            self._misfit([nu[0] - self._pos_offset[0], nu[1] - self._pos_offset[1]], hph, 0, r_pos)
         self._narrow_to_velocity(t_us, pos_in, r_pos, vel_rows)
         if self.vel_only:
             return SpoofVerdict(False, narrowed=True, refuse_vel=True)
@@ -392,9 +389,9 @@ class SpoofDetector:
             return SpoofVerdict(True)
         if self._since_us is None:
             self._since_us = t_us
-        if back and self._offset_gone(hph):
+        if back and self._offset_gone(hph, r_vel):
             return self._end(t_us)  # a jump that jumped back: the glitch has ended (told once it stays so)
-        if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph):
+        if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph, r_vel):
             return SpoofVerdict(True)
         return self._end()
 
@@ -461,20 +458,33 @@ class SpoofDetector:
         rows = [r for r in self._recent if r[0] >= since_us] or [self._recent[-1]]
         return sum(r[3] for r in rows) / len(rows), sum(r[4] for r in rows) / len(rows)
 
-    def _offset_gone(self, hph: list) -> bool:
+    def _offset_gone(self, hph: list, r_vel: float | None) -> bool:
         """Whether the velocity disagreement the detection saw has gone from the fixes agreeing
-        again: their mean velocity innovation within half of it, or the offset itself within
-        ``UNTOLD_SIGMAS`` of the INS's own velocity sigma (:meth:`_untold`). An INS whose velocity error grows
-        past an attack's cannot tell it from the attack by the gate alone (a drag of 0.5 m/s
-        passes a 3-sigma gate once the INS's own velocity sigma passes 0.2 m/s); the attack's
-        end takes that offset with it, and until the INS's sigma passes the offset itself its
-        mean is what tells."""
-        if not self._offset_seen:
+        again: their mean velocity innovation within half of it; or the INS can no longer tell
+        (the offset within ``UNTOLD_SIGMAS`` of its own velocity sigma, :meth:`_untold`; or that
+        mean beyond the INS's own reach from the offset too, :meth:`_misfit`: an INS that drifts
+        past its P from both an attack that goes on and one that ended is what is wrong). An INS
+        whose velocity error grows past an attack's cannot tell it from the attack by the gate
+        alone (a drag of 0.5 m/s passes a 3-sigma gate once the INS's own velocity sigma passes
+        0.2 m/s); the attack's end takes that offset with it, and until the INS's sigma passes
+        the offset itself its mean is what tells."""
+        if not self._offset_seen or self._untold(self._offset, hph, 3):
             return True
-        if self._untold(self._offset, hph, 3):
-            return True
+        rows = [r for r in self._recent if r[0] >= self._since_us] or [self._recent[-1]]
         now = self._mean_vel_nu(self._since_us)
+        if r_vel is not None and self._misfit([now[0] - self._offset[0], now[1] - self._offset[1]], hph, 3,
+                                              r_vel / len(rows)):
+            return True
         return math.hypot(*now) <= 0.5 * math.hypot(*self._offset)
+
+    def _misfit(self, rest: list, hph: list, row: int, r: float) -> bool:
+        """Whether ``rest`` (a fix's horizontal disagreement, rows ``row``, ``row + 1``, less the
+        offset the detection saw) is beyond the INS's own reach (``H P H^T`` plus ``r``, no
+        widening; chi-square ``recover_prob``): the attack going on would have the INS drift
+        past its own P. With the fixes beyond its reach from no attack as well, it is the INS
+        that cannot be trusted (a realistic IMU alone, drifting three times faster than its P
+        says), not an attack it can tell."""
+        return quad_inv(rest, [q[row:row + 2] for q in hph[row:row + 2]], r) > self._recover_pos
 
     @staticmethod
     def _untold(offset, hph: list, row: int) -> bool:
