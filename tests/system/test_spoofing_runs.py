@@ -47,6 +47,36 @@ def test_a_drag_on_the_emitter_is_caught_and_navigated_through_as_an_outage(surv
     assert bench._at(t, h, b) <= 1.2 * bench._at(to, ho, b)
 
 
+@pytest.fixture(scope="module")
+def survey_outage(survey):
+    """The survey's error with a plain outage of the attacks' window (80-110 s)."""
+    return bench.horizontal_error(bench.fly(survey, outages=[(80.0, 110.0)]), survey.reference, survey.start_us)
+
+
+# The slow attacks, seeded (the survey's seed 1), 80-110 s: (kind, size, seconds to detect at
+# most or None where it is not detected while it lasts, worst error while attacked at most, m).
+# Measured: the 0.1 m/s drag is never detected and followed (2.1 m: a drag no faster than the
+# receiver's own slow error); 2 m/s in 0.2 s (4.95 m, the outage's); the 0.1 m/s^2 ramp only at
+# its end, by its snap back (44 m: the filter follows it fix by fix, its innovations white
+# against the nominal R; not met); 0.1 s late in 20.8 s (1.6 m); a 2 m step at once (0.7 m).
+SLOW = [("drag", 0.1, None, 2.5), ("drag", 2.0, 1.0, 5.5), ("accel", 0.1, None, 46.0), ("time", 0.1, 25.0, 2.0),
+        ("step", 2.0, 1.0, 1.0)]
+
+
+@pytest.mark.parametrize("kind, size, detect_s, worst_m", SLOW)
+def test_slow_attacks_latency_and_worst_error(survey, survey_outage, kind, size, detect_s, worst_m):
+    a, b = 80.0, 110.0
+    att = bench.fly(survey, attacks=[Attack(kind, a, b, size)])
+    t, h = bench.horizontal_error(att, survey.reference, survey.start_us)
+    to, ho = survey_outage
+    assert all(d[0] >= a for d in att.detections)  # nothing before the attack
+    if detect_s is not None:
+        assert att.detections and att.detections[0][0] - a <= detect_s
+    assert h[(t >= a) & (t <= b)].max() <= worst_m
+    if detect_s is not None and kind == "drag":  # refused: the outage's error, not the drag's
+        assert bench._at(t, h, b) <= 1.2 * bench._at(to, ho, b)
+
+
 def test_a_clean_emitter_run_raises_no_alarm(survey):
     assert bench.fly(survey).detections == []
 
