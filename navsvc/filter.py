@@ -51,6 +51,10 @@ class ImuConfig:
                                        doc="the same for the specific force")
     noise_from_rest: bool = param(True, doc="the white noises at least what the IMU shows at rest while levelling "
                                            "(at most 10x the configured; never below them: motion adds to the noise)")
+    delay_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,
+                           doc="how late the samples are against the motion (a low-pass filter's group delay: "
+                               "ArduPilot's INS_ACCEL_FILTER); the smoother gives its solution this much earlier, "
+                               "the real-time filter takes the samples as they come")
     rebase_count: int = param(20, lo=2, hi=10000,
                               doc="consecutive samples before a backward time step is taken as a new timeline")
 
@@ -83,6 +87,10 @@ class GpsConfig:
                                 doc="1-sigma of a fix's time once the latency is taken off (its jitter, an error "
                                     "in the latency): R grows along the track by the speed times it, and the "
                                     "velocity's by the acceleration times it (0: the times are exact)")
+    world_radius_m: float = param(0.0, unit="m", lo=0.0, hi=1e7,
+                                  doc="0: the fixes' positions are on the filter's Earth; else on a sphere of this "
+                                      "radius (ArduPilot SITL: 6378100 m), where the smoother takes them and gives "
+                                      "its solution; the real-time filter takes them on its own (earth_radius_m)")
     estimate_latency: bool = param(True, doc="with latency_s 0 (not told), estimate it online (0-0.5 s) from the "
                                              "GPS velocity against the INS's, and use it once settled")
     error_model: str = param("auto", choices=("auto", "slow", "white"),
@@ -253,6 +261,9 @@ class FilterConfig:
         if 0.0 < cfg.earth_radius_m < EARTH_RADIUS_MIN_M:
             raise ConfigError(f"{source}: earth_radius_m = {cfg.earth_radius_m}: not an Earth (0, or at least "
                               f"{EARTH_RADIUS_MIN_M:g} m)")
+        if 0.0 < cfg.gps.world_radius_m < EARTH_RADIUS_MIN_M:
+            raise ConfigError(f"{source}: gps.world_radius_m = {cfg.gps.world_radius_m}: not an Earth (0, or at "
+                              f"least {EARTH_RADIUS_MIN_M:g} m)")
         if cfg.imu.max_coast_s < cfg.imu.max_gap_s and cfg.imu.max_coast_s > 0.0:
             raise ConfigError(f"{source}: imu.max_coast_s = {cfg.imu.max_coast_s}: below imu.max_gap_s")
         return cfg

@@ -218,15 +218,21 @@ class GnssPosVel:
         ``latency_sigma`` for a latency being learnt) makes: a fix taken ``dt`` from the time
         it is compared at is off by the velocity times ``dt`` in position and the acceleration
         times ``dt`` in velocity, one error along the track for all six rows: ``g g^T
-        sigma_t^2``, ``g = (v, a)``, the INS's at the fix's time ``st`` and ``before`` it (a,
-        from the velocity change since). None where the time is taken as exact."""
+        sigma_t^2``, ``g`` :meth:`time_gradient`. None where the time is taken as exact."""
         if self._cfg.time_sigma_s <= 0.0:
             return None
         sig = math.hypot(self._cfg.time_sigma_s, latency_sigma)
+        g = self.time_gradient(st, before)
+        return np.outer(g, g) * (sig * sig)
+
+    @staticmethod
+    def time_gradient(st: tuple, before: tuple) -> np.ndarray:
+        """How the INS at a fix's time moves with that time (6: velocity, then acceleration, NED):
+        the INS's at the fix's time ``st`` and ``before`` it (the acceleration from the velocity
+        change since). A fix ``dt`` later than taken changes ``y`` by ``-g dt``."""
         span = (st[0] - before[0]) * 1e-6
         acc = [(a - b) / span for a, b in zip(st[4:7], before[4:7])] if span > 0 else [0.0, 0.0, 0.0]
-        g = np.array([*st[4:7], *acc])
-        return np.outer(g, g) * (sig * sig)
+        return np.array([*st[4:7], *acc])
 
     def lever_n(self, mat_nb: np.ndarray) -> np.ndarray | None:
         """The antenna's NED offset from the IMU (None without a lever arm)."""

@@ -547,8 +547,12 @@ class Navigator:
         if rejected_s is not None:
             return self._reset_fix(f, fx.fm.nu, fx.sig_h, fx.sig_v, fx.sig_vel, True,
                                    "velocity rejected for %.1f s: INS reset to GPS" % rejected_s)
+        if self.recorder is not None:
+            self.recorder.fix_prior(kf.x, kf.P)
         if self._fuse(src, fx.fm, fx.tests, f.time_us):
             src.learn(fx, self.mode == NavMode.AIDED and not widened)
+            if self.recorder is not None:
+                self.recorder.fix_fused(fx.time_g, src.meas.latency_us * 1e-6, (f.lat_rad, f.lon_rad, f.alt_m))
         innov, innov_var = src.innovations(fx)
         verdict, outcome, reason = self._verdict(fx, pos_ok, vel_passed)
         if learn_latency:  # after the update: a new latency applies from the next fix, formed with it

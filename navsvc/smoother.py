@@ -58,6 +58,8 @@ from typing import Protocol
 import numpy as np
 from numba import njit
 
+from .aiding.source import full_rows
+from .fix_model import LAG_ROWS, FixPass, LagEstimate, World, to_world
 from .strapdown import ACCEL_BIAS, ALT, GYRO_BIAS, LAT, LON, N_STATE, QW, QZ, VD, VN, correct
 
 
@@ -68,7 +70,10 @@ class Chunk:
     ``link[i]``: epoch i has a transition from epoch i - 1 (``phi``, ``x_prior``, ``P_prior``
     are that transition's result, in epoch i's prediction); false at a segment's first epoch.
     ``x``, ``P``: the posterior as the filter left it (after feedback); ``fb``: the sum fed back
-    at the epoch; ``nominal``: the INS state as the filter left it; ``mode``: the filter's mode.
+    at the epoch; ``nominal``: the INS state as the filter left it; ``mode``: the filter's mode;
+    ``g_m``, ``g_p``: the runs ``a``, ``b``, ``c`` of the fixes' latency and world before (``m``)
+    and after (``p``) the epoch's updates (:mod:`navsvc.fix_model`; zero where the fixes are not
+    recorded).
     """
 
     time_us: np.ndarray  # (B,) int64
@@ -81,15 +86,19 @@ class Chunk:
     phi: np.ndarray  # (B, n, n)
     x_prior: np.ndarray  # (B, n)
     P_prior: np.ndarray  # (B, n, n)
+    g_m: np.ndarray  # (B, 3, n)
+    g_p: np.ndarray  # (B, 3, n)
     count: int = 0
 
     @classmethod
     def empty(cls, epochs: int, n: int, m: int) -> "Chunk":
         return cls(np.zeros(epochs, np.int64), np.zeros(epochs, bool), np.zeros(epochs, np.int8),
                    np.zeros((epochs, m)), np.zeros((epochs, n)), np.zeros((epochs, n)), np.zeros((epochs, n, n)),
-                   np.zeros((epochs, n, n)), np.zeros((epochs, n)), np.zeros((epochs, n, n)))
+                   np.zeros((epochs, n, n)), np.zeros((epochs, n)), np.zeros((epochs, n, n)),
+                   np.zeros((epochs, 3, n)), np.zeros((epochs, 3, n)))
 
-    FIELDS = ("time_us", "link", "mode", "nominal", "x", "fb", "P", "phi", "x_prior", "P_prior")
+    FIELDS = ("time_us", "link", "mode", "nominal", "x", "fb", "P", "phi", "x_prior", "P_prior",
+              "g_m", "g_p")
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The filled rows of every field (views)."""
@@ -131,7 +140,9 @@ class Recorder:
     step; :meth:`widened`, :meth:`rescaled`, :meth:`reinitialised` where it changes its prior
     before a fix (the epoch's transition then includes the change); :meth:`fed_back` with what
     it resets into the INS; :meth:`split` when it resets the INS to a fix; :meth:`settled` after
-    every change of its state, with the state as it now is.
+    every change of its state, with the state as it now is; :meth:`fix_fused` after a fix's
+    update (:meth:`fix_prior` before it), for the fixes' latency and world after the fact
+    (:mod:`navsvc.fix_model`).
     A :meth:`settled` at a new time without a :meth:`predicted` before it (an alignment, a time
     jump) starts a segment. :meth:`finish` ends the recording.
 
@@ -144,14 +155,27 @@ class Recorder:
         Floats of the nominal state (the INS state array's ``N_STATE``).
     chunk_epochs : int
         Epochs per chunk (the memory the recorder and the backward pass hold is about two chunks).
+    lag_rows : sequence of int, optional
+        The error-state index of the north and east position and velocity (:data:`navsvc.fix_model.LAG_ROWS`):
+        with them the fixes' latency is fitted (:meth:`lag_estimate`); without, :meth:`fix_fused` is ignored.
+    world_radius_m, earth_radius_m : float
+        The fixes' world (``gps.world_radius_m``: 0 the filter's Earth) and the filter's Earth.
     """
 
-    def __init__(self, n: int, store: CheckpointStore, nominal_size: int = N_STATE, chunk_epochs: int = 2048):
+    def __init__(self, n: int, store: CheckpointStore, nominal_size: int = N_STATE, chunk_epochs: int = 2048,
+                 lag_rows=None, world_radius_m: float = 0.0, earth_radius_m: float = 0.0):
         if chunk_epochs < 1:
             raise ValueError(f"chunk_epochs = {chunk_epochs}: must be at least 1")
         self.n = n
         self.store = store
         self._chunk = Chunk.empty(chunk_epochs, n, nominal_size)
+        self._fixes = FixPass(n, lag_rows, world_radius_m, earth_radius_m) if lag_rows is not None else None
+        self._u = np.zeros((chunk_epochs, n))  # each epoch's inputs of the fixes' latency and world (FixPass.fix)
+        self._w = np.zeros((chunk_epochs, n))
+        self._tau = np.zeros(chunk_epochs)
+        self._has_fix = np.zeros(chunk_epochs, bool)
+        self._x_mid = np.zeros((chunk_epochs, n))  # the state (fed back added) and P just before a fix's update
+        self._P_mid = np.zeros((chunk_epochs, n, n))
         self._open = False  # row ``count`` of the chunk holds the epoch in progress
         self._settled = False  # ... and it has a posterior
         self.epochs = 0
@@ -167,12 +191,38 @@ class Recorder:
         c.x_prior[i] = x
         c.P_prior[i] = P
         c.fb[i] = 0.0
+        self._u[i] = self._w[i] = 0.0
+        self._has_fix[i] = False
         self._open, self._settled = True, False
 
     def fed_back(self, dx: np.ndarray) -> None:
         """The filter reset ``dx`` (its first ``len(dx)`` states) into the INS."""
         if self._open:
             self._chunk.fb[self._chunk.count, :len(dx)] += dx
+
+    def fix_prior(self, x: np.ndarray, P: np.ndarray) -> None:
+        """The filter's state just before a fix's update at the epoch (after the epoch's others)."""
+        if self._open and self._fixes is not None:
+            r = self._chunk.count
+            self._x_mid[r] = x + self._chunk.fb[r]
+            self._P_mid[r] = P
+
+    def fix_fused(self, g: np.ndarray, latency_s: float, lla: tuple[float, float, float]) -> None:
+        """The epoch's update (after :meth:`fix_prior`) fused a fix at ``lla`` (lat, lon rad,
+        height m) formed with ``latency_s``, whose ``y`` moves with its time by ``-g``
+        (:meth:`navsvc.measurements.GnssPosVel.time_gradient`)."""
+        if self._open and self._fixes is not None:
+            self._has_fix[self._chunk.count] = True
+            self._fixes.fix(self._u, self._w, self._tau, self._chunk.count, g, latency_s, lla)
+
+    def lag_estimate(self) -> LagEstimate | None:
+        """The fixes' latency fitted to the run recorded (after :meth:`finish`; None: not fitted)."""
+        return self._fixes.estimate() if self._fixes is not None else None
+
+    @property
+    def world(self) -> World | None:
+        """The fixes' world, where it is not the filter's Earth and a fix was fused."""
+        return self._fixes.world if self._fixes is not None else None
 
     def widened(self, idx, noise: np.ndarray) -> None:
         """The filter added ``noise`` to the block ``idx`` of P at the epoch (an outage's
@@ -219,6 +269,8 @@ class Recorder:
             c.x_prior[i] = 0.0
             c.P_prior[i] = 0.0
             c.fb[i] = 0.0
+            self._u[i] = self._w[i] = 0.0
+            self._has_fix[i] = False
             self._open = True
         i = c.count
         c.nominal[i] = nominal
@@ -231,8 +283,14 @@ class Recorder:
         """The run ended: the last epoch and the last chunk go to the store."""
         self._commit()
         if self._chunk.count:
-            self.store.put(self._chunk)
-            self._chunk.count = 0
+            self._put()
+
+    def _put(self) -> None:
+        c = self._chunk
+        if self._fixes is not None:
+            self._fixes.run(c, self._has_fix, self._x_mid, self._P_mid, self._u, self._w, self._tau)
+        self.store.put(c)
+        c.count = 0
 
     def _commit(self) -> None:
         if not self._open:
@@ -245,8 +303,7 @@ class Recorder:
         c.count += 1
         self.epochs += 1
         if c.count == len(c.time_us):
-            self.store.put(c)
-            c.count = 0
+            self._put()
 
 
 @dataclass(frozen=True, slots=True)
@@ -260,49 +317,64 @@ class Smoothed:
     start: bool
 
 
-def backward_chunks(store: CheckpointStore) -> Iterator[tuple[Chunk, np.ndarray, np.ndarray]]:
+def backward_chunks(store: CheckpointStore, lag: LagEstimate | None = None, world: bool = False) \
+        -> Iterator[tuple[Chunk, np.ndarray, np.ndarray, np.ndarray]]:
     """The RTS backward pass over the checkpoints in ``store``, one chunk at a time, last first.
 
-    Yields ``(chunk, d, Ps)``: the chunk, and for each of its epochs the smoothed error of the
-    filter's output ``d`` (count, n) and its covariance ``Ps`` (count, n, n), valid until the
-    next item. An epoch whose ``chunk.link`` is false starts a segment.
+    Yields ``(chunk, d, Ps, a)``: the chunk, and for each of its epochs the smoothed error of the
+    filter's output ``d`` (count, n), its covariance ``Ps`` (count, n, n) and the latency's run
+    ``a`` smoothed (count, n: what a second of latency moves ``d`` by), valid until the next item. An epoch whose ``chunk.link`` is false starts a segment. With ``lag`` (used) and
+    ``world`` (the fixes' world recorded), the fixes taken as of that latency and on that world
+    (:mod:`navsvc.fix_model`): ``d`` corrected by ``L a - b + c`` smoothed, ``Ps`` widened by
+    ``a a^T`` times the latency's variance.
     """
-    nxt = None  # (link, phi, x_prior, P_prior) of the epoch after the chunk; xs, Ps its smoothed
-    xs = Ps = None
+    nxt = None  # (link, phi, x_prior, P_prior, g_m) of the epoch after the chunk; xs, Ps, hs its smoothed
+    xs = Ps = hs = None
+    use = lag is not None and lag.used
+    coef = np.array([lag.lag_s if use else 0.0, -1.0 if use else 0.0, 1.0 if world else 0.0])
+    lag_var = lag.sigma_s ** 2 if use else 0.0
     for chunk in store.last_first():
         n = chunk.x.shape[1]
         if nxt is None:
-            nxt = (np.zeros(1, bool), np.zeros((n, n)), np.zeros(n), np.zeros((n, n)))
-            xs, Ps = np.zeros(n), np.zeros((n, n))
+            nxt = (np.zeros(1, bool), np.zeros((n, n)), np.zeros(n), np.zeros((n, n)), np.zeros((3, n)))
+            xs, Ps, hs = np.zeros(n), np.zeros((n, n)), np.zeros((3, n))
         d = np.empty((chunk.count, n))
         P_s = np.empty((chunk.count, n, n))
+        a_s = np.empty((chunk.count, n))
         _rts_chunk(chunk.count, chunk.link, chunk.phi, chunk.x_prior, chunk.P_prior, chunk.x, chunk.fb, chunk.P,
-                   *nxt, xs, Ps, d, P_s)
-        nxt = (chunk.link[:1].copy(), chunk.phi[0].copy(), chunk.x_prior[0].copy(), chunk.P_prior[0].copy())
-        yield chunk, d, P_s
+                   chunk.g_m, chunk.g_p, *nxt, xs, Ps, hs, coef, lag_var, d, P_s, a_s)
+        nxt = (chunk.link[:1].copy(), chunk.phi[0].copy(), chunk.x_prior[0].copy(), chunk.P_prior[0].copy(),
+               chunk.g_m[0].copy())
+        yield chunk, d, P_s, a_s
 
 
 @njit(cache=True)
-def _rts_chunk(count, link, phi, x_prior, P_prior, x, fb, P, nxt_link, nxt_phi, nxt_xm, nxt_Pm, xs, Ps, d_out, Ps_out):
+def _rts_chunk(count, link, phi, x_prior, P_prior, x, fb, P, g_m, g_p,
+               nxt_link, nxt_phi, nxt_xm, nxt_Pm, nxt_gm, xs, Ps, hs, coef, lag_var, d_out, Ps_out, a_out):
     """The backward recursion over one chunk's epochs, last first. ``nxt_*``: the transition into
     the epoch after the chunk (``nxt_link[0]`` false: none, or no link); ``xs``, ``Ps``: that
-    epoch's smoothed estimate (in its prediction's reference), replaced by the chunk's first."""
+    epoch's smoothed estimate (in its prediction's reference), replaced by the chunk's first;
+    ``hs``: the fixes' runs ``a``, ``b``, ``c`` smoothed likewise, added to ``d`` at ``coef``."""
     for i in range(count - 1, -1, -1):
         if i == count - 1:
-            linked, phi_n, xm_n, Pm_n = nxt_link[0], nxt_phi, nxt_xm, nxt_Pm
+            linked, phi_n, xm_n, Pm_n, gm_n = nxt_link[0], nxt_phi, nxt_xm, nxt_Pm, nxt_gm
         else:
-            linked, phi_n, xm_n, Pm_n = link[i + 1], phi[i + 1], x_prior[i + 1], P_prior[i + 1]
+            linked, phi_n, xm_n, Pm_n, gm_n = link[i + 1], phi[i + 1], x_prior[i + 1], P_prior[i + 1], g_m[i + 1]
         xp = x[i] + fb[i]
         if not linked:
             xs[:] = xp
             Ps[:, :] = P[i]
+            hs[:, :] = g_p[i]
         else:
             gain = np.ascontiguousarray(_solve(Pm_n, phi_n @ P[i]).T)  # C = P(+) Phi^T P(-)^-1
             xs[:] = xp + gain @ (xs - xm_n)
             new = P[i] + gain @ (Ps - Pm_n) @ np.ascontiguousarray(gain.T)
             Ps[:, :] = 0.5 * (new + new.T)
-        d_out[i] = xs - fb[i]
-        Ps_out[i] = Ps
+            for j in range(3):
+                hs[j] = g_p[i, j] + gain @ (hs[j] - gm_n[j])
+        d_out[i] = xs - fb[i] + coef @ hs
+        Ps_out[i] = Ps + lag_var * np.outer(hs[0], hs[0])
+        a_out[i] = hs[0]
 
 
 @njit(cache=True)
@@ -317,7 +389,7 @@ def _solve(a, b):
 
 def backward(store: CheckpointStore) -> Iterator[tuple[Chunk, int, Smoothed]]:
     """:func:`backward_chunks` epoch by epoch, last first: ``(chunk, row, smoothed)``."""
-    for chunk, d, P_s in backward_chunks(store):
+    for chunk, d, P_s, _a in backward_chunks(store):
         for i in range(chunk.count - 1, -1, -1):
             yield chunk, i, Smoothed(int(chunk.time_us[i]), d[i], P_s[i], not chunk.link[i])
 
@@ -329,8 +401,12 @@ class SmoothedRun:
     ``lla``: lat, lon (rad), height (m); ``vel_n`` m/s; ``quat_nb`` (w, x, y, z); the
     ``*_sigma`` its own 1-sigma (position N, E, D m; velocity m/s; attitude rad, nav frame);
     ``filter_pos_sigma``: the real-time filter's position 1-sigma at the same epochs;
+    ``lag_pos_sigma``: the share of ``pos_sigma`` that the fitted latency's own spread makes;
     ``gyro_bias_b``, ``accel_bias_b``: the smoothed sensor biases; ``mode``: the real-time
-    filter's :class:`navsvc.types.NavMode`; ``start``: the epoch starts a segment.
+    filter's :class:`navsvc.types.NavMode`; ``start``: the epoch starts a segment; ``lag``: the
+    fixes' latency fitted to the whole run (:mod:`navsvc.fix_model`; None: not fitted), which the
+    solution is corrected to where ``lag.used``; ``world``: the fixes' world, where the solution
+    is given (None: the filter's Earth).
     """
 
     time_us: np.ndarray
@@ -341,10 +417,13 @@ class SmoothedRun:
     vel_sigma: np.ndarray
     att_sigma: np.ndarray
     filter_pos_sigma: np.ndarray
+    lag_pos_sigma: np.ndarray
     gyro_bias_b: np.ndarray
     accel_bias_b: np.ndarray
     mode: np.ndarray
     start: np.ndarray
+    lag: LagEstimate | None = None
+    world: World | None = None
 
     def __len__(self) -> int:
         return len(self.time_us)
@@ -355,14 +434,20 @@ class SmoothedRun:
 
 
 def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx, sg_idx,
-               time_sigma_s: float = 0.0) -> SmoothedRun:
+               time_sigma_s: float = 0.0, lag: LagEstimate | None = None, imu_delay_us: int = 0,
+               world: World | None = None) -> SmoothedRun:
     """The smoothed navigation solution of a navigator's recorded run (``epochs`` of them):
     each epoch's INS state corrected by its smoothed error through the feedback scheme's own
     rule (:func:`navsvc.strapdown.correct`), with the smoothed covariance mapped to the full
-    error layout (``to_full``; ``sa_idx``, ``sg_idx``: the scale-factor states, if any), and
-    its sigma widened by the fix times' error ``time_sigma_s`` (:func:`fix_time_spread`)."""
+    error layout (``to_full``; ``sa_idx``, ``sg_idx``: the scale-factor states, if any). With
+    the fixes' lag fitted (``lag`` used) the smoothed error is the one under that latency and
+    its covariance holds the lag's own spread; else the sigma is widened by the fix times'
+    error ``time_sigma_s`` (:func:`fix_time_spread`). The INS is as late as its IMU's samples
+    (``imu_delay_us``: ``imu.delay_s``), and so is every estimate tied to it: the solution is
+    given at its epochs' times less that delay. With the fixes' ``world`` the smoothed error is
+    the one with the fixes on it, and the positions are given there (:func:`navsvc.fix_model.to_world`)."""
     out = {k: np.zeros((epochs, w)) for k, w in (("lla", 3), ("vel_n", 3), ("quat_nb", 4), ("pos_sigma", 3),
-                                                  ("vel_sigma", 3), ("att_sigma", 3), ("filter_pos_sigma", 3),
+                                                  ("vel_sigma", 3), ("att_sigma", 3), ("filter_pos_sigma", 3), ("lag_pos_sigma", 3),
                                                   ("gyro_bias_b", 3), ("accel_bias_b", 3))}
     time_us = np.zeros(epochs, np.int64)
     mode = np.zeros(epochs, np.int8)
@@ -370,7 +455,8 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
     t9 = np.ascontiguousarray(to_full[:9])
     sa, sg = np.asarray(sa_idx, np.int64), np.asarray(sg_idx, np.int64)
     end = epochs
-    for chunk, d, P_s in backward_chunks(store):
+    lag_sd = lag.sigma_s if lag is not None and lag.used else 0.0
+    for chunk, d, P_s, a_s in backward_chunks(store, lag, world is not None):
         k = end - chunk.count
         if k < 0:
             raise ValueError(f"the store holds more than the {epochs} epochs said")
@@ -378,7 +464,7 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
         end = k
         s = chunk.nominal[:chunk.count].copy()
         _correct_rows(s, d @ to_full.T, d, sa, sg)
-        time_us[rows], mode[rows], start[rows] = chunk.time_us[:chunk.count], chunk.mode[:chunk.count], \
+        time_us[rows], mode[rows], start[rows] = chunk.time_us[:chunk.count] - imu_delay_us, chunk.mode[:chunk.count], \
             ~chunk.link[:chunk.count]
         out["lla"][rows] = s[:, [LAT, LON, ALT]]
         out["vel_n"][rows] = s[:, VN:VD + 1]
@@ -387,15 +473,18 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
         out["accel_bias_b"][rows] = s[:, ACCEL_BIAS:ACCEL_BIAS + 3]
         sig = np.sqrt(np.maximum(np.einsum("ij,bjk,ik->bi", t9, P_s, t9), 0.0))
         out["pos_sigma"][rows], out["vel_sigma"][rows], out["att_sigma"][rows] = sig[:, 0:3], sig[:, 3:6], sig[:, 6:9]
+        out["lag_pos_sigma"][rows] = np.abs(a_s @ t9[:3].T) * lag_sd
         P_f = chunk.P[:chunk.count]
         out["filter_pos_sigma"][rows] = np.sqrt(np.maximum(np.einsum("ij,bjk,ik->bi", t9[:3], P_f, t9[:3]), 0.0))
     if end != 0:
         raise ValueError(f"the store holds {epochs - end} epochs, not the {epochs} said")
-    if time_sigma_s > 0.0:
+    if time_sigma_s > 0.0 and not (lag is not None and lag.used):
         pos_var, vel_var = fix_time_spread(time_us, start, out["vel_n"], time_sigma_s)
         out["pos_sigma"] = np.sqrt(out["pos_sigma"] ** 2 + pos_var)
         out["vel_sigma"] = np.sqrt(out["vel_sigma"] ** 2 + vel_var)
-    return SmoothedRun(time_us=time_us, mode=mode, start=start, **out)
+    if world is not None:
+        out["lla"] = to_world(out["lla"], world)
+    return SmoothedRun(time_us=time_us, mode=mode, start=start, lag=lag, world=world, **out)
 
 
 def fix_time_spread(time_us: np.ndarray, start: np.ndarray, vel_n: np.ndarray,
@@ -457,7 +546,8 @@ def record(nav, store: CheckpointStore | None = None, chunk_epochs: int = 2048) 
     """Start recording navigator ``nav`` (:class:`navsvc.navigator.Navigator`) into ``store``
     (default: in memory) for :func:`smooth`; before its first sample."""
     nav.recorder = Recorder(nav.model.n, store if store is not None else MemoryCheckpoints(),
-                            chunk_epochs=chunk_epochs)
+                            chunk_epochs=chunk_epochs, lag_rows=full_rows(nav.model.to_full, LAG_ROWS),
+                            world_radius_m=nav.config.gps.world_radius_m, earth_radius_m=nav.config.earth_radius_m)
     return nav.recorder
 
 
@@ -469,7 +559,8 @@ def smooth(nav) -> SmoothedRun:
     nav.recorder = None
     rec.finish()
     m = nav.model
-    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx, fix_time_sigma(nav))
+    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx, fix_time_sigma(nav), rec.lag_estimate(),
+                      int(round(nav.config.imu.delay_s * 1e6)), rec.world)
 
 
 def fix_time_sigma(nav) -> float:

@@ -84,7 +84,12 @@ class Smoothing:
         summary["smoother"] = {"epochs": len(run), "segments": run.segments,
                                "checkpoint_mb": round(self.checkpoint_bytes / 1e6, 1),
                                "lane": self._pipe.lead_imu if len(lanes) > 1 else None,
-                               "imu_switches": self._pipe.counts["imu_switches"]}
+                               "imu_switches": self._pipe.counts["imu_switches"],
+                               # the fixes' latency fitted to the whole log, and the fixes' world
+                               "lag_s": None if run.lag is None else run.lag.lag_s,
+                               "lag_sigma_s": None if run.lag is None else run.lag.sigma_s,
+                               "lag_used": run.lag is not None and run.lag.used,
+                               "world_radius_m": None if run.world is None else run.world.radius_m}
         return run
 
 

@@ -15,7 +15,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "navsvc"
 CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", "strapdown", "alignment",
         "measurements", "gnss_control", "constraints", "magnetometer", "lanes", "latency", "truth",
-        "error_models", "kalman", "filter", "navigator", "imugap", "reset", "nav_output", "smoother", "spoofing", "gnss_attacks", "gnss_scatter",
+        "error_models", "kalman", "filter", "navigator", "imugap", "reset", "nav_output", "smoother", "fix_model", "spoofing", "gnss_attacks", "gnss_scatter",
         "model_trial"] + sorted(f"aiding/{p.stem}" for p in (PKG / "aiding").glob("*.py"))
 ABOVE_IO = {"navsvc.service", "navsvc.analysis", "navsvc.replay", "navsvc.batch", "navsvc.bench", "navsvc.cli", "sitl"}
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",

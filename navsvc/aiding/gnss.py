@@ -62,6 +62,7 @@ class FixFormed:
     sig_vel: float
     groups: list
     fix_speed_before: tuple
+    time_g: np.ndarray | None = None  # recorded for a smoother: GnssPosVel.time_gradient at the fix
     fm: Formed | None = None
     nu_l: list | None = None
     hph_l: list | None = None
@@ -140,16 +141,18 @@ class GnssSource(AidSource):
         if too_old:
             self._rejected["gnss: older than the INS history"] += 1
         y, H = meas.rows(ins, st, f, last_gyro)
-        r_time = meas.timing(st, history.at(ins, st[0] - TIMING_SPAN_US)[0], self.latency_sigma()) \
-            if self._gps.time_sigma_s > 0.0 else None
+        timed = self._gps.time_sigma_s > 0.0
+        before = history.at(ins, st[0] - TIMING_SPAN_US)[0] if timed or recorder is not None else None
+        r_time = meas.timing(st, before, self.latency_sigma()) if timed else None
         self._bound_receiver_error(f, kf, recorder)
-        before = self.fix_speed
+        speed_before = self.fix_speed
         if f.vel_ne is not None:
             self.fix_speed = (f.time_us, math.hypot(*f.vel_ne), math.atan2(f.vel_ne[1], f.vel_ne[0]))
         if self._scatter is not None:
             self._learn_scatter(f, ins, history, aided)
         sig_h, sig_v, sig_vel = meas.sigmas(f, self.scattered)
-        return FixFormed(f, st, y, H, r_time, sig_h, sig_v, sig_vel, meas.groups(f, sig_h, sig_v, sig_vel), before)
+        return FixFormed(f, st, y, H, r_time, sig_h, sig_v, sig_vel, meas.groups(f, sig_h, sig_v, sig_vel),
+                         speed_before, time_g=None if recorder is None else meas.time_gradient(st, before))
 
     def gate_fix(self, fx: FixFormed, kf) -> FixFormed:
         """``fx`` formed against the error state (the fix time's part of R in S) and gated."""

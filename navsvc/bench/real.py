@@ -719,7 +719,7 @@ def targets_29(rows: list[dict]) -> list[tuple[str, bool | None, str]]:
 
 
 SMOOTH_HEADERS = ["dataset", "told", "outage s", "aided RMS m", "smoothed m", "outage RMS m", "smoothed m",
-                  "x real time", "sm in 3sig", "wall s", "smooth s"]
+                  "x real time", "sm in 3sig", "lag fit ms", "wall s", "smooth s"]
 
 
 def select(entries: list[Entry], args) -> list[Entry]:
@@ -807,7 +807,8 @@ def _print_results(rows: list[dict], not_run: list[str], families: list[dict], t
                                       *(_na(r[k]) for k in ("h_rms_aided_m", "smoothed_h_rms_aided_m", "outage_rms_m",
                                                             "smoothed_outage_rms_m")),
                                       _na(_ratio(r["smoothed_outage_rms_m"], r["outage_rms_m"])),
-                                      _na(r["smoothed_in_3sigma_frac"]), r["wall_s"], _na(r["smooth_wall_s"])]
+                                      _na(r["smoothed_in_3sigma_frac"]), _na(r["smoothed_lag_ms"]), r["wall_s"],
+                                      _na(r["smooth_wall_s"])]
                                      for r in rows])
     for n in not_run:
         print(f"not run: {n}")

@@ -13,7 +13,9 @@ after it), :func:`scores` gives the keys:
   real-time solution aided; and where the dataset has a peer, the reference epochs the peer has
   too), so that the two compare;
 - ``smoothed_in_3sigma_frac``: the fraction of the reference epochs after the settling time, aided
-  or not, where the smoothed north and east errors are inside 3 times their own 1-sigma.
+  or not, where the smoothed north and east errors are inside 3 times their own 1-sigma;
+- ``smoothed_lag_ms``, ``smoothed_lag_sigma_ms``: the fixes' latency the smoother fitted to the
+  pass (:mod:`navsvc.fix_model`) and its 1-sigma, where it used one.
 
 Errors are the solution interpolated to the reference's epochs (the pairing bench real uses: a
 reference is scored only where it was measured), horizontal, in metres; a key with nothing to
@@ -52,7 +54,7 @@ def scores(ds, run, windows_us: list[tuple[int, int]], smoothed: SmoothedRun | N
     run (``None``: bench real without ``--smooth``) only ``outage_rms_m``, at every reference
     epoch inside the windows the real-time solution covers."""
     out = {"outage_rms_m": None, "smoothed_outage_rms_m": None, "smoothed_h_rms_aided_m": None,
-           "smoothed_in_3sigma_frac": None}
+           "smoothed_in_3sigma_frac": None, "smoothed_lag_ms": None, "smoothed_lag_sigma_ms": None}
     if run.aligned_us is None or not len(run.time_us):
         return out
     ref = ds.reference
@@ -61,6 +63,9 @@ def scores(ds, run, windows_us: list[tuple[int, int]], smoothed: SmoothedRun | N
         outage = _in_windows(t_rt, windows_us)
         out["outage_rms_m"] = _rms_h(e_rt[outage])
         return out
+    if smoothed.lag is not None and smoothed.lag.used:
+        out["smoothed_lag_ms"] = round(smoothed.lag.lag_s * 1e3, 2)
+        out["smoothed_lag_sigma_ms"] = round(smoothed.lag.sigma_s * 1e3, 2)
     t_sm, e_sm = _at_reference(track(smoothed), ref)
     common = np.intersect1d(t_rt, t_sm)
     e_rt = e_rt[np.isin(t_rt, common)]

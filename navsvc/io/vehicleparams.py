@@ -19,6 +19,11 @@ What is read (first name that says something wins):
 - A simulator's GPS without noise or glitches (``SIM_GPS_NOISE`` 0): no
   correlated GNSS error states.
 - The IMU rate (measured, not a parameter): below 100 Hz a faster gyro bias wander.
+- The IMU's delay: ArduPilot logs and streams its IMU after its low-pass filters, the
+  accelerometer's at ``INS_ACCEL_FILTER`` Hz (a two-pole Butterworth filter, whose group delay
+  is ``sqrt 2 / (2 pi f)``: 11.3 ms at the default 20 Hz). Used by the smoother only.
+- The fixes' world: ArduPilot's simulator (its ``SIM_*`` parameters in the log) moves its
+  vehicle on a sphere of 6378100 m, where its fixes' positions are. Used by the smoother only.
 
 What they tell is checked as ``--set`` is, setting by setting (:func:`checked`): a value the
 configuration refuses (``COMPASS_DEC`` NaN, an antenna 1e30 m away) is left out with the
@@ -41,7 +46,7 @@ _POSITIONS = (("SIM_GPS_POS_", "SIM_IMU_POS_"), ("GPS_POS1_", "INS_POS1_"), ("EK
 PARAM_NAMES: tuple[str, ...] = (
     "SIM_GPS_LAG_MS", "SIM_GPS_DELAY", "SIM_GPS_HZ", "SIM_GPS_NOISE", "SIM_GPS1_NOISE",
     *(f"SIM_GPS_GLITCH_{a}" for a in _AXES),
-    "GPS1_DELAY_MS", "GPS_DELAY_MS", "EKF2_GPS_DELAY", "COMPASS_DEC", "EKF2_MAG_DECL",
+    "GPS1_DELAY_MS", "GPS_DELAY_MS", "EKF2_GPS_DELAY", "COMPASS_DEC", "EKF2_MAG_DECL", "INS_ACCEL_FILTER",
     *(f"{p}{a}" for pair in _POSITIONS for p in pair for a in _AXES),
 )
 
@@ -58,6 +63,9 @@ PARAM_NAMES: tuple[str, ...] = (
 SIMULATED_GPS = {"gps.pos_gm_h_m": 0.0, "gps.pos_gm_v_m": 0.0, "gps.receiver_accuracy": False,
                  "gps.pos_sigma_m": 0.01, "gps.alt_sigma_m": 0.01, "gps.vel_sigma_m_s": 0.03,
                  "gps.pos_floor_m": 0.01, "gps.rtk_floor_m": 0.01, "gps.time_sigma_s": 0.0035}
+
+# ArduPilot's Location offsets (LOCATION_SCALING_FACTOR), by which its simulator moves the vehicle
+ARDUPILOT_SITL_SPHERE_M = 6378100.0
 
 SAMPLED_IMU_HZ = 100.0
 SAMPLED_IMU_GYRO_BIAS_SIGMA = 5e-4
@@ -82,6 +90,24 @@ def gps_latency_s(p: dict[str, float]) -> float | None:
         if p.get(name, 0) > 0:
             return p[name] / 1000.0
     return None
+
+
+def imu_delay_s(p: dict[str, float]) -> float | None:
+    """How late the IMU's samples are against the motion, if the parameters say: the group delay
+    of ArduPilot's two-pole low-pass filter at ``INS_ACCEL_FILTER`` Hz (0: no filter), through
+    which its IMU is logged and streamed (the smoother's solution is of the motion this long
+    before its time: on the SITL logs the fixes fit the INS best 192 ms late where they are 203.3
+    ms late against the simulator's truth, 11.3 ms being this delay at 20 Hz)."""
+    f = p.get("INS_ACCEL_FILTER")
+    if f is None or not f > 0.0 or not math.isfinite(f):
+        return None
+    return math.sqrt(2.0) / (2.0 * math.pi * f)
+
+
+def simulated_world_m(p: dict[str, float]) -> float | None:
+    """The radius of the sphere a simulator's positions are on, if the parameters say it is one:
+    ArduPilot SITL's (its ``SIM_*`` parameters are there), :data:`ARDUPILOT_SITL_SPHERE_M`."""
+    return ARDUPILOT_SITL_SPHERE_M if any(k.startswith("SIM_") for k in p) else None
 
 
 def lever_arm_b(p: dict[str, float]) -> tuple[float, float, float] | None:
@@ -109,7 +135,7 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
     """Filter configuration the parameters (and the IMU rate) tell, as keys of the filter
     section (``gps.latency_s``...).
 
-    The vehicle's kind where the caller knows it (a log's importer), the declination, the GPS latency and lever arm, and, for a simulator whose GPS
+    The vehicle's kind where the caller knows it (a log's importer), the declination, the GPS latency and lever arm, the IMU's delay, a simulator's world, and, for a simulator whose GPS
     has no error, no correlated GNSS error states (modelling 1 m of correlated error
     that is not there costs 0.3-0.8 m on the shared SITL logs) and its fixes at the
     floors' sigmas (:data:`SIMULATED_GPS`). An IMU below 100 Hz
@@ -123,15 +149,12 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
         out["imu.gyro_bias_sigma"] = SAMPLED_IMU_GYRO_BIAS_SIGMA
     if vehicle is not None:
         out["vehicle"] = vehicle
-    decl = declination_rad(p)
-    if decl is not None:
-        out["align.mag_declination_rad"] = decl
-    latency = gps_latency_s(p)
-    if latency is not None:
-        out["gps.latency_s"] = latency
-    arm = lever_arm_b(p)
-    if arm is not None:
-        out["gps.lever_arm_b"] = arm
+    for key, rule in (("align.mag_declination_rad", declination_rad), ("gps.latency_s", gps_latency_s),
+                      ("imu.delay_s", imu_delay_s), ("gps.world_radius_m", simulated_world_m),
+                      ("gps.lever_arm_b", lever_arm_b)):
+        value = rule(p)
+        if value is not None:
+            out[key] = value
     if gps_error_free(p):
         out.update(SIMULATED_GPS)
     return out

@@ -56,12 +56,17 @@ def _h(err):
 
 
 def _rts_sigma(run, nav):
-    """The smoothed position sigma of the RTS pass alone: without the fix times' error
-    (smoother.fix_time_spread: the latency this survey learns, to within the filter's 30 ms),
-    which the filter's own sigma does not hold."""
-    pos_var, _ = smoother.fix_time_spread(run.time_us, run.start, run.vel_n, smoother.fix_time_sigma(nav))
-    assert smoother.fix_time_sigma(nav) > 0.0 and np.all(run.pos_sigma ** 2 >= pos_var)
-    return np.sqrt(run.pos_sigma ** 2 - pos_var)
+    """The smoothed position sigma of the RTS pass alone: without the share of the fix times'
+    error (the latency this survey fits after the fact: run.lag_pos_sigma; or, where it is not
+    fitted, smoother.fix_time_spread of the latency learnt), which the filter's own sigma does
+    not hold."""
+    if run.lag is not None and run.lag.used:
+        share = run.lag_pos_sigma ** 2
+    else:
+        share, _ = smoother.fix_time_spread(run.time_us, run.start, run.vel_n, smoother.fix_time_sigma(nav))
+        assert smoother.fix_time_sigma(nav) > 0.0
+    assert np.all(run.pos_sigma ** 2 >= share * (1 - 1e-9))
+    return np.sqrt(np.maximum(run.pos_sigma ** 2 - share, 0.0))
 
 
 def _inside(t, window):

@@ -25,7 +25,7 @@ def _smoothed(t_us, lla, sigma_n):
     n = len(t_us)
     z3 = np.zeros((n, 3))
     sig = np.stack([sigma_n, sigma_n, sigma_n], 1)
-    return SmoothedRun(t_us, lla, z3, np.tile([1.0, 0, 0, 0], (n, 1)), sig, z3, z3, sig, z3, z3,
+    return SmoothedRun(t_us, lla, z3, np.tile([1.0, 0, 0, 0], (n, 1)), sig, z3, z3, sig, z3, z3, z3,
                        np.full(n, int(NavMode.AIDED), np.int8), np.arange(n) == 0)
 
 
@@ -68,7 +68,7 @@ def test_ardupilot_log_streamed_as_bench_real_does():
     run = real.stream(ds, windows_us, smooth=True)
     row = real.score(ds, run, windows_us)
     got = {k: row[k] for k in ("outage_rms_m", "smoothed_outage_rms_m", "smoothed_h_rms_aided_m",
-                               "smoothed_in_3sigma_frac")}
+                               "smoothed_in_3sigma_frac", "smoothed_lag_ms", "smoothed_lag_sigma_ms")}
     assert got == scores(ds, run, windows_us, run.smoothed, SETTLE_S)
     # THEN through the outage the smoothed solution is at least four times better (measured:
     # 0.065 m against 1.65 m), where aided within centimetres (0.027 m), and inside its own 3 sigma
@@ -78,6 +78,13 @@ def test_ardupilot_log_streamed_as_bench_real_does():
     assert got["smoothed_outage_rms_m"] < 0.25 * got["outage_rms_m"]
     assert 0.0 < got["smoothed_h_rms_aided_m"] < 0.1
     assert got["smoothed_in_3sigma_frac"] >= 0.9
+    # AND the fixes' latency fitted to the pass is the 192 ms by which they lag the IMU (203.3 ms
+    # against the simulator's truth, less the IMU's 11.3 ms filter delay; measured 192.7, sigma 4.7),
+    # with which, on SITL's sphere, the smoothed is no worse than the real time where aided
+    # (measured 0.88 against 0.99 cm with all the fixes)
+    assert abs(got["smoothed_lag_ms"] - 192.0) < got["smoothed_lag_sigma_ms"]
+    assert run.smoothed.world is not None and run.smoothed.world.radius_m == 6378100.0
+    assert got["smoothed_h_rms_aided_m"] <= row["h_rms_aided_m"]
 
 
 def test_a_navigator_made_anew_for_the_vehicle_is_recorded_too():

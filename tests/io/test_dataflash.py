@@ -109,7 +109,11 @@ def test_parameters_are_read_from_parm(log4):
                                       "gps.alt_sigma_m": 0.01, "gps.vel_sigma_m_s": 0.03,
                                       "gps.pos_floor_m": 0.01, "gps.rtk_floor_m": 0.01,
                                       "gps.time_sigma_s": 0.0035,
-                                      "imu.gyro_bias_sigma": 5e-4, "vehicle": "multirotor"}
+                                      "imu.gyro_bias_sigma": 5e-4, "vehicle": "multirotor",
+                                      # its IMU logged after the 20 Hz accelerometer filter (INS_ACCEL_FILTER)
+                                      "imu.delay_s": pytest.approx(0.011254, abs=1e-6),
+                                      # and SITL's world is ArduPilot's 6378100 m sphere
+                                      "gps.world_radius_m": 6378100.0}
 
 
 def test_gnss_fields_are_converted_from_the_raw_values(log4, raw4):

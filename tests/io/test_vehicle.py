@@ -129,7 +129,7 @@ def test_parameters_are_asked_held_samples_wait_and_the_filter_gets_them():
     assert cfg.align.mag_declination_rad == 0.0  # given explicitly: the user's stands
     assert pipe.counts["samples"] == 30  # the held samples, all given to the new filter
     texts = [m.text for m in parse(b"".join(sent_all)) if m.get_type() == "STATUSTEXT"]
-    assert "params 4/23: lag 120 ms arm 0.2,0,0 used" in texts
+    assert "params 4/24: lag 120 ms arm 0.2,0,0 used" in texts
 
 
 @pytest.mark.parametrize("bad", [("COMPASS_DEC", math.nan), ("GPS_POS1_X", 1e30), ("GPS_DELAY_MS", math.inf),
@@ -155,7 +155,7 @@ def test_a_parameter_the_configuration_refuses_is_left_out_counted_and_logged_ne
     assert pipe.counts["samples"] == 30
     assert len(client.applied) == 2
     texts = [m.text for m in parse(b"".join(sent_all)) if m.get_type() == "STATUSTEXT"]
-    assert any(t.startswith("params 3/23") and t.endswith(" used") for t in texts), texts
+    assert any(t.startswith("params 3/24") and t.endswith(" used") for t in texts), texts
     assert any(t.startswith("params: 1 refused, ") for t in texts), texts
     assert pipe.summary()["vehicle_param_refused"] == 1
 

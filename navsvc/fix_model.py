@@ -1,0 +1,221 @@
+"""The fixes as the whole log tells them, for the smoother: their latency fitted, their world told.
+
+The real-time filter takes its fixes as of ``time - latency`` with the latency told or learnt
+online (:mod:`navsvc.latency`, to 10 ms), and their positions on its own Earth. After the flight
+every fix is at hand, so the latency can be fitted to all of them: the one under which the
+filter's innovations are likeliest. And where the log says its positions are on another Earth
+than the filter's (a simulator's sphere: ``gps.world_radius_m``), the smoother can take them
+there without running the filter again.
+
+Both are changes of the fixes' ``y`` that the filter, linear in its measurements, answers
+linearly. A fix taken ``dL`` later than the latency ``tau_k`` it was formed with has its ``y``
+changed by ``-g_k dL`` (``g_k``: the INS's velocity and acceleration then,
+:meth:`navsvc.measurements.GnssPosVel.time_gradient`): ``H u_k dL``, with ``u_k`` the error state
+holding ``-g_k`` in its position and velocity. A fix whose position is on a sphere of radius
+``R_s`` lies, on the filter's Earth (radii ``R_N``, ``R_E``), ``eps = (R_N - R_s) / (R_s + h)``
+(and ``eps_e`` east) of its distance from the run's first fix further (0.33 % shorter north and
+0.11 % longer east on ArduPilot SITL's sphere at 35 deg S), which is ``H w_k`` with ``w_k``
+holding ``eps`` times that distance in the position. With the true latency ``L`` and world the
+filter's estimate at every epoch would have been off from the one it had by ``L a - b + c``,
+where ``a``, ``b``, ``c`` are what the inputs ``u_k``, ``tau_k u_k`` and ``w_k`` make of the
+filter's error estimate (``b = tau a`` where the latency was told). Each runs as the filter ran,
+on its recorded transitions and covariances alone:
+
+    a_k(-) = Phi_k a_{k-1}(+)                     (the feedback is a change of coordinates)
+    a_k(+) = a_k(-) + (P_k(-) - P_k(+)) P_k(-)^-1 (u_k - a_k(-))       (K H = that)
+
+and so the innovations would have been ``nu_k + H (L d_a - d_b + d_c)``, ``d_a = u_k - a_k(-)``,
+``d_b = tau_k u_k - b_k(-)``, ``d_c = w_k - c_k(-)``, with the same covariance ``S_k``. Their
+likelihood is least squares in ``L``; with ``H^T S^-1 nu = P(-)^-1 (x(+) - x(-))`` and ``H^T S^-1 H
+= P(-)^-1 (P(-) - P(+)) P(-)^-1`` it needs nothing the checkpoints do not hold (:class:`FixPass`,
+during the recording, epoch by epoch in time order), and ``1 / sqrt`` of its curvature is the
+estimate's 1-sigma. The smoother carries ``a``, ``b``, ``c`` back with its own gains
+(:func:`navsvc.smoother.backward_chunks`), corrects its error estimate by ``L a - b + c`` and
+gives the solution's position on the fixes' world (:func:`to_world`).
+
+What is left out: the vertical (``u`` holds the horizontal position and velocity only, so that
+a barometer's height update at a fix's epoch, whose ``H`` sees the position down, takes no part
+of it); an update that widened P after a fix at the same epoch (a new online latency) is taken as
+the fix's, and the updates of other sources at a fix's epoch come before it (the navigator's
+order: its epoch sources, then the fix); the first :data:`SETTLE_US` of each segment, the filter's convergence, from the fit. A
+latency fitted outside the online estimator's grid (0-0.5 s), or from fixes with no motion to
+tell it, is not used.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from . import earth
+
+LAG_MAX_S = 0.5  # the online estimator's grid (navsvc.latency): beyond it no latency is believed
+# an alignment's or a reset's first seconds are the filter's convergence, with errors too large
+# for the linear model that carries the lag: left out of the fit. On the simulated flight of
+# tests/core/test_fix_time.py (fixes 200 ms late, 25 Hz IMU) the fit from the start gives 185.5 ms,
+# from 5, 10, 20 and 30 s 195.7, 196.7, 199.7 and 199.7 ms
+SETTLE_US = 20_000_000
+LAG_ROWS = (0, 1, 3, 4)  # of GnssPosVel.time_gradient (and of the full error state): N, E position and velocity
+
+
+@dataclass(frozen=True, slots=True)
+class World:
+    """The fixes' world where it is not the filter's Earth: a sphere of ``radius_m`` (the filter's
+    Earth ``earth_radius_m``: 0 the WGS-84 ellipsoid), the positions taken from the first fix
+    fused (``lat0``, ``lon0``, rad) by the same distance on both."""
+
+    radius_m: float
+    earth_radius_m: float
+    lat0: float
+    lon0: float
+
+    def stretch(self, lat: float, alt: float) -> tuple[float, float]:
+        """``(eps_n, eps_e)``: how much further a distance north and east is on the filter's
+        Earth than on the fixes' world, as a fraction of it."""
+        r_n, r_e = earth.radii(lat, self.earth_radius_m)
+        r = self.radius_m + alt
+        return (r_n - self.radius_m) / r, (r_e - self.radius_m) / r
+
+
+def to_world(lla: np.ndarray, world: World) -> np.ndarray:
+    """Positions (E, 3: lat, lon rad, height m) on the filter's Earth as the same distances from
+    the first fix on the fixes' world."""
+    out = lla.copy()
+    r_n, r_e = earth.radii_array(lla[:, 0]) if world.earth_radius_m == 0.0 else \
+        (np.full(len(lla), world.earth_radius_m),) * 2
+    r = world.radius_m + lla[:, 2]
+    out[:, 0] = world.lat0 + (lla[:, 0] - world.lat0) * (r_n + lla[:, 2]) / r
+    out[:, 1] = world.lon0 + (lla[:, 1] - world.lon0) * (r_e + lla[:, 2]) / r
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class LagEstimate:
+    """The fixes' latency fitted to the whole log (s), its 1-sigma, the latency the filter ended
+    with, and whether the smoother uses it (``used``: false where it falls outside 0-0.5 s or
+    nothing told it)."""
+
+    lag_s: float
+    sigma_s: float
+    filter_lag_s: float
+    used: bool
+
+
+class FixPass:
+    """The forward runs ``a``, ``b``, ``c`` and the likelihood's sums, chunk by chunk in time order.
+
+    Parameters
+    ----------
+    n : int
+        Error states.
+    rows : sequence of int
+        The error-state index of each of :data:`LAG_ROWS` (the full layout's rows in the model's).
+    world_radius_m, earth_radius_m : float
+        The fixes' world (0: the filter's Earth) and the filter's Earth (0: the WGS-84 ellipsoid).
+    """
+
+    def __init__(self, n: int, rows, world_radius_m: float = 0.0, earth_radius_m: float = 0.0):
+        self.rows = np.asarray(rows, np.int64)
+        self.g = np.zeros((3, n))  # a, b, c
+        self.sums = np.zeros(4)  # sum d_a' P^-1 dx, d_a' M d_b, d_a' M d_c, d_a' M d_a
+        self.fixes = 0
+        self._radii = (world_radius_m, earth_radius_m)
+        self.world: World | None = None
+        self._segment_us = np.zeros(1, np.int64)  # when the segment in progress started
+        self.last_tau_s = 0.0
+
+    def fix(self, u: np.ndarray, w: np.ndarray, tau: np.ndarray, row: int, g: np.ndarray, latency_s: float,
+            lla: tuple[float, float, float]) -> None:
+        """Epoch ``row`` of the chunk in progress fused a fix at ``lla`` (lat, lon rad, height m)
+        of time gradient ``g`` (6), formed with ``latency_s``: its inputs into ``u``, ``w``, ``tau``."""
+        u[row, self.rows] = -np.asarray(g, float)[list(LAG_ROWS)]
+        tau[row] = latency_s
+        self.fixes += 1
+        self.last_tau_s = latency_s
+        radius, earth_radius = self._radii
+        if radius > 0.0 and radius != earth_radius:
+            lat, lon, alt = lla
+            if self.world is None:
+                self.world = World(radius, earth_radius, lat, lon)
+            eps_n, eps_e = self.world.stretch(lat, alt)
+            r_n, r_e = earth.radii(lat, earth_radius)
+            w[row, self.rows[0]] = eps_n * (lat - self.world.lat0) * (r_n + alt)
+            w[row, self.rows[1]] = eps_e * (lon - self.world.lon0) * (r_e + alt) * math.cos(lat)
+
+    def run(self, chunk, has_fix, x_mid, P_mid, u: np.ndarray, w: np.ndarray, tau: np.ndarray) -> None:
+        """The chunk's epochs (a full one, or the last) through ``a``, ``b``, ``c``: their values
+        before and after each epoch's updates go into the chunk's ``g_m`` and ``g_p``; the sums grow.
+        ``has_fix``, ``x_mid``, ``P_mid``: each epoch fused a fix, and the state just before it."""
+        _pass_chunk(chunk.count, chunk.time_us, self._segment_us, chunk.link, chunk.phi, chunk.P_prior, chunk.x_prior,
+                    chunk.x, chunk.fb, chunk.P, has_fix, x_mid, P_mid, u, w, tau, self.g, self.sums, chunk.g_m,
+                    chunk.g_p)
+
+    def estimate(self) -> LagEstimate | None:
+        """The latency that fits every fused fix best (None: no fix, or none with motion to tell it)."""
+        num, cross_b, cross_c, den = self.sums.tolist()
+        if not self.fixes or not den > 0.0:
+            return None
+        lag = (cross_b - cross_c - num) / den
+        ok = math.isfinite(lag) and 0.0 <= lag <= LAG_MAX_S
+        return LagEstimate(lag, 1.0 / math.sqrt(den), self.last_tau_s, ok)
+
+
+@njit(cache=True)
+def _pass_chunk(count, time_us, segment_us, link, phi, P_prior, x_prior, x, fb, P, has_fix, x_mid, P_mid, u, w, tau,
+                g, sums, g_m, g_p):
+    """``g`` (``a``, ``b``, ``c``: carried in place from the epoch before) through epochs
+    ``0..count-1``; the sums from :data:`SETTLE_US` after each segment's start (``segment_us``).
+    At an epoch that fused a fix, the updates before it (``x_mid``, ``P_mid``: the state and P
+    just before the fix's update) and the fix's own are two steps: the inputs act on the fix's alone."""
+    zero = np.zeros(x.shape[1])
+    for i in range(count):
+        if not link[i]:  # a segment starts: nothing of the epochs before reaches past the reset
+            segment_us[0] = time_us[i]
+            g[:, :] = 0.0
+            g_m[i] = 0.0
+            g_p[i] = 0.0
+            continue
+        for j in range(3):
+            g_m[i, j] = phi[i] @ g[j]
+        g[:, :] = g_m[i]
+        fit = time_us[i] - segment_us[0] >= SETTLE_US
+        if has_fix[i]:
+            _step(P_prior[i], P_mid[i], x_mid[i] - x_prior[i], zero, zero, 0.0, g, sums, fit)
+            _step(P_mid[i], P[i], x[i] + fb[i] - x_mid[i], u[i], w[i], tau[i], g, sums, fit)
+        else:
+            _step(P_prior[i], P[i], x[i] + fb[i] - x_prior[i], zero, zero, 0.0, g, sums, fit)
+        g_p[i] = g
+
+
+@njit(cache=True)
+def _step(Pm, Pp, dx, u, w, tau, g, sums, fit):
+    """One update from ``Pm`` to ``Pp`` (its estimate moved by ``dx``), whose measurements the
+    inputs ``u`` (the latency: ``a`` at 1, ``b`` at ``tau``) and ``w`` (the world) change: ``g``
+    (a, b, c) carried through it in place, and its terms added to the sums where ``fit``."""
+    dP = Pm - Pp
+    if not np.any(dP != 0.0):  # no update
+        return
+    da = _solve(Pm, u - g[0])
+    db = _solve(Pm, tau * u - g[1])
+    dc = _solve(Pm, w - g[2])
+    dpa = dP @ da
+    g[0] += dpa
+    g[1] += dP @ db
+    g[2] += dP @ dc
+    if fit:
+        sums[0] += da @ dx
+        sums[1] += dpa @ db
+        sums[2] += dpa @ dc
+        sums[3] += dpa @ da
+
+
+@njit(cache=True)
+def _solve(m, v):
+    """``m^-1 v`` for a covariance ``m`` (least squares where it is singular)."""
+    try:
+        return np.ascontiguousarray(np.linalg.solve(m, v))
+    except Exception:
+        return np.ascontiguousarray(np.linalg.lstsq(m, v.reshape(-1, 1))[0][:, 0])
