@@ -33,9 +33,7 @@ estimate's 1-sigma. The smoother carries ``a``, ``b``, ``c`` back with its own g
 (:func:`navsvc.smoother.backward_chunks`), corrects its error estimate by ``L a - b + c`` and
 gives the solution's position on the fixes' world (:func:`to_world`).
 
-What is left out: the vertical (``u`` holds the horizontal position and velocity only, so that
-a barometer's height update at a fix's epoch, whose ``H`` sees the position down, takes no part
-of it); an update that widened P after a fix at the same epoch (a new online latency) is taken as
+What is left out: the vertical (``u`` holds the horizontal position and velocity only); an update that widened P after a fix at the same epoch (a new online latency) is taken as
 the fix's, and the updates of other sources at a fix's epoch come before it (the navigator's
 order: its epoch sources, then the fix); the first :data:`SETTLE_US` of each segment, the filter's convergence, from the fit. A
 latency fitted outside the online estimator's grid (0-0.5 s), or from fixes with no motion to
@@ -92,11 +90,15 @@ def to_world(lla: np.ndarray, world: World) -> np.ndarray:
     return out
 
 
+# the fit is used where it agrees with what the filter knew of the latency to this many sigmas
+AGREE_SIGMAS = 3.0
+
+
 @dataclass(frozen=True, slots=True)
 class LagEstimate:
     """The fixes' latency fitted to the whole log (s), its 1-sigma, the latency the filter ended
-    with, and whether the smoother uses it (``used``: false where it falls outside 0-0.5 s or
-    nothing told it)."""
+    with, and whether the smoother uses it (``used``: false where it falls outside 0-0.5 s, or
+    disagrees with what the filter knew of the latency: :meth:`FixPass.estimate`)."""
 
     lag_s: float
     sigma_s: float
@@ -153,14 +155,21 @@ class FixPass:
                     chunk.x, chunk.fb, chunk.P, has_fix, x_mid, P_mid, u, w, tau, self.g, self.sums, chunk.g_m,
                     chunk.g_p)
 
-    def estimate(self) -> LagEstimate | None:
-        """The latency that fits every fused fix best (None: no fix, or none with motion to tell it)."""
+    def estimate(self, known_s: float | None = None, known_sigma_s: float = 0.0) -> LagEstimate | None:
+        """The latency that fits every fused fix best (None: no fix, or none with motion to tell
+        it); used where it lies within 0-0.5 s and within :data:`AGREE_SIGMAS` (its sigma and
+        ``known_sigma_s`` together) of ``known_s``, what the filter knew of the latency: a fit
+        far from it is a model's error, not the fixes' (the RTK walk's gait fits 38-46 ms where
+        the fixes fit its reference best 10-15 ms late, and its own online estimate is 5-8 ms)."""
         num, cross_b, cross_c, den = self.sums.tolist()
         if not self.fixes or not den > 0.0:
             return None
         lag = (cross_b - cross_c - num) / den
+        sigma = 1.0 / math.sqrt(den)
         ok = math.isfinite(lag) and 0.0 <= lag <= LAG_MAX_S
-        return LagEstimate(lag, 1.0 / math.sqrt(den), self.last_tau_s, ok)
+        if known_s is not None:
+            ok = ok and abs(lag - known_s) <= AGREE_SIGMAS * math.hypot(sigma, known_sigma_s)
+        return LagEstimate(lag, sigma, self.last_tau_s, ok)
 
 
 @njit(cache=True)

@@ -215,9 +215,10 @@ class Recorder:
             self._has_fix[self._chunk.count] = True
             self._fixes.fix(self._u, self._w, self._tau, self._chunk.count, g, latency_s, lla)
 
-    def lag_estimate(self) -> LagEstimate | None:
-        """The fixes' latency fitted to the run recorded (after :meth:`finish`; None: not fitted)."""
-        return self._fixes.estimate() if self._fixes is not None else None
+    def lag_estimate(self, known_s: float | None = None, known_sigma_s: float = 0.0) -> LagEstimate | None:
+        """The fixes' latency fitted to the run recorded (after :meth:`finish`; None: not fitted),
+        used where it agrees with ``known_s`` (:meth:`navsvc.fix_model.FixPass.estimate`)."""
+        return self._fixes.estimate(known_s, known_sigma_s) if self._fixes is not None else None
 
     @property
     def world(self) -> World | None:
@@ -559,8 +560,17 @@ def smooth(nav) -> SmoothedRun:
     nav.recorder = None
     rec.finish()
     m = nav.model
-    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx, fix_time_sigma(nav), rec.lag_estimate(),
-                      int(round(nav.config.imu.delay_s * 1e6)), rec.world)
+    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx, fix_time_sigma(nav),
+                      rec.lag_estimate(*known_latency(nav)), int(round(nav.config.imu.delay_s * 1e6)), rec.world)
+
+
+def known_latency(nav) -> tuple[float | None, float]:
+    """What ``nav`` knew of its fixes' latency at the end of its run, and how well (s): the one
+    told, to ``gps.time_sigma_s``; else its online estimate (:mod:`navsvc.latency`), else none."""
+    gps = nav.config.gps
+    if gps.latency_s > 0.0 or not gps.estimate_latency:
+        return gps.latency_s, gps.time_sigma_s
+    return nav.inside().get("gps_latency_estimate_s"), 0.0
 
 
 def fix_time_sigma(nav) -> float:
