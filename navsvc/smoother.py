@@ -527,7 +527,8 @@ def _correct_rows(s, d_full, d, sa, sg):
 
 def checkpoint_bytes(n: int, nominal_size: int = N_STATE) -> int:
     """Bytes one epoch's checkpoint takes (what a store on disk writes per epoch)."""
-    return 8 + 1 + 1 + 8 * (nominal_size + 3 * n + 3 * n * n)
+    one = Chunk.empty(1, n, nominal_size)
+    return sum(getattr(one, f).nbytes for f in Chunk.FIELDS)
 
 
 def in_sigma_fraction(err: np.ndarray, sigma: np.ndarray, k: float = 3.0) -> float:
