@@ -71,14 +71,7 @@ class FixUpdate:
                 self.recorder.fix_fused(fx.time_g, src.meas.latency_us * 1e-6, (f.lat_rad, f.lon_rad, f.alt_m))
         innov, innov_var = src.innovations(fx)
         verdict, outcome, reason = self._verdict(fx, pos_ok, vel_passed)
-        if verdict is Verdict.FUSED:
-            said = src.learn_earth(f, ins, kf, self.recorder)
-            if said is not None:
-                self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, said))
-        if learn_latency:  # after the update: a new latency applies from the next fix, formed with it
-            said = src.learn_latency(f, ins, kf, self._history, self.recorder)
-            if said is not None:
-                self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, said))
+        self._learn_from_fix(f, verdict is Verdict.FUSED, learn_latency)
         if verdict is Verdict.FUSED and vel_passed and not fx.tests[fx.vel_name].downweighted:
             self._odometer.learn(fx.st[0], math.hypot(*f.vel_ne))
         if not self._cascade:
@@ -90,6 +83,17 @@ class FixUpdate:
                         src.largest_r_scale(fx), innov, innov_var)
         self._last_report = rep
         return rep
+
+    def _learn_from_fix(self, f: GnssFix, fused: bool, learn_latency: bool) -> None:
+        """After the update, what the fix teaches of the fixes themselves: their Earth (from a
+        fused one) and their latency (a new one applies from the next fix, formed with it); each
+        said once as it is taken into use."""
+        src, ins, kf = self._gnss, self.ins, self.kf
+        said = [src.learn_earth(f, ins, kf, self.recorder) if fused else None,
+                src.learn_latency(f, ins, kf, self._history, self.recorder) if learn_latency else None]
+        for text in said:
+            if text is not None:
+                self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, text))
 
     def _verdict(self, fx, pos_ok: bool, vel_passed: bool | None) -> tuple:
         """The position's fate (:meth:`GnssControl.position_verdict`) acted on: the mode, the

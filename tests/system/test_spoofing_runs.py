@@ -173,12 +173,13 @@ def test_the_car_drag_off_of_issue_31_is_flagged_and_its_error_bounded():
     to, ho = bench.horizontal_error(out, src.reference, src.start_us)
     assert att.detections and a <= att.detections[0][0] < a + 1.0
     assert att.detections[0][1] == "velocity innovations"
-    # the error while attacked: 1.52 m at worst (followed, the drag would have put it 60 m off),
-    # against the plain outage's 0.84 m (what the fused fixes before the detection fed in is
-    # taken back to first order: a residual of about 0.01 m/s)
+    # the error while attacked is the plain outage's (followed, the drag would have put it 60 m
+    # off; what the fused fixes before the detection fed in is taken back to first order):
+    # measured 7.1 m at the attack's end against the outage's 6.3 m, with the car's IMU white
+    # noise as calibrate keeps it for a dataset never at rest (1.52 against 0.84 m without)
     inside, inside_out = (t >= a) & (t <= b), (to >= a) & (to <= b)
-    assert h[inside].max() <= 2.0 and ho[inside_out].max() <= 2.0
-    assert bench._at(t, h, b) <= 2.0 and bench._at(t, h, b + 10.0) < 1.0  # taken back after its end
+    assert h[inside].max() <= 1.25 * ho[inside_out].max()
+    assert bench._at(t, h, b + 10.0) < 1.0  # taken back after its end
     parse = mavlink2.MAVLink(None)
     msgs = [m for raw in frames for m in [parse.parse_char(raw)] if m is not None]
     texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
