@@ -51,6 +51,18 @@ _NAVIGATED = (int(NavMode.AIDED), int(NavMode.PREDICTION))
 _START_S = 60.0  # the live run's longest wait to be listening (a loaded machine imports slowly)
 
 
+
+def stop_service(proc: subprocess.Popen, timeout_s: float) -> str:
+    """Stop a ``navsvc run`` child as Ctrl-C would (SIGTERM: it ends cleanly, writing its summary
+    and log) and return what it printed; killed where it has not ended in ``timeout_s``."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        return proc.communicate(timeout=timeout_s)[0]
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate()[0]
+
 def solution_track(path: Path, shift_us: int = 0) -> Track:
     """The ``/navsvc/solution`` of an MCAP log while navigating, ``shift_us`` added to its times."""
     rows = [(d["time_us"] + shift_us, d["lat_rad"], d["lon_rad"], d["alt_m"])
@@ -119,13 +131,7 @@ def fly_live(path: Path, autopilot: str, folder: Path, speed: float = 1.0, overr
             played = time.monotonic() - t_play
             time.sleep(1.0)  # the last datagrams in
     finally:
-        if run.poll() is None:
-            run.send_signal(signal.SIGTERM)
-        try:
-            out = run.communicate(timeout=60)[0]
-        except subprocess.TimeoutExpired:
-            run.kill()
-            out = run.communicate()[0]
+        out = stop_service(run, 60.0)
     if sim is None:
         raise LinkError(f"navsvc run did not start listening on udpin:127.0.0.1:{port}: "
                         + " | ".join(out.strip().splitlines()[-3:]))

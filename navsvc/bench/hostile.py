@@ -51,6 +51,7 @@ from pathlib import Path
 
 from ..io.mcapread import LogReader
 from ..types import EventKind
+from .fromlog import stop_service
 from .soak import _await_log, _proc_sample
 from .table import print_table, write_json
 
@@ -241,13 +242,7 @@ def run_probe(probe: Probe, frames, folder: Path, suffix: str = "", overrides=()
         if router is not None:
             router.terminate()
             router.wait(20)
-        if nav.poll() is None:
-            nav.send_signal(signal.SIGTERM)
-        try:
-            said = nav.communicate(timeout=120)[0]
-        except subprocess.TimeoutExpired:
-            nav.kill()
-            said = nav.communicate()[0]
+        said = stop_service(nav, 120.0)
         out_ear.close()
         tx_ear.close()
     return {**_figures(probe, log, sent, out_ear, tx_ear, nav.returncode, said), "round": suffix}
