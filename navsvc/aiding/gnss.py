@@ -187,10 +187,7 @@ class GnssSource(AidSource):
                                              fx.sig_h, fx.sig_v):
             return False
         self._rejected["gnss: receiver error states re-initialised"] += 1
-        gps = self._model.gps_idx
-        kf.set_states(gps, [s * s for s in (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)], [0.0] * len(gps))
-        if recorder is not None:
-            recorder.reinitialised(gps, kf.P[gps, gps])
+        self._forget_receiver_error(kf, recorder)
         return self.gate_fix(fx, kf).pos_ok()
 
     def widen_for_outage(self, fx: FixFormed, kf, since_us: int, recorder=None) -> bool:
@@ -339,7 +336,7 @@ class GnssSource(AidSource):
         message says so; the sphere it refines after, the INS follows."""
         if self._earth is None or f.vel_ne is None:
             return None
-        first = self.sphere_m == 0.0
+        first = self._earth.sphere_m is None
         sphere = self._earth.add(f.time_us, f.lat_rad, f.lon_rad, f.alt_m, f.vel_ne)
         if sphere is None:
             return None
@@ -365,13 +362,17 @@ class GnssSource(AidSource):
         if gps and forget:
             b = kf.x[gps].copy()
             widen += np.outer(b, b)
-            g = self._gps
-            kf.set_states(gps, [s * s for s in (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)], [0.0] * len(gps))
-            if recorder is not None:
-                recorder.reinitialised(gps, kf.P[gps, gps])
+            self._forget_receiver_error(kf, recorder)
         kf.inflate_block(self._pos_idx, widen)
         if recorder is not None:
             recorder.widened(self._pos_idx, widen)
+
+    def _forget_receiver_error(self, kf, recorder=None) -> None:
+        """The receiver-error states back to zero at their prior (``gps.pos_gm_*``), uncorrelated."""
+        gps, g = self._model.gps_idx, self._gps
+        kf.set_states(gps, [s * s for s in (g.pos_gm_h_m, g.pos_gm_h_m, g.pos_gm_v_m)], [0.0] * len(gps))
+        if recorder is not None:
+            recorder.reinitialised(gps, kf.P[gps, gps])
 
     def _step_against_ins(self, last: tuple, f: GnssFix, ins, history, lags_us: np.ndarray,
                           free: bool = False) -> tuple | None:
