@@ -190,7 +190,7 @@ def start_at_fix(lvl: Levelling, f: GnssFix, a, meas, declination_of, imu_us: in
         vel = (f.vel_ne[0], f.vel_ne[1], f.vel_d if f.vel_d is not None else 0.0)
     lat, lon, alt = f.lat_rad, f.lon_rad, f.alt_m
     r_n, r_e = earth.radii(lat, earth_radius_m)
-    late = (imu_us - (f.time_us - meas.latency_us)) * 1e-6
+    late = (imu_us - (f.time_us - meas.ins_latency_us)) * 1e-6
     off = np.array(vel) * late
     lever_n = meas.lever_n(quat_to_dcm(q))
     if lever_n is not None:

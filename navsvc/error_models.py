@@ -34,8 +34,8 @@ from numba import njit
 
 from . import earth
 from . import strapdown as sd
-from .state_layout import (ACCEL_SCALE, ATT, BA, BG, FULL_NAMES, GPS_BIAS, GYRO_SCALE, N_FULL, P_BX, P_BY, P_PHIX,
-                           P_PHIY, P_RX, P_RY, P_RZ, P_VX, P_VY, P_VZ, P_WX, P_WY, PAPER, POS, VEL)
+from .state_layout import (ACCEL_SCALE, ATT, BA, BG, FULL_NAMES, GPS_BIAS, GPS_LAG, GYRO_SCALE, N_FULL, P_BX, P_BY,
+                           P_PHIX, P_PHIY, P_RX, P_RY, P_RZ, P_VX, P_VY, P_VZ, P_WX, P_WY, PAPER, POS, VEL)
 
 
 @dataclass(frozen=True, slots=True)
@@ -247,12 +247,16 @@ class FullModel:
     sigma stays honest (NEES) and an outage does not inherit a false confidence.
     They are measurement states: ``to_full`` maps them to nothing, and the
     feedback scheme never resets them into the INS (``ins_idx``).
+
+    ``lag = (sigma_s, walk)`` appends one more measurement state: the error of the fixes'
+    latency in use (s, true minus used; 1-sigma ``sigma_s`` at the start, a random walk of
+    ``walk`` s/sqrt(s)), whose ``H`` is the INS's velocity and acceleration at the fix's time.
     """
 
     name = "full"
 
     def __init__(self, noise: Noise, gps_bias: tuple[float, float, float] | None = None,
-                 scale_sigma: tuple[float, float] = (0.0, 0.0)):
+                 scale_sigma: tuple[float, float] = (0.0, 0.0), lag: tuple[float, float] | None = None):
         self.noise = noise
         names = list(FULL_NAMES)
         self.sa_idx, self.sg_idx = [], []
@@ -270,6 +274,9 @@ class FullModel:
         self.gps_idx = list(range(len(names), len(names) + 3)) if gps_bias else []
         if gps_bias:
             names += GPS_BIAS
+        self.lag_idx = [len(names)] if lag else []
+        if lag:
+            names += GPS_LAG
         n = len(names)
         self.n = n
         self.names = tuple(names)
@@ -296,6 +303,10 @@ class FullModel:
             for i, sig in zip(self.gps_idx, self._gps_sigma):
                 self._template[i, i] = -1.0 / tau
                 self._q_c[i, i] = 2.0 * sig * sig / tau
+        self._lag_sigma = ()
+        if lag:
+            self._lag_sigma = (lag[0],)
+            self._q_c[self.lag_idx[0], self.lag_idx[0]] = lag[1] ** 2
 
     def raise_white_noise(self, accel_noise: float, gyro_noise: float) -> None:
         """The velocity and angle random walks at least these (a noise measured at rest); the
@@ -343,7 +354,7 @@ class FullModel:
     def initial_covariance(self, pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma) -> np.ndarray:
         """Diagonal P0 from 1-sigma vectors (3 each) in the full layout (GNSS error states at their sigma)."""
         d = np.concatenate([pos_sigma, vel_sigma, att_sigma, accel_bias_sigma, gyro_bias_sigma, self._scale_sigma,
-                            self._gps_sigma])
+                            self._gps_sigma, self._lag_sigma])
         return np.diag(np.asarray(d, dtype=float) ** 2)
 
 
@@ -381,6 +392,7 @@ class PaperModel:
     n = PAPER.n
     names = PAPER_NAMES
     gps_idx: list = []  # the paper's DGPS error is white
+    lag_idx: list = []  # and its fixes' times are as told
     sa_idx: list = []  # nor does it model scale factors
     sg_idx: list = []
     ins_idx = list(range(PAPER.n))

@@ -14,6 +14,7 @@ from .config import build, param, section
 from .error_models import FullModel, Noise, PaperModel
 from .errors import ConfigError
 from .lanes import LaneConfig
+from .latency import untold_latency_sigma
 from .spoofing import SpoofConfig
 
 
@@ -53,8 +54,9 @@ class ImuConfig:
                                            "(at most 10x the configured; never below them: motion adds to the noise)")
     delay_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,
                            doc="how late the samples are against the motion (a low-pass filter's group delay: "
-                               "ArduPilot's INS_ACCEL_FILTER); the smoother gives its solution this much earlier, "
-                               "the real-time filter takes the samples as they come")
+                               "ArduPilot's INS_ACCEL_FILTER): the INS is as late, so the fixes meet it this much "
+                               "less late than gps.latency_s, the real-time position is carried this much ahead "
+                               "along the velocity, and the smoother gives its solution this much earlier")
     rebase_count: int = param(20, lo=2, hi=10000,
                               doc="consecutive samples before a backward time step is taken as a new timeline")
 
@@ -98,6 +100,10 @@ class GpsConfig:
                                        "learnt; a live run sets it from the vehicle's HEARTBEAT to what its "
                                        "autopilot assumes of a receiver it does not know (ArduPilot 0.1 s, PX4 "
                                        "0.11 s; others 0)")
+    learn_lag: bool = param(True, doc="with latency_s 0 and estimate_latency: once a latency is estimated, what is "
+                                      "left of it is a filter state (H: the INS's velocity and acceleration at the "
+                                      "fix's time), taken into the latency in use as the fixes teach it")
+    lag_walk: float = param(1e-4, unit="s/sqrt(s)", lo=0.0, hi=0.1, doc="the latency state's random walk")
     error_model: str = param("auto", choices=("auto", "slow", "white"),
                              doc="the receiver's error: slow (its accuracy split into a slow part, pos_gm_*, carried "
                                  "by receiver-error states, and a white rest), white (no slow part: R at what the "
@@ -292,4 +298,8 @@ def error_model(cfg: FilterConfig):
     gp = cfg.gps
     slow = gp.error_model != "white" and gp.pos_gm_h_m + gp.pos_gm_v_m > 0
     gps_bias = (gp.pos_gm_h_m, gp.pos_gm_v_m, gp.pos_gm_tau_s) if slow else None
-    return FullModel(noise, gps_bias, (imu.accel_scale_sigma, imu.gyro_scale_sigma))
+    # the latency state, from the start: a latency anywhere on the estimator's grid is in its
+    # linear reach (0.1 s off at 2 m/s^2 is 1 cm of position)
+    lag = (untold_latency_sigma(gp.latency_prior_s), gp.lag_walk) \
+        if gp.learn_lag and gp.estimate_latency and gp.latency_s == 0.0 else None
+    return FullModel(noise, gps_bias, (imu.accel_scale_sigma, imu.gyro_scale_sigma), lag)

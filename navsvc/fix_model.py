@@ -160,13 +160,16 @@ class FixPass:
         it); used where it lies within 0-0.5 s and within :data:`AGREE_SIGMAS` (its sigma and
         ``known_sigma_s`` together) of ``known_s``, what the filter knew of the latency: a fit
         far from it is a model's error, not the fixes' (the RTK walk's gait fits 38-46 ms where
-        the fixes fit its reference best 10-15 ms late, and its own online estimate is 5-8 ms)."""
+        the fixes fit its reference best 10-15 ms late, and its own online estimate is 5-8 ms);
+        and where it tells the latency the fixes were fused with wrong by more than its sigma
+        (ArduPilot 00000004, fused 192.05 ms late: a fit of 190.3, sigma 4.9, made the smoothed
+        aided error 2.1 cm, against 1.1 cm with the fixes as fused)."""
         num, cross_b, cross_c, den = self.sums.tolist()
         if not self.fixes or not den > 0.0:
             return None
         lag = (cross_b - cross_c - num) / den
         sigma = 1.0 / math.sqrt(den)
-        ok = math.isfinite(lag) and 0.0 <= lag <= LAG_MAX_S
+        ok = math.isfinite(lag) and 0.0 <= lag <= LAG_MAX_S and abs(lag - self.last_tau_s) > sigma
         if known_s is not None:
             ok = ok and abs(lag - known_s) <= AGREE_SIGMAS * math.hypot(sigma, known_sigma_s)
         return LagEstimate(lag, sigma, self.last_tau_s, ok)

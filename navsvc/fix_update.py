@@ -35,8 +35,8 @@ class FixUpdate:
             self._ins_error_estimator()
         aided = self.mode == NavMode.AIDED
         learn_latency = src.latency is not None and aided and clock.settled(f.time_us)
-        fx = src.form(f, ins, kf, self._history, self._last_gyro, aided, self.recorder)
-        if f.time_us - src.meas.latency_us - ins.time_us > self._run_limits[LIM_GAP]:
+        fx = src.form(f, ins, kf, self._history, self._last_gyro, aided, self.recorder, self.vehicle)
+        if f.time_us - src.meas.ins_latency_us - ins.time_us > self._run_limits[LIM_GAP]:
             # a fix of a time the IMU has not reached: the IMU is late or silent, the INS stale
             ctl.ins_doubted("a fix ahead of the IMU")
         if self._bridge.hides(fx.st[0], ins, min(fx.sig_h, fx.sig_v), fx.sig_vel):
@@ -68,7 +68,7 @@ class FixUpdate:
         if self._fuse(src, fx.fm, fx.tests, f.time_us):
             src.learn(fx, self.mode == NavMode.AIDED and not widened)
             if self.recorder is not None:
-                self.recorder.fix_fused(fx.time_g, src.meas.latency_us * 1e-6, (f.lat_rad, f.lon_rad, f.alt_m))
+                self.recorder.fix_fused(fx.time_g, src.meas.ins_latency_us * 1e-6, (f.lat_rad, f.lon_rad, f.alt_m))
         innov, innov_var = src.innovations(fx)
         verdict, outcome, reason = self._verdict(fx, pos_ok, vel_passed)
         self._learn_from_fix(f, verdict is Verdict.FUSED, learn_latency)
@@ -89,7 +89,7 @@ class FixUpdate:
         fused one) and their latency (a new one applies from the next fix, formed with it); each
         said once as it is taken into use."""
         src, ins, kf = self._gnss, self.ins, self.kf
-        said = [src.learn_earth(f, ins, kf, self.recorder) if fused else None,
+        said = [src.take_lag(kf) if fused else None, src.learn_earth(f, ins, kf, self.recorder) if fused else None,
                 src.learn_latency(f, ins, kf, self._history, self.recorder) if learn_latency else None]
         for text in said:
             if text is not None:

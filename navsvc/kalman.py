@@ -90,6 +90,12 @@ class ErrorStateKalman:
             if values is not None:
                 self.x[i] = values[k]
 
+    def shift(self, idx, by) -> None:
+        """x[idx] -= ``by``: what those states held moved into the model they are the errors of
+        (a measurement's reference), P unchanged."""
+        for i, d in zip(idx, by):
+            self.x[i] -= d
+
     def inflate(self, idx, var: float) -> None:
         """P[i, i] += ``var`` for each of ``idx``: an error grown that no transition carried."""
         for i in idx:

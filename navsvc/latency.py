@@ -16,11 +16,20 @@ over which the velocity changed count.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 
 _STALE = object()
+MAX_S = 0.5  # the grid ends here: a latency not yet learnt is taken to be anywhere below
+
+
+def untold_latency_sigma(u: float) -> float:
+    """The RMS of ``tau - u`` for a latency ``tau`` anywhere in 0 - :data:`MAX_S` (uniform): how
+    far off a latency ``u`` taken for one not told may be."""
+    return math.sqrt(((MAX_S - u) ** 3 + u ** 3) / (3.0 * MAX_S))
 
 
 @njit(cache=True)
@@ -52,7 +61,7 @@ def block_cost(v, g):
 class LatencyEstimator:
     __slots__ = ("grid", "cost", "count", "alpha", "min_change", "block", "_v", "_g", "_ext", "_lo", "_hi", "_tau")
 
-    def __init__(self, max_s: float = 0.5, step_s: float = 0.01, window: float = 200.0, min_change: float = 0.1,
+    def __init__(self, max_s: float = MAX_S, step_s: float = 0.01, window: float = 200.0, min_change: float = 0.1,
                  block: int = 20):
         self.grid = np.arange(0.0, max_s + step_s / 2, step_s)
         self.cost = np.zeros(len(self.grid))

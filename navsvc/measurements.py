@@ -221,13 +221,15 @@ def _scaled(stated: float | None, scale: float | None, white: float) -> float:
 class GnssPosVel:
     """GNSS position and velocity: ``y = INS at the antenna - GPS = dp - b + noise, dv + noise``.
 
-    The fix refers to ``time_us - latency``: the INS there comes from the history. The lever
+    The fix refers to ``time_us - latency``; an IMU whose samples are ``imu_delay_s`` late
+    against the motion (``imu.delay_s``) has an INS as late: it saw that instant
+    ``ins_latency_us`` before the fix's stamp, and the INS there comes from the history. The lever
     arm enters ``H`` through the attitude (and the gyro bias, for the velocity). The receiver's
     accuracies are totals; where the model carries the receiver's slow error (``gps_idx``),
     the white R is what is left of them.
     """
 
-    def __init__(self, model, gps_cfg):
+    def __init__(self, model, gps_cfg, imu_delay_s: float = 0.0):
         self._model = model
         self._cfg = gps_cfg
         t = model.to_full
@@ -243,6 +245,13 @@ class GnssPosVel:
         self._lever = np.array(gps_cfg.lever_arm_b, dtype=float)
         self._has_lever = bool(self._lever.any())
         self.latency_us = int(round(gps_cfg.latency_s * 1e6))
+        self.imu_delay_us = int(round(imu_delay_s * 1e6))
+
+    @property
+    def ins_latency_us(self) -> int:
+        """How long before its stamp the INS saw what the fix measured (the latency less the
+        IMU's delay; never a time the INS has not reached)."""
+        return max(self.latency_us - self.imu_delay_us, 0)
 
     def sigmas(self, f: GnssFix, learnt: Scatter | None = None) -> tuple[float, float, float]:
         """(horizontal, vertical, velocity) white 1-sigma of the fix; ``learnt`` (the white

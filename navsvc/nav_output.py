@@ -33,17 +33,19 @@ def _plus(a, b) -> tuple:
 class OutputCache:
     """The 1-sigmas of position, velocity and attitude; the cascade correction (position and
     velocity errors, the attitude's as a quaternion, the time they were estimated at; None in
-    the feedback scheme); the output's gyro and accelerometer biases."""
+    the feedback scheme); the output's gyro and accelerometer biases; ``lead_s``: how much later
+    than the INS the output's position is (the IMU's delay: the INS is as late as its samples)."""
 
-    __slots__ = ("_to_full", "identity", "_cascade", "sig_pos", "sig_vel", "sig_att", "corr", "bias_out")
+    __slots__ = ("_to_full", "identity", "_cascade", "sig_pos", "sig_vel", "sig_att", "corr", "bias_out", "lead_s")
 
-    def __init__(self, model, cascade: bool):
+    def __init__(self, model, cascade: bool, lead_s: float = 0.0):
         t = self._to_full = model.to_full
         self.identity = bool((t == np.eye(N_FULL, t.shape[1])).all()) and t.shape[1] >= N_FULL  # x: the layout first
         self._cascade = cascade
         self.sig_pos = self.sig_vel = self.sig_att = NAN3
         self.corr = None
         self.bias_out = (NAN3, NAN3)
+        self.lead_s = lead_s
 
     def refresh(self, kf, ins) -> None:
         t = self._to_full
@@ -159,6 +161,10 @@ class NavOutputs:
             alt += c[2] + c[5] * k
             vel = (vel[0] - c[3], vel[1] - c[4], vel[2] - c[5])
             quat = quat_product(c[6], quat)
+        if o.lead_s:  # the motion the INS will show the IMU's delay later, along its velocity
+            lat += vel[0] * o.lead_s / (r_n + alt)
+            lon += vel[1] * o.lead_s / ((r_e + alt) * math.cos(lat))
+            alt -= vel[2] * o.lead_s
         fused = self._fix_clock.fused_us
         since = None if fused is None else time_us - fused
         gb, ab = o.bias_out

@@ -78,7 +78,7 @@ class Navigator(ImuIntake, FixUpdate, FixResets, InsStart, NavOutputs):
         self.model = error_model(cfg)
         self._cascade = cfg.scheme == "cascade"
         self._propagate = getattr(self.model, "propagate", None)  # the model's one-call covariance step, if any
-        self._out = OutputCache(self.model, self._cascade)
+        self._out = OutputCache(self.model, self._cascade, cfg.imu.delay_s)
         self._resets = Resets(self.model, cfg.align)
         self.rejected: collections.Counter = collections.Counter()
         self.aiding: collections.Counter = collections.Counter()  # every source's groups fused, by name

@@ -176,7 +176,7 @@ class FixResets:
         vel_rows = (3 if has_vd else 2) if vel_too else 0
         secs = self.gnss.rejected_for_s(f.time_us) if height_drift is not None else 0.0
         vd = resets.vertical(kf, nu, has_vd, vel_too, height_drift, secs, sig_v, sig_vel, self.vehicle)
-        age = max(self.ins.time_us - (f.time_us - self._gnss.meas.latency_us), 0) * 1e-6
+        age = max(self.ins.time_us - (f.time_us - self._gnss.meas.ins_latency_us), 0) * 1e-6
         if rest and vel_too:
             nu, vd = resets.at_rest(kf, self.ins, nu, vel_rows, vd, sig_vel)
         resets.to_gps(kf, nu, sig_h, sig_v, sig_vel, vel_rows, vd, age)

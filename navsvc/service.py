@@ -483,7 +483,8 @@ class Pipeline:
             self.logger.mavlink(self.now_us, d.frame, "in")
         if s is not None:
             self.on_sample(s)
-        elif d.msg_type == "HEARTBEAT" and self.nav.vehicle is None:
+        elif d.msg_type == "HEARTBEAT" and any(nav.vehicle is None for nav in self._navigators()):
+            # (every navigator: one made after the last, the white model's beside the lead, a lane)
             kind = vehicle_kind(d.fields().get("type"))
             for nav in self._navigators():
                 nav.set_vehicle(kind)

@@ -10,11 +10,12 @@ definitions and dynamics):
     BG   dbg  gyro bias not yet corrected, rad/s, body
 
 A model's state is that layout, optionally followed by states the layout does not hold (the
-full model's scale-factor errors and the receiver's correlated position error, in the order of
-:data:`TAIL`), or a :class:`View` of it: the paper's model keeps its published order (one block
-per horizontal channel, then the vertical), each of its states one error of the layout with a
-sign. Every model's ``to_full`` (its state to the layout) is made here, from the names, so an
-index is written once: measurements build their ``H`` on the layout's slices, the filter's
+full model's scale-factor errors, the receiver's correlated position error and the latency's
+error, in the order of :data:`TAIL`), or a :class:`View` of it: the paper's model keeps its
+published order (one block per horizontal channel, then the vertical), each of its states one
+error of the layout with a sign. Every model's ``to_full`` (its state to the layout) is made
+here, from the names, so an index is written once: measurements build their ``H`` on the
+layout's slices, the filter's
 corrections and outputs read the layout through ``to_full``.
 """
 
@@ -35,11 +36,13 @@ FULL_NAMES = ("dpos_n", "dpos_e", "dpos_d", "dvel_n", "dvel_e", "dvel_d", "att_n
 
 # states a model may hold beyond the layout, in the order it appends them: the accelerometer's
 # and the gyro's scale-factor errors (INS states: fed back into its gains), then the GNSS
-# receiver's slowly varying position error (measurement states: ``to_full`` maps them to nothing)
+# receiver's slowly varying position error and the error of the fixes' latency in use, s (true
+# minus used; measurement states: ``to_full`` maps them to nothing)
 ACCEL_SCALE = ("accel_scale_x", "accel_scale_y", "accel_scale_z")
 GYRO_SCALE = ("gyro_scale_x", "gyro_scale_y", "gyro_scale_z")
 GPS_BIAS = ("gps_bias_n", "gps_bias_e", "gps_bias_d")
-TAIL = (ACCEL_SCALE, GYRO_SCALE, GPS_BIAS)
+GPS_LAG = ("gps_lag",)
+TAIL = (ACCEL_SCALE, GYRO_SCALE, GPS_BIAS, GPS_LAG)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,8 @@ from ..fix_earth import FixEarth
 from ..gnss_control import GnssControl
 from ..gnss_scatter import FixScatter, Scatter
 from ..kalman import ProcessNoiseScale, unaided_reach
-from ..latency import LatencyEstimator
+from ..latency import MAX_S as LATENCY_MAX_S
+from ..latency import LatencyEstimator, untold_latency_sigma
 from ..measurements import Formed, GnssPosVel
 from ..types import GnssFix
 from .source import AidSource, full_rows
@@ -42,8 +43,13 @@ TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its vel
 # any estimate, that of one anywhere in 0-0.5 s about the one in use (the RMS, 0.29 s about 0); once learnt,
 # the spread measured on the ArduPilot SITL logs (190-200 ms used, 189-199 ms estimated, where the
 # fixes are 200 ms late)
-LATENCY_MAX_S = 0.5  # the estimator's grid ends here: a latency not yet learnt is taken to be anywhere below
 LATENCY_LEARNT_SIGMA_S = 0.03
+LATENCY_SAID_SIGMA_S = 0.01  # the latency state's sigma below which its latency is the one estimated
+# vehicles whose fixes tell a latency from an antenna ahead of or behind the IMU: one that moves
+# along its heading has both put its fixes off along the track (a walker's 10 cm at 1.4 m/s is
+# 70 ms; learnt as a latency, the walk's RTK fixes were fused 2.4x worse and the car minute's 3x);
+# one that flies sideways too has the antenna's offset turn with it, not with the track
+LAG_SEEN_VEHICLES = ("multirotor",)
 LATENCY_PAIR_US = 500_000  # consecutive fixes further apart than this give no step for the latency
 
 
@@ -92,7 +98,7 @@ class GnssSource(AidSource):
     def __init__(self, model, cfg, fused: collections.Counter, rejected: collections.Counter):
         self.ctl = GnssControl(cfg.gate, cfg.spoof)
         super().__init__("gnss", self.ctl.gates, fused, rejected)
-        self.meas = GnssPosVel(model, cfg.gps)
+        self.meas = GnssPosVel(model, cfg.gps, cfg.imu.delay_s)
         self._model, self._gps, self._gate_cfg = model, cfg.gps, cfg.gate
         self._pos_idx = full_rows(model.to_full, range(3))
         self._vel_idx = full_rows(model.to_full, range(3, 6))
@@ -139,17 +145,24 @@ class GnssSource(AidSource):
             return "time not increasing"
         return None
 
-    def form(self, f: GnssFix, ins, kf, history, last_gyro, aided: bool, recorder=None) -> FixFormed:
+    def form(self, f: GnssFix, ins, kf, history, last_gyro, aided: bool, recorder=None,
+             vehicle: str | None = None) -> FixFormed:
         """The fix against the INS at its measurement time (``aided``: the navigator is, for
-        the scatter's learning); the receiver's slow error bounded by it first."""
+        the scatter's learning); the receiver's slow error bounded by it first. The latency
+        state learns from it where the ``vehicle`` flies sideways as well as forward
+        (:data:`LAG_SEEN_VEHICLES`)."""
         meas = self.meas
-        st, too_old = history.at(ins, f.time_us - meas.latency_us)
+        st, too_old = history.at(ins, f.time_us - meas.ins_latency_us)
         if too_old:
             self._rejected["gnss: older than the INS history"] += 1
         y, H = meas.rows(ins, st, f, last_gyro)
         timed = self._gps.time_sigma_s > 0.0
-        before = history.at(ins, st[0] - TIMING_SPAN_US)[0] if timed or recorder is not None else None
-        r_time = meas.timing(st, before, self.latency_sigma()) if timed else None
+        lag = self._model.lag_idx if vehicle in LAG_SEEN_VEHICLES else None
+        before = history.at(ins, st[0] - TIMING_SPAN_US)[0] if timed or lag or recorder is not None else None
+        if lag:  # a fix later than the latency in use by the state's error is off by g times it
+            H = H.copy()
+            H[:, lag[0]] = meas.time_gradient(st, before)
+        r_time = meas.timing(st, before, 0.0 if lag else self.latency_sigma()) if timed else None
         self._bound_receiver_error(f, kf, recorder)
         speed_before = self.fix_speed
         if f.vel_ne is not None:
@@ -288,8 +301,7 @@ class GnssSource(AidSource):
             return 0.0
         if self._latency_known:
             return LATENCY_LEARNT_SIGMA_S
-        u = self.meas.latency_us * 1e-6  # the RMS of (tau - u) for tau uniform in [0, LATENCY_MAX_S]
-        return math.sqrt(((LATENCY_MAX_S - u) ** 3 + u ** 3) / (3.0 * LATENCY_MAX_S))
+        return untold_latency_sigma(self.meas.latency_us * 1e-6)
 
     def learn_latency(self, f: GnssFix, ins, kf, history, recorder=None) -> str | None:
         """The GPS position's step since the last fix against the INS's at the latencies of the
@@ -316,10 +328,16 @@ class GnssSource(AidSource):
         # from end to end, and its least at 135 ms is noise; on the emitted walk (a gait,
         # centimetre fixes, no latency) an early check took 70 ms at 1.1x; on the ArduPilot logs
         # 0.2 s fits 1.3-2x better than 0. Once one is used, the estimate is followed to the grid's step.
-        if tau is None or abs(tau * 1e6 - meas.latency_us) < LATENCY_STEP_US \
-                or (self.latency_estimated_s is None and est.gain(meas.latency_us * 1e-6) < LATENCY_CLEAR):
+        # The estimate is the INS's lag behind the fixes: the fixes' latency less the IMU's delay.
+        if tau is None or abs(tau * 1e6 - meas.ins_latency_us) < LATENCY_STEP_US \
+                or (self.latency_estimated_s is None and est.gain(meas.ins_latency_us * 1e-6) < LATENCY_CLEAR):
             return None
-        new_us = int(round(tau * 1e6 / LATENCY_STEP_US)) * LATENCY_STEP_US
+        lag = self._model.lag_idx
+        if lag:  # the latency state's, where it knows it better than the estimator tells it
+            sd = math.sqrt(kf.P[lag[0], lag[0]])
+            if sd < LATENCY_LEARNT_SIGMA_S and abs(tau * 1e6 - meas.ins_latency_us) < 3e6 * sd:
+                return None
+        new_us = int(round((tau * 1e6 + meas.imu_delay_us) / LATENCY_STEP_US)) * LATENCY_STEP_US
         # the first latency learnt replaces fixes taken as of their stamps, off by the whole of
         # it: the receiver states hold mostly that; a later one moves them by a few centimetres
         # and the states hold mostly the receiver's own slow error, kept (the car minute: forgotten
@@ -328,7 +346,30 @@ class GnssSource(AidSource):
                         self.latency_estimated_s is None, recorder)
         meas.latency_us = new_us
         self.latency_estimated_s = meas.latency_us * 1e-6
+        if lag:  # what is left of it, the state learns from the fixes from now on
+            kf.set_states(lag, [LATENCY_LEARNT_SIGMA_S ** 2], [0.0])
+            if recorder is not None:
+                recorder.reinitialised(lag, kf.P[lag, lag])
         return "GPS latency estimated: %d ms" % round(meas.latency_us / 1000)
+
+    def take_lag(self, kf) -> str | None:
+        """The latency state's estimate into the latency in use (to the microsecond, within the
+        estimator's grid), the state less as much: the fixes are formed alike before and after,
+        so P stays as it is. A message the first time the state knows it to
+        :data:`LATENCY_SAID_SIGMA_S`; from then on it is the latency estimated."""
+        lag = self._model.lag_idx
+        if not lag:
+            return None
+        meas = self.meas
+        new_us = min(max(meas.latency_us + int(round(float(kf.x[lag[0]]) * 1e6)), 0), int(LATENCY_MAX_S * 1e6))
+        if new_us != meas.latency_us:
+            kf.shift(lag, [(new_us - meas.latency_us) * 1e-6])
+            meas.latency_us = new_us
+        first = self.latency_estimated_s is None
+        if first and kf.P[lag[0], lag[0]] > LATENCY_SAID_SIGMA_S ** 2:
+            return None
+        self.latency_estimated_s = new_us * 1e-6
+        return "GPS latency estimated: %d ms" % round(new_us / 1000) if first else None
 
     def learn_earth(self, f: GnssFix, ins, kf, recorder=None) -> str | None:
         """A fused fix to :class:`~navsvc.fix_earth.FixEarth`; where it first finds the fixes on a
@@ -401,7 +442,7 @@ class GnssSource(AidSource):
         self._scatter_fix = (f.time_us, f.lat_rad, f.lon_rad, f.alt_m)
         if last is None or not aided or (self.latency is not None and not self._latency_known):
             return
-        steps = self._step_against_ins(last, f, ins, history, np.array([float(self.meas.latency_us)]))
+        steps = self._step_against_ins(last, f, ins, history, np.array([float(self.meas.ins_latency_us)]))
         if steps is None or not self._scatter.add(f.time_us - last[0], steps[0], steps[1][0], (f.h_acc_m, f.v_acc_m)):
             return
         learnt = self._scatter.learnt(self._gps.scatter_floor_m)

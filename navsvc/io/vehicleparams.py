@@ -141,6 +141,9 @@ def gps_error_free(p: dict[str, float]) -> bool:
 # AP_GPS::get_lag fallback, PX4's EKF2_GPS_DELAY default), for a vehicle that tells none: the
 # latency navsvc uses until it has learnt one (gps.latency_prior_s)
 AUTOPILOT_GPS_LAG_S = {3: 0.1, 12: 0.11}
+# ... and the delay of the IMU it streams and logs, where its default filter sets one (ArduPilot's
+# INS_ACCEL_FILTER, 20 Hz; PX4 streams its IMU unfiltered)
+AUTOPILOT_IMU_FILTER = {3: {"INS_ACCEL_FILTER": 20.0}}
 
 
 def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
@@ -150,7 +153,7 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
 
     The vehicle's kind where the caller knows it (a log's importer), the declination, the GPS
     latency (or, where none is told, what the HEARTBEAT's ``autopilot`` assumes until one is
-    learnt) and lever arm, the IMU's delay, a simulator's world, and, for a simulator whose GPS
+    learnt) and lever arm, the IMU's delay (else the one of the autopilot's default filter), a simulator's world, and, for a simulator whose GPS
     has no error, no correlated GNSS error states (modelling 1 m of correlated error
     that is not there costs 0.3-0.8 m on the shared SITL logs) and its fixes at the
     floors' sigmas (:data:`SIMULATED_GPS`). An IMU below 100 Hz
@@ -172,6 +175,8 @@ def filter_settings(p: dict[str, float], imu_rate_hz: float | None = None,
             out[key] = value
     if "gps.latency_s" not in out and autopilot in AUTOPILOT_GPS_LAG_S:
         out["gps.latency_prior_s"] = AUTOPILOT_GPS_LAG_S[autopilot]
+    if "imu.delay_s" not in out and autopilot in AUTOPILOT_IMU_FILTER:
+        out["imu.delay_s"] = imu_delay_s(AUTOPILOT_IMU_FILTER[autopilot])
     if gps_error_free(p):
         out.update(SIMULATED_GPS)
     return out

@@ -78,11 +78,11 @@ def test_ardupilot_log_streamed_as_bench_real_does():
     assert got["smoothed_outage_rms_m"] < 0.25 * got["outage_rms_m"]
     assert 0.0 < got["smoothed_h_rms_aided_m"] < 0.1
     assert got["smoothed_in_3sigma_frac"] >= 0.9
-    # AND the fixes' latency fitted to the pass is the 192 ms by which they lag the IMU (203.3 ms
-    # against the simulator's truth, less the IMU's 11.3 ms filter delay; measured 192.7, sigma 4.7),
-    # with which, on SITL's sphere, the smoothed is no worse than the real time where aided
-    # (measured 0.88 against 0.99 cm with all the fixes)
-    assert abs(got["smoothed_lag_ms"] - 192.0) < got["smoothed_lag_sigma_ms"]
+    # AND the fixes were fused 192 ms after the INS (203.3 ms against the simulator's truth, less
+    # the IMU's 11.3 ms filter delay), which the latency fitted to the pass does not refute (it is
+    # not used: measured 190.3, sigma 4.9), so that on SITL's sphere the smoothed is no worse than
+    # the real time where aided (measured 1.15 against 1.47 cm)
+    assert got["smoothed_lag_ms"] is None
     assert run.smoothed.world is not None and run.smoothed.world.radius_m == 6378100.0
     assert got["smoothed_h_rms_aided_m"] <= row["h_rms_aided_m"]
 

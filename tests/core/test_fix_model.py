@@ -103,9 +103,12 @@ def test_the_latency_fitted_is_the_fixes_own_within_its_sigma(sysm, lag_s):
     rec = filtered(sysm, lag_s)
     # WHEN the latency is fitted to the run
     est = rec.lag_estimate()
-    # THEN it is theirs within 2.5 sigma, and used
-    assert est.used and est.filter_lag_s == TAU
+    # THEN it is theirs within 2.5 sigma, used where it tells the latency fused with wrong by more
+    # than its sigma (the fixes as fused are kept where it does not)
+    assert est.filter_lag_s == TAU
     assert abs(est.lag_s - lag_s) <= 2.5 * est.sigma_s and est.sigma_s < 0.05
+    assert est.used == (abs(est.lag_s - TAU) > est.sigma_s)
+    assert est.used or lag_s == TAU
 
 
 def test_a_fit_outside_the_online_grid_is_not_used(sysm):

@@ -71,14 +71,15 @@ def test_the_slices_tile_the_layout_in_its_names():
     assert [sl.FULL_NAMES[p][0][:-2] for p in parts] == ["dpos", "dvel", "att", "accel_bias", "gyro_bias"]
 
 
-@pytest.mark.parametrize("scale, gps", [((0.0, 0.0), None), ((1e-3, 0.0), None), ((1e-3, 1e-3), (1.0, 2.0, 60.0)),
-                                        ((0.0, 0.0), (1.0, 2.0, 60.0))])
-def test_the_full_model_is_the_layout_and_its_tail(scale, gps):
-    m = FullModel(NOISE, gps, scale)
-    tail = [t for t, on in zip(sl.TAIL, (scale[0] > 0, scale[1] > 0, gps is not None)) if on]
+@pytest.mark.parametrize("scale, gps, lag", [((0.0, 0.0), None, None), ((1e-3, 0.0), None, None),
+                                             ((1e-3, 1e-3), (1.0, 2.0, 60.0), None), ((0.0, 0.0), (1.0, 2.0, 60.0), None),
+                                             ((1e-3, 1e-3), (1.0, 2.0, 60.0), (0.1, 1e-4)), ((0.0, 0.0), None, (0.1, 1e-4))])
+def test_the_full_model_is_the_layout_and_its_tail(scale, gps, lag):
+    m = FullModel(NOISE, gps, scale, lag)
+    tail = [t for t, on in zip(sl.TAIL, (scale[0] > 0, scale[1] > 0, gps is not None, lag is not None)) if on]
     assert m.names == sl.FULL_NAMES + sum(tail, ())
     assert np.array_equal(m.to_full, np.eye(sl.N_FULL, m.n))
-    assert [m.names[i] for i in m.sa_idx + m.sg_idx + m.gps_idx] == list(sum(tail, ()))
+    assert [m.names[i] for i in m.sa_idx + m.sg_idx + m.gps_idx + m.lag_idx] == list(sum(tail, ()))
 
 
 def test_the_paper_model_is_a_view_of_the_layout():

@@ -1,5 +1,6 @@
-"""What a vehicle's parameters and HEARTBEAT tell of its GPS lag (navsvc.io.vehicleparams), and
-the uncertainty the GNSS source gives a latency it has not learnt yet."""
+"""What a vehicle's parameters and HEARTBEAT tell of its GPS lag and its IMU's delay
+(navsvc.io.vehicleparams), and the uncertainty the GNSS source gives a latency it has not learnt
+yet."""
 
 import math
 
@@ -11,10 +12,13 @@ from navsvc.io import vehicleparams
 from navsvc.navigator import Navigator
 
 ARDUPILOT, PX4, GENERIC = 3, 12, 0
+# the group delay of ArduPilot's default 20 Hz two-pole accelerometer filter: sqrt(2) / (2 pi f)
+ARDUPILOT_IMU_DELAY_S = math.sqrt(2.0) / (2.0 * math.pi * 20.0)
 
 
 def test_a_vehicle_that_tells_no_lag_gets_its_autopilots_assumption_as_the_first_guess():
-    assert vehicleparams.filter_settings({}, autopilot=ARDUPILOT) == {"gps.latency_prior_s": 0.1}
+    assert vehicleparams.filter_settings({}, autopilot=ARDUPILOT) == {"gps.latency_prior_s": 0.1,
+                                                                     "imu.delay_s": ARDUPILOT_IMU_DELAY_S}
     assert vehicleparams.filter_settings({}, autopilot=PX4) == {"gps.latency_prior_s": 0.11}
     assert vehicleparams.filter_settings({}, autopilot=GENERIC) == {}
     assert vehicleparams.filter_settings({}) == {}
@@ -22,7 +26,10 @@ def test_a_vehicle_that_tells_no_lag_gets_its_autopilots_assumption_as_the_first
 
 def test_a_told_lag_wins_over_the_guess():
     got = vehicleparams.filter_settings({"GPS_DELAY_MS": 150.0}, autopilot=ARDUPILOT)
-    assert got == {"gps.latency_s": 0.15}
+    assert got == {"gps.latency_s": 0.15, "imu.delay_s": ARDUPILOT_IMU_DELAY_S}
+    # a filter told is the filter's
+    assert vehicleparams.filter_settings({"INS_ACCEL_FILTER": 10.0}, autopilot=ARDUPILOT)["imu.delay_s"] == \
+        pytest.approx(2 * ARDUPILOT_IMU_DELAY_S)
     sitl = vehicleparams.filter_settings({"SIM_GPS_DELAY": 1.0, "SIM_GPS_HZ": 5.0}, autopilot=ARDUPILOT)
     assert sitl["gps.latency_s"] == pytest.approx(0.2 + vehicleparams.SITL_FIX_LATE_S)
     assert "gps.latency_prior_s" not in sitl

@@ -143,8 +143,6 @@ TIGHT_UNTIMED = ["filter.gps.time_sigma_s=0", "filter.gps.pos_sigma_m=0.05", "fi
                  "filter.gps.pos_floor_m=0.05", "filter.gps.rtk_floor_m=0.05"]
 
 
-@pytest.mark.xfail(strict=True, reason="known regression of the curvature noise (9aa2aaf): 7.4 % of the "
-                   "fixes rejected, was 1.9 %")
 def test_a_vehicle_that_does_not_tell_its_gps_lag_is_followed_through_its_climbs():
     # GIVEN ArduPilot SITL 00000002 (GPS 200 ms late) with that lag not told (gps.latency_s 0:
     # what a vehicle whose parameters do not say gets), so that the climb after take-off fails
@@ -154,7 +152,8 @@ def test_a_vehicle_that_does_not_tell_its_gps_lag_is_followed_through_its_climbs
     # THEN that reset takes the horizontal velocity only (GPS_RAW_INT has no vertical one: a zero
     # put in for it sent the height away, rejected and reset every 20 s for 100 s, 94 % of the
     # fixes rejected, 0.57 m RMS, EKF3 0.19 m), and the flight is followed from then on
-    # (measured: 1.9 % rejected, one reset, 0.118 m against EKF3's 0.406 m)
+    # (measured: 1.9 % rejected, one reset, 0.118 m against EKF3's 0.406 m; with the latency a
+    # filter state, no fix rejected, no reset, 0.026 m)
     assert full["good_fixes_rejected_frac"] <= 0.05 and full["resets"] <= 1
     assert full["h_rms_aided_m"] <= 0.5 * full["peer_h_rms_aided_m"]
 
