@@ -6,7 +6,8 @@ receiver's correlated error budget: what an operator configures), and the output
 and vertical RMS, CEP50/CEP95, the error at the end of each outage and
 whether it is inside the filter's own 3-sigma, the time to recover after each
 glitch, fixes rejected inside and outside glitches, and the NEES of position
-and velocity (6-dof, sampled every second after the first 30 s).
+and velocity (6-dof, sampled every second after the first 30 s; and each alone, 3-dof: which
+of the two the filter does not know).
 
 The default sensors are the realistic ones (``--profile realistic``: the
 ``realistic-*`` scenarios, whose errors the filter does not model);
@@ -61,6 +62,8 @@ class Flight:
     pos_sigma: np.ndarray  # (N, 3)
     nees_t_us: np.ndarray  # (M,)
     nees: np.ndarray  # (M,) 6-dof, position and velocity
+    nees_pos: np.ndarray  # (M,) 3-dof, position alone
+    nees_vel: np.ndarray  # (M,) 3-dof, velocity alone
     fixes: list = field(default_factory=list)  # (GnssFix, FixReport)
     nav: Navigator | None = None
 
@@ -113,13 +116,19 @@ def fly(emitter, config: FilterConfig, start_at_truth: bool = False, nees_every_
     err = minus_truth(t_arr, e[:, :3], t_arr, tr[:, :3], vel_n=e[:, 3:6], truth_vel_n=tr[:, 3:6])
     # each solution is on its own truth epoch, so every epoch pairs: err is in t_list's order
     pos_err, vel_err = err.pos_ned, err.vel_ned
-    if nees_t:
-        err6 = np.hstack([pos_err, vel_err])[nees_err]
-        nees = metrics.nees(err6, np.array(nees_cov))
-    else:
-        nees = np.zeros(0)
+    nees, nees_pos, nees_vel = split_nees(np.hstack([pos_err, vel_err])[nees_err], np.array(nees_cov).reshape(-1, 6, 6))
     return Flight(np.array(t_list), pos_err, vel_err, np.array(sig).reshape(-1, 3), np.array(nees_t), nees,
-                  fixes, nav)
+                  nees_pos, nees_vel, fixes, nav)
+
+
+def split_nees(err6: np.ndarray, cov6: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 6-dof NEES of (M, 6) position-and-velocity errors on their (M, 6, 6) covariances, and
+    the 3-dof NEES of the position and of the velocity alone (each on its own block): which
+    error the filter does not know of (a consistent filter has 6, 3 and 3)."""
+    if not len(err6):
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    return (metrics.nees(err6, cov6), metrics.nees(err6[:, :3], cov6[:, :3, :3]),
+            metrics.nees(err6[:, 3:], cov6[:, 3:, 3:]))
 
 
 def load(name: str, quick: bool = False):
@@ -200,6 +209,8 @@ def card(fl: Flight, outages, glitches) -> dict:
         "rejected_good_pct": float(100.0 * rej_out / max(n_out, 1)),
         "resets": float(fl.nav.resets),
         "nees6_mean": float(np.mean(fl.nees)) if fl.nees.size else float("nan"),
+        "nees_pos_mean": float(np.mean(fl.nees_pos)) if fl.nees_pos.size else float("nan"),
+        "nees_vel_mean": float(np.mean(fl.nees_vel)) if fl.nees_vel.size else float("nan"),
         "aided_after_max_s": float(max(aided)) if aided else float("nan"),
     }
 
@@ -209,7 +220,7 @@ COLUMNS = [("scenario", "scenario"), ("h_rms_m", "h rms m"), ("v_rms_m", "v rms 
            ("outage_end_median_m", "out-end med m"), ("outage_end_in_3sigma_pct", "in 3sig %"),
            ("glitch_recovery_s", "recover s"), ("rejected_in_glitch", "rej in gl"),
            ("rejected_good_pct", "rej good %"), ("resets", "resets"), ("aided_after_max_s", "aided s"),
-           ("nees6_mean", "NEES6")]
+           ("nees6_mean", "NEES6"), ("nees_pos_mean", "NEES pos3"), ("nees_vel_mean", "NEES vel3")]
 
 
 def run(args) -> int:

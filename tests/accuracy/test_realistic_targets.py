@@ -17,8 +17,10 @@ sitl = pytest.importorskip("sitl.emitter")
 from sitl.scenario import load_scenario  # noqa: E402
 
 MISSED = {  # realistic-plane: its estimates of issue 15 (no plane among the shared data)
-    "realistic-plane": "measured: 0 % of outage ends inside 3 sigma, NEES6 187, outage-end median 97.4 m, "
-                       "h max 126 m with a 30 m glitch (target < 5 m)",
+    # (docs/28.md, w6-28: the untold 0.1 s latency its estimator cannot see from 5 Hz metre-noise steps, and the
+    # warm-up from t = 0, 27x the filter's bias model; told the latency NEES6 28, without the warm-up too 18)
+    "realistic-plane": "measured (2026-12-25, seed 1, 300 s): NEES6 81 (position 14.7, velocity 10.0 per dof), "
+                       "h RMS 7.5 / 10.2 m against a sigma of 3.2",
     # calibrated on the SITL copters as they are (issue 28): an IMU 30x quieter than the filter's defaults, fixes
     # whose h_acc (0.3 m) is 55x their error; the filter, under-confident, is not inside the NEES band
     "realistic-multirotor": "measured (2026-12-25, seed 1, 240 s): NEES6 0.65 (target 3-12; 1.1 told the "
