@@ -19,7 +19,8 @@ has it, the reference's attitude) this module measures:
 - **GNSS error** against the reference (:func:`navsvc.analysis.compare.error_series`,
   so only where the reference is dense enough): the delay that fits best (the
   receiver's lag), then per axis the bias, the white part and a first-order
-  Gauss-Markov part (sigma, tau) from the error's autocorrelation, the velocity
+  Gauss-Markov part (sigma, tau) from the error's autocorrelation (and, besides, from its
+  increments over the first lags), the velocity
   error, and the reported accuracy over the actual error.
 - **Timing**: IMU period, its jitter, repeated and missing samples, the sensor's
   quantisation step; GNSS period and jitter.
@@ -43,6 +44,7 @@ G_TOL_M_S2 = 0.15  # stationary: the specific-force norm's std in a 1 s window b
 RATE_TOL_RAD_S = 0.05  # ... and the rate norm below this
 MIN_SPAN_S = 5.0
 GM_MIN_TAU_S = 1.0  # the shortest bias-instability time constant fitted
+INCREMENT_LAGS = 5  # the GNSS error's white part and slow diffusion: from its increments over these lags
 REST_SPEED_M_S, MIN_REST_FIXES = 0.1, 20  # the fixes' velocity noise at rest, where there are enough of them
 LAG_RANGE_S, LAG_STEP_S, LAG_FINE_S = 0.5, 0.01, 0.001
 LINE_MIN_HZ = 0.5
@@ -493,25 +495,50 @@ def _truth_imu(rec: Recording, t_us: np.ndarray, noise_m: float) -> tuple[float,
 def _acf_fit(e: np.ndarray, dt: float) -> dict:
     """Bias, white sigma and a Gauss-Markov (sigma, tau) of an error series ``e`` (n,) sampled
     every ``dt``: the autocorrelation at lags k >= 1 is ``A exp(-k dt / tau)``; tau from a log-linear
-    fit while it is above 0.3 of the variance, A from lags 1 and 2; white^2 = variance - A."""
+    fit while it is above 0.3 of the variance, A from lags 1 and 2; white^2 = variance - A. Besides
+    (:func:`_increment_fit`), the same parts from the error's increments: ``white_inc``, ``gm_inc``, ``tau_inc_s``."""
     bias = float(np.mean(e))
     x = e - bias
     var = float(np.var(x))
     n = len(x)
+    inc = _increment_fit(x, var, dt)
     if n < 10 or var <= 0:
         return {"bias": bias, "sigma": math.sqrt(max(var, 0.0)), "white": math.sqrt(max(var, 0.0)),
-                "gm": 0.0, "tau_s": math.nan}
+                "gm": 0.0, "tau_s": math.nan, **inc}
     lags = np.arange(1, min(n // 4, int(60.0 / dt) + 1))
     acf = np.array([np.mean(x[:-k] * x[k:]) for k in lags])
     pos = acf > 0.3 * var  # the well-measured part of the decay
     run = int(np.argmin(pos)) if not pos.all() else len(pos)  # the first run of positive lags
     if run < 2:
-        return {"bias": bias, "sigma": math.sqrt(var), "white": math.sqrt(var), "gm": 0.0, "tau_s": math.nan}
+        return {"bias": bias, "sigma": math.sqrt(var), "white": math.sqrt(var), "gm": 0.0, "tau_s": math.nan, **inc}
     slope, _ = np.polyfit(lags[:run] * dt, np.log(acf[:run]), 1)
     a = min(acf[0] ** 2 / acf[1], var)  # the decay's value at lag 0, from lags 1 and 2 (exact for one exponential)
     tau = -1.0 / slope if slope < 0 else math.inf
     return {"bias": bias, "sigma": math.sqrt(var), "white": math.sqrt(max(var - a, 0.0)), "gm": math.sqrt(a),
-            "tau_s": float(tau)}
+            "tau_s": float(tau), **inc}
+
+
+def _increment_fit(x: np.ndarray, var: float, dt: float) -> dict:
+    """White sigma and first-order Gauss-Markov (sigma, tau) of ``x`` (its mean taken off, variance
+    ``var``, sampled every ``dt``) from its increments over the first
+    :data:`INCREMENT_LAGS` lags: ``E[(x[i+k] - x[i])^2] = 2 w^2 + 2 A (1 - exp(-k dt / tau))``, near
+    ``2 w^2 + 2 A k dt / tau`` while ``k dt`` is short against tau: a line in ``k`` whose intercept is
+    ``2 w^2`` and whose slope gives ``tau = 2 A dt / slope``, ``A = var - w^2``. The increments are what
+    the steps from fix to fix carry, and the record's mean does not bias them: over a record not much
+    longer than tau, A and tau are both short, their ratio (the steps' diffusion ``2 A / tau``) is kept,
+    where the autocorrelation's tau is shortened more (the comma2k19 minute: 5-10 s from its
+    autocorrelation, 12-109 s from its increments; a Gauss-Markov of the former steps 1.5-3x further
+    every 0.1 s than the car's fixes do)."""
+    none = {"white_inc": math.sqrt(max(var, 0.0)), "gm_inc": 0.0, "tau_inc_s": math.nan}
+    k = np.arange(1, min(INCREMENT_LAGS, len(x) // 4) + 1)
+    if len(k) < 2 or var <= 0:
+        return none
+    sf = np.array([np.mean((x[j:] - x[:-j]) ** 2) for j in k])
+    slope, icpt = np.polyfit(k, sf, 1)
+    w2 = min(max(0.5 * icpt, 0.0), var)
+    if slope <= 0 or var - w2 <= 0:
+        return none
+    return {"white_inc": math.sqrt(w2), "gm_inc": math.sqrt(var - w2), "tau_inc_s": float(2.0 * (var - w2) * dt / slope)}
 
 
 def _best_lag(t: np.ndarray, pos: np.ndarray, reference: Track) -> tuple[float, float] | None:

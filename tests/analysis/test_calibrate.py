@@ -215,3 +215,26 @@ def test_the_emitted_imu_timing_measures_back_as_the_profile_was_written():
     # THEN the emitted IMU's periods scatter as the measured ones did
     got = cal.imu_timing(t, np.array([s.gyro_b for s in imu]), np.array([s.accel_b for s in imu]))["jitter_us"]
     assert got == pytest.approx(160.0, rel=0.1)
+
+
+def test_a_slow_error_over_a_short_record_keeps_the_steps_it_makes():
+    # GIVEN records of a first-order Gauss-Markov error (0.13 m, tau 60 s) plus 3 mm white, 10 Hz, each
+    # 60 s long (the comma2k19 minute): about one tau, so its variance about the record's mean is short
+    rng = np.random.default_rng(5)
+    dt, tau, sigma, n = 0.1, 60.0, 0.13, 600
+    phi = math.exp(-dt / tau)
+    got = []
+    for _ in range(40):
+        gm = np.zeros(n)
+        gm[0] = sigma * rng.standard_normal()
+        drive = rng.standard_normal(n) * sigma * math.sqrt(1 - phi * phi)
+        for k in range(1, n):
+            gm[k] = phi * gm[k - 1] + drive[k]
+        got.append(cal._acf_fit(gm + 0.003 * rng.standard_normal(n), dt))
+    # THEN the Gauss-Markov fitted to the increments diffuses as the error does (2 sigma^2 / tau: the steps
+    # from fix to fix), where the autocorrelation's makes them half as large again or more; the white part is
+    # the white noise's
+    rate = 2 * sigma ** 2 / tau
+    assert np.median([2 * g["gm_inc"] ** 2 / g["tau_inc_s"] for g in got]) == pytest.approx(rate, rel=0.3)
+    assert np.median([2 * g["gm"] ** 2 / g["tau_s"] for g in got]) > 1.5 * rate
+    assert np.median([g["white_inc"] for g in got]) == pytest.approx(0.003, rel=0.3)
