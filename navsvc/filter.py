@@ -53,7 +53,8 @@ class ImuConfig:
                                            "(at most 10x the configured; never below them: motion adds to the noise)")
     delay_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,
                            doc="how late the samples are against the motion (a low-pass filter's group delay: "
-                               "ArduPilot's INS_ACCEL_FILTER); the smoother gives its solution this much earlier, "
+                               "ArduPilot's INS_ACCEL_FILTER); where the smoother's GPS latency is one measured "
+                               "against the INS (learnt online, or refitted), it gives its solution this much earlier; "
                                "the real-time filter takes the samples as they come")
     rebase_count: int = param(20, lo=2, hi=10000,
                               doc="consecutive samples before a backward time step is taken as a new timeline")
@@ -91,6 +92,10 @@ class GpsConfig:
                                   doc="0: the fixes' positions are on the filter's Earth; else on a sphere of this "
                                       "radius (ArduPilot SITL: 6378100 m), where the smoother takes them and gives "
                                       "its solution; the real-time filter takes them on its own (earth_radius_m)")
+    refit_latency: bool = param(False, doc="the smoother takes its fixes at the latency fitted to the whole log "
+                                           "(navsvc.fix_model) where that fit agrees with what the filter knew; "
+                                           "false: at the latency the filter used (told, or learnt online), as "
+                                           "the real-time filter took them")
     estimate_latency: bool = param(True, doc="with latency_s 0 (not told), estimate it online (0-0.5 s) from the "
                                              "GPS velocity against the INS's, and use it once settled")
     latency_prior_s: float = param(0.0, unit="s", lo=0.0, hi=0.5,

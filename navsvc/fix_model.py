@@ -1,21 +1,27 @@
 """The fixes as the whole log tells them, for the smoother: their latency fitted, their world told.
 
 The real-time filter takes its fixes as of ``time - latency`` with the latency told or learnt
-online (:mod:`navsvc.latency`, to 10 ms), and their positions on its own Earth. After the flight
-every fix is at hand, so the latency can be fitted to all of them: the one under which the
-filter's innovations are likeliest. And where the log says its positions are on another Earth
-than the filter's (a simulator's sphere: ``gps.world_radius_m``), the smoother can take them
-there without running the filter again.
+online (:mod:`navsvc.latency`, to 10 ms), and their positions on its own Earth (the ellipsoid
+until it learns otherwise: :mod:`navsvc.fix_earth`). After the flight every fix is at hand, so
+the latency can be fitted to all of them: the one under which the filter's innovations are
+likeliest (reported; the smoother takes it only with ``gps.refit_latency``: on the ArduPilot
+SITL logs it comes out 1-4 ms from the 192 ms by which their fixes lag the IMU, where the
+203.3 ms told holds, and the smoother at the fit is then behind the real time: 2.4 and 2.1 cm
+against 1.2 on 00000001 and 00000021). And where the log says its positions are on another
+Earth than the INS's (a simulator's sphere: ``gps.world_radius_m``), the smoother can take them
+there without running the filter again: the steps the INS took on the ellipsoid before it
+learnt the sphere.
 
 Both are changes of the fixes' ``y`` that the filter, linear in its measurements, answers
 linearly. A fix taken ``dL`` later than the latency ``tau_k`` it was formed with has its ``y``
 changed by ``-g_k dL`` (``g_k``: the INS's velocity and acceleration then,
 :meth:`navsvc.measurements.GnssPosVel.time_gradient`): ``H u_k dL``, with ``u_k`` the error state
 holding ``-g_k`` in its position and velocity. A fix whose position is on a sphere of radius
-``R_s`` lies, on the filter's Earth (radii ``R_N``, ``R_E``), ``eps = (R_N - R_s) / (R_s + h)``
-(and ``eps_e`` east) of its distance from the run's first fix further (0.33 % shorter north and
-0.11 % longer east on ArduPilot SITL's sphere at 35 deg S), which is ``H w_k`` with ``w_k``
-holding ``eps`` times that distance in the position. With the true latency ``L`` and world the
+``R_s`` lies, on the INS's Earth (radii ``R_N``, ``R_E``), ``eps = (R_N - R_s) / (R_s + h)``
+(and ``eps_e`` east) of each step it took on that Earth further (0.33 % shorter north and 0.11 %
+longer east on the WGS-84 ellipsoid than on ArduPilot SITL's sphere at 35 deg S; nothing once
+the INS is on the sphere), which is ``H w_k`` with ``w_k`` holding the sum of those steps from
+the run's first fix (:func:`offsets`) in the position. With the true latency ``L`` and world the
 filter's estimate at every epoch would have been off from the one it had by ``L a - b + c``,
 where ``a``, ``b``, ``c`` are what the inputs ``u_k``, ``tau_k u_k`` and ``w_k`` make of the
 filter's error estimate (``b = tau a`` where the latency was told). Each runs as the filter ran,
@@ -30,8 +36,8 @@ likelihood is least squares in ``L``; with ``H^T S^-1 nu = P(-)^-1 (x(+) - x(-))
 = P(-)^-1 (P(-) - P(+)) P(-)^-1`` it needs nothing the checkpoints do not hold (:class:`FixPass`,
 during the recording, epoch by epoch in time order), and ``1 / sqrt`` of its curvature is the
 estimate's 1-sigma. The smoother carries ``a``, ``b``, ``c`` back with its own gains
-(:func:`navsvc.smoother.backward_chunks`), corrects its error estimate by ``L a - b + c`` and
-gives the solution's position on the fixes' world (:func:`to_world`).
+(:func:`navsvc.smoother.backward_chunks`), corrects its error estimate by ``L a - b`` (the fit
+used) and ``c``, and gives the solution's position on the fixes' world (:func:`to_world`).
 
 What is left out: the vertical (``u`` holds the horizontal position and velocity only); an update that widened P after a fix at the same epoch (a new online latency) is taken as
 the fix's, and the updates of other sources at a fix's epoch come before it (the navigator's
@@ -61,32 +67,59 @@ LAG_ROWS = (0, 1, 3, 4)  # of GnssPosVel.time_gradient (and of the full error st
 
 @dataclass(frozen=True, slots=True)
 class World:
-    """The fixes' world where it is not the filter's Earth: a sphere of ``radius_m`` (the filter's
-    Earth ``earth_radius_m``: 0 the WGS-84 ellipsoid), the positions taken from the first fix
-    fused (``lat0``, ``lon0``, rad) by the same distance on both."""
+    """The fixes' world where it is not the filter's Earth: a sphere of ``radius_m``, the
+    positions taken from the first fix fused (``lat0``, ``lon0``, rad) by the same distance on
+    both. The INS's Earth may change during the run (the told ``earth_radius_m``, or the sphere
+    it learns from the fixes: :mod:`navsvc.fix_earth`), so each step is stretched by the Earth
+    the INS was on when it was taken (:func:`offsets`)."""
 
     radius_m: float
-    earth_radius_m: float
     lat0: float
     lon0: float
 
-    def stretch(self, lat: float, alt: float) -> tuple[float, float]:
-        """``(eps_n, eps_e)``: how much further a distance north and east is on the filter's
-        Earth than on the fixes' world, as a fraction of it."""
-        r_n, r_e = earth.radii(lat, self.earth_radius_m)
+    def stretch(self, lat, alt, earth_m) -> tuple:
+        """``(eps_n, eps_e)``: how much further a distance north and east is on the INS's Earth
+        (``earth_m``: 0 the WGS-84 ellipsoid, else a sphere) than on the fixes' world, as a
+        fraction of it (scalars or arrays alike)."""
+        r_n, r_e = _radii(lat, earth_m)
         r = self.radius_m + alt
         return (r_n - self.radius_m) / r, (r_e - self.radius_m) / r
 
 
-def to_world(lla: np.ndarray, world: World) -> np.ndarray:
-    """Positions (E, 3: lat, lon rad, height m) on the filter's Earth as the same distances from
-    the first fix on the fixes' world."""
-    out = lla.copy()
-    r_n, r_e = earth.radii_array(lla[:, 0]) if world.earth_radius_m == 0.0 else \
-        (np.full(len(lla), world.earth_radius_m),) * 2
-    r = world.radius_m + lla[:, 2]
-    out[:, 0] = world.lat0 + (lla[:, 0] - world.lat0) * (r_n + lla[:, 2]) / r
-    out[:, 1] = world.lon0 + (lla[:, 1] - world.lon0) * (r_e + lla[:, 2]) / r
+def _radii(lat, earth_m):
+    """(R_N, R_E) of the INS's Earth ``earth_m`` (0: the ellipsoid) at ``lat``, elementwise."""
+    lat, earth_m = np.asarray(lat, float), np.asarray(earth_m, float)
+    r_n, r_e = earth.radii_array(lat)
+    sphere = earth_m > 0.0
+    return np.where(sphere, earth_m, r_n), np.where(sphere, earth_m, r_e)
+
+
+def offsets(world: World, lla: np.ndarray, earth_m: np.ndarray, start: tuple[float, float, float] | None = None,
+            lat0: float = 0.0, lon0: float = 0.0) -> np.ndarray:
+    """How far (E, 2: lat, lon rad) the positions ``lla`` (E, 3: lat, lon rad, height m, in time
+    order) on the INS's Earth are from the same distances on the fixes' world: the sum over the
+    steps between them, from ``start`` (the position before the first, ``lat0``, ``lon0`` off;
+    None: the world's first fix, off by nothing), of each step stretched by the Earth the INS was
+    on at its end (``earth_m``, E). With one Earth all along it is ``eps`` times the angle from
+    the first fix; where the INS took another Earth it is the offset built up until then, and
+    what the new one adds."""
+    lla = np.asarray(lla, float).reshape(-1, 3)
+    lat, lon = lla[:, 0], lla[:, 1]
+    s = (world.lat0, world.lon0, 0.0) if start is None else start
+    eps_n, eps_e = world.stretch(lat, lla[:, 2], earth_m)
+    out = np.empty((len(lla), 2))
+    out[:, 0] = lat0 + np.cumsum(eps_n * np.diff(lat, prepend=s[0]))
+    out[:, 1] = lon0 + np.cumsum(eps_e * np.diff(lon, prepend=s[1]))
+    return out
+
+
+def to_world(lla: np.ndarray, earth_m: np.ndarray, world: World) -> np.ndarray:
+    """Positions (E, 3: lat, lon rad, height m, in time order) on the INS's Earth at each
+    (``earth_m``, E: 0 the WGS-84 ellipsoid) as the same distances from the first fix on the
+    fixes' world (:func:`offsets`)."""
+    out = np.array(lla, float)
+    if len(out):
+        out[:, :2] += offsets(world, out, earth_m)
     return out
 
 
@@ -116,7 +149,8 @@ class FixPass:
     rows : sequence of int
         The error-state index of each of :data:`LAG_ROWS` (the full layout's rows in the model's).
     world_radius_m, earth_radius_m : float
-        The fixes' world (0: the filter's Earth) and the filter's Earth (0: the WGS-84 ellipsoid).
+        The fixes' world (0: the filter's Earth) and the filter's told Earth (0: the WGS-84
+        ellipsoid, or the sphere the INS learns): the world is taken where they differ.
     """
 
     def __init__(self, n: int, rows, world_radius_m: float = 0.0, earth_radius_m: float = 0.0):
@@ -126,26 +160,30 @@ class FixPass:
         self.fixes = 0
         self._radii = (world_radius_m, earth_radius_m)
         self.world: World | None = None
+        self._last_fix: tuple[float, float, float] | None = None  # the last fix fused on the world, and the
+        self._off = np.zeros(2)  # offset of its angles there (offsets): each fix's adds its step
         self._segment_us = np.zeros(1, np.int64)  # when the segment in progress started
         self.last_tau_s = 0.0
 
     def fix(self, u: np.ndarray, w: np.ndarray, tau: np.ndarray, row: int, g: np.ndarray, latency_s: float,
-            lla: tuple[float, float, float]) -> None:
+            lla: tuple[float, float, float], earth_m: float = 0.0) -> None:
         """Epoch ``row`` of the chunk in progress fused a fix at ``lla`` (lat, lon rad, height m)
-        of time gradient ``g`` (6), formed with ``latency_s``: its inputs into ``u``, ``w``, ``tau``."""
+        of time gradient ``g`` (6), formed with ``latency_s``, the INS on the Earth ``earth_m``
+        (0: the WGS-84 ellipsoid): its inputs into ``u``, ``w``, ``tau``."""
         u[row, self.rows] = -np.asarray(g, float)[list(LAG_ROWS)]
         tau[row] = latency_s
         self.fixes += 1
         self.last_tau_s = latency_s
         radius, earth_radius = self._radii
         if radius > 0.0 and radius != earth_radius:
-            lat, lon, alt = lla
             if self.world is None:
-                self.world = World(radius, earth_radius, lat, lon)
-            eps_n, eps_e = self.world.stretch(lat, alt)
-            r_n, r_e = earth.radii(lat, earth_radius)
-            w[row, self.rows[0]] = eps_n * (lat - self.world.lat0) * (r_n + alt)
-            w[row, self.rows[1]] = eps_e * (lon - self.world.lon0) * (r_e + alt) * math.cos(lat)
+                self.world = World(radius, lla[0], lla[1])
+            self._off = offsets(self.world, np.array([lla]), np.array([earth_m]), self._last_fix, *self._off)[0]
+            self._last_fix = lla
+            lat, _lon, alt = lla
+            r_n, r_e = earth.radii(lat, earth_m)  # the angles in metres on the INS's Earth, as its y
+            w[row, self.rows[0]] = self._off[0] * (r_n + alt)
+            w[row, self.rows[1]] = self._off[1] * (r_e + alt) * math.cos(lat)
 
     def run(self, chunk, has_fix, x_mid, P_mid, u: np.ndarray, w: np.ndarray, tau: np.ndarray) -> None:
         """The chunk's epochs (a full one, or the last) through ``a``, ``b``, ``c``: their values
@@ -155,12 +193,14 @@ class FixPass:
                     chunk.x, chunk.fb, chunk.P, has_fix, x_mid, P_mid, u, w, tau, self.g, self.sums, chunk.g_m,
                     chunk.g_p)
 
-    def estimate(self, known_s: float | None = None, known_sigma_s: float = 0.0) -> LagEstimate | None:
+    def estimate(self, known_s: float | None = None, known_sigma_s: float = 0.0, use: bool = True) \
+            -> LagEstimate | None:
         """The latency that fits every fused fix best (None: no fix, or none with motion to tell
         it); used where it lies within 0-0.5 s and within :data:`AGREE_SIGMAS` (its sigma and
         ``known_sigma_s`` together) of ``known_s``, what the filter knew of the latency: a fit
         far from it is a model's error, not the fixes' (the RTK walk's gait fits 38-46 ms where
-        the fixes fit its reference best 10-15 ms late, and its own online estimate is 5-8 ms)."""
+        the fixes fit its reference best 10-15 ms late, and its own online estimate is 5-8 ms),
+        and only where ``use`` (``gps.refit_latency``)."""
         num, cross_b, cross_c, den = self.sums.tolist()
         if not self.fixes or not den > 0.0:
             return None
@@ -169,7 +209,7 @@ class FixPass:
         ok = math.isfinite(lag) and 0.0 <= lag <= LAG_MAX_S
         if known_s is not None:
             ok = ok and abs(lag - known_s) <= AGREE_SIGMAS * math.hypot(sigma, known_sigma_s)
-        return LagEstimate(lag, sigma, self.last_tau_s, ok)
+        return LagEstimate(lag, sigma, self.last_tau_s, ok and use)
 
 
 @njit(cache=True)

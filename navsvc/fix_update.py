@@ -68,7 +68,8 @@ class FixUpdate:
         if self._fuse(src, fx.fm, fx.tests, f.time_us):
             src.learn(fx, self.mode == NavMode.AIDED and not widened)
             if self.recorder is not None:
-                self.recorder.fix_fused(fx.time_g, src.meas.latency_us * 1e-6, (f.lat_rad, f.lon_rad, f.alt_m))
+                self.recorder.fix_fused(fx.time_g, src.meas.latency_us * 1e-6, (f.lat_rad, f.lon_rad, f.alt_m),
+                                        ins.sphere)
         innov, innov_var = src.innovations(fx)
         verdict, outcome, reason = self._verdict(fx, pos_ok, vel_passed)
         self._learn_from_fix(f, verdict is Verdict.FUSED, learn_latency)

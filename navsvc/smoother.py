@@ -60,7 +60,7 @@ from numba import njit
 
 from .aiding.source import full_rows
 from .fix_model import LAG_ROWS, FixPass, LagEstimate, World, to_world
-from .strapdown import ACCEL_BIAS, ALT, GYRO_BIAS, LAT, LON, N_STATE, QW, QZ, VD, VN, correct
+from .strapdown import ACCEL_BIAS, ALT, GYRO_BIAS, LAT, LON, N_STATE, QW, QZ, SPHERE, VD, VN, correct
 
 
 @dataclass(slots=True)
@@ -207,18 +207,21 @@ class Recorder:
             self._x_mid[r] = x + self._chunk.fb[r]
             self._P_mid[r] = P
 
-    def fix_fused(self, g: np.ndarray, latency_s: float, lla: tuple[float, float, float]) -> None:
+    def fix_fused(self, g: np.ndarray, latency_s: float, lla: tuple[float, float, float],
+                  earth_m: float = 0.0) -> None:
         """The epoch's update (after :meth:`fix_prior`) fused a fix at ``lla`` (lat, lon rad,
         height m) formed with ``latency_s``, whose ``y`` moves with its time by ``-g``
-        (:meth:`navsvc.measurements.GnssPosVel.time_gradient`)."""
+        (:meth:`navsvc.measurements.GnssPosVel.time_gradient`), the INS on the Earth ``earth_m``
+        (its ``sphere``: 0 the WGS-84 ellipsoid)."""
         if self._open and self._fixes is not None:
             self._has_fix[self._chunk.count] = True
-            self._fixes.fix(self._u, self._w, self._tau, self._chunk.count, g, latency_s, lla)
+            self._fixes.fix(self._u, self._w, self._tau, self._chunk.count, g, latency_s, lla, earth_m)
 
-    def lag_estimate(self, known_s: float | None = None, known_sigma_s: float = 0.0) -> LagEstimate | None:
+    def lag_estimate(self, known_s: float | None = None, known_sigma_s: float = 0.0,
+                     use: bool = True) -> LagEstimate | None:
         """The fixes' latency fitted to the run recorded (after :meth:`finish`; None: not fitted),
-        used where it agrees with ``known_s`` (:meth:`navsvc.fix_model.FixPass.estimate`)."""
-        return self._fixes.estimate(known_s, known_sigma_s) if self._fixes is not None else None
+        used where ``use`` and it agrees with ``known_s`` (:meth:`navsvc.fix_model.FixPass.estimate`)."""
+        return self._fixes.estimate(known_s, known_sigma_s, use) if self._fixes is not None else None
 
     @property
     def world(self) -> World | None:
@@ -450,6 +453,7 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
     out = {k: np.zeros((epochs, w)) for k, w in (("lla", 3), ("vel_n", 3), ("quat_nb", 4), ("pos_sigma", 3),
                                                   ("vel_sigma", 3), ("att_sigma", 3), ("filter_pos_sigma", 3), ("lag_pos_sigma", 3),
                                                   ("gyro_bias_b", 3), ("accel_bias_b", 3))}
+    earth_m = np.zeros(epochs)  # the INS's Earth at each epoch (strapdown.SPHERE), for the fixes' world
     time_us = np.zeros(epochs, np.int64)
     mode = np.zeros(epochs, np.int8)
     start = np.zeros(epochs, bool)
@@ -471,6 +475,7 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
         out["vel_n"][rows] = s[:, VN:VD + 1]
         out["quat_nb"][rows] = s[:, QW:QZ + 1]
         out["gyro_bias_b"][rows] = s[:, GYRO_BIAS:GYRO_BIAS + 3]
+        earth_m[rows] = s[:, SPHERE]
         out["accel_bias_b"][rows] = s[:, ACCEL_BIAS:ACCEL_BIAS + 3]
         sig = np.sqrt(np.maximum(np.einsum("ij,bjk,ik->bi", t9, P_s, t9), 0.0))
         out["pos_sigma"][rows], out["vel_sigma"][rows], out["att_sigma"][rows] = sig[:, 0:3], sig[:, 3:6], sig[:, 6:9]
@@ -484,7 +489,7 @@ def smooth_run(store: CheckpointStore, epochs: int, to_full: np.ndarray, sa_idx,
         out["pos_sigma"] = np.sqrt(out["pos_sigma"] ** 2 + pos_var)
         out["vel_sigma"] = np.sqrt(out["vel_sigma"] ** 2 + vel_var)
     if world is not None:
-        out["lla"] = to_world(out["lla"], world)
+        out["lla"] = to_world(out["lla"], earth_m, world)
     return SmoothedRun(time_us=time_us, mode=mode, start=start, lag=lag, world=world, **out)
 
 
@@ -560,9 +565,21 @@ def smooth(nav) -> SmoothedRun:
         raise ValueError("the navigator was not recorded (smoother.record before its first sample)")
     nav.recorder = None
     rec.finish()
-    m = nav.model
-    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx, fix_time_sigma(nav),
-                      rec.lag_estimate(*known_latency(nav)), int(round(nav.config.imu.delay_s * 1e6)), rec.world)
+    m, cfg = nav.model, nav.config
+    lag = rec.lag_estimate(*known_latency(nav), use=cfg.gps.refit_latency)
+    return smooth_run(rec.store, rec.epochs, m.to_full, m.sa_idx, m.sg_idx, fix_time_sigma(nav), lag,
+                      int(round(imu_delay_s(cfg, lag) * 1e6)), rec.world)
+
+
+def imu_delay_s(cfg, lag: LagEstimate | None) -> float:
+    """How much earlier than its epochs the smoothed solution is (s): the IMU's delay
+    (``imu.delay_s``) where the latency the smoother takes its fixes at is one measured against
+    the INS, which is as late as its samples (the fit used, or the latency the filter learnt
+    online); none where it is the latency told, of the fixes against the time they were taken:
+    the filter that takes them so is pulled onto that time whatever the IMU's delay (the SITL
+    logs' 203.3 ms against the simulator's truth, where the fit finds 192 against the IMU)."""
+    told = cfg.gps.latency_s > 0.0 or not cfg.gps.estimate_latency
+    return cfg.imu.delay_s if (lag is not None and lag.used) or not told else 0.0
 
 
 def known_latency(nav) -> tuple[float | None, float]:

@@ -14,8 +14,9 @@ after it), :func:`scores` gives the keys:
   too), so that the two compare;
 - ``smoothed_in_3sigma_frac``: the fraction of the reference epochs after the settling time, aided
   or not, where the smoothed north and east errors are inside 3 times their own 1-sigma;
-- ``smoothed_lag_ms``, ``smoothed_lag_sigma_ms``: the fixes' latency the smoother fitted to the
-  pass (:mod:`navsvc.fix_model`) and its 1-sigma, where it used one.
+- ``smoothed_lag_ms``, ``smoothed_lag_sigma_ms``: the fixes' latency fitted to the pass against
+  the INS (:mod:`navsvc.fix_model`) and its 1-sigma, used by the smoother or not
+  (``gps.refit_latency``; the summary's ``smoother`` entry says which).
 
 Errors are the solution interpolated to the reference's epochs (the pairing bench real uses: a
 reference is scored only where it was measured), horizontal, in metres; a key with nothing to
@@ -63,7 +64,7 @@ def scores(ds, run, windows_us: list[tuple[int, int]], smoothed: SmoothedRun | N
         outage = _in_windows(t_rt, windows_us)
         out["outage_rms_m"] = _rms_h(e_rt[outage])
         return out
-    if smoothed.lag is not None and smoothed.lag.used:
+    if smoothed.lag is not None:
         out["smoothed_lag_ms"] = round(smoothed.lag.lag_s * 1e3, 2)
         out["smoothed_lag_sigma_ms"] = round(smoothed.lag.sigma_s * 1e3, 2)
     t_sm, e_sm = _at_reference(track(smoothed), ref)

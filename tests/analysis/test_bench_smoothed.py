@@ -71,18 +71,19 @@ def test_ardupilot_log_streamed_as_bench_real_does():
                                "smoothed_in_3sigma_frac", "smoothed_lag_ms", "smoothed_lag_sigma_ms")}
     assert got == scores(ds, run, windows_us, run.smoothed, SETTLE_S)
     # THEN through the outage the smoothed solution is at least four times better (measured:
-    # 0.065 m against 1.65 m), where aided within centimetres (0.027 m), and inside its own 3 sigma
-    # at 90 % of the epochs (measured 0.935; 0.53 before the fix time's 3.5 ms was taken as one
-    # error of the latency for the whole log, not white)
+    # 0.039 m against 1.77 m), where aided within centimetres, and inside its own 3 sigma at 90 %
+    # of the epochs (measured 0.954)
     assert got["outage_rms_m"] > 0.5
     assert got["smoothed_outage_rms_m"] < 0.25 * got["outage_rms_m"]
     assert 0.0 < got["smoothed_h_rms_aided_m"] < 0.1
     assert got["smoothed_in_3sigma_frac"] >= 0.9
-    # AND the fixes' latency fitted to the pass is the 192 ms by which they lag the IMU (203.3 ms
-    # against the simulator's truth, less the IMU's 11.3 ms filter delay; measured 192.7, sigma 4.7),
-    # with which, on SITL's sphere, the smoothed is no worse than the real time where aided
-    # (measured 0.88 against 0.99 cm with all the fixes)
+    # AND the fixes' latency fitted to the pass (reported, not used: gps.refit_latency) is the 192 ms
+    # by which they lag the IMU (203.3 ms against the simulator's truth, less the IMU's 11.3 ms
+    # filter delay; measured 193.8, sigma 4.6); the smoother takes the 203.3 the filter was told,
+    # on SITL's sphere (the INS's own once it learns it, the fixes' world before), and is no worse
+    # than the real time where aided (measured 0.93 against 1.48 cm)
     assert abs(got["smoothed_lag_ms"] - 192.0) < got["smoothed_lag_sigma_ms"]
+    assert not run.smoothed.lag.used
     assert run.smoothed.world is not None and run.smoothed.world.radius_m == 6378100.0
     assert got["smoothed_h_rms_aided_m"] <= row["h_rms_aided_m"]
 

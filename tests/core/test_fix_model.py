@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from navsvc import earth
-from navsvc.fix_model import LagEstimate, World, to_world
+from navsvc.fix_model import LagEstimate, World, offsets, to_world
 from navsvc.kalman import ErrorStateKalman
 from navsvc.smoother import MemoryCheckpoints, Recorder, backward_chunks
 
@@ -114,16 +114,46 @@ def test_a_fit_outside_the_online_grid_is_not_used(sysm):
 
 
 def test_fixes_on_another_world_are_taken_there():
-    # GIVEN fixes on ArduPilot SITL's sphere, the filter on the WGS-84 ellipsoid at 35 deg S
+    # GIVEN fixes on ArduPilot SITL's sphere, the INS on the WGS-84 ellipsoid at 35 deg S
     lat0, lon0 = math.radians(-35.36), math.radians(149.16)
-    world = World(6378100.0, 0.0, lat0, lon0)
-    eps_n, eps_e = world.stretch(lat0, 0.0)
+    world = World(6378100.0, lat0, lon0)
+    eps_n, eps_e = world.stretch(lat0, 0.0, 0.0)
     r_n, r_e = earth.radii(lat0)
     # THEN a distance north is 0.33 % shorter on the ellipsoid than on the sphere, east 0.11 % longer
     assert eps_n == pytest.approx((r_n - 6378100.0) / 6378100.0) and -0.0034 < eps_n < -0.0032
     assert 0.0010 < eps_e < 0.0012
+    # AND on the sphere itself, nothing
+    assert world.stretch(lat0, 0.0, 6378100.0) == (0.0, 0.0)
     # AND a position 1 km north and 1 km east of the first fix on the ellipsoid is as far on the sphere
     lla = np.array([[lat0 + 1000.0 / r_n, lon0 + 1000.0 / (r_e * math.cos(lat0)), 0.0]])
-    out = to_world(lla, world)
+    out = to_world(lla, np.zeros(1), world)
     assert (out[0, 0] - lat0) * 6378100.0 == pytest.approx(1000.0, abs=0.005)
     assert (out[0, 1] - lon0) * 6378100.0 * math.cos(lat0) == pytest.approx(1000.0, abs=0.01)
+
+
+def test_where_the_ins_takes_the_sphere_only_the_distance_before_is_stretched():
+    # GIVEN a path north from the first fix, 1 km on the ellipsoid, then 1 km more with the INS on
+    # the fixes' sphere (the Earth it learnt from them: navsvc.fix_earth)
+    lat0, lon0 = math.radians(-35.36), math.radians(149.16)
+    world = World(6378100.0, lat0, lon0)
+    r_n, _r_e = earth.radii(lat0)
+    lat1 = lat0 + 1000.0 / r_n
+    lla = np.array([[lat0 + k * (lat1 - lat0) / 10, lon0, 0.0] for k in range(1, 11)]
+                   + [[lat1 + k * 100.0 / 6378100.0, lon0, 0.0] for k in range(1, 11)])
+    earth_m = np.r_[np.zeros(10), np.full(10, 6378100.0)]
+    # WHEN taken to the fixes' world
+    off = offsets(world, lla, earth_m)
+    out = to_world(lla, earth_m, world)
+    # THEN the offset is the ellipsoid's eps times the first kilometre, and stays so on the sphere
+    eps_n, _ = world.stretch(lat0, 0.0, 0.0)
+    assert off[9, 0] * r_n == pytest.approx(eps_n * 1000.0, rel=1e-3)
+    np.testing.assert_allclose(off[10:, 0], off[9, 0], rtol=1e-12)
+    # AND the end is 2 km from the first fix on the sphere
+    assert (out[-1, 0] - lat0) * 6378100.0 == pytest.approx(2000.0, abs=0.01)
+    # AND the fixes' inputs, step by step from the last fix (FixPass.fix), are the path's at once
+    step = np.zeros(2)
+    last = None
+    for k in range(len(lla)):
+        step = offsets(world, lla[k:k + 1], earth_m[k:k + 1], last, *step)[0]
+        last = tuple(lla[k])
+    np.testing.assert_allclose(step, off[-1], rtol=1e-9)

@@ -21,7 +21,7 @@ from navsvc.types import ImuSample
 LATENCY_US = 200_000
 SIMULATED_GPS = {"pos_gm_h_m": 0.0, "pos_gm_v_m": 0.0, "receiver_accuracy": False, "pos_sigma_m": 0.01,
                  "alt_sigma_m": 0.01, "vel_sigma_m_s": 0.03, "pos_floor_m": 0.01, "rtk_floor_m": 0.01,
-                 "latency_s": LATENCY_US * 1e-6, "time_sigma_s": 0.0035}
+                 "latency_s": LATENCY_US * 1e-6, "time_sigma_s": 0.0035, "refit_latency": True}
 
 
 @pytest.fixture(scope="module")
