@@ -259,3 +259,21 @@ def test_fix_time_error_spreads_along_the_track_by_velocity_and_acceleration():
 def test_recorder_refuses_an_empty_chunk():
     with pytest.raises(ValueError, match="chunk_epochs"):
         Recorder(3, MemoryCheckpoints(), chunk_epochs=0)
+
+
+@pytest.mark.parametrize("gps, fit_used, delay", [
+    ({"latency_s": 0.2033}, False, 0.0),  # told against the true time: the filter is pulled onto it
+    ({"latency_s": 0.2033}, True, 0.0113),  # the fit is the fixes' latency against the (late) INS
+    ({}, False, 0.0113),  # learnt online, against the INS
+    ({"estimate_latency": False}, False, 0.0),  # the fixes taken as stamped: told 0
+])
+def test_the_imu_delay_is_taken_off_where_the_latency_is_one_against_the_ins(gps, fit_used, delay):
+    from navsvc.filter import FilterConfig
+    from navsvc.fix_model import LagEstimate
+    from navsvc.smoother import imu_delay_s
+
+    cfg = FilterConfig.from_mapping({"gps": gps, "imu": {"delay_s": 0.0113}})
+    lag = LagEstimate(0.192, 0.003, 0.2033, fit_used)
+    assert imu_delay_s(cfg, lag) == delay
+    # AND with no fit at all, as with one not used
+    assert imu_delay_s(cfg, None) == imu_delay_s(cfg, LagEstimate(0.192, 0.003, 0.2033, False))
