@@ -223,6 +223,17 @@ def render_live(r: dict) -> list[str]:
             *table(["rate Hz", "sent", "received", "lost", "rejected", "log"], rates)]
 
 
+def render_smooth(r: dict) -> list[str]:
+    rows = [[x["run"], x["wall_s"], x["cpu_s"], x["max_rss_mb"], x.get("epochs", ""), x.get("checkpoint_mb", "")]
+            for x in r["runs"]]
+    return [f"`replay` and `replay --smooth` of the emitter's survey, {r['hours']:g} h with its IMU at {r['imu_hz']} Hz, "
+            f"each in its own process, {r['pairs']} pair(s) in turn. Targets: the smoothed run under "
+            f"{r['target_mb']:g} MB and at most {r['target_ratio']:g}x the replay's time.", "",
+            *table(["run", "wall s", "CPU s", "peak MB", "epochs", "checkpoints MB"], rows), "",
+            f"replay --smooth / replay: {fmt(r['ratio_cpu'])}x CPU, {fmt(r['ratio_wall'])}x wall; memory "
+            f"{'met' if r['memory_met'] else 'not met'}, time {'met' if r['time_met'] else 'not met'}."]
+
+
 def render_figures(r: dict) -> list[str]:
     """A bench without a table of its own here: its top-level figures, one a line."""
     out = []
@@ -238,7 +249,7 @@ TITLES = {"paper": ("The paper's Table 1", render_paper), "real": ("Real data", 
           "scenarios": ("Scenarios, realistic sensors", render_scenarios),
           "scenarios-mm": ("Scenarios, model-matched sensors", render_scenarios),
           "speed": ("Speed and memory", render_speed), "log": ("Logging in a live run", render_log),
-          "live": ("On a live link", render_live)}
+          "live": ("On a live link", render_live), "smooth": ("Smoothing a long log", render_smooth)}
 
 
 def render(bench_dir: Path = BENCH_DIR) -> str:
