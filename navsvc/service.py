@@ -10,6 +10,7 @@ status line, and a clean stop on SIGINT/SIGTERM.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import dataclasses
 import gc
 import math
@@ -1067,12 +1068,19 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if in_link is None and out_links is None:
         _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
     kernels = _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
-    link = open_link(source, baud) if in_link is None and frames is None else in_link
-    if link is not None:
-        info.update(_live_info())
-    links, peers = _output_links(link, out_links, outputs, source, baud)
-    live, logger = _open_log(config, log, foxglove, live, quiet, info)
-    pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
+    # a start refused past this point (an output link's port 0) closes what it opened: above all the
+    # kernels' swap for their plain Python, which would otherwise outlive the run in this process
+    with contextlib.ExitStack() as unwind:
+        _close_on_failure(unwind, kernels)
+        link = open_link(source, baud) if in_link is None and frames is None else in_link
+        _close_on_failure(unwind, link)
+        if link is not None:
+            info.update(_live_info())
+        links, peers = _output_links(link, out_links, outputs, source, baud, unwind)
+        live, logger = _open_log(config, log, foxglove, live, quiet, info)
+        _close_on_failure(unwind, live, logger)
+        pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
+        unwind.pop_all()
     status = StatusLine(pipe, enabled=not quiet, clock=clock)
     pacer = None if fast else Pacer()
     # everything built so far lives for the whole run: out of the collector's sight, a full
@@ -1146,14 +1154,26 @@ def _frames_source(link, source: str, scenario: str, seed: int, duration_s: floa
     return None, duration_s
 
 
-def _output_links(link, out_links, outputs: list[str], source: str, baud: int | None) -> tuple[list, list]:
+def _close_on_failure(unwind: contextlib.ExitStack, *opened) -> None:
+    """Have ``unwind`` close each of ``opened`` (None: nothing opened) if the run's start fails."""
+    for thing in opened:
+        if thing is not None:
+            unwind.callback(thing.close)
+
+
+def _output_links(link, out_links, outputs: list[str], source: str, baud: int | None, unwind) -> tuple[list, list]:
     """Every link the output goes to (the source's link first, if it is one), and the output
     links whose requests we answer (a write-only one, such as a test's recorder, has none). An
-    output with the source's connection string is the source's link."""
+    output with the source's connection string is the source's link. Each link opened here is
+    closed by ``unwind`` (an ExitStack) if the start fails."""
     if out_links is not None:
         links = list(out_links)
     else:
-        links = [link if link is not None and o == source else open_link(o, baud) for o in dict.fromkeys(outputs)]
+        links = []
+        for o in dict.fromkeys(outputs):
+            links.append(link if link is not None and o == source else open_link(o, baud))
+            if links[-1] is not link:
+                _close_on_failure(unwind, links[-1])
     peers = [lk for lk in links if lk is not link and hasattr(lk, "recv")]
     if link is not None and link not in links:
         links.insert(0, link)

@@ -181,6 +181,30 @@ def test_a_first_start_compiles_in_the_background_and_says_so_once(monkeypatch, 
     assert "compiling" not in capsys.readouterr().err and started[-1].closed
 
 
+def test_a_start_refused_at_an_output_link_ends_the_background_compile_and_closes_what_it_opened(monkeypatch):
+    # GIVEN kernels not in the cache (the background compile faked: the real one swaps every kernel
+    # for its Python in this process) and a source link, one output link that opens and one refused
+    from navsvc.errors import ConnectionStringError
+    import navsvc.service
+    started = _cold_cache(monkeypatch, [])
+    opened = []
+
+    def open_link(connection, baud=None):
+        if connection.endswith(":0"):
+            raise ConnectionStringError(f"{connection}: port 0 is not a destination")
+        opened.append(MemoryLink([]))
+        return opened[-1]
+
+    monkeypatch.setattr(navsvc.service, "open_link", open_link)
+    source = MemoryLink([])
+    # WHEN the run starts THEN it is refused, and the compile (with its swap) and every link are closed
+    with pytest.raises(ConnectionStringError):
+        run(load_config(None, []), in_link=source, outputs=["udpout:127.0.0.1:14550", "udpout:127.0.0.1:0"],
+            log=None, duration_s=0.5, fast=True, quiet=True)
+    assert len(started) == 1 and started[0].closed
+    assert len(opened) == 1 and opened[0].closed and source.closed
+
+
 def test_a_wrong_scenario_is_said_before_the_kernels_are_prepared(monkeypatch, capsys):
     calls = []
     _cold_cache(monkeypatch, calls)
