@@ -186,13 +186,14 @@ def _add_bench(sub) -> None:
     b.add_argument("--live", action="store_true",
                    help="soak: navsvc run with its log on the emitter over UDP in real time (--hours, default 4)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="configuration override for every dataset (bench real, fromlog) or probe (hostile)")
+                   help="configuration override for every dataset (bench real, fromlog), probe (hostile) or "
+                        "navsvc run (live)")
     b.add_argument("--blind", action="store_true",
                    help="real: only the blind rows (a live vehicle that tells nothing); default told and blind")
     b.add_argument("--told", action="store_true", help="real: only the told rows (the log's parameters given)")
     b.add_argument("--only", action="append", default=[], metavar="NAME",
-                   help="real, fromlog: only the datasets (logs) whose name contains NAME; hostile: the probes "
-                        "(repeatable)")
+                   help="real, fromlog: only the datasets (logs) whose name contains NAME; hostile: the probes; "
+                        "live: the sections latency, repeats, default, rates (repeatable)")
     b.add_argument("--split", choices=("development", "validation"), default=None,
                    help="real: only one half of the corpus")
     b.add_argument("--smooth", action="store_true",

@@ -843,6 +843,8 @@ def format_summary(s: dict) -> str:
                          f"{'' if e['inside_3sigma'] else ' (outside 3-sigma)'}")
     if "log" in s:
         notes = [f"{s['log_failures']} write failures"] if s.get("log_failures") else []
+        if s.get("log_dropped_messages"):
+            notes.append(f"{s['log_dropped_messages']} messages dropped: the disk fell behind")
         if "log_chunk_close_max_ms" in s:
             notes.append(f"longest chunk close {s['log_chunk_close_max_ms']:.2f} ms")
         lines.append(f"log: {s['log']}" + (f" ({', '.join(notes)})" if notes else ""))
@@ -1068,19 +1070,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if in_link is None and out_links is None:
         _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
     kernels = _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
-    # a start refused past this point (an output link's port 0) closes what it opened: above all the
-    # kernels' swap for their plain Python, which would otherwise outlive the run in this process
-    with contextlib.ExitStack() as unwind:
-        _close_on_failure(unwind, kernels)
-        link = open_link(source, baud) if in_link is None and frames is None else in_link
-        _close_on_failure(unwind, link)
-        if link is not None:
-            info.update(_live_info())
-        links, peers = _output_links(link, out_links, outputs, source, baud, unwind)
-        live, logger = _open_log(config, log, foxglove, live, quiet, info)
-        _close_on_failure(unwind, live, logger)
-        pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
-        unwind.pop_all()
+    link, links, peers, live, logger, pipe, vehicle = _start(
+        config, kernels, source, baud, in_link, frames, out_links, outputs, log, foxglove, live, quiet, info, explicit,
+        clock, config_path)
     status = StatusLine(pipe, enabled=not quiet, clock=clock)
     pacer = None if fast else Pacer()
     # everything built so far lives for the whole run: out of the collector's sight, a full
@@ -1102,6 +1094,27 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if log is None:
         summary.pop("log", None)
     return summary
+
+
+def _start(config: ServiceConfig, kernels, source: str, baud: int | None, in_link, frames, out_links, outputs: list[str],
+           log: str | None, foxglove: str | None, live, quiet: bool, info: dict, explicit: Iterable[str], clock,
+           config_path: str | None) -> tuple:
+    """What :func:`run` opens once its kernels are ready: (the source link, the output links, the
+    peers, the live view, the logger, the pipeline, the vehicle client). A start refused here (an
+    output link's port 0) closes what it opened, the background compile (``kernels``) first: its
+    swap of every kernel for its plain Python would otherwise outlive the run in this process."""
+    with contextlib.ExitStack() as unwind:
+        _close_on_failure(unwind, kernels)
+        link = open_link(source, baud) if in_link is None and frames is None else in_link
+        _close_on_failure(unwind, link)
+        if link is not None:
+            info.update(_live_info())
+        links, peers = _output_links(link, out_links, outputs, source, baud, unwind)
+        live, logger = _open_log(config, log, foxglove, live, quiet, info)
+        _close_on_failure(unwind, live, logger)
+        pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
+        unwind.pop_all()
+    return link, links, peers, live, logger, pipe, vehicle
 
 
 def _live_info() -> dict:
@@ -1248,6 +1261,8 @@ def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, note
         logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
         logger.close()
         summary["log_failures"] = logger.failures
+        if logger.dropped_messages:
+            summary["log_dropped_messages"] = logger.dropped_messages
         if logger.stopped:
             summary["log_stopped"] = logger.last_error or "stopped"
     return summary

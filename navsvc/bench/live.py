@@ -46,6 +46,7 @@ import time
 
 import numpy as np
 
+from ..errors import UsageError
 from .table import print_table, write_json
 
 IMU_HZ = 400
@@ -188,13 +189,15 @@ class _Vehicle:
         self.rx.close()
 
 
-def _navsvc(src_port: int, out_port: int, logdir: str | None, every_sample: bool):
+def _navsvc(src_port: int, out_port: int, logdir: str | None, every_sample: bool, overrides=()):
     cmd = [sys.executable, "-m", "navsvc", "run", "--source", f"udpin:127.0.0.1:{src_port}",
            "--out", f"udpout:127.0.0.1:{out_port}", "--quiet",
            "--set", "codec.request_streams=false", "--set", "codec.read_params=false"]
     cmd += ["--log", logdir] if logdir is not None else ["--no-log"]
     if every_sample:  # a LOCAL_POSITION_NED for every IMU sample: the latency of each
         cmd += ["--set", "codec.local_position_hz=0"]
+    for o in overrides:  # bench live --set: the same run with a setting changed
+        cmd += ["--set", o]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -282,17 +285,19 @@ def _echo(veh: "_Vehicle", src_port: int, out_port: int, seconds: float) -> dict
 WORST_SHOWN = 5  # the latencies of a repeat located in it: when the stalls came
 
 
-def _repeats(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds: float, n: int) -> list[dict]:
+def _repeats(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds: float, n: int,
+             overrides=()) -> list[dict]:
     """The latency run with the log on, ``n`` times, each beside an echo run of its own: its
     figures, its ratio to that echo, where its worst samples fell (seconds into the run: a
-    stall at alignment, or one every second, tells its cause apart) and the longest log chunk
-    close navsvc saw."""
+    stall at alignment, or one every second, tells its cause apart), the longest log chunk
+    close navsvc saw, and the machine's load average (1 min) at its end."""
     out = []
     for _ in range(n):
         e50, e99, emax = _pcts(_echo(veh, src_port, out_port, seconds / 2)["latency_s"])
-        proc = _navsvc(src_port, out_port, logdir, True)
+        proc = _navsvc(src_port, out_port, logdir, True, overrides)
         _wait_ready(proc)
         r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
+        load = os.getloadavg()[0]
         summary = _stop(proc)
         l50, l99, lmax = _pcts(r["latency_s"])
         worst = np.argsort(r["latency_s"])[::-1][:WORST_SHOWN]
@@ -300,98 +305,143 @@ def _repeats(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds
                     "echo_p99_ms": e99, "echo_max_ms": emax, "p99_over_echo": l99 / e99,
                     "worst_ms_at_s": [[float(r["latency_s"][i] * 1e3), float(r["sent_at_s"][i])] for i in worst],
                     "chunk_close_max_ms": _chunk_close_ms(summary), "gc_max_ms": _gc_max_ms(summary),
-                    "slowest_turn_ms": _slowest_turn_ms(summary)})
+                    "slowest_turn_ms": _slowest_turn_ms(summary), "load_1min": load})
     return out
 
 
-def measure(quick: bool = False, repeats: int | None = None) -> dict:
+SECTIONS = ("latency", "repeats", "default", "rates")  # bench live --only NAME: those alone
+
+
+def measure(quick: bool = False, repeats: int | None = None, only=(), overrides=()) -> dict:
+    """The sections of :data:`SECTIONS` (``only``: those named), navsvc run with ``overrides``
+    (``--set``) in each."""
     seconds = 8.0 if quick else 35.0  # the first ~8 s align; 35 s give >= 10,000 aligned samples at 400 Hz
-    rate_s = 3.0 if quick else 20.0
     repeats = repeats or (2 if quick else 5)
     out_port, src_port = _free_port(), _free_port()
     veh = _Vehicle(out_port)
-    result: dict = {}
+    result: dict = {"sections": [s for s in SECTIONS if not only or s in only], "overrides": list(overrides)}
     with tempfile.TemporaryDirectory() as logdir:
-        # the echo, measured the same way in the same run
-        e = _echo(veh, src_port, out_port, seconds / 2)
-        e50, e99, emax = _pcts(e["latency_s"])
-        for log in (logdir, None):  # as a user runs it (its log on), and without the log
-            proc = _navsvc(src_port, out_port, log, True)
-            _wait_ready(proc)
-            c0, w0 = _cpu_s(proc.pid), time.monotonic()
-            r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds, requests=True)
-            cpu_every = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
-            n_in, rejected = _messages_in(_stop(proc))
-            l50, l99, lmax = _pcts(r["latency_s"])
-            q50, _q99, qmax = _pcts(r["request_s"])
-            key = "" if log else "nolog_"
-            result.update({f"latency_{key}p50_ms": l50, f"latency_{key}p99_ms": l99, f"latency_{key}max_ms": lmax,
-                           f"latency_{key}samples": len(r["latency_s"]), f"request_{key}p50_ms": q50,
-                           f"request_{key}max_ms": qmax, f"requests_{key}n": len(r["request_s"]),
-                           f"cpu_pct_400hz_every_sample_{key}".rstrip("_"): cpu_every,
-                           f"lost_400hz_{key}".rstrip("_"): r["sent"] - n_in})
-        result.update(echo_p50_ms=e50, echo_p99_ms=e99, echo_max_ms=emax, echo_samples=len(e["latency_s"]))
-        reps = result["repeats"] = _repeats(veh, src_port, out_port, logdir, seconds, repeats)
-        result.update(worst_repeat_p99_over_echo=max(r["p99_over_echo"] for r in reps),
-                      worst_repeat_max_ms=max(r["max_ms"] for r in reps))
-        proc = _navsvc(src_port, out_port, logdir, False)  # the default outputs
-        _wait_ready(proc)
-        c0, w0 = _cpu_s(proc.pid), time.monotonic()
-        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds / 2)
-        result["cpu_pct_400hz"] = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
-        # the default outputs' latency: that a frame's output is not held back by the naps between them
-        d50, d99, dmax = _pcts(r["latency_s"])
-        result.update(latency_default_p50_ms=d50, latency_default_p99_ms=d99, latency_default_max_ms=dmax,
-                      latency_default_samples=len(r["latency_s"]), naps_400hz=_naps(_stop(proc)))
-        for log in (logdir, None):
-            held = 0
-            tried = []
-            for rate in RATES_HZ:
-                proc = _navsvc(src_port, out_port, log, False)
-                _wait_ready(proc)
-                p = veh.play(("127.0.0.1", src_port), rate, rate_s)
-                n_in, rejected = _messages_in(_stop(proc))
-                lost = p["sent"] - n_in
-                tried.append({"rate_hz": rate, "sent": p["sent"], "received": n_in, "lost": lost,
-                              "rejected": rejected})
-                if lost != 0 or rejected != "none":
-                    break
-                held = rate
-            key = "" if log else "_nolog"
-            result.update({f"max_rate_hz{key}": held, f"rate_runs{key}": tried})
-        result["rate_seconds"] = rate_s
+        if "latency" in result["sections"]:
+            result.update(_latency(veh, src_port, out_port, logdir, seconds, overrides))
+        if "repeats" in result["sections"]:
+            reps = result["repeats"] = _repeats(veh, src_port, out_port, logdir, seconds, repeats, overrides)
+            result.update(worst_repeat_p99_over_echo=max(r["p99_over_echo"] for r in reps),
+                          worst_repeat_max_ms=max(r["max_ms"] for r in reps))
+        if "default" in result["sections"]:
+            result.update(_default_outputs(veh, src_port, out_port, logdir, seconds / 2, overrides))
+        if "rates" in result["sections"]:
+            result.update(_rates(veh, src_port, out_port, logdir, 3.0 if quick else 20.0, overrides))
     veh.close()
     return result
 
 
+def _latency(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds: float, overrides) -> dict:
+    """The echo, then navsvc with its log and without, one LOCAL_POSITION_NED per sample, with
+    the origin requests: latency, requests, CPU, frames lost."""
+    result: dict = {}
+    e = _echo(veh, src_port, out_port, seconds / 2)  # the echo, measured the same way in the same run
+    e50, e99, emax = _pcts(e["latency_s"])
+    for log in (logdir, None):  # as a user runs it (its log on), and without the log
+        proc = _navsvc(src_port, out_port, log, True, overrides)
+        _wait_ready(proc)
+        c0, w0 = _cpu_s(proc.pid), time.monotonic()
+        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds, requests=True)
+        cpu_every = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
+        n_in, rejected = _messages_in(_stop(proc))
+        l50, l99, lmax = _pcts(r["latency_s"])
+        q50, _q99, qmax = _pcts(r["request_s"])
+        key = "" if log else "nolog_"
+        result.update({f"latency_{key}p50_ms": l50, f"latency_{key}p99_ms": l99, f"latency_{key}max_ms": lmax,
+                       f"latency_{key}samples": len(r["latency_s"]), f"request_{key}p50_ms": q50,
+                       f"request_{key}max_ms": qmax, f"requests_{key}n": len(r["request_s"]),
+                       f"cpu_pct_400hz_every_sample_{key}".rstrip("_"): cpu_every,
+                       f"lost_400hz_{key}".rstrip("_"): r["sent"] - n_in})
+    result.update(echo_p50_ms=e50, echo_p99_ms=e99, echo_max_ms=emax, echo_samples=len(e["latency_s"]),
+                  latency_load_1min=os.getloadavg()[0])
+    return result
+
+
+def _default_outputs(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds: float, overrides) -> dict:
+    """The default outputs (LOCAL_POSITION_NED at 50 Hz): CPU, and that a frame's output is not
+    held back by the naps between them."""
+    proc = _navsvc(src_port, out_port, logdir, False, overrides)
+    _wait_ready(proc)
+    c0, w0 = _cpu_s(proc.pid), time.monotonic()
+    r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
+    cpu = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
+    d50, d99, dmax = _pcts(r["latency_s"])
+    return {"cpu_pct_400hz": cpu, "latency_default_p50_ms": d50, "latency_default_p99_ms": d99,
+            "latency_default_max_ms": dmax, "latency_default_samples": len(r["latency_s"]),
+            "naps_400hz": _naps(_stop(proc))}
+
+
+def _rates(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, rate_s: float, overrides) -> dict:
+    """The highest IMU rate of :data:`RATES_HZ` held with no frame lost, log on and off."""
+    result: dict = {"rate_seconds": rate_s}
+    for log in (logdir, None):
+        held = 0
+        tried = []
+        for rate in RATES_HZ:
+            proc = _navsvc(src_port, out_port, log, False, overrides)
+            _wait_ready(proc)
+            p = veh.play(("127.0.0.1", src_port), rate, rate_s)
+            n_in, rejected = _messages_in(_stop(proc))
+            lost = p["sent"] - n_in
+            tried.append({"rate_hz": rate, "sent": p["sent"], "received": n_in, "lost": lost, "rejected": rejected})
+            if lost != 0 or rejected != "none":
+                break
+            held = rate
+        key = "" if log else "_nolog"
+        result.update({f"max_rate_hz{key}": held, f"rate_runs{key}": tried})
+    return result
+
+
 def run(args) -> int:
-    r = measure(quick=args.quick, repeats=getattr(args, "repeats", None))
+    unknown = [n for n in args.only if n not in SECTIONS]
+    if unknown:
+        raise UsageError(f"bench live --only {unknown[0]}: expected one of {', '.join(SECTIONS)}")
+    r = measure(quick=args.quick, repeats=getattr(args, "repeats", None), only=args.only, overrides=args.set)
+    if r["overrides"]:
+        print("navsvc run with --set " + " --set ".join(r["overrides"]))
+    if "latency" in r["sections"]:
+        _print_latency(r)
+    if "rates" in r["sections"]:
+        for key, what in (("", "with its log"), ("_nolog", "without its log")):
+            for t in r["rate_runs" + key]:
+                print(f"{what}: {t['rate_hz']:>6} Hz for {r['rate_seconds']:.0f} s: sent {t['sent']}, "
+                      f"received {t['received']}, lost {t['lost']}, rejected {t['rejected']}")
+            print(f"{what}: highest rate held with no loss: {r['max_rate_hz' + key]} Hz")
+    if "default" in r["sections"]:
+        print(f"default outputs at {IMU_HZ} Hz ({r['naps_400hz']} naps): p50 / p99 / max "
+              f"{r['latency_default_p50_ms']:.2f} / {r['latency_default_p99_ms']:.2f} / "
+              f"{r['latency_default_max_ms']:.2f} ms, CPU {r['cpu_pct_400hz']:.1f} % of one core")
+    if "repeats" in r["sections"]:
+        _print_repeats(r)
+    write_json(args.json, r)
+    return 0
+
+
+def _print_latency(r: dict) -> None:
     print_table(["", "p50 ms", "p99 ms", "max ms", "samples"], [
         ["navsvc RAW_IMU -> LOCAL_POSITION_NED", r["latency_p50_ms"], r["latency_p99_ms"], r["latency_max_ms"],
          r["latency_samples"]],
         ["the same, navsvc without its log", r["latency_nolog_p50_ms"], r["latency_nolog_p99_ms"],
          r["latency_nolog_max_ms"], r["latency_nolog_samples"]],
-        [f"the same, default outputs ({r['naps_400hz']} naps)", r["latency_default_p50_ms"],
-         r["latency_default_p99_ms"], r["latency_default_max_ms"], r["latency_default_samples"]],
         ["pymavlink echo", r["echo_p50_ms"], r["echo_p99_ms"], r["echo_max_ms"], r["echo_samples"]],
         ["origin request -> COMMAND_ACK", r["request_p50_ms"], float("nan"), r["request_max_ms"], r["requests_n"]],
         ["the same, without the log", r["request_nolog_p50_ms"], float("nan"), r["request_nolog_max_ms"],
          r["requests_nolog_n"]],
     ])
-    print(f"CPU at {IMU_HZ} Hz (% of one core): {r['cpu_pct_400hz']:.1f} with the default outputs, "
-          f"{r['cpu_pct_400hz_every_sample']:.1f} with a LOCAL_POSITION_NED per sample, "
-          f"{r['cpu_pct_400hz_every_sample_nolog']:.1f} that without the log; "
-          f"lost at {IMU_HZ} Hz: {r['lost_400hz']} / {r['lost_400hz_nolog']}")
-    for key, what in (("", "with its log"), ("_nolog", "without its log")):
-        for t in r["rate_runs" + key]:
-            print(f"{what}: {t['rate_hz']:>6} Hz for {r['rate_seconds']:.0f} s: sent {t['sent']}, "
-                  f"received {t['received']}, lost {t['lost']}, rejected {t['rejected']}")
-        print(f"{what}: highest rate held with no loss: {r['max_rate_hz' + key]} Hz")
+    print(f"CPU at {IMU_HZ} Hz (% of one core) with a LOCAL_POSITION_NED per sample: "
+          f"{r['cpu_pct_400hz_every_sample']:.1f}, {r['cpu_pct_400hz_every_sample_nolog']:.1f} without the log; "
+          f"lost at {IMU_HZ} Hz: {r['lost_400hz']} / {r['lost_400hz_nolog']}; load average {r['latency_load_1min']:.1f}")
+
+
+def _print_repeats(r: dict) -> None:
     print(f"the latency run with the log, {len(r['repeats'])} times (each beside an echo run of its own):")
-    print_table(["repeat", "p50 ms", "p99 ms", "max ms", "echo p99 ms", "p99/echo", "chunk close ms", "gc max ms",
-                 "slowest turn ms (CPU)", "worst (ms at s)"], [
-        [k + 1, x["p50_ms"], x["p99_ms"], x["max_ms"], x["echo_p99_ms"], x["p99_over_echo"], x["chunk_close_max_ms"],
-         x["gc_max_ms"], "{:.1f} ({:.1f})".format(*x["slowest_turn_ms"]), " ".join(f"{ms:.1f}@{at:.1f}" for ms, at in x["worst_ms_at_s"])] for k, x in enumerate(r["repeats"])])
+    print_table(["repeat", "load", "p50 ms", "p99 ms", "max ms", "echo p99 ms", "p99/echo", "chunk close ms",
+                 "gc max ms", "slowest turn ms (CPU)", "worst (ms at s)"], [
+        [k + 1, x["load_1min"], x["p50_ms"], x["p99_ms"], x["max_ms"], x["echo_p99_ms"], x["p99_over_echo"],
+         x["chunk_close_max_ms"], x["gc_max_ms"], "{:.1f} ({:.1f})".format(*x["slowest_turn_ms"]),
+         " ".join(f"{ms:.1f}@{at:.1f}" for ms, at in x["worst_ms_at_s"])] for k, x in enumerate(r["repeats"])])
     print(f"worst repeat: p99 {r['worst_repeat_p99_over_echo']:.2f}x its echo's, max {r['worst_repeat_max_ms']:.2f} ms")
-    write_json(args.json, r)
-    return 0

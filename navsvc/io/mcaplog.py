@@ -80,6 +80,12 @@ included) and its own schemas and channels, so each opens and replays on
 its own. Records written once (``/navsvc/vehicle``) are in the segment of
 their time. Old segments are not deleted: that is for log rotation outside.
 
+Write-behind: a live loop's closed chunks are compressed and written by a thread of their own
+(``write_behind`` chunks may wait for it; :meth:`McapWriter.write_behind`): a chunk that finds
+them full is dropped, counted in ``dropped_messages``, warned about on the ``navsvc.log``
+logger and said on ``/log`` (its time the last flush's), never silent and never holding up
+the loop. A replay writes its own chunks, so that its file is the same every time.
+
 Failures: a log that cannot be created or written at open raises
 :class:`LogError`; a write failure later is counted in ``failures``, warned
 about once on the ``navsvc.log`` logger, and stops logging; the caller is
@@ -146,6 +152,10 @@ class LogConfig:
                                     doc="rate of the Foxglove-only topics (solution fix, pose, tf, live error, "
                                         "truth fix) in log time; 0 writes them with every sample "
                                         "(they cost ~30 us per solution)")
+    write_behind: int = param(64, lo=0, hi=4096,
+                              doc="a live run's closed chunks wait for a writer thread of their own, at most this "
+                                  "many (one per flush_interval_s of data); a chunk that finds them full is dropped "
+                                  "and counted; 0: the live loop compresses and writes each chunk itself")
     max_mb: float = param(0.0, unit="MB", lo=0.0, hi=1e7,
                           doc="once a log file holds this much it is closed and the next one begun "
                               "(FILE-001.mcap, ...), each a whole MCAP with the run's metadata; 0 = one file")
@@ -393,7 +403,8 @@ class McapLogger:
 
     def __init__(self, path: str | Path, metadata: dict[str, dict[str, str]] | None = None,
                  chunk_size: int = 64 * 1024, flush_interval_s: float | None = 0.1, compression: str = "lz4",
-                 imu_every: int = 1, foxglove_rate_hz: float = 10.0, mirror=None, max_bytes: int = 0):
+                 imu_every: int = 1, foxglove_rate_hz: float = 10.0, mirror=None, max_bytes: int = 0,
+                 write_behind: int = 0):
         if compression not in _COMPRESSION:
             raise LogError(f"log compression {compression!r}: must be one of {', '.join(_COMPRESSION)}")
         self.path: Path = resolve_path(path)
@@ -408,6 +419,9 @@ class McapLogger:
         self._flush_ns = None if flush_interval_s is None else int(flush_interval_s * 1e9)
         self._last_flush_ns: int | None = None
         self._deferred = False  # closes and flushes left to idle()
+        self._write_behind = write_behind  # with _deferred: chunks written by a thread (McapWriter.write_behind)
+        self._dropped_before = 0  # messages the write-behind dropped in earlier segments
+        self._dropped_said = 0
         self._flush_due = False
         self._imu_every = imu_every
         self._imu_count = 0
@@ -435,6 +449,8 @@ class McapLogger:
         try:
             self._writer = McapWriter(self._file, chunk_size=self._chunk_size, compression=self._compression)
             self._writer.defer_close = self._deferred
+            if self._deferred and self._write_behind:
+                self._writer.write_behind(self._write_behind)
             self._writer.start(profile="", library=f"navsvc {__version__}")
             for name, data in self._metadata.items():
                 self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
@@ -450,6 +466,7 @@ class McapLogger:
             return
         self._writer.finish()
         self._file.close()
+        self._dropped_before += self._writer.dropped_messages
         first = self.paths[0]
         self.path = first.with_name(f"{first.stem}-{len(self.paths):03d}{first.suffix}")
         self.paths.append(self.path)
@@ -470,7 +487,8 @@ class McapLogger:
         return cls(path, metadata, chunk_size=cfg.chunk_size,
                    flush_interval_s=cfg.flush_interval_s if timed_flush else None,
                    compression=cfg.compression, imu_every=cfg.imu_every,
-                   foxglove_rate_hz=cfg.foxglove_rate_hz, mirror=mirror, max_bytes=int(cfg.max_mb * 1e6))
+                   foxglove_rate_hz=cfg.foxglove_rate_hz, mirror=mirror, max_bytes=int(cfg.max_mb * 1e6),
+                   write_behind=cfg.write_behind)
 
     def follow(self, plan) -> None:
         """Write the Foxglove topics at the rates of a run's :class:`~navsvc.schedule.OutputPlan`
@@ -560,9 +578,17 @@ class McapLogger:
         frame's outputs have gone out), never in the middle of a frame's handling."""
         self._deferred = True
         self._writer.defer_close = True
+        if self._write_behind:
+            self._writer.write_behind(self._write_behind)
+
+    @property
+    def dropped_messages(self) -> int:
+        """Messages the write-behind dropped (its queue full: the disk fell behind)."""
+        return self._dropped_before + self._writer.dropped_messages
 
     def idle(self) -> None:
-        """Close the chunk in progress if full, flush if due (see :meth:`defer`)."""
+        """Close the chunk in progress if full, flush if due (see :meth:`defer`); say what the
+        write-behind dropped since last said, and stop on its failure."""
         if self.stopped or self._closed:
             return
         try:
@@ -574,6 +600,19 @@ class McapLogger:
             self._segment_full()
         except OSError as exc:
             self._failed("write", exc, stop=True)
+            return
+        if self._writer.write_error is not None:
+            self._failed("write", self._writer.write_error, stop=True)
+        elif self.dropped_messages != self._dropped_said:
+            self._said_dropped()
+
+    def _said_dropped(self) -> None:
+        n, self._dropped_said = self.dropped_messages - self._dropped_said, self.dropped_messages
+        if n == self._dropped_said:  # the first: the console too (the rest are in the summary)
+            _log.warning("navsvc: log %s: the disk fell behind: %d messages dropped (counted; navigation "
+                         "continues)", self.path, n)
+        self.text((self._last_flush_ns or 0) // 1000, WARNING,
+                  f"log: {n} messages dropped here (the disk fell behind the writer)")
 
     @property
     def chunk_close_max_ms(self) -> float:

@@ -11,6 +11,14 @@ classes, in the same order and layout as its ``Writer`` with chunking, every
 index, repeated schemas and channels, statistics and summary offsets: given the
 same calls, the two write the same bytes (a test holds us to that).
 
+Write-behind (:meth:`McapWriter.write_behind`, a live loop's): a closed chunk is handed to a
+writer thread of its own, which compresses it and writes it (compression and the file's
+writes let go of the GIL), so that a chunk's close costs the loop a copy of its bytes; the
+queue between them is bounded, and a chunk that finds it full is dropped and counted
+(``dropped_chunks``, ``dropped_messages``), never silently and never by blocking the loop:
+the schema and channel records it carried go into the next chunk, so the file stays whole.
+The bytes written are those written without it, less what was dropped.
+
 Memory: the summary's chunk indexes (one record per chunk, some 400 bytes with a
 few dozen channels) go to an unnamed temporary file as each chunk closes, and are
 copied into the summary at :meth:`finish` (the file is in the folder of the
@@ -21,8 +29,10 @@ of data, and held in memory they grew a day's run by hundreds of megabytes.
 from __future__ import annotations
 
 import os
+import queue
 import struct
 import tempfile
+import threading
 import time
 import zlib
 from collections import deque
@@ -85,9 +95,13 @@ class McapWriter:
         # a live loop closes full chunks itself (close_full) once a frame's outputs are out, rather
         # than in the middle of the frame's handling, where the close (0.3-0.6 ms) delays them
         self.defer_close = False
+        self._behind: _WriteBehind | None = None
+        self.dropped_chunks = 0
+        self.dropped_messages = 0
         self._new_chunk()
 
     def _new_chunk(self) -> None:
+        self._chunk_records: list = []  # the schemas and channels this chunk carries
         self._chunk = bytearray()
         self._chunk_messages = 0
         self._chunk_start = 0
@@ -156,9 +170,12 @@ class McapWriter:
         """Close the chunk in progress (if it has messages) and flush the stream."""
         closing = self._chunk_messages > 0
         t0, c0 = time.perf_counter(), time.thread_time()
-        self._finish_chunk()
-        self._write_records()
-        self._stream.flush()
+        if self._behind is not None:
+            self._finish_chunk(flush=True)
+        else:
+            self._finish_chunk()
+            self._write_records()
+            self._stream.flush()
         if closing:
             self._timed(t0, c0)
 
@@ -169,7 +186,13 @@ class McapWriter:
             self.chunk_close_max_s = wall
 
     def finish(self) -> None:
-        """The last chunk, the summary and the footer."""
+        """The last chunk, the summary and the footer (once the write-behind thread, if any,
+        has written what it holds)."""
+        if self._behind is not None:
+            behind, self._behind = self._behind, None
+            behind.end()
+            if behind.error is not None:
+                raise behind.error
         self._finish_chunk()
         DataEnd(0).write(self._records)
         self._write_records()
@@ -232,42 +255,37 @@ class McapWriter:
         rb = RecordBuilder()
         record.write(rb)
         self._chunk += rb.end()
+        self._chunk_records.append(record)
         if len(self._chunk) > self._chunk_size and not self.defer_close:
             self.close_full()
 
-    def _finish_chunk(self) -> None:
+    def write_behind(self, max_chunks: int) -> None:
+        """From now on closed chunks are written by a thread of their own, up to ``max_chunks``
+        waiting (see the module's docstring); :meth:`finish` waits for them and ends it."""
+        if self._behind is None:
+            self._behind = _WriteBehind(self, max_chunks)
+
+    @property
+    def write_error(self) -> OSError | None:
+        """The write-behind thread's failure (it writes nothing more after one), else None."""
+        return None if self._behind is None else self._behind.error
+
+    def _finish_chunk(self, flush: bool = False) -> None:
+        """Close the chunk in progress: written here, or handed to the write-behind thread
+        (``flush``: the file flushed after it) or, with its queue full, dropped and counted."""
         if not self._chunk_messages:
+            if flush and self._behind is not None:
+                self._behind.put(None)
             return
-        data = bytes(self._chunk)
-        packed = self._compress(data) if self._compress is not None else data
-        chunk = Chunk(compression=self._compression, data=packed, message_start_time=self._chunk_start,
-                      message_end_time=self._chunk_end, uncompressed_crc=zlib.crc32(data),
-                      uncompressed_size=len(data))
-        self._write_records()
-        chunk_offset = self._stream.tell()
-        chunk.write(self._records)
-        chunk_length = self._records.count
-        self._write_records()
-        index_offset = self._stream.tell()
-        offsets: dict[int, int] = {}
-        parts = []
-        pos = 0
-        for cid, flat in self._index.items():
-            offsets[cid] = index_offset + pos
-            n = len(flat) * 8
-            parts.append(struct.pack(f"<BQHI{len(flat)}Q", Opcode.MESSAGE_INDEX, 2 + 4 + n, cid, n, *flat))
-            pos += 1 + 8 + 2 + 4 + n
-        self._stream.write(b"".join(parts))
-        rb = RecordBuilder()
-        ChunkIndex(message_start_time=self._chunk_start, message_end_time=self._chunk_end,
-                   chunk_start_offset=chunk_offset, chunk_length=chunk_length, message_index_offsets=offsets,
-                   message_index_length=pos, compression=self._compression, compressed_size=len(packed),
-                   uncompressed_size=len(data)).write(rb)
-        if self._chunk_index_file is None:  # beside the file written, where it has a name
-            name = getattr(self._stream, "name", None)
-            self._chunk_index_file = tempfile.TemporaryFile(
-                dir=os.path.dirname(os.path.abspath(name)) if isinstance(name, (str, os.PathLike)) else None)
-        self._chunk_index_file.write(rb.end())
+        job = (bytes(self._chunk), self._index, self._chunk_start, self._chunk_end, flush)
+        if self._behind is not None and not self._behind.put(job):
+            self.dropped_chunks += 1
+            self.dropped_messages += self._chunk_messages
+            carried = self._chunk_records
+            self._new_chunk()
+            for record in carried:  # a reader meets them before the messages that need them
+                self._add_to_chunk(record)
+            return
         self._chunk_count += 1
         counts = self._message_counts
         for cid, flat in self._index.items():
@@ -279,3 +297,77 @@ class McapWriter:
             self._start_time, self._end_time = self._chunk_start, self._chunk_end
         self._message_count += self._chunk_messages
         self._new_chunk()
+        if self._behind is None:
+            self._write_chunk(*job)
+
+    def _write_chunk(self, data: bytes, index: dict, start: int, end: int, flush: bool) -> None:
+        """A closed chunk's Chunk, MessageIndex and ChunkIndex records (the caller's thread, or
+        the write-behind thread's)."""
+        packed = self._compress(data) if self._compress is not None else data
+        chunk = Chunk(compression=self._compression, data=packed, message_start_time=start,
+                      message_end_time=end, uncompressed_crc=zlib.crc32(data), uncompressed_size=len(data))
+        self._write_records()
+        chunk_offset = self._stream.tell()
+        chunk.write(self._records)
+        chunk_length = self._records.count
+        self._write_records()
+        index_offset = self._stream.tell()
+        offsets: dict[int, int] = {}
+        parts = []
+        pos = 0
+        for cid, flat in index.items():
+            offsets[cid] = index_offset + pos
+            n = len(flat) * 8
+            parts.append(struct.pack(f"<BQHI{len(flat)}Q", Opcode.MESSAGE_INDEX, 2 + 4 + n, cid, n, *flat))
+            pos += 1 + 8 + 2 + 4 + n
+        self._stream.write(b"".join(parts))
+        rb = RecordBuilder()
+        ChunkIndex(message_start_time=start, message_end_time=end,
+                   chunk_start_offset=chunk_offset, chunk_length=chunk_length, message_index_offsets=offsets,
+                   message_index_length=pos, compression=self._compression, compressed_size=len(packed),
+                   uncompressed_size=len(data)).write(rb)
+        if self._chunk_index_file is None:  # beside the file written, where it has a name
+            name = getattr(self._stream, "name", None)
+            self._chunk_index_file = tempfile.TemporaryFile(
+                dir=os.path.dirname(os.path.abspath(name)) if isinstance(name, (str, os.PathLike)) else None)
+        self._chunk_index_file.write(rb.end())
+        if flush:
+            self._stream.flush()
+
+
+class _WriteBehind:
+    """The thread that writes a :class:`McapWriter`'s closed chunks (``put``), in order; a
+    ``None`` job flushes the file. After a write fails it keeps the error and writes no more."""
+
+    def __init__(self, writer: McapWriter, max_chunks: int):
+        self._writer = writer
+        self._jobs: queue.Queue = queue.Queue(maxsize=max_chunks)
+        self.error: OSError | None = None
+        self._thread = threading.Thread(target=self._run, name="navsvc-log-writer", daemon=True)
+        self._thread.start()
+
+    def put(self, job) -> bool:
+        """Queue ``job``; False (nothing queued) when the queue is full."""
+        try:
+            self._jobs.put_nowait(job)
+        except queue.Full:
+            return False
+        return True
+
+    def _run(self) -> None:
+        w = self._writer
+        while (job := self._jobs.get()) != "end":
+            if self.error is not None:
+                continue
+            try:
+                if job is None:
+                    w._stream.flush()
+                else:
+                    w._write_chunk(*job)
+            except OSError as exc:
+                self.error = exc
+
+    def end(self) -> None:
+        """Wait until every chunk queued is written, and end the thread."""
+        self._jobs.put("end")  # (blocks while the queue is full: the thread is emptying it)
+        self._thread.join()

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 
 import numpy as np
 import pytest
@@ -359,6 +360,53 @@ def test_a_deferred_log_closes_and_flushes_only_when_idle(tmp_path):
         log.idle()  # a small chunk, no flush due: left open
         assert len(log.chunk_close_s) == 1
     assert sum(1 for _ in LogReader(path).raw_frames()) == 401
+
+
+class _Gated:
+    """A log file whose writes from the write-behind thread wait until ``go`` is set."""
+
+    def __init__(self, f):
+        self.f, self.go = f, threading.Event()
+
+    def write(self, b):
+        if threading.current_thread() is not threading.main_thread():
+            self.go.wait()
+        return self.f.write(b)
+
+    def __getattr__(self, name):
+        return getattr(self.f, name)
+
+
+def test_a_live_log_whose_disk_stalls_drops_whole_chunks_counted_said_and_never_waits(tmp_path, caplog):
+    # GIVEN a live loop's log (two chunks may wait for its writer thread) whose disk stalls
+    path = tmp_path / "stalled.mcap"
+    frame = bytes(mavlink2.MAVLink_raw_imu_message(1, 2, 3, 4, 5, 6, 7, 8, 9, 10).pack(
+        mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)))
+    log = McapLogger(path, chunk_size=4096, flush_interval_s=0.05, write_behind=2)
+    gate = log._writer._stream = _Gated(log._writer._stream)
+    log.defer()
+    # WHEN 2 s of frames at 200 Hz go through the loop (a flush every 0.05 s), then the disk is back
+    for k in range(400):
+        log.raw(1_000_000 + 5000 * k, frame)
+        log.idle()
+    assert log.dropped_messages > 300  # (each flush's chunk, with the notices said in it)
+    gate.go.set()
+    for k in range(400, 440):
+        log.raw(1_000_000 + 5000 * k, frame)
+        log.idle()
+    log.close()
+    # THEN the chunks beyond the two waiting were dropped, counted message by message (the file
+    # holds every message written but those), warned about once, said on /log; the log not stopped
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        in_file = make_reader(f).get_summary().statistics.message_count
+    assert in_file == log.messages_written - log.dropped_messages and not log.stopped
+    assert sum("the disk fell behind" in r.getMessage() for r in caplog.records) == 1
+    reader = LogReader(path)
+    frames = [t for t, _, _ in reader.raw_frames()]
+    assert 0 < len(frames) < 440 and frames[-1] == 1_000_000 + 5000 * 439  # the last, after the stall
+    said = [m["message"] for _, _, m in reader.messages(["/log"])]
+    assert said and all("messages dropped here (the disk fell behind the writer)" in m for m in said)
 
 
 def test_an_untimed_log_closes_its_chunks_only_when_full(tmp_path):
