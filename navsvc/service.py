@@ -1085,7 +1085,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             if frames is not None:
                 _play(pipe, frames, pacer, status, stop, duration_s, vehicle, peers)
             else:
-                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep, holdups)
+                with _loop_scheduling(config.codec, notes, quiet):
+                    _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep, holdups)
     finally:
         summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps, holdups)
         for closing in (*links, link, live, kernels):
@@ -1115,6 +1116,33 @@ def _start(config: ServiceConfig, kernels, source: str, baud: int | None, in_lin
         pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
         unwind.pop_all()
     return link, links, peers, live, logger, pipe, vehicle
+
+
+@contextlib.contextmanager
+def _loop_scheduling(codec, notes: list[str], quiet: bool):
+    """A live loop's scheduling, as it was again afterwards: Python's switch interval
+    (``codec.switch_interval_ms``) and, with ``codec.realtime_priority``, this thread under
+    SCHED_FIFO at that priority (the threads it starts from now on inherit it: the log's
+    writer); where that is not permitted, a note (and a line unless ``quiet``), the policy left."""
+    switch_s = sys.getswitchinterval()
+    sys.setswitchinterval(codec.switch_interval_ms * 1e-3)
+    before = None
+    if codec.realtime_priority:
+        try:
+            before = os.sched_getscheduler(0), os.sched_getparam(0)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(codec.realtime_priority))
+        except (OSError, AttributeError) as exc:  # (AttributeError: no such call off Linux)
+            before = None
+            notes.append(f"codec.realtime_priority {codec.realtime_priority}: not applied "
+                         f"({getattr(exc, 'strerror', None) or exc}; needs CAP_SYS_NICE): the normal policy")
+            if not quiet:
+                print(f"navsvc: {notes[-1]}", file=sys.stderr)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(switch_s)
+        if before is not None:
+            os.sched_setscheduler(0, before[0], before[1])
 
 
 def _live_info() -> dict:

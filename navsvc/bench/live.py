@@ -53,7 +53,9 @@ IMU_HZ = 400
 _MIN_SLEEP_S = 0.0005
 RATES_HZ = (1000, 2000, 5000, 10000, 20000)
 _ECHO = """
-import sys
+import os, sys
+if int(sys.argv[3]):  # navsvc's codec.realtime_priority: the echo scheduled as navsvc is
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(sys.argv[3])))
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as m2
 conn = mavutil.mavlink_connection(sys.argv[1], dialect="common", source_system=1, source_component=197)
@@ -271,10 +273,18 @@ def _slowest_turn_ms(summary: str) -> tuple[float, float]:
     return (float(m.group(1)), float(m.group(2))) if m else (float("nan"), float("nan"))
 
 
-def _echo(veh: "_Vehicle", src_port: int, out_port: int, seconds: float) -> dict:
-    """The bare pymavlink echo, measured as navsvc is."""
+def _priority(overrides) -> int:
+    """The ``codec.realtime_priority`` among ``overrides`` (0: none)."""
+    given = [o.split("=", 1)[1] for o in overrides if o.replace(" ", "").startswith("codec.realtime_priority=")]
+    return int(given[-1]) if given else 0
+
+
+def _echo(veh: "_Vehicle", src_port: int, out_port: int, seconds: float, overrides=()) -> dict:
+    """The bare pymavlink echo, measured as navsvc is (and scheduled as navsvc is: under
+    SCHED_FIFO where ``overrides`` set ``codec.realtime_priority``)."""
     echo = subprocess.Popen([sys.executable, "-c", _ECHO, f"udpin:127.0.0.1:{src_port}",
-                             f"udpout:127.0.0.1:{out_port}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                             f"udpout:127.0.0.1:{out_port}", str(_priority(overrides))],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     time.sleep(1.5)
     e = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
     echo.kill()
@@ -293,7 +303,7 @@ def _repeats(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds
     close navsvc saw, and the machine's load average (1 min) at its end."""
     out = []
     for _ in range(n):
-        e50, e99, emax = _pcts(_echo(veh, src_port, out_port, seconds / 2)["latency_s"])
+        e50, e99, emax = _pcts(_echo(veh, src_port, out_port, seconds / 2, overrides)["latency_s"])
         proc = _navsvc(src_port, out_port, logdir, True, overrides)
         _wait_ready(proc)
         r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
@@ -339,7 +349,7 @@ def _latency(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds
     """The echo, then navsvc with its log and without, one LOCAL_POSITION_NED per sample, with
     the origin requests: latency, requests, CPU, frames lost."""
     result: dict = {}
-    e = _echo(veh, src_port, out_port, seconds / 2)  # the echo, measured the same way in the same run
+    e = _echo(veh, src_port, out_port, seconds / 2, overrides)  # the echo, measured the same way in the same run
     e50, e99, emax = _pcts(e["latency_s"])
     for log in (logdir, None):  # as a user runs it (its log on), and without the log
         proc = _navsvc(src_port, out_port, log, True, overrides)

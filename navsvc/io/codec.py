@@ -227,6 +227,16 @@ class CodecConfig:
                                           "should arrive, plus the recent worst lateness of a wake-up (less "
                                           "CPU; on a loaded machine a wake-up later than that delays the "
                                           "output; 0 = wake for every frame)")
+    switch_interval_ms: float = param(5.0, unit="ms", lo=0.1, hi=1000.0,
+                                      doc="live links: Python's thread switch interval while the loop runs (how "
+                                          "long the log's writer thread waits for the interpreter before it "
+                                          "makes the loop give it up)")
+    realtime_priority: int = param(0, lo=0, hi=99,
+                                   doc="live links: run the loop's thread (and the log's writer) under the "
+                                       "real-time policy SCHED_FIFO at this priority, so that other processes on "
+                                       "a busy computer do not hold a sample up (Linux; needs CAP_SYS_NICE, or "
+                                       "systemd's CPUSchedulingPolicy; where not permitted, said and run as usual); "
+                                       "0 = the normal policy")
     stream_control: str = param("vehicle_and_outputs",
                                 choices=("vehicle_and_outputs", "vehicle", "outputs", "anyone", "nobody"),
                                 doc="who may change our output rates (SET_MESSAGE_INTERVAL): the vehicle (its "

@@ -211,3 +211,31 @@ def test_a_wrong_scenario_is_said_before_the_kernels_are_prepared(monkeypatch, c
     assert main(["run", "--scenario", "no-such-scenario", "--no-log"]) == 2
     err = capsys.readouterr().err.strip()
     assert not calls and "unknown scenario" in err and len(err.splitlines()) == 1
+
+
+def test_the_live_loop_runs_at_the_real_time_priority_asked_and_says_when_it_may_not(monkeypatch, capsys):
+    # GIVEN codec.realtime_priority 40 and a thread's policy calls that record (the suite does
+    # not change its own scheduling)
+    from navsvc.service import _loop_scheduling
+    calls = []
+    monkeypatch.setattr(os, "sched_getscheduler", lambda pid: 0)
+    monkeypatch.setattr(os, "sched_getparam", lambda pid: os.sched_param(0))
+    monkeypatch.setattr(os, "sched_setscheduler", lambda pid, policy, param: calls.append((policy, param[0])))
+    codec = load_config(None, ["codec.realtime_priority=40", "codec.switch_interval_ms=20"]).codec
+    before = sys.getswitchinterval()
+    # WHEN the loop runs THEN under SCHED_FIFO 40 and that switch interval, and as before afterwards
+    notes = []
+    with _loop_scheduling(codec, notes, quiet=False):
+        assert calls == [(os.SCHED_FIFO, 40)] and sys.getswitchinterval() == 0.02
+    assert calls[-1] == (0, 0) and sys.getswitchinterval() == before and not notes
+
+    # and where it is not permitted: said once, in the summary's notes too, the loop run as usual
+    def refused(pid, policy, param):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refused)
+    with _loop_scheduling(codec, notes, quiet=False):
+        pass
+    (line,) = [x for x in capsys.readouterr().err.splitlines() if x.startswith("navsvc:")]
+    assert "codec.realtime_priority 40: not applied (Operation not permitted; needs CAP_SYS_NICE)" in line
+    assert notes == [line.removeprefix("navsvc: ")]
