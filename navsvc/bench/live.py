@@ -28,6 +28,12 @@ at 5 Hz and HEARTBEAT, paced by the wall clock. Measured:
   log chunk close, garbage collection and loop turn navsvc reported (the turn's CPU beside
   its wall time: far less, and the machine held it); the worst repeat's p99 ratio and max.
 
+``--only`` runs some of the sections (``latency``, ``repeats``, ``default``, ``rates``), and
+``--set`` is given to every ``navsvc run``; with ``--set codec.realtime_priority=N`` the echo
+and this process's vehicle (its sending and receiving threads) run under SCHED_FIFO at that
+priority too, so that the instrument and the reference are scheduled as what they measure.
+Each repeat gives the machine's load average (1 min) at its end.
+
 Wall-clock figures on a shared machine include other processes' time; run it on a
 quiet machine, once (it takes 8-11 minutes; ``--quick``: about two, fewer samples).
 """
@@ -89,6 +95,7 @@ class _Vehicle:
         self.rx.bind(("127.0.0.1", rx_port))
         self.parser = m2.MAVLink(None)
         self.parser.robust_parsing = True
+        self.priority = 0  # SCHED_FIFO priority of play() (:meth:`played`); 0: the normal policy
 
     def pack(self, msg) -> bytes:
         f = msg.pack(self.mav)
@@ -185,6 +192,18 @@ class _Vehicle:
                 elif t == "COMMAND_ACK" and m.command == self.m2.MAV_CMD_REQUEST_MESSAGE and req_sent:
                     req.append(now - req_sent.pop(0))
         return {"sent": sent, "latency_s": np.array(lat), "request_s": np.array(req), "sent_at_s": np.array(at)}
+
+    def played(self, *args, **kw) -> dict:
+        """:meth:`play`, its sending and receiving threads under SCHED_FIFO at ``self.priority``
+        where that is set (the instrument scheduled as what it measures), as before afterwards."""
+        if not self.priority:
+            return self.play(*args, **kw)
+        before = os.sched_getscheduler(0), os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.priority))
+        try:
+            return self.play(*args, **kw)  # (its receiving thread, started there, inherits the policy)
+        finally:
+            os.sched_setscheduler(0, *before)
 
     def close(self):
         self.tx.close()
@@ -286,7 +305,7 @@ def _echo(veh: "_Vehicle", src_port: int, out_port: int, seconds: float, overrid
                              f"udpout:127.0.0.1:{out_port}", str(_priority(overrides))],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     time.sleep(1.5)
-    e = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
+    e = veh.played(("127.0.0.1", src_port), IMU_HZ, seconds)
     echo.kill()
     echo.wait()
     return e
@@ -306,7 +325,7 @@ def _repeats(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds
         e50, e99, emax = _pcts(_echo(veh, src_port, out_port, seconds / 2, overrides)["latency_s"])
         proc = _navsvc(src_port, out_port, logdir, True, overrides)
         _wait_ready(proc)
-        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
+        r = veh.played(("127.0.0.1", src_port), IMU_HZ, seconds)
         load = os.getloadavg()[0]
         summary = _stop(proc)
         l50, l99, lmax = _pcts(r["latency_s"])
@@ -329,6 +348,7 @@ def measure(quick: bool = False, repeats: int | None = None, only=(), overrides=
     repeats = repeats or (2 if quick else 5)
     out_port, src_port = _free_port(), _free_port()
     veh = _Vehicle(out_port)
+    veh.priority = _priority(overrides)
     result: dict = {"sections": [s for s in SECTIONS if not only or s in only], "overrides": list(overrides)}
     with tempfile.TemporaryDirectory() as logdir:
         if "latency" in result["sections"]:
@@ -355,7 +375,7 @@ def _latency(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, seconds
         proc = _navsvc(src_port, out_port, log, True, overrides)
         _wait_ready(proc)
         c0, w0 = _cpu_s(proc.pid), time.monotonic()
-        r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds, requests=True)
+        r = veh.played(("127.0.0.1", src_port), IMU_HZ, seconds, requests=True)
         cpu_every = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
         n_in, rejected = _messages_in(_stop(proc))
         l50, l99, lmax = _pcts(r["latency_s"])
@@ -377,7 +397,7 @@ def _default_outputs(veh: "_Vehicle", src_port: int, out_port: int, logdir: str,
     proc = _navsvc(src_port, out_port, logdir, False, overrides)
     _wait_ready(proc)
     c0, w0 = _cpu_s(proc.pid), time.monotonic()
-    r = veh.play(("127.0.0.1", src_port), IMU_HZ, seconds)
+    r = veh.played(("127.0.0.1", src_port), IMU_HZ, seconds)
     cpu = (_cpu_s(proc.pid) - c0) / (time.monotonic() - w0) * 100.0
     d50, d99, dmax = _pcts(r["latency_s"])
     return {"cpu_pct_400hz": cpu, "latency_default_p50_ms": d50, "latency_default_p99_ms": d99,
@@ -394,7 +414,7 @@ def _rates(veh: "_Vehicle", src_port: int, out_port: int, logdir: str, rate_s: f
         for rate in RATES_HZ:
             proc = _navsvc(src_port, out_port, log, False, overrides)
             _wait_ready(proc)
-            p = veh.play(("127.0.0.1", src_port), rate, rate_s)
+            p = veh.played(("127.0.0.1", src_port), rate, rate_s)
             n_in, rejected = _messages_in(_stop(proc))
             lost = p["sent"] - n_in
             tried.append({"rate_hz": rate, "sent": p["sent"], "received": n_in, "lost": lost, "rejected": rejected})

@@ -20,6 +20,7 @@ DEPLOY = ROOT / "deploy"
 def test_the_example_configuration_loads_and_leaves_the_vehicles_own_settings_to_it(capsys):
     cfg = load_config(str(DEPLOY / "navsvc.toml"))
     assert cfg.log.compression == "zstd" and cfg.codec.own_compid == 197
+    assert cfg.codec.realtime_priority > 0 and "CAP_SYS_NICE" in _unit()["AmbientCapabilities"][0]
     from navsvc.service import explicit_keys
     # the lag and the antenna are left to the vehicle's parameters (a key given would win over them)
     assert not {"filter.gps.latency_s", "filter.gps.lever_arm_b"} & explicit_keys(str(DEPLOY / "navsvc.toml"), [])
