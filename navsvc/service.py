@@ -10,6 +10,7 @@ status line, and a clean stop on SIGINT/SIGTERM.
 from __future__ import annotations
 
 import bisect
+import contextlib
 import dataclasses
 import gc
 import math
@@ -843,6 +844,8 @@ def format_summary(s: dict) -> str:
                          f"{'' if e['inside_3sigma'] else ' (outside 3-sigma)'}")
     if "log" in s:
         notes = [f"{s['log_failures']} write failures"] if s.get("log_failures") else []
+        if s.get("log_dropped_messages"):
+            notes.append(f"{s['log_dropped_messages']} messages dropped: the disk fell behind")
         if "log_chunk_close_max_ms" in s:
             notes.append(f"longest chunk close {s['log_chunk_close_max_ms']:.2f} ms")
         lines.append(f"log: {s['log']}" + (f" ({', '.join(notes)})" if notes else ""))
@@ -1068,12 +1071,9 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if in_link is None and out_links is None:
         _check_baud(baud, [*([] if frames is not None else [source]), *outputs])
     kernels = _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
-    link = open_link(source, baud) if in_link is None and frames is None else in_link
-    if link is not None:
-        info.update(_live_info())
-    links, peers = _output_links(link, out_links, outputs, source, baud)
-    live, logger = _open_log(config, log, foxglove, live, quiet, info)
-    pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
+    link, links, peers, live, logger, pipe, vehicle = _start(
+        config, kernels, source, baud, in_link, frames, out_links, outputs, log, foxglove, live, quiet, info, explicit,
+        clock, config_path)
     status = StatusLine(pipe, enabled=not quiet, clock=clock)
     pacer = None if fast else Pacer()
     # everything built so far lives for the whole run: out of the collector's sight, a full
@@ -1086,7 +1086,8 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
             if frames is not None:
                 _play(pipe, frames, pacer, status, stop, duration_s, vehicle, peers)
             else:
-                _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep, holdups)
+                with _loop_scheduling(config.codec, notes, quiet):
+                    _live(pipe, link, logger, status, stop, duration_s, clock, vehicle, peers, naps, sleep, holdups)
     finally:
         summary = _run_summary(pipe, vehicle, status, link, logger, notes, naps, holdups)
         for closing in (*links, link, live, kernels):
@@ -1095,6 +1096,54 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if log is None:
         summary.pop("log", None)
     return summary
+
+
+def _start(config: ServiceConfig, kernels, source: str, baud: int | None, in_link, frames, out_links, outputs: list[str],
+           log: str | None, foxglove: str | None, live, quiet: bool, info: dict, explicit: Iterable[str], clock,
+           config_path: str | None) -> tuple:
+    """What :func:`run` opens once its kernels are ready: (the source link, the output links, the
+    peers, the live view, the logger, the pipeline, the vehicle client). A start refused here (an
+    output link's port 0) closes what it opened, the background compile (``kernels``) first: its
+    swap of every kernel for its plain Python would otherwise outlive the run in this process."""
+    with contextlib.ExitStack() as unwind:
+        _close_on_failure(unwind, kernels)
+        link = open_link(source, baud) if in_link is None and frames is None else in_link
+        _close_on_failure(unwind, link)
+        if link is not None:
+            info.update(_live_info())
+        links, peers = _output_links(link, out_links, outputs, source, baud, unwind)
+        live, logger = _open_log(config, log, foxglove, live, quiet, info)
+        _close_on_failure(unwind, live, logger)
+        pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
+        unwind.pop_all()
+    return link, links, peers, live, logger, pipe, vehicle
+
+
+@contextlib.contextmanager
+def _loop_scheduling(codec, notes: list[str], quiet: bool):
+    """A live loop's scheduling, as it was again afterwards: Python's switch interval
+    (``codec.switch_interval_ms``) and, with ``codec.realtime_priority``, this thread under
+    SCHED_FIFO at that priority (the threads it starts from now on inherit it: the log's
+    writer); where that is not permitted, a note (and a line unless ``quiet``), the policy left."""
+    switch_s = sys.getswitchinterval()
+    sys.setswitchinterval(codec.switch_interval_ms * 1e-3)
+    before = None
+    if codec.realtime_priority:
+        try:
+            before = os.sched_getscheduler(0), os.sched_getparam(0)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(codec.realtime_priority))
+        except (OSError, AttributeError) as exc:  # (AttributeError: no such call off Linux)
+            before = None
+            notes.append(f"codec.realtime_priority {codec.realtime_priority}: not applied "
+                         f"({getattr(exc, 'strerror', None) or exc}; needs CAP_SYS_NICE): the normal policy")
+            if not quiet:
+                print(f"navsvc: {notes[-1]}", file=sys.stderr)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(switch_s)
+        if before is not None:
+            os.sched_setscheduler(0, before[0], before[1])
 
 
 def _live_info() -> dict:
@@ -1147,14 +1196,26 @@ def _frames_source(link, source: str, scenario: str, seed: int, duration_s: floa
     return None, duration_s
 
 
-def _output_links(link, out_links, outputs: list[str], source: str, baud: int | None) -> tuple[list, list]:
+def _close_on_failure(unwind: contextlib.ExitStack, *opened) -> None:
+    """Have ``unwind`` close each of ``opened`` (None: nothing opened) if the run's start fails."""
+    for thing in opened:
+        if thing is not None:
+            unwind.callback(thing.close)
+
+
+def _output_links(link, out_links, outputs: list[str], source: str, baud: int | None, unwind) -> tuple[list, list]:
     """Every link the output goes to (the source's link first, if it is one), and the output
     links whose requests we answer (a write-only one, such as a test's recorder, has none). An
-    output with the source's connection string is the source's link."""
+    output with the source's connection string is the source's link. Each link opened here is
+    closed by ``unwind`` (an ExitStack) if the start fails."""
     if out_links is not None:
         links = list(out_links)
     else:
-        links = [link if link is not None and o == source else open_link(o, baud) for o in dict.fromkeys(outputs)]
+        links = []
+        for o in dict.fromkeys(outputs):
+            links.append(link if link is not None and o == source else open_link(o, baud))
+            if links[-1] is not link:
+                _close_on_failure(unwind, links[-1])
     peers = [lk for lk in links if lk is not link and hasattr(lk, "recv")]
     if link is not None and link not in links:
         links.insert(0, link)
@@ -1229,6 +1290,8 @@ def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, note
         logger.json("/navsvc/summary", pipe.now_us, summary, "navsvc.Summary", {"type": "object"})
         logger.close()
         summary["log_failures"] = logger.failures
+        if logger.dropped_messages:
+            summary["log_dropped_messages"] = logger.dropped_messages
         if logger.stopped:
             summary["log_stopped"] = logger.last_error or "stopped"
     return summary

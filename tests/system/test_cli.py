@@ -181,9 +181,61 @@ def test_a_first_start_compiles_in_the_background_and_says_so_once(monkeypatch, 
     assert "compiling" not in capsys.readouterr().err and started[-1].closed
 
 
+def test_a_start_refused_at_an_output_link_ends_the_background_compile_and_closes_what_it_opened(monkeypatch):
+    # GIVEN kernels not in the cache (the background compile faked: the real one swaps every kernel
+    # for its Python in this process) and a source link, one output link that opens and one refused
+    from navsvc.errors import ConnectionStringError
+    import navsvc.service
+    started = _cold_cache(monkeypatch, [])
+    opened = []
+
+    def open_link(connection, baud=None):
+        if connection.endswith(":0"):
+            raise ConnectionStringError(f"{connection}: port 0 is not a destination")
+        opened.append(MemoryLink([]))
+        return opened[-1]
+
+    monkeypatch.setattr(navsvc.service, "open_link", open_link)
+    source = MemoryLink([])
+    # WHEN the run starts THEN it is refused, and the compile (with its swap) and every link are closed
+    with pytest.raises(ConnectionStringError):
+        run(load_config(None, []), in_link=source, outputs=["udpout:127.0.0.1:14550", "udpout:127.0.0.1:0"],
+            log=None, duration_s=0.5, fast=True, quiet=True)
+    assert len(started) == 1 and started[0].closed
+    assert len(opened) == 1 and opened[0].closed and source.closed
+
+
 def test_a_wrong_scenario_is_said_before_the_kernels_are_prepared(monkeypatch, capsys):
     calls = []
     _cold_cache(monkeypatch, calls)
     assert main(["run", "--scenario", "no-such-scenario", "--no-log"]) == 2
     err = capsys.readouterr().err.strip()
     assert not calls and "unknown scenario" in err and len(err.splitlines()) == 1
+
+
+def test_the_live_loop_runs_at_the_real_time_priority_asked_and_says_when_it_may_not(monkeypatch, capsys):
+    # GIVEN codec.realtime_priority 40 and a thread's policy calls that record (the suite does
+    # not change its own scheduling)
+    from navsvc.service import _loop_scheduling
+    calls = []
+    monkeypatch.setattr(os, "sched_getscheduler", lambda pid: 0)
+    monkeypatch.setattr(os, "sched_getparam", lambda pid: os.sched_param(0))
+    monkeypatch.setattr(os, "sched_setscheduler", lambda pid, policy, param: calls.append((policy, param[0])))
+    codec = load_config(None, ["codec.realtime_priority=40", "codec.switch_interval_ms=20"]).codec
+    before = sys.getswitchinterval()
+    # WHEN the loop runs THEN under SCHED_FIFO 40 and that switch interval, and as before afterwards
+    notes = []
+    with _loop_scheduling(codec, notes, quiet=False):
+        assert calls == [(os.SCHED_FIFO, 40)] and sys.getswitchinterval() == 0.02
+    assert calls[-1] == (0, 0) and sys.getswitchinterval() == before and not notes
+
+    # and where it is not permitted: said once, in the summary's notes too, the loop run as usual
+    def refused(pid, policy, param):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refused)
+    with _loop_scheduling(codec, notes, quiet=False):
+        pass
+    (line,) = [x for x in capsys.readouterr().err.splitlines() if x.startswith("navsvc:")]
+    assert "codec.realtime_priority 40: not applied (Operation not permitted; needs CAP_SYS_NICE)" in line
+    assert notes == [line.removeprefix("navsvc: ")]
