@@ -119,7 +119,8 @@ class NavOutputs:
 
     def inside(self) -> dict:
         """Named error-state estimates, biases, covariance diagonal, last innovations: for the log."""
-        out = {"mode": self.mode.name, "model": self.model.name, "scheme": self.config.scheme,
+        # (an enum's _name_: its .name runs Python code, and this is asked at 10 Hz)
+        out = {"mode": self.mode._name_, "model": self.model.name, "scheme": self.config.scheme,
                "rejected": dict(self.rejected)}
         if self.kf is not None:
             out.update(self._out.state_inside(self.model, self.kf, self.ins))
@@ -127,7 +128,7 @@ class NavOutputs:
         if r is not None:
             out["innovation"] = list(r.innovation)
             out["innovation_var"] = list(r.innovation_var)
-            out["last_fix_outcome"] = r.outcome.name
+            out["last_fix_outcome"] = r.outcome._name_
         sources = self._sources()
         for src in sources:
             out.update(src.inside())
@@ -135,7 +136,7 @@ class NavOutputs:
             out["nis_per_dof"].update(src.status.nis)
         if self.aiding:
             out["aid_fused"] = dict(self.aiding)
-        out["aid"] = {src.status.name: src.status.as_dict() for src in sources}
+        out["aid"] = {src.status.name: src.status_dict() for src in sources}
         if self.noise_at_rest is not None:
             out["noise_at_rest"] = {"accel": self.noise_at_rest[0], "gyro": self.noise_at_rest[1]}
         out["r_scale"] = {k: g.r_scale for k, g in self.gnss.gates.items()}

@@ -729,7 +729,7 @@ class Pipeline:
 
     def _track_mode(self, mode: NavMode, t: int) -> None:
         if self._last_mode_t is not None:
-            self.mode_time_us[self._last_mode.name] += t - self._last_mode_t
+            self.mode_time_us[self._last_mode._name_] += t - self._last_mode_t  # (.name runs Python code)
         self._last_mode, self._last_mode_t = mode, t
 
     def _emit(self, frames: list[bytes]) -> None:

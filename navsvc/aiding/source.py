@@ -40,7 +40,8 @@ def full_rows(to_full: np.ndarray, rows) -> list[int]:
 class AidStatus:
     """One source's last attempt, the same record for every source (PX4's
     ``estimator_aid_source``): what it observed and with what variance, the innovation and its
-    variance, the test ratio (above 1: rejected), fused or why not, and its counts."""
+    variance, the test ratio (above 1: rejected), fused or why not, and its counts. Written by
+    its source's :meth:`AidSource.record` and :meth:`AidSource.refuse` alone."""
 
     name: str
     time_us: int = 0
@@ -95,6 +96,16 @@ class AidSource:
         self.gates = gates
         self._fused = fused
         self._rejected = rejected
+        self._status_dict: dict | None = None  # status.as_dict(), until record or refuse change it
+
+    def status_dict(self) -> dict:
+        """The status record as :meth:`AidStatus.as_dict` gives it, made again only after
+        :meth:`record` or :meth:`refuse` (the record's only writers) changed it: the log asks
+        for every source's at 10 Hz, most of which change far less often or never. Read only."""
+        d = self._status_dict
+        if d is None:
+            d = self._status_dict = self.status.as_dict()
+        return d
 
     def due(self, ep: Epoch) -> bool:
         raise NotImplementedError
@@ -137,6 +148,7 @@ class AidSource:
     def record(self, t: int, fm: Formed, tests: dict[str, GroupTest], take: list[Group]) -> None:
         """Fill the status record and count the fused groups and the refused ones."""
         st = self.status
+        self._status_dict = None
         hph = fm.hph.diagonal().tolist()
         r = [0.0] * len(hph)
         for g in fm.groups:
@@ -172,6 +184,7 @@ class AidSource:
         """Not formed at ``t``: ``reason`` in the status (and counted, unless ``counted`` is
         False: a sample held back by design, not a bad one)."""
         st = self.status
+        self._status_dict = None
         st.time_us, st.fused, st.reason = t, False, reason
         if counted:
             st.refused_count += 1
