@@ -34,7 +34,8 @@ from numba import njit
 
 from . import earth
 from . import strapdown as sd
-from .state_layout import (ACCEL_SCALE, ATT, BA, BG, FULL_NAMES, GPS_BIAS, GYRO_SCALE, N_FULL, P_BX, P_BY, P_PHIX,
+from .state_layout import (ACCEL_BIAS_X, ACCEL_SCALE, ATT, ATT_D, ATT_E, ATT_N, BA, BG, DPOS_D, DPOS_N, DVEL_D,
+                           DVEL_E, DVEL_N, FULL_NAMES, GPS_BIAS, GYRO_BIAS_X, GYRO_SCALE, N_FULL, P_BX, P_BY, P_PHIX,
                            P_PHIY, P_RX, P_RY, P_RZ, P_VX, P_VY, P_VZ, P_WX, P_WY, PAPER, POS, VEL)
 
 
@@ -99,26 +100,30 @@ def _fill_full(f, lat, alt, r_n, r_e, vn, ve, force_n, gravity, mat_nb, force_b,
     cn, cd = wn + earth.RATE * cl, wd - earth.RATE * sl
     fn, fe, fd = force_n[0], force_n[1], force_n[2]
     # VEL-VEL: -[(2 w_ie + w_en) x]
-    f[3, 4], f[3, 5], f[4, 3], f[4, 5], f[5, 3], f[5, 4] = cd, -we, -cd, cn, we, -cn
+    f[DVEL_N, DVEL_E], f[DVEL_N, DVEL_D], f[DVEL_E, DVEL_N] = cd, -we, -cd
+    f[DVEL_E, DVEL_D], f[DVEL_D, DVEL_N], f[DVEL_D, DVEL_E] = cn, we, -cn
     # VEL-ATT: [f_n x]
-    f[3, 7], f[3, 8], f[4, 6], f[4, 8], f[5, 6], f[5, 7] = -fd, fe, fd, -fn, -fe, fn
-    f[5, 2] = 2.0 * gravity / math.sqrt(r_n * r_e)
+    f[DVEL_N, ATT_E], f[DVEL_N, ATT_D], f[DVEL_E, ATT_N] = -fd, fe, fd
+    f[DVEL_E, ATT_D], f[DVEL_D, ATT_N], f[DVEL_D, ATT_E] = -fn, -fe, fn
+    f[DVEL_D, DPOS_D] = 2.0 * gravity / math.sqrt(r_n * r_e)
     # ATT-ATT: -[(w_ie + w_en) x]
-    f[6, 7], f[6, 8], f[7, 6], f[7, 8], f[8, 6], f[8, 7] = wd, -we, -wd, wn, we, -wn
-    f[6, 4] = 1.0 / r_e
-    f[7, 3] = -1.0 / r_n
-    f[8, 4] = -tl / r_e
+    f[ATT_N, ATT_E], f[ATT_N, ATT_D], f[ATT_E, ATT_N] = wd, -we, -wd
+    f[ATT_E, ATT_D], f[ATT_D, ATT_N], f[ATT_D, ATT_E] = wn, we, -wn
+    # ATT-VEL: the transport rate's change with the velocity
+    f[ATT_N, DVEL_E] = 1.0 / r_e
+    f[ATT_E, DVEL_N] = -1.0 / r_n
+    f[ATT_D, DVEL_E] = -tl / r_e
     # Earth rate seen at a latitude off by dp_N / R_N
-    f[6, 0] = -earth.RATE * sl / r_n
-    f[8, 0] = -earth.RATE * cl / r_n
+    f[ATT_N, DPOS_N] = -earth.RATE * sl / r_n
+    f[ATT_D, DPOS_N] = -earth.RATE * cl / r_n
     for i in range(3):
         for j in range(3):
-            f[3 + i, 9 + j] = mat_nb[i, j]  # VEL-BA
-            f[6 + i, 12 + j] = -mat_nb[i, j]  # ATT-BG
+            f[DVEL_N + i, ACCEL_BIAS_X + j] = mat_nb[i, j]  # VEL-BA
+            f[ATT_N + i, GYRO_BIAS_X + j] = -mat_nb[i, j]  # ATT-BG
             if sa >= 0:
-                f[3 + i, sa + j] = mat_nb[i, j] * force_b[j]
+                f[DVEL_N + i, sa + j] = mat_nb[i, j] * force_b[j]
             if sg >= 0:
-                f[6 + i, sg + j] = -mat_nb[i, j] * rate_b[j]
+                f[ATT_N + i, sg + j] = -mat_nb[i, j] * rate_b[j]
 
 
 @njit(cache=True)

@@ -19,7 +19,8 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent
 # every module that holds a kernel or a helper one calls
 SOURCES = ("earth.py", "rotation.py", "strapdown.py", "error_models.py", "kalman.py", "truth.py", "smoother.py",
-           "fix_model.py", "latency.py", "measurements.py", "io/framing.py", "io/imurun.py", "io/timeline.py")
+           "fix_model.py", "latency.py", "measurements.py", "state_layout.py", "io/framing.py", "io/imurun.py",
+           "io/timeline.py")
 STAMP = "__pycache__/kernel-sources.sha1"
 _CACHE_SUFFIXES = (".nbi", ".nbc")
 

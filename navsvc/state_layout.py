@@ -32,6 +32,11 @@ BG = slice(12, 15)
 N_FULL = 15
 FULL_NAMES = ("dpos_n", "dpos_e", "dpos_d", "dvel_n", "dvel_e", "dvel_d", "att_n", "att_e", "att_d",
               "accel_bias_x", "accel_bias_y", "accel_bias_z", "gyro_bias_x", "gyro_bias_y", "gyro_bias_z")
+# each error's index by its name (upper-cased), for the kernels that fill F element by element:
+# numba takes a module's integers as constants, not its slices (tests/core/test_state_layout.py
+# holds these to FULL_NAMES)
+(DPOS_N, DPOS_E, DPOS_D, DVEL_N, DVEL_E, DVEL_D, ATT_N, ATT_E, ATT_D, ACCEL_BIAS_X, ACCEL_BIAS_Y, ACCEL_BIAS_Z,
+ GYRO_BIAS_X, GYRO_BIAS_Y, GYRO_BIAS_Z) = range(N_FULL)
 
 # states a model may hold beyond the layout, in the order it appends them: the accelerometer's
 # and the gyro's scale-factor errors (INS states: fed back into its gains), then the GNSS

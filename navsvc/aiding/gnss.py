@@ -31,6 +31,7 @@ from ..gnss_scatter import FixScatter, Scatter
 from ..kalman import ProcessNoiseScale, unaided_reach
 from ..latency import LatencyEstimator
 from ..measurements import Formed, GnssPosVel
+from ..state_layout import POS, VEL, rows_of
 from ..types import GnssFix
 from .source import AidSource, full_rows
 
@@ -94,8 +95,8 @@ class GnssSource(AidSource):
         super().__init__("gnss", self.ctl.gates, fused, rejected)
         self.meas = GnssPosVel(model, cfg.gps)
         self._model, self._gps, self._gate_cfg = model, cfg.gps, cfg.gate
-        self._pos_idx = full_rows(model.to_full, range(3))
-        self._vel_idx = full_rows(model.to_full, range(3, 6))
+        self._pos_idx = full_rows(model.to_full, rows_of(POS))
+        self._vel_idx = full_rows(model.to_full, rows_of(VEL))
         self.q_scale = ProcessNoiseScale(cfg.gate.q_adapt_window, cfg.gate.q_scale_max) \
             if cfg.gate.q_scale_max > 1.0 and hasattr(model, "scale_imu_noise") else None
         self.latency = LatencyEstimator(LATENCY_MAX_S) if cfg.gps.estimate_latency and cfg.gps.latency_s == 0.0 \

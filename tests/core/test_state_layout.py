@@ -71,6 +71,12 @@ def test_the_slices_tile_the_layout_in_its_names():
     assert [sl.FULL_NAMES[p][0][:-2] for p in parts] == ["dpos", "dvel", "att", "accel_bias", "gyro_bias"]
 
 
+def test_each_error_has_its_index_by_name():
+    assert [getattr(sl, n.upper()) for n in sl.FULL_NAMES] == list(range(sl.N_FULL))
+    assert [sl.DPOS_N, sl.DVEL_N, sl.ATT_N, sl.ACCEL_BIAS_X, sl.GYRO_BIAS_X] == [
+        p.start for p in (sl.POS, sl.VEL, sl.ATT, sl.BA, sl.BG)]
+
+
 @pytest.mark.parametrize("scale, gps", [((0.0, 0.0), None), ((1e-3, 0.0), None), ((1e-3, 1e-3), (1.0, 2.0, 60.0)),
                                         ((0.0, 0.0), (1.0, 2.0, 60.0))])
 def test_the_full_model_is_the_layout_and_its_tail(scale, gps):
