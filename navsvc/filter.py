@@ -109,6 +109,11 @@ class GpsConfig:
                                        "own centimetre beside the fixes')")
 
     lever_arm_b: tuple = param((0.0, 0.0, 0.0), unit="m", doc="antenna position in the body frame (FRD)")
+    # few vehicles tell it (GPS_POS1_*, EKF2_GPS_POS_*), and an untold 1 m arm is 1 m of error however
+    # good the fixes: the emitter's car with 1 cm RTK fixes kept 0.41 m / 1.07 m (h / v) off its truth
+    learn_lever_arm: bool = param(True, doc="estimate the antenna's lever arm from the fixes against the INS as the "
+                                            "vehicle turns (navsvc.lever_arm), and take it, per axis, where the data "
+                                            "refutes the one in use (lever_arm_b, told or 0) beyond its standard error")
     timeout_s: float = param(1.5, unit="s", lo=0.05, hi=60.0, doc="no fused fix for longer: prediction mode")
     min_fix_type: int = param(3, lo=2, hi=8, doc="lower fix types count as no GPS")
     use_vel_d: bool = param(True, doc="fuse the vertical velocity when the fix has one")

@@ -86,11 +86,14 @@ class FixUpdate:
 
     def _learn_from_fix(self, f: GnssFix, fused: bool, learn_latency: bool) -> None:
         """After the update, what the fix teaches of the fixes themselves: their Earth (from a
-        fused one) and their latency (a new one applies from the next fix, formed with it); each
+        fused one), their latency and the antenna's lever arm (a new one applies from the next fix,
+        formed with it); each
         said once as it is taken into use."""
         src, ins, kf = self._gnss, self.ins, self.kf
         said = [src.learn_earth(f, ins, kf, self.recorder) if fused else None,
-                src.learn_latency(f, ins, kf, self._history, self.recorder) if learn_latency else None]
+                src.learn_latency(f, ins, kf, self._history, self.recorder) if learn_latency else None,
+                src.learn_lever(f, ins, kf, self._history, self._last_gyro, fused and self.mode == NavMode.AIDED,
+                                self.recorder) if src.lever is not None else None]
         for text in said:
             if text is not None:
                 self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, text))

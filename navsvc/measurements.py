@@ -289,6 +289,16 @@ class GnssPosVel:
         acc = [(a - b) / span for a, b in zip(st[4:7], before[4:7])] if span > 0 else [0.0, 0.0, 0.0]
         return np.array([*st[4:7], *acc])
 
+    @property
+    def lever_arm_b(self) -> np.ndarray:
+        """The antenna's offset from the IMU in use (body FRD, m)."""
+        return self._lever.copy()
+
+    def set_lever_arm(self, lever_b) -> None:
+        """A lever arm learnt (:mod:`navsvc.lever_arm`) in place of the one configured."""
+        self._lever = np.array(lever_b, dtype=float)
+        self._has_lever = bool(self._lever.any())
+
     def lever_n(self, mat_nb: np.ndarray) -> np.ndarray | None:
         """The antenna's NED offset from the IMU (None without a lever arm)."""
         return mat_nb @ self._lever if self._has_lever else None

@@ -17,7 +17,7 @@ CORE = ["__init__", "errors", "types", "config", "earth", "rotation", "geomag", 
         "measurements", "gnss_control", "constraints", "magnetometer", "lanes", "latency", "truth",
         "error_models", "state_layout", "kalman", "filter", "navigator", "imu_intake", "fix_update", "fix_clock",
         "ins_start", "imugap", "reset", "nav_output", "smoother", "fix_model", "fix_earth", "spoofing", "gnss_attacks",
-        "gnss_scatter",
+        "gnss_scatter", "lever_arm",
         "model_trial"] + sorted(f"aiding/{p.stem}" for p in (PKG / "aiding").glob("*.py"))
 ABOVE_IO = {"navsvc.service", "navsvc.analysis", "navsvc.replay", "navsvc.batch", "navsvc.bench", "navsvc.cli", "sitl"}
 FORBIDDEN = {"pymavlink", "mcap", "socket", "time", "datetime", "asyncio", "select", "selectors",

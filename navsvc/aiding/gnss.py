@@ -30,7 +30,10 @@ from ..gnss_control import GnssControl
 from ..gnss_scatter import FixScatter, Scatter
 from ..kalman import ProcessNoiseScale, unaided_reach
 from ..latency import LatencyEstimator
+from ..lever_arm import LeverArmEstimator
 from ..measurements import Formed, GnssPosVel
+from ..rotation import quat_to_dcm, rotvec_to_quat
+from ..state_layout import ATT
 from ..types import GnssFix
 from .source import AidSource, full_rows
 
@@ -44,7 +47,8 @@ TIMING_SPAN_US = 100_000  # the INS's acceleration for a fix's timing R: its vel
 # fixes are 200 ms late)
 LATENCY_MAX_S = 0.5  # the estimator's grid ends here: a latency not yet learnt is taken to be anywhere below
 LATENCY_LEARNT_SIGMA_S = 0.03
-LATENCY_PAIR_US = 500_000  # consecutive fixes further apart than this give no step for the latency
+LATENCY_PAIR_US = 500_000  # consecutive fixes further apart than this give no step for the latency (or the arm)
+LEVER_YAW_SIGMA = 0.05  # rad: a heading known worse than this turns a lever arm's C_nb l: no fix counts for it
 
 
 @dataclass(slots=True)
@@ -111,6 +115,13 @@ class GnssSource(AidSource):
         self.sphere_m = cfg.earth_radius_m  # the Earth the INS takes: told, or learnt from the fixes
         self._earth = FixEarth() if cfg.learn_earth and cfg.earth_radius_m == 0.0 and cfg.model == "full" else None
         self.scattered: Scatter | None = None  # what the fixes scatter by, once learnt
+        # the antenna's lever arm checked against the fixes (feedback scheme: the arm learnt is fed to the INS's fixes)
+        self.lever = LeverArmEstimator() if cfg.gps.learn_lever_arm and cfg.model == "full" \
+            and cfg.scheme == "feedback" else None
+        self._lever_fix: tuple | None = None  # (time, lat, lon, alt, latency in use) of the last fix, for the arm
+        self._lever_blocks = 0
+        self._yaw_row = model.to_full[ATT.stop - 1]  # the heading error from the model's state
+        self.lever_learnt: tuple | None = None  # (arm, its standard error), body FRD m, once one is taken
         self.fix_speed = (-1, 0.0, 0.0)  # (time, ground speed, course) of the last fix with a velocity
         self.ratios = {"pos": 0.0, "vel": 0.0, "hgt": 0.0}  # of the last fix tested
         self.nis: dict[str, float] = {}  # of the last test of each group, per degree of freedom
@@ -347,6 +358,48 @@ class GnssSource(AidSource):
         return "GNSS fixes on a sphere of %.1f km, not the WGS-84 ellipsoid (a simulator's Earth): the INS takes it" \
             % (sphere / 1000.0)
 
+    def learn_lever(self, f: GnssFix, ins, kf, history, last_gyro, fused: bool, recorder=None) -> str | None:
+        """A fix to :class:`~navsvc.lever_arm.LeverArmEstimator`: its position step since the
+        last fused fix less the free INS's, with the attitude at its measurement time (the INS's
+        now turned back at the gyro's rate over the fix's age); a fix not fused, or with the
+        heading not yet known, ends the block. Where the data refutes an axis of the arm in use,
+        the estimate is taken for it, the fixes are :meth:`remodelled` by the antenna's move, and
+        a message says so the first time an axis is; a decided axis refined after is logged."""
+        est, lag = self.lever, self.meas.latency_us
+        last, self._lever_fix = self._lever_fix, (f.time_us, f.lat_rad, f.lon_rad, f.alt_m, lag)
+        if not fused or float(self._yaw_row @ kf.P @ self._yaw_row) > LEVER_YAW_SIGMA ** 2:
+            self._lever_fix = None
+            est.restart()
+            return None
+        step = None
+        if last is not None and last[4] == lag and 0 < f.time_us - last[0] <= LATENCY_PAIR_US:
+            steps = self._step_against_ins(last, f, ins, history, np.array([float(lag)]), free=True)
+            step = None if steps is None else steps[0] - steps[1][0]
+        age = (ins.time_us - (f.time_us - lag)) * 1e-6
+        back = quat_to_dcm(rotvec_to_quat(-age * np.subtract(last_gyro, ins.gyro_bias_b)))
+        est.add(f.time_us - lag, step, ins.mat_nb() @ back, ins.vel_n)
+        if est.blocks == self._lever_blocks:  # decided on as each block closes
+            return None
+        self._lever_blocks = est.blocks
+        old = self.meas.lever_arm_b
+        out = est.refutes(old)
+        if out is None:
+            return None
+        axes, first, theta, se = out
+        new = old.copy()
+        new[axes] = theta[axes]
+        self.meas.set_lever_arm(new)
+        sigma = self.lever_learnt[1].copy() if self.lever_learnt is not None else np.full(3, np.nan)
+        sigma[axes] = se[axes]
+        self.lever_learnt = (new, sigma)
+        # (the receiver-error states hold what the old arm left, the first time: forgotten)
+        self.remodelled(kf, ins.mat_nb() @ (new - old), bool(first), recorder)
+        if not first:  # a decided axis refined: the log's gps_lever_arm_b follows it
+            return None
+        said = ", ".join("%s %+.3f +- %.3f" % ("xyz"[k], theta[k], se[k]) for k in first)
+        return "GNSS antenna lever arm learnt (body FRD, m): %s; in use %s" % (
+            said, " ".join("%+.3f" % a for a in new))
+
     def remodelled(self, kf, off: np.ndarray, forget: bool = True, recorder=None) -> None:
         """The fixes are taken differently from now on: a new latency moves each fix's place on
         the track by ``off`` (NED m: the velocity times the change), a new Earth (``off`` 0)
@@ -416,6 +469,8 @@ class GnssSource(AidSource):
         if self.latency is not None and self.latency.count:
             out["gps_latency_estimate_s"] = self.latency.estimate()
             out["gps_latency_used_s"] = self.meas.latency_us * 1e-6
+        if self.lever_learnt is not None:
+            out["gps_lever_arm_b"] = {"m": self.lever_learnt[0].tolist(), "sigma_m": self.lever_learnt[1].tolist()}
         sc = self.scattered
         if sc is not None:
             out["gps_scatter"] = {"white_m": list(self._scatter.white_sigma()), "floor_m": [sc.sigma_h, sc.sigma_v],
