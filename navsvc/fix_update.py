@@ -93,7 +93,7 @@ class FixUpdate:
         said = [src.learn_earth(f, ins, kf, self.recorder) if fused else None,
                 src.learn_latency(f, ins, kf, self._history, self.recorder) if learn_latency else None,
                 src.learn_lever(f, ins, kf, self._history, self._last_gyro, fused and self.mode == NavMode.AIDED,
-                                self.recorder) if src.lever is not None else None]
+                                self.vehicle, self.recorder) if src.lever is not None else None]
         for text in said:
             if text is not None:
                 self._events.append(NavEvent(self._last_imu_us, EventKind.ALIGNED, text))

@@ -22,7 +22,9 @@ the blocks' (the cluster-robust sandwich over blocks: a receiver's error correla
 seconds makes the residuals of a block anything but independent). An axis of the arm in use is
 refuted, and the estimate taken for it, where its standard error is below ``se_max_m`` and the
 estimate is off the arm in use by ``z`` standard errors and ``min_m``: a told arm stays as told,
-and an untold one zero, unless the data refutes it. That decision is made once per axis.
+and an untold one zero, unless the data refutes it. That decision is made once per axis; the
+vertical one only where the caller says the vehicle's tilt is not its acceleration
+(:data:`navsvc.aiding.gnss.LEVER_VERTICAL`).
 
 The filter corrects the INS's attitude and biases (which the free INS keeps) towards the fixes
 as taken with the arm in use, so the sums made with a wrong arm lean towards it (the emitter's
@@ -167,16 +169,17 @@ class LeverArmEstimator:
             return None
         return theta, np.sqrt(var)
 
-    def refutes(self, in_use) -> tuple[list[int], list[int], np.ndarray, np.ndarray] | None:
-        """The body axes (0 x, 1 y, 2 z) whose arm in use (``in_use``, 3) the data refutes
-        (first decided, and decided ones it moves), the first of them alone, and the estimate and
-        its standard errors (4: the arm, then the latency's error); None where none is. Where
-        any is, the sums start anew (the caller takes the estimate on those axes)."""
+    def refutes(self, in_use, vertical: bool = True) -> tuple[list[int], list[int], np.ndarray, np.ndarray] | None:
+        """The body axes (0 x, 1 y, 2 z; z only where ``vertical``) whose arm in use (``in_use``,
+        3) the data refutes (first decided, and decided ones it moves), the first of them alone,
+        and the estimate and its standard errors (4: the arm, then the latency's error); None
+        where none is. Where any is, the sums start anew (the caller takes the estimate on those
+        axes)."""
         est = self.estimate()
         if est is None:
             return None
         theta, se = est
-        first = [k for k in range(3) if not self.decided[k] and se[k] < self.se_max_m
+        first = [k for k in range(3 if vertical else 2) if not self.decided[k] and se[k] < self.se_max_m
                  and abs(theta[k] - in_use[k]) > max(self.z * se[k], self.min_m)]
         moved = [k for k in range(3) if self.decided[k] and se[k] < self.se_max_m
                  and abs(theta[k] - in_use[k]) > self.z_follow * se[k]]

@@ -49,6 +49,11 @@ LATENCY_MAX_S = 0.5  # the estimator's grid ends here: a latency not yet learnt 
 LATENCY_LEARNT_SIGMA_S = 0.03
 LATENCY_PAIR_US = 500_000  # consecutive fixes further apart than this give no step for the latency (or the arm)
 LEVER_YAW_SIGMA = 0.05  # rad: a heading known worse than this turns a lever arm's C_nb l: no fix counts for it
+# the vehicles whose vertical arm may be learnt: those whose tilt is not their acceleration. A multirotor
+# (or a banking plane) tilts as it accelerates, and fixes taken at a slightly wrong time pull the INS's
+# attitude with it, which the vertical arm's C_nb l follows: ArduPilot 00000002 told nothing, its latency
+# learnt 13 ms short, gave a vertical arm of -0.47 +- 0.05 m (0.00 +- 0.01 m with the latency told; SITL's is 0)
+LEVER_VERTICAL = ("car", "pedestrian")
 
 
 @dataclass(slots=True)
@@ -358,10 +363,12 @@ class GnssSource(AidSource):
         return "GNSS fixes on a sphere of %.1f km, not the WGS-84 ellipsoid (a simulator's Earth): the INS takes it" \
             % (sphere / 1000.0)
 
-    def learn_lever(self, f: GnssFix, ins, kf, history, last_gyro, fused: bool, recorder=None) -> str | None:
+    def learn_lever(self, f: GnssFix, ins, kf, history, last_gyro, fused: bool, vehicle: str | None,
+                    recorder=None) -> str | None:
         """A fix to :class:`~navsvc.lever_arm.LeverArmEstimator`: its position step since the
         last fused fix less the free INS's, with the attitude at its measurement time (the INS's
-        now turned back at the gyro's rate over the fix's age); a fix not fused, or with the
+        now turned back at the gyro's rate over the fix's age) and the velocity there; the
+        vertical arm only for a ``vehicle`` of :data:`LEVER_VERTICAL`; a fix not fused, or with the
         heading not yet known, ends the block. Where the data refutes an axis of the arm in use,
         the estimate is taken for it, the fixes are :meth:`remodelled` by the antenna's move, and
         a message says so the first time an axis is; a decided axis refined after is logged."""
@@ -375,14 +382,15 @@ class GnssSource(AidSource):
         if last is not None and last[4] == lag and 0 < f.time_us - last[0] <= LATENCY_PAIR_US:
             steps = self._step_against_ins(last, f, ins, history, np.array([float(lag)]), free=True)
             step = None if steps is None else steps[0] - steps[1][0]
-        age = (ins.time_us - (f.time_us - lag)) * 1e-6
+        st = history.at(ins, f.time_us - lag)[0]
+        age = (ins.time_us - st[0]) * 1e-6
         back = quat_to_dcm(rotvec_to_quat(-age * np.subtract(last_gyro, ins.gyro_bias_b)))
-        est.add(f.time_us - lag, step, ins.mat_nb() @ back, ins.vel_n)
+        est.add(st[0], step, ins.mat_nb() @ back, st[4:7])
         if est.blocks == self._lever_blocks:  # decided on as each block closes
             return None
         self._lever_blocks = est.blocks
         old = self.meas.lever_arm_b
-        out = est.refutes(old)
+        out = est.refutes(old, vertical=vehicle in LEVER_VERTICAL)
         if out is None:
             return None
         axes, first, theta, se = out

@@ -562,6 +562,7 @@ def _run_facts(ds: Dataset, run: Run, windows_us, extra) -> dict:
         "lag_told_ms": (round(ds.settings["filter.gps.latency_s"] * 1e3, 1)
                         if "filter.gps.latency_s" in ds.settings else None),
         "gps_scatter": run.inside.get("gps_scatter"),
+        "gps_lever_arm_b": run.inside.get("gps_lever_arm_b"),  # learnt (navsvc.lever_arm), None: the one in use kept
         "gnss_model": run.inside.get("gnss_model"),
         "gnss_model_trial": run.inside.get("gnss_model_trial"),
         "reference": ds.reference_name,

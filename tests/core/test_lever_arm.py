@@ -51,6 +51,14 @@ def test_a_known_arm_is_recovered_on_a_turning_drive_within_its_standard_error()
     assert est.refutes([0.0, 0.0, 0.0]) is None
 
 
+def test_the_vertical_arm_is_left_where_the_caller_says_so():
+    # GIVEN the same drive, the vertical arm not to be learnt (a vehicle that tilts as it accelerates)
+    est = _fed(_drive(ARM))
+    # THEN the horizontal arm alone is refuted and taken
+    axes, first, _, _ = est.refutes([0.0, 0.0, 0.0], vertical=False)
+    assert axes == first == [0, 1] and est.decided == [True, True, False]
+
+
 def test_the_arm_in_use_is_kept_where_the_data_agrees():
     # GIVEN the same drive, told its arm
     est = _fed(_drive(ARM))
