@@ -3,7 +3,7 @@ its antenna 0.39 m left of and 1.07 m above the IMU) with centimetre RTK fixes, 
 
 One flight (seed 1, the drive's 600 s: four turns in every 170 s) through the operator's
 configuration less the arm. Untold, the arm is the error: 0.40 m horizontal and 1.07 m vertical
-over the last minute, where the told run keeps 0.12 m and 3 mm.
+over the last minute, where the told run keeps 0.12 m and 4 mm.
 """
 
 import numpy as np
