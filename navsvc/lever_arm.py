@@ -64,15 +64,22 @@ class LeverArmEstimator:
     z_follow : float
         A decided axis follows the sums made since the last change where they are off the arm
         in use by more than this many standard errors.
+    max_dtau_s : float
+        Where the sums put the latency in use off by more than this, the fixes' timing, not the
+        antenna, is what they see, and nothing is decided: fixes 3.5 ms later than told (a
+        simulated 25 Hz run) pulled the INS's attitude so that the sums found a latency 53 ms
+        off and a forward arm of 0.71 +- 0.09 m where there is none; on the emitter's car, 12 ms
+        (issue 24 holds the learnt lag to 20 ms).
     """
 
-    __slots__ = ("block_s", "min_fixes", "min_blocks", "min_turn_rad", "se_max_m", "z", "min_m", "z_follow", "_t", "_r", "_c",
+    __slots__ = ("block_s", "min_fixes", "min_blocks", "min_turn_rad", "se_max_m", "z", "min_m", "z_follow", "max_dtau_s", "_t", "_r", "_c",
                  "_v", "_n", "_b", "_ss", "_rows", "_cc", "_ca", "_aa", "blocks", "turning", "decided")
 
     def __init__(self, block_s: float = 4.0, min_fixes: int = 5, min_blocks: int = 6, min_turn_rad: float = 0.1,
-                 se_max_m: float = 0.15, z: float = 5.0, min_m: float = 0.05, z_follow: float = 2.0):
+                 se_max_m: float = 0.15, z: float = 5.0, min_m: float = 0.05, z_follow: float = 2.0,
+                 max_dtau_s: float = 0.02):
         self.block_s, self.min_fixes, self.min_blocks, self.min_turn_rad = block_s, min_fixes, min_blocks, min_turn_rad
-        self.se_max_m, self.z, self.min_m, self.z_follow = se_max_m, z, min_m, z_follow
+        self.se_max_m, self.z, self.min_m, self.z_follow, self.max_dtau_s = se_max_m, z, min_m, z_follow, max_dtau_s
         self._t: list[float] = []  # the open block: each fix's time (s from its first) ...
         self._r: list[np.ndarray] = []  # ... the GPS less the free INS since its first (NED m) ...
         self._c: list[np.ndarray] = []  # ... C_nb ...
@@ -176,7 +183,7 @@ class LeverArmEstimator:
         where none is. Where any is, the sums start anew (the caller takes the estimate on those
         axes)."""
         est = self.estimate()
-        if est is None:
+        if est is None or abs(est[0][3]) > self.max_dtau_s:
             return None
         theta, se = est
         first = [k for k in range(3 if vertical else 2) if not self.decided[k] and se[k] < self.se_max_m

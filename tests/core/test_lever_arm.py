@@ -75,6 +75,13 @@ def test_a_latency_error_is_not_taken_for_a_forward_arm():
     assert arm_dtau[3] == pytest.approx(0.05, abs=3 * se[3])
 
 
+def test_a_latency_far_off_decides_nothing():
+    # GIVEN fixes 50 ms later than the latency in use: more than the 20 ms the sums may find it off by
+    est = _fed(_drive(ARM, dtau=0.05))
+    # THEN the timing, not the antenna, may be what they see: no axis is decided
+    assert est.refutes([0.0, 0.0, 0.0]) is None and est.decided == [False, False, False]
+
+
 def test_a_straight_drive_decides_nothing():
     # GIVEN a drive that never turns (speed changes, the fixes of an antenna 1 m off)
     est = _fed(_drive(ARM, turns=False))
