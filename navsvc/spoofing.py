@@ -25,23 +25,29 @@ vehicle that flies: the filter then resets the INS, not the GPS), and after the 
 itself (:meth:`SpoofDetector.doubt`: an IMU step its sampling cannot resolve, a bridged IMU
 gap, a fix ahead of the IMU). A suspicion held ends as the INS's fault when the INS, alone,
 diverges from the fixes faster than its covariance grows (an attack only moves the fixes; a
-gyro fault or an impact missed drifts as t^2). A spoofer that moves the vertical velocity as
+gyro fault or an impact missed drifts as t^2; judged against what the outage's unmodelled
+acceleration can have done, and not for a suspicion the receiver's own position against its
+velocity raised). A spoofer that moves the vertical velocity as
 well, or attacks through the vehicle's impacts, holds the tests off that way: limits of these
 tests (docs/31.md).
 
-A detection makes the suspect GNSS refused (the caller stops fusing it). It is taken back
-once its fixes agree with the INS again (each fix's position and velocity within the INS's
-own reach, ``recover_prob``, for ``recover_s``), with themselves (position against velocity,
-over the fixes since the last that did not agree), and the velocity disagreement the
-detection saw has gone (halved at least, where it was beyond the noise of its mean): the
-INS's own reach grows while it is alone, and a drag that continues would pass it in the end.
-Where the detection saw the positions jump beyond the INS's reach (a step, a glitch), each
-fix must also be nearer to no jump than to the jump seen (a held step stays refused however
-far the reach grows), and the first fix that agrees is taken back at once (a glitch that
-ends is re-acquired at its end); that end is told once no fix at the jump's offset has come
-back for ``recover_s`` (one that does resumes the suspicion untold: a spoofer interleaving its
-fixes with the real ones). The innovation tests then wait ``arm_s`` again while the INS
-converges on the fixes.
+A detection makes the suspect GNSS refused (the caller stops fusing it): the INS coasts, as
+in an outage. It is taken back once its fixes agree with the INS carried through the attack
+(each fix's position and velocity within ``recover_prob`` of the INS's own P, grown while
+alone, its sigma scaled by ``REACH_SIGMAS`` for a realistic IMU: not with the fixes' own
+recent past, since an attack whose offset keeps moving is consistent with itself without
+being genuine), for ``recover_s``, with themselves (position against velocity, over the
+fixes since the last that did not agree), and the attack's signature has gone: the velocity
+disagreement the detection saw halved at least (where it was beyond the noise of its mean),
+or the fixes jumped back to nearer the INS (an attack's end). Where the detection saw the
+positions jump beyond the INS's reach (a step, a glitch), each fix must also be nearer to no
+jump than to the jump seen (a held step stays refused however far the reach grows): the
+fixes jumped back, or the INS drifted to them with no refused fix's velocity beyond its
+reach (an offset that slides back with the vehicle, a meacon's, is no end); and the first fix
+that agrees is taken back at once (a glitch that ends is re-acquired at its end); that end is
+told once no fix at the jump's offset has come back for ``recover_s`` (one that does resumes
+the suspicion untold: a spoofer interleaving its fixes with the real ones). The innovation
+tests then wait ``arm_s`` again while the INS converges on the fixes.
 
 A suspicion the velocity raised narrows to the velocity when, for ``recover_s``, the
 positions stay with the INS while the velocity innovations would have moved them (a drag
@@ -83,6 +89,10 @@ DIVERGE_FACTOR, DIVERGE_FIXES, DIVERGE_PROB = 10.0, 5, 0.9999
 # P alone) is one it can no longer tell from its own error: a test between the two is wrong 40 %
 # of the time (a coin toss), and refusing on would hold a wrong detection for ever while it drifts
 UNTOLD_SIGMAS = 0.5
+# a realistic IMU alone drifts up to three times faster than its P says (the realistic plane's and
+# pedestrian's refused fixes sat at NIS 10-30 against it): a refused fix is within the INS's reach
+# when it is within recover_prob of the INS's own sigma scaled by this (up to 6 sigma off at 0.99)
+REACH_SIGMAS = 2.0
 # residuals of the position-against-velocity test that set its scale before it judges
 RATE_LEARN = 50
 # the statistics a detection can name
@@ -157,8 +167,8 @@ class SpoofDetector:
 
     def __init__(self, cfg: SpoofConfig, reach_accel_m_s2: float = 0.0):
         self.cfg = cfg
-        # the unmodelled acceleration error a refused GNSS's recovery widens the INS's reach by
-        # (gate.outage_accel_m_s2, as an outage's end does)
+        # the unmodelled acceleration error an INS alone can drift by (gate.outage_accel_m_s2, the
+        # outage's): one that diverges from the refused fixes faster is at fault, not the GNSS
         self._reach_accel = reach_accel_m_s2
         self._alone_us = 0  # the INS alone since then (the suspicion's onset, what the fixes fed in undone)
         self.g = {CUSUM_POS: 0.0, CUSUM_VEL: 0.0}
@@ -181,6 +191,11 @@ class SpoofDetector:
         self._fault_since_us: int | None = None  # the positions agree with the INS since then (while suspect)
         self._end_pending_us: int | None = None  # taken back then, the end not told yet
         self._last_us: int | None = None
+        self._last_fix: tuple | None = None  # (t s, north m, east m, velocity N, E or None) of the last fix
+        self._step = (0.0, 0.0)  # the last fix's displacement from the one before less its velocity's integral (m)
+        self._held_nu = (0.0, 0.0)  # the horizontal position innovation of the last fix refused
+        self._back = False  # the fixes jumped back nearer the INS since (a jump's end)
+        self._fixes_moved = False  # a refused fix's velocity was beyond the INS's reach (the attack's offset moves)
         self._prev_us: int | None = None
         self._track: collections.deque = collections.deque()  # (t s, north m, east m, vel N, vel E)
         self._acc: collections.deque = collections.deque()  # (t us, h_acc, satellites)
@@ -237,9 +252,8 @@ class SpoofDetector:
         least consistency scale the CUSUM divides by (position, velocity; GnssControl._floor)."""
         cfg = self.cfg
         self._floor = {CUSUM_POS: scale_floor[0], CUSUM_VEL: scale_floor[1]}
-        if self._last_us is not None and t_us - self._last_us > cfg.max_gap_s * 1e6:
+        if self._from_last(t_us, north_m, east_m, vel_ne) > cfg.max_gap_s:
             self.disarm()  # the INS was alone: judged once the fixes have brought it back (an outage is no attack)
-        self._last_us = t_us
         if self._armed_us is None:
             self._armed_us = t_us + int(cfg.arm_s * 1e6)
         jam, jam_new = self._degraded(t_us, h_acc_m, satellites)
@@ -333,12 +347,13 @@ class SpoofDetector:
         rows = [r for r in self._recent if r[0] > onset] or [self._recent[-1]]  # (the onset fix was not suspect)
         mean = [sum(r[i] for r in rows) / len(rows) for i in range(1, 5)]
         self._pos_offset, self._offset = (mean[0], mean[1]), (mean[2], mean[3])
-        self._alone_us = onset
         # an offset within the noise of its mean is none to wait for the end of
         sig = 3.0 * math.sqrt(r_vel / len(rows)) if r_vel else math.inf
         self._offset_seen = math.hypot(*self._offset) >= max(VEL_OFFSET_MIN, sig)
+        self._alone_us = onset
         # a jump: the positions the detection saw were beyond the INS's reach (a step, not a drift)
         self._jumped = quad_inv(list(self._pos_offset), [r[0:2] for r in hph[0:2]], r_pos) > self._recover_pos
+        self._held_nu, self._back, self._fixes_moved = (nu[0], nu[1]), False, False
         self._fault_since_us = None
         self._track.clear()
         self._nis_least, self._diverging = math.inf, 0
@@ -364,20 +379,21 @@ class SpoofDetector:
             if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph, r_vel):
                 return SpoofVerdict(False, refuse_vel=True)
             return self._end()
-        if self._ins_diverges(nis_vel if vel_rows else nis_pos, vel_rows or 2):
+        if self.why != POS_VS_VEL and self._ins_diverges(t_us, nu, hph, r_pos, r_vel, vel_rows):
             self.diverged += 1
             return dataclasses.replace(self._end(), ins_fault=True)
         # nearer to no attack than to the attack the detection saw (a held step stays refused
         # however far the INS's own reach grows, until the INS's own sigma passes the step
         # itself: it can no longer tell the step from its own drift then; the step's end takes
         # it away)
-        back = self._jumped and self._nearer_none(nu)
-        nearer = not self._jumped or back or self._untold(self._pos_offset, hph, 0) or \
-            self._misfit([nu[0] - self._pos_offset[0], nu[1] - self._pos_offset[1]], hph, 0, r_pos)
+        reach_pos, reach_vel = self._within_reach(nu, hph, r_pos, r_vel, vel_rows)
+        self._fixes_moved = self._fixes_moved or not reach_vel
+        back = self._jump_ended(nu, hph, r_pos)
+        nearer = not self._jumped or back or self._untold(self._pos_offset, hph, 0)
         self._narrow_to_velocity(t_us, pos_in, r_pos, vel_rows)
         if self.vel_only:
             return SpoofVerdict(False, narrowed=True, refuse_vel=True)
-        pos_in, vel_in = self._within_reach(t_us, nu, hph, r_pos, r_vel, vel_rows)
+        pos_in, vel_in = reach_pos, reach_vel
         if not (pos_in and vel_in and nearer):
             self._since_us = None
             self._track.clear()  # the fixes' agreement with themselves is judged from the next one
@@ -389,22 +405,33 @@ class SpoofDetector:
             return SpoofVerdict(True)
         if self._since_us is None:
             self._since_us = t_us
-        if back and self._offset_gone(hph, r_vel):
+        if back and self._jumped and self._offset_gone(hph, r_vel):
             return self._end(t_us)  # a jump that jumped back: the glitch has ended (told once it stays so)
-        if t_us - self._since_us < cfg.recover_s * 1e6 or not self._offset_gone(hph, r_vel):
+        # fixes that jumped back to the INS are the attack's end: their agreement for recover_s is enough
+        if t_us - self._since_us < cfg.recover_s * 1e6 or not (back or self._offset_gone(hph, r_vel)):
             return SpoofVerdict(True)
         return self._end()
 
-    def _ins_diverges(self, nis: float, dof: int) -> bool:
+    def _ins_diverges(self, t_us: int, nu: list, hph: list, r_pos: float, r_vel: float | None,
+                      vel_rows: int) -> bool:
         """Whether the INS, alone while the GNSS is refused, diverges from the fixes faster than
-        its own covariance grows: their NIS against it (``nis``, velocity where the fixes have one)
-        ``DIVERGE_FACTOR`` times the least since the detection and the gate, on ``DIVERGE_FIXES``
-        in a row. An attack cannot do that: a drag or a step held is a disagreement that the
-        INS's growing P makes smaller, a constant-acceleration drag one that stays within a
-        factor of its first (its offset and the INS's reach both grow with time); an INS that
-        took an error it does not know of (a gyro fault, an impact the IMU missed) drifts
-        quadratically and passes it within seconds. The suspicion then ends, told as such, and
-        the glitch policy resets the INS to the fixes."""
+        an INS alone can drift: their NIS (velocity where the fixes have one, else position)
+        against its P widened by what the outage's unmodelled acceleration can have done since
+        it was left alone (:func:`navsvc.kalman.unaided_reach`), ``DIVERGE_FACTOR`` times the
+        least since the detection and the gate, on ``DIVERGE_FIXES`` in a row. An attack does
+        not do that: a drag or a step held is a disagreement that the INS's growing reach makes
+        smaller, a ramp up to that acceleration one the widening grows with; an INS that took an
+        error it does not know of (a gyro fault, an impact the IMU missed) drifts quadratically
+        and passes it within seconds. The suspicion then ends, told as such, and the glitch
+        policy resets the INS to the fixes. Judged only for a suspicion the innovation tests
+        raised: one the receiver's position against its own velocity raised is the receiver's
+        doing, whatever the INS does (a meacon's velocity offset turns with the vehicle)."""
+        pos_var, vel_var = unaided_reach(self._reach_accel, max(0, t_us - self._alone_us) * 1e-6)
+        if vel_rows:
+            nis = quad_inv(nu[3:3 + vel_rows], [r[3:3 + vel_rows] for r in hph[3:3 + vel_rows]], r_vel + vel_var)
+        else:
+            nis = quad_inv(nu[0:2], [r[0:2] for r in hph[0:2]], r_pos + pos_var)
+        dof = vel_rows or 2
         least = self._nis_least = min(self._nis_least, nis)
         if nis > DIVERGE_FACTOR * max(least, chi2_quantile(DIVERGE_PROB, dof)):
             self._diverging += 1
@@ -461,30 +488,16 @@ class SpoofDetector:
     def _offset_gone(self, hph: list, r_vel: float | None) -> bool:
         """Whether the velocity disagreement the detection saw has gone from the fixes agreeing
         again: their mean velocity innovation within half of it; or the INS can no longer tell
-        (the offset within ``UNTOLD_SIGMAS`` of its own velocity sigma, :meth:`_untold`; or that
-        mean beyond the INS's own reach from the offset too, :meth:`_misfit`: an INS that drifts
-        past its P from both an attack that goes on and one that ended is what is wrong). An INS
+        (the offset within ``UNTOLD_SIGMAS`` of its own velocity sigma, :meth:`_untold`). An INS
         whose velocity error grows past an attack's cannot tell it from the attack by the gate
         alone (a drag of 0.5 m/s passes a 3-sigma gate once the INS's own velocity sigma passes
         0.2 m/s); the attack's end takes that offset with it, and until the INS's sigma passes
-        the offset itself its mean is what tells."""
+        the offset itself its mean is what tells. A disagreement that has left both the offset
+        and nothing is not taken for an INS to distrust: it is what an attack whose offset moves
+        (a ramp, a meacon) shows, and the fixes' own reach test (:meth:`_within_reach`) judges it."""
         if not self._offset_seen or self._untold(self._offset, hph, 3):
             return True
-        rows = [r for r in self._recent if r[0] >= self._since_us] or [self._recent[-1]]
-        now = self._mean_vel_nu(self._since_us)
-        if r_vel is not None and self._misfit([now[0] - self._offset[0], now[1] - self._offset[1]], hph, 3,
-                                              r_vel / len(rows)):
-            return True
-        return math.hypot(*now) <= 0.5 * math.hypot(*self._offset)
-
-    def _misfit(self, rest: list, hph: list, row: int, r: float) -> bool:
-        """Whether ``rest`` (a fix's horizontal disagreement, rows ``row``, ``row + 1``, less the
-        offset the detection saw) is beyond the INS's own reach (``H P H^T`` plus ``r``, no
-        widening; chi-square ``recover_prob``): the attack going on would have the INS drift
-        past its own P. With the fixes beyond its reach from no attack as well, it is the INS
-        that cannot be trusted (a realistic IMU alone, drifting three times faster than its P
-        says), not an attack it can tell."""
-        return quad_inv(rest, [q[row:row + 2] for q in hph[row:row + 2]], r) > self._recover_pos
+        return math.hypot(*self._mean_vel_nu(self._since_us)) <= 0.5 * math.hypot(*self._offset)
 
     @staticmethod
     def _untold(offset, hph: list, row: int) -> bool:
@@ -493,18 +506,53 @@ class SpoofDetector:
         longer tell it from its own error."""
         return quad_inv(list(offset), [r[row:row + 2] for r in hph[row:row + 2]]) <= UNTOLD_SIGMAS ** 2
 
-    def _within_reach(self, t_us: int, nu: list, hph: list, r_pos: float, r_vel: float | None,
+    def _within_reach(self, nu: list, hph: list, r_pos: float, r_vel: float | None,
                       vel_rows: int) -> tuple[bool, bool]:
-        """(position, velocity) of a refused fix within the INS's reach: chi-square
-        ``recover_prob`` against its P widened by what an unmodelled acceleration error can have
-        done since the INS was left alone (:func:`navsvc.kalman.unaided_reach`, the outage's rule:
-        a realistic IMU, alone, drifts faster than its P says, and a wrong detection's fixes
-        would otherwise never be within it)."""
-        pos_var, vel_var = unaided_reach(self._reach_accel, max(0, t_us - self._alone_us) * 1e-6)
-        pos_in = quad_inv(nu[0:2], [r[0:2] for r in hph[0:2]], r_pos + pos_var) <= self._recover_pos
+        """(position, velocity) of a refused fix where the INS carried through the attack can be:
+        chi-square ``recover_prob`` against its own P, grown while alone, its sigma scaled by
+        ``REACH_SIGMAS`` (a realistic IMU alone drifts faster than its P says, and a wrong
+        detection's fixes would otherwise never be within it), plus the fix's R. Not widened by
+        an unmodelled acceleration as an outage's end is: an attack that moves its offset within
+        that widening (a ramp of the same acceleration, a meacon turning with the vehicle) would
+        be taken back while it lasts."""
+        c2 = REACH_SIGMAS * REACH_SIGMAS
+        pos_in = quad_inv(nu[0:2], [r[0:2] for r in hph[0:2]], r_pos / c2) <= c2 * self._recover_pos
         vel_in = not vel_rows or quad_inv(nu[3:3 + vel_rows], [r[3:3 + vel_rows] for r in hph[3:3 + vel_rows]],
-                                          r_vel + vel_var) <= chi2_quantile(self.cfg.recover_prob, vel_rows)
+                                          r_vel / c2) <= c2 * chi2_quantile(self.cfg.recover_prob, vel_rows)
         return pos_in, vel_in
+
+    def _from_last(self, t_us: int, north: float, east: float, vel_ne) -> float:
+        """The seconds since the last fix (0 after :meth:`reset`), and the fix's own step from it
+        (``_step``: its displacement less the integral of the two fixes' velocity, trapezoid; 0
+        without velocities: a jump of the fixes themselves, as an attack's end shows)."""
+        gap = 0.0 if self._last_us is None else (t_us - self._last_us) * 1e-6
+        self._last_us = t_us
+        t_s = t_us * 1e-6
+        last, self._last_fix = self._last_fix, (t_s, north, east, vel_ne)
+        if last is None or last[3] is None or vel_ne is None:
+            self._step = (0.0, 0.0)
+        else:
+            dt = t_s - last[0]
+            self._step = (north - last[1] - 0.5 * (last[3][0] + vel_ne[0]) * dt,
+                          east - last[2] - 0.5 * (last[3][1] + vel_ne[1]) * dt)
+        return gap
+
+    def _jump_ended(self, nu: list, hph: list, r_pos: float) -> bool:
+        """Whether the attack's offset has gone from the fixes: since the last fix that jumped (its
+        step from the one before beyond the one-step position-against-velocity limit) they are
+        where that jump took them, nearer the INS than the refused fix before it (any attack's
+        end); or, for a jump, they are nearer no jump than to the one seen, the INS's own reach
+        covering the way between and every refused fix's velocity within it (the INS drifted
+        to the fixes; they did not move). An offset that slides back with a velocity the INS
+        cannot have (a meacon's as the vehicle slows or turns) is the attack going on, its
+        fixes moving with the vehicle: no end."""
+        held, self._held_nu = self._held_nu, (nu[0], nu[1])  # (the next fix's, if this one is refused)
+        if math.hypot(*self._step) >= self._limit(self._jump_past):
+            self._back = nu[0] * held[0] + nu[1] * held[1] < 0.5 * (held[0] ** 2 + held[1] ** 2)
+        if self._back or not self._jumped or self._fixes_moved or not self._nearer_none(nu):
+            return self._back
+        way = [nu[0] - self._pos_offset[0], nu[1] - self._pos_offset[1]]
+        return self._within_reach(way + [0.0] * 3, hph, r_pos, None, 0)[0]
 
     def _period_s(self, t_us: int) -> float:
         last, self._prev_us = self._prev_us, t_us
@@ -533,6 +581,12 @@ class SpoofDetector:
             return jump
         return max(jump, self._over_limit(t_s, first, last, self._rate_past, partial))
 
+    def _limit(self, past: collections.deque) -> float:
+        """The position-against-velocity test's limit (m): ``rate_floor_m`` plus
+        ``rate_median_factor`` times the median of its residual in ``past``."""
+        return self.cfg.rate_floor_m + self.cfg.rate_median_factor * (
+            sorted(p[1] for p in past)[len(past) // 2] if past else 0.0)
+
     def _over_limit(self, t_s: float, first: tuple, last: tuple, past: collections.deque, partial: bool) -> float:
         """The displacement from fix ``first`` to ``last`` minus the integral of the velocity,
         over its limit: ``rate_floor_m`` plus ``rate_median_factor`` times the median of the
@@ -542,7 +596,7 @@ class SpoofDetector:
         if len(past) < RATE_LEARN and not partial:  # the residual's own scale first, before the test judges any
             past.append((t_s, r))
             return 0.0
-        limit = cfg.rate_floor_m + cfg.rate_median_factor * (sorted(p[1] for p in past)[len(past) // 2] if past else 0.0)
+        limit = self._limit(past)
         if not self.suspect:  # (clipped: an attack may not teach the test to expect it)
             past.append((t_s, min(r, limit)))
             while len(past) > RATE_LEARN and t_s - past[0][0] > cfg.scale_window_s:

@@ -16,7 +16,6 @@ ESTIMATOR = {"gnss_scatter.py", "model_trial.py"}
 # over the limit today: file:function -> its length now (shorten, then remove the row)
 OVER = {
     "strapdown.py:_step": 98,
-    "spoofing.py:fix": 61,
     "error_models.py:_full_propagate": 74,
     "io/mcapread.py:_iter": 64,
     "bench/live.py:play": 64,

@@ -205,6 +205,48 @@ def test_a_step_the_ins_can_no_longer_tell_from_its_own_drift_is_taken_back():
     assert all(x.refuse for x in step[:95]) and 95 + 25 <= ended[0] <= 99 + 30 and not step[-1].refuse
 
 
+def test_an_offset_that_moves_back_smoothly_is_no_end_of_the_jump():
+    """A meacon's offset turns with the vehicle: the fixes, the real ones of 2 s before, agree
+    with their own velocity while their disagreement with the INS slides from the jump seen to
+    nothing and on past it. That is the attack going on, not its end (no jump of the fixes back):
+    refused while the INS can tell. A jump back to the INS is the end: taken back at once."""
+    det = SpoofDetector(SpoofConfig(enabled=True), reach_accel_m_s2=0.1)
+    rng = np.random.default_rng(19)
+    _feed(det, 300, rng)
+    hph = [row[:] for row in HPH]
+    out, east = [], 0.0
+    for k in range(150):  # 30 s: the offset 10 m north sliding to 10 m south at 0.67 m/s, the INS's sigma 0.1 m
+        t = (300 + k) * PERIOD_US
+        off = 10.0 - 0.67 * k * PERIOD_US * 1e-6
+        turn = 3.0 if 50 <= k < 65 else 0.0  # the vehicle turned 2 s before: a velocity disagreement of 3 m/s for 3 s
+        east += turn * PERIOD_US * 1e-6
+        nu = [off + rng.standard_normal() * 0.1, east + rng.standard_normal() * 0.1, 0.0, -0.67, turn]
+        out.append(det.fix(t, 5.0 * t * 1e-6 + off, east, (5.0 - 0.67, turn), 0.5, 12, nu, hph, 0.01, 0.01, 2))
+    # (not an INS diverging either: a suspicion the receiver's own position against its velocity raised)
+    assert out[0].started and out[0].why == POS_VS_VEL and all(x.refuse for x in out) and not det.diverged
+    t = 450 * PERIOD_US
+    end = det.fix(t, 5.0 * t * 1e-6, 0.0, (5.0, 0.0), 0.5, 12, [0.05, -0.02, 0.0, 0.0, 0.0], hph, 0.01, 0.01, 2)
+    assert end.ended and not end.refuse and det.diverged == 0
+
+
+def test_a_ramp_from_nothing_stays_refused_on_a_consistent_ins():
+    """A constant-acceleration drag from no offset (0.1 m/s^2), caught by the velocity CUSUM,
+    on an INS whose sigma grows as a consistent one's (0.02 m/s + 0.003 m/s per s): the
+    disagreement leaves both the offset seen and no offset, which is the ramp going on, not an
+    INS to distrust nor one diverging (it drifts no faster than the outage's 0.1 m/s^2 allows):
+    refused while it lasts; its end, the fixes jumping back to the INS, taken back after
+    ``recover_s``."""
+    rng = np.random.default_rng(23)
+    det = SpoofDetector(SpoofConfig(enabled=True), reach_accel_m_s2=0.1)
+    _feed(det, 300, rng)
+    ramp = _refused(det, 300, 150, rng, lambda s: 0.1 * s, sig_rate=0.003, sig_v0=0.02, attack=True)  # 30 s
+    first = next(i for i, x in enumerate(ramp) if x.started)
+    assert first * PERIOD_US * 1e-6 < 10.0 and all(x.refuse for x in ramp[first:]) and det.diverged == 0
+    back = _refused(det, 450, 50, rng, lambda s: 0.0, sig_rate=0.003, sig_v0=0.11)  # the true fixes again
+    ended = [k for k, x in enumerate(back) if x.ended]
+    assert ended and 25 <= ended[0] <= 30 and not back[ended[0]].ins_fault
+
+
 def test_a_position_leaving_its_own_velocity_is_caught():
     rng = np.random.default_rng(9)
     det = SpoofDetector(SpoofConfig(enabled=True))
@@ -257,21 +299,25 @@ def test_the_ins_doubting_itself_holds_the_innovation_tests_off():
     assert any(v.started for v in later)
 
 
-def _refused(det, k0: int, n: int, rng, vel_of, sig_rate: float = 0.02) -> list:
+def _refused(det, k0: int, n: int, rng, vel_of, sig_rate: float = 0.02, sig_v0: float = 0.1,
+             attack: bool = False) -> list:
     """``n`` fixes from fix ``k0`` whose velocity innovation is ``vel_of(seconds)`` north, the
-    INS's velocity sigma grown as an INS alone's (0.1 m/s + ``sig_rate`` m/s per s)."""
+    INS's velocity sigma grown as an INS alone's (``sig_v0`` + ``sig_rate`` m/s per s), the
+    position innovation following the velocity's. The fixes true (the INS drifting), or
+    ``attack``: the fixes' own position and velocity moved by the disagreement (a drag, a ramp)."""
     out, moved = [], 0.0
     for k in range(n):
         t = (k0 + k) * PERIOD_US
         s = k * PERIOD_US * 1e-6
         hph = [row[:] for row in HPH]
-        hph[3][3] = hph[4][4] = (0.1 + sig_rate * s) ** 2
+        hph[3][3] = hph[4][4] = (sig_v0 + sig_rate * s) ** 2
         hph[0][0] = hph[1][1] = (0.5 + 0.5 * sig_rate * s * s) ** 2
         dv = vel_of(s)
         moved += dv * PERIOD_US * 1e-6  # the position innovation follows the velocity's
         nu = [moved + rng.standard_normal() * 0.5, rng.standard_normal() * 0.5, 0.0,
               dv + rng.standard_normal() * 0.1, rng.standard_normal() * 0.1]
-        out.append(det.fix(t, 5.0 * t * 1e-6, 0.0, (5.0, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 2))
+        north, vel = 5.0 * t * 1e-6 + (moved if attack else 0.0), 5.0 + (dv if attack else 0.0)
+        out.append(det.fix(t, north, 0.0, (vel, 0.0), 0.5, 12, nu, hph, 0.25, 0.01, 2))
     return out
 
 
@@ -296,15 +342,15 @@ def test_an_ins_that_diverges_while_alone_is_blamed_not_the_gps(kind, ins_fault)
         assert not ended and all(x.refuse for x in v) and det.diverged == 0
 
 
-@pytest.mark.parametrize("offset, taken_back", [(0.5, True), (1.0, False)])
-def test_a_wrong_detection_is_taken_back_once_the_ins_cannot_tell(offset, taken_back):
+@pytest.mark.parametrize("offset, taken_back_s", [(0.5, (15.0, 17.0)), (1.0, None)])
+def test_a_wrong_detection_is_taken_back_once_the_ins_cannot_tell(offset, taken_back_s):
     """A detection raised by the INS's own velocity error (``offset`` m/s beyond its P), the INS
     then drifting on in the same direction three times as fast as its P says (a realistic IMU
     alone: 0.2 m/s^2 against a sigma growing 0.06 m/s per s), the fixes true and consistent: the
-    fixes are within the INS's reach widened by the outage's unmodelled acceleration, and once
-    its own velocity sigma passes twice the offset (15 s for 0.5 m/s) it can no longer tell, so
-    they are taken back then (they have agreed for recover_s), not as an INS fault (the NIS stays
-    flat). The same fixes with an offset the INS still resolves after 25 s (1 m/s: a drag) stay
+    fixes are within the INS's reach (its sigma scaled by REACH_SIGMAS), and once its own
+    velocity sigma passes twice the offset (15 s for 0.5 m/s) it can no longer tell, so they
+    are taken back (they have agreed for recover_s), not as an INS fault (the NIS stays flat).
+    The same fixes with an offset the INS still resolves after 25 s (1 m/s: a drag) stay
     refused."""
     rng = np.random.default_rng(21)
     det = SpoofDetector(SpoofConfig(enabled=True), reach_accel_m_s2=0.1)
@@ -315,9 +361,9 @@ def test_a_wrong_detection_is_taken_back_once_the_ins_cannot_tell(offset, taken_
     v = _refused(det, k0, 125, rng, lambda s: offset + 0.2 * s, sig_rate=0.06)  # 25 s
     ended = [k for k, x in enumerate(v) if x.ended]
     assert det.diverged == 0
-    if taken_back:
+    if taken_back_s:
         sec = ended[0] * PERIOD_US * 1e-6
-        assert 15.0 <= sec <= 17.0 and not v[ended[0]].ins_fault and not det.suspect
+        assert taken_back_s[0] <= sec <= taken_back_s[1] and not v[ended[0]].ins_fault and not det.suspect
     else:
         assert not ended and all(x.refuse for x in v)
 

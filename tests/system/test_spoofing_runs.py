@@ -77,6 +77,20 @@ def test_slow_attacks_latency_and_worst_error(survey, survey_outage, kind, size,
         assert bench._at(t, h, b) <= 1.2 * bench._at(to, ho, b)
 
 
+def test_a_meacon_whose_offset_turns_with_the_vehicle_stays_refused(survey, survey_outage):
+    """The real signal replayed 2 s late (39 m behind the survey plane): caught at once by the
+    fixes' jump, refused while it lasts though its velocity disagreement swings as the plane
+    turns (not taken for an INS diverging, nor for its end). Measured: the outage's 4.95 m at
+    the end (the last wave's recovery took the turn for a diverging INS and followed the
+    meacon: 39.3 m)."""
+    a, b = 80.0, 110.0
+    att = bench.fly(survey, attacks=[Attack("meacon", a, b, 2.0)])
+    t, h = bench.horizontal_error(att, survey.reference, survey.start_us)
+    to, ho = survey_outage
+    assert att.detections and att.detections[0][0] - a < 1.0
+    assert h[(t >= a) & (t <= b)].max() <= 1.2 * bench._at(to, ho, b)
+
+
 def test_a_clean_emitter_run_raises_no_alarm(survey):
     assert bench.fly(survey).detections == []
 
