@@ -153,7 +153,8 @@ def test_a_parameter_the_configuration_refuses_is_left_out_counted_and_logged_ne
     assert all(ok for name, ok in told.items() if name != bad[0]), told
     assert not told[bad[0]]
     assert pipe.counts["samples"] == 30
-    assert len(client.applied) == 2
+    # (and the IMU's delay of an ArduPilot's default filter, which the HEARTBEAT implies)
+    assert len(client.applied) == 3 and "filter.imu.delay_s" in client.applied
     texts = [m.text for m in parse(b"".join(sent_all)) if m.get_type() == "STATUSTEXT"]
     assert any(t.startswith("params 3/24") and t.endswith(" used") for t in texts), texts
     assert any(t.startswith("params: 1 refused, ") for t in texts), texts
