@@ -1070,6 +1070,11 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     link = open_link(source, baud) if in_link is None and frames is None else in_link
     if link is not None:
         info.update(_live_info())
+        note = link.rcvbuf_note() if hasattr(link, "rcvbuf_note") else None
+        if note:
+            notes.append(note)
+            if not quiet:
+                print(f"navsvc: {note}", file=sys.stderr)
     links, peers = _output_links(link, out_links, outputs, source, baud)
     live, logger = _open_log(config, log, foxglove, live, quiet, info)
     pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
@@ -1216,6 +1221,8 @@ def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, note
         for k, v in getattr(link, "counts", {}).items():
             if k in LINK_REJECTIONS and v:
                 summary["rejected"][f"link:{k}"] = v
+        if getattr(link, "rcvbuf_bytes", None):
+            summary["link"] = {"rcvbuf_bytes": link.rcvbuf_bytes, "batches": link.batches}
     if notes:
         summary["notes"] = notes
     if naps.naps:
@@ -1243,7 +1250,7 @@ def _param_server(config: ServiceConfig, pipe: Pipeline, config_path: str | None
 
 
 # link counts that are input lost (shown with the rejections)
-LINK_REJECTIONS = ("socket_drops",)
+LINK_REJECTIONS = ("socket_drops", "truncated_datagrams")
 
 
 def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,
@@ -1258,6 +1265,8 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
     name = link.name
     # a link's receive times are time.monotonic's: a loop on another clock (a test's) keeps its own
     kernel_times = clock is time.monotonic and hasattr(link, "rx_times")
+    guard = _flood_guard(pipe, link) if datagrams else None
+    filtered = guard is not None and not getattr(link, "batches", False)  # else the link asks it per batch
     if logger is not None:
         logger.defer()  # the log's chunk closes wait until what a frame caused has been sent
     while not stop.requested and not link.eof:
@@ -1265,9 +1274,12 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
         now = clock()
         turn = holdups.turn_start()
         rx_us = int(now * 1e6)
-        stamps = link.rx_times if kernel_times and len(link.rx_times) == len(chunks) else None
+        stamps = [int(t * 1e6) for t in link.rx_times] if kernel_times and len(link.rx_times) == len(chunks) \
+            else [rx_us] * len(chunks)
+        if filtered and chunks:
+            chunks, stamps = guard.chunks(chunks, stamps)
         for i, chunk in enumerate(chunks):
-            pipe.feed(chunk, name, rx_us if stamps is None else int(stamps[i] * 1e6))
+            pipe.feed(chunk, name, stamps[i])
             if datagrams:
                 # a datagram is whole: its tail is garbage, never the start of the next one's frame
                 pipe.decoder.flush(name)
@@ -1300,6 +1312,18 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
             if nap:
                 sleep(nap)
                 naps.woke(max(0.0, clock() - before - nap))
+
+
+def _flood_guard(pipe: Pipeline, link):
+    """The budgets of the senders on a datagram ``link`` (:mod:`navsvc.io.floodguard`), given to the
+    link where it reads in batches; the loop's to apply otherwise."""
+    from .io.floodguard import FloodGuard
+    codec = pipe.config.codec
+    guard = FloodGuard(pipe.decoder, codec.flood_rate_hz, codec.flood_burst_s,
+                       lambda kind, text: pipe.text(kind, _WARNING, text, pipe.now_us))
+    if getattr(link, "batches", False):
+        link.admit = guard.admit
+    return guard
 
 
 def _poll_peers(peers, vehicle) -> None:

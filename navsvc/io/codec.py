@@ -164,6 +164,12 @@ class CodecConfig:
                                    doc="auto vehicle, with receive times (a live link, its log): how long the "
                                        "vehicle must have sent no sensor frame before another autopilot takes "
                                        "over")
+    flood_rate_hz: float = param(5000.0, unit="frames/s", lo=10.0, hi=1e6,
+                                 doc="UDP links: frames a second one system may send (a budget refilled at this "
+                                     "rate, flood_burst_s of it at once); beyond it its frames are judged on their "
+                                     "header bytes before any decode, in bulk: the vehicle's sensor frames newer "
+                                     "than its last taken pass, the rest are dropped unread (counted flood)")
+    flood_burst_s: float = param(1.0, unit="s", lo=0.01, hi=60.0, doc="the flood budget's depth, in seconds of it")
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")
@@ -278,7 +284,7 @@ _GI_ALT, _GI_HDOP, _GI_VDOP, _GI_VEL_H, _GI_VEL_V, _GI_SPD_ACC, _GI_H_ACC, _GI_V
 
 _REJECTIONS = ("garbage", "bad_crc", "bad_header", "unknown_msgid", "truncated", "unsigned",
                "bad_signature", "signature_replay", "own_message", "other_vehicle", "duplicate",
-               "stale", "clock_jump_held", "bad_timestamp", "no_timestamp")
+               "stale", "clock_jump_held", "bad_timestamp", "no_timestamp", "flood")
 _NO_RIVAL = (None, 0)
 _REJECTION_PREFIXES = ("out_of_range:", "partial:", "no_altitude:", "implausible:")
 
@@ -406,6 +412,7 @@ class Decoder:
         self._sig_ts: dict[tuple, int] = {}  # (link id, sysid, compid) -> last signature timestamp
         self._sig_newest = 0
         self._streams: dict[tuple, Stream | None] = {}  # (name, sysid, compid, sensor) -> selected?
+        self._taken: dict[tuple, list[Stream]] = {}  # (msgid, sysid, compid) -> its selected sensor streams
         # per truth stream: the last sample passed on, and one held back as implausible after it
         self._truth_last: dict[tuple, tuple] = {}
         self._truth_held: dict[tuple, tuple] = {}
@@ -555,6 +562,12 @@ class Decoder:
             self._rival = self._rival_imu = _NO_RIVAL
             self._vehicle_rx = rx
         return j
+
+    def last_taken_raw_us(self, msgid: int, sysid: int, compid: int) -> int | None:
+        """The oldest of the last raw times (us, the sender's clock) taken from the selected IMU
+        or GNSS streams of message ``msgid`` from (``sysid``, ``compid``); None before any."""
+        times = [t for st in self._taken.get((msgid, sysid, compid), ()) if (t := st._last_raw) is not None]
+        return min(times) if times else None
 
     @property
     def vehicle(self) -> tuple[int, int]:
@@ -730,7 +743,10 @@ class Decoder:
         else:
             self._gnss_sel, self._gnss_id = name, sensor_id
         for k in [k for k in self._streams if self._kind_of(k[0]) == kind]:
-            del self._streams[k]  # chosen again on their next frame
+            st = self._streams.pop(k)  # chosen again on their next frame
+            for taken in self._taken.values():
+                if st in taken:
+                    taken.remove(st)
         setattr(self, "_rival_" + kind, _NO_RIVAL)
         if kind == "imu":
             self._hot, self._hot_byte = None, b""
@@ -781,8 +797,14 @@ class Decoder:
             ok = name == self._gnss_sel and sensor_id == self._gnss_id
         else:
             ok = True
-        return self.timeline.stream((sysid, compid), f"{name}:{sensor_id}", untimed=name == "SIM_STATE") \
-            if ok else None
+        if not ok:
+            return None
+        st = self.timeline.stream((sysid, compid), f"{name}:{sensor_id}", untimed=name == "SIM_STATE")
+        if kind != "truth":
+            taken = self._taken.setdefault((_BY_NAME[name].msgid, sysid, compid), [])
+            if st not in taken:
+                taken.append(st)
+        return st
 
     # --- sensor messages -> samples ----------------------------------------------------------
     # Each returns the sample, None (frame delivered without one) or False (dropped, counted).

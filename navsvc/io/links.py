@@ -18,7 +18,10 @@ import time
 from collections import Counter, deque
 from typing import Iterable, Protocol, runtime_checkable
 
+import numpy as np
+
 from ..errors import ConnectionStringError, LinkError
+from . import mmsg
 
 
 @runtime_checkable
@@ -120,7 +123,10 @@ class MemoryLink:
 
 # --- real links ------------------------------------------------------------------------------
 
-DEFAULT_RCVBUF_BYTES = 4 << 20  # holds ~100k MAVLink frames: seconds of a 400 Hz+ burst
+# asked of the kernel, which grants at most net.core.rmem_max (4 MiB on a stock Linux; a process
+# with CAP_NET_ADMIN gets it all, SO_RCVBUFFORCE): a datagram costs ~1 KB of it however short, so
+# 32 MiB holds a 15,000/s flood for about 2 s, 4 MiB a quarter of that
+DEFAULT_RCVBUF_BYTES = 32 << 20
 _UDP_MAX = 65535
 _MAX_CHUNKS = 512  # per recv call, so a flood cannot starve the caller
 _KINDS = ("udp", "udpin", "udpout", "tcp", "tcpin")
@@ -173,6 +179,10 @@ class MavlinkLink:
         self.closed = False
         self._ovfl = False  # the socket reports its drops (SO_RXQ_OVFL)
         self._stamped = False  # and its datagrams' receive times (SO_TIMESTAMPNS)
+        self._reader: mmsg.BatchReader | None = None  # many datagrams per call, where the OS can
+        # a filter of whole batches before any datagram becomes bytes (navsvc.io.floodguard's
+        # FloodGuard.admit: (data, lens, rx_us, n) -> the mask of those kept); None keeps all
+        self.admit = None
         # the receive time of each chunk the last recv returned, on time.monotonic's clock (s);
         # empty where the link cannot tell (serial, TCP): the caller's own clock then
         self.rx_times: list[float] = []
@@ -216,7 +226,10 @@ class MavlinkLink:
         return LinkError(f"{self.connection}: cannot {what}: {exc.strerror or exc}")
 
     def _tune(self, s: socket.socket) -> None:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self._rcvbuf)  # the kernel may cap it
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, self._rcvbuf)  # the kernel caps it at rmem_max
+        if s.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF) < self._rcvbuf and hasattr(socket, "SO_RCVBUFFORCE"):
+            with contextlib.suppress(OSError):  # allowed with CAP_NET_ADMIN only
+                s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUFFORCE, self._rcvbuf)
         s.setblocking(False)
         if s.type == socket.SOCK_DGRAM and _SO_RXQ_OVFL is not None and _OVFL_SPACE:
             try:
@@ -230,6 +243,8 @@ class MavlinkLink:
                 self._stamped = True
             except OSError:
                 self._stamped = False
+        if s.type == socket.SOCK_DGRAM and self._stamped and mmsg.available():
+            self._reader = mmsg.BatchReader()
 
     def _open_udpin(self, host: str, port: int) -> None:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -349,6 +364,8 @@ class MavlinkLink:
                 out.append(bytes(data))
             return out
         s = self._sock
+        if self._reader is not None:
+            return self._drain_batches(s, out)
         stamped = self._stamped
         if stamped:
             # the kernel's times are the wall clock's; the loop's are time.monotonic's
@@ -387,6 +404,40 @@ class MavlinkLink:
                 self.counts["refused"] += 1
                 break
             out.append(data)
+        return out
+
+    def _drain_batches(self, s: socket.socket, out: list[bytes]) -> list[bytes]:
+        """:meth:`_drain` of a UDP socket by :class:`~navsvc.io.mmsg.BatchReader`: whole batches,
+        each through :attr:`admit` before its datagrams become bytes."""
+        r = self._reader
+        fd = s.fileno()
+        rx_times = self.rx_times
+        while len(out) < _MAX_CHUNKS:
+            try:
+                n = r.read(fd)
+            except ConnectionRefusedError:
+                self.counts["refused"] += 1  # a UDP peer that went away: it may come back
+                break
+            if n == 0:
+                break
+            now = time.monotonic()
+            rx = r.rx_s[:n] - (time.time() - now)  # the kernel's wall-clock times on the loop's
+            rx = np.where(np.isnan(rx), now, rx)
+            if self._kind == "udpin":
+                for packed in np.unique(r.peer[:n]).tolist():
+                    self._peers[r.address(packed)] = now
+            keep = range(n) if self.admit is None else \
+                np.flatnonzero(self.admit(r.data, r.lens, (rx * 1e6).astype(np.int64), n)).tolist()
+            data, lens = r.data, r.lens
+            for k in keep:
+                out.append(data[k, :lens[k]].tobytes())
+                rx_times.append(float(rx[k]))
+            if n < r.batch:
+                break
+        if r.drops is not None:
+            self.counts["socket_drops"] = r.drops
+        if r.truncated:
+            self.counts["truncated_datagrams"] = r.truncated
         return out
 
     def send(self, data: bytes) -> None:
@@ -475,6 +526,11 @@ class MavlinkLink:
         return self.closed
 
     @property
+    def batches(self) -> bool:
+        """Whether this link reads datagrams a batch at a time (through :attr:`admit`)."""
+        return self._reader is not None
+
+    @property
     def local_port(self) -> int | None:
         """The local port of a socket link (e.g. the ephemeral one of ``udpin:...:0``)."""
         s = self._listen or self._sock
@@ -502,6 +558,20 @@ class MavlinkLink:
         """The receive buffer the kernel actually granted."""
         s = self._sock or self._listen
         return None if s is None else s.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+
+    def rcvbuf_note(self) -> str | None:
+        """A line saying the kernel granted a smaller receive buffer than asked, and how to raise
+        its limit; None where it granted it (Linux counts twice what is set) or cannot tell."""
+        got = self.rcvbuf_bytes if self._kind in ("udpin", "udpout") else None
+        if got is None or got >= 2 * self._rcvbuf:
+            return None
+        try:
+            with open("/proc/sys/net/core/rmem_max") as f:
+                limit = f" (net.core.rmem_max {int(f.read()) >> 10} KiB: sysctl -w net.core.rmem_max={self._rcvbuf})"
+        except (OSError, ValueError):
+            limit = ""
+        return f"{self.connection}: socket receive buffer {got >> 10} KiB as the kernel counts it, " \
+               f"{self._rcvbuf >> 10} KiB asked{limit}"
 
     def close(self) -> None:
         self.closed = True

@@ -9,6 +9,7 @@ import pytest
 
 from navsvc.errors import LinkError
 from navsvc.io.codec import CodecConfig, Decoder, Encoder
+from navsvc.io import mmsg
 from navsvc.io.links import Link, MavlinkLink, MemoryLink
 from navsvc.types import NavMode, NavSolution
 
@@ -285,3 +286,76 @@ def test_tcpin_a_new_client_replaces_a_silent_one():
         assert fresh.recv(16) == b"reply"
         stale.close()
         fresh.close()
+
+
+needs_batches = pytest.mark.skipif(not mmsg.available(), reason="recvmmsg is read through ctypes on Linux only")
+
+
+@needs_sockets
+@needs_batches
+@pytest.mark.parametrize("batches", [True, False])
+def test_udp_batches_deliver_every_datagram_whole_with_its_time_and_sender(batches):
+    # GIVEN 300 datagrams of 1 to 3000 bytes (more than one batch), and the link reading a
+    # batch per call or one datagram per call
+    rng = random.Random(7)
+    sent = [bytes(rng.randrange(256) for _ in range(rng.choice((1, 21, 280, 3000)))) for _ in range(300)]
+    with MavlinkLink("udpin:127.0.0.1:0") as server:
+        if not batches:
+            server._reader = None
+        assert server.batches == batches
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        t0 = time.monotonic()
+        for d in sent:
+            tx.sendto(d, ("127.0.0.1", server.local_port))
+        time.sleep(0.05)
+        got, times = [], []
+        deadline = time.monotonic() + 3
+        while len(got) < len(sent) and time.monotonic() < deadline:
+            got += server.recv(0.05)
+            times += server.rx_times
+        # THEN each is whole and in order, stamped when it came, and its sender is answered
+        assert got == sent
+        assert len(times) == len(sent) and t0 - 1e-3 <= times[0] and times == sorted(times)
+        assert times[-1] <= time.monotonic()
+        server.send(b"reply")
+        tx.settimeout(2)
+        assert tx.recv(100) == b"reply"
+        tx.close()
+
+
+@needs_sockets
+@needs_batches
+def test_a_batch_goes_through_the_admit_filter_before_its_datagrams_become_bytes():
+    with MavlinkLink("udpin:127.0.0.1:0") as server:
+        seen = []
+
+        def admit(data, lens, rx_us, n):  # keeps the datagrams whose first byte is even
+            seen.append(n)
+            assert rx_us.dtype.kind == "i" and len(rx_us) == n
+            return data[:n, 0] % 2 == 0
+
+        server.admit = admit
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for k in range(100):
+            tx.sendto(bytes([k, 1, 2]), ("127.0.0.1", server.local_port))
+        time.sleep(0.05)
+        got = recv_until(server, n_chunks=50)
+        tx.close()
+        assert got == [bytes([k, 1, 2]) for k in range(0, 100, 2)] and sum(seen) == 100
+
+
+@needs_sockets
+@needs_batches
+def test_a_full_socket_buffer_counts_the_datagrams_it_dropped():
+    # GIVEN a small buffer and 3,000 datagrams sent before any is read
+    with MavlinkLink("udpin:127.0.0.1:0", rcvbuf_bytes=4096) as server:
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for k in range(3000):
+            tx.sendto(b"x" * 40, ("127.0.0.1", server.local_port))
+        got = recv_until(server, n_chunks=3000, timeout_s=0.5)
+        tx.sendto(b"late", ("127.0.0.1", server.local_port))  # the kernel's count comes with the next datagram
+        got += recv_until(server, n_chunks=1, timeout_s=1.0)
+        tx.close()
+        # THEN what came plus what the kernel says it dropped is what was sent
+        assert 0 < server.counts["socket_drops"] == server.socket_drops()
+        assert len(got) + server.counts["socket_drops"] == 3001

@@ -57,7 +57,20 @@ def test_a_flood_of_the_vehicles_own_old_frames_moves_no_clock(survey):
     old = [f for t, f in frames if t < 15_000_000]
     flood = [(20.0 + i * 1e-4, old[i % len(old)]) for i in range(100_000)]
     s = _check(survey, flood)
-    assert s["rejected"]["stale"] + s["rejected"].get("duplicate", 0) > 50_000
+    # 10,000 a second: beyond the sender's budget (codec.flood_rate_hz), so most are dropped unread
+    # on their header and stamp (floodguard), the rest found stale by the clock
+    r = s["rejected"]
+    assert r["flood"] > 20_000 and r["flood"] + r["stale"] + r.get("duplicate", 0) > 50_000
+
+
+def test_a_flood_of_another_system_beyond_its_budget_is_dropped_unread(survey):
+    # 60,000 RAW_IMU of sysid 7 from 10 s, 4,000 at once every 0.25 s (16,000 a second)
+    frames = survey[0]
+    imu = [f for _, f in frames if f[7] == 27]
+    flood = [(10.0 + (i // 4000) * 0.25, _resign(imu[i % len(imu)], 7)) for i in range(60_000)]
+    s = _check(survey, flood)
+    r = s["rejected"]
+    assert r["flood"] > 30_000 and r["flood"] + r["other_vehicle"] == 60_000
 
 
 def test_bursts_of_boot_time_frames_move_no_clock(survey):

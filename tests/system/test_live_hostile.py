@@ -113,6 +113,8 @@ def test_floods_bursts_and_an_early_stamp_over_udp_move_neither_vehicle_nor_cloc
     assert s["received"].get("vehicle_switch", 0) == 0
     assert "clock_reboot" not in s["received"] and "clock_jump" not in s["received"]
     assert "reset" not in s["fixes"] and s["duration_s"] <= 12.05
-    assert s["rejected"].get("other_vehicle", 0) + s["rejected"].get("link:socket_drops", 0) == 5_000
+    # (beyond its budget, codec.flood_rate_hz, a sender's frames are dropped unread: flood)
+    r = s["rejected"]
+    assert r.get("other_vehicle", 0) + r.get("flood", 0) + r.get("link:socket_drops", 0) == 5_000
     gaps = [b - a for a, b in zip(out.positions, out.positions[1:])]
     assert len(out.positions) > 400 and max(gaps) < 1.0, max(gaps)
