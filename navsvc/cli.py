@@ -185,6 +185,9 @@ def _add_bench(sub) -> None:
     b.add_argument("--quick", action="store_true", help="a shorter run (for smoke tests)")
     b.add_argument("--live", action="store_true",
                    help="soak: navsvc run with its log on the emitter over UDP in real time (--hours, default 4)")
+    b.add_argument("--fast", action="store_true",
+                   help="soak --live: the same live loop, log and vehicle client on a clock that follows the data, "
+                        "as fast as it goes (memory per hour of data)")
     b.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="configuration override for every dataset (bench real, fromlog) or probe (hostile)")
     b.add_argument("--blind", action="store_true",

@@ -1320,7 +1320,7 @@ def _flood_guard(pipe: Pipeline, link):
     from .io.floodguard import FloodGuard
     codec = pipe.config.codec
     guard = FloodGuard(pipe.decoder, codec.flood_rate_hz, codec.flood_burst_s,
-                       lambda kind, text: pipe.text(kind, _WARNING, text, pipe.now_us))
+                       lambda kind, text: pipe.text(kind, _WARNING, text, pipe.now_us), codec.flood_other_rate_hz)
     if getattr(link, "batches", False):
         link.admit = guard.admit
     return guard

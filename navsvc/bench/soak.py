@@ -229,8 +229,132 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
             "wall_s": time.monotonic() - t0, "stdout_tail": out.strip().splitlines()[-3:] if out else []}
 
 
+class _DataClock:
+    """A monotonic clock in seconds that the fed frames move (the live loop's wall clock)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+
+
+class _FedLink:
+    """The emitter's frames as a vehicle's datagrams, each due at its own time on ``clock``: what is
+    due comes at once (64 a call), and a wait moves the clock to the next frame, as a socket's
+    would. Every ``every_us`` of data, ``on_mark(hours of data)`` (the memory samples)."""
+
+    datagrams = True
+    name = "udp"
+
+    def __init__(self, frames, clock: _DataClock, every_us: int, on_mark):
+        self._frames = iter(frames)
+        self._next = next(self._frames, None)
+        self._clock = clock
+        self._t0 = None if self._next is None else self._next[0]
+        self._every = every_us
+        self._mark = every_us
+        self._on_mark = on_mark
+
+    def recv(self, timeout_s: float = 0.0) -> list[bytes]:
+        clock, nxt = self._clock, self._next
+        if nxt is None:
+            clock.now += timeout_s
+            return []
+        due = (nxt[0] - self._t0) * 1e-6
+        if due > clock.now:
+            clock.now = min(due, clock.now + timeout_s)
+        out = []
+        while nxt is not None and (nxt[0] - self._t0) * 1e-6 <= clock.now and len(out) < 64:
+            out.append(nxt[1])
+            if nxt[0] - self._t0 >= self._mark:
+                self._on_mark(self._mark / 3.6e9)
+                self._mark += self._every
+            nxt = next(self._frames, None)
+        self._next = nxt
+        return out
+
+    def send(self, data: bytes) -> None:
+        pass  # the emitter asks and answers nothing
+
+    @property
+    def eof(self) -> bool:
+        return self._next is None
+
+    def close(self) -> None:
+        pass
+
+
+def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey", folder: str | None = None,
+                   seed: int = 1) -> dict:
+    """The live loop of ``navsvc run`` (:func:`navsvc.service.run` on a link: the vehicle client,
+    the naps, the log) on ``hours`` of the emitter's ``scenario`` as datagrams, on a clock that
+    follows the data instead of the wall's, as fast as it goes, in this process: its resident
+    memory and the Python heap's (tracemalloc, when started) every ``every_h`` hours of data."""
+    import tempfile
+    import tracemalloc
+    from pathlib import Path
+
+    from sitl.emitter import Emitter
+    from sitl.scenario import load_scenario
+
+    from ..service import load_config, run
+
+    tmp = tempfile.TemporaryDirectory(prefix="navsvc-soak-fast-") if folder is None else None
+    log = Path(folder or tmp.name) / "soak.mcap"
+    rows: list[dict] = []
+    t0 = time.monotonic()
+    c0 = time.process_time()
+
+    def mark(data_h: float) -> None:
+        heap = tracemalloc.get_traced_memory()[0] / 1e6 if tracemalloc.is_tracing() else math.nan
+        rows.append({"t_h": data_h, "rss_mb": rss_mb(), "heap_mb": heap,
+                     "log_mb": sum(f.stat().st_size for f in log.parent.glob("soak*.mcap")) / 1e6,
+                     "wall_s": time.monotonic() - t0, "cpu_s": time.process_time() - c0})
+
+    frames = Emitter(load_scenario(scenario, {"duration_s": hours * 3600.0 + 1.0}), seed=seed).frames()
+    clock = _DataClock()
+    link = _FedLink(frames, clock, round(every_h * 3.6e9), mark)
+    summary = run(load_config(), in_link=link, out_links=[], log=str(log), quiet=True, fast=True,
+                  clock=clock, sleep=clock.sleep)
+    log_mb = sum(f.stat().st_size for f in log.parent.glob("soak*.mcap")) / 1e6
+    if tmp is not None:
+        tmp.cleanup()
+    t = np.array([r["t_h"] for r in rows])
+    rss = np.array([r["rss_mb"] for r in rows])
+    later = t > t[0] if t.size else t
+    slope = float(np.polyfit(t[later], rss[later], 1)[0]) if later.sum() >= 2 else math.nan
+    acc = summary.get("vs_truth", {})
+    return {"hours": hours, "scenario": scenario, "windows": rows, "rss_slope_mb_per_data_h": slope,
+            "rss_first_mb": float(rss[0]) if rss.size else math.nan,
+            "rss_last_mb": float(rss[-1]) if rss.size else math.nan, "log_mb": log_mb,
+            "horiz_rms_m": acc.get("horiz_rms_m", math.nan), "inside_3sigma": acc.get("inside_3sigma", math.nan),
+            "resets": summary.get("fixes", {}).get("reset", 0), "wall_s": time.monotonic() - t0,
+            "cpu_s": time.process_time() - c0}
+
+
+def run_fast_live(args, hours: float) -> int:
+    r = fast_live_soak(hours, every_h=0.5 if hours >= 2 else max(hours / 8, 1 / 60))
+    print(f"navsvc bench soak --live --fast: the live loop with its log on {hours:g} h of the emitter's survey on a "
+          f"clock that follows the data, in {r['wall_s']:.0f} s ({r['cpu_s']:.0f} s of CPU): memory "
+          f"{r['rss_first_mb']:.0f} MB at the first sample, {r['rss_last_mb']:.0f} MB at the last, growth "
+          f"{r['rss_slope_mb_per_data_h']:.1f} MB per hour of data after the first (target < 5 MB/h over 4 h); "
+          f"log {r['log_mb']:.0f} MB; horizontal RMS {r['horiz_rms_m']:.2f} m, {r['inside_3sigma']:.0%} inside "
+          f"3 sigma, {r['resets']} resets")
+    cols = [("t_h", "data h"), ("rss_mb", "RSS MB"), ("heap_mb", "heap MB"), ("log_mb", "log MB"),
+            ("wall_s", "wall s"), ("cpu_s", "CPU s")]
+    print_table([h for _, h in cols], [[w[k] for k, _ in cols] for w in r["windows"]])
+    write_json(args.json, {"benchmark": "soak-live-fast", **r})
+    return 0
+
+
 def run_live(args) -> int:
     hours = args.hours if args.hours is not None else (0.05 if args.quick else 4.0)
+    if getattr(args, "fast", False):
+        return run_fast_live(args, hours)
     window = 600.0 if hours >= 2 else max(30.0, hours * 3600.0 / 18)
     r = live_soak(hours, window_s=window)
     print(f"navsvc bench soak --live: navsvc run with its log on the emitter over UDP for {hours:g} h "

@@ -165,11 +165,14 @@ class CodecConfig:
                                        "vehicle must have sent no sensor frame before another autopilot takes "
                                        "over")
     flood_rate_hz: float = param(5000.0, unit="frames/s", lo=10.0, hi=1e6,
-                                 doc="UDP links: frames a second one system may send (a budget refilled at this "
+                                 doc="UDP links: frames a second the vehicle may send (a budget refilled at this "
                                      "rate, flood_burst_s of it at once); beyond it its frames are judged on their "
                                      "header bytes before any decode, in bulk: the vehicle's sensor frames newer "
                                      "than its last taken pass, the rest are dropped unread (counted flood)")
-    flood_burst_s: float = param(1.0, unit="s", lo=0.01, hi=60.0, doc="the flood budget's depth, in seconds of it")
+    flood_other_rate_hz: float = param(500.0, unit="frames/s", lo=10.0, hi=1e6,
+                                       doc="the same budget for any system but the vehicle (a ground station, a "
+                                           "second vehicle: beyond it their frames are dropped unread)")
+    flood_burst_s: float = param(1.0, unit="s", lo=0.01, hi=60.0, doc="the flood budgets' depth, in seconds of them")
     own_sysid: int = param(1, lo=1, hi=255, doc="our system id (the vehicle's, as a companion)")
     own_compid: int = param(197, lo=1, hi=255,
                             doc="our component id (197 = MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY)")

@@ -1,7 +1,8 @@
 """A flooding sender's frames dropped on their header bytes, before any decode.
 
-Each system id has a budget of frames (``codec.flood_rate_hz`` a second, ``codec.flood_burst_s``
-of it at once, a token bucket in receive time). A sender within it is not looked at: its frames
+Each system id has a budget of frames (a token bucket in receive time: ``codec.flood_rate_hz``
+a second for the vehicle, ``codec.flood_other_rate_hz`` for any other system, ``codec.flood_burst_s``
+of it at once). A sender within it is not looked at: its frames
 go the usual way (decoded, logged, counted). One beyond it is judged a batch of datagrams at a
 time on the bytes of each one's header, with numpy, so that a flood costs the socket read and
 little more (:mod:`navsvc.io.mmsg` reads the batch; on other links the live loop hands its
@@ -62,11 +63,14 @@ class FloodGuard:
         Where a flood is told (the service's STATUSTEXT and /log).
     """
 
-    def __init__(self, decoder, rate_hz: float, burst_s: float, say: Callable[[str, str], None] | None = None):
+    def __init__(self, decoder, rate_hz: float, burst_s: float, say: Callable[[str, str], None] | None = None,
+                 other_rate_hz: float | None = None):
         self._dec = decoder
-        self._rate = rate_hz * 1e-6  # frames per us
-        self._burst = max(1.0, rate_hz * burst_s)
-        self._tokens = np.full(256, self._burst)
+        # frames per us and the bucket's depth: the vehicle's (its sysid, once chosen), then any other's
+        rates = (rate_hz, rate_hz if other_rate_hz is None else other_rate_hz)
+        self._rates = tuple(r * 1e-6 for r in rates)
+        self._bursts = tuple(max(1.0, r * burst_s) for r in rates)
+        self._tokens = np.zeros(256)
         self._last_us = np.full(256, -1, np.int64)
         self._dropped = np.zeros(256, np.int64)  # per sender since its last notice
         self._noticed_us = np.full(256, -NOTICE_US - 1, np.int64)
@@ -104,9 +108,12 @@ class FloodGuard:
         sysid = np.where(v2, d[:, 5], d[:, 3]).astype(np.int64)
         senders, counts = np.unique(sysid[whole], return_counts=True)
         now = int(rx_us[n - 1])
+        vehicle = self._dec.vehicle[0]
         for s, c in zip(senders.tolist(), counts.tolist()):
             last = int(self._last_us[s])
-            tokens = self._burst if last < 0 else min(self._burst, self._tokens[s] + max(0, now - last) * self._rate)
+            other = int(s != vehicle)
+            burst = self._bursts[other]
+            tokens = burst if last < 0 else min(burst, self._tokens[s] + max(0, now - last) * self._rates[other])
             self._last_us[s] = now
             if c <= tokens:
                 self._tokens[s] = tokens - c
@@ -118,7 +125,7 @@ class FloodGuard:
             drop = mine[budget[allowed:]]
             self._tokens[s] = max(0.0, tokens - len(budget[:allowed]))
             keep[drop] = False
-            self._flood(s, len(drop), now)
+            self._flood(s, len(drop), now, self._rates[other])
         return keep
 
     def _fresh(self, d: np.ndarray, v2: np.ndarray, plen: np.ndarray, rows: np.ndarray, sysid: int) -> np.ndarray:
@@ -147,13 +154,13 @@ class FloodGuard:
             fresh[sel] = raw > np.uint64(max(last, 0))
         return fresh
 
-    def _flood(self, sysid: int, dropped: int, now: int) -> None:
+    def _flood(self, sysid: int, dropped: int, now: int, rate: float) -> None:
         if not dropped:
             return
         self.counts["flood"] += dropped
         self._dropped[sysid] += dropped
         if now - int(self._noticed_us[sysid]) >= NOTICE_US and self._say is not None:
-            self._say(f"flood {sysid}", f"flood: sysid {sysid} over {self._rate * 1e6:.0f} frames/s, "
+            self._say(f"flood {sysid}", f"flood: sysid {sysid} over {rate * 1e6:.0f} frames/s, "
                                         f"{int(self._dropped[sysid])} frames dropped unread")
             self._noticed_us[sysid] = now
             self._dropped[sysid] = 0

@@ -88,3 +88,14 @@ def test_admit_reads_a_batch_in_place():
         data[k, :len(f)] = np.frombuffer(f, np.uint8)
     keep = guard.admit(data, np.array([len(f) for f in frames] + [0] * 12), np.zeros(32, np.int64), 20)
     assert keep.sum() == 1 and keep[0] and dec.counts["flood"] == 19
+
+
+def test_the_vehicle_has_its_own_budget_and_every_other_system_a_smaller_one():
+    dec = Decoder()
+    guard = FloodGuard(dec, 1000.0, 0.1, other_rate_hz=100.0)
+    dec.feed(imu(1_000_000))  # sysid 1 is the vehicle
+    mine = [imu(1_000_000, seed=k) for k in range(60)]  # old copies: judged by the budget alone
+    theirs = [imu(1_000_000 + k, sysid=7) for k in range(60)]
+    kept, _ = guard.chunks(mine + theirs, [0] * 120)
+    assert sum(f in mine for f in kept) == 60  # within its 100 at once
+    assert sum(f in theirs for f in kept) == 10  # 10 at once for sysid 7

@@ -48,7 +48,8 @@ def test_a_flood_of_another_systems_imu_without_heartbeat_moves_nothing(survey):
     imu = [f for _, f in frames if f[7] == 27]
     flood = [(10.0 + (i // 1000) * 0.25, _resign(imu[i % len(imu)], 7)) for i in range(40_000)]
     s = _check(survey, flood)
-    assert s["rejected"]["other_vehicle"] == 40_000
+    # (4,000 a second: beyond another system's budget, codec.flood_other_rate_hz, most unread)
+    assert s["rejected"]["other_vehicle"] + s["rejected"]["flood"] == 40_000 and s["rejected"]["flood"] > 30_000
 
 
 def test_a_flood_of_the_vehicles_own_old_frames_moves_no_clock(survey):
