@@ -466,6 +466,8 @@ class VehicleClient:
                           _WARNING)
         latest = pipe.now_us
         for s in held:  # each on its own time, as it would have gone (status, HEARTBEAT grids)
+            if pipe.first_us is None:  # the data began with the first held (duration, outage windows)
+                pipe.first_us = s.time_us
             pipe.now_us = s.time_us
             pipe.on_sample(s)
         pipe.now_us = max(latest, pipe.now_us)

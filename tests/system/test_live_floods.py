@@ -144,3 +144,12 @@ def test_after_a_60_s_silence_no_position_is_more_than_3_sigma_off(tmp_path):
     assert len(after) > 90
     ratios = [m["horiz_err_m"] / (math.hypot(*m["pos_3sigma_m"][:2]) / 3) for m in after]
     assert max(ratios) < 3.0, max(ratios)
+
+
+def test_the_data_time_counts_from_the_first_sample_held_for_the_vehicles_parameters(survey):
+    # GIVEN the live loop waiting for the vehicle's parameters (nobody answers): every sample is
+    # held, then given to the filter on its own time
+    frames = survey[0]
+    s, _, _ = live_run([(t / 1e6, f) for t, f in frames], overrides=["codec.read_params=true"])
+    # THEN the data time is the stream's (it was 0, or counted from the first reset, before)
+    assert s["samples"] > 0 and abs(s["duration_s"] - survey[1]["duration_s"]) < 0.01
