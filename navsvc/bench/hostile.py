@@ -271,7 +271,8 @@ def _figures(probe: Probe, log: Path, sent: dict, out_ear: _Ear, tx_ear: _Ear, c
            "fix_rejected": summary.get("fixes", {}).get("rejected", 0),
            "reboots": rec.get("clock_reboot", 0), "jumps": rec.get("clock_jump", 0),
            "switches": rec.get("vehicle_switch", 0), "stale": rej.get("stale", 0),
-           "socket_drops": rej.get("link:socket_drops", 0), "held": rec.get("clock_jump_held", 0),
+           "socket_drops": rej.get("link:socket_drops", 0), "flood": rej.get("flood", 0),
+           "held": rec.get("clock_jump_held", 0),
            "imu_jumps": rej.get("filter:imu: time jump", 0), "imu": rec.get("RAW_IMU", 0),
            "imu_lost_upstream": summary.get("imu_lost_upstream", 0),
            "prediction_s": summary.get("mode_time_s", {}).get("PREDICTION", 0.0),
@@ -454,7 +455,8 @@ def run(args) -> int:
 
 def _print(rows: list[dict]) -> None:
     cols = [("item", "item"), ("probe", "probe"), ("data_s", "data s"), ("resets", "resets"), ("reboots", "reboots"),
-            ("jumps", "jumps"), ("imu_jumps", "IMU jumps"), ("switches", "switch"), ("stale", "stale"), ("socket_drops", "drops"),
+            ("jumps", "jumps"), ("imu_jumps", "IMU jumps"), ("switches", "switch"), ("stale", "stale"),
+            ("flood", "unread"), ("socket_drops", "drops"),
             ("prediction_s", "pred s"), ("h_rms_m", "h RMS m"), ("max_gap_s", "gap s"), ("cpu_pct", "CPU %"),
             ("load", "load"),
             ("verdict", "")]
