@@ -289,11 +289,13 @@ class _FedLink:
 
 
 def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey", folder: str | None = None,
-                   seed: int = 1) -> dict:
+                   seed: int = 1, trace: bool = False) -> dict:
     """The live loop of ``navsvc run`` (:func:`navsvc.service.run` on a link: the vehicle client,
     the naps, the log) on ``hours`` of the emitter's ``scenario`` as datagrams, on a clock that
     follows the data instead of the wall's, as fast as it goes, in this process: its resident
-    memory and the Python heap's (tracemalloc, when started) every ``every_h`` hours of data."""
+    memory every ``every_h`` hours of data, and with ``trace`` the Python heap's (tracemalloc,
+    which slows the run two to three times) and the ten sources that grew most from the first
+    sample to the last (``grew``: file:line and MB)."""
     import tempfile
     import tracemalloc
     from pathlib import Path
@@ -309,8 +311,13 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
     t0 = time.monotonic()
     c0 = time.process_time()
 
+    snaps = []
+
     def mark(data_h: float) -> None:
-        heap = tracemalloc.get_traced_memory()[0] / 1e6 if tracemalloc.is_tracing() else math.nan
+        heap = math.nan
+        if trace:
+            heap = tracemalloc.get_traced_memory()[0] / 1e6
+            snaps[1:] = [tracemalloc.take_snapshot()]
         rows.append({"t_h": data_h, "rss_mb": rss_mb(), "heap_mb": heap,
                      "log_mb": sum(f.stat().st_size for f in log.parent.glob("soak*.mcap")) / 1e6,
                      "wall_s": time.monotonic() - t0, "cpu_s": time.process_time() - c0})
@@ -318,8 +325,19 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
     frames = Emitter(load_scenario(scenario, {"duration_s": hours * 3600.0 + 1.0}), seed=seed).frames()
     clock = _DataClock()
     link = _FedLink(frames, clock, round(every_h * 3.6e9), mark)
-    summary = run(load_config(), in_link=link, out_links=[], log=str(log), quiet=True, fast=True,
-                  clock=clock, sleep=clock.sleep)
+    if trace:
+        tracemalloc.start()
+        snaps.append(tracemalloc.take_snapshot())
+    try:
+        summary = run(load_config(), in_link=link, out_links=[], log=str(log), quiet=True, fast=True,
+                      clock=clock, sleep=clock.sleep)
+    finally:
+        if trace:
+            tracemalloc.stop()
+    grew = []
+    if len(snaps) == 2:
+        grew = [{"where": f"{d.traceback[0].filename}:{d.traceback[0].lineno}", "mb": d.size_diff / 1e6}
+                for d in snaps[1].compare_to(snaps[0], "lineno")[:10]]
     log_mb = sum(f.stat().st_size for f in log.parent.glob("soak*.mcap")) / 1e6
     if tmp is not None:
         tmp.cleanup()
@@ -333,7 +351,7 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
             "rss_last_mb": float(rss[-1]) if rss.size else math.nan, "log_mb": log_mb,
             "horiz_rms_m": acc.get("horiz_rms_m", math.nan), "inside_3sigma": acc.get("inside_3sigma", math.nan),
             "resets": summary.get("fixes", {}).get("reset", 0), "wall_s": time.monotonic() - t0,
-            "cpu_s": time.process_time() - c0}
+            "cpu_s": time.process_time() - c0, "grew": grew}
 
 
 def run_fast_live(args, hours: float) -> int:
@@ -344,8 +362,7 @@ def run_fast_live(args, hours: float) -> int:
           f"{r['rss_slope_mb_per_data_h']:.1f} MB per hour of data after the first (target < 5 MB/h over 4 h); "
           f"log {r['log_mb']:.0f} MB; horizontal RMS {r['horiz_rms_m']:.2f} m, {r['inside_3sigma']:.0%} inside "
           f"3 sigma, {r['resets']} resets")
-    cols = [("t_h", "data h"), ("rss_mb", "RSS MB"), ("heap_mb", "heap MB"), ("log_mb", "log MB"),
-            ("wall_s", "wall s"), ("cpu_s", "CPU s")]
+    cols = [("t_h", "data h"), ("rss_mb", "RSS MB"), ("log_mb", "log MB"), ("wall_s", "wall s"), ("cpu_s", "CPU s")]
     print_table([h for _, h in cols], [[w[k] for k, _ in cols] for w in r["windows"]])
     write_json(args.json, {"benchmark": "soak-live-fast", **r})
     return 0

@@ -55,12 +55,14 @@ def test_the_live_soak_reads_each_reset_and_silence_back_from_the_log(tmp_path):
 
 
 def test_the_fast_live_soak_runs_the_live_loop_and_its_log_on_the_datas_clock(tmp_path):
-    # GIVEN 20 s of the survey through the live loop, memory sampled every 10 s of data
+    # GIVEN 12 s of the survey through the live loop, memory sampled every 6 s of data
     from navsvc.bench.soak import fast_live_soak
-    r = fast_live_soak(20 / 3600, every_h=10 / 3600, folder=str(tmp_path))
-    # THEN a sample per 10 s of data, with the memory and the log growing, and the run scored
+    r = fast_live_soak(12 / 3600, every_h=6 / 3600, folder=str(tmp_path), trace=True)
+    # THEN a sample per 6 s of data, with the memory and the log growing, and the run scored
     # from its summary (the vehicle client held the samples for its parameter wait, then gave them)
     w = r["windows"]
-    assert [round(x["t_h"] * 3600) for x in w] == [10, 20]
+    assert [round(x["t_h"] * 3600) for x in w] == [6, 12]
     assert all(x["rss_mb"] > 10 for x in w) and all(b["log_mb"] > a["log_mb"] > 0 for a, b in zip(w, w[1:]))
     assert r["resets"] == 0 and math.isfinite(r["horiz_rms_m"]) and r["inside_3sigma"] > 0.5 and r["log_mb"] > 1
+    # and, traced, the Python heap per sample and where it grew between the first and the last
+    assert all(x["heap_mb"] > 0 for x in w) and len(r["grew"]) == 10 and ":" in r["grew"][0]["where"]
