@@ -1069,12 +1069,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     kernels = _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
     link = open_link(source, baud) if in_link is None and frames is None else in_link
     if link is not None:
-        info.update(_live_info())
-        note = link.rcvbuf_note() if hasattr(link, "rcvbuf_note") else None
-        if note:
-            notes.append(note)
-            if not quiet:
-                print(f"navsvc: {note}", file=sys.stderr)
+        _live_link(link, info, notes, quiet)
     links, peers = _output_links(link, out_links, outputs, source, baud)
     live, logger = _open_log(config, log, foxglove, live, quiet, info)
     pipe, vehicle = _pipeline(config, logger, links, link, info.get("date"), explicit, clock, config_path)
@@ -1099,6 +1094,17 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     if log is None:
         summary.pop("log", None)
     return summary
+
+
+def _live_link(link, info: dict, notes: list[str], quiet: bool) -> None:
+    """What a run on ``link`` logs of itself (:func:`_live_info`), and the note that the kernel
+    granted its socket less buffer than asked, said at once."""
+    info.update(_live_info())
+    note = link.rcvbuf_note() if hasattr(link, "rcvbuf_note") else None
+    if note:
+        notes.append(note)
+        if not quiet:
+            print(f"navsvc: {note}", file=sys.stderr)
 
 
 def _live_info() -> dict:

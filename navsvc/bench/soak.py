@@ -308,9 +308,7 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
     tmp = tempfile.TemporaryDirectory(prefix="navsvc-soak-fast-") if folder is None else None
     log = Path(folder or tmp.name) / "soak.mcap"
     rows: list[dict] = []
-    t0 = time.monotonic()
-    c0 = time.process_time()
-
+    t0, c0 = time.monotonic(), time.process_time()
     snaps = []
 
     def mark(data_h: float) -> None:
@@ -334,10 +332,7 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
     finally:
         if trace:
             tracemalloc.stop()
-    grew = []
-    if len(snaps) == 2:
-        grew = [{"where": f"{d.traceback[0].filename}:{d.traceback[0].lineno}", "mb": d.size_diff / 1e6}
-                for d in snaps[1].compare_to(snaps[0], "lineno")[:10]]
+    grew = _grew(snaps)
     log_mb = sum(f.stat().st_size for f in log.parent.glob("soak*.mcap")) / 1e6
     if tmp is not None:
         tmp.cleanup()
@@ -352,6 +347,14 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
             "horiz_rms_m": acc.get("horiz_rms_m", math.nan), "inside_3sigma": acc.get("inside_3sigma", math.nan),
             "resets": summary.get("fixes", {}).get("reset", 0), "wall_s": time.monotonic() - t0,
             "cpu_s": time.process_time() - c0, "grew": grew}
+
+
+def _grew(snaps: list) -> list[dict]:
+    """The ten sources whose traced memory grew most from the first snapshot to the last."""
+    if len(snaps) < 2:
+        return []
+    return [{"where": f"{d.traceback[0].filename}:{d.traceback[0].lineno}", "mb": d.size_diff / 1e6}
+            for d in snaps[-1].compare_to(snaps[0], "lineno")[:10]]
 
 
 def run_fast_live(args, hours: float) -> int:

@@ -414,8 +414,7 @@ class Decoder:
         self._bufs: dict[str, bytes] = {}
         self._sig_ts: dict[tuple, int] = {}  # (link id, sysid, compid) -> last signature timestamp
         self._sig_newest = 0
-        self._streams: dict[tuple, Stream | None] = {}  # (name, sysid, compid, sensor) -> selected?
-        self._taken: dict[tuple, list[Stream]] = {}  # (msgid, sysid, compid) -> its selected sensor streams
+        self._streams, self._taken = {}, {}  # (name, sysid, compid, sensor) -> selected?; (msgid, sysid, compid) -> them
         # per truth stream: the last sample passed on, and one held back as implausible after it
         self._truth_last: dict[tuple, tuple] = {}
         self._truth_held: dict[tuple, tuple] = {}
