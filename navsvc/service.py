@@ -1073,7 +1073,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
     kernels = _warm_up(config, quiet, log is not None or foxglove is not None or live is not None)
     link, links, peers, live, logger, pipe, vehicle = _start(
         config, kernels, source, baud, in_link, frames, out_links, outputs, log, foxglove, live, quiet, info, explicit,
-        clock, config_path)
+        clock, config_path, notes)
     status = StatusLine(pipe, enabled=not quiet, clock=clock)
     pacer = None if fast else Pacer()
     # everything built so far lives for the whole run: out of the collector's sight, a full
@@ -1100,7 +1100,7 @@ def run(config: ServiceConfig, *, source: str = "sim", scenario: str = "survey",
 
 def _start(config: ServiceConfig, kernels, source: str, baud: int | None, in_link, frames, out_links, outputs: list[str],
            log: str | None, foxglove: str | None, live, quiet: bool, info: dict, explicit: Iterable[str], clock,
-           config_path: str | None) -> tuple:
+           config_path: str | None, notes: list[str]) -> tuple:
     """What :func:`run` opens once its kernels are ready: (the source link, the output links, the
     peers, the live view, the logger, the pipeline, the vehicle client). A start refused here (an
     output link's port 0) closes what it opened, the background compile (``kernels``) first: its
@@ -1110,7 +1110,7 @@ def _start(config: ServiceConfig, kernels, source: str, baud: int | None, in_lin
         link = open_link(source, baud) if in_link is None and frames is None else in_link
         _close_on_failure(unwind, link)
         if link is not None:
-            info.update(_live_info())
+            _live_link(link, info, notes, quiet)
         links, peers = _output_links(link, out_links, outputs, source, baud, unwind)
         live, logger = _open_log(config, log, foxglove, live, quiet, info)
         _close_on_failure(unwind, live, logger)
@@ -1144,6 +1144,17 @@ def _loop_scheduling(codec, notes: list[str], quiet: bool):
         sys.setswitchinterval(switch_s)
         if before is not None:
             os.sched_setscheduler(0, before[0], before[1])
+
+
+def _live_link(link, info: dict, notes: list[str], quiet: bool) -> None:
+    """What a run on ``link`` logs of itself (:func:`_live_info`), and the note that the kernel
+    granted its socket less buffer than asked, said at once."""
+    info.update(_live_info())
+    note = link.rcvbuf_note() if hasattr(link, "rcvbuf_note") else None
+    if note:
+        notes.append(note)
+        if not quiet:
+            print(f"navsvc: {note}", file=sys.stderr)
 
 
 def _live_info() -> dict:
@@ -1278,6 +1289,8 @@ def _run_summary(pipe: Pipeline, vehicle, status: StatusLine, link, logger, note
         for k, v in getattr(link, "counts", {}).items():
             if k in LINK_REJECTIONS and v:
                 summary["rejected"][f"link:{k}"] = v
+        if getattr(link, "rcvbuf_bytes", None):
+            summary["link"] = {"rcvbuf_bytes": link.rcvbuf_bytes, "batches": link.batches}
     if notes:
         summary["notes"] = notes
     if naps.naps:
@@ -1307,7 +1320,7 @@ def _param_server(config: ServiceConfig, pipe: Pipeline, config_path: str | None
 
 
 # link counts that are input lost (shown with the rejections)
-LINK_REJECTIONS = ("socket_drops",)
+LINK_REJECTIONS = ("socket_drops", "truncated_datagrams")
 
 
 def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duration_s: float | None,
@@ -1322,6 +1335,8 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
     name = link.name
     # a link's receive times are time.monotonic's: a loop on another clock (a test's) keeps its own
     kernel_times = clock is time.monotonic and hasattr(link, "rx_times")
+    guard = _flood_guard(pipe, link) if datagrams else None
+    filtered = guard is not None and not getattr(link, "batches", False)  # else the link asks it per batch
     if logger is not None:
         logger.defer()  # the log's chunk closes wait until what a frame caused has been sent
     while not stop.requested and not link.eof:
@@ -1329,9 +1344,12 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
         now = clock()
         turn = holdups.turn_start()
         rx_us = int(now * 1e6)
-        stamps = link.rx_times if kernel_times and len(link.rx_times) == len(chunks) else None
+        stamps = [int(t * 1e6) for t in link.rx_times] if kernel_times and len(link.rx_times) == len(chunks) \
+            else [rx_us] * len(chunks)
+        if filtered and chunks:
+            chunks, stamps = guard.chunks(chunks, stamps)
         for i, chunk in enumerate(chunks):
-            pipe.feed(chunk, name, rx_us if stamps is None else int(stamps[i] * 1e6))
+            pipe.feed(chunk, name, stamps[i])
             if datagrams:
                 # a datagram is whole: its tail is garbage, never the start of the next one's frame
                 pipe.decoder.flush(name)
@@ -1364,6 +1382,18 @@ def _live(pipe: Pipeline, link, logger, status: StatusLine, stop: _Stop, duratio
             if nap:
                 sleep(nap)
                 naps.woke(max(0.0, clock() - before - nap))
+
+
+def _flood_guard(pipe: Pipeline, link):
+    """The budgets of the senders on a datagram ``link`` (:mod:`navsvc.io.floodguard`), given to the
+    link where it reads in batches; the loop's to apply otherwise."""
+    from .io.floodguard import FloodGuard
+    codec = pipe.config.codec
+    guard = FloodGuard(pipe.decoder, codec.flood_rate_hz, codec.flood_burst_s,
+                       lambda kind, text: pipe.text(kind, _WARNING, text, pipe.now_us), codec.flood_other_rate_hz)
+    if getattr(link, "batches", False):
+        link.admit = guard.admit
+    return guard
 
 
 def _poll_peers(peers, vehicle) -> None:

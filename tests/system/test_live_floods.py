@@ -48,7 +48,8 @@ def test_a_flood_of_another_systems_imu_without_heartbeat_moves_nothing(survey):
     imu = [f for _, f in frames if f[7] == 27]
     flood = [(10.0 + (i // 1000) * 0.25, _resign(imu[i % len(imu)], 7)) for i in range(40_000)]
     s = _check(survey, flood)
-    assert s["rejected"]["other_vehicle"] == 40_000
+    # (4,000 a second: beyond another system's budget, codec.flood_other_rate_hz, most unread)
+    assert s["rejected"]["other_vehicle"] + s["rejected"]["flood"] == 40_000 and s["rejected"]["flood"] > 30_000
 
 
 def test_a_flood_of_the_vehicles_own_old_frames_moves_no_clock(survey):
@@ -57,7 +58,20 @@ def test_a_flood_of_the_vehicles_own_old_frames_moves_no_clock(survey):
     old = [f for t, f in frames if t < 15_000_000]
     flood = [(20.0 + i * 1e-4, old[i % len(old)]) for i in range(100_000)]
     s = _check(survey, flood)
-    assert s["rejected"]["stale"] + s["rejected"].get("duplicate", 0) > 50_000
+    # 10,000 a second: beyond the sender's budget (codec.flood_rate_hz), so most are dropped unread
+    # on their header and stamp (floodguard), the rest found stale by the clock
+    r = s["rejected"]
+    assert r["flood"] > 20_000 and r["flood"] + r["stale"] + r.get("duplicate", 0) > 50_000
+
+
+def test_a_flood_of_another_system_beyond_its_budget_is_dropped_unread(survey):
+    # 60,000 RAW_IMU of sysid 7 from 10 s, 4,000 at once every 0.25 s (16,000 a second)
+    frames = survey[0]
+    imu = [f for _, f in frames if f[7] == 27]
+    flood = [(10.0 + (i // 4000) * 0.25, _resign(imu[i % len(imu)], 7)) for i in range(60_000)]
+    s = _check(survey, flood)
+    r = s["rejected"]
+    assert r["flood"] > 30_000 and r["flood"] + r["other_vehicle"] == 60_000
 
 
 def test_bursts_of_boot_time_frames_move_no_clock(survey):
@@ -130,3 +144,12 @@ def test_after_a_60_s_silence_no_position_is_more_than_3_sigma_off(tmp_path):
     assert len(after) > 90
     ratios = [m["horiz_err_m"] / (math.hypot(*m["pos_3sigma_m"][:2]) / 3) for m in after]
     assert max(ratios) < 3.0, max(ratios)
+
+
+def test_the_data_time_counts_from_the_first_sample_held_for_the_vehicles_parameters(survey):
+    # GIVEN the live loop waiting for the vehicle's parameters (nobody answers): every sample is
+    # held, then given to the filter on its own time
+    frames = survey[0]
+    s, _, _ = live_run([(t / 1e6, f) for t, f in frames], overrides=["codec.read_params=true"])
+    # THEN the data time is the stream's (it was 0, or counted from the first reset, before)
+    assert s["samples"] > 0 and abs(s["duration_s"] - survey[1]["duration_s"]) < 0.01
