@@ -211,15 +211,11 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
     summary, resets, stalls = _read_back(log)
     if tmp is not None:
         tmp.cleanup()
-    t = np.array([r["t_h"] for r in rows])
-    rss = np.array([r["rss_mb"] for r in rows])
-    later = t > t[0] if t.size else t
-    slope = float(np.polyfit(t[later], rss[later], 1)[0]) if later.sum() >= 2 else math.nan
+    slope, first_mb, last_mb = _rss_trend(rows)
     acc = summary.get("vs_truth", {})
     rejected = summary.get("rejected", {})
     return {"hours": hours, "scenario": scenario, "windows": rows, "rss_slope_mb_per_h": slope,
-            "rss_first_mb": float(rss[0]) if rss.size else math.nan,
-            "rss_last_mb": float(rss[-1]) if rss.size else math.nan,
+            "rss_first_mb": first_mb, "rss_last_mb": last_mb,
             "horiz_rms_m": acc.get("horiz_rms_m", math.nan), "inside_3sigma": acc.get("inside_3sigma", math.nan),
             "resets": summary.get("fixes", {}).get("reset", 0), "reset_events": resets,
             "resets_unexplained": sum(JUMP_RESET not in r["why"] for r in resets),
@@ -229,7 +225,17 @@ def live_soak(hours: float, window_s: float = 600.0, scenario: str = "survey", f
             "wall_s": time.monotonic() - t0, "stdout_tail": out.strip().splitlines()[-3:] if out else []}
 
 
-class _DataClock:
+def _rss_trend(rows: list[dict]) -> tuple[float, float, float]:
+    """(MB per hour after the first sample, by least squares; the first and the last sample's MB)
+    of memory samples ``rows`` (``t_h``, ``rss_mb``); NaN where there are too few."""
+    t = np.array([r["t_h"] for r in rows])
+    rss = np.array([r["rss_mb"] for r in rows])
+    later = t > t[0] if t.size else t
+    slope = float(np.polyfit(t[later], rss[later], 1)[0]) if later.sum() >= 2 else math.nan
+    return slope, float(rss[0]) if rss.size else math.nan, float(rss[-1]) if rss.size else math.nan
+
+
+class DataClock:
     """A monotonic clock in seconds that the fed frames move (the live loop's wall clock)."""
 
     def __init__(self) -> None:
@@ -250,7 +256,7 @@ class _FedLink:
     datagrams = True
     name = "udp"
 
-    def __init__(self, frames, clock: _DataClock, every_us: int, on_mark):
+    def __init__(self, frames, clock: DataClock, every_us: int, on_mark):
         self._frames = iter(frames)
         self._next = next(self._frames, None)
         self._clock = clock
@@ -321,7 +327,7 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
                      "wall_s": time.monotonic() - t0, "cpu_s": time.process_time() - c0})
 
     frames = Emitter(load_scenario(scenario, {"duration_s": hours * 3600.0 + 1.0}), seed=seed).frames()
-    clock = _DataClock()
+    clock = DataClock()
     link = _FedLink(frames, clock, round(every_h * 3.6e9), mark)
     if trace:
         tracemalloc.start()
@@ -336,14 +342,10 @@ def fast_live_soak(hours: float, every_h: float = 0.5, scenario: str = "survey",
     log_mb = sum(f.stat().st_size for f in log.parent.glob("soak*.mcap")) / 1e6
     if tmp is not None:
         tmp.cleanup()
-    t = np.array([r["t_h"] for r in rows])
-    rss = np.array([r["rss_mb"] for r in rows])
-    later = t > t[0] if t.size else t
-    slope = float(np.polyfit(t[later], rss[later], 1)[0]) if later.sum() >= 2 else math.nan
+    slope, first_mb, last_mb = _rss_trend(rows)
     acc = summary.get("vs_truth", {})
     return {"hours": hours, "scenario": scenario, "windows": rows, "rss_slope_mb_per_data_h": slope,
-            "rss_first_mb": float(rss[0]) if rss.size else math.nan,
-            "rss_last_mb": float(rss[-1]) if rss.size else math.nan, "log_mb": log_mb,
+            "rss_first_mb": first_mb, "rss_last_mb": last_mb, "log_mb": log_mb,
             "horiz_rms_m": acc.get("horiz_rms_m", math.nan), "inside_3sigma": acc.get("inside_3sigma", math.nan),
             "resets": summary.get("fixes", {}).get("reset", 0), "wall_s": time.monotonic() - t0,
             "cpu_s": time.process_time() - c0, "grew": grew}

@@ -152,10 +152,12 @@ class LogConfig:
                                     doc="rate of the Foxglove-only topics (solution fix, pose, tf, live error, "
                                         "truth fix) in log time; 0 writes them with every sample "
                                         "(they cost ~30 us per solution)")
-    write_behind: int = param(64, lo=0, hi=4096,
+    write_behind: int = param(0, lo=0, hi=4096,
                               doc="a live run's closed chunks wait for a writer thread of their own, at most this "
                                   "many (one per flush_interval_s of data); a chunk that finds them full is dropped "
-                                  "and counted; 0: the live loop compresses and writes each chunk itself")
+                                  "and counted; 0 (the default: bench live saw no clear gain, and a run faster "
+                                  "than real time outpaced the writer): the live loop compresses and writes each "
+                                  "chunk itself")
     max_mb: float = param(0.0, unit="MB", lo=0.0, hi=1e7,
                           doc="once a log file holds this much it is closed and the next one begun "
                               "(FILE-001.mcap, ...), each a whole MCAP with the run's metadata; 0 = one file")

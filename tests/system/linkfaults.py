@@ -11,22 +11,13 @@ from collections import deque
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from navsvc.bench.soak import DataClock
 from navsvc.service import load_config, run
 from sitl.emitter import Emitter
 from sitl.scenario import load_scenario
 
 
-class Wall:
-    """A monotonic clock in seconds that only the script moves."""
-
-    def __init__(self) -> None:
-        self.now = 0.0
-
-    def __call__(self) -> float:
-        return self.now
-
-    def sleep(self, seconds: float) -> None:
-        self.now += seconds
+Wall = DataClock  # a monotonic clock in seconds that only the script moves
 
 
 class Script:
