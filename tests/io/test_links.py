@@ -313,9 +313,11 @@ def test_udp_batches_deliver_every_datagram_whole_with_its_time_and_sender(batch
         while len(got) < len(sent) and time.monotonic() < deadline:
             got += server.recv(0.05)
             times += server.rx_times
-        # THEN each is whole and in order, stamped when it came, and its sender is answered
+        # THEN each is whole and in order, stamped when it came, and its sender is answered (the
+        # kernel's stamps are the wall clock's, taken onto time.monotonic's at each read: a wall
+        # clock slewed meanwhile moves them by as much; one loaded suite run saw 51 ms)
         assert got == sent
-        assert len(times) == len(sent) and t0 - 1e-3 <= times[0] and times == sorted(times)
+        assert len(times) == len(sent) and t0 - 0.1 <= times[0] and times == sorted(times)
         assert times[-1] <= time.monotonic()
         server.send(b"reply")
         tx.settimeout(2)
